@@ -1,0 +1,15 @@
+"""Test-wide settings.
+
+The notebooks run under nbval in quick mode: ``VISRL_QUICK=1`` is set here, before any
+kernel starts, so ``python -m pytest`` gives CI-sized runs on any machine (CI also sets
+``CI=true``). Figures are drawn off-screen.
+"""
+
+import os
+from pathlib import Path
+
+os.environ.setdefault("VISRL_QUICK", "1")
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_LOGS = ROOT.parent / "shared" / "data" / "flightlogs"

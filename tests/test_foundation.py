@@ -1,0 +1,142 @@
+"""The project's plumbing: validation messages, atomic writes, notebook hygiene, the batch."""
+
+import json
+import re
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from visrl import batch
+from visrl.io import atomic_path, atomic_write
+from visrl.notebook import Findings, pick, resolve_quick
+from visrl.validation import check_choice, check_int, check_probability, check_range
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+
+
+def test_validation_messages_name_parameter_and_allowed_values():
+    with pytest.raises(ValueError, match=r"task must be one of 'a', 'b'; got 'c'"):
+        check_choice("task", "c", ["a", "b"])
+    with pytest.raises(ValueError, match=r"epsilon must be in \[0.0, 1.0\]; got 1.5"):
+        check_probability("epsilon", 1.5)
+    with pytest.raises(ValueError, match=r"fov_deg must be in \(0, 180\)"):
+        check_range("fov_deg", 180, 0, 180, lo_open=True, hi_open=True)
+    with pytest.raises(ValueError, match=r"n_runs must be an integer in \[1, inf\]; got 0"):
+        check_int("n_runs", 0, min_value=1)
+    with pytest.raises(ValueError, match="n_runs must be an integer"):
+        check_int("n_runs", 2.0, min_value=1)
+    with pytest.raises(ValueError, match="alpha"):
+        check_probability("alpha", float("nan"))
+    assert check_range("x", 0.5, 0, 1) == 0.5
+
+
+def test_atomic_write_leaves_no_partial_file(tmp_path):
+    target = tmp_path / "out.txt"
+    atomic_write(target, "first")
+    with pytest.raises(RuntimeError):
+        with atomic_path(target) as tmp:
+            tmp.write_text("half")
+            raise RuntimeError("interrupted")
+    assert target.read_text() == "first"
+    assert [p.name for p in tmp_path.iterdir()] == ["out.txt"]
+
+
+def test_quick_mode_resolution(monkeypatch):
+    monkeypatch.delenv("CI", raising=False)
+    monkeypatch.delenv("VISRL_QUICK", raising=False)
+    assert resolve_quick(None) is False
+    monkeypatch.setenv("CI", "true")
+    assert resolve_quick(None) is True
+    assert resolve_quick(False) is False
+    with pytest.raises(ValueError, match="quick must be True, False or None"):
+        resolve_quick("yes")
+    assert pick(True, 5, 50) == 5 and pick(False, 5, 50) == 50 and pick(True, 5, 50, given=7) == 7
+
+
+def test_findings_report_and_save(tmp_path):
+    f = Findings("99")
+    f.report("a holds", True, "1 < 2", robust=True)
+    f.report("b fails", False, "3 > 2")
+    with pytest.raises(AssertionError, match="robust finding failed"):
+        f.report("c", False, "x", robust=True)
+    path = f.save(tmp_path / "f.json")
+    data = json.loads(path.read_text())
+    assert [x["name"] for x in data["findings"]] == ["a holds", "b fails", "c"]
+    assert f.save(None) is None
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_notebook_is_committed_clean_with_one_parameters_cell(path):
+    nb = nbformat.read(path, as_version=4)
+    tagged = [c for c in nb.cells if "parameters" in c.get("metadata", {}).get("tags", [])]
+    assert len(tagged) == 1, "exactly one cell must be tagged 'parameters'"
+    src = tagged[0].source
+    for name in ("quick", "seed", "figures_dir", "findings_path"):
+        assert re.search(rf"^{name}\s*=", src, re.M), f"parameters cell must define {name}"
+    with_outputs = [i for i, c in enumerate(nb.cells) if c.cell_type == "code" and (c.get("outputs") or c.get("execution_count"))]
+    assert not with_outputs, f"cells {with_outputs} carry outputs: commit notebooks stripped"
+
+
+def test_readme_test_command_is_what_ci_runs():
+    ci = (ROOT / ".ci" / "run").read_text()
+    readme = (ROOT / "README.md").read_text()
+    command = re.search(r"^# README test command\n(.+)$", ci, re.M).group(1).strip()
+    assert command in readme
+    assert command in ci.split("# README test command", 1)[1]
+
+
+TINY = textwrap.dedent(
+    """
+    quick = None
+    seed = 0
+    findings_path = None
+    figures_dir = None
+    """
+)
+
+
+def _tiny_notebook(folder: Path, body: str) -> Path:
+    nb = nbformat.v4.new_notebook()
+    params = nbformat.v4.new_code_cell(TINY)
+    params.metadata["tags"] = ["parameters"]
+    nb.cells = [params, nbformat.v4.new_code_cell(body)]
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    path = folder / "01_tiny.ipynb"
+    nbformat.write(nb, path)
+    return path
+
+
+def test_batch_runs_a_notebook_and_reads_its_findings(tmp_path):
+    book = _tiny_notebook(tmp_path, textwrap.dedent(
+        """
+        from visrl.notebook import Findings, resolve_quick
+        from visrl.validation import check_int
+        check_int("seed", seed, min_value=0)
+        q = resolve_quick(quick)
+        f = Findings("01")
+        f.report("seed is even", seed % 2 == 0, f"seed={seed}")
+        f.save(findings_path)
+        """
+    ))
+    out = tmp_path / "out"
+    row = batch.run_one(book, {"seed": 3}, out, quick=True, kernel=None)
+    assert row["result"] == "ok" and row["held"] == 0 and row["not_held"] == 1
+    assert (out / "01_tiny.ipynb").exists() and (out / "01_tiny.findings.json").exists()
+    assert not [p for p in out.iterdir() if ".tmp-" in p.name]
+    bad = batch.run_one(book, {"seed": -1}, out, quick=True, kernel=None)
+    assert bad["result"] == "FAILED" and "seed must be an integer" in bad["error"]
+    assert not (out / "01_tiny.findings.json").exists()  # the stale one was removed
+
+
+def test_batch_rejects_unknown_selection_and_parameters():
+    with pytest.raises(ValueError, match="--only must list notebook numbers"):
+        batch.find_notebooks("77")
+    proc = subprocess.run([sys.executable, "-m", "visrl.batch", "-p", "no_such_parameter", "1", "--only", NOTEBOOKS[0].name[:2]],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2 and "no selected notebook declares it" in proc.stderr
+    assert batch.parse_value("0.5") == 0.5 and batch.parse_value("True") is True and batch.parse_value("rgb") == "rgb"

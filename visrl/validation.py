@@ -1,0 +1,97 @@
+"""Argument checks shared by the package and the notebooks' parameter cells.
+
+Every check raises ``ValueError`` with a message that names the parameter and what is
+allowed, so a typo in a notebook's ``parameters`` cell fails at once and says how to fix it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from numbers import Integral, Real
+from typing import Any
+
+import numpy as np
+
+
+def check_choice(name: str, value: Any, allowed: Iterable[Any]) -> Any:
+    """Return ``value`` if it is one of ``allowed``, else raise naming the choices."""
+    allowed = list(allowed)
+    try:
+        ok = value in allowed
+    except TypeError:  # unhashable or incomparable values are simply not allowed
+        ok = False
+    if not ok:
+        choices = ", ".join(repr(a) for a in allowed)
+        raise ValueError(f"{name} must be one of {choices}; got {value!r}")
+    return value
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, Real) and not isinstance(value, bool)
+
+
+def check_range(
+    name: str,
+    value: Any,
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+) -> float:
+    """Check that a real number (or every element of an array) lies in an interval.
+
+    ``lo``/``hi`` of ``None`` mean unbounded; ``lo_open``/``hi_open`` exclude the ends.
+    Returns the value unchanged (a float for scalars).
+    """
+    left = "(" if lo_open else "["
+    right = ")" if hi_open else "]"
+    interval = f"{left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{right}"
+    arr = np.asarray(value)
+    if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
+        raise ValueError(f"{name} must be a number in {interval}; got {value!r}")
+    if arr.size == 0 or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be a finite number in {interval}; got {value!r}")
+    bad = np.zeros(arr.shape, dtype=bool)
+    if lo is not None:
+        bad |= (arr <= lo) if lo_open else (arr < lo)
+    if hi is not None:
+        bad |= (arr >= hi) if hi_open else (arr > hi)
+    if np.any(bad):
+        shown = value if arr.ndim == 0 else arr[bad].ravel()[:5].tolist()
+        raise ValueError(f"{name} must be in {interval}; got {shown!r}")
+    return float(arr) if arr.ndim == 0 else value
+
+
+def check_probability(name: str, value: Any) -> float:
+    """A probability (or array of them) in [0, 1]."""
+    return check_range(name, value, 0.0, 1.0)
+
+
+def check_int(name: str, value: Any, min_value: int | None = None, max_value: int | None = None) -> int:
+    """An integer (not bool, not float) within optional bounds."""
+    lo = "-inf" if min_value is None else min_value
+    hi = "inf" if max_value is None else max_value
+    if isinstance(value, bool) or not isinstance(value, Integral):
+        raise ValueError(f"{name} must be an integer in [{lo}, {hi}]; got {value!r}")
+    if (min_value is not None and value < min_value) or (max_value is not None and value > max_value):
+        raise ValueError(f"{name} must be an integer in [{lo}, {hi}]; got {value!r}")
+    return int(value)
+
+
+def check_bool(name: str, value: Any, allow_none: bool = False) -> bool | None:
+    """``True``/``False`` (and ``None`` when allowed): no truthy strings or numbers."""
+    if value is None and allow_none:
+        return None
+    if not isinstance(value, (bool, np.bool_)):
+        allowed = "True, False or None" if allow_none else "True or False"
+        raise ValueError(f"{name} must be {allowed}; got {value!r}")
+    return bool(value)
+
+
+def check_finite(name: str, value: Any) -> float:
+    """Any finite real number."""
+    if not _is_real(value) or not math.isfinite(float(value)):
+        raise ValueError(f"{name} must be a finite number; got {value!r}")
+    return float(value)
