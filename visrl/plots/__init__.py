@@ -1,0 +1,1 @@
+"""Figure helpers for the notebooks, one module per subject (``room``, ``detection``, ...)."""

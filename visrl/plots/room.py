@@ -1,0 +1,189 @@
+"""Figures of the room: what the drone sees, and where it sees nothing.
+
+- :func:`what_the_drone_sees`: pybullet frames with the three columns drawn, the pixels the
+  colour rule detects highlighted (everything else faded) and the state string as title.
+- :func:`blind_map`: for several headings, the positions of the one-goal room from which
+  the drone sees no marker (every column value 0: the option's "nothing seen" state),
+  computed with the ray-cast camera; white where a marker is in view.
+- :func:`write_room_figures`: both, for every task, saved under a figures folder.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from ..room import N_HEADINGS, Task, get_task, in_flight_area, inside_room
+from ..validation import check_choice, check_range
+from ..vision import RULES, Thresholds, encode_state, mask_third_counts, pixel_masks, state_string
+
+#: A few instructive poses (x, y, heading index) per task: nothing seen, far, near, off-centre.
+EXAMPLE_POSES = {
+    "one_goal": ((0.0, 0.0, 0), (0.0, 0.0, 8), (1.2, -1.5, 9), (-0.4, -2.6, 7)),
+    "two_goal": ((0.0, 0.0, 0), (0.0, 0.0, 13), (1.5, 0.0, 5), (-2.8, 1.0, 12)),
+    "corridor": ((0.0, -3.0, 8), (0.0, -3.0, 0), (0.0, 2.6, 2), (2.2, 3.2, 4)),
+}
+MARKER_COLOURS = {"red": "tab:red", "blue": "tab:blue"}
+
+
+def highlight_detections(rgb: np.ndarray, red: np.ndarray, blue: np.ndarray, fade: float = 0.65) -> np.ndarray:
+    """The frame faded towards white except where a colour was detected (shown pure red / pure blue)."""
+    check_range("fade", fade, 0.0, 1.0)
+    out = (rgb.astype(float) * (1 - fade) + 255 * fade).astype(np.uint8)
+    out[red] = (255, 0, 0)
+    out[blue] = (0, 0, 255)
+    return out
+
+
+def what_the_drone_sees(
+    task: Task | str,
+    poses: Sequence[tuple[float, float, int]] | None = None,
+    width: int = 800,
+    height: int = 600,
+    rule: str = "rgb",
+    camera=None,
+    ncols: int = 4,
+):
+    """One panel per pose: the pybullet frame, thirds drawn, detected pixels highlighted, state as title.
+
+    ``poses``: (x, y, heading index) triples (default :data:`EXAMPLE_POSES` of the task).
+    ``camera``: an existing pybullet camera of this task to render with (else one is made
+    and closed). States assume no goal visited and no wall hit.
+    """
+    from ..camera import make_camera
+
+    task = get_task(task)
+    check_choice("rule", rule, RULES)
+    poses = list(EXAMPLE_POSES[task.name] if poses is None else poses)
+    own = camera is None
+    cam = make_camera("pybullet", task, width, height) if own else camera
+    try:
+        thr = Thresholds.scaled(cam.width, cam.height)
+        nrows = -(-len(poses) // ncols)
+        ncols = min(ncols, len(poses))
+        fig, axes = plt.subplots(nrows, ncols, figsize=(3.6 * ncols, 3.1 * nrows), squeeze=False)
+        for ax in axes.ravel()[len(poses):]:
+            ax.axis("off")
+        for ax, (x, y, h) in zip(axes.ravel(), poses):
+            rgb, _ = cam.render(x, y, h)
+            red, blue = pixel_masks(rgb, rule)
+            counts = mask_third_counts(red, blue)
+            state = encode_state(counts, 0, 0, task, thr)
+            ax.imshow(highlight_detections(rgb, red, blue))
+            for edge in cam.edges[1:3]:
+                ax.axvline(edge - 0.5, color="k", lw=1.0, ls="--")
+            ax.set_title(state_string(state), fontsize=11, family="monospace")
+            ax.set_xlabel(
+                f"({x:+.1f}, {y:+.1f}) heading {h}   red {counts[:, 0].tolist()} blue {counts[:, 1].tolist()}", fontsize=7
+            )
+            ax.set_xticks([])
+            ax.set_yticks([])
+        fig.suptitle(f"What the drone sees: {task.name} ({cam.width} x {cam.height}, {rule.upper()} rule; state l,c,r;f;g;h)")
+        fig.tight_layout()
+        return fig
+    finally:
+        if own:
+            cam.close()
+
+
+def blind_map_data(
+    task: Task | str = "one_goal",
+    headings: Sequence[int] = (0, 2, 4, 6, 8, 10, 12, 14),
+    spacing: float = 0.1,
+    width: int = 800,
+    height: int = 600,
+    fov_deg: float = 90.0,
+):
+    """``(xs, ys, seen)``: grid of the flight area and, per heading, True where some column shows a marker.
+
+    ``seen`` has shape (len(headings), len(ys), len(xs)); positions outside the flight area
+    are masked (``np.ma``). Uses the ray-cast camera and the encoder's column values.
+    """
+    from ..camera import make_camera
+    from ..room import check_headings
+    from ..vision import column_values
+
+    task = get_task(task)
+    check_range("spacing", spacing, 0.01, 1.0)
+    headings = check_headings(np.asarray(headings))
+    xmin = min(r[0] for r in task.flight_area)
+    xmax = max(r[1] for r in task.flight_area)
+    ymin = min(r[2] for r in task.flight_area)
+    ymax = max(r[3] for r in task.flight_area)
+    xs = np.arange(xmin, xmax + 1e-9, spacing)
+    ys = np.arange(ymin, ymax + 1e-9, spacing)
+    gx, gy = np.meshgrid(xs, ys)
+    ok = in_flight_area(task, gx, gy) & inside_room(task, gx, gy, margin=1e-3)
+    cam = make_camera("raycast", task, width, height, fov_deg)
+    thr = Thresholds.scaled(width, height)
+    seen = np.zeros((len(headings),) + gx.shape, dtype=bool)
+    for k, h in enumerate(headings):
+        counts = cam.counts(gx[ok], gy[ok], np.full(ok.sum(), h))
+        seen[k][ok] = column_values(counts, thr.min_pixels).any(axis=1)
+    mask = np.broadcast_to(~ok, seen.shape)
+    return xs, ys, np.ma.array(seen, mask=mask)
+
+
+def blind_map(
+    task: Task | str = "one_goal",
+    headings: Sequence[int] = (0, 2, 4, 6, 8, 10, 12, 14),
+    spacing: float = 0.1,
+    width: int = 800,
+    height: int = 600,
+    fov_deg: float = 90.0,
+    ncols: int = 4,
+):
+    """Maps of where the drone sees nothing (dark) for several headings; white where a marker is in view."""
+    task = get_task(task)
+    xs, ys, seen = blind_map_data(task, headings, spacing, width, height, fov_deg)
+    headings = list(headings)
+    nrows = -(-len(headings) // ncols)
+    ncols = min(ncols, len(headings))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(2.9 * ncols, 3.0 * nrows), squeeze=False, sharex=True, sharey=True)
+    for ax in axes.ravel()[len(headings):]:
+        ax.axis("off")
+    cmap = plt.get_cmap("gray").with_extremes(bad="#d9c9a8")  # beige: outside the flight area
+    xmin, xmax, ymin, ymax = task.bounds
+    for k, (ax, h) in enumerate(zip(axes.ravel(), headings)):
+        half = (xs[1] - xs[0]) / 2 if len(xs) > 1 else 0.05
+        ax.imshow(seen[k].astype(float), origin="lower", cmap=cmap, vmin=0, vmax=1,
+                  extent=(xs[0] - half, xs[-1] + half, ys[0] - half, ys[-1] + half), interpolation="nearest")
+        ax.plot(*np.vstack([task.outline, task.outline[:1]]).T, color="k", lw=1.5)
+        for m in task.markers:
+            seg = m.endpoints(0.0)
+            ax.plot(seg[:, 0], seg[:, 1], color=MARKER_COLOURS[m.colour], lw=5, solid_capstyle="butt")
+        theta = 2 * np.pi * h / N_HEADINGS
+        ax.annotate("", xy=(xmin + 0.9 + 0.7 * np.sin(theta), ymax - 0.9 + 0.7 * np.cos(theta)), xytext=(xmin + 0.9, ymax - 0.9),
+                    arrowprops=dict(arrowstyle="-|>", color="tab:orange", lw=2))
+        frac = float(1 - seen[k].mean())
+        ax.set_title(f"heading {h} ({h * 360 / N_HEADINGS:.1f} deg): blind {frac:.0%}", fontsize=9)
+        ax.set_xlim(xmin - 0.1, xmax + 0.1)
+        ax.set_ylim(ymin - 0.1, ymax + 0.1)
+        ax.set_aspect("equal")
+    fig.suptitle(f"Where the drone sees nothing ({task.name}, dark = every column 0; white = marker in view; ray-cast camera)")
+    fig.tight_layout()
+    return fig
+
+
+def write_room_figures(figures_dir: str | os.PathLike, width: int = 800, height: int = 600) -> list[Path]:
+    """Write the what-the-drone-sees figure of every task and the one-goal blind map under ``figures_dir``.
+
+    Files: ``room_what_the_drone_sees_<task>.png`` and ``room_blind_map_one_goal.png``
+    (atomic writes). Returns the paths.
+    """
+    from ..notebook import save_figure
+    from ..room import TASK_NAMES
+
+    paths = []
+    for task in TASK_NAMES:
+        fig = what_the_drone_sees(task, width=width, height=height)
+        paths.append(save_figure(fig, f"room_what_the_drone_sees_{task}", figures_dir))
+        plt.close(fig)
+    fig = blind_map("one_goal", width=width, height=height)
+    paths.append(save_figure(fig, "room_blind_map_one_goal", figures_dir))
+    plt.close(fig)
+    return [Path(p) for p in paths]
