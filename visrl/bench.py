@@ -10,8 +10,10 @@ never asserted in the tests: this command is where it is measured.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
+import os
 import platform
 import sys
 import time
@@ -26,6 +28,21 @@ SECTIONS = {
     "noisy_camera": "visrl.noisy_camera",
     "emulator": "visrl.emulator",
 }
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """Send everything written to file descriptor 1 (pybullet's C code prints its build
+    time there on import) to stderr, so ``--json`` leaves exactly one JSON object on stdout."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -44,6 +61,14 @@ def main(argv: list[str] | None = None) -> int:
         "meta.python": platform.python_version(), "meta.numpy": np.__version__,
         "meta.machine": platform.machine(), "meta.quick": int(args.quick),
     }
+    with _stdout_to_stderr() if args.json else contextlib.nullcontext():
+        _run_sections(names, args, results)
+    if args.json:
+        print(json.dumps(results))
+    return 0
+
+
+def _run_sections(names: list[str], args, results: dict) -> None:
     for name in names:
         module = importlib.import_module(SECTIONS[name])
         start = time.perf_counter()
@@ -56,9 +81,6 @@ def main(argv: list[str] | None = None) -> int:
         if not args.json:
             for k, v in out.items():
                 print(f"{k:45s} {v:,.6g}" if isinstance(v, (int, float)) else f"{k:45s} {v}", flush=True)
-    if args.json:
-        print(json.dumps(results))
-    return 0
 
 
 if __name__ == "__main__":
