@@ -6,7 +6,7 @@ import pytest
 from visrl.camera import (
     PybulletCamera, RaycastCamera, agreement_check, agreement_summary, count_tolerance, make_camera, vertical_fov_deg,
 )
-from visrl.room import get_task
+from visrl.room import START_LATTICE, get_task, heading_vector, in_flight_area, inside_room
 from visrl.vision import pixel_masks, mask_third_counts
 
 W, H = 160, 120  # reduced test resolution (pybullet: ~6.5 ms per frame)
@@ -129,6 +129,53 @@ def test_pybullet_counts_are_the_rule_counts(pb_one):
     rgb, _ = pb_one.render(1.0, -3.0, 9)
     assert np.array_equal(counts, rule) and np.array_equal(counts[1], mask_third_counts(*pixel_masks(rgb)))
     assert counts.shape == (2, 3, 2) and counts[:, :, 0].sum() > 0
+
+
+#: Positions where a scene vertex lies in the eye plane at some of the 16 headings: the floor and
+#: ceiling slabs' corners (0, 0 at headings 2, 10, 14), a wall box's corner (-0.5, -0.4 at 6), and
+#: the corridor's reflex corners (x = +-1 facing East/West, y = 1.9 facing North/South).
+EYE_PLANE_POSITIONS = {
+    "one_goal": [(0.0, 0.0), (-0.5, -0.4), (-2.9, 3.0), (3.0, 2.9)],
+    "two_goal": [(0.0, 0.0), (-0.5, -0.4), (-2.9, 3.0), (3.0, 2.9)],
+    "corridor": [(0.5, 1.9), (1.0, 3.0), (-1.0, 3.0), (0.0, 1.9), (-0.9, 1.9), (0.0, 0.0)],
+}
+
+
+def _flown_positions(task, rng, n):
+    """Seeded positions the drone reaches: start-lattice points, half of them moved 0.5 m along one of
+    the 16 headings (diagonal moves leave the lattice)."""
+    pts = []
+    while len(pts) < n:
+        x, y = rng.choice(START_LATTICE, 2)
+        if rng.random() < 0.5:
+            dx, dy = heading_vector(int(rng.integers(16)))
+            x, y = x + 0.5 * dx, y + 0.5 * dy
+        if in_flight_area(task, x, y) and inside_room(task, x, y):
+            pts.append((float(x), float(y)))
+    return pts
+
+
+@pytest.mark.parametrize("task", ["one_goal", "two_goal", "corridor"])
+def test_every_pixel_shows_the_room(task):
+    """No pixel is background or black, at all 16 headings (without the camera's eye-plane guard
+    47 % of the frame from (0, 0) at heading 2 is black, and corridor walls go missing)."""
+    task = get_task(task)
+    rng = np.random.default_rng(5)
+    with make_camera("pybullet", task, 64, 48) as cam:
+        for x, y in EYE_PLANE_POSITIONS[task.name] + _flown_positions(task, rng, 20):
+            for h in range(16):
+                rgb, ids = cam.render_ids(x, y, h)
+                assert np.all(ids >= 0), (x, y, h, "background", float(np.mean(ids < 0)))
+                assert np.all(rgb.sum(axis=2) > 0), (x, y, h, "black", float(np.mean(rgb.sum(axis=2) == 0)))
+        for _ in range(40):  # continuous poses (the stem's x range lies in every task's flight area)
+            x, y, th = rng.uniform(-0.9, 0.9), rng.uniform(-3.9, 3.9), rng.uniform(0, 2 * np.pi)
+            rgb, ids = cam.render_ids(x, y, heading_rad=th)
+            assert np.all(ids >= 0) and np.all(rgb.sum(axis=2) > 0), (x, y, th)
+        # the guard leaves ordinary poses alone and moves the eye by under 0.2 mm where it acts
+        assert cam._eye(0.3, -2.5, 3.0) == (0.3, -2.5)
+        x, y, th = (0.0, 1.9, 0.0) if task.name == "corridor" else (0.0, 0.0, np.pi / 4)
+        ex, ey = cam._eye(x, y, th)
+        assert 0 < np.hypot(ex - x, ey - y) < 2e-4
 
 
 def test_close_disconnects():

@@ -18,6 +18,18 @@ def test_uniform_streams_match_single_draws():
         np.testing.assert_array_equal(got[:, i], [rng.random() for _ in range(20)])
 
 
+def test_uniform_streams_lockstep_then_subset_and_width():
+    seeds = agent_seeds(3)
+    s = UniformStreams(seeds, chunk=4, width=2)
+    got = [s.draw() for _ in range(5)] + [s.draw([2]) for _ in range(6)] + [s.draw() for _ in range(3)]
+    rngs = [make_rng(ss) for ss in seeds]
+    want = [np.array([r.random(2) for r in rngs]) for _ in range(5)]
+    want += [np.array([rngs[2].random(2)]) for _ in range(6)]
+    want += [np.array([r.random(2) for r in rngs]) for _ in range(3)]
+    for g, w in zip(got, want):
+        np.testing.assert_array_equal(g, w)
+
+
 def test_uniform_streams_subset_advances_only_listed_runs():
     seeds = agent_seeds(2)
     a = UniformStreams(seeds, chunk=5)
@@ -85,6 +97,8 @@ def test_sarsa_uses_next_action():
     assert L.Q[0, 0, 0] == 1.0
     with pytest.raises(ValueError, match="next_actions"):
         L.update([0], [0], [0.0], [1], [False])
+    L.update([1], [1], [-1.0], [0], [True])  # terminal: no next action needed
+    assert L.Q[0, 1, 1] == -1.0
 
 
 def test_same_seed_same_actions():

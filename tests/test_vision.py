@@ -1,6 +1,9 @@
+import re
+
 import numpy as np
 import pytest
 
+from visrl import vision
 from visrl.room import get_task
 from visrl.vision import (
     N_STATES, Thresholds, colour_fraction, column_values, encode_state, pixel_masks, state_from_index, state_index,
@@ -90,3 +93,78 @@ def test_state_index_is_a_bijection():
     assert len({state_string(s) for s in states}) == N_STATES
     with pytest.raises(ValueError, match="state fields"):
         state_index([3, 0, 0, 0, 0, 0])
+
+
+# -- input checks of the image path -------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "image",
+    [np.zeros((8, 9, 3), np.float32), np.zeros((8, 9, 3), np.int64), np.zeros((8, 9, 3), bool),
+     np.zeros((8, 9), np.uint8), np.zeros((8, 9, 2), np.uint8), np.zeros((8, 9, 5), np.uint8),
+     np.zeros((2, 8, 9, 3), np.uint8)],
+)
+@pytest.mark.parametrize("rule", ["rgb", "yuv"])
+def test_encoder_rejects_wrong_shape_or_dtype(image, rule):
+    allowed = r"^image must be a uint8 array of shape \(H, W, 3\) or \(H, W, 4\)"
+    with pytest.raises(ValueError, match=allowed + ".*; got dtype " + str(image.dtype)):
+        vision.pixel_masks(image, rule)
+    with pytest.raises(ValueError, match=allowed):
+        vision.third_counts(image, rule)
+
+
+def test_encoder_rejects_unknown_rule():
+    img = np.zeros((6, 9, 3), np.uint8)
+    for bad in ("hsv", "RGB", None, 1):
+        with pytest.raises(ValueError, match="rule"):
+            vision.pixel_masks(img, bad)
+        with pytest.raises(ValueError, match="rule"):
+            vision.third_counts(img, bad)
+
+
+def test_encoder_rule_parameter_ranges():
+    img = np.zeros((6, 9, 3), np.uint8)
+    with pytest.raises(ValueError, match="rgb_threshold"):
+        vision.pixel_masks(img, "rgb", rgb_threshold=0.2)
+    with pytest.raises(ValueError, match="yuv_chroma"):
+        vision.pixel_masks(img, "yuv", yuv_chroma=300.0)
+
+
+def test_encoder_rules_on_pure_colours():
+    img = np.zeros((3, 9, 3), np.uint8)
+    img[:, :3] = (200, 0, 0)
+    img[:, 6:] = (0, 0, 200)
+    for rule in ("rgb", "yuv"):
+        c = vision.third_counts(img, rule)
+        assert c.tolist() == [[9, 0], [0, 0], [0, 9]]
+
+
+@pytest.mark.parametrize("rule", ["rgb", "yuv"])
+@pytest.mark.parametrize("shape", [(0, 9, 3), (5, 0, 3)])
+def test_encoder_rejects_empty_image(shape, rule):
+    # without the check: cv2.error from the YUV rule, silent zero counts from the RGB rule
+    allowed = r"^image must be a uint8 array .* with H >= 1 and W >= 3; got dtype uint8, shape "
+    for fn in (vision.pixel_masks, vision.third_counts):
+        with pytest.raises(ValueError, match=allowed + re.escape(str(shape))):
+            fn(np.zeros(shape, np.uint8), rule)
+
+
+@pytest.mark.parametrize("rule", ["rgb", "yuv"])
+def test_encoder_narrow_image_message_names_image(rule):
+    with pytest.raises(ValueError, match=r"^image must be .* W >= 3; got dtype uint8, shape \(5, 2, 3\)"):
+        vision.third_counts(np.zeros((5, 2, 3), np.uint8), rule)
+    assert vision.third_counts(np.zeros((1, 3, 3), np.uint8), rule).tolist() == [[0, 0]] * 3  # smallest allowed
+
+
+def test_encoder_rejects_non_arrays():
+    with pytest.raises(ValueError, match="^image must be"):
+        vision.third_counts([[1, 2, 3], [4]])  # ragged: no array at all
+
+
+def test_mask_third_counts_checks_its_masks():
+    ok = np.zeros((4, 6), bool)
+    assert vision.mask_third_counts(ok, ok).tolist() == [[0, 0]] * 3
+    for red, blue, name in ((np.zeros((4, 6), np.uint8), ok, "^red_mask must be"), (ok, np.zeros((4, 2), bool), "^blue_mask must be"),
+                            (ok, np.zeros(6, bool), "^blue_mask must be"), (ok, np.zeros((3, 6), bool), "one shape")):
+        with pytest.raises(ValueError, match=name):
+            vision.mask_third_counts(red, blue)

@@ -29,7 +29,8 @@ METHODS = ("q", "sarsa")
 UNSEEN_RULES = ("greedy", "random")
 
 
-def _per_run(name: str, value, n_runs: int) -> np.ndarray:
+def per_run_probabilities(name: str, value, n_runs: int) -> np.ndarray:
+    """A probability given as a scalar or one value per run, as an array of shape (n_runs,)."""
     arr = np.asarray(value, dtype=np.float64)
     if arr.ndim == 0:
         arr = np.full(n_runs, float(arr))
@@ -78,8 +79,8 @@ class BatchedQLearner:
         if len(agent_seeds) != n_runs:
             raise ValueError(f"agent_seeds must hold one SeedSequence per run ({n_runs}); got {len(agent_seeds)}")
         self.n_runs, self.n_states, self.n_actions = n_runs, n_states, n_actions
-        self.alpha = _per_run("alpha", alpha, n_runs)
-        self.gamma = _per_run("gamma", gamma, n_runs)
+        self.alpha = per_run_probabilities("alpha", alpha, n_runs)
+        self.gamma = per_run_probabilities("gamma", gamma, n_runs)
         self.method = method
         self.unseen = unseen
         self.Q = np.zeros((n_runs, n_states, n_actions))
@@ -87,20 +88,31 @@ class BatchedQLearner:
         # touched: some Q(s, .) was updated (the "unseen state" rule looks at this).
         self.seen = np.zeros((n_runs, n_states), dtype=bool)
         self.touched = np.zeros((n_runs, n_states), dtype=bool)
-        self._uniforms = UniformStreams(agent_seeds)
+        self._uniforms = UniformStreams(agent_seeds, width=2)  # (u_greedy, u_action) per decision
         self._all = np.arange(n_runs)
+        # flat views: one fancy index per call instead of (run, state) pairs
+        self._Qrows = self.Q.reshape(n_runs * n_states, n_actions)
+        self._Qflat = self.Q.reshape(-1)
+        self._seen_flat = self.seen.reshape(-1)
+        self._touched_flat = self.touched.reshape(-1)
+        self._row_base = self._all * n_states
 
     # -- acting ---------------------------------------------------------------------------
-    def _runs(self, runs) -> np.ndarray:
-        return self._all if runs is None else np.asarray(runs, dtype=np.int64)
+    def _rows(self, states, runs) -> np.ndarray:
+        """Flat row ids ``run * n_states + state`` of the listed runs' states."""
+        base = self._row_base if runs is None else self._row_base[runs]
+        return base + np.asarray(states, dtype=np.int64)
+
+    def _greedy_rows(self, rows, mask) -> np.ndarray:
+        q = self._Qrows[rows]
+        if mask is not None:
+            q = np.where(mask, q, -np.inf)
+        return q.argmax(axis=1)
 
     def greedy(self, states, mask=None, runs=None) -> np.ndarray:
         """Greedy actions (lowest index among ties and among available actions)."""
-        runs = self._runs(runs)
-        q = self.Q[runs, np.asarray(states, dtype=np.int64)]
-        if mask is not None:
-            q = np.where(mask, q, -np.inf)
-        return np.argmax(q, axis=1)
+        runs = None if runs is None else np.asarray(runs, dtype=np.int64)
+        return self._greedy_rows(self._rows(states, runs), mask)
 
     def select(self, states, epsilon, mask=None, runs=None) -> np.ndarray:
         """Epsilon-greedy actions for the listed runs (epsilon = probability of greedy).
@@ -108,25 +120,25 @@ class BatchedQLearner:
         ``mask`` (k, n_actions) marks the actions available in each run's current state;
         ``None`` means all are available. Every listed run consumes two uniforms.
         """
-        runs = self._runs(runs)
-        states = np.asarray(states, dtype=np.int64)
-        u_greedy = self._uniforms.draw(runs)
-        u_action = self._uniforms.draw(runs)
+        runs = None if runs is None else np.asarray(runs, dtype=np.int64)
+        rows = self._rows(states, runs)
+        u = self._uniforms.draw(runs)
+        greedy = self._greedy_rows(rows, mask)
         if mask is None:
-            mask = np.ones((len(runs), self.n_actions), dtype=bool)
+            random = (u[:, 1] * self.n_actions).astype(np.int64)
+            np.minimum(random, self.n_actions - 1, out=random)
         else:
             mask = np.asarray(mask, dtype=bool)
-        n_avail = mask.sum(axis=1)
-        if np.any(n_avail == 0):
-            raise ValueError("mask must leave at least one available action for every run")
-        greedy = self.greedy(states, mask, runs)
-        # the k-th available action, k uniform over the available ones
-        k = np.minimum((u_action * n_avail).astype(np.int64), n_avail - 1)
-        random = np.argmax(np.cumsum(mask, axis=1) > k[:, None], axis=1)
-        take_greedy = u_greedy < np.broadcast_to(np.asarray(epsilon, dtype=np.float64), runs.shape)
+            n_avail = mask.sum(axis=1)
+            if np.any(n_avail == 0):
+                raise ValueError("mask must leave at least one available action for every run")
+            # the k-th available action, k uniform over the available ones
+            k = np.minimum((u[:, 1] * n_avail).astype(np.int64), n_avail - 1)
+            random = np.argmax(np.cumsum(mask, axis=1) > k[:, None], axis=1)
+        take_greedy = u[:, 0] < epsilon
         if self.unseen == "random":
-            take_greedy &= self.touched[runs, states]
-        self.seen[runs, states] = True
+            take_greedy &= self._touched_flat[rows]
+        self._seen_flat[rows] = True
         return np.where(take_greedy, greedy, random)
 
     # -- learning -------------------------------------------------------------------------
@@ -146,27 +158,33 @@ class BatchedQLearner:
         ``terminal`` (bool per run) drops the bootstrap term; a truncated episode (step
         limit) is not terminal. ``next_mask`` restricts the max to the actions available
         in the next state (so, e.g., an option never tried there cannot leak its 0).
+        SARSA needs ``next_actions`` for the runs whose step is not terminal (entries of
+        terminal runs are ignored; ``None`` is accepted when every run is terminal).
         """
-        runs = self._runs(runs)
-        s = np.asarray(states, dtype=np.int64)
-        a = np.asarray(actions, dtype=np.int64)
-        s2 = np.asarray(next_states, dtype=np.int64)
+        runs = None if runs is None else np.asarray(runs, dtype=np.int64)
+        rows = self._rows(states, runs)
+        rows2 = self._rows(next_states, runs)
+        terminal = np.asarray(terminal, dtype=bool)
         if self.method == "q":
-            q_next = self.Q[runs, s2]
+            q_next = self._Qrows[rows2]
             if next_mask is not None:
                 q_next = np.where(next_mask, q_next, -np.inf)
             bootstrap = q_next.max(axis=1)
+        elif next_actions is None:
+            if not terminal.all():
+                raise ValueError("next_actions is required when method='sarsa' and a step is not terminal")
+            bootstrap = np.zeros(rows.shape)
         else:
-            if next_actions is None:
-                raise ValueError("next_actions is required when method='sarsa'")
-            bootstrap = self.Q[runs, s2, np.asarray(next_actions, dtype=np.int64)]
-        bootstrap = np.where(np.asarray(terminal, dtype=bool), 0.0, bootstrap)
-        target = np.asarray(rewards, dtype=np.float64) + self.gamma[runs] * bootstrap
-        delta = self.alpha[runs] * (target - self.Q[runs, s, a])
-        self.Q[runs, s, a] += delta
-        self.touched[runs, s] = True
-        self.seen[runs, s] = True
-        self.seen[runs, s2] = True
+            bootstrap = self._Qflat[rows2 * self.n_actions + np.asarray(next_actions, dtype=np.int64)]
+        bootstrap[terminal] = 0.0
+        alpha = self.alpha if runs is None else self.alpha[runs]
+        gamma = self.gamma if runs is None else self.gamma[runs]
+        cells = rows * self.n_actions + np.asarray(actions, dtype=np.int64)
+        delta = alpha * (np.asarray(rewards, dtype=np.float64) + gamma * bootstrap - self._Qflat[cells])
+        self._Qflat[cells] += delta
+        self._touched_flat[rows] = True
+        self._seen_flat[rows] = True
+        self._seen_flat[rows2] = True
         return np.abs(delta)
 
     def n_states_seen(self) -> np.ndarray:

@@ -55,33 +55,64 @@ class UniformStreams:
     seed_seqs:
         One ``SeedSequence`` per run.
     chunk:
-        How many numbers each run's buffer holds. Refills draw ``chunk`` numbers at once from
-        the run's own generator, which gives the same sequence as single draws (PCG64 makes
-        one double per 64-bit output), so the buffering never changes results.
+        How many draws each run's buffer holds. Refills take ``chunk * width`` numbers at
+        once from the run's own generator, which gives the same sequence as single draws
+        (PCG64 makes one double per 64-bit output), so the buffering never changes results.
+    width:
+        Numbers per draw: ``draw`` returns shape (k,) for width 1, else (k, width), the
+        ``width`` numbers being consecutive in the run's stream.
+
+    While every draw is for all runs (``runs=None``), the runs' positions stay equal and a
+    draw is one contiguous slice ("lockstep"); the first draw for a subset of runs switches
+    to per-run positions for good. Both paths give the same numbers.
     """
 
-    def __init__(self, seed_seqs: Sequence[np.random.SeedSequence], chunk: int = 4096):
+    def __init__(self, seed_seqs: Sequence[np.random.SeedSequence], chunk: int = 4096, width: int = 1):
         check_int("chunk", chunk, min_value=1)
+        check_int("width", width, min_value=1)
         self._rngs = [make_rng(ss) for ss in seed_seqs]
         self.n_runs = len(self._rngs)
+        self.width = width
         self._chunk = chunk
-        self._buf = np.empty((self.n_runs, chunk))
-        for i, rng in enumerate(self._rngs):
-            self._buf[i] = rng.random(chunk)
+        # layout (chunk, run, width): lockstep draws are contiguous rows
+        self._buf = np.empty((chunk, self.n_runs, width))
+        for i in range(self.n_runs):
+            self._refill(i)
+        self._lockstep = True
+        self._p = 0  # shared position while in lockstep
         self._pos = np.zeros(self.n_runs, dtype=np.int64)
 
+    def _refill(self, run: int) -> None:
+        self._buf[:, run, :] = self._rngs[run].random((self._chunk, self.width))
+
+    def _shape(self, out: np.ndarray) -> np.ndarray:
+        return out[:, 0] if self.width == 1 else out
+
     def draw(self, runs: np.ndarray | None = None) -> np.ndarray:
-        """One uniform number for each listed run (all runs when ``runs`` is None).
+        """``width`` uniform numbers for each listed run (all runs when ``runs`` is None).
 
         ``runs`` must not list a run twice (each listed run advances by one draw).
         """
+        if runs is None and self._lockstep:
+            out = self._buf[self._p].copy()
+            self._p += 1
+            if self._p == self._chunk:
+                for i in range(self.n_runs):
+                    self._refill(i)
+                self._p = 0
+            return self._shape(out)
+        if self._lockstep:  # leave lockstep: per-run positions from now on
+            self._lockstep = False
+            self._pos[:] = self._p
         if runs is None:
             runs = np.arange(self.n_runs)
         runs = np.asarray(runs, dtype=np.int64)
-        out = self._buf[runs, self._pos[runs]]
-        self._pos[runs] += 1
-        full = runs[self._pos[runs] == self._chunk]
-        for i in full:  # rare: once every `chunk` draws per run
-            self._buf[i] = self._rngs[i].random(self._chunk)
-            self._pos[i] = 0
-        return out
+        pos = self._pos[runs]
+        out = self._buf[pos, runs]
+        pos += 1
+        self._pos[runs] = pos
+        if pos.size and pos.max() == self._chunk:
+            for i in runs[pos == self._chunk]:  # rare: once every `chunk` draws per run
+                self._refill(i)
+                self._pos[i] = 0
+        return self._shape(out)

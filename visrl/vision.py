@@ -77,12 +77,25 @@ def third_edges(width: int) -> np.ndarray:
     return np.array([0, width // 3, (2 * width) // 3, width], dtype=np.int64)
 
 
+MIN_WIDTH = 3
+"""Narrowest image the encoder takes: one column per third."""
+_IMAGE_ALLOWED = (
+    f"image must be a uint8 array of shape (H, W, 3) or (H, W, 4) (RGB or RGBA) with H >= 1 and W >= {MIN_WIDTH}"
+)
+
+
 def _as_image(image) -> np.ndarray:
-    img = np.asarray(image)
-    if img.ndim != 3 or img.shape[2] not in (3, 4) or img.dtype != np.uint8:
-        raise ValueError(
-            f"image must be a uint8 array of shape (H, W, 3) or (H, W, 4) (RGB or RGBA); got {img.dtype} {img.shape}"
-        )
+    """The RGB channels of a validated image (a view, no copy).
+
+    Checked here, before any colour rule runs, so that an empty image cannot reach OpenCV
+    (cv2.error) or give silent zero counts, and a too-narrow one fails naming the image.
+    """
+    try:
+        img = np.asarray(image)
+    except (TypeError, ValueError):  # ragged nested lists
+        raise ValueError(f"{_IMAGE_ALLOWED}; got a {type(image).__name__} numpy cannot make an array of") from None
+    if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] not in (3, 4) or img.shape[0] < 1 or img.shape[1] < MIN_WIDTH:
+        raise ValueError(f"{_IMAGE_ALLOWED}; got dtype {img.dtype}, shape {img.shape}")
     return img[..., :3]
 
 
@@ -132,6 +145,14 @@ def pixel_masks(
 
 def mask_third_counts(red_mask: np.ndarray, blue_mask: np.ndarray) -> np.ndarray:
     """``(3, 2)`` int counts (third x (red, blue)) of two boolean masks of shape (H, W)."""
+    red_mask, blue_mask = np.asarray(red_mask), np.asarray(blue_mask)
+    for name, m in (("red_mask", red_mask), ("blue_mask", blue_mask)):
+        if m.dtype != bool or m.ndim != 2 or m.shape[0] < 1 or m.shape[1] < MIN_WIDTH:
+            raise ValueError(
+                f"{name} must be a bool array of shape (H, W) with H >= 1 and W >= {MIN_WIDTH}; got dtype {m.dtype}, shape {m.shape}"
+            )
+    if red_mask.shape != blue_mask.shape:
+        raise ValueError(f"red_mask and blue_mask must have one shape; got {red_mask.shape} and {blue_mask.shape}")
     edges = third_edges(red_mask.shape[1])
     per_col = np.stack([red_mask.sum(axis=0), blue_mask.sum(axis=0)], axis=1)  # (W, 2)
     return np.add.reduceat(per_col, edges[:3], axis=0).astype(np.int64)

@@ -7,6 +7,25 @@ CPU-only machines), ``ER_TINY_RENDERER``, a fixed light, no shadows and no specu
 highlights, so the same pose always gives the same image. The segmentation mask comes
 from pybullet's per-pixel body unique ids, mapped to 0 none / 1 red marker / 2 blue marker.
 
+Eye-plane guard: TinyRenderer clips triangles at the near plane, but shades the clipped
+pixels with the perspective-correct barycentric weights of the *unclipped* triangle
+(bullet3's ``triangleClipped``), which divide by each vertex's clip-space w, its depth
+along the view axis. A vertex lying exactly in the eye plane (the plane through the eye
+perpendicular to the view axis; w = 0 in float32) turns those weights into inf/NaN: the
+triangle's pixels come out black or are not drawn at all (background shows). Large
+triangles reaching behind the camera are otherwise drawn correctly; only the exact zero
+matters (measured: a slab corner 6e-7 m from the eye plane renders right, 6e-8 m does not).
+The room's geometry sits on the 0.1 m lattice the drone flies on, so the coincidence is
+common: the floor and ceiling slabs' corners (+-4.1, +-4.1) are in the eye plane from
+(0, 0) at the diagonal headings (47 % of the frame black), a wall box's corner (4.0, 4.1)
+from (-0.5, -0.4) facing South-East (a wall black), the corridor's reflex corners
+(+-1, 1.9) from poses with x = +-1 facing East or West or y = 1.9 facing North or South
+(a wall missing). Tiling the slabs and walls cannot remove the last: any model of the
+corridor has vertices at its reflex corners. So :meth:`PybulletCamera._eye` moves the eye along the view axis by the
+smallest multiple of :data:`EYE_PLANE_CLEARANCE` (50 micrometres) that keeps every vertex
+of the scene at least that far from the eye plane. Poses without a coincidence (nearly all)
+render exactly as without the guard; with one, the image moves by well under a pixel.
+
 Colours: walls light grey, floor beige, ceiling off-white; under the fixed light their
 R / (R + G + B) stays below 0.45 and their YUV chroma near neutral, so neither colour rule
 takes them for red or blue; markers are pure red (1, 0, 0) and pure blue (0, 0, 1).
@@ -32,6 +51,10 @@ WALL_THICKNESS = 0.1
 LIGHT_DIRECTION = (0.35, -0.5, 1.0)
 """Fixed light (from above, slightly South-East), so walls facing different ways differ in shade."""
 LIGHT = dict(lightColor=[1.0, 1.0, 1.0], lightDistance=10.0, lightAmbientCoeff=0.6, lightDiffuseCoeff=0.4, lightSpecularCoeff=0.0)
+EYE_PLANE_CLEARANCE = 5e-5
+"""Smallest distance (m) between any scene vertex and the camera's eye plane (see the module
+docstring): about 80x the 6e-7 m found safe, and small enough that moving the eye by it
+shifts a point 0.1 m away at the frame's edge by 0.2 px at 800 x 600."""
 
 
 class PybulletCamera(Camera):
@@ -65,18 +88,24 @@ class PybulletCamera(Camera):
         import pybullet as p
 
         self._p = p
+        self._vertices: list[np.ndarray] = []  # (4, 2) x, y corners of every box, for the eye-plane guard
         self._client = p.connect(p.DIRECT)
         try:
             self._segment_label = self._build_scene()
         except BaseException:
             self.close()
             raise
+        self._vertex_xy = np.concatenate(self._vertices)
         self._projection = p.computeProjectionMatrixFOV(self.vfov_deg, self.width / self.height, NEAR, FAR)
 
     # ------------------------------------------------------------------ scene
 
     def _box(self, half_extents, position, rgba, yaw=0.0) -> int:
         p = self._p
+        c, s = math.cos(yaw), math.sin(yaw)
+        corners = np.array([[sx * half_extents[0], sy * half_extents[1]] for sx in (-1, 1) for sy in (-1, 1)])
+        rot = np.array([[c, -s], [s, c]])
+        self._vertices.append(corners @ rot.T + np.asarray(position[:2], dtype=float))  # top and bottom share x, y
         shape = p.createVisualShape(
             p.GEOM_BOX, halfExtents=list(half_extents), rgbaColor=list(rgba), specularColor=[0, 0, 0],
             physicsClientId=self._client,
@@ -128,20 +157,50 @@ class PybulletCamera(Camera):
 
     def render(self, x: float, y: float, h=None, *, heading_rad=None) -> tuple[np.ndarray, np.ndarray]:
         """One pose's image: ``(rgb uint8 (H, W, 3), seg int8 (H, W))`` with seg 0 none / 1 red / 2 blue."""
+        return self._render_one(*self._one_pose(x, y, h, heading_rad))
+
+    def render_ids(self, x: float, y: float, h=None, *, heading_rad=None) -> tuple[np.ndarray, np.ndarray]:
+        """One pose's image with pybullet's raw segmentation: ``(rgb uint8 (H, W, 3), ids int64 (H, W))``,
+        ``ids`` the body unique id drawn at each pixel, -1 where nothing was drawn (background)."""
+        return self._render_raw(*self._one_pose(x, y, h, heading_rad))
+
+    def _one_pose(self, x, y, h, heading_rad) -> tuple[float, float, float]:
         xs, ys, th = self.poses(x, y, h, heading_rad)
         if xs.size != 1:
             raise ValueError(f"render takes one pose; got {xs.size} (use counts for many)")
-        return self._render_one(float(xs[0]), float(ys[0]), float(th[0]))
+        return float(xs[0]), float(ys[0]), float(th[0])
 
-    def _render_one(self, x: float, y: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
+    def _eye(self, x: float, y: float, theta: float) -> tuple[float, float]:
+        """The eye's (x, y) for a pose: the pose itself, or moved along the view axis until no
+        scene vertex is within EYE_PLANE_CLEARANCE of the eye plane (module docstring)."""
+        fx, fy = math.sin(theta), math.cos(theta)
+        depth = (self._vertex_xy[:, 0] - x) * fx + (self._vertex_xy[:, 1] - y) * fy
+        c = EYE_PLANE_CLEARANCE
+        if np.min(np.abs(depth)) >= c:
+            return x, y
+        # Candidate moves +c, -c, +2c, -2c, ... (smallest first): a vertex rules out the
+        # candidates within an open interval of width 2c around its depth, at most two of
+        # them, so 2 n + 1 candidates for n vertices always contain a free one.
+        k = np.arange(1, 2 * depth.size + 2)
+        shifts = c * np.where(k % 2 == 1, (k + 1) // 2, -(k // 2))
+        free = np.all(np.abs(depth[None, :] - shifts[:, None]) >= c, axis=1)
+        s = float(shifts[np.argmax(free)])
+        return x + s * fx, y + s * fy
+
+    def _render_raw(self, x: float, y: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
         p, z = self._p, self.camera_height
-        view = p.computeViewMatrix([x, y, z], [x + math.sin(theta), y + math.cos(theta), z], [0, 0, 1])
+        ex, ey = self._eye(x, y, theta)
+        view = p.computeViewMatrix([ex, ey, z], [ex + math.sin(theta), ey + math.cos(theta), z], [0, 0, 1])
         _, _, rgba, _, seg = p.getCameraImage(
             self.width, self.height, view, self._projection, renderer=p.ER_TINY_RENDERER, shadow=0,
             lightDirection=list(LIGHT_DIRECTION), **LIGHT, physicsClientId=self._client,
         )
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)[..., :3].copy()
         ids = np.asarray(seg, dtype=np.int64).reshape(self.height, self.width)
+        return rgb, ids
+
+    def _render_one(self, x: float, y: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
+        rgb, ids = self._render_raw(x, y, theta)
         labels = self._segment_label[np.clip(ids + 1, 0, len(self._segment_label) - 1)]
         labels[ids + 1 >= len(self._segment_label)] = 0
         return rgb, labels

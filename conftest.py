@@ -1,6 +1,7 @@
 """Test-wide settings.
 
-The notebooks run under nbval in quick mode: ``VISRL_QUICK=1`` is set here, before any
+The notebooks run under nbval in quick mode: ``VISRL_QUICK=1`` is set here (the root
+conftest, so it also applies to ``pytest notebooks/...`` alone), before any
 kernel starts, so ``python -m pytest`` gives CI-sized runs on any machine (CI also sets
 ``CI=true``). Figures are drawn off-screen.
 """
@@ -11,5 +12,5 @@ from pathlib import Path
 os.environ.setdefault("VISRL_QUICK", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parent
 SHARED_LOGS = ROOT.parent / "shared" / "data" / "flightlogs"

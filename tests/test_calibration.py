@@ -1,0 +1,117 @@
+"""Motion-noise calibration from flight logs (visrl.calibration)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from visrl import calibration as cal
+from visrl import flightlog as fl
+
+from test_flightlog import _df_binary  # noqa: E402  (tests/ is on sys.path under pytest)
+
+REAL = fl.real_log_paths()
+
+
+def _hold_tlog(path, sigma, drift, rng, rate_hz=5.0, hold_s=60.0):
+    """A hover at 3 m: white position noise of std ``sigma`` on a slow drift, then a fast leg."""
+    t = np.arange(0.0, hold_s, 1.0 / rate_hz)
+    x = drift * t + rng.normal(0, sigma, t.size)
+    y = rng.normal(0, sigma, t.size)
+    w = fl.FlightLogWriter(path)
+    w.telemetry(t, x, y, -3.0, 0.0, 0.0, rng.normal(0, 0.01, t.size), vx=drift, vy=0.0)
+    t2 = hold_s + np.arange(0.0, 10.0, 1.0 / rate_hz)
+    w.telemetry(t2, drift * hold_s + 2.0 * (t2 - hold_s), 0.0, -3.0, 0.0, 0.0, 0.0, vx=2.0)  # moving: not a hold
+    return w.close()
+
+
+def test_hold_jitter_and_drift_recovered(tmp_path):
+    rng = np.random.default_rng(5)
+    path = _hold_tlog(tmp_path / "hold.tlog", sigma=0.08, drift=0.05, rng=rng)
+    rep = cal.calibrate([path])
+    p = rep.params
+    assert p.n_hold_windows == 20  # 60 s of hold in 3 s windows; the fast leg is excluded
+    # residual std about a fitted line is slightly below sigma (2 fitted parameters of 15 samples)
+    assert 0.08 * 0.8 < p.hold_jitter_m < 0.08 * 1.1
+    assert abs(p.hold_drift_m_s - 0.05) < 0.04
+    assert 0.007 < p.hold_yaw_jitter_rad < 0.012
+    assert rep.holds.start.max() < 60.0
+    assert math.isnan(p.yaw_rate_limit_rad_s) and p.n_commanded_turns == 0  # a tlog has no desired yaw
+
+
+def test_no_hold_when_on_the_ground(tmp_path):
+    rng = np.random.default_rng(6)
+    t = np.arange(0.0, 30.0, 0.2)
+    w = fl.FlightLogWriter(tmp_path / "ground.tlog")
+    w.telemetry(t, rng.normal(0, 0.05, t.size), 0.0, 0.0, 0.0, 0.0, 0.0)
+    rep = cal.calibrate([w.close()])
+    assert rep.params.n_hold_windows == 0 and math.isnan(rep.params.hold_jitter_m)
+
+
+def _rate_limited_turns(rate, turns_deg, dt=0.1, hold_s=8.0, noise=0.0, rng=None):
+    """Desired yaw steps and a rate-limited yaw response; rows for ATT (degrees)."""
+    des, yaw, rows, t = 0.0, 0.0, [], 0.0
+    for turn in turns_deg:
+        des = (des + turn) % 360.0
+        for _ in range(int(hold_s / dt)):
+            err = (des - yaw + 180.0) % 360.0 - 180.0
+            yaw = (yaw + np.clip(err, -rate * dt, rate * dt)) % 360.0
+            meas = (yaw + (rng.normal(0, noise) if noise else 0.0)) % 360.0
+            rows.append((int(5e6 + t * 1e6), 0.0, 0.0, 0.0, 0.0, des, meas, 0.0, 0.0))
+            t += dt
+    return rows
+
+
+def test_commanded_turn_rate_recovered(tmp_path):
+    rate = 40.0  # deg/s
+    rng = np.random.default_rng(7)
+    att = _rate_limited_turns(rate, [0.0, 90.0, -60.0, 120.0, 45.0], noise=0.5, rng=rng)
+    ekf = [(r[0], 0.0, 0.0, r[6], 0.0, 0.0, 0.0, 0.0, 0.0, -3.0, 0.0, 0.0, 0.0) for r in att]
+    path = _df_binary(tmp_path / "turns.bin", [
+        (167, "ATT", "QccccCCCC", "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw", att),
+        (142, "EKF1", "QccCffffffccc", "TimeUS,Roll,Pitch,Yaw,VN,VE,VD,PN,PE,PD,GX,GY,GZ", ekf),
+    ])
+    rep = cal.calibrate([path])
+    p = rep.params
+    assert p.n_commanded_turns == 4
+    assert abs(math.degrees(p.yaw_rate_limit_rad_s) - rate) < 3.0
+    # a pure slew reaches 63 % of a turn of size A after 0.632 A / rate
+    expected_tau = np.median([0.632 * a / rate for a in (90, 60, 120, 45)])
+    assert abs(p.yaw_time_constant_s - expected_tau) < 0.25
+    assert p.yaw_overshoot_frac < 0.05  # a rate limiter does not overshoot
+    assert 0.3 < math.degrees(p.yaw_settled_error_rad) < 0.8  # the 0.5 deg measurement noise
+
+
+def test_settings_are_checked():
+    with pytest.raises(ValueError, match="hold_speed_m_s"):
+        cal.CalibrationSettings(hold_speed_m_s=0.0)
+    with pytest.raises(ValueError, match="min_turn_deg"):
+        cal.CalibrationSettings(min_turn_deg=500.0)
+
+
+def test_bad_paths(tmp_path):
+    with pytest.raises(fl.FlightLogError, match="does not exist"):
+        cal.calibrate([tmp_path / "missing.tlog"])
+    with pytest.raises(ValueError, match="paths must name at least one"):
+        cal.calibrate([])
+    assert cal.main([str(tmp_path / "missing.tlog")]) == 2
+
+
+@pytest.mark.skipif(len(REAL) < 2, reason="../shared/data/flightlogs absent")
+def test_real_logs_give_plausible_numbers(capsys):
+    rep = cal.calibrate(REAL)
+    p = rep.params
+    assert p.sources == tuple(x.name for x in REAL)
+    assert p.n_hold_windows >= 5 and p.n_commanded_turns >= 2 and p.n_pilot_turns >= 10
+    assert set(rep.holds.source) == {x.name for x in REAL}  # both logs contribute holds
+    assert 0.01 < p.hold_jitter_m < 1.0  # GPS-held multicopters: centimetres to decimetres
+    assert math.radians(10) < p.yaw_rate_limit_rad_s < math.radians(200)
+    assert 0.0 <= p.yaw_overshoot_frac < 1.0
+    assert 0.0 < p.yaw_settled_error_rad < math.radians(20)
+    assert cal.main([]) == 0  # the documented command: same numbers again (deterministic)
+    out = capsys.readouterr().out
+    printed = json.loads(out[out.index("{"):])
+    assert printed == json.loads(json.dumps(p.to_dict()))

@@ -1,0 +1,254 @@
+"""Emulated flight test (visrl.emulator) and the flight-log generator (visrl.flights)."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from visrl import emulator as em
+from visrl import flightlog as fl
+from visrl import room
+from visrl.room_engine import RoomCondition, train
+
+
+def _only(**on):
+    """Params with every part off except the named ones."""
+    return em.EmulatorParams.ideal().with_parts(**on)
+
+
+def _drones(n, params, seed=0):
+    seeds = np.random.SeedSequence(seed).spawn(n)
+    return em.EmulatedDrones("one_goal", seeds, params, actions="extended")
+
+
+@pytest.mark.parametrize("actions, start", [("extended", "fixed"), ("primitive", "random")])
+def test_ideal_emulator_is_the_simulated_room(actions, start):
+    cond = RoomCondition(task="one_goal", actions=actions, start=start, n_episodes=8, epsilon_every=2)
+    sim = train([cond], n_runs=3, seed=11, return_q=True)
+    emu = em.fly(3, 11, actions=actions, start=start, n_episodes=8, epsilon_every=2, params=em.EmulatorParams.ideal())
+    ref = sim.frame.sort_values(["run", "episode"])
+    np.testing.assert_array_equal(emu.frame.steps.to_numpy(), ref.steps.to_numpy())
+    np.testing.assert_allclose(emu.frame["return"].to_numpy(), ref["return"].to_numpy())
+    np.testing.assert_array_equal(emu.q, next(iter(sim.q.values())))
+
+
+def test_fly_is_deterministic_and_parts_change_it():
+    a = em.fly(2, 5, n_episodes=6, epsilon_every=2)
+    b = em.fly(2, 5, n_episodes=6, epsilon_every=2)
+    assert a.frame.equals(b.frame) and np.array_equal(a.q, b.q)
+    c = em.fly(2, 6, n_episodes=6, epsilon_every=2)
+    assert not a.frame[["steps", "return"]].equals(c.frame[["steps", "return"]])
+    assert (a.frame.flight_s > 0).all()
+
+
+def test_heading_error_after_turns():
+    p = _only(heading=True)
+    d = _drones(400, p)
+    runs = np.arange(400)
+    d.start(runs, np.zeros(400), np.zeros(400), np.zeros(400, dtype=int))
+    out = d.step(runs, np.full(400, em.RIGHT), np.zeros(400, dtype=int))
+    err = out["psi"] - em.TURN_RAD  # nominal: heading 1
+    assert np.all(out["h"] == 1)
+    assert abs(err.std() - p.heading.sigma_rad) < 0.15 * p.heading.sigma_rad
+    assert abs(err.mean()) < 0.02
+    # a forward move keeps the error and flies along the actual heading
+    fwd = d.step(runs, np.full(400, em.FORWARD), out["visited"])
+    np.testing.assert_allclose(fwd["psi"], out["psi"])
+    moved = np.hypot(fwd["x"] - out["x"], fwd["y"] - out["y"])
+    np.testing.assert_allclose(moved, room.STEP, atol=1e-12)
+    np.testing.assert_allclose(np.arctan2(fwd["x"] - out["x"], fwd["y"] - out["y"]), out["psi"], atol=1e-9)
+
+
+def test_position_error_per_forward_move():
+    p = _only(position=True)
+    d = _drones(400, p)
+    runs = np.arange(400)
+    d.start(runs, np.zeros(400), np.zeros(400), np.zeros(400, dtype=int))
+    x0, y0 = d.x.copy(), d.y.copy()  # start poses carry the autopilot's position error too
+    out = d.step(runs, np.full(400, em.FORWARD), np.zeros(400, dtype=int))
+    ex, ey = out["x"] - x0, out["y"] - (y0 + room.STEP)
+    for e in (ex, ey):
+        assert abs(e.std() - p.position.sigma_m) < 0.15 * p.position.sigma_m
+    turn = d.step(runs, np.full(400, em.LEFT), out["visited"])  # turns do not move the drone
+    np.testing.assert_array_equal(turn["x"], out["x"])
+
+
+def test_yaw_drift_draws_loops():
+    p = replace(em.EmulatorParams.ideal(), yaw_drift=em.YawDrift(drift_m=0.1, sigma_m=0.0))
+    d = _drones(1, p)
+    d.start([0], [0.0], [0.0], [0])
+    xs, ys = [], []
+    for _ in range(16):  # a full right-hand circle of turns
+        out = d.step([0], [em.RIGHT], [0])
+        xs.append(out["x"][0])
+        ys.append(out["y"][0])
+    xs, ys = np.array(xs), np.array(ys)
+    assert math.hypot(xs[-1], ys[-1]) < 1e-9  # back where it started: a closed loop
+    r = 16 * 0.1 / (2 * math.pi)  # circumference = 16 displacements
+    centre = np.array([xs.mean(), ys.mean()])
+    np.testing.assert_allclose(np.hypot(xs - centre[0], ys - centre[1]), r, rtol=0.03)
+    assert xs[0] > 0 and abs(ys[0]) < 1e-12  # facing North, a right turn slides it East
+
+
+def test_tether_pulls_back():
+    p = em.EmulatorParams.ideal().with_parts(tether=True)
+    d = _drones(1, p)
+    d.start([0], [3.0], [0.0], [0])
+    out = d.step([0], [em.LEFT], [0])
+    pulled = 3.0 - out["x"][0]
+    assert 0 < pulled <= p.tether.pull_m_s * 3.0 + 1e-12 and abs(out["y"][0]) < 1e-12
+    d.start([0], [1.0], [0.0], [0])  # inside the slack: no pull
+    assert d.step([0], [em.LEFT], [0])["x"][0] == 1.0
+
+
+def test_delayed_perception_and_the_fix():
+    n = 200
+    runs = np.arange(n)
+    results = {}
+    for name, parts in {"delay": dict(delay=True), "fix": dict(delay=True, wait_for_fresh=True), "none": {}}.items():
+        d = _drones(n, em.EmulatorParams.ideal().with_parts(**parts), seed=3)
+        d.start(runs, np.zeros(n), np.full(n, -1.5), np.full(n, 8, dtype=int))  # facing the red goal
+        outs = [d.step(runs, np.full(n, a), np.zeros(n, dtype=int)) for a in (em.FORWARD, em.RIGHT, em.FORWARD, em.LEFT)]
+        results[name] = outs
+    lat = em.Perception().latency_s
+    delay = results["delay"]
+    assert all((o["frame_age"] >= lat - 1e-9).all() for o in delay)
+    assert all((o["frame_age"] <= lat + 1.0 + 1e-9).all() for o in delay)  # the latest frame ready
+    stale = np.mean([o["stale"].mean() for o in delay])
+    assert 0.05 < stale < 0.95  # some frames show the drone mid-move, some do not
+    assert not any(o["stale"].any() for o in results["fix"])
+    assert not any(o["stale"].any() for o in results["none"])
+    # the fix waits: its steps last longer than the actions; without delay they do not
+    assert all((f["duration"] >= lat - 1e-9 + 1.0).all() for f in results["fix"])
+    # common random numbers: perception does not change where the drones fly
+    for a, b in zip(results["delay"], results["none"]):
+        np.testing.assert_array_equal(a["x"], b["x"])
+        np.testing.assert_array_equal(a["psi"], b["psi"])
+    # a stale frame's counts come from an earlier pose: states differ from the fresh ones somewhere
+    diff = sum((a["s"] != b["s"]).sum() for a, b in zip(results["delay"], results["none"]))
+    assert diff > 0
+
+
+def test_parameter_checks():
+    with pytest.raises(ValueError, match="sigma_rad"):
+        em.HeadingError(sigma_rad=-0.1)
+    with pytest.raises(ValueError, match="sigma_m"):
+        em.PositionError(sigma_m=2.0)
+    with pytest.raises(ValueError, match="frame_hz"):
+        em.Perception(frame_hz=0.0)
+    with pytest.raises(ValueError, match="latency_s"):
+        em.Perception(latency_s=2.0)
+    with pytest.raises(ValueError, match="settle_max_s"):
+        em.ActionTiming(settle_min_s=2.0, settle_max_s=1.0)
+    with pytest.raises(ValueError, match="anchor"):
+        em.TetherPull(anchor=(0.0,))
+    with pytest.raises(ValueError, match="rule"):
+        em.CameraModel(rule="hsv")
+    with pytest.raises(ValueError, match="enabled"):
+        em.YawDrift(enabled="yes")
+    with pytest.raises(ValueError, match="heading must be"):
+        em.EmulatorParams(heading=0.1)
+    with pytest.raises(ValueError, match="part must be one of"):
+        em.EmulatorParams().with_parts(wind=True)
+    with pytest.raises(ValueError, match="log_paths"):
+        em.fly(2, 0, n_episodes=1, log_paths=["a.tlog"])
+    with pytest.raises(ValueError, match="q_init"):
+        em.fly(1, 0, n_episodes=1, q_init=np.zeros((1, 10, 4)))
+    with pytest.raises(ValueError, match="n_episodes"):
+        em.fly(1, 0, n_episodes=0)
+
+
+def test_gymnasium_env():
+    env = em.EmulatedRoomEnv(max_steps=50)
+    check_env(env, skip_render_check=True)
+    traj = []
+    for _ in range(2):
+        obs, info = env.reset(seed=4)
+        rows = [tuple(obs)]
+        rng = np.random.default_rng(0)
+        for _ in range(30):
+            a = int(rng.choice(np.flatnonzero(info["action_mask"])))
+            obs, r, term, trunc, info = env.step(a)
+            rows.append((tuple(obs), r, round(info["x"], 12), round(info["time"], 12)))
+            if term or trunc:
+                break
+        traj.append(rows)
+    assert traj[0] == traj[1]
+    with pytest.raises(ValueError, match="action must be"):
+        env.reset(seed=1)
+        env.step(7)
+
+
+def test_flight_logs_match_the_flight(tmp_path):
+    paths = [tmp_path / f"run{i}.tlog" for i in range(2)]
+    res = em.fly(2, 9, n_episodes=4, epsilon_every=1, log_paths=paths, record_steps=True)
+    for i, p in enumerate(paths):
+        log = fl.read_log(p)
+        ep = log.episodes()
+        fr = res.frame[res.frame.run == i]
+        np.testing.assert_array_equal(ep.steps, fr.steps)
+        np.testing.assert_array_equal(ep.success, fr.success)
+        np.testing.assert_allclose(ep["return"], fr["return"], atol=1e-3 * fr.steps.max())
+        st = log.steps()
+        rec = res.steps[res.steps.run == i]
+        np.testing.assert_array_equal(st.action, rec.action)
+        np.testing.assert_array_equal(st.state, rec.state)
+        traj = log.trajectory()
+        dt = np.diff(traj.time)
+        np.testing.assert_allclose(dt, 1.0, atol=1e-6)  # steady 1 Hz telemetry
+        # the log's NED position is the room pose (x East = NED y, y North = NED x) at 1 m
+        assert np.all(traj.z == -1.0)
+        t_rel = rec.time.to_numpy()
+        k = np.searchsorted(traj.time.to_numpy() - traj.time.iloc[0], t_rel) - 1
+        near = np.hypot(traj.y.to_numpy()[k] - rec.x.to_numpy(), traj.x.to_numpy()[k] - rec.y.to_numpy())
+        assert np.median(near) < 0.6  # telemetry samples lag the step record by under a second
+
+
+def test_camera_noise_part_smoke():
+    from visrl.noise import preset
+
+    p = replace(em.EmulatorParams(), camera=em.CameraModel(enabled=True, noise=preset(0.3), width=80, height=60))
+    res = em.fly(1, 0, n_episodes=1, max_steps=6, params=p)
+    assert res.frame.steps.iloc[0] >= 1 and bool(res.frame.camera.iloc[0])
+
+
+def test_generated_flights_match_committed(tmp_path):
+    from visrl import flights
+
+    committed = flights.default_dir() / "manifest.json"
+    manifest = flights.generate(tmp_path, seed=0)
+    assert manifest["total_bytes"] < 6_000_000  # "a few MB"
+    for name, info in manifest["files"].items():
+        log = fl.read_log(tmp_path / name)
+        assert len(log.episodes()) == info["episodes"]
+    if committed.is_file():  # the committed data are what the documented command produces
+        old = json.loads(committed.read_text())
+        assert {n: f["sha256"] for n, f in old["files"].items()} == {n: f["sha256"] for n, f in manifest["files"].items()}
+
+
+def test_analysis_helpers(tmp_path):
+    from visrl import flights
+
+    paths = [tmp_path / f"r{i}.tlog" for i in range(2)]
+    res = em.fly(2, 2, n_episodes=3, epsilon_every=1, log_paths=paths)
+    ep = flights.episodes_from_logs(paths)
+    np.testing.assert_array_equal(ep.steps, res.frame.steps)
+    np.testing.assert_array_equal(ep.episode, res.frame.episode)
+    traj = flights.trajectory_by_episode(paths[0])
+    assert set(traj.episode) == {1, 2, 3}
+    np.testing.assert_array_equal(traj.room_x, traj.y)  # NED east is the room's x
+    variants = {"simulation": em.EmulatorParams.ideal(), "emulated flight": em.EmulatorParams(),
+                "no delay": em.EmulatorParams().with_parts(delay=False)}
+    study = flights.variant_study(3, 1, variants=variants, n_episodes=10)
+    eff = flights.effect_table(study).set_index("effect")
+    tot = study.groupby(["variant", "run"]).steps.sum().unstack(0)
+    assert eff.loc["all parts (sim-to-real offset)", "total_diff"] == pytest.approx((tot["emulated flight"] - tot["simulation"]).mean())
+    assert eff.loc["delayed perception", "total_diff"] == pytest.approx((tot["emulated flight"] - tot["no delay"]).mean())
+    assert "wait-for-a-fresh-frame fix" not in eff.index  # variant not flown: no row
+    off = flights.offset_table(study).set_index("variant")
+    assert off.loc["simulation", "total_offset"] == 0.0

@@ -1,0 +1,277 @@
+"""MAVLink 2 tlog writer and the tlog / DataFlash reader (visrl.flightlog)."""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from visrl import flightlog as fl
+
+REAL = {p.name: p for p in fl.real_log_paths()}
+TLOG = "dronekit_flight_replay_flight.tlog"
+DFTEXT = "safe_rtl_viz_iris_2015-10-11_19-59-09.log"
+needs_tlog = pytest.mark.skipif(TLOG not in REAL, reason="../shared/data/flightlogs absent")
+needs_dftext = pytest.mark.skipif(DFTEXT not in REAL, reason="../shared/data/flightlogs absent")
+
+
+def _flight(rng: np.random.Generator, n_episodes: int = 3):
+    """Random telemetry at 2 Hz and agent records; returns (telemetry frame, steps frame, episodes)."""
+    t = np.arange(0.0, 40.0, 0.5)
+    tele = pd.DataFrame(
+        {
+            "t": t,
+            "x": rng.normal(0, 2, t.size),
+            "y": rng.normal(0, 2, t.size),
+            "z": -1.0 + rng.normal(0, 0.05, t.size),
+            "roll": rng.normal(0, 0.02, t.size),
+            "pitch": rng.normal(0, 0.02, t.size),
+            "yaw": fl.wrap_angle(rng.uniform(-4, 4, t.size)),
+        }
+    )
+    steps, episodes = [], []
+    clock = 0.0
+    for ep in range(1, n_episodes + 1):
+        n = int(rng.integers(1, 8))
+        rewards = rng.normal(-15, 20, n).round(3)
+        for k in range(n):
+            clock += float(rng.uniform(1.0, 3.0))
+            steps.append(dict(episode=ep, step=k + 1, action=int(rng.integers(0, 4)), state=int(rng.integers(0, 1080)),
+                              reward=float(rewards[k]), time=clock))
+        episodes.append(dict(episode=ep, steps=n, ret=float(np.float32(rewards).astype(float).sum()), success=bool(ep % 2)))
+    return tele, pd.DataFrame(steps), episodes
+
+
+def _write(path, tele, steps, episodes):
+    w = fl.FlightLogWriter(path)
+    w.telemetry(tele.t, tele.x, tele.y, tele.z, tele.roll, tele.pitch, tele.yaw)
+    for ep in episodes:
+        rows = steps[steps.episode == ep["episode"]]
+        w.episode_start(rows.time.iloc[0] - 0.5, ep["episode"])
+        for r in rows.itertuples():
+            w.step(r.time, r.step, r.action, r.state, r.reward)
+        w.episode_end(rows.time.iloc[-1] + 0.1, ep["episode"], ep["steps"], ep["ret"], ep["success"])
+    return w.close()
+
+
+def test_round_trip_written_equals_read(tmp_path):
+    tele, steps, episodes = _flight(np.random.default_rng(1))
+    path = _write(tmp_path / "f.tlog", tele, steps, episodes)
+    log = fl.read_log(path)
+    assert log.stats.bad_data == 0 and log.stats.truncated is None
+    traj = log.trajectory()
+    start = 1_767_225_600.0
+    np.testing.assert_allclose(traj.time - start, tele.t, atol=1e-6)
+    for col in ("x", "y", "z", "roll", "pitch", "yaw"):
+        np.testing.assert_allclose(traj[col], tele[col].astype(np.float32), rtol=1e-6, atol=1e-7)
+    got = log.steps()
+    for col in ("episode", "step", "action", "state"):
+        np.testing.assert_array_equal(got[col], steps[col])
+    np.testing.assert_allclose(got.reward, steps.reward.astype(np.float32), rtol=1e-6)
+    np.testing.assert_allclose(got.time - start, steps.time, atol=1e-6)
+    ep = log.episodes()
+    assert ep.episode.tolist() == [e["episode"] for e in episodes]
+    assert ep.steps.tolist() == [e["steps"] for e in episodes]
+    assert ep.success.tolist() == [e["success"] for e in episodes]
+    np.testing.assert_allclose(ep["return"], [e["ret"] for e in episodes], rtol=1e-5)
+    # components as SPEC 7 says: telemetry from the autopilot, agent records from 191
+    for mtype, comp in (("ATTITUDE", 1), ("LOCAL_POSITION_NED", 1), ("HEARTBEAT", 1),
+                        ("NAMED_VALUE_INT", 191), ("NAMED_VALUE_FLOAT", 191), ("STATUSTEXT", 191)):
+        assert set(log.messages(mtype).src_component) == {comp}, mtype
+    hb = log.messages("HEARTBEAT")
+    np.testing.assert_allclose(np.diff(hb.time), 1.0, atol=1e-6)  # steady 1 Hz
+    assert set(log.messages("NAMED_VALUE_INT").name) == {"episode", "step", "action", "state"}
+    assert set(log.messages("NAMED_VALUE_FLOAT").name) == {"reward"}
+
+
+def test_file_layout_is_timestamp_plus_mavlink2_packet(tmp_path):
+    tele, steps, episodes = _flight(np.random.default_rng(2), n_episodes=1)
+    data = _write(tmp_path / "f.tlog", tele, steps, episodes).read_bytes()
+    off, stamps, seqs = 0, [], {}
+    while off < len(data):
+        (t_us,) = struct.unpack(">Q", data[off:off + 8])
+        stamps.append(t_us)
+        assert data[off + 8] == 0xFD  # MAVLink 2 magic
+        plen = data[off + 9]
+        seq, comp = data[off + 12], data[off + 14]
+        if comp in seqs:
+            assert seq == (seqs[comp] + 1) % 256  # each component numbers its packets in order
+        seqs[comp] = seq
+        off += 8 + 10 + plen + 2  # timestamp, v2 header, payload, CRC (unsigned)
+    assert off == len(data)
+    assert stamps == sorted(stamps)
+    assert set(seqs) == {1, 191}
+
+
+def test_writer_is_deterministic_and_atomic(tmp_path):
+    tele, steps, episodes = _flight(np.random.default_rng(3))
+    a = _write(tmp_path / "a.tlog", tele, steps, episodes).read_bytes()
+    b = _write(tmp_path / "b.tlog", tele, steps, episodes).read_bytes()
+    assert a == b
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.tlog", "b.tlog"]  # no temp files left
+
+
+def test_writer_rejects_bad_input(tmp_path):
+    w = fl.FlightLogWriter(tmp_path / "x.tlog")
+    with pytest.raises(ValueError, match="name must be 1 to 10"):
+        w.named_int(0.0, "episode_no_x", 1)
+    with pytest.raises(ValueError, match="text must be at most 50"):
+        w.status(0.0, "x" * 51)
+    with pytest.raises(ValueError, match="t must be"):
+        w.step(-1.0, 1, 0, 0, 0.0)
+    with pytest.raises(ValueError, match="finite"):
+        w.telemetry(0.0, np.nan, 0, 0, 0, 0, 0)
+    with pytest.raises(ValueError, match="heartbeat_hz"):
+        fl.FlightLogWriter(tmp_path / "y.tlog", heartbeat_hz=0.0)
+
+
+@pytest.mark.parametrize(
+    "name, content, expect",
+    [
+        ("random.tlog", np.random.default_rng(0).bytes(5000), "no valid MAVLink or DataFlash messages"),
+        ("random.bin", b"\xa3\x95" + np.random.default_rng(1).bytes(5000), "no valid MAVLink or DataFlash messages"),
+        ("notes.txt", b"this is not a log\n" * 50, "no valid MAVLink or DataFlash messages"),
+        ("tiny.tlog", b"\x00\x05\x1f", "no valid MAVLink or DataFlash messages"),
+        ("empty.tlog", b"", "is empty"),
+    ],
+)
+def test_garbage_gives_a_clear_error(tmp_path, name, content, expect, capfd):
+    path = tmp_path / name
+    path.write_bytes(content)
+    with pytest.raises(fl.FlightLogError, match=expect) as info:
+        fl.read_log(path).trajectory()
+    assert str(path) in str(info.value)
+    assert isinstance(info.value, ValueError)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""  # pymavlink's complaints are captured, not printed
+
+
+def test_missing_file_and_folder(tmp_path):
+    with pytest.raises(fl.FlightLogError, match="does not exist"):
+        fl.read_log(tmp_path / "nope.tlog")
+    with pytest.raises(fl.FlightLogError, match="is not a file"):
+        fl.read_log(tmp_path)
+
+
+def test_log_without_position_or_agent_records(tmp_path):
+    w = fl.FlightLogWriter(tmp_path / "agent_only.tlog")
+    w.episode_start(0.0, 1)
+    w.step(1.0, 1, 0, 5, -20.0)
+    log = fl.read_log(w.close())
+    with pytest.raises(fl.FlightLogError, match="no position messages"):
+        log.trajectory()
+    assert len(log.steps()) == 1
+    w = fl.FlightLogWriter(tmp_path / "telemetry_only.tlog")
+    w.telemetry([0.0, 1.0], 0, 0, -1, 0, 0, 0)
+    log = fl.read_log(w.close())
+    assert len(log.trajectory()) == 2
+    with pytest.raises(fl.FlightLogError, match="no agent records") as info:
+        log.steps()
+    assert "telemetry_only.tlog" in str(info.value)
+    with pytest.raises(fl.FlightLogError, match="no agent records"):
+        log.episodes()
+
+
+def test_truncated_and_bit_flipped_own_log(tmp_path):
+    tele, steps, episodes = _flight(np.random.default_rng(4))
+    data = _write(tmp_path / "f.tlog", tele, steps, episodes).read_bytes()
+    cut = tmp_path / "cut.tlog"
+    cut.write_bytes(data[: len(data) // 2 + 3])  # ends inside a record
+    traj = fl.read_log(cut).trajectory()
+    assert 0 < len(traj) < len(tele)
+    flipped = bytearray(data)
+    for i in range(100, len(flipped), 211):
+        flipped[i] ^= 0x5A
+    bad = tmp_path / "flipped.tlog"
+    bad.write_bytes(bytes(flipped))
+    log = fl.read_log(bad)
+    assert log.stats.bad_data > 0  # corrupt packets are counted, not fatal
+    assert 0 < len(log.trajectory()) < len(tele)
+
+
+# -- DataFlash binary: pymavlink has no writer, so build a small one by hand --------------------
+
+_DF_STRUCT = {"Q": "Q", "c": "h", "C": "H", "f": "f", "h": "h", "B": "B", "Z": "64s", "M": "b", "n": "4s", "N": "16s"}
+
+
+def _df_binary(path, specs):
+    """specs: list of (type id, name, format, columns, rows) with rows in physical units."""
+    out = bytearray()
+    fmt_body = struct.Struct("<BB4s16s64s")
+    out += b"\xa3\x95\x80" + fmt_body.pack(128, 89, b"FMT", b"BBnNZ", b"Type,Length,Name,Format,Columns")
+    for tid, name, fmt, cols, _ in specs:
+        length = 3 + struct.calcsize("<" + "".join(_DF_STRUCT[c] for c in fmt))
+        out += b"\xa3\x95\x80" + fmt_body.pack(tid, length, name.encode(), fmt.encode(), cols.encode())
+    records = []
+    for tid, name, fmt, cols, rows in specs:
+        st = struct.Struct("<" + "".join(_DF_STRUCT[c] for c in fmt))
+        for row in rows:
+            vals = [int(round(v * 100)) if c in "cC" else (int(v) if c in "QhBM" else v) for c, v in zip(fmt, row)]
+            records.append((row[0], b"\xa3\x95" + bytes([tid]) + st.pack(*vals)))
+    for _, rec in sorted(records, key=lambda r: r[0]):
+        out += rec
+    path.write_bytes(bytes(out))
+    return path
+
+
+def test_binary_dataflash(tmp_path):
+    t = np.arange(10) * 100_000 + 5_000_000
+    att = [(ti, 0.0, 1.5, 0.0, -2.0, 10.0 * i, 10.0 * i, 0.0, 0.0) for i, ti in enumerate(t)]
+    ekf = [(ti, 1.5, -2.0, 10.0 * i, 0.0, 0.0, 0.0, 0.1 * i, -0.2 * i, -1.0, 0.0, 0.0, 0.0) for i, ti in enumerate(t)]
+    path = _df_binary(tmp_path / "flight.bin", [
+        (167, "ATT", "QccccCCCC", "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw", att),
+        (142, "EKF1", "QccCffffffccc", "TimeUS,Roll,Pitch,Yaw,VN,VE,VD,PN,PE,PD,GX,GY,GZ", ekf),
+    ])
+    log = fl.read_log(path)
+    assert log.stats.format == "dataflash-binary"
+    traj = log.trajectory()
+    np.testing.assert_allclose(traj.time, t / 1e6)
+    np.testing.assert_allclose(traj.x, 0.1 * np.arange(10), atol=1e-6)
+    np.testing.assert_allclose(traj.y, -0.2 * np.arange(10), atol=1e-6)
+    np.testing.assert_allclose(traj.roll, np.deg2rad(1.5), atol=1e-6)
+    np.testing.assert_allclose(traj.yaw, np.deg2rad(10.0 * np.arange(10)), atol=1e-6)
+    cut = tmp_path / "cut.bin"
+    cut.write_bytes(path.read_bytes()[:-20])
+    assert 0 < len(fl.read_log(cut).trajectory()) <= 10
+
+
+# -- the real third-party logs -------------------------------------------------------------------
+
+
+@needs_tlog
+def test_real_tlog_with_corrupt_packets():
+    log = fl.read_log(REAL[TLOG])
+    assert log.stats.format == "tlog"
+    assert log.stats.bad_data == 1314  # README: 1,314 BAD_DATA packets from radio noise
+    assert log.stats.n_messages + log.stats.bad_data == 76_791
+    traj = log.trajectory()
+    assert len(traj) == 1161  # LOCAL_POSITION_NED count
+    assert traj[["x", "y", "z", "roll", "pitch", "yaw"]].notna().all().all()
+    assert (traj.yaw.abs() <= np.pi).all()
+    assert -20 < traj.z.min() < -5  # flown up to about 13 m
+    with pytest.raises(fl.FlightLogError, match="no agent records"):
+        log.steps()
+
+
+@needs_dftext
+def test_real_text_dataflash():
+    log = fl.read_log(REAL[DFTEXT])
+    assert log.stats.format == "dataflash-text"
+    traj = log.trajectory()
+    assert len(traj) == 652  # EKF1 rows
+    span = traj.time.iloc[-1] - traj.time.iloc[0]
+    assert 60 < span < 75  # README: ATT over 67.7 s (TimeUS clock, not the stretched timestamps)
+    assert traj.z.min() > -7  # at most 5.6 m up
+    assert (traj.yaw.abs() <= np.pi).all()
+    modes = log.messages("MODE")
+    assert {"AltHold", "Loiter"} <= set(modes.Mode)
+
+
+@needs_tlog
+def test_truncated_real_tlog(tmp_path):
+    cut = tmp_path / "cut.tlog"
+    cut.write_bytes(REAL[TLOG].read_bytes()[:1_500_001])
+    log = fl.read_log(cut)
+    assert 0 < len(log.trajectory()) < 1161

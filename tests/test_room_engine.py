@@ -1,0 +1,189 @@
+import numpy as np
+import pytest
+
+from visrl.learner import BatchedQLearner
+from visrl.room_engine import CountsCache, RoomCondition, epsilon_schedule, train
+from visrl.room_env import N_STATES, OPTION, RoomEnv
+from visrl.seeding import make_rng, run_seed_sequences, split_run_seed
+
+W, H = 160, 120  # small camera: fast tests, thresholds scale with the resolution
+
+
+def reference_training(cond: RoomCondition, n_runs: int, seed: int, condition_key: int):
+    """Train each run alone by stepping RoomEnv: the semantics the engine must reproduce."""
+    c = cond.resolved()
+    eps = c.epsilons()
+    frames, qs, trajs = [], [], []
+    for run, ss in enumerate(run_seed_sequences(seed, n_runs, condition=condition_key)):
+        agent_ss, env_ss = split_run_seed(ss)
+        env = RoomEnv(task=c.task, actions=c.actions, start=c.start, reward=c.reward, width=W, height=H, max_steps=c.max_steps)
+        env.np_random = make_rng(env_ss)
+        nA = env.action_space.n
+        learner = BatchedQLearner(1, N_STATES, nA, alpha=c.alpha, gamma=c.gamma, unseen="random", agent_seeds=[agent_ss])
+        for e in range(c.n_episodes):
+            obs, info = env.reset()
+            s = info["state_index"]
+            steps, ret, traj = 0, 0.0, [(info["x"], info["y"], info["heading"], -1)]
+            while True:
+                if info["option_active"]:
+                    a = OPTION
+                else:
+                    a = int(learner.select([s], eps[e], mask=info["action_mask"][None].astype(bool))[0])
+                obs, r, term, trunc, info = env.step(a)
+                learner.update([s], [a], [r], [info["state_index"]], [term], next_mask=env.state_mask[None])
+                s = info["state_index"]
+                steps += 1
+                ret += r
+                traj.append((info["x"], info["y"], info["heading"], a))
+                if term or trunc:
+                    break
+            frames.append((run, e, steps, ret, bool(term)))
+            trajs.append(traj)
+        qs.append(learner.Q[0].copy())
+    return frames, np.stack(qs), trajs
+
+
+@pytest.mark.parametrize(
+    "cond",
+    [
+        RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=6, epsilon_every=2, max_steps=400),
+        RoomCondition(task="one_goal", actions="primitive", start="fixed", n_episodes=5, epsilon_every=1, max_steps=300, reward="flat"),
+    ],
+    ids=["two_goal-extended-random", "one_goal-primitive-fixed-flat"],
+)
+def test_engine_equals_single_env(cond):
+    n_runs, seed = 3, 11
+    # the condition of interest sits second in the grid (seed key 1) beside another one,
+    # so batching several conditions is exercised too
+    other = RoomCondition(task=cond.task, actions="extended", start="random", n_episodes=3, max_steps=200)
+    res = train([other, cond], n_runs, seed, width=W, height=H, return_q=True, record_runs=range(n_runs), record_episodes=range(10))
+    ref_frames, ref_q, ref_traj = reference_training(cond, n_runs, seed, condition_key=1)
+    df = res.frame[res.frame.condition == 1].sort_values(["run", "episode"])
+    got = list(zip(df.run, df.episode, df.steps, df["return"], df.success))
+    assert [g[:3] for g in got] == [f[:3] for f in ref_frames]
+    np.testing.assert_allclose([g[3] for g in got], [f[3] for f in ref_frames], rtol=0, atol=1e-9)
+    assert [bool(g[4]) for g in got] == [f[4] for f in ref_frames]
+    np.testing.assert_array_equal(res.q[1], ref_q)
+    tr = res.trajectories[res.trajectories.condition == 1]
+    k = 0
+    for run in range(n_runs):
+        for e in range(cond.n_episodes):
+            t = tr[(tr.run == run) & (tr.episode == e)].sort_values("step")
+            assert list(zip(t.x, t.y, t.heading, t.action)) == ref_traj[k]
+            k += 1
+    if cond.actions == "extended":
+        assert (tr.action == OPTION).sum() > 1  # option steps were exercised
+    else:
+        assert not (tr.action == OPTION).any()
+    # truncation at the step limit happened in some episode (no bootstrap difference hidden)
+    assert (df.steps == cond.max_steps).any() or df.success.all()
+
+
+def test_same_seed_same_numbers_and_seed_matters():
+    cond = RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=3, max_steps=150)
+    a = train(cond, 2, 5, width=W, height=H, return_q=True)
+    b = train(cond, 2, 5, width=W, height=H, return_q=True, counts_cache=False)
+    c = train(cond, 2, 6, width=W, height=H, return_q=True)
+    assert a.frame.equals(b.frame)
+    np.testing.assert_array_equal(a.q[0], b.q[0])
+    assert not a.frame[["steps", "return"]].equals(c.frame[["steps", "return"]])
+
+
+def test_snapshots_and_frame_columns():
+    cond = RoomCondition(task="one_goal", actions="extended", n_episodes=4, max_steps=200)
+    res = train(cond, 2, 0, width=W, height=H, return_q=True, snapshot_episodes=[0, 2, 4])
+    snaps = res.snapshots[0]
+    assert set(snaps) == {0, 2, 4}
+    assert not snaps[0].any()  # Q starts at 0
+    np.testing.assert_array_equal(snaps[4], res.q[0])
+    assert snaps[2].shape == (2, N_STATES, 4)
+    for col in ("run", "episode", "steps", "sum_abs_dq", "return", "n_states", "success", "condition", "task", "actions", "start", "reward"):
+        assert col in res.frame.columns
+    assert len(res.frame) == 2 * 4
+    assert res.agent_steps == res.frame.steps.sum()
+
+
+def test_epsilon_schedules_of_the_spec():
+    e1 = epsilon_schedule("one_goal")
+    assert e1.shape == (300,) and e1[0] == 0.6 and e1[29] == 0.6 and e1[30] == 0.65
+    assert np.all(e1[240:] == 1.0) and e1[239] < 1.0  # fully greedy in the last 60
+    e2 = epsilon_schedule("two_goal")
+    assert e2.shape == (500,) and np.all(e2[400:] == 1.0) and e2[399] < 1.0 and e2[50] == 0.65
+    assert epsilon_schedule("corridor").shape == (500,)
+    e3 = epsilon_schedule("flight")
+    assert e3.shape == (100,) and e3[10] == 0.65 and np.all(e3[80:] == 1.0)
+    # episodes-needed study: 30 episodes raised every 3
+    e4 = epsilon_schedule(30)
+    assert e4[3] == 0.65 and np.all(e4[24:] == 1.0)
+    assert np.all(epsilon_schedule(10, start=0.0, step=0.0) == 0.0)  # fully random exploration
+
+
+def test_counts_cache_is_exact():
+    from visrl import room
+    from visrl.camera import make_camera
+
+    cam = make_camera("raycast", "two_goal", W, H)
+    cache = CountsCache(cam, max_entries=50)
+    x, y, h = room.random_starts("two_goal", np.random.default_rng(0), 40)
+    first = cache.counts(x, y, h)
+    again = cache.counts(np.concatenate([x, x[:5] + 1e-12]), np.concatenate([y, y[:5]]), np.concatenate([h, h[:5]]))
+    np.testing.assert_array_equal(first, cam.counts(x, y, h))
+    np.testing.assert_array_equal(again[:40], first)
+    np.testing.assert_array_equal(again[40:], cam.counts(x[:5] + 1e-12, y[:5], h[:5]))
+    assert cache.hits == 40
+    cache.counts(x, y, h)  # more entries than max_entries: cleared and refilled, still exact
+    np.testing.assert_array_equal(cache.counts(x, y, h), first)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(task="three_goal"), "task must be one of"),
+        (dict(actions="all"), "actions must be one of"),
+        (dict(start="corner"), "start must be one of"),
+        (dict(reward="sparse"), "reward must be one of"),
+        (dict(n_episodes=0), "n_episodes must be an integer"),
+        (dict(epsilon_every=0), "epsilon_every must be an integer"),
+        (dict(epsilon_start=1.5), "epsilon_start must be in"),
+        (dict(alpha=-0.1), "alpha must be in"),
+        (dict(max_steps=0), "max_steps must be an integer"),
+    ],
+)
+def test_bad_condition(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        train(RoomCondition(**kwargs), 1, 0, width=W, height=H)
+
+
+def test_bad_train_arguments():
+    c = RoomCondition(n_episodes=1)
+    with pytest.raises(ValueError, match="n_runs must be an integer"):
+        train(c, 0)
+    with pytest.raises(ValueError, match="camera must be one of 'raycast', 'pybullet'"):
+        train(c, 1, camera="fisheye")
+    with pytest.raises(ValueError, match="conditions must be a non-empty list"):
+        train([], 1)
+    with pytest.raises(ValueError, match="snapshot_episodes must be an integer"):
+        train(c, 1, snapshot_episodes=[5], width=W, height=H)
+    with pytest.raises(ValueError, match="task_or_n_episodes must be one of"):
+        epsilon_schedule("maze")
+    with pytest.raises(ValueError, match="every must be an integer"):
+        epsilon_schedule(10, every=0)
+
+
+@pytest.mark.parametrize("task", ["one_goal", "two_goal", "corridor"])
+@pytest.mark.parametrize("fov", [90.0, 60.0])
+def test_out_of_view_cull_is_exact(task, fov):
+    from visrl import room
+    from visrl.camera import make_camera
+    from visrl.room_engine import OutOfViewCull
+
+    cam = make_camera("raycast", task, W, H, fov)
+    cull = OutOfViewCull(cam)
+    rng = np.random.default_rng(7)
+    x, y, h = room.random_starts(task, rng, 1500)
+    # off-lattice positions too (positions after forward moves are not on the lattice)
+    x2, y2 = x + rng.uniform(-0.05, 0.05, x.size), y + rng.uniform(-0.05, 0.05, x.size)
+    ok = room.inside_room(task, x2, y2)
+    xs, ys, hs = np.r_[x, x2[ok]], np.r_[y, y2[ok]], np.r_[h, h[ok]]
+    np.testing.assert_array_equal(cull.counts(xs, ys, hs), cam.counts(xs, ys, hs))
+    assert cull.casts < 0.8 * len(xs) * len(cam.task.markers)  # it does skip work

@@ -1,0 +1,310 @@
+import numpy as np
+import pytest
+
+from visrl.room_env import (
+    LEFT,
+    OPTION,
+    RIGHT,
+    FORWARD,
+    RoomEnv,
+    action_masks,
+    room_reward,
+    update_goals,
+)
+
+TWO = ("red", "blue")
+ONE = ("red",)
+
+
+def reward1(goals=TWO, g=0, forward=False, hit=False, sr=False, sb=False, cr=0.0, cb=0.0, new=0, **kw):
+    """room_reward for one drone from scalars."""
+    return float(room_reward(goals, [g], [forward], [hit], [sr], [sb], [cr], [cb], [new], **kw)[0])
+
+
+# ---------------------------------------------------------------- reward by hand-built cases
+
+
+def test_base_terms():
+    # turns cost -15 whatever is seen
+    assert reward1(forward=False) == -15
+    assert reward1(forward=False, sr=True, cr=1.0) == -15 + 2 * 1.0
+    # forward sees nothing: -20; sees a needed colour: -10
+    assert reward1(forward=True) == -20
+    assert reward1(forward=True, sr=True, cr=0.5) == -10 + 2 * 0.5
+    assert reward1(forward=True, sb=True, cb=0.5) == -10 + 2 * 0.5
+    # red visited: red in view is not needed -> -20, and the visited-goal penalty
+    assert reward1(g=1, forward=True, sr=True, cr=1.5) == -20 - (2 * 1.5 + 10)
+    assert reward1(g=1, forward=True, sb=True, cb=1.5) == -10 + 2 * 1.5
+    # blue visited: mirror image
+    assert reward1(g=2, forward=True, sb=True, cb=1.5) == -20 - (2 * 1.5 + 10)
+    assert reward1(g=2, forward=True, sr=True, cr=1.5) == -10 + 2 * 1.5
+
+
+def test_wall_hit_replaces_base_keeps_vision_terms():
+    assert reward1(forward=True, hit=True) == -100
+    assert reward1(forward=True, hit=True, sr=True, cr=2.0) == -100 + 4.0
+    assert reward1(g=1, forward=True, hit=True, sr=True, cr=2.0) == -100 - (2 * 2.0 + 10)
+
+
+def test_vision_terms_use_goals_before_the_step_and_new_goal_bonus():
+    # the step that visits red: computed with nothing visited (+2 cf_red), plus +100
+    assert reward1(g=0, forward=True, sr=True, cr=4.2, new=1) == -10 + 2 * 4.2 + 100
+    # red visited, both colours in view, cf counts raw pixels / unit (not floored)
+    assert reward1(g=1, forward=False, sr=True, sb=True, cr=0.3, cb=3.3, new=1) == pytest.approx(-15 + 2 * 3.3 - (2 * 0.3 + 10) + 100)
+    # nothing visited, both colours in view
+    assert reward1(g=0, forward=False, sr=True, sb=True, cr=1.0, cb=2.0) == -15 + 2 * 3.0
+    # cf of a colour not "seen" (below the column minimum) still counts in the attraction
+    assert reward1(g=0, forward=True, cr=0.05) == pytest.approx(-20 + 0.1)
+    # ... but the visited-colour penalty needs the colour to be seen
+    assert reward1(g=1, forward=False, cr=0.05) == -15
+    # two new goals on one step: +200
+    assert reward1(g=0, new=2) == -15 + 200
+
+
+def test_one_goal_ignores_blue():
+    assert reward1(goals=ONE, forward=True, sb=True, cb=3.0) == -20
+    assert reward1(goals=ONE, forward=True, sr=True, cr=3.0) == -10 + 6.0
+
+
+def test_flat_penalty_variant():
+    assert reward1(forward=True, penalty="flat") == -15
+    assert reward1(forward=True, sr=True, cr=1.0, penalty="flat") == -15 + 2.0
+    assert reward1(forward=True, hit=True, penalty="flat") == -100
+    assert reward1(forward=False, penalty="flat") == -15
+    # per-drone bool array mixes the variants
+    r = room_reward(TWO, [0, 0], [True, True], [False, False], [False] * 2, [False] * 2, [0, 0], [0, 0], [0, 0], penalty=np.array([False, True]))
+    np.testing.assert_array_equal(r, [-20, -15])
+
+
+def test_corridor_variant():
+    # beacon earns nothing; forward towards the beacon is not "needed"
+    assert reward1(goals=ONE, forward=True, sb=True, cb=3.0, corridor=True) == -20
+    assert reward1(goals=ONE, forward=True, sr=True, cr=1.0, cb=3.0, corridor=True) == -10 + 2.0
+    assert reward1(goals=ONE, forward=True, sr=True, cr=4.5, new=1, corridor=True) == -10 + 9.0 + 100
+
+
+def test_bad_penalty():
+    with pytest.raises(ValueError, match="penalty must be one of 'vision', 'flat'"):
+        reward1(penalty="square")
+
+
+def test_update_goals():
+    g, n = update_goals(TWO, [0, 0, 1, 2, 1, 0], [True, False, True, True, False, True], [False, True, True, False, False, True])
+    np.testing.assert_array_equal(g, [1, 2, 3, 3, 1, 3])
+    np.testing.assert_array_equal(n, [1, 1, 1, 1, 0, 2])
+    # corridor / one goal: blue never counts
+    g, n = update_goals(ONE, [0, 0], [False, True], [True, True])
+    np.testing.assert_array_equal(g, [0, 1])
+    np.testing.assert_array_equal(n, [0, 1])
+
+
+def test_action_masks():
+    cols = np.array([[0, 0, 0], [0, 1, 0], [0, 0, 0]])
+    m = action_masks(cols, extended=True, option_active=[False, False, True])
+    np.testing.assert_array_equal(m, [[1, 1, 1, 1], [1, 1, 1, 0], [0, 0, 0, 1]])
+    m = action_masks(cols, extended=False)
+    assert not m[:, OPTION].any() and m[:, :3].all()
+
+
+# ---------------------------------------------------------------- the environment
+
+W, H = 160, 120
+
+
+def make(**kw):
+    kw.setdefault("width", W)
+    kw.setdefault("height", H)
+    return RoomEnv(**kw)
+
+
+@pytest.mark.parametrize("task", ["one_goal", "two_goal", "corridor"])
+@pytest.mark.parametrize("actions", ["primitive", "extended"])
+def test_check_env(task, actions):
+    from gymnasium.utils.env_checker import check_env
+
+    env = make(task=task, actions=actions, start="random")
+    check_env(env, skip_render_check=True)
+
+
+def test_spaces_and_info():
+    env = make(task="two_goal", actions="extended")
+    assert env.action_space.n == 4 and make().action_space.n == 3
+    assert list(env.observation_space.nvec) == [3, 3, 3, 5, 4, 2]
+    obs, info = env.reset(seed=0)
+    assert (info["x"], info["y"], info["heading"]) == (0.0, 0.0, 0)  # fixed start: centre, North
+    for key in ("action_mask", "option_active", "state", "goals_visited", "hit_wall", "counts"):
+        assert key in info
+    assert info["action_mask"].dtype == np.int8 and info["action_mask"].shape == (4,)
+    l, c, r, f, g, h = obs
+    assert info["state"] == f"{l},{c},{r};{f};{g};{h}"
+
+
+def run_episode(env, seed, actions_rng_seed, n=300):
+    obs, info = env.reset(seed=seed)
+    rng = np.random.default_rng(actions_rng_seed)
+    out = [(obs.tolist(), info["x"], info["y"], info["heading"])]
+    for _ in range(n):
+        allowed = np.flatnonzero(info["action_mask"])
+        a = int(rng.choice(allowed))
+        obs, r, term, trunc, info = env.step(a)
+        out.append((obs.tolist(), r, info["x"], info["y"], info["heading"], term, trunc))
+        if term or trunc:
+            break
+    return out
+
+
+def test_same_seed_same_episode():
+    a = run_episode(make(task="two_goal", actions="extended", start="random"), 3, 1)
+    b = run_episode(make(task="two_goal", actions="extended", start="random"), 3, 1)
+    c = run_episode(make(task="two_goal", actions="extended", start="random"), 4, 1)
+    assert a == b
+    assert a[0] != c[0]  # another seed, another random start
+
+
+def test_random_starts_follow_the_room_draw_order():
+    from visrl import room
+    from visrl.seeding import make_rng
+
+    env = make(task="two_goal", start="random")
+    env.np_random = make_rng(np.random.SeedSequence(9))
+    got = []
+    for _ in range(5):
+        _, info = env.reset()
+        got.append((info["x"], info["y"], info["heading"]))
+    x, y, h = room.random_starts("two_goal", make_rng(np.random.SeedSequence(9)), 5)
+    assert got == list(zip(x.tolist(), y.tolist(), h.tolist()))
+
+
+def test_reward_matches_hand_computation_on_real_steps():
+    """Recompute every step's reward from the counts the env reports (SPEC formula)."""
+    from visrl.vision import Thresholds, column_values
+
+    th = Thresholds.scaled(W, H)
+    env = make(task="two_goal", actions="extended", start="random")
+    for seed in range(3):
+        obs, info = env.reset(seed=seed)
+        rng = np.random.default_rng(seed)
+        g_before = info["goals_visited"]
+        for _ in range(400):
+            a = int(rng.choice(np.flatnonzero(info["action_mask"])))
+            obs, r, term, trunc, info = env.step(a)
+            c = info["counts"]
+            cols = column_values(c, th.min_pixels)
+            seen_r, seen_b = bool((cols == 1).any()), bool((cols == 2).any())
+            cfr, cfb = c[:, 0].sum() / th.fraction_unit, c[:, 1].sum() / th.fraction_unit
+            if a == FORWARD and info["hit_wall"]:
+                base = -100
+            elif a == FORWARD:
+                need = (g_before == 0 and (seen_r or seen_b)) or (g_before == 1 and seen_b) or (g_before == 2 and seen_r)
+                base = -10 if need else -20
+            else:
+                base = -15
+            if g_before == 0:
+                vis = 2 * (cfr + cfb)
+            elif g_before == 1:
+                vis = 2 * cfb - ((2 * cfr + 10) if seen_r else 0)
+            else:
+                vis = 2 * cfr - ((2 * cfb + 10) if seen_b else 0)
+            red_now = c[:, 0].sum() > th.red_visited
+            blue_now = c[:, 1].sum() > th.blue_visited
+            g_after = g_before | (1 if red_now else 0) | (2 if blue_now else 0)
+            assert info["goals_visited"] == g_after
+            bonus = 100 * (bin(g_after).count("1") - bin(g_before).count("1"))
+            assert r == pytest.approx(base + vis + bonus, abs=1e-9)
+            assert term == (g_after == 3)
+            g_before = g_after
+            if term or trunc:
+                break
+
+
+def test_wall_hit_and_flag():
+    env = make(task="one_goal")
+    obs, info = env.reset(options={"pose": (0.0, 3.5, 0)})  # 0.5 m from the North wall, facing it
+    obs, r, *_ , info = env.step(FORWARD)
+    assert info["hit_wall"] and obs[5] == 1 and r == -100 + 0.0
+    assert (info["x"], info["y"]) == (0.0, 3.5)
+    obs, r, *_ , info = env.step(LEFT)
+    assert not info["hit_wall"] and obs[5] == 0 and info["heading"] == 15
+
+
+def test_visiting_the_goal_terminates_one_goal():
+    env = make(task="one_goal")
+    obs, info = env.reset(options={"pose": (0.0, -2.0, 8)})  # facing the red marker, 2 m away
+    total, term = 0.0, False
+    while not term:
+        obs, r, term, trunc, info = env.step(FORWARD)
+        total += r
+        assert not trunc
+    assert info["goals_visited"] == 1 and obs[4] == 1
+    assert r > 90  # the +100 of the visiting step dominates
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(FORWARD)
+
+
+def test_option_runs_until_a_colour_is_seen():
+    env = make(task="one_goal", actions="extended")
+    obs, info = env.reset()  # centre facing North: nothing in view
+    assert obs[:3].tolist() == [0, 0, 0] and info["action_mask"].tolist() == [1, 1, 1, 1]
+    obs, r, term, trunc, info = env.step(OPTION)
+    from visrl.vision import Thresholds
+
+    unit = Thresholds.scaled(W, H).fraction_unit
+    assert r == pytest.approx(-15 + 2 * info["counts"][:, 0].sum() / unit)  # an option step costs like a turn
+    n = 1
+    while info["option_active"]:
+        assert info["action_mask"].tolist() == [0, 0, 0, 1]
+        with pytest.raises(ValueError, match="available actions"):
+            env.step(FORWARD)
+        obs, r, term, trunc, info = env.step(OPTION)
+        n += 1
+    assert obs[:3].any()  # ended at the first image showing a colour
+    assert info["heading"] == n % 16  # one right turn per step
+    assert info["action_mask"][OPTION] == 0  # colour in view: option unavailable
+    with pytest.raises(ValueError, match="option needs every column to be 0"):
+        env.step(OPTION)
+
+
+def test_bad_input():
+    for kw, msg in [
+        (dict(task="maze"), "task must be one of 'one_goal', 'two_goal', 'corridor'"),
+        (dict(actions="many"), "actions must be one of 'primitive', 'extended'"),
+        (dict(start="corner"), "start must be one of 'fixed', 'random'"),
+        (dict(camera="fisheye"), "camera must be one of 'raycast', 'pybullet'"),
+        (dict(reward="sparse"), "reward must be one of 'vision', 'flat'"),
+        (dict(max_steps=0), "max_steps must be an integer"),
+        (dict(fov_deg=0.0), "fov_deg must be in"),
+    ]:
+        with pytest.raises(ValueError, match=msg):
+            make(**kw)
+    env = make()
+    env.reset(seed=0)
+    for a in (3, -1, 1.0, True, "0"):
+        with pytest.raises(ValueError, match=r"action must be one of \[0, 1, 2\]"):
+            env.step(a)
+    with pytest.raises(ValueError, match="inside"):
+        env.reset(options={"pose": (5.0, 0.0, 0)})
+    with pytest.raises(ValueError, match="heading"):
+        env.reset(options={"pose": (0.0, 0.0, 16)})
+
+
+def test_model_state_equals_vision_encode_state():
+    from visrl import room, vision
+    from visrl.camera import make_camera
+    from visrl.room_env import RoomModel
+
+    task = room.get_task("corridor")
+    cam = make_camera("raycast", task, W, H)
+    model = RoomModel(task, cam, extended=True)
+    x, y, h = room.random_starts(task, np.random.default_rng(2), 200)
+    out = model.step(x, y, h, np.zeros(200, int), np.full(200, FORWARD))
+    th = vision.Thresholds.scaled(W, H)
+    ref = vision.encode_state(out["counts"], out["visited"], out["hit"], task, th)
+    np.testing.assert_array_equal(out["state"], ref)
+
+
+def test_pybullet_camera_env_runs():
+    env = make(task="one_goal", camera="pybullet", width=80, height=60)
+    obs, info = env.reset(options={"pose": (0.0, -2.0, 8)})
+    assert obs[:3].tolist() == [0, 1, 0]
+    obs, r, term, trunc, info = env.step(FORWARD)
+    assert env.observation_space.contains(obs)

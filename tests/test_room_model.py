@@ -1,0 +1,85 @@
+"""RoomModel's inline encoder and masks against visrl.vision's functions and the public step rules."""
+
+import numpy as np
+import pytest
+
+from visrl import room, vision
+from visrl.camera import make_camera
+from visrl.room_env import RoomModel, action_masks, room_reward, state_masks, update_goals
+
+
+@pytest.mark.parametrize("task", ["one_goal", "two_goal", "corridor"])
+def test_inline_encoder_equals_vision(task):
+    t = room.get_task(task)
+    model = RoomModel(t, make_camera("raycast", t, 160, 120), extended=True)
+    th = model.thresholds
+    rng = np.random.default_rng(0)
+    n = 5000
+    # counts around every threshold, with red == blue ties
+    scale = rng.choice([th.min_pixels, th.fraction_unit, th.red_visited / 3], size=(n, 1, 1))
+    counts = np.round(rng.uniform(0.0, 2.0, (n, 3, 2)) * scale).astype(np.int64)
+    tie = rng.random(n) < 0.2
+    counts[tie, :, 1] = counts[tie, :, 0]
+    counts[rng.random(n) < 0.1] = 0
+    visited, hit = rng.integers(0, 4, n), rng.integers(0, 2, n).astype(bool)
+    state, s = model._encode(counts, counts.sum(axis=1), visited, hit)
+    want = vision.encode_state(counts, visited, hit, t, th)
+    np.testing.assert_array_equal(state, want)
+    np.testing.assert_array_equal(s, vision.state_index(want))
+    assert len(np.unique(state[:, :4], axis=0)) > 50  # many distinct encodings were compared
+
+
+@pytest.mark.parametrize("task", ["two_goal", "corridor"])
+def test_step_equals_public_rules(task):
+    """Each key of RoomModel.step recomputed with the public functions it stands for."""
+    t = room.get_task(task)
+    cam = make_camera("raycast", t, 160, 120)
+    model = RoomModel(t, cam, extended=False)
+    rng = np.random.default_rng(1)
+    n = 3000
+    x, y, h = room.random_starts(t, rng, n)
+    visited = rng.integers(0, 4, n)
+    a = rng.integers(0, 4, n)
+    extended = rng.random(n) < 0.5
+    flat = rng.random(n) < 0.5
+    out = model.step(x, y, h, visited, a, extended=extended, flat=flat)
+    xf, yf, hit_f = room.forward(t, x, y, h)
+    fwd = a == 0
+    np.testing.assert_array_equal(out["hit"], fwd & hit_f)
+    np.testing.assert_array_equal(out["x"], np.where(fwd, xf, x))
+    np.testing.assert_array_equal(out["y"], np.where(fwd, yf, y))
+    turned = np.where(a == 1, room.turn(h, -np.ones(n, int)), room.turn(h, np.ones(n, int)))
+    np.testing.assert_array_equal(out["h"], np.where(fwd, h, turned))
+    counts = cam.counts(out["x"], out["y"], out["h"])
+    np.testing.assert_array_equal(out["counts"], counts)
+    red_now, blue_now = vision.visited_now(counts, model.thresholds)
+    visited2, n_new = update_goals(t.goals, visited, red_now, blue_now)
+    np.testing.assert_array_equal(out["visited"], visited2)
+    cols = vision.column_values(counts, model.thresholds.min_pixels)
+    np.testing.assert_array_equal(out["columns"], cols)
+    state = vision.encode_state(counts, visited2, out["hit"], t, model.thresholds)
+    np.testing.assert_array_equal(out["state"], state)
+    np.testing.assert_array_equal(out["s"], vision.state_index(state))
+    totals = counts.sum(axis=1) / model.thresholds.fraction_unit
+    r = room_reward(t.goals, visited, fwd, out["hit"], (cols == 1).any(1), (cols == 2).any(1), totals[:, 0], totals[:, 1],
+                    n_new, penalty=flat, corridor=task == "corridor")
+    np.testing.assert_array_equal(out["reward"], r)
+    terminal = (visited2 & model.all_goals) == model.all_goals
+    option_active = (a == 3) & (cols == 0).all(1) & ~terminal
+    np.testing.assert_array_equal(out["option_active"], option_active)
+    np.testing.assert_array_equal(out["mask"], action_masks(cols, extended, option_active))
+    np.testing.assert_array_equal(out["state_mask"], state_masks(cols, extended))
+    assert out["option_active"].any() and out["hit"].any() and (out["s"] != out["s"][0]).any()
+    start = model.start(x, y, h, extended=extended)
+    s0 = vision.encode_state(cam.counts(x, y, h), 0, 0, t, model.thresholds)
+    np.testing.assert_array_equal(start["state"], s0)
+    np.testing.assert_array_equal(start["mask"], action_masks(s0[:, :3], extended))
+    np.testing.assert_array_equal(start["state_mask"], state_masks(s0[:, :3], extended))
+
+
+def test_reward_penalty_as_string_and_array():
+    args = dict(goals=("red",), visited_before=[0, 0], forward=[True, False], hit=[False, False], seen_red=[True, False],
+                seen_blue=[False, False], cf_red=[1.0, 0.0], cf_blue=[0.0, 0.0], new_goals=[0, 0])
+    np.testing.assert_array_equal(room_reward(**args, penalty="vision"), [-10.0 + 2.0, -15.0])
+    np.testing.assert_array_equal(room_reward(**args, penalty="flat"), [-15.0 + 2.0, -15.0])
+    np.testing.assert_array_equal(room_reward(**args, penalty=np.array([True, False])), [-15.0 + 2.0, -15.0])

@@ -1,0 +1,211 @@
+"""Figures of notebook 06 (sim-to-real): flight logs, the emulator's experiments, calibration.
+
+- :func:`learning_curves`: steps per episode in blocks (grouped run means with 95% CIs), one
+  line per source (logs, simulation, emulator variants).
+- :func:`final_boxes`: box plots of each run's final performance per source.
+- :func:`room_trajectories`: trajectories read from a log drawn in the room, per episode.
+- :func:`transfer_boxes`: experiment (b): steps of the validation flights per checkpoint,
+  emulated vs simulated, and the difference of mean steps with its CI.
+- :func:`effect_bars`: the paired effects of motion noise, delay and the fix.
+- :func:`real_log_overview`: the real logs' trajectories with their hold windows, and the
+  yaw response to the commanded turns.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from .common import block_curves, mean_ci
+
+SOURCE_COLOURS = {
+    "simulation": "tab:blue", "emulated flight": "tab:red", "no delay": "tab:green",
+    "delay + wait fix": "tab:purple", "delay only": "tab:orange", "flight logs": "black",
+}
+
+
+def learning_curves(frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str = "steps", ax=None, log: bool = True):
+    """Grouped run means of ``metric`` in blocks of ``block`` episodes, one line per frame."""
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    else:
+        fig = ax.figure
+    for name, df in frames.items():
+        c = block_curves(df, metric, block, by=[])
+        n = int(c["n_runs"].max())
+        col = SOURCE_COLOURS.get(name)
+        logs = name == "flight logs"  # dashed on top: with the same seeds it can coincide with the emulator
+        ax.plot(c["episode"], c["mean"], marker="o", ms=3, color=col, label=f"{name} ({n} runs)",
+                ls="--" if logs else "-", zorder=4 if logs else 2)
+        ax.fill_between(c["episode"], c["lo"], c["hi"], color=col, alpha=0.15)
+    ax.set_xlabel(f"episode (end of block of {block})")
+    ax.set_ylabel(f"{metric} per episode")
+    if log:
+        ax.set_yscale("log")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str = "steps"):
+    """Box plots of each run's mean ``metric`` over its last ``block`` episodes."""
+    fig, ax = plt.subplots(figsize=(6.5, 3.5))
+    data, labels = [], []
+    for name, df in frames.items():
+        last = df["episode"].max() - block + 1
+        per_run = df[df["episode"] >= last].groupby("run")[metric].mean()
+        data.append(per_run.to_numpy())
+        labels.append(f"{name}\n(n={per_run.size})")
+    ax.boxplot(data, showmeans=True)
+    ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
+    for i, d in enumerate(data, start=1):
+        ax.scatter(np.full(d.size, i) + np.linspace(-0.12, 0.12, d.size), d, s=8, alpha=0.5, color="grey", zorder=3)
+    ax.set_ylabel(f"final {metric} (mean of last {block} episodes)")
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    return fig
+
+
+def _draw_room(ax, task) -> None:
+    from .. import room
+
+    task = room.get_task(task)
+    for x1, y1, x2, y2 in task.walls:
+        ax.plot([x1, x2], [y1, y2], color="black", lw=2)
+    for m in task.markers:
+        seg = m.endpoints(0.02)
+        ax.plot(seg[:, 0], seg[:, 1], color=m.colour, lw=6, solid_capstyle="butt")
+    for xmin, xmax, ymin, ymax in task.flight_area:
+        ax.add_patch(plt.Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, fill=False, ls=":", color="grey"))
+
+
+def room_trajectories(traj: pd.DataFrame, episodes: Sequence[int], task: str = "one_goal", title: str = ""):
+    """One panel per episode: the logged trajectory (room coordinates) in the room, start
+    marked with a dot, heading every few samples as a tick."""
+    n = len(episodes)
+    fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 3.4), squeeze=False)
+    for ax, e in zip(axes[0], episodes):
+        _draw_room(ax, task)
+        g = traj[traj["episode"] == e]
+        if len(g):
+            ax.plot(g["room_x"], g["room_y"], lw=1, color="tab:blue")
+            ax.plot(g["room_x"].iloc[0], g["room_y"].iloc[0], "o", color="tab:green", ms=5)
+            k = g.iloc[:: max(1, len(g) // 25)]
+            ax.quiver(k["room_x"], k["room_y"], np.sin(k["yaw"]), np.cos(k["yaw"]), scale=25, width=0.004, color="tab:grey")
+        ax.set_title(f"episode {e} ({len(g)} s logged)", fontsize=9)
+        ax.set_aspect("equal")
+        ax.set_xlim(-4.3, 4.3)
+        ax.set_ylim(-4.3, 4.3)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None):
+    """Left: steps of the validation flights per checkpoint (emulated vs simulated, and the
+    committed logs); right: emulated minus simulated mean steps per checkpoint with 95% CI
+    (paired by Q-table and flight number)."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6), gridspec_kw={"width_ratios": [2, 1]})
+    cps = sorted(study["checkpoint"].unique())
+    wheres = ["simulated", "emulated", "training"]
+    cols = {"simulated": "tab:blue", "emulated": "tab:red", "training": "tab:grey"}
+    width = 0.25
+    for j, w in enumerate(wheres):
+        data = [study[(study.checkpoint == c) & (study["where"] == w)]["steps"].to_numpy() for c in cps]
+        pos = np.arange(len(cps)) + (j - 1) * width
+        bp = a1.boxplot(data, positions=pos, widths=width * 0.9, patch_artist=True, showfliers=True,
+                        flierprops=dict(ms=3))
+        for b in bp["boxes"]:
+            b.set_facecolor(cols[w])
+            b.set_alpha(0.5)
+        a1.plot([], [], color=cols[w], lw=6, alpha=0.5, label=w if w != "training" else "training (30 episodes before)")
+    if logged is not None and len(logged):
+        for i, c in enumerate(cps):
+            v = logged[logged.checkpoint == c]["steps"].to_numpy()
+            a1.scatter(np.full(v.size, i + 0.02), v, marker="x", color="black", s=14, zorder=4,
+                       label="committed logs" if i == 0 else None)
+    a1.set_xticks(range(len(cps)), [str(c) for c in cps])
+    a1.set_xlabel("simulated training episodes of the Q-table")
+    a1.set_ylabel("steps to goal")
+    a1.grid(alpha=0.3, axis="y")
+    a1.legend(fontsize=7)
+    diffs = []
+    for c in cps:
+        em = study[(study.checkpoint == c) & (study["where"] == "emulated")].set_index(["run", "flight"])["steps"]
+        si = study[(study.checkpoint == c) & (study["where"] == "simulated")].set_index(["run", "flight"])["steps"]
+        diffs.append(mean_ci((em - si.loc[em.index]).to_numpy()))
+    m = np.array([d[0] for d in diffs])
+    lo = np.array([d[1] for d in diffs])
+    hi = np.array([d[2] for d in diffs])
+    a2.errorbar(cps, m, yerr=[m - lo, hi - m], fmt="o-", color="tab:red", capsize=3)
+    a2.axhline(0, color="black", lw=0.8)
+    a2.set_xlabel("checkpoint (episodes)")
+    a2.set_ylabel("emulated - simulated mean steps")
+    a2.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def effect_bars(effects: pd.DataFrame):
+    """Horizontal bars of the paired effects (total training steps, final steps, flight hours)."""
+    cols = [("total", "total training steps"), ("final", "final steps"), ("flight_h", "flight hours per run")]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 0.5 * len(effects) + 1.6), sharey=True)
+    y = np.arange(len(effects))
+    for ax, (c, label) in zip(axes, cols):
+        m = effects[f"{c}_diff"].to_numpy()
+        lo = effects[f"{c}_lo"].to_numpy()
+        hi = effects[f"{c}_hi"].to_numpy()
+        ax.barh(y, m, color="tab:red", alpha=0.6)
+        ax.errorbar(m, y, xerr=[m - lo, hi - m], fmt="none", color="black", capsize=3)
+        ax.axvline(0, color="black", lw=0.8)
+        ax.set_xlabel(label)
+        ax.grid(alpha=0.3, axis="x")
+    axes[0].set_yticks(y, [f"{e}\n({v} - {w})" for e, v, w in zip(effects.effect, effects.variant, effects.minus)], fontsize=7)
+    axes[0].invert_yaxis()
+    fig.tight_layout()
+    return fig
+
+
+def real_log_overview(report):
+    """Top: each real log's trajectory (north/east) with hold windows marked; bottom: desired
+    vs actual yaw around the commanded turns (logs with a desired yaw) or yaw rate."""
+    names = list(report.trajectories)
+    fig, axes = plt.subplots(2, len(names), figsize=(5.2 * len(names), 7.5), squeeze=False)
+    for j, name in enumerate(names):
+        tr = report.trajectories[name]
+        ax = axes[0, j]
+        ax.plot(tr["y"], tr["x"], lw=0.8, color="tab:blue")
+        h = report.holds[report.holds.source == name]
+        for _, w in h.iterrows():
+            sel = (tr["time"] >= w.start) & (tr["time"] <= w.start + w.duration)
+            ax.plot(tr["y"][sel], tr["x"][sel], lw=3, color="tab:orange")
+        ax.plot([], [], lw=3, color="tab:orange", label=f"hold windows ({len(h)})")
+        ax.set_xlabel("east [m]")
+        ax.set_ylabel("north [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title(name, fontsize=8)
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+        ax2 = axes[1, j]
+        ax2.plot(tr["time"], np.degrees(tr["yaw"]), lw=0.8, color="tab:blue", label="yaw")
+        turns = report.turns[report.turns.source == name]
+        for _, t in turns.iterrows():
+            ax2.axvspan(t.start, t.start + t.tau, color="tab:red", alpha=0.2)
+        if len(turns):
+            ax2.plot([], [], lw=6, color="tab:red", alpha=0.2, label=f"commanded turns ({len(turns)}): to 63 %")
+        pt = report.pilot_turns[report.pilot_turns.source == name]
+        if len(pt):
+            ax2.plot(pt["start"], np.zeros(len(pt)), "|", color="tab:red", ms=12, label=f"pilot turns ({len(pt)})")
+        ax2.set_xlabel("time from log start [s]")
+        ax2.set_ylabel("yaw [deg]")
+        ax2.grid(alpha=0.3)
+        ax2.legend(fontsize=8)
+    fig.tight_layout()
+    return fig

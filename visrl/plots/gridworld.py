@@ -1,0 +1,229 @@
+"""Figures of notebook 01 (gridworld sensitivity), named after what they show.
+
+Every curve or bar is a mean over seeded runs with a 95% t confidence interval
+(:mod:`visrl.plots.common`); box plots pool the listed episodes of all runs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import seaborn as sns
+
+from ..gridworld import GridWorld
+from .common import block_curves, run_means, summarize_runs
+
+METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum of |dQ| per episode", "return": "return"}
+# arrow (dx, dy) in plot coordinates (y up = North) for a North-facing agent
+ACTION_ARROWS = {0: (0, 1), 1: (-1, 0), 2: (1, 0), 3: (0, -1), 4: (-1, 0), 5: (1, 0)}
+ACTION_SHORT = {0: "fwd", 1: "left", 2: "right", 3: "back", 4: "strafe L", 5: "strafe R"}
+
+
+def plot_learning_curves(frame: pd.DataFrame, hue: str = "condition", metrics: Sequence[str] = ("steps", "sum_abs_dq"),
+                         block: int = 20, log: bool = True, order: Sequence[str] | None = None):
+    """Block means (blocks of ``block`` episodes) of each metric per ``hue`` group, with 95% CI bands."""
+    order = list(order) if order is not None else list(dict.fromkeys(frame[hue]))
+    fig, axes = plt.subplots(1, len(metrics), figsize=(5.2 * len(metrics), 3.6), squeeze=False)
+    palette = dict(zip(order, sns.color_palette("deep", len(order))))
+    for ax, metric in zip(axes[0], metrics):
+        cur = block_curves(frame, metric, block, [hue])
+        for name in order:
+            g = cur[cur[hue] == name]
+            if g.empty or not np.isfinite(g["mean"]).any():
+                continue
+            ax.plot(g["episode"], g["mean"], marker="o", ms=3, color=palette[name], label=str(name))
+            ax.fill_between(g["episode"], g["lo"], g["hi"], color=palette[name], alpha=0.2)
+        if log:
+            ax.set_yscale("log")
+        ax.set_xlabel(f"episode (means of blocks of {block})")
+        ax.set_ylabel(METRIC_LABELS.get(metric, metric))
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_last_episodes_box(frame: pd.DataFrame, n_last: int, x: str = "condition", hue: str | None = None,
+                           value: str = "steps", order: Sequence[str] | None = None, log: bool = True, ax=None):
+    """Box plots of ``value`` over each run's last ``n_last`` episodes (pooled over runs).
+
+    A black diamond with error bar marks the mean over runs of the runs' means and its 95% CI.
+    """
+    last = frame.groupby("run")["episode"].transform("max")
+    sub = frame[frame["episode"] > last - n_last]
+    order = list(order) if order is not None else list(dict.fromkeys(sub[x]))
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(max(4.0, 1.3 * len(order) + 1.5), 3.8))
+    else:
+        fig = ax.figure
+    sns.boxplot(data=sub, x=x, y=value, hue=hue, order=order, showfliers=False, ax=ax,
+                palette="deep" if hue else None, color=None if hue else "tab:blue")
+    if hue is None:
+        stats = summarize_runs(run_means(sub, value, [x]), value, [x]).set_index(x)
+        for i, name in enumerate(order):
+            if name in stats.index:
+                m, lo, hi = stats.loc[name, ["mean", "lo", "hi"]]
+                ax.errorbar(i, m, yerr=[[m - lo], [hi - m]], fmt="D", color="k", ms=5, capsize=4, zorder=5)
+    if log:
+        ax.set_yscale("log")
+    ax.set_ylabel(f"{METRIC_LABELS.get(value, value)} (last {n_last} episodes)")
+    ax.set_xlabel("")
+    ax.tick_params(axis="x", labelrotation=20)
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    return fig
+
+
+def _draw_cells(ax, world: GridWorld):
+    n = world.size
+    ax.set_xlim(0.5, n + 0.5)
+    ax.set_ylim(n + 0.5, 0.5)  # row 1 at the top
+    ax.set_xticks(range(1, n + 1, max(1, n // 9)))
+    ax.set_yticks(range(1, n + 1, max(1, n // 9)))
+    ax.set_aspect("equal")
+    ax.set_xticks(np.arange(0.5, n + 1), minor=True)
+    ax.set_yticks(np.arange(0.5, n + 1), minor=True)
+    ax.grid(which="minor", color="0.85", lw=0.5)
+    ax.tick_params(which="minor", length=0)
+    p = world.params
+    for i, (r, c) in enumerate(p.goals):
+        ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color=("tab:green", "tab:purple")[i], alpha=0.5))
+        ax.text(c, r, f"G{i + 1}", ha="center", va="center", fontsize=7)
+    for i, (r, c) in enumerate(p.objects):
+        ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color="tab:orange", alpha=0.4))
+    sr, sc = world.start_cell
+    ax.add_patch(plt.Rectangle((sc - 0.5, sr - 0.5), 1, 1, fill=False, ec="k", lw=1.2))
+
+
+def plot_ambiguity_map(world: GridWorld, state_string: str = "N0000-00", ax=None):
+    """Cells where a North-facing agent has the vision state ``state_string`` (grey), goals coloured."""
+    m = world.cells_with_state(state_string)
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(4, 4))
+    else:
+        fig = ax.figure
+    ax.imshow(np.where(m, 0.6, 1.0), cmap="gray", vmin=0, vmax=1, extent=(0.5, world.size + 0.5, world.size + 0.5, 0.5))
+    _draw_cells(ax, world)
+    ax.set_title(f"{int(m.sum())} of {m.size} cells look like {state_string}", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def north_policy_grid(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0):
+    """Greedy action and seen flag of every cell for heading North and the given visited mask."""
+    n = world.size
+    cfg = np.array([[world.config_id(r, c, 0, visited) for c in range(1, n + 1)] for r in range(1, n + 1)])
+    sid = world.state_of_config[cfg]
+    return greedy[sid], seen[sid]
+
+
+def plot_greedy_policy_arrows(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0, ax=None,
+                              title: str | None = None):
+    """Arrows of the greedy action in every cell for a North-facing agent (dots: state never seen).
+
+    Up = forward, left/right = turn left/right (extended set: down = backward, and the
+    strafes drawn as half arrows).
+    """
+    act, ok = north_policy_grid(world, greedy, seen, visited)
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(4, 4))
+    else:
+        fig = ax.figure
+    _draw_cells(ax, world)
+    n = world.size
+    rr, cc = np.meshgrid(np.arange(1, n + 1), np.arange(1, n + 1), indexing="ij")
+    for a, (dx, dy) in ACTION_ARROWS.items():
+        sel = ok & (act == a)
+        if not sel.any():
+            continue
+        scale = 0.25 if a >= 4 else 0.35
+        ax.quiver(cc[sel] - dx * scale, rr[sel] + dy * scale, dx, -dy, angles="xy", scale_units="xy", scale=1 / (2 * scale),
+                  color="tab:red" if a >= 3 else "k", width=0.012, headwidth=4)
+    ax.plot(cc[~ok], rr[~ok], ".", color="0.6", ms=3)
+    if title:
+        ax.set_title(title, fontsize=9)
+    return fig
+
+
+def plot_policy_snapshots(world: GridWorld, snapshots: np.ndarray, seen: np.ndarray, episodes: Sequence[int],
+                          pick: Sequence[int], label: str):
+    """One row of North-heading greedy policies of one run after the listed snapshot indices."""
+    fig, axes = plt.subplots(1, len(pick), figsize=(2.6 * len(pick), 2.9), squeeze=False)
+    for ax, k in zip(axes[0], pick):
+        plot_greedy_policy_arrows(world, snapshots[k], seen[k], ax=ax, title=f"{label}: after {episodes[k]} episodes")
+        ax.tick_params(labelsize=6)
+    fig.tight_layout()
+    return fig
+
+
+def plot_policy_change(change: pd.DataFrame, hue: str = "state"):
+    """Share of North-facing cells whose greedy action changed since the previous snapshot (mean, 95% CI)."""
+    fig, ax = plt.subplots(figsize=(5.5, 3.4))
+    stats = summarize_runs(change, "changed", [hue, "episode"])
+    for name, g in stats.groupby(hue, sort=False):
+        ax.plot(g["episode"], g["mean"], marker="o", ms=3, label=str(name))
+        ax.fill_between(g["episode"], g["lo"], g["hi"], alpha=0.2)
+    ax.set_xlabel("episode")
+    ax.set_ylabel("share of cells whose greedy\naction changed (heading N)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_sensitivity_curves(perf: pd.DataFrame, value: str = "perf", hue: str = "state"):
+    """Performance against each swept parameter (others 0.5), one panel per parameter, with 95% CIs.
+
+    ``perf``: one row per run with columns ``param``, ``x`` (the swept value), ``hue`` and ``value``.
+    """
+    params = list(dict.fromkeys(perf["param"]))
+    fig, axes = plt.subplots(1, len(params), figsize=(4.4 * len(params), 3.5), squeeze=False, sharey=True)
+    for ax, prm in zip(axes[0], params):
+        stats = summarize_runs(perf[perf["param"] == prm], value, [hue, "x"])
+        for name, g in stats.groupby(hue, sort=False):
+            g = g.sort_values("x")
+            ax.plot(g["x"], g["mean"], marker="o", ms=4, label=str(name))
+            ax.fill_between(g["x"], g["lo"], g["hi"], alpha=0.2)
+        ax.set_xlabel(prm + (" (probability of the greedy action)" if prm == "epsilon" else ""))
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("mean steps per episode")
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_heatmap(perf: pd.DataFrame, value: str = "perf", row: str = "epsilon", col: str = "alpha", panel: str = "state"):
+    """Mean performance over runs on a ``row`` x ``col`` grid, one panel per ``panel`` value (log colour)."""
+    panels = list(dict.fromkeys(perf[panel]))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.8 * len(panels), 4.0), squeeze=False)
+    means = perf.groupby([panel, row, col])[value].mean()
+    vmin, vmax = means.min(), means.max()
+    for ax, name in zip(axes[0], panels):
+        grid = means.loc[name].unstack(col).sort_index(ascending=False)
+        sns.heatmap(np.log10(grid), ax=ax, annot=grid.round(0).astype(int), fmt="d", cmap="viridis_r",
+                    vmin=np.log10(vmin), vmax=np.log10(vmax), cbar_kws={"label": "log10 mean steps"},
+                    annot_kws={"fontsize": 7})
+        ax.set_title(f"{name} states", fontsize=10)
+        ax.set_xlabel(col)
+        ax.set_ylabel(row + " (P(greedy))" if row == "epsilon" else row)
+    fig.tight_layout()
+    return fig
+
+
+def plot_distinct_states(table: pd.DataFrame, x: str = "size", hue: str = "state", value: str = "n_states"):
+    """Distinct states in the Q table per world size and state kind (mean over runs, 95% CI)."""
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    stats = summarize_runs(table, value, [hue, x])
+    for name, g in stats.groupby(hue, sort=False):
+        ax.errorbar(g[x], g["mean"], yerr=[g["mean"] - g["lo"], g["hi"] - g["mean"]], marker="o", capsize=3, label=str(name))
+    ax.set_yscale("log")
+    ax.set_xlabel("world size (cells per side)")
+    ax.set_ylabel("distinct states seen")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
