@@ -183,11 +183,10 @@ def test_detection_poses_face_the_marker(task):
                              fixed_start=(0, 0, 0), goals=("red",), fraction_colours=("red",)))
 
 
-def test_train_noisy_smoke_deterministic_and_restores_engine():
+def test_train_noisy_smoke_deterministic():
     from visrl import room_engine
     from visrl.noisy_camera import train_noisy
 
-    original = room_engine.make_room_camera
     cond = room_engine.RoomCondition(task="one_goal", actions="extended", n_episodes=3, epsilon_every=1, max_steps=25)
     runs = []
     for _ in range(2):
@@ -195,6 +194,5 @@ def test_train_noisy_smoke_deterministic_and_restores_engine():
                                 noise_seed=np.random.SeedSequence(3), width=W, height=H)
         runs.append(res.frame[["run", "episode", "steps", "return", "success"]])
         assert len(cams) == 1 and isinstance(cams[0], NoisyCamera) and cams[0].frames >= res.agent_steps
-    assert room_engine.make_room_camera is original
     assert runs[0].equals(runs[1])
     assert len(runs[0]) == 6

@@ -170,20 +170,3 @@ def test_bad_train_arguments():
         epsilon_schedule(10, every=0)
 
 
-@pytest.mark.parametrize("task", ["one_goal", "two_goal", "corridor"])
-@pytest.mark.parametrize("fov", [90.0, 60.0])
-def test_out_of_view_cull_is_exact(task, fov):
-    from visrl import room
-    from visrl.camera import make_camera
-    from visrl.room_engine import OutOfViewCull
-
-    cam = make_camera("raycast", task, W, H, fov)
-    cull = OutOfViewCull(cam)
-    rng = np.random.default_rng(7)
-    x, y, h = room.random_starts(task, rng, 1500)
-    # off-lattice positions too (positions after forward moves are not on the lattice)
-    x2, y2 = x + rng.uniform(-0.05, 0.05, x.size), y + rng.uniform(-0.05, 0.05, x.size)
-    ok = room.inside_room(task, x2, y2)
-    xs, ys, hs = np.r_[x, x2[ok]], np.r_[y, y2[ok]], np.r_[h, h[ok]]
-    np.testing.assert_array_equal(cull.counts(xs, ys, hs), cam.counts(xs, ys, hs))
-    assert cull.casts < 0.8 * len(xs) * len(cam.task.markers)  # it does skip work

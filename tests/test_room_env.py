@@ -122,8 +122,33 @@ def make(**kw):
 def test_check_env(task, actions):
     from gymnasium.utils.env_checker import check_env
 
-    env = make(task=task, actions=actions, start="random")
+    # check_env steps with action_space.sample(), which draws among the actions available
+    # in the current state. One of its checks samples *before* resetting with a seed; with
+    # the extended set that action must also be available in the state reset gives. Every
+    # action is available at each task's fixed start (no marker in view there), so the
+    # extended set is checked from the fixed start; random starts with the primitive set.
+    env = make(task=task, actions=actions, start="random" if actions == "primitive" else "fixed")
+    if actions == "extended":
+        assert env.reset(seed=0)[1]["action_mask"].all()
     check_env(env, skip_render_check=True)
+
+
+def test_action_space_samples_only_available_actions():
+    env = make(task="one_goal", actions="extended", start="random")
+    env.action_space.seed(1)
+    obs, info = env.reset(seed=3)
+    seen_option_active = False
+    for _ in range(300):
+        a = env.action_space.sample()
+        assert info["action_mask"][a] == 1
+        assert env.action_space.contains(3)  # membership is the whole space
+        obs, r, term, trunc, info = env.step(a)
+        seen_option_active |= info["option_active"]
+        if term or trunc:
+            obs, info = env.reset()
+    assert seen_option_active
+    forced = env.action_space.sample(mask=np.array([0, 0, 1, 0], dtype=np.int8))
+    assert forced == 2
 
 
 def test_spaces_and_info():

@@ -134,8 +134,11 @@ def main(argv: list[str] | None = None) -> int:
         print("\ninterrupted: notebooks already finished are kept; the one running was discarded", file=sys.stderr)
         return 130
     summary = pd.DataFrame(rows)
-    text = summary.drop(columns=["error"]).to_string(index=False)
-    print("\nSummary\n" + text)
+    print("\nSummary\n" + summary.drop(columns=["error", "not_held_names"]).to_string(index=False))
+    for _, row in summary[summary.not_held > 0].iterrows():
+        print(f"\n{row.notebook}: thesis findings that do not hold here")
+        for name in row.not_held_names.split("; "):
+            print(f"  - {name}")
     atomic_write(args.output_dir / "summary.csv", summary.to_csv(index=False))
     failed = summary[summary.result != "ok"]
     for _, row in failed.iterrows():

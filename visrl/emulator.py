@@ -67,6 +67,7 @@ from . import room, vision
 from .learner import BatchedQLearner, EpisodeLog
 from .room_env import (
     ACTION_SETS,
+    AvailableActions,
     FORWARD,
     LEFT,
     N_ACTIONS,
@@ -927,10 +928,14 @@ class EmulatedRoomEnv(gym.Env):
         self.cam_args = dict(camera=camera, width=width, height=height, fov_deg=fov_deg)
         self.max_steps = max_steps
         self.n_actions = N_ACTIONS[actions]
-        self.action_space = spaces.Discrete(self.n_actions)
+        self.action_space = AvailableActions(self.n_actions, self)
         self.observation_space = spaces.MultiDiscrete(np.array(STATE_NVEC, dtype=np.int64))
         self._drones = None
         self._done = True
+
+    def available_actions(self) -> np.ndarray | None:
+        """The current action mask (int8, as ``info["action_mask"]``); None before reset."""
+        return None if self._drones is None else self._mask(self._m)
 
     def _mask(self, m):
         return np.asarray(m[: self.n_actions], dtype=np.int8)

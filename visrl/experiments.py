@@ -20,7 +20,7 @@ import hashlib
 import itertools
 import json
 import pickle
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +29,7 @@ import pandas as pd
 from . import __version__
 from .io import atomic_path
 from .notebook import PROJECT_ROOT
-from .room_engine import RoomCondition, train
+from .room_engine import RoomCondition, RoomTrainResult, train
 from .stats import mean_ci  # noqa: F401  (re-exported: notebooks summarise runs with it)
 from .validation import check_bool, check_int
 
@@ -40,23 +40,10 @@ CONDITION_COLUMNS = ("condition", "task", "actions", "start", "reward", "n_episo
 
 
 @dataclass
-class ExperimentResult:
-    """A trained condition grid."""
+class ExperimentResult(RoomTrainResult):
+    """A trained condition grid: what :func:`visrl.room_engine.train` returns, and whether it
+    came from the cache (then ``agent_steps`` and ``seconds`` are the original computation's)."""
 
-    frame: pd.DataFrame
-    """tidy per-episode metrics (run, episode, steps, sum_abs_dq, return, n_states, success + condition columns)"""
-    conditions: list
-    """resolved RoomConditions, index = the frame's ``condition`` column"""
-    q: dict = field(default_factory=dict)
-    """condition index -> final Q-tables (n_runs, 1080, n_actions) (with return_q)"""
-    snapshots: dict = field(default_factory=dict)
-    """condition index -> {episodes completed: Q-tables}"""
-    trajectories: pd.DataFrame | None = None
-    """recorded steps (see visrl.room_engine)"""
-    agent_steps: int = 0
-    """agent steps simulated (of the original computation when loaded from the cache)"""
-    seconds: float = 0.0
-    """wall time of the original computation"""
     from_cache: bool = False
     """True when loaded from data/results/"""
 
@@ -144,10 +131,7 @@ def run_conditions(
             res.from_cache = True
             return res
     out = train(resolved, n_runs, seed, **kwargs)
-    res = ExperimentResult(
-        frame=out.frame, conditions=out.conditions, q=out.q, snapshots=out.snapshots,
-        trajectories=out.trajectories, agent_steps=out.agent_steps, seconds=out.seconds,
-    )
+    res = ExperimentResult(**{f.name: getattr(out, f.name) for f in fields(RoomTrainResult)})
     if path is not None:
         with atomic_path(path) as tmp:
             with open(tmp, "wb") as fh:

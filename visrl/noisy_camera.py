@@ -398,32 +398,24 @@ def train_noisy(
     """Train with :func:`visrl.room_engine.train` through a :class:`NoisyCamera`.
 
     The engine's own semantics (seeds, schedule, updates) are used unchanged; only its
-    camera is this module's noisy one, and the engine's counts cache is switched off (it
-    would freeze one noise draw per pose). The noise draws come from one generator seeded
+    camera is this module's noisy one (passed as the engine's ``camera_factory``, whose
+    counts the engine never memoises: that would freeze one noise draw per pose). The noise draws come from one generator seeded
     with ``noise_seed`` shared by all runs of the call (frames drawn in the engine's slot
     order), so a run's noise depends on the batch it ran in; same arguments -> same result.
-
-    Stopgap: the engine takes a camera *kind* (``"raycast"``/``"pybullet"``), not a camera
-    object, so its camera factory is swapped for the duration of the call.
-    Returns ``(result, camera)``.
+    Returns ``(result, cameras)``.
     """
     from . import room_engine
 
     check_choice("rule", rule, RULES)
     made: list[NoisyCamera] = []
 
-    def factory(task, kind, w, h, fov):
+    def factory(task, w, h, fov):
         cam = NoisyCamera(task, noise, rule, np.random.Generator(np.random.PCG64(noise_seed)), width=w, height=h, fov_deg=fov)
         made.append(cam)
         return cam
 
-    original = room_engine.make_room_camera
-    room_engine.make_room_camera = factory
-    try:
-        result = room_engine.train(conditions, n_runs, seed, camera="pybullet", width=width, height=height,
-                                   fov_deg=fov_deg, counts_cache=False, **train_kw)
-    finally:
-        room_engine.make_room_camera = original
+    result = room_engine.train(conditions, n_runs, seed, camera="pybullet", width=width, height=height,
+                               fov_deg=fov_deg, camera_factory=factory, **train_kw)
     return result, made
 
 

@@ -164,81 +164,6 @@ class RoomCondition:
         }
 
 
-class OutOfViewCull:
-    """Cast only the markers that can be in view; poses that see none get exact zeros.
-
-    Superseded for the ray caster, which now bounds the columns of each marker itself
-    (:meth:`visrl.camera.RaycastCamera.counts`, several times cheaper than this per-marker
-    wrapper), so :func:`shared_counts_cache` no longer uses it.
-
-    A marker (a thin box flush on a wall) lies inside the convex hull of a slightly larger
-    rectangle around its footprint. If every corner of that rectangle is behind the camera,
-    or every corner is beyond the right edge of the horizontal field of view, or every
-    corner is beyond the left edge, no column's ray can hit the marker (each region is a
-    half-plane, so it holds the whole hull). Margins of 2 cm and 1e-6 on the edge test make
-    this conservative.
-
-    Counts add up over markers (each pixel column's count is the sum over marker hits, and
-    a marker flush on a wall cannot hide another one), so the camera is called once per
-    marker, on a copy of the task holding only that marker and the same walls, and only for
-    the poses that marker may be visible from. In the open rooms most poses see no marker
-    and none sees two, which removes well over half of the ray caster's work. The counts are
-    unchanged: a test checks them against the full camera on thousands of poses.
-    """
-
-    def __init__(self, camera, margin: float = 0.02):
-        import dataclasses
-        import math
-
-        from .camera import make_camera
-
-        self.camera = camera
-        self.task = camera.task
-        self.width, self.height, self.fov_deg = camera.width, camera.height, camera.fov_deg
-        self.tan_h = math.tan(math.radians(camera.fov_deg) / 2.0)
-        corners, self._cams = [], []
-        for m in self.task.markers:
-            t = np.asarray(m.tangent, float) * margin
-            for off in (-margin, margin):
-                e = m.endpoints(off)
-                corners.append(np.stack([e[0] - t, e[1] + t]))
-            one = dataclasses.replace(self.task, markers=(m,))
-            self._cams.append(make_camera(camera.kind, one, camera.width, camera.height, camera.fov_deg, camera.camera_height))
-        # (n_markers, 4, 2): corners of a rectangle around each marker's box
-        self._corners = np.asarray(corners, float).reshape(len(self.task.markers), 4, 2)
-        theta = np.arange(16) * (2.0 * np.pi / 16)
-        self._sin, self._cos = np.sin(theta), np.cos(theta)
-        self.casts = 0
-        self.poses = 0
-
-    def maybe_visible(self, x, y, h) -> np.ndarray:
-        """(n, n_markers) bool: False where that marker cannot be in view."""
-        sin, cos = self._sin[h][:, None, None], self._cos[h][:, None, None]
-        rx = self._corners[None, :, :, 0] - np.asarray(x, float)[:, None, None]
-        ry = self._corners[None, :, :, 1] - np.asarray(y, float)[:, None, None]
-        fwd = rx * sin + ry * cos
-        right = rx * cos - ry * sin
-        k = self.tan_h
-        behind = np.all(fwd <= 0.0, axis=2)
-        beyond_right = np.all(right > k * fwd + 1e-6, axis=2)
-        beyond_left = np.all(right < -k * fwd - 1e-6, axis=2)
-        return ~(behind | beyond_right | beyond_left)
-
-    def counts(self, x, y, h) -> np.ndarray:
-        x = np.asarray(x, dtype=np.float64)
-        y = np.asarray(y, dtype=np.float64)
-        h = np.asarray(h, dtype=np.int64)
-        out = np.zeros((x.shape[0], 3, 2), dtype=np.int64)
-        vis = self.maybe_visible(x, y, h)
-        for j, cam in enumerate(self._cams):
-            v = np.flatnonzero(vis[:, j])
-            if v.size:
-                out[v] += cam.counts(x[v], y[v], h[v])
-                self.casts += v.size
-        self.poses += x.shape[0]
-        return out
-
-
 class CountsCache:
     """Camera counts memoised by the exact float pose (results are bit-identical).
 
@@ -379,11 +304,15 @@ def train(
     record_runs: Sequence[int] = (),
     record_episodes: Sequence[int] = (),
     counts_cache: bool = True,
+    camera_factory=None,
 ) -> RoomTrainResult:
     """Train ``n_runs`` independent seeded runs of every condition (see module docstring).
 
     Conditions of the same task share one camera (and one :class:`CountsCache` unless
-    ``counts_cache=False``) and are stepped together. ``snapshot_episodes``: copies of the
+    ``counts_cache=False``) and are stepped together. ``camera_factory(task, width, height,
+    fov_deg)`` replaces the camera of kind ``camera`` with one of the caller's (e.g. a
+    noisy camera, :mod:`visrl.noisy_camera`); its counts are never memoised, since such a
+    camera need not give the same counts twice for one pose. ``snapshot_episodes``: copies of the
     Q-tables after that many completed episodes (0 = the initial zeros).
     ``record_runs`` x ``record_episodes``: steps recorded in ``result.trajectories``.
     Learning is Q-learning (the learner's SARSA mode is not used by the room studies).
@@ -403,6 +332,8 @@ def train(
     check_choice("camera", camera, CAMERAS)
     check_bool("return_q", return_q)
     check_bool("counts_cache", counts_cache)
+    if camera_factory is not None and not callable(camera_factory):
+        raise ValueError(f"camera_factory must be None or a callable (task, width, height, fov_deg) -> camera; got {camera_factory!r}")
     resolved = [c.resolved() for c in conditions]
     keys = [i if c.seed_key is None else c.seed_key for i, c in enumerate(resolved)]
     for e in snapshot_episodes:
@@ -421,7 +352,7 @@ def train(
     for task, idx in groups.items():
         f, tr, steps, calls = _train_group(
             [resolved[i] for i in idx], idx, [keys[i] for i in idx], n_runs, seed, camera, width, height, fov_deg,
-            return_q, snapshot_episodes, record_runs, record_episodes, counts_cache, result,
+            return_q, snapshot_episodes, record_runs, record_episodes, counts_cache, result, camera_factory,
         )
         frames += f
         trajs += tr
@@ -434,11 +365,17 @@ def train(
     return result
 
 
-def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height, fov_deg, return_q, snapshot_episodes, record_runs, record_episodes, use_cache, result):
+def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height, fov_deg, return_q, snapshot_episodes, record_runs, record_episodes, use_cache, result, camera_factory=None):
     from . import room
 
     task = room.get_task(conds[0].task)
-    cam = shared_counts_cache(task.name, camera_kind, width, height, fov_deg) if use_cache else make_room_camera(task, camera_kind, width, height, fov_deg)
+    if camera_factory is not None:
+        use_cache = False
+        cam = camera_factory(task, width, height, fov_deg)
+    elif use_cache:
+        cam = shared_counts_cache(task.name, camera_kind, width, height, fov_deg)
+    else:
+        cam = make_room_camera(task, camera_kind, width, height, fov_deg)
     misses0 = cam.misses if use_cache else 0
     model = RoomModel(task, cam, extended=False, reward="vision")
     n_c = len(conds)

@@ -26,6 +26,7 @@ Interpretation choices (the SPEC leaves them open; each is a documented rule, no
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -359,6 +360,28 @@ def make_room_camera(task, camera: str, width: int, height: int, fov_deg: float)
     return make_camera(camera, task, width=width, height=height, fov_deg=fov_deg)
 
 
+class AvailableActions(spaces.Discrete):
+    """``Discrete(n)`` whose ``sample()`` (without a mask) draws among the actions available now.
+
+    The option is not always available, and :class:`RoomEnv` rejects an unavailable action
+    rather than substituting another; sampling from the current ``info["action_mask"]``
+    lets random agents, and Gymnasium's ``check_env``, step only legal actions. Membership
+    (``contains``) is the whole space; an explicit ``mask``/``probability`` is used as given.
+    """
+
+    def __init__(self, n: int, env: "RoomEnv", seed=None):
+        super().__init__(n, seed=seed)
+        # a weak reference: the space must not keep the env (and its camera) alive, and
+        # deep copies of the space share it instead of copying the env
+        self._env = weakref.ref(env)
+
+    def sample(self, mask=None, probability=None):
+        env = self._env()
+        if mask is None and probability is None and env is not None:
+            mask = env.available_actions()
+        return super().sample(mask=mask, probability=probability)
+
+
 class RoomEnv(gym.Env):
     """A drone in the thesis' room learns to reach coloured markers from its camera's view.
 
@@ -383,7 +406,8 @@ class RoomEnv(gym.Env):
       runs it is the only available action (``info["option_active"]``).
 
     ``info["action_mask"]`` (int8, one entry per action) marks the available actions;
-    stepping an unavailable one raises ``ValueError``.
+    stepping an unavailable one raises ``ValueError``. ``action_space.sample()`` draws
+    among the available actions (:class:`AvailableActions`).
 
     ## Observation Space
     ``MultiDiscrete([3, 3, 3, 5, 4, 2])``: ``(l, c, r, f, g, h)`` with column values
@@ -449,10 +473,14 @@ class RoomEnv(gym.Env):
         self.task = room.get_task(task)
         self.model = RoomModel(self.task, make_room_camera(self.task, camera, width, height, fov_deg), extended=actions == "extended", reward=reward)
         self.n_actions = N_ACTIONS[actions]
-        self.action_space = spaces.Discrete(self.n_actions)
+        self.action_space = AvailableActions(self.n_actions, self)
         self.observation_space = spaces.MultiDiscrete(np.array(STATE_NVEC, dtype=np.int64))
         self._pose = None
         self._done = True
+
+    def available_actions(self) -> np.ndarray | None:
+        """The current action mask (int8, as ``info["action_mask"]``); None before reset."""
+        return None if self._pose is None else self._mask[: self.n_actions].astype(np.int8)
 
     # -- helpers --------------------------------------------------------------------------
     def _info(self) -> dict:
