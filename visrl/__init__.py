@@ -9,6 +9,12 @@ towards coloured markers with tabular Q-learning. Where to find things:
 - ``visrl.vision``: the colour-threshold encoder (RGB and YUV rules) and the state tuple.
 - ``visrl.learner``: tabular Q-learning / SARSA batched over independent runs.
 - ``visrl.room_env``, ``visrl.room_engine``, ``visrl.experiments``: learning in the room.
+- ``visrl.controllers``, ``visrl.autopilot``: the rule-based controller and the position autopilot.
+- ``visrl.corridor``: the corridor study's condition and baseline.
+- ``visrl.noise``, ``visrl.noisy_camera``: the camera noise model and the noisy pybullet camera.
+- ``visrl.emulator``, ``visrl.flightlog``, ``visrl.calibration``, ``visrl.flights``: the flight-test
+  emulator, MAVLink logs (write and read), noise calibration from real logs, the committed logs.
+- ``visrl.stats``: confidence intervals and permutation tests over runs; ``visrl.plots.*``: figures.
 - ``visrl.batch`` (``python -m visrl.batch``) runs every notebook; ``visrl.bench`` measures speed.
 """
 

@@ -26,7 +26,6 @@ SECTIONS = {
     "camera": "visrl.camera",
     "room": "visrl.room_engine",
     "noisy_camera": "visrl.noisy_camera",
-    "emulator": "visrl.emulator",
 }
 
 
