@@ -1,0 +1,49 @@
+"""The tables behind notebook 03's figures (greedy actions per state, outliers, final block)."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from visrl.plots.options import final_block_episodes, greedy_action_shares, greedy_actions, outlier_table
+from visrl.vision import state_index
+
+BLIND = int(state_index(np.array([0, 0, 0, 0, 0, 0])))  # nothing seen: the option is available
+RED_CENTRE = int(state_index(np.array([0, 1, 0, 1, 0, 0])))  # option unavailable
+
+
+def test_greedy_actions_masks_the_option_and_marks_unseen_states():
+    q = np.zeros((2, 1080, 4))
+    q[0, BLIND] = [-5.0, -3.0, -4.0, -1.0]  # option best where available
+    q[0, RED_CENTRE] = [-2.0, -3.0, -3.0, 9.0]  # the 9 sits on an unavailable option
+    q[1, BLIND] = [-1.0, -1.0, -2.0, -3.0]  # tie between forward and left -> forward
+    g = greedy_actions(q, extended=True)
+    assert g[0, BLIND] == 3 and g[0, RED_CENTRE] == 0 and g[1, BLIND] == 0
+    assert g[1, RED_CENTRE] == -1  # never updated in run 1
+    assert greedy_actions(q[:, :, :3], extended=False)[0, BLIND] == 1  # primitive set: no option
+    with pytest.raises(ValueError, match="q must have shape"):
+        greedy_actions(np.zeros((1080, 4)), extended=True)
+
+
+def test_greedy_action_shares_sum_to_one():
+    q = np.zeros((4, 1080, 4))
+    q[:3, BLIND, 2] = 1.0  # three runs turn right, one never saw the state
+    shares = greedy_action_shares(q, extended=True).set_index("state")
+    row = shares.loc[BLIND]
+    assert row.right == 0.75 and row.unseen == 0.25 and row.n_runs_seen == 3
+    assert row[["forward", "left", "right", "option", "unseen"]].sum() == pytest.approx(1.0)
+    assert row.state_string == "0,0,0;0;0;0"
+
+
+def test_final_block_and_tukey_outliers():
+    frame = pd.DataFrame({
+        "task": "one_goal", "condition": np.repeat([0, 1], 10), "actions": np.repeat(["primitive", "extended"], 10),
+        "episode": np.tile(np.arange(10), 2), "steps": np.r_[np.full(10, 14), [14] * 9 + [400]],
+        "success": True,
+    })
+    final = final_block_episodes(frame, fraction=0.2)
+    assert sorted(final.episode.unique()) == [8, 9] and len(final) == 4
+    table = outlier_table(final).set_index("actions")
+    assert table.loc["extended", "n_outliers"] == 1 and table.loc["primitive", "n_outliers"] == 0
+    assert table.loc["extended", "max"] == 400
+    with pytest.raises(ValueError, match="frame must have the columns"):
+        final_block_episodes(frame.drop(columns="condition"))
