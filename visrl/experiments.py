@@ -30,7 +30,7 @@ from . import __version__
 from .io import atomic_path
 from .notebook import PROJECT_ROOT
 from .room_engine import RoomCondition, RoomTrainResult, train
-from .stats import mean_ci  # noqa: F401  (re-exported: notebooks summarise runs with it)
+from .stats import mean_ci
 from .validation import check_bool, check_int
 
 RESULTS_DIR = PROJECT_ROOT / "data" / "results"

@@ -268,7 +268,7 @@ def offset_table(study: pd.DataFrame, reference: str = "simulation", block: int 
     """Per variant: total training steps, final steps (mean of the last ``block`` episodes)
     and flight hours per run, as means over runs with 95% CIs, and the offset from
     ``reference`` paired by run (same seeds) with its CI."""
-    from .plots.common import mean_ci
+    from .stats import mean_ci
 
     per_run = _per_run(study, block)
     ref = per_run[per_run.variant == reference].set_index("run")
@@ -304,7 +304,7 @@ def effect_table(study: pd.DataFrame, block: int = 10) -> pd.DataFrame:
     """Paired (same seeds) differences between variants with 95% CIs, for total training
     steps, final steps and flight hours per run; ``share_of_offset`` is the effect divided by
     the whole sim-to-real offset, given only where that offset's CI excludes 0."""
-    from .plots.common import mean_ci
+    from .stats import mean_ci
 
     per_run = _per_run(study, block).set_index(["variant", "run"])
     have = set(per_run.index.get_level_values(0))

@@ -1,4 +1,4 @@
-"""Statistics shared by the figure modules: per-run block means and confidence intervals over runs."""
+"""Per-run block means and summaries over runs shared by the figure modules (intervals: visrl.stats)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-# the interval helpers live in visrl.stats; imported here for the figure modules
-from ..stats import mean_ci, t_quantile_975  # noqa: F401
+from ..stats import mean_ci
 
 
 def run_means(frame: pd.DataFrame, value: str, by: Sequence[str] = ()) -> pd.DataFrame:

@@ -19,7 +19,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from .common import block_curves, mean_ci
+from ..stats import mean_ci
+from .common import block_curves
 
 SOURCE_COLOURS = {
     "simulation": "tab:blue", "emulated flight": "tab:red", "no delay": "tab:green",
