@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from visrl.autopilot import (
+from visrl.room.autopilot import (
     AutopilotParams,
     StepDurations,
     agent_time,
@@ -145,7 +145,7 @@ def test_bad_mission_and_unreachable_goal():
 def test_episode_times_from_trajectories():
     import pandas as pd
 
-    from visrl.autopilot import episode_times
+    from visrl.room.autopilot import episode_times
 
     traj = pd.DataFrame({
         "condition": [0] * 6, "run": [0, 0, 0, 1, 1, 1], "episode": [4] * 6, "step": [0, 1, 2, 0, 1, 2],

@@ -1,4 +1,4 @@
-"""Motion-noise calibration from flight logs (visrl.calibration)."""
+"""Motion-noise calibration from flight logs (visrl.flight.calibration)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from visrl import calibration as cal
-from visrl import flightlog as fl
+from visrl.flight import calibration as cal
+from visrl.flight import flightlog as fl
 
 from test_flightlog import _df_binary  # noqa: E402  (tests/ is on sys.path under pytest)
 

@@ -1,12 +1,12 @@
-"""Tests of the corridor study helpers (visrl.corridor)."""
+"""Tests of the corridor study helpers (visrl.room.corridor)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from visrl.corridor import corridor_condition, rule_based_corridor
-from visrl.room import get_task, random_starts
+from visrl.room.corridor import corridor_condition, rule_based_corridor
+from visrl.room.tasks import get_task, random_starts
 
 
 def test_corridor_condition_is_the_spec_schedule():

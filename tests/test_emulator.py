@@ -1,4 +1,4 @@
-"""Emulated flight test (visrl.emulator) and the flight-log generator (visrl.flights)."""
+"""Emulated flight test (visrl.flight.emulator) and the flight-log generator (visrl.flight.flights)."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from visrl import emulator as em
-from visrl import flightlog as fl
-from visrl import room
-from visrl.room_engine import RoomCondition, train
+from visrl.flight import emulator as em
+from visrl.flight import flightlog as fl
+from visrl.room import tasks as room
+from visrl.room.engine import RoomCondition, train
 
 
 def _only(**on):
@@ -210,7 +210,7 @@ def test_flight_logs_match_the_flight(tmp_path):
 
 
 def test_camera_noise_part_smoke():
-    from visrl.noise import preset
+    from visrl.vision.noise import preset
 
     p = replace(em.EmulatorParams(), camera=em.CameraModel(enabled=True, noise=preset(0.3), width=80, height=60))
     res = em.fly(1, 0, n_episodes=1, max_steps=6, params=p)
@@ -218,7 +218,7 @@ def test_camera_noise_part_smoke():
 
 
 def test_generated_flights_match_committed(tmp_path):
-    from visrl import flights
+    from visrl.flight import flights
 
     committed = flights.default_dir() / "manifest.json"
     manifest = flights.generate(tmp_path, seed=0)
@@ -232,7 +232,7 @@ def test_generated_flights_match_committed(tmp_path):
 
 
 def test_analysis_helpers(tmp_path):
-    from visrl import flights
+    from visrl.flight import flights
 
     paths = [tmp_path / f"r{i}.tlog" for i in range(2)]
     res = em.fly(2, 2, n_episodes=3, epsilon_every=1, log_paths=paths)

@@ -2,7 +2,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from visrl.experiments import (
+from visrl.analysis.experiments import (
     cache_key,
     condition_grid,
     final_performance,
@@ -11,7 +11,7 @@ from visrl.experiments import (
     run_conditions,
     total_training_steps,
 )
-from visrl.room_engine import RoomCondition
+from visrl.room.engine import RoomCondition
 
 W, H = 160, 120
 

@@ -1,4 +1,4 @@
-"""MAVLink 2 tlog writer and the tlog / DataFlash reader (visrl.flightlog)."""
+"""MAVLink 2 tlog writer and the tlog / DataFlash reader (visrl.flight.flightlog)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from visrl import flightlog as fl
+from visrl.flight import flightlog as fl
 
 REAL = {p.name: p for p in fl.real_log_paths()}
 TLOG = "dronekit_flight_replay_flight.tlog"

@@ -11,9 +11,9 @@ import nbformat
 import pytest
 
 from visrl import batch
-from visrl.io import atomic_path, atomic_write
-from visrl.notebook import Findings, pick, resolve_quick
-from visrl.validation import check_choice, check_int, check_probability, check_range
+from visrl.core.io import atomic_path, atomic_write
+from visrl.core.notebook import Findings, pick, resolve_quick
+from visrl.core.validation import check_choice, check_int, check_probability, check_range
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
@@ -114,8 +114,8 @@ def _tiny_notebook(folder: Path, body: str) -> Path:
 def test_batch_runs_a_notebook_and_reads_its_findings(tmp_path):
     book = _tiny_notebook(tmp_path, textwrap.dedent(
         """
-        from visrl.notebook import Findings, resolve_quick
-        from visrl.validation import check_int
+        from visrl.core.notebook import Findings, resolve_quick
+        from visrl.core.validation import check_int
         check_int("seed", seed, min_value=0)
         q = resolve_quick(quick)
         f = Findings("01")

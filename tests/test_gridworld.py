@@ -3,7 +3,7 @@ import pandas as pd
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from visrl.gridworld import (
+from visrl.gridworld.world import (
     FORWARD,
     TURN_LEFT,
     TURN_RIGHT,
@@ -15,10 +15,10 @@ from visrl.gridworld import (
     GridWorldParams,
     centre_cell,
 )
-from visrl.gridworld_engine import Condition, episode_blocks, last_episodes, run_conditions, run_gridworld
-from visrl.gridworld_reference import run_reference
-from visrl.learner import BatchedQLearner, EpisodeLog
-from visrl.seeding import run_seed_sequences, split_run_seed
+from visrl.gridworld.engine import Condition, episode_blocks, last_episodes, run_conditions, run_gridworld
+from visrl.gridworld.reference import run_reference
+from visrl.learning.learner import BatchedQLearner, EpisodeLog
+from visrl.core.seeding import run_seed_sequences, split_run_seed
 
 N, E, S, W = range(4)
 

@@ -1,11 +1,11 @@
-"""Tests of the camera noise model (visrl.noise)."""
+"""Tests of the camera noise model (visrl.vision.noise)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from visrl.noise import (
+from visrl.vision.noise import (
     PRESET_COMPONENTS,
     CameraNoise,
     apply_motion_blur,

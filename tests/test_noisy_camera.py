@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from visrl.noise import CameraNoise, preset
-from visrl.noisy_camera import (
+from visrl.vision.noise import CameraNoise, preset
+from visrl.vision.noisy_camera import (
     NoisyCamera,
     confusion,
     detection_poses,
@@ -17,7 +17,7 @@ from visrl.noisy_camera import (
     prf,
     summarize_detection,
 )
-from visrl.room import Task, get_task
+from visrl.room.tasks import Task, get_task
 
 W, H = 48, 36  # tiny renders keep the tests fast
 
@@ -29,7 +29,7 @@ def task():
 
 @pytest.fixture(scope="module")
 def base(task):
-    from visrl.camera import make_camera
+    from visrl.vision.cameras.factory import make_camera
 
     cam = make_camera("pybullet", task, width=W, height=H)
     yield cam
@@ -44,7 +44,7 @@ def make(task, base, noise=None, rule="rgb", seed=0, **kw):
 
 
 def test_perfect_camera_equals_pybullet_camera(task, base):
-    from visrl.camera import make_camera
+    from visrl.vision.cameras.factory import make_camera
 
     for rule in ("rgb", "yuv"):
         ref = make_camera("pybullet", task, width=W, height=H, rule=rule)
@@ -184,8 +184,8 @@ def test_detection_poses_face_the_marker(task):
 
 
 def test_train_noisy_smoke_deterministic():
-    from visrl import room_engine
-    from visrl.noisy_camera import train_noisy
+    from visrl.room import engine as room_engine
+    from visrl.vision.noisy_camera import train_noisy
 
     cond = room_engine.RoomCondition(task="one_goal", actions="extended", n_episodes=3, epsilon_every=1, max_steps=25)
     runs = []

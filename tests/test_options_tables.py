@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 
 from visrl.plots.options import final_block_episodes, greedy_action_shares, greedy_actions, outlier_table
-from visrl.vision import state_index
+from visrl.vision.encoder import state_index
 
 BLIND = int(state_index(np.array([0, 0, 0, 0, 0, 0])))  # nothing seen: the option is available
 RED_CENTRE = int(state_index(np.array([0, 1, 0, 1, 0, 0])))  # option unavailable

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from visrl import room
-from visrl.camera import RaycastCamera, agreement_poses
+from visrl.room import tasks as room
+from visrl.vision.cameras import RaycastCamera
+from visrl.vision.cameras.agreement import agreement_poses
 
 
 def reference_counts(cam: RaycastCamera, x, y, h=None, heading_rad=None) -> np.ndarray:

@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from visrl.learner import BatchedQLearner
-from visrl.room_engine import CountsCache, RoomCondition, epsilon_schedule, train
-from visrl.room_env import N_STATES, OPTION, RoomEnv
-from visrl.seeding import make_rng, run_seed_sequences, split_run_seed
+from visrl.learning.learner import BatchedQLearner
+from visrl.room.engine import CountsCache, RoomCondition, epsilon_schedule, train
+from visrl.room.env import N_STATES, OPTION, RoomEnv
+from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
 
 W, H = 160, 120  # small camera: fast tests, thresholds scale with the resolution
 
@@ -119,8 +119,8 @@ def test_epsilon_schedules_of_the_spec():
 
 
 def test_counts_cache_is_exact():
-    from visrl import room
-    from visrl.camera import make_camera
+    from visrl.room import tasks as room
+    from visrl.vision.cameras.factory import make_camera
 
     cam = make_camera("raycast", "two_goal", W, H)
     cache = CountsCache(cam, max_entries=50)

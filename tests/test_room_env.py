@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from visrl.room_env import (
+from visrl.room.env import (
     LEFT,
     OPTION,
     RIGHT,
@@ -187,8 +187,8 @@ def test_same_seed_same_episode():
 
 
 def test_random_starts_follow_the_room_draw_order():
-    from visrl import room
-    from visrl.seeding import make_rng
+    from visrl.room import tasks as room
+    from visrl.core.seeding import make_rng
 
     env = make(task="two_goal", start="random")
     env.np_random = make_rng(np.random.SeedSequence(9))
@@ -202,7 +202,7 @@ def test_random_starts_follow_the_room_draw_order():
 
 def test_reward_matches_hand_computation_on_real_steps():
     """Recompute every step's reward from the counts the env reports (SPEC formula)."""
-    from visrl.vision import Thresholds, column_values
+    from visrl.vision.encoder import Thresholds, column_values
 
     th = Thresholds.scaled(W, H)
     env = make(task="two_goal", actions="extended", start="random")
@@ -271,7 +271,7 @@ def test_option_runs_until_a_colour_is_seen():
     obs, info = env.reset()  # centre facing North: nothing in view
     assert obs[:3].tolist() == [0, 0, 0] and info["action_mask"].tolist() == [1, 1, 1, 1]
     obs, r, term, trunc, info = env.step(OPTION)
-    from visrl.vision import Thresholds
+    from visrl.vision.encoder import Thresholds
 
     unit = Thresholds.scaled(W, H).fraction_unit
     assert r == pytest.approx(-15 + 2 * info["counts"][:, 0].sum() / unit)  # an option step costs like a turn
@@ -313,9 +313,10 @@ def test_bad_input():
 
 
 def test_model_state_equals_vision_encode_state():
-    from visrl import room, vision
-    from visrl.camera import make_camera
-    from visrl.room_env import RoomModel
+    from visrl.room import tasks as room
+    from visrl.vision import encoder as vision
+    from visrl.vision.cameras.factory import make_camera
+    from visrl.room.env import RoomModel
 
     task = room.get_task("corridor")
     cam = make_camera("raycast", task, W, H)

@@ -1,11 +1,12 @@
-"""RoomModel's inline encoder and masks against visrl.vision's functions and the public step rules."""
+"""RoomModel's inline encoder and masks against visrl.vision.encoder's functions and the public step rules."""
 
 import numpy as np
 import pytest
 
-from visrl import room, vision
-from visrl.camera import make_camera
-from visrl.room_env import RoomModel, action_masks, room_reward, state_masks, update_goals
+from visrl.room import tasks as room
+from visrl.vision import encoder as vision
+from visrl.vision.cameras.factory import make_camera
+from visrl.room.env import RoomModel, action_masks, room_reward, state_masks, update_goals
 
 
 @pytest.mark.parametrize("task", ["one_goal", "two_goal", "corridor"])

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from visrl.seeding import run_seed_sequences
-from visrl.stats import mean_ci, permutation_f_test, t_quantile
+from visrl.core.seeding import run_seed_sequences
+from visrl.core.stats import mean_ci, permutation_f_test, t_quantile
 
 
 def test_t_quantile_matches_tables():

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from .io import atomic_write
+from visrl.core.io import atomic_write
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = ROOT / "notebooks"

@@ -22,10 +22,10 @@ import numpy as np
 
 # (section, module holding `bench(quick)`)
 SECTIONS = {
-    "gridworld": "visrl.gridworld_engine",
-    "camera": "visrl.camera",
-    "room": "visrl.room_engine",
-    "noisy_camera": "visrl.noisy_camera",
+    "gridworld": "visrl.gridworld.engine",
+    "camera": "visrl.vision.cameras.bench",
+    "room": "visrl.room.engine",
+    "noisy_camera": "visrl.vision.noisy_camera",
 }
 
 

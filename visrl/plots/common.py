@@ -1,4 +1,4 @@
-"""Per-run block means and summaries over runs shared by the figure modules (intervals: visrl.stats)."""
+"""Per-run block means and summaries over runs shared by the figure modules (intervals: visrl.core.stats)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from ..stats import mean_ci
+from visrl.core.stats import mean_ci
 
 
 def run_means(frame: pd.DataFrame, value: str, by: Sequence[str] = ()) -> pd.DataFrame:

@@ -33,7 +33,7 @@ def prf_curves(
 ):
     """Grid of panels: rows = metrics, columns = camera components; x = strength.
 
-    ``summary`` is :func:`visrl.noisy_camera.summarize_detection`'s table.
+    ``summary`` is :func:`visrl.vision.noisy_camera.summarize_detection`'s table.
     """
     fig, axes = plt.subplots(len(metrics), len(components), figsize=(2.8 * len(components), 2.4 * len(metrics)),
                              sharex=True, sharey=True, squeeze=False)

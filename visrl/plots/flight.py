@@ -19,8 +19,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from ..stats import mean_ci
-from .common import block_curves
+from visrl.core.stats import mean_ci
+from visrl.plots.common import block_curves
 
 SOURCE_COLOURS = {
     "simulation": "tab:blue", "emulated flight": "tab:red", "no delay": "tab:green",
@@ -72,7 +72,7 @@ def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str
 
 
 def _draw_room(ax, task) -> None:
-    from .. import room
+    from visrl.room import tasks as room
 
     task = room.get_task(task)
     for x1, y1, x2, y2 in task.walls:

@@ -13,8 +13,8 @@ import numpy as np
 import pandas as pd
 import seaborn as sns
 
-from ..gridworld import GridWorld
-from .common import block_curves, run_means, summarize_runs
+from visrl.gridworld.world import GridWorld
+from visrl.plots.common import block_curves, run_means, summarize_runs
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum of |dQ| per episode", "return": "return"}
 # arrow (dx, dy) in plot coordinates (y up = North) for a North-facing agent

@@ -11,7 +11,7 @@ Tables (computed from the engine's tidy frame and Q-tables; the figures draw the
   action is forward / left / right / option, or that never visited the state.
 - :func:`consistency_table` / :func:`modal_share_by_state`: how often runs agree on a
   state's greedy action, and with the rule-based controller.
-- :func:`sensitivity_table` (significance: :func:`visrl.stats.permutation_f_test`): mean and 95% interval per
+- :func:`sensitivity_table` (significance: :func:`visrl.core.stats.permutation_f_test`): mean and 95% interval per
   parameter value, and a seeded permutation test of "the value makes no difference".
 
 Figures:
@@ -32,7 +32,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from ..validation import check_int, check_range
+from visrl.core.validation import check_int, check_range
 
 ACTION_LABELS = ("forward", "left", "right", "option")
 ACTION_COLOURS = {"forward": "tab:green", "left": "tab:blue", "right": "tab:orange", "option": "tab:purple", "unseen": "0.8"}
@@ -48,7 +48,7 @@ def blind_fraction_table(tasks: Sequence[str], headings: Sequence[int] = tuple(r
     values). One row per (task, heading) plus a row ``heading=-1`` per task for all listed
     headings together. Columns: task, heading, n_poses, nothing_seen.
     """
-    from .room import blind_map_data
+    from visrl.plots.room import blind_map_data
 
     rows = []
     for t in tasks:
@@ -65,13 +65,13 @@ def final_block_episodes(frame: pd.DataFrame, fraction: float = 0.2) -> pd.DataF
     """The episodes of each condition's last ``fraction`` of training (the fully greedy block).
 
     A condition is identified by ``task`` and ``condition`` together, so frames of several
-    :func:`visrl.experiments.run_conditions` calls (whose condition numbers restart at 0)
+    :func:`visrl.analysis.experiments.run_conditions` calls (whose condition numbers restart at 0)
     can be concatenated.
     """
     check_range("fraction", fraction, 0.0, 1.0, lo_open=True)
     need = {"task", "condition", "episode", "steps"}
     if not need <= set(frame.columns):
-        raise ValueError(f"frame must have the columns {sorted(need)} (a frame from visrl.experiments.run_conditions)")
+        raise ValueError(f"frame must have the columns {sorted(need)} (a frame from visrl.analysis.experiments.run_conditions)")
     n_ep = frame.groupby(["task", "condition"])["episode"].transform("max") + 1
     first = n_ep - np.maximum((n_ep * fraction).round().astype(int), 1)
     return frame[frame["episode"] >= first].copy()
@@ -109,8 +109,8 @@ def greedy_actions(q: np.ndarray, extended: bool) -> np.ndarray:
     Available actions: forward/left/right, and the option only with ``extended`` and every
     column 0. Ties go to the lowest index, as in the learner.
     """
-    from ..room_env import state_masks
-    from ..vision import state_from_index
+    from visrl.room.env import state_masks
+    from visrl.vision.encoder import state_from_index
 
     q = np.asarray(q, dtype=float)
     if q.ndim != 3:
@@ -129,7 +129,7 @@ def greedy_action_shares(q: np.ndarray, extended: bool, states: Sequence[int] | 
     ``states``: state indices to list (default: every state some run visited). Columns:
     state, state_string, n_runs_seen, forward, left, right, option, unseen (shares sum to 1).
     """
-    from ..vision import state_from_index, state_string
+    from visrl.vision.encoder import state_from_index, state_string
 
     g = greedy_actions(q, extended)
     n_runs = g.shape[0]
@@ -156,8 +156,8 @@ def consistency_table(shares: pd.DataFrame, n_goals: int, min_seen_share: float 
     action equals the rule-based controller's, with the option counted as a right turn when
     comparing to the rule's "turn right until seen").
     """
-    from ..controllers import OPTION, RIGHT, rule_actions
-    from ..vision import state_from_index
+    from visrl.room.controllers import OPTION, RIGHT, rule_actions
+    from visrl.vision.encoder import state_from_index
 
     check_range("min_seen_share", min_seen_share, 0.0, 1.0)
     seen = 1.0 - shares["unseen"].to_numpy()
@@ -185,7 +185,7 @@ def modal_share_by_state(shares: pd.DataFrame, states: Sequence[int]) -> pd.Seri
 
 def sensitivity_table(per_run: pd.DataFrame, param: str, metric: str, level: float = 0.95) -> pd.DataFrame:
     """Mean, normal-approximation interval, sd and median of ``metric`` over runs for each value of ``param``."""
-    from ..stats import mean_ci
+    from visrl.core.stats import mean_ci
 
     for c in (param, metric):
         if c not in per_run.columns:
@@ -235,8 +235,8 @@ def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | N
     on the union of their states, one panel each. A black dot marks the rule-based
     controller's action for the state (on top of the bar segment it would be).
     """
-    from ..controllers import OPTION, RIGHT, rule_actions
-    from ..vision import state_from_index
+    from visrl.room.controllers import OPTION, RIGHT, rule_actions
+    from visrl.vision.encoder import state_from_index
 
     labels = list(shares_by_scheme)
     states = sorted(set().union(*(set(t["state"]) for t in shares_by_scheme.values())))
@@ -247,7 +247,7 @@ def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | N
             for s, u in zip(t["state"], t["unseen"]):
                 seen[s] += 1 - u
         states = sorted(sorted(states, key=lambda s: -seen[s])[:max_states])
-    from ..vision import state_string
+    from visrl.vision.encoder import state_string
 
     names = [state_string(state_from_index(s)) for s in states]
     rule = rule_actions(state_from_index(np.array(states)), n_goals)
@@ -285,7 +285,7 @@ def penalty_curves(frame: pd.DataFrame, block: dict, metric: str = "steps"):
     goal, 100 two goals), then the mean over runs (the grouped run means) and its interval,
     so the band shows run-to-run variation.
     """
-    from ..stats import mean_ci
+    from visrl.core.stats import mean_ci
 
     tasks = list(dict.fromkeys(frame["task"]))
     fig, axes = plt.subplots(1, len(tasks), figsize=(4.5 * len(tasks), 3.4), squeeze=False)

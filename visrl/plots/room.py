@@ -17,9 +17,9 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ..room import N_HEADINGS, Task, get_task, in_flight_area, inside_room
-from ..validation import check_choice, check_range
-from ..vision import RULES, Thresholds, encode_state, mask_third_counts, pixel_masks, state_string
+from visrl.room.tasks import N_HEADINGS, Task, get_task, in_flight_area, inside_room
+from visrl.core.validation import check_choice, check_range
+from visrl.vision.encoder import RULES, Thresholds, encode_state, mask_third_counts, pixel_masks, state_string
 
 #: A few instructive poses (x, y, heading index) per task: nothing seen, far, near, off-centre.
 EXAMPLE_POSES = {
@@ -54,7 +54,7 @@ def what_the_drone_sees(
     ``camera``: an existing pybullet camera of this task to render with (else one is made
     and closed). States assume no goal visited and no wall hit.
     """
-    from ..camera import make_camera
+    from visrl.vision.cameras.factory import make_camera
 
     task = get_task(task)
     check_choice("rule", rule, RULES)
@@ -103,9 +103,9 @@ def blind_map_data(
     ``seen`` has shape (len(headings), len(ys), len(xs)); positions outside the flight area
     are masked (``np.ma``). Uses the ray-cast camera and the encoder's column values.
     """
-    from ..camera import make_camera
-    from ..room import check_headings
-    from ..vision import column_values
+    from visrl.vision.cameras.factory import make_camera
+    from visrl.room.tasks import check_headings
+    from visrl.vision.encoder import column_values
 
     task = get_task(task)
     check_range("spacing", spacing, 0.01, 1.0)
@@ -175,8 +175,8 @@ def write_room_figures(figures_dir: str | os.PathLike, width: int = 800, height:
     Files: ``room_what_the_drone_sees_<task>.png`` and ``room_blind_map_one_goal.png``
     (atomic writes). Returns the paths.
     """
-    from ..notebook import save_figure
-    from ..room import TASK_NAMES
+    from visrl.core.notebook import save_figure
+    from visrl.room.tasks import TASK_NAMES
 
     paths = []
     for task in TASK_NAMES:

@@ -1,0 +1,118 @@
+"""Seeded random streams: one ``SeedSequence`` per run, split into an agent and an env stream.
+
+Every experiment in visrl derives its randomness from a single integer seed:
+
+    SeedSequence(seed, spawn_key=(condition,)).spawn(n_runs)   # one child per run
+    child.spawn(2) -> (agent stream, env stream)
+
+The agent stream feeds the learner's epsilon-greedy choices, the env stream the
+environment (random starts, noise). Keeping them apart means that changing, say, the
+start mode does not shift the agent's random numbers. ``UniformStreams`` serves the agent
+streams to a batch of runs without a Python call per draw, and yields exactly the same
+numbers as drawing one at a time from ``np.random.default_rng(agent_ss)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from visrl.core.validation import check_int
+
+
+def run_seed_sequences(seed: int, n_runs: int, condition: int = 0) -> list[np.random.SeedSequence]:
+    """One independent ``SeedSequence`` per run of condition ``condition``."""
+    check_int("seed", seed, min_value=0)
+    check_int("n_runs", n_runs, min_value=1)
+    check_int("condition", condition, min_value=0)
+    return np.random.SeedSequence(seed, spawn_key=(condition,)).spawn(n_runs)
+
+
+def split_run_seed(ss: np.random.SeedSequence) -> tuple[np.random.SeedSequence, np.random.SeedSequence]:
+    """Split a run's ``SeedSequence`` into (agent stream, env stream).
+
+    ``spawn`` advances the parent's child counter, so this derives the children from the
+    parent's entropy and spawn key instead: calling it twice gives the same pair.
+    """
+    key = tuple(ss.spawn_key)
+    return (
+        np.random.SeedSequence(ss.entropy, spawn_key=key + (0,), pool_size=ss.pool_size),
+        np.random.SeedSequence(ss.entropy, spawn_key=key + (1,), pool_size=ss.pool_size),
+    )
+
+
+def make_rng(ss: np.random.SeedSequence) -> np.random.Generator:
+    """The Generator used for a stream everywhere in visrl (PCG64)."""
+    return np.random.Generator(np.random.PCG64(ss))
+
+
+class UniformStreams:
+    """Per-run uniform [0, 1) draws, buffered so a batch of runs draws without a Python loop.
+
+    Parameters
+    ----------
+    seed_seqs:
+        One ``SeedSequence`` per run.
+    chunk:
+        How many draws each run's buffer holds. Refills take ``chunk * width`` numbers at
+        once from the run's own generator, which gives the same sequence as single draws
+        (PCG64 makes one double per 64-bit output), so the buffering never changes results.
+    width:
+        Numbers per draw: ``draw`` returns shape (k,) for width 1, else (k, width), the
+        ``width`` numbers being consecutive in the run's stream.
+
+    While every draw is for all runs (``runs=None``), the runs' positions stay equal and a
+    draw is one contiguous slice ("lockstep"); the first draw for a subset of runs switches
+    to per-run positions for good. Both paths give the same numbers.
+    """
+
+    def __init__(self, seed_seqs: Sequence[np.random.SeedSequence], chunk: int = 4096, width: int = 1):
+        check_int("chunk", chunk, min_value=1)
+        check_int("width", width, min_value=1)
+        self._rngs = [make_rng(ss) for ss in seed_seqs]
+        self.n_runs = len(self._rngs)
+        self.width = width
+        self._chunk = chunk
+        # layout (chunk, run, width): lockstep draws are contiguous rows
+        self._buf = np.empty((chunk, self.n_runs, width))
+        for i in range(self.n_runs):
+            self._refill(i)
+        self._lockstep = True
+        self._p = 0  # shared position while in lockstep
+        self._pos = np.zeros(self.n_runs, dtype=np.int64)
+
+    def _refill(self, run: int) -> None:
+        self._buf[:, run, :] = self._rngs[run].random((self._chunk, self.width))
+
+    def _shape(self, out: np.ndarray) -> np.ndarray:
+        return out[:, 0] if self.width == 1 else out
+
+    def draw(self, runs: np.ndarray | None = None) -> np.ndarray:
+        """``width`` uniform numbers for each listed run (all runs when ``runs`` is None).
+
+        ``runs`` must not list a run twice (each listed run advances by one draw).
+        """
+        if runs is None and self._lockstep:
+            out = self._buf[self._p].copy()
+            self._p += 1
+            if self._p == self._chunk:
+                for i in range(self.n_runs):
+                    self._refill(i)
+                self._p = 0
+            return self._shape(out)
+        if self._lockstep:  # leave lockstep: per-run positions from now on
+            self._lockstep = False
+            self._pos[:] = self._p
+        if runs is None:
+            runs = np.arange(self.n_runs)
+        runs = np.asarray(runs, dtype=np.int64)
+        pos = self._pos[runs]
+        out = self._buf[pos, runs]
+        pos += 1
+        self._pos[runs] = pos
+        if pos.size and pos.max() == self._chunk:
+            for i in runs[pos == self._chunk]:  # rare: once every `chunk` draws per run
+                self._refill(i)
+                self._pos[i] = 0
+        return self._shape(out)

@@ -1,0 +1,1 @@
+"""Flight tests: the emulator, MAVLink flight logs, calibration from real logs, the emulated flights."""

@@ -1,0 +1,361 @@
+"""Generate the emulated flight-test logs that notebook 06 analyses by default (``data/flights/``).
+
+    python -m visrl.flight.flights                 # writes data/flights/ (about 4 MB, a few seconds)
+    python -m visrl.flight.flights --check         # regenerates in a temp folder, compares hashes
+
+Contents (SPEC section 7; one MAVLink 2 tlog per flight, see :mod:`visrl.flight.flightlog`):
+
+- ``train_run{0..4}.tlog``: experiment (a), learning in emulated flight: one goal, fixed
+  start, extended actions, 100 episodes, epsilon 0.6 -> 1.0 (+0.05 every 10 episodes),
+  default :class:`visrl.flight.emulator.EmulatorParams` (calibrated motion noise, delayed
+  perception), 5 seeded runs of :func:`visrl.flight.emulator.fly` (seed ``seed``, seed key 0);
+- ``val_ep{060,120,180,240,300}.tlog``: experiment (b), transfer: a 300-episode simulated
+  training (:func:`visrl.room.engine.train`, same task, run 0 of seed ``seed``) saves its
+  Q-table after 60, 120, ..., 300 episodes; each is flown greedily (epsilon 1, learning
+  frozen) for 10 episodes on the emulated drone (seed key = the episode number);
+- ``manifest.json``: the command, parameters, package version, and per file its size,
+  SHA-256 and episode count.
+
+Everything is seeded, and the log writer uses a fixed start time, so the same command gives
+byte-identical files.
+
+Analysis helpers for notebook 06 (they work on any log with the agent's records, e.g. one
+recorded on a real drone): :func:`episodes_from_logs`, :func:`trajectory_by_episode`,
+:func:`simulated_training`, :func:`variant_study` (experiment (a) at many runs and the
+ablations (c)), :func:`transfer_study` (experiment (b) at many runs) and
+:func:`offset_table` and :func:`effect_table` (paired differences that split the sim-to-real
+offset into motion noise, delay and the fix).
+
+Choice (reconstruction): the flights use the extended action set (with the option). With
+primitive actions the first simulated episodes from the fixed start take about 1,500
+steps (an hour and more of real flight), which a battery-powered drone could not fly; the
+extended agent's first episodes take tens of steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from visrl import __version__
+from visrl.flight.emulator import EmulatorParams, fly
+from visrl.core.io import atomic_write
+from visrl.core.validation import check_int
+
+CHECKPOINTS = (60, 120, 180, 240, 300)
+FLIGHT_TASK = dict(task="one_goal", actions="extended", start="fixed")
+N_TRAIN_RUNS = 5
+N_TRAIN_EPISODES = 100
+N_VALIDATION_EPISODES = 10
+TELEMETRY_HZ = 1.0
+
+
+def default_dir() -> Path:
+    """``data/flights`` in the project root."""
+    return Path(__file__).resolve().parents[2] / "data" / "flights"
+
+
+def train_log_names(n_runs: int = N_TRAIN_RUNS) -> list[str]:
+    return [f"train_run{i}.tlog" for i in range(n_runs)]
+
+
+def validation_log_names() -> dict[int, str]:
+    return {e: f"val_ep{e:03d}.tlog" for e in CHECKPOINTS}
+
+
+def simulated_snapshots(seed: int = 0, n_runs: int = 1, checkpoints=CHECKPOINTS) -> dict[int, np.ndarray]:
+    """Q-tables (n_runs, 1080, 4) of a 300-episode simulated training after each checkpoint."""
+    from visrl.room.engine import RoomCondition, train
+
+    cond = RoomCondition(n_episodes=max(checkpoints), **FLIGHT_TASK)
+    res = train([cond], n_runs=n_runs, seed=seed, snapshot_episodes=tuple(checkpoints))
+    snaps = next(iter(res.snapshots.values()))
+    return {int(e): snaps[e] for e in checkpoints}
+
+
+def fly_validation(q: np.ndarray, checkpoint: int, seed: int = 0, params: EmulatorParams | None = None,
+                   n_episodes: int = N_VALIDATION_EPISODES, log_paths=None):
+    """Greedy, frozen-Q flights of the Q-tables ``q`` (n, 1080, 4) on the emulated drone."""
+    return fly(q.shape[0], seed, n_episodes=n_episodes, q_init=q, learn=False, epsilon_start=1.0, epsilon_step=0.0,
+               params=params, seed_key=int(checkpoint), log_paths=log_paths, telemetry_hz=TELEMETRY_HZ, **FLIGHT_TASK)
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def generate(out_dir: str | Path | None = None, seed: int = 0) -> dict:
+    """Write every flight log and the manifest into ``out_dir``; return the manifest."""
+    check_int("seed", seed, min_value=0)
+    out = default_dir() if out_dir is None else Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {}
+    train_paths = [out / n for n in train_log_names()]
+    res = fly(N_TRAIN_RUNS, seed, n_episodes=N_TRAIN_EPISODES, epsilon_start=0.6, epsilon_step=0.05, epsilon_every=10,
+              log_paths=train_paths, telemetry_hz=TELEMETRY_HZ, seed_key=0, **FLIGHT_TASK)
+    for i, p in enumerate(train_paths):
+        files[p.name] = {"experiment": "a", "run": i, "episodes": N_TRAIN_EPISODES,
+                         "agent_steps": int(res.frame.loc[res.frame.run == i, "steps"].sum())}
+    snaps = simulated_snapshots(seed)
+    for e, name in validation_log_names().items():
+        r = fly_validation(snaps[e], e, seed, log_paths=[out / name])
+        files[name] = {"experiment": "b", "checkpoint": e, "episodes": N_VALIDATION_EPISODES,
+                       "agent_steps": int(r.frame["steps"].sum())}
+    for name, info in files.items():
+        p = out / name
+        info["bytes"] = p.stat().st_size
+        info["sha256"] = _sha256(p)
+    manifest = {
+        "command": f"python -m visrl.flight.flights --seed {seed}",
+        "visrl_version": __version__,
+        "seed": seed,
+        "flight_task": FLIGHT_TASK,
+        "telemetry_hz": TELEMETRY_HZ,
+        "emulator": "visrl.flight.emulator.EmulatorParams() defaults",
+        "checkpoints": list(CHECKPOINTS),
+        "total_bytes": int(sum(f["bytes"] for f in files.values())),
+        "files": files,
+    }
+    atomic_write(out / "manifest.json", json.dumps(manifest, indent=2) + "\n")
+    return manifest
+
+
+# ---------------------------------------------------------------------------------------------
+# analysis (notebook 06)
+# ---------------------------------------------------------------------------------------------
+
+
+def episodes_from_logs(paths) -> pd.DataFrame:
+    """Per-episode frame read from flight logs: run (file index), episode (0-based), steps,
+    return, success, flight_s (first to last agent record), file."""
+    from visrl.flight.flightlog import read_log
+
+    frames = []
+    for run, path in enumerate(paths):
+        log = read_log(path, types={"NAMED_VALUE_INT", "NAMED_VALUE_FLOAT", "STATUSTEXT"})
+        ep = log.episodes()
+        if "success" not in ep.columns:  # a log without the end-of-episode STATUSTEXT
+            ep["success"] = np.nan
+        st = log.steps()
+        span = st.groupby("episode")["time"].agg(["min", "max"])
+        ep = ep.assign(run=run, file=Path(path).name, flight_s=(ep["episode"].map(span["max"]) - ep["episode"].map(span["min"])).to_numpy())
+        ep["episode"] = ep["episode"] - ep["episode"].min()
+        frames.append(ep)
+    return pd.concat(frames, ignore_index=True)
+
+
+def trajectory_by_episode(path) -> pd.DataFrame:
+    """A log's trajectory with the agent's episode of each sample (samples between episodes
+    dropped) and room coordinates: room_x = east (NED y), room_y = north (NED x); t from the
+    log's first sample."""
+    from visrl.flight.flightlog import read_log
+
+    log = read_log(path)
+    traj = log.trajectory()
+    ep = log.episodes()
+    t = traj["time"].to_numpy()
+    episode = np.full(t.size, -1)
+    starts = ep["start"].to_numpy() if "start" in ep.columns else np.full(len(ep), np.nan)
+    ends = ep["end"].to_numpy() if "end" in ep.columns else np.full(len(ep), np.nan)
+    for e, a, b in zip(ep["episode"].to_numpy(), starts, ends):
+        if np.isfinite(a) and np.isfinite(b):
+            episode[(t >= a) & (t <= b)] = e
+    out = traj.assign(episode=episode, room_x=traj["y"], room_y=traj["x"], t=t - t[0])
+    return out[out["episode"] >= 0].reset_index(drop=True)
+
+
+def simulated_training(n_runs: int, seed: int = 0, n_episodes: int = N_TRAIN_EPISODES, **cond) -> pd.DataFrame:
+    """The simulated agent (room engine) on the flight task: per-episode frame."""
+    from visrl.room.engine import RoomCondition, train
+
+    c = RoomCondition(n_episodes=n_episodes, epsilon_every=max(1, n_episodes // 10), **{**FLIGHT_TASK, **cond})
+    return train([c], n_runs=n_runs, seed=seed).frame.assign(variant="simulation")
+
+
+VARIANTS = {
+    "simulation": EmulatorParams.ideal(),
+    "emulated flight": EmulatorParams(),
+    "no delay": EmulatorParams().with_parts(delay=False),
+    "delay + wait fix": EmulatorParams().with_parts(wait_for_fresh=True),
+    "delay only": EmulatorParams.ideal().with_parts(delay=True),
+}
+"""Experiment (a) and the ablations (c): the ideal emulator equals the simulation; "emulated
+flight" has every default part; "no delay" keeps the motion noise but reads a frame taken at
+the action's end; "delay + wait fix" waits for a fresh frame; "delay only" is the delay
+without motion noise."""
+
+
+MOTION_VARIANTS = {
+    "heading error only": EmulatorParams.ideal().with_parts(heading=True),
+    "position error only": EmulatorParams.ideal().with_parts(position=True),
+    "yaw drift only": EmulatorParams.ideal().with_parts(yaw_drift=True),
+}
+"""One motion-noise part at a time (no delay), to see which part moves the step counts."""
+
+
+def camera_variants(strength: float = 0.5) -> dict[str, EmulatorParams]:
+    """Noisy vision: the default emulated flight seen through the reduced-resolution pybullet
+    camera and the YUV rule, once with a perfect camera model and once with
+    :func:`visrl.vision.noise.preset` at ``strength`` (so the pair isolates the camera noise)."""
+    from dataclasses import replace
+
+    from visrl.flight.emulator import CameraModel
+    from visrl.vision.noise import CameraNoise, preset
+
+    base = EmulatorParams()
+    return {
+        "clean camera": replace(base, camera=CameraModel(enabled=True, noise=CameraNoise())),
+        "noisy camera": replace(base, camera=CameraModel(enabled=True, noise=preset(strength))),
+    }
+
+
+def variant_study(n_runs: int, seed: int = 0, variants=None, n_episodes: int = N_TRAIN_EPISODES) -> pd.DataFrame:
+    """Train ``n_runs`` runs of every variant with the same seeds (paired comparison).
+
+    Same seed and seed key for every variant: the agents draw the same random numbers and
+    the emulator the same noise (its draws do not depend on which parts are on), so the
+    variants differ only by what the parts do.
+    """
+    variants = VARIANTS if variants is None else variants
+    frames = []
+    for name, params in variants.items():
+        r = fly(n_runs, seed, n_episodes=n_episodes, epsilon_start=0.6, epsilon_step=0.05,
+                epsilon_every=max(1, n_episodes // 10), params=params, seed_key=0, **FLIGHT_TASK)
+        frames.append(r.frame.assign(variant=name))
+    return pd.concat(frames, ignore_index=True)
+
+
+def transfer_study(n_sim_runs: int, seed: int = 0, n_flights: int = N_VALIDATION_EPISODES, checkpoints=CHECKPOINTS,
+                   params: EmulatorParams | None = None) -> pd.DataFrame:
+    """Experiment (b) at scale: Q-tables of ``n_sim_runs`` simulated trainings, each flown
+    ``n_flights`` greedy episodes on the emulated drone and in simulation (ideal emulator,
+    same seeds); plus the simulated training's own steps over the 30 episodes before each
+    checkpoint ("the same training region").
+
+    Rows: checkpoint, run, flight, steps, success, where ("emulated" | "simulated" |
+    "training").
+    """
+    from visrl.room.engine import RoomCondition, train
+
+    cond = RoomCondition(n_episodes=max(checkpoints), **FLIGHT_TASK)
+    res = train([cond], n_runs=n_sim_runs, seed=seed, snapshot_episodes=tuple(checkpoints))
+    snaps = next(iter(res.snapshots.values()))
+    rows = []
+    for e in checkpoints:
+        for where, p in (("emulated", EmulatorParams() if params is None else params), ("simulated", EmulatorParams.ideal())):
+            r = fly_validation(snaps[e], e, seed, params=p, n_episodes=n_flights)
+            rows.append(r.frame[["run", "episode", "steps", "success"]].rename(columns={"episode": "flight"}).assign(checkpoint=e, where=where))
+        region = res.frame[(res.frame.episode >= e - 30) & (res.frame.episode < e)]
+        rows.append(region[["run", "episode", "steps", "success"]].rename(columns={"episode": "flight"}).assign(checkpoint=e, where="training"))
+    return pd.concat(rows, ignore_index=True)
+
+
+def _per_run(study: pd.DataFrame, block: int) -> pd.DataFrame:
+    last = study["episode"].max() - block + 1
+    per_run = study.groupby(["variant", "run"], sort=False).agg(total=("steps", "sum"), flight_s=("flight_s", "sum")).reset_index()
+    fin = study[study.episode >= last].groupby(["variant", "run"], sort=False)["steps"].mean().rename("final").reset_index()
+    return per_run.merge(fin, on=["variant", "run"])
+
+
+def offset_table(study: pd.DataFrame, reference: str = "simulation", block: int = 10) -> pd.DataFrame:
+    """Per variant: total training steps, final steps (mean of the last ``block`` episodes)
+    and flight hours per run, as means over runs with 95% CIs, and the offset from
+    ``reference`` paired by run (same seeds) with its CI."""
+    from visrl.core.stats import mean_ci
+
+    per_run = _per_run(study, block)
+    ref = per_run[per_run.variant == reference].set_index("run")
+    rows = []
+    for v, g in per_run.groupby("variant", sort=False):
+        g = g.set_index("run")
+        row = {"variant": v, "n_runs": len(g)}
+        for col in ("total", "final"):
+            m, lo, hi = mean_ci(g[col])
+            d, dlo, dhi = mean_ci(g[col] - ref.loc[g.index, col])
+            row.update({f"{col}_mean": m, f"{col}_lo": lo, f"{col}_hi": hi,
+                        f"{col}_offset": d, f"{col}_offset_lo": dlo, f"{col}_offset_hi": dhi})
+        row["flight_h_per_run"] = g["flight_s"].mean() / 3600.0
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+EFFECTS = (
+    ("motion noise", "no delay", "simulation"),
+    ("delayed perception", "emulated flight", "no delay"),
+    ("wait-for-a-fresh-frame fix", "delay + wait fix", "emulated flight"),
+    ("delay without motion noise", "delay only", "simulation"),
+    ("heading error alone", "heading error only", "simulation"),
+    ("position error alone", "position error only", "simulation"),
+    ("yaw drift alone", "yaw drift only", "simulation"),
+    ("camera noise", "noisy camera", "clean camera"),
+    ("all parts (sim-to-real offset)", "emulated flight", "simulation"),
+)
+"""(effect, variant, minus variant): paired differences that split the sim-to-real offset."""
+
+
+def effect_table(study: pd.DataFrame, block: int = 10) -> pd.DataFrame:
+    """Paired (same seeds) differences between variants with 95% CIs, for total training
+    steps, final steps and flight hours per run; ``share_of_offset`` is the effect divided by
+    the whole sim-to-real offset, given only where that offset's CI excludes 0."""
+    from visrl.core.stats import mean_ci
+
+    per_run = _per_run(study, block).set_index(["variant", "run"])
+    have = set(per_run.index.get_level_values(0))
+    rows = []
+    for name, a, b in EFFECTS:
+        if a not in have or b not in have:
+            continue
+        da, db = per_run.loc[a], per_run.loc[b]
+        runs = da.index.intersection(db.index)
+        row = {"effect": name, "variant": a, "minus": b, "n_runs": len(runs)}
+        for col in ("total", "final", "flight_s"):
+            m, lo, hi = mean_ci(da.loc[runs, col] - db.loc[runs, col])
+            scale = 3600.0 if col == "flight_s" else 1.0
+            key = "flight_h" if col == "flight_s" else col
+            row.update({f"{key}_diff": m / scale, f"{key}_lo": lo / scale, f"{key}_hi": hi / scale})
+        rows.append(row)
+    out = pd.DataFrame(rows)
+    if len(out) and (out.effect == EFFECTS[-1][0]).any():
+        off = out.set_index("effect").loc[EFFECTS[-1][0]]
+        for col in ("total", "final"):
+            significant = np.isfinite(off[f"{col}_lo"]) and (off[f"{col}_lo"] > 0 or off[f"{col}_hi"] < 0)
+            out[f"{col}_share_of_offset"] = out[f"{col}_diff"] / off[f"{col}_diff"] if significant else np.nan
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m visrl.flight.flights", description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=None, help="output folder (default: data/flights in the project)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--check", action="store_true", help="regenerate in a temp folder and compare with --out")
+    args = parser.parse_args(argv)
+    out = default_dir() if args.out is None else Path(args.out)
+    if args.check:
+        with tempfile.TemporaryDirectory() as tmp:
+            fresh = generate(tmp, args.seed)
+            try:
+                old = json.loads((out / "manifest.json").read_text())
+            except (OSError, ValueError) as exc:
+                print(f"error: cannot read {out / 'manifest.json'}: {exc}", file=sys.stderr)
+                return 2
+            bad = [n for n, f in fresh["files"].items() if old["files"].get(n, {}).get("sha256") != f["sha256"]]
+            bad += [n for n in fresh["files"] if not (out / n).is_file() or _sha256(out / n) != fresh["files"][n]["sha256"]]
+            if bad:
+                print(f"differ: {sorted(set(bad))}")
+                return 1
+            print(f"{len(fresh['files'])} logs identical to {out}")
+            return 0
+    manifest = generate(out, args.seed)
+    print(f"wrote {len(manifest['files'])} logs to {out} ({manifest['total_bytes'] / 1e6:.2f} MB)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,256 @@
+"""A straightforward per-step pure-Python gridworld learner: the cross-check and the benchmark baseline.
+
+It re-implements the rules of SPEC section 1 directly (position, heading, vision cells
+looked up in a dict, SPEC state strings as keys of a dict Q-table) instead of using
+:class:`visrl.gridworld.world.GridWorld`'s tables, so agreeing with the batched engine checks
+both. It draws its uniforms from the same per-run agent stream as
+:class:`visrl.learning.learner.BatchedQLearner` (two per decision, in the same order) and does the
+same float arithmetic, so with the same seeds it reproduces the engine's trajectories
+and Q-values exactly.
+
+``bench(quick)`` measures both on the issue's workload (9 x 9, two goals, vis0 vision
+states, 50 runs x 500 episodes, epsilon 0.6, alpha 0.3, gamma 0.95).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from visrl.gridworld.world import (
+    ACTION_SETS,
+    HEADINGS,
+    OBJECT_SIGNATURES,
+    SIG_BASE,
+    SIG_EMPTY,
+    SIG_GOAL1,
+    SIG_GOAL2,
+    SIG_WALL,
+    VISION_LAYOUTS,
+    GridWorldParams,
+    centre_cell,
+    env_rng,
+    validate_params,
+)
+from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
+from visrl.core.validation import check_choice, check_int, check_probability
+
+_DELTAS = ((-1, 0), (0, 1), (1, 0), (0, -1))  # N E S W as (d_row, d_col)
+
+
+@dataclass
+class ReferenceResult:
+    """Per-episode metrics (lists, one entry per episode) and the dict Q-table of one run."""
+
+    steps: list[int]
+    returns: list[float]
+    sum_abs_dq: list[float]
+    n_states: list[int]
+    success: list[bool]
+    Q: dict[str, list[float]]
+    trajectory: list[tuple[str, int, float]] | None
+    """(state string, action, reward) of every step when asked for, else None."""
+
+
+class _Uniforms:
+    """The run's agent stream, read in chunks (same numbers as single draws)."""
+
+    def __init__(self, ss: np.random.SeedSequence, chunk: int = 4096):
+        self._rng, self._chunk = make_rng(ss), chunk
+        self._buf: list[float] = []
+        self._i = 0
+
+    def next(self) -> float:
+        if self._i == len(self._buf):
+            self._buf, self._i = self._rng.random(self._chunk).tolist(), 0
+        u = self._buf[self._i]
+        self._i += 1
+        return u
+
+
+def run_reference(
+    params: GridWorldParams,
+    n_episodes: int,
+    *,
+    alpha: float,
+    gamma: float,
+    epsilon: float,
+    agent_ss: np.random.SeedSequence,
+    env_ss: np.random.SeedSequence,
+    method: str = "q",
+    record: bool = False,
+) -> ReferenceResult:
+    """Train one run for ``n_episodes`` with the rules written out step by step.
+
+    Q-learning or SARSA, Q initialised to 0 (a state's row is created when the state is
+    first seen), epsilon = probability of the greedy action, greedy ties to the lowest
+    action index. The SARSA next action is chosen before the update, also on a truncated
+    last step (then it is drawn and discarded, as in the engine).
+    """
+    validate_params(params)
+    check_int("n_episodes", n_episodes, min_value=1)
+    check_probability("alpha", alpha)
+    check_probability("gamma", gamma)
+    check_probability("epsilon", epsilon)
+    check_choice("method", method, ("q", "sarsa"))
+    p = params
+    size, n_act = p.size, ACTION_SETS[p.actions]
+    goals = [tuple(g) for g in (p.goals if p.task == "two_goals" else p.goals[:1])]
+    n_goals = len(goals)
+    vision_reward = (p.reward if p.reward is not None else p.state) == "vision"
+    layout = VISION_LAYOUTS[p.layout]
+    offsets = list(zip(layout.offsets, layout.rewards))
+    absolute = p.state == "absolute"
+    outside = SIG_WALL if p.wall_detection else SIG_EMPTY
+    start = centre_cell(size)
+    sig: dict[tuple[int, int], int] = {}
+    if p.show_base:
+        sig[start] = SIG_BASE
+    for o, s in zip(p.objects, OBJECT_SIGNATURES):
+        sig[tuple(o)] = s
+    sig[tuple(p.goals[1])] = SIG_GOAL2
+    sig[tuple(p.goals[0])] = SIG_GOAL1  # goal 1 wins a shared cell
+    if p.start == "fixed":
+        starts = [(start[0], start[1], 0)]
+    else:
+        goal_cells = {tuple(g) for g in p.goals}
+        starts = [
+            (r, c, h) for r in range(1, size + 1) for c in range(1, size + 1) if (r, c) not in goal_cells for h in range(4)
+        ]
+    rng_env = env_rng(env_ss)
+    uni = _Uniforms(agent_ss)
+
+    def view(r, c, h):
+        (fr, fc), (rr, rc) = _DELTAS[h], _DELTAS[(h + 1) % 4]
+        cells = [(r + ah * fr + rt * rr, c + ah * fc + rt * rc) for (ah, rt), _ in offsets]
+        return cells
+
+    def key(r, c, h, visited):
+        vis = "".join("1" if v else "0" for v in visited)
+        if absolute:
+            return f"{HEADINGS[h]}{r:02d}{c:02d}-{vis}"
+        digits = "".join(
+            str(sig.get((vr, vc), SIG_EMPTY)) if 1 <= vr <= size and 1 <= vc <= size else str(outside)
+            for vr, vc in view(r, c, h)
+        )
+        return f"{HEADINGS[h]}{digits}-{vis}"
+
+    Q: dict[str, list[float]] = {}
+    zero = [0.0] * n_act
+
+    def select(s):
+        u1, u2 = uni.next(), uni.next()
+        row = Q.get(s)
+        if row is None:
+            row = Q[s] = zero.copy()
+        if u1 < epsilon:
+            return row.index(max(row))  # first maximum: lowest index among ties
+        return min(int(u2 * n_act), n_act - 1)
+
+    def step(r, c, h, visited, a):
+        """The rules: next (r, c, h, visited), reward, terminal."""
+        reward = p.step_reward
+        if a in (1, 2):  # turns
+            h = (h + (1 if a == 2 else -1)) % 4
+        else:
+            (fr, fc), (rr, rc) = _DELTAS[h], _DELTAS[(h + 1) % 4]
+            ah, rt = {0: (1, 0), 3: (-1, 0), 4: (0, -1), 5: (0, 1)}[a]
+            nr, nc = r + ah * fr + rt * rr, c + ah * fc + rt * rc
+            if 1 <= nr <= size and 1 <= nc <= size:
+                r, c = nr, nc
+            else:
+                reward += p.wall_reward
+        visited = list(visited)
+        for i, g in enumerate(goals):
+            if (r, c) == g and not visited[i]:
+                visited[i] = True
+                reward += p.goal_reward
+        if vision_reward:
+            cells = view(r, c, h)
+            for (cell, (_, cell_r)) in zip(cells, offsets):
+                if any(cell == g and not visited[i] for i, g in enumerate(goals)):
+                    reward += cell_r
+        return r, c, h, visited, reward, all(visited)
+
+    out = ReferenceResult([], [], [], [], [], Q, [] if record else None)
+    for _ in range(n_episodes):
+        i = 0 if len(starts) == 1 else int(rng_env.integers(len(starts)))
+        r, c, h = starts[i]
+        visited = [False] * n_goals
+        s = key(r, c, h, visited)
+        a = select(s)
+        steps, ret, dq_sum, terminal = 0, 0.0, 0.0, False
+        while True:
+            r, c, h, visited, reward, terminal = step(r, c, h, visited, a)
+            s2 = key(r, c, h, visited)
+            steps += 1
+            truncated = not terminal and steps >= p.max_steps
+            a2 = None
+            if method == "sarsa" and not terminal:
+                a2 = select(s2)
+            row2 = Q.get(s2)
+            if row2 is None:
+                row2 = Q[s2] = zero.copy()
+            if terminal:
+                boot = 0.0
+            elif method == "q":
+                boot = max(row2)
+            else:
+                boot = row2[a2]
+            row = Q[s]
+            target = reward + gamma * boot
+            delta = alpha * (target - row[a])
+            row[a] += delta
+            if record:
+                out.trajectory.append((s, a, reward))
+            ret += reward
+            dq_sum += abs(delta)
+            if terminal or truncated:
+                break
+            s = s2
+            a = a2 if method == "sarsa" else select(s)
+        out.steps.append(steps)
+        out.returns.append(ret)
+        out.sum_abs_dq.append(dq_sum)
+        out.n_states.append(len(Q))
+        out.success.append(terminal)
+    return out
+
+
+BENCH_PARAMS = GridWorldParams(size=9, task="two_goals", layout="vis0", state="vision")
+
+
+def bench(quick: bool) -> dict[str, float]:
+    """Agent-steps per second of the batched engine and of this reference, same workload.
+
+    Full: 50 runs x 500 episodes (the issue's workload) for the engine; the reference runs
+    the same runs' episodes one after another for a fixed share of them (its speed per
+    step does not depend on how many runs follow). Quick: 20 runs x 100 episodes.
+    """
+    from visrl.gridworld.engine import run_gridworld  # late import: the engine imports nothing from here
+
+    n_runs, n_episodes = (20, 100) if quick else (50, 500)
+    hp = dict(alpha=0.3, gamma=0.95, epsilon=0.6)
+    seeds = run_seed_sequences(2024, n_runs)
+    t0 = time.perf_counter()
+    res = run_gridworld(BENCH_PARAMS, n_episodes, seed_seqs=seeds, **hp)
+    t_batch = time.perf_counter() - t0
+    batched_steps = int(res.frame["steps"].sum())
+
+    ref_runs = 2 if quick else 5
+    t0 = time.perf_counter()
+    ref_steps = 0
+    for ss in seeds[:ref_runs]:
+        agent_ss, env_ss = split_run_seed(ss)
+        rr = run_reference(BENCH_PARAMS, n_episodes, agent_ss=agent_ss, env_ss=env_ss, **hp)
+        ref_steps += sum(rr.steps)
+    t_ref = time.perf_counter() - t0
+    batched = batched_steps / t_batch
+    reference = ref_steps / t_ref
+    return {
+        "gridworld.batched_steps_per_s": batched,
+        "gridworld.reference_steps_per_s": reference,
+        "gridworld.ratio": batched / reference,
+    }

@@ -1,0 +1,464 @@
+"""The thesis' gridworld (SPEC section 1): worlds, vision layouts, states, rewards and a transition table.
+
+Everything about one world is precomputed once by :class:`GridWorld` over its
+*configurations* ``(row, col, heading, visited)``: the next configuration, reward, wall hit
+and terminal flag of every (configuration, action), and the compact state id of every
+configuration for the absolute and the vision state kinds. A step of the single env
+(:class:`GridWorldEnv`) or of the batched engine (:mod:`visrl.gridworld.engine`) is then a
+few table look-ups, and both share exactly the same rules.
+
+Conventions
+-----------
+- Cells are ``(row, col)`` counted from 1, row 1 at the top (North). Headings are indices
+  0..3 for ``N, E, S, W``; "right" of heading ``h`` is heading ``h + 1``.
+- Configuration id: ``((row0 * size + col0) * 4 + heading) * 2**n_goals + visited`` with
+  0-based row/col and ``visited`` a bit mask, bit ``i`` set when task goal ``i + 1`` has been
+  entered. In the one-goal task only goal 1 counts (``n_goals = 1``).
+- State strings (used for display and for the reference learner's dict keys): the SPEC's
+  heading-and-position or heading-and-vision part, a dash, then the visited string with one
+  character per task goal in goal order, e.g. ``N0203-00`` (absolute, nothing visited yet),
+  ``E0230-10`` (vision: goal 1 two cells ahead, goal 2 one ahead-left, goal 1 visited) and
+  ``N0000-0`` in the one-goal task.
+- Goals stay visible after they have been visited (they are markers on the floor); the
+  visited string tells the two situations apart, and rewards only count unvisited goals.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from visrl.core.seeding import make_rng
+from visrl.core.validation import check_bool, check_choice, check_int, check_range
+
+HEADINGS = "NESW"
+#: (d_row, d_col) of one step ahead for each heading; row grows to the South.
+HEADING_DELTAS = np.array([(-1, 0), (0, 1), (1, 0), (0, -1)], dtype=np.int64)
+
+FORWARD, TURN_LEFT, TURN_RIGHT, BACKWARD, STRAFE_LEFT, STRAFE_RIGHT = range(6)
+ACTION_NAMES = ("forward", "turn_left", "turn_right", "backward", "strafe_left", "strafe_right")
+ACTION_SETS = {"baseline": 3, "extended": 6}  # the first n actions of ACTION_NAMES
+
+SIG_EMPTY, SIG_BASE, SIG_GOAL1, SIG_GOAL2, SIG_WALL = 0, 1, 2, 3, 8
+OBJECT_SIGNATURES = (4, 5)  # extra recognisable objects, in the order they are given
+
+TASKS = ("two_goals", "one_goal")
+STATE_KINDS = ("vision", "absolute")
+REWARD_SCHEMES = ("vision", "absolute")
+START_MODES = ("fixed", "random")
+
+
+@dataclass(frozen=True)
+class VisionLayout:
+    """Vision cells as data: offsets relative to the agent and the reward of each cell."""
+
+    name: str
+    """Name used in parameters and tables."""
+    offsets: tuple[tuple[int, int], ...]
+    """(ahead, right) offset of each vision cell, in cell order (cell 1 first)."""
+    rewards: tuple[float, ...]
+    """Vision-scheme reward of each cell when it holds an unvisited goal."""
+
+    def __post_init__(self):
+        if len(self.offsets) != len(self.rewards) or not self.offsets:
+            raise ValueError("layout offsets and rewards must be non-empty and of equal length")
+        if (0, 0) in self.offsets:
+            raise ValueError("layout offsets must not include the agent's own cell (0, 0)")
+
+
+#: The two layouts of the SPEC (reconstruction: the thesis' figure is not available).
+VISION_LAYOUTS = {
+    "vis0": VisionLayout("vis0", ((1, 0), (2, 0), (1, -1), (1, 1)), (0.75, 0.5, 0.25, 0.25)),
+    "vis1": VisionLayout("vis1", ((1, 0), (2, 0), (1, -1), (1, 1), (3, 0)), (0.75, 0.5, 0.25, 0.25, 0.1)),
+}
+
+
+@dataclass(frozen=True)
+class GridWorldParams:
+    """Everything that defines one gridworld task."""
+
+    size: int = 9
+    """Side of the square world in cells (3..99; 9, 20, 40 and 60 in the studies)."""
+    goals: tuple[tuple[int, int], tuple[int, int]] = ((2, 3), (7, 7))
+    """Goal 1 (signature 2) and goal 2 (signature 3), (row, col) from 1."""
+    task: str = "two_goals"
+    """"two_goals": visit both; "one_goal": visit goal 1 (goal 2 stays visible, earns nothing)."""
+    objects: tuple[tuple[int, int], ...] = ()
+    """Extra recognisable objects (signatures 4 and 5 in this order), at most two."""
+    show_base: bool = False
+    """Whether the start cell is recognisable (signature 1); needs start="fixed"."""
+    wall_detection: bool = False
+    """Whether a vision cell outside the grid shows signature 8 (else 0)."""
+    layout: str = "vis0"
+    """Vision layout name, a key of VISION_LAYOUTS."""
+    actions: str = "baseline"
+    """"baseline" (forward, turn left, turn right) or "extended" (+ backward, strafe left/right)."""
+    state: str = "vision"
+    """State kind the agent observes: "vision" or "absolute"."""
+    reward: str | None = None
+    """Reward scheme "vision" or "absolute"; None uses the one matching ``state``."""
+    start: str = "fixed"
+    """"fixed": centre cell (rounded down) heading North (reconstruction); "random": any goal-free cell and heading."""
+    max_steps: int = 5000
+    """Step limit of an episode (truncation, not terminal)."""
+    step_reward: float = -0.1
+    """Reward of every action."""
+    wall_reward: float = -1.0
+    """Added to the step reward when a translation is refused at the border."""
+    goal_reward: float = 1.0
+    """Reward for entering an unvisited goal's cell."""
+
+
+def centre_cell(size: int) -> tuple[int, int]:
+    """The fixed start: the centre cell, rounded down, as (row, col) from 1."""
+    c = (size + 1) // 2
+    return (c, c)
+
+
+def _check_cell(name: str, cell, size: int) -> tuple[int, int]:
+    try:
+        r, c = (int(v) for v in cell)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a (row, col) pair of integers in [1, {size}]; got {cell!r}") from None
+    if not (1 <= r <= size and 1 <= c <= size):
+        raise ValueError(f"{name} must be a (row, col) pair of integers in [1, {size}]; got {cell!r}")
+    return (r, c)
+
+
+def validate_params(p: GridWorldParams) -> GridWorldParams:
+    """Check every field of ``p``; raises ``ValueError`` naming the field and what is allowed."""
+    check_int("size", p.size, min_value=3, max_value=99)
+    check_choice("task", p.task, TASKS)
+    check_choice("layout", p.layout, tuple(VISION_LAYOUTS))
+    check_choice("actions", p.actions, tuple(ACTION_SETS))
+    check_choice("state", p.state, STATE_KINDS)
+    check_choice("reward", p.reward, REWARD_SCHEMES + (None,))
+    check_choice("start", p.start, START_MODES)
+    check_bool("show_base", p.show_base)
+    check_bool("wall_detection", p.wall_detection)
+    check_int("max_steps", p.max_steps, min_value=1)
+    for name in ("step_reward", "wall_reward", "goal_reward"):
+        check_range(name, getattr(p, name))
+    if len(p.goals) != 2:
+        raise ValueError(f"goals must hold exactly two (row, col) cells (goal 1, goal 2); got {p.goals!r}")
+    if len(p.objects) > len(OBJECT_SIGNATURES):
+        raise ValueError(f"objects must hold at most {len(OBJECT_SIGNATURES)} cells; got {p.objects!r}")
+    start = centre_cell(p.size)
+    for name, cells in (("goals", p.goals), ("objects", p.objects)):
+        for cell in cells:
+            rc = _check_cell(name, cell, p.size)
+            if p.start == "fixed" and rc == start:
+                raise ValueError(f"{name} must not lie on the start cell {start}; got {cell!r}")
+    if p.show_base and p.start != "fixed":
+        raise ValueError(f"show_base=True requires start='fixed' (the base is the start cell); got start={p.start!r}")
+    return p
+
+
+class GridWorld:
+    """A validated gridworld with its precomputed transition and state tables.
+
+    Attributes (all numpy arrays indexed by configuration id ``cfg`` and action ``a``)
+    ---------------------------------------------------------------------------------
+    next_config[cfg, a], reward[cfg, a], wall_hit[cfg, a], terminal[cfg, a]:
+        The deterministic transition table.
+    state_of_config[cfg]:
+        Compact state id of the agent's state kind (``params.state``); ``n_states`` ids.
+    absolute_state[cfg], vision_state[cfg]:
+        State ids of both kinds (absolute ids are the configuration ids themselves; vision
+        ids number only the distinct vision codes that occur, in sorted code order).
+    vision_digits[cfg, k]:
+        Signature seen in each vision cell.
+    start_configs:
+        The configurations an episode can start in (one for the fixed start).
+    """
+
+    def __init__(self, params: GridWorldParams | None = None, **overrides):
+        if params is None:
+            params = GridWorldParams(**overrides)
+        elif overrides:
+            params = dataclasses.replace(params, **overrides)
+        self.params = validate_params(params)
+        p = self.params
+        self.size = p.size
+        self.layout = VISION_LAYOUTS[p.layout]
+        self.reward_scheme = p.reward if p.reward is not None else p.state
+        self.n_actions = ACTION_SETS[p.actions]
+        self.task_goals = [tuple(g) for g in (p.goals if p.task == "two_goals" else p.goals[:1])]
+        self.n_goals = len(self.task_goals)
+        self.n_visited = 2**self.n_goals
+        self.full_visited = self.n_visited - 1
+        self.n_configs = p.size * p.size * 4 * self.n_visited
+        self.start_cell = centre_cell(p.size)
+        self.signature_grid = self._signature_grid()
+        self._build_tables()
+
+    # -- configurations -----------------------------------------------------------------
+    def config_id(self, row: int, col: int, heading: int, visited: int = 0) -> int:
+        """Configuration id of (row, col) from 1, heading index and visited bit mask."""
+        return (((row - 1) * self.size + (col - 1)) * 4 + heading) * self.n_visited + visited
+
+    def decode(self, cfg):
+        """(row, col, heading, visited) of configuration id(s); row/col from 1."""
+        cfg = np.asarray(cfg)
+        visited = cfg % self.n_visited
+        rest = cfg // self.n_visited
+        heading = rest % 4
+        cell = rest // 4
+        return cell // self.size + 1, cell % self.size + 1, heading, visited
+
+    def visited_string(self, visited: int) -> str:
+        return "".join("1" if (visited >> i) & 1 else "0" for i in range(self.n_goals))
+
+    def state_string(self, cfg: int, kind: str | None = None) -> str:
+        """SPEC encoding of a configuration, e.g. ``N0203-00`` (absolute) or ``N0000-00`` (vision)."""
+        kind = self.params.state if kind is None else check_choice("kind", kind, STATE_KINDS)
+        row, col, heading, visited = (int(v) for v in self.decode(cfg))
+        if kind == "absolute":
+            body = f"{row:02d}{col:02d}"
+        else:
+            body = "".join(str(int(d)) for d in self.vision_digits[cfg])
+        return f"{HEADINGS[heading]}{body}-{self.visited_string(visited)}"
+
+    def state_strings(self, kind: str | None = None) -> list[str]:
+        """The string of every state id of ``kind`` (index = state id)."""
+        kind = self.params.state if kind is None else check_choice("kind", kind, STATE_KINDS)
+        ids = self.absolute_state if kind == "absolute" else self.vision_state
+        first = np.full(ids.max() + 1, -1)
+        first[ids[::-1]] = np.arange(len(ids))[::-1]  # first configuration of each state id
+        return [self.state_string(int(c), kind) for c in first]
+
+    # -- construction ----------------------------------------------------------------------
+    def _signature_grid(self) -> np.ndarray:
+        """Signature of every cell, padded by 3 cells of "outside" on each side."""
+        p, pad = self.params, 3
+        outside = SIG_WALL if p.wall_detection else SIG_EMPTY
+        grid = np.full((p.size + 2 * pad, p.size + 2 * pad), outside, dtype=np.int64)
+        grid[pad:-pad, pad:-pad] = SIG_EMPTY
+        marks = []
+        if p.show_base:
+            marks.append((self.start_cell, SIG_BASE))
+        marks += [(tuple(o), s) for o, s in zip(p.objects, OBJECT_SIGNATURES)]
+        # written last so that they win; goal 1 after goal 2 so that goal 1 wins a shared cell
+        marks += [(tuple(p.goals[1]), SIG_GOAL2), (tuple(p.goals[0]), SIG_GOAL1)]
+        for (r, c), s in marks:
+            grid[r - 1 + pad, c - 1 + pad] = s
+        self._pad = pad
+        return grid
+
+    def _vision_cells(self, rows0, cols0, headings):
+        """0-based (row, col) of every vision cell, each of shape (n, k)."""
+        ahead = np.array([o[0] for o in self.layout.offsets])
+        right = np.array([o[1] for o in self.layout.offsets])
+        fwd = HEADING_DELTAS[headings]
+        rgt = HEADING_DELTAS[(headings + 1) % 4]
+        vr = rows0[:, None] + ahead * fwd[:, :1] + right * rgt[:, :1]
+        vc = cols0[:, None] + ahead * fwd[:, 1:] + right * rgt[:, 1:]
+        return vr, vc
+
+    def _build_tables(self) -> None:
+        p, n, nv = self.params, self.size, self.n_visited
+        cfg = np.arange(self.n_configs)
+        rows, cols, heads, vis = self.decode(cfg)
+        r0, c0 = rows - 1, cols - 1
+        self.config_row, self.config_col, self.config_heading, self.config_visited = rows, cols, heads, vis
+
+        vr, vc = self._vision_cells(r0, c0, heads)
+        pad = self._pad
+        self.vision_digits = self.signature_grid[vr + pad, vc + pad]
+
+        # translations as (ahead, right) multiples of the heading vectors; turns change heading
+        move = {FORWARD: (1, 0), BACKWARD: (-1, 0), STRAFE_LEFT: (0, -1), STRAFE_RIGHT: (0, 1)}
+        na = self.n_actions
+        nxt = np.empty((self.n_configs, na), dtype=np.int64)
+        rew = np.empty((self.n_configs, na))
+        wall = np.zeros((self.n_configs, na), dtype=bool)
+        term = np.empty((self.n_configs, na), dtype=bool)
+        goal_r = np.array([g[0] - 1 for g in self.task_goals])
+        goal_c = np.array([g[1] - 1 for g in self.task_goals])
+        cell_reward = np.array(self.layout.rewards)
+        fwd, rgt = HEADING_DELTAS[heads], HEADING_DELTAS[(heads + 1) % 4]
+        for a in range(na):
+            if a in move:
+                ah, rt = move[a]
+                nr = r0 + ah * fwd[:, 0] + rt * rgt[:, 0]
+                nc = c0 + ah * fwd[:, 1] + rt * rgt[:, 1]
+                hit = (nr < 0) | (nr >= n) | (nc < 0) | (nc >= n)
+                nr, nc = np.where(hit, r0, nr), np.where(hit, c0, nc)
+                nh = heads
+            else:
+                hit = np.zeros(self.n_configs, dtype=bool)
+                nr, nc = r0, c0
+                nh = (heads + (1 if a == TURN_RIGHT else -1)) % 4
+            on_goal = (nr[:, None] == goal_r) & (nc[:, None] == goal_c)  # (n_cfg, n_goals)
+            bits = (1 << np.arange(self.n_goals))
+            was = (vis[:, None] & bits) != 0
+            new = on_goal & ~was
+            nvis = vis | (on_goal * bits).sum(axis=1)
+            r = np.full(self.n_configs, p.step_reward) + np.where(hit, p.wall_reward, 0.0)
+            r = r + p.goal_reward * new.sum(axis=1)
+            if self.reward_scheme == "vision":
+                # every vision cell of the new view that holds a goal still unvisited after the move
+                wr, wc = self._vision_cells(nr, nc, nh)
+                unvisited = (nvis[:, None] & bits) == 0  # (n_cfg, n_goals)
+                holds = (wr[:, :, None] == goal_r) & (wc[:, :, None] == goal_c) & unvisited[:, None, :]
+                r = r + (holds.any(axis=2) * cell_reward).sum(axis=1)
+            nxt[:, a] = ((nr * n + nc) * 4 + nh) * nv + nvis
+            rew[:, a] = r
+            wall[:, a] = hit
+            term[:, a] = nvis == self.full_visited
+        self.next_config, self.reward, self.wall_hit, self.terminal = nxt, rew, wall, term
+
+        self.absolute_state = cfg.copy()
+        k = self.vision_digits.shape[1]
+        code = heads * 10**k + (self.vision_digits * 10 ** np.arange(k - 1, -1, -1)).sum(axis=1)
+        code = code * nv + vis
+        _, self.vision_state = np.unique(code, return_inverse=True)
+        self.n_vision_states = int(self.vision_state.max()) + 1
+        if p.state == "absolute":
+            self.state_of_config, self.n_states = self.absolute_state, self.n_configs
+        else:
+            self.state_of_config, self.n_states = self.vision_state, self.n_vision_states
+
+        if p.start == "fixed":
+            self.start_configs = np.array([self.config_id(*self.start_cell, 0, 0)])
+        else:
+            goal_cells = {tuple(g) for g in p.goals}
+            cells = [(r, c) for r in range(1, n + 1) for c in range(1, n + 1) if (r, c) not in goal_cells]
+            self.start_configs = np.array([self.config_id(r, c, h, 0) for r, c in cells for h in range(4)])
+
+    def draw_start(self, rng: np.random.Generator) -> int:
+        """Start configuration of a new episode; draws one integer from ``rng`` only for random starts."""
+        if len(self.start_configs) == 1:
+            return int(self.start_configs[0])
+        return int(self.start_configs[rng.integers(len(self.start_configs))])
+
+    def cells_with_state(self, state_string: str, kind: str = "vision") -> np.ndarray:
+        """Boolean (size, size) map of the cells where some configuration has this state string.
+
+        With the vision state ``N0000-00`` it shows the state ambiguity: every cell where
+        the agent, facing North with no goal visited, sees nothing.
+        """
+        check_choice("kind", kind, STATE_KINDS)
+        out = np.zeros((self.size, self.size), dtype=bool)
+        ids = self.absolute_state if kind == "absolute" else self.vision_state
+        strings = self.state_strings(kind)
+        if state_string not in strings:
+            return out
+        cfgs = np.nonzero(ids == strings.index(state_string))[0]
+        out[self.config_row[cfgs] - 1, self.config_col[cfgs] - 1] = True
+        return out
+
+
+def env_rng(env_ss: np.random.SeedSequence) -> np.random.Generator:
+    """The env stream's Generator (random starts), the same in the single env and the engine."""
+    return make_rng(env_ss)
+
+
+class GridWorldEnv(gym.Env):
+    """
+    ## Description
+    The thesis' gridworld (SPEC section 1): an agent on a square grid of cells with a
+    heading (N, E, S, W) must visit goal 1 at (2, 3) and goal 2 at (7, 7) (two-goal task)
+    or goal 1 only (one-goal task). It either knows its absolute position or only what its
+    vision cells show (the signatures of goals, optional extra objects, base and walls at
+    fixed offsets relative to its heading). The rules are those of :class:`GridWorld`,
+    whose precomputed transition table the env steps through.
+
+    ## Action Space
+    `Discrete(3)` (baseline) or `Discrete(6)` (extended):
+    0 forward, 1 turn left 90 deg, 2 turn right 90 deg, 3 backward, 4 strafe left,
+    5 strafe right. A translation that would leave the grid is refused (the agent stays)
+    and counts as a wall hit.
+
+    ## Observation Space
+    `Discrete(n_states)`: the compact state id of the chosen state kind. Absolute: one id
+    per configuration (row, col, heading, visited goals). Vision: one id per distinct
+    vision code (heading, signature of every vision cell, visited goals) that occurs in
+    the world. `info["state"]` holds the SPEC string, e.g. `N0203-00` or `N0000-00`.
+
+    ## Reward
+    -0.1 per action, -1 more for a wall hit, +1 for entering an unvisited goal's cell.
+    The vision scheme adds, for each vision cell of the new view that holds an unvisited
+    goal, that cell's reward (vis0: 0.75, 0.5, 0.25, 0.25; vis1 adds 0.1).
+
+    ## Starting State
+    Fixed: the centre cell (rounded down), heading North, nothing visited. Random: a
+    uniformly drawn goal-free cell and heading (one integer from the env's generator).
+
+    ## Episode End
+    Terminated when all the task's goals are visited; truncated after `max_steps` (5000)
+    steps.
+
+    ## Arguments
+    `GridWorldEnv(params=None, render_mode=None, **overrides)`: `params` a
+    :class:`GridWorldParams` (fields may also be given as keyword overrides), e.g.
+    `GridWorldEnv(state="absolute", actions="extended")`. `render_mode="ansi"` returns a
+    text picture. `reset(seed=...)` accepts an int (Gymnasium's rule) or a
+    `numpy.random.SeedSequence`; visrl passes each run's env SeedSequence, and the
+    engine builds the same Generator from it (:func:`env_rng`).
+    """
+
+    metadata = {"render_modes": ["ansi"], "render_fps": 4}
+
+    def __init__(self, params: GridWorldParams | None = None, render_mode: str | None = None, **overrides):
+        self.world = GridWorld(params, **overrides)
+        check_choice("render_mode", render_mode, [None] + self.metadata["render_modes"])
+        self.render_mode = render_mode
+        self.action_space = spaces.Discrete(self.world.n_actions)
+        self.observation_space = spaces.Discrete(self.world.n_states)
+        self.config = int(self.world.start_configs[0])
+        self.steps = 0
+
+    def _info(self, wall_hit: bool = False) -> dict:
+        w = self.world
+        row, col, heading, visited = (int(v) for v in w.decode(self.config))
+        return {
+            "config": self.config,
+            "state": w.state_string(self.config),
+            "row": row,
+            "col": col,
+            "heading": HEADINGS[heading],
+            "visited": w.visited_string(visited),
+            "wall_hit": wall_hit,
+        }
+
+    def reset(self, *, seed=None, options=None):
+        if isinstance(seed, np.random.SeedSequence):
+            super().reset(seed=None)
+            self.np_random = env_rng(seed)  # Gymnasium's setter; np_random_seed becomes -1 ("set directly")
+        else:
+            super().reset(seed=seed)
+        self.config = self.world.draw_start(self.np_random)
+        self.steps = 0
+        return int(self.world.state_of_config[self.config]), self._info()
+
+    def step(self, action):
+        if not self.action_space.contains(action):
+            raise ValueError(f"action must be an integer in [0, {self.world.n_actions - 1}]; got {action!r}")
+        w, a = self.world, int(action)
+        cfg = self.config
+        self.config = int(w.next_config[cfg, a])
+        self.steps += 1
+        terminated = bool(w.terminal[cfg, a])
+        truncated = (not terminated) and self.steps >= w.params.max_steps
+        obs = int(w.state_of_config[self.config])
+        return obs, float(w.reward[cfg, a]), terminated, truncated, self._info(bool(w.wall_hit[cfg, a]))
+
+    def render(self):
+        if self.render_mode != "ansi":
+            return None
+        w = self.world
+        row, col, heading, _ = (int(v) for v in w.decode(self.config))
+        chars = {SIG_EMPTY: ".", SIG_BASE: "B", SIG_GOAL1: "1", SIG_GOAL2: "2", 4: "a", 5: "b"}
+        pad = w._pad
+        lines = []
+        for r in range(1, w.size + 1):
+            line = [chars[int(w.signature_grid[r - 1 + pad, c - 1 + pad])] for c in range(1, w.size + 1)]
+            if r == row:
+                line[col - 1] = "^>v<"[heading]
+            lines.append("".join(line))
+        return "\n".join(lines) + "\n"

@@ -1,0 +1,1 @@
+"""Learning: the batched tabular learner, its per-episode log and the epsilon schedule."""

@@ -1,0 +1,275 @@
+"""Tabular Q-learning and SARSA over a batch of independent runs, and per-episode metrics.
+
+One learner serves every task in visrl (the gridworld, the room, the emulated flights):
+tasks turn their observations into integer state ids and call :meth:`BatchedQLearner.select`
+and :meth:`BatchedQLearner.update` for the runs that act at this step.
+
+Conventions of the thesis, kept here:
+
+- ``epsilon`` is the probability of the **greedy** action (higher epsilon = greedier).
+- Q starts at 0; greedy ties go to the lowest action index among the available actions.
+- With ``unseen="random"`` a state whose Q row was never updated gets a uniform random
+  action (the room agent's rule); with ``unseen="greedy"`` it is treated like any other.
+- Each decision consumes exactly two uniforms from the run's own agent stream (``u1`` for
+  the greedy test, ``u2`` for the random action), whatever the outcome. A run therefore
+  sees the same random numbers whether it is trained alone or in a batch of 1000.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+from visrl.core.seeding import UniformStreams
+from visrl.core.validation import check_choice, check_int, check_probability
+
+METHODS = ("q", "sarsa")
+UNSEEN_RULES = ("greedy", "random")
+
+
+def per_run_probabilities(name: str, value, n_runs: int) -> np.ndarray:
+    """A probability given as a scalar or one value per run, as an array of shape (n_runs,)."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = np.full(n_runs, float(arr))
+    if arr.shape != (n_runs,):
+        raise ValueError(f"{name} must be a scalar or an array of shape ({n_runs},); got shape {arr.shape}")
+    check_probability(name, arr)
+    return arr
+
+
+class BatchedQLearner:
+    """Tabular Q-learning (or SARSA) for ``n_runs`` independent agents at once.
+
+    Parameters
+    ----------
+    n_runs, n_states, n_actions:
+        Sizes of the Q array ``Q[run, state, action]``.
+    alpha, gamma:
+        Learning rate and discount, scalars or one value per run (so a whole sensitivity
+        sweep can be one batch). Both in [0, 1].
+    method:
+        ``"q"`` (target ``r + gamma * max_a' Q(s', a')``) or ``"sarsa"``
+        (target ``r + gamma * Q(s', a')`` for the action actually taken next).
+    unseen:
+        ``"greedy"`` or ``"random"`` (uniform random action in a state never updated).
+    agent_seeds:
+        One ``SeedSequence`` per run (see :mod:`visrl.core.seeding`).
+    """
+
+    def __init__(
+        self,
+        n_runs: int,
+        n_states: int,
+        n_actions: int,
+        *,
+        alpha,
+        gamma,
+        method: str = "q",
+        unseen: str = "greedy",
+        agent_seeds: Sequence[np.random.SeedSequence],
+    ):
+        check_int("n_runs", n_runs, min_value=1)
+        check_int("n_states", n_states, min_value=1)
+        check_int("n_actions", n_actions, min_value=1)
+        check_choice("method", method, METHODS)
+        check_choice("unseen", unseen, UNSEEN_RULES)
+        if len(agent_seeds) != n_runs:
+            raise ValueError(f"agent_seeds must hold one SeedSequence per run ({n_runs}); got {len(agent_seeds)}")
+        self.n_runs, self.n_states, self.n_actions = n_runs, n_states, n_actions
+        self.alpha = per_run_probabilities("alpha", alpha, n_runs)
+        self.gamma = per_run_probabilities("gamma", gamma, n_runs)
+        self.method = method
+        self.unseen = unseen
+        self.Q = np.zeros((n_runs, n_states, n_actions))
+        # seen: the state was observed (it would have a row in the thesis' Q table);
+        # touched: some Q(s, .) was updated (the "unseen state" rule looks at this).
+        self.seen = np.zeros((n_runs, n_states), dtype=bool)
+        self.touched = np.zeros((n_runs, n_states), dtype=bool)
+        self._uniforms = UniformStreams(agent_seeds, width=2)  # (u_greedy, u_action) per decision
+        self._all = np.arange(n_runs)
+        # flat views: one fancy index per call instead of (run, state) pairs
+        self._Qrows = self.Q.reshape(n_runs * n_states, n_actions)
+        self._Qflat = self.Q.reshape(-1)
+        self._seen_flat = self.seen.reshape(-1)
+        self._touched_flat = self.touched.reshape(-1)
+        self._row_base = self._all * n_states
+
+    # -- acting ---------------------------------------------------------------------------
+    def _rows(self, states, runs) -> np.ndarray:
+        """Flat row ids ``run * n_states + state`` of the listed runs' states."""
+        base = self._row_base if runs is None else self._row_base[runs]
+        return base + np.asarray(states, dtype=np.int64)
+
+    def _greedy_rows(self, rows, mask) -> np.ndarray:
+        q = self._Qrows[rows]
+        if mask is not None:
+            q = np.where(mask, q, -np.inf)
+        return q.argmax(axis=1)
+
+    def greedy(self, states, mask=None, runs=None) -> np.ndarray:
+        """Greedy actions (lowest index among ties and among available actions)."""
+        runs = None if runs is None else np.asarray(runs, dtype=np.int64)
+        return self._greedy_rows(self._rows(states, runs), mask)
+
+    def select(self, states, epsilon, mask=None, runs=None) -> np.ndarray:
+        """Epsilon-greedy actions for the listed runs (epsilon = probability of greedy).
+
+        ``mask`` (k, n_actions) marks the actions available in each run's current state;
+        ``None`` means all are available. Every listed run consumes two uniforms.
+        """
+        runs = None if runs is None else np.asarray(runs, dtype=np.int64)
+        rows = self._rows(states, runs)
+        u = self._uniforms.draw(runs)
+        greedy = self._greedy_rows(rows, mask)
+        if mask is None:
+            random = (u[:, 1] * self.n_actions).astype(np.int64)
+            np.minimum(random, self.n_actions - 1, out=random)
+        else:
+            mask = np.asarray(mask, dtype=bool)
+            n_avail = mask.sum(axis=1)
+            if np.any(n_avail == 0):
+                raise ValueError("mask must leave at least one available action for every run")
+            # the k-th available action, k uniform over the available ones
+            k = np.minimum((u[:, 1] * n_avail).astype(np.int64), n_avail - 1)
+            random = np.argmax(np.cumsum(mask, axis=1) > k[:, None], axis=1)
+        take_greedy = u[:, 0] < epsilon
+        if self.unseen == "random":
+            take_greedy &= self._touched_flat[rows]
+        self._seen_flat[rows] = True
+        return np.where(take_greedy, greedy, random)
+
+    # -- learning -------------------------------------------------------------------------
+    def update(
+        self,
+        states,
+        actions,
+        rewards,
+        next_states,
+        terminal,
+        next_mask=None,
+        next_actions=None,
+        runs=None,
+    ) -> np.ndarray:
+        """One TD update per listed run; returns ``|dQ|`` of each.
+
+        ``terminal`` (bool per run) drops the bootstrap term; a truncated episode (step
+        limit) is not terminal. ``next_mask`` restricts the max to the actions available
+        in the next state (so, e.g., an option never tried there cannot leak its 0).
+        SARSA needs ``next_actions`` for the runs whose step is not terminal (entries of
+        terminal runs are ignored; ``None`` is accepted when every run is terminal).
+        """
+        runs = None if runs is None else np.asarray(runs, dtype=np.int64)
+        rows = self._rows(states, runs)
+        rows2 = self._rows(next_states, runs)
+        terminal = np.asarray(terminal, dtype=bool)
+        if self.method == "q":
+            q_next = self._Qrows[rows2]
+            if next_mask is not None:
+                q_next = np.where(next_mask, q_next, -np.inf)
+            bootstrap = q_next.max(axis=1)
+        elif next_actions is None:
+            if not terminal.all():
+                raise ValueError("next_actions is required when method='sarsa' and a step is not terminal")
+            bootstrap = np.zeros(rows.shape)
+        else:
+            bootstrap = self._Qflat[rows2 * self.n_actions + np.asarray(next_actions, dtype=np.int64)]
+        bootstrap[terminal] = 0.0
+        alpha = self.alpha if runs is None else self.alpha[runs]
+        gamma = self.gamma if runs is None else self.gamma[runs]
+        cells = rows * self.n_actions + np.asarray(actions, dtype=np.int64)
+        delta = alpha * (np.asarray(rewards, dtype=np.float64) + gamma * bootstrap - self._Qflat[cells])
+        self._Qflat[cells] += delta
+        self._touched_flat[rows] = True
+        self._seen_flat[rows] = True
+        self._seen_flat[rows2] = True
+        return np.abs(delta)
+
+    def n_states_seen(self) -> np.ndarray:
+        """Distinct states observed by each run (rows of the thesis' Q table)."""
+        return self.seen.sum(axis=1)
+
+
+class EpisodeLog:
+    """Per-episode metrics of every run, accumulated step by step without Python loops.
+
+    Each run moves through its own episodes; ``end_episode`` records the finished ones and
+    starts the next. ``to_frame`` gives the tidy frame used across the notebooks.
+    """
+
+    COLUMNS = ("run", "episode", "steps", "sum_abs_dq", "return", "n_states", "success")
+
+    def __init__(self, n_runs: int, n_episodes: int):
+        check_int("n_runs", n_runs, min_value=1)
+        check_int("n_episodes", n_episodes, min_value=1)
+        self.n_runs, self.n_episodes = n_runs, n_episodes
+        shape = (n_runs, n_episodes)
+        self.steps = np.zeros(shape, dtype=np.int64)
+        self.sum_abs_dq = np.zeros(shape)
+        self.returns = np.zeros(shape)
+        self.n_states = np.zeros(shape, dtype=np.int64)
+        self.success = np.zeros(shape, dtype=bool)
+        self.episode = np.zeros(n_runs, dtype=np.int64)
+        self._steps = np.zeros(n_runs, dtype=np.int64)
+        self._dq = np.zeros(n_runs)
+        self._ret = np.zeros(n_runs)
+
+    def add_step(self, runs, rewards, abs_dq) -> None:
+        runs = np.asarray(runs, dtype=np.int64)
+        self._steps[runs] += 1
+        self._ret[runs] += rewards
+        self._dq[runs] += abs_dq
+
+    def current_steps(self, runs=None) -> np.ndarray:
+        """Steps taken so far in each run's current episode."""
+        return self._steps if runs is None else self._steps[np.asarray(runs, dtype=np.int64)]
+
+    def end_episode(self, runs, success, n_states) -> None:
+        runs = np.asarray(runs, dtype=np.int64)
+        if runs.size == 0:
+            return
+        ep = self.episode[runs]
+        if np.any(ep >= self.n_episodes):
+            raise RuntimeError("end_episode called for a run that has finished all its episodes")
+        self.steps[runs, ep] = self._steps[runs]
+        self.sum_abs_dq[runs, ep] = self._dq[runs]
+        self.returns[runs, ep] = self._ret[runs]
+        self.n_states[runs, ep] = n_states
+        self.success[runs, ep] = success
+        self._steps[runs] = 0
+        self._dq[runs] = 0.0
+        self._ret[runs] = 0.0
+        self.episode[runs] += 1
+
+    def done(self) -> np.ndarray:
+        """Which runs have finished all their episodes."""
+        return self.episode >= self.n_episodes
+
+    def to_frame(self, **conditions) -> pd.DataFrame:
+        """Tidy frame, one row per (run, episode); ``conditions`` become extra columns.
+
+        A condition value may be a scalar (same for every run) or one value per run.
+        """
+        n, e = self.n_runs, self.n_episodes
+        df = pd.DataFrame(
+            {
+                "run": np.repeat(np.arange(n), e),
+                "episode": np.tile(np.arange(e), n),
+                "steps": self.steps.ravel(),
+                "sum_abs_dq": self.sum_abs_dq.ravel(),
+                "return": self.returns.ravel(),
+                "n_states": self.n_states.ravel(),
+                "success": self.success.ravel(),
+            }
+        )
+        for name, value in conditions.items():
+            arr = np.asarray(value)
+            if arr.ndim == 0:
+                df[name] = value
+            elif arr.shape == (n,):
+                df[name] = np.repeat(arr, e)
+            else:
+                raise ValueError(f"condition {name!r} must be a scalar or hold one value per run ({n}); got shape {arr.shape}")
+        return df

@@ -1,0 +1,416 @@
+"""The rule-based baseline controller of SPEC section 5, with exact loop detection.
+
+The controller sees the same vision state as the learning agent, ``(l, c, r, f, g, h)``
+(column values 0 none / 1 red / 2 blue, colour fraction 0-4, goals visited 0-3, hit wall
+0/1), and maps it to an action with fixed rules instead of a Q-table:
+
+* one goal: nothing seen -> option ("turn right until a goal is seen"); after a wall hit
+  -> turn away from the goal (right); colour fraction < 3: goal only in the centre (or in
+  all three columns) -> forward, goal on the left (L or L+C) -> left, on the right (R or
+  R+C) -> right; colour fraction >= 3 -> forward.
+* two goals: if the first coloured column from the left shows an already visited colour
+  -> turn right; otherwise the one-goal logic, applied to the columns that show the
+  colour of that first coloured column (the goal being approached).
+
+Two choices the SPEC leaves open, kept explicit here (**reconstruction**):
+
+* "the goal" in the two-goal case is the colour of the first coloured column from the
+  left (the same column the visited-colour test looks at), so ``2,1,0`` with nothing
+  visited steers towards blue (left), not towards "anything coloured".
+* goal in left and right but not centre (``1,0,1`` for one colour: impossible for a single
+  unoccluded marker) is treated like "all three columns": forward.
+
+:func:`rule_actions` is the pure, vectorised state -> action map (testable without the
+room). :func:`rollout` flies the controller from many starts at once in a room task with
+the ray-cast camera and stops an episode as soon as it is provably in a deterministic
+loop (see :func:`rollout` for how the loop test is made exact). :func:`rule_based_episodes`
+returns the per-episode table for fixed and random starts and :func:`summarize` the means
+with and without looped episodes (the thesis excluded looped episodes from its mean).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from visrl.core.validation import check_bool, check_choice, check_int
+
+FORWARD, LEFT, RIGHT, OPTION = 0, 1, 2, 3
+ACTION_NAMES = ("forward", "left", "right", "option")
+N_HEADINGS = 16
+
+CONTROLLER_TASKS = ("one_goal", "two_goal")
+"""tasks the SPEC defines a rule-based controller for (``rule_based_episodes``)"""
+ROLLOUT_TASKS = CONTROLLER_TASKS + ("corridor",)
+"""tasks ``rollout`` can fly: the corridor gets the two-goal rule set (its state shows red and blue)"""
+START_MODES = ("fixed", "random")
+
+# Column-value patterns (left, centre, right) of the goal colour, as 3-bit masks
+# (4 = left, 2 = centre, 1 = right) -> action when the colour fraction is below 3.
+#   000 never reaches the table (nothing seen -> option).
+_PATTERN_ACTION = np.array(
+    [
+        RIGHT,  # 000 unused (handled before)
+        RIGHT,  # 001 right only
+        FORWARD,  # 010 centre only
+        RIGHT,  # 011 centre + right
+        LEFT,  # 100 left only
+        FORWARD,  # 101 left + right without centre (reconstruction: like all three)
+        LEFT,  # 110 left + centre
+        FORWARD,  # 111 all three
+    ],
+    dtype=np.int64,
+)
+
+
+def _as_states(states) -> np.ndarray:
+    arr = np.asarray(states)
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != 6:
+        raise ValueError(f"states must have shape (6,) or (n, 6) (l, c, r, f, g, h); got shape {np.shape(states)}")
+    if not np.issubdtype(arr.dtype, np.integer):
+        if not (np.issubdtype(arr.dtype, np.floating) and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr))):
+            raise ValueError(f"states must hold integers; got dtype {arr.dtype}")
+        arr = arr.astype(np.int64)
+    limits = {"column values (l, c, r)": (slice(0, 3), 2), "colour fraction f": (slice(3, 4), 4),
+              "goals visited g": (slice(4, 5), 3), "hit wall h": (slice(5, 6), 1)}
+    for what, (cols, hi) in limits.items():
+        part = arr[:, cols]
+        if np.any((part < 0) | (part > hi)):
+            raise ValueError(f"states: {what} must be in [0, {hi}]; got {part[(part < 0) | (part > hi)][:5].tolist()}")
+    return arr.astype(np.int64, copy=False)
+
+
+def rule_actions(states, n_goals: int, use_option: bool = True) -> np.ndarray:
+    """The rule-based controller's action for each state.
+
+    Parameters
+    ----------
+    states:
+        ``(6,)`` or ``(n, 6)`` integer states ``(l, c, r, f, g, h)``.
+    n_goals:
+        1 (one-goal logic only; the only goal is red, so no column may be blue) or 2
+        (visited-colour test first).
+    use_option:
+        When nothing is seen, return the option (3) if True, else a right turn (2). The
+        option is "turn right until a goal is seen", so both give the same motion; the
+        flag only says which action set the caller uses.
+
+    Returns
+    -------
+    ``(n,)`` int array of actions (0 forward, 1 left, 2 right, 3 option).
+    """
+    check_choice("n_goals", n_goals, (1, 2))
+    check_bool("use_option", use_option)
+    s = _as_states(states)
+    cols, frac, visited, hit = s[:, :3], s[:, 3], s[:, 4], s[:, 5]
+    if n_goals == 1:
+        if np.any(cols == 2):
+            raise ValueError("states: column value 2 (blue) cannot occur with n_goals=1 (the one-goal task has only red)")
+        if np.any(visited > 1):
+            raise ValueError("states: goals visited g must be 0 or 1 with n_goals=1")
+    seen = cols > 0
+    any_seen = seen.any(axis=1)
+    # colour of the first coloured column from the left (0 where nothing is seen)
+    first = cols[np.arange(len(s)), np.argmax(seen, axis=1)]
+    first = np.where(any_seen, first, 0)
+    goal_mask = (cols == first[:, None]) & seen
+    pattern = goal_mask[:, 0] * 4 + goal_mask[:, 1] * 2 + goal_mask[:, 2]
+
+    actions = _PATTERN_ACTION[pattern]  # fraction < 3
+    actions = np.where(frac >= 3, FORWARD, actions)
+    actions = np.where(hit == 1, RIGHT, actions)  # turn away from the goal after a wall hit
+    if n_goals == 2:
+        # visited flags: g bit 0 = red, bit 1 = blue; colour c is visited when bit (c-1) is set
+        first_visited = any_seen & (((visited >> np.maximum(first - 1, 0)) & 1) == 1)
+        actions = np.where(first_visited, RIGHT, actions)
+    actions = np.where(any_seen, actions, OPTION if use_option else RIGHT)
+    return actions.astype(np.int64)
+
+
+def rule_action(state, n_goals: int, use_option: bool = True) -> int:
+    """:func:`rule_actions` for a single state tuple."""
+    arr = np.asarray(state)
+    if arr.shape != (6,):
+        raise ValueError(f"state must be one (l, c, r, f, g, h) tuple of 6 integers; got shape {arr.shape}")
+    return int(rule_actions(arr, n_goals, use_option)[0])
+
+
+# ---------------------------------------------------------------------------
+# Flying the controller in a room task
+
+
+@dataclass
+class RolloutParams:
+    """How the rule-based controller is flown in the room."""
+
+    max_steps: int = 5000
+    """step limit per episode (SPEC section 4)"""
+    use_option: bool = True
+    """report "nothing seen" steps as the option (3) instead of a right turn (2); same motion"""
+    width: int = 800
+    """camera image width (px); thresholds scale with width x height"""
+    height: int = 600
+    """camera image height (px)"""
+    fov_deg: float = 90.0
+    """horizontal field of view (deg) (reconstruction, SPEC section 2)"""
+    record_actions: bool = False
+    """keep every episode's action sequence (for time computations and plots)"""
+    record_paths: bool = False
+    """keep every episode's (x, y) after each step, start included (for trajectory plots)"""
+
+    def __post_init__(self):
+        check_int("max_steps", self.max_steps, min_value=1)
+        check_bool("use_option", self.use_option)
+        check_int("width", self.width, min_value=3)
+        check_int("height", self.height, min_value=1)
+        check_bool("record_actions", self.record_actions)
+        check_bool("record_paths", self.record_paths)
+
+
+def rule_set_goals(task) -> int:
+    """Which rule set flies ``task``: 1 (red only) or 2 goals, by the marker colours its state shows.
+
+    The corridor shows red and blue (the beacon) but counts only red as a goal; its state is
+    the two-goal state, so it gets the two-goal rules (reconstruction: the SPEC defines the
+    controller for one and two goals only). It steers at the first coloured column from the
+    left, so it heads for the beacon up the stem until the red goal comes into view.
+    """
+    return len({m.colour for m in task.markers})
+
+
+def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) -> dict:
+    """Fly the rule-based controller from many starts at once until goal, loop or step limit.
+
+    Loop detection is exact. The next configuration (position, heading, goals visited,
+    hit-wall flag) is a deterministic function of the current one (the state is computed
+    from it, the controller is a function of the state), so an episode that revisits a
+    configuration repeats for ever. Positions are compared exactly, not as floats: every
+    forward move adds 0.5 m times one of 16 unit vectors, and since u(k + 8) = -u(k) the
+    position is the start plus 0.5 * sum_k m_k u(k) over k = 0..7 with integer counts
+    m_k. The eight vectors u(k) = (sin(k pi/8), cos(k pi/8)) are linearly independent over
+    the rationals (they are a basis of the 16th cyclotomic field, of degree 8), so equal
+    counts <=> equal position. (The float positions the camera is given can differ from
+    the exact ones by rounding, ~1e-16 m, which could only matter for a pose exactly on a
+    pixel or flight-area boundary.) Revisits are found with Brent's cycle algorithm per
+    drone (O(1) memory, vectorised): a loop is reported only on an exact repeat, its
+    reported length is the exact period, and every loop is found within a small multiple
+    of (steps to enter the loop + loop length); the episode stops there.
+
+    Parameters
+    ----------
+    task:
+        The ``visrl.room.tasks.Task`` "one_goal", "two_goal" or "corridor" (rule set chosen by
+        :func:`rule_set_goals`).
+    x0, y0, h0:
+        Start positions (m) and heading indices (0..15), arrays of equal length.
+    params:
+        :class:`RolloutParams`.
+    camera:
+        Default: the ray-cast camera at ``params``' resolution (thresholds scale with it).
+        Steps use ``visrl.room.env.RoomModel``, the environment's own step rules.
+
+    Returns
+    -------
+    dict of per-episode arrays: steps, success, looped, loop_length (0 unless looped),
+    n_forward, n_turn, n_wall_hits, goals_visited, ``actions`` (list of int arrays)
+    with ``params.record_actions`` and ``paths`` (list of (steps + 1, 2) float arrays) with
+    ``params.record_paths``.
+    """
+    from visrl.room.tasks import check_pose
+    from visrl.room.env import RoomModel
+
+    params = RolloutParams() if params is None else params
+    if not isinstance(params, RolloutParams):
+        raise ValueError(f"params must be a RolloutParams or None; got {type(params).__name__}")
+    check_choice("task.name", getattr(task, "name", None), ROLLOUT_TASKS)
+    n_goals = rule_set_goals(task)
+    x = np.array(x0, dtype=float).ravel()
+    y = np.array(y0, dtype=float).ravel()
+    h = np.array(h0).ravel()
+    if not (len(x) == len(y) == len(h)) or len(x) == 0:
+        raise ValueError(f"x0, y0, h0 must be non-empty and of equal length; got {len(x)}, {len(y)}, {len(h)}")
+    if not np.issubdtype(h.dtype, np.integer) or np.any((h < 0) | (h >= N_HEADINGS)):
+        raise ValueError(f"h0 must be heading indices in 0..{N_HEADINGS - 1}; got {h[:5].tolist()}")
+    h = h.astype(np.int64)
+    check_pose(task, x, y)
+    if camera is None:
+        from visrl.vision.cameras.factory import make_camera
+
+        camera = make_camera("raycast", task, width=params.width, height=params.height, fov_deg=params.fov_deg)
+    # the environment's own step rules (kinematics, camera, encoder, goals update)
+    model = RoomModel(task, camera, extended=params.use_option)
+
+    n = len(x)
+    g = np.zeros(n, dtype=np.int64)
+    hit = np.zeros(n, dtype=np.int64)
+    m = np.zeros((n, N_HEADINGS // 2), dtype=np.int64)  # exact position: forward steps per axis
+    steps = np.zeros(n, dtype=np.int64)
+    n_forward = np.zeros(n, dtype=np.int64)
+    n_turn = np.zeros(n, dtype=np.int64)
+    n_hits = np.zeros(n, dtype=np.int64)
+    success = np.zeros(n, dtype=bool)
+    looped = np.zeros(n, dtype=bool)
+    loop_len = np.zeros(n, dtype=np.int64)
+    active = np.ones(n, dtype=bool)
+    actions_log = [[] for _ in range(n)] if params.record_actions else None
+    paths = [[(x[i], y[i])] for i in range(n)] if params.record_paths else None
+
+    def config(idx):
+        return np.column_stack([m[idx], h[idx], g[idx], hit[idx]])
+
+    state = np.asarray(model.start(x, y, h)["state"], dtype=np.int64).copy()
+    # Brent: per drone a checkpoint configuration, the current power of two and the
+    # steps since the checkpoint
+    checkpoint = config(np.arange(n))
+    power = np.ones(n, dtype=np.int64)
+    lam = np.zeros(n, dtype=np.int64)
+
+    while active.any():
+        idx = np.flatnonzero(active)
+        a = rule_actions(state[idx], n_goals, params.use_option)
+        if actions_log is not None:
+            for i, ai in zip(idx, a):
+                actions_log[i].append(int(ai))
+        out = model.step(x[idx], y[idx], h[idx], g[idx], a)
+        refused = np.asarray(out["hit"], dtype=bool)
+        moved = idx[(a == FORWARD) & ~refused]
+        hd = h[moved]  # heading of the move (a forward move does not turn)
+        np.add.at(m, (moved, hd % 8), np.where(hd < 8, 1, -1))
+        x[idx], y[idx], h[idx] = out["x"], out["y"], out["h"]
+        if paths is not None:
+            for i in idx:
+                paths[i].append((x[i], y[i]))
+        hit[idx] = refused
+        g[idx] = out["visited"]
+        state[idx] = out["state"]
+        n_forward[idx] += a == FORWARD
+        n_turn[idx] += a != FORWARD
+        n_hits[idx] += refused
+        steps[idx] += 1
+
+        done = np.asarray(out["terminal"], dtype=bool)
+        success[idx[done]] = True
+        active[idx[done]] = False
+        rest = idx[~done]
+        cfg = config(rest)
+        lam[rest] += 1
+        same = np.all(cfg == checkpoint[rest], axis=1)
+        looped[rest[same]] = True
+        loop_len[rest[same]] = lam[rest[same]]
+        active[rest[same]] = False
+        move_cp = ~same & (lam[rest] == power[rest])
+        cp = rest[move_cp]
+        checkpoint[cp] = cfg[move_cp]
+        power[cp] *= 2
+        lam[cp] = 0
+        active[steps >= params.max_steps] = False
+
+    out = dict(steps=steps, success=success, looped=looped, loop_length=loop_len, n_forward=n_forward,
+               n_turn=n_turn, n_wall_hits=n_hits, goals_visited=g)
+    if actions_log is not None:
+        out["actions"] = [np.array(al, dtype=np.int64) for al in actions_log]
+    if paths is not None:
+        out["paths"] = [np.array(pl, dtype=float) for pl in paths]
+    return out
+
+
+def rule_based_episodes(
+    task_name: str,
+    n_random: int = 1000,
+    seed: int = 0,
+    params: RolloutParams | None = None,
+    camera=None,
+) -> pd.DataFrame:
+    """Per-episode results of the rule-based controller from the fixed start and random starts.
+
+    Parameters
+    ----------
+    task_name:
+        "one_goal" or "two_goal".
+    n_random:
+        Number of random-start episodes (0 for the fixed start only). The starts are drawn
+        with ``visrl.room.tasks.random_starts`` from the env stream of run 0 of ``seed``
+        (``run_seed_sequences(seed, 1)`` split into (agent, env)); the controller itself
+        is deterministic.
+
+    Returns
+    -------
+    DataFrame, one row per episode: task, start ("fixed"/"random"), episode, x0, y0, h0,
+    steps, success, looped, loop_length, n_forward, n_turn, n_wall_hits, time_s (with the
+    SPEC section 4 durations and no settle time).
+    """
+    from visrl.room.autopilot import agent_time
+    from visrl.room.tasks import get_task, random_starts
+    from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
+
+    check_choice("task_name", task_name, CONTROLLER_TASKS)
+    check_int("n_random", n_random, min_value=0)
+    check_int("seed", seed, min_value=0)
+    task = get_task(task_name)
+    fx, fy, fh = task.fixed_start
+    xs, ys, hs, kinds = [float(fx)], [float(fy)], [int(fh)], ["fixed"]
+    if n_random:
+        _, env_ss = split_run_seed(run_seed_sequences(seed, 1)[0])
+        rx, ry, rh = random_starts(task, make_rng(env_ss), n_random)
+        xs += list(np.asarray(rx, dtype=float))
+        ys += list(np.asarray(ry, dtype=float))
+        hs += list(np.asarray(rh, dtype=np.int64))
+        kinds += ["random"] * n_random
+    res = rollout(task, np.array(xs), np.array(ys), np.array(hs, dtype=np.int64), params=params, camera=camera)
+    df = pd.DataFrame(
+        {
+            "task": task_name,
+            "start": kinds,
+            "episode": np.r_[0, np.arange(n_random)],
+            "x0": xs,
+            "y0": ys,
+            "h0": hs,
+        }
+    )
+    for key in ("steps", "success", "looped", "loop_length", "n_forward", "n_turn", "n_wall_hits"):
+        df[key] = res[key]
+    df["time_s"] = agent_time(n_forward=res["n_forward"], n_turn=res["n_turn"])
+    return df
+
+
+def summarize(episodes: pd.DataFrame, max_steps: int = 5000) -> pd.DataFrame:
+    """Means per (task, start) with and without the looped episodes.
+
+    Columns: n_episodes, n_looped, n_step_limit (neither goal nor loop within the limit),
+    looped_fraction, success_rate, mean_steps_excl_loops
+    (mean over the episodes that did not loop, as the thesis reported it),
+    mean_steps_loops_at_limit (looped episodes counted at the step limit ``max_steps``,
+    which is where they would have ended without loop detection), mean_time_s_excl_loops.
+    """
+    need = {"task", "start", "steps", "success", "looped", "time_s"}
+    missing = need - set(episodes.columns)
+    if missing:
+        raise ValueError(f"episodes must have columns {sorted(need)}; missing {sorted(missing)}")
+    check_int("max_steps", max_steps, min_value=1)
+
+    def one(gr: pd.DataFrame) -> pd.Series:
+        ok = ~gr["looped"].to_numpy(bool)
+        steps_lim = np.where(ok, gr["steps"], max_steps)
+        return pd.Series(
+            {
+                "n_episodes": len(gr),
+                "n_looped": int((~ok).sum()),
+                "n_step_limit": int((ok & ~gr["success"].to_numpy(bool)).sum()),
+                "looped_fraction": float((~ok).mean()),
+                "success_rate": float(gr["success"].mean()),
+                "mean_steps_excl_loops": float(gr["steps"][ok].mean()) if ok.any() else float("nan"),
+                "mean_steps_loops_at_limit": float(steps_lim.mean()),
+                "mean_time_s_excl_loops": float(gr["time_s"][ok].mean()) if ok.any() else float("nan"),
+            }
+        )
+
+    rows = [dict(task=t, start=s, **one(gr)) for (t, s), gr in episodes.groupby(["task", "start"], sort=False)]
+    out = pd.DataFrame(rows)
+    out["n_episodes"] = out["n_episodes"].astype(int)
+    out["n_looped"] = out["n_looped"].astype(int)
+    out["n_step_limit"] = out["n_step_limit"].astype(int)
+    return out

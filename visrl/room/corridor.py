@@ -1,0 +1,56 @@
+"""The corridor study (notebook 04): the two-goal agent in a T-shaped corridor, and its baseline.
+
+The corridor task (``visrl.room.tasks.get_task("corridor")``) starts at the stem's dead end facing
+the dead-end wall; the red goal hangs at the East end of the crossbar, hidden by the stem's
+walls until the drone reaches the crossbar, and a blue beacon that earns nothing hangs on
+the crossbar's North wall straight up the stem. The agent is the two-goal agent: the same
+state (blue columns included) and the same actions (with the option).
+
+:func:`corridor_condition` is the training condition of SPEC section 6 (500 episodes,
+epsilon 0.6 -> 1.0 by 0.05 every 50). :func:`rule_based_corridor` flies the rule-based
+controller of SPEC section 5 in the corridor on the same state. The SPEC defines that
+controller for one and two goals only; since the corridor agent is the two-goal agent, the
+baseline here is the **two-goal** rule set applied unchanged to the corridor's state
+(reconstruction, :func:`visrl.room.controllers.rule_set_goals`): it steers at the first coloured
+column from the left, so it heads for the blue beacon up the stem until red comes into view.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from visrl.core.validation import check_range
+
+
+def corridor_condition(n_episodes: int = 500, epsilon_every: int = 50, **fields):
+    """The corridor training condition: two-goal agent (extended actions), fixed start."""
+    from visrl.room.engine import RoomCondition
+
+    return RoomCondition(task="corridor", actions="extended", start="fixed", n_episodes=n_episodes,
+                         epsilon_every=epsilon_every, **fields)
+
+
+def rule_based_corridor(x0, y0, h0, *, max_steps: int = 5000, width: int = 800, height: int = 600,
+                        fov_deg: float = 90.0, camera=None, record_paths: bool = False) -> pd.DataFrame:
+    """Fly the two-goal rule-based controller in the corridor from each start until the red
+    goal is visited, the episode provably loops, or ``max_steps``.
+
+    The flight is :func:`visrl.room.controllers.rollout` (exact loop detection, the environment's
+    own step rules); this returns it as one row per start: x0, y0, h0, steps, success,
+    looped, loop_length, n_forward, n_turn, n_wall_hits, and ``path`` (list of (x, y) after
+    every step, start included) with ``record_paths``.
+    """
+    from visrl.room.controllers import RolloutParams, rollout
+    from visrl.room.tasks import get_task
+
+    check_range("fov_deg", fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
+    params = RolloutParams(max_steps=max_steps, use_option=True, width=width, height=height, fov_deg=fov_deg,
+                           record_paths=record_paths)
+    starts = {"x0": np.array(x0, dtype=float).ravel(), "y0": np.array(y0, dtype=float).ravel(), "h0": np.array(h0).ravel()}
+    res = rollout(get_task("corridor"), starts["x0"], starts["y0"], starts["h0"], params=params, camera=camera)
+    df = pd.DataFrame({**starts, **{k: res[k] for k in ("steps", "success", "looped", "loop_length", "n_forward",
+                                                        "n_turn", "n_wall_hits")}})
+    if record_paths:
+        df["path"] = [[tuple(p) for p in path] for path in res["paths"]]
+    return df

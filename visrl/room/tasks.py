@@ -1,0 +1,341 @@
+"""The room tasks described once, as data, and the drone's batched kinematics (SPEC sections 2 and 4).
+
+Coordinates: x East, y North, z up, origin at the room's centre on the floor. Headings are
+integers 0..15, 22.5 deg apart, compass convention: 0 = North (+y), increasing clockwise,
+so heading ``h`` points along ``(sin(theta), cos(theta))`` with ``theta = h * 22.5 deg``.
+
+Each :class:`Task` holds everything the cameras and the kinematics need:
+
+* ``outline``: the free space's boundary polygon (counter-clockwise, free space on the
+  left of every edge). The wall segments ``walls`` are its edges; every wall is vertical,
+  floor to ceiling. Both cameras are built from these segments (the pybullet camera puts a
+  box behind each, the ray caster intersects rays with them).
+* ``flight_area``: the rectangles the wall-hit check uses (a point is inside if it is in
+  any of them). It is 0.1 m inside the side walls, as in the original code.
+* ``markers``: colour, centre on a wall face, size; each marker's normal is derived from
+  the wall it sits on (so the marker cannot disagree with the walls).
+
+Corridor geometry (SPEC: "walls 0.1 m beyond the flight area"): the side walls of the stem
+are at x = +-1.0, the crossbar's end walls at x = +-4.0 and the crossbar's south walls at
+y = 1.9. The North and South walls stay the 8 m room's walls at y = +-4 (as in the open
+room, whose flight area also reaches y = +-4), because the SPEC puts the blue beacon on the
+crossbar's North wall at (0, 4).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from visrl.core.validation import check_choice, check_int
+
+TASK_NAMES = ("one_goal", "two_goal", "corridor")
+COLOURS = ("red", "blue")
+N_HEADINGS = 16
+HEADING_STEP_DEG = 360.0 / N_HEADINGS
+
+LOOK_AHEAD = 0.6
+"""Forward move: the point this far ahead must be inside the flight area (original code)."""
+STEP = 0.5
+"""Forward move length in metres (original code)."""
+
+# Random starts: x and y on a 0.1 m lattice in [-3.5, 3.4] (70 values each).
+START_LATTICE = np.arange(-35, 35) / 10.0
+
+# Inclusive boundary tolerance: lattice points plus 0.5 m steps land exactly on the
+# flight-area boundary, where float rounding must not decide the outcome.
+_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class Marker:
+    """A coloured rectangle (an A2 sheet in the thesis) on a wall."""
+
+    colour: str
+    """"red" or "blue"."""
+    centre: tuple[float, float]
+    """(x, y) of the marker's centre on the wall face, in metres."""
+    normal: tuple[float, float]
+    """Unit 2-vector from the wall into the room (derived from the wall the marker sits on)."""
+    z: float = 1.0
+    """Height of the marker's centre in metres (reconstruction: the camera height)."""
+    width: float = 0.42
+    """Horizontal size in metres."""
+    height: float = 0.60
+    """Vertical size in metres."""
+
+    @property
+    def tangent(self) -> tuple[float, float]:
+        """Unit vector along the wall (the normal turned 90 deg clockwise)."""
+        nx, ny = self.normal
+        return (ny, -nx)
+
+    def endpoints(self, offset: float = 0.0) -> np.ndarray:
+        """Marker face as a segment ``[[x1, y1], [x2, y2]]``, moved ``offset`` m along the normal."""
+        c = np.asarray(self.centre, float) + offset * np.asarray(self.normal, float)
+        t = np.asarray(self.tangent, float) * (self.width / 2.0)
+        return np.stack([c - t, c + t])
+
+
+@dataclass(frozen=True, eq=False)
+class Task:
+    """One room task: free space, flight area, markers, start and goals."""
+
+    name: str
+    """"one_goal", "two_goal" or "corridor"."""
+    outline: np.ndarray
+    """(k, 2) vertices of the free space's boundary, counter-clockwise."""
+    flight_area: tuple[tuple[float, float, float, float], ...]
+    """Rectangles (xmin, xmax, ymin, ymax); a point is inside if inside any (inclusive)."""
+    markers: tuple[Marker, ...]
+    """The coloured markers on the walls."""
+    fixed_start: tuple[float, float, int]
+    """(x, y, heading index) of the fixed start."""
+    goals: tuple[str, ...]
+    """Colours the task must visit (reward's sense); corridor: ("red",), blue is a beacon."""
+    fraction_colours: tuple[str, ...]
+    """Colours summed in the state's colour fraction (one goal: red; two goals and corridor: red + blue)."""
+    room_height: float = 3.0
+    """Floor to ceiling, metres."""
+    walls: np.ndarray = field(init=False)
+    """(n, 4) wall segments x1, y1, x2, y2 (the outline's edges; free space on the left)."""
+
+    def __post_init__(self):
+        outline = np.asarray(self.outline, dtype=float)
+        outline.setflags(write=False)
+        object.__setattr__(self, "outline", outline)
+        walls = np.concatenate([outline, np.roll(outline, -1, axis=0)], axis=1)
+        walls.setflags(write=False)
+        object.__setattr__(self, "walls", walls)
+
+    def marker(self, colour: str) -> Marker | None:
+        """The task's marker of that colour (None if it has none)."""
+        check_choice("colour", colour, COLOURS)
+        for m in self.markers:
+            if m.colour == colour:
+                return m
+        return None
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, xmax, ymin, ymax) of the outline."""
+        o = self.outline
+        return (float(o[:, 0].min()), float(o[:, 0].max()), float(o[:, 1].min()), float(o[:, 1].max()))
+
+
+def _marker_on_wall(outline: np.ndarray, colour: str, centre: tuple[float, float]) -> Marker:
+    """A marker whose normal comes from the outline edge its centre lies on."""
+    walls = np.concatenate([outline, np.roll(outline, -1, axis=0)], axis=1)
+    c = np.asarray(centre, float)
+    for x1, y1, x2, y2 in walls:
+        a, b = np.array([x1, y1]), np.array([x2, y2])
+        e = b - a
+        length = np.hypot(*e)
+        t = np.dot(c - a, e) / length**2
+        dist = abs(e[0] * (c - a)[1] - e[1] * (c - a)[0]) / length
+        if dist < 1e-9 and 0.0 < t < 1.0:
+            # Free space is on the left of a counter-clockwise edge: normal = left perpendicular.
+            normal = (-e[1] / length, e[0] / length)
+            return Marker(colour=colour, centre=(float(c[0]), float(c[1])), normal=(float(normal[0]), float(normal[1])))
+    raise ValueError(f"marker centre {centre} lies on no wall")
+
+
+_ROOM = np.array([[-4.0, -4.0], [4.0, -4.0], [4.0, 4.0], [-4.0, 4.0]])
+_T_SHAPE = np.array(
+    [[-1.0, -4.0], [1.0, -4.0], [1.0, 1.9], [4.0, 1.9], [4.0, 4.0], [-4.0, 4.0], [-4.0, 1.9], [-1.0, 1.9]]
+)
+
+
+def _build(name: str) -> Task:
+    if name == "one_goal":
+        return Task(
+            name=name, outline=_ROOM, flight_area=((-3.9, 3.9, -4.0, 4.0),),
+            markers=(_marker_on_wall(_ROOM, "red", (0.0, -4.0)),),
+            fixed_start=(0.0, 0.0, 0), goals=("red",), fraction_colours=("red",),
+        )
+    if name == "two_goal":
+        return Task(
+            name=name, outline=_ROOM, flight_area=((-3.9, 3.9, -4.0, 4.0),),
+            markers=(_marker_on_wall(_ROOM, "red", (-4.0, 1.4)), _marker_on_wall(_ROOM, "blue", (4.0, -1.1))),
+            fixed_start=(0.0, 0.0, 0), goals=("red", "blue"), fraction_colours=("red", "blue"),
+        )
+    # corridor (reconstruction: marker positions)
+    return Task(
+        name=name, outline=_T_SHAPE, flight_area=((-0.9, 0.9, -4.0, 4.0), (-3.9, 3.9, 2.0, 4.0)),
+        markers=(_marker_on_wall(_T_SHAPE, "blue", (0.0, 4.0)), _marker_on_wall(_T_SHAPE, "red", (4.0, 3.0))),
+        fixed_start=(0.0, -3.0, 8), goals=("red",), fraction_colours=("red", "blue"),
+    )
+
+
+_TASKS = {name: _build(name) for name in TASK_NAMES}
+
+
+def get_task(name: str | Task) -> Task:
+    """The task called ``name`` ("one_goal", "two_goal", "corridor"); a Task is returned as is."""
+    if isinstance(name, Task):
+        return name
+    check_choice("task", name, TASK_NAMES)
+    return _TASKS[name]
+
+
+# ----------------------------------------------------------------------------- headings
+
+
+def check_headings(h) -> np.ndarray:
+    """Heading indices as an int array; ValueError unless every one is an integer in 0..15."""
+    arr = np.asarray(h)
+    if arr.dtype == bool or not np.issubdtype(arr.dtype, np.integer):
+        if not (np.issubdtype(arr.dtype, np.floating) and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr))):
+            raise ValueError(f"h must be integer heading indices in [0, 15]; got {h!r}")
+    arr = arr.astype(np.int64)
+    if np.any((arr < 0) | (arr >= N_HEADINGS)):
+        raise ValueError(f"h must be integer heading indices in [0, 15]; got {h!r}")
+    return arr
+
+
+def heading_radians(h) -> np.ndarray | float:
+    """Compass angle of heading index ``h`` (0 = North, clockwise), in radians."""
+    out = check_headings(h) * (2.0 * np.pi / N_HEADINGS)
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def _direction_table() -> np.ndarray:
+    theta = np.arange(N_HEADINGS) * (2.0 * np.pi / N_HEADINGS)
+    table = np.stack([np.sin(theta), np.cos(theta)], axis=1)
+    # Exact zeros for the cardinal directions, so flying South does not drift x by 1e-16.
+    table[np.abs(table) < 1e-12] = 0.0
+    table.setflags(write=False)
+    return table
+
+
+_DIRECTIONS = _direction_table()
+
+
+def heading_vector(h) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vector (dx, dy) = (sin theta, cos theta) of heading index ``h`` (exact 0 for N/E/S/W)."""
+    d = _DIRECTIONS[check_headings(h)]
+    return d[..., 0], d[..., 1]
+
+
+def turn(h, direction) -> np.ndarray:
+    """Heading after a 22.5 deg turn: ``direction`` -1 = left (anticlockwise), +1 = right."""
+    d = np.asarray(direction)
+    if not np.all(np.isin(d, (-1, 1))):
+        raise ValueError(f"direction must be -1 (left) or +1 (right); got {direction!r}")
+    return (check_headings(h) + d.astype(np.int64)) % N_HEADINGS
+
+
+# ----------------------------------------------------------------------------- positions
+
+
+def in_flight_area(task: Task | str, x, y) -> np.ndarray:
+    """True where (x, y) is inside the task's flight area (boundary included)."""
+    task = get_task(task)
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    inside = np.zeros(np.broadcast(x, y).shape, dtype=bool)
+    for xmin, xmax, ymin, ymax in task.flight_area:
+        inside |= (x >= xmin - _EPS) & (x <= xmax + _EPS) & (y >= ymin - _EPS) & (y <= ymax + _EPS)
+    return inside
+
+
+def inside_room(task: Task | str, x, y, margin: float = 1e-6) -> np.ndarray:
+    """True where (x, y) is strictly inside the walls (at least ``margin`` m from every wall)."""
+    task = get_task(task)
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    shape = np.broadcast(x, y).shape
+    px, py = np.broadcast_to(x, shape)[..., None], np.broadcast_to(y, shape)[..., None]
+    x1, y1, x2, y2 = (task.walls[:, i] for i in range(4))
+    # Even-odd crossing test with a ray towards +x.
+    straddles = (y1 > py) != (y2 > py)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_cross = x1 + (py - y1) * (x2 - x1) / (y2 - y1)
+    crossings = np.sum(straddles & (px < x_cross), axis=-1)
+    # Distance to the nearest wall segment.
+    ex, ey = x2 - x1, y2 - y1
+    t = np.clip(((px - x1) * ex + (py - y1) * ey) / (ex**2 + ey**2), 0.0, 1.0)
+    dist = np.hypot(px - (x1 + t * ex), py - (y1 + t * ey)).min(axis=-1)
+    return (crossings % 2 == 1) & (dist >= margin)
+
+
+def check_pose(task: Task | str, x, y) -> None:
+    """ValueError if any (x, y) is not a finite point strictly inside the task's walls."""
+    task = get_task(task)
+    xa, ya = np.asarray(x), np.asarray(y)
+    for name, arr in (("x", xa), ("y", ya)):
+        if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
+            raise ValueError(f"{name} must be a position in metres; got {arr!r}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be finite; got {arr!r}")
+    ok = inside_room(task, xa, ya)
+    if not np.all(ok):
+        bad = np.flatnonzero(~np.broadcast_to(ok, ok.shape).ravel())[:5]
+        pts = [(float(np.broadcast_to(xa, ok.shape).ravel()[i]), float(np.broadcast_to(ya, ok.shape).ravel()[i])) for i in bad]
+        xmin, xmax, ymin, ymax = task.bounds
+        raise ValueError(
+            f"pose (x, y) must be strictly inside the {task.name} room's walls "
+            f"(outline within x in [{xmin}, {xmax}], y in [{ymin}, {ymax}]); got {pts}"
+        )
+
+
+# ----------------------------------------------------------------------------- kinematics
+
+
+def forward(task: Task | str, x, y, h, look: float = LOOK_AHEAD, step: float = STEP):
+    """Forward action for many drones: ``(x2, y2, hit)``.
+
+    If the point ``look`` m ahead along the heading is outside the flight area the move is
+    refused (position unchanged, ``hit`` True); else the drone moves ``step`` m.
+    """
+    return _forward(get_task(task), np.asarray(x, dtype=float), np.asarray(y, dtype=float), check_headings(h), look, step)
+
+
+def _forward(task: Task, x: np.ndarray, y: np.ndarray, h: np.ndarray, look: float = LOOK_AHEAD, step: float = STEP):
+    """:func:`forward` without the argument checks, for callers holding valid arrays (the
+    engine's step, which runs millions of times; heading checks were a visible share of it)."""
+    d = _DIRECTIONS[h]
+    dx, dy = d[..., 0], d[..., 1]
+    hit = ~in_flight_area(task, x + look * dx, y + look * dy)
+    x2 = np.where(hit, x, x + step * dx)
+    y2 = np.where(hit, y, y + step * dy)
+    return x2, y2, hit
+
+
+def random_start(task: Task | str, rng: np.random.Generator) -> tuple[float, float, int]:
+    """One random start, drawing from ``rng`` in this order (documented so others can replay it):
+
+    repeat { x index = rng.integers(70); y index = rng.integers(70) } until the lattice point
+    (index - 35) / 10 is inside the flight area; then heading = rng.integers(16).
+    """
+    task = get_task(task)
+    while True:
+        xi = int(rng.integers(START_LATTICE.size))
+        yi = int(rng.integers(START_LATTICE.size))
+        x, y = float(START_LATTICE[xi]), float(START_LATTICE[yi])
+        if in_flight_area(task, x, y):
+            break
+    h = int(rng.integers(N_HEADINGS))
+    return x, y, h
+
+
+def random_starts(task: Task | str, rng: np.random.Generator, n: int):
+    """``n`` random starts ``(x, y, h)`` as arrays: :func:`random_start` called ``n`` times in order."""
+    task = get_task(task)
+    n = check_int("n", n, min_value=0)
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng must be a numpy.random.Generator; got {type(rng).__name__}")
+    out = [random_start(task, rng) for _ in range(n)]
+    x = np.array([o[0] for o in out], dtype=float)
+    y = np.array([o[1] for o in out], dtype=float)
+    h = np.array([o[2] for o in out], dtype=np.int64)
+    return x, y, h
+
+
+def fixed_starts(task: Task | str, n: int):
+    """The task's fixed start repeated ``n`` times, as arrays ``(x, y, h)``."""
+    task = get_task(task)
+    n = check_int("n", n, min_value=0)
+    x0, y0, h0 = task.fixed_start
+    return np.full(n, x0, dtype=float), np.full(n, y0, dtype=float), np.full(n, h0, dtype=np.int64)

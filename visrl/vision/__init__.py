@@ -1,0 +1,1 @@
+"""Vision: the colour-threshold encoder, the camera noise model, and the cameras."""

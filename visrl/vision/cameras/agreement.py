@@ -1,0 +1,206 @@
+"""Do the ray-cast camera and the pybullet render plus RGB encoder agree? (issue 3's acceptance check)
+
+For seeded random poses of a task, both cameras give per-third (red, blue) counts and the
+encoder turns each into the state's column values and colour fraction. A pose agrees on
+the state if ``l, c, r, f`` are equal (goals visited and hit wall come from the
+environment, not the camera), and on the counts if each of the six counts is within
+``max(3 % of the pybullet count, 150 px * W H / (800 600))`` (:func:`count_tolerance`).
+
+Poses (:func:`agreement_poses`) mix the cases where the two could differ: anywhere in the
+flight area (half on the learning lattice with the 16 headings, half continuous), near and
+facing a marker (large, partly cut-off markers), near walls (grazing views, markers at the
+image edge) and, in the corridor, looking at the red goal past the stem's walls (occlusion).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from visrl.room.tasks import N_HEADINGS, START_LATTICE, TASK_NAMES, Task, get_task, in_flight_area, inside_room
+from visrl.core.seeding import make_rng, run_seed_sequences
+from visrl.core.validation import check_int
+from visrl.vision.encoder import REFERENCE_PIXELS, Thresholds, encode_state, state_string
+
+POSE_KINDS = ("lattice", "uniform", "facing", "near_wall", "occlusion")
+THIRDS = ("left", "centre", "right")
+COLOURS = ("red", "blue")
+STATE_REQUIRED = 0.98
+COUNTS_REQUIRED = 0.95
+
+
+def count_tolerance(reference, width: int, height: int):
+    """Allowed |raycast - pybullet| per count: max(3 % of the reference, 150 px scaled to W x H)."""
+    return np.maximum(0.03 * np.asarray(reference, dtype=float), 150.0 * width * height / REFERENCE_PIXELS)
+
+
+def _uniform_points(task: Task, rng, n: int, accept=None):
+    """Rejection-sample ``n`` points uniformly in the flight area (optionally also passing ``accept``)."""
+    xmin = min(r[0] for r in task.flight_area)
+    xmax = max(r[1] for r in task.flight_area)
+    ymin = min(r[2] for r in task.flight_area)
+    ymax = max(r[3] for r in task.flight_area)
+    xs, ys = [], []
+    total = 0
+    while total < n:
+        x = rng.uniform(xmin, xmax, 4 * n + 16)
+        y = rng.uniform(ymin, ymax, 4 * n + 16)
+        ok = in_flight_area(task, x, y) & inside_room(task, x, y, margin=0.03)
+        if accept is not None:
+            ok &= accept(x, y)
+        xs.append(x[ok])
+        ys.append(y[ok])
+        total += int(ok.sum())
+    return np.concatenate(xs)[:n], np.concatenate(ys)[:n]
+
+
+def _wall_distance(task: Task, x, y):
+    x1, y1, x2, y2 = (task.walls[:, i] for i in range(4))
+    ex, ey = x2 - x1, y2 - y1
+    px, py = x[:, None], y[:, None]
+    t = np.clip(((px - x1) * ex + (py - y1) * ey) / (ex**2 + ey**2), 0.0, 1.0)
+    return np.hypot(px - (x1 + t * ex), py - (y1 + t * ey)).min(axis=1)
+
+
+def _compass(dx, dy):
+    return np.mod(np.arctan2(dx, dy), 2 * np.pi)
+
+
+def agreement_poses(task: Task | str, n: int, rng: np.random.Generator) -> pd.DataFrame:
+    """``n`` test poses: DataFrame with columns kind, x, y, heading_rad (compass radians).
+
+    Mix: 20 % lattice (0.1 m lattice, heading indices), 20 % uniform (continuous), 30 %
+    facing a marker from 0.25-3 m, 15 % within 0.3 m of a wall, 15 % occlusion (corridor:
+    looking at the red goal from the stem or the crossbar past the stem's walls; other
+    tasks: more facing poses).
+    """
+    task = get_task(task)
+    n = check_int("n", n, min_value=1)
+    sizes = np.floor(np.array([0.2, 0.2, 0.3, 0.15, 0.15]) * n).astype(int)
+    sizes[2] += n - sizes.sum()
+    parts = []
+    # lattice: what the learning agent actually sees
+    k = sizes[0]
+    xs, ys = [], []
+    while sum(map(len, xs)) < k:
+        x = rng.choice(START_LATTICE, 4 * k + 16)
+        y = rng.choice(START_LATTICE, 4 * k + 16)
+        ok = in_flight_area(task, x, y)
+        xs.append(x[ok])
+        ys.append(y[ok])
+    x, y = np.concatenate(xs)[:k], np.concatenate(ys)[:k]
+    h = rng.integers(0, N_HEADINGS, k)
+    parts.append(pd.DataFrame({"kind": "lattice", "x": x, "y": y, "heading_rad": h * (2 * np.pi / N_HEADINGS)}))
+    # uniform positions and headings
+    x, y = _uniform_points(task, rng, sizes[1])
+    parts.append(pd.DataFrame({"kind": "uniform", "x": x, "y": y, "heading_rad": rng.uniform(0, 2 * np.pi, sizes[1])}))
+
+    # facing a marker: in front of it, heading towards its centre +- noise
+    def facing(k: int, markers, max_dist: float, spread_deg: float, kind: str):
+        xs, ys, hs = [], [], []
+        while sum(map(len, xs)) < k:
+            m_i = rng.integers(0, len(markers), 4 * k + 16)
+            cx = np.array([markers[i].centre[0] for i in m_i])
+            cy = np.array([markers[i].centre[1] for i in m_i])
+            nx = np.array([markers[i].normal[0] for i in m_i])
+            ny = np.array([markers[i].normal[1] for i in m_i])
+            dist = rng.uniform(0.25, max_dist, m_i.size)
+            lateral = rng.uniform(-1.5, 1.5, m_i.size)
+            x = cx + dist * nx + lateral * ny
+            y = cy + dist * ny - lateral * nx
+            ok = in_flight_area(task, x, y) & inside_room(task, x, y, margin=0.03)
+            head = _compass(cx - x, cy - y) + np.radians(rng.normal(0.0, spread_deg, m_i.size))
+            xs.append(x[ok])
+            ys.append(y[ok])
+            hs.append(np.mod(head[ok], 2 * np.pi))
+        return pd.DataFrame(
+            {"kind": kind, "x": np.concatenate(xs)[:k], "y": np.concatenate(ys)[:k], "heading_rad": np.concatenate(hs)[:k]}
+        )
+
+    parts.append(facing(sizes[2], task.markers, 3.0, 25.0, "facing"))
+    # near walls
+    x, y = _uniform_points(task, rng, sizes[3], accept=lambda x, y: _wall_distance(task, x, y) < 0.3)
+    parts.append(pd.DataFrame({"kind": "near_wall", "x": x, "y": y, "heading_rad": rng.uniform(0, 2 * np.pi, sizes[3])}))
+    # occlusion
+    k = sizes[4]
+    red = task.marker("red")
+    if task.name == "corridor" and red is not None:
+        # Upper stem and western crossbar: the line of sight to (4, 3) grazes the stem's
+        # east wall corner at (1, 1.9), so the red goal is fully, partly or not hidden.
+        x, y = _uniform_points(task, rng, k, accept=lambda x, y: (y > -0.5) & (x < 0.9))
+        head = _compass(red.centre[0] - x, red.centre[1] - y) + np.radians(rng.normal(0.0, 15.0, k))
+        parts.append(pd.DataFrame({"kind": "occlusion", "x": x, "y": y, "heading_rad": np.mod(head, 2 * np.pi)}))
+    else:
+        parts.append(facing(k, task.markers, 5.0, 35.0, "facing"))
+    out = pd.concat(parts, ignore_index=True)
+    return out
+
+
+def agreement_check(
+    task: Task | str,
+    n_poses: int = 300,
+    width: int = 800,
+    height: int = 600,
+    seed: int = 0,
+    fov_deg: float = 90.0,
+    camera_height: float = 1.0,
+) -> pd.DataFrame:
+    """Compare the ray-cast camera with the pybullet render + RGB rule on seeded random poses.
+
+    Returns one row per pose: task, kind, x, y, heading_deg; for each third and colour the
+    ray-cast count ``rc_<third>_<colour>``, the RGB-rule count of the render
+    ``pb_<third>_<colour>`` and the segmentation-mask count ``seg_<third>_<colour>``;
+    ``state_raycast``/``state_pybullet`` (``"l,c,r;f;0;0"``), ``state_equal``,
+    ``max_abs_diff`` (largest count difference), ``counts_ok`` (all six within
+    :func:`count_tolerance`) and ``agree`` (both). Disagreement cases are
+    ``df[~df.agree]``; :func:`agreement_summary` gives the rates. The poses use the stream
+    ``run_seed_sequences(seed, 1, condition=task index)[0]``, so the same seed gives the same
+    poses and numbers.
+    """
+    from visrl.vision.cameras.factory import make_camera
+
+    task = get_task(task)
+    n_poses = check_int("n_poses", n_poses, min_value=1, max_value=100_000)
+    seed = check_int("seed", seed, min_value=0)
+    rng = make_rng(run_seed_sequences(seed, 1, condition=TASK_NAMES.index(task.name))[0])
+    poses = agreement_poses(task, n_poses, rng)
+    rc_cam = make_camera("raycast", task, width, height, fov_deg, camera_height)
+    with make_camera("pybullet", task, width, height, fov_deg, camera_height) as pb_cam:
+        rc = rc_cam.counts(poses.x.values, poses.y.values, heading_rad=poses.heading_rad.values)
+        pb, seg = pb_cam.rule_and_mask_counts(poses.x.values, poses.y.values, heading_rad=poses.heading_rad.values)
+    thr = Thresholds.scaled(width, height)
+    s_rc = encode_state(rc, 0, 0, task, thr)
+    s_pb = encode_state(pb, 0, 0, task, thr)
+    tol = count_tolerance(pb, width, height)
+    diff = np.abs(rc - pb)
+    df = poses.assign(heading_deg=np.degrees(poses.heading_rad)).drop(columns="heading_rad")
+    df.insert(0, "task", task.name)
+    for i, third in enumerate(THIRDS):
+        for j, colour in enumerate(COLOURS):
+            df[f"rc_{third}_{colour}"] = rc[:, i, j]
+            df[f"pb_{third}_{colour}"] = pb[:, i, j]
+            df[f"seg_{third}_{colour}"] = seg[:, i, j]
+    df["state_raycast"] = [state_string(s) for s in s_rc]
+    df["state_pybullet"] = [state_string(s) for s in s_pb]
+    df["state_equal"] = np.all(s_rc == s_pb, axis=1)
+    df["max_abs_diff"] = diff.reshape(len(df), -1).max(axis=1)
+    df["counts_ok"] = np.all(diff <= tol, axis=(1, 2))
+    df["agree"] = df.state_equal & df.counts_ok
+    df.attrs.update(width=width, height=height, seed=seed, fov_deg=fov_deg)
+    return df
+
+
+def agreement_summary(df: pd.DataFrame) -> pd.DataFrame:
+    """Per task: poses, state agreement rate, count agreement rate, and whether each meets its bar (98 %, 95 %)."""
+    g = df.groupby("task", sort=False)
+    out = pd.DataFrame(
+        {
+            "poses": g.size(),
+            "state_equal": g.state_equal.mean(),
+            "counts_ok": g.counts_ok.mean(),
+            "max_abs_diff": g.max_abs_diff.max(),
+        }
+    )
+    out["state_meets_98"] = out.state_equal >= STATE_REQUIRED
+    out["counts_meet_95"] = out.counts_ok >= COUNTS_REQUIRED
+    return out

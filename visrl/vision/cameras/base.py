@@ -1,0 +1,74 @@
+"""What both cameras share: validated camera parameters and the pinhole conventions."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from visrl.room.tasks import Task, check_headings, check_pose, get_task, heading_radians
+from visrl.core.validation import check_int, check_range
+from visrl.vision.encoder import third_edges
+
+MAX_SIDE = 4096
+"""Largest accepted image width or height (a TinyRenderer frame of 4096 x 4096 already takes minutes)."""
+NEAR, FAR = 0.01, 30.0
+"""Clip planes in metres: nearer than any pose the kinematics reach, farther than the room's diagonal."""
+
+
+def vertical_fov_deg(fov_deg: float, width: int, height: int) -> float:
+    """Vertical field of view of a pinhole camera with horizontal ``fov_deg`` and aspect W / H.
+
+    pybullet's ``computeProjectionMatrixFOV`` takes the VERTICAL field of view, while the
+    project specifies the horizontal one (90 deg at 4:3 is about 73.7 deg vertical).
+    """
+    return math.degrees(2.0 * math.atan(math.tan(math.radians(fov_deg) / 2.0) * height / width))
+
+
+class Camera:
+    """Common part of the ray-cast and pybullet cameras (see :func:`visrl.vision.cameras.make_camera`).
+
+    Attributes: ``task``, ``width``, ``height``, ``fov_deg`` (horizontal), ``vfov_deg``
+    (vertical), ``camera_height``, ``edges`` (the thirds' column edges).
+    """
+
+    kind = "base"
+
+    def __init__(self, task: Task | str, width: int = 800, height: int = 600, fov_deg: float = 90.0, camera_height: float = 1.0):
+        self.task = get_task(task)
+        self.width = check_int("width", width, min_value=3, max_value=MAX_SIDE)
+        self.height = check_int("height", height, min_value=2, max_value=MAX_SIDE)
+        self.fov_deg = check_range("fov_deg", fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
+        self.camera_height = check_range("camera_height", camera_height, 0.0, self.task.room_height, lo_open=True, hi_open=True)
+        self.vfov_deg = vertical_fov_deg(self.fov_deg, self.width, self.height)
+        self.edges = third_edges(self.width)
+
+    def poses(self, x, y, h=None, heading_rad=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Validated 1-D arrays ``(x, y, theta)``; exactly one of ``h`` (index 0..15) or ``heading_rad``."""
+        if (h is None) == (heading_rad is None):
+            raise ValueError("give exactly one of h (heading index 0..15) or heading_rad (compass radians)")
+        if h is not None:
+            theta = np.asarray(heading_radians(check_headings(h)), dtype=float)
+        else:
+            theta = np.asarray(heading_rad, dtype=float)
+            if theta.dtype == bool or not np.all(np.isfinite(theta)):
+                raise ValueError(f"heading_rad must be finite compass angles in radians; got {heading_rad!r}")
+        x, y, theta = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float), theta)
+        x, y, theta = (np.ascontiguousarray(a).ravel() for a in (x, y, theta))
+        check_pose(self.task, x, y)
+        return x, y, theta
+
+    def counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release resources (the pybullet client); the ray caster has none."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(task={self.task.name!r}, width={self.width}, height={self.height}, fov_deg={self.fov_deg})"

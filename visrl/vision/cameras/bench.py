@@ -1,0 +1,48 @@
+"""``camera.`` section of ``python -m visrl.bench``: poses per second of both cameras, same run."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from visrl.room.tasks import TASK_NAMES
+from visrl.core.seeding import make_rng, run_seed_sequences
+from visrl.vision.cameras.agreement import agreement_poses
+
+
+def _rate(fn, n_poses: int, min_seconds: float) -> float:
+    """Poses per second of ``fn()`` (which handles ``n_poses``), best of repeated calls lasting >= min_seconds."""
+    fn()  # warm-up (first-call allocations, pybullet scene upload)
+    best = np.inf
+    spent, calls = 0.0, 0
+    while spent < min_seconds or calls < 3:
+        t0 = time.perf_counter()
+        fn()
+        dt = time.perf_counter() - t0
+        best = min(best, dt)
+        spent += dt
+        calls += 1
+    return n_poses / best
+
+
+def bench(quick: bool) -> dict[str, float]:
+    """Ray-cast camera (batched, 200 poses) vs pybullet TinyRenderer at 800x600 and 160x120 (one-goal room)."""
+    from visrl.vision.cameras.factory import make_camera
+
+    task = "one_goal"
+    rng = make_rng(run_seed_sequences(0, 1, condition=TASK_NAMES.index(task))[0])
+    poses = agreement_poses(task, 200, rng)
+    x, y, th = poses.x.values, poses.y.values, poses.heading_rad.values
+    rc = make_camera("raycast", task, 800, 600)
+    out: dict[str, float] = {}
+    out["camera.raycast_poses_per_s"] = _rate(lambda: rc.counts(x, y, heading_rad=th), 200, 0.5 if quick else 2.0)
+    for w, h, n in ((800, 600, 2 if quick else 8), (160, 120, 20 if quick else 100)):
+        with make_camera("pybullet", task, w, h) as pb:
+            out[f"camera.pybullet_poses_per_s_{w}x{h}"] = _rate(
+                lambda: pb.counts(x[:n], y[:n], heading_rad=th[:n]), n, 0.0 if quick else 2.0
+            )
+    out["camera.raycast_vs_pybullet_800x600"] = out["camera.raycast_poses_per_s"] / out["camera.pybullet_poses_per_s_800x600"]
+    out["camera.raycast_vs_pybullet_160x120"] = out["camera.raycast_poses_per_s"] / out["camera.pybullet_poses_per_s_160x120"]
+    out["camera.pybullet_ms_per_frame_800x600"] = 1000.0 / out["camera.pybullet_poses_per_s_800x600"]
+    return out

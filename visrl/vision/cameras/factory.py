@@ -1,0 +1,30 @@
+"""The camera factory: the pybullet render (reference) or the per-column ray caster, by name.
+
+``make_camera(kind, task, width, height, fov_deg, camera_height)`` returns either; both have
+``counts(x, y, h) -> (n, 3, 2)`` per-third (red, blue) pixel counts (``h`` = heading index,
+or ``heading_rad=`` compass radians), and attributes ``task``, ``width``, ``height``,
+``fov_deg`` (horizontal). The pybullet camera also has ``render(x, y, h) -> (rgb, seg)``.
+"""
+
+from __future__ import annotations
+
+from visrl.room.tasks import Task
+from visrl.core.validation import check_choice
+from visrl.vision.cameras.base import Camera, vertical_fov_deg
+from visrl.vision.cameras.pybullet_camera import PybulletCamera
+from visrl.vision.cameras.raycast import RaycastCamera
+
+KINDS = ("raycast", "pybullet")
+
+
+def make_camera(
+    kind: str, task: Task | str, width: int = 800, height: int = 600, fov_deg: float = 90.0, camera_height: float = 1.0, **options
+) -> Camera:
+    """A camera of ``kind`` ("raycast" or "pybullet") for ``task`` (a Task or task name).
+
+    ``fov_deg`` is the HORIZONTAL field of view (reconstruction: 90 deg). Extra keyword
+    options go to the camera class (e.g. ``rule="yuv"`` for the pybullet camera).
+    """
+    check_choice("kind", kind, KINDS)
+    cls = RaycastCamera if kind == "raycast" else PybulletCamera
+    return cls(task, width, height, fov_deg, camera_height, **options)

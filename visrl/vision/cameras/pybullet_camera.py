@@ -1,0 +1,238 @@
+"""The pybullet camera: the room built from the task's data and rendered with TinyRenderer.
+
+Scene: one box behind each wall segment of the task's outline (its inner face on the
+segment), a floor and a ceiling slab, and one thin box per marker whose face is
+``marker_offset`` in front of its wall. Rendering uses a DIRECT client (no GUI, runs on
+CPU-only machines), ``ER_TINY_RENDERER``, a fixed light, no shadows and no specular
+highlights, so the same pose always gives the same image. The segmentation mask comes
+from pybullet's per-pixel body unique ids, mapped to 0 none / 1 red marker / 2 blue marker.
+
+Eye-plane guard: TinyRenderer clips triangles at the near plane, but shades the clipped
+pixels with the perspective-correct barycentric weights of the *unclipped* triangle
+(bullet3's ``triangleClipped``), which divide by each vertex's clip-space w, its depth
+along the view axis. A vertex lying exactly in the eye plane (the plane through the eye
+perpendicular to the view axis; w = 0 in float32) turns those weights into inf/NaN: the
+triangle's pixels come out black or are not drawn at all (background shows). Large
+triangles reaching behind the camera are otherwise drawn correctly; only the exact zero
+matters (measured: a slab corner 6e-7 m from the eye plane renders right, 6e-8 m does not).
+The room's geometry sits on the 0.1 m lattice the drone flies on, so the coincidence is
+common: the floor and ceiling slabs' corners (+-4.1, +-4.1) are in the eye plane from
+(0, 0) at the diagonal headings (47 % of the frame black), a wall box's corner (4.0, 4.1)
+from (-0.5, -0.4) facing South-East (a wall black), the corridor's reflex corners
+(+-1, 1.9) from poses with x = +-1 facing East or West or y = 1.9 facing North or South
+(a wall missing). Tiling the slabs and walls cannot remove the last: any model of the
+corridor has vertices at its reflex corners. So :meth:`PybulletCamera._eye` moves the eye along the view axis by the
+smallest multiple of :data:`EYE_PLANE_CLEARANCE` (50 micrometres) that keeps every vertex
+of the scene at least that far from the eye plane. Poses without a coincidence (nearly all)
+render exactly as without the guard; with one, the image moves by well under a pixel.
+
+Colours: walls light grey, floor beige, ceiling off-white; under the fixed light their
+R / (R + G + B) stays below 0.45 and their YUV chroma near neutral, so neither colour rule
+takes them for red or blue; markers are pure red (1, 0, 0) and pure blue (0, 0, 1).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from visrl.room.tasks import Task
+from visrl.core.validation import check_choice, check_range
+from visrl.vision.encoder import pixel_masks, mask_third_counts, RULES
+from visrl.vision.cameras.base import FAR, NEAR, Camera
+from visrl.vision.cameras.raycast import MARKER_OFFSET, MARKER_THICKNESS
+
+WALL_RGBA = (0.72, 0.72, 0.70, 1.0)
+FLOOR_RGBA = (0.78, 0.70, 0.56, 1.0)
+CEILING_RGBA = (0.90, 0.89, 0.86, 1.0)
+MARKER_RGBA = {"red": (1.0, 0.0, 0.0, 1.0), "blue": (0.0, 0.0, 1.0, 1.0)}
+WALL_THICKNESS = 0.1
+LIGHT_DIRECTION = (0.35, -0.5, 1.0)
+"""Fixed light (from above, slightly South-East), so walls facing different ways differ in shade."""
+LIGHT = dict(lightColor=[1.0, 1.0, 1.0], lightDistance=10.0, lightAmbientCoeff=0.6, lightDiffuseCoeff=0.4, lightSpecularCoeff=0.0)
+EYE_PLANE_CLEARANCE = 5e-5
+"""Smallest distance (m) between any scene vertex and the camera's eye plane (see the module
+docstring): about 80x the 6e-7 m found safe, and small enough that moving the eye by it
+shifts a point 0.1 m away at the frame's edge by 0.2 px at 800 x 600."""
+
+
+class PybulletCamera(Camera):
+    """Renders the task's room with pybullet's TinyRenderer; counts are what the RGB encoder sees.
+
+    Parameters
+    ----------
+    task, width, height, fov_deg (horizontal), camera_height : as :func:`visrl.vision.cameras.make_camera`.
+    rule, rgb_threshold : the colour rule :meth:`counts` applies to the rendered image.
+    marker_offset : marker faces sit this far in front of their wall (metres).
+    """
+
+    kind = "pybullet"
+
+    def __init__(
+        self,
+        task: Task | str,
+        width: int = 800,
+        height: int = 600,
+        fov_deg: float = 90.0,
+        camera_height: float = 1.0,
+        *,
+        rule: str = "rgb",
+        rgb_threshold: float = 0.70,
+        marker_offset: float = MARKER_OFFSET,
+    ):
+        super().__init__(task, width, height, fov_deg, camera_height)
+        self.rule = check_choice("rule", rule, RULES)
+        self.rgb_threshold = check_range("rgb_threshold", rgb_threshold, 1.0 / 3.0, 1.0, lo_open=True, hi_open=True)
+        self.marker_offset = check_range("marker_offset", marker_offset, MARKER_THICKNESS, 0.05)
+        import pybullet as p
+
+        self._p = p
+        self._vertices: list[np.ndarray] = []  # (4, 2) x, y corners of every box, for the eye-plane guard
+        self._client = p.connect(p.DIRECT)
+        try:
+            self._segment_label = self._build_scene()
+        except BaseException:
+            self.close()
+            raise
+        self._vertex_xy = np.concatenate(self._vertices)
+        self._projection = p.computeProjectionMatrixFOV(self.vfov_deg, self.width / self.height, NEAR, FAR)
+
+    # ------------------------------------------------------------------ scene
+
+    def _box(self, half_extents, position, rgba, yaw=0.0) -> int:
+        p = self._p
+        c, s = math.cos(yaw), math.sin(yaw)
+        corners = np.array([[sx * half_extents[0], sy * half_extents[1]] for sx in (-1, 1) for sy in (-1, 1)])
+        rot = np.array([[c, -s], [s, c]])
+        self._vertices.append(corners @ rot.T + np.asarray(position[:2], dtype=float))  # top and bottom share x, y
+        shape = p.createVisualShape(
+            p.GEOM_BOX, halfExtents=list(half_extents), rgbaColor=list(rgba), specularColor=[0, 0, 0],
+            physicsClientId=self._client,
+        )
+        return p.createMultiBody(
+            baseMass=0, baseVisualShapeIndex=shape, basePosition=list(position),
+            baseOrientation=p.getQuaternionFromEuler([0, 0, yaw]), physicsClientId=self._client,
+        )
+
+    def _build_scene(self) -> np.ndarray:
+        task, t = self.task, WALL_THICKNESS
+        outline = task.outline
+        n = len(outline)
+        # Convex corners: extend both walls by their thickness so the boxes close the corner
+        # behind the faces; reflex corners (the corridor's) must not stick into free space.
+        prev_e = outline - np.roll(outline, 1, axis=0)
+        next_e = np.roll(outline, -1, axis=0) - outline
+        convex = (prev_e[:, 0] * next_e[:, 1] - prev_e[:, 1] * next_e[:, 0]) > 0
+        for i in range(n):
+            a, b = outline[i], outline[(i + 1) % n]
+            e = b - a
+            length = float(np.hypot(*e))
+            tangent = e / length
+            outward = np.array([tangent[1], -tangent[0]])  # free space is on the left
+            ext_a = t if convex[i] else 0.0
+            ext_b = t if convex[(i + 1) % n] else 0.0
+            centre = (a + b) / 2 + tangent * (ext_b - ext_a) / 2 + outward * t / 2
+            self._box(
+                (length / 2 + (ext_a + ext_b) / 2, t / 2, task.room_height / 2),
+                (centre[0], centre[1], task.room_height / 2), WALL_RGBA, yaw=math.atan2(e[1], e[0]),
+            )
+        xmin, xmax, ymin, ymax = task.bounds
+        cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
+        half = ((xmax - xmin) / 2 + t, (ymax - ymin) / 2 + t, t / 2)
+        self._box(half, (cx, cy, -t / 2), FLOOR_RGBA)
+        self._box(half, (cx, cy, task.room_height + t / 2), CEILING_RGBA)
+        labels = {}
+        for m in task.markers:
+            face = np.asarray(m.centre) + np.asarray(m.normal) * (self.marker_offset - MARKER_THICKNESS / 2)
+            yaw = math.atan2(m.tangent[1], m.tangent[0])
+            body = self._box((m.width / 2, MARKER_THICKNESS / 2, m.height / 2), (face[0], face[1], m.z), MARKER_RGBA[m.colour], yaw)
+            labels[body] = 1 if m.colour == "red" else 2
+        lut = np.zeros(max(labels) + 2, dtype=np.int8)  # index body id + 1 (background is -1)
+        for body, label in labels.items():
+            lut[body + 1] = label
+        return lut
+
+    # ------------------------------------------------------------------ rendering
+
+    def render(self, x: float, y: float, h=None, *, heading_rad=None) -> tuple[np.ndarray, np.ndarray]:
+        """One pose's image: ``(rgb uint8 (H, W, 3), seg int8 (H, W))`` with seg 0 none / 1 red / 2 blue."""
+        return self._render_one(*self._one_pose(x, y, h, heading_rad))
+
+    def render_ids(self, x: float, y: float, h=None, *, heading_rad=None) -> tuple[np.ndarray, np.ndarray]:
+        """One pose's image with pybullet's raw segmentation: ``(rgb uint8 (H, W, 3), ids int64 (H, W))``,
+        ``ids`` the body unique id drawn at each pixel, -1 where nothing was drawn (background)."""
+        return self._render_raw(*self._one_pose(x, y, h, heading_rad))
+
+    def _one_pose(self, x, y, h, heading_rad) -> tuple[float, float, float]:
+        xs, ys, th = self.poses(x, y, h, heading_rad)
+        if xs.size != 1:
+            raise ValueError(f"render takes one pose; got {xs.size} (use counts for many)")
+        return float(xs[0]), float(ys[0]), float(th[0])
+
+    def _eye(self, x: float, y: float, theta: float) -> tuple[float, float]:
+        """The eye's (x, y) for a pose: the pose itself, or moved along the view axis until no
+        scene vertex is within EYE_PLANE_CLEARANCE of the eye plane (module docstring)."""
+        fx, fy = math.sin(theta), math.cos(theta)
+        depth = (self._vertex_xy[:, 0] - x) * fx + (self._vertex_xy[:, 1] - y) * fy
+        c = EYE_PLANE_CLEARANCE
+        if np.min(np.abs(depth)) >= c:
+            return x, y
+        # Candidate moves +c, -c, +2c, -2c, ... (smallest first): a vertex rules out the
+        # candidates within an open interval of width 2c around its depth, at most two of
+        # them, so 2 n + 1 candidates for n vertices always contain a free one.
+        k = np.arange(1, 2 * depth.size + 2)
+        shifts = c * np.where(k % 2 == 1, (k + 1) // 2, -(k // 2))
+        free = np.all(np.abs(depth[None, :] - shifts[:, None]) >= c, axis=1)
+        s = float(shifts[np.argmax(free)])
+        return x + s * fx, y + s * fy
+
+    def _render_raw(self, x: float, y: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
+        p, z = self._p, self.camera_height
+        ex, ey = self._eye(x, y, theta)
+        view = p.computeViewMatrix([ex, ey, z], [ex + math.sin(theta), ey + math.cos(theta), z], [0, 0, 1])
+        _, _, rgba, _, seg = p.getCameraImage(
+            self.width, self.height, view, self._projection, renderer=p.ER_TINY_RENDERER, shadow=0,
+            lightDirection=list(LIGHT_DIRECTION), **LIGHT, physicsClientId=self._client,
+        )
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)[..., :3].copy()
+        ids = np.asarray(seg, dtype=np.int64).reshape(self.height, self.width)
+        return rgb, ids
+
+    def _render_one(self, x: float, y: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
+        rgb, ids = self._render_raw(x, y, theta)
+        labels = self._segment_label[np.clip(ids + 1, 0, len(self._segment_label) - 1)]
+        labels[ids + 1 >= len(self._segment_label)] = 0
+        return rgb, labels
+
+    def counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:
+        """Per-third (red, blue) counts ``(n, 3, 2)`` that the camera's colour rule finds in rendered frames.
+
+        Poses as :meth:`visrl.vision.cameras.RaycastCamera.counts`; one render per pose.
+        """
+        return self.rule_and_mask_counts(x, y, h, heading_rad=heading_rad)[0]
+
+    def rule_and_mask_counts(self, x, y, h=None, *, heading_rad=None) -> tuple[np.ndarray, np.ndarray]:
+        """``(rule_counts, mask_counts)``, each ``(n, 3, 2)``: the colour rule's counts of each frame and
+        the marker pixels of pybullet's segmentation mask (ground truth) of the same frame."""
+        xs, ys, th = self.poses(x, y, h, heading_rad)
+        rule = np.zeros((xs.size, 3, 2), dtype=np.int64)
+        mask = np.zeros((xs.size, 3, 2), dtype=np.int64)
+        for i in range(xs.size):  # one TinyRenderer call per pose: nothing to vectorise
+            rgb, seg = self._render_one(float(xs[i]), float(ys[i]), float(th[i]))
+            rule[i] = mask_third_counts(*pixel_masks(rgb, self.rule, rgb_threshold=self.rgb_threshold))
+            mask[i] = mask_third_counts(seg == 1, seg == 2)
+        return rule, mask
+
+    def close(self) -> None:
+        client = getattr(self, "_client", None)
+        if client is not None:
+            try:
+                if self._p.isConnected(physicsClientId=client):
+                    self._p.disconnect(physicsClientId=client)
+            except Exception:  # interpreter shutdown: pybullet may already be gone
+                pass
+            self._client = None
+
+    def __del__(self):
+        self.close()
