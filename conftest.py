@@ -11,6 +11,7 @@ from pathlib import Path
 
 os.environ.setdefault("VISRL_QUICK", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
+os.environ.setdefault("VISRL_PROGRESS", "0")  # no progress bars in test kernels
 
 ROOT = Path(__file__).resolve().parent
 SHARED_LOGS = ROOT.parent / "shared" / "data" / "flightlogs"
