@@ -1,0 +1,128 @@
+"""The transcribed thesis values and claims (data/thesis/) and their loader."""
+
+import math
+
+import pandas as pd
+import pytest
+
+from visrl.analysis import thesis
+
+TABLE1_CONDITIONS = {
+    "start=fixed;actions=primitive",
+    "start=fixed;actions=extended",
+    "start=random;actions=primitive",
+    "start=random;actions=extended",
+}
+
+
+@pytest.fixture(scope="module")
+def pub():
+    return thesis.published()
+
+
+@pytest.fixture(scope="module")
+def raw():
+    return pd.read_csv(thesis.PUBLISHED_CSV, dtype=str, keep_default_na=False)
+
+
+def test_columns(raw):
+    assert list(raw.columns) == ["chapter", "where", "task", "condition", "measure", "value", "unit", "note"]
+    claims = pd.read_csv(thesis.CLAIMS_CSV, dtype=str, keep_default_na=False)
+    assert list(claims.columns) == ["chapter", "where", "notebook", "claim_id", "claim"]
+
+
+def test_table1_complete(pub):
+    t1 = pub[pub["where"] == "Table 1"]
+    assert len(t1) == 16
+    for task in ("one_goal", "two_goal"):
+        for measure in ("sum_of_steps", "steps_to_goal"):
+            cell = t1[(t1["task"] == task) & (t1["measure"] == measure)]
+            assert set(cell["condition"]) == TABLE1_CONDITIONS, (task, measure)
+    assert set(t1["start"]) == {"fixed", "random"}
+    assert set(t1["actions"]) == {"primitive", "extended"}
+    assert (t1["unit"] == "steps").all()
+
+
+def test_table41_complete(pub):
+    t41 = pub[pub["where"] == "Table 4.1"]
+    assert len(t41) == 10
+    steps = t41[t41["measure"] == "mean_steps_last_100"]
+    for state in ("absolute", "vision"):
+        assert sorted(steps.loc[steps["state"] == state, "size"].astype(int)) == [20, 40, 60]
+    assert list(steps.loc[steps["policy"] == "random", "size"]) == ["60"]
+    states = t41[t41["measure"] == "distinct_states"]
+    assert sorted(states["size"].astype(int)) == [20, 40, 60] and set(states["state"]) == {"absolute"}
+    assert set(t41["task"]) == {"one_goal"}
+
+
+def test_keys_unique_and_values_finite(raw, pub):
+    assert not raw.duplicated(["where", "task", "condition", "measure"]).any()
+    assert all(math.isfinite(float(v)) for v in raw["value"])
+    assert pub["value"].dtype == float
+    assert (raw["unit"].str.strip() != "").all()
+    assert (raw["where"].str.strip() != "").all()
+    assert (raw["chapter"].str.strip() != "").all()
+    assert set(raw["task"]) <= {"one_goal", "two_goal", "corridor"}
+    for c in raw["condition"]:
+        thesis.parse_condition(c)  # every condition parses
+
+
+@pytest.mark.parametrize(
+    "where, task, condition, measure, value",
+    [
+        ("Table 1", "two_goal", "start=fixed;actions=primitive", "sum_of_steps", 61311.12),
+        ("Table 1", "one_goal", "start=fixed;actions=extended", "steps_to_goal", 14.91),
+        ("Table 1", "two_goal", "start=random;actions=extended", "steps_to_goal", 58.40),
+        ("Table 1", "one_goal", "start=random;actions=primitive", "sum_of_steps", 20317.54),
+        ("Table 4.1", "one_goal", "state=vision;size=60", "mean_steps_last_100", 1502),
+        ("Table 4.1", "one_goal", "policy=random;size=60", "mean_steps_last_100", 4628),
+        ("Table 4.1", "one_goal", "state=absolute;size=40", "distinct_states", 6400),
+        ("§4.2.3", "one_goal", "state=absolute;size=20", "steps_to_final", 163000),
+        ("§4.2.3", "one_goal", "state=absolute;size=60", "steps_to_final", 5500000),
+        ("§4.2.3", "one_goal", "state=absolute;size=60", "episodes_to_final", 3000),
+        ("§4.2.5", "two_goal", "state=vision", "mean_steps_extended_minus_baseline", 100),
+        ("Table 1 text", "one_goal", "", "sum_of_steps_ratio_primitive_vs_extended", 2.5),
+        ("Table 1 text", "two_goal", "", "sum_of_steps_ratio_primitive_vs_extended", 1.5),
+        ("§6.1", "one_goal", "", "time_ratio_agent_vs_autopilot", 2.0),
+        ("§6.1", "one_goal", "n_episodes=30", "final_outlier_steps_above", 20),
+    ],
+)
+def test_spot_values(where, task, condition, measure, value):
+    assert thesis.published_value(where, task, condition, measure) == pytest.approx(value)
+
+
+def test_condition_order_does_not_matter():
+    a = thesis.published_value("Table 1", "one_goal", "actions=primitive;start=fixed", "sum_of_steps")
+    assert a == pytest.approx(15839.08)
+
+
+def test_filters(pub):
+    assert len(thesis.published(chapter=4)) == len(pub[pub["chapter"] == "4"]) > 0
+    assert len(thesis.published(where="Table 1", task="one_goal")) == 8
+    assert "condition" in pub.columns and "start" in pub.columns and "actions" in pub.columns
+
+
+def test_claims():
+    c = thesis.claims()
+    assert len(c) > 0
+    assert c["claim_id"].is_unique
+    assert c["claim_id"].str.fullmatch(r"[a-z0-9]+(_[a-z0-9]+)*").all()
+    assert (c["claim"].str.strip() != "").all()
+    assert set(c["notebook"]) <= {"01", "02", "03", "04", "05", "06"}
+    assert len(thesis.claims(notebook=1)) == len(thesis.claims(notebook="01")) > 0
+    assert set(thesis.claims("04")["notebook"]) == {"04"}
+
+
+def test_loader_error_names_arguments():
+    with pytest.raises(KeyError) as err:
+        thesis.published_value("Table 1", "corridor", "start=fixed", "sum_of_steps")
+    msg = str(err.value)
+    for part in ("Table 1", "corridor", "start=fixed", "sum_of_steps", "found 0"):
+        assert part in msg
+
+
+def test_parse_condition_rejects_bad_text():
+    assert thesis.parse_condition("") == {}
+    assert thesis.parse_condition("state=absolute;size=20") == {"state": "absolute", "size": "20"}
+    with pytest.raises(ValueError, match="key=value"):
+        thesis.parse_condition("absolute")

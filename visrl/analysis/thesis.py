@@ -1,0 +1,102 @@
+"""The thesis' published values and claims, as transcribed in ``data/thesis/``.
+
+``published.csv`` holds one row per published number (chapter, place in the thesis, task,
+condition, measure, value, unit, note) and ``claims.csv`` one row per qualitative claim
+(chapter, place, notebook, claim id, claim); see ``data/thesis/README.md``. Notebooks
+compare their measurements with these rows instead of retyping the thesis' numbers.
+
+- :func:`published` returns the values as a DataFrame, with the ``condition`` string kept
+  and its ``key=value`` pairs expanded into columns (``start``, ``actions``, ``state``,
+  ``size``, ...; empty where a row does not set the key);
+- :func:`published_value` returns one number and raises ``KeyError`` unless exactly one
+  row matches;
+- :func:`claims` returns the claims, optionally of one notebook.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+DATA_DIR = Path(__file__).resolve().parents[2] / "data" / "thesis"
+PUBLISHED_CSV = DATA_DIR / "published.csv"
+CLAIMS_CSV = DATA_DIR / "claims.csv"
+PUBLISHED_COLUMNS = ("chapter", "where", "task", "condition", "measure", "value", "unit", "note")
+CLAIMS_COLUMNS = ("chapter", "where", "notebook", "claim_id", "claim")
+KEY_COLUMNS = ("where", "task", "condition", "measure")
+
+
+def parse_condition(condition: str) -> dict[str, str]:
+    """``"start=fixed;actions=primitive"`` -> ``{"start": "fixed", "actions": "primitive"}`` ("" -> {})."""
+    out: dict[str, str] = {}
+    text = "" if condition is None or (isinstance(condition, float) and np.isnan(condition)) else str(condition)
+    for part in filter(None, (p.strip() for p in text.split(";"))):
+        key, sep, value = part.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"condition must be key=value pairs joined by ';'; got {condition!r}")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def _read(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
+    if not path.is_file():
+        raise FileNotFoundError(f"thesis data file not found: {path}")
+    df = pd.read_csv(path, dtype=str, keep_default_na=False)
+    if tuple(df.columns) != columns:
+        raise ValueError(f"{path.name} must have the columns {list(columns)}; got {list(df.columns)}")
+    return df
+
+
+def published(chapter=None, where: str | None = None, task: str | None = None) -> pd.DataFrame:
+    """The published values, optionally filtered by chapter, place and task.
+
+    Columns: the file's columns (``value`` as float, the others as strings, ``condition``
+    kept as written) followed by one column per condition key (in order of first use),
+    holding that key's value or "" where the row does not set it.
+    """
+    df = _read(PUBLISHED_CSV, PUBLISHED_COLUMNS)
+    df["value"] = df["value"].astype(float)
+    parsed = [parse_condition(c) for c in df["condition"]]
+    keys: list[str] = []
+    for p in parsed:
+        keys += [k for k in p if k not in keys]
+    for k in keys:
+        if k in df.columns:
+            raise ValueError(f"condition key {k!r} clashes with a column of {PUBLISHED_CSV.name}")
+        df[k] = [p.get(k, "") for p in parsed]
+    if chapter is not None:
+        df = df[df["chapter"] == str(chapter)]
+    if where is not None:
+        df = df[df["where"] == where]
+    if task is not None:
+        df = df[df["task"] == task]
+    return df.reset_index(drop=True)
+
+
+def published_value(where: str, task: str, condition: str, measure: str) -> float:
+    """The one published value at (where, task, condition, measure).
+
+    ``condition`` is compared as parsed key=value pairs, so their order does not matter.
+    Raises ``KeyError`` naming the arguments unless exactly one row matches.
+    """
+    df = published()
+    want = parse_condition(condition)
+    same = [parse_condition(c) == want for c in df["condition"]]
+    sel = df[(df["where"] == where) & (df["task"] == task) & (df["measure"] == measure) & np.asarray(same, dtype=bool)]
+    if len(sel) != 1:
+        raise KeyError(
+            f"expected exactly one published value for where={where!r}, task={task!r}, "
+            f"condition={condition!r}, measure={measure!r}; found {len(sel)}"
+        )
+    return float(sel["value"].iloc[0])
+
+
+def claims(notebook: str | int | None = None) -> pd.DataFrame:
+    """The thesis' qualitative claims (all columns strings), optionally of one notebook ("01" or 1)."""
+    df = _read(CLAIMS_CSV, CLAIMS_COLUMNS)
+    if notebook is not None:
+        nb = f"{int(notebook):02d}" if str(notebook).isdigit() else str(notebook)
+        df = df[df["notebook"] == nb]
+    return df.reset_index(drop=True)
