@@ -1,0 +1,238 @@
+"""Notebook parameters declared once: a dataclass per notebook, one helper that validates them.
+
+A notebook's ``parameters`` cell (the one papermill overrides) holds plain assignments, one per
+field of the notebook's parameter dataclass (a test keeps the two equal, names and defaults).
+The cell after it is one line::
+
+    P = Chapter04.resolve(globals())
+
+:meth:`NotebookParams.resolve` reads every field from the notebook's namespace, resolves
+``quick`` (None: from the environment), fills the mode-dependent defaults (``None`` means "the
+full-mode or quick-mode value"), derives defaults from the values the user did set, validates
+each value (a ``ValueError`` names the parameter and the allowed values), writes the resolved
+values back into the namespace and returns the frozen instance.
+
+Declaring a parameter::
+
+    @dataclass(frozen=True)
+    class Chapter04(NotebookParams):
+        n_runs: int | None = mode(full=50, quick=4, check=Int(min=1))
+        \"\"\"independent runs per condition\"\"\"
+        path_runs: int | None = derived(lambda p: min(3, p.n_runs), check=Int(min=1))
+        \"\"\"runs whose paths are recorded (default: 3, or fewer when there are fewer runs)\"\"\"
+
+The docstring under each field is the documentation a reader sees (CleanRL style);
+:meth:`NotebookParams.describe` lists the fields with their resolved values.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import inspect
+from collections.abc import Callable, Iterable, Mapping, MutableMapping
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, ClassVar
+
+import pandas as pd
+
+from visrl.core.notebook import resolve_quick
+from visrl.core.validation import check_bool, check_choice, check_int, check_range
+
+# ----------------------------------------------------------------------------- checks
+# A check is a callable (name, value) -> value that raises ValueError naming ``name``.
+
+
+@dataclass(frozen=True)
+class Int:
+    """An integer in [min, max] (either bound optional)."""
+
+    min: int | None = None
+    max: int | Callable[[Any], int] | None = None
+
+    def __call__(self, name: str, value: Any, params: Any = None) -> int:
+        hi = self.max(params) if callable(self.max) else self.max
+        return check_int(name, value, min_value=self.min, max_value=hi)
+
+
+@dataclass(frozen=True)
+class Real:
+    """A finite real number in [lo, hi] (open ends optional)."""
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+
+    def __call__(self, name: str, value: Any, params: Any = None) -> float:
+        return check_range(name, value, self.lo, self.hi, lo_open=self.lo_open, hi_open=self.hi_open)
+
+
+@dataclass(frozen=True)
+class Choice:
+    """One of a fixed set of values."""
+
+    options: tuple
+
+    def __call__(self, name: str, value: Any, params: Any = None) -> Any:
+        return check_choice(name, value, self.options)
+
+
+@dataclass(frozen=True)
+class Bool:
+    """True or False (None too when ``allow_none``)."""
+
+    allow_none: bool = False
+
+    def __call__(self, name: str, value: Any, params: Any = None) -> bool | None:
+        return check_bool(name, value, allow_none=self.allow_none)
+
+
+@dataclass(frozen=True)
+class Seq:
+    """A list or tuple whose every item passes ``item``; ``length`` fixes its length, ``min_length`` bounds it."""
+
+    item: Callable
+    length: int | None = None
+    min_length: int = 1
+
+    def __call__(self, name: str, value: Any, params: Any = None) -> list:
+        if isinstance(value, (str, bytes)) or not isinstance(value, Iterable):
+            raise ValueError(f"{name} must be a list; got {value!r}")
+        items = list(value)
+        if self.length is not None and len(items) != self.length:
+            raise ValueError(f"{name} must be a list of {self.length} items; got {value!r}")
+        if len(items) < self.min_length:
+            raise ValueError(f"{name} must be a list of at least {self.min_length} items; got {value!r}")
+        return [_call_check(self.item, f"{name}[{i}]", v, params) for i, v in enumerate(items)]
+
+
+@dataclass(frozen=True)
+class OptionalPath:
+    """None or a path (str or os.PathLike); returned as given."""
+
+    def __call__(self, name: str, value: Any, params: Any = None) -> Any:
+        if value is None or isinstance(value, (str, Path)):
+            return value
+        raise ValueError(f"{name} must be None or a path; got {value!r}")
+
+
+def _call_check(check: Callable, name: str, value: Any, params: Any) -> Any:
+    """Every check takes (name, value, params): the params resolved so far, for bounds that follow them."""
+    return check(name, value, params)
+
+
+# ----------------------------------------------------------------------------- fields
+
+
+def mode(*, full: Any, quick: Any, check: Callable | None = None) -> Any:
+    """A parameter whose default (``None``) is ``full`` in full mode and ``quick`` in quick mode.
+
+    ``full``/``quick`` may be callables of the partly resolved parameters (fields declared
+    earlier), so a default can follow another parameter the user set.
+    """
+    return field(default=None, metadata={"full": full, "quick": quick, "check": check})
+
+
+def derived(rule: Callable[[Any], Any], *, check: Callable | None = None) -> Any:
+    """A parameter whose default (``None``) is ``rule(params)``, computed from the fields before it."""
+    return field(default=None, metadata={"full": rule, "quick": rule, "check": check})
+
+
+def plain(default: Any, *, check: Callable | None = None) -> Any:
+    """A parameter with a fixed default; ``check`` validates the value given."""
+    if isinstance(default, (list, dict, set)):
+        return field(default_factory=lambda: type(default)(default), metadata={"check": check})
+    return field(default=default, metadata={"check": check})
+
+
+class _Partial:
+    """Attribute access to the fields resolved so far (what ``derived`` rules see)."""
+
+    def __init__(self, values: Mapping[str, Any]):
+        self.__dict__.update(values)
+
+
+@dataclass(frozen=True)
+class NotebookParams:
+    """Base of every notebook's parameter dataclass: the common fields and :meth:`resolve`."""
+
+    quick: bool | None = field(default=None, metadata={"check": Bool(allow_none=True)})
+    """None: quick if the CI or VISRL_QUICK environment variable is set; True/False forces the mode"""
+    seed: int = field(default=0, metadata={"check": Int(min=0)})
+    """master seed; every run gets its own SeedSequence stream (visrl.core.seeding)"""
+    figures_dir: str | None = field(default=None, metadata={"check": OptionalPath()})
+    """None: figures/ in full mode, nothing saved in quick mode"""
+    findings_path: str | None = field(default=None, metadata={"check": OptionalPath()})
+    """where the findings JSON goes (None: not written)"""
+
+    notebook: ClassVar[str] = ""
+
+    @classmethod
+    def resolve(cls, namespace: MutableMapping[str, Any], *, write_back: bool = True):
+        """Validate the notebook's parameters taken from ``namespace`` and fill the derived defaults.
+
+        Every field must be defined in ``namespace`` (the parameters cell). The resolved
+        values are written back into ``namespace`` (unless ``write_back=False``), so the rest of
+        the notebook uses the plain names.
+        """
+        missing = [f.name for f in fields(cls) if f.name not in namespace]
+        if missing:
+            raise ValueError(f"the parameters cell does not define {', '.join(missing)} (fields of {cls.__name__})")
+        values: dict[str, Any] = {}
+        for f in fields(cls):
+            given = namespace[f.name]
+            if f.name == "quick":
+                value = resolve_quick(given)
+            elif given is None and "full" in f.metadata:
+                rule = f.metadata["quick" if values["quick"] else "full"]
+                value = rule(_Partial(values)) if callable(rule) else rule
+            else:
+                value = given
+            check = f.metadata.get("check")
+            if check is not None and not (value is None and f.default is None and "full" not in f.metadata):
+                value = _call_check(check, f.name, value, _Partial(values))
+            values[f.name] = value
+        params = cls(**values)
+        if write_back:
+            namespace.update(values)
+        return params
+
+    def as_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def field_docs(cls) -> dict[str, str]:
+        """The docstring under each field (read from the class source)."""
+        docs: dict[str, str] = {}
+        for klass in reversed(cls.__mro__):
+            if not dataclasses.is_dataclass(klass):
+                continue
+            try:
+                tree = ast.parse(inspect.getsource(klass).lstrip())
+            except (OSError, TypeError, SyntaxError):
+                continue
+            body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+            for node, nxt in zip(body, body[1:] + [None]):
+                if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+                    if isinstance(nxt, ast.Expr) and isinstance(getattr(nxt, "value", None), ast.Constant):
+                        docs[node.target.id] = str(nxt.value.value).strip()
+        return docs
+
+    def describe(self) -> pd.DataFrame:
+        """A narrow table of every parameter: name, resolved value, what it means."""
+        docs = self.field_docs()
+        rows = [{"parameter": k, "value": repr(v), "meaning": docs.get(k, "")} for k, v in self.as_dict().items()]
+        return pd.DataFrame(rows).set_index("parameter")
+
+
+def parameters_cell_source(cls: type[NotebookParams]) -> str:
+    """The ``parameters`` cell that mirrors ``cls``: one assignment per field with its default and meaning."""
+    docs = cls.field_docs()
+    lines = []
+    for f in fields(cls):
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+        doc = docs.get(f.name, "")
+        lines.append(f"{f.name} = {default!r}" + (f"  # {doc}" if doc else ""))
+    return "\n".join(lines)
