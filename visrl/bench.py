@@ -22,7 +22,7 @@ import numpy as np
 
 # (section, module holding `bench(quick)`)
 SECTIONS = {
-    "gridworld": "visrl.gridworld.engine",
+    "gridworld": "visrl.gridworld.bench",
     "camera": "visrl.vision.cameras.bench",
     "room": "visrl.room.engine",
     "noisy_camera": "visrl.vision.noisy_camera",

@@ -1,21 +1,27 @@
-"""Batched gridworld learning: many independent runs advanced together in numpy.
+"""Batched gridworld learning: many independent runs, one compiled episode loop.
 
 Each run has its own agent stream (the learner's epsilon-greedy draws), its own env
-stream (random starts) and its own episodes; when a run's episode ends, that run alone is
-reset in place and carries on, so the batch never waits for slow runs. A step of the batch
-is a handful of array look-ups in :class:`visrl.gridworld.world.GridWorld`'s transition table
-plus one :meth:`BatchedQLearner.select` and one :meth:`BatchedQLearner.update` call.
+stream (random starts) and its own episodes. Runs share nothing but the read-only tables
+of :class:`visrl.gridworld.world.GridWorld`, so the engine trains them one after another
+in a numba-compiled loop (:func:`_train_runs`, ``cache=True``: compiled once per machine
+and loaded from numba's on-disk cache afterwards). A step is a few table look-ups, the
+epsilon-greedy choice and the TD update of :class:`visrl.learning.learner.BatchedQLearner`,
+written out for one run with the same float operations.
 
-Per-run ``alpha``, ``gamma`` and ``epsilon`` let a whole sensitivity sweep run as one batch
-(all runs must share the world, i.e. the state kind, actions and task).
+Per-run ``alpha``, ``gamma`` and ``epsilon`` let a whole sensitivity sweep run as one batch;
+runs of different worlds can share a batch too (their tables are laid side by side).
 
 Every run does exactly what :class:`visrl.gridworld.world.GridWorldEnv` plus a one-run
 :class:`BatchedQLearner` would do with the same seeds (tests/test_gridworld.py checks
-trajectories and Q-tables): the run's ``SeedSequence`` is split with
-:func:`visrl.core.seeding.split_run_seed` into (agent, env) streams; the env stream's Generator
-is :func:`visrl.gridworld.world.env_rng` (what ``GridWorldEnv.reset(seed=env_ss)`` builds), and
-the episode loop is: Q-learning ``a = select(s)``, step, ``update``; SARSA selects the next
-action before the update (also on a truncated last step, then discards it).
+trajectories and Q-tables, and against :mod:`visrl.gridworld.reference`): the run's
+``SeedSequence`` is split with :func:`visrl.core.seeding.split_run_seed` into (agent, env)
+streams. The env stream's Generator is :func:`visrl.gridworld.world.env_rng` (what
+``GridWorldEnv.reset(seed=env_ss)`` builds); every episode's start is drawn from it in order
+before the loop. The agent stream's uniforms (two per decision, as in
+:class:`visrl.core.seeding.UniformStreams`) are handed to the loop in blocks read from the
+run's own Generator, so they are the same numbers. The episode loop is: Q-learning
+``a = select(s)``, step, ``update``; SARSA selects the next action before the update (also on
+a truncated last step, then discards it).
 """
 
 from __future__ import annotations
@@ -23,12 +29,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 import pandas as pd
 
+from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
 from visrl.gridworld.world import GridWorld, GridWorldParams, env_rng
-from visrl.learning.learner import METHODS, UNSEEN_RULES, BatchedQLearner, EpisodeLog, per_run_probabilities
-from visrl.core.seeding import run_seed_sequences, split_run_seed
+from visrl.learning.learner import METHODS, UNSEEN_RULES, EpisodeLog, per_run_probabilities
 from visrl.core.validation import check_bool, check_choice, check_int, check_probability
 
 
@@ -142,6 +149,204 @@ def _world_columns(w: GridWorld) -> dict:
     }
 
 
+# -- the compiled episode loop ----------------------------------------------------------------
+# Resumable state of the run in progress (int and float slots), so that the loop can return
+# to Python for more of the run's uniforms (or trace room) and carry on where it stopped.
+_RUN, _UPOS, _BUFRUN, _STARTED, _CFG, _CUR_A, _STEPS, _PREV_A, _UNDO, _NSEEN, _TPOS = range(11)
+_N_ISTATE = 11
+_RET, _DQ = range(2)
+_DONE, _NEED_UNIFORMS, _NEED_TRACE = range(3)
+#: uniforms one loop iteration may use at most (SARSA: next action, then the new episode's first)
+_MAX_UNIFORMS_PER_STEP = 4
+
+
+@numba.njit(cache=True, inline="always")
+def _select(q, seen, touched, s, n_avail, epsilon, unseen_random, u1, u2):
+    """Epsilon-greedy action of one run in state ``s`` (the rule of BatchedQLearner.select).
+
+    Greedy: lowest index among the maxima over the ``n_avail`` available actions; random:
+    ``min(int(u2 * n_avail), n_avail - 1)``; greedy when ``u1 < epsilon`` (and, with the
+    "random" unseen rule, the state's row was updated before). Marks ``s`` seen; returns
+    (action, 1 if ``s`` was newly seen else 0).
+    """
+    best = 0
+    bq = q[s, 0]
+    for j in range(1, n_avail):
+        if q[s, j] > bq:
+            bq = q[s, j]
+            best = j
+    rnd = int(u2 * n_avail)
+    if rnd > n_avail - 1:
+        rnd = n_avail - 1
+    take_greedy = u1 < epsilon
+    if unseen_random and not touched[s]:
+        take_greedy = False
+    new = 0
+    if not seen[s]:
+        seen[s] = True
+        new = 1
+    return (best if take_greedy else rnd), new
+
+
+@numba.njit(cache=True)
+def _train_runs(
+    ist, fst, ubuf,
+    nxt, rew, term, soc, cfg_off, starts,
+    world_of_run, nact_run, n_eps_run, max_steps_run, alpha_r, gamma_r, eps_r,
+    sarsa, unseen_random,
+    Q, seen, touched,
+    log_steps, log_dq, log_ret, log_nstates, log_success, log_episode,
+    count_visits, visits,
+    snapshot_every, snaps, snap_seen,
+    count_undo, undo_tab, undo_log,
+    trace, tr_run, tr_cfg, tr_a, tr_r,
+):
+    """Train the runs one after another, from ``ist[_RUN]`` on; the whole engine (one implementation).
+
+    A run's episodes follow its pre-drawn start configurations ``starts[run]``; its agent
+    uniforms are read from ``ubuf`` (its own stream, filled by the caller), two per
+    decision. Returns ``_DONE``, or ``_NEED_UNIFORMS`` / ``_NEED_TRACE`` after saving the
+    state of the run in progress into ``ist`` / ``fst`` (the caller refills and calls again).
+    """
+    n_runs = world_of_run.shape[0]
+    nbuf = ubuf.shape[0]
+    n_states = Q.shape[1]
+    n_act = Q.shape[2]
+    tcap = tr_run.shape[0]
+    run = ist[_RUN]
+    while run < n_runs:
+        if ist[_BUFRUN] != run:
+            return _NEED_UNIFORMS
+        upos = ist[_UPOS]
+        tpos = ist[_TPOS]
+        q, sn, tc = Q[run], seen[run], touched[run]
+        na = nact_run[run]
+        eps, alpha, gamma = eps_r[run], alpha_r[run], gamma_r[run]
+        n_eps, max_steps = n_eps_run[run], max_steps_run[run]
+        off = cfg_off[world_of_run[run]]
+        ep = log_episode[run]
+        if ist[_STARTED] == 0:
+            cfg = starts[run, 0]
+            cur_a, steps, prev_a, undo, nseen = 0, 0, n_act, 0, 0
+            ret, dq = 0.0, 0.0
+            if sarsa:  # a fresh buffer holds at least _MAX_UNIFORMS_PER_STEP numbers
+                cur_a, new = _select(q, sn, tc, soc[cfg], na, eps, unseen_random, ubuf[upos], ubuf[upos + 1])
+                upos += 2
+                nseen += new
+        else:
+            cfg, cur_a, steps, prev_a = ist[_CFG], ist[_CUR_A], ist[_STEPS], ist[_PREV_A]
+            undo, nseen = ist[_UNDO], ist[_NSEEN]
+            ret, dq = fst[_RET], fst[_DQ]
+        while ep < n_eps:
+            status = _DONE
+            if upos + _MAX_UNIFORMS_PER_STEP > nbuf:
+                status = _NEED_UNIFORMS
+            elif trace and tpos >= tcap:
+                status = _NEED_TRACE
+            if status != _DONE:
+                ist[_UPOS], ist[_TPOS], ist[_STARTED] = upos, tpos, 1
+                ist[_CFG], ist[_CUR_A], ist[_STEPS], ist[_PREV_A] = cfg, cur_a, steps, prev_a
+                ist[_UNDO], ist[_NSEEN] = undo, nseen
+                fst[_RET], fst[_DQ] = ret, dq
+                return status
+            c = cfg
+            s = soc[c]
+            if count_visits:
+                visits[run, c] += 1
+            if sarsa:
+                a = cur_a
+            else:
+                a, new = _select(q, sn, tc, s, na, eps, unseen_random, ubuf[upos], ubuf[upos + 1])
+                upos += 2
+                nseen += new
+            nc = nxt[c, a]
+            r = rew[c, a]
+            t = term[c, a]
+            s2 = soc[nc]
+            a2 = 0
+            if sarsa and not t:
+                a2, new = _select(q, sn, tc, s2, na, eps, unseen_random, ubuf[upos], ubuf[upos + 1])
+                upos += 2
+                nseen += new
+            # the TD update (BatchedQLearner.update, same float operations)
+            if t:
+                boot = 0.0
+            elif sarsa:
+                boot = q[s2, a2]
+            else:
+                boot = q[s2, 0]
+                for j in range(1, na):
+                    if q[s2, j] > boot:
+                        boot = q[s2, j]
+            delta = alpha * (r + gamma * boot - q[s, a])
+            q[s, a] += delta
+            tc[s] = True
+            if not sn[s]:
+                sn[s] = True
+                nseen += 1
+            if not sn[s2]:
+                sn[s2] = True
+                nseen += 1
+            steps += 1
+            ret += r
+            dq += abs(delta)
+            if count_undo:
+                undo += undo_tab[prev_a, a]
+                prev_a = a
+            if trace:
+                tr_run[tpos], tr_cfg[tpos], tr_a[tpos], tr_r[tpos] = run, c - off, a, r
+                tpos += 1
+            cfg = nc
+            cur_a = a2
+            if t or steps >= max_steps:
+                log_steps[run, ep] = steps
+                log_dq[run, ep] = dq
+                log_ret[run, ep] = ret
+                log_nstates[run, ep] = nseen
+                log_success[run, ep] = t
+                if count_undo:
+                    undo_log[run, ep] = undo
+                    undo, prev_a = 0, n_act
+                ep += 1
+                log_episode[run] = ep
+                steps, ret, dq = 0, 0.0, 0.0
+                if snapshot_every > 0 and ep % snapshot_every == 0:
+                    k = ep // snapshot_every - 1
+                    for st in range(n_states):
+                        best = 0
+                        bq = q[st, 0]
+                        for j in range(1, na):
+                            if q[st, j] > bq:
+                                bq = q[st, j]
+                                best = j
+                        snaps[run, k, st] = best
+                        snap_seen[run, k, st] = sn[st]
+                if ep < n_eps:
+                    cfg = starts[run, ep]
+                    if sarsa:
+                        cur_a, new = _select(q, sn, tc, soc[cfg], na, eps, unseen_random, ubuf[upos], ubuf[upos + 1])
+                        upos += 2
+                        nseen += new
+        ist[_UPOS], ist[_TPOS], ist[_STARTED] = upos, tpos, 0
+        run += 1
+        ist[_RUN] = run
+    return _DONE
+
+
+@dataclass
+class _Tables:
+    """Q, seen and touched of every run after training (what BatchedQLearner would hold)."""
+
+    Q: np.ndarray
+    seen: np.ndarray
+    touched: np.ndarray
+
+
+def _uniform_chunk() -> int:
+    """Buffer length for one run's uniforms: large enough that refills are rare."""
+    return 1 << 16
+
+
 def _run_batch(
     worlds: list[GridWorld],
     world_of_run: np.ndarray,
@@ -157,12 +362,16 @@ def _run_batch(
     trace: bool,
     count_undo: bool = False,
 ) -> tuple:
-    """The engine proper (see the module docstring); returns the log, learner and extras."""
+    """The engine proper (see the module docstring); returns the log, Q tables and extras.
+
+    Builds the batch's tables and each run's pre-drawn starts, then hands everything to the
+    compiled loop :func:`_train_runs`, feeding it each run's agent uniforms in blocks.
+    """
     n = len(seed_seqs)
-    cfg_off = np.cumsum([0] + [w.n_configs for w in worlds])
-    st_off = np.cumsum([0] + [w.n_states for w in worlds])
+    cfg_off = np.cumsum([0] + [w.n_configs for w in worlds]).astype(np.int64)
+    st_off = np.cumsum([0] + [w.n_states for w in worlds]).astype(np.int64)
     n_act = max(w.n_actions for w in worlds)
-    # all worlds side by side in one table; actions a world lacks stay put (they are masked)
+    # all worlds side by side in one table; actions a world lacks stay put (they are never chosen)
     nxt = np.concatenate([
         np.pad(w.next_config + cfg_off[k], ((0, 0), (0, n_act - w.n_actions)), mode="edge") for k, w in enumerate(worlds)
     ])
@@ -170,129 +379,88 @@ def _run_batch(
         nxt[cfg_off[k] : cfg_off[k + 1], w.n_actions :] = np.arange(cfg_off[k], cfg_off[k + 1])[:, None]
     rew = np.concatenate([np.pad(w.reward, ((0, 0), (0, n_act - w.n_actions))) for w in worlds])
     term = np.concatenate([np.pad(w.terminal, ((0, 0), (0, n_act - w.n_actions))) for w in worlds])
-    soc = np.concatenate([w.state_of_config + st_off[k] for k, w in enumerate(worlds)])
-    nxt_flat, rew_flat, term_flat = nxt.ravel(), rew.ravel(), term.ravel()
-    max_steps_run = np.array([worlds[k].params.max_steps for k in world_of_run])
-    uniform_limit = bool(np.all(max_steps_run == max_steps_run[0]))
-    if all(w.n_actions == n_act for w in worlds):
-        run_mask = None
-    else:
-        world_mask = np.array([np.arange(n_act) < w.n_actions for w in worlds])
-        run_mask = world_mask[world_of_run]
+    soc = np.concatenate([w.state_of_config + st_off[k] for k, w in enumerate(worlds)]).astype(np.int64)
+    world_of_run = np.ascontiguousarray(world_of_run, dtype=np.int64)
+    n_eps_run = np.ascontiguousarray(n_eps_run, dtype=np.int64)
+    max_eps = int(n_eps_run.max())
+    max_steps_run = np.array([worlds[k].params.max_steps for k in world_of_run], dtype=np.int64)
+    nact_run = np.array([worlds[k].n_actions for k in world_of_run], dtype=np.int64)
 
     streams = [split_run_seed(ss) for ss in seed_seqs]
-    learner = BatchedQLearner(
-        n, int(st_off[-1]), n_act, alpha=alpha_r, gamma=gamma_r, method=method, unseen=unseen,
-        agent_seeds=[a for a, _ in streams],
-    )
-    log = EpisodeLog(n, int(n_eps_run.max()))
-    env_rngs = [env_rng(e) for _, e in streams]
-    sarsa = method == "sarsa"
-
-    def draw_start(run: int) -> int:
-        k = world_of_run[run]
-        return worlds[k].draw_start(env_rngs[run]) + int(cfg_off[k])
-
-    cfg = np.array([draw_start(i) for i in range(n)], dtype=np.int64)
-    visits = np.zeros((n, int(cfg_off[-1])), dtype=np.int64) if count_visits else None
-    snaps = snap_seen = None
-    if snapshot_every is not None:
-        n_snap = int(n_eps_run.max()) // snapshot_every
-        snaps = np.zeros((n, n_snap, learner.n_states), dtype=np.int8)
-        snap_seen = np.zeros((n, n_snap, learner.n_states), dtype=bool)
-    traj = [[] for _ in range(n)] if trace else None
-    undo_log = None
-    if count_undo:
-        # undo[prev, a]: a translation straight back (fwd/back, strafe left/right); row n_act = no previous
-        undo = np.zeros((n_act + 1, n_act), dtype=np.int64)
-        for x, y in [(0, 3), (3, 0), (4, 5), (5, 4)]:
-            if x < n_act and y < n_act:
-                undo[x, y] = 1
-        prev_a = np.full(n, n_act)
-        undo_ep = np.zeros(n, dtype=np.int64)
-        undo_log = np.zeros((n, int(n_eps_run.max())), dtype=np.int64)
-
-    active = np.arange(n)
-    everyone = True  # all runs still learning: pass runs=None (cheaper indexing)
-    eps_act, mask_act, limit_act = eps_r, run_mask, max_steps_run[0] if uniform_limit else max_steps_run
-    cur_a = learner.select(soc[cfg], eps_r, mask=run_mask) if sarsa else None
-    while active.size:
-        runs = None if everyone else active
-        c = cfg if everyone else cfg[active]
-        s = soc.take(c)
-        if count_visits:
-            visits[active, c] += 1
-        if sarsa:
-            a = cur_a if everyone else cur_a[active]
+    agent_rngs = [make_rng(a) for a, _ in streams]
+    # every episode's start, drawn in order from the run's env stream (as GridWorldEnv.reset does)
+    starts = np.zeros((n, max_eps), dtype=np.int64)
+    for run, (_, env_ss) in enumerate(streams):
+        w, k = worlds[world_of_run[run]], world_of_run[run]
+        if len(w.start_configs) == 1:
+            starts[run] = w.start_configs[0] + cfg_off[k]
         else:
-            a = learner.select(s, eps_act, mask=mask_act, runs=runs)
-        flat = c * n_act + a
-        nc = nxt_flat.take(flat)
-        r = rew_flat.take(flat)
-        t = term_flat.take(flat)
-        s2 = soc.take(nc)
-        a2 = None
-        if sarsa:
-            a2 = np.zeros_like(a)
-            live = ~t
-            if live.all():
-                a2 = learner.select(s2, eps_act, mask=mask_act, runs=runs)
-            elif live.any():
-                a2[live] = learner.select(
-                    s2[live], eps_act[live], mask=None if mask_act is None else mask_act[live], runs=active[live]
-                )
-        dq = learner.update(s, a, r, s2, t, next_mask=mask_act, next_actions=a2, runs=runs)
-        log.add_step(active, r, dq)
-        if count_undo:
-            undo_ep[active] += undo[prev_a[active], a]
-            prev_a[active] = a
-        if trace:
-            for i, run in enumerate(active):
-                k = world_of_run[run]
-                traj[run].append((int(c[i] - cfg_off[k]), int(a[i]), float(r[i])))
-        ended = t | (log.current_steps(active) >= limit_act)
-        if everyone:
-            cfg = nc
-            if sarsa:
-                cur_a = a2
-        else:
-            cfg[active] = nc
-            if sarsa:
-                cur_a[active] = a2
-        if not ended.any():
+            rng = env_rng(env_ss)
+            starts[run, : n_eps_run[run]] = [w.draw_start(rng) + cfg_off[k] for _ in range(n_eps_run[run])]
+
+    n_states = int(st_off[-1])
+    Q = np.zeros((n, n_states, n_act))
+    seen = np.zeros((n, n_states), dtype=bool)
+    touched = np.zeros((n, n_states), dtype=bool)
+    log = EpisodeLog(n, max_eps)
+    visits = np.zeros((n, int(cfg_off[-1])) if count_visits else (1, 1), dtype=np.int64)
+    n_snap = max_eps // snapshot_every if snapshot_every is not None else 0
+    snap_shape = (n, n_snap, n_states) if snapshot_every is not None else (1, 1, 1)
+    snaps = np.zeros(snap_shape, dtype=np.int8)
+    snap_seen = np.zeros(snap_shape, dtype=bool)
+    # undo[prev, a]: a translation straight back (fwd/back, strafe left/right); row n_act = no previous
+    undo = np.zeros((n_act + 1, n_act), dtype=np.int64)
+    for x, y in [(0, 3), (3, 0), (4, 5), (5, 4)]:
+        if x < n_act and y < n_act:
+            undo[x, y] = 1
+    undo_log = np.zeros((n, max_eps) if count_undo else (1, 1), dtype=np.int64)
+    tcap = 4096 if trace else 1
+    tr = [np.zeros(tcap, dtype=np.int64), np.zeros(tcap, dtype=np.int64), np.zeros(tcap, dtype=np.int64),
+          np.zeros(tcap)]
+
+    chunk = _uniform_chunk()
+    ubuf = np.empty(chunk)
+    ist = np.zeros(_N_ISTATE, dtype=np.int64)
+    ist[_BUFRUN] = -1
+    fst = np.zeros(2)
+    while True:
+        status = _train_runs(
+            ist, fst, ubuf, nxt, rew, term, soc, cfg_off, starts,
+            world_of_run, nact_run, n_eps_run, max_steps_run, alpha_r, gamma_r, eps_r,
+            method == "sarsa", unseen == "random", Q, seen, touched,
+            log.steps, log.sum_abs_dq, log.returns, log.n_states, log.success, log.episode,
+            count_visits, visits, 0 if snapshot_every is None else snapshot_every, snaps, snap_seen,
+            count_undo, undo, undo_log, trace, *tr,
+        )
+        if status == _DONE:
+            break
+        if status == _NEED_TRACE:
+            tr = [np.concatenate([x, np.zeros_like(x)]) for x in tr]
             continue
-        # some runs finished an episode: log it, reset them in place
-        er = active[ended]
-        if count_undo:
-            undo_log[er, log.episode[er]] = undo_ep[er]
-            undo_ep[er] = 0
-            prev_a[er] = n_act
-        log.end_episode(er, t[ended], learner.seen[er].sum(axis=1))
-        if snapshot_every is not None:
-            ep_done = log.episode[er]
-            take = ep_done % snapshot_every == 0
-            for run, e in zip(er[take], ep_done[take]):
-                q = learner.Q[run] if run_mask is None else np.where(run_mask[run], learner.Q[run], -np.inf)
-                snaps[run, e // snapshot_every - 1] = np.argmax(q, axis=1)
-                snap_seen[run, e // snapshot_every - 1] = learner.seen[run]
-        cont = er[log.episode[er] < n_eps_run[er]]
-        for run in cont:
-            cfg[run] = draw_start(run)
-        if sarsa and cont.size:
-            cur_a[cont] = learner.select(
-                soc[cfg[cont]], eps_r[cont], mask=None if run_mask is None else run_mask[cont], runs=cont
-            )
-        if cont.size < er.size:  # some runs are done with all their episodes
-            active = np.nonzero(log.episode < n_eps_run)[0]
-            everyone = False
-            eps_act = eps_r[active]
-            mask_act = None if run_mask is None else run_mask[active]
-            limit_act = max_steps_run[0] if uniform_limit else max_steps_run[active]
-    return learner, log, cfg_off, st_off, visits, snaps, snap_seen, traj, undo_log
+        run, pos = int(ist[_RUN]), int(ist[_UPOS])
+        if ist[_BUFRUN] != run:  # a new run: its stream from the start
+            ubuf[:] = agent_rngs[run].random(chunk)
+            ist[_BUFRUN] = run
+        else:  # keep the unread tail, top up with the stream's next numbers
+            rest = chunk - pos
+            ubuf[:rest] = ubuf[pos:]
+            ubuf[rest:] = agent_rngs[run].random(pos)
+        ist[_UPOS] = 0
+
+    traj = None
+    if trace:
+        used = int(ist[_TPOS])
+        tr_run, tr_cfg, tr_a, tr_r = (x[:used] for x in tr)
+        traj = [[] for _ in range(n)]
+        for run, c, a, r in zip(tr_run.tolist(), tr_cfg.tolist(), tr_a.tolist(), tr_r.tolist()):
+            traj[run].append((c, a, r))
+    return (_Tables(Q, seen, touched), log, cfg_off, st_off, visits if count_visits else None,
+            snaps if snapshot_every is not None else None, snap_seen if snapshot_every is not None else None,
+            traj, undo_log if count_undo else None)
 
 
 def _finish(worlds, world_of_run, n_eps_run, cond_cols, method, alpha_r, gamma_r, eps_r, batch, snapshot_every):
-    learner, log, cfg_off, st_off, visits, snaps, snap_seen, traj, undo_log = batch
+    tables, log, cfg_off, st_off, visits, snaps, snap_seen, traj, undo_log = batch
     cols = {name: np.array([_world_columns(worlds[k])[name] for k in world_of_run]) for name in _world_columns(worlds[0])}
     cols.update({"method": method, "alpha": alpha_r, "gamma": gamma_r, "epsilon": eps_r})
     cols.update(cond_cols)
@@ -303,7 +471,7 @@ def _finish(worlds, world_of_run, n_eps_run, cond_cols, method, alpha_r, gamma_r
         frame = frame[frame["episode"].to_numpy() < n_eps_run[frame["run"].to_numpy()]].reset_index(drop=True)
     res = GridworldResult(
         frame=frame, worlds=worlds, world_of_run=world_of_run, state_offset=st_off, config_offset=cfg_off,
-        Q=learner.Q, seen=learner.seen, config_visits=visits, trajectories=traj,
+        Q=tables.Q, seen=tables.seen, config_visits=visits, trajectories=traj,
     )
     if snapshot_every is not None:
         res.snapshot_episodes = snapshot_every * np.arange(1, snaps.shape[1] + 1)
@@ -535,10 +703,3 @@ def steps_to_final(frame: pd.DataFrame, block: int = 20, tolerance: float = 0.1)
         k = int(np.argmax(means <= (1 + tolerance) * means[-1]))
         rows.append((run, (k + 1) * block, int(steps[: (k + 1) * block].sum())))
     return pd.DataFrame(rows, columns=["run", "episodes_to_final", "steps_to_final"])
-
-
-def bench(quick: bool) -> dict[str, float]:
-    """Learning throughput of this engine and of the pure-Python reference (see visrl.gridworld.reference.bench)."""
-    from visrl.gridworld.reference import bench as _bench
-
-    return _bench(quick)

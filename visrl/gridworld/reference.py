@@ -8,20 +8,18 @@ both. It draws its uniforms from the same per-run agent stream as
 same float arithmetic, so with the same seeds it reproduces the engine's trajectories
 and Q-values exactly.
 
-``bench(quick)`` measures both on the issue's workload (9 x 9, two goals, vis0 vision
-states, 50 runs x 500 episodes, epsilon 0.6, alpha 0.3, gamma 0.95).
+:mod:`visrl.gridworld.bench` measures both on the same workload.
 """
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from visrl.gridworld.world import (
-    ACTION_SETS,
     HEADINGS,
+    N_ACTIONS,
     OBJECT_SIGNATURES,
     SIG_BASE,
     SIG_EMPTY,
@@ -32,10 +30,12 @@ from visrl.gridworld.world import (
     GridWorldParams,
     centre_cell,
     env_rng,
+    task_goals,
     validate_params,
 )
-from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
+from visrl.core.seeding import make_rng
 from visrl.core.validation import check_choice, check_int, check_probability
+from visrl.learning.learner import METHODS
 
 _DELTAS = ((-1, 0), (0, 1), (1, 0), (0, -1))  # N E S W as (d_row, d_col)
 
@@ -94,10 +94,10 @@ def run_reference(
     check_probability("alpha", alpha)
     check_probability("gamma", gamma)
     check_probability("epsilon", epsilon)
-    check_choice("method", method, ("q", "sarsa"))
+    check_choice("method", method, METHODS)
     p = params
-    size, n_act = p.size, ACTION_SETS[p.actions]
-    goals = [tuple(g) for g in (p.goals if p.task == "two_goals" else p.goals[:1])]
+    size, n_act = p.size, N_ACTIONS[p.actions]
+    goals = task_goals(p)
     n_goals = len(goals)
     vision_reward = (p.reward if p.reward is not None else p.state) == "vision"
     layout = VISION_LAYOUTS[p.layout]
@@ -217,40 +217,3 @@ def run_reference(
         out.n_states.append(len(Q))
         out.success.append(terminal)
     return out
-
-
-BENCH_PARAMS = GridWorldParams(size=9, task="two_goals", layout="vis0", state="vision")
-
-
-def bench(quick: bool) -> dict[str, float]:
-    """Agent-steps per second of the batched engine and of this reference, same workload.
-
-    Full: 50 runs x 500 episodes (the issue's workload) for the engine; the reference runs
-    the same runs' episodes one after another for a fixed share of them (its speed per
-    step does not depend on how many runs follow). Quick: 20 runs x 100 episodes.
-    """
-    from visrl.gridworld.engine import run_gridworld  # late import: the engine imports nothing from here
-
-    n_runs, n_episodes = (20, 100) if quick else (50, 500)
-    hp = dict(alpha=0.3, gamma=0.95, epsilon=0.6)
-    seeds = run_seed_sequences(2024, n_runs)
-    t0 = time.perf_counter()
-    res = run_gridworld(BENCH_PARAMS, n_episodes, seed_seqs=seeds, **hp)
-    t_batch = time.perf_counter() - t0
-    batched_steps = int(res.frame["steps"].sum())
-
-    ref_runs = 2 if quick else 5
-    t0 = time.perf_counter()
-    ref_steps = 0
-    for ss in seeds[:ref_runs]:
-        agent_ss, env_ss = split_run_seed(ss)
-        rr = run_reference(BENCH_PARAMS, n_episodes, agent_ss=agent_ss, env_ss=env_ss, **hp)
-        ref_steps += sum(rr.steps)
-    t_ref = time.perf_counter() - t0
-    batched = batched_steps / t_batch
-    reference = ref_steps / t_ref
-    return {
-        "gridworld.batched_steps_per_s": batched,
-        "gridworld.reference_steps_per_s": reference,
-        "gridworld.ratio": batched / reference,
-    }

@@ -41,12 +41,14 @@ HEADING_DELTAS = np.array([(-1, 0), (0, 1), (1, 0), (0, -1)], dtype=np.int64)
 
 FORWARD, TURN_LEFT, TURN_RIGHT, BACKWARD, STRAFE_LEFT, STRAFE_RIGHT = range(6)
 ACTION_NAMES = ("forward", "turn_left", "turn_right", "backward", "strafe_left", "strafe_right")
-ACTION_SETS = {"baseline": 3, "extended": 6}  # the first n actions of ACTION_NAMES
+ACTION_SETS = ("baseline", "extended")
+#: actions of each set: the first n of ACTION_NAMES
+N_ACTIONS = {"baseline": 3, "extended": len(ACTION_NAMES)}
 
 SIG_EMPTY, SIG_BASE, SIG_GOAL1, SIG_GOAL2, SIG_WALL = 0, 1, 2, 3, 8
 OBJECT_SIGNATURES = (4, 5)  # extra recognisable objects, in the order they are given
 
-TASKS = ("two_goals", "one_goal")
+TASKS = ("two_goal", "one_goal")
 STATE_KINDS = ("vision", "absolute")
 REWARD_SCHEMES = ("vision", "absolute")
 START_MODES = ("fixed", "random")
@@ -85,8 +87,8 @@ class GridWorldParams:
     """Side of the square world in cells (3..99; 9, 20, 40 and 60 in the studies)."""
     goals: tuple[tuple[int, int], tuple[int, int]] = ((2, 3), (7, 7))
     """Goal 1 (signature 2) and goal 2 (signature 3), (row, col) from 1."""
-    task: str = "two_goals"
-    """"two_goals": visit both; "one_goal": visit goal 1 (goal 2 stays visible, earns nothing)."""
+    task: str = "two_goal"
+    """"two_goal": visit both; "one_goal": visit goal 1 (goal 2 stays visible, earns nothing)."""
     objects: tuple[tuple[int, int], ...] = ()
     """Extra recognisable objects (signatures 4 and 5 in this order), at most two."""
     show_base: bool = False
@@ -119,6 +121,11 @@ def centre_cell(size: int) -> tuple[int, int]:
     return (c, c)
 
 
+def task_goals(p: GridWorldParams) -> list[tuple[int, int]]:
+    """The goals that count in the task, in goal order: both in "two_goal", goal 1 in "one_goal"."""
+    return [tuple(g) for g in (p.goals if p.task == "two_goal" else p.goals[:1])]
+
+
 def _check_cell(name: str, cell, size: int) -> tuple[int, int]:
     try:
         r, c = (int(v) for v in cell)
@@ -134,7 +141,7 @@ def validate_params(p: GridWorldParams) -> GridWorldParams:
     check_int("size", p.size, min_value=3, max_value=99)
     check_choice("task", p.task, TASKS)
     check_choice("layout", p.layout, tuple(VISION_LAYOUTS))
-    check_choice("actions", p.actions, tuple(ACTION_SETS))
+    check_choice("actions", p.actions, ACTION_SETS)
     check_choice("state", p.state, STATE_KINDS)
     check_choice("reward", p.reward, REWARD_SCHEMES + (None,))
     check_choice("start", p.start, START_MODES)
@@ -186,8 +193,8 @@ class GridWorld:
         self.size = p.size
         self.layout = VISION_LAYOUTS[p.layout]
         self.reward_scheme = p.reward if p.reward is not None else p.state
-        self.n_actions = ACTION_SETS[p.actions]
-        self.task_goals = [tuple(g) for g in (p.goals if p.task == "two_goals" else p.goals[:1])]
+        self.n_actions = N_ACTIONS[p.actions]
+        self.task_goals = task_goals(p)
         self.n_goals = len(self.task_goals)
         self.n_visited = 2**self.n_goals
         self.full_visited = self.n_visited - 1

@@ -1,0 +1,78 @@
+"""Gridworld speed: the compiled batched engine against the pure-Python reference, in one run.
+
+Workload (issue 11): 9 x 9, two goals, vis0 vision states, fixed start, epsilon 0.6,
+alpha 0.3, gamma 0.95; full: 50 runs x 500 episodes, quick: 20 runs x 100 episodes. The
+reference trains the first few of the same runs one after another (its speed per step
+does not depend on how many runs follow) and must reproduce their episodes exactly.
+
+Keys: ``gridworld.batched_steps_per_s`` (compile and cache load kept out),
+``gridworld.reference_steps_per_s``, ``gridworld.ratio``, ``gridworld.reference_identical``
+(1 when the reference's runs equal the engine's), ``gridworld.first_call_s`` (first engine
+call of this process: loads the compiled loop from numba's on-disk cache, or compiles it
+when the cache is empty) and ``gridworld.compile_s`` (a cold compile, measured in a fresh
+process with an empty cache directory: what the very first run on a machine pays).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+from visrl.core.seeding import run_seed_sequences, split_run_seed
+from visrl.gridworld.engine import run_gridworld
+from visrl.gridworld.reference import run_reference
+from visrl.gridworld.world import GridWorldParams
+
+BENCH_PARAMS = GridWorldParams(size=9, task="two_goal", layout="vis0", state="vision")
+HYPER = dict(alpha=0.3, gamma=0.95, epsilon=0.6)
+
+
+def first_call_seconds() -> float:
+    """Seconds of a tiny first engine call (compile or cache load, plus a negligible run)."""
+    t0 = time.perf_counter()
+    run_gridworld(BENCH_PARAMS, 1, seed=0, n_runs=1, **HYPER)
+    return time.perf_counter() - t0
+
+
+def cold_compile_seconds() -> float:
+    """``first_call_seconds`` in a fresh interpreter whose numba cache directory is empty."""
+    code = "from visrl.gridworld.bench import first_call_seconds; print(first_call_seconds())"
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def bench(quick: bool) -> dict[str, float]:
+    """Agent-steps per second of the batched engine and of the reference on the same workload."""
+    n_runs, n_episodes = (20, 100) if quick else (50, 500)
+    compile_s = cold_compile_seconds()
+    first_s = first_call_seconds()
+    seeds = run_seed_sequences(2024, n_runs)
+    t0 = time.perf_counter()
+    res = run_gridworld(BENCH_PARAMS, n_episodes, seed_seqs=seeds, **HYPER)
+    t_batch = time.perf_counter() - t0
+    batched_steps = int(res.frame["steps"].sum())
+
+    ref_runs = 2 if quick else 5
+    t0 = time.perf_counter()
+    ref_steps, identical = 0, True
+    for i, ss in enumerate(seeds[:ref_runs]):
+        agent_ss, env_ss = split_run_seed(ss)
+        rr = run_reference(BENCH_PARAMS, n_episodes, agent_ss=agent_ss, env_ss=env_ss, **HYPER)
+        ref_steps += sum(rr.steps)
+        identical &= res.frame.loc[res.frame["run"] == i, "steps"].tolist() == rr.steps
+    t_ref = time.perf_counter() - t0
+    batched = batched_steps / t_batch
+    reference = ref_steps / t_ref
+    return {
+        "gridworld.batched_steps_per_s": batched,
+        "gridworld.reference_steps_per_s": reference,
+        "gridworld.ratio": batched / reference,
+        "gridworld.reference_identical": float(identical),
+        "gridworld.first_call_s": first_s,
+        "gridworld.compile_s": compile_s,
+    }
