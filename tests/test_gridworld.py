@@ -1,7 +1,9 @@
 import numpy as np
 import pandas as pd
+import gymnasium as gym
 import pytest
 from gymnasium.utils.env_checker import check_env
+from gymnasium.wrappers import RenderCollection
 
 from visrl.gridworld.world import (
     FORWARD,
@@ -19,6 +21,9 @@ from visrl.gridworld.engine import Condition, episode_blocks, last_episodes, run
 from visrl.gridworld.reference import run_reference
 from visrl.learning.learner import BatchedQLearner, EpisodeLog
 from visrl.core.seeding import run_seed_sequences, split_run_seed
+from visrl.envs import register_envs
+
+register_envs()
 
 N, E, S, W = range(4)
 
@@ -168,13 +173,83 @@ def test_truncation_and_env_api():
         env.step(3)  # baseline set has 3 actions
     env2 = GridWorldEnv(render_mode="ansi")
     env2.reset()
-    pic = env2.render()
-    assert pic.splitlines()[4][4] == "^" and pic.splitlines()[1][2] == "1"
+    pic = env2.render().splitlines()
+    assert pic[0] == "" and pic[5][4] == "^" and pic[2][2] == "1" and pic[7][6] == "2"  # header line, then rows
+    for a in (TURN_RIGHT, FORWARD):
+        env2.step(a)
+    pic = env2.render().splitlines()
+    assert pic[0] == "  (forward)" and pic[5][5] == ">"
+
+
+def test_render_ansi_marks_visited_goals_and_rgb_shapes():
+    env = GridWorldEnv(render_mode="ansi", state="absolute")
+    env.reset()
+    env.config = env.world.config_id(3, 3, N, 0)
+    env.step(FORWARD)  # into goal 1
+    pic = env.render().splitlines()
+    assert pic[2][2] == "^" and "*" not in pic[2]  # the agent stands on it
+    env.step(TURN_RIGHT)
+    env.step(FORWARD)
+    pic = env.render().splitlines()
+    assert pic[2][2] == "*" and pic[2][3] == ">"
+    rgb = GridWorldEnv(render_mode="rgb_array")
+    rgb.reset(seed=0)
+    img = rgb.render()
+    assert img.dtype == np.uint8 and img.shape == (11 * 32, 11 * 32, 3)
+    px = rgb.cell_px
+    assert tuple(img[0, 0]) == (70, 70, 78)  # wall border
+    assert tuple(img[2 * px + px // 2, 3 * px + px // 2]) == (46, 160, 67)  # goal 1 at (2, 3), unvisited
+    agent = img[5 * px : 6 * px, 5 * px : 6 * px]
+    red = (agent == (214, 40, 40)).all(axis=2)
+    assert red.any() and red[: px // 2].sum() < red[px // 2 :].sum()  # a triangle pointing North
+    rgb.step(TURN_RIGHT)
+    red = (rgb.render()[5 * px : 6 * px, 5 * px : 6 * px] == (214, 40, 40)).all(axis=2)
+    assert red[:, px // 2 :].sum() < red[:, : px // 2].sum()  # now pointing East
+    big = GridWorldEnv(size=60, render_mode="rgb_array", cell_px=5)
+    big.reset()
+    assert big.render().shape == (62 * 5, 62 * 5, 3)
+    with pytest.warns(UserWarning, match="render mode"):
+        assert GridWorldEnv().render() is None
+    with pytest.raises(ValueError, match="render_mode"):
+        GridWorldEnv(render_mode="human")
+
+
+def test_registered_make_vector_and_wrappers():
+    register_envs()
+    register_envs()  # idempotent
+    env = gym.make("visrl/GridWorld-v0", state="absolute", actions="extended", render_mode="rgb_array")
+    assert env.action_space.n == 6 and env.observation_space.n == GridWorld(state="absolute").n_states
+    obs, info = env.reset(seed=3)
+    assert info["state"] == "N0505-00"
+    assert env.render().shape == (11 * 32, 11 * 32, 3)
+    env.close()
+    assert gym.spec("visrl/Room-v0").entry_point == "visrl.room.env:RoomEnv"
+    frames = RenderCollection(gym.make("visrl/GridWorld-v0", render_mode="rgb_array", max_steps=5))
+    frames.reset(seed=0)
+    done = False
+    while not done:
+        *_, term, trunc, _ = frames.step(TURN_LEFT)
+        done = term or trunc
+    shots = frames.render()
+    assert len(shots) == 6 and all(f.shape == (352, 352, 3) for f in shots)
+    vec = gym.vector.AsyncVectorEnv([lambda: gym.make("visrl/GridWorld-v0", start="random") for _ in range(2)])
+    try:
+        obs, infos = vec.reset(seed=[1, 2])
+        assert obs.shape == (2,)
+        single = [GridWorldEnv(start="random").reset(seed=s)[0] for s in (1, 2)]
+        assert obs.tolist() == single
+        for _ in range(20):
+            obs, r, term, trunc, infos = vec.step(np.array([FORWARD, TURN_RIGHT]))
+        assert obs.shape == r.shape == (2,) and np.all(r <= 0.75)
+    finally:
+        vec.close()
 
 
 @pytest.mark.parametrize("kw", [{}, {"state": "absolute", "actions": "extended", "start": "random"}])
 def test_check_env(kw):
     check_env(GridWorldEnv(**kw), skip_render_check=True)
+    for mode in GridWorldEnv.metadata["render_modes"]:  # with a spec, so the other render modes are checked too
+        check_env(gym.make("visrl/GridWorld-v0", render_mode=mode, **kw).unwrapped)
 
 
 def test_same_seed_same_episode():

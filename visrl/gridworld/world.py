@@ -1,4 +1,4 @@
-"""The thesis' gridworld (SPEC section 1): worlds, vision layouts, states, rewards and a transition table.
+"""The thesis' gridworld (thesis chapter 4): worlds, vision layouts, states, rewards and a transition table.
 
 Everything about one world is precomputed once by :class:`GridWorld` over its
 *configurations* ``(row, col, heading, visited)``: the next configuration, reward, wall hit
@@ -365,60 +365,117 @@ def env_rng(env_ss: np.random.SeedSequence) -> np.random.Generator:
     return make_rng(env_ss)
 
 
+#: rgb_array colours (RGB uint8)
+_COLOURS = {
+    "floor": (236, 236, 232), "line": (205, 205, 200), "wall": (70, 70, 78), "base": (40, 40, 40),
+    "goal1": (46, 160, 67), "goal2": (137, 87, 229), "object4": (240, 150, 40), "object5": (200, 110, 30),
+    "agent": (214, 40, 40),
+}
+
+
+def _triangle_north(px: int) -> np.ndarray:
+    """Boolean (px, px) mask of a triangle pointing up (North), apex near the cell's top edge."""
+    y, x = np.mgrid[0:px, 0:px] + 0.5
+    top, bottom, half = 0.12 * px, 0.88 * px, 0.36 * px
+    frac = (y - top) / (bottom - top)
+    return (frac >= 0) & (frac <= 1) & (np.abs(x - px / 2) <= frac * half)
+
+
 class GridWorldEnv(gym.Env):
     """
     ## Description
-    The thesis' gridworld (SPEC section 1): an agent on a square grid of cells with a
-    heading (N, E, S, W) must visit goal 1 at (2, 3) and goal 2 at (7, 7) (two-goal task)
-    or goal 1 only (one-goal task). It either knows its absolute position or only what its
-    vision cells show (the signatures of goals, optional extra objects, base and walls at
-    fixed offsets relative to its heading). The rules are those of :class:`GridWorld`,
-    whose precomputed transition table the env steps through.
+    The thesis' gridworld (thesis chapter 4): an agent on a square grid of cells with a
+    heading (N, E, S, W) must visit goal 1 at (2, 3) and goal 2 at (7, 7) (task
+    `"two_goal"`) or goal 1 only (`"one_goal"`). It either knows its absolute position or
+    only what its vision cells show (the signatures of goals, optional extra objects, base
+    and walls at fixed offsets relative to its heading). The rules are those of
+    :class:`GridWorld`, whose precomputed transition table the env steps through, the
+    same table the batched engine (:mod:`visrl.gridworld.engine`) uses.
 
     ## Action Space
-    `Discrete(3)` (baseline) or `Discrete(6)` (extended):
-    0 forward, 1 turn left 90 deg, 2 turn right 90 deg, 3 backward, 4 strafe left,
-    5 strafe right. A translation that would leave the grid is refused (the agent stays)
-    and counts as a wall hit.
+    `Discrete(3)` (`actions="baseline"`) or `Discrete(6)` (`"extended"`):
+
+    - 0: forward
+    - 1: turn left 90 deg
+    - 2: turn right 90 deg
+    - 3: backward (extended)
+    - 4: strafe left (extended)
+    - 5: strafe right (extended)
+
+    A translation that would leave the grid is refused (the agent stays) and counts as a
+    wall hit.
 
     ## Observation Space
     `Discrete(n_states)`: the compact state id of the chosen state kind. Absolute: one id
     per configuration (row, col, heading, visited goals). Vision: one id per distinct
     vision code (heading, signature of every vision cell, visited goals) that occurs in
-    the world. `info["state"]` holds the SPEC string, e.g. `N0203-00` or `N0000-00`.
+    the world.
 
-    ## Reward
+    ## Starting State
+    `start="fixed"`: the centre cell (rounded down), heading North, nothing visited.
+    `"random"`: a uniformly drawn goal-free cell and heading (one integer from the env's
+    generator).
+
+    ## Rewards
     -0.1 per action, -1 more for a wall hit, +1 for entering an unvisited goal's cell.
     The vision scheme adds, for each vision cell of the new view that holds an unvisited
     goal, that cell's reward (vis0: 0.75, 0.5, 0.25, 0.25; vis1 adds 0.1).
 
-    ## Starting State
-    Fixed: the centre cell (rounded down), heading North, nothing visited. Random: a
-    uniformly drawn goal-free cell and heading (one integer from the env's generator).
-
     ## Episode End
-    Terminated when all the task's goals are visited; truncated after `max_steps` (5000)
-    steps.
+    The episode ends if either:
+
+    - Termination: all the task's goals are visited.
+    - Truncation: `max_steps` (default 5000) steps have been taken.
+
+    ## Information
+    `reset` and `step` return `info` with `config` (configuration id), `state` (the state
+    string, e.g. `N0203-00` absolute or `N0000-00` vision), `row`, `col` (from 1),
+    `heading` ("N", "E", "S" or "W"), `visited` (one character per task goal) and
+    `wall_hit`.
 
     ## Arguments
-    `GridWorldEnv(params=None, render_mode=None, **overrides)`: `params` a
-    :class:`GridWorldParams` (fields may also be given as keyword overrides), e.g.
-    `GridWorldEnv(state="absolute", actions="extended")`. `render_mode="ansi"` returns a
-    text picture. `reset(seed=...)` accepts an int (Gymnasium's rule) or a
-    `numpy.random.SeedSequence`; visrl passes each run's env SeedSequence, and the
-    engine builds the same Generator from it (:func:`env_rng`).
+    ```python
+    import gymnasium as gym
+    import visrl.envs
+
+    visrl.envs.register_envs()
+    env = gym.make("visrl/GridWorld-v0", state="absolute", actions="extended", render_mode="rgb_array")
+    ```
+    Every field of :class:`GridWorldParams` can be given as a keyword (`size`, `goals`,
+    `task`, `objects`, `show_base`, `wall_detection`, `layout`, `actions`, `state`,
+    `reward`, `start`, `max_steps`, `step_reward`, `wall_reward`, `goal_reward`), or a whole
+    `params=GridWorldParams(...)`. `render_mode`:
+
+    - `"ansi"`: a text map as in Gymnasium's toy_text environments: the last action in
+      parentheses, then one line per row (`.` floor, `1`/`2` goals, `*` a visited goal,
+      `a`/`b` objects, `B` the base, the agent as `^ > v <` by heading).
+    - `"rgb_array"`: a top-down (H, W, 3) uint8 image: walls around the grid, goals
+      (filled when unvisited, outlined once visited), objects, the base (outlined) and the
+      agent as a triangle pointing where it heads; `cell_px` pixels per cell (default:
+      about 512 pixels across, at most 32 per cell).
+
+    `reset(seed=...)` accepts an int (Gymnasium's rule) or a `numpy.random.SeedSequence`;
+    visrl passes each run's env SeedSequence, and the engine builds the same Generator
+    from it (:func:`env_rng`).
+
+    ## Version History
+    - v0: the thesis' gridworld as reconstructed in visrl.
     """
 
-    metadata = {"render_modes": ["ansi"], "render_fps": 4}
+    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
 
-    def __init__(self, params: GridWorldParams | None = None, render_mode: str | None = None, **overrides):
+    def __init__(self, params: GridWorldParams | None = None, render_mode: str | None = None,
+                 cell_px: int | None = None, **overrides):
         self.world = GridWorld(params, **overrides)
         check_choice("render_mode", render_mode, [None] + self.metadata["render_modes"])
         self.render_mode = render_mode
+        n_cells = self.world.size + 2
+        self.cell_px = max(4, min(32, 512 // n_cells)) if cell_px is None else check_int("cell_px", cell_px, min_value=4)
         self.action_space = spaces.Discrete(self.world.n_actions)
         self.observation_space = spaces.Discrete(self.world.n_states)
         self.config = int(self.world.start_configs[0])
         self.steps = 0
+        self.last_action: int | None = None
 
     def _info(self, wall_hit: bool = False) -> dict:
         w = self.world
@@ -441,6 +498,7 @@ class GridWorldEnv(gym.Env):
             super().reset(seed=seed)
         self.config = self.world.draw_start(self.np_random)
         self.steps = 0
+        self.last_action = None
         return int(self.world.state_of_config[self.config]), self._info()
 
     def step(self, action):
@@ -450,22 +508,80 @@ class GridWorldEnv(gym.Env):
         cfg = self.config
         self.config = int(w.next_config[cfg, a])
         self.steps += 1
+        self.last_action = a
         terminated = bool(w.terminal[cfg, a])
         truncated = (not terminated) and self.steps >= w.params.max_steps
         obs = int(w.state_of_config[self.config])
         return obs, float(w.reward[cfg, a]), terminated, truncated, self._info(bool(w.wall_hit[cfg, a]))
 
     def render(self):
-        if self.render_mode != "ansi":
+        if self.render_mode is None:
+            gym.logger.warn(
+                "You are calling render method without specifying any render mode; "
+                'e.g. gymnasium.make("visrl/GridWorld-v0", render_mode="rgb_array")'
+            )
             return None
+        if self.render_mode == "ansi":
+            return self._render_text()
+        return self._render_rgb()
+
+    def _visited_goal_cells(self) -> set[tuple[int, int]]:
+        w = self.world
+        visited = int(w.decode(self.config)[3])
+        return {g for i, g in enumerate(w.task_goals) if (visited >> i) & 1}
+
+    def _render_text(self) -> str:
         w = self.world
         row, col, heading, _ = (int(v) for v in w.decode(self.config))
         chars = {SIG_EMPTY: ".", SIG_BASE: "B", SIG_GOAL1: "1", SIG_GOAL2: "2", 4: "a", 5: "b"}
+        done = self._visited_goal_cells()
         pad = w._pad
-        lines = []
+        header = "" if self.last_action is None else f"  ({ACTION_NAMES[self.last_action]})"
+        lines = [header]
         for r in range(1, w.size + 1):
             line = [chars[int(w.signature_grid[r - 1 + pad, c - 1 + pad])] for c in range(1, w.size + 1)]
+            for gr, gc in done:
+                if gr == r:
+                    line[gc - 1] = "*"
             if r == row:
                 line[col - 1] = "^>v<"[heading]
             lines.append("".join(line))
         return "\n".join(lines) + "\n"
+
+    def _render_rgb(self) -> np.ndarray:
+        w, px = self.world, self.cell_px
+        n = w.size + 2  # one cell of wall on each side
+        img = np.empty((n * px, n * px, 3), dtype=np.uint8)
+        img[:] = _COLOURS["wall"]
+        img[px:-px, px:-px] = _COLOURS["floor"]
+        for k in range(2, n - 1):  # grid lines between floor cells
+            img[px:-px, k * px] = _COLOURS["line"]
+            img[k * px, px:-px] = _COLOURS["line"]
+        inset = max(1, px // 8)
+
+        def cell(r, c):  # (row, col) from 1 -> the cell's pixel block, inside its grid lines
+            y, x = r * px, c * px
+            return img[y + inset : y + px - inset + 1, x + inset : x + px - inset + 1]
+
+        def outline(r, c, colour):
+            block = cell(r, c)
+            t = max(1, px // 8)
+            block[:t], block[-t:], block[:, :t], block[:, -t:] = colour, colour, colour, colour
+
+        p = w.params
+        if p.show_base:
+            outline(*w.start_cell, _COLOURS["base"])
+        for (r, c), sig in zip(p.objects, OBJECT_SIGNATURES):
+            cell(r, c)[:] = _COLOURS[f"object{sig}"]
+        done = self._visited_goal_cells()
+        for i, g in reversed(list(enumerate(p.goals))):  # goal 1 drawn last: it wins a shared cell
+            colour = _COLOURS[f"goal{i + 1}"]
+            if tuple(g) in done:
+                cell(*g)[:] = _COLOURS["floor"]
+                outline(*g, colour)
+            else:
+                cell(*g)[:] = colour
+        row, col, heading, _ = (int(v) for v in w.decode(self.config))
+        mask = np.rot90(_triangle_north(px), -heading)  # rot90 turns counter-clockwise; headings go clockwise
+        img[row * px : (row + 1) * px, col * px : (col + 1) * px][mask] = _COLOURS["agent"]
+        return img
