@@ -271,12 +271,12 @@ def test_same_seed_same_episode():
 
 
 # -- engine vs single env, engine vs reference -----------------------------------------------
-def run_single_env(params, n_episodes, ss, alpha, gamma, epsilon, method="q"):
+def run_single_env(params, n_episodes, ss, alpha, gamma, epsilon, method="q", unseen="greedy"):
     """The textbook loop: one GridWorldEnv and a one-run BatchedQLearner."""
     agent_ss, env_ss = split_run_seed(ss)
     env = GridWorldEnv(params)
     L = BatchedQLearner(1, env.observation_space.n, env.action_space.n, alpha=alpha, gamma=gamma, method=method,
-                        agent_seeds=[agent_ss])
+                        unseen=unseen, agent_seeds=[agent_ss])
     log = EpisodeLog(1, n_episodes)
     traj = []
     for ep in range(n_episodes):
@@ -310,16 +310,24 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("case", CASES, ids=["vision-q", "abs-ext-random", "onegoal-sarsa", "ext-absreward-sarsa"])
+UNSEEN_CASES = [
+    dict(params=GridWorldParams(state="absolute", max_steps=300), method="q", unseen="random"),
+    dict(params=GridWorldParams(actions="extended", start="random", max_steps=200), method="sarsa", unseen="random"),
+]
+
+
+@pytest.mark.parametrize("case", CASES + UNSEEN_CASES, ids=["vision-q", "abs-ext-random", "onegoal-sarsa",
+                                                            "ext-absreward-sarsa", "unseen-q", "unseen-sarsa"])
 def test_engine_matches_single_env(case):
     seeds = run_seed_sequences(7, 3)
     alpha, gamma, eps = np.array([0.3, 0.9, 0.5]), np.array([0.95, 0.5, 0.0]), np.array([0.6, 0.9, 0.2])
     n_ep = 6
+    unseen = case.get("unseen", "greedy")
     res = run_gridworld(case["params"], n_ep, seed_seqs=seeds, alpha=alpha, gamma=gamma, epsilon=eps,
-                        method=case["method"], trace=True)
+                        method=case["method"], unseen=unseen, trace=True)
     cols = ["episode", "steps", "sum_abs_dq", "return", "n_states", "success"]
     for i, ss in enumerate(seeds):
-        frame, q, traj = run_single_env(case["params"], n_ep, ss, alpha[i], gamma[i], eps[i], case["method"])
+        frame, q, traj = run_single_env(case["params"], n_ep, ss, alpha[i], gamma[i], eps[i], case["method"], unseen)
         assert res.trajectories[i] == traj
         np.testing.assert_array_equal(res.Q[i], q)
         got = res.frame[res.frame.run == i][cols].reset_index(drop=True)
@@ -410,6 +418,22 @@ def test_mixed_world_batch_equals_separate_runs():
         run_conditions([conds[0], conds[0]], 1, seed=0)
     with pytest.raises(ValueError, match="n_episodes"):
         run_conditions([Condition("z", GridWorldParams(), n_episodes=0)], 1, seed=0)
+
+
+def test_undo_moves_count_translations_straight_back():
+    conds = [Condition("ext", GridWorldParams(actions="extended", max_steps=150), n_episodes=5),
+             Condition("base", GridWorldParams(max_steps=150), n_episodes=3)]
+    res = run_conditions(conds, 2, seed=8, count_undo=True, trace=True, method="sarsa")
+    back = {(0, 3), (3, 0), (4, 5), (5, 4)}
+    for run in range(4):
+        f = res.frame[res.frame.run == run]
+        acts, k, expected = [a for _, a, _ in res.trajectories[run]], 0, []
+        for steps in f["steps"]:
+            ep = acts[k : k + steps]
+            expected.append(sum((x, y) in back for x, y in zip(ep, ep[1:])))
+            k += steps
+        assert f["undo_moves"].tolist() == expected
+    assert res.frame.loc[res.frame.condition == "ext", "undo_moves"].sum() > 0
 
 
 def test_random_policy_and_helpers():

@@ -158,6 +158,8 @@ _RET, _DQ = range(2)
 _DONE, _NEED_UNIFORMS, _NEED_TRACE = range(3)
 #: uniforms one loop iteration may use at most (SARSA: next action, then the new episode's first)
 _MAX_UNIFORMS_PER_STEP = 4
+#: length of the buffer of one run's uniforms (refilled from the run's Generator when it runs low)
+_UNIFORM_BLOCK = 1 << 16
 
 
 @numba.njit(cache=True, inline="always")
@@ -342,11 +344,6 @@ class _Tables:
     touched: np.ndarray
 
 
-def _uniform_chunk() -> int:
-    """Buffer length for one run's uniforms: large enough that refills are rare."""
-    return 1 << 16
-
-
 def _run_batch(
     worlds: list[GridWorld],
     world_of_run: np.ndarray,
@@ -418,7 +415,7 @@ def _run_batch(
     tr = [np.zeros(tcap, dtype=np.int64), np.zeros(tcap, dtype=np.int64), np.zeros(tcap, dtype=np.int64),
           np.zeros(tcap)]
 
-    chunk = _uniform_chunk()
+    chunk = _UNIFORM_BLOCK
     ubuf = np.empty(chunk)
     ist = np.zeros(_N_ISTATE, dtype=np.int64)
     ist[_BUFRUN] = -1

@@ -13,13 +13,13 @@ import numpy as np
 import pandas as pd
 import seaborn as sns
 
-from visrl.gridworld.world import GridWorld
+from visrl.gridworld.world import BACKWARD, FORWARD, STRAFE_LEFT, STRAFE_RIGHT, TURN_LEFT, TURN_RIGHT, GridWorld
 from visrl.plots.common import block_curves, run_means, summarize_runs
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum of |dQ| per episode", "return": "return"}
 # arrow (dx, dy) in plot coordinates (y up = North) for a North-facing agent
-ACTION_ARROWS = {0: (0, 1), 1: (-1, 0), 2: (1, 0), 3: (0, -1), 4: (-1, 0), 5: (1, 0)}
-ACTION_SHORT = {0: "fwd", 1: "left", 2: "right", 3: "back", 4: "strafe L", 5: "strafe R"}
+ACTION_ARROWS = {FORWARD: (0, 1), TURN_LEFT: (-1, 0), TURN_RIGHT: (1, 0), BACKWARD: (0, -1), STRAFE_LEFT: (-1, 0),
+                 STRAFE_RIGHT: (1, 0)}
 
 
 def plot_learning_curves(frame: pd.DataFrame, hue: str = "condition", metrics: Sequence[str] = ("steps", "sum_abs_dq"),
@@ -139,9 +139,9 @@ def plot_greedy_policy_arrows(world: GridWorld, greedy: np.ndarray, seen: np.nda
         sel = ok & (act == a)
         if not sel.any():
             continue
-        scale = 0.25 if a >= 4 else 0.35
+        scale = 0.25 if a in (STRAFE_LEFT, STRAFE_RIGHT) else 0.35
         ax.quiver(cc[sel] - dx * scale, rr[sel] + dy * scale, dx, -dy, angles="xy", scale_units="xy", scale=1 / (2 * scale),
-                  color="tab:red" if a >= 3 else "k", width=0.012, headwidth=4)
+                  color="tab:red" if a in (BACKWARD, STRAFE_LEFT, STRAFE_RIGHT) else "k", width=0.012, headwidth=4)
     ax.plot(cc[~ok], rr[~ok], ".", color="0.6", ms=3)
     if title:
         ax.set_title(title, fontsize=9)
