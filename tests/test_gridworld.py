@@ -1,27 +1,33 @@
+import gymnasium as gym
 import numpy as np
 import pandas as pd
-import gymnasium as gym
 import pytest
 from gymnasium.utils.env_checker import check_env
 from gymnasium.wrappers import RenderCollection
 
+from visrl.core.seeding import run_seed_sequences, split_run_seed
+from visrl.envs import register_envs
+from visrl.gridworld.engine import (
+    Condition,
+    episode_blocks,
+    last_episodes,
+    run_conditions,
+    run_gridworld,
+)
+from visrl.gridworld.reference import run_reference
 from visrl.gridworld.world import (
-    FORWARD,
-    TURN_LEFT,
-    TURN_RIGHT,
     BACKWARD,
+    FORWARD,
     STRAFE_LEFT,
     STRAFE_RIGHT,
+    TURN_LEFT,
+    TURN_RIGHT,
     GridWorld,
     GridWorldEnv,
     GridWorldParams,
     centre_cell,
 )
-from visrl.gridworld.engine import Condition, episode_blocks, last_episodes, run_conditions, run_gridworld
-from visrl.gridworld.reference import run_reference
 from visrl.learning.learner import BatchedQLearner, EpisodeLog
-from visrl.core.seeding import run_seed_sequences, split_run_seed
-from visrl.envs import register_envs
 
 register_envs()
 

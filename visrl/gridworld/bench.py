@@ -27,7 +27,7 @@ from visrl.gridworld.reference import run_reference
 from visrl.gridworld.world import GridWorldParams
 
 BENCH_PARAMS = GridWorldParams(size=9, task="two_goal", layout="vis0", state="vision")
-HYPER = dict(alpha=0.3, gamma=0.95, epsilon=0.6)
+HYPER = {"alpha": 0.3, "gamma": 0.95, "epsilon": 0.6}
 
 
 def first_call_seconds() -> float:

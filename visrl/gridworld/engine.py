@@ -34,9 +34,14 @@ import numpy as np
 import pandas as pd
 
 from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
-from visrl.gridworld.world import GridWorld, GridWorldParams, env_rng
-from visrl.learning.learner import METHODS, UNSEEN_RULES, EpisodeLog, per_run_probabilities
 from visrl.core.validation import check_bool, check_choice, check_int, check_probability
+from visrl.gridworld.world import GridWorld, GridWorldParams, env_rng
+from visrl.learning.learner import (
+    METHODS,
+    UNSEEN_RULES,
+    EpisodeLog,
+    per_run_probabilities,
+)
 
 
 @dataclass
@@ -177,9 +182,7 @@ def _select(q, seen, touched, s, n_avail, epsilon, unseen_random, u1, u2):
         if q[s, j] > bq:
             bq = q[s, j]
             best = j
-    rnd = int(u2 * n_avail)
-    if rnd > n_avail - 1:
-        rnd = n_avail - 1
+    rnd = min(int(u2 * n_avail), n_avail - 1)
     take_greedy = u1 < epsilon
     if unseen_random and not touched[s]:
         take_greedy = False
@@ -278,8 +281,7 @@ def _train_runs(
             else:
                 boot = q[s2, 0]
                 for j in range(1, na):
-                    if q[s2, j] > boot:
-                        boot = q[s2, j]
+                    boot = max(boot, q[s2, j])
             delta = alpha * (r + gamma * boot - q[s, a])
             q[s, a] += delta
             tc[s] = True

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from visrl.core.seeding import make_rng
+from visrl.core.validation import check_choice, check_int, check_probability
 from visrl.gridworld.world import (
     HEADINGS,
     N_ACTIONS,
@@ -33,8 +35,6 @@ from visrl.gridworld.world import (
     task_goals,
     validate_params,
 )
-from visrl.core.seeding import make_rng
-from visrl.core.validation import check_choice, check_int, check_probability
 from visrl.learning.learner import METHODS
 
 _DELTAS = ((-1, 0), (0, 1), (1, 0), (0, -1))  # N E S W as (d_row, d_col)

@@ -13,7 +13,15 @@ import numpy as np
 import pandas as pd
 import seaborn as sns
 
-from visrl.gridworld.world import BACKWARD, FORWARD, STRAFE_LEFT, STRAFE_RIGHT, TURN_LEFT, TURN_RIGHT, GridWorld
+from visrl.gridworld.world import (
+    BACKWARD,
+    FORWARD,
+    STRAFE_LEFT,
+    STRAFE_RIGHT,
+    TURN_LEFT,
+    TURN_RIGHT,
+    GridWorld,
+)
 from visrl.plots.common import block_curves, run_means, summarize_runs
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum of |dQ| per episode", "return": "return"}
