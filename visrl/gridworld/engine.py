@@ -518,7 +518,8 @@ def run_gridworld(
         Learning rate, discount and probability of the greedy action; scalars or one
         value per run. ``epsilon=0`` is the uniform random policy.
     method, unseen:
-        Passed to :class:`BatchedQLearner` ("q"/"sarsa", "greedy"/"random").
+        "q" (Q-learning) or "sarsa", and the unseen-state rule "greedy" or "random", as in
+        :class:`visrl.learning.learner.BatchedQLearner`.
     snapshot_every:
         Record every run's greedy policy after every ``k`` of its episodes.
     count_visits:
