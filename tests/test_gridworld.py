@@ -1,24 +1,35 @@
+import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
 from gymnasium.utils.env_checker import check_env
+from gymnasium.wrappers import RenderCollection
 
+from visrl.core.seeding import run_seed_sequences, split_run_seed
+from visrl.envs import register_envs
+from visrl.gridworld.engine import (
+    Condition,
+    episode_blocks,
+    last_episodes,
+    run_conditions,
+    run_gridworld,
+)
+from visrl.gridworld.reference import run_reference
 from visrl.gridworld.world import (
-    FORWARD,
-    TURN_LEFT,
-    TURN_RIGHT,
     BACKWARD,
+    FORWARD,
     STRAFE_LEFT,
     STRAFE_RIGHT,
+    TURN_LEFT,
+    TURN_RIGHT,
     GridWorld,
     GridWorldEnv,
     GridWorldParams,
     centre_cell,
 )
-from visrl.gridworld.engine import Condition, episode_blocks, last_episodes, run_conditions, run_gridworld
-from visrl.gridworld.reference import run_reference
 from visrl.learning.learner import BatchedQLearner, EpisodeLog
-from visrl.core.seeding import run_seed_sequences, split_run_seed
+
+register_envs()
 
 N, E, S, W = range(4)
 
@@ -168,13 +179,83 @@ def test_truncation_and_env_api():
         env.step(3)  # baseline set has 3 actions
     env2 = GridWorldEnv(render_mode="ansi")
     env2.reset()
-    pic = env2.render()
-    assert pic.splitlines()[4][4] == "^" and pic.splitlines()[1][2] == "1"
+    pic = env2.render().splitlines()
+    assert pic[0] == "" and pic[5][4] == "^" and pic[2][2] == "1" and pic[7][6] == "2"  # header line, then rows
+    for a in (TURN_RIGHT, FORWARD):
+        env2.step(a)
+    pic = env2.render().splitlines()
+    assert pic[0] == "  (forward)" and pic[5][5] == ">"
+
+
+def test_render_ansi_marks_visited_goals_and_rgb_shapes():
+    env = GridWorldEnv(render_mode="ansi", state="absolute")
+    env.reset()
+    env.config = env.world.config_id(3, 3, N, 0)
+    env.step(FORWARD)  # into goal 1
+    pic = env.render().splitlines()
+    assert pic[2][2] == "^" and "*" not in pic[2]  # the agent stands on it
+    env.step(TURN_RIGHT)
+    env.step(FORWARD)
+    pic = env.render().splitlines()
+    assert pic[2][2] == "*" and pic[2][3] == ">"
+    rgb = GridWorldEnv(render_mode="rgb_array")
+    rgb.reset(seed=0)
+    img = rgb.render()
+    assert img.dtype == np.uint8 and img.shape == (11 * 32, 11 * 32, 3)
+    px = rgb.cell_px
+    assert tuple(img[0, 0]) == (70, 70, 78)  # wall border
+    assert tuple(img[2 * px + px // 2, 3 * px + px // 2]) == (46, 160, 67)  # goal 1 at (2, 3), unvisited
+    agent = img[5 * px : 6 * px, 5 * px : 6 * px]
+    red = (agent == (214, 40, 40)).all(axis=2)
+    assert red.any() and red[: px // 2].sum() < red[px // 2 :].sum()  # a triangle pointing North
+    rgb.step(TURN_RIGHT)
+    red = (rgb.render()[5 * px : 6 * px, 5 * px : 6 * px] == (214, 40, 40)).all(axis=2)
+    assert red[:, px // 2 :].sum() < red[:, : px // 2].sum()  # now pointing East
+    big = GridWorldEnv(size=60, render_mode="rgb_array", cell_px=5)
+    big.reset()
+    assert big.render().shape == (62 * 5, 62 * 5, 3)
+    with pytest.warns(UserWarning, match="render mode"):
+        assert GridWorldEnv().render() is None
+    with pytest.raises(ValueError, match="render_mode"):
+        GridWorldEnv(render_mode="human")
+
+
+def test_registered_make_vector_and_wrappers():
+    register_envs()
+    register_envs()  # idempotent
+    env = gym.make("visrl/GridWorld-v0", state="absolute", actions="extended", render_mode="rgb_array")
+    assert env.action_space.n == 6 and env.observation_space.n == GridWorld(state="absolute").n_states
+    obs, info = env.reset(seed=3)
+    assert info["state"] == "N0505-00"
+    assert env.render().shape == (11 * 32, 11 * 32, 3)
+    env.close()
+    assert gym.spec("visrl/Room-v0").entry_point == "visrl.room.env:RoomEnv"
+    frames = RenderCollection(gym.make("visrl/GridWorld-v0", render_mode="rgb_array", max_steps=5))
+    frames.reset(seed=0)
+    done = False
+    while not done:
+        *_, term, trunc, _ = frames.step(TURN_LEFT)
+        done = term or trunc
+    shots = frames.render()
+    assert len(shots) == 6 and all(f.shape == (352, 352, 3) for f in shots)
+    vec = gym.vector.AsyncVectorEnv([lambda: gym.make("visrl/GridWorld-v0", start="random") for _ in range(2)])
+    try:
+        obs, infos = vec.reset(seed=[1, 2])
+        assert obs.shape == (2,)
+        single = [GridWorldEnv(start="random").reset(seed=s)[0] for s in (1, 2)]
+        assert obs.tolist() == single
+        for _ in range(20):
+            obs, r, term, trunc, infos = vec.step(np.array([FORWARD, TURN_RIGHT]))
+        assert obs.shape == r.shape == (2,) and np.all(r <= 0.75)
+    finally:
+        vec.close()
 
 
 @pytest.mark.parametrize("kw", [{}, {"state": "absolute", "actions": "extended", "start": "random"}])
 def test_check_env(kw):
     check_env(GridWorldEnv(**kw), skip_render_check=True)
+    for mode in GridWorldEnv.metadata["render_modes"]:  # with a spec, so the other render modes are checked too
+        check_env(gym.make("visrl/GridWorld-v0", render_mode=mode, **kw).unwrapped)
 
 
 def test_same_seed_same_episode():
@@ -196,12 +277,12 @@ def test_same_seed_same_episode():
 
 
 # -- engine vs single env, engine vs reference -----------------------------------------------
-def run_single_env(params, n_episodes, ss, alpha, gamma, epsilon, method="q"):
+def run_single_env(params, n_episodes, ss, alpha, gamma, epsilon, method="q", unseen="greedy"):
     """The textbook loop: one GridWorldEnv and a one-run BatchedQLearner."""
     agent_ss, env_ss = split_run_seed(ss)
     env = GridWorldEnv(params)
     L = BatchedQLearner(1, env.observation_space.n, env.action_space.n, alpha=alpha, gamma=gamma, method=method,
-                        agent_seeds=[agent_ss])
+                        unseen=unseen, agent_seeds=[agent_ss])
     log = EpisodeLog(1, n_episodes)
     traj = []
     for ep in range(n_episodes):
@@ -235,16 +316,24 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("case", CASES, ids=["vision-q", "abs-ext-random", "onegoal-sarsa", "ext-absreward-sarsa"])
+UNSEEN_CASES = [
+    dict(params=GridWorldParams(state="absolute", max_steps=300), method="q", unseen="random"),
+    dict(params=GridWorldParams(actions="extended", start="random", max_steps=200), method="sarsa", unseen="random"),
+]
+
+
+@pytest.mark.parametrize("case", CASES + UNSEEN_CASES, ids=["vision-q", "abs-ext-random", "onegoal-sarsa",
+                                                            "ext-absreward-sarsa", "unseen-q", "unseen-sarsa"])
 def test_engine_matches_single_env(case):
     seeds = run_seed_sequences(7, 3)
     alpha, gamma, eps = np.array([0.3, 0.9, 0.5]), np.array([0.95, 0.5, 0.0]), np.array([0.6, 0.9, 0.2])
     n_ep = 6
+    unseen = case.get("unseen", "greedy")
     res = run_gridworld(case["params"], n_ep, seed_seqs=seeds, alpha=alpha, gamma=gamma, epsilon=eps,
-                        method=case["method"], trace=True)
+                        method=case["method"], unseen=unseen, trace=True)
     cols = ["episode", "steps", "sum_abs_dq", "return", "n_states", "success"]
     for i, ss in enumerate(seeds):
-        frame, q, traj = run_single_env(case["params"], n_ep, ss, alpha[i], gamma[i], eps[i], case["method"])
+        frame, q, traj = run_single_env(case["params"], n_ep, ss, alpha[i], gamma[i], eps[i], case["method"], unseen)
         assert res.trajectories[i] == traj
         np.testing.assert_array_equal(res.Q[i], q)
         got = res.frame[res.frame.run == i][cols].reset_index(drop=True)
@@ -335,6 +424,22 @@ def test_mixed_world_batch_equals_separate_runs():
         run_conditions([conds[0], conds[0]], 1, seed=0)
     with pytest.raises(ValueError, match="n_episodes"):
         run_conditions([Condition("z", GridWorldParams(), n_episodes=0)], 1, seed=0)
+
+
+def test_undo_moves_count_translations_straight_back():
+    conds = [Condition("ext", GridWorldParams(actions="extended", max_steps=150), n_episodes=5),
+             Condition("base", GridWorldParams(max_steps=150), n_episodes=3)]
+    res = run_conditions(conds, 2, seed=8, count_undo=True, trace=True, method="sarsa")
+    back = {(0, 3), (3, 0), (4, 5), (5, 4)}
+    for run in range(4):
+        f = res.frame[res.frame.run == run]
+        acts, k, expected = [a for _, a, _ in res.trajectories[run]], 0, []
+        for steps in f["steps"]:
+            ep = acts[k : k + steps]
+            expected.append(sum((x, y) in back for x, y in zip(ep, ep[1:])))
+            k += steps
+        assert f["undo_moves"].tolist() == expected
+    assert res.frame.loc[res.frame.condition == "ext", "undo_moves"].sum() > 0
 
 
 def test_random_policy_and_helpers():
