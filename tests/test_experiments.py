@@ -31,7 +31,7 @@ def test_condition_grid_cross_product():
 def test_run_conditions_cache_roundtrip(tmp_path):
     grid = condition_grid(tasks=["one_goal"], starts=["random"], actions=["primitive", "extended"], n_episodes=3, max_steps=150)
     a = run_conditions(grid, 2, 1, width=W, height=H, return_q=True, cache=True, results_dir=tmp_path)
-    files = list(tmp_path.glob("room_*.pkl"))
+    files = list(tmp_path.glob("room_*.zip"))
     assert len(files) == 1 and not a.from_cache
     assert not list(tmp_path.glob(".*tmp*"))  # atomic write left no temp file
     b = run_conditions(grid, 2, 1, width=W, height=H, return_q=True, cache=True, results_dir=tmp_path)
@@ -41,7 +41,7 @@ def test_run_conditions_cache_roundtrip(tmp_path):
     assert a.q[0].shape == (2, 1080, 3) and a.q[1].shape == (2, 1080, 4)
     # a changed parameter is another cache entry
     run_conditions(grid, 2, 2, width=W, height=H, cache=True, results_dir=tmp_path)
-    assert len(list(tmp_path.glob("room_*.pkl"))) == 2
+    assert len(list(tmp_path.glob("room_*.zip"))) == 2
     assert set(a.frame.columns) >= {"run", "episode", "steps", "sum_abs_dq", "return", "n_states", "success", "task", "actions", "start"}
 
 

@@ -4,10 +4,11 @@
   :class:`~visrl.room.engine.RoomCondition` field given as a list).
 - :func:`run_conditions` trains them with :func:`visrl.room.engine.train` and returns an
   :class:`ExperimentResult` (tidy per-episode frame + final Q-tables when asked). With
-  ``cache=True`` the result is stored under ``data/results/<hash>.pkl`` (written
-  atomically), keyed by a hash of every parameter and of the package's source code, so a notebook
-  rerun loads it instead of recomputing, and any change of parameters or of the code
-  recomputes (a cached result can never be one the current code would not produce).
+  ``cache=True`` the result is stored under ``data/results/room_<key>.zip`` (JSON, Parquet and
+  ``.npy`` files in a zip, written atomically; see :mod:`visrl.analysis.cache`), keyed by a hash
+  of every parameter, of the package's source code and of the numpy, pandas and pybullet
+  versions, so a notebook rerun loads it instead of recomputing, and any change of parameters,
+  code or libraries recomputes. A damaged entry is reported, recomputed and replaced.
 - :func:`grouped_run_means` (SPEC section 6): average each episode over runs, then over
   blocks of ``block`` episodes; :func:`final_performance`: each run's mean over the last
   block (the fully greedy one).
@@ -15,25 +16,20 @@
 
 from __future__ import annotations
 
-import functools
-import hashlib
 import itertools
-import json
-import pickle
+import warnings
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from visrl import __version__
-from visrl.core.io import atomic_path
-from visrl.core.notebook import PROJECT_ROOT
+from visrl.analysis import cache as result_cache
+from visrl.analysis.cache import RESULTS_DIR, cache_key, code_fingerprint  # noqa: F401  (re-exported)
 from visrl.room.engine import RoomCondition, RoomTrainResult, train
 from visrl.core.stats import mean_ci
 from visrl.core.validation import check_bool, check_int
 
-RESULTS_DIR = PROJECT_ROOT / "data" / "results"
 METRICS = ("steps", "sum_abs_dq", "return", "n_states", "success")
 #: columns that identify a condition in the tidy frame
 CONDITION_COLUMNS = ("condition", "task", "actions", "start", "reward", "n_episodes", "alpha", "gamma", "epsilon_start", "epsilon_every")
@@ -68,21 +64,22 @@ def condition_grid(tasks=("one_goal", "two_goal"), starts=("fixed", "random"), a
     return [RoomCondition(**dict(zip(names, combo)), **shared).resolved() for combo in itertools.product(*axes.values())]
 
 
-@functools.lru_cache(maxsize=1)
-def code_fingerprint() -> str:
-    """SHA-256 of every ``.py`` file of the package (path and content), computed once."""
-    h = hashlib.sha256()
-    package = Path(__file__).resolve().parent
-    for path in sorted(package.rglob("*.py")):
-        h.update(str(path.relative_to(package)).encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()
+def _cached(path: Path | None) -> ExperimentResult | None:
+    """The result cached at ``path`` (see :mod:`visrl.analysis.cache`), or None to compute it."""
+    value = None if path is None else result_cache.load(path)
+    if value is None:
+        return None
+    try:
+        value["conditions"] = [RoomCondition(**c) for c in value["conditions"]]
+        return ExperimentResult(**value, from_cache=True)
+    except (KeyError, TypeError, ValueError) as exc:  # an entry of another layout: recompute
+        warnings.warn(f"cache entry {path.name} does not hold a room result ({exc}); recomputing it", stacklevel=2)
+        return None
 
 
-def cache_key(params: dict) -> str:
-    """Hash of every parameter, the package version and its source code (16 hex digits)."""
-    blob = json.dumps({"version": __version__, "code": code_fingerprint(), **params}, sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+def _store(path: Path | None, res: ExperimentResult) -> None:
+    if path is not None:
+        result_cache.save(path, {f.name: getattr(res, f.name) for f in fields(RoomTrainResult)})
 
 
 def run_conditions(
@@ -122,20 +119,15 @@ def run_conditions(
         record_episodes=tuple(int(e) for e in record_episodes),
     )
     path = None
-    if cache:
+    if cache and result_cache.enabled():
         params = {"conditions": [asdict(c) for c in resolved], "n_runs": n_runs, "seed": seed, **kwargs}
-        path = Path(results_dir or RESULTS_DIR) / f"room_{cache_key(params)}.pkl"
-        if path.exists():
-            with open(path, "rb") as fh:
-                res = pickle.load(fh)
-            res.from_cache = True
+        path = result_cache.entry_path("room", params, results_dir)
+        res = _cached(path)
+        if res is not None:
             return res
     out = train(resolved, n_runs, seed, **kwargs)
     res = ExperimentResult(**{f.name: getattr(out, f.name) for f in fields(RoomTrainResult)})
-    if path is not None:
-        with atomic_path(path) as tmp:
-            with open(tmp, "wb") as fh:
-                pickle.dump(res, fh, protocol=pickle.HIGHEST_PROTOCOL)
+    _store(path, res)
     return res
 
 

@@ -1,0 +1,189 @@
+"""The on-disk cache of experiment results: portable files, keys that follow the code, never fatal.
+
+An entry is one zip file ``<prefix>_<key>.zip`` holding standard formats only, so any tool
+(and any later numpy, pandas or Python) can open it, and loading it runs no code:
+
+- ``meta.json``: the result's structure, its scalars and lists (JSON);
+- ``frames/<n>.parquet``: each pandas frame (pyarrow's Parquet, dtypes kept);
+- ``arrays/<n>.npy``: each numpy array (``numpy.save``, read back with ``allow_pickle=False``).
+
+:func:`cache_key` hashes the parameters with the package's source code, the cache format and
+the versions of numpy, pandas and pybullet, so an upgrade or a code change starts new entries
+instead of loading old ones. :func:`load` reports a damaged or unreadable entry in one line
+(a ``UserWarning``) and returns ``None``; the caller recomputes and :func:`save` replaces it
+atomically. ``VISRL_NO_CACHE=1`` (set by ``python -m visrl.batch --no-cache``) switches the
+cache off: nothing is read or written. Clear it with ``python -m visrl.batch --clear-cache``
+or ``rm -rf data/results``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import importlib.metadata
+import io
+import json
+import os
+import warnings
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from visrl import __version__
+from visrl.core.io import atomic_path
+from visrl.core.notebook import PROJECT_ROOT
+
+RESULTS_DIR = PROJECT_ROOT / "data" / "results"
+"""where cached results go by default (git-ignored)"""
+FORMAT = 2
+"""version of the entry layout (1 was pickle files)"""
+SUFFIX = ".zip"
+ENV_DISABLE = "VISRL_NO_CACHE"
+"""environment variable: set to 1 to bypass the cache (no reads, no writes)"""
+VERSIONED = ("numpy", "pandas", "pybullet")
+"""libraries whose versions are part of every key"""
+
+_FALSE = {"", "0", "false", "no", "off"}
+
+
+def enabled() -> bool:
+    """False when ``VISRL_NO_CACHE`` is set to something other than 0/false/no/off."""
+    return os.environ.get(ENV_DISABLE, "").strip().lower() in _FALSE
+
+
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """SHA-256 of every ``.py`` file of the package (path and content), computed once."""
+    h = hashlib.sha256()
+    package = Path(__file__).resolve().parents[1]
+    for path in sorted(package.rglob("*.py")):
+        h.update(str(path.relative_to(package)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def library_versions(names=VERSIONED) -> dict[str, str | None]:
+    """Installed versions of ``names`` (``None`` for one that is not installed)."""
+    out = {}
+    for name in names:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def cache_key(params: dict) -> str:
+    """Hash (16 hex digits) of every parameter, the package version and source code, the
+    cache format, and the versions of numpy, pandas and pybullet."""
+    blob = json.dumps(
+        {"version": __version__, "code": code_fingerprint(), "format": FORMAT, "libraries": library_versions(), **params},
+        sort_keys=True,
+        default=str,
+    )
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def entry_path(prefix: str, params: dict, results_dir: str | os.PathLike | None = None) -> Path:
+    """Where the entry for ``params`` lives: ``<results_dir>/<prefix>_<key>.zip``."""
+    return Path(results_dir or RESULTS_DIR) / f"{prefix}_{cache_key(params)}{SUFFIX}"
+
+
+# -- encoding: a tree of dicts, lists, tuples, scalars, frames and arrays <-> JSON + files
+
+
+def _encode(value, files: dict):
+    if isinstance(value, pd.DataFrame):
+        name = f"frames/{len(files)}.parquet"
+        files[name] = value
+        return {"__frame__": name}
+    if isinstance(value, np.ndarray):
+        if value.dtype.hasobject:
+            raise TypeError("object arrays cannot be cached without pickle")
+        name = f"arrays/{len(files)}.npy"
+        files[name] = value
+        return {"__array__": name}
+    if isinstance(value, np.generic):
+        return value.item()
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    if isinstance(value, dict):
+        for k in value:
+            if not isinstance(k, (bool, int, float, str)) and k is not None:
+                raise TypeError(f"dict keys must be scalars to be cached; got {type(k).__name__}")
+        return {"__dict__": [[k.item() if isinstance(k, np.generic) else k, _encode(v, files)] for k, v in value.items()]}
+    if isinstance(value, tuple):
+        return {"__tuple__": [_encode(v, files) for v in value]}
+    if isinstance(value, list):
+        return [_encode(v, files) for v in value]
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return _encode({f.name: getattr(value, f.name) for f in dataclasses.fields(value)}, files)
+    raise TypeError(f"cannot cache a {type(value).__name__}")
+
+
+def _decode(value, zf: zipfile.ZipFile):
+    if isinstance(value, list):
+        return [_decode(v, zf) for v in value]
+    if not isinstance(value, dict):
+        return value
+    if "__frame__" in value:
+        return pd.read_parquet(io.BytesIO(zf.read(value["__frame__"])))
+    if "__array__" in value:
+        return np.load(io.BytesIO(zf.read(value["__array__"])), allow_pickle=False)
+    if "__tuple__" in value:
+        return tuple(_decode(v, zf) for v in value["__tuple__"])
+    if "__dict__" in value:
+        return {k: _decode(v, zf) for k, v in value["__dict__"]}
+    raise ValueError(f"unknown node {sorted(value)}")
+
+
+def save(path: str | os.PathLike, value) -> Path:
+    """Write ``value`` (dicts, lists, tuples, scalars, dataclasses, pandas frames, numpy
+    arrays) as a cache entry at ``path``, atomically (a reader never sees half a file)."""
+    files: dict = {}
+    meta = {"format": FORMAT, "visrl": __version__, "libraries": library_versions(), "value": _encode(value, files)}
+    with atomic_path(path) as tmp:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED) as zf:
+            zf.writestr("meta.json", json.dumps(meta))
+            for name, obj in files.items():
+                buf = io.BytesIO()
+                if isinstance(obj, pd.DataFrame):
+                    obj.to_parquet(buf, engine="pyarrow")
+                else:
+                    np.save(buf, obj, allow_pickle=False)
+                zf.writestr(name, buf.getvalue())
+    return Path(path)
+
+
+def load(path: str | os.PathLike):
+    """The value stored at ``path``; ``None`` if there is no entry, or if it cannot be read
+    (then one line says so and the caller recomputes, replacing it)."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    try:
+        with zipfile.ZipFile(path) as zf:
+            meta = json.loads(zf.read("meta.json"))
+            if meta.get("format") != FORMAT:
+                raise ValueError(f"format {meta.get('format')!r}, expected {FORMAT}")
+            return _decode(meta["value"], zf)
+    except Exception as exc:  # damaged, truncated, foreign: never fatal, just recompute
+        warnings.warn(f"cache entry {path.name} unreadable ({type(exc).__name__}: {exc}); recomputing it", stacklevel=2)
+        return None
+
+
+def clear(results_dir: str | os.PathLike | None = None) -> int:
+    """Delete every cache entry (also old pickle ones and temporary files) in ``results_dir``;
+    returns how many files were removed. Other files are left alone."""
+    folder = Path(results_dir or RESULTS_DIR)
+    if not folder.is_dir():
+        return 0
+    removed = 0
+    for p in folder.iterdir():
+        if p.is_file() and (p.suffix in (SUFFIX, ".pkl") or ".tmp-" in p.name):
+            p.unlink()
+            removed += 1
+    return removed
