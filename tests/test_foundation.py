@@ -1,6 +1,7 @@
 """The project's plumbing: validation messages, atomic writes, notebook hygiene, the batch."""
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -44,6 +45,16 @@ def test_atomic_write_leaves_no_partial_file(tmp_path):
             raise RuntimeError("interrupted")
     assert target.read_text() == "first"
     assert [p.name for p in tmp_path.iterdir()] == ["out.txt"]
+
+
+def test_atomic_files_are_0644_and_folders_0755_whatever_the_umask(tmp_path):
+    old = os.umask(0o077)
+    try:
+        path = atomic_write(tmp_path / "new" / "deeper" / "f.txt", "x")
+    finally:
+        os.umask(old)
+    assert oct(path.stat().st_mode & 0o777) == "0o644"
+    assert oct(path.parent.stat().st_mode & 0o777) == "0o755" and oct(path.parent.parent.stat().st_mode & 0o777) == "0o755"
 
 
 def test_quick_mode_resolution(monkeypatch):
@@ -125,12 +136,15 @@ def test_batch_runs_a_notebook_and_reads_its_findings(tmp_path):
     ))
     out = tmp_path / "out"
     row = batch.run_one(book, {"seed": 3}, out, quick=True, kernel=None)
-    assert row["result"] == "ok" and row["held"] == 0 and row["not_held"] == 1
+    assert row["result"] == "ok" and row["reproduced"] == 0 and row["not_reproduced"] == 1
     assert (out / "01_tiny.ipynb").exists() and (out / "01_tiny.findings.json").exists()
+    assert oct((out / "01_tiny.ipynb").stat().st_mode & 0o777) == "0o644"
     assert not [p for p in out.iterdir() if ".tmp-" in p.name]
     bad = batch.run_one(book, {"seed": -1}, out, quick=True, kernel=None)
     assert bad["result"] == "FAILED" and "seed must be an integer" in bad["error"]
     assert not (out / "01_tiny.findings.json").exists()  # the stale one was removed
+    assert (out / "01_tiny.failed.ipynb").exists() and not (out / "01_tiny.ipynb").exists()
+    assert not [p for p in out.iterdir() if ".tmp-" in p.name]
 
 
 def test_batch_rejects_unknown_selection_and_parameters():

@@ -1,0 +1,150 @@
+"""The batch's outputs: modes kept apart, rows merged, manifest, versions, kernel environment, docs."""
+
+import json
+import os
+import textwrap
+from pathlib import Path
+
+import nbformat
+import pandas as pd
+import pytest
+
+from visrl import batch
+from visrl.analysis import cache, report
+
+PARAMS = textwrap.dedent(
+    """
+    quick = None
+    seed = 0
+    findings_path = None
+    figures_dir = None
+    """
+)
+
+# a notebook that writes findings in the v2 format, recording what its kernel's environment says
+BODY = textwrap.dedent(
+    """
+    import json, os
+    from visrl.core.io import atomic_write
+    if seed < 0:
+        raise ValueError("seed must be an integer >= 0")
+    env = {k: os.environ.get(k) for k in ("VISRL_PROGRESS", "VISRL_NO_CACHE", "VISRL_DASK_SCHEDULER")}
+    claims = [
+        {"claim_id": "1", "claim": "seed is even", "verdict": "reproduced" if seed % 2 == 0 else "not reproduced",
+         "evidence": f"seed={seed}", "test": "parity", "p_value": None, "p_holm": None, "margin": None,
+         "runs_needed": None, "robust": False},
+        {"claim_id": "2", "claim": "not testable here", "verdict": "not tested", "evidence": "no data", "test": None,
+         "p_value": None, "p_holm": None, "margin": None, "runs_needed": None, "robust": False},
+    ]
+    atomic_write(findings_path, json.dumps({
+        "version": 2, "notebook": NAME, "quick": quick, "seed": seed, "params": {}, "env": env, "claims": claims,
+        "comparisons": [], "figures": [NAME + "_plot.png"], "result_hashes": {"final": f"{seed:064x}"}, "conclusions": {}}))
+    """
+)
+
+
+def tiny(folder: Path, name: str) -> Path:
+    nb = nbformat.v4.new_notebook()
+    params = nbformat.v4.new_code_cell(PARAMS)
+    params.metadata["tags"] = ["parameters"]
+    nb.cells = [params, nbformat.v4.new_code_cell(f"NAME = {name!r}\n" + BODY)]
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    path = folder / f"{name}.ipynb"
+    nbformat.write(nb, path)
+    return path
+
+
+@pytest.fixture
+def books(tmp_path):
+    folder = tmp_path / "notebooks"
+    folder.mkdir()
+    return [tiny(folder, "01_a"), tiny(folder, "02_b")]
+
+
+def run(books, out, quick, user=None, tmp=None):
+    declared = {b: batch.declared_parameters(b) for b in books}
+    readme = tmp / "README.md"
+    if not readme.exists():
+        readme.write_text(f"# x\n\n{report.START}\nold\n{report.END}\n\nrest\n")
+    return batch.run_batch(books, user or {}, declared, out, quick, docs=tmp / "docs" / "results.md", readme=readme)
+
+
+def test_quick_and_full_never_clobber_each_other_and_rows_merge(books, tmp_path):
+    out = tmp_path / "build"
+    with batch.kernel_environment(no_cache=True, scheduler="tcp://10.0.0.1:8786"):
+        assert run(books, out, quick=False, tmp=tmp_path) == 0
+    full = out / "full"
+    full_files = {p.name: p.read_bytes() for p in full.iterdir()}
+    assert {"01_a.ipynb", "01_a.findings.json", "02_b.ipynb", "summary.csv", "manifest.json", "versions.json"} <= set(full_files)
+    for p in full.iterdir():
+        assert oct(p.stat().st_mode & 0o777) == "0o644", p
+    assert oct(full.stat().st_mode & 0o777) == "0o755"
+    # the kernels saw the batch's environment
+    env = json.loads((full / "01_a.findings.json").read_text())["env"]
+    assert env == {"VISRL_PROGRESS": "0", "VISRL_NO_CACHE": "1", "VISRL_DASK_SCHEDULER": "tcp://10.0.0.1:8786"}
+    assert "VISRL_DASK_SCHEDULER" not in os.environ  # restored afterwards
+
+    # a quick run of one notebook, failing: the full folder is untouched
+    assert run(books[:1], out, quick=True, user={"seed": -1}, tmp=tmp_path) == 1
+    assert {p.name: p.read_bytes() for p in full.iterdir()} == full_files
+    quick = out / "quick"
+    assert (quick / "01_a.failed.ipynb").exists() and not (quick / "01_a.findings.json").exists()
+    assert not (quick / "02_b.ipynb").exists()
+    # then a quick run of the other notebook keeps the first one's row
+    assert run(books[1:], out, quick=True, user={"seed": 2}, tmp=tmp_path) == 0
+    s = pd.read_csv(quick / "summary.csv")
+    assert list(s.notebook) == ["01_a", "02_b"] and list(s.result) == ["FAILED", "ok"]
+    assert (quick / "01_a.failed.ipynb").exists()
+    assert {p.name: p.read_bytes() for p in full.iterdir()} == full_files
+
+    # a full rerun of 02 only with another seed: 01's row and manifest entry are kept
+    assert run(books[1:], out, quick=False, user={"seed": 3}, tmp=tmp_path) == 0
+    s = pd.read_csv(full / "summary.csv")
+    assert list(s.notebook) == ["01_a", "02_b"] and list(s.reproduced) == [1, 0] and list(s.not_tested) == [1, 1]
+    m = json.loads((full / "manifest.json").read_text())["notebooks"]
+    assert m["01_a"]["seed"] == 0 and m["02_b"]["seed"] == 3
+    assert m["02_b"]["result_hashes"] == {"final": f"{3:064x}"}
+    assert (full / "01_a.findings.json").read_bytes() == full_files["01_a.findings.json"]
+    for entry in m.values():
+        assert entry["commit"] is None or len(entry["commit"]) == 40
+        assert entry["dirty"] in (True, False, None)
+        assert entry["versions"]["numpy"] and entry["versions"]["pandas"] and "pybullet" in entry["versions"]
+    versions = json.loads((full / "versions.json").read_text())
+    assert versions["packages"]["pyarrow"] and versions["python"]
+
+    # full mode wrote the docs from both notebooks and copied the glance table into the README
+    doc = (tmp_path / "docs" / "results.md").read_text()
+    assert "## 01_a" in doc and "## 02_b" in doc and "[02_b_plot.png](../figures/02_b_plot.png)" in doc
+    readme = (tmp_path / "README.md").read_text()
+    assert "old" not in readme and "| 01_a" in readme and readme.endswith("rest\n")
+    assert "[docs/results.md](docs/results.md)" in readme
+
+
+def test_kernel_environment_without_options(monkeypatch):
+    monkeypatch.delenv("VISRL_NO_CACHE", raising=False)
+    monkeypatch.setenv("VISRL_PROGRESS", "1")
+    with batch.kernel_environment(no_cache=False, scheduler=None):
+        assert os.environ["VISRL_PROGRESS"] == "0" and "VISRL_NO_CACHE" not in os.environ and cache.enabled()
+    assert os.environ["VISRL_PROGRESS"] == "1"
+
+
+def test_scheduler_addresses():
+    assert batch.check_scheduler("local") == "local" and batch.check_scheduler(None) is None
+    assert batch.check_scheduler("tcp://10.1.2.3:8786") == "tcp://10.1.2.3:8786"
+    assert batch.check_scheduler("myhost:8786") == "myhost:8786"
+    with pytest.raises(ValueError, match="--scheduler must be 'local' or a scheduler address"):
+        batch.check_scheduler("tcp://nohost")
+
+
+def test_clear_cache_command(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(cache, "RESULTS_DIR", tmp_path)
+    (tmp_path / "room_x.zip").write_bytes(b"x")
+    assert batch.main(["--clear-cache"]) == 0
+    assert not list(tmp_path.iterdir()) and "removed 1 cached result " in capsys.readouterr().out
+
+
+def test_versions_cover_every_declared_dependency():
+    versions = batch.package_versions()
+    for name in ("numpy", "pandas", "pybullet", "dask", "distributed", "papermill", "pytest"):
+        assert name in versions
+    assert versions["numpy"]

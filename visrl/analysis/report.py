@@ -1,0 +1,321 @@
+"""``docs/results.md`` from the full batch's findings: the evidence, readable without running.
+
+:func:`write_results_doc` reads the findings JSONs (version 2, see the team's format: claims with
+a verdict, comparison tables, figures, result hashes, conclusions) that the notebooks wrote in
+``build/notebooks/full/``, with the batch's summary (result, run time) and manifest (commit,
+seed, versions), and writes, per notebook, the side-by-side tables, the verdict of every claim,
+links to the key figures, the run time and a reproducibility statement, under a "results at a
+glance" table. :func:`update_readme` copies that table into ``README.md`` between the markers
+``<!-- results-at-a-glance:start -->`` and ``<!-- results-at-a-glance:end -->``.
+
+Tables are plain markdown no wider than :data:`MAX_WIDTH` characters: numbers are rounded,
+columns that are the same on every row move into the caption, and long text is shortened
+with "…" (the full text follows in the list under the table). Findings in the old format
+(``findings`` with ``held``) are read as reproduced / not reproduced.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import textwrap
+from pathlib import Path
+
+from visrl.core.io import atomic_write
+
+MAX_WIDTH = 100
+VERDICTS = ("reproduced", "not reproduced", "not shown", "not tested")
+START = "<!-- results-at-a-glance:start -->"
+END = "<!-- results-at-a-glance:end -->"
+
+
+# -- reading
+
+
+def read_findings(path: str | os.PathLike) -> dict:
+    """A findings JSON as version 2 (an old ``findings``/``held`` file is converted)."""
+    data = json.loads(Path(path).read_text())
+    if data.get("version") == 2 or "claims" in data:
+        data.setdefault("claims", [])
+        return data
+    claims = [
+        {"claim_id": str(i + 1), "claim": f["name"], "verdict": "reproduced" if f["held"] else "not reproduced",
+         "evidence": f.get("evidence", ""), "robust": f.get("robust", False)}
+        for i, f in enumerate(data.get("findings", []))
+    ]
+    return {"version": 2, "notebook": data.get("notebook"), "quick": data.get("quick"), "seed": data.get("seed"),
+            "params": {}, "claims": claims, "comparisons": [], "figures": [], "result_hashes": {}, "conclusions": {}}
+
+
+def verdict_counts(findings: dict | None) -> dict[str, int]:
+    """Number of claims per verdict (every verdict present, 0 when none)."""
+    counts = dict.fromkeys(VERDICTS, 0)
+    for c in (findings or {}).get("claims", []):
+        v = c.get("verdict")
+        if v in counts:
+            counts[v] += 1
+    return counts
+
+
+# -- formatting
+
+
+def fmt_number(x, digits: int = 3) -> str:
+    """Short, rounded: 5.5M, 163k, 15.6k, 842, 12.3, 0.456, 1.2e-05; '–' for missing."""
+    if x is None or isinstance(x, str):
+        return "–" if x in (None, "") else x
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    x = float(x)
+    if math.isnan(x):
+        return "–"
+    if math.isinf(x):
+        return "∞" if x > 0 else "-∞"
+    a = abs(x)
+    for above, scale, suffix in ((1e9, 1e9, "G"), (1e6, 1e6, "M"), (1e4, 1e3, "k")):
+        if a >= above:
+            return f"{x / scale:.{digits}g}{suffix}"
+    if a >= 100:
+        return f"{x:.0f}"
+    if a == 0:
+        return "0"
+    return f"{x:.{digits}g}"
+
+
+def fmt_p(p) -> str:
+    """A p-value: strings as given (e.g. '< 1/1001'), numbers to two significant digits."""
+    if p is None or isinstance(p, str):
+        return "–" if p in (None, "") else p
+    p = float(p)
+    if math.isnan(p):
+        return "–"
+    return "< 0.0001" if p < 1e-4 else f"{p:.2g}"
+
+
+def fmt_seconds(s) -> str:
+    if s is None or (isinstance(s, float) and math.isnan(s)):
+        return "–"
+    s = float(s)
+    if s < 120:
+        return f"{s:.0f} s"
+    if s < 7200:
+        return f"{s / 60:.1f} min"
+    return f"{s / 3600:.1f} h"
+
+
+def _shorten(text: str, width: int) -> str:
+    return text if len(text) <= width else text[: max(width - 1, 1)].rstrip() + "…"
+
+
+def md_table(headers, rows, align=None, shrink=(), max_width: int = MAX_WIDTH) -> str:
+    """A padded markdown table; the columns named in ``shrink`` are shortened with "…"
+    (widest first) until every line fits in ``max_width`` characters."""
+    headers = [str(h) for h in headers]
+    rows = [["" if v is None else str(v).replace("|", "\\|").replace("\n", " ") for v in r] for r in rows]
+    align = align or ["l"] * len(headers)
+    widths = [max([len(h), 3] + [len(r[i]) for r in rows]) for i, h in enumerate(headers)]
+    shrinkable = [i for i, h in enumerate(headers) if h in shrink]
+    floor = {i: max(len(headers[i]), 8) for i in shrinkable}
+    while sum(widths) + 3 * len(widths) + 1 > max_width:
+        candidates = [i for i in shrinkable if widths[i] > floor[i]]
+        if not candidates:
+            break
+        i = max(candidates, key=lambda j: widths[j])
+        widths[i] -= 1
+    rows = [[_shorten(v, widths[i]) if i in shrinkable else v for i, v in enumerate(r)] for r in rows]
+
+    def line(cells):
+        out = []
+        for i, c in enumerate(cells):
+            out.append(c.rjust(widths[i]) if align[i] == "r" else c.ljust(widths[i]))
+        return "| " + " | ".join(out) + " |"
+
+    rule = "|" + "|".join(("-" * (w + 1) + ":") if a == "r" else ("-" * (w + 2)) for w, a in zip(widths, align)) + "|"
+    return "\n".join([line(headers), rule] + [line(r) for r in rows])
+
+
+def _wrap(text: str, indent: str = "  ") -> str:
+    return textwrap.fill(text, width=MAX_WIDTH, subsequent_indent=indent, break_on_hyphens=False)
+
+
+# -- sections
+
+
+def glance_table(entries: list[dict]) -> str:
+    """The "results at a glance" table: one row per notebook (``entries`` as in
+    :func:`write_results_doc`)."""
+    rows = []
+    for e in entries:
+        n = verdict_counts(e.get("findings"))
+        result = e.get("result")
+        time = "not run" if result is None else fmt_seconds(e.get("seconds")) + ("" if result == "ok" else f", {result}")
+        rows.append([e["notebook"], n["reproduced"], n["not reproduced"], n["not shown"], n["not tested"], time])
+    return md_table(["notebook", "reproduced", "not reproduced", "not shown", "not tested", "run time"],
+                    rows, align=["l", "r", "r", "r", "r", "r"], shrink=("notebook",))
+
+
+def comparison_table(table: dict) -> str:
+    """One side-by-side table: thesis value, visrl mean [95% CI], runs, ratio, verdict.
+    Columns equal on every row (task, condition, measure) go into the caption."""
+    rows = table.get("rows", [])
+    keys = ["task", "condition", "measure"]
+    shared = {k: rows[0].get(k) for k in keys if rows and len({str(r.get(k)) for r in rows}) == 1}
+    varying = [k for k in keys if k not in shared]
+    body = []
+    for r in rows:
+        ci = f"[{fmt_number(r.get('ci_low'))}, {fmt_number(r.get('ci_high'))}]"
+        body.append([*(r.get(k, "") for k in varying), fmt_number(r.get("thesis")), fmt_number(r.get("visrl_mean")), ci,
+                     fmt_number(r.get("n_runs")), fmt_number(r.get("ratio")), r.get("verdict", "")])
+    headers = [*varying, "thesis", "visrl", "95% CI", "runs", "ratio", "verdict"]
+    align = ["l"] * len(varying) + ["r", "r", "r", "r", "r", "l"]
+    title = f"**{table.get('table_id', '')}** {table.get('title', '')}".strip()
+    caption = [title]
+    if shared:
+        caption.append("; ".join(f"{k}: {v}" for k, v in shared.items()))
+    if table.get("rule"):
+        caption.append(f"rule: {table['rule']}")
+    return _wrap(". ".join(c.rstrip(".") for c in caption if c) + ".", indent="") + "\n\n" + md_table(
+        headers, body, align=align, shrink=tuple(varying) + ("verdict",))
+
+
+def claims_table(claims: list[dict]) -> str:
+    """Every claim's verdict (table), then each claim in full with its evidence (list)."""
+    if not claims:
+        return "_No claims recorded._"
+    rows = [[c.get("claim_id", i + 1), c.get("claim", ""), c.get("verdict", ""), fmt_p(c.get("p_holm")),
+             fmt_number(c.get("runs_needed"))] for i, c in enumerate(claims)]
+    table = md_table(["id", "claim", "verdict", "p (Holm)", "runs needed"], rows,
+                     align=["l", "l", "l", "r", "r"], shrink=("claim", "id"))
+    notes = []
+    for i, c in enumerate(claims):
+        extra = [x for x in (c.get("test") and f"test: {c['test']}",
+                             c.get("margin") is not None and f"margin: {fmt_number(c['margin'])}",
+                             c.get("p_value") is not None and f"p = {fmt_p(c['p_value'])}") if x]
+        text = f"- **{c.get('claim_id', i + 1)}** {c.get('claim', '')} — *{c.get('verdict', '')}*."
+        if c.get("evidence"):
+            text += f" {c['evidence']}"
+        if extra:
+            text += f" ({'; '.join(extra)})"
+        notes.append(_wrap(text))
+    return table + "\n\n" + "\n".join(notes)
+
+
+def _versions_line(versions: dict) -> str:
+    return ", ".join(f"{k} {v}" for k, v in sorted(versions.items(), key=lambda kv: kv[0].lower()) if v)
+
+
+def reproducibility(entry: dict, common: dict) -> str:
+    """Commit, seed, date and the versions (those that differ from the shared environment)."""
+    m = entry.get("manifest") or {}
+    f = entry.get("findings") or {}
+    seed = f.get("seed", m.get("seed"))
+    commit = m.get("commit")
+    parts = [f"Run {'on ' + m['finished'][:10] + ' ' if m.get('finished') else ''}"
+             f"at commit `{commit[:12]}`{' with uncommitted changes' if m.get('dirty') else ''}" if commit else "Commit unknown",
+             f"seed {seed if seed is not None else 'unknown'}"]
+    if f.get("params"):
+        parts.append("parameters " + ", ".join(f"{k}={v}" for k, v in f["params"].items()))
+    text = "; ".join(parts) + "."
+    versions = m.get("versions") or {}
+    differ = {k: v for k, v in versions.items() if common.get("packages", {}).get(k) != v}
+    if versions and not differ and m.get("python") in (None, common.get("python")):
+        text += " Package versions: as under *Environment* above."
+    elif versions:
+        text += f" Python {m.get('python', '?')}; {_versions_line(differ)}."
+    return _wrap(text, indent="")
+
+
+def notebook_section(entry: dict, common: dict, figures_url: str = "../figures") -> str:
+    f = entry.get("findings")
+    out = [f"## {entry['notebook']}", ""]
+    out.append(f"Result: **{entry.get('result') or 'not run'}**, run time {fmt_seconds(entry.get('seconds'))}."
+               + (f" Error: `{entry['error']}`" if entry.get("error") else ""))
+    if f is None:
+        out += ["", "_No full-mode findings: run `python -m visrl.batch --only "
+                f"{entry['notebook'][:2]}`._", ""]
+        return "\n".join(out)
+    for t in f.get("comparisons", []):
+        out += ["", comparison_table(t)]
+    out += ["", "### Claims", "", claims_table(f.get("claims", []))]
+    if f.get("conclusions"):
+        out += ["", "### Conclusions", ""]
+        for study, para in f["conclusions"].items():
+            out += [_wrap(f"**{study}.** {para}", indent=""), ""]
+        out.pop()
+    if f.get("figures"):
+        out += ["", "### Figures", ""]
+        out += [f"- [{name}]({figures_url}/{name})" for name in f["figures"]]
+    out += ["", "### Reproducibility", "", reproducibility(entry, common), ""]
+    return "\n".join(out)
+
+
+def render_results(entries: list[dict], environment: dict | None = None) -> str:
+    """The whole document (see :func:`write_results_doc`)."""
+    environment = environment or {}
+    out = [
+        "# Results",
+        "",
+        _wrap("What the full batch (`python -m visrl.batch`) found, notebook by notebook: the thesis' "
+              "published values beside this reproduction's, the verdict on every claim, the key "
+              "figures and how to reproduce each run. Written by the batch; do not edit by hand.", indent=""),
+        "",
+        "## Results at a glance",
+        "",
+        glance_table(entries),
+        "",
+        _wrap("Verdicts: *reproduced*; *not reproduced* (the evidence goes the other way); *not shown* "
+              "(the interval allows both); *not tested* (with the reason).", indent=""),
+        "",
+    ]
+    if environment:
+        out += ["## Environment", "",
+                _wrap(f"Python {environment.get('python', '?')} on {environment.get('platform', '?')}; "
+                      f"{_versions_line(environment.get('packages', {}))}.", indent=""), ""]
+    for e in entries:
+        out.append(notebook_section(e, environment))
+    return "\n".join(out).rstrip() + "\n"
+
+
+def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest=None) -> list[dict]:
+    """One entry per notebook seen in ``findings_dir`` (findings JSON), the summary or the manifest."""
+    folder = Path(findings_dir)
+    rows = {r["notebook"]: r for r in (summary_rows or [])}
+    books = (manifest or {}).get("notebooks", {})
+    names = {p.name[: -len(".findings.json")] for p in folder.glob("*.findings.json")} | set(rows) | set(books)
+    entries = []
+    for name in sorted(names):
+        path = folder / f"{name}.findings.json"
+        findings = None
+        if path.exists():
+            try:
+                findings = read_findings(path)
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                print(f"docs/results.md: skipped unreadable {path.name} ({type(exc).__name__}: {exc})")
+        row = rows.get(name, {})
+        entries.append({"notebook": name, "findings": findings, "result": row.get("result"),
+                        "seconds": row.get("seconds"), "error": row.get("error") or "", "manifest": books.get(name)})
+    return entries
+
+
+def write_results_doc(findings_dir, path, summary_rows=None, manifest=None, environment=None) -> str:
+    """Write ``path`` (e.g. ``docs/results.md``) from the full-mode findings in ``findings_dir``;
+    returns the "results at a glance" table (for :func:`update_readme`)."""
+    entries = collect_entries(findings_dir, summary_rows, manifest)
+    atomic_write(path, render_results(entries, environment))
+    return glance_table(entries)
+
+
+def update_readme(readme: str | os.PathLike, glance: str, link: str = "docs/results.md") -> bool:
+    """Replace the text between the README's glance markers with ``glance`` (and a pointer to
+    ``link``); returns False, changing nothing, when the markers are missing."""
+    readme = Path(readme)
+    text = readme.read_text()
+    if START not in text or END not in text or text.index(START) > text.index(END):
+        print(f"{readme.name}: no {START} ... {END} markers; glance table not copied")
+        return False
+    head, rest = text.split(START, 1)
+    _, tail = rest.split(END, 1)
+    block = f"{START}\n{glance}\n\nCopied by `python -m visrl.batch` from [{link}]({link}).\n{END}"
+    atomic_write(readme, head + block + tail)
+    return True
