@@ -148,3 +148,16 @@ def test_versions_cover_every_declared_dependency():
     for name in ("numpy", "pandas", "pybullet", "dask", "distributed", "papermill", "pytest"):
         assert name in versions
     assert versions["numpy"]
+
+
+def test_scheduler_local_starts_a_cluster_for_the_kernels(capsys):
+    pytest.importorskip("dask.distributed")
+    from dask.distributed import Client
+
+    with batch.kernel_environment(no_cache=False, scheduler="local"):
+        address = os.environ[batch.SCHEDULER_ENV]
+        with Client(address, timeout=30) as client:
+            assert client.submit(sum, [1, 2]).result() == 3
+            assert len(client.scheduler_info()["workers"]) == (os.cpu_count() or 1)
+    assert batch.SCHEDULER_ENV not in os.environ
+    assert "dashboard http" in capsys.readouterr().out

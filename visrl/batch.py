@@ -312,7 +312,7 @@ def kernel_environment(no_cache: bool, scheduler: str | None):
 def check_scheduler(address: str | None) -> str | None:
     if address is None or address == "local":
         return address
-    if not re.fullmatch(r"([a-z]+://)?[^\s/:]+:\d+", address):
+    if not re.fullmatch(r"([a-z]+://)?[^\s/]+:\d+", address):
         raise ValueError(f"--scheduler must be 'local' or a scheduler address such as tcp://HOST:8786; got {address!r}")
     return address
 
