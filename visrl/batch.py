@@ -44,7 +44,7 @@ from pathlib import Path
 import pandas as pd
 
 from visrl.analysis import cache, report
-from visrl.core.io import atomic_write, ensure_dir, publish, temp_path
+from visrl.core.io import FILE_MODE, atomic_write, ensure_dir, publish, temp_path
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = ROOT / "notebooks"
@@ -164,10 +164,10 @@ def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: st
     target = out_dir / notebook.name
     failed = out_dir / f"{notebook.stem}.failed.ipynb"
     findings = out_dir / f"{notebook.stem}.findings.json"
+    previous = findings.read_bytes() if findings.exists() else None  # restored if interrupted
+    findings.unlink(missing_ok=True)  # never report a previous run's findings
     tmp_nb = temp_path(target)
-    tmp_findings = temp_path(findings)
-    tmp_findings.unlink()  # only the name: the notebook writes it
-    parameters = {"quick": quick, "findings_path": str(tmp_findings), **params}
+    parameters = {"quick": quick, "findings_path": str(findings), **params}
     start = time.perf_counter()
     result, error = "ok", ""
     try:
@@ -175,11 +175,14 @@ def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: st
             str(notebook), str(tmp_nb), parameters=parameters, cwd=str(notebook.parent),
             kernel_name=kernel, progress_bar=True,
         )
-        if not tmp_findings.exists():
+        if not findings.exists():
             result, error = "FAILED", "notebook wrote no findings"
     except KeyboardInterrupt:
         tmp_nb.unlink(missing_ok=True)
-        tmp_findings.unlink(missing_ok=True)
+        if previous is not None:
+            atomic_write(findings, previous)
+        else:
+            findings.unlink(missing_ok=True)
         raise
     except Exception as exc:  # a failing notebook is reported, the batch goes on
         message = str(exc).strip()
@@ -188,20 +191,19 @@ def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: st
     data = None
     if result == "ok":
         try:
-            data = report.read_findings(tmp_findings)
+            data = report.read_findings(findings)
         except (OSError, ValueError, KeyError, TypeError) as exc:
             result, error = "FAILED", f"findings JSON unreadable ({type(exc).__name__}: {exc})"
-    if result == "ok":
-        publish(tmp_nb, target)
-        publish(tmp_findings, findings)
-        failed.unlink(missing_ok=True)
-    else:
-        if tmp_nb.exists() and tmp_nb.stat().st_size:
-            publish(tmp_nb, failed)
-        target.unlink(missing_ok=True)
-        findings.unlink(missing_ok=True)
+    final = target if result == "ok" else failed
+    if tmp_nb.exists() and tmp_nb.stat().st_size:
+        _name_output(tmp_nb, final)
+        publish(tmp_nb, final)
     tmp_nb.unlink(missing_ok=True)
-    tmp_findings.unlink(missing_ok=True)
+    (failed if result == "ok" else target).unlink(missing_ok=True)
+    if result != "ok":
+        findings.unlink(missing_ok=True)
+    else:
+        os.chmod(findings, FILE_MODE)  # however the notebook wrote it
     counts = report.verdict_counts(data)
     not_reproduced = [c.get("claim", "") for c in (data or {}).get("claims", []) if c.get("verdict") == "not reproduced"]
     return {
@@ -211,6 +213,16 @@ def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: st
         "not_reproduced_names": "; ".join(not_reproduced), "error": error,
         "_findings": data,
     }
+
+
+def _name_output(tmp: Path, final: Path) -> None:
+    """Record the final name, not the temporary one, as papermill's output path."""
+    import nbformat  # deferred with papermill (its dependency)
+
+    with contextlib.suppress(Exception):  # cosmetic: a notebook papermill half-wrote stays as it is
+        nb = nbformat.read(tmp, as_version=4)
+        nb.metadata.setdefault("papermill", {})["output_path"] = str(final)
+        nbformat.write(nb, tmp)
 
 
 # -- the mode folder's records, merged per notebook
