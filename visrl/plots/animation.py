@@ -1,0 +1,565 @@
+"""Flights you can watch: frames of an episode, animated GIF / MP4, inline display.
+
+Each frame shows, side by side,
+
+- the drone's camera view: the pybullet render (:meth:`visrl.vision.cameras.PybulletCamera.render`)
+  faded except for the pixels the colour rule detects (:func:`visrl.vision.encoder.pixel_masks`,
+  drawn as :func:`visrl.plots.room.highlight_detections` draws them), the two lines between
+  the thirds, and the state string ``l,c,r;f;g;h`` in a band at the top;
+- a top-down map: the room's walls, the flight area (light green), the markers, the
+  trajectory so far, the drone (a dot with its heading) and, in a band at the top, the step
+  and the action taken (``start`` on the first frame; ``hit`` when a forward move was refused).
+
+:func:`room_frame` draws one frame (numpy + OpenCV, no matplotlib figure: a few ms on top of
+the render); :class:`visrl.room.env.RoomEnv` with ``render_mode="rgb_array"`` returns the
+same frames. Sources:
+
+- :func:`episode_frames`: a simulated episode, the ``trajectories`` frame of
+  :func:`visrl.room.engine.train` (``record_runs``, ``record_episodes``) cut to one episode
+  with :func:`select_episode`. Row ``step`` k is the pose after action k, the state encoded
+  there and the action (step 0: the start, action -1).
+- :func:`flight_frames`: a flight log replayed from its LOCAL_POSITION_NED, ATTITUDE and
+  agent records (:func:`visrl.flight.flightlog.read_log`): one frame at the episode's start
+  and one per agent step, at the pose interpolated at the step record's time (room x = NED
+  east, room y = NED north, heading = ATTITUDE yaw), with the state the agent read after
+  that action (the next step record's state; blank after the last step). The camera view is
+  rendered at the flown pose, so with delayed perception it can differ from the state shown:
+  that difference is the delay. Logs without agent records cannot be replayed (the frame
+  needs actions and states): :class:`visrl.flight.flightlog.FlightLogError`.
+
+Output: :func:`gif_bytes` encodes frames as an animated GIF (imageio, Pillow's adaptive
+palette per frame) no larger than ``max_bytes`` (default :data:`MAX_GIF_BYTES`, 2 MB): when
+the first encoding is larger it keeps every other frame (each shown twice as long) and, below
+:data:`MIN_FRAMES` frames, scales the frames down, until it fits. :func:`write_mp4` writes an
+MP4 (H.264) through imageio-ffmpeg when :func:`ffmpeg_available`. :func:`save_animation`
+follows :func:`visrl.core.notebook.save_figure`'s rule: ``figures/<name>.gif`` (and
+``.mp4``) in full mode only. :func:`show_animation` returns an ``IPython.display.Image`` of
+the GIF bytes, which notebooks display inline (also under papermill and nbval: the output is
+an ``image/gif`` bundle, no widget and no frontend needed).
+"""
+
+from __future__ import annotations
+
+import functools
+import io
+import os
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from visrl.core.validation import check_int, check_range
+from visrl.room.env import ACTION_NAMES
+from visrl.room.tasks import N_HEADINGS, Task, get_task, inside_room
+from visrl.vision.encoder import pixel_masks, state_from_index, state_string, third_edges
+
+MAX_GIF_BYTES = 2_000_000
+"""Largest GIF :func:`gif_bytes` writes by default (the figures' limit: 2 MB)."""
+MIN_FRAMES = 24
+""":func:`gif_bytes` drops frames only while more than this many remain; then it scales down."""
+DEFAULT_FPS = 4.0
+"""Frames per second of the animations (an agent step is about a second of real flight)."""
+DEFAULT_SIZE = (240, 180)
+"""Default camera view (width, height) of the animation frames; the map is height x height."""
+
+_FLOOR = (236, 228, 212)
+_OUTSIDE = (170, 170, 170)
+_FLIGHT_AREA = (214, 236, 208)
+_WALL = (60, 60, 60)
+_TRAIL = (230, 140, 20)
+_DRONE = (20, 20, 20)
+_MARKER_RGB = {"red": (220, 0, 0), "blue": (0, 60, 230)}
+_BAND = (30, 30, 30)
+_TEXT = (255, 255, 255)
+_HIT = (255, 90, 90)
+_FONT = cv2.FONT_HERSHEY_SIMPLEX
+
+
+def action_label(action) -> str:
+    """``"start"`` for -1 (or None), else the room action's name (forward, left, right, option)."""
+    if action is None or int(action) < 0:
+        return "start"
+    a = int(action)
+    if a >= len(ACTION_NAMES):
+        raise ValueError(f"action must be -1 (start) or one of 0..{len(ACTION_NAMES) - 1}; got {action!r}")
+    return ACTION_NAMES[a]
+
+
+# ----------------------------------------------------------------------------- drawing
+
+
+def _font_scale(height: int) -> float:
+    return max(0.3, height / 420.0)
+
+
+def _band(img: np.ndarray, text: str, colour=_TEXT) -> None:
+    """Dark band across the top of ``img`` with ``text`` in it (in place)."""
+    h = img.shape[0]
+    scale = _font_scale(h)
+    (_, th), _ = cv2.getTextSize("Ag", _FONT, scale, 1)
+    img[: _band_height(h)] = _BAND
+    if text:
+        cv2.putText(img, text, (3, th + 2), _FONT, scale, colour, 1, cv2.LINE_AA)
+
+
+def camera_panel(rgb: np.ndarray, state: str | None = None, *, rule: str = "rgb", rgb_threshold: float = 0.70) -> np.ndarray:
+    """The camera view: detections highlighted, the thirds drawn, the state string on top."""
+    from visrl.plots.room import highlight_detections  # the notebooks' figure convention, one definition
+
+    red, blue = pixel_masks(rgb, rule, rgb_threshold=rgb_threshold)
+    out = np.ascontiguousarray(highlight_detections(np.asarray(rgb)[..., :3], red, blue))
+    for e in third_edges(out.shape[1])[1:3]:
+        out[:, int(e)] = (40, 40, 40)
+    _band(out, "" if state is None else f"state {state}")
+    return out
+
+
+def blank_panel(width: int, height: int, text: str) -> np.ndarray:
+    """A grey camera panel with a message (a pose the camera cannot render)."""
+    out = np.full((height, width, 3), _OUTSIDE, dtype=np.uint8)
+    _band(out, text)
+    return out
+
+
+def _band_height(height: int) -> int:
+    (_, th), base = cv2.getTextSize("Ag", _FONT, _font_scale(height), 1)
+    return th + base + 4
+
+
+class _MapGeometry:
+    """World (x East, y North, metres) -> map pixels (column, row) for one task and panel size:
+    the room fitted below the text band, centred."""
+
+    def __init__(self, task: Task, size: int, margin: float = 0.2):
+        xmin, xmax, ymin, ymax = task.bounds
+        top = _band_height(size)
+        avail = size - top
+        self.size = size
+        self.scale = avail / (max(xmax - xmin, ymax - ymin) + 2 * margin)
+        self.cx, self.cy = (xmin + xmax) / 2, (ymin + ymax) / 2
+        self.col0, self.row0 = size / 2, top + avail / 2
+
+    def px(self, x, y) -> np.ndarray:
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        col = (x - self.cx) * self.scale + self.col0
+        row = self.row0 - (y - self.cy) * self.scale
+        return np.stack([col, row], axis=-1)
+
+    def ipx(self, x, y) -> np.ndarray:
+        """Pixel coordinates in cv2's fixed point (4 fractional bits) for anti-aliased shapes."""
+        return np.round(self.px(x, y) * 16).astype(np.int32)
+
+
+@functools.lru_cache(maxsize=16)
+def _map_background(task_name: str, size: int) -> np.ndarray:
+    task = get_task(task_name)
+    g = _MapGeometry(task, size)
+    img = np.full((size, size, 3), _OUTSIDE, dtype=np.uint8)
+    shift = 4
+    cv2.fillPoly(img, [g.ipx(task.outline[:, 0], task.outline[:, 1])], _FLOOR, cv2.LINE_AA, shift)
+    for xmin, xmax, ymin, ymax in task.flight_area:
+        corners = g.ipx([xmin, xmax, xmax, xmin], [ymin, ymin, ymax, ymax])
+        cv2.fillPoly(img, [corners], _FLIGHT_AREA, cv2.LINE_AA, shift)
+    wall_px = max(1, round(size / 120))
+    cv2.polylines(img, [g.ipx(task.outline[:, 0], task.outline[:, 1])], True, _WALL, wall_px, cv2.LINE_AA, shift)
+    for m in task.markers:
+        ends = m.endpoints(0.05)
+        p = g.ipx(ends[:, 0], ends[:, 1])
+        cv2.line(img, tuple(p[0]), tuple(p[1]), _MARKER_RGB[m.colour], max(2, round(size / 45)), cv2.LINE_AA, shift)
+    img.setflags(write=False)
+    return img
+
+
+def map_panel(
+    task: Task | str,
+    x: float,
+    y: float,
+    heading_rad: float,
+    *,
+    size: int,
+    trail: Sequence[tuple[float, float]] | np.ndarray | None = None,
+    action=None,
+    step: int | None = None,
+    hit: bool = False,
+) -> np.ndarray:
+    """Top-down map: walls, flight area, markers, trajectory so far, the drone and the action."""
+    task = get_task(task)
+    g = _MapGeometry(task, size)
+    img = _map_background(task.name, size).copy()
+    shift = 4
+    if trail is not None and len(trail) > 1:
+        pts = np.asarray(trail, float)
+        cv2.polylines(img, [g.ipx(pts[:, 0], pts[:, 1])], False, _TRAIL, max(1, round(size / 150)), cv2.LINE_AA, shift)
+    r = max(2.0, size / 55)
+    centre = g.ipx(x, y)
+    tip = g.ipx(x + 2.6 * r / g.scale * np.sin(heading_rad), y + 2.6 * r / g.scale * np.cos(heading_rad))
+    cv2.line(img, tuple(centre), tuple(tip), _DRONE, max(1, round(size / 110)), cv2.LINE_AA, shift)
+    cv2.circle(img, tuple(centre), int(round(r * 16)), _HIT if hit else _DRONE, -1, cv2.LINE_AA, shift)
+    label = action_label(action)
+    text = label if step is None else f"step {int(step)}  {label}"
+    _band(img, text + ("  hit" if hit else ""), _HIT if hit else _TEXT)
+    return img
+
+
+def room_frame(
+    task: Task | str,
+    x: float,
+    y: float,
+    heading_rad: float,
+    rgb: np.ndarray | None,
+    *,
+    state: str | None = None,
+    trail=None,
+    action=None,
+    step: int | None = None,
+    hit: bool = False,
+    rule: str = "rgb",
+    rgb_threshold: float = 0.70,
+    size: tuple[int, int] | None = None,
+) -> np.ndarray:
+    """One animation frame, uint8 ``(H, W + H, 3)``: camera panel ``rgb`` (H, W) beside the map.
+
+    ``rgb=None`` draws a grey camera panel of ``size`` (width, height) saying the pose could
+    not be rendered. ``state`` is the state string; ``trail`` the (x, y) positions so far;
+    ``action`` the action taken (-1 or None: the start).
+    """
+    if rgb is None:
+        w, h = size or DEFAULT_SIZE
+        cam = blank_panel(w, h, "outside the room: no view" if state is None else f"state {state} (no view)")
+    else:
+        cam = camera_panel(rgb, state, rule=rule, rgb_threshold=rgb_threshold)
+    mp = map_panel(task, x, y, heading_rad, size=cam.shape[0], trail=trail, action=action, step=step, hit=hit)
+    return np.concatenate([cam, mp], axis=1)
+
+
+# ----------------------------------------------------------------------------- sources
+
+
+def _camera(task: Task, camera, width: int, height: int, fov_deg: float):
+    """(camera, owned): the caller's pybullet camera, or a new one this module must close."""
+    if camera is not None:
+        if not hasattr(camera, "render"):
+            raise ValueError(f"camera must be a visrl.vision.cameras.PybulletCamera (it needs render()); got {camera!r}")
+        return camera, False
+    from visrl.vision.cameras.pybullet_camera import PybulletCamera
+
+    return PybulletCamera(task, width=width, height=height, fov_deg=fov_deg), True
+
+
+def _render(cam, task: Task, x: float, y: float, heading_rad: float):
+    if not bool(inside_room(task, x, y)):
+        return None
+    return cam.render(x, y, heading_rad=heading_rad)[0]
+
+
+def _frame_indices(n: int, max_frames: int | None) -> np.ndarray:
+    """All of 0..n-1, or ``max_frames`` of them evenly spread, always keeping the first and the last."""
+    if max_frames is None or n <= max_frames:
+        return np.arange(n)
+    check_int("max_frames", max_frames, min_value=2)
+    return np.unique(np.round(np.linspace(0, n - 1, max_frames)).astype(np.int64))
+
+
+def select_episode(trajectories: pd.DataFrame, condition: int | None = None, run: int | None = None, episode: int | None = None) -> pd.DataFrame:
+    """The rows of one recorded episode of ``train(...).trajectories``, ordered by step.
+
+    Each of ``condition``, ``run``, ``episode`` may be None when the frame holds only one
+    value of it (``episode=None``: the last recorded episode).
+    """
+    need = {"condition", "run", "episode", "step", "x", "y", "heading", "action", "state"}
+    if not isinstance(trajectories, pd.DataFrame) or not need <= set(trajectories.columns):
+        raise ValueError(f"trajectories must be a DataFrame with columns {sorted(need)} (train(..., record_runs, record_episodes).trajectories)")
+    df = trajectories
+    for col, value in (("condition", condition), ("run", run), ("episode", episode)):
+        present = sorted(df[col].unique().tolist())
+        if value is None:
+            if col == "episode" and present:
+                value = present[-1]
+            elif len(present) == 1:
+                value = present[0]
+            else:
+                raise ValueError(f"{col} must be given: the trajectories hold {col}s {present}")
+        if value not in present:
+            raise ValueError(f"{col} must be one of {present}; got {value!r}")
+        df = df[df[col] == value]
+    return df.sort_values("step", kind="stable").reset_index(drop=True)
+
+
+def episode_frames(
+    episode: pd.DataFrame,
+    task: Task | str,
+    *,
+    camera=None,
+    width: int = DEFAULT_SIZE[0],
+    height: int = DEFAULT_SIZE[1],
+    fov_deg: float = 90.0,
+    max_frames: int | None = None,
+) -> list[np.ndarray]:
+    """Frames of one simulated episode (rows of :func:`select_episode`).
+
+    ``camera``: a :class:`~visrl.vision.cameras.PybulletCamera` to render with (its size
+    wins); else one of ``width`` x ``height`` is made and closed. ``max_frames``: render only
+    that many steps, evenly spread (first and last kept); the trail still shows every step.
+    """
+    task = get_task(task)
+    if isinstance(episode, pd.DataFrame) and {"condition", "run", "episode"} <= set(episode.columns):
+        if len(episode.groupby(["condition", "run", "episode"])) > 1:
+            raise ValueError("episode must hold one episode; cut it with select_episode(trajectories, condition, run, episode)")
+    ep = select_episode(episode) if "condition" in episode.columns else episode.sort_values("step").reset_index(drop=True)
+    if len(ep) == 0:
+        raise ValueError("episode must hold at least one step")
+    x, y, h = ep["x"].to_numpy(float), ep["y"].to_numpy(float), ep["heading"].to_numpy(np.int64)
+    theta = h * (2 * np.pi / N_HEADINGS)
+    states = [state_string(s) for s in state_from_index(ep["state"].to_numpy(np.int64))]
+    hit = state_from_index(ep["state"].to_numpy(np.int64))[:, 5] == 1
+    cam, owned = _camera(task, camera, width, height, fov_deg)
+    try:
+        frames = []
+        for i in _frame_indices(len(ep), max_frames):
+            rgb = _render(cam, task, x[i], y[i], theta[i])
+            frames.append(room_frame(
+                task, x[i], y[i], theta[i], rgb, state=states[i], trail=np.stack([x[: i + 1], y[: i + 1]], axis=1),
+                action=int(ep["action"].iloc[i]), step=int(ep["step"].iloc[i]), hit=bool(hit[i]),
+                rule=cam.rule, rgb_threshold=cam.rgb_threshold, size=(cam.width, cam.height),
+            ))
+        return frames
+    finally:
+        if owned:
+            cam.close()
+
+
+def flight_episode(path: str | os.PathLike, episode: int | None = None) -> dict:
+    """One episode of a flight log, for :func:`flight_frames`: ``{"episode", "steps", "trajectory"}``.
+
+    ``steps``: the agent's step records (episode, step, action, state, reward, time);
+    ``trajectory``: the log's position samples (room_x, room_y, yaw, time) from the episode's
+    start to its end. ``episode=None``: the log's last episode.
+    """
+    from visrl.flight.flightlog import FlightLogError, read_log
+
+    log = read_log(path)
+    steps = log.steps()
+    episodes = sorted(steps["episode"].unique().tolist())
+    if episode is None:
+        episode = episodes[-1]
+    if episode not in episodes:
+        raise ValueError(f"episode must be one of the log's episodes {episodes[0]}..{episodes[-1]}; got {episode!r}")
+    st = steps[steps["episode"] == episode].sort_values("step", kind="stable").reset_index(drop=True)
+    traj = log.trajectory()
+    if traj["yaw"].isna().all():
+        raise FlightLogError(f"flight log {path}: no attitude (ATTITUDE) to give the camera's heading")
+    ep = log.episodes().set_index("episode")
+    t0 = float(ep.loc[episode, "start"]) if "start" in ep.columns and np.isfinite(ep.loc[episode, "start"]) else float(st["time"].iloc[0])
+    t1 = float(st["time"].iloc[-1])
+    sel = (traj["time"] >= t0) & (traj["time"] <= t1)
+    tr = pd.DataFrame({"time": traj["time"], "room_x": traj["y"], "room_y": traj["x"], "yaw": traj["yaw"]})
+    return {"episode": int(episode), "steps": st, "trajectory": tr[sel].reset_index(drop=True), "all_trajectory": tr, "start": t0}
+
+
+def _pose_at(tr: pd.DataFrame, t: float) -> tuple[float, float, float]:
+    time = tr["time"].to_numpy(float)
+    yaw = np.unwrap(tr["yaw"].to_numpy(float))
+    return (float(np.interp(t, time, tr["room_x"])), float(np.interp(t, time, tr["room_y"])), float(np.interp(t, time, yaw)))
+
+
+def flight_frames(
+    path: str | os.PathLike,
+    episode: int | None = None,
+    *,
+    task: Task | str = "one_goal",
+    camera=None,
+    width: int = DEFAULT_SIZE[0],
+    height: int = DEFAULT_SIZE[1],
+    fov_deg: float = 90.0,
+    max_frames: int | None = None,
+) -> list[np.ndarray]:
+    """Frames replaying one episode of a flight log (see the module docstring).
+
+    ``task``: the room the flight took place in (the committed flights: ``"one_goal"``).
+    ``episode=None``: the log's last episode. Other arguments as :func:`episode_frames`.
+    """
+    task = get_task(task)
+    fe = flight_episode(path, episode)
+    st, full = fe["steps"], fe["all_trajectory"]
+    times = np.concatenate([[fe["start"]], st["time"].to_numpy(float)])
+    actions = np.concatenate([[-1], st["action"].to_numpy(np.int64)])
+    # the state read after each action is the one the next step acted on
+    acted_on = st["state"].to_numpy(np.int64)
+    read = [state_string(state_from_index(s)) if s >= 0 else None for s in acted_on]
+    states = read[:1] + read[1:] + [None]
+    steps = np.concatenate([[0], st["step"].to_numpy(np.int64)])
+    tt = full["time"].to_numpy(float)
+    cam, owned = _camera(task, camera, width, height, fov_deg)
+    try:
+        frames = []
+        for i in _frame_indices(len(times), max_frames):
+            x, y, yaw = _pose_at(full, times[i])
+            past = full[(tt >= fe["start"]) & (tt <= times[i])]
+            trail = np.concatenate([past[["room_x", "room_y"]].to_numpy(float), [[x, y]]])
+            rgb = _render(cam, task, x, y, yaw)
+            s = states[i]
+            hit = s is not None and s.endswith(";1")
+            frames.append(room_frame(
+                task, x, y, yaw, rgb, state=s, trail=trail, action=int(actions[i]), step=int(steps[i]), hit=hit,
+                rule=cam.rule, rgb_threshold=cam.rgb_threshold, size=(cam.width, cam.height),
+            ))
+        return frames
+    finally:
+        if owned:
+            cam.close()
+
+
+# ----------------------------------------------------------------------------- output
+
+
+def _as_frames(frames: Iterable[np.ndarray]) -> list[np.ndarray]:
+    out = [np.asarray(f) for f in frames]
+    if not out:
+        raise ValueError("frames must hold at least one frame")
+    shape = out[0].shape
+    for f in out:
+        if f.dtype != np.uint8 or f.ndim != 3 or f.shape[2] != 3 or f.shape != shape:
+            raise ValueError(f"frames must be uint8 RGB arrays (H, W, 3) of one shape; got {f.dtype} {f.shape} (first {shape})")
+    return out
+
+
+def _encode_gif(frames: list[np.ndarray], duration_ms: float) -> bytes:
+    import imageio.v3 as iio  # deferred: imageio is only needed to write animations
+
+    return iio.imwrite("<bytes>", np.stack(frames), extension=".gif", duration=int(round(duration_ms)), loop=0)
+
+
+def gif_bytes(frames: Iterable[np.ndarray], fps: float = DEFAULT_FPS, max_bytes: int = MAX_GIF_BYTES) -> bytes:
+    """An animated GIF (looping) of ``frames``, at most ``max_bytes`` long (see the module docstring)."""
+    frames = _as_frames(frames)
+    check_range("fps", fps, 0.0, 100.0, lo_open=True)
+    check_int("max_bytes", max_bytes, min_value=10_000)
+    duration = 1000.0 / fps
+    while True:
+        data = _encode_gif(frames, duration)
+        if len(data) <= max_bytes:
+            return data
+        if len(frames) > MIN_FRAMES:
+            frames = frames[::2] if (len(frames) - 1) % 2 == 0 else frames[::2] + [frames[-1]]
+            duration *= 2
+        else:
+            h, w = frames[0].shape[:2]
+            if min(h, w) < 16:
+                raise ValueError(f"cannot fit the animation into max_bytes={max_bytes} bytes")
+            size = (max(1, int(w * 0.8)), max(1, int(h * 0.8)))
+            frames = [cv2.resize(f, size, interpolation=cv2.INTER_AREA) for f in frames]
+
+
+def ffmpeg_available() -> bool:
+    """True when imageio-ffmpeg is installed and finds an ffmpeg executable."""
+    try:
+        import imageio_ffmpeg  # deferred: optional, only for MP4
+
+        return bool(imageio_ffmpeg.get_ffmpeg_exe())
+    except Exception:
+        return False
+
+
+def write_mp4(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float = DEFAULT_FPS) -> Path:
+    """Write ``frames`` as an H.264 MP4 (yuv420p, padded to even sides) through imageio-ffmpeg."""
+    frames = _as_frames(frames)
+    if not ffmpeg_available():
+        raise RuntimeError("write_mp4 needs ffmpeg through imageio-ffmpeg (pip install imageio-ffmpeg)")
+    import imageio.v2 as iio2  # deferred: imageio is only needed to write animations
+
+    from visrl.core.io import atomic_path
+
+    h, w = frames[0].shape[:2]
+    pad = ((0, h % 2), (0, w % 2), (0, 0))
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        writer = iio2.get_writer(str(tmp), format="FFMPEG", mode="I", fps=fps, codec="libx264", pixelformat="yuv420p",
+                                 macro_block_size=1, ffmpeg_log_level="error", output_params=["-f", "mp4"])
+        try:
+            for f in frames:
+                writer.append_data(np.pad(f, pad, mode="edge") if any(p[1] for p in pad) else f)
+        finally:
+            writer.close()
+    return path
+
+
+def _quick_now(quick: bool | None) -> bool:
+    """The mode :func:`visrl.core.notebook.save_figure` would use for ``quick``."""
+    if quick is not None:
+        return bool(quick)
+    from visrl.core import notebook
+
+    return notebook._mode.get("quick", notebook.env_wants_quick())
+
+
+def save_animation(
+    frames: Iterable[np.ndarray],
+    name: str,
+    figures_dir: str | os.PathLike | None = None,
+    *,
+    quick: bool | None = None,
+    fps: float = DEFAULT_FPS,
+    mp4: bool = True,
+    max_bytes: int = MAX_GIF_BYTES,
+    _gif: bytes | None = None,
+) -> dict[str, Path] | None:
+    """Save ``<figures_dir>/<name>.gif`` (and ``.mp4`` with ``mp4`` and ffmpeg) atomically.
+
+    The rule of :func:`visrl.core.notebook.save_figure`: with ``figures_dir=None`` the files go
+    to the project's ``figures/`` in full mode and nothing is written in quick mode (returns
+    None). Returns ``{"gif": path, "mp4": path}`` (no ``"mp4"`` without ffmpeg or ``mp4``).
+    """
+    from visrl.core.io import atomic_write
+    from visrl.core.notebook import FIGURES_DIR
+
+    if not isinstance(name, str) or not name or "/" in name or "\\" in name:
+        raise ValueError(f"name must be a file name without extension or folder; got {name!r}")
+    if figures_dir is None:
+        if _quick_now(quick):
+            return None
+        figures_dir = FIGURES_DIR
+    frames = _as_frames(frames)
+    data = gif_bytes(frames, fps, max_bytes) if _gif is None else _gif
+    out = {"gif": atomic_write(Path(figures_dir) / f"{name}.gif", data)}
+    if mp4 and ffmpeg_available():
+        out["mp4"] = write_mp4(frames, Path(figures_dir) / f"{name}.mp4", fps)
+    return out
+
+
+def show_animation(frames_or_gif, fps: float = DEFAULT_FPS, max_bytes: int = MAX_GIF_BYTES, width: int | None = None):
+    """An ``IPython.display.Image`` of the animation (frames, or GIF bytes already encoded).
+
+    The last expression of a notebook cell, or ``display(show_animation(...))``: the GIF is
+    embedded in the notebook (no file, no widget), so it shows under papermill and nbval too.
+    """
+    from IPython.display import Image  # deferred: only notebooks display
+
+    data = frames_or_gif if isinstance(frames_or_gif, (bytes, bytearray)) else gif_bytes(frames_or_gif, fps, max_bytes)
+    return Image(data=bytes(data), format="gif", width=width)
+
+
+def animate(
+    frames: Iterable[np.ndarray],
+    name: str | None = None,
+    figures_dir: str | os.PathLike | None = None,
+    *,
+    quick: bool | None = None,
+    fps: float = DEFAULT_FPS,
+    mp4: bool = True,
+    max_bytes: int = MAX_GIF_BYTES,
+):
+    """Notebook one-liner: save the animation as ``name`` (:func:`save_animation`'s rule: full
+    mode only) and return the inline ``Image`` of :func:`show_animation` (the same GIF bytes)."""
+    frames = _as_frames(frames)
+    data = gif_bytes(frames, fps, max_bytes)
+    if name is not None:
+        save_animation(frames, name, figures_dir, quick=quick, fps=fps, mp4=mp4, max_bytes=max_bytes, _gif=data)
+    return show_animation(data)
+
+
+__all__ = [
+    "MAX_GIF_BYTES", "action_label", "animate", "camera_panel", "episode_frames", "ffmpeg_available", "flight_episode",
+    "flight_frames", "gif_bytes", "map_panel", "room_frame", "save_animation", "select_episode", "show_animation", "write_mp4",
+]
