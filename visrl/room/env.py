@@ -374,10 +374,20 @@ class AvailableActions(spaces.Discrete):
         super().__init__(n, seed=seed)
         # a weak reference: the space must not keep the env (and its camera) alive, and
         # deep copies of the space share it instead of copying the env
-        self._env = weakref.ref(env)
+        self._bind(env)
+
+    def _bind(self, env: "RoomEnv | None") -> None:
+        self._env = None if env is None else weakref.ref(env)
+
+    def __getstate__(self):
+        # a weak reference cannot be pickled: the space travels alone and RoomEnv.__setstate__
+        # (or whoever owns the copy) binds it again
+        state = self.__dict__.copy()
+        state["_env"] = None
+        return state
 
     def sample(self, mask=None, probability=None):
-        env = self._env()
+        env = None if self._env is None else self._env()
         if mask is None and probability is None and env is not None:
             mask = env.available_actions()
         return super().sample(mask=mask, probability=probability)
@@ -438,13 +448,29 @@ class RoomEnv(gym.Env):
     ## Arguments
     ``task``, ``actions``, ``start``, ``camera`` (``"raycast"`` exact per-column ray caster
     or ``"pybullet"`` TinyRenderer + RGB rule), ``reward``, ``width``, ``height``,
-    ``fov_deg`` (horizontal field of view, default 90), ``max_steps`` (default 5000).
+    ``fov_deg`` (horizontal field of view, default 90), ``max_steps`` (default 5000),
+    ``render_mode`` (None or ``"rgb_array"``), ``render_width``, ``render_height``.
+
+    ## Rendering
+    ``render_mode="rgb_array"``: :meth:`render` returns a uint8 frame ``(H, W + H, 3)``, the
+    pybullet camera view (``render_width`` x ``render_height``, default 240 x 180, same field
+    of view; the detected pixels highlighted, the thirds drawn, the state string on top)
+    beside a top-down map of the room with the markers, the flight area, the trajectory of
+    the episode so far and the last action: the frames of :mod:`visrl.plots.animation`.
+    The render camera is its own pybullet client, made at the first render; the
+    observation's camera is untouched.
+
+    ## Pickling and vector envs
+    A RoomEnv pickles (and deep-copies) with its episode state and random generators; the
+    camera (a pybullet client, or the ray caster's tables) is not pickled but rebuilt from
+    the constructor's arguments, so the copy continues exactly as the original would.
+    This is what ``gymnasium.vector.AsyncVectorEnv`` needs.
 
     ``info`` also holds the pose (``x``, ``y``, ``heading``), ``goals_visited``,
     ``hit_wall``, ``counts`` (per-third red/blue pixel counts) and ``steps``.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     def __init__(
         self,
@@ -457,8 +483,23 @@ class RoomEnv(gym.Env):
         height: int = 600,
         fov_deg: float = 90.0,
         max_steps: int = 5000,
+        render_mode: str | None = None,
+        render_width: int = 240,
+        render_height: int = 180,
     ):
         from visrl.room import tasks as room
+
+        check_choice("render_mode", render_mode, [None, *self.metadata["render_modes"]])
+        check_int("render_width", render_width, min_value=3)
+        check_int("render_height", render_height, min_value=8)
+        self._init_kwargs = dict(
+            task=task, actions=actions, start=start, camera=camera, reward=reward, width=width, height=height,
+            fov_deg=fov_deg, max_steps=max_steps, render_mode=render_mode, render_width=render_width, render_height=render_height,
+        )
+        self.render_mode = render_mode
+        self._render_camera = None
+        self._trail: list[tuple[float, float]] = []
+        self._last_action = None
 
         check_choice("task", task, TASKS)
         check_choice("actions", actions, ACTION_SETS)
@@ -516,6 +557,7 @@ class RoomEnv(gym.Env):
         self._set(out, visited=0, hit=False, option_active=False)
         self._steps = 0
         self._done = False
+        self._trail, self._last_action = [pose[:2]], None  # for render()
         return self._state.copy(), self._info()
 
     def _room_check(self, x: float, y: float) -> None:
@@ -540,10 +582,59 @@ class RoomEnv(gym.Env):
         return self._state_mask[: self.n_actions].copy()
 
     def close(self):
-        """Release the camera (the pybullet client); the ray caster holds nothing."""
+        """Release the cameras (pybullet clients); the ray caster holds nothing."""
         close = getattr(self.model.camera, "close", None)
         if close is not None:
             close()
+        if getattr(self, "_render_camera", None) is not None:
+            self._render_camera.close()
+            self._render_camera = None
+
+    # -- rendering ------------------------------------------------------------------------
+    def render(self):
+        """The current frame (``render_mode="rgb_array"``): camera view beside the top-down map.
+
+        None when ``render_mode`` is None (Gymnasium's convention). Before the first reset
+        there is no pose to draw: RuntimeError.
+        """
+        if self.render_mode is None:
+            return None
+        if self._pose is None:
+            raise RuntimeError("render() needs a pose: call reset() first")
+        # function-level import: visrl.plots.animation imports this module (a real cycle)
+        from visrl.plots.animation import room_frame
+        from visrl.room.tasks import heading_radians
+        from visrl.vision.encoder import state_string
+
+        if self._render_camera is None:
+            from visrl.vision.cameras.pybullet_camera import PybulletCamera
+
+            k = self._init_kwargs
+            self._render_camera = PybulletCamera(self.task, width=k["render_width"], height=k["render_height"], fov_deg=k["fov_deg"])
+        cam = self._render_camera
+        x, y, h = self._pose
+        theta = float(heading_radians(h))
+        rgb = cam.render(x, y, heading_rad=theta)[0]
+        return room_frame(
+            self.task, x, y, theta, rgb, state=state_string(self._state), trail=self._trail,
+            action=self._last_action, step=self._steps, hit=self._hit, rule=cam.rule, rgb_threshold=cam.rgb_threshold,
+        )
+
+    # -- pickling -------------------------------------------------------------------------
+    def __getstate__(self):
+        """Everything but the cameras (pybullet clients, module references): see the class docstring."""
+        state = self.__dict__.copy()
+        state.pop("model", None)
+        state["_render_camera"] = None
+        return state
+
+    def __setstate__(self, state):
+        # a fresh env of the same arguments rebuilds the model and its camera; the pickled
+        # attributes (episode state, random generators, spaces, spec) then replace its own
+        fresh = type(self)(**state["_init_kwargs"])
+        self.__dict__.update(fresh.__dict__)
+        self.__dict__.update(state)
+        self.action_space._bind(self)
 
     def step(self, action):
         if self._done:
@@ -560,6 +651,8 @@ class RoomEnv(gym.Env):
         self._pose = (float(out["x"][0]), float(out["y"][0]), int(out["h"][0]))
         self._set(out, visited=out["visited"][0], hit=out["hit"][0], option_active=out["option_active"][0])
         self._steps += 1
+        self._trail.append(self._pose[:2])  # for render()
+        self._last_action = a
         terminated = bool(out["terminal"][0])
         truncated = (not terminated) and self._steps >= self.max_steps
         self._done = terminated or truncated
