@@ -16,6 +16,12 @@ towards coloured markers with tabular Q-learning. Where to find things:
   emulator, MAVLink logs (write and read), noise calibration from real logs, the committed logs.
 - ``visrl.core.stats``: confidence intervals and permutation tests over runs; ``visrl.plots.*``: figures.
 - ``visrl.batch`` (``python -m visrl.batch``) runs every notebook; ``visrl.bench`` measures speed.
+- ``visrl.envs``: Gymnasium ids ``"visrl/GridWorld-v0"`` and ``"visrl/Room-v0"``, registered on import;
+  ``visrl.plots.animation``: episode and flight-log animations (GIF / MP4).
 """
 
 __version__ = "0.1.0"
+
+from visrl.envs import register_envs as _register_envs  # noqa: E402
+
+_register_envs()
