@@ -24,10 +24,10 @@ def camera():
 def _env_episode(actions, task="one_goal", seed=0):
     """A trajectories-like frame recorded from RoomEnv, and the env (rendering on)."""
     env = RoomEnv(task=task, render_mode="rgb_array", width=80, height=60, render_width=W, render_height=H)
-    obs, info = env.reset(seed=seed)
+    _, info = env.reset(seed=seed)
     rows = [(0, 0, 0, 0, info["x"], info["y"], info["heading"], -1, 0.0, info["state_index"], 0)]
     for k, a in enumerate(actions, start=1):
-        obs, r, term, trunc, info = env.step(a)
+        _, r, _, _, info = env.step(a)
         rows.append((0, 0, 0, k, info["x"], info["y"], info["heading"], a, r, info["state_index"], info["goals_visited"]))
     cols = ["condition", "run", "episode", "step", "x", "y", "heading", "action", "reward", "state", "goals_visited"]
     return pd.DataFrame(rows, columns=cols), env

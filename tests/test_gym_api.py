@@ -14,8 +14,8 @@ import visrl  # noqa: F401  (registers the environments)
 from visrl.envs import ENV_IDS, register_envs
 from visrl.room.env import RoomEnv
 
-SMALL = dict(width=80, height=60)  # observation camera: small, the tests only need it to run
-RENDER = dict(render_width=64, render_height=48)  # frame (48, 64 + 48, 3)
+SMALL = {"width": 80, "height": 60}  # observation camera: small, the tests only need it to run
+RENDER = {"render_width": 64, "render_height": 48}  # frame (48, 64 + 48, 3)
 FRAME_SHAPE = (48, 112, 3)
 ACTIONS = [0, 0, 2, 0, 1, 1, 0, 0, 2, 2, 0, 0, 0, 1, 0, 2, 0, 0]  # primitive actions only: always available
 
@@ -45,7 +45,7 @@ def test_make_room_two_goal():
     env = gym.make("visrl/Room-v0", task="two_goal", **SMALL)
     assert isinstance(env.unwrapped, RoomEnv)
     assert env.unwrapped.task.name == "two_goal"
-    obs, info = env.reset(seed=0)
+    obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
     assert env.step(0)[0].shape == (6,)
     env.close()
@@ -124,7 +124,8 @@ def test_check_env_through_make():
 
 @pytest.mark.parametrize("camera", ["raycast", "pybullet"])
 def test_pickle_round_trip_continues_the_episode(camera):
-    kw = dict(task="two_goal", start="random", camera=camera, width=48 if camera == "pybullet" else 80, height=36 if camera == "pybullet" else 60)
+    size = {"width": 48, "height": 36} if camera == "pybullet" else SMALL
+    kw = {"task": "two_goal", "start": "random", "camera": camera, **size}
     env = RoomEnv(**kw)
     env.reset(seed=7)
     _step_all(env, ACTIONS[:4])
@@ -197,7 +198,7 @@ def _single_rollouts(seeds, actions, **kw):
 
 @pytest.mark.parametrize("kind", ["sync", "async"])
 def test_vector_env_matches_single_envs(kind):
-    kw = dict(task="two_goal", start="random", max_steps=12, **SMALL)  # short limit: the autoreset happens too
+    kw = {"task": "two_goal", "start": "random", "max_steps": 12, **SMALL}  # short limit: the autoreset happens too
     seeds = [11, 12]
     expected = _single_rollouts(seeds, ACTIONS, **kw)
     cls = gym.vector.SyncVectorEnv if kind == "sync" else gym.vector.AsyncVectorEnv

@@ -22,6 +22,6 @@ towards coloured markers with tabular Q-learning. Where to find things:
 
 __version__ = "0.1.0"
 
-from visrl.envs import register_envs as _register_envs  # noqa: E402
+from visrl.envs import register_envs as _register_envs
 
 _register_envs()

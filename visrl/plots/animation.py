@@ -41,7 +41,6 @@ an ``image/gif`` bundle, no widget and no frontend needed).
 from __future__ import annotations
 
 import functools
-import io
 import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -53,7 +52,12 @@ import pandas as pd
 from visrl.core.validation import check_int, check_range
 from visrl.room.env import ACTION_NAMES
 from visrl.room.tasks import N_HEADINGS, Task, get_task, inside_room
-from visrl.vision.encoder import pixel_masks, state_from_index, state_string, third_edges
+from visrl.vision.encoder import (
+    pixel_masks,
+    state_from_index,
+    state_string,
+    third_edges,
+)
 
 MAX_GIF_BYTES = 2_000_000
 """Largest GIF :func:`gif_bytes` writes by default (the figures' limit: 2 MB)."""
@@ -106,7 +110,9 @@ def _band(img: np.ndarray, text: str, colour=_TEXT) -> None:
 
 def camera_panel(rgb: np.ndarray, state: str | None = None, *, rule: str = "rgb", rgb_threshold: float = 0.70) -> np.ndarray:
     """The camera view: detections highlighted, the thirds drawn, the state string on top."""
-    from visrl.plots.room import highlight_detections  # the notebooks' figure convention, one definition
+    from visrl.plots.room import (
+        highlight_detections,  # the notebooks' figure convention, one definition
+    )
 
     red, blue = pixel_masks(rgb, rule, rgb_threshold=rgb_threshold)
     out = np.ascontiguousarray(highlight_detections(np.asarray(rgb)[..., :3], red, blue))
@@ -196,7 +202,7 @@ def map_panel(
     centre = g.ipx(x, y)
     tip = g.ipx(x + 2.6 * r / g.scale * np.sin(heading_rad), y + 2.6 * r / g.scale * np.cos(heading_rad))
     cv2.line(img, tuple(centre), tuple(tip), _DRONE, max(1, round(size / 110)), cv2.LINE_AA, shift)
-    cv2.circle(img, tuple(centre), int(round(r * 16)), _HIT if hit else _DRONE, -1, cv2.LINE_AA, shift)
+    cv2.circle(img, tuple(centre), round(r * 16), _HIT if hit else _DRONE, -1, cv2.LINE_AA, shift)
     label = action_label(action)
     text = label if step is None else f"step {int(step)}  {label}"
     _band(img, text + ("  hit" if hit else ""), _HIT if hit else _TEXT)
@@ -304,9 +310,8 @@ def episode_frames(
     that many steps, evenly spread (first and last kept); the trail still shows every step.
     """
     task = get_task(task)
-    if isinstance(episode, pd.DataFrame) and {"condition", "run", "episode"} <= set(episode.columns):
-        if len(episode.groupby(["condition", "run", "episode"])) > 1:
-            raise ValueError("episode must hold one episode; cut it with select_episode(trajectories, condition, run, episode)")
+    if {"condition", "run", "episode"} <= set(episode.columns) and len(episode.groupby(["condition", "run", "episode"])) > 1:
+        raise ValueError("episode must hold one episode; cut it with select_episode(trajectories, condition, run, episode)")
     ep = select_episode(episode) if "condition" in episode.columns else episode.sort_values("step").reset_index(drop=True)
     if len(ep) == 0:
         raise ValueError("episode must hold at least one step")
@@ -428,7 +433,7 @@ def _as_frames(frames: Iterable[np.ndarray]) -> list[np.ndarray]:
 def _encode_gif(frames: list[np.ndarray], duration_ms: float) -> bytes:
     import imageio.v3 as iio  # deferred: imageio is only needed to write animations
 
-    return iio.imwrite("<bytes>", np.stack(frames), extension=".gif", duration=int(round(duration_ms)), loop=0)
+    return iio.imwrite("<bytes>", np.stack(frames), extension=".gif", duration=round(duration_ms), loop=0)
 
 
 def gif_bytes(frames: Iterable[np.ndarray], fps: float = DEFAULT_FPS, max_bytes: int = MAX_GIF_BYTES) -> bytes:
@@ -458,7 +463,7 @@ def ffmpeg_available() -> bool:
         import imageio_ffmpeg  # deferred: optional, only for MP4
 
         return bool(imageio_ffmpeg.get_ffmpeg_exe())
-    except Exception:
+    except Exception:  # noqa: BLE001  (any failure to find ffmpeg means: no MP4)
         return False
 
 

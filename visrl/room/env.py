@@ -376,7 +376,7 @@ class AvailableActions(spaces.Discrete):
         # deep copies of the space share it instead of copying the env
         self._bind(env)
 
-    def _bind(self, env: "RoomEnv | None") -> None:
+    def _bind(self, env: RoomEnv | None) -> None:
         self._env = None if env is None else weakref.ref(env)
 
     def __getstate__(self):
@@ -492,10 +492,11 @@ class RoomEnv(gym.Env):
         check_choice("render_mode", render_mode, [None, *self.metadata["render_modes"]])
         check_int("render_width", render_width, min_value=3)
         check_int("render_height", render_height, min_value=8)
-        self._init_kwargs = dict(
-            task=task, actions=actions, start=start, camera=camera, reward=reward, width=width, height=height,
-            fov_deg=fov_deg, max_steps=max_steps, render_mode=render_mode, render_width=render_width, render_height=render_height,
-        )
+        self._init_kwargs = {
+            "task": task, "actions": actions, "start": start, "camera": camera, "reward": reward, "width": width,
+            "height": height, "fov_deg": fov_deg, "max_steps": max_steps, "render_mode": render_mode,
+            "render_width": render_width, "render_height": render_height,
+        }
         self.render_mode = render_mode
         self._render_camera = None
         self._trail: list[tuple[float, float]] = []
