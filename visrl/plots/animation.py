@@ -339,8 +339,9 @@ def flight_episode(path: str | os.PathLike, episode: int | None = None) -> dict:
     """One episode of a flight log, for :func:`flight_frames`: ``{"episode", "steps", "trajectory"}``.
 
     ``steps``: the agent's step records (episode, step, action, state, reward, time);
-    ``trajectory``: the log's position samples (room_x, room_y, yaw, time) from the episode's
-    start to its end. ``episode=None``: the log's last episode.
+    ``trajectory``: the log's position samples (time, room_x, room_y, yaw) from the episode's
+    start to its last step (``all_trajectory``: the whole log's); ``start``: the episode's
+    start time. ``episode=None``: the log's last episode.
     """
     from visrl.flight.flightlog import FlightLogError, read_log
 
