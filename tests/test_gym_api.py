@@ -11,7 +11,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import visrl  # noqa: F401  (registers the environments)
-from visrl.envs import ENV_IDS, register_envs
+from visrl.envs import ENVS, register_envs
 from visrl.room.env import RoomEnv
 
 SMALL = {"width": 80, "height": 60}  # observation camera: small, the tests only need it to run
@@ -34,7 +34,7 @@ def _step_all(env, actions):
 
 
 def test_ids_registered_on_import():
-    for env_id in ENV_IDS:
+    for env_id in ENVS:
         assert env_id in gym.registry
     register_envs()  # registering again is a no-op
     assert gym.registry["visrl/Room-v0"].entry_point == "visrl.room.env:RoomEnv"
