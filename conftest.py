@@ -12,6 +12,7 @@ from pathlib import Path
 os.environ.setdefault("VISRL_QUICK", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("VISRL_PROGRESS", "0")  # no progress bars in test kernels
+os.environ.setdefault("VISRL_STATIC_WIDGETS", "1")  # widgets drawn as their default figure
 
 ROOT = Path(__file__).resolve().parent
 SHARED_LOGS = ROOT.parent / "shared" / "data" / "flightlogs"

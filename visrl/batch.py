@@ -302,6 +302,7 @@ def kernel_environment(no_cache: bool, scheduler: str | None):
     try:
         with contextlib.ExitStack() as stack:
             os.environ["VISRL_PROGRESS"] = "0"
+            os.environ["VISRL_STATIC_WIDGETS"] = "1"  # executed notebooks keep each widget's default figure
             if no_cache:
                 os.environ[cache.ENV_DISABLE] = "1"
             if scheduler == "local":
