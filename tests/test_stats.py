@@ -1,24 +1,25 @@
 import numpy as np
 import pytest
+from scipy import stats as st
 
 from visrl.core.seeding import run_seed_sequences
-from visrl.core.stats import mean_ci, permutation_f_test, t_quantile
+from visrl.core.stats import bootstrap_ci, holm, mean_ci, permutation_f_test, runs_needed, t_quantile, tost
 
 
 def test_t_quantile_matches_tables():
-    # two-sided 95% critical values from standard tables
-    for df, t in [(3, 3.182), (5, 2.571), (10, 2.228), (19, 2.093), (49, 2.010), (1000, 1.962)]:
-        assert float(t_quantile(0.975, df)) == pytest.approx(t, rel=2e-3)
-    assert float(t_quantile(0.95, 10)) == pytest.approx(1.812, rel=2e-3)
+    # two-sided 95% critical values (reference values to 6 digits)
+    for df, t in [(1, 12.7062), (3, 3.18245), (5, 2.57058), (10, 2.22814), (19, 2.09302), (49, 2.00958), (1000, 1.96234)]:
+        assert float(t_quantile(0.975, df)) == pytest.approx(t, rel=2e-5)
+    assert float(t_quantile(0.95, 10)) == pytest.approx(1.81246, rel=2e-5)
     assert np.isnan(t_quantile(0.975, 0))
+    assert np.allclose(t_quantile(0.975, np.array([3, 10])), [3.18245, 2.22814], rtol=2e-5)
 
 
 def test_mean_ci_by_hand_and_coverage():
     m, lo, hi = mean_ci([1.0, 2.0, 3.0, 4.0])
-    half = 3.182 * np.std([1, 2, 3, 4], ddof=1) / 2
-    assert m == 2.5 and m - lo == pytest.approx(half, rel=2e-3) and hi - m == pytest.approx(half, rel=2e-3)
+    half = 3.182446305284263 * np.std([1, 2, 3, 4], ddof=1) / 2
+    assert m == 2.5 and m - lo == pytest.approx(half, rel=1e-12) and hi - m == pytest.approx(half, rel=1e-12)
     assert np.isnan(mean_ci([1.0])[1])
-    # the interval covers the true mean about 95% of the time
     rng = np.random.default_rng(0)
     cover = [lo <= 0 <= hi for _, lo, hi in (mean_ci(rng.standard_normal(8)) for _ in range(2000))]
     assert 0.93 < np.mean(cover) < 0.97
@@ -38,3 +39,72 @@ def test_permutation_test_detects_shift_and_not_noise():
     assert permutation_f_test(shifted, groups, 200, ss) == permutation_f_test(shifted, groups, 200, ss)
     with pytest.raises(ValueError, match="groups must have at least 2 groups"):
         permutation_f_test([1.0, 2.0], [0, 0], 10, ss)
+
+
+def test_permutation_test_statistic_floor_and_reference():
+    rng = np.random.default_rng(2)
+    groups = np.repeat(["a", "b", "c"], 15)
+    v = rng.standard_normal(45) + np.where(groups == "c", 0.6, 0.0)
+    (ss,) = run_seed_sequences(3, 1)
+    res = permutation_f_test(v, groups, 4000, ss)
+    ref = st.f_oneway(*(v[groups == g] for g in "abc"))
+    assert res.statistic == pytest.approx(ref.statistic, rel=1e-10)
+    # with normal data the permutation p-value approaches the F distribution's
+    assert res.pvalue == pytest.approx(ref.pvalue, abs=0.02)
+    # ranks: the F of the ranks; the p-value is close to Kruskal-Wallis'
+    rk = permutation_f_test(v, groups, 4000, ss, ranks=True)
+    assert rk.pvalue == pytest.approx(st.kruskal(*(v[groups == g] for g in "abc")).pvalue, abs=0.02)
+    # a shift beyond every resample sits at the floor 1/(N+1)
+    far = permutation_f_test(np.r_[np.zeros(10), np.ones(10)] + rng.normal(0, 0.01, 20), np.repeat([0, 1], 10), 99, ss)
+    assert far.n_resamples == 99 and far.pvalue == far.p_floor == pytest.approx(0.01)
+    assert far.p_text() == "< 0.01"
+    # fewer distinct relabellings than asked: scipy enumerates them (exact test)
+    tiny = permutation_f_test([0.0, 0.1, 0.2, 5.0, 5.1, 5.2], [0, 0, 0, 1, 1, 1], 1000, ss)
+    assert tiny.exact and tiny.n_resamples == 20 and tiny.pvalue == pytest.approx(2 / 20)
+
+
+def test_bootstrap_ci_close_to_t_interval_and_seeded():
+    v = np.random.default_rng(4).normal(10.0, 2.0, 40)
+    m, lo, hi = bootstrap_ci(v, seed_seq=np.random.SeedSequence(1))
+    tm, tlo, thi = mean_ci(v)
+    assert m == pytest.approx(tm) and lo < m < hi
+    assert (hi - lo) == pytest.approx(thi - tlo, rel=0.15)
+    assert bootstrap_ci(v, seed_seq=np.random.SeedSequence(1)) == (m, lo, hi)
+    med = bootstrap_ci(v, np.median, method="percentile")
+    assert med[1] < np.median(v) < med[2]
+    assert np.isnan(bootstrap_ci([1.0])[1]) and np.isnan(bootstrap_ci([2.0, 2.0])[2])
+
+
+def test_tost_against_welch_by_hand():
+    rng = np.random.default_rng(5)
+    a, b = rng.normal(0.0, 1.0, 30), rng.normal(0.1, 1.5, 25)
+    margin = 0.8
+    va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
+    se = np.sqrt(va + vb)
+    df = (va + vb) ** 2 / (va**2 / (a.size - 1) + vb**2 / (b.size - 1))
+    d = a.mean() - b.mean()
+    p_lo = st.t.sf((d + margin) / se, df)
+    p_hi = st.t.cdf((d - margin) / se, df)
+    r = tost(a, b, margin)
+    assert r.p_lower == pytest.approx(p_lo, rel=1e-9) and r.p_upper == pytest.approx(p_hi, rel=1e-9)
+    assert r.p == max(r.p_lower, r.p_upper) and r.equivalent == (r.p < 0.05)
+    assert r.difference == pytest.approx(d)
+    assert not tost(a, b + 3.0, margin).equivalent
+    with pytest.raises(ValueError, match="margin"):
+        tost(a, b, 0.0)
+
+
+def test_holm_reference_values():
+    # R: p.adjust(c(0.01, 0.04, 0.03, 0.005), "holm") -> 0.03 0.06 0.06 0.02
+    assert np.allclose(holm([0.01, 0.04, 0.03, 0.005]), [0.03, 0.06, 0.06, 0.02])
+    out = holm([0.5, np.nan, 0.9])
+    assert np.isnan(out[1]) and np.allclose(out[[0, 2]], [1.0, 1.0])
+    assert holm([]).shape == (0,)
+
+
+def test_runs_needed_textbook_case():
+    # effect of one SD, both SDs 1: (1.96 + 0.8416)^2 * 2 = 15.7 -> 16 runs per group
+    a = np.array([-1.0, 1.0]) * np.sqrt(0.5)
+    assert runs_needed(a, a + 1.0) == 16
+    assert runs_needed(a, a + 2.0) == 4
+    assert runs_needed(a, a) is None and runs_needed([1.0], a) is None

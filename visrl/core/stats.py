@@ -1,39 +1,51 @@
-"""Statistics over independent runs: t confidence intervals and a permutation F test.
+"""Statistics over independent runs, built on ``scipy.stats``.
 
 The thesis reported single runs; the notebooks repeat every condition over seeded runs and
-show intervals from these helpers. Only numpy is needed (no scipy): the Student-t quantile
-comes from a Cornish-Fisher expansion around the normal quantile.
+show intervals and tests from these helpers. Every input is one value per run (a run's final
+performance, its total training steps, ...), never one value per episode: the runs are the
+independent units.
+
+- :func:`mean_ci`: Student-t interval for the mean (``scipy.stats.t``);
+- :func:`bootstrap_ci`: bootstrap interval of any statistic (``scipy.stats.bootstrap``);
+- :func:`permutation_f_test`: one-way F (or Kruskal-Wallis, ``ranks=True``) permutation test
+  (``scipy.stats.permutation_test``); its result carries ``n_resamples`` and ``p_floor``, the
+  smallest p-value it can give, so a caller writes "p < 1/(N+1)" rather than "p = 0";
+- :func:`tost`: equivalence within ``±margin`` by two one-sided Welch t tests;
+- :func:`holm`: Holm's step-down adjustment of a family of p-values;
+- :func:`runs_needed`: runs per group a two-sided test needs to detect the observed difference
+  (normal approximation).
 """
 
 from __future__ import annotations
 
-from statistics import NormalDist
+import math
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from scipy import stats as _st
 
 from visrl.core.seeding import make_rng
-from visrl.core.validation import check_int, check_range
+from visrl.core.validation import check_int, check_probability, check_range
 
 
 def t_quantile(p: float, df) -> np.ndarray:
-    """Student-t quantile ``t_p(df)`` (Cornish-Fisher expansion to 1/df^4; < 0.2% off for
-    df >= 3 at p = 0.975, exact as df grows). ``df`` may be an array; NaN where df < 1."""
+    """Student-t quantile ``t_p(df)`` (``scipy.stats.t.ppf``). ``df`` may be an array; NaN where df < 1."""
     check_range("p", p, 0.0, 1.0, lo_open=True, hi_open=True)
     df = np.asarray(df, dtype=float)
-    z = NormalDist().inv_cdf(p)
-    g1 = (z**3 + z) / 4
-    g2 = (5 * z**5 + 16 * z**3 + 3 * z) / 96
-    g3 = (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / 384
-    g4 = (79 * z**9 + 776 * z**7 + 1482 * z**5 - 1920 * z**3 - 945 * z) / 92160
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = z + g1 / df + g2 / df**2 + g3 / df**3 + g4 / df**4
-    return np.where(df >= 1, t, np.nan)
+    with np.errstate(invalid="ignore"):
+        q = _st.t.ppf(p, np.where(df >= 1, df, 1.0))
+    return np.where(df >= 1, q, np.nan)
 
 
 def t_quantile_975(df) -> np.ndarray:
     """Two-sided 95% Student-t critical value."""
     return t_quantile(0.975, df)
+
+
+def _finite(values) -> np.ndarray:
+    v = np.asarray(values, dtype=float).ravel()
+    return v[np.isfinite(v)]
 
 
 def mean_ci(values, level: float = 0.95) -> tuple[float, float, float]:
@@ -42,8 +54,7 @@ def mean_ci(values, level: float = 0.95) -> tuple[float, float, float]:
     Non-finite values are dropped; with fewer than two values the bounds are NaN.
     """
     check_range("level", level, 0.0, 1.0, lo_open=True, hi_open=True)
-    v = np.asarray(values, dtype=float)
-    v = v[np.isfinite(v)]
+    v = _finite(values)
     if v.size == 0:
         return (np.nan, np.nan, np.nan)
     m = float(v.mean())
@@ -53,35 +64,165 @@ def mean_ci(values, level: float = 0.95) -> tuple[float, float, float]:
     return (m, m - h, m + h)
 
 
+def bootstrap_ci(values, statistic=np.mean, level: float = 0.95, n_resamples: int = 9999,
+                 seed_seq: np.random.SeedSequence | None = None, method: str = "BCa") -> tuple[float, float, float]:
+    """(estimate, lower, upper): ``scipy.stats.bootstrap`` interval of ``statistic`` over runs.
+
+    ``statistic(x, axis=-1)`` must accept an axis (numpy reductions do). Non-finite values are
+    dropped; with fewer than two values (or all equal) the bounds are NaN. ``seed_seq`` fixes the
+    resampling (default ``SeedSequence(0)``); ``method`` is scipy's ("BCa", "percentile", "basic").
+    """
+    check_range("level", level, 0.0, 1.0, lo_open=True, hi_open=True)
+    check_int("n_resamples", n_resamples, min_value=1)
+    v = _finite(values)
+    if v.size == 0:
+        return (np.nan, np.nan, np.nan)
+    est = float(statistic(v, axis=-1))
+    if v.size < 2 or np.all(v == v[0]):
+        return (est, np.nan, np.nan)
+    rng = make_rng(seed_seq if seed_seq is not None else np.random.SeedSequence(0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        res = _st.bootstrap((v,), statistic, n_resamples=n_resamples, confidence_level=level, method=method,
+                            vectorized=True, rng=rng)
+    return (est, float(res.confidence_interval.low), float(res.confidence_interval.high))
+
+
+class PermutationResult(tuple):
+    """``(statistic, pvalue)`` (unpacks as before) with ``n_resamples`` and ``p_floor`` attributes.
+
+    ``p_floor`` is the smallest p-value the test can return: ``1 / (n_resamples + 1)`` for a
+    randomised test, ``1 / (number of distinct relabellings)`` when scipy enumerated them all.
+    """
+
+    statistic: float
+    pvalue: float
+    n_resamples: int
+    exact: bool
+
+    def __new__(cls, statistic: float, pvalue: float, n_resamples: int, exact: bool = False):
+        obj = super().__new__(cls, (statistic, pvalue))
+        obj.statistic, obj.pvalue, obj.n_resamples, obj.exact = statistic, pvalue, n_resamples, exact
+        return obj
+
+    @property
+    def p_floor(self) -> float:
+        return 1.0 / self.n_resamples if self.exact else 1.0 / (self.n_resamples + 1)
+
+    def p_text(self, digits: int = 3) -> str:
+        """The p-value as text; at its floor (randomised test) ``"< 1/(N+1)"`` as a number."""
+        if not self.exact and self.pvalue <= self.p_floor * (1 + 1e-9):
+            return f"< {self.p_floor:.{digits}g}"
+        return f"{self.pvalue:.{digits}g}"
+
+
+def _f_statistic(*samples, axis=-1):
+    """One-way ANOVA F of the samples along ``axis`` (vectorised for permutation_test)."""
+    samples = [np.moveaxis(np.asarray(s, dtype=float), axis, -1) for s in samples]
+    k = len(samples)
+    n = np.array([s.shape[-1] for s in samples])
+    total = n.sum()
+    sums = np.stack([s.sum(axis=-1) for s in samples], axis=-1)
+    sq = sum(np.sum(s**2, axis=-1) for s in samples)
+    grand = sums.sum(axis=-1) / total
+    between = np.sum(n * (sums / n - grand[..., None]) ** 2, axis=-1) / (k - 1)
+    within = (sq - np.sum(sums**2 / n, axis=-1)) / (total - k)
+    return between / np.maximum(within, 1e-300)
+
+
 def permutation_f_test(values, groups, n_permutations: int, seed_seq: np.random.SeedSequence,
-                       ranks: bool = False) -> tuple[float, float]:
+                       ranks: bool = False) -> PermutationResult:
     """One-way F statistic of ``values`` by ``groups`` and its permutation p-value.
 
-    The p-value is (1 + #permutations with F >= observed) / (1 + n_permutations); the
-    permutations are drawn from ``seed_seq`` (same seed, same p-value). With ``ranks`` the
-    test runs on the ranks of the values (average ranks for ties), a permutation
-    Kruskal-Wallis test: right for heavy-tailed metrics such as training steps, where a few
-    runs stuck at the step limit dominate the variance and hide a shift of the rest.
+    ``scipy.stats.permutation_test`` (independent relabelling, one-sided "greater") with
+    ``n_permutations`` resamples drawn from ``seed_seq`` (same seed, same p-value); the p-value is
+    (1 + #resamples with F >= observed) / (1 + n_permutations), or exact when the distinct
+    relabellings are fewer than ``n_permutations``. With ``ranks`` the test runs on the ranks of
+    the values (average ranks for ties), a permutation Kruskal-Wallis test: right for
+    heavy-tailed metrics such as training steps, where a few runs stuck at the step limit
+    dominate the variance and hide a shift of the rest. Returns ``(F, p)`` with
+    ``.n_resamples`` and ``.p_floor`` (see :class:`PermutationResult`).
     """
     check_int("n_permutations", n_permutations, min_value=1)
     v = np.asarray(values, dtype=float)
     if ranks:
         v = pd.Series(v).rank(method="average").to_numpy()
-    _, gi = np.unique(np.asarray(groups), return_inverse=True)
-    k = gi.max() + 1
+    labels, gi = np.unique(np.asarray(groups), return_inverse=True)
+    k = len(labels)
     if k < 2 or v.size <= k:
         raise ValueError(f"groups must have at least 2 groups and more values than groups; got {k} groups, {v.size} values")
-    n = np.bincount(gi, minlength=k)
+    samples = [v[gi == j] for j in range(k)]
+    res = _st.permutation_test(samples, _f_statistic, permutation_type="independent", vectorized=True,
+                               n_resamples=n_permutations, alternative="greater", rng=make_rng(seed_seq))
+    n_null = int(np.asarray(res.null_distribution).size)
+    exact = n_null < n_permutations
+    return PermutationResult(float(res.statistic), float(res.pvalue), n_null if exact else n_permutations, exact)
 
-    def f_stat(vals: np.ndarray) -> np.ndarray:  # vals: (p, n)
-        sums = np.stack([np.bincount(gi, weights=row, minlength=k) for row in vals])
-        grand = vals.mean(axis=1, keepdims=True)
-        between = np.sum(n * (sums / n - grand) ** 2, axis=1) / (k - 1)
-        within = (np.sum(vals**2, axis=1) - np.sum(sums**2 / n, axis=1)) / (vals.shape[1] - k)
-        return between / np.maximum(within, 1e-300)
 
-    observed = float(f_stat(v[None])[0])
-    rng = make_rng(seed_seq)
-    f = f_stat(np.stack([rng.permutation(v) for _ in range(n_permutations)]))
-    p = (1 + int(np.sum(f >= observed - 1e-12 * abs(observed)))) / (1 + n_permutations)
-    return observed, p
+@dataclass(frozen=True)
+class TostResult:
+    """What :func:`tost` returns."""
+
+    p: float
+    """the larger of the two one-sided p-values (the TOST p-value)"""
+    equivalent: bool
+    """p < alpha: the difference of means lies within ±margin"""
+    difference: float
+    """mean(a) - mean(b)"""
+    p_lower: float
+    """one-sided p of H0: difference <= -margin"""
+    p_upper: float
+    """one-sided p of H0: difference >= +margin"""
+
+
+def tost(a, b, margin: float, alpha: float = 0.05) -> TostResult:
+    """Equivalence of two groups of runs within ``±margin`` (two one-sided Welch t tests).
+
+    H0: |mean(a) - mean(b)| >= margin, rejected (``equivalent``) when both one-sided Welch tests
+    reject at ``alpha``; the TOST p-value is the larger of the two. Non-finite values are dropped.
+    """
+    check_range("margin", margin, 0.0, None, lo_open=True)
+    check_probability("alpha", alpha)
+    a, b = _finite(a), _finite(b)
+    if a.size < 2 or b.size < 2:
+        raise ValueError(f"a and b must each hold at least 2 finite values; got {a.size} and {b.size}")
+    lower = _st.ttest_ind(a + margin, b, equal_var=False, alternative="greater")
+    upper = _st.ttest_ind(a - margin, b, equal_var=False, alternative="less")
+    p = float(max(lower.pvalue, upper.pvalue))
+    return TostResult(p=p, equivalent=bool(p < alpha), difference=float(a.mean() - b.mean()),
+                      p_lower=float(lower.pvalue), p_upper=float(upper.pvalue))
+
+
+def holm(pvalues) -> np.ndarray:
+    """Holm step-down adjusted p-values (same order as given; NaNs stay NaN and do not count).
+
+    The i-th smallest of m p-values becomes max over j <= i of (m - j + 1) p_(j), capped at 1;
+    rejecting where the adjusted value is below alpha controls the family-wise error rate.
+    """
+    p = np.asarray(pvalues, dtype=float)
+    out = np.full(p.shape, np.nan)
+    ok = np.flatnonzero(np.isfinite(p.ravel()))
+    order = ok[np.argsort(p.ravel()[ok], kind="stable")]
+    m = order.size
+    adj = np.maximum.accumulate((m - np.arange(m)) * p.ravel()[order]) if m else np.empty(0)
+    out.ravel()[order] = np.minimum(adj, 1.0)
+    return out
+
+
+def runs_needed(a, b, alpha: float = 0.05, power: float = 0.8) -> int | None:
+    """Runs per group for a two-sided test at ``alpha`` to detect, with probability ``power``,
+    the observed difference of means given the observed SDs (normal approximation):
+    ``n = (z_{1-alpha/2} + z_power)^2 (s_a^2 + s_b^2) / (mean_a - mean_b)^2``, rounded up.
+
+    None when it cannot be estimated (fewer than 2 values in a group, or no difference).
+    """
+    check_range("alpha", alpha, 0.0, 1.0, lo_open=True, hi_open=True)
+    check_range("power", power, 0.0, 1.0, lo_open=True, hi_open=True)
+    a, b = _finite(a), _finite(b)
+    if a.size < 2 or b.size < 2:
+        return None
+    d = float(a.mean() - b.mean())
+    if d == 0.0:
+        return None
+    z = _st.norm.ppf(1 - alpha / 2) + _st.norm.ppf(power)
+    n = z**2 * (a.var(ddof=1) + b.var(ddof=1)) / d**2
+    return max(2, int(math.ceil(n - 1e-9)))
