@@ -20,13 +20,15 @@ import hashlib
 import itertools
 import json
 import pickle
-from dataclasses import asdict, dataclass, fields
+import time
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from visrl import __version__
+from visrl.core.distributed import map_chunks, n_workers, resolve_client, run_chunks_of
 from visrl.core.io import atomic_path
 from visrl.core.notebook import PROJECT_ROOT
 from visrl.room.engine import RoomCondition, RoomTrainResult, train
@@ -100,11 +102,26 @@ def run_conditions(
     record_episodes=(),
     cache: bool = False,
     results_dir: str | Path | None = None,
+    client=None,
+    chunk_runs: int | None = None,
 ) -> ExperimentResult:
     """Train every condition with ``n_runs`` seeded runs; see the module docstring.
 
-    Seeds: condition i (or its ``seed_key``) uses ``visrl.core.seeding.run_seed_sequences(seed,
-    n_runs, condition=i)``, one stream per run.
+    The convention shared with :func:`visrl.gridworld.engine.run_conditions`: arguments
+    ``(conditions, n_runs, seed=0, *, ..., client=None, chunk_runs=None)``; run ``i`` of a
+    condition with seed key ``k`` (its ``seed_key``, default its position in the list) uses
+    ``visrl.core.seeding.run_seed_sequences(seed, n_runs, k)[i]``; the frame has one row per
+    (condition, run, episode): ``run`` (0..n_runs-1 within its condition), ``episode``, the
+    metrics, then the condition columns (``condition`` first).
+
+    ``client``: a ``dask.distributed.Client``; None uses
+    :func:`visrl.core.distributed.get_client` (``$VISRL_DASK_SCHEDULER``, else in-process).
+    The runs are cut into chunks of ``chunk_runs`` runs of one condition (default: about four
+    chunks per worker; in-process without ``chunk_runs``: one chunk per task, i.e. one batch)
+    and the chunks' results are assembled in canonical order (task groups in order of first
+    appearance, then condition, then run), bit-identical to one in-process batch. Recorded
+    trajectories are sorted by condition, run, episode and step. ``seconds`` is the sweep's
+    wall time; ``camera_calls`` depends on the chunking (each process has its own memo).
     """
     if isinstance(conditions, RoomCondition):
         conditions = [conditions]
@@ -115,12 +132,18 @@ def run_conditions(
     check_int("seed", seed, min_value=0)
     check_bool("cache", cache)
     check_bool("return_q", return_q)
+    if chunk_runs is not None:
+        check_int("chunk_runs", chunk_runs, min_value=1)
     resolved = [c.resolved() for c in conditions]
     kwargs = dict(
         camera=camera, width=width, height=height, fov_deg=fov_deg, return_q=return_q,
         snapshot_episodes=tuple(int(e) for e in snapshot_episodes), record_runs=tuple(int(r) for r in record_runs),
         record_episodes=tuple(int(e) for e in record_episodes),
     )
+    for e in kwargs["snapshot_episodes"]:
+        check_int("snapshot_episodes", e, min_value=0, max_value=max(c.n_episodes for c in resolved))
+    for r in kwargs["record_runs"]:
+        check_int("record_runs", r, min_value=0, max_value=n_runs - 1)
     path = None
     if cache:
         params = {"conditions": [asdict(c) for c in resolved], "n_runs": n_runs, "seed": seed, **kwargs}
@@ -130,13 +153,70 @@ def run_conditions(
                 res = pickle.load(fh)
             res.from_cache = True
             return res
-    out = train(resolved, n_runs, seed, **kwargs)
-    res = ExperimentResult(**{f.name: getattr(out, f.name) for f in fields(RoomTrainResult)})
+    res = _run_room_chunks(resolved, n_runs, seed, kwargs, resolve_client(client), chunk_runs)
     if path is not None:
         with atomic_path(path) as tmp:
             with open(tmp, "wb") as fh:
                 pickle.dump(res, fh, protocol=pickle.HIGHEST_PROTOCOL)
     return res
+
+
+def _run_room_chunks(resolved, n_runs, seed, kwargs, client, chunk_runs) -> ExperimentResult:
+    """Cut the sweep into chunks, run them (in-process or on ``client``) and assemble the result."""
+    keyed = [replace(c, seed_key=i if c.seed_key is None else c.seed_key) for i, c in enumerate(resolved)]
+    groups: dict[str, list[int]] = {}
+    for i, c in enumerate(resolved):
+        groups.setdefault(c.task, []).append(i)
+    if client is None and chunk_runs is None:  # one batch per task, as train() itself does
+        chunks = [([keyed[i] for i in idx], idx, n_runs, seed, None, kwargs) for idx in groups.values()]
+    else:
+        ranges = run_chunks_of(n_runs, chunk_runs, len(resolved), n_workers(client))
+        chunks = [([keyed[i]], [i], n_runs, seed, list(r), kwargs) for idx in groups.values() for i in idx for r in ranges]
+    units = [len(ids) * (n_runs if r is None else len(r)) for _, ids, _, _, r, _ in chunks]
+    t0 = time.perf_counter()
+    parts = map_chunks(train_chunk, chunks, client=client, desc="room runs", units=units, unit="runs",
+                       steps_of=lambda p: p["agent_steps"])
+    seconds = time.perf_counter() - t0
+    res = ExperimentResult(frame=pd.concat([p["frame"] for p in parts], ignore_index=True), conditions=resolved,
+                           seconds=seconds)
+    for p in parts:
+        res.agent_steps += p["agent_steps"]
+        res.camera_calls += p["camera_calls"]
+    for i in range(len(resolved)):
+        mine = [p for p in parts if i in p["q"] or i in p["snapshots"]]
+        if kwargs["return_q"]:
+            res.q[i] = np.concatenate([p["q"][i] for p in mine])
+        if kwargs["snapshot_episodes"]:
+            res.snapshots[i] = {e: np.concatenate([p["snapshots"][i][e] for p in mine]) for e in mine[0]["snapshots"][i]}
+    trajs = [p["trajectories"] for p in parts if p["trajectories"] is not None]
+    if trajs:
+        t = pd.concat(trajs, ignore_index=True)
+        res.trajectories = t.sort_values(["condition", "run", "episode", "step"], kind="stable", ignore_index=True)
+    return res
+
+
+def train_chunk(conditions, cond_ids, n_runs, seed, run_ids, kwargs) -> dict:
+    """One chunk of :func:`run_conditions`: ``conditions`` (with their seed keys set) trained for
+    ``run_ids`` of ``n_runs`` (None: all), relabelled with their positions ``cond_ids`` in the
+    sweep. Module-level and pure so Dask workers can import and rerun it."""
+    kw = dict(kwargs)
+    if run_ids is not None:
+        kw["record_runs"] = tuple(r for r in kw["record_runs"] if r in run_ids)
+    max_ep = max(c.n_episodes for c in conditions)
+    kw["snapshot_episodes"] = tuple(e for e in kw["snapshot_episodes"] if e <= max_ep)
+    out = train(conditions, n_runs, seed, run_ids=run_ids, **kw)
+    ids = np.asarray(cond_ids, dtype=np.int64)
+    frame = out.frame
+    frame["condition"] = ids[frame["condition"].to_numpy()]
+    traj = out.trajectories
+    if traj is not None:
+        traj["condition"] = ids[traj["condition"].to_numpy()]
+    snaps = {int(ids[k]): v for k, v in out.snapshots.items()}
+    if kwargs["snapshot_episodes"]:
+        for i in ids:
+            snaps.setdefault(int(i), {})
+    return {"frame": frame, "q": {int(ids[k]): v for k, v in out.q.items()}, "snapshots": snaps, "trajectories": traj,
+            "agent_steps": out.agent_steps, "camera_calls": out.camera_calls}
 
 
 def _condition_cols(df: pd.DataFrame) -> list[str]:

@@ -305,6 +305,7 @@ def train(
     record_episodes: Sequence[int] = (),
     counts_cache: bool = True,
     camera_factory=None,
+    run_ids: Sequence[int] | None = None,
 ) -> RoomTrainResult:
     """Train ``n_runs`` independent seeded runs of every condition (see module docstring).
 
@@ -316,6 +317,9 @@ def train(
     Q-tables after that many completed episodes (0 = the initial zeros).
     ``record_runs`` x ``record_episodes``: steps recorded in ``result.trajectories``.
     Learning is Q-learning (the learner's SARSA mode is not used by the room studies).
+    ``run_ids``: train only these runs of the ``n_runs`` (default all), each with its own stream
+    ``run_seed_sequences(seed, n_runs, key)[i]``, so a sweep can be cut into chunks; the
+    frame's ``run`` column holds the ids, ``q`` and snapshots have one row per listed run.
     """
     if isinstance(conditions, RoomCondition):
         conditions = [conditions]
@@ -336,6 +340,9 @@ def train(
         raise ValueError(f"camera_factory must be None or a callable (task, width, height, fov_deg) -> camera; got {camera_factory!r}")
     resolved = [c.resolved() for c in conditions]
     keys = [i if c.seed_key is None else c.seed_key for i, c in enumerate(resolved)]
+    ids = np.arange(n_runs) if run_ids is None else np.array([check_int("run_ids", r, min_value=0, max_value=n_runs - 1) for r in run_ids], dtype=np.int64)
+    if ids.size == 0 or np.unique(ids).size != ids.size:
+        raise ValueError(f"run_ids must list distinct runs in [0, {n_runs - 1}]; got {run_ids!r}")
     for e in snapshot_episodes:
         check_int("snapshot_episodes", e, min_value=0, max_value=max(c.n_episodes for c in resolved))
     for r in record_runs:
@@ -351,8 +358,9 @@ def train(
         groups.setdefault(_group_key(c), []).append(i)
     for task, idx in groups.items():
         f, tr, steps, calls = _train_group(
-            [resolved[i] for i in idx], idx, [keys[i] for i in idx], n_runs, seed, camera, width, height, fov_deg,
-            return_q, snapshot_episodes, record_runs, record_episodes, counts_cache, result, camera_factory,
+            [resolved[i] for i in idx], idx, [keys[i] for i in idx], ids.size, seed, camera, width, height, fov_deg,
+            return_q, snapshot_episodes, [j for j, r in enumerate(ids) if r in record_runs], record_episodes, counts_cache, result,
+            camera_factory, (n_runs, ids),
         )
         frames += f
         trajs += tr
@@ -362,10 +370,14 @@ def train(
     result.frame = pd.concat(frames, ignore_index=True)
     if trajs:
         result.trajectories = pd.concat(trajs, ignore_index=True)
+    if run_ids is not None:  # local slot -> run id
+        result.frame["run"] = ids[result.frame["run"].to_numpy()]
+        if result.trajectories is not None:
+            result.trajectories["run"] = ids[result.trajectories["run"].to_numpy()]
     return result
 
 
-def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height, fov_deg, return_q, snapshot_episodes, record_runs, record_episodes, use_cache, result, camera_factory=None):
+def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height, fov_deg, return_q, snapshot_episodes, record_runs, record_episodes, use_cache, result, camera_factory=None, run_subset=None):
     from visrl.room import tasks as room
 
     task = room.get_task(conds[0].task)
@@ -384,7 +396,8 @@ def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height
     slot_run = np.tile(np.arange(n_runs), n_c)
     agent_ss, env_ss = [], []
     for k in keys:
-        for ss in run_seed_sequences(seed, n_runs, condition=k):
+        seqs = run_seed_sequences(seed, n_runs if run_subset is None else run_subset[0], condition=k)
+        for ss in seqs if run_subset is None else [seqs[r] for r in run_subset[1]]:
             a, e = split_run_seed(ss)
             agent_ss.append(a)
             env_ss.append(e)

@@ -1,0 +1,177 @@
+"""Sweeps on a Dask cluster: the client, chunked runs, and the ``dask.*`` bench.
+
+The room and gridworld ``run_conditions`` cut their runs into chunks (one condition x a range
+of run indices). Run ``i`` of a condition always draws from
+``run_seed_sequences(seed, n_runs, seed_key)[i]`` and runs do not interact, so a chunk computes
+exactly the numbers the same runs get in one in-process batch: the gathered frames are
+bit-identical whatever the chunk size or the number of workers.
+
+- :func:`get_client`: the client to use when a caller passes none. ``address`` (or the
+  environment variable ``VISRL_DASK_SCHEDULER``) is a scheduler address such as
+  ``tcp://10.0.0.5:8786``; ``"local"`` starts a ``LocalCluster`` with one single-threaded worker
+  process per core and prints its dashboard address. Unset or empty: None, i.e. in-process
+  (no cluster is ever started unless asked). An unreachable scheduler raises a ``ValueError``
+  naming the address within a few seconds.
+- :func:`map_chunks`: run a pure, importable function over chunk arguments, in-process or on
+  the client (``retries=2``: a chunk whose worker died is recomputed), with a progress bar;
+  results are returned in chunk order only once every chunk is done (nothing half-assembled).
+- :func:`run_chunks_of`: the canonical chunks of ``n_runs`` runs.
+- :func:`bench`: ``dask.speedup_2_workers`` on a fixed room workload.
+
+dask is imported inside the functions that need it (a heavy optional import: the
+in-process path never loads it).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+
+from visrl.core.progress import progress_bar
+from visrl.core.validation import check_int
+
+#: environment variable read by :func:`get_client` (papermill and batch runs set it)
+SCHEDULER_ENV = "VISRL_DASK_SCHEDULER"
+#: retries of a failed chunk (a lost worker, an exception)
+RETRIES = 2
+_CLIENTS: dict = {}
+
+
+def get_client(address: str | None = None, timeout: str = "5s"):
+    """The ``dask.distributed.Client`` for ``address`` (default: ``$VISRL_DASK_SCHEDULER``), or None.
+
+    One client per address per process is kept and reused. ``"local"``: a ``LocalCluster``
+    (processes, one thread each, ``os.cpu_count()`` workers), its dashboard printed on stderr.
+    """
+    if address is None:
+        address = os.environ.get(SCHEDULER_ENV, "")
+    address = str(address).strip()
+    if not address:
+        return None
+    client = _CLIENTS.get(address)
+    if client is not None and client.status == "running":
+        return client
+    from distributed import Client, LocalCluster  # deferred: heavy optional import
+
+    if address == "local":
+        cluster = LocalCluster(n_workers=os.cpu_count() or 1, threads_per_worker=1, processes=True)
+        client = Client(cluster)
+        print(f"visrl: Dask LocalCluster with {len(cluster.workers)} workers, dashboard {client.dashboard_link}", file=sys.stderr)
+    else:
+        try:
+            client = Client(address, timeout=timeout)
+        except (OSError, TimeoutError) as exc:
+            raise ValueError(f"Dask scheduler {address!r} is unreachable (waited {timeout}): {exc}. Check the address "
+                             f"(argument or ${SCHEDULER_ENV}), or unset it to run in-process.") from None
+    _CLIENTS[address] = client
+    return client
+
+
+def resolve_client(client):
+    """``client`` if given, else :func:`get_client` (the environment's scheduler, or None)."""
+    return client if client is not None else get_client()
+
+
+def run_chunks_of(n_runs: int, chunk_runs: int | None, n_conditions: int = 1, n_workers: int = 1) -> list[range]:
+    """Run-index ranges of one condition: ``chunk_runs`` runs each (the last may be shorter).
+
+    ``chunk_runs=None``: about four chunks per worker over the whole sweep, at most ``n_runs``.
+    """
+    check_int("n_runs", n_runs, min_value=1)
+    if chunk_runs is None:
+        chunk_runs = max(1, min(n_runs, math.ceil(n_runs * n_conditions / (4 * max(n_workers, 1)))))
+    check_int("chunk_runs", chunk_runs, min_value=1)
+    return [range(lo, min(lo + chunk_runs, n_runs)) for lo in range(0, n_runs, chunk_runs)]
+
+
+def n_workers(client) -> int:
+    """Workers of the client's cluster (1 without a client)."""
+    if client is None:
+        return 1
+    return max(1, len(client.scheduler_info().get("workers", {})))
+
+
+def map_chunks(fn: Callable, chunks: Sequence[tuple], *, client=None, desc: str = "", units: Sequence[int] | None = None,
+               unit: str = "runs", steps_of: Callable | None = None) -> list:
+    """``[fn(*args) for args in chunks]``, in-process or on ``client``, with a progress bar.
+
+    ``fn`` must be a module-level function (workers import it). The bar counts ``units[i]``
+    (e.g. runs) per finished chunk and shows agent-steps/s from ``steps_of(result)``. On a
+    client each chunk is submitted with ``retries=2``; the first chunk that still fails cancels
+    the others and raises. Results come back in chunk order.
+    """
+    units = list(units) if units is not None else [1] * len(chunks)
+    t0 = time.perf_counter()
+    done_steps = 0
+    results: list = [None] * len(chunks)
+    with progress_bar(sum(units), desc, unit) as bar:
+
+        def tick(i, res):
+            nonlocal done_steps
+            bar.update(units[i])
+            if steps_of is not None:
+                done_steps += int(steps_of(res))
+                bar.set_postfix({"agent-steps/s": f"{done_steps / max(time.perf_counter() - t0, 1e-9):,.0f}"}, refresh=False)
+
+        if client is None:
+            for i, args in enumerate(chunks):
+                results[i] = fn(*args)
+                tick(i, results[i])
+            return results
+        from distributed import as_completed  # deferred: heavy optional import
+
+        futures = [client.submit(fn, *args, retries=RETRIES, pure=False) for args in chunks]
+        index = {f.key: i for i, f in enumerate(futures)}
+        try:
+            for fut, res in as_completed(futures, with_results=True):
+                results[index[fut.key]] = res
+                tick(index[fut.key], res)
+        except BaseException:
+            client.cancel(futures)
+            raise
+    return results
+
+
+def bench(quick: bool) -> dict[str, float]:
+    """``dask.*`` for ``python -m visrl.bench``: a fixed room workload in-process and on a
+    ``LocalCluster`` of 2 single-threaded worker processes (cluster start-up and worker imports
+    excluded; each worker's camera memo starts cold, as the in-process one does).
+
+    Workload: two goals, random starts, extended actions, ray-cast camera 800 x 600, 16 runs
+    (quick: 8) of the first 20 episodes (quick: 4) of the 500-episode schedule, in chunks of half
+    the runs. ``dask.speedup_2_workers`` = in-process seconds / cluster seconds.
+    """
+    from distributed import Client, LocalCluster  # deferred: heavy optional import
+
+    from visrl.analysis.experiments import run_conditions
+    from visrl.room.engine import RoomCondition, clear_counts_caches
+
+    n_runs, n_ep = (8, 4) if quick else (16, 20)
+    cond = RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=n_ep, epsilon_every=50)
+    clear_counts_caches()
+    t0 = time.perf_counter()
+    ref = run_conditions(cond, n_runs, 0)
+    t_in = time.perf_counter() - t0
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, Client(cluster) as client:
+        client.run(_warm_worker)
+        t0 = time.perf_counter()
+        res = run_conditions(cond, n_runs, 0, client=client, chunk_runs=n_runs // 2)
+        t_dask = time.perf_counter() - t0
+    same = res.frame.equals(ref.frame)
+    return {
+        "dask.seconds_in_process": t_in,
+        "dask.seconds_2_workers": t_dask,
+        "dask.speedup_2_workers": t_in / t_dask,
+        "dask.agent_steps": float(ref.agent_steps),
+        "dask.frames_identical": float(same),
+    }
+
+
+def _warm_worker() -> None:
+    """Import the room engine on a worker (not timed by the bench) and empty its camera memo."""
+    from visrl.room.engine import clear_counts_caches
+
+    clear_counts_caches()
