@@ -313,19 +313,19 @@ def test_mixed_world_batch_equals_separate_runs():
     # baseline and extended actions, vision and absolute states, different episode counts
     conds = [
         Condition("vis", GridWorldParams(max_steps=300), alpha=0.5, epsilon=0.8, n_episodes=4),
-        Condition("abs-ext", GridWorldParams(state="absolute", actions="extended", max_steps=200), n_episodes=6, key=7),
+        Condition("abs-ext", GridWorldParams(state="absolute", actions="extended", max_steps=200), n_episodes=6, seed_key=7),
         Condition("one", GridWorldParams(size=12, task="one_goal", start="random"), gamma=0.5, n_episodes=3,
                   columns={"study": "x"}),
     ]
     res = run_conditions(conds, 2, seed=4, count_visits=True)
     for ci, c in enumerate(conds):
-        key = ci if c.key is None else c.key
+        key = ci if c.seed_key is None else c.seed_key
         alone = run_gridworld(c.params, c.n_episodes, seed_seqs=run_seed_sequences(4, 2, key), alpha=c.alpha,
                               gamma=c.gamma, epsilon=c.epsilon, count_visits=True)
         runs = res.runs_of(c.name)
         assert len(runs) == 2
         for j, run in enumerate(runs):
-            got = res.frame[res.frame.run == run][["episode", "steps", "return", "sum_abs_dq", "n_states"]]
+            got = res.frame[(res.frame.condition == c.name) & (res.frame.run == j)][["episode", "steps", "return", "sum_abs_dq", "n_states"]]
             exp = alone.frame[alone.frame.run == j][["episode", "steps", "return", "sum_abs_dq", "n_states"]]
             np.testing.assert_array_equal(got.to_numpy(), exp.to_numpy())
             np.testing.assert_array_equal(res.q_table(run), alone.q_table(j))

@@ -28,6 +28,7 @@ import pandas as pd
 
 from visrl.gridworld.world import GridWorld, GridWorldParams, env_rng
 from visrl.learning.learner import METHODS, UNSEEN_RULES, BatchedQLearner, EpisodeLog, per_run_probabilities
+from visrl.core.distributed import map_chunks, n_workers, resolve_client, run_chunks_of
 from visrl.core.seeding import run_seed_sequences, split_run_seed
 from visrl.core.validation import check_bool, check_choice, check_int, check_probability
 
@@ -48,8 +49,8 @@ class Condition:
     """Probability of the greedy action (0 = uniform random policy)."""
     n_episodes: int = 500
     """Episodes per run."""
-    key: int | None = None
-    """Seed key: runs use ``run_seed_sequences(seed, n_runs, condition=key)``; None = position in the list."""
+    seed_key: int | None = None
+    """Seed key: runs use ``run_seed_sequences(seed, n_runs, condition=seed_key)``; None = position in the list."""
     columns: dict = field(default_factory=dict)
     """Extra constant columns for the frame (study labels and the like)."""
 
@@ -87,6 +88,8 @@ class GridworldResult:
     """(n_runs, n_snapshots, total states) whether the state had been observed by then."""
     trajectories: list[list[tuple[int, int, float]]] | None = field(default=None, repr=False)
     """Per run, every step's (configuration of its world, action, reward) (trace=True; for tests)."""
+    run_condition: np.ndarray | None = None
+    """Condition name of every batch slot (run_conditions; slots are condition-major)."""
 
     @property
     def world(self) -> GridWorld:
@@ -100,7 +103,9 @@ class GridworldResult:
         return slice(int(self.state_offset[k]), int(self.state_offset[k + 1]))
 
     def runs_of(self, condition: str) -> np.ndarray:
-        """Run indices of a condition."""
+        """Batch slots of a condition's runs, in run order (the index the per-run methods take)."""
+        if self.run_condition is not None:
+            return np.flatnonzero(self.run_condition == condition)
         return np.unique(self.frame.loc[self.frame["condition"] == condition, "run"].to_numpy())
 
     def world_of(self, run: int) -> GridWorld:
@@ -384,7 +389,7 @@ def run_gridworld(
 def run_conditions(
     conditions: Sequence[Condition],
     n_runs: int,
-    seed: int,
+    seed: int = 0,
     *,
     method: str = "q",
     unseen: str = "greedy",
@@ -392,27 +397,77 @@ def run_conditions(
     count_visits: bool = False,
     trace: bool = False,
     count_undo: bool = False,
+    client=None,
+    chunk_runs: int | None = None,
 ) -> GridworldResult:
     """Run ``n_runs`` seeded runs of every condition, all in one batch (worlds may differ).
 
-    Putting a whole study in one batch means its wall time is set by its slowest run, not
-    by the sum over conditions. Run ``i`` of a condition uses
-    ``run_seed_sequences(seed, n_runs, condition=key)[i]``, so a condition's numbers do
-    not depend on which other conditions share the batch. The frame gets the columns
-    ``condition`` (the name), ``rep`` (run number within the condition) and the
-    condition's ``columns``. ``count_undo=True`` adds ``undo_moves``: steps per episode
-    that undo the previous translation (forward after backward, strafe left after strafe
-    right, and the reverse), the thesis' "shuttling" in front of a goal.
+    The convention shared with :func:`visrl.analysis.experiments.run_conditions`: arguments
+    ``(conditions, n_runs, seed=0, *, ..., client=None, chunk_runs=None)``; run ``i`` of a
+    condition with seed key ``k`` (its ``seed_key``, default its position in the list) uses
+    ``run_seed_sequences(seed, n_runs, k)[i]``, so a condition's numbers do not depend on which
+    other conditions share the batch; the frame has one row per (condition, run, episode):
+    ``run`` (0..n_runs-1 within its condition), ``episode``, the metrics, then the condition
+    columns (world, learning parameters, ``condition`` = the name, the condition's
+    ``columns``). The result's per-run arrays (``Q``, ``q_table(slot)``, ...) are indexed by
+    batch slot, condition-major: ``runs_of(name)[i]`` is the slot of run ``i``.
+
+    Putting a whole study in one batch means its wall time is set by its slowest run, not by
+    the sum over conditions: that is the in-process default. With a ``client`` (a
+    ``dask.distributed.Client``; None uses :func:`visrl.core.distributed.get_client`, i.e.
+    ``$VISRL_DASK_SCHEDULER`` or in-process) or ``chunk_runs``, the runs are cut into chunks
+    (one condition x ``chunk_runs`` runs) and assembled in canonical order: bit-identical.
+    ``count_undo=True`` adds ``undo_moves``: steps per episode that undo the previous
+    translation (forward after backward, strafe left after strafe right, and the reverse), the
+    thesis' "shuttling" in front of a goal.
     """
     check_bool("count_undo", count_undo)
     n_runs = check_int("n_runs", n_runs, min_value=1)
     check_int("seed", seed, min_value=0)
     _check_options(method, unseen, count_visits, trace)
+    if chunk_runs is not None:
+        check_int("chunk_runs", chunk_runs, min_value=1)
+    conditions = list(conditions)
     if not conditions:
         raise ValueError("conditions must hold at least one Condition; got none")
     names = [c.name for c in conditions]
     if len(set(names)) != len(names):
         raise ValueError(f"conditions must have distinct names; got {names}")
+    for c in conditions:
+        check_int("n_episodes", c.n_episodes, min_value=1)
+        for name in ("alpha", "gamma", "epsilon"):
+            check_probability(name, getattr(c, name))
+    keys = [i if c.seed_key is None else check_int("seed_key", c.seed_key, min_value=0) for i, c in enumerate(conditions)]
+    if len(set(keys)) != len(keys):
+        raise ValueError(f"conditions must have distinct seed keys; got {keys}")
+    if snapshot_every is not None:
+        check_int("snapshot_every", snapshot_every, min_value=1, max_value=max(c.n_episodes for c in conditions))
+    extra = sorted({k for c in conditions for k in c.columns})
+    options = (method, unseen, snapshot_every, count_visits, trace, count_undo, extra)
+    client = resolve_client(client)
+    if client is None and chunk_runs is None:
+        chunks = [(conditions, keys, n_runs, seed, None, options)]
+    else:
+        ranges = run_chunks_of(n_runs, chunk_runs, len(conditions), n_workers(client))
+        chunks = [([c], [k], n_runs, seed, list(r), options) for c, k in zip(conditions, keys) for r in ranges]
+    units = [len(ch[0]) * (n_runs if ch[4] is None else len(ch[4])) for ch in chunks]
+    parts = map_chunks(gridworld_chunk, chunks, client=client, desc="gridworld runs", units=units, unit="runs",
+                       steps_of=lambda p: p["agent_steps"])
+    if len(parts) == 1 and chunks[0][4] is None:
+        res = parts[0]["result"]
+    else:
+        res = _assemble_gridworld(conditions, n_runs, snapshot_every, chunks, parts)
+    res.run_condition = np.repeat(np.array(names, dtype=object), n_runs)
+    return res
+
+
+def gridworld_chunk(conditions, keys, n_runs, seed, run_ids, options) -> dict:
+    """One chunk of :func:`run_conditions`: ``run_ids`` of ``n_runs`` (None: all) of every listed
+    condition in one batch. Module-level and pure so Dask workers can import and rerun it;
+    returns the frame (``run`` = run within its condition) and the batch's per-slot arrays."""
+    method, unseen, snapshot_every, count_visits, trace, count_undo, extra = options
+    ids = np.arange(n_runs) if run_ids is None else np.asarray(run_ids, dtype=np.int64)
+    m = ids.size
     worlds: list[GridWorld] = []
     index: dict = {}
     world_of_cond = []
@@ -422,29 +477,82 @@ def run_conditions(
             index[wkey] = len(worlds)
             worlds.append(GridWorld(c.params))
         world_of_cond.append(index[wkey])
-        check_int("n_episodes", c.n_episodes, min_value=1)
-        for name in ("alpha", "gamma", "epsilon"):
-            check_probability(name, getattr(c, name))
-    keys = [i if c.key is None else check_int("key", c.key, min_value=0) for i, c in enumerate(conditions)]
-    if len(set(keys)) != len(keys):
-        raise ValueError(f"conditions must have distinct seed keys; got {keys}")
-    rep = np.tile(np.arange(n_runs), len(conditions))
-    ci = np.repeat(np.arange(len(conditions)), n_runs)
-    seed_seqs = [ss for k in keys for ss in run_seed_sequences(seed, n_runs, k)]
+    rep = np.tile(ids, len(conditions))
+    ci = np.repeat(np.arange(len(conditions)), m)
+    seed_seqs = []
+    for k in keys:
+        seqs = run_seed_sequences(seed, n_runs, k)
+        seed_seqs += [seqs[r] for r in ids]
     world_of_run = np.array(world_of_cond)[ci]
     n_eps_run = np.array([c.n_episodes for c in conditions])[ci]
-    if snapshot_every is not None:
-        check_int("snapshot_every", snapshot_every, min_value=1, max_value=int(n_eps_run.max()))
     alpha_r = np.array([c.alpha for c in conditions], dtype=float)[ci]
     gamma_r = np.array([c.gamma for c in conditions], dtype=float)[ci]
     eps_r = np.array([c.epsilon for c in conditions], dtype=float)[ci]
     batch = _run_batch(worlds, world_of_run, n_eps_run, seed_seqs, alpha_r, gamma_r, eps_r, method, unseen,
                        snapshot_every, count_visits, trace, count_undo)
-    cols = {"condition": np.array(names)[ci], "rep": rep}
-    extra = sorted({k for c in conditions for k in c.columns})
+    cols = {"condition": np.array([c.name for c in conditions])[ci]}
     for k in extra:
         cols[k] = np.array([c.columns.get(k) for c in conditions], dtype=object)[ci]
-    return _finish(worlds, world_of_run, n_eps_run, cols, method, alpha_r, gamma_r, eps_r, batch, snapshot_every)
+    res = _finish(worlds, world_of_run, n_eps_run, cols, method, alpha_r, gamma_r, eps_r, batch, snapshot_every)
+    res.frame["run"] = rep[res.frame["run"].to_numpy()]  # slot -> run within its condition
+    return {"result": res, "agent_steps": int(res.frame["steps"].sum())}
+
+
+def _assemble_gridworld(conditions, n_runs, snapshot_every, chunks, parts) -> GridworldResult:
+    """Lay chunk results side by side as one batch of every condition would have (condition-major slots)."""
+    worlds: list[GridWorld] = []
+    index: dict = {}
+    world_of_cond = []
+    for c in conditions:
+        wkey = repr(c.params)
+        if wkey not in index:
+            index[wkey] = len(worlds)
+            worlds.append(GridWorld(c.params))
+        world_of_cond.append(index[wkey])
+    pos = {c.name: i for i, c in enumerate(conditions)}
+    n = len(conditions) * n_runs
+    world_of_run = np.repeat(np.array(world_of_cond), n_runs)
+    st_off = np.cumsum([0] + [w.n_states for w in worlds])
+    cfg_off = np.cumsum([0] + [w.n_configs for w in worlds])
+    n_act = max(w.n_actions for w in worlds)
+    first = parts[0]["result"]
+    Q = np.zeros((n, int(st_off[-1]), n_act), dtype=first.Q.dtype)
+    seen = np.zeros((n, int(st_off[-1])), dtype=bool)
+    visits = None if first.config_visits is None else np.zeros((n, int(cfg_off[-1])), dtype=first.config_visits.dtype)
+    snaps = snap_seen = None
+    if snapshot_every is not None:
+        n_snap = max(c.n_episodes for c in conditions) // snapshot_every
+        snaps = np.zeros((n, n_snap, int(st_off[-1])), dtype=first.snapshots.dtype)
+        snap_seen = np.zeros((n, n_snap, int(st_off[-1])), dtype=bool)
+    traj = None if first.trajectories is None else [None] * n
+    for (conds, _, _, _, ids, _), part in zip(chunks, parts):
+        r = part["result"]
+        i = pos[conds[0].name]
+        k = world_of_cond[i]
+        w = worlds[k]
+        slots = i * n_runs + np.asarray(ids)
+        st = slice(int(st_off[k]), int(st_off[k + 1]))
+        Q[slots, st, : w.n_actions] = r.Q
+        seen[slots, st] = r.seen
+        if visits is not None:
+            visits[slots, int(cfg_off[k]) : int(cfg_off[k + 1])] = r.config_visits
+        if snaps is not None:
+            snaps[slots, : r.snapshots.shape[1], st] = r.snapshots
+            snap_seen[slots, : r.snapshots.shape[1], st] = r.snapshot_seen
+        if traj is not None:
+            for s, t in zip(slots, r.trajectories):
+                traj[s] = t
+    frame = pd.concat([p["result"].frame for p in parts], ignore_index=True)
+    for col in sorted({k for c in conditions for k in c.columns}):
+        # a chunk whose conditions lack a column holds only None (object); infer the dtype over all
+        # rows again, as one batch's frame does
+        frame[col] = frame[col].to_numpy(dtype=object)
+    res = GridworldResult(frame=frame, worlds=worlds, world_of_run=world_of_run, state_offset=st_off,
+                          config_offset=cfg_off, Q=Q, seen=seen, config_visits=visits, trajectories=traj)
+    if snapshot_every is not None:
+        res.snapshot_episodes = snapshot_every * np.arange(1, snaps.shape[1] + 1)
+        res.snapshots, res.snapshot_seen = snaps, snap_seen
+    return res
 
 
 def episode_blocks(frame: pd.DataFrame, block: int = 20, value: str = "steps", by: Sequence[str] = ()) -> pd.DataFrame:
@@ -455,8 +563,9 @@ def episode_blocks(frame: pd.DataFrame, block: int = 20, value: str = "steps", b
     """
     check_int("block", block, min_value=1)
     df = frame.assign(block=frame["episode"] // block)
-    keys = list(by) + ["run", "block"]
-    out = df.groupby(keys, sort=True)[value].mean().reset_index()
+    hidden = [c for c in _run_keys(frame)[:-1] if c not in by]  # a run is (condition, run)
+    keys = list(by) + hidden + ["run", "block"]
+    out = df.groupby(keys, sort=True)[value].mean().reset_index().drop(columns=hidden)
     out["episode_end"] = (out["block"] + 1) * block
     return out
 
@@ -464,8 +573,13 @@ def episode_blocks(frame: pd.DataFrame, block: int = 20, value: str = "steps", b
 def last_episodes(frame: pd.DataFrame, n_last: int) -> pd.DataFrame:
     """Rows of each run's last ``n_last`` episodes."""
     check_int("n_last", n_last, min_value=1)
-    last = frame.groupby("run")["episode"].transform("max")
+    last = frame.groupby(_run_keys(frame))["episode"].transform("max")
     return frame[frame["episode"] > last - n_last]
+
+
+def _run_keys(frame: pd.DataFrame) -> list[str]:
+    """Columns that identify one run: ``run`` is numbered within its condition (run_conditions)."""
+    return ["condition", "run"] if "condition" in frame.columns else ["run"]
 
 
 def performance(frame: pd.DataFrame, first_episode: int, value: str = "steps", by: Sequence[str] = ("condition",)) -> pd.DataFrame:
@@ -473,7 +587,9 @@ def performance(frame: pd.DataFrame, first_episode: int, value: str = "steps", b
     check_int("first_episode", first_episode, min_value=0)
     sub = frame[frame["episode"] >= first_episode]
     keep = [c for c in by if c in sub.columns]
-    return sub.groupby(keep + ["run"], sort=False)[value].mean().rename("perf").reset_index()
+    hidden = [c for c in _run_keys(sub)[:-1] if c not in keep]  # a run is (condition, run)
+    out = sub.groupby(keep + hidden + ["run"], sort=False)[value].mean().rename("perf").reset_index()
+    return out.drop(columns=hidden)
 
 
 def policy_change(result: GridworldResult, runs: Sequence[int], visited: int = 0) -> pd.DataFrame:
@@ -526,7 +642,8 @@ def steps_to_final(frame: pd.DataFrame, block: int = 20, tolerance: float = 0.1)
     run's last block. Columns: run, episodes_to_final, steps_to_final.
     """
     rows = []
-    for run, g in frame.groupby("run", sort=False):
+    for _, g in frame.groupby(_run_keys(frame), sort=False):
+        run = g["run"].iloc[0]
         steps = g["steps"].to_numpy()
         nb = len(steps) // block
         if nb == 0:

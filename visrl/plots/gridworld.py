@@ -52,7 +52,7 @@ def plot_last_episodes_box(frame: pd.DataFrame, n_last: int, x: str = "condition
 
     A black diamond with error bar marks the mean over runs of the runs' means and its 95% CI.
     """
-    last = frame.groupby("run")["episode"].transform("max")
+    last = frame.groupby(["condition", "run"] if "condition" in frame else ["run"])["episode"].transform("max")
     sub = frame[frame["episode"] > last - n_last]
     order = list(order) if order is not None else list(dict.fromkeys(sub[x]))
     if ax is None:
