@@ -26,6 +26,7 @@ SECTIONS = {
     "camera": "visrl.vision.cameras.bench",
     "room": "visrl.room.engine",
     "noisy_camera": "visrl.vision.noisy_camera",
+    "dask": "visrl.core.distributed",
 }
 
 
