@@ -91,3 +91,30 @@ def test_bad_input():
         run_conditions(RoomCondition(), 0)
     with pytest.raises(ValueError, match="cache must be True or False"):
         run_conditions(RoomCondition(), 1, cache="yes")
+
+
+def test_run_conditions_chunks_in_process_are_bit_identical():
+    # the room and gridworld run_conditions share one convention: (conditions, n_runs, seed, *, ..., client, chunk_runs)
+    grid = [
+        RoomCondition(task="one_goal", actions="extended", start="random", n_episodes=3, epsilon_every=1, max_steps=150),
+        RoomCondition(task="two_goal", actions="primitive", start="fixed", n_episodes=2, epsilon_every=1, max_steps=120, seed_key=9),
+        RoomCondition(task="one_goal", actions="primitive", start="fixed", n_episodes=4, epsilon_every=1, max_steps=100),
+    ]
+    kw = dict(width=W, height=H, return_q=True, snapshot_episodes=(0, 2, 4), record_runs=(0, 2), record_episodes=(1,))
+    ref = run_conditions(grid, 3, 5, **kw)
+    assert ref.frame.groupby("condition").run.unique().map(list).tolist() == [[0, 1, 2]] * 3
+    for chunk in (1, 2):
+        got = run_conditions(grid, 3, 5, chunk_runs=chunk, **kw)
+        pd.testing.assert_frame_equal(got.frame, ref.frame, check_exact=True)
+        pd.testing.assert_frame_equal(got.trajectories, ref.trajectories, check_exact=True)
+        for i in range(3):
+            np.testing.assert_array_equal(got.q[i], ref.q[i])
+            assert got.snapshots[i].keys() == ref.snapshots[i].keys()
+            for e in ref.snapshots[i]:
+                np.testing.assert_array_equal(got.snapshots[i][e], ref.snapshots[i][e])
+    # run i of a condition is the same run in a smaller sweep
+    alone = run_conditions(RoomCondition(**{**grid[1].__dict__, "seed_key": 9}), 3, 5, width=W, height=H)
+    sub = ref.frame[ref.frame.condition == 1].drop(columns="condition").reset_index(drop=True)
+    pd.testing.assert_frame_equal(alone.frame.drop(columns="condition"), sub, check_exact=True)
+    with pytest.raises(ValueError, match="chunk_runs"):
+        run_conditions(grid, 2, chunk_runs=0)

@@ -142,7 +142,8 @@ def bench(quick: bool) -> dict[str, float]:
 
     Workload: two goals, random starts, extended actions, ray-cast camera 800 x 600, 16 runs
     (quick: 8) of the first 20 episodes (quick: 4) of the 500-episode schedule, in chunks of half
-    the runs. ``dask.speedup_2_workers`` = in-process seconds / cluster seconds.
+    the runs. ``dask.speedup_2_workers`` = in-process seconds / cluster seconds (full mode: best
+    of two alternating rounds); ``dask.load_average_1min`` says how busy the machine was.
     """
     from distributed import Client, LocalCluster  # deferred: heavy optional import
 
@@ -151,22 +152,25 @@ def bench(quick: bool) -> dict[str, float]:
 
     n_runs, n_ep = (8, 4) if quick else (16, 20)
     cond = RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=n_ep, epsilon_every=50)
-    clear_counts_caches()
-    t0 = time.perf_counter()
-    ref = run_conditions(cond, n_runs, 0)
-    t_in = time.perf_counter() - t0
+    t_in, t_dask = [], []
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, Client(cluster) as client:
         client.run(_warm_worker)
-        t0 = time.perf_counter()
-        res = run_conditions(cond, n_runs, 0, client=client, chunk_runs=n_runs // 2)
-        t_dask = time.perf_counter() - t0
-    same = res.frame.equals(ref.frame)
+        for _ in range(1 if quick else 2):  # alternate, keep the best of each: the machines are shared
+            clear_counts_caches()
+            t0 = time.perf_counter()
+            ref = run_conditions(cond, n_runs, 0)
+            t_in.append(time.perf_counter() - t0)
+            client.run(_warm_worker)
+            t0 = time.perf_counter()
+            res = run_conditions(cond, n_runs, 0, client=client, chunk_runs=n_runs // 2)
+            t_dask.append(time.perf_counter() - t0)
     return {
-        "dask.seconds_in_process": t_in,
-        "dask.seconds_2_workers": t_dask,
-        "dask.speedup_2_workers": t_in / t_dask,
+        "dask.seconds_in_process": min(t_in),
+        "dask.seconds_2_workers": min(t_dask),
+        "dask.speedup_2_workers": min(t_in) / min(t_dask),
         "dask.agent_steps": float(ref.agent_steps),
-        "dask.frames_identical": float(same),
+        "dask.frames_identical": float(res.frame.equals(ref.frame)),
+        "dask.load_average_1min": os.getloadavg()[0],
     }
 
 

@@ -1,0 +1,149 @@
+"""Aggregate reporting of final performance over runs (Agarwal et al., 2021, "Deep Reinforcement
+Learning at the Edge of the Statistical Precipice"): interquartile means with stratified
+bootstrap intervals, and performance profiles with bootstrap bands.
+
+Input is a final-performance frame: one value per (condition, run), e.g. from
+:func:`visrl.analysis.experiments.final_performance`. The runs are the resampled units; a
+stratified bootstrap resamples runs with replacement *within* each stratum (a task, or a
+condition), so every resample keeps the design's runs per stratum.
+
+Built on ``scipy.stats.bootstrap`` (percentile intervals, one sample per stratum, its resamples
+drawn from a ``SeedSequence``): rliable 1.2 installs with this numpy but fails on import (its dependency arch
+does not import under pandas 3), so it is not used.
+
+- :func:`iqm`: interquartile mean (mean of the middle 50% of values, fractional ends weighted, as
+  ``scipy.stats.trim_mean(x, 0.25)`` for sizes divisible by 4);
+- :func:`iqm_table`: per group, the IQM over its runs (pooled over the strata) and its
+  stratified bootstrap interval;
+- :func:`performance_profiles`: per group and threshold tau, the fraction of runs with score
+  <= tau (lower is better: steps to goal), with a bootstrap band.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+from scipy import stats as _st
+
+from visrl.core.seeding import make_rng
+from visrl.core.validation import check_int, check_range
+
+
+def iqm(values, axis: int = -1) -> np.ndarray:
+    """Interquartile mean along ``axis``: the mean of the values between the 25th and 75th
+    percentiles, the boundary values counted with their fractional weight (rliable's definition
+    uses ``scipy.stats.trim_mean(x, 0.25)``, identical when the size is divisible by 4)."""
+    x = np.sort(np.asarray(values, dtype=float), axis=axis)
+    x = np.moveaxis(x, axis, -1)
+    n = x.shape[-1]
+    if n == 0:
+        return np.full(x.shape[:-1], np.nan)
+    # weight of sorted value i: overlap of [i, i+1) with [n/4, 3n/4), normalised by n/2
+    edges = np.arange(n + 1, dtype=float)
+    w = np.clip(np.minimum(edges[1:], 0.75 * n) - np.maximum(edges[:-1], 0.25 * n), 0.0, None)
+    return (x * w).sum(axis=-1) / w.sum()
+
+
+def _strata_indices(strata: np.ndarray) -> list[np.ndarray]:
+    _, inv = np.unique(strata, return_inverse=True)
+    return [np.flatnonzero(inv == k) for k in range(inv.max() + 1)]
+
+
+def stratified_bootstrap(values, strata, statistic, n_resamples: int = 2000, level: float = 0.95,
+                         seed_seq: np.random.SeedSequence | None = None) -> tuple[float, float, float]:
+    """(estimate, lower, upper): percentile interval of ``statistic(values)`` when runs are
+    resampled with replacement within each stratum (``strata``: one label per value).
+
+    ``scipy.stats.bootstrap`` with one sample per stratum (unpaired samples are resampled
+    independently, i.e. a stratified bootstrap); ``statistic(x, axis=-1)`` sees the strata
+    concatenated again.
+    """
+    check_int("n_resamples", n_resamples, min_value=1)
+    check_range("level", level, 0.0, 1.0, lo_open=True, hi_open=True)
+    v = np.asarray(values, dtype=float)
+    strata = np.asarray(strata)
+    if v.shape != strata.shape or v.ndim != 1:
+        raise ValueError(f"values and strata must be 1-d of equal length; got {v.shape} and {strata.shape}")
+    est = float(statistic(v))
+    if v.size < 2 or np.all(v == v[0]):
+        return (est, np.nan, np.nan)
+    samples = tuple(v[m] for m in _strata_indices(strata))
+
+    def pooled(*xs, axis=-1):
+        return statistic(np.concatenate(xs, axis=axis), axis=axis)
+
+    rng = make_rng(seed_seq if seed_seq is not None else np.random.SeedSequence(0))
+    res = _st.bootstrap(samples, pooled, n_resamples=n_resamples, confidence_level=level, method="percentile",
+                        vectorized=True, paired=False, rng=rng)
+    return (est, float(res.confidence_interval.low), float(res.confidence_interval.high))
+
+
+def iqm_table(final: pd.DataFrame, value: str = "steps", by: Sequence[str] = ("condition",),
+              strata: Sequence[str] = (), n_resamples: int = 2000, level: float = 0.95,
+              seed_seq: np.random.SeedSequence | None = None) -> pd.DataFrame:
+    """Per ``by`` group: IQM of ``value`` over its runs with a stratified bootstrap interval.
+
+    ``strata`` columns (e.g. ``["task"]`` when a group pools several tasks) define the strata
+    inside each group; without them the group's runs are one stratum (a plain bootstrap over
+    runs). Columns: by..., iqm, lo, hi, mean, n_runs. Each group gets its own stream spawned from
+    ``seed_seq`` (default ``SeedSequence(0)``), so adding a group does not move the others'.
+    """
+    by, strata = list(by), list(strata)
+    missing = [c for c in by + strata + [value] if c not in final.columns]
+    if missing:
+        raise ValueError(f"final must have the columns {missing} (one row per run, e.g. from final_performance)")
+    root = seed_seq if seed_seq is not None else np.random.SeedSequence(0)
+    rows = []
+    for gi, (key, g) in enumerate(final.groupby(by, sort=False)):
+        key = key if isinstance(key, tuple) else (key,)
+        v = g[value].to_numpy(dtype=float)
+        s = g[strata].astype(str).agg("|".join, axis=1).to_numpy() if strata else np.zeros(len(g))
+        ok = np.isfinite(v)
+        ss = np.random.SeedSequence(root.entropy, spawn_key=tuple(root.spawn_key) + (gi,))
+        m, lo, hi = stratified_bootstrap(v[ok], s[ok], iqm, n_resamples, level, ss)
+        rows.append((*key, m, lo, hi, float(v[ok].mean()) if ok.any() else np.nan, int(ok.sum())))
+    return pd.DataFrame(rows, columns=by + ["iqm", "lo", "hi", "mean", "n_runs"])
+
+
+def performance_profiles(final: pd.DataFrame, value: str = "steps", by: Sequence[str] = ("condition",),
+                         taus=None, n_resamples: int = 2000, level: float = 0.95,
+                         seed_seq: np.random.SeedSequence | None = None) -> pd.DataFrame:
+    """Performance profiles for a lower-is-better score: per ``by`` group and threshold ``tau``,
+    the fraction of runs with ``value <= tau``, with a bootstrap band over runs (percentile,
+    ``scipy.stats.bootstrap`` on the run indicators, resampled for all taus at once).
+
+    ``taus``: the thresholds (default 50 points spanning every group's values). Columns:
+    by..., tau, fraction, lo, hi, n_runs.
+    """
+    by = list(by)
+    missing = [c for c in by + [value] if c not in final.columns]
+    if missing:
+        raise ValueError(f"final must have the columns {missing} (one row per run, e.g. from final_performance)")
+    all_v = final[value].to_numpy(dtype=float)
+    all_v = all_v[np.isfinite(all_v)]
+    if taus is None:
+        if all_v.size == 0:
+            raise ValueError(f"final[{value!r}] holds no finite value")
+        taus = np.linspace(all_v.min(), all_v.max(), 50)
+    taus = np.asarray(taus, dtype=float).ravel()
+    root = seed_seq if seed_seq is not None else np.random.SeedSequence(0)
+    out = []
+    for gi, (key, g) in enumerate(final.groupby(by, sort=False)):
+        key = key if isinstance(key, tuple) else (key,)
+        v = g[value].to_numpy(dtype=float)
+        v = v[np.isfinite(v)]
+        below = (v[:, None] <= taus[None, :]).astype(float)  # (runs, taus)
+        frac = below.mean(axis=0)
+        lo = hi = np.full(taus.size, np.nan)
+        if v.size >= 2:
+            ss = np.random.SeedSequence(root.entropy, spawn_key=tuple(root.spawn_key) + (gi,))
+            res = _st.bootstrap((below,), np.mean, axis=0, n_resamples=n_resamples, confidence_level=level,
+                                method="percentile", vectorized=True, rng=make_rng(ss))
+            # a constant column (every run below or above tau) has a degenerate band: the value itself
+            lo = np.where(np.isnan(res.confidence_interval.low), frac, res.confidence_interval.low)
+            hi = np.where(np.isnan(res.confidence_interval.high), frac, res.confidence_interval.high)
+        out.append(pd.DataFrame({**{c: [k] * taus.size for c, k in zip(by, key)}, "tau": taus, "fraction": frac,
+                                 "lo": lo, "hi": hi, "n_runs": v.size}))
+    return pd.concat(out, ignore_index=True)
