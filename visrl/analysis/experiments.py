@@ -8,6 +8,8 @@
   atomically), keyed by a hash of every parameter and of the package's source code, so a notebook
   rerun loads it instead of recomputing, and any change of parameters or of the code
   recomputes (a cached result can never be one the current code would not produce).
+  With a ``dask.distributed.Client`` (or ``$VISRL_DASK_SCHEDULER``, see
+  :mod:`visrl.core.distributed`) the runs go to the cluster in chunks; the result is bit-identical.
 - :func:`grouped_run_means` (SPEC section 6): average each episode over runs, then over
   blocks of ``block`` episodes; :func:`final_performance`: each run's mean over the last
   block (the fully greedy one).
