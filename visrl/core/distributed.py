@@ -148,7 +148,7 @@ def bench(quick: bool) -> dict[str, float]:
     from distributed import Client, LocalCluster  # deferred: heavy optional import
 
     from visrl.analysis.experiments import run_conditions
-    from visrl.room.engine import RoomCondition, clear_counts_caches
+    from visrl.room.engine import RoomCondition
 
     n_runs, n_ep = (8, 4) if quick else (16, 20)
     cond = RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=n_ep, epsilon_every=50)
@@ -156,7 +156,7 @@ def bench(quick: bool) -> dict[str, float]:
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, Client(cluster) as client:
         client.run(_warm_worker)
         for _ in range(1 if quick else 2):  # alternate, keep the best of each: the machines are shared
-            clear_counts_caches()
+            _warm_worker()
             t0 = time.perf_counter()
             ref = run_conditions(cond, n_runs, 0)
             t_in.append(time.perf_counter() - t0)
@@ -175,7 +175,9 @@ def bench(quick: bool) -> dict[str, float]:
 
 
 def _warm_worker() -> None:
-    """Import the room engine on a worker (not timed by the bench) and empty its camera memo."""
-    from visrl.room.engine import clear_counts_caches
+    """Import and exercise the room engine once (imports, compiled kernels; not timed by the
+    bench), then empty the camera memo so the timed run starts cold."""
+    from visrl.room.engine import RoomCondition, clear_counts_caches, train
 
+    train(RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=1, max_steps=20), 1, 0)
     clear_counts_caches()
