@@ -265,7 +265,7 @@ from visrl.room.controllers import rule_based_episodes  # noqa: E402
 
 @pytest.mark.parametrize("task", ["one_goal", "two_goal"])
 def test_fixed_start_completes_the_task_without_looping(task):
-    # SPEC section 2: with the 90 deg field of view the controller completes the two-goal
+    # docs/method.md §4.1: with the 90 deg field of view the controller completes the two-goal
     # fixed start (with 80 deg it oscillates for ever)
     df = rule_based_episodes(task, n_random=0)
     row = df.iloc[0]

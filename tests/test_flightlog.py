@@ -76,7 +76,7 @@ def test_round_trip_written_equals_read(tmp_path):
     assert ep.steps.tolist() == [e["steps"] for e in episodes]
     assert ep.success.tolist() == [e["success"] for e in episodes]
     np.testing.assert_allclose(ep["return"], [e["ret"] for e in episodes], rtol=1e-5)
-    # components as SPEC 7 says: telemetry from the autopilot, agent records from 191
+    # components as docs/method.md §11 says: telemetry from the autopilot, agent records from 191
     for mtype, comp in (("ATTITUDE", 1), ("LOCAL_POSITION_NED", 1), ("HEARTBEAT", 1),
                         ("NAMED_VALUE_INT", 191), ("NAMED_VALUE_FLOAT", 191), ("STATUSTEXT", 191)):
         assert set(log.messages(mtype).src_component) == {comp}, mtype

@@ -201,7 +201,7 @@ def test_random_starts_follow_the_room_draw_order():
 
 
 def test_reward_matches_hand_computation_on_real_steps():
-    """Recompute every step's reward from the counts the env reports (SPEC formula)."""
+    """Recompute every step's reward from the counts the env reports (docs/method.md §6.4 formula)."""
     from visrl.vision.encoder import Thresholds, column_values
 
     th = Thresholds.scaled(W, H)
