@@ -137,12 +137,12 @@ def test_a_bad_value_is_rejected_naming_the_parameter(cls, name, value):
 
 
 @pytest.mark.parametrize("cls, over, needle", [
-    (Chapter04, dict(n_runs=4, path_runs=5), "path_runs must be an integer in [1, 4]"),
-    (Chapter03, dict(tasks=["two_goal"]), "tasks must include 'one_goal'"),
-    (Chapter03, dict(gammas=[0.9]), "gammas must be a list of at least 2 items"),
-    (Chapter02, dict(needed_condition=["one_goal", "sideways", "extended"]), "needed_condition[1] (start) must be one of"),
-    (Chapter05, dict(det_width=162), "det_width must be a multiple of 4"),
-    (Chapter06, dict(train_logs=[]), "train_logs must name at least one flight log"),
+    (Chapter04, {"n_runs": 4, "path_runs": 5}, "path_runs must be an integer in [1, 4]"),
+    (Chapter03, {"tasks": ["two_goal"]}, "tasks must include 'one_goal'"),
+    (Chapter03, {"gammas": [0.9]}, "gammas must be a list of at least 2 items"),
+    (Chapter02, {"needed_condition": ["one_goal", "sideways", "extended"]}, "needed_condition[1] (start) must be one of"),
+    (Chapter05, {"det_width": 162}, "det_width must be a multiple of 4"),
+    (Chapter06, {"train_logs": []}, "train_logs must name at least one flight log"),
 ])
 def test_bad_values_say_what_is_allowed(cls, over, needle):
     with pytest.raises(ValueError) as err:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 from typing import Any, ClassVar
 
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode, plain
@@ -30,7 +31,7 @@ class Strengths:
 
     def __call__(self, name: str, value: Any, params: Any = None) -> tuple:
         items = Seq(Real(0.0, 1.0), min_length=2)(name, value, params)
-        if items[0] != 0.0 or any(b <= a for a, b in zip(items, items[1:])):
+        if items[0] != 0.0 or any(b <= a for a, b in pairwise(items)):
             raise ValueError(f"{name} must be ascending strengths in [0, 1] starting at 0 (the noise-free reference); got {value!r}")
         return tuple(items)
 
