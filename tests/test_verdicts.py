@@ -1,0 +1,176 @@
+"""The verdict machinery of visrl.core.notebook: four verdicts, Holm, TOST, ratio bands, rank orders, JSON v2."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from visrl.core import notebook as nbm
+from visrl.core.notebook import (Difference, Equivalence, Findings, NotTested, Outcome, RankOrder, Ratio, Verdict,
+                                 frame_hash)
+
+
+def rng(seed=0):
+    return np.random.default_rng(seed)
+
+
+class FixedP:
+    """A stand-in test with a given two-sided p-value and a claimed direction that holds."""
+
+    def __init__(self, p):
+        self.p = p
+
+    def evaluate(self, alpha):
+        return Outcome("fixed", f"p {self.p}", lambda p: "reproduced" if p is not None and p < alpha else "not shown",
+                       p_value=self.p)
+
+
+def test_difference_four_ways():
+    r = rng()
+    big, small = r.normal(100, 5, 20), r.normal(50, 5, 20)
+    f = Findings("99", seed=3)
+    assert f.judge("a", "big > small", Difference(big, small, "greater")).verdict == "reproduced"
+    assert f.judge("b", "big < small", Difference(big, small, "less")).verdict == "not reproduced"
+    noisy = f.judge("c", "overlap", Difference(r.normal(10, 5, 5), r.normal(9, 5, 5), "greater"))
+    assert noisy.verdict == "not shown" and noisy.runs_needed is not None and noisy.runs_needed > 5
+    one = f.judge("d", "one run", Difference([3.0], [1.0], "greater"), robust=True, power=0.99)
+    assert one.verdict == "not shown" and "too few runs" in one.evidence and one.p_value is None
+    f.finalize()  # the one-run claim is not shown: never a failed assert
+
+
+def test_welch_p_value_matches_scipy():
+    stats = pytest.importorskip("scipy.stats")
+    r = rng(1)
+    a, b = r.normal(0, 1, 7), r.normal(0.8, 2, 11)
+    want = stats.ttest_ind(a, b, equal_var=False).pvalue
+    d, se, df, _ = nbm._diff_stats(a, b, paired=False)
+    assert nbm._t_p_two_sided(d, se, df) == pytest.approx(want, rel=1e-8)
+    for t, df in [(0.3, 2.0), (-2.5, 5.5), (4.0, 30.0)]:
+        assert nbm._t_sf(t, df) == pytest.approx(stats.t.sf(t, df), rel=1e-9)
+
+
+def test_permutation_p_at_its_floor_is_written_as_a_bound():
+    f = Findings("99")
+    c = f.judge("perm", "a > b", Difference(np.arange(10.0) + 100, np.arange(10.0), "greater", test="permutation",
+                                            n_permutations=199, seed=5))
+    assert c.verdict == "reproduced" and c.p_value == "< 1/200" and c.p_holm == "< 1/200"
+    again = Difference(np.arange(10.0) + 100, np.arange(10.0), "greater", test="permutation", n_permutations=199, seed=5)
+    assert again.evaluate(0.05).p_value == c.outcome.p_value  # seeded
+    paired = Difference(np.arange(8.0) + 1, np.arange(8.0), "greater", test="permutation", paired=True, n_permutations=99)
+    assert paired.evaluate(0.05).p_value <= 3 / 100  # only the all-+ and all-- sign patterns (2 in 256) tie the observed
+    data = json.loads(f.to_json())
+    assert data["claims"][0]["p_value"] == "< 1/200"
+
+
+def test_holm_correction_changes_verdicts_that_depend_on_p():
+    assert nbm._holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
+    f = Findings("99")
+    assert f.judge("x", "x", FixedP(0.03)).verdict == "reproduced"
+    f.judge("y", "y", FixedP(0.04))
+    assert [c.verdict for c in f.finalize()] == ["not shown", "not shown"]
+    assert [c.p_holm for c in f.claims] == pytest.approx([0.06, 0.06])
+    assert f.claims[0].p_value == pytest.approx(0.03)
+
+
+def test_equivalence_needs_tost():
+    r = rng(2)
+    base = r.normal(20, 1, 30)
+    f = Findings("99")
+    same = f.judge("eq", "no difference", Equivalence(base, base + r.normal(0, 0.3, 30), margin=2.0, paired=True))
+    assert same.verdict == "reproduced" and same.margin == 2.0 and same.test == "TOST"
+    far = f.judge("far", "no difference", Equivalence(base + 10, base, margin=2.0))
+    assert far.verdict == "not reproduced"
+    vague = f.judge("vague", "no difference", Equivalence(r.normal(20, 8, 4), r.normal(20, 8, 4), margin=2.0))
+    assert vague.verdict == "not shown"
+    identical = f.judge("ident", "three identical runs", Equivalence([5.0, 5.0, 5.0], [5.0, 5.0, 5.0], margin=0.5))
+    assert identical.verdict == "reproduced"
+    with pytest.raises(ValueError, match="margin"):
+        Equivalence(base, base).evaluate(0.05)
+
+
+def test_ratio_band():
+    r = rng(3)
+    slow = r.normal(20, 1, 30)
+    f = Findings("99")
+    twice = f.judge("twice", "about twice as fast", Ratio(slow, slow / 2 + r.normal(0, 0.2, 30), band=(1.6, 2.5), seed=1))
+    assert twice.verdict == "reproduced" and twice.margin == [1.6, 2.5]
+    same = f.judge("same", "about twice as fast", Ratio(slow, slow, band=(1.6, 2.5), paired=True))
+    assert same.verdict == "not reproduced"
+    fixed = f.judge("fixed", "about twice the autopilot", Ratio(r.normal(20, 15, 4), 10.0, band=(1.6, 2.5)))
+    assert fixed.verdict == "not shown" and fixed.runs_needed > 4
+    with pytest.raises(ValueError, match="band"):
+        Ratio(slow, slow, band=(2.5, 1.6)).evaluate(0.05)
+
+
+def test_rank_order():
+    r = rng(4)
+    g = {"a": r.normal(1, 0.1, 10), "b": r.normal(2, 0.1, 10), "c": r.normal(3, 0.1, 10)}
+    f = Findings("99")
+    assert f.judge("up", "a < b < c", RankOrder(g, ["a", "b", "c"])).verdict == "reproduced"
+    assert f.judge("down", "a > b > c", RankOrder(g, ["a", "b", "c"], descending=True)).verdict == "not reproduced"
+    assert f.judge("mixed", "c < a", RankOrder(g, ["c", "a"])).verdict == "not reproduced"
+    close = {"a": r.normal(1, 1, 4), "b": r.normal(1.1, 1, 4)}
+    assert f.judge("close", "a < b", RankOrder(close, ["a", "b"])).verdict == "not shown"
+    with pytest.raises(ValueError, match="order"):
+        RankOrder(g, ["a", "z"]).evaluate(0.05)
+
+
+def test_robust_asserts_only_not_reproduced_and_only_when_powered():
+    r = rng(5)
+    big, small = r.normal(100, 5, 10), r.normal(50, 5, 10)
+    f = Findings("99", seed=7)
+    f.judge("unpowered", "small > big", Difference(small, big, "greater"), robust=True, power=0.5)
+    f.judge("undeclared", "small > big", Difference(small, big, "greater"), robust=True)
+    f.judge("vague", "noise", Difference(r.normal(0, 1, 3), r.normal(0, 1, 3), "greater"), robust=True, power=0.9)
+    f.finalize()  # none of them asserts
+    f.judge("powered", "the option reduces the cost", Difference(small, big, "greater"), robust=True, power=0.9)
+    with pytest.raises(AssertionError, match=r"robust claim failed: powered \(the option reduces the cost\) at seed 7.*evidence"):
+        f.finalize()
+
+
+def test_report_still_works_and_maps_held():
+    f = Findings("99")
+    f.report("holds", True, "1 < 2")
+    f.report("fails", False, "3 > 2")
+    assert [c.verdict for c in f.claims] == ["reproduced", "not reproduced"] and f.n_held == 1
+    assert list(f.table()[["name", "held", "evidence"]].columns) == ["name", "held", "evidence"]
+
+
+def test_json_v2_and_extras(tmp_path):
+    f = Findings("99", seed=2, params={"n_runs": 5, "path": tmp_path}, quick=True)
+    f.judge("a", "a claim", Verdict("reproduced", "because"))
+    f.not_tested("b", "another claim", "needs the real drone")
+    f.compare({"table_id": "t1", "title": "Table 1", "rule": "within 20%", "rows": [{"task": "one_goal", "ratio": np.float64(1.1)}]})
+    df = pd.DataFrame({"x": [1, 2, 3]})
+    h = f.record_frame("frame", df)
+    assert h == frame_hash(df.copy()) and h != frame_hash(df.assign(x=[1, 2, 4])) and len(h) == 64
+    assert f.add_figure(tmp_path / "02_x.png") == "02_x.png" and f.add_figure("02_y") == "02_y.png"
+    f.conclude("study 1", "It shows this.\n It differs there.")
+    data = json.loads(f.save(tmp_path / "f.json").read_text())
+    assert data["version"] == 2 and data["seed"] == 2 and data["quick"] is True and data["notebook"] == "99"
+    assert [c["verdict"] for c in data["claims"]] == ["reproduced", "not tested"]
+    assert set(data["claims"][0]) == {"claim_id", "claim", "verdict", "evidence", "test", "p_value", "p_holm", "margin",
+                                      "runs_needed", "robust"}
+    assert data["comparisons"][0]["rows"][0]["ratio"] == 1.1
+    assert data["figures"] == ["02_x.png", "02_y.png"] and data["result_hashes"] == {"frame": h}
+    assert data["conclusions"] == {"study 1": "It shows this. It differs there."}
+    assert data["findings"][0] == {"name": "a claim", "held": True, "evidence": "because", "robust": False}
+    assert isinstance(data["params"]["path"], str)
+    with pytest.raises(ValueError, match="verdict"):
+        f.judge("c", "c", Verdict("maybe", "x"))
+    with pytest.raises(ValueError, match="reason"):
+        f.judge("c", "c", NotTested(" "))
+
+
+def test_table_fits_in_100_characters():
+    f = Findings("99")
+    r = rng(6)
+    for k in range(4):
+        f.judge(f"claim_{k}_with_a_rather_long_identifier", "The trained agent performs worse than the rule-based "
+                "controller in all conditions, nearly as well only for one goal from the fixed start",
+                Difference(r.normal(10, 1, 10), r.normal(9, 1, 10), "greater"))
+    f.report("legacy " * 20, True, "evidence " * 30)
+    text = f.table().to_string()
+    assert max(len(line) for line in text.splitlines()) <= 100
+    assert "verdict" in f.styled().to_html()
