@@ -1,10 +1,10 @@
-"""The tables behind notebook 03's figures (greedy actions per state, outliers, final block)."""
+"""The tables behind notebook 03's figures (greedy actions per state, outliers, final block): visrl.analysis.options."""
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from visrl.plots.options import final_block_episodes, greedy_action_shares, greedy_actions, outlier_table
+from visrl.analysis.options import final_block_episodes, greedy_action_shares, greedy_actions, outlier_shares, outlier_table
 from visrl.vision.encoder import state_index
 
 BLIND = int(state_index(np.array([0, 0, 0, 0, 0, 0])))  # nothing seen: the option is available
@@ -47,3 +47,24 @@ def test_final_block_and_tukey_outliers():
     assert table.loc["extended", "max"] == 400
     with pytest.raises(ValueError, match="frame must have the columns"):
         final_block_episodes(frame.drop(columns="condition"))
+
+
+def test_outlier_shares_per_run_with_an_interval():
+    rows = []
+    for a, bad in (("primitive", [0, 1, 2]), ("extended", [])):
+        for run in range(3):
+            for ep in range(5):
+                rows.append({"task": "one_goal", "actions": a, "run": run, "episode": ep, "success": True,
+                             "steps": 500 if (run in bad and ep == 4) else 14})
+    final = pd.DataFrame(rows)
+    per_run, summary = outlier_shares(final)
+    assert per_run[per_run.actions == "primitive"].outlier_share.tolist() == [0.2, 0.2, 0.2]
+    s = summary.set_index("actions")
+    assert s.loc["primitive", "mean"] == pytest.approx(0.2) and s.loc["extended", "mean"] == 0.0
+    assert (s.n_runs == 3).all()
+
+
+def test_plots_options_still_exports_the_tables():
+    from visrl.plots import options as po
+
+    assert po.outlier_table is outlier_table and po.final_block_episodes is final_block_episodes

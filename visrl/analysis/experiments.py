@@ -8,9 +8,10 @@
   atomically), keyed by a hash of every parameter and of the package's source code, so a notebook
   rerun loads it instead of recomputing, and any change of parameters or of the code
   recomputes (a cached result can never be one the current code would not produce).
-- :func:`grouped_run_means` (SPEC section 6): average each episode over runs, then over
-  blocks of ``block`` episodes; :func:`final_performance`: each run's mean over the last
-  block (the fully greedy one).
+- :func:`grouped_run_means` (SPEC section 6): each run's block means averaged over runs;
+  :func:`final_performance`: each run's mean over the last block (the fully greedy one).
+  Both are thin wrappers of :mod:`visrl.analysis.blocks`, which defines blocks and final
+  blocks once.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 import pandas as pd
 
 from visrl import __version__
+from visrl.analysis import blocks
 from visrl.core.io import atomic_path
 from visrl.core.notebook import PROJECT_ROOT
 from visrl.room.engine import RoomCondition, RoomTrainResult, train
@@ -144,10 +146,12 @@ def _condition_cols(df: pd.DataFrame) -> list[str]:
 
 
 def grouped_run_means(df: pd.DataFrame, block: int, metrics=("steps", "sum_abs_dq", "return")) -> pd.DataFrame:
-    """SPEC section 6 "grouped run means": mean over runs per episode, then over blocks of episodes.
+    """SPEC section 6 "grouped run means": per run the mean over blocks of episodes, then the
+    mean over runs (:func:`visrl.analysis.blocks.grouped_run_means`; with every run of a
+    condition having all episodes, the same as the mean over runs per episode, then over the block).
 
     Returns one row per (condition, block) with the condition columns, ``block`` (0-based),
-    ``episode`` (the block's first episode) and the metrics. A last partial block is kept.
+    the metrics and ``episode`` (here the block's first episode). A last partial block is kept.
     """
     check_int("block", block, min_value=1)
     metrics = list(metrics)
@@ -155,27 +159,20 @@ def grouped_run_means(df: pd.DataFrame, block: int, metrics=("steps", "sum_abs_d
     if missing:
         raise ValueError(f"df must have the columns {missing} (a frame from run_conditions)")
     cond = _condition_cols(df.drop(columns=[c for c in METRICS if c not in metrics]))
-    per_ep = df.groupby(cond + ["episode"], sort=True)[metrics].mean().reset_index()
-    per_ep["block"] = per_ep["episode"] // block
-    out = per_ep.groupby(cond + ["block"], sort=True)[metrics].mean().reset_index()
-    out["episode"] = out["block"] * block
-    return out
+    out = blocks.grouped_run_means(df, metrics, block, cond).sort_values(cond + ["block"], kind="stable")
+    out["episode"] = out["block"] * block  # this function's label: the block's first episode
+    return out[cond + ["block"] + metrics + ["episode"]].reset_index(drop=True)
 
 
 def final_performance(df: pd.DataFrame, block: int | None = None, metric: str = "steps") -> pd.DataFrame:
     """Each run's mean ``metric`` over its last ``block`` episodes (default: the last fifth,
-    the fully greedy part of the SPEC schedules). One row per (condition, run)."""
+    the fully greedy part of the SPEC schedules; :func:`visrl.analysis.blocks.final_means`).
+    One row per (condition, run)."""
     cond = _condition_cols(df)
-    rows = []
-    for key, g in df.groupby(cond, sort=True):
-        n_ep = int(g["episode"].max()) + 1
-        b = max(n_ep // 5, 1) if block is None else check_int("block", block, min_value=1)
-        last = g[g["episode"] >= n_ep - b]
-        r = last.groupby("run")[metric].mean().reset_index()
-        for c, v in zip(cond, key if isinstance(key, tuple) else (key,)):
-            r[c] = v
-        rows.append(r)
-    return pd.concat(rows, ignore_index=True)[cond + ["run", metric]]
+    if block is not None:
+        check_int("block", block, min_value=1)
+    out = blocks.final_means(df, metric, block=block, by=cond)
+    return out.sort_values(cond + ["run"], kind="stable").reset_index(drop=True)[cond + ["run", metric]]
 
 
 def total_training_steps(df: pd.DataFrame) -> pd.DataFrame:

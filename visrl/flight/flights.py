@@ -45,6 +45,7 @@ import numpy as np
 import pandas as pd
 
 from visrl import __version__
+from visrl.analysis.blocks import final_block
 from visrl.flight.emulator import EmulatorParams, fly
 from visrl.core.io import atomic_write
 from visrl.core.validation import check_int
@@ -258,9 +259,9 @@ def transfer_study(n_sim_runs: int, seed: int = 0, n_flights: int = N_VALIDATION
 
 
 def _per_run(study: pd.DataFrame, block: int) -> pd.DataFrame:
-    last = study["episode"].max() - block + 1
     per_run = study.groupby(["variant", "run"], sort=False).agg(total=("steps", "sum"), flight_s=("flight_s", "sum")).reset_index()
-    fin = study[study.episode >= last].groupby(["variant", "run"], sort=False)["steps"].mean().rename("final").reset_index()
+    last = final_block(study, block=block)  # the study's last ``block`` episodes (visrl.analysis.blocks)
+    fin = last.groupby(["variant", "run"], sort=False)["steps"].mean().rename("final").reset_index()
     return per_run.merge(fin, on=["variant", "run"])
 
 

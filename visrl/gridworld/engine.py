@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from visrl.analysis import blocks
 from visrl.gridworld.world import GridWorld, GridWorldParams, env_rng
 from visrl.learning.learner import METHODS, UNSEEN_RULES, BatchedQLearner, EpisodeLog, per_run_probabilities
 from visrl.core.seeding import run_seed_sequences, split_run_seed
@@ -450,22 +451,17 @@ def run_conditions(
 def episode_blocks(frame: pd.DataFrame, block: int = 20, value: str = "steps", by: Sequence[str] = ()) -> pd.DataFrame:
     """Mean of ``value`` over consecutive blocks of ``block`` episodes, per run (and ``by`` columns).
 
-    Returns a tidy frame with columns ``by..., run, block, episode_end, value``
-    (``episode_end`` = episodes completed at the end of the block).
+    Returns a tidy frame with columns ``by..., run, block, value, episode_end``
+    (``episode_end`` = episodes completed at the end of the block; :func:`visrl.analysis.blocks.block_means`).
     """
-    check_int("block", block, min_value=1)
-    df = frame.assign(block=frame["episode"] // block)
-    keys = list(by) + ["run", "block"]
-    out = df.groupby(keys, sort=True)[value].mean().reset_index()
-    out["episode_end"] = (out["block"] + 1) * block
-    return out
+    out = blocks.block_means(frame, value, block, by).sort_values([*by, "run", "block"], kind="stable")
+    return out.rename(columns={"episode": "episode_end"})[[*by, "run", "block", value, "episode_end"]].reset_index(drop=True)
 
 
 def last_episodes(frame: pd.DataFrame, n_last: int) -> pd.DataFrame:
-    """Rows of each run's last ``n_last`` episodes."""
+    """Rows of each run's last ``n_last`` episodes (:func:`visrl.analysis.blocks.final_block` per run)."""
     check_int("n_last", n_last, min_value=1)
-    last = frame.groupby("run")["episode"].transform("max")
-    return frame[frame["episode"] > last - n_last]
+    return blocks.final_block(frame, block=n_last, by=["run"])
 
 
 def performance(frame: pd.DataFrame, first_episode: int, value: str = "steps", by: Sequence[str] = ("condition",)) -> pd.DataFrame:
@@ -473,7 +469,7 @@ def performance(frame: pd.DataFrame, first_episode: int, value: str = "steps", b
     check_int("first_episode", first_episode, min_value=0)
     sub = frame[frame["episode"] >= first_episode]
     keep = [c for c in by if c in sub.columns]
-    return sub.groupby(keep + ["run"], sort=False)[value].mean().rename("perf").reset_index()
+    return blocks.run_means(sub, value, keep).rename(columns={value: "perf"})
 
 
 def policy_change(result: GridworldResult, runs: Sequence[int], visited: int = 0) -> pd.DataFrame:
@@ -523,17 +519,17 @@ def steps_to_final(frame: pd.DataFrame, block: int = 20, tolerance: float = 0.1)
     """Per run, total steps taken until its block mean first came within ``tolerance`` of its last block's mean.
 
     A block counts when its mean steps is at most ``(1 + tolerance)`` times the mean of the
-    run's last block. Columns: run, episodes_to_final, steps_to_final.
+    run's last complete block (:func:`visrl.analysis.blocks.block_means`, partial blocks
+    dropped). Columns: run, episodes_to_final, steps_to_final.
     """
+    means = blocks.block_means(frame, "steps", block, complete=True)
+    sums = blocks.block_means(frame, "steps", block, complete=True, stat="sum")
     rows = []
-    for run, g in frame.groupby("run", sort=False):
-        steps = g["steps"].to_numpy()
-        nb = len(steps) // block
-        if nb == 0:
-            continue
-        means = steps[: nb * block].reshape(nb, block).mean(axis=1)
-        k = int(np.argmax(means <= (1 + tolerance) * means[-1]))
-        rows.append((run, (k + 1) * block, int(steps[: (k + 1) * block].sum())))
+    for run, g in means.groupby("run", sort=False):
+        m = g["steps"].to_numpy()
+        k = int(np.argmax(m <= (1 + tolerance) * m[-1]))
+        total = sums.loc[sums["run"] == run, "steps"].to_numpy()[: k + 1].sum()
+        rows.append((run, int(g["episode"].iloc[k]), int(total)))
     return pd.DataFrame(rows, columns=["run", "episodes_to_final", "steps_to_final"])
 
 

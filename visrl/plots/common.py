@@ -1,42 +1,88 @@
-"""Per-run block means and summaries over runs shared by the figure modules (intervals: visrl.core.stats)."""
+"""Shared by the figure modules: the palette (colour-blind safe, one colour per role) and the
+block means they draw (computed in :mod:`visrl.analysis.blocks`; re-exported here for the
+modules and notebooks that import them from this place)."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
-import numpy as np
 import pandas as pd
 
-from visrl.core.stats import mean_ci
+from visrl.analysis import blocks
+from visrl.analysis.blocks import block_curves, run_means, summarize_runs
 
-
-def run_means(frame: pd.DataFrame, value: str, by: Sequence[str] = ()) -> pd.DataFrame:
-    """One row per run (and ``by`` group): the run's mean of ``value``."""
-    return frame.groupby(list(by) + ["run"], sort=False)[value].mean().reset_index()
-
-
-def summarize_runs(per_run: pd.DataFrame, value: str, by: Sequence[str]) -> pd.DataFrame:
-    """Mean over runs with a 95% CI, per ``by`` group: columns by..., mean, lo, hi, n_runs."""
-    rows = []
-    for key, g in per_run.groupby(list(by), sort=False):
-        key = key if isinstance(key, tuple) else (key,)
-        m, lo, hi = mean_ci(g[value])
-        rows.append((*key, m, lo, hi, g["run"].nunique()))
-    return pd.DataFrame(rows, columns=list(by) + ["mean", "lo", "hi", "n_runs"])
+__all__ = ["block_curves", "block_means", "run_means", "summarize_runs"]
 
 
 def block_means(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] = ()) -> pd.DataFrame:
-    """Per run, the mean of ``value`` over consecutive blocks of ``block`` episodes.
+    """Per run, the mean of ``value`` over consecutive blocks of ``block`` episodes
+    (:func:`visrl.analysis.blocks.block_means`).
 
-    Columns: by..., run, block, episode (the block's last episode number, counted from 1), value.
+    Columns: by..., run, block, value, episode (the block's last episode number, counted from 1).
     """
-    f = frame.assign(block=frame["episode"].to_numpy() // block)
-    out = f.groupby(list(by) + ["run", "block"], sort=False)[value].mean().reset_index()
-    out["episode"] = (out["block"] + 1) * block
-    return out
+    out = blocks.block_means(frame, value, block, by)
+    return out[[*by, "run", "block", value, "episode"]]
 
 
-def block_curves(frame: pd.DataFrame, value: str, block: int, by: Sequence[str]) -> pd.DataFrame:
-    """Block means averaged over runs with a 95% CI: by..., block, episode, mean, lo, hi, n_runs."""
-    bm = block_means(frame, value, block, by)
-    return summarize_runs(bm, value, list(by) + ["block", "episode"])
+# ----------------------------------------------------------------------------- palette
+#: Okabe & Ito's colour-blind-safe palette (Okabe and Ito 2008, "Color Universal Design").
+OKABE_ITO = {
+    "black": "#000000", "orange": "#E69F00", "sky_blue": "#56B4E9", "green": "#009E73",
+    "yellow": "#F0E442", "blue": "#0072B2", "vermillion": "#D55E00", "purple": "#CC79A7", "grey": "#999999",
+}
+_P = OKABE_ITO
+
+#: One colour per thing, the same in every notebook: ``ROLES[role][key]``.
+ROLES: dict[str, dict[str, str]] = {
+    # colour rule of the camera (05)
+    "rule": {"rgb": _P["vermillion"], "yuv": _P["blue"]},
+    # action set: room "primitive"/"extended", gridworld "baseline"/"extended" (01, 02, 03)
+    "actions": {"primitive": _P["sky_blue"], "baseline": _P["sky_blue"], "extended": _P["orange"]},
+    # start mode when it is the only thing a figure compares (else a line style: START_LINESTYLE)
+    "start": {"fixed": _P["green"], "random": _P["purple"]},
+    # who flies (02, 04): the trained agent, the rule-based controller, the autopilot, a random policy
+    "who": {"agent": _P["blue"], "rule-based": _P["black"], "autopilot": _P["green"], "random": _P["grey"]},
+    # gridworld state representation (01)
+    "state": {"absolute": _P["blue"], "vision": _P["orange"], "random": _P["grey"]},
+    # where a flight happens (06); emulator ablations get the remaining colours
+    "source": {"simulation": _P["blue"], "emulated flight": _P["vermillion"], "flight logs": _P["black"],
+               "no delay": _P["green"], "delay + wait fix": _P["purple"], "delay only": _P["orange"],
+               "clean camera": _P["sky_blue"], "noisy camera": _P["vermillion"], "simulated": _P["blue"],
+               "emulated": _P["vermillion"], "training": _P["grey"]},
+    # learned greedy actions (03)
+    "action": {"forward": _P["green"], "left": _P["sky_blue"], "right": _P["orange"], "option": _P["purple"],
+               "unseen": "#DDDDDD"},
+    # the markers' physical colours, drawn in palette tones
+    "marker": {"red": _P["vermillion"], "blue": _P["blue"]},
+    # detection outcome of a pixel (05 overlays)
+    "outcome": {"true positive": _P["green"], "false positive": _P["purple"], "missed": _P["orange"]},
+}
+#: fixed start solid, random start dashed (with the action set as the colour)
+START_LINESTYLE = {"fixed": "-", "random": "--"}
+#: everything else (reference lines, neutral boxes)
+NEUTRAL = _P["grey"]
+
+
+def colour(role: str, key: str) -> str:
+    """The palette colour of ``key`` in ``role`` (e.g. ``colour("rule", "yuv")``)."""
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {sorted(ROLES)}; got {role!r}")
+    if key not in ROLES[role]:
+        raise ValueError(f"key must be one of {sorted(ROLES[role])} for role {role!r}; got {key!r}")
+    return ROLES[role][key]
+
+
+def colour_or(role: str, key: str, default: str = NEUTRAL) -> str:
+    """Like :func:`colour`, with ``default`` for a key the role does not name."""
+    return ROLES.get(role, {}).get(key, default)
+
+
+def rgb(hex_colour: str) -> tuple[int, int, int]:
+    """``"#D55E00"`` -> (213, 94, 0)."""
+    h = hex_colour.lstrip("#")
+    return int(h[0:2], 16), int(h[2:4], 16), int(h[4:6], 16)
+
+
+def condition_style(start: str, actions: str) -> dict:
+    """Line style of a (start, action set) condition: colour by action set, dashes by start."""
+    return {"color": colour_or("actions", actions), "ls": START_LINESTYLE.get(start, "-")}

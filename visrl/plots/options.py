@@ -1,23 +1,14 @@
-"""Tables and figures of notebook 03 (why the option helps, exploration, penalty, gamma/alpha).
+"""Figures of notebook 03 (why the option helps, exploration, penalty, gamma/alpha).
 
-Tables (computed from the engine's tidy frame and Q-tables; the figures draw them):
-
-- :func:`blind_fraction_table`: share of poses per heading where no column sees a colour
-  (the states the option acts in), from
-  :func:`visrl.plots.room.blind_map_data`.
-- :func:`final_block_episodes` / :func:`outlier_table`: episodes of the fully greedy block and
-  how many are outliers (above Q3 + 1.5 IQR of the task's pooled final episodes).
-- :func:`greedy_action_shares`: for each state, the share of runs whose learned greedy
-  action is forward / left / right / option, or that never visited the state.
-- :func:`consistency_table` / :func:`modal_share_by_state`: how often runs agree on a
-  state's greedy action, and with the rule-based controller.
-- :func:`sensitivity_table` (significance: :func:`visrl.core.stats.permutation_f_test`): mean and 95% interval per
-  parameter value, and a seeded permutation test of "the value makes no difference".
-
-Figures:
+The tables they draw are computed in :mod:`visrl.analysis.options` (re-exported here, so
+``po.outlier_table`` and the like keep working); block means come from
+:mod:`visrl.analysis.blocks`. Colours: :data:`visrl.plots.common.ROLES`.
 
 - the seeing-nothing maps themselves are :func:`visrl.plots.room.blind_map`.
-- :func:`outlier_boxes`: box plots of final-block steps with and without the option.
+- :func:`outlier_share_plot`: each run's share of outlier episodes in the final greedy
+  block, with the mean and its 95% interval over runs, primitive vs extended actions.
+- :func:`outlier_boxes`: box plots of final-block steps with and without the option (earlier
+  figure; the paired boxes look alike, prefer :func:`outlier_share_plot`).
 - :func:`greedy_action_bars`: stacked bars of learned greedy actions per state, one panel per
   exploration scheme, with the rule-based controller's action marked.
 - :func:`penalty_curves`: learning curves (grouped run means with intervals) per penalty.
@@ -26,183 +17,66 @@ Figures:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from visrl.core.validation import check_int, check_range
+from visrl.analysis import blocks
+from visrl.analysis.options import (  # noqa: F401  (re-exported: the notebooks call them as po.*)
+    ACTION_LABELS,
+    blind_fraction_table,
+    consistency_table,
+    final_block_episodes,
+    greedy_action_shares,
+    greedy_actions,
+    modal_share_by_state,
+    outlier_shares,
+    outlier_table,
+    sensitivity_table,
+)
+from visrl.plots.common import NEUTRAL, ROLES, colour
+from visrl.room.controllers import rule_actions
+from visrl.vision.encoder import state_from_index, state_string
 
-ACTION_LABELS = ("forward", "left", "right", "option")
-ACTION_COLOURS = {"forward": "tab:green", "left": "tab:blue", "right": "tab:orange", "option": "tab:purple", "unseen": "0.8"}
+ACTION_COLOURS = ROLES["action"]
+ACTION_NAMES = {"primitive": "without option\n(primitive)", "extended": "with option\n(extended)"}
 
 
-# ----------------------------------------------------------------------------- tables
+def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
+    """Per task: each run's share of outlier episodes in its final greedy block (dots, jittered),
+    and the mean share with its 95% interval over runs (bar), without vs with the option.
 
-
-def blind_fraction_table(tasks: Sequence[str], headings: Sequence[int] = tuple(range(16)), spacing: float = 0.2) -> pd.DataFrame:
-    """Share of flight-area poses (``spacing`` m grid) where every column is 0, per task and heading.
-
-    Computed with :func:`visrl.plots.room.blind_map_data` (ray-cast camera, encoder column
-    values). One row per (task, heading) plus a row ``heading=-1`` per task for all listed
-    headings together. Columns: task, heading, n_poses, nothing_seen.
+    ``per_run``, ``summary``: the two frames of :func:`visrl.analysis.options.outlier_shares`
+    (``by=("task", "actions")``).
     """
-    from visrl.plots.room import blind_map_data
-
-    rows = []
-    for t in tasks:
-        _, _, seen = blind_map_data(t, list(headings), spacing)
-        inside = ~np.ma.getmaskarray(seen)
-        blind = inside & ~np.ma.getdata(seen)
-        for k, h in enumerate(headings):
-            rows.append({"task": t, "heading": int(h), "n_poses": int(inside[k].sum()), "nothing_seen": float(blind[k].sum() / inside[k].sum())})
-        rows.append({"task": t, "heading": -1, "n_poses": int(inside.sum()), "nothing_seen": float(blind.sum() / inside.sum())})
-    return pd.DataFrame(rows)
-
-
-def final_block_episodes(frame: pd.DataFrame, fraction: float = 0.2) -> pd.DataFrame:
-    """The episodes of each condition's last ``fraction`` of training (the fully greedy block).
-
-    A condition is identified by ``task`` and ``condition`` together, so frames of several
-    :func:`visrl.analysis.experiments.run_conditions` calls (whose condition numbers restart at 0)
-    can be concatenated.
-    """
-    check_range("fraction", fraction, 0.0, 1.0, lo_open=True)
-    need = {"task", "condition", "episode", "steps"}
-    if not need <= set(frame.columns):
-        raise ValueError(f"frame must have the columns {sorted(need)} (a frame from visrl.analysis.experiments.run_conditions)")
-    n_ep = frame.groupby(["task", "condition"])["episode"].transform("max") + 1
-    first = n_ep - np.maximum((n_ep * fraction).round().astype(int), 1)
-    return frame[frame["episode"] >= first].copy()
-
-
-def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) -> pd.DataFrame:
-    """Outlier counts of the final-block episodes per condition.
-
-    The threshold is Tukey's upper fence, Q3 + 1.5 IQR, of all final-block episodes of the
-    same task (pooled over the conditions compared), so both action sets are judged by the
-    same yardstick. Columns: the ``by`` columns, n_episodes, median, mean, max, fence,
-    n_outliers, outlier_share, n_step_limit (episodes that hit the step limit, success False).
-    """
-    by = list(by)
-    rows = []
-    for task, gt in final.groupby("task", sort=False):
-        q1, q3 = np.percentile(gt["steps"], [25, 75])
-        fence = q3 + 1.5 * (q3 - q1)
-        for key, g in gt.groupby(by, sort=False):
-            key = key if isinstance(key, tuple) else (key,)
-            out = g["steps"] > fence
-            rows.append({**dict(zip(by, key)), "n_episodes": len(g), "median": float(g["steps"].median()),
-                         "mean": float(g["steps"].mean()), "max": int(g["steps"].max()), "fence": float(fence),
-                         "n_outliers": int(out.sum()), "outlier_share": float(out.mean()),
-                         "n_step_limit": int((~g["success"].astype(bool)).sum())})
-    return pd.DataFrame(rows)
-
-
-def greedy_actions(q: np.ndarray, extended: bool) -> np.ndarray:
-    """Greedy action of every run in every state, or -1 where the run never visited the state.
-
-    ``q`` has shape (n_runs, n_states, n_actions) (the engine's final Q-tables). A state
-    counts as visited when any available action's value is non-zero (Q starts at 0 and every
-    visit updates Q(s, a); an exact 0 after an update would need the target to be exactly 0).
-    Available actions: forward/left/right, and the option only with ``extended`` and every
-    column 0. Ties go to the lowest index, as in the learner.
-    """
-    from visrl.room.env import state_masks
-    from visrl.vision.encoder import state_from_index
-
-    q = np.asarray(q, dtype=float)
-    if q.ndim != 3:
-        raise ValueError(f"q must have shape (n_runs, n_states, n_actions); got {q.shape}")
-    states = state_from_index(np.arange(q.shape[1]))
-    mask = state_masks(states[:, :3], bool(extended))[:, : q.shape[2]]
-    qm = np.where(mask[None], q, -np.inf)
-    greedy = np.argmax(qm, axis=2)  # first maximum = lowest index
-    seen = np.any((q != 0) & mask[None], axis=2)
-    return np.where(seen, greedy, -1)
-
-
-def greedy_action_shares(q: np.ndarray, extended: bool, states: Sequence[int] | None = None) -> pd.DataFrame:
-    """Per state, the share of runs whose greedy action is each action, or "unseen".
-
-    ``states``: state indices to list (default: every state some run visited). Columns:
-    state, state_string, n_runs_seen, forward, left, right, option, unseen (shares sum to 1).
-    """
-    from visrl.vision.encoder import state_from_index, state_string
-
-    g = greedy_actions(q, extended)
-    n_runs = g.shape[0]
-    if states is None:
-        states = np.flatnonzero(np.any(g >= 0, axis=0))
-    states = np.asarray(states, dtype=np.int64)
-    rows = []
-    for s in states:
-        col = g[:, s]
-        row = {"state": int(s), "state_string": state_string(state_from_index(int(s))), "n_runs_seen": int(np.sum(col >= 0))}
-        for a, name in enumerate(ACTION_LABELS):
-            row[name] = float(np.sum(col == a)) / n_runs
-        row["unseen"] = float(np.sum(col < 0)) / n_runs
-        rows.append(row)
-    return pd.DataFrame(rows)
-
-
-def consistency_table(shares: pd.DataFrame, n_goals: int, min_seen_share: float = 0.5) -> dict:
-    """Agreement of the runs' greedy actions, over states that at least ``min_seen_share`` of
-    the runs visited.
-
-    Returns a dict: n_states, modal_share (mean over states of the share of visiting runs
-    that chose the state's most common action), rule_share (mean share of visiting runs whose
-    action equals the rule-based controller's, with the option counted as a right turn when
-    comparing to the rule's "turn right until seen").
-    """
-    from visrl.room.controllers import OPTION, RIGHT, rule_actions
-    from visrl.vision.encoder import state_from_index
-
-    check_range("min_seen_share", min_seen_share, 0.0, 1.0)
-    seen = 1.0 - shares["unseen"].to_numpy()
-    keep = shares[seen >= min_seen_share - 1e-12]
-    if keep.empty:
-        return {"n_states": 0, "modal_share": float("nan"), "rule_share": float("nan")}
-    acts = keep[list(ACTION_LABELS)].to_numpy()
-    vis = acts.sum(axis=1)
-    modal = acts.max(axis=1) / vis
-    rule = rule_actions(state_from_index(keep["state"].to_numpy()), n_goals)
-    same = acts[np.arange(len(keep)), rule]
-    # the rule's option means "turn right while nothing is seen": a learned right turn is the same motion
-    same = np.where(rule == OPTION, same + acts[:, RIGHT], same)
-    return {"n_states": int(len(keep)), "modal_share": float(np.mean(modal)), "rule_share": float(np.mean(same / vis))}
-
-
-def modal_share_by_state(shares: pd.DataFrame, states: Sequence[int]) -> pd.Series:
-    """Per listed state, the share of the runs that visited it whose greedy action is the most common one."""
-    t = shares.set_index("state").reindex(list(states))
-    if t[list(ACTION_LABELS)].isna().any().any():
-        raise ValueError("states must all be rows of shares (states some run visited)")
-    acts = t[list(ACTION_LABELS)].to_numpy()
-    return pd.Series(acts.max(axis=1) / acts.sum(axis=1), index=t.index, name="modal_share")
-
-
-def sensitivity_table(per_run: pd.DataFrame, param: str, metric: str, level: float = 0.95) -> pd.DataFrame:
-    """Mean, normal-approximation interval, sd and median of ``metric`` over runs for each value of ``param``."""
-    from visrl.core.stats import mean_ci
-
-    for c in (param, metric):
-        if c not in per_run.columns:
-            raise ValueError(f"per_run must have a column {c!r}; has {list(per_run.columns)}")
-    rows = []
-    for v, g in per_run.groupby(param, sort=True):
-        m, lo, hi = mean_ci(g[metric].to_numpy(), level)
-        rows.append({param: v, "n_runs": len(g), "mean": m, "lo": lo, "hi": hi, "sd": float(g[metric].std(ddof=1)),
-                     "median": float(g[metric].median())})
-    return pd.DataFrame(rows)
-
-
-# ----------------------------------------------------------------------------- figures
+    tasks = list(dict.fromkeys(per_run["task"]))
+    fig, axes = plt.subplots(1, len(tasks), figsize=(3.6 * len(tasks), 3.4), squeeze=False, sharey=True)
+    jitter = np.random.default_rng(0)  # fixed jitter: the same figure every time
+    for ax, t in zip(axes[0], tasks):
+        acts = [a for a in ("primitive", "extended") if a in set(per_run.loc[per_run["task"] == t, "actions"])]
+        for k, a in enumerate(acts):
+            v = per_run[(per_run["task"] == t) & (per_run["actions"] == a)]["outlier_share"].to_numpy()
+            ax.scatter(k + jitter.uniform(-0.18, 0.18, v.size), v, s=12, alpha=0.6, color=colour("actions", a),
+                       edgecolors="none", zorder=2)
+            s = summary[(summary["task"] == t) & (summary["actions"] == a)]
+            if len(s):
+                m, lo, hi = (float(s[c].iloc[0]) for c in ("mean", "lo", "hi"))
+                err = None if not np.isfinite(lo) else [[m - max(lo, 0.0)], [hi - m]]
+                ax.errorbar(k + 0.3, m, yerr=err, fmt="D", color="black", capsize=4, ms=5, zorder=3,
+                            label="mean, 95% interval over runs" if k == 0 else None)
+        ax.set_xticks(range(len(acts)), [ACTION_NAMES[a] for a in acts])
+        ax.set_xlim(-0.5, len(acts) - 0.3)
+        ax.set_title(t)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0, 0].set_ylabel("share of final-block episodes\nabove the outlier fence (per run)")
+    axes[0, 0].legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    return fig
 
 
 def outlier_boxes(final: pd.DataFrame, fences: pd.DataFrame | None = None):
-    """Box plots (log scale) of final-block steps per task, primitive vs extended actions.
+    """Box plots (log scale) of final-block steps per task, primitive vs extended actions
+    (the earlier 03_outliers figure; :func:`outlier_share_plot` shows the difference better).
 
     Dots beyond the whiskers are the individual outlier episodes; ``fences`` (an
     :func:`outlier_table`) adds each task's common outlier threshold as a dashed line.
@@ -213,15 +87,18 @@ def outlier_boxes(final: pd.DataFrame, fences: pd.DataFrame | None = None):
         sub = final[final["task"] == t]
         acts = [a for a in ("primitive", "extended") if a in set(sub["actions"])]
         data = [sub.loc[sub["actions"] == a, "steps"].to_numpy() for a in acts]
-        ax.boxplot(data, whis=1.5, flierprops={"marker": ".", "markersize": 3, "alpha": 0.5})
-        ax.set_xticks(range(1, len(acts) + 1), ["without option\n(primitive)" if a == "primitive" else "with option\n(extended)" for a in acts])
+        bp = ax.boxplot(data, whis=1.5, patch_artist=True, flierprops={"marker": ".", "markersize": 3, "alpha": 0.5})
+        for box, a in zip(bp["boxes"], acts):
+            box.set_facecolor(colour("actions", a))
+            box.set_alpha(0.6)
+        ax.set_xticks(range(1, len(acts) + 1), [ACTION_NAMES[a] for a in acts])
         ax.set_yscale("log")
         ax.set_ylabel("steps per episode (final greedy block)")
         ax.set_title(t)
         if fences is not None:
             f = fences.loc[fences["task"] == t, "fence"]
             if len(f):
-                ax.axhline(float(f.iloc[0]), ls="--", lw=0.8, color="0.4", label="outlier fence (pooled)")
+                ax.axhline(float(f.iloc[0]), ls="--", lw=0.8, color=NEUTRAL, label="outlier fence (pooled)")
                 ax.legend(fontsize=8, loc="lower right")
         ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
@@ -235,9 +112,6 @@ def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | N
     on the union of their states, one panel each. A black dot marks the rule-based
     controller's action for the state (on top of the bar segment it would be).
     """
-    from visrl.room.controllers import OPTION, RIGHT, rule_actions
-    from visrl.vision.encoder import state_from_index
-
     labels = list(shares_by_scheme)
     states = sorted(set().union(*(set(t["state"]) for t in shares_by_scheme.values())))
     if max_states is not None:
@@ -247,8 +121,6 @@ def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | N
             for s, u in zip(t["state"], t["unseen"]):
                 seen[s] += 1 - u
         states = sorted(sorted(states, key=lambda s: -seen[s])[:max_states])
-    from visrl.vision.encoder import state_string
-
     names = [state_string(state_from_index(s)) for s in states]
     rule = rule_actions(state_from_index(np.array(states)), n_goals)
     fig, axes = plt.subplots(len(labels), 1, figsize=(max(8.0, 0.28 * len(states) + 2), 2.6 * len(labels)), sharex=True, squeeze=False)
@@ -283,24 +155,20 @@ def penalty_curves(frame: pd.DataFrame, block: dict, metric: str = "steps"):
 
     Each run's mean over blocks of episodes (``block``: task -> episodes per block, 60 one
     goal, 100 two goals), then the mean over runs (the grouped run means) and its interval,
-    so the band shows run-to-run variation.
+    so the band shows run-to-run variation (:func:`visrl.analysis.blocks.block_curves`; x is
+    the block's last episode).
     """
-    from visrl.core.stats import mean_ci
-
     tasks = list(dict.fromkeys(frame["task"]))
     fig, axes = plt.subplots(1, len(tasks), figsize=(4.5 * len(tasks), 3.4), squeeze=False)
+    styles = [{"color": c, "marker": m} for c, m in zip(("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00"), "osD^v")]
     for ax, t in zip(axes[0], tasks):
-        sub = frame[frame["task"] == t].copy()
-        sub["block"] = sub["episode"] // block[t]
-        per_run = sub.groupby(["reward", "run", "block"])[metric].mean().reset_index()
-        for rew, g in per_run.groupby("reward"):
-            stats = np.array([mean_ci(gb[metric].to_numpy()) for _, gb in g.groupby("block")])
-            blocks = np.array(sorted(g["block"].unique()))
-            xs = blocks * block[t]
-            ax.plot(xs, stats[:, 0], marker="o", ms=3, label=f"{rew} penalty")
-            ax.fill_between(xs, stats[:, 1], stats[:, 2], alpha=0.25)
+        curves = blocks.block_curves(frame[frame["task"] == t], metric, block[t], ["reward"])
+        for k, (rew, g) in enumerate(curves.groupby("reward", sort=False)):
+            st = styles[k % len(styles)]
+            ax.plot(g["episode"], g["mean"], ms=3, label=f"{rew} penalty", **st)
+            ax.fill_between(g["episode"], g["lo"], g["hi"], alpha=0.2, color=st["color"])
         ax.set_yscale("log")
-        ax.set_xlabel(f"episode (block of {block[t]})")
+        ax.set_xlabel(f"episode (end of block of {block[t]})")
         ax.set_ylabel(f"{metric} per episode (grouped run means)")
         ax.set_title(t)
         ax.grid(alpha=0.3)
@@ -317,9 +185,10 @@ def sensitivity_plot(tables: dict, ylabel: str, thesis_values: dict | None = Non
     """
     fig, axes = plt.subplots(1, len(tables), figsize=(4.2 * len(tables), 3.3), squeeze=False)
     for ax, (param, t) in zip(axes[0], tables.items()):
-        ax.errorbar(t[param], t["mean"], yerr=[t["mean"] - t["lo"], t["hi"] - t["mean"]], marker="o", capsize=3)
+        ax.errorbar(t[param], t["mean"], yerr=[t["mean"] - t["lo"], t["hi"] - t["mean"]], marker="o", capsize=3,
+                    color=colour("who", "agent"))
         if thesis_values and param in thesis_values:
-            ax.axvline(thesis_values[param], ls=":", color="0.4", label=f"SPEC {param} = {thesis_values[param]}")
+            ax.axvline(thesis_values[param], ls=":", color=NEUTRAL, label=f"thesis {param} = {thesis_values[param]}")
             ax.legend(fontsize=8)
         ax.set_xlabel(param)
         ax.set_ylabel(ylabel)

@@ -17,7 +17,9 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from visrl.room.tasks import N_HEADINGS, Task, get_task, in_flight_area, inside_room
+from visrl.analysis.options import blind_map_data  # noqa: F401  (computed in analysis; re-exported for the notebooks)
+from visrl.plots.common import ROLES, colour
+from visrl.room.tasks import N_HEADINGS, Task, get_task
 from visrl.core.validation import check_choice, check_range
 from visrl.vision.encoder import RULES, Thresholds, encode_state, mask_third_counts, pixel_masks, state_string
 
@@ -27,7 +29,7 @@ EXAMPLE_POSES = {
     "two_goal": ((0.0, 0.0, 0), (0.0, 0.0, 13), (1.5, 0.0, 5), (-2.8, 1.0, 12)),
     "corridor": ((0.0, -3.0, 8), (0.0, -3.0, 0), (0.0, 2.6, 2), (2.2, 3.2, 4)),
 }
-MARKER_COLOURS = {"red": "tab:red", "blue": "tab:blue"}
+MARKER_COLOURS = ROLES["marker"]
 
 
 def highlight_detections(rgb: np.ndarray, red: np.ndarray, blue: np.ndarray, fade: float = 0.65) -> np.ndarray:
@@ -90,44 +92,6 @@ def what_the_drone_sees(
             cam.close()
 
 
-def blind_map_data(
-    task: Task | str = "one_goal",
-    headings: Sequence[int] = (0, 2, 4, 6, 8, 10, 12, 14),
-    spacing: float = 0.1,
-    width: int = 800,
-    height: int = 600,
-    fov_deg: float = 90.0,
-):
-    """``(xs, ys, seen)``: grid of the flight area and, per heading, True where some column shows a marker.
-
-    ``seen`` has shape (len(headings), len(ys), len(xs)); positions outside the flight area
-    are masked (``np.ma``). Uses the ray-cast camera and the encoder's column values.
-    """
-    from visrl.vision.cameras.factory import make_camera
-    from visrl.room.tasks import check_headings
-    from visrl.vision.encoder import column_values
-
-    task = get_task(task)
-    check_range("spacing", spacing, 0.01, 1.0)
-    headings = check_headings(np.asarray(headings))
-    xmin = min(r[0] for r in task.flight_area)
-    xmax = max(r[1] for r in task.flight_area)
-    ymin = min(r[2] for r in task.flight_area)
-    ymax = max(r[3] for r in task.flight_area)
-    xs = np.arange(xmin, xmax + 1e-9, spacing)
-    ys = np.arange(ymin, ymax + 1e-9, spacing)
-    gx, gy = np.meshgrid(xs, ys)
-    ok = in_flight_area(task, gx, gy) & inside_room(task, gx, gy, margin=1e-3)
-    cam = make_camera("raycast", task, width, height, fov_deg)
-    thr = Thresholds.scaled(width, height)
-    seen = np.zeros((len(headings),) + gx.shape, dtype=bool)
-    for k, h in enumerate(headings):
-        counts = cam.counts(gx[ok], gy[ok], np.full(ok.sum(), h))
-        seen[k][ok] = column_values(counts, thr.min_pixels).any(axis=1)
-    mask = np.broadcast_to(~ok, seen.shape)
-    return xs, ys, np.ma.array(seen, mask=mask)
-
-
 def blind_map(
     task: Task | str = "one_goal",
     headings: Sequence[int] = (0, 2, 4, 6, 8, 10, 12, 14),
@@ -158,7 +122,7 @@ def blind_map(
             ax.plot(seg[:, 0], seg[:, 1], color=MARKER_COLOURS[m.colour], lw=5, solid_capstyle="butt")
         theta = 2 * np.pi * h / N_HEADINGS
         ax.annotate("", xy=(xmin + 0.9 + 0.7 * np.sin(theta), ymax - 0.9 + 0.7 * np.cos(theta)), xytext=(xmin + 0.9, ymax - 0.9),
-                    arrowprops=dict(arrowstyle="-|>", color="tab:orange", lw=2))
+                    arrowprops=dict(arrowstyle="-|>", color=colour("who", "agent"), lw=2))
         frac = float(1 - seen[k].mean())
         ax.set_title(f"heading {h} ({h * 360 / N_HEADINGS:.1f} deg): blind {frac:.0%}", fontsize=9)
         ax.set_xlim(xmin - 0.1, xmax + 0.1)

@@ -1,0 +1,168 @@
+"""Block means and final blocks: the one place where episodes are grouped into blocks.
+
+Every notebook summarises a learning curve by block means and a trained agent by its final
+block. Both are defined here, once, for any tidy per-episode frame with a ``run`` column, an
+``episode`` column numbered from 0 within each run, and value columns (``steps``, ...).
+
+Conventions
+-----------
+- **Block** ``b`` (0-based) of size ``block`` holds episodes ``b * block`` to
+  ``(b + 1) * block - 1``; a last partial block is kept unless ``complete=True``.
+- **Label**: the column ``episode`` of a block is the number of episodes completed at its
+  end, i.e. its last episode counted from 1 (``(b + 1) * block`` for a full block, fewer for a
+  last partial block). Curves are drawn at that x.
+- **Block mean**: per run, the mean of the value over the block's episodes; curves then
+  average the runs' block means ("grouped run means", thesis ch. 2) and take a 95% t
+  interval over runs (:func:`visrl.core.stats.mean_ci`): runs are the independent units.
+- **Final block**: per condition (the ``by`` columns), the last ``block`` episodes, or by
+  default the last ``fraction`` = 1/5 of the condition's episodes, ``floor(n * fraction)``
+  and at least 1 (the fully greedy block of the thesis' schedules: the last 60 of 300
+  episodes with one goal, the last 100 of 500 with two). ``n`` is the condition's largest
+  episode number + 1.
+
+Helpers: :func:`block_means` (per run), :func:`grouped_run_means` (mean over runs),
+:func:`block_curves` (mean over runs with an interval), :func:`final_block` (the rows),
+:func:`final_means` (per run), :func:`final_block_size`, :func:`run_means`,
+:func:`summarize_runs`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+from visrl.core.stats import mean_ci
+from visrl.core.validation import check_int, check_range
+
+#: share of a condition's episodes that forms its final (fully greedy) block by default
+FINAL_FRACTION = 0.2
+
+
+def _cols(value) -> list[str]:
+    return [value] if isinstance(value, str) else list(value)
+
+
+def _check(frame: pd.DataFrame, need: Sequence[str]) -> None:
+    if not isinstance(frame, pd.DataFrame):
+        raise ValueError(f"frame must be a pandas DataFrame; got {type(frame).__name__}")
+    missing = [c for c in need if c not in frame.columns]
+    if missing:
+        raise ValueError(f"frame must have the columns {missing}; has {list(frame.columns)}")
+
+
+def block_means(frame: pd.DataFrame, value, block: int, by: Sequence[str] = (), *, complete: bool = False,
+                stat: str = "mean") -> pd.DataFrame:
+    """Per run (and ``by`` group), the mean (``stat="sum"``: the sum) of ``value`` over blocks of
+    ``block`` episodes.
+
+    ``value``: a column name or a list of them. ``complete``: drop a last partial block.
+    Columns: by..., run, block (0-based), episode (episodes completed at the block's end), the
+    value column(s). Groups keep their order of first appearance; blocks are ascending.
+    """
+    check_int("block", block, min_value=1)
+    if stat not in ("mean", "sum"):
+        raise ValueError(f"stat must be 'mean' or 'sum'; got {stat!r}")
+    values, by = _cols(value), list(by)
+    _check(frame, by + ["run", "episode"] + values)
+    f = frame[by + ["run", "episode"] + values].assign(block=frame["episode"].to_numpy() // block)
+    g = f.groupby(by + ["run", "block"], sort=False)
+    out = getattr(g[values], stat)()
+    out.insert(0, "n_in_block", g["episode"].count())
+    out.insert(1, "episode", g["episode"].max() + 1)
+    out = out.reset_index()
+    if complete:
+        out = out[out["n_in_block"] == block]
+    out = out.sort_values(by + ["run", "block"], kind="stable", key=_appearance_key(out, by + ["run"]))
+    return out.drop(columns="n_in_block").reset_index(drop=True)[by + ["run", "block", "episode"] + values]
+
+
+def _appearance_key(df: pd.DataFrame, keys: Sequence[str]):
+    """Sort key: the listed columns by order of first appearance, every other column by value."""
+    def key(col: pd.Series) -> pd.Series:
+        if col.name in keys:
+            return col.map({v: i for i, v in enumerate(pd.unique(col))})
+        return col
+    return key
+
+
+def grouped_run_means(frame: pd.DataFrame, value, block: int, by: Sequence[str] = ()) -> pd.DataFrame:
+    """The thesis' grouped run means: each run's block means, averaged over runs.
+
+    Columns: by..., block, episode (block end), the value column(s).
+    """
+    values, by = _cols(value), list(by)
+    bm = block_means(frame, values, block, by)
+    return bm.groupby(by + ["block", "episode"], sort=False)[values].mean().reset_index()
+
+
+def block_curves(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] = ()) -> pd.DataFrame:
+    """Grouped run means of ``value`` with a 95% interval over runs.
+
+    Columns: by..., block, episode (block end), mean, lo, hi, n_runs.
+    """
+    bm = block_means(frame, value, block, by)
+    return summarize_runs(bm, value, list(by) + ["block", "episode"])
+
+
+def final_block_size(n_episodes: int, block: int | None = None, fraction: float = FINAL_FRACTION) -> int:
+    """Episodes in the final block: ``block`` if given, else ``floor(n_episodes * fraction)``, at least 1."""
+    check_int("n_episodes", n_episodes, min_value=1)
+    if block is not None:
+        return check_int("block", block, min_value=1)
+    check_range("fraction", fraction, 0.0, 1.0, lo_open=True)
+    return max(1, math.floor(round(n_episodes * fraction, 9)))
+
+
+def final_block(frame: pd.DataFrame, block: int | None = None, fraction: float = FINAL_FRACTION,
+                by: Sequence[str] = ()) -> pd.DataFrame:
+    """The rows of each ``by`` group's final block (see the module docstring), in frame order.
+
+    ``by=()`` treats the frame as one condition; ``by=["run"]`` takes each run's own last
+    episodes.
+    """
+    by = list(by)
+    _check(frame, by + ["episode"])
+    if block is not None:
+        check_int("block", block, min_value=1)
+    check_range("fraction", fraction, 0.0, 1.0, lo_open=True)
+    ep = frame["episode"].to_numpy()
+    n_ep = (frame.groupby(by, sort=False)["episode"].transform("max").to_numpy() if by else np.full(len(frame), ep.max())) + 1
+    if block is not None:
+        size = np.full(len(frame), block)
+    else:
+        size = np.maximum(1, np.floor(np.round(n_ep * fraction, 9)).astype(np.int64))
+    return frame[ep >= n_ep - size]
+
+
+def final_means(frame: pd.DataFrame, value="steps", block: int | None = None, fraction: float = FINAL_FRACTION,
+                by: Sequence[str] = ()) -> pd.DataFrame:
+    """Each run's mean of ``value`` over its condition's final block.
+
+    Columns: by..., run, the value column(s); one row per (by..., run), in order of appearance.
+    """
+    values, by = _cols(value), list(by)
+    _check(frame, by + ["run"] + values)
+    last = final_block(frame, block, fraction, by)
+    return last.groupby(by + ["run"], sort=False)[values].mean().reset_index()
+
+
+def run_means(frame: pd.DataFrame, value: str, by: Sequence[str] = ()) -> pd.DataFrame:
+    """One row per run (and ``by`` group): the run's mean of ``value``."""
+    return frame.groupby(list(by) + ["run"], sort=False)[value].mean().reset_index()
+
+
+def summarize_runs(per_run: pd.DataFrame, value: str, by: Sequence[str]) -> pd.DataFrame:
+    """Mean over runs with a 95% t interval, per ``by`` group: columns by..., mean, lo, hi, n_runs."""
+    rows = []
+    by = list(by)
+    if not by:
+        m, lo, hi = mean_ci(per_run[value])
+        return pd.DataFrame([(m, lo, hi, per_run["run"].nunique())], columns=["mean", "lo", "hi", "n_runs"])
+    for key, g in per_run.groupby(by, sort=False):
+        key = key if isinstance(key, tuple) else (key,)
+        m, lo, hi = mean_ci(g[value])
+        rows.append((*key, m, lo, hi, g["run"].nunique()))
+    return pd.DataFrame(rows, columns=by + ["mean", "lo", "hi", "n_runs"])

@@ -1,0 +1,228 @@
+"""Tables of notebook 03 (why the option helps, exploration, penalty, gamma/alpha); the
+figures that draw them are in :mod:`visrl.plots.options` and :mod:`visrl.plots.room`.
+
+- :func:`blind_map_data` / :func:`blind_fraction_table`: poses where no column sees a colour
+  (the states the option acts in), per task and heading (ray-cast camera).
+- :func:`final_block_episodes` / :func:`outlier_table` / :func:`outlier_shares`: episodes of
+  the fully greedy block, how many are outliers (above Q3 + 1.5 IQR of the task's pooled
+  final episodes), and each run's outlier share with a 95% interval over runs.
+- :func:`greedy_actions` / :func:`greedy_action_shares`: for each state, the share of runs
+  whose learned greedy action is forward / left / right / option, or that never visited it.
+- :func:`consistency_table` / :func:`modal_share_by_state`: how often runs agree on a
+  state's greedy action, and with the rule-based controller.
+- :func:`sensitivity_table`: mean and 95% interval per parameter value (significance:
+  :func:`visrl.core.stats.permutation_f_test`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+from visrl.analysis import blocks
+from visrl.core.stats import mean_ci
+from visrl.core.validation import check_range
+from visrl.room.controllers import OPTION, RIGHT, rule_actions
+from visrl.room.env import state_masks
+from visrl.room.tasks import Task, check_headings, get_task, in_flight_area, inside_room
+from visrl.vision.cameras.factory import make_camera
+from visrl.vision.encoder import Thresholds, column_values, state_from_index, state_string
+
+ACTION_LABELS = ("forward", "left", "right", "option")
+
+
+def blind_map_data(
+    task: Task | str = "one_goal",
+    headings: Sequence[int] = (0, 2, 4, 6, 8, 10, 12, 14),
+    spacing: float = 0.1,
+    width: int = 800,
+    height: int = 600,
+    fov_deg: float = 90.0,
+):
+    """``(xs, ys, seen)``: grid of the flight area and, per heading, True where some column shows a marker.
+
+    ``seen`` has shape (len(headings), len(ys), len(xs)); positions outside the flight area
+    are masked (``np.ma``). Uses the ray-cast camera and the encoder's column values.
+    """
+    task = get_task(task)
+    check_range("spacing", spacing, 0.01, 1.0)
+    headings = check_headings(np.asarray(headings))
+    xmin = min(r[0] for r in task.flight_area)
+    xmax = max(r[1] for r in task.flight_area)
+    ymin = min(r[2] for r in task.flight_area)
+    ymax = max(r[3] for r in task.flight_area)
+    xs = np.arange(xmin, xmax + 1e-9, spacing)
+    ys = np.arange(ymin, ymax + 1e-9, spacing)
+    gx, gy = np.meshgrid(xs, ys)
+    ok = in_flight_area(task, gx, gy) & inside_room(task, gx, gy, margin=1e-3)
+    cam = make_camera("raycast", task, width, height, fov_deg)
+    thr = Thresholds.scaled(width, height)
+    seen = np.zeros((len(headings),) + gx.shape, dtype=bool)
+    for k, h in enumerate(headings):
+        counts = cam.counts(gx[ok], gy[ok], np.full(ok.sum(), h))
+        seen[k][ok] = column_values(counts, thr.min_pixels).any(axis=1)
+    mask = np.broadcast_to(~ok, seen.shape)
+    return xs, ys, np.ma.array(seen, mask=mask)
+
+
+def blind_fraction_table(tasks: Sequence[str], headings: Sequence[int] = tuple(range(16)), spacing: float = 0.2) -> pd.DataFrame:
+    """Share of flight-area poses (``spacing`` m grid) where every column is 0, per task and heading.
+
+    Computed with :func:`blind_map_data` (ray-cast camera, encoder column
+    values). One row per (task, heading) plus a row ``heading=-1`` per task for all listed
+    headings together. Columns: task, heading, n_poses, nothing_seen.
+    """
+    rows = []
+    for t in tasks:
+        _, _, seen = blind_map_data(t, list(headings), spacing)
+        inside = ~np.ma.getmaskarray(seen)
+        blind = inside & ~np.ma.getdata(seen)
+        for k, h in enumerate(headings):
+            rows.append({"task": t, "heading": int(h), "n_poses": int(inside[k].sum()), "nothing_seen": float(blind[k].sum() / inside[k].sum())})
+        rows.append({"task": t, "heading": -1, "n_poses": int(inside.sum()), "nothing_seen": float(blind.sum() / inside.sum())})
+    return pd.DataFrame(rows)
+
+
+def final_block_episodes(frame: pd.DataFrame, fraction: float = 0.2) -> pd.DataFrame:
+    """The episodes of each condition's last ``fraction`` of training (the fully greedy block:
+    :func:`visrl.analysis.blocks.final_block`, ``floor(n * fraction)`` episodes, at least 1).
+
+    A condition is identified by ``task`` and ``condition`` together, so frames of several
+    :func:`visrl.analysis.experiments.run_conditions` calls (whose condition numbers restart at 0)
+    can be concatenated.
+    """
+    check_range("fraction", fraction, 0.0, 1.0, lo_open=True)
+    need = {"task", "condition", "episode", "steps"}
+    if not need <= set(frame.columns):
+        raise ValueError(f"frame must have the columns {sorted(need)} (a frame from visrl.analysis.experiments.run_conditions)")
+    return blocks.final_block(frame, fraction=fraction, by=["task", "condition"]).copy()
+
+
+def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) -> pd.DataFrame:
+    """Outlier counts of the final-block episodes per condition.
+
+    The threshold is Tukey's upper fence, Q3 + 1.5 IQR, of all final-block episodes of the
+    same task (pooled over the conditions compared), so both action sets are judged by the
+    same yardstick. Columns: the ``by`` columns, n_episodes, median, mean, max, fence,
+    n_outliers, outlier_share, n_step_limit (episodes that hit the step limit, success False).
+    """
+    by = list(by)
+    rows = []
+    for task, gt in final.groupby("task", sort=False):
+        q1, q3 = np.percentile(gt["steps"], [25, 75])
+        fence = q3 + 1.5 * (q3 - q1)
+        for key, g in gt.groupby(by, sort=False):
+            key = key if isinstance(key, tuple) else (key,)
+            out = g["steps"] > fence
+            rows.append({**dict(zip(by, key)), "n_episodes": len(g), "median": float(g["steps"].median()),
+                         "mean": float(g["steps"].mean()), "max": int(g["steps"].max()), "fence": float(fence),
+                         "n_outliers": int(out.sum()), "outlier_share": float(out.mean()),
+                         "n_step_limit": int((~g["success"].astype(bool)).sum())})
+    return pd.DataFrame(rows)
+
+
+def outlier_shares(final: pd.DataFrame, by: Sequence[str] = ("task", "actions"), fences: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Each run's share of outlier episodes in its final block, and their mean with a 95%
+    interval over runs, per ``by`` group (runs are the independent units).
+
+    The fence is the task's pooled Tukey fence (as in :func:`outlier_table`; pass its result as
+    ``fences`` to reuse it). Returns ``(per_run, summary)``: per_run has the ``by`` columns,
+    run, n_episodes, outlier_share; summary has the ``by`` columns, mean, lo, hi, n_runs.
+    """
+    by = list(by)
+    if fences is None:
+        fences = outlier_table(final, by)
+    fence = fences.groupby("task")["fence"].first()
+    f = final.assign(outlier=final["steps"].to_numpy() > final["task"].map(fence).to_numpy())
+    per_run = f.groupby(by + ["run"], sort=False).agg(n_episodes=("steps", "size"), outlier_share=("outlier", "mean")).reset_index()
+    return per_run, blocks.summarize_runs(per_run, "outlier_share", by)
+
+
+def greedy_actions(q: np.ndarray, extended: bool) -> np.ndarray:
+    """Greedy action of every run in every state, or -1 where the run never visited the state.
+
+    ``q`` has shape (n_runs, n_states, n_actions) (the engine's final Q-tables). A state
+    counts as visited when any available action's value is non-zero (Q starts at 0 and every
+    visit updates Q(s, a); an exact 0 after an update would need the target to be exactly 0).
+    Available actions: forward/left/right, and the option only with ``extended`` and every
+    column 0. Ties go to the lowest index, as in the learner.
+    """
+    q = np.asarray(q, dtype=float)
+    if q.ndim != 3:
+        raise ValueError(f"q must have shape (n_runs, n_states, n_actions); got {q.shape}")
+    states = state_from_index(np.arange(q.shape[1]))
+    mask = state_masks(states[:, :3], bool(extended))[:, : q.shape[2]]
+    qm = np.where(mask[None], q, -np.inf)
+    greedy = np.argmax(qm, axis=2)  # first maximum = lowest index
+    seen = np.any((q != 0) & mask[None], axis=2)
+    return np.where(seen, greedy, -1)
+
+
+def greedy_action_shares(q: np.ndarray, extended: bool, states: Sequence[int] | None = None) -> pd.DataFrame:
+    """Per state, the share of runs whose greedy action is each action, or "unseen".
+
+    ``states``: state indices to list (default: every state some run visited). Columns:
+    state, state_string, n_runs_seen, forward, left, right, option, unseen (shares sum to 1).
+    """
+    g = greedy_actions(q, extended)
+    n_runs = g.shape[0]
+    if states is None:
+        states = np.flatnonzero(np.any(g >= 0, axis=0))
+    states = np.asarray(states, dtype=np.int64)
+    rows = []
+    for s in states:
+        col = g[:, s]
+        row = {"state": int(s), "state_string": state_string(state_from_index(int(s))), "n_runs_seen": int(np.sum(col >= 0))}
+        for a, name in enumerate(ACTION_LABELS):
+            row[name] = float(np.sum(col == a)) / n_runs
+        row["unseen"] = float(np.sum(col < 0)) / n_runs
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def consistency_table(shares: pd.DataFrame, n_goals: int, min_seen_share: float = 0.5) -> dict:
+    """Agreement of the runs' greedy actions, over states that at least ``min_seen_share`` of
+    the runs visited.
+
+    Returns a dict: n_states, modal_share (mean over states of the share of visiting runs
+    that chose the state's most common action), rule_share (mean share of visiting runs whose
+    action equals the rule-based controller's, with the option counted as a right turn when
+    comparing to the rule's "turn right until seen").
+    """
+    check_range("min_seen_share", min_seen_share, 0.0, 1.0)
+    seen = 1.0 - shares["unseen"].to_numpy()
+    keep = shares[seen >= min_seen_share - 1e-12]
+    if keep.empty:
+        return {"n_states": 0, "modal_share": float("nan"), "rule_share": float("nan")}
+    acts = keep[list(ACTION_LABELS)].to_numpy()
+    vis = acts.sum(axis=1)
+    modal = acts.max(axis=1) / vis
+    rule = rule_actions(state_from_index(keep["state"].to_numpy()), n_goals)
+    same = acts[np.arange(len(keep)), rule]
+    # the rule's option means "turn right while nothing is seen": a learned right turn is the same motion
+    same = np.where(rule == OPTION, same + acts[:, RIGHT], same)
+    return {"n_states": int(len(keep)), "modal_share": float(np.mean(modal)), "rule_share": float(np.mean(same / vis))}
+
+
+def modal_share_by_state(shares: pd.DataFrame, states: Sequence[int]) -> pd.Series:
+    """Per listed state, the share of the runs that visited it whose greedy action is the most common one."""
+    t = shares.set_index("state").reindex(list(states))
+    if t[list(ACTION_LABELS)].isna().any().any():
+        raise ValueError("states must all be rows of shares (states some run visited)")
+    acts = t[list(ACTION_LABELS)].to_numpy()
+    return pd.Series(acts.max(axis=1) / acts.sum(axis=1), index=t.index, name="modal_share")
+
+
+def sensitivity_table(per_run: pd.DataFrame, param: str, metric: str, level: float = 0.95) -> pd.DataFrame:
+    """Mean, 95% t interval, sd and median of ``metric`` over runs for each value of ``param``."""
+    for c in (param, metric):
+        if c not in per_run.columns:
+            raise ValueError(f"per_run must have a column {c!r}; has {list(per_run.columns)}")
+    rows = []
+    for v, g in per_run.groupby(param, sort=True):
+        m, lo, hi = mean_ci(g[metric].to_numpy(), level)
+        rows.append({param: v, "n_runs": len(g), "mean": m, "lo": lo, "hi": hi, "sd": float(g[metric].std(ddof=1)),
+                     "median": float(g[metric].median())})
+    return pd.DataFrame(rows)
