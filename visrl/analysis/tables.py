@@ -1,0 +1,207 @@
+"""Tables the notebooks show: the thesis' numbers side by side with visrl's, and narrow frames.
+
+:func:`side_by_side` joins each published value of one table or figure of the thesis
+(:func:`visrl.analysis.thesis.published`) with visrl's mean over runs and its 95% interval
+(:func:`visrl.core.stats.mean_ci`), their ratio, and a verdict under a rule declared before
+the numbers:
+
+- ``"within 20%"`` (any percentage): reproduced when the whole interval lies within +-20% of
+  the thesis value, not reproduced when it lies wholly outside, otherwise not shown;
+- ``"interval contains"``: reproduced when the interval contains the thesis value, else not
+  reproduced (the thesis' numbers are single runs or means without a published spread, so
+  this rule is strict: prefer a relative band);
+- ``"same rank order"``: per task, the conditions ranked by the thesis value and by visrl's
+  mean; reproduced where a condition's rank agrees, not reproduced where it does not.
+
+Every rule gives "not shown" with fewer than two runs (no interval) and "not tested" where
+visrl has no measurement for a published value. It returns a narrow frame to display and a
+dict for :meth:`visrl.core.notebook.Findings.compare` (the findings JSON's comparisons).
+
+:func:`narrow` fits any frame into about 100 printed characters (selected columns, rounded
+numbers, paths as plain names, long text shortened).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from visrl.core.stats import mean_ci
+
+RULES = ("within N%", "interval contains", "same rank order")
+#: columns of the published values that are not condition keys
+_PUBLISHED_BASE = ("chapter", "where", "task", "condition", "measure", "value", "unit", "note")
+
+
+def parse_rule(rule: str) -> tuple[str, float | None]:
+    """``"within 20%"`` -> ("within", 0.2); ``"interval contains"``; ``"same rank order ..."``."""
+    text = str(rule).strip().lower()
+    m = re.fullmatch(r"within\s+(\d+(?:\.\d+)?)\s*%", text)
+    if m:
+        return "within", float(m.group(1)) / 100.0
+    if text == "interval contains":
+        return "contains", None
+    if text.startswith("same rank order"):
+        return "rank", None
+    raise ValueError(f"rule must be one of {list(RULES)} (e.g. 'within 20%'); got {rule!r}")
+
+
+def _published(where: str, measure: str, thesis: pd.DataFrame | None) -> pd.DataFrame:
+    if thesis is None:
+        # imported on use: visrl.analysis.thesis and data/thesis/ come with the published values
+        from visrl.analysis.thesis import published
+
+        thesis = published(where=where)
+    rows = thesis[(thesis["where"] == where) & (thesis["measure"] == measure)]
+    if rows.empty:
+        raise ValueError(f"no published value for where={where!r}, measure={measure!r}")
+    return rows.reset_index(drop=True)
+
+
+def _condition_keys(row: pd.Series, thesis: pd.DataFrame) -> dict[str, str]:
+    keys = [c for c in thesis.columns if c not in _PUBLISHED_BASE]
+    return {k: str(row[k]) for k in keys if str(row[k]) != ""}
+
+
+def _short_condition(keys: Mapping[str, str]) -> str:
+    return " / ".join(keys.values()) if keys else "-"
+
+
+def _fmt(x: float) -> str:
+    if x is None or not np.isfinite(x):
+        return "nan"
+    a = abs(x)
+    return f"{x:,.0f}" if a >= 1000 else f"{x:.1f}" if a >= 10 else f"{x:.3g}"
+
+
+def side_by_side(
+    measured_runs: pd.DataFrame,
+    where: str,
+    measure: str,
+    rule: str,
+    *,
+    value: str | None = None,
+    table_id: str | None = None,
+    title: str | None = None,
+    thesis: pd.DataFrame | None = None,
+) -> tuple[pd.DataFrame, dict]:
+    """The thesis' values of ``where`` / ``measure`` next to visrl's, with a verdict per row.
+
+    ``measured_runs``: one row per run with a ``task`` column, the condition columns the
+    published rows use (``start``, ``actions``, ``state``, ``size``, ...; compared as strings)
+    and the measured ``value`` column (default: a column named ``measure``, else ``"value"``).
+    ``rule``: see the module docstring; declare it before looking at the numbers.
+    ``thesis``: the published values (default :func:`visrl.analysis.thesis.published`).
+
+    Returns ``(frame, table)``: ``frame`` for display (task, condition, thesis, visrl as
+    "mean [low, high]", n, ratio, verdict), ``table`` the dict for ``Findings.compare``
+    (table_id, title, rule, rows with task, condition, measure, thesis, visrl_mean, ci_low,
+    ci_high, n_runs, ratio, verdict).
+    """
+    kind, tol = parse_rule(rule)
+    if not isinstance(measured_runs, pd.DataFrame):
+        raise ValueError(f"measured_runs must be a DataFrame with one row per run; got {type(measured_runs).__name__}")
+    if value is None:
+        value = measure if measure in measured_runs.columns else "value"
+    if value not in measured_runs.columns or "task" not in measured_runs.columns:
+        raise ValueError(f"measured_runs must have the columns 'task' and {value!r}; has {list(measured_runs.columns)}")
+    pub = _published(where, measure, thesis)
+    rows = []
+    for _, r in pub.iterrows():
+        keys = _condition_keys(r, pub)
+        missing = [k for k in keys if k not in measured_runs.columns]
+        if missing:
+            raise ValueError(f"measured_runs must have the condition columns {missing} used by {where!r}")
+        sel = measured_runs["task"].astype(str) == str(r["task"])
+        for k, v in keys.items():
+            sel &= measured_runs[k].astype(str) == v
+        vals = measured_runs.loc[sel, value].to_numpy(dtype=float)
+        vals = vals[np.isfinite(vals)]
+        m, lo, hi = mean_ci(vals)
+        t = float(r["value"])
+        rows.append({"task": str(r["task"]), "condition": str(r["condition"]), "measure": measure, "thesis": t,
+                     "visrl_mean": m, "ci_low": lo, "ci_high": hi, "n_runs": int(vals.size),
+                     "ratio": m / t if vals.size and t != 0 else np.nan, "_short": _short_condition(keys)})
+    for row in rows:
+        row["verdict"] = _verdict(kind, tol, row)
+    if kind == "rank":
+        _rank_verdicts(rows)
+    frame = pd.DataFrame({
+        "task": [r["task"] for r in rows],
+        "condition": [r["_short"] for r in rows],
+        "thesis": [_fmt(r["thesis"]) for r in rows],
+        "visrl (95% CI)": [f"{_fmt(r['visrl_mean'])} [{_fmt(r['ci_low'])}, {_fmt(r['ci_high'])}]" if np.isfinite(r["ci_low"])
+                           else _fmt(r["visrl_mean"]) for r in rows],
+        "n": [r["n_runs"] for r in rows],
+        "ratio": [round(r["ratio"], 2) if np.isfinite(r["ratio"]) else np.nan for r in rows],
+        "verdict": [r["verdict"] for r in rows],
+    })
+    out_rows = [{k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in r.items() if k != "_short"}
+                for r in rows]
+    table = {"table_id": table_id or f"{where}: {measure}", "title": title or f"{where}, {measure}", "rule": rule,
+             "rows": out_rows}
+    return frame, table
+
+
+def _verdict(kind: str, tol: float | None, row: dict) -> str:
+    if row["n_runs"] == 0:
+        return "not tested"
+    if kind == "rank":
+        return "not shown" if row["n_runs"] < 2 else ""
+    if not np.isfinite(row["ci_low"]):
+        return "not shown"
+    t, lo, hi = row["thesis"], row["ci_low"], row["ci_high"]
+    if kind == "contains":
+        return "reproduced" if lo <= t <= hi else "not reproduced"
+    band_lo, band_hi = sorted((t * (1 - tol), t * (1 + tol)))
+    if band_lo <= lo and hi <= band_hi:
+        return "reproduced"
+    if hi < band_lo or lo > band_hi:
+        return "not reproduced"
+    return "not shown"
+
+
+def _rank_verdicts(rows: list[dict]) -> None:
+    """Per task: a condition's verdict is whether its rank by visrl's mean equals its rank by the thesis value."""
+    for task in dict.fromkeys(r["task"] for r in rows):
+        group = [r for r in rows if r["task"] == task and r["verdict"] == ""]
+        if len(group) < 2:
+            for r in group:
+                r["verdict"] = "not shown"
+            continue
+        thesis_rank = pd.Series([r["thesis"] for r in group]).rank(method="min").to_numpy()
+        visrl_rank = pd.Series([r["visrl_mean"] for r in group]).rank(method="min").to_numpy()
+        for r, a, b in zip(group, thesis_rank, visrl_rank):
+            r["verdict"] = "reproduced" if a == b else "not reproduced"
+
+
+def narrow(df: pd.DataFrame, columns: Sequence[str] | None = None, decimals: int | Mapping[str, int] = 2,
+           max_width: int = 100, rename: Mapping[str, str] | None = None) -> pd.DataFrame:
+    """A copy of ``df`` that prints within about ``max_width`` characters.
+
+    Keeps ``columns`` (default all), rounds floats (``decimals``: one number or per column),
+    shows paths as their file names, and shortens long text cells until the printed frame fits.
+    """
+    out = df.copy() if columns is None else df[list(columns)].copy()
+    if rename:
+        out = out.rename(columns=dict(rename))
+    for c in out.columns:
+        if out[c].map(lambda v: isinstance(v, os.PathLike)).any():
+            out[c] = out[c].map(lambda v: os.path.basename(os.fspath(v)) if isinstance(v, os.PathLike) else v)
+    out = out.round(decimals if isinstance(decimals, int) else dict(decimals))
+    text_cols = [c for c in out.columns if len(out) and out[c].map(lambda v: isinstance(v, str)).all()]
+    limit = 60
+    while text_cols and _printed_width(out) > max_width and limit > 8:
+        limit -= 4
+        for c in text_cols:
+            out[c] = out[c].map(lambda v, n=limit: v if len(v) <= n else v[: n - 1] + "\u2026")
+    return out
+
+
+def _printed_width(df: pd.DataFrame) -> int:
+    text = df.to_string()
+    return max((len(line) for line in text.splitlines()), default=0)
