@@ -1,4 +1,6 @@
-"""Figures of notebook 04: the corridor's plan, the drone's paths and the learning curves."""
+"""Figures of notebook 04: the corridor's plan, the drone's paths, the learning curves and the
+final block (:func:`corridor_final`: one dot per run on a log axis, so a stuck run does not
+squash the others). Colours: :data:`visrl.plots.common.ROLES`."""
 
 from __future__ import annotations
 
@@ -8,7 +10,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-MARKER_COLOURS = {"red": "tab:red", "blue": "tab:blue"}
+from visrl.plots.common import OKABE_ITO, ROLES, colour
+
+MARKER_COLOURS = ROLES["marker"]
 
 
 def corridor_plan(task, ax=None, start: bool = True):
@@ -66,7 +70,7 @@ def trajectory_grid(task, traj: pd.DataFrame, episodes: Sequence[int], runs: Seq
     for ax, (title, path) in zip(axes.ravel()[len(panels):], extra.items()):
         corridor_plan(task, ax)
         p = np.asarray(path)
-        ax.plot(p[:, 0], p[:, 1], "-", color="tab:orange", lw=1.2, zorder=2)
+        ax.plot(p[:, 0], p[:, 1], "--", color=colour("who", "rule-based"), lw=1.2, zorder=2)
         ax.set_title(title, fontsize=8)
     for ax in axes.ravel()[n:]:
         ax.axis("off")
@@ -75,10 +79,50 @@ def trajectory_grid(task, traj: pd.DataFrame, episodes: Sequence[int], runs: Seq
 
 
 def curves_with_band(curves: pd.DataFrame, y: str, lo: str, hi: str, ax, label: str, logy: bool = False, color=None):
-    """One line with its interval band (grouped run means by block)."""
-    line, = ax.plot(curves.episode, curves[y], marker="o", ms=3, label=label, color=color)
+    """One line with its interval band (grouped run means by block); default colour: the agent's."""
+    line, = ax.plot(curves.episode, curves[y], marker="o", ms=3, label=label, color=color or colour("who", "agent"))
     ax.fill_between(curves.episode, curves[lo], curves[hi], alpha=0.2, color=line.get_color())
     if logy:
         ax.set_yscale("log")
     ax.grid(alpha=0.3)
     return ax
+
+
+def corridor_final(final: pd.DataFrame, rule_steps: float | None = None, value: str = "steps", ax=None):
+    """Each run's mean steps over the final greedy block as one dot on a log axis (a strip plot),
+    runs that missed the goal in some final episode (``success`` < 1) drawn as open red-orange
+    circles, the median with its quartiles as a bar, and the rule-based controller's steps as a
+    dashed line. One stuck run at the step limit no longer squashes the other runs.
+
+    ``final``: one row per run with ``value`` and, optionally, ``success`` (share of final
+    episodes that reached the goal).
+    """
+    if value not in final.columns:
+        raise ValueError(f"final must have a column {value!r}; has {list(final.columns)}")
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(4.8, 3.4))
+    else:
+        fig = ax.figure
+    v = final[value].to_numpy(dtype=float)
+    stuck = final["success"].to_numpy() < 1.0 if "success" in final.columns else np.zeros(v.size, dtype=bool)
+    x = np.random.default_rng(0).uniform(-0.15, 0.15, v.size)  # fixed jitter: the same figure every time
+    ax.scatter(x[~stuck], v[~stuck], s=14, alpha=0.7, color=colour("who", "agent"), edgecolors="none",
+               label=f"runs that always reach the goal ({int((~stuck).sum())})", zorder=3)
+    if stuck.any():
+        ax.scatter(x[stuck], v[stuck], s=22, facecolors="none", edgecolors=OKABE_ITO["vermillion"], lw=1.2,
+                   label=f"runs with step-limit episodes ({int(stuck.sum())})", zorder=3)
+    if v.size:
+        q1, med, q3 = np.percentile(v, [25, 50, 75])
+        ax.errorbar([0.35], [med], yerr=[[med - q1], [q3 - med]], fmt="s", color="black", capsize=4, ms=5,
+                    label="median, quartiles", zorder=4)
+    if rule_steps is not None:
+        ax.axhline(rule_steps, color=colour("who", "rule-based"), ls="--", lw=1, label="rule-based controller (fixed start)")
+    if v.size and np.all(v > 0):
+        ax.set_yscale("log")
+    ax.set_xlim(-0.5, 0.6)
+    ax.set_xticks([0], [f"trained agent, final block ({v.size} runs)"])
+    ax.set_ylabel(f"{value} to the goal (per-run mean, log)")
+    ax.grid(alpha=0.3, axis="y", which="both")
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    return fig

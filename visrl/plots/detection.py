@@ -5,8 +5,13 @@
 - :func:`group_f1_bars`: F1 per pose group (near / far / oblique) at one strength.
 - :func:`detection_overlay` and :func:`example_frames`: a noisy frame next to each rule's
   detections, coloured by outcome against the segmentation mask.
-- :func:`steps_curves`: grouped run means of steps per episode with intervals, one line per
-  condition (the learning study).
+- :func:`rule_learning_curves`: the learning study in three panels: steps per episode, share
+  of episodes truly at the marker, and share of episodes ended by a false visit (the rule saw
+  a marker that was not there). False visits end episodes early, so steps alone make the rule
+  with more false detections look best; the third panel shows them separately.
+- :func:`steps_curves`: grouped run means with intervals, one line per condition.
+
+Colours: :data:`visrl.plots.common.ROLES` (RGB rule vermillion, YUV rule blue everywhere).
 """
 
 from __future__ import annotations
@@ -17,11 +22,15 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-RULE_STYLE = {"rgb": {"color": "tab:red", "label": "RGB rule"}, "yuv": {"color": "tab:purple", "label": "YUV rule"}}
+from visrl.analysis import blocks
+from visrl.plots.common import ROLES, colour_or, rgb
+
+RULE_STYLE = {"rgb": {"color": ROLES["rule"]["rgb"], "label": "RGB rule"}, "yuv": {"color": ROLES["rule"]["yuv"], "label": "YUV rule"}}
 #: overlay colours: true positive, false positive, false negative
-TP_COLOUR = np.array([40, 200, 40], np.uint8)
-FP_COLOUR = np.array([255, 0, 255], np.uint8)
-FN_COLOUR = np.array([255, 160, 0], np.uint8)
+TP_COLOUR = np.array(rgb(ROLES["outcome"]["true positive"]), np.uint8)
+FP_COLOUR = np.array(rgb(ROLES["outcome"]["false positive"]), np.uint8)
+FN_COLOUR = np.array(rgb(ROLES["outcome"]["missed"]), np.uint8)
+NOISE_LINESTYLES = ("-", "--", ":", "-.")
 
 
 def prf_curves(
@@ -81,8 +90,8 @@ def group_f1_bars(summary: pd.DataFrame, component: str, strength: float, groups
 
 
 def detection_overlay(image: np.ndarray, mask: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """The image dimmed to grey, with true positives green, false positives magenta and
-    false negatives orange."""
+    """The image dimmed to grey, with true positives green, false positives purple and
+    false negatives orange (Okabe-Ito tones)."""
     grey = (image.astype(np.float32).mean(axis=2, keepdims=True) * 0.5 + 60).astype(np.uint8)
     out = np.repeat(grey, 3, axis=2)
     mask = np.asarray(mask, bool)
@@ -111,7 +120,7 @@ def example_frames(examples: Sequence[dict]):
         for ax in axes[i]:
             ax.set_xticks([])
             ax.set_yticks([])
-    fig.text(0.5, 0.0, "green: correct marker pixel, magenta: false detection, orange: missed marker pixel",
+    fig.text(0.5, 0.0, "green: correct marker pixel, purple: false detection, orange: missed marker pixel",
              ha="center", fontsize=8)
     fig.tight_layout()
     return fig
@@ -124,7 +133,8 @@ def steps_curves(curves: pd.DataFrame, x: str = "block", y: str = "steps", hue: 
         _fig, ax = plt.subplots(figsize=(5, 3))
     for name, g in curves.groupby(hue, sort=False):
         g = g.sort_values(x)
-        line, = ax.plot(g[x], g[y], marker="o", ms=3, label=str(name))
+        rule = str(g["rule"].iloc[0]).lower() if "rule" in g.columns else ""
+        line, = ax.plot(g[x], g[y], marker="o", ms=3, label=str(name), color=colour_or("rule", rule, None))
         ax.fill_between(g[x], g[lo], g[hi], alpha=0.2, color=line.get_color())
     if logy:
         ax.set_yscale("log")
@@ -133,3 +143,41 @@ def steps_curves(curves: pd.DataFrame, x: str = "block", y: str = "steps", hue: 
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return ax
+
+
+def rule_learning_curves(learn: pd.DataFrame, block: int, noise: str = "noise"):
+    """Three panels of the learning study (see the module docstring), one line per (noise
+    setting, rule): colour = rule, line style = noise setting; bands are 95% intervals over runs
+    of the runs' block means (:func:`visrl.analysis.blocks.block_curves`, x = block end).
+
+    ``learn``: per-episode frame with columns ``noise``, rule, run, episode, steps, success
+    (the episode ended at what the rule took for the marker) and true_success (it truly was).
+    """
+    need = {noise, "rule", "run", "episode", "steps", "success", "true_success"}
+    if not need <= set(learn.columns):
+        raise ValueError(f"learn must have the columns {sorted(need)}; has {list(learn.columns)}")
+    f = learn.assign(false_visit=(learn["success"].astype(bool) & ~learn["true_success"].astype(bool)).astype(float),
+                     true_success=learn["true_success"].astype(float))
+    panels = (("steps", "steps per episode (grouped run mean)", True),
+              ("true_success", "share of episodes truly at the marker", False),
+              ("false_visit", "share of episodes ended by a false visit", False))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.6))
+    settings = list(dict.fromkeys(f[noise]))
+    for ax, (metric, label, logy) in zip(axes, panels):
+        c = blocks.block_curves(f, metric, block, [noise, "rule"])
+        for (nz, rule), g in c.groupby([noise, "rule"], sort=False):
+            col = colour_or("rule", str(rule).lower())
+            ls = NOISE_LINESTYLES[settings.index(nz) % len(NOISE_LINESTYLES)]
+            ax.plot(g["episode"], g["mean"], marker="o", ms=3, color=col, ls=ls, label=f"{nz}: {str(rule).upper()}")
+            lo = g["lo"].clip(lower=1e-9) if logy else g["lo"]
+            ax.fill_between(g["episode"], lo, g["hi"], color=col, alpha=0.15)
+        if logy:
+            ax.set_yscale("log")
+        else:
+            ax.set_ylim(-0.02, 1.02)
+        ax.set_xlabel(f"episode (end of block of {block})")
+        ax.set_ylabel(label, fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    return fig

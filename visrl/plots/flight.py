@@ -20,12 +20,10 @@ import numpy as np
 import pandas as pd
 
 from visrl.core.stats import mean_ci
-from visrl.plots.common import block_curves
+from visrl.analysis.blocks import block_curves, final_means
+from visrl.plots.common import NEUTRAL, ROLES, colour, colour_or
 
-SOURCE_COLOURS = {
-    "simulation": "tab:blue", "emulated flight": "tab:red", "no delay": "tab:green",
-    "delay + wait fix": "tab:purple", "delay only": "tab:orange", "flight logs": "black",
-}
+SOURCE_COLOURS = ROLES["source"]
 
 
 def learning_curves(frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str = "steps", ax=None, log: bool = True):
@@ -37,7 +35,7 @@ def learning_curves(frames: Mapping[str, pd.DataFrame], block: int = 10, metric:
     for name, df in frames.items():
         c = block_curves(df, metric, block, by=[])
         n = int(c["n_runs"].max())
-        col = SOURCE_COLOURS.get(name)
+        col = colour_or("source", name)
         logs = name == "flight logs"  # dashed on top: with the same seeds it can coincide with the emulator
         ax.plot(c["episode"], c["mean"], marker="o", ms=3, color=col, label=f"{name} ({n} runs)",
                 ls="--" if logs else "-", zorder=4 if logs else 2)
@@ -57,14 +55,14 @@ def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str
     fig, ax = plt.subplots(figsize=(6.5, 3.5))
     data, labels = [], []
     for name, df in frames.items():
-        last = df["episode"].max() - block + 1
-        per_run = df[df["episode"] >= last].groupby("run")[metric].mean()
+        per_run = final_means(df, metric, block=block).set_index("run")[metric]  # visrl.analysis.blocks
         data.append(per_run.to_numpy())
         labels.append(f"{name}\n(n={per_run.size})")
     ax.boxplot(data, showmeans=True)
     ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
-    for i, d in enumerate(data, start=1):
-        ax.scatter(np.full(d.size, i) + np.linspace(-0.12, 0.12, d.size), d, s=8, alpha=0.5, color="grey", zorder=3)
+    for i, (d, name) in enumerate(zip(data, frames), start=1):
+        ax.scatter(np.full(d.size, i) + np.linspace(-0.12, 0.12, d.size), d, s=8, alpha=0.6,
+                   color=colour_or("source", name), zorder=3)
     ax.set_ylabel(f"final {metric} (mean of last {block} episodes)")
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
@@ -79,7 +77,7 @@ def _draw_room(ax, task) -> None:
         ax.plot([x1, x2], [y1, y2], color="black", lw=2)
     for m in task.markers:
         seg = m.endpoints(0.02)
-        ax.plot(seg[:, 0], seg[:, 1], color=m.colour, lw=6, solid_capstyle="butt")
+        ax.plot(seg[:, 0], seg[:, 1], color=colour_or("marker", m.colour, m.colour), lw=6, solid_capstyle="butt")
     for xmin, xmax, ymin, ymax in task.flight_area:
         ax.add_patch(plt.Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, fill=False, ls=":", color="grey"))
 
@@ -93,10 +91,10 @@ def room_trajectories(traj: pd.DataFrame, episodes: Sequence[int], task: str = "
         _draw_room(ax, task)
         g = traj[traj["episode"] == e]
         if len(g):
-            ax.plot(g["room_x"], g["room_y"], lw=1, color="tab:blue")
-            ax.plot(g["room_x"].iloc[0], g["room_y"].iloc[0], "o", color="tab:green", ms=5)
+            ax.plot(g["room_x"], g["room_y"], lw=1, color=colour("source", "flight logs"))
+            ax.plot(g["room_x"].iloc[0], g["room_y"].iloc[0], "o", color=colour("start", "fixed"), ms=5)
             k = g.iloc[:: max(1, len(g) // 25)]
-            ax.quiver(k["room_x"], k["room_y"], np.sin(k["yaw"]), np.cos(k["yaw"]), scale=25, width=0.004, color="tab:grey")
+            ax.quiver(k["room_x"], k["room_y"], np.sin(k["yaw"]), np.cos(k["yaw"]), scale=25, width=0.004, color=NEUTRAL)
         ax.set_title(f"episode {e} ({len(g)} s logged)", fontsize=9)
         ax.set_aspect("equal")
         ax.set_xlim(-4.3, 4.3)
@@ -116,7 +114,7 @@ def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None):
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6), gridspec_kw={"width_ratios": [2, 1]})
     cps = sorted(study["checkpoint"].unique())
     wheres = ["simulated", "emulated", "training"]
-    cols = {"simulated": "tab:blue", "emulated": "tab:red", "training": "tab:grey"}
+    cols = {w: colour("source", w) for w in ("simulated", "emulated", "training")}
     width = 0.25
     for j, w in enumerate(wheres):
         data = [study[(study.checkpoint == c) & (study["where"] == w)]["steps"].to_numpy() for c in cps]
@@ -145,7 +143,7 @@ def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None):
     m = np.array([d[0] for d in diffs])
     lo = np.array([d[1] for d in diffs])
     hi = np.array([d[2] for d in diffs])
-    a2.errorbar(cps, m, yerr=[m - lo, hi - m], fmt="o-", color="tab:red", capsize=3)
+    a2.errorbar(cps, m, yerr=[m - lo, hi - m], fmt="o-", color=colour("source", "emulated"), capsize=3)
     a2.axhline(0, color="black", lw=0.8)
     a2.set_xlabel("checkpoint (episodes)")
     a2.set_ylabel("emulated - simulated mean steps")
@@ -163,7 +161,7 @@ def effect_bars(effects: pd.DataFrame):
         m = effects[f"{c}_diff"].to_numpy()
         lo = effects[f"{c}_lo"].to_numpy()
         hi = effects[f"{c}_hi"].to_numpy()
-        ax.barh(y, m, color="tab:red", alpha=0.6)
+        ax.barh(y, m, color=colour("source", "emulated flight"), alpha=0.6)
         ax.errorbar(m, y, xerr=[m - lo, hi - m], fmt="none", color="black", capsize=3)
         ax.axvline(0, color="black", lw=0.8)
         ax.set_xlabel(label)
@@ -182,12 +180,12 @@ def real_log_overview(report):
     for j, name in enumerate(names):
         tr = report.trajectories[name]
         ax = axes[0, j]
-        ax.plot(tr["y"], tr["x"], lw=0.8, color="tab:blue")
+        ax.plot(tr["y"], tr["x"], lw=0.8, color=colour("source", "flight logs"))
         h = report.holds[report.holds.source == name]
         for _, w in h.iterrows():
             sel = (tr["time"] >= w.start) & (tr["time"] <= w.start + w.duration)
-            ax.plot(tr["y"][sel], tr["x"][sel], lw=3, color="tab:orange")
-        ax.plot([], [], lw=3, color="tab:orange", label=f"hold windows ({len(h)})")
+            ax.plot(tr["y"][sel], tr["x"][sel], lw=3, color=ROLES["source"]["delay only"])
+        ax.plot([], [], lw=3, color=ROLES["source"]["delay only"], label=f"hold windows ({len(h)})")
         ax.set_xlabel("east [m]")
         ax.set_ylabel("north [m]")
         ax.set_aspect("equal", adjustable="datalim")
@@ -195,15 +193,15 @@ def real_log_overview(report):
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
         ax2 = axes[1, j]
-        ax2.plot(tr["time"], np.degrees(tr["yaw"]), lw=0.8, color="tab:blue", label="yaw")
+        ax2.plot(tr["time"], np.degrees(tr["yaw"]), lw=0.8, color=colour("source", "flight logs"), label="yaw")
         turns = report.turns[report.turns.source == name]
         for _, t in turns.iterrows():
-            ax2.axvspan(t.start, t.start + t.tau, color="tab:red", alpha=0.2)
+            ax2.axvspan(t.start, t.start + t.tau, color=ROLES["source"]["emulated flight"], alpha=0.2)
         if len(turns):
-            ax2.plot([], [], lw=6, color="tab:red", alpha=0.2, label=f"commanded turns ({len(turns)}): to 63 %")
+            ax2.plot([], [], lw=6, color=ROLES["source"]["emulated flight"], alpha=0.2, label=f"commanded turns ({len(turns)}): to 63 %")
         pt = report.pilot_turns[report.pilot_turns.source == name]
         if len(pt):
-            ax2.plot(pt["start"], np.zeros(len(pt)), "|", color="tab:red", ms=12, label=f"pilot turns ({len(pt)})")
+            ax2.plot(pt["start"], np.zeros(len(pt)), "|", color=ROLES["source"]["emulated flight"], ms=12, label=f"pilot turns ({len(pt)})")
         ax2.set_xlabel("time from log start [s]")
         ax2.set_ylabel("yaw [deg]")
         ax2.grid(alpha=0.3)

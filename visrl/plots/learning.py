@@ -6,8 +6,14 @@
   the rule-based controller as a marker.
 - :func:`plot_episodes_needed`: box plots of the last episode's steps against the number of
   training episodes.
-- :func:`plot_camera_crosscheck`: learning curves of the same condition with the two cameras.
+- :func:`camera_crosscheck_table`: the same condition trained with the two cameras, as a
+  small table (runs, step-for-step identical runs, total and final steps per camera) and a
+  sentence; it replaces the figure :func:`plot_camera_crosscheck`, whose curves lie on top of
+  each other when the runs are identical.
 - :func:`plot_time_comparison`: seconds to goal, trained agent vs autopilot.
+
+Block means and intervals come from :mod:`visrl.analysis.blocks` (x = the block's last
+episode); colours from :data:`visrl.plots.common.ROLES` (action set = colour, start = line style).
 """
 
 from __future__ import annotations
@@ -18,13 +24,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from visrl.analysis import blocks as analysis_blocks
+from visrl.core.stats import mean_ci
+from visrl.plots.common import NEUTRAL, OKABE_ITO, colour, colour_or, condition_style
+
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum |dQ| per episode", "return": "return per episode"}
-CONDITION_STYLE = {
-    ("fixed", "primitive"): dict(color="tab:blue", ls="-"),
-    ("fixed", "extended"): dict(color="tab:orange", ls="-"),
-    ("random", "primitive"): dict(color="tab:blue", ls="--"),
-    ("random", "extended"): dict(color="tab:orange", ls="--"),
-}
+CONDITION_STYLE = {(s, a): condition_style(s, a) for s in ("fixed", "random") for a in ("primitive", "extended")}
 
 
 def condition_label(start: str, actions: str) -> str:
@@ -32,38 +37,35 @@ def condition_label(start: str, actions: str) -> str:
 
 
 def block_stats(frame: pd.DataFrame, block: int, metric: str, by: Sequence[str]) -> pd.DataFrame:
-    """Per condition and block: mean of the grouped run means and a 95% band over runs.
-
-    Each run's metric is first averaged over the block; the band is mean +- 1.96 * SE over
-    runs of those block means (the grouped run mean is the mean over runs of the same).
-    """
-    f = frame.assign(block=frame["episode"] // block)
-    per_run = f.groupby(list(by) + ["block", "run"])[metric].mean().reset_index()
-    g = per_run.groupby(list(by) + ["block"])[metric]
+    """Per condition and block: the grouped run mean and the standard error over runs of the
+    runs' block means (:func:`visrl.analysis.blocks.block_means`); ``episode`` = block end."""
+    per_run = analysis_blocks.block_means(frame, metric, block, by)
+    g = per_run.groupby(list(by) + ["block", "episode"], sort=False)[metric]
     out = g.mean().rename("mean").to_frame()
     out["se"] = g.std(ddof=1).fillna(0.0) / np.sqrt(g.count())
-    out = out.reset_index()
-    out["episode"] = (out["block"] + 0.5) * block
-    return out
+    return out.reset_index()
 
 
 def plot_learning_curves(frame: pd.DataFrame, blocks: dict, metrics=("steps", "sum_abs_dq", "return"), log_steps: bool = True):
-    """One row per task, one column per metric; a line per (start, action set)."""
+    """One row per task, one column per metric; a line per (start, action set) with its 95%
+    interval over runs. ``blocks``: task -> episodes per block."""
+    n_block = blocks  # the parameter's public name shadows the module: use analysis_blocks below
+
     tasks = list(dict.fromkeys(frame["task"]))
     fig, axes = plt.subplots(len(tasks), len(metrics), figsize=(4.2 * len(metrics), 3.2 * len(tasks)), squeeze=False)
     for i, task in enumerate(tasks):
         sub = frame[frame["task"] == task]
         for j, metric in enumerate(metrics):
             ax = axes[i, j]
-            st = block_stats(sub, blocks[task], metric, ["start", "actions"])
+            st = analysis_blocks.block_curves(sub, metric, n_block[task], ["start", "actions"])
             for (start, actions), g in st.groupby(["start", "actions"], sort=False):
-                style = CONDITION_STYLE.get((start, actions), {})
+                style = condition_style(start, actions)
                 ax.plot(g["episode"], g["mean"], marker="o", ms=3, label=condition_label(start, actions), **style)
-                ax.fill_between(g["episode"], g["mean"] - 1.96 * g["se"], g["mean"] + 1.96 * g["se"], color=style.get("color"), alpha=0.15)
+                ax.fill_between(g["episode"], g["lo"], g["hi"], color=style["color"], alpha=0.15)
             if metric in ("steps", "sum_abs_dq") and log_steps:
                 ax.set_yscale("log")
             ax.set_title(f"{task.replace('_', ' ')}: {METRIC_LABELS.get(metric, metric)}", fontsize=10)
-            ax.set_xlabel(f"episode (blocks of {blocks[task]})")
+            ax.set_xlabel(f"episode (end of block of {n_block[task]})")
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
@@ -82,13 +84,17 @@ def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric
         sub = final[final["task"] == task]
         keys = list(dict.fromkeys(zip(sub["start"], sub["actions"])))
         data = [sub[(sub["start"] == s) & (sub["actions"] == a)][metric].to_numpy() for s, a in keys]
-        ax.boxplot(data, showfliers=True)
+        bp = ax.boxplot(data, showfliers=True, patch_artist=True)
+        for box, (s, a) in zip(bp["boxes"], keys):
+            box.set_facecolor(colour_or("actions", a))
+            box.set_alpha(0.6)
+            box.set_linestyle(condition_style(s, a)["ls"])
         ax.set_xticks(range(1, len(keys) + 1), [f"{s}\n{a}" for s, a in keys], fontsize=8)
         if rule is not None:
             for k, (s, a) in enumerate(keys, start=1):
                 r = rule[(rule["task"] == task) & (rule["start"] == s)]
                 if len(r):
-                    ax.plot(k, r["steps"].iloc[0], "D", color="tab:red", label="rule-based" if k == 1 else None)
+                    ax.plot(k, r["steps"].iloc[0], "D", color=colour("who", "rule-based"), label="rule-based" if k == 1 else None)
         vals = np.concatenate([d for d in data if len(d)]) if data else np.array([1.0])
         if vals.min() > 0 and vals.max() / vals.min() > 20:  # log only when the spread needs it
             ax.set_yscale("log")
@@ -107,7 +113,7 @@ def plot_episodes_needed(last: pd.DataFrame, rule_steps: float | None = None):
     ax.boxplot([last[last["n_episodes"] == n]["steps"].to_numpy() for n in ns], showfliers=True)
     ax.set_xticks(range(1, len(ns) + 1), [str(n) for n in ns])
     if rule_steps is not None:
-        ax.axhline(rule_steps, color="tab:red", ls=":", label="rule-based controller")
+        ax.axhline(rule_steps, color=colour("who", "rule-based"), ls=":", label="rule-based controller")
         ax.legend(fontsize=8)
     ax.set_yscale("log")
     ax.set_xlabel("training episodes (epsilon 0.6 -> 1.0, +0.05 every tenth)")
@@ -117,15 +123,52 @@ def plot_episodes_needed(last: pd.DataFrame, rule_steps: float | None = None):
     return fig
 
 
+def camera_crosscheck_table(frame: pd.DataFrame, block: int | None = None) -> tuple[pd.DataFrame, str]:
+    """The camera cross-check as a table and a sentence instead of a figure.
+
+    ``frame``: the training frames of one condition with a ``camera`` column (runs with the
+    same seeds per camera). Returns ``(table, sentence)``: one row per camera with runs, total
+    training steps and final steps (mean and 95% interval over runs; final block:
+    :func:`visrl.analysis.blocks.final_means`, default the last fifth), and a sentence saying
+    how many runs are step-for-step identical between the cameras.
+    """
+    if "camera" not in frame.columns:
+        raise ValueError("frame must have a column 'camera'")
+    cams = list(dict.fromkeys(frame["camera"]))
+    rows, steps = [], {}
+    for cam in cams:
+        sub = frame[frame["camera"] == cam]
+        tot = sub.groupby("run", sort=True)["steps"].sum()
+        fin = analysis_blocks.final_means(sub, "steps", block=block).set_index("run")["steps"]
+        steps[cam] = {r: g.sort_values("episode")["steps"].to_numpy() for r, g in sub.groupby("run")}
+        tm, tlo, thi = mean_ci(tot)
+        fm, flo, fhi = mean_ci(fin)
+        rows.append({"camera": cam, "runs": int(tot.size), "total steps": f"{tm:,.0f} [{tlo:,.0f}, {thi:,.0f}]",
+                     "final steps": f"{fm:.1f} [{flo:.1f}, {fhi:.1f}]"})
+    table = pd.DataFrame(rows)
+    if len(cams) == 2:
+        a, b = (steps[c] for c in cams)
+        common = sorted(set(a) & set(b))
+        same = sum(len(a[r]) == len(b[r]) and np.array_equal(a[r], b[r]) for r in common)
+        sentence = (f"{same} of {len(common)} runs are step-for-step identical with the {cams[0]} and the {cams[1]} camera"
+                    + (": the two cameras give the agent the same states." if same == len(common) and common else "."))
+    else:
+        sentence = f"cameras compared: {', '.join(map(str, cams))}."
+    return table, sentence
+
+
 def plot_camera_crosscheck(frame: pd.DataFrame, block: int, metric: str = "steps"):
-    """Learning curves of one condition with each camera (column ``camera``), +-1.96 SE bands."""
+    """Learning curves of one condition with each camera (column ``camera``), 95% bands
+    (earlier figure; identical runs draw one line: prefer :func:`camera_crosscheck_table`)."""
     fig, ax = plt.subplots(figsize=(6, 3.8))
-    st = block_stats(frame, block, metric, ["camera"])
-    for (cam,), g in st.groupby(["camera"], sort=False):
-        line = ax.plot(g["episode"], g["mean"], marker="o", ms=3, label=cam)[0]
-        ax.fill_between(g["episode"], g["mean"] - 1.96 * g["se"], g["mean"] + 1.96 * g["se"], color=line.get_color(), alpha=0.2)
+    st = analysis_blocks.block_curves(frame, metric, block, ["camera"])
+    styles = {"raycast": dict(color=OKABE_ITO["blue"], ls="-"), "pybullet": dict(color=OKABE_ITO["orange"], ls="--")}
+    for cam, g in st.groupby("camera", sort=False):
+        style = styles.get(cam, dict(color=NEUTRAL, ls=":"))
+        ax.plot(g["episode"], g["mean"], marker="o", ms=3, label=cam, **style)
+        ax.fill_between(g["episode"], g["lo"], g["hi"], color=style["color"], alpha=0.2)
     ax.set_yscale("log")
-    ax.set_xlabel(f"episode (blocks of {block})")
+    ax.set_xlabel(f"episode (end of block of {block})")
     ax.set_ylabel(METRIC_LABELS.get(metric, metric))
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
@@ -141,7 +184,7 @@ def plot_time_comparison(times: pd.DataFrame):
     err = None
     if {"lo", "hi"} <= set(times.columns):
         err = np.vstack([times["seconds"] - times["lo"], times["hi"] - times["seconds"]])
-    colours = ["tab:green" if w == "autopilot" else "tab:red" if w == "rule-based" else "tab:blue" for w in times["who"]]
+    colours = [colour_or("who", "agent" if w not in ("autopilot", "rule-based", "random") else w) for w in times["who"]]
     ax.barh(range(len(times)), times["seconds"], xerr=err, color=colours, capsize=3)
     ax.set_yticks(range(len(times)), labels, fontsize=8)
     ax.invert_yaxis()

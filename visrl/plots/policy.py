@@ -1,0 +1,120 @@
+"""Greedy policies of the gridworld drawn with a key (notebook 01's ``01_greedy_policy_*``).
+
+:func:`greedy_policy_map` draws, for a North-facing agent, the greedy action in every cell:
+moves (forward, backward, strafes) as arrows, turns as curved-arrow glyphs in another colour,
+never-seen states as small grey dots. Goal cells are coloured and labelled, and nothing is
+drawn on top of them; the start cell is outlined. A key below the panels names every glyph.
+:func:`policy_snapshots` is the row of such maps after several numbers of episodes (same
+arguments as :func:`visrl.plots.gridworld.plot_policy_snapshots`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+
+from visrl.gridworld.world import GridWorld
+from visrl.plots.common import OKABE_ITO
+
+#: arrow (dx, dy) in plot coordinates (y up = North) for a North-facing agent, per move action
+MOVE_ARROWS = {0: (0.0, 1.0), 3: (0.0, -1.0), 4: (-1.0, 0.0), 5: (1.0, 0.0)}
+#: glyph of each turn action (turning does not move the agent)
+TURN_GLYPHS = {1: "\u21b6", 2: "\u21b7"}
+MOVE_COLOUR = OKABE_ITO["blue"]
+STRAFE_COLOUR = OKABE_ITO["sky_blue"]
+TURN_COLOUR = OKABE_ITO["vermillion"]
+GOAL_COLOURS = (OKABE_ITO["green"], OKABE_ITO["purple"])
+OBJECT_COLOUR = OKABE_ITO["yellow"]
+
+
+def north_policy(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(action, seen) per cell (rows x cols, 0-based) for heading North and the ``visited`` goal mask."""
+    n = world.size
+    cfg = np.array([[world.config_id(r, c, 0, visited) for c in range(1, n + 1)] for r in range(1, n + 1)])
+    sid = world.state_of_config[cfg]
+    return np.asarray(greedy)[sid], np.asarray(seen, dtype=bool)[sid]
+
+
+def _special_cells(world: GridWorld) -> set[tuple[int, int]]:
+    p = world.params
+    return {tuple(g) for g in p.goals} | {tuple(o) for o in p.objects}
+
+
+def greedy_policy_map(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0, ax=None,
+                      title: str | None = None):
+    """One map of the greedy policy (see the module docstring); returns the axes."""
+    act, ok = north_policy(world, greedy, seen, visited)
+    if ax is None:
+        _fig, ax = plt.subplots(figsize=(4, 4))
+    n = world.size
+    ax.set_xlim(0.5, n + 0.5)
+    ax.set_ylim(n + 0.5, 0.5)  # row 1 at the top
+    ax.set_aspect("equal")
+    ax.set_xticks(np.arange(0.5, n + 1), minor=True)
+    ax.set_yticks(np.arange(0.5, n + 1), minor=True)
+    ax.grid(which="minor", color="0.88", lw=0.5)
+    ax.tick_params(which="minor", length=0)
+    step = max(1, n // 9)
+    ax.set_xticks(range(1, n + 1, step))
+    ax.set_yticks(range(1, n + 1, step))
+    p = world.params
+    cell_font = max(4.0, min(8.0, 80.0 / n))
+    for i, (r, c) in enumerate(p.goals):
+        ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color=GOAL_COLOURS[i], alpha=0.55, zorder=1))
+        ax.text(c, r, f"G{i + 1}", ha="center", va="center", fontsize=cell_font, weight="bold", zorder=5)
+    for r, c in p.objects:
+        ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color=OBJECT_COLOUR, alpha=0.6, zorder=1))
+    sr, sc = world.start_cell
+    ax.add_patch(plt.Rectangle((sc - 0.5, sr - 0.5), 1, 1, fill=False, ec="black", lw=1.4, zorder=4))
+    rr, cc = np.meshgrid(np.arange(1, n + 1), np.arange(1, n + 1), indexing="ij")
+    free = np.ones((n, n), dtype=bool)
+    for r, c in _special_cells(world):
+        free[r - 1, c - 1] = False  # nothing on the goal labels
+    for a, (dx, dy) in MOVE_ARROWS.items():
+        sel = free & ok & (act == a)
+        if sel.any():
+            ax.quiver(cc[sel] - dx * 0.32, rr[sel] + dy * 0.32, dx, -dy, angles="xy", scale_units="xy", scale=1 / 0.64,
+                      color=STRAFE_COLOUR if a >= 4 else MOVE_COLOUR, width=0.011, headwidth=4, zorder=3)
+    for a, glyph in TURN_GLYPHS.items():
+        sel = free & ok & (act == a)
+        for r, c in zip(rr[sel], cc[sel]):
+            ax.text(c, r, glyph, ha="center", va="center", color=TURN_COLOUR, fontsize=cell_font + 2, zorder=3)
+    never = free & ~ok
+    ax.plot(cc[never], rr[never], ".", color=OKABE_ITO["grey"], ms=2.5, zorder=2)
+    ax.tick_params(labelsize=6)
+    if title:
+        ax.set_title(title, fontsize=9)
+    return ax
+
+
+def policy_key(world: GridWorld) -> list:
+    """Legend handles naming every glyph of :func:`greedy_policy_map`."""
+    h = [
+        Line2D([], [], marker=r"$\uparrow$", ls="none", color=MOVE_COLOUR, ms=9, label="move forward / back"),
+        Line2D([], [], marker=r"$\rightarrow$", ls="none", color=STRAFE_COLOUR, ms=9, label="strafe"),
+        Line2D([], [], marker=r"$\circlearrowleft$", ls="none", color=TURN_COLOUR, ms=9, label="turn left / right (\u21b6 \u21b7)"),
+        Line2D([], [], marker=".", ls="none", color=OKABE_ITO["grey"], ms=6, label="state never seen"),
+        Patch(facecolor="none", edgecolor="black", label="start cell"),
+    ]
+    for i, _ in enumerate(world.params.goals):
+        h.append(Patch(color=GOAL_COLOURS[i], alpha=0.55, label=f"goal {i + 1}"))
+    if world.params.objects:
+        h.append(Patch(color=OBJECT_COLOUR, alpha=0.6, label="object"))
+    return h
+
+
+def policy_snapshots(world: GridWorld, snapshots: np.ndarray, seen: np.ndarray, episodes: Sequence[int],
+                     pick: Sequence[int], label: str, visited: int = 0):
+    """A row of :func:`greedy_policy_map` panels of one run after the listed snapshot indices,
+    with the key below them (heading North, no goal visited yet)."""
+    fig, axes = plt.subplots(1, len(pick), figsize=(2.7 * len(pick), 3.5), squeeze=False)
+    for ax, k in zip(axes[0], pick):
+        greedy_policy_map(world, snapshots[k], seen[k], visited, ax=ax, title=f"{label}: after {episodes[k]} episodes")
+    handles = policy_key(world)
+    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 4), fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
+    return fig
