@@ -65,7 +65,12 @@ def test_final_block_default_is_the_last_fifth():
 
 def test_wrappers_keep_their_numbers():
     from visrl.analysis.experiments import final_performance, grouped_run_means
-    from visrl.gridworld.engine import episode_blocks, last_episodes, performance, steps_to_final
+    from visrl.gridworld.engine import (
+        episode_blocks,
+        last_episodes,
+        performance,
+        steps_to_final,
+    )
     from visrl.plots.common import block_means
 
     df = frame()

@@ -4,12 +4,12 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-import pytest  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import pytest
 
-from visrl.plots import common, corridor, detection, flight, learning, options, policy  # noqa: E402
+from visrl.plots import common, corridor, detection, flight, learning, options, policy
 
 
 @pytest.fixture(autouse=True)
@@ -88,8 +88,8 @@ def test_rule_learning_curves_show_false_visits_apart():
                              "true_success": truly, "success": truly or (rule == "yuv" and r.random() < 0.5)})
     fig = detection.rule_learning_curves(pd.DataFrame(rows), block=5)
     assert len(fig.axes) == 3 and "false visit" in fig.axes[2].get_ylabel()
-    yuv_false = [ln for ln in fig.axes[2].get_lines() if "YUV" in ln.get_label()][0].get_ydata()
-    rgb_false = [ln for ln in fig.axes[2].get_lines() if "RGB" in ln.get_label()][0].get_ydata()
+    yuv_false = next(ln for ln in fig.axes[2].get_lines() if "YUV" in ln.get_label()).get_ydata()
+    rgb_false = next(ln for ln in fig.axes[2].get_lines() if "RGB" in ln.get_label()).get_ydata()
     assert np.all(rgb_false == 0) and np.mean(yuv_false) > 0.1
 
 

@@ -4,7 +4,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from visrl.analysis.options import final_block_episodes, greedy_action_shares, greedy_actions, outlier_shares, outlier_table
+from visrl.analysis.options import (
+    final_block_episodes,
+    greedy_action_shares,
+    greedy_actions,
+    outlier_shares,
+    outlier_table,
+)
 from visrl.vision.encoder import state_index
 
 BLIND = int(state_index(np.array([0, 0, 0, 0, 0, 0])))  # nothing seen: the option is available

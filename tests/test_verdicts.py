@@ -7,8 +7,17 @@ import pandas as pd
 import pytest
 
 from visrl.core import notebook as nbm
-from visrl.core.notebook import (Difference, Equivalence, Findings, NotTested, Outcome, RankOrder, Ratio, Verdict,
-                                 frame_hash)
+from visrl.core.notebook import (
+    Difference,
+    Equivalence,
+    Findings,
+    NotTested,
+    Outcome,
+    RankOrder,
+    Ratio,
+    Verdict,
+    frame_hash,
+)
 
 
 def rng(seed=0):

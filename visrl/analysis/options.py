@@ -28,7 +28,12 @@ from visrl.room.controllers import OPTION, RIGHT, rule_actions
 from visrl.room.env import state_masks
 from visrl.room.tasks import Task, check_headings, get_task, in_flight_area, inside_room
 from visrl.vision.cameras.factory import make_camera
-from visrl.vision.encoder import Thresholds, column_values, state_from_index, state_string
+from visrl.vision.encoder import (
+    Thresholds,
+    column_values,
+    state_from_index,
+    state_string,
+)
 
 ACTION_LABELS = ("forward", "left", "right", "option")
 
@@ -203,7 +208,7 @@ def consistency_table(shares: pd.DataFrame, n_goals: int, min_seen_share: float 
     same = acts[np.arange(len(keep)), rule]
     # the rule's option means "turn right while nothing is seen": a learned right turn is the same motion
     same = np.where(rule == OPTION, same + acts[:, RIGHT], same)
-    return {"n_states": int(len(keep)), "modal_share": float(np.mean(modal)), "rule_share": float(np.mean(same / vis))}
+    return {"n_states": len(keep), "modal_share": float(np.mean(modal)), "rule_share": float(np.mean(same / vis))}
 
 
 def modal_share_by_state(shares: pd.DataFrame, states: Sequence[int]) -> pd.Series:

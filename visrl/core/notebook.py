@@ -16,6 +16,7 @@ batch and docs/results.md.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import math
 import os
@@ -240,7 +241,7 @@ def _too_few(test: str, ns: Sequence[int], margin=None) -> Outcome:
 def _diff_stats(a: np.ndarray, b: np.ndarray | float, paired: bool) -> tuple[float, float, float, float]:
     """(difference of means, its standard error, degrees of freedom, sd for the power estimate)."""
     if np.ndim(b) == 0 or paired:
-        x = a - b if np.ndim(b) == 0 else a - b
+        x = a - b
         n = x.size
         sd = float(x.std(ddof=1))
         return float(x.mean()), sd / math.sqrt(n), n - 1.0, sd
@@ -466,7 +467,7 @@ class RankOrder:
         if min(ns) < 2:
             return _too_few(name, ns)
         pairs = []
-        for k, (g1, g2) in enumerate(zip(order[:-1], order[1:])):
+        for k, (g1, g2) in enumerate(itertools.pairwise(order)):
             o = Difference(vals[g1], vals[g2], "greater" if self.descending else "less", self.test, labels=(g1, g2),
                            n_permutations=self.n_permutations, seed=_child_seed(self.seed, k)).evaluate(alpha)
             right = o.decide(0.0) == "reproduced"
@@ -477,11 +478,13 @@ class RankOrder:
         floor = self.n_permutations + 1 if self.test == "permutation" else None
         if not wrong:
             p = max(x[2].p_value for x in pairs)
-            decide = lambda p_adj: "reproduced" if p_adj is not None and p_adj < alpha else "not shown"  # noqa: E731
+            def decide(p_adj):
+                return "reproduced" if p_adj is not None and p_adj < alpha else "not shown"
             needed = max((x[2].runs_needed or 0) for x in pairs) or None
         else:
             p = min(1.0, min(x[2].p_value for x in wrong) * len(wrong))
-            decide = lambda p_adj: "not reproduced" if p_adj is not None and p_adj < alpha else "not shown"  # noqa: E731
+            def decide(p_adj):
+                return "not reproduced" if p_adj is not None and p_adj < alpha else "not shown"
             needed = None
         pair_text = "; ".join(f"{g1}{sep}{g2}: p {_p_text(o.p_value, floor)}" for g1, g2, o, _ in pairs)
         text = f"claimed {sep.join(order)}; means {means}; pairs {pair_text}"

@@ -19,8 +19,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from visrl.core.stats import mean_ci
 from visrl.analysis.blocks import block_curves, final_means
+from visrl.core.stats import mean_ci
 from visrl.plots.common import NEUTRAL, ROLES, colour, colour_or
 
 SOURCE_COLOURS = ROLES["source"]

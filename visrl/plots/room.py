@@ -17,11 +17,20 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from visrl.analysis.options import blind_map_data  # noqa: F401  (computed in analysis; re-exported for the notebooks)
+from visrl.analysis.options import (
+    blind_map_data,  # computed in analysis; re-exported for the notebooks
+)
+from visrl.core.validation import check_choice, check_range
 from visrl.plots.common import ROLES, colour
 from visrl.room.tasks import N_HEADINGS, Task, get_task
-from visrl.core.validation import check_choice, check_range
-from visrl.vision.encoder import RULES, Thresholds, encode_state, mask_third_counts, pixel_masks, state_string
+from visrl.vision.encoder import (
+    RULES,
+    Thresholds,
+    encode_state,
+    mask_third_counts,
+    pixel_masks,
+    state_string,
+)
 
 #: A few instructive poses (x, y, heading index) per task: nothing seen, far, near, off-centre.
 EXAMPLE_POSES = {
