@@ -11,9 +11,10 @@
   code or libraries recomputes. A damaged entry is reported, recomputed and replaced.
   With a ``dask.distributed.Client`` (or ``$VISRL_DASK_SCHEDULER``, see
   :mod:`visrl.core.distributed`) the runs go to the cluster in chunks; the result is bit-identical.
-- :func:`grouped_run_means` (SPEC section 6): average each episode over runs, then over
-  blocks of ``block`` episodes; :func:`final_performance`: each run's mean over the last
-  block (the fully greedy one).
+- :func:`grouped_run_means` (docs/method.md §8.1): each run's block means averaged over runs;
+  :func:`final_performance`: each run's mean over the last block (the fully greedy one).
+  Both are thin wrappers of :mod:`visrl.analysis.blocks`, which defines blocks and final
+  blocks once.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from visrl.analysis import blocks
 from visrl.analysis import cache as result_cache
 from visrl.analysis.cache import RESULTS_DIR, cache_key, code_fingerprint  # noqa: F401  (re-exported)
 from visrl.core.distributed import map_chunks, n_workers, resolve_client, run_chunks_of
@@ -218,10 +220,12 @@ def _condition_cols(df: pd.DataFrame) -> list[str]:
 
 
 def grouped_run_means(df: pd.DataFrame, block: int, metrics=("steps", "sum_abs_dq", "return")) -> pd.DataFrame:
-    """SPEC section 6 "grouped run means": mean over runs per episode, then over blocks of episodes.
+    """SPEC section 6 "grouped run means": per run the mean over blocks of episodes, then the
+    mean over runs (:func:`visrl.analysis.blocks.grouped_run_means`; with every run of a
+    condition having all episodes, the same as the mean over runs per episode, then over the block).
 
     Returns one row per (condition, block) with the condition columns, ``block`` (0-based),
-    ``episode`` (the block's first episode) and the metrics. A last partial block is kept.
+    the metrics and ``episode`` (here the block's first episode). A last partial block is kept.
     """
     check_int("block", block, min_value=1)
     metrics = list(metrics)
@@ -229,27 +233,20 @@ def grouped_run_means(df: pd.DataFrame, block: int, metrics=("steps", "sum_abs_d
     if missing:
         raise ValueError(f"df must have the columns {missing} (a frame from run_conditions)")
     cond = _condition_cols(df.drop(columns=[c for c in METRICS if c not in metrics]))
-    per_ep = df.groupby(cond + ["episode"], sort=True)[metrics].mean().reset_index()
-    per_ep["block"] = per_ep["episode"] // block
-    out = per_ep.groupby(cond + ["block"], sort=True)[metrics].mean().reset_index()
-    out["episode"] = out["block"] * block
-    return out
+    out = blocks.grouped_run_means(df, metrics, block, cond).sort_values(cond + ["block"], kind="stable")
+    out["episode"] = out["block"] * block  # this function's label: the block's first episode
+    return out[cond + ["block"] + metrics + ["episode"]].reset_index(drop=True)
 
 
 def final_performance(df: pd.DataFrame, block: int | None = None, metric: str = "steps") -> pd.DataFrame:
     """Each run's mean ``metric`` over its last ``block`` episodes (default: the last fifth,
-    the fully greedy part of the SPEC schedules). One row per (condition, run)."""
+    the fully greedy part of the SPEC schedules; :func:`visrl.analysis.blocks.final_means`).
+    One row per (condition, run)."""
     cond = _condition_cols(df)
-    rows = []
-    for key, g in df.groupby(cond, sort=True):
-        n_ep = int(g["episode"].max()) + 1
-        b = max(n_ep // 5, 1) if block is None else check_int("block", block, min_value=1)
-        last = g[g["episode"] >= n_ep - b]
-        r = last.groupby("run")[metric].mean().reset_index()
-        for c, v in zip(cond, key if isinstance(key, tuple) else (key,)):
-            r[c] = v
-        rows.append(r)
-    return pd.concat(rows, ignore_index=True)[cond + ["run", metric]]
+    if block is not None:
+        check_int("block", block, min_value=1)
+    out = blocks.final_means(df, metric, block=block, by=cond)
+    return out.sort_values(cond + ["run"], kind="stable").reset_index(drop=True)[cond + ["run", metric]]
 
 
 def total_training_steps(df: pd.DataFrame) -> pd.DataFrame:

@@ -33,6 +33,7 @@ import numba
 import numpy as np
 import pandas as pd
 
+from visrl.analysis import blocks
 from visrl.core.distributed import map_chunks, n_workers, resolve_client, run_chunks_of
 from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
 from visrl.core.validation import check_bool, check_choice, check_int, check_probability
@@ -726,23 +727,19 @@ def _assemble_gridworld(conditions, n_runs, snapshot_every, chunks, parts) -> Gr
 def episode_blocks(frame: pd.DataFrame, block: int = 20, value: str = "steps", by: Sequence[str] = ()) -> pd.DataFrame:
     """Mean of ``value`` over consecutive blocks of ``block`` episodes, per run (and ``by`` columns).
 
-    Returns a tidy frame with columns ``by..., run, block, episode_end, value``
-    (``episode_end`` = episodes completed at the end of the block).
+    Returns a tidy frame with columns ``by..., run, block, value, episode_end``
+    (``episode_end`` = episodes completed at the end of the block; :func:`visrl.analysis.blocks.block_means`).
     """
-    check_int("block", block, min_value=1)
-    df = frame.assign(block=frame["episode"] // block)
     hidden = [c for c in _run_keys(frame)[:-1] if c not in by]  # a run is (condition, run)
-    keys = list(by) + hidden + ["run", "block"]
-    out = df.groupby(keys, sort=True)[value].mean().reset_index().drop(columns=hidden)
-    out["episode_end"] = (out["block"] + 1) * block
-    return out
+    out = blocks.block_means(frame, value, block, [*by, *hidden])
+    out = out.sort_values([*by, *hidden, "run", "block"], kind="stable").rename(columns={"episode": "episode_end"})
+    return out[[*by, "run", "block", value, "episode_end"]].reset_index(drop=True)
 
 
 def last_episodes(frame: pd.DataFrame, n_last: int) -> pd.DataFrame:
-    """Rows of each run's last ``n_last`` episodes."""
+    """Rows of each run's last ``n_last`` episodes (:func:`visrl.analysis.blocks.final_block` per run)."""
     check_int("n_last", n_last, min_value=1)
-    last = frame.groupby(_run_keys(frame))["episode"].transform("max")
-    return frame[frame["episode"] > last - n_last]
+    return blocks.final_block(frame, block=n_last, by=_run_keys(frame))
 
 
 def _run_keys(frame: pd.DataFrame) -> list[str]:
@@ -756,8 +753,8 @@ def performance(frame: pd.DataFrame, first_episode: int, value: str = "steps", b
     sub = frame[frame["episode"] >= first_episode]
     keep = [c for c in by if c in sub.columns]
     hidden = [c for c in _run_keys(sub)[:-1] if c not in keep]  # a run is (condition, run)
-    out = sub.groupby(keep + hidden + ["run"], sort=False)[value].mean().rename("perf").reset_index()
-    return out.drop(columns=hidden)
+    out = blocks.run_means(sub, value, keep + hidden).rename(columns={value: "perf"})
+    return out.drop(columns=hidden)[[*keep, "run", "perf"]]
 
 
 def policy_change(result: GridworldResult, runs: Sequence[int], visited: int = 0) -> pd.DataFrame:
@@ -807,16 +804,16 @@ def steps_to_final(frame: pd.DataFrame, block: int = 20, tolerance: float = 0.1)
     """Per run, total steps taken until its block mean first came within ``tolerance`` of its last block's mean.
 
     A block counts when its mean steps is at most ``(1 + tolerance)`` times the mean of the
-    run's last block. Columns: run, episodes_to_final, steps_to_final.
+    run's last complete block (:func:`visrl.analysis.blocks.block_means`, partial blocks
+    dropped). Columns: run, episodes_to_final, steps_to_final.
     """
     rows = []
-    for _, g in frame.groupby(_run_keys(frame), sort=False):
-        run = g["run"].iloc[0]
-        steps = g["steps"].to_numpy()
-        nb = len(steps) // block
-        if nb == 0:
-            continue
-        means = steps[: nb * block].reshape(nb, block).mean(axis=1)
-        k = int(np.argmax(means <= (1 + tolerance) * means[-1]))
-        rows.append((run, (k + 1) * block, int(steps[: (k + 1) * block].sum())))
+    keys = _run_keys(frame)
+    means = blocks.block_means(frame, "steps", block, keys[:-1], complete=True)
+    sums = blocks.block_means(frame, "steps", block, keys[:-1], complete=True, stat="sum")
+    for _, g in means.groupby(keys, sort=False):
+        m = g["steps"].to_numpy()
+        k = int(np.argmax(m <= (1 + tolerance) * m[-1]))
+        total = sums.loc[g.index, "steps"].to_numpy()[: k + 1].sum()  # same grouping, same row order
+        rows.append((g["run"].iloc[0], int(g["episode"].iloc[k]), int(total)))
     return pd.DataFrame(rows, columns=["run", "episodes_to_final", "steps_to_final"])
