@@ -108,3 +108,13 @@ def test_runs_needed_textbook_case():
     assert runs_needed(a, a + 1.0) == 16
     assert runs_needed(a, a + 2.0) == 4
     assert runs_needed(a, a) is None and runs_needed([1.0], a) is None
+
+
+def test_power_and_runs_needed_are_inverse():
+    from visrl.core.stats import power_two_sample, runs_needed_for_effect
+
+    n = runs_needed_for_effect(effect=2.0, sd=3.0, alpha=0.05, power=0.8)
+    assert power_two_sample(2.0, 3.0, n) >= 0.8 > power_two_sample(2.0, 3.0, n - 2)
+    assert power_two_sample(0.0, 1.0, 10) == pytest.approx(0.05)
+    with pytest.raises(ValueError, match="n must be an integer"):
+        power_two_sample(1.0, 1.0, 0)

@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 from visrl.core import notebook as nbm
+from visrl.core import stats as vstats
 from visrl.core.notebook import (
     Difference,
     Equivalence,
@@ -56,7 +57,7 @@ def test_welch_p_value_matches_scipy():
     d, se, df, _ = nbm._diff_stats(a, b, paired=False)
     assert nbm._t_p_two_sided(d, se, df) == pytest.approx(want, rel=1e-8)
     for t, df in [(0.3, 2.0), (-2.5, 5.5), (4.0, 30.0)]:
-        assert nbm._t_sf(t, df) == pytest.approx(stats.t.sf(t, df), rel=1e-9)
+        assert vstats.t_sf(t, df) == pytest.approx(stats.t.sf(t, df), rel=1e-9)
 
 
 def test_permutation_p_at_its_floor_is_written_as_a_bound():
@@ -73,7 +74,7 @@ def test_permutation_p_at_its_floor_is_written_as_a_bound():
 
 
 def test_holm_correction_changes_verdicts_that_depend_on_p():
-    assert nbm._holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
+    assert vstats.holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
     f = Findings("99")
     assert f.judge("x", "x", FixedP(0.03)).verdict == "reproduced"
     f.judge("y", "y", FixedP(0.04))

@@ -23,7 +23,6 @@ import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from statistics import NormalDist
 from typing import Any
 
 import numpy as np
@@ -31,7 +30,7 @@ import pandas as pd
 
 from visrl.core.io import atomic_path, atomic_write
 from visrl.core.seeding import make_rng
-from visrl.core.stats import mean_ci, t_quantile
+from visrl.core.stats import holm, mean_ci, runs_needed_for_effect, t_quantile, t_sf, tost_from_summary
 from visrl.core.validation import check_bool, check_choice, check_int, check_range
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
@@ -109,88 +108,6 @@ ALPHA = 0.05
 POWER_REQUIRED = 0.8
 
 
-# ---------------------------------------------------------------------------------------
-# INTERIM STATISTICS: private stand-ins for visrl.core.stats.{holm, tost, runs_needed}, which
-# the "eco" worker is adding. When those land, replace _holm / _tost / _runs_needed below by
-# calls to them (and delete _betainc, _t_sf). Only numpy (no scipy), as in visrl.core.stats.
-# ---------------------------------------------------------------------------------------
-
-
-def _betainc(a: float, b: float, x: float) -> float:
-    """Regularized incomplete beta I_x(a, b) (continued fraction, Numerical Recipes 6.4)."""
-    if x <= 0.0:
-        return 0.0
-    if x >= 1.0:
-        return 1.0
-    if x > (a + 1.0) / (a + b + 2.0):
-        return 1.0 - _betainc(b, a, 1.0 - x)
-    lbeta = math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b)
-    front = math.exp(lbeta + a * math.log(x) + b * math.log1p(-x)) / a
-    tiny = 1e-300
-    c, d = 1.0, 1.0 - (a + b) * x / (a + 1.0)
-    d = 1.0 / (d if abs(d) > tiny else tiny)
-    h = d
-    for m in range(1, 400):
-        for num in (m * (b - m) * x / ((a + 2 * m - 1) * (a + 2 * m)), -(a + m) * (a + b + m) * x / ((a + 2 * m) * (a + 2 * m + 1))):
-            d = 1.0 + num * d
-            d = 1.0 / (d if abs(d) > tiny else tiny)
-            c = 1.0 + num / c
-            c = c if abs(c) > tiny else tiny
-            h *= c * d
-        if abs(c * d - 1.0) < 1e-14:
-            break
-    return float(front * h)
-
-
-def _t_sf(t: float, df: float) -> float:
-    """P(T > t) for Student's t with ``df`` degrees of freedom (inf t allowed)."""
-    if np.isnan(t):
-        return float("nan")
-    if np.isinf(t):
-        return 0.0 if t > 0 else 1.0
-    tail = 0.5 * _betainc(df / 2.0, 0.5, df / (df + t * t))
-    return tail if t > 0 else 1.0 - tail
-
-
-def _holm(p_values) -> np.ndarray:
-    """Holm step-down adjusted p-values (same order as given)."""
-    p = np.asarray(p_values, dtype=float)
-    m = p.size
-    order = np.argsort(p, kind="stable")
-    adj = np.minimum(1.0, np.maximum.accumulate((m - np.arange(m)) * p[order]))
-    out = np.empty(m)
-    out[order] = adj
-    return out
-
-
-def _tost(d: float, se: float, df: float, margin: float) -> float:
-    """Two one-sided tests of |difference| < margin: the larger of the two one-sided p-values."""
-    if se == 0:
-        return 0.0 if abs(d) < margin else 1.0
-    return max(_t_sf((d + margin) / se, df), _t_sf((margin - d) / se, df))
-
-
-def _runs_needed(effect: float, sd: float, alpha: float = ALPHA, power: float = POWER_REQUIRED,
-                 paired: bool = False, margin: float | None = None) -> int | None:
-    """Runs per group for a two-sided test of ``effect`` (or, with ``margin``, for TOST to show
-    |difference| < margin when the true difference is ``effect``) to reach ``power``: normal
-    approximation. None when no number of runs would (effect 0, or |effect| >= margin)."""
-    z = NormalDist().inv_cdf
-    if not np.isfinite(sd) or not np.isfinite(effect):
-        return None
-    if margin is None:
-        dist, za = abs(effect), z(1 - alpha / 2)
-    else:
-        dist, za = margin - abs(effect), z(1 - alpha)
-    if dist <= 0:
-        return None
-    n = (1 if paired else 2) * (za + z(power)) ** 2 * sd**2 / dist**2
-    return max(2, int(math.ceil(n)))
-
-
-# ---------------------------------------------------------------------------------------
-
-
 def _fmt(x: float) -> str:
     """A number as a reader wants it: 15,839 / 14.9 / 0.352."""
     if x is None or not np.isfinite(x):
@@ -255,7 +172,7 @@ def _diff_stats(a: np.ndarray, b: np.ndarray | float, paired: bool) -> tuple[flo
 def _t_p_two_sided(d: float, se: float, df: float) -> float:
     if se == 0:
         return 1.0 if d == 0 else 0.0
-    return min(1.0, 2.0 * _t_sf(abs(d) / se, df))
+    return min(1.0, 2.0 * t_sf(abs(d) / se, df))
 
 
 def _permutation_p(a: np.ndarray, b: np.ndarray | float, paired: bool, n_permutations: int, seed) -> float:
@@ -332,7 +249,7 @@ class Difference:
                 return "reproduced" if sign == want else "not reproduced"
             return "not shown"
 
-        return Outcome(name, text, decide, p_value=p, p_floor=floor, runs_needed=_runs_needed(d, sd, alpha, paired=self.paired or np.ndim(b) == 0))
+        return Outcome(name, text, decide, p_value=p, p_floor=floor, runs_needed=runs_needed_for_effect(d, sd, alpha, paired=self.paired or np.ndim(b) == 0))
 
 
 @dataclass
@@ -360,7 +277,7 @@ class Equivalence:
             return _too_few("TOST", ns, margin)
         d, se, df, sd = _diff_stats(a, b, self.paired)
         h = float(t_quantile(1 - alpha / 2, df) * se) if se > 0 else 0.0
-        p = _tost(d, se, df, margin)
+        p = tost_from_summary(d, se, df, margin)
         lo, hi = d - h, d + h
         la, lb = self.labels
         text = f"{la} - {lb} = {_ci_text(d, lo, hi)}, margin +-{_fmt(margin)} (n = {', '.join(map(str, ns))})"
@@ -372,7 +289,7 @@ class Equivalence:
             return "not reproduced" if outside else "not shown"
 
         return Outcome("TOST", text, decide, p_value=p, margin=margin,
-                       runs_needed=_runs_needed(d, sd, alpha, paired=self.paired or np.ndim(b) == 0, margin=margin))
+                       runs_needed=runs_needed_for_effect(d, sd, alpha, paired=self.paired or np.ndim(b) == 0, margin=margin))
 
 
 @dataclass
@@ -667,7 +584,7 @@ class Findings:
     def _update(self) -> None:
         """Holm-correct every claim's p-value and re-derive the verdicts that depend on it."""
         with_p = [c for c in self.claims if c.p_raw is not None and np.isfinite(c.p_raw)]
-        adj = _holm([c.p_raw for c in with_p]) if with_p else []
+        adj = holm([c.p_raw for c in with_p]) if with_p else []
         for c, pa in zip(with_p, adj):
             c.p_adj = float(pa)
             floor = c.outcome.p_floor if c.outcome else None

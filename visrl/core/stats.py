@@ -13,7 +13,10 @@ independent units.
 - :func:`tost`: equivalence within ``±margin`` by two one-sided Welch t tests;
 - :func:`holm`: Holm's step-down adjustment of a family of p-values;
 - :func:`runs_needed`: runs per group a two-sided test needs to detect the observed difference
-  (normal approximation).
+  (normal approximation); :func:`runs_needed_for_effect` and :func:`power_two_sample` do the same
+  from a difference and its SD (for power estimates declared next to a notebook's asserts);
+- :func:`t_sf`, :func:`tost_from_summary`: the t tail and the TOST p-value from a difference, its
+  standard error and degrees of freedom (used by the verdicts of :mod:`visrl.core.notebook`).
 """
 
 from __future__ import annotations
@@ -220,9 +223,56 @@ def runs_needed(a, b, alpha: float = 0.05, power: float = 0.8) -> int | None:
     a, b = _finite(a), _finite(b)
     if a.size < 2 or b.size < 2:
         return None
-    d = float(a.mean() - b.mean())
-    if d == 0.0:
+    sd = math.sqrt((a.var(ddof=1) + b.var(ddof=1)) / 2)
+    return runs_needed_for_effect(float(a.mean() - b.mean()), sd, alpha, power)
+
+
+def runs_needed_for_effect(effect: float, sd: float, alpha: float = 0.05, power: float = 0.8,
+                           paired: bool = False, margin: float | None = None) -> int | None:
+    """Runs per group for a two-sided test of a true difference ``effect`` with per-run SD ``sd``
+    (or, with ``margin``, for TOST to show |difference| < margin when the true difference is
+    ``effect``) to reach ``power``: normal approximation,
+    ``n = k (z_a + z_power)^2 sd^2 / dist^2`` with k = 2 for two groups (1 paired). None when no
+    number of runs would (no difference, |effect| >= margin, or a non-finite input)."""
+    if not (np.isfinite(sd) and np.isfinite(effect)):
         return None
-    z = _st.norm.ppf(1 - alpha / 2) + _st.norm.ppf(power)
-    n = z**2 * (a.var(ddof=1) + b.var(ddof=1)) / d**2
+    if margin is None:
+        dist, za = abs(effect), _st.norm.ppf(1 - alpha / 2)
+    else:
+        dist, za = margin - abs(effect), _st.norm.ppf(1 - alpha)
+    if dist <= 0:
+        return None
+    n = (1 if paired else 2) * (za + _st.norm.ppf(power)) ** 2 * sd**2 / dist**2
     return max(2, int(math.ceil(n - 1e-9)))
+
+
+def power_two_sample(effect: float, sd: float, n: int, alpha: float = 0.05, paired: bool = False) -> float:
+    """Power of a two-sided test at ``alpha`` to detect a true difference ``effect`` with ``n`` runs
+    per group and per-run SD ``sd`` (normal approximation, the inverse of
+    :func:`runs_needed_for_effect`). A notebook declares it next to a powered assert, with the
+    effect and SD taken from an earlier full-size run."""
+    check_int("n", n, min_value=1)
+    check_range("alpha", alpha, 0.0, 1.0, lo_open=True, hi_open=True)
+    if not (np.isfinite(effect) and np.isfinite(sd)) or sd < 0:
+        raise ValueError(f"effect and sd must be finite (sd >= 0); got {effect!r}, {sd!r}")
+    if sd == 0:
+        return 1.0 if effect != 0 else alpha
+    se = sd * math.sqrt((1 if paired else 2) / n)
+    z = _st.norm.ppf(1 - alpha / 2)
+    shift = abs(effect) / se
+    return float(_st.norm.sf(z - shift) + _st.norm.cdf(-z - shift))
+
+
+def t_sf(t: float, df: float) -> float:
+    """P(T > t) for Student's t with ``df`` degrees of freedom (``scipy.stats.t.sf``; infinite t allowed)."""
+    if np.isnan(t):
+        return float("nan")
+    return float(_st.t.sf(t, df))
+
+
+def tost_from_summary(d: float, se: float, df: float, margin: float) -> float:
+    """TOST p-value of |difference| < ``margin`` from the difference ``d``, its standard error and
+    degrees of freedom: the larger of the two one-sided t p-values (as :func:`tost` computes from data)."""
+    if se == 0:
+        return 0.0 if abs(d) < margin else 1.0
+    return max(t_sf((d + margin) / se, df), t_sf((margin - d) / se, df))
