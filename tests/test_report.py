@@ -99,3 +99,21 @@ def test_readme_markers(tmp_path):
     assert report.update_readme(readme, "| newer |") and "| new |\n" not in readme.read_text()
     readme.write_text("no markers\n")
     assert not report.update_readme(readme, "| new |") and readme.read_text() == "no markers\n"
+
+
+def test_conclusions_come_from_the_executed_notebook(tmp_path):
+    import json as _json
+
+    from visrl.analysis import report
+
+    nb = {"cells": [
+        {"cell_type": "markdown", "source": ["# 04 The corridor\n"]},
+        {"cell_type": "markdown", "source": ["## Training\n", "prose"]},
+        {"cell_type": "markdown", "source": ["**Conclusion.** The agent\n", "learns it."]},
+        {"cell_type": "code", "source": ["x = 1"]},
+        {"cell_type": "markdown", "source": ["### Paths\n"]},
+        {"cell_type": "markdown", "source": ["**Conclusion.** Paths shorten."]},
+    ]}
+    path = tmp_path / "04_corridor.ipynb"
+    path.write_text(_json.dumps(nb))
+    assert report.notebook_conclusions(path) == {"Training": "The agent learns it.", "Paths": "Paths shorten."}

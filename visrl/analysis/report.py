@@ -277,6 +277,28 @@ def render_results(entries: list[dict], environment: dict | None = None) -> str:
     return "\n".join(out).rstrip() + "\n"
 
 
+CONCLUSION_MARK = "**Conclusion.**"
+
+
+def notebook_conclusions(path: str | os.PathLike) -> dict[str, str]:
+    """The conclusion paragraphs of a notebook: each markdown cell that starts with
+    ``**Conclusion.**``, keyed by the last heading above it (the study it concludes)."""
+    cells = json.loads(Path(path).read_text()).get("cells", [])
+    out: dict[str, str] = {}
+    study = Path(path).stem
+    for cell in cells:
+        if cell.get("cell_type") != "markdown":
+            continue
+        text = "".join(cell.get("source", "")).strip()
+        if text.startswith(CONCLUSION_MARK):
+            out[study] = " ".join(text[len(CONCLUSION_MARK):].split())
+            continue
+        headings = [line.lstrip("#").strip() for line in text.splitlines() if line.startswith("#")]
+        if headings:
+            study = headings[-1]
+    return out
+
+
 def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest=None) -> list[dict]:
     """One entry per notebook seen in ``findings_dir`` (findings JSON), the summary or the manifest."""
     folder = Path(findings_dir)
@@ -292,6 +314,12 @@ def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest
                 findings = read_findings(path)
             except (OSError, ValueError, KeyError, TypeError) as exc:
                 print(f"docs/results.md: skipped unreadable {path.name} ({type(exc).__name__}: {exc})")
+        executed = folder / f"{name}.ipynb"
+        if findings is not None and executed.exists():
+            try:
+                findings["conclusions"] = {**notebook_conclusions(executed), **(findings.get("conclusions") or {})}
+            except (OSError, ValueError) as exc:
+                print(f"docs/results.md: no conclusions from {executed.name} ({type(exc).__name__}: {exc})")
         row = rows.get(name, {})
         entries.append({"notebook": name, "findings": findings, "result": row.get("result"),
                         "seconds": row.get("seconds"), "error": row.get("error") or "", "manifest": books.get(name)})
