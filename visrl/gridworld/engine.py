@@ -168,10 +168,13 @@ _UNIFORM_BLOCK = 1 << 16
 
 
 @numba.njit(cache=True, inline="always")
-def _select(q, seen, touched, s, n_avail, epsilon, unseen_random, u1, u2):
+def _select(q, seen, touched, s, n_avail, epsilon, unseen_random, u1, u2, ties_random=False):
     """Epsilon-greedy action of one run in state ``s`` (the rule of BatchedQLearner.select).
 
-    Greedy: lowest index among the maxima over the ``n_avail`` available actions; random:
+    Greedy: lowest index among the maxima over the ``n_avail`` available actions (with
+    ``ties_random``: the ``k``-th of the tied maxima, ``k = int(u1 / epsilon * n_ties)``, which
+    is uniform because ``u1 / epsilon`` is uniform in [0, 1) once ``u1 < epsilon``; no extra
+    draws, so the run's other numbers do not move); random:
     ``min(int(u2 * n_avail), n_avail - 1)``; greedy when ``u1 < epsilon`` (and, with the
     "random" unseen rule, the state's row was updated before). Marks ``s`` seen; returns
     (action, 1 if ``s`` was newly seen else 0).
@@ -184,6 +187,19 @@ def _select(q, seen, touched, s, n_avail, epsilon, unseen_random, u1, u2):
             best = j
     rnd = min(int(u2 * n_avail), n_avail - 1)
     take_greedy = u1 < epsilon
+    if ties_random and take_greedy:
+        n_ties = 0
+        for j in range(n_avail):
+            if q[s, j] == bq:
+                n_ties += 1
+        if n_ties > 1:
+            k = min(int(u1 / epsilon * n_ties), n_ties - 1)
+            for j in range(n_avail):
+                if q[s, j] == bq:
+                    if k == 0:
+                        best = j
+                        break
+                    k -= 1
     if unseen_random and not touched[s]:
         take_greedy = False
     new = 0
@@ -198,7 +214,7 @@ def _train_runs(
     ist, fst, ubuf,
     nxt, rew, term, soc, cfg_off, starts,
     world_of_run, nact_run, n_eps_run, max_steps_run, alpha_r, gamma_r, eps_r,
-    sarsa, unseen_random,
+    sarsa, unseen_random, ties_random,
     Q, seen, touched,
     log_steps, log_dq, log_ret, log_nstates, log_success, log_episode,
     count_visits, visits,
@@ -235,7 +251,7 @@ def _train_runs(
             cur_a, steps, prev_a, undo, nseen = 0, 0, n_act, 0, 0
             ret, dq = 0.0, 0.0
             if sarsa:  # a fresh buffer holds at least _MAX_UNIFORMS_PER_STEP numbers
-                cur_a, new = _select(q, sn, tc, soc[cfg], na, eps, unseen_random, ubuf[upos], ubuf[upos + 1])
+                cur_a, new = _select(q, sn, tc, soc[cfg], na, eps, unseen_random, ubuf[upos], ubuf[upos + 1], ties_random)
                 upos += 2
                 nseen += new
         else:
@@ -261,7 +277,7 @@ def _train_runs(
             if sarsa:
                 a = cur_a
             else:
-                a, new = _select(q, sn, tc, s, na, eps, unseen_random, ubuf[upos], ubuf[upos + 1])
+                a, new = _select(q, sn, tc, s, na, eps, unseen_random, ubuf[upos], ubuf[upos + 1], ties_random)
                 upos += 2
                 nseen += new
             nc = nxt[c, a]
@@ -270,7 +286,7 @@ def _train_runs(
             s2 = soc[nc]
             a2 = 0
             if sarsa and not t:
-                a2, new = _select(q, sn, tc, s2, na, eps, unseen_random, ubuf[upos], ubuf[upos + 1])
+                a2, new = _select(q, sn, tc, s2, na, eps, unseen_random, ubuf[upos], ubuf[upos + 1], ties_random)
                 upos += 2
                 nseen += new
             # the TD update (BatchedQLearner.update, same float operations)
@@ -328,7 +344,7 @@ def _train_runs(
                 if ep < n_eps:
                     cfg = starts[run, ep]
                     if sarsa:
-                        cur_a, new = _select(q, sn, tc, soc[cfg], na, eps, unseen_random, ubuf[upos], ubuf[upos + 1])
+                        cur_a, new = _select(q, sn, tc, soc[cfg], na, eps, unseen_random, ubuf[upos], ubuf[upos + 1], ties_random)
                         upos += 2
                         nseen += new
         ist[_UPOS], ist[_TPOS], ist[_STARTED] = upos, tpos, 0
@@ -360,6 +376,7 @@ def _run_batch(
     count_visits: bool,
     trace: bool,
     count_undo: bool = False,
+    ties: str = "lowest",
 ) -> tuple:
     """The engine proper (see the module docstring); returns the log, Q tables and extras.
 
@@ -426,7 +443,7 @@ def _run_batch(
         status = _train_runs(
             ist, fst, ubuf, nxt, rew, term, soc, cfg_off, starts,
             world_of_run, nact_run, n_eps_run, max_steps_run, alpha_r, gamma_r, eps_r,
-            method == "sarsa", unseen == "random", Q, seen, touched,
+            method == "sarsa", unseen == "random", ties == "random", Q, seen, touched,
             log.steps, log.sum_abs_dq, log.returns, log.n_states, log.success, log.episode,
             count_visits, visits, 0 if snapshot_every is None else snapshot_every, snaps, snap_seen,
             count_undo, undo, undo_log, trace, *tr,
@@ -478,7 +495,12 @@ def _finish(worlds, world_of_run, n_eps_run, cond_cols, method, alpha_r, gamma_r
     return res
 
 
-def _check_options(method, unseen, count_visits, trace):
+#: greedy tie-breaking rules: "lowest" action index (docs/method.md §2.7) or "random" among the tied maxima
+TIE_RULES = ("lowest", "random")
+
+
+def _check_options(method, unseen, count_visits, trace, ties="lowest"):
+    check_choice("ties", ties, TIE_RULES)
     check_choice("method", method, METHODS)
     check_choice("unseen", unseen, UNSEEN_RULES)
     check_bool("count_visits", count_visits)
@@ -502,6 +524,7 @@ def run_gridworld(
     count_visits: bool = False,
     trace: bool = False,
     conditions: dict | None = None,
+    ties: str = "lowest",
 ) -> GridworldResult:
     """Train independent tabular agents in one world for ``n_episodes`` episodes each.
 
@@ -526,6 +549,8 @@ def run_gridworld(
         Count the configurations each run stands in (for occupancy maps).
     trace:
         Keep every step (slow; for tests on tiny budgets).
+    ties:
+        Greedy tie-breaking: "lowest" action index (default) or "random" among the tied maxima.
     conditions:
         Extra columns for the frame (scalars or one value per run).
     """
@@ -536,14 +561,14 @@ def run_gridworld(
             raise ValueError("seed_seqs, or both seed and n_runs, must be given")
         seed_seqs = run_seed_sequences(seed, n_runs, condition)
     n = check_int("n_runs", len(seed_seqs), min_value=1)
-    _check_options(method, unseen, count_visits, trace)
+    _check_options(method, unseen, count_visits, trace, ties)
     alpha_r, gamma_r, eps_r = (per_run_probabilities(k, v, n) for k, v in (("alpha", alpha), ("gamma", gamma), ("epsilon", epsilon)))
     if snapshot_every is not None:
         check_int("snapshot_every", snapshot_every, min_value=1, max_value=n_episodes)
     world_of_run = np.zeros(n, dtype=np.int64)
     n_eps_run = np.full(n, n_episodes)
     batch = _run_batch([world], world_of_run, n_eps_run, seed_seqs, alpha_r, gamma_r, eps_r, method, unseen,
-                       snapshot_every, count_visits, trace)
+                       snapshot_every, count_visits, trace, ties=ties)
     cols = {"condition": "run_gridworld", "rep": np.arange(n)}
     cols.update(conditions or {})
     return _finish([world], world_of_run, n_eps_run, cols, method, alpha_r, gamma_r, eps_r, batch, snapshot_every)
@@ -560,6 +585,7 @@ def run_conditions(
     count_visits: bool = False,
     trace: bool = False,
     count_undo: bool = False,
+    ties: str = "lowest",
 ) -> GridworldResult:
     """Run ``n_runs`` seeded runs of every condition, all in one batch (worlds may differ).
 
@@ -570,12 +596,13 @@ def run_conditions(
     ``condition`` (the name), ``rep`` (run number within the condition) and the
     condition's ``columns``. ``count_undo=True`` adds ``undo_moves``: steps per episode
     that undo the previous translation (forward after backward, strafe left after strafe
-    right, and the reverse), the thesis' "shuttling" in front of a goal.
+    right, and the reverse), the thesis' "shuttling" in front of a goal. ``ties``: greedy
+    tie-breaking, "lowest" index (default) or "random".
     """
     check_bool("count_undo", count_undo)
     n_runs = check_int("n_runs", n_runs, min_value=1)
     check_int("seed", seed, min_value=0)
-    _check_options(method, unseen, count_visits, trace)
+    _check_options(method, unseen, count_visits, trace, ties)
     if not conditions:
         raise ValueError("conditions must hold at least one Condition; got none")
     names = [c.name for c in conditions]
@@ -607,7 +634,7 @@ def run_conditions(
     gamma_r = np.array([c.gamma for c in conditions], dtype=float)[ci]
     eps_r = np.array([c.epsilon for c in conditions], dtype=float)[ci]
     batch = _run_batch(worlds, world_of_run, n_eps_run, seed_seqs, alpha_r, gamma_r, eps_r, method, unseen,
-                       snapshot_every, count_visits, trace, count_undo)
+                       snapshot_every, count_visits, trace, count_undo, ties)
     cols = {"condition": np.array(names)[ci], "rep": rep}
     extra = sorted({k for c in conditions for k in c.columns})
     for k in extra:

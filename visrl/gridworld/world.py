@@ -95,8 +95,8 @@ class GridWorldParams:
     """Whether the start cell is recognisable (signature 1); needs start="fixed"."""
     wall_detection: bool = False
     """Whether a vision cell outside the grid shows signature 8 (else 0)."""
-    layout: str = "vis0"
-    """Vision layout name, a key of VISION_LAYOUTS."""
+    layout: str | VisionLayout = "vis0"
+    """Vision layout name, a key of VISION_LAYOUTS, or a VisionLayout given as data (ablation variants)."""
     actions: str = "baseline"
     """"baseline" (forward, turn left, turn right) or "extended" (+ backward, strafe left/right)."""
     state: str = "vision"
@@ -113,12 +113,27 @@ class GridWorldParams:
     """Added to the step reward when a translation is refused at the border."""
     goal_reward: float = 1.0
     """Reward for entering an unvisited goal's cell."""
+    start_cell: tuple[int, int] | None = None
+    """Cell of the fixed start, (row, col) from 1; None: the centre cell, rounded down (docs/method.md §2.6)."""
+    hit_flag: bool = False
+    """Whether the state carries a hit-wall bit set by a refused translation, as the room's state does
+    (docs/method.md §5.4); off: a wall hit leaves the state unchanged (docs/method.md §2.2)."""
 
 
 def centre_cell(size: int) -> tuple[int, int]:
     """The fixed start: the centre cell, rounded down, as (row, col) from 1."""
     c = (size + 1) // 2
     return (c, c)
+
+
+def start_cell_of(p: GridWorldParams) -> tuple[int, int]:
+    """The fixed start cell of a world: ``p.start_cell``, or the centre cell when it is None."""
+    return centre_cell(p.size) if p.start_cell is None else tuple(int(v) for v in p.start_cell)
+
+
+def layout_of(p: GridWorldParams) -> VisionLayout:
+    """The world's VisionLayout (a name of VISION_LAYOUTS, or a VisionLayout given as data)."""
+    return p.layout if isinstance(p.layout, VisionLayout) else VISION_LAYOUTS[p.layout]
 
 
 def task_goals(p: GridWorldParams) -> list[tuple[int, int]]:
@@ -140,13 +155,15 @@ def validate_params(p: GridWorldParams) -> GridWorldParams:
     """Check every field of ``p``; raises ``ValueError`` naming the field and what is allowed."""
     check_int("size", p.size, min_value=3, max_value=99)
     check_choice("task", p.task, TASKS)
-    check_choice("layout", p.layout, tuple(VISION_LAYOUTS))
+    if not isinstance(p.layout, VisionLayout):
+        check_choice("layout", p.layout, tuple(VISION_LAYOUTS))
     check_choice("actions", p.actions, ACTION_SETS)
     check_choice("state", p.state, STATE_KINDS)
     check_choice("reward", p.reward, REWARD_SCHEMES + (None,))
     check_choice("start", p.start, START_MODES)
     check_bool("show_base", p.show_base)
     check_bool("wall_detection", p.wall_detection)
+    check_bool("hit_flag", p.hit_flag)
     check_int("max_steps", p.max_steps, min_value=1)
     for name in ("step_reward", "wall_reward", "goal_reward"):
         check_range(name, getattr(p, name))
@@ -154,7 +171,9 @@ def validate_params(p: GridWorldParams) -> GridWorldParams:
         raise ValueError(f"goals must hold exactly two (row, col) cells (goal 1, goal 2); got {p.goals!r}")
     if len(p.objects) > len(OBJECT_SIGNATURES):
         raise ValueError(f"objects must hold at most {len(OBJECT_SIGNATURES)} cells; got {p.objects!r}")
-    start = centre_cell(p.size)
+    if p.start_cell is not None:
+        _check_cell("start_cell", p.start_cell, p.size)
+    start = start_cell_of(p)
     for name, cells in (("goals", p.goals), ("objects", p.objects)):
         for cell in cells:
             rc = _check_cell(name, cell, p.size)
@@ -191,26 +210,27 @@ class GridWorld:
         self.params = validate_params(params)
         p = self.params
         self.size = p.size
-        self.layout = VISION_LAYOUTS[p.layout]
+        self.layout = layout_of(p)
         self.reward_scheme = p.reward if p.reward is not None else p.state
         self.n_actions = N_ACTIONS[p.actions]
         self.task_goals = task_goals(p)
         self.n_goals = len(self.task_goals)
         self.n_visited = 2**self.n_goals
         self.full_visited = self.n_visited - 1
-        self.n_configs = p.size * p.size * 4 * self.n_visited
-        self.start_cell = centre_cell(p.size)
+        self.n_hit = 2 if p.hit_flag else 1
+        self.n_configs = p.size * p.size * 4 * self.n_visited * self.n_hit
+        self.start_cell = start_cell_of(p)
         self.signature_grid = self._signature_grid()
         self._build_tables()
 
     # -- configurations -----------------------------------------------------------------
-    def config_id(self, row: int, col: int, heading: int, visited: int = 0) -> int:
-        """Configuration id of (row, col) from 1, heading index and visited bit mask."""
-        return (((row - 1) * self.size + (col - 1)) * 4 + heading) * self.n_visited + visited
+    def config_id(self, row: int, col: int, heading: int, visited: int = 0, hit: int = 0) -> int:
+        """Configuration id of (row, col) from 1, heading index and visited bit mask (and hit bit, with hit_flag)."""
+        return ((((row - 1) * self.size + (col - 1)) * 4 + heading) * self.n_visited + visited) * self.n_hit + hit
 
     def decode(self, cfg):
-        """(row, col, heading, visited) of configuration id(s); row/col from 1."""
-        cfg = np.asarray(cfg)
+        """(row, col, heading, visited) of configuration id(s); row/col from 1 (the hit bit is ``cfg % n_hit``)."""
+        cfg = np.asarray(cfg) // self.n_hit
         visited = cfg % self.n_visited
         rest = cfg // self.n_visited
         heading = rest % 4
@@ -228,7 +248,8 @@ class GridWorld:
             body = f"{row:02d}{col:02d}"
         else:
             body = "".join(str(int(d)) for d in self.vision_digits[cfg])
-        return f"{HEADINGS[heading]}{body}-{self.visited_string(visited)}"
+        hit = f"-{int(cfg) % self.n_hit}" if self.n_hit == 2 else ""
+        return f"{HEADINGS[heading]}{body}-{self.visited_string(visited)}{hit}"
 
     def state_strings(self, kind: str | None = None) -> list[str]:
         """The string of every state id of ``kind`` (index = state id)."""
@@ -313,7 +334,7 @@ class GridWorld:
                 unvisited = (nvis[:, None] & bits) == 0  # (n_cfg, n_goals)
                 holds = (wr[:, :, None] == goal_r) & (wc[:, :, None] == goal_c) & unvisited[:, None, :]
                 r = r + (holds.any(axis=2) * cell_reward).sum(axis=1)
-            nxt[:, a] = ((nr * n + nc) * 4 + nh) * nv + nvis
+            nxt[:, a] = (((nr * n + nc) * 4 + nh) * nv + nvis) * self.n_hit + (hit if self.n_hit == 2 else 0)
             rew[:, a] = r
             wall[:, a] = hit
             term[:, a] = nvis == self.full_visited
@@ -322,7 +343,7 @@ class GridWorld:
         self.absolute_state = cfg.copy()
         k = self.vision_digits.shape[1]
         code = heads * 10**k + (self.vision_digits * 10 ** np.arange(k - 1, -1, -1)).sum(axis=1)
-        code = code * nv + vis
+        code = (code * nv + vis) * self.n_hit + cfg % self.n_hit
         _, self.vision_state = np.unique(code, return_inverse=True)
         self.n_vision_states = int(self.vision_state.max()) + 1
         if p.state == "absolute":

@@ -291,3 +291,66 @@ def preset(strength: float, components: tuple[str, ...] | list[str] | str = PRES
     if "jpeg" in components and on:
         kw["jpeg_quality"] = int(round(95 - 75 * s))
     return CameraNoise(**kw)
+
+
+# -- noise-model variants (notebook 07's ablations; the pipeline above is unchanged) ------------------
+
+
+def _yuv_matrices() -> tuple[np.ndarray, np.ndarray]:
+    """OpenCV's full-range BT.601 RGB -> YUV matrix (offset 128 on U and V) and its inverse."""
+    # OpenCV: U = (B - Y) * 0.564 + 128, V = (R - Y) * 0.713 + 128
+    m = np.array([[0.299, 0.587, 0.114],
+                  [-0.299 * 0.564, -0.587 * 0.564, (1 - 0.114) * 0.564],
+                  [(1 - 0.299) * 0.713, -0.587 * 0.713, -0.114 * 0.713]], dtype=np.float32)
+    return m, np.linalg.inv(m).astype(np.float32)
+
+
+def apply_yuv_noise(img: np.ndarray, rng: np.random.Generator, read_noise: float, shot_noise: float,
+                    luma: bool = True, chroma: bool = True) -> np.ndarray:
+    """Sensor noise added in YUV instead of RGB: N(0, read^2 + shot * Y) on Y and/or on U and V.
+
+    ``img`` is float RGB (H, W, 3); returns float RGB. ``luma`` / ``chroma`` switch the noise of
+    Y and of (U, V); the variance follows the pixel's luma. Draws one standard normal per value
+    (H, W, 3) whatever the switches, so variants with the same generator state are paired.
+    """
+    fwd, inv = _yuv_matrices()
+    yuv = img @ fwd.T
+    z = rng.standard_normal(img.shape, dtype=np.float32)
+    sigma = np.sqrt(np.float32(read_noise**2) + np.float32(shot_noise) * np.maximum(yuv[..., :1], 0.0))
+    z *= sigma
+    if not luma:
+        z[..., 0] = 0.0
+    if not chroma:
+        z[..., 1:] = 0.0
+    return (yuv + z) @ inv.T
+
+
+def apply_bayer_noise(img: np.ndarray, rng: np.random.Generator, read_noise: float, shot_noise: float) -> np.ndarray:
+    """Sensor noise on a Bayer (RGGB) mosaic, then demosaiced (OpenCV bilinear): noise in the sensor's own space.
+
+    ``img`` float RGB (H, W, 3) with even H and W; returns float RGB (8-bit values). One
+    standard normal per photosite.
+    """
+    h, w = img.shape[:2]
+    if h % 2 or w % 2:
+        raise ValueError(f"image height and width must be even for a Bayer mosaic; got {h} x {w}")
+    mosaic = np.empty((h, w), dtype=np.float32)
+    mosaic[0::2, 0::2] = img[0::2, 0::2, 0]
+    mosaic[0::2, 1::2] = img[0::2, 1::2, 1]
+    mosaic[1::2, 0::2] = img[1::2, 0::2, 1]
+    mosaic[1::2, 1::2] = img[1::2, 1::2, 2]
+    z = rng.standard_normal(mosaic.shape, dtype=np.float32)
+    mosaic += z * np.sqrt(np.float32(read_noise**2) + np.float32(shot_noise) * np.maximum(mosaic, 0.0))
+    raw = np.clip(np.rint(mosaic), 0, 255).astype(np.uint8)
+    # OpenCV names Bayer patterns by the second row's first two pixels: RGGB is "BayerBG"
+    return cv2.cvtColor(raw, cv2.COLOR_BayerBG2RGB).astype(np.float32)
+
+
+def chroma_denoise(image: np.ndarray, ksize: int = 5) -> np.ndarray:
+    """An ISP-like chroma denoise: U and V smoothed with a ``ksize`` box filter, Y kept (uint8 RGB in and out)."""
+    check_image("image", image)
+    check_int("ksize", ksize, min_value=1, max_value=31)
+    yuv = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2YUV)
+    for c in (1, 2):
+        yuv[..., c] = cv2.blur(yuv[..., c], (ksize, ksize), borderType=cv2.BORDER_REPLICATE)
+    return cv2.cvtColor(yuv, cv2.COLOR_YUV2RGB)

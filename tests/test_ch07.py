@@ -1,0 +1,94 @@
+"""visrl.chapters.ch07_deviations: the ablation functions at tiny sizes, the verdict rules, the new gridworld knobs."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from visrl.chapters import ch07_deviations as ch
+from visrl.core.params import parameters_cell_source
+from visrl.gridworld.engine import Condition, run_conditions
+from visrl.gridworld.world import GridWorld, GridWorldParams
+
+
+def test_verdict_rules():
+    assert ch.level_verdict(10, 30, 12, 8, 16) == ch.EXPLAINED
+    assert ch.level_verdict(10, 30, 18, 17, 19) == ch.PARTLY  # distance 8 < half of 20
+    assert ch.level_verdict(10, 30, 25, 24, 26) == ch.UNEXPLAINED
+    assert ch.sign_verdict(+1, 2.0, 0.5, 3.5) == ch.EXPLAINED
+    assert ch.sign_verdict(+1, 2.0, -0.5, 3.5) == ch.PARTLY
+    assert ch.sign_verdict(+1, -2.0, -3.0, -1.0) == ch.UNEXPLAINED
+    assert ch.gap_verdict([ch.UNEXPLAINED, ch.PARTLY]) == ch.PARTLY
+
+
+def test_parameters_resolve_in_both_modes():
+    ns = {}
+    exec(parameters_cell_source(ch.Chapter07), ns)
+    ns["quick"] = True
+    p = ch.Chapter07.resolve(ns)
+    assert p.grid_sizes == [20] and p.room_cells == [1]
+    ns2 = {}
+    exec(parameters_cell_source(ch.Chapter07), ns2)
+    ns2["quick"] = False
+    assert ch.Chapter07.resolve(ns2).grid_runs == 20
+
+
+def test_gridworld_knobs_default_unchanged_and_effective():
+    base = run_conditions([Condition("a", GridWorldParams(), n_episodes=5)], 2, 0).frame
+    same = run_conditions([Condition("a", GridWorldParams(start_cell=None, hit_flag=False), n_episodes=5)], 2, 0, ties="lowest").frame
+    pd.testing.assert_frame_equal(base, same)
+    tied = run_conditions([Condition("a", GridWorldParams(), n_episodes=5)], 2, 0, ties="random").frame
+    assert not base["steps"].equals(tied["steps"])
+    w = GridWorld(hit_flag=True)
+    assert w.n_configs == 2 * GridWorld().n_configs
+    cfg = w.config_id(1, 5, 0, 0)  # top row facing North: forward hits the wall
+    nxt = int(w.next_config[cfg, 0])
+    assert nxt % 2 == 1 and w.state_of_config[nxt] != w.state_of_config[cfg]
+    assert w.decode(nxt)[:3] == (1, 5, 0)
+    assert GridWorld(start_cell=(9, 9)).start_configs[0] == GridWorld().config_id(9, 9, 0, 0)
+    with pytest.raises(ValueError, match="start_cell"):
+        GridWorld(start_cell=(10, 1))
+    with pytest.raises(ValueError, match="ties"):
+        run_conditions([Condition("a", GridWorldParams(), n_episodes=1)], 1, 0, ties="first")
+    assert GridWorld(layout=ch.ABLATION_LAYOUTS["fan"]).layout.name == "fan"
+
+
+def test_world_size_and_alpha_ablations_tiny():
+    ws = ch.world_size_ablation([9], 2, 4, n_last=2)
+    assert set(ws.columns) >= {"gap", "hypothesis", "run", "value", "size"}
+    assert ws.groupby("hypothesis").size().eq(2).all() and len(ws.hypothesis.unique()) == len(ch.grid_hypotheses(9))
+    aa = ch.alpha_action_ablation(2, 2, 4, hypotheses=(ch.DEFAULT,))
+    eff = ch.alpha_action_effects(aa)
+    assert len(eff) == 2 and eff[["mean", "lo", "hi"]].notna().all().all()
+
+
+def test_settle_crossing():
+    s = pd.DataFrame({"settle_s": [0.0, 1.0, 2.0], "mean": [1.0, 2.0, 3.0], "lo": [0.9, 1.8, 2.7], "hi": [1.1, 2.2, 3.3]})
+    c = ch.settle_for_ratio(s)
+    assert c["mean"] == pytest.approx(1.0) and c["lo"] > 1.0 > c["hi"]
+
+
+def test_noise_variants_shape_and_determinism():
+    img = np.full((8, 8, 3), 120, dtype=np.uint8)
+    img[:, :4] = (200, 10, 10)
+    for name, fn in ch.noise_variants(0.5).items():
+        a = fn(img, np.random.default_rng(1))
+        b = fn(img, np.random.default_rng(1))
+        assert a.shape == img.shape and a.dtype == np.uint8 and np.array_equal(a, b), name
+    from visrl.vision.noise import apply_yuv_noise
+    out = apply_yuv_noise(img.astype(np.float32), np.random.default_rng(0), 0.0, 0.0)
+    assert np.allclose(out, img, atol=1e-3)
+
+
+def test_motion_and_transfer_variants():
+    from visrl.flight.emulator import EmulatorParams
+    assert ch.motion_params(0.0).summary() == EmulatorParams.ideal().summary()
+    p = ch.motion_params(2.0)
+    assert p.heading.sigma_rad == pytest.approx(2 * EmulatorParams().heading.sigma_rad) and not p.perception.delay
+    v = ch.transfer_variants([0.0, 1.0])
+    assert ("none", 0.0) in v and v[("delayed perception", 1.0)].perception == EmulatorParams().perception
+
+
+def test_transfer_shape():
+    s = pd.DataFrame({"part": "x", "scale": 1.0, "checkpoint": [1, 2, 3], "mean": [20.0, 5.0, 5.5],
+                      "lo": [15.0, 3.0, 3.5], "hi": [25.0, 7.0, 7.5]})
+    assert bool(ch.transfer_shape(s).thesis_shape.iloc[0])

@@ -1,0 +1,1 @@
+"""One module per notebook chapter: its parameters (declared once) and chapter-specific helpers."""

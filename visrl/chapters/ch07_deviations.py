@@ -1,0 +1,566 @@
+"""Notebook 07, deviations: ablations of the reconstruction choices behind each large gap to the thesis.
+
+Every computation of the notebook is a function here that runs one ablation and returns a tidy
+per-run frame (one row per run and hypothesis: ``gap, hypothesis, strength, run, value``), so
+that adapting to engine API changes is one place. The engines are called through a few thin
+wrappers (:func:`_grid_runs`, :func:`_room_runs`, :func:`_emulated_runs`, :func:`_greedy_flights`).
+
+Verdict rule, declared before running (docs/method.md §13): a hypothesis **explains** a gap
+when the thesis' value lies inside its 95 % interval over runs; it **partly explains** it when
+the distance from the thesis' value shrinks by more than half against the default; otherwise
+the gap stays **unexplained** by it. For a gap stated as a direction (e.g. "high alpha hurts"),
+explained = the effect has the thesis' sign with an interval excluding 0; partly = the thesis'
+sign but an interval including 0.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+import pandas as pd
+
+from visrl.core.params import Int, NotebookParams, Real, Seq, mode, plain
+from visrl.core.stats import mean_ci
+from visrl.gridworld.world import GridWorldParams, VisionLayout
+
+# ----------------------------------------------------------------------------- parameters
+
+
+@dataclass(frozen=True)
+class Chapter07(NotebookParams):
+    """Parameters of notebook 07 (deviations)."""
+
+    notebook: ClassVar[str] = "07_deviations"
+    grid_runs: int | None = mode(full=20, quick=4, check=Int(min=2))
+    """seeded runs per gridworld condition"""
+    grid_episodes: int | None = mode(full=500, quick=60, check=Int(min=10))
+    """gridworld episodes per run in the world-size ablation (thesis 500; 3500 for 60 x 60 is a hypothesis)"""
+    grid_sizes: list | None = mode(full=[20, 40, 60], quick=[20], check=Seq(Int(min=9, max=99)))
+    """world sizes of the world-size ablation"""
+    sweep_episodes: int | None = mode(full=250, quick=30, check=Int(min=2))
+    """alpha ablation: training episodes, then as many measured (as notebook 01, docs/method.md §8.2)"""
+    action_episodes: int | None = mode(full=2000, quick=100, check=Int(min=4))
+    """action-set ablation: episodes per run, last quarter measured (thesis 2000, last 500)"""
+    room_runs: int | None = mode(full=3, quick=2, check=Int(min=2))
+    """seeded runs per room condition and hypothesis (the thesis ran 50; reduced for the budget)"""
+    room_episodes_scale: float | None = mode(full=1.0, quick=0.12, check=Real(lo=0.01, hi=1.0))
+    """share of the thesis' episodes (300 one goal, 500 two goals) the room ablations train"""
+    room_cells: list | None = mode(full=[0, 1, 2, 3, 4], quick=[1], check=Seq(Int(min=0, max=4)))
+    """indices into ROOM_CELLS (two goals fixed/random x primitive/extended, one goal random extended)"""
+    room_width: int | None = mode(full=400, quick=200, check=Int(min=40, max=800))
+    """room camera width in the ablations (4:3; thresholds scale with W x H, docs/method.md §5.3)"""
+    motion_strengths: list | None = mode(full=[1.0, 3.0], quick=[1.0], check=Seq(Real(lo=0.0, hi=5.0)))
+    """multiples of the calibrated motion noise flown inside the simulation (gap 4)"""
+    time_runs: int | None = mode(full=20, quick=3, check=Int(min=2))
+    """runs of the one-goal training whose greedy episodes are timed (gap 2)"""
+    settle_grid: list = plain([0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0], check=Seq(Real(lo=0.0, hi=10.0), min_length=2))
+    """settle times per step [s] at which the time ratio is computed"""
+    det_width: int | None = mode(full=320, quick=160, check=Int(min=16, max=800))
+    """detection ablation render width (4:3, multiple of 4)"""
+    det_frames: int | None = mode(full=20, quick=4, check=Int(min=2))
+    """noise draws per pose and noise variant"""
+    det_strength: float = plain(0.5, check=Real(lo=0.0, hi=1.0))
+    """sensor-noise strength of the detection ablation (notebook 05's gap is at 0.5)"""
+    transfer_runs: int | None = mode(full=10, quick=2, check=Int(min=2))
+    """simulated trainings whose checkpoints are flown (gap 5)"""
+    transfer_scales: list | None = mode(full=[0.0, 1.0, 3.0, 6.0], quick=[0.0, 3.0], check=Seq(Real(lo=0.0, hi=6.0)))
+    """multiples of each emulator part's calibrated strength (gap 5)"""
+    transfer_checkpoints: list | None = mode(full=[60, 120, 180, 240, 300], quick=[30, 60], check=Seq(Int(min=1)))
+    """episodes after which the simulated Q-tables are flown"""
+
+
+# ----------------------------------------------------------------------------- verdicts
+
+EXPLAINED, PARTLY, UNEXPLAINED, DEFAULT = "explained", "partly explained", "unexplained", "default"
+
+
+def level_verdict(thesis: float, default_mean: float, mean: float, lo: float, hi: float) -> str:
+    """The declared rule for a gap in a level: thesis value inside the interval -> explained;
+    distance to the thesis shrunk by more than half -> partly; else unexplained."""
+    if np.isfinite(lo) and lo <= thesis <= hi:
+        return EXPLAINED
+    if abs(mean - thesis) < 0.5 * abs(default_mean - thesis):
+        return PARTLY
+    return UNEXPLAINED
+
+
+def sign_verdict(thesis_sign: int, mean: float, lo: float, hi: float) -> str:
+    """The declared rule for a gap in a direction (thesis_sign +1 or -1 of the effect)."""
+    if thesis_sign * mean > 0 and np.isfinite(lo) and (lo > 0 if thesis_sign > 0 else hi < 0):
+        return EXPLAINED
+    if thesis_sign * mean > 0:
+        return PARTLY
+    return UNEXPLAINED
+
+
+def summarise(per_run: pd.DataFrame, by=("gap", "hypothesis", "strength")) -> pd.DataFrame:
+    """Mean and 95 % t interval over runs of ``value`` per (gap, hypothesis, strength)."""
+    by = [c for c in by if c in per_run.columns]
+    rows = []
+    for key, g in per_run.groupby(by, sort=False, dropna=False):
+        m, lo, hi = mean_ci(g["value"])
+        rows.append({**dict(zip(by, key if isinstance(key, tuple) else (key,))), "mean": m, "lo": lo, "hi": hi, "n_runs": len(g)})
+    return pd.DataFrame(rows)
+
+
+def diff_ci(a, b, n_boot: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+    """Mean of ``a`` minus mean of ``b`` (independent runs) with a 95 % percentile bootstrap interval, resampling runs."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    rng = np.random.default_rng(seed)
+    ba = a[rng.integers(0, len(a), (n_boot, len(a)))].mean(axis=1)
+    bb = b[rng.integers(0, len(b), (n_boot, len(b)))].mean(axis=1)
+    lo, hi = np.percentile(ba - bb, [2.5, 97.5])
+    return float(a.mean() - b.mean()), float(lo), float(hi)
+
+
+def with_verdicts(summary: pd.DataFrame, thesis: float | None = None, sign: int | None = None) -> pd.DataFrame:
+    """Add ``verdict`` to a summary with one ``default`` hypothesis row per (gap, strength-free) group."""
+    out = summary.copy()
+    default_mean = out.loc[out["hypothesis"] == DEFAULT, "mean"]
+    dm = float(default_mean.iloc[0]) if len(default_mean) else np.nan
+    v = []
+    for r in out.itertuples():
+        if r.hypothesis == DEFAULT:
+            v.append(DEFAULT)
+        elif sign is not None:
+            v.append(sign_verdict(sign, r.mean, r.lo, r.hi))
+        else:
+            v.append(level_verdict(thesis, dm, r.mean, r.lo, r.hi))
+    out["verdict"] = v
+    if thesis is not None:
+        out["thesis"] = thesis
+    return out
+
+
+def gap_verdict(verdicts) -> str:
+    """The gap's overall verdict: the best any single hypothesis reached."""
+    v = set(verdicts)
+    return EXPLAINED if EXPLAINED in v else PARTLY if PARTLY in v else UNEXPLAINED
+
+
+# ----------------------------------------------------------------------------- gap 1: gridworld
+
+#: Ablation variants of the vision layout (docs/method.md §2.3 names them as the alternatives
+#: considered): NOT the project's layouts, which stay in visrl.gridworld.world.VISION_LAYOUTS.
+ABLATION_LAYOUTS = {
+    "block2x2": VisionLayout("block2x2", ((1, 0), (1, 1), (2, 0), (2, 1)), (0.75, 0.25, 0.5, 0.25)),
+    "fan": VisionLayout("fan", ((1, 0), (2, -1), (2, 0), (2, 1)), (0.75, 0.25, 0.5, 0.25)),
+}
+
+
+def scaled_goals(size: int) -> tuple[tuple[int, int], tuple[int, int]]:
+    """Goals (2, 3) and (7, 7) of the 9 x 9 world scaled with the world's side (hypothesis)."""
+    f = size / 9.0
+    return ((max(1, round(2 * f)), max(1, round(3 * f))), (round(7 * f), round(7 * f)))
+
+
+def grid_hypotheses(size: int) -> dict[str, tuple[dict, dict]]:
+    """Hypothesis -> (GridWorldParams overrides, engine options), each with its grounding in
+    docs/method.md (see the notebook's table)."""
+    return {
+        DEFAULT: ({}, {}),
+        "vis1 layout (§2.3)": ({"layout": "vis1"}, {}),
+        "2x2 block layout (§2.3 alternative)": ({"layout": ABLATION_LAYOUTS["block2x2"]}, {}),
+        "fan layout (§2.3 alternative)": ({"layout": ABLATION_LAYOUTS["fan"]}, {}),
+        "corner start (§2.6 alternative)": ({"start_cell": (size, size)}, {}),
+        "random start (§2.6 alternative)": ({"start": "random"}, {}),
+        "goals scaled with the world (§2.1)": ({"goals": scaled_goals(size)}, {}),
+        "wall hit: -1 replaces -0.1 (§2.5 alternative)": ({"wall_reward": -0.9}, {}),
+        "wall hit: hit bit in the state (§5.4, room rule)": ({"hit_flag": True}, {}),
+        "walls visible (§2.3, wall detection)": ({"wall_detection": True}, {}),
+        "random tie-breaking (§2.7 vs §6.1)": ({}, {"ties": "random"}),
+    }
+
+
+def _grid_runs(conditions, n_runs: int, seed: int, **options) -> pd.DataFrame:
+    """Wrapper around the gridworld engine: per-episode frame of every condition."""
+    from visrl.gridworld.engine import run_conditions
+
+    return run_conditions(conditions, n_runs, seed, **options).frame
+
+
+def world_size_ablation(sizes, n_runs: int, n_episodes: int, seed: int = 0, n_last: int = 100,
+                        episodes_60: int | None = None) -> pd.DataFrame:
+    """Gap 1a: vision agent, one goal, mean steps over the last ``n_last`` episodes per run, per
+    (size, hypothesis). ``episodes_60``: also run the thesis' 3500 episodes for 60 x 60 (§8.2)."""
+    from visrl.gridworld.engine import Condition
+
+    frames = []
+    for zi, size in enumerate(sizes):
+        hyps = grid_hypotheses(size)
+        opts: dict[tuple, list] = {}
+        for hi, (name, (over, engine_opts)) in enumerate(hyps.items()):
+            p = GridWorldParams(size=size, task="one_goal", state="vision", **over)
+            c = Condition(name, p, n_episodes=n_episodes, key=700 + 20 * zi + hi)
+            opts.setdefault(tuple(sorted(engine_opts.items())), []).append(c)
+        if episodes_60 and size == 60:
+            opts.setdefault((), []).append(Condition("3500 episodes (§8.2, thesis scale)", GridWorldParams(size=60, task="one_goal"),
+                                                     n_episodes=episodes_60, key=700 + 20 * zi + 19))
+        for engine_opts, conds in opts.items():
+            f = _grid_runs(conds, n_runs, seed, **dict(engine_opts))
+            last = f.groupby(["condition", "rep"])["episode"].transform("max")
+            f = f[f["episode"] > last - n_last]
+            g = f.groupby(["condition", "rep"], sort=False)["steps"].mean().reset_index()
+            frames.append(g.assign(size=size))
+    out = pd.concat(frames, ignore_index=True).rename(columns={"condition": "hypothesis", "rep": "run", "steps": "value"})
+    return out.assign(gap="gridworld world size, vision", strength=np.nan)
+
+
+def alpha_action_ablation(n_runs: int, sweep_episodes: int, action_episodes: int, seed: int = 0,
+                          hypotheses=(DEFAULT, "random tie-breaking (§2.7 vs §6.1)", "walls visible (§2.3, wall detection)",
+                                      "wall hit: hit bit in the state (§5.4, room rule)", "vis1 layout (§2.3)")) -> pd.DataFrame:
+    """Gap 1b: per run, the vision agent's mean steps (9 x 9, two goals) at alpha 0.1 and 1.0
+    (epsilon = gamma = 0.5, measured after ``sweep_episodes`` training episodes, as notebook 01),
+    and with the baseline and extended actions (epsilon 0.6, alpha 0.3, gamma 0.95, last quarter
+    of ``action_episodes``). Rows: hypothesis, measure ("alpha" or "actions"), level, run, value."""
+    from visrl.gridworld.engine import Condition
+
+    hyps = grid_hypotheses(9)
+    frames = []
+    for hi, name in enumerate(hypotheses):
+        over, engine_opts = hyps[name]
+        conds = []
+        for ai, a in enumerate((0.1, 1.0)):
+            conds.append(Condition(f"alpha={a}", GridWorldParams(**over), alpha=a, gamma=0.5, epsilon=0.5,
+                                   n_episodes=2 * sweep_episodes, key=800 + 10 * hi + ai, columns={"measure": "alpha", "level": a}))
+        for ai, acts in enumerate(("baseline", "extended")):
+            conds.append(Condition(f"actions={acts}", GridWorldParams(actions=acts, **over), n_episodes=action_episodes,
+                                   key=800 + 10 * hi + 5 + ai, columns={"measure": "actions", "level": acts}))
+        f = _grid_runs(conds, n_runs, seed, **engine_opts)
+        first = np.where(f["measure"] == "alpha", sweep_episodes, action_episodes - action_episodes // 4)
+        f = f[f["episode"].to_numpy() >= first]
+        g = f.groupby(["condition", "measure", "level", "rep"], sort=False)["steps"].mean().reset_index()
+        frames.append(g.assign(hypothesis=name))
+    return pd.concat(frames, ignore_index=True).rename(columns={"rep": "run", "steps": "value"})
+
+
+def alpha_action_effects(per_run: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
+    """Per hypothesis: alpha effect (steps at alpha 1.0 minus 0.1; thesis: > 0, "high alpha
+    hurts") and action effect (extended minus baseline; thesis: about +100), bootstrap intervals."""
+    rows = []
+    for name, g in per_run.groupby("hypothesis", sort=False):
+        for measure, hi_lvl, lo_lvl in (("alpha", 1.0, 0.1), ("actions", "extended", "baseline")):
+            sub = g[g["measure"] == measure]
+            d, lo, hi = diff_ci(sub.loc[sub["level"] == hi_lvl, "value"], sub.loc[sub["level"] == lo_lvl, "value"], seed=seed)
+            rows.append({"gap": f"gridworld {measure}, vision", "hypothesis": name, "mean": d, "lo": lo, "hi": hi,
+                         "n_runs": int((sub["level"] == hi_lvl).sum())})
+    return pd.DataFrame(rows)
+
+
+# ----------------------------------------------------------------------------- gap 2: time
+
+
+def _room_runs(conditions, n_runs: int, seed: int, *, width: int, height: int, fov_deg: float = 90.0,
+               thresholds=None, **kw):
+    """Wrapper around the room engine (visrl.room.engine.train). ``thresholds``: a
+    ``visrl.vision.encoder.Thresholds`` at 800 x 600 to scale instead of the simulation's
+    (train() has no thresholds knob yet: patched for the call, see :func:`_patched_thresholds`)."""
+    from visrl.room.engine import train
+
+    with _patched_thresholds(thresholds):
+        return train(conditions, n_runs, seed, width=width, height=height, fov_deg=fov_deg,
+                     counts_cache=thresholds is None, **kw)
+
+
+@contextlib.contextmanager
+def _patched_thresholds(thresholds):
+    """Temporarily make ``Thresholds.scaled`` scale ``thresholds`` (an ablation only; the room
+    engine has no thresholds parameter yet). The camera counts do not depend on the thresholds."""
+    if thresholds is None:
+        yield
+        return
+    from visrl.vision import encoder
+
+    original = encoder.Thresholds.__dict__["scaled"]
+
+    def scaled(cls, width, height, drone=False):
+        k = width * height / encoder.REFERENCE_PIXELS
+        return dataclasses.replace(thresholds, min_pixels=thresholds.min_pixels * k, fraction_unit=thresholds.fraction_unit * k,
+                                   red_visited=thresholds.red_visited * k, blue_visited=thresholds.blue_visited * k)
+
+    encoder.Thresholds.scaled = classmethod(scaled)
+    try:
+        yield
+    finally:
+        encoder.Thresholds.scaled = original
+
+
+def autopilot_seconds() -> float:
+    """The absolute-position autopilot's one-goal mission time (docs/method.md §7.3)."""
+    from visrl.room.autopilot import fly_mission
+
+    return float(fly_mission("one_goal").time_to_goal)
+
+
+def time_ratio_study(n_runs: int, settle_grid, seed: int = 0, width: int = 400, actions=("extended", "primitive")) -> pd.DataFrame:
+    """Gap 2: per run, agent time / autopilot time of the last (greedy) episode of a one-goal,
+    fixed-start training, at each settle time per step. Rows: actions, settle_s, run, value."""
+    from visrl.room.autopilot import StepDurations, episode_times
+    from visrl.room.engine import RoomCondition
+
+    ap = autopilot_seconds()
+    frames = []
+    for ai, acts in enumerate(actions):
+        c = RoomCondition(task="one_goal", actions=acts, start="fixed", seed_key=900 + ai)
+        res = _room_runs([c], n_runs, seed, width=width, height=width * 3 // 4, record_runs=range(n_runs),
+                         record_episodes=(c.resolved().n_episodes - 1,))
+        for s in settle_grid:
+            t = episode_times(res.trajectories, StepDurations(settle_s=float(s)))
+            frames.append(pd.DataFrame({"actions": acts, "settle_s": float(s), "run": t["run"], "value": t["time_s"] / ap,
+                                        "agent_s": t["time_s"], "autopilot_s": ap, "steps": t["steps"]}))
+    return pd.concat(frames, ignore_index=True)
+
+
+def settle_for_ratio(summary: pd.DataFrame, ratio: float = 2.0) -> dict:
+    """Settle time at which the mean ratio (and each interval bound) crosses ``ratio`` (linear
+    interpolation; NaN outside the grid). ``summary``: columns settle_s, mean, lo, hi."""
+    s = summary.sort_values("settle_s")
+    out = {}
+    for col in ("mean", "lo", "hi"):
+        y = s[col].to_numpy()
+        x = s["settle_s"].to_numpy()
+        out[col] = float(np.interp(ratio, y, x, left=np.nan, right=np.nan)) if np.all(np.diff(y) > 0) else np.nan
+    return out
+
+
+# ----------------------------------------------------------------------------- gap 3: RGB vs YUV
+
+
+def noise_variants(strength: float) -> dict:
+    """Noise variant -> function(clean uint8 RGB, rng) -> noisy uint8 RGB, each at the sensor
+    preset's strength (read 24 s DN, shot 3 s; docs/method.md §9)."""
+    from visrl.vision import noise as nz
+
+    read, shot = 24.0 * strength, 3.0 * strength
+    today = nz.preset(strength, ("sensor",))
+
+    def rgb_space(img, rng):
+        return today.apply(img, rng)
+
+    def yuv_space(img, rng, luma=True, chroma=True):
+        return nz.quantise(nz.apply_yuv_noise(img.astype(np.float32), rng, read, shot, luma=luma, chroma=chroma))
+
+    def bayer(img, rng):
+        return nz.quantise(nz.apply_bayer_noise(img.astype(np.float32), rng, read, shot))
+
+    return {
+        DEFAULT: rgb_space,
+        "noise in YUV (luma + chroma)": yuv_space,
+        "noise in YUV, luma only": lambda img, rng: yuv_space(img, rng, chroma=False),
+        "noise in YUV, chroma only": lambda img, rng: yuv_space(img, rng, luma=False),
+        "noise on a Bayer mosaic": bayer,
+        "RGB noise + ISP chroma denoise": lambda img, rng: nz.chroma_denoise(rgb_space(img, rng), 5),
+        "Bayer noise + ISP chroma denoise": lambda img, rng: nz.chroma_denoise(bayer(img, rng), 5),
+    }
+
+
+#: Rule-threshold variants (docs/method.md §5.2: RGB 0.70 code vs 0.75 text; YUV 128 / 161).
+RULE_VARIANTS = {
+    "rgb": {DEFAULT: {}, "RGB threshold 0.75 (thesis text)": {"rgb_threshold": 0.75}, "RGB threshold 0.60": {"rgb_threshold": 0.60}},
+    "yuv": {DEFAULT: {}, "YUV chroma level 150": {"yuv_chroma": 150.0}, "YUV chroma level 170": {"yuv_chroma": 170.0}},
+}
+
+
+def detection_ablation(strength: float, n_frames: int, width: int, seed: int = 0) -> pd.DataFrame:
+    """Gap 3: red-marker confusion counts of both rules, per (noise variant, rule variant,
+    pose, frame). The same noisy frame is scored by every rule (paired). Poses: notebook 05's
+    near / far / oblique groups (docs/method.md §8.6)."""
+    from visrl.room.tasks import get_task
+    from visrl.vision.cameras.factory import make_camera
+    from visrl.vision.encoder import pixel_masks
+    from visrl.vision.noisy_camera import confusion, detection_poses
+
+    task = get_task("one_goal")
+    cam = make_camera("pybullet", task, width=width, height=width * 3 // 4)
+    flat = [(g, i, p) for g, ps in detection_poses(task).items() for i, p in enumerate(ps)]
+    renders = [cam.render(float(p[0]), float(p[1]), int(p[2])) for _g, _i, p in flat]
+    rows = []
+    for k, (vname, fn) in enumerate(noise_variants(strength).items()):
+        for j, ((group, i, _pose), (rgb, seg)) in enumerate(zip(flat, renders)):
+            rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(7, k, j))))
+            rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
+            for f in range(n_frames):
+                img = fn(rgb, rng)
+                for rule, rvars in RULE_VARIANTS.items():
+                    for rname, kw in rvars.items():
+                        if vname != DEFAULT and rname != DEFAULT:
+                            continue  # threshold variants on today's noise only
+                        red, _ = pixel_masks(img, rule, **kw)
+                        tp, fp, fn_ = confusion(red, seg == 1)
+                        rows.append({"noise": vname, "rule": rule, "rule_variant": rname, "group": group, "pose": i, "frame": f,
+                                     "red_tp": tp, "red_fp": fp, "red_fn": fn_})
+    return pd.DataFrame(rows)
+
+
+def detection_f1(det: pd.DataFrame, n_boot: int = 1000, seed: int = 0) -> pd.DataFrame:
+    """Pooled red F1 per (noise, rule, rule_variant) with a 95 % percentile bootstrap over frames,
+    and the YUV-minus-RGB F1 difference (paired frames) per noise variant (rule defaults)."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    per_frame = det.groupby(["noise", "rule", "rule_variant", "frame"], sort=False)[["red_tp", "red_fp", "red_fn"]].sum()
+    n = det["frame"].nunique()
+    idx = rng.integers(0, n, (n_boot, n))
+
+    def f1(c):
+        return 2 * c[..., 0] / np.maximum(2 * c[..., 0] + c[..., 1] + c[..., 2], 1)
+
+    boots = {}
+    for key, g in per_frame.groupby(level=[0, 1, 2], sort=False):
+        c = g.to_numpy(float)
+        b = f1(c[idx].sum(axis=1))
+        boots[key] = b
+        lo, hi = np.percentile(b, [2.5, 97.5])
+        rows.append({"noise": key[0], "rule": key[1], "rule_variant": key[2], "f1": float(f1(c.sum(axis=0))), "lo": lo, "hi": hi})
+    out = pd.DataFrame(rows)
+    diffs = []
+    for noise in out["noise"].unique():
+        ky, kr = (noise, "yuv", DEFAULT), (noise, "rgb", DEFAULT)
+        if ky in boots and kr in boots:
+            d = boots[ky] - boots[kr]
+            fy = out[(out.noise == noise) & (out.rule == "yuv") & (out.rule_variant == DEFAULT)].f1.iloc[0]
+            fr = out[(out.noise == noise) & (out.rule == "rgb") & (out.rule_variant == DEFAULT)].f1.iloc[0]
+            lo, hi = np.percentile(d, [2.5, 97.5])
+            diffs.append({"noise": noise, "f1_rgb": fr, "f1_yuv": fy, "mean": fy - fr, "lo": lo, "hi": hi})
+    return out, pd.DataFrame(diffs)
+
+
+# ----------------------------------------------------------------------------- gap 4: room Table 1
+
+#: The Table 1 conditions of the room ablation (gap 4): (task, start, actions).
+ROOM_CELLS = (("two_goal", "fixed", "primitive"), ("two_goal", "fixed", "extended"), ("two_goal", "random", "primitive"),
+              ("two_goal", "random", "extended"), ("one_goal", "random", "extended"))
+
+
+def motion_params(strength: float):
+    """The emulator's motion parts only (heading error, position error, drift while turning) at
+    ``strength`` times the calibrated level (docs/method.md §10.1-10.2); no delay, no camera noise."""
+    from visrl.flight.emulator import EmulatorParams, HeadingError, PositionError, YawDrift
+
+    d = EmulatorParams()
+    base = EmulatorParams.ideal()
+    return dataclasses.replace(
+        base,
+        heading=HeadingError(enabled=strength > 0, sigma_rad=min(0.5, d.heading.sigma_rad * strength)),
+        position=PositionError(enabled=strength > 0, sigma_m=min(0.5, d.position.sigma_m * strength)),
+        yaw_drift=YawDrift(enabled=strength > 0, drift_m=min(0.5, d.yaw_drift.drift_m * strength),
+                           sigma_m=min(0.5, d.yaw_drift.sigma_m * strength)),
+    )
+
+
+def _emulated_runs(n_runs: int, seed: int, *, task, start, actions, n_episodes, params, width, height, seed_key, fov_deg=90.0):
+    """Wrapper around the emulated flight (visrl.flight.emulator.fly): learning frame, room schedule."""
+    from visrl.flight.emulator import fly
+
+    return fly(n_runs, seed, task=task, actions=actions, start=start, n_episodes=n_episodes,
+               epsilon_every=max(1, n_episodes // 10), params=params, seed_key=seed_key, width=width, height=height,
+               fov_deg=fov_deg).frame
+
+
+def room_ablation(n_runs: int, seed: int = 0, episodes_scale: float = 1.0, width: int = 400, motion_strengths=(1.0,),
+                  cells=ROOM_CELLS) -> pd.DataFrame:
+    """Gap 4: per run, steps to goal (mean over the greedy last fifth) and sum of training steps for
+    every Table 1 cell under each hypothesis. Rows: task, start, actions, hypothesis, strength, run,
+    steps_to_goal, sum_of_steps."""
+    from visrl.room.engine import RoomCondition
+    from visrl.vision.encoder import Thresholds
+
+    height = width * 3 // 4
+    episodes = {"one_goal": 300, "two_goal": 500}
+    hyps = {DEFAULT: {}, "field of view 80 deg (§4.1, the drone's)": {"fov_deg": 80.0},
+            "drone min-pixel threshold 1700 (§5.3)": {"thresholds": Thresholds(min_pixels=1700.0)}}
+    frames = []
+    for ci, (task, start, acts) in enumerate(cells):
+        n = max(10, int(round(episodes[task] * episodes_scale)))
+        key = 1000 + 10 * ci
+        for name, kw in hyps.items():
+            c = RoomCondition(task=task, start=start, actions=acts, n_episodes=n, seed_key=key)
+            f = _room_runs([c], n_runs, seed, width=width, height=height, **kw).frame
+            frames.append(_table1_per_run(f, n).assign(task=task, start=start, actions=acts, hypothesis=name, strength=np.nan))
+        for s in motion_strengths:
+            f = _emulated_runs(n_runs, seed, task=task, start=start, actions=acts, n_episodes=n, params=motion_params(s),
+                               width=width, height=height, seed_key=key)
+            frames.append(_table1_per_run(f, n).assign(task=task, start=start, actions=acts,
+                                                       hypothesis="motion in the simulation (§10.1 parts)", strength=float(s)))
+    return pd.concat(frames, ignore_index=True)
+
+
+def _table1_per_run(frame: pd.DataFrame, n_episodes: int) -> pd.DataFrame:
+    last = frame[frame["episode"] >= n_episodes - max(1, n_episodes // 5)]
+    a = last.groupby("run")["steps"].mean().rename("steps_to_goal")
+    b = frame.groupby("run")["steps"].sum().rename("sum_of_steps")
+    return pd.concat([a, b], axis=1).reset_index()
+
+
+# ----------------------------------------------------------------------------- gap 5: sim-to-real
+
+
+def transfer_variants(scales) -> dict:
+    """(part, scale) -> EmulatorParams with only that part on, at ``scale`` times its calibrated
+    strength; delayed perception scales its latency (0.5 s at 1x, capped at 1 s) and divides the
+    frame rate by the scale (1 Hz at 1x)."""
+    from visrl.flight.emulator import EmulatorParams, HeadingError, Perception, PositionError, YawDrift
+
+    d, ideal = EmulatorParams(), EmulatorParams.ideal()
+    out = {}
+    for s in scales:
+        s = float(s)
+        if s == 0:
+            out[("none", 0.0)] = ideal
+            continue
+        out[("heading error", s)] = dataclasses.replace(ideal, heading=HeadingError(sigma_rad=min(0.5, d.heading.sigma_rad * s)))
+        out[("position error", s)] = dataclasses.replace(ideal, position=PositionError(sigma_m=min(0.5, d.position.sigma_m * s)))
+        out[("yaw drift", s)] = dataclasses.replace(ideal, yaw_drift=YawDrift(drift_m=min(0.5, d.yaw_drift.drift_m * s),
+                                                                              sigma_m=min(0.5, d.yaw_drift.sigma_m * s)))
+        out[("delayed perception", s)] = dataclasses.replace(
+            ideal, perception=Perception(delay=True, frame_hz=max(0.1, d.perception.frame_hz / s),
+                                         latency_s=min(1.0, d.perception.latency_s * s)))
+    return out
+
+
+def _greedy_flights(q: np.ndarray, checkpoint: int, seed: int, params, n_episodes: int = 10) -> pd.DataFrame:
+    """Wrapper around the validation flights (visrl.flight.flights.fly_validation)."""
+    from visrl.flight.flights import fly_validation
+
+    return fly_validation(q, checkpoint, seed, params=params, n_episodes=n_episodes).frame
+
+
+def transfer_ablation(n_runs: int, scales, checkpoints, seed: int = 0, n_flights: int = 10) -> pd.DataFrame:
+    """Gap 5: per (part, scale, checkpoint, run): mean greedy steps on the emulated drone minus
+    the same Q-table's mean greedy steps in simulation (same seeds), i.e. the sim-to-real offset.
+    Q-tables from one simulated training (one goal, fixed start, extended, docs/method.md §10.3)."""
+    from visrl.flight.flights import FLIGHT_TASK
+    from visrl.room.engine import RoomCondition
+    from visrl.flight.emulator import EmulatorParams
+
+    cond = RoomCondition(n_episodes=max(checkpoints), seed_key=1100, **FLIGHT_TASK)
+    res = _room_runs([cond], n_runs, seed, width=800, height=600, snapshot_episodes=tuple(checkpoints))
+    snaps = next(iter(res.snapshots.values()))
+    rows = []
+    for e in checkpoints:
+        sim = _greedy_flights(snaps[e], e, seed, EmulatorParams.ideal(), n_flights).groupby("run")["steps"].mean()
+        for (part, s), params in transfer_variants(scales).items():
+            emu = _greedy_flights(snaps[e], e, seed, params, n_flights).groupby("run")["steps"].mean()
+            rows.append(pd.DataFrame({"part": part, "scale": s, "checkpoint": e, "run": emu.index,
+                                      "value": emu.to_numpy() - sim.loc[emu.index].to_numpy(), "sim_steps": sim.loc[emu.index].to_numpy()}))
+    return pd.concat(rows, ignore_index=True)
+
+
+def transfer_shape(summary: pd.DataFrame) -> pd.DataFrame:
+    """Per (part, scale): does the offset have the thesis' shape ("early Q-values transfer badly,
+    later ones with a near-constant offset")? early_bad: the first checkpoint's offset interval
+    lies above every later checkpoint's mean; later_constant: the later checkpoints' intervals
+    overlap each other and at least one excludes 0 (an offset, not none)."""
+    rows = []
+    for (part, s), g in summary.groupby(["part", "scale"], sort=False):
+        g = g.sort_values("checkpoint")
+        first, later = g.iloc[0], g.iloc[1:]
+        early_bad = bool(len(later) and first["lo"] > later["mean"].max())
+        overlap = bool(len(later) and later["lo"].max() <= later["hi"].min())
+        nonzero = bool(len(later) and ((later["lo"] > 0) | (later["hi"] < 0)).any())
+        rows.append({"part": part, "scale": s, "first_offset": first["mean"], "later_offset": later["mean"].mean() if len(later) else np.nan,
+                     "early_bad": early_bad, "later_constant": overlap and nonzero, "thesis_shape": early_bad and overlap and nonzero})
+    return pd.DataFrame(rows)
