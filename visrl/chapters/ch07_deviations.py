@@ -45,12 +45,16 @@ class Chapter07(NotebookParams):
     """alpha ablation: training episodes, then as many measured (as notebook 01, docs/method.md §8.2)"""
     action_episodes: int | None = mode(full=2000, quick=100, check=Int(min=4))
     """action-set ablation: episodes per run, last quarter measured (thesis 2000, last 500)"""
-    room_runs: int | None = mode(full=3, quick=2, check=Int(min=2))
+    room_runs: int | None = mode(full=2, quick=2, check=Int(min=2))
     """seeded runs per room condition and hypothesis (the thesis ran 50; reduced for the budget)"""
     room_episodes_scale: float | None = mode(full=1.0, quick=0.12, check=Real(lo=0.01, hi=1.0))
     """share of the thesis' episodes (300 one goal, 500 two goals) the room ablations train"""
     room_cells: list | None = mode(full=[0, 1, 2, 3, 4], quick=[1], check=Seq(Int(min=0, max=4)))
     """indices into ROOM_CELLS (two goals fixed/random x primitive/extended, one goal random extended)"""
+    threshold_cells: list | None = mode(full=[1], quick=[1], check=Seq(Int(min=0, max=4), min_length=0))
+    """cells where the drone threshold is tried (a nearly blind agent is slow: episodes capped at threshold_max_steps)"""
+    threshold_max_steps: int = plain(500, check=Int(min=10))
+    """step limit of the drone-threshold hypothesis' episodes (thesis 5000; its sum of steps is then not comparable)"""
     room_width: int | None = mode(full=400, quick=200, check=Int(min=40, max=800))
     """room camera width in the ablations (4:3; thresholds scale with W x H, docs/method.md §5.3)"""
     motion_strengths: list | None = mode(full=[1.0, 3.0], quick=[1.0], check=Seq(Real(lo=0.0, hi=5.0)))
@@ -461,7 +465,7 @@ def _emulated_runs(n_runs: int, seed: int, *, task, start, actions, n_episodes, 
 
 
 def room_ablation(n_runs: int, seed: int = 0, episodes_scale: float = 1.0, width: int = 400, motion_strengths=(1.0,),
-                  cells=ROOM_CELLS) -> pd.DataFrame:
+                  cells=ROOM_CELLS, threshold_cells=ROOM_CELLS, threshold_max_steps: int = 500) -> pd.DataFrame:
     """Gap 4: per run, steps to goal (mean over the greedy last fifth) and sum of training steps for
     every Table 1 cell under each hypothesis. Rows: task, start, actions, hypothesis, strength, run,
     steps_to_goal, sum_of_steps."""
@@ -472,12 +476,16 @@ def room_ablation(n_runs: int, seed: int = 0, episodes_scale: float = 1.0, width
     episodes = {"one_goal": 300, "two_goal": 500}
     hyps = {DEFAULT: {}, "field of view 80 deg (§4.1, the drone's)": {"fov_deg": 80.0},
             "drone min-pixel threshold 1700 (§5.3)": {"thresholds": Thresholds(min_pixels=1700.0)}}
+    thr_name = "drone min-pixel threshold 1700 (§5.3)"
     frames = []
     for ci, (task, start, acts) in enumerate(cells):
         n = max(10, int(round(episodes[task] * episodes_scale)))
         key = 1000 + 10 * ci
         for name, kw in hyps.items():
-            c = RoomCondition(task=task, start=start, actions=acts, n_episodes=n, seed_key=key)
+            if name == thr_name and (task, start, acts) not in threshold_cells:
+                continue
+            cap = {"max_steps": threshold_max_steps} if name == thr_name else {}
+            c = RoomCondition(task=task, start=start, actions=acts, n_episodes=n, seed_key=key, **cap)
             f = _room_runs([c], n_runs, seed, width=width, height=height, **kw).frame
             frames.append(_table1_per_run(f, n).assign(task=task, start=start, actions=acts, hypothesis=name, strength=np.nan))
         for s in motion_strengths:
