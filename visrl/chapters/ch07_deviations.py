@@ -55,7 +55,7 @@ class Chapter07(NotebookParams):
     """cells where the drone threshold is tried (a nearly blind agent is slow: episodes capped at threshold_max_steps)"""
     threshold_max_steps: int = plain(500, check=Int(min=10))
     """step limit of the drone-threshold hypothesis' episodes (thesis 5000; its sum of steps is then not comparable)"""
-    room_width: int | None = mode(full=400, quick=200, check=Int(min=40, max=800))
+    room_width: int | None = mode(full=200, quick=200, check=Int(min=40, max=800))
     """room camera width in the ablations (4:3; thresholds scale with W x H, docs/method.md §5.3)"""
     motion_strengths: list | None = mode(full=[1.0, 3.0], quick=[1.0], check=Seq(Real(lo=0.0, hi=5.0)))
     """multiples of the calibrated motion noise flown inside the simulation (gap 4)"""
