@@ -174,10 +174,13 @@ _UNIFORM_BLOCK = 1 << 16
 
 
 @numba.njit(cache=True, inline="always")
-def _select(q, seen, touched, s, n_avail, epsilon, unseen_random, u1, u2):
+def _select(q, seen, touched, s, n_avail, epsilon, unseen_random, u1, u2, ties_random=False):
     """Epsilon-greedy action of one run in state ``s`` (the rule of BatchedQLearner.select).
 
-    Greedy: lowest index among the maxima over the ``n_avail`` available actions; random:
+    Greedy: lowest index among the maxima over the ``n_avail`` available actions (with
+    ``ties_random``: the ``k``-th of the tied maxima, ``k = int(u1 / epsilon * n_ties)``, which
+    is uniform because ``u1 / epsilon`` is uniform in [0, 1) once ``u1 < epsilon``; no extra
+    draws, so the run's other numbers do not move); random:
     ``min(int(u2 * n_avail), n_avail - 1)``; greedy when ``u1 < epsilon`` (and, with the
     "random" unseen rule, the state's row was updated before). Marks ``s`` seen; returns
     (action, 1 if ``s`` was newly seen else 0).
@@ -190,6 +193,19 @@ def _select(q, seen, touched, s, n_avail, epsilon, unseen_random, u1, u2):
             best = j
     rnd = min(int(u2 * n_avail), n_avail - 1)
     take_greedy = u1 < epsilon
+    if ties_random and take_greedy:
+        n_ties = 0
+        for j in range(n_avail):
+            if q[s, j] == bq:
+                n_ties += 1
+        if n_ties > 1:
+            k = min(int(u1 / epsilon * n_ties), n_ties - 1)
+            for j in range(n_avail):
+                if q[s, j] == bq:
+                    if k == 0:
+                        best = j
+                        break
+                    k -= 1
     if unseen_random and not touched[s]:
         take_greedy = False
     new = 0
@@ -204,7 +220,7 @@ def _train_runs(
     ist, fst, ubuf,
     nxt, rew, term, soc, cfg_off, starts,
     world_of_run, nact_run, n_eps_run, max_steps_run, alpha_r, gamma_r, eps_r,
-    sarsa, unseen_random,
+    sarsa, unseen_random, ties_random,
     Q, seen, touched,
     log_steps, log_dq, log_ret, log_nstates, log_success, log_episode,
     count_visits, visits,
@@ -241,7 +257,7 @@ def _train_runs(
             cur_a, steps, prev_a, undo, nseen = 0, 0, n_act, 0, 0
             ret, dq = 0.0, 0.0
             if sarsa:  # a fresh buffer holds at least _MAX_UNIFORMS_PER_STEP numbers
-                cur_a, new = _select(q, sn, tc, soc[cfg], na, eps, unseen_random, ubuf[upos], ubuf[upos + 1])
+                cur_a, new = _select(q, sn, tc, soc[cfg], na, eps, unseen_random, ubuf[upos], ubuf[upos + 1], ties_random)
                 upos += 2
                 nseen += new
         else:
@@ -267,7 +283,7 @@ def _train_runs(
             if sarsa:
                 a = cur_a
             else:
-                a, new = _select(q, sn, tc, s, na, eps, unseen_random, ubuf[upos], ubuf[upos + 1])
+                a, new = _select(q, sn, tc, s, na, eps, unseen_random, ubuf[upos], ubuf[upos + 1], ties_random)
                 upos += 2
                 nseen += new
             nc = nxt[c, a]
@@ -276,7 +292,7 @@ def _train_runs(
             s2 = soc[nc]
             a2 = 0
             if sarsa and not t:
-                a2, new = _select(q, sn, tc, s2, na, eps, unseen_random, ubuf[upos], ubuf[upos + 1])
+                a2, new = _select(q, sn, tc, s2, na, eps, unseen_random, ubuf[upos], ubuf[upos + 1], ties_random)
                 upos += 2
                 nseen += new
             # the TD update (BatchedQLearner.update, same float operations)
@@ -334,7 +350,7 @@ def _train_runs(
                 if ep < n_eps:
                     cfg = starts[run, ep]
                     if sarsa:
-                        cur_a, new = _select(q, sn, tc, soc[cfg], na, eps, unseen_random, ubuf[upos], ubuf[upos + 1])
+                        cur_a, new = _select(q, sn, tc, soc[cfg], na, eps, unseen_random, ubuf[upos], ubuf[upos + 1], ties_random)
                         upos += 2
                         nseen += new
         ist[_UPOS], ist[_TPOS], ist[_STARTED] = upos, tpos, 0
@@ -366,6 +382,7 @@ def _run_batch(
     count_visits: bool,
     trace: bool,
     count_undo: bool = False,
+    ties: str = "lowest",
 ) -> tuple:
     """The engine proper (see the module docstring); returns the log, Q tables and extras.
 
@@ -432,7 +449,7 @@ def _run_batch(
         status = _train_runs(
             ist, fst, ubuf, nxt, rew, term, soc, cfg_off, starts,
             world_of_run, nact_run, n_eps_run, max_steps_run, alpha_r, gamma_r, eps_r,
-            method == "sarsa", unseen == "random", Q, seen, touched,
+            method == "sarsa", unseen == "random", ties == "random", Q, seen, touched,
             log.steps, log.sum_abs_dq, log.returns, log.n_states, log.success, log.episode,
             count_visits, visits, 0 if snapshot_every is None else snapshot_every, snaps, snap_seen,
             count_undo, undo, undo_log, trace, *tr,
@@ -484,7 +501,12 @@ def _finish(worlds, world_of_run, n_eps_run, cond_cols, method, alpha_r, gamma_r
     return res
 
 
-def _check_options(method, unseen, count_visits, trace):
+#: greedy tie-breaking rules: "lowest" action index (docs/method.md §2.7) or "random" among the tied maxima
+TIE_RULES = ("lowest", "random")
+
+
+def _check_options(method, unseen, count_visits, trace, ties="lowest"):
+    check_choice("ties", ties, TIE_RULES)
     check_choice("method", method, METHODS)
     check_choice("unseen", unseen, UNSEEN_RULES)
     check_bool("count_visits", count_visits)
@@ -508,6 +530,7 @@ def run_gridworld(
     count_visits: bool = False,
     trace: bool = False,
     conditions: dict | None = None,
+    ties: str = "lowest",
 ) -> GridworldResult:
     """Train independent tabular agents in one world for ``n_episodes`` episodes each.
 
@@ -532,6 +555,8 @@ def run_gridworld(
         Count the configurations each run stands in (for occupancy maps).
     trace:
         Keep every step (slow; for tests on tiny budgets).
+    ties:
+        Greedy tie-breaking: "lowest" action index (default) or "random" among the tied maxima.
     conditions:
         Extra columns for the frame (scalars or one value per run).
     """
@@ -542,14 +567,14 @@ def run_gridworld(
             raise ValueError("seed_seqs, or both seed and n_runs, must be given")
         seed_seqs = run_seed_sequences(seed, n_runs, condition)
     n = check_int("n_runs", len(seed_seqs), min_value=1)
-    _check_options(method, unseen, count_visits, trace)
+    _check_options(method, unseen, count_visits, trace, ties)
     alpha_r, gamma_r, eps_r = (per_run_probabilities(k, v, n) for k, v in (("alpha", alpha), ("gamma", gamma), ("epsilon", epsilon)))
     if snapshot_every is not None:
         check_int("snapshot_every", snapshot_every, min_value=1, max_value=n_episodes)
     world_of_run = np.zeros(n, dtype=np.int64)
     n_eps_run = np.full(n, n_episodes)
     batch = _run_batch([world], world_of_run, n_eps_run, seed_seqs, alpha_r, gamma_r, eps_r, method, unseen,
-                       snapshot_every, count_visits, trace)
+                       snapshot_every, count_visits, trace, ties=ties)
     cols = {"condition": "run_gridworld", "rep": np.arange(n)}
     cols.update(conditions or {})
     return _finish([world], world_of_run, n_eps_run, cols, method, alpha_r, gamma_r, eps_r, batch, snapshot_every)
@@ -566,6 +591,7 @@ def run_conditions(
     count_visits: bool = False,
     trace: bool = False,
     count_undo: bool = False,
+    ties: str = "lowest",
     client=None,
     chunk_runs: int | None = None,
 ) -> GridworldResult:
@@ -588,12 +614,13 @@ def run_conditions(
     (one condition x ``chunk_runs`` runs) and assembled in canonical order: bit-identical.
     ``count_undo=True`` adds ``undo_moves``: steps per episode that undo the previous
     translation (forward after backward, strafe left after strafe right, and the reverse), the
-    thesis' "shuttling" in front of a goal.
+    thesis' "shuttling" in front of a goal. ``ties``: greedy tie-breaking, "lowest" index
+    (default) or "random" (an ablation of docs/method.md §6.1's rule).
     """
     check_bool("count_undo", count_undo)
     n_runs = check_int("n_runs", n_runs, min_value=1)
     check_int("seed", seed, min_value=0)
-    _check_options(method, unseen, count_visits, trace)
+    _check_options(method, unseen, count_visits, trace, ties)
     if chunk_runs is not None:
         check_int("chunk_runs", chunk_runs, min_value=1)
     conditions = list(conditions)
@@ -612,7 +639,7 @@ def run_conditions(
     if snapshot_every is not None:
         check_int("snapshot_every", snapshot_every, min_value=1, max_value=max(c.n_episodes for c in conditions))
     extra = sorted({k for c in conditions for k in c.columns})
-    options = (method, unseen, snapshot_every, count_visits, trace, count_undo, extra)
+    options = (method, unseen, snapshot_every, count_visits, trace, count_undo, extra, ties)
     client = resolve_client(client)
     if client is None and chunk_runs is None:
         chunks = [(conditions, keys, n_runs, seed, None, options)]
@@ -634,7 +661,7 @@ def gridworld_chunk(conditions, keys, n_runs, seed, run_ids, options) -> dict:
     """One chunk of :func:`run_conditions`: ``run_ids`` of ``n_runs`` (None: all) of every listed
     condition in one batch. Module-level and pure so Dask workers can import and rerun it;
     returns the frame (``run`` = run within its condition) and the batch's per-slot arrays."""
-    method, unseen, snapshot_every, count_visits, trace, count_undo, extra = options
+    method, unseen, snapshot_every, count_visits, trace, count_undo, extra, ties = options
     ids = np.arange(n_runs) if run_ids is None else np.asarray(run_ids, dtype=np.int64)
     m = ids.size
     worlds: list[GridWorld] = []
@@ -658,7 +685,7 @@ def gridworld_chunk(conditions, keys, n_runs, seed, run_ids, options) -> dict:
     gamma_r = np.array([c.gamma for c in conditions], dtype=float)[ci]
     eps_r = np.array([c.epsilon for c in conditions], dtype=float)[ci]
     batch = _run_batch(worlds, world_of_run, n_eps_run, seed_seqs, alpha_r, gamma_r, eps_r, method, unseen,
-                       snapshot_every, count_visits, trace, count_undo)
+                       snapshot_every, count_visits, trace, count_undo, ties)
     cols = {"condition": np.array([c.name for c in conditions])[ci]}
     for k in extra:
         cols[k] = np.array([c.columns.get(k) for c in conditions], dtype=object)[ci]
