@@ -9,6 +9,9 @@ import pandas as pd
 import pytest
 
 from visrl.flight import flightlog as fl
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fixtures.flightlogs import simulate, write_dataflash
 
 REAL = {p.name: p for p in fl.real_log_paths()}
 TLOG = "dronekit_flight_replay_flight.tlog"
@@ -193,7 +196,7 @@ def test_truncated_and_bit_flipped_own_log(tmp_path):
 
 # -- DataFlash binary: pymavlink has no writer, so build a small one by hand --------------------
 
-_DF_STRUCT = {"Q": "Q", "c": "h", "C": "H", "f": "f", "h": "h", "B": "B", "Z": "64s", "M": "b", "n": "4s", "N": "16s"}
+_DF_STRUCT = {"Q": "Q", "c": "h", "C": "H", "f": "f", "h": "h", "B": "B", "Z": "64s", "M": "b", "n": "4s", "N": "16s", "L": "i"}
 
 
 def _df_binary(path, specs):
@@ -208,7 +211,8 @@ def _df_binary(path, specs):
     for tid, name, fmt, cols, rows in specs:
         st = struct.Struct("<" + "".join(_DF_STRUCT[c] for c in fmt))
         for row in rows:
-            vals = [int(round(v * 100)) if c in "cC" else (int(v) if c in "QhBM" else v) for c, v in zip(fmt, row)]
+            vals = [int(round(v * 100)) if c in "cC" else int(round(v * 1e7)) if c == "L" else (int(v) if c in "QhBM" else v)
+                    for c, v in zip(fmt, row)]
             records.append((row[0], b"\xa3\x95" + bytes([tid]) + st.pack(*vals)))
     for _, rec in sorted(records, key=lambda r: r[0]):
         out += rec
@@ -241,7 +245,7 @@ def test_binary_dataflash(tmp_path):
 
 
 @needs_tlog
-def test_real_tlog_with_corrupt_packets():
+def test_real_tlog_with_corrupt_packets():  # real logs: ../shared, or VISRL_REAL_LOG_DIR
     log = fl.read_log(REAL[TLOG])
     assert log.stats.format == "tlog"
     assert log.stats.bad_data == 1314  # README: 1,314 BAD_DATA packets from radio noise
@@ -275,3 +279,139 @@ def test_truncated_real_tlog(tmp_path):
     cut.write_bytes(REAL[TLOG].read_bytes()[:1_500_001])
     log = fl.read_log(cut)
     assert 0 < len(log.trajectory()) < 1161
+
+
+# -- older-firmware DataFlash logs, written by tests/fixtures/flightlogs.py ----------------------
+
+
+def test_text_log_with_banner_reads(tmp_path):
+    path = write_dataflash(tmp_path / "2015-01-01 10-00-00.log")
+    assert path.read_text().startswith("ArduCopter V3.2.1")  # banner lines before the first FMT
+    log = fl.read_log(path)
+    assert log.stats.format == "dataflash-text" and log.stats.bad_data == 0
+    for mtype in ("GPS", "ATT", "CTUN", "NTUN", "MODE", "EV", "PARM", "MSG"):
+        assert log.stats.counts.get(mtype, 0) > 0, mtype
+    assert log.position_sources() == ["GPS", "NTUN"]
+    truth = simulate(0)
+    traj = log.trajectory()
+    assert set(traj.position_source) == {"GPS"}
+    assert len(traj) == len(truth.t[::2])  # 5 Hz GPS
+    # boot clock from GPS T (its TimeMS is the GPS time of week), not pymavlink's timestamps
+    np.testing.assert_allclose(traj.time, truth.t[::2] + 0.004, atol=1e-9)
+    assert np.abs(traj.x - truth.north[::2]).max() < 0.6 and np.abs(traj.z - truth.down[::2]).max() < 0.01
+    att = log.attitude()
+    np.testing.assert_allclose(att.time, truth.t, atol=1e-9)  # ATT TimeMS
+    assert np.abs(fl.wrap_angle(att.des_yaw - truth.des_yaw)).max() < 1e-3
+    ntun = log.trajectory(source="NTUN")
+    assert set(ntun.position_source) == {"NTUN"}
+    k = np.rint((ntun.time.to_numpy() - 0.003 - truth.t[0]) / 0.1).astype(int)
+    assert np.abs(ntun.x - truth.north[k]).max() < 0.05  # cm from home, 1 cm noise
+    assert np.abs(ntun.z - truth.down[k]).max() < 0.1  # height from CTUN Alt
+    modes = log.messages("MODE")
+    assert modes.Mode.tolist() == [m for _, m in truth.modes]
+
+
+def test_text_log_without_banner_and_binary_with_junk_agree(tmp_path):
+    text = fl.read_log(write_dataflash(tmp_path / "a.log", banner=False)).trajectory()
+    binary = fl.read_log(write_dataflash(tmp_path / "a.bin", "binary", junk=b"\x00\xff junk " * 40))
+    assert binary.stats.format == "dataflash-binary"
+    b = binary.trajectory()
+    assert len(b) == len(text)
+    for col in ("time", "x", "y", "z", "yaw"):
+        np.testing.assert_allclose(b[col], text[col], atol=2e-2, err_msg=col)  # text rounds to 0.01
+
+
+def _mavlink_tlog(path, messages):
+    """A tlog of (t_unix_s, message) records from an autopilot (system 1, component 1)."""
+    with open(path, "wb") as fh:
+        mav = mavlink2.MAVLink(fh, srcSystem=1, srcComponent=1)
+        for t, msg in messages:
+            fh.write(struct.pack(">Q", int(t * 1e6)))
+            mav.send(msg)
+    return path
+
+
+@pytest.mark.parametrize("name", ["FLIGHT.LOG", "flight.Bin", "flight.tlog", "flight", "flight.TXT", "00000012.BIN"])
+def test_format_from_content_any_name(tmp_path, name):
+    for kind in ("text", "binary"):
+        log = fl.read_log(write_dataflash(tmp_path / name, kind))
+        assert log.stats.format == f"dataflash-{kind}"
+        assert len(log.trajectory()) == 360
+    t0 = 1_700_000_000.0
+    msgs = [(t0 + i, mavlink2.MAVLink_global_position_int_message(i * 1000, 520000000 + i * 10, 1200000, 20000, 5000 + 10 * i, 0, 0, 0, 0))
+            for i in range(5)]
+    log = fl.read_log(_mavlink_tlog(tmp_path / name, msgs))
+    assert log.stats.format == "tlog" and len(log.trajectory()) == 5
+
+
+def test_every_position_source(tmp_path):
+    t0 = 1_700_000_000.0
+    lat0, lon0 = 520000000, 1200000
+    msgs = []
+    for i in range(6):
+        t = t0 + i
+        msgs.append((t, mavlink2.MAVLink_gps_raw_int_message(int(i * 1e6), 3, lat0 + 90 * i, lon0, 20000 + 1000 * i, 100, 100, 100, 0, 10)))
+        msgs.append((t, mavlink2.MAVLink_global_position_int_message(i * 1000, lat0 + 90 * i, lon0, 20000, 1000 * i, 100, 0, 0, 0)))
+    msgs.insert(0, (t0 - 1, mavlink2.MAVLink_gps_raw_int_message(0, 1, 0, 0, 0, 100, 100, 100, 0, 0)))  # no fix yet
+    log = fl.read_log(_mavlink_tlog(tmp_path / "gps.tlog", msgs))
+    assert log.position_sources() == ["GLOBAL_POSITION_INT", "GPS_RAW_INT"]
+    for src in log.position_sources():
+        p = log.positions(src)
+        assert len(p) == 6 and set(p.position_source) == {src}
+        np.testing.assert_allclose(p.x, 1.0 * np.arange(6), rtol=2e-3)  # 90e-7 deg of latitude ~ 1.0 m
+        np.testing.assert_allclose(p.z, -1.0 * np.arange(6), atol=1e-9)  # height above the first fix
+        np.testing.assert_allclose(p.vn, 1.0, atol=1e-9)
+    # DataFlash POS and EKF1 (TimeUS logs), with the test's own binary writer
+    t = np.arange(10) * 100_000 + 5_000_000
+    pos = [(ti, 52.0 + 9e-6 * i, 0.12, 30.0, 2.0 + 0.5 * i) for i, ti in enumerate(t)]
+    path = _df_binary(tmp_path / "pos.bin", [(183, "POS", "QLLff", "TimeUS,Lat,Lng,Alt,RelAlt", pos)])
+    p = fl.read_log(path).positions()
+    assert set(p.position_source) == {"POS"}
+    np.testing.assert_allclose(p.z, -(2.0 + 0.5 * np.arange(10)), atol=1e-6)
+    np.testing.assert_allclose(p.x, 1.0 * np.arange(10), rtol=2e-3)
+    # the column survives concatenation, the source can be chosen and is checked
+    both = pd.concat([log.trajectory(), fl.read_log(path).trajectory()], ignore_index=True)
+    assert both.position_source.value_counts().to_dict() == {"POS": 10, "GLOBAL_POSITION_INT": 6}
+    with pytest.raises(ValueError, match="source"):
+        log.positions("GPS_FIX")
+    with pytest.raises(fl.FlightLogError, match="no position messages \\(NTUN\\)"):
+        log.positions("NTUN")
+
+
+def test_non_ascii_bytes_in_a_text_log(tmp_path):
+    path = write_dataflash(tmp_path / "a.log")
+    data = bytearray(path.read_bytes())
+    for i in range(5000, len(data), 40_000):
+        data[i] = 0xFF  # invalid UTF-8: pymavlink's text reader alone stops at the first one
+    path.write_bytes(bytes(data))
+    log = fl.read_log(path)
+    assert log.stats.format == "dataflash-text"
+    assert any("non-ASCII" in n for n in log.stats.reader_notes)
+    assert len(log.trajectory()) > 300
+
+
+def test_max_messages_and_time_budget(tmp_path):
+    path = write_dataflash(tmp_path / "a.log")
+    log = fl.read_log(path, max_messages=500)
+    assert log.stats.n_messages == 500 and "max_messages" in log.stats.truncated
+    with pytest.raises(ValueError, match="time_budget_s"):
+        fl.read_log(path, time_budget_s=0.0)
+    with pytest.raises(ValueError, match="max_messages"):
+        fl.read_log(path, max_messages=0)
+
+
+def test_a_reader_loop_is_cut_by_the_time_budget(tmp_path, monkeypatch):
+    # pymavlink's pure-Python DataFlash indexer never advances past an FMT record that declares
+    # length 0 for a type in use (the compiled indexer copes): the budget ends the read
+    path = write_dataflash(tmp_path / "a.bin", "binary")
+    data = bytearray(path.read_bytes())
+    i = data.find(b"\xa3\x95\x80\x01")  # FMT of ATT (type 1)
+    data[i + 4] = 0
+    path.write_bytes(bytes(data))
+    monkeypatch.setenv("PYMAVLINK_FAST_INDEX", "0")
+    try:
+        log = fl.read_log(path, time_budget_s=1.0)
+    except fl.FlightLogError as exc:
+        assert "time budget" in str(exc)
+    else:
+        assert log.stats.truncated is not None and "time budget" in log.stats.truncated

@@ -15,31 +15,42 @@ MAVLink 2 dialect object and writes the records itself, atomically (temp file + 
 
 Per step, ``state`` is the state index the agent acted on and ``reward`` what it received.
 
-Reading. :func:`read_log` opens a MAVLink telemetry log or an ArduPilot DataFlash log
-(binary ``.bin`` or text) with ``pymavlink.mavutil`` (format sniffed from the content, not
-the extension) and returns a :class:`FlightLog` with
+Reading. :func:`read_log` opens a MAVLink telemetry log or an ArduPilot DataFlash log with
+pymavlink's own readers, choosing them from the content, never the file name
+(:func:`candidate_formats`): DataFlash binary (``DFReader_binary``; junk before the first
+record is skipped) when a consistent FMT record appears in the first MiB, DataFlash text
+(``DFReader_text``; banner lines such as "ArduCopter V3.2.1", "Free RAM: ...", "APM 2" before
+the first ``FMT`` line are skipped) when ``FMT,`` appears in the first 64 KiB, and a tlog
+(``mavutil.mavlogfile``) otherwise or when those find nothing. It returns a
+:class:`FlightLog` with
 
-- ``trajectory()``: time [s], x, y, z [m, local NED: x north, y east, z down], roll, pitch,
-  yaw [rad, yaw in (-pi, pi], clockwise from north];
+- ``positions()`` / ``trajectory()``: time [s], x, y, z [m, local NED: x north, y east, z
+  down], (trajectory) roll, pitch, yaw [rad, yaw in (-pi, pi], clockwise from north], and a
+  ``position_source`` column naming the message used (a column, so it survives
+  ``pd.concat``). Sources, in order (:data:`POSITION_SOURCES`): LOCAL_POSITION_NED; DataFlash
+  XKF1/NKF1/EKF1 (PN, PE, PD); GLOBAL_POSITION_INT or DataFlash POS; GPS_RAW_INT or DataFlash
+  GPS (also the older TimeMS-stamped GPS), each with a fix, as a flat-earth frame around the
+  first fix; older ArduCopter's NTUN (PosX, PosY, height from CTUN). Attitude: ATTITUDE /
+  ATT (degrees converted), matched to each position sample by nearest time;
 - ``steps()``: episode, step, action, state, reward, time (agent records required);
 - ``episodes()``: episode, steps, return (plus success/start/end when the STATUSTEXT
   records are present);
 - ``messages(type)``: any message type as a frame (used by :mod:`visrl.flight.calibration`);
-- ``stats``: messages read, BAD_DATA packets skipped, a note when the tail was unreadable.
+- ``stats``: reader used, messages read, corrupt records skipped, a note when the tail was
+  unreadable or the time budget ran out.
 
-Times: tlog rows use the record timestamps (Unix seconds); DataFlash rows use the log's
-``TimeUS`` boot clock (its message timestamps can be stretched by late GPS records).
-Position sources, in order: LOCAL_POSITION_NED, else GLOBAL_POSITION_INT with a fix
-(flat-earth local frame around the first fix); DataFlash EKF1/NKF1/XKF1 (PN, PE, PD), else
-POS. Attitude: ATTITUDE (tlog) / ATT (DataFlash, degrees converted), matched to each
-position sample by nearest time.
+Times: tlog rows use the record timestamps (Unix seconds); DataFlash rows use the log's boot
+clock, ``TimeUS`` or, in older logs, ``TimeMS`` (GPS records: ``T``, their ``TimeMS`` being
+the GPS time of week); pymavlink's message timestamps can be stretched by late GPS records.
 
 Bad input never surfaces as a traceback from inside pymavlink: a missing, empty or
 unreadable file, a file with no MAVLink or DataFlash content, a log without position
 messages or a step frame asked of a log without agent records raise :class:`FlightLogError`
 (a ``ValueError``) naming the file and what is missing; corrupt packets inside a readable
 log are skipped and counted (``stats.bad_data``), an unreadable tail is noted in
-``stats.truncated``.
+``stats.truncated``. Reading is bounded in time (``read_log(time_budget_s=...)``): pymavlink
+can loop on some damaged files, and a read past its budget keeps what it has or fails with
+:class:`FlightLogError`.
 """
 
 from __future__ import annotations
@@ -49,7 +60,11 @@ import io
 import math
 import os
 import re
+import signal
 import struct
+import sys
+import threading
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -64,7 +79,7 @@ from pymavlink import DFReader, mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 from visrl.core.io import atomic_path  # noqa: E402
-from visrl.core.validation import check_int, check_range  # noqa: E402
+from visrl.core.validation import check_choice, check_int, check_range  # noqa: E402
 
 AUTOPILOT_COMPONENT = 1
 """MAV_COMP_ID_AUTOPILOT1: the emulated flight controller's telemetry."""
@@ -74,7 +89,6 @@ AGENT_INT_NAMES = ("episode", "step", "action", "state")
 AGENT_FLOAT_NAMES = ("reward",)
 TRAJECTORY_COLUMNS = ["time", "x", "y", "z", "roll", "pitch", "yaw"]
 STEP_COLUMNS = ["episode", "step", "action", "state", "reward", "time"]
-_DF_BINARY_MAGIC = b"\xa3\x95"
 _EARTH_RADIUS_M = 6378137.0
 
 
@@ -261,31 +275,125 @@ class ReadStats:
     path: str
     """The file read."""
     format: str
-    """'tlog', 'dataflash-binary' or 'dataflash-text'."""
+    """'tlog', 'dataflash-binary' or 'dataflash-text': the pymavlink reader that read it."""
     n_messages: int = 0
     """Valid messages parsed."""
     bad_data: int = 0
-    """Corrupt packets (pymavlink BAD_DATA / bad CRC) skipped."""
+    """Corrupt packets (pymavlink BAD_DATA / bad CRC, DataFlash records that do not decode) skipped."""
     truncated: str | None = None
     """Why reading stopped before the end of the file, if it did."""
     counts: dict[str, int] = field(default_factory=dict)
     """Valid messages per type."""
     reader_notes: list[str] = field(default_factory=list)
     """What pymavlink's DataFlash reader printed about unreadable bytes (first 20 lines)."""
+    tried: list[str] = field(default_factory=list)
+    """Readers tried before the one that read the file, each with why it did not."""
 
     def summary(self) -> str:
         extra = f"; stopped early: {self.truncated}" if self.truncated else ""
         return f"{Path(self.path).name}: {self.format}, {self.n_messages} messages, {self.bad_data} corrupt packets skipped{extra}"
 
 
-def _sniff(path: Path) -> str:
+FORMATS = ("dataflash-binary", "dataflash-text", "tlog")
+"""The readers :func:`read_log` can use (pymavlink's DFReader_binary, DFReader_text, mavlogfile)."""
+_DF_FMT_HEADER = b"\xa3\x95\x80"  # DataFlash record header + the FMT type id
+_BINARY_SCAN_BYTES = 1 << 20
+_TEXT_SCAN_BYTES = 1 << 16
+
+
+def _has_binary_fmt(head: bytes) -> bool:
+    """True when ``head`` holds a self-consistent DataFlash FMT record (anywhere: junk may precede it).
+
+    Consistent: its format letters are ones pymavlink knows (``DFReader.FORMAT_TO_STRUCT``) and the
+    record length it declares is the size of that format plus the 3 header bytes.
+    """
+    body_struct = struct.Struct("<BB4s16s64s")
+    i = head.find(_DF_FMT_HEADER)
+    checked = 0
+    while i != -1 and checked < 256:
+        body = head[i + 3:i + 3 + body_struct.size]
+        if len(body) == body_struct.size:
+            _tid, length, name, fmt, _cols = body_struct.unpack(body)
+            name = name.split(b"\0", 1)[0]
+            fmt = fmt.split(b"\0", 1)[0].decode("latin-1")
+            if name and name.isalnum() and fmt and all(c in DFReader.FORMAT_TO_STRUCT for c in fmt):
+                size = struct.calcsize("<" + "".join(DFReader.FORMAT_TO_STRUCT[c][0] for c in fmt))
+                if size + 3 == length:
+                    return True
+        checked += 1
+        i = head.find(_DF_FMT_HEADER, i + 1)
+    return False
+
+
+def candidate_formats(path: str | os.PathLike) -> list[str]:
+    """The readers to try on a file, most likely first, judged from its content (never its name).
+
+    DataFlash binary when a consistent FMT record appears in the first MiB; DataFlash text when
+    ``FMT,`` appears in the first 64 KiB (pymavlink's own test, ``DFReader_is_text_log``, looks
+    at 8,000 characters; banner lines may come first); a tlog always (last).
+    """
     with open(path, "rb") as fh:
-        head = fh.read(8000)
-    if head[:2] == _DF_BINARY_MAGIC:
-        return "dataflash-binary"
-    if head.lstrip()[:4] == b"FMT,":
-        return "dataflash-text"
-    return "tlog"
+        head = fh.read(_BINARY_SCAN_BYTES)
+    out = []
+    if _has_binary_fmt(head):
+        out.append("dataflash-binary")
+    if b"FMT," in head[:_TEXT_SCAN_BYTES]:
+        out.append("dataflash-text")
+    out.append("tlog")
+    return out
+
+
+class _ReadTimeout(BaseException):
+    """Raised by the SIGALRM handler when a read exceeds its time budget.
+
+    A ``BaseException`` so that pymavlink's ``except Exception`` clauses cannot swallow it.
+    """
+
+
+@contextlib.contextmanager
+def _alarms_blocked():
+    """Hold SIGALRM back while restoring file descriptors (delivered once this exits)."""
+    can = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
+    if can:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
+    try:
+        yield
+    finally:
+        if can:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGALRM})
+
+
+@contextlib.contextmanager
+def _time_budget(seconds: float):
+    """Raise :class:`_ReadTimeout` in the main thread after ``seconds`` (no-op elsewhere).
+
+    pymavlink can loop forever on some damaged files (e.g. its pure-Python DataFlash indexer
+    on an FMT record declaring length 0); the alarm interrupts such a loop. A timer already
+    set by the caller is restored afterwards.
+    """
+    usable = hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread()
+    if not usable:
+        yield
+        return
+
+    def _on_alarm(signum, frame):
+        raise _ReadTimeout()
+
+    t0 = time.monotonic()
+    old_handler = signal.signal(signal.SIGALRM, _on_alarm)
+    old_delay, old_interval = signal.setitimer(signal.ITIMER_REAL, max(seconds, 1e-3))
+    try:
+        yield
+    finally:
+        for _ in range(5):  # an alarm due just now may still interrupt this cleanup once: retry
+            try:
+                signal.setitimer(signal.ITIMER_REAL, 0)
+                signal.signal(signal.SIGALRM, old_handler)
+                break
+            except _ReadTimeout:
+                continue
+        if old_delay > 0:
+            signal.setitimer(signal.ITIMER_REAL, max(old_delay - (time.monotonic() - t0), 1e-3), old_interval)
 
 
 @contextlib.contextmanager
@@ -297,6 +405,11 @@ def _capture_fd_output(sink: io.StringIO):
     """
     import tempfile
 
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:
+            pass
     saved = []
     with tempfile.TemporaryFile(mode="w+b") as tmp:
         try:
@@ -308,30 +421,223 @@ def _capture_fd_output(sink: io.StringIO):
                 os.dup2(tmp.fileno(), fd)
             yield
         finally:
-            for fd, copy in saved:
-                os.dup2(copy, fd)
-                os.close(copy)
+            with _alarms_blocked():
+                for fd, copy in saved:
+                    os.dup2(copy, fd)
+                    os.close(copy)
             tmp.seek(0)
             sink.write(tmp.read().decode("utf-8", "replace"))
 
 
 def _open(path: Path, fmt: str, chatter: io.StringIO):
-    if fmt == "dataflash-binary":
-        import sys
+    """Open ``path`` with the pymavlink reader for ``fmt`` (its complaints go to ``chatter``)."""
+    with contextlib.redirect_stdout(chatter), contextlib.redirect_stderr(chatter):
+        if fmt == "dataflash-binary":
+            with _capture_fd_output(chatter):
+                return DFReader.DFReader_binary(str(path))
+        if fmt == "dataflash-text":
+            return DFReader.DFReader_text(str(path))
+        if mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":  # mavutil was loaded before MAVLINK20 was set
+            os.environ["MAVLINK20"] = "1"
+            mavutil.set_dialect(mavutil.current_dialect)
+        return mavutil.mavlogfile(str(path), robust_parsing=True)
 
-        for stream in (sys.stdout, sys.stderr):
+
+_ASCII_ONLY = bytes(range(128)) + b"?" * 128
+
+
+class _NotThisFormat(Exception):
+    """One reader could not read the file (the next one is tried)."""
+
+
+def _read_as(path: Path, fmt: str, types: set[str] | None, deadline: float, max_messages: int | None) -> FlightLog:
+    """Read the whole file with one reader; :class:`_NotThisFormat` when it yields no message."""
+    stats = ReadStats(path=str(path), format=fmt)
+    chatter = io.StringIO()  # DFReader prints complaints about junk bytes; keep them off the console
+    rows: dict[str, list[dict]] = {}
+    is_df = fmt.startswith("dataflash")
+    source = path
+    with contextlib.ExitStack() as stack:
+        for attempt in range(2):
+            conn = None
             try:
-                stream.flush()
-            except Exception:
-                pass
-        with _capture_fd_output(chatter):
-            return DFReader.DFReader_binary(str(path))
-    if fmt == "dataflash-text":
-        return DFReader.DFReader_text(str(path))
-    if mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":  # mavutil was loaded before MAVLINK20 was set
-        os.environ["MAVLINK20"] = "1"
-        mavutil.set_dialect(mavutil.current_dialect)
-    return mavutil.mavlogfile(str(path), robust_parsing=True)
+                with _time_budget(deadline - time.monotonic()):
+                    try:
+                        conn = _open(source, fmt, chatter)
+                    except UnicodeDecodeError:
+                        raise
+                    except Exception as exc:  # pymavlink raises anything from struct.error to IndexError on junk
+                        raise _NotThisFormat(f"{type(exc).__name__}: {exc}") from exc
+                    try:
+                        _recv_all(conn, stats, rows, types, is_df, chatter, deadline, max_messages)
+                    finally:
+                        close = getattr(conn, "close", None)
+                        if close is not None:
+                            try:
+                                close()
+                            except Exception:
+                                pass
+                break
+            except UnicodeDecodeError:
+                # pymavlink's text reader decodes lines as UTF-8 and gives up at the first bad byte:
+                # read a copy with every non-ASCII byte replaced by '?'
+                if attempt == 1 or fmt != "dataflash-text":
+                    raise _NotThisFormat("undecodable bytes") from None
+                import tempfile
+
+                tmpdir = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="visrl-log-")))
+                raw = path.read_bytes()
+                n_bad = len(raw) - len(raw.translate(None, bytes(range(128, 256))))
+                source = tmpdir / path.name
+                source.write_bytes(raw.translate(_ASCII_ONLY))
+                stats = ReadStats(path=str(path), format=fmt)
+                stats.reader_notes.append(f"{n_bad} non-ASCII bytes read as '?'")
+                rows = {}
+            except _ReadTimeout:
+                if conn is None:
+                    raise _NotThisFormat(f"time budget exhausted while opening the file ({fmt} reader)") from None
+                stats.truncated = f"time budget exhausted after {stats.n_messages} messages"
+                break
+    stats.reader_notes += [line for line in chatter.getvalue().splitlines() if line.strip()][:20]
+    if stats.n_messages == 0:
+        raise _NotThisFormat(f"no valid messages ({stats.bad_data} corrupt packets)")
+    if is_df:
+        _dataflash_times(rows)
+    for rs in rows.values():
+        for r in rs:
+            r.pop("_ts", None)
+    return FlightLog(path, stats, rows)
+
+
+def _recv_all(conn, stats: ReadStats, rows: dict, types, is_df: bool, chatter: io.StringIO, deadline: float,
+              max_messages: int | None) -> None:
+    order = 0
+    while True:
+        if max_messages is not None and stats.n_messages >= max_messages:
+            stats.truncated = f"stopped at max_messages={max_messages}"
+            break
+        if (stats.n_messages + stats.bad_data) % 512 == 0 and time.monotonic() > deadline:
+            stats.truncated = f"time budget exhausted after {stats.n_messages} messages"
+            break
+        before = _reader_position(conn)
+        try:
+            with contextlib.redirect_stdout(chatter), contextlib.redirect_stderr(chatter):
+                msg = conn.recv_match()
+        except UnicodeDecodeError:
+            raise
+        except Exception as exc:
+            after = _reader_position(conn)
+            if before is not None and after is not None and after > before:
+                # a record pymavlink could not decode (e.g. a damaged number in a text log); the
+                # reader has moved past it: count it and go on
+                stats.bad_data += 1
+                continue
+            stats.truncated = f"{type(exc).__name__}: {exc}"  # corrupt tail: keep what was read
+            break
+        if msg is None:
+            break
+        try:
+            mtype = msg.get_type()
+            if mtype == "BAD_DATA" or mtype.startswith("UNKNOWN_"):
+                # corrupt packet, or noise that happened to pass a CRC with an unknown id
+                stats.bad_data += 1
+                continue
+            keep = not (is_df and mtype in ("FMT", "FMTU", "UNIT", "MULT")) and (types is None or mtype in types)
+            row = msg.to_dict() if keep else None  # decodes the fields: a damaged record fails here
+            ts = float(msg._timestamp)
+            if keep and not is_df:
+                row["src_system"] = msg.get_srcSystem()
+                row["src_component"] = msg.get_srcComponent()
+        except UnicodeDecodeError:
+            raise
+        except Exception:
+            stats.bad_data += 1
+            continue
+        stats.n_messages += 1
+        stats.counts[mtype] = stats.counts.get(mtype, 0) + 1
+        if not keep:
+            continue
+        row["time"] = ts
+        row["_ts"] = ts
+        row["_order"] = order
+        order += 1
+        rows.setdefault(mtype, []).append(row)
+
+
+def _reader_position(conn) -> int | None:
+    """Where a pymavlink reader is in its file (DataFlash: ``offset``; tlog: the file position)."""
+    try:
+        if isinstance(conn, DFReader.DFReader):
+            return int(conn.offset)
+        f = getattr(conn, "f", None)
+        return int(f.tell()) if f is not None else None
+    except Exception:
+        return None
+
+
+def _boot_seconds(mtype: str, row: dict) -> float | None:
+    """A DataFlash row's boot-clock time [s], or None when the row has no boot stamp.
+
+    ``TimeUS`` (microseconds since boot); in older logs ``TimeMS`` (milliseconds since boot),
+    except in GPS records, where ``TimeMS`` is the GPS time of week and ``T`` the boot time.
+    """
+    for key, scale in (("TimeUS", 1e-6),) + ((("T", 1e-3),) if mtype.startswith("GPS") else (("TimeMS", 1e-3),)):
+        v = row.get(key)
+        if isinstance(v, (int, float)) and math.isfinite(v):
+            return float(v) * scale
+    return None
+
+
+def _dataflash_times(rows: dict[str, list[dict]]) -> None:
+    """Row times on the log's boot clock (pymavlink's message timestamps can be stretched by
+    late GPS records); rows without a boot stamp get pymavlink's timestamp shifted onto it."""
+    offsets = []
+    unstamped = []
+    for mtype, rs in rows.items():
+        for r in rs:
+            boot = _boot_seconds(mtype, r)
+            if boot is None:
+                unstamped.append(r)
+            else:
+                r["time"] = boot
+                offsets.append(r["_ts"] - boot)
+    shift = float(np.median(offsets)) if offsets else 0.0
+    for r in unstamped:
+        r["time"] = r["_ts"] - shift
+
+
+POSITION_SOURCES = ("LOCAL_POSITION_NED", "XKF1", "NKF1", "EKF1", "GLOBAL_POSITION_INT", "POS", "GPS_RAW_INT", "GPS", "NTUN")
+"""Position messages :meth:`FlightLog.positions` uses, in order of preference: MAVLink's local
+NED estimate; the DataFlash EKF3 / EKF2 / EKF1 local position (PN, PE, PD); the fused global
+position (MAVLink GLOBAL_POSITION_INT, DataFlash POS); a raw GPS fix (MAVLink GPS_RAW_INT,
+DataFlash GPS, also the older TimeMS-stamped GPS); older ArduCopter's inertial-nav position
+NTUN (PosX, PosY in cm from home, height from CTUN Alt)."""
+POSITION_COLUMNS = ["time", "x", "y", "z", "vn", "ve", "position_source"]
+
+
+def _num(df: pd.DataFrame, col: str) -> np.ndarray:
+    """A column as float (NaN where a damaged record holds something that is not a number)."""
+    return pd.to_numeric(df[col], errors="coerce").to_numpy(dtype=float)
+
+
+def _has_cols(df: pd.DataFrame, *cols: str) -> bool:
+    return all(c in df.columns for c in cols)
+
+
+def _with_fix(lat: np.ndarray, lon: np.ndarray) -> np.ndarray:
+    return np.isfinite(lat) & np.isfinite(lon) & ((lat != 0) | (lon != 0)) & (np.abs(lat) <= 90) & (np.abs(lon) <= 180)
+
+
+def _height_from(df: pd.DataFrame, rel_cols: tuple[str, ...], abs_col: str | None, scale: float = 1.0) -> np.ndarray:
+    """Height above the start [m]: a relative-altitude column if present, else absolute minus the first."""
+    for c in rel_cols:
+        if c in df.columns:
+            return _num(df, c) * scale
+    if abs_col is not None and abs_col in df.columns:
+        a = _num(df, abs_col) * scale
+        ok = np.flatnonzero(np.isfinite(a))
+        return a - a[ok[0]] if len(ok) else a
+    return np.full(len(df), np.nan)
 
 
 class FlightLog:
@@ -373,69 +679,149 @@ class FlightLog:
             self._frames[msg_type] = df
         return self._frames[msg_type].copy()
 
-    # -- trajectory ---------------------------------------------------------------------
-    def _mavlink_position(self) -> pd.DataFrame:
-        if self.has("LOCAL_POSITION_NED"):
-            df = self.messages("LOCAL_POSITION_NED")
+    # -- positions ----------------------------------------------------------------------
+    def position_sources(self) -> list[str]:
+        """The :data:`POSITION_SOURCES` this log has messages of (kept by ``read_log``)."""
+        return [s for s in POSITION_SOURCES if self.has(s)]
+
+    def _source_frame(self, name: str) -> pd.DataFrame | None:
+        """time, x, y, z [m, local NED], vn, ve [m/s, NaN when not logged] from one source; None if unusable."""
+        df = self.messages(name)
+        if name in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "GPS_RAW_INT"):
             df = _main_source(df)
-            return df[["time", "x", "y", "z"]]
-        if self.has("GLOBAL_POSITION_INT"):
-            df = _main_source(self.messages("GLOBAL_POSITION_INT"))
-            df = df[(df["lat"] != 0) | (df["lon"] != 0)]
-            if len(df):
-                north, east = _flat_earth(df["lat"].to_numpy() / 1e7, df["lon"].to_numpy() / 1e7)
-                return pd.DataFrame({"time": df["time"].to_numpy(), "x": north, "y": east, "z": -df["relative_alt"].to_numpy() / 1000.0})
+        nan = np.full(len(df), np.nan)
+        if name == "LOCAL_POSITION_NED":
+            if not _has_cols(df, "x", "y", "z"):
+                return None
+            vn, ve = (_num(df, "vx"), _num(df, "vy")) if _has_cols(df, "vx", "vy") else (nan, nan)
+            return pd.DataFrame({"time": _num(df, "time"), "x": _num(df, "x"), "y": _num(df, "y"), "z": _num(df, "z"), "vn": vn, "ve": ve})
+        if name in ("XKF1", "NKF1", "EKF1"):
+            if not _has_cols(df, "PN", "PE", "PD"):
+                return None
+            if "C" in df.columns:  # EKF3 logs one row per core: keep the first core
+                c = _num(df, "C")
+                df = df[c == np.nanmin(c)] if np.isfinite(c).any() else df
+            vn, ve = (_num(df, "VN"), _num(df, "VE")) if _has_cols(df, "VN", "VE") else (nan[: len(df)], nan[: len(df)])
+            return pd.DataFrame({"time": _num(df, "time"), "x": _num(df, "PN"), "y": _num(df, "PE"), "z": _num(df, "PD"), "vn": vn, "ve": ve})
+        if name == "NTUN":
+            if not _has_cols(df, "PosX", "PosY"):
+                return None
+            t = _num(df, "time")
+            z = np.full(len(df), np.nan)
+            if self.has("CTUN"):  # NTUN has no height: take CTUN's altitude at the nearest time
+                ct = self.messages("CTUN")
+                col = next((c for c in ("Alt", "BarAlt") if c in ct.columns), None)
+                if col is not None:
+                    ct = pd.DataFrame({"time": _num(ct, "time"), "alt": _num(ct, col)}).dropna().sort_values("time")
+                    if len(ct):
+                        order = np.argsort(t, kind="stable")
+                        ok = np.isfinite(t[order])
+                        q = pd.DataFrame({"time": t[order][ok], "_i": order[ok]})
+                        m = pd.merge_asof(q, ct, on="time", direction="nearest")
+                        z[m["_i"].to_numpy()] = -m["alt"].to_numpy()
+            vn, ve = (_num(df, "VelX") / 100.0, _num(df, "VelY") / 100.0) if _has_cols(df, "VelX", "VelY") else (nan, nan)
+            return pd.DataFrame({"time": t, "x": _num(df, "PosX") / 100.0, "y": _num(df, "PosY") / 100.0, "z": z, "vn": vn, "ve": ve})
+        # latitude / longitude sources: keep the samples with a fix
+        lat_c, lon_c, scale = ("lat", "lon", 1e-7) if name in ("GLOBAL_POSITION_INT", "GPS_RAW_INT") else ("Lat", "Lng", 1.0)
+        if not _has_cols(df, lat_c, lon_c):
+            return None
+        lat, lon = _num(df, lat_c) * scale, _num(df, lon_c) * scale
+        ok = _with_fix(lat, lon)
+        if name == "GPS_RAW_INT" and "fix_type" in df.columns:
+            ok &= _num(df, "fix_type") >= 3  # 3: 3D fix
+        if name == "GPS" and "Status" in df.columns:
+            ok &= _num(df, "Status") >= 3  # 3: 3D fix
+        if not ok.any():
+            return None
+        df, lat, lon = df[ok], lat[ok], lon[ok]
+        vn = ve = np.full(len(df), np.nan)
+        if name == "GLOBAL_POSITION_INT":
+            h = _height_from(df, ("relative_alt",), "alt", 1e-3)
+            if _has_cols(df, "vx", "vy"):
+                vn, ve = _num(df, "vx") / 100.0, _num(df, "vy") / 100.0
+        elif name == "GPS_RAW_INT":
+            h = _height_from(df, (), "alt", 1e-3)
+            if _has_cols(df, "vel", "cog"):
+                vel, cog = _num(df, "vel"), _num(df, "cog")
+                known = (vel != 65535) & (cog != 65535)  # UINT16_MAX: unknown
+                vn = np.where(known, vel / 100.0 * np.cos(np.radians(cog / 100.0)), np.nan)
+                ve = np.where(known, vel / 100.0 * np.sin(np.radians(cog / 100.0)), np.nan)
+        else:  # DataFlash POS, GPS
+            h = _height_from(df, ("RelAlt", "RAlt"), "Alt")
+            if name == "GPS" and _has_cols(df, "Spd", "GCrs"):
+                spd, crs = _num(df, "Spd"), np.radians(_num(df, "GCrs"))
+                vn, ve = spd * np.cos(crs), spd * np.sin(crs)
+        north, east = _flat_earth(lat, lon)
+        return pd.DataFrame({"time": _num(df, "time"), "x": north, "y": east, "z": -h, "vn": vn, "ve": ve})
+
+    def positions(self, source: str | None = None) -> pd.DataFrame:
+        """Position samples from the log's best position source (or the one named).
+
+        Columns: time [s], x, y, z [m, local NED: x north, y east, z down; latitude/longitude
+        sources as a flat-earth frame around their first fix, height above the start], vn, ve
+        [m/s, the logged horizontal velocity, NaN where the source has none] and
+        ``position_source`` (the message type used: a column, so it survives ``pd.concat``).
+        Rows whose time or horizontal position is not a finite number are dropped.
+        """
+        if source is not None:
+            check_choice("source", source, POSITION_SOURCES)
+        names = [source] if source is not None else self.position_sources()
+        for name in names:
+            if not self.has(name):
+                break
+            frame = self._source_frame(name)
+            if frame is None:
+                continue
+            frame = frame[np.isfinite(frame["time"]) & np.isfinite(frame["x"]) & np.isfinite(frame["y"])]
+            if len(frame):
+                frame = frame.sort_values("time", kind="stable").reset_index(drop=True)
+                return frame.assign(position_source=name)[POSITION_COLUMNS]
+        wanted = source or ", ".join(POSITION_SOURCES)
         raise FlightLogError(
-            f"flight log {self.path}: no position messages (LOCAL_POSITION_NED, or GLOBAL_POSITION_INT with a GPS fix); "
+            f"flight log {self.path}: no position messages ({wanted}) with usable samples; "
             f"types present: {', '.join(self.types()) or 'none'}"
         )
 
-    def _dataflash_position(self) -> pd.DataFrame:
-        for name in ("XKF1", "NKF1", "EKF1"):
-            if self.has(name):
-                df = self.messages(name)
-                if "C" in df.columns:  # EKF3 logs one row per core: keep the first core
-                    df = df[df["C"] == df["C"].min()]
-                return pd.DataFrame({"time": df["TimeUS"].to_numpy() / 1e6, "x": df["PN"].to_numpy(), "y": df["PE"].to_numpy(), "z": df["PD"].to_numpy()})
-        if self.has("POS"):
-            df = self.messages("POS")
-            df = df[(df["Lat"] != 0) | (df["Lng"] != 0)]
-            if len(df):
-                north, east = _flat_earth(df["Lat"].to_numpy(), df["Lng"].to_numpy())
-                z = -(df["RelAlt"] if "RelAlt" in df.columns else df["Alt"] - df["Alt"].iloc[0]).to_numpy()
-                return pd.DataFrame({"time": df["TimeUS"].to_numpy() / 1e6, "x": north, "y": east, "z": z})
-        raise FlightLogError(
-            f"flight log {self.path}: no position messages (EKF1/NKF1/XKF1 or POS); types present: {', '.join(self.types()) or 'none'}"
-        )
-
     def attitude(self) -> pd.DataFrame:
-        """time, roll, pitch, yaw [rad] (and yawspeed [rad/s] where the log has it)."""
-        if self.is_dataflash:
-            if not self.has("ATT"):
-                raise FlightLogError(f"flight log {self.path}: no ATT messages (attitude)")
+        """time, roll, pitch, yaw [rad] (and yawspeed [rad/s] or des_yaw [rad] where the log has them)."""
+        if self.has("ATT"):
             df = self.messages("ATT")
-            out = pd.DataFrame({"time": df["TimeUS"].to_numpy() / 1e6})
+            if not _has_cols(df, "Roll", "Pitch", "Yaw"):
+                raise FlightLogError(f"flight log {self.path}: ATT messages without Roll, Pitch, Yaw")
+            out = pd.DataFrame({"time": _num(df, "time")})
             for col in ("Roll", "Pitch", "Yaw"):
-                out[col.lower()] = np.deg2rad(df[col].to_numpy(dtype=float))
-            if "DesYaw" in df.columns:
-                out["des_yaw"] = wrap_angle(np.deg2rad(df["DesYaw"].to_numpy(dtype=float)))
+                out[col.lower()] = np.deg2rad(_num(df, col))
+            des = next((c for c in ("DesYaw", "NavYaw") if c in df.columns), None)  # NavYaw: ArduCopter 3.1
+            if des is not None:
+                out["des_yaw"] = wrap_angle(np.deg2rad(_num(df, des)))
             out["yaw"] = wrap_angle(out["yaw"].to_numpy())
-            return out
-        if not self.has("ATTITUDE"):
-            raise FlightLogError(f"flight log {self.path}: no ATTITUDE messages")
-        df = _main_source(self.messages("ATTITUDE"))
-        return df[["time", "roll", "pitch", "yaw", "yawspeed"]].reset_index(drop=True)
+        elif self.has("ATTITUDE"):
+            df = _main_source(self.messages("ATTITUDE"))
+            if not _has_cols(df, "roll", "pitch", "yaw"):
+                raise FlightLogError(f"flight log {self.path}: ATTITUDE messages without roll, pitch, yaw")
+            out = pd.DataFrame({c: _num(df, c) for c in ("time", "roll", "pitch", "yaw")})
+            out["yawspeed"] = _num(df, "yawspeed") if "yawspeed" in df.columns else np.nan
+        else:
+            raise FlightLogError(f"flight log {self.path}: no attitude messages (ATTITUDE or ATT)")
+        out = out[np.isfinite(out["time"])].sort_values("time", kind="stable").reset_index(drop=True)
+        if not len(out):
+            raise FlightLogError(f"flight log {self.path}: no attitude samples with a valid time")
+        return out
 
-    def trajectory(self) -> pd.DataFrame:
-        """Position samples with the nearest attitude: time, x, y, z, roll, pitch, yaw."""
-        pos = self._dataflash_position() if self.is_dataflash else self._mavlink_position()
-        pos = pos.sort_values("time", kind="stable").reset_index(drop=True)
+    def trajectory(self, source: str | None = None) -> pd.DataFrame:
+        """Position samples with the nearest attitude: time, x, y, z, roll, pitch, yaw, position_source.
+
+        ``source``: a :data:`POSITION_SOURCES` name to use instead of the best one present.
+        """
+        pos = self.positions(source)
         try:
-            att = self.attitude().sort_values("time", kind="stable")
+            att = self.attitude()
             merged = pd.merge_asof(pos, att[["time", "roll", "pitch", "yaw"]], on="time", direction="nearest")
         except FlightLogError:
             merged = pos.assign(roll=np.nan, pitch=np.nan, yaw=np.nan)  # position without attitude
-        return merged[TRAJECTORY_COLUMNS].astype(float)
+        out = merged[TRAJECTORY_COLUMNS].astype(float)
+        out["position_source"] = pos["position_source"].to_numpy()
+        return out
 
     # -- agent records --------------------------------------------------------------------
     def _agent_rows(self, msg_type: str) -> pd.DataFrame:
@@ -519,15 +905,32 @@ def wrap_angle(a):
     return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
 
 
-def read_log(path: str | os.PathLike, types: set[str] | None = None) -> FlightLog:
+def read_log(
+    path: str | os.PathLike,
+    types: set[str] | None = None,
+    *,
+    time_budget_s: float | None = None,
+    max_messages: int | None = None,
+) -> FlightLog:
     """Read a MAVLink tlog or ArduPilot DataFlash log (binary or text) into a :class:`FlightLog`.
+
+    The format is judged from the content (:func:`candidate_formats`), whatever the file is
+    called, and the file is read with pymavlink's reader for it (``DFReader_binary``,
+    ``DFReader_text``, ``mavutil.mavlogfile``); when a reader finds no valid message the
+    next candidate is tried.
 
     Parameters
     ----------
     path:
-        The log file; its format is sniffed from the content.
+        The log file.
     types:
         Message types to keep (``None``: all). Fewer types read faster on big logs.
+    time_budget_s:
+        Wall-clock limit for reading (``None``: 60 s plus 20 s per MB). pymavlink can loop on
+        some damaged files; past the budget the messages read so far are kept (noted in
+        ``stats.truncated``), or, with none yet, :class:`FlightLogError` is raised.
+    max_messages:
+        Stop after this many valid messages (``None``: read everything).
 
     Raises
     ------
@@ -535,75 +938,40 @@ def read_log(path: str | os.PathLike, types: set[str] | None = None) -> FlightLo
         Missing, empty or unreadable file, or a file with no MAVLink / DataFlash messages.
     """
     path = Path(path)
+    if types is not None:
+        types = set(types)
+    if max_messages is not None:
+        max_messages = check_int("max_messages", max_messages, 1)
     if not path.exists():
         raise FlightLogError(f"flight log {path} does not exist")
     if not path.is_file():
         raise FlightLogError(f"flight log {path} is not a file")
-    if path.stat().st_size == 0:
-        raise FlightLogError(f"flight log {path} is empty")
     try:
-        fmt = _sniff(path)
+        size = path.stat().st_size
+        if size == 0:
+            raise FlightLogError(f"flight log {path} is empty")
+        candidates = candidate_formats(path)
     except OSError as exc:
         raise FlightLogError(f"flight log {path} cannot be read: {exc}") from exc
-    stats = ReadStats(path=str(path), format=fmt)
-    chatter = io.StringIO()  # DFReader prints complaints about junk bytes; keep them off the console
-    try:
-        with contextlib.redirect_stdout(chatter), contextlib.redirect_stderr(chatter):
-            conn = _open(path, fmt, chatter)
-    except Exception as exc:  # pymavlink raises anything from struct.error to IndexError on junk
-        raise FlightLogError(f"flight log {path} is not a readable {fmt} log ({type(exc).__name__}: {exc})") from exc
-    rows: dict[str, list[dict]] = {}
-    is_df = fmt.startswith("dataflash")
-    order = 0
-    try:
-        while True:
-            try:
-                with contextlib.redirect_stdout(chatter), contextlib.redirect_stderr(chatter):
-                    msg = conn.recv_match()
-            except Exception as exc:  # corrupt tail: keep what was read, say where it stopped
-                stats.truncated = f"{type(exc).__name__}: {exc}"
-                break
-            if msg is None:
-                break
-            mtype = msg.get_type()
-            if mtype == "BAD_DATA" or mtype.startswith("UNKNOWN_"):
-                # corrupt packet, or noise that happened to pass a CRC with an unknown id
-                stats.bad_data += 1
-                continue
-            stats.n_messages += 1
-            stats.counts[mtype] = stats.counts.get(mtype, 0) + 1
-            if is_df and mtype in ("FMT", "FMTU", "UNIT", "MULT"):
-                continue
-            if types is not None and mtype not in types:
-                continue
-            row = msg.to_dict()
-            row["time"] = float(msg._timestamp)
-            if not is_df:
-                row["src_system"] = msg.get_srcSystem()
-                row["src_component"] = msg.get_srcComponent()
-            row["_order"] = order
-            order += 1
-            rows.setdefault(mtype, []).append(row)
-    finally:
-        close = getattr(conn, "close", None)
-        if close is not None:
-            try:
-                close()
-            except Exception:
-                pass
-    stats.reader_notes = [line for line in chatter.getvalue().splitlines() if line.strip()][:20]
-    if stats.n_messages == 0:
-        raise FlightLogError(
-            f"flight log {path}: no valid MAVLink or DataFlash messages found "
-            f"({path.stat().st_size} bytes, {stats.bad_data} corrupt packets) - not a tlog/DataFlash log, or truncated"
-        )
-    if is_df:
-        # DataFlash row times: the boot clock, not pymavlink's GPS-adjusted message timestamps
-        for rs in rows.values():
-            if rs and "TimeUS" in rs[0]:
-                for r in rs:
-                    r["time"] = r["TimeUS"] / 1e6
-    return FlightLog(path, stats, rows)
+    if time_budget_s is None:
+        time_budget_s = 60.0 + 20.0 * size / 1e6
+    time_budget_s = check_range("time_budget_s", time_budget_s, 0.0, 1e6, lo_open=True)
+    deadline = time.monotonic() + time_budget_s
+    tried: list[str] = []
+    for fmt in candidates:
+        try:
+            log = _read_as(path, fmt, types, deadline, max_messages)
+        except _NotThisFormat as exc:
+            tried.append(f"{fmt}: {exc}")
+            continue
+        except OSError as exc:
+            raise FlightLogError(f"flight log {path} cannot be read: {exc}") from exc
+        log.stats.tried = tried
+        return log
+    raise FlightLogError(
+        f"flight log {path}: no valid MAVLink or DataFlash messages found "
+        f"({size} bytes; tried {'; '.join(tried)}) - not a tlog/DataFlash log, or truncated"
+    )
 
 
 def read_trajectory(path: str | os.PathLike) -> pd.DataFrame:
@@ -625,8 +993,15 @@ REAL_LOG_NAMES = ("dronekit_flight_replay_flight.tlog", "safe_rtl_viz_iris_2015-
 """The two third-party real-drone logs described in ``../shared/data/flightlogs/README.md``."""
 
 
+REAL_LOG_DIR_ENV = "VISRL_REAL_LOG_DIR"
+"""Environment variable naming another folder with the third-party logs (e.g. from a git worktree)."""
+
+
 def real_log_dir() -> Path:
-    """``../shared/data/flightlogs`` relative to the project root (may not exist)."""
+    """``../shared/data/flightlogs`` relative to the project root, or ``$VISRL_REAL_LOG_DIR`` (may not exist)."""
+    override = os.environ.get(REAL_LOG_DIR_ENV)
+    if override:
+        return Path(override).expanduser().resolve()
     return (Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "flightlogs").resolve()
 
 
