@@ -43,12 +43,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from visrl.flight.flightlog import FlightLog, FlightLogError, read_log, real_log_paths, wrap_angle
+from visrl.flight.flightlog import POSITION_SOURCES, FlightLog, FlightLogError, read_log, real_log_paths, wrap_angle
 from visrl.core.validation import check_range
 
-_CALIBRATION_TYPES = {
-    "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ATTITUDE", "HEARTBEAT",  # tlog
-    "EKF1", "NKF1", "XKF1", "POS", "ATT", "MODE", "EV",  # DataFlash
+_CALIBRATION_TYPES = set(POSITION_SOURCES) | {
+    "ATTITUDE", "HEARTBEAT",  # tlog
+    "ATT", "CTUN", "MODE", "EV",  # DataFlash (CTUN: the height beside NTUN positions)
 }
 
 
@@ -116,6 +116,9 @@ class MotionCalibration:
         return asdict(self)
 
 
+LOG_COLUMNS = ["source", "format", "position_source", "hold_windows", "commanded_turns", "pilot_turns", "used", "note"]
+
+
 @dataclass
 class CalibrationReport:
     """The derived parameters plus the windows and turns they came from."""
@@ -131,32 +134,37 @@ class CalibrationReport:
     """Each log's trajectory (time from its first sample)."""
     read_notes: dict[str, str] = field(default_factory=dict)
     """Each log's read summary (messages, corrupt packets skipped)."""
+    logs: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=LOG_COLUMNS))
+    """One row per log given: source, format, position_source, hold_windows, commanded_turns,
+    pilot_turns, used (it contributed a hold or a turn) and note (why it gave no hold window or
+    no commanded turn, or could not be used at all; empty when it gave both)."""
+
+    def warnings(self) -> list[str]:
+        """One line per log note, e.g. ``x.log: no hold window (never airborne ...)``."""
+        return [f"{r.source}: {r.note}" for r in self.logs.itertuples() if r.note]
 
 
 # ---------------------------------------------------------------------------------------------
 
 
-def _velocity(log: FlightLog, traj: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
-    """Horizontal velocity per trajectory row: logged where possible, else finite differences."""
-    src = None
-    if log.is_dataflash:
-        for name in ("XKF1", "NKF1", "EKF1"):
-            if log.has(name):
-                df = log.messages(name)
-                if "C" in df.columns:
-                    df = df[df["C"] == df["C"].min()]
-                src = (df["TimeUS"].to_numpy() / 1e6, df["VN"].to_numpy(float), df["VE"].to_numpy(float))
-                break
-    elif log.has("LOCAL_POSITION_NED"):
-        df = log.messages("LOCAL_POSITION_NED")
-        src = (df["time"].to_numpy(), df["vx"].to_numpy(float), df["vy"].to_numpy(float))
-    t = traj["time"].to_numpy()
-    if src is not None and len(src[0]) == len(t) and np.allclose(np.sort(src[0]), t):
-        order = np.argsort(src[0], kind="stable")
-        return src[1][order], src[2][order]
-    if len(t) < 2:
-        return np.zeros(len(t)), np.zeros(len(t))
-    return np.gradient(traj["x"].to_numpy(), t), np.gradient(traj["y"].to_numpy(), t)
+def _velocity(pos: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """Horizontal velocity per position row: logged (``vn``, ``ve``) where the source has it, else finite differences."""
+    vn, ve = pos["vn"].to_numpy(float), pos["ve"].to_numpy(float)
+    if np.all(np.isfinite(vn)) and np.all(np.isfinite(ve)):
+        return vn, ve
+    t = pos["time"].to_numpy(float)
+    if len(t) < 2 or np.any(np.diff(t) <= 0):
+        # repeated times (or a single sample): differences over the unique times
+        if len(t) < 2:
+            return np.zeros(len(t)), np.zeros(len(t))
+        tu, idx = np.unique(t, return_index=True)
+        if len(tu) < 2:
+            return np.zeros(len(t)), np.zeros(len(t))
+        gx = np.gradient(pos["x"].to_numpy(float)[idx], tu)
+        gy = np.gradient(pos["y"].to_numpy(float)[idx], tu)
+        k = np.searchsorted(tu, t)
+        return gx[k], gy[k]
+    return np.gradient(pos["x"].to_numpy(float), t), np.gradient(pos["y"].to_numpy(float), t)
 
 
 def _armed(log: FlightLog, t: np.ndarray) -> np.ndarray:
@@ -193,15 +201,44 @@ def _detrended_std(t: np.ndarray, v: np.ndarray) -> tuple[float, float]:
     return float(np.sqrt(np.mean(resid**2))), slope
 
 
-def hold_windows(log: FlightLog, settings: CalibrationSettings = CalibrationSettings()) -> pd.DataFrame:
-    """Hold windows of one log (see module doc); empty frame when there are none."""
+def _holding(log: FlightLog, settings: CalibrationSettings) -> tuple[pd.DataFrame, np.ndarray, str]:
+    """(trajectory, holding mask, why there is no hold sample or '')."""
     traj = log.trajectory()
+    pos = log.positions(traj["position_source"].iloc[0])
     t = traj["time"].to_numpy()
-    vx, vy = _velocity(log, traj)
+    vx, vy = _velocity(pos)
     z = traj["z"].to_numpy()
+    if not np.isfinite(z).any():
+        return traj, np.zeros(len(t), dtype=bool), f"no height in the {pos['position_source'].iloc[0]} positions"
     # local NED frames start at home on the ground; a first sample above the origin is on the ground
-    height = max(float(z[0]), 0.0) - z
-    holding = (np.hypot(vx, vy) < settings.hold_speed_m_s) & (height > settings.min_height_m) & _armed(log, t)
+    z0 = float(z[np.isfinite(z)][0])
+    height = max(z0, 0.0) - z
+    airborne = height > settings.min_height_m
+    slow = np.hypot(vx, vy) < settings.hold_speed_m_s
+    armed = _armed(log, t)
+    holding = slow & airborne & armed
+    why = ""
+    if not armed.any():
+        why = "never armed"
+    elif not (airborne & armed).any():
+        why = f"never airborne (height above {settings.min_height_m:g} m) while armed"
+    elif not holding.any():
+        why = f"never slower than {settings.hold_speed_m_s:g} m/s in the air"
+    return traj, holding, why
+
+
+def hold_windows_columns() -> list[str]:
+    """Columns of :func:`hold_windows`' frame."""
+    return ["source", "start", "duration", "n", "jitter_x", "jitter_y", "yaw_jitter", "drift"]
+
+
+def hold_windows(log: FlightLog, settings: CalibrationSettings = CalibrationSettings()) -> pd.DataFrame:
+    """Hold windows of one log (see module doc); empty frame when there are none.
+
+    The frame's ``attrs["why_none"]`` says why it is empty (e.g. "never airborne ...").
+    """
+    traj, holding, why = _holding(log, settings)
+    t = traj["time"].to_numpy()
     rows = []
     for a, b in _runs(holding):
         start = a
@@ -219,8 +256,12 @@ def hold_windows(log: FlightLog, settings: CalibrationSettings = CalibrationSett
                 rows.append(dict(source=log.path.name, start=t[start] - t[0], duration=t[stop - 1] - t[start], n=stop - start,
                                  jitter_x=jx, jitter_y=jy, yaw_jitter=jyaw, drift=math.hypot(sx, sy)))
             start = stop
-    cols = ["source", "start", "duration", "n", "jitter_x", "jitter_y", "yaw_jitter", "drift"]
-    return pd.DataFrame(rows, columns=cols).astype({c: float for c in cols[1:]})
+    cols = hold_windows_columns()
+    out = pd.DataFrame(rows, columns=cols).astype({c: float for c in cols[1:]})
+    if not len(out) and not why:
+        why = f"holds shorter than hold_window_s={settings.hold_window_s:g} s (or under 5 samples)"
+    out.attrs["why_none"] = why if not len(out) else ""
+    return out
 
 
 def commanded_turns(log: FlightLog, settings: CalibrationSettings = CalibrationSettings(), t_ref: float | None = None) -> pd.DataFrame:
@@ -229,15 +270,26 @@ def commanded_turns(log: FlightLog, settings: CalibrationSettings = CalibrationS
     ``start`` is seconds from ``t_ref`` (default: the first attitude sample).
     """
     cols = ["source", "start", "size_rad", "rate", "tau", "overshoot", "settled_std"]
+
+    def none(why: str) -> pd.DataFrame:
+        out = pd.DataFrame(columns=cols)
+        out.attrs["why_none"] = why
+        return out
+
     try:
         att = log.attitude()
     except FlightLogError:
-        return pd.DataFrame(columns=cols)
-    if "des_yaw" not in att.columns or len(att) < 3:
-        return pd.DataFrame(columns=cols)
+        return none("no attitude messages (ATT or ATTITUDE)")
+    if "des_yaw" not in att.columns:
+        return none("the log records no desired yaw (DataFlash ATT DesYaw)")
+    if len(att) < 3:
+        return none("fewer than 3 attitude samples")
+    att = att[np.isfinite(att["des_yaw"]) & np.isfinite(att["yaw"])]
     t = att["time"].to_numpy()
     des = att["des_yaw"].to_numpy()
     yaw = att["yaw"].to_numpy()
+    if len(t) < 3:
+        return none("fewer than 3 attitude samples with a desired yaw")
     t0 = t[0] if t_ref is None else t_ref
     jumps = np.flatnonzero(np.abs(wrap_angle(np.diff(des))) > math.radians(settings.min_turn_deg)) + 1
     rows = []
@@ -268,7 +320,12 @@ def commanded_turns(log: FlightLog, settings: CalibrationSettings = CalibrationS
         settled = err[tt >= settle_from]
         rows.append(dict(source=log.path.name, start=t[k] - t0, size_rad=size, rate=rate, tau=tt[i63[0]],
                          overshoot=overshoot, settled_std=float(np.sqrt(np.mean(settled**2))) if len(settled) >= 3 else np.nan))
-    return pd.DataFrame(rows, columns=cols).astype({c: float for c in cols[1:]})
+    out = pd.DataFrame(rows, columns=cols).astype({c: float for c in cols[1:]})
+    if not len(out):
+        return none(f"the desired yaw never jumps by more than min_turn_deg={settings.min_turn_deg:g} deg" if not len(jumps)
+                    else f"no response to a desired-yaw jump reached its target within turn_window_s={settings.turn_window_s:g} s")
+    out.attrs["why_none"] = ""
+    return out
 
 
 def pilot_turns(log: FlightLog, settings: CalibrationSettings = CalibrationSettings(), t_ref: float | None = None) -> pd.DataFrame:
@@ -309,23 +366,54 @@ def _median(s: pd.Series) -> float:
 def calibrate(paths: Sequence[str | Path] | None = None, settings: CalibrationSettings = CalibrationSettings()) -> CalibrationReport:
     """Derive motion-noise parameters from real logs (default: the third-party logs present).
 
-    Raises :class:`visrl.flight.flightlog.FlightLogError` for an unreadable log and ``ValueError``
-    when no log is given or found.
+    A log that cannot serve is not an error: its row in ``report.logs`` says why ("no hold
+    window (never airborne ...)", "no commanded turn (the log records no desired yaw ...)",
+    "not used: no position messages ..."), and :meth:`CalibrationReport.warnings` lists those
+    notes. Raises :class:`visrl.flight.flightlog.FlightLogError` for a path that does not exist
+    and ``ValueError`` when no log is given or found.
     """
-    paths = list(real_log_paths() if paths is None else paths)
+    paths = [Path(p) for p in (real_log_paths() if paths is None else paths)]
     if not paths:
         raise ValueError("paths must name at least one MAVLink tlog or DataFlash log; got none "
                          "(and ../shared/data/flightlogs has none)")
-    holds, turns, pturns, trajs, notes = [], [], [], {}, {}
     for p in paths:
-        log = read_log(p, types=_CALIBRATION_TYPES)
-        traj = log.trajectory()
+        if not p.exists():
+            raise FlightLogError(f"flight log {p} does not exist")
+    holds, turns, pturns, trajs, notes, logs = [], [], [], {}, {}, []
+    for p in paths:
+        row = dict(source=p.name, format="", position_source="", hold_windows=0, commanded_turns=0, pilot_turns=0,
+                   used=False, note="")
+        logs.append(row)
+        try:
+            log = read_log(p, types=_CALIBRATION_TYPES)
+            row["format"] = log.stats.format
+            notes[p.name] = log.stats.summary()
+            traj = log.trajectory()
+        except FlightLogError as exc:
+            row["note"] = f"not used: {exc}"
+            notes.setdefault(p.name, f"{p.name}: not used: {exc}")
+            continue
+        row["position_source"] = str(traj["position_source"].iloc[0])
         trajs[log.path.name] = traj.assign(time=traj["time"] - traj["time"].iloc[0])
-        notes[log.path.name] = log.stats.summary()
         t_ref = float(traj["time"].iloc[0])  # every start time counts from the first position sample
-        holds.append(hold_windows(log, settings))
-        turns.append(commanded_turns(log, settings, t_ref))
-        pturns.append(pilot_turns(log, settings, t_ref))
+        h = hold_windows(log, settings)
+        c = commanded_turns(log, settings, t_ref)
+        pt = pilot_turns(log, settings, t_ref)
+        holds.append(h)
+        turns.append(c)
+        pturns.append(pt)
+        row.update(hold_windows=len(h), commanded_turns=len(c), pilot_turns=len(pt), used=bool(len(h) or len(c)))
+        why = []
+        if not len(h):
+            why.append(f"no hold window ({h.attrs.get('why_none') or 'none found'})")
+        if not len(c):
+            why.append(f"no commanded turn ({c.attrs.get('why_none') or 'none found'})")
+        row["note"] = "; ".join(why)
+    empty = {"holds": hold_windows_columns(), "turns": ["source", "start", "size_rad", "rate", "tau", "overshoot", "settled_std"],
+             "pturns": ["source", "start", "duration", "peak_rate", "change_rad"]}
+    holds = holds or [pd.DataFrame(columns=empty["holds"])]
+    turns = turns or [pd.DataFrame(columns=empty["turns"])]
+    pturns = pturns or [pd.DataFrame(columns=empty["pturns"])]
     holds_df = pd.concat(holds, ignore_index=True)
     turns_df = pd.concat(turns, ignore_index=True)
     pturns_df = pd.concat(pturns, ignore_index=True)
@@ -335,7 +423,7 @@ def calibrate(paths: Sequence[str | Path] | None = None, settings: CalibrationSe
         if len(holds_df) else float("nan")
     )
     params = MotionCalibration(
-        sources=tuple(Path(p).name for p in paths),
+        sources=tuple(r["source"] for r in logs if r["used"]),
         hold_jitter_m=jitter,
         hold_drift_m_s=_median(holds_df["drift"]),
         hold_yaw_jitter_rad=_pooled_rms(holds_df["yaw_jitter"], n) if len(holds_df) else float("nan"),
@@ -351,7 +439,7 @@ def calibrate(paths: Sequence[str | Path] | None = None, settings: CalibrationSe
         n_pilot_turns=len(pturns_df),
     )
     return CalibrationReport(params=params, holds=holds_df, turns=turns_df, pilot_turns=pturns_df,
-                             trajectories=trajs, read_notes=notes)
+                             trajectories=trajs, read_notes=notes, logs=pd.DataFrame(logs, columns=LOG_COLUMNS))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -365,8 +453,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     for note in report.read_notes.values():
         print(note)
+    for warning in report.warnings():
+        print(f"note: {warning}")
     print(json.dumps(report.params.to_dict(), indent=2))
-    return 0
+    return 0 if report.logs["used"].any() else 2
 
 
 if __name__ == "__main__":
