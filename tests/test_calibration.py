@@ -11,6 +11,7 @@ import pytest
 from visrl.flight import calibration as cal
 from visrl.flight import flightlog as fl
 
+from fixtures.flightlogs import DEFAULT_TYPES, write_dataflash
 from test_flightlog import _df_binary  # noqa: E402  (tests/ is on sys.path under pytest)
 
 REAL = fl.real_log_paths()
@@ -98,6 +99,45 @@ def test_bad_paths(tmp_path):
     with pytest.raises(ValueError, match="paths must name at least one"):
         cal.calibrate([])
     assert cal.main([str(tmp_path / "missing.tlog")]) == 2
+
+
+def test_older_text_log_with_banner_calibrates(tmp_path):
+    rep = cal.calibrate([write_dataflash(tmp_path / "old.log"), write_dataflash(tmp_path / "old.bin", "binary")])
+    p = rep.params
+    assert rep.logs.position_source.tolist() == ["GPS", "GPS"] and rep.logs.used.all()
+    assert rep.logs.note.tolist() == ["", ""] and rep.warnings() == []
+    assert p.n_hold_windows >= 20 and p.n_commanded_turns == 6  # 3 turns per log
+    assert 0.01 < p.hold_jitter_m < 0.15  # the fixture's 8 cm wander plus a 10 cm GPS wander, detrended
+    assert abs(math.degrees(p.yaw_rate_limit_rad_s) - 45.0) < 5.0  # the fixture's slew rate
+    ntun = cal.calibrate([write_dataflash(tmp_path / "ntun.log", types=DEFAULT_TYPES - {"GPS"})])
+    assert ntun.logs.position_source.tolist() == ["NTUN"] and ntun.params.n_hold_windows > 0
+
+
+def test_logs_that_cannot_serve_say_why(tmp_path, capsys):
+    rng = np.random.default_rng(8)
+    t = np.arange(0.0, 30.0, 0.2)
+    w = fl.FlightLogWriter(tmp_path / "ground.tlog")
+    w.telemetry(t, rng.normal(0, 0.05, t.size), 0.0, 0.0, 0.0, 0.0, 0.0)
+    ground = w.close()
+    w = fl.FlightLogWriter(tmp_path / "agent_only.tlog")
+    w.step(1.0, 1, 0, 5, -20.0)
+    agent_only = w.close()
+    junk = tmp_path / "junk.log"
+    junk.write_bytes(rng.bytes(3000))
+    no_turns = write_dataflash(tmp_path / "no_des_yaw.log", types=DEFAULT_TYPES - {"ATT"})
+    rep = cal.calibrate([ground, agent_only, junk, no_turns])
+    notes = dict(zip(rep.logs.source, rep.logs.note))
+    assert "no hold window (never airborne" in notes["ground.tlog"]
+    assert "no commanded turn (the log records no desired yaw" in notes["ground.tlog"]
+    assert notes["agent_only.tlog"].startswith("not used: ") and "no position messages" in notes["agent_only.tlog"]
+    assert notes["junk.log"].startswith("not used: ") and "no valid MAVLink or DataFlash messages" in notes["junk.log"]
+    assert notes["no_des_yaw.log"] == "no commanded turn (no attitude messages (ATT or ATTITUDE))"
+    assert rep.logs.used.tolist() == [False, False, False, True]
+    assert rep.params.sources == ("no_des_yaw.log",) and rep.params.n_hold_windows > 0
+    assert len(rep.warnings()) == 4
+    assert cal.main([str(ground), str(junk)]) == 2  # nothing usable: the notes are printed, exit status 2
+    out = capsys.readouterr().out
+    assert "note: ground.tlog: no hold window" in out and "note: junk.log: not used" in out
 
 
 @pytest.mark.skipif(len(REAL) < 2, reason="../shared/data/flightlogs absent")
