@@ -390,6 +390,19 @@ def test_non_ascii_bytes_in_a_text_log(tmp_path):
     assert len(log.trajectory()) > 300
 
 
+@pytest.mark.parametrize("kind", ["text", "binary"])
+def test_a_damaged_fmt_record_loses_only_its_type(tmp_path, kind):
+    path = write_dataflash(tmp_path / f"a.{kind}", kind)
+    data = path.read_bytes()
+    i = data.find(b"IMU, Iffffff" if kind == "text" else b"IMU\0")
+    data = data[:i + 5] + b"!" + data[i + 6:]  # a format letter pymavlink does not know: it rejects the file
+    path.write_bytes(data)
+    log = fl.read_log(path)
+    assert any("FMT" in n and "pymavlink cannot parse" in n for n in log.stats.reader_notes)
+    assert "IMU" not in log.types() and log.stats.counts["ATT"] == 720
+    assert len(log.trajectory()) == 360
+
+
 def test_max_messages_and_time_budget(tmp_path):
     path = write_dataflash(tmp_path / "a.log")
     log = fl.read_log(path, max_messages=500)

@@ -450,54 +450,119 @@ class _NotThisFormat(Exception):
     """One reader could not read the file (the next one is tried)."""
 
 
+def _valid_dataflash_format(tid, name, length, fmt, columns, check_length: bool = True) -> bool:
+    """Whether pymavlink can build a reader format from these FMT fields (its own DFFormat);
+    binary records must also declare the length their format has."""
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            f = DFReader.DFFormat(int(tid), name, int(length), fmt, columns)
+        return bool(f.name) and (not check_length or struct.calcsize(f.msg_struct) + 3 == int(length))
+    except Exception:
+        return False
+
+
+def _repaired_dataflash(raw: bytes, fmt: str) -> tuple[bytes, list[str]]:
+    """A copy pymavlink's DataFlash readers can open, with notes on what was changed.
+
+    pymavlink gives up on the whole file at the first FMT record it cannot parse, and its text
+    reader at the first byte that is not UTF-8. Text: non-ASCII bytes become '?' and FMT lines
+    pymavlink cannot parse are dropped; binary: the header of such an FMT record is blanked,
+    so the reader skips it as junk. Records of the dropped types are then skipped too.
+    """
+    notes = []
+    if fmt == "dataflash-text":
+        n_bad = len(raw) - len(raw.translate(None, bytes(range(128, 256))))
+        if n_bad:
+            raw = raw.translate(_ASCII_ONLY)
+            notes.append(f"{n_bad} non-ASCII bytes read as '?'")
+        lines = raw.split(b"\n")
+        kept, dropped = [], 0
+        for line in lines:
+            if line.startswith(b"FMT,"):
+                sep = ", " if line.startswith(b"FMT, ") else ","
+                parts = line.decode("ascii").rstrip().split(sep)
+                if len(parts) < 6 or not _valid_dataflash_format(parts[1], parts[3], parts[2], parts[4], sep.join(parts[5:]), False):
+                    dropped += 1
+                    continue
+            kept.append(line)
+        if dropped:
+            raw = b"\n".join(kept)
+            notes.append(f"{dropped} FMT lines pymavlink cannot parse dropped")
+        return raw, notes
+    body_struct = struct.Struct("<BB4s16s64s")
+    out = bytearray(raw)
+    blanked = 0
+    i = raw.find(_DF_FMT_HEADER)
+    while i != -1:
+        body = raw[i + 3:i + 3 + body_struct.size]
+        if len(body) == body_struct.size:
+            tid, length, name, f, cols = body_struct.unpack(body)
+            if not _valid_dataflash_format(tid, DFReader.null_term(name), length, DFReader.null_term(f), DFReader.null_term(cols)):
+                out[i:i + 3] = b"\0\0\0"
+                blanked += 1
+        i = raw.find(_DF_FMT_HEADER, i + 1)
+    if blanked:
+        notes.append(f"{blanked} FMT records pymavlink cannot parse skipped")
+    return bytes(out), notes
+
+
+class _OpenFailed(Exception):
+    """pymavlink's reader raised while opening (indexing) the file."""
+
+
+def _read_once(source: Path, fmt: str, types: set[str] | None, deadline: float, max_messages: int | None,
+               stats: ReadStats, rows: dict, chatter: io.StringIO) -> None:
+    conn = None
+    try:
+        with _time_budget(deadline - time.monotonic()):
+            try:
+                conn = _open(source, fmt, chatter)
+            except Exception as exc:  # pymavlink raises anything from struct.error to IndexError on junk
+                raise _OpenFailed(f"{type(exc).__name__}: {exc}") from exc
+            try:
+                _recv_all(conn, stats, rows, types, fmt.startswith("dataflash"), chatter, deadline, max_messages)
+            finally:
+                close = getattr(conn, "close", None)
+                if close is not None:
+                    try:
+                        close()
+                    except Exception:
+                        pass
+    except _ReadTimeout:
+        if conn is None:
+            raise _NotThisFormat(f"time budget exhausted while opening the file ({fmt} reader)") from None
+        stats.truncated = f"time budget exhausted after {stats.n_messages} messages"
+
+
 def _read_as(path: Path, fmt: str, types: set[str] | None, deadline: float, max_messages: int | None) -> FlightLog:
-    """Read the whole file with one reader; :class:`_NotThisFormat` when it yields no message."""
+    """Read the whole file with one reader; :class:`_NotThisFormat` when it yields no message.
+
+    A DataFlash log that pymavlink cannot open, or whose text it cannot decode, is read once more
+    from a repaired copy (:func:`_repaired_dataflash`); ``stats.reader_notes`` says what changed.
+    """
+    is_df = fmt.startswith("dataflash")
     stats = ReadStats(path=str(path), format=fmt)
     chatter = io.StringIO()  # DFReader prints complaints about junk bytes; keep them off the console
     rows: dict[str, list[dict]] = {}
-    is_df = fmt.startswith("dataflash")
-    source = path
-    with contextlib.ExitStack() as stack:
-        for attempt in range(2):
-            conn = None
-            try:
-                with _time_budget(deadline - time.monotonic()):
-                    try:
-                        conn = _open(source, fmt, chatter)
-                    except UnicodeDecodeError:
-                        raise
-                    except Exception as exc:  # pymavlink raises anything from struct.error to IndexError on junk
-                        raise _NotThisFormat(f"{type(exc).__name__}: {exc}") from exc
-                    try:
-                        _recv_all(conn, stats, rows, types, is_df, chatter, deadline, max_messages)
-                    finally:
-                        close = getattr(conn, "close", None)
-                        if close is not None:
-                            try:
-                                close()
-                            except Exception:
-                                pass
-                break
-            except UnicodeDecodeError:
-                # pymavlink's text reader decodes lines as UTF-8 and gives up at the first bad byte:
-                # read a copy with every non-ASCII byte replaced by '?'
-                if attempt == 1 or fmt != "dataflash-text":
-                    raise _NotThisFormat("undecodable bytes") from None
-                import tempfile
+    try:
+        _read_once(path, fmt, types, deadline, max_messages, stats, rows, chatter)
+    except (_OpenFailed, UnicodeDecodeError) as exc:
+        if not is_df:
+            raise _NotThisFormat(str(exc)) from None
+        import tempfile
 
-                tmpdir = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="visrl-log-")))
-                raw = path.read_bytes()
-                n_bad = len(raw) - len(raw.translate(None, bytes(range(128, 256))))
-                source = tmpdir / path.name
-                source.write_bytes(raw.translate(_ASCII_ONLY))
-                stats = ReadStats(path=str(path), format=fmt)
-                stats.reader_notes.append(f"{n_bad} non-ASCII bytes read as '?'")
-                rows = {}
-            except _ReadTimeout:
-                if conn is None:
-                    raise _NotThisFormat(f"time budget exhausted while opening the file ({fmt} reader)") from None
-                stats.truncated = f"time budget exhausted after {stats.n_messages} messages"
-                break
+        fixed, notes = _repaired_dataflash(path.read_bytes(), fmt)
+        if not notes:
+            raise _NotThisFormat(str(exc) if isinstance(exc, _OpenFailed) else "undecodable bytes") from None
+        stats = ReadStats(path=str(path), format=fmt, reader_notes=notes)
+        rows = {}
+        with tempfile.TemporaryDirectory(prefix="visrl-log-") as tmp:
+            source = Path(tmp) / path.name
+            source.write_bytes(fixed)
+            try:
+                _read_once(source, fmt, types, deadline, max_messages, stats, rows, chatter)
+            except (_OpenFailed, UnicodeDecodeError) as exc2:
+                raise _NotThisFormat(f"{exc2} (also after: {'; '.join(notes)})") from None
     stats.reader_notes += [line for line in chatter.getvalue().splitlines() if line.strip()][:20]
     if stats.n_messages == 0:
         raise _NotThisFormat(f"no valid messages ({stats.bad_data} corrupt packets)")
