@@ -1,0 +1,117 @@
+"""Damage sweeps: every log the project ships, the third-party real logs and the project's own
+DataFlash fixtures, cut at 50 offsets and given seeded random byte flips.
+
+Each damaged copy must give frames or :class:`visrl.flight.flightlog.FlightLogError`: never
+another exception, never a hang (``read_log``'s wall-clock ``time_budget_s`` bounds every read;
+nothing here times the reader).
+
+A cut copy ends at the offset, so it ends inside a record, at a random place. Logs up to
+32 KiB are cut as they are (``data[:offset]``); in bigger ones the copy is the log's header
+(DataFlash FMT definitions; a tlog's first 4 KiB) plus the 8 KiB before the offset, so that
+a cut near the end of a 2.7 MB log costs what a cut near the start costs. Flips: one random
+byte per 2 KiB (at least 3), anywhere in the copy, header included, and in every fifth copy
+a burst of 64 random bytes.
+"""
+
+from __future__ import annotations
+
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from fixtures.flightlogs import write_dataflash
+from visrl.flight import calibration as cal
+from visrl.flight import flightlog as fl
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = sorted((ROOT / "data" / "flights").glob("*.tlog"))
+N_OFFSETS = 50
+WINDOW = 8 * 1024
+WHOLE = 32 * 1024
+BUDGET_S = 20.0  # per read; far above what an undamaged 16 KiB window takes
+
+
+def _header_len(data: bytes) -> int:
+    """Bytes before the first data record worth keeping in a windowed copy (FMT definitions)."""
+    head = data[:WHOLE]
+    text_fmt = head.rfind(b"\nFMT,")
+    if text_fmt != -1 or head.startswith(b"FMT,"):
+        end = head.find(b"\n", text_fmt + 1)
+        return end + 1 if end != -1 else len(head)
+    bin_fmt = head.rfind(b"\xa3\x95\x80")
+    if bin_fmt != -1:
+        return bin_fmt + 89
+    return 4096  # a tlog: its first records, so pymavlink's resync after junk has a clock to go by
+
+
+def _damaged_copies(data: bytes, seed: int):
+    """(description, bytes) for N_OFFSETS cuts, each also given random byte flips."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 12]))
+    n = len(data)
+    offsets = sorted(set(int(o) for o in rng.integers(1, n, N_OFFSETS - 3)) | {1, 7, n - 1})
+    hl = _header_len(data)
+    for k, off in enumerate(offsets):
+        if n <= WHOLE or off <= hl + WINDOW:
+            cut = bytearray(data[:off])
+        else:
+            cut = bytearray(data[:hl] + data[off - WINDOW:off])
+        if len(cut):
+            n_flips = max(3, len(cut) // 2048)
+            pos = rng.integers(0, len(cut), n_flips)
+            for p, x in zip(pos, rng.integers(1, 256, n_flips)):
+                cut[p] ^= int(x)
+            if k % 5 == 0 and len(cut) > 64:
+                b = int(rng.integers(0, len(cut) - 64))
+                cut[b:b + 64] = rng.bytes(64)
+        yield f"cut at {off} of {n}", bytes(cut)
+
+
+def _exercise(path: Path) -> str:
+    """Read a copy and ask it for every frame; 'frames' or 'error' (FlightLogError only)."""
+    try:
+        log = fl.read_log(path, time_budget_s=BUDGET_S)
+    except fl.FlightLogError:
+        return "error"
+    for frame in (log.trajectory, log.attitude, log.steps, log.episodes):
+        try:
+            assert isinstance(frame(), pd.DataFrame)
+        except fl.FlightLogError:
+            pass
+    for mtype in log.types()[:5]:
+        try:
+            log.messages(mtype)
+        except fl.FlightLogError:
+            pass
+    return "frames"
+
+
+def _sources(tmp_path_factory) -> list[Path]:
+    own = tmp_path_factory.mktemp("fixtures")
+    fixtures = [write_dataflash(own / "old_text.log"), write_dataflash(own / "old_binary.bin", "binary", junk=b"\0" * 50)]
+    return SHIPPED + fl.real_log_paths() + fixtures
+
+
+@pytest.mark.slow
+def test_damaged_logs_give_frames_or_flight_log_error(tmp_path_factory):
+    assert len(SHIPPED) >= 10  # data/flights: train_run*.tlog, val_ep*.tlog
+    work = tmp_path_factory.mktemp("damaged")
+    summary = {}
+    for src in _sources(tmp_path_factory):
+        data = src.read_bytes()
+        outcomes = {"frames": 0, "error": 0}
+        for i, (what, blob) in enumerate(_damaged_copies(data, zlib.crc32(src.name.encode()))):
+            copy = work / f"{i:02d}_{src.name}"
+            copy.write_bytes(blob)
+            try:
+                outcomes[_exercise(copy)] += 1
+                if i % 10 == 0:
+                    cal.calibrate([copy])  # calibration reports an unusable copy, never crashes
+            except Exception as exc:  # the contract: FlightLogError or frames, nothing else
+                raise AssertionError(f"{src.name}, {what}: {type(exc).__name__}: {exc}") from exc
+            copy.unlink()
+        summary[src.name] = outcomes
+        assert outcomes["frames"] > 0, (src.name, outcomes)  # most damage leaves readable records
+    print(summary)
