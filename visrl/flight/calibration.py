@@ -25,6 +25,12 @@ Pilot turns (tlog without a desired yaw). Runs of ``|yawspeed| > pilot_turn_rate
 the peak yaw rate of each turn; reported beside the commanded-turn numbers, not used for
 the rate limit (a pilot's stick is not the controller's limit).
 
+Any position source :mod:`visrl.flight.flightlog` finds serves (LOCAL_POSITION_NED, EKF, GLOBAL_POSITION_INT,
+POS, GPS, NTUN). A log that gives no hold window, no commanded turn, or nothing at all (no
+position messages, unreadable content) is not an error: ``report.logs`` has one row per log
+with a ``note`` saying why ("no hold window (never airborne ...)", "no commanded turn (the
+log records no desired yaw ...)", "not used: ..."), and the command prints those notes.
+
 ``python -m visrl.flight.calibration [LOG ...]`` prints the derived numbers (default: the two
 third-party logs in ``../shared/data/flightlogs``); the emulator's documented defaults
 quote that output.
