@@ -10,27 +10,42 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from visrl.flight import drones as ed
 from visrl.flight import emulator as em
+from visrl.flight import params as fp
+from visrl.flight.env import EmulatedRoomEnv
+from visrl.room import rules
 from visrl.flight import flightlog as fl
 from visrl.room import tasks as room
 from visrl.room.engine import RoomCondition, train
 
 
+
+def _start(d, runs, x, y, h):
+    """EmulatedDrones.start for the listed drones."""
+    return d.start(np.asarray(x, float), np.asarray(y, float), np.asarray(h), runs=np.asarray(runs))
+
+
+def _step(d, runs, actions, visited):
+    """EmulatedDrones.step of the listed drones from their own poses."""
+    runs = np.asarray(runs)
+    return d.step(d.x[runs], d.y[runs], d.h[runs], np.asarray(visited), np.asarray(actions), runs=runs)
+
 def _only(**on):
     """Params with every part off except the named ones."""
-    return em.EmulatorParams.ideal().with_parts(**on)
+    return fp.EmulatorParams.ideal().with_parts(**on)
 
 
 def _drones(n, params, seed=0):
     seeds = np.random.SeedSequence(seed).spawn(n)
-    return em.EmulatedDrones("one_goal", seeds, params, actions="extended")
+    return ed.EmulatedDrones("one_goal", seeds, params, actions="extended")
 
 
 @pytest.mark.parametrize("actions, start", [("extended", "fixed"), ("primitive", "random")])
 def test_ideal_emulator_is_the_simulated_room(actions, start):
     cond = RoomCondition(task="one_goal", actions=actions, start=start, n_episodes=8, epsilon_every=2)
     sim = train([cond], n_runs=3, seed=11, return_q=True)
-    emu = em.fly(3, 11, actions=actions, start=start, n_episodes=8, epsilon_every=2, params=em.EmulatorParams.ideal())
+    emu = em.fly(3, 11, actions=actions, start=start, n_episodes=8, epsilon_every=2, params=fp.EmulatorParams.ideal())
     ref = sim.frame.sort_values(["run", "episode"])
     np.testing.assert_array_equal(emu.frame.steps.to_numpy(), ref.steps.to_numpy())
     np.testing.assert_allclose(emu.frame["return"].to_numpy(), ref["return"].to_numpy())
@@ -50,14 +65,14 @@ def test_heading_error_after_turns():
     p = _only(heading=True)
     d = _drones(400, p)
     runs = np.arange(400)
-    d.start(runs, np.zeros(400), np.zeros(400), np.zeros(400, dtype=int))
-    out = d.step(runs, np.full(400, em.RIGHT), np.zeros(400, dtype=int))
-    err = out["psi"] - em.TURN_RAD  # nominal: heading 1
+    _start(d, runs, np.zeros(400), np.zeros(400), np.zeros(400, dtype=int))
+    out = _step(d, runs, np.full(400, rules.RIGHT), np.zeros(400, dtype=int))
+    err = out["psi"] - ed.TURN_RAD  # nominal: heading 1
     assert np.all(out["h"] == 1)
     assert abs(err.std() - p.heading.sigma_rad) < 0.15 * p.heading.sigma_rad
     assert abs(err.mean()) < 0.02
     # a forward move keeps the error and flies along the actual heading
-    fwd = d.step(runs, np.full(400, em.FORWARD), out["visited"])
+    fwd = _step(d, runs, np.full(400, rules.FORWARD), out["visited"])
     np.testing.assert_allclose(fwd["psi"], out["psi"])
     moved = np.hypot(fwd["x"] - out["x"], fwd["y"] - out["y"])
     np.testing.assert_allclose(moved, room.STEP, atol=1e-12)
@@ -68,23 +83,23 @@ def test_position_error_per_forward_move():
     p = _only(position=True)
     d = _drones(400, p)
     runs = np.arange(400)
-    d.start(runs, np.zeros(400), np.zeros(400), np.zeros(400, dtype=int))
+    _start(d, runs, np.zeros(400), np.zeros(400), np.zeros(400, dtype=int))
     x0, y0 = d.x.copy(), d.y.copy()  # start poses carry the autopilot's position error too
-    out = d.step(runs, np.full(400, em.FORWARD), np.zeros(400, dtype=int))
+    out = _step(d, runs, np.full(400, rules.FORWARD), np.zeros(400, dtype=int))
     ex, ey = out["x"] - x0, out["y"] - (y0 + room.STEP)
     for e in (ex, ey):
         assert abs(e.std() - p.position.sigma_m) < 0.15 * p.position.sigma_m
-    turn = d.step(runs, np.full(400, em.LEFT), out["visited"])  # turns do not move the drone
+    turn = _step(d, runs, np.full(400, rules.LEFT), out["visited"])  # turns do not move the drone
     np.testing.assert_array_equal(turn["x"], out["x"])
 
 
 def test_yaw_drift_draws_loops():
-    p = replace(em.EmulatorParams.ideal(), yaw_drift=em.YawDrift(drift_m=0.1, sigma_m=0.0))
+    p = replace(fp.EmulatorParams.ideal(), yaw_drift=fp.YawDrift(drift_m=0.1, sigma_m=0.0))
     d = _drones(1, p)
-    d.start([0], [0.0], [0.0], [0])
+    _start(d, [0], [0.0], [0.0], [0])
     xs, ys = [], []
     for _ in range(16):  # a full right-hand circle of turns
-        out = d.step([0], [em.RIGHT], [0])
+        out = _step(d, [0], [rules.RIGHT], [0])
         xs.append(out["x"][0])
         ys.append(out["y"][0])
     xs, ys = np.array(xs), np.array(ys)
@@ -96,14 +111,14 @@ def test_yaw_drift_draws_loops():
 
 
 def test_tether_pulls_back():
-    p = em.EmulatorParams.ideal().with_parts(tether=True)
+    p = fp.EmulatorParams.ideal().with_parts(tether=True)
     d = _drones(1, p)
-    d.start([0], [3.0], [0.0], [0])
-    out = d.step([0], [em.LEFT], [0])
+    _start(d, [0], [3.0], [0.0], [0])
+    out = _step(d, [0], [rules.LEFT], [0])
     pulled = 3.0 - out["x"][0]
     assert 0 < pulled <= p.tether.pull_m_s * 3.0 + 1e-12 and abs(out["y"][0]) < 1e-12
-    d.start([0], [1.0], [0.0], [0])  # inside the slack: no pull
-    assert d.step([0], [em.LEFT], [0])["x"][0] == 1.0
+    _start(d, [0], [1.0], [0.0], [0])  # inside the slack: no pull
+    assert _step(d, [0], [rules.LEFT], [0])["x"][0] == 1.0
 
 
 def test_delayed_perception_and_the_fix():
@@ -111,11 +126,11 @@ def test_delayed_perception_and_the_fix():
     runs = np.arange(n)
     results = {}
     for name, parts in {"delay": dict(delay=True), "fix": dict(delay=True, wait_for_fresh=True), "none": {}}.items():
-        d = _drones(n, em.EmulatorParams.ideal().with_parts(**parts), seed=3)
-        d.start(runs, np.zeros(n), np.full(n, -1.5), np.full(n, 8, dtype=int))  # facing the red goal
-        outs = [d.step(runs, np.full(n, a), np.zeros(n, dtype=int)) for a in (em.FORWARD, em.RIGHT, em.FORWARD, em.LEFT)]
+        d = _drones(n, fp.EmulatorParams.ideal().with_parts(**parts), seed=3)
+        _start(d, runs, np.zeros(n), np.full(n, -1.5), np.full(n, 8, dtype=int))  # facing the red goal
+        outs = [_step(d, runs, np.full(n, a), np.zeros(n, dtype=int)) for a in (rules.FORWARD, rules.RIGHT, rules.FORWARD, rules.LEFT)]
         results[name] = outs
-    lat = em.Perception().latency_s
+    lat = fp.Perception().latency_s
     delay = results["delay"]
     assert all((o["frame_age"] >= lat - 1e-9).all() for o in delay)
     assert all((o["frame_age"] <= lat + 1.0 + 1e-9).all() for o in delay)  # the latest frame ready
@@ -136,25 +151,25 @@ def test_delayed_perception_and_the_fix():
 
 def test_parameter_checks():
     with pytest.raises(ValueError, match="sigma_rad"):
-        em.HeadingError(sigma_rad=-0.1)
+        fp.HeadingError(sigma_rad=-0.1)
     with pytest.raises(ValueError, match="sigma_m"):
-        em.PositionError(sigma_m=2.0)
+        fp.PositionError(sigma_m=2.0)
     with pytest.raises(ValueError, match="frame_hz"):
-        em.Perception(frame_hz=0.0)
+        fp.Perception(frame_hz=0.0)
     with pytest.raises(ValueError, match="latency_s"):
-        em.Perception(latency_s=2.0)
+        fp.Perception(latency_s=2.0)
     with pytest.raises(ValueError, match="settle_max_s"):
-        em.ActionTiming(settle_min_s=2.0, settle_max_s=1.0)
+        fp.ActionTiming(settle_min_s=2.0, settle_max_s=1.0)
     with pytest.raises(ValueError, match="anchor"):
-        em.TetherPull(anchor=(0.0,))
+        fp.TetherPull(anchor=(0.0,))
     with pytest.raises(ValueError, match="rule"):
-        em.CameraModel(rule="hsv")
+        fp.CameraModel(rule="hsv")
     with pytest.raises(ValueError, match="enabled"):
-        em.YawDrift(enabled="yes")
+        fp.YawDrift(enabled="yes")
     with pytest.raises(ValueError, match="heading must be"):
-        em.EmulatorParams(heading=0.1)
+        fp.EmulatorParams(heading=0.1)
     with pytest.raises(ValueError, match="part must be one of"):
-        em.EmulatorParams().with_parts(wind=True)
+        fp.EmulatorParams().with_parts(wind=True)
     with pytest.raises(ValueError, match="log_paths"):
         em.fly(2, 0, n_episodes=1, log_paths=["a.tlog"])
     with pytest.raises(ValueError, match="q_init"):
@@ -164,7 +179,7 @@ def test_parameter_checks():
 
 
 def test_gymnasium_env():
-    env = em.EmulatedRoomEnv(max_steps=50)
+    env = EmulatedRoomEnv(max_steps=50)
     check_env(env, skip_render_check=True)
     traj = []
     for _ in range(2):
@@ -212,7 +227,7 @@ def test_flight_logs_match_the_flight(tmp_path):
 def test_camera_noise_part_smoke():
     from visrl.vision.noise import preset
 
-    p = replace(em.EmulatorParams(), camera=em.CameraModel(enabled=True, noise=preset(0.3), width=80, height=60))
+    p = replace(fp.EmulatorParams(), camera=fp.CameraModel(enabled=True, noise=preset(0.3), width=80, height=60))
     res = em.fly(1, 0, n_episodes=1, max_steps=6, params=p)
     assert res.frame.steps.iloc[0] >= 1 and bool(res.frame.camera.iloc[0])
 
@@ -242,8 +257,8 @@ def test_analysis_helpers(tmp_path):
     traj = flights.trajectory_by_episode(paths[0])
     assert set(traj.episode) == {1, 2, 3}
     np.testing.assert_array_equal(traj.room_x, traj.y)  # NED east is the room's x
-    variants = {"simulation": em.EmulatorParams.ideal(), "emulated flight": em.EmulatorParams(),
-                "no delay": em.EmulatorParams().with_parts(delay=False)}
+    variants = {"simulation": fp.EmulatorParams.ideal(), "emulated flight": fp.EmulatorParams(),
+                "no delay": fp.EmulatorParams().with_parts(delay=False)}
     study = flights.variant_study(3, 1, variants=variants, n_episodes=10)
     eff = flights.effect_table(study).set_index("effect")
     tot = study.groupby(["variant", "run"]).steps.sum().unstack(0)

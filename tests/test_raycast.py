@@ -31,7 +31,7 @@ def test_interval_path_equals_full_columns(task, width, height, fov):
     x, y, h = random_poses(task, rng, 1500)
     ref = reference_counts(cam, x, y, h)
     np.testing.assert_array_equal(cam.counts(x, y, h), ref)
-    np.testing.assert_array_equal(cam._counts_unchecked(x, y, h), ref)
+    np.testing.assert_array_equal(cam.counts_trusted(x, y, h), ref)
     assert (ref.sum(axis=(1, 2)) > 0).mean() > 0.15  # markers are in view often enough to matter
     # arbitrary compass angles, and the agreement check's poses (near and facing markers,
     # near walls, round the corridor's corner)

@@ -1,16 +1,8 @@
 import numpy as np
 import pytest
 
-from visrl.room.env import (
-    LEFT,
-    OPTION,
-    RIGHT,
-    FORWARD,
-    RoomEnv,
-    action_masks,
-    room_reward,
-    update_goals,
-)
+from visrl.room.env import RoomEnv
+from visrl.room.rules import FORWARD, LEFT, OPTION, action_masks, room_reward, update_goals
 
 TWO = ("red", "blue")
 ONE = ("red",)
@@ -316,7 +308,7 @@ def test_model_state_equals_vision_encode_state():
     from visrl.room import tasks as room
     from visrl.vision import encoder as vision
     from visrl.vision.cameras.factory import make_camera
-    from visrl.room.env import RoomModel
+    from visrl.room.model import RoomModel
 
     task = room.get_task("corridor")
     cam = make_camera("raycast", task, W, H)

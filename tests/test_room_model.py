@@ -1,4 +1,4 @@
-"""RoomModel's inline encoder and masks against visrl.vision.encoder's functions and the public step rules."""
+"""RoomModel's encoding and masks against visrl.vision.encoder's checked functions and the public step rules."""
 
 import numpy as np
 import pytest
@@ -6,7 +6,8 @@ import pytest
 from visrl.room import tasks as room
 from visrl.vision import encoder as vision
 from visrl.vision.cameras.factory import make_camera
-from visrl.room.env import RoomModel, action_masks, room_reward, state_masks, update_goals
+from visrl.room.model import RoomModel
+from visrl.room.rules import action_masks, room_reward, state_masks, update_goals
 
 
 @pytest.mark.parametrize("task", ["one_goal", "two_goal", "corridor"])
@@ -23,7 +24,7 @@ def test_inline_encoder_equals_vision(task):
     counts[tie, :, 1] = counts[tie, :, 0]
     counts[rng.random(n) < 0.1] = 0
     visited, hit = rng.integers(0, 4, n), rng.integers(0, 2, n).astype(bool)
-    state, s = model._encode(counts, counts.sum(axis=1), visited, hit)
+    state, s = model.encode(counts, visited, hit)
     want = vision.encode_state(counts, visited, hit, t, th)
     np.testing.assert_array_equal(state, want)
     np.testing.assert_array_equal(s, vision.state_index(want))

@@ -8,12 +8,15 @@ towards coloured markers with tabular Q-learning. Where to find things:
 - ``visrl.vision.cameras``: the pybullet render and the per-column ray-cast camera, one interface.
 - ``visrl.vision.encoder``: the colour-threshold encoder (RGB and YUV rules) and the state tuple.
 - ``visrl.learning.learner``: tabular Q-learning / SARSA batched over independent runs.
-- ``visrl.room.env``, ``visrl.room.engine``, ``visrl.analysis.experiments``: learning in the room.
+- ``visrl.room.rules``, ``visrl.room.model``, ``visrl.room.loop``: the step rules, the batched room model and the one
+  episode loop; ``visrl.room.env``, ``visrl.room.engine``, ``visrl.analysis.experiments``: learning in the room.
 - ``visrl.room.controllers``, ``visrl.room.autopilot``: the rule-based controller and the position autopilot.
 - ``visrl.room.corridor``: the corridor study's condition and baseline.
 - ``visrl.vision.noise``, ``visrl.vision.noisy_camera``: the camera noise model and the noisy pybullet camera.
-- ``visrl.flight.emulator``, ``visrl.flight.flightlog``, ``visrl.flight.calibration``, ``visrl.flight.flights``: the flight-test
-  emulator, MAVLink logs (write and read), noise calibration from real logs, the committed logs.
+- ``visrl.flight.params``, ``visrl.flight.drones``, ``visrl.flight.emulator``, ``visrl.flight.env``: the flight-test
+  emulator's parameters, drone model, flights and Gymnasium env; ``visrl.flight.flightlog``, ``visrl.flight.logwriter``,
+  ``visrl.flight.calibration``, ``visrl.flight.flights``: MAVLink logs (read and write), noise calibration from real
+  logs, the committed logs.
 - ``visrl.core.stats``: confidence intervals and permutation tests over runs; ``visrl.plots.*``: figures.
 - ``visrl.batch`` (``python -m visrl.batch``) runs every notebook; ``visrl.bench`` measures speed.
 """

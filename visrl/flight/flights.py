@@ -3,11 +3,11 @@
     python -m visrl.flight.flights                 # writes data/flights/ (about 4 MB, a few seconds)
     python -m visrl.flight.flights --check         # regenerates in a temp folder, compares hashes
 
-Contents (SPEC section 7; one MAVLink 2 tlog per flight, see :mod:`visrl.flight.flightlog`):
+Contents (thesis §7; one MAVLink 2 tlog per flight, see :mod:`visrl.flight.flightlog`):
 
 - ``train_run{0..4}.tlog``: experiment (a), learning in emulated flight: one goal, fixed
   start, extended actions, 100 episodes, epsilon 0.6 -> 1.0 (+0.05 every 10 episodes),
-  default :class:`visrl.flight.emulator.EmulatorParams` (calibrated motion noise, delayed
+  default :class:`visrl.flight.params.EmulatorParams` (calibrated motion noise, delayed
   perception), 5 seeded runs of :func:`visrl.flight.emulator.fly` (seed ``seed``, seed key 0);
 - ``val_ep{060,120,180,240,300}.tlog``: experiment (b), transfer: a 300-episode simulated
   training (:func:`visrl.room.engine.train`, same task, run 0 of seed ``seed``) saves its
@@ -39,15 +39,21 @@ import hashlib
 import json
 import sys
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from visrl import __version__
-from visrl.flight.emulator import EmulatorParams, fly
 from visrl.core.io import atomic_write
+from visrl.core.stats import mean_ci
 from visrl.core.validation import check_int
+from visrl.flight.emulator import fly
+from visrl.flight.flightlog import read_log
+from visrl.flight.params import CameraModel, EmulatorParams
+from visrl.room.engine import RoomCondition, train
+from visrl.vision.noise import CameraNoise, preset
 
 CHECKPOINTS = (60, 120, 180, 240, 300)
 FLIGHT_TASK = dict(task="one_goal", actions="extended", start="fixed")
@@ -72,8 +78,6 @@ def validation_log_names() -> dict[int, str]:
 
 def simulated_snapshots(seed: int = 0, n_runs: int = 1, checkpoints=CHECKPOINTS) -> dict[int, np.ndarray]:
     """Q-tables (n_runs, 1080, 4) of a 300-episode simulated training after each checkpoint."""
-    from visrl.room.engine import RoomCondition, train
-
     cond = RoomCondition(n_episodes=max(checkpoints), **FLIGHT_TASK)
     res = train([cond], n_runs=n_runs, seed=seed, snapshot_episodes=tuple(checkpoints))
     snaps = next(iter(res.snapshots.values()))
@@ -118,7 +122,7 @@ def generate(out_dir: str | Path | None = None, seed: int = 0) -> dict:
         "seed": seed,
         "flight_task": FLIGHT_TASK,
         "telemetry_hz": TELEMETRY_HZ,
-        "emulator": "visrl.flight.emulator.EmulatorParams() defaults",
+        "emulator": "visrl.flight.params.EmulatorParams() defaults",
         "checkpoints": list(CHECKPOINTS),
         "total_bytes": int(sum(f["bytes"] for f in files.values())),
         "files": files,
@@ -135,8 +139,6 @@ def generate(out_dir: str | Path | None = None, seed: int = 0) -> dict:
 def episodes_from_logs(paths) -> pd.DataFrame:
     """Per-episode frame read from flight logs: run (file index), episode (0-based), steps,
     return, success, flight_s (first to last agent record), file."""
-    from visrl.flight.flightlog import read_log
-
     frames = []
     for run, path in enumerate(paths):
         log = read_log(path, types={"NAMED_VALUE_INT", "NAMED_VALUE_FLOAT", "STATUSTEXT"})
@@ -155,8 +157,6 @@ def trajectory_by_episode(path) -> pd.DataFrame:
     """A log's trajectory with the agent's episode of each sample (samples between episodes
     dropped) and room coordinates: room_x = east (NED y), room_y = north (NED x); t from the
     log's first sample."""
-    from visrl.flight.flightlog import read_log
-
     log = read_log(path)
     traj = log.trajectory()
     ep = log.episodes()
@@ -173,8 +173,6 @@ def trajectory_by_episode(path) -> pd.DataFrame:
 
 def simulated_training(n_runs: int, seed: int = 0, n_episodes: int = N_TRAIN_EPISODES, **cond) -> pd.DataFrame:
     """The simulated agent (room engine) on the flight task: per-episode frame."""
-    from visrl.room.engine import RoomCondition, train
-
     c = RoomCondition(n_episodes=n_episodes, epsilon_every=max(1, n_episodes // 10), **{**FLIGHT_TASK, **cond})
     return train([c], n_runs=n_runs, seed=seed).frame.assign(variant="simulation")
 
@@ -204,11 +202,6 @@ def camera_variants(strength: float = 0.5) -> dict[str, EmulatorParams]:
     """Noisy vision: the default emulated flight seen through the reduced-resolution pybullet
     camera and the YUV rule, once with a perfect camera model and once with
     :func:`visrl.vision.noise.preset` at ``strength`` (so the pair isolates the camera noise)."""
-    from dataclasses import replace
-
-    from visrl.flight.emulator import CameraModel
-    from visrl.vision.noise import CameraNoise, preset
-
     base = EmulatorParams()
     return {
         "clean camera": replace(base, camera=CameraModel(enabled=True, noise=CameraNoise())),
@@ -242,8 +235,6 @@ def transfer_study(n_sim_runs: int, seed: int = 0, n_flights: int = N_VALIDATION
     Rows: checkpoint, run, flight, steps, success, where ("emulated" | "simulated" |
     "training").
     """
-    from visrl.room.engine import RoomCondition, train
-
     cond = RoomCondition(n_episodes=max(checkpoints), **FLIGHT_TASK)
     res = train([cond], n_runs=n_sim_runs, seed=seed, snapshot_episodes=tuple(checkpoints))
     snaps = next(iter(res.snapshots.values()))
@@ -268,8 +259,6 @@ def offset_table(study: pd.DataFrame, reference: str = "simulation", block: int 
     """Per variant: total training steps, final steps (mean of the last ``block`` episodes)
     and flight hours per run, as means over runs with 95% CIs, and the offset from
     ``reference`` paired by run (same seeds) with its CI."""
-    from visrl.core.stats import mean_ci
-
     per_run = _per_run(study, block)
     ref = per_run[per_run.variant == reference].set_index("run")
     rows = []
@@ -304,8 +293,6 @@ def effect_table(study: pd.DataFrame, block: int = 10) -> pd.DataFrame:
     """Paired (same seeds) differences between variants with 95% CIs, for total training
     steps, final steps and flight hours per run; ``share_of_offset`` is the effect divided by
     the whole sim-to-real offset, given only where that offset's CI excludes 0."""
-    from visrl.core.stats import mean_ci
-
     per_run = _per_run(study, block).set_index(["variant", "run"])
     have = set(per_run.index.get_level_values(0))
     rows = []

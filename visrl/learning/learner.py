@@ -187,6 +187,20 @@ class BatchedQLearner:
         self._seen_flat[rows2] = True
         return np.abs(delta)
 
+    def observe(self, states, runs=None) -> None:
+        """Mark states as observed without learning (frozen Q-tables, e.g. validation flights)."""
+        runs = None if runs is None else np.asarray(runs, dtype=np.int64)
+        self._seen_flat[self._rows(states, runs)] = True
+
+    def load(self, q) -> None:
+        """Start from given Q-tables ``(n_runs, n_states, k)`` for the first ``k`` actions; a
+        state with a non-zero row counts as updated for the ``unseen`` rule."""
+        q = np.asarray(q, dtype=np.float64)
+        if q.ndim != 3 or q.shape[:2] != (self.n_runs, self.n_states) or not 1 <= q.shape[2] <= self.n_actions:
+            raise ValueError(f"q must have shape ({self.n_runs}, {self.n_states}, k) with 1 <= k <= {self.n_actions}; got {q.shape}")
+        self.Q[:, :, : q.shape[2]] = q
+        self.touched[:] = np.any(q != 0.0, axis=2)
+
     def n_states_seen(self) -> np.ndarray:
         """Distinct states observed by each run (rows of the thesis' Q table)."""
         return self.seen.sum(axis=1)
@@ -246,6 +260,15 @@ class EpisodeLog:
     def done(self) -> np.ndarray:
         """Which runs have finished all their episodes."""
         return self.episode >= self.n_episodes
+
+    def subset(self, runs, n_episodes: int) -> EpisodeLog:
+        """The log of the listed runs' first ``n_episodes`` episodes (runs renumbered 0..k-1)."""
+        runs = np.asarray(runs, dtype=np.int64)
+        out = EpisodeLog(runs.size, n_episodes)
+        for name in ("steps", "sum_abs_dq", "returns", "n_states", "success"):
+            setattr(out, name, getattr(self, name)[runs, :n_episodes].copy())
+        out.episode = np.minimum(self.episode[runs], n_episodes)
+        return out
 
     def to_frame(self, **conditions) -> pd.DataFrame:
         """Tidy frame, one row per (run, episode); ``conditions`` become extra columns.

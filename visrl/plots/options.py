@@ -109,7 +109,7 @@ def greedy_actions(q: np.ndarray, extended: bool) -> np.ndarray:
     Available actions: forward/left/right, and the option only with ``extended`` and every
     column 0. Ties go to the lowest index, as in the learner.
     """
-    from visrl.room.env import state_masks
+    from visrl.room.rules import state_masks
     from visrl.vision.encoder import state_from_index
 
     q = np.asarray(q, dtype=float)
@@ -156,7 +156,8 @@ def consistency_table(shares: pd.DataFrame, n_goals: int, min_seen_share: float 
     action equals the rule-based controller's, with the option counted as a right turn when
     comparing to the rule's "turn right until seen").
     """
-    from visrl.room.controllers import OPTION, RIGHT, rule_actions
+    from visrl.room.controllers import rule_actions
+    from visrl.room.rules import OPTION, RIGHT
     from visrl.vision.encoder import state_from_index
 
     check_range("min_seen_share", min_seen_share, 0.0, 1.0)
@@ -235,7 +236,8 @@ def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | N
     on the union of their states, one panel each. A black dot marks the rule-based
     controller's action for the state (on top of the bar segment it would be).
     """
-    from visrl.room.controllers import OPTION, RIGHT, rule_actions
+    from visrl.room.controllers import rule_actions
+    from visrl.room.rules import OPTION, RIGHT
     from visrl.vision.encoder import state_from_index
 
     labels = list(shares_by_scheme)

@@ -35,17 +35,18 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
 from visrl.core.validation import check_bool, check_choice, check_int
-
-FORWARD, LEFT, RIGHT, OPTION = 0, 1, 2, 3
-ACTION_NAMES = ("forward", "left", "right", "option")
-N_HEADINGS = 16
+from visrl.room.autopilot import agent_time
+from visrl.room.model import RoomModel
+from visrl.room.rules import FORWARD, LEFT, OPTION, RIGHT
+from visrl.room.tasks import N_HEADINGS, check_pose, get_task, random_starts
+from visrl.vision.cameras.factory import make_camera
 
 CONTROLLER_TASKS = ("one_goal", "two_goal")
 """tasks the SPEC defines a rule-based controller for (``rule_based_episodes``)"""
 ROLLOUT_TASKS = CONTROLLER_TASKS + ("corridor",)
 """tasks ``rollout`` can fly: the corridor gets the two-goal rule set (its state shows red and blue)"""
-START_MODES = ("fixed", "random")
 
 # Column-value patterns (left, centre, right) of the goal colour, as 3-bit masks
 # (4 = left, 2 = centre, 1 = right) -> action when the colour fraction is below 3.
@@ -211,7 +212,7 @@ def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) 
         :class:`RolloutParams`.
     camera:
         Default: the ray-cast camera at ``params``' resolution (thresholds scale with it).
-        Steps use ``visrl.room.env.RoomModel``, the environment's own step rules.
+        Steps use ``visrl.room.model.RoomModel``, the environment's own step rules.
 
     Returns
     -------
@@ -220,9 +221,6 @@ def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) 
     with ``params.record_actions`` and ``paths`` (list of (steps + 1, 2) float arrays) with
     ``params.record_paths``.
     """
-    from visrl.room.tasks import check_pose
-    from visrl.room.env import RoomModel
-
     params = RolloutParams() if params is None else params
     if not isinstance(params, RolloutParams):
         raise ValueError(f"params must be a RolloutParams or None; got {type(params).__name__}")
@@ -238,8 +236,6 @@ def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) 
     h = h.astype(np.int64)
     check_pose(task, x, y)
     if camera is None:
-        from visrl.vision.cameras.factory import make_camera
-
         camera = make_camera("raycast", task, width=params.width, height=params.height, fov_deg=params.fov_deg)
     # the environment's own step rules (kinematics, camera, encoder, goals update)
     model = RoomModel(task, camera, extended=params.use_option)
@@ -343,10 +339,6 @@ def rule_based_episodes(
     steps, success, looped, loop_length, n_forward, n_turn, n_wall_hits, time_s (with the
     SPEC section 4 durations and no settle time).
     """
-    from visrl.room.autopilot import agent_time
-    from visrl.room.tasks import get_task, random_starts
-    from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
-
     check_choice("task_name", task_name, CONTROLLER_TASKS)
     check_int("n_random", n_random, min_value=0)
     check_int("seed", seed, min_value=0)

@@ -16,25 +16,11 @@ counts_cache=True) -> RoomTrainResult``
     e completed episodes), ``result.trajectories`` (DataFrame of recorded steps: condition,
     run, episode, step, x, y, heading, action, reward, state, goals_visited; step 0 is the
     start pose with action -1).
-``epsilon_schedule(task_or_n_episodes, start=0.6, step=0.05, every=None) -> array``
-    Epsilon (probability of the greedy action) for every episode.
 ``bench(quick) -> dict``: ``room.*`` throughput numbers for ``python -m visrl.bench``.
 ``shared_counts_cache(...)`` / ``clear_counts_caches()``: the process-wide camera memo.
 
-Semantics (identical to stepping :class:`visrl.room.env.RoomEnv`; a test checks it):
-
-- seeds: run i of a condition with seed key k uses ``run_seed_sequences(seed, n_runs, k)[i]``
-  split into (agent stream, env stream); the agent stream drives the learner (two uniforms
-  per decision), the env stream draws the random starts, one start per episode in order;
-- a decision is taken with the learner's epsilon-greedy ``select`` over the available
-  actions (``unseen="random"``: a state never updated gets a uniform random action);
-  while the option runs, action 3 is repeated without consulting the Q-table and without
-  drawing random numbers;
-- every step (option steps included) updates Q(s, a) with target r + gamma * max over the
-  actions available in s' as a state (the option only where every column is 0); no
-  bootstrap on the terminal step; the step limit truncates (bootstraps);
-- primitive conditions share the 4-action learner with action 3 masked out everywhere,
-  which is the same arithmetic as a 3-action learner (random index among 3 available).
+Semantics: those of the one room episode loop, :func:`visrl.room.loop.run_episodes`
+(identical to stepping :class:`visrl.room.env.RoomEnv`; a test checks it).
 
 Speed: the expensive part is the camera. All drones of one task go through one batched
 camera call per step; the counts of an exact pose already seen are reused
@@ -43,7 +29,7 @@ process), and the ray caster casts only the columns a marker can project to (see
 :mod:`visrl.vision.cameras.raycast`), through its unchecked path (the poses come from the
 kinematics). Both are exact: tests compare them with the camera itself. The rest of a step
 is a fixed number of numpy calls on arrays of the batch's size, so per-call overhead, not
-arithmetic, sets the speed: :class:`visrl.room.env.RoomModel` keeps that number small.
+arithmetic, sets the speed: :class:`visrl.room.model.RoomModel` keeps that number small.
 """
 
 from __future__ import annotations
@@ -55,52 +41,18 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 
-from visrl.learning.learner import BatchedQLearner, EpisodeLog
-from visrl.room.env import (
-    ACTION_SETS,
-    N_ACTIONS,
-    N_STATES,
-    OPTION,
-    REWARDS,
-    START_MODES,
-    TASKS,
-    RoomModel,
-    make_room_camera,
-    start_pose,
-)
-from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
 from visrl.core.validation import check_bool, check_choice, check_int, check_probability, check_range
-
-#: SPEC section 4: episodes per task (flight: 100)
-TASK_EPISODES = {"one_goal": 300, "two_goal": 500, "corridor": 500, "flight": 100}
-
-
-def epsilon_schedule(task_or_n_episodes, start: float = 0.6, step: float = 0.05, every: int | None = None) -> np.ndarray:
-    """Epsilon (probability of the greedy action) of every episode: ``start + step * (e // every)``, capped at 1.
-
-    ``task_or_n_episodes`` is a task name (``"one_goal"`` 300 episodes, ``"two_goal"`` /
-    ``"corridor"`` 500, ``"flight"`` 100) or a number of episodes. ``every`` defaults to a
-    tenth of the episodes (SPEC: 30 for one goal, 50 for two goals, 10 for flights; the
-    episodes-needed study's 3, 5, 10, 20, 30), so the last fifth is fully greedy.
-    """
-    if isinstance(task_or_n_episodes, str):
-        check_choice("task_or_n_episodes", task_or_n_episodes, tuple(TASK_EPISODES))
-        n = TASK_EPISODES[task_or_n_episodes]
-    else:
-        n = check_int("task_or_n_episodes", task_or_n_episodes, min_value=1)
-    check_probability("start", start)
-    check_range("step", step, 0.0, 1.0)
-    if every is None:
-        every = max(n // 10, 1)
-    check_int("every", every, min_value=1)
-    eps = start + step * (np.arange(n) // every)
-    # rounding: 0.6 + 8 * 0.05 is 1.0000000000000002 in floats; the schedule means 1.0
-    return np.minimum(np.round(eps, 12), 1.0)
+from visrl.learning.schedule import TASK_EPISODES, epsilon_schedule
+from visrl.room import tasks as room
+from visrl.room.loop import TRAJECTORY_COLUMNS, run_episodes
+from visrl.room.model import RoomModel, make_room_camera
+from visrl.room.rules import ACTION_SETS, N_ACTIONS, REWARDS, START_MODES
+from visrl.vision.cameras.factory import KINDS
 
 
 @dataclass(frozen=True)
 class RoomCondition:
-    """One training condition of the room study (SPEC section 4 defaults)."""
+    """One training condition of the room study (thesis §4 defaults)."""
 
     task: str = "one_goal"
     """"one_goal", "two_goal" or "corridor\""""
@@ -129,7 +81,7 @@ class RoomCondition:
 
     def resolved(self) -> RoomCondition:
         """Validated copy with the defaults filled in."""
-        check_choice("task", self.task, TASKS)
+        check_choice("task", self.task, room.TASK_NAMES)
         check_choice("actions", self.actions, ACTION_SETS)
         check_choice("start", self.start, START_MODES)
         check_choice("reward", self.reward, REWARDS)
@@ -180,8 +132,8 @@ class CountsCache:
 
     def __init__(self, camera, max_entries: int = 4_000_000):
         self.camera = camera
-        # the ray caster's unchecked path: cached poses come from the room's kinematics
-        self._compute = getattr(camera, "_counts_unchecked", camera.counts)
+        # the camera's trusted path: cached poses come from the room's kinematics
+        self._compute = camera.counts_trusted
         self.width, self.height, self.fov_deg = camera.width, camera.height, camera.fov_deg
         self.task = camera.task
         self.max_entries = check_int("max_entries", max_entries, min_value=1)
@@ -246,8 +198,6 @@ def shared_counts_cache(task: str, camera: str, width: int, height: int, fov_deg
     sensitivity sweeps) revisit the same poses, so they share the memo. Exact: keys are the
     exact poses, and both cameras are deterministic. :func:`clear_counts_caches` frees the memory.
     """
-    from visrl.room import tasks as room
-
     key = (task, camera, int(width), int(height), float(fov_deg))
     if key not in _SHARED_CACHES:
         cam = make_room_camera(room.get_task(task), camera, width, height, fov_deg)
@@ -327,9 +277,7 @@ def train(
     check_int("width", width, min_value=3)
     check_int("height", height, min_value=1)
     check_range("fov_deg", fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
-    from visrl.room.env import CAMERAS
-
-    check_choice("camera", camera, CAMERAS)
+    check_choice("camera", camera, KINDS)
     check_bool("return_q", return_q)
     check_bool("counts_cache", counts_cache)
     if camera_factory is not None and not callable(camera_factory):
@@ -366,8 +314,6 @@ def train(
 
 
 def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height, fov_deg, return_q, snapshot_episodes, record_runs, record_episodes, use_cache, result, camera_factory=None):
-    from visrl.room import tasks as room
-
     task = room.get_task(conds[0].task)
     if camera_factory is not None:
         use_cache = False
@@ -378,145 +324,24 @@ def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height
         cam = make_room_camera(task, camera_kind, width, height, fov_deg)
     misses0 = cam.misses if use_cache else 0
     model = RoomModel(task, cam, extended=False, reward="vision")
-    n_c = len(conds)
-    R = n_c * n_runs
-    slot_cond = np.repeat(np.arange(n_c), n_runs)
-    slot_run = np.tile(np.arange(n_runs), n_c)
-    agent_ss, env_ss = [], []
-    for k in keys:
-        for ss in run_seed_sequences(seed, n_runs, condition=k):
-            a, e = split_run_seed(ss)
-            agent_ss.append(a)
-            env_ss.append(e)
-    env_rngs = [make_rng(e) for e in env_ss]
-    learner = BatchedQLearner(
-        R, N_STATES, 4,
-        alpha=np.repeat([c.alpha for c in conds], n_runs),
-        gamma=np.repeat([c.gamma for c in conds], n_runs),
-        method="q", unseen="random", agent_seeds=agent_ss,
-    )
-    logs = [EpisodeLog(n_runs, c.n_episodes) for c in conds]
-    n_ep = np.repeat([c.n_episodes for c in conds], n_runs)
-    max_ep = int(n_ep.max())
-    eps_table = np.ones((R, max_ep))
-    for ci, c in enumerate(conds):
-        eps_table[ci * n_runs:(ci + 1) * n_runs, : c.n_episodes] = c.epsilons()
-    extended = np.repeat([c.actions == "extended" for c in conds], n_runs)
-    flat = np.repeat([c.reward == "flat" for c in conds], n_runs)
-    max_steps = np.repeat([c.max_steps for c in conds], n_runs)
-    starts = [conds[slot_cond[i]].start for i in range(R)]
-    rec = np.zeros((R, max_ep + 1), dtype=bool)
-    if len(record_runs) and len(record_episodes):
-        rr = np.asarray(record_runs, dtype=np.int64)
-        ee = np.asarray([e for e in record_episodes if e <= max_ep], dtype=np.int64)
-        for ci in range(n_c):
-            rec[np.ix_(ci * n_runs + rr, ee)] = True
-    snap_set = sorted(set(int(e) for e in snapshot_episodes))
-    snaps = {cond_ids[ci]: {e: np.zeros((n_runs, N_STATES, N_ACTIONS[c.actions])) for e in snap_set if e <= c.n_episodes} for ci, c in enumerate(conds)}
-
-    # per-slot episode state
-    x = np.zeros(R)
-    y = np.zeros(R)
-    h = np.zeros(R, dtype=np.int64)
-    visited = np.zeros(R, dtype=np.int64)
-    s = np.zeros(R, dtype=np.int64)
-    mask = np.zeros((R, 4), dtype=bool)
-    option_active = np.zeros(R, dtype=bool)
-    ep = np.zeros(R, dtype=np.int64)
-    steps = np.zeros(R, dtype=np.int64)
-    done = np.zeros(R, dtype=bool)
-    traj_rows: list[tuple] = []
-
-    def take_snapshots(slots):
-        for i in slots:
-            e = int(ep[i])
-            d = snaps[cond_ids[slot_cond[i]]]
-            if e in d:
-                d[e][slot_run[i]] = learner.Q[i, :, : d[e].shape[2]]
-
-    def reset(slots):
-        """Start the next episode of the listed slots (or mark them done)."""
-        slots = np.asarray(slots, dtype=np.int64)
-        fin = slots[ep[slots] >= n_ep[slots]]
-        done[fin] = True
-        slots = slots[ep[slots] < n_ep[slots]]
-        if slots.size == 0:
-            return
-        for i in slots:
-            x[i], y[i], h[i] = start_pose(task, starts[i], env_rngs[i])
-        out = model.start(x[slots], y[slots], h[slots], extended=extended[slots])
-        s[slots] = out["s"]
-        mask[slots] = out["mask"]
-        visited[slots] = 0
-        option_active[slots] = False
-        steps[slots] = 0
-        for j, i in enumerate(slots):
-            if rec[i, ep[i]]:
-                traj_rows.append((cond_ids[slot_cond[i]], slot_run[i], ep[i], 0, x[i], y[i], h[i], -1, 0.0, s[i], 0))
-
-    take_snapshots(np.arange(R))
-    reset(np.arange(R))
-    agent_steps = 0
-    all_slots = np.arange(R)
-    while not done.all():
-        runs = all_slots[~done]
-        forced = option_active[runs]
-        a = np.full(runs.shape, OPTION, dtype=np.int64)
-        choose = runs[~forced]
-        if choose.size:
-            a[~forced] = learner.select(s[choose], eps_table[choose, ep[choose]], mask[choose], runs=choose)
-        out = model.step(x[runs], y[runs], h[runs], visited[runs], a, extended=extended[runs], flat=flat[runs])
-        dq = learner.update(s[runs], a, out["reward"], out["s"], out["terminal"], next_mask=out["state_mask"], runs=runs)
-        rc = rec[runs, ep[runs]]
-        if rc.any():
-            for j in np.flatnonzero(rc):
-                i = runs[j]
-                traj_rows.append((cond_ids[slot_cond[i]], slot_run[i], ep[i], steps[i] + 1, out["x"][j], out["y"][j], out["h"][j], a[j], out["reward"][j], out["s"][j], out["visited"][j]))
-        # per-condition logs: slots are condition-major, so each condition is a contiguous run of `runs`
-        if n_c == 1:
-            logs[0].add_step(runs, out["reward"], dq)  # slot = run
-        else:
-            cuts = np.searchsorted(slot_cond[runs], np.arange(n_c + 1))
-            for ci in range(n_c):
-                lo, hi = cuts[ci], cuts[ci + 1]
-                if hi > lo:
-                    logs[ci].add_step(slot_run[runs[lo:hi]], out["reward"][lo:hi], dq[lo:hi])
-        x[runs], y[runs], h[runs] = out["x"], out["y"], out["h"]
-        visited[runs] = out["visited"]
-        s[runs] = out["s"]
-        mask[runs] = out["mask"]
-        option_active[runs] = out["option_active"]
-        steps[runs] += 1
-        agent_steps += runs.size
-        term = out["terminal"]
-        ended = term | (steps[runs] >= max_steps[runs])
-        if ended.any():
-            er = runs[ended]
-            et = term[ended]
-            n_seen = learner.n_states_seen()[er]
-            for ci in range(n_c):
-                sel = slot_cond[er] == ci
-                if sel.any():
-                    logs[ci].end_episode(slot_run[er[sel]], et[sel], n_seen[sel])
-            ep[er] += 1
-            take_snapshots(er)
-            reset(er)
-
+    out = run_episodes(model, conds, keys, n_runs, seed, condition_ids=cond_ids, snapshot_episodes=snapshot_episodes,
+                       record_runs=record_runs, record_episodes=record_episodes)
     frames = []
+    snap_set = sorted(set(int(e) for e in snapshot_episodes))
     for ci, c in enumerate(conds):
-        cols = {"condition": cond_ids[ci], **c.columns()}
-        frames.append(logs[ci].to_frame(**cols))
+        slots = np.arange(ci * n_runs, (ci + 1) * n_runs)
+        n_act = N_ACTIONS[c.actions]
+        frames.append(out.log.subset(slots, c.n_episodes).to_frame(condition=cond_ids[ci], **c.columns()))
         if return_q:
-            result.q[cond_ids[ci]] = learner.Q[ci * n_runs:(ci + 1) * n_runs, :, : N_ACTIONS[c.actions]].copy()
-    result.snapshots.update(snaps if snap_set else {})
-    trajs = []
-    if traj_rows:
-        trajs.append(pd.DataFrame(traj_rows, columns=["condition", "run", "episode", "step", "x", "y", "heading", "action", "reward", "state", "goals_visited"]))
-    calls = cam.misses - misses0 if use_cache else agent_steps
-    return frames, trajs, agent_steps, calls
+            result.q[cond_ids[ci]] = out.learner.Q[slots, :, :n_act].copy()
+        if snap_set:
+            result.snapshots[cond_ids[ci]] = {e: out.snapshots[e][slots, :, :n_act].copy() for e in snap_set if e <= c.n_episodes}
+    trajs = [pd.DataFrame(out.trajectories, columns=list(TRAJECTORY_COLUMNS))] if out.trajectories else []
+    calls = cam.misses - misses0 if use_cache else out.agent_steps
+    return frames, trajs, out.agent_steps, calls
 
 
-#: agent steps of the notebook-02 table (two tasks x four conditions x 50 runs); SPEC section 2
+#: agent steps of the notebook-02 table (two tasks x four conditions x 50 runs); thesis §2
 TABLE_AGENT_STEPS = 13_000_000
 
 

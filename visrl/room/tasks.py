@@ -289,12 +289,12 @@ def forward(task: Task | str, x, y, h, look: float = LOOK_AHEAD, step: float = S
     If the point ``look`` m ahead along the heading is outside the flight area the move is
     refused (position unchanged, ``hit`` True); else the drone moves ``step`` m.
     """
-    return _forward(get_task(task), np.asarray(x, dtype=float), np.asarray(y, dtype=float), check_headings(h), look, step)
+    return forward_trusted(get_task(task), np.asarray(x, dtype=float), np.asarray(y, dtype=float), check_headings(h), look, step)
 
 
-def _forward(task: Task, x: np.ndarray, y: np.ndarray, h: np.ndarray, look: float = LOOK_AHEAD, step: float = STEP):
+def forward_trusted(task: Task, x: np.ndarray, y: np.ndarray, h: np.ndarray, look: float = LOOK_AHEAD, step: float = STEP):
     """:func:`forward` without the argument checks, for callers holding valid arrays (the
-    engine's step, which runs millions of times; heading checks were a visible share of it)."""
+    room model's step, which runs millions of times; heading checks were a visible share of it)."""
     d = _DIRECTIONS[h]
     dx, dy = d[..., 0], d[..., 1]
     hit = ~in_flight_area(task, x + look * dx, y + look * dy)

@@ -181,8 +181,17 @@ def column_values(counts, min_pixels: float) -> np.ndarray:
     """
     c = _as_counts(counts)
     check_range("min_pixels", min_pixels, 0.0, None)
-    red, blue = c[..., 0], c[..., 1]
-    return np.where((red >= blue) & (red > min_pixels), 1, np.where((blue > red) & (blue > min_pixels), 2, 0)).astype(np.int64)
+    return _column_rule(c[..., 0], c[..., 1], min_pixels)
+
+
+def _column_rule(red, blue, min_pixels) -> np.ndarray:
+    """The column rule on trusted arrays (:func:`column_values` without the checks)."""
+    return np.where(red >= blue, red > min_pixels, (blue > min_pixels) * 2).astype(np.int64)
+
+
+def _fraction_rule(counted, unit) -> np.ndarray:
+    """floor(counted / unit) capped at :data:`MAX_FRACTION`, on trusted arrays."""
+    return np.minimum(np.floor(counted / unit), MAX_FRACTION).astype(np.int64)
 
 
 def _fraction_colours(task_goals) -> tuple[str, ...]:
@@ -206,9 +215,13 @@ def colour_fraction(counts, task_goals, unit: float) -> np.ndarray:
     """
     c = _as_counts(counts)
     check_range("unit", unit, 0.0, None, lo_open=True)
-    colours = _fraction_colours(task_goals)
-    total = sum(c[..., :, 0 if col == "red" else 1].sum(axis=-1) for col in colours)
-    return np.minimum(np.floor(total / unit), MAX_FRACTION).astype(np.int64)
+    channels = fraction_channels(task_goals)
+    return _fraction_rule(c.sum(axis=-2)[..., channels].sum(axis=-1), unit)
+
+
+def fraction_channels(task_goals) -> np.ndarray:
+    """Count channels (0 red, 1 blue) summed in the colour fraction of a task (see :func:`colour_fraction`)."""
+    return np.array([0 if col == "red" else 1 for col in _fraction_colours(task_goals)], dtype=np.int64)
 
 
 def visited_now(counts, thresholds: Thresholds) -> tuple[np.ndarray, np.ndarray]:
@@ -223,7 +236,7 @@ def encode_state(counts, goals_visited, hit_wall, task, thresholds: Thresholds) 
 
     ``goals_visited`` (0 none, 1 red, 2 blue, 3 both) and ``hit_wall`` (0/1) are supplied by
     the environment, which owns the goals-visited update; they broadcast against the counts'
-    leading shape.
+    leading shape. :func:`encode_counts` is the same encoding for trusted inputs.
     """
     c = _as_counts(counts)
     lead = c.shape[:-2]
@@ -233,11 +246,30 @@ def encode_state(counts, goals_visited, hit_wall, task, thresholds: Thresholds) 
         raise ValueError(f"goals_visited must be 0, 1, 2 or 3; got {goals_visited!r}")
     if not np.all(np.isin(hw, (0, 1))):
         raise ValueError(f"hit_wall must be 0 or 1 (or bool); got {hit_wall!r}")
-    cols = column_values(c, thresholds.min_pixels)
-    frac = colour_fraction(c, task, thresholds.fraction_unit)
-    g = np.broadcast_to(g, lead).astype(np.int64)
-    hw = np.broadcast_to(hw, lead).astype(np.int64)
-    return np.concatenate([cols, frac[..., None], g[..., None], hw[..., None]], axis=-1)
+    check_range("min_pixels", thresholds.min_pixels, 0.0, None)
+    flat = c.reshape((-1, 3, 2))
+    g = np.broadcast_to(g, lead).astype(np.int64).ravel()
+    hw = np.broadcast_to(hw, lead).astype(np.int64).ravel()
+    states, _ = encode_counts(flat, flat.sum(axis=1), g, hw, thresholds, fraction_channels(task))
+    return states.reshape(lead + (6,))
+
+
+#: place values of the state fields in the mixed radix (l most significant)
+_STATE_WEIGHTS = np.cumprod((RADIX[1:] + (1,))[::-1])[::-1].astype(np.int64)
+
+
+def encode_counts(counts, totals, goals_visited, hit_wall, thresholds: Thresholds, channels) -> tuple[np.ndarray, np.ndarray]:
+    """``(states (n, 6), state indices (n,))`` from trusted inputs: counts ``(n, 3, 2)``, their
+    image totals ``(n, 2)``, goals visited and hit wall ``(n,)``, and the task's
+    :func:`fraction_channels`. The one encoding of the package: :func:`encode_state` checks
+    its inputs and calls it, and so does the room model on every step.
+    """
+    state = np.empty((counts.shape[0], 6), dtype=np.int64)
+    state[:, :3] = _column_rule(counts[:, :, 0], counts[:, :, 1], thresholds.min_pixels)
+    state[:, 3] = _fraction_rule(totals[:, channels].sum(axis=1), thresholds.fraction_unit)
+    state[:, 4] = goals_visited
+    state[:, 5] = hit_wall
+    return state, state @ _STATE_WEIGHTS
 
 
 def encode_image(image, goals_visited, hit_wall, task, thresholds: Thresholds, rule: str = "rgb", **rule_params) -> np.ndarray:
@@ -257,10 +289,7 @@ def _as_states(states) -> np.ndarray:
 
 def state_index(states) -> np.ndarray | int:
     """Index in 0..1079 of each state (mixed radix 3, 3, 3, 5, 4, 2; l most significant)."""
-    s = _as_states(states)
-    idx = np.zeros(s.shape[:-1], dtype=np.int64)
-    for i, r in enumerate(RADIX):
-        idx = idx * r + s[..., i]
+    idx = _as_states(states) @ _STATE_WEIGHTS
     return int(idx) if idx.ndim == 0 else idx
 
 

@@ -2,7 +2,7 @@
 
 :class:`NoisyCamera` has the camera interface the room model uses (``counts(x, y, h)``,
 ``width``, ``height``, ``fov_deg``, ``task``), so it can be given wherever a camera is
-accepted (``visrl.room.env.RoomModel``, the batched engine). Per pose it
+accepted (``visrl.room.model.RoomModel``, the batched engine). Per pose it
 
 1. renders the clean frame with the pybullet camera (TinyRenderer), or takes it from a
    cache of clean frames keyed by the exact pose: a pose that did not change (a refused
@@ -40,13 +40,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from visrl.vision.noise import CameraNoise, preset
 from visrl.core.validation import check_choice, check_int, check_range
+from visrl.room import engine as room_engine
+from visrl.room.tasks import N_HEADINGS, get_task
+from visrl.vision.cameras.factory import make_camera
+from visrl.vision.encoder import RULES, pixel_masks, third_counts
+from visrl.vision.noise import PRESET_COMPONENTS, CameraNoise, preset
 
-RULES = ("rgb", "yuv")
 #: Mean yaw rate of one 22.5 deg turn in the 0.75 s the original flight plan waits (rad/s).
 TURN_YAW_RATE = math.radians(22.5) / 0.75
-N_HEADINGS = 16
 
 #: Resolution of notebook 05's learning study (also what :func:`bench` times).
 NOTEBOOK_WIDTH, NOTEBOOK_HEIGHT = 80, 60
@@ -73,7 +75,8 @@ class NoisyCamera:
         ``"rgb"`` (R/(R+G+B) > 0.70) or ``"yuv"`` (U < 128, V > 161) colour rule.
     rng:
         A ``numpy.random.Generator`` (or ``SeedSequence``) for the noise; all frames of a
-        call draw from it in pose order.
+        call draw from it in pose order. A list of them (one per drone) is the per-drone
+        form :meth:`counts_at` uses.
     width, height, fov_deg, camera_height:
         Passed to the pybullet camera (the width must be even if ``noise.yuv422``).
     turn_yaw_rate:
@@ -99,8 +102,6 @@ class NoisyCamera:
         cache_mb: float = 256.0,
         base=None,
     ):
-        from visrl.vision.cameras.factory import make_camera
-
         noise = CameraNoise() if noise is None else noise
         if not isinstance(noise, CameraNoise):
             raise ValueError(f"noise must be a visrl.vision.noise.CameraNoise; got {noise!r}")
@@ -113,9 +114,14 @@ class NoisyCamera:
         if noise.yuv422 and width % 2:
             raise ValueError(f"width must be even when noise.yuv422 is on; got {width}")
         needs_rng = noise.read_noise > 0 or noise.shot_noise > 0
+        self.rngs = None
+        """one generator per drone (``rng`` given as a list), for :meth:`counts_at`"""
         if rng is None:
             if needs_rng:
                 raise ValueError("rng must be a numpy.random.Generator or SeedSequence when sensor noise is on; got None")
+            self.rng = None
+        elif isinstance(rng, (list, tuple)):
+            self.rngs = [_as_generator(r, "rng[i]") for r in rng]
             self.rng = None
         else:
             self.rng = _as_generator(rng)
@@ -189,8 +195,6 @@ class NoisyCamera:
         ``turned`` (optional bool per pose): the frame follows a turn (motion blur); by
         default inferred from the previous call (see the module docstring).
         """
-        from visrl.vision.encoder import third_counts
-
         x = np.atleast_1d(np.asarray(x, dtype=np.float64))
         y = np.atleast_1d(np.asarray(y, dtype=np.float64))
         h = np.atleast_1d(np.asarray(h))
@@ -205,6 +209,27 @@ class NoisyCamera:
         out = np.empty((x.shape[0], 3, 2), dtype=np.int64)
         for i in range(x.shape[0]):
             out[i] = third_counts(self.frame(x[i], y[i], h[i], rates[i]), self.rule)
+        return out
+
+    def counts_at(self, drones, x, y, heading_rad, yaw_rates, illumination_loss) -> np.ndarray:
+        """Counts (n, 3, 2) of frames at continuous poses, each drone with its own noise stream
+        (the emulated flight): pose ``j`` is rendered at compass angle ``heading_rad[j]`` and its
+        noise drawn from ``rng[drones[j]]`` (``rng`` given as a list) at yaw rate
+        ``yaw_rates[j]`` (clipped to +-20 rad/s), with ``illumination_loss[j]`` added to the
+        model's illumination loss (capped at 0.95). Frames at continuous poses are not cached.
+        """
+        if self.rngs is None:
+            raise ValueError("counts_at needs one generator per drone: build the camera with rng=[...]")
+        out = np.zeros((len(drones), 3, 2), dtype=np.int64)
+        for j, i in enumerate(drones):
+            rgb, _ = self.base.render(float(x[j]), float(y[j]), heading_rad=float(heading_rad[j]))
+            self.renders += 1
+            self.frames += 1
+            noise = self.noise
+            if illumination_loss[j] > 0:
+                noise = noise.replace(illumination=min(0.95, noise.illumination + illumination_loss[j]))
+            img = noise.apply(rgb, self.rngs[i], yaw_rate=float(np.clip(yaw_rates[j], -20, 20)), hfov_deg=self.fov_deg)
+            out[j] = third_counts(img, self.rule)
         return out
 
     def reset_memory(self) -> None:
@@ -239,8 +264,6 @@ def prf(tp, fp, fn) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def detection_scores(image: np.ndarray, seg: np.ndarray, rule: str) -> dict[str, int]:
     """Per-pixel confusion counts of ``rule`` on ``image`` against ``seg`` (1 red, 2 blue)."""
-    from visrl.vision.encoder import pixel_masks
-
     check_choice("rule", rule, RULES)
     red, blue = pixel_masks(image, rule)
     seg = np.asarray(seg)
@@ -276,8 +299,6 @@ def detection_study(
     Returns one row per (group, pose, component, strength, frame, rule) with the six
     confusion counts.
     """
-    from visrl.vision.cameras.factory import make_camera
-
     check_int("n_frames", n_frames, min_value=1)
     for r in rules:
         check_choice("rules", r, RULES)
@@ -320,8 +341,6 @@ DETECTION_POSITIONS = {
 
 def detection_poses(task=None, positions: dict | None = None) -> dict[str, list[tuple[float, float, int]]]:
     """Poses ``(x, y, heading)`` per group, each facing the task's red marker."""
-    from visrl.room.tasks import get_task
-
     task = get_task("one_goal" if task is None else task)
     red = task.marker("red")
     if red is None:
@@ -336,8 +355,6 @@ def noise_grid(components: Sequence[str], strengths: Sequence[float]) -> dict[tu
     A component is one of ``visrl.vision.noise.PRESET_COMPONENTS``, several joined by ``+``
     (e.g. ``"sensor+illumination"``: both at the same strength), or ``"all"``.
     """
-    from visrl.vision.noise import PRESET_COMPONENTS
-
     out = {}
     for comp in components:
         parts = PRESET_COMPONENTS if comp == "all" else tuple(str(comp).split("+"))
@@ -404,8 +421,6 @@ def train_noisy(
     order), so a run's noise depends on the batch it ran in; same arguments -> same result.
     Returns ``(result, cameras)``.
     """
-    from visrl.room import engine as room_engine
-
     check_choice("rule", rule, RULES)
     made: list[NoisyCamera] = []
 
@@ -427,9 +442,6 @@ def bench(quick: bool) -> dict[str, float]:
     encoder alone, and the whole chain (render + noise + encoder) per rule, without and with
     frame reuse. The camera model is the notebook's heaviest learning condition (every
     component at strength 0.5, frames taken hovering: no blur)."""
-    from visrl.room.tasks import get_task
-    from visrl.vision.encoder import third_counts
-
     task = get_task("one_goal")
     n = 40 if quick else 200
     rng = np.random.default_rng(0)

@@ -61,6 +61,11 @@ class Camera:
     def counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def counts_trusted(self, x, y, h) -> np.ndarray:
+        """:meth:`counts` for poses the room's kinematics produced (float ``x``, ``y`` inside
+        the room, int heading indices ``h``); a camera may skip its checks here."""
+        return self.counts(x, y, h)
+
     def close(self) -> None:
         """Release resources (the pybullet client); the ray caster has none."""
 

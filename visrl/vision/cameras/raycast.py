@@ -146,7 +146,7 @@ class RaycastCamera(Camera):
         self._occ_a = self._wall_a[occluders]
         self._occ_e = self._wall_e[occluders]
 
-    def _counts_unchecked(self, x, y, h) -> np.ndarray:
+    def counts_trusted(self, x, y, h) -> np.ndarray:
         """:meth:`counts` for trusted poses: float arrays ``x``, ``y`` strictly inside the
         room and int heading indices ``h`` (what the kinematics produce). No validation: the
         engine calls this every step, where the pose check alone cost more than the cast."""

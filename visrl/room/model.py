@@ -1,0 +1,208 @@
+"""One step of the room for ``n`` drones: kinematics, camera, encoder, then the step rules.
+
+:class:`RoomModel` is what every room training steps through: :class:`visrl.room.env.RoomEnv`
+(one drone, Gymnasium API), the batched loop of :mod:`visrl.room.loop` (simulation, noisy
+camera) and the emulated drones of :mod:`visrl.flight.drones`, which extend it and override
+only how a drone moves and when it looks (:meth:`RoomModel.advance`, :meth:`RoomModel.begin`).
+A step is ``advance`` (kinematics + counts) followed by :meth:`RoomModel.observe_step` (the
+rules of :mod:`visrl.room.rules` and the encoder of :mod:`visrl.vision.encoder`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from visrl.core.validation import check_choice
+from visrl.room import tasks as room
+from visrl.room.rules import (
+    FORWARD,
+    HEADING_TURN,
+    OPTION,
+    REWARD_CONSTANTS,
+    REWARDS,
+    RewardConstants,
+    goals_mask,
+    room_reward,
+    terminal,
+    update_goals,
+)
+from visrl.vision import encoder as vision
+from visrl.vision.cameras.base import Camera
+from visrl.vision.cameras.factory import KINDS, make_camera
+
+
+class RoomModel:
+    """One step of the room for ``n`` drones: kinematics, camera, encoder, reward, goals.
+
+    All methods are vectorised over drones.
+
+    Parameters
+    ----------
+    task:
+        A :class:`visrl.room.tasks.Task`.
+    camera:
+        An object with ``counts(x, y, h) -> (n, 3, 2)`` (see :func:`visrl.vision.cameras.make_camera`);
+        a :class:`visrl.vision.cameras.Camera` is called through ``counts_trusted``.
+    extended:
+        Whether the option (action 3) exists.
+    reward:
+        ``"vision"`` or ``"flat"`` base penalty.
+    """
+
+    def __init__(self, task, camera, *, extended: bool, reward: str = "vision", constants: RewardConstants = REWARD_CONSTANTS):
+        check_choice("reward", reward, REWARDS)
+        self.task = task
+        self.camera = camera
+        self.extended = bool(extended)
+        self.reward = reward
+        self.constants = constants
+        self.goals = tuple(task.goals)
+        self.all_goals = goals_mask(self.goals)
+        self.corridor = task.name == "corridor"
+        self.thresholds = vision.Thresholds.scaled(camera.width, camera.height)
+        # a camera's trusted path: step() only sees poses the kinematics produced
+        self.trusted_counts = camera.counts_trusted if isinstance(camera, Camera) else camera.counts
+        self.fraction_channels = vision.fraction_channels(task)
+
+    # -- observation --------------------------------------------------------------------
+    def encode(self, counts, visited, hit):
+        """``(state (n, 6), state index)`` of counts (n, 3, 2): :func:`visrl.vision.encoder.encode_counts`."""
+        counts = np.asarray(counts)
+        return vision.encode_counts(counts, counts.sum(axis=1), np.asarray(visited, np.int64), np.asarray(hit), self.thresholds, self.fraction_channels)
+
+    def observe(self, x, y, h, visited, hit):
+        """Camera + encoder at the given (checked) poses: (counts, state (n, 6), state index)."""
+        counts = np.asarray(self.camera.counts(np.asarray(x, float), np.asarray(y, float), np.asarray(h, np.int64)))
+        state, s = self.encode(counts, visited, hit)
+        return counts, state, s
+
+    def _masks(self, blind, extended, option_active=None):
+        """(choice mask, state mask) as :func:`visrl.room.rules.action_masks` / ``state_masks``,
+        from ``blind`` (every column 0) so the columns are scanned once."""
+        state_mask = np.ones((blind.shape[0], 4), dtype=bool)
+        state_mask[:, OPTION] = (self.extended if extended is None else extended) & blind
+        if option_active is None:
+            return state_mask.copy(), state_mask
+        mask = state_mask.copy()
+        mask[option_active] = (False, False, False, True)
+        return mask, state_mask
+
+    def kinematics(self, x, y, h, actions):
+        """Apply the actions (each 0..3): (x2, y2, h2, hit). The option step is a right turn."""
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        h = np.asarray(h, dtype=np.int64)
+        a = np.asarray(actions, dtype=np.int64)
+        # Every drone's forward move is evaluated and kept only for forward actions: a few
+        # whole-batch operations instead of indexing out the movers.
+        x_f, y_f, hit_f = room.forward_trusted(self.task, x, y, h)
+        fwd = a == FORWARD
+        hit = fwd & hit_f
+        moves = fwd & ~hit_f
+        return np.where(moves, x_f, x), np.where(moves, y_f, y), (h + HEADING_TURN[a]) % room.N_HEADINGS, hit
+
+    # -- what a drone model overrides ----------------------------------------------------
+    def advance(self, runs, x, y, h, actions):
+        """Move the drones and take the image the new state is encoded from:
+        ``(x2, y2, h2, hit, counts, extra)``; ``extra`` is a dict of further per-drone outputs
+        (none here). ``runs`` names the drones (slots) for models that keep per-drone state."""
+        x2, y2, h2, hit = self.kinematics(x, y, h, actions)
+        return x2, y2, h2, hit, np.asarray(self.trusted_counts(x2, y2, h2)), {}
+
+    def begin(self, runs, x, y, h):
+        """Put the drones at their episode's start pose and take the first image:
+        ``(x, y, h, counts, extra)`` (the pose as given here)."""
+        return x, y, h, np.asarray(self.camera.counts(np.asarray(x, float), np.asarray(y, float), np.asarray(h, np.int64))), {}
+
+    # -- the step ------------------------------------------------------------------------
+    def step(self, x, y, h, visited, actions, *, runs=None, extended=None, flat=None):
+        """One step for ``n`` drones; returns a dict of arrays (see keys below).
+
+        The poses must be ones :meth:`start` or an earlier step had (the camera skips its
+        pose checks here: the kinematics never leave the flight area).
+        ``extended`` / ``flat`` (bool arrays) override the model's action set and penalty
+        per drone, so a batch can mix several conditions of one task. ``runs``: the drones'
+        slots (for models with per-drone state; ignored here).
+
+        Keys: x, y, h, hit, counts, state (n, 6), s (index), visited, new_goals, reward,
+        terminal, columns (n, 3), option_active, mask (choice mask), state_mask (for the max),
+        plus the ``extra`` outputs of :meth:`advance`.
+        """
+        a = np.asarray(actions, dtype=np.int64)
+        x2, y2, h2, hit, counts, extra = self.advance(runs, x, y, h, a)
+        out = self.observe_step(counts, np.asarray(visited, dtype=np.int64), a, hit, extended=extended, flat=flat)
+        out.update(x=x2, y=y2, h=h2, **extra)
+        return out
+
+    def observe_step(self, counts, visited, a, hit, *, extended=None, flat=None) -> dict:
+        """The step rules after a move: goals, state, reward, terminal, option and masks,
+        from the new image's counts, the goals visited before and the action taken."""
+        totals = counts.sum(axis=1)  # (n, 2): red, blue over the whole image
+        # vision.visited_now
+        red_now, blue_now = totals[:, 0] > self.thresholds.red_visited, totals[:, 1] > self.thresholds.blue_visited
+        visited2, n_new = update_goals(self.goals, visited, red_now, blue_now)
+        state, s = vision.encode_counts(counts, totals, visited2, hit, self.thresholds, self.fraction_channels)
+        columns = state[:, :3]
+        cf = totals / float(self.thresholds.fraction_unit)
+        r = room_reward(
+            self.goals,
+            visited,
+            a == FORWARD,
+            hit,
+            np.logical_or.reduce(columns == 1, axis=1),
+            np.logical_or.reduce(columns == 2, axis=1),
+            cf[:, 0],
+            cf[:, 1],
+            n_new,
+            penalty=self.reward if flat is None else flat,
+            corridor=self.corridor,
+            constants=self.constants,
+        )
+        done = terminal(self.all_goals, visited2)
+        blind = ~np.logical_or.reduce(columns, axis=1)  # every column 0: the option may start or go on
+        option_active = (a == OPTION) & blind & ~done
+        mask, state_mask = self._masks(blind, extended, option_active)
+        return {
+            "hit": hit,
+            "counts": counts,
+            "state": state,
+            "s": s,
+            "visited": visited2,
+            "new_goals": n_new,
+            "reward": r,
+            "terminal": done,
+            "columns": columns,
+            "option_active": option_active,
+            "mask": mask,
+            "state_mask": state_mask,
+        }
+
+    def start(self, x, y, h, *, runs=None, extended=None):
+        """Observation at episode start (nothing visited, no wall hit); keys x, y, h (the
+        pose the drone starts from), counts, state, s, columns, mask, state_mask and the
+        ``extra`` outputs of :meth:`begin`."""
+        x, y, h, counts, extra = self.begin(runs, x, y, h)
+        n = counts.shape[0]
+        state, s = self.encode(counts, np.zeros(n, np.int64), np.zeros(n, np.int64))
+        columns = state[:, :3]
+        mask, state_mask = self._masks(~columns.any(axis=1), extended)
+        return {"x": x, "y": y, "h": h, "counts": counts, "state": state, "s": s, "columns": columns,
+                "mask": mask, "state_mask": state_mask, **extra}
+
+
+def start_pose(task, start: str, rng: np.random.Generator | None):
+    """Start pose of one episode: the task's fixed start, or one random start drawn from ``rng``.
+
+    The training loop calls this per run with the run's env stream, exactly like :meth:`RoomEnv.reset`.
+    """
+    if start == "fixed":
+        x, y, h = task.fixed_start
+        return float(x), float(y), int(h)
+    x, y, h = room.random_starts(task, rng, 1)
+    return float(np.asarray(x).ravel()[0]), float(np.asarray(y).ravel()[0]), int(np.asarray(h).ravel()[0])
+
+
+def make_room_camera(task, camera: str, width: int, height: int, fov_deg: float):
+    """The room camera of kind ``camera`` (one of :data:`visrl.vision.cameras.factory.KINDS`)."""
+    check_choice("camera", camera, KINDS)
+    return make_camera(camera, task, width=width, height=height, fov_deg=fov_deg)
