@@ -1,4 +1,5 @@
 import numpy as np
+import pandas as pd
 import pytest
 
 from visrl.learning.learner import BatchedQLearner
@@ -173,3 +174,29 @@ def test_bad_train_arguments():
         epsilon_schedule(10, every=0)
 
 
+
+
+def test_compiled_loop_equals_python_stepped_model():
+    """The loop with the ray caster compiled in, and the same loop stepping the drones in
+    Python (a camera the kernel does not know, here the ray caster behind a wrapper), give
+    the same episodes, Q-tables and trajectories."""
+    from visrl.vision.cameras.factory import make_camera
+
+    class Wrapped:
+        def __init__(self, task, w, h, fov):
+            self.cam = make_camera("raycast", task, w, h, fov)
+            self.width, self.height, self.fov_deg, self.task = w, h, fov, task
+
+        def counts(self, x, y, h):
+            return self.cam.counts(x, y, h)
+
+    conds = [RoomCondition(task="two_goal", actions=a, start="random", n_episodes=4, epsilon_every=1, max_steps=300) for a in ("primitive", "extended")]
+    kw = dict(return_q=True, snapshot_episodes=(0, 2), record_runs=(0,), record_episodes=(1,), width=160, height=120)
+    fast = train(conds, 3, 5, **kw)
+    slow = train(conds, 3, 5, camera_factory=Wrapped, **kw)
+    pd.testing.assert_frame_equal(fast.frame, slow.frame)
+    pd.testing.assert_frame_equal(fast.trajectories, slow.trajectories)
+    for i in (0, 1):
+        np.testing.assert_array_equal(fast.q[i], slow.q[i])
+        for e in (0, 2):
+            np.testing.assert_array_equal(fast.snapshots[i][e], slow.snapshots[i][e])

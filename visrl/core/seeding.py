@@ -82,6 +82,20 @@ class UniformStreams:
         self._p = 0  # shared position while in lockstep
         self._pos = np.zeros(self.n_runs, dtype=np.int64)
 
+    def per_run(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(buffer (chunk, runs, width), positions (runs,))`` for a caller that draws itself
+        (the compiled room loop): run i's next numbers are ``buffer[pos[i], i]``; advance
+        ``pos[i]`` and call :meth:`refill` when it reaches ``chunk``. Leaves lockstep."""
+        if self._lockstep:
+            self._lockstep = False
+            self._pos[:] = self._p
+        return self._buf, self._pos
+
+    def refill(self, run: int) -> None:
+        """Next ``chunk`` draws of one run (its position back to 0); see :meth:`per_run`."""
+        self._refill(run)
+        self._pos[run] = 0
+
     def _refill(self, run: int) -> None:
         self._buf[:, run, :] = self._rngs[run].random((self._chunk, self.width))
 

@@ -21,6 +21,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
+from numba import njit
 
 from visrl.core.seeding import UniformStreams
 from visrl.core.validation import check_choice, check_int, check_probability
@@ -97,6 +98,11 @@ class BatchedQLearner:
         self._touched_flat = self.touched.reshape(-1)
         self._row_base = self._all * n_states
 
+    @property
+    def uniforms(self) -> UniformStreams:
+        """The runs' agent streams (two uniforms per decision)."""
+        return self._uniforms
+
     # -- acting ---------------------------------------------------------------------------
     def _rows(self, states, runs) -> np.ndarray:
         """Flat row ids ``run * n_states + state`` of the listed runs' states."""
@@ -115,31 +121,26 @@ class BatchedQLearner:
         return self._greedy_rows(self._rows(states, runs), mask)
 
     def select(self, states, epsilon, mask=None, runs=None) -> np.ndarray:
-        """Epsilon-greedy actions for the listed runs (epsilon = probability of greedy).
+        """Epsilon-greedy actions for the listed runs (epsilon = probability of greedy;
+        :func:`select_one` per run).
 
         ``mask`` (k, n_actions) marks the actions available in each run's current state;
         ``None`` means all are available. Every listed run consumes two uniforms.
         """
         runs = None if runs is None else np.asarray(runs, dtype=np.int64)
-        rows = self._rows(states, runs)
-        u = self._uniforms.draw(runs)
-        greedy = self._greedy_rows(rows, mask)
+        rows = np.ascontiguousarray(self._rows(states, runs), dtype=np.int64)
+        k = rows.shape[0]
         if mask is None:
-            random = (u[:, 1] * self.n_actions).astype(np.int64)
-            np.minimum(random, self.n_actions - 1, out=random)
+            mask = np.ones((k, self.n_actions), dtype=bool)
         else:
-            mask = np.asarray(mask, dtype=bool)
-            n_avail = mask.sum(axis=1)
-            if np.any(n_avail == 0):
+            mask = np.ascontiguousarray(mask, dtype=bool)
+            if np.any(~mask.any(axis=1)):
                 raise ValueError("mask must leave at least one available action for every run")
-            # the k-th available action, k uniform over the available ones
-            k = np.minimum((u[:, 1] * n_avail).astype(np.int64), n_avail - 1)
-            random = np.argmax(np.cumsum(mask, axis=1) > k[:, None], axis=1)
-        take_greedy = u[:, 0] < epsilon
-        if self.unseen == "random":
-            take_greedy &= self._touched_flat[rows]
-        self._seen_flat[rows] = True
-        return np.where(take_greedy, greedy, random)
+        u = np.ascontiguousarray(self._uniforms.draw(runs), dtype=np.float64)
+        eps = np.broadcast_to(np.asarray(epsilon, dtype=np.float64), (k,)).copy()
+        out = np.empty(k, dtype=np.int64)
+        _select_batch(self._Qrows, self._touched_flat, self._seen_flat, rows, mask, eps, u, self.unseen == "random", out)
+        return out
 
     # -- learning -------------------------------------------------------------------------
     def update(
@@ -153,7 +154,7 @@ class BatchedQLearner:
         next_actions=None,
         runs=None,
     ) -> np.ndarray:
-        """One TD update per listed run; returns ``|dQ|`` of each.
+        """One TD update per listed run (:func:`update_one` per run); returns ``|dQ|`` of each.
 
         ``terminal`` (bool per run) drops the bootstrap term; a truncated episode (step
         limit) is not terminal. ``next_mask`` restricts the max to the actions available
@@ -162,30 +163,22 @@ class BatchedQLearner:
         terminal runs are ignored; ``None`` is accepted when every run is terminal).
         """
         runs = None if runs is None else np.asarray(runs, dtype=np.int64)
-        rows = self._rows(states, runs)
-        rows2 = self._rows(next_states, runs)
-        terminal = np.asarray(terminal, dtype=bool)
-        if self.method == "q":
-            q_next = self._Qrows[rows2]
-            if next_mask is not None:
-                q_next = np.where(next_mask, q_next, -np.inf)
-            bootstrap = q_next.max(axis=1)
-        elif next_actions is None:
-            if not terminal.all():
-                raise ValueError("next_actions is required when method='sarsa' and a step is not terminal")
-            bootstrap = np.zeros(rows.shape)
-        else:
-            bootstrap = self._Qflat[rows2 * self.n_actions + np.asarray(next_actions, dtype=np.int64)]
-        bootstrap[terminal] = 0.0
+        rows = np.ascontiguousarray(self._rows(states, runs), dtype=np.int64)
+        rows2 = np.ascontiguousarray(self._rows(next_states, runs), dtype=np.int64)
+        k = rows.shape[0]
+        terminal = np.broadcast_to(np.asarray(terminal, dtype=bool), (k,)).copy()
+        sarsa = self.method == "sarsa"
+        if sarsa and next_actions is None and not terminal.all():
+            raise ValueError("next_actions is required when method='sarsa' and a step is not terminal")
+        nxt = np.zeros(k, dtype=np.int64) if next_actions is None else np.broadcast_to(np.asarray(next_actions, dtype=np.int64), (k,)).copy()
+        mask = np.ones((k, self.n_actions), dtype=bool) if next_mask is None else np.ascontiguousarray(next_mask, dtype=bool)
         alpha = self.alpha if runs is None else self.alpha[runs]
         gamma = self.gamma if runs is None else self.gamma[runs]
-        cells = rows * self.n_actions + np.asarray(actions, dtype=np.int64)
-        delta = alpha * (np.asarray(rewards, dtype=np.float64) + gamma * bootstrap - self._Qflat[cells])
-        self._Qflat[cells] += delta
-        self._touched_flat[rows] = True
-        self._seen_flat[rows] = True
-        self._seen_flat[rows2] = True
-        return np.abs(delta)
+        out = np.empty(k)
+        _update_batch(self._Qflat, self._touched_flat, self._seen_flat, rows, rows2, np.ascontiguousarray(actions, dtype=np.int64),
+                      np.broadcast_to(np.asarray(rewards, dtype=np.float64), (k,)).copy(), terminal, mask,
+                      np.ascontiguousarray(alpha, dtype=np.float64), np.ascontiguousarray(gamma, dtype=np.float64), self.n_actions, sarsa, nxt, out)
+        return out
 
     def observe(self, states, runs=None) -> None:
         """Mark states as observed without learning (frozen Q-tables, e.g. validation flights)."""
@@ -204,6 +197,75 @@ class BatchedQLearner:
     def n_states_seen(self) -> np.ndarray:
         """Distinct states observed by each run (rows of the thesis' Q table)."""
         return self.seen.sum(axis=1)
+
+
+@njit(cache=True)
+def select_one(q, row, mask, epsilon, u0, u1, touched):
+    """Epsilon-greedy action of one run in Q-table row ``row`` of ``q`` (rows, actions):
+    greedy (lowest index among ties and among the available actions ``mask``) when
+    ``u0 < epsilon`` and ``touched`` (the unseen-state rule), else the k-th available action
+    with k = floor(u1 * available). The one implementation (the batched learner and the
+    compiled room loop call it)."""
+    n_act = q.shape[1]
+    best = 0
+    best_q = -np.inf
+    n_avail = 0
+    for b in range(n_act):
+        v = q[row, b] if mask[b] else -np.inf
+        if b == 0 or v > best_q:
+            best, best_q = b, v
+        if mask[b]:
+            n_avail += 1
+    if u0 < epsilon and touched:
+        return best
+    k = min(int(u1 * n_avail), n_avail - 1)
+    c = -1
+    for b in range(n_act):
+        if mask[b]:
+            c += 1
+            if c == k:
+                return b
+    return n_act - 1
+
+
+@njit(cache=True)
+def _select_batch(q, touched, seen, rows, mask, eps, u, unseen_random, out):
+    for j in range(rows.shape[0]):
+        r = rows[j]
+        out[j] = select_one(q, r, mask[j], eps[j], u[j, 0], u[j, 1], touched[r] or not unseen_random)
+        seen[r] = True
+
+
+@njit(cache=True)
+def update_one(qflat, touched, seen, row, row2, a, reward, terminal, next_mask, alpha, gamma, n_act, sarsa, next_action):
+    """One TD update: Q(row, a) += alpha (r + gamma * bootstrap - Q(row, a)) with the max over
+    the available actions of ``row2`` (Q-learning) or Q(row2, next_action) (SARSA), no
+    bootstrap on a terminal step; marks the rows touched / seen; returns ``|dQ|``. The one
+    implementation (the batched learner and the compiled room loop call it)."""
+    if terminal:
+        b = 0.0
+    elif sarsa:
+        b = qflat[row2 * n_act + next_action]
+    else:
+        b = -np.inf
+        for c in range(n_act):
+            if next_mask[c]:
+                v = qflat[row2 * n_act + c]
+                if v > b:
+                    b = v
+    cell = row * n_act + a
+    delta = alpha * (reward + gamma * b - qflat[cell])
+    qflat[cell] += delta
+    touched[row] = True
+    seen[row] = True
+    seen[row2] = True
+    return abs(delta)
+
+
+@njit(cache=True)
+def _update_batch(qflat, touched, seen, rows, rows2, actions, rewards, terminal, mask, alpha, gamma, n_act, sarsa, nxt, out):
+    for j in range(rows.shape[0]):
+        out[j] = update_one(qflat, touched, seen, rows[j], rows2[j], actions[j], rewards[j], terminal[j], mask[j], alpha[j], gamma[j], n_act, sarsa, nxt[j])
 
 
 class EpisodeLog:

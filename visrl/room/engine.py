@@ -318,6 +318,10 @@ def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height
     if camera_factory is not None:
         use_cache = False
         cam = camera_factory(task, width, height, fov_deg)
+    elif camera_kind == "raycast":
+        # the compiled loop casts every pose itself: faster than the memo (and as exact)
+        use_cache = False
+        cam = make_room_camera(task, camera_kind, width, height, fov_deg)
     elif use_cache:
         cam = shared_counts_cache(task.name, camera_kind, width, height, fov_deg)
     else:
@@ -345,42 +349,118 @@ def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height
 TABLE_AGENT_STEPS = 13_000_000
 
 
+def _bench_condition(n_episodes: int) -> RoomCondition:
+    """The bench workload: two goals, random starts, extended actions, the first
+    ``n_episodes`` of the 500-episode schedule (epsilon 0.6: the same as the table's start)."""
+    return RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=n_episodes, epsilon_every=50)
+
+
+def _bench_grid() -> list[RoomCondition]:
+    """Table 1's workload: both tasks x fixed/random starts x primitive/extended actions."""
+    return [RoomCondition(task=t, start=s, actions=a) for t in ("one_goal", "two_goal") for s in ("fixed", "random") for a in ("primitive", "extended")]
+
+
+def _train_steps(args) -> int:
+    """Agent steps of one ``train`` call (a process-pool job of :func:`bench`)."""
+    cond, n_runs, seed = args
+    return train(cond, n_runs, seed).agent_steps
+
+
+def _reference_steps_per_s(cond: RoomCondition, n_runs: int) -> float:
+    """:class:`visrl.room.env.RoomEnv` stepped one action at a time with a dict Q-table
+    (epsilon-greedy over the available actions, Q-learning with the state-mask max): the
+    straightforward implementation the compiled loop is compared with."""
+    from visrl.room.env import RoomEnv  # the env module imports gymnasium: only the bench needs it here
+
+    c = cond.resolved()
+    eps = c.epsilons()
+    steps = 0
+    t0 = time.perf_counter()
+    for run in range(n_runs):
+        env = RoomEnv(c.task, c.actions, c.start, max_steps=c.max_steps)
+        rng = np.random.default_rng(run)
+        q: dict[int, np.ndarray] = {}
+        env.reset(seed=run)
+        for e in range(c.n_episodes):
+            _, info = env.reset()
+            done = False
+            while not done:
+                s, m = info["state_index"], info["action_mask"].astype(bool)
+                if info["option_active"]:
+                    a = 3
+                elif s in q and rng.random() < eps[e]:
+                    a = int(np.argmax(np.where(m, q[s][: m.size], -np.inf)))
+                else:
+                    a = int(rng.choice(np.flatnonzero(m)))
+                _, r, term, trunc, info = env.step(a)
+                s2 = info["state_index"]
+                row = q.setdefault(s, np.zeros(4))
+                nxt = q.get(s2, np.zeros(4))[: env.n_actions]
+                boot = 0.0 if term else float(np.max(np.where(env.state_mask, nxt, -np.inf)))
+                row[a] += c.alpha * (r + c.gamma * boot - row[a])
+                steps += 1
+                done = term or trunc
+        env.close()
+    return steps / (time.perf_counter() - t0)
+
+
 def bench(quick: bool) -> dict[str, float]:
     """Room training throughput for ``python -m visrl.bench`` (keys ``room.*``).
 
     ``room.agent_steps_per_s``: two goals, random starts, extended actions, 50 runs, ray-cast
-    camera at 800 x 600, the first episodes of the SPEC schedule (quick: 5, full: 30);
+    camera at 800 x 600, the first episodes of the thesis schedule (quick: 5, full: 30);
     ``room.agent_steps_per_cpu_s`` the same per CPU second of this process (the machines
-    are shared: wall-clock rates drop when other jobs run); ``room.camera_cache_hit_rate``;
+    are shared: wall-clock rates drop when other jobs run); ``room.compile_seconds``: the
+    first (tiny) training of the process, which compiles the loop or loads it from numba's
+    disk cache, kept out of every rate; ``room.reference_steps_per_s``: the same condition
+    stepped through :class:`visrl.room.env.RoomEnv` with a dict Q-table (a few runs and
+    episodes), and ``room.ratio`` = compiled / reference; ``room.two_core_speedup``: the 50
+    runs as two 25-run jobs in a 2-process pool against one process;
     ``room.table_seconds_estimate`` / ``room.table_cpu_seconds_estimate``: the 02 table's
     ~13M agent steps at those rates. Full mode also trains the whole table (8 conditions x
     50 runs, both tasks) and reports ``room.table_seconds_measured``,
-    ``room.table_cpu_seconds_measured`` and ``room.table_agent_steps``.
+    ``room.table_cpu_seconds_measured``, ``room.table_agent_steps``,
+    ``room.table_agent_steps_per_s`` and ``room.table_peak_rss_mb`` (peak resident memory
+    of the bench process, which trains the table last).
     """
+    import resource  # the bench only: POSIX peak-memory counter
+    from concurrent.futures import ProcessPoolExecutor  # the bench only
+
+    t0 = time.perf_counter()
+    train(_bench_condition(1), 1, 0)  # compile or load the loop kernel
+    out = {"room.compile_seconds": time.perf_counter() - t0}
     n_ep = 5 if quick else 30
-    cond = RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=500)
-    # the first n_ep episodes of the 500-episode schedule (epsilon 0.6): same as the table's start
-    cond = RoomCondition(**{**asdict(cond), "n_episodes": n_ep, "epsilon_every": 50})
+    cond = _bench_condition(n_ep)
     clear_counts_caches()  # a cold memo, as in a fresh process
     cpu0 = time.process_time()
     res = train(cond, 50, 0)
     cpu = time.process_time() - cpu0
-    out = {
+    out.update({
         "room.agent_steps_per_s": res.agent_steps / res.seconds,
         # CPU seconds of this process: what the rate would be on an idle core (the machines are shared)
         "room.agent_steps_per_cpu_s": res.agent_steps / cpu,
         "room.bench_agent_steps": float(res.agent_steps),
-        "room.camera_cache_hit_rate": 1.0 - res.camera_calls / max(res.agent_steps, 1),
-    }
+    })
+    out["room.reference_steps_per_s"] = _reference_steps_per_s(_bench_condition(2 if quick else 5), 1 if quick else 2)
+    out["room.ratio"] = out["room.agent_steps_per_s"] / out["room.reference_steps_per_s"]
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        list(pool.map(_train_steps, [(_bench_condition(1), 1, 0)] * 2))  # start both workers, load the kernel
+        t1 = time.perf_counter()
+        one = train(cond, 50, 0).agent_steps
+        serial = time.perf_counter() - t1
+        t1 = time.perf_counter()
+        two = sum(pool.map(_train_steps, [(cond, 25, 0), (cond, 25, 1)]))
+        parallel = time.perf_counter() - t1
+    out["room.two_core_speedup"] = (two / parallel) / (one / serial)
     out["room.table_seconds_estimate"] = TABLE_AGENT_STEPS / out["room.agent_steps_per_s"]
     out["room.table_cpu_seconds_estimate"] = TABLE_AGENT_STEPS / out["room.agent_steps_per_cpu_s"]
     if not quick:
-        grid = [RoomCondition(task=t, start=s, actions=a) for t in ("one_goal", "two_goal") for s in ("fixed", "random") for a in ("primitive", "extended")]
         clear_counts_caches()
         t0, cpu0 = time.perf_counter(), time.process_time()
-        table = train(grid, 50, 0)
+        table = train(_bench_grid(), 50, 0)
         out["room.table_seconds_measured"] = time.perf_counter() - t0
         out["room.table_cpu_seconds_measured"] = time.process_time() - cpu0
         out["room.table_agent_steps"] = float(table.agent_steps)
         out["room.table_agent_steps_per_s"] = table.agent_steps / out["room.table_seconds_measured"]
+        out["room.table_peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return out

@@ -42,12 +42,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+
 import numpy as np
+from numba import njit
 
 from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
-from visrl.learning.learner import BatchedQLearner, EpisodeLog
-from visrl.room.model import start_pose
-from visrl.room.rules import OPTION
+from visrl.learning.learner import BatchedQLearner, EpisodeLog, select_one, update_one
+from visrl.room import tasks as room
+from visrl.room.model import RoomModel, start_pose
+from visrl.room.rules import OPTION, move_one, observe_one, start_one
+from visrl.vision.cameras.raycast import RaycastCamera, raycast_one
 from visrl.vision.encoder import N_STATES
 
 TRAJECTORY_COLUMNS = ("condition", "run", "episode", "step", "x", "y", "heading", "action", "reward", "state", "goals_visited")
@@ -125,8 +129,13 @@ def run_episodes(
     ``learn=False`` keeps them frozen. ``snapshot_episodes``: Q-tables after that many
     completed episodes; ``record_runs`` x ``record_episodes``: steps recorded in
     ``result.trajectories``.
+
+    The loop itself is :func:`_loop_kernel` (compiled). With a plain :class:`RoomModel` on the
+    ray-cast camera it runs whole trainings without leaving compiled code; any other model or
+    camera is the pluggable part: the kernel returns at each step (and episode start) for
+    ``model.advance`` / ``model.begin`` to move the drones and take the images in Python,
+    then goes on with the same rules, learner update and bookkeeping.
     """
-    hooks = LoopHooks() if hooks is None else hooks
     n_c = len(conditions)
     ids = list(range(n_c)) if condition_ids is None else list(condition_ids)
     R = n_c * n_runs
@@ -143,102 +152,322 @@ def run_episodes(
     )
     if q_init is not None:
         learner.load(q_init)
-    n_ep = per_slot([c.n_episodes for c in conditions])
+    n_ep = per_slot([c.n_episodes for c in conditions]).astype(np.int64)
     max_ep = int(n_ep.max())
     log = EpisodeLog(R, max_ep)
     eps_table = np.ones((R, max_ep))
     for ci, c in enumerate(conditions):
         eps_table[ci * n_runs:(ci + 1) * n_runs, : c.n_episodes] = c.epsilons()
-    extended = per_slot([c.actions == "extended" for c in conditions])
-    flat = per_slot([c.reward == "flat" for c in conditions])
-    max_steps = per_slot([c.max_steps for c in conditions])
-    starts = [conditions[slot_cond[i]].start for i in range(R)]
+    extended = per_slot([c.actions == "extended" for c in conditions]).astype(np.bool_)
+    flat = per_slot([c.reward == "flat" for c in conditions]).astype(np.bool_)
+    max_steps = per_slot([c.max_steps for c in conditions]).astype(np.int64)
     task = model.task
-    rec = np.zeros((R, max_ep + 1), dtype=bool)
+    # every episode's start pose, drawn in order from the slot's env stream (the env stream
+    # draws nothing else, so drawing them ahead gives the same poses)
+    start_xyh = np.zeros((R, max_ep, 3))
+    for i in range(R):
+        mode = conditions[slot_cond[i]].start
+        for e in range(int(n_ep[i])):
+            start_xyh[i, e] = start_pose(task, mode, env_rngs[i])
+    rec = np.zeros((R, max_ep + 1), dtype=np.bool_)
     if len(record_runs) and len(record_episodes):
         rr = np.asarray(record_runs, dtype=np.int64)
         ee = np.asarray([e for e in record_episodes if e <= max_ep], dtype=np.int64)
         for ci in range(n_c):
             rec[np.ix_(ci * n_runs + rr, ee)] = True
+    snap_eps = np.array(sorted(set(int(e) for e in snapshot_episodes)), dtype=np.int64)
+    snaps = np.zeros((snap_eps.size, R * N_STATES, 4)) if snap_eps.size else np.zeros((0, 1, 4))
+    if snap_eps.size and snap_eps[0] == 0:
+        snaps[0] = learner.Q.reshape(R * N_STATES, 4)
     result = LoopResult(learner=learner, log=log)
-    snaps = {int(e): np.zeros((R, N_STATES, 4)) for e in sorted(set(int(e) for e in snapshot_episodes))}
-    result.snapshots = snaps
-    traj = result.trajectories
 
-    # per-slot episode state
-    x = np.zeros(R)
-    y = np.zeros(R)
-    h = np.zeros(R, dtype=np.int64)
-    visited = np.zeros(R, dtype=np.int64)
-    s = np.zeros(R, dtype=np.int64)
-    mask = np.zeros((R, 4), dtype=bool)
-    option_active = np.zeros(R, dtype=bool)
-    ep = np.zeros(R, dtype=np.int64)
-    steps = np.zeros(R, dtype=np.int64)
-    done = np.zeros(R, dtype=bool)
-
-    def take_snapshots(slots):
-        for i in slots:
-            q = snaps.get(int(ep[i]))
-            if q is not None:
-                q[i] = learner.Q[i]
-
-    def reset(slots):
-        """Start the next episode of the listed slots (or mark them done)."""
-        slots = np.asarray(slots, dtype=np.int64)
-        done[slots[ep[slots] >= n_ep[slots]]] = True
-        slots = slots[ep[slots] < n_ep[slots]]
-        if slots.size == 0:
-            return
-        poses = [start_pose(task, starts[i], env_rngs[i]) for i in slots]
-        xs, ys, hs = (np.array(v) for v in zip(*poses))
-        out = model.start(xs, ys, hs.astype(np.int64), runs=slots, extended=extended[slots])
-        x[slots], y[slots], h[slots] = out["x"], out["y"], out["h"]
-        s[slots] = out["s"]
-        mask[slots] = out["mask"]
-        visited[slots] = 0
-        option_active[slots] = False
-        steps[slots] = 0
-        for i in slots[rec[slots, ep[slots]]]:
-            traj.append((ids[slot_cond[i]], slot_run[i], ep[i], 0, x[i], y[i], h[i], -1, 0.0, s[i], 0))
-        hooks.on_start(slots, ep[slots], out)
-
-    take_snapshots(np.arange(R))
-    reset(np.arange(R))
-    all_slots = np.arange(R)
-    while not done.all():
-        runs = all_slots[~done]
-        forced = option_active[runs]
-        a = np.full(runs.shape, OPTION, dtype=np.int64)
-        choose = runs[~forced]
-        if choose.size:
-            a[~forced] = learner.select(s[choose], eps_table[choose, ep[choose]], mask[choose], runs=choose)
-        out = model.step(x[runs], y[runs], h[runs], visited[runs], a, runs=runs, extended=extended[runs], flat=flat[runs])
-        if learn:
-            dq = learner.update(s[runs], a, out["reward"], out["s"], out["terminal"], next_mask=out["state_mask"], runs=runs)
-        else:
-            dq = np.zeros(runs.size)
-            learner.observe(out["s"], runs)
-        log.add_step(runs, out["reward"], dq)
-        rc = rec[runs, ep[runs]]
-        for j in np.flatnonzero(rc):
-            i = runs[j]
-            traj.append((ids[slot_cond[i]], slot_run[i], ep[i], steps[i] + 1, out["x"][j], out["y"][j], out["h"][j], a[j], out["reward"][j], out["s"][j], out["visited"][j]))
-        hooks.on_step(runs, ep[runs], steps[runs], a, s[runs], out)
-        x[runs], y[runs], h[runs] = out["x"], out["y"], out["h"]
-        visited[runs] = out["visited"]
-        s[runs] = out["s"]
-        mask[runs] = out["mask"]
-        option_active[runs] = out["option_active"]
-        steps[runs] += 1
-        result.agent_steps += runs.size
-        term = out["terminal"]
-        ended = term | (steps[runs] >= max_steps[runs])
-        if ended.any():
-            er = runs[ended]
-            log.end_episode(er, term[ended], learner.n_states_seen()[er])
-            hooks.on_end(er, ep[er], steps[er], term[ended])
-            ep[er] += 1
-            take_snapshots(er)
-            reset(er)
+    internal = type(model) is RoomModel and isinstance(model.camera, RaycastCamera)
+    tables = model.camera.tables if internal else _NO_TABLES
+    buf, upos = learner.uniforms.per_run()
+    st = _State(R)
+    ctl = st.ctl
+    ctl[_C_PHASE] = _P_RESET
+    ctl[_C_NENDED] = R
+    st.ended[:] = np.arange(R)
+    ctl[_C_LEARN] = int(bool(learn))
+    ctl[_C_HOOKS] = int(hooks is not None)
+    ctl[_C_INTERNAL] = int(internal)
+    hooks = LoopHooks() if hooks is None else hooks
+    extra: dict = {}
+    traj_rows = result.trajectories
+    args = (
+        ctl, st.x, st.y, st.h, st.visited, st.s, st.mask, st.option_active, st.ep, st.steps, st.done,
+        n_ep, max_steps, extended, flat, eps_table, start_xyh, rec,
+        learner.Q.reshape(R * N_STATES, 4), learner.Q.reshape(-1), learner.touched.reshape(-1), learner.seen.reshape(-1),
+        learner.alpha, learner.gamma, buf, upos,
+        log.steps, log.sum_abs_dq, log.returns, log.n_states, log.success, st.cur_dq, st.cur_ret,
+        snap_eps, snaps, st.traj,
+        st.runs, st.a, st.x2, st.y2, st.h2, st.hit, st.counts, st.reward, st.s_prev, st.state, st.ended,
+        model.all_goals, model.corridor, model.rule_thresholds, model.rule_channels, model.rule_constants,
+        task.area, room.direction_table(), room.LOOK_AHEAD, room.STEP, tables,
+    )
+    kernel = compiled_loop()
+    while True:
+        event = kernel(*args)
+        if event == _E_DONE:
+            break
+        n = int(ctl[_C_NRUNS])
+        if event == _E_REFILL:
+            learner.uniforms.refill(int(ctl[_C_ARG]))
+        elif event == _E_PHYSICS:
+            runs = st.runs[:n].copy()
+            x2, y2, h2, hit, counts, extra = model.advance(runs, st.x[runs], st.y[runs], st.h[runs], st.a[:n].copy())
+            st.x2[:n], st.y2[:n], st.h2[:n], st.hit[:n], st.counts[:n] = x2, y2, h2, hit, counts
+            ctl[_C_PHASE] = _P_RULES
+        elif event == _E_STEP_HOOK:
+            runs = st.runs[:n].copy()
+            out = {"x": st.x2[:n].copy(), "y": st.y2[:n].copy(), "h": st.h2[:n].copy(), "reward": st.reward[:n].copy(),
+                   "s": st.s[runs], "visited": st.visited[runs], **extra}
+            hooks.on_step(runs, st.ep[runs], st.steps[runs] - 1, st.a[:n].copy(), st.s_prev[:n].copy(), out)
+        elif event == _E_END_HOOK:
+            k = int(ctl[_C_NENDED])
+            er = st.ended[:k].copy()
+            hooks.on_end(er, st.ep[er], st.steps[er], log.success[er, st.ep[er]])
+        elif event == _E_START:
+            k = int(ctl[_C_NENDED])
+            slots = st.ended[:k].copy()
+            xs, ys, hs = st.x2[:k].copy(), st.y2[:k].copy(), st.h2[:k].copy()
+            out = model.start(xs, ys, hs, runs=slots, extended=extended[slots])
+            st.x2[:k], st.y2[:k], st.h2[:k], st.counts[:k] = out["x"], out["y"], out["h"], out["counts"]
+            ctl[_C_PHASE] = _P_START_RULES
+            start_out = out
+        elif event == _E_START_HOOK:
+            k = int(ctl[_C_NENDED])
+            slots = st.ended[:k].copy()
+            out = start_out if not internal else {"x": st.x[slots], "y": st.y[slots], "h": st.h[slots], "s": st.s[slots]}
+            hooks.on_start(slots, st.ep[slots], out)
+        elif event == _E_FLUSH:
+            _flush(st, ctl, ids, slot_cond, slot_run, traj_rows)
+        else:  # pragma: no cover - a kernel bug
+            raise RuntimeError(f"room loop kernel returned unknown event {event}")
+    _flush(st, ctl, ids, slot_cond, slot_run, traj_rows)
+    # the learner's own counters follow the loop's
+    log.episode[:] = np.minimum(st.ep, n_ep)
+    result.snapshots = {int(e): snaps[j].reshape(R, N_STATES, 4) for j, e in enumerate(snap_eps)}
+    result.agent_steps = int(ctl[_C_AGENT_STEPS])
     return result
+
+
+def _flush(st, ctl, ids, slot_cond, slot_run, rows):
+    k = int(ctl[_C_TPOS])
+    for row in st.traj[:k]:
+        i = int(row[0])
+        rows.append((ids[slot_cond[i]], int(slot_run[i]), int(row[1]), int(row[2]), float(row[3]), float(row[4]), int(row[5]),
+                     int(row[6]), float(row[7]), int(row[8]), int(row[9])))
+    ctl[_C_TPOS] = 0
+
+
+_NO_TABLES = RaycastCamera("one_goal", 3, 2).tables  # placeholder of the right types for models stepped in Python
+
+# control slots, phases and events of the kernel
+_C_PHASE, _C_NRUNS, _C_ARG, _C_NENDED, _C_TPOS, _C_AGENT_STEPS, _C_LEARN, _C_HOOKS, _C_INTERNAL = range(9)
+_P_SELECT, _P_PHYSICS, _P_RULES, _P_END, _P_END2, _P_RESET, _P_START_RULES = range(7)
+_E_DONE, _E_REFILL, _E_PHYSICS, _E_STEP_HOOK, _E_END_HOOK, _E_START, _E_START_HOOK, _E_FLUSH = range(8)
+_TRAJ_CAP = 4096
+
+
+class _State:
+    """The kernel's per-slot episode state and per-step scratch arrays."""
+
+    def __init__(self, R: int):
+        self.ctl = np.zeros(16, dtype=np.int64)
+        self.x, self.y = np.zeros(R), np.zeros(R)
+        self.h = np.zeros(R, dtype=np.int64)
+        self.visited = np.zeros(R, dtype=np.int64)
+        self.s = np.zeros(R, dtype=np.int64)
+        self.mask = np.zeros((R, 4), dtype=np.bool_)
+        self.option_active = np.zeros(R, dtype=np.bool_)
+        self.ep = np.zeros(R, dtype=np.int64)
+        self.steps = np.zeros(R, dtype=np.int64)
+        self.done = np.zeros(R, dtype=np.bool_)
+        self.cur_dq, self.cur_ret = np.zeros(R), np.zeros(R)
+        self.traj = np.zeros((_TRAJ_CAP, 10))
+        self.runs = np.zeros(R, dtype=np.int64)
+        self.a = np.zeros(R, dtype=np.int64)
+        self.x2, self.y2 = np.zeros(R), np.zeros(R)
+        self.h2 = np.zeros(R, dtype=np.int64)
+        self.hit = np.zeros(R, dtype=np.bool_)
+        self.counts = np.zeros((R, 3, 2), dtype=np.int64)
+        self.reward = np.zeros(R)
+        self.s_prev = np.zeros(R, dtype=np.int64)
+        self.state = np.zeros((R, 6), dtype=np.int64)
+        self.ended = np.zeros(R, dtype=np.int64)
+
+
+@njit(cache=True)
+def _loop_kernel(ctl, x, y, h, visited, s, mask, option_active, ep, steps, done,
+                 n_ep, max_steps, extended, flat, eps_table, start_xyh, rec,
+                 q_rows, q_flat, touched, seen, alpha, gamma, ubuf, upos,
+                 log_steps, log_dq, log_ret, log_nstates, log_success, cur_dq, cur_ret,
+                 snap_eps, snaps, traj,
+                 runs, a, x2, y2, h2, hit, counts, reward, s_prev, state, ended,
+                 goal_bits, corridor, thresholds, channels, k_reward, area, directions, look, step, tables):
+    """The one room episode loop (see :func:`run_episodes`), as a resumable state machine:
+    it returns an event whenever Python must act (refill a run's uniforms, step the drones of
+    a model stepped in Python, call the hooks, take the recorded steps) and resumes from
+    ``ctl[_C_PHASE]``."""
+    R = x.shape[0]
+    n_states = q_rows.shape[0] // R
+    chunk = ubuf.shape[0]
+    learn = ctl[_C_LEARN] != 0
+    with_hooks = ctl[_C_HOOKS] != 0
+    internal = ctl[_C_INTERNAL] != 0
+    scratch_mask = np.zeros(4, dtype=np.bool_)
+    h_sin, h_cos = tables[11], tables[12]  # the ray caster's heading tables
+    while True:
+        phase = ctl[_C_PHASE]
+        if phase == _P_SELECT:
+            n = 0
+            for i in range(R):
+                if not done[i]:
+                    runs[n] = i
+                    n += 1
+            if n == 0:
+                return _E_DONE
+            ctl[_C_NRUNS] = n
+            for j in range(n):
+                i = runs[j]
+                if not option_active[i] and upos[i] >= chunk:
+                    ctl[_C_ARG] = i
+                    return _E_REFILL
+            for j in range(n):
+                i = runs[j]
+                s_prev[j] = s[i]
+                if option_active[i]:
+                    a[j] = OPTION  # the running option: no Q-table, no random numbers
+                else:
+                    p = upos[i]
+                    row = i * n_states + s[i]
+                    a[j] = select_one(q_rows, row, mask[i], eps_table[i, ep[i]], ubuf[p, i, 0], ubuf[p, i, 1], touched[row])
+                    seen[row] = True
+                    upos[i] = p + 1
+            ctl[_C_PHASE] = _P_PHYSICS
+        elif phase == _P_PHYSICS:
+            n = ctl[_C_NRUNS]
+            if not internal:
+                return _E_PHYSICS
+            for j in range(n):
+                i = runs[j]
+                x2[j], y2[j], h2[j], hit[j] = move_one(area, directions, x[i], y[i], h[i], a[j], look, step)
+                for t in range(3):
+                    counts[j, t, 0] = 0
+                    counts[j, t, 1] = 0
+                raycast_one(x2[j], y2[j], h_sin[h2[j]], h_cos[h2[j]], tables, counts[j])
+            ctl[_C_PHASE] = _P_RULES
+        elif phase == _P_RULES:
+            n = ctl[_C_NRUNS]
+            if ctl[_C_TPOS] + n > traj.shape[0]:
+                return _E_FLUSH
+            n_ended = 0
+            for j in range(n):
+                i = runs[j]
+                g2, _new, s2, r, term, opt = observe_one(counts[j], goal_bits, visited[i], a[j], hit[j], extended[i], flat[i],
+                                                        corridor, thresholds, channels, k_reward, state[j], scratch_mask, mask[i])
+                # mask[i] now holds the state mask (the max over s'); the choice mask follows
+                row = i * n_states + s[i]
+                row2 = i * n_states + s2
+                if learn:
+                    dq = update_one(q_flat, touched, seen, row, row2, a[j], r, term, mask[i], alpha[i], gamma[i], 4, False, 0)
+                else:
+                    dq = 0.0
+                    seen[row2] = True
+                for b in range(4):
+                    mask[i, b] = scratch_mask[b]
+                cur_ret[i] += r
+                cur_dq[i] += dq
+                reward[j] = r
+                if rec[i, ep[i]]:
+                    tp = ctl[_C_TPOS]
+                    traj[tp, 0], traj[tp, 1], traj[tp, 2], traj[tp, 3], traj[tp, 4] = i, ep[i], steps[i] + 1, x2[j], y2[j]
+                    traj[tp, 5], traj[tp, 6], traj[tp, 7], traj[tp, 8], traj[tp, 9] = h2[j], a[j], r, s2, g2
+                    ctl[_C_TPOS] = tp + 1
+                x[i], y[i], h[i] = x2[j], y2[j], h2[j]
+                visited[i] = g2
+                s[i] = s2
+                option_active[i] = opt
+                steps[i] += 1
+                if term or steps[i] >= max_steps[i]:
+                    e = ep[i]
+                    log_steps[i, e] = steps[i]
+                    log_dq[i, e] = cur_dq[i]
+                    log_ret[i, e] = cur_ret[i]
+                    m = 0
+                    for q in range(i * n_states, (i + 1) * n_states):
+                        m += seen[q]
+                    log_nstates[i, e] = m
+                    log_success[i, e] = term
+                    cur_dq[i] = 0.0
+                    cur_ret[i] = 0.0
+                    ended[n_ended] = i
+                    n_ended += 1
+            ctl[_C_AGENT_STEPS] += n
+            ctl[_C_NENDED] = n_ended
+            ctl[_C_PHASE] = _P_END
+            if with_hooks:
+                return _E_STEP_HOOK
+        elif phase == _P_END:
+            ctl[_C_PHASE] = _P_END2
+            if with_hooks and ctl[_C_NENDED] > 0:
+                return _E_END_HOOK
+        elif phase == _P_END2:
+            for jj in range(ctl[_C_NENDED]):
+                i = ended[jj]
+                ep[i] += 1
+                for k in range(snap_eps.shape[0]):
+                    if snap_eps[k] == ep[i]:
+                        for q in range(i * n_states, (i + 1) * n_states):
+                            for b in range(4):
+                                snaps[k, q, b] = q_rows[q, b]
+            ctl[_C_PHASE] = _P_RESET
+        elif phase == _P_RESET:
+            # the ended slots with episodes left start their next one; the others are done
+            k = 0
+            for jj in range(ctl[_C_NENDED]):
+                i = ended[jj]
+                if ep[i] >= n_ep[i]:
+                    done[i] = True
+                else:
+                    ended[k] = i
+                    x2[k] = start_xyh[i, ep[i], 0]
+                    y2[k] = start_xyh[i, ep[i], 1]
+                    h2[k] = int(start_xyh[i, ep[i], 2])
+                    k += 1
+            ctl[_C_NENDED] = k
+            ctl[_C_PHASE] = _P_START_RULES
+            if k > 0 and not internal:
+                return _E_START
+            if internal:
+                for jj in range(k):
+                    for t in range(3):
+                        counts[jj, t, 0] = 0
+                        counts[jj, t, 1] = 0
+                    raycast_one(x2[jj], y2[jj], h_sin[h2[jj]], h_cos[h2[jj]], tables, counts[jj])
+        elif phase == _P_START_RULES:
+            k = ctl[_C_NENDED]
+            if ctl[_C_TPOS] + k > traj.shape[0]:
+                return _E_FLUSH
+            for jj in range(k):
+                i = ended[jj]
+                x[i], y[i], h[i] = x2[jj], y2[jj], h2[jj]
+                s[i] = start_one(counts[jj], extended[i], thresholds, channels, state[jj], mask[i], scratch_mask)
+                visited[i] = 0
+                option_active[i] = False
+                steps[i] = 0
+                if rec[i, ep[i]]:
+                    tp = ctl[_C_TPOS]
+                    traj[tp, 0], traj[tp, 1], traj[tp, 2], traj[tp, 3], traj[tp, 4] = i, ep[i], 0, x[i], y[i]
+                    traj[tp, 5], traj[tp, 6], traj[tp, 7], traj[tp, 8], traj[tp, 9] = h[i], -1, 0.0, s[i], 0
+                    ctl[_C_TPOS] = tp + 1
+            ctl[_C_PHASE] = _P_SELECT
+            if with_hooks and k > 0:
+                return _E_START_HOOK
+
+
+def compiled_loop():
+    """The compiled loop kernel (numba compiles it on first use, or loads it from its disk cache)."""
+    return _loop_kernel

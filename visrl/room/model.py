@@ -15,16 +15,14 @@ import numpy as np
 from visrl.core.validation import check_choice
 from visrl.room import tasks as room
 from visrl.room.rules import (
-    FORWARD,
-    HEADING_TURN,
-    OPTION,
     REWARD_CONSTANTS,
     REWARDS,
     RewardConstants,
+    constants_array,
     goals_mask,
-    room_reward,
-    terminal,
-    update_goals,
+    move_batch,
+    observe_batch,
+    start_batch,
 )
 from visrl.vision import encoder as vision
 from visrl.vision.cameras.base import Camera
@@ -63,6 +61,11 @@ class RoomModel:
         # a camera's trusted path: step() only sees poses the kinematics produced
         self.trusted_counts = camera.counts_trusted if isinstance(camera, Camera) else camera.counts
         self.fraction_channels = vision.fraction_channels(task)
+        th = self.thresholds
+        #: what the compiled rules read: thresholds, counted channels (red, blue), reward constants
+        self.rule_thresholds = np.array([th.min_pixels, th.fraction_unit, th.red_visited, th.blue_visited], dtype=np.float64)
+        self.rule_channels = np.array([0 in self.fraction_channels, 1 in self.fraction_channels], dtype=np.bool_)
+        self.rule_constants = constants_array(constants)
 
     # -- observation --------------------------------------------------------------------
     def encode(self, counts, visited, hit):
@@ -76,30 +79,16 @@ class RoomModel:
         state, s = self.encode(counts, visited, hit)
         return counts, state, s
 
-    def _masks(self, blind, extended, option_active=None):
-        """(choice mask, state mask) as :func:`visrl.room.rules.action_masks` / ``state_masks``,
-        from ``blind`` (every column 0) so the columns are scanned once."""
-        state_mask = np.ones((blind.shape[0], 4), dtype=bool)
-        state_mask[:, OPTION] = (self.extended if extended is None else extended) & blind
-        if option_active is None:
-            return state_mask.copy(), state_mask
-        mask = state_mask.copy()
-        mask[option_active] = (False, False, False, True)
-        return mask, state_mask
-
     def kinematics(self, x, y, h, actions):
-        """Apply the actions (each 0..3): (x2, y2, h2, hit). The option step is a right turn."""
-        x = np.asarray(x, dtype=np.float64)
-        y = np.asarray(y, dtype=np.float64)
-        h = np.asarray(h, dtype=np.int64)
-        a = np.asarray(actions, dtype=np.int64)
-        # Every drone's forward move is evaluated and kept only for forward actions: a few
-        # whole-batch operations instead of indexing out the movers.
-        x_f, y_f, hit_f = room.forward_trusted(self.task, x, y, h)
-        fwd = a == FORWARD
-        hit = fwd & hit_f
-        moves = fwd & ~hit_f
-        return np.where(moves, x_f, x), np.where(moves, y_f, y), (h + HEADING_TURN[a]) % room.N_HEADINGS, hit
+        """Apply the actions (each 0..3): (x2, y2, h2, hit). The option step is a right turn
+        (:func:`visrl.room.rules.move_one` per drone)."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        y = np.ascontiguousarray(y, dtype=np.float64)
+        h = np.ascontiguousarray(h, dtype=np.int64)
+        a = np.ascontiguousarray(actions, dtype=np.int64)
+        x2, y2, h2, hit = np.empty(x.shape), np.empty(x.shape), np.empty(x.shape, dtype=np.int64), np.empty(x.shape, dtype=bool)
+        move_batch(self.task.area, room.direction_table(), x, y, h, a, room.LOOK_AHEAD, room.STEP, x2, y2, h2, hit)
+        return x2, y2, h2, hit
 
     # -- what a drone model overrides ----------------------------------------------------
     def advance(self, runs, x, y, h, actions):
@@ -134,44 +123,33 @@ class RoomModel:
         out.update(x=x2, y=y2, h=h2, **extra)
         return out
 
+    def _per_drone(self, value, default, n):
+        return np.broadcast_to(np.asarray(default if value is None else value, dtype=bool), (n,)).copy()
+
     def observe_step(self, counts, visited, a, hit, *, extended=None, flat=None) -> dict:
-        """The step rules after a move: goals, state, reward, terminal, option and masks,
-        from the new image's counts, the goals visited before and the action taken."""
-        totals = counts.sum(axis=1)  # (n, 2): red, blue over the whole image
-        # vision.visited_now
-        red_now, blue_now = totals[:, 0] > self.thresholds.red_visited, totals[:, 1] > self.thresholds.blue_visited
-        visited2, n_new = update_goals(self.goals, visited, red_now, blue_now)
-        state, s = vision.encode_counts(counts, totals, visited2, hit, self.thresholds, self.fraction_channels)
-        columns = state[:, :3]
-        cf = totals / float(self.thresholds.fraction_unit)
-        r = room_reward(
-            self.goals,
-            visited,
-            a == FORWARD,
-            hit,
-            np.logical_or.reduce(columns == 1, axis=1),
-            np.logical_or.reduce(columns == 2, axis=1),
-            cf[:, 0],
-            cf[:, 1],
-            n_new,
-            penalty=self.reward if flat is None else flat,
-            corridor=self.corridor,
-            constants=self.constants,
-        )
-        done = terminal(self.all_goals, visited2)
-        blind = ~np.logical_or.reduce(columns, axis=1)  # every column 0: the option may start or go on
-        option_active = (a == OPTION) & blind & ~done
-        mask, state_mask = self._masks(blind, extended, option_active)
+        """The step rules after a move (:func:`visrl.room.rules.observe_one` per drone): goals,
+        state, reward, terminal, option and masks, from the new image's counts, the goals
+        visited before and the action taken."""
+        counts = np.ascontiguousarray(counts, dtype=np.int64)
+        n = counts.shape[0]
+        state = np.empty((n, 6), dtype=np.int64)
+        mask, state_mask = np.empty((n, 4), dtype=bool), np.empty((n, 4), dtype=bool)
+        visited2, n_new, s = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+        reward, done, option_active = np.empty(n), np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+        observe_batch(counts, self.all_goals, np.ascontiguousarray(visited, dtype=np.int64), np.ascontiguousarray(a, dtype=np.int64),
+                      np.ascontiguousarray(hit, dtype=bool), self._per_drone(extended, self.extended, n),
+                      self._per_drone(flat, self.reward == "flat", n), self.corridor, self.rule_thresholds, self.rule_channels,
+                      self.rule_constants, state, mask, state_mask, visited2, n_new, s, reward, done, option_active)
         return {
-            "hit": hit,
+            "hit": np.asarray(hit, dtype=bool),
             "counts": counts,
             "state": state,
             "s": s,
             "visited": visited2,
             "new_goals": n_new,
-            "reward": r,
+            "reward": reward,
             "terminal": done,
-            "columns": columns,
+            "columns": state[:, :3],
             "option_active": option_active,
             "mask": mask,
             "state_mask": state_mask,
@@ -182,11 +160,12 @@ class RoomModel:
         pose the drone starts from), counts, state, s, columns, mask, state_mask and the
         ``extra`` outputs of :meth:`begin`."""
         x, y, h, counts, extra = self.begin(runs, x, y, h)
+        counts = np.ascontiguousarray(counts, dtype=np.int64)
         n = counts.shape[0]
-        state, s = self.encode(counts, np.zeros(n, np.int64), np.zeros(n, np.int64))
-        columns = state[:, :3]
-        mask, state_mask = self._masks(~columns.any(axis=1), extended)
-        return {"x": x, "y": y, "h": h, "counts": counts, "state": state, "s": s, "columns": columns,
+        state = np.empty((n, 6), dtype=np.int64)
+        mask, state_mask, s = np.empty((n, 4), dtype=bool), np.empty((n, 4), dtype=bool), np.empty(n, dtype=np.int64)
+        start_batch(counts, self._per_drone(extended, self.extended, n), self.rule_thresholds, self.rule_channels, state, mask, state_mask, s)
+        return {"x": x, "y": y, "h": h, "counts": counts, "state": state, "s": s, "columns": state[:, :3],
                 "mask": mask, "state_mask": state_mask, **extra}
 
 

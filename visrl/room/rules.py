@@ -10,7 +10,7 @@
   ``"flat"`` penalty variant and the corridor variant;
 - :func:`update_goals`: the goals-visited update (bit 1 red, bit 2 blue; only the task's
   goals count, so the corridor's blue beacon is never "visited");
-- :func:`terminal`: every goal of the task visited;
+- :func:`terminal_one`: every goal of the task visited;
 - :func:`action_masks` / :func:`state_masks`: the actions available to choose from, and in
   a state as such (the Q-learning max).
 
@@ -33,8 +33,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from visrl.core.validation import check_choice
+from visrl.room.tasks import N_HEADINGS, forward_one
+from visrl.vision.encoder import encode_one
 
 ACTION_SETS = ("primitive", "extended")
 START_MODES = ("fixed", "random")
@@ -73,6 +76,12 @@ class RewardConstants:
 REWARD_CONSTANTS = RewardConstants()
 
 
+def constants_array(constants: RewardConstants = REWARD_CONSTANTS) -> np.ndarray:
+    """The reward constants in the order the compiled rules read them."""
+    k = constants
+    return np.array([k.forward_needed, k.forward_other, k.turn, k.wall_hit, k.fraction_gain, k.visited_seen, k.new_goal], dtype=np.float64)
+
+
 def goals_mask(goals) -> int:
     """Bit mask of a task's goal colours (red 1, blue 2)."""
     return int(sum(COLOUR_BITS[c] for c in goals))
@@ -93,7 +102,7 @@ def room_reward(
     corridor: bool = False,
     constants: RewardConstants = REWARD_CONSTANTS,
 ) -> np.ndarray:
-    """Reward of thesis §4 for ``n`` drones (all arguments arrays of shape (n,)).
+    """Reward of thesis §4 for ``n`` drones (all arguments arrays of shape (n,); :func:`reward_one` per drone).
 
     Parameters
     ----------
@@ -115,48 +124,85 @@ def room_reward(
     corridor:
         Corridor variant: the vision term is just ``+2 cf_red`` (the beacon earns nothing).
     """
-    k = constants
-    g = np.asarray(visited_before, dtype=np.int64)
     if isinstance(penalty, str):
         check_choice("penalty", penalty, REWARDS)
-        flat = np.asarray(penalty == "flat")
+        flat = penalty == "flat"
     else:
-        flat = np.asarray(penalty, dtype=bool)  # broadcasts against the other arrays below
-    forward = np.asarray(forward, dtype=bool)
-    seen = {"red": np.asarray(seen_red, dtype=bool), "blue": np.asarray(seen_blue, dtype=bool)}
-    cf = {"red": np.asarray(cf_red, dtype=np.float64), "blue": np.asarray(cf_blue, dtype=np.float64)}
+        flat = np.asarray(penalty, dtype=bool)
+    arrays = np.broadcast_arrays(
+        np.asarray(visited_before, dtype=np.int64), np.asarray(forward, dtype=bool), np.asarray(hit, dtype=bool),
+        np.asarray(seen_red, dtype=bool), np.asarray(seen_blue, dtype=bool), np.asarray(cf_red, dtype=np.float64),
+        np.asarray(cf_blue, dtype=np.float64), np.asarray(new_goals, dtype=np.int64), np.asarray(flat, dtype=bool),
+    )
+    shape = arrays[0].shape
+    flat_arrays = [a.ravel().copy() for a in arrays]
+    out = np.empty(flat_arrays[0].shape[0])
+    _reward_batch(goals_mask(goals), *flat_arrays, bool(corridor), constants_array(constants), out)
+    return out.reshape(shape)
 
-    needed_seen = np.zeros(g.shape, dtype=bool)
-    for c in goals:
-        needed_seen |= seen[c] & ((g & COLOUR_BITS[c]) == 0)
-    base = np.where(forward & ~flat, np.where(needed_seen, k.forward_needed, k.forward_other), k.turn)
-    base = np.where(np.asarray(hit, dtype=bool), k.wall_hit, base)
 
+@njit(cache=True)
+def reward_one(goal_bits, g, forward, hit, seen_red, seen_blue, cf_red, cf_blue, new_goals, flat, corridor, k):
+    """The reward of one drone (see :func:`room_reward`; ``k``: :func:`constants_array`).
+    The one implementation of the reward, used by the vectorised function and the compiled loop."""
+    red_goal = (goal_bits & RED_BIT) != 0
+    blue_goal = (goal_bits & BLUE_BIT) != 0
+    red_done = (g & RED_BIT) != 0
+    blue_done = (g & BLUE_BIT) != 0
+    needed_seen = (red_goal and seen_red and not red_done) or (blue_goal and seen_blue and not blue_done)
+    if forward and not flat:
+        base = k[0] if needed_seen else k[1]
+    else:
+        base = k[2]
+    if hit:
+        base = k[3]
     if corridor:
-        vision = k.fraction_gain * cf["red"]
+        vision = k[4] * cf_red
     else:
-        vision = np.zeros(g.shape)
-        for c in goals:
-            done = (g & COLOUR_BITS[c]) != 0
-            # a goal still needed attracts; a visited goal in view repels (turn away from it)
-            vision += np.where(done, -np.where(seen[c], k.fraction_gain * cf[c] + k.visited_seen, 0.0), k.fraction_gain * cf[c])
-    return base + vision + k.new_goal * np.asarray(new_goals, dtype=np.float64)
+        vision = 0.0
+        # a goal still needed attracts; a visited goal in view repels (turn away from it)
+        if red_goal:
+            vision += -((k[4] * cf_red + k[5]) if seen_red else 0.0) if red_done else k[4] * cf_red
+        if blue_goal:
+            vision += -((k[4] * cf_blue + k[5]) if seen_blue else 0.0) if blue_done else k[4] * cf_blue
+    return base + vision + k[6] * float(new_goals)
+
+
+@njit(cache=True)
+def _reward_batch(goal_bits, g, forward, hit, seen_red, seen_blue, cf_red, cf_blue, new_goals, flat, corridor, k, out):
+    for i in range(g.shape[0]):
+        out[i] = reward_one(goal_bits, g[i], forward[i], hit[i], seen_red[i], seen_blue[i], cf_red[i], cf_blue[i], new_goals[i], flat[i], corridor, k)
 
 
 def update_goals(goals, visited_before, red_now, blue_now) -> tuple[np.ndarray, np.ndarray]:
-    """Goals-visited update: ``(visited_after, number of new goals)``.
+    """Goals-visited update: ``(visited_after, number of new goals)`` (:func:`goals_one` per drone).
 
     Only the task's goals count (the corridor's blue beacon never sets the blue bit).
     """
-    g = np.asarray(visited_before, dtype=np.int64)
-    now = np.zeros(g.shape, dtype=np.int64)
-    if "red" in goals:
-        now |= np.where(np.asarray(red_now, dtype=bool), RED_BIT, 0)
-    if "blue" in goals:
-        now |= np.where(np.asarray(blue_now, dtype=bool), BLUE_BIT, 0)
-    new = now & ~g
-    n_new = (new & RED_BIT != 0).astype(np.int64) + (new & BLUE_BIT != 0).astype(np.int64)
-    return g | now, n_new
+    g, r, b = np.broadcast_arrays(np.asarray(visited_before, dtype=np.int64), np.asarray(red_now, dtype=bool), np.asarray(blue_now, dtype=bool))
+    shape = g.shape
+    g, r, b = (a.ravel().copy() for a in (g, r, b))
+    after, new = np.empty(g.shape, dtype=np.int64), np.empty(g.shape, dtype=np.int64)
+    _goals_batch(goals_mask(goals), g, r, b, after, new)
+    return after.reshape(shape), new.reshape(shape)
+
+
+@njit(cache=True)
+def goals_one(goal_bits, visited, red_now, blue_now):
+    """Goals-visited update of one drone: ``(visited_after, new goals)``; the one implementation."""
+    now = 0
+    if red_now and (goal_bits & RED_BIT) != 0:
+        now |= RED_BIT
+    if blue_now and (goal_bits & BLUE_BIT) != 0:
+        now |= BLUE_BIT
+    new = now & ~visited
+    return visited | now, int((new & RED_BIT) != 0) + int((new & BLUE_BIT) != 0)
+
+
+@njit(cache=True)
+def _goals_batch(goal_bits, g, r, b, after, new):
+    for i in range(g.shape[0]):
+        after[i], new[i] = goals_one(goal_bits, g[i], r[i], b[i])
 
 
 def action_masks(columns, extended, option_active=None) -> np.ndarray:
@@ -164,14 +210,15 @@ def action_masks(columns, extended, option_active=None) -> np.ndarray:
 
     With ``option_active`` the running option is the only choice. This is the mask an agent
     chooses with; :func:`state_masks` (no commitment) is the one Q-learning maximises over.
+    (:func:`masks_one` per drone.)
     """
     columns = np.asarray(columns)
     n = columns.shape[0]
-    mask = np.ones((n, 4), dtype=bool)
-    mask[:, OPTION] = np.asarray(extended, dtype=bool) & np.all(columns == 0, axis=1)
-    if option_active is not None:
-        active = np.asarray(option_active, dtype=bool)
-        mask[active] = (False, False, False, True)
+    blind = np.all(columns == 0, axis=1)
+    ext = np.broadcast_to(np.asarray(extended, dtype=bool), (n,)).copy()
+    active = np.zeros(n, dtype=bool) if option_active is None else np.broadcast_to(np.asarray(option_active, dtype=bool), (n,)).copy()
+    mask, state_mask = np.empty((n, 4), dtype=bool), np.empty((n, 4), dtype=bool)
+    _masks_batch(np.ascontiguousarray(blind), ext, active, mask, state_mask)
     return mask
 
 
@@ -180,6 +227,98 @@ def state_masks(columns, extended) -> np.ndarray:
     return action_masks(columns, extended)
 
 
-def terminal(goal_bits: int, visited) -> np.ndarray:
-    """Episode end: every goal of the task (bit mask ``goal_bits``, :func:`goals_mask`) visited."""
-    return (np.asarray(visited, dtype=np.int64) & goal_bits) == goal_bits
+@njit(cache=True)
+def masks_one(blind, extended, option_active, mask, state_mask):
+    """Masks of one drone into ``mask`` (choice) and ``state_mask`` (the Q-learning max), rows of 4:
+    forward, left, right always; the option only where every column is 0 (``blind``) and it
+    exists (``extended``); a running option is the only choice. The one implementation."""
+    state_mask[0] = True
+    state_mask[1] = True
+    state_mask[2] = True
+    state_mask[3] = extended and blind
+    if option_active:
+        mask[0] = False
+        mask[1] = False
+        mask[2] = False
+        mask[3] = True
+    else:
+        for b in range(4):
+            mask[b] = state_mask[b]
+
+
+@njit(cache=True)
+def _masks_batch(blind, extended, option_active, mask, state_mask):
+    for i in range(blind.shape[0]):
+        masks_one(blind[i], extended[i], option_active[i], mask[i], state_mask[i])
+
+
+@njit(cache=True)
+def terminal_one(goal_bits, visited):
+    """Episode end of one drone: every goal visited."""
+    return (visited & goal_bits) == goal_bits
+
+
+@njit(cache=True)
+def move_one(area, directions, x, y, h, a, look, step):
+    """Kinematics of one drone for action ``a`` (0..3): ``(x2, y2, h2, hit)``; forward is
+    :func:`visrl.room.tasks.forward_one`, turns change the heading by :data:`HEADING_TURN`
+    (the option step is a right turn)."""
+    if a == FORWARD:
+        x2, y2, hit = forward_one(area, directions, x, y, h, look, step)
+        return x2, y2, h, hit
+    return x, y, (h + HEADING_TURN[a]) % N_HEADINGS, False
+
+
+@njit(cache=True)
+def move_batch(area, directions, x, y, h, a, look, step, x2, y2, h2, hit):
+    """:func:`move_one` for ``n`` drones (outputs written into the given arrays)."""
+    for i in range(x.shape[0]):
+        x2[i], y2[i], h2[i], hit[i] = move_one(area, directions, x[i], y[i], h[i], a[i], look, step)
+
+
+@njit(cache=True)
+def observe_one(counts, goal_bits, visited, a, hit, extended, flat, corridor, thresholds, channels, k, state, mask, state_mask):
+    """The step rules of one drone after its move, from the new image's ``counts`` (3, 2):
+    goals update, state (written into ``state``, 6), reward, terminal, option and masks
+    (written into ``mask`` / ``state_mask``). ``thresholds``: min_pixels, fraction_unit,
+    red_visited, blue_visited; ``channels``: the fraction's counted channels (red, blue as
+    0/1). Returns ``(visited_after, new_goals, state_index, reward, terminal, option_active)``.
+    The one composition of the rules, used by the room model and the compiled loop."""
+    red_total = counts[0, 0] + counts[1, 0] + counts[2, 0]
+    blue_total = counts[0, 1] + counts[1, 1] + counts[2, 1]
+    visited2, n_new = goals_one(goal_bits, visited, red_total > thresholds[2], blue_total > thresholds[3])
+    s = encode_one(counts, visited2, 1 if hit else 0, thresholds[0], thresholds[1], channels[0], channels[1], state)
+    seen_red = state[0] == 1 or state[1] == 1 or state[2] == 1
+    seen_blue = state[0] == 2 or state[1] == 2 or state[2] == 2
+    unit = thresholds[1]
+    r = reward_one(goal_bits, visited, a == FORWARD, hit, seen_red, seen_blue, red_total / unit, blue_total / unit, n_new, flat, corridor, k)
+    done = terminal_one(goal_bits, visited2)
+    blind = state[0] == 0 and state[1] == 0 and state[2] == 0  # every column 0: the option may start or go on
+    option_active = a == OPTION and blind and not done
+    masks_one(blind, extended, option_active, mask, state_mask)
+    return visited2, n_new, s, r, done, option_active
+
+
+@njit(cache=True)
+def observe_batch(counts, goal_bits, visited, a, hit, extended, flat, corridor, thresholds, channels, k,
+                  state, mask, state_mask, visited2, n_new, s, reward, done, option_active):
+    """:func:`observe_one` for ``n`` drones (outputs written into the given arrays)."""
+    for i in range(counts.shape[0]):
+        visited2[i], n_new[i], s[i], reward[i], done[i], option_active[i] = observe_one(
+            counts[i], goal_bits, visited[i], a[i], hit[i], extended[i], flat[i], corridor, thresholds, channels, k,
+            state[i], mask[i], state_mask[i])
+
+
+@njit(cache=True)
+def start_one(counts, extended, thresholds, channels, state, mask, state_mask):
+    """First observation of an episode (nothing visited, no wall hit): state index; masks written."""
+    s = encode_one(counts, 0, 0, thresholds[0], thresholds[1], channels[0], channels[1], state)
+    masks_one(state[0] == 0 and state[1] == 0 and state[2] == 0, extended, False, mask, state_mask)
+    return s
+
+
+@njit(cache=True)
+def start_batch(counts, extended, thresholds, channels, state, mask, state_mask, s):
+    """:func:`start_one` for ``n`` drones."""
+    for i in range(counts.shape[0]):
+        s[i] = start_one(counts[i], extended[i], thresholds, channels, state[i], mask[i], state_mask[i])

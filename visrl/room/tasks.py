@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from visrl.core.validation import check_choice, check_int
 
@@ -100,8 +101,13 @@ class Task:
     """Floor to ceiling, metres."""
     walls: np.ndarray = field(init=False)
     """(n, 4) wall segments x1, y1, x2, y2 (the outline's edges; free space on the left)."""
+    area: np.ndarray = field(init=False)
+    """``flight_area`` as a (k, 4) float array (what the compiled kinematics read)."""
 
     def __post_init__(self):
+        area = np.asarray(self.flight_area, dtype=np.float64).reshape(-1, 4)
+        area.setflags(write=False)
+        object.__setattr__(self, "area", area)
         outline = np.asarray(self.outline, dtype=float)
         outline.setflags(write=False)
         object.__setattr__(self, "outline", outline)
@@ -232,12 +238,26 @@ def turn(h, direction) -> np.ndarray:
 def in_flight_area(task: Task | str, x, y) -> np.ndarray:
     """True where (x, y) is inside the task's flight area (boundary included)."""
     task = get_task(task)
-    x = np.asarray(x, dtype=float)
-    y = np.asarray(y, dtype=float)
-    inside = np.zeros(np.broadcast(x, y).shape, dtype=bool)
-    for xmin, xmax, ymin, ymax in task.flight_area:
-        inside |= (x >= xmin - _EPS) & (x <= xmax + _EPS) & (y >= ymin - _EPS) & (y <= ymax + _EPS)
-    return inside
+    x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    out = np.empty(x.shape, dtype=bool)
+    _in_area_batch(task.area, x.ravel().copy(), y.ravel().copy(), out.reshape(-1))
+    return out
+
+
+@njit(cache=True)
+def in_area_one(area, x, y):
+    """The flight-area rule for one point: inside some rectangle of ``area`` (k, 4), boundary
+    included (``_EPS`` tolerance); the one implementation, vectorised by :func:`in_flight_area`."""
+    for k in range(area.shape[0]):
+        if x >= area[k, 0] - _EPS and x <= area[k, 1] + _EPS and y >= area[k, 2] - _EPS and y <= area[k, 3] + _EPS:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _in_area_batch(area, x, y, out):
+    for i in range(x.shape[0]):
+        out[i] = in_area_one(area, x[i], y[i])
 
 
 def inside_room(task: Task | str, x, y, margin: float = 1e-6) -> np.ndarray:
@@ -295,12 +315,35 @@ def forward(task: Task | str, x, y, h, look: float = LOOK_AHEAD, step: float = S
 def forward_trusted(task: Task, x: np.ndarray, y: np.ndarray, h: np.ndarray, look: float = LOOK_AHEAD, step: float = STEP):
     """:func:`forward` without the argument checks, for callers holding valid arrays (the
     room model's step, which runs millions of times; heading checks were a visible share of it)."""
-    d = _DIRECTIONS[h]
-    dx, dy = d[..., 0], d[..., 1]
-    hit = ~in_flight_area(task, x + look * dx, y + look * dy)
-    x2 = np.where(hit, x, x + step * dx)
-    y2 = np.where(hit, y, y + step * dy)
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    y = np.ascontiguousarray(y, dtype=np.float64)
+    h = np.ascontiguousarray(h, dtype=np.int64)
+    x2, y2, hit = np.empty(x.shape), np.empty(x.shape), np.empty(x.shape, dtype=bool)
+    _forward_batch(task.area, _DIRECTIONS, x.ravel(), y.ravel(), h.ravel(), look, step, x2.reshape(-1), y2.reshape(-1), hit.reshape(-1))
     return x2, y2, hit
+
+
+@njit(cache=True)
+def forward_one(area, directions, x, y, h, look, step):
+    """The forward move of one drone: ``(x2, y2, hit)``; refused (hit) when the point ``look``
+    m ahead along heading ``h`` (``directions``: :func:`heading_vector`'s table) is outside
+    the flight area ``area``, else ``step`` m along the heading. The one implementation."""
+    dx = directions[h, 0]
+    dy = directions[h, 1]
+    if not in_area_one(area, x + look * dx, y + look * dy):
+        return x, y, True
+    return x + step * dx, y + step * dy, False
+
+
+@njit(cache=True)
+def _forward_batch(area, directions, x, y, h, look, step, x2, y2, hit):
+    for i in range(x.shape[0]):
+        x2[i], y2[i], hit[i] = forward_one(area, directions, x[i], y[i], h[i], look, step)
+
+
+def direction_table() -> np.ndarray:
+    """(16, 2) unit vectors (dx, dy) of the heading indices (read-only; exact 0 for N/E/S/W)."""
+    return _DIRECTIONS
 
 
 def random_start(task: Task | str, rng: np.random.Generator) -> tuple[float, float, int]:
@@ -314,7 +357,7 @@ def random_start(task: Task | str, rng: np.random.Generator) -> tuple[float, flo
         xi = int(rng.integers(START_LATTICE.size))
         yi = int(rng.integers(START_LATTICE.size))
         x, y = float(START_LATTICE[xi]), float(START_LATTICE[yi])
-        if in_flight_area(task, x, y):
+        if in_area_one(task.area, x, y):
             break
     h = int(rng.integers(N_HEADINGS))
     return x, y, h

@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+from numba import njit
 
 from visrl.core.validation import check_choice, check_int, check_range
 
@@ -184,14 +185,47 @@ def column_values(counts, min_pixels: float) -> np.ndarray:
     return _column_rule(c[..., 0], c[..., 1], min_pixels)
 
 
+@njit(cache=True)
+def column_value(red, blue, min_pixels):
+    """The column rule for one third: 1 red if red >= blue and red > min_pixels, 2 blue if
+    blue > red and blue > min_pixels, else 0. The one implementation."""
+    if red >= blue:
+        return 1 if red > min_pixels else 0
+    return 2 if blue > min_pixels else 0
+
+
+@njit(cache=True)
+def fraction_value(counted, unit):
+    """The colour fraction of a counted total: floor(counted / unit) capped at 4. The one implementation."""
+    return min(int(np.floor(counted / unit)), MAX_FRACTION)
+
+
+@njit(cache=True)
+def _column_batch(red, blue, min_pixels, out):
+    for i in range(red.shape[0]):
+        out[i] = column_value(red[i], blue[i], min_pixels)
+
+
+@njit(cache=True)
+def _fraction_batch(counted, unit, out):
+    for i in range(counted.shape[0]):
+        out[i] = fraction_value(counted[i], unit)
+
+
 def _column_rule(red, blue, min_pixels) -> np.ndarray:
-    """The column rule on trusted arrays (:func:`column_values` without the checks)."""
-    return np.where(red >= blue, red > min_pixels, (blue > min_pixels) * 2).astype(np.int64)
+    """:func:`column_value` on trusted arrays (:func:`column_values` without the checks)."""
+    red, blue = np.broadcast_arrays(np.asarray(red, dtype=np.float64), np.asarray(blue, dtype=np.float64))
+    out = np.empty(red.shape, dtype=np.int64)
+    _column_batch(red.ravel().copy(), blue.ravel().copy(), float(min_pixels), out.reshape(-1))
+    return out
 
 
 def _fraction_rule(counted, unit) -> np.ndarray:
-    """floor(counted / unit) capped at :data:`MAX_FRACTION`, on trusted arrays."""
-    return np.minimum(np.floor(counted / unit), MAX_FRACTION).astype(np.int64)
+    """:func:`fraction_value` on trusted arrays."""
+    counted = np.asarray(counted, dtype=np.float64)
+    out = np.empty(counted.shape, dtype=np.int64)
+    _fraction_batch(np.ascontiguousarray(counted).ravel(), float(unit), out.reshape(-1))
+    return out
 
 
 def _fraction_colours(task_goals) -> tuple[str, ...]:
@@ -260,16 +294,46 @@ _STATE_WEIGHTS = np.cumprod((RADIX[1:] + (1,))[::-1])[::-1].astype(np.int64)
 
 def encode_counts(counts, totals, goals_visited, hit_wall, thresholds: Thresholds, channels) -> tuple[np.ndarray, np.ndarray]:
     """``(states (n, 6), state indices (n,))`` from trusted inputs: counts ``(n, 3, 2)``, their
-    image totals ``(n, 2)``, goals visited and hit wall ``(n,)``, and the task's
-    :func:`fraction_channels`. The one encoding of the package: :func:`encode_state` checks
-    its inputs and calls it, and so does the room model on every step.
+    image totals ``(n, 2)`` (unused: :func:`encode_one` sums the counts), goals visited and
+    hit wall ``(n,)``, and the task's :func:`fraction_channels`. :func:`encode_state` checks its
+    inputs and calls it; the room's rules call :func:`encode_one` per drone.
     """
-    state = np.empty((counts.shape[0], 6), dtype=np.int64)
-    state[:, :3] = _column_rule(counts[:, :, 0], counts[:, :, 1], thresholds.min_pixels)
-    state[:, 3] = _fraction_rule(totals[:, channels].sum(axis=1), thresholds.fraction_unit)
-    state[:, 4] = goals_visited
-    state[:, 5] = hit_wall
-    return state, state @ _STATE_WEIGHTS
+    counts = np.asarray(counts)
+    counts = np.ascontiguousarray(counts, dtype=np.int64 if np.issubdtype(counts.dtype, np.integer) else np.float64)
+    n = counts.shape[0]
+    g = np.broadcast_to(np.asarray(goals_visited, dtype=np.int64), (n,)).copy()
+    hw = np.broadcast_to(np.asarray(hit_wall).astype(np.int64), (n,)).copy()
+    ch = np.zeros(2, dtype=np.bool_)
+    ch[np.asarray(channels, dtype=np.int64)] = True
+    state = np.empty((n, 6), dtype=np.int64)
+    index = np.empty(n, dtype=np.int64)
+    _encode_batch(counts, g, hw, float(thresholds.min_pixels), float(thresholds.fraction_unit),
+                  bool(ch[0]), bool(ch[1]), state, index)
+    return state, index
+
+
+@njit(cache=True)
+def encode_one(counts, goals_visited, hit_wall, min_pixels, fraction_unit, frac_red, frac_blue, state):
+    """The state of one image from its counts (3, 2): columns, colour fraction (the red and/or
+    blue totals as ``frac_red`` / ``frac_blue`` say), goals visited, hit wall, written into
+    ``state`` (6,); returns the state index (mixed radix, l most significant). The one encoding."""
+    counted = 0.0
+    for k in range(3):
+        state[k] = column_value(counts[k, 0], counts[k, 1], min_pixels)
+    if frac_red:
+        counted += counts[0, 0] + counts[1, 0] + counts[2, 0]
+    if frac_blue:
+        counted += counts[0, 1] + counts[1, 1] + counts[2, 1]
+    state[3] = fraction_value(counted, fraction_unit)
+    state[4] = goals_visited
+    state[5] = hit_wall
+    return ((((state[0] * 3 + state[1]) * 3 + state[2]) * 5 + state[3]) * 4 + state[4]) * 2 + state[5]
+
+
+@njit(cache=True)
+def _encode_batch(counts, g, hw, min_pixels, unit, frac_red, frac_blue, state, index):
+    for i in range(counts.shape[0]):
+        index[i] = encode_one(counts[i], g[i], hw[i], min_pixels, unit, frac_red, frac_blue, state[i])
 
 
 def encode_image(image, goals_visited, hit_wall, task, thresholds: Thresholds, rule: str = "rgb", **rule_params) -> np.ndarray:

@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from visrl.room.tasks import N_HEADINGS, Task
 from visrl.core.validation import check_range
@@ -145,6 +146,15 @@ class RaycastCamera(Camera):
         occluders = np.flatnonzero(np.any(side < -1e-9, axis=1))
         self._occ_a = self._wall_a[occluders]
         self._occ_e = self._wall_e[occluders]
+        self.tables = (
+            np.ascontiguousarray(self._corner_x), np.ascontiguousarray(self._corner_y), np.ascontiguousarray(self._m_params),
+            self._m_colour, np.ascontiguousarray(self._m_zlo), np.ascontiguousarray(self._m_zhi),
+            np.ascontiguousarray(self._occ_a).reshape(-1, 2), np.ascontiguousarray(self._occ_e).reshape(-1, 2),
+            np.ascontiguousarray(self._u), self._third_of_column.astype(np.int64),
+            np.array([self._col_scale, self._col_shift, self.width, self.height, self._g, self.camera_height, self.row_offset], dtype=np.float64),
+            np.ascontiguousarray(self._h_sin), np.ascontiguousarray(self._h_cos),
+        )
+        """what :func:`raycast_one` reads, plus the sin / cos of the 16 headings (the compiled room loop passes them on)"""
 
     def counts_trusted(self, x, y, h) -> np.ndarray:
         """:meth:`counts` for trusted poses: float arrays ``x``, ``y`` strictly inside the
@@ -188,67 +198,13 @@ class RaycastCamera(Camera):
         return lo, np.maximum(np.minimum(hi, self.width - 1.0), -1.0).astype(np.int64)
 
     def _interval_counts(self, x, y, sin, cos) -> np.ndarray:
-        """Per-third counts ``(n, 3, 2)`` casting only the columns of :meth:`_column_intervals`.
-
-        Every cast column repeats :meth:`_column_counts_into`'s arithmetic element by element
-        (same operands, same order), so its counts are bit-identical; the skipped columns are
-        exactly those whose rays miss the marker there, i.e. zeros. Per-job values are
-        gathered to the rays as one stacked array: numpy's per-call cost, not arithmetic,
-        dominates at these sizes.
-        """
-        n = x.shape[0]
-        out = np.zeros(n * 6, dtype=np.int64)
-        lo, hi = self._column_intervals(x, y, sin, cos)
-        jp, jm = np.nonzero(hi >= lo)  # jobs: (pose, marker) pairs with columns to cast
-        if jp.size == 0:
-            return out.reshape(n, 3, 2)
-        jlo = lo[jp, jm]
-        length = hi[jp, jm] - jlo + 1
-        # per job, as the reference computes them per pose
-        mp = self._m_params[jm]
-        a0, a1, e0, e1, t0, t1, width, b0, b1 = mp.T
-        jx, jy = x[jp], y[jp]
-        acx, acy = a0 - jx, a1 - jy
-        along = (jx - a0) * t0 + (jy - a1) * t1
-        far_end = along > width
-        end = np.where(far_end, 1.0, 0.0)
-        sacx, sacy = (a0 + end * e0) - jx, (a1 + end * e1) - jy
-        per_job = np.stack([
-            acx * e1 - acy * e0, acx, acy, e0, e1,
-            sacx * b1 - sacy * b0, sacx, sacy, b0, b1,
-            sin[jp], cos[jp], far_end | (along < 0.0),
-        ])
-        # expand jobs to rays: job j owns columns jlo[j] .. jlo[j] + length[j] - 1
-        job = np.repeat(np.arange(jp.size), length)
-        first_ray = np.cumsum(length) - length
-        col = np.arange(job.size) + (jlo - first_ray)[job]
-        num, acx, acy, e0, e1, snum, sacx, sacy, b0, b1, sn, cs, sees_side = per_job[:, job]
-        u = self._u[col]
-        dx = sn + u * cs
-        dy = cs - u * sn
-        with np.errstate(divide="ignore", invalid="ignore"):
-            denom = dx * e1 - dy * e0
-            s = num / denom
-            t = (acx * dy - acy * dx) / denom
-            sdenom = dx * b1 - dy * b0
-            s_side = snum / sdenom
-            t_side = (sacx * dy - sacy * dx) / sdenom
-        hit = (s > NEAR) & (t >= 0.0) & (t <= 1.0)
-        hit_side = (s_side > NEAR) & (t_side >= 0.0) & (t_side <= 1.0) & (sees_side != 0.0) & ~hit
-        hit |= hit_side
-        r = np.flatnonzero(hit)
-        if r.size == 0:
-            return out.reshape(n, 3, 2)
-        s_hit = np.where(hit_side[r], s_side[r], s[r])
-        ps, col, mk = jp[job[r]], col[r], jm[job[r]]
-        if self._occ_a.shape[0]:
-            visible = ~self._occluded(x[ps], y[ps], dx[r], dy[r], s_hit, self._occ_a, self._occ_e)
-            s_hit, ps, col, mk = s_hit[visible], ps[visible], col[visible], mk[visible]
-        rows = self._rows_covered(s_hit, self._m_zlo[mk], self._m_zhi[mk])
-        cell = (ps * 3 + self._third_of_column[col]) * 2 + self._m_colour[mk]
-        # float weights hold these integer sums exactly (far below 2**53)
-        out += np.bincount(cell, weights=rows, minlength=n * 6).astype(np.int64)
-        return out.reshape(n, 3, 2)
+        """Per-third counts ``(n, 3, 2)`` casting only the columns of :meth:`_column_intervals`
+        (:func:`raycast_one` per pose)."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        out = np.zeros((x.shape[0], 3, 2), dtype=np.int64)
+        _raycast_batch(x, np.ascontiguousarray(y, dtype=np.float64), np.ascontiguousarray(sin, dtype=np.float64),
+                       np.ascontiguousarray(cos, dtype=np.float64), self.tables, out)
+        return out
 
     def column_counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:
         """Marker pixels per column: int array ``(n, W, 2)`` (red, blue).
@@ -321,3 +277,114 @@ class RaycastCamera(Camera):
         r_first = np.maximum(np.ceil((1.0 - ndc_hi) * half - self.row_offset), 0)
         r_last = np.minimum(np.floor((1.0 - ndc_lo) * half - self.row_offset), self.height - 1)
         return np.maximum(r_last - r_first + 1, 0).astype(np.int64)
+
+
+@njit(cache=True, error_model="numpy")
+def raycast_one(x, y, sn, cs, tables, out):
+    """Per-third (red, blue) counts of one pose into ``out`` (3, 2), casting only the columns
+    whose ray can meet a marker (the column-interval path). The one fast implementation:
+    :meth:`RaycastCamera.counts` and the compiled room loop call it.
+
+    Per pose and marker, the columns ``lo..hi`` that can see the marker are bounded from
+    the corners of a rectangle 2 cm larger than the marker box (a superset, see
+    :meth:`RaycastCamera._column_intervals`); every cast column repeats the reference
+    path's arithmetic (same operands, same order), so its counts are bit-identical, and
+    the skipped columns are exactly those whose rays miss the marker.
+    """
+    corner_x, corner_y, m_params, m_colour, m_zlo, m_zhi = tables[0], tables[1], tables[2], tables[3], tables[4], tables[5]
+    occ_a, occ_e, u_of_col, third_of_col, p = tables[6], tables[7], tables[8], tables[9], tables[10]
+    col_scale, col_shift, width, height, g, cam_h, row_off = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
+    half = height / 2.0
+    for mk in range(m_params.shape[0]):
+        # -- the marker's column interval
+        u_lo = np.inf
+        u_hi = -np.inf
+        n_front = 0
+        right_lo = False
+        right_hi = False
+        for c in range(4 * mk, 4 * mk + 4):
+            rx = corner_x[c] - x
+            ry = corner_y[c] - y
+            fwd = rx * sn + ry * cs
+            right = rx * cs - ry * sn
+            if right < 1e-9:
+                right_lo = True
+            if right > -1e-9:
+                right_hi = True
+            if fwd > 0.0:
+                n_front += 1
+                u = right / fwd
+                if u < u_lo:
+                    u_lo = u
+                if u > u_hi:
+                    u_hi = u
+        straddles = n_front > 0 and n_front < 4
+        lo = 0.0 if (straddles and right_lo) else np.floor(u_lo * col_scale + col_shift) - 1.0
+        hi = (width - 1.0) if (straddles and right_hi) else np.ceil(u_hi * col_scale + col_shift) + 1.0
+        if n_front == 0:
+            hi = -1.0
+        lo_i = int(min(max(lo, 0.0), width))
+        hi_i = int(max(min(hi, width - 1.0), -1.0))
+        if hi_i < lo_i:
+            continue
+        # -- per marker, as the reference computes it per pose
+        a0, a1, e0, e1, t0, t1, mwidth, b0, b1 = (m_params[mk, 0], m_params[mk, 1], m_params[mk, 2], m_params[mk, 3],
+                                                  m_params[mk, 4], m_params[mk, 5], m_params[mk, 6], m_params[mk, 7], m_params[mk, 8])
+        acx = a0 - x
+        acy = a1 - y
+        along = (x - a0) * t0 + (y - a1) * t1
+        far_end = along > mwidth
+        end = 1.0 if far_end else 0.0
+        sacx = (a0 + end * e0) - x
+        sacy = (a1 + end * e1) - y
+        num = acx * e1 - acy * e0
+        snum = sacx * b1 - sacy * b0
+        sees_side = far_end or along < 0.0
+        zlo = m_zlo[mk]
+        zhi = m_zhi[mk]
+        colour = m_colour[mk]
+        for col in range(lo_i, hi_i + 1):
+            u = u_of_col[col]
+            dx = sn + u * cs
+            dy = cs - u * sn
+            denom = dx * e1 - dy * e0
+            s = num / denom
+            t = (acx * dy - acy * dx) / denom
+            hit = s > NEAR and t >= 0.0 and t <= 1.0
+            s_hit = s
+            if not hit:
+                if not sees_side:
+                    continue
+                sdenom = dx * b1 - dy * b0
+                s_side = snum / sdenom
+                t_side = (sacx * dy - sacy * dx) / sdenom
+                if not (s_side > NEAR and t_side >= 0.0 and t_side <= 1.0):
+                    continue
+                s_hit = s_side
+            # first hit wins: a wall between the camera and the marker hides it
+            blocked = False
+            for w in range(occ_a.shape[0]):
+                wcx = occ_a[w, 0] - x
+                wcy = occ_a[w, 1] - y
+                wden = dx * occ_e[w, 1] - dy * occ_e[w, 0]
+                sw = (wcx * occ_e[w, 1] - wcy * occ_e[w, 0]) / wden
+                tw = (wcx * dy - wcy * dx) / wden
+                if sw > NEAR and sw < s_hit and tw >= 0.0 and tw <= 1.0:
+                    blocked = True
+                    break
+            if blocked:
+                continue
+            # rows whose sample point lies on [zlo, zhi] of the vertical plane at depth s_hit
+            ndc_lo = (zlo - cam_h) * g / s_hit
+            ndc_hi = (zhi - cam_h) * g / s_hit
+            r_first = max(np.ceil((1.0 - ndc_hi) * half - row_off), 0.0)
+            r_last = min(np.floor((1.0 - ndc_lo) * half - row_off), height - 1.0)
+            rows = r_last - r_first + 1.0
+            if rows > 0.0:
+                out[third_of_col[col], colour] += int(rows)
+
+
+@njit(cache=True)
+def _raycast_batch(x, y, sn, cs, tables, out):
+    for i in range(x.shape[0]):
+        raycast_one(x[i], y[i], sn[i], cs[i], tables, out[i])
