@@ -414,8 +414,8 @@ def bench(quick: bool) -> dict[str, float]:
     first (tiny) training of the process, which compiles the loop or loads it from numba's
     disk cache, kept out of every rate; ``room.reference_steps_per_s``: the same condition
     stepped through :class:`visrl.room.env.RoomEnv` with a dict Q-table (a few runs and
-    episodes), and ``room.ratio`` = compiled / reference; ``room.two_core_speedup``: the 50
-    runs as two 25-run jobs in a 2-process pool against one process;
+    episodes), and ``room.ratio`` = compiled / reference; ``room.two_core_speedup``: two 50-run jobs
+    (seeds 0 and 1) in a 2-process pool against one after the other in this process;
     ``room.table_seconds_estimate`` / ``room.table_cpu_seconds_estimate``: the 02 table's
     ~13M agent steps at those rates. Full mode also trains the whole table (8 conditions x
     50 runs, both tasks) and reports ``room.table_seconds_measured``,
@@ -443,15 +443,19 @@ def bench(quick: bool) -> dict[str, float]:
     })
     out["room.reference_steps_per_s"] = _reference_steps_per_s(_bench_condition(2 if quick else 5), 1 if quick else 2)
     out["room.ratio"] = out["room.agent_steps_per_s"] / out["room.reference_steps_per_s"]
+    # two jobs (the bench's 50 runs under two seeds), one after the other and then in a
+    # 2-process pool whose workers already loaded the kernel
+    jobs = [(cond, 50, 0), (cond, 50, 1)]
     with ProcessPoolExecutor(max_workers=2) as pool:
-        list(pool.map(_train_steps, [(_bench_condition(1), 1, 0)] * 2))  # start both workers, load the kernel
+        list(pool.map(_train_steps, [(_bench_condition(1), 1, 0)] * 2))
         t1 = time.perf_counter()
-        one = train(cond, 50, 0).agent_steps
+        for job in jobs:
+            _train_steps(job)
         serial = time.perf_counter() - t1
         t1 = time.perf_counter()
-        two = sum(pool.map(_train_steps, [(cond, 25, 0), (cond, 25, 1)]))
+        list(pool.map(_train_steps, jobs))
         parallel = time.perf_counter() - t1
-    out["room.two_core_speedup"] = (two / parallel) / (one / serial)
+    out["room.two_core_speedup"] = serial / parallel
     out["room.table_seconds_estimate"] = TABLE_AGENT_STEPS / out["room.agent_steps_per_s"]
     out["room.table_cpu_seconds_estimate"] = TABLE_AGENT_STEPS / out["room.agent_steps_per_cpu_s"]
     if not quick:
