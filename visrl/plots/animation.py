@@ -50,7 +50,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.core.validation import check_int, check_range
-from visrl.room.env import ACTION_NAMES
+from visrl.room.rules import ACTION_NAMES
 from visrl.room.tasks import N_HEADINGS, Task, get_task, inside_room
 from visrl.vision.encoder import (
     pixel_masks,

@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+from numba import njit
 
 from visrl.core.validation import check_choice, check_int, check_range
 
@@ -181,8 +182,50 @@ def column_values(counts, min_pixels: float) -> np.ndarray:
     """
     c = _as_counts(counts)
     check_range("min_pixels", min_pixels, 0.0, None)
-    red, blue = c[..., 0], c[..., 1]
-    return np.where((red >= blue) & (red > min_pixels), 1, np.where((blue > red) & (blue > min_pixels), 2, 0)).astype(np.int64)
+    return _column_rule(c[..., 0], c[..., 1], min_pixels)
+
+
+@njit(cache=True)
+def column_value(red, blue, min_pixels):
+    """The column rule for one third: 1 red if red >= blue and red > min_pixels, 2 blue if
+    blue > red and blue > min_pixels, else 0. The one implementation."""
+    if red >= blue:
+        return 1 if red > min_pixels else 0
+    return 2 if blue > min_pixels else 0
+
+
+@njit(cache=True)
+def fraction_value(counted, unit):
+    """The colour fraction of a counted total: floor(counted / unit) capped at 4. The one implementation."""
+    return min(int(np.floor(counted / unit)), MAX_FRACTION)
+
+
+@njit(cache=True)
+def _column_batch(red, blue, min_pixels, out):
+    for i in range(red.shape[0]):
+        out[i] = column_value(red[i], blue[i], min_pixels)
+
+
+@njit(cache=True)
+def _fraction_batch(counted, unit, out):
+    for i in range(counted.shape[0]):
+        out[i] = fraction_value(counted[i], unit)
+
+
+def _column_rule(red, blue, min_pixels) -> np.ndarray:
+    """:func:`column_value` on trusted arrays (:func:`column_values` without the checks)."""
+    red, blue = np.broadcast_arrays(np.asarray(red, dtype=np.float64), np.asarray(blue, dtype=np.float64))
+    out = np.empty(red.shape, dtype=np.int64)
+    _column_batch(red.ravel().copy(), blue.ravel().copy(), float(min_pixels), out.reshape(-1))
+    return out
+
+
+def _fraction_rule(counted, unit) -> np.ndarray:
+    """:func:`fraction_value` on trusted arrays."""
+    counted = np.asarray(counted, dtype=np.float64)
+    out = np.empty(counted.shape, dtype=np.int64)
+    _fraction_batch(np.ascontiguousarray(counted).ravel(), float(unit), out.reshape(-1))
+    return out
 
 
 def _fraction_colours(task_goals) -> tuple[str, ...]:
@@ -206,9 +249,13 @@ def colour_fraction(counts, task_goals, unit: float) -> np.ndarray:
     """
     c = _as_counts(counts)
     check_range("unit", unit, 0.0, None, lo_open=True)
-    colours = _fraction_colours(task_goals)
-    total = sum(c[..., :, 0 if col == "red" else 1].sum(axis=-1) for col in colours)
-    return np.minimum(np.floor(total / unit), MAX_FRACTION).astype(np.int64)
+    channels = fraction_channels(task_goals)
+    return _fraction_rule(c.sum(axis=-2)[..., channels].sum(axis=-1), unit)
+
+
+def fraction_channels(task_goals) -> np.ndarray:
+    """Count channels (0 red, 1 blue) summed in the colour fraction of a task (see :func:`colour_fraction`)."""
+    return np.array([0 if col == "red" else 1 for col in _fraction_colours(task_goals)], dtype=np.int64)
 
 
 def visited_now(counts, thresholds: Thresholds) -> tuple[np.ndarray, np.ndarray]:
@@ -223,7 +270,7 @@ def encode_state(counts, goals_visited, hit_wall, task, thresholds: Thresholds) 
 
     ``goals_visited`` (0 none, 1 red, 2 blue, 3 both) and ``hit_wall`` (0/1) are supplied by
     the environment, which owns the goals-visited update; they broadcast against the counts'
-    leading shape.
+    leading shape. :func:`encode_counts` is the same encoding for trusted inputs.
     """
     c = _as_counts(counts)
     lead = c.shape[:-2]
@@ -233,11 +280,60 @@ def encode_state(counts, goals_visited, hit_wall, task, thresholds: Thresholds) 
         raise ValueError(f"goals_visited must be 0, 1, 2 or 3; got {goals_visited!r}")
     if not np.all(np.isin(hw, (0, 1))):
         raise ValueError(f"hit_wall must be 0 or 1 (or bool); got {hit_wall!r}")
-    cols = column_values(c, thresholds.min_pixels)
-    frac = colour_fraction(c, task, thresholds.fraction_unit)
-    g = np.broadcast_to(g, lead).astype(np.int64)
-    hw = np.broadcast_to(hw, lead).astype(np.int64)
-    return np.concatenate([cols, frac[..., None], g[..., None], hw[..., None]], axis=-1)
+    check_range("min_pixels", thresholds.min_pixels, 0.0, None)
+    flat = c.reshape((-1, 3, 2))
+    g = np.broadcast_to(g, lead).astype(np.int64).ravel()
+    hw = np.broadcast_to(hw, lead).astype(np.int64).ravel()
+    states, _ = encode_counts(flat, flat.sum(axis=1), g, hw, thresholds, fraction_channels(task))
+    return states.reshape(lead + (6,))
+
+
+#: place values of the state fields in the mixed radix (l most significant)
+_STATE_WEIGHTS = np.cumprod((RADIX[1:] + (1,))[::-1])[::-1].astype(np.int64)
+
+
+def encode_counts(counts, totals, goals_visited, hit_wall, thresholds: Thresholds, channels) -> tuple[np.ndarray, np.ndarray]:
+    """``(states (n, 6), state indices (n,))`` from trusted inputs: counts ``(n, 3, 2)``, their
+    image totals ``(n, 2)`` (unused: :func:`encode_one` sums the counts), goals visited and
+    hit wall ``(n,)``, and the task's :func:`fraction_channels`. :func:`encode_state` checks its
+    inputs and calls it; the room's rules call :func:`encode_one` per drone.
+    """
+    counts = np.asarray(counts)
+    counts = np.ascontiguousarray(counts, dtype=np.int64 if np.issubdtype(counts.dtype, np.integer) else np.float64)
+    n = counts.shape[0]
+    g = np.broadcast_to(np.asarray(goals_visited, dtype=np.int64), (n,)).copy()
+    hw = np.broadcast_to(np.asarray(hit_wall).astype(np.int64), (n,)).copy()
+    ch = np.zeros(2, dtype=np.bool_)
+    ch[np.asarray(channels, dtype=np.int64)] = True
+    state = np.empty((n, 6), dtype=np.int64)
+    index = np.empty(n, dtype=np.int64)
+    _encode_batch(counts, g, hw, float(thresholds.min_pixels), float(thresholds.fraction_unit),
+                  bool(ch[0]), bool(ch[1]), state, index)
+    return state, index
+
+
+@njit(cache=True)
+def encode_one(counts, goals_visited, hit_wall, min_pixels, fraction_unit, frac_red, frac_blue, state):
+    """The state of one image from its counts (3, 2): columns, colour fraction (the red and/or
+    blue totals as ``frac_red`` / ``frac_blue`` say), goals visited, hit wall, written into
+    ``state`` (6,); returns the state index (mixed radix, l most significant). The one encoding."""
+    counted = 0.0
+    for k in range(3):
+        state[k] = column_value(counts[k, 0], counts[k, 1], min_pixels)
+    if frac_red:
+        counted += counts[0, 0] + counts[1, 0] + counts[2, 0]
+    if frac_blue:
+        counted += counts[0, 1] + counts[1, 1] + counts[2, 1]
+    state[3] = fraction_value(counted, fraction_unit)
+    state[4] = goals_visited
+    state[5] = hit_wall
+    return ((((state[0] * 3 + state[1]) * 3 + state[2]) * 5 + state[3]) * 4 + state[4]) * 2 + state[5]
+
+
+@njit(cache=True)
+def _encode_batch(counts, g, hw, min_pixels, unit, frac_red, frac_blue, state, index):
+    for i in range(counts.shape[0]):
+        index[i] = encode_one(counts[i], g[i], hw[i], min_pixels, unit, frac_red, frac_blue, state[i])
 
 
 def encode_image(image, goals_visited, hit_wall, task, thresholds: Thresholds, rule: str = "rgb", **rule_params) -> np.ndarray:
@@ -257,10 +353,7 @@ def _as_states(states) -> np.ndarray:
 
 def state_index(states) -> np.ndarray | int:
     """Index in 0..1079 of each state (mixed radix 3, 3, 3, 5, 4, 2; l most significant)."""
-    s = _as_states(states)
-    idx = np.zeros(s.shape[:-1], dtype=np.int64)
-    for i, r in enumerate(RADIX):
-        idx = idx * r + s[..., i]
+    idx = _as_states(states) @ _STATE_WEIGHTS
     return int(idx) if idx.ndim == 0 else idx
 
 
