@@ -22,7 +22,9 @@ def _grid():
 
 @pytest.fixture
 def no_pickle(monkeypatch):
-    """Any use of pickle fails the test."""
+    """Any use of pickle by our code fails the test. (numba's own on-disk cache of compiled
+    kernels is pickled by numba: the engines are run once, so those kernels are loaded, first.)"""
+    run_conditions(_grid(), 1, 0, width=W, height=H, cache=False)
 
     def refuse(*args, **kwargs):
         raise AssertionError("pickle used")

@@ -205,13 +205,15 @@ def test_gridworld_params_give_an_env_or_name_the_parameter(data):
 @given(data=st.data())
 def test_room_env_params_give_an_env_or_name_the_parameter(data):
     from visrl.room import env as room_env
+    from visrl.room import rules
+    from visrl.room.tasks import TASK_NAMES
 
     fields = {
-        "task": _choice(room_env.TASKS),
-        "actions": _choice(room_env.ACTION_SETS),
-        "start": _choice(room_env.START_MODES),
+        "task": _choice(TASK_NAMES),
+        "actions": _choice(rules.ACTION_SETS),
+        "start": _choice(rules.START_MODES),
         "camera": st.one_of(st.just("raycast"), _JUNK),  # the pybullet camera is slow to start; its own tests cover it
-        "reward": _choice(room_env.REWARDS),
+        "reward": _choice(rules.REWARDS),
         "width": st.one_of(st.integers(-1, 48), st.integers(3, 48), _JUNK),
         "height": st.one_of(st.integers(-1, 36), st.integers(1, 36), _JUNK),
         "fov_deg": st.one_of(st.floats(-10, 200), st.floats(10, 170), _JUNK),
