@@ -220,7 +220,7 @@ def _condition_cols(df: pd.DataFrame) -> list[str]:
 
 
 def grouped_run_means(df: pd.DataFrame, block: int, metrics=("steps", "sum_abs_dq", "return")) -> pd.DataFrame:
-    """SPEC section 6 "grouped run means": per run the mean over blocks of episodes, then the
+    """docs/method.md §8.1 "grouped run means": per run the mean over blocks of episodes, then the
     mean over runs (:func:`visrl.analysis.blocks.grouped_run_means`; with every run of a
     condition having all episodes, the same as the mean over runs per episode, then over the block).
 
@@ -240,7 +240,7 @@ def grouped_run_means(df: pd.DataFrame, block: int, metrics=("steps", "sum_abs_d
 
 def final_performance(df: pd.DataFrame, block: int | None = None, metric: str = "steps") -> pd.DataFrame:
     """Each run's mean ``metric`` over its last ``block`` episodes (default: the last fifth,
-    the fully greedy part of the SPEC schedules; :func:`visrl.analysis.blocks.final_means`).
+    the fully greedy part of the schedules of docs/method.md §6.2; :func:`visrl.analysis.blocks.final_means`).
     One row per (condition, run)."""
     cond = _condition_cols(df)
     if block is not None:
@@ -259,7 +259,7 @@ def training_table(frame: pd.DataFrame, by=("task", "start", "actions"), block: 
     """The 02 table: per condition, total training steps and final steps to goal (mean and 95% CI over runs).
 
     Final = each run's mean over the last ``block`` episodes (default the last fifth: the fully
-    greedy block of the SPEC schedules); ``final_success`` is the share of those episodes that
+    greedy block of the schedules of docs/method.md §6.2); ``final_success`` is the share of those episodes that
     reached the goal.
     """
     by = list(by)

@@ -1,4 +1,4 @@
-"""Motion-noise scale from real multicopter logs (SPEC section 7: calibrate, don't copy).
+"""Motion-noise scale from real multicopter logs (docs/method.md §10.2: calibrate, don't copy).
 
 The emulated drone (:mod:`visrl.flight.emulator`) perturbs each action with position and heading
 noise. Their scale is read off real quadcopter logs here, through :mod:`visrl.flight.flightlog`

@@ -1,6 +1,6 @@
 """MAVLink 2 flight logs: write the emulated drone's telemetry, read any tlog or DataFlash log.
 
-Writing (SPEC section 7). A ``.tlog`` is a sequence of records, each an 8-byte big-endian
+Writing (docs/method.md §11). A ``.tlog`` is a sequence of records, each an 8-byte big-endian
 microsecond Unix timestamp followed by one raw MAVLink packet. pymavlink writes no
 timestamps itself, so :class:`FlightLogWriter` builds every packet with pymavlink's
 MAVLink 2 dialect object and writes the records itself, atomically (temp file + rename):

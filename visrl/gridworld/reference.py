@@ -1,7 +1,7 @@
 """A straightforward per-step pure-Python gridworld learner: the cross-check and the benchmark baseline.
 
-It re-implements the rules of SPEC section 1 directly (position, heading, vision cells
-looked up in a dict, SPEC state strings as keys of a dict Q-table) instead of using
+It re-implements the rules of docs/method.md §2 directly (position, heading, vision cells
+looked up in a dict, state strings (docs/method.md §2.4) as keys of a dict Q-table) instead of using
 :class:`visrl.gridworld.world.GridWorld`'s tables, so agreeing with the batched engine checks
 both. It draws its uniforms from the same per-run agent stream as
 :class:`visrl.learning.learner.BatchedQLearner` (two per decision, in the same order) and does the

@@ -14,7 +14,7 @@ Conventions
 - Configuration id: ``((row0 * size + col0) * 4 + heading) * 2**n_goals + visited`` with
   0-based row/col and ``visited`` a bit mask, bit ``i`` set when task goal ``i + 1`` has been
   entered. In the one-goal task only goal 1 counts (``n_goals = 1``).
-- State strings (used for display and for the reference learner's dict keys): the SPEC's
+- State strings (used for display and for the reference learner's dict keys): the thesis' (docs/method.md §2.4)
   heading-and-position or heading-and-vision part, a dash, then the visited string with one
   character per task goal in goal order, e.g. ``N0203-00`` (absolute, nothing visited yet),
   ``E0230-10`` (vision: goal 1 two cells ahead, goal 2 one ahead-left, goal 1 visited) and
@@ -72,7 +72,7 @@ class VisionLayout:
             raise ValueError("layout offsets must not include the agent's own cell (0, 0)")
 
 
-#: The two layouts of the SPEC (reconstruction: the thesis' figure is not available).
+#: The two layouts of docs/method.md §2.3 (reconstruction: the thesis' figure is not available).
 VISION_LAYOUTS = {
     "vis0": VisionLayout("vis0", ((1, 0), (2, 0), (1, -1), (1, 1)), (0.75, 0.5, 0.25, 0.25)),
     "vis1": VisionLayout("vis1", ((1, 0), (2, 0), (1, -1), (1, 1), (3, 0)), (0.75, 0.5, 0.25, 0.25, 0.1)),
@@ -241,7 +241,7 @@ class GridWorld:
         return "".join("1" if (visited >> i) & 1 else "0" for i in range(self.n_goals))
 
     def state_string(self, cfg: int, kind: str | None = None) -> str:
-        """SPEC encoding of a configuration, e.g. ``N0203-00`` (absolute) or ``N0000-00`` (vision)."""
+        """State-string encoding (docs/method.md §2.4) of a configuration, e.g. ``N0203-00`` (absolute) or ``N0000-00`` (vision)."""
         kind = self.params.state if kind is None else check_choice("kind", kind, STATE_KINDS)
         row, col, heading, visited = (int(v) for v in self.decode(cfg))
         if kind == "absolute":

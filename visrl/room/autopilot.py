@@ -1,4 +1,4 @@
-"""The absolute-position autopilot baseline of SPEC section 5, and the agent's time in seconds.
+"""The absolute-position autopilot baseline of docs/method.md §7.3, and the agent's time in seconds.
 
 The autopilot knows where it is (the thesis' motion-capture position) and ignores the
 camera. It is modelled as a small continuous system integrated at a fixed rate:
@@ -16,13 +16,13 @@ reached when the distance falls below ``arrival_radius`` (and a yaw when the hea
 error falls below ``yaw_tolerance_deg``). :func:`fly_mission` returns the time to goal
 and the trajectory.
 
-The default limits (**reconstruction**, the SPEC gives none) are the agent's own motion
+The default limits (**reconstruction**, the thesis gives none (docs/method.md §7.3)) are the agent's own motion
 rates, so the comparison measures the path and the per-step stops rather than a faster
 vehicle: 0.5 m/s (a 0.5 m forward step takes 1.0 s) and 30 deg/s (a 22.5 deg turn takes
 0.75 s).
 
 :func:`agent_time` converts the trained agent's actions (or its counts of forward moves
-and turns) into seconds with the durations of SPEC section 4: forward 1.0 s, turn 0.75 s,
+and turns) into seconds with the durations of docs/method.md §3.6: forward 1.0 s, turn 0.75 s,
 plus a settle time per step; :func:`episode_times` does it for the engine's recorded
 trajectories and :func:`agent_time_from_steps` for tables that keep only step counts.
 """
@@ -215,7 +215,7 @@ def fly_mission(
 
 @dataclass(frozen=True)
 class StepDurations:
-    """Seconds per agent step (SPEC section 4: original flight plan waits)."""
+    """Seconds per agent step (docs/method.md §3.6: the original flight plan's waits)."""
 
     forward_s: float = 1.0
     """duration of a forward move (s)"""

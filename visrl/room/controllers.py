@@ -1,4 +1,4 @@
-"""The rule-based baseline controller of SPEC section 5, with exact loop detection.
+"""The rule-based baseline controller of docs/method.md §7.1 (thesis), with exact loop detection.
 
 The controller sees the same vision state as the learning agent, ``(l, c, r, f, g, h)``
 (column values 0 none / 1 red / 2 blue, colour fraction 0-4, goals visited 0-3, hit wall
@@ -12,7 +12,7 @@ The controller sees the same vision state as the learning agent, ``(l, c, r, f, 
   -> turn right; otherwise the one-goal logic, applied to the columns that show the
   colour of that first coloured column (the goal being approached).
 
-Two choices the SPEC leaves open, kept explicit here (**reconstruction**):
+Two choices the thesis leaves open, kept explicit here (**reconstruction**):
 
 * "the goal" in the two-goal case is the colour of the first coloured column from the
   left (the same column the visited-colour test looks at), so ``2,1,0`` with nothing
@@ -44,7 +44,7 @@ from visrl.room.tasks import N_HEADINGS, check_pose, get_task, random_starts
 from visrl.vision.cameras.factory import make_camera
 
 CONTROLLER_TASKS = ("one_goal", "two_goal")
-"""tasks the SPEC defines a rule-based controller for (``rule_based_episodes``)"""
+"""tasks the thesis defines a rule-based controller for (docs/method.md §7.1) (``rule_based_episodes``)"""
 ROLLOUT_TASKS = CONTROLLER_TASKS + ("corridor",)
 """tasks ``rollout`` can fly: the corridor gets the two-goal rule set (its state shows red and blue)"""
 
@@ -149,7 +149,7 @@ class RolloutParams:
     """How the rule-based controller is flown in the room."""
 
     max_steps: int = 5000
-    """step limit per episode (SPEC section 4)"""
+    """step limit per episode (docs/method.md §6.6)"""
     use_option: bool = True
     """report "nothing seen" steps as the option (3) instead of a right turn (2); same motion"""
     width: int = 800
@@ -157,7 +157,7 @@ class RolloutParams:
     height: int = 600
     """camera image height (px)"""
     fov_deg: float = 90.0
-    """horizontal field of view (deg) (reconstruction, SPEC section 2)"""
+    """horizontal field of view (deg) (reconstruction, docs/method.md §4.1)"""
     record_actions: bool = False
     """keep every episode's action sequence (for time computations and plots)"""
     record_paths: bool = False
@@ -176,7 +176,7 @@ def rule_set_goals(task) -> int:
     """Which rule set flies ``task``: 1 (red only) or 2 goals, by the marker colours its state shows.
 
     The corridor shows red and blue (the beacon) but counts only red as a goal; its state is
-    the two-goal state, so it gets the two-goal rules (reconstruction: the SPEC defines the
+    the two-goal state, so it gets the two-goal rules (reconstruction: the thesis defines the
     controller for one and two goals only). It steers at the first coloured column from the
     left, so it heads for the beacon up the stem until the red goal comes into view.
     """
@@ -337,7 +337,7 @@ def rule_based_episodes(
     -------
     DataFrame, one row per episode: task, start ("fixed"/"random"), episode, x0, y0, h0,
     steps, success, looped, loop_length, n_forward, n_turn, n_wall_hits, time_s (with the
-    SPEC section 4 durations and no settle time).
+    docs/method.md §3.6 durations and no settle time).
     """
     check_choice("task_name", task_name, CONTROLLER_TASKS)
     check_int("n_random", n_random, min_value=0)

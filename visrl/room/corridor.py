@@ -6,9 +6,9 @@ walls until the drone reaches the crossbar, and a blue beacon that earns nothing
 the crossbar's North wall straight up the stem. The agent is the two-goal agent: the same
 state (blue columns included) and the same actions (with the option).
 
-:func:`corridor_condition` is the training condition of SPEC section 6 (500 episodes,
+:func:`corridor_condition` is the training condition of docs/method.md §8.5 (500 episodes,
 epsilon 0.6 -> 1.0 by 0.05 every 50). :func:`rule_based_corridor` flies the rule-based
-controller of SPEC section 5 in the corridor on the same state. The SPEC defines that
+controller of docs/method.md §7.1 in the corridor on the same state. The thesis defines that
 controller for one and two goals only; since the corridor agent is the two-goal agent, the
 baseline here is the **two-goal** rule set applied unchanged to the corridor's state
 (reconstruction, :func:`visrl.room.controllers.rule_set_goals`): it steers at the first coloured

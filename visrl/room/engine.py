@@ -4,7 +4,7 @@ API (what other modules and the notebooks call)
 -----------------------------------------------
 ``RoomCondition(task, actions, start, reward, n_episodes, epsilon_start, epsilon_step,
 epsilon_every, alpha, gamma, max_steps, seed_key)``
-    One training condition (a ``@dataclass``; every field has the SPEC default).
+    One training condition (a ``@dataclass``; every field has the default of docs/method.md §6).
 ``train(conditions, n_runs, seed=0, *, camera="raycast", width=800, height=600,
 fov_deg=90.0, return_q=False, snapshot_episodes=(), record_runs=(), record_episodes=(),
 counts_cache=True) -> RoomTrainResult``

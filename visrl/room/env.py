@@ -87,7 +87,7 @@ class RoomEnv(gym.Env):
     ``info["state"]`` is the thesis' string ``"l,c,r;f;g;h"``.
 
     ## Reward
-    SPEC section 4: base -10 for a forward move while a still-needed goal colour is in view,
+    docs/method.md §6.4: base -10 for a forward move while a still-needed goal colour is in view,
     else -20, and -15 per turn or option step (``reward="flat"``: -15 for every action);
     a wall hit replaces the base with -100; vision terms with cf = pixels / 5000 (scaled
     with the resolution) and the goals visited before the step: nothing visited +2 (cf_red

@@ -1,4 +1,4 @@
-"""The room tasks described once, as data, and the drone's batched kinematics (SPEC sections 2 and 4).
+"""The room tasks described once, as data, and the drone's batched kinematics (docs/method.md §3 and §6).
 
 Coordinates: x East, y North, z up, origin at the room's centre on the floor. Headings are
 integers 0..15, 22.5 deg apart, compass convention: 0 = North (+y), increasing clockwise,
@@ -15,10 +15,10 @@ Each :class:`Task` holds everything the cameras and the kinematics need:
 * ``markers``: colour, centre on a wall face, size; each marker's normal is derived from
   the wall it sits on (so the marker cannot disagree with the walls).
 
-Corridor geometry (SPEC: "walls 0.1 m beyond the flight area"): the side walls of the stem
+Corridor geometry (original flight plan, docs/method.md §3.3: "walls 0.1 m beyond the flight area"): the side walls of the stem
 are at x = +-1.0, the crossbar's end walls at x = +-4.0 and the crossbar's south walls at
 y = 1.9. The North and South walls stay the 8 m room's walls at y = +-4 (as in the open
-room, whose flight area also reaches y = +-4), because the SPEC puts the blue beacon on the
+room, whose flight area also reaches y = +-4), because docs/method.md §3.3 puts the blue beacon on the
 crossbar's North wall at (0, 4).
 """
 

@@ -1,4 +1,4 @@
-"""The colour-threshold vision encoder (SPEC section 3).
+"""The colour-threshold vision encoder (docs/method.md §5).
 
 An image is split into three equal vertical thirds (left, centre, right). In each third
 the encoder counts red and blue pixels with a colour rule:
@@ -245,7 +245,7 @@ def colour_fraction(counts, task_goals, unit: float) -> np.ndarray:
     ``task_goals``: a :class:`~visrl.room.tasks.Task` or task name (uses its ``fraction_colours``:
     red for one goal, red + blue for two goals and the corridor), or an explicit tuple of
     colours. Note the corridor's ``goals`` is ("red",) but its fraction counts red + blue
-    (SPEC section 3), so pass the task, not ``task.goals``, for the corridor.
+    (docs/method.md §5.3), so pass the task, not ``task.goals``, for the corridor.
     """
     c = _as_counts(counts)
     check_range("unit", unit, 0.0, None, lo_open=True)
