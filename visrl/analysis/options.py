@@ -10,6 +10,9 @@ figures that draw them are in :mod:`visrl.plots.options` and :mod:`visrl.plots.r
   whose learned greedy action is forward / left / right / option, or that never visited it.
 - :func:`consistency_table` / :func:`modal_share_by_state`: how often runs agree on a
   state's greedy action, and with the rule-based controller.
+- :func:`rule_agreement_per_run`: per run, agreement of the greedy actions with the rule-based controller.
+- :func:`ratio_interval` / :func:`option_factor_table`: the option factor with a bootstrap
+  interval over runs, side by side with the thesis' "about k".
 - :func:`sensitivity_table`: mean and 95% interval per parameter value (significance:
   :func:`visrl.core.stats.permutation_f_test`).
 """
@@ -22,6 +25,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis import blocks
+from visrl.core.seeding import make_rng
 from visrl.core.stats import mean_ci
 from visrl.core.validation import check_range
 from visrl.room.controllers import OPTION, RIGHT, rule_actions
@@ -231,3 +235,88 @@ def sensitivity_table(per_run: pd.DataFrame, param: str, metric: str, level: flo
         rows.append({param: v, "n_runs": len(g), "mean": m, "lo": lo, "hi": hi, "sd": float(g[metric].std(ddof=1)),
                      "median": float(g[metric].median())})
     return pd.DataFrame(rows)
+
+
+def rule_agreement_per_run(q: np.ndarray, extended: bool, n_goals: int, states: Sequence[int]) -> np.ndarray:
+    """Per run, the share of the listed ``states`` it visited whose greedy action equals the
+    rule-based controller's (a learned right turn counts as the rule's option, the same motion).
+
+    One value per run (NaN for a run that visited none of them): the unit the exploration
+    schemes are compared by.
+    """
+    g = greedy_actions(q, extended)
+    states = np.asarray(list(states), dtype=np.int64)
+    if states.size == 0:
+        return np.full(g.shape[0], np.nan)
+    rule = rule_actions(state_from_index(states), n_goals)
+    act = g[:, states]
+    same = (act == rule[None]) | ((rule[None] == OPTION) & (act == RIGHT))
+    seen = act >= 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(seen.any(axis=1), (same & seen).sum(axis=1) / seen.sum(axis=1), np.nan)
+
+
+def ratio_interval(a, b, n_boot: int = 4999, seed=0, level: float = 0.95) -> tuple[float, float, float]:
+    """mean(a) / mean(b) with a percentile bootstrap interval over runs (each group resampled by
+    run; the same resampling as :class:`visrl.core.notebook.Ratio`). NaNs with fewer than 2 runs."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    a, b = a[np.isfinite(a)], b[np.isfinite(b)]
+    if a.size < 2 or b.size < 2:
+        m = float(a.mean() / b.mean()) if a.size and b.size else float("nan")
+        return m, float("nan"), float("nan")
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
+    rng = make_rng(ss)
+    ia = rng.integers(0, a.size, size=(n_boot, a.size))
+    ib = rng.integers(0, b.size, size=(n_boot, b.size))
+    boot = a[ia].mean(axis=1) / b[ib].mean(axis=1)
+    q = 100 * (1 - level) / 2
+    lo, hi = np.nanpercentile(boot, [q, 100 - q])
+    return float(a.mean() / b.mean()), float(lo), float(hi)
+
+
+def option_factor_table(total_steps: pd.DataFrame, bands: dict, thesis: dict, n_boot: int = 4999, seed=0,
+                        table_id: str = "option factors") -> tuple[pd.DataFrame, dict]:
+    """Side by side: the option factor (mean training steps without / with the option) per task,
+    the thesis' "about k", visrl's factor with a bootstrap interval over runs, and the verdict of
+    the declared band (interval inside: reproduced; outside: not reproduced; else not shown).
+
+    ``total_steps``: one row per run with task, actions, total_steps
+    (:func:`visrl.analysis.experiments.total_training_steps`); ``bands``, ``thesis``: per task.
+    Returns ``(frame, table)`` like :func:`visrl.analysis.tables.side_by_side` (the table for
+    ``Findings.compare``).
+    """
+    rows = []
+    for task, g in total_steps.groupby("task", sort=False):
+        if task not in thesis:
+            continue
+        a = g.loc[g["actions"] == "primitive", "total_steps"].to_numpy(dtype=float)
+        b = g.loc[g["actions"] == "extended", "total_steps"].to_numpy(dtype=float)
+        m, lo, hi = ratio_interval(a, b, n_boot, seed)
+        blo, bhi = bands[task]
+        if not np.isfinite(lo):
+            verdict = "not shown"
+        elif blo <= lo and hi <= bhi:
+            verdict = "reproduced"
+        elif hi < blo or lo > bhi:
+            verdict = "not reproduced"
+        else:
+            verdict = "not shown"
+        t = float(thesis[task])
+        rows.append({"task": task, "condition": "start=random", "measure": "sum_of_steps_ratio_primitive_vs_extended",
+                     "thesis": t, "visrl_mean": m, "ci_low": lo if np.isfinite(lo) else None,
+                     "ci_high": hi if np.isfinite(hi) else None, "n_runs": int(min(a.size, b.size)),
+                     "ratio": m / t, "verdict": verdict, "band": [blo, bhi]})
+    frame = pd.DataFrame({
+        "task": [r["task"] for r in rows],
+        "band": [f"[{r['band'][0]:.2f}, {r['band'][1]:.2f}]" for r in rows],
+        "thesis": [r["thesis"] for r in rows],
+        "visrl (95% CI)": [f"{r['visrl_mean']:.2f} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]" if r["ci_low"] is not None
+                           else f"{r['visrl_mean']:.2f}" for r in rows],
+        "n": [r["n_runs"] for r in rows],
+        "ratio": [round(r["ratio"], 2) for r in rows],
+        "verdict": [r["verdict"] for r in rows],
+    })
+    table = {"table_id": table_id, "title": "Option factor: training steps without / with the option (random starts)",
+             "rule": "factor's 95% interval within the declared band [k/1.25, 1.25k]", "rows": rows}
+    return frame, table

@@ -56,3 +56,110 @@ class Chapter03(NotebookParams):
     """None: 2000 in full mode, 500 in quick mode (permutation tests)"""
     cache: bool | None = mode(full=True, quick=False, check=Bool())
     """None: True in full mode (trained results stored under data/results/), False in quick mode"""
+
+
+# ============================================================================ declared before the numbers
+# Verdict rules, bands and margins of notebook 03, fixed before any number is looked at
+# (the notebook shows them with :func:`declared`).
+
+#: "about k times": the factor's 95% interval must lie in [k / 1.25, 1.25 k] (k from
+#: data/thesis/published.csv, "Table 1 text", sum_of_steps_ratio_primitive_vs_extended)
+ABOUT_FACTOR = 1.25
+#: the thesis' "about 2.5x" / "about 1.5x" (published values, read through visrl.analysis.thesis)
+OPTION_FACTOR_WHERE, OPTION_FACTOR_MEASURE = "Table 1 text", "sum_of_steps_ratio_primitive_vs_extended"
+#: "no significant difference" between gamma (alpha) values: TOST of each value against the
+#: thesis value, margin = this share of the thesis' Table 1 sum of steps of the same condition
+#: (one goal, random start, extended actions: 7336 steps)
+EQUIVALENCE_SHARE = 0.20
+EQUIVALENCE_REFERENCE = ("Table 1", "one_goal", "start=random;actions=extended", "sum_of_steps")
+#: share of poses with nothing in view above which "the option's state is common"
+BLIND_SHARE_MIN = 0.40
+#: bootstrap resamples for the ratio intervals
+N_BOOT = 4999
+
+# Power of the one asserted claim (the option reduces the one-goal training cost, Welch test).
+# Effect: the earlier full-mode batch measured the option factor 2.64x on one goal (issue 14's
+# gap table); SDs over runs: issue 12's quick run at seed 7 (5 runs: 15,642 [10,563, 20,722]
+# without vs 8,018 [4,793, 11,242] with the option), i.e. SD = half-width / t(0.975, 4) * sqrt(5).
+OPTION_COST_EFFECT = 15_642 - 8_018
+OPTION_COST_SD = ((5_079 / 2.776 * 5**0.5) ** 2 / 2 + (3_224 / 2.776 * 5**0.5) ** 2 / 2) ** 0.5
+
+
+def power_two_sample(effect: float, sd: float, n: int, alpha: float = 0.05) -> float:
+    """Power of a two-sided two-sample test of a difference ``effect`` with common SD ``sd``
+    and ``n`` runs per group (normal approximation; stands in for
+    ``visrl.core.stats.power_two_sample`` until that lands)."""
+    from statistics import NormalDist
+
+    if n < 2 or sd <= 0:
+        return 0.0
+    z = NormalDist()
+    se = sd * (2.0 / n) ** 0.5
+    return float(z.cdf(abs(effect) / se - z.inv_cdf(1 - alpha / 2)))
+
+
+def option_bands() -> dict[str, tuple[float, float]]:
+    """Per task, the declared band of the option factor ("about k": [k / 1.25, 1.25 k])."""
+    from visrl.analysis.thesis import published
+
+    pub = published(where=OPTION_FACTOR_WHERE)
+    pub = pub[pub["measure"] == OPTION_FACTOR_MEASURE]
+    return {r.task: (r.value / ABOUT_FACTOR, r.value * ABOUT_FACTOR) for r in pub.itertuples()}
+
+
+def equivalence_margin() -> float:
+    """The declared TOST margin for gamma / alpha (steps of a whole training run)."""
+    from visrl.analysis.thesis import published_value
+
+    return EQUIVALENCE_SHARE * published_value(*EQUIVALENCE_REFERENCE)
+
+
+def declared():
+    """The verdict rules, bands and margins of notebook 03 as a narrow table."""
+    import pandas as pd
+
+    bands = option_bands()
+    rows = [{"claim": f"option factor ({t})", "rule": f"ratio of mean training steps in [{lo:.2f}, {hi:.2f}]"}
+            for t, (lo, hi) in bands.items()]
+    rows += [
+        {"claim": "option reduces training cost", "rule": "Welch difference, Holm within the notebook"},
+        {"claim": "option reduces outliers", "rule": "per-run outlier shares, Welch difference"},
+        {"claim": "vision penalty learns better", "rule": "training steps, permutation difference"},
+        {"claim": "epsilon-greedy beats random", "rule": "per-run agreement with the rule-based action"},
+        {"claim": "gamma / alpha no difference", "rule": f"TOST vs thesis value, margin {equivalence_margin():,.0f} steps"},
+        {"claim": "nothing in view is common", "rule": f"blind share > {BLIND_SHARE_MIN:.0%} in every task"},
+    ]
+    return pd.DataFrame(rows).set_index("claim")
+
+
+class AllEquivalent:
+    """Claim: every group of ``groups`` is equivalent to ``reference`` within ``margin``
+    (intersection-union of TOST tests: the claim's p-value is the largest pair p).
+
+    Reproduced when the Holm-corrected p is below alpha; not reproduced when some pair's 95%
+    interval lies wholly outside +-margin; otherwise not shown.
+    """
+
+    def __init__(self, groups: dict, reference, margin: float, labels: str = "value"):
+        self.groups, self.reference, self.margin, self.label = dict(groups), reference, float(margin), labels
+
+    def evaluate(self, alpha: float):
+        from visrl.core.notebook import Equivalence, Outcome
+
+        outs = {k: Equivalence(v, self.reference, self.margin, labels=(f"{self.label} {k}", "thesis value")).evaluate(alpha)
+                for k, v in self.groups.items()}
+        text = "; ".join(o.evidence for o in outs.values())
+        if any(o.p_value is None for o in outs.values()):
+            return Outcome("TOST (all values)", text, lambda p: "not shown", margin=self.margin)
+        p = max(o.p_value for o in outs.values())
+        outside = any(o.decide(1.0) == "not reproduced" for o in outs.values())
+        needed = [o.runs_needed for o in outs.values()]
+        needed = None if any(n is None for n in needed) else max(needed)
+
+        def decide(p_adj):
+            if p_adj is not None and p_adj < alpha:
+                return "reproduced"
+            return "not reproduced" if outside else "not shown"
+
+        return Outcome("TOST (all values, intersection-union)", text, decide, p_value=p, margin=self.margin,
+                       runs_needed=needed)
