@@ -30,3 +30,206 @@ class Chapter01(NotebookParams):
     """learning rate"""
     gamma: float = plain(0.95, check=Real(0.0, 1.0))
     """discount"""
+
+
+# ============================================================================ declared before the numbers
+# Verdict rules, bands and margins of notebook 01, fixed before any number is looked at
+# (the notebook shows them with :func:`declared`).
+
+#: Table 4.1 and the steps to final performance, side by side: visrl's 95% interval within 20%
+TABLE_RULE = "within 20%"
+#: "about k" (times or steps): the 95% interval within [k / 1.25, 1.25 k]
+ABOUT_FACTOR = 1.25
+#: "does not improve": the improvement (first minus last block, per run) is below this share of
+#: the first block's mean (a one-sided bound, tested against -margin)
+NO_IMPROVEMENT_SHARE = 0.10
+#: "far fewer states": below this share of the absolute agent's at every size
+FEWER_STATES_SHARE = 0.10
+#: "does not grow with the world": the largest vision count at most this multiple of the 20 x 20 one
+STATES_GROWTH_MAX = 1.25
+#: "nearly quadratic / linear": the fit of that degree explains at least this share of the
+#: variance of the per-value means (and the quadratic beats the line by at least SHAPE_GAIN)
+SHAPE_R2, SHAPE_GAIN = 0.90, 0.10
+
+
+def declared():
+    """The verdict rules, bands and margins of notebook 01 as a narrow table."""
+    import pandas as pd
+
+    rows = [
+        ("Table 4.1, steps to final", f"95% interval {TABLE_RULE} of the thesis value"),
+        ("'about k' (times or steps)", f"95% interval in [k / {ABOUT_FACTOR}, {ABOUT_FACTOR} k]"),
+        ("does not improve (9 x 9)", f"improvement < {NO_IMPROVEMENT_SHARE:.0%} of the first block (one-sided)"),
+        ("far fewer / constant states", f"< {FEWER_STATES_SHARE:.0%} of absolute; <= {STATES_GROWTH_MAX} x the 20x20 count"),
+        ("nearly quadratic / linear", f"R^2 >= {SHAPE_R2}; quadratic beats line by >= {SHAPE_GAIN}"),
+        ("A better / worse than B", "Welch difference of per-run means, Holm"),
+        ("several parts at once", "every part in the claimed direction (largest p)"),
+    ]
+    return pd.DataFrame(rows, columns=["claim", "rule"]).set_index("claim")
+
+
+def about_band(k: float) -> tuple[float, float]:
+    """The declared band of "about k" (see :data:`ABOUT_FACTOR`)."""
+    lo, hi = k / ABOUT_FACTOR, k * ABOUT_FACTOR
+    return (min(lo, hi), max(lo, hi))
+
+
+class AllOf:
+    """Claim made of several parts, each a :class:`visrl.core.notebook.Difference` (or any test
+    whose ``decide(0.0)`` gives its direction): reproduced when every part points the claimed
+    way and the largest part p-value (intersection-union) is below alpha after Holm; not
+    reproduced when some part points the other way significantly (smallest such p times
+    their number); otherwise not shown."""
+
+    def __init__(self, parts: dict):
+        self.parts = dict(parts)
+
+    def evaluate(self, alpha: float):
+        from visrl.core.notebook import Outcome
+
+        outs = {k: t.evaluate(alpha) for k, t in self.parts.items()}
+        text = "; ".join(f"[{k}] {o.evidence}" for k, o in outs.items())
+        if any(o.p_value is None for o in outs.values()):
+            return Outcome("all parts", text, lambda p: "not shown")
+        wrong = [o for o in outs.values() if o.decide(0.0) != "reproduced"]
+        if not wrong:
+            p = max(o.p_value for o in outs.values())
+            need = [o.runs_needed for o in outs.values() if o.runs_needed]
+
+            def decide(p_adj):
+                return "reproduced" if p_adj is not None and p_adj < alpha else "not shown"
+
+            return Outcome("all parts (intersection-union)", text, decide, p_value=p, runs_needed=max(need) if need else None)
+        p = min(1.0, min(o.p_value for o in wrong) * len(wrong))
+
+        def decide_wrong(p_adj):
+            return "not reproduced" if p_adj is not None and p_adj < alpha else "not shown"
+
+        return Outcome("all parts (some against: Bonferroni)", text, decide_wrong, p_value=p)
+
+
+def shape_fit(x, y) -> dict:
+    """R^2 of a straight line and of a quadratic through the points (x, y), and the line's slope."""
+    import numpy as np
+
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    ss = float(np.sum((y - y.mean()) ** 2))
+    out = {}
+    for deg, name in ((1, "linear"), (2, "quadratic")):
+        c = np.polyfit(x, y, deg)
+        res = float(np.sum((y - np.polyval(c, x)) ** 2))
+        out[f"r2_{name}"] = 1.0 - res / ss if ss > 0 else float("nan")
+        if deg == 1:
+            out["slope"] = float(c[0])
+    return out
+
+
+def table41_runs(frame, last: int, block: int):
+    """One row per run of study 3 (world size) in the columns the published Table 4.1 and
+    section 4.2.3 rows use: task, state (absolute / vision / random), policy (learned / random),
+    size, mean_steps_last_100 (mean steps of the run's last ``last`` episodes), distinct_states
+    (states in its Q-table at the end), steps_to_final (:func:`visrl.gridworld.engine.steps_to_final`
+    with blocks of ``block``), truncated (share of episodes at the step limit)."""
+    import numpy as np
+    import pandas as pd
+
+    from visrl.gridworld.engine import last_episodes, steps_to_final
+    from visrl.gridworld.world import GridWorldParams
+
+    MAX_STEPS = GridWorldParams().max_steps
+
+    kind = np.where(frame["epsilon"] == 0, "random", frame["state"])
+    f = frame.assign(kind=kind)
+    rows = []
+    for (size, k), g in f.groupby(["size", "kind"], sort=True):
+        last_m = last_episodes(g, last).groupby("run")["steps"].mean()
+        n_states = g[g["episode"] == g["episode"].max()].set_index("run")["n_states"]
+        to_final = steps_to_final(g, block=block).set_index("run")["steps_to_final"]
+        trunc = (g["steps"] >= MAX_STEPS).groupby(g["run"]).mean()
+        for run in last_m.index:
+            rows.append({"task": "one_goal", "state": k, "policy": "random" if k == "random" else "learned",
+                         "size": int(size), "run": int(run), "mean_steps_last_100": float(last_m[run]),
+                         "distinct_states": float(n_states.get(run, np.nan)),
+                         "steps_to_final": float(to_final.get(run, np.nan)), "truncated": float(trunc[run])})
+    return pd.DataFrame(rows)
+
+
+def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n_boot: int = 4999):
+    """Side by side for published ratios and differences of two groups of runs.
+
+    Each spec: measure, task, condition (the published row's), kind ("ratio" or "difference"),
+    a, b (per-run values), thesis (the published value), band (the declared (low, high)).
+    Ratio: mean(a) / mean(b) with a bootstrap interval over runs; difference: mean(a) - mean(b)
+    with a Welch 95% interval. Verdict: interval inside the band reproduced, outside not
+    reproduced, else not shown (fewer than 2 runs: not shown). Returns ``(frame, table)`` like
+    :func:`visrl.analysis.tables.side_by_side`.
+    """
+    import numpy as np
+    import pandas as pd
+
+    from visrl.analysis.options import ratio_interval
+    from visrl.core.stats import t_quantile
+
+    rows = []
+    for s in specs:
+        a = np.asarray(s["a"], dtype=float)
+        b = np.asarray(s["b"], dtype=float)
+        a, b = a[np.isfinite(a)], b[np.isfinite(b)]
+        if s["kind"] == "ratio":
+            m, lo, hi = ratio_interval(a, b, n_boot, seed)
+        else:
+            m = float(a.mean() - b.mean()) if a.size and b.size else float("nan")
+            lo = hi = float("nan")
+            if a.size >= 2 and b.size >= 2:
+                va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
+                se = (va + vb) ** 0.5
+                df = (va + vb) ** 2 / (va**2 / (a.size - 1) + vb**2 / (b.size - 1)) if se > 0 else a.size + b.size - 2
+                h = float(t_quantile(0.975, df)) * se
+                lo, hi = m - h, m + h
+        blo, bhi = s["band"]
+        if not np.isfinite(lo):
+            verdict = "not shown"
+        elif blo <= lo and hi <= bhi:
+            verdict = "reproduced"
+        elif hi < blo or lo > bhi:
+            verdict = "not reproduced"
+        else:
+            verdict = "not shown"
+        t = float(s["thesis"])
+        rows.append({"task": s["task"], "condition": s["condition"], "measure": s["measure"], "thesis": t,
+                     "visrl_mean": m, "ci_low": lo if np.isfinite(lo) else None, "ci_high": hi if np.isfinite(hi) else None,
+                     "n_runs": int(min(a.size, b.size)), "ratio": m / t if t else None, "verdict": verdict,
+                     "band": [blo, bhi]})
+
+    def fmt(x):
+        return "nan" if x is None or not np.isfinite(x) else f"{x:,.0f}" if abs(x) >= 1000 else f"{x:.3g}"
+
+    frame = pd.DataFrame({
+        "measure": [r["measure"].replace("_", " ")[:34] for r in rows],
+        "condition": [r["condition"] for r in rows],
+        "thesis": [fmt(r["thesis"]) for r in rows],
+        "band": [f"[{fmt(r['band'][0])}, {fmt(r['band'][1])}]" for r in rows],
+        "visrl (95% CI)": [f"{fmt(r['visrl_mean'])} [{fmt(r['ci_low'])}, {fmt(r['ci_high'])}]" if r["ci_low"] is not None
+                           else fmt(r["visrl_mean"]) for r in rows],
+        "n": [r["n_runs"] for r in rows],
+        "verdict": [r["verdict"] for r in rows],
+    })
+    return frame, {"table_id": table_id, "title": title, "rule": f"95% interval within the declared band ('about k': "
+                   f"[k / {ABOUT_FACTOR}, {ABOUT_FACTOR} k])", "rows": rows}
+
+
+# Power of the one asserted claim (the vision agent's Q-values keep changing more, Welch test).
+# The earlier full-mode batch measured sum |dQ| per episode over the last 100 episodes of
+# vision 32.7 vs absolute 0.31; the quick run at seed 0 (4 runs, 100 episodes) gave the smaller
+# effect 23.6 - 2.0 = 21.6 with the vision agent's SD 2.45 (half-width 3.9 / t(0.975, 3) * 2).
+# The power uses the smaller (quick) effect and a rounded-up SD, so it is conservative in both modes.
+DQ_EFFECT = 21.6
+DQ_SD = 2.5
+
+
+def power_two_sample(effect: float, sd: float, n: int, alpha: float = 0.05) -> float:
+    """Normal-approximation power of a two-sided two-sample test (stands in for
+    ``visrl.core.stats.power_two_sample`` until that lands; the same as notebook 03's)."""
+    from visrl.chapters.ch03_options import power_two_sample as _power  # one definition for both chapters
+
+    return _power(effect, sd, n, alpha)

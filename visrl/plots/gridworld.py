@@ -1,7 +1,9 @@
 """Figures of notebook 01 (gridworld sensitivity), named after what they show.
 
 Every curve or bar is a mean over seeded runs with a 95% t confidence interval
-(:mod:`visrl.plots.common`); box plots pool the listed episodes of all runs.
+(:mod:`visrl.plots.common`); box plots pool the listed episodes of all runs. Colours come
+from the palette (:func:`visrl.plots.common.colour`): the state kind ("state" role) and the
+action set ("actions" role); the greedy-policy maps are :mod:`visrl.plots.policy`'s.
 """
 
 from __future__ import annotations
@@ -22,7 +24,8 @@ from visrl.gridworld.world import (
     TURN_RIGHT,
     GridWorld,
 )
-from visrl.plots.common import block_curves, run_means, summarize_runs
+from visrl.plots import policy as _policy
+from visrl.plots.common import NEUTRAL, ROLES, block_curves, colour, run_means, summarize_runs
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum of |dQ| per episode", "return": "return"}
 # arrow (dx, dy) in plot coordinates (y up = North) for a North-facing agent
@@ -30,12 +33,26 @@ ACTION_ARROWS = {FORWARD: (0, 1), TURN_LEFT: (-1, 0), TURN_RIGHT: (1, 0), BACKWA
                  STRAFE_RIGHT: (1, 0)}
 
 
+def condition_colour(name, k: int = 0) -> str:
+    """Palette colour of a condition name: its state kind (absolute / vision / random), else its
+    action set (a name containing "extended" / "baseline"), else the k-th Okabe-Ito colour."""
+    name = str(name)
+    first = name.split(" ")[0]
+    if first in ROLES["state"] and (name == first or first == "random"):
+        return colour("state", first)
+    for acts in ("extended", "baseline"):
+        if acts in name:
+            return colour("actions", acts)
+    spare = [c for c in ("#009E73", "#CC79A7", "#D55E00", "#0072B2", "#F0E442", "#56B4E9", "#E69F00")]
+    return spare[k % len(spare)] if k >= 0 else NEUTRAL
+
+
 def plot_learning_curves(frame: pd.DataFrame, hue: str = "condition", metrics: Sequence[str] = ("steps", "sum_abs_dq"),
                          block: int = 20, log: bool = True, order: Sequence[str] | None = None):
     """Block means (blocks of ``block`` episodes) of each metric per ``hue`` group, with 95% CI bands."""
     order = list(order) if order is not None else list(dict.fromkeys(frame[hue]))
     fig, axes = plt.subplots(1, len(metrics), figsize=(5.2 * len(metrics), 3.6), squeeze=False)
-    palette = dict(zip(order, sns.color_palette("deep", len(order))))
+    palette = {name: condition_colour(name, k) for k, name in enumerate(order)}
     for ax, metric in zip(axes[0], metrics):
         cur = block_curves(frame, metric, block, [hue])
         for name in order:
@@ -67,8 +84,13 @@ def plot_last_episodes_box(frame: pd.DataFrame, n_last: int, x: str = "condition
         fig, ax = plt.subplots(figsize=(max(4.0, 1.3 * len(order) + 1.5), 3.8))
     else:
         fig = ax.figure
-    sns.boxplot(data=sub, x=x, y=value, hue=hue, order=order, showfliers=False, ax=ax,
-                palette="deep" if hue else None, color=None if hue else "tab:blue")
+    if hue:
+        keys = list(dict.fromkeys(sub[hue]))
+        sns.boxplot(data=sub, x=x, y=value, hue=hue, order=order, showfliers=False, ax=ax,
+                    palette={k: condition_colour(k, i) for i, k in enumerate(keys)})
+    else:
+        sns.boxplot(data=sub, x=x, y=value, hue=x, order=order, showfliers=False, ax=ax, legend=False,
+                    palette={k: condition_colour(k, i) for i, k in enumerate(order)})
     if hue is None:
         stats = summarize_runs(run_means(sub, value, [x]), value, [x]).set_index(x)
         for i, name in enumerate(order):
@@ -98,10 +120,10 @@ def _draw_cells(ax, world: GridWorld):
     ax.tick_params(which="minor", length=0)
     p = world.params
     for i, (r, c) in enumerate(p.goals):
-        ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color=("tab:green", "tab:purple")[i], alpha=0.5))
+        ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color=_policy.GOAL_COLOURS[i], alpha=0.55))
         ax.text(c, r, f"G{i + 1}", ha="center", va="center", fontsize=7)
     for i, (r, c) in enumerate(p.objects):
-        ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color="tab:orange", alpha=0.4))
+        ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color=_policy.OBJECT_COLOUR, alpha=0.6))
     sr, sc = world.start_cell
     ax.add_patch(plt.Rectangle((sc - 0.5, sr - 0.5), 1, 1, fill=False, ec="k", lw=1.2))
 
@@ -130,50 +152,34 @@ def north_policy_grid(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, vi
 
 def plot_greedy_policy_arrows(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0, ax=None,
                               title: str | None = None):
-    """Arrows of the greedy action in every cell for a North-facing agent (dots: state never seen).
-
-    Up = forward, left/right = turn left/right (extended set: down = backward, and the
-    strafes drawn as half arrows).
-    """
-    act, ok = north_policy_grid(world, greedy, seen, visited)
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(4, 4))
-    else:
-        fig = ax.figure
-    _draw_cells(ax, world)
-    n = world.size
-    rr, cc = np.meshgrid(np.arange(1, n + 1), np.arange(1, n + 1), indexing="ij")
-    for a, (dx, dy) in ACTION_ARROWS.items():
-        sel = ok & (act == a)
-        if not sel.any():
-            continue
-        scale = 0.25 if a in (STRAFE_LEFT, STRAFE_RIGHT) else 0.35
-        ax.quiver(cc[sel] - dx * scale, rr[sel] + dy * scale, dx, -dy, angles="xy", scale_units="xy", scale=1 / (2 * scale),
-                  color="tab:red" if a in (BACKWARD, STRAFE_LEFT, STRAFE_RIGHT) else "k", width=0.012, headwidth=4)
-    ax.plot(cc[~ok], rr[~ok], ".", color="0.6", ms=3)
-    if title:
-        ax.set_title(title, fontsize=9)
+    """The greedy policy of a North-facing agent in every cell (:func:`visrl.plots.policy.greedy_policy_map`:
+    moves as arrows, turns as glyphs, goal cells left free), with its key below when a new figure is made."""
+    new = ax is None
+    if new:
+        fig, ax = plt.subplots(figsize=(4, 4.6))
+    _policy.greedy_policy_map(world, greedy, seen, visited, ax=ax, title=title)
+    fig = ax.figure
+    if new:
+        handles = _policy.policy_key(world)
+        fig.legend(handles=handles, loc="lower center", ncol=2, fontsize=7, frameon=False)
+        fig.tight_layout(rect=(0, 0.2, 1, 1))
     return fig
 
 
 def plot_policy_snapshots(world: GridWorld, snapshots: np.ndarray, seen: np.ndarray, episodes: Sequence[int],
                           pick: Sequence[int], label: str):
-    """One row of North-heading greedy policies of one run after the listed snapshot indices."""
-    fig, axes = plt.subplots(1, len(pick), figsize=(2.6 * len(pick), 2.9), squeeze=False)
-    for ax, k in zip(axes[0], pick):
-        plot_greedy_policy_arrows(world, snapshots[k], seen[k], ax=ax, title=f"{label}: after {episodes[k]} episodes")
-        ax.tick_params(labelsize=6)
-    fig.tight_layout()
-    return fig
+    """One row of North-heading greedy policies of one run (:func:`visrl.plots.policy.policy_snapshots`)."""
+    return _policy.policy_snapshots(world, snapshots, seen, episodes, pick, label)
 
 
 def plot_policy_change(change: pd.DataFrame, hue: str = "state"):
     """Share of North-facing cells whose greedy action changed since the previous snapshot (mean, 95% CI)."""
     fig, ax = plt.subplots(figsize=(5.5, 3.4))
     stats = summarize_runs(change, "changed", [hue, "episode"])
-    for name, g in stats.groupby(hue, sort=False):
-        ax.plot(g["episode"], g["mean"], marker="o", ms=3, label=str(name))
-        ax.fill_between(g["episode"], g["lo"], g["hi"], alpha=0.2)
+    for k, (name, g) in enumerate(stats.groupby(hue, sort=False)):
+        c = condition_colour(name, k)
+        ax.plot(g["episode"], g["mean"], marker="o", ms=3, label=str(name), color=c)
+        ax.fill_between(g["episode"], g["lo"], g["hi"], alpha=0.2, color=c)
     ax.set_xlabel("episode")
     ax.set_ylabel("share of cells whose greedy\naction changed (heading N)")
     ax.grid(alpha=0.3)
@@ -191,10 +197,11 @@ def plot_sensitivity_curves(perf: pd.DataFrame, value: str = "perf", hue: str = 
     fig, axes = plt.subplots(1, len(params), figsize=(4.4 * len(params), 3.5), squeeze=False, sharey=True)
     for ax, prm in zip(axes[0], params):
         stats = summarize_runs(perf[perf["param"] == prm], value, [hue, "x"])
-        for name, g in stats.groupby(hue, sort=False):
+        for k, (name, g) in enumerate(stats.groupby(hue, sort=False)):
             g = g.sort_values("x")
-            ax.plot(g["x"], g["mean"], marker="o", ms=4, label=str(name))
-            ax.fill_between(g["x"], g["lo"], g["hi"], alpha=0.2)
+            c = condition_colour(name, k)
+            ax.plot(g["x"], g["mean"], marker="o", ms=4, label=str(name), color=c)
+            ax.fill_between(g["x"], g["lo"], g["hi"], alpha=0.2, color=c)
         ax.set_xlabel(prm + (" (probability of the greedy action)" if prm == "epsilon" else ""))
         ax.set_yscale("log")
         ax.grid(alpha=0.3)
@@ -226,8 +233,9 @@ def plot_distinct_states(table: pd.DataFrame, x: str = "size", hue: str = "state
     """Distinct states in the Q table per world size and state kind (mean over runs, 95% CI)."""
     fig, ax = plt.subplots(figsize=(5, 3.5))
     stats = summarize_runs(table, value, [hue, x])
-    for name, g in stats.groupby(hue, sort=False):
-        ax.errorbar(g[x], g["mean"], yerr=[g["mean"] - g["lo"], g["hi"] - g["mean"]], marker="o", capsize=3, label=str(name))
+    for k, (name, g) in enumerate(stats.groupby(hue, sort=False)):
+        ax.errorbar(g[x], g["mean"], yerr=[g["mean"] - g["lo"], g["hi"] - g["mean"]], marker="o", capsize=3, label=str(name),
+                    color=condition_colour(name, k))
     ax.set_yscale("log")
     ax.set_xlabel("world size (cells per side)")
     ax.set_ylabel("distinct states seen")
