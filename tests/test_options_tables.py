@@ -74,3 +74,31 @@ def test_plots_options_still_exports_the_tables():
     from visrl.plots import options as po
 
     assert po.outlier_table is outlier_table and po.final_block_episodes is final_block_episodes
+
+
+def test_rule_agreement_per_run_counts_right_turns_as_the_option():
+    from visrl.analysis.options import rule_agreement_per_run
+    from visrl.room.controllers import rule_actions
+    from visrl.vision.encoder import state_from_index
+
+    rule = int(rule_actions(state_from_index(np.array([BLIND])), 1)[0])
+    q = np.zeros((3, 1080, 4))
+    q[0, BLIND, rule] = 1.0  # the rule's own action
+    q[1, BLIND, 2] = 1.0  # a right turn (the option's motion when the rule says option)
+    q[1, BLIND, 3] = 0.5
+    agree = rule_agreement_per_run(q, True, 1, [BLIND])
+    assert agree[0] == 1.0 and np.isnan(agree[2])
+    assert agree[1] == (1.0 if rule in (2, 3) else 0.0)
+
+
+def test_option_factor_table_and_ratio_interval():
+    from visrl.analysis.options import option_factor_table, ratio_interval
+
+    m, lo, hi = ratio_interval(np.array([20.0, 22, 24, 26]), np.array([10.0, 11, 12, 13]))
+    assert m == pytest.approx(2.0) and lo < 2.0 < hi
+    assert np.isnan(ratio_interval([1.0], [2.0])[1])
+    tts = pd.DataFrame({"task": "one_goal", "actions": ["primitive"] * 4 + ["extended"] * 4, "run": list(range(4)) * 2,
+                        "total_steps": [250.0, 251, 249, 250, 100, 101, 99, 100]})
+    frame, table = option_factor_table(tts, {"one_goal": (2.0, 3.125)}, {"one_goal": 2.5})
+    assert table["rows"][0]["verdict"] == "reproduced" and frame["verdict"].iloc[0] == "reproduced"
+    assert len(frame.to_string().splitlines()[0]) <= 100

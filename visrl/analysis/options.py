@@ -119,7 +119,7 @@ def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) 
     """
     by = list(by)
     rows = []
-    for task, gt in final.groupby("task", sort=False):
+    for _task, gt in final.groupby("task", sort=False):
         q1, q3 = np.percentile(gt["steps"], [25, 75])
         fence = q3 + 1.5 * (q3 - q1)
         for key, g in gt.groupby(by, sort=False):

@@ -25,7 +25,7 @@ from visrl.gridworld.world import (
     GridWorld,
 )
 from visrl.plots import policy as _policy
-from visrl.plots.common import NEUTRAL, ROLES, block_curves, colour, run_means, summarize_runs
+from visrl.plots.common import NEUTRAL, OKABE_ITO, ROLES, block_curves, colour, run_means, summarize_runs
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum of |dQ| per episode", "return": "return"}
 # arrow (dx, dy) in plot coordinates (y up = North) for a North-facing agent
@@ -43,7 +43,7 @@ def condition_colour(name, k: int = 0) -> str:
     for acts in ("extended", "baseline"):
         if acts in name:
             return colour("actions", acts)
-    spare = [c for c in ("#009E73", "#CC79A7", "#D55E00", "#0072B2", "#F0E442", "#56B4E9", "#E69F00")]
+    spare = [OKABE_ITO[c] for c in ("green", "purple", "vermillion", "blue", "yellow", "sky_blue", "orange")]
     return spare[k % len(spare)] if k >= 0 else NEUTRAL
 
 
@@ -122,7 +122,7 @@ def _draw_cells(ax, world: GridWorld):
     for i, (r, c) in enumerate(p.goals):
         ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color=_policy.GOAL_COLOURS[i], alpha=0.55))
         ax.text(c, r, f"G{i + 1}", ha="center", va="center", fontsize=7)
-    for i, (r, c) in enumerate(p.objects):
+    for r, c in p.objects:
         ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color=_policy.OBJECT_COLOUR, alpha=0.6))
     sr, sc = world.start_cell
     ax.add_patch(plt.Rectangle((sc - 0.5, sr - 0.5), 1, 1, fill=False, ec="k", lw=1.2))
