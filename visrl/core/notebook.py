@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from scipy import stats as scipy_stats
 
 from visrl.core.io import atomic_path, atomic_write
 from visrl.core.seeding import make_rng
@@ -57,6 +58,11 @@ def resolve_quick(quick: bool | None) -> bool:
     return resolved
 
 
+def current_quick() -> bool:
+    """The notebook's resolved mode (:func:`resolve_quick`), or the environment's when none was resolved."""
+    return _mode.get("quick", env_wants_quick())
+
+
 def pick(quick: bool, quick_value, full_value, given=None):
     """``given`` if the user set it, else the mode's default."""
     if given is not None:
@@ -71,7 +77,7 @@ def save_figure(fig, name: str, figures_dir: str | os.PathLike | None = None, *,
     mode and is not saved in quick mode (quick runs must not overwrite the full-run figures).
     """
     if quick is None:
-        quick = _mode.get("quick", env_wants_quick())
+        quick = current_quick()
     if figures_dir is None:
         if quick:
             return None
@@ -106,6 +112,8 @@ VERDICTS = ("reproduced", "not reproduced", "not shown", "not tested")
 ALPHA = 0.05
 #: the power a notebook must declare for a ``robust=True`` claim to be asserted
 POWER_REQUIRED = 0.8
+#: fewest runs per group for a bootstrap interval of a ratio (fewer: the claim is "not shown")
+MIN_RUNS_BOOTSTRAP = 5
 
 
 def _fmt(x: float) -> str:
@@ -327,14 +335,16 @@ class Ratio:
                 lo, hi = hi, lo
             how = "t interval / reference"
         else:
+            if min(ns) < MIN_RUNS_BOOTSTRAP:
+                return _too_few(f"ratio vs {band_text} (a bootstrap interval needs {MIN_RUNS_BOOTSTRAP} runs per group)", ns,
+                                margin=[lo_b, hi_b])
             m = float(a.mean() / b.mean())
             ss = self.seed if isinstance(self.seed, np.random.SeedSequence) else np.random.SeedSequence(int(self.seed))
-            rng = make_rng(ss)
-            ia = rng.integers(0, a.size, size=(self.n_boot, a.size))
-            ib = ia if self.paired else rng.integers(0, b.size, size=(self.n_boot, b.size))
             with np.errstate(divide="ignore", invalid="ignore"):
-                boot = a[ia].mean(axis=1) / b[ib].mean(axis=1)
-            lo, hi = (float(x) for x in np.nanpercentile(boot, [100 * alpha / 2, 100 * (1 - alpha / 2)]))
+                ci = scipy_stats.bootstrap((a, b), lambda x, y, axis=-1: x.mean(axis=axis) / y.mean(axis=axis),
+                                           paired=self.paired, vectorized=True, n_resamples=self.n_boot,
+                                           confidence_level=1 - alpha, method="percentile", rng=make_rng(ss))
+            lo, hi = float(ci.confidence_interval.low), float(ci.confidence_interval.high)
             how = "bootstrap over runs"
         la, lb = self.labels
         text = f"{la} / {lb} = {_ci_text(m, lo, hi)} ({how}), {band_text} (n = {', '.join(map(str, ns))})"

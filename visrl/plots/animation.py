@@ -497,7 +497,7 @@ def _quick_now(quick: bool | None) -> bool:
         return bool(quick)
     from visrl.core import notebook
 
-    return notebook._mode.get("quick", notebook.env_wants_quick())
+    return notebook.current_quick()
 
 
 def save_animation(

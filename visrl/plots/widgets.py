@@ -13,7 +13,8 @@ The rule (:func:`static_widgets`), first match wins:
    missing: static, since no slider could show;
 2. ``VISRL_STATIC_WIDGETS`` set: ``1``/``true``/``yes``/``on`` static, ``0``/``false``/``no``/``off``
    live (anything else: as if unset);
-3. an automated run: ``CI`` or ``VISRL_QUICK`` set (what nbval and the quick batch use), or
+3. an automated run: the notebook in quick mode, ``CI`` or ``VISRL_QUICK`` set (what nbval and the
+   quick batch use), or
    ``PYTEST_CURRENT_TEST`` (a kernel started by a test): static;
 4. otherwise live.
 
@@ -27,6 +28,8 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Sequence
+
+from visrl.core.notebook import current_quick
 
 _ON = {"1", "true", "yes", "on"}
 _OFF = {"0", "false", "no", "off"}
@@ -59,7 +62,8 @@ def static_widgets() -> bool:
         return True
     if setting in _OFF:
         return False
-    return any(os.environ.get(v, "").strip().lower() not in {"", *_OFF} for v in _AUTOMATED)
+    # quick mode is an automated run (CI, nbval, `papermill -p quick True`): keep the default figure
+    return current_quick() or any(os.environ.get(v, "").strip().lower() not in {"", *_OFF} for v in _AUTOMATED)
 
 
 def _close(fig) -> None:
