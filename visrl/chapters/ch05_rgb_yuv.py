@@ -6,6 +6,9 @@ from dataclasses import dataclass
 from itertools import pairwise
 from typing import Any, ClassVar
 
+import numpy as np
+import pandas as pd
+
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode, plain
 from visrl.core.validation import check_choice
 from visrl.vision.noise import PRESET_COMPONENTS
@@ -79,3 +82,283 @@ class Chapter05(NotebookParams):
     """runs per (camera model, rule); None: 20 full, 3 quick (the first 5 are the thesis sample)"""
     n_episodes: int | None = mode(full=100, quick=40, check=Int(min=10))
     """episodes per run; None: 100 (flight schedule) full, 40 quick"""
+
+
+# ============================================================================ the study's rules
+#
+# Declared before the numbers (shown in the notebook's "Declared before the numbers" cell).
+
+#: the pose groups of the detection study, and the component and pose group of the thesis' claim
+CLAIM_COMPONENT = "sensor"
+CLAIM_GROUP = "all"
+#: camera models of the detection grid: each preset component alone, plus two combinations
+COMBINED_COMPONENTS = ("sensor+illumination", "all")
+#: bootstrap resamples of the detection intervals (quick, full)
+N_BOOT = {True: 400, False: 1000}
+
+DECLARED = (
+    ("yuv_because_rgb_noisy (detection)",
+     "red F1 per noise draw (pooled over the poses of that draw), YUV - RGB paired on the same noisy frame, "
+     "sensor noise at the grid's middle strength; paired t over draws; reproduced if YUV is higher at "
+     "Holm p < 0.05, not reproduced if RGB is"),
+    ("better rule at a grid point",
+     "F1 lead of at least min_f1_difference with the two 95% bootstrap intervals (over draws) apart; "
+     "otherwise 'neither'"),
+    ("yuv_better_somewhere",
+     "reproduced if at least one grid point has YUV as the better rule (rule above), else not reproduced"),
+    ("rules_exact_noise_free",
+     "precision = recall = 1 for both rules at strength 0 (deterministic: no noise is drawn)"),
+    ("yuv_learns_better_*",
+     "share of the fully greedy final block's episodes (last fifth, docs/method.md §8.1) truly at the "
+     "marker, YUV - RGB paired by run (same seeds); paired t; reproduced if YUV is higher at Holm p < 0.05"),
+    ("Holm", "over every claim of the notebook that has a p-value"),
+)
+
+
+def declared_rules(min_f1_difference: float) -> pd.DataFrame:
+    """The verdict rules of notebook 05 as a narrow table (rule, what decides it)."""
+    rows = [(k, v.replace("min_f1_difference", f"min_f1_difference = {min_f1_difference:g}")) for k, v in DECLARED]
+    return pd.DataFrame(rows, columns=["rule", "what decides it"])
+
+
+# ============================================================================ wrappers
+# Every call into visrl.vision.noisy_camera / visrl.vision.encoder / the cameras goes through
+# the few functions below, so an API change there is adapted in one place.
+
+
+def detection_camera(task, width: int, fov_deg: float = 90.0):
+    """The pybullet camera of the detection study (4:3 frames)."""
+    from visrl.vision.cameras.factory import make_camera
+
+    return make_camera("pybullet", task, width=width, height=width * 3 // 4, fov_deg=fov_deg)
+
+
+def detection_components() -> list[str]:
+    """The camera models of the detection grid: every preset component, then the combinations."""
+    return list(PRESET_COMPONENTS) + list(COMBINED_COMPONENTS)
+
+
+def camera_model_demo(cam, seed_seq: np.random.SeedSequence) -> list[tuple[str, np.ndarray]]:
+    """A near view of the red marker, clean and through each component at strength 1 (and all at 0.5)."""
+    from visrl.vision.noise import preset
+
+    clean, _seg = cam.render(0.4, -2.4, 9)
+    rng = np.random.Generator(np.random.PCG64(seed_seq))
+    shown = [("clean render", clean)]
+    for comp in PRESET_COMPONENTS:
+        shown.append((f"{comp} at 1", preset(1.0, (comp,)).apply(clean, rng, yaw_rate=3.0, hfov_deg=cam.fov_deg)))
+    shown.append(("all at 0.5", preset(0.5).apply(clean, rng, yaw_rate=3.0, hfov_deg=cam.fov_deg)))
+    return shown
+
+
+def detection(task, cam, strengths, seed_seq: np.random.SeedSequence, n_frames: int, components=None):
+    """The detection study: (poses, per-frame confusion counts) over the grid of camera models."""
+    from visrl.vision import noisy_camera as nc
+
+    poses = nc.detection_poses(task)
+    grid = nc.noise_grid(detection_components() if components is None else components, strengths)
+    return poses, nc.detection_study(task, poses, grid, seed_seq, n_frames=n_frames, base=cam)
+
+
+def summarize(det: pd.DataFrame, quick: bool, seed: int) -> pd.DataFrame:
+    """Pooled red precision / recall / F1 per (component, strength, rule, group) with bootstrap intervals."""
+    from visrl.vision import noisy_camera as nc
+
+    return nc.summarize_detection(det, "red", n_boot=N_BOOT[bool(quick)], seed=seed)
+
+
+def prf_table(summary: pd.DataFrame) -> pd.DataFrame:
+    """Red F1 per component (rows) and strength > 0 (columns "<strength> RGB", "<strength> YUV"),
+    pooled over the pose groups: a narrow table (precision and recall are in the figure)."""
+    s = summary[(summary.group == "all") & (summary.strength > 0)]
+    wide = s.pivot_table(index="component", columns=["strength", "rule"], values="f1", sort=False)
+    wide.columns = [f"{st:g} {rule.upper()}" for st, rule in wide.columns]
+    return wide.round(3)
+
+
+def example_frames_data(task, cam, poses, seed_seq: np.random.SeedSequence) -> list[dict]:
+    """Four noisy frames with the rules' masks and the marker's true pixels (for plots.detection.example_frames)."""
+    from visrl.vision import noisy_camera as nc
+    from visrl.vision.encoder import pixel_masks
+
+    rng = np.random.Generator(np.random.PCG64(seed_seq))
+    out = []
+    for (group, i), comp, st in [(("near", 0), "sensor", 0.25), (("near", 0), "sensor", 1.0),
+                                 (("far", 0), "sensor+illumination", 1.0), (("oblique", 0), "all", 0.5)]:
+        x, y, h = poses[group][i]
+        clean, seg = cam.render(x, y, h)
+        img = nc.noise_grid([comp], [st])[(comp, st)].apply(clean, rng, yaw_rate=nc.TURN_YAW_RATE, hfov_deg=cam.fov_deg)
+        out.append({"title": f"{group}, {comp} at {st}", "image": img, "truth": seg == 1,
+                    "masks": {r: pixel_masks(img, r)[0] for r in ("rgb", "yuv")}})
+    return out
+
+
+# ============================================================================ detection analysis
+
+
+def _sel(summary: pd.DataFrame, comp: str, st: float, rule: str, group: str = "all") -> pd.Series:
+    r = summary[(summary.component == comp) & np.isclose(summary.strength, st) & (summary.rule == rule) & (summary.group == group)]
+    if r.empty:
+        raise ValueError(f"no detection summary for component={comp!r}, strength={st!r}, rule={rule!r}, group={group!r}")
+    return r.iloc[0]
+
+
+def f1_of(summary: pd.DataFrame, comp: str, st: float, rule: str, group: str = "all") -> tuple[float, float, float]:
+    """(F1, low, high) of one rule at one grid point."""
+    r = _sel(summary, comp, st, rule, group)
+    return float(r.f1), float(r.f1_lo), float(r.f1_hi)
+
+
+def better_rule_table(summary: pd.DataFrame, components, strengths, min_difference: float) -> pd.DataFrame:
+    """Per (component, strength > 0): both F1s and the better rule under the declared rule."""
+    rows = []
+    for comp in components:
+        for st in strengths[1:]:
+            (fr, fr_lo, fr_hi), (fy, fy_lo, fy_hi) = f1_of(summary, comp, st, "rgb"), f1_of(summary, comp, st, "yuv")
+            big = abs(fy - fr) >= min_difference
+            better = "yuv" if (fy_lo > fr_hi and big) else "rgb" if (fr_lo > fy_hi and big) else "neither"
+            rows.append({"component": comp, "strength": float(st), "f1_rgb": fr, "f1_yuv": fy, "better": better})
+    return pd.DataFrame(rows)
+
+
+def per_draw_f1(det: pd.DataFrame, comp: str, st: float, group: str = "all") -> pd.DataFrame:
+    """Red F1 per noise draw (confusion counts pooled over the poses of that draw), one column per rule.
+
+    The draws are independent noise realisations; the same noisy frame is scored by both
+    rules, so the columns are paired by draw."""
+    from visrl.vision import noisy_camera as nc
+
+    d = det[(det.component == comp) & np.isclose(det.strength, st)]
+    if group != "all":
+        d = d[d.group == group]
+    if d.empty:
+        raise ValueError(f"no detection rows for component={comp!r}, strength={st!r}, group={group!r}")
+    g = d.groupby(["rule", "frame"])[["red_tp", "red_fp", "red_fn"]].sum()
+    _p, _r, f1 = nc.prf(g["red_tp"].to_numpy(float), g["red_fp"].to_numpy(float), g["red_fn"].to_numpy(float))
+    return pd.Series(f1, index=g.index).unstack("rule")
+
+
+def noise_free_exact(summary: pd.DataFrame) -> tuple[bool, str]:
+    """Whether both rules have precision = recall = 1 at strength 0, and the evidence text."""
+    clean = summary[(summary.strength == 0) & (summary.group == "all")]
+    ok = bool(len(clean)) and bool(np.allclose(clean[["precision", "recall"]].to_numpy(), 1.0))
+    return ok, (f"min precision {clean.precision.min():.4f}, min recall {clean.recall.min():.4f} over "
+                f"{clean.component.nunique()} camera models at strength 0, both rules")
+
+
+def yuv_somewhere_evidence(better: pd.DataFrame) -> tuple[str, str]:
+    """(verdict, evidence) of 'there is camera noise under which YUV is the better detector'."""
+    yuv = better[better.better == "yuv"]
+    rgb = better[better.better == "rgb"]
+    def names(d):
+        return ", ".join(f"{r.component}@{r.strength:g}" for r in d.itertuples()) or "none"
+    verdict = "reproduced" if len(yuv) else "not reproduced"
+    return verdict, f"YUV better at: {names(yuv)}; RGB better at: {names(rgb)} ({len(better)} grid points)"
+
+
+# ============================================================================ learning
+
+
+def learning_conditions(better: pd.DataFrame, learn_noises, learn_strength: float, best_for_yuv: bool):
+    """The learning study's camera models: ``[(claim_key, component, strength)]``.
+
+    The fixed ones (``learn_noises`` at ``learn_strength``, claim key = the component) and, with
+    ``best_for_yuv``, the grid point without blur where YUV's F1 lead over RGB is largest (claim
+    key ``most_favourable``), picked from the table, not by hand."""
+    out = [(str(c), str(c), float(learn_strength)) for c in learn_noises]
+    if best_for_yuv:
+        cand = better[better.component != "blur"].assign(lead=lambda d: d.f1_yuv - d.f1_rgb)
+        if len(cand):
+            lead = cand.sort_values("lead", ascending=False, kind="stable").iloc[0]
+            key = (str(lead.component), float(lead.strength))
+            if key not in [(c, s) for _k, c, s in out]:
+                out.append(("most_favourable", *key))
+    return out
+
+
+def learning_study(task, conditions, *, n_runs: int, n_episodes: int, seed: int, learn_seed: np.random.SeedSequence,
+                   width: int, actions: str) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Train the one-goal task through the pybullet camera plus each camera model, once per rule.
+
+    Same agent seeds and the same noise seed for both rules (paired by run). Every episode's
+    final pose is checked against the ground truth (ray-cast camera, exact): ``true_success``
+    when the marker's true red pixel total there passes the visited threshold;
+    ``false_visit`` when the episode ended on what the rule took for the marker but was not.
+    Returns (per-episode frame with columns noise, key, rule, run, episode, steps, success,
+    true_success, false_visit, ...; timing frame)."""
+    import time
+
+    from visrl.room.engine import RoomCondition
+    from visrl.vision import noisy_camera as nc
+    from visrl.vision.cameras.factory import make_camera
+    from visrl.vision.encoder import Thresholds
+
+    height = width * 3 // 4
+    cond = RoomCondition(task="one_goal", actions=actions, start="fixed", n_episodes=n_episodes,
+                         epsilon_every=max(n_episodes // 10, 1))
+    truth_cam = make_camera("raycast", task, width=width, height=height)
+    thr = Thresholds.scaled(width, height)
+    frames, timing = [], []
+    for k, (key, comp, st) in enumerate(conditions):
+        model = nc.noise_grid([comp], [st])[(comp, st)].replace(exposure_s=0.0)
+        label = f"{comp} at {st:g}"
+        noise_ss = np.random.SeedSequence(learn_seed.entropy, spawn_key=tuple(learn_seed.spawn_key) + (k,))
+        for rule in ("rgb", "yuv"):
+            t0 = time.perf_counter()
+            res, cams = nc.train_noisy(cond, n_runs, seed, noise=model, rule=rule, noise_seed=noise_ss,
+                                       width=width, height=height,
+                                       record_runs=range(n_runs), record_episodes=range(n_episodes))
+            last = res.trajectories.sort_values("step", kind="stable").groupby(["run", "episode"]).tail(1)
+            true_red = truth_cam.counts(last.x.to_numpy(), last.y.to_numpy(), last.heading.to_numpy())[:, :, 0].sum(axis=1)
+            last = last.assign(true_success=true_red > thr.red_visited)[["run", "episode", "true_success"]]
+            f = res.frame.assign(noise=label, key=key, rule=rule).merge(last, on=["run", "episode"], how="left")
+            f["true_success"] = f["true_success"].fillna(False).astype(bool)
+            f["false_visit"] = f["success"].astype(bool) & ~f["true_success"]
+            frames.append(f)
+            timing.append({"noise": label, "rule": rule, "seconds": round(time.perf_counter() - t0, 1),
+                           "agent_steps": int(res.agent_steps), "renders": int(sum(c.renders for c in cams))})
+    return pd.concat(frames, ignore_index=True), pd.DataFrame(timing)
+
+
+def learning_detection(task, conditions, width: int, seed: int, n_frames: int, quick: bool) -> pd.DataFrame:
+    """Detection scores of the learning conditions at the learning resolution (no blur: hovering frames)."""
+    from visrl.vision import noisy_camera as nc
+
+    cam = detection_camera(task, width)
+    grid = {(c, s): nc.noise_grid([c], [s])[(c, s)].replace(exposure_s=0.0) for _k, c, s in conditions}
+    poses = nc.detection_poses(task)
+    det = nc.detection_study(task, poses, grid, np.random.SeedSequence(seed, spawn_key=(7,)), n_frames=n_frames, base=cam)
+    return prf_table(summarize(det, quick, seed))
+
+
+def final_per_run(learn: pd.DataFrame) -> pd.DataFrame:
+    """Each run's mean over its fully greedy final block (visrl.analysis.blocks): steps, true
+    success share and false-visit share, per (key, noise, rule)."""
+    from visrl.analysis import blocks
+
+    f = learn.assign(true_success=learn["true_success"].astype(float), false_visit=learn["false_visit"].astype(float))
+    return blocks.final_means(f, ["steps", "true_success", "false_visit"], by=["key", "noise", "rule"])
+
+
+def paired_runs(fin: pd.DataFrame, key: str, metric: str) -> tuple[np.ndarray, np.ndarray]:
+    """(YUV values, RGB values) of ``metric`` for condition ``key``, aligned by run."""
+    w = fin[fin.key == key].pivot(index="run", columns="rule", values=metric).dropna()
+    return w["yuv"].to_numpy(float), w["rgb"].to_numpy(float)
+
+
+def final_table(fin: pd.DataFrame) -> pd.DataFrame:
+    """Final block per condition and rule: mean [95% CI over runs] of steps, true-success and false-visit shares."""
+    from visrl.analysis.blocks import summarize_runs
+
+    rows = []
+    for metric, label in (("steps", "steps"), ("true_success", "truly at marker"), ("false_visit", "false visits")):
+        s = summarize_runs(fin, metric, ["noise", "rule"])
+        for r in s.itertuples():
+            dec = 1 if metric == "steps" else 2
+            lo, hi = (r.lo, r.hi) if metric == "steps" else (max(r.lo, 0.0), min(r.hi, 1.0))  # shares stay in [0, 1]
+            r = r._replace(lo=lo, hi=hi)
+            txt = f"{r.mean:.{dec}f} [{r.lo:.{dec}f}, {r.hi:.{dec}f}]" if np.isfinite(r.lo) else f"{r.mean:.{dec}f}"
+            rows.append({"noise": r.noise, "rule": r.rule.upper(), "measure": label, "value": txt, "runs": r.n_runs})
+    out = pd.DataFrame(rows).pivot_table(index=["noise", "rule"], columns="measure", values="value", aggfunc="first", sort=False)
+    out["runs"] = pd.DataFrame(rows).groupby(["noise", "rule"], sort=False)["runs"].first()
+    return out[["steps", "truly at marker", "false visits", "runs"]]

@@ -7,6 +7,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
+import numpy as np
+import pandas as pd
+
 from visrl.core.notebook import PROJECT_ROOT
 from visrl.core.params import Int, NotebookParams, derived, mode
 from visrl.flight.flightlog import real_log_dir
@@ -95,3 +98,368 @@ class Chapter06(NotebookParams):
     """episodes of those runs; None: 100 in full mode, 20 in quick mode"""
     real_log_dir: str | None = derived(lambda p: real_log_dir(), check=Folder())
     """folder with the third-party real logs; None: ../shared/data/flightlogs next to the project"""
+
+
+# ============================================================================ the study's rules
+#
+# Declared before the numbers (shown in the notebook's "Declared before the numbers" cell).
+
+#: episodes per block of the learning curves (docs/method.md §8.1, flights)
+BLOCK = 10
+#: an offset (steps per episode) smaller than this counts as no offset: about 7% of the 14-step
+#: greedy episode from the fixed start (the simulated agent's final performance)
+OFFSET_MARGIN_STEPS = 1.0
+#: "near-constant": the later checkpoints' mean offsets lie within a range of 2 x the margin
+CONSTANT_RANGE_STEPS = 2 * OFFSET_MARGIN_STEPS
+#: a transferred Q-table "flies to the goal" when at least this share of its flights succeed
+TRANSFER_SUCCESS = 0.9
+#: permutations of the variance (Brown-Forsythe) test
+N_PERMUTATIONS = 9999
+
+DECLARED = (
+    ("real_learns_100_episodes",
+     "emulated runs: per-run mean steps of the first block of 10 episodes vs the fully greedy final block "
+     "(last fifth, docs/method.md §8.1), paired t over runs; reproduced if the final block is lower (Holm p < 0.05)"),
+    ("real_greater_variance",
+     "per-run final-block means, emulated vs simulated: Brown-Forsythe test (absolute deviations from each "
+     "group's median, permutation test over runs); reproduced if the emulated spread is larger; the variance "
+     "ratio with a bootstrap interval is reported beside it"),
+    ("offset claims (real_bad_with_early_q, near_constant_offset_late, delay_causes_offset)",
+     f"per-run offset in steps per episode (paired by run and flight); not reproduced if TOST (alpha 0.05) "
+     f"shows |offset| < {OFFSET_MARGIN_STEPS:g} step (the declared margin: a smaller offset counts as none, "
+     f"significant or not) or if it is < 0 at Holm p < 0.05; reproduced if > 0 at Holm p < 0.05; near-constant: later checkpoints' means within a range of {CONSTANT_RANGE_STEPS:g} steps"),
+    ("wait_fix_proposed",
+     f"final-block steps, delay + wait fix vs no delay, paired by run: TOST with margin {OFFSET_MARGIN_STEPS:g} step"),
+    ("project claims",
+     "training steps (total per run), paired t over runs (same seeds); transfer success share >= "
+     f"{TRANSFER_SUCCESS:g} at every checkpoint; ideal emulator == simulation episode by episode"),
+    ("Holm", "over every claim of the notebook that has a p-value"),
+)
+
+
+def declared_rules() -> pd.DataFrame:
+    """The verdict rules of notebook 06 (rule, what decides it)."""
+    return pd.DataFrame(list(DECLARED), columns=["rule", "what decides it"])
+
+
+def print_rules(rules: pd.DataFrame, width: int = 100) -> None:
+    """Print the declared rules as wrapped bullet lines (a table would be too wide)."""
+    import textwrap
+
+    for r in rules.itertuples(index=False):
+        print(textwrap.fill(f"- {r[0]}: {r[1]}", width=width, subsequent_indent="    "))
+
+
+# ============================================================================ wrappers
+# Every call into visrl.flight.* goes through the functions below (the emulator is being
+# split into params / drones / emulator / logwriter / env modules): adapt here only.
+
+
+def _emulator_params():
+    try:
+        from visrl.flight.params import EmulatorParams  # after the split
+    except ImportError:
+        from visrl.flight.emulator import EmulatorParams
+    return EmulatorParams
+
+
+def parts_table() -> pd.DataFrame:
+    """Every parameter of every part of the default emulated drone (part, parameter, value)."""
+    EmulatorParams = _emulator_params()
+    try:
+        from visrl.flight.params import parts_table as table
+    except ImportError:
+        from visrl.flight.emulator import parts_table as table
+    return table(EmulatorParams())
+
+
+def ideal_equals_simulation(seed: int, n_runs: int = 3, n_episodes: int = 20) -> bool:
+    """With every part off, the emulator's episodes equal the simulation's (same seeds)."""
+    from visrl.flight import emulator, flights
+
+    ideal = emulator.fly(n_runs, seed, n_episodes=n_episodes, epsilon_every=2, params=_emulator_params().ideal())
+    sim = flights.simulated_training(n_runs, seed, n_episodes=n_episodes)
+    return bool(np.array_equal(ideal.frame.sort_values(["run", "episode"]).steps.to_numpy(),
+                               sim.sort_values(["run", "episode"]).steps.to_numpy()))
+
+
+def read_training_logs(paths) -> tuple[str, pd.DataFrame]:
+    """(the first log's read statistics, the episodes of every log)."""
+    from visrl.flight import flightlog, flights
+
+    return flightlog.read_log(paths[0]).stats.summary(), flights.episodes_from_logs(paths)
+
+
+def log_runs_table(logged: pd.DataFrame) -> pd.DataFrame:
+    """Per logged run: episodes, agent steps, success share, flight hours."""
+    return logged.groupby("run").agg(episodes=("episode", "size"), steps=("steps", "sum"), success=("success", "mean"),
+                                     flight_h=("flight_s", lambda s: s.sum() / 3600)).round(2)
+
+
+def learning_study(n_emu_runs: int, n_sim_runs: int, seed: int) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(every emulator variant flown with the same seeds, the simulated agent's runs)."""
+    from visrl.flight import flights
+
+    study = flights.variant_study(n_emu_runs, seed, variants={**flights.VARIANTS, **flights.MOTION_VARIANTS})
+    return study, flights.simulated_training(n_sim_runs, seed)
+
+
+def trajectories(path) -> pd.DataFrame:
+    from visrl.flight import flights
+
+    return flights.trajectory_by_episode(path)
+
+
+def validation_logs_frame(validation_logs: dict) -> pd.DataFrame:
+    from visrl.flight import flights
+
+    if not validation_logs:
+        return pd.DataFrame(columns=["checkpoint", "steps"])
+    return pd.concat([flights.episodes_from_logs([p]).assign(checkpoint=c) for c, p in validation_logs.items()],
+                     ignore_index=True)
+
+
+def transfer(n_runs: int, seed: int) -> pd.DataFrame:
+    """Experiment (b): simulated Q-tables flown on the emulated drone and in simulation."""
+    from visrl.flight import flights
+
+    return flights.transfer_study(n_runs, seed)
+
+
+def offset_table(study: pd.DataFrame, reference: str = "simulation", block: int | None = None) -> pd.DataFrame:
+    from visrl.flight import flights
+
+    return flights.offset_table(study, reference=reference, block=block or final_block_episodes(study))
+
+
+def effect_table(study: pd.DataFrame, block: int | None = None) -> pd.DataFrame:
+    from visrl.flight import flights
+
+    return flights.effect_table(study, block=block or final_block_episodes(study))
+
+
+def camera_study(n_runs: int, seed: int, n_episodes: int, strength: float = 0.5) -> pd.DataFrame:
+    """The emulated flight through the pybullet camera and the YUV rule, clean vs noisy camera model."""
+    from visrl.flight import flights
+
+    return flights.variant_study(n_runs, seed, variants=flights.camera_variants(strength), n_episodes=n_episodes)
+
+
+def calibration_report(real_log_dir):
+    """The calibration on the third-party real logs read from ``real_log_dir`` (never copied), or None if absent."""
+    from pathlib import Path
+
+    from visrl.flight import calibration, flightlog
+
+    paths = [Path(real_log_dir) / n for n in flightlog.REAL_LOG_NAMES if (Path(real_log_dir) / n).is_file()]
+    return calibration.calibrate(paths) if paths else None
+
+
+def derived_vs_defaults(report) -> pd.DataFrame:
+    """The emulator's defaults next to the values derived from the real logs."""
+    p, d = report.params, _emulator_params()()
+    out = pd.DataFrame({
+        "emulator parameter": ["heading.sigma_rad", "position.sigma_m", "yaw_drift.drift_m", "yaw_drift.sigma_m",
+                               "timing.yaw_rate_rad_s"],
+        "from the logs": [p.yaw_settled_error_rad, float(np.hypot(p.hold_jitter_m, p.hold_drift_m_s * 1.0)),
+                          p.hold_drift_m_s * 0.75, p.hold_jitter_m, p.yaw_rate_limit_rad_s],
+        "default": [d.heading.sigma_rad, d.position.sigma_m, d.yaw_drift.drift_m, d.yaw_drift.sigma_m, d.timing.yaw_rate_rad_s],
+    })
+    out["default - derived"] = out["default"] - out["from the logs"]
+    return out.round(4)
+
+
+def flight_animation(path, name: str, figures_dir=None):
+    """The inline animation of one logged episode (its GIF saved in full mode only)."""
+    from visrl.plots import animation
+
+    return animation.animate(animation.flight_frames(path), name=name, figures_dir=figures_dir)
+
+
+# ============================================================================ analysis
+
+
+def final_block_episodes(frame: pd.DataFrame) -> int:
+    """Episodes in the final block (the last fifth, docs/method.md §8.1)."""
+    from visrl.analysis.blocks import final_block_size
+
+    return final_block_size(int(frame["episode"].max()) + 1)
+
+
+def first_and_final(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per run: mean steps over the first block of :data:`BLOCK` episodes and over the final block."""
+    from visrl.analysis import blocks
+
+    first = blocks.block_means(frame, "steps", BLOCK)
+    first = first[first.block == 0].set_index("run")["steps"].rename("first")
+    final = blocks.final_means(frame, "steps").set_index("run")["steps"].rename("final")
+    return pd.concat([first, final], axis=1).reset_index()
+
+
+def first_final_table(curves: dict) -> pd.DataFrame:
+    """Per source: mean [95% CI over runs] of the first block and the final block, and the runs."""
+    from visrl.core.stats import mean_ci
+
+    rows = {}
+    for name, f in curves.items():
+        ff = first_and_final(f)
+        rows[name] = {col: "{:.1f} [{:.1f}, {:.1f}]".format(*mean_ci(ff[col])) if len(ff) > 1 else f"{ff[col].mean():.1f}"
+                      for col in ("first", "final")} | {"runs": len(ff)}
+    return pd.DataFrame(rows).T.rename(columns={"first": f"first {BLOCK} episodes", "final": "final block"})
+
+
+def brown_forsythe_parts(a, b) -> tuple[np.ndarray, np.ndarray]:
+    """Absolute deviations from each group's median (the Brown-Forsythe form of Levene's test)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return np.abs(a - np.median(a)), np.abs(b - np.median(b))
+
+
+def variance_ratio(a, b, seed, n_boot: int = 4999) -> tuple[float, float, float]:
+    """var(a) / var(b) with a percentile bootstrap interval over runs (inf where var(b) is 0)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if a.size < 2 or b.size < 2:
+        return float("nan"), float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = a.var(ddof=1) / b.var(ddof=1)
+        boot = (a[rng.integers(0, a.size, (n_boot, a.size))].var(axis=1, ddof=1)
+                / b[rng.integers(0, b.size, (n_boot, b.size))].var(axis=1, ddof=1))
+        boot = np.where(np.isnan(boot), np.inf, boot)  # 0 / 0: both resamples without spread
+        lo, hi = np.percentile(boot, [2.5, 97.5], method="nearest")
+    return float(r), float(lo), float(hi)
+
+
+def transfer_offsets(tr: pd.DataFrame) -> pd.DataFrame:
+    """Per (checkpoint, run): mean steps of its flights emulated and simulated, and their difference."""
+    m = tr[tr["where"].isin(["emulated", "simulated"])].groupby(["checkpoint", "run", "where"]).steps.mean().unstack("where")
+    return m.assign(offset=m["emulated"] - m["simulated"]).reset_index()
+
+
+def offsets_by_checkpoint(off: pd.DataFrame) -> pd.DataFrame:
+    """Per checkpoint: emulated, simulated and offset, mean [95% CI over Q-tables]."""
+    from visrl.analysis.blocks import summarize_runs
+
+    s = summarize_runs(off, "offset", ["checkpoint"])
+    means = off.groupby("checkpoint")[["emulated", "simulated"]].mean().round(2)
+    s["offset [95% CI]"] = [f"{m:+.2f} [{lo:+.2f}, {hi:+.2f}]" if np.isfinite(lo) else f"{m:+.2f}"
+                            for m, lo, hi in zip(s["mean"], s["lo"], s["hi"])]
+    return means.join(s.set_index("checkpoint")[["offset [95% CI]", "n_runs"]])
+
+
+def per_run_finals(study: pd.DataFrame) -> pd.DataFrame:
+    """Per (variant, run): total training steps, final-block mean steps (visrl.analysis.blocks) and flight hours."""
+    from visrl.analysis import blocks
+
+    g = study.groupby(["variant", "run"], sort=False)
+    tot = g.steps.sum().rename("total")
+    hours = (g.flight_s.sum() / 3600.0).rename("flight_h")
+    fin = blocks.final_means(study, "steps", by=["variant"]).set_index(["variant", "run"])["steps"].rename("final")
+    return pd.concat([tot, fin, hours], axis=1).reset_index()
+
+
+def paired(per_run: pd.DataFrame, a: str, b: str, col: str) -> tuple[np.ndarray, np.ndarray]:
+    """(values of variant ``a``, values of variant ``b``) of ``col``, aligned by run."""
+    w = per_run[per_run.variant.isin([a, b])].pivot(index="run", columns="variant", values=col).dropna()
+    return w[a].to_numpy(float), w[b].to_numpy(float)
+
+
+def power_paired(effect: float, sd: float, n: int, alpha: float = 0.05) -> float:
+    """Power of a two-sided paired test of a true mean difference ``effect`` (per-run SD ``sd``) with n runs.
+
+    visrl.core.stats.power_two_sample(paired=True) when it is there; else the same normal
+    approximation here."""
+    try:
+        from visrl.core.stats import power_two_sample
+    except ImportError:
+        from statistics import NormalDist
+
+        if sd == 0:
+            return 1.0 if effect != 0 else alpha
+        z = NormalDist()
+        shift = abs(effect) / (sd / np.sqrt(n))
+        za = z.inv_cdf(1 - alpha / 2)
+        return float(1 - z.cdf(za - shift) + z.cdf(-za - shift))
+    return power_two_sample(effect, sd, n, alpha=alpha, paired=True)
+
+
+@dataclass
+class OffsetClaim:
+    """Claim: an offset (one value per run) is positive (the emulated/real agent needs more steps).
+
+    Not reproduced when TOST (alpha, not in Holm) shows |offset| < ``margin`` (no offset, even
+    if it is significantly above 0) or when it is < 0 at the Holm-corrected p; reproduced when
+    the mean offset is > 0 at that p (one-sample t); with ``constant`` (later checkpoints' means), a significant offset
+    counts only when their range is within ``constant_range`` (else not reproduced: the offset
+    is not near-constant). Otherwise not shown."""
+
+    values: Any
+    margin: float = OFFSET_MARGIN_STEPS
+    label: str = "offset"
+    constant: Any = None
+    constant_range: float = CONSTANT_RANGE_STEPS
+
+    def evaluate(self, alpha: float):
+        from scipy import stats as st
+
+        from visrl.core.notebook import Outcome
+
+        x = np.asarray(self.values, float)
+        x = x[np.isfinite(x)]
+        if x.size < 2:
+            return Outcome("t + TOST", f"too few runs for an interval (n = {x.size})", lambda p: "not shown", margin=self.margin)
+        d, sd = float(x.mean()), float(x.std(ddof=1))
+        se = sd / np.sqrt(x.size)
+        h = float(st.t.ppf(1 - alpha / 2, x.size - 1) * se)
+        if se > 0:
+            p = float(min(1.0, 2 * st.t.sf(abs(d) / se, x.size - 1)))
+            p_tost = float(max(st.t.sf((d + self.margin) / se, x.size - 1), st.t.sf((self.margin - d) / se, x.size - 1)))
+        else:
+            p, p_tost = (1.0 if d == 0 else 0.0), (0.0 if abs(d) < self.margin else 1.0)
+        negligible = p_tost < alpha
+        text = (f"{self.label} {d:+.2f} [{d - h:+.2f}, {d + h:+.2f}] steps per episode (n = {x.size} runs); "
+                f"TOST |offset| < {self.margin:g}: p = {p_tost:.2g}")
+        constant_ok = True
+        if self.constant is not None:
+            c = np.asarray(self.constant, float)
+            rng = float(np.nanmax(c) - np.nanmin(c)) if c.size else float("nan")
+            constant_ok = bool(np.isfinite(rng) and rng <= self.constant_range)
+            text += f"; range of the later checkpoints' means {rng:.2f} (near-constant if <= {self.constant_range:g})"
+
+        def decide(p_adj):
+            sig = p_adj is not None and p_adj < alpha
+            if negligible or (sig and d < 0):  # an offset shown to be below the margin counts as none
+                return "not reproduced"
+            if sig and d > 0:
+                return "reproduced" if constant_ok else "not reproduced"
+            return "not shown"
+
+        needed = None
+        if d != 0 and sd > 0:
+            from statistics import NormalDist
+
+            z = NormalDist().inv_cdf
+            needed = max(2, int(np.ceil((z(1 - alpha / 2) + z(0.8)) ** 2 * sd**2 / d**2)))
+        return Outcome("t + TOST", text, decide, p_value=p, margin=self.margin, runs_needed=needed)
+
+
+def record_conclusions(findings, notebook: str) -> dict:
+    """Put the notebook's "**Conclusion.**" markdown cells into ``findings`` (study = the heading above).
+
+    Read from the committed notebook (notebooks/<notebook>.ipynb), so the prose is written once,
+    in markdown, and the findings JSON carries the same words."""
+    import json
+
+    path = PROJECT_ROOT / "notebooks" / f"{notebook}.ipynb"
+    if not path.is_file():
+        return {}
+    study = notebook
+    for cell in json.loads(path.read_text())["cells"]:
+        if cell.get("cell_type") != "markdown":
+            continue
+        text = "".join(cell.get("source", "")).strip()
+        heads = [ln.lstrip("#").strip() for ln in text.splitlines() if ln.startswith("#")]
+        if heads:
+            study = heads[-1]
+        if text.startswith("**Conclusion.**"):
+            findings.conclude(study, text[len("**Conclusion.**"):].strip())
+    return findings.conclusions

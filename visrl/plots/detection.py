@@ -1,5 +1,6 @@
 """Figures of notebook 05: per-pixel detection quality of the colour rules under camera noise.
 
+- :func:`frame_grid`: the camera model's components side by side on one view.
 - :func:`prf_curves`: precision / recall / F1 against noise strength, one panel per camera
   component, one line per rule with its 95% interval band.
 - :func:`group_f1_bars`: F1 per pose group (near / far / oblique) at one strength.
@@ -31,6 +32,24 @@ TP_COLOUR = np.array(rgb(ROLES["outcome"]["true positive"]), np.uint8)
 FP_COLOUR = np.array(rgb(ROLES["outcome"]["false positive"]), np.uint8)
 FN_COLOUR = np.array(rgb(ROLES["outcome"]["missed"]), np.uint8)
 NOISE_LINESTYLES = ("-", "--", ":", "-.")
+
+
+def frame_grid(shown: Sequence[tuple[str, np.ndarray]], title: str = "", ncols: int = 4):
+    """Images with their titles in a grid (e.g. a clean render and the camera model's components)."""
+    nrows = -(-len(shown) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3 * ncols, 2.3 * nrows), squeeze=False)
+    for ax in axes.ravel():
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.axis("off")
+    for ax, (name, img) in zip(axes.ravel(), shown):
+        ax.axis("on")
+        ax.imshow(img)
+        ax.set_title(name, fontsize=9)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    return fig
 
 
 def prf_curves(

@@ -1,0 +1,70 @@
+"""Notebook 06's chapter module: declared rules, the offset claim test, variance and block helpers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from visrl.chapters import ch06_sim_to_real as ch
+from visrl.core.notebook import Findings
+
+
+def _frame(n_runs=4, n_ep=100, first=30.0, final=14.0, spread=0.0, seed=0):
+    rng = np.random.default_rng(seed)
+    rows = []
+    for run in range(n_runs):
+        off = rng.normal(0, spread) if spread else 0.0
+        for ep in range(n_ep):
+            rows.append({"run": run, "episode": ep, "steps": first if ep < 10 else final + off, "success": True})
+    return pd.DataFrame(rows)
+
+
+def test_declared_rules_and_margin():
+    t = ch.declared_rules()
+    assert "real_greater_variance" in set(t.rule)
+    assert t["what decides it"].str.contains(f"{ch.OFFSET_MARGIN_STEPS:g} step").any()
+
+
+def test_first_and_final_use_the_first_block_and_the_last_fifth():
+    ff = ch.first_and_final(_frame())
+    assert np.allclose(ff["first"], 30.0) and np.allclose(ff["final"], 14.0)
+    assert ch.final_block_episodes(_frame()) == 20
+
+
+def test_offset_claim_verdicts():
+    f = Findings("test")
+    assert f.judge("a", "positive offset", ch.OffsetClaim(np.array([3.0, 3.5, 2.8, 3.2, 3.1]))).verdict == "reproduced"
+    assert f.judge("b", "no offset", ch.OffsetClaim(np.array([0.05, -0.05, 0.02, -0.01, 0.0]))).verdict == "not reproduced"
+    assert f.judge("c", "negative", ch.OffsetClaim(np.array([-3.0, -3.5, -2.8, -3.2, -3.1]))).verdict == "not reproduced"
+    assert f.judge("d", "one run", ch.OffsetClaim(np.array([3.0]))).verdict == "not shown"
+    not_constant = ch.OffsetClaim(np.array([3.0, 3.5, 2.8, 3.2, 3.1]), constant=np.array([0.5, 5.0]))
+    assert f.judge("e", "not constant", not_constant).verdict == "not reproduced"
+
+
+def test_variance_helpers():
+    a, b = np.array([1.0, 2.0, 3.0, 10.0]), np.array([2.0, 2.0, 2.0, 2.0])
+    da, db = ch.brown_forsythe_parts(a, b)
+    assert np.allclose(db, 0) and da.min() >= 0
+    r, lo, hi = ch.variance_ratio(a, b, 0)
+    assert np.isinf(r) and lo <= hi
+    assert np.isnan(ch.variance_ratio(a[:1], b, 0)[0])
+
+
+def test_power_paired_grows_with_runs():
+    assert ch.power_paired(1.0, 1.0, 20) > ch.power_paired(1.0, 1.0, 5) > 0.05
+    assert ch.power_paired(1.0, 0.0, 2) == 1.0
+
+
+def test_transfer_offsets_pair_by_run():
+    rows = [{"checkpoint": c, "run": r, "flight": k, "steps": 14 + (1 if w == "emulated" else 0), "success": True, "where": w}
+            for c in (60, 120) for r in range(2) for k in range(3) for w in ("emulated", "simulated", "training")]
+    off = ch.transfer_offsets(pd.DataFrame(rows))
+    assert np.allclose(off.offset, 1.0) and len(off) == 4
+    t = ch.offsets_by_checkpoint(off)
+    assert list(t.index) == [60, 120] and t["n_runs"].tolist() == [2, 2]
+
+
+def test_record_conclusions_reads_the_notebook():
+    f = Findings("06_sim_to_real")
+    got = ch.record_conclusions(f, "06_sim_to_real")
+    assert got and all(len(v) > 40 for v in got.values())
