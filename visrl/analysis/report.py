@@ -23,6 +23,7 @@ import textwrap
 from pathlib import Path
 
 from visrl.core.io import atomic_write
+from visrl.core.notebook import notebook_conclusions
 
 MAX_WIDTH = 100
 VERDICTS = ("reproduced", "not reproduced", "not shown", "not tested")
@@ -275,28 +276,6 @@ def render_results(entries: list[dict], environment: dict | None = None) -> str:
     for e in entries:
         out.append(notebook_section(e, environment))
     return "\n".join(out).rstrip() + "\n"
-
-
-CONCLUSION_MARK = "**Conclusion.**"
-
-
-def notebook_conclusions(path: str | os.PathLike) -> dict[str, str]:
-    """The conclusion paragraphs of a notebook: each markdown cell that starts with
-    ``**Conclusion.**``, keyed by the last heading above it (the study it concludes)."""
-    cells = json.loads(Path(path).read_text()).get("cells", [])
-    out: dict[str, str] = {}
-    study = Path(path).stem
-    for cell in cells:
-        if cell.get("cell_type") != "markdown":
-            continue
-        text = "".join(cell.get("source", "")).strip()
-        if text.startswith(CONCLUSION_MARK):
-            out[study] = " ".join(text[len(CONCLUSION_MARK):].split())
-            continue
-        headings = [line.lstrip("#").strip() for line in text.splitlines() if line.startswith("#")]
-        if headings:
-            study = headings[-1]
-    return out
 
 
 def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest=None) -> list[dict]:

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from visrl.core.params import Int, NotebookParams, Real, mode, plain
+from visrl.core.stats import power_two_sample  # noqa: F401  (the notebook's power declarations)
 
 
 @dataclass(frozen=True)
@@ -225,11 +226,3 @@ def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n
 # The power uses the smaller (quick) effect and a rounded-up SD, so it is conservative in both modes.
 DQ_EFFECT = 21.6
 DQ_SD = 2.5
-
-
-def power_two_sample(effect: float, sd: float, n: int, alpha: float = 0.05) -> float:
-    """Normal-approximation power of a two-sided two-sample test (stands in for
-    ``visrl.core.stats.power_two_sample`` until that lands; the same as notebook 03's)."""
-    from visrl.chapters.ch03_options import power_two_sample as _power  # one definition for both chapters
-
-    return _power(effect, sd, n, alpha)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode
+from visrl.core.stats import power_two_sample  # noqa: F401  (the notebook's power declarations)
 
 TASKS = ("one_goal", "two_goal")
 
@@ -84,18 +85,6 @@ N_BOOT = 4999
 OPTION_COST_EFFECT = 15_642 - 8_018
 OPTION_COST_SD = ((5_079 / 2.776 * 5**0.5) ** 2 / 2 + (3_224 / 2.776 * 5**0.5) ** 2 / 2) ** 0.5
 
-
-def power_two_sample(effect: float, sd: float, n: int, alpha: float = 0.05) -> float:
-    """Power of a two-sided two-sample test of a difference ``effect`` with common SD ``sd``
-    and ``n`` runs per group (normal approximation; stands in for
-    ``visrl.core.stats.power_two_sample`` until that lands)."""
-    from statistics import NormalDist
-
-    if n < 2 or sd <= 0:
-        return 0.0
-    z = NormalDist()
-    se = sd * (2.0 / n) ** 0.5
-    return float(z.cdf(abs(effect) / se - z.inv_cdf(1 - alpha / 2)))
 
 
 def option_bands() -> dict[str, tuple[float, float]]:

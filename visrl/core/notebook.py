@@ -20,6 +20,7 @@ import itertools
 import json
 import math
 import os
+import textwrap
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,6 +57,35 @@ def resolve_quick(quick: bool | None) -> bool:
     _mode["quick"] = resolved
     print(f"mode: {'quick' if resolved else 'full'}")
     return resolved
+
+
+def print_rules(rules: pd.DataFrame, width: int = 100) -> None:
+    """Print a notebook's declared rules (first column: the rule, second: what decides it) as
+    wrapped bullet lines, since a table of them would be too wide."""
+    for r in rules.itertuples(index=False):
+        print(textwrap.fill(f"- {r[0]}: {r[1]}", width=width, subsequent_indent="    "))
+
+
+CONCLUSION_MARK = "**Conclusion.**"
+
+
+def notebook_conclusions(path: str | os.PathLike) -> dict[str, str]:
+    """The conclusion paragraphs of a notebook: each markdown cell that starts with
+    ``**Conclusion.**``, keyed by the last heading above it (the study it concludes)."""
+    cells = json.loads(Path(path).read_text()).get("cells", [])
+    out: dict[str, str] = {}
+    study = Path(path).stem
+    for cell in cells:
+        if cell.get("cell_type") != "markdown":
+            continue
+        text = "".join(cell.get("source", "")).strip()
+        if text.startswith(CONCLUSION_MARK):
+            out[study] = " ".join(text[len(CONCLUSION_MARK):].split())
+            continue
+        headings = [line.lstrip("#").strip() for line in text.splitlines() if line.startswith("#")]
+        if headings:
+            study = headings[-1]
+    return out
 
 
 def current_quick() -> bool:
@@ -114,6 +144,8 @@ ALPHA = 0.05
 POWER_REQUIRED = 0.8
 #: fewest runs per group for a bootstrap interval of a ratio (fewer: the claim is "not shown")
 MIN_RUNS_BOOTSTRAP = 5
+#: the files a notebook writes to figures/
+FIGURE_SUFFIXES = (".png", ".gif", ".mp4")
 
 
 def _fmt(x: float) -> str:
@@ -643,11 +675,12 @@ class Findings:
         return h
 
     def add_figure(self, name) -> str:
-        """Record a figure of ``figures/`` (its name, or the path :func:`save_figure` returned)."""
+        """Record a figure or animation of ``figures/`` (its name, or the path :func:`save_figure` or
+        :func:`visrl.plots.animation.save_animation` returned); a bare name means a ``.png``."""
         if name is None:
             raise ValueError("name must be a figure name or path; got None")
         fname = Path(name).name
-        if not fname.endswith(".png"):
+        if Path(fname).suffix not in FIGURE_SUFFIXES:
             fname += ".png"
         if fname not in self.figures:
             self.figures.append(fname)
