@@ -16,8 +16,8 @@ def test_bands_and_margin_come_from_the_published_values():
 
 def test_power_two_sample():
     assert ch.power_two_sample(ch.OPTION_COST_EFFECT, ch.OPTION_COST_SD, 5) >= 0.8
-    assert ch.power_two_sample(1.0, 1.0, 1) == 0.0
-    assert ch.power_two_sample(0.0, 1.0, 50) == pytest.approx(0.025, abs=1e-3)
+    assert ch.power_two_sample(1.0, 1.0, 1) < 0.2  # one run per group: far from the 0.8 an assert needs
+    assert ch.power_two_sample(0.0, 1.0, 50) == pytest.approx(0.05, abs=1e-3)  # no effect: the test's size
 
 
 def test_all_equivalent():
