@@ -7,6 +7,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
+from visrl.core import notebook
 from visrl.plots import widgets
 
 
@@ -14,6 +15,7 @@ from visrl.plots import widgets
 def in_kernel(monkeypatch):
     """Pretend to run in a Jupyter kernel, with no automated-run variables set."""
     monkeypatch.setattr(widgets, "_in_jupyter_kernel", lambda: True)
+    monkeypatch.setattr(notebook, "_mode", {})  # no notebook mode resolved yet
     for v in ("CI", "VISRL_QUICK", "PYTEST_CURRENT_TEST", "VISRL_STATIC_WIDGETS"):
         monkeypatch.delenv(v, raising=False)
     return monkeypatch
@@ -40,6 +42,8 @@ def test_rule_in_a_kernel(in_kernel):
     assert widgets.static_widgets()
     in_kernel.setenv("CI", "0")
     assert not widgets.static_widgets()
+    in_kernel.setattr(notebook, "_mode", {"quick": True})  # papermill -p quick True: no variable set
+    assert widgets.static_widgets()
 
 
 def test_static_draws_the_default_once():

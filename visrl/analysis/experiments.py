@@ -32,9 +32,9 @@ from visrl.analysis import blocks
 from visrl.analysis import cache as result_cache
 from visrl.analysis.cache import RESULTS_DIR, cache_key, code_fingerprint  # noqa: F401  (re-exported)
 from visrl.core.distributed import map_chunks, n_workers, resolve_client, run_chunks_of
-from visrl.room.engine import RoomCondition, RoomTrainResult, train
 from visrl.core.stats import mean_ci
 from visrl.core.validation import check_bool, check_int
+from visrl.room.engine import RoomCondition, RoomTrainResult, train
 
 METRICS = ("steps", "sum_abs_dq", "return", "n_states", "success")
 #: columns that identify a condition in the tidy frame

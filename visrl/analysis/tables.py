@@ -30,6 +30,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
+from visrl.analysis.thesis import published
 from visrl.core.stats import mean_ci
 
 RULES = ("within N%", "interval contains", "same rank order")
@@ -53,7 +54,6 @@ def parse_rule(rule: str) -> tuple[str, float | None]:
 def _published(where: str, measure: str, thesis: pd.DataFrame | None) -> pd.DataFrame:
     if thesis is None:
         # imported on use: visrl.analysis.thesis and data/thesis/ come with the published values
-        from visrl.analysis.thesis import published
 
         thesis = published(where=where)
     rows = thesis[(thesis["where"] == where) & (thesis["measure"] == measure)]

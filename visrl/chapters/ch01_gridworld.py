@@ -5,8 +5,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numpy as np
+import pandas as pd
+
+from visrl.analysis.options import ratio_interval
+from visrl.core.notebook import Outcome
 from visrl.core.params import Int, NotebookParams, Real, mode, plain
-from visrl.core.stats import power_two_sample  # noqa: F401  (the notebook's power declarations)
+from visrl.core.stats import (
+    power_two_sample,  # noqa: F401  (the notebook's power declarations)
+    t_quantile,
+)
+from visrl.gridworld.engine import last_episodes, steps_to_final
+from visrl.gridworld.world import GridWorldParams
 
 
 @dataclass(frozen=True)
@@ -55,7 +65,6 @@ SHAPE_R2, SHAPE_GAIN = 0.90, 0.10
 
 def declared():
     """The verdict rules, bands and margins of notebook 01 as a narrow table."""
-    import pandas as pd
 
     rows = [
         ("Table 4.1, steps to final", f"95% interval {TABLE_RULE} of the thesis value"),
@@ -86,7 +95,6 @@ class AllOf:
         self.parts = dict(parts)
 
     def evaluate(self, alpha: float):
-        from visrl.core.notebook import Outcome
 
         outs = {k: t.evaluate(alpha) for k, t in self.parts.items()}
         text = "; ".join(f"[{k}] {o.evidence}" for k, o in outs.items())
@@ -111,7 +119,6 @@ class AllOf:
 
 def shape_fit(x, y) -> dict:
     """R^2 of a straight line and of a quadratic through the points (x, y), and the line's slope."""
-    import numpy as np
 
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     ss = float(np.sum((y - y.mean()) ** 2))
@@ -131,11 +138,7 @@ def table41_runs(frame, last: int, block: int):
     size, mean_steps_last_100 (mean steps of the run's last ``last`` episodes), distinct_states
     (states in its Q-table at the end), steps_to_final (:func:`visrl.gridworld.engine.steps_to_final`
     with blocks of ``block``), truncated (share of episodes at the step limit)."""
-    import numpy as np
-    import pandas as pd
 
-    from visrl.gridworld.engine import last_episodes, steps_to_final
-    from visrl.gridworld.world import GridWorldParams
 
     MAX_STEPS = GridWorldParams().max_steps
 
@@ -165,11 +168,7 @@ def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n
     reproduced, else not shown (fewer than 2 runs: not shown). Returns ``(frame, table)`` like
     :func:`visrl.analysis.tables.side_by_side`.
     """
-    import numpy as np
-    import pandas as pd
 
-    from visrl.analysis.options import ratio_interval
-    from visrl.core.stats import t_quantile
 
     rows = []
     for s in specs:

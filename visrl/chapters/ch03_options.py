@@ -6,6 +6,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+import pandas as pd
+
+from visrl.analysis.thesis import published, published_value
+from visrl.core.notebook import Equivalence, Outcome
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode
 from visrl.core.stats import power_two_sample  # noqa: F401  (the notebook's power declarations)
 
@@ -89,7 +93,6 @@ OPTION_COST_SD = ((5_079 / 2.776 * 5**0.5) ** 2 / 2 + (3_224 / 2.776 * 5**0.5) *
 
 def option_bands() -> dict[str, tuple[float, float]]:
     """Per task, the declared band of the option factor ("about k": [k / 1.25, 1.25 k])."""
-    from visrl.analysis.thesis import published
 
     pub = published(where=OPTION_FACTOR_WHERE)
     pub = pub[pub["measure"] == OPTION_FACTOR_MEASURE]
@@ -98,14 +101,12 @@ def option_bands() -> dict[str, tuple[float, float]]:
 
 def equivalence_margin() -> float:
     """The declared TOST margin for gamma / alpha (steps of a whole training run)."""
-    from visrl.analysis.thesis import published_value
 
     return EQUIVALENCE_SHARE * published_value(*EQUIVALENCE_REFERENCE)
 
 
 def declared():
     """The verdict rules, bands and margins of notebook 03 as a narrow table."""
-    import pandas as pd
 
     bands = option_bands()
     rows = [{"claim": f"option factor ({t})", "rule": f"ratio of mean training steps in [{lo:.2f}, {hi:.2f}]"}
@@ -133,7 +134,6 @@ class AllEquivalent:
         self.groups, self.reference, self.margin, self.label = dict(groups), reference, float(margin), labels
 
     def evaluate(self, alpha: float):
-        from visrl.core.notebook import Equivalence, Outcome
 
         outs = {k: Equivalence(v, self.reference, self.margin, labels=(f"{self.label} {k}", "thesis value")).evaluate(alpha)
                 for k, v in self.groups.items()}

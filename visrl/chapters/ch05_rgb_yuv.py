@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from itertools import pairwise
 from typing import Any, ClassVar
@@ -9,9 +10,15 @@ from typing import Any, ClassVar
 import numpy as np
 import pandas as pd
 
+from visrl.analysis import blocks
+from visrl.analysis.blocks import summarize_runs
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode, plain
 from visrl.core.validation import check_choice
-from visrl.vision.noise import PRESET_COMPONENTS
+from visrl.room.engine import RoomCondition
+from visrl.vision import noisy_camera as nc
+from visrl.vision.cameras.factory import make_camera
+from visrl.vision.encoder import Thresholds, pixel_masks
+from visrl.vision.noise import PRESET_COMPONENTS, preset
 
 
 @dataclass(frozen=True)
@@ -128,7 +135,6 @@ def declared_rules(min_f1_difference: float) -> pd.DataFrame:
 
 def detection_camera(task, width: int, fov_deg: float = 90.0):
     """The pybullet camera of the detection study (4:3 frames)."""
-    from visrl.vision.cameras.factory import make_camera
 
     return make_camera("pybullet", task, width=width, height=width * 3 // 4, fov_deg=fov_deg)
 
@@ -140,7 +146,6 @@ def detection_components() -> list[str]:
 
 def camera_model_demo(cam, seed_seq: np.random.SeedSequence) -> list[tuple[str, np.ndarray]]:
     """A near view of the red marker, clean and through each component at strength 1 (and all at 0.5)."""
-    from visrl.vision.noise import preset
 
     clean, _seg = cam.render(0.4, -2.4, 9)
     rng = np.random.Generator(np.random.PCG64(seed_seq))
@@ -153,7 +158,6 @@ def camera_model_demo(cam, seed_seq: np.random.SeedSequence) -> list[tuple[str, 
 
 def detection(task, cam, strengths, seed_seq: np.random.SeedSequence, n_frames: int, components=None):
     """The detection study: (poses, per-frame confusion counts) over the grid of camera models."""
-    from visrl.vision import noisy_camera as nc
 
     poses = nc.detection_poses(task)
     grid = nc.noise_grid(detection_components() if components is None else components, strengths)
@@ -162,7 +166,6 @@ def detection(task, cam, strengths, seed_seq: np.random.SeedSequence, n_frames: 
 
 def summarize(det: pd.DataFrame, quick: bool, seed: int) -> pd.DataFrame:
     """Pooled red precision / recall / F1 per (component, strength, rule, group) with bootstrap intervals."""
-    from visrl.vision import noisy_camera as nc
 
     return nc.summarize_detection(det, "red", n_boot=N_BOOT[bool(quick)], seed=seed)
 
@@ -178,8 +181,6 @@ def prf_table(summary: pd.DataFrame) -> pd.DataFrame:
 
 def example_frames_data(task, cam, poses, seed_seq: np.random.SeedSequence) -> list[dict]:
     """Four noisy frames with the rules' masks and the marker's true pixels (for plots.detection.example_frames)."""
-    from visrl.vision import noisy_camera as nc
-    from visrl.vision.encoder import pixel_masks
 
     rng = np.random.Generator(np.random.PCG64(seed_seq))
     out = []
@@ -226,7 +227,6 @@ def per_draw_f1(det: pd.DataFrame, comp: str, st: float, group: str = "all") -> 
 
     The draws are independent noise realisations; the same noisy frame is scored by both
     rules, so the columns are paired by draw."""
-    from visrl.vision import noisy_camera as nc
 
     d = det[(det.component == comp) & np.isclose(det.strength, st)]
     if group != "all":
@@ -286,12 +286,7 @@ def learning_study(task, conditions, *, n_runs: int, n_episodes: int, seed: int,
     ``false_visit`` when the episode ended on what the rule took for the marker but was not.
     Returns (per-episode frame with columns noise, key, rule, run, episode, steps, success,
     true_success, false_visit, ...; timing frame)."""
-    import time
 
-    from visrl.room.engine import RoomCondition
-    from visrl.vision import noisy_camera as nc
-    from visrl.vision.cameras.factory import make_camera
-    from visrl.vision.encoder import Thresholds
 
     height = width * 3 // 4
     cond = RoomCondition(task="one_goal", actions=actions, start="fixed", n_episodes=n_episodes,
@@ -322,7 +317,6 @@ def learning_study(task, conditions, *, n_runs: int, n_episodes: int, seed: int,
 
 def learning_detection(task, conditions, width: int, seed: int, n_frames: int, quick: bool) -> pd.DataFrame:
     """Detection scores of the learning conditions at the learning resolution (no blur: hovering frames)."""
-    from visrl.vision import noisy_camera as nc
 
     cam = detection_camera(task, width)
     grid = {(c, s): nc.noise_grid([c], [s])[(c, s)].replace(exposure_s=0.0) for _k, c, s in conditions}
@@ -334,7 +328,6 @@ def learning_detection(task, conditions, width: int, seed: int, n_frames: int, q
 def final_per_run(learn: pd.DataFrame) -> pd.DataFrame:
     """Each run's mean over its fully greedy final block (visrl.analysis.blocks): steps, true
     success share and false-visit share, per (key, noise, rule)."""
-    from visrl.analysis import blocks
 
     f = learn.assign(true_success=learn["true_success"].astype(float), false_visit=learn["false_visit"].astype(float))
     return blocks.final_means(f, ["steps", "true_success", "false_visit"], by=["key", "noise", "rule"])
@@ -348,7 +341,6 @@ def paired_runs(fin: pd.DataFrame, key: str, metric: str) -> tuple[np.ndarray, n
 
 def final_table(fin: pd.DataFrame) -> pd.DataFrame:
     """Final block per condition and rule: mean [95% CI over runs] of steps, true-success and false-visit shares."""
-    from visrl.analysis.blocks import summarize_runs
 
     rows = []
     for metric, label in (("steps", "steps"), ("true_success", "truly at marker"), ("false_visit", "false visits")):

@@ -5,17 +5,23 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from statistics import NormalDist
 from typing import Any, ClassVar
 
 import numpy as np
 import pandas as pd
+from scipy import stats as st
 
-from visrl.core.notebook import PROJECT_ROOT
+from visrl.analysis import blocks
+from visrl.analysis.blocks import final_block_size, summarize_runs
+from visrl.core.notebook import PROJECT_ROOT, Outcome
 from visrl.core.params import Int, NotebookParams, derived, mode
-from visrl.core.stats import power_two_sample
+from visrl.core.stats import mean_ci, power_two_sample
+from visrl.flight import calibration, emulator, flightlog, flights
 from visrl.flight import params as flight_params
 from visrl.flight.flightlog import real_log_dir
 from visrl.flight.params import EmulatorParams
+from visrl.plots import animation
 
 FLIGHTS_DIR = PROJECT_ROOT / "data" / "flights"
 
@@ -157,7 +163,6 @@ def parts_table() -> pd.DataFrame:
 
 def ideal_equals_simulation(seed: int, n_runs: int = 3, n_episodes: int = 20) -> bool:
     """With every part off, the emulator's episodes equal the simulation's (same seeds)."""
-    from visrl.flight import emulator, flights
 
     ideal = emulator.fly(n_runs, seed, n_episodes=n_episodes, epsilon_every=2, params=EmulatorParams.ideal())
     sim = flights.simulated_training(n_runs, seed, n_episodes=n_episodes)
@@ -167,7 +172,6 @@ def ideal_equals_simulation(seed: int, n_runs: int = 3, n_episodes: int = 20) ->
 
 def read_training_logs(paths) -> tuple[str, pd.DataFrame]:
     """(the first log's read statistics, the episodes of every log)."""
-    from visrl.flight import flightlog, flights
 
     return flightlog.read_log(paths[0]).stats.summary(), flights.episodes_from_logs(paths)
 
@@ -180,20 +184,17 @@ def log_runs_table(logged: pd.DataFrame) -> pd.DataFrame:
 
 def learning_study(n_emu_runs: int, n_sim_runs: int, seed: int) -> tuple[pd.DataFrame, pd.DataFrame]:
     """(every emulator variant flown with the same seeds, the simulated agent's runs)."""
-    from visrl.flight import flights
 
     study = flights.variant_study(n_emu_runs, seed, variants={**flights.VARIANTS, **flights.MOTION_VARIANTS})
     return study, flights.simulated_training(n_sim_runs, seed)
 
 
 def trajectories(path) -> pd.DataFrame:
-    from visrl.flight import flights
 
     return flights.trajectory_by_episode(path)
 
 
 def validation_logs_frame(validation_logs: dict) -> pd.DataFrame:
-    from visrl.flight import flights
 
     if not validation_logs:
         return pd.DataFrame(columns=["checkpoint", "steps"])
@@ -203,35 +204,29 @@ def validation_logs_frame(validation_logs: dict) -> pd.DataFrame:
 
 def transfer(n_runs: int, seed: int) -> pd.DataFrame:
     """Experiment (b): simulated Q-tables flown on the emulated drone and in simulation."""
-    from visrl.flight import flights
 
     return flights.transfer_study(n_runs, seed)
 
 
 def offset_table(study: pd.DataFrame, reference: str = "simulation", block: int | None = None) -> pd.DataFrame:
-    from visrl.flight import flights
 
     return flights.offset_table(study, reference=reference, block=block or final_block_episodes(study))
 
 
 def effect_table(study: pd.DataFrame, block: int | None = None) -> pd.DataFrame:
-    from visrl.flight import flights
 
     return flights.effect_table(study, block=block or final_block_episodes(study))
 
 
 def camera_study(n_runs: int, seed: int, n_episodes: int, strength: float = 0.5) -> pd.DataFrame:
     """The emulated flight through the pybullet camera and the YUV rule, clean vs noisy camera model."""
-    from visrl.flight import flights
 
     return flights.variant_study(n_runs, seed, variants=flights.camera_variants(strength), n_episodes=n_episodes)
 
 
 def calibration_report(real_log_dir):
     """The calibration on the third-party real logs read from ``real_log_dir`` (never copied), or None if absent."""
-    from pathlib import Path
 
-    from visrl.flight import calibration, flightlog
 
     paths = [Path(real_log_dir) / n for n in flightlog.REAL_LOG_NAMES if (Path(real_log_dir) / n).is_file()]
     return calibration.calibrate(paths) if paths else None
@@ -253,7 +248,6 @@ def derived_vs_defaults(report) -> pd.DataFrame:
 
 def flight_animation(path, name: str, figures_dir=None):
     """The inline animation of one logged episode (its GIF saved in full mode only)."""
-    from visrl.plots import animation
 
     return animation.animate(animation.flight_frames(path), name=name, figures_dir=figures_dir)
 
@@ -263,14 +257,12 @@ def flight_animation(path, name: str, figures_dir=None):
 
 def final_block_episodes(frame: pd.DataFrame) -> int:
     """Episodes in the final block (the last fifth, docs/method.md §8.1)."""
-    from visrl.analysis.blocks import final_block_size
 
     return final_block_size(int(frame["episode"].max()) + 1)
 
 
 def first_and_final(frame: pd.DataFrame) -> pd.DataFrame:
     """Per run: mean steps over the first block of :data:`BLOCK` episodes and over the final block."""
-    from visrl.analysis import blocks
 
     first = blocks.block_means(frame, "steps", BLOCK)
     first = first[first.block == 0].set_index("run")["steps"].rename("first")
@@ -280,7 +272,6 @@ def first_and_final(frame: pd.DataFrame) -> pd.DataFrame:
 
 def first_final_table(curves: dict) -> pd.DataFrame:
     """Per source: mean [95% CI over runs] of the first block and the final block, and the runs."""
-    from visrl.core.stats import mean_ci
 
     rows = {}
     for name, f in curves.items():
@@ -319,7 +310,6 @@ def transfer_offsets(tr: pd.DataFrame) -> pd.DataFrame:
 
 def offsets_by_checkpoint(off: pd.DataFrame) -> pd.DataFrame:
     """Per checkpoint: emulated, simulated and offset, mean [95% CI over Q-tables]."""
-    from visrl.analysis.blocks import summarize_runs
 
     s = summarize_runs(off, "offset", ["checkpoint"])
     means = off.groupby("checkpoint")[["emulated", "simulated"]].mean().round(2)
@@ -330,7 +320,6 @@ def offsets_by_checkpoint(off: pd.DataFrame) -> pd.DataFrame:
 
 def per_run_finals(study: pd.DataFrame) -> pd.DataFrame:
     """Per (variant, run): total training steps, final-block mean steps (visrl.analysis.blocks) and flight hours."""
-    from visrl.analysis import blocks
 
     g = study.groupby(["variant", "run"], sort=False)
     tot = g.steps.sum().rename("total")
@@ -369,9 +358,7 @@ class OffsetClaim:
     constant_range: float = CONSTANT_RANGE_STEPS
 
     def evaluate(self, alpha: float):
-        from scipy import stats as st
 
-        from visrl.core.notebook import Outcome
 
         x = np.asarray(self.values, float)
         x = x[np.isfinite(x)]
@@ -405,7 +392,6 @@ class OffsetClaim:
 
         needed = None
         if d != 0 and sd > 0:
-            from statistics import NormalDist
 
             z = NormalDist().inv_cdf
             needed = max(2, int(np.ceil((z(1 - alpha / 2) + z(0.8)) ** 2 * sd**2 / d**2)))

@@ -540,9 +540,9 @@ def transfer_ablation(n_runs: int, scales, checkpoints, seed: int = 0, n_flights
     """Gap 5: per (part, scale, checkpoint, run): mean greedy steps on the emulated drone minus
     the same Q-table's mean greedy steps in simulation (same seeds), i.e. the sim-to-real offset.
     Q-tables from one simulated training (one goal, fixed start, extended, docs/method.md §10.3)."""
+    from visrl.flight.emulator import EmulatorParams
     from visrl.flight.flights import FLIGHT_TASK
     from visrl.room.engine import RoomCondition
-    from visrl.flight.emulator import EmulatorParams
 
     cond = RoomCondition(n_episodes=max(checkpoints), seed_key=1100, **FLIGHT_TASK)
     res = _room_runs([cond], n_runs, seed, width=800, height=600, snapshot_episodes=tuple(checkpoints))

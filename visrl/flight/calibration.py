@@ -49,8 +49,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from visrl.flight.flightlog import POSITION_SOURCES, FlightLog, FlightLogError, read_log, real_log_paths, wrap_angle
 from visrl.core.validation import check_range
+from visrl.flight.flightlog import POSITION_SOURCES, FlightLog, FlightLogError, read_log, real_log_paths, wrap_angle
 
 _CALIBRATION_TYPES = set(POSITION_SOURCES) | {
     "ATTITUDE", "HEARTBEAT",  # tlog

@@ -75,6 +75,8 @@ import pandas as pd
 # also reads MAVLink 1 packets, so every log parses with it (pymavlink itself flips this
 # variable when it meets a MAVLink 2 packet first).
 os.environ.setdefault("MAVLINK20", "1")
+import tempfile
+
 from pymavlink import DFReader, mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
@@ -403,7 +405,6 @@ def _capture_fd_output(sink: io.StringIO):
     pymavlink's Cython DataFlash indexer prints complaints about junk bytes from C, which
     ``contextlib.redirect_stderr`` cannot catch.
     """
-    import tempfile
 
     for stream in (sys.stdout, sys.stderr):
         try:
@@ -549,7 +550,6 @@ def _read_as(path: Path, fmt: str, types: set[str] | None, deadline: float, max_
     except (_OpenFailed, UnicodeDecodeError) as exc:
         if not is_df:
             raise _NotThisFormat(str(exc)) from None
-        import tempfile
 
         fixed, notes = _repaired_dataflash(path.read_bytes(), fmt)
         if not notes:

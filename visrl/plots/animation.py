@@ -49,9 +49,14 @@ import cv2
 import numpy as np
 import pandas as pd
 
+from visrl.core import notebook
+from visrl.core.io import atomic_path, atomic_write
 from visrl.core.validation import check_int, check_range
+from visrl.flight.flightlog import FlightLogError, read_log
+from visrl.plots.room import highlight_detections
 from visrl.room.rules import ACTION_NAMES
 from visrl.room.tasks import N_HEADINGS, Task, get_task, inside_room
+from visrl.vision.cameras.pybullet_camera import PybulletCamera
 from visrl.vision.encoder import (
     pixel_masks,
     state_from_index,
@@ -110,9 +115,6 @@ def _band(img: np.ndarray, text: str, colour=_TEXT) -> None:
 
 def camera_panel(rgb: np.ndarray, state: str | None = None, *, rule: str = "rgb", rgb_threshold: float = 0.70) -> np.ndarray:
     """The camera view: detections highlighted, the thirds drawn, the state string on top."""
-    from visrl.plots.room import (
-        highlight_detections,  # the notebooks' figure convention, one definition
-    )
 
     red, blue = pixel_masks(rgb, rule, rgb_threshold=rgb_threshold)
     out = np.ascontiguousarray(highlight_detections(np.asarray(rgb)[..., :3], red, blue))
@@ -249,7 +251,6 @@ def _camera(task: Task, camera, width: int, height: int, fov_deg: float):
         if not hasattr(camera, "render"):
             raise ValueError(f"camera must be a visrl.vision.cameras.PybulletCamera (it needs render()); got {camera!r}")
         return camera, False
-    from visrl.vision.cameras.pybullet_camera import PybulletCamera
 
     return PybulletCamera(task, width=width, height=height, fov_deg=fov_deg), True
 
@@ -343,7 +344,6 @@ def flight_episode(path: str | os.PathLike, episode: int | None = None) -> dict:
     start to its last step (``all_trajectory``: the whole log's); ``start``: the episode's
     start time. ``episode=None``: the log's last episode.
     """
-    from visrl.flight.flightlog import FlightLogError, read_log
 
     log = read_log(path)
     steps = log.steps()
@@ -475,7 +475,6 @@ def write_mp4(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float 
         raise RuntimeError("write_mp4 needs ffmpeg through imageio-ffmpeg (pip install imageio-ffmpeg)")
     import imageio.v2 as iio2  # deferred: imageio is only needed to write animations
 
-    from visrl.core.io import atomic_path
 
     h, w = frames[0].shape[:2]
     pad = ((0, h % 2), (0, w % 2), (0, 0))
@@ -495,7 +494,6 @@ def _quick_now(quick: bool | None) -> bool:
     """The mode :func:`visrl.core.notebook.save_figure` would use for ``quick``."""
     if quick is not None:
         return bool(quick)
-    from visrl.core import notebook
 
     return notebook.current_quick()
 
@@ -517,15 +515,13 @@ def save_animation(
     to the project's ``figures/`` in full mode and nothing is written in quick mode (returns
     None). Returns ``{"gif": path, "mp4": path}`` (no ``"mp4"`` without ffmpeg or ``mp4``).
     """
-    from visrl.core.io import atomic_write
-    from visrl.core.notebook import FIGURES_DIR
 
     if not isinstance(name, str) or not name or "/" in name or "\\" in name:
         raise ValueError(f"name must be a file name without extension or folder; got {name!r}")
     if figures_dir is None:
         if _quick_now(quick):
             return None
-        figures_dir = FIGURES_DIR
+        figures_dir = notebook.FIGURES_DIR  # read at call time (tests point it elsewhere)
     frames = _as_frames(frames)
     data = gif_bytes(frames, fps, max_bytes) if _gif is None else _gif
     out = {"gif": atomic_write(Path(figures_dir) / f"{name}.gif", data)}

@@ -22,6 +22,7 @@ import pandas as pd
 from visrl.analysis.blocks import block_curves, final_means
 from visrl.core.stats import mean_ci
 from visrl.plots.common import NEUTRAL, ROLES, colour, colour_or
+from visrl.room import tasks as room
 
 SOURCE_COLOURS = ROLES["source"]
 
@@ -70,7 +71,6 @@ def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str
 
 
 def _draw_room(ax, task) -> None:
-    from visrl.room import tasks as room
 
     task = room.get_task(task)
     for x1, y1, x2, y2 in task.walls:

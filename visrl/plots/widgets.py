@@ -29,7 +29,11 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Sequence
 
+import matplotlib.pyplot as plt
+
 from visrl.core.notebook import current_quick
+from visrl.plots.gridworld import plot_greedy_policy_arrows
+from visrl.plots.room import blind_map
 
 _ON = {"1", "true", "yes", "on"}
 _OFF = {"0", "false", "no", "off"}
@@ -69,7 +73,6 @@ def static_widgets() -> bool:
 def _close(fig) -> None:
     """Close a matplotlib figure so the inline backend does not show it a second time."""
     if fig is not None and hasattr(fig, "savefig"):
-        import matplotlib.pyplot as plt
 
         plt.close(fig)
 
@@ -139,7 +142,6 @@ def interactive_or_static(
 
 def blind_map_slider(task="one_goal", headings: Sequence[int] = range(16), default: int = 0, *, static: bool | None = None, **blind_map_kw):
     """Heading -> :func:`visrl.plots.room.blind_map` of that one heading (notebook 03)."""
-    from visrl.plots.room import blind_map
 
     def draw(h):
         return blind_map(task, headings=(int(h),), ncols=1, **blind_map_kw)
@@ -155,7 +157,6 @@ def policy_slider(world, greedy, seen, episodes: Sequence[int], default: int | N
     episodes (the arrays :func:`visrl.plots.gridworld.plot_policy_snapshots` takes);
     ``default``: an episode of ``episodes`` (None: the last).
     """
-    from visrl.plots.gridworld import plot_greedy_policy_arrows
 
     episodes = [int(e) for e in episodes]
     if len(greedy) != len(episodes) or len(seen) != len(episodes):

@@ -21,11 +21,13 @@ import numpy as np
 import pandas as pd
 
 from visrl.core.validation import check_range
+from visrl.room.controllers import RolloutParams, rollout
+from visrl.room.engine import RoomCondition
+from visrl.room.tasks import get_task
 
 
 def corridor_condition(n_episodes: int = 500, epsilon_every: int = 50, **fields):
     """The corridor training condition: two-goal agent (extended actions), fixed start."""
-    from visrl.room.engine import RoomCondition
 
     return RoomCondition(task="corridor", actions="extended", start="fixed", n_episodes=n_episodes,
                          epsilon_every=epsilon_every, **fields)
@@ -41,8 +43,6 @@ def rule_based_corridor(x0, y0, h0, *, max_steps: int = 5000, width: int = 800, 
     looped, loop_length, n_forward, n_turn, n_wall_hits, and ``path`` (list of (x, y) after
     every step, start included) with ``record_paths``.
     """
-    from visrl.room.controllers import RolloutParams, rollout
-    from visrl.room.tasks import get_task
 
     check_range("fov_deg", fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
     params = RolloutParams(max_steps=max_steps, use_option=True, width=width, height=height, fov_deg=fov_deg,

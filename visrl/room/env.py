@@ -17,7 +17,9 @@ from visrl.core.validation import check_choice, check_int, check_range
 from visrl.room import tasks as room
 from visrl.room.model import RoomModel, make_room_camera, start_pose
 from visrl.room.rules import ACTION_SETS, N_ACTIONS, REWARDS, START_MODES
+from visrl.room.tasks import heading_radians
 from visrl.vision.cameras.factory import KINDS
+from visrl.vision.cameras.pybullet_camera import PybulletCamera
 from visrl.vision.encoder import RADIX, state_string
 
 
@@ -258,11 +260,8 @@ class RoomEnv(gym.Env):
             raise RuntimeError("render() needs a pose: call reset() first")
         # function-level import: visrl.plots.animation imports this module (a real cycle)
         from visrl.plots.animation import room_frame
-        from visrl.room.tasks import heading_radians
-        from visrl.vision.encoder import state_string
 
         if self._render_camera is None:
-            from visrl.vision.cameras.pybullet_camera import PybulletCamera
 
             k = self._init_kwargs
             self._render_camera = PybulletCamera(self.task, width=k["render_width"], height=k["render_height"], fov_deg=k["fov_deg"])

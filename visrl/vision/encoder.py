@@ -23,10 +23,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
 from numba import njit
 
 from visrl.core.validation import check_choice, check_int, check_range
+from visrl.room.tasks import COLOURS, Task, get_task
 
 RULES = ("rgb", "yuv")
 REFERENCE_PIXELS = 800 * 600
@@ -135,7 +137,6 @@ def pixel_masks(
         blue = ~red & (rgb[..., 2] > limit)
         # total == 0 (black): limit 0 and channels 0, so neither test passes.
         return red, blue
-    import cv2
 
     yuv = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2YUV)
     u, v = yuv[..., 1], yuv[..., 2]
@@ -229,7 +230,6 @@ def _fraction_rule(counted, unit) -> np.ndarray:
 
 
 def _fraction_colours(task_goals) -> tuple[str, ...]:
-    from visrl.room.tasks import COLOURS, Task, get_task
 
     if isinstance(task_goals, (Task, str)):
         return get_task(task_goals).fraction_colours

@@ -17,9 +17,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from visrl.room.tasks import N_HEADINGS, START_LATTICE, TASK_NAMES, Task, get_task, in_flight_area, inside_room
 from visrl.core.seeding import make_rng, run_seed_sequences
 from visrl.core.validation import check_int
+from visrl.room.tasks import N_HEADINGS, START_LATTICE, TASK_NAMES, Task, get_task, in_flight_area, inside_room
+from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import REFERENCE_PIXELS, Thresholds, encode_state, state_string
 
 POSE_KINDS = ("lattice", "uniform", "facing", "near_wall", "occlusion")
@@ -157,7 +158,6 @@ def agreement_check(
     ``run_seed_sequences(seed, 1, condition=task index)[0]``, so the same seed gives the same
     poses and numbers.
     """
-    from visrl.vision.cameras.factory import make_camera
 
     task = get_task(task)
     n_poses = check_int("n_poses", n_poses, min_value=1, max_value=100_000)

@@ -6,9 +6,10 @@ import time
 
 import numpy as np
 
-from visrl.room.tasks import TASK_NAMES
 from visrl.core.seeding import make_rng, run_seed_sequences
+from visrl.room.tasks import TASK_NAMES
 from visrl.vision.cameras.agreement import agreement_poses
+from visrl.vision.cameras.factory import make_camera
 
 
 def _rate(fn, n_poses: int, min_seconds: float) -> float:
@@ -28,7 +29,6 @@ def _rate(fn, n_poses: int, min_seconds: float) -> float:
 
 def bench(quick: bool) -> dict[str, float]:
     """Ray-cast camera (batched, 200 poses) vs pybullet TinyRenderer at 800x600 and 160x120 (one-goal room)."""
-    from visrl.vision.cameras.factory import make_camera
 
     task = "one_goal"
     rng = make_rng(run_seed_sequences(0, 1, condition=TASK_NAMES.index(task))[0])

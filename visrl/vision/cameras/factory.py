@@ -8,8 +8,8 @@ or ``heading_rad=`` compass radians), and attributes ``task``, ``width``, ``heig
 
 from __future__ import annotations
 
-from visrl.room.tasks import Task
 from visrl.core.validation import check_choice
+from visrl.room.tasks import Task
 from visrl.vision.cameras.base import Camera, vertical_fov_deg
 from visrl.vision.cameras.pybullet_camera import PybulletCamera
 from visrl.vision.cameras.raycast import RaycastCamera

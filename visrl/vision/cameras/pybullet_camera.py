@@ -36,12 +36,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pybullet as p
 
-from visrl.room.tasks import Task
 from visrl.core.validation import check_choice, check_range
-from visrl.vision.encoder import pixel_masks, mask_third_counts, RULES
+from visrl.room.tasks import Task
 from visrl.vision.cameras.base import FAR, NEAR, Camera
 from visrl.vision.cameras.raycast import MARKER_OFFSET, MARKER_THICKNESS
+from visrl.vision.encoder import RULES, mask_third_counts, pixel_masks
 
 WALL_RGBA = (0.72, 0.72, 0.70, 1.0)
 FLOOR_RGBA = (0.78, 0.70, 0.56, 1.0)
@@ -85,7 +86,6 @@ class PybulletCamera(Camera):
         self.rule = check_choice("rule", rule, RULES)
         self.rgb_threshold = check_range("rgb_threshold", rgb_threshold, 1.0 / 3.0, 1.0, lo_open=True, hi_open=True)
         self.marker_offset = check_range("marker_offset", marker_offset, MARKER_THICKNESS, 0.05)
-        import pybullet as p
 
         self._p = p
         self._vertices: list[np.ndarray] = []  # (4, 2) x, y corners of every box, for the eye-plane guard

@@ -36,8 +36,8 @@ import math
 import numpy as np
 from numba import njit
 
-from visrl.room.tasks import N_HEADINGS, Task
 from visrl.core.validation import check_range
+from visrl.room.tasks import N_HEADINGS, Task
 from visrl.vision.cameras.base import NEAR, Camera
 
 MARKER_OFFSET = 0.002
