@@ -1,12 +1,25 @@
-"""Notebook 02 (one and two goals in the room): its parameters, declared once (docs/method.md §8.3)."""
+"""Notebook 02 (one and two goals in the room): its parameters, declared once (docs/method.md §8.3),
+the rules its verdicts use (declared before the numbers), and the helpers its cells call."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from statistics import NormalDist
 from typing import Any, ClassVar
 
+import numpy as np
+import pandas as pd
+from scipy import stats as _st
+
+from visrl.analysis import blocks, experiments
+from visrl.analysis.tables import side_by_side
+from visrl.core.notebook import Difference, Equivalence, NotTested, Outcome, Verdict
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Seq, mode, plain
+from visrl.core.stats import mean_ci
+from visrl.plots.animation import select_episode
+from visrl.room import autopilot
 
 
 @dataclass(frozen=True)
@@ -38,8 +51,8 @@ class Chapter02(NotebookParams):
     """camera width in px; None: 800 (thesis) in full mode, 400 in quick mode (thresholds scale with W x H)"""
     height: int | None = mode(full=600, quick=300, check=Int(min=2))
     """camera height in px; None: 600 in full mode, 300 in quick mode"""
-    needed_episodes: list | None = mode(full=[30, 50, 100, 200, 300], quick=[30, 100], check=Seq(Int(min=10)))
-    """episodes-needed study; None: [30, 50, 100, 200, 300] in full mode, [30, 100] in quick mode"""
+    needed_episodes: list | None = mode(full=[30, 50, 100, 200, 300], quick=[30, 100, 200], check=Seq(Int(min=10)))
+    """episodes-needed study; None: [30, 50, 100, 200, 300] in full mode, [30, 100, 200] in quick mode"""
     needed_runs: int | None = mode(full=50, quick=3, check=Int(min=1))
     """runs per episode count; None: 50 in full mode, 3 in quick mode"""
     needed_condition: list = plain(
@@ -62,3 +75,376 @@ class Chapter02(NotebookParams):
     """(width, height) of the agreement check; None: [800, 600] full, [320, 240] quick"""
     use_cache: bool = plain(True, check=Bool())
     """load/store trained grids under data/results/ (keyed by every parameter and the package version)"""
+
+
+# ============================================================================ declared before the numbers
+#
+# Every rule, margin and band the notebook's verdicts use, fixed here before any result is seen.
+
+#: Table 1, side by side: a cell is reproduced when its whole 95% interval over runs lies within 20% of the thesis value
+TABLE1_RULE = "within 20%"
+#: Table 1, side by side: per task and measure, the four conditions ranked by the thesis value and by visrl's mean
+RANK_RULE = "same rank order across the four conditions"
+#: "nearly as well as the rule-based controller": the agent's mean final steps below 1.25 x the controller's
+NEARLY_FACTOR = 1.25
+#: "about k times": the factor's 95% interval inside [k / ABOUT, k * ABOUT]
+ABOUT = 1.25
+#: "about twice as fast" (autopilot vs agent, one goal, time): agent / autopilot seconds in [1.6, 2.5]
+TWICE_BAND = (2.0 / ABOUT, 2.0 * ABOUT)
+#: "the option cuts the steps needed to learn by about 2.5x (one goal) / 1.5x (two goals)": primitive / extended sum of steps
+OPTION_FACTORS = {"one_goal": 2.5, "two_goal": 1.5}
+#: "very small variance": the upper 95% bound of the SD over runs at most 5% of the mean final steps
+SMALL_SPREAD_CV = 0.05
+#: "only rarely" (rule-based loops): the upper 95% Clopper-Pearson bound of the loop share below 5%
+RARE_SHARE = 0.05
+#: "100 episodes train satisfactorily": mean final steps after 100 episodes below 1.25 x those after the longest training
+SATISFACTORY_FACTOR = 1.25
+
+
+def option_band(task: str) -> tuple[float, float]:
+    """The declared band of the option factor of ``task`` ("about k": [k / ABOUT, k * ABOUT])."""
+    k = OPTION_FACTORS[task]
+    return (k / ABOUT, k * ABOUT)
+
+
+def declared() -> pd.DataFrame:
+    """The rules above as a table for the notebook's "Declared before the numbers" cell."""
+    rows = [
+        ("Table 1 side by side", f"'{TABLE1_RULE}' of the thesis value (whole 95% interval over runs)"),
+        ("Table 1 side by side", f"'{RANK_RULE}' (per task and measure)"),
+        ("'nearly as well' as the rule-based controller", f"agent's mean final steps < {NEARLY_FACTOR} x the controller's"),
+        ("'worse than' the rule-based controller", "agent's mean final steps > the controller's (Welch / one-sample t)"),
+        ("'about twice as fast' (time)", f"agent / autopilot seconds: 95% interval in [{TWICE_BAND[0]:.2g}, {TWICE_BAND[1]:.2g}]"),
+        *[(f"option factor 'about {k}x' ({t.replace('_', ' ')})",
+           f"primitive / extended sum of steps: 95% interval in [{k / ABOUT:.3g}, {k * ABOUT:.3g}]")
+          for t, k in OPTION_FACTORS.items()],
+        ("'very small variance'", f"upper 95% bound of the SD over runs <= {SMALL_SPREAD_CV:.0%} of the mean"),
+        ("'only rarely' (controller loops)", f"upper 95% Clopper-Pearson bound of the loop share < {RARE_SHARE:.0%}"),
+        ("'100 episodes satisfactory'", f"mean final steps after 100 episodes < {SATISFACTORY_FACTOR} x after the longest training"),
+        ("'spread shrinks'", "Brown-Forsythe: absolute deviations from the median larger after the fewest episodes"),
+        ("claims with several parts", "every part must hold (intersection-union: the largest part p-value)"),
+        ("all p-values", "Holm-corrected over the notebook's claims, alpha 0.05"),
+    ]
+    return pd.DataFrame(rows, columns=["what", "rule"])
+
+
+def declared_text() -> str:
+    """:func:`declared` as lines of at most 100 characters ("- what: rule")."""
+    import textwrap
+
+    return "\n".join(textwrap.fill(f"- {w}: {r}", 100, subsequent_indent="    ") for w, r in declared().itertuples(index=False))
+
+
+# ============================================================================ tests with several parts
+
+
+@dataclass
+class AllOf:
+    """A claim made of parts that must all hold (e.g. "in all four conditions").
+
+    ``parts``: label -> a test of :mod:`visrl.core.notebook` (Difference, Ratio, ...). Parts
+    with a p-value form an intersection-union test: if all point the claimed way, the claim's
+    p-value is their largest (reproduced when its Holm-corrected value is below alpha, and every
+    part without a p-value is reproduced); if some point the other way, it is the smallest of
+    those times their number (Bonferroni; below alpha: not reproduced). A part without a
+    p-value (Ratio, a judgement) that is "not reproduced" makes the claim not reproduced.
+    """
+
+    parts: Mapping[str, Any]
+
+    def evaluate(self, alpha: float) -> Outcome:
+        if not self.parts:
+            raise ValueError("parts must name at least one test")
+        outs = {k: t.evaluate(alpha) for k, t in self.parts.items()}
+        with_p = {k: o for k, o in outs.items() if o.p_value is not None and np.isfinite(o.p_value)}
+        free = {k: o.decide(None) for k, o in outs.items() if k not in with_p}
+        right = [k for k, o in with_p.items() if o.decide(0.0) == "reproduced"]
+        wrong = [k for k, o in with_p.items() if o.decide(0.0) == "not reproduced"]
+        undecided = len(right) + len(wrong) < len(with_p)
+        if wrong:
+            p = min(1.0, min(with_p[k].p_value for k in wrong) * len(wrong))
+        elif with_p:
+            p = max(with_p[k].p_value for k in right) if right else 1.0
+        else:
+            p = None
+        free_wrong = any(v == "not reproduced" for v in free.values())
+        free_all = all(v == "reproduced" for v in free.values())
+
+        def decide(p_adj):
+            if free_wrong or (wrong and p_adj is not None and p_adj < alpha):
+                return "not reproduced"
+            if wrong or undecided or not free_all:
+                return "not shown"
+            if with_p and not (p_adj is not None and p_adj < alpha):
+                return "not shown"
+            return "reproduced"
+
+        def part_text(k, o):
+            ptxt = f", p {o.p_value:.2g}" if o.p_value is not None and np.isfinite(o.p_value) else ""
+            return f"{k}: {o.evidence}{ptxt}"
+
+        needed = [o.runs_needed for o in outs.values() if o.runs_needed]
+        names = sorted({o.test for o in outs.values()})
+        return Outcome(f"all of ({', '.join(names)})", "; ".join(part_text(k, o) for k, o in outs.items()), decide,
+                       p_value=p, runs_needed=max(needed) if needed else None)
+
+
+@dataclass
+class SmallSpread:
+    """Claim: each group's SD over runs is small: the upper 95% (chi-square) bound of the SD at
+    most ``max_cv`` x the group's mean. Not reproduced when some group's lower bound exceeds it."""
+
+    groups: Mapping[str, Any]
+    max_cv: float = SMALL_SPREAD_CV
+
+    def evaluate(self, alpha: float) -> Outcome:
+        texts, verdicts = [], []
+        for k, v in self.groups.items():
+            x = np.asarray(v, dtype=float)
+            x = x[np.isfinite(x)]
+            if x.size < 2:
+                texts.append(f"{k}: too few runs (n = {x.size})")
+                verdicts.append("not shown")
+                continue
+            sd, m, df = float(x.std(ddof=1)), float(x.mean()), x.size - 1
+            lo = sd * math.sqrt(df / _st.chi2.ppf(1 - alpha / 2, df))
+            hi = sd * math.sqrt(df / _st.chi2.ppf(alpha / 2, df))
+            limit = self.max_cv * abs(m)
+            texts.append(f"{k}: SD {sd:.3g} [{lo:.3g}, {hi:.3g}] vs {self.max_cv:.0%} of the mean {m:.1f} = {limit:.3g} (n = {x.size})")
+            verdicts.append("reproduced" if hi <= limit else "not reproduced" if lo > limit else "not shown")
+        verdict = ("not reproduced" if "not reproduced" in verdicts else
+                   "reproduced" if all(v == "reproduced" for v in verdicts) else "not shown")
+        return Outcome("SD bound (chi-square)", "; ".join(texts), lambda p: verdict, margin=self.max_cv)
+
+
+@dataclass
+class RareEvent:
+    """Claim: the event happens, but only rarely: observed at least once in ``n`` trials and the
+    upper 95% Clopper-Pearson bound of its share below ``max_share``. Not reproduced when the
+    lower bound exceeds ``max_share``."""
+
+    k: int
+    n: int
+    max_share: float = RARE_SHARE
+    what: str = "events"
+
+    def evaluate(self, alpha: float) -> Outcome:
+        k, n = int(self.k), int(self.n)
+        if n < 1:
+            return Outcome("Clopper-Pearson", f"no trials (n = {n})", lambda p: "not shown", margin=self.max_share)
+        lo = 0.0 if k == 0 else float(_st.beta.ppf(alpha / 2, k, n - k + 1))
+        hi = 1.0 if k == n else float(_st.beta.ppf(1 - alpha / 2, k + 1, n - k))
+        verdict = ("not reproduced" if lo > self.max_share else
+                   "reproduced" if k >= 1 and hi < self.max_share else "not shown")
+        text = (f"{k} {self.what} in {n}: share {k / n:.3g} [{lo:.3g}, {hi:.3g}] vs 'rarely' < {self.max_share:.0%}"
+                + ("; never observed, so 'can loop' is not shown at this size" if k == 0 else ""))
+        needed = None
+        if verdict == "not shown" and 0 < k / n < self.max_share:
+            needed = int(math.ceil(n * ((hi - k / n) / (self.max_share - k / n)) ** 2))
+        return Outcome("Clopper-Pearson", text, lambda p: verdict, margin=self.max_share, runs_needed=needed)
+
+
+def power_paired(effect: float, sd: float, n: int, alpha: float = 0.05) -> float:
+    """Normal-approximation power of a two-sided one-sample (paired) test of ``effect`` with
+    per-run SD ``sd`` at ``n`` runs (stand-in until visrl.core.stats.power_two_sample lands)."""
+    if n < 2 or not np.isfinite(sd) or sd <= 0:
+        return 0.0 if n < 2 else 1.0
+    z = NormalDist()
+    return float(z.cdf(abs(effect) * math.sqrt(n) / sd - z.inv_cdf(1 - alpha / 2)))
+
+
+# ============================================================================ measures
+
+
+CONDITION_KEYS = ["task", "start", "actions"]
+MEASURE_LABELS = {"sum_of_steps": "sum of training steps", "steps_to_goal": "steps to goal (final block)"}
+
+
+def run_measures(frame: pd.DataFrame, block: Mapping[str, int]) -> pd.DataFrame:
+    """One row per (task, start, actions, run): the two Table 1 measures and the first block.
+
+    ``sum_of_steps``: the run's total training steps; ``steps_to_goal``: its mean steps over
+    the fully greedy final block (:func:`visrl.analysis.blocks.final_means`, the last fifth);
+    ``success``: the share of final-block episodes that reached the goal; ``first_steps``: its
+    mean steps over the first block of ``block[task]`` episodes.
+    """
+    tot = frame.groupby(CONDITION_KEYS + ["run"], sort=False)["steps"].sum().rename("sum_of_steps").reset_index()
+    fin = blocks.final_means(frame, ["steps", "success"], by=CONDITION_KEYS).rename(columns={"steps": "steps_to_goal"})
+    first = pd.concat([blocks.block_means(frame[frame["task"] == t], "steps", block[t], CONDITION_KEYS).query("block == 0")
+                       for t in dict.fromkeys(frame["task"])])
+    first = first[CONDITION_KEYS + ["run", "steps"]].rename(columns={"steps": "first_steps"})
+    return tot.merge(fin, on=CONDITION_KEYS + ["run"]).merge(first, on=CONDITION_KEYS + ["run"])
+
+
+CELLS = [(t, s, a) for t in ("one_goal", "two_goal") for s in ("fixed", "random") for a in ("primitive", "extended")]
+
+
+def table1(measures: pd.DataFrame) -> tuple[pd.DataFrame, list[dict]]:
+    """Thesis Table 1 side by side: per measure the 95% interval rule (:data:`TABLE1_RULE`) and
+    the rank rule (:data:`RANK_RULE`). Returns the display frame (<= 100 characters wide) and
+    the dicts for ``Findings.compare``."""
+    frames, dicts = [], []
+    for measure in MEASURE_LABELS:
+        f, d = side_by_side(measures, "Table 1", measure, TABLE1_RULE, table_id=f"Table 1: {measure}",
+                            title=f"Table 1, {MEASURE_LABELS[measure]} (rule: {TABLE1_RULE})")
+        fr, dr = side_by_side(measures, "Table 1", measure, RANK_RULE, table_id=f"Table 1: {measure}, rank order",
+                              title=f"Table 1, {MEASURE_LABELS[measure]} (rule: {RANK_RULE})")
+        f = f.rename(columns={"verdict": "within 20%"}).assign(rank=fr["verdict"].to_numpy())
+        f.insert(1, "measure", "sum" if measure == "sum_of_steps" else "to goal")
+        f["task"] = f["task"].str.replace("_goal", "")
+        frames.append(f)
+        dicts += [d, dr]
+    out = pd.concat(frames, ignore_index=True)
+    out["condition"] = out["condition"].str.replace("primitive", "prim").str.replace("extended", "ext")
+    out["ratio"] = out["ratio"].map(lambda r: f"{r:.2f}" if np.isfinite(r) else "nan")
+    short = {"reproduced": "yes", "not reproduced": "no", "not shown": "?", "not tested": "-"}
+    for c in ("within 20%", "rank"):
+        out[c] = out[c].map(lambda v: short.get(v, v))
+    return out, dicts
+
+
+def values(measures: pd.DataFrame, column: str, **keys) -> np.ndarray:
+    """The per-run ``column`` of the rows matching ``keys`` (e.g. task="one_goal", start="fixed")."""
+    sel = np.ones(len(measures), dtype=bool)
+    for k, v in keys.items():
+        sel &= (measures[k] == v).to_numpy()
+    return measures.loc[sel, column].to_numpy(dtype=float)
+
+
+def rule_reference(rule: pd.DataFrame, task: str, start: str) -> float:
+    """The rule-based controller's mean steps (looped episodes excluded) for (task, start); NaN if not flown."""
+    r = rule[(rule["task"] == task) & (rule["start"] == start)]
+    return float(r["mean_steps_excl_loops"].iloc[0]) if len(r) else float("nan")
+
+
+def label(task: str, start: str, actions: str) -> str:
+    return f"{task.replace('_goal', ' goal')}/{start}/{actions}"
+
+
+def vs_rule(measures: pd.DataFrame, rule: pd.DataFrame, cells, direction: str, factor: float = 1.0) -> AllOf:
+    """Parts "agent's mean final steps ``direction`` ``factor`` x the rule-based controller's" per cell."""
+    parts = {}
+    for t, s, a in cells:
+        ref = rule_reference(rule, t, s)
+        name = label(t, s, a)
+        if not np.isfinite(ref):
+            parts[name] = NotTested(f"the rule-based controller was not flown from {s} starts (n_rule_random = 0)")
+            continue
+        ref_label = "rule-based" if factor == 1.0 else f"{factor} x rule-based"
+        parts[name] = Difference(values(measures, "steps_to_goal", task=t, start=s, actions=a), factor * ref, direction,
+                                 labels=("agent", ref_label))
+    return AllOf(parts)
+
+
+def time_to_goal(main, frame: pd.DataFrame) -> pd.DataFrame:
+    """Per run of each fixed-start condition: seconds of the last (greedy) episode's actions
+    (:func:`visrl.room.autopilot.agent_time`) and whether it reached the goal."""
+    rows = []
+    for ci, c in enumerate(main.conditions):
+        if c.start != "fixed":
+            continue
+        acts = experiments.trajectory_actions(main.trajectories, ci, episode=c.n_episodes - 1)
+        secs = np.atleast_1d(autopilot.agent_time(acts))
+        last = frame[(frame["condition"] == ci) & (frame["episode"] == c.n_episodes - 1)].sort_values("run")
+        rows.append(pd.DataFrame({"task": c.task, "actions": c.actions, "run": last["run"].to_numpy(),
+                                  "seconds": secs, "success": last["success"].to_numpy(bool)}))
+    return pd.concat(rows, ignore_index=True)
+
+
+def time_summary(per_run: pd.DataFrame, rule_eps: pd.DataFrame) -> pd.DataFrame:
+    """Who, task, seconds with a 95% interval over the runs that reached the goal (for the bars)."""
+    rows = []
+    for (task, actions), g in per_run.groupby(["task", "actions"], sort=False):
+        ok = g[g["success"]]
+        m, lo, hi = mean_ci(ok["seconds"]) if len(ok) else (np.nan,) * 3
+        rows.append({"who": f"agent, {actions}", "task": task, "seconds": m, "lo": lo, "hi": hi, "runs_at_goal": len(ok)})
+    for task in dict.fromkeys(per_run["task"]):
+        t = autopilot.fly_mission(task).time_to_goal
+        rows.append({"who": "autopilot", "task": task, "seconds": t, "lo": t, "hi": t, "runs_at_goal": 1})
+        r = rule_eps[(rule_eps["task"] == task) & (rule_eps["start"] == "fixed")]
+        if len(r) and not bool(r["looped"].iloc[0]):
+            s = float(r["time_s"].iloc[0])
+            rows.append({"who": "rule-based", "task": task, "seconds": s, "lo": s, "hi": s,
+                         "runs_at_goal": int(r["success"].iloc[0])})
+    return pd.DataFrame(rows)
+
+
+def needed_final(needed_frame: pd.DataFrame) -> pd.DataFrame:
+    """Episodes-needed study: each run's mean steps over its greedy final block, per number of episodes."""
+    return blocks.final_means(needed_frame, ["steps", "success"], by=["n_episodes"])
+
+
+def needed_summary(per_run: pd.DataFrame, outlier_steps: float) -> pd.DataFrame:
+    """Per number of training episodes: median, mean, SD, and runs above ``outlier_steps``."""
+    g = per_run.groupby("n_episodes")["steps"]
+    return pd.DataFrame({"median": g.median(), "mean": g.mean(), "sd": g.std(ddof=1), "runs": g.count(),
+                         f"runs > {outlier_steps:g}": per_run.assign(o=per_run["steps"] > outlier_steps).groupby("n_episodes")["o"].sum()})
+
+
+def abs_dev(x) -> np.ndarray:
+    """Absolute deviations from the median (the Brown-Forsythe test's values)."""
+    x = np.asarray(x, dtype=float)
+    return np.abs(x - np.median(x)) if x.size else x
+
+
+def crosscheck_test(cc_table: pd.DataFrame, cc_frame: pd.DataFrame):
+    """Ray caster vs pybullet: identical runs settle it; otherwise TOST on the paired total steps
+    (margin: 20% of the ray caster's mean, the Table 1 rule)."""
+    same, n = cc_table.attrs.get("identical_runs", 0), cc_table.attrs.get("runs_compared", 0)
+    if n and same == n:
+        return Verdict("reproduced", f"all {n} runs are step-for-step identical with the two cameras", test="identity")
+    tot = cc_frame.groupby(["camera", "run"])["steps"].sum().unstack(0)
+    return Equivalence(tot["pybullet"], tot["raycast"], margin=0.2 * float(tot["raycast"].mean()), paired=True,
+                       labels=("pybullet", "raycast"))
+
+
+def greedy_episode(main, task: str = "one_goal", start: str = "fixed", actions: str = "extended", run: int = 0) -> pd.DataFrame:
+    """The recorded last (fully greedy) episode of ``run`` in the condition (task, start, actions)."""
+    ci = next(i for i, c in enumerate(main.conditions) if (c.task, c.start, c.actions) == (task, start, actions))
+    return select_episode(main.trajectories, condition=ci, run=run, episode=main.conditions[ci].n_episodes - 1)
+
+
+# ============================================================================ conclusions
+#
+# Written from the previous full-mode results (qualitative: every number a reader sees is computed
+# by the notebook). The notebook's "**Conclusion.**" cells hold these paragraphs (tests/test_chapter02.py
+# checks that they agree) and Findings.conclude stores them for docs/results.md.
+
+CONCLUSIONS = {
+    "Table 1": (
+        "In full mode the one-goal half of Table 1 comes out close to the thesis: the sums of training steps and "
+        "the fixed-start steps to goal lie near the published cells and the four conditions rank as in the thesis, "
+        "while random starts with the extended set stay slower to the goal than published. The two-goal half does "
+        "not: this reconstruction needs fewer training steps, reaches the goal in fewer steps from the fixed start "
+        "and in more from random starts with the extended set. The most likely reason is the simulation's exact "
+        "moves, where the thesis' FlightGear simulation flew every move with the autopilot's errors "
+        "(see notebook 07, deviations)."
+    ),
+    "rule-based controller and final performance": (
+        "From random starts the agent stays clearly worse than the rule-based controller, as the thesis says; from "
+        "the fixed start it matches the controller with one goal and, with two goals, does better, where the thesis "
+        "found it worse. The extended action set does not give a better final performance here (equal from the fixed "
+        "start, worse from random starts with two goals), and the one-goal fixed-start runs all end on the same "
+        "greedy path: the thesis' 'boxes as lines'. The interquartile means and the performance profiles, which a "
+        "few slow runs cannot move, tell the same story as the means; the gaps are those of Table 1's two-goal "
+        "column (notebook 07)."
+    ),
+    "time to goal": (
+        "The autopilot is not about twice as fast as the trained agent here: with the reconstruction's motion rates "
+        "and no settle time per step, the agent's greedy path takes about as long as the autopilot's flight. The "
+        "thesis' real system paused for every action, which this time model leaves out (a reconstruction, "
+        "docs/method.md §3.6); notebook 07 reads off which settle time gives the thesis' factor."
+    ),
+    "episodes needed": (
+        "In this reconstruction's condition (one goal, random starts, with the option) short training is not "
+        "clearly worse: in full mode the runs trained for 30 episodes end close to those trained for 300, so the "
+        "degradation with 30 episodes and the shrinking spread are not seen as the thesis describes them. The thesis "
+        "does not say which condition it used; its 20-step outlier threshold fits the fixed start, where the option "
+        "makes the task trivial (docs/method.md §8.3)."
+    ),
+    "camera cross-check": (
+        "The ray caster trains exactly like the pybullet render: the cross-check's runs are step-for-step identical "
+        "with the two cameras, and the agreement check finds no pose where they give different states. The results "
+        "of this notebook therefore do not depend on using the faster camera."
+    ),
+}

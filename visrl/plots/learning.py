@@ -10,6 +10,7 @@
   small table (runs, step-for-step identical runs, total and final steps per camera) and a
   sentence; it replaces the figure :func:`plot_camera_crosscheck`, whose curves lie on top of
   each other when the runs are identical.
+- :func:`plot_room_profiles`: performance profiles of the final steps, one panel per task.
 - :func:`plot_time_comparison`: seconds to goal, trained agent vs autopilot.
 
 Block means and intervals come from :mod:`visrl.analysis.blocks` (x = the block's last
@@ -26,6 +27,7 @@ import pandas as pd
 
 from visrl.analysis import blocks as analysis_blocks
 from visrl.core.stats import mean_ci
+from visrl.plots.aggregate import performance_profile_plot
 from visrl.plots.common import NEUTRAL, OKABE_ITO, colour, colour_or, condition_style
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum |dQ| per episode", "return": "return per episode"}
@@ -106,8 +108,9 @@ def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric
     return fig
 
 
-def plot_episodes_needed(last: pd.DataFrame, rule_steps: float | None = None):
-    """Box plots of the last training episode's steps against the number of training episodes."""
+def plot_episodes_needed(last: pd.DataFrame, rule_steps: float | None = None, ylabel: str = "steps in the last episode"):
+    """Box plots of steps (column ``steps``, e.g. the last episode's or each run's final-block
+    mean) against the number of training episodes (column ``n_episodes``)."""
     ns = sorted(last["n_episodes"].unique())
     fig, ax = plt.subplots(figsize=(6, 3.8))
     ax.boxplot([last[last["n_episodes"] == n]["steps"].to_numpy() for n in ns], showfliers=True)
@@ -117,7 +120,7 @@ def plot_episodes_needed(last: pd.DataFrame, rule_steps: float | None = None):
         ax.legend(fontsize=8)
     ax.set_yscale("log")
     ax.set_xlabel("training episodes (epsilon 0.6 -> 1.0, +0.05 every tenth)")
-    ax.set_ylabel("steps in the last episode")
+    ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
     return fig
@@ -130,7 +133,8 @@ def camera_crosscheck_table(frame: pd.DataFrame, block: int | None = None) -> tu
     same seeds per camera). Returns ``(table, sentence)``: one row per camera with runs, total
     training steps and final steps (mean and 95% interval over runs; final block:
     :func:`visrl.analysis.blocks.final_means`, default the last fifth), and a sentence saying
-    how many runs are step-for-step identical between the cameras.
+    how many runs are step-for-step identical between the cameras (with two cameras also in
+    ``table.attrs``: ``identical_runs``, ``runs_compared``).
     """
     if "camera" not in frame.columns:
         raise ValueError("frame must have a column 'camera'")
@@ -152,6 +156,7 @@ def camera_crosscheck_table(frame: pd.DataFrame, block: int | None = None) -> tu
         same = sum(len(a[r]) == len(b[r]) and np.array_equal(a[r], b[r]) for r in common)
         sentence = (f"{same} of {len(common)} runs are step-for-step identical with the {cams[0]} and the {cams[1]} camera"
                     + (": the two cameras give the agent the same states." if same == len(common) and common else "."))
+        table.attrs.update(identical_runs=int(same), runs_compared=len(common))
     else:
         sentence = f"cameras compared: {', '.join(map(str, cams))}."
     return table, sentence
@@ -172,6 +177,26 @@ def plot_camera_crosscheck(frame: pd.DataFrame, block: int, metric: str = "steps
     ax.set_ylabel(METRIC_LABELS.get(metric, metric))
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def plot_room_profiles(profiles: pd.DataFrame, by: str = "condition"):
+    """Performance profiles of the final steps to goal, one panel per task (a frame of
+    :func:`visrl.analysis.aggregate.performance_profiles` with columns task, start, actions and
+    ``by``): colour by action set, line style by start, as in the other figures."""
+    tasks = list(dict.fromkeys(profiles["task"]))
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks), 3.6), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        sub = profiles[profiles["task"] == task]
+        keys = list(dict.fromkeys(zip(sub["start"], sub["actions"], sub[by])))
+        performance_profile_plot(ax, sub, by=by, order=[k[2] for k in keys],
+                                 colors={k[2]: condition_style(k[0], k[1])["color"] for k in keys})
+        for line, (s, a, _) in zip([ln for ln in ax.get_lines() if not ln.get_label().startswith("_")], keys):
+            line.set_linestyle(condition_style(s, a)["ls"])
+        ax.legend(frameon=False, fontsize="small")
+        ax.set_title(f"{task.replace('_', ' ')}: final steps to goal", fontsize=10)
+        ax.grid(alpha=0.3)
     fig.tight_layout()
     return fig
 
