@@ -1,11 +1,19 @@
-"""Notebook 04 (the corridor): its parameters, declared once (docs/method.md §8.5)."""
+"""Notebook 04 (the corridor): its parameters, declared once (docs/method.md §8.5), the rules
+its verdicts use (declared before the numbers), and the helpers its cells call."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numpy as np
+import pandas as pd
+
+from visrl.analysis import blocks
+from visrl.chapters.ch02_rooms import power_paired
 from visrl.core.params import Int, NotebookParams, derived, mode
+from visrl.core.stats import mean_ci
+from visrl.plots.animation import select_episode
 
 
 @dataclass(frozen=True)
@@ -22,3 +30,117 @@ class Chapter04(NotebookParams):
     """runs whose paths are recorded for the trajectory plots (at most n_runs); None: 3, or n_runs if fewer"""
     n_random: int | None = mode(full=1000, quick=100, check=Int(min=0))
     """random starts for the rule-based controller; None: 1000 full, 100 quick"""
+
+
+# ============================================================================ declared before the numbers
+
+#: "with training the agent learns the corridor task": per run, log(first block's mean steps) minus
+#: log(final greedy block's) larger than 0 (paired t over runs, two-sided, Holm within the notebook);
+#: on the log scale a run stuck at the 5000-step limit counts as one bad run, not as the whole mean
+LEARNS_RULE = "per-run log(first-block steps) - log(final-block steps) > 0 (paired t over runs)"
+#: "fewer steps than the rule-based controller": compared on a log scale (geometric mean over runs), so
+#: that one run stuck at the step limit does not decide it
+LOG_RULE = "per-run log final steps < log rule-based steps (one-sample t; geometric mean)"
+#: Pilots for the power of the "learns" test (10 runs, seed 100, this package; not the notebook's seeds):
+#: n_episodes -> (mean, SD) over runs of log(first-block steps) - log(final-block steps). At 200
+#: episodes one pilot run of 10 stayed stuck at the step limit, hence the large SD.
+PILOTS = {200: (0.909, 1.589), 500: (1.492, 0.0493)}
+#: the power is computed at alpha / 3: the Holm worst case over the notebook's three claims with a p-value
+POWER_ALPHA = 0.05 / 3
+
+
+def learns_power(n_episodes: int, n_runs: int) -> float | None:
+    """Normal-approximation power of the "learns" test at ``n_runs`` runs from the pilot of the same
+    ``n_episodes`` (None when no pilot was run at that length: the claim is then not asserted)."""
+    if n_episodes not in PILOTS:
+        return None
+    effect, sd = PILOTS[n_episodes]
+    return power_paired(effect, sd, n_runs, POWER_ALPHA)
+
+
+def declared_text() -> str:
+    """The rules above as lines of at most 100 characters for the "Declared before the numbers" cell."""
+    import textwrap
+
+    return "\n".join(textwrap.fill(line, 100, subsequent_indent="    ") for line in [
+        "- no published numbers: the thesis (§6.1.6) describes the corridor qualitatively only",
+        f"- 'the agent learns the corridor': {LEARNS_RULE}",
+        f"- 'fewer steps than the rule-based controller': {LOG_RULE}",
+        "- 'every greedy episode reaches the goal': every run's final-block success rate is 1",
+        "- all p-values Holm-corrected over the notebook's claims, alpha 0.05; an assert only where the declared "
+        "power is >= 0.8 (normal approximation from pilots of 10 runs, at alpha 0.05 / 3: "
+        + "; ".join(f"{n} episodes: log effect {e:.3g}, SD {sd:.3g}" for n, (e, sd) in PILOTS.items()) + ")",
+    ])
+
+
+def learning_curve(frame: pd.DataFrame, block: int) -> pd.DataFrame:
+    """Per block (:func:`visrl.analysis.blocks.block_means`): mean steps over runs with a 95%
+    interval (floored at 1 for the log axis), the median run and its quartiles, and the success
+    rate with its interval (clipped to [0, 1]). ``episode``: the block's middle, for drawing."""
+    per_run = blocks.block_means(frame, ["steps", "success"], block)
+    rows = []
+    for (b, ep), g in per_run.groupby(["block", "episode"], sort=True):
+        m, lo, hi = mean_ci(g["steps"])
+        sm, slo, shi = mean_ci(g["success"])
+        q1, med, q3 = np.percentile(g["steps"], [25, 50, 75])
+        rows.append({"block": b, "episode": ep - block / 2, "steps": m, "lo": max(lo, 1.0) if np.isfinite(lo) else m,
+                     "hi": hi if np.isfinite(hi) else m, "median": med, "q1": q1, "q3": q3, "success": sm,
+                     "s_lo": max(slo, 0.0) if np.isfinite(slo) else sm, "s_hi": min(shi, 1.0) if np.isfinite(shi) else sm,
+                     "runs": len(g)})
+    return pd.DataFrame(rows)
+
+
+def first_and_final(frame: pd.DataFrame, block: int) -> pd.DataFrame:
+    """Per run: mean steps of the first block and of the final block, and the final block's success rate."""
+    bm = blocks.block_means(frame, "steps", block)
+    first = bm[bm["block"] == 0].set_index("run")["steps"].rename("first_steps")
+    fin = blocks.final_means(frame, ["steps", "success"], block=block).set_index("run")
+    return pd.concat([first, fin], axis=1).reset_index()
+
+
+def late_episode(trajectories: pd.DataFrame, frame: pd.DataFrame, episode: int) -> pd.DataFrame:
+    """The recorded ``episode`` of the first recorded run that reached the goal in it (else of the
+    first recorded run), for the animation."""
+    runs = sorted(trajectories.loc[trajectories["episode"] == episode, "run"].unique())
+    ok = frame[(frame["episode"] == episode) & frame["success"].astype(bool)]["run"]
+    run = next((r for r in runs if r in set(ok)), runs[0])
+    return select_episode(trajectories, condition=None if trajectories["condition"].nunique() == 1 else 0,
+                          run=run, episode=episode)
+
+
+def comparison_table(final: pd.DataFrame, rb_fixed: pd.DataFrame, rb_random: pd.DataFrame | None) -> pd.DataFrame:
+    """The trained agent's final block beside the rule-based controller (fixed and random starts)."""
+    m, lo, hi = mean_ci(final["steps"])
+    q1, med, q3 = np.percentile(final["steps"], [25, 50, 75])
+    stuck = int((final["success"] < 1.0).sum())
+    rows = [{"controller": "agent, final block", "start": "fixed", "median (IQR)": f"{med:.1f} ({q1:.1f}-{q3:.1f})",
+             "mean [95% CI]": f"{m:.1f}" + (f" [{lo:.1f}, {hi:.1f}]" if np.isfinite(lo) else ""),
+             "success": round(float(final["success"].mean()), 3), "looped/stuck": f"{stuck} of {len(final)} runs"},
+            {"controller": "rule-based", "start": "fixed", "median (IQR)": "", "mean [95% CI]": f"{int(rb_fixed['steps'].iloc[0])}",
+             "success": float(rb_fixed["success"].iloc[0]), "looped/stuck": str(int(rb_fixed["looped"].iloc[0]))}]
+    if rb_random is not None and len(rb_random):
+        ok = ~rb_random["looped"].to_numpy(bool)
+        rows.append({"controller": "rule-based", "start": f"{len(rb_random)} random", "median (IQR)": "",
+                     "mean [95% CI]": f"{rb_random['steps'][ok].mean():.1f} (excl. loops)",
+                     "success": round(float(rb_random["success"].mean()), 3), "looped/stuck": str(int((~ok).sum()))})
+    return pd.DataFrame(rows)
+
+
+# ============================================================================ conclusions
+# Written from the previous full-mode results (qualitative); the notebook's "**Conclusion.**" cells hold
+# these paragraphs (tests/test_chapter04.py checks it) and Findings.conclude stores them for docs/results.md.
+
+CONCLUSIONS = {
+    "learning": (
+        "With training the agent learns the corridor, as the thesis says: in full mode the median run's steps fall "
+        "several-fold from the first block to the greedy last block, and the paths turn from wandering in the stem "
+        "to a straight flight up the stem and into the crossbar. The thesis publishes no numbers for the corridor, so "
+        "only this qualitative description can be compared; the marker places are this project's reconstruction."
+    ),
+    "final performance": (
+        "Almost every run ends training with a greedy policy that reaches the goal in every episode; in full mode one "
+        "run of fifty stays stuck at the step limit, which is why the final figure is a strip plot on a log axis and "
+        "the interquartile mean is shown beside the mean. The trained agent needs fewer steps than the rule-based "
+        "controller flown with the two-goal rules, a baseline the thesis does not define (docs/method.md §7.1)."
+    ),
+}

@@ -1,0 +1,61 @@
+"""Notebook 04's helpers (visrl.chapters.ch04_corridor): block curves, first and final blocks, the
+comparison table, the power of the learning claim and the notebook's conclusion cells."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import nbformat
+import numpy as np
+import pandas as pd
+
+from visrl.chapters import ch04_corridor as ch
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def synthetic(n_runs=4, n_episodes=50, stuck_run=None) -> pd.DataFrame:
+    rows = []
+    for r in range(n_runs):
+        for e in range(n_episodes):
+            steps = 5000 if (r == stuck_run and e >= n_episodes // 2) else int(27 + 100 * np.exp(-e / 5))
+            rows.append({"run": r, "episode": e, "steps": steps, "success": steps < 5000})
+    return pd.DataFrame(rows)
+
+
+def test_learning_curve_and_first_final():
+    df = synthetic(stuck_run=1)
+    curve = ch.learning_curve(df, 10)
+    assert len(curve) == 5 and (curve["lo"] >= 1.0).all()
+    assert curve["success"].between(0, 1).all() and curve["runs"].eq(4).all()
+    runs = ch.first_and_final(df, 10)
+    assert list(runs.columns) == ["run", "first_steps", "steps", "success"]
+    assert runs.loc[runs.run == 1, "steps"].iloc[0] == 5000 and runs.loc[runs.run == 0, "success"].iloc[0] == 1.0
+
+
+def test_one_run_gives_a_curve_without_intervals():
+    curve = ch.learning_curve(synthetic(n_runs=1), 10)
+    assert np.isfinite(curve[["lo", "hi", "s_lo", "s_hi"]].to_numpy()).all()
+
+
+def test_comparison_table_fits():
+    runs = ch.first_and_final(synthetic(stuck_run=2), 10)
+    rb = pd.DataFrame({"steps": [34], "success": [True], "looped": [False]})
+    rnd = pd.DataFrame({"steps": [20, 30, 5000], "success": [True, True, False], "looped": [False, False, True]})
+    t = ch.comparison_table(runs, rb, rnd)
+    assert len(t) == 3
+    with pd.option_context("display.width", 100):
+        assert max(len(line) for line in t.to_string().splitlines()) <= 100
+
+
+def test_power_follows_the_pilots():
+    assert ch.learns_power(123, 50) is None
+    assert ch.learns_power(500, 50) > 0.99
+    assert ch.learns_power(200, 1) == 0.0
+    assert max(len(line) for line in ch.declared_text().splitlines()) <= 100
+
+
+def test_conclusion_cells_match_the_module():
+    nb = nbformat.read(ROOT / "notebooks" / "04_corridor.ipynb", as_version=4)
+    cells = [c.source for c in nb.cells if c.cell_type == "markdown" and c.source.startswith("**Conclusion.**")]
+    assert cells == [f"**Conclusion.** {t}" for t in ch.CONCLUSIONS.values()]
