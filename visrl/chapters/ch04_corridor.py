@@ -113,7 +113,7 @@ def comparison_table(final: pd.DataFrame, rb_fixed: pd.DataFrame, rb_random: pd.
     m, lo, hi = mean_ci(final["steps"])
     q1, med, q3 = np.percentile(final["steps"], [25, 50, 75])
     stuck = int((final["success"] < 1.0).sum())
-    rows = [{"controller": "agent, final block", "start": "fixed", "median (IQR)": f"{med:.1f} ({q1:.1f}-{q3:.1f})",
+    rows = [{"controller": "agent (final)", "start": "fixed", "median (IQR)": f"{med:.1f} ({q1:.1f}-{q3:.1f})",
              "mean [95% CI]": f"{m:.1f}" + (f" [{lo:.1f}, {hi:.1f}]" if np.isfinite(lo) else ""),
              "success": round(float(final["success"].mean()), 3), "looped/stuck": f"{stuck} of {len(final)} runs"},
             {"controller": "rule-based", "start": "fixed", "median (IQR)": "", "mean [95% CI]": f"{int(rb_fixed['steps'].iloc[0])}",
