@@ -52,6 +52,22 @@ def test_ideal_emulator_is_the_simulated_room(actions, start):
     np.testing.assert_array_equal(emu.q, next(iter(sim.q.values())))
 
 
+def test_ideal_emulator_with_knobs_is_the_simulated_room():
+    """thresholds and ties reach the emulated drones as they reach the simulated room."""
+    from visrl.vision.encoder import Thresholds
+
+    th = Thresholds(min_pixels=1700.0)
+    cond = RoomCondition(task="one_goal", actions="extended", start="fixed", n_episodes=6, epsilon_every=2, max_steps=400)
+    sim = train([cond], n_runs=2, seed=4, return_q=True, thresholds=th, ties="random")
+    emu = em.fly(2, 4, cond, params=fp.EmulatorParams.ideal(), thresholds=th, ties="random")
+    np.testing.assert_array_equal(emu.frame.steps.to_numpy(), sim.frame.sort_values(["run", "episode"]).steps.to_numpy())
+    np.testing.assert_array_equal(emu.q, sim.q[0])
+    with pytest.raises(ValueError, match="ties must be one of"):
+        em.fly(1, 0, n_episodes=1, ties="first")
+    with pytest.raises(ValueError, match="thresholds must be None"):
+        em.fly(1, 0, n_episodes=1, thresholds=1700)
+
+
 def test_fly_is_deterministic_and_parts_change_it():
     a = em.fly(2, 5, n_episodes=6, epsilon_every=2)
     b = em.fly(2, 5, n_episodes=6, epsilon_every=2)

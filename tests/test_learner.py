@@ -56,6 +56,32 @@ def test_greedy_ties_lowest_available_index():
     assert L.select([0], 1.0)[0] == 2
 
 
+def test_random_ties_use_the_greedy_uniform():
+    """ties="random": the k-th of the tied available maxima, k = floor(u0 / epsilon * ties), from
+    the decision's own first uniform; untied rows and random actions are those of "lowest"."""
+    eps = 0.8
+    L = BatchedQLearner(1, 2, 4, alpha=0.5, gamma=0.9, ties="random", agent_seeds=agent_seeds(1))
+    ref = BatchedQLearner(1, 2, 4, alpha=0.5, gamma=0.9, agent_seeds=agent_seeds(1))
+    rng = make_rng(agent_seeds(1)[0])
+    L.Q[0, 0] = ref.Q[0, 0] = [0, 3, 1, 3]
+    L.Q[0, 1] = ref.Q[0, 1] = [0, 2, 1, 0]
+    mask = np.array([[True, True, True, True]])
+    got = set()
+    for t in range(400):
+        s = t % 2
+        u0, u1 = rng.random(2)
+        a, b = int(L.select([s], eps, mask=mask)[0]), int(ref.select([s], eps, mask=mask)[0])
+        if u0 >= eps or s == 1:
+            assert a == b  # random action, or a single maximum: the same as "lowest"
+        else:
+            assert a == (1, 3)[int(u0 / eps * 2)]
+            got.add(a)
+    assert got == {1, 3}
+    # only available actions tie
+    m = np.array([[True, False, True, True]])
+    assert {int(L.select([0], 1.0, mask=m)[0]) for _ in range(50)} == {3}
+
+
 def test_epsilon_zero_is_uniform_random_over_available():
     L = BatchedQLearner(1, 1, 4, alpha=0.5, gamma=0.9, agent_seeds=agent_seeds(1))
     mask = np.array([[True, False, True, True]])
@@ -116,6 +142,7 @@ def test_same_seed_same_actions():
         (dict(gamma=-0.1), "gamma"),
         (dict(method="td"), "method"),
         (dict(unseen="x"), "unseen"),
+        (dict(ties="first"), "ties"),
     ],
 )
 def test_bad_parameters(kwargs, match):

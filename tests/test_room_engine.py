@@ -13,7 +13,7 @@ from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
 W, H = 160, 120  # small camera: fast tests, thresholds scale with the resolution
 
 
-def reference_training(cond: RoomCondition, n_runs: int, seed: int, condition_key: int):
+def reference_training(cond: RoomCondition, n_runs: int, seed: int, condition_key: int, ties: str = "lowest"):
     """Train each run alone by stepping RoomEnv: the semantics the engine must reproduce."""
     c = cond.resolved()
     eps = c.epsilons()
@@ -23,7 +23,7 @@ def reference_training(cond: RoomCondition, n_runs: int, seed: int, condition_ke
         env = RoomEnv(task=c.task, actions=c.actions, start=c.start, reward=c.reward, width=W, height=H, max_steps=c.max_steps)
         env.np_random = make_rng(env_ss)
         nA = env.action_space.n
-        learner = BatchedQLearner(1, N_STATES, nA, alpha=c.alpha, gamma=c.gamma, unseen="random", agent_seeds=[agent_ss])
+        learner = BatchedQLearner(1, N_STATES, nA, alpha=c.alpha, gamma=c.gamma, unseen="random", ties=ties, agent_seeds=[agent_ss])
         for e in range(c.n_episodes):
             obs, info = env.reset()
             s = info["state_index"]
@@ -200,3 +200,55 @@ def test_compiled_loop_equals_python_stepped_model():
         np.testing.assert_array_equal(fast.q[i], slow.q[i])
         for e in (0, 2):
             np.testing.assert_array_equal(fast.snapshots[i][e], slow.snapshots[i][e])
+
+
+def test_random_ties_equal_single_env_with_the_learners_rule():
+    """ties="random" in the compiled loop is the learner's rule (same draws as RoomEnv stepping
+    with BatchedQLearner(ties="random")), and it changes the training."""
+    cond = RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=6, epsilon_every=2, max_steps=400)
+    frames, qs, _ = reference_training(cond, 3, 11, condition_key=0, ties="random")
+    res = train([cond], 3, 11, width=W, height=H, return_q=True, ties="random")
+    got = res.frame.sort_values(["run", "episode"])
+    assert got["steps"].tolist() == [f[2] for f in frames]
+    np.testing.assert_allclose(got["return"].to_numpy(), [f[3] for f in frames])
+    np.testing.assert_array_equal(res.q[0], qs[:, :, :4])
+    lowest = train([cond], 3, 11, width=W, height=H)
+    assert not lowest.frame["steps"].equals(res.frame["steps"])
+
+
+def test_thresholds_knob():
+    """thresholds=None and the simulation's Thresholds() give the same training; the drone's
+    1700 is scaled like Thresholds.scaled(drone=True) and changes it; the Python-stepped
+    model applies the same thresholds as the compiled loop."""
+    from visrl.room.model import scaled_thresholds
+    from visrl.vision.cameras.factory import make_camera
+    from visrl.vision.encoder import Thresholds
+
+    assert scaled_thresholds(None, W, H) == Thresholds.scaled(W, H)
+    assert scaled_thresholds(Thresholds(min_pixels=1700.0), W, H) == Thresholds.scaled(W, H, drone=True)
+    cond = RoomCondition(task="one_goal", actions="extended", start="fixed", n_episodes=4, epsilon_every=1, max_steps=300)
+    base = train(cond, 2, 3, width=W, height=H).frame
+    pd.testing.assert_frame_equal(base, train(cond, 2, 3, width=W, height=H, thresholds=Thresholds()).frame)
+    drone = Thresholds(min_pixels=1700.0)
+    fast = train(cond, 2, 3, width=W, height=H, thresholds=drone).frame
+    assert not fast["steps"].equals(base["steps"])
+
+    class Wrapped:
+        def __init__(self, task, w, h, fov):
+            self.cam = make_camera("raycast", task, w, h, fov)
+            self.width, self.height, self.fov_deg, self.task = w, h, fov, task
+
+        def counts(self, x, y, h):
+            return self.cam.counts(x, y, h)
+
+    pd.testing.assert_frame_equal(fast, train(cond, 2, 3, width=W, height=H, thresholds=drone, camera_factory=Wrapped).frame)
+
+
+def test_bad_knobs():
+    c = RoomCondition(n_episodes=1)
+    with pytest.raises(ValueError, match="ties must be one of 'lowest', 'random'"):
+        train(c, 1, width=W, height=H, ties="first")
+    with pytest.raises(ValueError, match="thresholds must be None"):
+        train(c, 1, width=W, height=H, thresholds={"min_pixels": 1700})
+    with pytest.raises(ValueError, match="ties must be one of"):
+        BatchedQLearner(1, 2, 2, alpha=0.3, gamma=0.9, ties="first", agent_seeds=[np.random.SeedSequence(0)])

@@ -61,10 +61,13 @@ class EmulatedDrones(RoomModel):
         One ``SeedSequence`` per drone for the emulator's draws (and camera noise).
     camera, width, height, fov_deg:
         The clean camera used when ``params.camera`` is off.
+    thresholds:
+        The encoder's :class:`visrl.vision.encoder.Thresholds` at 800 x 600, scaled with the
+        camera's W x H (None: the simulation's; see :class:`visrl.room.model.RoomModel`).
     """
 
     def __init__(self, task, noise_seeds, params: EmulatorParams | None = None, *, actions="extended",
-                 reward="vision", camera="raycast", width=800, height=600, fov_deg=90.0):
+                 reward="vision", camera="raycast", width=800, height=600, fov_deg=90.0, thresholds=None):
         task = room.get_task(task)
         self.params = EmulatorParams() if params is None else params
         if not isinstance(self.params, EmulatorParams):
@@ -84,7 +87,7 @@ class EmulatedDrones(RoomModel):
                               height=cm.height, fov_deg=fov_deg, cache_mb=0)
         else:
             cam = make_room_camera(task, camera, width, height, fov_deg)
-        super().__init__(task, cam, extended=actions == "extended", reward=reward)
+        super().__init__(task, cam, extended=actions == "extended", reward=reward, thresholds=thresholds)
         xmin, xmax, ymin, ymax = self.task.bounds
         g = self.params.geofence_m
         self._fence = [(max(a, xmin + g), min(b, xmax - g), max(c, ymin + g), min(d, ymax - g)) for a, b, c, d in self.task.flight_area]

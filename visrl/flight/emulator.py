@@ -18,15 +18,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from visrl.core.validation import check_bool, check_int, check_range
+from visrl.core.validation import check_bool, check_choice, check_int, check_range
 from visrl.flight.drones import EmulatedDrones
 from visrl.flight.logwriter import write_flight_logs
 from visrl.flight.params import EmulatorParams
+from visrl.learning.learner import TIE_RULES
 from visrl.learning.schedule import TASK_EPISODES
 from visrl.room.engine import RoomCondition
 from visrl.room.loop import LoopHooks, run_episodes, run_streams
+from visrl.room.model import check_thresholds
 from visrl.room.rules import N_ACTIONS
-from visrl.vision.encoder import N_STATES
+from visrl.vision.encoder import N_STATES, Thresholds
 
 FLIGHT_CONDITION = RoomCondition(task="one_goal", actions="extended", start="fixed", n_episodes=TASK_EPISODES["flight"])
 """The flight test's condition (thesis §7): one goal, fixed start, extended actions, 100
@@ -108,6 +110,8 @@ def fly(
     log_paths: list | None = None,
     telemetry_hz: float = 1.0,
     record_steps: bool = False,
+    thresholds: Thresholds | None = None,
+    ties: str = "lowest",
     **changes,
 ) -> FlightResult:
     """Fly ``n_runs`` seeded runs of ``condition`` (default :data:`FLIGHT_CONDITION`) on the emulated drone.
@@ -124,7 +128,9 @@ def fly(
     (validation flights; use ``epsilon_start=1, epsilon_step=0`` for greedy flights).
     ``log_paths`` (one path per run) writes each run's flight as a MAVLink 2 tlog with
     telemetry at ``telemetry_hz``. ``camera``, ``width``, ``height``, ``fov_deg``: the
-    clean camera when ``params.camera`` is off.
+    clean camera when ``params.camera`` is off. ``thresholds`` (at 800 x 600, scaled with
+    the camera's W x H; None: the simulation's) and ``ties`` ("lowest" or "random" greedy
+    tie-breaking) as in :func:`visrl.room.engine.train`.
     """
     check_int("n_runs", n_runs, min_value=1)
     check_int("seed", seed, min_value=0)
@@ -138,6 +144,8 @@ def fly(
     c = replace(condition, **changes).resolved()
     check_bool("learn", learn)
     check_range("telemetry_hz", telemetry_hz, 0.05, 50.0)
+    check_thresholds(thresholds)
+    check_choice("ties", ties, TIE_RULES)
     params = EmulatorParams() if params is None else params
     n_act = N_ACTIONS[c.actions]
     if log_paths is not None and len(log_paths) != n_runs:
@@ -150,9 +158,10 @@ def fly(
     agent_ss, env_ss = run_streams(seed, n_runs, [key])
     noise_ss = [np.random.SeedSequence(e.entropy, spawn_key=tuple(e.spawn_key) + (5,)) for e in env_ss]
     drones = EmulatedDrones(c.task, noise_ss, params, actions=c.actions, reward=c.reward, camera=camera,
-                            width=width, height=height, fov_deg=fov_deg)
+                            width=width, height=height, fov_deg=fov_deg, thresholds=thresholds)
     rec = FlightRecorder(drones, n_runs, c.n_episodes, logging=log_paths is not None, record_steps=record_steps)
-    out = run_episodes(drones, [c], [key], n_runs, seed, streams=(agent_ss, env_ss), q_init=q_init, learn=learn, hooks=rec)
+    out = run_episodes(drones, [c], [key], n_runs, seed, streams=(agent_ss, env_ss), q_init=q_init, learn=learn, hooks=rec,
+                       ties=ties)
     log = out.log
     frame = log.to_frame(task=c.task, actions=c.actions, start=c.start, **params.summary())
     frame["flight_s"] = rec.flight_s.ravel()

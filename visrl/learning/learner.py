@@ -7,7 +7,9 @@ and :meth:`BatchedQLearner.update` for the runs that act at this step.
 Conventions of the thesis, kept here:
 
 - ``epsilon`` is the probability of the **greedy** action (higher epsilon = greedier).
-- Q starts at 0; greedy ties go to the lowest action index among the available actions.
+- Q starts at 0; greedy ties go to the lowest action index among the available actions
+  (``ties="lowest"``), or with ``ties="random"`` to the k-th of the tied maxima, k drawn
+  from the decision's own greedy uniform (no extra draw: the other numbers do not move).
 - With ``unseen="random"`` a state whose Q row was never updated gets a uniform random
   action (the room agent's rule); with ``unseen="greedy"`` it is treated like any other.
 - Each decision consumes exactly two uniforms from the run's own agent stream (``u1`` for
@@ -28,6 +30,8 @@ from visrl.core.validation import check_choice, check_int, check_probability
 
 METHODS = ("q", "sarsa")
 UNSEEN_RULES = ("greedy", "random")
+TIE_RULES = ("lowest", "random")
+"""Greedy tie-breaking: lowest available index (the thesis' code) or uniform among the tied maxima."""
 
 
 def per_run_probabilities(name: str, value, n_runs: int) -> np.ndarray:
@@ -56,6 +60,9 @@ class BatchedQLearner:
         (target ``r + gamma * Q(s', a')`` for the action actually taken next).
     unseen:
         ``"greedy"`` or ``"random"`` (uniform random action in a state never updated).
+    ties:
+        Greedy tie-breaking, ``"lowest"`` (lowest available index) or ``"random"`` (the
+        k-th of the tied maxima, see :func:`select_one`).
     agent_seeds:
         One ``SeedSequence`` per run (see :mod:`visrl.core.seeding`).
     """
@@ -70,6 +77,7 @@ class BatchedQLearner:
         gamma,
         method: str = "q",
         unseen: str = "greedy",
+        ties: str = "lowest",
         agent_seeds: Sequence[np.random.SeedSequence],
     ):
         check_int("n_runs", n_runs, min_value=1)
@@ -77,6 +85,7 @@ class BatchedQLearner:
         check_int("n_actions", n_actions, min_value=1)
         check_choice("method", method, METHODS)
         check_choice("unseen", unseen, UNSEEN_RULES)
+        check_choice("ties", ties, TIE_RULES)
         if len(agent_seeds) != n_runs:
             raise ValueError(f"agent_seeds must hold one SeedSequence per run ({n_runs}); got {len(agent_seeds)}")
         self.n_runs, self.n_states, self.n_actions = n_runs, n_states, n_actions
@@ -84,6 +93,7 @@ class BatchedQLearner:
         self.gamma = per_run_probabilities("gamma", gamma, n_runs)
         self.method = method
         self.unseen = unseen
+        self.ties = ties
         self.Q = np.zeros((n_runs, n_states, n_actions))
         # seen: the state was observed (it would have a row in the thesis' Q table);
         # touched: some Q(s, .) was updated (the "unseen state" rule looks at this).
@@ -116,7 +126,8 @@ class BatchedQLearner:
         return q.argmax(axis=1)
 
     def greedy(self, states, mask=None, runs=None) -> np.ndarray:
-        """Greedy actions (lowest index among ties and among available actions)."""
+        """Greedy actions (lowest index among ties and among available actions, whatever ``ties``:
+        no uniform is drawn here)."""
         runs = None if runs is None else np.asarray(runs, dtype=np.int64)
         return self._greedy_rows(self._rows(states, runs), mask)
 
@@ -139,7 +150,7 @@ class BatchedQLearner:
         u = np.ascontiguousarray(self._uniforms.draw(runs), dtype=np.float64)
         eps = np.broadcast_to(np.asarray(epsilon, dtype=np.float64), (k,)).copy()
         out = np.empty(k, dtype=np.int64)
-        _select_batch(self._Qrows, self._touched_flat, self._seen_flat, rows, mask, eps, u, self.unseen == "random", out)
+        _select_batch(self._Qrows, self._touched_flat, self._seen_flat, rows, mask, eps, u, self.unseen == "random", self.ties == "random", out)
         return out
 
     # -- learning -------------------------------------------------------------------------
@@ -200,12 +211,15 @@ class BatchedQLearner:
 
 
 @njit(cache=True)
-def select_one(q, row, mask, epsilon, u0, u1, touched):
+def select_one(q, row, mask, epsilon, u0, u1, touched, ties_random=False):
     """Epsilon-greedy action of one run in Q-table row ``row`` of ``q`` (rows, actions):
-    greedy (lowest index among ties and among the available actions ``mask``) when
-    ``u0 < epsilon`` and ``touched`` (the unseen-state rule), else the k-th available action
-    with k = floor(u1 * available). The one implementation (the batched learner and the
-    compiled room loop call it)."""
+    greedy when ``u0 < epsilon`` and ``touched`` (the unseen-state rule), else the k-th
+    available action with k = floor(u1 * available). Greedy is the lowest index among the
+    maxima over the available actions ``mask``; with ``ties_random`` it is the k-th of the
+    tied maxima, k = floor(u0 / epsilon * ties), which is uniform because u0 / epsilon is
+    uniform in [0, 1) once u0 < epsilon (the rule of the gridworld engine's ``_select``; no
+    extra draw, so the run's other random numbers do not move). The one implementation (the
+    batched learner and the compiled room loop call it)."""
     n_act = q.shape[1]
     best = 0
     best_q = -np.inf
@@ -217,6 +231,18 @@ def select_one(q, row, mask, epsilon, u0, u1, touched):
         if mask[b]:
             n_avail += 1
     if u0 < epsilon and touched:
+        if ties_random:
+            n_ties = 0
+            for b in range(n_act):
+                if mask[b] and q[row, b] == best_q:
+                    n_ties += 1
+            if n_ties > 1:
+                k = min(int(u0 / epsilon * n_ties), n_ties - 1)
+                for b in range(n_act):
+                    if mask[b] and q[row, b] == best_q:
+                        if k == 0:
+                            return b
+                        k -= 1
         return best
     k = min(int(u1 * n_avail), n_avail - 1)
     c = -1
@@ -229,10 +255,10 @@ def select_one(q, row, mask, epsilon, u0, u1, touched):
 
 
 @njit(cache=True)
-def _select_batch(q, touched, seen, rows, mask, eps, u, unseen_random, out):
+def _select_batch(q, touched, seen, rows, mask, eps, u, unseen_random, ties_random, out):
     for j in range(rows.shape[0]):
         r = rows[j]
-        out[j] = select_one(q, r, mask[j], eps[j], u[j, 0], u[j, 1], touched[r] or not unseen_random)
+        out[j] = select_one(q, r, mask[j], eps[j], u[j, 0], u[j, 1], touched[r] or not unseen_random, ties_random)
         seen[r] = True
 
 

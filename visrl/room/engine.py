@@ -7,7 +7,7 @@ epsilon_every, alpha, gamma, max_steps, seed_key)``
     One training condition (a ``@dataclass``; every field has the SPEC default).
 ``train(conditions, n_runs, seed=0, *, camera="raycast", width=800, height=600,
 fov_deg=90.0, return_q=False, snapshot_episodes=(), record_runs=(), record_episodes=(),
-counts_cache=True) -> RoomTrainResult``
+counts_cache=True, camera_factory=None, run_ids=None, thresholds=None, ties="lowest") -> RoomTrainResult``
     Trains ``n_runs`` seeded runs of every condition and returns
     ``result.frame`` (tidy per-episode DataFrame: run, episode, steps, sum_abs_dq, return,
     n_states, success + condition columns ``condition, task, actions, start, reward,
@@ -42,12 +42,14 @@ import numpy as np
 import pandas as pd
 
 from visrl.core.validation import check_bool, check_choice, check_int, check_probability, check_range
+from visrl.learning.learner import TIE_RULES
 from visrl.learning.schedule import TASK_EPISODES, epsilon_schedule
 from visrl.room import tasks as room
 from visrl.room.loop import TRAJECTORY_COLUMNS, run_episodes, run_streams
-from visrl.room.model import RoomModel, make_room_camera
+from visrl.room.model import RoomModel, check_thresholds, make_room_camera
 from visrl.room.rules import ACTION_SETS, N_ACTIONS, REWARDS, START_MODES
 from visrl.vision.cameras.factory import KINDS
+from visrl.vision.encoder import Thresholds
 
 
 @dataclass(frozen=True)
@@ -256,6 +258,8 @@ def train(
     counts_cache: bool = True,
     camera_factory=None,
     run_ids: Sequence[int] | None = None,
+    thresholds: Thresholds | None = None,
+    ties: str = "lowest",
 ) -> RoomTrainResult:
     """Train ``n_runs`` independent seeded runs of every condition (see module docstring).
 
@@ -270,6 +274,12 @@ def train(
     ``run_ids``: train only these runs of the ``n_runs`` (default all), each with its own stream
     ``run_seed_sequences(seed, n_runs, key)[i]``, so a sweep can be cut into chunks; the
     frame's ``run`` column holds the ids, ``q`` and snapshots have one row per listed run.
+    ``thresholds``: the encoder's :class:`visrl.vision.encoder.Thresholds` at 800 x 600,
+    scaled with ``width`` x ``height`` like ``Thresholds.scaled`` (None: the simulation's;
+    the camera counts, and so the counts memo, do not depend on them). ``ties``: greedy
+    tie-breaking, "lowest" index (the thesis' code, default) or "random" (the k-th of the
+    tied maxima, drawn with the decision's own greedy uniform, so the other random numbers
+    do not move; :func:`visrl.learning.learner.select_one`).
     """
     if isinstance(conditions, RoomCondition):
         conditions = [conditions]
@@ -284,6 +294,8 @@ def train(
     check_choice("camera", camera, KINDS)
     check_bool("return_q", return_q)
     check_bool("counts_cache", counts_cache)
+    check_thresholds(thresholds)
+    check_choice("ties", ties, TIE_RULES)
     if camera_factory is not None and not callable(camera_factory):
         raise ValueError(f"camera_factory must be None or a callable (task, width, height, fov_deg) -> camera; got {camera_factory!r}")
     resolved = [c.resolved() for c in conditions]
@@ -308,7 +320,7 @@ def train(
         f, tr, steps, calls = _train_group(
             [resolved[i] for i in idx], idx, [keys[i] for i in idx], ids.size, seed, camera, width, height, fov_deg,
             return_q, snapshot_episodes, [j for j, r in enumerate(ids) if r in record_runs], record_episodes, counts_cache, result,
-            camera_factory, (n_runs, ids),
+            camera_factory, (n_runs, ids), thresholds, ties,
         )
         frames += f
         trajs += tr
@@ -325,7 +337,8 @@ def train(
     return result
 
 
-def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height, fov_deg, return_q, snapshot_episodes, record_runs, record_episodes, use_cache, result, camera_factory=None, run_subset=None):
+def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height, fov_deg, return_q, snapshot_episodes, record_runs, record_episodes, use_cache, result, camera_factory=None, run_subset=None,
+                 thresholds=None, ties="lowest"):
     task = room.get_task(conds[0].task)
     if camera_factory is not None:
         use_cache = False
@@ -339,11 +352,11 @@ def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height
     else:
         cam = make_room_camera(task, camera_kind, width, height, fov_deg)
     misses0 = cam.misses if use_cache else 0
-    model = RoomModel(task, cam, extended=False, reward="vision")
+    model = RoomModel(task, cam, extended=False, reward="vision", thresholds=thresholds)
     # run_subset = (runs in the study, the run ids trained here): each keeps its own streams
     streams = None if run_subset is None else run_streams(seed, run_subset[0], keys, run_ids=run_subset[1])
     out = run_episodes(model, conds, keys, n_runs, seed, streams=streams, condition_ids=cond_ids,
-                       snapshot_episodes=snapshot_episodes, record_runs=record_runs, record_episodes=record_episodes)
+                       snapshot_episodes=snapshot_episodes, record_runs=record_runs, record_episodes=record_episodes, ties=ties)
     frames = []
     snap_set = sorted(set(int(e) for e in snapshot_episodes))
     for ci, c in enumerate(conds):

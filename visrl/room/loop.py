@@ -121,6 +121,7 @@ def run_episodes(
     record_runs: Sequence[int] = (),
     record_episodes: Sequence[int] = (),
     hooks: LoopHooks | None = None,
+    ties: str = "lowest",
 ) -> LoopResult:
     """Run every slot's episodes through ``model`` (see the module docstring).
 
@@ -131,7 +132,8 @@ def run_episodes(
     recorded trajectories (default 0, 1, ...). ``q_init`` (slots, 1080, k): starting Q-tables;
     ``learn=False`` keeps them frozen. ``snapshot_episodes``: Q-tables after that many
     completed episodes; ``record_runs`` x ``record_episodes``: steps recorded in
-    ``result.trajectories``.
+    ``result.trajectories``. ``ties``: greedy tie-breaking of the learner
+    (:data:`visrl.learning.learner.TIE_RULES`; "lowest" is the thesis' code).
 
     The loop itself is :func:`_loop_kernel` (compiled). With a plain :class:`RoomModel` on the
     ray-cast camera it runs whole trainings without leaving compiled code; any other model or
@@ -151,7 +153,7 @@ def run_episodes(
         R, N_STATES, 4,
         alpha=per_slot([c.alpha for c in conditions]),
         gamma=per_slot([c.gamma for c in conditions]),
-        method="q", unseen="random", agent_seeds=agent_ss,
+        method="q", unseen="random", ties=ties, agent_seeds=agent_ss,
     )
     if q_init is not None:
         learner.load(q_init)
@@ -195,6 +197,7 @@ def run_episodes(
     ctl[_C_LEARN] = int(bool(learn))
     ctl[_C_HOOKS] = int(hooks is not None)
     ctl[_C_INTERNAL] = int(internal)
+    ctl[_C_TIES] = int(learner.ties == "random")
     hooks = LoopHooks() if hooks is None else hooks
     extra: dict = {}
     traj_rows = result.trajectories
@@ -268,7 +271,7 @@ def _flush(st, ctl, ids, slot_cond, slot_run, rows):
 _NO_TABLES = RaycastCamera("one_goal", 3, 2).tables  # placeholder of the right types for models stepped in Python
 
 # control slots, phases and events of the kernel
-_C_PHASE, _C_NRUNS, _C_ARG, _C_NENDED, _C_TPOS, _C_AGENT_STEPS, _C_LEARN, _C_HOOKS, _C_INTERNAL = range(9)
+_C_PHASE, _C_NRUNS, _C_ARG, _C_NENDED, _C_TPOS, _C_AGENT_STEPS, _C_LEARN, _C_HOOKS, _C_INTERNAL, _C_TIES = range(10)
 _P_SELECT, _P_PHYSICS, _P_RULES, _P_END, _P_END2, _P_RESET, _P_START_RULES = range(7)
 _E_DONE, _E_REFILL, _E_PHYSICS, _E_STEP_HOOK, _E_END_HOOK, _E_START, _E_START_HOOK, _E_FLUSH = range(8)
 _TRAJ_CAP = 4096
@@ -320,6 +323,7 @@ def _loop_kernel(ctl, x, y, h, visited, s, mask, option_active, ep, steps, done,
     learn = ctl[_C_LEARN] != 0
     with_hooks = ctl[_C_HOOKS] != 0
     internal = ctl[_C_INTERNAL] != 0
+    ties_random = ctl[_C_TIES] != 0
     scratch_mask = np.zeros(4, dtype=np.bool_)
     h_sin, h_cos = tables[11], tables[12]  # the ray caster's heading tables
     while True:
@@ -346,7 +350,8 @@ def _loop_kernel(ctl, x, y, h, visited, s, mask, option_active, ep, steps, done,
                 else:
                     p = upos[i]
                     row = i * n_states + s[i]
-                    a[j] = select_one(q_rows, row, mask[i], eps_table[i, ep[i]], ubuf[p, i, 0], ubuf[p, i, 1], touched[row])
+                    a[j] = select_one(q_rows, row, mask[i], eps_table[i, ep[i]], ubuf[p, i, 0], ubuf[p, i, 1], touched[row],
+                                      ties_random)
                     seen[row] = True
                     upos[i] = p + 1
             ctl[_C_PHASE] = _P_PHYSICS

@@ -10,9 +10,11 @@ rules of :mod:`visrl.room.rules` and the encoder of :mod:`visrl.vision.encoder`)
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
-from visrl.core.validation import check_choice
+from visrl.core.validation import check_choice, check_int
 from visrl.room import tasks as room
 from visrl.room.rules import (
     REWARD_CONSTANTS,
@@ -45,9 +47,14 @@ class RoomModel:
         Whether the option (action 3) exists.
     reward:
         ``"vision"`` or ``"flat"`` base penalty.
+    thresholds:
+        The encoder's :class:`visrl.vision.encoder.Thresholds` at 800 x 600, scaled with the
+        camera's W x H (:func:`scaled_thresholds`); None: the simulation's
+        (``Thresholds.scaled(W, H)``, min_pixels 500 at 800 x 600).
     """
 
-    def __init__(self, task, camera, *, extended: bool, reward: str = "vision", constants: RewardConstants = REWARD_CONSTANTS):
+    def __init__(self, task, camera, *, extended: bool, reward: str = "vision", constants: RewardConstants = REWARD_CONSTANTS,
+                 thresholds: vision.Thresholds | None = None):
         check_choice("reward", reward, REWARDS)
         self.task = task
         self.camera = camera
@@ -57,7 +64,7 @@ class RoomModel:
         self.goals = tuple(task.goals)
         self.all_goals = goals_mask(self.goals)
         self.corridor = task.name == "corridor"
-        self.thresholds = vision.Thresholds.scaled(camera.width, camera.height)
+        self.thresholds = scaled_thresholds(thresholds, camera.width, camera.height)
         # a camera's trusted path: step() only sees poses the kinematics produced
         self.trusted_counts = camera.counts_trusted if isinstance(camera, Camera) else camera.counts
         self.fraction_channels = vision.fraction_channels(task)
@@ -167,6 +174,26 @@ class RoomModel:
         start_batch(counts, self._per_drone(extended, self.extended, n), self.rule_thresholds, self.rule_channels, state, mask, state_mask, s)
         return {"x": x, "y": y, "h": h, "counts": counts, "state": state, "s": s, "columns": state[:, :3],
                 "mask": mask, "state_mask": state_mask, **extra}
+
+
+def check_thresholds(thresholds) -> vision.Thresholds | None:
+    """``thresholds`` if it is None or a :class:`visrl.vision.encoder.Thresholds`, else a ValueError."""
+    if thresholds is not None and not isinstance(thresholds, vision.Thresholds):
+        raise ValueError(f"thresholds must be None (the simulation's) or a visrl.vision.encoder.Thresholds at 800 x 600; got {thresholds!r}")
+    return thresholds
+
+
+def scaled_thresholds(thresholds: vision.Thresholds | None, width: int, height: int) -> vision.Thresholds:
+    """The encoder thresholds for a ``width`` x ``height`` image: ``thresholds`` (given at
+    800 x 600) with every field scaled by W * H / (800 * 600), as
+    :meth:`visrl.vision.encoder.Thresholds.scaled` scales the simulation's; None gives exactly
+    ``Thresholds.scaled(width, height)``."""
+    if check_thresholds(thresholds) is None:
+        return vision.Thresholds.scaled(width, height)
+    k = check_int("width", width, min_value=1) * check_int("height", height, min_value=1) / vision.REFERENCE_PIXELS
+    t = thresholds
+    return replace(t, min_pixels=t.min_pixels * k, fraction_unit=t.fraction_unit * k, red_visited=t.red_visited * k,
+                   blue_visited=t.blue_visited * k)
 
 
 def start_pose(task, start: str, rng: np.random.Generator | None):
