@@ -6,8 +6,10 @@ import pytest
 
 from visrl.chapters import ch07_deviations as ch
 from visrl.core.params import parameters_cell_source
+from visrl.flight.params import EmulatorParams
 from visrl.gridworld.engine import Condition, run_conditions
 from visrl.gridworld.world import GridWorld, GridWorldParams
+from visrl.vision.noise import apply_yuv_noise
 
 
 def test_verdict_rules():
@@ -74,13 +76,11 @@ def test_noise_variants_shape_and_determinism():
         a = fn(img, np.random.default_rng(1))
         b = fn(img, np.random.default_rng(1))
         assert a.shape == img.shape and a.dtype == np.uint8 and np.array_equal(a, b), name
-    from visrl.vision.noise import apply_yuv_noise
     out = apply_yuv_noise(img.astype(np.float32), np.random.default_rng(0), 0.0, 0.0)
     assert np.allclose(out, img, atol=1e-3)
 
 
 def test_motion_and_transfer_variants():
-    from visrl.flight.emulator import EmulatorParams
     assert ch.motion_params(0.0).summary() == EmulatorParams.ideal().summary()
     p = ch.motion_params(2.0)
     assert p.heading.sigma_rad == pytest.approx(2 * EmulatorParams().heading.sigma_rad) and not p.perception.delay
@@ -92,3 +92,14 @@ def test_transfer_shape():
     s = pd.DataFrame({"part": "x", "scale": 1.0, "checkpoint": [1, 2, 3], "mean": [20.0, 5.0, 5.5],
                       "lo": [15.0, 3.0, 3.5], "hi": [25.0, 7.0, 7.5]})
     assert bool(ch.transfer_shape(s).thesis_shape.iloc[0])
+
+
+def test_room_ablation_tiny_runs_every_hypothesis():
+    cell = ("one_goal", "random", "extended")
+    r = ch.room_ablation(2, 0, episodes_scale=0.01, width=40, motion_strengths=(1.0,), cells=[cell], threshold_cells=[cell],
+                         threshold_max_steps=50)
+    hyps = set(ch.room_hypotheses()) | {"motion in the simulation (§10.1 parts)"}
+    assert set(r.hypothesis) == hyps and r.groupby("hypothesis").size().eq(2).all()
+    assert r[["steps_to_goal", "sum_of_steps"]].notna().all().all()
+    d = r.set_index(["hypothesis", "run"])["sum_of_steps"]
+    assert not d[ch.DEFAULT].equals(d["random tie-breaking (§6.1 lowest index)"])  # the knob acts

@@ -3,7 +3,9 @@
 Every computation of the notebook is a function here that runs one ablation and returns a tidy
 per-run frame (one row per run and hypothesis: ``gap, hypothesis, strength, run, value``), so
 that adapting to engine API changes is one place. The engines are called through a few thin
-wrappers (:func:`_grid_runs`, :func:`_room_runs`, :func:`_emulated_runs`, :func:`_greedy_flights`).
+wrappers (:func:`_grid_runs`, :func:`_room_runs`, :func:`_emulated_runs`, :func:`_greedy_flights`);
+the room's reconstruction choices are the engines' own knobs (``fov_deg``, ``thresholds``,
+``ties`` of :func:`visrl.room.engine.train` and :func:`visrl.flight.emulator.fly`).
 
 Verdict rule, declared before running (docs/method.md §13): a hypothesis **explains** a gap
 when the thesis' value lies inside its 95 % interval over runs; it **partly explains** it when
@@ -15,7 +17,6 @@ sign but an interval including 0.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 from dataclasses import dataclass
 from typing import ClassVar
@@ -25,7 +26,18 @@ import pandas as pd
 
 from visrl.core.params import Int, NotebookParams, Real, Seq, mode, plain
 from visrl.core.stats import mean_ci
+from visrl.flight.emulator import fly
+from visrl.flight.flights import FLIGHT_TASK, fly_validation
+from visrl.flight.params import EmulatorParams, HeadingError, Perception, PositionError, YawDrift
+from visrl.gridworld.engine import Condition, run_conditions
 from visrl.gridworld.world import GridWorldParams, VisionLayout
+from visrl.room.autopilot import StepDurations, episode_times, fly_mission
+from visrl.room.engine import RoomCondition, train
+from visrl.room.tasks import get_task
+from visrl.vision import noise as nz
+from visrl.vision.cameras.factory import make_camera
+from visrl.vision.encoder import Thresholds, pixel_masks
+from visrl.vision.noisy_camera import confusion, detection_poses
 
 # ----------------------------------------------------------------------------- parameters
 
@@ -182,8 +194,6 @@ def grid_hypotheses(size: int) -> dict[str, tuple[dict, dict]]:
 
 def _grid_runs(conditions, n_runs: int, seed: int, **options) -> pd.DataFrame:
     """Wrapper around the gridworld engine: per-episode frame of every condition."""
-    from visrl.gridworld.engine import run_conditions
-
     return run_conditions(conditions, n_runs, seed, **options).frame
 
 
@@ -191,8 +201,6 @@ def world_size_ablation(sizes, n_runs: int, n_episodes: int, seed: int = 0, n_la
                         episodes_60: int | None = None) -> pd.DataFrame:
     """Gap 1a: vision agent, one goal, mean steps over the last ``n_last`` episodes per run, per
     (size, hypothesis). ``episodes_60``: also run the thesis' 3500 episodes for 60 x 60 (§8.2)."""
-    from visrl.gridworld.engine import Condition
-
     frames = []
     for zi, size in enumerate(sizes):
         hyps = grid_hypotheses(size)
@@ -221,8 +229,6 @@ def alpha_action_ablation(n_runs: int, sweep_episodes: int, action_episodes: int
     (epsilon = gamma = 0.5, measured after ``sweep_episodes`` training episodes, as notebook 01),
     and with the baseline and extended actions (epsilon 0.6, alpha 0.3, gamma 0.95, last quarter
     of ``action_episodes``). Rows: hypothesis, measure ("alpha" or "actions"), level, run, value."""
-    from visrl.gridworld.engine import Condition
-
     hyps = grid_hypotheses(9)
     frames = []
     for hi, name in enumerate(hypotheses):
@@ -258,54 +264,21 @@ def alpha_action_effects(per_run: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
 # ----------------------------------------------------------------------------- gap 2: time
 
 
-def _room_runs(conditions, n_runs: int, seed: int, *, width: int, height: int, fov_deg: float = 90.0,
-               thresholds=None, **kw):
-    """Wrapper around the room engine (visrl.room.engine.train). ``thresholds``: a
-    ``visrl.vision.encoder.Thresholds`` at 800 x 600 to scale instead of the simulation's
-    (train() has no thresholds knob yet: patched for the call, see :func:`_patched_thresholds`)."""
-    from visrl.room.engine import train
-
-    with _patched_thresholds(thresholds):
-        return train(conditions, n_runs, seed, width=width, height=height, fov_deg=fov_deg,
-                     counts_cache=thresholds is None, **kw)
-
-
-@contextlib.contextmanager
-def _patched_thresholds(thresholds):
-    """Temporarily make ``Thresholds.scaled`` scale ``thresholds`` (an ablation only; the room
-    engine has no thresholds parameter yet). The camera counts do not depend on the thresholds."""
-    if thresholds is None:
-        yield
-        return
-    from visrl.vision import encoder
-
-    original = encoder.Thresholds.__dict__["scaled"]
-
-    def scaled(cls, width, height, drone=False):
-        k = width * height / encoder.REFERENCE_PIXELS
-        return dataclasses.replace(thresholds, min_pixels=thresholds.min_pixels * k, fraction_unit=thresholds.fraction_unit * k,
-                                   red_visited=thresholds.red_visited * k, blue_visited=thresholds.blue_visited * k)
-
-    encoder.Thresholds.scaled = classmethod(scaled)
-    try:
-        yield
-    finally:
-        encoder.Thresholds.scaled = original
+def _room_runs(conditions, n_runs: int, seed: int, *, width: int, height: int, fov_deg: float = 90.0, **kw):
+    """Wrapper around the room engine (:func:`visrl.room.engine.train`); ``kw`` are its other
+    keywords, e.g. ``thresholds`` (a :class:`visrl.vision.encoder.Thresholds` at 800 x 600, scaled
+    with W x H) or ``ties`` ("lowest" / "random")."""
+    return train(conditions, n_runs, seed, width=width, height=height, fov_deg=fov_deg, **kw)
 
 
 def autopilot_seconds() -> float:
     """The absolute-position autopilot's one-goal mission time (docs/method.md §7.3)."""
-    from visrl.room.autopilot import fly_mission
-
     return float(fly_mission("one_goal").time_to_goal)
 
 
 def time_ratio_study(n_runs: int, settle_grid, seed: int = 0, width: int = 400, actions=("extended", "primitive")) -> pd.DataFrame:
     """Gap 2: per run, agent time / autopilot time of the last (greedy) episode of a one-goal,
     fixed-start training, at each settle time per step. Rows: actions, settle_s, run, value."""
-    from visrl.room.autopilot import StepDurations, episode_times
-    from visrl.room.engine import RoomCondition
-
     ap = autopilot_seconds()
     frames = []
     for ai, acts in enumerate(actions):
@@ -337,8 +310,6 @@ def settle_for_ratio(summary: pd.DataFrame, ratio: float = 2.0) -> dict:
 def noise_variants(strength: float) -> dict:
     """Noise variant -> function(clean uint8 RGB, rng) -> noisy uint8 RGB, each at the sensor
     preset's strength (read 24 s DN, shot 3 s; docs/method.md §9)."""
-    from visrl.vision import noise as nz
-
     read, shot = 24.0 * strength, 3.0 * strength
     today = nz.preset(strength, ("sensor",))
 
@@ -373,11 +344,6 @@ def detection_ablation(strength: float, n_frames: int, width: int, seed: int = 0
     """Gap 3: red-marker confusion counts of both rules, per (noise variant, rule variant,
     pose, frame). The same noisy frame is scored by every rule (paired). Poses: notebook 05's
     near / far / oblique groups (docs/method.md §8.6)."""
-    from visrl.room.tasks import get_task
-    from visrl.vision.cameras.factory import make_camera
-    from visrl.vision.encoder import pixel_masks
-    from visrl.vision.noisy_camera import confusion, detection_poses
-
     task = get_task("one_goal")
     cam = make_camera("pybullet", task, width=width, height=width * 3 // 4)
     flat = [(g, i, p) for g, ps in detection_poses(task).items() for i, p in enumerate(ps)]
@@ -442,8 +408,6 @@ ROOM_CELLS = (("two_goal", "fixed", "primitive"), ("two_goal", "fixed", "extende
 def motion_params(strength: float):
     """The emulator's motion parts only (heading error, position error, drift while turning) at
     ``strength`` times the calibrated level (docs/method.md §10.1-10.2); no delay, no camera noise."""
-    from visrl.flight.emulator import EmulatorParams, HeadingError, PositionError, YawDrift
-
     d = EmulatorParams()
     base = EmulatorParams.ideal()
     return dataclasses.replace(
@@ -455,13 +419,24 @@ def motion_params(strength: float):
     )
 
 
-def _emulated_runs(n_runs: int, seed: int, *, task, start, actions, n_episodes, params, width, height, seed_key, fov_deg=90.0):
-    """Wrapper around the emulated flight (visrl.flight.emulator.fly): learning frame, room schedule."""
-    from visrl.flight.emulator import fly
+def _emulated_runs(n_runs: int, seed: int, condition: RoomCondition, *, params, width, height, fov_deg=90.0, **kw):
+    """Wrapper around the emulated flight (:func:`visrl.flight.emulator.fly`): the learning frame
+    of ``condition`` (room schedule) flown on drones with ``params``; ``kw``: fly's other keywords."""
+    return fly(n_runs, seed, condition, params=params, width=width, height=height, fov_deg=fov_deg, **kw).frame
 
-    return fly(n_runs, seed, task=task, actions=actions, start=start, n_episodes=n_episodes,
-               epsilon_every=max(1, n_episodes // 10), params=params, seed_key=seed_key, width=width, height=height,
-               fov_deg=fov_deg).frame
+
+ROOM_THRESHOLD_HYPOTHESIS = "drone min-pixel threshold 1700 (§5.3)"
+
+
+def room_hypotheses() -> dict[str, dict]:
+    """Hypothesis -> keywords of :func:`visrl.room.engine.train` (the room's reconstruction
+    choices, each grounded in docs/method.md; the motion hypothesis is flown separately)."""
+    return {
+        DEFAULT: {},
+        "field of view 80 deg (§4.1, the drone's)": {"fov_deg": 80.0},
+        ROOM_THRESHOLD_HYPOTHESIS: {"thresholds": Thresholds(min_pixels=1700.0)},
+        "random tie-breaking (§6.1 lowest index)": {"ties": "random"},
+    }
 
 
 def room_ablation(n_runs: int, seed: int = 0, episodes_scale: float = 1.0, width: int = 400, motion_strengths=(1.0,),
@@ -469,14 +444,10 @@ def room_ablation(n_runs: int, seed: int = 0, episodes_scale: float = 1.0, width
     """Gap 4: per run, steps to goal (mean over the greedy last fifth) and sum of training steps for
     every Table 1 cell under each hypothesis. Rows: task, start, actions, hypothesis, strength, run,
     steps_to_goal, sum_of_steps."""
-    from visrl.room.engine import RoomCondition
-    from visrl.vision.encoder import Thresholds
-
     height = width * 3 // 4
     episodes = {"one_goal": 300, "two_goal": 500}
-    hyps = {DEFAULT: {}, "field of view 80 deg (§4.1, the drone's)": {"fov_deg": 80.0},
-            "drone min-pixel threshold 1700 (§5.3)": {"thresholds": Thresholds(min_pixels=1700.0)}}
-    thr_name = "drone min-pixel threshold 1700 (§5.3)"
+    hyps = room_hypotheses()
+    thr_name = ROOM_THRESHOLD_HYPOTHESIS
     frames = []
     for ci, (task, start, acts) in enumerate(cells):
         n = max(10, int(round(episodes[task] * episodes_scale)))
@@ -489,8 +460,8 @@ def room_ablation(n_runs: int, seed: int = 0, episodes_scale: float = 1.0, width
             f = _room_runs([c], n_runs, seed, width=width, height=height, **kw).frame
             frames.append(_table1_per_run(f, n).assign(task=task, start=start, actions=acts, hypothesis=name, strength=np.nan))
         for s in motion_strengths:
-            f = _emulated_runs(n_runs, seed, task=task, start=start, actions=acts, n_episodes=n, params=motion_params(s),
-                               width=width, height=height, seed_key=key)
+            c = RoomCondition(task=task, start=start, actions=acts, n_episodes=n, seed_key=key)
+            f = _emulated_runs(n_runs, seed, c, params=motion_params(s), width=width, height=height)
             frames.append(_table1_per_run(f, n).assign(task=task, start=start, actions=acts,
                                                        hypothesis="motion in the simulation (§10.1 parts)", strength=float(s)))
     return pd.concat(frames, ignore_index=True)
@@ -510,8 +481,6 @@ def transfer_variants(scales) -> dict:
     """(part, scale) -> EmulatorParams with only that part on, at ``scale`` times its calibrated
     strength; delayed perception scales its latency (0.5 s at 1x, capped at 1 s) and divides the
     frame rate by the scale (1 Hz at 1x)."""
-    from visrl.flight.emulator import EmulatorParams, HeadingError, Perception, PositionError, YawDrift
-
     d, ideal = EmulatorParams(), EmulatorParams.ideal()
     out = {}
     for s in scales:
@@ -531,8 +500,6 @@ def transfer_variants(scales) -> dict:
 
 def _greedy_flights(q: np.ndarray, checkpoint: int, seed: int, params, n_episodes: int = 10) -> pd.DataFrame:
     """Wrapper around the validation flights (visrl.flight.flights.fly_validation)."""
-    from visrl.flight.flights import fly_validation
-
     return fly_validation(q, checkpoint, seed, params=params, n_episodes=n_episodes).frame
 
 
@@ -540,10 +507,6 @@ def transfer_ablation(n_runs: int, scales, checkpoints, seed: int = 0, n_flights
     """Gap 5: per (part, scale, checkpoint, run): mean greedy steps on the emulated drone minus
     the same Q-table's mean greedy steps in simulation (same seeds), i.e. the sim-to-real offset.
     Q-tables from one simulated training (one goal, fixed start, extended, docs/method.md §10.3)."""
-    from visrl.flight.flights import FLIGHT_TASK
-    from visrl.room.engine import RoomCondition
-    from visrl.flight.emulator import EmulatorParams
-
     cond = RoomCondition(n_episodes=max(checkpoints), seed_key=1100, **FLIGHT_TASK)
     res = _room_runs([cond], n_runs, seed, width=800, height=600, snapshot_episodes=tuple(checkpoints))
     snaps = next(iter(res.snapshots.values()))
