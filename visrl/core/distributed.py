@@ -135,39 +135,59 @@ def map_chunks(fn: Callable, chunks: Sequence[tuple], *, client=None, desc: str 
     return results
 
 
+#: the ``dask.*`` bench workload: (runs, episodes) of two goals, random starts, extended actions
+#: (full: ~10M agent steps, ~10 CPU s in-process, so ~5 s per worker; quick: ~1.5 CPU s)
+BENCH_WORKLOAD = {True: (80, 250), False: (300, 500)}
+
+
 def bench(quick: bool) -> dict[str, float]:
     """``dask.*`` for ``python -m visrl.bench``: a fixed room workload in-process and on a
-    ``LocalCluster`` of 2 single-threaded worker processes (cluster start-up and worker imports
-    excluded; each worker's camera memo starts cold, as the in-process one does).
+    ``LocalCluster`` of 2 single-threaded worker processes (cluster start-up, worker imports and
+    the numba kernel load excluded: every worker runs :func:`_warm_worker` before the clock starts).
 
-    Workload: two goals, random starts, extended actions, ray-cast camera 800 x 600, 16 runs
-    (quick: 8) of the first 20 episodes (quick: 4) of the 500-episode schedule, in chunks of half
-    the runs. ``dask.speedup_2_workers`` = in-process seconds / cluster seconds (full mode: best
-    of two alternating rounds); ``dask.load_average_1min`` says how busy the machine was.
+    Workload (:data:`BENCH_WORKLOAD`): two goals, random starts, extended actions, ray-cast camera
+    800 x 600, 300 runs (quick: 80) of the 500-episode schedule (quick: its first 250 episodes),
+    in two chunks of half the runs. It is sized so that a worker computes for several CPU
+    seconds (full ~5 s) against a fixed cost of well under a second (scheduling, pickling the
+    frames back). ``dask.speedup_2_workers`` = in-process seconds / cluster seconds (full mode:
+    best of two alternating rounds). The CPU seconds say whether the cores were free:
+    ``dask.cpu_seconds_in_process`` (this process) and ``dask.cpu_seconds_2_workers`` (the
+    workers' processes, summed); ``dask.speedup_idle_estimate`` = in-process CPU / the busier
+    worker's CPU is the speedup two idle cores would give; ``dask.load_average_1min`` says how
+    busy the machine was.
     """
     from distributed import Client, LocalCluster  # deferred: heavy optional import
 
     from visrl.analysis.experiments import run_conditions
     from visrl.room.engine import RoomCondition
 
-    n_runs, n_ep = (8, 4) if quick else (16, 20)
-    cond = RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=n_ep, epsilon_every=50)
-    t_in, t_dask = [], []
+    n_runs, n_ep = BENCH_WORKLOAD[bool(quick)]
+    cond = RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=n_ep)
+    rounds = []
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, Client(cluster) as client:
         client.run(_warm_worker)
         for _ in range(1 if quick else 2):  # alternate, keep the best of each: the machines are shared
             _warm_worker()
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             ref = run_conditions(cond, n_runs, 0)
-            t_in.append(time.perf_counter() - t0)
+            t_in, c_in = time.perf_counter() - t0, time.process_time() - c0
             client.run(_warm_worker)
+            w0 = client.run(time.process_time)
             t0 = time.perf_counter()
             res = run_conditions(cond, n_runs, 0, client=client, chunk_runs=n_runs // 2)
-            t_dask.append(time.perf_counter() - t0)
+            t_dask = time.perf_counter() - t0
+            w1 = client.run(time.process_time)
+            per_worker = [w1[w] - w0[w] for w in w0]
+            rounds.append((t_in, c_in, t_dask, per_worker))
+    best_in = min(rounds, key=lambda r: r[0])
+    best_dask = min(rounds, key=lambda r: r[2])
     return {
-        "dask.seconds_in_process": min(t_in),
-        "dask.seconds_2_workers": min(t_dask),
-        "dask.speedup_2_workers": min(t_in) / min(t_dask),
+        "dask.seconds_in_process": best_in[0],
+        "dask.seconds_2_workers": best_dask[2],
+        "dask.speedup_2_workers": best_in[0] / best_dask[2],
+        "dask.cpu_seconds_in_process": best_in[1],
+        "dask.cpu_seconds_2_workers": float(sum(best_dask[3])),
+        "dask.speedup_idle_estimate": best_in[1] / max(max(best_dask[3]), 1e-9),
         "dask.agent_steps": float(ref.agent_steps),
         "dask.frames_identical": float(res.frame.equals(ref.frame)),
         "dask.load_average_1min": os.getloadavg()[0],

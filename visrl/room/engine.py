@@ -34,6 +34,7 @@ arithmetic, sets the speed: :class:`visrl.room.model.RoomModel` keeps that numbe
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -387,10 +388,21 @@ def _bench_grid() -> list[RoomCondition]:
     return [RoomCondition(task=t, start=s, actions=a) for t in ("one_goal", "two_goal") for s in ("fixed", "random") for a in ("primitive", "extended")]
 
 
-def _train_steps(args) -> int:
-    """Agent steps of one ``train`` call (a process-pool job of :func:`bench`)."""
+def _train_job(args) -> tuple[int, float]:
+    """(agent steps, CPU seconds) of one ``train`` call: a job of the two-core bench."""
     cond, n_runs, seed = args
-    return train(cond, n_runs, seed).agent_steps
+    cpu0 = time.process_time()
+    steps = train(cond, n_runs, seed).agent_steps
+    return steps, time.process_time() - cpu0
+
+
+def _warm_worker() -> None:
+    """Pool-worker initializer: load the compiled loop (numba's disk cache) before any timed job."""
+    train(_bench_condition(1), 1, 0)
+
+
+#: runs of Table 1's grid per two-core bench job (full: ~4.9M agent steps, ~5 CPU s; quick ~1M)
+TWO_CORE_RUNS = {True: 5, False: 30}
 
 
 def _reference_steps_per_s(cond: RoomCondition, n_runs: int) -> float:
@@ -441,8 +453,16 @@ def bench(quick: bool) -> dict[str, float]:
     first (tiny) training of the process, which compiles the loop or loads it from numba's
     disk cache, kept out of every rate; ``room.reference_steps_per_s``: the same condition
     stepped through :class:`visrl.room.env.RoomEnv` with a dict Q-table (a few runs and
-    episodes), and ``room.ratio`` = compiled / reference; ``room.two_core_speedup``: two 50-run jobs
-    (seeds 0 and 1) in a 2-process pool against one after the other in this process;
+    episodes), and ``room.ratio`` = compiled / reference; ``room.two_core_speedup``: two jobs
+    (Table 1's grid, 8 conditions x :data:`TWO_CORE_RUNS` runs, seeds 0 and 1; about 5 CPU s each
+    in full mode, so pool start and the per-process kernel load, ~0.5 s, stay small) in a 2-process
+    pool whose workers loaded the kernel in their initializer, against one after the other in
+    this process, with the CPU seconds of both (``room.two_core_serial_cpu_seconds``,
+    ``room.two_core_parallel_cpu_seconds`` summed over the workers), their walls, and
+    ``room.two_core_load_average_1min`` (on a shared machine the wall ratio is only as good
+    as the cores are free: CPU / wall near 2 in the pool means both ran), and
+    ``room.two_core_speedup_idle_estimate`` = serial CPU / the busier worker's CPU, the
+    speedup two idle cores would give;
     ``room.table_seconds_estimate`` / ``room.table_cpu_seconds_estimate``: the 02 table's
     ~13M agent steps at those rates. Full mode also trains the whole table (8 conditions x
     50 runs, both tasks) and reports ``room.table_seconds_measured``,
@@ -470,19 +490,30 @@ def bench(quick: bool) -> dict[str, float]:
     })
     out["room.reference_steps_per_s"] = _reference_steps_per_s(_bench_condition(2 if quick else 5), 1 if quick else 2)
     out["room.ratio"] = out["room.agent_steps_per_s"] / out["room.reference_steps_per_s"]
-    # two jobs (the bench's 50 runs under two seeds), one after the other and then in a
-    # 2-process pool whose workers already loaded the kernel
-    jobs = [(cond, 50, 0), (cond, 50, 1)]
-    with ProcessPoolExecutor(max_workers=2) as pool:
-        list(pool.map(_train_steps, [(_bench_condition(1), 1, 0)] * 2))
+    # two jobs of several CPU seconds each, one after the other here and then in a 2-process
+    # pool (each worker loads the kernel in its initializer, before the clock starts)
+    jobs = [(_bench_grid(), TWO_CORE_RUNS[bool(quick)], seed) for seed in (0, 1)]
+    with ProcessPoolExecutor(max_workers=2, initializer=_warm_worker) as pool:
+        warm = [pool.submit(time.sleep, 0.2) for _ in range(4)]  # both workers started and initialised
+        for f in warm:
+            f.result()
+        t1, cpu1 = time.perf_counter(), time.process_time()
+        serial_steps = [_train_job(job)[0] for job in jobs]
+        serial, serial_cpu = time.perf_counter() - t1, time.process_time() - cpu1
         t1 = time.perf_counter()
-        for job in jobs:
-            _train_steps(job)
-        serial = time.perf_counter() - t1
-        t1 = time.perf_counter()
-        list(pool.map(_train_steps, jobs))
+        par = list(pool.map(_train_job, jobs))
         parallel = time.perf_counter() - t1
+    if [p[0] for p in par] != serial_steps:  # pragma: no cover - a determinism bug
+        raise RuntimeError("two-core bench: the pool's jobs took other agent steps than the same jobs in-process")
     out["room.two_core_speedup"] = serial / parallel
+    out["room.two_core_serial_seconds"] = serial
+    out["room.two_core_parallel_seconds"] = parallel
+    out["room.two_core_serial_cpu_seconds"] = serial_cpu
+    out["room.two_core_parallel_cpu_seconds"] = float(sum(p[1] for p in par))
+    out["room.two_core_agent_steps"] = float(sum(serial_steps))
+    # what two idle cores would give: the serial CPU over the busier worker's CPU
+    out["room.two_core_speedup_idle_estimate"] = serial_cpu / max(max(p[1] for p in par), 1e-9)
+    out["room.two_core_load_average_1min"] = os.getloadavg()[0]
     out["room.table_seconds_estimate"] = TABLE_AGENT_STEPS / out["room.agent_steps_per_s"]
     out["room.table_cpu_seconds_estimate"] = TABLE_AGENT_STEPS / out["room.agent_steps_per_cpu_s"]
     if not quick:
