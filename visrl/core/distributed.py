@@ -154,7 +154,9 @@ def bench(quick: bool) -> dict[str, float]:
     ``dask.cpu_seconds_in_process`` (this process) and ``dask.cpu_seconds_2_workers`` (the
     workers' processes, summed); ``dask.speedup_idle_estimate`` = in-process CPU / the busier
     worker's CPU is the speedup two idle cores would give; ``dask.load_average_1min`` says how
-    busy the machine was.
+    busy the machine was. (Linux's autogroup scheduler shares the CPU between sessions, not
+    processes: on a machine busy with other sessions the two workers, started from this
+    session, get together about one session's share, and the wall ratio drops towards 1.)
     """
     from distributed import Client, LocalCluster  # deferred: heavy optional import
 

@@ -443,6 +443,46 @@ def _reference_steps_per_s(cond: RoomCondition, n_runs: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def two_core_speedup(quick: bool) -> dict[str, float]:
+    """The ``room.two_core_*`` keys of :func:`bench` (see there): two jobs of Table 1's grid
+    one after the other in this process, then in a 2-process pool.
+
+    On a machine busy with other sessions the wall ratio stays near 1 whatever the code does:
+    Linux's autogroup scheduler (``/proc/sys/kernel/sched_autogroup_enabled``) shares the CPU
+    fairly between sessions, not processes, so the pool's two workers (in this session) get
+    together about the share one process gets. The CPU seconds show it (pool CPU / wall about
+    that of the serial run); ``room.two_core_speedup_idle_estimate`` is the ratio two idle
+    cores give."""
+    from concurrent.futures import ProcessPoolExecutor  # the bench only
+
+    out: dict[str, float] = {}
+    # two jobs of several CPU seconds each, one after the other here and then in a 2-process
+    # pool (each worker loads the kernel in its initializer, before the clock starts)
+    jobs = [(_bench_grid(), TWO_CORE_RUNS[bool(quick)], seed) for seed in (0, 1)]
+    with ProcessPoolExecutor(max_workers=2, initializer=_warm_worker) as pool:
+        warm = [pool.submit(time.sleep, 0.2) for _ in range(4)]  # both workers started and initialised
+        for f in warm:
+            f.result()
+        t1, cpu1 = time.perf_counter(), time.process_time()
+        serial_steps = [_train_job(job)[0] for job in jobs]
+        serial, serial_cpu = time.perf_counter() - t1, time.process_time() - cpu1
+        t1 = time.perf_counter()
+        par = list(pool.map(_train_job, jobs))
+        parallel = time.perf_counter() - t1
+    if [p[0] for p in par] != serial_steps:  # pragma: no cover - a determinism bug
+        raise RuntimeError("two-core bench: the pool's jobs took other agent steps than the same jobs in-process")
+    out["room.two_core_speedup"] = serial / parallel
+    out["room.two_core_serial_seconds"] = serial
+    out["room.two_core_parallel_seconds"] = parallel
+    out["room.two_core_serial_cpu_seconds"] = serial_cpu
+    out["room.two_core_parallel_cpu_seconds"] = float(sum(p[1] for p in par))
+    out["room.two_core_agent_steps"] = float(sum(serial_steps))
+    # what two idle cores would give: the serial CPU over the busier worker's CPU
+    out["room.two_core_speedup_idle_estimate"] = serial_cpu / max(max(p[1] for p in par), 1e-9)
+    out["room.two_core_load_average_1min"] = os.getloadavg()[0]
+    return out
+
+
 def bench(quick: bool) -> dict[str, float]:
     """Room training throughput for ``python -m visrl.bench`` (keys ``room.*``).
 
@@ -471,7 +511,6 @@ def bench(quick: bool) -> dict[str, float]:
     of the bench process, which trains the table last).
     """
     import resource  # the bench only: POSIX peak-memory counter
-    from concurrent.futures import ProcessPoolExecutor  # the bench only
 
     t0 = time.perf_counter()
     train(_bench_condition(1), 1, 0)  # compile or load the loop kernel
@@ -490,30 +529,7 @@ def bench(quick: bool) -> dict[str, float]:
     })
     out["room.reference_steps_per_s"] = _reference_steps_per_s(_bench_condition(2 if quick else 5), 1 if quick else 2)
     out["room.ratio"] = out["room.agent_steps_per_s"] / out["room.reference_steps_per_s"]
-    # two jobs of several CPU seconds each, one after the other here and then in a 2-process
-    # pool (each worker loads the kernel in its initializer, before the clock starts)
-    jobs = [(_bench_grid(), TWO_CORE_RUNS[bool(quick)], seed) for seed in (0, 1)]
-    with ProcessPoolExecutor(max_workers=2, initializer=_warm_worker) as pool:
-        warm = [pool.submit(time.sleep, 0.2) for _ in range(4)]  # both workers started and initialised
-        for f in warm:
-            f.result()
-        t1, cpu1 = time.perf_counter(), time.process_time()
-        serial_steps = [_train_job(job)[0] for job in jobs]
-        serial, serial_cpu = time.perf_counter() - t1, time.process_time() - cpu1
-        t1 = time.perf_counter()
-        par = list(pool.map(_train_job, jobs))
-        parallel = time.perf_counter() - t1
-    if [p[0] for p in par] != serial_steps:  # pragma: no cover - a determinism bug
-        raise RuntimeError("two-core bench: the pool's jobs took other agent steps than the same jobs in-process")
-    out["room.two_core_speedup"] = serial / parallel
-    out["room.two_core_serial_seconds"] = serial
-    out["room.two_core_parallel_seconds"] = parallel
-    out["room.two_core_serial_cpu_seconds"] = serial_cpu
-    out["room.two_core_parallel_cpu_seconds"] = float(sum(p[1] for p in par))
-    out["room.two_core_agent_steps"] = float(sum(serial_steps))
-    # what two idle cores would give: the serial CPU over the busier worker's CPU
-    out["room.two_core_speedup_idle_estimate"] = serial_cpu / max(max(p[1] for p in par), 1e-9)
-    out["room.two_core_load_average_1min"] = os.getloadavg()[0]
+    out.update(two_core_speedup(quick))
     out["room.table_seconds_estimate"] = TABLE_AGENT_STEPS / out["room.agent_steps_per_s"]
     out["room.table_cpu_seconds_estimate"] = TABLE_AGENT_STEPS / out["room.agent_steps_per_cpu_s"]
     if not quick:
