@@ -7,7 +7,7 @@ epsilon_every, alpha, gamma, max_steps, seed_key)``
     One training condition (a ``@dataclass``; every field has the SPEC default).
 ``train(conditions, n_runs, seed=0, *, camera="raycast", width=800, height=600,
 fov_deg=90.0, return_q=False, snapshot_episodes=(), record_runs=(), record_episodes=(),
-counts_cache=True, camera_factory=None, run_ids=None, thresholds=None, ties="lowest") -> RoomTrainResult``
+counts_cache=True) -> RoomTrainResult``
     Trains ``n_runs`` seeded runs of every condition and returns
     ``result.frame`` (tidy per-episode DataFrame: run, episode, steps, sum_abs_dq, return,
     n_states, success + condition columns ``condition, task, actions, start, reward,
@@ -16,6 +16,9 @@ counts_cache=True, camera_factory=None, run_ids=None, thresholds=None, ties="low
     e completed episodes), ``result.trajectories`` (DataFrame of recorded steps: condition,
     run, episode, step, x, y, heading, action, reward, state, goals_visited; step 0 is the
     start pose with action -1).
+    Further keywords: ``camera_factory``, ``run_ids`` (a chunk of the runs), ``thresholds``
+    (encoder thresholds at 800 x 600, scaled with W x H) and ``ties`` ("lowest" / "random"
+    greedy tie-breaking); see :func:`train`.
 ``bench(quick) -> dict``: ``room.*`` throughput numbers for ``python -m visrl.bench``.
 ``shared_counts_cache(...)`` / ``clear_counts_caches()``: the process-wide camera memo.
 
