@@ -16,6 +16,9 @@ counts_cache=True) -> RoomTrainResult``
     e completed episodes), ``result.trajectories`` (DataFrame of recorded steps: condition,
     run, episode, step, x, y, heading, action, reward, state, goals_visited; step 0 is the
     start pose with action -1).
+    Further keywords: ``camera_factory``, ``run_ids`` (a chunk of the runs), ``thresholds``
+    (encoder thresholds at 800 x 600, scaled with W x H) and ``ties`` ("lowest" / "random"
+    greedy tie-breaking); see :func:`train`.
 ``bench(quick) -> dict``: ``room.*`` throughput numbers for ``python -m visrl.bench``.
 ``shared_counts_cache(...)`` / ``clear_counts_caches()``: the process-wide camera memo.
 
@@ -34,6 +37,7 @@ arithmetic, sets the speed: :class:`visrl.room.model.RoomModel` keeps that numbe
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -42,12 +46,14 @@ import numpy as np
 import pandas as pd
 
 from visrl.core.validation import check_bool, check_choice, check_int, check_probability, check_range
+from visrl.learning.learner import TIE_RULES
 from visrl.learning.schedule import TASK_EPISODES, epsilon_schedule
 from visrl.room import tasks as room
 from visrl.room.loop import TRAJECTORY_COLUMNS, run_episodes, run_streams
-from visrl.room.model import RoomModel, make_room_camera
+from visrl.room.model import RoomModel, check_thresholds, make_room_camera
 from visrl.room.rules import ACTION_SETS, N_ACTIONS, REWARDS, START_MODES
 from visrl.vision.cameras.factory import KINDS
+from visrl.vision.encoder import Thresholds
 
 
 @dataclass(frozen=True)
@@ -256,6 +262,8 @@ def train(
     counts_cache: bool = True,
     camera_factory=None,
     run_ids: Sequence[int] | None = None,
+    thresholds: Thresholds | None = None,
+    ties: str = "lowest",
 ) -> RoomTrainResult:
     """Train ``n_runs`` independent seeded runs of every condition (see module docstring).
 
@@ -270,6 +278,12 @@ def train(
     ``run_ids``: train only these runs of the ``n_runs`` (default all), each with its own stream
     ``run_seed_sequences(seed, n_runs, key)[i]``, so a sweep can be cut into chunks; the
     frame's ``run`` column holds the ids, ``q`` and snapshots have one row per listed run.
+    ``thresholds``: the encoder's :class:`visrl.vision.encoder.Thresholds` at 800 x 600,
+    scaled with ``width`` x ``height`` like ``Thresholds.scaled`` (None: the simulation's;
+    the camera counts, and so the counts memo, do not depend on them). ``ties``: greedy
+    tie-breaking, "lowest" index (the thesis' code, default) or "random" (the k-th of the
+    tied maxima, drawn with the decision's own greedy uniform, so the other random numbers
+    do not move; :func:`visrl.learning.learner.select_one`).
     """
     if isinstance(conditions, RoomCondition):
         conditions = [conditions]
@@ -284,6 +298,8 @@ def train(
     check_choice("camera", camera, KINDS)
     check_bool("return_q", return_q)
     check_bool("counts_cache", counts_cache)
+    check_thresholds(thresholds)
+    check_choice("ties", ties, TIE_RULES)
     if camera_factory is not None and not callable(camera_factory):
         raise ValueError(f"camera_factory must be None or a callable (task, width, height, fov_deg) -> camera; got {camera_factory!r}")
     resolved = [c.resolved() for c in conditions]
@@ -308,7 +324,7 @@ def train(
         f, tr, steps, calls = _train_group(
             [resolved[i] for i in idx], idx, [keys[i] for i in idx], ids.size, seed, camera, width, height, fov_deg,
             return_q, snapshot_episodes, [j for j, r in enumerate(ids) if r in record_runs], record_episodes, counts_cache, result,
-            camera_factory, (n_runs, ids),
+            camera_factory, (n_runs, ids), thresholds, ties,
         )
         frames += f
         trajs += tr
@@ -325,7 +341,8 @@ def train(
     return result
 
 
-def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height, fov_deg, return_q, snapshot_episodes, record_runs, record_episodes, use_cache, result, camera_factory=None, run_subset=None):
+def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height, fov_deg, return_q, snapshot_episodes, record_runs, record_episodes, use_cache, result, camera_factory=None, run_subset=None,
+                 thresholds=None, ties="lowest"):
     task = room.get_task(conds[0].task)
     if camera_factory is not None:
         use_cache = False
@@ -339,11 +356,11 @@ def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height
     else:
         cam = make_room_camera(task, camera_kind, width, height, fov_deg)
     misses0 = cam.misses if use_cache else 0
-    model = RoomModel(task, cam, extended=False, reward="vision")
+    model = RoomModel(task, cam, extended=False, reward="vision", thresholds=thresholds)
     # run_subset = (runs in the study, the run ids trained here): each keeps its own streams
     streams = None if run_subset is None else run_streams(seed, run_subset[0], keys, run_ids=run_subset[1])
     out = run_episodes(model, conds, keys, n_runs, seed, streams=streams, condition_ids=cond_ids,
-                       snapshot_episodes=snapshot_episodes, record_runs=record_runs, record_episodes=record_episodes)
+                       snapshot_episodes=snapshot_episodes, record_runs=record_runs, record_episodes=record_episodes, ties=ties)
     frames = []
     snap_set = sorted(set(int(e) for e in snapshot_episodes))
     for ci, c in enumerate(conds):
@@ -374,10 +391,21 @@ def _bench_grid() -> list[RoomCondition]:
     return [RoomCondition(task=t, start=s, actions=a) for t in ("one_goal", "two_goal") for s in ("fixed", "random") for a in ("primitive", "extended")]
 
 
-def _train_steps(args) -> int:
-    """Agent steps of one ``train`` call (a process-pool job of :func:`bench`)."""
+def _train_job(args) -> tuple[int, float]:
+    """(agent steps, CPU seconds) of one ``train`` call: a job of the two-core bench."""
     cond, n_runs, seed = args
-    return train(cond, n_runs, seed).agent_steps
+    cpu0 = time.process_time()
+    steps = train(cond, n_runs, seed).agent_steps
+    return steps, time.process_time() - cpu0
+
+
+def _warm_worker() -> None:
+    """Pool-worker initializer: load the compiled loop (numba's disk cache) before any timed job."""
+    train(_bench_condition(1), 1, 0)
+
+
+#: runs of Table 1's grid per two-core bench job (full: ~4.9M agent steps, ~5 CPU s; quick ~1M)
+TWO_CORE_RUNS = {True: 5, False: 30}
 
 
 def _reference_steps_per_s(cond: RoomCondition, n_runs: int) -> float:
@@ -418,6 +446,46 @@ def _reference_steps_per_s(cond: RoomCondition, n_runs: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def two_core_speedup(quick: bool) -> dict[str, float]:
+    """The ``room.two_core_*`` keys of :func:`bench` (see there): two jobs of Table 1's grid
+    one after the other in this process, then in a 2-process pool.
+
+    On a machine busy with other sessions the wall ratio stays near 1 whatever the code does:
+    Linux's autogroup scheduler (``/proc/sys/kernel/sched_autogroup_enabled``) shares the CPU
+    fairly between sessions, not processes, so the pool's two workers (in this session) get
+    together about the share one process gets. The CPU seconds show it (pool CPU / wall about
+    that of the serial run); ``room.two_core_speedup_idle_estimate`` is the ratio two idle
+    cores give."""
+    from concurrent.futures import ProcessPoolExecutor  # the bench only
+
+    out: dict[str, float] = {}
+    # two jobs of several CPU seconds each, one after the other here and then in a 2-process
+    # pool (each worker loads the kernel in its initializer, before the clock starts)
+    jobs = [(_bench_grid(), TWO_CORE_RUNS[bool(quick)], seed) for seed in (0, 1)]
+    with ProcessPoolExecutor(max_workers=2, initializer=_warm_worker) as pool:
+        warm = [pool.submit(time.sleep, 0.2) for _ in range(4)]  # both workers started and initialised
+        for f in warm:
+            f.result()
+        t1, cpu1 = time.perf_counter(), time.process_time()
+        serial_steps = [_train_job(job)[0] for job in jobs]
+        serial, serial_cpu = time.perf_counter() - t1, time.process_time() - cpu1
+        t1 = time.perf_counter()
+        par = list(pool.map(_train_job, jobs))
+        parallel = time.perf_counter() - t1
+    if [p[0] for p in par] != serial_steps:  # pragma: no cover - a determinism bug
+        raise RuntimeError("two-core bench: the pool's jobs took other agent steps than the same jobs in-process")
+    out["room.two_core_speedup"] = serial / parallel
+    out["room.two_core_serial_seconds"] = serial
+    out["room.two_core_parallel_seconds"] = parallel
+    out["room.two_core_serial_cpu_seconds"] = serial_cpu
+    out["room.two_core_parallel_cpu_seconds"] = float(sum(p[1] for p in par))
+    out["room.two_core_agent_steps"] = float(sum(serial_steps))
+    # what two idle cores would give: the serial CPU over the busier worker's CPU
+    out["room.two_core_speedup_idle_estimate"] = serial_cpu / max(max(p[1] for p in par), 1e-9)
+    out["room.two_core_load_average_1min"] = os.getloadavg()[0]
+    return out
+
+
 def bench(quick: bool) -> dict[str, float]:
     """Room training throughput for ``python -m visrl.bench`` (keys ``room.*``).
 
@@ -428,8 +496,16 @@ def bench(quick: bool) -> dict[str, float]:
     first (tiny) training of the process, which compiles the loop or loads it from numba's
     disk cache, kept out of every rate; ``room.reference_steps_per_s``: the same condition
     stepped through :class:`visrl.room.env.RoomEnv` with a dict Q-table (a few runs and
-    episodes), and ``room.ratio`` = compiled / reference; ``room.two_core_speedup``: two 50-run jobs
-    (seeds 0 and 1) in a 2-process pool against one after the other in this process;
+    episodes), and ``room.ratio`` = compiled / reference; ``room.two_core_speedup``: two jobs
+    (Table 1's grid, 8 conditions x :data:`TWO_CORE_RUNS` runs, seeds 0 and 1; about 5 CPU s each
+    in full mode, so pool start and the per-process kernel load, ~0.5 s, stay small) in a 2-process
+    pool whose workers loaded the kernel in their initializer, against one after the other in
+    this process, with the CPU seconds of both (``room.two_core_serial_cpu_seconds``,
+    ``room.two_core_parallel_cpu_seconds`` summed over the workers), their walls, and
+    ``room.two_core_load_average_1min`` (on a shared machine the wall ratio is only as good
+    as the cores are free: CPU / wall near 2 in the pool means both ran), and
+    ``room.two_core_speedup_idle_estimate`` = serial CPU / the busier worker's CPU, the
+    speedup two idle cores would give;
     ``room.table_seconds_estimate`` / ``room.table_cpu_seconds_estimate``: the 02 table's
     ~13M agent steps at those rates. Full mode also trains the whole table (8 conditions x
     50 runs, both tasks) and reports ``room.table_seconds_measured``,
@@ -438,7 +514,6 @@ def bench(quick: bool) -> dict[str, float]:
     of the bench process, which trains the table last).
     """
     import resource  # the bench only: POSIX peak-memory counter
-    from concurrent.futures import ProcessPoolExecutor  # the bench only
 
     t0 = time.perf_counter()
     train(_bench_condition(1), 1, 0)  # compile or load the loop kernel
@@ -457,19 +532,7 @@ def bench(quick: bool) -> dict[str, float]:
     })
     out["room.reference_steps_per_s"] = _reference_steps_per_s(_bench_condition(2 if quick else 5), 1 if quick else 2)
     out["room.ratio"] = out["room.agent_steps_per_s"] / out["room.reference_steps_per_s"]
-    # two jobs (the bench's 50 runs under two seeds), one after the other and then in a
-    # 2-process pool whose workers already loaded the kernel
-    jobs = [(cond, 50, 0), (cond, 50, 1)]
-    with ProcessPoolExecutor(max_workers=2) as pool:
-        list(pool.map(_train_steps, [(_bench_condition(1), 1, 0)] * 2))
-        t1 = time.perf_counter()
-        for job in jobs:
-            _train_steps(job)
-        serial = time.perf_counter() - t1
-        t1 = time.perf_counter()
-        list(pool.map(_train_steps, jobs))
-        parallel = time.perf_counter() - t1
-    out["room.two_core_speedup"] = serial / parallel
+    out.update(two_core_speedup(quick))
     out["room.table_seconds_estimate"] = TABLE_AGENT_STEPS / out["room.agent_steps_per_s"]
     out["room.table_cpu_seconds_estimate"] = TABLE_AGENT_STEPS / out["room.agent_steps_per_cpu_s"]
     if not quick:
