@@ -7,12 +7,11 @@ import math
 
 import numpy as np
 import pytest
+from fixtures.flightlogs import DEFAULT_TYPES, write_dataflash
+from test_flightlog import _df_binary  # noqa: E402  (tests/ is on sys.path under pytest)
 
 from visrl.flight import calibration as cal
 from visrl.flight import flightlog as fl
-
-from fixtures.flightlogs import DEFAULT_TYPES, write_dataflash
-from test_flightlog import _df_binary  # noqa: E402  (tests/ is on sys.path under pytest)
 
 REAL = fl.real_log_paths()
 

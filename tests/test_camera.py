@@ -3,10 +3,10 @@ import math
 import numpy as np
 import pytest
 
+from visrl.room.tasks import START_LATTICE, get_task, heading_vector, in_flight_area, inside_room
 from visrl.vision.cameras import PybulletCamera, RaycastCamera, make_camera, vertical_fov_deg
 from visrl.vision.cameras.agreement import agreement_check, agreement_summary, count_tolerance
-from visrl.room.tasks import START_LATTICE, get_task, heading_vector, in_flight_area, inside_room
-from visrl.vision.encoder import pixel_masks, mask_third_counts
+from visrl.vision.encoder import mask_third_counts, pixel_masks
 
 W, H = 160, 120  # reduced test resolution (pybullet: ~6.5 ms per frame)
 

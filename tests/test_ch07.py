@@ -16,6 +16,7 @@ def test_verdict_rules():
     assert ch.level_verdict(10, 30, 12, 8, 16) == ch.EXPLAINED
     assert ch.level_verdict(10, 30, 18, 17, 19) == ch.PARTLY  # distance 8 < half of 20
     assert ch.level_verdict(10, 30, 25, 24, 26) == ch.UNEXPLAINED
+    assert ch.level_verdict(10, 30, 25, -5, 55) == ch.NOT_SHOWN  # a wide interval alone explains nothing
     assert ch.sign_verdict(+1, 2.0, 0.5, 3.5) == ch.EXPLAINED
     assert ch.sign_verdict(+1, 2.0, -0.5, 3.5) == ch.PARTLY
     assert ch.sign_verdict(+1, -2.0, -3.0, -1.0) == ch.UNEXPLAINED

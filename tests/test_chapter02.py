@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import nbformat
 import numpy as np
 import pandas as pd
 import pytest
@@ -81,11 +80,6 @@ def test_small_spread_and_rare_event():
     assert ch.RareEvent(1, 100).evaluate(0.05).runs_needed > 100
 
 
-def test_power_paired():
-    assert ch.power_paired(1.0, 1.0, 1) == 0.0
-    assert ch.power_paired(1.0, 0.1, 10) > 0.99
-    assert 0.0 < ch.power_paired(0.5, 1.0, 10) < ch.power_paired(0.5, 1.0, 40) < 1.0
-
 
 def test_vs_rule_without_random_starts_is_not_tested_part():
     m = ch.run_measures(synthetic_frame(), {"one_goal": 12, "two_goal": 20})
@@ -99,10 +93,3 @@ def test_abs_dev_and_needed_summary():
     per_run = pd.DataFrame({"n_episodes": [30, 30, 100, 100], "run": [0, 1, 0, 1], "steps": [25.0, 14.0, 14.0, 15.0]})
     s = ch.needed_summary(per_run, 20)
     assert s.loc[30, "runs > 20"] == 1 and s.loc[100, "runs > 20"] == 0
-
-
-def test_conclusion_cells_match_the_module():
-    nb = nbformat.read(ROOT / "notebooks" / "02_one_and_two_goal.ipynb", as_version=4)
-    cells = [c.source for c in nb.cells if c.cell_type == "markdown" and c.source.startswith("**Conclusion.**")]
-    assert cells == [f"**Conclusion.** {t}" for t in ch.CONCLUSIONS.values()]
-    assert any(c.source.startswith("## Declared before the numbers") for c in nb.cells)

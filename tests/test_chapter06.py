@@ -8,6 +8,7 @@ import pandas as pd
 from visrl.chapters import ch06_sim_to_real as ch
 from visrl.core.notebook import PROJECT_ROOT as ROOT
 from visrl.core.notebook import Findings, notebook_conclusions
+from visrl.core.stats import power_two_sample
 
 
 def _frame(n_runs=4, n_ep=100, first=30.0, final=14.0, spread=0.0, seed=0):
@@ -52,8 +53,8 @@ def test_variance_helpers():
 
 
 def test_power_paired_grows_with_runs():
-    assert ch.power_paired(1.0, 1.0, 20) > ch.power_paired(1.0, 1.0, 5) > 0.05
-    assert ch.power_paired(1.0, 0.0, 2) == 1.0
+    assert power_two_sample(1.0, 1.0, 20, paired=True) > power_two_sample(1.0, 1.0, 5, paired=True) > 0.05
+    assert power_two_sample(1.0, 0.0, 2, paired=True) == 1.0
 
 
 def test_transfer_offsets_pair_by_run():

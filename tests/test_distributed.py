@@ -12,7 +12,8 @@ distributed = pytest.importorskip("distributed")
 
 from visrl.analysis.experiments import run_conditions as room_run_conditions  # noqa: E402
 from visrl.core.distributed import SCHEDULER_ENV, get_client, map_chunks, run_chunks_of  # noqa: E402
-from visrl.gridworld.engine import Condition, run_conditions as grid_run_conditions  # noqa: E402
+from visrl.gridworld.engine import Condition  # noqa: E402
+from visrl.gridworld.engine import run_conditions as grid_run_conditions
 from visrl.gridworld.world import GridWorldParams  # noqa: E402
 from visrl.room.engine import RoomCondition  # noqa: E402
 

@@ -12,13 +12,12 @@ from gymnasium.utils.env_checker import check_env
 
 from visrl.flight import drones as ed
 from visrl.flight import emulator as em
+from visrl.flight import flightlog as fl
 from visrl.flight import params as fp
 from visrl.flight.env import EmulatedRoomEnv
 from visrl.room import rules
-from visrl.flight import flightlog as fl
 from visrl.room import tasks as room
 from visrl.room.engine import RoomCondition, train
-
 
 
 def _start(d, runs, x, y, h):

@@ -7,11 +7,10 @@ import struct
 import numpy as np
 import pandas as pd
 import pytest
-
-from visrl.flight import flightlog as fl
+from fixtures.flightlogs import simulate, write_dataflash
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fixtures.flightlogs import simulate, write_dataflash
+from visrl.flight import flightlog as fl
 
 REAL = {p.name: p for p in fl.real_log_paths()}
 TLOG = "dronekit_flight_replay_flight.tlog"

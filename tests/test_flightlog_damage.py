@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-
 from fixtures.flightlogs import write_dataflash
+
 from visrl.flight import calibration as cal
 from visrl.flight import flightlog as fl
 

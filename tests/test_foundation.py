@@ -154,3 +154,14 @@ def test_batch_rejects_unknown_selection_and_parameters():
                           capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 2 and "no selected notebook declares it" in proc.stderr
     assert batch.parse_value("0.5") == 0.5 and batch.parse_value("True") is True and batch.parse_value("rgb") == "rgb"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_notebook_reads_as_a_chapter_with_conclusions(path):
+    from visrl.core.notebook import notebook_conclusions
+
+    conclusions = notebook_conclusions(path)
+    assert len(conclusions) >= 2, "every study ends with a '**Conclusion.**' paragraph"
+    for study, text in conclusions.items():
+        sentences = [s for s in text.replace("e.g.", "eg").split(". ") if s.strip()]
+        assert 1 <= len(sentences) <= 6, (study, text)

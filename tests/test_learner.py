@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from visrl.learning.learner import BatchedQLearner, EpisodeLog
 from visrl.core.seeding import UniformStreams, make_rng, run_seed_sequences, split_run_seed
+from visrl.learning.learner import BatchedQLearner, EpisodeLog
 
 
 def agent_seeds(n, seed=0):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from visrl.room.tasks import Task, get_task
 from visrl.vision.noise import CameraNoise, preset
 from visrl.vision.noisy_camera import (
     NoisyCamera,
@@ -17,7 +18,6 @@ from visrl.vision.noisy_camera import (
     prf,
     summarize_detection,
 )
-from visrl.room.tasks import Task, get_task
 
 W, H = 48, 36  # tiny renders keep the tests fast
 

@@ -2,13 +2,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
 from visrl.learning.learner import BatchedQLearner
 from visrl.learning.schedule import epsilon_schedule
 from visrl.room.engine import CountsCache, RoomCondition, train
 from visrl.room.env import RoomEnv
 from visrl.room.rules import OPTION
 from visrl.vision.encoder import N_STATES
-from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
 
 W, H = 160, 120  # small camera: fast tests, thresholds scale with the resolution
 

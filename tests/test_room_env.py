@@ -179,8 +179,8 @@ def test_same_seed_same_episode():
 
 
 def test_random_starts_follow_the_room_draw_order():
-    from visrl.room import tasks as room
     from visrl.core.seeding import make_rng
+    from visrl.room import tasks as room
 
     env = make(task="two_goal", start="random")
     env.np_random = make_rng(np.random.SeedSequence(9))
@@ -306,9 +306,9 @@ def test_bad_input():
 
 def test_model_state_equals_vision_encode_state():
     from visrl.room import tasks as room
+    from visrl.room.model import RoomModel
     from visrl.vision import encoder as vision
     from visrl.vision.cameras.factory import make_camera
-    from visrl.room.model import RoomModel
 
     task = room.get_task("corridor")
     cam = make_camera("raycast", task, W, H)

@@ -3,11 +3,21 @@ import re
 import numpy as np
 import pytest
 
-from visrl.vision import encoder as vision
 from visrl.room.tasks import get_task
+from visrl.vision import encoder as vision
 from visrl.vision.encoder import (
-    N_STATES, Thresholds, colour_fraction, column_values, encode_state, pixel_masks, state_from_index, state_index,
-    state_string, third_counts, third_edges, visited_now,
+    N_STATES,
+    Thresholds,
+    colour_fraction,
+    column_values,
+    encode_state,
+    pixel_masks,
+    state_from_index,
+    state_index,
+    state_string,
+    third_counts,
+    third_edges,
+    visited_now,
 )
 
 

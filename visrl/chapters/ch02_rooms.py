@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from statistics import NormalDist
 from typing import Any, ClassVar
 
 import numpy as np
@@ -244,14 +243,6 @@ class RareEvent:
         return Outcome("Clopper-Pearson", text, lambda p: verdict, margin=self.max_share, runs_needed=needed)
 
 
-def power_paired(effect: float, sd: float, n: int, alpha: float = 0.05) -> float:
-    """Normal-approximation power of a two-sided one-sample (paired) test of ``effect`` with
-    per-run SD ``sd`` at ``n`` runs (stand-in until visrl.core.stats.power_two_sample lands)."""
-    if n < 2 or not np.isfinite(sd) or sd <= 0:
-        return 0.0 if n < 2 else 1.0
-    z = NormalDist()
-    return float(z.cdf(abs(effect) * math.sqrt(n) / sd - z.inv_cdf(1 - alpha / 2)))
-
 
 # ============================================================================ measures
 
@@ -402,49 +393,3 @@ def greedy_episode(main, task: str = "one_goal", start: str = "fixed", actions: 
     """The recorded last (fully greedy) episode of ``run`` in the condition (task, start, actions)."""
     ci = next(i for i, c in enumerate(main.conditions) if (c.task, c.start, c.actions) == (task, start, actions))
     return select_episode(main.trajectories, condition=ci, run=run, episode=main.conditions[ci].n_episodes - 1)
-
-
-# ============================================================================ conclusions
-#
-# Written from the previous full-mode results (qualitative: every number a reader sees is computed
-# by the notebook). The notebook's "**Conclusion.**" cells hold these paragraphs (tests/test_chapter02.py
-# checks that they agree) and Findings.conclude stores them for docs/results.md.
-
-CONCLUSIONS = {
-    "Table 1": (
-        "In full mode the one-goal half of Table 1 comes out close to the thesis: the sums of training steps and "
-        "the fixed-start steps to goal lie near the published cells and the four conditions rank as in the thesis, "
-        "while random starts with the extended set stay slower to the goal than published. The two-goal half does "
-        "not: this reconstruction needs fewer training steps, reaches the goal in fewer steps from the fixed start "
-        "and in more from random starts with the extended set. The most likely reason is the simulation's exact "
-        "moves, where the thesis' FlightGear simulation flew every move with the autopilot's errors "
-        "(see notebook 07, deviations)."
-    ),
-    "rule-based controller and final performance": (
-        "From random starts the agent stays clearly worse than the rule-based controller, as the thesis says; from "
-        "the fixed start it matches the controller with one goal and, with two goals, does better, where the thesis "
-        "found it worse. The extended action set does not give a better final performance here (equal from the fixed "
-        "start, worse from random starts with two goals), and the one-goal fixed-start runs all end on the same "
-        "greedy path: the thesis' 'boxes as lines'. The interquartile means and the performance profiles, which a "
-        "few slow runs cannot move, tell the same story as the means; the gaps are those of Table 1's two-goal "
-        "column (notebook 07)."
-    ),
-    "time to goal": (
-        "The autopilot is not about twice as fast as the trained agent here: with the reconstruction's motion rates "
-        "and no settle time per step, the agent's greedy path takes about as long as the autopilot's flight. The "
-        "thesis' real system paused for every action, which this time model leaves out (a reconstruction, "
-        "docs/method.md §3.6); notebook 07 reads off which settle time gives the thesis' factor."
-    ),
-    "episodes needed": (
-        "In this reconstruction's condition (one goal, random starts, with the option) short training is not "
-        "clearly worse: in full mode the runs trained for 30 episodes end close to those trained for 300, so the "
-        "degradation with 30 episodes and the shrinking spread are not seen as the thesis describes them. The thesis "
-        "does not say which condition it used; its 20-step outlier threshold fits the fixed start, where the option "
-        "makes the task trivial (docs/method.md §8.3)."
-    ),
-    "camera cross-check": (
-        "The ray caster trains exactly like the pybullet render: the cross-check's runs are step-for-step identical "
-        "with the two cameras, and the agreement check finds no pose where they give different states. The results "
-        "of this notebook therefore do not depend on using the faster camera."
-    ),
-}

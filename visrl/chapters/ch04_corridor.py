@@ -10,9 +10,8 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis import blocks
-from visrl.chapters.ch02_rooms import power_paired
 from visrl.core.params import Int, NotebookParams, derived, mode
-from visrl.core.stats import mean_ci
+from visrl.core.stats import mean_ci, power_two_sample
 from visrl.plots.animation import select_episode
 
 
@@ -55,7 +54,7 @@ def learns_power(n_episodes: int, n_runs: int) -> float | None:
     if n_episodes not in PILOTS:
         return None
     effect, sd = PILOTS[n_episodes]
-    return power_paired(effect, sd, n_runs, POWER_ALPHA)
+    return power_two_sample(effect, sd, n_runs, POWER_ALPHA, paired=True)
 
 
 def declared_text() -> str:
@@ -124,23 +123,3 @@ def comparison_table(final: pd.DataFrame, rb_fixed: pd.DataFrame, rb_random: pd.
                      "mean [95% CI]": f"{rb_random['steps'][ok].mean():.1f} (excl. loops)",
                      "success": round(float(rb_random["success"].mean()), 3), "looped/stuck": str(int((~ok).sum()))})
     return pd.DataFrame(rows)
-
-
-# ============================================================================ conclusions
-# Written from the previous full-mode results (qualitative); the notebook's "**Conclusion.**" cells hold
-# these paragraphs (tests/test_chapter04.py checks it) and Findings.conclude stores them for docs/results.md.
-
-CONCLUSIONS = {
-    "learning": (
-        "With training the agent learns the corridor, as the thesis says: in full mode the median run's steps fall "
-        "several-fold from the first block to the greedy last block, and the paths turn from wandering in the stem "
-        "to a straight flight up the stem and into the crossbar. The thesis publishes no numbers for the corridor, so "
-        "only this qualitative description can be compared; the marker places are this project's reconstruction."
-    ),
-    "final performance": (
-        "Almost every run ends training with a greedy policy that reaches the goal in every episode; in full mode one "
-        "run of fifty stays stuck at the step limit, which is why the final figure is a strip plot on a log axis and "
-        "the interquartile mean is shown beside the mean. The trained agent needs fewer steps than the rule-based "
-        "controller flown with the two-goal rules, a baseline the thesis does not define (docs/method.md §7.1)."
-    ),
-}

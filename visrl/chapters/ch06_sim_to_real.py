@@ -16,7 +16,7 @@ from visrl.analysis import blocks
 from visrl.analysis.blocks import final_block_size, summarize_runs
 from visrl.core.notebook import PROJECT_ROOT, Outcome
 from visrl.core.params import Int, NotebookParams, derived, mode
-from visrl.core.stats import mean_ci, power_two_sample
+from visrl.core.stats import mean_ci
 from visrl.flight import calibration, emulator, flightlog, flights
 from visrl.flight import params as flight_params
 from visrl.flight.flightlog import real_log_dir
@@ -333,12 +333,6 @@ def paired(per_run: pd.DataFrame, a: str, b: str, col: str) -> tuple[np.ndarray,
     w = per_run[per_run.variant.isin([a, b])].pivot(index="run", columns="variant", values=col).dropna()
     return w[a].to_numpy(float), w[b].to_numpy(float)
 
-
-def power_paired(effect: float, sd: float, n: int, alpha: float = 0.05) -> float:
-    """Power of a two-sided paired test of a true mean difference ``effect`` (per-run SD ``sd``) with n runs.
-
-    (:func:`visrl.core.stats.power_two_sample`, paired)."""
-    return power_two_sample(effect, sd, n, alpha=alpha, paired=True)
 
 
 @dataclass

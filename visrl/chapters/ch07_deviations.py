@@ -8,9 +8,12 @@ the room's reconstruction choices are the engines' own knobs (``fov_deg``, ``thr
 ``ties`` of :func:`visrl.room.engine.train` and :func:`visrl.flight.emulator.fly`).
 
 Verdict rule, declared before running (docs/method.md §13): a hypothesis **explains** a gap
-when the thesis' value lies inside its 95 % interval over runs; it **partly explains** it when
-the distance from the thesis' value shrinks by more than half against the default; otherwise
-the gap stays **unexplained** by it. For a gap stated as a direction (e.g. "high alpha hurts"),
+when it moves the mean more than half of the way from the default to the thesis' value and the
+thesis' value lies inside its 95 % interval over runs; it **partly explains** it when the mean
+moves more than half of the way but the interval excludes the thesis' value; when the interval
+holds the thesis' value without the mean moving that far, the runs are too few to tell (**not
+shown**); otherwise the gap stays **unexplained** by it. (A wide interval alone never explains
+a gap.) For a gap stated as a direction (e.g. "high alpha hurts"),
 explained = the effect has the thesis' sign with an interval excluding 0; partly = the thesis'
 sign but an interval including 0.
 """
@@ -18,12 +21,14 @@ sign but an interval including 0.
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 import pandas as pd
 
+from visrl.core.notebook import Verdict
 from visrl.core.params import Int, NotebookParams, Real, Seq, mode, plain
 from visrl.core.stats import mean_ci
 from visrl.flight.emulator import fly
@@ -92,16 +97,18 @@ class Chapter07(NotebookParams):
 # ----------------------------------------------------------------------------- verdicts
 
 EXPLAINED, PARTLY, UNEXPLAINED, DEFAULT = "explained", "partly explained", "unexplained", "default"
+NOT_SHOWN = "not shown"
 
 
 def level_verdict(thesis: float, default_mean: float, mean: float, lo: float, hi: float) -> str:
-    """The declared rule for a gap in a level: thesis value inside the interval -> explained;
-    distance to the thesis shrunk by more than half -> partly; else unexplained."""
-    if np.isfinite(lo) and lo <= thesis <= hi:
-        return EXPLAINED
-    if abs(mean - thesis) < 0.5 * abs(default_mean - thesis):
-        return PARTLY
-    return UNEXPLAINED
+    """The declared rule for a gap in a level (module docstring): the mean moved more than half of the
+    way to the thesis and the interval holds it -> explained; moved but excludes it -> partly; holds
+    it without moving -> not shown (too few runs); else unexplained."""
+    moved = abs(mean - thesis) < 0.5 * abs(default_mean - thesis)
+    inside = bool(np.isfinite(lo) and lo <= thesis <= hi)
+    if moved:
+        return EXPLAINED if inside else PARTLY
+    return NOT_SHOWN if inside else UNEXPLAINED
 
 
 def sign_verdict(thesis_sign: int, mean: float, lo: float, hi: float) -> str:
@@ -152,10 +159,21 @@ def with_verdicts(summary: pd.DataFrame, thesis: float | None = None, sign: int 
     return out
 
 
+def judge_gap(findings, claim: str, verdict: str, evidence: str):
+    """Record a gap's verdict as one of the notebook's claims: explained -> "reproduced" (the claim
+    holds), not shown -> "not shown", partly explained or unexplained -> "not reproduced"."""
+    mapped = {EXPLAINED: "reproduced", NOT_SHOWN: "not shown"}.get(verdict, "not reproduced")
+    claim_id = re.sub(r"[^a-z0-9]+", "_", claim.lower()).strip("_")[:60]
+    return findings.judge(claim_id, claim, Verdict(mapped, f"{verdict}: {evidence}", test="declared gap rule"))
+
+
 def gap_verdict(verdicts) -> str:
     """The gap's overall verdict: the best any single hypothesis reached."""
     v = set(verdicts)
-    return EXPLAINED if EXPLAINED in v else PARTLY if PARTLY in v else UNEXPLAINED
+    for verdict in (EXPLAINED, PARTLY, NOT_SHOWN):
+        if verdict in v:
+            return verdict
+    return UNEXPLAINED
 
 
 # ----------------------------------------------------------------------------- gap 1: gridworld

@@ -80,8 +80,9 @@ def notebook_conclusions(path: str | os.PathLike) -> dict[str, str]:
             continue
         text = "".join(cell.get("source", "")).strip()
         if text.startswith(CONCLUSION_MARK):
-            out[study] = " ".join(text[len(CONCLUSION_MARK):].split())
-            continue
+            paragraph, _, text = text[len(CONCLUSION_MARK):].partition("\n#")  # a heading may follow in the cell
+            out[study] = " ".join(paragraph.split())
+            text = "#" + text if text else ""
         headings = [line.lstrip("#").strip() for line in text.splitlines() if line.startswith("#")]
         if headings:
             study = headings[-1]

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from visrl.core.validation import check_choice
 from visrl.room.tasks import Task
-from visrl.vision.cameras.base import Camera, vertical_fov_deg
+from visrl.vision.cameras.base import Camera
 from visrl.vision.cameras.pybullet_camera import PybulletCamera
 from visrl.vision.cameras.raycast import RaycastCamera
 
