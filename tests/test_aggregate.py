@@ -41,7 +41,9 @@ def _final():
     for cond, shift in [("primitive", 0.0), ("extended", -20.0)]:
         for task in ("one_goal", "two_goal"):
             for run in range(12):
-                rows.append({"condition": cond, "task": task, "run": run, "steps": 100 + shift + 10 * rng.standard_normal()})
+                rows.append(
+                    {"condition": cond, "task": task, "run": run, "steps": 100 + shift + 10 * rng.standard_normal()}
+                )
     return pd.DataFrame(rows)
 
 

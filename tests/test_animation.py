@@ -28,18 +28,24 @@ def _env_episode(actions, task="one_goal", seed=0):
     rows = [(0, 0, 0, 0, info["x"], info["y"], info["heading"], -1, 0.0, info["state_index"], 0)]
     for k, a in enumerate(actions, start=1):
         _, r, _, _, info = env.step(a)
-        rows.append((0, 0, 0, k, info["x"], info["y"], info["heading"], a, r, info["state_index"], info["goals_visited"]))
+        rows.append(
+            (0, 0, 0, k, info["x"], info["y"], info["heading"], a, r, info["state_index"], info["goals_visited"])
+        )
     cols = ["condition", "run", "episode", "step", "x", "y", "heading", "action", "reward", "state", "goals_visited"]
     return pd.DataFrame(rows, columns=cols), env
 
 
 def test_room_frame_shape_and_highlight(camera):
     rgb, _ = camera.render(0.0, -2.0, 8)  # facing the red marker on the South wall
-    frame = an.room_frame("one_goal", 0.0, -2.0, np.pi, rgb, state="0,1,0;1;0;0", trail=[(0, 0), (0, -2.0)], action=0, step=4)
+    frame = an.room_frame(
+        "one_goal", 0.0, -2.0, np.pi, rgb, state="0,1,0;1;0;0", trail=[(0, 0), (0, -2.0)], action=0, step=4
+    )
     assert frame.shape == (H, W + H, 3) and frame.dtype == np.uint8
     cam_panel = frame[:, :W]
     assert np.any(np.all(cam_panel == (255, 0, 0), axis=-1))  # detected red pixels drawn pure red
-    assert not np.any(np.all(an.room_frame("one_goal", 0, 0, 0.0, camera.render(0.0, 0.0, 0)[0])[:, :W] == (255, 0, 0), axis=-1))
+    assert not np.any(
+        np.all(an.room_frame("one_goal", 0, 0, 0.0, camera.render(0.0, 0.0, 0)[0])[:, :W] == (255, 0, 0), axis=-1)
+    )
 
 
 def test_blank_panel_outside_the_room():
@@ -66,7 +72,13 @@ def test_env_render_is_the_animation_frame():
 def test_episode_frames_from_train_and_max_frames(camera):
     from visrl.room.engine import RoomCondition, train
 
-    res = train([RoomCondition(task="one_goal", actions="extended", n_episodes=2)], n_runs=2, seed=0, record_runs=[1], record_episodes=[1])
+    res = train(
+        [RoomCondition(task="one_goal", actions="extended", n_episodes=2)],
+        n_runs=2,
+        seed=0,
+        record_runs=[1],
+        record_episodes=[1],
+    )
     ep = an.select_episode(res.trajectories)  # one condition, one run, last episode
     assert ep["step"].tolist() == list(range(len(ep)))
     frames = an.episode_frames(ep, "one_goal", camera=camera, max_frames=5)

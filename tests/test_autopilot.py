@@ -147,10 +147,15 @@ def test_episode_times_from_trajectories():
 
     from visrl.room.autopilot import episode_times
 
-    traj = pd.DataFrame({
-        "condition": [0] * 6, "run": [0, 0, 0, 1, 1, 1], "episode": [4] * 6, "step": [0, 1, 2, 0, 1, 2],
-        "action": [-1, 0, 3, -1, 1, 2],
-    })
+    traj = pd.DataFrame(
+        {
+            "condition": [0] * 6,
+            "run": [0, 0, 0, 1, 1, 1],
+            "episode": [4] * 6,
+            "step": [0, 1, 2, 0, 1, 2],
+            "action": [-1, 0, 3, -1, 1, 2],
+        }
+    )
     out = episode_times(traj, StepDurations(settle_s=1.0))
     np.testing.assert_array_equal(out.steps, [2, 2])
     np.testing.assert_allclose(out.time_s, [1.0 + 0.75 + 2.0, 0.75 + 0.75 + 2.0])

@@ -75,7 +75,9 @@ def test_quick_and_full_never_clobber_each_other_and_rows_merge(books, tmp_path)
         assert run(books, out, quick=False, tmp=tmp_path) == 0
     full = out / "full"
     full_files = {p.name: p.read_bytes() for p in full.iterdir()}
-    assert {"01_a.ipynb", "01_a.findings.json", "02_b.ipynb", "summary.csv", "manifest.json", "versions.json"} <= set(full_files)
+    assert {"01_a.ipynb", "01_a.findings.json", "02_b.ipynb", "summary.csv", "manifest.json", "versions.json"} <= set(
+        full_files
+    )
     for p in full.iterdir():
         assert oct(p.stat().st_mode & 0o777) == "0o644", p
     assert oct(full.stat().st_mode & 0o777) == "0o755"

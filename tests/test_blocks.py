@@ -12,7 +12,15 @@ def frame(n_runs=3, n_episodes=10, conditions=("a", "b")):
     for k, c in enumerate(conditions):
         for run in range(n_runs):
             for ep in range(n_episodes):
-                rows.append({"condition": c, "run": run, "episode": ep, "steps": 100 * k + 10 * run + ep, "success": ep % 2 == 0})
+                rows.append(
+                    {
+                        "condition": c,
+                        "run": run,
+                        "episode": ep,
+                        "steps": 100 * k + 10 * run + ep,
+                        "success": ep % 2 == 0,
+                    }
+                )
     return pd.DataFrame(rows)
 
 
@@ -53,9 +61,16 @@ def test_final_block_default_is_the_last_fifth():
     assert blocks.final_block_size(300) == 60 and blocks.final_block_size(500) == 100
     assert blocks.final_block_size(4) == 1 and blocks.final_block_size(10, block=3) == 3
     assert blocks.final_block_size(35) == 7  # 35 * 0.2 = 7.000000000000001 in floating point
-    df = pd.concat([frame(n_episodes=10, conditions=("a",)), frame(n_episodes=20, conditions=("b",))], ignore_index=True)
+    df = pd.concat(
+        [frame(n_episodes=10, conditions=("a",)), frame(n_episodes=20, conditions=("b",))], ignore_index=True
+    )
     last = blocks.final_block(df, by=["condition"])
-    assert set(last[last.condition == "a"].episode) == {8, 9} and set(last[last.condition == "b"].episode) == {16, 17, 18, 19}
+    assert set(last[last.condition == "a"].episode) == {8, 9} and set(last[last.condition == "b"].episode) == {
+        16,
+        17,
+        18,
+        19,
+    }
     fm = blocks.final_means(df, "steps", by=["condition"])
     np.testing.assert_allclose(fm[fm.condition == "a"].steps, [8.5, 18.5, 28.5])
     assert list(fm.columns) == ["condition", "run", "steps"]
@@ -80,7 +95,13 @@ def test_wrappers_keep_their_numbers():
     fp = final_performance(df.assign(n_states=1, sum_abs_dq=1.0, **{"return": 0.0}))
     np.testing.assert_allclose(fp[fp.condition == "b"].steps, [108.5, 118.5, 128.5])
     eb = episode_blocks(df, 5, by=["condition"])
-    assert eb.episode_end.tolist()[:2] == [5, 10] and list(eb.columns) == ["condition", "run", "block", "steps", "episode_end"]
+    assert eb.episode_end.tolist()[:2] == [5, 10] and list(eb.columns) == [
+        "condition",
+        "run",
+        "block",
+        "steps",
+        "episode_end",
+    ]
     assert len(last_episodes(df[df.condition == "a"], 3)) == 9
     assert performance(df, 8).perf.tolist() == [8.5, 18.5, 28.5, 108.5, 118.5, 128.5]
     st = steps_to_final(df[df.condition == "a"], block=5, tolerance=0.5)

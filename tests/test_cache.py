@@ -17,7 +17,9 @@ W, H = 160, 120
 
 
 def _grid():
-    return condition_grid(tasks=["one_goal"], starts=["random"], actions=["primitive", "extended"], n_episodes=3, max_steps=150)
+    return condition_grid(
+        tasks=["one_goal"], starts=["random"], actions=["primitive", "extended"], n_episodes=3, max_steps=150
+    )
 
 
 @pytest.fixture
@@ -36,7 +38,13 @@ def no_pickle(monkeypatch):
 def test_roundtrip_of_every_kind_of_value(tmp_path, no_pickle):
     frame = pd.DataFrame({"a": [1, 2], "b": ["x", "y"], "c": [0.5, np.nan], "d": pd.Categorical(["u", "v"])})
     value = {
-        "frame": frame, "none": None, "n": np.int64(3), "x": 1.5, "s": "t", "tup": (1, "a"), "lst": [1, [2, 3]],
+        "frame": frame,
+        "none": None,
+        "n": np.int64(3),
+        "x": 1.5,
+        "s": "t",
+        "tup": (1, "a"),
+        "lst": [1, [2, 3]],
         "q": {0: np.arange(6.0).reshape(2, 3), 5: np.zeros((1, 2), dtype=np.int8)},
         "snap": {1: {10: np.ones(3, dtype=bool)}},
     }
@@ -54,8 +62,30 @@ def test_roundtrip_of_every_kind_of_value(tmp_path, no_pickle):
 
 
 def test_run_conditions_uses_no_pickle(tmp_path, no_pickle):
-    a = run_conditions(_grid(), 2, 1, width=W, height=H, return_q=True, record_runs=[0], record_episodes=[2], cache=True, results_dir=tmp_path)
-    b = run_conditions(_grid(), 2, 1, width=W, height=H, return_q=True, record_runs=[0], record_episodes=[2], cache=True, results_dir=tmp_path)
+    a = run_conditions(
+        _grid(),
+        2,
+        1,
+        width=W,
+        height=H,
+        return_q=True,
+        record_runs=[0],
+        record_episodes=[2],
+        cache=True,
+        results_dir=tmp_path,
+    )
+    b = run_conditions(
+        _grid(),
+        2,
+        1,
+        width=W,
+        height=H,
+        return_q=True,
+        record_runs=[0],
+        record_episodes=[2],
+        cache=True,
+        results_dir=tmp_path,
+    )
     assert b.from_cache and not a.from_cache
     pd.testing.assert_frame_equal(a.frame, b.frame)
     pd.testing.assert_frame_equal(a.trajectories, b.trajectories)

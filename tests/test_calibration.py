@@ -70,10 +70,13 @@ def test_commanded_turn_rate_recovered(tmp_path):
     rng = np.random.default_rng(7)
     att = _rate_limited_turns(rate, [0.0, 90.0, -60.0, 120.0, 45.0], noise=0.5, rng=rng)
     ekf = [(r[0], 0.0, 0.0, r[6], 0.0, 0.0, 0.0, 0.0, 0.0, -3.0, 0.0, 0.0, 0.0) for r in att]
-    path = _df_binary(tmp_path / "turns.bin", [
-        (167, "ATT", "QccccCCCC", "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw", att),
-        (142, "EKF1", "QccCffffffccc", "TimeUS,Roll,Pitch,Yaw,VN,VE,VD,PN,PE,PD,GX,GY,GZ", ekf),
-    ])
+    path = _df_binary(
+        tmp_path / "turns.bin",
+        [
+            (167, "ATT", "QccccCCCC", "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw", att),
+            (142, "EKF1", "QccCffffffccc", "TimeUS,Roll,Pitch,Yaw,VN,VE,VD,PN,PE,PD,GX,GY,GZ", ekf),
+        ],
+    )
     rep = cal.calibrate([path])
     p = rep.params
     assert p.n_commanded_turns == 4
@@ -152,5 +155,5 @@ def test_real_logs_give_plausible_numbers(capsys):
     assert 0.0 < p.yaw_settled_error_rad < math.radians(20)
     assert cal.main([]) == 0  # the documented command: same numbers again (deterministic)
     out = capsys.readouterr().out
-    printed = json.loads(out[out.index("{"):])
+    printed = json.loads(out[out.index("{") :])
     assert printed == json.loads(json.dumps(p.to_dict()))

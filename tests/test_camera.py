@@ -23,8 +23,14 @@ def test_bad_input():
         make_camera("opengl", "one_goal")
     with pytest.raises(ValueError, match="task must be one of"):
         make_camera("raycast", "three_goal")
-    for kw, name in ((dict(width=0), "width"), (dict(width=100_000), "width"), (dict(height=-5), "height"),
-                     (dict(fov_deg=0.0), "fov_deg"), (dict(fov_deg=180.0), "fov_deg"), (dict(camera_height=3.0), "camera_height")):
+    for kw, name in (
+        (dict(width=0), "width"),
+        (dict(width=100_000), "width"),
+        (dict(height=-5), "height"),
+        (dict(fov_deg=0.0), "fov_deg"),
+        (dict(fov_deg=180.0), "fov_deg"),
+        (dict(camera_height=3.0), "camera_height"),
+    ):
         with pytest.raises(ValueError, match=name):
             make_camera("raycast", "one_goal", **{"width": W, "height": H, **kw})
     cam = make_camera("raycast", "corridor", W, H)

@@ -37,7 +37,9 @@ def test_parameters_resolve_in_both_modes():
 
 def test_gridworld_knobs_default_unchanged_and_effective():
     base = run_conditions([Condition("a", GridWorldParams(), n_episodes=5)], 2, 0).frame
-    same = run_conditions([Condition("a", GridWorldParams(start_cell=None, hit_flag=False), n_episodes=5)], 2, 0, ties="lowest").frame
+    same = run_conditions(
+        [Condition("a", GridWorldParams(start_cell=None, hit_flag=False), n_episodes=5)], 2, 0, ties="lowest"
+    ).frame
     pd.testing.assert_frame_equal(base, same)
     tied = run_conditions([Condition("a", GridWorldParams(), n_episodes=5)], 2, 0, ties="random").frame
     assert not base["steps"].equals(tied["steps"])
@@ -65,7 +67,9 @@ def test_world_size_and_alpha_ablations_tiny():
 
 
 def test_settle_crossing():
-    s = pd.DataFrame({"settle_s": [0.0, 1.0, 2.0], "mean": [1.0, 2.0, 3.0], "lo": [0.9, 1.8, 2.7], "hi": [1.1, 2.2, 3.3]})
+    s = pd.DataFrame(
+        {"settle_s": [0.0, 1.0, 2.0], "mean": [1.0, 2.0, 3.0], "lo": [0.9, 1.8, 2.7], "hi": [1.1, 2.2, 3.3]}
+    )
     c = ch.settle_for_ratio(s)
     assert c["mean"] == pytest.approx(1.0) and c["lo"] > 1.0 > c["hi"]
 
@@ -90,15 +94,31 @@ def test_motion_and_transfer_variants():
 
 
 def test_transfer_shape():
-    s = pd.DataFrame({"part": "x", "scale": 1.0, "checkpoint": [1, 2, 3], "mean": [20.0, 5.0, 5.5],
-                      "lo": [15.0, 3.0, 3.5], "hi": [25.0, 7.0, 7.5]})
+    s = pd.DataFrame(
+        {
+            "part": "x",
+            "scale": 1.0,
+            "checkpoint": [1, 2, 3],
+            "mean": [20.0, 5.0, 5.5],
+            "lo": [15.0, 3.0, 3.5],
+            "hi": [25.0, 7.0, 7.5],
+        }
+    )
     assert bool(ch.transfer_shape(s).thesis_shape.iloc[0])
 
 
 def test_room_ablation_tiny_runs_every_hypothesis():
     cell = ("one_goal", "random", "extended")
-    r = ch.room_ablation(2, 0, episodes_scale=0.01, width=40, motion_strengths=(1.0,), cells=[cell], threshold_cells=[cell],
-                         threshold_max_steps=50)
+    r = ch.room_ablation(
+        2,
+        0,
+        episodes_scale=0.01,
+        width=40,
+        motion_strengths=(1.0,),
+        cells=[cell],
+        threshold_cells=[cell],
+        threshold_max_steps=50,
+    )
     hyps = set(ch.room_hypotheses()) | {"motion in the simulation (§10.1 parts)"}
     assert set(r.hypothesis) == hyps and r.groupby("hypothesis").size().eq(2).all()
     assert r[["steps_to_goal", "sum_of_steps"]].notna().all().all()

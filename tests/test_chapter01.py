@@ -18,9 +18,15 @@ def test_all_of_needs_every_part():
     rng = np.random.default_rng(0)
     low, high = rng.normal(0, 1, 20), rng.normal(10, 1, 20)
     f = Findings("t")
-    both = f.judge("both", "both parts", ch.AllOf({"a": Difference(high, low, "greater"), "b": Difference(low, high, "less")}))
+    both = f.judge(
+        "both", "both parts", ch.AllOf({"a": Difference(high, low, "greater"), "b": Difference(low, high, "less")})
+    )
     assert both.verdict == "reproduced"
-    against = f.judge("against", "one part against", ch.AllOf({"a": Difference(high, low, "greater"), "b": Difference(high, low, "less")}))
+    against = f.judge(
+        "against",
+        "one part against",
+        ch.AllOf({"a": Difference(high, low, "greater"), "b": Difference(high, low, "less")}),
+    )
     assert against.verdict == "not reproduced"
     few = f.judge("few", "one run", ch.AllOf({"a": Difference(high[:1], low[:1], "greater")}))
     assert few.verdict == "not shown"
@@ -36,7 +42,9 @@ def test_shape_fit_tells_a_parabola_from_a_line():
 
 def test_derived_side_by_side_verdicts_and_single_run():
     a, b = np.full(5, 300.0) + np.arange(5), np.full(5, 100.0) + np.arange(5)
-    spec = dict(measure="m", task="one_goal", condition="size=20", kind="ratio", a=a, b=b, thesis=3.0, band=ch.about_band(3.0))
+    spec = dict(
+        measure="m", task="one_goal", condition="size=20", kind="ratio", a=a, b=b, thesis=3.0, band=ch.about_band(3.0)
+    )
     frame, table = ch.derived_side_by_side([spec], "t", "title")
     assert table["rows"][0]["verdict"] == "reproduced"  # 302 / 102 = 2.96, inside [2.4, 3.75]
     assert frame["n"].iloc[0] == 5
@@ -52,8 +60,18 @@ def test_table41_runs_columns():
     for state, eps in (("absolute", 0.6), ("vision", 0.6), ("vision", 0.0)):
         for run in range(2):
             for ep in range(10):
-                rows.append({"condition": f"{state}{eps}", "run": run, "episode": ep, "size": 20, "state": state,
-                             "epsilon": eps, "steps": 100 - ep, "n_states": 5 + ep})
+                rows.append(
+                    {
+                        "condition": f"{state}{eps}",
+                        "run": run,
+                        "episode": ep,
+                        "size": 20,
+                        "state": state,
+                        "epsilon": eps,
+                        "steps": 100 - ep,
+                        "n_states": 5 + ep,
+                    }
+                )
     t = ch.table41_runs(pd.DataFrame(rows), last=5, block=2)
     assert set(t.state) == {"absolute", "vision", "random"} and len(t) == 6
     assert set(t.policy) == {"learned", "random"}

@@ -25,7 +25,9 @@ def synthetic_frame(n_runs=4, seed=0) -> pd.DataFrame:
         for r in range(n_runs):
             for e in range(n_ep):
                 steps = int(floor + 100 * np.exp(-e / 8) + rng.integers(0, 3))
-                rows.append({"task": t, "start": s, "actions": a, "run": r, "episode": e, "steps": steps, "success": True})
+                rows.append(
+                    {"task": t, "start": s, "actions": a, "run": r, "episode": e, "steps": steps, "success": True}
+                )
     return pd.DataFrame(rows)
 
 
@@ -65,8 +67,13 @@ def test_all_of_needs_every_part():
 
 def test_all_of_works_inside_findings():
     f = Findings("02_test")
-    c = f.judge("x", "claim", ch.AllOf({"a": Difference(np.arange(10.0) + 5, np.arange(10.0), "greater"),
-                                        "v": Verdict("reproduced", "argued")}))
+    c = f.judge(
+        "x",
+        "claim",
+        ch.AllOf(
+            {"a": Difference(np.arange(10.0) + 5, np.arange(10.0), "greater"), "v": Verdict("reproduced", "argued")}
+        ),
+    )
     assert c.verdict == "reproduced" and c.p_holm is not None
 
 
@@ -78,7 +85,6 @@ def test_small_spread_and_rare_event():
     assert ch.RareEvent(0, 1000).evaluate(0.05).decide(None) == "not shown"  # "can loop" not seen
     assert ch.RareEvent(300, 1000).evaluate(0.05).decide(None) == "not reproduced"
     assert ch.RareEvent(1, 100).evaluate(0.05).runs_needed > 100
-
 
 
 def test_vs_rule_without_random_starts_is_not_tested_part():

@@ -24,9 +24,13 @@ def test_all_equivalent():
     rng = np.random.default_rng(1)
     ref = rng.normal(100, 1, 30)
     f = Findings("t")
-    ok = f.judge("eq", "no difference", ch.AllEquivalent({"x": rng.normal(100, 1, 30), "y": rng.normal(100, 1, 30)}, ref, 2.0))
+    ok = f.judge(
+        "eq", "no difference", ch.AllEquivalent({"x": rng.normal(100, 1, 30), "y": rng.normal(100, 1, 30)}, ref, 2.0)
+    )
     assert ok.verdict == "reproduced"
-    far = f.judge("far", "no difference", ch.AllEquivalent({"x": rng.normal(100, 1, 30), "y": rng.normal(110, 1, 30)}, ref, 2.0))
+    far = f.judge(
+        "far", "no difference", ch.AllEquivalent({"x": rng.normal(100, 1, 30), "y": rng.normal(110, 1, 30)}, ref, 2.0)
+    )
     assert far.verdict == "not reproduced"
     few = f.judge("few", "no difference", ch.AllEquivalent({"x": ref[:1]}, ref, 2.0))
     assert few.verdict == "not shown"

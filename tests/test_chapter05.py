@@ -13,10 +13,24 @@ def _summary():
     rows = []
     for comp in ("sensor", "jpeg"):
         for st in (0.0, 0.5):
-            for rule, f1 in (("rgb", 1.0 if comp == "sensor" else 0.90), ("yuv", 1.0 if st == 0 else (0.45 if comp == "sensor" else 0.95))):
+            for rule, f1 in (
+                ("rgb", 1.0 if comp == "sensor" else 0.90),
+                ("yuv", 1.0 if st == 0 else (0.45 if comp == "sensor" else 0.95)),
+            ):
                 f1 = 1.0 if st == 0 else f1
-                rows.append({"component": comp, "strength": st, "rule": rule, "group": "all", "precision": 1.0 if st == 0 else f1,
-                             "recall": 1.0, "f1": f1, "f1_lo": f1 - 0.01, "f1_hi": f1 + 0.01})
+                rows.append(
+                    {
+                        "component": comp,
+                        "strength": st,
+                        "rule": rule,
+                        "group": "all",
+                        "precision": 1.0 if st == 0 else f1,
+                        "recall": 1.0,
+                        "f1": f1,
+                        "f1_lo": f1 - 0.01,
+                        "f1_hi": f1 + 0.01,
+                    }
+                )
     return pd.DataFrame(rows)
 
 
@@ -51,10 +65,32 @@ def test_per_draw_f1_pairs_the_rules_by_draw():
     rows = []
     for frame in range(3):
         for pose in range(2):
-            rows.append({"group": "near", "pose": pose, "component": "sensor", "strength": 0.5, "frame": frame, "rule": "rgb",
-                         "red_tp": 10, "red_fp": 0, "red_fn": 0})
-            rows.append({"group": "near", "pose": pose, "component": "sensor", "strength": 0.5, "frame": frame, "rule": "yuv",
-                         "red_tp": 10, "red_fp": 10 * (frame + 1), "red_fn": 0})
+            rows.append(
+                {
+                    "group": "near",
+                    "pose": pose,
+                    "component": "sensor",
+                    "strength": 0.5,
+                    "frame": frame,
+                    "rule": "rgb",
+                    "red_tp": 10,
+                    "red_fp": 0,
+                    "red_fn": 0,
+                }
+            )
+            rows.append(
+                {
+                    "group": "near",
+                    "pose": pose,
+                    "component": "sensor",
+                    "strength": 0.5,
+                    "frame": frame,
+                    "rule": "yuv",
+                    "red_tp": 10,
+                    "red_fp": 10 * (frame + 1),
+                    "red_fn": 0,
+                }
+            )
     d = ch.per_draw_f1(pd.DataFrame(rows), "sensor", 0.5)
     assert list(d.columns) == ["rgb", "yuv"] and len(d) == 3
     assert np.allclose(d["rgb"], 1.0) and (np.diff(d["yuv"].to_numpy()) < 0).all()
@@ -68,8 +104,19 @@ def test_final_per_run_and_paired_runs():
         for run in range(3):
             for ep in range(10):
                 ok = rule == "rgb" or ep < 5
-                rows.append({"key": "sensor", "noise": "sensor at 0.5", "rule": rule, "run": run, "episode": ep,
-                             "steps": 14, "success": True, "true_success": ok, "false_visit": not ok})
+                rows.append(
+                    {
+                        "key": "sensor",
+                        "noise": "sensor at 0.5",
+                        "rule": rule,
+                        "run": run,
+                        "episode": ep,
+                        "steps": 14,
+                        "success": True,
+                        "true_success": ok,
+                        "false_visit": not ok,
+                    }
+                )
     fin = ch.final_per_run(pd.DataFrame(rows))
     yuv, rgb = ch.paired_runs(fin, "sensor", "true_success")
     assert np.allclose(rgb, 1.0) and np.allclose(yuv, 0.0)  # the final block is the last fifth (episodes 8, 9)

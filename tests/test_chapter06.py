@@ -36,8 +36,12 @@ def test_first_and_final_use_the_first_block_and_the_last_fifth():
 def test_offset_claim_verdicts():
     f = Findings("test")
     assert f.judge("a", "positive offset", ch.OffsetClaim(np.array([3.0, 3.5, 2.8, 3.2, 3.1]))).verdict == "reproduced"
-    assert f.judge("b", "no offset", ch.OffsetClaim(np.array([0.05, -0.05, 0.02, -0.01, 0.0]))).verdict == "not reproduced"
-    assert f.judge("c", "negative", ch.OffsetClaim(np.array([-3.0, -3.5, -2.8, -3.2, -3.1]))).verdict == "not reproduced"
+    assert (
+        f.judge("b", "no offset", ch.OffsetClaim(np.array([0.05, -0.05, 0.02, -0.01, 0.0]))).verdict == "not reproduced"
+    )
+    assert (
+        f.judge("c", "negative", ch.OffsetClaim(np.array([-3.0, -3.5, -2.8, -3.2, -3.1]))).verdict == "not reproduced"
+    )
     assert f.judge("d", "one run", ch.OffsetClaim(np.array([3.0]))).verdict == "not shown"
     not_constant = ch.OffsetClaim(np.array([3.0, 3.5, 2.8, 3.2, 3.1]), constant=np.array([0.5, 5.0]))
     assert f.judge("e", "not constant", not_constant).verdict == "not reproduced"
@@ -58,8 +62,20 @@ def test_power_paired_grows_with_runs():
 
 
 def test_transfer_offsets_pair_by_run():
-    rows = [{"checkpoint": c, "run": r, "flight": k, "steps": 14 + (1 if w == "emulated" else 0), "success": True, "where": w}
-            for c in (60, 120) for r in range(2) for k in range(3) for w in ("emulated", "simulated", "training")]
+    rows = [
+        {
+            "checkpoint": c,
+            "run": r,
+            "flight": k,
+            "steps": 14 + (1 if w == "emulated" else 0),
+            "success": True,
+            "where": w,
+        }
+        for c in (60, 120)
+        for r in range(2)
+        for k in range(3)
+        for w in ("emulated", "simulated", "training")
+    ]
     off = ch.transfer_offsets(pd.DataFrame(rows))
     assert np.allclose(off.offset, 1.0) and len(off) == 4
     t = ch.offsets_by_checkpoint(off)

@@ -203,7 +203,9 @@ def test_loop_through_diagonal_moves_is_found_despite_float_rounding():
             return _red([1])  # centre: forward
         return _red([2])  # right only: turn right
 
-    res = rollout(task, [x0], [y0], np.array([2]), camera=FakeCamera(rule, task), params=RolloutParams(record_actions=True))
+    res = rollout(
+        task, [x0], [y0], np.array([2]), camera=FakeCamera(rule, task), params=RolloutParams(record_actions=True)
+    )
     assert res["looped"][0]
     assert res["loop_length"][0] == 18
     acts = res["actions"][0]

@@ -13,7 +13,7 @@ distributed = pytest.importorskip("distributed")
 from visrl.analysis.experiments import run_conditions as room_run_conditions  # noqa: E402
 from visrl.core.distributed import SCHEDULER_ENV, get_client, map_chunks, run_chunks_of  # noqa: E402
 from visrl.gridworld.engine import Condition  # noqa: E402
-from visrl.gridworld.engine import run_conditions as grid_run_conditions
+from visrl.gridworld.engine import run_conditions as grid_run_conditions  # noqa: E402
 from visrl.gridworld.world import GridWorldParams  # noqa: E402
 from visrl.room.engine import RoomCondition  # noqa: E402
 
@@ -40,8 +40,18 @@ def test_chunks_of_runs():
 
 def test_room_sweep_on_cluster_is_bit_identical(client):
     grid = [
-        RoomCondition(task="one_goal", actions="extended", start="random", n_episodes=3, epsilon_every=1, max_steps=150),
-        RoomCondition(task="two_goal", actions="primitive", start="fixed", n_episodes=2, epsilon_every=1, max_steps=150, seed_key=5),
+        RoomCondition(
+            task="one_goal", actions="extended", start="random", n_episodes=3, epsilon_every=1, max_steps=150
+        ),
+        RoomCondition(
+            task="two_goal",
+            actions="primitive",
+            start="fixed",
+            n_episodes=2,
+            epsilon_every=1,
+            max_steps=150,
+            seed_key=5,
+        ),
     ]
     kw = dict(width=W, height=H, return_q=True, record_runs=(1,), record_episodes=(0,))
     ref = room_run_conditions(grid, 4, 2, **kw)
@@ -57,8 +67,16 @@ def test_room_sweep_on_cluster_is_bit_identical(client):
 def test_gridworld_sweep_on_cluster_is_bit_identical(client):
     conds = [
         Condition("vis", GridWorldParams(max_steps=300), alpha=0.5, epsilon=0.8, n_episodes=4),
-        Condition("abs-ext", GridWorldParams(state="absolute", actions="extended", max_steps=200), n_episodes=6, seed_key=7),
-        Condition("one", GridWorldParams(size=12, task="one_goal", start="random"), gamma=0.5, n_episodes=3, columns={"study": "x"}),
+        Condition(
+            "abs-ext", GridWorldParams(state="absolute", actions="extended", max_steps=200), n_episodes=6, seed_key=7
+        ),
+        Condition(
+            "one",
+            GridWorldParams(size=12, task="one_goal", start="random"),
+            gamma=0.5,
+            n_episodes=3,
+            columns={"study": "x"},
+        ),
     ]
     kw = dict(snapshot_every=2, count_visits=True, count_undo=True)
     ref = grid_run_conditions(conds, 3, 4, **kw)

@@ -30,6 +30,7 @@ def _step(d, runs, actions, visited):
     runs = np.asarray(runs)
     return d.step(d.x[runs], d.y[runs], d.h[runs], np.asarray(visited), np.asarray(actions), runs=runs)
 
+
 def _only(**on):
     """Params with every part off except the named ones."""
     return fp.EmulatorParams.ideal().with_parts(**on)
@@ -56,10 +57,14 @@ def test_ideal_emulator_with_knobs_is_the_simulated_room():
     from visrl.vision.encoder import Thresholds
 
     th = Thresholds(min_pixels=1700.0)
-    cond = RoomCondition(task="one_goal", actions="extended", start="fixed", n_episodes=6, epsilon_every=2, max_steps=400)
+    cond = RoomCondition(
+        task="one_goal", actions="extended", start="fixed", n_episodes=6, epsilon_every=2, max_steps=400
+    )
     sim = train([cond], n_runs=2, seed=4, return_q=True, thresholds=th, ties="random")
     emu = em.fly(2, 4, cond, params=fp.EmulatorParams.ideal(), thresholds=th, ties="random")
-    np.testing.assert_array_equal(emu.frame.steps.to_numpy(), sim.frame.sort_values(["run", "episode"]).steps.to_numpy())
+    np.testing.assert_array_equal(
+        emu.frame.steps.to_numpy(), sim.frame.sort_values(["run", "episode"]).steps.to_numpy()
+    )
     np.testing.assert_array_equal(emu.q, sim.q[0])
     with pytest.raises(ValueError, match="ties must be one of"):
         em.fly(1, 0, n_episodes=1, ties="first")
@@ -143,7 +148,10 @@ def test_delayed_perception_and_the_fix():
     for name, parts in {"delay": dict(delay=True), "fix": dict(delay=True, wait_for_fresh=True), "none": {}}.items():
         d = _drones(n, fp.EmulatorParams.ideal().with_parts(**parts), seed=3)
         _start(d, runs, np.zeros(n), np.full(n, -1.5), np.full(n, 8, dtype=int))  # facing the red goal
-        outs = [_step(d, runs, np.full(n, a), np.zeros(n, dtype=int)) for a in (rules.FORWARD, rules.RIGHT, rules.FORWARD, rules.LEFT)]
+        outs = [
+            _step(d, runs, np.full(n, a), np.zeros(n, dtype=int))
+            for a in (rules.FORWARD, rules.RIGHT, rules.FORWARD, rules.LEFT)
+        ]
         results[name] = outs
     lat = fp.Perception().latency_s
     delay = results["delay"]
@@ -258,7 +266,9 @@ def test_generated_flights_match_committed(tmp_path):
         assert len(log.episodes()) == info["episodes"]
     if committed.is_file():  # the committed data are what the documented command produces
         old = json.loads(committed.read_text())
-        assert {n: f["sha256"] for n, f in old["files"].items()} == {n: f["sha256"] for n, f in manifest["files"].items()}
+        assert {n: f["sha256"] for n, f in old["files"].items()} == {
+            n: f["sha256"] for n, f in manifest["files"].items()
+        }
 
 
 def test_analysis_helpers(tmp_path):
@@ -272,13 +282,20 @@ def test_analysis_helpers(tmp_path):
     traj = flights.trajectory_by_episode(paths[0])
     assert set(traj.episode) == {1, 2, 3}
     np.testing.assert_array_equal(traj.room_x, traj.y)  # NED east is the room's x
-    variants = {"simulation": fp.EmulatorParams.ideal(), "emulated flight": fp.EmulatorParams(),
-                "no delay": fp.EmulatorParams().with_parts(delay=False)}
+    variants = {
+        "simulation": fp.EmulatorParams.ideal(),
+        "emulated flight": fp.EmulatorParams(),
+        "no delay": fp.EmulatorParams().with_parts(delay=False),
+    }
     study = flights.variant_study(3, 1, variants=variants, n_episodes=10)
     eff = flights.effect_table(study).set_index("effect")
     tot = study.groupby(["variant", "run"]).steps.sum().unstack(0)
-    assert eff.loc["all parts (sim-to-real offset)", "total_diff"] == pytest.approx((tot["emulated flight"] - tot["simulation"]).mean())
-    assert eff.loc["delayed perception", "total_diff"] == pytest.approx((tot["emulated flight"] - tot["no delay"]).mean())
+    assert eff.loc["all parts (sim-to-real offset)", "total_diff"] == pytest.approx(
+        (tot["emulated flight"] - tot["simulation"]).mean()
+    )
+    assert eff.loc["delayed perception", "total_diff"] == pytest.approx(
+        (tot["emulated flight"] - tot["no delay"]).mean()
+    )
     assert "wait-for-a-fresh-frame fix" not in eff.index  # variant not flown: no row
     off = flights.offset_table(study).set_index("variant")
     assert off.loc["simulation", "total_offset"] == 0.0

@@ -20,7 +20,10 @@ def test_condition_grid_cross_product():
     grid = condition_grid()
     assert len(grid) == 8
     assert [(c.task, c.start, c.actions) for c in grid[:3]] == [
-        ("one_goal", "fixed", "primitive"), ("one_goal", "fixed", "extended"), ("one_goal", "random", "primitive")]
+        ("one_goal", "fixed", "primitive"),
+        ("one_goal", "fixed", "extended"),
+        ("one_goal", "random", "primitive"),
+    ]
     assert grid[0].n_episodes == 300 and grid[-1].n_episodes == 500
     g2 = condition_grid(tasks=["one_goal"], starts=["fixed"], actions=["extended"], n_episodes=[30, 50], gamma=0.5)
     assert [(c.n_episodes, c.epsilon_every, c.gamma) for c in g2] == [(30, 3, 0.5), (50, 5, 0.5)]
@@ -29,7 +32,9 @@ def test_condition_grid_cross_product():
 
 
 def test_run_conditions_cache_roundtrip(tmp_path):
-    grid = condition_grid(tasks=["one_goal"], starts=["random"], actions=["primitive", "extended"], n_episodes=3, max_steps=150)
+    grid = condition_grid(
+        tasks=["one_goal"], starts=["random"], actions=["primitive", "extended"], n_episodes=3, max_steps=150
+    )
     a = run_conditions(grid, 2, 1, width=W, height=H, return_q=True, cache=True, results_dir=tmp_path)
     files = list(tmp_path.glob("room_*.zip"))
     assert len(files) == 1 and not a.from_cache
@@ -42,7 +47,18 @@ def test_run_conditions_cache_roundtrip(tmp_path):
     # a changed parameter is another cache entry
     run_conditions(grid, 2, 2, width=W, height=H, cache=True, results_dir=tmp_path)
     assert len(list(tmp_path.glob("room_*.zip"))) == 2
-    assert set(a.frame.columns) >= {"run", "episode", "steps", "sum_abs_dq", "return", "n_states", "success", "task", "actions", "start"}
+    assert set(a.frame.columns) >= {
+        "run",
+        "episode",
+        "steps",
+        "sum_abs_dq",
+        "return",
+        "n_states",
+        "success",
+        "task",
+        "actions",
+        "start",
+    }
 
 
 def test_cache_key_depends_on_everything():
@@ -56,8 +72,21 @@ def synthetic_frame():
     for cond, offset in ((0, 0.0), (1, 100.0)):
         for run in range(2):
             for ep in range(10):
-                rows.append(dict(run=run, episode=ep, steps=ep + run + offset, sum_abs_dq=1.0, **{"return": -ep}, n_states=3, success=True,
-                                 condition=cond, task="one_goal", actions="primitive", start="fixed"))
+                rows.append(
+                    dict(
+                        run=run,
+                        episode=ep,
+                        steps=ep + run + offset,
+                        sum_abs_dq=1.0,
+                        **{"return": -ep},
+                        n_states=3,
+                        success=True,
+                        condition=cond,
+                        task="one_goal",
+                        actions="primitive",
+                        start="fixed",
+                    )
+                )
     return pd.DataFrame(rows)
 
 
@@ -96,9 +125,21 @@ def test_bad_input():
 def test_run_conditions_chunks_in_process_are_bit_identical():
     # the room and gridworld run_conditions share one convention: (conditions, n_runs, seed, *, ..., client, chunk_runs)
     grid = [
-        RoomCondition(task="one_goal", actions="extended", start="random", n_episodes=3, epsilon_every=1, max_steps=150),
-        RoomCondition(task="two_goal", actions="primitive", start="fixed", n_episodes=2, epsilon_every=1, max_steps=120, seed_key=9),
-        RoomCondition(task="one_goal", actions="primitive", start="fixed", n_episodes=4, epsilon_every=1, max_steps=100),
+        RoomCondition(
+            task="one_goal", actions="extended", start="random", n_episodes=3, epsilon_every=1, max_steps=150
+        ),
+        RoomCondition(
+            task="two_goal",
+            actions="primitive",
+            start="fixed",
+            n_episodes=2,
+            epsilon_every=1,
+            max_steps=120,
+            seed_key=9,
+        ),
+        RoomCondition(
+            task="one_goal", actions="primitive", start="fixed", n_episodes=4, epsilon_every=1, max_steps=100
+        ),
     ]
     kw = dict(width=W, height=H, return_q=True, snapshot_episodes=(0, 2, 4), record_runs=(0, 2), record_episodes=(1,))
     ref = run_conditions(grid, 3, 5, **kw)

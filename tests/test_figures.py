@@ -24,7 +24,11 @@ def test_palette_roles_are_okabe_ito_and_named_once():
         for key, c in keys.items():
             assert c in palette or c == "#DDDDDD", (role, key)
     assert common.colour("rule", "rgb") != common.colour("rule", "yuv")
-    assert common.colour("actions", "primitive") == common.colour("actions", "baseline") != common.colour("actions", "extended")
+    assert (
+        common.colour("actions", "primitive")
+        == common.colour("actions", "baseline")
+        != common.colour("actions", "extended")
+    )
     assert common.colour("start", "fixed") != common.colour("start", "random")
     assert len({common.colour("who", w) for w in ("agent", "rule-based", "autopilot")}) == 3
     assert common.colour("source", "simulation") != common.colour("source", "emulated flight")
@@ -45,15 +49,27 @@ def learning_frame(n_runs=3, n_ep=20):
             for a in ("primitive", "extended"):
                 for run in range(n_runs):
                     for ep in range(n_ep):
-                        rows.append({"task": task, "start": s, "actions": a, "run": run, "episode": ep,
-                                     "steps": int(r.integers(5, 100)), "sum_abs_dq": r.random(), "return": -r.random()})
+                        rows.append(
+                            {
+                                "task": task,
+                                "start": s,
+                                "actions": a,
+                                "run": run,
+                                "episode": ep,
+                                "steps": int(r.integers(5, 100)),
+                                "sum_abs_dq": r.random(),
+                                "return": -r.random(),
+                            }
+                        )
     return pd.DataFrame(rows)
 
 
 def test_learning_figures_and_camera_table():
     df = learning_frame()
     assert learning.plot_learning_curves(df, {"one_goal": 5}) is not None
-    cc = pd.concat([df[(df.start == "fixed") & (df.actions == "extended")].assign(camera=c) for c in ("raycast", "pybullet")])
+    cc = pd.concat(
+        [df[(df.start == "fixed") & (df.actions == "extended")].assign(camera=c) for c in ("raycast", "pybullet")]
+    )
     table, sentence = learning.camera_crosscheck_table(cc)
     assert table.camera.tolist() == ["raycast", "pybullet"] and table.runs.tolist() == [3, 3]
     assert sentence.startswith("3 of 3 runs are step-for-step identical")
@@ -66,8 +82,13 @@ def test_learning_figures_and_camera_table():
 
 
 def test_corridor_final_strip_on_a_log_axis():
-    final = pd.DataFrame({"run": range(50), "steps": np.r_[np.full(49, 20.0) + np.arange(49) * 0.1, 5000.0],
-                          "success": np.r_[np.ones(49), 0.4]})
+    final = pd.DataFrame(
+        {
+            "run": range(50),
+            "steps": np.r_[np.full(49, 20.0) + np.arange(49) * 0.1, 5000.0],
+            "success": np.r_[np.ones(49), 0.4],
+        }
+    )
     fig = corridor.corridor_final(final, rule_steps=18)
     ax = fig.axes[0]
     assert ax.get_yscale() == "log"
@@ -84,8 +105,17 @@ def test_rule_learning_curves_show_false_visits_apart():
         for run in range(3):
             for ep in range(20):
                 truly = r.random() < 0.5
-                rows.append({"noise": "full", "rule": rule, "run": run, "episode": ep, "steps": int(r.integers(5, 50)),
-                             "true_success": truly, "success": truly or (rule == "yuv" and r.random() < 0.5)})
+                rows.append(
+                    {
+                        "noise": "full",
+                        "rule": rule,
+                        "run": run,
+                        "episode": ep,
+                        "steps": int(r.integers(5, 50)),
+                        "true_success": truly,
+                        "success": truly or (rule == "yuv" and r.random() < 0.5),
+                    }
+                )
     fig = detection.rule_learning_curves(pd.DataFrame(rows), block=5)
     assert len(fig.axes) == 3 and "false visit" in fig.axes[2].get_ylabel()
     yuv_false = next(ln for ln in fig.axes[2].get_lines() if "YUV" in ln.get_label()).get_ydata()
@@ -94,8 +124,15 @@ def test_rule_learning_curves_show_false_visits_apart():
 
 
 def test_outlier_share_plot():
-    per_run = pd.DataFrame({"task": "one_goal", "actions": np.repeat(["primitive", "extended"], 5), "run": np.tile(range(5), 2),
-                            "n_episodes": 60, "outlier_share": np.r_[[0.1, 0.2, 0.15, 0.1, 0.3], [0.0, 0.05, 0.0, 0.0, 0.1]]})
+    per_run = pd.DataFrame(
+        {
+            "task": "one_goal",
+            "actions": np.repeat(["primitive", "extended"], 5),
+            "run": np.tile(range(5), 2),
+            "n_episodes": 60,
+            "outlier_share": np.r_[[0.1, 0.2, 0.15, 0.1, 0.3], [0.0, 0.05, 0.0, 0.0, 0.1]],
+        }
+    )
     summary = common.summarize_runs(per_run, "outlier_share", ["task", "actions"])
     fig = options.outlier_share_plot(per_run, summary)
     assert len(fig.axes) == 1
@@ -103,8 +140,12 @@ def test_outlier_share_plot():
 
 def test_flight_figures_use_the_source_colours():
     r = np.random.default_rng(2)
-    frames = {name: pd.DataFrame({"run": np.repeat(range(3), 20), "episode": np.tile(range(20), 3), "steps": r.integers(5, 50, 60)})
-              for name in ("simulation", "emulated flight")}
+    frames = {
+        name: pd.DataFrame(
+            {"run": np.repeat(range(3), 20), "episode": np.tile(range(20), 3), "steps": r.integers(5, 50, 60)}
+        )
+        for name in ("simulation", "emulated flight")
+    }
     fig = flight.learning_curves(frames, block=5)
     cols = [ln.get_color() for ln in fig.axes[0].get_lines()]
     assert common.colour("source", "simulation") in cols and common.colour("source", "emulated flight") in cols
@@ -119,7 +160,9 @@ def test_policy_map_has_a_key_and_leaves_goals_free():
     greedy = np.tile(np.arange(6), n_states // 6 + 1)[:n_states]  # every action somewhere
     seen = np.ones(n_states, dtype=bool)
     seen[::7] = False
-    fig = policy.policy_snapshots(world, greedy[None].repeat(2, 0), seen[None].repeat(2, 0), [10, 100], [0, 1], "vision")
+    fig = policy.policy_snapshots(
+        world, greedy[None].repeat(2, 0), seen[None].repeat(2, 0), [10, 100], [0, 1], "vision"
+    )
     ax = fig.axes[0]
     goals = {(c, r) for r, c in world.params.goals}
     glyphs = [t for t in ax.texts if t.get_text() in policy.TURN_GLYPHS.values()]
@@ -129,4 +172,8 @@ def test_policy_map_has_a_key_and_leaves_goals_free():
         tails = q.get_offsets()
         assert not any((np.abs(tails - np.array(g)) < 0.45).all(axis=1).any() for g in goals)  # no arrow in a goal cell
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
-    assert any("turn" in t for t in labels) and any("never seen" in t for t in labels) and any("goal 1" in t for t in labels)
+    assert (
+        any("turn" in t for t in labels)
+        and any("never seen" in t for t in labels)
+        and any("goal 1" in t for t in labels)
+    )

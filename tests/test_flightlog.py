@@ -40,9 +40,19 @@ def _flight(rng: np.random.Generator, n_episodes: int = 3):
         rewards = rng.normal(-15, 20, n).round(3)
         for k in range(n):
             clock += float(rng.uniform(1.0, 3.0))
-            steps.append(dict(episode=ep, step=k + 1, action=int(rng.integers(0, 4)), state=int(rng.integers(0, 1080)),
-                              reward=float(rewards[k]), time=clock))
-        episodes.append(dict(episode=ep, steps=n, ret=float(np.float32(rewards).astype(float).sum()), success=bool(ep % 2)))
+            steps.append(
+                dict(
+                    episode=ep,
+                    step=k + 1,
+                    action=int(rng.integers(0, 4)),
+                    state=int(rng.integers(0, 1080)),
+                    reward=float(rewards[k]),
+                    time=clock,
+                )
+            )
+        episodes.append(
+            dict(episode=ep, steps=n, ret=float(np.float32(rewards).astype(float).sum()), success=bool(ep % 2))
+        )
     return tele, pd.DataFrame(steps), episodes
 
 
@@ -79,8 +89,14 @@ def test_round_trip_written_equals_read(tmp_path):
     assert ep.success.tolist() == [e["success"] for e in episodes]
     np.testing.assert_allclose(ep["return"], [e["ret"] for e in episodes], rtol=1e-5)
     # components as docs/method.md §11 says: telemetry from the autopilot, agent records from 191
-    for mtype, comp in (("ATTITUDE", 1), ("LOCAL_POSITION_NED", 1), ("HEARTBEAT", 1),
-                        ("NAMED_VALUE_INT", 191), ("NAMED_VALUE_FLOAT", 191), ("STATUSTEXT", 191)):
+    for mtype, comp in (
+        ("ATTITUDE", 1),
+        ("LOCAL_POSITION_NED", 1),
+        ("HEARTBEAT", 1),
+        ("NAMED_VALUE_INT", 191),
+        ("NAMED_VALUE_FLOAT", 191),
+        ("STATUSTEXT", 191),
+    ):
         assert set(log.messages(mtype).src_component) == {comp}, mtype
     hb = log.messages("HEARTBEAT")
     np.testing.assert_allclose(np.diff(hb.time), 1.0, atol=1e-6)  # steady 1 Hz
@@ -93,7 +109,7 @@ def test_file_layout_is_timestamp_plus_mavlink2_packet(tmp_path):
     data = _write(tmp_path / "f.tlog", tele, steps, episodes).read_bytes()
     off, stamps, seqs = 0, [], {}
     while off < len(data):
-        (t_us,) = struct.unpack(">Q", data[off:off + 8])
+        (t_us,) = struct.unpack(">Q", data[off : off + 8])
         stamps.append(t_us)
         assert data[off + 8] == 0xFD  # MAVLink 2 magic
         plen = data[off + 9]
@@ -195,7 +211,19 @@ def test_truncated_and_bit_flipped_own_log(tmp_path):
 
 # -- DataFlash binary: pymavlink has no writer, so build a small one by hand --------------------
 
-_DF_STRUCT = {"Q": "Q", "c": "h", "C": "H", "f": "f", "h": "h", "B": "B", "Z": "64s", "M": "b", "n": "4s", "N": "16s", "L": "i"}
+_DF_STRUCT = {
+    "Q": "Q",
+    "c": "h",
+    "C": "H",
+    "f": "f",
+    "h": "h",
+    "B": "B",
+    "Z": "64s",
+    "M": "b",
+    "n": "4s",
+    "N": "16s",
+    "L": "i",
+}
 
 
 def _df_binary(path, specs):
@@ -207,11 +235,17 @@ def _df_binary(path, specs):
         length = 3 + struct.calcsize("<" + "".join(_DF_STRUCT[c] for c in fmt))
         out += b"\xa3\x95\x80" + fmt_body.pack(tid, length, name.encode(), fmt.encode(), cols.encode())
     records = []
-    for tid, name, fmt, cols, rows in specs:
+    for tid, _name, fmt, _cols, rows in specs:
         st = struct.Struct("<" + "".join(_DF_STRUCT[c] for c in fmt))
         for row in rows:
-            vals = [int(round(v * 100)) if c in "cC" else int(round(v * 1e7)) if c == "L" else (int(v) if c in "QhBM" else v)
-                    for c, v in zip(fmt, row)]
+            vals = [
+                int(round(v * 100))
+                if c in "cC"
+                else int(round(v * 1e7))
+                if c == "L"
+                else (int(v) if c in "QhBM" else v)
+                for c, v in zip(fmt, row)
+            ]
             records.append((row[0], b"\xa3\x95" + bytes([tid]) + st.pack(*vals)))
     for _, rec in sorted(records, key=lambda r: r[0]):
         out += rec
@@ -223,10 +257,13 @@ def test_binary_dataflash(tmp_path):
     t = np.arange(10) * 100_000 + 5_000_000
     att = [(ti, 0.0, 1.5, 0.0, -2.0, 10.0 * i, 10.0 * i, 0.0, 0.0) for i, ti in enumerate(t)]
     ekf = [(ti, 1.5, -2.0, 10.0 * i, 0.0, 0.0, 0.0, 0.1 * i, -0.2 * i, -1.0, 0.0, 0.0, 0.0) for i, ti in enumerate(t)]
-    path = _df_binary(tmp_path / "flight.bin", [
-        (167, "ATT", "QccccCCCC", "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw", att),
-        (142, "EKF1", "QccCffffffccc", "TimeUS,Roll,Pitch,Yaw,VN,VE,VD,PN,PE,PD,GX,GY,GZ", ekf),
-    ])
+    path = _df_binary(
+        tmp_path / "flight.bin",
+        [
+            (167, "ATT", "QccccCCCC", "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw", att),
+            (142, "EKF1", "QccCffffffccc", "TimeUS,Roll,Pitch,Yaw,VN,VE,VD,PN,PE,PD,GX,GY,GZ", ekf),
+        ],
+    )
     log = fl.read_log(path)
     assert log.stats.format == "dataflash-binary"
     traj = log.trajectory()
@@ -337,8 +374,15 @@ def test_format_from_content_any_name(tmp_path, name):
         assert log.stats.format == f"dataflash-{kind}"
         assert len(log.trajectory()) == 360
     t0 = 1_700_000_000.0
-    msgs = [(t0 + i, mavlink2.MAVLink_global_position_int_message(i * 1000, 520000000 + i * 10, 1200000, 20000, 5000 + 10 * i, 0, 0, 0, 0))
-            for i in range(5)]
+    msgs = [
+        (
+            t0 + i,
+            mavlink2.MAVLink_global_position_int_message(
+                i * 1000, 520000000 + i * 10, 1200000, 20000, 5000 + 10 * i, 0, 0, 0, 0
+            ),
+        )
+        for i in range(5)
+    ]
     log = fl.read_log(_mavlink_tlog(tmp_path / name, msgs))
     assert log.stats.format == "tlog" and len(log.trajectory()) == 5
 
@@ -349,8 +393,22 @@ def test_every_position_source(tmp_path):
     msgs = []
     for i in range(6):
         t = t0 + i
-        msgs.append((t, mavlink2.MAVLink_gps_raw_int_message(int(i * 1e6), 3, lat0 + 90 * i, lon0, 20000 + 1000 * i, 100, 100, 100, 0, 10)))
-        msgs.append((t, mavlink2.MAVLink_global_position_int_message(i * 1000, lat0 + 90 * i, lon0, 20000, 1000 * i, 100, 0, 0, 0)))
+        msgs.append(
+            (
+                t,
+                mavlink2.MAVLink_gps_raw_int_message(
+                    int(i * 1e6), 3, lat0 + 90 * i, lon0, 20000 + 1000 * i, 100, 100, 100, 0, 10
+                ),
+            )
+        )
+        msgs.append(
+            (
+                t,
+                mavlink2.MAVLink_global_position_int_message(
+                    i * 1000, lat0 + 90 * i, lon0, 20000, 1000 * i, 100, 0, 0, 0
+                ),
+            )
+        )
     msgs.insert(0, (t0 - 1, mavlink2.MAVLink_gps_raw_int_message(0, 1, 0, 0, 0, 100, 100, 100, 0, 0)))  # no fix yet
     log = fl.read_log(_mavlink_tlog(tmp_path / "gps.tlog", msgs))
     assert log.position_sources() == ["GLOBAL_POSITION_INT", "GPS_RAW_INT"]
@@ -394,7 +452,7 @@ def test_a_damaged_fmt_record_loses_only_its_type(tmp_path, kind):
     path = write_dataflash(tmp_path / f"a.{kind}", kind)
     data = path.read_bytes()
     i = data.find(b"IMU, Iffffff" if kind == "text" else b"IMU\0")
-    data = data[:i + 5] + b"!" + data[i + 6:]  # a format letter pymavlink does not know: it rejects the file
+    data = data[: i + 5] + b"!" + data[i + 6 :]  # a format letter pymavlink does not know: it rejects the file
     path.write_bytes(data)
     log = fl.read_log(path)
     assert any("FMT" in n and "pymavlink cannot parse" in n for n in log.stats.reader_notes)

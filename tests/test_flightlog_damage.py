@@ -57,7 +57,7 @@ def _damaged_copies(data: bytes, seed: int):
         if n <= WHOLE or off <= hl + WINDOW:
             cut = bytearray(data[:off])
         else:
-            cut = bytearray(data[:hl] + data[off - WINDOW:off])
+            cut = bytearray(data[:hl] + data[off - WINDOW : off])
         if len(cut):
             n_flips = max(3, len(cut) // 2048)
             pos = rng.integers(0, len(cut), n_flips)
@@ -65,7 +65,7 @@ def _damaged_copies(data: bytes, seed: int):
                 cut[p] ^= int(x)
             if k % 5 == 0 and len(cut) > 64:
                 b = int(rng.integers(0, len(cut) - 64))
-                cut[b:b + 64] = rng.bytes(64)
+                cut[b : b + 64] = rng.bytes(64)
         yield f"cut at {off} of {n}", bytes(cut)
 
 
@@ -90,7 +90,10 @@ def _exercise(path: Path) -> str:
 
 def _sources(tmp_path_factory) -> list[Path]:
     own = tmp_path_factory.mktemp("fixtures")
-    fixtures = [write_dataflash(own / "old_text.log"), write_dataflash(own / "old_binary.bin", "binary", junk=b"\0" * 50)]
+    fixtures = [
+        write_dataflash(own / "old_text.log"),
+        write_dataflash(own / "old_binary.bin", "binary", junk=b"\0" * 50),
+    ]
     return SHIPPED + fl.real_log_paths() + fixtures
 
 

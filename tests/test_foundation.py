@@ -54,7 +54,9 @@ def test_atomic_files_are_0644_and_folders_0755_whatever_the_umask(tmp_path):
     finally:
         os.umask(old)
     assert oct(path.stat().st_mode & 0o777) == "0o644"
-    assert oct(path.parent.stat().st_mode & 0o777) == "0o755" and oct(path.parent.parent.stat().st_mode & 0o777) == "0o755"
+    assert (
+        oct(path.parent.stat().st_mode & 0o777) == "0o755" and oct(path.parent.parent.stat().st_mode & 0o777) == "0o755"
+    )
 
 
 def test_quick_mode_resolution(monkeypatch):
@@ -89,7 +91,9 @@ def test_notebook_is_committed_clean_with_one_parameters_cell(path):
     src = tagged[0].source
     for name in ("quick", "seed", "figures_dir", "findings_path"):
         assert re.search(rf"^{name}\s*=", src, re.M), f"parameters cell must define {name}"
-    with_outputs = [i for i, c in enumerate(nb.cells) if c.cell_type == "code" and (c.get("outputs") or c.get("execution_count"))]
+    with_outputs = [
+        i for i, c in enumerate(nb.cells) if c.cell_type == "code" and (c.get("outputs") or c.get("execution_count"))
+    ]
     assert not with_outputs, f"cells {with_outputs} carry outputs: commit notebooks stripped"
 
 
@@ -123,8 +127,10 @@ def _tiny_notebook(folder: Path, body: str) -> Path:
 
 
 def test_batch_runs_a_notebook_and_reads_its_findings(tmp_path):
-    book = _tiny_notebook(tmp_path, textwrap.dedent(
-        """
+    book = _tiny_notebook(
+        tmp_path,
+        textwrap.dedent(
+            """
         from visrl.core.notebook import Findings, resolve_quick
         from visrl.core.validation import check_int
         check_int("seed", seed, min_value=0)
@@ -133,7 +139,8 @@ def test_batch_runs_a_notebook_and_reads_its_findings(tmp_path):
         f.report("seed is even", seed % 2 == 0, f"seed={seed}")
         f.save(findings_path)
         """
-    ))
+        ),
+    )
     out = tmp_path / "out"
     row = batch.run_one(book, {"seed": 3}, out, quick=True, kernel=None)
     assert row["result"] == "ok" and row["reproduced"] == 0 and row["not_reproduced"] == 1
@@ -150,8 +157,12 @@ def test_batch_runs_a_notebook_and_reads_its_findings(tmp_path):
 def test_batch_rejects_unknown_selection_and_parameters():
     with pytest.raises(ValueError, match="--only must list notebook numbers"):
         batch.find_notebooks("77")
-    proc = subprocess.run([sys.executable, "-m", "visrl.batch", "-p", "no_such_parameter", "1", "--only", NOTEBOOKS[0].name[:2]],
-                          capture_output=True, text=True, cwd=ROOT)
+    proc = subprocess.run(
+        [sys.executable, "-m", "visrl.batch", "-p", "no_such_parameter", "1", "--only", NOTEBOOKS[0].name[:2]],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
     assert proc.returncode == 2 and "no selected notebook declares it" in proc.stderr
     assert batch.parse_value("0.5") == 0.5 and batch.parse_value("True") is True and batch.parse_value("rgb") == "rgb"
 

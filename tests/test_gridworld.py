@@ -39,7 +39,12 @@ def cfg(world, row, col, heading, visited=0):
 
 
 def step(world, c, a):
-    return int(world.next_config[c, a]), float(world.reward[c, a]), bool(world.wall_hit[c, a]), bool(world.terminal[c, a])
+    return (
+        int(world.next_config[c, a]),
+        float(world.reward[c, a]),
+        bool(world.wall_hit[c, a]),
+        bool(world.terminal[c, a]),
+    )
 
 
 # -- encodings -------------------------------------------------------------------------------
@@ -281,8 +286,16 @@ def run_single_env(params, n_episodes, ss, alpha, gamma, epsilon, method="q", un
     """The textbook loop: one GridWorldEnv and a one-run BatchedQLearner."""
     agent_ss, env_ss = split_run_seed(ss)
     env = GridWorldEnv(params)
-    L = BatchedQLearner(1, env.observation_space.n, env.action_space.n, alpha=alpha, gamma=gamma, method=method,
-                        unseen=unseen, agent_seeds=[agent_ss])
+    L = BatchedQLearner(
+        1,
+        env.observation_space.n,
+        env.action_space.n,
+        alpha=alpha,
+        gamma=gamma,
+        method=method,
+        unseen=unseen,
+        agent_seeds=[agent_ss],
+    )
     log = EpisodeLog(1, n_episodes)
     traj = []
     for ep in range(n_episodes):
@@ -310,8 +323,10 @@ def run_single_env(params, n_episodes, ss, alpha, gamma, epsilon, method="q", un
 CASES = [
     dict(params=GridWorldParams(), method="q"),
     dict(params=GridWorldParams(state="absolute", actions="extended", start="random", max_steps=60), method="q"),
-    dict(params=GridWorldParams(task="one_goal", wall_detection=True, objects=((4, 5),), layout="vis1",
-                                max_steps=80), method="sarsa"),
+    dict(
+        params=GridWorldParams(task="one_goal", wall_detection=True, objects=((4, 5),), layout="vis1", max_steps=80),
+        method="sarsa",
+    ),
     dict(params=GridWorldParams(actions="extended", reward="absolute", start="random", max_steps=50), method="sarsa"),
 ]
 
@@ -322,15 +337,27 @@ UNSEEN_CASES = [
 ]
 
 
-@pytest.mark.parametrize("case", CASES + UNSEEN_CASES, ids=["vision-q", "abs-ext-random", "onegoal-sarsa",
-                                                            "ext-absreward-sarsa", "unseen-q", "unseen-sarsa"])
+@pytest.mark.parametrize(
+    "case",
+    CASES + UNSEEN_CASES,
+    ids=["vision-q", "abs-ext-random", "onegoal-sarsa", "ext-absreward-sarsa", "unseen-q", "unseen-sarsa"],
+)
 def test_engine_matches_single_env(case):
     seeds = run_seed_sequences(7, 3)
     alpha, gamma, eps = np.array([0.3, 0.9, 0.5]), np.array([0.95, 0.5, 0.0]), np.array([0.6, 0.9, 0.2])
     n_ep = 6
     unseen = case.get("unseen", "greedy")
-    res = run_gridworld(case["params"], n_ep, seed_seqs=seeds, alpha=alpha, gamma=gamma, epsilon=eps,
-                        method=case["method"], unseen=unseen, trace=True)
+    res = run_gridworld(
+        case["params"],
+        n_ep,
+        seed_seqs=seeds,
+        alpha=alpha,
+        gamma=gamma,
+        epsilon=eps,
+        method=case["method"],
+        unseen=unseen,
+        trace=True,
+    )
     cols = ["episode", "steps", "sum_abs_dq", "return", "n_states", "success"]
     for i, ss in enumerate(seeds):
         frame, q, traj = run_single_env(case["params"], n_ep, ss, alpha[i], gamma[i], eps[i], case["method"], unseen)
@@ -345,13 +372,23 @@ def test_engine_matches_single_env(case):
 def test_reference_reproduces_engine_exactly(case):
     seeds = run_seed_sequences(3, 2)
     n_ep = 8
-    res = run_gridworld(case["params"], n_ep, seed_seqs=seeds, alpha=0.4, gamma=0.9, epsilon=0.7,
-                        method=case["method"], trace=True)
+    res = run_gridworld(
+        case["params"], n_ep, seed_seqs=seeds, alpha=0.4, gamma=0.9, epsilon=0.7, method=case["method"], trace=True
+    )
     strings = res.world.state_strings()
     for i, ss in enumerate(seeds):
         a_ss, e_ss = split_run_seed(ss)
-        ref = run_reference(case["params"], n_ep, alpha=0.4, gamma=0.9, epsilon=0.7, agent_ss=a_ss, env_ss=e_ss,
-                            method=case["method"], record=True)
+        ref = run_reference(
+            case["params"],
+            n_ep,
+            alpha=0.4,
+            gamma=0.9,
+            epsilon=0.7,
+            agent_ss=a_ss,
+            env_ss=e_ss,
+            method=case["method"],
+            record=True,
+        )
         f = res.frame[res.frame.run == i]
         assert f["steps"].tolist() == ref.steps
         assert f["n_states"].tolist() == ref.n_states
@@ -374,7 +411,9 @@ def test_reference_agrees_statistically_with_other_seeds():
     ref = []
     for ss in run_seed_sequences(100, 6):
         a, e = split_run_seed(ss)
-        ref.append(np.mean(run_reference(params, 60, alpha=0.3, gamma=0.95, epsilon=0.6, agent_ss=a, env_ss=e).steps[40:]))
+        ref.append(
+            np.mean(run_reference(params, 60, alpha=0.3, gamma=0.95, epsilon=0.6, agent_ss=a, env_ss=e).steps[40:])
+        )
     ref = np.array(ref)
     se = np.sqrt(eng.var(ddof=1) / len(eng) + ref.var(ddof=1) / len(ref))
     assert abs(eng.mean() - ref.mean()) < 4 * se + 5
@@ -402,19 +441,35 @@ def test_mixed_world_batch_equals_separate_runs():
     # baseline and extended actions, vision and absolute states, different episode counts
     conds = [
         Condition("vis", GridWorldParams(max_steps=300), alpha=0.5, epsilon=0.8, n_episodes=4),
-        Condition("abs-ext", GridWorldParams(state="absolute", actions="extended", max_steps=200), n_episodes=6, seed_key=7),
-        Condition("one", GridWorldParams(size=12, task="one_goal", start="random"), gamma=0.5, n_episodes=3,
-                  columns={"study": "x"}),
+        Condition(
+            "abs-ext", GridWorldParams(state="absolute", actions="extended", max_steps=200), n_episodes=6, seed_key=7
+        ),
+        Condition(
+            "one",
+            GridWorldParams(size=12, task="one_goal", start="random"),
+            gamma=0.5,
+            n_episodes=3,
+            columns={"study": "x"},
+        ),
     ]
     res = run_conditions(conds, 2, seed=4, count_visits=True)
     for ci, c in enumerate(conds):
         key = ci if c.seed_key is None else c.seed_key
-        alone = run_gridworld(c.params, c.n_episodes, seed_seqs=run_seed_sequences(4, 2, key), alpha=c.alpha,
-                              gamma=c.gamma, epsilon=c.epsilon, count_visits=True)
+        alone = run_gridworld(
+            c.params,
+            c.n_episodes,
+            seed_seqs=run_seed_sequences(4, 2, key),
+            alpha=c.alpha,
+            gamma=c.gamma,
+            epsilon=c.epsilon,
+            count_visits=True,
+        )
         runs = res.runs_of(c.name)
         assert len(runs) == 2
         for j, run in enumerate(runs):
-            got = res.frame[(res.frame.condition == c.name) & (res.frame.run == j)][["episode", "steps", "return", "sum_abs_dq", "n_states"]]
+            got = res.frame[(res.frame.condition == c.name) & (res.frame.run == j)][
+                ["episode", "steps", "return", "sum_abs_dq", "n_states"]
+            ]
             exp = alone.frame[alone.frame.run == j][["episode", "steps", "return", "sum_abs_dq", "n_states"]]
             np.testing.assert_array_equal(got.to_numpy(), exp.to_numpy())
             np.testing.assert_array_equal(res.q_table(run), alone.q_table(j))
@@ -427,8 +482,10 @@ def test_mixed_world_batch_equals_separate_runs():
 
 
 def test_undo_moves_count_translations_straight_back():
-    conds = [Condition("ext", GridWorldParams(actions="extended", max_steps=150), n_episodes=5),
-             Condition("base", GridWorldParams(max_steps=150), n_episodes=3)]
+    conds = [
+        Condition("ext", GridWorldParams(actions="extended", max_steps=150), n_episodes=5),
+        Condition("base", GridWorldParams(max_steps=150), n_episodes=3),
+    ]
     res = run_conditions(conds, 2, seed=8, count_undo=True, trace=True, method="sarsa")
     back = {(0, 3), (3, 0), (4, 5), (5, 4)}
     for run in range(4):
@@ -476,8 +533,15 @@ def test_bad_world_parameters(kw, name):
         GridWorld(**kw)
 
 
-@pytest.mark.parametrize("kw, name", [({"epsilon": 1.5}, "epsilon"), ({"alpha": -0.1}, "alpha"), ({"gamma": 2}, "gamma"),
-                                      ({"epsilon": [0.5, 1.2]}, "epsilon")])
+@pytest.mark.parametrize(
+    "kw, name",
+    [
+        ({"epsilon": 1.5}, "epsilon"),
+        ({"alpha": -0.1}, "alpha"),
+        ({"gamma": 2}, "gamma"),
+        ({"epsilon": [0.5, 1.2]}, "epsilon"),
+    ],
+)
 def test_bad_learning_parameters(kw, name):
     with pytest.raises(ValueError, match=name):
         run_gridworld(GridWorldParams(), 2, seed=0, n_runs=2, **kw)

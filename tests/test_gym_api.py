@@ -87,7 +87,9 @@ def test_render_rgb_array_frames():
 
 
 def test_render_collection_wrapper():
-    env = gym.wrappers.RenderCollection(gym.make("visrl/Room-v0", task="one_goal", render_mode="rgb_array", **SMALL, **RENDER))
+    env = gym.wrappers.RenderCollection(
+        gym.make("visrl/Room-v0", task="one_goal", render_mode="rgb_array", **SMALL, **RENDER)
+    )
     env.reset(seed=1)
     n = 0
     for a in ACTIONS[:5]:

@@ -40,8 +40,16 @@ def test_all_off_is_identity_and_draws_nothing():
 
 @pytest.mark.parametrize(
     "field,value",
-    [("read_noise", 10.0), ("shot_noise", 2.0), ("illumination", 0.5), ("white_balance", 0.2),
-     ("white_balance", -0.2), ("exposure_s", 0.05), ("yuv422", True), ("jpeg_quality", 50)],
+    [
+        ("read_noise", 10.0),
+        ("shot_noise", 2.0),
+        ("illumination", 0.5),
+        ("white_balance", 0.2),
+        ("white_balance", -0.2),
+        ("exposure_s", 0.05),
+        ("yuv422", True),
+        ("jpeg_quality", 50),
+    ],
 )
 def test_each_component_changes_the_image_alone(field, value):
     img = scene()
@@ -52,16 +60,25 @@ def test_each_component_changes_the_image_alone(field, value):
 
 @pytest.mark.parametrize(
     "field,zero",
-    [("read_noise", 0.0), ("shot_noise", 0.0), ("illumination", 0.0), ("white_balance", 0.0),
-     ("exposure_s", 0.0), ("yuv422", False), ("jpeg_quality", 0)],
+    [
+        ("read_noise", 0.0),
+        ("shot_noise", 0.0),
+        ("illumination", 0.0),
+        ("white_balance", 0.0),
+        ("exposure_s", 0.0),
+        ("yuv422", False),
+        ("jpeg_quality", 0),
+    ],
 )
 def test_each_component_off_at_zero(field, zero):
     """With everything else on, setting one component to 0 equals a model built without it."""
     full = preset(0.8)
     img = scene()
     a = full.replace(**{field: zero}).apply(img, np.random.default_rng(5), yaw_rate=3.0)
-    kw = {f: getattr(full, f) for f in ("read_noise", "shot_noise", "illumination", "white_balance",
-                                         "exposure_s", "yuv422", "jpeg_quality")}
+    kw = {
+        f: getattr(full, f)
+        for f in ("read_noise", "shot_noise", "illumination", "white_balance", "exposure_s", "yuv422", "jpeg_quality")
+    }
     kw[field] = zero
     b = CameraNoise(**kw).apply(img, np.random.default_rng(5), yaw_rate=3.0)
     np.testing.assert_array_equal(a, b)
@@ -180,14 +197,26 @@ def test_jpeg_round_trip_keeps_colours_roughly():
 
 @pytest.mark.parametrize(
     "kwargs,name",
-    [({"read_noise": -0.1}, "read_noise"), ({"read_noise": 65}, "read_noise"), ({"shot_noise": 17}, "shot_noise"),
-     ({"shot_noise": float("nan")}, "shot_noise"), ({"illumination": 0.96}, "illumination"),
-     ({"illumination": -0.1}, "illumination"), ({"white_balance": 0.6}, "white_balance"),
-     ({"white_balance": -0.51}, "white_balance"), ({"exposure_s": 0.3}, "exposure_s"),
-     ({"exposure_s": -1e-3}, "exposure_s"), ({"yuv422": 1}, "yuv422"), ({"yuv422": "yes"}, "yuv422"),
-     ({"jpeg_quality": 101}, "jpeg_quality"), ({"jpeg_quality": -1}, "jpeg_quality"),
-     ({"jpeg_quality": 50.0}, "jpeg_quality"), ({"channel_scale": (1.0, 1.0)}, "channel_scale"),
-     ({"channel_scale": (1.0, 5.0, 1.0)}, r"channel_scale\[G\]"), ({"read_noise": "3"}, "read_noise")],
+    [
+        ({"read_noise": -0.1}, "read_noise"),
+        ({"read_noise": 65}, "read_noise"),
+        ({"shot_noise": 17}, "shot_noise"),
+        ({"shot_noise": float("nan")}, "shot_noise"),
+        ({"illumination": 0.96}, "illumination"),
+        ({"illumination": -0.1}, "illumination"),
+        ({"white_balance": 0.6}, "white_balance"),
+        ({"white_balance": -0.51}, "white_balance"),
+        ({"exposure_s": 0.3}, "exposure_s"),
+        ({"exposure_s": -1e-3}, "exposure_s"),
+        ({"yuv422": 1}, "yuv422"),
+        ({"yuv422": "yes"}, "yuv422"),
+        ({"jpeg_quality": 101}, "jpeg_quality"),
+        ({"jpeg_quality": -1}, "jpeg_quality"),
+        ({"jpeg_quality": 50.0}, "jpeg_quality"),
+        ({"channel_scale": (1.0, 1.0)}, "channel_scale"),
+        ({"channel_scale": (1.0, 5.0, 1.0)}, r"channel_scale\[G\]"),
+        ({"read_noise": "3"}, "read_noise"),
+    ],
 )
 def test_bad_strengths_raise(kwargs, name):
     with pytest.raises(ValueError, match=name):
@@ -201,9 +230,13 @@ def test_replace_validates():
 
 @pytest.mark.parametrize(
     "image,match",
-    [(np.zeros((4, 4, 3), np.float32), "dtype uint8"), (np.zeros((4, 4), np.uint8), r"shape \(H, W, 3\)"),
-     (np.zeros((4, 4, 4), np.uint8), r"shape \(H, W, 3\)"), (np.zeros((0, 4, 3), np.uint8), r"shape"),
-     ([[[0, 0, 0]]], "numpy uint8 array")],
+    [
+        (np.zeros((4, 4, 3), np.float32), "dtype uint8"),
+        (np.zeros((4, 4), np.uint8), r"shape \(H, W, 3\)"),
+        (np.zeros((4, 4, 4), np.uint8), r"shape \(H, W, 3\)"),
+        (np.zeros((0, 4, 3), np.uint8), r"shape"),
+        ([[[0, 0, 0]]], "numpy uint8 array"),
+    ],
 )
 def test_bad_images_raise(image, match):
     with pytest.raises(ValueError, match=match):

@@ -179,8 +179,17 @@ def test_detection_poses_face_the_marker(task):
     assert facing_heading(0.0, 0.0, (0.0, -4.0)) == 8
     assert facing_heading(0.0, 0.0, (4.0, 0.0)) == 4
     with pytest.raises(ValueError, match="red marker"):
-        detection_poses(Task(name="x", outline=task.outline, flight_area=task.flight_area, markers=(),
-                             fixed_start=(0, 0, 0), goals=("red",), fraction_colours=("red",)))
+        detection_poses(
+            Task(
+                name="x",
+                outline=task.outline,
+                flight_area=task.flight_area,
+                markers=(),
+                fixed_start=(0, 0, 0),
+                goals=("red",),
+                fraction_colours=("red",),
+            )
+        )
 
 
 def test_train_noisy_smoke_deterministic():
@@ -190,8 +199,16 @@ def test_train_noisy_smoke_deterministic():
     cond = room_engine.RoomCondition(task="one_goal", actions="extended", n_episodes=3, epsilon_every=1, max_steps=25)
     runs = []
     for _ in range(2):
-        res, cams = train_noisy(cond, 2, 0, noise=preset(0.5).replace(exposure_s=0.0), rule="yuv",
-                                noise_seed=np.random.SeedSequence(3), width=W, height=H)
+        res, cams = train_noisy(
+            cond,
+            2,
+            0,
+            noise=preset(0.5).replace(exposure_s=0.0),
+            rule="yuv",
+            noise_seed=np.random.SeedSequence(3),
+            width=W,
+            height=H,
+        )
         runs.append(res.frame[["run", "episode", "steps", "return", "success"]])
         assert len(cams) == 1 and isinstance(cams[0], NoisyCamera) and cams[0].frames >= res.agent_steps
     assert runs[0].equals(runs[1])

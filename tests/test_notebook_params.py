@@ -39,7 +39,10 @@ def notebook_cells(cls):
 
 
 def defaults(cls) -> dict:
-    return {f.name: (f.default if f.default is not dataclasses.MISSING else f.default_factory()) for f in dataclasses.fields(cls)}
+    return {
+        f.name: (f.default if f.default is not dataclasses.MISSING else f.default_factory())
+        for f in dataclasses.fields(cls)
+    }
 
 
 def namespace(cls, quick=True, **over) -> dict:
@@ -62,7 +65,8 @@ def test_parameters_cell_mirrors_the_dataclass(cls):
     names, values, lines = [], [], []
     for node in tree.body:
         assert isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name), (
-            f"the parameters cell holds plain assignments only; got {ast.unparse(node)!r}")
+            f"the parameters cell holds plain assignments only; got {ast.unparse(node)!r}"
+        )
         names.append(node.targets[0].id)
         values.append(ast.literal_eval(node.value))
         lines.append(node.lineno)
@@ -97,7 +101,11 @@ def bad_values(check) -> list:
     if isinstance(check, Int):
         return ["3", 2.5, True] + ([check.min - 1] if check.min is not None else [])
     if isinstance(check, Real):
-        return ["0.5", float("nan")] + ([check.lo - 1] if check.lo is not None else []) + ([check.hi + 1] if check.hi is not None else [])
+        return (
+            ["0.5", float("nan")]
+            + ([check.lo - 1] if check.lo is not None else [])
+            + ([check.hi + 1] if check.hi is not None else [])
+        )
     if isinstance(check, Choice):
         return ["no_such_choice"]
     if isinstance(check, Bool):
@@ -106,7 +114,7 @@ def bad_values(check) -> list:
         return [5, "abc"] + [[v] * max(check.length or 1, check.min_length) for v in bad_values(check.item)[:1]]
     if isinstance(check, Record):
         good = [c.options[0] for _, c in check.items]
-        return ["abc", good[:1]] + [good[:i] + ["no_such_choice"] + good[i + 1:] for i in range(len(good))]
+        return ["abc", good[:1]] + [good[:i] + ["no_such_choice"] + good[i + 1 :] for i in range(len(good))]
     if isinstance(check, Distinct):
         good = "one_goal" if isinstance(check.item, Choice) else 0.5
         return [5, [good, good], [bad_values(check.item)[0]]]
@@ -125,8 +133,13 @@ def bad_values(check) -> list:
     raise AssertionError(f"no bad values for check {check!r}")
 
 
-BAD = [(cls, f.name, v) for cls in CHAPTERS for f in dataclasses.fields(cls) if f.metadata.get("check") is not None
-       for v in bad_values(f.metadata["check"])]
+BAD = [
+    (cls, f.name, v)
+    for cls in CHAPTERS
+    for f in dataclasses.fields(cls)
+    if f.metadata.get("check") is not None
+    for v in bad_values(f.metadata["check"])
+]
 
 
 @pytest.mark.parametrize("cls, name, value", BAD, ids=[f"{c.notebook[:2]}-{n}-{v!r}" for c, n, v in BAD])
@@ -136,22 +149,33 @@ def test_a_bad_value_is_rejected_naming_the_parameter(cls, name, value):
     assert str(err.value).startswith(name), str(err.value)
 
 
-@pytest.mark.parametrize("cls, over, needle", [
-    (Chapter04, {"n_runs": 4, "path_runs": 5}, "path_runs must be an integer in [1, 4]"),
-    (Chapter03, {"tasks": ["two_goal"]}, "tasks must include 'one_goal'"),
-    (Chapter03, {"gammas": [0.9]}, "gammas must be a list of at least 2 items"),
-    (Chapter02, {"needed_condition": ["one_goal", "sideways", "extended"]}, "needed_condition[1] (start) must be one of"),
-    (Chapter05, {"det_width": 162}, "det_width must be a multiple of 4"),
-    (Chapter06, {"train_logs": []}, "train_logs must name at least one flight log"),
-])
+@pytest.mark.parametrize(
+    "cls, over, needle",
+    [
+        (Chapter04, {"n_runs": 4, "path_runs": 5}, "path_runs must be an integer in [1, 4]"),
+        (Chapter03, {"tasks": ["two_goal"]}, "tasks must include 'one_goal'"),
+        (Chapter03, {"gammas": [0.9]}, "gammas must be a list of at least 2 items"),
+        (
+            Chapter02,
+            {"needed_condition": ["one_goal", "sideways", "extended"]},
+            "needed_condition[1] (start) must be one of",
+        ),
+        (Chapter05, {"det_width": 162}, "det_width must be a multiple of 4"),
+        (Chapter06, {"train_logs": []}, "train_logs must name at least one flight log"),
+    ],
+)
 def test_bad_values_say_what_is_allowed(cls, over, needle):
     with pytest.raises(ValueError) as err:
         cls.resolve(namespace(cls, **over))
     assert needle in str(err.value)
 
 
-RUN_COUNTS = [(cls, f.name) for cls in CHAPTERS for f in dataclasses.fields(cls)
-              if isinstance(f.metadata.get("check"), Int) and ("runs" in f.name or "reps" in f.name)]
+RUN_COUNTS = [
+    (cls, f.name)
+    for cls in CHAPTERS
+    for f in dataclasses.fields(cls)
+    if isinstance(f.metadata.get("check"), Int) and ("runs" in f.name or "reps" in f.name)
+]
 
 
 @pytest.mark.parametrize("cls, name", RUN_COUNTS, ids=[f"{c.notebook[:2]}-{n}" for c, n in RUN_COUNTS])

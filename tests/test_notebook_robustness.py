@@ -20,8 +20,13 @@ from visrl.core.params import NotebookParams
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 CHAPTERS = {
-    "01": "ch01_gridworld", "02": "ch02_rooms", "03": "ch03_options", "04": "ch04_corridor",
-    "05": "ch05_rgb_yuv", "06": "ch06_sim_to_real", "07": "ch07_deviations",
+    "01": "ch01_gridworld",
+    "02": "ch02_rooms",
+    "03": "ch03_options",
+    "04": "ch04_corridor",
+    "05": "ch05_rgb_yuv",
+    "06": "ch06_sim_to_real",
+    "07": "ch07_deviations",
 }
 SEEDS = (3, 7)
 
@@ -46,8 +51,12 @@ def execute(notebook: Path, tmp_path: Path, **params) -> dict:
     papermill = pytest.importorskip("papermill")
     findings = tmp_path / f"{notebook.stem}.findings.json"
     papermill.execute_notebook(
-        str(notebook), str(tmp_path / notebook.name), parameters={"quick": True, "findings_path": str(findings), **params},
-        cwd=str(notebook.parent), progress_bar=False, kernel_name="python3",
+        str(notebook),
+        str(tmp_path / notebook.name),
+        parameters={"quick": True, "findings_path": str(findings), **params},
+        cwd=str(notebook.parent),
+        progress_bar=False,
+        kernel_name="python3",
     )
     return json.loads(findings.read_text())
 

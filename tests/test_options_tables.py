@@ -41,11 +41,16 @@ def test_greedy_action_shares_sum_to_one():
 
 
 def test_final_block_and_tukey_outliers():
-    frame = pd.DataFrame({
-        "task": "one_goal", "condition": np.repeat([0, 1], 10), "actions": np.repeat(["primitive", "extended"], 10),
-        "episode": np.tile(np.arange(10), 2), "steps": np.r_[np.full(10, 14), [14] * 9 + [400]],
-        "success": True,
-    })
+    frame = pd.DataFrame(
+        {
+            "task": "one_goal",
+            "condition": np.repeat([0, 1], 10),
+            "actions": np.repeat(["primitive", "extended"], 10),
+            "episode": np.tile(np.arange(10), 2),
+            "steps": np.r_[np.full(10, 14), [14] * 9 + [400]],
+            "success": True,
+        }
+    )
     final = final_block_episodes(frame, fraction=0.2)
     assert sorted(final.episode.unique()) == [8, 9] and len(final) == 4
     table = outlier_table(final).set_index("actions")
@@ -60,8 +65,16 @@ def test_outlier_shares_per_run_with_an_interval():
     for a, bad in (("primitive", [0, 1, 2]), ("extended", [])):
         for run in range(3):
             for ep in range(5):
-                rows.append({"task": "one_goal", "actions": a, "run": run, "episode": ep, "success": True,
-                             "steps": 500 if (run in bad and ep == 4) else 14})
+                rows.append(
+                    {
+                        "task": "one_goal",
+                        "actions": a,
+                        "run": run,
+                        "episode": ep,
+                        "success": True,
+                        "steps": 500 if (run in bad and ep == 4) else 14,
+                    }
+                )
     final = pd.DataFrame(rows)
     per_run, summary = outlier_shares(final)
     assert per_run[per_run.actions == "primitive"].outlier_share.tolist() == [0.2, 0.2, 0.2]
@@ -97,8 +110,14 @@ def test_option_factor_table_and_ratio_interval():
     m, lo, hi = ratio_interval(np.array([20.0, 22, 24, 26]), np.array([10.0, 11, 12, 13]))
     assert m == pytest.approx(2.0) and lo < 2.0 < hi
     assert np.isnan(ratio_interval([1.0], [2.0])[1])
-    tts = pd.DataFrame({"task": "one_goal", "actions": ["primitive"] * 4 + ["extended"] * 4, "run": list(range(4)) * 2,
-                        "total_steps": [250.0, 251, 249, 250, 100, 101, 99, 100]})
+    tts = pd.DataFrame(
+        {
+            "task": "one_goal",
+            "actions": ["primitive"] * 4 + ["extended"] * 4,
+            "run": list(range(4)) * 2,
+            "total_steps": [250.0, 251, 249, 250, 100, 101, 99, 100],
+        }
+    )
     frame, table = option_factor_table(tts, {"one_goal": (2.0, 3.125)}, {"one_goal": 2.5})
     assert table["rows"][0]["verdict"] == "reproduced" and frame["verdict"].iloc[0] == "reproduced"
     assert len(frame.to_string().splitlines()[0]) <= 100

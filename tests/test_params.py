@@ -20,7 +20,16 @@ class Demo(NotebookParams):
 
 
 def namespace(**over):
-    ns = dict(quick=True, seed=0, figures_dir=None, findings_path=None, n_runs=None, path_runs=None, task="one_goal", sizes=[20, 40])
+    ns = dict(
+        quick=True,
+        seed=0,
+        figures_dir=None,
+        findings_path=None,
+        n_runs=None,
+        path_runs=None,
+        task="one_goal",
+        sizes=[20, 40],
+    )
     ns.update(over)
     return ns
 
@@ -37,15 +46,18 @@ def test_derived_default_follows_the_users_value():
     assert p.path_runs == 1  # not the 3 derived for another run count
 
 
-@pytest.mark.parametrize("name, value, needle", [
-    ("n_runs", 0, "n_runs must be an integer in [1, inf]"),
-    ("path_runs", 9, "path_runs must be an integer in [1, 4]"),
-    ("task", "two_goals", "task must be one of 'one_goal', 'two_goal'"),
-    ("sizes", [20, 1], "sizes[1] must be an integer in [2, inf]"),
-    ("sizes", 20, "sizes must be a list"),
-    ("quick", "yes", "quick must be True, False or None"),
-    ("seed", -1, "seed must be an integer in [0, inf]"),
-])
+@pytest.mark.parametrize(
+    "name, value, needle",
+    [
+        ("n_runs", 0, "n_runs must be an integer in [1, inf]"),
+        ("path_runs", 9, "path_runs must be an integer in [1, 4]"),
+        ("task", "two_goals", "task must be one of 'one_goal', 'two_goal'"),
+        ("sizes", [20, 1], "sizes[1] must be an integer in [2, inf]"),
+        ("sizes", 20, "sizes must be a list"),
+        ("quick", "yes", "quick must be True, False or None"),
+        ("seed", -1, "seed must be an integer in [0, inf]"),
+    ],
+)
 def test_bad_values_name_the_parameter(name, value, needle):
     with pytest.raises(ValueError) as err:
         Demo.resolve(namespace(**{name: value}))

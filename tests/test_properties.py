@@ -30,7 +30,9 @@ SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[Healt
 
 # -- the reader ------------------------------------------------------------------------------
 
-_TEXT_HEAD = b"ArduCopter V3.2.1 (36b405fb)\nFree RAM: 1331\nAPM 2\nFMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns\n"
+_TEXT_HEAD = (
+    b"ArduCopter V3.2.1 (36b405fb)\nFree RAM: 1331\nAPM 2\nFMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns\n"
+)
 _BIN_HEAD = b"\xa3\x95\x80" + struct.pack("<BB4s16s64s", 128, 89, b"FMT", b"BBnNZ", b"Type,Length,Name,Format,Columns")
 
 
@@ -64,7 +66,11 @@ def _frames_or_error(path: Path) -> str:
 
 
 @SETTINGS
-@given(prefix=st.sampled_from(PREFIXES), body=st.binary(max_size=4096), name=st.sampled_from(["x.tlog", "x.BIN", "x.log", "x"]))
+@given(
+    prefix=st.sampled_from(PREFIXES),
+    body=st.binary(max_size=4096),
+    name=st.sampled_from(["x.tlog", "x.BIN", "x.log", "x"]),
+)
 def test_reader_takes_any_bytes(prefix, body, name):
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / name
@@ -95,7 +101,9 @@ def test_reader_takes_any_damage_to_a_real_log(data, kind):
     raw = bytearray(OWN[kind])
     cut = data.draw(st.integers(1, len(raw)), label="cut")
     raw = raw[:cut]
-    flips = data.draw(st.lists(st.tuples(st.integers(0, len(raw) - 1), st.integers(1, 255)), max_size=20), label="flips")
+    flips = data.draw(
+        st.lists(st.tuples(st.integers(0, len(raw) - 1), st.integers(1, 255)), max_size=20), label="flips"
+    )
     for pos, x in flips:
         raw[pos] ^= x
     with tempfile.TemporaryDirectory() as tmp:
@@ -106,15 +114,24 @@ def test_reader_takes_any_damage_to_a_real_log(data, kind):
 
 # -- the encoder -----------------------------------------------------------------------------
 
-_DTYPES = st.sampled_from([np.uint8, np.int8, np.uint16, np.int32, np.int64, np.float16, np.float32, np.float64, np.bool_, np.complex64])
+_DTYPES = st.sampled_from(
+    [np.uint8, np.int8, np.uint16, np.int32, np.int64, np.float16, np.float32, np.float64, np.bool_, np.complex64]
+)
 
 
 @SETTINGS
-@given(image=st.one_of(
-    hnp.arrays(dtype=_DTYPES, shape=hnp.array_shapes(min_dims=0, max_dims=4, min_side=0, max_side=9)),
-    hnp.arrays(dtype=np.uint8, shape=st.tuples(st.integers(0, 6), st.integers(0, 9), st.integers(1, 5))),  # near-images
-    hnp.arrays(dtype=np.uint8, shape=st.tuples(st.integers(1, 6), st.integers(3, 9), st.sampled_from([3, 4]))),  # images
-), rule=st.sampled_from(["rgb", "yuv"]))
+@given(
+    image=st.one_of(
+        hnp.arrays(dtype=_DTYPES, shape=hnp.array_shapes(min_dims=0, max_dims=4, min_side=0, max_side=9)),
+        hnp.arrays(
+            dtype=np.uint8, shape=st.tuples(st.integers(0, 6), st.integers(0, 9), st.integers(1, 5))
+        ),  # near-images
+        hnp.arrays(
+            dtype=np.uint8, shape=st.tuples(st.integers(1, 6), st.integers(3, 9), st.sampled_from([3, 4]))
+        ),  # images
+    ),
+    rule=st.sampled_from(["rgb", "yuv"]),
+)
 def test_encoder_gives_a_state_or_value_error(image, rule):
     from visrl.vision.encoder import Thresholds, encode_image
 
@@ -131,8 +148,15 @@ def test_encoder_gives_a_state_or_value_error(image, rule):
 
 
 @SETTINGS
-@given(image=st.one_of(st.none(), st.integers(), st.floats(), st.text(max_size=5),
-                       st.lists(st.lists(st.integers(0, 255), max_size=4), max_size=4)))
+@given(
+    image=st.one_of(
+        st.none(),
+        st.integers(),
+        st.floats(),
+        st.text(max_size=5),
+        st.lists(st.lists(st.integers(0, 255), max_size=4), max_size=4),
+    )
+)
 def test_encoder_rejects_what_is_not_an_image(image):
     from visrl.vision.encoder import Thresholds, encode_image
 
@@ -142,8 +166,9 @@ def test_encoder_rejects_what_is_not_an_image(image):
 
 # -- the environments ------------------------------------------------------------------------
 
-_JUNK = st.one_of(st.none(), st.integers(-5, 5), st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=6),
-                  st.booleans())
+_JUNK = st.one_of(
+    st.none(), st.integers(-5, 5), st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=6), st.booleans()
+)
 
 
 def _choice(valid):
@@ -162,7 +187,9 @@ def _assert_names_a_parameter(exc: ValueError, names) -> None:
 def _grid_fields():
     from visrl.gridworld import world as gw
 
-    cell = st.one_of(st.tuples(st.integers(1, 9), st.integers(1, 9)), st.tuples(st.integers(-1, 12), st.integers(-1, 12)))
+    cell = st.one_of(
+        st.tuples(st.integers(1, 9), st.integers(1, 9)), st.tuples(st.integers(-1, 12), st.integers(-1, 12))
+    )
     return {
         "size": st.one_of(st.integers(-2, 12), st.integers(5, 12), _JUNK),
         "goals": st.one_of(st.tuples(cell, cell), st.lists(cell, max_size=3).map(tuple)),

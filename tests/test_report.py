@@ -7,38 +7,91 @@ from visrl.analysis import report
 
 def findings(notebook, verdicts, comparisons=True):
     claims = [
-        {"claim_id": f"{notebook}.{i}", "claim": f"Claim {i} of notebook {notebook}, stated at some length as the thesis "
-         "states it, with its condition and the direction of the effect", "verdict": v,
-         "evidence": f"mean 15,642 [10,563, 20,722] vs 8,018 [4,793, 11,242] over 50 runs (claim {i})",
-         "test": "permutation test on run means", "p_value": 0.000999, "p_holm": "< 1/1001" if i == 0 else 0.0123456,
-         "margin": 0.2 if v == "reproduced" else None, "runs_needed": 123 if v == "not shown" else None, "robust": i == 0}
+        {
+            "claim_id": f"{notebook}.{i}",
+            "claim": f"Claim {i} of notebook {notebook}, stated at some length as the thesis "
+            "states it, with its condition and the direction of the effect",
+            "verdict": v,
+            "evidence": f"mean 15,642 [10,563, 20,722] vs 8,018 [4,793, 11,242] over 50 runs (claim {i})",
+            "test": "permutation test on run means",
+            "p_value": 0.000999,
+            "p_holm": "< 1/1001" if i == 0 else 0.0123456,
+            "margin": 0.2 if v == "reproduced" else None,
+            "runs_needed": 123 if v == "not shown" else None,
+            "robust": i == 0,
+        }
         for i, v in enumerate(verdicts)
     ]
-    rows = [{"task": "two_goal", "condition": f"{start}_start, {actions} actions", "measure": "final steps to goal",
-             "thesis": 163_000.0, "visrl_mean": 5_512_345.678, "ci_low": 4_100_000.1, "ci_high": 6_900_000.9, "n_runs": 50,
-             "ratio": 33.8123, "verdict": "not reproduced"} for start in ("fixed", "random") for actions in ("primitive", "extended")]
+    rows = [
+        {
+            "task": "two_goal",
+            "condition": f"{start}_start, {actions} actions",
+            "measure": "final steps to goal",
+            "thesis": 163_000.0,
+            "visrl_mean": 5_512_345.678,
+            "ci_low": 4_100_000.1,
+            "ci_high": 6_900_000.9,
+            "n_runs": 50,
+            "ratio": 33.8123,
+            "verdict": "not reproduced",
+        }
+        for start in ("fixed", "random")
+        for actions in ("primitive", "extended")
+    ]
     return {
-        "version": 2, "notebook": notebook, "quick": False, "seed": 0, "params": {"n_runs": 50},
+        "version": 2,
+        "notebook": notebook,
+        "quick": False,
+        "seed": 0,
+        "params": {"n_runs": 50},
         "claims": claims,
-        "comparisons": [{"table_id": "Table 1", "title": "Training cost per condition", "rule": "within 20% of the thesis",
-                         "rows": rows}] if comparisons else [],
+        "comparisons": [
+            {
+                "table_id": "Table 1",
+                "title": "Training cost per condition",
+                "rule": "within 20% of the thesis",
+                "rows": rows,
+            }
+        ]
+        if comparisons
+        else [],
         "figures": [f"{notebook}_learning.png", f"{notebook}_final.png"],
-        "result_hashes": {"final": "0" * 64}, "conclusions": {"study 1": "The evidence shows something. It differs."},
+        "result_hashes": {"final": "0" * 64},
+        "conclusions": {"study 1": "The evidence shows something. It differs."},
     }
 
 
 def write(tmp_path):
     out = tmp_path / "full"
     out.mkdir()
-    (out / "02_one_and_two_goal.findings.json").write_text(json.dumps(findings("02", ["reproduced", "not reproduced", "not shown", "not tested", "reproduced"])))
+    (out / "02_one_and_two_goal.findings.json").write_text(
+        json.dumps(findings("02", ["reproduced", "not reproduced", "not shown", "not tested", "reproduced"]))
+    )
     (out / "03_options.findings.json").write_text(json.dumps(findings("03", ["not shown"], comparisons=False)))
-    summary = [{"notebook": "02_one_and_two_goal", "result": "ok", "seconds": 512.3, "error": ""},
-               {"notebook": "03_options", "result": "ok", "seconds": 65.0, "error": ""},
-               {"notebook": "04_corridor", "result": "FAILED", "seconds": 3.0, "error": "AssertionError: x"}]
-    manifest = {"notebooks": {"02_one_and_two_goal": {"commit": "a" * 40, "dirty": True, "seed": 0, "finished": "2026-12-15T10:00:00+00:00",
-                                                      "python": "3.11.7", "versions": {"numpy": "2.4.6", "pandas": "3.1.2"}},
-                              "03_options": {"commit": "b" * 40, "dirty": False, "seed": 0, "python": "3.11.7",
-                                             "versions": {"numpy": "2.5.0", "pandas": "3.1.2"}}}}
+    summary = [
+        {"notebook": "02_one_and_two_goal", "result": "ok", "seconds": 512.3, "error": ""},
+        {"notebook": "03_options", "result": "ok", "seconds": 65.0, "error": ""},
+        {"notebook": "04_corridor", "result": "FAILED", "seconds": 3.0, "error": "AssertionError: x"},
+    ]
+    manifest = {
+        "notebooks": {
+            "02_one_and_two_goal": {
+                "commit": "a" * 40,
+                "dirty": True,
+                "seed": 0,
+                "finished": "2026-12-15T10:00:00+00:00",
+                "python": "3.11.7",
+                "versions": {"numpy": "2.4.6", "pandas": "3.1.2"},
+            },
+            "03_options": {
+                "commit": "b" * 40,
+                "dirty": False,
+                "seed": 0,
+                "python": "3.11.7",
+                "versions": {"numpy": "2.5.0", "pandas": "3.1.2"},
+            },
+        }
+    }
     env = {"python": "3.11.7", "platform": "Linux", "packages": {"numpy": "2.4.6", "pandas": "3.1.2"}}
     doc = tmp_path / "docs" / "results.md"
     glance = report.write_results_doc(out, doc, summary, manifest, env)
@@ -54,7 +107,10 @@ def test_results_doc_holds_every_part(tmp_path):
     assert "| 04_corridor" in glance and "3 s, FAILED" in glance
     # side-by-side: rounded numbers, shared columns in the caption, the rule
     flat = " ".join(text.split())
-    assert "**Table 1** Training cost per condition. task: two_goal; measure: final steps to goal. rule: within 20%" in flat
+    assert (
+        "**Table 1** Training cost per condition. task: two_goal; measure: final steps to goal. rule: within 20%"
+        in flat
+    )
     assert "163k" in text and "5.51M" in text and "[4.1M, 6.9M]" in text and "33.8" in text and "5512345" not in text
     # every claim with its verdict, evidence, Holm p as given
     for v in report.VERDICTS:
@@ -78,16 +134,46 @@ def test_tables_fit_in_100_characters(tmp_path):
 def test_number_formats():
     f = report.fmt_number
     assert [f(5.5e6), f(163_000), f(15_642), f(842.4), f(12.345), f(0.45678), f(None), f(float("nan")), f(0)] == [
-        "5.5M", "163k", "15.6k", "842", "12.3", "0.457", "–", "–", "0"]
-    assert report.fmt_p(0.04321) == "0.043" and report.fmt_p("< 1/1001") == "< 1/1001" and report.fmt_p(1e-6) == "< 0.0001"
-    assert report.fmt_seconds(42) == "42 s" and report.fmt_seconds(600) == "10.0 min" and report.fmt_seconds(7300) == "2.0 h"
+        "5.5M",
+        "163k",
+        "15.6k",
+        "842",
+        "12.3",
+        "0.457",
+        "–",
+        "–",
+        "0",
+    ]
+    assert (
+        report.fmt_p(0.04321) == "0.043" and report.fmt_p("< 1/1001") == "< 1/1001" and report.fmt_p(1e-6) == "< 0.0001"
+    )
+    assert (
+        report.fmt_seconds(42) == "42 s"
+        and report.fmt_seconds(600) == "10.0 min"
+        and report.fmt_seconds(7300) == "2.0 h"
+    )
 
 
 def test_old_findings_are_read_as_reproduced_or_not(tmp_path):
     p = tmp_path / "f.json"
-    p.write_text(json.dumps({"notebook": "01", "quick": False, "findings": [
-        {"name": "a", "held": True, "evidence": "e", "robust": False}, {"name": "b", "held": False, "evidence": "e", "robust": True}]}))
-    assert report.verdict_counts(report.read_findings(p)) == {"reproduced": 1, "not reproduced": 1, "not shown": 0, "not tested": 0}
+    p.write_text(
+        json.dumps(
+            {
+                "notebook": "01",
+                "quick": False,
+                "findings": [
+                    {"name": "a", "held": True, "evidence": "e", "robust": False},
+                    {"name": "b", "held": False, "evidence": "e", "robust": True},
+                ],
+            }
+        )
+    )
+    assert report.verdict_counts(report.read_findings(p)) == {
+        "reproduced": 1,
+        "not reproduced": 1,
+        "not shown": 0,
+        "not tested": 0,
+    }
 
 
 def test_readme_markers(tmp_path):
@@ -95,7 +181,12 @@ def test_readme_markers(tmp_path):
     readme.write_text(f"top\n{report.START}\nstale table\n{report.END}\nbottom\n")
     assert report.update_readme(readme, "| new |")
     text = readme.read_text()
-    assert text.startswith("top\n") and text.endswith(f"{report.END}\nbottom\n") and "| new |" in text and "stale" not in text
+    assert (
+        text.startswith("top\n")
+        and text.endswith(f"{report.END}\nbottom\n")
+        and "| new |" in text
+        and "stale" not in text
+    )
     assert report.update_readme(readme, "| newer |") and "| new |\n" not in readme.read_text()
     readme.write_text("no markers\n")
     assert not report.update_readme(readme, "| new |") and readme.read_text() == "no markers\n"
@@ -106,14 +197,16 @@ def test_conclusions_come_from_the_executed_notebook(tmp_path):
 
     from visrl.analysis import report
 
-    nb = {"cells": [
-        {"cell_type": "markdown", "source": ["# 04 The corridor\n"]},
-        {"cell_type": "markdown", "source": ["## Training\n", "prose"]},
-        {"cell_type": "markdown", "source": ["**Conclusion.** The agent\n", "learns it."]},
-        {"cell_type": "code", "source": ["x = 1"]},
-        {"cell_type": "markdown", "source": ["### Paths\n"]},
-        {"cell_type": "markdown", "source": ["**Conclusion.** Paths shorten."]},
-    ]}
+    nb = {
+        "cells": [
+            {"cell_type": "markdown", "source": ["# 04 The corridor\n"]},
+            {"cell_type": "markdown", "source": ["## Training\n", "prose"]},
+            {"cell_type": "markdown", "source": ["**Conclusion.** The agent\n", "learns it."]},
+            {"cell_type": "code", "source": ["x = 1"]},
+            {"cell_type": "markdown", "source": ["### Paths\n"]},
+            {"cell_type": "markdown", "source": ["**Conclusion.** Paths shorten."]},
+        ]
+    }
     path = tmp_path / "04_corridor.ipynb"
     path.write_text(_json.dumps(nb))
     assert report.notebook_conclusions(path) == {"Training": "The agent learns it.", "Paths": "Paths shorten."}

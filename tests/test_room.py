@@ -9,10 +9,12 @@ def test_tasks_match_spec():
     one, two, cor = (get_task(n) for n in TASK_NAMES)
     assert [(m.colour, m.centre, m.normal) for m in one.markers] == [("red", (0.0, -4.0), (0.0, 1.0))]
     assert {m.colour: (m.centre, m.normal) for m in two.markers} == {
-        "red": ((-4.0, 1.4), (1.0, 0.0)), "blue": ((4.0, -1.1), (-1.0, 0.0)),
+        "red": ((-4.0, 1.4), (1.0, 0.0)),
+        "blue": ((4.0, -1.1), (-1.0, 0.0)),
     }
     assert {m.colour: (m.centre, m.normal) for m in cor.markers} == {
-        "blue": ((0.0, 4.0), (0.0, -1.0)), "red": ((4.0, 3.0), (-1.0, 0.0)),
+        "blue": ((0.0, 4.0), (0.0, -1.0)),
+        "red": ((4.0, 3.0), (-1.0, 0.0)),
     }
     for m in one.markers + two.markers + cor.markers:
         assert (m.z, m.width, m.height) == (1.0, 0.42, 0.60)
@@ -36,9 +38,13 @@ def test_unknown_task():
 
 def test_flight_area_and_room():
     one, cor = get_task("one_goal"), get_task("corridor")
-    assert np.array_equal(in_flight_area(one, [3.9, 3.91, 0.0, 0.0], [4.0, 0.0, -4.0, -4.01]), [True, False, True, False])
+    assert np.array_equal(
+        in_flight_area(one, [3.9, 3.91, 0.0, 0.0], [4.0, 0.0, -4.0, -4.01]), [True, False, True, False]
+    )
     # corridor: stem and crossbar only; walls 0.1 m beyond the flight area
-    assert np.array_equal(in_flight_area(cor, [0.9, 0.95, 2.0, 2.0, -3.9], [0.0, 0.0, 1.99, 2.0, 3.0]), [True, False, False, True, True])
+    assert np.array_equal(
+        in_flight_area(cor, [0.9, 0.95, 2.0, 2.0, -3.9], [0.0, 0.0, 1.99, 2.0, 3.0]), [True, False, False, True, True]
+    )
     assert np.array_equal(inside_room(cor, [0.95, 1.05, 2.0, 3.99], [0.0, 0.0, 1.95, 3.0]), [True, False, True, True])
     with pytest.raises(ValueError, match="pose"):
         room.check_pose(cor, 2.0, 0.0)  # inside the 8 m room, but behind the stem's wall
@@ -108,7 +114,9 @@ def test_room_figures_smoke(tmp_path):
     assert not seen[0].any()  # facing North the South-wall goal is never in view
     paths = write_room_figures(tmp_path, width=80, height=60)
     assert [p.name for p in paths] == [
-        "room_what_the_drone_sees_one_goal.png", "room_what_the_drone_sees_two_goal.png",
-        "room_what_the_drone_sees_corridor.png", "room_blind_map_one_goal.png",
+        "room_what_the_drone_sees_one_goal.png",
+        "room_what_the_drone_sees_two_goal.png",
+        "room_what_the_drone_sees_corridor.png",
+        "room_blind_map_one_goal.png",
     ]
     assert all(p.stat().st_size > 1000 for p in paths)

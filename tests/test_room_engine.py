@@ -20,10 +20,14 @@ def reference_training(cond: RoomCondition, n_runs: int, seed: int, condition_ke
     frames, qs, trajs = [], [], []
     for run, ss in enumerate(run_seed_sequences(seed, n_runs, condition=condition_key)):
         agent_ss, env_ss = split_run_seed(ss)
-        env = RoomEnv(task=c.task, actions=c.actions, start=c.start, reward=c.reward, width=W, height=H, max_steps=c.max_steps)
+        env = RoomEnv(
+            task=c.task, actions=c.actions, start=c.start, reward=c.reward, width=W, height=H, max_steps=c.max_steps
+        )
         env.np_random = make_rng(env_ss)
         nA = env.action_space.n
-        learner = BatchedQLearner(1, N_STATES, nA, alpha=c.alpha, gamma=c.gamma, unseen="random", ties=ties, agent_seeds=[agent_ss])
+        learner = BatchedQLearner(
+            1, N_STATES, nA, alpha=c.alpha, gamma=c.gamma, unseen="random", ties=ties, agent_seeds=[agent_ss]
+        )
         for e in range(c.n_episodes):
             obs, info = env.reset()
             s = info["state_index"]
@@ -50,8 +54,18 @@ def reference_training(cond: RoomCondition, n_runs: int, seed: int, condition_ke
 @pytest.mark.parametrize(
     "cond",
     [
-        RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=6, epsilon_every=2, max_steps=400),
-        RoomCondition(task="one_goal", actions="primitive", start="fixed", n_episodes=5, epsilon_every=1, max_steps=300, reward="flat"),
+        RoomCondition(
+            task="two_goal", actions="extended", start="random", n_episodes=6, epsilon_every=2, max_steps=400
+        ),
+        RoomCondition(
+            task="one_goal",
+            actions="primitive",
+            start="fixed",
+            n_episodes=5,
+            epsilon_every=1,
+            max_steps=300,
+            reward="flat",
+        ),
     ],
     ids=["two_goal-extended-random", "one_goal-primitive-fixed-flat"],
 )
@@ -60,7 +74,16 @@ def test_engine_equals_single_env(cond):
     # the condition of interest sits second in the grid (seed key 1) beside another one,
     # so batching several conditions is exercised too
     other = RoomCondition(task=cond.task, actions="extended", start="random", n_episodes=3, max_steps=200)
-    res = train([other, cond], n_runs, seed, width=W, height=H, return_q=True, record_runs=range(n_runs), record_episodes=range(10))
+    res = train(
+        [other, cond],
+        n_runs,
+        seed,
+        width=W,
+        height=H,
+        return_q=True,
+        record_runs=range(n_runs),
+        record_episodes=range(10),
+    )
     ref_frames, ref_q, ref_traj = reference_training(cond, n_runs, seed, condition_key=1)
     df = res.frame[res.frame.condition == 1].sort_values(["run", "episode"])
     got = list(zip(df.run, df.episode, df.steps, df["return"], df.success))
@@ -101,7 +124,20 @@ def test_snapshots_and_frame_columns():
     assert not snaps[0].any()  # Q starts at 0
     np.testing.assert_array_equal(snaps[4], res.q[0])
     assert snaps[2].shape == (2, N_STATES, 4)
-    for col in ("run", "episode", "steps", "sum_abs_dq", "return", "n_states", "success", "condition", "task", "actions", "start", "reward"):
+    for col in (
+        "run",
+        "episode",
+        "steps",
+        "sum_abs_dq",
+        "return",
+        "n_states",
+        "success",
+        "condition",
+        "task",
+        "actions",
+        "start",
+        "reward",
+    ):
         assert col in res.frame.columns
     assert len(res.frame) == 2 * 4
     assert res.agent_steps == res.frame.steps.sum()
@@ -174,8 +210,6 @@ def test_bad_train_arguments():
         epsilon_schedule(10, every=0)
 
 
-
-
 def test_compiled_loop_equals_python_stepped_model():
     """The loop with the ray caster compiled in, and the same loop stepping the drones in
     Python (a camera the kernel does not know, here the ray caster behind a wrapper), give
@@ -190,7 +224,10 @@ def test_compiled_loop_equals_python_stepped_model():
         def counts(self, x, y, h):
             return self.cam.counts(x, y, h)
 
-    conds = [RoomCondition(task="two_goal", actions=a, start="random", n_episodes=4, epsilon_every=1, max_steps=300) for a in ("primitive", "extended")]
+    conds = [
+        RoomCondition(task="two_goal", actions=a, start="random", n_episodes=4, epsilon_every=1, max_steps=300)
+        for a in ("primitive", "extended")
+    ]
     kw = dict(return_q=True, snapshot_episodes=(0, 2), record_runs=(0,), record_episodes=(1,), width=160, height=120)
     fast = train(conds, 3, 5, **kw)
     slow = train(conds, 3, 5, camera_factory=Wrapped, **kw)
@@ -205,7 +242,9 @@ def test_compiled_loop_equals_python_stepped_model():
 def test_random_ties_equal_single_env_with_the_learners_rule():
     """ties="random" in the compiled loop is the learner's rule (same draws as RoomEnv stepping
     with BatchedQLearner(ties="random")), and it changes the training."""
-    cond = RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=6, epsilon_every=2, max_steps=400)
+    cond = RoomCondition(
+        task="two_goal", actions="extended", start="random", n_episodes=6, epsilon_every=2, max_steps=400
+    )
     frames, qs, _ = reference_training(cond, 3, 11, condition_key=0, ties="random")
     res = train([cond], 3, 11, width=W, height=H, return_q=True, ties="random")
     got = res.frame.sort_values(["run", "episode"])
@@ -226,7 +265,9 @@ def test_thresholds_knob():
 
     assert scaled_thresholds(None, W, H) == Thresholds.scaled(W, H)
     assert scaled_thresholds(Thresholds(min_pixels=1700.0), W, H) == Thresholds.scaled(W, H, drone=True)
-    cond = RoomCondition(task="one_goal", actions="extended", start="fixed", n_episodes=4, epsilon_every=1, max_steps=300)
+    cond = RoomCondition(
+        task="one_goal", actions="extended", start="fixed", n_episodes=4, epsilon_every=1, max_steps=300
+    )
     base = train(cond, 2, 3, width=W, height=H).frame
     pd.testing.assert_frame_equal(base, train(cond, 2, 3, width=W, height=H, thresholds=Thresholds()).frame)
     drone = Thresholds(min_pixels=1700.0)
@@ -241,7 +282,9 @@ def test_thresholds_knob():
         def counts(self, x, y, h):
             return self.cam.counts(x, y, h)
 
-    pd.testing.assert_frame_equal(fast, train(cond, 2, 3, width=W, height=H, thresholds=drone, camera_factory=Wrapped).frame)
+    pd.testing.assert_frame_equal(
+        fast, train(cond, 2, 3, width=W, height=H, thresholds=drone, camera_factory=Wrapped).frame
+    )
 
 
 def test_bad_knobs():

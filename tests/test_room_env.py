@@ -42,7 +42,9 @@ def test_vision_terms_use_goals_before_the_step_and_new_goal_bonus():
     # the step that visits red: computed with nothing visited (+2 cf_red), plus +100
     assert reward1(g=0, forward=True, sr=True, cr=4.2, new=1) == -10 + 2 * 4.2 + 100
     # red visited, both colours in view, cf counts raw pixels / unit (not floored)
-    assert reward1(g=1, forward=False, sr=True, sb=True, cr=0.3, cb=3.3, new=1) == pytest.approx(-15 + 2 * 3.3 - (2 * 0.3 + 10) + 100)
+    assert reward1(g=1, forward=False, sr=True, sb=True, cr=0.3, cb=3.3, new=1) == pytest.approx(
+        -15 + 2 * 3.3 - (2 * 0.3 + 10) + 100
+    )
     # nothing visited, both colours in view
     assert reward1(g=0, forward=False, sr=True, sb=True, cr=1.0, cb=2.0) == -15 + 2 * 3.0
     # cf of a colour not "seen" (below the column minimum) still counts in the attraction
@@ -64,7 +66,18 @@ def test_flat_penalty_variant():
     assert reward1(forward=True, hit=True, penalty="flat") == -100
     assert reward1(forward=False, penalty="flat") == -15
     # per-drone bool array mixes the variants
-    r = room_reward(TWO, [0, 0], [True, True], [False, False], [False] * 2, [False] * 2, [0, 0], [0, 0], [0, 0], penalty=np.array([False, True]))
+    r = room_reward(
+        TWO,
+        [0, 0],
+        [True, True],
+        [False, False],
+        [False] * 2,
+        [False] * 2,
+        [0, 0],
+        [0, 0],
+        [0, 0],
+        penalty=np.array([False, True]),
+    )
     np.testing.assert_array_equal(r, [-20, -15])
 
 
@@ -81,7 +94,9 @@ def test_bad_penalty():
 
 
 def test_update_goals():
-    g, n = update_goals(TWO, [0, 0, 1, 2, 1, 0], [True, False, True, True, False, True], [False, True, True, False, False, True])
+    g, n = update_goals(
+        TWO, [0, 0, 1, 2, 1, 0], [True, False, True, True, False, True], [False, True, True, False, False, True]
+    )
     np.testing.assert_array_equal(g, [1, 2, 3, 3, 1, 3])
     np.testing.assert_array_equal(n, [1, 1, 1, 1, 0, 2])
     # corridor / one goal: blue never counts
@@ -152,8 +167,8 @@ def test_spaces_and_info():
     for key in ("action_mask", "option_active", "state", "goals_visited", "hit_wall", "counts"):
         assert key in info
     assert info["action_mask"].dtype == np.int8 and info["action_mask"].shape == (4,)
-    l, c, r, f, g, h = obs
-    assert info["state"] == f"{l},{c},{r};{f};{g};{h}"
+    left, centre, right, f, g, h = obs
+    assert info["state"] == f"{left},{centre},{right};{f};{g};{h}"
 
 
 def run_episode(env, seed, actions_rng_seed, n=300):
@@ -212,7 +227,9 @@ def test_reward_matches_hand_computation_on_real_steps():
             if a == FORWARD and info["hit_wall"]:
                 base = -100
             elif a == FORWARD:
-                need = (g_before == 0 and (seen_r or seen_b)) or (g_before == 1 and seen_b) or (g_before == 2 and seen_r)
+                need = (
+                    (g_before == 0 and (seen_r or seen_b)) or (g_before == 1 and seen_b) or (g_before == 2 and seen_r)
+                )
                 base = -10 if need else -20
             else:
                 base = -15
@@ -237,10 +254,10 @@ def test_reward_matches_hand_computation_on_real_steps():
 def test_wall_hit_and_flag():
     env = make(task="one_goal")
     obs, info = env.reset(options={"pose": (0.0, 3.5, 0)})  # 0.5 m from the North wall, facing it
-    obs, r, *_ , info = env.step(FORWARD)
+    obs, r, *_, info = env.step(FORWARD)
     assert info["hit_wall"] and obs[5] == 1 and r == -100 + 0.0
     assert (info["x"], info["y"]) == (0.0, 3.5)
-    obs, r, *_ , info = env.step(LEFT)
+    obs, r, *_, info = env.step(LEFT)
     assert not info["hit_wall"] and obs[5] == 0 and info["heading"] == 15
 
 

@@ -63,8 +63,19 @@ def test_step_equals_public_rules(task):
     np.testing.assert_array_equal(out["state"], state)
     np.testing.assert_array_equal(out["s"], vision.state_index(state))
     totals = counts.sum(axis=1) / model.thresholds.fraction_unit
-    r = room_reward(t.goals, visited, fwd, out["hit"], (cols == 1).any(1), (cols == 2).any(1), totals[:, 0], totals[:, 1],
-                    n_new, penalty=flat, corridor=task == "corridor")
+    r = room_reward(
+        t.goals,
+        visited,
+        fwd,
+        out["hit"],
+        (cols == 1).any(1),
+        (cols == 2).any(1),
+        totals[:, 0],
+        totals[:, 1],
+        n_new,
+        penalty=flat,
+        corridor=task == "corridor",
+    )
     np.testing.assert_array_equal(out["reward"], r)
     terminal = (visited2 & model.all_goals) == model.all_goals
     option_active = (a == 3) & (cols == 0).all(1) & ~terminal
@@ -80,8 +91,17 @@ def test_step_equals_public_rules(task):
 
 
 def test_reward_penalty_as_string_and_array():
-    args = dict(goals=("red",), visited_before=[0, 0], forward=[True, False], hit=[False, False], seen_red=[True, False],
-                seen_blue=[False, False], cf_red=[1.0, 0.0], cf_blue=[0.0, 0.0], new_goals=[0, 0])
+    args = dict(
+        goals=("red",),
+        visited_before=[0, 0],
+        forward=[True, False],
+        hit=[False, False],
+        seen_red=[True, False],
+        seen_blue=[False, False],
+        cf_red=[1.0, 0.0],
+        cf_blue=[0.0, 0.0],
+        new_goals=[0, 0],
+    )
     np.testing.assert_array_equal(room_reward(**args, penalty="vision"), [-10.0 + 2.0, -15.0])
     np.testing.assert_array_equal(room_reward(**args, penalty="flat"), [-15.0 + 2.0, -15.0])
     np.testing.assert_array_equal(room_reward(**args, penalty=np.array([True, False])), [-15.0 + 2.0, -15.0])

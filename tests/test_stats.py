@@ -8,7 +8,15 @@ from visrl.core.stats import bootstrap_ci, holm, mean_ci, permutation_f_test, ru
 
 def test_t_quantile_matches_tables():
     # two-sided 95% critical values (reference values to 6 digits)
-    for df, t in [(1, 12.7062), (3, 3.18245), (5, 2.57058), (10, 2.22814), (19, 2.09302), (49, 2.00958), (1000, 1.96234)]:
+    for df, t in [
+        (1, 12.7062),
+        (3, 3.18245),
+        (5, 2.57058),
+        (10, 2.22814),
+        (19, 2.09302),
+        (49, 2.00958),
+        (1000, 1.96234),
+    ]:
         assert float(t_quantile(0.975, df)) == pytest.approx(t, rel=2e-5)
     assert float(t_quantile(0.95, 10)) == pytest.approx(1.81246, rel=2e-5)
     assert np.isnan(t_quantile(0.975, 0))

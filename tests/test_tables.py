@@ -11,9 +11,15 @@ from visrl.core.notebook import Findings
 
 
 def thesis():
-    rows = [("Table 1", t, s, a, "steps_to_goal", v) for t, s, a, v in [
-        ("one_goal", "fixed", "primitive", 14.89), ("one_goal", "fixed", "extended", 14.91),
-        ("one_goal", "random", "primitive", 24.22), ("one_goal", "random", "extended", 19.27)]]
+    rows = [
+        ("Table 1", t, s, a, "steps_to_goal", v)
+        for t, s, a, v in [
+            ("one_goal", "fixed", "primitive", 14.89),
+            ("one_goal", "fixed", "extended", 14.91),
+            ("one_goal", "random", "primitive", 24.22),
+            ("one_goal", "random", "extended", 19.27),
+        ]
+    ]
     df = pd.DataFrame(rows, columns=["where", "task", "start", "actions", "measure", "value"])
     df["condition"] = "start=" + df.start + ";actions=" + df.actions
     df["chapter"], df["unit"], df["note"] = "2", "steps", ""
@@ -38,7 +44,18 @@ def test_within_20_percent_and_dict_for_findings():
     assert frame.condition.iloc[0] == "fixed / primitive" and frame.n.tolist() == [10, 10, 10, 1]
     assert max(len(line) for line in frame.to_string().splitlines()) <= 100
     row = table["rows"][0]
-    assert set(row) == {"task", "condition", "measure", "thesis", "visrl_mean", "ci_low", "ci_high", "n_runs", "ratio", "verdict"}
+    assert set(row) == {
+        "task",
+        "condition",
+        "measure",
+        "thesis",
+        "visrl_mean",
+        "ci_low",
+        "ci_high",
+        "n_runs",
+        "ratio",
+        "verdict",
+    }
     assert row["ratio"] == pytest.approx(row["visrl_mean"] / 14.89) and table["rows"][3]["ci_low"] is None
     f = Findings("02")
     f.compare(table)
@@ -50,7 +67,9 @@ def test_interval_contains_rank_order_and_not_tested():
     frame, _ = side_by_side(measured, "Table 1", "steps_to_goal", "interval contains", thesis=thesis())
     assert frame.verdict.tolist()[:3] == ["reproduced", "not reproduced", "not reproduced"]
     assert frame.verdict.iloc[3] == "not tested"
-    frame, _ = side_by_side(measured, "Table 1", "steps_to_goal", "same rank order across the four conditions", thesis=thesis())
+    frame, _ = side_by_side(
+        measured, "Table 1", "steps_to_goal", "same rank order across the four conditions", thesis=thesis()
+    )
     # thesis ranks (of three measured): 14.89 < 14.91 < 24.22; visrl 14.9 < 16 < 30: same order
     assert frame.verdict.tolist() == ["reproduced", "reproduced", "reproduced", "not tested"]
     swapped = runs({("fixed", "primitive"): 20.0, ("fixed", "extended"): 10.0})
@@ -63,15 +82,26 @@ def test_bad_rule_and_columns():
         parse_rule("roughly")
     assert parse_rule("within 12.5 %") == ("within", 0.125)
     with pytest.raises(ValueError, match="condition columns"):
-        side_by_side(pd.DataFrame({"task": ["one_goal"], "steps_to_goal": [1.0]}), "Table 1", "steps_to_goal", "within 20%",
-                     thesis=thesis())
+        side_by_side(
+            pd.DataFrame({"task": ["one_goal"], "steps_to_goal": [1.0]}),
+            "Table 1",
+            "steps_to_goal",
+            "within 20%",
+            thesis=thesis(),
+        )
     with pytest.raises(ValueError, match="no published value"):
         side_by_side(runs({("fixed", "primitive"): 1.0}), "Table 9", "steps_to_goal", "within 20%", thesis=thesis())
 
 
 def test_narrow_fits_and_shows_no_paths():
-    df = pd.DataFrame({"figure": [Path("/tmp/figures/02_learning_curves.png")] * 3, "x": [1.23456, 2.0, 3.0],
-                       "note": ["a very long sentence that goes on " * 4] * 3, "y": [10.0, 20.0, 30.0]})
+    df = pd.DataFrame(
+        {
+            "figure": [Path("/tmp/figures/02_learning_curves.png")] * 3,
+            "x": [1.23456, 2.0, 3.0],
+            "note": ["a very long sentence that goes on " * 4] * 3,
+            "y": [10.0, 20.0, 30.0],
+        }
+    )
     out = narrow(df, decimals={"x": 1})
     assert out.figure.iloc[0] == "02_learning_curves.png" and out.x.iloc[0] == 1.2
     assert max(len(line) for line in out.to_string().splitlines()) <= 100

@@ -32,8 +32,12 @@ class FixedP:
         self.p = p
 
     def evaluate(self, alpha):
-        return Outcome("fixed", f"p {self.p}", lambda p: "reproduced" if p is not None and p < alpha else "not shown",
-                       p_value=self.p)
+        return Outcome(
+            "fixed",
+            f"p {self.p}",
+            lambda p: "reproduced" if p is not None and p < alpha else "not shown",
+            p_value=self.p,
+        )
 
 
 def test_difference_four_ways():
@@ -62,13 +66,22 @@ def test_welch_p_value_matches_scipy():
 
 def test_permutation_p_at_its_floor_is_written_as_a_bound():
     f = Findings("99")
-    c = f.judge("perm", "a > b", Difference(np.arange(10.0) + 100, np.arange(10.0), "greater", test="permutation",
-                                            n_permutations=199, seed=5))
+    c = f.judge(
+        "perm",
+        "a > b",
+        Difference(np.arange(10.0) + 100, np.arange(10.0), "greater", test="permutation", n_permutations=199, seed=5),
+    )
     assert c.verdict == "reproduced" and c.p_value == "< 1/200" and c.p_holm == "< 1/200"
-    again = Difference(np.arange(10.0) + 100, np.arange(10.0), "greater", test="permutation", n_permutations=199, seed=5)
+    again = Difference(
+        np.arange(10.0) + 100, np.arange(10.0), "greater", test="permutation", n_permutations=199, seed=5
+    )
     assert again.evaluate(0.05).p_value == c.outcome.p_value  # seeded
-    paired = Difference(np.arange(8.0) + 1, np.arange(8.0), "greater", test="permutation", paired=True, n_permutations=99)
-    assert paired.evaluate(0.05).p_value <= 3 / 100  # only the all-+ and all-- sign patterns (2 in 256) tie the observed
+    paired = Difference(
+        np.arange(8.0) + 1, np.arange(8.0), "greater", test="permutation", paired=True, n_permutations=99
+    )
+    assert (
+        paired.evaluate(0.05).p_value <= 3 / 100
+    )  # only the all-+ and all-- sign patterns (2 in 256) tie the observed
     data = json.loads(f.to_json())
     assert data["claims"][0]["p_value"] == "< 1/200"
 
@@ -103,7 +116,9 @@ def test_ratio_band():
     r = rng(3)
     slow = r.normal(20, 1, 30)
     f = Findings("99")
-    twice = f.judge("twice", "about twice as fast", Ratio(slow, slow / 2 + r.normal(0, 0.2, 30), band=(1.6, 2.5), seed=1))
+    twice = f.judge(
+        "twice", "about twice as fast", Ratio(slow, slow / 2 + r.normal(0, 0.2, 30), band=(1.6, 2.5), seed=1)
+    )
     assert twice.verdict == "reproduced" and twice.margin == [1.6, 2.5]
     same = f.judge("same", "about twice as fast", Ratio(slow, slow, band=(1.6, 2.5), paired=True))
     assert same.verdict == "not reproduced"
@@ -135,7 +150,9 @@ def test_robust_asserts_only_not_reproduced_and_only_when_powered():
     f.judge("vague", "noise", Difference(r.normal(0, 1, 3), r.normal(0, 1, 3), "greater"), robust=True, power=0.9)
     f.finalize()  # none of them asserts
     f.judge("powered", "the option reduces the cost", Difference(small, big, "greater"), robust=True, power=0.9)
-    with pytest.raises(AssertionError, match=r"robust claim failed: powered \(the option reduces the cost\) at seed 7.*evidence"):
+    with pytest.raises(
+        AssertionError, match=r"robust claim failed: powered \(the option reduces the cost\) at seed 7.*evidence"
+    ):
         f.finalize()
 
 
@@ -151,7 +168,14 @@ def test_json_v2_and_extras(tmp_path):
     f = Findings("99", seed=2, params={"n_runs": 5, "path": tmp_path}, quick=True)
     f.judge("a", "a claim", Verdict("reproduced", "because"))
     f.not_tested("b", "another claim", "needs the real drone")
-    f.compare({"table_id": "t1", "title": "Table 1", "rule": "within 20%", "rows": [{"task": "one_goal", "ratio": np.float64(1.1)}]})
+    f.compare(
+        {
+            "table_id": "t1",
+            "title": "Table 1",
+            "rule": "within 20%",
+            "rows": [{"task": "one_goal", "ratio": np.float64(1.1)}],
+        }
+    )
     df = pd.DataFrame({"x": [1, 2, 3]})
     h = f.record_frame("frame", df)
     assert h == frame_hash(df.copy()) and h != frame_hash(df.assign(x=[1, 2, 4])) and len(h) == 64
@@ -160,8 +184,18 @@ def test_json_v2_and_extras(tmp_path):
     data = json.loads(f.save(tmp_path / "f.json").read_text())
     assert data["version"] == 2 and data["seed"] == 2 and data["quick"] is True and data["notebook"] == "99"
     assert [c["verdict"] for c in data["claims"]] == ["reproduced", "not tested"]
-    assert set(data["claims"][0]) == {"claim_id", "claim", "verdict", "evidence", "test", "p_value", "p_holm", "margin",
-                                      "runs_needed", "robust"}
+    assert set(data["claims"][0]) == {
+        "claim_id",
+        "claim",
+        "verdict",
+        "evidence",
+        "test",
+        "p_value",
+        "p_holm",
+        "margin",
+        "runs_needed",
+        "robust",
+    }
     assert data["comparisons"][0]["rows"][0]["ratio"] == 1.1
     assert data["figures"] == ["02_x.png", "02_y.png"] and data["result_hashes"] == {"frame": h}
     assert data["conclusions"] == {"study 1": "It shows this. It differs there."}
@@ -177,9 +211,12 @@ def test_table_fits_in_100_characters():
     f = Findings("99")
     r = rng(6)
     for k in range(4):
-        f.judge(f"claim_{k}_with_a_rather_long_identifier", "The trained agent performs worse than the rule-based "
-                "controller in all conditions, nearly as well only for one goal from the fixed start",
-                Difference(r.normal(10, 1, 10), r.normal(9, 1, 10), "greater"))
+        f.judge(
+            f"claim_{k}_with_a_rather_long_identifier",
+            "The trained agent performs worse than the rule-based "
+            "controller in all conditions, nearly as well only for one goal from the fixed start",
+            Difference(r.normal(10, 1, 10), r.normal(9, 1, 10), "greater"),
+        )
     f.report("legacy " * 20, True, "evidence " * 30)
     text = f.table().to_string()
     assert max(len(line) for line in text.splitlines()) <= 100

@@ -35,7 +35,8 @@ def test_thresholds_scale_with_resolution():
 
 def test_rgb_and_yuv_rules():
     img = np.array(
-        [[[255, 0, 0], [0, 0, 255], [180, 180, 170], [200, 179, 143], [0, 0, 0], [150, 40, 30], [100, 40, 40]]], dtype=np.uint8
+        [[[255, 0, 0], [0, 0, 255], [180, 180, 170], [200, 179, 143], [0, 0, 0], [150, 40, 30], [100, 40, 40]]],
+        dtype=np.uint8,
     )
     red, blue = pixel_masks(img, "rgb")
     assert red.tolist() == [[True, False, False, False, False, False, False]]  # 150/220 = 0.68 < 0.70 -> not red
@@ -110,9 +111,15 @@ def test_state_index_is_a_bijection():
 
 @pytest.mark.parametrize(
     "image",
-    [np.zeros((8, 9, 3), np.float32), np.zeros((8, 9, 3), np.int64), np.zeros((8, 9, 3), bool),
-     np.zeros((8, 9), np.uint8), np.zeros((8, 9, 2), np.uint8), np.zeros((8, 9, 5), np.uint8),
-     np.zeros((2, 8, 9, 3), np.uint8)],
+    [
+        np.zeros((8, 9, 3), np.float32),
+        np.zeros((8, 9, 3), np.int64),
+        np.zeros((8, 9, 3), bool),
+        np.zeros((8, 9), np.uint8),
+        np.zeros((8, 9, 2), np.uint8),
+        np.zeros((8, 9, 5), np.uint8),
+        np.zeros((2, 8, 9, 3), np.uint8),
+    ],
 )
 @pytest.mark.parametrize("rule", ["rgb", "yuv"])
 def test_encoder_rejects_wrong_shape_or_dtype(image, rule):
@@ -174,7 +181,11 @@ def test_encoder_rejects_non_arrays():
 def test_mask_third_counts_checks_its_masks():
     ok = np.zeros((4, 6), bool)
     assert vision.mask_third_counts(ok, ok).tolist() == [[0, 0]] * 3
-    for red, blue, name in ((np.zeros((4, 6), np.uint8), ok, "^red_mask must be"), (ok, np.zeros((4, 2), bool), "^blue_mask must be"),
-                            (ok, np.zeros(6, bool), "^blue_mask must be"), (ok, np.zeros((3, 6), bool), "one shape")):
+    for red, blue, name in (
+        (np.zeros((4, 6), np.uint8), ok, "^red_mask must be"),
+        (ok, np.zeros((4, 2), bool), "^blue_mask must be"),
+        (ok, np.zeros(6, bool), "^blue_mask must be"),
+        (ok, np.zeros((3, 6), bool), "one shape"),
+    ):
         with pytest.raises(ValueError, match=name):
             vision.mask_third_counts(red, blue)

@@ -71,7 +71,11 @@ def test_live_widget_builds(in_kernel):
 
     w = widgets.interactive_or_static(draw, "episode", [0, 10, 20], 10, static=False)
     slider = w.children[0]
-    assert slider.value == 10 and slider.description == "episode" and list(slider.options) == [("0", 0), ("10", 10), ("20", 20)]
+    assert (
+        slider.value == 10
+        and slider.description == "episode"
+        and list(slider.options) == [("0", 0), ("10", 10), ("20", 20)]
+    )
     slider.value = 20
     assert calls[-1] == 20
 

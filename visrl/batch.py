@@ -52,8 +52,19 @@ OUTPUT = ROOT / "build" / "notebooks"
 DOCS = ROOT / "docs" / "results.md"
 README = ROOT / "README.md"
 SCHEDULER_ENV = "VISRL_DASK_SCHEDULER"
-SUMMARY_COLUMNS = ["notebook", "mode", "seconds", "result", "reproduced", "not_reproduced", "not_shown", "not_tested",
-                   "finished", "not_reproduced_names", "error"]
+SUMMARY_COLUMNS = [
+    "notebook",
+    "mode",
+    "seconds",
+    "result",
+    "reproduced",
+    "not_reproduced",
+    "not_shown",
+    "not_tested",
+    "finished",
+    "not_reproduced_names",
+    "error",
+]
 
 
 def parse_value(text: str):
@@ -129,6 +140,7 @@ def package_versions() -> dict[str, str | None]:
 
 def git_state(root: Path = ROOT) -> dict:
     """``{"commit": sha or None, "dirty": bool or None}`` of the checkout the batch runs from."""
+
     def git(*args):
         return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=30, check=True).stdout
 
@@ -141,7 +153,11 @@ def git_state(root: Path = ROOT) -> dict:
 
 
 def environment_record() -> dict:
-    return {"python": platform.python_version(), "platform": platform.platform(terse=True), "packages": package_versions()}
+    return {
+        "python": platform.python_version(),
+        "platform": platform.platform(terse=True),
+        "packages": package_versions(),
+    }
 
 
 def _now() -> str:
@@ -172,8 +188,12 @@ def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: st
     result, error = "ok", ""
     try:
         papermill.execute_notebook(
-            str(notebook), str(tmp_nb), parameters=parameters, cwd=str(notebook.parent),
-            kernel_name=kernel, progress_bar=True,
+            str(notebook),
+            str(tmp_nb),
+            parameters=parameters,
+            cwd=str(notebook.parent),
+            kernel_name=kernel,
+            progress_bar=True,
         )
         if not findings.exists():
             result, error = "FAILED", "notebook wrote no findings"
@@ -205,12 +225,21 @@ def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: st
     else:
         os.chmod(findings, FILE_MODE)  # however the notebook wrote it
     counts = report.verdict_counts(data)
-    not_reproduced = [c.get("claim", "") for c in (data or {}).get("claims", []) if c.get("verdict") == "not reproduced"]
+    not_reproduced = [
+        c.get("claim", "") for c in (data or {}).get("claims", []) if c.get("verdict") == "not reproduced"
+    ]
     return {
-        "notebook": notebook.stem, "mode": "quick" if quick else "full", "seconds": round(seconds, 1),
-        "result": result, "reproduced": counts["reproduced"], "not_reproduced": counts["not reproduced"],
-        "not_shown": counts["not shown"], "not_tested": counts["not tested"], "finished": _now(),
-        "not_reproduced_names": "; ".join(not_reproduced), "error": error,
+        "notebook": notebook.stem,
+        "mode": "quick" if quick else "full",
+        "seconds": round(seconds, 1),
+        "result": result,
+        "reproduced": counts["reproduced"],
+        "not_reproduced": counts["not reproduced"],
+        "not_shown": counts["not shown"],
+        "not_tested": counts["not tested"],
+        "finished": _now(),
+        "not_reproduced_names": "; ".join(not_reproduced),
+        "error": error,
         "_findings": data,
     }
 
@@ -268,9 +297,17 @@ def manifest_entry(row: dict, params: dict, defaults: dict, git: dict, env: dict
     if seed is None:
         seed = params.get("seed", parse_value(str(defaults.get("seed"))) if "seed" in defaults else None)
     return {
-        "result": row["result"], "finished": row["finished"], "seconds": row["seconds"], "seed": seed,
-        "params": params, "result_hashes": f.get("result_hashes", {}), "figures": f.get("figures", []),
-        "commit": git["commit"], "dirty": git["dirty"], "python": env["python"], "versions": env["packages"],
+        "result": row["result"],
+        "finished": row["finished"],
+        "seconds": row["seconds"],
+        "seed": seed,
+        "params": params,
+        "result_hashes": f.get("result_hashes", {}),
+        "figures": f.get("figures", []),
+        "commit": git["commit"],
+        "dirty": git["dirty"],
+        "python": env["python"],
+        "versions": env["packages"],
     }
 
 
@@ -311,8 +348,10 @@ def kernel_environment(no_cache: bool, scheduler: str | None):
 
                 n = os.cpu_count() or 1
                 cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True))
-                print(f"Dask LocalCluster: {n} workers, scheduler {cluster.scheduler_address}, dashboard {cluster.dashboard_link}",
-                      flush=True)
+                print(
+                    f"Dask LocalCluster: {n} workers, scheduler {cluster.scheduler_address}, dashboard {cluster.dashboard_link}",
+                    flush=True,
+                )
                 os.environ[SCHEDULER_ENV] = cluster.scheduler_address
             elif scheduler:
                 os.environ[SCHEDULER_ENV] = scheduler
@@ -330,8 +369,16 @@ def check_scheduler(address: str | None) -> str | None:
     return address
 
 
-def run_batch(books, user: dict, declared: dict, output_dir: Path, quick: bool, kernel: str | None = None,
-              docs: Path = DOCS, readme: Path = README) -> int:
+def run_batch(
+    books,
+    user: dict,
+    declared: dict,
+    output_dir: Path,
+    quick: bool,
+    kernel: str | None = None,
+    docs: Path = DOCS,
+    readme: Path = README,
+) -> int:
     """Run ``books`` into the mode's folder, merge the records, and (full mode) write the docs."""
     out = ensure_dir(mode_dir(output_dir, quick))
     git, env = git_state(), environment_record()
@@ -371,16 +418,38 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m visrl.batch", description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="CI-sized parameters instead of the thesis' scale")
     ap.add_argument("--only", help="comma-separated notebook numbers, e.g. 01,03")
-    ap.add_argument("-p", "--parameter", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),
-                    help="parameter passed to every notebook that declares it (repeatable)")
-    ap.add_argument("--output-dir", type=Path, default=OUTPUT,
-                    help=f"results root; each mode writes its own subfolder full/ or quick/ (default {OUTPUT.relative_to(ROOT)})")
-    ap.add_argument("--kernel", default=None, help="Jupyter kernel name (default: the notebook's, i.e. this environment's python3)")
-    ap.add_argument("--no-cache", action="store_true", help=f"recompute every experiment: no cache reads or writes ({cache.ENV_DISABLE}=1)")
-    ap.add_argument("--clear-cache", action="store_true", help="delete the cached experiment results (data/results/) and exit")
-    ap.add_argument("--scheduler", metavar="ADDRESS|local",
-                    help=f"send the notebooks' sweeps to this Dask scheduler (sets {SCHEDULER_ENV}); "
-                         "'local' starts a LocalCluster with one worker per core")
+    ap.add_argument(
+        "-p",
+        "--parameter",
+        nargs=2,
+        action="append",
+        default=[],
+        metavar=("NAME", "VALUE"),
+        help="parameter passed to every notebook that declares it (repeatable)",
+    )
+    ap.add_argument(
+        "--output-dir",
+        type=Path,
+        default=OUTPUT,
+        help=f"results root; each mode writes its own subfolder full/ or quick/ (default {OUTPUT.relative_to(ROOT)})",
+    )
+    ap.add_argument(
+        "--kernel", default=None, help="Jupyter kernel name (default: the notebook's, i.e. this environment's python3)"
+    )
+    ap.add_argument(
+        "--no-cache",
+        action="store_true",
+        help=f"recompute every experiment: no cache reads or writes ({cache.ENV_DISABLE}=1)",
+    )
+    ap.add_argument(
+        "--clear-cache", action="store_true", help="delete the cached experiment results (data/results/) and exit"
+    )
+    ap.add_argument(
+        "--scheduler",
+        metavar="ADDRESS|local",
+        help=f"send the notebooks' sweeps to this Dask scheduler (sets {SCHEDULER_ENV}); "
+        "'local' starts a LocalCluster with one worker per core",
+    )
     args = ap.parse_args(argv)
     if args.clear_cache:
         n = cache.clear()

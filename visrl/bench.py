@@ -47,7 +47,9 @@ def _stdout_to_stderr():
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m visrl.bench", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="smaller workloads (a quick sanity check, not the reference numbers)")
+    ap.add_argument(
+        "--quick", action="store_true", help="smaller workloads (a quick sanity check, not the reference numbers)"
+    )
     ap.add_argument("--json", action="store_true", help="print one flat JSON object and nothing else on stdout")
     ap.add_argument("--only", help=f"comma-separated sections from {', '.join(SECTIONS)}")
     args = ap.parse_args(argv)
@@ -58,8 +60,10 @@ def main(argv: list[str] | None = None) -> int:
         if unknown or not names:
             ap.error(f"--only must name sections from {', '.join(SECTIONS)}; got {args.only!r}")
     results: dict[str, float | str] = {
-        "meta.python": platform.python_version(), "meta.numpy": np.__version__,
-        "meta.machine": platform.machine(), "meta.quick": int(args.quick),
+        "meta.python": platform.python_version(),
+        "meta.numpy": np.__version__,
+        "meta.machine": platform.machine(),
+        "meta.quick": int(args.quick),
     }
     with _stdout_to_stderr() if args.json else contextlib.nullcontext():
         _run_sections(names, args, results)

@@ -51,8 +51,14 @@ def _strata_indices(strata: np.ndarray) -> list[np.ndarray]:
     return [np.flatnonzero(inv == k) for k in range(inv.max() + 1)]
 
 
-def stratified_bootstrap(values, strata, statistic, n_resamples: int = 2000, level: float = 0.95,
-                         seed_seq: np.random.SeedSequence | None = None) -> tuple[float, float, float]:
+def stratified_bootstrap(
+    values,
+    strata,
+    statistic,
+    n_resamples: int = 2000,
+    level: float = 0.95,
+    seed_seq: np.random.SeedSequence | None = None,
+) -> tuple[float, float, float]:
     """(estimate, lower, upper): percentile interval of ``statistic(values)`` when runs are
     resampled with replacement within each stratum (``strata``: one label per value).
 
@@ -75,14 +81,28 @@ def stratified_bootstrap(values, strata, statistic, n_resamples: int = 2000, lev
         return statistic(np.concatenate(xs, axis=axis), axis=axis)
 
     rng = make_rng(seed_seq if seed_seq is not None else np.random.SeedSequence(0))
-    res = _st.bootstrap(samples, pooled, n_resamples=n_resamples, confidence_level=level, method="percentile",
-                        vectorized=True, paired=False, rng=rng)
+    res = _st.bootstrap(
+        samples,
+        pooled,
+        n_resamples=n_resamples,
+        confidence_level=level,
+        method="percentile",
+        vectorized=True,
+        paired=False,
+        rng=rng,
+    )
     return (est, float(res.confidence_interval.low), float(res.confidence_interval.high))
 
 
-def iqm_table(final: pd.DataFrame, value: str = "steps", by: Sequence[str] = ("condition",),
-              strata: Sequence[str] = (), n_resamples: int = 2000, level: float = 0.95,
-              seed_seq: np.random.SeedSequence | None = None) -> pd.DataFrame:
+def iqm_table(
+    final: pd.DataFrame,
+    value: str = "steps",
+    by: Sequence[str] = ("condition",),
+    strata: Sequence[str] = (),
+    n_resamples: int = 2000,
+    level: float = 0.95,
+    seed_seq: np.random.SeedSequence | None = None,
+) -> pd.DataFrame:
     """Per ``by`` group: IQM of ``value`` over its runs with a stratified bootstrap interval.
 
     ``strata`` columns (e.g. ``["task"]`` when a group pools several tasks) define the strata
@@ -107,9 +127,15 @@ def iqm_table(final: pd.DataFrame, value: str = "steps", by: Sequence[str] = ("c
     return pd.DataFrame(rows, columns=by + ["iqm", "lo", "hi", "mean", "n_runs"])
 
 
-def performance_profiles(final: pd.DataFrame, value: str = "steps", by: Sequence[str] = ("condition",),
-                         taus=None, n_resamples: int = 2000, level: float = 0.95,
-                         seed_seq: np.random.SeedSequence | None = None) -> pd.DataFrame:
+def performance_profiles(
+    final: pd.DataFrame,
+    value: str = "steps",
+    by: Sequence[str] = ("condition",),
+    taus=None,
+    n_resamples: int = 2000,
+    level: float = 0.95,
+    seed_seq: np.random.SeedSequence | None = None,
+) -> pd.DataFrame:
     """Performance profiles for a lower-is-better score: per ``by`` group and threshold ``tau``,
     the fraction of runs with ``value <= tau``, with a bootstrap band over runs (percentile,
     ``scipy.stats.bootstrap`` on the run indicators, resampled for all taus at once).
@@ -139,11 +165,29 @@ def performance_profiles(final: pd.DataFrame, value: str = "steps", by: Sequence
         lo = hi = np.full(taus.size, np.nan)
         if v.size >= 2:
             ss = np.random.SeedSequence(root.entropy, spawn_key=tuple(root.spawn_key) + (gi,))
-            res = _st.bootstrap((below,), np.mean, axis=0, n_resamples=n_resamples, confidence_level=level,
-                                method="percentile", vectorized=True, rng=make_rng(ss))
+            res = _st.bootstrap(
+                (below,),
+                np.mean,
+                axis=0,
+                n_resamples=n_resamples,
+                confidence_level=level,
+                method="percentile",
+                vectorized=True,
+                rng=make_rng(ss),
+            )
             # a constant column (every run below or above tau) has a degenerate band: the value itself
             lo = np.where(np.isnan(res.confidence_interval.low), frac, res.confidence_interval.low)
             hi = np.where(np.isnan(res.confidence_interval.high), frac, res.confidence_interval.high)
-        out.append(pd.DataFrame({**{c: [k] * taus.size for c, k in zip(by, key)}, "tau": taus, "fraction": frac,
-                                 "lo": lo, "hi": hi, "n_runs": v.size}))
+        out.append(
+            pd.DataFrame(
+                {
+                    **{c: [k] * taus.size for c, k in zip(by, key)},
+                    "tau": taus,
+                    "fraction": frac,
+                    "lo": lo,
+                    "hi": hi,
+                    "n_runs": v.size,
+                }
+            )
+        )
     return pd.concat(out, ignore_index=True)

@@ -53,8 +53,9 @@ def _check(frame: pd.DataFrame, need: Sequence[str]) -> None:
         raise ValueError(f"frame must have the columns {missing}; has {list(frame.columns)}")
 
 
-def block_means(frame: pd.DataFrame, value, block: int, by: Sequence[str] = (), *, complete: bool = False,
-                stat: str = "mean") -> pd.DataFrame:
+def block_means(
+    frame: pd.DataFrame, value, block: int, by: Sequence[str] = (), *, complete: bool = False, stat: str = "mean"
+) -> pd.DataFrame:
     """Per run (and ``by`` group), the mean (``stat="sum"``: the sum) of ``value`` over blocks of
     ``block`` episodes.
 
@@ -81,10 +82,12 @@ def block_means(frame: pd.DataFrame, value, block: int, by: Sequence[str] = (), 
 
 def _appearance_key(df: pd.DataFrame, keys: Sequence[str]):
     """Sort key: the listed columns by order of first appearance, every other column by value."""
+
     def key(col: pd.Series) -> pd.Series:
         if col.name in keys:
             return col.map({v: i for i, v in enumerate(pd.unique(col))})
         return col
+
     return key
 
 
@@ -116,8 +119,9 @@ def final_block_size(n_episodes: int, block: int | None = None, fraction: float 
     return max(1, math.floor(round(n_episodes * fraction, 9)))
 
 
-def final_block(frame: pd.DataFrame, block: int | None = None, fraction: float = FINAL_FRACTION,
-                by: Sequence[str] = ()) -> pd.DataFrame:
+def final_block(
+    frame: pd.DataFrame, block: int | None = None, fraction: float = FINAL_FRACTION, by: Sequence[str] = ()
+) -> pd.DataFrame:
     """The rows of each ``by`` group's final block (see the module docstring), in frame order.
 
     ``by=()`` treats the frame as one condition; ``by=["run"]`` takes each run's own last
@@ -129,7 +133,9 @@ def final_block(frame: pd.DataFrame, block: int | None = None, fraction: float =
         check_int("block", block, min_value=1)
     check_range("fraction", fraction, 0.0, 1.0, lo_open=True)
     ep = frame["episode"].to_numpy()
-    n_ep = (frame.groupby(by, sort=False)["episode"].transform("max").to_numpy() if by else np.full(len(frame), ep.max())) + 1
+    n_ep = (
+        frame.groupby(by, sort=False)["episode"].transform("max").to_numpy() if by else np.full(len(frame), ep.max())
+    ) + 1
     if block is not None:
         size = np.full(len(frame), block)
     else:
@@ -137,8 +143,13 @@ def final_block(frame: pd.DataFrame, block: int | None = None, fraction: float =
     return frame[ep >= n_ep - size]
 
 
-def final_means(frame: pd.DataFrame, value="steps", block: int | None = None, fraction: float = FINAL_FRACTION,
-                by: Sequence[str] = ()) -> pd.DataFrame:
+def final_means(
+    frame: pd.DataFrame,
+    value="steps",
+    block: int | None = None,
+    fraction: float = FINAL_FRACTION,
+    by: Sequence[str] = (),
+) -> pd.DataFrame:
     """Each run's mean of ``value`` over its condition's final block.
 
     Columns: by..., run, the value column(s); one row per (by..., run), in order of appearance.

@@ -80,7 +80,13 @@ def cache_key(params: dict) -> str:
     """Hash (16 hex digits) of every parameter, the package version and source code, the
     cache format, and the versions of numpy, pandas and pybullet."""
     blob = json.dumps(
-        {"version": __version__, "code": code_fingerprint(), "format": FORMAT, "libraries": library_versions(), **params},
+        {
+            "version": __version__,
+            "code": code_fingerprint(),
+            "format": FORMAT,
+            "libraries": library_versions(),
+            **params,
+        },
         sort_keys=True,
         default=str,
     )
@@ -114,7 +120,9 @@ def _encode(value, files: dict):
         for k in value:
             if not isinstance(k, (bool, int, float, str)) and k is not None:
                 raise TypeError(f"dict keys must be scalars to be cached; got {type(k).__name__}")
-        return {"__dict__": [[k.item() if isinstance(k, np.generic) else k, _encode(v, files)] for k, v in value.items()]}
+        return {
+            "__dict__": [[k.item() if isinstance(k, np.generic) else k, _encode(v, files)] for k, v in value.items()]
+        }
     if isinstance(value, tuple):
         return {"__tuple__": [_encode(v, files) for v in value]}
     if isinstance(value, list):

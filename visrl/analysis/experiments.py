@@ -38,7 +38,18 @@ from visrl.room.engine import RoomCondition, RoomTrainResult, train
 
 METRICS = ("steps", "sum_abs_dq", "return", "n_states", "success")
 #: columns that identify a condition in the tidy frame
-CONDITION_COLUMNS = ("condition", "task", "actions", "start", "reward", "n_episodes", "alpha", "gamma", "epsilon_start", "epsilon_every")
+CONDITION_COLUMNS = (
+    "condition",
+    "task",
+    "actions",
+    "start",
+    "reward",
+    "n_episodes",
+    "alpha",
+    "gamma",
+    "epsilon_start",
+    "epsilon_every",
+)
 
 
 @dataclass
@@ -50,7 +61,9 @@ class ExperimentResult(RoomTrainResult):
     """True when loaded from data/results/"""
 
 
-def condition_grid(tasks=("one_goal", "two_goal"), starts=("fixed", "random"), actions=("primitive", "extended"), **fields) -> list[RoomCondition]:
+def condition_grid(
+    tasks=("one_goal", "two_goal"), starts=("fixed", "random"), actions=("primitive", "extended"), **fields
+) -> list[RoomCondition]:
     """Cross product of the given values as RoomConditions (task-major order).
 
     ``fields`` are other RoomCondition fields; a list/tuple value is a grid axis, a scalar
@@ -67,7 +80,9 @@ def condition_grid(tasks=("one_goal", "two_goal"), starts=("fixed", "random"), a
         else:
             shared[k] = v
     names = list(axes)
-    return [RoomCondition(**dict(zip(names, combo)), **shared).resolved() for combo in itertools.product(*axes.values())]
+    return [
+        RoomCondition(**dict(zip(names, combo)), **shared).resolved() for combo in itertools.product(*axes.values())
+    ]
 
 
 def _cached(path: Path | None) -> ExperimentResult | None:
@@ -137,8 +152,13 @@ def run_conditions(
         check_int("chunk_runs", chunk_runs, min_value=1)
     resolved = [c.resolved() for c in conditions]
     kwargs = dict(
-        camera=camera, width=width, height=height, fov_deg=fov_deg, return_q=return_q,
-        snapshot_episodes=tuple(int(e) for e in snapshot_episodes), record_runs=tuple(int(r) for r in record_runs),
+        camera=camera,
+        width=width,
+        height=height,
+        fov_deg=fov_deg,
+        return_q=return_q,
+        snapshot_episodes=tuple(int(e) for e in snapshot_episodes),
+        record_runs=tuple(int(r) for r in record_runs),
         record_episodes=tuple(int(e) for e in record_episodes),
     )
     for e in kwargs["snapshot_episodes"]:
@@ -167,14 +187,24 @@ def _run_room_chunks(resolved, n_runs, seed, kwargs, client, chunk_runs) -> Expe
         chunks = [([keyed[i] for i in idx], idx, n_runs, seed, None, kwargs) for idx in groups.values()]
     else:
         ranges = run_chunks_of(n_runs, chunk_runs, len(resolved), n_workers(client))
-        chunks = [([keyed[i]], [i], n_runs, seed, list(r), kwargs) for idx in groups.values() for i in idx for r in ranges]
+        chunks = [
+            ([keyed[i]], [i], n_runs, seed, list(r), kwargs) for idx in groups.values() for i in idx for r in ranges
+        ]
     units = [len(ids) * (n_runs if r is None else len(r)) for _, ids, _, _, r, _ in chunks]
     t0 = time.perf_counter()
-    parts = map_chunks(train_chunk, chunks, client=client, desc="room runs", units=units, unit="runs",
-                       steps_of=lambda p: p["agent_steps"])
+    parts = map_chunks(
+        train_chunk,
+        chunks,
+        client=client,
+        desc="room runs",
+        units=units,
+        unit="runs",
+        steps_of=lambda p: p["agent_steps"],
+    )
     seconds = time.perf_counter() - t0
-    res = ExperimentResult(frame=pd.concat([p["frame"] for p in parts], ignore_index=True), conditions=resolved,
-                           seconds=seconds)
+    res = ExperimentResult(
+        frame=pd.concat([p["frame"] for p in parts], ignore_index=True), conditions=resolved, seconds=seconds
+    )
     for p in parts:
         res.agent_steps += p["agent_steps"]
         res.camera_calls += p["camera_calls"]
@@ -183,7 +213,9 @@ def _run_room_chunks(resolved, n_runs, seed, kwargs, client, chunk_runs) -> Expe
         if kwargs["return_q"]:
             res.q[i] = np.concatenate([p["q"][i] for p in mine])
         if kwargs["snapshot_episodes"]:
-            res.snapshots[i] = {e: np.concatenate([p["snapshots"][i][e] for p in mine]) for e in mine[0]["snapshots"][i]}
+            res.snapshots[i] = {
+                e: np.concatenate([p["snapshots"][i][e] for p in mine]) for e in mine[0]["snapshots"][i]
+            }
     trajs = [p["trajectories"] for p in parts if p["trajectories"] is not None]
     if trajs:
         t = pd.concat(trajs, ignore_index=True)
@@ -211,8 +243,14 @@ def train_chunk(conditions, cond_ids, n_runs, seed, run_ids, kwargs) -> dict:
     if kwargs["snapshot_episodes"]:
         for i in ids:
             snaps.setdefault(int(i), {})
-    return {"frame": frame, "q": {int(ids[k]): v for k, v in out.q.items()}, "snapshots": snaps, "trajectories": traj,
-            "agent_steps": out.agent_steps, "camera_calls": out.camera_calls}
+    return {
+        "frame": frame,
+        "q": {int(ids[k]): v for k, v in out.q.items()},
+        "snapshots": snaps,
+        "trajectories": traj,
+        "agent_steps": out.agent_steps,
+        "camera_calls": out.camera_calls,
+    }
 
 
 def _condition_cols(df: pd.DataFrame) -> list[str]:
@@ -274,8 +312,19 @@ def training_table(frame: pd.DataFrame, by=("task", "start", "actions"), block: 
         s = suc[np.logical_and.reduce([suc[c] == v for c, v in zip(by, key)])]["success"].to_numpy()
         m, lo, hi = mean_ci(g["total_steps"])
         fm, flo, fhi = mean_ci(f)
-        rows.append({**dict(zip(by, key)), "runs": len(g), "total_steps": m, "total_lo": lo, "total_hi": hi,
-                     "final_steps": fm, "final_lo": flo, "final_hi": fhi, "final_success": float(s.mean())})
+        rows.append(
+            {
+                **dict(zip(by, key)),
+                "runs": len(g),
+                "total_steps": m,
+                "total_lo": lo,
+                "total_hi": hi,
+                "final_steps": fm,
+                "final_lo": flo,
+                "final_hi": fhi,
+                "final_success": float(s.mean()),
+            }
+        )
     return pd.DataFrame(rows)
 
 

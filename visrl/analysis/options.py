@@ -76,7 +76,9 @@ def blind_map_data(
     return xs, ys, np.ma.array(seen, mask=mask)
 
 
-def blind_fraction_table(tasks: Sequence[str], headings: Sequence[int] = tuple(range(16)), spacing: float = 0.2) -> pd.DataFrame:
+def blind_fraction_table(
+    tasks: Sequence[str], headings: Sequence[int] = tuple(range(16)), spacing: float = 0.2
+) -> pd.DataFrame:
     """Share of flight-area poses (``spacing`` m grid) where every column is 0, per task and heading.
 
     Computed with :func:`blind_map_data` (ray-cast camera, encoder column
@@ -89,8 +91,17 @@ def blind_fraction_table(tasks: Sequence[str], headings: Sequence[int] = tuple(r
         inside = ~np.ma.getmaskarray(seen)
         blind = inside & ~np.ma.getdata(seen)
         for k, h in enumerate(headings):
-            rows.append({"task": t, "heading": int(h), "n_poses": int(inside[k].sum()), "nothing_seen": float(blind[k].sum() / inside[k].sum())})
-        rows.append({"task": t, "heading": -1, "n_poses": int(inside.sum()), "nothing_seen": float(blind.sum() / inside.sum())})
+            rows.append(
+                {
+                    "task": t,
+                    "heading": int(h),
+                    "n_poses": int(inside[k].sum()),
+                    "nothing_seen": float(blind[k].sum() / inside[k].sum()),
+                }
+            )
+        rows.append(
+            {"task": t, "heading": -1, "n_poses": int(inside.sum()), "nothing_seen": float(blind.sum() / inside.sum())}
+        )
     return pd.DataFrame(rows)
 
 
@@ -105,7 +116,9 @@ def final_block_episodes(frame: pd.DataFrame, fraction: float = 0.2) -> pd.DataF
     check_range("fraction", fraction, 0.0, 1.0, lo_open=True)
     need = {"task", "condition", "episode", "steps"}
     if not need <= set(frame.columns):
-        raise ValueError(f"frame must have the columns {sorted(need)} (a frame from visrl.analysis.experiments.run_conditions)")
+        raise ValueError(
+            f"frame must have the columns {sorted(need)} (a frame from visrl.analysis.experiments.run_conditions)"
+        )
     return blocks.final_block(frame, fraction=fraction, by=["task", "condition"]).copy()
 
 
@@ -125,14 +138,25 @@ def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) 
         for key, g in gt.groupby(by, sort=False):
             key = key if isinstance(key, tuple) else (key,)
             out = g["steps"] > fence
-            rows.append({**dict(zip(by, key)), "n_episodes": len(g), "median": float(g["steps"].median()),
-                         "mean": float(g["steps"].mean()), "max": int(g["steps"].max()), "fence": float(fence),
-                         "n_outliers": int(out.sum()), "outlier_share": float(out.mean()),
-                         "n_step_limit": int((~g["success"].astype(bool)).sum())})
+            rows.append(
+                {
+                    **dict(zip(by, key)),
+                    "n_episodes": len(g),
+                    "median": float(g["steps"].median()),
+                    "mean": float(g["steps"].mean()),
+                    "max": int(g["steps"].max()),
+                    "fence": float(fence),
+                    "n_outliers": int(out.sum()),
+                    "outlier_share": float(out.mean()),
+                    "n_step_limit": int((~g["success"].astype(bool)).sum()),
+                }
+            )
     return pd.DataFrame(rows)
 
 
-def outlier_shares(final: pd.DataFrame, by: Sequence[str] = ("task", "actions"), fences: pd.DataFrame | None = None) -> pd.DataFrame:
+def outlier_shares(
+    final: pd.DataFrame, by: Sequence[str] = ("task", "actions"), fences: pd.DataFrame | None = None
+) -> pd.DataFrame:
     """Each run's share of outlier episodes in its final block, and their mean with a 95%
     interval over runs, per ``by`` group (runs are the independent units).
 
@@ -145,7 +169,11 @@ def outlier_shares(final: pd.DataFrame, by: Sequence[str] = ("task", "actions"),
         fences = outlier_table(final, by)
     fence = fences.groupby("task")["fence"].first()
     f = final.assign(outlier=final["steps"].to_numpy() > final["task"].map(fence).to_numpy())
-    per_run = f.groupby(by + ["run"], sort=False).agg(n_episodes=("steps", "size"), outlier_share=("outlier", "mean")).reset_index()
+    per_run = (
+        f.groupby(by + ["run"], sort=False)
+        .agg(n_episodes=("steps", "size"), outlier_share=("outlier", "mean"))
+        .reset_index()
+    )
     return per_run, blocks.summarize_runs(per_run, "outlier_share", by)
 
 
@@ -183,7 +211,11 @@ def greedy_action_shares(q: np.ndarray, extended: bool, states: Sequence[int] | 
     rows = []
     for s in states:
         col = g[:, s]
-        row = {"state": int(s), "state_string": state_string(state_from_index(int(s))), "n_runs_seen": int(np.sum(col >= 0))}
+        row = {
+            "state": int(s),
+            "state_string": state_string(state_from_index(int(s))),
+            "n_runs_seen": int(np.sum(col >= 0)),
+        }
         for a, name in enumerate(ACTION_LABELS):
             row[name] = float(np.sum(col == a)) / n_runs
         row["unseen"] = float(np.sum(col < 0)) / n_runs
@@ -232,8 +264,17 @@ def sensitivity_table(per_run: pd.DataFrame, param: str, metric: str, level: flo
     rows = []
     for v, g in per_run.groupby(param, sort=True):
         m, lo, hi = mean_ci(g[metric].to_numpy(), level)
-        rows.append({param: v, "n_runs": len(g), "mean": m, "lo": lo, "hi": hi, "sd": float(g[metric].std(ddof=1)),
-                     "median": float(g[metric].median())})
+        rows.append(
+            {
+                param: v,
+                "n_runs": len(g),
+                "mean": m,
+                "lo": lo,
+                "hi": hi,
+                "sd": float(g[metric].std(ddof=1)),
+                "median": float(g[metric].median()),
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -275,8 +316,9 @@ def ratio_interval(a, b, n_boot: int = 4999, seed=0, level: float = 0.95) -> tup
     return float(a.mean() / b.mean()), float(lo), float(hi)
 
 
-def option_factor_table(total_steps: pd.DataFrame, bands: dict, thesis: dict, n_boot: int = 4999, seed=0,
-                        table_id: str = "option factors") -> tuple[pd.DataFrame, dict]:
+def option_factor_table(
+    total_steps: pd.DataFrame, bands: dict, thesis: dict, n_boot: int = 4999, seed=0, table_id: str = "option factors"
+) -> tuple[pd.DataFrame, dict]:
     """Side by side: the option factor (mean training steps without / with the option) per task,
     the thesis' "about k", visrl's factor with a bootstrap interval over runs, and the verdict of
     the declared band (interval inside: reproduced; outside: not reproduced; else not shown).
@@ -303,20 +345,41 @@ def option_factor_table(total_steps: pd.DataFrame, bands: dict, thesis: dict, n_
         else:
             verdict = "not shown"
         t = float(thesis[task])
-        rows.append({"task": task, "condition": "start=random", "measure": "sum_of_steps_ratio_primitive_vs_extended",
-                     "thesis": t, "visrl_mean": m, "ci_low": lo if np.isfinite(lo) else None,
-                     "ci_high": hi if np.isfinite(hi) else None, "n_runs": int(min(a.size, b.size)),
-                     "ratio": m / t, "verdict": verdict, "band": [blo, bhi]})
-    frame = pd.DataFrame({
-        "task": [r["task"] for r in rows],
-        "band": [f"[{r['band'][0]:.2f}, {r['band'][1]:.2f}]" for r in rows],
-        "thesis": [r["thesis"] for r in rows],
-        "visrl (95% CI)": [f"{r['visrl_mean']:.2f} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]" if r["ci_low"] is not None
-                           else f"{r['visrl_mean']:.2f}" for r in rows],
-        "n": [r["n_runs"] for r in rows],
-        "ratio": [round(r["ratio"], 2) for r in rows],
-        "verdict": [r["verdict"] for r in rows],
-    })
-    table = {"table_id": table_id, "title": "Option factor: training steps without / with the option (random starts)",
-             "rule": "factor's 95% interval within the declared band [k/1.25, 1.25k]", "rows": rows}
+        rows.append(
+            {
+                "task": task,
+                "condition": "start=random",
+                "measure": "sum_of_steps_ratio_primitive_vs_extended",
+                "thesis": t,
+                "visrl_mean": m,
+                "ci_low": lo if np.isfinite(lo) else None,
+                "ci_high": hi if np.isfinite(hi) else None,
+                "n_runs": int(min(a.size, b.size)),
+                "ratio": m / t,
+                "verdict": verdict,
+                "band": [blo, bhi],
+            }
+        )
+    frame = pd.DataFrame(
+        {
+            "task": [r["task"] for r in rows],
+            "band": [f"[{r['band'][0]:.2f}, {r['band'][1]:.2f}]" for r in rows],
+            "thesis": [r["thesis"] for r in rows],
+            "visrl (95% CI)": [
+                f"{r['visrl_mean']:.2f} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]"
+                if r["ci_low"] is not None
+                else f"{r['visrl_mean']:.2f}"
+                for r in rows
+            ],
+            "n": [r["n_runs"] for r in rows],
+            "ratio": [round(r["ratio"], 2) for r in rows],
+            "verdict": [r["verdict"] for r in rows],
+        }
+    )
+    table = {
+        "table_id": table_id,
+        "title": "Option factor: training steps without / with the option (random starts)",
+        "rule": "factor's 95% interval within the declared band [k/1.25, 1.25k]",
+        "rows": rows,
+    }
     return frame, table

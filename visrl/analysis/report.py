@@ -41,12 +41,27 @@ def read_findings(path: str | os.PathLike) -> dict:
         data.setdefault("claims", [])
         return data
     claims = [
-        {"claim_id": str(i + 1), "claim": f["name"], "verdict": "reproduced" if f["held"] else "not reproduced",
-         "evidence": f.get("evidence", ""), "robust": f.get("robust", False)}
+        {
+            "claim_id": str(i + 1),
+            "claim": f["name"],
+            "verdict": "reproduced" if f["held"] else "not reproduced",
+            "evidence": f.get("evidence", ""),
+            "robust": f.get("robust", False),
+        }
         for i, f in enumerate(data.get("findings", []))
     ]
-    return {"version": 2, "notebook": data.get("notebook"), "quick": data.get("quick"), "seed": data.get("seed"),
-            "params": {}, "claims": claims, "comparisons": [], "figures": [], "result_hashes": {}, "conclusions": {}}
+    return {
+        "version": 2,
+        "notebook": data.get("notebook"),
+        "quick": data.get("quick"),
+        "seed": data.get("seed"),
+        "params": {},
+        "claims": claims,
+        "comparisons": [],
+        "figures": [],
+        "result_hashes": {},
+        "conclusions": {},
+    }
 
 
 def verdict_counts(findings: dict | None) -> dict[str, int]:
@@ -150,10 +165,16 @@ def glance_table(entries: list[dict]) -> str:
     for e in entries:
         n = verdict_counts(e.get("findings"))
         result = e.get("result")
-        time = "not run" if result is None else fmt_seconds(e.get("seconds")) + ("" if result == "ok" else f", {result}")
+        time = (
+            "not run" if result is None else fmt_seconds(e.get("seconds")) + ("" if result == "ok" else f", {result}")
+        )
         rows.append([e["notebook"], n["reproduced"], n["not reproduced"], n["not shown"], n["not tested"], time])
-    return md_table(["notebook", "reproduced", "not reproduced", "not shown", "not tested", "run time"],
-                    rows, align=["l", "r", "r", "r", "r", "r"], shrink=("notebook",))
+    return md_table(
+        ["notebook", "reproduced", "not reproduced", "not shown", "not tested", "run time"],
+        rows,
+        align=["l", "r", "r", "r", "r", "r"],
+        shrink=("notebook",),
+    )
 
 
 def comparison_table(table: dict) -> str:
@@ -166,8 +187,17 @@ def comparison_table(table: dict) -> str:
     body = []
     for r in rows:
         ci = f"[{fmt_number(r.get('ci_low'))}, {fmt_number(r.get('ci_high'))}]"
-        body.append([*(r.get(k, "") for k in varying), fmt_number(r.get("thesis")), fmt_number(r.get("visrl_mean")), ci,
-                     fmt_number(r.get("n_runs")), fmt_number(r.get("ratio")), r.get("verdict", "")])
+        body.append(
+            [
+                *(r.get(k, "") for k in varying),
+                fmt_number(r.get("thesis")),
+                fmt_number(r.get("visrl_mean")),
+                ci,
+                fmt_number(r.get("n_runs")),
+                fmt_number(r.get("ratio")),
+                r.get("verdict", ""),
+            ]
+        )
     headers = [*varying, "thesis", "visrl", "95% CI", "runs", "ratio", "verdict"]
     align = ["l"] * len(varying) + ["r", "r", "r", "r", "r", "l"]
     title = f"**{table.get('table_id', '')}** {table.get('title', '')}".strip()
@@ -176,23 +206,44 @@ def comparison_table(table: dict) -> str:
         caption.append("; ".join(f"{k}: {v}" for k, v in shared.items()))
     if table.get("rule"):
         caption.append(f"rule: {table['rule']}")
-    return _wrap(". ".join(c.rstrip(".") for c in caption if c) + ".", indent="") + "\n\n" + md_table(
-        headers, body, align=align, shrink=tuple(varying) + ("verdict",))
+    return (
+        _wrap(". ".join(c.rstrip(".") for c in caption if c) + ".", indent="")
+        + "\n\n"
+        + md_table(headers, body, align=align, shrink=tuple(varying) + ("verdict",))
+    )
 
 
 def claims_table(claims: list[dict]) -> str:
     """Every claim's verdict (table), then each claim in full with its evidence (list)."""
     if not claims:
         return "_No claims recorded._"
-    rows = [[c.get("claim_id", i + 1), c.get("claim", ""), c.get("verdict", ""), fmt_p(c.get("p_holm")),
-             fmt_number(c.get("runs_needed"))] for i, c in enumerate(claims)]
-    table = md_table(["id", "claim", "verdict", "p (Holm)", "runs needed"], rows,
-                     align=["l", "l", "l", "r", "r"], shrink=("claim", "id"))
+    rows = [
+        [
+            c.get("claim_id", i + 1),
+            c.get("claim", ""),
+            c.get("verdict", ""),
+            fmt_p(c.get("p_holm")),
+            fmt_number(c.get("runs_needed")),
+        ]
+        for i, c in enumerate(claims)
+    ]
+    table = md_table(
+        ["id", "claim", "verdict", "p (Holm)", "runs needed"],
+        rows,
+        align=["l", "l", "l", "r", "r"],
+        shrink=("claim", "id"),
+    )
     notes = []
     for i, c in enumerate(claims):
-        extra = [x for x in (c.get("test") and f"test: {c['test']}",
-                             c.get("margin") is not None and f"margin: {fmt_number(c['margin'])}",
-                             c.get("p_value") is not None and f"p = {fmt_p(c['p_value'])}") if x]
+        extra = [
+            x
+            for x in (
+                c.get("test") and f"test: {c['test']}",
+                c.get("margin") is not None and f"margin: {fmt_number(c['margin'])}",
+                c.get("p_value") is not None and f"p = {fmt_p(c['p_value'])}",
+            )
+            if x
+        ]
         text = f"- **{c.get('claim_id', i + 1)}** {c.get('claim', '')} — *{c.get('verdict', '')}*."
         if c.get("evidence"):
             text += f" {c['evidence']}"
@@ -212,9 +263,13 @@ def reproducibility(entry: dict, common: dict) -> str:
     f = entry.get("findings") or {}
     seed = f.get("seed", m.get("seed"))
     commit = m.get("commit")
-    parts = [f"Run {'on ' + m['finished'][:10] + ' ' if m.get('finished') else ''}"
-             f"at commit `{commit[:12]}`{' with uncommitted changes' if m.get('dirty') else ''}" if commit else "Commit unknown",
-             f"seed {seed if seed is not None else 'unknown'}"]
+    parts = [
+        f"Run {'on ' + m['finished'][:10] + ' ' if m.get('finished') else ''}"
+        f"at commit `{commit[:12]}`{' with uncommitted changes' if m.get('dirty') else ''}"
+        if commit
+        else "Commit unknown",
+        f"seed {seed if seed is not None else 'unknown'}",
+    ]
     if f.get("params"):
         parts.append("parameters " + ", ".join(f"{k}={v}" for k, v in f["params"].items()))
     text = "; ".join(parts) + "."
@@ -230,11 +285,12 @@ def reproducibility(entry: dict, common: dict) -> str:
 def notebook_section(entry: dict, common: dict, figures_url: str = "../figures") -> str:
     f = entry.get("findings")
     out = [f"## {entry['notebook']}", ""]
-    out.append(f"Result: **{entry.get('result') or 'not run'}**, run time {fmt_seconds(entry.get('seconds'))}."
-               + (f" Error: `{entry['error']}`" if entry.get("error") else ""))
+    out.append(
+        f"Result: **{entry.get('result') or 'not run'}**, run time {fmt_seconds(entry.get('seconds'))}."
+        + (f" Error: `{entry['error']}`" if entry.get("error") else "")
+    )
     if f is None:
-        out += ["", "_No full-mode findings: run `python -m visrl.batch --only "
-                f"{entry['notebook'][:2]}`._", ""]
+        out += ["", f"_No full-mode findings: run `python -m visrl.batch --only {entry['notebook'][:2]}`._", ""]
         return "\n".join(out)
     for t in f.get("comparisons", []):
         out += ["", comparison_table(t)]
@@ -257,22 +313,35 @@ def render_results(entries: list[dict], environment: dict | None = None) -> str:
     out = [
         "# Results",
         "",
-        _wrap("What the full batch (`python -m visrl.batch`) found, notebook by notebook: the thesis' "
-              "published values beside this reproduction's, the verdict on every claim, the key "
-              "figures and how to reproduce each run. Written by the batch; do not edit by hand.", indent=""),
+        _wrap(
+            "What the full batch (`python -m visrl.batch`) found, notebook by notebook: the thesis' "
+            "published values beside this reproduction's, the verdict on every claim, the key "
+            "figures and how to reproduce each run. Written by the batch; do not edit by hand.",
+            indent="",
+        ),
         "",
         "## Results at a glance",
         "",
         glance_table(entries),
         "",
-        _wrap("Verdicts: *reproduced*; *not reproduced* (the evidence goes the other way); *not shown* "
-              "(the interval allows both); *not tested* (with the reason).", indent=""),
+        _wrap(
+            "Verdicts: *reproduced*; *not reproduced* (the evidence goes the other way); *not shown* "
+            "(the interval allows both); *not tested* (with the reason).",
+            indent="",
+        ),
         "",
     ]
     if environment:
-        out += ["## Environment", "",
-                _wrap(f"Python {environment.get('python', '?')} on {environment.get('platform', '?')}; "
-                      f"{_versions_line(environment.get('packages', {}))}.", indent=""), ""]
+        out += [
+            "## Environment",
+            "",
+            _wrap(
+                f"Python {environment.get('python', '?')} on {environment.get('platform', '?')}; "
+                f"{_versions_line(environment.get('packages', {}))}.",
+                indent="",
+            ),
+            "",
+        ]
     for e in entries:
         out.append(notebook_section(e, environment))
     return "\n".join(out).rstrip() + "\n"
@@ -300,8 +369,16 @@ def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest
             except (OSError, ValueError) as exc:
                 print(f"docs/results.md: no conclusions from {executed.name} ({type(exc).__name__}: {exc})")
         row = rows.get(name, {})
-        entries.append({"notebook": name, "findings": findings, "result": row.get("result"),
-                        "seconds": row.get("seconds"), "error": row.get("error") or "", "manifest": books.get(name)})
+        entries.append(
+            {
+                "notebook": name,
+                "findings": findings,
+                "result": row.get("result"),
+                "seconds": row.get("seconds"),
+                "error": row.get("error") or "",
+                "manifest": books.get(name),
+            }
+        )
     return entries
 
 

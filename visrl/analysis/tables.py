@@ -123,27 +123,50 @@ def side_by_side(
         vals = vals[np.isfinite(vals)]
         m, lo, hi = mean_ci(vals)
         t = float(r["value"])
-        rows.append({"task": str(r["task"]), "condition": str(r["condition"]), "measure": measure, "thesis": t,
-                     "visrl_mean": m, "ci_low": lo, "ci_high": hi, "n_runs": int(vals.size),
-                     "ratio": m / t if vals.size and t != 0 else np.nan, "_short": _short_condition(keys)})
+        rows.append(
+            {
+                "task": str(r["task"]),
+                "condition": str(r["condition"]),
+                "measure": measure,
+                "thesis": t,
+                "visrl_mean": m,
+                "ci_low": lo,
+                "ci_high": hi,
+                "n_runs": int(vals.size),
+                "ratio": m / t if vals.size and t != 0 else np.nan,
+                "_short": _short_condition(keys),
+            }
+        )
     for row in rows:
         row["verdict"] = _verdict(kind, tol, row)
     if kind == "rank":
         _rank_verdicts(rows)
-    frame = pd.DataFrame({
-        "task": [r["task"] for r in rows],
-        "condition": [r["_short"] for r in rows],
-        "thesis": [_fmt(r["thesis"]) for r in rows],
-        "visrl (95% CI)": [f"{_fmt(r['visrl_mean'])} [{_fmt(r['ci_low'])}, {_fmt(r['ci_high'])}]" if np.isfinite(r["ci_low"])
-                           else _fmt(r["visrl_mean"]) for r in rows],
-        "n": [r["n_runs"] for r in rows],
-        "ratio": [round(r["ratio"], 2) if np.isfinite(r["ratio"]) else np.nan for r in rows],
-        "verdict": [r["verdict"] for r in rows],
-    })
-    out_rows = [{k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in r.items() if k != "_short"}
-                for r in rows]
-    table = {"table_id": table_id or f"{where}: {measure}", "title": title or f"{where}, {measure}", "rule": rule,
-             "rows": out_rows}
+    frame = pd.DataFrame(
+        {
+            "task": [r["task"] for r in rows],
+            "condition": [r["_short"] for r in rows],
+            "thesis": [_fmt(r["thesis"]) for r in rows],
+            "visrl (95% CI)": [
+                f"{_fmt(r['visrl_mean'])} [{_fmt(r['ci_low'])}, {_fmt(r['ci_high'])}]"
+                if np.isfinite(r["ci_low"])
+                else _fmt(r["visrl_mean"])
+                for r in rows
+            ],
+            "n": [r["n_runs"] for r in rows],
+            "ratio": [round(r["ratio"], 2) if np.isfinite(r["ratio"]) else np.nan for r in rows],
+            "verdict": [r["verdict"] for r in rows],
+        }
+    )
+    out_rows = [
+        {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in r.items() if k != "_short"}
+        for r in rows
+    ]
+    table = {
+        "table_id": table_id or f"{where}: {measure}",
+        "title": title or f"{where}, {measure}",
+        "rule": rule,
+        "rows": out_rows,
+    }
     return frame, table
 
 
@@ -179,8 +202,13 @@ def _rank_verdicts(rows: list[dict]) -> None:
             r["verdict"] = "reproduced" if a == b else "not reproduced"
 
 
-def narrow(df: pd.DataFrame, columns: Sequence[str] | None = None, decimals: int | Mapping[str, int] = 2,
-           max_width: int = 100, rename: Mapping[str, str] | None = None) -> pd.DataFrame:
+def narrow(
+    df: pd.DataFrame,
+    columns: Sequence[str] | None = None,
+    decimals: int | Mapping[str, int] = 2,
+    max_width: int = 100,
+    rename: Mapping[str, str] | None = None,
+) -> pd.DataFrame:
     """A copy of ``df`` that prints within about ``max_width`` characters.
 
     Keeps ``columns`` (default all), rounds floats (``decimals``: one number or per column),

@@ -70,7 +70,10 @@ def declared():
         ("Table 4.1, steps to final", f"95% interval {TABLE_RULE} of the thesis value"),
         ("'about k' (times or steps)", f"95% interval in [k / {ABOUT_FACTOR}, {ABOUT_FACTOR} k]"),
         ("does not improve (9 x 9)", f"improvement < {NO_IMPROVEMENT_SHARE:.0%} of the first block (one-sided)"),
-        ("far fewer / constant states", f"< {FEWER_STATES_SHARE:.0%} of absolute; <= {STATES_GROWTH_MAX} x the 20x20 count"),
+        (
+            "far fewer / constant states",
+            f"< {FEWER_STATES_SHARE:.0%} of absolute; <= {STATES_GROWTH_MAX} x the 20x20 count",
+        ),
         ("nearly quadratic / linear", f"R^2 >= {SHAPE_R2}; quadratic beats line by >= {SHAPE_GAIN}"),
         ("A better / worse than B", "Welch difference of per-run means, Holm"),
         ("several parts at once", "every part in the claimed direction (largest p)"),
@@ -108,7 +111,9 @@ class AllOf:
             def decide(p_adj):
                 return "reproduced" if p_adj is not None and p_adj < alpha else "not shown"
 
-            return Outcome("all parts (intersection-union)", text, decide, p_value=p, runs_needed=max(need) if need else None)
+            return Outcome(
+                "all parts (intersection-union)", text, decide, p_value=p, runs_needed=max(need) if need else None
+            )
         p = min(1.0, min(o.p_value for o in wrong) * len(wrong))
 
         def decide_wrong(p_adj):
@@ -139,7 +144,6 @@ def table41_runs(frame, last: int, block: int):
     (states in its Q-table at the end), steps_to_final (:func:`visrl.gridworld.engine.steps_to_final`
     with blocks of ``block``), truncated (share of episodes at the step limit)."""
 
-
     MAX_STEPS = GridWorldParams().max_steps
 
     kind = np.where(frame["epsilon"] == 0, "random", frame["state"])
@@ -151,10 +155,19 @@ def table41_runs(frame, last: int, block: int):
         to_final = steps_to_final(g, block=block).set_index("run")["steps_to_final"]
         trunc = (g["steps"] >= MAX_STEPS).groupby(g["run"]).mean()
         for run in last_m.index:
-            rows.append({"task": "one_goal", "state": k, "policy": "random" if k == "random" else "learned",
-                         "size": int(size), "run": int(run), "mean_steps_last_100": float(last_m[run]),
-                         "distinct_states": float(n_states.get(run, np.nan)),
-                         "steps_to_final": float(to_final.get(run, np.nan)), "truncated": float(trunc[run])})
+            rows.append(
+                {
+                    "task": "one_goal",
+                    "state": k,
+                    "policy": "random" if k == "random" else "learned",
+                    "size": int(size),
+                    "run": int(run),
+                    "mean_steps_last_100": float(last_m[run]),
+                    "distinct_states": float(n_states.get(run, np.nan)),
+                    "steps_to_final": float(to_final.get(run, np.nan)),
+                    "truncated": float(trunc[run]),
+                }
+            )
     return pd.DataFrame(rows)
 
 
@@ -168,7 +181,6 @@ def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n
     reproduced, else not shown (fewer than 2 runs: not shown). Returns ``(frame, table)`` like
     :func:`visrl.analysis.tables.side_by_side`.
     """
-
 
     rows = []
     for s in specs:
@@ -196,26 +208,47 @@ def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n
         else:
             verdict = "not shown"
         t = float(s["thesis"])
-        rows.append({"task": s["task"], "condition": s["condition"], "measure": s["measure"], "thesis": t,
-                     "visrl_mean": m, "ci_low": lo if np.isfinite(lo) else None, "ci_high": hi if np.isfinite(hi) else None,
-                     "n_runs": int(min(a.size, b.size)), "ratio": m / t if t else None, "verdict": verdict,
-                     "band": [blo, bhi]})
+        rows.append(
+            {
+                "task": s["task"],
+                "condition": s["condition"],
+                "measure": s["measure"],
+                "thesis": t,
+                "visrl_mean": m,
+                "ci_low": lo if np.isfinite(lo) else None,
+                "ci_high": hi if np.isfinite(hi) else None,
+                "n_runs": int(min(a.size, b.size)),
+                "ratio": m / t if t else None,
+                "verdict": verdict,
+                "band": [blo, bhi],
+            }
+        )
 
     def fmt(x):
         return "nan" if x is None or not np.isfinite(x) else f"{x:,.0f}" if abs(x) >= 1000 else f"{x:.3g}"
 
-    frame = pd.DataFrame({
-        "measure": [r["measure"].replace("_", " ")[:34] for r in rows],
-        "condition": [r["condition"] for r in rows],
-        "thesis": [fmt(r["thesis"]) for r in rows],
-        "band": [f"[{fmt(r['band'][0])}, {fmt(r['band'][1])}]" for r in rows],
-        "visrl (95% CI)": [f"{fmt(r['visrl_mean'])} [{fmt(r['ci_low'])}, {fmt(r['ci_high'])}]" if r["ci_low"] is not None
-                           else fmt(r["visrl_mean"]) for r in rows],
-        "n": [r["n_runs"] for r in rows],
-        "verdict": [r["verdict"] for r in rows],
-    })
-    return frame, {"table_id": table_id, "title": title, "rule": f"95% interval within the declared band ('about k': "
-                   f"[k / {ABOUT_FACTOR}, {ABOUT_FACTOR} k])", "rows": rows}
+    frame = pd.DataFrame(
+        {
+            "measure": [r["measure"].replace("_", " ")[:34] for r in rows],
+            "condition": [r["condition"] for r in rows],
+            "thesis": [fmt(r["thesis"]) for r in rows],
+            "band": [f"[{fmt(r['band'][0])}, {fmt(r['band'][1])}]" for r in rows],
+            "visrl (95% CI)": [
+                f"{fmt(r['visrl_mean'])} [{fmt(r['ci_low'])}, {fmt(r['ci_high'])}]"
+                if r["ci_low"] is not None
+                else fmt(r["visrl_mean"])
+                for r in rows
+            ],
+            "n": [r["n_runs"] for r in rows],
+            "verdict": [r["verdict"] for r in rows],
+        }
+    )
+    return frame, {
+        "table_id": table_id,
+        "title": title,
+        "rule": f"95% interval within the declared band ('about k': [k / {ABOUT_FACTOR}, {ABOUT_FACTOR} k])",
+        "rows": rows,
+    }
 
 
 # Power of the one asserted claim (the vision agent's Q-values keep changing more, Welch test).

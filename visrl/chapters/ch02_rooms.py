@@ -31,7 +31,9 @@ class Record:
         labels = ", ".join(label for label, _ in self.items)
         if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)) or len(value) != len(self.items):
             raise ValueError(f"{name} must be a list ({labels}); got {value!r}")
-        return [check(f"{name}[{i}] ({label})", v, params) for i, ((label, check), v) in enumerate(zip(self.items, value))]
+        return [
+            check(f"{name}[{i}] ({label})", v, params) for i, ((label, check), v) in enumerate(zip(self.items, value))
+        ]
 
 
 @dataclass(frozen=True)
@@ -56,8 +58,13 @@ class Chapter02(NotebookParams):
     """runs per episode count; None: 50 in full mode, 3 in quick mode"""
     needed_condition: list = plain(
         ["one_goal", "random", "extended"],
-        check=Record((("task", Choice(("one_goal", "two_goal"))), ("start", Choice(("fixed", "random"))),
-                      ("actions", Choice(("primitive", "extended"))))),
+        check=Record(
+            (
+                ("task", Choice(("one_goal", "two_goal"))),
+                ("start", Choice(("fixed", "random"))),
+                ("actions", Choice(("primitive", "extended"))),
+            )
+        ),
     )
     """(task, start, actions) of the episodes-needed study (reconstruction)"""
     n_rule_random: int | None = mode(full=1000, quick=100, check=Int(min=0))
@@ -111,15 +118,31 @@ def declared() -> pd.DataFrame:
     rows = [
         ("Table 1 side by side", f"'{TABLE1_RULE}' of the thesis value (whole 95% interval over runs)"),
         ("Table 1 side by side", f"'{RANK_RULE}' (per task and measure)"),
-        ("'nearly as well' as the rule-based controller", f"agent's mean final steps < {NEARLY_FACTOR} x the controller's"),
-        ("'worse than' the rule-based controller", "agent's mean final steps > the controller's (Welch / one-sample t)"),
-        ("'about twice as fast' (time)", f"agent / autopilot seconds: 95% interval in [{TWICE_BAND[0]:.2g}, {TWICE_BAND[1]:.2g}]"),
-        *[(f"option factor 'about {k}x' ({t.replace('_', ' ')})",
-           f"primitive / extended sum of steps: 95% interval in [{k / ABOUT:.3g}, {k * ABOUT:.3g}]")
-          for t, k in OPTION_FACTORS.items()],
+        (
+            "'nearly as well' as the rule-based controller",
+            f"agent's mean final steps < {NEARLY_FACTOR} x the controller's",
+        ),
+        (
+            "'worse than' the rule-based controller",
+            "agent's mean final steps > the controller's (Welch / one-sample t)",
+        ),
+        (
+            "'about twice as fast' (time)",
+            f"agent / autopilot seconds: 95% interval in [{TWICE_BAND[0]:.2g}, {TWICE_BAND[1]:.2g}]",
+        ),
+        *[
+            (
+                f"option factor 'about {k}x' ({t.replace('_', ' ')})",
+                f"primitive / extended sum of steps: 95% interval in [{k / ABOUT:.3g}, {k * ABOUT:.3g}]",
+            )
+            for t, k in OPTION_FACTORS.items()
+        ],
         ("'very small variance'", f"upper 95% bound of the SD over runs <= {SMALL_SPREAD_CV:.0%} of the mean"),
         ("'only rarely' (controller loops)", f"upper 95% Clopper-Pearson bound of the loop share < {RARE_SHARE:.0%}"),
-        ("'100 episodes satisfactory'", f"mean final steps after 100 episodes < {SATISFACTORY_FACTOR} x after the longest training"),
+        (
+            "'100 episodes satisfactory'",
+            f"mean final steps after 100 episodes < {SATISFACTORY_FACTOR} x after the longest training",
+        ),
         ("'spread shrinks'", "Brown-Forsythe: absolute deviations from the median larger after the fewest episodes"),
         ("claims with several parts", "every part must hold (intersection-union: the largest part p-value)"),
         ("all p-values", "Holm-corrected over the notebook's claims, alpha 0.05"),
@@ -131,7 +154,9 @@ def declared_text() -> str:
     """:func:`declared` as lines of at most 100 characters ("- what: rule")."""
     import textwrap
 
-    return "\n".join(textwrap.fill(f"- {w}: {r}", 100, subsequent_indent="    ") for w, r in declared().itertuples(index=False))
+    return "\n".join(
+        textwrap.fill(f"- {w}: {r}", 100, subsequent_indent="    ") for w, r in declared().itertuples(index=False)
+    )
 
 
 # ============================================================================ tests with several parts
@@ -184,8 +209,13 @@ class AllOf:
 
         needed = [o.runs_needed for o in outs.values() if o.runs_needed]
         names = sorted({o.test for o in outs.values()})
-        return Outcome(f"all of ({', '.join(names)})", "; ".join(part_text(k, o) for k, o in outs.items()), decide,
-                       p_value=p, runs_needed=max(needed) if needed else None)
+        return Outcome(
+            f"all of ({', '.join(names)})",
+            "; ".join(part_text(k, o) for k, o in outs.items()),
+            decide,
+            p_value=p,
+            runs_needed=max(needed) if needed else None,
+        )
 
 
 @dataclass
@@ -209,10 +239,17 @@ class SmallSpread:
             lo = sd * math.sqrt(df / _st.chi2.ppf(1 - alpha / 2, df))
             hi = sd * math.sqrt(df / _st.chi2.ppf(alpha / 2, df))
             limit = self.max_cv * abs(m)
-            texts.append(f"{k}: SD {sd:.3g} [{lo:.3g}, {hi:.3g}] vs {self.max_cv:.0%} of the mean {m:.1f} = {limit:.3g} (n = {x.size})")
+            texts.append(
+                f"{k}: SD {sd:.3g} [{lo:.3g}, {hi:.3g}] vs {self.max_cv:.0%} of the mean {m:.1f} = {limit:.3g} (n = {x.size})"
+            )
             verdicts.append("reproduced" if hi <= limit else "not reproduced" if lo > limit else "not shown")
-        verdict = ("not reproduced" if "not reproduced" in verdicts else
-                   "reproduced" if all(v == "reproduced" for v in verdicts) else "not shown")
+        verdict = (
+            "not reproduced"
+            if "not reproduced" in verdicts
+            else "reproduced"
+            if all(v == "reproduced" for v in verdicts)
+            else "not shown"
+        )
         return Outcome("SD bound (chi-square)", "; ".join(texts), lambda p: verdict, margin=self.max_cv)
 
 
@@ -233,15 +270,16 @@ class RareEvent:
             return Outcome("Clopper-Pearson", f"no trials (n = {n})", lambda p: "not shown", margin=self.max_share)
         lo = 0.0 if k == 0 else float(_st.beta.ppf(alpha / 2, k, n - k + 1))
         hi = 1.0 if k == n else float(_st.beta.ppf(1 - alpha / 2, k + 1, n - k))
-        verdict = ("not reproduced" if lo > self.max_share else
-                   "reproduced" if k >= 1 and hi < self.max_share else "not shown")
-        text = (f"{k} {self.what} in {n}: share {k / n:.3g} [{lo:.3g}, {hi:.3g}] vs 'rarely' < {self.max_share:.0%}"
-                + ("; never observed, so 'can loop' is not shown at this size" if k == 0 else ""))
+        verdict = (
+            "not reproduced" if lo > self.max_share else "reproduced" if k >= 1 and hi < self.max_share else "not shown"
+        )
+        text = f"{k} {self.what} in {n}: share {k / n:.3g} [{lo:.3g}, {hi:.3g}] vs 'rarely' < {self.max_share:.0%}" + (
+            "; never observed, so 'can loop' is not shown at this size" if k == 0 else ""
+        )
         needed = None
         if verdict == "not shown" and 0 < k / n < self.max_share:
             needed = int(math.ceil(n * ((hi - k / n) / (self.max_share - k / n)) ** 2))
         return Outcome("Clopper-Pearson", text, lambda p: verdict, margin=self.max_share, runs_needed=needed)
-
 
 
 # ============================================================================ measures
@@ -261,8 +299,12 @@ def run_measures(frame: pd.DataFrame, block: Mapping[str, int]) -> pd.DataFrame:
     """
     tot = frame.groupby(CONDITION_KEYS + ["run"], sort=False)["steps"].sum().rename("sum_of_steps").reset_index()
     fin = blocks.final_means(frame, ["steps", "success"], by=CONDITION_KEYS).rename(columns={"steps": "steps_to_goal"})
-    first = pd.concat([blocks.block_means(frame[frame["task"] == t], "steps", block[t], CONDITION_KEYS).query("block == 0")
-                       for t in dict.fromkeys(frame["task"])])
+    first = pd.concat(
+        [
+            blocks.block_means(frame[frame["task"] == t], "steps", block[t], CONDITION_KEYS).query("block == 0")
+            for t in dict.fromkeys(frame["task"])
+        ]
+    )
     first = first[CONDITION_KEYS + ["run", "steps"]].rename(columns={"steps": "first_steps"})
     return tot.merge(fin, on=CONDITION_KEYS + ["run"]).merge(first, on=CONDITION_KEYS + ["run"])
 
@@ -276,10 +318,22 @@ def table1(measures: pd.DataFrame) -> tuple[pd.DataFrame, list[dict]]:
     the dicts for ``Findings.compare``."""
     frames, dicts = [], []
     for measure in MEASURE_LABELS:
-        f, d = side_by_side(measures, "Table 1", measure, TABLE1_RULE, table_id=f"Table 1: {measure}",
-                            title=f"Table 1, {MEASURE_LABELS[measure]} (rule: {TABLE1_RULE})")
-        fr, dr = side_by_side(measures, "Table 1", measure, RANK_RULE, table_id=f"Table 1: {measure}, rank order",
-                              title=f"Table 1, {MEASURE_LABELS[measure]} (rule: {RANK_RULE})")
+        f, d = side_by_side(
+            measures,
+            "Table 1",
+            measure,
+            TABLE1_RULE,
+            table_id=f"Table 1: {measure}",
+            title=f"Table 1, {MEASURE_LABELS[measure]} (rule: {TABLE1_RULE})",
+        )
+        fr, dr = side_by_side(
+            measures,
+            "Table 1",
+            measure,
+            RANK_RULE,
+            table_id=f"Table 1: {measure}, rank order",
+            title=f"Table 1, {MEASURE_LABELS[measure]} (rule: {RANK_RULE})",
+        )
         f = f.rename(columns={"verdict": "within 20%"}).assign(rank=fr["verdict"].to_numpy())
         f.insert(1, "measure", "sum" if measure == "sum_of_steps" else "to goal")
         f["task"] = f["task"].str.replace("_goal", "")
@@ -322,8 +376,12 @@ def vs_rule(measures: pd.DataFrame, rule: pd.DataFrame, cells, direction: str, f
             parts[name] = NotTested(f"the rule-based controller was not flown from {s} starts (n_rule_random = 0)")
             continue
         ref_label = "rule-based" if factor == 1.0 else f"{factor} x rule-based"
-        parts[name] = Difference(values(measures, "steps_to_goal", task=t, start=s, actions=a), factor * ref, direction,
-                                 labels=("agent", ref_label))
+        parts[name] = Difference(
+            values(measures, "steps_to_goal", task=t, start=s, actions=a),
+            factor * ref,
+            direction,
+            labels=("agent", ref_label),
+        )
     return AllOf(parts)
 
 
@@ -337,8 +395,17 @@ def time_to_goal(main, frame: pd.DataFrame) -> pd.DataFrame:
         acts = experiments.trajectory_actions(main.trajectories, ci, episode=c.n_episodes - 1)
         secs = np.atleast_1d(autopilot.agent_time(acts))
         last = frame[(frame["condition"] == ci) & (frame["episode"] == c.n_episodes - 1)].sort_values("run")
-        rows.append(pd.DataFrame({"task": c.task, "actions": c.actions, "run": last["run"].to_numpy(),
-                                  "seconds": secs, "success": last["success"].to_numpy(bool)}))
+        rows.append(
+            pd.DataFrame(
+                {
+                    "task": c.task,
+                    "actions": c.actions,
+                    "run": last["run"].to_numpy(),
+                    "seconds": secs,
+                    "success": last["success"].to_numpy(bool),
+                }
+            )
+        )
     return pd.concat(rows, ignore_index=True)
 
 
@@ -348,15 +415,25 @@ def time_summary(per_run: pd.DataFrame, rule_eps: pd.DataFrame) -> pd.DataFrame:
     for (task, actions), g in per_run.groupby(["task", "actions"], sort=False):
         ok = g[g["success"]]
         m, lo, hi = mean_ci(ok["seconds"]) if len(ok) else (np.nan,) * 3
-        rows.append({"who": f"agent, {actions}", "task": task, "seconds": m, "lo": lo, "hi": hi, "runs_at_goal": len(ok)})
+        rows.append(
+            {"who": f"agent, {actions}", "task": task, "seconds": m, "lo": lo, "hi": hi, "runs_at_goal": len(ok)}
+        )
     for task in dict.fromkeys(per_run["task"]):
         t = autopilot.fly_mission(task).time_to_goal
         rows.append({"who": "autopilot", "task": task, "seconds": t, "lo": t, "hi": t, "runs_at_goal": 1})
         r = rule_eps[(rule_eps["task"] == task) & (rule_eps["start"] == "fixed")]
         if len(r) and not bool(r["looped"].iloc[0]):
             s = float(r["time_s"].iloc[0])
-            rows.append({"who": "rule-based", "task": task, "seconds": s, "lo": s, "hi": s,
-                         "runs_at_goal": int(r["success"].iloc[0])})
+            rows.append(
+                {
+                    "who": "rule-based",
+                    "task": task,
+                    "seconds": s,
+                    "lo": s,
+                    "hi": s,
+                    "runs_at_goal": int(r["success"].iloc[0]),
+                }
+            )
     return pd.DataFrame(rows)
 
 
@@ -368,8 +445,17 @@ def needed_final(needed_frame: pd.DataFrame) -> pd.DataFrame:
 def needed_summary(per_run: pd.DataFrame, outlier_steps: float) -> pd.DataFrame:
     """Per number of training episodes: median, mean, SD, and runs above ``outlier_steps``."""
     g = per_run.groupby("n_episodes")["steps"]
-    return pd.DataFrame({"median": g.median(), "mean": g.mean(), "sd": g.std(ddof=1), "runs": g.count(),
-                         f"runs > {outlier_steps:g}": per_run.assign(o=per_run["steps"] > outlier_steps).groupby("n_episodes")["o"].sum()})
+    return pd.DataFrame(
+        {
+            "median": g.median(),
+            "mean": g.mean(),
+            "sd": g.std(ddof=1),
+            "runs": g.count(),
+            f"runs > {outlier_steps:g}": per_run.assign(o=per_run["steps"] > outlier_steps)
+            .groupby("n_episodes")["o"]
+            .sum(),
+        }
+    )
 
 
 def abs_dev(x) -> np.ndarray:
@@ -385,11 +471,18 @@ def crosscheck_test(cc_table: pd.DataFrame, cc_frame: pd.DataFrame):
     if n and same == n:
         return Verdict("reproduced", f"all {n} runs are step-for-step identical with the two cameras", test="identity")
     tot = cc_frame.groupby(["camera", "run"])["steps"].sum().unstack(0)
-    return Equivalence(tot["pybullet"], tot["raycast"], margin=0.2 * float(tot["raycast"].mean()), paired=True,
-                       labels=("pybullet", "raycast"))
+    return Equivalence(
+        tot["pybullet"],
+        tot["raycast"],
+        margin=0.2 * float(tot["raycast"].mean()),
+        paired=True,
+        labels=("pybullet", "raycast"),
+    )
 
 
-def greedy_episode(main, task: str = "one_goal", start: str = "fixed", actions: str = "extended", run: int = 0) -> pd.DataFrame:
+def greedy_episode(
+    main, task: str = "one_goal", start: str = "fixed", actions: str = "extended", run: int = 0
+) -> pd.DataFrame:
     """The recorded last (fully greedy) episode of ``run`` in the condition (task, start, actions)."""
     ci = next(i for i, c in enumerate(main.conditions) if (c.task, c.start, c.actions) == (task, start, actions))
     return select_episode(main.trajectories, condition=ci, run=run, episode=main.conditions[ci].n_episodes - 1)

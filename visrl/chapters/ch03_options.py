@@ -51,9 +51,13 @@ class Chapter03(NotebookParams):
     """None: 20 in full mode, 3 in quick mode (two-goal task: long episodes)"""
     n_reps: int | None = mode(full=20, quick=3, check=Int(min=2))
     """None: 20 in full mode, 3 in quick mode: runs per gamma / alpha value"""
-    gammas: tuple | None = mode(full=(0.7, 0.8, 0.9, 0.99), quick=(0.9, 0.99), check=Distinct(Real(0.0, 1.0), min_length=2))
+    gammas: tuple | None = mode(
+        full=(0.7, 0.8, 0.9, 0.99), quick=(0.9, 0.99), check=Distinct(Real(0.0, 1.0), min_length=2)
+    )
     """None: (0.7, 0.8, 0.9, 0.99) in full mode, (0.9, 0.99) in quick mode (alpha stays 0.3)"""
-    alphas: tuple | None = mode(full=(0.1, 0.3, 0.5, 0.9), quick=(0.1, 0.3), check=Distinct(Real(0.0, 1.0), min_length=2))
+    alphas: tuple | None = mode(
+        full=(0.1, 0.3, 0.5, 0.9), quick=(0.1, 0.3), check=Distinct(Real(0.0, 1.0), min_length=2)
+    )
     """None: (0.1, 0.3, 0.5, 0.9) in full mode, (0.1, 0.3) in quick mode (gamma stays 0.9)"""
     map_spacing: float | None = mode(full=0.1, quick=0.25, check=Real(0.01, 1.0))
     """None: 0.1 m in full mode, 0.25 m in quick mode (grid of the seeing-nothing maps)"""
@@ -90,7 +94,6 @@ OPTION_COST_EFFECT = 15_642 - 8_018
 OPTION_COST_SD = ((5_079 / 2.776 * 5**0.5) ** 2 / 2 + (3_224 / 2.776 * 5**0.5) ** 2 / 2) ** 0.5
 
 
-
 def option_bands() -> dict[str, tuple[float, float]]:
     """Per task, the declared band of the option factor ("about k": [k / 1.25, 1.25 k])."""
 
@@ -109,14 +112,19 @@ def declared():
     """The verdict rules, bands and margins of notebook 03 as a narrow table."""
 
     bands = option_bands()
-    rows = [{"claim": f"option factor ({t})", "rule": f"ratio of mean training steps in [{lo:.2f}, {hi:.2f}]"}
-            for t, (lo, hi) in bands.items()]
+    rows = [
+        {"claim": f"option factor ({t})", "rule": f"ratio of mean training steps in [{lo:.2f}, {hi:.2f}]"}
+        for t, (lo, hi) in bands.items()
+    ]
     rows += [
         {"claim": "option reduces training cost", "rule": "Welch difference, Holm within the notebook"},
         {"claim": "option reduces outliers", "rule": "per-run outlier shares, Welch difference"},
         {"claim": "vision penalty learns better", "rule": "training steps, permutation difference"},
         {"claim": "epsilon-greedy beats random", "rule": "per-run agreement with the rule-based action"},
-        {"claim": "gamma / alpha no difference", "rule": f"TOST vs thesis value, margin {equivalence_margin():,.0f} steps"},
+        {
+            "claim": "gamma / alpha no difference",
+            "rule": f"TOST vs thesis value, margin {equivalence_margin():,.0f} steps",
+        },
         {"claim": "nothing in view is common", "rule": f"blind share > {BLIND_SHARE_MIN:.0%} in every task"},
     ]
     return pd.DataFrame(rows).set_index("claim")
@@ -135,8 +143,10 @@ class AllEquivalent:
 
     def evaluate(self, alpha: float):
 
-        outs = {k: Equivalence(v, self.reference, self.margin, labels=(f"{self.label} {k}", "thesis value")).evaluate(alpha)
-                for k, v in self.groups.items()}
+        outs = {
+            k: Equivalence(v, self.reference, self.margin, labels=(f"{self.label} {k}", "thesis value")).evaluate(alpha)
+            for k, v in self.groups.items()
+        }
         text = "; ".join(o.evidence for o in outs.values())
         if any(o.p_value is None for o in outs.values()):
             return Outcome("TOST (all values)", text, lambda p: "not shown", margin=self.margin)
@@ -150,5 +160,6 @@ class AllEquivalent:
                 return "reproduced"
             return "not reproduced" if outside else "not shown"
 
-        return Outcome("TOST (all values, intersection-union)", text, decide, p_value=p, margin=self.margin,
-                       runs_needed=needed)
+        return Outcome(
+            "TOST (all values, intersection-union)", text, decide, p_value=p, margin=self.margin, runs_needed=needed
+        )

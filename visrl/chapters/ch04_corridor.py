@@ -61,15 +61,19 @@ def declared_text() -> str:
     """The rules above as lines of at most 100 characters for the "Declared before the numbers" cell."""
     import textwrap
 
-    return "\n".join(textwrap.fill(line, 100, subsequent_indent="    ") for line in [
-        "- no published numbers: the thesis (§6.1.6) describes the corridor qualitatively only",
-        f"- 'the agent learns the corridor': {LEARNS_RULE}",
-        f"- 'fewer steps than the rule-based controller': {LOG_RULE}",
-        "- 'every greedy episode reaches the goal': every run's final-block success rate is 1",
-        "- all p-values Holm-corrected over the notebook's claims, alpha 0.05; an assert only where the declared "
-        "power is >= 0.8 (normal approximation from pilots of 10 runs, at alpha 0.05 / 3: "
-        + "; ".join(f"{n} episodes: log effect {e:.3g}, SD {sd:.3g}" for n, (e, sd) in PILOTS.items()) + ")",
-    ])
+    return "\n".join(
+        textwrap.fill(line, 100, subsequent_indent="    ")
+        for line in [
+            "- no published numbers: the thesis (§6.1.6) describes the corridor qualitatively only",
+            f"- 'the agent learns the corridor': {LEARNS_RULE}",
+            f"- 'fewer steps than the rule-based controller': {LOG_RULE}",
+            "- 'every greedy episode reaches the goal': every run's final-block success rate is 1",
+            "- all p-values Holm-corrected over the notebook's claims, alpha 0.05; an assert only where the declared "
+            "power is >= 0.8 (normal approximation from pilots of 10 runs, at alpha 0.05 / 3: "
+            + "; ".join(f"{n} episodes: log effect {e:.3g}, SD {sd:.3g}" for n, (e, sd) in PILOTS.items())
+            + ")",
+        ]
+    )
 
 
 def learning_curve(frame: pd.DataFrame, block: int) -> pd.DataFrame:
@@ -82,10 +86,22 @@ def learning_curve(frame: pd.DataFrame, block: int) -> pd.DataFrame:
         m, lo, hi = mean_ci(g["steps"])
         sm, slo, shi = mean_ci(g["success"])
         q1, med, q3 = np.percentile(g["steps"], [25, 50, 75])
-        rows.append({"block": b, "episode": ep - block / 2, "steps": m, "lo": max(lo, 1.0) if np.isfinite(lo) else m,
-                     "hi": hi if np.isfinite(hi) else m, "median": med, "q1": q1, "q3": q3, "success": sm,
-                     "s_lo": max(slo, 0.0) if np.isfinite(slo) else sm, "s_hi": min(shi, 1.0) if np.isfinite(shi) else sm,
-                     "runs": len(g)})
+        rows.append(
+            {
+                "block": b,
+                "episode": ep - block / 2,
+                "steps": m,
+                "lo": max(lo, 1.0) if np.isfinite(lo) else m,
+                "hi": hi if np.isfinite(hi) else m,
+                "median": med,
+                "q1": q1,
+                "q3": q3,
+                "success": sm,
+                "s_lo": max(slo, 0.0) if np.isfinite(slo) else sm,
+                "s_hi": min(shi, 1.0) if np.isfinite(shi) else sm,
+                "runs": len(g),
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -103,8 +119,9 @@ def late_episode(trajectories: pd.DataFrame, frame: pd.DataFrame, episode: int) 
     runs = sorted(trajectories.loc[trajectories["episode"] == episode, "run"].unique())
     ok = frame[(frame["episode"] == episode) & frame["success"].astype(bool)]["run"]
     run = next((r for r in runs if r in set(ok)), runs[0])
-    return select_episode(trajectories, condition=None if trajectories["condition"].nunique() == 1 else 0,
-                          run=run, episode=episode)
+    return select_episode(
+        trajectories, condition=None if trajectories["condition"].nunique() == 1 else 0, run=run, episode=episode
+    )
 
 
 def comparison_table(final: pd.DataFrame, rb_fixed: pd.DataFrame, rb_random: pd.DataFrame | None) -> pd.DataFrame:
@@ -112,14 +129,34 @@ def comparison_table(final: pd.DataFrame, rb_fixed: pd.DataFrame, rb_random: pd.
     m, lo, hi = mean_ci(final["steps"])
     q1, med, q3 = np.percentile(final["steps"], [25, 50, 75])
     stuck = int((final["success"] < 1.0).sum())
-    rows = [{"controller": "agent (final)", "start": "fixed", "median (IQR)": f"{med:.1f} ({q1:.1f}-{q3:.1f})",
-             "mean [95% CI]": f"{m:.1f}" + (f" [{lo:.1f}, {hi:.1f}]" if np.isfinite(lo) else ""),
-             "success": round(float(final["success"].mean()), 3), "looped/stuck": f"{stuck} of {len(final)} runs"},
-            {"controller": "rule-based", "start": "fixed", "median (IQR)": "", "mean [95% CI]": f"{int(rb_fixed['steps'].iloc[0])}",
-             "success": float(rb_fixed["success"].iloc[0]), "looped/stuck": str(int(rb_fixed["looped"].iloc[0]))}]
+    rows = [
+        {
+            "controller": "agent (final)",
+            "start": "fixed",
+            "median (IQR)": f"{med:.1f} ({q1:.1f}-{q3:.1f})",
+            "mean [95% CI]": f"{m:.1f}" + (f" [{lo:.1f}, {hi:.1f}]" if np.isfinite(lo) else ""),
+            "success": round(float(final["success"].mean()), 3),
+            "looped/stuck": f"{stuck} of {len(final)} runs",
+        },
+        {
+            "controller": "rule-based",
+            "start": "fixed",
+            "median (IQR)": "",
+            "mean [95% CI]": f"{int(rb_fixed['steps'].iloc[0])}",
+            "success": float(rb_fixed["success"].iloc[0]),
+            "looped/stuck": str(int(rb_fixed["looped"].iloc[0])),
+        },
+    ]
     if rb_random is not None and len(rb_random):
         ok = ~rb_random["looped"].to_numpy(bool)
-        rows.append({"controller": "rule-based", "start": f"{len(rb_random)} random", "median (IQR)": "",
-                     "mean [95% CI]": f"{rb_random['steps'][ok].mean():.1f} (excl. loops)",
-                     "success": round(float(rb_random["success"].mean()), 3), "looped/stuck": str(int((~ok).sum()))})
+        rows.append(
+            {
+                "controller": "rule-based",
+                "start": f"{len(rb_random)} random",
+                "median (IQR)": "",
+                "mean [95% CI]": f"{rb_random['steps'][ok].mean():.1f} (excl. loops)",
+                "success": round(float(rb_random["success"].mean()), 3),
+                "looped/stuck": str(int((~ok).sum())),
+            }
+        )
     return pd.DataFrame(rows)

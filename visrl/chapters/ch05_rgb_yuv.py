@@ -42,7 +42,9 @@ class Strengths:
     def __call__(self, name: str, value: Any, params: Any = None) -> tuple:
         items = Seq(Real(0.0, 1.0), min_length=2)(name, value, params)
         if items[0] != 0.0 or any(b <= a for a, b in pairwise(items)):
-            raise ValueError(f"{name} must be ascending strengths in [0, 1] starting at 0 (the noise-free reference); got {value!r}")
+            raise ValueError(
+                f"{name} must be ascending strengths in [0, 1] starting at 0 (the noise-free reference); got {value!r}"
+            )
         return tuple(items)
 
 
@@ -53,7 +55,9 @@ class NoiseModels:
     def __call__(self, name: str, value: Any, params: Any = None) -> tuple:
         def one(item_name: str, item: Any, params: Any = None) -> str:
             if not isinstance(item, str):
-                raise ValueError(f"{item_name} must be 'all' or components joined by '+' from {PRESET_COMPONENTS}; got {item!r}")
+                raise ValueError(
+                    f"{item_name} must be 'all' or components joined by '+' from {PRESET_COMPONENTS}; got {item!r}"
+                )
             for part in PRESET_COMPONENTS if item == "all" else item.split("+"):
                 check_choice(item_name, part, PRESET_COMPONENTS)
             return item
@@ -104,20 +108,30 @@ COMBINED_COMPONENTS = ("sensor+illumination", "all")
 N_BOOT = {True: 400, False: 1000}
 
 DECLARED = (
-    ("yuv_because_rgb_noisy (detection)",
-     "red F1 per noise draw (pooled over the poses of that draw), YUV - RGB paired on the same noisy frame, "
-     "sensor noise at the grid's middle strength; paired t over draws; reproduced if YUV is higher at "
-     "Holm p < 0.05, not reproduced if RGB is"),
-    ("better rule at a grid point",
-     "F1 lead of at least min_f1_difference with the two 95% bootstrap intervals (over draws) apart; "
-     "otherwise 'neither'"),
-    ("yuv_better_somewhere",
-     "reproduced if at least one grid point has YUV as the better rule (rule above), else not reproduced"),
-    ("rules_exact_noise_free",
-     "precision = recall = 1 for both rules at strength 0 (deterministic: no noise is drawn)"),
-    ("yuv_learns_better_*",
-     "share of the fully greedy final block's episodes (last fifth, docs/method.md §8.1) truly at the "
-     "marker, YUV - RGB paired by run (same seeds); paired t; reproduced if YUV is higher at Holm p < 0.05"),
+    (
+        "yuv_because_rgb_noisy (detection)",
+        "red F1 per noise draw (pooled over the poses of that draw), YUV - RGB paired on the same noisy frame, "
+        "sensor noise at the grid's middle strength; paired t over draws; reproduced if YUV is higher at "
+        "Holm p < 0.05, not reproduced if RGB is",
+    ),
+    (
+        "better rule at a grid point",
+        "F1 lead of at least min_f1_difference with the two 95% bootstrap intervals (over draws) apart; "
+        "otherwise 'neither'",
+    ),
+    (
+        "yuv_better_somewhere",
+        "reproduced if at least one grid point has YUV as the better rule (rule above), else not reproduced",
+    ),
+    (
+        "rules_exact_noise_free",
+        "precision = recall = 1 for both rules at strength 0 (deterministic: no noise is drawn)",
+    ),
+    (
+        "yuv_learns_better_*",
+        "share of the fully greedy final block's episodes (last fifth, docs/method.md §8.1) truly at the "
+        "marker, YUV - RGB paired by run (same seeds); paired t; reproduced if YUV is higher at Holm p < 0.05",
+    ),
     ("Holm", "over every claim of the notebook that has a p-value"),
 )
 
@@ -184,13 +198,23 @@ def example_frames_data(task, cam, poses, seed_seq: np.random.SeedSequence) -> l
 
     rng = np.random.Generator(np.random.PCG64(seed_seq))
     out = []
-    for (group, i), comp, st in [(("near", 0), "sensor", 0.25), (("near", 0), "sensor", 1.0),
-                                 (("far", 0), "sensor+illumination", 1.0), (("oblique", 0), "all", 0.5)]:
+    for (group, i), comp, st in [
+        (("near", 0), "sensor", 0.25),
+        (("near", 0), "sensor", 1.0),
+        (("far", 0), "sensor+illumination", 1.0),
+        (("oblique", 0), "all", 0.5),
+    ]:
         x, y, h = poses[group][i]
         clean, seg = cam.render(x, y, h)
         img = nc.noise_grid([comp], [st])[(comp, st)].apply(clean, rng, yaw_rate=nc.TURN_YAW_RATE, hfov_deg=cam.fov_deg)
-        out.append({"title": f"{group}, {comp} at {st}", "image": img, "truth": seg == 1,
-                    "masks": {r: pixel_masks(img, r)[0] for r in ("rgb", "yuv")}})
+        out.append(
+            {
+                "title": f"{group}, {comp} at {st}",
+                "image": img,
+                "truth": seg == 1,
+                "masks": {r: pixel_masks(img, r)[0] for r in ("rgb", "yuv")},
+            }
+        )
     return out
 
 
@@ -198,9 +222,16 @@ def example_frames_data(task, cam, poses, seed_seq: np.random.SeedSequence) -> l
 
 
 def _sel(summary: pd.DataFrame, comp: str, st: float, rule: str, group: str = "all") -> pd.Series:
-    r = summary[(summary.component == comp) & np.isclose(summary.strength, st) & (summary.rule == rule) & (summary.group == group)]
+    r = summary[
+        (summary.component == comp)
+        & np.isclose(summary.strength, st)
+        & (summary.rule == rule)
+        & (summary.group == group)
+    ]
     if r.empty:
-        raise ValueError(f"no detection summary for component={comp!r}, strength={st!r}, rule={rule!r}, group={group!r}")
+        raise ValueError(
+            f"no detection summary for component={comp!r}, strength={st!r}, rule={rule!r}, group={group!r}"
+        )
     return r.iloc[0]
 
 
@@ -242,16 +273,20 @@ def noise_free_exact(summary: pd.DataFrame) -> tuple[bool, str]:
     """Whether both rules have precision = recall = 1 at strength 0, and the evidence text."""
     clean = summary[(summary.strength == 0) & (summary.group == "all")]
     ok = bool(len(clean)) and bool(np.allclose(clean[["precision", "recall"]].to_numpy(), 1.0))
-    return ok, (f"min precision {clean.precision.min():.4f}, min recall {clean.recall.min():.4f} over "
-                f"{clean.component.nunique()} camera models at strength 0, both rules")
+    return ok, (
+        f"min precision {clean.precision.min():.4f}, min recall {clean.recall.min():.4f} over "
+        f"{clean.component.nunique()} camera models at strength 0, both rules"
+    )
 
 
 def yuv_somewhere_evidence(better: pd.DataFrame) -> tuple[str, str]:
     """(verdict, evidence) of 'there is camera noise under which YUV is the better detector'."""
     yuv = better[better.better == "yuv"]
     rgb = better[better.better == "rgb"]
+
     def names(d):
         return ", ".join(f"{r.component}@{r.strength:g}" for r in d.itertuples()) or "none"
+
     verdict = "reproduced" if len(yuv) else "not reproduced"
     return verdict, f"YUV better at: {names(yuv)}; RGB better at: {names(rgb)} ({len(better)} grid points)"
 
@@ -276,8 +311,17 @@ def learning_conditions(better: pd.DataFrame, learn_noises, learn_strength: floa
     return out
 
 
-def learning_study(task, conditions, *, n_runs: int, n_episodes: int, seed: int, learn_seed: np.random.SeedSequence,
-                   width: int, actions: str) -> tuple[pd.DataFrame, pd.DataFrame]:
+def learning_study(
+    task,
+    conditions,
+    *,
+    n_runs: int,
+    n_episodes: int,
+    seed: int,
+    learn_seed: np.random.SeedSequence,
+    width: int,
+    actions: str,
+) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Train the one-goal task through the pybullet camera plus each camera model, once per rule.
 
     Same agent seeds and the same noise seed for both rules (paired by run). Every episode's
@@ -287,10 +331,10 @@ def learning_study(task, conditions, *, n_runs: int, n_episodes: int, seed: int,
     Returns (per-episode frame with columns noise, key, rule, run, episode, steps, success,
     true_success, false_visit, ...; timing frame)."""
 
-
     height = width * 3 // 4
-    cond = RoomCondition(task="one_goal", actions=actions, start="fixed", n_episodes=n_episodes,
-                         epsilon_every=max(n_episodes // 10, 1))
+    cond = RoomCondition(
+        task="one_goal", actions=actions, start="fixed", n_episodes=n_episodes, epsilon_every=max(n_episodes // 10, 1)
+    )
     truth_cam = make_camera("raycast", task, width=width, height=height)
     thr = Thresholds.scaled(width, height)
     frames, timing = [], []
@@ -300,18 +344,36 @@ def learning_study(task, conditions, *, n_runs: int, n_episodes: int, seed: int,
         noise_ss = np.random.SeedSequence(learn_seed.entropy, spawn_key=tuple(learn_seed.spawn_key) + (k,))
         for rule in ("rgb", "yuv"):
             t0 = time.perf_counter()
-            res, cams = nc.train_noisy(cond, n_runs, seed, noise=model, rule=rule, noise_seed=noise_ss,
-                                       width=width, height=height,
-                                       record_runs=range(n_runs), record_episodes=range(n_episodes))
+            res, cams = nc.train_noisy(
+                cond,
+                n_runs,
+                seed,
+                noise=model,
+                rule=rule,
+                noise_seed=noise_ss,
+                width=width,
+                height=height,
+                record_runs=range(n_runs),
+                record_episodes=range(n_episodes),
+            )
             last = res.trajectories.sort_values("step", kind="stable").groupby(["run", "episode"]).tail(1)
-            true_red = truth_cam.counts(last.x.to_numpy(), last.y.to_numpy(), last.heading.to_numpy())[:, :, 0].sum(axis=1)
+            true_red = truth_cam.counts(last.x.to_numpy(), last.y.to_numpy(), last.heading.to_numpy())[:, :, 0].sum(
+                axis=1
+            )
             last = last.assign(true_success=true_red > thr.red_visited)[["run", "episode", "true_success"]]
             f = res.frame.assign(noise=label, key=key, rule=rule).merge(last, on=["run", "episode"], how="left")
             f["true_success"] = f["true_success"].fillna(False).astype(bool)
             f["false_visit"] = f["success"].astype(bool) & ~f["true_success"]
             frames.append(f)
-            timing.append({"noise": label, "rule": rule, "seconds": round(time.perf_counter() - t0, 1),
-                           "agent_steps": int(res.agent_steps), "renders": int(sum(c.renders for c in cams))})
+            timing.append(
+                {
+                    "noise": label,
+                    "rule": rule,
+                    "seconds": round(time.perf_counter() - t0, 1),
+                    "agent_steps": int(res.agent_steps),
+                    "renders": int(sum(c.renders for c in cams)),
+                }
+            )
     return pd.concat(frames, ignore_index=True), pd.DataFrame(timing)
 
 
@@ -321,7 +383,9 @@ def learning_detection(task, conditions, width: int, seed: int, n_frames: int, q
     cam = detection_camera(task, width)
     grid = {(c, s): nc.noise_grid([c], [s])[(c, s)].replace(exposure_s=0.0) for _k, c, s in conditions}
     poses = nc.detection_poses(task)
-    det = nc.detection_study(task, poses, grid, np.random.SeedSequence(seed, spawn_key=(7,)), n_frames=n_frames, base=cam)
+    det = nc.detection_study(
+        task, poses, grid, np.random.SeedSequence(seed, spawn_key=(7,)), n_frames=n_frames, base=cam
+    )
     return prf_table(summarize(det, quick, seed))
 
 
@@ -351,6 +415,8 @@ def final_table(fin: pd.DataFrame) -> pd.DataFrame:
             r = r._replace(lo=lo, hi=hi)
             txt = f"{r.mean:.{dec}f} [{r.lo:.{dec}f}, {r.hi:.{dec}f}]" if np.isfinite(r.lo) else f"{r.mean:.{dec}f}"
             rows.append({"noise": r.noise, "rule": r.rule.upper(), "measure": label, "value": txt, "runs": r.n_runs})
-    out = pd.DataFrame(rows).pivot_table(index=["noise", "rule"], columns="measure", values="value", aggfunc="first", sort=False)
+    out = pd.DataFrame(rows).pivot_table(
+        index=["noise", "rule"], columns="measure", values="value", aggfunc="first", sort=False
+    )
     out["runs"] = pd.DataFrame(rows).groupby(["noise", "rule"], sort=False)["runs"].first()
     return out[["steps", "truly at marker", "false visits", "runs"]]

@@ -50,8 +50,10 @@ class LogFiles:
         paths = [_as_path(f"{name}[{i}]", v) for i, v in enumerate(value)]
         if not paths:
             where = f" in log_dir={str(params.log_dir)!r}" if params is not None and hasattr(params, "log_dir") else ""
-            raise ValueError(f"{name} must name at least one flight log; none found{where} "
-                             "(run `python -m visrl.flight.flights` to generate them)")
+            raise ValueError(
+                f"{name} must name at least one flight log; none found{where} "
+                "(run `python -m visrl.flight.flights` to generate them)"
+            )
         for p in paths:
             if not p.is_file():
                 raise ValueError(f"{name} must name existing flight logs; got {str(p)!r}")
@@ -126,22 +128,32 @@ TRANSFER_SUCCESS = 0.9
 N_PERMUTATIONS = 9999
 
 DECLARED = (
-    ("real_learns_100_episodes",
-     "emulated runs: per-run mean steps of the first block of 10 episodes vs the fully greedy final block "
-     "(last fifth, docs/method.md §8.1), paired t over runs; reproduced if the final block is lower (Holm p < 0.05)"),
-    ("real_greater_variance",
-     "per-run final-block means, emulated vs simulated: Brown-Forsythe test (absolute deviations from each "
-     "group's median, permutation test over runs); reproduced if the emulated spread is larger; the variance "
-     "ratio with a bootstrap interval is reported beside it"),
-    ("offset claims (real_bad_with_early_q, near_constant_offset_late, delay_causes_offset)",
-     f"per-run offset in steps per episode (paired by run and flight); not reproduced if TOST (alpha 0.05) "
-     f"shows |offset| < {OFFSET_MARGIN_STEPS:g} step (the declared margin: a smaller offset counts as none, "
-     f"significant or not) or if it is < 0 at Holm p < 0.05; reproduced if > 0 at Holm p < 0.05; near-constant: later checkpoints' means within a range of {CONSTANT_RANGE_STEPS:g} steps"),
-    ("wait_fix_proposed",
-     f"final-block steps, delay + wait fix vs no delay, paired by run: TOST with margin {OFFSET_MARGIN_STEPS:g} step"),
-    ("project claims",
-     "training steps (total per run), paired t over runs (same seeds); transfer success share >= "
-     f"{TRANSFER_SUCCESS:g} at every checkpoint; ideal emulator == simulation episode by episode"),
+    (
+        "real_learns_100_episodes",
+        "emulated runs: per-run mean steps of the first block of 10 episodes vs the fully greedy final block "
+        "(last fifth, docs/method.md §8.1), paired t over runs; reproduced if the final block is lower (Holm p < 0.05)",
+    ),
+    (
+        "real_greater_variance",
+        "per-run final-block means, emulated vs simulated: Brown-Forsythe test (absolute deviations from each "
+        "group's median, permutation test over runs); reproduced if the emulated spread is larger; the variance "
+        "ratio with a bootstrap interval is reported beside it",
+    ),
+    (
+        "offset claims (real_bad_with_early_q, near_constant_offset_late, delay_causes_offset)",
+        f"per-run offset in steps per episode (paired by run and flight); not reproduced if TOST (alpha 0.05) "
+        f"shows |offset| < {OFFSET_MARGIN_STEPS:g} step (the declared margin: a smaller offset counts as none, "
+        f"significant or not) or if it is < 0 at Holm p < 0.05; reproduced if > 0 at Holm p < 0.05; near-constant: later checkpoints' means within a range of {CONSTANT_RANGE_STEPS:g} steps",
+    ),
+    (
+        "wait_fix_proposed",
+        f"final-block steps, delay + wait fix vs no delay, paired by run: TOST with margin {OFFSET_MARGIN_STEPS:g} step",
+    ),
+    (
+        "project claims",
+        "training steps (total per run), paired t over runs (same seeds); transfer success share >= "
+        f"{TRANSFER_SUCCESS:g} at every checkpoint; ideal emulator == simulation episode by episode",
+    ),
     ("Holm", "over every claim of the notebook that has a p-value"),
 )
 
@@ -166,8 +178,12 @@ def ideal_equals_simulation(seed: int, n_runs: int = 3, n_episodes: int = 20) ->
 
     ideal = emulator.fly(n_runs, seed, n_episodes=n_episodes, epsilon_every=2, params=EmulatorParams.ideal())
     sim = flights.simulated_training(n_runs, seed, n_episodes=n_episodes)
-    return bool(np.array_equal(ideal.frame.sort_values(["run", "episode"]).steps.to_numpy(),
-                               sim.sort_values(["run", "episode"]).steps.to_numpy()))
+    return bool(
+        np.array_equal(
+            ideal.frame.sort_values(["run", "episode"]).steps.to_numpy(),
+            sim.sort_values(["run", "episode"]).steps.to_numpy(),
+        )
+    )
 
 
 def read_training_logs(paths) -> tuple[str, pd.DataFrame]:
@@ -178,8 +194,16 @@ def read_training_logs(paths) -> tuple[str, pd.DataFrame]:
 
 def log_runs_table(logged: pd.DataFrame) -> pd.DataFrame:
     """Per logged run: episodes, agent steps, success share, flight hours."""
-    return logged.groupby("run").agg(episodes=("episode", "size"), steps=("steps", "sum"), success=("success", "mean"),
-                                     flight_h=("flight_s", lambda s: s.sum() / 3600)).round(2)
+    return (
+        logged.groupby("run")
+        .agg(
+            episodes=("episode", "size"),
+            steps=("steps", "sum"),
+            success=("success", "mean"),
+            flight_h=("flight_s", lambda s: s.sum() / 3600),
+        )
+        .round(2)
+    )
 
 
 def learning_study(n_emu_runs: int, n_sim_runs: int, seed: int) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -198,8 +222,9 @@ def validation_logs_frame(validation_logs: dict) -> pd.DataFrame:
 
     if not validation_logs:
         return pd.DataFrame(columns=["checkpoint", "steps"])
-    return pd.concat([flights.episodes_from_logs([p]).assign(checkpoint=c) for c, p in validation_logs.items()],
-                     ignore_index=True)
+    return pd.concat(
+        [flights.episodes_from_logs([p]).assign(checkpoint=c) for c, p in validation_logs.items()], ignore_index=True
+    )
 
 
 def transfer(n_runs: int, seed: int) -> pd.DataFrame:
@@ -227,7 +252,6 @@ def camera_study(n_runs: int, seed: int, n_episodes: int, strength: float = 0.5)
 def calibration_report(real_log_dir):
     """The calibration on the third-party real logs read from ``real_log_dir`` (never copied), or None if absent."""
 
-
     paths = [Path(real_log_dir) / n for n in flightlog.REAL_LOG_NAMES if (Path(real_log_dir) / n).is_file()]
     return calibration.calibrate(paths) if paths else None
 
@@ -235,13 +259,31 @@ def calibration_report(real_log_dir):
 def derived_vs_defaults(report) -> pd.DataFrame:
     """The emulator's defaults next to the values derived from the real logs."""
     p, d = report.params, EmulatorParams()
-    out = pd.DataFrame({
-        "emulator parameter": ["heading.sigma_rad", "position.sigma_m", "yaw_drift.drift_m", "yaw_drift.sigma_m",
-                               "timing.yaw_rate_rad_s"],
-        "from the logs": [p.yaw_settled_error_rad, float(np.hypot(p.hold_jitter_m, p.hold_drift_m_s * 1.0)),
-                          p.hold_drift_m_s * 0.75, p.hold_jitter_m, p.yaw_rate_limit_rad_s],
-        "default": [d.heading.sigma_rad, d.position.sigma_m, d.yaw_drift.drift_m, d.yaw_drift.sigma_m, d.timing.yaw_rate_rad_s],
-    })
+    out = pd.DataFrame(
+        {
+            "emulator parameter": [
+                "heading.sigma_rad",
+                "position.sigma_m",
+                "yaw_drift.drift_m",
+                "yaw_drift.sigma_m",
+                "timing.yaw_rate_rad_s",
+            ],
+            "from the logs": [
+                p.yaw_settled_error_rad,
+                float(np.hypot(p.hold_jitter_m, p.hold_drift_m_s * 1.0)),
+                p.hold_drift_m_s * 0.75,
+                p.hold_jitter_m,
+                p.yaw_rate_limit_rad_s,
+            ],
+            "default": [
+                d.heading.sigma_rad,
+                d.position.sigma_m,
+                d.yaw_drift.drift_m,
+                d.yaw_drift.sigma_m,
+                d.timing.yaw_rate_rad_s,
+            ],
+        }
+    )
     out["default - derived"] = out["default"] - out["from the logs"]
     return out.round(4)
 
@@ -276,8 +318,10 @@ def first_final_table(curves: dict) -> pd.DataFrame:
     rows = {}
     for name, f in curves.items():
         ff = first_and_final(f)
-        rows[name] = {col: "{:.1f} [{:.1f}, {:.1f}]".format(*mean_ci(ff[col])) if len(ff) > 1 else f"{ff[col].mean():.1f}"
-                      for col in ("first", "final")} | {"runs": len(ff)}
+        rows[name] = {
+            col: "{:.1f} [{:.1f}, {:.1f}]".format(*mean_ci(ff[col])) if len(ff) > 1 else f"{ff[col].mean():.1f}"
+            for col in ("first", "final")
+        } | {"runs": len(ff)}
     return pd.DataFrame(rows).T.rename(columns={"first": f"first {BLOCK} episodes", "final": "final block"})
 
 
@@ -295,8 +339,9 @@ def variance_ratio(a, b, seed, n_boot: int = 4999) -> tuple[float, float, float]
     rng = np.random.default_rng(seed)
     with np.errstate(divide="ignore", invalid="ignore"):
         r = a.var(ddof=1) / b.var(ddof=1)
-        boot = (a[rng.integers(0, a.size, (n_boot, a.size))].var(axis=1, ddof=1)
-                / b[rng.integers(0, b.size, (n_boot, b.size))].var(axis=1, ddof=1))
+        boot = a[rng.integers(0, a.size, (n_boot, a.size))].var(axis=1, ddof=1) / b[
+            rng.integers(0, b.size, (n_boot, b.size))
+        ].var(axis=1, ddof=1)
         boot = np.where(np.isnan(boot), np.inf, boot)  # 0 / 0: both resamples without spread
         lo, hi = np.percentile(boot, [2.5, 97.5], method="nearest")
     return float(r), float(lo), float(hi)
@@ -304,7 +349,12 @@ def variance_ratio(a, b, seed, n_boot: int = 4999) -> tuple[float, float, float]
 
 def transfer_offsets(tr: pd.DataFrame) -> pd.DataFrame:
     """Per (checkpoint, run): mean steps of its flights emulated and simulated, and their difference."""
-    m = tr[tr["where"].isin(["emulated", "simulated"])].groupby(["checkpoint", "run", "where"]).steps.mean().unstack("where")
+    m = (
+        tr[tr["where"].isin(["emulated", "simulated"])]
+        .groupby(["checkpoint", "run", "where"])
+        .steps.mean()
+        .unstack("where")
+    )
     return m.assign(offset=m["emulated"] - m["simulated"]).reset_index()
 
 
@@ -313,8 +363,10 @@ def offsets_by_checkpoint(off: pd.DataFrame) -> pd.DataFrame:
 
     s = summarize_runs(off, "offset", ["checkpoint"])
     means = off.groupby("checkpoint")[["emulated", "simulated"]].mean().round(2)
-    s["offset [95% CI]"] = [f"{m:+.2f} [{lo:+.2f}, {hi:+.2f}]" if np.isfinite(lo) else f"{m:+.2f}"
-                            for m, lo, hi in zip(s["mean"], s["lo"], s["hi"])]
+    s["offset [95% CI]"] = [
+        f"{m:+.2f} [{lo:+.2f}, {hi:+.2f}]" if np.isfinite(lo) else f"{m:+.2f}"
+        for m, lo, hi in zip(s["mean"], s["lo"], s["hi"])
+    ]
     return means.join(s.set_index("checkpoint")[["offset [95% CI]", "n_runs"]])
 
 
@@ -332,7 +384,6 @@ def paired(per_run: pd.DataFrame, a: str, b: str, col: str) -> tuple[np.ndarray,
     """(values of variant ``a``, values of variant ``b``) of ``col``, aligned by run."""
     w = per_run[per_run.variant.isin([a, b])].pivot(index="run", columns="variant", values=col).dropna()
     return w[a].to_numpy(float), w[b].to_numpy(float)
-
 
 
 @dataclass
@@ -353,22 +404,27 @@ class OffsetClaim:
 
     def evaluate(self, alpha: float):
 
-
         x = np.asarray(self.values, float)
         x = x[np.isfinite(x)]
         if x.size < 2:
-            return Outcome("t + TOST", f"too few runs for an interval (n = {x.size})", lambda p: "not shown", margin=self.margin)
+            return Outcome(
+                "t + TOST", f"too few runs for an interval (n = {x.size})", lambda p: "not shown", margin=self.margin
+            )
         d, sd = float(x.mean()), float(x.std(ddof=1))
         se = sd / np.sqrt(x.size)
         h = float(st.t.ppf(1 - alpha / 2, x.size - 1) * se)
         if se > 0:
             p = float(min(1.0, 2 * st.t.sf(abs(d) / se, x.size - 1)))
-            p_tost = float(max(st.t.sf((d + self.margin) / se, x.size - 1), st.t.sf((self.margin - d) / se, x.size - 1)))
+            p_tost = float(
+                max(st.t.sf((d + self.margin) / se, x.size - 1), st.t.sf((self.margin - d) / se, x.size - 1))
+            )
         else:
             p, p_tost = (1.0 if d == 0 else 0.0), (0.0 if abs(d) < self.margin else 1.0)
         negligible = p_tost < alpha
-        text = (f"{self.label} {d:+.2f} [{d - h:+.2f}, {d + h:+.2f}] steps per episode (n = {x.size} runs); "
-                f"TOST |offset| < {self.margin:g}: p = {p_tost:.2g}")
+        text = (
+            f"{self.label} {d:+.2f} [{d - h:+.2f}, {d + h:+.2f}] steps per episode (n = {x.size} runs); "
+            f"TOST |offset| < {self.margin:g}: p = {p_tost:.2g}"
+        )
         constant_ok = True
         if self.constant is not None:
             c = np.asarray(self.constant, float)
@@ -386,7 +442,6 @@ class OffsetClaim:
 
         needed = None
         if d != 0 and sd > 0:
-
             z = NormalDist().inv_cdf
             needed = max(2, int(np.ceil((z(1 - alpha / 2) + z(0.8)) ** 2 * sd**2 / d**2)))
         return Outcome("t + TOST", text, decide, p_value=p, margin=self.margin, runs_needed=needed)

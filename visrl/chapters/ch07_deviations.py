@@ -126,7 +126,15 @@ def summarise(per_run: pd.DataFrame, by=("gap", "hypothesis", "strength")) -> pd
     rows = []
     for key, g in per_run.groupby(by, sort=False, dropna=False):
         m, lo, hi = mean_ci(g["value"])
-        rows.append({**dict(zip(by, key if isinstance(key, tuple) else (key,))), "mean": m, "lo": lo, "hi": hi, "n_runs": len(g)})
+        rows.append(
+            {
+                **dict(zip(by, key if isinstance(key, tuple) else (key,))),
+                "mean": m,
+                "lo": lo,
+                "hi": hi,
+                "n_runs": len(g),
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -215,8 +223,9 @@ def _grid_runs(conditions, n_runs: int, seed: int, **options) -> pd.DataFrame:
     return run_conditions(conditions, n_runs, seed, **options).frame
 
 
-def world_size_ablation(sizes, n_runs: int, n_episodes: int, seed: int = 0, n_last: int = 100,
-                        episodes_60: int | None = None) -> pd.DataFrame:
+def world_size_ablation(
+    sizes, n_runs: int, n_episodes: int, seed: int = 0, n_last: int = 100, episodes_60: int | None = None
+) -> pd.DataFrame:
     """Gap 1a: vision agent, one goal, mean steps over the last ``n_last`` episodes per run, per
     (size, hypothesis). ``episodes_60``: also run the thesis' 3500 episodes for 60 x 60 (§8.2)."""
     frames = []
@@ -228,8 +237,14 @@ def world_size_ablation(sizes, n_runs: int, n_episodes: int, seed: int = 0, n_la
             c = Condition(name, p, n_episodes=n_episodes, seed_key=700 + 20 * zi + hi)
             opts.setdefault(tuple(sorted(engine_opts.items())), []).append(c)
         if episodes_60 and size == 60:
-            opts.setdefault((), []).append(Condition("3500 episodes (§8.2, thesis scale)", GridWorldParams(size=60, task="one_goal"),
-                                                     n_episodes=episodes_60, seed_key=700 + 20 * zi + 19))
+            opts.setdefault((), []).append(
+                Condition(
+                    "3500 episodes (§8.2, thesis scale)",
+                    GridWorldParams(size=60, task="one_goal"),
+                    n_episodes=episodes_60,
+                    seed_key=700 + 20 * zi + 19,
+                )
+            )
         for engine_opts, conds in opts.items():
             f = _grid_runs(conds, n_runs, seed, **dict(engine_opts))
             last = f.groupby(["condition", "run"])["episode"].transform("max")
@@ -240,9 +255,19 @@ def world_size_ablation(sizes, n_runs: int, n_episodes: int, seed: int = 0, n_la
     return out.assign(gap="gridworld world size, vision", strength=np.nan)
 
 
-def alpha_action_ablation(n_runs: int, sweep_episodes: int, action_episodes: int, seed: int = 0,
-                          hypotheses=(DEFAULT, "random tie-breaking (§2.7 vs §6.1)", "walls visible (§2.3, wall detection)",
-                                      "wall hit: hit bit in the state (§5.4, room rule)", "vis1 layout (§2.3)")) -> pd.DataFrame:
+def alpha_action_ablation(
+    n_runs: int,
+    sweep_episodes: int,
+    action_episodes: int,
+    seed: int = 0,
+    hypotheses=(
+        DEFAULT,
+        "random tie-breaking (§2.7 vs §6.1)",
+        "walls visible (§2.3, wall detection)",
+        "wall hit: hit bit in the state (§5.4, room rule)",
+        "vis1 layout (§2.3)",
+    ),
+) -> pd.DataFrame:
     """Gap 1b: per run, the vision agent's mean steps (9 x 9, two goals) at alpha 0.1 and 1.0
     (epsilon = gamma = 0.5, measured after ``sweep_episodes`` training episodes, as notebook 01),
     and with the baseline and extended actions (epsilon 0.6, alpha 0.3, gamma 0.95, last quarter
@@ -253,11 +278,28 @@ def alpha_action_ablation(n_runs: int, sweep_episodes: int, action_episodes: int
         over, engine_opts = hyps[name]
         conds = []
         for ai, a in enumerate((0.1, 1.0)):
-            conds.append(Condition(f"alpha={a}", GridWorldParams(**over), alpha=a, gamma=0.5, epsilon=0.5,
-                                   n_episodes=2 * sweep_episodes, seed_key=800 + 10 * hi + ai, columns={"measure": "alpha", "level": a}))
+            conds.append(
+                Condition(
+                    f"alpha={a}",
+                    GridWorldParams(**over),
+                    alpha=a,
+                    gamma=0.5,
+                    epsilon=0.5,
+                    n_episodes=2 * sweep_episodes,
+                    seed_key=800 + 10 * hi + ai,
+                    columns={"measure": "alpha", "level": a},
+                )
+            )
         for ai, acts in enumerate(("baseline", "extended")):
-            conds.append(Condition(f"actions={acts}", GridWorldParams(actions=acts, **over), n_episodes=action_episodes,
-                                   seed_key=800 + 10 * hi + 5 + ai, columns={"measure": "actions", "level": acts}))
+            conds.append(
+                Condition(
+                    f"actions={acts}",
+                    GridWorldParams(actions=acts, **over),
+                    n_episodes=action_episodes,
+                    seed_key=800 + 10 * hi + 5 + ai,
+                    columns={"measure": "actions", "level": acts},
+                )
+            )
         f = _grid_runs(conds, n_runs, seed, **engine_opts)
         first = np.where(f["measure"] == "alpha", sweep_episodes, action_episodes - action_episodes // 4)
         f = f[f["episode"].to_numpy() >= first]
@@ -273,9 +315,19 @@ def alpha_action_effects(per_run: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
     for name, g in per_run.groupby("hypothesis", sort=False):
         for measure, hi_lvl, lo_lvl in (("alpha", 1.0, 0.1), ("actions", "extended", "baseline")):
             sub = g[g["measure"] == measure]
-            d, lo, hi = diff_ci(sub.loc[sub["level"] == hi_lvl, "value"], sub.loc[sub["level"] == lo_lvl, "value"], seed=seed)
-            rows.append({"gap": f"gridworld {measure}, vision", "hypothesis": name, "mean": d, "lo": lo, "hi": hi,
-                         "n_runs": int((sub["level"] == hi_lvl).sum())})
+            d, lo, hi = diff_ci(
+                sub.loc[sub["level"] == hi_lvl, "value"], sub.loc[sub["level"] == lo_lvl, "value"], seed=seed
+            )
+            rows.append(
+                {
+                    "gap": f"gridworld {measure}, vision",
+                    "hypothesis": name,
+                    "mean": d,
+                    "lo": lo,
+                    "hi": hi,
+                    "n_runs": int((sub["level"] == hi_lvl).sum()),
+                }
+            )
     return pd.DataFrame(rows)
 
 
@@ -294,19 +346,39 @@ def autopilot_seconds() -> float:
     return float(fly_mission("one_goal").time_to_goal)
 
 
-def time_ratio_study(n_runs: int, settle_grid, seed: int = 0, width: int = 400, actions=("extended", "primitive")) -> pd.DataFrame:
+def time_ratio_study(
+    n_runs: int, settle_grid, seed: int = 0, width: int = 400, actions=("extended", "primitive")
+) -> pd.DataFrame:
     """Gap 2: per run, agent time / autopilot time of the last (greedy) episode of a one-goal,
     fixed-start training, at each settle time per step. Rows: actions, settle_s, run, value."""
     ap = autopilot_seconds()
     frames = []
     for ai, acts in enumerate(actions):
         c = RoomCondition(task="one_goal", actions=acts, start="fixed", seed_key=900 + ai)
-        res = _room_runs([c], n_runs, seed, width=width, height=width * 3 // 4, record_runs=range(n_runs),
-                         record_episodes=(c.resolved().n_episodes - 1,))
+        res = _room_runs(
+            [c],
+            n_runs,
+            seed,
+            width=width,
+            height=width * 3 // 4,
+            record_runs=range(n_runs),
+            record_episodes=(c.resolved().n_episodes - 1,),
+        )
         for s in settle_grid:
             t = episode_times(res.trajectories, StepDurations(settle_s=float(s)))
-            frames.append(pd.DataFrame({"actions": acts, "settle_s": float(s), "run": t["run"], "value": t["time_s"] / ap,
-                                        "agent_s": t["time_s"], "autopilot_s": ap, "steps": t["steps"]}))
+            frames.append(
+                pd.DataFrame(
+                    {
+                        "actions": acts,
+                        "settle_s": float(s),
+                        "run": t["run"],
+                        "value": t["time_s"] / ap,
+                        "agent_s": t["time_s"],
+                        "autopilot_s": ap,
+                        "steps": t["steps"],
+                    }
+                )
+            )
     return pd.concat(frames, ignore_index=True)
 
 
@@ -353,7 +425,11 @@ def noise_variants(strength: float) -> dict:
 
 #: Rule-threshold variants (docs/method.md §5.2: RGB 0.70 code vs 0.75 text; YUV 128 / 161).
 RULE_VARIANTS = {
-    "rgb": {DEFAULT: {}, "RGB threshold 0.75 (thesis text)": {"rgb_threshold": 0.75}, "RGB threshold 0.60": {"rgb_threshold": 0.60}},
+    "rgb": {
+        DEFAULT: {},
+        "RGB threshold 0.75 (thesis text)": {"rgb_threshold": 0.75},
+        "RGB threshold 0.60": {"rgb_threshold": 0.60},
+    },
     "yuv": {DEFAULT: {}, "YUV chroma level 150": {"yuv_chroma": 150.0}, "YUV chroma level 170": {"yuv_chroma": 170.0}},
 }
 
@@ -379,8 +455,19 @@ def detection_ablation(strength: float, n_frames: int, width: int, seed: int = 0
                             continue  # threshold variants on today's noise only
                         red, _ = pixel_masks(img, rule, **kw)
                         tp, fp, fn_ = confusion(red, seg == 1)
-                        rows.append({"noise": vname, "rule": rule, "rule_variant": rname, "group": group, "pose": i, "frame": f,
-                                     "red_tp": tp, "red_fp": fp, "red_fn": fn_})
+                        rows.append(
+                            {
+                                "noise": vname,
+                                "rule": rule,
+                                "rule_variant": rname,
+                                "group": group,
+                                "pose": i,
+                                "frame": f,
+                                "red_tp": tp,
+                                "red_fp": fp,
+                                "red_fn": fn_,
+                            }
+                        )
     return pd.DataFrame(rows)
 
 
@@ -389,7 +476,9 @@ def detection_f1(det: pd.DataFrame, n_boot: int = 1000, seed: int = 0) -> pd.Dat
     and the YUV-minus-RGB F1 difference (paired frames) per noise variant (rule defaults)."""
     rng = np.random.default_rng(seed)
     rows = []
-    per_frame = det.groupby(["noise", "rule", "rule_variant", "frame"], sort=False)[["red_tp", "red_fp", "red_fn"]].sum()
+    per_frame = det.groupby(["noise", "rule", "rule_variant", "frame"], sort=False)[
+        ["red_tp", "red_fp", "red_fn"]
+    ].sum()
     n = det["frame"].nunique()
     idx = rng.integers(0, n, (n_boot, n))
 
@@ -402,7 +491,16 @@ def detection_f1(det: pd.DataFrame, n_boot: int = 1000, seed: int = 0) -> pd.Dat
         b = f1(c[idx].sum(axis=1))
         boots[key] = b
         lo, hi = np.percentile(b, [2.5, 97.5])
-        rows.append({"noise": key[0], "rule": key[1], "rule_variant": key[2], "f1": float(f1(c.sum(axis=0))), "lo": lo, "hi": hi})
+        rows.append(
+            {
+                "noise": key[0],
+                "rule": key[1],
+                "rule_variant": key[2],
+                "f1": float(f1(c.sum(axis=0))),
+                "lo": lo,
+                "hi": hi,
+            }
+        )
     out = pd.DataFrame(rows)
     diffs = []
     for noise in out["noise"].unique():
@@ -419,8 +517,13 @@ def detection_f1(det: pd.DataFrame, n_boot: int = 1000, seed: int = 0) -> pd.Dat
 # ----------------------------------------------------------------------------- gap 4: room Table 1
 
 #: The Table 1 conditions of the room ablation (gap 4): (task, start, actions).
-ROOM_CELLS = (("two_goal", "fixed", "primitive"), ("two_goal", "fixed", "extended"), ("two_goal", "random", "primitive"),
-              ("two_goal", "random", "extended"), ("one_goal", "random", "extended"))
+ROOM_CELLS = (
+    ("two_goal", "fixed", "primitive"),
+    ("two_goal", "fixed", "extended"),
+    ("two_goal", "random", "primitive"),
+    ("two_goal", "random", "extended"),
+    ("one_goal", "random", "extended"),
+)
 
 
 def motion_params(strength: float):
@@ -432,8 +535,11 @@ def motion_params(strength: float):
         base,
         heading=HeadingError(enabled=strength > 0, sigma_rad=min(0.5, d.heading.sigma_rad * strength)),
         position=PositionError(enabled=strength > 0, sigma_m=min(0.5, d.position.sigma_m * strength)),
-        yaw_drift=YawDrift(enabled=strength > 0, drift_m=min(0.5, d.yaw_drift.drift_m * strength),
-                           sigma_m=min(0.5, d.yaw_drift.sigma_m * strength)),
+        yaw_drift=YawDrift(
+            enabled=strength > 0,
+            drift_m=min(0.5, d.yaw_drift.drift_m * strength),
+            sigma_m=min(0.5, d.yaw_drift.sigma_m * strength),
+        ),
     )
 
 
@@ -457,8 +563,16 @@ def room_hypotheses() -> dict[str, dict]:
     }
 
 
-def room_ablation(n_runs: int, seed: int = 0, episodes_scale: float = 1.0, width: int = 400, motion_strengths=(1.0,),
-                  cells=ROOM_CELLS, threshold_cells=ROOM_CELLS, threshold_max_steps: int = 500) -> pd.DataFrame:
+def room_ablation(
+    n_runs: int,
+    seed: int = 0,
+    episodes_scale: float = 1.0,
+    width: int = 400,
+    motion_strengths=(1.0,),
+    cells=ROOM_CELLS,
+    threshold_cells=ROOM_CELLS,
+    threshold_max_steps: int = 500,
+) -> pd.DataFrame:
     """Gap 4: per run, steps to goal (mean over the greedy last fifth) and sum of training steps for
     every Table 1 cell under each hypothesis. Rows: task, start, actions, hypothesis, strength, run,
     steps_to_goal, sum_of_steps."""
@@ -476,12 +590,21 @@ def room_ablation(n_runs: int, seed: int = 0, episodes_scale: float = 1.0, width
             cap = {"max_steps": threshold_max_steps} if name == thr_name else {}
             c = RoomCondition(task=task, start=start, actions=acts, n_episodes=n, seed_key=key, **cap)
             f = _room_runs([c], n_runs, seed, width=width, height=height, **kw).frame
-            frames.append(_table1_per_run(f, n).assign(task=task, start=start, actions=acts, hypothesis=name, strength=np.nan))
+            frames.append(
+                _table1_per_run(f, n).assign(task=task, start=start, actions=acts, hypothesis=name, strength=np.nan)
+            )
         for s in motion_strengths:
             c = RoomCondition(task=task, start=start, actions=acts, n_episodes=n, seed_key=key)
             f = _emulated_runs(n_runs, seed, c, params=motion_params(s), width=width, height=height)
-            frames.append(_table1_per_run(f, n).assign(task=task, start=start, actions=acts,
-                                                       hypothesis="motion in the simulation (§10.1 parts)", strength=float(s)))
+            frames.append(
+                _table1_per_run(f, n).assign(
+                    task=task,
+                    start=start,
+                    actions=acts,
+                    hypothesis="motion in the simulation (§10.1 parts)",
+                    strength=float(s),
+                )
+            )
     return pd.concat(frames, ignore_index=True)
 
 
@@ -506,13 +629,22 @@ def transfer_variants(scales) -> dict:
         if s == 0:
             out[("none", 0.0)] = ideal
             continue
-        out[("heading error", s)] = dataclasses.replace(ideal, heading=HeadingError(sigma_rad=min(0.5, d.heading.sigma_rad * s)))
-        out[("position error", s)] = dataclasses.replace(ideal, position=PositionError(sigma_m=min(0.5, d.position.sigma_m * s)))
-        out[("yaw drift", s)] = dataclasses.replace(ideal, yaw_drift=YawDrift(drift_m=min(0.5, d.yaw_drift.drift_m * s),
-                                                                              sigma_m=min(0.5, d.yaw_drift.sigma_m * s)))
+        out[("heading error", s)] = dataclasses.replace(
+            ideal, heading=HeadingError(sigma_rad=min(0.5, d.heading.sigma_rad * s))
+        )
+        out[("position error", s)] = dataclasses.replace(
+            ideal, position=PositionError(sigma_m=min(0.5, d.position.sigma_m * s))
+        )
+        out[("yaw drift", s)] = dataclasses.replace(
+            ideal,
+            yaw_drift=YawDrift(drift_m=min(0.5, d.yaw_drift.drift_m * s), sigma_m=min(0.5, d.yaw_drift.sigma_m * s)),
+        )
         out[("delayed perception", s)] = dataclasses.replace(
-            ideal, perception=Perception(delay=True, frame_hz=max(0.1, d.perception.frame_hz / s),
-                                         latency_s=min(1.0, d.perception.latency_s * s)))
+            ideal,
+            perception=Perception(
+                delay=True, frame_hz=max(0.1, d.perception.frame_hz / s), latency_s=min(1.0, d.perception.latency_s * s)
+            ),
+        )
     return out
 
 
@@ -533,8 +665,18 @@ def transfer_ablation(n_runs: int, scales, checkpoints, seed: int = 0, n_flights
         sim = _greedy_flights(snaps[e], e, seed, EmulatorParams.ideal(), n_flights).groupby("run")["steps"].mean()
         for (part, s), params in transfer_variants(scales).items():
             emu = _greedy_flights(snaps[e], e, seed, params, n_flights).groupby("run")["steps"].mean()
-            rows.append(pd.DataFrame({"part": part, "scale": s, "checkpoint": e, "run": emu.index,
-                                      "value": emu.to_numpy() - sim.loc[emu.index].to_numpy(), "sim_steps": sim.loc[emu.index].to_numpy()}))
+            rows.append(
+                pd.DataFrame(
+                    {
+                        "part": part,
+                        "scale": s,
+                        "checkpoint": e,
+                        "run": emu.index,
+                        "value": emu.to_numpy() - sim.loc[emu.index].to_numpy(),
+                        "sim_steps": sim.loc[emu.index].to_numpy(),
+                    }
+                )
+            )
     return pd.concat(rows, ignore_index=True)
 
 
@@ -550,6 +692,15 @@ def transfer_shape(summary: pd.DataFrame) -> pd.DataFrame:
         early_bad = bool(len(later) and first["lo"] > later["mean"].max())
         overlap = bool(len(later) and later["lo"].max() <= later["hi"].min())
         nonzero = bool(len(later) and ((later["lo"] > 0) | (later["hi"] < 0)).any())
-        rows.append({"part": part, "scale": s, "first_offset": first["mean"], "later_offset": later["mean"].mean() if len(later) else np.nan,
-                     "early_bad": early_bad, "later_constant": overlap and nonzero, "thesis_shape": early_bad and overlap and nonzero})
+        rows.append(
+            {
+                "part": part,
+                "scale": s,
+                "first_offset": first["mean"],
+                "later_offset": later["mean"].mean() if len(later) else np.nan,
+                "early_bad": early_bad,
+                "later_constant": overlap and nonzero,
+                "thesis_shape": early_bad and overlap and nonzero,
+            }
+        )
     return pd.DataFrame(rows)

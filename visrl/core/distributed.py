@@ -59,13 +59,18 @@ def get_client(address: str | None = None, timeout: str = "5s"):
     if address == "local":
         cluster = LocalCluster(n_workers=os.cpu_count() or 1, threads_per_worker=1, processes=True)
         client = Client(cluster)
-        print(f"visrl: Dask LocalCluster with {len(cluster.workers)} workers, dashboard {client.dashboard_link}", file=sys.stderr)
+        print(
+            f"visrl: Dask LocalCluster with {len(cluster.workers)} workers, dashboard {client.dashboard_link}",
+            file=sys.stderr,
+        )
     else:
         try:
             client = Client(address, timeout=timeout)
         except (OSError, TimeoutError) as exc:
-            raise ValueError(f"Dask scheduler {address!r} is unreachable (waited {timeout}): {exc}. Check the address "
-                             f"(argument or ${SCHEDULER_ENV}), or unset it to run in-process.") from None
+            raise ValueError(
+                f"Dask scheduler {address!r} is unreachable (waited {timeout}): {exc}. Check the address "
+                f"(argument or ${SCHEDULER_ENV}), or unset it to run in-process."
+            ) from None
     _CLIENTS[address] = client
     return client
 
@@ -94,8 +99,16 @@ def n_workers(client) -> int:
     return max(1, len(client.scheduler_info().get("workers", {})))
 
 
-def map_chunks(fn: Callable, chunks: Sequence[tuple], *, client=None, desc: str = "", units: Sequence[int] | None = None,
-               unit: str = "runs", steps_of: Callable | None = None) -> list:
+def map_chunks(
+    fn: Callable,
+    chunks: Sequence[tuple],
+    *,
+    client=None,
+    desc: str = "",
+    units: Sequence[int] | None = None,
+    unit: str = "runs",
+    steps_of: Callable | None = None,
+) -> list:
     """``[fn(*args) for args in chunks]``, in-process or on ``client``, with a progress bar.
 
     ``fn`` must be a module-level function (workers import it). The bar counts ``units[i]``
@@ -114,7 +127,9 @@ def map_chunks(fn: Callable, chunks: Sequence[tuple], *, client=None, desc: str 
             bar.update(units[i])
             if steps_of is not None:
                 done_steps += int(steps_of(res))
-                bar.set_postfix({"agent-steps/s": f"{done_steps / max(time.perf_counter() - t0, 1e-9):,.0f}"}, refresh=False)
+                bar.set_postfix(
+                    {"agent-steps/s": f"{done_steps / max(time.perf_counter() - t0, 1e-9):,.0f}"}, refresh=False
+                )
 
         if client is None:
             for i, args in enumerate(chunks):
@@ -166,7 +181,10 @@ def bench(quick: bool) -> dict[str, float]:
     n_runs, n_ep = BENCH_WORKLOAD[bool(quick)]
     cond = RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=n_ep)
     rounds = []
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, Client(cluster) as client:
+    with (
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
         client.run(_warm_worker)
         for _ in range(1 if quick else 2):  # alternate, keep the best of each: the machines are shared
             _warm_worker()

@@ -40,7 +40,9 @@ def temp_path(path: str | os.PathLike, suffix: str | None = None) -> Path:
     """A new empty temporary file next to ``path`` (same folder, so a rename onto it is atomic)."""
     path = Path(path)
     ensure_dir(path.parent)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.tmp-", suffix=path.suffix if suffix is None else suffix)
+    fd, tmp = tempfile.mkstemp(
+        dir=path.parent, prefix=f".{path.name}.tmp-", suffix=path.suffix if suffix is None else suffix
+    )
     os.close(fd)
     return Path(tmp)
 

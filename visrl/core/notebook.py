@@ -80,7 +80,7 @@ def notebook_conclusions(path: str | os.PathLike) -> dict[str, str]:
             continue
         text = "".join(cell.get("source", "")).strip()
         if text.startswith(CONCLUSION_MARK):
-            paragraph, _, text = text[len(CONCLUSION_MARK):].partition("\n#")  # a heading may follow in the cell
+            paragraph, _, text = text[len(CONCLUSION_MARK) :].partition("\n#")  # a heading may follow in the cell
             out[study] = " ".join(paragraph.split())
             text = "#" + text if text else ""
         headings = [line.lstrip("#").strip() for line in text.splitlines() if line.startswith("#")]
@@ -101,7 +101,9 @@ def pick(quick: bool, quick_value, full_value, given=None):
     return quick_value if quick else full_value
 
 
-def save_figure(fig, name: str, figures_dir: str | os.PathLike | None = None, *, quick: bool | None = None, dpi: int = 120):
+def save_figure(
+    fig, name: str, figures_dir: str | os.PathLike | None = None, *, quick: bool | None = None, dpi: int = 120
+):
     """Save ``fig`` as ``<figures_dir>/<name>.png`` (atomically) and return the path.
 
     With ``figures_dir=None`` the figure goes to the project's ``figures/`` folder in full
@@ -193,7 +195,9 @@ class Outcome:
 
 
 def _too_few(test: str, ns: Sequence[int], margin=None) -> Outcome:
-    return Outcome(test, f"too few runs for an interval (n = {', '.join(map(str, ns))})", lambda p: "not shown", margin=margin)
+    return Outcome(
+        test, f"too few runs for an interval (n = {', '.join(map(str, ns))})", lambda p: "not shown", margin=margin
+    )
 
 
 def _diff_stats(a: np.ndarray, b: np.ndarray | float, paired: bool) -> tuple[float, float, float, float]:
@@ -273,8 +277,10 @@ class Difference:
         h = float(t_quantile(1 - alpha / 2, df) * se) if se > 0 else 0.0
         la, lb = self.labels
         mb = b if np.ndim(b) == 0 else mean_ci(b)
-        text = (f"{la} {_ci_text(*mean_ci(a))} vs {lb} {_fmt(mb) if np.ndim(b) == 0 else _ci_text(*mb)}; "
-                f"difference {_ci_text(d, d - h, d + h)} (n = {', '.join(map(str, ns))})")
+        text = (
+            f"{la} {_ci_text(*mean_ci(a))} vs {lb} {_fmt(mb) if np.ndim(b) == 0 else _ci_text(*mb)}; "
+            f"difference {_ci_text(d, d - h, d + h)} (n = {', '.join(map(str, ns))})"
+        )
         floor = None
         if self.test == "permutation":
             check_int("n_permutations", self.n_permutations, min_value=1)
@@ -290,7 +296,14 @@ class Difference:
                 return "reproduced" if sign == want else "not reproduced"
             return "not shown"
 
-        return Outcome(name, text, decide, p_value=p, p_floor=floor, runs_needed=runs_needed_for_effect(d, sd, alpha, paired=self.paired or np.ndim(b) == 0))
+        return Outcome(
+            name,
+            text,
+            decide,
+            p_value=p,
+            p_floor=floor,
+            runs_needed=runs_needed_for_effect(d, sd, alpha, paired=self.paired or np.ndim(b) == 0),
+        )
 
 
 @dataclass
@@ -329,8 +342,14 @@ class Equivalence:
                 return "reproduced"
             return "not reproduced" if outside else "not shown"
 
-        return Outcome("TOST", text, decide, p_value=p, margin=margin,
-                       runs_needed=runs_needed_for_effect(d, sd, alpha, paired=self.paired or np.ndim(b) == 0, margin=margin))
+        return Outcome(
+            "TOST",
+            text,
+            decide,
+            p_value=p,
+            margin=margin,
+            runs_needed=runs_needed_for_effect(d, sd, alpha, paired=self.paired or np.ndim(b) == 0, margin=margin),
+        )
 
 
 @dataclass
@@ -369,14 +388,24 @@ class Ratio:
             how = "t interval / reference"
         else:
             if min(ns) < MIN_RUNS_BOOTSTRAP:
-                return _too_few(f"ratio vs {band_text} (a bootstrap interval needs {MIN_RUNS_BOOTSTRAP} runs per group)", ns,
-                                margin=[lo_b, hi_b])
+                return _too_few(
+                    f"ratio vs {band_text} (a bootstrap interval needs {MIN_RUNS_BOOTSTRAP} runs per group)",
+                    ns,
+                    margin=[lo_b, hi_b],
+                )
             m = float(a.mean() / b.mean())
             ss = self.seed if isinstance(self.seed, np.random.SeedSequence) else np.random.SeedSequence(int(self.seed))
             with np.errstate(divide="ignore", invalid="ignore"):
-                ci = scipy_stats.bootstrap((a, b), lambda x, y, axis=-1: x.mean(axis=axis) / y.mean(axis=axis),
-                                           paired=self.paired, vectorized=True, n_resamples=self.n_boot,
-                                           confidence_level=1 - alpha, method="percentile", rng=make_rng(ss))
+                ci = scipy_stats.bootstrap(
+                    (a, b),
+                    lambda x, y, axis=-1: x.mean(axis=axis) / y.mean(axis=axis),
+                    paired=self.paired,
+                    vectorized=True,
+                    n_resamples=self.n_boot,
+                    confidence_level=1 - alpha,
+                    method="percentile",
+                    rng=make_rng(ss),
+                )
             lo, hi = float(ci.confidence_interval.low), float(ci.confidence_interval.high)
             how = "bootstrap over runs"
         la, lb = self.labels
@@ -428,8 +457,15 @@ class RankOrder:
             return _too_few(name, ns)
         pairs = []
         for k, (g1, g2) in enumerate(itertools.pairwise(order)):
-            o = Difference(vals[g1], vals[g2], "greater" if self.descending else "less", self.test, labels=(g1, g2),
-                           n_permutations=self.n_permutations, seed=_child_seed(self.seed, k)).evaluate(alpha)
+            o = Difference(
+                vals[g1],
+                vals[g2],
+                "greater" if self.descending else "less",
+                self.test,
+                labels=(g1, g2),
+                n_permutations=self.n_permutations,
+                seed=_child_seed(self.seed, k),
+            ).evaluate(alpha)
             right = o.decide(0.0) == "reproduced"
             pairs.append((g1, g2, o, right))
         sep = " > " if self.descending else " < "
@@ -438,13 +474,17 @@ class RankOrder:
         floor = self.n_permutations + 1 if self.test == "permutation" else None
         if not wrong:
             p = max(x[2].p_value for x in pairs)
+
             def decide(p_adj):
                 return "reproduced" if p_adj is not None and p_adj < alpha else "not shown"
+
             needed = max((x[2].runs_needed or 0) for x in pairs) or None
         else:
             p = min(1.0, min(x[2].p_value for x in wrong) * len(wrong))
+
             def decide(p_adj):
                 return "not reproduced" if p_adj is not None and p_adj < alpha else "not shown"
+
             needed = None
         pair_text = "; ".join(f"{g1}{sep}{g2}: p {_p_text(o.p_value, floor)}" for g1, g2, o, _ in pairs)
         text = f"claimed {sep.join(order)}; means {means}; pairs {pair_text}"
@@ -510,9 +550,18 @@ class Claim:
         return self.verdict == "reproduced"
 
     def to_dict(self) -> dict:
-        return {"claim_id": self.claim_id, "claim": self.claim, "verdict": self.verdict, "evidence": self.evidence,
-                "test": self.test, "p_value": self.p_value, "p_holm": self.p_holm, "margin": self.margin,
-                "runs_needed": self.runs_needed, "robust": self.robust}
+        return {
+            "claim_id": self.claim_id,
+            "claim": self.claim,
+            "verdict": self.verdict,
+            "evidence": self.evidence,
+            "test": self.test,
+            "p_value": self.p_value,
+            "p_holm": self.p_holm,
+            "margin": self.margin,
+            "runs_needed": self.runs_needed,
+            "robust": self.robust,
+        }
 
 
 Finding = Claim  # the name earlier notebooks imported
@@ -581,8 +630,9 @@ class Findings:
         self.claims = [c for c in self.claims if c.claim_id != claim.claim_id] + [claim]  # rerunning a cell replaces
         return claim
 
-    def judge(self, claim_id: str, claim: str, test, *, robust: bool = False, power: float | None = None,
-              evidence: str = "") -> Claim:
+    def judge(
+        self, claim_id: str, claim: str, test, *, robust: bool = False, power: float | None = None, evidence: str = ""
+    ) -> Claim:
         """Judge one claim with ``test`` and record it (see the class docstring).
 
         ``evidence``: extra words put before the test's own evidence (e.g. which frame).
@@ -595,15 +645,31 @@ class Findings:
         if power is not None:
             power = check_range("power", power, 0.0, 1.0)
         if not hasattr(test, "evaluate"):
-            raise ValueError(f"test must be Difference, Equivalence, Ratio, RankOrder, Verdict or NotTested; got {test!r}")
+            raise ValueError(
+                f"test must be Difference, Equivalence, Ratio, RankOrder, Verdict or NotTested; got {test!r}"
+            )
         out = test.evaluate(self.alpha)
         text = f"{evidence.strip()}; {out.evidence}" if evidence.strip() else out.evidence
-        c = Claim(str(claim_id), str(claim), out.decide(None), text, out.test, margin=out.margin,
-                  robust=robust, power=power, outcome=out, p_raw=out.p_value)
+        c = Claim(
+            str(claim_id),
+            str(claim),
+            out.decide(None),
+            text,
+            out.test,
+            margin=out.margin,
+            robust=robust,
+            power=power,
+            outcome=out,
+            p_raw=out.p_value,
+        )
         self._add(c)
         self._update()
         ptxt = f"; p = {c.p_value}, Holm {c.p_holm}" if c.p_value is not None else ""
-        need = f"; about {c.runs_needed} runs per group would decide it" if c.verdict == "not shown" and c.runs_needed else ""
+        need = (
+            f"; about {c.runs_needed} runs per group would decide it"
+            if c.verdict == "not shown" and c.runs_needed
+            else ""
+        )
         print(f"[{c.verdict.upper()}] {claim_id}: {claim}\n    evidence: {c.evidence}{ptxt}{need}")
         if robust and (power is None or power < POWER_REQUIRED):
             print(f"    (robust claim not asserted: declared power {power} < {POWER_REQUIRED} at this size)")
@@ -646,7 +712,8 @@ class Findings:
             if c.robust and c.outcome is not None and c.power is not None and c.power >= POWER_REQUIRED:
                 assert c.verdict != "not reproduced", (
                     f"robust claim failed: {c.claim_id} ({c.claim}) at seed {self.seed}: verdict {c.verdict!r}; "
-                    f"evidence: {c.evidence}; p = {c.p_value}, Holm {c.p_holm}")
+                    f"evidence: {c.evidence}; p = {c.p_value}, Holm {c.p_holm}"
+                )
         return self.claims
 
     @property
@@ -704,14 +771,25 @@ class Findings:
         rows = []
         for c in self.claims:
             ph = c.p_holm if isinstance(c.p_holm, str) else ("" if c.p_holm is None else f"{c.p_holm:.2g}")
-            rows.append({"claim_id": c.claim_id, "verdict": c.verdict, "p_holm": ph,
-                         "runs": "" if c.runs_needed is None else str(c.runs_needed),
-                         "name": c.claim, "evidence": c.evidence, "held": c.held})
+            rows.append(
+                {
+                    "claim_id": c.claim_id,
+                    "verdict": c.verdict,
+                    "p_holm": ph,
+                    "runs": "" if c.runs_needed is None else str(c.runs_needed),
+                    "name": c.claim,
+                    "evidence": c.evidence,
+                    "held": c.held,
+                }
+            )
         df = pd.DataFrame(rows, columns=["claim_id", "verdict", "p_holm", "runs", "name", "evidence", "held"])
         if df.empty:
             return df
         df["claim_id"] = [_short(x, 24) for x in df["claim_id"]]
-        fixed = sum(max(df[c].astype(str).str.len().max(), len(c)) + 2 for c in ("claim_id", "verdict", "p_holm", "runs", "held"))
+        fixed = sum(
+            max(df[c].astype(str).str.len().max(), len(c)) + 2
+            for c in ("claim_id", "verdict", "p_holm", "runs", "held")
+        )
         fixed += len(str(len(df))) + 1
         room = max(width - fixed, 20)
         df["name"] = [_short(x, room // 2 - 2) for x in df["name"]]
@@ -721,10 +799,24 @@ class Findings:
     def styled(self):
         """The claims with their full text as a styled HTML table (wrapping, verdict colours)."""
         self._update()
-        df = pd.DataFrame([{"claim": f"{c.claim_id}: {c.claim}", "verdict": c.verdict, "evidence": c.evidence,
-                            "p (Holm)": "" if c.p_holm is None else str(c.p_holm),
-                            "runs needed": "" if c.runs_needed is None else c.runs_needed} for c in self.claims])
-        colours = {"reproduced": "#cfe8d8", "not reproduced": "#f6d0c4", "not shown": "#f2e6b8", "not tested": "#e0e0e0"}
+        df = pd.DataFrame(
+            [
+                {
+                    "claim": f"{c.claim_id}: {c.claim}",
+                    "verdict": c.verdict,
+                    "evidence": c.evidence,
+                    "p (Holm)": "" if c.p_holm is None else str(c.p_holm),
+                    "runs needed": "" if c.runs_needed is None else c.runs_needed,
+                }
+                for c in self.claims
+            ]
+        )
+        colours = {
+            "reproduced": "#cfe8d8",
+            "not reproduced": "#f6d0c4",
+            "not shown": "#f2e6b8",
+            "not tested": "#e0e0e0",
+        }
         st = df.style.hide(axis="index").set_properties(**{"text-align": "left", "white-space": "normal"})
         if len(df):
             st = st.map(lambda v: f"background-color: {colours.get(v, '')}", subset=["verdict"])
@@ -741,12 +833,20 @@ class Findings:
                 d[k] = _json_number(d[k])
             claims.append(d)
         return {
-            "version": 2, "notebook": self.notebook, "quick": quick, "seed": self.seed,
+            "version": 2,
+            "notebook": self.notebook,
+            "quick": quick,
+            "seed": self.seed,
             "params": json.loads(json.dumps(self.params, default=str)),
-            "claims": claims, "comparisons": json.loads(json.dumps(self.comparisons, default=_json_default)),
-            "figures": list(self.figures), "result_hashes": dict(self.result_hashes), "conclusions": dict(self.conclusions),
+            "claims": claims,
+            "comparisons": json.loads(json.dumps(self.comparisons, default=_json_default)),
+            "figures": list(self.figures),
+            "result_hashes": dict(self.result_hashes),
+            "conclusions": dict(self.conclusions),
             # version-1 view, read by the batch summary until it reads "claims"
-            "findings": [{"name": c.claim, "held": c.held, "evidence": c.evidence, "robust": c.robust} for c in self.claims],
+            "findings": [
+                {"name": c.claim, "held": c.held, "evidence": c.evidence, "robust": c.robust} for c in self.claims
+            ],
         }
 
     def to_json(self) -> str:

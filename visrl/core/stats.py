@@ -67,8 +67,14 @@ def mean_ci(values, level: float = 0.95) -> tuple[float, float, float]:
     return (m, m - h, m + h)
 
 
-def bootstrap_ci(values, statistic=np.mean, level: float = 0.95, n_resamples: int = 9999,
-                 seed_seq: np.random.SeedSequence | None = None, method: str = "BCa") -> tuple[float, float, float]:
+def bootstrap_ci(
+    values,
+    statistic=np.mean,
+    level: float = 0.95,
+    n_resamples: int = 9999,
+    seed_seq: np.random.SeedSequence | None = None,
+    method: str = "BCa",
+) -> tuple[float, float, float]:
     """(estimate, lower, upper): ``scipy.stats.bootstrap`` interval of ``statistic`` over runs.
 
     ``statistic(x, axis=-1)`` must accept an axis (numpy reductions do). Non-finite values are
@@ -85,8 +91,9 @@ def bootstrap_ci(values, statistic=np.mean, level: float = 0.95, n_resamples: in
         return (est, np.nan, np.nan)
     rng = make_rng(seed_seq if seed_seq is not None else np.random.SeedSequence(0))
     with np.errstate(invalid="ignore", divide="ignore"):
-        res = _st.bootstrap((v,), statistic, n_resamples=n_resamples, confidence_level=level, method=method,
-                            vectorized=True, rng=rng)
+        res = _st.bootstrap(
+            (v,), statistic, n_resamples=n_resamples, confidence_level=level, method=method, vectorized=True, rng=rng
+        )
     return (est, float(res.confidence_interval.low), float(res.confidence_interval.high))
 
 
@@ -132,8 +139,9 @@ def _f_statistic(*samples, axis=-1):
     return between / np.maximum(within, 1e-300)
 
 
-def permutation_f_test(values, groups, n_permutations: int, seed_seq: np.random.SeedSequence,
-                       ranks: bool = False) -> PermutationResult:
+def permutation_f_test(
+    values, groups, n_permutations: int, seed_seq: np.random.SeedSequence, ranks: bool = False
+) -> PermutationResult:
     """One-way F statistic of ``values`` by ``groups`` and its permutation p-value.
 
     ``scipy.stats.permutation_test`` (independent relabelling, one-sided "greater") with
@@ -152,10 +160,19 @@ def permutation_f_test(values, groups, n_permutations: int, seed_seq: np.random.
     labels, gi = np.unique(np.asarray(groups), return_inverse=True)
     k = len(labels)
     if k < 2 or v.size <= k:
-        raise ValueError(f"groups must have at least 2 groups and more values than groups; got {k} groups, {v.size} values")
+        raise ValueError(
+            f"groups must have at least 2 groups and more values than groups; got {k} groups, {v.size} values"
+        )
     samples = [v[gi == j] for j in range(k)]
-    res = _st.permutation_test(samples, _f_statistic, permutation_type="independent", vectorized=True,
-                               n_resamples=n_permutations, alternative="greater", rng=make_rng(seed_seq))
+    res = _st.permutation_test(
+        samples,
+        _f_statistic,
+        permutation_type="independent",
+        vectorized=True,
+        n_resamples=n_permutations,
+        alternative="greater",
+        rng=make_rng(seed_seq),
+    )
     n_null = int(np.asarray(res.null_distribution).size)
     exact = n_null < n_permutations
     return PermutationResult(float(res.statistic), float(res.pvalue), n_null if exact else n_permutations, exact)
@@ -191,8 +208,13 @@ def tost(a, b, margin: float, alpha: float = 0.05) -> TostResult:
     lower = _st.ttest_ind(a + margin, b, equal_var=False, alternative="greater")
     upper = _st.ttest_ind(a - margin, b, equal_var=False, alternative="less")
     p = float(max(lower.pvalue, upper.pvalue))
-    return TostResult(p=p, equivalent=bool(p < alpha), difference=float(a.mean() - b.mean()),
-                      p_lower=float(lower.pvalue), p_upper=float(upper.pvalue))
+    return TostResult(
+        p=p,
+        equivalent=bool(p < alpha),
+        difference=float(a.mean() - b.mean()),
+        p_lower=float(lower.pvalue),
+        p_upper=float(upper.pvalue),
+    )
 
 
 def holm(pvalues) -> np.ndarray:
@@ -227,8 +249,9 @@ def runs_needed(a, b, alpha: float = 0.05, power: float = 0.8) -> int | None:
     return runs_needed_for_effect(float(a.mean() - b.mean()), sd, alpha, power)
 
 
-def runs_needed_for_effect(effect: float, sd: float, alpha: float = 0.05, power: float = 0.8,
-                           paired: bool = False, margin: float | None = None) -> int | None:
+def runs_needed_for_effect(
+    effect: float, sd: float, alpha: float = 0.05, power: float = 0.8, paired: bool = False, margin: float | None = None
+) -> int | None:
     """Runs per group for a two-sided test of a true difference ``effect`` with per-run SD ``sd``
     (or, with ``margin``, for TOST to show |difference| < margin when the true difference is
     ``effect``) to reach ``power``: normal approximation,

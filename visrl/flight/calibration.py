@@ -53,8 +53,12 @@ from visrl.core.validation import check_range
 from visrl.flight.flightlog import POSITION_SOURCES, FlightLog, FlightLogError, read_log, real_log_paths, wrap_angle
 
 _CALIBRATION_TYPES = set(POSITION_SOURCES) | {
-    "ATTITUDE", "HEARTBEAT",  # tlog
-    "ATT", "CTUN", "MODE", "EV",  # DataFlash (CTUN: the height beside NTUN positions)
+    "ATTITUDE",
+    "HEARTBEAT",  # tlog
+    "ATT",
+    "CTUN",
+    "MODE",
+    "EV",  # DataFlash (CTUN: the height beside NTUN positions)
 }
 
 
@@ -259,8 +263,18 @@ def hold_windows(log: FlightLog, settings: CalibrationSettings = CalibrationSett
                 jy, sy = _detrended_std(t[sl], traj["y"].to_numpy()[sl])
                 yaw = np.unwrap(traj["yaw"].to_numpy()[sl])
                 jyaw = _detrended_std(t[sl], yaw)[0] if np.all(np.isfinite(yaw)) else np.nan
-                rows.append(dict(source=log.path.name, start=t[start] - t[0], duration=t[stop - 1] - t[start], n=stop - start,
-                                 jitter_x=jx, jitter_y=jy, yaw_jitter=jyaw, drift=math.hypot(sx, sy)))
+                rows.append(
+                    dict(
+                        source=log.path.name,
+                        start=t[start] - t[0],
+                        duration=t[stop - 1] - t[start],
+                        n=stop - start,
+                        jitter_x=jx,
+                        jitter_y=jy,
+                        yaw_jitter=jyaw,
+                        drift=math.hypot(sx, sy),
+                    )
+                )
             start = stop
     cols = hold_windows_columns()
     out = pd.DataFrame(rows, columns=cols).astype({c: float for c in cols[1:]})
@@ -270,7 +284,9 @@ def hold_windows(log: FlightLog, settings: CalibrationSettings = CalibrationSett
     return out
 
 
-def commanded_turns(log: FlightLog, settings: CalibrationSettings = CalibrationSettings(), t_ref: float | None = None) -> pd.DataFrame:
+def commanded_turns(
+    log: FlightLog, settings: CalibrationSettings = CalibrationSettings(), t_ref: float | None = None
+) -> pd.DataFrame:
     """Responses to jumps of the desired yaw (DataFlash ATT DesYaw); empty without one.
 
     ``start`` is seconds from ``t_ref`` (default: the first attitude sample).
@@ -320,21 +336,35 @@ def commanded_turns(log: FlightLog, settings: CalibrationSettings = CalibrationS
             continue  # never got there within the window
         dt = tt[i20[0]] - tt[i80[0]]
         rate = 0.6 * size / dt if dt > 0 else np.nan
-        after = frac[i10[0]:]
+        after = frac[i10[0] :]
         overshoot = max(0.0, float(-after.min()))
         settle_from = tt[i10[0]] + settings.settle_s
         settled = err[tt >= settle_from]
-        rows.append(dict(source=log.path.name, start=t[k] - t0, size_rad=size, rate=rate, tau=tt[i63[0]],
-                         overshoot=overshoot, settled_std=float(np.sqrt(np.mean(settled**2))) if len(settled) >= 3 else np.nan))
+        rows.append(
+            dict(
+                source=log.path.name,
+                start=t[k] - t0,
+                size_rad=size,
+                rate=rate,
+                tau=tt[i63[0]],
+                overshoot=overshoot,
+                settled_std=float(np.sqrt(np.mean(settled**2))) if len(settled) >= 3 else np.nan,
+            )
+        )
     out = pd.DataFrame(rows, columns=cols).astype({c: float for c in cols[1:]})
     if not len(out):
-        return none(f"the desired yaw never jumps by more than min_turn_deg={settings.min_turn_deg:g} deg" if not len(jumps)
-                    else f"no response to a desired-yaw jump reached its target within turn_window_s={settings.turn_window_s:g} s")
+        return none(
+            f"the desired yaw never jumps by more than min_turn_deg={settings.min_turn_deg:g} deg"
+            if not len(jumps)
+            else f"no response to a desired-yaw jump reached its target within turn_window_s={settings.turn_window_s:g} s"
+        )
     out.attrs["why_none"] = ""
     return out
 
 
-def pilot_turns(log: FlightLog, settings: CalibrationSettings = CalibrationSettings(), t_ref: float | None = None) -> pd.DataFrame:
+def pilot_turns(
+    log: FlightLog, settings: CalibrationSettings = CalibrationSettings(), t_ref: float | None = None
+) -> pd.DataFrame:
     """Runs of fast yawing in logs with ATTITUDE yawspeed (pilot or autopilot, no desired yaw).
 
     ``start`` is seconds from ``t_ref`` (default: the first attitude sample).
@@ -352,8 +382,15 @@ def pilot_turns(log: FlightLog, settings: CalibrationSettings = CalibrationSetti
     for a, b in _runs((np.abs(rate) > settings.pilot_turn_rate) & armed):
         if b - a < 2:
             continue
-        rows.append(dict(source=log.path.name, start=t[a] - t0, duration=t[b - 1] - t[a],
-                         peak_rate=float(np.abs(rate[a:b]).max()), change_rad=float(yaw[b - 1] - yaw[max(a - 1, 0)])))
+        rows.append(
+            dict(
+                source=log.path.name,
+                start=t[a] - t0,
+                duration=t[b - 1] - t[a],
+                peak_rate=float(np.abs(rate[a:b]).max()),
+                change_rad=float(yaw[b - 1] - yaw[max(a - 1, 0)]),
+            )
+        )
     return pd.DataFrame(rows, columns=cols).astype({c: float for c in cols[1:]})
 
 
@@ -369,7 +406,9 @@ def _median(s: pd.Series) -> float:
     return float(s.median()) if len(s) else float("nan")
 
 
-def calibrate(paths: Sequence[str | Path] | None = None, settings: CalibrationSettings = CalibrationSettings()) -> CalibrationReport:
+def calibrate(
+    paths: Sequence[str | Path] | None = None, settings: CalibrationSettings = CalibrationSettings()
+) -> CalibrationReport:
     """Derive motion-noise parameters from real logs (default: the third-party logs present).
 
     A log that cannot serve is not an error: its row in ``report.logs`` says why ("no hold
@@ -380,15 +419,25 @@ def calibrate(paths: Sequence[str | Path] | None = None, settings: CalibrationSe
     """
     paths = [Path(p) for p in (real_log_paths() if paths is None else paths)]
     if not paths:
-        raise ValueError("paths must name at least one MAVLink tlog or DataFlash log; got none "
-                         "(and ../shared/data/flightlogs has none)")
+        raise ValueError(
+            "paths must name at least one MAVLink tlog or DataFlash log; got none "
+            "(and ../shared/data/flightlogs has none)"
+        )
     for p in paths:
         if not p.exists():
             raise FlightLogError(f"flight log {p} does not exist")
     holds, turns, pturns, trajs, notes, logs = [], [], [], {}, {}, []
     for p in paths:
-        row = dict(source=p.name, format="", position_source="", hold_windows=0, commanded_turns=0, pilot_turns=0,
-                   used=False, note="")
+        row = dict(
+            source=p.name,
+            format="",
+            position_source="",
+            hold_windows=0,
+            commanded_turns=0,
+            pilot_turns=0,
+            used=False,
+            note="",
+        )
         logs.append(row)
         try:
             log = read_log(p, types=_CALIBRATION_TYPES)
@@ -415,8 +464,11 @@ def calibrate(paths: Sequence[str | Path] | None = None, settings: CalibrationSe
         if not len(c):
             why.append(f"no commanded turn ({c.attrs.get('why_none') or 'none found'})")
         row["note"] = "; ".join(why)
-    empty = {"holds": hold_windows_columns(), "turns": ["source", "start", "size_rad", "rate", "tau", "overshoot", "settled_std"],
-             "pturns": ["source", "start", "duration", "peak_rate", "change_rad"]}
+    empty = {
+        "holds": hold_windows_columns(),
+        "turns": ["source", "start", "size_rad", "rate", "tau", "overshoot", "settled_std"],
+        "pturns": ["source", "start", "duration", "peak_rate", "change_rad"],
+    }
     holds = holds or [pd.DataFrame(columns=empty["holds"])]
     turns = turns or [pd.DataFrame(columns=empty["turns"])]
     pturns = pturns or [pd.DataFrame(columns=empty["pturns"])]
@@ -426,7 +478,8 @@ def calibrate(paths: Sequence[str | Path] | None = None, settings: CalibrationSe
     n = holds_df["n"] if len(holds_df) else pd.Series(dtype=float)
     jitter = (
         float(np.sqrt(0.5 * (_pooled_rms(holds_df["jitter_x"], n) ** 2 + _pooled_rms(holds_df["jitter_y"], n) ** 2)))
-        if len(holds_df) else float("nan")
+        if len(holds_df)
+        else float("nan")
     )
     params = MotionCalibration(
         sources=tuple(r["source"] for r in logs if r["used"]),
@@ -439,13 +492,21 @@ def calibrate(paths: Sequence[str | Path] | None = None, settings: CalibrationSe
         yaw_time_constant_s=_median(turns_df["tau"]),
         yaw_overshoot_frac=_median(turns_df["overshoot"]),
         yaw_settled_error_rad=float(np.sqrt(np.nanmean(turns_df["settled_std"].to_numpy(float) ** 2)))
-        if turns_df["settled_std"].notna().any() else float("nan"),
+        if turns_df["settled_std"].notna().any()
+        else float("nan"),
         n_commanded_turns=len(turns_df),
         pilot_turn_peak_rate_rad_s=_median(pturns_df["peak_rate"]),
         n_pilot_turns=len(pturns_df),
     )
-    return CalibrationReport(params=params, holds=holds_df, turns=turns_df, pilot_turns=pturns_df,
-                             trajectories=trajs, read_notes=notes, logs=pd.DataFrame(logs, columns=LOG_COLUMNS))
+    return CalibrationReport(
+        params=params,
+        holds=holds_df,
+        turns=turns_df,
+        pilot_turns=pturns_df,
+        trajectories=trajs,
+        read_notes=notes,
+        logs=pd.DataFrame(logs, columns=LOG_COLUMNS),
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -66,8 +66,20 @@ class EmulatedDrones(RoomModel):
         camera's W x H (None: the simulation's; see :class:`visrl.room.model.RoomModel`).
     """
 
-    def __init__(self, task, noise_seeds, params: EmulatorParams | None = None, *, actions="extended",
-                 reward="vision", camera="raycast", width=800, height=600, fov_deg=90.0, thresholds=None):
+    def __init__(
+        self,
+        task,
+        noise_seeds,
+        params: EmulatorParams | None = None,
+        *,
+        actions="extended",
+        reward="vision",
+        camera="raycast",
+        width=800,
+        height=600,
+        fov_deg=90.0,
+        thresholds=None,
+    ):
         task = room.get_task(task)
         self.params = EmulatorParams() if params is None else params
         if not isinstance(self.params, EmulatorParams):
@@ -83,14 +95,25 @@ class EmulatedDrones(RoomModel):
         self.uniforms = UniformStreams(streams, chunk=1024)
         cm = self.params.camera
         if cm.enabled:
-            cam = NoisyCamera(task, cm.camera_noise(), cm.rule, [make_rng(ss) for ss in cam_streams], width=cm.width,
-                              height=cm.height, fov_deg=fov_deg, cache_mb=0)
+            cam = NoisyCamera(
+                task,
+                cm.camera_noise(),
+                cm.rule,
+                [make_rng(ss) for ss in cam_streams],
+                width=cm.width,
+                height=cm.height,
+                fov_deg=fov_deg,
+                cache_mb=0,
+            )
         else:
             cam = make_room_camera(task, camera, width, height, fov_deg)
         super().__init__(task, cam, extended=actions == "extended", reward=reward, thresholds=thresholds)
         xmin, xmax, ymin, ymax = self.task.bounds
         g = self.params.geofence_m
-        self._fence = [(max(a, xmin + g), min(b, xmax - g), max(c, ymin + g), min(d, ymax - g)) for a, b, c, d in self.task.flight_area]
+        self._fence = [
+            (max(a, xmin + g), min(b, xmax - g), max(c, ymin + g), min(d, ymax - g))
+            for a, b, c, d in self.task.flight_area
+        ]
         # per-drone state
         self.h = np.zeros(n, dtype=np.int64)
         self.e = np.zeros(n)
@@ -166,11 +189,23 @@ class EmulatedDrones(RoomModel):
         t_back = t_prev + p.timing.reset_s
         # the fly-back is a segment ending at the start pose; then hold there
         old_psi = self.psi(runs)
-        self.prev[runs] = np.stack([t_prev, np.full(runs.size, p.timing.reset_s), self.x[runs], self.y[runs], old_psi,
-                                    x2 - self.x[runs], y2 - self.y[runs]], axis=1)
+        self.prev[runs] = np.stack(
+            [
+                t_prev,
+                np.full(runs.size, p.timing.reset_s),
+                self.x[runs],
+                self.y[runs],
+                old_psi,
+                x2 - self.x[runs],
+                y2 - self.y[runs],
+            ],
+            axis=1,
+        )
         self.prev_dpsi[runs] = self.psi(runs) - old_psi
         self.x[runs], self.y[runs] = x2, y2
-        self.seg[runs] = np.stack([t_back, np.zeros(runs.size), x2, y2, self.psi(runs), np.zeros(runs.size), np.zeros(runs.size)], axis=1)
+        self.seg[runs] = np.stack(
+            [t_back, np.zeros(runs.size), x2, y2, self.psi(runs), np.zeros(runs.size), np.zeros(runs.size)], axis=1
+        )
         self.seg_dpsi[runs] = 0.0
         t_read = t_back
         if p.perception.delay:  # the first state is a frame captured at the start pose
@@ -279,6 +314,11 @@ class EmulatedDrones(RoomModel):
             fx, fy, fpsi, frate = self._pose_at(runs, t_frame)
         self.clock[runs] = t_read
         counts = self._counts(runs, fx, fy, fpsi, frate, t_frame)
-        extra = {"psi": psi1, "time": t_read, "duration": t_read - t0, "frame_age": t_read - t_frame,
-                 "stale": t_frame < t0 + motion - 1e-9}
+        extra = {
+            "psi": psi1,
+            "time": t_read,
+            "duration": t_read - t0,
+            "frame_age": t_read - t_frame,
+            "stale": t_frame < t0 + motion - 1e-9,
+        }
         return xn, yn, h1, hit, counts, extra

@@ -79,11 +79,32 @@ class FlightRecorder(LoopHooks):
         if self.logging:
             self.seg_rows.append((runs, d.seg[runs].copy(), d.seg_dpsi[runs].copy()))
             for j, i in enumerate(runs):
-                self.events.append((i, float(out["time"][j]), "step", (int(steps[j]) + 1, int(actions[j]), int(states[j]), float(out["reward"][j]))))
+                self.events.append(
+                    (
+                        i,
+                        float(out["time"][j]),
+                        "step",
+                        (int(steps[j]) + 1, int(actions[j]), int(states[j]), float(out["reward"][j])),
+                    )
+                )
         if self.record_steps:
-            self.step_rows.append(pd.DataFrame({"run": runs, "episode": episode, "step": steps + 1, "time": out["time"],
-                                                "x": out["x"], "y": out["y"], "psi": out["psi"], "action": actions, "state": states,
-                                                "reward": out["reward"], "stale": out["stale"]}))
+            self.step_rows.append(
+                pd.DataFrame(
+                    {
+                        "run": runs,
+                        "episode": episode,
+                        "step": steps + 1,
+                        "time": out["time"],
+                        "x": out["x"],
+                        "y": out["y"],
+                        "psi": out["psi"],
+                        "action": actions,
+                        "state": states,
+                        "reward": out["reward"],
+                        "stale": out["stale"],
+                    }
+                )
+            )
         self.stale_cur[runs] += out["stale"]
 
     def on_end(self, slots, episode, steps, success):
@@ -157,11 +178,22 @@ def fly(
     key = 0 if c.seed_key is None else c.seed_key
     agent_ss, env_ss = run_streams(seed, n_runs, [key])
     noise_ss = [np.random.SeedSequence(e.entropy, spawn_key=tuple(e.spawn_key) + (5,)) for e in env_ss]
-    drones = EmulatedDrones(c.task, noise_ss, params, actions=c.actions, reward=c.reward, camera=camera,
-                            width=width, height=height, fov_deg=fov_deg, thresholds=thresholds)
+    drones = EmulatedDrones(
+        c.task,
+        noise_ss,
+        params,
+        actions=c.actions,
+        reward=c.reward,
+        camera=camera,
+        width=width,
+        height=height,
+        fov_deg=fov_deg,
+        thresholds=thresholds,
+    )
     rec = FlightRecorder(drones, n_runs, c.n_episodes, logging=log_paths is not None, record_steps=record_steps)
-    out = run_episodes(drones, [c], [key], n_runs, seed, streams=(agent_ss, env_ss), q_init=q_init, learn=learn, hooks=rec,
-                       ties=ties)
+    out = run_episodes(
+        drones, [c], [key], n_runs, seed, streams=(agent_ss, env_ss), q_init=q_init, learn=learn, hooks=rec, ties=ties
+    )
     log = out.log
     frame = log.to_frame(task=c.task, actions=c.actions, start=c.start, **params.summary())
     frame["flight_s"] = rec.flight_s.ravel()

@@ -58,9 +58,19 @@ class EmulatedRoomEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, task: str = "one_goal", actions: str = "extended", start: str = "fixed", reward: str = "vision",
-                 params: EmulatorParams | None = None, camera: str = "raycast", width: int = 800, height: int = 600,
-                 fov_deg: float = 90.0, max_steps: int = 5000):
+    def __init__(
+        self,
+        task: str = "one_goal",
+        actions: str = "extended",
+        start: str = "fixed",
+        reward: str = "vision",
+        params: EmulatorParams | None = None,
+        camera: str = "raycast",
+        width: int = 800,
+        height: int = 600,
+        fov_deg: float = 90.0,
+        max_steps: int = 5000,
+    ):
         check_choice("task", task, room.TASK_NAMES)
         check_choice("actions", actions, ACTION_SETS)
         check_choice("start", start, START_MODES)
@@ -85,16 +95,26 @@ class EmulatedRoomEnv(gym.Env):
 
     def _info(self):
         d = self._drones
-        return {"x": float(d.x[0]), "y": float(d.y[0]), "psi": float(d.psi(np.array([0]))[0]), "heading": int(d.h[0]),
-                "time": float(d.clock[0]), "action_mask": self._mask(self._m), "goals_visited": int(self._visited),
-                "steps": self._steps, "option_active": bool(self._opt), **self._last}
+        return {
+            "x": float(d.x[0]),
+            "y": float(d.y[0]),
+            "psi": float(d.psi(np.array([0]))[0]),
+            "heading": int(d.h[0]),
+            "time": float(d.clock[0]),
+            "action_mask": self._mask(self._m),
+            "goals_visited": int(self._visited),
+            "steps": self._steps,
+            "option_active": bool(self._opt),
+            **self._last,
+        }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         if self._drones is None or seed is not None:
             ss = np.random.SeedSequence(int(self.np_random.integers(2**63)))
-            self._drones = EmulatedDrones(self.task_name, [ss], self.params, actions=self.actions,
-                                          reward=self.reward_kind, **self.cam_args)
+            self._drones = EmulatedDrones(
+                self.task_name, [ss], self.params, actions=self.actions, reward=self.reward_kind, **self.cam_args
+            )
         task = self._drones.task
         x, y, h = start_pose(task, self.start_mode, self.np_random)
         out = self._drones.start(np.array([x]), np.array([y]), np.array([h]), runs=_ONE)
@@ -117,7 +137,11 @@ class EmulatedRoomEnv(gym.Env):
         self._steps += 1
         self._opt = bool(out["option_active"][0])
         self._m = out["mask"][0]
-        self._last = {"duration": float(out["duration"][0]), "stale": bool(out["stale"][0]), "frame_age": float(out["frame_age"][0])}
+        self._last = {
+            "duration": float(out["duration"][0]),
+            "stale": bool(out["stale"][0]),
+            "frame_age": float(out["frame_age"][0]),
+        }
         terminated = bool(out["terminal"][0])
         truncated = not terminated and self._steps >= self.max_steps
         self._done = terminated or truncated

@@ -184,24 +184,38 @@ class FlightLogWriter:
 
         Positions in local NED metres (x north, y east, z down), angles in radians.
         """
-        cols = np.broadcast_arrays(*(np.atleast_1d(np.asarray(v, dtype=float)) for v in
-                                     (t, x, y, z, roll, pitch, yaw, vx, vy, vz, rollspeed, pitchspeed, yawspeed)))
+        cols = np.broadcast_arrays(
+            *(
+                np.atleast_1d(np.asarray(v, dtype=float))
+                for v in (t, x, y, z, roll, pitch, yaw, vx, vy, vz, rollspeed, pitchspeed, yawspeed)
+            )
+        )
         if not all(np.all(np.isfinite(c)) for c in cols):
             raise ValueError("telemetry values must be finite")
         for row in zip(*(c.tolist() for c in cols)):
             ti, xi, yi, zi, ro, pi, ya, vxi, vyi, vzi, rs, ps, ys = row
             ms = self._boot_ms(ti)
             self._add(ti, AUTOPILOT_COMPONENT, mavlink2.MAVLink_attitude_message(ms, ro, pi, ya, rs, ps, ys))
-            self._add(ti, AUTOPILOT_COMPONENT, mavlink2.MAVLink_local_position_ned_message(ms, xi, yi, zi, vxi, vyi, vzi))
+            self._add(
+                ti, AUTOPILOT_COMPONENT, mavlink2.MAVLink_local_position_ned_message(ms, xi, yi, zi, vxi, vyi, vzi)
+            )
 
     # -- agent records ------------------------------------------------------------------
     def named_int(self, t: float, name: str, value: int) -> None:
         """NAMED_VALUE_INT from the onboard computer."""
-        self._add(t, AGENT_COMPONENT, mavlink2.MAVLink_named_value_int_message(self._boot_ms(t), _name_bytes(name), int(value)))
+        self._add(
+            t,
+            AGENT_COMPONENT,
+            mavlink2.MAVLink_named_value_int_message(self._boot_ms(t), _name_bytes(name), int(value)),
+        )
 
     def named_float(self, t: float, name: str, value: float) -> None:
         """NAMED_VALUE_FLOAT from the onboard computer."""
-        self._add(t, AGENT_COMPONENT, mavlink2.MAVLink_named_value_float_message(self._boot_ms(t), _name_bytes(name), float(value)))
+        self._add(
+            t,
+            AGENT_COMPONENT,
+            mavlink2.MAVLink_named_value_float_message(self._boot_ms(t), _name_bytes(name), float(value)),
+        )
 
     def status(self, t: float, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         """STATUSTEXT (at most 50 characters) from the onboard computer."""
@@ -313,7 +327,7 @@ def _has_binary_fmt(head: bytes) -> bool:
     i = head.find(_DF_FMT_HEADER)
     checked = 0
     while i != -1 and checked < 256:
-        body = head[i + 3:i + 3 + body_struct.size]
+        body = head[i + 3 : i + 3 + body_struct.size]
         if len(body) == body_struct.size:
             _tid, length, name, fmt, _cols = body_struct.unpack(body)
             name = name.split(b"\0", 1)[0]
@@ -482,7 +496,9 @@ def _repaired_dataflash(raw: bytes, fmt: str) -> tuple[bytes, list[str]]:
             if line.startswith(b"FMT,"):
                 sep = ", " if line.startswith(b"FMT, ") else ","
                 parts = line.decode("ascii").rstrip().split(sep)
-                if len(parts) < 6 or not _valid_dataflash_format(parts[1], parts[3], parts[2], parts[4], sep.join(parts[5:]), False):
+                if len(parts) < 6 or not _valid_dataflash_format(
+                    parts[1], parts[3], parts[2], parts[4], sep.join(parts[5:]), False
+                ):
                     dropped += 1
                     continue
             kept.append(line)
@@ -495,11 +511,13 @@ def _repaired_dataflash(raw: bytes, fmt: str) -> tuple[bytes, list[str]]:
     blanked = 0
     i = raw.find(_DF_FMT_HEADER)
     while i != -1:
-        body = raw[i + 3:i + 3 + body_struct.size]
+        body = raw[i + 3 : i + 3 + body_struct.size]
         if len(body) == body_struct.size:
             tid, length, name, f, cols = body_struct.unpack(body)
-            if not _valid_dataflash_format(tid, DFReader.null_term(name), length, DFReader.null_term(f), DFReader.null_term(cols)):
-                out[i:i + 3] = b"\0\0\0"
+            if not _valid_dataflash_format(
+                tid, DFReader.null_term(name), length, DFReader.null_term(f), DFReader.null_term(cols)
+            ):
+                out[i : i + 3] = b"\0\0\0"
                 blanked += 1
         i = raw.find(_DF_FMT_HEADER, i + 1)
     if blanked:
@@ -511,8 +529,16 @@ class _OpenFailed(Exception):
     """pymavlink's reader raised while opening (indexing) the file."""
 
 
-def _read_once(source: Path, fmt: str, types: set[str] | None, deadline: float, max_messages: int | None,
-               stats: ReadStats, rows: dict, chatter: io.StringIO) -> None:
+def _read_once(
+    source: Path,
+    fmt: str,
+    types: set[str] | None,
+    deadline: float,
+    max_messages: int | None,
+    stats: ReadStats,
+    rows: dict,
+    chatter: io.StringIO,
+) -> None:
     conn = None
     try:
         with _time_budget(deadline - time.monotonic()):
@@ -574,8 +600,16 @@ def _read_as(path: Path, fmt: str, types: set[str] | None, deadline: float, max_
     return FlightLog(path, stats, rows)
 
 
-def _recv_all(conn, stats: ReadStats, rows: dict, types, is_df: bool, chatter: io.StringIO, deadline: float,
-              max_messages: int | None) -> None:
+def _recv_all(
+    conn,
+    stats: ReadStats,
+    rows: dict,
+    types,
+    is_df: bool,
+    chatter: io.StringIO,
+    deadline: float,
+    max_messages: int | None,
+) -> None:
     order = 0
     while True:
         if max_messages is not None and stats.n_messages >= max_messages:
@@ -671,7 +705,17 @@ def _dataflash_times(rows: dict[str, list[dict]]) -> None:
         r["time"] = r["_ts"] - shift
 
 
-POSITION_SOURCES = ("LOCAL_POSITION_NED", "XKF1", "NKF1", "EKF1", "GLOBAL_POSITION_INT", "POS", "GPS_RAW_INT", "GPS", "NTUN")
+POSITION_SOURCES = (
+    "LOCAL_POSITION_NED",
+    "XKF1",
+    "NKF1",
+    "EKF1",
+    "GLOBAL_POSITION_INT",
+    "POS",
+    "GPS_RAW_INT",
+    "GPS",
+    "NTUN",
+)
 """Position messages :meth:`FlightLog.positions` uses, in order of preference: MAVLink's local
 NED estimate; the DataFlash EKF3 / EKF2 / EKF1 local position (PN, PE, PD); the fused global
 position (MAVLink GLOBAL_POSITION_INT, DataFlash POS); a raw GPS fix (MAVLink GPS_RAW_INT,
@@ -736,7 +780,9 @@ class FlightLog:
         if msg_type not in self._rows:
             if msg_type in self.stats.counts:
                 raise FlightLogError(f"flight log {self.path}: {msg_type} messages were not kept (read_log(types=...))")
-            raise FlightLogError(f"flight log {self.path}: no {msg_type} messages (types present: {', '.join(self.types()) or 'none'})")
+            raise FlightLogError(
+                f"flight log {self.path}: no {msg_type} messages (types present: {', '.join(self.types()) or 'none'})"
+            )
         if msg_type not in self._frames:
             df = pd.DataFrame(self._rows[msg_type])
             if "mavpackettype" in df.columns:
@@ -759,7 +805,16 @@ class FlightLog:
             if not _has_cols(df, "x", "y", "z"):
                 return None
             vn, ve = (_num(df, "vx"), _num(df, "vy")) if _has_cols(df, "vx", "vy") else (nan, nan)
-            return pd.DataFrame({"time": _num(df, "time"), "x": _num(df, "x"), "y": _num(df, "y"), "z": _num(df, "z"), "vn": vn, "ve": ve})
+            return pd.DataFrame(
+                {
+                    "time": _num(df, "time"),
+                    "x": _num(df, "x"),
+                    "y": _num(df, "y"),
+                    "z": _num(df, "z"),
+                    "vn": vn,
+                    "ve": ve,
+                }
+            )
         if name in ("XKF1", "NKF1", "EKF1"):
             if not _has_cols(df, "PN", "PE", "PD"):
                 return None
@@ -767,7 +822,16 @@ class FlightLog:
                 c = _num(df, "C")
                 df = df[c == np.nanmin(c)] if np.isfinite(c).any() else df
             vn, ve = (_num(df, "VN"), _num(df, "VE")) if _has_cols(df, "VN", "VE") else (nan[: len(df)], nan[: len(df)])
-            return pd.DataFrame({"time": _num(df, "time"), "x": _num(df, "PN"), "y": _num(df, "PE"), "z": _num(df, "PD"), "vn": vn, "ve": ve})
+            return pd.DataFrame(
+                {
+                    "time": _num(df, "time"),
+                    "x": _num(df, "PN"),
+                    "y": _num(df, "PE"),
+                    "z": _num(df, "PD"),
+                    "vn": vn,
+                    "ve": ve,
+                }
+            )
         if name == "NTUN":
             if not _has_cols(df, "PosX", "PosY"):
                 return None
@@ -784,10 +848,16 @@ class FlightLog:
                         q = pd.DataFrame({"time": t[order][ok], "_i": order[ok]})
                         m = pd.merge_asof(q, ct, on="time", direction="nearest")
                         z[m["_i"].to_numpy()] = -m["alt"].to_numpy()
-            vn, ve = (_num(df, "VelX") / 100.0, _num(df, "VelY") / 100.0) if _has_cols(df, "VelX", "VelY") else (nan, nan)
-            return pd.DataFrame({"time": t, "x": _num(df, "PosX") / 100.0, "y": _num(df, "PosY") / 100.0, "z": z, "vn": vn, "ve": ve})
+            vn, ve = (
+                (_num(df, "VelX") / 100.0, _num(df, "VelY") / 100.0) if _has_cols(df, "VelX", "VelY") else (nan, nan)
+            )
+            return pd.DataFrame(
+                {"time": t, "x": _num(df, "PosX") / 100.0, "y": _num(df, "PosY") / 100.0, "z": z, "vn": vn, "ve": ve}
+            )
         # latitude / longitude sources: keep the samples with a fix
-        lat_c, lon_c, scale = ("lat", "lon", 1e-7) if name in ("GLOBAL_POSITION_INT", "GPS_RAW_INT") else ("Lat", "Lng", 1.0)
+        lat_c, lon_c, scale = (
+            ("lat", "lon", 1e-7) if name in ("GLOBAL_POSITION_INT", "GPS_RAW_INT") else ("Lat", "Lng", 1.0)
+        )
         if not _has_cols(df, lat_c, lon_c):
             return None
         lat, lon = _num(df, lat_c) * scale, _num(df, lon_c) * scale
@@ -912,7 +982,14 @@ class FlightLog:
             if name == "episode":
                 episode = int(value)
             elif name == "step":
-                current = {"episode": episode, "step": int(value), "action": -1, "state": -1, "reward": np.nan, "time": t}
+                current = {
+                    "episode": episode,
+                    "step": int(value),
+                    "action": -1,
+                    "state": -1,
+                    "reward": np.nan,
+                    "time": t,
+                }
                 rows.append(current)
             elif current is not None and name in ("action", "state"):
                 current[name] = int(value)

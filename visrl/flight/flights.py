@@ -85,11 +85,29 @@ def simulated_snapshots(seed: int = 0, n_runs: int = 1, checkpoints=CHECKPOINTS)
     return {int(e): snaps[e] for e in checkpoints}
 
 
-def fly_validation(q: np.ndarray, checkpoint: int, seed: int = 0, params: EmulatorParams | None = None,
-                   n_episodes: int = N_VALIDATION_EPISODES, log_paths=None):
+def fly_validation(
+    q: np.ndarray,
+    checkpoint: int,
+    seed: int = 0,
+    params: EmulatorParams | None = None,
+    n_episodes: int = N_VALIDATION_EPISODES,
+    log_paths=None,
+):
     """Greedy, frozen-Q flights of the Q-tables ``q`` (n, 1080, 4) on the emulated drone."""
-    return fly(q.shape[0], seed, n_episodes=n_episodes, q_init=q, learn=False, epsilon_start=1.0, epsilon_step=0.0,
-               params=params, seed_key=int(checkpoint), log_paths=log_paths, telemetry_hz=TELEMETRY_HZ, **FLIGHT_TASK)
+    return fly(
+        q.shape[0],
+        seed,
+        n_episodes=n_episodes,
+        q_init=q,
+        learn=False,
+        epsilon_start=1.0,
+        epsilon_step=0.0,
+        params=params,
+        seed_key=int(checkpoint),
+        log_paths=log_paths,
+        telemetry_hz=TELEMETRY_HZ,
+        **FLIGHT_TASK,
+    )
 
 
 def _sha256(path: Path) -> str:
@@ -103,16 +121,34 @@ def generate(out_dir: str | Path | None = None, seed: int = 0) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     files = {}
     train_paths = [out / n for n in train_log_names()]
-    res = fly(N_TRAIN_RUNS, seed, n_episodes=N_TRAIN_EPISODES, epsilon_start=0.6, epsilon_step=0.05, epsilon_every=10,
-              log_paths=train_paths, telemetry_hz=TELEMETRY_HZ, seed_key=0, **FLIGHT_TASK)
+    res = fly(
+        N_TRAIN_RUNS,
+        seed,
+        n_episodes=N_TRAIN_EPISODES,
+        epsilon_start=0.6,
+        epsilon_step=0.05,
+        epsilon_every=10,
+        log_paths=train_paths,
+        telemetry_hz=TELEMETRY_HZ,
+        seed_key=0,
+        **FLIGHT_TASK,
+    )
     for i, p in enumerate(train_paths):
-        files[p.name] = {"experiment": "a", "run": i, "episodes": N_TRAIN_EPISODES,
-                         "agent_steps": int(res.frame.loc[res.frame.run == i, "steps"].sum())}
+        files[p.name] = {
+            "experiment": "a",
+            "run": i,
+            "episodes": N_TRAIN_EPISODES,
+            "agent_steps": int(res.frame.loc[res.frame.run == i, "steps"].sum()),
+        }
     snaps = simulated_snapshots(seed)
     for e, name in validation_log_names().items():
         r = fly_validation(snaps[e], e, seed, log_paths=[out / name])
-        files[name] = {"experiment": "b", "checkpoint": e, "episodes": N_VALIDATION_EPISODES,
-                       "agent_steps": int(r.frame["steps"].sum())}
+        files[name] = {
+            "experiment": "b",
+            "checkpoint": e,
+            "episodes": N_VALIDATION_EPISODES,
+            "agent_steps": int(r.frame["steps"].sum()),
+        }
     for name, info in files.items():
         p = out / name
         info["bytes"] = p.stat().st_size
@@ -148,7 +184,11 @@ def episodes_from_logs(paths) -> pd.DataFrame:
             ep["success"] = np.nan
         st = log.steps()
         span = st.groupby("episode")["time"].agg(["min", "max"])
-        ep = ep.assign(run=run, file=Path(path).name, flight_s=(ep["episode"].map(span["max"]) - ep["episode"].map(span["min"])).to_numpy())
+        ep = ep.assign(
+            run=run,
+            file=Path(path).name,
+            flight_s=(ep["episode"].map(span["max"]) - ep["episode"].map(span["min"])).to_numpy(),
+        )
         ep["episode"] = ep["episode"] - ep["episode"].min()
         frames.append(ep)
     return pd.concat(frames, ignore_index=True)
@@ -220,14 +260,28 @@ def variant_study(n_runs: int, seed: int = 0, variants=None, n_episodes: int = N
     variants = VARIANTS if variants is None else variants
     frames = []
     for name, params in variants.items():
-        r = fly(n_runs, seed, n_episodes=n_episodes, epsilon_start=0.6, epsilon_step=0.05,
-                epsilon_every=max(1, n_episodes // 10), params=params, seed_key=0, **FLIGHT_TASK)
+        r = fly(
+            n_runs,
+            seed,
+            n_episodes=n_episodes,
+            epsilon_start=0.6,
+            epsilon_step=0.05,
+            epsilon_every=max(1, n_episodes // 10),
+            params=params,
+            seed_key=0,
+            **FLIGHT_TASK,
+        )
         frames.append(r.frame.assign(variant=name))
     return pd.concat(frames, ignore_index=True)
 
 
-def transfer_study(n_sim_runs: int, seed: int = 0, n_flights: int = N_VALIDATION_EPISODES, checkpoints=CHECKPOINTS,
-                   params: EmulatorParams | None = None) -> pd.DataFrame:
+def transfer_study(
+    n_sim_runs: int,
+    seed: int = 0,
+    n_flights: int = N_VALIDATION_EPISODES,
+    checkpoints=CHECKPOINTS,
+    params: EmulatorParams | None = None,
+) -> pd.DataFrame:
     """Experiment (b) at scale: Q-tables of ``n_sim_runs`` simulated trainings, each flown
     ``n_flights`` greedy episodes on the emulated drone and in simulation (ideal emulator,
     same seeds); plus the simulated training's own steps over the 30 episodes before each
@@ -241,16 +295,31 @@ def transfer_study(n_sim_runs: int, seed: int = 0, n_flights: int = N_VALIDATION
     snaps = next(iter(res.snapshots.values()))
     rows = []
     for e in checkpoints:
-        for where, p in (("emulated", EmulatorParams() if params is None else params), ("simulated", EmulatorParams.ideal())):
+        for where, p in (
+            ("emulated", EmulatorParams() if params is None else params),
+            ("simulated", EmulatorParams.ideal()),
+        ):
             r = fly_validation(snaps[e], e, seed, params=p, n_episodes=n_flights)
-            rows.append(r.frame[["run", "episode", "steps", "success"]].rename(columns={"episode": "flight"}).assign(checkpoint=e, where=where))
+            rows.append(
+                r.frame[["run", "episode", "steps", "success"]]
+                .rename(columns={"episode": "flight"})
+                .assign(checkpoint=e, where=where)
+            )
         region = res.frame[(res.frame.episode >= e - 30) & (res.frame.episode < e)]
-        rows.append(region[["run", "episode", "steps", "success"]].rename(columns={"episode": "flight"}).assign(checkpoint=e, where="training"))
+        rows.append(
+            region[["run", "episode", "steps", "success"]]
+            .rename(columns={"episode": "flight"})
+            .assign(checkpoint=e, where="training")
+        )
     return pd.concat(rows, ignore_index=True)
 
 
 def _per_run(study: pd.DataFrame, block: int) -> pd.DataFrame:
-    per_run = study.groupby(["variant", "run"], sort=False).agg(total=("steps", "sum"), flight_s=("flight_s", "sum")).reset_index()
+    per_run = (
+        study.groupby(["variant", "run"], sort=False)
+        .agg(total=("steps", "sum"), flight_s=("flight_s", "sum"))
+        .reset_index()
+    )
     last = final_block(study, block=block)  # the study's last ``block`` episodes (visrl.analysis.blocks)
     fin = last.groupby(["variant", "run"], sort=False)["steps"].mean().rename("final").reset_index()
     return per_run.merge(fin, on=["variant", "run"])
@@ -269,8 +338,16 @@ def offset_table(study: pd.DataFrame, reference: str = "simulation", block: int 
         for col in ("total", "final"):
             m, lo, hi = mean_ci(g[col])
             d, dlo, dhi = mean_ci(g[col] - ref.loc[g.index, col])
-            row.update({f"{col}_mean": m, f"{col}_lo": lo, f"{col}_hi": hi,
-                        f"{col}_offset": d, f"{col}_offset_lo": dlo, f"{col}_offset_hi": dhi})
+            row.update(
+                {
+                    f"{col}_mean": m,
+                    f"{col}_lo": lo,
+                    f"{col}_hi": hi,
+                    f"{col}_offset": d,
+                    f"{col}_offset_lo": dlo,
+                    f"{col}_offset_hi": dhi,
+                }
+            )
         row["flight_h_per_run"] = g["flight_s"].mean() / 3600.0
         rows.append(row)
     return pd.DataFrame(rows)
@@ -334,7 +411,9 @@ def main(argv=None) -> int:
                 print(f"error: cannot read {out / 'manifest.json'}: {exc}", file=sys.stderr)
                 return 2
             bad = [n for n, f in fresh["files"].items() if old["files"].get(n, {}).get("sha256") != f["sha256"]]
-            bad += [n for n in fresh["files"] if not (out / n).is_file() or _sha256(out / n) != fresh["files"][n]["sha256"]]
+            bad += [
+                n for n in fresh["files"] if not (out / n).is_file() or _sha256(out / n) != fresh["files"][n]["sha256"]
+            ]
             if bad:
                 print(f"differ: {sorted(set(bad))}")
                 return 1

@@ -16,7 +16,9 @@ def nominal_to_ned(x, y):
     return y, x
 
 
-def write_flight_logs(paths, seg_rows, events, returns: np.ndarray, clock: np.ndarray, telemetry_hz: float) -> list[Path]:
+def write_flight_logs(
+    paths, seg_rows, events, returns: np.ndarray, clock: np.ndarray, telemetry_hz: float
+) -> list[Path]:
     """One tlog per run: telemetry sampled from the flown segments, plus the agent's records.
 
     ``seg_rows``: (runs, segments (k, 7), yaw changes (k,)) per start and step, as

@@ -239,9 +239,15 @@ class EmulatorParams:
     """the emulated autopilot keeps the drone this far inside the walls [m]"""
 
     def __post_init__(self):
-        for f, cls in (("heading", HeadingError), ("position", PositionError), ("yaw_drift", YawDrift),
-                       ("tether", TetherPull), ("perception", Perception), ("timing", ActionTiming),
-                       ("camera", CameraModel)):
+        for f, cls in (
+            ("heading", HeadingError),
+            ("position", PositionError),
+            ("yaw_drift", YawDrift),
+            ("tether", TetherPull),
+            ("perception", Perception),
+            ("timing", ActionTiming),
+            ("camera", CameraModel),
+        ):
             if not isinstance(getattr(self, f), cls):
                 raise ValueError(f"{f} must be a visrl.flight.params.{cls.__name__}; got {getattr(self, f)!r}")
         check_range("geofence_m", self.geofence_m, 0.001, 0.5)
@@ -250,9 +256,12 @@ class EmulatorParams:
     def ideal(cls) -> EmulatorParams:
         """Every part off: the emulator then behaves exactly like the simulated room."""
         return cls(
-            heading=HeadingError(enabled=False), position=PositionError(enabled=False),
-            yaw_drift=YawDrift(enabled=False), tether=TetherPull(enabled=False),
-            perception=Perception(delay=False), camera=CameraModel(enabled=False),
+            heading=HeadingError(enabled=False),
+            position=PositionError(enabled=False),
+            yaw_drift=YawDrift(enabled=False),
+            tether=TetherPull(enabled=False),
+            perception=Perception(delay=False),
+            camera=CameraModel(enabled=False),
         )
 
     def with_parts(self, **switches: bool) -> EmulatorParams:
@@ -266,17 +275,22 @@ class EmulatorParams:
             elif name in ("delay", "wait_for_fresh"):
                 out = replace(out, perception=replace(out.perception, **{name: on}))
             else:
-                check_choice("part", name, ("heading", "position", "yaw_drift", "tether", "camera", "delay", "wait_for_fresh"))
+                check_choice(
+                    "part", name, ("heading", "position", "yaw_drift", "tether", "camera", "delay", "wait_for_fresh")
+                )
         return out
 
     def summary(self) -> dict:
         """Which parts are on (for tables and log names)."""
         return {
-            "heading": self.heading.enabled, "position": self.position.enabled, "yaw_drift": self.yaw_drift.enabled,
-            "tether": self.tether.enabled, "camera": self.camera.enabled, "delay": self.perception.delay,
+            "heading": self.heading.enabled,
+            "position": self.position.enabled,
+            "yaw_drift": self.yaw_drift.enabled,
+            "tether": self.tether.enabled,
+            "camera": self.camera.enabled,
+            "delay": self.perception.delay,
             "wait_for_fresh": self.perception.delay and self.perception.wait_for_fresh,
         }
-
 
 
 def parts_table(params: EmulatorParams) -> pd.DataFrame:
@@ -290,4 +304,3 @@ def parts_table(params: EmulatorParams) -> pd.DataFrame:
         else:
             rows.append(("emulator", f.name, part))
     return pd.DataFrame(rows, columns=["part", "parameter", "value"])
-

@@ -217,16 +217,47 @@ def _select(q, seen, touched, s, n_avail, epsilon, unseen_random, u1, u2, ties_r
 
 @numba.njit(cache=True)
 def _train_runs(
-    ist, fst, ubuf,
-    nxt, rew, term, soc, cfg_off, starts,
-    world_of_run, nact_run, n_eps_run, max_steps_run, alpha_r, gamma_r, eps_r,
-    sarsa, unseen_random, ties_random,
-    Q, seen, touched,
-    log_steps, log_dq, log_ret, log_nstates, log_success, log_episode,
-    count_visits, visits,
-    snapshot_every, snaps, snap_seen,
-    count_undo, undo_tab, undo_log,
-    trace, tr_run, tr_cfg, tr_a, tr_r,
+    ist,
+    fst,
+    ubuf,
+    nxt,
+    rew,
+    term,
+    soc,
+    cfg_off,
+    starts,
+    world_of_run,
+    nact_run,
+    n_eps_run,
+    max_steps_run,
+    alpha_r,
+    gamma_r,
+    eps_r,
+    sarsa,
+    unseen_random,
+    ties_random,
+    Q,
+    seen,
+    touched,
+    log_steps,
+    log_dq,
+    log_ret,
+    log_nstates,
+    log_success,
+    log_episode,
+    count_visits,
+    visits,
+    snapshot_every,
+    snaps,
+    snap_seen,
+    count_undo,
+    undo_tab,
+    undo_log,
+    trace,
+    tr_run,
+    tr_cfg,
+    tr_a,
+    tr_r,
 ):
     """Train the runs one after another, from ``ist[_RUN]`` on; the whole engine (one implementation).
 
@@ -257,7 +288,9 @@ def _train_runs(
             cur_a, steps, prev_a, undo, nseen = 0, 0, n_act, 0, 0
             ret, dq = 0.0, 0.0
             if sarsa:  # a fresh buffer holds at least _MAX_UNIFORMS_PER_STEP numbers
-                cur_a, new = _select(q, sn, tc, soc[cfg], na, eps, unseen_random, ubuf[upos], ubuf[upos + 1], ties_random)
+                cur_a, new = _select(
+                    q, sn, tc, soc[cfg], na, eps, unseen_random, ubuf[upos], ubuf[upos + 1], ties_random
+                )
                 upos += 2
                 nseen += new
         else:
@@ -350,7 +383,9 @@ def _train_runs(
                 if ep < n_eps:
                     cfg = starts[run, ep]
                     if sarsa:
-                        cur_a, new = _select(q, sn, tc, soc[cfg], na, eps, unseen_random, ubuf[upos], ubuf[upos + 1], ties_random)
+                        cur_a, new = _select(
+                            q, sn, tc, soc[cfg], na, eps, unseen_random, ubuf[upos], ubuf[upos + 1], ties_random
+                        )
                         upos += 2
                         nseen += new
         ist[_UPOS], ist[_TPOS], ist[_STARTED] = upos, tpos, 0
@@ -394,9 +429,12 @@ def _run_batch(
     st_off = np.cumsum([0] + [w.n_states for w in worlds]).astype(np.int64)
     n_act = max(w.n_actions for w in worlds)
     # all worlds side by side in one table; actions a world lacks stay put (they are never chosen)
-    nxt = np.concatenate([
-        np.pad(w.next_config + cfg_off[k], ((0, 0), (0, n_act - w.n_actions)), mode="edge") for k, w in enumerate(worlds)
-    ])
+    nxt = np.concatenate(
+        [
+            np.pad(w.next_config + cfg_off[k], ((0, 0), (0, n_act - w.n_actions)), mode="edge")
+            for k, w in enumerate(worlds)
+        ]
+    )
     for k, w in enumerate(worlds):
         nxt[cfg_off[k] : cfg_off[k + 1], w.n_actions :] = np.arange(cfg_off[k], cfg_off[k + 1])[:, None]
     rew = np.concatenate([np.pad(w.reward, ((0, 0), (0, n_act - w.n_actions))) for w in worlds])
@@ -437,8 +475,12 @@ def _run_batch(
             undo[x, y] = 1
     undo_log = np.zeros((n, max_eps) if count_undo else (1, 1), dtype=np.int64)
     tcap = 4096 if trace else 1
-    tr = [np.zeros(tcap, dtype=np.int64), np.zeros(tcap, dtype=np.int64), np.zeros(tcap, dtype=np.int64),
-          np.zeros(tcap)]
+    tr = [
+        np.zeros(tcap, dtype=np.int64),
+        np.zeros(tcap, dtype=np.int64),
+        np.zeros(tcap, dtype=np.int64),
+        np.zeros(tcap),
+    ]
 
     chunk = _UNIFORM_BLOCK
     ubuf = np.empty(chunk)
@@ -447,12 +489,44 @@ def _run_batch(
     fst = np.zeros(2)
     while True:
         status = _train_runs(
-            ist, fst, ubuf, nxt, rew, term, soc, cfg_off, starts,
-            world_of_run, nact_run, n_eps_run, max_steps_run, alpha_r, gamma_r, eps_r,
-            method == "sarsa", unseen == "random", ties == "random", Q, seen, touched,
-            log.steps, log.sum_abs_dq, log.returns, log.n_states, log.success, log.episode,
-            count_visits, visits, 0 if snapshot_every is None else snapshot_every, snaps, snap_seen,
-            count_undo, undo, undo_log, trace, *tr,
+            ist,
+            fst,
+            ubuf,
+            nxt,
+            rew,
+            term,
+            soc,
+            cfg_off,
+            starts,
+            world_of_run,
+            nact_run,
+            n_eps_run,
+            max_steps_run,
+            alpha_r,
+            gamma_r,
+            eps_r,
+            method == "sarsa",
+            unseen == "random",
+            ties == "random",
+            Q,
+            seen,
+            touched,
+            log.steps,
+            log.sum_abs_dq,
+            log.returns,
+            log.n_states,
+            log.success,
+            log.episode,
+            count_visits,
+            visits,
+            0 if snapshot_every is None else snapshot_every,
+            snaps,
+            snap_seen,
+            count_undo,
+            undo,
+            undo_log,
+            trace,
+            *tr,
         )
         if status == _DONE:
             break
@@ -476,14 +550,24 @@ def _run_batch(
         traj = [[] for _ in range(n)]
         for run, c, a, r in zip(tr_run.tolist(), tr_cfg.tolist(), tr_a.tolist(), tr_r.tolist()):
             traj[run].append((c, a, r))
-    return (_Tables(Q, seen, touched), log, cfg_off, st_off, visits if count_visits else None,
-            snaps if snapshot_every is not None else None, snap_seen if snapshot_every is not None else None,
-            traj, undo_log if count_undo else None)
+    return (
+        _Tables(Q, seen, touched),
+        log,
+        cfg_off,
+        st_off,
+        visits if count_visits else None,
+        snaps if snapshot_every is not None else None,
+        snap_seen if snapshot_every is not None else None,
+        traj,
+        undo_log if count_undo else None,
+    )
 
 
 def _finish(worlds, world_of_run, n_eps_run, cond_cols, method, alpha_r, gamma_r, eps_r, batch, snapshot_every):
     tables, log, cfg_off, st_off, visits, snaps, snap_seen, traj, undo_log = batch
-    cols = {name: np.array([_world_columns(worlds[k])[name] for k in world_of_run]) for name in _world_columns(worlds[0])}
+    cols = {
+        name: np.array([_world_columns(worlds[k])[name] for k in world_of_run]) for name in _world_columns(worlds[0])
+    }
     cols.update({"method": method, "alpha": alpha_r, "gamma": gamma_r, "epsilon": eps_r})
     cols.update(cond_cols)
     frame = log.to_frame(**cols)
@@ -492,8 +576,15 @@ def _finish(worlds, world_of_run, n_eps_run, cond_cols, method, alpha_r, gamma_r
     if np.any(n_eps_run != n_eps_run.max()):
         frame = frame[frame["episode"].to_numpy() < n_eps_run[frame["run"].to_numpy()]].reset_index(drop=True)
     res = GridworldResult(
-        frame=frame, worlds=worlds, world_of_run=world_of_run, state_offset=st_off, config_offset=cfg_off,
-        Q=tables.Q, seen=tables.seen, config_visits=visits, trajectories=traj,
+        frame=frame,
+        worlds=worlds,
+        world_of_run=world_of_run,
+        state_offset=st_off,
+        config_offset=cfg_off,
+        Q=tables.Q,
+        seen=tables.seen,
+        config_visits=visits,
+        trajectories=traj,
     )
     if snapshot_every is not None:
         res.snapshot_episodes = snapshot_every * np.arange(1, snaps.shape[1] + 1)
@@ -568,13 +659,28 @@ def run_gridworld(
         seed_seqs = run_seed_sequences(seed, n_runs, condition)
     n = check_int("n_runs", len(seed_seqs), min_value=1)
     _check_options(method, unseen, count_visits, trace, ties)
-    alpha_r, gamma_r, eps_r = (per_run_probabilities(k, v, n) for k, v in (("alpha", alpha), ("gamma", gamma), ("epsilon", epsilon)))
+    alpha_r, gamma_r, eps_r = (
+        per_run_probabilities(k, v, n) for k, v in (("alpha", alpha), ("gamma", gamma), ("epsilon", epsilon))
+    )
     if snapshot_every is not None:
         check_int("snapshot_every", snapshot_every, min_value=1, max_value=n_episodes)
     world_of_run = np.zeros(n, dtype=np.int64)
     n_eps_run = np.full(n, n_episodes)
-    batch = _run_batch([world], world_of_run, n_eps_run, seed_seqs, alpha_r, gamma_r, eps_r, method, unseen,
-                       snapshot_every, count_visits, trace, ties=ties)
+    batch = _run_batch(
+        [world],
+        world_of_run,
+        n_eps_run,
+        seed_seqs,
+        alpha_r,
+        gamma_r,
+        eps_r,
+        method,
+        unseen,
+        snapshot_every,
+        count_visits,
+        trace,
+        ties=ties,
+    )
     cols = {"condition": "run_gridworld", "rep": np.arange(n)}
     cols.update(conditions or {})
     return _finish([world], world_of_run, n_eps_run, cols, method, alpha_r, gamma_r, eps_r, batch, snapshot_every)
@@ -633,7 +739,9 @@ def run_conditions(
         check_int("n_episodes", c.n_episodes, min_value=1)
         for name in ("alpha", "gamma", "epsilon"):
             check_probability(name, getattr(c, name))
-    keys = [i if c.seed_key is None else check_int("seed_key", c.seed_key, min_value=0) for i, c in enumerate(conditions)]
+    keys = [
+        i if c.seed_key is None else check_int("seed_key", c.seed_key, min_value=0) for i, c in enumerate(conditions)
+    ]
     if len(set(keys)) != len(keys):
         raise ValueError(f"conditions must have distinct seed keys; got {keys}")
     if snapshot_every is not None:
@@ -647,8 +755,15 @@ def run_conditions(
         ranges = run_chunks_of(n_runs, chunk_runs, len(conditions), n_workers(client))
         chunks = [([c], [k], n_runs, seed, list(r), options) for c, k in zip(conditions, keys) for r in ranges]
     units = [len(ch[0]) * (n_runs if ch[4] is None else len(ch[4])) for ch in chunks]
-    parts = map_chunks(gridworld_chunk, chunks, client=client, desc="gridworld runs", units=units, unit="runs",
-                       steps_of=lambda p: p["agent_steps"])
+    parts = map_chunks(
+        gridworld_chunk,
+        chunks,
+        client=client,
+        desc="gridworld runs",
+        units=units,
+        unit="runs",
+        steps_of=lambda p: p["agent_steps"],
+    )
     if len(parts) == 1 and chunks[0][4] is None:
         res = parts[0]["result"]
     else:
@@ -684,8 +799,22 @@ def gridworld_chunk(conditions, keys, n_runs, seed, run_ids, options) -> dict:
     alpha_r = np.array([c.alpha for c in conditions], dtype=float)[ci]
     gamma_r = np.array([c.gamma for c in conditions], dtype=float)[ci]
     eps_r = np.array([c.epsilon for c in conditions], dtype=float)[ci]
-    batch = _run_batch(worlds, world_of_run, n_eps_run, seed_seqs, alpha_r, gamma_r, eps_r, method, unseen,
-                       snapshot_every, count_visits, trace, count_undo, ties)
+    batch = _run_batch(
+        worlds,
+        world_of_run,
+        n_eps_run,
+        seed_seqs,
+        alpha_r,
+        gamma_r,
+        eps_r,
+        method,
+        unseen,
+        snapshot_every,
+        count_visits,
+        trace,
+        count_undo,
+        ties,
+    )
     cols = {"condition": np.array([c.name for c in conditions])[ci]}
     for k in extra:
         cols[k] = np.array([c.columns.get(k) for c in conditions], dtype=object)[ci]
@@ -743,8 +872,17 @@ def _assemble_gridworld(conditions, n_runs, snapshot_every, chunks, parts) -> Gr
         # a chunk whose conditions lack a column holds only None (object); infer the dtype over all
         # rows again, as one batch's frame does
         frame[col] = frame[col].to_numpy(dtype=object)
-    res = GridworldResult(frame=frame, worlds=worlds, world_of_run=world_of_run, state_offset=st_off,
-                          config_offset=cfg_off, Q=Q, seen=seen, config_visits=visits, trajectories=traj)
+    res = GridworldResult(
+        frame=frame,
+        worlds=worlds,
+        world_of_run=world_of_run,
+        state_offset=st_off,
+        config_offset=cfg_off,
+        Q=Q,
+        seen=seen,
+        config_visits=visits,
+        trajectories=traj,
+    )
     if snapshot_every is not None:
         res.snapshot_episodes = snapshot_every * np.arange(1, snaps.shape[1] + 1)
         res.snapshots, res.snapshot_seen = snaps, snap_seen
@@ -774,7 +912,9 @@ def _run_keys(frame: pd.DataFrame) -> list[str]:
     return ["condition", "run"] if "condition" in frame.columns else ["run"]
 
 
-def performance(frame: pd.DataFrame, first_episode: int, value: str = "steps", by: Sequence[str] = ("condition",)) -> pd.DataFrame:
+def performance(
+    frame: pd.DataFrame, first_episode: int, value: str = "steps", by: Sequence[str] = ("condition",)
+) -> pd.DataFrame:
     """Per run, the mean of ``value`` over its episodes numbered ``first_episode`` and later (from 0)."""
     check_int("first_episode", first_episode, min_value=0)
     sub = frame[frame["episode"] >= first_episode]
@@ -817,7 +957,7 @@ def greedy_rollout(world: GridWorld, q: np.ndarray, max_steps: int = 500) -> dic
     check_int("max_steps", max_steps, min_value=1)
     c = int(world.start_configs[0])
     prev, undo, steps, done = -1, 0, 0, False
-    for steps in range(1, max_steps + 1):
+    for steps in range(1, max_steps + 1):  # noqa: B007  (steps is the episode's length after the loop)
         a = int(np.argmax(q[world.state_of_config[c]]))
         undo += (a, prev) in ((0, 3), (3, 0))
         done = bool(world.terminal[c, a])

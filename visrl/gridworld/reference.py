@@ -117,7 +117,11 @@ def run_reference(
     else:
         goal_cells = {tuple(g) for g in p.goals}
         starts = [
-            (r, c, h) for r in range(1, size + 1) for c in range(1, size + 1) if (r, c) not in goal_cells for h in range(4)
+            (r, c, h)
+            for r in range(1, size + 1)
+            for c in range(1, size + 1)
+            if (r, c) not in goal_cells
+            for h in range(4)
         ]
     rng_env = env_rng(env_ss)
     uni = _Uniforms(agent_ss)
@@ -169,7 +173,7 @@ def run_reference(
                 reward += p.goal_reward
         if vision_reward:
             cells = view(r, c, h)
-            for (cell, (_, cell_r)) in zip(cells, offsets):
+            for cell, (_, cell_r) in zip(cells, offsets):
                 if any(cell == g and not visited[i] for i, g in enumerate(goals)):
                     reward += cell_r
         return r, c, h, visited, reward, all(visited)

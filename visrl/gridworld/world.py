@@ -322,7 +322,7 @@ class GridWorld:
                 nr, nc = r0, c0
                 nh = (heads + (1 if a == TURN_RIGHT else -1)) % 4
             on_goal = (nr[:, None] == goal_r) & (nc[:, None] == goal_c)  # (n_cfg, n_goals)
-            bits = (1 << np.arange(self.n_goals))
+            bits = 1 << np.arange(self.n_goals)
             was = (vis[:, None] & bits) != 0
             new = on_goal & ~was
             nvis = vis | (on_goal * bits).sum(axis=1)
@@ -388,8 +388,14 @@ def env_rng(env_ss: np.random.SeedSequence) -> np.random.Generator:
 
 #: rgb_array colours (RGB uint8)
 _COLOURS = {
-    "floor": (236, 236, 232), "line": (205, 205, 200), "wall": (70, 70, 78), "base": (40, 40, 40),
-    "goal1": (46, 160, 67), "goal2": (137, 87, 229), "object4": (240, 150, 40), "object5": (200, 110, 30),
+    "floor": (236, 236, 232),
+    "line": (205, 205, 200),
+    "wall": (70, 70, 78),
+    "base": (40, 40, 40),
+    "goal1": (46, 160, 67),
+    "goal2": (137, 87, 229),
+    "object4": (240, 150, 40),
+    "object5": (200, 110, 30),
     "agent": (214, 40, 40),
 }
 
@@ -485,13 +491,20 @@ class GridWorldEnv(gym.Env):
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
 
-    def __init__(self, params: GridWorldParams | None = None, render_mode: str | None = None,
-                 cell_px: int | None = None, **overrides):
+    def __init__(
+        self,
+        params: GridWorldParams | None = None,
+        render_mode: str | None = None,
+        cell_px: int | None = None,
+        **overrides,
+    ):
         self.world = GridWorld(params, **overrides)
         check_choice("render_mode", render_mode, [None] + self.metadata["render_modes"])
         self.render_mode = render_mode
         n_cells = self.world.size + 2
-        self.cell_px = max(4, min(32, 512 // n_cells)) if cell_px is None else check_int("cell_px", cell_px, min_value=4)
+        self.cell_px = (
+            max(4, min(32, 512 // n_cells)) if cell_px is None else check_int("cell_px", cell_px, min_value=4)
+        )
         self.action_space = spaces.Discrete(self.world.n_actions)
         self.observation_space = spaces.Discrete(self.world.n_states)
         self.config = int(self.world.start_configs[0])

@@ -150,7 +150,18 @@ class BatchedQLearner:
         u = np.ascontiguousarray(self._uniforms.draw(runs), dtype=np.float64)
         eps = np.broadcast_to(np.asarray(epsilon, dtype=np.float64), (k,)).copy()
         out = np.empty(k, dtype=np.int64)
-        _select_batch(self._Qrows, self._touched_flat, self._seen_flat, rows, mask, eps, u, self.unseen == "random", self.ties == "random", out)
+        _select_batch(
+            self._Qrows,
+            self._touched_flat,
+            self._seen_flat,
+            rows,
+            mask,
+            eps,
+            u,
+            self.unseen == "random",
+            self.ties == "random",
+            out,
+        )
         return out
 
     # -- learning -------------------------------------------------------------------------
@@ -181,14 +192,36 @@ class BatchedQLearner:
         sarsa = self.method == "sarsa"
         if sarsa and next_actions is None and not terminal.all():
             raise ValueError("next_actions is required when method='sarsa' and a step is not terminal")
-        nxt = np.zeros(k, dtype=np.int64) if next_actions is None else np.broadcast_to(np.asarray(next_actions, dtype=np.int64), (k,)).copy()
-        mask = np.ones((k, self.n_actions), dtype=bool) if next_mask is None else np.ascontiguousarray(next_mask, dtype=bool)
+        nxt = (
+            np.zeros(k, dtype=np.int64)
+            if next_actions is None
+            else np.broadcast_to(np.asarray(next_actions, dtype=np.int64), (k,)).copy()
+        )
+        mask = (
+            np.ones((k, self.n_actions), dtype=bool)
+            if next_mask is None
+            else np.ascontiguousarray(next_mask, dtype=bool)
+        )
         alpha = self.alpha if runs is None else self.alpha[runs]
         gamma = self.gamma if runs is None else self.gamma[runs]
         out = np.empty(k)
-        _update_batch(self._Qflat, self._touched_flat, self._seen_flat, rows, rows2, np.ascontiguousarray(actions, dtype=np.int64),
-                      np.broadcast_to(np.asarray(rewards, dtype=np.float64), (k,)).copy(), terminal, mask,
-                      np.ascontiguousarray(alpha, dtype=np.float64), np.ascontiguousarray(gamma, dtype=np.float64), self.n_actions, sarsa, nxt, out)
+        _update_batch(
+            self._Qflat,
+            self._touched_flat,
+            self._seen_flat,
+            rows,
+            rows2,
+            np.ascontiguousarray(actions, dtype=np.int64),
+            np.broadcast_to(np.asarray(rewards, dtype=np.float64), (k,)).copy(),
+            terminal,
+            mask,
+            np.ascontiguousarray(alpha, dtype=np.float64),
+            np.ascontiguousarray(gamma, dtype=np.float64),
+            self.n_actions,
+            sarsa,
+            nxt,
+            out,
+        )
         return out
 
     def observe(self, states, runs=None) -> None:
@@ -201,7 +234,9 @@ class BatchedQLearner:
         state with a non-zero row counts as updated for the ``unseen`` rule."""
         q = np.asarray(q, dtype=np.float64)
         if q.ndim != 3 or q.shape[:2] != (self.n_runs, self.n_states) or not 1 <= q.shape[2] <= self.n_actions:
-            raise ValueError(f"q must have shape ({self.n_runs}, {self.n_states}, k) with 1 <= k <= {self.n_actions}; got {q.shape}")
+            raise ValueError(
+                f"q must have shape ({self.n_runs}, {self.n_states}, k) with 1 <= k <= {self.n_actions}; got {q.shape}"
+            )
         self.Q[:, :, : q.shape[2]] = q
         self.touched[:] = np.any(q != 0.0, axis=2)
 
@@ -263,7 +298,9 @@ def _select_batch(q, touched, seen, rows, mask, eps, u, unseen_random, ties_rand
 
 
 @njit(cache=True)
-def update_one(qflat, touched, seen, row, row2, a, reward, terminal, next_mask, alpha, gamma, n_act, sarsa, next_action):
+def update_one(
+    qflat, touched, seen, row, row2, a, reward, terminal, next_mask, alpha, gamma, n_act, sarsa, next_action
+):
     """One TD update: Q(row, a) += alpha (r + gamma * bootstrap - Q(row, a)) with the max over
     the available actions of ``row2`` (Q-learning) or Q(row2, next_action) (SARSA), no
     bootstrap on a terminal step; marks the rows touched / seen; returns ``|dQ|``. The one
@@ -289,9 +326,26 @@ def update_one(qflat, touched, seen, row, row2, a, reward, terminal, next_mask, 
 
 
 @njit(cache=True)
-def _update_batch(qflat, touched, seen, rows, rows2, actions, rewards, terminal, mask, alpha, gamma, n_act, sarsa, nxt, out):
+def _update_batch(
+    qflat, touched, seen, rows, rows2, actions, rewards, terminal, mask, alpha, gamma, n_act, sarsa, nxt, out
+):
     for j in range(rows.shape[0]):
-        out[j] = update_one(qflat, touched, seen, rows[j], rows2[j], actions[j], rewards[j], terminal[j], mask[j], alpha[j], gamma[j], n_act, sarsa, nxt[j])
+        out[j] = update_one(
+            qflat,
+            touched,
+            seen,
+            rows[j],
+            rows2[j],
+            actions[j],
+            rewards[j],
+            terminal[j],
+            mask[j],
+            alpha[j],
+            gamma[j],
+            n_act,
+            sarsa,
+            nxt[j],
+        )
 
 
 class EpisodeLog:
@@ -382,5 +436,7 @@ class EpisodeLog:
             elif arr.shape == (n,):
                 df[name] = np.repeat(arr, e)
             else:
-                raise ValueError(f"condition {name!r} must be a scalar or hold one value per run ({n}); got shape {arr.shape}")
+                raise ValueError(
+                    f"condition {name!r} must be a scalar or hold one value per run ({n}); got shape {arr.shape}"
+                )
         return df

@@ -10,7 +10,9 @@ from visrl.core.validation import check_choice, check_int, check_probability, ch
 TASK_EPISODES = {"one_goal": 300, "two_goal": 500, "corridor": 500, "flight": 100}
 
 
-def epsilon_schedule(task_or_n_episodes, start: float = 0.6, step: float = 0.05, every: int | None = None) -> np.ndarray:
+def epsilon_schedule(
+    task_or_n_episodes, start: float = 0.6, step: float = 0.05, every: int | None = None
+) -> np.ndarray:
     """Epsilon (probability of the greedy action) of every episode: ``start + step * (e // every)``, capped at 1.
 
     ``task_or_n_episodes`` is a task name (``"one_goal"`` 300 episodes, ``"two_goal"`` /

@@ -5,8 +5,14 @@ from __future__ import annotations
 import pandas as pd
 
 
-def performance_profile_plot(ax, profiles: pd.DataFrame, by: str = "condition", value_label: str = "steps to goal",
-                             order=None, colors: dict | None = None):
+def performance_profile_plot(
+    ax,
+    profiles: pd.DataFrame,
+    by: str = "condition",
+    value_label: str = "steps to goal",
+    order=None,
+    colors: dict | None = None,
+):
     """Step curves of the fraction of runs with score <= tau per ``by`` group, with their bootstrap
     bands (a frame from :func:`visrl.analysis.aggregate.performance_profiles`). Returns ``ax``."""
     groups = list(order) if order is not None else list(dict.fromkeys(profiles[by]))

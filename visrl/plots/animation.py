@@ -113,7 +113,9 @@ def _band(img: np.ndarray, text: str, colour=_TEXT) -> None:
         cv2.putText(img, text, (3, th + 2), _FONT, scale, colour, 1, cv2.LINE_AA)
 
 
-def camera_panel(rgb: np.ndarray, state: str | None = None, *, rule: str = "rgb", rgb_threshold: float = 0.70) -> np.ndarray:
+def camera_panel(
+    rgb: np.ndarray, state: str | None = None, *, rule: str = "rgb", rgb_threshold: float = 0.70
+) -> np.ndarray:
     """The camera view: detections highlighted, the thirds drawn, the state string on top."""
 
     red, blue = pixel_masks(rgb, rule, rgb_threshold=rgb_threshold)
@@ -249,7 +251,9 @@ def _camera(task: Task, camera, width: int, height: int, fov_deg: float):
     """(camera, owned): the caller's pybullet camera, or a new one this module must close."""
     if camera is not None:
         if not hasattr(camera, "render"):
-            raise ValueError(f"camera must be a visrl.vision.cameras.PybulletCamera (it needs render()); got {camera!r}")
+            raise ValueError(
+                f"camera must be a visrl.vision.cameras.PybulletCamera (it needs render()); got {camera!r}"
+            )
         return camera, False
 
     return PybulletCamera(task, width=width, height=height, fov_deg=fov_deg), True
@@ -269,7 +273,9 @@ def _frame_indices(n: int, max_frames: int | None) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, n - 1, max_frames)).astype(np.int64))
 
 
-def select_episode(trajectories: pd.DataFrame, condition: int | None = None, run: int | None = None, episode: int | None = None) -> pd.DataFrame:
+def select_episode(
+    trajectories: pd.DataFrame, condition: int | None = None, run: int | None = None, episode: int | None = None
+) -> pd.DataFrame:
     """The rows of one recorded episode of ``train(...).trajectories``, ordered by step.
 
     Each of ``condition``, ``run``, ``episode`` may be None when the frame holds only one
@@ -277,7 +283,9 @@ def select_episode(trajectories: pd.DataFrame, condition: int | None = None, run
     """
     need = {"condition", "run", "episode", "step", "x", "y", "heading", "action", "state"}
     if not isinstance(trajectories, pd.DataFrame) or not need <= set(trajectories.columns):
-        raise ValueError(f"trajectories must be a DataFrame with columns {sorted(need)} (train(..., record_runs, record_episodes).trajectories)")
+        raise ValueError(
+            f"trajectories must be a DataFrame with columns {sorted(need)} (train(..., record_runs, record_episodes).trajectories)"
+        )
     df = trajectories
     for col, value in (("condition", condition), ("run", run), ("episode", episode)):
         present = sorted(df[col].unique().tolist())
@@ -311,9 +319,17 @@ def episode_frames(
     that many steps, evenly spread (first and last kept); the trail still shows every step.
     """
     task = get_task(task)
-    if {"condition", "run", "episode"} <= set(episode.columns) and len(episode.groupby(["condition", "run", "episode"])) > 1:
-        raise ValueError("episode must hold one episode; cut it with select_episode(trajectories, condition, run, episode)")
-    ep = select_episode(episode) if "condition" in episode.columns else episode.sort_values("step").reset_index(drop=True)
+    if {"condition", "run", "episode"} <= set(episode.columns) and len(
+        episode.groupby(["condition", "run", "episode"])
+    ) > 1:
+        raise ValueError(
+            "episode must hold one episode; cut it with select_episode(trajectories, condition, run, episode)"
+        )
+    ep = (
+        select_episode(episode)
+        if "condition" in episode.columns
+        else episode.sort_values("step").reset_index(drop=True)
+    )
     if len(ep) == 0:
         raise ValueError("episode must hold at least one step")
     x, y, h = ep["x"].to_numpy(float), ep["y"].to_numpy(float), ep["heading"].to_numpy(np.int64)
@@ -325,11 +341,23 @@ def episode_frames(
         frames = []
         for i in _frame_indices(len(ep), max_frames):
             rgb = _render(cam, task, x[i], y[i], theta[i])
-            frames.append(room_frame(
-                task, x[i], y[i], theta[i], rgb, state=states[i], trail=np.stack([x[: i + 1], y[: i + 1]], axis=1),
-                action=int(ep["action"].iloc[i]), step=int(ep["step"].iloc[i]), hit=bool(hit[i]),
-                rule=cam.rule, rgb_threshold=cam.rgb_threshold, size=(cam.width, cam.height),
-            ))
+            frames.append(
+                room_frame(
+                    task,
+                    x[i],
+                    y[i],
+                    theta[i],
+                    rgb,
+                    state=states[i],
+                    trail=np.stack([x[: i + 1], y[: i + 1]], axis=1),
+                    action=int(ep["action"].iloc[i]),
+                    step=int(ep["step"].iloc[i]),
+                    hit=bool(hit[i]),
+                    rule=cam.rule,
+                    rgb_threshold=cam.rgb_threshold,
+                    size=(cam.width, cam.height),
+                )
+            )
         return frames
     finally:
         if owned:
@@ -357,17 +385,31 @@ def flight_episode(path: str | os.PathLike, episode: int | None = None) -> dict:
     if traj["yaw"].isna().all():
         raise FlightLogError(f"flight log {path}: no attitude (ATTITUDE) to give the camera's heading")
     ep = log.episodes().set_index("episode")
-    t0 = float(ep.loc[episode, "start"]) if "start" in ep.columns and np.isfinite(ep.loc[episode, "start"]) else float(st["time"].iloc[0])
+    t0 = (
+        float(ep.loc[episode, "start"])
+        if "start" in ep.columns and np.isfinite(ep.loc[episode, "start"])
+        else float(st["time"].iloc[0])
+    )
     t1 = float(st["time"].iloc[-1])
     sel = (traj["time"] >= t0) & (traj["time"] <= t1)
     tr = pd.DataFrame({"time": traj["time"], "room_x": traj["y"], "room_y": traj["x"], "yaw": traj["yaw"]})
-    return {"episode": int(episode), "steps": st, "trajectory": tr[sel].reset_index(drop=True), "all_trajectory": tr, "start": t0}
+    return {
+        "episode": int(episode),
+        "steps": st,
+        "trajectory": tr[sel].reset_index(drop=True),
+        "all_trajectory": tr,
+        "start": t0,
+    }
 
 
 def _pose_at(tr: pd.DataFrame, t: float) -> tuple[float, float, float]:
     time = tr["time"].to_numpy(float)
     yaw = np.unwrap(tr["yaw"].to_numpy(float))
-    return (float(np.interp(t, time, tr["room_x"])), float(np.interp(t, time, tr["room_y"])), float(np.interp(t, time, yaw)))
+    return (
+        float(np.interp(t, time, tr["room_x"])),
+        float(np.interp(t, time, tr["room_y"])),
+        float(np.interp(t, time, yaw)),
+    )
 
 
 def flight_frames(
@@ -407,10 +449,23 @@ def flight_frames(
             rgb = _render(cam, task, x, y, yaw)
             s = states[i]
             hit = s is not None and s.endswith(";1")
-            frames.append(room_frame(
-                task, x, y, yaw, rgb, state=s, trail=trail, action=int(actions[i]), step=int(steps[i]), hit=hit,
-                rule=cam.rule, rgb_threshold=cam.rgb_threshold, size=(cam.width, cam.height),
-            ))
+            frames.append(
+                room_frame(
+                    task,
+                    x,
+                    y,
+                    yaw,
+                    rgb,
+                    state=s,
+                    trail=trail,
+                    action=int(actions[i]),
+                    step=int(steps[i]),
+                    hit=hit,
+                    rule=cam.rule,
+                    rgb_threshold=cam.rgb_threshold,
+                    size=(cam.width, cam.height),
+                )
+            )
         return frames
     finally:
         if owned:
@@ -427,7 +482,9 @@ def _as_frames(frames: Iterable[np.ndarray]) -> list[np.ndarray]:
     shape = out[0].shape
     for f in out:
         if f.dtype != np.uint8 or f.ndim != 3 or f.shape[2] != 3 or f.shape != shape:
-            raise ValueError(f"frames must be uint8 RGB arrays (H, W, 3) of one shape; got {f.dtype} {f.shape} (first {shape})")
+            raise ValueError(
+                f"frames must be uint8 RGB arrays (H, W, 3) of one shape; got {f.dtype} {f.shape} (first {shape})"
+            )
     return out
 
 
@@ -475,13 +532,21 @@ def write_mp4(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float 
         raise RuntimeError("write_mp4 needs ffmpeg through imageio-ffmpeg (pip install imageio-ffmpeg)")
     import imageio.v2 as iio2  # deferred: imageio is only needed to write animations
 
-
     h, w = frames[0].shape[:2]
     pad = ((0, h % 2), (0, w % 2), (0, 0))
     path = Path(path)
     with atomic_path(path) as tmp:
-        writer = iio2.get_writer(str(tmp), format="FFMPEG", mode="I", fps=fps, codec="libx264", pixelformat="yuv420p",
-                                 macro_block_size=1, ffmpeg_log_level="error", output_params=["-f", "mp4"])
+        writer = iio2.get_writer(
+            str(tmp),
+            format="FFMPEG",
+            mode="I",
+            fps=fps,
+            codec="libx264",
+            pixelformat="yuv420p",
+            macro_block_size=1,
+            ffmpeg_log_level="error",
+            output_params=["-f", "mp4"],
+        )
         try:
             for f in frames:
                 writer.append_data(np.pad(f, pad, mode="edge") if any(p[1] for p in pad) else f)
@@ -562,6 +627,19 @@ def animate(
 
 
 __all__ = [
-    "MAX_GIF_BYTES", "action_label", "animate", "camera_panel", "episode_frames", "ffmpeg_available", "flight_episode",
-    "flight_frames", "gif_bytes", "map_panel", "room_frame", "save_animation", "select_episode", "show_animation", "write_mp4",
+    "MAX_GIF_BYTES",
+    "action_label",
+    "animate",
+    "camera_panel",
+    "episode_frames",
+    "ffmpeg_available",
+    "flight_episode",
+    "flight_frames",
+    "gif_bytes",
+    "map_panel",
+    "room_frame",
+    "save_animation",
+    "select_episode",
+    "show_animation",
+    "write_mp4",
 ]

@@ -27,8 +27,15 @@ def block_means(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] =
 # ----------------------------------------------------------------------------- palette
 #: Okabe & Ito's colour-blind-safe palette (Okabe and Ito 2008, "Color Universal Design").
 OKABE_ITO = {
-    "black": "#000000", "orange": "#E69F00", "sky_blue": "#56B4E9", "green": "#009E73",
-    "yellow": "#F0E442", "blue": "#0072B2", "vermillion": "#D55E00", "purple": "#CC79A7", "grey": "#999999",
+    "black": "#000000",
+    "orange": "#E69F00",
+    "sky_blue": "#56B4E9",
+    "green": "#009E73",
+    "yellow": "#F0E442",
+    "blue": "#0072B2",
+    "vermillion": "#D55E00",
+    "purple": "#CC79A7",
+    "grey": "#999999",
 }
 _P = OKABE_ITO
 
@@ -45,13 +52,27 @@ ROLES: dict[str, dict[str, str]] = {
     # gridworld state representation (01)
     "state": {"absolute": _P["blue"], "vision": _P["orange"], "random": _P["grey"]},
     # where a flight happens (06); emulator ablations get the remaining colours
-    "source": {"simulation": _P["blue"], "emulated flight": _P["vermillion"], "flight logs": _P["black"],
-               "no delay": _P["green"], "delay + wait fix": _P["purple"], "delay only": _P["orange"],
-               "clean camera": _P["sky_blue"], "noisy camera": _P["vermillion"], "simulated": _P["blue"],
-               "emulated": _P["vermillion"], "training": _P["grey"]},
+    "source": {
+        "simulation": _P["blue"],
+        "emulated flight": _P["vermillion"],
+        "flight logs": _P["black"],
+        "no delay": _P["green"],
+        "delay + wait fix": _P["purple"],
+        "delay only": _P["orange"],
+        "clean camera": _P["sky_blue"],
+        "noisy camera": _P["vermillion"],
+        "simulated": _P["blue"],
+        "emulated": _P["vermillion"],
+        "training": _P["grey"],
+    },
     # learned greedy actions (03)
-    "action": {"forward": _P["green"], "left": _P["sky_blue"], "right": _P["orange"], "option": _P["purple"],
-               "unseen": "#DDDDDD"},
+    "action": {
+        "forward": _P["green"],
+        "left": _P["sky_blue"],
+        "right": _P["orange"],
+        "option": _P["purple"],
+        "unseen": "#DDDDDD",
+    },
     # the markers' physical colours, drawn in palette tones
     "marker": {"red": _P["vermillion"], "blue": _P["blue"]},
     # detection outcome of a pixel (05 overlays)

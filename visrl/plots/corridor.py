@@ -31,8 +31,13 @@ def corridor_plan(task, ax=None, start: bool = True):
     if start:
         x0, y0, h0 = task.fixed_start
         th = h0 * 2 * np.pi / 16
-        ax.annotate("", (x0 + 0.6 * np.sin(th), y0 + 0.6 * np.cos(th)), (x0, y0),
-                    arrowprops=dict(arrowstyle="->", color="k", lw=1.5), zorder=4)
+        ax.annotate(
+            "",
+            (x0 + 0.6 * np.sin(th), y0 + 0.6 * np.cos(th)),
+            (x0, y0),
+            arrowprops=dict(arrowstyle="->", color="k", lw=1.5),
+            zorder=4,
+        )
         ax.plot([x0], [y0], "ko", ms=4, zorder=4)
     xmin, xmax, ymin, ymax = task.bounds
     ax.set_xlim(xmin - 0.3, xmax + 0.3)
@@ -43,8 +48,9 @@ def corridor_plan(task, ax=None, start: bool = True):
     return ax
 
 
-def trajectory_grid(task, traj: pd.DataFrame, episodes: Sequence[int], runs: Sequence[int], ncols: int = 4,
-                    extra: dict | None = None):
+def trajectory_grid(
+    task, traj: pd.DataFrame, episodes: Sequence[int], runs: Sequence[int], ncols: int = 4, extra: dict | None = None
+):
     """One panel per training stage (episode): the recorded paths of ``runs`` on the plan.
 
     ``traj``: the engine's trajectory frame (run, episode, step, x, y, ...). ``extra``:
@@ -67,7 +73,7 @@ def trajectory_grid(task, traj: pd.DataFrame, episodes: Sequence[int], runs: Seq
             lens.append(len(path) - 1)
             ax.plot(path.x, path.y, "-", color=cmap(k / max(len(runs) - 1, 1)), lw=1.0, alpha=0.8, zorder=2)
         ax.set_title(f"{title}: steps {', '.join(map(str, lens))}", fontsize=8)
-    for ax, (title, path) in zip(axes.ravel()[len(panels):], extra.items()):
+    for ax, (title, path) in zip(axes.ravel()[len(panels) :], extra.items()):
         corridor_plan(task, ax)
         p = np.asarray(path)
         ax.plot(p[:, 0], p[:, 1], "--", color=colour("who", "rule-based"), lw=1.2, zorder=2)
@@ -80,7 +86,7 @@ def trajectory_grid(task, traj: pd.DataFrame, episodes: Sequence[int], runs: Seq
 
 def curves_with_band(curves: pd.DataFrame, y: str, lo: str, hi: str, ax, label: str, logy: bool = False, color=None):
     """One line with its interval band (grouped run means by block); default colour: the agent's."""
-    line, = ax.plot(curves.episode, curves[y], marker="o", ms=3, label=label, color=color or colour("who", "agent"))
+    (line,) = ax.plot(curves.episode, curves[y], marker="o", ms=3, label=label, color=color or colour("who", "agent"))
     ax.fill_between(curves.episode, curves[lo], curves[hi], alpha=0.2, color=line.get_color())
     if logy:
         ax.set_yscale("log")
@@ -106,17 +112,44 @@ def corridor_final(final: pd.DataFrame, rule_steps: float | None = None, value: 
     v = final[value].to_numpy(dtype=float)
     stuck = final["success"].to_numpy() < 1.0 if "success" in final.columns else np.zeros(v.size, dtype=bool)
     x = np.random.default_rng(0).uniform(-0.15, 0.15, v.size)  # fixed jitter: the same figure every time
-    ax.scatter(x[~stuck], v[~stuck], s=14, alpha=0.7, color=colour("who", "agent"), edgecolors="none",
-               label=f"runs that always reach the goal ({int((~stuck).sum())})", zorder=3)
+    ax.scatter(
+        x[~stuck],
+        v[~stuck],
+        s=14,
+        alpha=0.7,
+        color=colour("who", "agent"),
+        edgecolors="none",
+        label=f"runs that always reach the goal ({int((~stuck).sum())})",
+        zorder=3,
+    )
     if stuck.any():
-        ax.scatter(x[stuck], v[stuck], s=22, facecolors="none", edgecolors=OKABE_ITO["vermillion"], lw=1.2,
-                   label=f"runs with step-limit episodes ({int(stuck.sum())})", zorder=3)
+        ax.scatter(
+            x[stuck],
+            v[stuck],
+            s=22,
+            facecolors="none",
+            edgecolors=OKABE_ITO["vermillion"],
+            lw=1.2,
+            label=f"runs with step-limit episodes ({int(stuck.sum())})",
+            zorder=3,
+        )
     if v.size:
         q1, med, q3 = np.percentile(v, [25, 50, 75])
-        ax.errorbar([0.35], [med], yerr=[[med - q1], [q3 - med]], fmt="s", color="black", capsize=4, ms=5,
-                    label="median, quartiles", zorder=4)
+        ax.errorbar(
+            [0.35],
+            [med],
+            yerr=[[med - q1], [q3 - med]],
+            fmt="s",
+            color="black",
+            capsize=4,
+            ms=5,
+            label="median, quartiles",
+            zorder=4,
+        )
     if rule_steps is not None:
-        ax.axhline(rule_steps, color=colour("who", "rule-based"), ls="--", lw=1, label="rule-based controller (fixed start)")
+        ax.axhline(
+            rule_steps, color=colour("who", "rule-based"), ls="--", lw=1, label="rule-based controller (fixed start)"
+        )
     if v.size and np.all(v > 0):
         ax.set_yscale("log")
     ax.set_xlim(-0.5, 0.6)

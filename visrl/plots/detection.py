@@ -26,7 +26,10 @@ import pandas as pd
 from visrl.analysis import blocks
 from visrl.plots.common import ROLES, colour_or, rgb
 
-RULE_STYLE = {"rgb": {"color": ROLES["rule"]["rgb"], "label": "RGB rule"}, "yuv": {"color": ROLES["rule"]["yuv"], "label": "YUV rule"}}
+RULE_STYLE = {
+    "rgb": {"color": ROLES["rule"]["rgb"], "label": "RGB rule"},
+    "yuv": {"color": ROLES["rule"]["yuv"], "label": "YUV rule"},
+}
 #: overlay colours: true positive, false positive, false negative
 TP_COLOUR = np.array(rgb(ROLES["outcome"]["true positive"]), np.uint8)
 FP_COLOUR = np.array(rgb(ROLES["outcome"]["false positive"]), np.uint8)
@@ -63,8 +66,14 @@ def prf_curves(
 
     ``summary`` is :func:`visrl.vision.noisy_camera.summarize_detection`'s table.
     """
-    fig, axes = plt.subplots(len(metrics), len(components), figsize=(2.8 * len(components), 2.4 * len(metrics)),
-                             sharex=True, sharey=True, squeeze=False)
+    fig, axes = plt.subplots(
+        len(metrics),
+        len(components),
+        figsize=(2.8 * len(components), 2.4 * len(metrics)),
+        sharex=True,
+        sharey=True,
+        squeeze=False,
+    )
     for j, comp in enumerate(components):
         sub = summary[(summary.component == comp) & (summary.group == group)]
         for i, metric in enumerate(metrics):
@@ -73,8 +82,7 @@ def prf_curves(
                 g = g.sort_values("strength")
                 style = RULE_STYLE.get(rule, {"label": rule})
                 ax.plot(g.strength, g[metric], marker="o", ms=3, **style)
-                ax.fill_between(g.strength, g[f"{metric}_lo"], g[f"{metric}_hi"], alpha=0.25,
-                                color=style.get("color"))
+                ax.fill_between(g.strength, g[f"{metric}_lo"], g[f"{metric}_hi"], alpha=0.25, color=style.get("color"))
             ax.set_ylim(-0.02, 1.02)
             ax.grid(alpha=0.3)
             if i == 0:
@@ -139,21 +147,34 @@ def example_frames(examples: Sequence[dict]):
         for ax in axes[i]:
             ax.set_xticks([])
             ax.set_yticks([])
-    fig.text(0.5, 0.0, "green: correct marker pixel, purple: false detection, orange: missed marker pixel",
-             ha="center", fontsize=8)
+    fig.text(
+        0.5,
+        0.0,
+        "green: correct marker pixel, purple: false detection, orange: missed marker pixel",
+        ha="center",
+        fontsize=8,
+    )
     fig.tight_layout()
     return fig
 
 
-def steps_curves(curves: pd.DataFrame, x: str = "block", y: str = "steps", hue: str = "condition",
-                 lo: str = "lo", hi: str = "hi", ax=None, logy: bool = True):
+def steps_curves(
+    curves: pd.DataFrame,
+    x: str = "block",
+    y: str = "steps",
+    hue: str = "condition",
+    lo: str = "lo",
+    hi: str = "hi",
+    ax=None,
+    logy: bool = True,
+):
     """Grouped run means (``y``) with an interval band (``lo``, ``hi``), one line per ``hue``."""
     if ax is None:
         _fig, ax = plt.subplots(figsize=(5, 3))
     for name, g in curves.groupby(hue, sort=False):
         g = g.sort_values(x)
         rule = str(g["rule"].iloc[0]).lower() if "rule" in g.columns else ""
-        line, = ax.plot(g[x], g[y], marker="o", ms=3, label=str(name), color=colour_or("rule", rule, None))
+        (line,) = ax.plot(g[x], g[y], marker="o", ms=3, label=str(name), color=colour_or("rule", rule, None))
         ax.fill_between(g[x], g[lo], g[hi], alpha=0.2, color=line.get_color())
     if logy:
         ax.set_yscale("log")
@@ -175,11 +196,15 @@ def rule_learning_curves(learn: pd.DataFrame, block: int, noise: str = "noise"):
     need = {noise, "rule", "run", "episode", "steps", "success", "true_success"}
     if not need <= set(learn.columns):
         raise ValueError(f"learn must have the columns {sorted(need)}; has {list(learn.columns)}")
-    f = learn.assign(false_visit=(learn["success"].astype(bool) & ~learn["true_success"].astype(bool)).astype(float),
-                     true_success=learn["true_success"].astype(float))
-    panels = (("steps", "steps per episode (grouped run mean)", True),
-              ("true_success", "share of episodes truly at the marker", False),
-              ("false_visit", "share of episodes ended by a false visit", False))
+    f = learn.assign(
+        false_visit=(learn["success"].astype(bool) & ~learn["true_success"].astype(bool)).astype(float),
+        true_success=learn["true_success"].astype(float),
+    )
+    panels = (
+        ("steps", "steps per episode (grouped run mean)", True),
+        ("true_success", "share of episodes truly at the marker", False),
+        ("false_visit", "share of episodes ended by a false visit", False),
+    )
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.6))
     settings = list(dict.fromkeys(f[noise]))
     for ax, (metric, label, logy) in zip(axes, panels):

@@ -27,7 +27,9 @@ from visrl.room import tasks as room
 SOURCE_COLOURS = ROLES["source"]
 
 
-def learning_curves(frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str = "steps", ax=None, log: bool = True):
+def learning_curves(
+    frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str = "steps", ax=None, log: bool = True
+):
     """Grouped run means of ``metric`` in blocks of ``block`` episodes, one line per frame."""
     if ax is None:
         fig, ax = plt.subplots(figsize=(6.5, 3.8))
@@ -38,8 +40,16 @@ def learning_curves(frames: Mapping[str, pd.DataFrame], block: int = 10, metric:
         n = int(c["n_runs"].max())
         col = colour_or("source", name)
         logs = name == "flight logs"  # dashed on top: with the same seeds it can coincide with the emulator
-        ax.plot(c["episode"], c["mean"], marker="o", ms=3, color=col, label=f"{name} ({n} runs)",
-                ls="--" if logs else "-", zorder=4 if logs else 2)
+        ax.plot(
+            c["episode"],
+            c["mean"],
+            marker="o",
+            ms=3,
+            color=col,
+            label=f"{name} ({n} runs)",
+            ls="--" if logs else "-",
+            zorder=4 if logs else 2,
+        )
         ax.fill_between(c["episode"], c["lo"], c["hi"], color=col, alpha=0.15)
     ax.set_xlabel(f"episode (end of block of {block})")
     ax.set_ylabel(f"{metric} per episode")
@@ -62,8 +72,14 @@ def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str
     ax.boxplot(data, showmeans=True)
     ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
     for i, (d, name) in enumerate(zip(data, frames), start=1):
-        ax.scatter(np.full(d.size, i) + np.linspace(-0.12, 0.12, d.size), d, s=8, alpha=0.6,
-                   color=colour_or("source", name), zorder=3)
+        ax.scatter(
+            np.full(d.size, i) + np.linspace(-0.12, 0.12, d.size),
+            d,
+            s=8,
+            alpha=0.6,
+            color=colour_or("source", name),
+            zorder=3,
+        )
     ax.set_ylabel(f"final {metric} (mean of last {block} episodes)")
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
@@ -94,7 +110,9 @@ def room_trajectories(traj: pd.DataFrame, episodes: Sequence[int], task: str = "
             ax.plot(g["room_x"], g["room_y"], lw=1, color=colour("source", "flight logs"))
             ax.plot(g["room_x"].iloc[0], g["room_y"].iloc[0], "o", color=colour("start", "fixed"), ms=5)
             k = g.iloc[:: max(1, len(g) // 25)]
-            ax.quiver(k["room_x"], k["room_y"], np.sin(k["yaw"]), np.cos(k["yaw"]), scale=25, width=0.004, color=NEUTRAL)
+            ax.quiver(
+                k["room_x"], k["room_y"], np.sin(k["yaw"]), np.cos(k["yaw"]), scale=25, width=0.004, color=NEUTRAL
+            )
         ax.set_title(f"episode {e} ({len(g)} s logged)", fontsize=9)
         ax.set_aspect("equal")
         ax.set_xlim(-4.3, 4.3)
@@ -119,8 +137,9 @@ def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None):
     for j, w in enumerate(wheres):
         data = [study[(study.checkpoint == c) & (study["where"] == w)]["steps"].to_numpy() for c in cps]
         pos = np.arange(len(cps)) + (j - 1) * width
-        bp = a1.boxplot(data, positions=pos, widths=width * 0.9, patch_artist=True, showfliers=True,
-                        flierprops=dict(ms=3))
+        bp = a1.boxplot(
+            data, positions=pos, widths=width * 0.9, patch_artist=True, showfliers=True, flierprops=dict(ms=3)
+        )
         for b in bp["boxes"]:
             b.set_facecolor(cols[w])
             b.set_alpha(0.5)
@@ -128,8 +147,15 @@ def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None):
     if logged is not None and len(logged):
         for i, c in enumerate(cps):
             v = logged[logged.checkpoint == c]["steps"].to_numpy()
-            a1.scatter(np.full(v.size, i + 0.02), v, marker="x", color="black", s=14, zorder=4,
-                       label="committed logs" if i == 0 else None)
+            a1.scatter(
+                np.full(v.size, i + 0.02),
+                v,
+                marker="x",
+                color="black",
+                s=14,
+                zorder=4,
+                label="committed logs" if i == 0 else None,
+            )
     a1.set_xticks(range(len(cps)), [str(c) for c in cps])
     a1.set_xlabel("simulated training episodes of the Q-table")
     a1.set_ylabel("steps to goal")
@@ -166,7 +192,9 @@ def effect_bars(effects: pd.DataFrame):
         ax.axvline(0, color="black", lw=0.8)
         ax.set_xlabel(label)
         ax.grid(alpha=0.3, axis="x")
-    axes[0].set_yticks(y, [f"{e}\n({v} - {w})" for e, v, w in zip(effects.effect, effects.variant, effects.minus)], fontsize=7)
+    axes[0].set_yticks(
+        y, [f"{e}\n({v} - {w})" for e, v, w in zip(effects.effect, effects.variant, effects.minus)], fontsize=7
+    )
     axes[0].invert_yaxis()
     fig.tight_layout()
     return fig
@@ -198,10 +226,24 @@ def real_log_overview(report):
         for _, t in turns.iterrows():
             ax2.axvspan(t.start, t.start + t.tau, color=ROLES["source"]["emulated flight"], alpha=0.2)
         if len(turns):
-            ax2.plot([], [], lw=6, color=ROLES["source"]["emulated flight"], alpha=0.2, label=f"commanded turns ({len(turns)}): to 63 %")
+            ax2.plot(
+                [],
+                [],
+                lw=6,
+                color=ROLES["source"]["emulated flight"],
+                alpha=0.2,
+                label=f"commanded turns ({len(turns)}): to 63 %",
+            )
         pt = report.pilot_turns[report.pilot_turns.source == name]
         if len(pt):
-            ax2.plot(pt["start"], np.zeros(len(pt)), "|", color=ROLES["source"]["emulated flight"], ms=12, label=f"pilot turns ({len(pt)})")
+            ax2.plot(
+                pt["start"],
+                np.zeros(len(pt)),
+                "|",
+                color=ROLES["source"]["emulated flight"],
+                ms=12,
+                label=f"pilot turns ({len(pt)})",
+            )
         ax2.set_xlabel("time from log start [s]")
         ax2.set_ylabel("yaw [deg]")
         ax2.grid(alpha=0.3)

@@ -29,8 +29,14 @@ from visrl.plots.common import NEUTRAL, OKABE_ITO, ROLES, block_curves, colour, 
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum of |dQ| per episode", "return": "return"}
 # arrow (dx, dy) in plot coordinates (y up = North) for a North-facing agent
-ACTION_ARROWS = {FORWARD: (0, 1), TURN_LEFT: (-1, 0), TURN_RIGHT: (1, 0), BACKWARD: (0, -1), STRAFE_LEFT: (-1, 0),
-                 STRAFE_RIGHT: (1, 0)}
+ACTION_ARROWS = {
+    FORWARD: (0, 1),
+    TURN_LEFT: (-1, 0),
+    TURN_RIGHT: (1, 0),
+    BACKWARD: (0, -1),
+    STRAFE_LEFT: (-1, 0),
+    STRAFE_RIGHT: (1, 0),
+}
 
 
 def condition_colour(name, k: int = 0) -> str:
@@ -47,8 +53,14 @@ def condition_colour(name, k: int = 0) -> str:
     return spare[k % len(spare)] if k >= 0 else NEUTRAL
 
 
-def plot_learning_curves(frame: pd.DataFrame, hue: str = "condition", metrics: Sequence[str] = ("steps", "sum_abs_dq"),
-                         block: int = 20, log: bool = True, order: Sequence[str] | None = None):
+def plot_learning_curves(
+    frame: pd.DataFrame,
+    hue: str = "condition",
+    metrics: Sequence[str] = ("steps", "sum_abs_dq"),
+    block: int = 20,
+    log: bool = True,
+    order: Sequence[str] | None = None,
+):
     """Block means (blocks of ``block`` episodes) of each metric per ``hue`` group, with 95% CI bands."""
     order = list(order) if order is not None else list(dict.fromkeys(frame[hue]))
     fig, axes = plt.subplots(1, len(metrics), figsize=(5.2 * len(metrics), 3.6), squeeze=False)
@@ -71,8 +83,16 @@ def plot_learning_curves(frame: pd.DataFrame, hue: str = "condition", metrics: S
     return fig
 
 
-def plot_last_episodes_box(frame: pd.DataFrame, n_last: int, x: str = "condition", hue: str | None = None,
-                           value: str = "steps", order: Sequence[str] | None = None, log: bool = True, ax=None):
+def plot_last_episodes_box(
+    frame: pd.DataFrame,
+    n_last: int,
+    x: str = "condition",
+    hue: str | None = None,
+    value: str = "steps",
+    order: Sequence[str] | None = None,
+    log: bool = True,
+    ax=None,
+):
     """Box plots of ``value`` over each run's last ``n_last`` episodes (pooled over runs).
 
     A black diamond with error bar marks the mean over runs of the runs' means and its 95% CI.
@@ -86,11 +106,28 @@ def plot_last_episodes_box(frame: pd.DataFrame, n_last: int, x: str = "condition
         fig = ax.figure
     if hue:
         keys = list(dict.fromkeys(sub[hue]))
-        sns.boxplot(data=sub, x=x, y=value, hue=hue, order=order, showfliers=False, ax=ax,
-                    palette={k: condition_colour(k, i) for i, k in enumerate(keys)})
+        sns.boxplot(
+            data=sub,
+            x=x,
+            y=value,
+            hue=hue,
+            order=order,
+            showfliers=False,
+            ax=ax,
+            palette={k: condition_colour(k, i) for i, k in enumerate(keys)},
+        )
     else:
-        sns.boxplot(data=sub, x=x, y=value, hue=x, order=order, showfliers=False, ax=ax, legend=False,
-                    palette={k: condition_colour(k, i) for i, k in enumerate(order)})
+        sns.boxplot(
+            data=sub,
+            x=x,
+            y=value,
+            hue=x,
+            order=order,
+            showfliers=False,
+            ax=ax,
+            legend=False,
+            palette={k: condition_colour(k, i) for i, k in enumerate(order)},
+        )
     if hue is None:
         stats = summarize_runs(run_means(sub, value, [x]), value, [x]).set_index(x)
         for i, name in enumerate(order):
@@ -150,8 +187,9 @@ def north_policy_grid(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, vi
     return greedy[sid], seen[sid]
 
 
-def plot_greedy_policy_arrows(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0, ax=None,
-                              title: str | None = None):
+def plot_greedy_policy_arrows(
+    world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0, ax=None, title: str | None = None
+):
     """The greedy policy of a North-facing agent in every cell (:func:`visrl.plots.policy.greedy_policy_map`:
     moves as arrows, turns as glyphs, goal cells left free), with its key below when a new figure is made."""
     new = ax is None
@@ -166,8 +204,9 @@ def plot_greedy_policy_arrows(world: GridWorld, greedy: np.ndarray, seen: np.nda
     return fig
 
 
-def plot_policy_snapshots(world: GridWorld, snapshots: np.ndarray, seen: np.ndarray, episodes: Sequence[int],
-                          pick: Sequence[int], label: str):
+def plot_policy_snapshots(
+    world: GridWorld, snapshots: np.ndarray, seen: np.ndarray, episodes: Sequence[int], pick: Sequence[int], label: str
+):
     """One row of North-heading greedy policies of one run (:func:`visrl.plots.policy.policy_snapshots`)."""
     return _policy.policy_snapshots(world, snapshots, seen, episodes, pick, label)
 
@@ -211,7 +250,9 @@ def plot_sensitivity_curves(perf: pd.DataFrame, value: str = "perf", hue: str = 
     return fig
 
 
-def plot_heatmap(perf: pd.DataFrame, value: str = "perf", row: str = "epsilon", col: str = "alpha", panel: str = "state"):
+def plot_heatmap(
+    perf: pd.DataFrame, value: str = "perf", row: str = "epsilon", col: str = "alpha", panel: str = "state"
+):
     """Mean performance over runs on a ``row`` x ``col`` grid, one panel per ``panel`` value (log colour)."""
     panels = list(dict.fromkeys(perf[panel]))
     fig, axes = plt.subplots(1, len(panels), figsize=(4.8 * len(panels), 4.0), squeeze=False)
@@ -219,9 +260,17 @@ def plot_heatmap(perf: pd.DataFrame, value: str = "perf", row: str = "epsilon", 
     vmin, vmax = means.min(), means.max()
     for ax, name in zip(axes[0], panels):
         grid = means.loc[name].unstack(col).sort_index(ascending=False)
-        sns.heatmap(np.log10(grid), ax=ax, annot=grid.round(0).astype(int), fmt="d", cmap="viridis_r",
-                    vmin=np.log10(vmin), vmax=np.log10(vmax), cbar_kws={"label": "log10 mean steps"},
-                    annot_kws={"fontsize": 7})
+        sns.heatmap(
+            np.log10(grid),
+            ax=ax,
+            annot=grid.round(0).astype(int),
+            fmt="d",
+            cmap="viridis_r",
+            vmin=np.log10(vmin),
+            vmax=np.log10(vmax),
+            cbar_kws={"label": "log10 mean steps"},
+            annot_kws={"fontsize": 7},
+        )
         ax.set_title(f"{name} states", fontsize=10)
         ax.set_xlabel(col)
         ax.set_ylabel(row + " (P(greedy))" if row == "epsilon" else row)
@@ -234,8 +283,15 @@ def plot_distinct_states(table: pd.DataFrame, x: str = "size", hue: str = "state
     fig, ax = plt.subplots(figsize=(5, 3.5))
     stats = summarize_runs(table, value, [hue, x])
     for k, (name, g) in enumerate(stats.groupby(hue, sort=False)):
-        ax.errorbar(g[x], g["mean"], yerr=[g["mean"] - g["lo"], g["hi"] - g["mean"]], marker="o", capsize=3, label=str(name),
-                    color=condition_colour(name, k))
+        ax.errorbar(
+            g[x],
+            g["mean"],
+            yerr=[g["mean"] - g["lo"], g["hi"] - g["mean"]],
+            marker="o",
+            capsize=3,
+            label=str(name),
+            color=condition_colour(name, k),
+        )
     ax.set_yscale("log")
     ax.set_xlabel("world size (cells per side)")
     ax.set_ylabel("distinct states seen")

@@ -48,7 +48,9 @@ def block_stats(frame: pd.DataFrame, block: int, metric: str, by: Sequence[str])
     return out.reset_index()
 
 
-def plot_learning_curves(frame: pd.DataFrame, blocks: dict, metrics=("steps", "sum_abs_dq", "return"), log_steps: bool = True):
+def plot_learning_curves(
+    frame: pd.DataFrame, blocks: dict, metrics=("steps", "sum_abs_dq", "return"), log_steps: bool = True
+):
     """One row per task, one column per metric; a line per (start, action set) with its 95%
     interval over runs. ``blocks``: task -> episodes per block."""
     n_block = blocks  # the parameter's public name shadows the module: use analysis_blocks below
@@ -93,10 +95,16 @@ def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric
             box.set_linestyle(condition_style(s, a)["ls"])
         ax.set_xticks(range(1, len(keys) + 1), [f"{s}\n{a}" for s, a in keys], fontsize=8)
         if rule is not None:
-            for k, (s, a) in enumerate(keys, start=1):
+            for k, (s, _a) in enumerate(keys, start=1):
                 r = rule[(rule["task"] == task) & (rule["start"] == s)]
                 if len(r):
-                    ax.plot(k, r["steps"].iloc[0], "D", color=colour("who", "rule-based"), label="rule-based" if k == 1 else None)
+                    ax.plot(
+                        k,
+                        r["steps"].iloc[0],
+                        "D",
+                        color=colour("who", "rule-based"),
+                        label="rule-based" if k == 1 else None,
+                    )
         vals = np.concatenate([d for d in data if len(d)]) if data else np.array([1.0])
         if vals.min() > 0 and vals.max() / vals.min() > 20:  # log only when the spread needs it
             ax.set_yscale("log")
@@ -108,7 +116,9 @@ def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric
     return fig
 
 
-def plot_episodes_needed(last: pd.DataFrame, rule_steps: float | None = None, ylabel: str = "steps in the last episode"):
+def plot_episodes_needed(
+    last: pd.DataFrame, rule_steps: float | None = None, ylabel: str = "steps in the last episode"
+):
     """Box plots of steps (column ``steps``, e.g. the last episode's or each run's final-block
     mean) against the number of training episodes (column ``n_episodes``)."""
     ns = sorted(last["n_episodes"].unique())
@@ -147,15 +157,23 @@ def camera_crosscheck_table(frame: pd.DataFrame, block: int | None = None) -> tu
         steps[cam] = {r: g.sort_values("episode")["steps"].to_numpy() for r, g in sub.groupby("run")}
         tm, tlo, thi = mean_ci(tot)
         fm, flo, fhi = mean_ci(fin)
-        rows.append({"camera": cam, "runs": int(tot.size), "total steps": f"{tm:,.0f} [{tlo:,.0f}, {thi:,.0f}]",
-                     "final steps": f"{fm:.1f} [{flo:.1f}, {fhi:.1f}]"})
+        rows.append(
+            {
+                "camera": cam,
+                "runs": int(tot.size),
+                "total steps": f"{tm:,.0f} [{tlo:,.0f}, {thi:,.0f}]",
+                "final steps": f"{fm:.1f} [{flo:.1f}, {fhi:.1f}]",
+            }
+        )
     table = pd.DataFrame(rows)
     if len(cams) == 2:
         a, b = (steps[c] for c in cams)
         common = sorted(set(a) & set(b))
         same = sum(len(a[r]) == len(b[r]) and np.array_equal(a[r], b[r]) for r in common)
-        sentence = (f"{same} of {len(common)} runs are step-for-step identical with the {cams[0]} and the {cams[1]} camera"
-                    + (": the two cameras give the agent the same states." if same == len(common) and common else "."))
+        sentence = (
+            f"{same} of {len(common)} runs are step-for-step identical with the {cams[0]} and the {cams[1]} camera"
+            + (": the two cameras give the agent the same states." if same == len(common) and common else ".")
+        )
         table.attrs.update(identical_runs=int(same), runs_compared=len(common))
     else:
         sentence = f"cameras compared: {', '.join(map(str, cams))}."
@@ -190,8 +208,13 @@ def plot_room_profiles(profiles: pd.DataFrame, by: str = "condition"):
     for ax, task in zip(axes[0], tasks):
         sub = profiles[profiles["task"] == task]
         keys = list(dict.fromkeys(zip(sub["start"], sub["actions"], sub[by])))
-        performance_profile_plot(ax, sub, by=by, order=[k[2] for k in keys],
-                                 colors={k[2]: condition_style(k[0], k[1])["color"] for k in keys})
+        performance_profile_plot(
+            ax,
+            sub,
+            by=by,
+            order=[k[2] for k in keys],
+            colors={k[2]: condition_style(k[0], k[1])["color"] for k in keys},
+        )
         for line, (s, a, _) in zip([ln for ln in ax.get_lines() if not ln.get_label().startswith("_")], keys):
             line.set_linestyle(condition_style(s, a)["ls"])
         ax.legend(frameon=False, fontsize="small")

@@ -56,14 +56,30 @@ def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
         acts = [a for a in ("primitive", "extended") if a in set(per_run.loc[per_run["task"] == t, "actions"])]
         for k, a in enumerate(acts):
             v = per_run[(per_run["task"] == t) & (per_run["actions"] == a)]["outlier_share"].to_numpy()
-            ax.scatter(k + jitter.uniform(-0.18, 0.18, v.size), v, s=12, alpha=0.6, color=colour("actions", a),
-                       edgecolors="none", zorder=2)
+            ax.scatter(
+                k + jitter.uniform(-0.18, 0.18, v.size),
+                v,
+                s=12,
+                alpha=0.6,
+                color=colour("actions", a),
+                edgecolors="none",
+                zorder=2,
+            )
             s = summary[(summary["task"] == t) & (summary["actions"] == a)]
             if len(s):
                 m, lo, hi = (float(s[c].iloc[0]) for c in ("mean", "lo", "hi"))
                 err = None if not np.isfinite(lo) else [[m - max(lo, 0.0)], [hi - m]]
-                ax.errorbar(k + 0.3, m, yerr=err, fmt="D", color="black", capsize=4, ms=5, zorder=3,
-                            label="mean, 95% interval over runs" if k == 0 else None)
+                ax.errorbar(
+                    k + 0.3,
+                    m,
+                    yerr=err,
+                    fmt="D",
+                    color="black",
+                    capsize=4,
+                    ms=5,
+                    zorder=3,
+                    label="mean, 95% interval over runs" if k == 0 else None,
+                )
         ax.set_xticks(range(len(acts)), [ACTION_NAMES[a] for a in acts])
         ax.set_xlim(-0.5, len(acts) - 0.3)
         ax.set_title(t)
@@ -123,7 +139,9 @@ def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | N
         states = sorted(sorted(states, key=lambda s: -seen[s])[:max_states])
     names = [state_string(state_from_index(s)) for s in states]
     rule = rule_actions(state_from_index(np.array(states)), n_goals)
-    fig, axes = plt.subplots(len(labels), 1, figsize=(max(8.0, 0.28 * len(states) + 2), 2.6 * len(labels)), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(
+        len(labels), 1, figsize=(max(8.0, 0.28 * len(states) + 2), 2.6 * len(labels)), sharex=True, squeeze=False
+    )
     x = np.arange(len(states))
     for ax, lab in zip(axes[:, 0], labels):
         t = shares_by_scheme[lab].set_index("state").reindex(states)
@@ -137,8 +155,17 @@ def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | N
             ax.bar(x, vals, bottom=bottom, color=ACTION_COLOURS[name], width=0.85, label=name)
             bottom += vals
         # mark the rule's action: the option is drawn where a learned option would be
-        ax.scatter(x, np.full(len(states), 1.04), c=[ACTION_COLOURS[ACTION_LABELS[a]] for a in rule], marker="v", s=18,
-                   edgecolors="k", linewidths=0.5, label="rule-based action", clip_on=False)
+        ax.scatter(
+            x,
+            np.full(len(states), 1.04),
+            c=[ACTION_COLOURS[ACTION_LABELS[a]] for a in rule],
+            marker="v",
+            s=18,
+            edgecolors="k",
+            linewidths=0.5,
+            label="rule-based action",
+            clip_on=False,
+        )
         ax.set_ylim(0, 1.09)
         ax.set_ylabel("share of runs")
         ax.set_title(lab, fontsize=10)
@@ -160,7 +187,9 @@ def penalty_curves(frame: pd.DataFrame, block: dict, metric: str = "steps"):
     """
     tasks = list(dict.fromkeys(frame["task"]))
     fig, axes = plt.subplots(1, len(tasks), figsize=(4.5 * len(tasks), 3.4), squeeze=False)
-    styles = [{"color": c, "marker": m} for c, m in zip(("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00"), "osD^v")]
+    styles = [
+        {"color": c, "marker": m} for c, m in zip(("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00"), "osD^v")
+    ]
     for ax, t in zip(axes[0], tasks):
         curves = blocks.block_curves(frame[frame["task"] == t], metric, block[t], ["reward"])
         for k, (rew, g) in enumerate(curves.groupby("reward", sort=False)):
@@ -185,8 +214,14 @@ def sensitivity_plot(tables: dict, ylabel: str, thesis_values: dict | None = Non
     """
     fig, axes = plt.subplots(1, len(tables), figsize=(4.2 * len(tables), 3.3), squeeze=False)
     for ax, (param, t) in zip(axes[0], tables.items()):
-        ax.errorbar(t[param], t["mean"], yerr=[t["mean"] - t["lo"], t["hi"] - t["mean"]], marker="o", capsize=3,
-                    color=colour("who", "agent"))
+        ax.errorbar(
+            t[param],
+            t["mean"],
+            yerr=[t["mean"] - t["lo"], t["hi"] - t["mean"]],
+            marker="o",
+            capsize=3,
+            color=colour("who", "agent"),
+        )
         if thesis_values and param in thesis_values:
             ax.axvline(thesis_values[param], ls=":", color=NEUTRAL, label=f"thesis {param} = {thesis_values[param]}")
             ax.legend(fontsize=8)

@@ -31,7 +31,9 @@ GOAL_COLOURS = (OKABE_ITO["green"], OKABE_ITO["purple"])
 OBJECT_COLOUR = OKABE_ITO["yellow"]
 
 
-def north_policy(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def north_policy(
+    world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
     """(action, seen) per cell (rows x cols, 0-based) for heading North and the ``visited`` goal mask."""
     n = world.size
     cfg = np.array([[world.config_id(r, c, 0, visited) for c in range(1, n + 1)] for r in range(1, n + 1)])
@@ -44,8 +46,9 @@ def _special_cells(world: GridWorld) -> set[tuple[int, int]]:
     return {tuple(g) for g in p.goals} | {tuple(o) for o in p.objects}
 
 
-def greedy_policy_map(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0, ax=None,
-                      title: str | None = None):
+def greedy_policy_map(
+    world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0, ax=None, title: str | None = None
+):
     """One map of the greedy policy (see the module docstring); returns the axes."""
     act, ok = north_policy(world, greedy, seen, visited)
     if ax is None:
@@ -77,8 +80,19 @@ def greedy_policy_map(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, vi
     for a, (dx, dy) in MOVE_ARROWS.items():
         sel = free & ok & (act == a)
         if sel.any():
-            ax.quiver(cc[sel] - dx * 0.32, rr[sel] + dy * 0.32, dx, -dy, angles="xy", scale_units="xy", scale=1 / 0.64,
-                      color=STRAFE_COLOUR if a >= 4 else MOVE_COLOUR, width=0.011, headwidth=4, zorder=3)
+            ax.quiver(
+                cc[sel] - dx * 0.32,
+                rr[sel] + dy * 0.32,
+                dx,
+                -dy,
+                angles="xy",
+                scale_units="xy",
+                scale=1 / 0.64,
+                color=STRAFE_COLOUR if a >= 4 else MOVE_COLOUR,
+                width=0.011,
+                headwidth=4,
+                zorder=3,
+            )
     for a, glyph in TURN_GLYPHS.items():
         sel = free & ok & (act == a)
         for r, c in zip(rr[sel], cc[sel]):
@@ -96,7 +110,15 @@ def policy_key(world: GridWorld) -> list:
     h = [
         Line2D([], [], marker=r"$\uparrow$", ls="none", color=MOVE_COLOUR, ms=9, label="move forward / back"),
         Line2D([], [], marker=r"$\rightarrow$", ls="none", color=STRAFE_COLOUR, ms=9, label="strafe"),
-        Line2D([], [], marker=r"$\circlearrowleft$", ls="none", color=TURN_COLOUR, ms=9, label="turn left / right (\u21b6 \u21b7)"),
+        Line2D(
+            [],
+            [],
+            marker=r"$\circlearrowleft$",
+            ls="none",
+            color=TURN_COLOUR,
+            ms=9,
+            label="turn left / right (\u21b6 \u21b7)",
+        ),
         Line2D([], [], marker=".", ls="none", color=OKABE_ITO["grey"], ms=6, label="state never seen"),
         Patch(facecolor="none", edgecolor="black", label="start cell"),
     ]
@@ -107,8 +129,15 @@ def policy_key(world: GridWorld) -> list:
     return h
 
 
-def policy_snapshots(world: GridWorld, snapshots: np.ndarray, seen: np.ndarray, episodes: Sequence[int],
-                     pick: Sequence[int], label: str, visited: int = 0):
+def policy_snapshots(
+    world: GridWorld,
+    snapshots: np.ndarray,
+    seen: np.ndarray,
+    episodes: Sequence[int],
+    pick: Sequence[int],
+    label: str,
+    visited: int = 0,
+):
     """A row of :func:`greedy_policy_map` panels of one run after the listed snapshot indices,
     with the key below them (heading North, no goal visited yet)."""
     fig, axes = plt.subplots(1, len(pick), figsize=(2.7 * len(pick), 3.5), squeeze=False)

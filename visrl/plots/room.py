@@ -77,7 +77,7 @@ def what_the_drone_sees(
         nrows = -(-len(poses) // ncols)
         ncols = min(ncols, len(poses))
         fig, axes = plt.subplots(nrows, ncols, figsize=(3.6 * ncols, 3.1 * nrows), squeeze=False)
-        for ax in axes.ravel()[len(poses):]:
+        for ax in axes.ravel()[len(poses) :]:
             ax.axis("off")
         for ax, (x, y, h) in zip(axes.ravel(), poses):
             rgb, _ = cam.render(x, y, h)
@@ -89,11 +89,14 @@ def what_the_drone_sees(
                 ax.axvline(edge - 0.5, color="k", lw=1.0, ls="--")
             ax.set_title(state_string(state), fontsize=11, family="monospace")
             ax.set_xlabel(
-                f"({x:+.1f}, {y:+.1f}) heading {h}   red {counts[:, 0].tolist()} blue {counts[:, 1].tolist()}", fontsize=7
+                f"({x:+.1f}, {y:+.1f}) heading {h}   red {counts[:, 0].tolist()} blue {counts[:, 1].tolist()}",
+                fontsize=7,
             )
             ax.set_xticks([])
             ax.set_yticks([])
-        fig.suptitle(f"What the drone sees: {task.name} ({cam.width} x {cam.height}, {rule.upper()} rule; state l,c,r;f;g;h)")
+        fig.suptitle(
+            f"What the drone sees: {task.name} ({cam.width} x {cam.height}, {rule.upper()} rule; state l,c,r;f;g;h)"
+        )
         fig.tight_layout()
         return fig
     finally:
@@ -117,27 +120,40 @@ def blind_map(
     nrows = -(-len(headings) // ncols)
     ncols = min(ncols, len(headings))
     fig, axes = plt.subplots(nrows, ncols, figsize=(2.9 * ncols, 3.0 * nrows), squeeze=False, sharex=True, sharey=True)
-    for ax in axes.ravel()[len(headings):]:
+    for ax in axes.ravel()[len(headings) :]:
         ax.axis("off")
     cmap = plt.get_cmap("gray").with_extremes(bad="#d9c9a8")  # beige: outside the flight area
     xmin, xmax, ymin, ymax = task.bounds
     for k, (ax, h) in enumerate(zip(axes.ravel(), headings)):
         half = (xs[1] - xs[0]) / 2 if len(xs) > 1 else 0.05
-        ax.imshow(seen[k].astype(float), origin="lower", cmap=cmap, vmin=0, vmax=1,
-                  extent=(xs[0] - half, xs[-1] + half, ys[0] - half, ys[-1] + half), interpolation="nearest")
+        ax.imshow(
+            seen[k].astype(float),
+            origin="lower",
+            cmap=cmap,
+            vmin=0,
+            vmax=1,
+            extent=(xs[0] - half, xs[-1] + half, ys[0] - half, ys[-1] + half),
+            interpolation="nearest",
+        )
         ax.plot(*np.vstack([task.outline, task.outline[:1]]).T, color="k", lw=1.5)
         for m in task.markers:
             seg = m.endpoints(0.0)
             ax.plot(seg[:, 0], seg[:, 1], color=MARKER_COLOURS[m.colour], lw=5, solid_capstyle="butt")
         theta = 2 * np.pi * h / N_HEADINGS
-        ax.annotate("", xy=(xmin + 0.9 + 0.7 * np.sin(theta), ymax - 0.9 + 0.7 * np.cos(theta)), xytext=(xmin + 0.9, ymax - 0.9),
-                    arrowprops=dict(arrowstyle="-|>", color=colour("who", "agent"), lw=2))
+        ax.annotate(
+            "",
+            xy=(xmin + 0.9 + 0.7 * np.sin(theta), ymax - 0.9 + 0.7 * np.cos(theta)),
+            xytext=(xmin + 0.9, ymax - 0.9),
+            arrowprops=dict(arrowstyle="-|>", color=colour("who", "agent"), lw=2),
+        )
         frac = float(1 - seen[k].mean())
         ax.set_title(f"heading {h} ({h * 360 / N_HEADINGS:.1f} deg): blind {frac:.0%}", fontsize=9)
         ax.set_xlim(xmin - 0.1, xmax + 0.1)
         ax.set_ylim(ymin - 0.1, ymax + 0.1)
         ax.set_aspect("equal")
-    fig.suptitle(f"Where the drone sees nothing ({task.name}, dark = every column 0; white = marker in view; ray-cast camera)")
+    fig.suptitle(
+        f"Where the drone sees nothing ({task.name}, dark = every column 0; white = marker in view; ray-cast camera)"
+    )
     fig.tight_layout()
     return fig
 

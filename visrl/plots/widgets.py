@@ -73,7 +73,6 @@ def static_widgets() -> bool:
 def _close(fig) -> None:
     """Close a matplotlib figure so the inline backend does not show it a second time."""
     if fig is not None and hasattr(fig, "savefig"):
-
         plt.close(fig)
 
 
@@ -113,7 +112,9 @@ def interactive_or_static(
     if not values:
         raise ValueError("values must hold at least one value")
     if default not in values:
-        raise ValueError(f"default must be one of values {values[:8]}{' ...' if len(values) > 8 else ''}; got {default!r}")
+        raise ValueError(
+            f"default must be one of values {values[:8]}{' ...' if len(values) > 8 else ''}; got {default!r}"
+        )
     if static is None:
         static = static_widgets()
     if static:
@@ -124,8 +125,11 @@ def interactive_or_static(
     import ipywidgets  # deferred: only live notebooks need it
 
     slider = ipywidgets.SelectionSlider(
-        options=[(str(v), v) for v in values], value=default, description=description or name,
-        continuous_update=False, style={"description_width": "initial"},
+        options=[(str(v), v) for v in values],
+        value=default,
+        description=description or name,
+        continuous_update=False,
+        style={"description_width": "initial"},
         layout=ipywidgets.Layout(width="min(100%, 40em)"),
     )
 
@@ -140,7 +144,14 @@ def interactive_or_static(
 # ----------------------------------------------------------------------------- the notebooks' uses
 
 
-def blind_map_slider(task="one_goal", headings: Sequence[int] = range(16), default: int = 0, *, static: bool | None = None, **blind_map_kw):
+def blind_map_slider(
+    task="one_goal",
+    headings: Sequence[int] = range(16),
+    default: int = 0,
+    *,
+    static: bool | None = None,
+    **blind_map_kw,
+):
     """Heading -> :func:`visrl.plots.room.blind_map` of that one heading (notebook 03)."""
 
     def draw(h):
@@ -149,8 +160,17 @@ def blind_map_slider(task="one_goal", headings: Sequence[int] = range(16), defau
     return interactive_or_static(draw, "heading", list(headings), default, static=static)
 
 
-def policy_slider(world, greedy, seen, episodes: Sequence[int], default: int | None = None, *, visited: int = 0,
-                  label: str = "", static: bool | None = None):
+def policy_slider(
+    world,
+    greedy,
+    seen,
+    episodes: Sequence[int],
+    default: int | None = None,
+    *,
+    visited: int = 0,
+    label: str = "",
+    static: bool | None = None,
+):
     """Training episode -> :func:`visrl.plots.gridworld.plot_greedy_policy_arrows` (notebook 01).
 
     ``greedy[k]``, ``seen[k]``: the greedy action and seen flag per state after ``episodes[k]``
@@ -160,12 +180,16 @@ def policy_slider(world, greedy, seen, episodes: Sequence[int], default: int | N
 
     episodes = [int(e) for e in episodes]
     if len(greedy) != len(episodes) or len(seen) != len(episodes):
-        raise ValueError(f"greedy and seen must hold one entry per episode of episodes ({len(episodes)}); got {len(greedy)} and {len(seen)}")
+        raise ValueError(
+            f"greedy and seen must hold one entry per episode of episodes ({len(episodes)}); got {len(greedy)} and {len(seen)}"
+        )
     index = {e: k for k, e in enumerate(episodes)}
 
     def draw(e):
         k = index[int(e)]
         prefix = f"{label}: " if label else ""
-        return plot_greedy_policy_arrows(world, greedy[k], seen[k], visited=visited, title=f"{prefix}after {e} episodes")
+        return plot_greedy_policy_arrows(
+            world, greedy[k], seen[k], visited=visited, title=f"{prefix}after {e} episodes"
+        )
 
     return interactive_or_static(draw, "episode", episodes, episodes[-1] if default is None else default, static=static)

@@ -72,8 +72,18 @@ class AutopilotParams:
     """give up (ValueError) if the mission is not done by then: the gains cannot reach it"""
 
     def __post_init__(self):
-        for name in ("kp", "max_speed", "max_accel", "velocity_tau", "yaw_kp", "max_yaw_rate_deg",
-                     "rate_hz", "arrival_radius", "yaw_tolerance_deg", "max_time_s"):
+        for name in (
+            "kp",
+            "max_speed",
+            "max_accel",
+            "velocity_tau",
+            "yaw_kp",
+            "max_yaw_rate_deg",
+            "rate_hz",
+            "arrival_radius",
+            "yaw_tolerance_deg",
+            "max_time_s",
+        ):
             check_range(name, getattr(self, name), 0.0, None, lo_open=True)
         for name in ("ki", "kd", "hold_s"):
             check_range(name, getattr(self, name), 0.0, None)
@@ -253,13 +263,17 @@ def agent_time(
             raise ValueError("give either actions or n_forward and n_turn, not both")
         a = np.asarray(actions)
         if a.ndim not in (1, 2) or not (np.issubdtype(a.dtype, np.integer) or a.size == 0):
-            raise ValueError(f"actions must be a 1-D or 2-D integer array of 0..3 (2-D padded with -1); got {a.dtype} shape {a.shape}")
+            raise ValueError(
+                f"actions must be a 1-D or 2-D integer array of 0..3 (2-D padded with -1); got {a.dtype} shape {a.shape}"
+            )
         valid = (a >= 0) & (a <= 3)
         pad = a == -1
         if a.ndim == 1 and np.any(pad):
             raise ValueError("actions: padding -1 is only allowed in a 2-D array (one episode per row)")
         if np.any(~valid & ~pad):
-            raise ValueError(f"actions must be in 0..3 (forward, left, right, option); got {np.unique(a[~valid & ~pad])[:5].tolist()}")
+            raise ValueError(
+                f"actions must be in 0..3 (forward, left, right, option); got {np.unique(a[~valid & ~pad])[:5].tolist()}"
+            )
         n_forward = np.sum(a == 0, axis=-1)
         n_turn = np.sum((a >= 1) & (a <= 3), axis=-1)
     else:
@@ -307,9 +321,15 @@ def episode_times(trajectories: pd.DataFrame, durations: StepDurations | None = 
     if np.any((a < -1) | (a > 3)):
         raise ValueError("trajectories: action must be -1 (start pose) or 0..3")
     t = trajectories.assign(fwd=a == 0, trn=(a >= 1) & (a <= 3))
-    out = t.groupby(["condition", "run", "episode"], sort=True).agg(n_forward=("fwd", "sum"), n_turn=("trn", "sum")).reset_index()
+    out = (
+        t.groupby(["condition", "run", "episode"], sort=True)
+        .agg(n_forward=("fwd", "sum"), n_turn=("trn", "sum"))
+        .reset_index()
+    )
     out["n_forward"] = out["n_forward"].astype(np.int64)
     out["n_turn"] = out["n_turn"].astype(np.int64)
     out["steps"] = out["n_forward"] + out["n_turn"]
-    out["time_s"] = agent_time(n_forward=out["n_forward"].to_numpy(), n_turn=out["n_turn"].to_numpy(), durations=durations)
+    out["time_s"] = agent_time(
+        n_forward=out["n_forward"].to_numpy(), n_turn=out["n_turn"].to_numpy(), durations=durations
+    )
     return out

@@ -76,8 +76,12 @@ def _as_states(states) -> np.ndarray:
         if not (np.issubdtype(arr.dtype, np.floating) and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr))):
             raise ValueError(f"states must hold integers; got dtype {arr.dtype}")
         arr = arr.astype(np.int64)
-    limits = {"column values (l, c, r)": (slice(0, 3), 2), "colour fraction f": (slice(3, 4), 4),
-              "goals visited g": (slice(4, 5), 3), "hit wall h": (slice(5, 6), 1)}
+    limits = {
+        "column values (l, c, r)": (slice(0, 3), 2),
+        "colour fraction f": (slice(3, 4), 4),
+        "goals visited g": (slice(4, 5), 3),
+        "hit wall h": (slice(5, 6), 1),
+    }
     for what, (cols, hi) in limits.items():
         part = arr[:, cols]
         if np.any((part < 0) | (part > hi)):
@@ -110,7 +114,9 @@ def rule_actions(states, n_goals: int, use_option: bool = True) -> np.ndarray:
     cols, frac, visited, hit = s[:, :3], s[:, 3], s[:, 4], s[:, 5]
     if n_goals == 1:
         if np.any(cols == 2):
-            raise ValueError("states: column value 2 (blue) cannot occur with n_goals=1 (the one-goal task has only red)")
+            raise ValueError(
+                "states: column value 2 (blue) cannot occur with n_goals=1 (the one-goal task has only red)"
+            )
         if np.any(visited > 1):
             raise ValueError("states: goals visited g must be 0 or 1 with n_goals=1")
     seen = cols > 0
@@ -305,8 +311,16 @@ def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) 
         lam[cp] = 0
         active[steps >= params.max_steps] = False
 
-    out = dict(steps=steps, success=success, looped=looped, loop_length=loop_len, n_forward=n_forward,
-               n_turn=n_turn, n_wall_hits=n_hits, goals_visited=g)
+    out = dict(
+        steps=steps,
+        success=success,
+        looped=looped,
+        loop_length=loop_len,
+        n_forward=n_forward,
+        n_turn=n_turn,
+        n_wall_hits=n_hits,
+        goals_visited=g,
+    )
     if actions_log is not None:
         out["actions"] = [np.array(al, dtype=np.int64) for al in actions_log]
     if paths is not None:

@@ -29,12 +29,23 @@ from visrl.room.tasks import get_task
 def corridor_condition(n_episodes: int = 500, epsilon_every: int = 50, **fields):
     """The corridor training condition: two-goal agent (extended actions), fixed start."""
 
-    return RoomCondition(task="corridor", actions="extended", start="fixed", n_episodes=n_episodes,
-                         epsilon_every=epsilon_every, **fields)
+    return RoomCondition(
+        task="corridor", actions="extended", start="fixed", n_episodes=n_episodes, epsilon_every=epsilon_every, **fields
+    )
 
 
-def rule_based_corridor(x0, y0, h0, *, max_steps: int = 5000, width: int = 800, height: int = 600,
-                        fov_deg: float = 90.0, camera=None, record_paths: bool = False) -> pd.DataFrame:
+def rule_based_corridor(
+    x0,
+    y0,
+    h0,
+    *,
+    max_steps: int = 5000,
+    width: int = 800,
+    height: int = 600,
+    fov_deg: float = 90.0,
+    camera=None,
+    record_paths: bool = False,
+) -> pd.DataFrame:
     """Fly the two-goal rule-based controller in the corridor from each start until the red
     goal is visited, the episode provably loops, or ``max_steps``.
 
@@ -45,12 +56,21 @@ def rule_based_corridor(x0, y0, h0, *, max_steps: int = 5000, width: int = 800, 
     """
 
     check_range("fov_deg", fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
-    params = RolloutParams(max_steps=max_steps, use_option=True, width=width, height=height, fov_deg=fov_deg,
-                           record_paths=record_paths)
-    starts = {"x0": np.array(x0, dtype=float).ravel(), "y0": np.array(y0, dtype=float).ravel(), "h0": np.array(h0).ravel()}
+    params = RolloutParams(
+        max_steps=max_steps, use_option=True, width=width, height=height, fov_deg=fov_deg, record_paths=record_paths
+    )
+    starts = {
+        "x0": np.array(x0, dtype=float).ravel(),
+        "y0": np.array(y0, dtype=float).ravel(),
+        "h0": np.array(h0).ravel(),
+    }
     res = rollout(get_task("corridor"), starts["x0"], starts["y0"], starts["h0"], params=params, camera=camera)
-    df = pd.DataFrame({**starts, **{k: res[k] for k in ("steps", "success", "looped", "loop_length", "n_forward",
-                                                        "n_turn", "n_wall_hits")}})
+    df = pd.DataFrame(
+        {
+            **starts,
+            **{k: res[k] for k in ("steps", "success", "looped", "loop_length", "n_forward", "n_turn", "n_wall_hits")},
+        }
+    )
     if record_paths:
         df["path"] = [[tuple(p) for p in path] for path in res["paths"]]
     return df

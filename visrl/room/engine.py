@@ -91,8 +91,16 @@ class RoomCondition:
         check_choice("actions", self.actions, ACTION_SETS)
         check_choice("start", self.start, START_MODES)
         check_choice("reward", self.reward, REWARDS)
-        n = TASK_EPISODES[self.task] if self.n_episodes is None else check_int("n_episodes", self.n_episodes, min_value=1)
-        every = max(n // 10, 1) if self.epsilon_every is None else check_int("epsilon_every", self.epsilon_every, min_value=1)
+        n = (
+            TASK_EPISODES[self.task]
+            if self.n_episodes is None
+            else check_int("n_episodes", self.n_episodes, min_value=1)
+        )
+        every = (
+            max(n // 10, 1)
+            if self.epsilon_every is None
+            else check_int("epsilon_every", self.epsilon_every, min_value=1)
+        )
         check_probability("epsilon_start", self.epsilon_start)
         check_range("epsilon_step", self.epsilon_step, 0.0, 1.0)
         check_probability("alpha", self.alpha)
@@ -301,10 +309,16 @@ def train(
     check_thresholds(thresholds)
     check_choice("ties", ties, TIE_RULES)
     if camera_factory is not None and not callable(camera_factory):
-        raise ValueError(f"camera_factory must be None or a callable (task, width, height, fov_deg) -> camera; got {camera_factory!r}")
+        raise ValueError(
+            f"camera_factory must be None or a callable (task, width, height, fov_deg) -> camera; got {camera_factory!r}"
+        )
     resolved = [c.resolved() for c in conditions]
     keys = [i if c.seed_key is None else c.seed_key for i, c in enumerate(resolved)]
-    ids = np.arange(n_runs) if run_ids is None else np.array([check_int("run_ids", r, min_value=0, max_value=n_runs - 1) for r in run_ids], dtype=np.int64)
+    ids = (
+        np.arange(n_runs)
+        if run_ids is None
+        else np.array([check_int("run_ids", r, min_value=0, max_value=n_runs - 1) for r in run_ids], dtype=np.int64)
+    )
     if ids.size == 0 or np.unique(ids).size != ids.size:
         raise ValueError(f"run_ids must list distinct runs in [0, {n_runs - 1}]; got {run_ids!r}")
     for e in snapshot_episodes:
@@ -320,11 +334,27 @@ def train(
     groups: dict[str, list[int]] = {}
     for i, c in enumerate(resolved):
         groups.setdefault(_group_key(c), []).append(i)
-    for task, idx in groups.items():
+    for _task, idx in groups.items():
         f, tr, steps, calls = _train_group(
-            [resolved[i] for i in idx], idx, [keys[i] for i in idx], ids.size, seed, camera, width, height, fov_deg,
-            return_q, snapshot_episodes, [j for j, r in enumerate(ids) if r in record_runs], record_episodes, counts_cache, result,
-            camera_factory, (n_runs, ids), thresholds, ties,
+            [resolved[i] for i in idx],
+            idx,
+            [keys[i] for i in idx],
+            ids.size,
+            seed,
+            camera,
+            width,
+            height,
+            fov_deg,
+            return_q,
+            snapshot_episodes,
+            [j for j, r in enumerate(ids) if r in record_runs],
+            record_episodes,
+            counts_cache,
+            result,
+            camera_factory,
+            (n_runs, ids),
+            thresholds,
+            ties,
         )
         frames += f
         trajs += tr
@@ -341,8 +371,27 @@ def train(
     return result
 
 
-def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height, fov_deg, return_q, snapshot_episodes, record_runs, record_episodes, use_cache, result, camera_factory=None, run_subset=None,
-                 thresholds=None, ties="lowest"):
+def _train_group(
+    conds,
+    cond_ids,
+    keys,
+    n_runs,
+    seed,
+    camera_kind,
+    width,
+    height,
+    fov_deg,
+    return_q,
+    snapshot_episodes,
+    record_runs,
+    record_episodes,
+    use_cache,
+    result,
+    camera_factory=None,
+    run_subset=None,
+    thresholds=None,
+    ties="lowest",
+):
     task = room.get_task(conds[0].task)
     if camera_factory is not None:
         use_cache = False
@@ -359,8 +408,19 @@ def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height
     model = RoomModel(task, cam, extended=False, reward="vision", thresholds=thresholds)
     # run_subset = (runs in the study, the run ids trained here): each keeps its own streams
     streams = None if run_subset is None else run_streams(seed, run_subset[0], keys, run_ids=run_subset[1])
-    out = run_episodes(model, conds, keys, n_runs, seed, streams=streams, condition_ids=cond_ids,
-                       snapshot_episodes=snapshot_episodes, record_runs=record_runs, record_episodes=record_episodes, ties=ties)
+    out = run_episodes(
+        model,
+        conds,
+        keys,
+        n_runs,
+        seed,
+        streams=streams,
+        condition_ids=cond_ids,
+        snapshot_episodes=snapshot_episodes,
+        record_runs=record_runs,
+        record_episodes=record_episodes,
+        ties=ties,
+    )
     frames = []
     snap_set = sorted(set(int(e) for e in snapshot_episodes))
     for ci, c in enumerate(conds):
@@ -370,7 +430,9 @@ def _train_group(conds, cond_ids, keys, n_runs, seed, camera_kind, width, height
         if return_q:
             result.q[cond_ids[ci]] = out.learner.Q[slots, :, :n_act].copy()
         if snap_set:
-            result.snapshots[cond_ids[ci]] = {e: out.snapshots[e][slots, :, :n_act].copy() for e in snap_set if e <= c.n_episodes}
+            result.snapshots[cond_ids[ci]] = {
+                e: out.snapshots[e][slots, :, :n_act].copy() for e in snap_set if e <= c.n_episodes
+            }
     trajs = [pd.DataFrame(out.trajectories, columns=list(TRAJECTORY_COLUMNS))] if out.trajectories else []
     calls = cam.misses - misses0 if use_cache else out.agent_steps
     return frames, trajs, out.agent_steps, calls
@@ -388,7 +450,12 @@ def _bench_condition(n_episodes: int) -> RoomCondition:
 
 def _bench_grid() -> list[RoomCondition]:
     """Table 1's workload: both tasks x fixed/random starts x primitive/extended actions."""
-    return [RoomCondition(task=t, start=s, actions=a) for t in ("one_goal", "two_goal") for s in ("fixed", "random") for a in ("primitive", "extended")]
+    return [
+        RoomCondition(task=t, start=s, actions=a)
+        for t in ("one_goal", "two_goal")
+        for s in ("fixed", "random")
+        for a in ("primitive", "extended")
+    ]
 
 
 def _train_job(args) -> tuple[int, float]:
@@ -524,12 +591,14 @@ def bench(quick: bool) -> dict[str, float]:
     cpu0 = time.process_time()
     res = train(cond, 50, 0)
     cpu = time.process_time() - cpu0
-    out.update({
-        "room.agent_steps_per_s": res.agent_steps / res.seconds,
-        # CPU seconds of this process: what the rate would be on an idle core (the machines are shared)
-        "room.agent_steps_per_cpu_s": res.agent_steps / cpu,
-        "room.bench_agent_steps": float(res.agent_steps),
-    })
+    out.update(
+        {
+            "room.agent_steps_per_s": res.agent_steps / res.seconds,
+            # CPU seconds of this process: what the rate would be on an idle core (the machines are shared)
+            "room.agent_steps_per_cpu_s": res.agent_steps / cpu,
+            "room.bench_agent_steps": float(res.agent_steps),
+        }
+    )
     out["room.reference_steps_per_s"] = _reference_steps_per_s(_bench_condition(2 if quick else 5), 1 if quick else 2)
     out["room.ratio"] = out["room.agent_steps_per_s"] / out["room.reference_steps_per_s"]
     out.update(two_core_speedup(quick))

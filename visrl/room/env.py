@@ -32,7 +32,7 @@ class AvailableActions(spaces.Discrete):
     (``contains``) is the whole space; an explicit ``mask``/``probability`` is used as given.
     """
 
-    def __init__(self, n: int, env: "RoomEnv", seed=None):
+    def __init__(self, n: int, env: RoomEnv, seed=None):
         super().__init__(n, seed=seed)
         # a weak reference: the space must not keep the env (and its camera) alive, and
         # deep copies of the space share it instead of copying the env
@@ -153,9 +153,18 @@ class RoomEnv(gym.Env):
         check_int("render_width", render_width, min_value=3)
         check_int("render_height", render_height, min_value=8)
         self._init_kwargs = {
-            "task": task, "actions": actions, "start": start, "camera": camera, "reward": reward, "width": width,
-            "height": height, "fov_deg": fov_deg, "max_steps": max_steps, "render_mode": render_mode,
-            "render_width": render_width, "render_height": render_height,
+            "task": task,
+            "actions": actions,
+            "start": start,
+            "camera": camera,
+            "reward": reward,
+            "width": width,
+            "height": height,
+            "fov_deg": fov_deg,
+            "max_steps": max_steps,
+            "render_mode": render_mode,
+            "render_width": render_width,
+            "render_height": render_height,
         }
         self.render_mode = render_mode
         self._render_camera = None
@@ -171,10 +180,21 @@ class RoomEnv(gym.Env):
         check_int("height", height, min_value=1)
         check_range("fov_deg", fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
         check_int("max_steps", max_steps, min_value=1)
-        self.task_name, self.actions, self.start, self.camera_kind, self.reward_kind = task, actions, start, camera, reward
+        self.task_name, self.actions, self.start, self.camera_kind, self.reward_kind = (
+            task,
+            actions,
+            start,
+            camera,
+            reward,
+        )
         self.max_steps = max_steps
         self.task = room.get_task(task)
-        self.model = RoomModel(self.task, make_room_camera(self.task, camera, width, height, fov_deg), extended=actions == "extended", reward=reward)
+        self.model = RoomModel(
+            self.task,
+            make_room_camera(self.task, camera, width, height, fov_deg),
+            extended=actions == "extended",
+            reward=reward,
+        )
         self.n_actions = N_ACTIONS[actions]
         self.action_space = AvailableActions(self.n_actions, self)
         self.observation_space = spaces.MultiDiscrete(np.array(RADIX, dtype=np.int64))
@@ -262,16 +282,27 @@ class RoomEnv(gym.Env):
         from visrl.plots.animation import room_frame
 
         if self._render_camera is None:
-
             k = self._init_kwargs
-            self._render_camera = PybulletCamera(self.task, width=k["render_width"], height=k["render_height"], fov_deg=k["fov_deg"])
+            self._render_camera = PybulletCamera(
+                self.task, width=k["render_width"], height=k["render_height"], fov_deg=k["fov_deg"]
+            )
         cam = self._render_camera
         x, y, h = self._pose
         theta = float(heading_radians(h))
         rgb = cam.render(x, y, heading_rad=theta)[0]
         return room_frame(
-            self.task, x, y, theta, rgb, state=state_string(self._state), trail=self._trail,
-            action=self._last_action, step=self._steps, hit=self._hit, rule=cam.rule, rgb_threshold=cam.rgb_threshold,
+            self.task,
+            x,
+            y,
+            theta,
+            rgb,
+            state=state_string(self._state),
+            trail=self._trail,
+            action=self._last_action,
+            step=self._steps,
+            hit=self._hit,
+            rule=cam.rule,
+            rgb_threshold=cam.rgb_threshold,
         )
 
     # -- pickling -------------------------------------------------------------------------
@@ -293,7 +324,11 @@ class RoomEnv(gym.Env):
     def step(self, action):
         if self._done:
             raise RuntimeError("step() called on a finished episode; call reset() first")
-        if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)) or not self.action_space.contains(int(action)):
+        if (
+            isinstance(action, (bool, np.bool_))
+            or not isinstance(action, (int, np.integer))
+            or not self.action_space.contains(int(action))
+        ):
             raise ValueError(f"action must be one of {list(range(self.n_actions))}; got {action!r}")
         a = int(action)
         if not self._mask[a]:

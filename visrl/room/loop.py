@@ -53,7 +53,19 @@ from visrl.room.rules import OPTION, move_one, observe_one, start_one
 from visrl.vision.cameras.raycast import RaycastCamera, raycast_one
 from visrl.vision.encoder import N_STATES
 
-TRAJECTORY_COLUMNS = ("condition", "run", "episode", "step", "x", "y", "heading", "action", "reward", "state", "goals_visited")
+TRAJECTORY_COLUMNS = (
+    "condition",
+    "run",
+    "episode",
+    "step",
+    "x",
+    "y",
+    "heading",
+    "action",
+    "reward",
+    "state",
+    "goals_visited",
+)
 """Columns of the recorded steps (step 0 is the start pose, with action -1)."""
 
 
@@ -68,7 +80,15 @@ class LoopHooks:
     def on_start(self, slots: np.ndarray, episode: np.ndarray, out: dict) -> None:
         """An episode started (its first observation is ``out``)."""
 
-    def on_step(self, runs: np.ndarray, episode: np.ndarray, steps: np.ndarray, actions: np.ndarray, states: np.ndarray, out: dict) -> None:
+    def on_step(
+        self,
+        runs: np.ndarray,
+        episode: np.ndarray,
+        steps: np.ndarray,
+        actions: np.ndarray,
+        states: np.ndarray,
+        out: dict,
+    ) -> None:
         """The slots took ``actions`` in ``states`` and observed ``out``."""
 
     def on_end(self, slots: np.ndarray, episode: np.ndarray, steps: np.ndarray, success: np.ndarray) -> None:
@@ -149,10 +169,15 @@ def run_episodes(
     env_rngs = [make_rng(e) for e in env_ss]
     per_slot = lambda values: np.repeat(values, n_runs)  # noqa: E731
     learner = BatchedQLearner(
-        R, N_STATES, 4,
+        R,
+        N_STATES,
+        4,
         alpha=per_slot([c.alpha for c in conditions]),
         gamma=per_slot([c.gamma for c in conditions]),
-        method="q", unseen="random", ties=ties, agent_seeds=agent_ss,
+        method="q",
+        unseen="random",
+        ties=ties,
+        agent_seeds=agent_ss,
     )
     if q_init is not None:
         learner.load(q_init)
@@ -161,7 +186,7 @@ def run_episodes(
     log = EpisodeLog(R, max_ep)
     eps_table = np.ones((R, max_ep))
     for ci, c in enumerate(conditions):
-        eps_table[ci * n_runs:(ci + 1) * n_runs, : c.n_episodes] = c.epsilons()
+        eps_table[ci * n_runs : (ci + 1) * n_runs, : c.n_episodes] = c.epsilons()
     extended = per_slot([c.actions == "extended" for c in conditions]).astype(np.bool_)
     flat = per_slot([c.reward == "flat" for c in conditions]).astype(np.bool_)
     max_steps = per_slot([c.max_steps for c in conditions]).astype(np.int64)
@@ -201,15 +226,63 @@ def run_episodes(
     extra: dict = {}
     traj_rows = result.trajectories
     args = (
-        ctl, st.x, st.y, st.h, st.visited, st.s, st.mask, st.option_active, st.ep, st.steps, st.done,
-        n_ep, max_steps, extended, flat, eps_table, start_xyh, rec,
-        learner.Q.reshape(R * N_STATES, 4), learner.Q.reshape(-1), learner.touched.reshape(-1), learner.seen.reshape(-1),
-        learner.alpha, learner.gamma, buf, upos,
-        log.steps, log.sum_abs_dq, log.returns, log.n_states, log.success, st.cur_dq, st.cur_ret,
-        snap_eps, snaps, st.traj,
-        st.runs, st.a, st.x2, st.y2, st.h2, st.hit, st.counts, st.reward, st.s_prev, st.state, st.ended,
-        model.all_goals, model.corridor, model.rule_thresholds, model.rule_channels, model.rule_constants,
-        task.area, room.direction_table(), room.LOOK_AHEAD, room.STEP, tables,
+        ctl,
+        st.x,
+        st.y,
+        st.h,
+        st.visited,
+        st.s,
+        st.mask,
+        st.option_active,
+        st.ep,
+        st.steps,
+        st.done,
+        n_ep,
+        max_steps,
+        extended,
+        flat,
+        eps_table,
+        start_xyh,
+        rec,
+        learner.Q.reshape(R * N_STATES, 4),
+        learner.Q.reshape(-1),
+        learner.touched.reshape(-1),
+        learner.seen.reshape(-1),
+        learner.alpha,
+        learner.gamma,
+        buf,
+        upos,
+        log.steps,
+        log.sum_abs_dq,
+        log.returns,
+        log.n_states,
+        log.success,
+        st.cur_dq,
+        st.cur_ret,
+        snap_eps,
+        snaps,
+        st.traj,
+        st.runs,
+        st.a,
+        st.x2,
+        st.y2,
+        st.h2,
+        st.hit,
+        st.counts,
+        st.reward,
+        st.s_prev,
+        st.state,
+        st.ended,
+        model.all_goals,
+        model.corridor,
+        model.rule_thresholds,
+        model.rule_channels,
+        model.rule_constants,
+        task.area,
+        room.direction_table(),
+        room.LOOK_AHEAD,
+        room.STEP,
+        tables,
     )
     kernel = compiled_loop()
     while True:
@@ -226,8 +299,15 @@ def run_episodes(
             ctl[_C_PHASE] = _P_RULES
         elif event == _E_STEP_HOOK:
             runs = st.runs[:n].copy()
-            out = {"x": st.x2[:n].copy(), "y": st.y2[:n].copy(), "h": st.h2[:n].copy(), "reward": st.reward[:n].copy(),
-                   "s": st.s[runs], "visited": st.visited[runs], **extra}
+            out = {
+                "x": st.x2[:n].copy(),
+                "y": st.y2[:n].copy(),
+                "h": st.h2[:n].copy(),
+                "reward": st.reward[:n].copy(),
+                "s": st.s[runs],
+                "visited": st.visited[runs],
+                **extra,
+            }
             hooks.on_step(runs, st.ep[runs], st.steps[runs] - 1, st.a[:n].copy(), st.s_prev[:n].copy(), out)
         elif event == _E_END_HOOK:
             k = int(ctl[_C_NENDED])
@@ -244,7 +324,9 @@ def run_episodes(
         elif event == _E_START_HOOK:
             k = int(ctl[_C_NENDED])
             slots = st.ended[:k].copy()
-            out = start_out if not internal else {"x": st.x[slots], "y": st.y[slots], "h": st.h[slots], "s": st.s[slots]}
+            out = (
+                start_out if not internal else {"x": st.x[slots], "y": st.y[slots], "h": st.h[slots], "s": st.s[slots]}
+            )
             hooks.on_start(slots, st.ep[slots], out)
         elif event == _E_FLUSH:
             _flush(st, ctl, ids, slot_cond, slot_run, traj_rows)
@@ -262,8 +344,21 @@ def _flush(st, ctl, ids, slot_cond, slot_run, rows):
     k = int(ctl[_C_TPOS])
     for row in st.traj[:k]:
         i = int(row[0])
-        rows.append((ids[slot_cond[i]], int(slot_run[i]), int(row[1]), int(row[2]), float(row[3]), float(row[4]), int(row[5]),
-                     int(row[6]), float(row[7]), int(row[8]), int(row[9])))
+        rows.append(
+            (
+                ids[slot_cond[i]],
+                int(slot_run[i]),
+                int(row[1]),
+                int(row[2]),
+                float(row[3]),
+                float(row[4]),
+                int(row[5]),
+                int(row[6]),
+                float(row[7]),
+                int(row[8]),
+                int(row[9]),
+            )
+        )
     ctl[_C_TPOS] = 0
 
 
@@ -305,13 +400,65 @@ class _State:
 
 
 @njit(cache=True)
-def _loop_kernel(ctl, x, y, h, visited, s, mask, option_active, ep, steps, done,
-                 n_ep, max_steps, extended, flat, eps_table, start_xyh, rec,
-                 q_rows, q_flat, touched, seen, alpha, gamma, ubuf, upos,
-                 log_steps, log_dq, log_ret, log_nstates, log_success, cur_dq, cur_ret,
-                 snap_eps, snaps, traj,
-                 runs, a, x2, y2, h2, hit, counts, reward, s_prev, state, ended,
-                 goal_bits, corridor, thresholds, channels, k_reward, area, directions, look, step, tables):
+def _loop_kernel(
+    ctl,
+    x,
+    y,
+    h,
+    visited,
+    s,
+    mask,
+    option_active,
+    ep,
+    steps,
+    done,
+    n_ep,
+    max_steps,
+    extended,
+    flat,
+    eps_table,
+    start_xyh,
+    rec,
+    q_rows,
+    q_flat,
+    touched,
+    seen,
+    alpha,
+    gamma,
+    ubuf,
+    upos,
+    log_steps,
+    log_dq,
+    log_ret,
+    log_nstates,
+    log_success,
+    cur_dq,
+    cur_ret,
+    snap_eps,
+    snaps,
+    traj,
+    runs,
+    a,
+    x2,
+    y2,
+    h2,
+    hit,
+    counts,
+    reward,
+    s_prev,
+    state,
+    ended,
+    goal_bits,
+    corridor,
+    thresholds,
+    channels,
+    k_reward,
+    area,
+    directions,
+    look,
+    step,
+    tables,
+):
     """The one room episode loop (see :func:`run_episodes`), as a resumable state machine:
     it returns an event whenever Python must act (refill a run's uniforms, step the drones of
     a model stepped in Python, call the hooks, take the recorded steps) and resumes from
@@ -349,8 +496,16 @@ def _loop_kernel(ctl, x, y, h, visited, s, mask, option_active, ep, steps, done,
                 else:
                     p = upos[i]
                     row = i * n_states + s[i]
-                    a[j] = select_one(q_rows, row, mask[i], eps_table[i, ep[i]], ubuf[p, i, 0], ubuf[p, i, 1], touched[row],
-                                      ties_random)
+                    a[j] = select_one(
+                        q_rows,
+                        row,
+                        mask[i],
+                        eps_table[i, ep[i]],
+                        ubuf[p, i, 0],
+                        ubuf[p, i, 1],
+                        touched[row],
+                        ties_random,
+                    )
                     seen[row] = True
                     upos[i] = p + 1
             ctl[_C_PHASE] = _P_PHYSICS
@@ -373,13 +528,29 @@ def _loop_kernel(ctl, x, y, h, visited, s, mask, option_active, ep, steps, done,
             n_ended = 0
             for j in range(n):
                 i = runs[j]
-                g2, _new, s2, r, term, opt = observe_one(counts[j], goal_bits, visited[i], a[j], hit[j], extended[i], flat[i],
-                                                        corridor, thresholds, channels, k_reward, state[j], scratch_mask, mask[i])
+                g2, _new, s2, r, term, opt = observe_one(
+                    counts[j],
+                    goal_bits,
+                    visited[i],
+                    a[j],
+                    hit[j],
+                    extended[i],
+                    flat[i],
+                    corridor,
+                    thresholds,
+                    channels,
+                    k_reward,
+                    state[j],
+                    scratch_mask,
+                    mask[i],
+                )
                 # mask[i] now holds the state mask (the max over s'); the choice mask follows
                 row = i * n_states + s[i]
                 row2 = i * n_states + s2
                 if learn:
-                    dq = update_one(q_flat, touched, seen, row, row2, a[j], r, term, mask[i], alpha[i], gamma[i], 4, False, 0)
+                    dq = update_one(
+                        q_flat, touched, seen, row, row2, a[j], r, term, mask[i], alpha[i], gamma[i], 4, False, 0
+                    )
                 else:
                     dq = 0.0
                     seen[row2] = True
@@ -390,7 +561,13 @@ def _loop_kernel(ctl, x, y, h, visited, s, mask, option_active, ep, steps, done,
                 reward[j] = r
                 if rec[i, ep[i]]:
                     tp = ctl[_C_TPOS]
-                    traj[tp, 0], traj[tp, 1], traj[tp, 2], traj[tp, 3], traj[tp, 4] = i, ep[i], steps[i] + 1, x2[j], y2[j]
+                    traj[tp, 0], traj[tp, 1], traj[tp, 2], traj[tp, 3], traj[tp, 4] = (
+                        i,
+                        ep[i],
+                        steps[i] + 1,
+                        x2[j],
+                        y2[j],
+                    )
                     traj[tp, 5], traj[tp, 6], traj[tp, 7], traj[tp, 8], traj[tp, 9] = h2[j], a[j], r, s2, g2
                     ctl[_C_TPOS] = tp + 1
                 x[i], y[i], h[i] = x2[j], y2[j], h2[j]

@@ -53,8 +53,16 @@ class RoomModel:
         (``Thresholds.scaled(W, H)``, min_pixels 500 at 800 x 600).
     """
 
-    def __init__(self, task, camera, *, extended: bool, reward: str = "vision", constants: RewardConstants = REWARD_CONSTANTS,
-                 thresholds: vision.Thresholds | None = None):
+    def __init__(
+        self,
+        task,
+        camera,
+        *,
+        extended: bool,
+        reward: str = "vision",
+        constants: RewardConstants = REWARD_CONSTANTS,
+        thresholds: vision.Thresholds | None = None,
+    ):
         check_choice("reward", reward, REWARDS)
         self.task = task
         self.camera = camera
@@ -70,7 +78,9 @@ class RoomModel:
         self.fraction_channels = vision.fraction_channels(task)
         th = self.thresholds
         #: what the compiled rules read: thresholds, counted channels (red, blue), reward constants
-        self.rule_thresholds = np.array([th.min_pixels, th.fraction_unit, th.red_visited, th.blue_visited], dtype=np.float64)
+        self.rule_thresholds = np.array(
+            [th.min_pixels, th.fraction_unit, th.red_visited, th.blue_visited], dtype=np.float64
+        )
         self.rule_channels = np.array([0 in self.fraction_channels, 1 in self.fraction_channels], dtype=np.bool_)
         self.rule_constants = constants_array(constants)
 
@@ -78,7 +88,14 @@ class RoomModel:
     def encode(self, counts, visited, hit):
         """``(state (n, 6), state index)`` of counts (n, 3, 2): :func:`visrl.vision.encoder.encode_counts`."""
         counts = np.asarray(counts)
-        return vision.encode_counts(counts, counts.sum(axis=1), np.asarray(visited, np.int64), np.asarray(hit), self.thresholds, self.fraction_channels)
+        return vision.encode_counts(
+            counts,
+            counts.sum(axis=1),
+            np.asarray(visited, np.int64),
+            np.asarray(hit),
+            self.thresholds,
+            self.fraction_channels,
+        )
 
     def observe(self, x, y, h, visited, hit):
         """Camera + encoder at the given (checked) poses: (counts, state (n, 6), state index)."""
@@ -93,7 +110,12 @@ class RoomModel:
         y = np.ascontiguousarray(y, dtype=np.float64)
         h = np.ascontiguousarray(h, dtype=np.int64)
         a = np.ascontiguousarray(actions, dtype=np.int64)
-        x2, y2, h2, hit = np.empty(x.shape), np.empty(x.shape), np.empty(x.shape, dtype=np.int64), np.empty(x.shape, dtype=bool)
+        x2, y2, h2, hit = (
+            np.empty(x.shape),
+            np.empty(x.shape),
+            np.empty(x.shape, dtype=np.int64),
+            np.empty(x.shape, dtype=bool),
+        )
         move_batch(self.task.area, room.direction_table(), x, y, h, a, room.LOOK_AHEAD, room.STEP, x2, y2, h2, hit)
         return x2, y2, h2, hit
 
@@ -108,7 +130,13 @@ class RoomModel:
     def begin(self, runs, x, y, h):
         """Put the drones at their episode's start pose and take the first image:
         ``(x, y, h, counts, extra)`` (the pose as given here)."""
-        return x, y, h, np.asarray(self.camera.counts(np.asarray(x, float), np.asarray(y, float), np.asarray(h, np.int64))), {}
+        return (
+            x,
+            y,
+            h,
+            np.asarray(self.camera.counts(np.asarray(x, float), np.asarray(y, float), np.asarray(h, np.int64))),
+            {},
+        )
 
     # -- the step ------------------------------------------------------------------------
     def step(self, x, y, h, visited, actions, *, runs=None, extended=None, flat=None):
@@ -143,10 +171,28 @@ class RoomModel:
         mask, state_mask = np.empty((n, 4), dtype=bool), np.empty((n, 4), dtype=bool)
         visited2, n_new, s = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
         reward, done, option_active = np.empty(n), np.empty(n, dtype=bool), np.empty(n, dtype=bool)
-        observe_batch(counts, self.all_goals, np.ascontiguousarray(visited, dtype=np.int64), np.ascontiguousarray(a, dtype=np.int64),
-                      np.ascontiguousarray(hit, dtype=bool), self._per_drone(extended, self.extended, n),
-                      self._per_drone(flat, self.reward == "flat", n), self.corridor, self.rule_thresholds, self.rule_channels,
-                      self.rule_constants, state, mask, state_mask, visited2, n_new, s, reward, done, option_active)
+        observe_batch(
+            counts,
+            self.all_goals,
+            np.ascontiguousarray(visited, dtype=np.int64),
+            np.ascontiguousarray(a, dtype=np.int64),
+            np.ascontiguousarray(hit, dtype=bool),
+            self._per_drone(extended, self.extended, n),
+            self._per_drone(flat, self.reward == "flat", n),
+            self.corridor,
+            self.rule_thresholds,
+            self.rule_channels,
+            self.rule_constants,
+            state,
+            mask,
+            state_mask,
+            visited2,
+            n_new,
+            s,
+            reward,
+            done,
+            option_active,
+        )
         return {
             "hit": np.asarray(hit, dtype=bool),
             "counts": counts,
@@ -171,15 +217,36 @@ class RoomModel:
         n = counts.shape[0]
         state = np.empty((n, 6), dtype=np.int64)
         mask, state_mask, s = np.empty((n, 4), dtype=bool), np.empty((n, 4), dtype=bool), np.empty(n, dtype=np.int64)
-        start_batch(counts, self._per_drone(extended, self.extended, n), self.rule_thresholds, self.rule_channels, state, mask, state_mask, s)
-        return {"x": x, "y": y, "h": h, "counts": counts, "state": state, "s": s, "columns": state[:, :3],
-                "mask": mask, "state_mask": state_mask, **extra}
+        start_batch(
+            counts,
+            self._per_drone(extended, self.extended, n),
+            self.rule_thresholds,
+            self.rule_channels,
+            state,
+            mask,
+            state_mask,
+            s,
+        )
+        return {
+            "x": x,
+            "y": y,
+            "h": h,
+            "counts": counts,
+            "state": state,
+            "s": s,
+            "columns": state[:, :3],
+            "mask": mask,
+            "state_mask": state_mask,
+            **extra,
+        }
 
 
 def check_thresholds(thresholds) -> vision.Thresholds | None:
     """``thresholds`` if it is None or a :class:`visrl.vision.encoder.Thresholds`, else a ValueError."""
     if thresholds is not None and not isinstance(thresholds, vision.Thresholds):
-        raise ValueError(f"thresholds must be None (the simulation's) or a visrl.vision.encoder.Thresholds at 800 x 600; got {thresholds!r}")
+        raise ValueError(
+            f"thresholds must be None (the simulation's) or a visrl.vision.encoder.Thresholds at 800 x 600; got {thresholds!r}"
+        )
     return thresholds
 
 
@@ -192,8 +259,13 @@ def scaled_thresholds(thresholds: vision.Thresholds | None, width: int, height: 
         return vision.Thresholds.scaled(width, height)
     k = check_int("width", width, min_value=1) * check_int("height", height, min_value=1) / vision.REFERENCE_PIXELS
     t = thresholds
-    return replace(t, min_pixels=t.min_pixels * k, fraction_unit=t.fraction_unit * k, red_visited=t.red_visited * k,
-                   blue_visited=t.blue_visited * k)
+    return replace(
+        t,
+        min_pixels=t.min_pixels * k,
+        fraction_unit=t.fraction_unit * k,
+        red_visited=t.red_visited * k,
+        blue_visited=t.blue_visited * k,
+    )
 
 
 def start_pose(task, start: str, rng: np.random.Generator | None):

@@ -79,7 +79,10 @@ REWARD_CONSTANTS = RewardConstants()
 def constants_array(constants: RewardConstants = REWARD_CONSTANTS) -> np.ndarray:
     """The reward constants in the order the compiled rules read them."""
     k = constants
-    return np.array([k.forward_needed, k.forward_other, k.turn, k.wall_hit, k.fraction_gain, k.visited_seen, k.new_goal], dtype=np.float64)
+    return np.array(
+        [k.forward_needed, k.forward_other, k.turn, k.wall_hit, k.fraction_gain, k.visited_seen, k.new_goal],
+        dtype=np.float64,
+    )
 
 
 def goals_mask(goals) -> int:
@@ -130,9 +133,15 @@ def room_reward(
     else:
         flat = np.asarray(penalty, dtype=bool)
     arrays = np.broadcast_arrays(
-        np.asarray(visited_before, dtype=np.int64), np.asarray(forward, dtype=bool), np.asarray(hit, dtype=bool),
-        np.asarray(seen_red, dtype=bool), np.asarray(seen_blue, dtype=bool), np.asarray(cf_red, dtype=np.float64),
-        np.asarray(cf_blue, dtype=np.float64), np.asarray(new_goals, dtype=np.int64), np.asarray(flat, dtype=bool),
+        np.asarray(visited_before, dtype=np.int64),
+        np.asarray(forward, dtype=bool),
+        np.asarray(hit, dtype=bool),
+        np.asarray(seen_red, dtype=bool),
+        np.asarray(seen_blue, dtype=bool),
+        np.asarray(cf_red, dtype=np.float64),
+        np.asarray(cf_blue, dtype=np.float64),
+        np.asarray(new_goals, dtype=np.int64),
+        np.asarray(flat, dtype=bool),
     )
     shape = arrays[0].shape
     flat_arrays = [a.ravel().copy() for a in arrays]
@@ -171,7 +180,20 @@ def reward_one(goal_bits, g, forward, hit, seen_red, seen_blue, cf_red, cf_blue,
 @njit(cache=True)
 def _reward_batch(goal_bits, g, forward, hit, seen_red, seen_blue, cf_red, cf_blue, new_goals, flat, corridor, k, out):
     for i in range(g.shape[0]):
-        out[i] = reward_one(goal_bits, g[i], forward[i], hit[i], seen_red[i], seen_blue[i], cf_red[i], cf_blue[i], new_goals[i], flat[i], corridor, k)
+        out[i] = reward_one(
+            goal_bits,
+            g[i],
+            forward[i],
+            hit[i],
+            seen_red[i],
+            seen_blue[i],
+            cf_red[i],
+            cf_blue[i],
+            new_goals[i],
+            flat[i],
+            corridor,
+            k,
+        )
 
 
 def update_goals(goals, visited_before, red_now, blue_now) -> tuple[np.ndarray, np.ndarray]:
@@ -179,7 +201,9 @@ def update_goals(goals, visited_before, red_now, blue_now) -> tuple[np.ndarray, 
 
     Only the task's goals count (the corridor's blue beacon never sets the blue bit).
     """
-    g, r, b = np.broadcast_arrays(np.asarray(visited_before, dtype=np.int64), np.asarray(red_now, dtype=bool), np.asarray(blue_now, dtype=bool))
+    g, r, b = np.broadcast_arrays(
+        np.asarray(visited_before, dtype=np.int64), np.asarray(red_now, dtype=bool), np.asarray(blue_now, dtype=bool)
+    )
     shape = g.shape
     g, r, b = (a.ravel().copy() for a in (g, r, b))
     after, new = np.empty(g.shape, dtype=np.int64), np.empty(g.shape, dtype=np.int64)
@@ -216,7 +240,11 @@ def action_masks(columns, extended, option_active=None) -> np.ndarray:
     n = columns.shape[0]
     blind = np.all(columns == 0, axis=1)
     ext = np.broadcast_to(np.asarray(extended, dtype=bool), (n,)).copy()
-    active = np.zeros(n, dtype=bool) if option_active is None else np.broadcast_to(np.asarray(option_active, dtype=bool), (n,)).copy()
+    active = (
+        np.zeros(n, dtype=bool)
+        if option_active is None
+        else np.broadcast_to(np.asarray(option_active, dtype=bool), (n,)).copy()
+    )
     mask, state_mask = np.empty((n, 4), dtype=bool), np.empty((n, 4), dtype=bool)
     _masks_batch(np.ascontiguousarray(blind), ext, active, mask, state_mask)
     return mask
@@ -277,7 +305,9 @@ def move_batch(area, directions, x, y, h, a, look, step, x2, y2, h2, hit):
 
 
 @njit(cache=True)
-def observe_one(counts, goal_bits, visited, a, hit, extended, flat, corridor, thresholds, channels, k, state, mask, state_mask):
+def observe_one(
+    counts, goal_bits, visited, a, hit, extended, flat, corridor, thresholds, channels, k, state, mask, state_mask
+):
     """The step rules of one drone after its move, from the new image's ``counts`` (3, 2):
     goals update, state (written into ``state``, 6), reward, terminal, option and masks
     (written into ``mask`` / ``state_mask``). ``thresholds``: min_pixels, fraction_unit,
@@ -291,7 +321,20 @@ def observe_one(counts, goal_bits, visited, a, hit, extended, flat, corridor, th
     seen_red = state[0] == 1 or state[1] == 1 or state[2] == 1
     seen_blue = state[0] == 2 or state[1] == 2 or state[2] == 2
     unit = thresholds[1]
-    r = reward_one(goal_bits, visited, a == FORWARD, hit, seen_red, seen_blue, red_total / unit, blue_total / unit, n_new, flat, corridor, k)
+    r = reward_one(
+        goal_bits,
+        visited,
+        a == FORWARD,
+        hit,
+        seen_red,
+        seen_blue,
+        red_total / unit,
+        blue_total / unit,
+        n_new,
+        flat,
+        corridor,
+        k,
+    )
     done = terminal_one(goal_bits, visited2)
     blind = state[0] == 0 and state[1] == 0 and state[2] == 0  # every column 0: the option may start or go on
     option_active = a == OPTION and blind and not done
@@ -300,13 +343,46 @@ def observe_one(counts, goal_bits, visited, a, hit, extended, flat, corridor, th
 
 
 @njit(cache=True)
-def observe_batch(counts, goal_bits, visited, a, hit, extended, flat, corridor, thresholds, channels, k,
-                  state, mask, state_mask, visited2, n_new, s, reward, done, option_active):
+def observe_batch(
+    counts,
+    goal_bits,
+    visited,
+    a,
+    hit,
+    extended,
+    flat,
+    corridor,
+    thresholds,
+    channels,
+    k,
+    state,
+    mask,
+    state_mask,
+    visited2,
+    n_new,
+    s,
+    reward,
+    done,
+    option_active,
+):
     """:func:`observe_one` for ``n`` drones (outputs written into the given arrays)."""
     for i in range(counts.shape[0]):
         visited2[i], n_new[i], s[i], reward[i], done[i], option_active[i] = observe_one(
-            counts[i], goal_bits, visited[i], a[i], hit[i], extended[i], flat[i], corridor, thresholds, channels, k,
-            state[i], mask[i], state_mask[i])
+            counts[i],
+            goal_bits,
+            visited[i],
+            a[i],
+            hit[i],
+            extended[i],
+            flat[i],
+            corridor,
+            thresholds,
+            channels,
+            k,
+            state[i],
+            mask[i],
+            state_mask[i],
+        )
 
 
 @njit(cache=True)

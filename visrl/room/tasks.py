@@ -156,21 +156,33 @@ _T_SHAPE = np.array(
 def _build(name: str) -> Task:
     if name == "one_goal":
         return Task(
-            name=name, outline=_ROOM, flight_area=((-3.9, 3.9, -4.0, 4.0),),
+            name=name,
+            outline=_ROOM,
+            flight_area=((-3.9, 3.9, -4.0, 4.0),),
             markers=(_marker_on_wall(_ROOM, "red", (0.0, -4.0)),),
-            fixed_start=(0.0, 0.0, 0), goals=("red",), fraction_colours=("red",),
+            fixed_start=(0.0, 0.0, 0),
+            goals=("red",),
+            fraction_colours=("red",),
         )
     if name == "two_goal":
         return Task(
-            name=name, outline=_ROOM, flight_area=((-3.9, 3.9, -4.0, 4.0),),
+            name=name,
+            outline=_ROOM,
+            flight_area=((-3.9, 3.9, -4.0, 4.0),),
             markers=(_marker_on_wall(_ROOM, "red", (-4.0, 1.4)), _marker_on_wall(_ROOM, "blue", (4.0, -1.1))),
-            fixed_start=(0.0, 0.0, 0), goals=("red", "blue"), fraction_colours=("red", "blue"),
+            fixed_start=(0.0, 0.0, 0),
+            goals=("red", "blue"),
+            fraction_colours=("red", "blue"),
         )
     # corridor (reconstruction: marker positions)
     return Task(
-        name=name, outline=_T_SHAPE, flight_area=((-0.9, 0.9, -4.0, 4.0), (-3.9, 3.9, 2.0, 4.0)),
+        name=name,
+        outline=_T_SHAPE,
+        flight_area=((-0.9, 0.9, -4.0, 4.0), (-3.9, 3.9, 2.0, 4.0)),
         markers=(_marker_on_wall(_T_SHAPE, "blue", (0.0, 4.0)), _marker_on_wall(_T_SHAPE, "red", (4.0, 3.0))),
-        fixed_start=(0.0, -3.0, 8), goals=("red",), fraction_colours=("red", "blue"),
+        fixed_start=(0.0, -3.0, 8),
+        goals=("red",),
+        fraction_colours=("red", "blue"),
     )
 
 
@@ -292,7 +304,10 @@ def check_pose(task: Task | str, x, y) -> None:
     ok = inside_room(task, xa, ya)
     if not np.all(ok):
         bad = np.flatnonzero(~np.broadcast_to(ok, ok.shape).ravel())[:5]
-        pts = [(float(np.broadcast_to(xa, ok.shape).ravel()[i]), float(np.broadcast_to(ya, ok.shape).ravel()[i])) for i in bad]
+        pts = [
+            (float(np.broadcast_to(xa, ok.shape).ravel()[i]), float(np.broadcast_to(ya, ok.shape).ravel()[i]))
+            for i in bad
+        ]
         xmin, xmax, ymin, ymax = task.bounds
         raise ValueError(
             f"pose (x, y) must be strictly inside the {task.name} room's walls "
@@ -309,17 +324,32 @@ def forward(task: Task | str, x, y, h, look: float = LOOK_AHEAD, step: float = S
     If the point ``look`` m ahead along the heading is outside the flight area the move is
     refused (position unchanged, ``hit`` True); else the drone moves ``step`` m.
     """
-    return forward_trusted(get_task(task), np.asarray(x, dtype=float), np.asarray(y, dtype=float), check_headings(h), look, step)
+    return forward_trusted(
+        get_task(task), np.asarray(x, dtype=float), np.asarray(y, dtype=float), check_headings(h), look, step
+    )
 
 
-def forward_trusted(task: Task, x: np.ndarray, y: np.ndarray, h: np.ndarray, look: float = LOOK_AHEAD, step: float = STEP):
+def forward_trusted(
+    task: Task, x: np.ndarray, y: np.ndarray, h: np.ndarray, look: float = LOOK_AHEAD, step: float = STEP
+):
     """:func:`forward` without the argument checks, for callers holding valid arrays (the
     room model's step, which runs millions of times; heading checks were a visible share of it)."""
     x = np.ascontiguousarray(x, dtype=np.float64)
     y = np.ascontiguousarray(y, dtype=np.float64)
     h = np.ascontiguousarray(h, dtype=np.int64)
     x2, y2, hit = np.empty(x.shape), np.empty(x.shape), np.empty(x.shape, dtype=bool)
-    _forward_batch(task.area, _DIRECTIONS, x.ravel(), y.ravel(), h.ravel(), look, step, x2.reshape(-1), y2.reshape(-1), hit.reshape(-1))
+    _forward_batch(
+        task.area,
+        _DIRECTIONS,
+        x.ravel(),
+        y.ravel(),
+        h.ravel(),
+        look,
+        step,
+        x2.reshape(-1),
+        y2.reshape(-1),
+        hit.reshape(-1),
+    )
     return x2, y2, hit
 
 

@@ -62,15 +62,18 @@ class Thresholds:
         check_range("blue_visited", self.blue_visited, 0.0, None)
 
     @classmethod
-    def scaled(cls, width: int, height: int, drone: bool = False) -> "Thresholds":
+    def scaled(cls, width: int, height: int, drone: bool = False) -> Thresholds:
         """Thresholds for a ``width`` x ``height`` image: all scale with W * H / (800 * 600)."""
         width = check_int("width", width, min_value=1)
         height = check_int("height", height, min_value=1)
         k = width * height / REFERENCE_PIXELS
         base = cls(min_pixels=1700.0 if drone else 500.0)
         return replace(
-            base, min_pixels=base.min_pixels * k, fraction_unit=base.fraction_unit * k,
-            red_visited=base.red_visited * k, blue_visited=base.blue_visited * k,
+            base,
+            min_pixels=base.min_pixels * k,
+            fraction_unit=base.fraction_unit * k,
+            red_visited=base.red_visited * k,
+            blue_visited=base.blue_visited * k,
         )
 
 
@@ -97,7 +100,13 @@ def _as_image(image) -> np.ndarray:
         img = np.asarray(image)
     except (TypeError, ValueError):  # ragged nested lists
         raise ValueError(f"{_IMAGE_ALLOWED}; got a {type(image).__name__} numpy cannot make an array of") from None
-    if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] not in (3, 4) or img.shape[0] < 1 or img.shape[1] < MIN_WIDTH:
+    if (
+        img.dtype != np.uint8
+        or img.ndim != 3
+        or img.shape[2] not in (3, 4)
+        or img.shape[0] < 1
+        or img.shape[1] < MIN_WIDTH
+    ):
         raise ValueError(f"{_IMAGE_ALLOWED}; got dtype {img.dtype}, shape {img.shape}")
     return img[..., :3]
 
@@ -235,7 +244,9 @@ def _fraction_colours(task_goals) -> tuple[str, ...]:
         return get_task(task_goals).fraction_colours
     colours = tuple(task_goals)
     if not colours or any(col not in COLOURS for col in colours):
-        raise ValueError(f"task_goals must be a Task, a task name or a tuple of colours from {COLOURS}; got {task_goals!r}")
+        raise ValueError(
+            f"task_goals must be a Task, a task name or a tuple of colours from {COLOURS}; got {task_goals!r}"
+        )
     return colours
 
 
@@ -292,7 +303,9 @@ def encode_state(counts, goals_visited, hit_wall, task, thresholds: Thresholds) 
 _STATE_WEIGHTS = np.cumprod((RADIX[1:] + (1,))[::-1])[::-1].astype(np.int64)
 
 
-def encode_counts(counts, totals, goals_visited, hit_wall, thresholds: Thresholds, channels) -> tuple[np.ndarray, np.ndarray]:
+def encode_counts(
+    counts, totals, goals_visited, hit_wall, thresholds: Thresholds, channels
+) -> tuple[np.ndarray, np.ndarray]:
     """``(states (n, 6), state indices (n,))`` from trusted inputs: counts ``(n, 3, 2)``, their
     image totals ``(n, 2)`` (unused: :func:`encode_one` sums the counts), goals visited and
     hit wall ``(n,)``, and the task's :func:`fraction_channels`. :func:`encode_state` checks its
@@ -307,8 +320,17 @@ def encode_counts(counts, totals, goals_visited, hit_wall, thresholds: Threshold
     ch[np.asarray(channels, dtype=np.int64)] = True
     state = np.empty((n, 6), dtype=np.int64)
     index = np.empty(n, dtype=np.int64)
-    _encode_batch(counts, g, hw, float(thresholds.min_pixels), float(thresholds.fraction_unit),
-                  bool(ch[0]), bool(ch[1]), state, index)
+    _encode_batch(
+        counts,
+        g,
+        hw,
+        float(thresholds.min_pixels),
+        float(thresholds.fraction_unit),
+        bool(ch[0]),
+        bool(ch[1]),
+        state,
+        index,
+    )
     return state, index
 
 
@@ -336,7 +358,9 @@ def _encode_batch(counts, g, hw, min_pixels, unit, frac_red, frac_blue, state, i
         index[i] = encode_one(counts[i], g[i], hw[i], min_pixels, unit, frac_red, frac_blue, state[i])
 
 
-def encode_image(image, goals_visited, hit_wall, task, thresholds: Thresholds, rule: str = "rgb", **rule_params) -> np.ndarray:
+def encode_image(
+    image, goals_visited, hit_wall, task, thresholds: Thresholds, rule: str = "rgb", **rule_params
+) -> np.ndarray:
     """The ``(6,)`` state of one image (pybullet path): :func:`third_counts` then :func:`encode_state`."""
     return encode_state(third_counts(image, rule, **rule_params), goals_visited, hit_wall, task, thresholds)
 
@@ -347,7 +371,9 @@ def _as_states(states) -> np.ndarray:
         raise ValueError(f"states must have shape (..., 6) (l, c, r, f, g, h); got shape {s.shape}")
     s = s.astype(np.int64)
     if np.any(s < 0) or np.any(s >= np.array(RADIX)):
-        raise ValueError(f"state fields must lie in 0..{tuple(r - 1 for r in RADIX)} (l, c, r, f, g, h); got {states!r}")
+        raise ValueError(
+            f"state fields must lie in 0..{tuple(r - 1 for r in RADIX)} (l, c, r, f, g, h); got {states!r}"
+        )
     return s
 
 
@@ -374,5 +400,5 @@ def state_string(state) -> str:
     s = _as_states(state)
     if s.ndim != 1:
         raise ValueError(f"state must have shape (6,); got shape {s.shape}")
-    l, c, r, f, g, h = (int(v) for v in s)
-    return f"{l},{c},{r};{f};{g};{h}"
+    left, centre, right, f, g, h = (int(v) for v in s)
+    return f"{left},{centre},{right};{f};{g};{h}"

@@ -96,7 +96,7 @@ class CameraNoise:
             and self.jpeg_quality == 0
         )
 
-    def replace(self, **changes: Any) -> "CameraNoise":
+    def replace(self, **changes: Any) -> CameraNoise:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
@@ -299,14 +299,25 @@ def preset(strength: float, components: tuple[str, ...] | list[str] | str = PRES
 def _yuv_matrices() -> tuple[np.ndarray, np.ndarray]:
     """OpenCV's full-range BT.601 RGB -> YUV matrix (offset 128 on U and V) and its inverse."""
     # OpenCV: U = (B - Y) * 0.564 + 128, V = (R - Y) * 0.713 + 128
-    m = np.array([[0.299, 0.587, 0.114],
-                  [-0.299 * 0.564, -0.587 * 0.564, (1 - 0.114) * 0.564],
-                  [(1 - 0.299) * 0.713, -0.587 * 0.713, -0.114 * 0.713]], dtype=np.float32)
+    m = np.array(
+        [
+            [0.299, 0.587, 0.114],
+            [-0.299 * 0.564, -0.587 * 0.564, (1 - 0.114) * 0.564],
+            [(1 - 0.299) * 0.713, -0.587 * 0.713, -0.114 * 0.713],
+        ],
+        dtype=np.float32,
+    )
     return m, np.linalg.inv(m).astype(np.float32)
 
 
-def apply_yuv_noise(img: np.ndarray, rng: np.random.Generator, read_noise: float, shot_noise: float,
-                    luma: bool = True, chroma: bool = True) -> np.ndarray:
+def apply_yuv_noise(
+    img: np.ndarray,
+    rng: np.random.Generator,
+    read_noise: float,
+    shot_noise: float,
+    luma: bool = True,
+    chroma: bool = True,
+) -> np.ndarray:
     """Sensor noise added in YUV instead of RGB: N(0, read^2 + shot * Y) on Y and/or on U and V.
 
     ``img`` is float RGB (H, W, 3); returns float RGB. ``luma`` / ``chroma`` switch the noise of

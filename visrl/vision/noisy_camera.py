@@ -118,7 +118,9 @@ class NoisyCamera:
         """one generator per drone (``rng`` given as a list), for :meth:`counts_at`"""
         if rng is None:
             if needs_rng:
-                raise ValueError("rng must be a numpy.random.Generator or SeedSequence when sensor noise is on; got None")
+                raise ValueError(
+                    "rng must be a numpy.random.Generator or SeedSequence when sensor noise is on; got None"
+                )
             self.rng = None
         elif isinstance(rng, (list, tuple)):
             self.rngs = [_as_generator(r, "rng[i]") for r in rng]
@@ -126,7 +128,9 @@ class NoisyCamera:
         else:
             self.rng = _as_generator(rng)
         if base is None:
-            base = make_camera("pybullet", task, width=width, height=height, fov_deg=fov_deg, camera_height=camera_height)
+            base = make_camera(
+                "pybullet", task, width=width, height=height, fov_deg=fov_deg, camera_height=camera_height
+            )
         elif (base.width, base.height) != (width, height) or abs(float(base.fov_deg) - float(fov_deg)) > 1e-9:
             raise ValueError(
                 f"base camera must have width={width}, height={height}, fov_deg={fov_deg}; "
@@ -203,7 +207,9 @@ class NoisyCamera:
         if not np.issubdtype(h.dtype, np.integer):
             raise ValueError(f"h must be integer heading indices 0..15; got dtype {h.dtype}")
         if np.any((h < 0) | (h >= N_HEADINGS)):
-            raise ValueError(f"h must be integer heading indices 0..15; got {h[(h < 0) | (h >= N_HEADINGS)][:5].tolist()}")
+            raise ValueError(
+                f"h must be integer heading indices 0..15; got {h[(h < 0) | (h >= N_HEADINGS)][:5].tolist()}"
+            )
         h = h.astype(np.int64)
         rates = self._yaw_rates(x, y, h, turned)
         out = np.empty((x.shape[0], 3, 2), dtype=np.int64)
@@ -311,15 +317,24 @@ def detection_study(
     rows = []
     for k, key in enumerate(keys):
         model = noises[key]
-        for j, ((group, i, pose), (rgb, seg)) in enumerate(zip(flat, renders)):
+        for j, ((group, i, _pose), (rgb, seg)) in enumerate(zip(flat, renders)):
             ss = np.random.SeedSequence(seed_seq.entropy, spawn_key=base_key + (k, j), pool_size=seed_seq.pool_size)
             rng = np.random.Generator(np.random.PCG64(ss))
             rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
             for f in range(n_frames):
                 img = model.apply(rgb, rng, yaw_rate=yaw_rate, hfov_deg=base.fov_deg)
                 for rule in rules:
-                    rows.append({"group": group, "pose": i, "component": key[0], "strength": key[1],
-                                 "frame": f, "rule": rule, **detection_scores(img, seg, rule)})
+                    rows.append(
+                        {
+                            "group": group,
+                            "pose": i,
+                            "component": key[0],
+                            "strength": key[1],
+                            "frame": f,
+                            "rule": rule,
+                            **detection_scores(img, seg, rule),
+                        }
+                    )
     return pd.DataFrame(rows)
 
 
@@ -346,7 +361,9 @@ def detection_poses(task=None, positions: dict | None = None) -> dict[str, list[
     if red is None:
         raise ValueError(f"task must have a red marker; {task.name!r} has none")
     positions = DETECTION_POSITIONS if positions is None else positions
-    return {g: [(float(px), float(py), facing_heading(px, py, red.centre)) for px, py in ps] for g, ps in positions.items()}
+    return {
+        g: [(float(px), float(py), facing_heading(px, py, red.centre)) for px, py in ps] for g, ps in positions.items()
+    }
 
 
 def noise_grid(components: Sequence[str], strengths: Sequence[float]) -> dict[tuple[str, float], CameraNoise]:
@@ -386,12 +403,21 @@ def summarize_detection(df: pd.DataFrame, colour: str = "red", n_boot: int = 100
         idx = rng.integers(0, n, size=(n_boot, n))
         boot = per_frame[idx].sum(axis=1)  # (n_boot, 3)
         bp, br, bf = prf(boot[:, 0], boot[:, 1], boot[:, 2])
-        row = {"component": comp, "strength": s, "rule": rule, "group": group, "frames": n,
-               "tp": per_frame[:, 0].sum(), "fp": per_frame[:, 1].sum(), "fn": per_frame[:, 2].sum()}
+        row = {
+            "component": comp,
+            "strength": s,
+            "rule": rule,
+            "group": group,
+            "frames": n,
+            "tp": per_frame[:, 0].sum(),
+            "fp": per_frame[:, 1].sum(),
+            "fn": per_frame[:, 2].sum(),
+        }
         for name, v, b in (("precision", p, bp), ("recall", r, br), ("f1", f, bf)):
             row[name] = float(v)
-            row[f"{name}_lo"], row[f"{name}_hi"] = (np.nanpercentile(b, [2.5, 97.5]).tolist()
-                                                   if np.any(np.isfinite(b)) else (np.nan, np.nan))
+            row[f"{name}_lo"], row[f"{name}_hi"] = (
+                np.nanpercentile(b, [2.5, 97.5]).tolist() if np.any(np.isfinite(b)) else (np.nan, np.nan)
+            )
         out.append(row)
     return pd.DataFrame(out)
 
@@ -425,12 +451,23 @@ def train_noisy(
     made: list[NoisyCamera] = []
 
     def factory(task, w, h, fov):
-        cam = NoisyCamera(task, noise, rule, np.random.Generator(np.random.PCG64(noise_seed)), width=w, height=h, fov_deg=fov)
+        cam = NoisyCamera(
+            task, noise, rule, np.random.Generator(np.random.PCG64(noise_seed)), width=w, height=h, fov_deg=fov
+        )
         made.append(cam)
         return cam
 
-    result = room_engine.train(conditions, n_runs, seed, camera="pybullet", width=width, height=height,
-                               fov_deg=fov_deg, camera_factory=factory, **train_kw)
+    result = room_engine.train(
+        conditions,
+        n_runs,
+        seed,
+        camera="pybullet",
+        width=width,
+        height=height,
+        fov_deg=fov_deg,
+        camera_factory=factory,
+        **train_kw,
+    )
     return result, made
 
 

@@ -115,13 +115,20 @@ def agreement_poses(task: Task | str, n: int, rng: np.random.Generator) -> pd.Da
             ys.append(y[ok])
             hs.append(np.mod(head[ok], 2 * np.pi))
         return pd.DataFrame(
-            {"kind": kind, "x": np.concatenate(xs)[:k], "y": np.concatenate(ys)[:k], "heading_rad": np.concatenate(hs)[:k]}
+            {
+                "kind": kind,
+                "x": np.concatenate(xs)[:k],
+                "y": np.concatenate(ys)[:k],
+                "heading_rad": np.concatenate(hs)[:k],
+            }
         )
 
     parts.append(facing(sizes[2], task.markers, 3.0, 25.0, "facing"))
     # near walls
     x, y = _uniform_points(task, rng, sizes[3], accept=lambda x, y: _wall_distance(task, x, y) < 0.3)
-    parts.append(pd.DataFrame({"kind": "near_wall", "x": x, "y": y, "heading_rad": rng.uniform(0, 2 * np.pi, sizes[3])}))
+    parts.append(
+        pd.DataFrame({"kind": "near_wall", "x": x, "y": y, "heading_rad": rng.uniform(0, 2 * np.pi, sizes[3])})
+    )
     # occlusion
     k = sizes[4]
     red = task.marker("red")

@@ -34,12 +34,16 @@ class Camera:
 
     kind = "base"
 
-    def __init__(self, task: Task | str, width: int = 800, height: int = 600, fov_deg: float = 90.0, camera_height: float = 1.0):
+    def __init__(
+        self, task: Task | str, width: int = 800, height: int = 600, fov_deg: float = 90.0, camera_height: float = 1.0
+    ):
         self.task = get_task(task)
         self.width = check_int("width", width, min_value=3, max_value=MAX_SIDE)
         self.height = check_int("height", height, min_value=2, max_value=MAX_SIDE)
         self.fov_deg = check_range("fov_deg", fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
-        self.camera_height = check_range("camera_height", camera_height, 0.0, self.task.room_height, lo_open=True, hi_open=True)
+        self.camera_height = check_range(
+            "camera_height", camera_height, 0.0, self.task.room_height, lo_open=True, hi_open=True
+        )
         self.vfov_deg = vertical_fov_deg(self.fov_deg, self.width, self.height)
         self.edges = third_edges(self.width)
 

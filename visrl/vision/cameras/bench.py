@@ -40,9 +40,13 @@ def bench(quick: bool) -> dict[str, float]:
     for w, h, n in ((800, 600, 2 if quick else 8), (160, 120, 20 if quick else 100)):
         with make_camera("pybullet", task, w, h) as pb:
             out[f"camera.pybullet_poses_per_s_{w}x{h}"] = _rate(
-                lambda: pb.counts(x[:n], y[:n], heading_rad=th[:n]), n, 0.0 if quick else 2.0
+                lambda n=n: pb.counts(x[:n], y[:n], heading_rad=th[:n]), n, 0.0 if quick else 2.0
             )
-    out["camera.raycast_vs_pybullet_800x600"] = out["camera.raycast_poses_per_s"] / out["camera.pybullet_poses_per_s_800x600"]
-    out["camera.raycast_vs_pybullet_160x120"] = out["camera.raycast_poses_per_s"] / out["camera.pybullet_poses_per_s_160x120"]
+    out["camera.raycast_vs_pybullet_800x600"] = (
+        out["camera.raycast_poses_per_s"] / out["camera.pybullet_poses_per_s_800x600"]
+    )
+    out["camera.raycast_vs_pybullet_160x120"] = (
+        out["camera.raycast_poses_per_s"] / out["camera.pybullet_poses_per_s_160x120"]
+    )
     out["camera.pybullet_ms_per_frame_800x600"] = 1000.0 / out["camera.pybullet_poses_per_s_800x600"]
     return out

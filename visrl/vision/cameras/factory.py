@@ -18,7 +18,13 @@ KINDS = ("raycast", "pybullet")
 
 
 def make_camera(
-    kind: str, task: Task | str, width: int = 800, height: int = 600, fov_deg: float = 90.0, camera_height: float = 1.0, **options
+    kind: str,
+    task: Task | str,
+    width: int = 800,
+    height: int = 600,
+    fov_deg: float = 90.0,
+    camera_height: float = 1.0,
+    **options,
 ) -> Camera:
     """A camera of ``kind`` ("raycast" or "pybullet") for ``task`` (a Task or task name).
 

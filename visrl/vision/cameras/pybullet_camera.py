@@ -51,7 +51,9 @@ MARKER_RGBA = {"red": (1.0, 0.0, 0.0, 1.0), "blue": (0.0, 0.0, 1.0, 1.0)}
 WALL_THICKNESS = 0.1
 LIGHT_DIRECTION = (0.35, -0.5, 1.0)
 """Fixed light (from above, slightly South-East), so walls facing different ways differ in shade."""
-LIGHT = dict(lightColor=[1.0, 1.0, 1.0], lightDistance=10.0, lightAmbientCoeff=0.6, lightDiffuseCoeff=0.4, lightSpecularCoeff=0.0)
+LIGHT = dict(
+    lightColor=[1.0, 1.0, 1.0], lightDistance=10.0, lightAmbientCoeff=0.6, lightDiffuseCoeff=0.4, lightSpecularCoeff=0.0
+)
 EYE_PLANE_CLEARANCE = 5e-5
 """Smallest distance (m) between any scene vertex and the camera's eye plane (see the module
 docstring): about 80x the 6e-7 m found safe, and small enough that moving the eye by it
@@ -107,12 +109,18 @@ class PybulletCamera(Camera):
         rot = np.array([[c, -s], [s, c]])
         self._vertices.append(corners @ rot.T + np.asarray(position[:2], dtype=float))  # top and bottom share x, y
         shape = p.createVisualShape(
-            p.GEOM_BOX, halfExtents=list(half_extents), rgbaColor=list(rgba), specularColor=[0, 0, 0],
+            p.GEOM_BOX,
+            halfExtents=list(half_extents),
+            rgbaColor=list(rgba),
+            specularColor=[0, 0, 0],
             physicsClientId=self._client,
         )
         return p.createMultiBody(
-            baseMass=0, baseVisualShapeIndex=shape, basePosition=list(position),
-            baseOrientation=p.getQuaternionFromEuler([0, 0, yaw]), physicsClientId=self._client,
+            baseMass=0,
+            baseVisualShapeIndex=shape,
+            basePosition=list(position),
+            baseOrientation=p.getQuaternionFromEuler([0, 0, yaw]),
+            physicsClientId=self._client,
         )
 
     def _build_scene(self) -> np.ndarray:
@@ -135,7 +143,9 @@ class PybulletCamera(Camera):
             centre = (a + b) / 2 + tangent * (ext_b - ext_a) / 2 + outward * t / 2
             self._box(
                 (length / 2 + (ext_a + ext_b) / 2, t / 2, task.room_height / 2),
-                (centre[0], centre[1], task.room_height / 2), WALL_RGBA, yaw=math.atan2(e[1], e[0]),
+                (centre[0], centre[1], task.room_height / 2),
+                WALL_RGBA,
+                yaw=math.atan2(e[1], e[0]),
             )
         xmin, xmax, ymin, ymax = task.bounds
         cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
@@ -146,7 +156,9 @@ class PybulletCamera(Camera):
         for m in task.markers:
             face = np.asarray(m.centre) + np.asarray(m.normal) * (self.marker_offset - MARKER_THICKNESS / 2)
             yaw = math.atan2(m.tangent[1], m.tangent[0])
-            body = self._box((m.width / 2, MARKER_THICKNESS / 2, m.height / 2), (face[0], face[1], m.z), MARKER_RGBA[m.colour], yaw)
+            body = self._box(
+                (m.width / 2, MARKER_THICKNESS / 2, m.height / 2), (face[0], face[1], m.z), MARKER_RGBA[m.colour], yaw
+            )
             labels[body] = 1 if m.colour == "red" else 2
         lut = np.zeros(max(labels) + 2, dtype=np.int8)  # index body id + 1 (background is -1)
         for body, label in labels.items():
@@ -192,8 +204,15 @@ class PybulletCamera(Camera):
         ex, ey = self._eye(x, y, theta)
         view = p.computeViewMatrix([ex, ey, z], [ex + math.sin(theta), ey + math.cos(theta), z], [0, 0, 1])
         _, _, rgba, _, seg = p.getCameraImage(
-            self.width, self.height, view, self._projection, renderer=p.ER_TINY_RENDERER, shadow=0,
-            lightDirection=list(LIGHT_DIRECTION), **LIGHT, physicsClientId=self._client,
+            self.width,
+            self.height,
+            view,
+            self._projection,
+            renderer=p.ER_TINY_RENDERER,
+            shadow=0,
+            lightDirection=list(LIGHT_DIRECTION),
+            **LIGHT,
+            physicsClientId=self._client,
         )
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)[..., :3].copy()
         ids = np.asarray(seg, dtype=np.int64).reshape(self.height, self.width)

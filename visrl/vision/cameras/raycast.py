@@ -103,9 +103,13 @@ class RaycastCamera(Camera):
             front = m.endpoints(self.marker_offset)
             self._markers.append(
                 dict(
-                    colour=0 if m.colour == "red" else 1, a=front[0], e=front[1] - front[0],
-                    tangent=np.asarray(m.tangent, float), back=-MARKER_THICKNESS * np.asarray(m.normal, float),
-                    z_lo=m.z - m.height / 2.0, z_hi=m.z + m.height / 2.0,
+                    colour=0 if m.colour == "red" else 1,
+                    a=front[0],
+                    e=front[1] - front[0],
+                    tangent=np.asarray(m.tangent, float),
+                    back=-MARKER_THICKNESS * np.asarray(m.normal, float),
+                    z_lo=m.z - m.height / 2.0,
+                    z_hi=m.z + m.height / 2.0,
                 )
             )
         self._init_interval_path(tan_h)
@@ -142,17 +146,37 @@ class RaycastCamera(Camera):
         # 1-2 mm in front of their wall), so testing it could never change a result.
         w = self.task.walls
         o = self.task.outline
-        side = (w[:, None, 2] - w[:, None, 0]) * (o[None, :, 1] - w[:, None, 1]) - (w[:, None, 3] - w[:, None, 1]) * (o[None, :, 0] - w[:, None, 0])
+        side = (w[:, None, 2] - w[:, None, 0]) * (o[None, :, 1] - w[:, None, 1]) - (w[:, None, 3] - w[:, None, 1]) * (
+            o[None, :, 0] - w[:, None, 0]
+        )
         occluders = np.flatnonzero(np.any(side < -1e-9, axis=1))
         self._occ_a = self._wall_a[occluders]
         self._occ_e = self._wall_e[occluders]
         self.tables = (
-            np.ascontiguousarray(self._corner_x), np.ascontiguousarray(self._corner_y), np.ascontiguousarray(self._m_params),
-            self._m_colour, np.ascontiguousarray(self._m_zlo), np.ascontiguousarray(self._m_zhi),
-            np.ascontiguousarray(self._occ_a).reshape(-1, 2), np.ascontiguousarray(self._occ_e).reshape(-1, 2),
-            np.ascontiguousarray(self._u), self._third_of_column.astype(np.int64),
-            np.array([self._col_scale, self._col_shift, self.width, self.height, self._g, self.camera_height, self.row_offset], dtype=np.float64),
-            np.ascontiguousarray(self._h_sin), np.ascontiguousarray(self._h_cos),
+            np.ascontiguousarray(self._corner_x),
+            np.ascontiguousarray(self._corner_y),
+            np.ascontiguousarray(self._m_params),
+            self._m_colour,
+            np.ascontiguousarray(self._m_zlo),
+            np.ascontiguousarray(self._m_zhi),
+            np.ascontiguousarray(self._occ_a).reshape(-1, 2),
+            np.ascontiguousarray(self._occ_e).reshape(-1, 2),
+            np.ascontiguousarray(self._u),
+            self._third_of_column.astype(np.int64),
+            np.array(
+                [
+                    self._col_scale,
+                    self._col_shift,
+                    self.width,
+                    self.height,
+                    self._g,
+                    self.camera_height,
+                    self.row_offset,
+                ],
+                dtype=np.float64,
+            ),
+            np.ascontiguousarray(self._h_sin),
+            np.ascontiguousarray(self._h_cos),
         )
         """what :func:`raycast_one` reads, plus the sin / cos of the 16 headings (the compiled room loop passes them on)"""
 
@@ -202,8 +226,14 @@ class RaycastCamera(Camera):
         (:func:`raycast_one` per pose)."""
         x = np.ascontiguousarray(x, dtype=np.float64)
         out = np.zeros((x.shape[0], 3, 2), dtype=np.int64)
-        _raycast_batch(x, np.ascontiguousarray(y, dtype=np.float64), np.ascontiguousarray(sin, dtype=np.float64),
-                       np.ascontiguousarray(cos, dtype=np.float64), self.tables, out)
+        _raycast_batch(
+            x,
+            np.ascontiguousarray(y, dtype=np.float64),
+            np.ascontiguousarray(sin, dtype=np.float64),
+            np.ascontiguousarray(cos, dtype=np.float64),
+            self.tables,
+            out,
+        )
         return out
 
     def column_counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:
@@ -291,7 +321,14 @@ def raycast_one(x, y, sn, cs, tables, out):
     path's arithmetic (same operands, same order), so its counts are bit-identical, and
     the skipped columns are exactly those whose rays miss the marker.
     """
-    corner_x, corner_y, m_params, m_colour, m_zlo, m_zhi = tables[0], tables[1], tables[2], tables[3], tables[4], tables[5]
+    corner_x, corner_y, m_params, m_colour, m_zlo, m_zhi = (
+        tables[0],
+        tables[1],
+        tables[2],
+        tables[3],
+        tables[4],
+        tables[5],
+    )
     occ_a, occ_e, u_of_col, third_of_col, p = tables[6], tables[7], tables[8], tables[9], tables[10]
     col_scale, col_shift, width, height, g, cam_h, row_off = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
     half = height / 2.0
@@ -328,8 +365,17 @@ def raycast_one(x, y, sn, cs, tables, out):
         if hi_i < lo_i:
             continue
         # -- per marker, as the reference computes it per pose
-        a0, a1, e0, e1, t0, t1, mwidth, b0, b1 = (m_params[mk, 0], m_params[mk, 1], m_params[mk, 2], m_params[mk, 3],
-                                                  m_params[mk, 4], m_params[mk, 5], m_params[mk, 6], m_params[mk, 7], m_params[mk, 8])
+        a0, a1, e0, e1, t0, t1, mwidth, b0, b1 = (
+            m_params[mk, 0],
+            m_params[mk, 1],
+            m_params[mk, 2],
+            m_params[mk, 3],
+            m_params[mk, 4],
+            m_params[mk, 5],
+            m_params[mk, 6],
+            m_params[mk, 7],
+            m_params[mk, 8],
+        )
         acx = a0 - x
         acy = a1 - y
         along = (x - a0) * t0 + (y - a1) * t1
