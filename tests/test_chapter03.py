@@ -5,6 +5,7 @@ import pytest
 
 from visrl.chapters import ch03_options as ch
 from visrl.core.notebook import Findings
+from visrl.core.stats import power_two_sample
 
 
 def test_bands_and_margin_come_from_the_published_values():
@@ -14,10 +15,9 @@ def test_bands_and_margin_come_from_the_published_values():
     assert max(len(line) for line in ch.declared().to_string().splitlines()) <= 100
 
 
-def test_power_two_sample():
-    assert ch.power_two_sample(ch.OPTION_COST_EFFECT, ch.OPTION_COST_SD, 5) >= 0.8
-    assert ch.power_two_sample(1.0, 1.0, 1) < 0.2  # one run per group: far from the 0.8 an assert needs
-    assert ch.power_two_sample(0.0, 1.0, 50) == pytest.approx(0.05, abs=1e-3)  # no effect: the test's size
+def test_declared_power_of_the_option_cost_claim():
+    assert power_two_sample(ch.OPTION_COST_EFFECT, ch.OPTION_COST_SD, 5) >= 0.8  # the quick-mode assert is powered
+    assert power_two_sample(ch.OPTION_COST_EFFECT, ch.OPTION_COST_SD, 2) < 0.8  # the minimum run count is not
 
 
 def test_all_equivalent():

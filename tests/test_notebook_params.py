@@ -53,9 +53,13 @@ def namespace(cls, quick=True, **over) -> dict:
 
 
 def comments(source: str) -> dict[int, str]:
-    """Line number -> the comment's text on that line."""
+    """Line number of an assignment -> its comment: trailing on that line, or alone on the line above."""
     toks = tokenize.generate_tokens(io.StringIO(source).readline)
-    return {t.start[0]: t.string.lstrip("#").strip() for t in toks if t.type == tokenize.COMMENT}
+    return {
+        t.start[0] + (1 if t.line.lstrip().startswith("#") else 0): t.string.lstrip("#").strip()
+        for t in toks
+        if t.type == tokenize.COMMENT
+    }
 
 
 @pytest.mark.parametrize("cls", CHAPTERS, ids=IDS)

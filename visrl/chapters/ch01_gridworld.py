@@ -12,7 +12,6 @@ from visrl.analysis.options import ratio_interval
 from visrl.core.notebook import Outcome
 from visrl.core.params import Int, NotebookParams, Real, mode, plain
 from visrl.core.stats import (
-    power_two_sample,  # noqa: F401  (the notebook's power declarations)
     t_quantile,
 )
 from visrl.gridworld.engine import last_episodes, steps_to_final

@@ -11,7 +11,6 @@ import pandas as pd
 from visrl.analysis.thesis import published, published_value
 from visrl.core.notebook import Equivalence, Outcome
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode
-from visrl.core.stats import power_two_sample  # noqa: F401  (the notebook's power declarations)
 
 TASKS = ("one_goal", "two_goal")
 

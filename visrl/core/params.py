@@ -227,12 +227,20 @@ class NotebookParams:
         return pd.DataFrame(rows).set_index("parameter")
 
 
+#: longest "name = value  # meaning" line of a parameters cell (ruff's line length is 120)
+PARAMETER_LINE = 116
+
+
 def parameters_cell_source(cls: type[NotebookParams]) -> str:
-    """The ``parameters`` cell that mirrors ``cls``: one assignment per field with its default and meaning."""
+    """The ``parameters`` cell that mirrors ``cls``: one assignment per field with its default and its
+    meaning as a trailing comment (or a comment line above it when the line would be too long)."""
     docs = cls.field_docs()
     lines = []
     for f in fields(cls):
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
         doc = docs.get(f.name, "")
-        lines.append(f"{f.name} = {default!r}" + (f"  # {doc}" if doc else ""))
+        line = f"{f.name} = {default!r}" + (f"  # {doc}" if doc else "")
+        if len(line) > PARAMETER_LINE:  # a long meaning goes on its own comment line above (the formatter keeps it)
+            line = f"# {doc}\n{f.name} = {default!r}"
+        lines.append(line)
     return "\n".join(lines)
