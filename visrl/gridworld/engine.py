@@ -575,14 +575,32 @@ def _finish(worlds, world_of_run, n_eps_run, cond_cols, method, alpha_r, gamma_r
         frame["undo_moves"] = undo_log.ravel()  # same (run, episode) order as to_frame
     if np.any(n_eps_run != n_eps_run.max()):
         frame = frame[frame["episode"].to_numpy() < n_eps_run[frame["run"].to_numpy()]].reset_index(drop=True)
+    return _result(
+        frame,
+        worlds,
+        world_of_run,
+        st_off,
+        cfg_off,
+        tables.Q,
+        tables.seen,
+        visits,
+        traj,
+        snapshot_every,
+        snaps,
+        snap_seen,
+    )
+
+
+def _result(frame, worlds, world_of_run, st_off, cfg_off, Q, seen, visits, traj, snapshot_every, snaps, snap_seen):
+    """A :class:`GridworldResult` from a batch's (or the assembled chunks') frame and per-slot arrays."""
     res = GridworldResult(
         frame=frame,
         worlds=worlds,
         world_of_run=world_of_run,
         state_offset=st_off,
         config_offset=cfg_off,
-        Q=tables.Q,
-        seen=tables.seen,
+        Q=Q,
+        seen=seen,
         config_visits=visits,
         trajectories=traj,
     )
@@ -772,13 +790,8 @@ def run_conditions(
     return res
 
 
-def gridworld_chunk(conditions, keys, n_runs, seed, run_ids, options) -> dict:
-    """One chunk of :func:`run_conditions`: ``run_ids`` of ``n_runs`` (None: all) of every listed
-    condition in one batch. Module-level and pure so Dask workers can import and rerun it;
-    returns the frame (``run`` = run within its condition) and the batch's per-slot arrays."""
-    method, unseen, snapshot_every, count_visits, trace, count_undo, extra, ties = options
-    ids = np.arange(n_runs) if run_ids is None else np.asarray(run_ids, dtype=np.int64)
-    m = ids.size
+def _distinct_worlds(conditions) -> tuple[list[GridWorld], list[int]]:
+    """One :class:`GridWorld` per distinct ``params`` among the conditions, and each condition's index into them."""
     worlds: list[GridWorld] = []
     index: dict = {}
     world_of_cond = []
@@ -788,6 +801,17 @@ def gridworld_chunk(conditions, keys, n_runs, seed, run_ids, options) -> dict:
             index[wkey] = len(worlds)
             worlds.append(GridWorld(c.params))
         world_of_cond.append(index[wkey])
+    return worlds, world_of_cond
+
+
+def gridworld_chunk(conditions, keys, n_runs, seed, run_ids, options) -> dict:
+    """One chunk of :func:`run_conditions`: ``run_ids`` of ``n_runs`` (None: all) of every listed
+    condition in one batch. Module-level and pure so Dask workers can import and rerun it;
+    returns the frame (``run`` = run within its condition) and the batch's per-slot arrays."""
+    method, unseen, snapshot_every, count_visits, trace, count_undo, extra, ties = options
+    ids = np.arange(n_runs) if run_ids is None else np.asarray(run_ids, dtype=np.int64)
+    m = ids.size
+    worlds, world_of_cond = _distinct_worlds(conditions)
     rep = np.tile(ids, len(conditions))
     ci = np.repeat(np.arange(len(conditions)), m)
     seed_seqs = []
@@ -825,15 +849,7 @@ def gridworld_chunk(conditions, keys, n_runs, seed, run_ids, options) -> dict:
 
 def _assemble_gridworld(conditions, n_runs, snapshot_every, chunks, parts) -> GridworldResult:
     """Lay chunk results side by side as one batch of every condition would have (condition-major slots)."""
-    worlds: list[GridWorld] = []
-    index: dict = {}
-    world_of_cond = []
-    for c in conditions:
-        wkey = repr(c.params)
-        if wkey not in index:
-            index[wkey] = len(worlds)
-            worlds.append(GridWorld(c.params))
-        world_of_cond.append(index[wkey])
+    worlds, world_of_cond = _distinct_worlds(conditions)
     pos = {c.name: i for i, c in enumerate(conditions)}
     n = len(conditions) * n_runs
     world_of_run = np.repeat(np.array(world_of_cond), n_runs)
@@ -872,21 +888,9 @@ def _assemble_gridworld(conditions, n_runs, snapshot_every, chunks, parts) -> Gr
         # a chunk whose conditions lack a column holds only None (object); infer the dtype over all
         # rows again, as one batch's frame does
         frame[col] = frame[col].to_numpy(dtype=object)
-    res = GridworldResult(
-        frame=frame,
-        worlds=worlds,
-        world_of_run=world_of_run,
-        state_offset=st_off,
-        config_offset=cfg_off,
-        Q=Q,
-        seen=seen,
-        config_visits=visits,
-        trajectories=traj,
+    return _result(
+        frame, worlds, world_of_run, st_off, cfg_off, Q, seen, visits, traj, snapshot_every, snaps, snap_seen
     )
-    if snapshot_every is not None:
-        res.snapshot_episodes = snapshot_every * np.arange(1, snaps.shape[1] + 1)
-        res.snapshots, res.snapshot_seen = snaps, snap_seen
-    return res
 
 
 def episode_blocks(frame: pd.DataFrame, block: int = 20, value: str = "steps", by: Sequence[str] = ()) -> pd.DataFrame:
