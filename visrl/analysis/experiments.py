@@ -31,10 +31,10 @@ import pandas as pd
 from visrl.analysis import blocks
 from visrl.analysis import cache as result_cache
 from visrl.analysis.cache import RESULTS_DIR, cache_key, code_fingerprint  # noqa: F401  (re-exported)
-from visrl.core.distributed import map_chunks, n_workers, resolve_client, run_chunks_of
+from visrl.core.distributed import check_sweep, map_chunks, n_workers, resolve_client, run_chunks_of
 from visrl.core.stats import mean_ci
 from visrl.core.validation import check_bool, check_int
-from visrl.room.engine import RoomCondition, RoomTrainResult, train
+from visrl.room.engine import RoomCondition, RoomTrainResult, check_room_conditions, train
 
 METRICS = ("steps", "sum_abs_dq", "return", "n_states", "success")
 #: columns that identify a condition in the tidy frame
@@ -139,17 +139,10 @@ def run_conditions(
     trajectories are sorted by condition, run, episode and step. ``seconds`` is the sweep's
     wall time; ``camera_calls`` depends on the chunking (each process has its own memo).
     """
-    if isinstance(conditions, RoomCondition):
-        conditions = [conditions]
-    conditions = list(conditions)
-    if not conditions or not all(isinstance(c, RoomCondition) for c in conditions):
-        raise ValueError(f"conditions must be a non-empty list of RoomCondition; got {conditions!r}")
-    check_int("n_runs", n_runs, min_value=1)
-    check_int("seed", seed, min_value=0)
+    conditions = check_room_conditions(conditions)
+    check_sweep(n_runs, seed, chunk_runs)
     check_bool("cache", cache)
     check_bool("return_q", return_q)
-    if chunk_runs is not None:
-        check_int("chunk_runs", chunk_runs, min_value=1)
     resolved = [c.resolved() for c in conditions]
     kwargs = dict(
         camera=camera,

@@ -80,6 +80,19 @@ def resolve_client(client):
     return client if client is not None else get_client()
 
 
+def check_sweep(n_runs: int, seed: int, chunk_runs: int | None = None) -> int:
+    """Check a sweep's ``n_runs`` (>= 1), ``seed`` (>= 0) and ``chunk_runs`` (None or >= 1); return ``n_runs``.
+
+    The arguments shared by :func:`visrl.gridworld.engine.run_conditions`,
+    :func:`visrl.analysis.experiments.run_conditions` and :func:`visrl.room.engine.train`.
+    """
+    n_runs = check_int("n_runs", n_runs, min_value=1)
+    check_int("seed", seed, min_value=0)
+    if chunk_runs is not None:
+        check_int("chunk_runs", chunk_runs, min_value=1)
+    return n_runs
+
+
 def run_chunks_of(n_runs: int, chunk_runs: int | None, n_conditions: int = 1, n_workers: int = 1) -> list[range]:
     """Run-index ranges of one condition: ``chunk_runs`` runs each (the last may be shorter).
 

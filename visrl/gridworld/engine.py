@@ -34,7 +34,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis import blocks
-from visrl.core.distributed import map_chunks, n_workers, resolve_client, run_chunks_of
+from visrl.core.distributed import check_sweep, map_chunks, n_workers, resolve_client, run_chunks_of
 from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
 from visrl.core.validation import check_bool, check_choice, check_int, check_probability
 from visrl.gridworld.world import GridWorld, GridWorldParams, env_rng
@@ -742,11 +742,8 @@ def run_conditions(
     (default) or "random" (an ablation of docs/method.md §6.1's rule).
     """
     check_bool("count_undo", count_undo)
-    n_runs = check_int("n_runs", n_runs, min_value=1)
-    check_int("seed", seed, min_value=0)
+    n_runs = check_sweep(n_runs, seed, chunk_runs)
     _check_options(method, unseen, count_visits, trace, ties)
-    if chunk_runs is not None:
-        check_int("chunk_runs", chunk_runs, min_value=1)
     conditions = list(conditions)
     if not conditions:
         raise ValueError("conditions must hold at least one Condition; got none")

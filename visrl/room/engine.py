@@ -45,6 +45,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 
+from visrl.core.distributed import check_sweep
 from visrl.core.validation import check_bool, check_choice, check_int, check_probability, check_range
 from visrl.learning.learner import TIE_RULES
 from visrl.learning.schedule import TASK_EPISODES, epsilon_schedule
@@ -250,6 +251,16 @@ class RoomTrainResult:
     """poses the camera actually computed (cache misses)"""
 
 
+def check_room_conditions(conditions) -> list[RoomCondition]:
+    """``conditions`` (one :class:`RoomCondition` or several) as a non-empty list of them, else ValueError."""
+    if isinstance(conditions, RoomCondition):
+        conditions = [conditions]
+    conditions = list(conditions)
+    if not conditions or not all(isinstance(c, RoomCondition) for c in conditions):
+        raise ValueError(f"conditions must be a non-empty list of RoomCondition; got {conditions!r}")
+    return conditions
+
+
 def _group_key(c: RoomCondition) -> str:
     return c.task
 
@@ -293,13 +304,8 @@ def train(
     tied maxima, drawn with the decision's own greedy uniform, so the other random numbers
     do not move; :func:`visrl.learning.learner.select_one`).
     """
-    if isinstance(conditions, RoomCondition):
-        conditions = [conditions]
-    conditions = list(conditions)
-    if not conditions or not all(isinstance(c, RoomCondition) for c in conditions):
-        raise ValueError(f"conditions must be a non-empty list of RoomCondition; got {conditions!r}")
-    check_int("n_runs", n_runs, min_value=1)
-    check_int("seed", seed, min_value=0)
+    conditions = check_room_conditions(conditions)
+    check_sweep(n_runs, seed)
     check_int("width", width, min_value=3)
     check_int("height", height, min_value=1)
     check_range("fov_deg", fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
