@@ -336,23 +336,41 @@ def episode_frames(
     theta = h * (2 * np.pi / N_HEADINGS)
     states = [state_string(s) for s in state_from_index(ep["state"].to_numpy(np.int64))]
     hit = state_from_index(ep["state"].to_numpy(np.int64))[:, 5] == 1
+
+    def step(i):
+        marks = dict(
+            state=states[i],
+            trail=np.stack([x[: i + 1], y[: i + 1]], axis=1),
+            action=int(ep["action"].iloc[i]),
+            step=int(ep["step"].iloc[i]),
+            hit=bool(hit[i]),
+        )
+        return x[i], y[i], theta[i], marks
+
+    return _room_frames(task, camera, width, height, fov_deg, len(ep), max_frames, step)
+
+
+def _room_frames(task, camera, width, height, fov_deg, n_steps, max_frames, step) -> list[np.ndarray]:
+    """Render the :func:`room_frame` of each of ``n_steps`` steps (``max_frames`` of them, evenly spread).
+
+    ``step(i)`` gives step ``i``'s pose ``(x, y, theta)`` and its marks (``state``, ``trail``,
+    ``action``, ``step``, ``hit``); the camera (``camera``, else one made and closed here)
+    renders the view. Serves :func:`episode_frames` and :func:`flight_frames`.
+    """
     cam, owned = _camera(task, camera, width, height, fov_deg)
     try:
         frames = []
-        for i in _frame_indices(len(ep), max_frames):
-            rgb = _render(cam, task, x[i], y[i], theta[i])
+        for i in _frame_indices(n_steps, max_frames):
+            x, y, theta, marks = step(i)
+            rgb = _render(cam, task, x, y, theta)
             frames.append(
                 room_frame(
                     task,
-                    x[i],
-                    y[i],
-                    theta[i],
+                    x,
+                    y,
+                    theta,
                     rgb,
-                    state=states[i],
-                    trail=np.stack([x[: i + 1], y[: i + 1]], axis=1),
-                    action=int(ep["action"].iloc[i]),
-                    step=int(ep["step"].iloc[i]),
-                    hit=bool(hit[i]),
+                    **marks,
                     rule=cam.rule,
                     rgb_threshold=cam.rgb_threshold,
                     size=(cam.width, cam.height),
@@ -439,37 +457,16 @@ def flight_frames(
     states = read[:1] + read[1:] + [None]
     steps = np.concatenate([[0], st["step"].to_numpy(np.int64)])
     tt = full["time"].to_numpy(float)
-    cam, owned = _camera(task, camera, width, height, fov_deg)
-    try:
-        frames = []
-        for i in _frame_indices(len(times), max_frames):
-            x, y, yaw = _pose_at(full, times[i])
-            past = full[(tt >= fe["start"]) & (tt <= times[i])]
-            trail = np.concatenate([past[["room_x", "room_y"]].to_numpy(float), [[x, y]]])
-            rgb = _render(cam, task, x, y, yaw)
-            s = states[i]
-            hit = s is not None and s.endswith(";1")
-            frames.append(
-                room_frame(
-                    task,
-                    x,
-                    y,
-                    yaw,
-                    rgb,
-                    state=s,
-                    trail=trail,
-                    action=int(actions[i]),
-                    step=int(steps[i]),
-                    hit=hit,
-                    rule=cam.rule,
-                    rgb_threshold=cam.rgb_threshold,
-                    size=(cam.width, cam.height),
-                )
-            )
-        return frames
-    finally:
-        if owned:
-            cam.close()
+
+    def step(i):
+        x, y, yaw = _pose_at(full, times[i])
+        past = full[(tt >= fe["start"]) & (tt <= times[i])]
+        trail = np.concatenate([past[["room_x", "room_y"]].to_numpy(float), [[x, y]]])
+        s = states[i]
+        hit = s is not None and s.endswith(";1")
+        return x, y, yaw, dict(state=s, trail=trail, action=int(actions[i]), step=int(steps[i]), hit=hit)
+
+    return _room_frames(task, camera, width, height, fov_deg, len(times), max_frames, step)
 
 
 # ----------------------------------------------------------------------------- output
