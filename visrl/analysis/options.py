@@ -297,6 +297,22 @@ def rule_agreement_per_run(q: np.ndarray, extended: bool, n_goals: int, states: 
         return np.where(seen.any(axis=1), (same & seen).sum(axis=1) / seen.sum(axis=1), np.nan)
 
 
+def band_verdict(lo: float, hi: float, band: tuple[float, float]) -> str:
+    """Verdict of an interval ``[lo, hi]`` against the thesis' band ``(blo, bhi)``.
+
+    "reproduced" when the interval lies inside the band, "not reproduced" when it lies wholly
+    outside, "not shown" when it straddles an edge or is undefined (``lo`` not finite).
+    """
+    blo, bhi = band
+    if not np.isfinite(lo):
+        return "not shown"
+    if blo <= lo and hi <= bhi:
+        return "reproduced"
+    if hi < blo or lo > bhi:
+        return "not reproduced"
+    return "not shown"
+
+
 def ratio_interval(a, b, n_boot: int = 4999, seed=0, level: float = 0.95) -> tuple[float, float, float]:
     """mean(a) / mean(b) with a percentile bootstrap interval over runs (each group resampled by
     run; the same resampling as :class:`visrl.core.notebook.Ratio`). NaNs with fewer than 2 runs."""
@@ -336,14 +352,7 @@ def option_factor_table(
         b = g.loc[g["actions"] == "extended", "total_steps"].to_numpy(dtype=float)
         m, lo, hi = ratio_interval(a, b, n_boot, seed)
         blo, bhi = bands[task]
-        if not np.isfinite(lo):
-            verdict = "not shown"
-        elif blo <= lo and hi <= bhi:
-            verdict = "reproduced"
-        elif hi < blo or lo > bhi:
-            verdict = "not reproduced"
-        else:
-            verdict = "not shown"
+        verdict = band_verdict(lo, hi, (blo, bhi))
         t = float(thesis[task])
         rows.append(
             {

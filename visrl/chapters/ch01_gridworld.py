@@ -8,7 +8,7 @@ from typing import ClassVar
 import numpy as np
 import pandas as pd
 
-from visrl.analysis.options import ratio_interval
+from visrl.analysis.options import band_verdict, ratio_interval
 from visrl.core.notebook import Outcome
 from visrl.core.params import Int, NotebookParams, Real, mode, plain
 from visrl.core.stats import (
@@ -199,14 +199,7 @@ def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n
                 h = float(t_quantile(0.975, df)) * se
                 lo, hi = m - h, m + h
         blo, bhi = s["band"]
-        if not np.isfinite(lo):
-            verdict = "not shown"
-        elif blo <= lo and hi <= bhi:
-            verdict = "reproduced"
-        elif hi < blo or lo > bhi:
-            verdict = "not reproduced"
-        else:
-            verdict = "not shown"
+        verdict = band_verdict(lo, hi, (blo, bhi))
         t = float(s["thesis"])
         rows.append(
             {
