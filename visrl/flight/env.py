@@ -4,16 +4,14 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
 from visrl.core.validation import check_choice, check_int
 from visrl.flight.drones import EmulatedDrones
 from visrl.flight.params import EmulatorParams
 from visrl.room import tasks as room
-from visrl.room.env import AvailableActions
+from visrl.room.env import set_room_spaces
 from visrl.room.model import start_pose
-from visrl.room.rules import ACTION_SETS, N_ACTIONS, REWARDS, START_MODES
-from visrl.vision.encoder import RADIX
+from visrl.room.rules import ACTION_SETS, REWARDS, START_MODES
 
 _ONE = np.array([0])  # the env's single drone
 
@@ -80,9 +78,7 @@ class EmulatedRoomEnv(gym.Env):
         self.params = EmulatorParams() if params is None else params
         self.cam_args = dict(camera=camera, width=width, height=height, fov_deg=fov_deg)
         self.max_steps = max_steps
-        self.n_actions = N_ACTIONS[actions]
-        self.action_space = AvailableActions(self.n_actions, self)
-        self.observation_space = spaces.MultiDiscrete(np.array(RADIX, dtype=np.int64))
+        set_room_spaces(self, actions)
         self._drones = None
         self._done = True
 

@@ -55,6 +55,15 @@ class AvailableActions(spaces.Discrete):
         return super().sample(mask=mask, probability=probability)
 
 
+def set_room_spaces(env: gym.Env, actions: str) -> None:
+    """Give a room env ``n_actions`` (of the action set ``actions``), its :class:`AvailableActions`
+    space and the ``MultiDiscrete(RADIX)`` observation space: :class:`RoomEnv` and
+    :class:`visrl.flight.env.EmulatedRoomEnv` alike."""
+    env.n_actions = N_ACTIONS[actions]
+    env.action_space = AvailableActions(env.n_actions, env)
+    env.observation_space = spaces.MultiDiscrete(np.array(RADIX, dtype=np.int64))
+
+
 class RoomEnv(gym.Env):
     """A drone in the thesis' room learns to reach coloured markers from its camera's view.
 
@@ -195,9 +204,7 @@ class RoomEnv(gym.Env):
             extended=actions == "extended",
             reward=reward,
         )
-        self.n_actions = N_ACTIONS[actions]
-        self.action_space = AvailableActions(self.n_actions, self)
-        self.observation_space = spaces.MultiDiscrete(np.array(RADIX, dtype=np.int64))
+        set_room_spaces(self, actions)
         self._pose = None
         self._done = True
 
