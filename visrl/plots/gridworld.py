@@ -104,30 +104,19 @@ def plot_last_episodes_box(
         fig, ax = plt.subplots(figsize=(max(4.0, 1.3 * len(order) + 1.5), 3.8))
     else:
         fig = ax.figure
-    if hue:
-        keys = list(dict.fromkeys(sub[hue]))
-        sns.boxplot(
-            data=sub,
-            x=x,
-            y=value,
-            hue=hue,
-            order=order,
-            showfliers=False,
-            ax=ax,
-            palette={k: condition_colour(k, i) for i, k in enumerate(keys)},
-        )
-    else:
-        sns.boxplot(
-            data=sub,
-            x=x,
-            y=value,
-            hue=x,
-            order=order,
-            showfliers=False,
-            ax=ax,
-            legend=False,
-            palette={k: condition_colour(k, i) for i, k in enumerate(order)},
-        )
+    # with a hue, one colour per hue level and a legend; without, one per box and none
+    keys = list(dict.fromkeys(sub[hue])) if hue else order
+    sns.boxplot(
+        data=sub,
+        x=x,
+        y=value,
+        hue=hue if hue else x,
+        order=order,
+        showfliers=False,
+        ax=ax,
+        **({} if hue else {"legend": False}),
+        palette={k: condition_colour(k, i) for i, k in enumerate(keys)},
+    )
     if hue is None:
         stats = summarize_runs(run_means(sub, value, [x]), value, [x]).set_index(x)
         for i, name in enumerate(order):
