@@ -47,6 +47,23 @@ def fewest_runs(notebook: Path) -> dict[str, int]:
     return out
 
 
+#: widest line a notebook may print (issue: tables fit the page)
+MAX_WIDTH = 100
+
+
+def wide_lines(executed: Path) -> list[str]:
+    """Printed lines (stream and plain-text outputs) wider than :data:`MAX_WIDTH`."""
+    cells = json.loads(executed.read_text())["cells"]
+    out = []
+    for cell in cells:
+        for o in cell.get("outputs", []):
+            text = o.get("text") if o.get("output_type") == "stream" else o.get("data", {}).get("text/plain")
+            if text:
+                lines = "".join(text).splitlines()
+                out += [line for line in lines if len(line) > MAX_WIDTH and "PosixPath" not in line]
+    return out
+
+
 def execute(notebook: Path, tmp_path: Path, **params) -> dict:
     papermill = pytest.importorskip("papermill")
     findings = tmp_path / f"{notebook.stem}.findings.json"
@@ -71,6 +88,9 @@ def test_every_notebook_has_a_chapter_parameter_class():
 def test_notebook_runs_at_another_seed(notebook, seed, tmp_path):
     data = execute(notebook, tmp_path, seed=seed)
     assert data["seed"] == seed and data["claims"], "the findings name the seed and hold the judged claims"
+    assert wide_lines(tmp_path / notebook.name) == [], "printed tables and lines fit in 100 characters"
+    executed = (tmp_path / notebook.name).read_text()
+    assert "PosixPath(" not in executed, "no stray path reprs in the outputs"
 
 
 @pytest.mark.slow

@@ -66,6 +66,27 @@ def print_rules(rules: pd.DataFrame, width: int = 100) -> None:
         print(textwrap.fill(f"- {r[0]}: {r[1]}", width=width, subsequent_indent="    "))
 
 
+#: width of everything a notebook prints (tables and verdict lines fit the page)
+PRINT_WIDTH = 100
+
+
+def _wrapped(text: str, indent: str = "") -> str:
+    """``text`` wrapped to :data:`PRINT_WIDTH` characters, continuation lines indented."""
+    return textwrap.fill(
+        text,
+        width=PRINT_WIDTH,
+        initial_indent=indent,
+        subsequent_indent=indent + "  ",
+        break_long_words=False,
+        break_on_hyphens=False,
+    )
+
+
+def say(*parts) -> None:
+    """Print a sentence or a short report wrapped to the page width (what ``print`` does, but it fits)."""
+    print(_wrapped(" ".join(str(p) for p in parts)))
+
+
 CONCLUSION_MARK = "**Conclusion.**"
 
 
@@ -670,7 +691,8 @@ class Findings:
             if c.verdict == "not shown" and c.runs_needed
             else ""
         )
-        print(f"[{c.verdict.upper()}] {claim_id}: {claim}\n    evidence: {c.evidence}{ptxt}{need}")
+        print(_wrapped(f"[{c.verdict.upper()}] {claim_id}: {claim}"))
+        print(_wrapped(f"evidence: {c.evidence}{ptxt}{need}", indent="    "))
         if robust and (power is None or power < POWER_REQUIRED):
             print(f"    (robust claim not asserted: declared power {power} < {POWER_REQUIRED} at this size)")
         return c
@@ -685,7 +707,8 @@ class Findings:
         c = Claim(name, name, "reproduced" if held else "not reproduced", evidence, "reported", robust=robust)
         self._add(c)
         verdict = "HOLDS here" if held else "DOES NOT HOLD here"
-        print(f"[{verdict}] {name}\n    evidence: {evidence}")
+        print(_wrapped(f"[{verdict}] {name}"))
+        print(_wrapped(f"evidence: {evidence}", indent="    "))
         if robust:
             assert held, f"robust finding failed: {name} ({evidence})"
         return c
