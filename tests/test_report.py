@@ -210,3 +210,18 @@ def test_conclusions_come_from_the_executed_notebook(tmp_path):
     path = tmp_path / "04_corridor.ipynb"
     path.write_text(_json.dumps(nb))
     assert report.notebook_conclusions(path) == {"Training": "The agent learns it.", "Paths": "Paths shorten."}
+
+
+def test_a_band_margin_is_written_as_an_interval():
+    from visrl.analysis import report
+
+    assert report.fmt_number([1.6, 2.5]) == "[1.6, 2.5]"
+    assert report.fmt_number((1200.0, 25000.0)) == "[1200, 25k]"
+
+
+def test_conditions_are_shown_by_their_values():
+    from visrl.analysis import report
+
+    assert report.short_condition("start=fixed;actions=primitive") == "fixed, primitive"
+    assert report.short_condition("state=absolute;size=20") == "absolute, 20"
+    assert report.short_condition("") == ""

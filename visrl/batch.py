@@ -450,7 +450,19 @@ def main(argv: list[str] | None = None) -> int:
         help=f"send the notebooks' sweeps to this Dask scheduler (sets {SCHEDULER_ENV}); "
         "'local' starts a LocalCluster with one worker per core",
     )
+    ap.add_argument(
+        "--docs-only",
+        action="store_true",
+        help="rewrite docs/results.md and the README's glance table from the last full run's results, run nothing",
+    )
     args = ap.parse_args(argv)
+    if args.docs_only:
+        out = args.output_dir / "full"
+        if not (out / "summary.csv").exists():
+            ap.error(f"--docs-only needs a full run's results in {out}; run python -m visrl.batch first")
+        summary = pd.read_csv(out / "summary.csv", keep_default_na=False)
+        write_docs(out, summary, read_json(out / "manifest.json"), read_json(out / "versions.json"), DOCS, README)
+        return 0
     if args.clear_cache:
         n = cache.clear()
         print(f"removed {n} cached result{'s' if n != 1 else ''} from {cache.RESULTS_DIR}")

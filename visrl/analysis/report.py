@@ -81,6 +81,8 @@ def fmt_number(x, digits: int = 3) -> str:
     """Short, rounded: 5.5M, 163k, 15.6k, 842, 12.3, 0.456, 1.2e-05; '–' for missing."""
     if x is None or isinstance(x, str):
         return "–" if x in (None, "") else x
+    if isinstance(x, (list, tuple)):  # a band or an interval
+        return "[" + ", ".join(fmt_number(v, digits) for v in x) + "]"
     if isinstance(x, bool):
         return "yes" if x else "no"
     x = float(x)
@@ -177,6 +179,13 @@ def glance_table(entries: list[dict]) -> str:
     )
 
 
+def short_condition(condition) -> str:
+    """A condition key as its values, e.g. ``start=fixed;actions=primitive`` -> ``fixed, primitive``
+    (the keys are the column names, which the caption and the notebook give)."""
+    parts = [p.partition("=") for p in str(condition).split(";") if p]
+    return ", ".join(v if sep else k for k, sep, v in parts)
+
+
 def comparison_table(table: dict) -> str:
     """One side-by-side table: thesis value, visrl mean [95% CI], runs, ratio, verdict.
     Columns equal on every row (task, condition, measure) go into the caption."""
@@ -189,7 +198,7 @@ def comparison_table(table: dict) -> str:
         ci = f"[{fmt_number(r.get('ci_low'))}, {fmt_number(r.get('ci_high'))}]"
         body.append(
             [
-                *(r.get(k, "") for k in varying),
+                *(short_condition(r.get(k, "")) if k == "condition" else r.get(k, "") for k in varying),
                 fmt_number(r.get("thesis")),
                 fmt_number(r.get("visrl_mean")),
                 ci,

@@ -4,6 +4,7 @@ the rules its verdicts use (declared before the numbers), and the helpers its ce
 from __future__ import annotations
 
 import math
+import textwrap
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -152,7 +153,6 @@ def declared() -> pd.DataFrame:
 
 def declared_text() -> str:
     """:func:`declared` as lines of at most 100 characters ("- what: rule")."""
-    import textwrap
 
     return "\n".join(
         textwrap.fill(f"- {w}: {r}", 100, subsequent_indent="    ") for w, r in declared().itertuples(index=False)

@@ -3,6 +3,7 @@ its verdicts use (declared before the numbers), and the helpers its cells call."
 
 from __future__ import annotations
 
+import textwrap
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -59,7 +60,6 @@ def learns_power(n_episodes: int, n_runs: int) -> float | None:
 
 def declared_text() -> str:
     """The rules above as lines of at most 100 characters for the "Declared before the numbers" cell."""
-    import textwrap
 
     return "\n".join(
         textwrap.fill(line, 100, subsequent_indent="    ")

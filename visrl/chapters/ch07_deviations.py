@@ -62,7 +62,7 @@ class Chapter07(NotebookParams):
     """alpha ablation: training episodes, then as many measured (as notebook 01, docs/method.md §8.2)"""
     action_episodes: int | None = mode(full=2000, quick=100, check=Int(min=4))
     """action-set ablation: episodes per run, last quarter measured (thesis 2000, last 500)"""
-    room_runs: int | None = mode(full=2, quick=2, check=Int(min=2))
+    room_runs: int | None = mode(full=10, quick=2, check=Int(min=2))
     """seeded runs per room condition and hypothesis (the thesis ran 50; reduced for the budget)"""
     room_episodes_scale: float | None = mode(full=1.0, quick=0.12, check=Real(lo=0.01, hi=1.0))
     """share of the thesis' episodes (300 one goal, 500 two goals) the room ablations train"""

@@ -188,6 +188,7 @@ def bench(quick: bool) -> dict[str, float]:
     """
     from distributed import Client, LocalCluster  # deferred: heavy optional import
 
+    # function-level: visrl.analysis.experiments imports this module (a real cycle); the bench only
     from visrl.analysis.experiments import run_conditions
     from visrl.room.engine import RoomCondition
 
@@ -230,6 +231,7 @@ def bench(quick: bool) -> dict[str, float]:
 def _warm_worker() -> None:
     """Import and exercise the room engine once (imports, compiled kernels; not timed by the
     bench), then empty the camera memo so the timed run starts cold."""
+    # function-level: visrl.room.engine imports this module (check_sweep): a real cycle
     from visrl.room.engine import RoomCondition, clear_counts_caches, train
 
     train(RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=1, max_steps=20), 1, 0)

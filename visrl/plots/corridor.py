@@ -9,6 +9,7 @@ from collections.abc import Sequence
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.patches import Rectangle
 
 from visrl.plots.common import OKABE_ITO, ROLES, colour
 
@@ -17,7 +18,6 @@ MARKER_COLOURS = ROLES["marker"]
 
 def corridor_plan(task, ax=None, start: bool = True):
     """Top-down plan: walls (black), flight area (light grey), markers, fixed start (arrow)."""
-    from matplotlib.patches import Rectangle
 
     if ax is None:
         _fig, ax = plt.subplots(figsize=(4, 4))

@@ -20,9 +20,11 @@ import numpy as np
 from visrl.analysis.options import (
     blind_map_data,  # computed in analysis; re-exported for the notebooks
 )
+from visrl.core.notebook import save_figure
 from visrl.core.validation import check_choice, check_range
 from visrl.plots.common import ROLES, colour
-from visrl.room.tasks import N_HEADINGS, Task, get_task
+from visrl.room.tasks import N_HEADINGS, TASK_NAMES, Task, get_task
+from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import (
     RULES,
     Thresholds,
@@ -65,7 +67,6 @@ def what_the_drone_sees(
     ``camera``: an existing pybullet camera of this task to render with (else one is made
     and closed). States assume no goal visited and no wall hit.
     """
-    from visrl.vision.cameras.factory import make_camera
 
     task = get_task(task)
     check_choice("rule", rule, RULES)
@@ -164,8 +165,6 @@ def write_room_figures(figures_dir: str | os.PathLike, width: int = 800, height:
     Files: ``room_what_the_drone_sees_<task>.png`` and ``room_blind_map_one_goal.png``
     (atomic writes). Returns the paths.
     """
-    from visrl.core.notebook import save_figure
-    from visrl.room.tasks import TASK_NAMES
 
     paths = []
     for task in TASK_NAMES:

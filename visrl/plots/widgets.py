@@ -41,7 +41,7 @@ _AUTOMATED = ("CI", "VISRL_QUICK", "PYTEST_CURRENT_TEST")
 
 
 def _in_jupyter_kernel() -> bool:
-    try:
+    try:  # deferred and optional: IPython exists only where notebooks run
         from IPython import get_ipython
     except ImportError:
         return False
