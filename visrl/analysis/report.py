@@ -23,7 +23,7 @@ import textwrap
 from pathlib import Path
 
 from visrl.core.io import atomic_write
-from visrl.core.notebook import notebook_conclusions
+from visrl.core.notebook import FIGURE_SUFFIXES, FIGURES_DIR, notebook_conclusions
 
 MAX_WIDTH = 100
 VERDICTS = ("reproduced", "not reproduced", "not shown", "not tested")
@@ -309,9 +309,10 @@ def notebook_section(entry: dict, common: dict, figures_url: str = "../figures")
         for study, para in f["conclusions"].items():
             out += [_wrap(f"**{study}.** {para}", indent=""), ""]
         out.pop()
-    if f.get("figures"):
+    figures = list(dict.fromkeys([*f.get("figures", []), *entry.get("figure_files", [])]))
+    if figures:
         out += ["", "### Figures", ""]
-        out += [f"- [{name}]({figures_url}/{name})" for name in f["figures"]]
+        out += [f"- [{name}]({figures_url}/{name})" for name in figures]
     out += ["", "### Reproducibility", "", reproducibility(entry, common), ""]
     return "\n".join(out)
 
@@ -378,12 +379,14 @@ def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest
             except (OSError, ValueError) as exc:
                 print(f"docs/results.md: no conclusions from {executed.name} ({type(exc).__name__}: {exc})")
         row = rows.get(name, {})
+        figure_files = sorted(p.name for p in FIGURES_DIR.glob(f"{name[:2]}_*") if p.suffix in FIGURE_SUFFIXES)
         entries.append(
             {
                 "notebook": name,
                 "findings": findings,
                 "result": row.get("result"),
                 "seconds": row.get("seconds"),
+                "figure_files": figure_files,
                 "error": row.get("error") or "",
                 "manifest": books.get(name),
             }
