@@ -30,6 +30,7 @@ import pandas as pd
 
 from visrl.core.notebook import Verdict
 from visrl.core.params import Int, NotebookParams, Real, Seq, mode, plain
+from visrl.core.progress import progress_bar
 from visrl.core.stats import mean_ci
 from visrl.flight.emulator import fly
 from visrl.flight.flights import FLIGHT_TASK, fly_validation
@@ -229,7 +230,9 @@ def world_size_ablation(
     """Gap 1a: vision agent, one goal, mean steps over the last ``n_last`` episodes per run, per
     (size, hypothesis). ``episodes_60``: also run the thesis' 3500 episodes for 60 x 60 (§8.2)."""
     frames = []
+    bar = progress_bar(len(sizes), "ablation: world sizes", "sizes")
     for zi, size in enumerate(sizes):
+        bar.update(1)
         hyps = grid_hypotheses(size)
         opts: dict[tuple, list] = {}
         for hi, (name, (over, engine_opts)) in enumerate(hyps.items()):
@@ -252,6 +255,7 @@ def world_size_ablation(
             g = f.groupby(["condition", "run"], sort=False)["steps"].mean().reset_index()
             frames.append(g.assign(size=size))
     out = pd.concat(frames, ignore_index=True).rename(columns={"condition": "hypothesis", "steps": "value"})
+    bar.close()
     return out.assign(gap="gridworld world size, vision", strength=np.nan)
 
 
@@ -581,7 +585,9 @@ def room_ablation(
     hyps = room_hypotheses()
     thr_name = ROOM_THRESHOLD_HYPOTHESIS
     frames = []
+    bar = progress_bar(len(cells), "ablation: room cells", "cells")
     for ci, (task, start, acts) in enumerate(cells):
+        bar.update(1)
         n = max(10, int(round(episodes[task] * episodes_scale)))
         key = 1000 + 10 * ci
         for name, kw in hyps.items():
@@ -605,6 +611,7 @@ def room_ablation(
                     strength=float(s),
                 )
             )
+    bar.close()
     return pd.concat(frames, ignore_index=True)
 
 
@@ -661,7 +668,9 @@ def transfer_ablation(n_runs: int, scales, checkpoints, seed: int = 0, n_flights
     res = _room_runs([cond], n_runs, seed, width=800, height=600, snapshot_episodes=tuple(checkpoints))
     snaps = next(iter(res.snapshots.values()))
     rows = []
+    bar = progress_bar(len(checkpoints), "ablation: transfer checkpoints", "checkpoints")
     for e in checkpoints:
+        bar.update(1)
         sim = _greedy_flights(snaps[e], e, seed, EmulatorParams.ideal(), n_flights).groupby("run")["steps"].mean()
         for (part, s), params in transfer_variants(scales).items():
             emu = _greedy_flights(snaps[e], e, seed, params, n_flights).groupby("run")["steps"].mean()
@@ -677,6 +686,7 @@ def transfer_ablation(n_runs: int, scales, checkpoints, seed: int = 0, n_flights
                     }
                 )
             )
+    bar.close()
     return pd.concat(rows, ignore_index=True)
 
 

@@ -48,6 +48,7 @@ import pandas as pd
 from visrl import __version__
 from visrl.analysis.blocks import final_block
 from visrl.core.io import atomic_write
+from visrl.core.progress import progress_bar
 from visrl.core.stats import mean_ci
 from visrl.core.validation import check_int
 from visrl.flight.emulator import fly
@@ -259,7 +260,9 @@ def variant_study(n_runs: int, seed: int = 0, variants=None, n_episodes: int = N
     """
     variants = VARIANTS if variants is None else variants
     frames = []
+    bar = progress_bar(len(variants), "emulated flights", "variants")
     for name, params in variants.items():
+        bar.update(1)
         r = fly(
             n_runs,
             seed,
@@ -272,6 +275,7 @@ def variant_study(n_runs: int, seed: int = 0, variants=None, n_episodes: int = N
             **FLIGHT_TASK,
         )
         frames.append(r.frame.assign(variant=name))
+    bar.close()
     return pd.concat(frames, ignore_index=True)
 
 
@@ -294,7 +298,9 @@ def transfer_study(
     res = train([cond], n_runs=n_sim_runs, seed=seed, snapshot_episodes=tuple(checkpoints))
     snaps = next(iter(res.snapshots.values()))
     rows = []
+    bar = progress_bar(len(checkpoints), "transfer flights", "checkpoints")
     for e in checkpoints:
+        bar.update(1)
         for where, p in (
             ("emulated", EmulatorParams() if params is None else params),
             ("simulated", EmulatorParams.ideal()),
@@ -311,6 +317,7 @@ def transfer_study(
             .rename(columns={"episode": "flight"})
             .assign(checkpoint=e, where="training")
         )
+    bar.close()
     return pd.concat(rows, ignore_index=True)
 
 

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from visrl.core.progress import progress_bar
 from visrl.core.validation import check_choice, check_int, check_range
 from visrl.room import engine as room_engine
 from visrl.room.tasks import N_HEADINGS, get_task
@@ -315,7 +316,9 @@ def detection_study(
     keys = list(noises)
     base_key = tuple(seed_seq.spawn_key)
     rows = []
+    bar = progress_bar(len(keys), "noisy-camera detection", "camera models")
     for k, key in enumerate(keys):
+        bar.update(1)
         model = noises[key]
         for j, ((group, i, _pose), (rgb, seg)) in enumerate(zip(flat, renders)):
             ss = np.random.SeedSequence(seed_seq.entropy, spawn_key=base_key + (k, j), pool_size=seed_seq.pool_size)
@@ -335,6 +338,7 @@ def detection_study(
                             **detection_scores(img, seg, rule),
                         }
                     )
+    bar.close()
     return pd.DataFrame(rows)
 
 
