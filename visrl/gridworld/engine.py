@@ -40,6 +40,7 @@ from visrl.core.validation import check_bool, check_choice, check_int, check_pro
 from visrl.gridworld.world import GridWorld, GridWorldParams, env_rng
 from visrl.learning.learner import (
     METHODS,
+    TIE_RULES,
     UNSEEN_RULES,
     EpisodeLog,
     per_run_probabilities,
@@ -608,10 +609,6 @@ def _result(frame, worlds, world_of_run, st_off, cfg_off, Q, seen, visits, traj,
         res.snapshot_episodes = snapshot_every * np.arange(1, snaps.shape[1] + 1)
         res.snapshots, res.snapshot_seen = snaps, snap_seen
     return res
-
-
-#: greedy tie-breaking rules: "lowest" action index (docs/method.md §2.7) or "random" among the tied maxima
-TIE_RULES = ("lowest", "random")
 
 
 def _check_options(method, unseen, count_visits, trace, ties="lowest"):
