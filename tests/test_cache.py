@@ -62,30 +62,9 @@ def test_roundtrip_of_every_kind_of_value(tmp_path, no_pickle):
 
 
 def test_run_conditions_uses_no_pickle(tmp_path, no_pickle):
-    a = run_conditions(
-        _grid(),
-        2,
-        1,
-        width=W,
-        height=H,
-        return_q=True,
-        record_runs=[0],
-        record_episodes=[2],
-        cache=True,
-        results_dir=tmp_path,
-    )
-    b = run_conditions(
-        _grid(),
-        2,
-        1,
-        width=W,
-        height=H,
-        return_q=True,
-        record_runs=[0],
-        record_episodes=[2],
-        cache=True,
-        results_dir=tmp_path,
-    )
+    kw = dict(width=W, height=H, return_q=True, record_runs=[0], record_episodes=[2], cache=True, results_dir=tmp_path)
+    a = run_conditions(_grid(), 2, 1, **kw)  # computed and stored
+    b = run_conditions(_grid(), 2, 1, **kw)  # the same call again: loaded
     assert b.from_cache and not a.from_cache
     pd.testing.assert_frame_equal(a.frame, b.frame)
     pd.testing.assert_frame_equal(a.trajectories, b.trajectories)
