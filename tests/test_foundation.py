@@ -176,3 +176,15 @@ def test_notebook_reads_as_a_chapter_with_conclusions(path):
     for study, text in conclusions.items():
         sentences = [s for s in text.replace("e.g.", "eg").split(". ") if s.strip()]
         assert 1 <= len(sentences) <= 6, (study, text)
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_no_cell_is_repeated(path):
+    # a repeated cell reruns a study (notebook 06 once ran its camera study twice) and repeats its prose
+    nb = json.loads(path.read_text())
+    seen = {}
+    for i, cell in enumerate(nb["cells"]):
+        src = "".join(cell["source"]).strip()
+        if len(src) > 40:
+            assert src not in seen, f"{path.name}: cell {i} repeats cell {seen[src]}"
+            seen[src] = i

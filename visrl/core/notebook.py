@@ -611,6 +611,11 @@ def _short(text: str, width: int) -> str:
     return text if len(text) <= width else text[: width - 1] + "\u2026"
 
 
+def _shown_p(p) -> str:
+    """A p-value as printed under a verdict: two significant digits (the JSON keeps the full value)."""
+    return _p_text(p) if isinstance(p, float) else str(p)
+
+
 @dataclass
 class Findings:
     """The thesis' claims for one notebook, each judged against what the notebook computed.
@@ -685,7 +690,7 @@ class Findings:
         )
         self._add(c)
         self._update()
-        ptxt = f"; p = {c.p_value}, Holm {c.p_holm}" if c.p_value is not None else ""
+        ptxt = f"; p = {_shown_p(c.p_value)}, Holm {_shown_p(c.p_holm)}" if c.p_value is not None else ""
         need = (
             f"; about {c.runs_needed} runs per group would decide it"
             if c.verdict == "not shown" and c.runs_needed
