@@ -96,6 +96,20 @@ class UniformStreams:
         self._refill(run)
         self._pos[run] = 0
 
+    def top_up(self, run: int) -> None:
+        """Move run ``run``'s unread numbers to the front of its buffer and draw the rest, so
+        a caller that reads several draws at once (the compiled emulator, :meth:`per_run`)
+        always finds them buffered; the run's sequence is unchanged (see ``chunk``)."""
+        if self._lockstep:
+            self._lockstep = False
+            self._pos[:] = self._p
+        p = int(self._pos[run])
+        left = self._chunk - p
+        self._buf[:left, run, :] = self._buf[p:, run, :]
+        if p:
+            self._buf[left:, run, :] = self._rngs[run].random((p, self.width))
+        self._pos[run] = 0
+
     def _refill(self, run: int) -> None:
         self._buf[:, run, :] = self._rngs[run].random((self._chunk, self.width))
 

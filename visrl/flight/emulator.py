@@ -50,15 +50,13 @@ class FlightResult:
 
 
 class FlightRecorder(LoopHooks):
-    """The emulated flight's loop hooks: flight time and stale frames per episode, the
-    segments and agent events the logs are written from, and (optionally) every step."""
+    """The emulated flight's loop hooks, used only when a flight is logged or its steps
+    recorded: the segments and agent events the logs are written from, and every step.
+    (Flight time and stale frames per episode the compiled loop keeps itself, in
+    ``EmulatedDrones.flight_log``.)"""
 
-    def __init__(self, drones: EmulatedDrones, n_runs: int, n_episodes: int, *, logging: bool, record_steps: bool):
+    def __init__(self, drones: EmulatedDrones, *, logging: bool, record_steps: bool):
         self.drones = drones
-        self.flight_s = np.zeros((n_runs, n_episodes))
-        self.stale_n = np.zeros((n_runs, n_episodes))
-        self.ep_start_t = np.zeros(n_runs)
-        self.stale_cur = np.zeros(n_runs)
         self.logging = logging
         self.record_steps = record_steps
         self.seg_rows: list = []  # per start / step: (runs, segments, yaw changes) for the telemetry
@@ -71,8 +69,6 @@ class FlightRecorder(LoopHooks):
             self.seg_rows.append((slots, d.prev[slots].copy(), d.prev_dpsi[slots].copy()))
             for i, e in zip(slots, episode):
                 self.events.append((i, float(d.clock[i]) - 1e-3, "start", int(e) + 1))
-        self.ep_start_t[slots] = d.clock[slots]
-        self.stale_cur[slots] = 0
 
     def on_step(self, runs, episode, steps, actions, states, out):
         d = self.drones
@@ -105,12 +101,9 @@ class FlightRecorder(LoopHooks):
                     }
                 )
             )
-        self.stale_cur[runs] += out["stale"]
 
     def on_end(self, slots, episode, steps, success):
         d = self.drones
-        self.flight_s[slots, episode] = d.clock[slots] - self.ep_start_t[slots]
-        self.stale_n[slots, episode] = self.stale_cur[slots]
         if self.logging:
             for i, e, n, ok in zip(slots, episode, steps, success):
                 self.events.append((i, float(d.clock[i]), "end", (int(e) + 1, int(n), bool(ok))))
@@ -190,14 +183,15 @@ def fly(
         fov_deg=fov_deg,
         thresholds=thresholds,
     )
-    rec = FlightRecorder(drones, n_runs, c.n_episodes, logging=log_paths is not None, record_steps=record_steps)
+    rec = FlightRecorder(drones, logging=log_paths is not None, record_steps=record_steps)
+    hooks = rec if rec.logging or record_steps else None  # without them the loop never leaves compiled code
     out = run_episodes(
-        drones, [c], [key], n_runs, seed, streams=(agent_ss, env_ss), q_init=q_init, learn=learn, hooks=rec, ties=ties
+        drones, [c], [key], n_runs, seed, streams=(agent_ss, env_ss), q_init=q_init, learn=learn, hooks=hooks, ties=ties
     )
     log = out.log
     frame = log.to_frame(task=c.task, actions=c.actions, start=c.start, **params.summary())
-    frame["flight_s"] = rec.flight_s.ravel()
-    frame["stale_frac"] = (rec.stale_n / np.maximum(log.steps, 1)).ravel()
+    frame["flight_s"] = drones.flight_log[:, : c.n_episodes, 0].ravel()
+    frame["stale_frac"] = (drones.flight_log[:, : c.n_episodes, 1] / np.maximum(log.steps, 1)).ravel()
     written = []
     if log_paths is not None:
         written = write_flight_logs(log_paths, rec.seg_rows, rec.events, log.returns, drones.clock, telemetry_hz)

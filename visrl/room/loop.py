@@ -39,6 +39,7 @@ Semantics (identical to stepping :class:`visrl.room.env.RoomEnv`; tests check it
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -46,6 +47,7 @@ import numpy as np
 from numba import njit
 
 from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
+from visrl.flight import kinematics as kin
 from visrl.learning.learner import BatchedQLearner, EpisodeLog, select_one, update_one
 from visrl.room import tasks as room
 from visrl.room.model import RoomModel, start_pose
@@ -211,7 +213,10 @@ def run_episodes(
     result = LoopResult(learner=learner, log=log)
 
     internal = type(model) is RoomModel and isinstance(model.camera, RaycastCamera)
-    tables = model.camera.tables if internal else _NO_TABLES
+    motion = model.compiled_motion(max_ep)
+    emulated = motion is not None
+    motion = _NO_MOTION if motion is None else motion
+    tables = model.camera.tables if internal or motion[8] else _NO_TABLES
     buf, upos = learner.uniforms.per_run()
     st = _State(R)
     ctl = st.ctl
@@ -222,6 +227,8 @@ def run_episodes(
     ctl[_C_HOOKS] = int(hooks is not None)
     ctl[_C_INTERNAL] = int(internal)
     ctl[_C_TIES] = int(learner.ties == "random")
+    ctl[_C_EMULATED] = int(emulated)
+    ctl[_C_EMU_CAMERA] = int(bool(motion[8]))
     hooks = LoopHooks() if hooks is None else hooks
     extra: dict = {}
     traj_rows = result.trajectories
@@ -283,6 +290,7 @@ def run_episodes(
         room.LOOK_AHEAD,
         room.STEP,
         tables,
+        *motion[:8],
     )
     kernel = compiled_loop()
     while True:
@@ -297,8 +305,19 @@ def run_episodes(
             x2, y2, h2, hit, counts, extra = model.advance(runs, st.x[runs], st.y[runs], st.h[runs], st.a[:n].copy())
             st.x2[:n], st.y2[:n], st.h2[:n], st.hit[:n], st.counts[:n] = x2, y2, h2, hit, counts
             ctl[_C_PHASE] = _P_RULES
+        elif event == _E_EMU_REFILL:
+            model.uniforms.top_up(int(ctl[_C_ARG]))
+        elif event == _E_COUNTS:
+            runs = st.runs[:n].copy()
+            st.counts[:n] = model.frame_counts(runs, model.last[runs])
+        elif event == _E_START_COUNTS:
+            k = int(ctl[_C_NENDED])
+            slots = st.ended[:k].copy()
+            st.counts[:k] = model.frame_counts(slots, model.last[slots])
         elif event == _E_STEP_HOOK:
             runs = st.runs[:n].copy()
+            if emulated:
+                extra = model.step_extra(runs)
             out = {
                 "x": st.x2[:n].copy(),
                 "y": st.y2[:n].copy(),
@@ -325,7 +344,9 @@ def run_episodes(
             k = int(ctl[_C_NENDED])
             slots = st.ended[:k].copy()
             out = (
-                start_out if not internal else {"x": st.x[slots], "y": st.y[slots], "h": st.h[slots], "s": st.s[slots]}
+                start_out
+                if not (internal or emulated)
+                else {"x": st.x[slots], "y": st.y[slots], "h": st.h[slots], "s": st.s[slots]}
             )
             hooks.on_start(slots, st.ep[slots], out)
         elif event == _E_FLUSH:
@@ -363,11 +384,47 @@ def _flush(st, ctl, ids, slot_cond, slot_run, rows):
 
 
 _NO_TABLES = RaycastCamera("one_goal", 3, 2).tables  # placeholder of the right types for models stepped in Python
+_NO_MOTION = (
+    np.zeros((1, kin.N_STATE)),
+    np.zeros(1, dtype=np.int64),
+    np.zeros((1, 1, 1)),
+    np.zeros(1, dtype=np.int64),
+    np.zeros(kin.N_PARAMS),
+    np.zeros((1, 4)),
+    np.zeros((1, kin.N_OUT)),
+    np.zeros((1, 1, 2)),
+    False,
+)  # the same for models without compiled motion
 
 # control slots, phases and events of the kernel
-_C_PHASE, _C_NRUNS, _C_ARG, _C_NENDED, _C_TPOS, _C_AGENT_STEPS, _C_LEARN, _C_HOOKS, _C_INTERNAL, _C_TIES = range(10)
-_P_SELECT, _P_PHYSICS, _P_RULES, _P_END, _P_END2, _P_RESET, _P_START_RULES = range(7)
-_E_DONE, _E_REFILL, _E_PHYSICS, _E_STEP_HOOK, _E_END_HOOK, _E_START, _E_START_HOOK, _E_FLUSH = range(8)
+(
+    _C_PHASE,
+    _C_NRUNS,
+    _C_ARG,
+    _C_NENDED,
+    _C_TPOS,
+    _C_AGENT_STEPS,
+    _C_LEARN,
+    _C_HOOKS,
+    _C_INTERNAL,
+    _C_TIES,
+    _C_EMULATED,
+    _C_EMU_CAMERA,
+) = range(12)
+_P_SELECT, _P_PHYSICS, _P_RULES, _P_END, _P_END2, _P_RESET, _P_START_RULES, _P_EMU_BEGIN = range(8)
+(
+    _E_DONE,
+    _E_REFILL,
+    _E_PHYSICS,
+    _E_STEP_HOOK,
+    _E_END_HOOK,
+    _E_START,
+    _E_START_HOOK,
+    _E_FLUSH,
+    _E_EMU_REFILL,
+    _E_COUNTS,
+    _E_START_COUNTS,
+) = range(11)
 _TRAJ_CAP = 4096
 
 
@@ -458,6 +515,14 @@ def _loop_kernel(
     look,
     step,
     tables,
+    emu_state,
+    emu_h,
+    emu_ubuf,
+    emu_upos,
+    emu_pv,
+    emu_fence,
+    emu_last,
+    emu_log,
 ):
     """The one room episode loop (see :func:`run_episodes`), as a resumable state machine:
     it returns an event whenever Python must act (refill a run's uniforms, step the drones of
@@ -470,6 +535,10 @@ def _loop_kernel(
     with_hooks = ctl[_C_HOOKS] != 0
     internal = ctl[_C_INTERNAL] != 0
     ties_random = ctl[_C_TIES] != 0
+    emulated = ctl[_C_EMULATED] != 0
+    emu_camera = ctl[_C_EMU_CAMERA] != 0
+    emu_chunk = emu_ubuf.shape[0]
+    u6 = np.empty(kin.N_UNIFORMS)
     scratch_mask = np.zeros(4, dtype=np.bool_)
     h_sin, h_cos = tables[11], tables[12]  # the ray caster's heading tables
     while True:
@@ -511,6 +580,24 @@ def _loop_kernel(
             ctl[_C_PHASE] = _P_PHYSICS
         elif phase == _P_PHYSICS:
             n = ctl[_C_NRUNS]
+            if emulated:  # the emulated drones' motion (visrl.flight.kinematics), then their frames
+                for j in range(n):
+                    if emu_upos[runs[j]] + kin.N_UNIFORMS > emu_chunk:
+                        ctl[_C_ARG] = runs[j]
+                        return _E_EMU_REFILL
+                for j in range(n):
+                    i = runs[j]
+                    kin.take_uniforms(emu_ubuf, emu_upos, i, u6)
+                    x2[j], y2[j], h2[j], hit[j] = kin.advance_one(
+                        emu_state[i], emu_h[i], a[j], u6, emu_pv, emu_fence, area, directions, emu_last[i]
+                    )
+                    emu_h[i] = h2[j]
+                ctl[_C_PHASE] = _P_RULES
+                if not emu_camera:
+                    return _E_COUNTS
+                for j in range(n):
+                    _frame_counts(emu_last[runs[j]], tables, counts[j])
+                continue
             if not internal:
                 return _E_PHYSICS
             for j in range(n):
@@ -577,6 +664,9 @@ def _loop_kernel(
                 steps[i] += 1
                 if term or steps[i] >= max_steps[i]:
                     e = ep[i]
+                    if emulated:
+                        emu_log[i, e, 0] = emu_state[i, kin.S_CLOCK] - emu_state[i, kin.S_EP_START]
+                        emu_log[i, e, 1] = emu_state[i, kin.S_STALE]
                     log_steps[i, e] = steps[i]
                     log_dq[i, e] = cur_dq[i]
                     log_ret[i, e] = cur_ret[i]
@@ -622,6 +712,9 @@ def _loop_kernel(
                     h2[k] = int(start_xyh[i, ep[i], 2])
                     k += 1
             ctl[_C_NENDED] = k
+            if emulated:
+                ctl[_C_PHASE] = _P_EMU_BEGIN
+                continue
             ctl[_C_PHASE] = _P_START_RULES
             if k > 0 and not internal:
                 return _E_START
@@ -631,6 +724,24 @@ def _loop_kernel(
                         counts[jj, t, 0] = 0
                         counts[jj, t, 1] = 0
                     raycast_one(x2[jj], y2[jj], h_sin[h2[jj]], h_cos[h2[jj]], tables, counts[jj])
+        elif phase == _P_EMU_BEGIN:
+            k = ctl[_C_NENDED]
+            for jj in range(k):
+                if emu_upos[ended[jj]] + kin.N_UNIFORMS > emu_chunk:
+                    ctl[_C_ARG] = ended[jj]
+                    return _E_EMU_REFILL
+            for jj in range(k):
+                i = ended[jj]
+                kin.take_uniforms(emu_ubuf, emu_upos, i, u6)
+                x2[jj], y2[jj] = kin.begin_one(
+                    emu_state[i], x2[jj], y2[jj], h2[jj], u6, emu_pv, emu_fence, area, emu_last[i]
+                )
+                emu_h[i] = h2[jj]
+            ctl[_C_PHASE] = _P_START_RULES
+            if k > 0 and not emu_camera:
+                return _E_START_COUNTS
+            for jj in range(k):
+                _frame_counts(emu_last[ended[jj]], tables, counts[jj])
         elif phase == _P_START_RULES:
             k = ctl[_C_NENDED]
             if ctl[_C_TPOS] + k > traj.shape[0]:
@@ -650,6 +761,16 @@ def _loop_kernel(
             ctl[_C_PHASE] = _P_SELECT
             if with_hooks and k > 0:
                 return _E_START_HOOK
+
+
+@njit(cache=True)
+def _frame_counts(last, tables, out):
+    """The ray caster's counts of an emulated drone's frame (its pose in ``last``, kin.O_*)."""
+    for t in range(3):
+        out[t, 0] = 0
+        out[t, 1] = 0
+    psi = last[kin.O_FPSI]
+    raycast_one(last[kin.O_FX], last[kin.O_FY], math.sin(psi), math.cos(psi), tables, out)
 
 
 def compiled_loop():

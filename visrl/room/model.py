@@ -127,6 +127,12 @@ class RoomModel:
         x2, y2, h2, hit = self.kinematics(x, y, h, actions)
         return x2, y2, h2, hit, np.asarray(self.trusted_counts(x2, y2, h2)), {}
 
+    def compiled_motion(self, n_episodes: int):
+        """What the compiled episode loop needs to move this model's drones itself, or None:
+        the room's own kinematics need nothing (a subclass stepped in Python returns None too);
+        :class:`visrl.flight.drones.EmulatedDrones` returns its state arrays."""
+        return None
+
     def begin(self, runs, x, y, h):
         """Put the drones at their episode's start pose and take the first image:
         ``(x, y, h, counts, extra)`` (the pose as given here)."""

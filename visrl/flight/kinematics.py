@@ -1,0 +1,308 @@
+"""How one emulated drone moves and when it looks, compiled: the one implementation.
+
+:class:`visrl.flight.drones.EmulatedDrones` keeps every drone's state in one float array
+(columns ``S_*`` below) and calls :func:`advance_batch` / :func:`begin_batch` when it is
+stepped from Python (the one-drone Gymnasium env, tests); the room's episode loop
+(:func:`visrl.room.loop.run_episodes`) calls :func:`advance_one` / :func:`begin_one` itself,
+so a whole emulated training runs in compiled code like the simulation does. The parts and
+their parameters are :mod:`visrl.flight.params`; :func:`param_vector` packs them for here.
+
+Random numbers: every step and every episode start reads :data:`N_UNIFORMS` uniforms from the
+drone's own emulator stream, whatever parts are on, so switching one part off never changes
+another part's numbers (ablations compare like with like). Normals come from Box-Muller on
+two of them, computed here with the C library's ``log1p`` (numpy's vectorised ``log1p``
+rounds its last bit differently on CPUs with AVX-512, which would tie the numbers to the
+machine).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from visrl.room.rules import FORWARD, HEADING_TURN
+from visrl.room.tasks import LOOK_AHEAD, N_HEADINGS, STEP, in_area_one
+
+TURN_RAD = 2.0 * math.pi / N_HEADINGS
+N_UNIFORMS = 6
+"""Uniform draws per drone per step (and per episode start) from its emulator stream."""
+
+# per-drone state (one row per drone)
+S_E, S_CLOCK, S_PHASE, S_X, S_Y, S_STALE = 0, 1, 2, 3, 4, 5
+"""heading error [rad], flight clock [s], frame-clock phase [s], position [m], stale frames this episode"""
+S_SEG = 6
+"""current segment, 7 columns: start time, motion duration, start x, y, psi, dx, dy"""
+S_SEG_DPSI = 13
+S_PREV = 14
+"""previous segment (same 7 columns)"""
+S_PREV_DPSI = 21
+S_EP_START = 22
+"""flight clock when the current episode's first state was read"""
+N_STATE = 23
+
+# outputs per drone of the last step / start
+O_FX, O_FY, O_FPSI, O_FRATE, O_TFRAME, O_PSI, O_TIME, O_DURATION, O_AGE, O_STALE = range(10)
+"""pose the state's frame was captured at (x, y, psi, yaw rate) and its capture time; actual
+heading after the action; time the state was read; action + wait; frame age; stale (0/1)"""
+N_OUT = 10
+
+# the parameter vector
+(
+    P_HEADING,
+    P_HEADING_SIGMA,
+    P_HEADING_ACCUMULATE,
+    P_POSITION,
+    P_POSITION_SIGMA,
+    P_YAW_DRIFT,
+    P_DRIFT_M,
+    P_DRIFT_SIGMA,
+    P_TETHER,
+    P_ANCHOR_X,
+    P_ANCHOR_Y,
+    P_SLACK,
+    P_PULL,
+    P_DELAY,
+    P_WAIT_FRESH,
+    P_FRAME_HZ,
+    P_LATENCY,
+    P_FORWARD_S,
+    P_TURN_S,
+    P_SETTLE_MIN,
+    P_SETTLE_MAX,
+    P_FORWARD_MOTION,
+    P_YAW_RATE,
+    P_RESET_S,
+    N_PARAMS,
+) = range(25)
+
+
+def param_vector(p) -> np.ndarray:
+    """The :class:`visrl.flight.params.EmulatorParams` ``p`` as the float vector the compiled code reads."""
+    v = np.zeros(N_PARAMS)
+    v[P_HEADING], v[P_HEADING_SIGMA], v[P_HEADING_ACCUMULATE] = (
+        p.heading.enabled,
+        p.heading.sigma_rad,
+        p.heading.accumulate,
+    )
+    v[P_POSITION], v[P_POSITION_SIGMA] = p.position.enabled, p.position.sigma_m
+    v[P_YAW_DRIFT], v[P_DRIFT_M], v[P_DRIFT_SIGMA] = p.yaw_drift.enabled, p.yaw_drift.drift_m, p.yaw_drift.sigma_m
+    v[P_TETHER], (v[P_ANCHOR_X], v[P_ANCHOR_Y]) = p.tether.enabled, p.tether.anchor
+    v[P_SLACK], v[P_PULL] = p.tether.slack_m, p.tether.pull_m_s
+    pc = p.perception
+    v[P_DELAY], v[P_WAIT_FRESH], v[P_FRAME_HZ], v[P_LATENCY] = pc.delay, pc.wait_for_fresh, pc.frame_hz, pc.latency_s
+    t = p.timing
+    v[P_FORWARD_S], v[P_TURN_S], v[P_SETTLE_MIN], v[P_SETTLE_MAX] = (
+        t.forward_s,
+        t.turn_s,
+        t.settle_min_s,
+        t.settle_max_s,
+    )
+    v[P_FORWARD_MOTION], v[P_YAW_RATE], v[P_RESET_S] = t.forward_motion_s, t.yaw_rate_rad_s, t.reset_s
+    return v
+
+
+@njit(cache=True)
+def normal_pair(u1, u2):
+    """Box-Muller: two independent standard normals from two uniforms in [0, 1)."""
+    r = math.sqrt(-2.0 * math.log1p(-u1))  # 1 - u1 is in (0, 1]
+    return r * math.cos(2.0 * math.pi * u2), r * math.sin(2.0 * math.pi * u2)
+
+
+@njit(cache=True)
+def clip_to_fence(fence, area, x_ref, y_ref, x, y):
+    """Keep (x, y) inside the flight-area rectangle (shrunk by the geofence, ``fence`` (k, 4))
+    that holds the reference point (x_ref, y_ref), the pose before the noisy part of a move."""
+    if fence.shape[0] == 1:
+        return min(max(x, fence[0, 0]), fence[0, 1]), min(max(y, fence[0, 2]), fence[0, 3])
+    for k in range(fence.shape[0]):
+        a, b, c, d = fence[k, 0], fence[k, 1], fence[k, 2], fence[k, 3]
+        if x_ref >= a - 1e-9 and x_ref <= b + 1e-9 and y_ref >= c - 1e-9 and y_ref <= d + 1e-9:
+            ok = x >= a and x <= b and y >= c and y <= d
+            if not ok and not in_area_one(area, x, y):
+                return min(max(x, a), b), min(max(y, c), d)
+            return x, y
+    return x, y
+
+
+@njit(cache=True)
+def next_frame(phase, frame_hz, t):
+    """Capture time of the first frame at or after t (frames at ``frame_hz`` from ``phase``)."""
+    return phase + math.ceil((t - phase) * frame_hz - 1e-9) / frame_hz
+
+
+@njit(cache=True)
+def last_frame_ready(phase, frame_hz, latency, t):
+    """Capture time of the latest frame whose state is ready at time t."""
+    return phase + math.floor((t - latency - phase) * frame_hz + 1e-9) / frame_hz
+
+
+@njit(cache=True)
+def pose_at(st, t):
+    """Pose (x, y, psi, yaw rate) of a drone (state row ``st``) at time t, on its current
+    segment or, before that began, its previous one; linear during the motion, then held."""
+    base, dpsi = S_SEG, st[S_SEG_DPSI]
+    if t < st[S_SEG]:
+        base, dpsi = S_PREV, st[S_PREV_DPSI]
+    t0, m = st[base], st[base + 1]
+    f = 1.0
+    rate = 0.0
+    if m > 0:
+        f = min(max((t - t0) / m, 0.0), 1.0)
+        if t >= t0 and t < t0 + m:
+            rate = dpsi / m
+    return st[base + 2] + f * st[base + 5], st[base + 3] + f * st[base + 6], st[base + 4] + f * dpsi, rate
+
+
+@njit(cache=True)
+def advance_one(st, h0, a, u, pv, fence, area, directions, out):
+    """Fly action ``a`` (0..3) for one drone: state row ``st`` (updated in place), nominal
+    heading ``h0``, its :data:`N_UNIFORMS` uniforms ``u``. Writes the frame the new state is
+    read from and the step's extras into ``out`` (``O_*``); returns (x, y, h, hit)."""
+    z0, z1 = normal_pair(u[0], u[1])
+    z2, z3 = normal_pair(u[2], u[3])
+    x0, y0, e0 = st[S_X], st[S_Y], st[S_E]
+    psi0 = h0 * TURN_RAD + e0
+    fwd = a == FORWARD
+    turn_dir = 0 if fwd else HEADING_TURN[a]
+    turning = turn_dir != 0
+    # forward: along the actual heading (exactly the room's forward move when e == 0)
+    dx0, dy0 = directions[h0, 0], directions[h0, 1]
+    ce, se = math.cos(e0), math.sin(e0)
+    dx, dy = dx0 * ce + dy0 * se, dy0 * ce - dx0 * se
+    hit = fwd and not in_area_one(area, x0 + LOOK_AHEAD * dx, y0 + LOOK_AHEAD * dy)
+    moved = fwd and not hit
+    x1, y1 = (x0 + STEP * dx, y0 + STEP * dy) if moved else (x0, y0)
+    # turns: the nominal heading steps; the actual one settles with an error
+    h1 = (h0 + turn_dir) % N_HEADINGS if turning else h0
+    e1 = e0
+    if pv[P_HEADING] != 0 and turning:
+        err = pv[P_HEADING_SIGMA] * z0
+        if pv[P_HEADING_ACCUMULATE] != 0:  # keep the offset small: it is an error, not a heading
+            e1 = (e0 + err + math.pi) % (2 * math.pi) - math.pi
+        else:
+            e1 = err
+    noisy = False
+    xn, yn = x1, y1
+    if pv[P_POSITION] != 0 and moved:
+        xn, yn = xn + pv[P_POSITION_SIGMA] * z2, yn + pv[P_POSITION_SIGMA] * z3
+        noisy = True
+    if pv[P_YAW_DRIFT] != 0 and turning:
+        d = pv[P_DRIFT_M] + pv[P_DRIFT_SIGMA] * z1
+        # outwards of the turn: to the right in a right turn (heading rotated +90 deg)
+        xn, yn = xn + d * turn_dir * math.cos(psi0), yn - d * turn_dir * math.sin(psi0)
+        noisy = True
+    # timing: the action, then a settle time
+    base = pv[P_FORWARD_S] if fwd else pv[P_TURN_S]
+    duration = base + pv[P_SETTLE_MIN] + (pv[P_SETTLE_MAX] - pv[P_SETTLE_MIN]) * u[4]
+    t0 = st[S_CLOCK]
+    if pv[P_TETHER] != 0:
+        rx, ry = xn - pv[P_ANCHOR_X], yn - pv[P_ANCHOR_Y]
+        dist = math.hypot(rx, ry)
+        pull = min(max(dist - pv[P_SLACK], 0.0), pv[P_PULL] * duration)
+        k = pull / dist if dist > 0 else 0.0
+        xn, yn = xn - k * rx, yn - k * ry
+        noisy = noisy or pull > 0
+    if noisy:
+        xn, yn = clip_to_fence(fence, area, x1, y1, xn, yn)
+    psi1 = h1 * TURN_RAD + e1
+    dpsi = turn_dir * TURN_RAD + (e1 - e0) if turning else 0.0
+    if fwd:
+        motion = pv[P_FORWARD_MOTION] if moved else 0.0
+    else:
+        motion = abs(dpsi) / pv[P_YAW_RATE]
+    motion = min(motion, duration)
+    # segments: the one just flown becomes current, the old current becomes previous
+    for c in range(8):
+        st[S_PREV + c] = st[S_SEG + c]
+    st[S_SEG], st[S_SEG + 1], st[S_SEG + 2], st[S_SEG + 3] = t0, motion, x0, y0
+    st[S_SEG + 4], st[S_SEG + 5], st[S_SEG + 6], st[S_SEG_DPSI] = psi0, xn - x0, yn - y0, dpsi
+    st[S_X], st[S_Y], st[S_E] = xn, yn, e1
+    t_end = t0 + duration
+    # which frame the state comes from
+    if pv[P_DELAY] == 0:
+        t_frame = t_read = t_end
+        fx, fy, fpsi, frate = xn, yn, psi1, 0.0
+    elif pv[P_WAIT_FRESH] != 0:
+        t_frame = next_frame(st[S_PHASE], pv[P_FRAME_HZ], t_end)
+        t_read = t_frame + pv[P_LATENCY]
+        fx, fy, fpsi, frate = xn, yn, psi1, 0.0
+    else:
+        t_frame = last_frame_ready(st[S_PHASE], pv[P_FRAME_HZ], pv[P_LATENCY], t_end)
+        t_read = t_end
+        fx, fy, fpsi, frate = pose_at(st, t_frame)
+    st[S_CLOCK] = t_read
+    stale = t_frame < t0 + motion - 1e-9
+    st[S_STALE] += 1.0 if stale else 0.0
+    out[O_FX], out[O_FY], out[O_FPSI], out[O_FRATE], out[O_TFRAME] = fx, fy, fpsi, frate, t_frame
+    out[O_PSI], out[O_TIME], out[O_DURATION], out[O_AGE], out[O_STALE] = (
+        psi1,
+        t_read,
+        t_read - t0,
+        t_read - t_frame,
+        1.0 if stale else 0.0,
+    )
+    return xn, yn, h1, hit
+
+
+@njit(cache=True)
+def begin_one(st, x, y, h, u, pv, fence, area, out):
+    """Put one drone (state row ``st``) at its start pose
+    (x, y, h) after flying back, and take a fresh frame (written into ``out``, ``O_*``; the
+    light of a noisy camera is evaluated at the read time ``out[O_TFRAME]``). Returns (x, y):
+    the autopilot brings it back only so precisely."""
+    z0, _ = normal_pair(u[0], u[1])
+    z2, z3 = normal_pair(u[2], u[3])
+    e = pv[P_HEADING_SIGMA] * z0 if pv[P_HEADING] != 0 else 0.0
+    x2, y2 = x, y
+    if pv[P_POSITION] != 0:
+        x2, y2 = clip_to_fence(fence, area, x, y, x + pv[P_POSITION_SIGMA] * z2, y + pv[P_POSITION_SIGMA] * z3)
+    psi = h * TURN_RAD + e
+    t_prev = st[S_CLOCK]
+    t_back = t_prev + pv[P_RESET_S]
+    # the fly-back is a segment ending at the start pose (flown at the new heading); then hold there
+    st[S_PREV], st[S_PREV + 1], st[S_PREV + 2], st[S_PREV + 3] = t_prev, pv[P_RESET_S], st[S_X], st[S_Y]
+    st[S_PREV + 4], st[S_PREV + 5], st[S_PREV + 6], st[S_PREV_DPSI] = psi, x2 - st[S_X], y2 - st[S_Y], 0.0
+    st[S_SEG], st[S_SEG + 1], st[S_SEG + 2], st[S_SEG + 3] = t_back, 0.0, x2, y2
+    st[S_SEG + 4], st[S_SEG + 5], st[S_SEG + 6], st[S_SEG_DPSI] = psi, 0.0, 0.0, 0.0
+    st[S_X], st[S_Y], st[S_E] = x2, y2, e
+    t_read = t_back
+    if pv[P_DELAY] != 0:  # the first state is a frame captured at the start pose
+        t_read = next_frame(st[S_PHASE], pv[P_FRAME_HZ], t_back) + pv[P_LATENCY]
+    st[S_CLOCK] = st[S_EP_START] = t_read
+    st[S_STALE] = 0.0
+    out[O_FX], out[O_FY], out[O_FPSI], out[O_FRATE], out[O_TFRAME] = x2, y2, psi, 0.0, t_read
+    out[O_PSI], out[O_TIME], out[O_DURATION], out[O_AGE], out[O_STALE] = psi, t_read, 0.0, 0.0, 0.0
+    return x2, y2
+
+
+@njit(cache=True)
+def take_uniforms(ubuf, upos, i, u):
+    """The drone's next :data:`N_UNIFORMS` uniforms into ``u`` (the caller made sure they are buffered)."""
+    p = upos[i]
+    for k in range(N_UNIFORMS):
+        u[k] = ubuf[p + k, i, 0]
+    upos[i] = p + N_UNIFORMS
+
+
+@njit(cache=True)
+def advance_batch(runs, h, actions, state, ubuf, upos, pv, fence, area, directions, out, x2, y2, h2, hit):
+    """:func:`advance_one` for the listed drones (``h`` their nominal headings, updated)."""
+    u = np.empty(N_UNIFORMS)
+    for j in range(runs.shape[0]):
+        i = runs[j]
+        take_uniforms(ubuf, upos, i, u)
+        x2[j], y2[j], h2[j], hit[j] = advance_one(state[i], h[i], actions[j], u, pv, fence, area, directions, out[j])
+        h[i] = h2[j]
+
+
+@njit(cache=True)
+def begin_batch(runs, h, x, y, h_new, state, ubuf, upos, pv, fence, area, out, x2, y2):
+    """:func:`begin_one` for the listed drones (``h`` their nominal headings, set to ``h_new``)."""
+    u = np.empty(N_UNIFORMS)
+    for j in range(runs.shape[0]):
+        i = runs[j]
+        take_uniforms(ubuf, upos, i, u)
+        x2[j], y2[j] = begin_one(state[i], x[j], y[j], h_new[j], u, pv, fence, area, out[j])
+        h[i] = h_new[j]
