@@ -163,3 +163,36 @@ def test_scheduler_local_starts_a_cluster_for_the_kernels(capsys):
             assert len(client.scheduler_info()["workers"]) == (os.cpu_count() or 1)
     assert batch.SCHEDULER_ENV not in os.environ
     assert "dashboard http" in capsys.readouterr().out
+
+
+def test_two_notebooks_at_once_give_the_same_records_as_one_at_a_time(books, tmp_path):
+    one, two = tmp_path / "one", tmp_path / "two"
+    declared = {b: batch.declared_parameters(b) for b in books}
+    for out, jobs in ((one, 1), (two, 2)):
+        readme = tmp_path / f"README_{jobs}.md"
+        readme.write_text(f"# x\n\n{report.START}\nold\n{report.END}\n")
+        docs = tmp_path / f"docs_{jobs}" / "results.md"
+        assert batch.run_batch(books, {"seed": 4}, declared, out, True, docs=docs, readme=readme, jobs=jobs) == 0
+    for name in ("01_a.findings.json", "02_b.findings.json"):
+        assert (one / "quick" / name).read_bytes() == (two / "quick" / name).read_bytes()
+    cols = ["notebook", "result", "reproduced", "not_reproduced", "not_tested"]
+    a = pd.read_csv(one / "quick" / "summary.csv")[cols]
+    b = pd.read_csv(two / "quick" / "summary.csv")[cols]
+    pd.testing.assert_frame_equal(a, b)
+    m1 = json.loads((one / "quick" / "manifest.json").read_text())["notebooks"]
+    m2 = json.loads((two / "quick" / "manifest.json").read_text())["notebooks"]
+    assert {k: v["result_hashes"] for k, v in m1.items()} == {k: v["result_hashes"] for k, v in m2.items()}
+
+
+def test_longest_first_uses_the_last_times_and_jobs_are_checked(books):
+    a, b = books
+    assert batch.longest_first(books, [{"notebook": "01_a", "seconds": 3.0}, {"notebook": "02_b", "seconds": 9}]) == [
+        b,
+        a,
+    ]
+    assert batch.longest_first(books, [{"notebook": "01_a", "seconds": 3.0}]) == [b, a]  # unknown: first
+    assert batch.longest_first(books, []) == [a, b]
+    for bad in (0, 65, 1.5, True, "2"):
+        with pytest.raises(ValueError, match="--jobs must be"):
+            batch.check_jobs(bad)
+    assert batch.check_jobs(2) == 2

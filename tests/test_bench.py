@@ -21,6 +21,8 @@ def test_bench_json_is_one_flat_object_on_stdout():
         "gridworld.ratio",
         "camera.raycast_vs_pybullet_800x600",
         "room.agent_steps_per_s",
+        "flight.agent_steps_per_s",
+        "flight.ratio",
         "noisy_camera.chain_rgb_fps",
     ):
         assert data[key] > 0, key

@@ -8,6 +8,7 @@
     python -m visrl.batch --clear-cache     # delete data/results/ entries, then exit
     python -m visrl.batch --scheduler tcp://HOST:8786   # sweeps on a Dask cluster
     python -m visrl.batch --scheduler local # a LocalCluster, one worker per core
+    python -m visrl.batch --jobs 1          # one notebook at a time (default: one per core)
 
 Full and quick runs write to separate folders, ``build/notebooks/full/`` and
 ``build/notebooks/quick/`` (git-ignored): the executed notebooks, each one's findings JSON,
@@ -20,6 +21,11 @@ glance" table. Every file is written under a temporary name and renamed when com
 0644), so an interrupted batch leaves no half-written file behind. The batch exits non-zero if
 a notebook failed.
 
+Notebooks run ``--jobs`` at a time (default: one per usable core), each in its own process
+and kernel, longest first (by the last run's times in ``summary.csv``); a notebook's results
+do not depend on what runs beside it, only its wall time does. Its records are merged as soon
+as it finishes.
+
 The kernels inherit ``VISRL_PROGRESS=0`` (no progress bars in executed notebooks),
 ``VISRL_NO_CACHE=1`` with ``--no-cache`` and ``VISRL_DASK_SCHEDULER`` with ``--scheduler``.
 """
@@ -28,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import concurrent.futures
 import contextlib
 import datetime
 import importlib.metadata
@@ -167,7 +174,9 @@ def _now() -> str:
 # -- one notebook
 
 
-def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: str | None) -> dict:
+def run_one(
+    notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: str | None, progress_bar: bool = True
+) -> dict:
     """Execute ``notebook`` into ``out_dir`` (the mode's folder) and return its summary row.
 
     Success leaves ``<stem>.ipynb`` and ``<stem>.findings.json``; failure leaves only
@@ -193,7 +202,7 @@ def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: st
             parameters=parameters,
             cwd=str(notebook.parent),
             kernel_name=kernel,
-            progress_bar=True,
+            progress_bar=progress_bar,
         )
         if not findings.exists():
             result, error = "FAILED", "notebook wrote no findings"
@@ -361,12 +370,35 @@ def kernel_environment(no_cache: bool, scheduler: str | None):
         os.environ.update(saved)
 
 
+def check_jobs(jobs) -> int:
+    """``jobs`` as a count of notebooks run at once (1 .. 64)."""
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or not 1 <= jobs <= 64:
+        raise ValueError(f"--jobs must be a whole number of notebooks run at once, 1 to 64; got {jobs!r}")
+    return jobs
+
+
 def check_scheduler(address: str | None) -> str | None:
     if address is None or address == "local":
         return address
     if not re.fullmatch(r"([a-z]+://)?[^\s/]+:\d+", address):
         raise ValueError(f"--scheduler must be 'local' or a scheduler address such as tcp://HOST:8786; got {address!r}")
     return address
+
+
+def usable_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the platform tells)."""
+    with contextlib.suppress(AttributeError):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def longest_first(books, previous: list[dict]) -> list:
+    """``books`` ordered by their last recorded run time, longest first (unknown ones first, in order)."""
+    seconds = {}
+    for r in previous:
+        with contextlib.suppress(TypeError, ValueError):
+            seconds[r.get("notebook")] = float(r.get("seconds"))
+    return sorted(books, key=lambda b: -seconds.get(b.stem, float("inf")))
 
 
 def run_batch(
@@ -378,28 +410,49 @@ def run_batch(
     kernel: str | None = None,
     docs: Path = DOCS,
     readme: Path = README,
+    jobs: int = 1,
 ) -> int:
-    """Run ``books`` into the mode's folder, merge the records, and (full mode) write the docs."""
+    """Run ``books`` into the mode's folder (``jobs`` at a time), merge the records, and (full
+    mode) write the docs."""
+    jobs = check_jobs(jobs)
     out = ensure_dir(mode_dir(output_dir, quick))
     git, env = git_state(), environment_record()
     atomic_write(out / "versions.json", json.dumps({**env, **git, "written": _now()}, indent=2) + "\n")
     rows, entries = [], {}
     summary = None
+    order = longest_first(books, read_summary(out / "summary.csv")) if jobs > 1 else list(books)
+    params_of = {b: {k: v for k, v in user.items() if k in declared[b]} for b in books}
+
+    def finished(book, row):
+        nonlocal summary
+        rows.append(row)
+        entries[book.stem] = manifest_entry(row, params_of[book], declared[book], git, env)
+        summary = merge_summary(out / "summary.csv", rows)  # after each notebook: an interrupt keeps them
+        merge_manifest(out / "manifest.json", {book.stem: entries[book.stem]}, quick)
+        print(f"--- {book.stem}: {row['result']} in {row['seconds']} s {row['error']}", flush=True)
+
+    start = time.perf_counter()
     try:
-        for book in books:
-            params = {k: v for k, v in user.items() if k in declared[book]}
-            print(f"\n=== {book.name} ({'quick' if quick else 'full'}) {params or ''}", flush=True)
-            row = run_one(book, params, out, quick, kernel)
-            rows.append(row)
-            entries[book.stem] = manifest_entry(row, params, declared[book], git, env)
-            summary = merge_summary(out / "summary.csv", rows)  # after each notebook: an interrupt keeps them
-            merge_manifest(out / "manifest.json", {book.stem: entries[book.stem]}, quick)
-            print(f"--- {book.stem}: {row['result']} in {row['seconds']} s {row['error']}", flush=True)
+        if jobs == 1:
+            for book in order:
+                print(f"\n=== {book.name} ({'quick' if quick else 'full'}) {params_of[book] or ''}", flush=True)
+                finished(book, run_one(book, params_of[book], out, quick, kernel))
+        else:
+            print(f"{len(order)} notebooks, {jobs} at a time, longest first", flush=True)
+            with concurrent.futures.ProcessPoolExecutor(max_workers=jobs) as pool:
+                running = {}
+                for book in order:
+                    running[pool.submit(run_one, book, params_of[book], out, quick, kernel, False)] = book
+                for done in concurrent.futures.as_completed(running):
+                    finished(running[done], done.result())
     except KeyboardInterrupt:
-        print("\ninterrupted: notebooks already finished are kept; the one running was discarded", file=sys.stderr)
+        print("\ninterrupted: notebooks already finished are kept; the ones running were discarded", file=sys.stderr)
         return 130
+    wall = time.perf_counter() - start
+    rows.sort(key=lambda r: r["notebook"])
     mine = pd.DataFrame([{k: v for k, v in r.items() if not k.startswith("_")} for r in rows])
     print("\nSummary\n" + mine.drop(columns=["error", "not_reproduced_names", "finished"]).to_string(index=False))
+    print(f"\n{len(rows)} notebooks in {wall:.0f} s wall time ({jobs} at a time)")
     for row in rows:
         if row["not_reproduced_names"]:
             print(f"\n{row['notebook']}: thesis claims not reproduced here")
@@ -451,6 +504,13 @@ def main(argv: list[str] | None = None) -> int:
         "'local' starts a LocalCluster with one worker per core",
     )
     ap.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help="notebooks run at once, each in its own process (default: one per usable core, "
+        f"here {usable_cores()}; 1 with --scheduler)",
+    )
+    ap.add_argument(
         "--docs-only",
         action="store_true",
         help="rewrite docs/results.md and the README's glance table from the last full run's results, run nothing",
@@ -470,6 +530,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         books = find_notebooks(args.only)
         scheduler = check_scheduler(args.scheduler)
+        # with a Dask scheduler the sweeps already spread over its workers: one notebook at a time
+        default_jobs = 1 if scheduler else min(usable_cores(), len(books) or 1)
+        jobs = check_jobs(default_jobs if args.jobs is None else args.jobs)
     except ValueError as exc:
         ap.error(str(exc))
     if not books:
@@ -484,7 +547,7 @@ def main(argv: list[str] | None = None) -> int:
             allowed = sorted(set().union(*declared.values()) - {"quick", "findings_path"})
             ap.error(f"-p {name}: no selected notebook declares it; declared parameters: {', '.join(allowed)}")
     with kernel_environment(args.no_cache, scheduler):
-        return run_batch(books, user, declared, args.output_dir, args.quick, args.kernel)
+        return run_batch(books, user, declared, args.output_dir, args.quick, args.kernel, jobs=jobs)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """Speed measurements: ``python -m visrl.bench [--quick] [--json] [--only gridworld,camera]``.
 
 Each section lives next to the code it measures (a ``bench(quick) -> dict`` function) and
-returns flat keys with its own prefix (``gridworld.``, ``camera.``, ``room.``,
+returns flat keys with its own prefix (``gridworld.``, ``camera.``, ``room.``, ``flight.``,
 ``noisy_camera.``, ...). Reference and fast implementations are measured in the same run, so
 the printed ratios do not depend on how busy the machine was on another day. Speed is
 never asserted in the tests: this command is where it is measured.
@@ -25,6 +25,7 @@ SECTIONS = {
     "gridworld": "visrl.gridworld.bench",
     "camera": "visrl.vision.cameras.bench",
     "room": "visrl.room.engine",
+    "flight": "visrl.flight.emulator",
     "noisy_camera": "visrl.vision.noisy_camera",
     "dask": "visrl.core.distributed",
 }

@@ -31,8 +31,9 @@ class EmulatedDrones(RoomModel):
 
     A :class:`visrl.room.model.RoomModel` whose drones move and look like real ones: it
     overrides :meth:`advance` (kinematics with errors, action timing, which frame the state
-    is read from) and :meth:`begin` (the fly-back to the start pose); the step rules,
-    encoder and masks are the room model's.
+    is read from) and :meth:`begin` (the fly-back to the start pose), both the compiled
+    functions of :mod:`visrl.flight.kinematics`, which the room loop also runs itself
+    (:meth:`compiled_motion`); the step rules, encoder and masks are the room model's.
 
     State per drone: nominal heading index ``h`` (what the agent believes it commanded),
     heading error ``e`` (actual compass heading ``h * 22.5 deg + e``), position, the flight

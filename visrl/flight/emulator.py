@@ -197,3 +197,47 @@ def fly(
         written = write_flight_logs(log_paths, rec.seg_rows, rec.events, log.returns, drones.clock, telemetry_hz)
     steps_df = pd.concat(rec.step_rows, ignore_index=True) if rec.step_rows else None
     return FlightResult(frame=frame, q=out.learner.Q[:, :, :n_act].copy(), logs=written, steps=steps_df)
+
+
+class _SteppedInPython(EmulatedDrones):
+    """The same drones with their motion left to Python: the loop returns at every step and
+    episode start for :meth:`advance` / :meth:`begin` (the bench's comparison only)."""
+
+    def compiled_motion(self, n_episodes: int):
+        return None
+
+
+def bench(quick: bool) -> dict[str, float]:
+    """Emulated-flight training throughput for ``python -m visrl.bench`` (keys ``flight.*``).
+
+    The flight test's condition with the default emulator (every calibrated part and the
+    delayed perception on, ray-cast camera at 800 x 600), 50 runs of 100 episodes (quick: 20
+    runs of 20): ``flight.agent_steps_per_s`` with the motion in the compiled loop (what
+    :func:`fly` does), ``flight.python_stepped_steps_per_s`` with the same drones moved from
+    Python between kernel calls (the loop's path for models without compiled motion), and
+    ``flight.ratio``; both must train the same Q-tables (checked). ``flight.compile_seconds``:
+    the first tiny flight of the process (compiles or loads the kernels), kept out of the rates.
+    """
+    import time  # the bench only
+
+    t0 = time.perf_counter()
+    fly(1, 0, FLIGHT_CONDITION, n_episodes=1)
+    out = {"flight.compile_seconds": time.perf_counter() - t0}
+    n_runs, n_episodes = (20, 20) if quick else (50, 100)
+    c = replace(FLIGHT_CONDITION, n_episodes=n_episodes, seed_key=0).resolved()
+    rates, tables = {}, {}
+    for name, cls in (("compiled", EmulatedDrones), ("python", _SteppedInPython)):
+        agent_ss, env_ss = run_streams(0, n_runs, [0])
+        noise_ss = [np.random.SeedSequence(e.entropy, spawn_key=tuple(e.spawn_key) + (5,)) for e in env_ss]
+        drones = cls(c.task, noise_ss, EmulatorParams(), actions=c.actions)
+        t0 = time.perf_counter()
+        res = run_episodes(drones, [c], [0], n_runs, 0, streams=(agent_ss, env_ss))
+        rates[name] = res.agent_steps / (time.perf_counter() - t0)
+        tables[name] = res.learner.Q
+    if not np.array_equal(tables["compiled"], tables["python"]):  # pragma: no cover - a kernel bug
+        raise RuntimeError("flight bench: the compiled and the Python-stepped drones trained different Q-tables")
+    out["flight.agent_steps_per_s"] = rates["compiled"]
+    out["flight.python_stepped_steps_per_s"] = rates["python"]
+    out["flight.ratio"] = rates["compiled"] / rates["python"]
+    out["flight.bench_agent_steps"] = float(res.agent_steps)
+    return out

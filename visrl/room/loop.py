@@ -16,7 +16,8 @@ batched engine, :mod:`visrl.gridworld.engine`.)
 Callers differ only through
 
 - the model: :class:`visrl.room.model.RoomModel` (simulation; any camera, e.g. a noisy one)
-  or a subclass that overrides how drones move and look (:class:`visrl.flight.drones.EmulatedDrones`);
+  or a subclass that overrides how drones move and look (:class:`visrl.flight.drones.EmulatedDrones`,
+  whose motion the kernel runs itself from :mod:`visrl.flight.kinematics`);
 - :class:`LoopHooks`: read-only callbacks at episode start, after every step and at episode
   end (the emulated flight's logs, timing and step records).
 
@@ -157,10 +158,13 @@ def run_episodes(
     (:data:`visrl.learning.learner.TIE_RULES`; "lowest" is the thesis' code).
 
     The loop itself is :func:`_loop_kernel` (compiled). With a plain :class:`RoomModel` on the
-    ray-cast camera it runs whole trainings without leaving compiled code; any other model or
-    camera is the pluggable part: the kernel returns at each step (and episode start) for
-    ``model.advance`` / ``model.begin`` to move the drones and take the images in Python,
-    then goes on with the same rules, learner update and bookkeeping.
+    ray-cast camera it runs whole trainings without leaving compiled code, and so it does for
+    a model that hands it its compiled motion (``model.compiled_motion``: the emulated drones,
+    :mod:`visrl.flight.kinematics`) on the ray-cast camera; with another camera (pybullet, the
+    noisy render) it returns only for the images. Any other model is the pluggable part: the
+    kernel returns at each step (and episode start) for ``model.advance`` / ``model.begin`` to
+    move the drones and take the images in Python, then goes on with the same rules, learner
+    update and bookkeeping. ``hooks`` make it return at every step and episode end too.
     """
     n_c = len(conditions)
     ids = list(range(n_c)) if condition_ids is None else list(condition_ids)
