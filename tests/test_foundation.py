@@ -188,3 +188,18 @@ def test_no_cell_is_repeated(path):
         if len(src) > 40:
             assert src not in seen, f"{path.name}: cell {i} repeats cell {seen[src]}"
             seen[src] = i
+
+
+def test_two_conclusions_under_one_heading_are_refused(tmp_path):
+    from visrl.core.notebook import notebook_conclusions
+
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [
+        nbformat.v4.new_markdown_cell("## 1. A study"),
+        nbformat.v4.new_markdown_cell("**Conclusion.** First."),
+        nbformat.v4.new_markdown_cell("**Conclusion.** Second."),
+    ]
+    path = tmp_path / "nb.ipynb"
+    nbformat.write(nb, path)
+    with pytest.raises(ValueError, match="two conclusions under the heading '1. A study'"):
+        notebook_conclusions(path)

@@ -307,7 +307,8 @@ def notebook_section(entry: dict, common: dict, figures_url: str = "../figures")
     if f.get("conclusions"):
         out += ["", "### Conclusions", ""]
         for study, para in f["conclusions"].items():
-            out += [_wrap(f"**{study}.** {para}", indent=""), ""]
+            stop = "" if study.endswith((".", "?", "!")) else "."  # a heading asking a question keeps its mark
+            out += [_wrap(f"**{study}{stop}** {para}", indent=""), ""]
         out.pop()
     figures = list(dict.fromkeys([*f.get("figures", []), *entry.get("figure_files", [])]))
     if figures:

@@ -92,7 +92,8 @@ CONCLUSION_MARK = "**Conclusion.**"
 
 def notebook_conclusions(path: str | os.PathLike) -> dict[str, str]:
     """The conclusion paragraphs of a notebook: each markdown cell that starts with
-    ``**Conclusion.**``, keyed by the last heading above it (the study it concludes)."""
+    ``**Conclusion.**``, keyed by the last heading above it (the study it concludes); a
+    ValueError if one heading has two."""
     cells = json.loads(Path(path).read_text()).get("cells", [])
     out: dict[str, str] = {}
     study = Path(path).stem
@@ -102,6 +103,10 @@ def notebook_conclusions(path: str | os.PathLike) -> dict[str, str]:
         text = "".join(cell.get("source", "")).strip()
         if text.startswith(CONCLUSION_MARK):
             paragraph, _, text = text[len(CONCLUSION_MARK) :].partition("\n#")  # a heading may follow in the cell
+            if study in out:  # the report keys conclusions by study: a second one would hide the first
+                raise ValueError(
+                    f"{Path(path).name}: two conclusions under the heading {study!r}; give each study its own"
+                )
             out[study] = " ".join(paragraph.split())
             text = "#" + text if text else ""
         headings = [line.lstrip("#").strip() for line in text.splitlines() if line.startswith("#")]
