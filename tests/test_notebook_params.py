@@ -25,10 +25,11 @@ from visrl.chapters.ch03_options import Chapter03, Distinct
 from visrl.chapters.ch04_corridor import Chapter04
 from visrl.chapters.ch05_rgb_yuv import Chapter05, FrameWidth, NoiseModels, Strengths
 from visrl.chapters.ch06_sim_to_real import Chapter06, CheckpointLogs, Folder, LogFiles
+from visrl.chapters.ch07_deviations import Chapter07
 from visrl.core.params import Bool, Choice, Int, OptionalPath, Real, Seq
 
 ROOT = Path(__file__).resolve().parents[1]
-CHAPTERS = [Chapter01, Chapter02, Chapter03, Chapter04, Chapter05, Chapter06]
+CHAPTERS = [Chapter01, Chapter02, Chapter03, Chapter04, Chapter05, Chapter06, Chapter07]
 IDS = [c.notebook for c in CHAPTERS]
 
 

@@ -63,8 +63,8 @@ class Chapter07(NotebookParams):
     """alpha ablation: training episodes, then as many measured (as notebook 01, docs/method.md §8.2)"""
     action_episodes: int | None = mode(full=2000, quick=100, check=Int(min=4))
     """action-set ablation: episodes per run, last quarter measured (thesis 2000, last 500)"""
-    room_runs: int | None = mode(full=10, quick=2, check=Int(min=2))
-    """seeded runs per room condition and hypothesis (the thesis ran 50; reduced for the budget)"""
+    room_runs: int | None = mode(full=50, quick=2, check=Int(min=2))
+    """seeded runs per room condition and hypothesis (the thesis ran 50)"""
     room_episodes_scale: float | None = mode(full=1.0, quick=0.12, check=Real(lo=0.01, hi=1.0))
     """share of the thesis' episodes (300 one goal, 500 two goals) the room ablations train"""
     room_cells: list | None = mode(full=[0, 1, 2, 3, 4], quick=[1], check=Seq(Int(min=0, max=4)))
@@ -73,8 +73,8 @@ class Chapter07(NotebookParams):
     """cells where the drone threshold is tried (a nearly blind agent is slow: episodes capped at threshold_max_steps)"""
     threshold_max_steps: int = plain(500, check=Int(min=10))
     """step limit of the drone-threshold hypothesis' episodes (thesis 5000; its sum of steps is then not comparable)"""
-    room_width: int | None = mode(full=200, quick=200, check=Int(min=40, max=800))
-    """room camera width in the ablations (4:3; thresholds scale with W x H, docs/method.md §5.3)"""
+    room_width: int | None = mode(full=800, quick=200, check=Int(min=40, max=800))
+    """room camera width in the ablations (4:3; thresholds scale with W x H, docs/method.md §5.3); full: the simulation's"""
     motion_strengths: list | None = mode(full=[1.0, 3.0], quick=[1.0], check=Seq(Real(lo=0.0, hi=5.0)))
     """multiples of the calibrated motion noise flown inside the simulation (gap 4)"""
     time_runs: int | None = mode(full=20, quick=3, check=Int(min=2))
@@ -87,7 +87,7 @@ class Chapter07(NotebookParams):
     """noise draws per pose and noise variant"""
     det_strength: float = plain(0.5, check=Real(lo=0.0, hi=1.0))
     """sensor-noise strength of the detection ablation (notebook 05's gap is at 0.5)"""
-    transfer_runs: int | None = mode(full=10, quick=2, check=Int(min=2))
+    transfer_runs: int | None = mode(full=50, quick=2, check=Int(min=2))
     """simulated trainings whose checkpoints are flown (gap 5)"""
     transfer_scales: list | None = mode(full=[0.0, 1.0, 3.0, 6.0], quick=[0.0, 3.0], check=Seq(Real(lo=0.0, hi=6.0)))
     """multiples of each emulator part's calibrated strength (gap 5)"""
