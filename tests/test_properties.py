@@ -11,6 +11,7 @@ environments' parameter checks take anything and answer with a result or a clear
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import struct
 import tempfile
@@ -259,3 +260,36 @@ def test_room_env_params_give_an_env_or_name_the_parameter(data):
     obs, info = env.reset(seed=0)
     env.step(int(np.flatnonzero(info["action_mask"])[0]))
     assert obs.shape == (6,) and not math.isnan(float(obs.sum()))
+
+
+# -- the emulated drones: the loop's compiled motion is the Python-stepped model's
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
+@given(
+    parts=st.fixed_dictionaries(
+        {name: st.booleans() for name in ("heading", "position", "yaw_drift", "tether", "delay", "wait_for_fresh")}
+    ),
+    accumulate=st.booleans(),
+    task=st.sampled_from(["one_goal", "two_goal", "corridor"]),
+    actions=st.sampled_from(["primitive", "extended"]),
+    seed=st.integers(0, 2**16),
+)
+def test_compiled_and_python_stepped_drones_fly_the_same(parts, accumulate, task, actions, seed):
+    from visrl.flight import emulator as em
+    from visrl.flight.params import EmulatorParams
+    from visrl.room.engine import RoomCondition
+    from visrl.room.loop import run_episodes, run_streams
+
+    params = EmulatorParams().with_parts(**parts)
+    params = dataclasses.replace(params, heading=dataclasses.replace(params.heading, accumulate=accumulate))
+    c = RoomCondition(task=task, actions=actions, start="random", n_episodes=4, max_steps=60, seed_key=1).resolved()
+    out = {}
+    for name, cls in (("compiled", em.EmulatedDrones), ("python", em._SteppedInPython)):
+        agent_ss, env_ss = run_streams(seed, 3, [1])
+        noise = [np.random.SeedSequence(e.entropy, spawn_key=tuple(e.spawn_key) + (5,)) for e in env_ss]
+        drones = cls(c.task, noise, params, actions=c.actions, width=120, height=90)
+        res = run_episodes(drones, [c], [1], 3, seed, streams=(agent_ss, env_ss))
+        out[name] = (res.learner.Q, res.log.steps, drones.state.copy(), drones.h.copy())
+    for a, b in zip(out["compiled"], out["python"]):
+        assert np.array_equal(a, b)

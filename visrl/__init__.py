@@ -25,6 +25,12 @@ towards coloured markers with tabular Q-learning. Where to find things:
 
 __version__ = "0.1.0"
 
-from visrl.envs import register_envs as _register_envs
+# before any compiled kernel is defined: numba's disk cache keyed by the package's source, so a
+# change to any module recompiles the kernels that call into it (visrl.core.compiled)
+from visrl.core.compiled import use_source_keyed_cache as _use_source_keyed_cache
+
+_use_source_keyed_cache()
+
+from visrl.envs import register_envs as _register_envs  # noqa: E402
 
 _register_envs()

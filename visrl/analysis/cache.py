@@ -19,7 +19,6 @@ or ``rm -rf data/results``.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
 import importlib.metadata
 import io
@@ -33,6 +32,7 @@ import numpy as np
 import pandas as pd
 
 from visrl import __version__
+from visrl.core.compiled import source_fingerprint
 from visrl.core.io import atomic_path
 from visrl.core.notebook import PROJECT_ROOT
 
@@ -54,15 +54,10 @@ def enabled() -> bool:
     return os.environ.get(ENV_DISABLE, "").strip().lower() in _FALSE
 
 
-@functools.lru_cache(maxsize=1)
 def code_fingerprint() -> str:
-    """SHA-256 of every ``.py`` file of the package (path and content), computed once."""
-    h = hashlib.sha256()
-    package = Path(__file__).resolve().parents[1]
-    for path in sorted(package.rglob("*.py")):
-        h.update(str(path.relative_to(package)).encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()
+    """SHA-256 of every ``.py`` file of the package (path and content), computed once
+    (:func:`visrl.core.compiled.source_fingerprint`, which also keys the compiled kernels)."""
+    return source_fingerprint()
 
 
 def library_versions(names=VERSIONED) -> dict[str, str | None]:

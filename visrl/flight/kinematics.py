@@ -112,18 +112,26 @@ def normal_pair(u1, u2):
 
 @njit(cache=True)
 def clip_to_fence(fence, area, x_ref, y_ref, x, y):
-    """Keep (x, y) inside the flight-area rectangle (shrunk by the geofence, ``fence`` (k, 4))
-    that holds the reference point (x_ref, y_ref), the pose before the noisy part of a move."""
+    """Keep (x, y) inside the flight area shrunk by the geofence (``fence`` (k, 4): one
+    rectangle per rectangle of ``area``). A point outside every shrunk rectangle is clipped
+    into the one whose flight-area rectangle holds the reference point (x_ref, y_ref), the
+    pose before the noisy part of the move (the first such; the nearest if none does)."""
     if fence.shape[0] == 1:
         return min(max(x, fence[0, 0]), fence[0, 1]), min(max(y, fence[0, 2]), fence[0, 3])
     for k in range(fence.shape[0]):
-        a, b, c, d = fence[k, 0], fence[k, 1], fence[k, 2], fence[k, 3]
-        if x_ref >= a - 1e-9 and x_ref <= b + 1e-9 and y_ref >= c - 1e-9 and y_ref <= d + 1e-9:
-            ok = x >= a and x <= b and y >= c and y <= d
-            if not ok and not in_area_one(area, x, y):
-                return min(max(x, a), b), min(max(y, c), d)
+        if x >= fence[k, 0] and x <= fence[k, 1] and y >= fence[k, 2] and y <= fence[k, 3]:
             return x, y
-    return x, y
+    best, best_d = 0, np.inf
+    for k in range(area.shape[0]):
+        dx = max(area[k, 0] - x_ref, 0.0, x_ref - area[k, 1])
+        dy = max(area[k, 2] - y_ref, 0.0, y_ref - area[k, 3])
+        d = dx * dx + dy * dy
+        if d <= 1e-18:  # holds the reference point (boundary included)
+            best = k
+            break
+        if d < best_d:
+            best, best_d = k, d
+    return min(max(x, fence[best, 0]), fence[best, 1]), min(max(y, fence[best, 2]), fence[best, 3])
 
 
 @njit(cache=True)
