@@ -585,10 +585,10 @@ def _loop_kernel(
         elif phase == _P_PHYSICS:
             n = ctl[_C_NRUNS]
             if emulated:  # the emulated drones' motion (visrl.flight.kinematics), then their frames
-                for j in range(n):
-                    if emu_upos[runs[j]] + kin.N_UNIFORMS > emu_chunk:
-                        ctl[_C_ARG] = runs[j]
-                        return _E_EMU_REFILL
+                short = _short_of_uniforms(emu_upos, runs, n, emu_chunk)
+                if short >= 0:
+                    ctl[_C_ARG] = short
+                    return _E_EMU_REFILL
                 for j in range(n):
                     i = runs[j]
                     kin.take_uniforms(emu_ubuf, emu_upos, i, u6)
@@ -730,10 +730,10 @@ def _loop_kernel(
                     raycast_one(x2[jj], y2[jj], h_sin[h2[jj]], h_cos[h2[jj]], tables, counts[jj])
         elif phase == _P_EMU_BEGIN:
             k = ctl[_C_NENDED]
-            for jj in range(k):
-                if emu_upos[ended[jj]] + kin.N_UNIFORMS > emu_chunk:
-                    ctl[_C_ARG] = ended[jj]
-                    return _E_EMU_REFILL
+            short = _short_of_uniforms(emu_upos, ended, k, emu_chunk)
+            if short >= 0:
+                ctl[_C_ARG] = short
+                return _E_EMU_REFILL
             for jj in range(k):
                 i = ended[jj]
                 kin.take_uniforms(emu_ubuf, emu_upos, i, u6)
@@ -765,6 +765,16 @@ def _loop_kernel(
             ctl[_C_PHASE] = _P_SELECT
             if with_hooks and k > 0:
                 return _E_START_HOOK
+
+
+@njit(cache=True)
+def _short_of_uniforms(upos, drones, n, chunk):
+    """The first of the ``n`` listed drones whose emulator buffer lacks a step's uniforms, or -1
+    (checked before any drone moves, so the kernel can return for a top-up and resume)."""
+    for j in range(n):
+        if upos[drones[j]] + kin.N_UNIFORMS > chunk:
+            return drones[j]
+    return -1
 
 
 @njit(cache=True)
