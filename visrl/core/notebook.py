@@ -55,8 +55,15 @@ def resolve_quick(quick: bool | None) -> bool:
     check_bool("quick", quick, allow_none=True)
     resolved = env_wants_quick() if quick is None else bool(quick)
     _mode["quick"] = resolved
+    use_page_width()
     print(f"mode: {'quick' if resolved else 'full'}")
     return resolved
+
+
+def use_page_width() -> None:
+    """Print tables at :data:`PRINT_WIDTH` characters (pandas' default of 80 would wrap the
+    tables the notebooks narrow to that width); every notebook calls it when it resolves its mode."""
+    pd.set_option("display.width", PRINT_WIDTH)
 
 
 def print_rules(rules: pd.DataFrame, width: int = 100) -> None:
