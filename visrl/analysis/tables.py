@@ -31,6 +31,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis.thesis import published
+from visrl.core.notebook import fit_width
 from visrl.core.stats import mean_ci
 
 RULES = ("within N%", "interval contains", "same rank order")
@@ -221,15 +222,4 @@ def narrow(
         if out[c].map(lambda v: isinstance(v, os.PathLike)).any():
             out[c] = out[c].map(lambda v: os.path.basename(os.fspath(v)) if isinstance(v, os.PathLike) else v)
     out = out.round(decimals if isinstance(decimals, int) else dict(decimals))
-    text_cols = [c for c in out.columns if len(out) and out[c].map(lambda v: isinstance(v, str)).all()]
-    limit = 60
-    while text_cols and _printed_width(out) > max_width and limit > 8:
-        limit -= 4
-        for c in text_cols:
-            out[c] = out[c].map(lambda v, n=limit: v if len(v) <= n else v[: n - 1] + "\u2026")
-    return out
-
-
-def _printed_width(df: pd.DataFrame) -> int:
-    text = df.to_string()
-    return max((len(line) for line in text.splitlines()), default=0)
+    return fit_width(out, max_width)

@@ -41,6 +41,9 @@ FIGURES_DIR = PROJECT_ROOT / "figures"
 _FALSE = {"", "0", "false", "no", "off"}
 _mode: dict[str, bool] = {}
 
+#: width of everything a notebook prints (tables and verdict lines fit the page)
+PRINT_WIDTH = 100
+
 
 def env_wants_quick() -> bool:
     """True when ``CI`` or ``VISRL_QUICK`` is set to something other than 0/false/no/off."""
@@ -60,6 +63,26 @@ def resolve_quick(quick: bool | None) -> bool:
     return resolved
 
 
+def fit_width(df: pd.DataFrame, max_width: int = PRINT_WIDTH, columns: Sequence[str] | None = None) -> pd.DataFrame:
+    """Shorten the text cells of ``columns`` (default: every column whose values present are all
+    strings), four characters at a time, until ``df`` prints within ``max_width`` characters
+    (or the cells are down to 8); the one fitting rule of every narrowed table."""
+    out = df.copy()
+    if columns is None:
+        columns = [c for c in out.columns if out[c].notna().any() and out[c].dropna().map(type).eq(str).all()]
+    limit = 60
+    while columns and printed_width(out) > max_width and limit > 8:
+        limit -= 4
+        for c in columns:
+            out[c] = out[c].map(lambda v, n=limit: _short(v, n) if isinstance(v, str) else v)
+    return out
+
+
+def printed_width(df: pd.DataFrame) -> int:
+    """Characters of the longest line ``df`` prints as."""
+    return max((len(line) for line in df.to_string().splitlines()), default=0)
+
+
 def use_page_width() -> None:
     """Print tables at :data:`PRINT_WIDTH` characters (pandas' default of 80 would wrap the
     tables the notebooks narrow to that width); every notebook calls it when it resolves its mode."""
@@ -71,10 +94,6 @@ def print_rules(rules: pd.DataFrame, width: int = 100) -> None:
     wrapped bullet lines, since a table of them would be too wide."""
     for r in rules.itertuples(index=False):
         print(textwrap.fill(f"- {r[0]}: {r[1]}", width=width, subsequent_indent="    "))
-
-
-#: width of everything a notebook prints (tables and verdict lines fit the page)
-PRINT_WIDTH = 100
 
 
 def _wrapped(text: str, indent: str = "") -> str:
@@ -834,7 +853,7 @@ class Findings:
         room = max(width - fixed, 20)
         df["name"] = [_short(x, room // 2 - 2) for x in df["name"]]
         df["evidence"] = [_short(x, room - room // 2 - 2) for x in df["evidence"]]
-        return df
+        return fit_width(df, width, ["name", "evidence"])
 
     def styled(self):
         """The claims with their full text as a styled HTML table (wrapping, verdict colours)."""

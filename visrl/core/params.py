@@ -37,7 +37,7 @@ from typing import Any, ClassVar
 
 import pandas as pd
 
-from visrl.core.notebook import resolve_quick
+from visrl.core.notebook import fit_width, resolve_quick
 from visrl.core.validation import check_bool, check_choice, check_int, check_range
 
 # ----------------------------------------------------------------------------- checks
@@ -224,7 +224,7 @@ class NotebookParams:
         """A narrow table of every parameter: name, resolved value, what it means."""
         docs = self.field_docs()
         rows = [{"parameter": k, "value": repr(v), "meaning": docs.get(k, "")} for k, v in self.as_dict().items()]
-        return pd.DataFrame(rows).set_index("parameter")
+        return fit_width(pd.DataFrame(rows).set_index("parameter"), columns=["value", "meaning"])
 
 
 #: longest "name = value  # meaning" line of a parameters cell (ruff's line length is 120)
