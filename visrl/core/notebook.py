@@ -71,7 +71,7 @@ def fit_width(df: pd.DataFrame, max_width: int = PRINT_WIDTH, columns: Sequence[
     if columns is None:
         columns = [c for c in out.columns if out[c].notna().any() and out[c].dropna().map(type).eq(str).all()]
     limit = 60
-    while columns and printed_width(out) > max_width and limit > 8:
+    while columns and not fits(out, max_width) and limit > 8:
         limit -= 4
         for c in columns:
             out[c] = out[c].map(lambda v, n=limit: _short(v, n) if isinstance(v, str) else v)
@@ -81,6 +81,12 @@ def fit_width(df: pd.DataFrame, max_width: int = PRINT_WIDTH, columns: Sequence[
 def printed_width(df: pd.DataFrame) -> int:
     """Characters of the longest line ``df`` prints as."""
     return max((len(line) for line in df.to_string().splitlines()), default=0)
+
+
+def fits(df: pd.DataFrame, max_width: int = PRINT_WIDTH) -> bool:
+    """True when ``df`` prints within ``max_width`` characters without pandas wrapping its
+    columns (pandas wraps a few characters before the line is full)."""
+    return printed_width(df) <= max_width and " \\\n" not in df.to_string(line_width=max_width)
 
 
 def use_page_width() -> None:
