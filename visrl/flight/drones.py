@@ -103,10 +103,14 @@ class EmulatedDrones(RoomModel):
         super().__init__(task, cam, extended=actions == "extended", reward=reward, thresholds=thresholds)
         xmin, xmax, ymin, ymax = self.task.bounds
         g = self.params.geofence_m
-        self._fence = [
-            (max(a, xmin + g), min(b, xmax - g), max(c, ymin + g), min(d, ymax - g))
-            for a, b, c, d in self.task.flight_area
-        ]
+        # the geofence: each flight-area rectangle kept g from the walls (one row per rectangle)
+        self.fence = np.array(
+            [
+                (max(a, xmin + g), min(b, xmax - g), max(c, ymin + g), min(d, ymax - g))
+                for a, b, c, d in self.task.flight_area
+            ],
+            dtype=np.float64,
+        ).reshape(-1, 4)
         # per-drone state: one float row per drone (columns visrl.flight.kinematics.S_*), read
         # through the named views below, and the nominal heading index
         self.state = np.zeros((n, kin.N_STATE))
@@ -125,7 +129,6 @@ class EmulatedDrones(RoomModel):
         self.phase[:] = self.uniforms.draw() / self.params.perception.frame_hz  # frame clock offset
         self._ubuf, self._upos = self.uniforms.per_run()
         self.param_vector = kin.param_vector(self.params)
-        self.fence = np.array(self._fence, dtype=np.float64).reshape(-1, 4)
         self.last = np.zeros((n, kin.N_OUT))
         """per drone: the frame and extras of its last step or start (columns kin.O_*)"""
 

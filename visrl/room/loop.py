@@ -219,6 +219,8 @@ def run_episodes(
     internal = type(model) is RoomModel and isinstance(model.camera, RaycastCamera)
     motion = model.compiled_motion(max_ep)
     emulated = motion is not None
+    if emulated and motion[0].shape[0] != R:  # the kernel indexes the drones by slot, unchecked
+        raise ValueError(f"the model moves {motion[0].shape[0]} drones; the loop needs one per slot ({R})")
     motion = _NO_MOTION if motion is None else motion
     tables = model.camera.tables if internal or motion[8] else _NO_TABLES
     buf, upos = learner.uniforms.per_run()
