@@ -146,8 +146,8 @@ class EmulatedDrones(RoomModel):
 
     def ensure_uniforms(self, runs) -> None:
         """Make sure each listed drone has a step's uniforms buffered (order unchanged)."""
-        for i in runs[self._upos[runs] + N_UNIFORMS > self._ubuf.shape[0]]:
-            self.uniforms.top_up(int(i))
+        while (short := kin.short_of_uniforms(self._upos, runs, self._ubuf.shape[0])) >= 0:
+            self.uniforms.top_up(int(short))
 
     def frame_counts(self, runs, rows) -> np.ndarray:
         """Counts of the frames in ``rows`` (the listed drones' rows of :attr:`last`): the
@@ -204,7 +204,7 @@ class EmulatedDrones(RoomModel):
         runs = np.ascontiguousarray(runs, dtype=np.int64)
         self.ensure_uniforms(runs)
         n = runs.size
-        x2, y2, out = np.empty(n), np.empty(n), np.empty((n, kin.N_OUT))
+        x2, y2 = np.empty(n), np.empty(n)
         h = np.ascontiguousarray(np.broadcast_to(h, (n,)), dtype=np.int64)
         kin.begin_batch(
             runs,
@@ -218,13 +218,12 @@ class EmulatedDrones(RoomModel):
             self.param_vector,
             self.fence,
             self.task.area,
-            out,
+            self.last,
             x2,
             y2,
         )
-        self.last[runs] = out
-        counts = self.frame_counts(runs, out)
-        return x2, y2, h.copy(), counts, {"psi": out[:, kin.O_PSI].copy(), "time": out[:, kin.O_TIME].copy()}
+        rows = self.last[runs]
+        return x2, y2, h.copy(), self.frame_counts(runs, rows), {"psi": rows[:, kin.O_PSI], "time": rows[:, kin.O_TIME]}
 
     # -- one step ---------------------------------------------------------------------------------
     def advance(self, runs, x, y, h, actions):
@@ -235,7 +234,6 @@ class EmulatedDrones(RoomModel):
         self.ensure_uniforms(runs)
         n = runs.size
         x2, y2, h2, hit = np.empty(n), np.empty(n), np.empty(n, dtype=np.int64), np.empty(n, dtype=bool)
-        out = np.empty((n, kin.N_OUT))
         kin.advance_batch(
             runs,
             self.h,
@@ -247,11 +245,11 @@ class EmulatedDrones(RoomModel):
             self.fence,
             self.task.area,
             room.direction_table(),
-            out,
+            self.last,
             x2,
             y2,
             h2,
             hit,
         )
-        self.last[runs] = out
-        return x2, y2, h2, hit, self.frame_counts(runs, out), self._extra(out)
+        rows = self.last[runs]
+        return x2, y2, h2, hit, self.frame_counts(runs, rows), self._extra(rows)

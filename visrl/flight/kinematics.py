@@ -295,22 +295,36 @@ def take_uniforms(ubuf, upos, i, u):
 
 
 @njit(cache=True)
-def advance_batch(runs, h, actions, state, ubuf, upos, pv, fence, area, directions, out, x2, y2, h2, hit):
-    """:func:`advance_one` for the listed drones (``h`` their nominal headings, updated)."""
+def short_of_uniforms(upos, drones, chunk):
+    """The first listed drone whose buffer (``chunk`` draws) lacks a step's uniforms, or -1:
+    checked before any drone moves, so the caller can top it up and go on."""
+    for j in range(drones.shape[0]):
+        if upos[drones[j]] + N_UNIFORMS > chunk:
+            return drones[j]
+    return -1
+
+
+@njit(cache=True)
+def advance_batch(runs, h, actions, state, ubuf, upos, pv, fence, area, directions, last, x2, y2, h2, hit):
+    """:func:`advance_one` for the listed drones (buffered uniforms): ``h`` (their nominal
+    headings) and ``last`` (their frames and extras, one row per drone) updated; outputs per
+    listed drone in ``x2``, ``y2``, ``h2``, ``hit``."""
     u = np.empty(N_UNIFORMS)
     for j in range(runs.shape[0]):
         i = runs[j]
         take_uniforms(ubuf, upos, i, u)
-        x2[j], y2[j], h2[j], hit[j] = advance_one(state[i], h[i], actions[j], u, pv, fence, area, directions, out[j])
+        x2[j], y2[j], h2[j], hit[j] = advance_one(state[i], h[i], actions[j], u, pv, fence, area, directions, last[i])
         h[i] = h2[j]
 
 
 @njit(cache=True)
-def begin_batch(runs, h, x, y, h_new, state, ubuf, upos, pv, fence, area, out, x2, y2):
-    """:func:`begin_one` for the listed drones (``h`` their nominal headings, set to ``h_new``)."""
+def begin_batch(runs, h, x, y, h_new, state, ubuf, upos, pv, fence, area, last, x2, y2):
+    """:func:`begin_one` for the listed drones (buffered uniforms) at start poses ``x``, ``y``,
+    ``h_new``: ``h`` set, ``last`` updated (one row per drone), the poses reached in ``x2``,
+    ``y2`` (which may be ``x``, ``y`` themselves)."""
     u = np.empty(N_UNIFORMS)
     for j in range(runs.shape[0]):
         i = runs[j]
         take_uniforms(ubuf, upos, i, u)
-        x2[j], y2[j] = begin_one(state[i], x[j], y[j], h_new[j], u, pv, fence, area, out[j])
+        x2[j], y2[j] = begin_one(state[i], x[j], y[j], h_new[j], u, pv, fence, area, last[i])
         h[i] = h_new[j]

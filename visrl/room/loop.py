@@ -544,7 +544,6 @@ def _loop_kernel(
     emulated = ctl[_C_EMULATED] != 0
     emu_camera = ctl[_C_EMU_CAMERA] != 0
     emu_chunk = emu_ubuf.shape[0]
-    u6 = np.empty(kin.N_UNIFORMS)
     scratch_mask = np.zeros(4, dtype=np.bool_)
     h_sin, h_cos = tables[11], tables[12]  # the ray caster's heading tables
     while True:
@@ -587,17 +586,27 @@ def _loop_kernel(
         elif phase == _P_PHYSICS:
             n = ctl[_C_NRUNS]
             if emulated:  # the emulated drones' motion (visrl.flight.kinematics), then their frames
-                short = _short_of_uniforms(emu_upos, runs, n, emu_chunk)
+                short = kin.short_of_uniforms(emu_upos, runs[:n], emu_chunk)
                 if short >= 0:
                     ctl[_C_ARG] = short
                     return _E_EMU_REFILL
-                for j in range(n):
-                    i = runs[j]
-                    kin.take_uniforms(emu_ubuf, emu_upos, i, u6)
-                    x2[j], y2[j], h2[j], hit[j] = kin.advance_one(
-                        emu_state[i], emu_h[i], a[j], u6, emu_pv, emu_fence, area, directions, emu_last[i]
-                    )
-                    emu_h[i] = h2[j]
+                kin.advance_batch(
+                    runs[:n],
+                    emu_h,
+                    a[:n],
+                    emu_state,
+                    emu_ubuf,
+                    emu_upos,
+                    emu_pv,
+                    emu_fence,
+                    area,
+                    directions,
+                    emu_last,
+                    x2[:n],
+                    y2[:n],
+                    h2[:n],
+                    hit[:n],
+                )
                 ctl[_C_PHASE] = _P_RULES
                 if not emu_camera:
                     return _E_COUNTS
@@ -732,17 +741,26 @@ def _loop_kernel(
                     raycast_one(x2[jj], y2[jj], h_sin[h2[jj]], h_cos[h2[jj]], tables, counts[jj])
         elif phase == _P_EMU_BEGIN:
             k = ctl[_C_NENDED]
-            short = _short_of_uniforms(emu_upos, ended, k, emu_chunk)
+            short = kin.short_of_uniforms(emu_upos, ended[:k], emu_chunk)
             if short >= 0:
                 ctl[_C_ARG] = short
                 return _E_EMU_REFILL
-            for jj in range(k):
-                i = ended[jj]
-                kin.take_uniforms(emu_ubuf, emu_upos, i, u6)
-                x2[jj], y2[jj] = kin.begin_one(
-                    emu_state[i], x2[jj], y2[jj], h2[jj], u6, emu_pv, emu_fence, area, emu_last[i]
-                )
-                emu_h[i] = h2[jj]
+            kin.begin_batch(
+                ended[:k],
+                emu_h,
+                x2[:k],
+                y2[:k],
+                h2[:k],
+                emu_state,
+                emu_ubuf,
+                emu_upos,
+                emu_pv,
+                emu_fence,
+                area,
+                emu_last,
+                x2[:k],
+                y2[:k],
+            )
             ctl[_C_PHASE] = _P_START_RULES
             if k > 0 and not emu_camera:
                 return _E_START_COUNTS
@@ -767,16 +785,6 @@ def _loop_kernel(
             ctl[_C_PHASE] = _P_SELECT
             if with_hooks and k > 0:
                 return _E_START_HOOK
-
-
-@njit(cache=True)
-def _short_of_uniforms(upos, drones, n, chunk):
-    """The first of the ``n`` listed drones whose emulator buffer lacks a step's uniforms, or -1
-    (checked before any drone moves, so the kernel can return for a top-up and resume)."""
-    for j in range(n):
-        if upos[drones[j]] + kin.N_UNIFORMS > chunk:
-            return drones[j]
-    return -1
 
 
 @njit(cache=True)
