@@ -36,13 +36,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pybullet as p
 
+from visrl.core.native import import_pybullet
 from visrl.core.validation import check_choice, check_range
 from visrl.room.tasks import Task
 from visrl.vision.cameras.base import FAR, NEAR, Camera
 from visrl.vision.cameras.raycast import MARKER_OFFSET, MARKER_THICKNESS
 from visrl.vision.encoder import RULES, mask_third_counts, pixel_masks
+
+p = import_pybullet()
 
 WALL_RGBA = (0.72, 0.72, 0.70, 1.0)
 FLOOR_RGBA = (0.78, 0.70, 0.56, 1.0)
