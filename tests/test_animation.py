@@ -155,11 +155,12 @@ def test_save_animation_rule(tmp_path, monkeypatch):
     from visrl.core import notebook
 
     frames = [np.full((H, W + H, 3), v, np.uint8) for v in (0, 128, 255)]
-    assert an.save_animation(frames, "anim", quick=True) is None  # quick mode: nothing written
-    monkeypatch.setattr(notebook, "FIGURES_DIR", tmp_path / "figures")
-    assert an.save_animation(frames, "anim", quick=True) is None
+    monkeypatch.setattr(notebook, "_mode", {})
+    with pytest.raises(ValueError, match="figures_dir must be given"):  # no run resolved: no silent default
+        an.save_animation(frames, "anim")
     assert not (tmp_path / "figures").exists()
-    out = an.save_animation(frames, "anim", quick=False)
+    notebook.resolve_outputs("99_x", True, tmp_path / "figures", tmp_path / "x.json")
+    out = an.save_animation(frames, "anim")  # the run's folder
     assert out["gif"] == tmp_path / "figures" / "anim.gif" and out["gif"].read_bytes()[:4] == b"GIF8"
     if an.ffmpeg_available():
         assert out["mp4"].stat().st_size > 0 and out["mp4"].read_bytes()[4:8] == b"ftyp"
@@ -188,6 +189,6 @@ def test_show_animation_and_animate(tmp_path):
     bundle = img._repr_mimebundle_()
     bundle = bundle[0] if isinstance(bundle, tuple) else bundle
     assert "image/gif" in bundle
-    img2 = an.animate(frames, "shown", tmp_path, quick=False, mp4=False)
+    img2 = an.animate(frames, "shown", tmp_path, mp4=False)
     assert (tmp_path / "shown.gif").read_bytes() == img2.data
-    assert an.animate(frames, "nothing", quick=True).data == img2.data
+    assert an.animate(frames).data == img2.data  # no name: shown, not saved

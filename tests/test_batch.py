@@ -39,6 +39,8 @@ BODY = textwrap.dedent(
     atomic_write(findings_path, json.dumps({
         "version": 2, "notebook": NAME, "quick": quick, "seed": seed, "params": {}, "env": env, "claims": claims,
         "comparisons": [], "figures": [NAME + "_plot.png"], "result_hashes": {"final": f"{seed:064x}"}, "conclusions": {}}))
+    os.makedirs(figures_dir, exist_ok=True)
+    open(os.path.join(figures_dir, NAME + "_plot.png"), "wb").write(f"seed {seed}".encode())
     """
 )
 
@@ -61,25 +63,32 @@ def books(tmp_path):
     return [tiny(folder, "01_a"), tiny(folder, "02_b")]
 
 
-def run(books, out, quick, user=None, tmp=None):
+def run(books, out, quick, user=None, tmp=None, reference=False):
     declared = {b: batch.declared_parameters(b) for b in books}
     readme = tmp / "README.md"
     if not readme.exists():
         readme.write_text(f"# x\n\n{report.START}\nold\n{report.END}\n\nrest\n")
-    return batch.run_batch(books, user or {}, declared, out, quick, docs=tmp / "docs" / "results.md", readme=readme)
+    docs, figures = tmp / "docs" / "results.md", tmp / "figures"
+    return batch.run_batch(
+        books, user or {}, declared, out, quick, docs=docs, readme=readme, reference=reference, figures=figures
+    )
 
 
 def test_quick_and_full_never_clobber_each_other_and_rows_merge(books, tmp_path):
     out = tmp_path / "build"
+    (tmp_path / "figures").mkdir()
+    (tmp_path / "figures" / "01_stale.png").write_bytes(b"old")  # a figure the code no longer makes
     with batch.kernel_environment(no_cache=True, scheduler="tcp://10.0.0.1:8786"):
-        assert run(books, out, quick=False, tmp=tmp_path) == 0
+        assert run(books, out, quick=False, tmp=tmp_path, reference=True) == 0
     full = out / "full"
-    full_files = {p.name: p.read_bytes() for p in full.iterdir()}
+    full_files = {p.name: p.read_bytes() for p in full.iterdir() if p.is_file()}
     assert {"01_a.ipynb", "01_a.findings.json", "02_b.ipynb", "summary.csv", "manifest.json", "versions.json"} <= set(
         full_files
     )
     for p in full.iterdir():
-        assert oct(p.stat().st_mode & 0o777) == "0o644", p
+        assert oct(p.stat().st_mode & 0o777) == ("0o755" if p.is_dir() else "0o644"), p
+    # the reference run published exactly the figures it made
+    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == ["01_a_plot.png", "02_b_plot.png"]
     assert oct(full.stat().st_mode & 0o777) == "0o755"
     # the kernels saw the batch's environment
     env = json.loads((full / "01_a.findings.json").read_text())["env"]
@@ -88,7 +97,7 @@ def test_quick_and_full_never_clobber_each_other_and_rows_merge(books, tmp_path)
 
     # a quick run of one notebook, failing: the full folder is untouched
     assert run(books[:1], out, quick=True, user={"seed": -1}, tmp=tmp_path) == 1
-    assert {p.name: p.read_bytes() for p in full.iterdir()} == full_files
+    assert {p.name: p.read_bytes() for p in full.iterdir() if p.is_file()} == full_files
     quick = out / "quick"
     assert (quick / "01_a.failed.ipynb").exists() and not (quick / "01_a.findings.json").exists()
     assert not (quick / "02_b.ipynb").exists()
@@ -97,16 +106,20 @@ def test_quick_and_full_never_clobber_each_other_and_rows_merge(books, tmp_path)
     s = pd.read_csv(quick / "summary.csv")
     assert list(s.notebook) == ["01_a", "02_b"] and list(s.result) == ["FAILED", "ok"]
     assert (quick / "01_a.failed.ipynb").exists()
-    assert {p.name: p.read_bytes() for p in full.iterdir()} == full_files
+    assert (quick / "figures" / "02_b_plot.png").read_bytes() == b"seed 2"  # quick figures stay in the quick folder
+    assert {p.name: p.read_bytes() for p in full.iterdir() if p.is_file()} == full_files
 
-    # a full rerun of 02 only with another seed: 01's row and manifest entry are kept
+    # a full run of 02 only with another seed is not the reference: its own folder, the reference untouched
+    published = {p: p.read_bytes() for p in [tmp_path / "README.md", tmp_path / "docs" / "results.md"]}
+    published |= {p: p.read_bytes() for p in (tmp_path / "figures").iterdir()}
     assert run(books[1:], out, quick=False, user={"seed": 3}, tmp=tmp_path) == 0
-    s = pd.read_csv(full / "summary.csv")
-    assert list(s.notebook) == ["01_a", "02_b"] and list(s.reproduced) == [1, 0] and list(s.not_tested) == [1, 1]
+    own = out / "full-02-seed=3"
+    assert (own / "02_b.findings.json").exists() and (own / "figures" / "02_b_plot.png").read_bytes() == b"seed 3"
+    assert {p.name: p.read_bytes() for p in full.iterdir() if p.is_file()} == full_files
+    assert {p: p.read_bytes() for p in published} == published and len(list((tmp_path / "figures").iterdir())) == 2
     m = json.loads((full / "manifest.json").read_text())["notebooks"]
-    assert m["01_a"]["seed"] == 0 and m["02_b"]["seed"] == 3
-    assert m["02_b"]["result_hashes"] == {"final": f"{3:064x}"}
-    assert (full / "01_a.findings.json").read_bytes() == full_files["01_a.findings.json"]
+    assert m["01_a"]["seed"] == 0 and m["02_b"]["seed"] == 0
+    assert json.loads((own / "manifest.json").read_text())["notebooks"]["02_b"]["seed"] == 3
     for entry in m.values():
         assert entry["commit"] is None or len(entry["commit"]) == 40
         assert entry["dirty"] in (True, False, None)

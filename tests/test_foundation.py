@@ -164,6 +164,8 @@ def test_batch_rejects_unknown_selection_and_parameters():
         cwd=ROOT,
     )
     assert proc.returncode == 2 and "no selected notebook declares it" in proc.stderr
+    # the error names each notebook it was given to with its parameters
+    assert f"{NOTEBOOKS[0].stem}: seed, figures_dir, n_runs" in proc.stderr
     assert batch.parse_value("0.5") == 0.5 and batch.parse_value("True") is True and batch.parse_value("rgb") == "rgb"
 
 

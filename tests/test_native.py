@@ -14,7 +14,9 @@ def test_banner_dropped_other_lines_and_errors_kept(tmp_path, monkeypatch, capfd
     (tmp_path / "noisy_ext.py").write_text(
         "import os\nos.write(2, b'pybullet build time: Jan 29 2025 23:17:20\\n')\nos.write(2, b'real warning\\n')\n"
     )
-    (tmp_path / "broken_ext.py").write_text("import os\nos.write(2, b'about to fail\\n')\nraise ImportError('no lib')\n")
+    (tmp_path / "broken_ext.py").write_text(
+        "import os\nos.write(2, b'about to fail\\n')\nraise ImportError('no lib')\n"
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     native.import_quietly("noisy_ext", native.PYBULLET_BANNER)
     with pytest.raises(ImportError, match="no lib"):

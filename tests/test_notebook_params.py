@@ -204,3 +204,15 @@ def test_notebooks_cite_the_thesis_or_the_method_document():
     for cls in CHAPTERS:
         text = (ROOT / "notebooks" / f"{cls.notebook}.ipynb").read_text(encoding="utf-8")
         assert word not in text, cls.notebook
+
+
+def test_one_name_per_meaning_across_notebooks():
+    # every notebook counts its seeded runs per condition as n_runs (so `-p n_runs 5` reaches all of them);
+    # counts of another meaning have names of their own, documented in their field's docstring
+    for cls in CHAPTERS:
+        names = [f.name for f in dataclasses.fields(cls)]
+        assert "n_runs" in names and "seed" in names, cls.notebook
+        assert not {"n_sim_runs", "n_emu_runs", "room_runs", "n_transfer_runs", "grid_episodes", "room_width"} & set(
+            names
+        )
+        assert all(cls.field_docs().get(n) for n in names if n.endswith("_runs")), cls.notebook

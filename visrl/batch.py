@@ -10,21 +10,22 @@
     python -m visrl.batch --scheduler local # a LocalCluster, one worker per core
     python -m visrl.batch --jobs 1          # one notebook at a time (default: one per core)
 
-Full and quick runs write to separate folders, ``build/notebooks/full/`` and
-``build/notebooks/quick/`` (git-ignored): the executed notebooks, each one's findings JSON,
-``summary.csv`` (one row per notebook; a run updates the rows of the notebooks it ran and keeps
-the others), ``manifest.json`` (per notebook: the SHA-256 of its key result frames, seed,
-commit, package versions) and ``versions.json`` (the environment of the last run). A run never
-touches the other mode's folder, nor the files of notebooks it was not asked to run. Full mode
-also writes ``figures/`` (the notebooks do), ``docs/results.md`` and the README's "results at a
-glance" table. Every file is written under a temporary name and renamed when complete (mode
-0644), so an interrupted batch leaves no half-written file behind. The batch exits non-zero if
-a notebook failed.
+Only the reference run (every notebook, full mode, default parameters) writes the reference:
+its records go to ``<output-dir>/full/`` and, if every notebook succeeded, it makes ``figures/``
+hold exactly the figures it made and writes ``docs/results.md`` and the README's "results at a
+glance" table. Any other run writes to a folder of its own (:func:`run_dir`): ``quick/``, or
+``full-<numbers>[-<name>=<value>...]`` for full-mode ``--only`` / ``-p`` runs. A run folder holds
+the executed notebooks, each one's findings JSON, ``figures/``, ``summary.csv`` (one row per
+notebook; a run updates the rows of the notebooks it ran and keeps the others), ``manifest.json``
+(per notebook: the SHA-256 of its key result frames, seed, commit, package versions) and
+``versions.json`` (the environment of the last run). Every file is written under a temporary name
+and renamed when complete (mode 0644). The batch exits non-zero if a notebook failed.
 
 Notebooks run ``--jobs`` at a time (default: one per usable core), each in its own process
 and kernel, longest first (by the last run's times in ``summary.csv``); a notebook's results
 do not depend on what runs beside it, only its wall time does. Its records are merged as soon
-as it finishes.
+as it finishes. One display (:class:`visrl.core.progress.BatchProgress`) shows each notebook's state
+and cell, fed by the workers through a queue from papermill's cell hook (:mod:`visrl.engine`).
 
 The kernels inherit ``VISRL_PROGRESS=0`` (no progress bars in executed notebooks),
 ``VISRL_NO_CACHE=1`` with ``--no-cache`` and ``VISRL_DASK_SCHEDULER`` with ``--scheduler``.
@@ -37,12 +38,14 @@ import ast
 import concurrent.futures
 import contextlib
 import datetime
-import importlib.metadata
+import functools
+import hashlib
 import json
+import multiprocessing
 import os
-import platform
+import queue
 import re
-import subprocess
+import shutil
 import sys
 import time
 import warnings
@@ -51,7 +54,10 @@ from pathlib import Path
 import pandas as pd
 
 from visrl.analysis import cache, report
+from visrl.analysis.environment import environment_record, git_state, package_versions  # noqa: F401 (re-exported)
 from visrl.core.io import FILE_MODE, atomic_write, ensure_dir, publish, temp_path
+from visrl.core.notebook import FIGURE_SUFFIXES, FIGURES_DIR
+from visrl.core.progress import BatchProgress
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = ROOT / "notebooks"
@@ -101,70 +107,36 @@ def declared_parameters(notebook: Path) -> dict[str, str]:
     return {name: p.get("default") for name, p in papermill.inspect_notebook(str(notebook)).items()}
 
 
-def mode_dir(output_dir: str | os.PathLike, quick: bool) -> Path:
-    """The folder of one mode's results: ``<output_dir>/quick`` or ``<output_dir>/full``."""
-    return Path(output_dir) / ("quick" if quick else "full")
+def run_dir(output_dir: str | os.PathLike, quick: bool, reference: bool, books=(), user: dict | None = None) -> Path:
+    """The folder of a run's records: ``full/`` for the reference run, ``quick/`` for quick runs, and
+    for any other full-mode run a folder named for it, ``full-<numbers>[-<name>=<value>...]``."""
+    if quick:
+        return Path(output_dir) / "quick"
+    if reference:
+        return Path(output_dir) / "full"
+    name = "full-" + "_".join(b.name[:2] for b in books) + "".join(f"-{k}={v}" for k, v in (user or {}).items())
+    name = re.sub(r"[^A-Za-z0-9._=+,-]+", "_", name)
+    if len(name) > 80:  # many or long values: a readable start and a hash of the whole
+        name = name[:60] + "-" + hashlib.sha1(name.encode()).hexdigest()[:10]
+    return Path(output_dir) / name
 
 
-# -- environment records
-
-
-def _requirement_names() -> list[str]:
-    """Names of the package's declared dependencies (all extras included), with the extras
-    that are distributions of their own (dask[distributed] -> dask, distributed)."""
-    specs: list[str] = []
-    pyproject = ROOT / "pyproject.toml"
-    if pyproject.exists():  # a source checkout: the declaration itself
-        import tomllib  # stdlib; only needed here
-
-        project = tomllib.loads(pyproject.read_text()).get("project", {})
-        specs = list(project.get("dependencies", []))
-        for extra in project.get("optional-dependencies", {}).values():
-            specs += extra
-    else:  # an installed package
-        with contextlib.suppress(importlib.metadata.PackageNotFoundError):
-            specs = [s.split(";")[0] for s in importlib.metadata.requires("visrl") or []]
-    names: list[str] = []
-    for spec in specs:
-        m = re.match(r"\s*([A-Za-z0-9_.\-]+)\s*(?:\[([^\]]*)\])?", spec)
-        if not m:
-            continue
-        names.append(m.group(1))
-        names += [e.strip() for e in (m.group(2) or "").split(",") if e.strip()]
-    return list(dict.fromkeys(names))
-
-
-def package_versions() -> dict[str, str | None]:
-    """Installed version of every dependency (``None`` if not installed), via importlib.metadata."""
-    out = {}
-    for name in _requirement_names():
-        try:
-            out[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            out[name] = None
-    return out
-
-
-def git_state(root: Path = ROOT) -> dict:
-    """``{"commit": sha or None, "dirty": bool or None}`` of the checkout the batch runs from."""
-
-    def git(*args):
-        return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=30, check=True).stdout
-
-    try:
-        commit = git("rev-parse", "HEAD").strip()
-        dirty = bool(git("status", "--porcelain").strip())
-    except (OSError, subprocess.SubprocessError):
-        return {"commit": None, "dirty": None}
-    return {"commit": commit, "dirty": dirty}
-
-
-def environment_record() -> dict:
-    return {
-        "python": platform.python_version(),
-        "platform": platform.platform(terse=True),
-        "packages": package_versions(),
-    }
+def publish_figures(made: Path, figures: Path) -> None:
+    """Make ``figures`` hold exactly the figures the reference run made (in ``made``): new or changed
+    files copied in atomically, unchanged ones left as they are, the ones no longer made removed."""
+    new = {p.name: p for p in made.iterdir() if p.suffix in FIGURE_SUFFIXES} if made.exists() else {}
+    changed = [
+        n
+        for n, src in sorted(new.items())
+        if not (figures / n).exists() or (figures / n).read_bytes() != src.read_bytes()
+    ]
+    for name in changed:
+        atomic_write(figures / name, new[name].read_bytes())
+    gone = sorted(p.name for p in figures.glob("*") if p.suffix in FIGURE_SUFFIXES and p.name not in new)
+    for name in gone:
+        (figures / name).unlink()
+    removed = f"; removed {len(gone)} no longer made: {', '.join(gone)}" if gone else ""
+    print(f"{figures}: {len(new)} figures, {len(changed)} new or changed{removed}")
 
 
 def _now() -> str:
@@ -174,16 +146,20 @@ def _now() -> str:
 # -- one notebook
 
 
-def run_one(
-    notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: str | None, progress_bar: bool = True
-) -> dict:
+def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: str | None, on_cell=None) -> dict:
     """Execute ``notebook`` into ``out_dir`` (the mode's folder) and return its summary row.
 
     Success leaves ``<stem>.ipynb`` and ``<stem>.findings.json``; failure leaves only
     ``<stem>.failed.ipynb`` (the stale results of this notebook in this mode are removed, so
-    nothing reports a previous run). Other notebooks' files are never touched.
+    nothing reports a previous run). Other notebooks' files are never touched. ``on_cell(k, n)`` is
+    called as code cell ``k`` of ``n`` starts (by default, in a batch worker: sent to the batch's display).
     """
     import papermill  # deferred: heavy (nbconvert, jupyter_client) and only needed to run notebooks
+
+    from visrl import engine  # deferred with papermill (it registers papermill's engine)
+
+    if on_cell is None and _events is not None:
+        on_cell = functools.partial(_report_cell, notebook.stem)
 
     out_dir = ensure_dir(out_dir)
     target = out_dir / notebook.name
@@ -192,7 +168,7 @@ def run_one(
     previous = findings.read_bytes() if findings.exists() else None  # restored if interrupted
     findings.unlink(missing_ok=True)  # never report a previous run's findings
     tmp_nb = temp_path(target)
-    parameters = {"quick": quick, "findings_path": str(findings), **params}
+    parameters = {"quick": quick, "findings_path": str(findings), "figures_dir": str(out_dir / "figures"), **params}
     start = time.perf_counter()
     result, error = "ok", ""
     try:
@@ -202,7 +178,9 @@ def run_one(
             parameters=parameters,
             cwd=str(notebook.parent),
             kernel_name=kernel,
-            progress_bar=progress_bar,
+            engine_name=engine.NAME,
+            progress_bar=False,  # the batch's display shows the cells
+            report=on_cell,
         )
         if not findings.exists():
             result, error = "FAILED", "notebook wrote no findings"
@@ -251,6 +229,19 @@ def run_one(
         "error": error,
         "_findings": data,
     }
+
+
+_events = None
+"""in a batch worker: the queue that carries (notebook, k, n) cell events to the batch's display"""
+
+
+def _start_worker(events) -> None:
+    global _events
+    _events = events
+
+
+def _report_cell(stem: str, k: int, n: int) -> None:
+    _events.put((stem, k, n))
 
 
 def _name_output(tmp: Path, final: Path) -> None:
@@ -330,10 +321,12 @@ def merge_manifest(path: Path, entries: dict, quick: bool) -> dict:
     return manifest
 
 
-def write_docs(out: Path, summary: pd.DataFrame, manifest: dict, env: dict, docs: Path, readme: Path) -> None:
-    """Full mode: ``docs/results.md`` from every full-mode findings JSON, and the README's glance table."""
+def write_docs(
+    out: Path, summary: pd.DataFrame, manifest: dict, env: dict, docs: Path, readme: Path, figures: Path = FIGURES_DIR
+) -> None:
+    """The reference run: ``docs/results.md`` from its findings and figures, and the README's glance table."""
     rows = summary.to_dict("records")
-    glance = report.write_results_doc(out, docs, rows, manifest, env)
+    glance = report.write_results_doc(out, docs, rows, manifest, env, figures)
     report.update_readme(readme, glance, link=os.path.relpath(docs, readme.parent))
     print(f"wrote {docs} and the glance table in {readme.name}")
 
@@ -411,16 +404,22 @@ def run_batch(
     docs: Path = DOCS,
     readme: Path = README,
     jobs: int = 1,
+    reference: bool = False,
+    figures: Path = FIGURES_DIR,
 ) -> int:
-    """Run ``books`` into the mode's folder (``jobs`` at a time), merge the records, and (full
-    mode) write the docs."""
+    """Run ``books`` into the run's folder (:func:`run_dir`; ``jobs`` at a time) and merge the records.
+    The ``reference`` run (every notebook, full mode, default parameters) then publishes its figures to
+    ``figures`` and writes ``docs`` and the glance table of ``readme``, if every notebook succeeded."""
     jobs = check_jobs(jobs)
-    out = ensure_dir(mode_dir(output_dir, quick))
+    out = ensure_dir(run_dir(output_dir, quick, reference, books, user))
+    if reference:  # the reference's figures are made afresh, so it knows which ones it no longer makes
+        shutil.rmtree(out / "figures", ignore_errors=True)
     git, env = git_state(), environment_record()
     atomic_write(out / "versions.json", json.dumps({**env, **git, "written": _now()}, indent=2) + "\n")
     rows, entries = [], {}
     summary = None
-    order = longest_first(books, read_summary(out / "summary.csv")) if jobs > 1 else list(books)
+    previous = read_summary(out / "summary.csv")
+    order = longest_first(books, previous) if jobs > 1 else list(books)
     params_of = {b: {k: v for k, v in user.items() if k in declared[b]} for b in books}
 
     def finished(book, row):
@@ -429,22 +428,30 @@ def run_batch(
         entries[book.stem] = manifest_entry(row, params_of[book], declared[book], git, env)
         summary = merge_summary(out / "summary.csv", rows)  # after each notebook: an interrupt keeps them
         merge_manifest(out / "manifest.json", {book.stem: entries[book.stem]}, quick)
-        print(f"--- {book.stem}: {row['result']} in {row['seconds']} s {row['error']}", flush=True)
+        shown.finished(book.stem, row["result"] == "ok", row["seconds"], row["error"])
 
+    mode = "quick" if quick else "full"
+    print(f"{len(order)} notebooks ({mode} mode), {jobs} at a time{', longest first' if jobs > 1 else ''}", flush=True)
+    for book in order:
+        if params_of[book]:
+            print(f"  {book.stem}: {params_of[book]}", flush=True)
+    seconds = {r.get("notebook"): pd.to_numeric(r.get("seconds"), errors="coerce") for r in previous}
     start = time.perf_counter()
+    events = multiprocessing.get_context().Queue()
     try:
-        if jobs == 1:
-            for book in order:
-                print(f"\n=== {book.name} ({'quick' if quick else 'full'}) {params_of[book] or ''}", flush=True)
-                finished(book, run_one(book, params_of[book], out, quick, kernel))
-        else:
-            print(f"{len(order)} notebooks, {jobs} at a time, longest first", flush=True)
-            with concurrent.futures.ProcessPoolExecutor(max_workers=jobs) as pool:
-                running = {}
-                for book in order:
-                    running[pool.submit(run_one, book, params_of[book], out, quick, kernel, False)] = book
-                for done in concurrent.futures.as_completed(running):
-                    finished(running[done], done.result())
+        with (
+            BatchProgress([b.stem for b in order], {b.stem: seconds.get(b.stem) for b in order}) as shown,
+            concurrent.futures.ProcessPoolExecutor(jobs, initializer=_start_worker, initargs=(events,)) as pool,
+        ):
+            running = {pool.submit(run_one, book, params_of[book], out, quick, kernel): book for book in order}
+            while running:
+                done, _ = concurrent.futures.wait(running, timeout=0.5, return_when=concurrent.futures.FIRST_COMPLETED)
+                with contextlib.suppress(queue.Empty):
+                    while True:
+                        shown.cell(*events.get_nowait())
+                for future in done:
+                    finished(running.pop(future), future.result())
+                shown.tick()
     except KeyboardInterrupt:
         print("\ninterrupted: notebooks already finished are kept; the ones running were discarded", file=sys.stderr)
         return 130
@@ -458,10 +465,17 @@ def run_batch(
             print(f"\n{row['notebook']}: thesis claims not reproduced here")
             for name in row["not_reproduced_names"].split("; "):
                 print(f"  - {name}")
-    print(f"\nall {'quick' if quick else 'full'}-mode results: {out / 'summary.csv'}")
-    if not quick and summary is not None:
-        write_docs(out, summary, read_json(out / "manifest.json"), env, docs, readme)
+    print(f"\nthis run's notebooks, findings and figures: {out}/ (summary: {out / 'summary.csv'})")
     failed = [r for r in rows if r["result"] != "ok"]
+    if reference and failed:
+        print(
+            f"not published: {len(failed)} notebook(s) failed, so {figures}, {docs} and the README are left as they were"
+        )
+    elif reference and summary is not None:
+        publish_figures(out / "figures", ensure_dir(figures))
+        write_docs(out, summary, read_json(out / "manifest.json"), env, docs, readme, figures)
+    else:
+        print(f"not the reference run, so {figures.name}/, {docs.name} and the README are left as they were")
     for row in failed:
         print(f"{row['notebook']}: {row['error']}", file=sys.stderr)
     return 1 if failed else 0
@@ -542,12 +556,18 @@ def main(argv: list[str] | None = None) -> int:
         if reserved in user:
             ap.error(f"-p {reserved} is set by the batch itself (use --quick)")
     declared = {b: declared_parameters(b) for b in books}
-    for name in user:
-        if not any(name in d for d in declared.values()):
-            allowed = sorted(set().union(*declared.values()) - {"quick", "findings_path"})
-            ap.error(f"-p {name}: no selected notebook declares it; declared parameters: {', '.join(allowed)}")
+    unknown = [name for name in user if not any(name in d for d in declared.values())]
+    if unknown:
+        listed = "\n".join(
+            f"  {b.stem}: {', '.join(n for n in d if n not in ('quick', 'findings_path'))}" for b, d in declared.items()
+        )
+        ap.error(f"-p {', '.join(unknown)}: no selected notebook declares it; their parameters:\n{listed}")
+    # the reference run: every notebook, full mode, each at its defaults (only it writes figures/ and docs)
+    reference = not args.quick and not user and books == find_notebooks()
     with kernel_environment(args.no_cache, scheduler):
-        return run_batch(books, user, declared, args.output_dir, args.quick, args.kernel, jobs=jobs)
+        return run_batch(
+            books, user, declared, args.output_dir, args.quick, args.kernel, jobs=jobs, reference=reference
+        )
 
 
 if __name__ == "__main__":

@@ -310,7 +310,8 @@ def notebook_section(entry: dict, common: dict, figures_url: str = "../figures")
             stop = "" if study.endswith((".", "?", "!")) else "."  # a heading asking a question keeps its mark
             out += [_wrap(f"**{study}{stop}** {para}", indent=""), ""]
         out.pop()
-    figures = list(dict.fromkeys([*f.get("figures", []), *entry.get("figure_files", [])]))
+    made = entry.get("figure_files", [])  # what the figures folder holds: a figure not made is never linked
+    figures = [name for name in dict.fromkeys([*f.get("figures", []), *made]) if name in made]
     if figures:
         out += ["", "### Figures", ""]
         out += [f"- [{name}]({figures_url}/{name})" for name in figures]
@@ -358,8 +359,10 @@ def render_results(entries: list[dict], environment: dict | None = None) -> str:
     return "\n".join(out).rstrip() + "\n"
 
 
-def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest=None) -> list[dict]:
-    """One entry per notebook seen in ``findings_dir`` (findings JSON), the summary or the manifest."""
+def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest=None, figures_dir=None) -> list[dict]:
+    """One entry per notebook seen in ``findings_dir`` (findings JSON), the summary or the manifest;
+    its figures are the files of ``figures_dir`` (default ``figures/``)."""
+    figures_dir = Path(FIGURES_DIR if figures_dir is None else figures_dir)
     folder = Path(findings_dir)
     rows = {r["notebook"]: r for r in (summary_rows or [])}
     books = (manifest or {}).get("notebooks", {})
@@ -380,7 +383,7 @@ def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest
             except (OSError, ValueError) as exc:
                 print(f"docs/results.md: no conclusions from {executed.name} ({type(exc).__name__}: {exc})")
         row = rows.get(name, {})
-        figure_files = sorted(p.name for p in FIGURES_DIR.glob(f"{name[:2]}_*") if p.suffix in FIGURE_SUFFIXES)
+        figure_files = sorted(p.name for p in figures_dir.glob(f"{name[:2]}_*") if p.suffix in FIGURE_SUFFIXES)
         entries.append(
             {
                 "notebook": name,
@@ -395,10 +398,11 @@ def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest
     return entries
 
 
-def write_results_doc(findings_dir, path, summary_rows=None, manifest=None, environment=None) -> str:
-    """Write ``path`` (e.g. ``docs/results.md``) from the full-mode findings in ``findings_dir``;
-    returns the "results at a glance" table (for :func:`update_readme`)."""
-    entries = collect_entries(findings_dir, summary_rows, manifest)
+def write_results_doc(findings_dir, path, summary_rows=None, manifest=None, environment=None, figures_dir=None) -> str:
+    """Write ``path`` (e.g. ``docs/results.md``) from the reference run's findings in ``findings_dir``
+    (figures: the files of ``figures_dir``, default ``figures/``); returns the "results at a glance"
+    table (for :func:`update_readme`)."""
+    entries = collect_entries(findings_dir, summary_rows, manifest, figures_dir)
     atomic_write(path, render_results(entries, environment))
     return glance_table(entries)
 

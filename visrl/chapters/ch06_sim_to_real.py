@@ -97,11 +97,9 @@ class Chapter06(NotebookParams):
     """list of tlog paths for (a); None: train_run*.tlog in log_dir (any real drone's logs work too)"""
     validation_logs: dict | None = derived(_validation_logs, check=CheckpointLogs())
     """dict checkpoint -> tlog path for (b); None: val_ep*.tlog in log_dir"""
-    n_sim_runs: int | None = mode(full=50, quick=5, check=Int(min=2))
-    """simulated runs for (a); None: 50 in full mode, 5 in quick mode"""
-    n_emu_runs: int | None = mode(full=50, quick=5, check=Int(min=2))
-    """emulated runs per variant for (a) and (c); None: 50 in full mode, 5 in quick mode"""
-    n_transfer_runs: int | None = mode(full=50, quick=3, check=Int(min=1))
+    n_runs: int | None = mode(full=50, quick=5, check=Int(min=2))
+    """seeded runs per condition (the simulation, each emulated variant: same seeds); None: 50 full, 5 quick"""
+    transfer_runs: int | None = mode(full=50, quick=3, check=Int(min=1))
     """simulated trainings whose Q-tables are flown in (b); None: 50 in full mode, 3 in quick mode"""
     n_camera_runs: int | None = mode(full=5, quick=1, check=Int(min=0))
     """runs with the (slow) pybullet camera model in (c); None: 5 in full mode (as the thesis' flights), 1 in quick mode"""
@@ -206,11 +204,11 @@ def log_runs_table(logged: pd.DataFrame) -> pd.DataFrame:
     )
 
 
-def learning_study(n_emu_runs: int, n_sim_runs: int, seed: int) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """(every emulator variant flown with the same seeds, the simulated agent's runs)."""
+def learning_study(n_runs: int, seed: int) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(every emulator variant flown ``n_runs`` times, the simulated agent's ``n_runs`` runs), with the same seeds."""
 
-    study = flights.variant_study(n_emu_runs, seed, variants={**flights.VARIANTS, **flights.MOTION_VARIANTS})
-    return study, flights.simulated_training(n_sim_runs, seed)
+    study = flights.variant_study(n_runs, seed, variants={**flights.VARIANTS, **flights.MOTION_VARIANTS})
+    return study, flights.simulated_training(n_runs, seed)
 
 
 def trajectories(path) -> pd.DataFrame:

@@ -54,8 +54,8 @@ class Chapter07(NotebookParams):
 
     notebook: ClassVar[str] = "07_deviations"
     grid_runs: int | None = mode(full=20, quick=4, check=Int(min=2))
-    """seeded runs per gridworld condition"""
-    grid_episodes: int | None = mode(full=500, quick=60, check=Int(min=10))
+    """seeded runs per gridworld condition (notebook 01's n_runs; n_runs here counts the room's runs)"""
+    size_episodes: int | None = mode(full=500, quick=60, check=Int(min=10))
     """gridworld episodes per run in the world-size ablation (thesis 500; 3500 for 60 x 60 is a hypothesis)"""
     grid_sizes: list | None = mode(full=[20, 40, 60], quick=[20], check=Seq(Int(min=9, max=99)))
     """world sizes of the world-size ablation"""
@@ -63,7 +63,7 @@ class Chapter07(NotebookParams):
     """alpha ablation: training episodes, then as many measured (as notebook 01, docs/method.md §8.2)"""
     action_episodes: int | None = mode(full=2000, quick=100, check=Int(min=4))
     """action-set ablation: episodes per run, last quarter measured (thesis 2000, last 500)"""
-    room_runs: int | None = mode(full=50, quick=2, check=Int(min=2))
+    n_runs: int | None = mode(full=50, quick=2, check=Int(min=2))
     """seeded runs per room condition and hypothesis (the thesis ran 50)"""
     room_episodes_scale: float | None = mode(full=1.0, quick=0.12, check=Real(lo=0.01, hi=1.0))
     """share of the thesis' episodes (300 one goal, 500 two goals) the room ablations train"""
@@ -73,7 +73,7 @@ class Chapter07(NotebookParams):
     """cells where the drone threshold is tried (a nearly blind agent is slow: episodes capped at threshold_max_steps)"""
     threshold_max_steps: int = plain(500, check=Int(min=10))
     """step limit of the drone-threshold hypothesis' episodes (thesis 5000; its sum of steps is then not comparable)"""
-    room_width: int | None = mode(full=800, quick=200, check=Int(min=40, max=800))
+    width: int | None = mode(full=800, quick=200, check=Int(min=40, max=800))
     """room camera width in the ablations (4:3; thresholds scale with W x H, docs/method.md §5.3); full: the simulation's"""
     motion_strengths: list | None = mode(full=[1.0, 3.0], quick=[1.0], check=Seq(Real(lo=0.0, hi=5.0)))
     """multiples of the calibrated motion noise flown inside the simulation (gap 4)"""

@@ -37,6 +37,8 @@ from visrl.core.validation import check_bool, check_choice, check_int, check_ran
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 FIGURES_DIR = PROJECT_ROOT / "figures"
+"""the reference figures: written only by the batch's reference run (all notebooks, full mode, defaults)"""
+INTERACTIVE_DIR = PROJECT_ROOT / "build" / "notebooks" / "interactive"
 
 _FALSE = {"", "0", "false", "no", "off"}
 _mode: dict[str, bool] = {}
@@ -53,7 +55,7 @@ def env_wants_quick() -> bool:
 def resolve_quick(quick: bool | None) -> bool:
     """Resolve the notebook's ``quick`` parameter (True, False, or None = from the environment).
 
-    The result is also remembered for :func:`save_figure`.
+    The result is remembered for :func:`current_quick`.
     """
     check_bool("quick", quick, allow_none=True)
     resolved = env_wants_quick() if quick is None else bool(quick)
@@ -159,21 +161,38 @@ def pick(quick: bool, quick_value, full_value, given=None):
     return quick_value if quick else full_value
 
 
-def save_figure(
-    fig, name: str, figures_dir: str | os.PathLike | None = None, *, quick: bool | None = None, dpi: int = 120
-):
-    """Save ``fig`` as ``<figures_dir>/<name>.png`` (atomically) and return the path.
+def run_folder(notebook: str, quick: bool) -> Path:
+    """The folder of a run that was not told where to write (JupyterLab, papermill by hand, nbval):
+    ``build/notebooks/interactive/<notebook>-<mode>/``, never ``figures/`` (only the batch's
+    reference run publishes there)."""
+    return INTERACTIVE_DIR / f"{notebook}-{'quick' if quick else 'full'}"
 
-    With ``figures_dir=None`` the figure goes to the project's ``figures/`` folder in full
-    mode and is not saved in quick mode (quick runs must not overwrite the full-run figures).
-    """
-    if quick is None:
-        quick = current_quick()
-    if figures_dir is None:
-        if quick:
-            return None
-        figures_dir = FIGURES_DIR
-    path = Path(figures_dir) / f"{name}.png"
+
+def resolve_outputs(notebook: str, quick: bool, figures_dir=None, findings_path=None) -> tuple[str, str]:
+    """The run's figures folder and findings JSON path: as given (the batch gives both), else under
+    :func:`run_folder`. Prints where they go (one line) and remembers the folder for
+    :func:`save_figure`."""
+    folder = run_folder(notebook, quick)
+    figures = Path(figures_dir) if figures_dir is not None else folder / "figures"
+    findings = Path(findings_path) if findings_path is not None else folder / f"{notebook}.findings.json"
+    _mode["figures_dir"] = figures
+    print(f"this run writes its figures to {figures}/ and its findings to {findings}")
+    return str(figures), str(findings)
+
+
+def figures_folder(figures_dir: str | os.PathLike | None = None) -> Path:
+    """``figures_dir``, else the folder the notebook's run resolved (:func:`resolve_outputs`)."""
+    if figures_dir is not None:
+        return Path(figures_dir)
+    if "figures_dir" not in _mode:
+        raise ValueError("figures_dir must be given: no notebook run has resolved its output folder")
+    return _mode["figures_dir"]
+
+
+def save_figure(fig, name: str, figures_dir: str | os.PathLike | None = None, *, dpi: int = 120) -> Path:
+    """Save ``fig`` as ``<figures_dir>/<name>.png`` (atomically) and return the path; ``None``: the
+    run's folder (:func:`figures_folder`)."""
+    path = figures_folder(figures_dir) / f"{name}.png"
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
     return path

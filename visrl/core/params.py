@@ -7,7 +7,7 @@ The cell after it is one line::
     P = Chapter04.resolve(globals())
 
 :meth:`NotebookParams.resolve` reads every field from the notebook's namespace, resolves
-``quick`` (None: from the environment), fills the mode-dependent defaults (``None`` means "the
+``quick`` (None: from the environment) and the output folder (:func:`visrl.core.notebook.resolve_outputs`), fills the mode-dependent defaults (``None`` means "the
 full-mode or quick-mode value"), derives defaults from the values the user did set, validates
 each value (a ``ValueError`` names the parameter and the allowed values), writes the resolved
 values back into the namespace and returns the frozen instance.
@@ -37,7 +37,7 @@ from typing import Any, ClassVar
 
 import pandas as pd
 
-from visrl.core.notebook import fit_width, resolve_quick
+from visrl.core.notebook import fit_width, resolve_outputs, resolve_quick
 from visrl.core.validation import check_bool, check_choice, check_int, check_range
 
 # ----------------------------------------------------------------------------- checks
@@ -163,9 +163,9 @@ class NotebookParams:
     seed: int = field(default=0, metadata={"check": Int(min=0)})
     """master seed; every run gets its own SeedSequence stream (visrl.core.seeding)"""
     figures_dir: str | None = field(default=None, metadata={"check": OptionalPath()})
-    """None: figures/ in full mode, nothing saved in quick mode"""
+    """None: build/notebooks/interactive/<notebook>-<mode>/figures; figures/ is the reference run's"""
     findings_path: str | None = field(default=None, metadata={"check": OptionalPath()})
-    """where the findings JSON goes (None: not written)"""
+    """where the findings JSON goes; None: build/notebooks/interactive/<notebook>-<mode>/"""
 
     notebook: ClassVar[str] = ""
 
@@ -194,6 +194,9 @@ class NotebookParams:
             if check is not None and not (value is None and f.default is None and "full" not in f.metadata):
                 value = _call_check(check, f.name, value, _Partial(values))
             values[f.name] = value
+        values["figures_dir"], values["findings_path"] = resolve_outputs(
+            cls.notebook or cls.__name__, values["quick"], values["figures_dir"], values["findings_path"]
+        )
         params = cls(**values)
         if write_back:
             namespace.update(values)

@@ -9,8 +9,10 @@ flooded; ``VISRL_PROGRESS=1`` forces it on.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
+import time
 
 from tqdm.auto import tqdm
 
@@ -63,3 +65,87 @@ def progress_bar(total: int | None = None, desc: str = "", unit: str = "it", ena
     if not enabled:
         return _Silent()
     return tqdm(total=total, desc=desc, unit=unit, leave=False, dynamic_ncols=True)
+
+
+class BatchProgress:
+    """One display over a batch of notebooks: a line per notebook (queued, running cell k of n, ok or
+    FAILED in t s) above one bar of the whole batch with its elapsed and remaining time.
+
+    Progress counts expected seconds (``weights``: each notebook's last run time; unknown ones get the
+    median of the known), filled by the share of code cells each notebook has started, so the
+    remaining time is the unfinished expected work at the rate seen so far. On a terminal these are
+    live tqdm lines; in a log (not a terminal) each change of state is one line with the batch's
+    elapsed and remaining time.
+    """
+
+    def __init__(self, names, weights: dict | None = None, file=None):
+        self.file = file if file is not None else sys.stderr
+        self.live = bool(getattr(self.file, "isatty", lambda: False)())
+        self.names = list(names)
+        given = {n: float(v) for n, v in (weights or {}).items() if v is not None and math.isfinite(v) and v > 0}
+        known = sorted(given.values())
+        fill = known[len(known) // 2] if known else 1.0
+        self.weight = {n: given.get(n, fill) for n in self.names}
+        self.share = dict.fromkeys(self.names, 0.0)
+        self.done = 0
+        self.start = time.perf_counter()
+        width = max(map(len, self.names), default=0)
+        self._label = lambda n: n.ljust(width)
+        self.lines, self.bar = {}, None
+        if self.live:
+            for i, n in enumerate(self.names):
+                self.lines[n] = tqdm(total=1, bar_format="{desc}", position=i, file=self.file, leave=True)
+            self.bar = tqdm(
+                total=sum(self.weight.values()),
+                position=len(self.names),
+                file=self.file,
+                leave=True,
+                smoothing=0,  # remaining time from the mean rate of the whole batch so far
+                dynamic_ncols=True,
+                bar_format="{desc} {percentage:3.0f}%|{bar}| {elapsed} elapsed, {remaining} left",
+            )
+        for n in self.names:
+            self._show(n, "queued")
+
+    def _times(self) -> str:
+        elapsed = time.perf_counter() - self.start
+        fraction = sum(self.weight[n] * self.share[n] for n in self.names) / sum(self.weight.values())
+        left = tqdm.format_interval(elapsed * (1 - fraction) / fraction) if fraction > 0 else "?"
+        return f"{tqdm.format_interval(elapsed)} elapsed, {left} left"
+
+    def _show(self, name: str, state: str) -> None:
+        text = f"{self._label(name)}  {state}"
+        if self.live:
+            self.lines[name].set_description_str(text)
+            self.bar.set_description_str(f"{self.done}/{len(self.names)} notebooks", refresh=False)
+            self.bar.update(sum(self.weight[n] * self.share[n] for n in self.names) - self.bar.n)
+        else:
+            print(f"[{self._times()}] {text}  ({self.done}/{len(self.names)} done)", file=self.file, flush=True)
+
+    def cell(self, name: str, k: int, n: int) -> None:
+        """Code cell ``k`` of ``n`` of ``name`` has started."""
+        self.share[name] = (k - 1) / max(n, 1)
+        if self.live or k == 1:  # a log gets one line per notebook start, not one per cell
+            self._show(name, f"running cell {k} of {n}" if self.live else f"running ({n} code cells)")
+
+    def finished(self, name: str, ok: bool, seconds: float, error: str = "") -> None:
+        self.share[name] = 1.0
+        self.done += 1
+        self._show(name, f"ok in {seconds:.0f} s" if ok else f"FAILED in {seconds:.0f} s {error}".rstrip())
+
+    def tick(self) -> None:
+        """Redraw the elapsed and remaining time on a terminal (a log gets lines only on changes)."""
+        if self.bar is not None:
+            self.bar.refresh()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        for line in self.lines.values():
+            line.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -552,38 +552,25 @@ def write_mp4(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float 
     return path
 
 
-def _quick_now(quick: bool | None) -> bool:
-    """The mode :func:`visrl.core.notebook.save_figure` would use for ``quick``."""
-    if quick is not None:
-        return bool(quick)
-
-    return notebook.current_quick()
-
-
 def save_animation(
     frames: Iterable[np.ndarray],
     name: str,
     figures_dir: str | os.PathLike | None = None,
     *,
-    quick: bool | None = None,
     fps: float = DEFAULT_FPS,
     mp4: bool = True,
     max_bytes: int = MAX_GIF_BYTES,
     _gif: bytes | None = None,
-) -> dict[str, Path] | None:
+) -> dict[str, Path]:
     """Save ``<figures_dir>/<name>.gif`` (and ``.mp4`` with ``mp4`` and ffmpeg) atomically.
 
     The rule of :func:`visrl.core.notebook.save_figure`: with ``figures_dir=None`` the files go
-    to the project's ``figures/`` in full mode and nothing is written in quick mode (returns
-    None). Returns ``{"gif": path, "mp4": path}`` (no ``"mp4"`` without ffmpeg or ``mp4``).
+    to the folder of the notebook's run (:func:`visrl.core.notebook.figures_folder`). Returns ``{"gif": path, "mp4": path}`` (no ``"mp4"`` without ffmpeg or ``mp4``).
     """
 
     if not isinstance(name, str) or not name or "/" in name or "\\" in name:
         raise ValueError(f"name must be a file name without extension or folder; got {name!r}")
-    if figures_dir is None:
-        if _quick_now(quick):
-            return None
-        figures_dir = notebook.FIGURES_DIR  # read at call time (tests point it elsewhere)
+    figures_dir = notebook.figures_folder(figures_dir)
     frames = _as_frames(frames)
     data = gif_bytes(frames, fps, max_bytes) if _gif is None else _gif
     out = {"gif": atomic_write(Path(figures_dir) / f"{name}.gif", data)}
@@ -609,17 +596,15 @@ def animate(
     name: str | None = None,
     figures_dir: str | os.PathLike | None = None,
     *,
-    quick: bool | None = None,
     fps: float = DEFAULT_FPS,
     mp4: bool = True,
     max_bytes: int = MAX_GIF_BYTES,
 ):
-    """Notebook one-liner: save the animation as ``name`` (:func:`save_animation`'s rule: full
-    mode only) and return the inline ``Image`` of :func:`show_animation` (the same GIF bytes)."""
+    """Notebook one-liner: save the animation as ``name`` (:func:`save_animation`'s rule) and return the inline ``Image`` of :func:`show_animation` (the same GIF bytes)."""
     frames = _as_frames(frames)
     data = gif_bytes(frames, fps, max_bytes)
     if name is not None:
-        save_animation(frames, name, figures_dir, quick=quick, fps=fps, mp4=mp4, max_bytes=max_bytes, _gif=data)
+        save_animation(frames, name, figures_dir, fps=fps, mp4=mp4, max_bytes=max_bytes, _gif=data)
     return show_animation(data)
 
 

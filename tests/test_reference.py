@@ -1,0 +1,51 @@
+"""Only the reference run writes the reference (figures/, docs/results.md, the README's glance table).
+
+Two real runs of notebook 04 (the shortest) that are not the reference -- a full-mode ``-p`` run with
+small parameters and a full-mode ``--only`` run at the defaults -- leave the committed files
+byte-identical, write their figures and findings under their own folder, say where, and their
+executed notebooks have no stderr output.
+"""
+
+from pathlib import Path
+
+import nbformat
+
+from visrl import batch
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def committed() -> dict[Path, bytes]:
+    files = [ROOT / "README.md", ROOT / "docs" / "results.md", *sorted((ROOT / "figures").iterdir())]
+    return {p: p.read_bytes() for p in files}
+
+
+def stderr_of(notebook: Path) -> list[str]:
+    nb = nbformat.read(notebook, as_version=4)
+    return [
+        "".join(o.get("text", ""))
+        for c in nb.cells
+        for o in c.get("outputs", [])
+        if o.get("output_type") == "stream" and o.get("name") == "stderr"
+    ]
+
+
+def test_runs_other_than_the_reference_leave_the_committed_files_byte_identical(tmp_path, capfd):
+    before = committed()
+    small = ["-p", "n_runs", "2", "-p", "n_episodes", "30", "-p", "n_random", "10"]
+    runs = {
+        "full-04-n_runs=2-n_episodes=30-n_random=10": ["--only", "04", *small],
+        "full-04": ["--only", "04"],
+    }
+    for folder, argv in runs.items():
+        assert batch.main([*argv, "--output-dir", str(tmp_path)]) == 0
+        out = tmp_path / folder
+        printed = capfd.readouterr()
+        assert f"this run's notebooks, findings and figures: {out}/" in printed.out
+        assert "not the reference run" in printed.out
+        assert (out / "04_corridor.findings.json").exists()
+        assert sorted(p.name for p in (out / "figures").glob("04_*.png")), "its figures went to its own folder"
+        assert stderr_of(out / "04_corridor.ipynb") == []
+        assert "Kernel is running over TCP" not in printed.err and "pybullet build time" not in printed.err
+    assert not (tmp_path / "full").exists()
+    assert committed() == before

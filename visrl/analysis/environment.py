@@ -1,0 +1,73 @@
+"""The environment a batch ran in: the installed version of every declared dependency and the git state.
+
+Recorded by ``python -m visrl.batch`` in each run folder's ``manifest.json`` and ``versions.json``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.metadata
+import platform
+import re
+import subprocess
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _requirement_names() -> list[str]:
+    """Names of the package's declared dependencies (all extras included), with the extras
+    that are distributions of their own (dask[distributed] -> dask, distributed)."""
+    specs: list[str] = []
+    pyproject = ROOT / "pyproject.toml"
+    if pyproject.exists():  # a source checkout: the declaration itself
+        import tomllib  # stdlib; only needed here
+
+        project = tomllib.loads(pyproject.read_text()).get("project", {})
+        specs = list(project.get("dependencies", []))
+        for extra in project.get("optional-dependencies", {}).values():
+            specs += extra
+    else:  # an installed package
+        with contextlib.suppress(importlib.metadata.PackageNotFoundError):
+            specs = [s.split(";")[0] for s in importlib.metadata.requires("visrl") or []]
+    names: list[str] = []
+    for spec in specs:
+        m = re.match(r"\s*([A-Za-z0-9_.\-]+)\s*(?:\[([^\]]*)\])?", spec)
+        if not m:
+            continue
+        names.append(m.group(1))
+        names += [e.strip() for e in (m.group(2) or "").split(",") if e.strip()]
+    return list(dict.fromkeys(names))
+
+
+def package_versions() -> dict[str, str | None]:
+    """Installed version of every dependency (``None`` if not installed), via importlib.metadata."""
+    out = {}
+    for name in _requirement_names():
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def git_state(root: Path = ROOT) -> dict:
+    """``{"commit": sha or None, "dirty": bool or None}`` of the checkout the batch runs from."""
+
+    def git(*args):
+        return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=30, check=True).stdout
+
+    try:
+        commit = git("rev-parse", "HEAD").strip()
+        dirty = bool(git("status", "--porcelain").strip())
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+    return {"commit": commit, "dirty": dirty}
+
+
+def environment_record() -> dict:
+    return {
+        "python": platform.python_version(),
+        "platform": platform.platform(terse=True),
+        "packages": package_versions(),
+    }
