@@ -1,9 +1,10 @@
 """Only the reference run writes the reference (figures/, docs/results.md, the README's glance table).
 
-Two real runs of notebook 04 (the shortest) that are not the reference -- a full-mode ``-p`` run with
-small parameters and a full-mode ``--only`` run at the defaults -- leave the committed files
-byte-identical, write their figures and findings under their own folder, say where, and their
-executed notebooks have no stderr output.
+Two real runs of notebook 04 (the shortest) that are not the reference -- a full-mode ``--only``
+run with small ``-p`` parameters (the issue's ``--only 03 -p n_runs 10``) and a quick ``--only`` run
+-- leave the committed files byte-identical, write their figures and findings under their own
+folder, say where, and their executed notebooks have no stderr output. Which runs are the
+reference is checked without running anything.
 """
 
 from pathlib import Path
@@ -35,7 +36,7 @@ def test_runs_other_than_the_reference_leave_the_committed_files_byte_identical(
     small = ["-p", "n_runs", "2", "-p", "n_episodes", "30", "-p", "n_random", "10"]
     runs = {
         "full-04-n_runs=2-n_episodes=30-n_random=10": ["--only", "04", *small],
-        "full-04": ["--only", "04"],
+        "quick": ["--only", "04", "--quick"],
     }
     for folder, argv in runs.items():
         assert batch.main([*argv, "--output-dir", str(tmp_path)]) == 0
@@ -49,3 +50,12 @@ def test_runs_other_than_the_reference_leave_the_committed_files_byte_identical(
         assert "Kernel is running over TCP" not in printed.err and "pybullet build time" not in printed.err
     assert not (tmp_path / "full").exists()
     assert committed() == before
+
+
+def test_only_all_notebooks_in_full_mode_at_their_defaults_is_the_reference():
+    books = batch.find_notebooks()
+    assert batch.is_reference(books, False, {})
+    assert not batch.is_reference(books, True, {})  # quick
+    assert not batch.is_reference(books, False, {"seed": 0})  # -p, even at a default value
+    assert not batch.is_reference(books[:1], False, {})  # --only
+    assert not batch.is_reference(batch.find_notebooks("01,02,03,04,05,06"), False, {})

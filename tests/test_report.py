@@ -94,7 +94,10 @@ def write(tmp_path):
     }
     env = {"python": "3.11.7", "platform": "Linux", "packages": {"numpy": "2.4.6", "pandas": "3.1.2"}}
     doc = tmp_path / "docs" / "results.md"
-    glance = report.write_results_doc(out, doc, summary, manifest, env)
+    figures = tmp_path / "figures"  # what the reference run made: 02_final.png was not, so it is not linked
+    figures.mkdir()
+    (figures / "02_learning.png").write_bytes(b"png")
+    glance = report.write_results_doc(out, doc, summary, manifest, env, figures)
     return doc.read_text(), glance
 
 
@@ -117,7 +120,7 @@ def test_results_doc_holds_every_part(tmp_path):
         assert f"*{v}*" in text
     assert "< 1/1001" in text and "0.012" in text and "mean 15,642 [10,563, 20,722]" in flat
     # figures and reproducibility
-    assert "[02_learning.png](../figures/02_learning.png)" in text
+    assert "[02_learning.png](../figures/02_learning.png)" in text and "02_final.png" not in text
     assert "commit `aaaaaaaaaaaa` with uncommitted changes; seed 0" in flat
     assert "as under *Environment* above" in flat  # 02 ran with the shared versions
     assert "numpy 2.5.0" in text  # 03 did not

@@ -121,6 +121,11 @@ def run_dir(output_dir: str | os.PathLike, quick: bool, reference: bool, books=(
     return Path(output_dir) / name
 
 
+def is_reference(books, quick: bool, user: dict) -> bool:
+    """The reference run: every notebook, full mode, each at its defaults (only it writes figures/ and docs)."""
+    return not quick and not user and list(books) == find_notebooks()
+
+
 def publish_figures(made: Path, figures: Path) -> None:
     """Make ``figures`` hold exactly the figures the reference run made (in ``made``): new or changed
     files copied in atomically, unchanged ones left as they are, the ones no longer made removed."""
@@ -562,8 +567,7 @@ def main(argv: list[str] | None = None) -> int:
             f"  {b.stem}: {', '.join(n for n in d if n not in ('quick', 'findings_path'))}" for b, d in declared.items()
         )
         ap.error(f"-p {', '.join(unknown)}: no selected notebook declares it; their parameters:\n{listed}")
-    # the reference run: every notebook, full mode, each at its defaults (only it writes figures/ and docs)
-    reference = not args.quick and not user and books == find_notebooks()
+    reference = is_reference(books, args.quick, user)
     with kernel_environment(args.no_cache, scheduler):
         return run_batch(
             books, user, declared, args.output_dir, args.quick, args.kernel, jobs=jobs, reference=reference

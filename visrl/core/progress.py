@@ -139,10 +139,16 @@ class BatchProgress:
             self.bar.refresh()
 
     def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-        for line in self.lines.values():
-            line.close()
+        if self.bar is None:
+            return
+        # tqdm leaves stacked bars garbled when they close one by one: clear them all, then print
+        # their final text as plain lines
+        final = [line.desc for line in self.lines.values()] + [str(self.bar)]
+        for shown in [self.bar, *reversed(self.lines.values())]:  # bottom up
+            shown.leave = False
+            shown.close()
+        print("\n".join(final), file=self.file, flush=True)
+        self.bar = None
 
     def __enter__(self):
         return self
