@@ -59,3 +59,17 @@ def test_only_all_notebooks_in_full_mode_at_their_defaults_is_the_reference():
     assert not batch.is_reference(books, False, {"seed": 0})  # -p, even at a default value
     assert not batch.is_reference(books[:1], False, {})  # --only
     assert not batch.is_reference(batch.find_notebooks("01,02,03,04,05,06"), False, {})
+
+
+def test_a_notebook_not_told_where_to_write_uses_its_own_build_folder(capsys):
+    from visrl.chapters.ch04_corridor import Chapter04
+    from visrl.core import notebook
+
+    ns = {f: None for f in Chapter04.__dataclass_fields__} | {"seed": 0, "quick": True}
+    p = Chapter04.resolve(ns)
+    folder = notebook.INTERACTIVE_DIR / "04_corridor-quick"
+    assert (Path(p.figures_dir), Path(p.findings_path)) == (folder / "figures", folder / "04_corridor.findings.json")
+    assert notebook.figures_folder() == folder / "figures" and ns["figures_dir"] == p.figures_dir
+    assert "this run writes its figures to" in capsys.readouterr().out
+    given = Chapter04.resolve(ns | {"figures_dir": "/x/f", "findings_path": "/x/a.json", "quick": False})
+    assert (given.figures_dir, given.findings_path) == ("/x/f", "/x/a.json")

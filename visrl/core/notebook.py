@@ -176,7 +176,7 @@ def resolve_outputs(notebook: str, quick: bool, figures_dir=None, findings_path=
     figures = Path(figures_dir) if figures_dir is not None else folder / "figures"
     findings = Path(findings_path) if findings_path is not None else folder / f"{notebook}.findings.json"
     _mode["figures_dir"] = figures
-    print(f"this run writes its figures to {figures}/ and its findings to {findings}")
+    say(f"this run writes its figures to {figures}/ and its findings ({findings.name}) to {findings.parent}/")
     return str(figures), str(findings)
 
 
