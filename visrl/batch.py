@@ -503,7 +503,8 @@ def main(argv: list[str] | None = None) -> int:
         "--output-dir",
         type=Path,
         default=OUTPUT,
-        help=f"results root; each mode writes its own subfolder full/ or quick/ (default {OUTPUT.relative_to(ROOT)})",
+        help="root of the run folders: full/ (the reference run), quick/, full-<numbers>[-<name>=<value>...] "
+        f"(default {OUTPUT.relative_to(ROOT)})",
     )
     ap.add_argument(
         "--kernel", default=None, help="Jupyter kernel name (default: the notebook's, i.e. this environment's python3)"
@@ -532,7 +533,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--docs-only",
         action="store_true",
-        help="rewrite docs/results.md and the README's glance table from the last full run's results, run nothing",
+        help="rewrite docs/results.md and the README's glance table from the last reference run's records "
+        "(<output-dir>/full/), run nothing",
     )
     args = ap.parse_args(argv)
     if args.docs_only:

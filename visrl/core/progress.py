@@ -87,7 +87,7 @@ class BatchProgress:
         fill = known[len(known) // 2] if known else 1.0
         self.weight = {n: given.get(n, fill) for n in self.names}
         self.share = dict.fromkeys(self.names, 0.0)
-        self.done = 0
+        self.done, self.ended = 0, set()
         self.start = time.perf_counter()
         width = max(map(len, self.names), default=0)
         self._label = lambda n: n.ljust(width)
@@ -123,12 +123,16 @@ class BatchProgress:
             print(f"[{self._times()}] {text}  ({self.done}/{len(self.names)} done)", file=self.file, flush=True)
 
     def cell(self, name: str, k: int, n: int) -> None:
-        """Code cell ``k`` of ``n`` of ``name`` has started."""
+        """Code cell ``k`` of ``n`` of ``name`` has started (ignored once ``name`` finished: an event
+        from a worker can arrive after its result)."""
+        if name in self.ended:
+            return
         self.share[name] = (k - 1) / max(n, 1)
         if self.live or k == 1:  # a log gets one line per notebook start, not one per cell
             self._show(name, f"running cell {k} of {n}" if self.live else f"running ({n} code cells)")
 
     def finished(self, name: str, ok: bool, seconds: float, error: str = "") -> None:
+        self.ended.add(name)
         self.share[name] = 1.0
         self.done += 1
         self._show(name, f"ok in {seconds:.0f} s" if ok else f"FAILED in {seconds:.0f} s {error}".rstrip())
