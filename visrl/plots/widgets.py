@@ -136,9 +136,10 @@ def interactive_or_static(
     def show(value):
         fig = draw(value)
         _close(fig)
-        return fig  # ipywidgets.interactive displays the returned figure in its output area
+        return fig
 
-    return ipywidgets.interactive(show, value=slider)
+    # auto_display: show the returned figure in the output area (interact's default, not interactive's)
+    return ipywidgets.interactive(show, {"auto_display": True}, value=slider)
 
 
 # ----------------------------------------------------------------------------- the notebooks' uses
