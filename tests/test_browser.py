@@ -120,7 +120,7 @@ def _stop(proc: subprocess.Popen) -> None:
 
 @pytest.fixture(scope="module")
 def lab(tmp_path_factory):
-    """Base URL of a JupyterLab serving copies of the notebooks from a temporary folder."""
+    """(base URL, server log) of a JupyterLab serving copies of the notebooks from a temporary folder."""
     _chromium()  # skip before starting anything
     home = tmp_path_factory.mktemp("jupyter-home")
     # no "get notified about Jupyter news?" toast over the outputs (the machine may be offline anyway)
@@ -153,13 +153,14 @@ def lab(tmp_path_factory):
             cmd, env=_server_env(home), stdout=log, stderr=subprocess.STDOUT, cwd=root, start_new_session=True
         )
     url = f"http://127.0.0.1:{port}"
+    direct = urllib.request.build_opener(urllib.request.ProxyHandler({}))  # never through an http_proxy
     try:
         deadline = time.monotonic() + SERVER_START_S
         while True:
             if proc.poll() is not None:
                 pytest.fail(f"JupyterLab exited with {proc.returncode}:\n{log_path.read_text()[-3000:]}")
             try:
-                with urllib.request.urlopen(f"{url}/api/status", timeout=2) as r:
+                with direct.open(f"{url}/api/status", timeout=2) as r:
                     if r.status == 200:
                         break
             except OSError:
@@ -167,7 +168,7 @@ def lab(tmp_path_factory):
             if time.monotonic() > deadline:
                 pytest.fail(f"JupyterLab did not answer in {SERVER_START_S} s:\n{log_path.read_text()[-3000:]}")
             time.sleep(0.2)  # polling the server's status, not a synchronisation sleep
-        yield url
+        yield url, log_path
     finally:
         _stop(proc)
 
@@ -336,11 +337,12 @@ def _checked(check, *args) -> list[str]:
 
 def test_notebooks_in_jupyterlab(lab, context):
     """Both notebooks run at once (one kernel each), then each page is checked and photographed."""
+    url, server_log = lab
     pages = {name: context.new_page() for name in NOTEBOOKS}
     problems = {}
     try:
         for name, page in pages.items():
-            _start(page, lab, name)
+            _start(page, url, name)
         for name, page in pages.items():
             found = _checked(_outputs, page, name) + _checked(_page, page, name)
             if NOTEBOOKS[name]["sliders"]:
@@ -357,4 +359,6 @@ def test_notebooks_in_jupyterlab(lab, context):
             _show_highlight(page)
             page.screenshot(path=str(SCREENSHOTS / f"{Path(name).stem}.png"))
             page.close()
-    assert not problems, "\n\n".join(f"{name}:\n- " + "\n- ".join(p) for name, p in problems.items())
+    assert not problems, "\n\n".join(f"{name}:\n- " + "\n- ".join(p) for name, p in problems.items()) + (
+        f"\n\nthe server's log ends:\n{server_log.read_text()[-1500:]}"
+    )
