@@ -25,7 +25,12 @@ def synthetic(n_runs=4, n_episodes=50, stuck_run=None) -> pd.DataFrame:
 def test_learning_curve_and_first_final():
     df = synthetic(stuck_run=1)
     curve = ch.learning_curve(df, 10)
-    assert len(curve) == 5 and (curve["lo"] >= 1.0).all()
+    assert len(curve) == 5
+    # the interval of a block with a stuck run stays positive without a floor: within the runs' range
+    per_run = df.assign(block=df.episode // 10).groupby(["block", "run"]).steps.mean().groupby("block")
+    assert (curve["lo"].to_numpy() >= per_run.min().to_numpy()).all()
+    assert (curve["hi"].to_numpy() <= per_run.max().to_numpy()).all() and curve["lo"].iloc[-1] < curve["steps"].iloc[-1]
+    assert ch.learning_curve(df, 10).equals(curve)  # seeded resampling
     assert curve["success"].between(0, 1).all() and curve["runs"].eq(4).all()
     runs = ch.first_and_final(df, 10)
     assert list(runs.columns) == ["run", "first_steps", "steps", "success"]

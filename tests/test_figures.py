@@ -1,5 +1,7 @@
 """The palette and the redone figures (synthetic data, Agg backend)."""
 
+import json
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -177,3 +179,213 @@ def test_policy_map_has_a_key_and_leaves_goals_free():
         and any("never seen" in t for t in labels)
         and any("goal 1" in t for t in labels)
     )
+
+
+# ----------------------------------------------------------------------------- what a reader needs
+def labelled(fig):
+    """The figure passes save_figure's check (title, a label on every axis showing tick labels)."""
+    from visrl.core.figure_text import missing_labels
+
+    assert missing_labels(fig) == []
+    return fig
+
+
+def test_save_figure_refuses_a_figure_without_labels_and_writes_them_into_the_png(tmp_path):
+    from PIL import Image
+
+    from visrl.core.figure_text import AXES_KEY
+    from visrl.core.notebook import save_figure
+
+    fig, ax = plt.subplots()
+    ax.plot([1, 2], [3, 4])
+    with pytest.raises(ValueError, match=r"'bare' lacks .*title.*x label.*y label"):
+        save_figure(fig, "bare", tmp_path, quick=False)
+    with pytest.raises(ValueError, match="y label"):  # refused in quick mode too, where nothing is saved
+        ax.set_xlabel("episode")
+        ax.set_title("condition")
+        save_figure(fig, "half", None, quick=True)
+    assert not list(tmp_path.iterdir())
+    ax.set_ylabel("steps per episode")
+    path = save_figure(fig, "whole", tmp_path, quick=False)
+    text = Image.open(path).text
+    assert text["Title"] == "condition"
+    assert json.loads(text[AXES_KEY]) == [{"title": "condition", "xlabel": "episode", "ylabel": "steps per episode"}]
+
+
+def test_label_check_follows_shared_axes_colourbars_and_hidden_axes():
+    from visrl.core.figure_text import missing_labels
+
+    fig, axes = plt.subplots(1, 3, sharey=True)
+    for ax in axes:
+        ax.plot([0, 1], [0, 1])
+        ax.set_xlabel("x (m)")
+    axes[0].set_ylabel("y (m)")  # the inner panels hide their y tick labels
+    fig.suptitle("shared")
+    assert missing_labels(fig) == []
+    fig, axes = plt.subplots(1, 2)  # not shared: the second panel shows its own y ticks
+    for ax in axes:
+        ax.plot([0, 1], [0, 1])
+        ax.set_xlabel("x (m)")
+    axes[0].set_ylabel("y (m)")
+    axes[1].set_title("free")
+    assert missing_labels(fig) == ["axes 1 (free): y label"]
+    fig.supylabel("y (m)")
+    assert missing_labels(fig) == []
+    fig, ax = plt.subplots()
+    im = ax.imshow(np.ones((3, 3)))
+    ax.axis("off")
+    ax.set_title("image")
+    cb = fig.colorbar(im)
+    assert missing_labels(fig) == ["axes 1 (untitled): y label"]  # the colourbar's scale needs its unit
+    cb.set_label("steps")
+    assert missing_labels(fig) == []
+
+
+def sweep_frame():
+    r = np.random.default_rng(3)
+    rows = []
+    for state in ("absolute", "vision"):
+        for prm in ("epsilon", "alpha", "gamma"):
+            for x in (0.0, 0.5, 1.0):
+                for run in range(4):
+                    rows.append({"state": state, "param": prm, "x": x, "run": run, "perf": r.uniform(10, 5000)})
+    return pd.DataFrame(rows)
+
+
+def test_heatmap_colourbar_is_in_steps_and_sweeps_show_intervals():
+    from matplotlib.colors import LogNorm
+
+    from visrl.plots import gridworld
+
+    sw = sweep_frame()
+    fig = labelled(gridworld.plot_sensitivity_curves(sw, "after training, 4 runs"))
+    assert fig.get_suptitle() == "after training, 4 runs"
+    assert all(len(ax.containers) == 2 for ax in fig.axes)  # an error bar container per state kind
+    grid = pd.DataFrame(
+        [
+            {"state": st, "epsilon": e, "alpha": a, "run": run, "perf": 10.0 + 1000 * e * a + run}
+            for st in ("absolute", "vision")
+            for e in (0.0, 0.5, 1.0)
+            for a in (0.0, 0.5, 1.0)
+            for run in range(2)
+        ]
+    )
+    fig = labelled(gridworld.plot_heatmap(grid, "gamma = 0.5"))
+    mesh = fig.axes[0].collections[0]
+    assert isinstance(mesh.norm, LogNorm)  # cells coloured by log steps ...
+    cbar = mesh.colorbar
+    assert "steps" in cbar.ax.get_ylabel() and "log10" not in cbar.ax.get_ylabel()
+    fig.canvas.draw()
+    ticks = [float(t.get_text().replace("\u2212", "-")) for t in cbar.ax.get_yticklabels() if t.get_text()]
+    assert ticks and min(ticks) >= 10  # ... and the colourbar reads in steps, not log10 steps
+
+
+def test_final_box_panels_share_one_labelled_scale():
+    df = learning_frame().assign(task=lambda d: np.where(d.run == 0, "one_goal", "two_goal"))
+    df.loc[df.task == "two_goal", "steps"] *= 40  # the second task's spread alone would ask for a log axis
+    fig = labelled(learning.plot_final_box(df, title="final block"))
+    assert {ax.get_yscale() for ax in fig.axes} == {"log"}
+    assert fig.axes[0].get_shared_y_axes().joined(fig.axes[0], fig.axes[1])
+
+
+def test_corridor_legend_is_off_the_data():
+    final = pd.DataFrame(
+        {"run": range(10), "steps": np.r_[np.full(9, 20.0), 5000.0], "success": np.r_[np.ones(9), 0.4]}
+    )
+    fig = labelled(corridor.corridor_final(final, rule_steps=18, title="final block"))
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    legend_box, axes_box = ax.get_legend().get_window_extent(), ax.get_window_extent()
+    assert legend_box.x0 >= axes_box.x1  # beside the axes: it cannot hide the stuck run
+
+
+def test_detection_prf_one_panel_per_component_and_learning_key():
+    rows = []
+    for comp in ("sensor", "blur", "jpeg"):
+        for rule in ("rgb", "yuv"):
+            for s in (0.0, 0.5, 1.0):
+                vals = {f"{m}{suf}": 1 - s / 2 for m in ("f1", "precision", "recall") for suf in ("", "_lo", "_hi")}
+                rows.append({"component": comp, "group": "all", "rule": rule, "strength": s, **vals})
+    fig = labelled(detection.prf_curves(pd.DataFrame(rows), ["sensor", "blur", "jpeg"], ncols=2, title="all poses"))
+    assert sum(ax.axison for ax in fig.axes) == 3
+    keys = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert keys == ["RGB rule", "YUV rule", "f1", "precision", "recall"]
+
+
+def test_rule_learning_key_tells_line_styles_apart():
+    r = np.random.default_rng(4)
+    rows = [
+        {"noise": nz, "rule": rule, "run": run, "episode": ep, "steps": int(r.integers(5, 50))}
+        | {"true_success": True, "success": True}
+        for nz in ("sensor at 0.5", "all at 0.5")
+        for rule in ("rgb", "yuv")
+        for run in range(3)
+        for ep in range(10)
+    ]
+    fig = labelled(detection.rule_learning_curves(pd.DataFrame(rows), block=5, title="one goal"))
+    handles = fig.legends[0].legend_handles
+    styles = {h.get_label(): h.get_linestyle() for h in handles}
+    assert styles["sensor at 0.5"] != styles["all at 0.5"]
+    assert {h.get_color() for h in handles[2:]} == {"0.35"}  # the style keys carry no rule colour
+
+
+def test_flight_log_axis_has_readable_ticks_and_simulated_boxes_show():
+    r = np.random.default_rng(5)
+    frames = {
+        name: pd.DataFrame(
+            {"run": np.repeat(range(3), 20), "episode": np.tile(range(20), 3), "steps": r.integers(12, 35, 60)}
+        )
+        for name in ("simulation", "emulated flight")
+    }
+    fig = labelled(flight.learning_curves(frames, block=5, title="one goal"))
+    fig.canvas.draw()
+    assert len([t for t in fig.axes[0].get_yticklabels() if t.get_text()]) >= 3
+    study = pd.DataFrame(
+        [
+            {"checkpoint": c, "where": w, "run": run, "flight": f, "steps": 14 if w == "simulated" else 14 + f % 3}
+            for c in (60, 120)
+            for w in ("simulated", "emulated", "training")
+            for run in range(2)
+            for f in range(5)
+        ]
+    )
+    fig = labelled(flight.transfer_boxes(study, title="transfer"))
+    sim = common.colour("source", "simulated")
+    medians = [
+        ln
+        for ln in fig.axes[0].get_lines()
+        if ln.get_color() == sim and ln.get_linewidth() >= 3 and len(ln.get_xdata())
+    ]
+    assert len(medians) == 2  # a flat box of identical flights still shows as its coloured median
+
+
+def test_deviation_figures_keep_every_row_and_panel_readable():
+    from visrl.plots import deviations
+
+    sg = pd.DataFrame(
+        {
+            "gap": ["two_goal fixed/extended steps_to_goal"] * 3 + ["one_goal random/extended steps_to_goal"] * 2,
+            "hypothesis": ["default", "threshold 1700", "motion", "default", "motion"],
+            "strength": [np.nan, np.nan, 3.0, np.nan, 1.0],
+            "mean": [30.0, 484.0, 40.0, 17.0, 15.0],
+            "lo": [27.0, 470.0, 36.0, 15.0, 14.0],
+            "hi": [33.0, 498.0, 44.0, 19.0, 16.0],
+            "thesis": [41.0, 41.0, 41.0, 19.0, 19.0],
+            "n_runs": 5,
+        }
+    )
+    fig = labelled(deviations.room_table1(sg, "room"))
+    assert len(fig.axes) == 2 and {ax.get_xscale() for ax in fig.axes} == {"log"}
+    tf = pd.DataFrame(
+        [
+            {"part": p, "scale": s, "checkpoint": c, "mean": m * s, "lo": m * s - 1, "hi": m * s + 1, "n_runs": 3}
+            for p, m in (("heading error", 1.0), ("position error", 100.0))
+            for s in (1.0, 3.0)
+            for c in (60, 120)
+        ]
+    )
+    fig = labelled(deviations.transfer_offsets(tf, "transfer"))
+    lo0, hi0 = fig.axes[0].get_ylim()
+    assert hi0 - lo0 < 50  # the small part's panel keeps its own scale
+    palette = set(common.OKABE_ITO.values())
+    assert {ln.get_color() for ax in fig.axes for ln in ax.get_lines()} <= palette

@@ -12,7 +12,7 @@ import pandas as pd
 
 from visrl.analysis import blocks
 from visrl.core.params import Int, NotebookParams, derived, mode
-from visrl.core.stats import mean_ci, power_two_sample
+from visrl.core.stats import bootstrap_ci, mean_ci, power_two_sample
 from visrl.plots.animation import select_episode
 
 
@@ -76,14 +76,18 @@ def declared_text() -> str:
     )
 
 
-def learning_curve(frame: pd.DataFrame, block: int) -> pd.DataFrame:
+def learning_curve(frame: pd.DataFrame, block: int, seed_seq: np.random.SeedSequence | None = None) -> pd.DataFrame:
     """Per block (:func:`visrl.analysis.blocks.block_means`): mean steps over runs with a 95%
-    interval (floored at 1 for the log axis), the median run and its quartiles, and the success
-    rate with its interval (clipped to [0, 1]). ``episode``: the block's middle, for drawing."""
+    percentile-bootstrap interval (it stays within the runs' positive values, so a log axis
+    shows it whole; a t interval of one stuck run's block dips below zero), the median run and
+    its quartiles, and the success rate with its t interval (clipped to [0, 1]).
+    ``episode``: the block's middle, for drawing. ``seed_seq`` fixes the resampling."""
     per_run = blocks.block_means(frame, ["steps", "success"], block)
+    groups = list(per_run.groupby(["block", "episode"], sort=True))
+    seeds = (seed_seq if seed_seq is not None else np.random.SeedSequence(0)).spawn(len(groups))
     rows = []
-    for (b, ep), g in per_run.groupby(["block", "episode"], sort=True):
-        m, lo, hi = mean_ci(g["steps"])
+    for ((b, ep), g), ss in zip(groups, seeds):
+        m, lo, hi = bootstrap_ci(g["steps"], seed_seq=ss, method="percentile")
         sm, slo, shi = mean_ci(g["success"])
         q1, med, q3 = np.percentile(g["steps"], [25, 50, 75])
         rows.append(
@@ -91,7 +95,7 @@ def learning_curve(frame: pd.DataFrame, block: int) -> pd.DataFrame:
                 "block": b,
                 "episode": ep - block / 2,
                 "steps": m,
-                "lo": max(lo, 1.0) if np.isfinite(lo) else m,
+                "lo": lo if np.isfinite(lo) else m,
                 "hi": hi if np.isfinite(hi) else m,
                 "median": med,
                 "q1": q1,

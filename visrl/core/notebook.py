@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as scipy_stats
 
+from visrl.core.figure_text import check_labels, png_metadata
 from visrl.core.io import atomic_path, atomic_write
 from visrl.core.seeding import make_rng
 from visrl.core.stats import holm, mean_ci, runs_needed_for_effect, t_quantile, t_sf, tost_from_summary
@@ -166,7 +167,10 @@ def save_figure(
 
     With ``figures_dir=None`` the figure goes to the project's ``figures/`` folder in full
     mode and is not saved in quick mode (quick runs must not overwrite the full-run figures).
+    In both modes a figure without a title or with an unlabelled axis is refused
+    (:func:`visrl.core.figure_text.check_labels`); the PNG carries its title and labels as text.
     """
+    check_labels(fig, name)
     if quick is None:
         quick = current_quick()
     if figures_dir is None:
@@ -175,7 +179,7 @@ def save_figure(
         figures_dir = FIGURES_DIR
     path = Path(figures_dir) / f"{name}.png"
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight", metadata=png_metadata(fig))
     return path
 
 

@@ -7,11 +7,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import pandas as pd
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from visrl.analysis import blocks
 from visrl.analysis.blocks import block_curves, run_means, summarize_runs
 
-__all__ = ["block_curves", "block_means", "run_means", "summarize_runs"]
+__all__ = ["block_curves", "block_means", "readable_log_axis", "run_means", "summarize_runs"]
 
 
 def block_means(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] = ()) -> pd.DataFrame:
@@ -107,3 +108,15 @@ def rgb(hex_colour: str) -> tuple[int, int, int]:
 def condition_style(start: str, actions: str) -> dict:
     """Line style of a (start, action set) condition: colour by action set, dashes by start."""
     return {"color": colour_or("actions", actions), "ls": START_LINESTYLE.get(start, "-")}
+
+
+def readable_log_axis(ax, which: str = "y") -> None:
+    """Plain-number tick labels on a log axis ("20, 30, 50" instead of two labels "2 x 10^1,
+    3 x 10^1"): ticks at 1, 2, 5 of every decade, or at 1-9 when the axis spans less than two
+    decades. Call it after drawing (it reads the axis' limits)."""
+    axis = ax.yaxis if which == "y" else ax.xaxis
+    lo, hi = ax.get_ylim() if which == "y" else ax.get_xlim()
+    subs = (1.0, 2.0, 5.0) if hi / max(lo, 1e-300) > 100 else tuple(float(k) for k in range(1, 10))
+    axis.set_major_locator(LogLocator(base=10, subs=subs))
+    axis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())

@@ -94,19 +94,21 @@ def curves_with_band(curves: pd.DataFrame, y: str, lo: str, hi: str, ax, label: 
     return ax
 
 
-def corridor_final(final: pd.DataFrame, rule_steps: float | None = None, value: str = "steps", ax=None):
+def corridor_final(
+    final: pd.DataFrame, rule_steps: float | None = None, value: str = "steps", ax=None, title: str = ""
+):
     """Each run's mean steps over the final greedy block as one dot on a log axis (a strip plot),
     runs that missed the goal in some final episode (``success`` < 1) drawn as open red-orange
     circles, the median with its quartiles as a bar, and the rule-based controller's steps as a
     dashed line. One stuck run at the step limit no longer squashes the other runs.
 
     ``final``: one row per run with ``value`` and, optionally, ``success`` (share of final
-    episodes that reached the goal).
+    episodes that reached the goal). The legend sits beside the axes, never over a run.
     """
     if value not in final.columns:
         raise ValueError(f"final must have a column {value!r}; has {list(final.columns)}")
     if ax is None:
-        fig, ax = plt.subplots(figsize=(4.8, 3.4))
+        fig, ax = plt.subplots(figsize=(7.2, 3.4))
     else:
         fig = ax.figure
     v = final[value].to_numpy(dtype=float)
@@ -153,9 +155,12 @@ def corridor_final(final: pd.DataFrame, rule_steps: float | None = None, value: 
     if v.size and np.all(v > 0):
         ax.set_yscale("log")
     ax.set_xlim(-0.5, 0.6)
-    ax.set_xticks([0], [f"trained agent, final block ({v.size} runs)"])
+    ax.set_xticks([])
+    ax.set_xlabel(f"trained agent, final block ({v.size} runs, jittered sideways)")
     ax.set_ylabel(f"{value} to the goal (per-run mean, log)")
     ax.grid(alpha=0.3, axis="y", which="both")
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig

@@ -1,8 +1,8 @@
 """Figures of notebook 05: per-pixel detection quality of the colour rules under camera noise.
 
 - :func:`frame_grid`: the camera model's components side by side on one view.
-- :func:`prf_curves`: precision / recall / F1 against noise strength, one panel per camera
-  component, one line per rule with its 95% interval band.
+- :func:`prf_curves`: F1 (with its 95% band), precision and recall against noise strength,
+  one panel per camera component, one colour per rule.
 - :func:`group_f1_bars`: F1 per pose group (near / far / oblique) at one strength.
 - :func:`detection_overlay` and :func:`example_frames`: a noisy frame next to each rule's
   detections, coloured by outcome against the segmentation mask.
@@ -35,6 +35,8 @@ TP_COLOUR = np.array(rgb(ROLES["outcome"]["true positive"]), np.uint8)
 FP_COLOUR = np.array(rgb(ROLES["outcome"]["false positive"]), np.uint8)
 FN_COLOUR = np.array(rgb(ROLES["outcome"]["missed"]), np.uint8)
 NOISE_LINESTYLES = ("-", "--", ":", "-.")
+#: the metrics of :func:`prf_curves`: the headline one solid, the others dashed and dotted
+METRIC_LINESTYLES = ("-", "--", ":")
 
 
 def frame_grid(shown: Sequence[tuple[str, np.ndarray]], title: str = "", ncols: int = 4):
@@ -59,40 +61,47 @@ def prf_curves(
     summary: pd.DataFrame,
     components: Sequence[str],
     group: str = "all",
-    metrics: Sequence[str] = ("precision", "recall", "f1"),
+    metrics: Sequence[str] = ("f1", "precision", "recall"),
     colour: str = "red",
+    ncols: int = 4,
+    title: str = "",
 ):
-    """Grid of panels: rows = metrics, columns = camera components; x = strength.
+    """One panel per camera component (x = its strength): the first metric (F1) with its 95%
+    interval band as a thick line, the others as thin lines (``METRIC_LINESTYLES``), one colour
+    per rule; one key for colours and line styles below the panels.
 
     ``summary`` is :func:`visrl.vision.noisy_camera.summarize_detection`'s table.
     """
-    fig, axes = plt.subplots(
-        len(metrics),
-        len(components),
-        figsize=(2.8 * len(components), 2.4 * len(metrics)),
-        sharex=True,
-        sharey=True,
-        squeeze=False,
-    )
-    for j, comp in enumerate(components):
+    nrows = -(-len(components) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.4 * ncols, 2.9 * nrows + 0.8), sharex=True, sharey=True)
+    axes = np.atleast_1d(axes).ravel()
+    for ax, comp in zip(axes, components):
         sub = summary[(summary.component == comp) & (summary.group == group)]
-        for i, metric in enumerate(metrics):
-            ax = axes[i, j]
-            for rule, g in sub.groupby("rule"):
-                g = g.sort_values("strength")
-                style = RULE_STYLE.get(rule, {"label": rule})
-                ax.plot(g.strength, g[metric], marker="o", ms=3, **style)
-                ax.fill_between(g.strength, g[f"{metric}_lo"], g[f"{metric}_hi"], alpha=0.25, color=style.get("color"))
-            ax.set_ylim(-0.02, 1.02)
-            ax.grid(alpha=0.3)
-            if i == 0:
-                ax.set_title(comp)
-            if j == 0:
-                ax.set_ylabel(f"{colour} {metric}")
-            if i == len(metrics) - 1:
-                ax.set_xlabel("strength")
-    axes[0, 0].legend(fontsize=8, loc="lower left")
-    fig.tight_layout()
+        for rule, g in sub.groupby("rule"):
+            g = g.sort_values("strength")
+            col = RULE_STYLE.get(rule, {}).get("color")
+            for k, metric in enumerate(metrics):
+                ax.plot(g.strength, g[metric], color=col, ls=METRIC_LINESTYLES[k], lw=2.0 if k == 0 else 1.0)
+            ax.fill_between(g.strength, g[f"{metrics[0]}_lo"], g[f"{metrics[0]}_hi"], alpha=0.25, color=col)
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        ax.set_title(comp.replace("_", " "), fontsize=10)
+    for ax in axes[len(components) :]:
+        ax.axis("off")
+    for ax in axes[: len(components)]:
+        if ax.get_subplotspec().is_first_col():
+            ax.set_ylabel(f"{colour}-marker pixels: score")
+        if ax.get_subplotspec().is_last_row() or ax is axes[len(components) - 1]:
+            ax.set_xlabel("component strength (0 = off, 1 = full)")
+    keys = [plt.Line2D([], [], color=st["color"], lw=2, label=st["label"]) for st in RULE_STYLE.values()]
+    keys += [
+        plt.Line2D([], [], color="k", ls=METRIC_LINESTYLES[k], lw=2.0 if k == 0 else 1.0, label=m)
+        for k, m in enumerate(metrics)
+    ]
+    fig.legend(handles=keys, loc="lower center", ncol=len(keys), fontsize=9, frameon=False)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     return fig
 
 
@@ -185,13 +194,14 @@ def steps_curves(
     return ax
 
 
-def rule_learning_curves(learn: pd.DataFrame, block: int, noise: str = "noise"):
+def rule_learning_curves(learn: pd.DataFrame, block: int, noise: str = "noise", title: str = ""):
     """Three panels of the learning study (see the module docstring), one line per (noise
     setting, rule): colour = rule, line style = noise setting; bands are 95% intervals over runs
     of the runs' block means (:func:`visrl.analysis.blocks.block_curves`, x = block end).
 
     ``learn``: per-episode frame with columns ``noise``, rule, run, episode, steps, success
     (the episode ended at what the rule took for the marker) and true_success (it truly was).
+    One key below the panels: the colours (rules), then the line styles (noise settings) in grey.
     """
     need = {noise, "rule", "run", "episode", "steps", "success", "true_success"}
     if not need <= set(learn.columns):
@@ -205,7 +215,7 @@ def rule_learning_curves(learn: pd.DataFrame, block: int, noise: str = "noise"):
         ("true_success", "share of episodes truly at the marker", False),
         ("false_visit", "share of episodes ended by a false visit", False),
     )
-    fig, axes = plt.subplots(1, 3, figsize=(14, 3.6))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.1))
     settings = list(dict.fromkeys(f[noise]))
     for ax, (metric, label, logy) in zip(axes, panels):
         c = blocks.block_curves(f, metric, block, [noise, "rule"])
@@ -222,6 +232,14 @@ def rule_learning_curves(learn: pd.DataFrame, block: int, noise: str = "noise"):
         ax.set_xlabel(f"episode (end of block of {block})")
         ax.set_ylabel(label, fontsize=9)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
-    fig.tight_layout()
+    rules = list(dict.fromkeys(str(r).lower() for r in f["rule"]))
+    keys = [plt.Line2D([], [], color=colour_or("rule", r), lw=2, label=f"{r.upper()} rule") for r in rules]
+    keys += [
+        plt.Line2D([], [], color="0.35", lw=1.5, ls=NOISE_LINESTYLES[k % len(NOISE_LINESTYLES)], label=str(nz))
+        for k, nz in enumerate(settings)
+    ]
+    fig.legend(handles=keys, loc="lower center", ncol=len(keys), fontsize=9, frameon=False, handlelength=3)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
     return fig

@@ -21,16 +21,22 @@ import pandas as pd
 
 from visrl.analysis.blocks import block_curves, final_means
 from visrl.core.stats import mean_ci
-from visrl.plots.common import NEUTRAL, ROLES, colour, colour_or
+from visrl.plots.common import NEUTRAL, ROLES, colour, colour_or, readable_log_axis
 from visrl.room import tasks as room
 
 SOURCE_COLOURS = ROLES["source"]
 
 
 def learning_curves(
-    frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str = "steps", ax=None, log: bool = True
+    frames: Mapping[str, pd.DataFrame],
+    block: int = 10,
+    metric: str = "steps",
+    ax=None,
+    log: bool = True,
+    title: str = "",
 ):
-    """Grouped run means of ``metric`` in blocks of ``block`` episodes, one line per frame."""
+    """Grouped run means of ``metric`` in blocks of ``block`` episodes, one line per frame, with
+    95% interval bands; ``title`` states the condition."""
     if ax is None:
         fig, ax = plt.subplots(figsize=(6.5, 3.8))
     else:
@@ -52,11 +58,14 @@ def learning_curves(
         )
         ax.fill_between(c["episode"], c["lo"], c["hi"], color=col, alpha=0.15)
     ax.set_xlabel(f"episode (end of block of {block})")
-    ax.set_ylabel(f"{metric} per episode")
+    ax.set_ylabel(f"{metric} per episode" + (" (log)" if log else ""))
     if log:
         ax.set_yscale("log")
+        readable_log_axis(ax)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -125,11 +134,12 @@ def room_trajectories(traj: pd.DataFrame, episodes: Sequence[int], task: str = "
     return fig
 
 
-def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None):
+def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None, title: str = ""):
     """Left: steps of the validation flights per checkpoint (emulated vs simulated, and the
     committed logs); right: emulated minus simulated mean steps per checkpoint with 95% CI
-    (paired by Q-table and flight number)."""
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6), gridspec_kw={"width_ratios": [2, 1]})
+    (paired by Q-table and flight number). Each box's median is a thick line in its own
+    colour, so a box of identical flights (the deterministic simulation) still shows."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.0), gridspec_kw={"width_ratios": [2, 1]})
     cps = sorted(study["checkpoint"].unique())
     wheres = ["simulated", "emulated", "training"]
     cols = {w: colour("source", w) for w in ("simulated", "emulated", "training")}
@@ -138,12 +148,18 @@ def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None):
         data = [study[(study.checkpoint == c) & (study["where"] == w)]["steps"].to_numpy() for c in cps]
         pos = np.arange(len(cps)) + (j - 1) * width
         bp = a1.boxplot(
-            data, positions=pos, widths=width * 0.9, patch_artist=True, showfliers=True, flierprops=dict(ms=3)
+            data,
+            positions=pos,
+            widths=width * 0.9,
+            patch_artist=True,
+            showfliers=True,
+            flierprops=dict(ms=3, markeredgecolor=cols[w]),
+            medianprops=dict(color=cols[w], lw=3),
         )
         for b in bp["boxes"]:
             b.set_facecolor(cols[w])
             b.set_alpha(0.5)
-        a1.plot([], [], color=cols[w], lw=6, alpha=0.5, label=w if w != "training" else "training (30 episodes before)")
+        a1.plot([], [], color=cols[w], lw=6, alpha=0.7, label=w if w != "training" else "training (30 episodes before)")
     if logged is not None and len(logged):
         for i, c in enumerate(cps):
             v = logged[logged.checkpoint == c]["steps"].to_numpy()
@@ -158,9 +174,9 @@ def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None):
             )
     a1.set_xticks(range(len(cps)), [str(c) for c in cps])
     a1.set_xlabel("simulated training episodes of the Q-table")
-    a1.set_ylabel("steps to goal")
+    a1.set_ylabel("steps to goal per flight")
     a1.grid(alpha=0.3, axis="y")
-    a1.legend(fontsize=7)
+    a1.legend(fontsize=7, ncol=4, loc="lower left", bbox_to_anchor=(0, 1.02), borderaxespad=0, frameon=False)
     diffs = []
     for c in cps:
         em = study[(study.checkpoint == c) & (study["where"] == "emulated")].set_index(["run", "flight"])["steps"]
@@ -173,7 +189,10 @@ def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None):
     a2.axhline(0, color="black", lw=0.8)
     a2.set_xlabel("checkpoint (episodes)")
     a2.set_ylabel("emulated - simulated mean steps")
+    a2.set_title("paired difference, 95% interval", fontsize=9)
     a2.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
 

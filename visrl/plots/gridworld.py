@@ -14,6 +14,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import seaborn as sns
+from matplotlib.colors import LogNorm
+from matplotlib.ticker import ScalarFormatter
 
 from visrl.gridworld.world import (
     BACKWARD,
@@ -216,53 +218,64 @@ def plot_policy_change(change: pd.DataFrame, hue: str = "state"):
     return fig
 
 
-def plot_sensitivity_curves(perf: pd.DataFrame, value: str = "perf", hue: str = "state"):
-    """Performance against each swept parameter (others 0.5), one panel per parameter, with 95% CIs.
+def plot_sensitivity_curves(perf: pd.DataFrame, title: str, value: str = "perf", hue: str = "state"):
+    """Performance against each swept parameter (others 0.5), one panel per parameter: mean over
+    runs with its 95% t interval as error bars (capped, so an interval narrower than the marker
+    still shows). ``title`` states the condition (episodes, runs).
 
     ``perf``: one row per run with columns ``param``, ``x`` (the swept value), ``hue`` and ``value``.
     """
     params = list(dict.fromkeys(perf["param"]))
-    fig, axes = plt.subplots(1, len(params), figsize=(4.4 * len(params), 3.5), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(1, len(params), figsize=(4.4 * len(params), 3.7), squeeze=False, sharey=True)
     for ax, prm in zip(axes[0], params):
         stats = summarize_runs(perf[perf["param"] == prm], value, [hue, "x"])
         for k, (name, g) in enumerate(stats.groupby(hue, sort=False)):
             g = g.sort_values("x")
             c = condition_colour(name, k)
-            ax.plot(g["x"], g["mean"], marker="o", ms=4, label=str(name), color=c)
-            ax.fill_between(g["x"], g["lo"], g["hi"], alpha=0.2, color=c)
+            yerr = [g["mean"] - g["lo"], g["hi"] - g["mean"]]
+            ax.errorbar(g["x"], g["mean"], yerr=yerr, marker="o", ms=4, capsize=4, label=str(name), color=c)
         ax.set_xlabel(prm + (" (probability of the greedy action)" if prm == "epsilon" else ""))
+        ax.set_title(f"{prm} swept, the other two at 0.5", fontsize=9)
         ax.set_yscale("log")
         ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel("mean steps per episode")
-    axes[0, 0].legend(fontsize=8)
+    axes[0, 0].set_ylabel("mean steps per episode (log)")
+    axes[0, 0].legend(fontsize=8, title="states", title_fontsize=8)
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
 
 
 def plot_heatmap(
-    perf: pd.DataFrame, value: str = "perf", row: str = "epsilon", col: str = "alpha", panel: str = "state"
+    perf: pd.DataFrame,
+    title: str,
+    value: str = "perf",
+    row: str = "epsilon",
+    col: str = "alpha",
+    panel: str = "state",
 ):
-    """Mean performance over runs on a ``row`` x ``col`` grid, one panel per ``panel`` value (log colour)."""
+    """Mean steps over runs on a ``row`` x ``col`` grid, one panel per ``panel`` value: the cells
+    print the mean steps and are coloured on a log scale whose colourbar is labelled in steps too.
+    ``title`` states the condition (gamma, episodes, runs)."""
     panels = list(dict.fromkeys(perf[panel]))
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.8 * len(panels), 4.0), squeeze=False)
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.8 * len(panels), 4.2), squeeze=False)
     means = perf.groupby([panel, row, col])[value].mean()
-    vmin, vmax = means.min(), means.max()
+    norm = LogNorm(vmin=means.min(), vmax=means.max())
     for ax, name in zip(axes[0], panels):
         grid = means.loc[name].unstack(col).sort_index(ascending=False)
         sns.heatmap(
-            np.log10(grid),
+            grid,
             ax=ax,
             annot=grid.round(0).astype(int),
             fmt="d",
             cmap="viridis_r",
-            vmin=np.log10(vmin),
-            vmax=np.log10(vmax),
-            cbar_kws={"label": "log10 mean steps"},
+            norm=norm,
+            cbar_kws={"label": "mean steps per episode (log colour scale)", "format": ScalarFormatter()},
             annot_kws={"fontsize": 7},
         )
         ax.set_title(f"{name} states", fontsize=10)
-        ax.set_xlabel(col)
+        ax.set_xlabel(f"{col} (learning rate)" if col == "alpha" else col)
         ax.set_ylabel(row + " (P(greedy))" if row == "epsilon" else row)
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
 

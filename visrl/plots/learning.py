@@ -76,19 +76,22 @@ def plot_learning_curves(
     return fig
 
 
-def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric: str = "steps"):
-    """Box plots of each run's final-block mean per condition; rule-based controller as a red diamond.
+def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric: str = "steps", title: str = ""):
+    """Box plots of each run's final-block mean per condition; rule-based controller as a black diamond.
 
     ``final``: columns task, start, actions, run, metric. ``rule``: task, start, steps (the
-    controller's mean without looped episodes).
+    controller's mean without looped episodes). The panels share one y scale (log when the
+    values span more than a factor of 20), so they can be compared; ``title`` states the condition.
     """
     tasks = list(dict.fromkeys(final["task"]))
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks), 3.8), squeeze=False)
+    vals = final[metric].to_numpy(dtype=float)
+    log = vals.size > 0 and vals.min() > 0 and vals.max() / vals.min() > 20  # log only when the spread needs it
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks), 3.9), squeeze=False, sharey=True)
     for ax, task in zip(axes[0], tasks):
         sub = final[final["task"] == task]
         keys = list(dict.fromkeys(zip(sub["start"], sub["actions"])))
         data = [sub[(sub["start"] == s) & (sub["actions"] == a)][metric].to_numpy() for s, a in keys]
-        bp = ax.boxplot(data, showfliers=True, patch_artist=True)
+        bp = ax.boxplot(data, showfliers=True, patch_artist=True, medianprops={"color": "k"})
         for box, (s, a) in zip(bp["boxes"], keys):
             box.set_facecolor(colour_or("actions", a))
             box.set_alpha(0.6)
@@ -103,15 +106,18 @@ def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric
                         r["steps"].iloc[0],
                         "D",
                         color=colour("who", "rule-based"),
-                        label="rule-based" if k == 1 else None,
+                        label="rule-based controller" if k == 1 else None,
                     )
-        vals = np.concatenate([d for d in data if len(d)]) if data else np.array([1.0])
-        if vals.min() > 0 and vals.max() / vals.min() > 20:  # log only when the spread needs it
+        if log:
             ax.set_yscale("log")
-        ax.set_title(f"{task.replace('_', ' ')}: final {METRIC_LABELS.get(metric, metric)}", fontsize=10)
+        ax.set_title(task.replace("_", " "), fontsize=10)
+        ax.set_xlabel("start / action set")
         ax.grid(alpha=0.3, axis="y")
         if rule is not None:
             ax.legend(fontsize=8)
+    axes[0, 0].set_ylabel(f"final {METRIC_LABELS.get(metric, metric)}" + (" (log)" if log else ""))
+    if title:
+        fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
 

@@ -1,0 +1,156 @@
+"""Figures of notebook 07 (deviations): each hypothesis' mean with its 95% interval, one row per
+hypothesis, against the thesis' value or the sign the thesis claims.
+
+- :func:`interval_rows`: the shared row plot (one error bar per row, the thesis as a tick or line).
+- :func:`world_size`, :func:`alpha_actions`, :func:`noise_space`: the gridworld and detection gaps.
+- :func:`time_ratio`: agent time over autopilot time against the settle time per step.
+- :func:`room_table1`: the room's Table 1 cells per hypothesis on a log axis, grouped by cell,
+  so one nearly blind hypothesis (hundreds of steps) does not squash the others.
+- :func:`transfer_offsets`: offset per checkpoint, one panel per emulator part with its own y
+  axis (a shared one flattens the parts whose offsets are small).
+
+Colours: :data:`visrl.plots.common.ROLES` (this reconstruction as the agent's colour, the
+thesis in black, the strength of a part from light to dark).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from visrl.plots.common import OKABE_ITO, colour, colour_or, readable_log_axis
+
+#: this reconstruction's value and the thesis' reference
+VISRL = colour("who", "agent")
+THESIS = OKABE_ITO["black"]
+#: strength of an emulator part (x1, x3, x6, ...), light to dark
+STRENGTH_COLOURS = (OKABE_ITO["sky_blue"], OKABE_ITO["blue"], OKABE_ITO["vermillion"], OKABE_ITO["black"])
+
+
+def interval_rows(ax, frame: pd.DataFrame, labels: Sequence[str], thesis=None, colour_=VISRL, label="visrl"):
+    """One row per line of ``frame`` (columns mean, lo, hi): the mean with its interval, top row
+    first; ``thesis``: one value per row (drawn as a black tick) or a scalar (a dashed line)."""
+    y = np.arange(len(frame))[::-1]
+    m = frame["mean"].to_numpy(dtype=float)
+    err = [m - frame["lo"].to_numpy(dtype=float), frame["hi"].to_numpy(dtype=float) - m]
+    ax.errorbar(m, y, xerr=err, fmt="o", ms=4, capsize=3, color=colour_, label=label, zorder=3)
+    if thesis is not None and np.ndim(thesis) == 0:
+        ax.axvline(float(thesis), color=THESIS, ls="--", lw=1, label="thesis")
+    elif thesis is not None:
+        ax.plot(np.asarray(thesis, dtype=float), y, "|", color=THESIS, ms=12, mew=2, label="thesis", zorder=4)
+    ax.set_yticks(y, list(labels), fontsize=7)
+    ax.set_ylim(-0.7, len(frame) - 0.3)
+    ax.grid(alpha=0.3, axis="x")
+    return ax
+
+
+def world_size(ws_sum: pd.DataFrame, n_last: int, title: str):
+    """Gridworld vision agent per world size: mean steps of the last ``n_last`` episodes per hypothesis."""
+    sizes = list(dict.fromkeys(ws_sum["size"]))
+    fig, axes = plt.subplots(1, len(sizes), figsize=(5 * len(sizes), 4.4), squeeze=False)
+    for ax, (size, g) in zip(axes[0], ws_sum.groupby("size")):
+        interval_rows(ax, g, g["hypothesis"], thesis=g["thesis"].iloc[0])
+        ax.set_title(f"{size} x {size}", fontsize=10)
+        ax.set_xlabel(f"mean steps per episode, last {n_last} episodes")
+    axes[0][0].set_ylabel("hypothesis")
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def alpha_actions(aa_eff: pd.DataFrame, title: str):
+    """The effect per hypothesis of each gridworld gap (one panel per gap); the thesis claims > 0."""
+    gaps = list(dict.fromkeys(aa_eff["gap"]))
+    fig, axes = plt.subplots(1, len(gaps), figsize=(5.5 * len(gaps), 3.8), squeeze=False)
+    for ax, (gap, g) in zip(axes[0], aa_eff.groupby("gap", sort=False)):
+        interval_rows(ax, g, g["hypothesis"], thesis=0.0)
+        ax.set_title(gap, fontsize=9)
+        ax.set_xlabel("effect on mean steps per episode (thesis: > 0)")
+    axes[0][0].set_ylabel("hypothesis")
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def time_ratio(tr_sum: pd.DataFrame, title: str):
+    """Agent time over autopilot time against the settle time per step, one line per action set."""
+    fig, ax = plt.subplots(figsize=(6.5, 3.9))
+    for a, g in tr_sum.groupby("actions"):
+        c = colour_or("actions", a)
+        ax.plot(g.settle_s, g["mean"], marker="o", ms=4, label=f"{a} actions", color=c)
+        ax.fill_between(g.settle_s, g.lo, g.hi, alpha=0.2, color=c)
+    ax.axhline(2.0, color=THESIS, ls="--", label="thesis: about 2x")
+    ax.axvspan(0.25, 2.0, color=OKABE_ITO["grey"], alpha=0.15, label="1-3 s per action")
+    ax.set_xlabel("settle time per step (s)")
+    ax.set_ylabel("agent time / autopilot time")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def noise_space(f1_diff: pd.DataFrame, title: str):
+    """Red F1 of the YUV rule minus the RGB rule per camera noise setting (the thesis: > 0)."""
+    fig, ax = plt.subplots(figsize=(7, 0.8 + 0.32 * len(f1_diff)))
+    interval_rows(ax, f1_diff, f1_diff["noise"], thesis=0.0)
+    ax.set_xlabel("red F1, YUV minus RGB (thesis: YUV better, > 0)")
+    ax.set_ylabel("camera noise")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def room_table1(sg: pd.DataFrame, title: str):
+    """Steps to goal per Table 1 cell (column ``gap``) and hypothesis on a log axis, the cells
+    as groups of rows under their name; the thesis' value as a black tick.
+
+    ``sg``: columns gap, hypothesis, strength (NaN: none), mean, lo, hi, thesis.
+    """
+    gaps = list(dict.fromkeys(sg["gap"]))
+    heights = [len(sg[sg.gap == g]) + 0.6 for g in gaps]
+    fig, axes = plt.subplots(
+        len(gaps), 1, figsize=(8, 0.9 + 0.3 * sum(heights)), sharex=True, gridspec_kw={"height_ratios": heights}
+    )
+    axes = np.atleast_1d(axes)
+    for ax, gap in zip(axes, gaps):
+        g = sg[sg.gap == gap]
+        labels = [h + ("" if np.isnan(s) else f" x{s:g}") for h, s in zip(g.hypothesis, g.strength)]
+        interval_rows(ax, g, labels, thesis=g["thesis"].to_numpy())
+        ax.set_title(gap.replace(" steps_to_goal", "").replace("_", " "), fontsize=9, loc="left")
+        ax.set_xscale("log")
+    readable_log_axis(axes[-1], "x")
+    axes[-1].set_xlabel("steps to goal, greedy last fifth (log)")
+    axes[0].legend(fontsize=8, loc="lower left", bbox_to_anchor=(0.0, 1.25), ncol=2, borderaxespad=0, frameon=False)
+    fig.supylabel("hypothesis", fontsize=9)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def transfer_offsets(tf_sum: pd.DataFrame, title: str):
+    """Offset (emulated minus simulated steps) per checkpoint, one panel per emulator part with
+    its own y axis, one line per strength of the part (column ``scale``)."""
+    parts = [p for p in tf_sum.part.unique() if p != "none"]
+    scales = sorted(tf_sum.loc[tf_sum.part != "none", "scale"].unique())
+    fig, axes = plt.subplots(1, len(parts), figsize=(3.8 * len(parts), 3.6), squeeze=False)
+    for ax, part in zip(axes[0], parts):
+        for s, g in tf_sum[tf_sum.part == part].groupby("scale"):
+            c = STRENGTH_COLOURS[scales.index(s) % len(STRENGTH_COLOURS)]
+            yerr = [g["mean"] - g.lo, g.hi - g["mean"]]
+            ax.errorbar(g.checkpoint, g["mean"], yerr=yerr, marker="o", ms=4, capsize=3, color=c, label=f"x{s:g}")
+        ax.axhline(0, color=THESIS, lw=0.8)
+        ax.set_title(part, fontsize=9)
+        ax.set_xlabel("checkpoint (training episodes)")
+        ax.grid(alpha=0.3)
+    fig.supylabel("offset: emulated - simulated mean steps", fontsize=9)
+    axes[0][-1].legend(fontsize=8, title="part strength", title_fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1))
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
