@@ -389,3 +389,9 @@ def test_deviation_figures_keep_every_row_and_panel_readable():
     assert hi0 - lo0 < 50  # the small part's panel keeps its own scale
     palette = set(common.OKABE_ITO.values())
     assert {ln.get_color() for ax in fig.axes for ln in ax.get_lines()} <= palette
+
+
+def test_default_colours_come_from_the_palette():
+    fig, ax = plt.subplots()
+    lines = [ax.plot([0, 1], [k, k])[0] for k in range(len(common.DEFAULT_CYCLE))]
+    assert {ln.get_color() for ln in lines} == set(common.DEFAULT_CYCLE) <= set(common.OKABE_ITO.values())

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from visrl.analysis.tables import narrow, parse_rule, side_by_side
-from visrl.core.notebook import Findings
+from visrl.core.notebook import Findings, use_page_width
 
 
 def thesis():
@@ -104,6 +104,11 @@ def test_narrow_fits_and_shows_no_paths():
     )
     out = narrow(df, decimals={"x": 1})
     assert out.figure.iloc[0] == "02_learning_curves.png" and out.x.iloc[0] == 1.2
-    assert max(len(line) for line in out.to_string().splitlines()) <= 100
+    assert out.note.iloc[0] == df.note.iloc[0]  # no cell cut ...
+    use_page_width()
+    shown = repr(narrow(df.assign(note="a short note"), decimals={"x": 1}).assign(**{f"c{k}": 1.5 for k in range(12)}))
+    assert max(len(line) for line in shown.splitlines()) <= 100 and "\u2026" not in shown  # ... wide ones wrap
+    assert "..." not in repr(pd.DataFrame({"note": ["x" * 80] * 3, "n": range(3)}))  # text cells whole
+    assert len(repr(pd.DataFrame({"n": range(123)})).splitlines()) == 124  # a long summary shown whole
     assert "PosixPath" not in repr(out)
     assert list(narrow(df, columns=["x", "y"]).columns) == ["x", "y"]

@@ -17,8 +17,8 @@ Every rule gives "not shown" with fewer than two runs (no interval) and "not tes
 visrl has no measurement for a published value. It returns a narrow frame to display and a
 dict for :meth:`visrl.core.notebook.Findings.compare` (the findings JSON's comparisons).
 
-:func:`narrow` fits any frame into about 100 printed characters (selected columns, rounded
-numbers, paths as plain names, long text shortened).
+:func:`narrow` readies any frame to show (selected columns, rounded numbers, paths as plain
+names; no cell cut).
 """
 
 from __future__ import annotations
@@ -31,7 +31,6 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis.thesis import published
-from visrl.core.notebook import fit_width
 from visrl.core.stats import mean_ci
 
 RULES = ("within N%", "interval contains", "same rank order")
@@ -207,13 +206,12 @@ def narrow(
     df: pd.DataFrame,
     columns: Sequence[str] | None = None,
     decimals: int | Mapping[str, int] = 2,
-    max_width: int = 100,
     rename: Mapping[str, str] | None = None,
 ) -> pd.DataFrame:
-    """A copy of ``df`` that prints within about ``max_width`` characters.
-
-    Keeps ``columns`` (default all), rounds floats (``decimals``: one number or per column),
-    shows paths as their file names, and shortens long text cells until the printed frame fits.
+    """A copy of ``df`` to show: ``columns`` (default all), floats rounded (``decimals``: one
+    number or per column), paths as their file names. Every cell is kept whole: a frame wider
+    than the page prints in blocks of columns (pandas wraps it at ``display.width``, which
+    :func:`visrl.core.notebook.use_page_width` sets), never with cut cells.
     """
     out = df.copy() if columns is None else df[list(columns)].copy()
     if rename:
@@ -221,5 +219,4 @@ def narrow(
     for c in out.columns:
         if out[c].map(lambda v: isinstance(v, os.PathLike)).any():
             out[c] = out[c].map(lambda v: os.path.basename(os.fspath(v)) if isinstance(v, os.PathLike) else v)
-    out = out.round(decimals if isinstance(decimals, int) else dict(decimals))
-    return fit_width(out, max_width)
+    return out.round(decimals if isinstance(decimals, int) else dict(decimals))

@@ -90,10 +90,17 @@ def fits(df: pd.DataFrame, max_width: int = PRINT_WIDTH) -> bool:
     return printed_width(df) <= max_width and " \\\n" not in df.to_string(line_width=max_width)
 
 
+#: the longest table a notebook prints whole (pandas' default of 60 hides the middle rows)
+MAX_PRINTED_ROWS = 200
+
+
 def use_page_width() -> None:
-    """Print tables at :data:`PRINT_WIDTH` characters (pandas' default of 80 would wrap the
-    tables the notebooks narrow to that width); every notebook calls it when it resolves its mode."""
+    """Print tables at :data:`PRINT_WIDTH` characters (pandas wraps wider ones in blocks of
+    columns), with every text cell whole (pandas would cut those over 50 characters) and up to
+    :data:`MAX_PRINTED_ROWS` rows; every notebook calls it when it resolves its mode."""
     pd.set_option("display.width", PRINT_WIDTH)
+    pd.set_option("display.max_colwidth", None)
+    pd.set_option("display.max_rows", MAX_PRINTED_ROWS)
 
 
 def print_rules(rules: pd.DataFrame, width: int = 100) -> None:

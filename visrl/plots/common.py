@@ -6,8 +6,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import matplotlib as mpl
 import pandas as pd
-from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
 from visrl.analysis import blocks
 from visrl.analysis.blocks import block_curves, run_means, summarize_runs
@@ -83,6 +84,10 @@ ROLES: dict[str, dict[str, str]] = {
 START_LINESTYLE = {"fixed": "-", "random": "--"}
 #: everything else (reference lines, neutral boxes)
 NEUTRAL = _P["grey"]
+#: the order of matplotlib's default colours once visrl.plots is imported: a line drawn without
+#: a role's colour still comes from the palette (black last: it marks references)
+DEFAULT_CYCLE = [_P[c] for c in ("blue", "orange", "green", "vermillion", "purple", "sky_blue", "yellow", "black")]
+mpl.rcParams["axes.prop_cycle"] = mpl.cycler(color=DEFAULT_CYCLE)
 
 
 def colour(role: str, key: str) -> str:
@@ -111,12 +116,14 @@ def condition_style(start: str, actions: str) -> dict:
 
 
 def readable_log_axis(ax, which: str = "y") -> None:
-    """Plain-number tick labels on a log axis ("20, 30, 50" instead of two labels "2 x 10^1,
-    3 x 10^1"): ticks at 1, 2, 5 of every decade, or at 1-9 when the axis spans less than two
-    decades. Call it after drawing (it reads the axis' limits)."""
+    """Plain-number tick labels on a log axis ("15, 20, 25, 30" instead of two labels "2 x 10^1,
+    3 x 10^1"): evenly spaced round numbers when the axis spans less than a decade, else 1, 2
+    and 5 of every decade. Call it after drawing (it reads the axis' limits)."""
     axis = ax.yaxis if which == "y" else ax.xaxis
     lo, hi = ax.get_ylim() if which == "y" else ax.get_xlim()
-    subs = (1.0, 2.0, 5.0) if hi / max(lo, 1e-300) > 100 else tuple(float(k) for k in range(1, 10))
-    axis.set_major_locator(LogLocator(base=10, subs=subs))
+    if hi / max(lo, 1e-300) < 10:
+        axis.set_major_locator(MaxNLocator(nbins=6))
+    else:
+        axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
     axis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
     axis.set_minor_formatter(NullFormatter())

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Rectangle
 
-from visrl.plots.common import OKABE_ITO, ROLES, colour
+from visrl.plots.common import OKABE_ITO, ROLES, colour, readable_log_axis
 
 MARKER_COLOURS = ROLES["marker"]
 
@@ -92,6 +92,30 @@ def curves_with_band(curves: pd.DataFrame, y: str, lo: str, hi: str, ax, label: 
         ax.set_yscale("log")
     ax.grid(alpha=0.3)
     return ax
+
+
+def corridor_learning(curve: pd.DataFrame, per_episode: pd.DataFrame, block: int, title: str):
+    """Left: steps per episode on a log axis (the mean over runs per episode in grey, the grouped
+    run means with their 95% interval, the median run with its IQR); right: the success rate.
+    ``curve``: :func:`visrl.chapters.ch04_corridor.learning_curve`'s frame; ``per_episode``:
+    episode, steps. The key sits below the panels, off the data."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    axes[0].plot(per_episode.episode, per_episode.steps, color="0.7", lw=0.6, label="mean over runs, per episode")
+    label = f"grouped run means (blocks of {block}), 95% bootstrap interval"
+    curves_with_band(curve, "steps", "lo", "hi", axes[0], label, logy=True)
+    curves_with_band(curve, "median", "q1", "q3", axes[0], "median run (block means), IQR", logy=True, color="0.2")
+    readable_log_axis(axes[0])
+    axes[0].set_xlabel("episode")
+    axes[0].set_ylabel("steps per episode (log)")
+    curves_with_band(curve, "success", "s_lo", "s_hi", axes[1], "success rate, 95% interval")
+    axes[1].set_ylim(-0.02, 1.05)
+    axes[1].set_xlabel("episode")
+    axes[1].set_ylabel("success rate (goal before the step limit)")
+    handles = axes[0].get_legend_handles_labels()[0] + axes[1].get_legend_handles_labels()[0]
+    fig.legend(handles=handles, loc="lower center", ncol=2, fontsize=8, frameon=False)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
+    return fig
 
 
 def corridor_final(

@@ -118,8 +118,9 @@ def group_f1_bars(summary: pd.DataFrame, component: str, strength: float, groups
         ax.bar(pos, g.f1, width, yerr=err, capsize=3, **RULE_STYLE.get(rule, {"label": rule}))
     ax.set_xticks(np.arange(len(groups)), groups)
     ax.set_ylim(0, 1.05)
-    ax.set_ylabel("F1")
-    ax.set_title(f"{component}, strength {strength:g}")
+    ax.set_ylabel("F1 of the red-marker pixels")
+    ax.set_xlabel("pose group")
+    ax.set_title(f"{component}, strength {strength:g}: mean and 95% bootstrap interval")
     ax.legend(fontsize=8)
     fig.tight_layout()
     return fig

@@ -70,7 +70,7 @@ def alpha_actions(aa_eff: pd.DataFrame, title: str):
         interval_rows(ax, g, g["hypothesis"], thesis=0.0)
         ax.set_title(gap, fontsize=9)
         ax.set_xlabel("effect on mean steps per episode (thesis: > 0)")
-    axes[0][0].set_ylabel("hypothesis")
+        ax.set_ylabel("hypothesis")
     axes[0][0].legend(fontsize=8)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()

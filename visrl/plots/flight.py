@@ -70,15 +70,21 @@ def learning_curves(
     return fig
 
 
-def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str = "steps"):
-    """Box plots of each run's mean ``metric`` over its last ``block`` episodes."""
+def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str = "steps", title: str = ""):
+    """Box plots of each run's mean ``metric`` over its last ``block`` episodes (median black,
+    mean a white diamond), the runs as dots in their source's colour."""
     fig, ax = plt.subplots(figsize=(6.5, 3.5))
     data, labels = [], []
     for name, df in frames.items():
         per_run = final_means(df, metric, block=block).set_index("run")[metric]  # visrl.analysis.blocks
         data.append(per_run.to_numpy())
         labels.append(f"{name}\n(n={per_run.size})")
-    ax.boxplot(data, showmeans=True)
+    ax.boxplot(
+        data,
+        showmeans=True,
+        medianprops={"color": "k"},
+        meanprops={"marker": "D", "markerfacecolor": "white", "markeredgecolor": "k", "ms": 5},
+    )
     ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
     for i, (d, name) in enumerate(zip(data, frames), start=1):
         ax.scatter(
@@ -89,8 +95,11 @@ def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str
             color=colour_or("source", name),
             zorder=3,
         )
-    ax.set_ylabel(f"final {metric} (mean of last {block} episodes)")
+    ax.set_ylabel(f"final {metric} per episode (mean of last {block})")
+    ax.set_xlabel("where the agent flew")
     ax.grid(alpha=0.3, axis="y")
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -197,8 +206,9 @@ def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None, titl
     return fig
 
 
-def effect_bars(effects: pd.DataFrame):
-    """Horizontal bars of the paired effects (total training steps, final steps, flight hours)."""
+def effect_bars(effects: pd.DataFrame, title: str = ""):
+    """Horizontal bars of the paired effects (total training steps, final steps, flight hours),
+    each with its 95% interval."""
     cols = [("total", "total training steps"), ("final", "final steps"), ("flight_h", "flight hours per run")]
     fig, axes = plt.subplots(1, 3, figsize=(12, 0.5 * len(effects) + 1.6), sharey=True)
     y = np.arange(len(effects))
@@ -209,12 +219,15 @@ def effect_bars(effects: pd.DataFrame):
         ax.barh(y, m, color=colour("source", "emulated flight"), alpha=0.6)
         ax.errorbar(m, y, xerr=[m - lo, hi - m], fmt="none", color="black", capsize=3)
         ax.axvline(0, color="black", lw=0.8)
-        ax.set_xlabel(label)
+        ax.set_xlabel(f"difference in {label}")
         ax.grid(alpha=0.3, axis="x")
     axes[0].set_yticks(
         y, [f"{e}\n({v} - {w})" for e, v, w in zip(effects.effect, effects.variant, effects.minus)], fontsize=7
     )
+    axes[0].set_ylabel("effect (variant - reference)")
     axes[0].invert_yaxis()
+    if title:
+        fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
 

@@ -15,7 +15,6 @@ import numpy as np
 import pandas as pd
 import seaborn as sns
 from matplotlib.colors import LogNorm
-from matplotlib.ticker import ScalarFormatter
 
 from visrl.gridworld.world import (
     BACKWARD,
@@ -27,7 +26,16 @@ from visrl.gridworld.world import (
     GridWorld,
 )
 from visrl.plots import policy as _policy
-from visrl.plots.common import NEUTRAL, OKABE_ITO, ROLES, block_curves, colour, run_means, summarize_runs
+from visrl.plots.common import (
+    NEUTRAL,
+    OKABE_ITO,
+    ROLES,
+    block_curves,
+    colour,
+    readable_log_axis,
+    run_means,
+    summarize_runs,
+)
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum of |dQ| per episode", "return": "return"}
 # arrow (dx, dy) in plot coordinates (y up = North) for a North-facing agent
@@ -62,6 +70,7 @@ def plot_learning_curves(
     block: int = 20,
     log: bool = True,
     order: Sequence[str] | None = None,
+    title: str = "",
 ):
     """Block means (blocks of ``block`` episodes) of each metric per ``hue`` group, with 95% CI bands."""
     order = list(order) if order is not None else list(dict.fromkeys(frame[hue]))
@@ -78,9 +87,11 @@ def plot_learning_curves(
         if log:
             ax.set_yscale("log")
         ax.set_xlabel(f"episode (means of blocks of {block})")
-        ax.set_ylabel(METRIC_LABELS.get(metric, metric))
+        ax.set_ylabel(METRIC_LABELS.get(metric, metric) + (" (log)" if log else ""))
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -94,6 +105,7 @@ def plot_last_episodes_box(
     order: Sequence[str] | None = None,
     log: bool = True,
     ax=None,
+    title: str = "",
 ):
     """Box plots of ``value`` over each run's last ``n_last`` episodes (pooled over runs).
 
@@ -128,9 +140,11 @@ def plot_last_episodes_box(
     if log:
         ax.set_yscale("log")
     ax.set_ylabel(f"{METRIC_LABELS.get(value, value)} (last {n_last} episodes)")
-    ax.set_xlabel("")
+    ax.set_xlabel("condition")
     ax.tick_params(axis="x", labelrotation=20)
     ax.grid(alpha=0.3, axis="y")
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -146,6 +160,8 @@ def _draw_cells(ax, world: GridWorld):
     ax.set_yticks(np.arange(0.5, n + 1), minor=True)
     ax.grid(which="minor", color="0.85", lw=0.5)
     ax.tick_params(which="minor", length=0)
+    ax.set_xlabel("column (cells)")
+    ax.set_ylabel("row (cells)")
     p = world.params
     for i, (r, c) in enumerate(p.goals):
         ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color=_policy.GOAL_COLOURS[i], alpha=0.55))
@@ -165,7 +181,7 @@ def plot_ambiguity_map(world: GridWorld, state_string: str = "N0000-00", ax=None
         fig = ax.figure
     ax.imshow(np.where(m, 0.6, 1.0), cmap="gray", vmin=0, vmax=1, extent=(0.5, world.size + 0.5, world.size + 0.5, 0.5))
     _draw_cells(ax, world)
-    ax.set_title(f"{int(m.sum())} of {m.size} cells look like {state_string}", fontsize=9)
+    ax.set_title(f"heading North: {int(m.sum())} of {m.size} cells look like {state_string}", fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -202,7 +218,7 @@ def plot_policy_snapshots(
     return _policy.policy_snapshots(world, snapshots, seen, episodes, pick, label)
 
 
-def plot_policy_change(change: pd.DataFrame, hue: str = "state"):
+def plot_policy_change(change: pd.DataFrame, hue: str = "state", title: str = ""):
     """Share of North-facing cells whose greedy action changed since the previous snapshot (mean, 95% CI)."""
     fig, ax = plt.subplots(figsize=(5.5, 3.4))
     stats = summarize_runs(change, "changed", [hue, "episode"])
@@ -214,6 +230,8 @@ def plot_policy_change(change: pd.DataFrame, hue: str = "state"):
     ax.set_ylabel("share of cells whose greedy\naction changed (heading N)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -239,6 +257,7 @@ def plot_sensitivity_curves(perf: pd.DataFrame, title: str, value: str = "perf",
         ax.set_yscale("log")
         ax.grid(alpha=0.3)
     axes[0, 0].set_ylabel("mean steps per episode (log)")
+    readable_log_axis(axes[0, 0])  # the panels share it
     axes[0, 0].legend(fontsize=8, title="states", title_fontsize=8)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
@@ -269,9 +288,10 @@ def plot_heatmap(
             fmt="d",
             cmap="viridis_r",
             norm=norm,
-            cbar_kws={"label": "mean steps per episode (log colour scale)", "format": ScalarFormatter()},
+            cbar_kws={"label": "mean steps per episode (log colour scale)"},
             annot_kws={"fontsize": 7},
         )
+        readable_log_axis(ax.collections[0].colorbar.ax)
         ax.set_title(f"{name} states", fontsize=10)
         ax.set_xlabel(f"{col} (learning rate)" if col == "alpha" else col)
         ax.set_ylabel(row + " (P(greedy))" if row == "epsilon" else row)
@@ -280,7 +300,9 @@ def plot_heatmap(
     return fig
 
 
-def plot_distinct_states(table: pd.DataFrame, x: str = "size", hue: str = "state", value: str = "n_states"):
+def plot_distinct_states(
+    table: pd.DataFrame, x: str = "size", hue: str = "state", value: str = "n_states", title: str = ""
+):
     """Distinct states in the Q table per world size and state kind (mean over runs, 95% CI)."""
     fig, ax = plt.subplots(figsize=(5, 3.5))
     stats = summarize_runs(table, value, [hue, x])
@@ -296,8 +318,10 @@ def plot_distinct_states(table: pd.DataFrame, x: str = "size", hue: str = "state
         )
     ax.set_yscale("log")
     ax.set_xlabel("world size (cells per side)")
-    ax.set_ylabel("distinct states seen")
+    ax.set_ylabel("distinct states seen (log)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig

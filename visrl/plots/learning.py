@@ -28,7 +28,7 @@ import pandas as pd
 from visrl.analysis import blocks as analysis_blocks
 from visrl.core.stats import mean_ci
 from visrl.plots.aggregate import performance_profile_plot
-from visrl.plots.common import NEUTRAL, OKABE_ITO, colour, colour_or, condition_style
+from visrl.plots.common import NEUTRAL, OKABE_ITO, colour, colour_or, condition_style, readable_log_axis
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum |dQ| per episode", "return": "return per episode"}
 CONDITION_STYLE = {(s, a): condition_style(s, a) for s in ("fixed", "random") for a in ("primitive", "extended")}
@@ -70,6 +70,7 @@ def plot_learning_curves(
                 ax.set_yscale("log")
             ax.set_title(f"{task.replace('_', ' ')}: {METRIC_LABELS.get(metric, metric)}", fontsize=10)
             ax.set_xlabel(f"episode (end of block of {n_block[task]})")
+            ax.set_ylabel(METRIC_LABELS.get(metric, metric) + (" (log)" if ax.get_yscale() == "log" else ""))
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
@@ -116,6 +117,8 @@ def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric
         if rule is not None:
             ax.legend(fontsize=8)
     axes[0, 0].set_ylabel(f"final {METRIC_LABELS.get(metric, metric)}" + (" (log)" if log else ""))
+    if log:
+        readable_log_axis(axes[0, 0])  # the panels share it
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
@@ -123,7 +126,7 @@ def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric
 
 
 def plot_episodes_needed(
-    last: pd.DataFrame, rule_steps: float | None = None, ylabel: str = "steps in the last episode"
+    last: pd.DataFrame, rule_steps: float | None = None, ylabel: str = "steps in the last episode", title: str = ""
 ):
     """Box plots of steps (column ``steps``, e.g. the last episode's or each run's final-block
     mean) against the number of training episodes (column ``n_episodes``)."""
@@ -138,6 +141,8 @@ def plot_episodes_needed(
     ax.set_xlabel("training episodes (epsilon 0.6 -> 1.0, +0.05 every tenth)")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3, axis="y")
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -230,7 +235,7 @@ def plot_room_profiles(profiles: pd.DataFrame, by: str = "condition"):
     return fig
 
 
-def plot_time_comparison(times: pd.DataFrame):
+def plot_time_comparison(times: pd.DataFrame, title: str = ""):
     """Horizontal bars of seconds to goal; ``times`` has columns who, task, seconds (and optional lo, hi: a 95% CI)."""
     times = times.sort_values(["task", "who"], kind="stable").reset_index(drop=True)
     fig, ax = plt.subplots(figsize=(6.5, 0.45 * len(times) + 1.2))
@@ -243,6 +248,9 @@ def plot_time_comparison(times: pd.DataFrame):
     ax.set_yticks(range(len(times)), labels, fontsize=8)
     ax.invert_yaxis()
     ax.set_xlabel("seconds to goal (bars: 95% CI over runs)")
+    ax.set_ylabel("task: who flies")
     ax.grid(alpha=0.3, axis="x")
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig

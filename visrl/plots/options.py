@@ -82,7 +82,8 @@ def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
                 )
         ax.set_xticks(range(len(acts)), [ACTION_NAMES[a] for a in acts])
         ax.set_xlim(-0.5, len(acts) - 0.3)
-        ax.set_title(t)
+        ax.set_xlabel("action set")
+        ax.set_title(t.replace("_", " "))
         ax.grid(alpha=0.3, axis="y")
     axes[0, 0].set_ylabel("share of final-block episodes\nabove the outlier fence (per run)")
     axes[0, 0].legend(fontsize=8, loc="upper right")
@@ -206,7 +207,7 @@ def penalty_curves(frame: pd.DataFrame, block: dict, metric: str = "steps"):
     return fig
 
 
-def sensitivity_plot(tables: dict, ylabel: str, thesis_values: dict | None = None):
+def sensitivity_plot(tables: dict, ylabel: str, thesis_values: dict | None = None, title: str = ""):
     """Mean and interval of a metric against each parameter, one panel per parameter.
 
     ``tables``: parameter name -> :func:`sensitivity_table` result. ``thesis_values`` marks the
@@ -228,5 +229,7 @@ def sensitivity_plot(tables: dict, ylabel: str, thesis_values: dict | None = Non
         ax.set_xlabel(param)
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig

@@ -64,6 +64,8 @@ def greedy_policy_map(
     step = max(1, n // 9)
     ax.set_xticks(range(1, n + 1, step))
     ax.set_yticks(range(1, n + 1, step))
+    ax.set_xlabel("column (cells)", fontsize=8)
+    ax.set_ylabel("row (cells)", fontsize=8)
     p = world.params
     cell_font = max(4.0, min(8.0, 80.0 / n))
     for i, (r, c) in enumerate(p.goals):

@@ -155,6 +155,8 @@ def blind_map(
     fig.suptitle(
         f"Where the drone sees nothing ({task.name}, dark = every column 0; white = marker in view; ray-cast camera)"
     )
+    fig.supxlabel("x (m)", fontsize=9)
+    fig.supylabel("y (m)", fontsize=9)
     fig.tight_layout()
     return fig
 
