@@ -309,7 +309,7 @@ def test_detection_prf_one_panel_per_component_and_learning_key():
     fig = labelled(detection.prf_curves(pd.DataFrame(rows), ["sensor", "blur", "jpeg"], ncols=2, title="all poses"))
     assert sum(ax.axison for ax in fig.axes) == 3
     keys = [t.get_text() for t in fig.legends[0].get_texts()]
-    assert keys == ["RGB rule", "YUV rule", "f1", "precision", "recall"]
+    assert keys == ["RGB rule", "YUV rule", "F1", "precision", "recall"]
 
 
 def test_rule_learning_key_tells_line_styles_apart():

@@ -95,7 +95,7 @@ def prf_curves(
             ax.set_xlabel("component strength (0 = off, 1 = full)")
     keys = [plt.Line2D([], [], color=st["color"], lw=2, label=st["label"]) for st in RULE_STYLE.values()]
     keys += [
-        plt.Line2D([], [], color="k", ls=METRIC_LINESTYLES[k], lw=2.0 if k == 0 else 1.0, label=m)
+        plt.Line2D([], [], color="k", ls=METRIC_LINESTYLES[k], lw=2.0 if k == 0 else 1.0, label=m.replace("f1", "F1"))
         for k, m in enumerate(metrics)
     ]
     fig.legend(handles=keys, loc="lower center", ncol=len(keys), fontsize=9, frameon=False)
@@ -224,7 +224,7 @@ def rule_learning_curves(learn: pd.DataFrame, block: int, noise: str = "noise", 
             col = colour_or("rule", str(rule).lower())
             ls = NOISE_LINESTYLES[settings.index(nz) % len(NOISE_LINESTYLES)]
             ax.plot(g["episode"], g["mean"], marker="o", ms=3, color=col, ls=ls, label=f"{nz}: {str(rule).upper()}")
-            lo = g["lo"].clip(lower=1e-9) if logy else g["lo"]
+            lo = g["lo"].clip(lower=1.0) if logy else g["lo"]  # an episode takes at least one step
             ax.fill_between(g["episode"], lo, g["hi"], color=col, alpha=0.15)
         if logy:
             ax.set_yscale("log")

@@ -28,6 +28,8 @@ VISRL = colour("who", "agent")
 THESIS = OKABE_ITO["black"]
 #: strength of an emulator part (x1, x3, x6, ...), light to dark
 STRENGTH_COLOURS = (OKABE_ITO["sky_blue"], OKABE_ITO["blue"], OKABE_ITO["vermillion"], OKABE_ITO["black"])
+#: a legend beside the axes (right of the last panel), never over the rows
+BESIDE = {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0), "borderaxespad": 0}
 
 
 def interval_rows(ax, frame: pd.DataFrame, labels: Sequence[str], thesis=None, colour_=VISRL, label="visrl"):
@@ -56,7 +58,7 @@ def world_size(ws_sum: pd.DataFrame, n_last: int, title: str):
         ax.set_title(f"{size} x {size}", fontsize=10)
         ax.set_xlabel(f"mean steps per episode, last {n_last} episodes")
     axes[0][0].set_ylabel("hypothesis")
-    axes[0][0].legend(fontsize=8)
+    axes[0][-1].legend(fontsize=8, **BESIDE)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
@@ -71,7 +73,7 @@ def alpha_actions(aa_eff: pd.DataFrame, title: str):
         ax.set_title(gap, fontsize=9)
         ax.set_xlabel("effect on mean steps per episode (thesis: > 0)")
         ax.set_ylabel("hypothesis")
-    axes[0][0].legend(fontsize=8)
+    axes[0][-1].legend(fontsize=8, **BESIDE)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
@@ -89,7 +91,7 @@ def time_ratio(tr_sum: pd.DataFrame, title: str):
     ax.set_xlabel("settle time per step (s)")
     ax.set_ylabel("agent time / autopilot time")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    ax.legend(fontsize=8, **BESIDE)
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig
@@ -101,7 +103,7 @@ def noise_space(f1_diff: pd.DataFrame, title: str):
     interval_rows(ax, f1_diff, f1_diff["noise"], thesis=0.0)
     ax.set_xlabel("red F1, YUV minus RGB (thesis: YUV better, > 0)")
     ax.set_ylabel("camera noise")
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    ax.legend(fontsize=8, **BESIDE)
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig
@@ -150,7 +152,7 @@ def transfer_offsets(tf_sum: pd.DataFrame, title: str):
         ax.set_xlabel("checkpoint (training episodes)")
         ax.grid(alpha=0.3)
     fig.supylabel("offset: emulated - simulated mean steps", fontsize=9)
-    axes[0][-1].legend(fontsize=8, title="part strength", title_fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1))
+    axes[0][-1].legend(fontsize=8, title="part strength", title_fontsize=8, **BESIDE)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig

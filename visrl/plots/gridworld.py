@@ -139,6 +139,7 @@ def plot_last_episodes_box(
                 ax.errorbar(i, m, yerr=[[m - lo], [hi - m]], fmt="D", color="k", ms=5, capsize=4, zorder=5)
     if log:
         ax.set_yscale("log")
+        readable_log_axis(ax)
     ax.set_ylabel(f"{METRIC_LABELS.get(value, value)} (last {n_last} episodes)")
     ax.set_xlabel("condition")
     ax.tick_params(axis="x", labelrotation=20)

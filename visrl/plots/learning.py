@@ -114,14 +114,15 @@ def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric
         ax.set_title(task.replace("_", " "), fontsize=10)
         ax.set_xlabel("start / action set")
         ax.grid(alpha=0.3, axis="y")
-        if rule is not None:
-            ax.legend(fontsize=8)
     axes[0, 0].set_ylabel(f"final {METRIC_LABELS.get(metric, metric)}" + (" (log)" if log else ""))
     if log:
         readable_log_axis(axes[0, 0])  # the panels share it
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    handles = [h for ax in axes[0] for h in ax.get_legend_handles_labels()[0]][:1]
+    if handles:  # one key below the panels, off the boxes
+        fig.legend(handles=handles, loc="lower center", fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.06 if handles else 0, 1, 1))
     return fig
 
 
