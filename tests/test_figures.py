@@ -261,6 +261,8 @@ def test_heatmap_colourbar_is_in_steps_and_sweeps_show_intervals():
     fig = labelled(gridworld.plot_sensitivity_curves(sw, "after training, 4 runs"))
     assert fig.get_suptitle() == "after training, 4 runs"
     assert all(len(ax.containers) == 2 for ax in fig.axes)  # an error bar container per state kind
+    tight = gridworld.plot_sensitivity_curves(sw.assign(perf=100 + sw.run * 0.1), "t").get_suptitle()
+    assert "within 0% of its mean" in tight  # intervals too narrow to see are said to be so
     grid = pd.DataFrame(
         [
             {"state": st, "epsilon": e, "alpha": a, "run": run, "perf": 10.0 + 1000 * e * a + run}

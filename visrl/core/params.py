@@ -37,7 +37,7 @@ from typing import Any, ClassVar
 
 import pandas as pd
 
-from visrl.core.notebook import fit_width, resolve_quick
+from visrl.core.notebook import resolve_quick
 from visrl.core.validation import check_bool, check_choice, check_int, check_range
 
 # ----------------------------------------------------------------------------- checks
@@ -221,10 +221,10 @@ class NotebookParams:
         return docs
 
     def describe(self) -> pd.DataFrame:
-        """A narrow table of every parameter: name, resolved value, what it means."""
+        """A table of every parameter: name, resolved value, what it means (every cell whole)."""
         docs = self.field_docs()
         rows = [{"parameter": k, "value": repr(v), "meaning": docs.get(k, "")} for k, v in self.as_dict().items()]
-        return fit_width(pd.DataFrame(rows).set_index("parameter"), columns=["value", "meaning"])
+        return pd.DataFrame(rows).set_index("parameter")
 
 
 #: longest "name = value  # meaning" line of a parameters cell (ruff's line length is 120)

@@ -129,10 +129,10 @@ def room_table1(sg: pd.DataFrame, title: str):
         ax.set_xscale("log")
     readable_log_axis(axes[-1], "x")
     axes[-1].set_xlabel("steps to goal, greedy last fifth (log)")
-    axes[0].legend(fontsize=8, loc="lower left", bbox_to_anchor=(0.0, 1.25), ncol=2, borderaxespad=0, frameon=False)
+    fig.legend(handles=axes[0].get_legend_handles_labels()[0], loc="lower center", ncol=2, fontsize=8, frameon=False)
     fig.supylabel("hypothesis", fontsize=9)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.6 / (0.9 + 0.3 * sum(heights)), 1, 1))
     return fig
 
 

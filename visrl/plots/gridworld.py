@@ -246,8 +246,10 @@ def plot_sensitivity_curves(perf: pd.DataFrame, title: str, value: str = "perf",
     """
     params = list(dict.fromkeys(perf["param"]))
     fig, axes = plt.subplots(1, len(params), figsize=(4.4 * len(params), 3.7), squeeze=False, sharey=True)
+    widest = 0.0  # the largest interval half-width relative to its mean
     for ax, prm in zip(axes[0], params):
         stats = summarize_runs(perf[perf["param"] == prm], value, [hue, "x"])
+        widest = max(widest, float(np.nanmax((stats["hi"] - stats["lo"]) / 2 / stats["mean"], initial=0.0)))
         for k, (name, g) in enumerate(stats.groupby(hue, sort=False)):
             g = g.sort_values("x")
             c = condition_colour(name, k)
@@ -260,6 +262,8 @@ def plot_sensitivity_curves(perf: pd.DataFrame, title: str, value: str = "perf",
     axes[0, 0].set_ylabel("mean steps per episode (log)")
     readable_log_axis(axes[0, 0])  # the panels share it
     axes[0, 0].legend(fontsize=8, title="states", title_fontsize=8)
+    if widest < 0.1:  # say so rather than leave the reader looking for the bars
+        title += f"\n(every interval within {widest:.0%} of its mean: most are hidden by their marker)"
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
