@@ -19,8 +19,7 @@ def _ticks_shown(axis) -> bool:
 
 
 def _labelled(ax, which: str, shared) -> bool:
-    """``ax``'s x or y axis has a label itself, through a panel it shares the axis with, or
-    through the figure's ``supxlabel``/``supylabel``."""
+    """``ax``'s x or y axis has a label itself or through a panel it shares the axis with."""
     if getattr(ax, f"get_{which}label")().strip():
         return True
     return any(getattr(a, f"get_{which}label")().strip() for a in shared.get_siblings(ax))
@@ -42,7 +41,8 @@ def axes_text(fig) -> list[dict]:
 
 def missing_labels(fig) -> list[str]:
     """What a reader would miss in ``fig``: "title" and "axes k: x label" / "y label" for every
-    axis that shows tick labels without a label (an axis turned off or without tick labels needs none)."""
+    axis that shows tick labels without a label of its own, of a panel sharing it, or of the
+    figure (``supxlabel``/``supylabel``); an axis turned off or without tick labels needs none."""
     fig.canvas.draw()  # tick labels (and which shared panels hide theirs) exist only once drawn
     missing = [] if title_of(fig) else ["title"]
     sup = {w: getattr(fig, f"_sup{w}label", None) for w in "xy"}
