@@ -27,7 +27,7 @@ from visrl.plots.common import OKABE_ITO, colour, colour_or, readable_log_axis
 VISRL = colour("who", "agent")
 THESIS = OKABE_ITO["black"]
 #: strength of an emulator part (x1, x3, x6, ...), light to dark
-STRENGTH_COLOURS = (OKABE_ITO["sky_blue"], OKABE_ITO["blue"], OKABE_ITO["vermillion"], OKABE_ITO["black"])
+STRENGTH_COLOURS = (OKABE_ITO["sky_blue"], OKABE_ITO["blue"], OKABE_ITO["black"], OKABE_ITO["grey"])
 #: a legend beside the axes (right of the last panel), never over the rows
 BESIDE = {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0), "borderaxespad": 0}
 
