@@ -132,7 +132,7 @@ def room_table1(sg: pd.DataFrame, title: str):
     fig.legend(handles=axes[0].get_legend_handles_labels()[0], loc="lower center", ncol=2, fontsize=8, frameon=False)
     fig.supylabel("hypothesis", fontsize=9)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, 0.6 / (0.9 + 0.3 * sum(heights)), 1, 1))
+    fig.tight_layout(rect=(0, 0.3 / fig.get_figheight(), 1, 1))  # 0.3 in for the key
     return fig
 
 
