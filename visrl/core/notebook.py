@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as scipy_stats
 
+from visrl.core.figure_text import check_labels, png_metadata
 from visrl.core.io import atomic_path, atomic_write
 from visrl.core.seeding import make_rng
 from visrl.core.stats import holm, mean_ci, runs_needed_for_effect, t_quantile, t_sf, tost_from_summary
@@ -91,10 +92,17 @@ def fits(df: pd.DataFrame, max_width: int = PRINT_WIDTH) -> bool:
     return printed_width(df) <= max_width and " \\\n" not in df.to_string(line_width=max_width)
 
 
+#: the longest table a notebook prints whole (pandas' default of 60 hides the middle rows)
+MAX_PRINTED_ROWS = 200
+
+
 def use_page_width() -> None:
-    """Print tables at :data:`PRINT_WIDTH` characters (pandas' default of 80 would wrap the
-    tables the notebooks narrow to that width); every notebook calls it when it resolves its mode."""
+    """Print tables at :data:`PRINT_WIDTH` characters (pandas wraps wider ones in blocks of
+    columns), with every text cell whole (pandas would cut those over 50 characters) and up to
+    :data:`MAX_PRINTED_ROWS` rows; every notebook calls it when it resolves its mode."""
     pd.set_option("display.width", PRINT_WIDTH)
+    pd.set_option("display.max_colwidth", None)
+    pd.set_option("display.max_rows", MAX_PRINTED_ROWS)
 
 
 def print_rules(rules: pd.DataFrame, width: int = 100) -> None:
@@ -191,10 +199,15 @@ def figures_folder(figures_dir: str | os.PathLike | None = None) -> Path:
 
 def save_figure(fig, name: str, figures_dir: str | os.PathLike | None = None, *, dpi: int = 120) -> Path:
     """Save ``fig`` as ``<figures_dir>/<name>.png`` (atomically) and return the path; ``None``: the
-    run's folder (:func:`figures_folder`)."""
+    run's folder (:func:`figures_folder`).
+
+    A figure without a title or with an unlabelled axis is refused
+    (:func:`visrl.core.figure_text.check_labels`); the PNG carries its title and labels as text.
+    """
+    check_labels(fig, name)  # refused in every mode: a figure a referee would send back
     path = figures_folder(figures_dir) / f"{name}.png"
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight", metadata=png_metadata(fig))
     return path
 
 

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Rectangle
 
-from visrl.plots.common import OKABE_ITO, ROLES, colour
+from visrl.plots.common import OKABE_ITO, ROLES, colour, readable_log_axis
 
 MARKER_COLOURS = ROLES["marker"]
 
@@ -94,19 +94,45 @@ def curves_with_band(curves: pd.DataFrame, y: str, lo: str, hi: str, ax, label: 
     return ax
 
 
-def corridor_final(final: pd.DataFrame, rule_steps: float | None = None, value: str = "steps", ax=None):
+def corridor_learning(curve: pd.DataFrame, per_episode: pd.DataFrame, block: int, title: str):
+    """Left: steps per episode on a log axis (the mean over runs per episode in grey, the grouped
+    run means with their 95% interval, the median run with its IQR); right: the success rate.
+    ``curve``: :func:`visrl.chapters.ch04_corridor.learning_curve`'s frame; ``per_episode``:
+    episode, steps. The key sits below the panels, off the data."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    axes[0].plot(per_episode.episode, per_episode.steps, color="0.7", lw=0.6, label="mean over runs, per episode")
+    label = f"grouped run means (blocks of {block}), 95% bootstrap interval"
+    curves_with_band(curve, "steps", "lo", "hi", axes[0], label, logy=True)
+    curves_with_band(curve, "median", "q1", "q3", axes[0], "median run (block means), IQR", logy=True, color="0.2")
+    readable_log_axis(axes[0])
+    axes[0].set_xlabel("episode")
+    axes[0].set_ylabel("steps per episode (log)")
+    curves_with_band(curve, "success", "s_lo", "s_hi", axes[1], "success rate, 95% interval")
+    axes[1].set_ylim(-0.02, 1.05)
+    axes[1].set_xlabel("episode")
+    axes[1].set_ylabel("success rate (goal before the step limit)")
+    handles = axes[0].get_legend_handles_labels()[0] + axes[1].get_legend_handles_labels()[0]
+    fig.legend(handles=handles, loc="lower center", ncol=2, fontsize=8, frameon=False)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
+    return fig
+
+
+def corridor_final(
+    final: pd.DataFrame, rule_steps: float | None = None, value: str = "steps", ax=None, title: str = ""
+):
     """Each run's mean steps over the final greedy block as one dot on a log axis (a strip plot),
     runs that missed the goal in some final episode (``success`` < 1) drawn as open red-orange
     circles, the median with its quartiles as a bar, and the rule-based controller's steps as a
     dashed line. One stuck run at the step limit no longer squashes the other runs.
 
     ``final``: one row per run with ``value`` and, optionally, ``success`` (share of final
-    episodes that reached the goal).
+    episodes that reached the goal). The legend sits beside the axes, never over a run.
     """
     if value not in final.columns:
         raise ValueError(f"final must have a column {value!r}; has {list(final.columns)}")
     if ax is None:
-        fig, ax = plt.subplots(figsize=(4.8, 3.4))
+        fig, ax = plt.subplots(figsize=(7.2, 3.4))
     else:
         fig = ax.figure
     v = final[value].to_numpy(dtype=float)
@@ -153,9 +179,12 @@ def corridor_final(final: pd.DataFrame, rule_steps: float | None = None, value: 
     if v.size and np.all(v > 0):
         ax.set_yscale("log")
     ax.set_xlim(-0.5, 0.6)
-    ax.set_xticks([0], [f"trained agent, final block ({v.size} runs)"])
+    ax.set_xticks([])
+    ax.set_xlabel(f"trained agent, final block ({v.size} runs, jittered sideways)")
     ax.set_ylabel(f"{value} to the goal (per-run mean, log)")
     ax.grid(alpha=0.3, axis="y", which="both")
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig

@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import seaborn as sns
+from matplotlib.colors import LogNorm
 
 from visrl.gridworld.world import (
     BACKWARD,
@@ -25,7 +26,16 @@ from visrl.gridworld.world import (
     GridWorld,
 )
 from visrl.plots import policy as _policy
-from visrl.plots.common import NEUTRAL, OKABE_ITO, ROLES, block_curves, colour, run_means, summarize_runs
+from visrl.plots.common import (
+    NEUTRAL,
+    OKABE_ITO,
+    ROLES,
+    block_curves,
+    colour,
+    readable_log_axis,
+    run_means,
+    summarize_runs,
+)
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum of |dQ| per episode", "return": "return"}
 # arrow (dx, dy) in plot coordinates (y up = North) for a North-facing agent
@@ -60,6 +70,7 @@ def plot_learning_curves(
     block: int = 20,
     log: bool = True,
     order: Sequence[str] | None = None,
+    title: str = "",
 ):
     """Block means (blocks of ``block`` episodes) of each metric per ``hue`` group, with 95% CI bands."""
     order = list(order) if order is not None else list(dict.fromkeys(frame[hue]))
@@ -76,9 +87,11 @@ def plot_learning_curves(
         if log:
             ax.set_yscale("log")
         ax.set_xlabel(f"episode (means of blocks of {block})")
-        ax.set_ylabel(METRIC_LABELS.get(metric, metric))
+        ax.set_ylabel(METRIC_LABELS.get(metric, metric) + (" (log)" if log else ""))
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -92,6 +105,7 @@ def plot_last_episodes_box(
     order: Sequence[str] | None = None,
     log: bool = True,
     ax=None,
+    title: str = "",
 ):
     """Box plots of ``value`` over each run's last ``n_last`` episodes (pooled over runs).
 
@@ -125,10 +139,13 @@ def plot_last_episodes_box(
                 ax.errorbar(i, m, yerr=[[m - lo], [hi - m]], fmt="D", color="k", ms=5, capsize=4, zorder=5)
     if log:
         ax.set_yscale("log")
+        readable_log_axis(ax)
     ax.set_ylabel(f"{METRIC_LABELS.get(value, value)} (last {n_last} episodes)")
-    ax.set_xlabel("")
+    ax.set_xlabel("condition")
     ax.tick_params(axis="x", labelrotation=20)
     ax.grid(alpha=0.3, axis="y")
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -144,6 +161,8 @@ def _draw_cells(ax, world: GridWorld):
     ax.set_yticks(np.arange(0.5, n + 1), minor=True)
     ax.grid(which="minor", color="0.85", lw=0.5)
     ax.tick_params(which="minor", length=0)
+    ax.set_xlabel("column (cells)")
+    ax.set_ylabel("row (cells)")
     p = world.params
     for i, (r, c) in enumerate(p.goals):
         ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color=_policy.GOAL_COLOURS[i], alpha=0.55))
@@ -163,7 +182,7 @@ def plot_ambiguity_map(world: GridWorld, state_string: str = "N0000-00", ax=None
         fig = ax.figure
     ax.imshow(np.where(m, 0.6, 1.0), cmap="gray", vmin=0, vmax=1, extent=(0.5, world.size + 0.5, world.size + 0.5, 0.5))
     _draw_cells(ax, world)
-    ax.set_title(f"{int(m.sum())} of {m.size} cells look like {state_string}", fontsize=9)
+    ax.set_title(f"heading North: {int(m.sum())} of {m.size} cells look like {state_string}", fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -200,7 +219,7 @@ def plot_policy_snapshots(
     return _policy.policy_snapshots(world, snapshots, seen, episodes, pick, label)
 
 
-def plot_policy_change(change: pd.DataFrame, hue: str = "state"):
+def plot_policy_change(change: pd.DataFrame, hue: str = "state", title: str = ""):
     """Share of North-facing cells whose greedy action changed since the previous snapshot (mean, 95% CI)."""
     fig, ax = plt.subplots(figsize=(5.5, 3.4))
     stats = summarize_runs(change, "changed", [hue, "episode"])
@@ -212,62 +231,83 @@ def plot_policy_change(change: pd.DataFrame, hue: str = "state"):
     ax.set_ylabel("share of cells whose greedy\naction changed (heading N)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig
 
 
-def plot_sensitivity_curves(perf: pd.DataFrame, value: str = "perf", hue: str = "state"):
-    """Performance against each swept parameter (others 0.5), one panel per parameter, with 95% CIs.
+def plot_sensitivity_curves(perf: pd.DataFrame, title: str, value: str = "perf", hue: str = "state"):
+    """Performance against each swept parameter (others 0.5), one panel per parameter: mean over
+    runs with its 95% t interval as error bars (capped, so an interval narrower than the marker
+    still shows). ``title`` states the condition (episodes, runs).
 
     ``perf``: one row per run with columns ``param``, ``x`` (the swept value), ``hue`` and ``value``.
     """
     params = list(dict.fromkeys(perf["param"]))
-    fig, axes = plt.subplots(1, len(params), figsize=(4.4 * len(params), 3.5), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(1, len(params), figsize=(4.4 * len(params), 3.7), squeeze=False, sharey=True)
+    widest = 0.0  # the largest interval half-width relative to its mean
     for ax, prm in zip(axes[0], params):
         stats = summarize_runs(perf[perf["param"] == prm], value, [hue, "x"])
+        widest = max(widest, float(np.nanmax((stats["hi"] - stats["lo"]) / 2 / stats["mean"], initial=0.0)))
         for k, (name, g) in enumerate(stats.groupby(hue, sort=False)):
             g = g.sort_values("x")
             c = condition_colour(name, k)
-            ax.plot(g["x"], g["mean"], marker="o", ms=4, label=str(name), color=c)
-            ax.fill_between(g["x"], g["lo"], g["hi"], alpha=0.2, color=c)
+            yerr = [g["mean"] - g["lo"], g["hi"] - g["mean"]]
+            ax.errorbar(g["x"], g["mean"], yerr=yerr, marker="o", ms=4, capsize=4, label=str(name), color=c)
         ax.set_xlabel(prm + (" (probability of the greedy action)" if prm == "epsilon" else ""))
+        ax.set_title(f"{prm} swept, the other two at 0.5", fontsize=9)
         ax.set_yscale("log")
         ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel("mean steps per episode")
-    axes[0, 0].legend(fontsize=8)
+    axes[0, 0].set_ylabel("mean steps per episode (log)")
+    readable_log_axis(axes[0, 0])  # the panels share it
+    axes[0, 0].legend(fontsize=8, title="states", title_fontsize=8)
+    if widest < 0.1:  # say so rather than leave the reader looking for the bars
+        title += f"\n(every interval within {widest:.0%} of its mean: most are hidden by their marker)"
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
 
 
 def plot_heatmap(
-    perf: pd.DataFrame, value: str = "perf", row: str = "epsilon", col: str = "alpha", panel: str = "state"
+    perf: pd.DataFrame,
+    title: str,
+    value: str = "perf",
+    row: str = "epsilon",
+    col: str = "alpha",
+    panel: str = "state",
 ):
-    """Mean performance over runs on a ``row`` x ``col`` grid, one panel per ``panel`` value (log colour)."""
+    """Mean steps over runs on a ``row`` x ``col`` grid, one panel per ``panel`` value: the cells
+    print the mean steps and are coloured on a log scale whose colourbar is labelled in steps too.
+    ``title`` states the condition (gamma, episodes, runs)."""
     panels = list(dict.fromkeys(perf[panel]))
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.8 * len(panels), 4.0), squeeze=False)
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.8 * len(panels), 4.2), squeeze=False)
     means = perf.groupby([panel, row, col])[value].mean()
-    vmin, vmax = means.min(), means.max()
+    norm = LogNorm(vmin=means.min(), vmax=means.max())
     for ax, name in zip(axes[0], panels):
         grid = means.loc[name].unstack(col).sort_index(ascending=False)
         sns.heatmap(
-            np.log10(grid),
+            grid,
             ax=ax,
             annot=grid.round(0).astype(int),
             fmt="d",
             cmap="viridis_r",
-            vmin=np.log10(vmin),
-            vmax=np.log10(vmax),
-            cbar_kws={"label": "log10 mean steps"},
+            norm=norm,
+            cbar_kws={"label": "mean steps per episode (log colour scale)"},
             annot_kws={"fontsize": 7},
         )
+        readable_log_axis(ax.collections[0].colorbar.ax)
         ax.set_title(f"{name} states", fontsize=10)
-        ax.set_xlabel(col)
+        ax.set_xlabel(f"{col} (learning rate)" if col == "alpha" else col)
         ax.set_ylabel(row + " (P(greedy))" if row == "epsilon" else row)
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
 
 
-def plot_distinct_states(table: pd.DataFrame, x: str = "size", hue: str = "state", value: str = "n_states"):
+def plot_distinct_states(
+    table: pd.DataFrame, x: str = "size", hue: str = "state", value: str = "n_states", title: str = ""
+):
     """Distinct states in the Q table per world size and state kind (mean over runs, 95% CI)."""
     fig, ax = plt.subplots(figsize=(5, 3.5))
     stats = summarize_runs(table, value, [hue, x])
@@ -283,8 +323,10 @@ def plot_distinct_states(table: pd.DataFrame, x: str = "size", hue: str = "state
         )
     ax.set_yscale("log")
     ax.set_xlabel("world size (cells per side)")
-    ax.set_ylabel("distinct states seen")
+    ax.set_ylabel("distinct states seen (log)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig

@@ -28,7 +28,7 @@ import pandas as pd
 from visrl.analysis import blocks as analysis_blocks
 from visrl.core.stats import mean_ci
 from visrl.plots.aggregate import performance_profile_plot
-from visrl.plots.common import NEUTRAL, OKABE_ITO, colour, colour_or, condition_style
+from visrl.plots.common import NEUTRAL, OKABE_ITO, colour, colour_or, condition_style, readable_log_axis
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum |dQ| per episode", "return": "return per episode"}
 CONDITION_STYLE = {(s, a): condition_style(s, a) for s in ("fixed", "random") for a in ("primitive", "extended")}
@@ -70,25 +70,29 @@ def plot_learning_curves(
                 ax.set_yscale("log")
             ax.set_title(f"{task.replace('_', ' ')}: {METRIC_LABELS.get(metric, metric)}", fontsize=10)
             ax.set_xlabel(f"episode (end of block of {n_block[task]})")
+            ax.set_ylabel(METRIC_LABELS.get(metric, metric) + (" (log)" if ax.get_yscale() == "log" else ""))
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
     return fig
 
 
-def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric: str = "steps"):
-    """Box plots of each run's final-block mean per condition; rule-based controller as a red diamond.
+def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric: str = "steps", title: str = ""):
+    """Box plots of each run's final-block mean per condition; rule-based controller as a black diamond.
 
     ``final``: columns task, start, actions, run, metric. ``rule``: task, start, steps (the
-    controller's mean without looped episodes).
+    controller's mean without looped episodes). The panels share one y scale (log when the
+    values span more than a factor of 20), so they can be compared; ``title`` states the condition.
     """
     tasks = list(dict.fromkeys(final["task"]))
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks), 3.8), squeeze=False)
+    vals = final[metric].to_numpy(dtype=float)
+    log = vals.size > 0 and vals.min() > 0 and vals.max() / vals.min() > 20  # log only when the spread needs it
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks), 3.9), squeeze=False, sharey=True)
     for ax, task in zip(axes[0], tasks):
         sub = final[final["task"] == task]
         keys = list(dict.fromkeys(zip(sub["start"], sub["actions"])))
         data = [sub[(sub["start"] == s) & (sub["actions"] == a)][metric].to_numpy() for s, a in keys]
-        bp = ax.boxplot(data, showfliers=True, patch_artist=True)
+        bp = ax.boxplot(data, showfliers=True, patch_artist=True, medianprops={"color": "k"})
         for box, (s, a) in zip(bp["boxes"], keys):
             box.set_facecolor(colour_or("actions", a))
             box.set_alpha(0.6)
@@ -103,21 +107,27 @@ def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric
                         r["steps"].iloc[0],
                         "D",
                         color=colour("who", "rule-based"),
-                        label="rule-based" if k == 1 else None,
+                        label="rule-based controller" if k == 1 else None,
                     )
-        vals = np.concatenate([d for d in data if len(d)]) if data else np.array([1.0])
-        if vals.min() > 0 and vals.max() / vals.min() > 20:  # log only when the spread needs it
+        if log:
             ax.set_yscale("log")
-        ax.set_title(f"{task.replace('_', ' ')}: final {METRIC_LABELS.get(metric, metric)}", fontsize=10)
+        ax.set_title(task.replace("_", " "), fontsize=10)
+        ax.set_xlabel("start / action set")
         ax.grid(alpha=0.3, axis="y")
-        if rule is not None:
-            ax.legend(fontsize=8)
-    fig.tight_layout()
+    axes[0, 0].set_ylabel(f"final {METRIC_LABELS.get(metric, metric)}" + (" (log)" if log else ""))
+    if log:
+        readable_log_axis(axes[0, 0])  # the panels share it
+    if title:
+        fig.suptitle(title, fontsize=10)
+    handles = [h for ax in axes[0] for h in ax.get_legend_handles_labels()[0]][:1]
+    if handles:  # one key below the panels, off the boxes
+        fig.legend(handles=handles, loc="lower center", fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.06 if handles else 0, 1, 1))
     return fig
 
 
 def plot_episodes_needed(
-    last: pd.DataFrame, rule_steps: float | None = None, ylabel: str = "steps in the last episode"
+    last: pd.DataFrame, rule_steps: float | None = None, ylabel: str = "steps in the last episode", title: str = ""
 ):
     """Box plots of steps (column ``steps``, e.g. the last episode's or each run's final-block
     mean) against the number of training episodes (column ``n_episodes``)."""
@@ -132,6 +142,8 @@ def plot_episodes_needed(
     ax.set_xlabel("training episodes (epsilon 0.6 -> 1.0, +0.05 every tenth)")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3, axis="y")
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -224,7 +236,7 @@ def plot_room_profiles(profiles: pd.DataFrame, by: str = "condition"):
     return fig
 
 
-def plot_time_comparison(times: pd.DataFrame):
+def plot_time_comparison(times: pd.DataFrame, title: str = ""):
     """Horizontal bars of seconds to goal; ``times`` has columns who, task, seconds (and optional lo, hi: a 95% CI)."""
     times = times.sort_values(["task", "who"], kind="stable").reset_index(drop=True)
     fig, ax = plt.subplots(figsize=(6.5, 0.45 * len(times) + 1.2))
@@ -237,6 +249,9 @@ def plot_time_comparison(times: pd.DataFrame):
     ax.set_yticks(range(len(times)), labels, fontsize=8)
     ax.invert_yaxis()
     ax.set_xlabel("seconds to goal (bars: 95% CI over runs)")
+    ax.set_ylabel("task: who flies")
     ax.grid(alpha=0.3, axis="x")
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig
