@@ -199,14 +199,14 @@ def test_save_figure_refuses_a_figure_without_labels_and_writes_them_into_the_pn
     fig, ax = plt.subplots()
     ax.plot([1, 2], [3, 4])
     with pytest.raises(ValueError, match=r"'bare' lacks .*title.*x label.*y label"):
-        save_figure(fig, "bare", tmp_path, quick=False)
-    with pytest.raises(ValueError, match="y label"):  # refused in quick mode too, where nothing is saved
+        save_figure(fig, "bare", tmp_path)
+    with pytest.raises(ValueError, match="y label"):  # refused before anything is written
         ax.set_xlabel("episode")
         ax.set_title("condition")
-        save_figure(fig, "half", None, quick=True)
+        save_figure(fig, "half", tmp_path)
     assert not list(tmp_path.iterdir())
     ax.set_ylabel("steps per episode")
-    path = save_figure(fig, "whole", tmp_path, quick=False)
+    path = save_figure(fig, "whole", tmp_path)
     text = Image.open(path).text
     assert text["Title"] == "condition"
     assert json.loads(text[AXES_KEY]) == [{"title": "condition", "xlabel": "episode", "ylabel": "steps per episode"}]
