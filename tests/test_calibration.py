@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,17 +16,24 @@ from visrl.flight import calibration as cal
 from visrl.flight import flightlog as fl
 
 REAL = fl.real_log_paths()
+SHARED_EXPECTED = list(csv.DictReader(open(Path(__file__).parent / "fixtures" / "shared_flightlogs.csv", newline="")))
+
+
+GROUND_S = 5.0  # on the ground first: disarmed until 4 s, then armed, then the hover from 5 s
 
 
 def _hold_tlog(path, sigma, drift, rng, rate_hz=5.0, hold_s=60.0):
-    """A hover at 3 m: white position noise of std ``sigma`` on a slow drift, then a fast leg."""
+    """On the ground (armed at 4 s), a hover at 3 m from 5 s: white position noise of std ``sigma``
+    on a slow drift, then a fast leg."""
+    w = fl.FlightLogWriter(path, armed_from_s=GROUND_S - 1.0)
+    tg = np.arange(0.0, GROUND_S, 1.0 / rate_hz)
+    w.telemetry(tg, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     t = np.arange(0.0, hold_s, 1.0 / rate_hz)
     x = drift * t + rng.normal(0, sigma, t.size)
     y = rng.normal(0, sigma, t.size)
-    w = fl.FlightLogWriter(path)
-    w.telemetry(t, x, y, -3.0, 0.0, 0.0, rng.normal(0, 0.01, t.size), vx=drift, vy=0.0)
+    w.telemetry(GROUND_S + t, x, y, -3.0, 0.0, 0.0, rng.normal(0, 0.01, t.size), vx=drift, vy=0.0)
     t2 = hold_s + np.arange(0.0, 10.0, 1.0 / rate_hz)
-    w.telemetry(t2, drift * hold_s + 2.0 * (t2 - hold_s), 0.0, -3.0, 0.0, 0.0, 0.0, vx=2.0)  # moving: not a hold
+    w.telemetry(GROUND_S + t2, drift * hold_s + 2.0 * (t2 - hold_s), 0.0, -3.0, 0.0, 0.0, 0.0, vx=2.0)  # moving
     return w.close()
 
 
@@ -38,8 +47,26 @@ def test_hold_jitter_and_drift_recovered(tmp_path):
     assert 0.08 * 0.8 < p.hold_jitter_m < 0.08 * 1.1
     assert abs(p.hold_drift_m_s - 0.05) < 0.04
     assert 0.007 < p.hold_yaw_jitter_rad < 0.012
-    assert rep.holds.start.max() < 60.0
+    assert GROUND_S <= rep.holds.start.min() and rep.holds.start.max() < GROUND_S + 60.0
     assert math.isnan(p.yaw_rate_limit_rad_s) and p.n_commanded_turns == 0  # a tlog has no desired yaw
+
+
+def test_airborne_needs_a_climb_from_the_height_at_arming(tmp_path):
+    """An estimator height that has drifted above the origin on the ground (a parked vehicle,
+    2 m "up" and creeping on) is not flight, and neither is a hover in a log that never shows
+    the arming."""
+    rng = np.random.default_rng(9)
+    t = np.arange(0.0, 60.0, 0.2)
+    drifting = -2.0 - 0.01 * t  # 2 m "above" the origin when armed, 0.6 m more by the end; never moves
+    w = fl.FlightLogWriter(tmp_path / "parked.tlog", armed_from_s=1.0)
+    w.telemetry(t, rng.normal(0, 0.05, t.size), 0.0, drifting, 0.0, 0.0, 0.0)
+    parked = cal.calibrate([w.close()])
+    assert parked.params.n_hold_windows == 0
+    assert "never airborne (a climb of more than 1 m above the height at arming)" in parked.logs.note[0]
+    w = fl.FlightLogWriter(tmp_path / "armed_throughout.tlog")  # armed from the first record
+    w.telemetry(t, rng.normal(0, 0.05, t.size), 0.0, -3.0, 0.0, 0.0, 0.0)
+    armed = cal.calibrate([w.close()])
+    assert armed.params.n_hold_windows == 0 and "without a ground level" in armed.logs.note[0]
 
 
 def test_no_hold_when_on_the_ground(tmp_path):
@@ -69,7 +96,8 @@ def test_commanded_turn_rate_recovered(tmp_path):
     rate = 40.0  # deg/s
     rng = np.random.default_rng(7)
     att = _rate_limited_turns(rate, [0.0, 90.0, -60.0, 120.0, 45.0], noise=0.5, rng=rng)
-    ekf = [(r[0], 0.0, 0.0, r[6], 0.0, 0.0, 0.0, 0.0, 0.0, -3.0, 0.0, 0.0, 0.0) for r in att]
+    # a real EKF's position wanders: PN = PE = 0 throughout would be an EKF without position aiding
+    ekf = [(r[0], 0.0, 0.0, r[6], 0.0, 0.0, 0.0, *rng.normal(0, 0.05, 2), -3.0, 0.0, 0.0, 0.0) for r in att]
     path = _df_binary(
         tmp_path / "turns.bin",
         [
@@ -131,29 +159,42 @@ def test_logs_that_cannot_serve_say_why(tmp_path, capsys):
     notes = dict(zip(rep.logs.source, rep.logs.note))
     assert "no hold window (never airborne" in notes["ground.tlog"]
     assert "no commanded turn (the log records no desired yaw" in notes["ground.tlog"]
-    assert notes["agent_only.tlog"].startswith("not used: ") and "no position messages" in notes["agent_only.tlog"]
+    assert notes["agent_only.tlog"].startswith("not used: ") and "no position data" in notes["agent_only.tlog"]
     assert notes["junk.log"].startswith("not used: ") and "no valid MAVLink or DataFlash messages" in notes["junk.log"]
     assert notes["no_des_yaw.log"] == "no commanded turn (no attitude messages (ATT or ATTITUDE))"
     assert rep.logs.used.tolist() == [False, False, False, True]
     assert rep.params.sources == ("no_des_yaw.log",) and rep.params.n_hold_windows > 0
     assert len(rep.warnings()) == 4
-    assert cal.main([str(ground), str(junk)]) == 2  # nothing usable: the notes are printed, exit status 2
+    assert cal.main([str(ground), str(junk)]) == 2  # nothing usable: the verdicts are printed, exit status 2
     out = capsys.readouterr().out
-    assert "note: ground.tlog: no hold window" in out and "note: junk.log: not used" in out
+    assert "ground.tlog: not used: no hold window" in out and "junk.log: not used: flight log" in out
 
 
 @pytest.mark.skipif(len(REAL) < 2, reason="../shared/data/flightlogs absent")
-def test_real_logs_give_plausible_numbers(capsys):
-    rep = cal.calibrate(REAL)
+def test_pooled_calibration_over_the_shared_folder(capsys, monkeypatch):
+    """The documented command over every shared log: per log used or not and why (expectations:
+    tests/fixtures/shared_flightlogs.csv), and plausible multicopter numbers from the ones used."""
+    rep = cal.calibrate()  # default: every log in ../shared/data/flightlogs
+    expected = {r["file"]: r for r in SHARED_EXPECTED}
+    assert set(rep.logs.source) == {p.name for p in REAL}
+    for r in rep.logs.itertuples():
+        want = expected[r.source]
+        assert r.used == (want["calibration"] == "used"), (r.source, r.note)
+        assert want["calibration_reason"] in r.note, (r.source, r.note)
+        assert r.format == want["format"] and r.vehicle.startswith(want["vehicle"])
     p = rep.params
-    assert p.sources == tuple(x.name for x in REAL)
+    assert p.sources == tuple(r.source for r in rep.logs.itertuples() if r.used)
+    assert set(rep.holds.source) <= set(p.sources) and set(rep.turns.source) <= set(p.sources)
     assert p.n_hold_windows >= 5 and p.n_commanded_turns >= 2 and p.n_pilot_turns >= 10
-    assert set(rep.holds.source) == {x.name for x in REAL}  # both logs contribute holds
     assert 0.01 < p.hold_jitter_m < 1.0  # GPS-held multicopters: centimetres to decimetres
     assert math.radians(10) < p.yaw_rate_limit_rad_s < math.radians(200)
     assert 0.0 <= p.yaw_overshoot_frac < 1.0
     assert 0.0 < p.yaw_settled_error_rad < math.radians(20)
-    assert cal.main([]) == 0  # the documented command: same numbers again (deterministic)
+    monkeypatch.setattr(cal, "calibrate", lambda paths=None: rep)  # the printout of this report
+    assert cal.main([]) == 0
     out = capsys.readouterr().out
+    for line in rep.verdicts():
+        assert line in out
+    assert sum(": used (" in line for line in out.splitlines()) == len(p.sources)
     printed = json.loads(out[out.index("{") :])
     assert printed == json.loads(json.dumps(p.to_dict()))

@@ -178,7 +178,7 @@ def test_log_without_position_or_agent_records(tmp_path):
     w.episode_start(0.0, 1)
     w.step(1.0, 1, 0, 5, -20.0)
     log = fl.read_log(w.close())
-    with pytest.raises(fl.FlightLogError, match="no position messages"):
+    with pytest.raises(fl.FlightLogError, match="no position data"):
         log.trajectory()
     assert len(log.steps()) == 1
     w = fl.FlightLogWriter(tmp_path / "telemetry_only.tlog")
@@ -431,7 +431,7 @@ def test_every_position_source(tmp_path):
     assert both.position_source.value_counts().to_dict() == {"POS": 10, "GLOBAL_POSITION_INT": 6}
     with pytest.raises(ValueError, match="source"):
         log.positions("GPS_FIX")
-    with pytest.raises(fl.FlightLogError, match="no position messages \\(NTUN\\)"):
+    with pytest.raises(fl.FlightLogError, match="no position data \\(NTUN: no messages\\)"):
         log.positions("NTUN")
 
 

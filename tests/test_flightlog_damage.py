@@ -1,4 +1,5 @@
-"""Damage sweeps: every log the project ships, the third-party real logs and the project's own
+"""Damage sweeps: every log the project ships, every third-party real log of
+``../shared/data/flightlogs`` (tlogs, DataFlash binary and text, PX4 ULog) and the project's own
 DataFlash fixtures, cut at 50 offsets and given seeded random byte flips.
 
 Each damaged copy must give frames or :class:`visrl.flight.flightlog.FlightLogError`: never
@@ -7,7 +8,8 @@ nothing here times the reader).
 
 A cut copy ends at the offset, so it ends inside a record, at a random place. Logs up to
 32 KiB are cut as they are (``data[:offset]``); in bigger ones the copy is the log's header
-(DataFlash FMT definitions; a tlog's first 4 KiB) plus the 8 KiB before the offset, so that
+(DataFlash FMT definitions; a ULog's definitions and subscriptions; a tlog's first 4 KiB) plus
+the 8 KiB before the offset, so that
 a cut near the end of a 2.7 MB log costs what a cut near the start costs. Flips: one random
 byte per 2 KiB (at least 3), anywhere in the copy, header included, and in every fifth copy
 a burst of 64 random bytes.
@@ -15,6 +17,7 @@ a burst of 64 random bytes.
 
 from __future__ import annotations
 
+import struct
 import zlib
 from pathlib import Path
 
@@ -25,6 +28,7 @@ from fixtures.flightlogs import write_dataflash
 
 from visrl.flight import calibration as cal
 from visrl.flight import flightlog as fl
+from visrl.flight.logformats import ULOG_MAGIC
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "data" / "flights").glob("*.tlog"))
@@ -35,7 +39,16 @@ BUDGET_S = 20.0  # per read; far above what an undamaged 16 KiB window takes
 
 
 def _header_len(data: bytes) -> int:
-    """Bytes before the first data record worth keeping in a windowed copy (FMT definitions)."""
+    """Bytes before the first data record worth keeping in a windowed copy (FMT definitions; a
+    ULog's header, definitions and subscriptions)."""
+    if data.startswith(ULOG_MAGIC):
+        i = 16  # file header; then messages of (uint16 size, uint8 type, payload)
+        while i + 3 <= len(data):
+            size, kind = struct.unpack_from("<HB", data, i)
+            if kind == ord("D"):  # the first logged data
+                return i
+            i += 3 + size
+        return len(data)
     head = data[:WHOLE]
     text_fmt = head.rfind(b"\nFMT,")
     if text_fmt != -1 or head.startswith(b"FMT,"):

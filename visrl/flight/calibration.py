@@ -4,11 +4,21 @@ The emulated drone (:mod:`visrl.flight.emulator`) perturbs each action with posi
 noise. Their scale is read off real quadcopter logs here, through :mod:`visrl.flight.flightlog`
 (any MAVLink tlog or ArduPilot DataFlash log):
 
-Hold segments (position jitter). Samples where the vehicle is airborne (more than
-``min_height_m`` above the local frame's origin, or above its first sample if that lies
-lower; armed when the log says), its horizontal speed
-(logged velocity, else finite differences) stays below ``hold_speed_m_s`` are cut into
-windows of ``hold_window_s`` seconds. Per window a straight line is fitted to north, east
+Which logs serve. Only multicopters' logs feed the hover and turn statistics: the vehicle class
+comes from the log's own word (:func:`visrl.flight.plausibility.vehicle_class`: HEARTBEAT
+``type``, the DataFlash firmware banner, ULog ``sys_name`` / ``vehicle_status``); a fixed-wing,
+VTOL, ground, surface or underwater vehicle's log is not used, and its row says so. A log of
+unknown class (it does not say) is used.
+
+Hold segments (position jitter). Samples where the vehicle is armed and airborne, and its
+horizontal speed (logged velocity, else finite differences) stays below ``hold_speed_m_s``,
+are cut into windows of ``hold_window_s`` seconds. Armed needs the log's evidence (the
+autopilot HEARTBEAT's armed flag, DataFlash ``ARM`` or ``EV`` arm/disarm events, ULog
+``vehicle_status.arming_state``): a log without any is not treated as armed. Airborne needs
+more than the estimator's height above its origin, which can drift by metres on a vehicle
+parked on the ground: a climb of more than ``min_height_m`` above the height the vehicle had
+when it was armed (its last position sample before arming). An armed span that starts before
+the log's first position sample has no such ground level and gives no hold. Per window a straight line is fitted to north, east
 and yaw against time: the residual standard deviation is the *jitter* (what the vehicle
 does around where it means to be), the fitted slope the slow *drift*. Windows are pooled
 over logs by their sample counts (root mean square of the per-window residual std).
@@ -27,13 +37,12 @@ the rate limit (a pilot's stick is not the controller's limit).
 
 Any position source :mod:`visrl.flight.flightlog` finds serves (LOCAL_POSITION_NED, EKF, GLOBAL_POSITION_INT,
 POS, GPS, NTUN). A log that gives no hold window, no commanded turn, or nothing at all (no
-position messages, unreadable content) is not an error: ``report.logs`` has one row per log
-with a ``note`` saying why ("no hold window (never airborne ...)", "no commanded turn (the
-log records no desired yaw ...)", "not used: ..."), and the command prints those notes.
+position data, unreadable content, not a multicopter) is not an error: ``report.logs`` has one
+row per log with a ``note`` saying why ("no hold window (never airborne ...)", "no commanded
+turn (the log records no desired yaw ...)", "not used: ..."), and the command prints those notes.
 
-``python -m visrl.flight.calibration [LOG ...]`` prints the derived numbers (default: the two
-third-party logs in ``../shared/data/flightlogs``); the emulator's documented defaults
-quote that output.
+``python -m visrl.flight.calibration [LOG ...]`` prints, per log, whether it was used and why
+not, then the derived numbers (default: every log in ``../shared/data/flightlogs``).
 """
 
 from __future__ import annotations
@@ -50,6 +59,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.core.validation import check_range
+from visrl.flight.armed import armed_at, ground_climb, runs
 from visrl.flight.flightlog import POSITION_SOURCES, FlightLog, FlightLogError, read_log, real_log_paths, wrap_angle
 
 _CALIBRATION_TYPES = set(POSITION_SOURCES) | {
@@ -58,8 +68,14 @@ _CALIBRATION_TYPES = set(POSITION_SOURCES) | {
     "ATT",
     "CTUN",
     "MODE",
-    "EV",  # DataFlash (CTUN: the height beside NTUN positions)
+    "EV",
+    "ARM",
+    "MSG",  # DataFlash (CTUN: the height beside NTUN positions)
+    "vehicle_attitude",
+    "vehicle_status",  # PX4 ULog
 }
+HOVERING_CLASSES = ("multicopter", "unknown")
+"""Vehicle classes whose logs feed the hover statistics (:data:`visrl.flight.plausibility.VEHICLE_CLASSES`)."""
 
 
 @dataclass(frozen=True)
@@ -71,7 +87,7 @@ class CalibrationSettings:
     hold_window_s: float = 3.0
     """Length of the windows a hold is cut into (one linear fit per window)."""
     min_height_m: float = 1.0
-    """Airborne test: height above the ground (local origin, or the first sample if lower)."""
+    """Airborne test: climb [m] above the height the vehicle had when it was armed."""
     min_turn_deg: float = 20.0
     """Smallest jump of the desired yaw that counts as a commanded turn."""
     turn_window_s: float = 15.0
@@ -126,7 +142,17 @@ class MotionCalibration:
         return asdict(self)
 
 
-LOG_COLUMNS = ["source", "format", "position_source", "hold_windows", "commanded_turns", "pilot_turns", "used", "note"]
+LOG_COLUMNS = [
+    "source",
+    "format",
+    "vehicle",
+    "position_source",
+    "hold_windows",
+    "commanded_turns",
+    "pilot_turns",
+    "used",
+    "note",
+]
 
 
 @dataclass
@@ -145,13 +171,26 @@ class CalibrationReport:
     read_notes: dict[str, str] = field(default_factory=dict)
     """Each log's read summary (messages, corrupt packets skipped)."""
     logs: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=LOG_COLUMNS))
-    """One row per log given: source, format, position_source, hold_windows, commanded_turns,
-    pilot_turns, used (it contributed a hold or a turn) and note (why it gave no hold window or
-    no commanded turn, or could not be used at all; empty when it gave both)."""
+    """One row per log given: source, format, vehicle (class and evidence), position_source,
+    hold_windows, commanded_turns, pilot_turns, used (it contributed a hold or a turn) and note
+    (why it gave no hold window or no commanded turn, or could not be used at all; empty when it
+    gave both)."""
 
     def warnings(self) -> list[str]:
         """One line per log note, e.g. ``x.log: no hold window (never airborne ...)``."""
         return [f"{r.source}: {r.note}" for r in self.logs.itertuples() if r.note]
+
+    def verdicts(self) -> list[str]:
+        """One line per log: used (with what it gave) or not used, and why."""
+        out = []
+        for r in self.logs.itertuples():
+            if r.used:
+                gave = f"{r.hold_windows} hold windows, {r.commanded_turns} commanded turns"
+                out.append(f"{r.source}: used ({r.vehicle}; {gave})" + (f"; {r.note}" if r.note else ""))
+            else:
+                why = r.note[len("not used: ") :] if r.note.startswith("not used: ") else r.note
+                out.append(f"{r.source}: not used: {why}")
+        return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -177,32 +216,6 @@ def _velocity(pos: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     return np.gradient(pos["x"].to_numpy(float), t), np.gradient(pos["y"].to_numpy(float), t)
 
 
-def _armed(log: FlightLog, t: np.ndarray) -> np.ndarray:
-    """Armed flag per time (True when the log does not say)."""
-    if not log.is_dataflash and log.has("HEARTBEAT"):
-        hb = log.messages("HEARTBEAT")
-        hb = hb[(hb["src_component"] == 1) & (hb["type"] != 6)]  # vehicle autopilot, not a GCS
-        if len(hb):
-            armed = (hb["base_mode"].to_numpy() & 128) > 0
-            idx = np.searchsorted(hb["time"].to_numpy(), t, side="right") - 1
-            return np.where(idx >= 0, armed[np.clip(idx, 0, None)], False)
-    if log.is_dataflash and log.has("EV"):
-        ev = log.messages("EV")  # ArduPilot event ids: 10 armed, 11 disarmed
-        ev = ev[ev["Id"].isin([10, 11])]
-        if len(ev):
-            state = ev["Id"].to_numpy() == 10
-            idx = np.searchsorted(ev["time"].to_numpy(), t, side="right") - 1
-            return np.where(idx >= 0, state[np.clip(idx, 0, None)], False)
-    return np.ones(len(t), dtype=bool)
-
-
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """[start, stop) index pairs of the True runs of a boolean array."""
-    m = np.concatenate([[False], mask, [False]]).astype(int)
-    d = np.diff(m)
-    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
-
-
 def _detrended_std(t: np.ndarray, v: np.ndarray) -> tuple[float, float]:
     """(residual std, slope) of a least-squares line through (t, v)."""
     tc = t - t.mean()
@@ -218,20 +231,22 @@ def _holding(log: FlightLog, settings: CalibrationSettings) -> tuple[pd.DataFram
     t = traj["time"].to_numpy()
     vx, vy = _velocity(pos)
     z = traj["z"].to_numpy()
+    none = np.zeros(len(t), dtype=bool)
     if not np.isfinite(z).any():
-        return traj, np.zeros(len(t), dtype=bool), f"no height in the {pos['position_source'].iloc[0]} positions"
-    # local NED frames start at home on the ground; a first sample above the origin is on the ground
-    z0 = float(z[np.isfinite(z)][0])
-    height = max(z0, 0.0) - z
-    airborne = height > settings.min_height_m
-    slow = np.hypot(vx, vy) < settings.hold_speed_m_s
-    armed = _armed(log, t)
-    holding = slow & airborne & armed
-    why = ""
+        return traj, none, f"no height in the {pos['position_source'].iloc[0]} positions"
+    armed, arm_times, evidence = armed_at(log, t)
+    if not evidence:
+        return traj, none, "no arming evidence (HEARTBEAT armed flag, DataFlash ARM/EV, ULog vehicle_status): not armed"
     if not armed.any():
-        why = "never armed"
-    elif not (airborne & armed).any():
-        why = f"never airborne (height above {settings.min_height_m:g} m) while armed"
+        return traj, none, f"never armed ({evidence})"
+    climb, no_ground = ground_climb(t, z, armed, arm_times)
+    airborne = climb > settings.min_height_m
+    holding = airborne & (np.hypot(vx, vy) < settings.hold_speed_m_s)
+    why = ""
+    if not airborne.any():
+        why = f"never airborne (a climb of more than {settings.min_height_m:g} m above the height at arming)"
+        if no_ground:
+            why += f"; {no_ground} armed spans without a ground level (armed before the first position sample)"
     elif not holding.any():
         why = f"never slower than {settings.hold_speed_m_s:g} m/s in the air"
     return traj, holding, why
@@ -250,7 +265,7 @@ def hold_windows(log: FlightLog, settings: CalibrationSettings = CalibrationSett
     traj, holding, why = _holding(log, settings)
     t = traj["time"].to_numpy()
     rows = []
-    for a, b in _runs(holding):
+    for a, b in runs(holding):
         start = a
         while start < b:
             stop = start + int(np.searchsorted(t[start:b], t[start] + settings.hold_window_s))
@@ -376,10 +391,10 @@ def pilot_turns(
     t = att["time"].to_numpy()
     rate = att["yawspeed"].to_numpy()
     yaw = np.unwrap(att["yaw"].to_numpy())
-    armed = _armed(log, t)
+    armed = armed_at(log, t)[0]
     t0 = t[0] if t_ref is None else t_ref
     rows = []
-    for a, b in _runs((np.abs(rate) > settings.pilot_turn_rate) & armed):
+    for a, b in runs((np.abs(rate) > settings.pilot_turn_rate) & armed):
         if b - a < 2:
             continue
         rows.append(
@@ -431,6 +446,7 @@ def calibrate(
         row = dict(
             source=p.name,
             format="",
+            vehicle="",
             position_source="",
             hold_windows=0,
             commanded_turns=0,
@@ -442,11 +458,19 @@ def calibrate(
         try:
             log = read_log(p, types=_CALIBRATION_TYPES)
             row["format"] = log.stats.format
-            notes[p.name] = log.stats.summary()
+            vehicle, evidence = log.vehicle()
+            row["vehicle"] = f"{vehicle} ({evidence})"
             traj = log.trajectory()
+            notes[p.name] = log.stats.summary()
         except FlightLogError as exc:
             row["note"] = f"not used: {exc}"
             notes.setdefault(p.name, f"{p.name}: not used: {exc}")
+            continue
+        if vehicle not in HOVERING_CLASSES:
+            row["position_source"] = str(traj["position_source"].iloc[0])
+            row["note"] = (
+                f"not used: vehicle class {vehicle!r} ({evidence}); the hover and turn statistics are for multicopters"
+            )
             continue
         row["position_source"] = str(traj["position_source"].iloc[0])
         trajs[log.path.name] = traj.assign(time=traj["time"] - traj["time"].iloc[0])
@@ -511,7 +535,7 @@ def calibrate(
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m visrl.flight.calibration", description=__doc__.splitlines()[0])
-    parser.add_argument("logs", nargs="*", help="tlog / DataFlash logs (default: ../shared/data/flightlogs)")
+    parser.add_argument("logs", nargs="*", help="tlog / DataFlash / ULog files (default: ../shared/data/flightlogs)")
     args = parser.parse_args(argv)
     try:
         report = calibrate(args.logs or None)
@@ -520,8 +544,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     for note in report.read_notes.values():
         print(note)
-    for warning in report.warnings():
-        print(f"note: {warning}")
+    for verdict in report.verdicts():
+        print(verdict)
     print(json.dumps(report.params.to_dict(), indent=2))
     return 0 if report.logs["used"].any() else 2
 

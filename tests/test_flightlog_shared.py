@@ -1,0 +1,172 @@
+"""Every real log of ``../shared/data/flightlogs`` reads into the project's frame or is refused with a
+named reason; positions are plausible, also when records are corrupt.
+
+The expectations are data: ``tests/fixtures/shared_flightlogs.csv``, one row per file (reads or
+not, the refusal's reason, reader, vehicle class, position source, duration range, minimum
+rows, and what the pooled calibration makes of it; see tests/test_calibration.py).
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+import struct
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fixtures.flightlogs import FORMATS, write_dataflash
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from visrl.flight import flightlog as fl
+from visrl.flight import plausibility as pl
+
+EXPECTED = list(csv.DictReader(open(Path(__file__).parent / "fixtures" / "shared_flightlogs.csv", newline="")))
+SHARED = fl.real_log_dir()
+needs_shared = pytest.mark.skipif(not SHARED.is_dir(), reason="../shared/data/flightlogs absent")
+# what positions and the trajectory need (fewer types read faster; the vehicle types are always kept)
+TYPES = set(fl.POSITION_SOURCES) | {"CTUN", "ATTITUDE", "ATT", "vehicle_attitude"}
+
+
+def _step_bound_ok(pos, vehicle: str) -> bool:
+    """Every row reached from the previous one within the vehicle class's speed bound."""
+    p = pos[["x", "y", "z"]].to_numpy(float)
+    d = np.diff(p, axis=0)
+    d[:, 2] = np.where(np.isfinite(d[:, 2]), d[:, 2], 0.0)
+    step = np.sqrt((d**2).sum(axis=1))
+    dt = np.diff(pos["time"].to_numpy(float))
+    return bool(np.all(step <= pl.MAX_SPEED_M_S[vehicle] * np.maximum(dt, 0.0) + pl.JUMP_SLACK_M + 1e-9))
+
+
+def _range_ok(pos) -> bool:
+    p = pos[["x", "y", "z"]].to_numpy(float)
+    d = p - p[0]
+    d[:, 2] = np.where(np.isfinite(d[:, 2]), d[:, 2], 0.0)
+    return bool(np.all(np.sqrt((d**2).sum(axis=1)) <= pl.MAX_RANGE_M))
+
+
+@needs_shared
+def test_every_shared_log_has_an_expectation():
+    assert {p.name for p in fl.real_log_paths()} <= {r["file"] for r in EXPECTED}
+    assert len(fl.real_log_paths()) >= 10  # the folder's README lists them
+
+
+@needs_shared
+@pytest.mark.parametrize("row", EXPECTED, ids=[r["file"] for r in EXPECTED])
+def test_shared_log_reads_or_is_refused_with_a_reason(row):
+    path = SHARED / row["file"]
+    if not path.is_file():
+        pytest.skip(f"{row['file']} absent")
+    log = fl.read_log(path, types=TYPES)
+    assert log.stats.format == row["format"]
+    assert log.vehicle()[0] == row["vehicle"], log.vehicle()
+    if row["reads"] == "no":
+        with pytest.raises(fl.FlightLogError, match=re.escape(row["reason"])):
+            log.positions()
+        return
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", pl.ImplausiblePositionWarning)  # counted in stats, checked below
+        traj = log.trajectory()
+    assert traj.position_source.iloc[0] == row["position_source"]
+    t = traj["time"].to_numpy()
+    assert np.all(np.isfinite(t)) and np.all(np.diff(t) >= 0)
+    assert float(row["min_duration_s"]) <= t[-1] - t[0] <= float(row["max_duration_s"])
+    assert len(traj) >= int(row["min_rows"])
+    assert np.isfinite(traj["yaw"]).mean() > 0.9  # the attitude is matched to the positions
+    assert _range_ok(traj) and _step_bound_ok(traj, row["vehicle"])
+    assert traj.attrs.get("implausible", 0) == 0 or sum(log.stats.implausible.values()) > 0
+
+
+def test_ulog_magic_without_pyulog_names_the_format(tmp_path, monkeypatch):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_pyulog(name, *args, **kwargs):
+        if name.startswith("pyulog"):
+            raise ImportError("No module named 'pyulog'")
+        return real_import(name, *args, **kwargs)
+
+    path = tmp_path / "flight.bin"  # any name: the format is judged from the content
+    path.write_bytes(b"ULog\x01\x12\x35\x01" + bytes(64))
+    monkeypatch.setattr(builtins, "__import__", no_pyulog)
+    with pytest.raises(fl.FlightLogError, match="is a PX4 ULog, and reading it needs pyulog"):
+        fl.read_log(path)
+    monkeypatch.undo()
+    with pytest.raises(fl.FlightLogError, match="PX4 ULog"):  # pyulog itself on a header-only stub
+        fl.read_log(path)
+
+
+def test_not_a_flight_log_is_named(tmp_path):
+    path = tmp_path / "notes.ulg"
+    path.write_bytes(b"these are not the droids you are looking for\n" * 40)
+    with pytest.raises(fl.FlightLogError, match="not a flight log"):
+        fl.read_log(path)
+
+
+# --- plausibility: corrupt records never give an out-of-bound position ------------------------
+
+_GPS_TID = next(tid for tid, name, _, _ in FORMATS if name == "GPS")
+_GPS_FMT = next(f for _, name, f, _ in FORMATS if name == "GPS")
+_LAT_OFFSET = 3 + struct.calcsize("<BIHBh")  # header, Status, TimeMS, Week, NSats, HDop
+_CLEAN: dict[str, bytes] = {}
+
+
+def _clean_binary(tmp_path_factory) -> bytes:
+    if "log" not in _CLEAN:
+        path = write_dataflash(tmp_path_factory.mktemp("clean") / "clean.bin", "binary")
+        _CLEAN["log"] = path.read_bytes()
+    return _CLEAN["log"]
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
+@given(
+    picks=st.lists(st.integers(0, 10_000), min_size=1, max_size=6),
+    values=st.lists(st.binary(min_size=8, max_size=8), min_size=6, max_size=6),
+    insert=st.booleans(),
+)
+def test_corrupt_gps_records_never_give_an_out_of_bound_position(tmp_path_factory, picks, values, insert):
+    """Overwrite the latitude/longitude of some GPS records with arbitrary bytes, or insert a
+    13-byte block (a MAVLink 2 signature's length) inside them, as a corrupted log does."""
+    data = bytearray(_clean_binary(tmp_path_factory))
+    header = b"\xa3\x95" + bytes([_GPS_TID])
+    starts = [m.start() for m in re.finditer(re.escape(header), bytes(data))]
+    assert _GPS_FMT.startswith("BIHBc") and len(starts) > 100
+    chosen = sorted({starts[k % len(starts)] for k in picks}, reverse=True)
+    for i, at in enumerate(chosen):
+        if insert and i % 2:
+            data[at + _LAT_OFFSET : at + _LAT_OFFSET] = values[i][:8] + values[-1][:5]
+        else:
+            data[at + _LAT_OFFSET : at + _LAT_OFFSET + 8] = values[i]
+    path = tmp_path_factory.mktemp("corrupt") / "corrupt.bin"
+    path.write_bytes(bytes(data))
+    try:
+        log = fl.read_log(path, time_budget_s=30.0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", pl.ImplausiblePositionWarning)
+            pos = log.positions("GPS")
+    except fl.FlightLogError:
+        return  # refused with a reason: allowed
+    assert _range_ok(pos) and _step_bound_ok(pos, log.vehicle()[0])
+    assert np.all(np.abs(pos[["x", "y"]].to_numpy()) < 1e3)  # the fixture flies within metres of home
+
+
+def test_implausible_positions_are_dropped_counted_and_warned(tmp_path):
+    path = write_dataflash(tmp_path / "a.bin", "binary")
+    data = bytearray(path.read_bytes())
+    header = b"\xa3\x95" + bytes([_GPS_TID])
+    starts = [m.start() for m in re.finditer(re.escape(header), bytes(data))]
+    far = struct.pack("<ii", int(10.0 * 1e7), int(100.0 * 1e7))  # thousands of km away
+    jump = struct.pack("<ii", *struct.unpack_from("<ii", data, starts[40] + _LAT_OFFSET))
+    jump = struct.pack("<ii", struct.unpack("<ii", jump)[0] + 20_000, struct.unpack("<ii", jump)[1])  # +222 m in 0.2 s
+    data[starts[30] + _LAT_OFFSET : starts[30] + _LAT_OFFSET + 8] = far
+    data[starts[41] + _LAT_OFFSET : starts[41] + _LAT_OFFSET + 8] = jump
+    path.write_bytes(bytes(data))
+    log = fl.read_log(path)
+    clean = fl.read_log(write_dataflash(tmp_path / "b.bin", "binary")).positions("GPS")
+    with pytest.warns(pl.ImplausiblePositionWarning, match=r"2 implausible GPS positions dropped \(1 farther"):
+        pos = log.positions("GPS")
+    assert len(pos) == len(clean) - 2 and log.stats.implausible == {"GPS": 2} and pos.attrs["implausible"] == 2
+    assert "2 implausible positions dropped" in log.stats.summary()

@@ -1,0 +1,176 @@
+"""What kind of vehicle wrote a log, and which of its positions are physically possible.
+
+Vehicle class (:func:`vehicle_class`), from the log's own word, first found wins:
+
+- MAVLink: the vehicle autopilot's HEARTBEAT ``type`` (MAV_TYPE; the heartbeats of ground
+  stations, gimbals, cameras and other components are not the vehicle's);
+- DataFlash: the firmware banner, a ``MSG`` record such as "ArduPlane V4.2.3 (55685c43)" or,
+  in text logs, the banner line before the first ``FMT`` ("ArduCopter V3.0.1 (5c6503e2)");
+- PX4 ULog: the header's ``sys_name`` when it names a vehicle, else ``vehicle_status``
+  (``is_vtol``, ``vehicle_type``), else the ``MAV_TYPE`` parameter.
+
+Plausibility (:func:`implausible`). A decoded position can still be garbage: a record shifted by
+an inserted signature block decodes to a position 2.2e12 m from home. Dropped, never returned:
+
+- rows farther than :data:`MAX_RANGE_M` from the log's first plausible fix (the first fix within
+  that range of the median fix, so that one corrupt first record cannot become the reference);
+- rows reached from the last kept row faster than the vehicle class's
+  :data:`MAX_SPEED_M_S` (plus :data:`JUMP_SLACK_M` for fix noise between close samples).
+
+:class:`visrl.flight.flightlog.FlightLog` counts what it drops in ``stats.implausible`` and warns
+(:class:`ImplausiblePositionWarning`).
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pandas as pd
+from pymavlink.dialects.v20 import common as mavlink2
+
+VEHICLE_CLASSES = ("multicopter", "fixed-wing", "vtol", "ground", "underwater", "other", "unknown")
+"""Vehicle classes a log can be put in (``unknown``: the log does not say)."""
+
+MAX_RANGE_M = 50_000.0
+"""Farthest plausible distance [m] of a position from the log's first fix (3D where heights are known):
+far beyond a small vehicle's flight, far below what a corrupt record decodes to."""
+MAX_SPEED_M_S = {
+    "multicopter": 40.0,
+    "fixed-wing": 100.0,
+    "vtol": 100.0,
+    "ground": 40.0,
+    "underwater": 10.0,
+    "other": 100.0,
+    "unknown": 100.0,
+}
+"""Fastest plausible speed [m/s] between two position rows, per vehicle class (well above what such
+a vehicle flies, drives or dives: racing quadcopters ~40 m/s, small planes ~50 m/s, ROVs ~2 m/s)."""
+JUMP_SLACK_M = 10.0
+"""Distance [m] any two rows may differ by regardless of the time between them (GPS fix noise)."""
+
+_MAV_TYPE_CLASS = {
+    **dict.fromkeys(
+        (
+            mavlink2.MAV_TYPE_QUADROTOR,
+            mavlink2.MAV_TYPE_COAXIAL,
+            mavlink2.MAV_TYPE_HELICOPTER,
+            mavlink2.MAV_TYPE_HEXAROTOR,
+            mavlink2.MAV_TYPE_OCTOROTOR,
+            mavlink2.MAV_TYPE_TRICOPTER,
+            mavlink2.MAV_TYPE_DODECAROTOR,
+            mavlink2.MAV_TYPE_DECAROTOR,
+            mavlink2.MAV_TYPE_GENERIC_MULTIROTOR,
+        ),
+        "multicopter",
+    ),
+    **dict.fromkeys((mavlink2.MAV_TYPE_FIXED_WING, mavlink2.MAV_TYPE_FLAPPING_WING), "fixed-wing"),
+    **dict.fromkeys(range(mavlink2.MAV_TYPE_VTOL_DUOROTOR, mavlink2.MAV_TYPE_VTOL_RESERVED5 + 1), "vtol"),
+    mavlink2.MAV_TYPE_VTOL_GYRODYNE: "vtol",
+    mavlink2.MAV_TYPE_GROUND_ROVER: "ground",
+    mavlink2.MAV_TYPE_GROUND_QUADRUPED: "ground",
+    mavlink2.MAV_TYPE_SURFACE_BOAT: "other",
+    mavlink2.MAV_TYPE_SUBMARINE: "underwater",
+    mavlink2.MAV_TYPE_AIRSHIP: "other",
+    mavlink2.MAV_TYPE_FREE_BALLOON: "other",
+    mavlink2.MAV_TYPE_ROCKET: "other",
+    mavlink2.MAV_TYPE_KITE: "other",
+    mavlink2.MAV_TYPE_PARAFOIL: "other",
+}
+"""MAV_TYPE -> vehicle class; types not listed (GCS, gimbal, camera, ...) are not vehicles."""
+
+_BANNER_CLASS = (  # (pattern, class), first match wins: "ArduCopter", "Copter 4.x", "ArduPlane", ...
+    (re.compile(r"\bArduSub\b|\bSub V?\d", re.I), "underwater"),
+    (re.compile(r"\b(Ardu)?Rover\b", re.I), "ground"),
+    (re.compile(r"\b(Ardu)?Plane\b", re.I), "fixed-wing"),
+    (re.compile(r"\b(Ardu)?Copter\b|\bArduHeli\b", re.I), "multicopter"),
+    (re.compile(r"\bBlimp\b|\bAntennaTracker\b", re.I), "other"),
+)
+_PX4_VEHICLE_TYPE = {1: "multicopter", 2: "fixed-wing", 3: "ground"}  # vehicle_status.vehicle_type
+
+
+class ImplausiblePositionWarning(UserWarning):
+    """Positions were dropped as physically impossible (see :func:`implausible`)."""
+
+
+def banner_class(text: str) -> str | None:
+    """The vehicle class an ArduPilot firmware banner names ("ArduPlane V4.2.3 ..."), or None."""
+    for pattern, cls in _BANNER_CLASS:
+        if pattern.search(text):
+            return cls
+    return None
+
+
+def vehicle_class(log) -> tuple[str, str]:
+    """(one of :data:`VEHICLE_CLASSES`, the evidence) for a :class:`visrl.flight.flightlog.FlightLog`."""
+    if log.has("HEARTBEAT"):
+        hb = log.messages("HEARTBEAT")
+        if "type" in hb.columns and len(hb):
+            kinds = pd.to_numeric(hb["type"], errors="coerce")
+            vehicle = hb[kinds.isin(list(_MAV_TYPE_CLASS))]
+            if len(vehicle):
+                mav_type = int(pd.to_numeric(vehicle["type"]).mode().iloc[0])
+                return _MAV_TYPE_CLASS[mav_type], f"HEARTBEAT type {mav_type} ({_mav_type_name(mav_type)})"
+    texts = [str(v) for v in log.messages("MSG")["Message"]] if log.has("MSG") else []
+    texts += [line for k in ("banner", "sys_name") if k in log.info for line in str(log.info[k]).split("; ")]
+    for text in texts:
+        cls = banner_class(text)
+        if cls is not None:
+            return cls, f"firmware banner '{text.strip()}'"
+    if log.has("vehicle_status"):
+        st = log.messages("vehicle_status")
+        if "is_vtol" in st.columns and (pd.to_numeric(st["is_vtol"], errors="coerce") == 1).any():
+            return "vtol", "ULog vehicle_status is_vtol"
+        if "vehicle_type" in st.columns and len(st):
+            vt = int(pd.to_numeric(st["vehicle_type"], errors="coerce").fillna(0).mode().iloc[0])
+            if vt in _PX4_VEHICLE_TYPE:
+                return _PX4_VEHICLE_TYPE[vt], f"ULog vehicle_status vehicle_type {vt}"
+    mav_type = log.info.get("MAV_TYPE")
+    if isinstance(mav_type, int) and mav_type in _MAV_TYPE_CLASS:
+        return _MAV_TYPE_CLASS[mav_type], f"parameter MAV_TYPE {mav_type} ({_mav_type_name(mav_type)})"
+    return "unknown", "no HEARTBEAT type, firmware banner or vehicle_status"
+
+
+def _mav_type_name(mav_type: int) -> str:
+    entry = mavlink2.enums["MAV_TYPE"].get(mav_type)
+    return entry.name if entry is not None else f"MAV_TYPE {mav_type}"
+
+
+def implausible(frame: pd.DataFrame, vehicle: str) -> tuple[np.ndarray, int, int]:
+    """(drop mask, rows too far, rows reached too fast) for a time-sorted position frame
+    (time, x, y, z in metres; z may be NaN) of a vehicle of class ``vehicle``."""
+    t = frame["time"].to_numpy(float)
+    p = np.column_stack([frame["x"].to_numpy(float), frame["y"].to_numpy(float), frame["z"].to_numpy(float)])
+    p[:, 2] = np.where(np.isfinite(p[:, 2]), p[:, 2], np.nan)
+    n = len(t)
+    drop = np.zeros(n, dtype=bool)
+    if n == 0:
+        return drop, 0, 0
+
+    def dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        d = a - b
+        d[..., 2] = np.where(np.isfinite(d[..., 2]), d[..., 2], 0.0)  # no height: horizontal distance
+        return np.sqrt(np.sum(d * d, axis=-1))
+
+    median = np.nanmedian(p, axis=0)
+    median[2] = median[2] if np.isfinite(median[2]) else 0.0
+    near_median = np.flatnonzero(dist(p, median) <= MAX_RANGE_M)
+    if not len(near_median):
+        return np.ones(n, dtype=bool), n, 0
+    ref = int(near_median[0])
+    far = dist(p, p[ref]) > MAX_RANGE_M
+    far[:ref] = True  # before the first plausible fix: farther than the range from the median
+    drop |= far
+    v_max = MAX_SPEED_M_S[vehicle]
+    last = ref
+    jumps = 0
+    for i in range(ref + 1, n):
+        if far[i]:
+            continue
+        step_i = float(dist(p[i], p[last]))
+        if step_i > v_max * max(t[i] - t[last], 0.0) + JUMP_SLACK_M:
+            drop[i] = True
+            jumps += 1
+        else:
+            last = i
+    return drop, int(far.sum()), jumps
