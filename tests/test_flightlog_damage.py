@@ -1,6 +1,7 @@
 """Damage sweeps: every log the project ships, every third-party real log of
 ``../shared/data/flightlogs`` (tlogs, DataFlash binary and text, PX4 ULog) and the project's own
-DataFlash fixtures, cut at 50 offsets and given seeded random byte flips.
+DataFlash fixtures, cut at 50 offsets (15 for the shared logs beyond the first two, whose formats those
+and the fixtures already cover) and given seeded random byte flips.
 
 Each damaged copy must give frames or :class:`visrl.flight.flightlog.FlightLogError`: never
 another exception, never a hang (``read_log``'s wall-clock ``time_budget_s`` bounds every read;
@@ -33,6 +34,7 @@ from visrl.flight.logformats import ULOG_MAGIC
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "data" / "flights").glob("*.tlog"))
 N_OFFSETS = 50
+N_OFFSETS_MORE = 15  # the shared folder's other logs (formats the first ones already cover get fewer cuts)
 WINDOW = 8 * 1024
 WHOLE = 32 * 1024
 BUDGET_S = 20.0  # per read; far above what an undamaged 16 KiB window takes
@@ -60,11 +62,11 @@ def _header_len(data: bytes) -> int:
     return 4096  # a tlog: its first records, so pymavlink's resync after junk has a clock to go by
 
 
-def _damaged_copies(data: bytes, seed: int):
-    """(description, bytes) for N_OFFSETS cuts, each also given random byte flips."""
+def _damaged_copies(data: bytes, seed: int, n_offsets: int = N_OFFSETS):
+    """(description, bytes) for ``n_offsets`` cuts, each also given random byte flips."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, 12]))
     n = len(data)
-    offsets = sorted(set(int(o) for o in rng.integers(1, n, N_OFFSETS - 3)) | {1, 7, n - 1})
+    offsets = sorted(set(int(o) for o in rng.integers(1, n, n_offsets - 3)) | {1, 7, n - 1})
     hl = _header_len(data)
     for k, off in enumerate(offsets):
         if n <= WHOLE or off <= hl + WINDOW:
@@ -118,7 +120,8 @@ def test_damaged_logs_give_frames_or_flight_log_error(tmp_path_factory):
     for src in _sources(tmp_path_factory):
         data = src.read_bytes()
         outcomes = {"frames": 0, "error": 0}
-        for i, (what, blob) in enumerate(_damaged_copies(data, zlib.crc32(src.name.encode()))):
+        n_offsets = N_OFFSETS if src.parent != fl.real_log_dir() or src.name in fl.REAL_LOG_NAMES else N_OFFSETS_MORE
+        for i, (what, blob) in enumerate(_damaged_copies(data, zlib.crc32(src.name.encode()), n_offsets)):
             copy = work / f"{i:02d}_{src.name}"
             copy.write_bytes(blob)
             try:

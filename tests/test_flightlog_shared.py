@@ -61,7 +61,7 @@ def test_shared_log_reads_or_is_refused_with_a_reason(row):
         pytest.skip(f"{row['file']} absent")
     log = fl.read_log(path, types=TYPES)
     assert log.stats.format == row["format"]
-    assert log.vehicle()[0] == row["vehicle"], log.vehicle()
+    assert row["vehicle"] in pl.VEHICLE_CLASSES and log.vehicle()[0] == row["vehicle"], log.vehicle()
     if row["reads"] == "no":
         with pytest.raises(fl.FlightLogError, match=re.escape(row["reason"])):
             log.positions()
@@ -170,3 +170,32 @@ def test_implausible_positions_are_dropped_counted_and_warned(tmp_path):
         pos = log.positions("GPS")
     assert len(pos) == len(clean) - 2 and log.stats.implausible == {"GPS": 2} and pos.attrs["implausible"] == 2
     assert "2 implausible positions dropped" in log.stats.summary()
+
+
+@needs_shared
+def test_ulog_local_position_attitude_and_arming(tmp_path):
+    """The PX4 sample rewritten by pyulog with a valid local position: positions come from
+    vehicle_local_position, yaw from vehicle_attitude, arming from vehicle_status."""
+    from pyulog import ULog
+
+    from visrl.flight import calibration as cal
+    from visrl.flight.armed import armed_at
+
+    ulog = ULog(str(SHARED / "pyulog_sample_log_small.ulg"))
+    lp = next(d for d in ulog.data_list if d.name == "vehicle_local_position" and d.multi_id == 0)
+    n = len(lp.data["timestamp"])
+    lp.data["xy_valid"] = np.ones(n, dtype=lp.data["xy_valid"].dtype)
+    lp.data["x"] = np.linspace(0.0, 3.0, n).astype(lp.data["x"].dtype)  # 3 m north over the 6.5 s
+    path = tmp_path / "valid_xy.ulg"
+    ulog.write_ulog(str(path))
+    log = fl.read_log(path)
+    traj = log.trajectory()
+    assert log.stats.format == "ulog" and set(traj.position_source) == {"vehicle_local_position"}
+    np.testing.assert_allclose(traj.x.iloc[-1], 3.0, atol=1e-4)
+    # yaw from the attitude quaternion agrees with the estimator's own heading in the local position
+    heading = log.messages("vehicle_local_position")["heading"].to_numpy(float)
+    assert np.median(np.abs(fl.wrap_angle(traj.yaw.to_numpy() - heading))) < 0.05
+    armed, arm_times, evidence = armed_at(log, traj.time.to_numpy())
+    assert evidence == "ULog vehicle_status arming_state" and armed[0] and not armed[-1]  # disarmed by landing
+    row = cal.calibrate([path]).logs.iloc[0]
+    assert row.format == "ulog" and not row.used and "vehicle class 'vtol'" in row.note

@@ -169,7 +169,7 @@ class CalibrationReport:
     trajectories: dict[str, pd.DataFrame] = field(default_factory=dict)
     """Each log's trajectory (time from its first sample)."""
     read_notes: dict[str, str] = field(default_factory=dict)
-    """Each log's read summary (messages, corrupt packets skipped)."""
+    """Each readable log's read summary (messages, corrupt packets skipped, implausible positions dropped)."""
     logs: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=LOG_COLUMNS))
     """One row per log given: source, format, vehicle (class and evidence), position_source,
     hold_windows, commanded_turns, pilot_turns, used (it contributed a hold or a turn) and note
@@ -464,7 +464,6 @@ def calibrate(
             notes[p.name] = log.stats.summary()
         except FlightLogError as exc:
             row["note"] = f"not used: {exc}"
-            notes.setdefault(p.name, f"{p.name}: not used: {exc}")
             continue
         if vehicle not in HOVERING_CLASSES:
             row["position_source"] = str(traj["position_source"].iloc[0])

@@ -141,10 +141,6 @@ class FlightLog:
     def is_dataflash(self) -> bool:
         return self.stats.format.startswith("dataflash")
 
-    @property
-    def is_ulog(self) -> bool:
-        return self.stats.format == "ulog"
-
     def types(self) -> list[str]:
         """Message types present in the file (kept or not)."""
         return sorted(self.stats.counts)
