@@ -37,20 +37,25 @@ N_OFFSETS = 50
 N_OFFSETS_MORE = 15  # the shared folder's other logs (formats the first ones already cover get fewer cuts)
 WINDOW = 8 * 1024
 WHOLE = 32 * 1024
-BUDGET_S = 20.0  # per read; far above what an undamaged 16 KiB window takes
+BUDGET_S = 5.0  # per read; far above what an undamaged 16 KiB window takes (pyulog can loop on a damaged one)
+
+
+def _ulog_messages(data: bytes) -> list[tuple[int, int]]:
+    """(offset, type) of every message of a ULog (after its 16-byte file header, messages are
+    uint16 size, uint8 type, payload)."""
+    out, i = [], 16
+    while i + 3 <= len(data):
+        size, kind = struct.unpack_from("<HB", data, i)
+        out.append((i, kind))
+        i += 3 + size
+    return out
 
 
 def _header_len(data: bytes) -> int:
     """Bytes before the first data record worth keeping in a windowed copy (FMT definitions; a
     ULog's header, definitions and subscriptions)."""
     if data.startswith(ULOG_MAGIC):
-        i = 16  # file header; then messages of (uint16 size, uint8 type, payload)
-        while i + 3 <= len(data):
-            size, kind = struct.unpack_from("<HB", data, i)
-            if kind == ord("D"):  # the first logged data
-                return i
-            i += 3 + size
-        return len(data)
+        return next((i for i, kind in _ulog_messages(data) if kind == ord("D")), len(data))
     head = data[:WHOLE]
     text_fmt = head.rfind(b"\nFMT,")
     if text_fmt != -1 or head.startswith(b"FMT,"):
@@ -68,11 +73,17 @@ def _damaged_copies(data: bytes, seed: int, n_offsets: int = N_OFFSETS):
     n = len(data)
     offsets = sorted(set(int(o) for o in rng.integers(1, n, n_offsets - 3)) | {1, 7, n - 1})
     hl = _header_len(data)
+    # a ULog reader cannot find its way into a message cut in two (the sample has no sync
+    # markers): its windows start at a message boundary; the cut at the end stays anywhere
+    starts = np.array([i for i, _ in _ulog_messages(data)] if data.startswith(ULOG_MAGIC) else [], dtype=np.int64)
     for k, off in enumerate(offsets):
         if n <= WHOLE or off <= hl + WINDOW:
             cut = bytearray(data[:off])
         else:
-            cut = bytearray(data[:hl] + data[off - WINDOW : off])
+            w0 = off - WINDOW
+            if len(starts):
+                w0 = int(starts[np.searchsorted(starts, w0, side="right") - 1])
+            cut = bytearray(data[:hl] + data[w0:off])
         if len(cut):
             n_flips = max(3, len(cut) // 2048)
             pos = rng.integers(0, len(cut), n_flips)

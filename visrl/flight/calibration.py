@@ -2,7 +2,7 @@
 
 The emulated drone (:mod:`visrl.flight.emulator`) perturbs each action with position and heading
 noise. Their scale is read off real quadcopter logs here, through :mod:`visrl.flight.flightlog`
-(any MAVLink tlog or ArduPilot DataFlash log):
+(any MAVLink tlog, ArduPilot DataFlash log or PX4 ULog):
 
 Which logs serve. Only multicopters' logs feed the hover and turn statistics: the vehicle class
 comes from the log's own word (:func:`visrl.flight.plausibility.vehicle_class`: HEARTBEAT
@@ -17,8 +17,9 @@ autopilot HEARTBEAT's armed flag, DataFlash ``ARM`` or ``EV`` arm/disarm events,
 ``vehicle_status.arming_state``): a log without any is not treated as armed. Airborne needs
 more than the estimator's height above its origin, which can drift by metres on a vehicle
 parked on the ground: a climb of more than ``min_height_m`` above the height the vehicle had
-when it was armed (its last position sample before arming). An armed span that starts before
-the log's first position sample has no such ground level and gives no hold. Per window a straight line is fitted to north, east
+when it was armed (its last position sample before arming, or its first within
+:data:`visrl.flight.armed.ARMING_GAP_S` after a logged arming); an armed span with neither
+(armed before the log begins) gives no hold. Per window a straight line is fitted to north, east
 and yaw against time: the residual standard deviation is the *jitter* (what the vehicle
 does around where it means to be), the fitted slope the slow *drift*. Windows are pooled
 over logs by their sample counts (root mean square of the per-window residual std).
