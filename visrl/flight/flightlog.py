@@ -136,6 +136,7 @@ class FlightLog:
         """What the log says about itself outside its records (ULog header strings, a text
         DataFlash log's banner line)."""
         self._positions: dict[str, pd.DataFrame | str] = {}
+        self._vehicle: tuple[str, str] | None = None
 
     @property
     def is_dataflash(self) -> bool:
@@ -150,9 +151,9 @@ class FlightLog:
 
     def vehicle(self) -> tuple[str, str]:
         """(vehicle class, evidence), see :func:`visrl.flight.plausibility.vehicle_class`."""
-        if "_vehicle" not in self.info:
-            self.info["_vehicle"] = vehicle_class(self)
-        return self.info["_vehicle"]
+        if self._vehicle is None:
+            self._vehicle = vehicle_class(self)
+        return self._vehicle
 
     def messages(self, msg_type: str) -> pd.DataFrame:
         """All messages of one type as a frame (``time`` column in seconds, see module doc).
