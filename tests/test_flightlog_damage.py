@@ -1,5 +1,7 @@
-"""Damage sweeps: every log the project ships, the third-party real logs and the project's own
-DataFlash fixtures, cut at 50 offsets and given seeded random byte flips.
+"""Damage sweeps: every log the project ships, every third-party real log of
+``../shared/data/flightlogs`` (tlogs, DataFlash binary and text, PX4 ULog) and the project's own
+DataFlash fixtures, cut at 50 offsets (15 for the shared logs beyond the first two, whose formats those
+and the fixtures already cover) and given seeded random byte flips.
 
 Each damaged copy must give frames or :class:`visrl.flight.flightlog.FlightLogError`: never
 another exception, never a hang (``read_log``'s wall-clock ``time_budget_s`` bounds every read;
@@ -7,7 +9,8 @@ nothing here times the reader).
 
 A cut copy ends at the offset, so it ends inside a record, at a random place. Logs up to
 32 KiB are cut as they are (``data[:offset]``); in bigger ones the copy is the log's header
-(DataFlash FMT definitions; a tlog's first 4 KiB) plus the 8 KiB before the offset, so that
+(DataFlash FMT definitions; a ULog's definitions and subscriptions; a tlog's first 4 KiB) plus
+the 8 KiB before the offset, so that
 a cut near the end of a 2.7 MB log costs what a cut near the start costs. Flips: one random
 byte per 2 KiB (at least 3), anywhere in the copy, header included, and in every fifth copy
 a burst of 64 random bytes.
@@ -15,6 +18,7 @@ a burst of 64 random bytes.
 
 from __future__ import annotations
 
+import struct
 import zlib
 from pathlib import Path
 
@@ -25,17 +29,33 @@ from fixtures.flightlogs import write_dataflash
 
 from visrl.flight import calibration as cal
 from visrl.flight import flightlog as fl
+from visrl.flight.logformats import ULOG_MAGIC
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "data" / "flights").glob("*.tlog"))
 N_OFFSETS = 50
+N_OFFSETS_MORE = 15  # the shared folder's other logs (formats the first ones already cover get fewer cuts)
 WINDOW = 8 * 1024
 WHOLE = 32 * 1024
-BUDGET_S = 20.0  # per read; far above what an undamaged 16 KiB window takes
+BUDGET_S = 5.0  # per read; far above what an undamaged 16 KiB window takes (pyulog can loop on a damaged one)
+
+
+def _ulog_messages(data: bytes) -> list[tuple[int, int]]:
+    """(offset, type) of every message of a ULog (after its 16-byte file header, messages are
+    uint16 size, uint8 type, payload)."""
+    out, i = [], 16
+    while i + 3 <= len(data):
+        size, kind = struct.unpack_from("<HB", data, i)
+        out.append((i, kind))
+        i += 3 + size
+    return out
 
 
 def _header_len(data: bytes) -> int:
-    """Bytes before the first data record worth keeping in a windowed copy (FMT definitions)."""
+    """Bytes before the first data record worth keeping in a windowed copy (FMT definitions; a
+    ULog's header, definitions and subscriptions)."""
+    if data.startswith(ULOG_MAGIC):
+        return next((i for i, kind in _ulog_messages(data) if kind == ord("D")), len(data))
     head = data[:WHOLE]
     text_fmt = head.rfind(b"\nFMT,")
     if text_fmt != -1 or head.startswith(b"FMT,"):
@@ -47,17 +67,23 @@ def _header_len(data: bytes) -> int:
     return 4096  # a tlog: its first records, so pymavlink's resync after junk has a clock to go by
 
 
-def _damaged_copies(data: bytes, seed: int):
-    """(description, bytes) for N_OFFSETS cuts, each also given random byte flips."""
+def _damaged_copies(data: bytes, seed: int, n_offsets: int = N_OFFSETS):
+    """(description, bytes) for ``n_offsets`` cuts, each also given random byte flips."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, 12]))
     n = len(data)
-    offsets = sorted(set(int(o) for o in rng.integers(1, n, N_OFFSETS - 3)) | {1, 7, n - 1})
+    offsets = sorted(set(int(o) for o in rng.integers(1, n, n_offsets - 3)) | {1, 7, n - 1})
     hl = _header_len(data)
+    # a ULog reader cannot find its way into a message cut in two (the sample has no sync
+    # markers): its windows start at a message boundary; the cut at the end stays anywhere
+    starts = np.array([i for i, _ in _ulog_messages(data)] if data.startswith(ULOG_MAGIC) else [], dtype=np.int64)
     for k, off in enumerate(offsets):
         if n <= WHOLE or off <= hl + WINDOW:
             cut = bytearray(data[:off])
         else:
-            cut = bytearray(data[:hl] + data[off - WINDOW : off])
+            w0 = off - WINDOW
+            if len(starts):
+                w0 = int(starts[np.searchsorted(starts, w0, side="right") - 1])
+            cut = bytearray(data[:hl] + data[w0:off])
         if len(cut):
             n_flips = max(3, len(cut) // 2048)
             pos = rng.integers(0, len(cut), n_flips)
@@ -105,7 +131,8 @@ def test_damaged_logs_give_frames_or_flight_log_error(tmp_path_factory):
     for src in _sources(tmp_path_factory):
         data = src.read_bytes()
         outcomes = {"frames": 0, "error": 0}
-        for i, (what, blob) in enumerate(_damaged_copies(data, zlib.crc32(src.name.encode()))):
+        n_offsets = N_OFFSETS if src.parent != fl.real_log_dir() or src.name in fl.REAL_LOG_NAMES else N_OFFSETS_MORE
+        for i, (what, blob) in enumerate(_damaged_copies(data, zlib.crc32(src.name.encode()), n_offsets)):
             copy = work / f"{i:02d}_{src.name}"
             copy.write_bytes(blob)
             try:
