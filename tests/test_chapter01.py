@@ -4,8 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from visrl.analysis.claims import Difference, Findings
 from visrl.chapters import ch01_gridworld as ch
-from visrl.core.notebook import Difference, Findings
 
 
 def test_declared_rules_fit_and_about_band():
@@ -19,16 +19,20 @@ def test_all_of_needs_every_part():
     low, high = rng.normal(0, 1, 20), rng.normal(10, 1, 20)
     f = Findings("t")
     both = f.judge(
-        "both", "both parts", ch.AllOf({"a": Difference(high, low, "greater"), "b": Difference(low, high, "less")})
+        "both",
+        "both parts",
+        ch.AllOf({"a": Difference(high, low, "greater"), "b": Difference(low, high, "less")}),
+        kind="check",
     )
     assert both.verdict == "reproduced"
     against = f.judge(
         "against",
         "one part against",
         ch.AllOf({"a": Difference(high, low, "greater"), "b": Difference(high, low, "less")}),
+        kind="check",
     )
     assert against.verdict == "not reproduced"
-    few = f.judge("few", "one run", ch.AllOf({"a": Difference(high[:1], low[:1], "greater")}))
+    few = f.judge("few", "one run", ch.AllOf({"a": Difference(high[:1], low[:1], "greater")}), kind="check")
     assert few.verdict == "not shown"
 
 

@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from visrl.analysis.claims import Difference, Findings, NotTested, Ratio, Verdict
 from visrl.chapters import ch02_rooms as ch
-from visrl.core.notebook import Difference, Findings, NotTested, Ratio, Verdict
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -73,6 +73,7 @@ def test_all_of_works_inside_findings():
         ch.AllOf(
             {"a": Difference(np.arange(10.0) + 5, np.arange(10.0), "greater"), "v": Verdict("reproduced", "argued")}
         ),
+        kind="check",
     )
     assert c.verdict == "reproduced" and c.p_holm is not None
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from visrl.analysis.claims import Findings
 from visrl.chapters import ch03_options as ch
-from visrl.core.notebook import Findings
 from visrl.core.stats import power_two_sample
 
 
@@ -25,12 +25,18 @@ def test_all_equivalent():
     ref = rng.normal(100, 1, 30)
     f = Findings("t")
     ok = f.judge(
-        "eq", "no difference", ch.AllEquivalent({"x": rng.normal(100, 1, 30), "y": rng.normal(100, 1, 30)}, ref, 2.0)
+        "eq",
+        "no difference",
+        ch.AllEquivalent({"x": rng.normal(100, 1, 30), "y": rng.normal(100, 1, 30)}, ref, 2.0, why="test margin"),
+        kind="check",
     )
     assert ok.verdict == "reproduced"
     far = f.judge(
-        "far", "no difference", ch.AllEquivalent({"x": rng.normal(100, 1, 30), "y": rng.normal(110, 1, 30)}, ref, 2.0)
+        "far",
+        "no difference",
+        ch.AllEquivalent({"x": rng.normal(100, 1, 30), "y": rng.normal(110, 1, 30)}, ref, 2.0, why="test margin"),
+        kind="check",
     )
     assert far.verdict == "not reproduced"
-    few = f.judge("few", "no difference", ch.AllEquivalent({"x": ref[:1]}, ref, 2.0))
+    few = f.judge("few", "no difference", ch.AllEquivalent({"x": ref[:1]}, ref, 2.0, why="test margin"), kind="check")
     assert few.verdict == "not shown"

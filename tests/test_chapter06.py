@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from visrl.analysis.claims import Findings
 from visrl.chapters import ch06_sim_to_real as ch
 from visrl.core.notebook import PROJECT_ROOT as ROOT
-from visrl.core.notebook import Findings, notebook_conclusions
+from visrl.core.notebook import notebook_conclusions
 from visrl.core.stats import power_two_sample
 
 
@@ -35,16 +36,21 @@ def test_first_and_final_use_the_first_block_and_the_last_fifth():
 
 def test_offset_claim_verdicts():
     f = Findings("test")
-    assert f.judge("a", "positive offset", ch.OffsetClaim(np.array([3.0, 3.5, 2.8, 3.2, 3.1]))).verdict == "reproduced"
     assert (
-        f.judge("b", "no offset", ch.OffsetClaim(np.array([0.05, -0.05, 0.02, -0.01, 0.0]))).verdict == "not reproduced"
+        f.judge("a", "positive offset", ch.OffsetClaim(np.array([3.0, 3.5, 2.8, 3.2, 3.1])), kind="check").verdict
+        == "reproduced"
     )
     assert (
-        f.judge("c", "negative", ch.OffsetClaim(np.array([-3.0, -3.5, -2.8, -3.2, -3.1]))).verdict == "not reproduced"
+        f.judge("b", "no offset", ch.OffsetClaim(np.array([0.05, -0.05, 0.02, -0.01, 0.0])), kind="check").verdict
+        == "not reproduced"
     )
-    assert f.judge("d", "one run", ch.OffsetClaim(np.array([3.0]))).verdict == "not shown"
+    assert (
+        f.judge("c", "negative", ch.OffsetClaim(np.array([-3.0, -3.5, -2.8, -3.2, -3.1])), kind="check").verdict
+        == "not reproduced"
+    )
+    assert f.judge("d", "one run", ch.OffsetClaim(np.array([3.0])), kind="check").verdict == "not shown"
     not_constant = ch.OffsetClaim(np.array([3.0, 3.5, 2.8, 3.2, 3.1]), constant=np.array([0.5, 5.0]))
-    assert f.judge("e", "not constant", not_constant).verdict == "not reproduced"
+    assert f.judge("e", "not constant", not_constant, kind="check").verdict == "not reproduced"
 
 
 def test_variance_helpers():

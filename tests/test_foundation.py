@@ -12,8 +12,9 @@ import nbformat
 import pytest
 
 from visrl import batch
+from visrl.analysis.claims import Findings, Verdict
 from visrl.core.io import atomic_path, atomic_write
-from visrl.core.notebook import Findings, pick, resolve_quick
+from visrl.core.notebook import pick, resolve_quick
 from visrl.core.validation import check_choice, check_int, check_probability, check_range
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -71,15 +72,13 @@ def test_quick_mode_resolution(monkeypatch):
     assert pick(True, 5, 50) == 5 and pick(False, 5, 50) == 50 and pick(True, 5, 50, given=7) == 7
 
 
-def test_findings_report_and_save(tmp_path):
+def test_findings_save(tmp_path):
     f = Findings("99")
-    f.report("a holds", True, "1 < 2", robust=True)
-    f.report("b fails", False, "3 > 2")
-    with pytest.raises(AssertionError, match="robust finding failed"):
-        f.report("c", False, "x", robust=True)
+    f.judge("a", "a holds", Verdict("reproduced", "1 < 2"), kind="check")
+    f.judge("b", "b fails", Verdict("not reproduced", "3 > 2"), kind="check")
     path = f.save(tmp_path / "f.json")
     data = json.loads(path.read_text())
-    assert [x["name"] for x in data["findings"]] == ["a holds", "b fails", "c"]
+    assert [x["claim"] for x in data["claims"]] == ["a holds", "b fails"]
     assert f.save(None) is None
 
 
@@ -131,12 +130,15 @@ def test_batch_runs_a_notebook_and_reads_its_findings(tmp_path):
         tmp_path,
         textwrap.dedent(
             """
-        from visrl.core.notebook import Findings, resolve_quick
+        from visrl.analysis.claims import Findings, Verdict
+        from visrl.analysis.thesis import claims
+        from visrl.core.notebook import resolve_quick
         from visrl.core.validation import check_int
         check_int("seed", seed, min_value=0)
         q = resolve_quick(quick)
         f = Findings("01")
-        f.report("seed is even", seed % 2 == 0, f"seed={seed}")
+        first = claims()["claim_id"].iloc[0]  # a thesis claim: only those count in the batch's columns
+        f.judge(first, None, Verdict("reproduced" if seed % 2 == 0 else "not reproduced", f"seed={seed}"))
         f.save(findings_path)
         """
         ),

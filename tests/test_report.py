@@ -1,6 +1,8 @@
-"""docs/results.md from synthetic findings JSONs (version 2): tables, verdicts, figures, glance, README."""
+"""docs/results.md from synthetic findings JSONs (version 3): tables, verdicts by kind, figures, glance, README."""
 
 import json
+
+import pytest
 
 from visrl.analysis import report
 
@@ -19,8 +21,20 @@ def findings(notebook, verdicts, comparisons=True):
             "margin": 0.2 if v == "reproduced" else None,
             "runs_needed": 123 if v == "not shown" else None,
             "robust": i == 0,
+            "kind": "thesis",
         }
         for i, v in enumerate(verdicts)
+    ]
+    # a project check that holds and a hypothesis that does not: counted apart from the thesis' claims
+    claims += [
+        {
+            "claim_id": f"{notebook}.check",
+            "claim": "A check",
+            "verdict": "reproduced",
+            "evidence": "e",
+            "kind": "check",
+        },
+        {"claim_id": f"{notebook}.hyp", "claim": "A hypothesis", "verdict": "not reproduced", "kind": "hypothesis"},
     ]
     rows = [
         {
@@ -39,7 +53,7 @@ def findings(notebook, verdicts, comparisons=True):
         for actions in ("primitive", "extended")
     ]
     return {
-        "version": 2,
+        "version": 3,
         "notebook": notebook,
         "quick": False,
         "seed": 0,
@@ -103,7 +117,12 @@ def test_results_doc_holds_every_part(tmp_path):
     assert text.startswith("# Results\n") and "## Results at a glance" in text
     # glance: counts per verdict, run time, a failed notebook without findings
     line02 = next(row for row in glance.splitlines() if row.startswith("| 02_one"))
-    assert [c.strip() for c in line02.strip("|").split("|")] == ["02_one_and_two_goal", "2", "1", "1", "1", "8.5 min"]
+    assert [c.strip() for c in line02.strip("|").split("|")] == [
+        "02_one_and_two_goal",
+        *("2", "1", "1", "1"),  # thesis claims only
+        *("1/1", "0/1"),  # checks, hypotheses that hold / all
+        "8.5 min",
+    ]
     assert "| 04_corridor" in glance and "3 s, FAILED" in glance
     # side-by-side: rounded numbers, shared columns in the caption, the rule
     flat = " ".join(text.split())
@@ -123,6 +142,23 @@ def test_results_doc_holds_every_part(tmp_path):
     assert "numpy 2.5.0" in text  # 03 did not
     assert "**study 1.** The evidence shows something." in text
     assert "AssertionError: x" in text and "_No full-mode findings" in text
+    # items grouped by kind; the counts before issue 19 (data/ledger/before.csv, commit 636bffd) beside this run's
+    assert text.index("**Thesis claims**") < text.index("**Project checks**") < text.index("**Hypotheses")
+    assert "## The ledger before and after issue 19" in text and "636bffd" in text
+    section = text.split("## The ledger before and after issue 19")[1]
+    before_02 = next(row for row in section.splitlines() if row.startswith("| 02_one"))
+    assert [c.strip() for c in before_02.strip("|").split("|")][1:] == ["5/2", "3/1", "6/1", "1/1"]
+
+
+def test_counts_by_kind_and_old_files_as_thesis():
+    f = findings("02", ["reproduced", "not shown"])
+    assert report.verdict_counts(f)["reproduced"] == 1  # the check is not a thesis claim
+    assert report.verdict_counts(f, "check")["reproduced"] == 1
+    assert report.verdict_counts(f, "hypothesis")["not reproduced"] == 1
+    old = {"claims": [{"claim_id": "x", "verdict": "reproduced"}]}  # before version 3: no kind
+    assert report.verdict_counts(old)["reproduced"] == 1
+    with pytest.raises(ValueError, match="kind must be one of"):
+        report.verdict_counts(f, "claims")
 
 
 def test_tables_fit_in_100_characters(tmp_path):

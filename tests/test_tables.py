@@ -6,8 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from visrl.analysis.claims import Findings
 from visrl.analysis.tables import narrow, parse_rule, side_by_side
-from visrl.core.notebook import Findings
 
 
 def thesis():

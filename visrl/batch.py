@@ -235,7 +235,9 @@ def run_one(
         os.chmod(findings, FILE_MODE)  # however the notebook wrote it
     counts = report.verdict_counts(data)
     not_reproduced = [
-        c.get("claim", "") for c in (data or {}).get("claims", []) if c.get("verdict") == "not reproduced"
+        c.get("claim", "")
+        for c in (data or {}).get("claims", [])
+        if c.get("verdict") == "not reproduced" and report.claim_kind(c) == "thesis"
     ]
     return {
         "notebook": notebook.stem,

@@ -11,22 +11,31 @@ glance" table. :func:`update_readme` copies that table into ``README.md`` betwee
 Tables are plain markdown no wider than :data:`MAX_WIDTH` characters: numbers are rounded,
 columns that are the same on every row move into the caption, and long text is shortened
 with "…" (the full text follows in the list under the table). Findings in the old format
-(``findings`` with ``held``) are read as reproduced / not reproduced.
+(``findings`` with ``held``) are read as reproduced / not reproduced; claims without a ``kind``
+(findings before version 3) are read as thesis claims.
+
+The glance table counts thesis claims in its verdict columns and the project's checks and
+notebook 07's hypotheses apart (see :mod:`visrl.analysis.claims`); the document states the
+ledger's counts before issue 19 (``data/ledger/before.csv``, from commit 636bffd) beside them.
 """
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
 import textwrap
 from pathlib import Path
 
+from visrl.analysis.claims import KIND_TITLES, KINDS
+from visrl.analysis.verdicts import VERDICTS, runs_text
 from visrl.core.io import atomic_write
-from visrl.core.notebook import FIGURE_SUFFIXES, FIGURES_DIR, notebook_conclusions
+from visrl.core.notebook import FIGURE_SUFFIXES, FIGURES_DIR, PROJECT_ROOT, notebook_conclusions
 
 MAX_WIDTH = 100
-VERDICTS = ("reproduced", "not reproduced", "not shown", "not tested")
+#: the ledger's counts before issue 19 (all kinds mixed), with the commit they come from
+BEFORE_CSV = PROJECT_ROOT / "data" / "ledger" / "before.csv"
 START = "<!-- results-at-a-glance:start -->"
 END = "<!-- results-at-a-glance:end -->"
 
@@ -64,14 +73,31 @@ def read_findings(path: str | os.PathLike) -> dict:
     }
 
 
-def verdict_counts(findings: dict | None) -> dict[str, int]:
-    """Number of claims per verdict (every verdict present, 0 when none)."""
+def claim_kind(claim: dict) -> str:
+    """A claim's kind; one without (findings before version 3) is a thesis claim."""
+    return claim.get("kind") or "thesis"
+
+
+def verdict_counts(findings: dict | None, kind: str = "thesis") -> dict[str, int]:
+    """Number of items of ``kind`` per verdict (every verdict present, 0 when none)."""
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {list(KINDS)}; got {kind!r}")
     counts = dict.fromkeys(VERDICTS, 0)
     for c in (findings or {}).get("claims", []):
         v = c.get("verdict")
-        if v in counts:
+        if v in counts and claim_kind(c) == kind:
             counts[v] += 1
     return counts
+
+
+def read_before(path: str | os.PathLike = BEFORE_CSV) -> dict[str, dict]:
+    """The counts before issue 19 by notebook: the verdicts and ``source`` (file and commit)."""
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    need = {"notebook", "source", *VERDICTS}
+    if not rows or not need <= set(rows[0]):
+        raise ValueError(f"{Path(path).name} must have the columns {sorted(need)}")
+    return {r["notebook"]: {**{v: int(r[v]) for v in VERDICTS}, "source": r["source"]} for r in rows}
 
 
 # -- formatting
@@ -160,9 +186,17 @@ def _wrap(text: str, indent: str = "  ") -> str:
 # -- sections
 
 
+def _held(findings: dict | None, kind: str) -> str:
+    """Items of ``kind`` that hold, as "3/4" ("–" when there are none)."""
+    n = verdict_counts(findings, kind)
+    total = sum(n.values())
+    return f"{n['reproduced']}/{total}" if total else "–"
+
+
 def glance_table(entries: list[dict]) -> str:
     """The "results at a glance" table: one row per notebook (``entries`` as in
-    :func:`write_results_doc`)."""
+    :func:`write_results_doc`); the verdict columns count thesis claims only, the project's
+    checks and the hypotheses (explanations of gaps) that hold are counted apart."""
     rows = []
     for e in entries:
         n = verdict_counts(e.get("findings"))
@@ -170,13 +204,35 @@ def glance_table(entries: list[dict]) -> str:
         time = (
             "not run" if result is None else fmt_seconds(e.get("seconds")) + ("" if result == "ok" else f", {result}")
         )
-        rows.append([e["notebook"], n["reproduced"], n["not reproduced"], n["not shown"], n["not tested"], time])
+        f = e.get("findings")
+        rows.append([e["notebook"], *(n[v] for v in VERDICTS), _held(f, "check"), _held(f, "hypothesis"), time])
     return md_table(
-        ["notebook", "reproduced", "not reproduced", "not shown", "not tested", "run time"],
+        ["notebook", "repr.", "not repr.", "not shown", "untested", "checks", "hypoth.", "time"],
         rows,
-        align=["l", "r", "r", "r", "r", "r"],
+        align=["l", "r", "r", "r", "r", "r", "r", "r"],
         shrink=("notebook",),
     )
+
+
+def before_after(entries: list[dict], before: dict[str, dict]) -> str:
+    """Thesis-claim counts of this run beside the ledger's counts before issue 19 (which mixed
+    thesis claims, checks and hypotheses)."""
+    rows = []
+    total_b, total_a = dict.fromkeys(VERDICTS, 0), dict.fromkeys(VERDICTS, 0)
+    for e in entries:
+        b, a = before.get(e["notebook"]), verdict_counts(e.get("findings"))
+        for v in VERDICTS:
+            total_b[v] += b[v] if b else 0
+            total_a[v] += a[v]
+        rows.append([e["notebook"], *("/".join(("–" if b is None else str(b[v]), str(a[v]))) for v in VERDICTS)])
+    rows.append(["all", *(f"{total_b[v]}/{total_a[v]}" for v in VERDICTS)])
+    sources = sorted({b["source"] for b in before.values()})
+    caption = (
+        "Before / after issue 19 (thesis claims only after; before, every judged item counted as a "
+        f"claim; before: {', '.join(sources)})."
+    )
+    table = md_table(["notebook", *VERDICTS], rows, align=["l", "r", "r", "r", "r"], shrink=("notebook",))
+    return _wrap(caption, indent="") + "\n\n" + table
 
 
 def short_condition(condition) -> str:
@@ -223,43 +279,44 @@ def comparison_table(table: dict) -> str:
 
 
 def claims_table(claims: list[dict]) -> str:
-    """Every claim's verdict (table), then each claim in full with its evidence (list)."""
+    """Every item's verdict, grouped by kind (a table each), then each item in full with its
+    evidence (list)."""
     if not claims:
         return "_No claims recorded._"
-    rows = [
-        [
-            c.get("claim_id", i + 1),
-            c.get("claim", ""),
-            c.get("verdict", ""),
-            fmt_p(c.get("p_holm")),
-            fmt_number(c.get("runs_needed")),
+    out = []
+    for kind in KINDS:
+        items = [c for c in claims if claim_kind(c) == kind]
+        if not items:
+            continue
+        rows = [
+            [c.get("claim_id", i + 1), c.get("claim", ""), c.get("verdict", ""), fmt_p(c.get("p_holm"))]
+            for i, c in enumerate(items)
         ]
-        for i, c in enumerate(claims)
-    ]
-    table = md_table(
-        ["id", "claim", "verdict", "p (Holm)", "runs needed"],
-        rows,
-        align=["l", "l", "l", "r", "r"],
-        shrink=("claim", "id"),
-    )
-    notes = []
-    for i, c in enumerate(claims):
-        extra = [
-            x
-            for x in (
-                c.get("test") and f"test: {c['test']}",
-                c.get("margin") is not None and f"margin: {fmt_number(c['margin'])}",
-                c.get("p_value") is not None and f"p = {fmt_p(c['p_value'])}",
-            )
-            if x
-        ]
-        text = f"- **{c.get('claim_id', i + 1)}** {c.get('claim', '')} — *{c.get('verdict', '')}*."
-        if c.get("evidence"):
-            text += f" {c['evidence']}"
-        if extra:
-            text += f" ({'; '.join(extra)})"
-        notes.append(_wrap(text))
-    return table + "\n\n" + "\n".join(notes)
+        table = md_table(
+            ["id", "claim", "verdict", "p (Holm)"], rows, align=["l", "l", "l", "r"], shrink=("claim", "id")
+        )
+        out += [f"**{KIND_TITLES[kind]}**", "", table, ""]
+    for kind in KINDS:
+        for i, c in enumerate(c for c in claims if claim_kind(c) == kind):
+            extra = [
+                x
+                for x in (
+                    c.get("test") and f"test: {c['test']}",
+                    c.get("margin") is not None and f"margin: {fmt_number(c['margin'])}",
+                    c.get("p_value") is not None and f"p = {fmt_p(c['p_value'])}",
+                    c.get("runs_needed") and runs_text(c["runs_needed"]),
+                )
+                if x
+            ]
+            where = (c.get("thesis") or {}).get("where")
+            text = f"- **{c.get('claim_id', i + 1)}** ({where}) " if where else f"- **{c.get('claim_id', i + 1)}** "
+            text += f"{c.get('claim', '')} — *{c.get('verdict', '')}*."
+            if c.get("evidence"):
+                text += f" {c['evidence']}"
+            if extra:
+                text += f" ({'; '.join(extra)})"
+            out.append(_wrap(text))
+    return "\n".join(out)
 
 
 def _versions_line(versions: dict) -> str:
@@ -318,8 +375,8 @@ def notebook_section(entry: dict, common: dict, figures_url: str = "../figures")
     return "\n".join(out)
 
 
-def render_results(entries: list[dict], environment: dict | None = None) -> str:
-    """The whole document (see :func:`write_results_doc`)."""
+def render_results(entries: list[dict], environment: dict | None = None, before: dict | None = None) -> str:
+    """The whole document (see :func:`write_results_doc`); ``before``: :func:`read_before`."""
     environment = environment or {}
     out = [
         "# Results",
@@ -336,12 +393,17 @@ def render_results(entries: list[dict], environment: dict | None = None) -> str:
         glance_table(entries),
         "",
         _wrap(
-            "Verdicts: *reproduced*; *not reproduced* (the evidence goes the other way); *not shown* "
-            "(the interval allows both); *not tested* (with the reason).",
+            "Verdict columns, thesis claims only (rows of data/thesis/claims.csv): *repr.* reproduced; "
+            "*not repr.* not reproduced (the evidence goes the other way); *not shown* (the interval allows "
+            "both); *untested* not tested (with the reason: not measured, or true by construction). "
+            "*checks*: the project's own checks of what the thesis does not claim that hold / all; "
+            "*hypoth.*: notebook 07's explanations of gaps that hold / all; *time*: run time.",
             indent="",
         ),
         "",
     ]
+    if before:
+        out += ["## The ledger before and after issue 19", "", before_after(entries, before), ""]
     if environment:
         out += [
             "## Environment",
@@ -399,7 +461,7 @@ def write_results_doc(findings_dir, path, summary_rows=None, manifest=None, envi
     """Write ``path`` (e.g. ``docs/results.md``) from the full-mode findings in ``findings_dir``;
     returns the "results at a glance" table (for :func:`update_readme`)."""
     entries = collect_entries(findings_dir, summary_rows, manifest)
-    atomic_write(path, render_results(entries, environment))
+    atomic_write(path, render_results(entries, environment, read_before()))
     return glance_table(entries)
 
 

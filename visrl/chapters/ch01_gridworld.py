@@ -8,8 +8,8 @@ from typing import ClassVar
 import numpy as np
 import pandas as pd
 
+from visrl.analysis.claims import Outcome
 from visrl.analysis.options import band_verdict, ratio_interval
-from visrl.core.notebook import Outcome
 from visrl.core.params import Int, NotebookParams, Real, mode, plain
 from visrl.core.stats import (
     t_quantile,

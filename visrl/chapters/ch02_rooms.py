@@ -14,8 +14,8 @@ import pandas as pd
 from scipy import stats as _st
 
 from visrl.analysis import blocks, experiments
+from visrl.analysis.claims import Difference, Equivalence, MedianDifference, NotTested, Outcome, Ratio, Verdict
 from visrl.analysis.tables import side_by_side
-from visrl.core.notebook import Difference, Equivalence, NotTested, Outcome, Verdict
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Seq, mode, plain
 from visrl.core.stats import mean_ci
 from visrl.plots.animation import select_episode
@@ -100,6 +100,14 @@ ABOUT = 1.25
 TWICE_BAND = (2.0 / ABOUT, 2.0 * ABOUT)
 #: "the option cuts the steps needed to learn by about 2.5x (one goal) / 1.5x (two goals)": primitive / extended sum of steps
 OPTION_FACTORS = {"one_goal": 2.5, "two_goal": 1.5}
+#: "better final performance" (extended vs primitive actions): per condition, the final steps per run
+#: are skewed (a run that gets lost), so a rank test (Mann-Whitney) with the median difference and its
+#: bootstrap interval; a tie (that interval within +-TIE_STEPS) refutes "better" in that condition
+TIE_STEPS = 0.5
+TIE_WHY = (
+    "half a step: steps are whole numbers, and the thesis' Table 1, at 2 decimals, "
+    "reads 14.89 vs 14.91 (one goal, fixed) as no difference"
+)
 #: "very small variance": the upper 95% bound of the SD over runs at most 5% of the mean final steps
 SMALL_SPREAD_CV = 0.05
 #: "only rarely" (rule-based loops): the upper 95% Clopper-Pearson bound of the loop share below 5%
@@ -138,6 +146,11 @@ def declared() -> pd.DataFrame:
             )
             for t, k in OPTION_FACTORS.items()
         ],
+        (
+            "'extended actions better final performance'",
+            f"each of the four conditions: Mann-Whitney on final steps per run, median difference [bootstrap]; "
+            f"interval within +-{TIE_STEPS:g} step is a tie ({TIE_WHY}): not reproduced",
+        ),
         ("'very small variance'", f"upper 95% bound of the SD over runs <= {SMALL_SPREAD_CV:.0%} of the mean"),
         ("'only rarely' (controller loops)", f"upper 95% Clopper-Pearson bound of the loop share < {RARE_SHARE:.0%}"),
         (
@@ -182,6 +195,8 @@ class AllOf:
         outs = {k: t.evaluate(alpha) for k, t in self.parts.items()}
         with_p = {k: o for k, o in outs.items() if o.p_value is not None and np.isfinite(o.p_value)}
         free = {k: o.decide(None) for k, o in outs.items() if k not in with_p}
+        # a part refuted by its interval (a tie against "better") is not reproduced whatever its p-value
+        free |= {k: "not reproduced" for k, o in with_p.items() if o.decide(1.0) == "not reproduced"}
         right = [k for k, o in with_p.items() if o.decide(0.0) == "reproduced"]
         wrong = [k for k, o in with_p.items() if o.decide(0.0) == "not reproduced"]
         undecided = len(right) + len(wrong) < len(with_p)
@@ -348,6 +363,31 @@ def table1(measures: pd.DataFrame) -> tuple[pd.DataFrame, list[dict]]:
     return out, dicts
 
 
+def extended_better_test(final: Mapping[str, tuple], seed=0) -> AllOf:
+    """The test of ``extended_better_final``: ``final`` maps "task/start" to (extended, primitive)
+    final steps per run; every condition must show extended < primitive (see :data:`TIE_STEPS`)."""
+    return AllOf(
+        {
+            k: MedianDifference(
+                ext, prim, "less", labels=("extended", "primitive"), seed=seed, tie_margin=TIE_STEPS, why=TIE_WHY
+            )
+            for k, (ext, prim) in final.items()
+        }
+    )
+
+
+def option_factor_test(cost: Mapping[str, tuple], seed=0) -> AllOf:
+    """The test of ``option_cuts_learning_steps`` (judged only in notebook 02): ``cost`` maps
+    "task/start" to (primitive, extended) training steps per run; each factor's bootstrap interval
+    in the task's band (:func:`option_band`)."""
+    return AllOf(
+        {
+            k: Ratio(prim, ext, option_band(k.split("/")[0]), labels=("primitive", "extended"), seed=seed)
+            for k, (prim, ext) in cost.items()
+        }
+    )
+
+
 def values(measures: pd.DataFrame, column: str, **keys) -> np.ndarray:
     """The per-run ``column`` of the rows matching ``keys`` (e.g. task="one_goal", start="fixed")."""
     sel = np.ones(len(measures), dtype=bool)
@@ -477,6 +517,7 @@ def crosscheck_test(cc_table: pd.DataFrame, cc_frame: pd.DataFrame):
         margin=0.2 * float(tot["raycast"].mean()),
         paired=True,
         labels=("pybullet", "raycast"),
+        why="20% of the ray caster's mean, the Table 1 rule",
     )
 
 

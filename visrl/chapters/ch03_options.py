@@ -8,8 +8,8 @@ from typing import Any, ClassVar
 
 import pandas as pd
 
+from visrl.analysis.claims import Equivalence, Outcome
 from visrl.analysis.thesis import published, published_value
-from visrl.core.notebook import Equivalence, Outcome
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode
 
 TASKS = ("one_goal", "two_goal")
@@ -137,13 +137,16 @@ class AllEquivalent:
     interval lies wholly outside +-margin; otherwise not shown.
     """
 
-    def __init__(self, groups: dict, reference, margin: float, labels: str = "value"):
+    def __init__(self, groups: dict, reference, margin: float, labels: str = "value", why: str = ""):
         self.groups, self.reference, self.margin, self.label = dict(groups), reference, float(margin), labels
+        self.why = why
 
     def evaluate(self, alpha: float):
 
         outs = {
-            k: Equivalence(v, self.reference, self.margin, labels=(f"{self.label} {k}", "thesis value")).evaluate(alpha)
+            k: Equivalence(
+                v, self.reference, self.margin, labels=(f"{self.label} {k}", "thesis value"), why=self.why
+            ).evaluate(alpha)
             for k, v in self.groups.items()
         }
         text = "; ".join(o.evidence for o in outs.values())

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis import blocks
+from visrl.analysis.claims import MedianDifference, Verdict
 from visrl.core.params import Int, NotebookParams, derived, mode
 from visrl.core.stats import mean_ci, power_two_sample
 from visrl.plots.animation import select_episode
@@ -38,9 +39,10 @@ class Chapter04(NotebookParams):
 #: log(final greedy block's) larger than 0 (paired t over runs, two-sided, Holm within the notebook);
 #: on the log scale a run stuck at the 5000-step limit counts as one bad run, not as the whole mean
 LEARNS_RULE = "per-run log(first-block steps) - log(final-block steps) > 0 (paired t over runs)"
-#: "fewer steps than the rule-based controller": compared on a log scale (geometric mean over runs), so
-#: that one run stuck at the step limit does not decide it
-LOG_RULE = "per-run log final steps < log rule-based steps (one-sample t; geometric mean)"
+#: "fewer steps than the rule-based controller": step counts are skewed (a run stuck at the step limit),
+#: so a rank test: Wilcoxon signed-rank of the per-run final steps against the rule's (deterministic)
+#: steps, with the median difference and its bootstrap interval over runs printed
+BEATS_RULE = "per-run final steps vs the rule-based steps: Wilcoxon signed-rank, median difference [bootstrap]"
 #: Pilots for the power of the "learns" test (10 runs, seed 100, this package; not the notebook's seeds):
 #: n_episodes -> (mean, SD) over runs of log(first-block steps) - log(final-block steps). At 200
 #: episodes one pilot run of 10 stayed stuck at the step limit, hence the large SD.
@@ -58,6 +60,13 @@ def learns_power(n_episodes: int, n_runs: int) -> float | None:
     return power_two_sample(effect, sd, n_runs, POWER_ALPHA, paired=True)
 
 
+def beats_rule_test(agent_steps, rule_steps: float, rule_reaches_goal: bool = True, seed=0):
+    """The test of ``agent_beats_rule_corridor`` (:data:`BEATS_RULE`)."""
+    if not rule_reaches_goal:
+        return Verdict("reproduced", "the rule-based controller never reaches the goal", test="judgement")
+    return MedianDifference(agent_steps, float(rule_steps), "less", labels=("agent", "rule-based"), seed=seed)
+
+
 def declared_text() -> str:
     """The rules above as lines of at most 100 characters for the "Declared before the numbers" cell."""
 
@@ -66,7 +75,7 @@ def declared_text() -> str:
         for line in [
             "- no published numbers: the thesis (§6.1.6) describes the corridor qualitatively only",
             f"- 'the agent learns the corridor': {LEARNS_RULE}",
-            f"- 'fewer steps than the rule-based controller': {LOG_RULE}",
+            f"- 'fewer steps than the rule-based controller' (a project check): {BEATS_RULE}",
             "- 'every greedy episode reaches the goal': every run's final-block success rate is 1",
             "- all p-values Holm-corrected over the notebook's claims, alpha 0.05; an assert only where the declared "
             "power is >= 0.8 (normal approximation from pilots of 10 runs, at alpha 0.05 / 3: "

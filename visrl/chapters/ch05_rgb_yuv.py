@@ -12,7 +12,9 @@ import pandas as pd
 
 from visrl.analysis import blocks
 from visrl.analysis.blocks import summarize_runs
+from visrl.analysis.claims import NotTested
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode, plain
+from visrl.core.stats import mean_ci
 from visrl.core.validation import check_choice
 from visrl.room.engine import RoomCondition
 from visrl.vision import noisy_camera as nc
@@ -109,10 +111,11 @@ N_BOOT = {True: 400, False: 1000}
 
 DECLARED = (
     (
-        "yuv_because_rgb_noisy (detection)",
-        "red F1 per noise draw (pooled over the poses of that draw), YUV - RGB paired on the same noisy frame, "
-        "sensor noise at the grid's middle strength; paired t over draws; reproduced if YUV is higher at "
-        "Holm p < 0.05, not reproduced if RGB is",
+        "yuv_because_rgb_noisy",
+        "not tested: the thesis' reason is a fact about its replacement drone's camera (no logs of it); the "
+        "project's camera model is a reconstruction whose sign of F1(YUV) - F1(RGB) flips with where the noise "
+        "enters (notebook 07), so it cannot decide it; its red F1 per noise draw, YUV - RGB paired on the same "
+        "frames, is printed with the reason",
     ),
     (
         "better rule at a grid point",
@@ -134,6 +137,19 @@ DECLARED = (
     ),
     ("Holm", "over every claim of the notebook that has a p-value"),
 )
+
+
+def yuv_reason_test(yuv_f1, rgb_f1, component: str, strength: float) -> NotTested:
+    """``yuv_because_rgb_noisy`` (see :data:`DECLARED`): not tested, with what the model shows."""
+    d = np.asarray(yuv_f1, float) - np.asarray(rgb_f1, float)
+    m, lo, hi = mean_ci(d)
+    return NotTested(
+        "the thesis' reason is a fact about its replacement drone's camera, of which there are no logs; "
+        f"the project's camera model ({component} noise at strength {strength:g}, a reconstruction) gives "
+        f"F1(YUV) - F1(RGB) = {m:+.3f} [{lo:+.3f}, {hi:+.3f}] over {d.size} noise draws, but notebook 07 shows "
+        "the sign of that difference flips with where the noise enters (RGB or YUV space), so the model "
+        "cannot confirm or refute why the thesis switched"
+    )
 
 
 def declared_rules(min_f1_difference: float) -> pd.DataFrame:

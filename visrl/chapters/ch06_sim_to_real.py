@@ -14,7 +14,8 @@ from scipy import stats as st
 
 from visrl.analysis import blocks
 from visrl.analysis.blocks import final_block_size, summarize_runs
-from visrl.core.notebook import PROJECT_ROOT, Outcome
+from visrl.analysis.claims import Difference, NotTested, Outcome
+from visrl.core.notebook import PROJECT_ROOT
 from visrl.core.params import Int, NotebookParams, derived, mode
 from visrl.core.stats import mean_ci
 from visrl.flight import calibration, emulator, flightlog, flights
@@ -140,14 +141,23 @@ DECLARED = (
         "ratio with a bootstrap interval is reported beside it",
     ),
     (
-        "offset claims (real_bad_with_early_q, near_constant_offset_late, delay_causes_offset)",
+        "offset claims (real_bad_with_early_q, near_constant_offset_late)",
         f"per-run offset in steps per episode (paired by run and flight); not reproduced if TOST (alpha 0.05) "
         f"shows |offset| < {OFFSET_MARGIN_STEPS:g} step (the declared margin: a smaller offset counts as none, "
         f"significant or not) or if it is < 0 at Holm p < 0.05; reproduced if > 0 at Holm p < 0.05; near-constant: later checkpoints' means within a range of {CONSTANT_RANGE_STEPS:g} steps",
     ),
     (
+        "delay_causes_offset",
+        "per-run final-block offset, emulated flight - no delay (paired by run): reproduced if > 0 at Holm p < "
+        "0.05, not reproduced if < 0; no equivalence margin (the claim is that the delay is one cause, of any size)",
+    ),
+    (
         "wait_fix_proposed",
-        f"final-block steps, delay + wait fix vs no delay, paired by run: TOST with margin {OFFSET_MARGIN_STEPS:g} step",
+        "not tested when the emulated wait fix repeats the no-delay runs (true by construction), with the difference",
+    ),
+    (
+        "real_greater_variance (when the simulated spread is 0)",
+        "not tested: with no spread in the simulation a greater emulated variance is true by construction",
     ),
     (
         "project claims",
@@ -331,6 +341,44 @@ def brown_forsythe_parts(a, b) -> tuple[np.ndarray, np.ndarray]:
     return np.abs(a - np.median(a)), np.abs(b - np.median(b))
 
 
+def wait_fix_test(fixed, no_delay) -> NotTested:
+    """``wait_fix_proposed`` is true by construction here: the emulator's wait fix takes the frame
+    captured after the action ended, which is the no-delay emulator's frame, so its runs repeat
+    the no-delay runs; the measured difference goes into the reason."""
+    d = np.asarray(fixed, float) - np.asarray(no_delay, float)
+    return NotTested(
+        "true by construction: the emulated wait fix takes the frame captured after the action ended, the "
+        f"no-delay emulator's frame, so it repeats the no-delay runs (final-block difference {d.mean():+.2f} "
+        f"steps, range [{d.min():+.2f}, {d.max():+.2f}] over {d.size} runs); the thesis proposes the fix without "
+        "trying it, and only a flight with the fix could test it"
+    )
+
+
+def variance_test(emulated, simulated, seed, n_permutations: int = N_PERMUTATIONS):
+    """``real_greater_variance`` on per-run final-block means: a Brown-Forsythe permutation test
+    (absolute deviations from each group's median), or "not tested" when the simulated means have
+    no spread at all (then any noise the emulator adds makes its variance greater by construction)."""
+    emulated, simulated = np.asarray(emulated, float), np.asarray(simulated, float)
+    if simulated.size >= 2 and np.ptp(simulated) == 0:
+        return NotTested(
+            f"true by construction: all {simulated.size} simulated runs end with the same final-block mean "
+            f"({simulated[0]:.2f} steps: the noise-free simulator and the greedy policy are deterministic), so no "
+            "spread in the simulation, and any noise the emulator adds makes its variance greater (emulated SD "
+            f"{emulated.std(ddof=1):.3g} steps over {emulated.size} runs)"
+        )
+    dev_emu, dev_sim = brown_forsythe_parts(emulated, simulated)
+    r, lo, hi = variance_ratio(emulated, simulated, seed)
+    return Difference(
+        dev_emu,
+        dev_sim,
+        "greater",
+        test="permutation",
+        n_permutations=n_permutations,
+        seed=seed,
+        labels=(f"emulated |dev| (variance ratio {r:.3g} [{lo:.3g}, {hi:.3g}])", "simulated |dev|"),
+    )
+
+
 def variance_ratio(a, b, seed, n_boot: int = 4999) -> tuple[float, float, float]:
     """var(a) / var(b) with a percentile bootstrap interval over runs (inf where var(b) is 0)."""
     a, b = np.asarray(a, float), np.asarray(b, float)
@@ -397,7 +445,8 @@ class OffsetClaim:
     is not near-constant). Otherwise not shown."""
 
     values: Any
-    margin: float = OFFSET_MARGIN_STEPS
+    margin: float | None = OFFSET_MARGIN_STEPS
+    """None: no "negligible" refutation (a claim that the offset exists at all, e.g. "one cause")"""
     label: str = "offset"
     constant: Any = None
     constant_range: float = CONSTANT_RANGE_STEPS
@@ -413,18 +462,16 @@ class OffsetClaim:
         d, sd = float(x.mean()), float(x.std(ddof=1))
         se = sd / np.sqrt(x.size)
         h = float(st.t.ppf(1 - alpha / 2, x.size - 1) * se)
+        margin = np.inf if self.margin is None else self.margin
         if se > 0:
             p = float(min(1.0, 2 * st.t.sf(abs(d) / se, x.size - 1)))
-            p_tost = float(
-                max(st.t.sf((d + self.margin) / se, x.size - 1), st.t.sf((self.margin - d) / se, x.size - 1))
-            )
+            p_tost = float(max(st.t.sf((d + margin) / se, x.size - 1), st.t.sf((margin - d) / se, x.size - 1)))
         else:
-            p, p_tost = (1.0 if d == 0 else 0.0), (0.0 if abs(d) < self.margin else 1.0)
-        negligible = p_tost < alpha
-        text = (
-            f"{self.label} {d:+.2f} [{d - h:+.2f}, {d + h:+.2f}] steps per episode (n = {x.size} runs); "
-            f"TOST |offset| < {self.margin:g}: p = {p_tost:.2g}"
-        )
+            p, p_tost = (1.0 if d == 0 else 0.0), (0.0 if abs(d) < margin else 1.0)
+        negligible = self.margin is not None and p_tost < alpha
+        text = f"{self.label} {d:+.2f} [{d - h:+.2f}, {d + h:+.2f}] steps per episode (n = {x.size} runs)"
+        if self.margin is not None:
+            text += f"; TOST |offset| < {self.margin:g}: p = {p_tost:.2g}"
         constant_ok = True
         if self.constant is not None:
             c = np.asarray(self.constant, float)

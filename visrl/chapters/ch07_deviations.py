@@ -28,7 +28,7 @@ from typing import ClassVar
 import numpy as np
 import pandas as pd
 
-from visrl.core.notebook import Verdict
+from visrl.analysis.claims import Verdict
 from visrl.core.params import Int, NotebookParams, Real, Seq, mode, plain
 from visrl.core.progress import progress_bar
 from visrl.core.stats import mean_ci
@@ -168,12 +168,19 @@ def with_verdicts(summary: pd.DataFrame, thesis: float | None = None, sign: int 
     return out
 
 
-def judge_gap(findings, claim: str, verdict: str, evidence: str):
-    """Record a gap's verdict as one of the notebook's claims: explained -> "reproduced" (the claim
-    holds), not shown -> "not shown", partly explained or unexplained -> "not reproduced"."""
+def slug(text: str) -> str:
+    """``text`` as an id: lower case, runs of other characters as one "_" (never cut: a cut id
+    made two hypotheses share one)."""
+    return re.sub(r"[^a-z0-9]+", "_", str(text).lower()).strip("_")
+
+
+def judge_gap(findings, claim_id: str, claim: str, verdict: str, evidence: str):
+    """Record a gap's verdict as one of the notebook's hypotheses (kind "hypothesis"): explained
+    -> "reproduced" (the hypothesis holds), not shown -> "not shown", partly explained or
+    unexplained -> "not reproduced"."""
     mapped = {EXPLAINED: "reproduced", NOT_SHOWN: "not shown"}.get(verdict, "not reproduced")
-    claim_id = re.sub(r"[^a-z0-9]+", "_", claim.lower()).strip("_")[:60]
-    return findings.judge(claim_id, claim, Verdict(mapped, f"{verdict}: {evidence}", test="declared gap rule"))
+    test = Verdict(mapped, f"{verdict}: {evidence}", test="declared gap rule")
+    return findings.judge(claim_id, claim, test, kind="hypothesis")
 
 
 def gap_verdict(verdicts) -> str:

@@ -1,0 +1,443 @@
+"""What a notebook judges: thesis claims, project checks and hypotheses, kept apart.
+
+Every judged item has a **kind** (:data:`KINDS`):
+
+- ``"thesis"``: a claim the thesis makes -- a row of ``data/thesis/claims.csv`` (its id must
+  be there; the row's section and wording travel with the verdict into the findings JSON; it
+  is judged only in the notebook its row names, so one claim gets one verdict);
+- ``"check"``: the project's own test of something the thesis does not claim (a cross-check
+  of two simulators, a sanity property of a controller, ...);
+- ``"hypothesis"``: an explanation of a gap between thesis and reproduction (notebook 07).
+
+Only thesis claims count in the ledger's "reproduced / not reproduced / not shown / not
+tested" columns; checks and hypotheses get their own counts. Ids are unique within a
+notebook (judging a second item under an id already used for another raises) and, for
+thesis claims, across the ledger (``claims.csv``).
+
+:class:`Findings` records the items with a test of :mod:`visrl.analysis.verdicts` (chosen for
+the claim's form and declared in the chapter module, next to the rule, before the numbers),
+Holm-corrects every p-value of the notebook, prints the items grouped by kind as a wrapped
+table that fits :data:`~visrl.core.notebook.PRINT_WIDTH` characters (:meth:`Findings.show`),
+and writes the findings JSON (version 3) for the batch and docs/results.md.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import textwrap
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from visrl.analysis.thesis import claims as thesis_claims
+from visrl.analysis.verdicts import (  # noqa: F401  (re-exported: a judging cell imports from here)
+    ALPHA,
+    POWER_REQUIRED,
+    VERDICTS,
+    Difference,
+    Equivalence,
+    MedianDifference,
+    NotTested,
+    Outcome,
+    Proportion,
+    RankOrder,
+    Ratio,
+    Verdict,
+    _p_text,
+    runs_text,
+)
+from visrl.core.io import atomic_write
+from visrl.core.notebook import FIGURE_SUFFIXES, PRINT_WIDTH, current_quick
+from visrl.core.stats import holm
+from visrl.core.validation import check_bool, check_choice, check_range
+
+KINDS = ("thesis", "check", "hypothesis")
+KIND_TITLES = {"thesis": "Thesis claims", "check": "Project checks", "hypothesis": "Hypotheses (explanations of gaps)"}
+FINDINGS_VERSION = 3
+
+
+@cache
+def _thesis_rows() -> dict[str, dict]:
+    """claims.csv by claim id (read once per process; the file is data, not state)."""
+    df = thesis_claims()
+    return {r["claim_id"]: {k: v for k, v in r.items() if k != "claim_id"} for r in df.to_dict("records")}
+
+
+def thesis_row(claim_id: str) -> dict:
+    """The claims.csv row of ``claim_id``; a ValueError naming the file if the thesis claim is not there."""
+    rows = _thesis_rows()
+    if claim_id not in rows:
+        raise ValueError(
+            f"claim_id {claim_id!r} of kind 'thesis' is not a row of data/thesis/claims.csv; add the thesis' "
+            "words there, or judge it as kind='check' (the project's own test) or kind='hypothesis'"
+        )
+    return rows[claim_id]
+
+
+def duplicate_ids(ids) -> list[str]:
+    """The ids that occur more than once in ``ids`` (sorted)."""
+    seen: dict[str, int] = {}
+    for i in ids:
+        seen[i] = seen.get(i, 0) + 1
+    return sorted(k for k, n in seen.items() if n > 1)
+
+
+@dataclass
+class Claim:
+    """One judged item; the fields are those of the findings JSON (version 3)."""
+
+    claim_id: str
+    claim: str
+    kind: str
+    verdict: str
+    evidence: str
+    test: str = ""
+    p_value: float | str | None = None
+    p_holm: float | str | None = None
+    margin: Any = None
+    runs_needed: int | None = None
+    robust: bool = False
+    power: float | None = None
+    """the power the notebook declared for this test at this size (None: not declared)"""
+    thesis: dict | None = None
+    """the claims.csv row of a thesis claim (section, wording, ...)"""
+    outcome: Outcome | None = field(default=None, repr=False, compare=False)
+    p_raw: float | None = field(default=None, repr=False)
+    p_adj: float | None = field(default=None, repr=False)
+
+    def to_dict(self) -> dict:
+        keys = ("claim_id", "kind", "claim", "verdict", "evidence", "test", "p_value", "p_holm", "margin")
+        d = {k: getattr(self, k) for k in keys}
+        d.update(runs_needed=self.runs_needed, robust=self.robust, thesis=self.thesis)
+        for k in ("p_value", "p_holm", "margin"):
+            d[k] = _json_number(d[k])
+        return d
+
+
+def _json_number(x):
+    if x is None or isinstance(x, str):
+        return x
+    if isinstance(x, (list, tuple)):
+        return [_json_number(v) for v in x]
+    if isinstance(x, np.integer):
+        return int(x)
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+def frame_hash(df: pd.DataFrame) -> str:
+    """SHA-256 of a frame's values and index (``pd.util.hash_pandas_object``): same numbers, same hash."""
+    if not isinstance(df, pd.DataFrame | pd.Series):
+        raise ValueError(f"df must be a pandas DataFrame or Series; got {type(df).__name__}")
+    return hashlib.sha256(pd.util.hash_pandas_object(df, index=True).values.tobytes()).hexdigest()
+
+
+def p_shown(p) -> str:
+    """A p-value as printed in a table: the text it was recorded as, or two significant digits."""
+    if p is None:
+        return ""
+    return _p_text(p) if isinstance(p, float) else str(p)
+
+
+def evidence_lines(text: str, width: int = PRINT_WIDTH, indent: str = "    ") -> list[str]:
+    """``text`` as short lines: one per "; "-separated part, each wrapped to ``width``."""
+    out = []
+    for part in (p.strip() for p in str(text).split("; ")):
+        if part:
+            out += textwrap.wrap(
+                part, width=width, initial_indent=indent, subsequent_indent=indent + "  ", break_long_words=False
+            )
+    return out
+
+
+def wrapped_table(headers: list[str], rows: list[list[str]], widths: list[int]) -> str:
+    """A plain-text table whose cells wrap (never cut) within ``widths`` characters."""
+
+    def cells(r):
+        return [
+            textwrap.wrap(str(v), w, break_long_words=True, break_on_hyphens=False) or [""] for v, w in zip(r, widths)
+        ]
+
+    lines = [" ".join(h.ljust(w) for h, w in zip(headers, widths)).rstrip(), " ".join("-" * w for w in widths)]
+    for r in rows:
+        cs = cells(r)
+        for k in range(max(len(c) for c in cs)):
+            lines.append(" ".join((c[k] if k < len(c) else "").ljust(w) for c, w in zip(cs, widths)).rstrip())
+    return "\n".join(lines)
+
+
+@dataclass
+class Findings:
+    """The judged items of one notebook (see the module docstring for the kinds).
+
+    ``judge(claim_id, claim, test, kind=...)`` records an item with a test of
+    :mod:`visrl.analysis.verdicts` and prints its evidence and its verdict before the Holm
+    correction; the final verdicts (Holm over every p-value of the notebook, all kinds) are
+    those of :meth:`show`, :meth:`table` and the JSON, which print the same p-values. For a
+    thesis claim ``claim`` may be None (the wording of claims.csv is used) or a narrower form
+    the notebook can test (then the verdict is on that form, and the table shows it).
+    :meth:`finalize` (called by :meth:`save`) asserts the claims judged with ``robust=True``
+    -- only that the verdict is not "not reproduced", and only where the notebook declared
+    ``power`` >= 0.8 at the size it runs.
+
+    Besides items: :meth:`compare` (side-by-side tables with the thesis), :meth:`record_frame`
+    (SHA-256 of a key result frame), :meth:`add_figure`, :meth:`conclude`, :meth:`save`.
+    """
+
+    notebook: str
+    seed: int | None = None
+    params: dict = field(default_factory=dict)
+    quick: bool | None = None
+    alpha: float = ALPHA
+    claims: list[Claim] = field(default_factory=list)
+    comparisons: list[dict] = field(default_factory=list)
+    figures: list[str] = field(default_factory=list)
+    result_hashes: dict = field(default_factory=dict)
+    conclusions: dict = field(default_factory=dict)
+    inputs: dict = field(default_factory=dict)
+    """per claim id, the values its test was given (:meth:`keep_inputs`), for the pinned verdicts"""
+
+    # ------------------------------------------------------------------ items
+    def _add(self, claim: Claim) -> Claim:
+        for c in self.claims:
+            if c.claim_id == claim.claim_id and (c.claim, c.kind) != (claim.claim, claim.kind):
+                raise ValueError(
+                    f"claim_id {claim.claim_id!r} is already used for another item ({c.kind}: {c.claim!r}); "
+                    "ids must be unique"
+                )
+        self.claims = [c for c in self.claims if c.claim_id != claim.claim_id] + [claim]  # a re-run cell replaces
+        return claim
+
+    def judge(
+        self,
+        claim_id: str,
+        claim: str | None,
+        test,
+        *,
+        kind: str = "thesis",
+        robust: bool = False,
+        power: float | None = None,
+        evidence: str = "",
+    ) -> Claim:
+        """Judge one item with ``test`` and record it (see the class docstring).
+
+        ``evidence``: extra words put before the test's own evidence (e.g. which frame).
+        ``power``: the notebook's estimate of the test's power at the size it runs.
+        """
+        check_choice("kind", kind, KINDS)
+        claim_id = str(claim_id).strip()
+        if not claim_id:
+            raise ValueError("claim_id must be a non-empty string")
+        row = thesis_row(claim_id) if kind == "thesis" else None
+        if row is not None and row.get("notebook") and not self.notebook.startswith(row["notebook"]):
+            # one judging place per thesis claim: the same claim cannot get two verdicts
+            raise ValueError(
+                f"thesis claim {claim_id!r} is judged in notebook {row['notebook']} (data/thesis/claims.csv), "
+                f"not in {self.notebook!r}"
+            )
+        text = str(claim).strip() if claim is not None else (row or {}).get("claim", "")
+        if not text:
+            raise ValueError(
+                f"claim must be a non-empty string for a {kind} (only a thesis claim takes it from claims.csv)"
+            )
+        check_bool("robust", robust)
+        if power is not None:
+            power = check_range("power", power, 0.0, 1.0)
+        if not hasattr(test, "evaluate"):
+            raise ValueError(f"test must be one of visrl.analysis.verdicts' tests; got {test!r}")
+        out = test.evaluate(self.alpha)
+        ev = f"{evidence.strip()}; {out.evidence}" if evidence.strip() else out.evidence
+        c = Claim(claim_id, text, kind, out.decide(None), ev, out.test, margin=out.margin, robust=robust,
+                  power=power, thesis=row, outcome=out, p_raw=out.p_value)  # fmt: skip
+        self._add(c)
+        self._update()
+        print(textwrap.fill(f"{kind}: {claim_id}: {text}", PRINT_WIDTH, subsequent_indent="  "))
+        print("\n".join(evidence_lines(c.evidence)))
+        if c.p_raw is not None:
+            print(
+                f"    p = {p_shown(c.p_value)} ({c.test}); verdict after Holm over the notebook: see the findings table"
+            )
+        else:
+            print(f"    verdict: {c.verdict}")
+        if robust and (power is None or power < POWER_REQUIRED):
+            print(f"    (robust claim not asserted: declared power {power} < {POWER_REQUIRED} at this size)")
+        return c
+
+    def not_tested(self, claim_id: str, claim: str | None, reason: str, *, kind: str = "thesis") -> Claim:
+        """Shorthand for ``judge(claim_id, claim, NotTested(reason), kind=kind)``."""
+        return self.judge(claim_id, claim, NotTested(reason), kind=kind)
+
+    def _update(self) -> None:
+        """Holm-correct every item's p-value and re-derive the verdicts that depend on it."""
+        with_p = [c for c in self.claims if c.p_raw is not None and np.isfinite(c.p_raw)]
+        adj = holm([c.p_raw for c in with_p]) if with_p else []
+        for c, pa in zip(with_p, adj):
+            c.p_adj = float(pa)
+            floor = c.outcome.p_floor if c.outcome else None
+            at_floor = bool(floor) and c.p_raw <= 1.0 / floor + 1e-15
+            c.p_value = _p_text(c.p_raw, floor) if at_floor or c.p_raw < 1e-300 else float(c.p_raw)
+            k = round(pa * floor) if floor else 0
+            c.p_holm = f"< {k}/{floor}" if at_floor and pa < 1 else "< 1e-300" if pa < 1e-300 else float(pa)
+        for c in self.claims:
+            if c.outcome is not None:
+                c.verdict = c.outcome.decide(c.p_adj)
+                c.runs_needed = c.outcome.runs_needed if c.verdict == "not shown" else None
+
+    def finalize(self) -> list[Claim]:
+        """Fix the verdicts (Holm over all items) and assert the powered robust claims."""
+        self._update()
+        for c in self.claims:
+            if c.robust and c.outcome is not None and c.power is not None and c.power >= POWER_REQUIRED:
+                assert c.verdict != "not reproduced", (
+                    f"robust claim failed: {c.claim_id} ({c.claim}) at seed {self.seed}: verdict {c.verdict!r}; "
+                    f"evidence: {c.evidence}; p = {c.p_value}, Holm {c.p_holm}"
+                )
+        return self.claims
+
+    def of_kind(self, kind: str) -> list[Claim]:
+        check_choice("kind", kind, KINDS)
+        return [c for c in self.claims if c.kind == kind]
+
+    def verdict_counts(self, kind: str = "thesis") -> dict[str, int]:
+        """Items of ``kind`` per verdict."""
+        self._update()
+        return {v: sum(c.verdict == v for c in self.of_kind(kind)) for v in VERDICTS}
+
+    def verdict(self, claim_id: str) -> str:
+        """The final verdict of ``claim_id`` (a KeyError naming the ids if it was not judged)."""
+        self._update()
+        for c in self.claims:
+            if c.claim_id == claim_id:
+                return c.verdict
+        raise KeyError(f"{claim_id!r} not judged; judged: {[c.claim_id for c in self.claims]}")
+
+    def keep_inputs(self, claim_id: str, **values) -> None:
+        """Store the values (per-run arrays or numbers) a claim's test was given, so that a test of
+        the suite can re-apply the judging rule to the full run's evidence (tests/test_pinned.py)."""
+        if claim_id not in {c.claim_id for c in self.claims}:
+            raise ValueError(f"keep_inputs: {claim_id!r} is not judged (yet) in {self.notebook}")
+        self.inputs[claim_id] = json.loads(json.dumps(values, default=_json_default))
+
+    # ------------------------------------------------------------------ other results
+    def compare(self, table: dict) -> dict:
+        """Record a side-by-side table (the dict :func:`visrl.analysis.tables.side_by_side` returns)."""
+        need = {"table_id", "title", "rule", "rows"}
+        if not isinstance(table, dict) or not need <= set(table):
+            raise ValueError(f"table must be a dict with the keys {sorted(need)}")
+        self.comparisons = [t for t in self.comparisons if t["table_id"] != table["table_id"]] + [table]
+        return table
+
+    def record_frame(self, name: str, df: pd.DataFrame) -> str:
+        """Store the SHA-256 of a key result frame under ``name`` (for the reproducibility manifest)."""
+        self.result_hashes[str(name)] = h = frame_hash(df)
+        return h
+
+    def add_figure(self, name) -> str:
+        """Record a figure or animation of ``figures/`` (its name, or the path ``save_figure``
+        returned); a bare name means a ``.png``."""
+        if name is None:
+            raise ValueError("name must be a figure name or path; got None")
+        fname = Path(name).name
+        if Path(fname).suffix not in FIGURE_SUFFIXES:
+            fname += ".png"
+        if fname not in self.figures:
+            self.figures.append(fname)
+        return fname
+
+    def conclude(self, study: str, paragraph: str) -> str:
+        """Record the closing paragraph (2 to 4 sentences) of ``study``."""
+        text = " ".join(str(paragraph).split())
+        if not text:
+            raise ValueError("paragraph must not be empty")
+        self.conclusions[str(study)] = text
+        return text
+
+    # ------------------------------------------------------------------ display and JSON
+    def table(self) -> pd.DataFrame:
+        """The items as a frame (kind, claim_id, verdict, p_holm, runs_needed, claim, evidence),
+        full text, the p-values as :meth:`show` prints them."""
+        self._update()
+        cols = ["kind", "claim_id", "verdict", "p_holm", "runs_needed", "claim", "evidence"]
+        rows = [
+            [c.kind, c.claim_id, c.verdict, p_shown(c.p_holm), c.runs_needed, c.claim, c.evidence]
+            for c in sorted(self.claims, key=lambda c: KINDS.index(c.kind))
+        ]
+        return pd.DataFrame(rows, columns=cols)
+
+    def render(self, width: int = PRINT_WIDTH) -> str:
+        """The items grouped by kind: a wrapped table (id, verdict, Holm p, claim; nothing cut)
+        per kind with its verdict counts, then each item's evidence in short lines."""
+        self._update()
+        out = []
+        for kind in KINDS:
+            items = self.of_kind(kind)
+            if not items:
+                continue
+            n = {v: sum(c.verdict == v for c in items) for v in VERDICTS}
+            out.append(f"{KIND_TITLES[kind]}: " + ", ".join(f"{k} {v}" for v, k in n.items() if k))
+            widths = [26, 14, 9]
+            widths.append(width - sum(widths) - len(widths))
+            rows = [[c.claim_id, c.verdict, p_shown(c.p_holm), c.claim] for c in items]
+            out += [wrapped_table(["id", "verdict", "p (Holm)", "claim"], rows, widths), ""]
+        out.append("Evidence:")
+        for c in sorted(self.claims, key=lambda c: KINDS.index(c.kind)):
+            extra = "; " + runs_text(c.runs_needed) if c.runs_needed else ""
+            ptxt = f"; p = {p_shown(c.p_value)}, Holm {p_shown(c.p_holm)} ({c.test})" if c.p_raw is not None else ""
+            out.append(f"- {c.claim_id} [{c.verdict}]")
+            out += evidence_lines(c.evidence + ptxt + extra, width)
+        return "\n".join(out)
+
+    def show(self) -> None:
+        """Print :meth:`render` (a notebook's findings cell)."""
+        print(self.render())
+
+    def to_dict(self) -> dict:
+        self._update()
+        quick = self.quick if self.quick is not None else current_quick()
+        return {
+            "version": FINDINGS_VERSION,
+            "notebook": self.notebook,
+            "quick": quick,
+            "seed": self.seed,
+            "params": json.loads(json.dumps(self.params, default=str)),
+            "claims": [c.to_dict() for c in self.claims],
+            "counts": {k: self.verdict_counts(k) for k in KINDS},
+            "comparisons": json.loads(json.dumps(self.comparisons, default=_json_default)),
+            "figures": list(self.figures),
+            "result_hashes": dict(self.result_hashes),
+            "conclusions": dict(self.conclusions),
+            "inputs": dict(self.inputs),
+        }
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, allow_nan=False)
+
+    def save(self, path: str | os.PathLike | None) -> Path | None:
+        """Finalize (see :meth:`finalize`) and write the findings JSON to ``path`` (atomically);
+        ``None`` writes nothing (but still finalizes)."""
+        self.finalize()
+        if path is None:
+            return None
+        return atomic_write(path, self.to_json())
+
+
+def _json_default(x):
+    if isinstance(x, np.ndarray | pd.Series):
+        return [_json_number(v) for v in np.asarray(x, float)]
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.floating):
+        return _json_number(float(x))
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return str(x)
+
+
+def load_findings(path: str | os.PathLike) -> dict:
+    return json.loads(Path(path).read_text())

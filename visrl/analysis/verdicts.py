@@ -1,0 +1,595 @@
+"""The tests a judged claim gets, and the verdict each gives (one rule per claim form).
+
+Every judged item of a notebook (see :mod:`visrl.analysis.claims`) gets one of four verdicts:
+
+- "reproduced": the evidence supports the claim at the notebook's (Holm-corrected) level;
+- "not reproduced": the evidence goes the other way;
+- "not shown": the interval allows both (``runs_needed`` estimates how many runs per group
+  would decide it), also when there are too few runs for an interval (n < 2);
+- "not tested": the notebook does not measure it, or the verdict would be true by
+  construction (the reason is the evidence).
+
+All tests take ONE VALUE PER RUN (resampling and intervals are by run: episodes of one run
+are not independent). The test is chosen for the claim's form and the data's shape, declared
+before the numbers:
+
+- :class:`Difference`: "A is larger / smaller than B", roughly symmetric values (Welch t or a
+  permutation test of the means);
+- :class:`MedianDifference`: the same on skewed values (step counts with a stuck run): a rank
+  test (``scipy.stats.mannwhitneyu``; ``wilcoxon`` when paired or against a number) with the
+  medians and a bootstrap interval of the median difference printed;
+- :class:`Equivalence`: "A and B do not differ" -- TOST against a margin declared before the
+  numbers with its justification (e.g. the resolution the thesis reports its numbers at);
+- :class:`Ratio`: "A is about k times B" -- the factor's interval against a declared band;
+- :class:`RankOrder`: "A < B < C" -- every adjacent pair in the claimed direction;
+- :class:`Proportion`: "most / few runs do X" -- ``scipy.stats.binomtest`` with its
+  Clopper-Pearson interval;
+- :class:`Verdict` (a judgement argued in the evidence text) and :class:`NotTested`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import stats as scipy_stats
+
+from visrl.core.seeding import make_rng
+from visrl.core.stats import mean_ci, runs_needed_for_effect, t_quantile, t_sf, tost_from_summary
+from visrl.core.validation import check_choice, check_int, check_range
+
+VERDICTS = ("reproduced", "not reproduced", "not shown", "not tested")
+ALPHA = 0.05
+#: the power a notebook must declare for a ``robust=True`` claim to be asserted
+POWER_REQUIRED = 0.8
+#: fewest runs per group for a bootstrap interval of a ratio (fewer: the claim is "not shown")
+MIN_RUNS_BOOTSTRAP = 5
+
+
+def _seed_seq(seed) -> np.random.SeedSequence:
+    return seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
+
+
+def _fmt(x: float) -> str:
+    """A number as a reader wants it: 15,839 / 14.9 / 0.352."""
+    if x is None or not np.isfinite(x):
+        return "nan"
+    a = abs(x)
+    if a >= 1000:
+        return f"{x:,.0f}"
+    if a >= 10:
+        return f"{x:.1f}"
+    return f"{x:.3g}"
+
+
+def _ci_text(m: float, lo: float, hi: float) -> str:
+    return f"{_fmt(m)} [{_fmt(lo)}, {_fmt(hi)}]" if np.isfinite(lo) else f"{_fmt(m)} (no interval)"
+
+
+def _values(name: str, v) -> np.ndarray:
+    a = np.asarray(v, dtype=float).ravel()
+    return a[np.isfinite(a)]
+
+
+def positive_mean_ci(values, alpha: float = ALPHA, seed: int = 0) -> tuple[float, float, float]:
+    """(mean, low, high) over runs: the t interval, or, for values that cannot be negative
+    (steps, seconds) whose t interval would reach below 0, a seeded percentile bootstrap over
+    runs (it stays within the values' range: no "126.7 [-73.2, 326.5]" steps)."""
+    v = _values("values", values)
+    m, lo, hi = mean_ci(v, 1 - alpha)
+    if v.size >= 2 and v.min() >= 0 and lo < 0 and v.std() > 0:
+        ci = scipy_stats.bootstrap(
+            (v,), np.mean, n_resamples=1999, confidence_level=1 - alpha, method="percentile", rng=make_rng(seed)
+        ).confidence_interval
+        lo, hi = float(ci.low), float(ci.high)
+    return m, lo, hi
+
+
+def _mean_text(values, alpha: float = ALPHA) -> str:
+    return _ci_text(*positive_mean_ci(values, alpha))
+
+
+#: the smallest p-value a float test reports as a number (below it: "< 1e-300")
+P_FLOOR_FLOAT = 1e-300
+
+
+def _p_text(p: float | None, floor: int | None = None) -> str:
+    """A p-value as printed: "< 1/(N+1)" at a permutation test's resolution, "< 1e-300" below
+    what a float test resolves, else two significant digits."""
+    if p is None or not np.isfinite(p):
+        return ""
+    if floor is not None and p <= 1.0 / floor + 1e-15:
+        return f"< 1/{floor}"
+    if p < P_FLOOR_FLOAT:
+        return "< 1e-300"
+    return f"{p:.2g}" if p >= 1e-4 else f"{p:.1e}"
+
+
+def runs_text(n: int | None) -> str:
+    """``runs_needed`` as a reader wants it: "about 40 runs per group", "about 210,000 runs per
+    group (beyond any feasible study)"; "" for None."""
+    if not n:
+        return ""
+    if n < 100:
+        return f"about {n} runs per group would decide it"
+    r = int(float(f"{n:.2g}"))
+    tail = " (beyond any feasible study: the effect is negligible at this size)" if n > 10_000 else ""
+    return f"about {r:,} runs per group would decide it{tail}"
+
+
+@dataclass
+class Outcome:
+    """What a test found; ``decide(p)`` gives the verdict for the (Holm-corrected) p-value."""
+
+    test: str
+    evidence: str
+    decide: Callable[[float | None], str]
+    p_value: float | None = None
+    p_floor: int | None = None
+    """N + 1 for a permutation test of N permutations (its smallest possible p-value is 1/(N+1))"""
+    margin: Any = None
+    runs_needed: int | None = None
+
+
+def _too_few(test: str, ns: Sequence[int], margin=None) -> Outcome:
+    return Outcome(
+        test, f"too few runs for an interval (n = {', '.join(map(str, ns))})", lambda p: "not shown", margin=margin
+    )
+
+
+def _diff_stats(a: np.ndarray, b: np.ndarray | float, paired: bool) -> tuple[float, float, float, float]:
+    """(difference of means, its standard error, degrees of freedom, sd for the power estimate)."""
+    if np.ndim(b) == 0 or paired:
+        x = a - b
+        n = x.size
+        sd = float(x.std(ddof=1))
+        return float(x.mean()), sd / math.sqrt(n), n - 1.0, sd
+    va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
+    se = math.sqrt(va + vb)
+    df = (va + vb) ** 2 / (va**2 / (a.size - 1) + vb**2 / (b.size - 1)) if se > 0 else a.size + b.size - 2.0
+    sd = math.sqrt((a.var(ddof=1) + b.var(ddof=1)) / 2)
+    return float(a.mean() - b.mean()), se, float(df), sd
+
+
+def _t_p_two_sided(d: float, se: float, df: float) -> float:
+    if se == 0:
+        return 1.0 if d == 0 else 0.0
+    return min(1.0, 2.0 * t_sf(abs(d) / se, df))
+
+
+def _permutation_p(a: np.ndarray, b: np.ndarray | float, paired: bool, n_permutations: int, seed) -> float:
+    """Two-sided permutation p-value of the difference of means: (1 + #|d*| >= |d|) / (1 + N).
+
+    Unpaired: the group labels are permuted over runs; paired (or ``b`` a number): the signs
+    of the per-run differences are flipped."""
+    ss = _seed_seq(seed)
+    rng = make_rng(ss)
+    one_sample = paired or np.ndim(b) == 0
+    x = a - b if one_sample else np.concatenate([a, b])
+    obs = abs(x.mean()) if one_sample else abs(a.mean() - b.mean())
+    tol = 1e-12 * max(obs, 1e-300)
+    hits, done = 0, 0
+    while done < n_permutations:
+        k = min(2000, n_permutations - done)
+        if one_sample:
+            stat = np.abs((x[None] * rng.choice([-1.0, 1.0], size=(k, x.size))).mean(axis=1))
+        else:
+            perm = rng.permuted(np.broadcast_to(x, (k, x.size)), axis=1)
+            stat = np.abs(perm[:, : a.size].mean(axis=1) - perm[:, a.size :].mean(axis=1))
+        hits += int(np.sum(stat >= obs - tol))
+        done += k
+    return (1 + hits) / (1 + n_permutations)
+
+
+@dataclass
+class Difference:
+    """Claim: mean(a) > mean(b) (``direction="greater"``) or < (``"less"``), one value per run.
+
+    ``b`` may be a number (a fixed reference, e.g. a deterministic controller). The p-value is
+    two-sided (Welch t, or a seeded permutation test with ``test="permutation"``); with the
+    Holm-corrected p below alpha the verdict follows the sign of the difference.
+    """
+
+    a: Any
+    b: Any
+    direction: str = "greater"
+    test: str = "welch"
+    paired: bool = False
+    labels: tuple[str, str] = ("a", "b")
+    n_permutations: int = 9999
+    seed: Any = 0
+
+    def evaluate(self, alpha: float) -> Outcome:
+        check_choice("direction", self.direction, ("greater", "less"))
+        check_choice("test", self.test, ("welch", "permutation"))
+        a = _values("a", self.a)
+        b = float(self.b) if np.ndim(self.b) == 0 else _values("b", self.b)
+        if self.paired and (np.ndim(b) == 0 or a.size != b.size):
+            raise ValueError("paired=True needs a and b of the same length (one value per run, same seeds)")
+        name = f"{self.test} ({'paired' if self.paired else 'one-sample' if np.ndim(b) == 0 else 'two-sample'})"
+        ns = [a.size] + ([] if np.ndim(b) == 0 else [b.size])
+        if min(ns) < 2:
+            return _too_few(name, ns)
+        d, se, df, sd = _diff_stats(a, b, self.paired)
+        h = float(t_quantile(1 - alpha / 2, df) * se) if se > 0 else 0.0
+        la, lb = self.labels
+        text = (
+            f"{la} {_mean_text(a, alpha)} vs {lb} {_fmt(b) if np.ndim(b) == 0 else _mean_text(b, alpha)}; "
+            f"difference {_ci_text(d, d - h, d + h)} (n = {', '.join(map(str, ns))})"
+        )
+        floor = None
+        if self.test == "permutation":
+            check_int("n_permutations", self.n_permutations, min_value=1)
+            p = _permutation_p(a, b, self.paired, self.n_permutations, self.seed)
+            floor = self.n_permutations + 1
+        else:
+            p = _t_p_two_sided(d, se, df)
+        want = 1 if self.direction == "greater" else -1
+        sign = int(np.sign(d))
+
+        def decide(p_adj, sign=sign, want=want):
+            if p_adj is not None and p_adj < alpha and sign != 0:
+                return "reproduced" if sign == want else "not reproduced"
+            return "not shown"
+
+        return Outcome(
+            name,
+            text,
+            decide,
+            p_value=p,
+            p_floor=floor,
+            runs_needed=runs_needed_for_effect(d, sd, alpha, paired=self.paired or np.ndim(b) == 0),
+        )
+
+
+@dataclass
+class Equivalence:
+    """Claim: mean(a) and mean(b) do not differ by more than ``margin`` (absolute, in the
+    values' unit, DECLARED BEFORE THE NUMBERS, e.g. in the notebook's parameters).
+
+    TOST (two one-sided t tests): reproduced when the Holm-corrected TOST p is below alpha;
+    not reproduced when the 95% interval of the difference lies wholly outside +-margin;
+    otherwise not shown. ``b`` may be a number.
+    """
+
+    a: Any
+    b: Any
+    margin: float = float("nan")
+    paired: bool = False
+    labels: tuple[str, str] = ("a", "b")
+    why: str = ""
+    """where the margin comes from (e.g. "the thesis reports steps to 0.1"), printed next to it"""
+
+    def evaluate(self, alpha: float) -> Outcome:
+        margin = check_range("margin", self.margin, 0.0, math.inf, lo_open=True)
+        if not str(self.why).strip():
+            raise ValueError("why must say where the equivalence margin comes from (e.g. the thesis' precision)")
+        a = _values("a", self.a)
+        b = float(self.b) if np.ndim(self.b) == 0 else _values("b", self.b)
+        ns = [a.size] + ([] if np.ndim(b) == 0 else [b.size])
+        if min(ns) < 2:
+            return _too_few("TOST", ns, margin)
+        d, se, df, sd = _diff_stats(a, b, self.paired)
+        h = float(t_quantile(1 - alpha / 2, df) * se) if se > 0 else 0.0
+        p = tost_from_summary(d, se, df, margin)
+        lo, hi = d - h, d + h
+        la, lb = self.labels
+        text = (
+            f"{la} - {lb} = {_ci_text(d, lo, hi)}, margin +-{_fmt(margin)} ({self.why.strip()}) "
+            f"(n = {', '.join(map(str, ns))})"
+        )
+        outside = lo > margin or hi < -margin
+
+        def decide(p_adj):
+            if p_adj is not None and p_adj < alpha:
+                return "reproduced"
+            return "not reproduced" if outside else "not shown"
+
+        return Outcome(
+            "TOST",
+            text,
+            decide,
+            p_value=p,
+            margin=margin,
+            runs_needed=runs_needed_for_effect(d, sd, alpha, paired=self.paired or np.ndim(b) == 0, margin=margin),
+        )
+
+
+@dataclass
+class Ratio:
+    """Claim: mean(a) / mean(b) lies in ``band`` (e.g. "about twice as fast": (1.6, 2.5),
+    declared before the numbers). One value per run; ``b`` may be a number.
+
+    Interval: with ``b`` a number, the t interval of mean(a) divided by b; otherwise a seeded
+    percentile bootstrap over runs (both groups resampled by run, jointly when ``paired``).
+    Reproduced when the interval lies inside the band, not reproduced when it misses the band,
+    otherwise not shown.
+    """
+
+    a: Any
+    b: Any
+    band: tuple[float, float] = (float("nan"), float("nan"))
+    paired: bool = False
+    labels: tuple[str, str] = ("a", "b")
+    n_boot: int = 4999
+    seed: Any = 0
+
+    def evaluate(self, alpha: float) -> Outcome:
+        lo_b, hi_b = (float(x) for x in self.band)
+        if not (np.isfinite(lo_b) and np.isfinite(hi_b) and 0 < lo_b < hi_b):
+            raise ValueError(f"band must be (low, high) with 0 < low < high; got {self.band!r}")
+        a = _values("a", self.a)
+        b = float(self.b) if np.ndim(self.b) == 0 else _values("b", self.b)
+        ns = [a.size] + ([] if np.ndim(b) == 0 else [b.size])
+        band_text = f"band [{_fmt(lo_b)}, {_fmt(hi_b)}]"
+        if min(ns) < 2:
+            return _too_few(f"ratio vs {band_text}", ns, margin=[lo_b, hi_b])
+        if np.ndim(b) == 0:
+            m, lo, hi = (x / b for x in mean_ci(a, 1 - alpha))
+            if b < 0:
+                lo, hi = hi, lo
+            how = "t interval / reference"
+        else:
+            if min(ns) < MIN_RUNS_BOOTSTRAP:
+                return _too_few(
+                    f"ratio vs {band_text} (a bootstrap interval needs {MIN_RUNS_BOOTSTRAP} runs per group)",
+                    ns,
+                    margin=[lo_b, hi_b],
+                )
+            m = float(a.mean() / b.mean())
+            ss = _seed_seq(self.seed)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ci = scipy_stats.bootstrap(
+                    (a, b),
+                    lambda x, y, axis=-1: x.mean(axis=axis) / y.mean(axis=axis),
+                    paired=self.paired,
+                    vectorized=True,
+                    n_resamples=self.n_boot,
+                    confidence_level=1 - alpha,
+                    method="percentile",
+                    rng=make_rng(ss),
+                )
+            lo, hi = float(ci.confidence_interval.low), float(ci.confidence_interval.high)
+            how = "bootstrap over runs"
+        la, lb = self.labels
+        text = f"{la} / {lb} = {_ci_text(m, lo, hi)} ({how}), {band_text} (n = {', '.join(map(str, ns))})"
+        if lo >= lo_b and hi <= hi_b:
+            verdict = "reproduced"
+        elif hi < lo_b or lo > hi_b:
+            verdict = "not reproduced"
+        else:
+            verdict = "not shown"
+        needed = None
+        if verdict == "not shown":
+            n = min(ns)
+            if lo_b <= m <= hi_b:  # the interval must shrink inside the band
+                h, dist = max(m - lo, hi - m), min(m - lo_b, hi_b - m)
+            else:  # it must shrink off the band
+                h, dist = (m - lo, m - hi_b) if m > hi_b else (hi - m, lo_b - m)
+            needed = max(2, int(math.ceil(n * (h / dist) ** 2))) if dist > 0 else None
+        return Outcome(f"ratio vs {band_text}", text, lambda p: verdict, margin=[lo_b, hi_b], runs_needed=needed)
+
+
+@dataclass
+class RankOrder:
+    """Claim: the groups' means rank as ``order`` (lowest first; ``descending=True``: highest
+    first). One value per run per group.
+
+    Every adjacent pair is tested (:class:`Difference`). If all pairs point the claimed way,
+    the claim's p-value is the largest pair p (intersection-union test): reproduced when its
+    Holm-corrected value is below alpha. If some pair points the other way, the p-value is the
+    smallest such pair's p times their number (Bonferroni): below alpha means not reproduced.
+    """
+
+    groups: Mapping[str, Any]
+    order: Sequence[str] = ()
+    descending: bool = False
+    test: str = "welch"
+    n_permutations: int = 9999
+    seed: Any = 0
+
+    def evaluate(self, alpha: float) -> Outcome:
+        order = list(self.order) or list(self.groups)
+        missing = [g for g in order if g not in self.groups]
+        if len(order) < 2 or missing:
+            raise ValueError(f"order must name at least two of the groups {list(self.groups)}; missing {missing}")
+        vals = {g: _values(g, self.groups[g]) for g in order}
+        ns = [v.size for v in vals.values()]
+        name = f"rank order ({self.test}, adjacent pairs)"
+        if min(ns) < 2:
+            return _too_few(name, ns)
+        pairs = []
+        for k, (g1, g2) in enumerate(itertools.pairwise(order)):
+            o = Difference(
+                vals[g1],
+                vals[g2],
+                "greater" if self.descending else "less",
+                self.test,
+                labels=(g1, g2),
+                n_permutations=self.n_permutations,
+                seed=_child_seed(self.seed, k),
+            ).evaluate(alpha)
+            right = o.decide(0.0) == "reproduced"
+            pairs.append((g1, g2, o, right))
+        sep = " > " if self.descending else " < "
+        means = ", ".join(f"{g} {_mean_text(v, alpha)}" for g, v in vals.items())
+        wrong = [x for x in pairs if not x[3]]
+        floor = self.n_permutations + 1 if self.test == "permutation" else None
+        if not wrong:
+            p = max(x[2].p_value for x in pairs)
+
+            def decide(p_adj):
+                return "reproduced" if p_adj is not None and p_adj < alpha else "not shown"
+
+            needed = max((x[2].runs_needed or 0) for x in pairs) or None
+        else:
+            p = min(1.0, min(x[2].p_value for x in wrong) * len(wrong))
+
+            def decide(p_adj):
+                return "not reproduced" if p_adj is not None and p_adj < alpha else "not shown"
+
+            needed = None
+        pair_text = "; ".join(f"{g1}{sep}{g2}: p {_p_text(o.p_value, floor)}" for g1, g2, o, _ in pairs)
+        text = f"claimed {sep.join(order)}; means {means}; pairs {pair_text}"
+        return Outcome(name, text, decide, p_value=p, p_floor=floor, runs_needed=needed)
+
+
+def _child_seed(seed, k: int) -> np.random.SeedSequence:
+    ss = _seed_seq(seed)
+    return np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (k,))
+
+
+@dataclass
+class Verdict:
+    """A verdict argued in words (for claims no test above fits), e.g. a qualitative pattern."""
+
+    verdict: str
+    evidence: str
+    test: str = "judgement"
+
+    def evaluate(self, alpha: float) -> Outcome:
+        v = check_choice("verdict", self.verdict, VERDICTS)
+        return Outcome(self.test, self.evidence, lambda p: v)
+
+
+@dataclass
+class NotTested:
+    """The notebook does not test the claim; ``reason`` says why."""
+
+    reason: str
+
+    def evaluate(self, alpha: float) -> Outcome:
+        if not str(self.reason).strip():
+            raise ValueError("reason must say why the claim is not tested")
+        return Outcome("none", str(self.reason), lambda p: "not tested")
+
+
+@dataclass
+class MedianDifference:
+    """Claim: a's values are larger (``"greater"``) or smaller (``"less"``) than b's, for skewed
+    values (step counts where one stuck run would decide a mean): a rank test, with the medians
+    and a seeded bootstrap interval (over runs) of the median difference printed.
+
+    Two groups: ``scipy.stats.mannwhitneyu`` (two-sided); ``paired=True`` or ``b`` a number
+    (a deterministic controller): ``scipy.stats.wilcoxon`` on the per-run differences. With
+    the Holm-corrected p below alpha the verdict follows the sign of the location shift (the
+    median difference; the Hodges-Lehmann shift when the medians are equal). With ``tie_margin``
+    (and ``why``, its justification), an interval of the median difference inside +-tie_margin
+    is a tie, which refutes "larger" / "smaller": not reproduced, whatever the p-value.
+    """
+
+    a: Any
+    b: Any
+    direction: str = "greater"
+    paired: bool = False
+    labels: tuple[str, str] = ("a", "b")
+    n_boot: int = 4999
+    seed: Any = 0
+    tie_margin: float | None = None
+    why: str = ""
+
+    def evaluate(self, alpha: float) -> Outcome:
+        check_choice("direction", self.direction, ("greater", "less"))
+        a = _values("a", self.a)
+        b = float(self.b) if np.ndim(self.b) == 0 else _values("b", self.b)
+        one = self.paired or np.ndim(b) == 0
+        if self.paired and (np.ndim(b) == 0 or a.size != b.size):
+            raise ValueError("paired=True needs a and b of the same length (one value per run, same seeds)")
+        ns = [a.size] + ([] if np.ndim(b) == 0 else [b.size])
+        name = "Wilcoxon signed-rank" if one else "Mann-Whitney U"
+        if min(ns) < 2:
+            return _too_few(name, ns)
+        rng = make_rng(_seed_seq(self.seed))
+        if one:
+            x = a - b
+            p = 1.0 if np.all(x == 0) else float(scipy_stats.wilcoxon(x, zero_method="zsplit").pvalue)
+            shift = float(np.median(x))
+            data, stat = (x,), lambda v, axis=-1: np.median(v, axis=axis)
+            hl = float(np.median((x[:, None] + x[None, :])[np.triu_indices(x.size)] / 2))
+        else:
+            p = float(scipy_stats.mannwhitneyu(a, b, alternative="two-sided").pvalue)
+            shift = float(np.median(a) - np.median(b))
+            data, stat = (a, b), lambda u, v, axis=-1: np.median(u, axis=axis) - np.median(v, axis=axis)
+            hl = float(np.median(a[:, None] - b[None, :]))
+        spread = np.ptp(data[0]) > 0 or (len(data) > 1 and np.ptp(data[1]) > 0)
+        if spread:
+            ci = scipy_stats.bootstrap(
+                data,
+                stat,
+                paired=self.paired,
+                vectorized=True,
+                n_resamples=self.n_boot,
+                confidence_level=1 - alpha,
+                method="percentile",
+                rng=rng,
+            ).confidence_interval
+            lo, hi = float(ci.low), float(ci.high)
+        else:
+            lo = hi = shift
+        la, lb = self.labels
+        med_b = _fmt(b) if np.ndim(b) == 0 else f"median {_fmt(float(np.median(b)))}"
+        text = (
+            f"{la} median {_fmt(float(np.median(a)))} vs {lb} {med_b}; median difference "
+            f"{_ci_text(shift, lo, hi)} (bootstrap over runs); "
+            f"{int(np.sum(a < (np.median(b) if np.ndim(b) else b)))} of {a.size} {la} runs below {lb}'s median "
+            f"(n = {', '.join(map(str, ns))})"
+        )
+        sign = int(np.sign(shift if shift != 0 else hl))
+        want = 1 if self.direction == "greater" else -1
+        tie = False
+        if self.tie_margin is not None:
+            m = check_range("tie_margin", self.tie_margin, 0.0, math.inf, lo_open=True)
+            if not str(self.why).strip():
+                raise ValueError("why must say where the tie margin comes from (e.g. the thesis' precision)")
+            tie = -m <= lo and hi <= m
+            text += f"; tie if the interval lies within +-{_fmt(m)} ({self.why.strip()}){': a tie' if tie else ''}"
+
+        def decide(p_adj):
+            if tie:
+                return "not reproduced"
+            if p_adj is not None and p_adj < alpha and sign != 0:
+                return "reproduced" if sign == want else "not reproduced"
+            return "not shown"
+
+        return Outcome(name, text, decide, p_value=p, margin=self.tie_margin)
+
+
+@dataclass
+class Proportion:
+    """Claim: the share of ``successes`` out of ``trials`` (runs, or episodes pooled only where
+    they are independent) is above (``"greater"``) or below (``"less"``) ``p0``:
+    ``scipy.stats.binomtest`` (two-sided) with its Clopper-Pearson interval. With the
+    Holm-corrected p below alpha the verdict follows the side of p0 the share lies on."""
+
+    successes: int
+    trials: int
+    p0: float
+    direction: str = "greater"
+    label: str = "share"
+
+    def evaluate(self, alpha: float) -> Outcome:
+        check_choice("direction", self.direction, ("greater", "less"))
+        n = check_int("trials", self.trials, min_value=0)
+        k = check_int("successes", self.successes, min_value=0)
+        p0 = check_range("p0", self.p0, 0.0, 1.0, lo_open=True, hi_open=True)
+        if k > n:
+            raise ValueError(f"successes must be at most trials ({n}); got {k}")
+        if n == 0:
+            return _too_few("binomial test", [0], margin=p0)
+        r = scipy_stats.binomtest(k, n, p0)
+        ci = r.proportion_ci(1 - alpha, method="exact")
+        share = k / n
+        text = f"{self.label} {k}/{n} = {_ci_text(share, ci.low, ci.high)} (Clopper-Pearson) vs {_fmt(p0)}"
+        sign = int(np.sign(share - p0))
+        want = 1 if self.direction == "greater" else -1
+
+        def decide(p_adj):
+            if p_adj is not None and p_adj < alpha and sign != 0:
+                return "reproduced" if sign == want else "not reproduced"
+            return "not shown"
+
+        return Outcome("binomial test", text, decide, p_value=float(r.pvalue), margin=p0)
