@@ -80,3 +80,18 @@ def test_table41_runs_columns():
     assert set(t.state) == {"absolute", "vision", "random"} and len(t) == 6
     assert set(t.policy) == {"learned", "random"}
     assert t.mean_steps_last_100.iloc[0] == pytest.approx(93.0) and t.distinct_states.iloc[0] == 14
+
+
+def test_table41_below_share_filters_by_state_and_world_size():
+    t41 = pd.DataFrame(
+        {
+            "state": ["vision"] * 4 + ["random"] * 2,
+            "size": [20, 20, 60, 60, 60, 60],
+            "mean_steps_last_100": [100.0, 200.0, 900.0, 1000.0, 4000.0, 5000.0],
+        }
+    )
+    frame = pd.DataFrame(
+        {"condition": ["vision / 20", "vision / 60", "random / 60"], "thesis": ["150", "1,502", "4,628"]}
+    )
+    # 20 x 20: one of two runs below 150; 60 x 60: both below 1,502 (the 20 x 20 runs do not count)
+    assert ch.share_below(t41, frame, "mean_steps_last_100") == [0.5, 1.0, 0.5]

@@ -138,6 +138,17 @@ def shape_fit(x, y) -> dict:
     return out
 
 
+def share_below(t41: pd.DataFrame, frame: pd.DataFrame, measure: str) -> list[float]:
+    """Per row of a Table 4.1 side-by-side ``frame`` (condition "state / size", thesis value), the
+    share of runs of THAT state and world size whose ``measure`` lies below the thesis value."""
+    out = []
+    for r in frame.itertuples():
+        state, size = (x.strip() for x in str(r.condition).split(" / "))
+        runs = t41.loc[(t41.state == state) & (t41["size"] == int(size)), measure]
+        out.append(float(np.mean(runs < float(str(r.thesis).replace(",", "")))) if len(runs) else np.nan)
+    return out
+
+
 def table41_runs(frame, last: int, block: int):
     """One row per run of study 3 (world size) in the columns the published Table 4.1 and
     section 4.2.3 rows use: task, state (absolute / vision / random), policy (learned / random),

@@ -6,10 +6,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+import numpy as np
 import pandas as pd
 
-from visrl.analysis.claims import Equivalence, Outcome
-from visrl.analysis.thesis import published, published_value
+from visrl.analysis.claims import Difference, NotTested
+from visrl.analysis.thesis import published
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode
 
 TASKS = ("one_goal", "two_goal")
@@ -75,11 +76,9 @@ class Chapter03(NotebookParams):
 ABOUT_FACTOR = 1.25
 #: the thesis' "about 2.5x" / "about 1.5x" (published values, read through visrl.analysis.thesis)
 OPTION_FACTOR_WHERE, OPTION_FACTOR_MEASURE = "Table 1 text", "sum_of_steps_ratio_primitive_vs_extended"
-#: "no significant difference" between gamma (alpha) values: TOST of each value against the
-#: thesis value, margin = this share of the thesis' Table 1 sum of steps of the same condition
-#: (one goal, random start, extended actions: 7336 steps)
-EQUIVALENCE_SHARE = 0.20
-EQUIVALENCE_REFERENCE = ("Table 1", "one_goal", "start=random;actions=extended", "sum_of_steps")
+#: "the differences between values of gamma and of alpha are not significant": the thesis says so of
+#: its own design (one run per value, §6.1), where no test can be significant: true by construction,
+#: so "not tested"; the reason prints this study's differences (runs per value) to the thesis value.
 #: share of poses with nothing in view above which "the option's state is common"
 BLIND_SHARE_MIN = 0.40
 #: bootstrap resamples for the ratio intervals
@@ -101,12 +100,6 @@ def option_bands() -> dict[str, tuple[float, float]]:
     return {r.task: (r.value / ABOUT_FACTOR, r.value * ABOUT_FACTOR) for r in pub.itertuples()}
 
 
-def equivalence_margin() -> float:
-    """The declared TOST margin for gamma / alpha (steps of a whole training run)."""
-
-    return EQUIVALENCE_SHARE * published_value(*EQUIVALENCE_REFERENCE)
-
-
 def declared():
     """The verdict rules, bands and margins of notebook 03 as a narrow table."""
 
@@ -121,47 +114,24 @@ def declared():
         {"claim": "vision penalty learns better", "rule": "training steps, permutation difference"},
         {"claim": "epsilon-greedy beats random", "rule": "per-run agreement with the rule-based action"},
         {
-            "claim": "gamma / alpha no difference",
-            "rule": f"TOST vs thesis value, margin {equivalence_margin():,.0f} steps",
+            "claim": "gamma / alpha not significant",
+            "rule": "not tested: true by construction of the thesis' one run per value",
         },
         {"claim": "nothing in view is common", "rule": f"blind share > {BLIND_SHARE_MIN:.0%} in every task"},
     ]
     return pd.DataFrame(rows).set_index("claim")
 
 
-class AllEquivalent:
-    """Claim: every group of ``groups`` is equivalent to ``reference`` within ``margin``
-    (intersection-union of TOST tests: the claim's p-value is the largest pair p).
-
-    Reproduced when the Holm-corrected p is below alpha; not reproduced when some pair's 95%
-    interval lies wholly outside +-margin; otherwise not shown.
-    """
-
-    def __init__(self, groups: dict, reference, margin: float, labels: str = "value", why: str = ""):
-        self.groups, self.reference, self.margin, self.label = dict(groups), reference, float(margin), labels
-        self.why = why
-
-    def evaluate(self, alpha: float):
-
-        outs = {
-            k: Equivalence(
-                v, self.reference, self.margin, labels=(f"{self.label} {k}", "thesis value"), why=self.why
-            ).evaluate(alpha)
-            for k, v in self.groups.items()
-        }
-        text = "; ".join(o.evidence for o in outs.values())
-        if any(o.p_value is None for o in outs.values()):
-            return Outcome("TOST (all values)", text, lambda p: "not shown", margin=self.margin)
-        p = max(o.p_value for o in outs.values())
-        outside = any(o.decide(1.0) == "not reproduced" for o in outs.values())
-        needed = [o.runs_needed for o in outs.values()]
-        needed = None if any(n is None for n in needed) else max(needed)
-
-        def decide(p_adj):
-            if p_adj is not None and p_adj < alpha:
-                return "reproduced"
-            return "not reproduced" if outside else "not shown"
-
-        return Outcome(
-            "TOST (all values, intersection-union)", text, decide, p_value=p, margin=self.margin, runs_needed=needed
-        )
+def gamma_alpha_test(groups: dict, reference) -> NotTested:
+    """``gamma_alpha_not_significant`` (see the declaration above): not tested, with each value's
+    difference in training steps to the thesis value (Welch 95% interval over runs)."""
+    ref = np.asarray(reference, float)
+    parts = []
+    for k, v in groups.items():
+        o = Difference(v, ref, "greater", labels=(k, "thesis value")).evaluate(0.05)
+        parts.append(f"{k}: {o.evidence.split('difference ')[-1]}")
+    return NotTested(
+        "true by construction: the thesis says its sensitivity results are not significant because it ran "
+        "one run per value, and with one run no difference can be; this study's runs per value give, as "
+        "difference to the thesis value in total training steps: " + "; ".join(parts)
+    )
