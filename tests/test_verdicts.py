@@ -12,8 +12,10 @@ from visrl.analysis.claims import (
     Difference,
     Equivalence,
     Findings,
+    MedianDifference,
     NotTested,
     Outcome,
+    Proportion,
     RankOrder,
     Ratio,
     Verdict,
@@ -279,3 +281,53 @@ def test_findings_table_wraps_within_100_characters_and_cuts_nothing():
     # the p-value the table shows is the Holm-corrected one of the JSON
     d = f.to_dict()["claims"][0]
     assert f.table()["p_holm"].iloc[0] == p_shown(d["p_holm"]) and p_shown(d["p_holm"]) in out
+
+
+def test_median_difference_follows_the_bulk_not_one_stuck_run():
+    stats = pytest.importorskip("scipy.stats")
+    agent = np.r_[np.full(49, 27.0), 5000.0]  # 49 runs at 27 steps, one stuck at the step limit
+    f = Findings("99", seed=1)
+    c = f.judge(
+        "corridor", "agent < rule", MedianDifference(agent, 34.0, "less", labels=("agent", "rule")), kind="check"
+    )
+    assert c.verdict == "reproduced" and "median difference -7" in c.evidence and "49 of 50" in c.evidence
+    assert c.p_raw == pytest.approx(stats.wilcoxon(agent - 34.0, zero_method="zsplit").pvalue)
+    # the mean would be decided by the stuck run: Welch on the same values is not significant
+    assert f.judge("mean", "agent < rule", Difference(agent, 34.0, "less"), kind="check").verdict == "not shown"
+    r = rng(3)
+    a, b = r.lognormal(3, 1, 30), r.lognormal(4, 1, 30)
+    two = Findings("99").judge("two", "a < b", MedianDifference(a, b, "less"), kind="check")
+    assert two.p_raw == pytest.approx(stats.mannwhitneyu(a, b, alternative="two-sided").pvalue)
+    assert two.verdict == "reproduced"
+    other = Findings("99").judge("o", "a > b", MedianDifference(a, b, "greater"), kind="check")
+    assert other.verdict == "not reproduced"  # the data go the other way: not "not shown"
+
+
+def test_a_tie_refutes_better():
+    same = np.full(50, 14.0)
+    t = MedianDifference(same, same.copy(), "less", tie_margin=0.5, why="half a step")
+    c = Findings("99").judge("tie", "extended better", t, kind="check")
+    assert c.verdict == "not reproduced" and "a tie" in c.evidence and "half a step" in c.evidence
+    with pytest.raises(ValueError, match="why must say"):
+        MedianDifference(same, same, "less", tie_margin=0.5).evaluate(0.05)
+
+
+def test_proportion_uses_the_binomial_test():
+    stats = pytest.importorskip("scipy.stats")
+    c = Findings("99").judge("p", "most runs", Proportion(45, 50, 0.5, "greater", label="runs"), kind="check")
+    assert c.verdict == "reproduced" and c.p_raw == pytest.approx(stats.binomtest(45, 50, 0.5).pvalue)
+    assert "Clopper-Pearson" in c.evidence
+    with pytest.raises(ValueError, match="successes must be at most trials"):
+        Proportion(51, 50, 0.5).evaluate(0.05)
+
+
+def test_evidence_numbers_are_readable():
+    assert nbm._p_text(0.0) == "< 1e-300" and nbm._p_text(1e-4 / 3, floor=10000) == "< 1/10000"
+    assert nbm.runs_text(214_069) == (
+        "about 210,000 runs per group would decide it (beyond any feasible study: the effect is negligible at this size)"
+    )
+    assert nbm.runs_text(42) == "about 42 runs per group would decide it" and nbm.runs_text(None) == ""
+    steps = np.r_[np.full(9, 20.0), 1000.0]  # skewed steps: the t interval of the mean reaches below 0 ...
+    m, lo, hi = nbm.positive_mean_ci(steps)
+    assert m == pytest.approx(118.0) and lo >= 20.0 and hi <= 1000.0  # ... the bootstrap interval does not
+    assert vstats.mean_ci(steps)[1] < 0

@@ -337,7 +337,8 @@ def write_docs(out: Path, summary: pd.DataFrame, manifest: dict, env: dict, docs
     rows = summary.to_dict("records")
     glance = report.write_results_doc(out, docs, rows, manifest, env)
     report.update_readme(readme, glance, link=os.path.relpath(docs, readme.parent))
-    print(f"wrote {docs} and the glance table in {readme.name}")
+    report.write_pinned(out, report.PINNED_JSON, manifest)  # the evidence tests/test_pinned.py re-judges
+    print(f"wrote {docs}, the glance table in {readme.name} and {report.PINNED_JSON.name}")
 
 
 # -- environment for the kernels

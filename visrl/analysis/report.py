@@ -36,6 +36,8 @@ from visrl.core.notebook import FIGURE_SUFFIXES, FIGURES_DIR, PROJECT_ROOT, note
 MAX_WIDTH = 100
 #: the ledger's counts before issue 19 (all kinds mixed), with the commit they come from
 BEFORE_CSV = PROJECT_ROOT / "data" / "ledger" / "before.csv"
+#: the full run's inputs and verdicts of the claims whose tests keep their inputs (tests/test_pinned.py)
+PINNED_JSON = PROJECT_ROOT / "data" / "ledger" / "pinned.json"
 START = "<!-- results-at-a-glance:start -->"
 END = "<!-- results-at-a-glance:end -->"
 
@@ -218,13 +220,13 @@ def before_after(entries: list[dict], before: dict[str, dict]) -> str:
     """Thesis-claim counts of this run beside the ledger's counts before issue 19 (which mixed
     thesis claims, checks and hypotheses)."""
     rows = []
-    total_b, total_a = dict.fromkeys(VERDICTS, 0), dict.fromkeys(VERDICTS, 0)
+    total_a = dict.fromkeys(VERDICTS, 0)
     for e in entries:
         b, a = before.get(e["notebook"]), verdict_counts(e.get("findings"))
         for v in VERDICTS:
-            total_b[v] += b[v] if b else 0
             total_a[v] += a[v]
         rows.append([e["notebook"], *("/".join(("–" if b is None else str(b[v]), str(a[v]))) for v in VERDICTS)])
+    total_b = {v: sum(b[v] for b in before.values()) for v in VERDICTS}  # every notebook of the old ledger
     rows.append(["all", *(f"{total_b[v]}/{total_a[v]}" for v in VERDICTS)])
     sources = sorted({b["source"] for b in before.values()})
     caption = (
@@ -463,6 +465,35 @@ def write_results_doc(findings_dir, path, summary_rows=None, manifest=None, envi
     entries = collect_entries(findings_dir, summary_rows, manifest)
     atomic_write(path, render_results(entries, environment, read_before()))
     return glance_table(entries)
+
+
+def write_pinned(findings_dir, path=PINNED_JSON, manifest: dict | None = None) -> dict:
+    """Update ``path`` with, per claim whose test kept its inputs (``Findings.keep_inputs``) in the
+    full-mode findings of ``findings_dir``: its notebook, verdict, p-values, inputs and provenance
+    (seed; commit and dirty flag from the batch's ``manifest``). Entries of notebooks not in
+    ``findings_dir`` are kept; a quick-mode findings file is refused (it would pin quick numbers)."""
+    path = Path(path)
+    pinned = json.loads(path.read_text()) if path.exists() else {}
+    books = (manifest or {}).get("notebooks", {})
+    for f in sorted(Path(findings_dir).glob("*.findings.json")):
+        data = read_findings(f)
+        if data.get("quick") is not False:
+            raise ValueError(f"{f.name} is not a full-mode run (quick = {data.get('quick')!r}); nothing pinned")
+        name, m = data["notebook"], books.get(data["notebook"], {})
+        pinned = {k: v for k, v in pinned.items() if v.get("notebook") != name}
+        for c in data.get("claims", []):
+            if c["claim_id"] in (data.get("inputs") or {}):
+                pinned[c["claim_id"]] = {
+                    "notebook": name,
+                    "verdict": c["verdict"],
+                    "p_value": c.get("p_value"),
+                    "p_holm": c.get("p_holm"),
+                    "evidence": c.get("evidence"),
+                    "source": {"seed": data.get("seed"), "commit": m.get("commit"), "dirty": m.get("dirty")},
+                    "inputs": data["inputs"][c["claim_id"]],
+                }
+    atomic_write(path, json.dumps(dict(sorted(pinned.items())), indent=1) + "\n")
+    return pinned
 
 
 def update_readme(readme: str | os.PathLike, glance: str, link: str = "docs/results.md") -> bool:

@@ -535,7 +535,8 @@ class MedianDifference:
         text = (
             f"{la} median {_fmt(float(np.median(a)))} vs {lb} {med_b}; median difference "
             f"{_ci_text(shift, lo, hi)} (bootstrap over runs); "
-            f"{int(np.sum(a < (np.median(b) if np.ndim(b) else b)))} of {a.size} {la} runs below {lb}'s median "
+            f"{int(np.sum(a < (np.median(b) if np.ndim(b) else b)))} of {a.size} {la} runs below "
+            f"{lb if np.ndim(b) == 0 else lb + ' median'} "
             f"(n = {', '.join(map(str, ns))})"
         )
         sign = int(np.sign(shift if shift != 0 else hl))
