@@ -15,7 +15,7 @@ the numbers:
 
 Every rule gives "not shown" with fewer than two runs (no interval) and "not tested" where
 visrl has no measurement for a published value. It returns a narrow frame to display and a
-dict for :meth:`visrl.core.notebook.Findings.compare` (the findings JSON's comparisons).
+dict for :meth:`visrl.analysis.claims.Findings.compare` (the findings JSON's comparisons).
 
 :func:`narrow` fits any frame into about 100 printed characters (selected columns, rounded
 numbers, paths as plain names, long text shortened).

@@ -8,7 +8,7 @@ from typing import ClassVar
 import numpy as np
 import pandas as pd
 
-from visrl.analysis.claims import Outcome
+from visrl.analysis.claims import AllOf  # noqa: F401  (the notebook calls ch.AllOf)
 from visrl.analysis.options import band_verdict, ratio_interval
 from visrl.core.params import Int, NotebookParams, Real, mode, plain
 from visrl.core.stats import (
@@ -86,41 +86,6 @@ def about_band(k: float) -> tuple[float, float]:
     """The declared band of "about k" (see :data:`ABOUT_FACTOR`)."""
     lo, hi = k / ABOUT_FACTOR, k * ABOUT_FACTOR
     return (min(lo, hi), max(lo, hi))
-
-
-class AllOf:
-    """Claim made of several parts, each a :class:`visrl.core.notebook.Difference` (or any test
-    whose ``decide(0.0)`` gives its direction): reproduced when every part points the claimed
-    way and the largest part p-value (intersection-union) is below alpha after Holm; not
-    reproduced when some part points the other way significantly (smallest such p times
-    their number); otherwise not shown."""
-
-    def __init__(self, parts: dict):
-        self.parts = dict(parts)
-
-    def evaluate(self, alpha: float):
-
-        outs = {k: t.evaluate(alpha) for k, t in self.parts.items()}
-        text = "; ".join(f"[{k}] {o.evidence}" for k, o in outs.items())
-        if any(o.p_value is None for o in outs.values()):
-            return Outcome("all parts", text, lambda p: "not shown")
-        wrong = [o for o in outs.values() if o.decide(0.0) != "reproduced"]
-        if not wrong:
-            p = max(o.p_value for o in outs.values())
-            need = [o.runs_needed for o in outs.values() if o.runs_needed]
-
-            def decide(p_adj):
-                return "reproduced" if p_adj is not None and p_adj < alpha else "not shown"
-
-            return Outcome(
-                "all parts (intersection-union)", text, decide, p_value=p, runs_needed=max(need) if need else None
-            )
-        p = min(1.0, min(o.p_value for o in wrong) * len(wrong))
-
-        def decide_wrong(p_adj):
-            return "not reproduced" if p_adj is not None and p_adj < alpha else "not shown"
-
-        return Outcome("all parts (some against: Bonferroni)", text, decide_wrong, p_value=p)
 
 
 def shape_fit(x, y) -> dict:

@@ -16,7 +16,7 @@ independent units.
   (normal approximation); :func:`runs_needed_for_effect` and :func:`power_two_sample` do the same
   from a difference and its SD (for power estimates declared next to a notebook's asserts);
 - :func:`t_sf`, :func:`tost_from_summary`: the t tail and the TOST p-value from a difference, its
-  standard error and degrees of freedom (used by the verdicts of :mod:`visrl.core.notebook`).
+  standard error and degrees of freedom (used by the verdicts of :mod:`visrl.analysis.verdicts`).
 """
 
 from __future__ import annotations
