@@ -100,3 +100,15 @@ def test_abs_dev_and_needed_summary():
     per_run = pd.DataFrame({"n_episodes": [30, 30, 100, 100], "run": [0, 1, 0, 1], "steps": [25.0, 14.0, 14.0, 15.0]})
     s = ch.needed_summary(per_run, 20)
     assert s.loc[30, "runs > 20"] == 1 and s.loc[100, "runs > 20"] == 0
+
+
+def test_extended_better_final_a_tie_or_the_other_way_is_not_reproduced():
+    rng = np.random.default_rng(5)
+    better = {k: (20 + rng.exponential(2, 50), 30 + rng.exponential(2, 50)) for k in ("one_goal/random", "two/random")}
+    f = Findings("02_test")
+    assert f.judge("all", "better", ch.extended_better_test(better), kind="check").verdict == "reproduced"
+    tie = {**better, "one_goal/fixed": (np.full(50, 14.0), np.full(50, 14.0))}  # the same greedy path every run
+    c = f.judge("tie", "better", ch.extended_better_test(tie), kind="check")
+    assert c.verdict == "not reproduced" and "a tie" in c.evidence
+    other = {**better, "two_goal/random": (40 + rng.exponential(2, 50), 30 + rng.exponential(2, 50))}
+    assert f.judge("other", "better", ch.extended_better_test(other), kind="check").verdict == "not reproduced"

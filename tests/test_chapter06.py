@@ -91,3 +91,18 @@ def test_transfer_offsets_pair_by_run():
 def test_every_study_of_the_notebook_has_a_conclusion():
     got = notebook_conclusions(ROOT / "notebooks" / "06_sim_to_real.ipynb")
     assert len(got) >= 3 and all(len(v) > 40 for v in got.values())
+
+
+def test_claims_true_by_construction_are_not_tested_with_the_reason():
+    rng = np.random.default_rng(4)
+    emu, flat = 14 + rng.normal(0, 0.5, 20), np.full(20, 14.0)
+    f = Findings("test")
+    v = f.judge("v", "greater variance", ch.variance_test(emu, flat, 0, n_permutations=99), kind="check")
+    assert v.verdict == "not tested" and "no spread in the simulation" in v.evidence
+    spread = f.judge("s", "greater variance", ch.variance_test(emu, 14 + rng.normal(0, 0.05, 20), 0, 99), kind="check")
+    assert spread.test.startswith("permutation") and spread.verdict == "reproduced"
+    w = f.judge("w", "wait fix", ch.wait_fix_test(flat, flat), kind="check")
+    assert w.verdict == "not tested" and "true by construction" in w.evidence and "+0.00" in w.evidence
+    # "one cause": a clear positive offset is reproduced however small (no equivalence margin)
+    cause = f.judge("c", "delay causes", ch.OffsetClaim(0.8 + rng.normal(0, 0.3, 50), margin=None), kind="check")
+    assert cause.verdict == "reproduced" and "TOST" not in cause.evidence
