@@ -104,11 +104,13 @@ def shape_fit(x, y) -> dict:
 
 
 def share_below(t41: pd.DataFrame, frame: pd.DataFrame, measure: str) -> list[float]:
-    """Per row of a Table 4.1 side-by-side ``frame`` (condition "state / size", thesis value), the
+    """Per row of a Table 4.1 side-by-side ``frame`` (condition "state / size" or "size / random"), the
     share of runs of THAT state and world size whose ``measure`` lies below the thesis value."""
     out = []
     for r in frame.itertuples():
-        state, size = (x.strip() for x in str(r.condition).split(" / "))
+        parts = [x.strip() for x in str(r.condition).split(" / ")]  # "vision / 20", "60 / random"
+        size = next(x for x in parts if x.isdigit())
+        state = next(x for x in parts if not x.isdigit())
         runs = t41.loc[(t41.state == state) & (t41["size"] == int(size)), measure]
         out.append(float(np.mean(runs < float(str(r.thesis).replace(",", "")))) if len(runs) else np.nan)
     return out
