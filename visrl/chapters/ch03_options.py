@@ -111,7 +111,7 @@ def declared():
     rows += [
         {"claim": "option reduces training cost", "rule": "Welch difference, Holm within the notebook"},
         {"claim": "option reduces outliers", "rule": "per-run outlier shares, Welch difference"},
-        {"claim": "vision penalty learns better", "rule": "training steps, permutation difference"},
+        {"claim": "vision penalty learns better", "rule": "training steps (skewed): Mann-Whitney, medians"},
         {"claim": "epsilon-greedy beats random", "rule": "per-run agreement with the rule-based action"},
         {
             "claim": "gamma / alpha not significant",
