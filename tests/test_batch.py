@@ -120,6 +120,7 @@ def test_quick_and_full_never_clobber_each_other_and_rows_merge(books, tmp_path)
     readme = (tmp_path / "README.md").read_text()
     assert "old" not in readme and "| 01_a" in readme and readme.endswith("rest\n")
     assert "[docs/results.md](docs/results.md)" in readme
+    assert json.loads((tmp_path / "data" / "ledger" / "pinned.json").read_text()) == {}  # beside the docs, none kept
 
 
 def test_kernel_environment_without_options(monkeypatch):

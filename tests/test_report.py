@@ -261,3 +261,22 @@ def test_conditions_are_shown_by_their_values():
     assert report.short_condition("start=fixed;actions=primitive") == "fixed, primitive"
     assert report.short_condition("state=absolute;size=20") == "absolute, 20"
     assert report.short_condition("") == ""
+
+
+def test_pinned_evidence_is_written_from_full_runs_only_and_merged(tmp_path):
+    out = tmp_path / "full"
+    out.mkdir()
+    f = findings("02", ["reproduced"])
+    f["quick"], f["inputs"] = False, {"02.0": {"x": [1.0, 2.0]}}
+    (out / "02.findings.json").write_text(json.dumps(f))
+    path = tmp_path / "pinned.json"
+    path.write_text(json.dumps({"old": {"notebook": "04", "verdict": "reproduced"}}))
+    manifest = {"notebooks": {"02": {"commit": "a" * 40, "dirty": False}}}
+    pinned = report.write_pinned(out, path, manifest)
+    assert set(pinned) == {"old", "02.0"}  # another notebook's entry is kept
+    assert pinned["02.0"]["inputs"] == {"x": [1.0, 2.0]} and pinned["02.0"]["verdict"] == "reproduced"
+    assert pinned["02.0"]["source"] == {"seed": 0, "commit": "a" * 40, "dirty": False}
+    f["quick"] = True
+    (out / "02.findings.json").write_text(json.dumps(f))
+    with pytest.raises(ValueError, match="not a full-mode run"):
+        report.write_pinned(out, path, manifest)

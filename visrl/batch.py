@@ -337,8 +337,10 @@ def write_docs(out: Path, summary: pd.DataFrame, manifest: dict, env: dict, docs
     rows = summary.to_dict("records")
     glance = report.write_results_doc(out, docs, rows, manifest, env)
     report.update_readme(readme, glance, link=os.path.relpath(docs, readme.parent))
-    report.write_pinned(out, report.PINNED_JSON, manifest)  # the evidence tests/test_pinned.py re-judges
-    print(f"wrote {docs}, the glance table in {readme.name} and {report.PINNED_JSON.name}")
+    # the evidence tests/test_pinned.py re-judges, beside the docs (data/ledger/ of the same project)
+    pinned = Path(docs).resolve().parent.parent / report.PINNED_JSON.relative_to(report.PROJECT_ROOT)
+    report.write_pinned(out, pinned, manifest)
+    print(f"wrote {docs}, the glance table in {readme.name} and {pinned}")
 
 
 # -- environment for the kernels

@@ -474,6 +474,7 @@ def write_pinned(findings_dir, path=PINNED_JSON, manifest: dict | None = None) -
     ``findings_dir`` are kept; a quick-mode findings file is refused (it would pin quick numbers)."""
     path = Path(path)
     pinned = json.loads(path.read_text()) if path.exists() else {}
+    path.parent.mkdir(parents=True, exist_ok=True)
     books = (manifest or {}).get("notebooks", {})
     for f in sorted(Path(findings_dir).glob("*.findings.json")):
         data = read_findings(f)
