@@ -204,6 +204,12 @@ def p_shown(p) -> str:
     return _p_text(p) if isinstance(p, float) else str(p)
 
 
+def _where(c: Claim) -> str:
+    """ " (thesis, <section>)" for a thesis claim whose row names its section."""
+    where = (c.thesis or {}).get("where")
+    return f" (thesis, {where})" if where else ""
+
+
 def evidence_lines(text: str, width: int = PRINT_WIDTH, indent: str = "    ") -> list[str]:
     """``text`` as short lines: one per "; "-separated part, each wrapped to ``width``."""
     out = []
@@ -442,7 +448,7 @@ class Findings:
             out.append(f"{KIND_TITLES[kind]}: " + ", ".join(f"{k} {v}" for v, k in n.items() if k))
             widths = [26, 14, 9]
             widths.append(width - sum(widths) - len(widths))
-            rows = [[c.claim_id, c.verdict, p_shown(c.p_holm), c.claim] for c in items]
+            rows = [[c.claim_id, c.verdict, p_shown(c.p_holm), c.claim + _where(c)] for c in items]
             out += [wrapped_table(["id", "verdict", "p (Holm)", "claim"], rows, widths), ""]
         out.append("Evidence:")
         for c in sorted(self.claims, key=lambda c: KINDS.index(c.kind)):
