@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import textwrap
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -221,13 +222,25 @@ def evidence_lines(text: str, width: int = PRINT_WIDTH, indent: str = "    ") ->
     return out
 
 
+def _wrap_id(text: str, width: int) -> list[str]:
+    """An id wrapped after its underscores (a part longer than ``width`` is split); nothing is cut."""
+    lines = [""]
+    for part in re.split(r"(?<=_)", text):
+        if lines[-1] and len(lines[-1]) + len(part) > width:
+            lines.append("")
+        lines[-1] += part
+        while len(lines[-1]) > width:
+            lines[-1:] = [lines[-1][:width], lines[-1][width:]]
+    return lines
+
+
 def wrapped_table(headers: list[str], rows: list[list[str]], widths: list[int]) -> str:
     """A plain-text table whose cells wrap (never cut) within ``widths`` characters."""
 
     def cells(r):
-        return [
-            textwrap.wrap(str(v), w, break_long_words=True, break_on_hyphens=False) or [""] for v, w in zip(r, widths)
-        ]
+        first = [_wrap_id(str(r[0]), widths[0])]
+        rest = [textwrap.wrap(str(v), w, break_on_hyphens=False) or [""] for v, w in zip(r[1:], widths[1:])]
+        return first + rest
 
     lines = [" ".join(h.ljust(w) for h, w in zip(headers, widths)).rstrip(), " ".join("-" * w for w in widths)]
     for r in rows:
