@@ -493,7 +493,8 @@ def write_pinned(findings_dir, path=PINNED_JSON, manifest: dict | None = None) -
                     "source": {"seed": data.get("seed"), "commit": m.get("commit"), "dirty": m.get("dirty")},
                     "inputs": data["inputs"][c["claim_id"]],
                 }
-    atomic_write(path, json.dumps(dict(sorted(pinned.items())), indent=1) + "\n")
+    lines = [f"{json.dumps(k)}: {json.dumps(v)}" for k, v in sorted(pinned.items())]  # one claim a line
+    atomic_write(path, "{\n" + ",\n".join(lines) + "\n}\n")
     return pinned
 
 
