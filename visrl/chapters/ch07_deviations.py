@@ -169,18 +169,16 @@ def with_verdicts(summary: pd.DataFrame, thesis: float | None = None, sign: int 
 
 
 def slug(text: str) -> str:
-    """``text`` as an id: lower case, runs of other characters as one "_" (never cut: a cut id
-    made two hypotheses share one)."""
+    """``text`` as an id (never cut: a cut id made two hypotheses share one)."""
     return re.sub(r"[^a-z0-9]+", "_", str(text).lower()).strip("_")
 
 
 def judge_gap(findings, claim_id: str, claim: str, verdict: str, evidence: str):
-    """Record a gap's verdict as one of the notebook's hypotheses (kind "hypothesis"): explained
-    -> "reproduced" (the hypothesis holds), not shown -> "not shown", partly explained or
-    unexplained -> "not reproduced"."""
+    """Record a gap's verdict as a hypothesis: explained -> "reproduced", not shown -> "not shown", else "not reproduced"."""
     mapped = {EXPLAINED: "reproduced", NOT_SHOWN: "not shown"}.get(verdict, "not reproduced")
-    test = Verdict(mapped, f"{verdict}: {evidence}", test="declared gap rule")
-    return findings.judge(claim_id, claim, test, kind="hypothesis")
+    return findings.judge(
+        claim_id, claim, Verdict(mapped, f"{verdict}: {evidence}", test="declared gap rule"), kind="hypothesis"
+    )
 
 
 def gap_verdict(verdicts) -> str:
