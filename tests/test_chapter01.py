@@ -4,8 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from visrl.analysis.claims import Difference, Findings
 from visrl.chapters import ch01_gridworld as ch
-from visrl.core.notebook import Difference, Findings
 
 
 def test_declared_rules_fit_and_about_band():
@@ -19,16 +19,20 @@ def test_all_of_needs_every_part():
     low, high = rng.normal(0, 1, 20), rng.normal(10, 1, 20)
     f = Findings("t")
     both = f.judge(
-        "both", "both parts", ch.AllOf({"a": Difference(high, low, "greater"), "b": Difference(low, high, "less")})
+        "both",
+        "both parts",
+        ch.AllOf({"a": Difference(high, low, "greater"), "b": Difference(low, high, "less")}),
+        kind="check",
     )
     assert both.verdict == "reproduced"
     against = f.judge(
         "against",
         "one part against",
         ch.AllOf({"a": Difference(high, low, "greater"), "b": Difference(high, low, "less")}),
+        kind="check",
     )
     assert against.verdict == "not reproduced"
-    few = f.judge("few", "one run", ch.AllOf({"a": Difference(high[:1], low[:1], "greater")}))
+    few = f.judge("few", "one run", ch.AllOf({"a": Difference(high[:1], low[:1], "greater")}), kind="check")
     assert few.verdict == "not shown"
 
 
@@ -76,3 +80,18 @@ def test_table41_runs_columns():
     assert set(t.state) == {"absolute", "vision", "random"} and len(t) == 6
     assert set(t.policy) == {"learned", "random"}
     assert t.mean_steps_last_100.iloc[0] == pytest.approx(93.0) and t.distinct_states.iloc[0] == 14
+
+
+def test_table41_below_share_filters_by_state_and_world_size():
+    t41 = pd.DataFrame(
+        {
+            "state": ["vision"] * 4 + ["random"] * 2,
+            "size": [20, 20, 60, 60, 60, 60],
+            "mean_steps_last_100": [100.0, 200.0, 900.0, 1000.0, 4000.0, 5000.0],
+        }
+    )
+    frame = pd.DataFrame(
+        {"condition": ["vision / 20", "vision / 60", "60 / random"], "thesis": ["150", "1,502", "4,628"]}
+    )
+    # 20 x 20: one of two runs below 150; 60 x 60: both below 1,502 (the 20 x 20 runs do not count)
+    assert ch.share_below(t41, frame, "mean_steps_last_100") == [0.5, 1.0, 0.5]

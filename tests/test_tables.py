@@ -6,8 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from visrl.analysis.claims import Findings
 from visrl.analysis.tables import narrow, parse_rule, side_by_side
-from visrl.core.notebook import Findings, use_page_width
+from visrl.core.notebook import use_page_width
 
 
 def thesis():

@@ -218,7 +218,9 @@ def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: st
         os.chmod(findings, FILE_MODE)  # however the notebook wrote it
     counts = report.verdict_counts(data)
     not_reproduced = [
-        c.get("claim", "") for c in (data or {}).get("claims", []) if c.get("verdict") == "not reproduced"
+        c.get("claim", "")
+        for c in (data or {}).get("claims", [])
+        if c.get("verdict") == "not reproduced" and report.claim_kind(c) == "thesis"
     ]
     return {
         "notebook": notebook.stem,
@@ -333,7 +335,10 @@ def write_docs(
     rows = summary.to_dict("records")
     glance = report.write_results_doc(out, docs, rows, manifest, env, figures)
     report.update_readme(readme, glance, link=os.path.relpath(docs, readme.parent))
-    print(f"wrote {docs} and the glance table in {readme.name}")
+    # the evidence tests/test_pinned.py re-judges, beside the docs (data/ledger/ of the same project)
+    pinned = Path(docs).resolve().parent.parent / report.PINNED_JSON.relative_to(report.PROJECT_ROOT)
+    report.write_pinned(out, pinned, manifest)
+    print(f"wrote {docs}, the glance table in {readme.name} and {pinned}")
 
 
 # -- environment for the kernels
