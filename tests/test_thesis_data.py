@@ -1,6 +1,8 @@
 """The transcribed thesis values and claims (data/thesis/) and their loader."""
 
 import math
+import re
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -28,7 +30,15 @@ def raw():
 def test_columns(raw):
     assert list(raw.columns) == ["chapter", "where", "task", "condition", "measure", "value", "unit", "note"]
     claims = pd.read_csv(thesis.CLAIMS_CSV, dtype=str, keep_default_na=False)
-    assert list(claims.columns) == ["chapter", "where", "notebook", "claim_id", "claim"]
+    assert list(claims.columns) == [
+        "chapter",
+        "where",
+        "notebook",
+        "claim_id",
+        "claim",
+        "quote",
+        "narrower_form",
+    ]
 
 
 def test_table1_complete(pub):
@@ -111,6 +121,81 @@ def test_claims():
     assert set(c["notebook"]) <= {"01", "02", "03", "04", "05", "06"}
     assert len(thesis.claims(notebook=1)) == len(thesis.claims(notebook="01")) > 0
     assert set(thesis.claims("04")["notebook"]) == {"04"}
+    assert (c["quote"].str.strip() != "").all()
+    assert (c["where"].str.strip() != "").all() and (c["chapter"].str.strip() != "").all()
+
+
+NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
+CHAPTERS = Path(__file__).resolve().parents[1] / "visrl" / "chapters"
+
+
+def test_claims_notebooks_exist_and_judge_them():
+    """Every claim names an existing notebook, and its id appears in that notebook or its chapter
+    module (where the claims are declared and judged)."""
+    c = thesis.claims()
+    for nb, ids in c.groupby("notebook")["claim_id"]:
+        books = sorted(NOTEBOOKS.glob(f"{nb}_*.ipynb"))
+        assert len(books) == 1, f"notebook {nb!r} of data/thesis/claims.csv: found {books}"
+        modules = sorted(CHAPTERS.glob(f"ch{nb}_*.py"))
+        source = books[0].read_text() + "".join(m.read_text() for m in modules)
+        missing = [i for i in ids if not re.search(rf"\b{re.escape(i)}\b", source)]
+        assert not missing, f"claims of notebook {nb} judged nowhere in {books[0].name} or {modules}: {missing}"
+
+
+def test_quotes_short():
+    c = thesis.claims()
+    long = {r.claim_id: thesis.quote_words(r.quote) for r in c.itertuples() if thesis.quote_words(r.quote) > 30}
+    assert not long, f"quotes longer than {thesis.QUOTE_MAX_WORDS} words: {long}"
+
+
+def test_quotes_verbatim_in_thesis():
+    if not thesis.THESIS_TXT.is_file():
+        pytest.skip(f"the thesis text is not here ({thesis.THESIS_TXT}): quotes not checked")
+    text = thesis.normalise_text(thesis.THESIS_TXT.read_text(encoding="utf-8"))
+    c = thesis.claims()
+    missing = [r.claim_id for r in c.itertuples() if thesis.find_quote(r.quote, text) < 0]
+    assert not missing, f"quotes not found verbatim in {thesis.THESIS_TXT}: {missing}"
+
+
+def test_a_wrong_quote_fails():
+    if not thesis.THESIS_TXT.is_file():
+        pytest.skip(f"the thesis text is not here ({thesis.THESIS_TXT})")
+    text = thesis.normalise_text(thesis.THESIS_TXT.read_text(encoding="utf-8"))
+    right = "However, there is no learning with the vision-based states."
+    assert thesis.find_quote(right, text) >= 0
+    for wrong in (
+        "However, there is only a little learning with the vision-based states.",  # a changed word
+        "however, there is no learning with the vision-based states.",  # case is kept
+        "The vision-based agent gets worse with training.",  # the issue's invented claim
+        "performs better than with the random policy [...] gets worse",  # an ellipsis must bridge little
+    ):
+        assert thesis.find_quote(wrong, text) < 0, wrong
+
+
+@pytest.mark.parametrize(
+    "text, quote",
+    [
+        ("the \u201cvision\u201d state", 'the "vision" state'),  # curly double quotes
+        ("the quadcopter\u2019s view", "the quadcopter's view"),  # curly apostrophe
+        ("0.5 \u2013 0.6", "0.5 - 0.6"),  # en dash
+        ("a perfor-\n   mance gain", "a performance gain"),  # hyphenated at a line end
+        ("the *option* every **step**", "the option every step"),  # markdown emphasis
+        ("one\n\n  two\tthree\u00a0four", "one two three four"),  # whitespace of any kind
+        ("A, caption of a figure. B", "A, [\u2026] B"),  # an ellipsis over omitted text
+    ],
+)
+def test_normalisation(text, quote):
+    assert thesis.find_quote(quote, text) == 0
+    assert thesis.find_quote(quote.replace("e", "a", 1) + " x", text) < 0
+
+
+def test_ellipsis_gap_is_bounded_and_words_counted():
+    text = "start " + "x" * (thesis.ELLIPSIS_MAX_CHARS + 10) + " end"
+    assert thesis.find_quote("start [...] end", text) < 0
+    assert thesis.find_quote("start [...] end", "start middle end") == 0
+    assert thesis.quote_words("one two [\u2026] three") == 3
+    with pytest.raises(ValueError, match="empty"):
+        thesis.find_quote(" [...] ", "text")
 
 
 def test_loader_error_names_arguments():

@@ -10,11 +10,15 @@ compare their measurements with these rows instead of retyping the thesis' numbe
   ``size``, ...; empty where a row does not set the key);
 - :func:`published_value` returns one number and raises ``KeyError`` unless exactly one
   row matches;
-- :func:`claims` returns the claims, optionally of one notebook.
+- :func:`claims` returns the claims, optionally of one notebook;
+- :func:`normalise_text` and :func:`find_quote` check a claim's quote against the thesis'
+  plain text (``../shared/thesis/thesis.txt`` next to the project, :data:`THESIS_TXT`).
 """
 
 from __future__ import annotations
 
+import re
+import unicodedata
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +28,15 @@ DATA_DIR = Path(__file__).resolve().parents[2] / "data" / "thesis"
 PUBLISHED_CSV = DATA_DIR / "published.csv"
 CLAIMS_CSV = DATA_DIR / "claims.csv"
 PUBLISHED_COLUMNS = ("chapter", "where", "task", "condition", "measure", "value", "unit", "note")
-CLAIMS_COLUMNS = ("chapter", "where", "notebook", "claim_id", "claim")
+CLAIMS_COLUMNS = ("chapter", "where", "notebook", "claim_id", "claim", "quote", "narrower_form")
+#: the thesis as plain text, shared next to the project (not part of the repository)
+THESIS_TXT = Path(__file__).resolve().parents[3] / "shared" / "thesis" / "thesis.txt"
+#: longest quote, in words (whitespace-separated tokens of the normalised quote, ellipses not counted)
+QUOTE_MAX_WORDS = 30
+#: an omission inside a quote (e.g. a figure caption the text runs around): "[…]" or "[...]"
+ELLIPSIS = re.compile(r"\s*\[(?:…|\.\.\.)\]\s*")
+#: the most normalised characters an ellipsis may stand for
+ELLIPSIS_MAX_CHARS = 400
 KEY_COLUMNS = ("where", "task", "condition", "measure")
 
 
@@ -100,3 +112,56 @@ def claims(notebook: str | int | None = None) -> pd.DataFrame:
         nb = f"{int(notebook):02d}" if str(notebook).isdigit() else str(notebook)
         df = df[df["notebook"] == nb]
     return df.reset_index(drop=True)
+
+
+# the whole normalisation, in order (nothing else is changed, case included)
+_NORMALISE = (
+    (re.compile("\u00ad"), ""),  # soft hyphens
+    (re.compile(r"(?<=[A-Za-z])-[ \t]*\r?\n[ \t]*(?=[a-z])"), ""),  # a word hyphenated at a line end
+    (re.compile(r"</?(?:i|b|em|strong)>"), ""),  # HTML emphasis tags
+    (re.compile(r"\*+"), ""),  # markdown emphasis (*word*, **word**)
+    (re.compile("[\u201c\u201d\u201e\u201f\u00ab\u00bb]"), '"'),  # double quotation marks
+    (re.compile("[\u2018\u2019\u201a\u201b]"), "'"),  # single quotation marks and apostrophes
+    (re.compile("[\u2010\u2011\u2012\u2013\u2014\u2015\u2212]"), "-"),  # hyphen and dash variants, minus
+    (re.compile(r"\s+"), " "),  # any run of whitespace (line breaks, tabs, no-break spaces)
+)
+
+
+def normalise_text(text: str) -> str:
+    """``text`` with the layout and markup differences of :data:`_NORMALISE` removed (Unicode NFC
+    first); the words, their case and their punctuation are kept, so a quote must be verbatim."""
+    out = unicodedata.normalize("NFC", str(text))
+    for pattern, repl in _NORMALISE:
+        out = pattern.sub(repl, out)
+    return out.strip()
+
+
+def quote_words(quote: str) -> int:
+    """Words of ``quote``: whitespace-separated tokens of the normalised quote without its ellipses."""
+    return len(ELLIPSIS.sub(" ", normalise_text(quote)).split())
+
+
+def find_quote(quote: str, text: str) -> int:
+    """Where the normalised ``quote`` starts in the normalised ``text`` (-1: not there).
+
+    A quote with ellipses matches when its parts appear in order, each gap at most
+    :data:`ELLIPSIS_MAX_CHARS` characters. ``text`` is normalised here; pass it already
+    normalised (:func:`normalise_text` is idempotent) to check many quotes quickly.
+    """
+    text = normalise_text(text)
+    parts = [p for p in ELLIPSIS.split(normalise_text(quote)) if p]
+    if not parts:
+        raise ValueError("quote must not be empty")
+    start = text.find(parts[0])
+    while start >= 0:
+        end, ok = start + len(parts[0]), True
+        for part in parts[1:]:
+            nxt = text.find(part, end)
+            if nxt < 0 or nxt - end > ELLIPSIS_MAX_CHARS:
+                ok = False
+                break
+            end = nxt + len(part)
+        if ok:
+            return start
+        start = text.find(parts[0], start + 1)
+    return -1
