@@ -124,7 +124,8 @@ class AllOf:
 
 
 def shape_fit(x, y) -> dict:
-    """R^2 of a straight line and of a quadratic through the points (x, y), and the line's slope."""
+    """R^2 of a straight line and of a quadratic through the points (x, y), the line's slope and
+    the quadratic's leading coefficient (``curvature``: > 0 opens upwards, both ends worse)."""
 
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     ss = float(np.sum((y - y.mean()) ** 2))
@@ -133,8 +134,7 @@ def shape_fit(x, y) -> dict:
         c = np.polyfit(x, y, deg)
         res = float(np.sum((y - np.polyval(c, x)) ** 2))
         out[f"r2_{name}"] = 1.0 - res / ss if ss > 0 else float("nan")
-        if deg == 1:
-            out["slope"] = float(c[0])
+        out["slope" if deg == 1 else "curvature"] = float(c[0])
     return out
 
 
@@ -252,3 +252,106 @@ def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n
 # The power uses the smaller (quick) effect and a rounded-up SD, so it is conservative in both modes.
 DQ_EFFECT = 21.6
 DQ_SD = 2.5
+
+
+# ============================================================================ thesis claims of issue 19
+# The claims of data/thesis/claims.csv this notebook judges that issue 19 added or re-worded,
+# each with its form, the data that judge it and its test, declared before the numbers. Step
+# counts per run are skewed (runs stuck at the 5000-step limit), so "better" is a rank test
+# (Mann-Whitney U, or Wilcoxon when paired) with the median difference and its interval.
+
+ISSUE19_CLAIMS = (
+    (
+        "vision_beats_random",
+        "better",
+        "study 1: per-run mean steps over all episodes, vision vs random policy",
+        "Mann-Whitney U, vision lower",
+    ),
+    (
+        "high_epsilon_worse_vision",
+        "trend (rank order)",
+        "study 2, vision, epsilon sweep: per-run mean steps after training at epsilon 0.5, 0 and 1",
+        "rank order 0.5 < 0 < 1 (each adjacent pair, Welch)",
+    ),
+    (
+        "vision_best_epsilon_half",
+        "better",
+        "study 2, vision, epsilon sweep: epsilon 0.5 against its neighbours 0.25 and 0.75",
+        "Mann-Whitney U each, all parts",
+    ),
+    (
+        "absolute_epsilon_linear",
+        "trend (shape)",
+        "study 2, absolute, epsilon sweep: the per-value means",
+        f"line fit R^2 >= {SHAPE_R2} with a negative slope (fewer steps as epsilon grows)",
+    ),
+    (
+        "absolute_alpha_quadratic",
+        "trend (shape)",
+        "study 2, absolute, alpha sweep without alpha 0: the per-value means",
+        f"quadratic R^2 >= {SHAPE_R2}, {SHAPE_GAIN} above the line's, opening upwards",
+    ),
+    (
+        "vision_fewer_states",
+        "bound",
+        "study 3: mean distinct states per size, vision vs absolute",
+        f"vision below {FEWER_STATES_SHARE:.0%} of absolute at every size",
+    ),
+    (
+        "walls_help_despite_similar_states",
+        "better",
+        "study 4: per-run mean steps of the last episodes, walls vs +2 objects (distinct states shown)",
+        "Mann-Whitney U, walls lower",
+    ),
+    (
+        "absolute_reward_extended_best",
+        "better",
+        "study 5: per-run mean steps of the last quarter, vision "
+        "states: absolute reward + extended actions vs each other case",
+        "Mann-Whitney U each, all parts",
+    ),
+)
+#: the items of notebook 01 that are the project's own findings, not the thesis' claims
+ISSUE19_CHECKS = (
+    (
+        "vision_gets_worse_with_training",
+        "check",
+        "study 1: per-run mean steps, first vs last block (paired)",
+        "Welch, paired",
+    ),
+    (
+        "vision_vs_random_60",
+        "check",
+        "study 3: per-run mean steps of the last episodes at 60 x 60, vision vs "
+        "random (Table 4.1's single runs: 1502 vs 4628)",
+        "Mann-Whitney U, vision lower",
+    ),
+)
+
+
+def issue19_declared() -> pd.DataFrame:
+    """The declarations above as a table (claim, form, data, test)."""
+
+    return pd.DataFrame(ISSUE19_CLAIMS + ISSUE19_CHECKS, columns=["claim", "form", "data", "test"]).set_index("claim")
+
+
+def shape_verdict(fit: dict, shape: str) -> tuple[str, str]:
+    """(verdict, evidence) of a declared curve shape: ``"linear_improving"`` (line R^2 >=
+    :data:`SHAPE_R2`, slope < 0: fewer steps) or ``"quadratic_u"`` (quadratic R^2 >= SHAPE_R2,
+    at least :data:`SHAPE_GAIN` above the line's, curvature > 0)."""
+
+    if shape == "linear_improving":
+        ok = fit["r2_linear"] >= SHAPE_R2 and fit["slope"] < 0
+    elif shape == "quadratic_u":
+        ok = (
+            fit["r2_quadratic"] >= SHAPE_R2
+            and fit["r2_quadratic"] - fit["r2_linear"] >= SHAPE_GAIN
+            and fit["curvature"] > 0
+        )
+    else:
+        raise ValueError(f"shape must be 'linear_improving' or 'quadratic_u'; got {shape!r}")
+    text = (
+        f"R^2 linear {fit['r2_linear']:.2f} (slope {fit['slope']:+.0f} steps per unit), quadratic "
+        f"{fit['r2_quadratic']:.2f} (curvature {fit['curvature']:+.0f})"
+    )
+    return ("reproduced" if ok else "not reproduced"), text

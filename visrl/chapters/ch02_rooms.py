@@ -486,3 +486,106 @@ def greedy_episode(
     """The recorded last (fully greedy) episode of ``run`` in the condition (task, start, actions)."""
     ci = next(i for i, c in enumerate(main.conditions) if (c.task, c.start, c.actions) == (task, start, actions))
     return select_episode(main.trajectories, condition=ci, run=run, episode=main.conditions[ci].n_episodes - 1)
+
+
+# ============================================================================ thesis claims of issue 19
+# The claims of data/thesis/claims.csv this notebook judges that issue 19 added or re-worded, each
+# with its form, the data that judge it and its test, declared before the numbers. Final steps per
+# run are skewed (one stuck run decides a mean), so "better" is a rank test with medians.
+
+#: a tie of whole-step episodes: half a step (Table 1 reports 14.89 vs 14.91 steps, a 0.02-step
+#: gap, and an episode takes whole steps, so "converge to the same optimum" cannot mean less)
+TIE_MARGIN_STEPS = 0.5
+#: §6.1.1's outlier threshold ("more than 20 steps") and its runs per training duration
+OUTLIER_STEPS, THESIS_RUNS = 20.0, 50
+
+ISSUE19_CLAIMS = (
+    (
+        "nearly_as_good_only_fixed_one_goal",
+        "bound",
+        "final-block steps per run vs the rule-based controller",
+        f"one goal fixed: below {NEARLY_FACTOR} x the rule; the other six conditions above it (Welch, all parts)",
+    ),
+    (
+        "extended_better_less_variable_two_goal",
+        "better",
+        "two goals, both starts: per-run final-block mean steps, and per-run SD of the final-block steps",
+        "Mann-Whitney U each (extended lower), all parts",
+    ),
+    (
+        "both_action_sets_converge_simple",
+        "tie",
+        "one goal, fixed start: per-run final-block mean steps, extended vs primitive",
+        f"TOST, margin +-{TIE_MARGIN_STEPS} steps (half a whole step)",
+    ),
+    (
+        "rule_based_loops_near_walls",
+        "bound",
+        "rule-based controller, random starts: looped episodes",
+        "at least one looped episode (a count: 'gets into infinite loops', no share claimed)",
+    ),
+    (
+        "thirty_episode_outliers",
+        "bound",
+        "30 training episodes: steps of each run's last episode",
+        f"at least one run above {OUTLIER_STEPS:g} steps (a count; the thesis' count is withheld)",
+    ),
+    (
+        "no_outliers_100_plus",
+        "proportion",
+        "100 or more training episodes: steps of each run's last episode",
+        f"no run above {OUTLIER_STEPS:g}: reproduced at 0; not reproduced when Fisher's exact test puts the "
+        f"share above the thesis' 0 of {THESIS_RUNS} per duration; else not shown",
+    ),
+)
+
+
+def issue19_declared() -> pd.DataFrame:
+    """The declarations above as a table (claim, form, data, test)."""
+    return pd.DataFrame(ISSUE19_CLAIMS, columns=["claim", "form", "data", "test"]).set_index("claim")
+
+
+def last_episode_steps(needed_frame: pd.DataFrame) -> pd.DataFrame:
+    """Episodes-needed study: the steps of each run's last episode, per number of training episodes
+    (the thesis' §6.1.1 measure)."""
+    f = needed_frame.sort_values(["n_episodes", "run", "episode"])
+    return f.groupby(["n_episodes", "run"], sort=True).tail(1)[["n_episodes", "run", "steps"]].reset_index(drop=True)
+
+
+def final_block_sd(frame: pd.DataFrame, by=("task", "start", "actions")) -> pd.DataFrame:
+    """Per (by..., run): the SD of the steps over the run's final (greedy) block."""
+    by = list(by)
+    return blocks.final_block(frame, by=by).groupby(by + ["run"], sort=False)["steps"].std(ddof=1).reset_index()
+
+
+def at_least_one(k: int, n: int, what: str) -> Verdict:
+    """A count claim ("some ... occur"): reproduced when at least one of ``n`` is, else not reproduced."""
+    return Verdict("reproduced" if k >= 1 else "not reproduced", f"{k} of {n} {what}", test="count >= 1")
+
+
+@dataclass
+class NoneAbove:
+    """Claim: no run's value is above ``threshold`` (as in the thesis' ``thesis_runs`` runs per group).
+
+    Reproduced when none is; not reproduced when Fisher's exact test (two-sided) puts the share
+    above the thesis' 0 of ``thesis_runs`` per group at the Holm-corrected level; else not shown."""
+
+    groups: Mapping[str, Any]
+    threshold: float = OUTLIER_STEPS
+    thesis_runs: int = THESIS_RUNS
+
+    def evaluate(self, alpha: float) -> Outcome:
+        vals = {k: np.asarray(v, dtype=float) for k, v in self.groups.items()}
+        k = sum(int((v > self.threshold).sum()) for v in vals.values())
+        n = sum(v.size for v in vals.values())
+        ref = self.thesis_runs * len(vals)
+        p = float(_st.fisher_exact([[k, n - k], [0, ref]]).pvalue) if n else None
+        parts = ", ".join(f"{g}: {int((v > self.threshold).sum())} of {v.size}" for g, v in vals.items())
+        text = f"runs above {self.threshold:g} steps: {parts}; thesis 0 of {ref}; Fisher's exact p {p:.2g}"
+
+        def decide(p_adj):
+            if n and k == 0:
+                return "reproduced"
+            return "not reproduced" if p_adj is not None and p_adj < alpha else "not shown"
+
+        return Outcome("Fisher's exact test vs the thesis' 0", text, decide, p_value=p)

@@ -6,7 +6,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+import numpy as np
 import pandas as pd
+from scipy import stats as scipy_stats
 
 from visrl.analysis.thesis import published, published_value
 from visrl.core.notebook import Equivalence, Outcome
@@ -162,3 +164,61 @@ class AllEquivalent:
         return Outcome(
             "TOST (all values, intersection-union)", text, decide, p_value=p, margin=self.margin, runs_needed=needed
         )
+
+
+# ============================================================================ thesis claims of issue 19
+# §6.1.2's "a higher gamma and a higher alpha can speed up the learning": a trend over the sweep's
+# values, declared before the numbers. Total training steps per run are skewed (a few long runs),
+# so the trend is a rank correlation over all runs (every value's runs, the thesis pair's included).
+
+ISSUE19_CLAIMS = (
+    (
+        "higher_gamma_speeds_learning",
+        "trend",
+        "sensitivity study: total training steps per run at gamma 0.7 ... 0.99 (alpha 0.3)",
+        "Kendall's tau-b of (gamma, steps) over runs, negative",
+    ),
+    (
+        "higher_alpha_speeds_learning",
+        "trend",
+        "sensitivity study: total training steps per run at alpha 0.1 ... 0.9 (gamma 0.9)",
+        "Kendall's tau-b of (alpha, steps) over runs, negative",
+    ),
+)
+
+
+def issue19_declared() -> pd.DataFrame:
+    """The declarations above as a table (claim, form, data, test)."""
+    return pd.DataFrame(ISSUE19_CLAIMS, columns=["claim", "form", "data", "test"]).set_index("claim")
+
+
+@dataclass
+class Trend:
+    """Claim: ``y`` falls (``direction="decreasing"``) or rises as ``x`` grows, one (x, y) pair per
+    run: Kendall's tau-b (``scipy.stats.kendalltau``, two-sided; ties allowed), with each x's
+    median y printed. With the Holm-corrected p below alpha the verdict follows tau's sign."""
+
+    x: Any
+    y: Any
+    direction: str = "decreasing"
+    labels: tuple[str, str] = ("x", "y")
+
+    def evaluate(self, alpha: float) -> Outcome:
+        if self.direction not in ("decreasing", "increasing"):
+            raise ValueError(f"direction must be 'decreasing' or 'increasing'; got {self.direction!r}")
+        x, y = np.asarray(self.x, dtype=float), np.asarray(self.y, dtype=float)
+        if x.shape != y.shape or np.unique(x).size < 2:
+            raise ValueError("x and y must be paired values (one per run) with at least two distinct x")
+        r = scipy_stats.kendalltau(x, y)
+        tau, p = float(r.statistic), float(r.pvalue)
+        lx, ly = self.labels
+        med = ", ".join(f"{v:g}: {np.median(y[x == v]):,.0f}" for v in np.unique(x))
+        text = f"median {ly} by {lx}: {med}; Kendall's tau {tau:+.2f} (n = {x.size} runs)"
+        sign, want = int(np.sign(tau)), (-1 if self.direction == "decreasing" else 1)
+
+        def decide(p_adj):
+            if p_adj is not None and p_adj < alpha and sign != 0:
+                return "reproduced" if sign == want else "not reproduced"
+            return "not shown"
+
+        return Outcome("Kendall's tau-b (trend)", text, decide, p_value=p)

@@ -420,3 +420,34 @@ def final_table(fin: pd.DataFrame) -> pd.DataFrame:
     )
     out["runs"] = pd.DataFrame(rows).groupby(["noise", "rule"], sort=False)["runs"].first()
     return out[["steps", "truly at marker", "false visits", "runs"]]
+
+
+# ============================================================================ thesis claims of issue 19
+# §6.1.7's "the YUV based agent has a higher variance in the steps required during the learning
+# phase", declared before the numbers: per run, the SD of the steps over the episodes before the
+# greedy final block, YUV against RGB on the same seeds (paired), judged in the learning study's
+# "all" condition (every noise component at once, the reconstruction nearest a real camera).
+# The SDs are skewed (a run with a few stuck episodes), so the test is a Wilcoxon signed-rank.
+
+ISSUE19_CLAIMS = (
+    (
+        "yuv_more_variable_learning",
+        "better (spread)",
+        "learning study, condition 'all': per-run SD of the steps before the final block, YUV vs RGB, paired",
+        "Wilcoxon signed-rank, YUV higher",
+    ),
+)
+#: the learning study's condition that judges the spread claim
+SPREAD_CONDITION = "all"
+
+
+def issue19_declared() -> pd.DataFrame:
+    """The declarations above as a table (claim, form, data, test)."""
+    return pd.DataFrame(ISSUE19_CLAIMS, columns=["claim", "form", "data", "test"]).set_index("claim")
+
+
+def learning_sd(learn: pd.DataFrame) -> pd.DataFrame:
+    """Per (key, rule, run): the SD of the steps over the episodes before the final block."""
+    n = int(learn["episode"].max()) + 1
+    early = learn[learn["episode"] < n - blocks.final_block_size(n)]
+    return early.groupby(["key", "rule", "run"], sort=False)["steps"].std(ddof=1).rename("sd").reset_index()

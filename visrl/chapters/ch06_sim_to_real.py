@@ -21,6 +21,7 @@ from visrl.flight import calibration, emulator, flightlog, flights
 from visrl.flight import params as flight_params
 from visrl.flight.flightlog import real_log_dir
 from visrl.flight.params import EmulatorParams
+from visrl.learning.schedule import epsilon_schedule
 from visrl.plots import animation
 
 FLIGHTS_DIR = PROJECT_ROOT / "data" / "flights"
@@ -445,3 +446,54 @@ class OffsetClaim:
             z = NormalDist().inv_cdf
             needed = max(2, int(np.ceil((z(1 - alpha / 2) + z(0.8)) ** 2 * sd**2 / d**2)))
         return Outcome("t + TOST", text, decide, p_value=p, margin=self.margin, runs_needed=needed)
+
+
+# ============================================================================ thesis claims of issue 19
+# Claims of data/thesis/claims.csv that issue 19 added, with their form, data and test, declared
+# before the numbers. Step counts per run are skewed, so "larger" is a Wilcoxon signed-rank test
+# on the runs paired by seed (every variant flies the same seeds).
+
+#: "about two hours of flight" is stated to the hour: the values that round to 2 h, as a ratio to 2 h
+TWO_HOURS, TWO_HOURS_BAND = 2.0, (0.75, 1.25)
+
+ISSUE19_CLAIMS = (
+    (
+        "flight_full_greed_worsens",
+        "better (worse)",
+        "emulated flight: per-run mean steps of the fully greedy episodes vs the block before them",
+        "Wilcoxon signed-rank, greedy block higher",
+    ),
+    (
+        "flight_max_steps_exceed_sim",
+        "bound",
+        "per-run most steps of any training episode, emulated flight vs simulation (same seeds)",
+        "Wilcoxon signed-rank, flight higher (overall maxima shown)",
+    ),
+    (
+        "flight_learning_two_hours",
+        "tie (about)",
+        "emulated flight: flight hours of each run's 100-episode training",
+        f"ratio to {TWO_HOURS:g} h: 95% interval within {TWO_HOURS_BAND} (1.5 to 2.5 h: 'about two' to the hour)",
+    ),
+)
+
+
+def issue19_declared() -> pd.DataFrame:
+    """The declarations above as a table (claim, form, data, test)."""
+    return pd.DataFrame(ISSUE19_CLAIMS, columns=["claim", "form", "data", "test"]).set_index("claim")
+
+
+def greed_blocks(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per run: mean steps over the fully greedy episodes (epsilon 1 of the flight schedule,
+    :func:`visrl.learning.schedule.epsilon_schedule`) and over the :data:`BLOCK` episodes before them."""
+    n = int(frame["episode"].max()) + 1
+    first_greedy = int(np.argmax(epsilon_schedule(n) >= 1.0))
+    greedy = frame[frame.episode >= first_greedy].groupby("run").steps.mean().rename("greedy")
+    before = frame[(frame.episode >= first_greedy - BLOCK) & (frame.episode < first_greedy)]
+    return pd.concat([before.groupby("run").steps.mean().rename("before"), greedy], axis=1).reset_index()
+
+
+def max_steps(study: pd.DataFrame, a: str = "emulated flight", b: str = "simulation") -> pd.DataFrame:
+    """Per run: the most steps of any training episode of variants ``a`` and ``b`` (columns named so)."""
+    m = study[study.variant.isin([a, b])].groupby(["run", "variant"]).steps.max().unstack("variant")
+    return m[[a, b]].dropna().reset_index()
