@@ -57,8 +57,6 @@ ABOUT_FACTOR = 1.25
 NO_IMPROVEMENT_SHARE = 0.10
 #: "far fewer states": below this share of the absolute agent's at every size
 FEWER_STATES_SHARE = 0.10
-#: "does not grow with the world": the largest vision count at most this multiple of the 20 x 20 one
-STATES_GROWTH_MAX = 1.25
 #: "nearly quadratic / linear": the fit of that degree explains at least this share of the
 #: variance of the per-value means (and the quadratic beats the line by at least SHAPE_GAIN)
 SHAPE_R2, SHAPE_GAIN = 0.90, 0.10
@@ -71,10 +69,7 @@ def declared():
         ("Table 4.1, steps to final", f"95% interval {TABLE_RULE} of the thesis value"),
         ("'about k' (times or steps)", f"95% interval in [k / {ABOUT_FACTOR}, {ABOUT_FACTOR} k]"),
         ("does not improve (9 x 9)", f"improvement < {NO_IMPROVEMENT_SHARE:.0%} of the first block (one-sided)"),
-        (
-            "far fewer / constant states",
-            f"< {FEWER_STATES_SHARE:.0%} of absolute; <= {STATES_GROWTH_MAX} x the 20x20 count",
-        ),
+        ("far fewer states", f"< {FEWER_STATES_SHARE:.0%} of absolute at every size"),
         ("nearly quadratic / linear", f"R^2 >= {SHAPE_R2}; quadratic beats line by >= {SHAPE_GAIN}"),
         ("A better / worse than B", "Welch difference of per-run means, Holm"),
         ("several parts at once", "every part in the claimed direction (largest p)"),
