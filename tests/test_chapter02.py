@@ -78,14 +78,10 @@ def test_all_of_works_inside_findings():
     assert c.verdict == "reproduced" and c.p_holm is not None
 
 
-def test_small_spread_and_rare_event():
+def test_small_spread():
     assert ch.SmallSpread({"a": np.full(5, 14.0)}).evaluate(0.05).decide(None) == "reproduced"
     assert ch.SmallSpread({"a": [10.0, 20.0, 30.0, 40.0]}).evaluate(0.05).decide(None) == "not reproduced"
     assert ch.SmallSpread({"a": [14.0]}).evaluate(0.05).decide(None) == "not shown"
-    assert ch.RareEvent(6, 1000).evaluate(0.05).decide(None) == "reproduced"
-    assert ch.RareEvent(0, 1000).evaluate(0.05).decide(None) == "not shown"  # "can loop" not seen
-    assert ch.RareEvent(300, 1000).evaluate(0.05).decide(None) == "not reproduced"
-    assert ch.RareEvent(1, 100).evaluate(0.05).runs_needed > 100
 
 
 def test_vs_rule_without_random_starts_is_not_tested_part():

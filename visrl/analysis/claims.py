@@ -241,6 +241,12 @@ class Findings:
                 f"thesis claim {claim_id!r} is judged in notebook {row['notebook']} (data/thesis/claims.csv), "
                 f"not in {self.notebook!r}"
             )
+        if row is not None and claim is not None and " ".join(str(claim).split()) != " ".join(row["claim"].split()):
+            # a thesis claim is worded once, to its quote, in claims.csv: a notebook does not retype it
+            raise ValueError(
+                f"thesis claim {claim_id!r} takes its wording from data/thesis/claims.csv; pass claim=None "
+                f"(got {claim!r})"
+            )
         text = str(claim).strip() if claim is not None else (row or {}).get("claim", "")
         if not text:
             raise ValueError(

@@ -110,8 +110,6 @@ TIE_WHY = (
 )
 #: "very small variance": the upper 95% bound of the SD over runs at most 5% of the mean final steps
 SMALL_SPREAD_CV = 0.05
-#: "only rarely" (rule-based loops): the upper 95% Clopper-Pearson bound of the loop share below 5%
-RARE_SHARE = 0.05
 #: "100 episodes train satisfactorily": mean final steps after 100 episodes below 1.25 x those after the longest training
 SATISFACTORY_FACTOR = 1.25
 
@@ -152,7 +150,7 @@ def declared() -> pd.DataFrame:
             f"interval within +-{TIE_STEPS:g} step is a tie ({TIE_WHY}): not reproduced",
         ),
         ("'very small variance'", f"upper 95% bound of the SD over runs <= {SMALL_SPREAD_CV:.0%} of the mean"),
-        ("'only rarely' (controller loops)", f"upper 95% Clopper-Pearson bound of the loop share < {RARE_SHARE:.0%}"),
+        ("controller loops occur", "at least one looped episode (a count; 'only rarely' is not the thesis')"),
         (
             "'100 episodes satisfactory'",
             f"mean final steps after 100 episodes < {SATISFACTORY_FACTOR} x after the longest training",
@@ -266,35 +264,6 @@ class SmallSpread:
             else "not shown"
         )
         return Outcome("SD bound (chi-square)", "; ".join(texts), lambda p: verdict, margin=self.max_cv)
-
-
-@dataclass
-class RareEvent:
-    """Claim: the event happens, but only rarely: observed at least once in ``n`` trials and the
-    upper 95% Clopper-Pearson bound of its share below ``max_share``. Not reproduced when the
-    lower bound exceeds ``max_share``."""
-
-    k: int
-    n: int
-    max_share: float = RARE_SHARE
-    what: str = "events"
-
-    def evaluate(self, alpha: float) -> Outcome:
-        k, n = int(self.k), int(self.n)
-        if n < 1:
-            return Outcome("Clopper-Pearson", f"no trials (n = {n})", lambda p: "not shown", margin=self.max_share)
-        lo = 0.0 if k == 0 else float(_st.beta.ppf(alpha / 2, k, n - k + 1))
-        hi = 1.0 if k == n else float(_st.beta.ppf(1 - alpha / 2, k + 1, n - k))
-        verdict = (
-            "not reproduced" if lo > self.max_share else "reproduced" if k >= 1 and hi < self.max_share else "not shown"
-        )
-        text = f"{k} {self.what} in {n}: share {k / n:.3g} [{lo:.3g}, {hi:.3g}] vs 'rarely' < {self.max_share:.0%}" + (
-            "; never observed, so 'can loop' is not shown at this size" if k == 0 else ""
-        )
-        needed = None
-        if verdict == "not shown" and 0 < k / n < self.max_share:
-            needed = int(math.ceil(n * ((hi - k / n) / (self.max_share - k / n)) ** 2))
-        return Outcome("Clopper-Pearson", text, lambda p: verdict, margin=self.max_share, runs_needed=needed)
 
 
 # ============================================================================ measures
@@ -540,45 +509,23 @@ TIE_MARGIN_STEPS = 0.5
 #: §6.1.1's outlier threshold ("more than 20 steps") and its runs per training duration
 OUTLIER_STEPS, THESIS_RUNS = 20.0, 50
 
-ISSUE19_CLAIMS = (
-    (
-        "nearly_as_good_only_fixed_one_goal",
-        "bound",
-        "final-block steps per run vs the rule-based controller",
-        f"one goal fixed: below {NEARLY_FACTOR} x the rule; the other six conditions above it (Welch, all parts)",
-    ),
-    (
-        "extended_better_less_variable_two_goal",
-        "better",
-        "two goals, both starts: per-run final-block mean steps, and per-run SD of the final-block steps",
-        "Mann-Whitney U each (extended lower), all parts",
-    ),
-    (
-        "both_action_sets_converge_simple",
-        "tie",
-        "one goal, fixed start: per-run final-block mean steps, extended vs primitive",
-        f"TOST, margin +-{TIE_MARGIN_STEPS} steps (half a whole step)",
-    ),
-    (
-        "rule_based_loops_near_walls",
-        "bound",
-        "rule-based controller, random starts: looped episodes",
-        "at least one looped episode (a count: 'gets into infinite loops', no share claimed)",
-    ),
-    (
-        "thirty_episode_outliers",
-        "bound",
-        "30 training episodes: steps of each run's last episode",
-        f"at least one run above {OUTLIER_STEPS:g} steps (a count; the thesis' count is withheld)",
-    ),
-    (
-        "no_outliers_100_plus",
-        "proportion",
-        "100 or more training episodes: steps of each run's last episode",
-        f"no run above {OUTLIER_STEPS:g}: reproduced at 0; not reproduced when Fisher's exact test puts the "
-        f"share above the thesis' 0 of {THESIS_RUNS} per duration; else not shown",
-    ),
+# fmt: off
+ISSUE19_CLAIMS = (  # (claim, form, data, test)
+    ("nearly_as_good_only_fixed_one_goal", "bound", "final-block steps per run vs the rule-based controller",
+     f"one goal fixed: below {NEARLY_FACTOR} x the rule; the other six conditions above it (Welch, all parts)"),
+    ("extended_better_less_variable_two_goal", "better", "two goals, both starts: per-run final-block mean "
+     "steps, and per-run SD of the final-block steps", "Mann-Whitney U each (extended lower), all parts"),
+    ("both_action_sets_converge_simple", "tie", "one goal, fixed start: per-run final-block mean steps, "
+     "extended vs primitive", f"TOST, margin +-{TIE_MARGIN_STEPS} steps (half a whole step)"),
+    ("rule_based_loops_near_walls", "bound", "rule-based controller, random starts: looped episodes",
+     "at least one looped episode (a count: 'gets into infinite loops', no share claimed)"),
+    ("thirty_episode_outliers", "bound", "30 training episodes: steps of each run's last episode",
+     f"at least one run above {OUTLIER_STEPS:g} steps (a count; the thesis' count is withheld)"),
+    ("no_outliers_100_plus", "proportion", "100 or more training episodes: steps of each run's last episode",
+     f"no run above {OUTLIER_STEPS:g}: reproduced at 0; not reproduced when Fisher's exact test puts the "
+     f"share above the thesis' 0 of {THESIS_RUNS} per duration; else not shown"),
 )
+# fmt: on
 
 
 def issue19_declared() -> pd.DataFrame:
