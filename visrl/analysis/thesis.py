@@ -105,6 +105,14 @@ def published_value(where: str, task: str, condition: str, measure: str) -> floa
     return float(sel["value"].iloc[0])
 
 
+def declaration_rules(rows) -> pd.DataFrame:
+    """A chapter's declared claims, ``rows`` of (claim id, form, data, test), as the two columns
+    (claim, rule) that :func:`visrl.core.notebook.print_rules` prints as wrapped lines."""
+    return pd.DataFrame(
+        [(cid, f"{form}. Data: {data}. Test: {test}") for cid, form, data, test in rows], columns=["claim", "rule"]
+    )
+
+
 def claims(notebook: str | int | None = None) -> pd.DataFrame:
     """The thesis' qualitative claims (all columns strings), optionally of one notebook ("01" or 1)."""
     df = _read(CLAIMS_CSV, CLAIMS_COLUMNS)

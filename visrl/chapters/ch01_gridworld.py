@@ -10,6 +10,7 @@ import pandas as pd
 
 from visrl.analysis.claims import AllOf  # noqa: F401  (the notebook calls ch.AllOf)
 from visrl.analysis.options import band_verdict, ratio_interval
+from visrl.analysis.thesis import declaration_rules
 from visrl.core.params import Int, NotebookParams, Real, mode, plain
 from visrl.core.stats import (
     t_quantile,
@@ -301,9 +302,8 @@ ISSUE19_CHECKS = (
 
 
 def issue19_declared() -> pd.DataFrame:
-    """The declarations above as a table (claim, form, data, test)."""
-
-    return pd.DataFrame(ISSUE19_CLAIMS + ISSUE19_CHECKS, columns=["claim", "form", "data", "test"]).set_index("claim")
+    """The declarations above as (claim, rule) lines for :func:`visrl.core.notebook.print_rules`."""
+    return declaration_rules(ISSUE19_CLAIMS + ISSUE19_CHECKS)
 
 
 def shape_verdict(fit: dict, shape: str) -> tuple[str, str]:

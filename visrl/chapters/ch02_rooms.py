@@ -16,6 +16,7 @@ from scipy import stats as _st
 from visrl.analysis import blocks, experiments
 from visrl.analysis.claims import AllOf, Difference, Equivalence, MedianDifference, NotTested, Outcome, Ratio, Verdict
 from visrl.analysis.tables import side_by_side
+from visrl.analysis.thesis import declaration_rules
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Seq, mode, plain
 from visrl.core.stats import mean_ci
 from visrl.plots.animation import select_episode
@@ -471,8 +472,8 @@ ISSUE19_CLAIMS = (  # (claim, form, data, test)
 
 
 def issue19_declared() -> pd.DataFrame:
-    """The declarations above as a table (claim, form, data, test)."""
-    return pd.DataFrame(ISSUE19_CLAIMS, columns=["claim", "form", "data", "test"]).set_index("claim")
+    """The declarations above as (claim, rule) lines for :func:`visrl.core.notebook.print_rules`."""
+    return declaration_rules(ISSUE19_CLAIMS)
 
 
 def last_episode_steps(needed_frame: pd.DataFrame) -> pd.DataFrame:

@@ -11,7 +11,7 @@ import pandas as pd
 from scipy import stats as scipy_stats
 
 from visrl.analysis.claims import Difference, NotTested, Outcome
-from visrl.analysis.thesis import published
+from visrl.analysis.thesis import declaration_rules, published
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode
 
 TASKS = ("one_goal", "two_goal")
@@ -160,8 +160,8 @@ ISSUE19_CLAIMS = (
 
 
 def issue19_declared() -> pd.DataFrame:
-    """The declarations above as a table (claim, form, data, test)."""
-    return pd.DataFrame(ISSUE19_CLAIMS, columns=["claim", "form", "data", "test"]).set_index("claim")
+    """The declarations above as (claim, rule) lines for :func:`visrl.core.notebook.print_rules`."""
+    return declaration_rules(ISSUE19_CLAIMS)
 
 
 @dataclass

@@ -15,6 +15,7 @@ from scipy import stats as st
 from visrl.analysis import blocks
 from visrl.analysis.blocks import final_block_size, summarize_runs
 from visrl.analysis.claims import Difference, NotTested, Outcome
+from visrl.analysis.thesis import declaration_rules
 from visrl.core.notebook import PROJECT_ROOT
 from visrl.core.params import Int, NotebookParams, derived, mode
 from visrl.core.stats import mean_ci
@@ -526,8 +527,8 @@ ISSUE19_CLAIMS = (
 
 
 def issue19_declared() -> pd.DataFrame:
-    """The declarations above as a table (claim, form, data, test)."""
-    return pd.DataFrame(ISSUE19_CLAIMS, columns=["claim", "form", "data", "test"]).set_index("claim")
+    """The declarations above as (claim, rule) lines for :func:`visrl.core.notebook.print_rules`."""
+    return declaration_rules(ISSUE19_CLAIMS)
 
 
 def greed_blocks(frame: pd.DataFrame) -> pd.DataFrame:
