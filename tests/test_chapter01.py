@@ -95,3 +95,5 @@ def test_table41_below_share_filters_by_state_and_world_size():
     )
     # 20 x 20: one of two runs below 150; 60 x 60: both below 1,502 (the 20 x 20 runs do not count)
     assert ch.share_below(t41, frame, "mean_steps_last_100") == [0.5, 1.0, 0.5]
+    swapped = frame.assign(condition=["20 / vision", "60 / vision", "60 / random"])  # either order of the keys
+    assert ch.share_below(t41, swapped, "mean_steps_last_100") == [0.5, 1.0, 0.5]

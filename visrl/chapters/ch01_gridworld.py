@@ -104,8 +104,10 @@ def share_below(t41: pd.DataFrame, frame: pd.DataFrame, measure: str) -> list[fl
     share of runs of THAT state and world size whose ``measure`` lies below the thesis value."""
     out = []
     for r in frame.itertuples():
-        state, size = (x.strip() for x in str(r.condition).split(" / "))
-        runs = t41.loc[(t41.state == state) & (t41["size"] == int(size)), measure]
+        parts = [x.strip() for x in str(r.condition).split(" / ")]  # "absolute / 20", "60 / random"
+        size = next(int(x) for x in parts if x.isdigit())
+        state = next(x for x in parts if not x.isdigit())
+        runs = t41.loc[(t41.state == state) & (t41["size"] == size), measure]
         out.append(float(np.mean(runs < float(str(r.thesis).replace(",", "")))) if len(runs) else np.nan)
     return out
 
