@@ -36,7 +36,7 @@ def _summary():
 
 def test_declared_rules_name_every_claim_and_the_margin():
     t = ch.declared_rules(0.02)
-    assert {"yuv_because_rgb_noisy (detection)", "yuv_better_somewhere", "rules_exact_noise_free"} <= set(t.rule)
+    assert {"yuv_because_rgb_noisy", "yuv_better_somewhere", "rules_exact_noise_free"} <= set(t.rule)
     assert t["what decides it"].str.contains("0.02").any()
 
 
