@@ -344,9 +344,8 @@ class Findings:
         print(textwrap.fill(f"{kind}: {claim_id}: {text}", PRINT_WIDTH, subsequent_indent="  "))
         print("\n".join(evidence_lines(c.evidence)))
         if c.p_raw is not None:
-            print(
-                f"    p = {p_shown(c.p_value)} ({c.test}); verdict after Holm over the notebook: see the findings table"
-            )
+            line = f"p = {p_shown(c.p_value)} ({c.test}); verdict after Holm over the notebook: see the findings table"
+            print(textwrap.fill(line, PRINT_WIDTH, initial_indent="    ", subsequent_indent="      "))
         else:
             print(f"    verdict: {c.verdict}")
         if robust and (power is None or power < POWER_REQUIRED):

@@ -30,6 +30,8 @@ from __future__ import annotations
 import ast
 import dataclasses
 import inspect
+import os
+import textwrap
 from collections.abc import Callable, Iterable, Mapping, MutableMapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -37,7 +39,7 @@ from typing import Any, ClassVar
 
 import pandas as pd
 
-from visrl.core.notebook import resolve_outputs, resolve_quick
+from visrl.core.notebook import PRINT_WIDTH, PROJECT_ROOT, resolve_outputs, resolve_quick
 from visrl.core.validation import check_bool, check_choice, check_int, check_range
 
 # ----------------------------------------------------------------------------- checks
@@ -224,10 +226,27 @@ class NotebookParams:
         return docs
 
     def describe(self) -> pd.DataFrame:
-        """A table of every parameter: name, resolved value, what it means (every cell whole)."""
+        """A table of every parameter: name, resolved value, what it means (every cell whole; a path
+        inside the project is shown relative to it). Print it with :meth:`show`
+        (wrapped lines): as a table its meanings are wider than the page."""
         docs = self.field_docs()
-        rows = [{"parameter": k, "value": repr(v), "meaning": docs.get(k, "")} for k, v in self.as_dict().items()]
+        rows = [{"parameter": k, "value": _shown(v), "meaning": docs.get(k, "")} for k, v in self.as_dict().items()]
         return pd.DataFrame(rows).set_index("parameter")
+
+    def show(self) -> None:
+        """Print :meth:`describe` as wrapped lines (``- name = value: meaning``) that fit the page."""
+        for name, row in self.describe().iterrows():
+            line = f"- {name} = {row['value']}" + (f": {row['meaning']}" if row["meaning"] else "")
+            print(textwrap.fill(line, PRINT_WIDTH, subsequent_indent="    ", break_long_words=False))
+
+
+def _shown(value) -> str:
+    """``repr(value)``, with a path inside the project written relative to the project's root."""
+    if isinstance(value, str | os.PathLike):
+        path = Path(value)
+        if path.is_absolute() and path.is_relative_to(PROJECT_ROOT):
+            return repr(str(path.relative_to(PROJECT_ROOT)))
+    return repr(value)
 
 
 #: longest "name = value  # meaning" line of a parameters cell (ruff's line length is 120)
