@@ -397,3 +397,18 @@ def test_default_colours_come_from_the_palette():
     fig, ax = plt.subplots()
     lines = [ax.plot([0, 1], [k, k])[0] for k in range(len(common.DEFAULT_CYCLE))]
     assert {ln.get_color() for ln in lines} == set(common.DEFAULT_CYCLE) <= set(common.OKABE_ITO.values())
+
+
+def test_world_size_figure_is_labelled_with_every_size_of_the_full_run():
+    """Quick mode draws one world size; the full run's three panels must pass the label check too."""
+    from visrl.core.figure_text import missing_labels
+    from visrl.plots import deviations
+
+    rows = [
+        {"size": size, "hypothesis": h, "mean": 100.0 + size, "lo": 90.0, "hi": 120.0 + size, "thesis": 150.0}
+        for size in (20, 40, 60)
+        for h in ("default", "base in the vision grid")
+    ]
+    fig = deviations.world_size(pd.DataFrame(rows), 10, "vision agent per world size")
+    assert missing_labels(fig) == []
+    plt.close(fig)

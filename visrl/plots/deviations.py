@@ -57,7 +57,7 @@ def world_size(ws_sum: pd.DataFrame, n_last: int, title: str):
         interval_rows(ax, g, g["hypothesis"], thesis=g["thesis"].iloc[0])
         ax.set_title(f"{size} x {size}", fontsize=10)
         ax.set_xlabel(f"mean steps per episode, last {n_last} episodes")
-    axes[0][0].set_ylabel("hypothesis")
+    fig.supylabel("hypothesis", fontsize=9)  # one label for every panel: each panel lists the hypotheses
     axes[0][-1].legend(fontsize=8, **BESIDE)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
