@@ -167,7 +167,7 @@ def test_a_wrong_quote_fails():
         "However, there is only a little learning with the vision-based states.",  # a changed word
         "however, there is no learning with the vision-based states.",  # case is kept
         "The vision-based agent gets worse with training.",  # the invented claim
-        "performs better than with the random policy [...] gets worse",  # an ellipsis must bridge little
+        "There is an improvement in the performance of the vision-based agent as the number of identifiable [\u2026] features are increased.",  # an omission bridges nothing
     ):
         assert thesis.find_quote(wrong, text) < 0, wrong
 
@@ -181,7 +181,6 @@ def test_a_wrong_quote_fails():
         ("a perfor-\n   mance gain", "a performance gain"),  # hyphenated at a line end
         ("the *option* every **step**", "the option every step"),  # markdown emphasis
         ("one\n\n  two\tthree\u00a0four", "one two three four"),  # whitespace of any kind
-        ("A, caption of a figure. B", "A, [\u2026] B"),  # an ellipsis over omitted text
     ],
 )
 def test_normalisation(text, quote):
@@ -189,13 +188,13 @@ def test_normalisation(text, quote):
     assert thesis.find_quote(quote.replace("e", "a", 1) + " x", text) < 0
 
 
-def test_ellipsis_gap_is_bounded_and_words_counted():
-    text = "start " + "x" * (thesis.ELLIPSIS_MAX_CHARS + 10) + " end"
-    assert thesis.find_quote("start [...] end", text) < 0
-    assert thesis.find_quote("start [...] end", "start middle end") == 0
-    assert thesis.quote_words("one two [\u2026] three") == 3
+def test_a_quote_is_one_unbroken_stretch_and_words_are_counted():
+    assert thesis.find_quote("start end", "start middle end") < 0
+    assert thesis.find_quote("start [...] end", "start middle end") < 0
+    assert thesis.find_quote("middle end", "start middle end") == 6
+    assert thesis.quote_words("one two  three") == 3
     with pytest.raises(ValueError, match="empty"):
-        thesis.find_quote(" [...] ", "text")
+        thesis.find_quote("  ", "text")
 
 
 def test_loader_error_names_arguments():

@@ -31,12 +31,8 @@ PUBLISHED_COLUMNS = ("chapter", "where", "task", "condition", "measure", "value"
 CLAIMS_COLUMNS = ("chapter", "where", "notebook", "claim_id", "claim", "quote", "narrower_form")
 #: the thesis as plain text, shared next to the project (not part of the repository)
 THESIS_TXT = Path(__file__).resolve().parents[3] / "shared" / "thesis" / "thesis.txt"
-#: longest quote, in words (whitespace-separated tokens of the normalised quote, ellipses not counted)
+#: longest quote, in words (whitespace-separated tokens of the normalised quote)
 QUOTE_MAX_WORDS = 30
-#: an omission inside a quote (e.g. a figure caption the text runs around): "[…]" or "[...]"
-ELLIPSIS = re.compile(r"\s*\[(?:…|\.\.\.)\]\s*")
-#: the most normalised characters an ellipsis may stand for
-ELLIPSIS_MAX_CHARS = 400
 KEY_COLUMNS = ("where", "task", "condition", "measure")
 
 
@@ -145,31 +141,18 @@ def normalise_text(text: str) -> str:
 
 
 def quote_words(quote: str) -> int:
-    """Words of ``quote``: whitespace-separated tokens of the normalised quote without its ellipses."""
-    return len(ELLIPSIS.sub(" ", normalise_text(quote)).split())
+    """Words of ``quote``: whitespace-separated tokens of the normalised quote."""
+    return len(normalise_text(quote).split())
 
 
 def find_quote(quote: str, text: str) -> int:
     """Where the normalised ``quote`` starts in the normalised ``text`` (-1: not there).
 
-    A quote with ellipses matches when its parts appear in order, each gap at most
-    :data:`ELLIPSIS_MAX_CHARS` characters. ``text`` is normalised here; pass it already
-    normalised (:func:`normalise_text` is idempotent) to check many quotes quickly.
+    A quote is one unbroken stretch of the thesis: no omission marks ("[…]") bridge a gap.
+    ``text`` is normalised here; pass it already normalised (:func:`normalise_text` is
+    idempotent) to check many quotes quickly.
     """
-    text = normalise_text(text)
-    parts = [p for p in ELLIPSIS.split(normalise_text(quote)) if p]
-    if not parts:
+    quote = normalise_text(quote)
+    if not quote:
         raise ValueError("quote must not be empty")
-    start = text.find(parts[0])
-    while start >= 0:
-        end, ok = start + len(parts[0]), True
-        for part in parts[1:]:
-            nxt = text.find(part, end)
-            if nxt < 0 or nxt - end > ELLIPSIS_MAX_CHARS:
-                ok = False
-                break
-            end = nxt + len(part)
-        if ok:
-            return start
-        start = text.find(parts[0], start + 1)
-    return -1
+    return normalise_text(text).find(quote)
