@@ -1,4 +1,4 @@
-"""Small helpers every notebook uses: quick/full mode, figure saving, findings.
+"""Small helpers every notebook uses: quick/full mode, printing to the page, figure saving.
 
 Each notebook has one cell tagged ``parameters`` (papermill) with ``quick = None``; the next
 cell calls :func:`resolve_quick`. ``quick=None`` means "quick if the environment variable
@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import os
 import textwrap
-from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
@@ -54,37 +53,6 @@ def resolve_quick(quick: bool | None) -> bool:
     use_page_width()
     print(f"mode: {'quick' if resolved else 'full'}")
     return resolved
-
-
-def fit_width(df: pd.DataFrame, max_width: int = PRINT_WIDTH, columns: Sequence[str] | None = None) -> pd.DataFrame:
-    """Shorten the text cells of ``columns`` (default: every column whose values present are all
-    strings), four characters at a time, until ``df`` prints within ``max_width`` characters
-    (or the cells are down to 8); the one fitting rule of every narrowed table."""
-    out = df.copy()
-    if columns is None:
-        columns = [c for c in out.columns if out[c].notna().any() and out[c].dropna().map(type).eq(str).all()]
-    limit = 60
-    while columns and not fits(out, max_width) and limit > 8:
-        limit -= 4
-        for c in columns:
-            out[c] = out[c].map(lambda v, n=limit: _short(v, n) if isinstance(v, str) else v)
-    return out
-
-
-def _short(text: str, width: int) -> str:
-    text = " ".join(str(text).split())
-    return text if len(text) <= width else text[: width - 1] + "\u2026"
-
-
-def printed_width(df: pd.DataFrame) -> int:
-    """Characters of the longest line ``df`` prints as."""
-    return max((len(line) for line in df.to_string().splitlines()), default=0)
-
-
-def fits(df: pd.DataFrame, max_width: int = PRINT_WIDTH) -> bool:
-    """True when ``df`` prints within ``max_width`` characters without pandas wrapping its
-    columns (pandas wraps a few characters before the line is full)."""
-    return printed_width(df) <= max_width and " \\\n" not in df.to_string(line_width=max_width)
 
 
 #: the longest table a notebook prints whole (pandas' default of 60 hides the middle rows)
