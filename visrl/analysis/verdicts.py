@@ -39,7 +39,7 @@ import numpy as np
 from scipy import stats as scipy_stats
 
 from visrl.core.seeding import make_rng
-from visrl.core.stats import mean_ci, runs_needed_for_effect, t_quantile, t_sf, tost_from_summary
+from visrl.core.stats import bootstrap_ci, mean_ci, runs_needed_for_effect, t_quantile, t_sf, tost_from_summary
 from visrl.core.validation import check_choice, check_int, check_range
 
 VERDICTS = ("reproduced", "not reproduced", "not shown", "not tested")
@@ -82,10 +82,7 @@ def positive_mean_ci(values, alpha: float = ALPHA, seed: int = 0) -> tuple[float
     v = _values("values", values)
     m, lo, hi = mean_ci(v, 1 - alpha)
     if v.size >= 2 and v.min() >= 0 and lo < 0 and v.std() > 0:
-        ci = scipy_stats.bootstrap(
-            (v,), np.mean, n_resamples=1999, confidence_level=1 - alpha, method="percentile", rng=make_rng(seed)
-        ).confidence_interval
-        lo, hi = float(ci.low), float(ci.high)
+        _, lo, hi = bootstrap_ci(v, np.mean, 1 - alpha, n_resamples=1999, seed_seq=_seed_seq(seed), method="percentile")
     return m, lo, hi
 
 
