@@ -107,9 +107,13 @@ class BatchProgress:
         for n in self.names:
             self._show(n, "queued")
 
+    def _work_done(self) -> float:
+        """Expected seconds of the batch done so far: each notebook's weight times its started share."""
+        return sum(self.weight[n] * self.share[n] for n in self.names)
+
     def _times(self) -> str:
         elapsed = time.perf_counter() - self.start
-        fraction = sum(self.weight[n] * self.share[n] for n in self.names) / sum(self.weight.values())
+        fraction = self._work_done() / sum(self.weight.values())
         left = tqdm.format_interval(elapsed * (1 - fraction) / fraction) if fraction > 0 else "?"
         return f"{tqdm.format_interval(elapsed)} elapsed, {left} left"
 
@@ -118,7 +122,7 @@ class BatchProgress:
         if self.live:
             self.lines[name].set_description_str(text)
             self.bar.set_description_str(f"{self.done}/{len(self.names)} notebooks", refresh=False)
-            self.bar.update(sum(self.weight[n] * self.share[n] for n in self.names) - self.bar.n)
+            self.bar.update(self._work_done() - self.bar.n)
         else:
             print(f"[{self._times()}] {text}  ({self.done}/{len(self.names)} done)", file=self.file, flush=True)
 
