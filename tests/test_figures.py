@@ -140,14 +140,19 @@ def test_outlier_share_plot():
     assert len(fig.axes) == 1
 
 
-def test_flight_figures_use_the_source_colours():
-    r = np.random.default_rng(2)
-    frames = {
+def _learning_frames(seed: int, low: int, high: int) -> dict[str, pd.DataFrame]:
+    """Steps per episode of 3 runs x 20 episodes for the simulation and the emulated flight."""
+    r = np.random.default_rng(seed)
+    return {
         name: pd.DataFrame(
-            {"run": np.repeat(range(3), 20), "episode": np.tile(range(20), 3), "steps": r.integers(5, 50, 60)}
+            {"run": np.repeat(range(3), 20), "episode": np.tile(range(20), 3), "steps": r.integers(low, high, 60)}
         )
         for name in ("simulation", "emulated flight")
     }
+
+
+def test_flight_figures_use_the_source_colours():
+    frames = _learning_frames(2, 5, 50)
     fig = flight.learning_curves(frames, block=5)
     cols = [ln.get_color() for ln in fig.axes[0].get_lines()]
     assert common.colour("source", "simulation") in cols and common.colour("source", "emulated flight") in cols
@@ -332,13 +337,7 @@ def test_rule_learning_key_tells_line_styles_apart():
 
 
 def test_flight_log_axis_has_readable_ticks_and_simulated_boxes_show():
-    r = np.random.default_rng(5)
-    frames = {
-        name: pd.DataFrame(
-            {"run": np.repeat(range(3), 20), "episode": np.tile(range(20), 3), "steps": r.integers(12, 35, 60)}
-        )
-        for name in ("simulation", "emulated flight")
-    }
+    frames = _learning_frames(5, 12, 35)
     fig = labelled(flight.learning_curves(frames, block=5, title="one goal"))
     fig.canvas.draw()
     assert len([t for t in fig.axes[0].get_yticklabels() if t.get_text()]) >= 3
