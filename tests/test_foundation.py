@@ -9,6 +9,7 @@ import textwrap
 from pathlib import Path
 
 import nbformat
+import numpy as np
 import pytest
 
 from visrl import batch
@@ -207,3 +208,30 @@ def test_two_conclusions_under_one_heading_are_refused(tmp_path):
     nbformat.write(nb, path)
     with pytest.raises(ValueError, match="two conclusions under the heading '1. A study'"):
         notebook_conclusions(path)
+
+
+def test_counter_uniform_is_splitmix64():
+    # SplitMix64 seeded with 0: its first outputs are published (Vigna's splitmix64.c;
+    # the same numbers Java's SplittableRandom(0) gives)
+    from visrl.core.seeding import counter_uniform
+
+    first = [0xE220A8397B1DCDAF, 0x6E789E6AA1B965F4, 0x06C45D188009454F]
+    for n, z in enumerate(first):
+        assert counter_uniform(0, n) == (z >> 11) * 2.0**-53
+
+
+def test_counter_streams_are_uniform_and_independent_of_draw_order():
+    import scipy.stats
+
+    from visrl.core.seeding import CounterStream, counter_uniform, run_seed_sequences, stream_keys
+
+    seqs = run_seed_sequences(7, 50)
+    keys = stream_keys(seqs)
+    u = np.array([[counter_uniform(k, n) for n in range(400)] for k in keys])
+    assert ((u >= 0) & (u < 1)).all()
+    assert scipy.stats.kstest(u.ravel(), "uniform").pvalue > 1e-3
+    # neighbouring runs' streams are uncorrelated
+    assert abs(np.corrcoef(u[0], u[1])[0, 1]) < 0.2
+    # a stream drawn one at a time (the references) gives the kernel's numbers
+    s = CounterStream(seqs[3])
+    assert [s.random() for _ in range(5)] == [counter_uniform(keys[3], n) for n in range(5)]

@@ -7,9 +7,13 @@ Every experiment in visrl derives its randomness from a single integer seed:
 
 The agent stream feeds the learner's epsilon-greedy choices, the env stream the
 environment (random starts, noise). Keeping them apart means that changing, say, the
-start mode does not shift the agent's random numbers. ``UniformStreams`` serves the agent
-streams to a batch of runs without a Python call per draw, and yields exactly the same
-numbers as drawing one at a time from ``np.random.default_rng(agent_ss)``.
+start mode does not shift the agent's random numbers.
+
+Compiled loops draw with :func:`counter_uniform`: the ``n``-th number of a stream is a pure
+function of the stream's 64-bit key (:func:`stream_key`, from its ``SeedSequence``) and ``n``,
+so a kernel needs only one key and one counter per run, never a buffer refilled from Python,
+and a run's numbers do not depend on which batch or chunk it is trained in.
+:class:`CounterStream` draws the same numbers one at a time for the plain-Python references.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numba import njit
 
 from visrl.core.validation import check_int
 
@@ -45,6 +50,50 @@ def split_run_seed(ss: np.random.SeedSequence) -> tuple[np.random.SeedSequence, 
 def make_rng(ss: np.random.SeedSequence) -> np.random.Generator:
     """The Generator used for a stream everywhere in visrl (PCG64)."""
     return np.random.Generator(np.random.PCG64(ss))
+
+
+# SplitMix64 (Steele, Lea & Flood, "Fast splittable pseudorandom number generators", OOPSLA
+# 2014; the generator Java's SplittableRandom uses): its n-th output is a fixed mix of
+# key + (n + 1) * golden ratio, which is what makes it counter-based. It passes BigCrush.
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX2 = np.uint64(0x94D049BB133111EB)
+_TO_UNIT = 1.0 / 9007199254740992.0  # 2**-53: the top 53 bits as a double in [0, 1)
+
+
+@njit(cache=True)
+def counter_uniform(key, counter):
+    """The ``counter``-th uniform in [0, 1) of the stream with 64-bit ``key`` (counter from 0)."""
+    z = np.uint64(key) + (np.uint64(counter) + np.uint64(1)) * _GOLDEN
+    z = (z ^ (z >> np.uint64(30))) * _MIX1
+    z = (z ^ (z >> np.uint64(27))) * _MIX2
+    z = z ^ (z >> np.uint64(31))
+    return np.float64(z >> np.uint64(11)) * _TO_UNIT
+
+
+def stream_key(ss: np.random.SeedSequence) -> np.uint64:
+    """The 64-bit key of a stream's counter-based numbers (:func:`counter_uniform`)."""
+    return ss.generate_state(1, np.uint64)[0]
+
+
+def stream_keys(seqs: Sequence[np.random.SeedSequence]) -> np.ndarray:
+    """:func:`stream_key` of each sequence, as a uint64 array (one key per run)."""
+    return np.array([stream_key(ss) for ss in seqs], dtype=np.uint64)
+
+
+class CounterStream:
+    """One stream's :func:`counter_uniform` numbers drawn one at a time (the plain-Python
+    references draw exactly what the compiled loops draw)."""
+
+    def __init__(self, ss: np.random.SeedSequence):
+        self.key = stream_key(ss)
+        self.counter = 0
+        """numbers drawn so far (the next one is number ``counter``)"""
+
+    def random(self) -> float:
+        u = counter_uniform(self.key, self.counter)
+        self.counter += 1
+        return float(u)
 
 
 class UniformStreams:
