@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from visrl.room.tasks import START_LATTICE, get_task, heading_vector, in_flight_area, inside_room
+from visrl.scene.tasks import START_LATTICE, get_task, heading_vector, in_flight_area, inside_room
 from visrl.vision.cameras import PybulletCamera, RaycastCamera, make_camera, vertical_fov_deg
 from visrl.vision.cameras.agreement import agreement_check, agreement_summary, count_tolerance
 from visrl.vision.encoder import mask_third_counts, pixel_masks

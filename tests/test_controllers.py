@@ -142,7 +142,7 @@ def test_bad_arguments():
 # rollout with constructed cameras: loops, successes, step limits
 
 from visrl.room.controllers import rollout  # noqa: E402
-from visrl.room.tasks import get_task  # noqa: E402
+from visrl.scene.tasks import get_task  # noqa: E402
 
 PX = 1000  # pixels in a column: above the 500 minimum, total far below the fraction/visited counts
 
@@ -211,7 +211,7 @@ def test_loop_through_diagonal_moves_is_found_despite_float_rounding():
     acts = res["actions"][0]
     np.testing.assert_array_equal(acts[:18], [FORWARD] + [RIGHT] * 8 + [FORWARD] + [RIGHT] * 8)
     # the float positions after one cycle differ from the start: exact float equality would miss it
-    from visrl.room.tasks import forward
+    from visrl.scene.tasks import forward
 
     x, y, h = np.array([x0]), np.array([y0]), np.array([2])
     x, y, _ = forward(task, x, y, h)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from visrl.room.corridor import corridor_condition, rule_based_corridor
-from visrl.room.tasks import get_task, random_starts
+from visrl.scene.tasks import get_task, random_starts
 
 
 def test_corridor_condition_is_the_spec_schedule():

@@ -16,8 +16,8 @@ from visrl.flight import flightlog as fl
 from visrl.flight import params as fp
 from visrl.flight.env import EmulatedRoomEnv
 from visrl.room import rules
-from visrl.room import tasks as room
 from visrl.room.engine import RoomCondition, train
+from visrl.scene import tasks as room
 
 
 def _start(d, runs, x, y, h):

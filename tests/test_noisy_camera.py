@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from visrl.room.tasks import Task, get_task
+from visrl.scene.tasks import Task, get_task
 from visrl.vision.noise import CameraNoise, preset
 from visrl.vision.noisy_camera import (
     NoisyCamera,

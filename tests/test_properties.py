@@ -234,7 +234,7 @@ def test_gridworld_params_give_an_env_or_name_the_parameter(data):
 def test_room_env_params_give_an_env_or_name_the_parameter(data):
     from visrl.room import env as room_env
     from visrl.room import rules
-    from visrl.room.tasks import TASK_NAMES
+    from visrl.scene.tasks import TASK_NAMES
 
     fields = {
         "task": _choice(TASK_NAMES),

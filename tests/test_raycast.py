@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from visrl.room import tasks as room
+from visrl.scene import tasks as room
 from visrl.vision.cameras import RaycastCamera
 from visrl.vision.cameras.agreement import agreement_poses
 

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from visrl.room import tasks as room
-from visrl.room.tasks import TASK_NAMES, forward, get_task, in_flight_area, inside_room, random_starts, turn
+from visrl.scene import tasks as room
+from visrl.scene.tasks import TASK_NAMES, forward, get_task, in_flight_area, inside_room, random_starts, turn
 
 
 def test_tasks_match_spec():

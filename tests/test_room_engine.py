@@ -159,7 +159,7 @@ def test_epsilon_schedules_of_the_spec():
 
 
 def test_counts_cache_is_exact():
-    from visrl.room import tasks as room
+    from visrl.scene import tasks as room
     from visrl.vision.cameras.factory import make_camera
 
     cam = make_camera("raycast", "two_goal", W, H)

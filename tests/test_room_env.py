@@ -195,7 +195,7 @@ def test_same_seed_same_episode():
 
 def test_random_starts_follow_the_room_draw_order():
     from visrl.core.seeding import make_rng
-    from visrl.room import tasks as room
+    from visrl.scene import tasks as room
 
     env = make(task="two_goal", start="random")
     env.np_random = make_rng(np.random.SeedSequence(9))
@@ -322,8 +322,8 @@ def test_bad_input():
 
 
 def test_model_state_equals_vision_encode_state():
-    from visrl.room import tasks as room
     from visrl.room.model import RoomModel
+    from visrl.scene import tasks as room
     from visrl.vision import encoder as vision
     from visrl.vision.cameras.factory import make_camera
 

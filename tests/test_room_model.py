@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from visrl.room import tasks as room
 from visrl.room.model import RoomModel
 from visrl.room.rules import action_masks, room_reward, state_masks, update_goals
+from visrl.scene import tasks as room
 from visrl.vision import encoder as vision
 from visrl.vision.cameras.factory import make_camera
 

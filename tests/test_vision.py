@@ -3,7 +3,7 @@ import re
 import numpy as np
 import pytest
 
-from visrl.room.tasks import get_task
+from visrl.scene.tasks import get_task
 from visrl.vision import encoder as vision
 from visrl.vision.encoder import (
     N_STATES,

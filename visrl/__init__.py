@@ -4,7 +4,7 @@ A small package behind six notebooks that reproduce a thesis on guiding a Parrot
 towards coloured markers with tabular Q-learning. Where to find things:
 
 - ``visrl.gridworld.world``, ``visrl.gridworld.engine``: the chapter-4 gridworld and its batched engine.
-- ``visrl.room.tasks``: the room tasks as data and the drone's kinematics.
+- ``visrl.scene.tasks``: the room tasks as data and the drone's kinematics.
 - ``visrl.vision.cameras``: the pybullet render and the per-column ray-cast camera, one interface.
 - ``visrl.vision.encoder``: the colour-threshold encoder (RGB and YUV rules) and the state tuple.
 - ``visrl.learning.learner``: tabular Q-learning / SARSA batched over independent runs.

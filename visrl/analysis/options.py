@@ -30,7 +30,7 @@ from visrl.core.stats import mean_ci
 from visrl.core.validation import check_range
 from visrl.room.controllers import OPTION, RIGHT, rule_actions
 from visrl.room.rules import state_masks
-from visrl.room.tasks import Task, check_headings, get_task, in_flight_area, inside_room
+from visrl.scene.tasks import Task, check_headings, get_task, in_flight_area, inside_room
 from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import (
     Thresholds,

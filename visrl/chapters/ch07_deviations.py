@@ -39,7 +39,7 @@ from visrl.gridworld.engine import Condition, run_conditions
 from visrl.gridworld.world import GridWorldParams, VisionLayout
 from visrl.room.autopilot import StepDurations, episode_times, fly_mission
 from visrl.room.engine import RoomCondition, train
-from visrl.room.tasks import get_task
+from visrl.scene.tasks import get_task
 from visrl.vision import noise as nz
 from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import Thresholds, pixel_masks

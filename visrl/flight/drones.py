@@ -16,9 +16,9 @@ from visrl.core.seeding import UniformStreams, make_rng
 from visrl.core.validation import check_choice, check_int
 from visrl.flight import kinematics as kin
 from visrl.flight.params import EmulatorParams
-from visrl.room import tasks as room
 from visrl.room.model import RoomModel, make_room_camera
 from visrl.room.rules import ACTION_SETS, REWARDS
+from visrl.scene import tasks as room
 from visrl.vision.cameras.factory import KINDS
 from visrl.vision.cameras.raycast import RaycastCamera
 from visrl.vision.noisy_camera import NoisyCamera

@@ -8,10 +8,10 @@ import numpy as np
 from visrl.core.validation import check_choice, check_int
 from visrl.flight.drones import EmulatedDrones
 from visrl.flight.params import EmulatorParams
-from visrl.room import tasks as room
 from visrl.room.env import set_room_spaces
 from visrl.room.model import start_pose
 from visrl.room.rules import ACTION_SETS, REWARDS, START_MODES
+from visrl.scene import tasks as room
 
 _ONE = np.array([0])  # the env's single drone
 

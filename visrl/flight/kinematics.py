@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit
 
 from visrl.room.rules import FORWARD, HEADING_TURN
-from visrl.room.tasks import LOOK_AHEAD, N_HEADINGS, STEP, in_area_one
+from visrl.scene.tasks import LOOK_AHEAD, N_HEADINGS, STEP, in_area_one
 
 TURN_RAD = 2.0 * math.pi / N_HEADINGS
 N_UNIFORMS = 6

@@ -55,7 +55,7 @@ from visrl.core.validation import check_int, check_range
 from visrl.flight.flightlog import FlightLogError, read_log
 from visrl.plots.room import highlight_detections
 from visrl.room.rules import ACTION_NAMES
-from visrl.room.tasks import N_HEADINGS, Task, get_task, inside_room
+from visrl.scene.tasks import N_HEADINGS, Task, get_task, inside_room
 from visrl.vision.cameras.pybullet_camera import PybulletCamera
 from visrl.vision.encoder import (
     pixel_masks,

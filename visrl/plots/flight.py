@@ -22,7 +22,7 @@ import pandas as pd
 from visrl.analysis.blocks import block_curves, final_means
 from visrl.core.stats import mean_ci
 from visrl.plots.common import NEUTRAL, ROLES, colour, colour_or, readable_log_axis
-from visrl.room import tasks as room
+from visrl.scene import tasks as room
 
 SOURCE_COLOURS = ROLES["source"]
 

@@ -23,7 +23,7 @@ from visrl.analysis.options import (
 from visrl.core.notebook import save_figure
 from visrl.core.validation import check_choice, check_range
 from visrl.plots.common import ROLES, colour
-from visrl.room.tasks import N_HEADINGS, TASK_NAMES, Task, get_task
+from visrl.scene.tasks import N_HEADINGS, TASK_NAMES, Task, get_task
 from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import (
     RULES,

@@ -40,7 +40,7 @@ from visrl.core.validation import check_bool, check_choice, check_int
 from visrl.room.autopilot import agent_time
 from visrl.room.model import RoomModel
 from visrl.room.rules import FORWARD, LEFT, OPTION, RIGHT
-from visrl.room.tasks import N_HEADINGS, check_pose, get_task, random_starts
+from visrl.scene.tasks import N_HEADINGS, check_pose, get_task, random_starts
 from visrl.vision.cameras.factory import make_camera
 
 CONTROLLER_TASKS = ("one_goal", "two_goal")
@@ -210,7 +210,7 @@ def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) 
     Parameters
     ----------
     task:
-        The ``visrl.room.tasks.Task`` "one_goal", "two_goal" or "corridor" (rule set chosen by
+        The ``visrl.scene.tasks.Task`` "one_goal", "two_goal" or "corridor" (rule set chosen by
         :func:`rule_set_goals`).
     x0, y0, h0:
         Start positions (m) and heading indices (0..15), arrays of equal length.
@@ -343,7 +343,7 @@ def rule_based_episodes(
         "one_goal" or "two_goal".
     n_random:
         Number of random-start episodes (0 for the fixed start only). The starts are drawn
-        with ``visrl.room.tasks.random_starts`` from the env stream of run 0 of ``seed``
+        with ``visrl.scene.tasks.random_starts`` from the env stream of run 0 of ``seed``
         (``run_seed_sequences(seed, 1)`` split into (agent, env)); the controller itself
         is deterministic.
 

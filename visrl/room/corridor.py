@@ -1,6 +1,6 @@
 """The corridor study (notebook 04): the two-goal agent in a T-shaped corridor, and its baseline.
 
-The corridor task (``visrl.room.tasks.get_task("corridor")``) starts at the stem's dead end facing
+The corridor task (``visrl.scene.tasks.get_task("corridor")``) starts at the stem's dead end facing
 the dead-end wall; the red goal hangs at the East end of the crossbar, hidden by the stem's
 walls until the drone reaches the crossbar, and a blue beacon that earns nothing hangs on
 the crossbar's North wall straight up the stem. The agent is the two-goal agent: the same
@@ -23,7 +23,7 @@ import pandas as pd
 from visrl.core.validation import check_range
 from visrl.room.controllers import RolloutParams, rollout
 from visrl.room.engine import RoomCondition
-from visrl.room.tasks import get_task
+from visrl.scene.tasks import get_task
 
 
 def corridor_condition(n_episodes: int = 500, epsilon_every: int = 50, **fields):

@@ -49,10 +49,10 @@ from visrl.core.distributed import check_sweep
 from visrl.core.validation import check_bool, check_choice, check_int, check_probability, check_range
 from visrl.learning.learner import TIE_RULES
 from visrl.learning.schedule import TASK_EPISODES, epsilon_schedule
-from visrl.room import tasks as room
 from visrl.room.loop import TRAJECTORY_COLUMNS, run_episodes, run_streams
 from visrl.room.model import RoomModel, check_thresholds, make_room_camera
 from visrl.room.rules import ACTION_SETS, N_ACTIONS, REWARDS, START_MODES
+from visrl.scene import tasks as room
 from visrl.vision.cameras.factory import KINDS
 from visrl.vision.encoder import Thresholds
 

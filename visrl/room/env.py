@@ -14,10 +14,10 @@ import numpy as np
 from gymnasium import spaces
 
 from visrl.core.validation import check_choice, check_int, check_range
-from visrl.room import tasks as room
 from visrl.room.model import RoomModel, make_room_camera, start_pose
 from visrl.room.rules import ACTION_SETS, N_ACTIONS, REWARDS, START_MODES
-from visrl.room.tasks import heading_radians
+from visrl.scene import tasks as room
+from visrl.scene.tasks import heading_radians
 from visrl.vision.cameras.factory import KINDS
 from visrl.vision.cameras.pybullet_camera import PybulletCamera
 from visrl.vision.encoder import RADIX, state_string

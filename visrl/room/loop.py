@@ -50,9 +50,9 @@ from numba import njit
 from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
 from visrl.flight import kinematics as kin
 from visrl.learning.learner import BatchedQLearner, EpisodeLog, select_one, update_one
-from visrl.room import tasks as room
 from visrl.room.model import RoomModel, start_pose
 from visrl.room.rules import OPTION, move_one, observe_one, start_one
+from visrl.scene import tasks as room
 from visrl.vision.cameras.raycast import RaycastCamera, raycast_one
 from visrl.vision.encoder import N_STATES
 

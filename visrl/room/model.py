@@ -15,7 +15,6 @@ from dataclasses import replace
 import numpy as np
 
 from visrl.core.validation import check_choice, check_int
-from visrl.room import tasks as room
 from visrl.room.rules import (
     REWARD_CONSTANTS,
     REWARDS,
@@ -26,6 +25,7 @@ from visrl.room.rules import (
     observe_batch,
     start_batch,
 )
+from visrl.scene import tasks as room
 from visrl.vision import encoder as vision
 from visrl.vision.cameras.base import Camera
 from visrl.vision.cameras.factory import KINDS, make_camera
@@ -39,7 +39,7 @@ class RoomModel:
     Parameters
     ----------
     task:
-        A :class:`visrl.room.tasks.Task`.
+        A :class:`visrl.scene.tasks.Task`.
     camera:
         An object with ``counts(x, y, h) -> (n, 3, 2)`` (see :func:`visrl.vision.cameras.make_camera`);
         a :class:`visrl.vision.cameras.Camera` is called through ``counts_trusted``.

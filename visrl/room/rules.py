@@ -2,7 +2,7 @@
 
 - names: :data:`ACTION_SETS`, :data:`START_MODES`, :data:`REWARDS`, the
   action constants and :data:`ACTION_NAMES`, :data:`N_ACTIONS` (tasks are
-  :data:`visrl.room.tasks.TASK_NAMES`, headings :data:`visrl.room.tasks.N_HEADINGS`, the
+  :data:`visrl.scene.tasks.TASK_NAMES`, headings :data:`visrl.scene.tasks.N_HEADINGS`, the
   state's radix and size :data:`visrl.vision.encoder.RADIX` / ``N_STATES``, cameras
   :data:`visrl.vision.cameras.factory.KINDS`);
 - :func:`room_reward`: the reward with all its terms (base -10/-20/-15, wall hit -100, the
@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit
 
 from visrl.core.validation import check_choice
-from visrl.room.tasks import N_HEADINGS, forward_one
+from visrl.scene.tasks import N_HEADINGS, forward_one
 from visrl.vision.encoder import encode_one
 
 ACTION_SETS = ("primitive", "extended")
@@ -289,7 +289,7 @@ def terminal_one(goal_bits, visited):
 @njit(cache=True)
 def move_one(area, directions, x, y, h, a, look, step):
     """Kinematics of one drone for action ``a`` (0..3): ``(x2, y2, h2, hit)``; forward is
-    :func:`visrl.room.tasks.forward_one`, turns change the heading by :data:`HEADING_TURN`
+    :func:`visrl.scene.tasks.forward_one`, turns change the heading by :data:`HEADING_TURN`
     (the option step is a right turn)."""
     if a == FORWARD:
         x2, y2, hit = forward_one(area, directions, x, y, h, look, step)

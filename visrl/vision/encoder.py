@@ -28,7 +28,7 @@ import numpy as np
 from numba import njit
 
 from visrl.core.validation import check_choice, check_int, check_range
-from visrl.room.tasks import COLOURS, Task, get_task
+from visrl.scene.tasks import COLOURS, Task, get_task
 
 RULES = ("rgb", "yuv")
 REFERENCE_PIXELS = 800 * 600
@@ -253,7 +253,7 @@ def _fraction_colours(task_goals) -> tuple[str, ...]:
 def colour_fraction(counts, task_goals, unit: float) -> np.ndarray:
     """Colour fraction ``(...,)``: floor(total of the counted colours / unit), capped at 4.
 
-    ``task_goals``: a :class:`~visrl.room.tasks.Task` or task name (uses its ``fraction_colours``:
+    ``task_goals``: a :class:`~visrl.scene.tasks.Task` or task name (uses its ``fraction_colours``:
     red for one goal, red + blue for two goals and the corridor), or an explicit tuple of
     colours. Note the corridor's ``goals`` is ("red",) but its fraction counts red + blue
     (docs/method.md §5.3), so pass the task, not ``task.goals``, for the corridor.

@@ -43,7 +43,7 @@ import pandas as pd
 from visrl.core.progress import progress_bar
 from visrl.core.validation import check_choice, check_int, check_range
 from visrl.room import engine as room_engine
-from visrl.room.tasks import N_HEADINGS, get_task
+from visrl.scene.tasks import N_HEADINGS, get_task
 from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import RULES, pixel_masks, third_counts
 from visrl.vision.noise import PRESET_COMPONENTS, CameraNoise, preset
@@ -69,7 +69,7 @@ class NoisyCamera:
     Parameters
     ----------
     task:
-        A :class:`visrl.room.tasks.Task`.
+        A :class:`visrl.scene.tasks.Task`.
     noise:
         The camera model (default: a perfect camera).
     rule:

@@ -19,7 +19,7 @@ import pandas as pd
 
 from visrl.core.seeding import make_rng, run_seed_sequences
 from visrl.core.validation import check_int
-from visrl.room.tasks import N_HEADINGS, START_LATTICE, TASK_NAMES, Task, get_task, in_flight_area, inside_room
+from visrl.scene.tasks import N_HEADINGS, START_LATTICE, TASK_NAMES, Task, get_task, in_flight_area, inside_room
 from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import REFERENCE_PIXELS, Thresholds, encode_state, state_string
 

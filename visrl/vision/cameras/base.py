@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from visrl.core.validation import check_int, check_range
-from visrl.room.tasks import Task, check_headings, check_pose, get_task, heading_radians
+from visrl.scene.tasks import Task, check_headings, check_pose, get_task, heading_radians
 from visrl.vision.encoder import third_edges
 
 MAX_SIDE = 4096

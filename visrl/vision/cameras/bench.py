@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from visrl.core.seeding import make_rng, run_seed_sequences
-from visrl.room.tasks import TASK_NAMES
+from visrl.scene.tasks import TASK_NAMES
 from visrl.vision.cameras.agreement import agreement_poses
 from visrl.vision.cameras.factory import make_camera
 

@@ -9,7 +9,7 @@ or ``heading_rad=`` compass radians), and attributes ``task``, ``width``, ``heig
 from __future__ import annotations
 
 from visrl.core.validation import check_choice
-from visrl.room.tasks import Task
+from visrl.scene.tasks import Task
 from visrl.vision.cameras.base import Camera
 from visrl.vision.cameras.pybullet_camera import PybulletCamera
 from visrl.vision.cameras.raycast import RaycastCamera

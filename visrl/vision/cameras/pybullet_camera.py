@@ -39,7 +39,7 @@ import numpy as np
 
 from visrl.core.native import import_pybullet
 from visrl.core.validation import check_choice, check_range
-from visrl.room.tasks import Task
+from visrl.scene.tasks import Task
 from visrl.vision.cameras.base import FAR, NEAR, Camera
 from visrl.vision.cameras.raycast import MARKER_OFFSET, MARKER_THICKNESS
 from visrl.vision.encoder import RULES, mask_third_counts, pixel_masks

@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit
 
 from visrl.core.validation import check_range
-from visrl.room.tasks import N_HEADINGS, Task
+from visrl.scene.tasks import N_HEADINGS, Task
 from visrl.vision.cameras.base import NEAR, Camera
 
 MARKER_OFFSET = 0.002
