@@ -5,7 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from visrl.room import engine as room_engine
+from visrl.room.noisy_training import train_noisy
 from visrl.scene.tasks import Task, get_task
+from visrl.vision.cameras.factory import make_camera
 from visrl.vision.noise import CameraNoise, preset
 from visrl.vision.noisy_camera import (
     NoisyCamera,
@@ -29,8 +32,6 @@ def task():
 
 @pytest.fixture(scope="module")
 def base(task):
-    from visrl.vision.cameras.factory import make_camera
-
     cam = make_camera("pybullet", task, width=W, height=H)
     yield cam
     cam.close()
@@ -44,8 +45,6 @@ def make(task, base, noise=None, rule="rgb", seed=0, **kw):
 
 
 def test_perfect_camera_equals_pybullet_camera(task, base):
-    from visrl.vision.cameras.factory import make_camera
-
     for rule in ("rgb", "yuv"):
         ref = make_camera("pybullet", task, width=W, height=H, rule=rule)
         cam = make(task, base, None, rule)
@@ -193,9 +192,6 @@ def test_detection_poses_face_the_marker(task):
 
 
 def test_train_noisy_smoke_deterministic():
-    from visrl.room import engine as room_engine
-    from visrl.vision.noisy_camera import train_noisy
-
     cond = room_engine.RoomCondition(task="one_goal", actions="extended", n_episodes=3, epsilon_every=1, max_steps=25)
     runs = []
     for _ in range(2):

@@ -18,6 +18,7 @@ from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode
 from visrl.core.stats import mean_ci
 from visrl.core.validation import check_choice
 from visrl.room.engine import RoomCondition
+from visrl.room.noisy_training import train_noisy
 from visrl.vision import noisy_camera as nc
 from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import Thresholds, pixel_masks
@@ -361,7 +362,7 @@ def learning_study(
         noise_ss = np.random.SeedSequence(learn_seed.entropy, spawn_key=tuple(learn_seed.spawn_key) + (k,))
         for rule in ("rgb", "yuv"):
             t0 = time.perf_counter()
-            res, cams = nc.train_noisy(
+            res, cams = train_noisy(
                 cond,
                 n_runs,
                 seed,

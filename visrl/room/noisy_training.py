@@ -1,0 +1,57 @@
+"""Learning through the noisy camera (notebook 05): the room engine with a
+:class:`visrl.vision.noisy_camera.NoisyCamera` as its camera.
+
+It sits above the room (the engine it drives) so that the camera itself stays in the vision layer.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from visrl.core.validation import check_choice
+from visrl.room import engine as room_engine
+from visrl.vision.encoder import RULES
+from visrl.vision.noise import CameraNoise
+from visrl.vision.noisy_camera import NOTEBOOK_HEIGHT, NOTEBOOK_WIDTH, NoisyCamera
+
+
+def train_noisy(
+    conditions,
+    n_runs: int,
+    seed: int,
+    *,
+    noise: CameraNoise,
+    rule: str,
+    noise_seed: np.random.SeedSequence,
+    width: int = NOTEBOOK_WIDTH,
+    height: int = NOTEBOOK_HEIGHT,
+    fov_deg: float = 90.0,
+    **train_kw,
+):
+    """Train with :func:`visrl.room.engine.train` through a :class:`NoisyCamera`; returns ``(result, cameras)``.
+
+    The engine's seeds, schedule and updates are unchanged; only its camera is the noisy one
+    (the engine's ``camera_factory``, whose counts it never memoises: that would freeze one
+    noise draw per pose). The noise comes from one generator seeded with ``noise_seed`` and
+    shared by all runs of the call (frames drawn in the engine's slot order), so a run's noise
+    depends on the batch it ran in; the same arguments give the same result.
+    """
+    check_choice("rule", rule, RULES)
+    made: list[NoisyCamera] = []
+
+    def factory(task, w, h, fov):
+        made.append(NoisyCamera(task, noise, rule, np.random.default_rng(noise_seed), width=w, height=h, fov_deg=fov))
+        return made[-1]
+
+    result = room_engine.train(
+        conditions,
+        n_runs,
+        seed,
+        camera="pybullet",
+        width=width,
+        height=height,
+        fov_deg=fov_deg,
+        camera_factory=factory,
+        **train_kw,
+    )
+    return result, made
