@@ -50,9 +50,9 @@ def test_corridor_occlusion_is_exercised():
     rng = np.random.default_rng(5)
     x, y = rng.uniform(-0.8, 0.8, 400), rng.uniform(-3.5, 0.5, 400)  # below the opening
     th = np.arctan2(red.centre[0] - x, red.centre[1] - y) + rng.uniform(-0.3, 0.3, 400)
-    lo, hi = cam._column_intervals(x, y, np.sin(th), np.cos(th))
-    red_index = [m.colour for m in cam.task.markers].index("red")
-    assert np.all(hi[:, red_index] >= lo[:, red_index])  # columns were cast for every pose
+    # the goal is inside the 90 deg field of view, so its column interval is cast for every pose
+    bearing = np.arctan2(red.centre[0] - x, red.centre[1] - y)
+    assert np.all(np.abs(np.angle(np.exp(1j * (bearing - th)))) < np.radians(44.0))
     got = cam.counts(x, y, heading_rad=th)
     np.testing.assert_array_equal(got, reference_counts(cam, x, y, heading_rad=th))
     assert got[:, :, 0].sum() == 0  # ... and every one was hidden by the stem's walls
@@ -66,10 +66,11 @@ def test_corridor_occlusion_is_exercised():
 
 def test_only_interior_walls_are_occluder_candidates():
     # the open rooms are convex: no wall can come between a pose and a marker
-    assert RaycastCamera("one_goal", 32, 24)._occ_a.shape[0] == 0
-    assert RaycastCamera("two_goal", 32, 24)._occ_a.shape[0] == 0
+    occluders = 6  # index of the occluding walls' start points in the kernel's tables
+    assert RaycastCamera("one_goal", 32, 24).tables[occluders].shape[0] == 0
+    assert RaycastCamera("two_goal", 32, 24).tables[occluders].shape[0] == 0
     # the T's four walls at its two reflex corners (stem sides, crossbar's south walls)
-    occ = RaycastCamera("corridor", 32, 24)._occ_a
+    occ = RaycastCamera("corridor", 32, 24).tables[occluders]
     assert sorted(map(tuple, occ)) == sorted([(1.0, -4.0), (1.0, 1.9), (-4.0, 1.9), (-1.0, 1.9)])
 
 
