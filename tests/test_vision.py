@@ -8,7 +8,6 @@ from visrl.vision import encoder as vision
 from visrl.vision.encoder import (
     N_STATES,
     Thresholds,
-    colour_fraction,
     column_values,
     encode_state,
     pixel_masks,
@@ -73,13 +72,18 @@ def test_column_values_ties_and_minimum():
 
 def test_colour_fraction_per_task():
     c = np.array([[[6000, 4000], [5000, 0], [0, 0]]])
-    assert colour_fraction(c, get_task("one_goal"), 5000).tolist() == [2]  # red only: 11000
-    assert colour_fraction(c, get_task("two_goal"), 5000).tolist() == [3]  # 15000
-    assert colour_fraction(c, "corridor", 5000).tolist() == [3]  # corridor counts red + blue
-    assert colour_fraction(c * 10, "two_goal", 5000).tolist() == [4]  # capped
-    assert colour_fraction(c, ("blue",), 5000).tolist() == [0]
-    with pytest.raises(ValueError, match="task_goals"):
-        colour_fraction(c, ("green",), 5000)
+    thr = Thresholds.scaled(800, 600)  # fraction unit 5000
+
+    def fraction(counts, task):
+        return encode_state(counts, 0, 0, task, thr)[..., 3].tolist()
+
+    assert fraction(c, get_task("one_goal")) == [2]  # red only: 11000
+    assert fraction(c, get_task("two_goal")) == [3]  # 15000
+    assert fraction(c, "corridor") == [3]  # the corridor's goal is red, its fraction counts red + blue
+    assert fraction(c * 10, "two_goal") == [4]  # capped
+    assert fraction(c[:, :, ::-1], "one_goal") == [0]  # blue does not count in the one-goal room
+    with pytest.raises(ValueError, match="task"):
+        fraction(c, "three_goal")
 
 
 def test_visited_and_state():
