@@ -1,27 +1,15 @@
 """A seeded, composable camera model applied to clean RGB renders (notebook 05).
 
-The thesis switched the drone's colour rule from RGB to YUV because a replacement
-camera was noisier in RGB. To test that claim in simulation, a pybullet render (a
-perfect, noise-free image) goes through the stages a real camera adds, in the order
-they happen physically:
+The thesis switched the drone's colour rule from RGB to YUV because a replacement camera was
+noisier in RGB. To test that in simulation, a perfect pybullet render goes through the stages a
+real camera adds, in physical order (as :meth:`CameraNoise.apply` runs them): less light on
+the scene; horizontal motion blur while the drone yaws (yaw rate x exposure x focal length in
+pixels); Gaussian sensor noise with a read part and a signal-proportional shot part; a
+white-balance cast (after the noise, so the boosted channel's noise is boosted too); 8-bit
+quantisation; the YUV 4:2:2 round trip (pairs of columns share U and V, OpenCV UYVY); JPEG.
 
-1. ``illumination``: the scene gets darker ("time of day"; fewer photons per pixel).
-2. ``motion_blur``: while the drone yaws during the exposure the image smears along
-   its horizontal axis; the smear length is yaw rate x exposure x focal length in pixels.
-3. ``sensor_noise``: per-channel Gaussian noise whose variance has a constant (read)
-   part and a part proportional to the signal (shot noise), optionally scaled per channel.
-4. ``white_balance``: the camera's colour gains are set for the wrong light (warm or cool
-   cast); applied after the noise, so the boosted channel's noise is boosted too.
-5. quantisation to 8-bit.
-6. ``yuv422``: the camera's YUV 4:2:2 output (two horizontally adjacent pixels share one
-   U and one V sample), converted back to RGB with OpenCV (BT.601 UYVY).
-7. ``jpeg``: optional lossy compression of the video stream.
-
-Every stage has one strength in :class:`CameraNoise` where 0 (or ``False``) means off; a
-stage that is off neither changes the image nor draws random numbers. All randomness
-comes from the ``numpy.random.Generator`` passed to :meth:`CameraNoise.apply`, so the
-same generator state gives the same image. Each stage is also a public function, so a
-different pipeline can be composed from them.
+A stage at strength 0 (or off) neither changes the image nor draws random numbers; all
+randomness comes from the generator passed to :meth:`CameraNoise.apply`.
 """
 
 from __future__ import annotations
@@ -35,9 +23,6 @@ import cv2
 import numpy as np
 
 from visrl.core.validation import check_bool, check_choice, check_int, check_range
-
-#: The stages of :meth:`CameraNoise.apply`, in the order they run.
-STAGES = ("illumination", "motion_blur", "sensor_noise", "white_balance", "quantise", "yuv422", "jpeg")
 
 #: Components that :func:`preset` can switch on, and their value at strength 1. The values
 #: are this project's choice of a "bad but usable" camera (reconstruction; the thesis gives
@@ -85,16 +70,8 @@ class CameraNoise:
 
     @property
     def is_off(self) -> bool:
-        """True when no stage changes an image (the output equals the input)."""
-        return (
-            self.read_noise == 0
-            and self.shot_noise == 0
-            and self.illumination == 0
-            and self.white_balance == 0
-            and self.exposure_s == 0
-            and not self.yuv422
-            and self.jpeg_quality == 0
-        )
+        """True when no stage changes an image (the channel scale alone scales no noise)."""
+        return self == CameraNoise(channel_scale=self.channel_scale)
 
     def replace(self, **changes: Any) -> CameraNoise:
         """A copy with some fields changed (validated again)."""
@@ -108,19 +85,11 @@ class CameraNoise:
         yaw_rate: float = 0.0,
         hfov_deg: float = 90.0,
     ) -> np.ndarray:
-        """Pass an RGB uint8 image (H, W, 3) through the camera model; returns a new uint8 image.
+        """A new uint8 image: the clean RGB ``image`` (H, W, 3) through the camera model.
 
-        Parameters
-        ----------
-        image:
-            Clean render, RGB, ``uint8``, shape (H, W, 3).
-        rng:
-            Source of all randomness; required when sensor noise is on.
-        yaw_rate:
-            The drone's yaw rate during the exposure, rad/s (sign is irrelevant: the box
-            blur is symmetric).
-        hfov_deg:
-            Horizontal field of view of the image, to turn the yaw angle into pixels.
+        ``rng`` (needed with sensor noise) is the source of all randomness; ``yaw_rate`` (rad/s, either
+        sign: the blur is symmetric) during the exposure and the horizontal field of view
+        ``hfov_deg`` give the blur length in pixels.
         """
         check_image("image", image)
         check_range("yaw_rate", yaw_rate, -20.0, 20.0)
@@ -133,10 +102,12 @@ class CameraNoise:
         if self.is_off:
             return image.copy()
         img = image.astype(np.float32)
-        img = apply_illumination(img, self.illumination)
+        if self.illumination:
+            img = img * np.float32(1.0 - self.illumination)
         img = apply_motion_blur(img, blur_length_px(yaw_rate, self.exposure_s, image.shape[1], hfov_deg))
         img = apply_sensor_noise(img, rng, self.read_noise, self.shot_noise, self.channel_scale)
-        img = apply_white_balance(img, self.white_balance)
+        if self.white_balance:  # (R, G, B) times (1 + wb, 1, 1 - wb): a warm (> 0) or cool (< 0) cast
+            img = img * np.array([1.0 + self.white_balance, 1.0, 1.0 - self.white_balance], dtype=np.float32)
         out = quantise(img)
         if self.yuv422:
             out = yuv422_round_trip(out)
@@ -154,13 +125,6 @@ def check_image(name: str, image: Any) -> np.ndarray:
     if image.ndim != 3 or image.shape[2] != 3 or image.shape[0] < 1 or image.shape[1] < 1:
         raise ValueError(f"{name} must have shape (H, W, 3); got {image.shape}")
     return image
-
-
-def apply_illumination(img: np.ndarray, illumination: float) -> np.ndarray:
-    """Scale a float image by ``1 - illumination`` (less light on the scene)."""
-    if illumination == 0:
-        return img
-    return img * np.float32(1.0 - illumination)
 
 
 def blur_length_px(yaw_rate: float, exposure_s: float, width: int, hfov_deg: float) -> float:
@@ -229,14 +193,6 @@ def apply_sensor_noise(
     return z
 
 
-def apply_white_balance(img: np.ndarray, white_balance: float) -> np.ndarray:
-    """Multiply (R, G, B) by (1 + wb, 1, 1 - wb): a warm (> 0) or cool (< 0) cast."""
-    if white_balance == 0:
-        return img
-    gains = np.array([1.0 + white_balance, 1.0, 1.0 - white_balance], dtype=np.float32)
-    return img * gains
-
-
 def quantise(img: np.ndarray) -> np.ndarray:
     """Round to the nearest integer and clip to 0..255, as the camera's 8-bit output."""
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
@@ -262,35 +218,25 @@ def jpeg_round_trip(image: np.ndarray, quality: int) -> np.ndarray:
 
 
 def preset(strength: float, components: tuple[str, ...] | list[str] | str = PRESET_COMPONENTS) -> CameraNoise:
-    """A camera model with the listed components at ``strength`` in [0, 1] (0 = perfect camera).
-
-    Strength scales each component linearly from off to its value at strength 1 (see
-    ``PRESET_COMPONENTS``); ``yuv422`` is on for any strength > 0 and JPEG quality falls
-    from 95 at strength 0+ to 20 at strength 1. Used for the noise grid of notebook 05.
-    """
+    """A camera model with the listed components at ``strength`` in [0, 1] (0 = perfect camera), the
+    noise grid of notebook 05: each component scales linearly from off to its value at strength 1,
+    ``yuv422`` is on for any strength > 0 and JPEG quality falls from 95 at 0+ to 20 at 1."""
     check_range("strength", strength, 0.0, 1.0)
-    if isinstance(components, str):
-        components = (components,)
-    if len(components) == 0:
+    components = (components,) if isinstance(components, str) else tuple(components)
+    if not components:
         raise ValueError(f"components must list one or more of {', '.join(PRESET_COMPONENTS)}; got {components!r}")
     for c in components:
         check_choice("components", c, PRESET_COMPONENTS)
     s = float(strength)
-    on = s > 0
-    kw: dict[str, Any] = {}
-    if "sensor" in components:
-        kw.update(read_noise=24.0 * s, shot_noise=3.0 * s)
-    if "illumination" in components:
-        kw["illumination"] = 0.70 * s
-    if "white_balance" in components:
-        kw["white_balance"] = 0.25 * s
-    if "blur" in components:
-        kw["exposure_s"] = (1.0 / 30.0) * s
-    if "yuv422" in components:
-        kw["yuv422"] = on
-    if "jpeg" in components and on:
-        kw["jpeg_quality"] = int(round(95 - 75 * s))
-    return CameraNoise(**kw)
+    fields = {
+        "sensor": {"read_noise": 24.0 * s, "shot_noise": 3.0 * s},
+        "illumination": {"illumination": 0.70 * s},
+        "white_balance": {"white_balance": 0.25 * s},
+        "blur": {"exposure_s": (1.0 / 30.0) * s},
+        "yuv422": {"yuv422": s > 0},
+        "jpeg": {"jpeg_quality": int(round(95 - 75 * s)) if s > 0 else 0},
+    }
+    return CameraNoise(**{k: v for c in components for k, v in fields[c].items()})
 
 
 # -- noise-model variants (notebook 07's ablations; the pipeline above is unchanged) ------------------
