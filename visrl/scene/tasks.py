@@ -4,22 +4,15 @@ Coordinates: x East, y North, z up, origin at the room's centre on the floor. He
 integers 0..15, 22.5 deg apart, compass convention: 0 = North (+y), increasing clockwise,
 so heading ``h`` points along ``(sin(theta), cos(theta))`` with ``theta = h * 22.5 deg``.
 
-Each :class:`Task` holds everything the cameras and the kinematics need:
+A :class:`Task` holds what the cameras and the kinematics need: the free space's outline
+(counter-clockwise; its edges are the vertical walls both cameras are built from), the flight
+area the wall-hit check uses (0.1 m inside the side walls, as in the original code) and the
+markers, each with its normal taken from the wall it sits on.
 
-* ``outline``: the free space's boundary polygon (counter-clockwise, free space on the
-  left of every edge). The wall segments ``walls`` are its edges; every wall is vertical,
-  floor to ceiling. Both cameras are built from these segments (the pybullet camera puts a
-  box behind each, the ray caster intersects rays with them).
-* ``flight_area``: the rectangles the wall-hit check uses (a point is inside if it is in
-  any of them). It is 0.1 m inside the side walls, as in the original code.
-* ``markers``: colour, centre on a wall face, size; each marker's normal is derived from
-  the wall it sits on (so the marker cannot disagree with the walls).
-
-Corridor geometry (original flight plan, docs/method.md §3.3: "walls 0.1 m beyond the flight area"): the side walls of the stem
-are at x = +-1.0, the crossbar's end walls at x = +-4.0 and the crossbar's south walls at
-y = 1.9. The North and South walls stay the 8 m room's walls at y = +-4 (as in the open
-room, whose flight area also reaches y = +-4), because docs/method.md §3.3 puts the blue beacon on the
-crossbar's North wall at (0, 4).
+Corridor (original flight plan, docs/method.md §3.3: "walls 0.1 m beyond the flight area"): the
+stem's side walls at x = +-1.0, the crossbar's end walls at x = +-4.0 and its south walls at
+y = 1.9; North and South stay the 8 m room's walls at y = +-4, because docs/method.md §3.3 puts
+the blue beacon on the crossbar's North wall at (0, 4).
 """
 
 from __future__ import annotations
@@ -34,7 +27,6 @@ from visrl.core.validation import check_choice, check_int
 TASK_NAMES = ("one_goal", "two_goal", "corridor")
 COLOURS = ("red", "blue")
 N_HEADINGS = 16
-HEADING_STEP_DEG = 360.0 / N_HEADINGS
 
 LOOK_AHEAD = 0.6
 """Forward move: the point this far ahead must be inside the flight area (original code)."""
@@ -105,15 +97,12 @@ class Task:
     """``flight_area`` as a (k, 4) float array (what the compiled kinematics read)."""
 
     def __post_init__(self):
-        area = np.asarray(self.flight_area, dtype=np.float64).reshape(-1, 4)
-        area.setflags(write=False)
-        object.__setattr__(self, "area", area)
         outline = np.asarray(self.outline, dtype=float)
-        outline.setflags(write=False)
-        object.__setattr__(self, "outline", outline)
         walls = np.concatenate([outline, np.roll(outline, -1, axis=0)], axis=1)
-        walls.setflags(write=False)
-        object.__setattr__(self, "walls", walls)
+        area = np.asarray(self.flight_area, dtype=np.float64).reshape(-1, 4)
+        for name, arr in (("outline", outline), ("walls", walls), ("area", area)):
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
 
     def marker(self, colour: str) -> Marker | None:
         """The task's marker of that colour (None if it has none)."""
@@ -153,40 +142,26 @@ _T_SHAPE = np.array(
 )
 
 
-def _build(name: str) -> Task:
-    if name == "one_goal":
-        return Task(
-            name=name,
-            outline=_ROOM,
-            flight_area=((-3.9, 3.9, -4.0, 4.0),),
-            markers=(_marker_on_wall(_ROOM, "red", (0.0, -4.0)),),
-            fixed_start=(0.0, 0.0, 0),
-            goals=("red",),
-            fraction_colours=("red",),
-        )
-    if name == "two_goal":
-        return Task(
-            name=name,
-            outline=_ROOM,
-            flight_area=((-3.9, 3.9, -4.0, 4.0),),
-            markers=(_marker_on_wall(_ROOM, "red", (-4.0, 1.4)), _marker_on_wall(_ROOM, "blue", (4.0, -1.1))),
-            fixed_start=(0.0, 0.0, 0),
-            goals=("red", "blue"),
-            fraction_colours=("red", "blue"),
-        )
-    # corridor (reconstruction: marker positions)
-    return Task(
-        name=name,
-        outline=_T_SHAPE,
-        flight_area=((-0.9, 0.9, -4.0, 4.0), (-3.9, 3.9, 2.0, 4.0)),
-        markers=(_marker_on_wall(_T_SHAPE, "blue", (0.0, 4.0)), _marker_on_wall(_T_SHAPE, "red", (4.0, 3.0))),
-        fixed_start=(0.0, -3.0, 8),
-        goals=("red",),
-        fraction_colours=("red", "blue"),
+_OPEN_AREA = ((-3.9, 3.9, -4.0, 4.0),)
+# name, outline, flight area, markers (colour, centre on a wall), fixed start, goals, fraction colours;
+# the corridor's marker positions are a reconstruction
+_TASKS = {
+    name: Task(name, outline, area, tuple(_marker_on_wall(outline, *m) for m in markers), start, goals, fraction)
+    for name, outline, area, markers, start, goals, fraction in (
+        ("one_goal", _ROOM, _OPEN_AREA, [("red", (0.0, -4.0))], (0.0, 0.0, 0), ("red",), ("red",)),
+        ("two_goal", _ROOM, _OPEN_AREA, [("red", (-4.0, 1.4)), ("blue", (4.0, -1.1))], (0.0, 0.0, 0), COLOURS, COLOURS),
+        (
+            "corridor",
+            _T_SHAPE,
+            ((-0.9, 0.9, -4.0, 4.0), (-3.9, 3.9, 2.0, 4.0)),
+            [("blue", (0.0, 4.0)), ("red", (4.0, 3.0))],
+            (0.0, -3.0, 8),
+            ("red",),
+            COLOURS,
+        ),
     )
-
-
-_TASKS = {name: _build(name) for name in TASK_NAMES}
+}
+assert tuple(_TASKS) == TASK_NAMES
 
 
 def get_task(name: str | Task) -> Task:
@@ -272,46 +247,45 @@ def _in_area_batch(area, x, y, out):
         out[i] = in_area_one(area, x[i], y[i])
 
 
+def wall_distance(task: Task | str, x, y) -> np.ndarray:
+    """Distance (m) from each (x, y) to the nearest wall segment."""
+    x1, y1, x2, y2 = get_task(task).walls.T
+    px, py = np.asarray(x, dtype=float)[..., None], np.asarray(y, dtype=float)[..., None]
+    ex, ey = x2 - x1, y2 - y1
+    t = np.clip(((px - x1) * ex + (py - y1) * ey) / (ex**2 + ey**2), 0.0, 1.0)
+    return np.hypot(px - (x1 + t * ex), py - (y1 + t * ey)).min(axis=-1)
+
+
 def inside_room(task: Task | str, x, y, margin: float = 1e-6) -> np.ndarray:
     """True where (x, y) is strictly inside the walls (at least ``margin`` m from every wall)."""
     task = get_task(task)
-    x = np.asarray(x, dtype=float)
-    y = np.asarray(y, dtype=float)
-    shape = np.broadcast(x, y).shape
-    px, py = np.broadcast_to(x, shape)[..., None], np.broadcast_to(y, shape)[..., None]
-    x1, y1, x2, y2 = (task.walls[:, i] for i in range(4))
-    # Even-odd crossing test with a ray towards +x.
-    straddles = (y1 > py) != (y2 > py)
+    x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    x1, y1, x2, y2 = task.walls.T
+    px, py = x[..., None], y[..., None]
+    # even-odd crossing test with a ray towards +x
     with np.errstate(divide="ignore", invalid="ignore"):
         x_cross = x1 + (py - y1) * (x2 - x1) / (y2 - y1)
-    crossings = np.sum(straddles & (px < x_cross), axis=-1)
-    # Distance to the nearest wall segment.
-    ex, ey = x2 - x1, y2 - y1
-    t = np.clip(((px - x1) * ex + (py - y1) * ey) / (ex**2 + ey**2), 0.0, 1.0)
-    dist = np.hypot(px - (x1 + t * ex), py - (y1 + t * ey)).min(axis=-1)
-    return (crossings % 2 == 1) & (dist >= margin)
+    crossings = np.sum(((y1 > py) != (y2 > py)) & (px < x_cross), axis=-1)
+    return (crossings % 2 == 1) & (wall_distance(task, x, y) >= margin)
 
 
 def check_pose(task: Task | str, x, y) -> None:
     """ValueError if any (x, y) is not a finite point strictly inside the task's walls."""
     task = get_task(task)
-    xa, ya = np.asarray(x), np.asarray(y)
-    for name, arr in (("x", xa), ("y", ya)):
+    for name, v in (("x", x), ("y", y)):
+        arr = np.asarray(v)
         if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
             raise ValueError(f"{name} must be a position in metres; got {arr!r}")
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"{name} must be finite; got {arr!r}")
-    ok = inside_room(task, xa, ya)
-    if not np.all(ok):
-        bad = np.flatnonzero(~np.broadcast_to(ok, ok.shape).ravel())[:5]
-        pts = [
-            (float(np.broadcast_to(xa, ok.shape).ravel()[i]), float(np.broadcast_to(ya, ok.shape).ravel()[i]))
-            for i in bad
-        ]
+    xs, ys = (a.ravel() for a in np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float)))
+    bad = ~inside_room(task, xs, ys)
+    if np.any(bad):
         xmin, xmax, ymin, ymax = task.bounds
         raise ValueError(
             f"pose (x, y) must be strictly inside the {task.name} room's walls "
-            f"(outline within x in [{xmin}, {xmax}], y in [{ymin}, {ymax}]); got {pts}"
+            f"(outline within x in [{xmin}, {xmax}], y in [{ymin}, {ymax}]); "
+            f"got {[(float(px), float(py)) for px, py in zip(xs[bad][:5], ys[bad][:5])]}"
         )
 
 
@@ -319,38 +293,13 @@ def check_pose(task: Task | str, x, y) -> None:
 
 
 def forward(task: Task | str, x, y, h, look: float = LOOK_AHEAD, step: float = STEP):
-    """Forward action for many drones: ``(x2, y2, hit)``.
-
-    If the point ``look`` m ahead along the heading is outside the flight area the move is
-    refused (position unchanged, ``hit`` True); else the drone moves ``step`` m.
-    """
-    return forward_trusted(
-        get_task(task), np.asarray(x, dtype=float), np.asarray(y, dtype=float), check_headings(h), look, step
-    )
-
-
-def forward_trusted(
-    task: Task, x: np.ndarray, y: np.ndarray, h: np.ndarray, look: float = LOOK_AHEAD, step: float = STEP
-):
-    """:func:`forward` without the argument checks, for callers holding valid arrays (the
-    room model's step, which runs millions of times; heading checks were a visible share of it)."""
+    """Forward action for many drones: ``(x2, y2, hit)``; :func:`forward_one` per drone."""
     x = np.ascontiguousarray(x, dtype=np.float64)
     y = np.ascontiguousarray(y, dtype=np.float64)
-    h = np.ascontiguousarray(h, dtype=np.int64)
-    x2, y2, hit = np.empty(x.shape), np.empty(x.shape), np.empty(x.shape, dtype=bool)
-    _forward_batch(
-        task.area,
-        _DIRECTIONS,
-        x.ravel(),
-        y.ravel(),
-        h.ravel(),
-        look,
-        step,
-        x2.reshape(-1),
-        y2.reshape(-1),
-        hit.reshape(-1),
-    )
-    return x2, y2, hit
+    h = np.ascontiguousarray(check_headings(h))
+    x2, y2, hit = np.empty(x.size), np.empty(x.size), np.empty(x.size, dtype=bool)
+    _forward_batch(get_task(task).area, _DIRECTIONS, x.ravel(), y.ravel(), h.ravel(), look, step, x2, y2, hit)
+    return x2.reshape(x.shape), y2.reshape(x.shape), hit.reshape(x.shape)
 
 
 @njit(cache=True)
@@ -376,39 +325,20 @@ def direction_table() -> np.ndarray:
     return _DIRECTIONS
 
 
-def random_start(task: Task | str, rng: np.random.Generator) -> tuple[float, float, int]:
-    """One random start, drawing from ``rng`` in this order (documented so others can replay it):
-
-    repeat { x index = rng.integers(70); y index = rng.integers(70) } until the lattice point
-    (index - 35) / 10 is inside the flight area; then heading = rng.integers(16).
-    """
-    task = get_task(task)
-    while True:
-        xi = int(rng.integers(START_LATTICE.size))
-        yi = int(rng.integers(START_LATTICE.size))
-        x, y = float(START_LATTICE[xi]), float(START_LATTICE[yi])
-        if in_area_one(task.area, x, y):
-            break
-    h = int(rng.integers(N_HEADINGS))
-    return x, y, h
-
-
 def random_starts(task: Task | str, rng: np.random.Generator, n: int):
-    """``n`` random starts ``(x, y, h)`` as arrays: :func:`random_start` called ``n`` times in order."""
+    """``n`` random starts ``(x, y, h)`` as arrays, drawn from ``rng`` in this order (documented so
+    others can replay it), per start: repeat { x index = rng.integers(70); y index =
+    rng.integers(70) } until the lattice point (index - 35) / 10 is inside the flight area; then
+    heading = rng.integers(16)."""
     task = get_task(task)
     n = check_int("n", n, min_value=0)
     if not isinstance(rng, np.random.Generator):
         raise ValueError(f"rng must be a numpy.random.Generator; got {type(rng).__name__}")
-    out = [random_start(task, rng) for _ in range(n)]
-    x = np.array([o[0] for o in out], dtype=float)
-    y = np.array([o[1] for o in out], dtype=float)
-    h = np.array([o[2] for o in out], dtype=np.int64)
-    return x, y, h
-
-
-def fixed_starts(task: Task | str, n: int):
-    """The task's fixed start repeated ``n`` times, as arrays ``(x, y, h)``."""
-    task = get_task(task)
-    n = check_int("n", n, min_value=0)
-    x0, y0, h0 = task.fixed_start
-    return np.full(n, x0, dtype=float), np.full(n, y0, dtype=float), np.full(n, h0, dtype=np.int64)
+    out = np.empty((n, 3))
+    for i in range(n):
+        while True:
+            xi, yi = rng.integers(START_LATTICE.size), rng.integers(START_LATTICE.size)
+            if in_area_one(task.area, START_LATTICE[xi], START_LATTICE[yi]):
+                break
+        out[i] = START_LATTICE[xi], START_LATTICE[yi], rng.integers(N_HEADINGS)
+    return out[:, 0].copy(), out[:, 1].copy(), out[:, 2].astype(np.int64)
