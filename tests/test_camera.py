@@ -1,6 +1,7 @@
 import math
 
 import numpy as np
+import pybullet as p
 import pytest
 
 from visrl.scene.tasks import START_LATTICE, get_task, heading_vector, in_flight_area, inside_room
@@ -169,13 +170,13 @@ def test_every_pixel_shows_the_room(task):
     with make_camera("pybullet", task, 64, 48) as cam:
         for x, y in EYE_PLANE_POSITIONS[task.name] + _flown_positions(task, rng, 20):
             for h in range(16):
-                rgb, ids = cam.render_ids(x, y, h)
-                assert np.all(ids >= 0), (x, y, h, "background", float(np.mean(ids < 0)))
+                rgb, seg = cam.render(x, y, h)
+                assert np.all(seg >= 0), (x, y, h, "background", float(np.mean(seg < 0)))
                 assert np.all(rgb.sum(axis=2) > 0), (x, y, h, "black", float(np.mean(rgb.sum(axis=2) == 0)))
         for _ in range(40):  # continuous poses (the stem's x range lies in every task's flight area)
             x, y, th = rng.uniform(-0.9, 0.9), rng.uniform(-3.9, 3.9), rng.uniform(0, 2 * np.pi)
-            rgb, ids = cam.render_ids(x, y, heading_rad=th)
-            assert np.all(ids >= 0) and np.all(rgb.sum(axis=2) > 0), (x, y, th)
+            rgb, seg = cam.render(x, y, heading_rad=th)
+            assert np.all(seg >= 0) and np.all(rgb.sum(axis=2) > 0), (x, y, th)
         # the guard leaves ordinary poses alone and moves the eye by under 0.2 mm where it acts
         assert cam._eye(0.3, -2.5, 3.0) == (0.3, -2.5)
         x, y, th = (0.0, 1.9, 0.0) if task.name == "corridor" else (0.0, 0.0, np.pi / 4)
@@ -184,8 +185,6 @@ def test_every_pixel_shows_the_room(task):
 
 
 def test_close_disconnects():
-    import pybullet as p
-
     cam = PybulletCamera("one_goal", 16, 12)
     client = cam._client
     cam.close()

@@ -107,32 +107,25 @@ class Task:
     def marker(self, colour: str) -> Marker | None:
         """The task's marker of that colour (None if it has none)."""
         check_choice("colour", colour, COLOURS)
-        for m in self.markers:
-            if m.colour == colour:
-                return m
-        return None
+        return next((m for m in self.markers if m.colour == colour), None)
 
     @property
     def bounds(self) -> tuple[float, float, float, float]:
         """(xmin, xmax, ymin, ymax) of the outline."""
-        o = self.outline
-        return (float(o[:, 0].min()), float(o[:, 0].max()), float(o[:, 1].min()), float(o[:, 1].max()))
+        (xmin, ymin), (xmax, ymax) = self.outline.min(axis=0), self.outline.max(axis=0)
+        return float(xmin), float(xmax), float(ymin), float(ymax)
 
 
 def _marker_on_wall(outline: np.ndarray, colour: str, centre: tuple[float, float]) -> Marker:
-    """A marker whose normal comes from the outline edge its centre lies on."""
-    walls = np.concatenate([outline, np.roll(outline, -1, axis=0)], axis=1)
+    """A marker whose normal is the left perpendicular (free space is on the left of a
+    counter-clockwise edge) of the outline edge its centre lies on."""
     c = np.asarray(centre, float)
-    for x1, y1, x2, y2 in walls:
-        a, b = np.array([x1, y1]), np.array([x2, y2])
+    for a, b in zip(outline, np.roll(outline, -1, axis=0)):
         e = b - a
         length = np.hypot(*e)
         t = np.dot(c - a, e) / length**2
-        dist = abs(e[0] * (c - a)[1] - e[1] * (c - a)[0]) / length
-        if dist < 1e-9 and 0.0 < t < 1.0:
-            # Free space is on the left of a counter-clockwise edge: normal = left perpendicular.
-            normal = (-e[1] / length, e[0] / length)
-            return Marker(colour=colour, centre=(float(c[0]), float(c[1])), normal=(float(normal[0]), float(normal[1])))
+        if abs(e[0] * (c - a)[1] - e[1] * (c - a)[0]) / length < 1e-9 and 0.0 < t < 1.0:
+            return Marker(colour, (float(c[0]), float(c[1])), (float(-e[1] / length), float(e[0] / length)))
     raise ValueError(f"marker centre {centre} lies on no wall")
 
 
@@ -140,8 +133,6 @@ _ROOM = np.array([[-4.0, -4.0], [4.0, -4.0], [4.0, 4.0], [-4.0, 4.0]])
 _T_SHAPE = np.array(
     [[-1.0, -4.0], [1.0, -4.0], [1.0, 1.9], [4.0, 1.9], [4.0, 4.0], [-4.0, 4.0], [-4.0, 1.9], [-1.0, 1.9]]
 )
-
-
 _OPEN_AREA = ((-3.9, 3.9, -4.0, 4.0),)
 # name, outline, flight area, markers (colour, centre on a wall), fixed start, goals, fraction colours;
 # the corridor's marker positions are a reconstruction

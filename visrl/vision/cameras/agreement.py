@@ -14,16 +14,26 @@ image edge) and, in the corridor, looking at the red goal past the stem's walls 
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 import pandas as pd
 
 from visrl.core.seeding import make_rng, run_seed_sequences
 from visrl.core.validation import check_int
-from visrl.scene.tasks import N_HEADINGS, START_LATTICE, TASK_NAMES, Task, get_task, in_flight_area, inside_room
+from visrl.scene.tasks import (
+    N_HEADINGS,
+    START_LATTICE,
+    TASK_NAMES,
+    Task,
+    get_task,
+    in_flight_area,
+    inside_room,
+    wall_distance,
+)
 from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import REFERENCE_PIXELS, Thresholds, encode_state, state_string
 
-POSE_KINDS = ("lattice", "uniform", "facing", "near_wall", "occlusion")
 THIRDS = ("left", "centre", "right")
 COLOURS = ("red", "blue")
 STATE_REQUIRED = 0.98
@@ -35,32 +45,16 @@ def count_tolerance(reference, width: int, height: int):
     return np.maximum(0.03 * np.asarray(reference, dtype=float), 150.0 * width * height / REFERENCE_PIXELS)
 
 
-def _uniform_points(task: Task, rng, n: int, accept=None):
-    """Rejection-sample ``n`` points uniformly in the flight area (optionally also passing ``accept``)."""
-    xmin = min(r[0] for r in task.flight_area)
-    xmax = max(r[1] for r in task.flight_area)
-    ymin = min(r[2] for r in task.flight_area)
-    ymax = max(r[3] for r in task.flight_area)
-    xs, ys = [], []
-    total = 0
+def _rejection(n: int, draw, accept) -> list[np.ndarray]:
+    """The first ``n`` accepted draws: ``draw(m)`` gives columns of ``m`` candidates (x and y first),
+    ``accept(x, y)`` which to keep; batches of 4 n + 16 until there are enough."""
+    parts, total = [], 0
     while total < n:
-        x = rng.uniform(xmin, xmax, 4 * n + 16)
-        y = rng.uniform(ymin, ymax, 4 * n + 16)
-        ok = in_flight_area(task, x, y) & inside_room(task, x, y, margin=0.03)
-        if accept is not None:
-            ok &= accept(x, y)
-        xs.append(x[ok])
-        ys.append(y[ok])
+        cols = draw(4 * n + 16)
+        ok = accept(cols[0], cols[1])
+        parts.append([c[ok] for c in cols])
         total += int(ok.sum())
-    return np.concatenate(xs)[:n], np.concatenate(ys)[:n]
-
-
-def _wall_distance(task: Task, x, y):
-    x1, y1, x2, y2 = (task.walls[:, i] for i in range(4))
-    ex, ey = x2 - x1, y2 - y1
-    px, py = x[:, None], y[:, None]
-    t = np.clip(((px - x1) * ex + (py - y1) * ey) / (ex**2 + ey**2), 0.0, 1.0)
-    return np.hypot(px - (x1 + t * ex), py - (y1 + t * ey)).min(axis=1)
+    return [np.concatenate(c)[:n] for c in zip(*parts)] if parts else draw(0)
 
 
 def _compass(dx, dy):
@@ -70,78 +64,57 @@ def _compass(dx, dy):
 def agreement_poses(task: Task | str, n: int, rng: np.random.Generator) -> pd.DataFrame:
     """``n`` test poses: DataFrame with columns kind, x, y, heading_rad (compass radians).
 
-    Mix: 20 % lattice (0.1 m lattice, heading indices), 20 % uniform (continuous), 30 %
-    facing a marker from 0.25-3 m, 15 % within 0.3 m of a wall, 15 % occlusion (corridor:
-    looking at the red goal from the stem or the crossbar past the stem's walls; other
-    tasks: more facing poses).
+    Mix: 20 % lattice (0.1 m lattice, heading indices: what the learning agent sees), 20 % uniform
+    (continuous), 30 % facing a marker from 0.25-3 m, 15 % within 0.3 m of a wall, 15 % occlusion
+    (corridor: looking at the red goal past the stem's walls; other tasks: more facing poses).
     """
     task = get_task(task)
     n = check_int("n", n, min_value=1)
     sizes = np.floor(np.array([0.2, 0.2, 0.3, 0.15, 0.15]) * n).astype(int)
     sizes[2] += n - sizes.sum()
-    parts = []
-    # lattice: what the learning agent actually sees
-    k = sizes[0]
-    xs, ys = [], []
-    while sum(map(len, xs)) < k:
-        x = rng.choice(START_LATTICE, 4 * k + 16)
-        y = rng.choice(START_LATTICE, 4 * k + 16)
-        ok = in_flight_area(task, x, y)
-        xs.append(x[ok])
-        ys.append(y[ok])
-    x, y = np.concatenate(xs)[:k], np.concatenate(ys)[:k]
-    h = rng.integers(0, N_HEADINGS, k)
-    parts.append(pd.DataFrame({"kind": "lattice", "x": x, "y": y, "heading_rad": h * (2 * np.pi / N_HEADINGS)}))
-    # uniform positions and headings
-    x, y = _uniform_points(task, rng, sizes[1])
-    parts.append(pd.DataFrame({"kind": "uniform", "x": x, "y": y, "heading_rad": rng.uniform(0, 2 * np.pi, sizes[1])}))
+    xmin, ymin = np.min(task.area[:, [0, 2]], axis=0)
+    xmax, ymax = np.max(task.area[:, [1, 3]], axis=0)
 
-    # facing a marker: in front of it, heading towards its centre +- noise
-    def facing(k: int, markers, max_dist: float, spread_deg: float, kind: str):
-        xs, ys, hs = [], [], []
-        while sum(map(len, xs)) < k:
-            m_i = rng.integers(0, len(markers), 4 * k + 16)
-            cx = np.array([markers[i].centre[0] for i in m_i])
-            cy = np.array([markers[i].centre[1] for i in m_i])
-            nx = np.array([markers[i].normal[0] for i in m_i])
-            ny = np.array([markers[i].normal[1] for i in m_i])
-            dist = rng.uniform(0.25, max_dist, m_i.size)
-            lateral = rng.uniform(-1.5, 1.5, m_i.size)
-            x = cx + dist * nx + lateral * ny
-            y = cy + dist * ny - lateral * nx
-            ok = in_flight_area(task, x, y) & inside_room(task, x, y, margin=0.03)
-            head = _compass(cx - x, cy - y) + np.radians(rng.normal(0.0, spread_deg, m_i.size))
-            xs.append(x[ok])
-            ys.append(y[ok])
-            hs.append(np.mod(head[ok], 2 * np.pi))
-        return pd.DataFrame(
-            {
-                "kind": kind,
-                "x": np.concatenate(xs)[:k],
-                "y": np.concatenate(ys)[:k],
-                "heading_rad": np.concatenate(hs)[:k],
-            }
-        )
+    def inside(x, y):
+        return in_flight_area(task, x, y) & inside_room(task, x, y, margin=0.03)
 
-    parts.append(facing(sizes[2], task.markers, 3.0, 25.0, "facing"))
-    # near walls
-    x, y = _uniform_points(task, rng, sizes[3], accept=lambda x, y: _wall_distance(task, x, y) < 0.3)
-    parts.append(
-        pd.DataFrame({"kind": "near_wall", "x": x, "y": y, "heading_rad": rng.uniform(0, 2 * np.pi, sizes[3])})
+    def uniform(k: int, accept=None):
+        ok = inside if accept is None else lambda x, y: inside(x, y) & accept(x, y)
+        return _rejection(k, lambda m: (rng.uniform(xmin, xmax, m), rng.uniform(ymin, ymax, m)), ok)
+
+    def facing(k: int, max_dist: float, spread_deg: float):
+        """In front of a marker, heading towards its centre +- normal noise."""
+
+        def draw(m):
+            mk = [task.markers[i] for i in rng.integers(0, len(task.markers), m)]
+            (cx, cy), (nx, ny) = (np.array([getattr(o, a) for o in mk]).reshape(m, 2).T for a in ("centre", "normal"))
+            dist, lateral = rng.uniform(0.25, max_dist, m), rng.uniform(-1.5, 1.5, m)
+            x, y = cx + dist * nx + lateral * ny, cy + dist * ny - lateral * nx
+            return x, y, np.mod(_compass(cx - x, cy - y) + np.radians(rng.normal(0.0, spread_deg, m)), 2 * np.pi)
+
+        return _rejection(k, draw, inside)
+
+    def frame(kind: str, x, y, heading):
+        return pd.DataFrame({"kind": kind, "x": x, "y": y, "heading_rad": heading})
+
+    lattice = _rejection(
+        sizes[0], lambda m: (rng.choice(START_LATTICE, m), rng.choice(START_LATTICE, m)), partial(in_flight_area, task)
     )
-    # occlusion
-    k = sizes[4]
+    parts = [frame("lattice", *lattice, rng.integers(0, N_HEADINGS, sizes[0]) * (2 * np.pi / N_HEADINGS))]
+    parts.append(frame("uniform", *uniform(sizes[1]), rng.uniform(0, 2 * np.pi, sizes[1])))
+    parts.append(frame("facing", *facing(sizes[2], 3.0, 25.0)))
+    near = uniform(sizes[3], lambda x, y: wall_distance(task, x, y) < 0.3)
+    parts.append(frame("near_wall", *near, rng.uniform(0, 2 * np.pi, sizes[3])))
     red = task.marker("red")
     if task.name == "corridor" and red is not None:
-        # Upper stem and western crossbar: the line of sight to (4, 3) grazes the stem's
-        # east wall corner at (1, 1.9), so the red goal is fully, partly or not hidden.
-        x, y = _uniform_points(task, rng, k, accept=lambda x, y: (y > -0.5) & (x < 0.9))
-        head = _compass(red.centre[0] - x, red.centre[1] - y) + np.radians(rng.normal(0.0, 15.0, k))
-        parts.append(pd.DataFrame({"kind": "occlusion", "x": x, "y": y, "heading_rad": np.mod(head, 2 * np.pi)}))
+        # Upper stem and western crossbar: the line of sight to (4, 3) grazes the stem's east wall
+        # corner at (1, 1.9), so the red goal is fully, partly or not hidden.
+        x, y = uniform(sizes[4], lambda x, y: (y > -0.5) & (x < 0.9))
+        head = _compass(red.centre[0] - x, red.centre[1] - y) + np.radians(rng.normal(0.0, 15.0, sizes[4]))
+        parts.append(frame("occlusion", x, y, np.mod(head, 2 * np.pi)))
     else:
-        parts.append(facing(k, task.markers, 5.0, 35.0, "facing"))
-    out = pd.concat(parts, ignore_index=True)
-    return out
+        parts.append(frame("facing", *facing(sizes[4], 5.0, 35.0)))
+    return pd.concat(parts, ignore_index=True)
 
 
 def agreement_check(

@@ -4,27 +4,19 @@ Scene: one box behind each wall segment of the task's outline (its inner face on
 segment), a floor and a ceiling slab, and one thin box per marker whose face is
 ``marker_offset`` in front of its wall. Rendering uses a DIRECT client (no GUI, runs on
 CPU-only machines), ``ER_TINY_RENDERER``, a fixed light, no shadows and no specular
-highlights, so the same pose always gives the same image. The segmentation mask comes
-from pybullet's per-pixel body unique ids, mapped to 0 none / 1 red marker / 2 blue marker.
+highlights, so the same pose always gives the same image. The segmentation mask maps
+pybullet's per-pixel body ids to -1 nothing drawn / 0 room / 1 red marker / 2 blue marker.
 
-Eye-plane guard: TinyRenderer clips triangles at the near plane, but shades the clipped
-pixels with the perspective-correct barycentric weights of the *unclipped* triangle
-(bullet3's ``triangleClipped``), which divide by each vertex's clip-space w, its depth
-along the view axis. A vertex lying exactly in the eye plane (the plane through the eye
-perpendicular to the view axis; w = 0 in float32) turns those weights into inf/NaN: the
-triangle's pixels come out black or are not drawn at all (background shows). Large
-triangles reaching behind the camera are otherwise drawn correctly; only the exact zero
-matters (measured: a slab corner 6e-7 m from the eye plane renders right, 6e-8 m does not).
-The room's geometry sits on the 0.1 m lattice the drone flies on, so the coincidence is
-common: the floor and ceiling slabs' corners (+-4.1, +-4.1) are in the eye plane from
-(0, 0) at the diagonal headings (47 % of the frame black), a wall box's corner (4.0, 4.1)
-from (-0.5, -0.4) facing South-East (a wall black), the corridor's reflex corners
-(+-1, 1.9) from poses with x = +-1 facing East or West or y = 1.9 facing North or South
-(a wall missing). Tiling the slabs and walls cannot remove the last: any model of the
-corridor has vertices at its reflex corners. So :meth:`PybulletCamera._eye` moves the eye along the view axis by the
-smallest multiple of :data:`EYE_PLANE_CLEARANCE` (50 micrometres) that keeps every vertex
-of the scene at least that far from the eye plane. Poses without a coincidence (nearly all)
-render exactly as without the guard; with one, the image moves by well under a pixel.
+Eye-plane guard: TinyRenderer clips triangles at the near plane but shades the clipped pixels
+with the perspective-correct weights of the unclipped triangle (bullet3's ``triangleClipped``),
+which divide by each vertex's depth along the view axis. A vertex exactly in the eye plane
+(depth 0 in float32) turns them into inf/NaN and the triangle comes out black or missing
+(measured: 6e-7 m from the plane renders right, 6e-8 m does not). The room sits on the drone's
+0.1 m lattice, so this is common (the slabs' corners from (0, 0) at the diagonal headings: 47 %
+of the frame black; the corridor's reflex corners, which any model of it has as vertices). So
+:meth:`PybulletCamera._eye` moves the eye along the view axis by the smallest multiple of
+:data:`EYE_PLANE_CLEARANCE` that keeps every scene vertex at least that far from the eye plane;
+other poses (nearly all) render exactly as without the guard, and the move is well under a pixel.
 
 Colours: walls light grey, floor beige, ceiling off-white; under the fixed light their
 R / (R + G + B) stays below 0.45 and their YUV chroma near neutral, so neither colour rule
@@ -91,7 +83,6 @@ class PybulletCamera(Camera):
         self.rgb_threshold = check_range("rgb_threshold", rgb_threshold, 1.0 / 3.0, 1.0, lo_open=True, hi_open=True)
         self.marker_offset = check_range("marker_offset", marker_offset, MARKER_THICKNESS, 0.05)
 
-        self._p = p
         self._vertices: list[np.ndarray] = []  # (4, 2) x, y corners of every box, for the eye-plane guard
         self._client = p.connect(p.DIRECT)
         try:
@@ -105,7 +96,6 @@ class PybulletCamera(Camera):
     # ------------------------------------------------------------------ scene
 
     def _box(self, half_extents, position, rgba, yaw=0.0) -> int:
-        p = self._p
         c, s = math.cos(yaw), math.sin(yaw)
         corners = np.array([[sx * half_extents[0], sy * half_extents[1]] for sx in (-1, 1) for sy in (-1, 1)])
         rot = np.array([[c, -s], [s, c]])
@@ -162,7 +152,8 @@ class PybulletCamera(Camera):
                 (m.width / 2, MARKER_THICKNESS / 2, m.height / 2), (face[0], face[1], m.z), MARKER_RGBA[m.colour], yaw
             )
             labels[body] = 1 if m.colour == "red" else 2
-        lut = np.zeros(max(labels) + 2, dtype=np.int8)  # index body id + 1 (background is -1)
+        lut = np.zeros(max(labels) + 2, dtype=np.int8)  # index: body id + 1, so nothing drawn (-1) -> -1
+        lut[0] = -1
         for body, label in labels.items():
             lut[body + 1] = label
         return lut
@@ -170,13 +161,9 @@ class PybulletCamera(Camera):
     # ------------------------------------------------------------------ rendering
 
     def render(self, x: float, y: float, h=None, *, heading_rad=None) -> tuple[np.ndarray, np.ndarray]:
-        """One pose's image: ``(rgb uint8 (H, W, 3), seg int8 (H, W))`` with seg 0 none / 1 red / 2 blue."""
+        """One pose's image: ``(rgb uint8 (H, W, 3), seg int8 (H, W))``, seg -1 where nothing was
+        drawn (the background), 0 room, 1 red marker, 2 blue marker."""
         return self._render_one(*self._one_pose(x, y, h, heading_rad))
-
-    def render_ids(self, x: float, y: float, h=None, *, heading_rad=None) -> tuple[np.ndarray, np.ndarray]:
-        """One pose's image with pybullet's raw segmentation: ``(rgb uint8 (H, W, 3), ids int64 (H, W))``,
-        ``ids`` the body unique id drawn at each pixel, -1 where nothing was drawn (background)."""
-        return self._render_raw(*self._one_pose(x, y, h, heading_rad))
 
     def _one_pose(self, x, y, h, heading_rad) -> tuple[float, float, float]:
         xs, ys, th = self.poses(x, y, h, heading_rad)
@@ -201,11 +188,11 @@ class PybulletCamera(Camera):
         s = float(shifts[np.argmax(free)])
         return x + s * fx, y + s * fy
 
-    def _render_raw(self, x: float, y: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
-        p, z = self._p, self.camera_height
+    def _render_one(self, x: float, y: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
+        z = self.camera_height
         ex, ey = self._eye(x, y, theta)
         view = p.computeViewMatrix([ex, ey, z], [ex + math.sin(theta), ey + math.cos(theta), z], [0, 0, 1])
-        _, _, rgba, _, seg = p.getCameraImage(
+        _, _, rgba, _, ids = p.getCameraImage(
             self.width,
             self.height,
             view,
@@ -217,14 +204,7 @@ class PybulletCamera(Camera):
             physicsClientId=self._client,
         )
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)[..., :3].copy()
-        ids = np.asarray(seg, dtype=np.int64).reshape(self.height, self.width)
-        return rgb, ids
-
-    def _render_one(self, x: float, y: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
-        rgb, ids = self._render_raw(x, y, theta)
-        labels = self._segment_label[np.clip(ids + 1, 0, len(self._segment_label) - 1)]
-        labels[ids + 1 >= len(self._segment_label)] = 0
-        return rgb, labels
+        return rgb, self._segment_label[np.asarray(ids, dtype=np.int64).reshape(self.height, self.width) + 1]
 
     def counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:
         """Per-third (red, blue) counts ``(n, 3, 2)`` that the camera's colour rule finds in rendered frames.
@@ -249,8 +229,8 @@ class PybulletCamera(Camera):
         client = getattr(self, "_client", None)
         if client is not None:
             try:
-                if self._p.isConnected(physicsClientId=client):
-                    self._p.disconnect(physicsClientId=client)
+                if p.isConnected(physicsClientId=client):
+                    p.disconnect(physicsClientId=client)
             except Exception:  # interpreter shutdown: pybullet may already be gone
                 pass
             self._client = None
