@@ -168,23 +168,14 @@ def apply_sensor_noise(
     shot_noise: float,
     channel_scale: tuple[float, float, float] = (1.0, 1.0, 1.0),
 ) -> np.ndarray:
-    """Add N(0, channel_scale^2 (read^2 + shot * I)) noise independently to every pixel and channel.
-
-    Shot noise is Poisson in photo-electrons; in DN its variance is proportional to the
-    signal, and for the signal levels of an 8-bit image the Gaussian approximation is
-    close. One standard-normal draw per value, shape (H, W, 3), float32.
-    """
+    """N(0, channel_scale^2 (read^2 + shot * I)) noise, one float32 standard normal per value: shot noise
+    is Poisson in photo-electrons, in DN its variance is proportional to the signal, and at an 8-bit
+    image's levels the Gaussian approximation is close."""
     if read_noise == 0 and shot_noise == 0:
         return img
     z = rng.standard_normal(img.shape, dtype=np.float32)
-    if shot_noise > 0:
-        # in place: sigma = sqrt(read^2 + shot * max(I, 0)); the signal is never negative
-        # here (illumination and blur keep it >= 0), the max only guards other pipelines
-        sigma = np.maximum(img, 0.0)
-        sigma *= np.float32(shot_noise)
-        sigma += np.float32(read_noise**2)
-        np.sqrt(sigma, out=sigma)
-        z *= sigma
+    if shot_noise > 0:  # the max only guards other pipelines: illumination and blur keep I >= 0
+        z *= np.sqrt(np.float32(read_noise**2) + np.float32(shot_noise) * np.maximum(img, 0.0))
     else:
         z *= np.float32(read_noise)
     if tuple(channel_scale) != (1.0, 1.0, 1.0):
@@ -242,18 +233,16 @@ def preset(strength: float, components: tuple[str, ...] | list[str] | str = PRES
 # -- noise-model variants (notebook 07's ablations; the pipeline above is unchanged) ------------------
 
 
-def _yuv_matrices() -> tuple[np.ndarray, np.ndarray]:
-    """OpenCV's full-range BT.601 RGB -> YUV matrix (offset 128 on U and V) and its inverse."""
-    # OpenCV: U = (B - Y) * 0.564 + 128, V = (R - Y) * 0.713 + 128
-    m = np.array(
-        [
-            [0.299, 0.587, 0.114],
-            [-0.299 * 0.564, -0.587 * 0.564, (1 - 0.114) * 0.564],
-            [(1 - 0.299) * 0.713, -0.587 * 0.713, -0.114 * 0.713],
-        ],
-        dtype=np.float32,
-    )
-    return m, np.linalg.inv(m).astype(np.float32)
+# OpenCV's full-range BT.601 RGB -> YUV, U = (B - Y) * 0.564 + 128 and V = (R - Y) * 0.713 + 128 (offsets left out)
+_RGB_TO_YUV = np.array(
+    [
+        [0.299, 0.587, 0.114],
+        [-0.299 * 0.564, -0.587 * 0.564, (1 - 0.114) * 0.564],
+        [(1 - 0.299) * 0.713, -0.587 * 0.713, -0.114 * 0.713],
+    ],
+    dtype=np.float32,
+)
+_YUV_TO_RGB = np.linalg.inv(_RGB_TO_YUV).astype(np.float32)
 
 
 def apply_yuv_noise(
@@ -264,14 +253,10 @@ def apply_yuv_noise(
     luma: bool = True,
     chroma: bool = True,
 ) -> np.ndarray:
-    """Sensor noise added in YUV instead of RGB: N(0, read^2 + shot * Y) on Y and/or on U and V.
-
-    ``img`` is float RGB (H, W, 3); returns float RGB. ``luma`` / ``chroma`` switch the noise of
-    Y and of (U, V); the variance follows the pixel's luma. Draws one standard normal per value
-    (H, W, 3) whatever the switches, so variants with the same generator state are paired.
-    """
-    fwd, inv = _yuv_matrices()
-    yuv = img @ fwd.T
+    """Sensor noise added in YUV instead of RGB, float RGB (H, W, 3) in and out: N(0, read^2 + shot * Y)
+    on Y (``luma``) and/or on U and V (``chroma``). One standard normal per value whatever the
+    switches, so variants with the same generator state are paired."""
+    yuv = img @ _RGB_TO_YUV.T
     z = rng.standard_normal(img.shape, dtype=np.float32)
     sigma = np.sqrt(np.float32(read_noise**2) + np.float32(shot_noise) * np.maximum(yuv[..., :1], 0.0))
     z *= sigma
@@ -279,23 +264,18 @@ def apply_yuv_noise(
         z[..., 0] = 0.0
     if not chroma:
         z[..., 1:] = 0.0
-    return (yuv + z) @ inv.T
+    return (yuv + z) @ _YUV_TO_RGB.T
 
 
 def apply_bayer_noise(img: np.ndarray, rng: np.random.Generator, read_noise: float, shot_noise: float) -> np.ndarray:
-    """Sensor noise on a Bayer (RGGB) mosaic, then demosaiced (OpenCV bilinear): noise in the sensor's own space.
-
-    ``img`` float RGB (H, W, 3) with even H and W; returns float RGB (8-bit values). One
-    standard normal per photosite.
-    """
+    """Sensor noise in the sensor's own space: on a Bayer (RGGB) mosaic of the float RGB ``img`` (even H
+    and W), one standard normal per photosite, then demosaiced (OpenCV bilinear) to float RGB."""
     h, w = img.shape[:2]
     if h % 2 or w % 2:
         raise ValueError(f"image height and width must be even for a Bayer mosaic; got {h} x {w}")
     mosaic = np.empty((h, w), dtype=np.float32)
-    mosaic[0::2, 0::2] = img[0::2, 0::2, 0]
-    mosaic[0::2, 1::2] = img[0::2, 1::2, 1]
-    mosaic[1::2, 0::2] = img[1::2, 0::2, 1]
-    mosaic[1::2, 1::2] = img[1::2, 1::2, 2]
+    for (r, c), channel in zip(((0, 0), (0, 1), (1, 0), (1, 1)), (0, 1, 1, 2)):
+        mosaic[r::2, c::2] = img[r::2, c::2, channel]
     z = rng.standard_normal(mosaic.shape, dtype=np.float32)
     mosaic += z * np.sqrt(np.float32(read_noise**2) + np.float32(shot_noise) * np.maximum(mosaic, 0.0))
     raw = np.clip(np.rint(mosaic), 0, 255).astype(np.uint8)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from visrl.core.validation import check_int, check_range
-from visrl.scene.tasks import Task, check_headings, check_pose, get_task, heading_radians
+from visrl.scene.tasks import Task, check_pose, get_task, heading_radians
 from visrl.vision.encoder import third_edges
 
 MAX_SIDE = 4096
@@ -26,11 +26,8 @@ def vertical_fov_deg(fov_deg: float, width: int, height: int) -> float:
 
 
 class Camera:
-    """Common part of the ray-cast and pybullet cameras (see :func:`visrl.vision.cameras.make_camera`).
-
-    Attributes: ``task``, ``width``, ``height``, ``fov_deg`` (horizontal), ``vfov_deg``
-    (vertical), ``camera_height``, ``edges`` (the thirds' column edges).
-    """
+    """Common part of the ray-cast and pybullet cameras: the validated ``task``, ``width``, ``height``,
+    ``fov_deg`` (horizontal), ``vfov_deg`` (vertical), ``camera_height`` and ``edges`` (of the thirds)."""
 
     kind = "base"
 
@@ -52,7 +49,7 @@ class Camera:
         if (h is None) == (heading_rad is None):
             raise ValueError("give exactly one of h (heading index 0..15) or heading_rad (compass radians)")
         if h is not None:
-            theta = np.asarray(heading_radians(check_headings(h)), dtype=float)
+            theta = np.asarray(heading_radians(h), dtype=float)
         else:
             theta = np.asarray(heading_rad, dtype=float)
             if theta.dtype == bool or not np.all(np.isfinite(theta)):

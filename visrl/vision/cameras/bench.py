@@ -29,7 +29,6 @@ def _rate(fn, n_poses: int, min_seconds: float) -> float:
 
 def bench(quick: bool) -> dict[str, float]:
     """Ray-cast camera (batched, 200 poses) vs pybullet TinyRenderer at 800x600 and 160x120 (one-goal room)."""
-
     task = "one_goal"
     rng = make_rng(run_seed_sequences(0, 1, condition=TASK_NAMES.index(task))[0])
     poses = agreement_poses(task, 200, rng)
@@ -42,11 +41,9 @@ def bench(quick: bool) -> dict[str, float]:
             out[f"camera.pybullet_poses_per_s_{w}x{h}"] = _rate(
                 lambda n=n: pb.counts(x[:n], y[:n], heading_rad=th[:n]), n, 0.0 if quick else 2.0
             )
-    out["camera.raycast_vs_pybullet_800x600"] = (
-        out["camera.raycast_poses_per_s"] / out["camera.pybullet_poses_per_s_800x600"]
-    )
-    out["camera.raycast_vs_pybullet_160x120"] = (
-        out["camera.raycast_poses_per_s"] / out["camera.pybullet_poses_per_s_160x120"]
-    )
+    for size in ("800x600", "160x120"):
+        out[f"camera.raycast_vs_pybullet_{size}"] = (
+            out["camera.raycast_poses_per_s"] / out[f"camera.pybullet_poses_per_s_{size}"]
+        )
     out["camera.pybullet_ms_per_frame_800x600"] = 1000.0 / out["camera.pybullet_poses_per_s_800x600"]
     return out

@@ -1,9 +1,8 @@
-"""The camera factory: the pybullet render (reference) or the per-column ray caster, by name.
+"""The camera factory: the pybullet render (the reference) or the per-column ray caster, by name.
 
-``make_camera(kind, task, width, height, fov_deg, camera_height)`` returns either; both have
-``counts(x, y, h) -> (n, 3, 2)`` per-third (red, blue) pixel counts (``h`` = heading index,
-or ``heading_rad=`` compass radians), and attributes ``task``, ``width``, ``height``,
-``fov_deg`` (horizontal). The pybullet camera also has ``render(x, y, h) -> (rgb, seg)``.
+Both have ``counts(x, y, h) -> (n, 3, 2)`` per-third (red, blue) pixel counts (``h``: heading
+indices, or ``heading_rad=`` compass radians) and :class:`.base.Camera`'s attributes; the
+pybullet camera also renders (``render(x, y, h) -> (rgb, seg)``).
 """
 
 from __future__ import annotations
@@ -26,11 +25,8 @@ def make_camera(
     camera_height: float = 1.0,
     **options,
 ) -> Camera:
-    """A camera of ``kind`` ("raycast" or "pybullet") for ``task`` (a Task or task name).
-
-    ``fov_deg`` is the HORIZONTAL field of view (reconstruction: 90 deg). Extra keyword
-    options go to the camera class (e.g. ``rule="yuv"`` for the pybullet camera).
-    """
+    """A camera of ``kind`` ("raycast" or "pybullet") for ``task`` (a Task or task name); ``fov_deg`` is
+    the HORIZONTAL field of view (reconstruction: 90 deg); ``options`` go to the camera class."""
     check_choice("kind", kind, KINDS)
     cls = RaycastCamera if kind == "raycast" else PybulletCamera
     return cls(task, width, height, fov_deg, camera_height, **options)

@@ -55,14 +55,9 @@ shifts a point 0.1 m away at the frame's edge by 0.2 px at 800 x 600."""
 
 
 class PybulletCamera(Camera):
-    """Renders the task's room with pybullet's TinyRenderer; counts are what the RGB encoder sees.
-
-    Parameters
-    ----------
-    task, width, height, fov_deg (horizontal), camera_height : as :func:`visrl.vision.cameras.make_camera`.
-    rule, rgb_threshold : the colour rule :meth:`counts` applies to the rendered image.
-    marker_offset : marker faces sit this far in front of their wall (metres).
-    """
+    """Renders the task's room with pybullet's TinyRenderer; :meth:`counts` are what the colour rule
+    ``rule`` (with ``rgb_threshold``) finds in the frames. ``marker_offset``: marker faces sit this
+    far in front of their wall (m)."""
 
     kind = "pybullet"
 
@@ -92,8 +87,6 @@ class PybulletCamera(Camera):
             raise
         self._vertex_xy = np.concatenate(self._vertices)
         self._projection = p.computeProjectionMatrixFOV(self.vfov_deg, self.width / self.height, NEAR, FAR)
-
-    # ------------------------------------------------------------------ scene
 
     def _box(self, half_extents, position, rgba, yaw=0.0) -> int:
         c, s = math.cos(yaw), math.sin(yaw)
@@ -144,32 +137,27 @@ class PybulletCamera(Camera):
         half = ((xmax - xmin) / 2 + t, (ymax - ymin) / 2 + t, t / 2)
         self._box(half, (cx, cy, -t / 2), FLOOR_RGBA)
         self._box(half, (cx, cy, task.room_height + t / 2), CEILING_RGBA)
-        labels = {}
-        for m in task.markers:
-            face = np.asarray(m.centre) + np.asarray(m.normal) * (self.marker_offset - MARKER_THICKNESS / 2)
-            yaw = math.atan2(m.tangent[1], m.tangent[0])
-            body = self._box(
-                (m.width / 2, MARKER_THICKNESS / 2, m.height / 2), (face[0], face[1], m.z), MARKER_RGBA[m.colour], yaw
+        bodies = [  # built last, the markers have the highest body ids
+            self._box(
+                (m.width / 2, MARKER_THICKNESS / 2, m.height / 2),
+                (*(np.asarray(m.centre) + np.asarray(m.normal) * (self.marker_offset - MARKER_THICKNESS / 2)), m.z),
+                MARKER_RGBA[m.colour],
+                math.atan2(m.tangent[1], m.tangent[0]),
             )
-            labels[body] = 1 if m.colour == "red" else 2
-        lut = np.zeros(max(labels) + 2, dtype=np.int8)  # index: body id + 1, so nothing drawn (-1) -> -1
-        lut[0] = -1
-        for body, label in labels.items():
-            lut[body + 1] = label
+            for m in task.markers
+        ]
+        lut = np.zeros(bodies[-1] + 2, dtype=np.int8)  # index: body id + 1
+        lut[0] = -1  # nothing drawn
+        lut[np.array(bodies) + 1] = [1 if m.colour == "red" else 2 for m in task.markers]
         return lut
-
-    # ------------------------------------------------------------------ rendering
 
     def render(self, x: float, y: float, h=None, *, heading_rad=None) -> tuple[np.ndarray, np.ndarray]:
         """One pose's image: ``(rgb uint8 (H, W, 3), seg int8 (H, W))``, seg -1 where nothing was
         drawn (the background), 0 room, 1 red marker, 2 blue marker."""
-        return self._render_one(*self._one_pose(x, y, h, heading_rad))
-
-    def _one_pose(self, x, y, h, heading_rad) -> tuple[float, float, float]:
         xs, ys, th = self.poses(x, y, h, heading_rad)
         if xs.size != 1:
             raise ValueError(f"render takes one pose; got {xs.size} (use counts for many)")
-        return float(xs[0]), float(ys[0]), float(th[0])
+        return self._render_one(float(xs[0]), float(ys[0]), float(th[0]))
 
     def _eye(self, x: float, y: float, theta: float) -> tuple[float, float]:
         """The eye's (x, y) for a pose: the pose itself, or moved along the view axis until no
@@ -207,10 +195,8 @@ class PybulletCamera(Camera):
         return rgb, self._segment_label[np.asarray(ids, dtype=np.int64).reshape(self.height, self.width) + 1]
 
     def counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:
-        """Per-third (red, blue) counts ``(n, 3, 2)`` that the camera's colour rule finds in rendered frames.
-
-        Poses as :meth:`visrl.vision.cameras.RaycastCamera.counts`; one render per pose.
-        """
+        """Per-third (red, blue) counts ``(n, 3, 2)`` the colour rule finds in one render per pose
+        (poses as :meth:`visrl.vision.cameras.RaycastCamera.counts`)."""
         return self.rule_and_mask_counts(x, y, h, heading_rad=heading_rad)[0]
 
     def rule_and_mask_counts(self, x, y, h=None, *, heading_rad=None) -> tuple[np.ndarray, np.ndarray]:
