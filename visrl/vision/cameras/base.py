@@ -73,7 +73,7 @@ class Camera:
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *_exc):
         self.close()
 
     def __repr__(self) -> str:
