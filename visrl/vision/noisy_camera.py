@@ -1,16 +1,13 @@
 """A camera that renders with pybullet, passes the frame through the noise model and encodes it.
 
-:class:`NoisyCamera` has the camera interface of the room model (``counts(x, y, h)``, ``width``,
-``height``, ``fov_deg``, ``task``). Per pose it takes the clean render from a cache keyed by the
-exact pose (a refused move, the same start every episode: no new render), draws the noise afresh
-(a hovering camera still delivers a new noisy image each step), blurs a frame taken right after a
-turn as if the drone still yawed at ``turn_yaw_rate`` (reconstruction: the thesis waits 0.75 s after
-a turn, so the mean rate of a 22.5 deg turn), and returns the colour rule's per-third counts.
-
-Which frame follows a turn: callers that know pass ``turned=``; otherwise a drone whose position is
-unchanged since the previous call of as many poses, with the heading one step away, just turned.
-A batched caller that mixes calls for subsets (resets) can hide turns for a step: pass ``turned``
-there, or take the frames hovering (``exposure_s=0``, as notebook 05's learning study does).
+:class:`NoisyCamera` has the room model's camera interface (``counts(x, y, h)``, ``width``,
+``height``, ``fov_deg``, ``task``). The clean render of a pose is cached (a refused move, the same
+start every episode: no new render); the noise is drawn afresh for every frame (a hovering camera
+still delivers a new noisy image each step). A frame right after a turn is blurred as if the drone
+still yawed at ``turn_yaw_rate`` (reconstruction: the mean rate of a 22.5 deg turn over the 0.75 s
+the thesis waits); callers that know pass ``turned=``, else a drone at an unchanged position since
+the previous call of as many poses, its heading one step away, just turned (a caller mixing calls
+for subsets can hide turns: pass ``turned``, or take frames hovering with ``exposure_s=0``).
 
 :func:`detection_study` measures the rules' per-pixel quality against pybullet's segmentation
 mask (notebook 05); :func:`bench` times render, noise and encoder for ``python -m visrl.bench``.

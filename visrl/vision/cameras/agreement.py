@@ -1,15 +1,10 @@
 """Do the ray-cast camera and the pybullet render plus RGB encoder agree? (issue 3's acceptance check)
 
-For seeded random poses of a task, both cameras give per-third (red, blue) counts and the
-encoder turns each into the state's column values and colour fraction. A pose agrees on
-the state if ``l, c, r, f`` are equal (goals visited and hit wall come from the
-environment, not the camera), and on the counts if each of the six counts is within
-``max(3 % of the pybullet count, 150 px * W H / (800 600))`` (:func:`count_tolerance`).
-
-Poses (:func:`agreement_poses`) mix the cases where the two could differ: anywhere in the
-flight area (half on the learning lattice with the 16 headings, half continuous), near and
-facing a marker (large, partly cut-off markers), near walls (grazing views, markers at the
-image edge) and, in the corridor, looking at the red goal past the stem's walls (occlusion).
+For seeded random poses, a pose agrees on the state if both cameras' counts give equal ``l, c,
+r, f`` (goals visited and hit wall come from the environment), and on the counts if each of the
+six is within :func:`count_tolerance`. The poses (:func:`agreement_poses`) mix the cases where
+the two could differ: the learning lattice, continuous poses, near and facing a marker (large,
+cut-off markers), near walls (grazing views) and the corridor's occlusion by the stem's walls.
 """
 
 from __future__ import annotations
