@@ -6,6 +6,7 @@ import pytest
 from visrl.scene import tasks as room
 from visrl.vision.cameras import RaycastCamera
 from visrl.vision.cameras.agreement import agreement_poses
+from visrl.vision.cameras.raycast import _raycast_batch
 
 
 def reference_counts(cam: RaycastCamera, x, y, h=None, heading_rad=None) -> np.ndarray:
@@ -50,9 +51,11 @@ def test_corridor_occlusion_is_exercised():
     rng = np.random.default_rng(5)
     x, y = rng.uniform(-0.8, 0.8, 400), rng.uniform(-3.5, 0.5, 400)  # below the opening
     th = np.arctan2(red.centre[0] - x, red.centre[1] - y) + rng.uniform(-0.3, 0.3, 400)
-    # the goal is inside the 90 deg field of view, so its column interval is cast for every pose
-    bearing = np.arctan2(red.centre[0] - x, red.centre[1] - y)
-    assert np.all(np.abs(np.angle(np.exp(1j * (bearing - th)))) < np.radians(44.0))
+    # the same kernel without its occluding walls sees the goal from every pose: its columns are cast
+    no_walls = cam.tables[:6] + (np.zeros((0, 2)), np.zeros((0, 2))) + cam.tables[8:]
+    unoccluded = np.zeros((x.size, 3, 2), dtype=np.int64)
+    _raycast_batch(x, y, np.sin(th), np.cos(th), no_walls, unoccluded)
+    assert np.all(unoccluded[:, :, 0].sum(axis=1) > 0)
     got = cam.counts(x, y, heading_rad=th)
     np.testing.assert_array_equal(got, reference_counts(cam, x, y, heading_rad=th))
     assert got[:, :, 0].sum() == 0  # ... and every one was hidden by the stem's walls
