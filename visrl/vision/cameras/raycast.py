@@ -190,7 +190,7 @@ def raycast_one(x, y, sn, cs, tables, out):
     skipped columns are exactly those whose rays miss the marker.
     """
     corner_x, corner_y, m_params, m_colour, m_zlo, m_zhi, occ_a, occ_e, u_of_col, third_of_col, p = tables[:11]
-    col_scale, col_shift, width, height, g, cam_h, row_off = p
+    col_scale, col_shift, width, height, g, cam_h, row_off = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
     half = height / 2.0
     for mk in range(m_params.shape[0]):
         # -- the marker's column interval
@@ -224,8 +224,19 @@ def raycast_one(x, y, sn, cs, tables, out):
         hi_i = int(max(min(hi, width - 1.0), -1.0))
         if hi_i < lo_i:
             continue
-        # -- per marker, as the reference computes it per pose
-        a0, a1, e0, e1, t0, t1, mwidth, b0, b1 = m_params[mk]
+        # -- per marker, as the reference computes it per pose (element by element: numba's
+        # unpacking of an array row is a measured 20 % slower here)
+        a0, a1, e0, e1, t0, t1, mwidth, b0, b1 = (
+            m_params[mk, 0],
+            m_params[mk, 1],
+            m_params[mk, 2],
+            m_params[mk, 3],
+            m_params[mk, 4],
+            m_params[mk, 5],
+            m_params[mk, 6],
+            m_params[mk, 7],
+            m_params[mk, 8],
+        )
         acx = a0 - x
         acy = a1 - y
         along = (x - a0) * t0 + (y - a1) * t1
@@ -236,6 +247,7 @@ def raycast_one(x, y, sn, cs, tables, out):
         num = acx * e1 - acy * e0
         snum = sacx * b1 - sacy * b0
         sees_side = far_end or along < 0.0
+        zlo, zhi, colour = m_zlo[mk], m_zhi[mk], m_colour[mk]
         for col in range(lo_i, hi_i + 1):
             u = u_of_col[col]
             dx = sn + u * cs
@@ -265,13 +277,13 @@ def raycast_one(x, y, sn, cs, tables, out):
             if blocked:
                 continue
             # rows whose sample point lies on [zlo, zhi] of the vertical plane at depth s_hit
-            ndc_lo = (m_zlo[mk] - cam_h) * g / s_hit
-            ndc_hi = (m_zhi[mk] - cam_h) * g / s_hit
+            ndc_lo = (zlo - cam_h) * g / s_hit
+            ndc_hi = (zhi - cam_h) * g / s_hit
             r_first = max(np.ceil((1.0 - ndc_hi) * half - row_off), 0.0)
             r_last = min(np.floor((1.0 - ndc_lo) * half - row_off), height - 1.0)
             rows = r_last - r_first + 1.0
             if rows > 0.0:
-                out[third_of_col[col], m_colour[mk]] += int(rows)
+                out[third_of_col[col], colour] += int(rows)
 
 
 @njit(cache=True)
