@@ -167,14 +167,11 @@ def agreement_check(
 
 def agreement_summary(df: pd.DataFrame) -> pd.DataFrame:
     """Per task: poses, state agreement rate, count agreement rate, and whether each meets its bar (98 %, 95 %)."""
-    g = df.groupby("task", sort=False)
-    out = pd.DataFrame(
-        {
-            "poses": g.size(),
-            "state_equal": g.state_equal.mean(),
-            "counts_ok": g.counts_ok.mean(),
-            "max_abs_diff": g.max_abs_diff.max(),
-        }
+    out = df.groupby("task", sort=False).agg(
+        poses=("agree", "size"),
+        state_equal=("state_equal", "mean"),
+        counts_ok=("counts_ok", "mean"),
+        max_abs_diff=("max_abs_diff", "max"),
     )
     out["state_meets_98"] = out.state_equal >= STATE_REQUIRED
     out["counts_meet_95"] = out.counts_ok >= COUNTS_REQUIRED
