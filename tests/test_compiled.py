@@ -8,13 +8,13 @@ from visrl.core import compiled
 
 
 def test_the_kernels_cache_in_the_folder_of_this_source():
-    from visrl.room.loop import compiled_loop
+    from visrl.room.loop import drive
 
     key = compiled.source_fingerprint()[:16]
     folder = Path(config.CACHE_DIR)
     assert folder.name.endswith(key)
     # the room loop calls compiled functions of other modules, which numba's own check would miss
-    assert Path(compiled_loop()._cache._cache_path).is_relative_to(folder)
+    assert Path(drive._cache._cache_path).is_relative_to(folder)
 
 
 def test_numba_cache_dir_is_respected_and_other_sources_folders_are_removed(tmp_path, monkeypatch):

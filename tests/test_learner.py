@@ -1,7 +1,14 @@
 import numpy as np
 import pytest
 
-from visrl.core.seeding import UniformStreams, make_rng, run_seed_sequences, split_run_seed
+from visrl.core.seeding import (
+    CounterStream,
+    counter_uniform,
+    make_rng,
+    run_seed_sequences,
+    split_run_seed,
+    stream_keys,
+)
 from visrl.learning.learner import BatchedQLearner, EpisodeLog
 
 
@@ -9,34 +16,30 @@ def agent_seeds(n, seed=0):
     return [split_run_seed(ss)[0] for ss in run_seed_sequences(seed, n)]
 
 
-def test_uniform_streams_match_single_draws():
+def test_counter_streams_are_pure_functions_of_key_and_counter():
+    """A run's numbers are counter_uniform(key, 0), (key, 1), ...: the same one at a time
+    (CounterStream), in any order or batch, and different for another stream."""
     seeds = agent_seeds(3)
-    streams = UniformStreams(seeds, chunk=7)  # small chunk: exercise refills
-    got = np.array([streams.draw() for _ in range(20)])  # (20, 3)
-    for i, ss in enumerate(seeds):
-        rng = make_rng(ss)
-        np.testing.assert_array_equal(got[:, i], [rng.random() for _ in range(20)])
+    keys = stream_keys(seeds)
+    streams = [CounterStream(ss) for ss in seeds]
+    got = np.array([[s.random() for s in streams] for _ in range(20)])  # (20, 3)
+    for i, k in enumerate(keys):
+        np.testing.assert_array_equal(got[:, i], [counter_uniform(k, c) for c in range(20)])
+    assert got[:, 0].tolist() != got[:, 1].tolist()
+    assert np.all((got >= 0) & (got < 1)) and abs(got.mean() - 0.5) < 0.15
 
 
-def test_uniform_streams_lockstep_then_subset_and_width():
-    seeds = agent_seeds(3)
-    s = UniformStreams(seeds, chunk=4, width=2)
-    got = [s.draw() for _ in range(5)] + [s.draw([2]) for _ in range(6)] + [s.draw() for _ in range(3)]
-    rngs = [make_rng(ss) for ss in seeds]
-    want = [np.array([r.random(2) for r in rngs]) for _ in range(5)]
-    want += [np.array([rngs[2].random(2)]) for _ in range(6)]
-    want += [np.array([r.random(2) for r in rngs]) for _ in range(3)]
-    for g, w in zip(got, want):
-        np.testing.assert_array_equal(g, w)
-
-
-def test_uniform_streams_subset_advances_only_listed_runs():
+def test_learner_draws_two_numbers_per_decision_of_the_listed_runs_only():
     seeds = agent_seeds(2)
-    a = UniformStreams(seeds, chunk=5)
-    first = [a.draw([1])[0] for _ in range(6)]
-    rng1 = make_rng(seeds[1])
-    assert first == [rng1.random() for _ in range(6)]
-    assert a.draw([0])[0] == make_rng(seeds[0]).random()
+    L = BatchedQLearner(2, 1, 3, alpha=0.5, gamma=0.9, agent_seeds=seeds)
+    acts = [int(L.select([0], 0.0, runs=[1])[0]) for _ in range(6)]
+    ref = CounterStream(seeds[1])
+    want = []
+    for _ in range(6):
+        ref.random()  # the greedy test's number (epsilon 0: always random)
+        want.append(min(int(ref.random() * 3), 2))
+    assert acts == want
+    assert L.counters.tolist() == [0, 12]
 
 
 def test_split_is_repeatable_and_streams_differ():
@@ -62,14 +65,14 @@ def test_random_ties_use_the_greedy_uniform():
     eps = 0.8
     L = BatchedQLearner(1, 2, 4, alpha=0.5, gamma=0.9, ties="random", agent_seeds=agent_seeds(1))
     ref = BatchedQLearner(1, 2, 4, alpha=0.5, gamma=0.9, agent_seeds=agent_seeds(1))
-    rng = make_rng(agent_seeds(1)[0])
+    rng = CounterStream(agent_seeds(1)[0])
     L.Q[0, 0] = ref.Q[0, 0] = [0, 3, 1, 3]
     L.Q[0, 1] = ref.Q[0, 1] = [0, 2, 1, 0]
     mask = np.array([[True, True, True, True]])
     got = set()
     for t in range(400):
         s = t % 2
-        u0, u1 = rng.random(2)
+        u0, _ = rng.random(), rng.random()
         a, b = int(L.select([s], eps, mask=mask)[0]), int(ref.select([s], eps, mask=mask)[0])
         if u0 >= eps or s == 1:
             assert a == b  # random action, or a single maximum: the same as "lowest"

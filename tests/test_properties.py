@@ -290,6 +290,6 @@ def test_compiled_and_python_stepped_drones_fly_the_same(parts, accumulate, task
         noise = [np.random.SeedSequence(e.entropy, spawn_key=tuple(e.spawn_key) + (5,)) for e in env_ss]
         drones = cls(c.task, noise, params, actions=c.actions, width=120, height=90)
         res = run_episodes(drones, [c], [1], 3, seed, streams=(agent_ss, env_ss))
-        out[name] = (res.learner.Q, res.log.steps, drones.state.copy(), drones.h.copy())
+        out[name] = (res.q, res.log.steps, drones.state.copy(), drones.h.copy())
     for a, b in zip(out["compiled"], out["python"]):
         assert np.array_equal(a, b)

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from visrl.core.seeding import UniformStreams, make_rng
+from visrl.core.seeding import counter_uniform, make_rng, stream_keys
 from visrl.core.validation import check_choice, check_int
 from visrl.flight import kinematics as kin
 from visrl.flight.params import EmulatorParams
@@ -33,7 +33,7 @@ class EmulatedDrones(RoomModel):
     overrides :meth:`advance` (kinematics with errors, action timing, which frame the state
     is read from) and :meth:`begin` (the fly-back to the start pose), both the compiled
     functions of :mod:`visrl.flight.kinematics`, which the room loop also runs itself
-    (:meth:`compiled_motion`); the step rules, encoder and masks are the room model's.
+    (:meth:`compiled_driver`); the step rules, encoder and masks are the room model's.
 
     State per drone: nominal heading index ``h`` (what the agent believes it commanded),
     heading error ``e`` (actual compass heading ``h * 22.5 deg + e``), position, the flight
@@ -85,7 +85,7 @@ class EmulatedDrones(RoomModel):
         self.n = n
         streams = [np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (0,)) for ss in noise_seeds]
         cam_streams = [np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (1,)) for ss in noise_seeds]
-        self.uniforms = UniformStreams(streams, chunk=1024)
+        keys = stream_keys(streams)
         cm = self.params.camera
         if cm.enabled:
             cam = NoisyCamera(
@@ -113,24 +113,28 @@ class EmulatedDrones(RoomModel):
         ).reshape(-1, 4)
         # per-drone state: one float row per drone (columns visrl.flight.kinematics.S_*), read
         # through the named views below, and the nominal heading index
-        self.state = np.zeros((n, kin.N_STATE))
-        self.h = np.zeros(n, dtype=np.int64)
+        self.motion = kin.Drones(
+            np.zeros((n, kin.N_STATE)),
+            np.zeros(n, dtype=np.int64),
+            keys,
+            np.ones(n, dtype=np.int64),  # number 0 of each stream is the frame clock's offset
+            kin.param_vector(self.params),
+            self.fence,
+            np.zeros((n, kin.N_OUT)),
+            np.zeros((n, 1, 2)),
+        )
+        self.state, self.h, self.last = self.motion.state, self.motion.h, self.motion.last
+        """state rows, nominal headings, the frame and extras of each drone's last step or start (kin.O_*)"""
         self.e = self.state[:, kin.S_E]
         self.x = self.state[:, kin.S_X]
         self.y = self.state[:, kin.S_Y]
         self.clock = self.state[:, kin.S_CLOCK]
         self.phase = self.state[:, kin.S_PHASE]
-        self.stale = self.state[:, kin.S_STALE]
-        """stale frames in each drone's current episode"""
         self.seg = self.state[:, kin.S_SEG : kin.S_SEG + 7]  # t0, m, x0, y0, psi0, dx, dy
         self.seg_dpsi = self.state[:, kin.S_SEG_DPSI]
         self.prev = self.state[:, kin.S_PREV : kin.S_PREV + 7]
         self.prev_dpsi = self.state[:, kin.S_PREV_DPSI]
-        self.phase[:] = self.uniforms.draw() / self.params.perception.frame_hz  # frame clock offset
-        self._ubuf, self._upos = self.uniforms.per_run()
-        self.param_vector = kin.param_vector(self.params)
-        self.last = np.zeros((n, kin.N_OUT))
-        """per drone: the frame and extras of its last step or start (columns kin.O_*)"""
+        self.phase[:] = [counter_uniform(k, 0) / self.params.perception.frame_hz for k in keys]
 
     # -- helpers -----------------------------------------------------------------------------
     def psi(self, runs=None):
@@ -138,16 +142,6 @@ class EmulatedDrones(RoomModel):
         h = self.h if runs is None else self.h[runs]
         e = self.e if runs is None else self.e[runs]
         return h * kin.TURN_RAD + e
-
-    def camera_in_kernel(self) -> bool:
-        """True when the frames are the exact ray caster's, which compiled code can take itself
-        (no camera noise model, ray-cast camera)."""
-        return not self.params.camera.enabled and isinstance(self.camera, RaycastCamera)
-
-    def ensure_uniforms(self, runs) -> None:
-        """Make sure each listed drone has a step's uniforms buffered (order unchanged)."""
-        while (short := kin.short_of_uniforms(self._upos, runs, self._ubuf.shape[0])) >= 0:
-            self.uniforms.top_up(int(short))
 
     def frame_counts(self, runs, rows) -> np.ndarray:
         """Counts of the frames in ``rows`` (the listed drones' rows of :attr:`last`): the
@@ -163,30 +157,23 @@ class EmulatedDrones(RoomModel):
         ]
         return self.camera.counts_at(runs, fx, fy, fpsi, rows[:, kin.O_FRATE], light)
 
-    def compiled_motion(self, n_episodes: int) -> tuple:
-        """The arrays the compiled loop moves the drones with (it calls
-        :func:`visrl.flight.kinematics.advance_one` / :func:`~visrl.flight.kinematics.begin_one`
-        itself): state, nominal headings, the emulator uniforms and their positions, the
-        parameter vector, the geofence, the last frames and :attr:`flight_log`, which this
-        call (re)allocates for ``n_episodes`` episodes, plus whether the camera runs in compiled
-        code too (else the loop asks :meth:`frame_counts`)."""
-        self.flight_log = np.zeros((self.n, max(1, n_episodes), 2))
-        """per (drone, episode): flight time [s] from the first state read to the episode's end, stale frames"""
-        return (
-            self.state,
-            self.h,
-            self._ubuf,
-            self._upos,
-            self.param_vector,
-            self.fence,
-            self.last,
-            self.flight_log,
-            self.camera_in_kernel(),
-        )
+    def compiled_driver(self, n_slots: int, n_episodes: int):
+        """:func:`visrl.flight.kinematics.drive` and :attr:`motion` when the frames are the exact
+        ray caster's (no camera noise model), else None; (re)allocates the flight log
+        (``motion.flight_log``: per drone and episode, flight time [s] from the first state
+        read to the episode's end, and stale frames) for ``n_episodes`` episodes."""
+        if n_slots != self.n:  # the loop indexes the drones by slot
+            raise ValueError(f"the model moves {self.n} drones; the loop needs one per slot ({n_slots})")
+        self.motion = self.motion._replace(flight_log=np.zeros((self.n, max(1, n_episodes), 2)))
+        in_kernel = not self.params.camera.enabled and isinstance(self.camera, RaycastCamera)
+        return (kin.drive, self.motion) if in_kernel else None
 
-    def step_extra(self, runs) -> dict:
-        """psi, time, duration, frame_age and stale of the listed drones' last step."""
-        return self._extra(self.last[runs])
+    @property
+    def flight_log(self) -> np.ndarray:
+        return self.motion.flight_log
+
+    def end_episodes(self, slots, episodes) -> None:
+        kin.log_flights(self.motion, np.asarray(slots, dtype=np.int64), np.asarray(episodes, dtype=np.int64))
 
     def _extra(self, rows) -> dict:
         return {
@@ -202,28 +189,12 @@ class EmulatedDrones(RoomModel):
         """Put the listed drones at their start poses (after flying back) and take a fresh frame
         (:func:`visrl.flight.kinematics.begin_one` per drone)."""
         runs = np.ascontiguousarray(runs, dtype=np.int64)
-        self.ensure_uniforms(runs)
         n = runs.size
-        x2, y2 = np.empty(n), np.empty(n)
-        h = np.ascontiguousarray(np.broadcast_to(h, (n,)), dtype=np.int64)
-        kin.begin_batch(
-            runs,
-            self.h,
-            np.ascontiguousarray(np.broadcast_to(x, (n,)), dtype=np.float64),
-            np.ascontiguousarray(np.broadcast_to(y, (n,)), dtype=np.float64),
-            h,
-            self.state,
-            self._ubuf,
-            self._upos,
-            self.param_vector,
-            self.fence,
-            self.task.area,
-            self.last,
-            x2,
-            y2,
-        )
+        x2, y2 = (np.array(np.broadcast_to(v, (n,)), dtype=np.float64) for v in (x, y))
+        h = np.array(np.broadcast_to(h, (n,)), dtype=np.int64)
+        kin.begin_batch(self.motion, runs, x2, y2, h, self.task.area)
         rows = self.last[runs]
-        return x2, y2, h.copy(), self.frame_counts(runs, rows), {"psi": rows[:, kin.O_PSI], "time": rows[:, kin.O_TIME]}
+        return x2, y2, h, self.frame_counts(runs, rows), {"psi": rows[:, kin.O_PSI], "time": rows[:, kin.O_TIME]}
 
     # -- one step ---------------------------------------------------------------------------------
     def advance(self, runs, x, y, h, actions):
@@ -231,25 +202,9 @@ class EmulatedDrones(RoomModel):
         return the pose, the wall hit and the counts of the frame the state is read from, plus
         psi, time, duration, frame_age and stale. ``x``, ``y``, ``h`` must be the drones' own."""
         runs = np.ascontiguousarray(runs, dtype=np.int64)
-        self.ensure_uniforms(runs)
         n = runs.size
         x2, y2, h2, hit = np.empty(n), np.empty(n), np.empty(n, dtype=np.int64), np.empty(n, dtype=bool)
-        kin.advance_batch(
-            runs,
-            self.h,
-            np.ascontiguousarray(actions, dtype=np.int64),
-            self.state,
-            self._ubuf,
-            self._upos,
-            self.param_vector,
-            self.fence,
-            self.task.area,
-            room.direction_table(),
-            self.last,
-            x2,
-            y2,
-            h2,
-            hit,
-        )
+        a = np.ascontiguousarray(actions, dtype=np.int64)
+        kin.advance_batch(self.motion, runs, a, self.task.area, room.direction_table(), x2, y2, h2, hit)
         rows = self.last[runs]
         return x2, y2, h2, hit, self.frame_counts(runs, rows), self._extra(rows)

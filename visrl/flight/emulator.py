@@ -196,14 +196,15 @@ def fly(
     if log_paths is not None:
         written = write_flight_logs(log_paths, rec.seg_rows, rec.events, log.returns, drones.clock, telemetry_hz)
     steps_df = pd.concat(rec.step_rows, ignore_index=True) if rec.step_rows else None
-    return FlightResult(frame=frame, q=out.learner.Q[:, :, :n_act].copy(), logs=written, steps=steps_df)
+    return FlightResult(frame=frame, q=out.q[:, :, :n_act].copy(), logs=written, steps=steps_df)
 
 
 class _SteppedInPython(EmulatedDrones):
     """The same drones with their motion left to Python: the loop returns at every step and
     episode start for :meth:`advance` / :meth:`begin` (the bench's comparison only)."""
 
-    def compiled_motion(self, n_episodes: int):
+    def compiled_driver(self, n_slots: int, n_episodes: int):
+        super().compiled_driver(n_slots, n_episodes)  # the checks and the flight log
         return None
 
 
@@ -233,7 +234,7 @@ def bench(quick: bool) -> dict[str, float]:
         t0 = time.perf_counter()
         res = run_episodes(drones, [c], [0], n_runs, 0, streams=(agent_ss, env_ss))
         rates[name] = res.agent_steps / (time.perf_counter() - t0)
-        tables[name] = res.learner.Q
+        tables[name] = res.q
     if not np.array_equal(tables["compiled"], tables["python"]):  # pragma: no cover - a kernel bug
         raise RuntimeError("flight bench: the compiled and the Python-stepped drones trained different Q-tables")
     out["flight.agent_steps_per_s"] = rates["compiled"]

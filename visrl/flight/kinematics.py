@@ -2,28 +2,32 @@
 
 :class:`visrl.flight.drones.EmulatedDrones` keeps every drone's state in one float array
 (columns ``S_*`` below) and calls :func:`advance_batch` / :func:`begin_batch` when it is
-stepped from Python (the one-drone Gymnasium env, tests); the room's episode loop
-(:func:`visrl.room.loop.run_episodes`) calls :func:`advance_one` / :func:`begin_one` itself,
-so a whole emulated training runs in compiled code like the simulation does. The parts and
+stepped from Python (the one-drone Gymnasium env, models with a noisy camera, hooks);
+:func:`drive` runs a whole emulated training in compiled code over the stages of
+:mod:`visrl.room.loop`, like the simulation's :func:`visrl.room.loop.drive`. The parts and
 their parameters are :mod:`visrl.flight.params`; :func:`param_vector` packs them for here.
 
-Random numbers: every step and every episode start reads :data:`N_UNIFORMS` uniforms from the
-drone's own emulator stream, whatever parts are on, so switching one part off never changes
-another part's numbers (ablations compare like with like). Normals come from Box-Muller on
-two of them, computed here with the C library's ``log1p`` (numpy's vectorised ``log1p``
-rounds its last bit differently on CPUs with AVX-512, which would tie the numbers to the
-machine).
+Random numbers: every step and every episode start reads :data:`N_UNIFORMS` numbers of the
+drone's emulator stream (:func:`visrl.core.seeding.counter_uniform`, key and counter per
+drone), whatever parts are on, so switching one part off never changes another part's
+numbers (ablations compare like with like). Normals come from Box-Muller on two of them,
+computed here with the C library's ``log1p`` (numpy's vectorised ``log1p`` rounds its last
+bit differently on CPUs with AVX-512, which would tie the numbers to the machine).
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
+from visrl.core.seeding import counter_uniform
+from visrl.room.loop import end_stage, learn_stage, select_stage, start_stage
 from visrl.room.rules import FORWARD, HEADING_TURN
 from visrl.scene.tasks import LOOK_AHEAD, N_HEADINGS, STEP, in_area_one
+from visrl.vision.cameras.raycast import raycast_one
 
 TURN_RAD = 2.0 * math.pi / N_HEADINGS
 N_UNIFORMS = 6
@@ -285,46 +289,80 @@ def begin_one(st, x, y, h, u, pv, fence, area, out):
     return x2, y2
 
 
+Drones = namedtuple("Drones", "state h keys counters pv fence last flight_log")
+"""The emulated drones as the compiled code reads them: state rows (``S_*``), nominal headings,
+emulator-stream keys and numbers drawn, the parameter vector, the geofence, the last frame
+and extras (``O_*``) and, per (drone, episode), flight time and stale frames."""
+
+
 @njit(cache=True)
-def take_uniforms(ubuf, upos, i, u):
-    """The drone's next :data:`N_UNIFORMS` uniforms into ``u`` (the caller made sure they are buffered)."""
-    p = upos[i]
+def _uniforms(dr, i, u):
+    """Drone ``i``'s next :data:`N_UNIFORMS` numbers of its emulator stream into ``u``."""
+    c = dr.counters[i]
     for k in range(N_UNIFORMS):
-        u[k] = ubuf[p + k, i, 0]
-    upos[i] = p + N_UNIFORMS
+        u[k] = counter_uniform(dr.keys[i], c + k)
+    dr.counters[i] = c + N_UNIFORMS
 
 
 @njit(cache=True)
-def short_of_uniforms(upos, drones, chunk):
-    """The first listed drone whose buffer (``chunk`` draws) lacks a step's uniforms, or -1:
-    checked before any drone moves, so the caller can top it up and go on."""
-    for j in range(drones.shape[0]):
-        if upos[drones[j]] + N_UNIFORMS > chunk:
-            return drones[j]
-    return -1
-
-
-@njit(cache=True)
-def advance_batch(runs, h, actions, state, ubuf, upos, pv, fence, area, directions, last, x2, y2, h2, hit):
-    """:func:`advance_one` for the listed drones (buffered uniforms): ``h`` (their nominal
-    headings) and ``last`` (their frames and extras, one row per drone) updated; outputs per
-    listed drone in ``x2``, ``y2``, ``h2``, ``hit``."""
+def advance_batch(dr, runs, actions, area, directions, x2, y2, h2, hit):
+    """:func:`advance_one` for the listed drones: their headings and last frames updated,
+    their outputs in ``x2``, ``y2``, ``h2``, ``hit`` (one entry per listed drone)."""
     u = np.empty(N_UNIFORMS)
     for j in range(runs.shape[0]):
         i = runs[j]
-        take_uniforms(ubuf, upos, i, u)
-        x2[j], y2[j], h2[j], hit[j] = advance_one(state[i], h[i], actions[j], u, pv, fence, area, directions, last[i])
-        h[i] = h2[j]
+        _uniforms(dr, i, u)
+        out = advance_one(dr.state[i], dr.h[i], actions[j], u, dr.pv, dr.fence, area, directions, dr.last[i])
+        x2[j], y2[j], h2[j], hit[j] = out
+        dr.h[i] = h2[j]
 
 
 @njit(cache=True)
-def begin_batch(runs, h, x, y, h_new, state, ubuf, upos, pv, fence, area, last, x2, y2):
-    """:func:`begin_one` for the listed drones (buffered uniforms) at start poses ``x``, ``y``,
-    ``h_new``: ``h`` set, ``last`` updated (one row per drone), the poses reached in ``x2``,
-    ``y2`` (which may be ``x``, ``y`` themselves)."""
+def begin_batch(dr, runs, x, y, h, area):
+    """:func:`begin_one` for the listed drones at start poses ``x``, ``y``, ``h``: headings
+    set, last frames updated, the poses reached written back into ``x``, ``y``."""
     u = np.empty(N_UNIFORMS)
     for j in range(runs.shape[0]):
         i = runs[j]
-        take_uniforms(ubuf, upos, i, u)
-        x2[j], y2[j] = begin_one(state[i], x[j], y[j], h_new[j], u, pv, fence, area, last[i])
-        h[i] = h_new[j]
+        _uniforms(dr, i, u)
+        x[j], y[j] = begin_one(dr.state[i], x[j], y[j], h[j], u, dr.pv, dr.fence, area, dr.last[i])
+        dr.h[i] = h[j]
+
+
+@njit(cache=True)
+def log_flights(dr, slots, episodes):
+    """Flight time since the first state read and stale frames of the listed drones' episodes."""
+    for j in range(slots.shape[0]):
+        i, e = slots[j], episodes[j]
+        dr.flight_log[i, e, 0] = dr.state[i, S_CLOCK] - dr.state[i, S_EP_START]
+        dr.flight_log[i, e, 1] = dr.state[i, S_STALE]
+
+
+@njit(cache=True)
+def frame_counts(dr, slots, world, counts):
+    """The ray caster's counts of the listed drones' last frames (the pose each was captured at)."""
+    for j in range(slots.shape[0]):
+        last = dr.last[slots[j]]
+        counts[j] = 0
+        psi = last[O_FPSI]
+        raycast_one(last[O_FX], last[O_FY], math.sin(psi), math.cos(psi), world.tables, counts[j])
+
+
+@njit(cache=True)
+def drive(sl, plan, table, st, world, lg, rc, dr):
+    """:func:`visrl.room.loop.drive` with the emulated drones' motion (``dr``, :data:`Drones`)
+    and the ray caster on their frames: the same stages, the whole training compiled."""
+    R = sl.x.shape[0]
+    while rc.pos[0] + 2 * R <= rc.rows.shape[0]:
+        k = end_stage(sl, plan, table, st, rc)
+        begin_batch(dr, st.ended[:k], st.x[:k], st.y[:k], st.h[:k], world.area)
+        frame_counts(dr, st.ended[:k], world, st.counts)
+        start_stage(sl, plan, st, k, world, rc)
+        n = select_stage(sl, plan, table, st)
+        if n == 0:
+            return True
+        advance_batch(dr, st.runs[:n], st.a[:n], world.area, world.directions, st.x, st.y, st.h, st.hit)
+        frame_counts(dr, st.runs[:n], world, st.counts)
+        m = learn_stage(sl, plan, table, st, n, world, lg, rc)
+        log_flights(dr, st.ended[:m], sl.ep[st.ended[:m]])
+    return False

@@ -1,10 +1,9 @@
-"""Tabular Q-learning and SARSA over a batch of independent runs, and per-episode metrics.
+"""Tabular Q-learning and SARSA: epsilon-greedy selection and the TD update, and per-episode metrics.
 
-One learner serves every task in visrl (the gridworld, the room, the emulated flights):
-tasks turn their observations into integer state ids and call :meth:`BatchedQLearner.select`
-and :meth:`BatchedQLearner.update` for the runs that act at this step.
-
-Conventions of the thesis, kept here:
+:func:`select_one` and :func:`update_one` are the one implementation of the two rules; the
+compiled loops (the room's :mod:`visrl.room.loop`, the gridworld's engine) call them per run,
+and :class:`BatchedQLearner` calls them for a batch of runs stepped from Python (the
+textbook loops of the tests). Conventions of the thesis:
 
 - ``epsilon`` is the probability of the **greedy** action (higher epsilon = greedier).
 - Q starts at 0; greedy ties go to the lowest action index among the available actions
@@ -12,9 +11,9 @@ Conventions of the thesis, kept here:
   from the decision's own greedy uniform (no extra draw: the other numbers do not move).
 - With ``unseen="random"`` a state whose Q row was never updated gets a uniform random
   action (the room agent's rule); with ``unseen="greedy"`` it is treated like any other.
-- Each decision consumes exactly two uniforms from the run's own agent stream (``u1`` for
-  the greedy test, ``u2`` for the random action), whatever the outcome. A run therefore
-  sees the same random numbers whether it is trained alone or in a batch of 1000.
+- Each decision consumes exactly two uniforms of the run's agent stream, numbers ``2d`` and
+  ``2d + 1`` of :func:`visrl.core.seeding.counter_uniform` at the run's ``d``-th decision,
+  whatever the outcome: a run sees the same numbers alone or in a batch of 1000.
 """
 
 from __future__ import annotations
@@ -25,7 +24,7 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
-from visrl.core.seeding import UniformStreams
+from visrl.core.seeding import counter_uniform, stream_keys
 from visrl.core.validation import check_choice, check_int, check_probability
 
 METHODS = ("q", "sarsa")
@@ -46,25 +45,12 @@ def per_run_probabilities(name: str, value, n_runs: int) -> np.ndarray:
 
 
 class BatchedQLearner:
-    """Tabular Q-learning (or SARSA) for ``n_runs`` independent agents at once.
+    """Tabular Q-learning (or SARSA) for ``n_runs`` independent agents stepped from Python.
 
-    Parameters
-    ----------
-    n_runs, n_states, n_actions:
-        Sizes of the Q array ``Q[run, state, action]``.
-    alpha, gamma:
-        Learning rate and discount, scalars or one value per run (so a whole sensitivity
-        sweep can be one batch). Both in [0, 1].
-    method:
-        ``"q"`` (target ``r + gamma * max_a' Q(s', a')``) or ``"sarsa"``
-        (target ``r + gamma * Q(s', a')`` for the action actually taken next).
-    unseen:
-        ``"greedy"`` or ``"random"`` (uniform random action in a state never updated).
-    ties:
-        Greedy tie-breaking, ``"lowest"`` (lowest available index) or ``"random"`` (the
-        k-th of the tied maxima, see :func:`select_one`).
-    agent_seeds:
-        One ``SeedSequence`` per run (see :mod:`visrl.core.seeding`).
+    ``Q[run, state, action]`` of sizes ``n_runs, n_states, n_actions``; ``alpha``, ``gamma``:
+    scalars or one value per run, in [0, 1]; ``method``: ``"q"`` (target r + gamma max Q(s'))
+    or ``"sarsa"`` (r + gamma Q(s', a')); ``unseen``, ``ties``: see the module docstring;
+    ``agent_seeds``: one ``SeedSequence`` per run (the agent streams).
     """
 
     def __init__(
@@ -83,166 +69,104 @@ class BatchedQLearner:
         check_int("n_runs", n_runs, min_value=1)
         check_int("n_states", n_states, min_value=1)
         check_int("n_actions", n_actions, min_value=1)
-        check_choice("method", method, METHODS)
-        check_choice("unseen", unseen, UNSEEN_RULES)
-        check_choice("ties", ties, TIE_RULES)
+        self.method = check_choice("method", method, METHODS)
+        self.unseen = check_choice("unseen", unseen, UNSEEN_RULES)
+        self.ties = check_choice("ties", ties, TIE_RULES)
         if len(agent_seeds) != n_runs:
             raise ValueError(f"agent_seeds must hold one SeedSequence per run ({n_runs}); got {len(agent_seeds)}")
         self.n_runs, self.n_states, self.n_actions = n_runs, n_states, n_actions
         self.alpha = per_run_probabilities("alpha", alpha, n_runs)
         self.gamma = per_run_probabilities("gamma", gamma, n_runs)
-        self.method = method
-        self.unseen = unseen
-        self.ties = ties
         self.Q = np.zeros((n_runs, n_states, n_actions))
         # seen: the state was observed (it would have a row in the thesis' Q table);
         # touched: some Q(s, .) was updated (the "unseen state" rule looks at this).
         self.seen = np.zeros((n_runs, n_states), dtype=bool)
         self.touched = np.zeros((n_runs, n_states), dtype=bool)
-        self._uniforms = UniformStreams(agent_seeds, width=2)  # (u_greedy, u_action) per decision
-        self._all = np.arange(n_runs)
-        # flat views: one fancy index per call instead of (run, state) pairs
-        self._Qrows = self.Q.reshape(n_runs * n_states, n_actions)
-        self._Qflat = self.Q.reshape(-1)
-        self._seen_flat = self.seen.reshape(-1)
-        self._touched_flat = self.touched.reshape(-1)
-        self._row_base = self._all * n_states
+        self.keys = stream_keys(agent_seeds)
+        self.counters = np.zeros(n_runs, dtype=np.int64)
+        """numbers drawn so far from each run's agent stream (two per decision)"""
 
-    @property
-    def uniforms(self) -> UniformStreams:
-        """The runs' agent streams (two uniforms per decision)."""
-        return self._uniforms
-
-    # -- acting ---------------------------------------------------------------------------
     def _rows(self, states, runs) -> np.ndarray:
         """Flat row ids ``run * n_states + state`` of the listed runs' states."""
-        base = self._row_base if runs is None else self._row_base[runs]
-        return base + np.asarray(states, dtype=np.int64)
+        return np.ascontiguousarray(runs * self.n_states + np.asarray(states, dtype=np.int64), dtype=np.int64)
 
-    def _greedy_rows(self, rows, mask) -> np.ndarray:
-        q = self._Qrows[rows]
-        if mask is not None:
-            q = np.where(mask, q, -np.inf)
-        return q.argmax(axis=1)
-
-    def greedy(self, states, mask=None, runs=None) -> np.ndarray:
-        """Greedy actions (lowest index among ties and among available actions, whatever ``ties``:
-        no uniform is drawn here)."""
-        runs = None if runs is None else np.asarray(runs, dtype=np.int64)
-        return self._greedy_rows(self._rows(states, runs), mask)
+    def _runs(self, runs) -> np.ndarray:
+        return np.arange(self.n_runs) if runs is None else np.asarray(runs, dtype=np.int64)
 
     def select(self, states, epsilon, mask=None, runs=None) -> np.ndarray:
-        """Epsilon-greedy actions for the listed runs (epsilon = probability of greedy;
-        :func:`select_one` per run).
-
-        ``mask`` (k, n_actions) marks the actions available in each run's current state;
-        ``None`` means all are available. Every listed run consumes two uniforms.
-        """
-        runs = None if runs is None else np.asarray(runs, dtype=np.int64)
-        rows = np.ascontiguousarray(self._rows(states, runs), dtype=np.int64)
-        k = rows.shape[0]
+        """Epsilon-greedy actions of the listed runs (all when ``runs`` is None; epsilon =
+        probability of greedy; :func:`select_one` per run). ``mask`` (k, n_actions) marks the
+        actions available in each run's state (None: all). Every listed run draws two uniforms."""
+        runs = self._runs(runs)
+        k = runs.shape[0]
         if mask is None:
             mask = np.ones((k, self.n_actions), dtype=bool)
-        else:
-            mask = np.ascontiguousarray(mask, dtype=bool)
-            if np.any(~mask.any(axis=1)):
-                raise ValueError("mask must leave at least one available action for every run")
-        u = np.ascontiguousarray(self._uniforms.draw(runs), dtype=np.float64)
+        mask = np.ascontiguousarray(mask, dtype=bool)
+        if np.any(~mask.any(axis=1)):
+            raise ValueError("mask must leave at least one available action for every run")
         eps = np.broadcast_to(np.asarray(epsilon, dtype=np.float64), (k,)).copy()
         out = np.empty(k, dtype=np.int64)
-        _select_batch(
-            self._Qrows,
-            self._touched_flat,
-            self._seen_flat,
-            rows,
-            mask,
-            eps,
-            u,
-            self.unseen == "random",
-            self.ties == "random",
-            out,
-        )
+        _select_batch(self, runs, self._rows(states, runs), mask, eps, self.unseen == "random", out)
         return out
 
-    # -- learning -------------------------------------------------------------------------
     def update(
-        self,
-        states,
-        actions,
-        rewards,
-        next_states,
-        terminal,
-        next_mask=None,
-        next_actions=None,
-        runs=None,
+        self, states, actions, rewards, next_states, terminal, next_mask=None, next_actions=None, runs=None
     ) -> np.ndarray:
         """One TD update per listed run (:func:`update_one` per run); returns ``|dQ|`` of each.
 
         ``terminal`` (bool per run) drops the bootstrap term; a truncated episode (step
         limit) is not terminal. ``next_mask`` restricts the max to the actions available
         in the next state (so, e.g., an option never tried there cannot leak its 0).
-        SARSA needs ``next_actions`` for the runs whose step is not terminal (entries of
-        terminal runs are ignored; ``None`` is accepted when every run is terminal).
+        SARSA needs ``next_actions`` for the runs whose step is not terminal (``None`` is
+        accepted when every run is terminal).
         """
-        runs = None if runs is None else np.asarray(runs, dtype=np.int64)
-        rows = np.ascontiguousarray(self._rows(states, runs), dtype=np.int64)
-        rows2 = np.ascontiguousarray(self._rows(next_states, runs), dtype=np.int64)
-        k = rows.shape[0]
+        runs = self._runs(runs)
+        k = runs.shape[0]
         terminal = np.broadcast_to(np.asarray(terminal, dtype=bool), (k,)).copy()
         sarsa = self.method == "sarsa"
         if sarsa and next_actions is None and not terminal.all():
             raise ValueError("next_actions is required when method='sarsa' and a step is not terminal")
-        nxt = (
-            np.zeros(k, dtype=np.int64)
-            if next_actions is None
-            else np.broadcast_to(np.asarray(next_actions, dtype=np.int64), (k,)).copy()
-        )
-        mask = (
-            np.ones((k, self.n_actions), dtype=bool)
-            if next_mask is None
-            else np.ascontiguousarray(next_mask, dtype=bool)
-        )
-        alpha = self.alpha if runs is None else self.alpha[runs]
-        gamma = self.gamma if runs is None else self.gamma[runs]
+        nxt = np.zeros(k, dtype=np.int64) if next_actions is None else np.asarray(next_actions, dtype=np.int64)
+        mask = np.ones((k, self.n_actions), dtype=bool) if next_mask is None else np.asarray(next_mask, dtype=bool)
+        q, touched, seen = self.Q.reshape(-1), self.touched.reshape(-1), self.seen.reshape(-1)
+        rows, rows2 = self._rows(states, runs), self._rows(next_states, runs)
+        rewards = np.broadcast_to(np.asarray(rewards, dtype=np.float64), (k,))
+        actions = np.broadcast_to(np.asarray(actions, dtype=np.int64), (k,))
         out = np.empty(k)
-        _update_batch(
-            self._Qflat,
-            self._touched_flat,
-            self._seen_flat,
-            rows,
-            rows2,
-            np.ascontiguousarray(actions, dtype=np.int64),
-            np.broadcast_to(np.asarray(rewards, dtype=np.float64), (k,)).copy(),
-            terminal,
-            mask,
-            np.ascontiguousarray(alpha, dtype=np.float64),
-            np.ascontiguousarray(gamma, dtype=np.float64),
-            self.n_actions,
-            sarsa,
-            nxt,
-            out,
-        )
-        return out
-
-    def observe(self, states, runs=None) -> None:
-        """Mark states as observed without learning (frozen Q-tables, e.g. validation flights)."""
-        runs = None if runs is None else np.asarray(runs, dtype=np.int64)
-        self._seen_flat[self._rows(states, runs)] = True
-
-    def load(self, q) -> None:
-        """Start from given Q-tables ``(n_runs, n_states, k)`` for the first ``k`` actions; a
-        state with a non-zero row counts as updated for the ``unseen`` rule."""
-        q = np.asarray(q, dtype=np.float64)
-        if q.ndim != 3 or q.shape[:2] != (self.n_runs, self.n_states) or not 1 <= q.shape[2] <= self.n_actions:
-            raise ValueError(
-                f"q must have shape ({self.n_runs}, {self.n_states}, k) with 1 <= k <= {self.n_actions}; got {q.shape}"
+        for j, i in enumerate(runs):  # a few runs per call: the textbook loops of the tests
+            out[j] = update_one(
+                q,
+                touched,
+                seen,
+                rows[j],
+                rows2[j],
+                actions[j],
+                rewards[j],
+                terminal[j],
+                mask[j],
+                self.alpha[i],
+                self.gamma[i],
+                self.n_actions,
+                sarsa,
+                nxt[j],
             )
-        self.Q[:, :, : q.shape[2]] = q
-        self.touched[:] = np.any(q != 0.0, axis=2)
+        return out
 
     def n_states_seen(self) -> np.ndarray:
         """Distinct states observed by each run (rows of the thesis' Q table)."""
         return self.seen.sum(axis=1)
+
+
+def _select_batch(learner, runs, rows, mask, eps, unseen_random, out) -> None:
+    q = learner.Q.reshape(-1, learner.n_actions)
+    touched, seen = learner.touched.reshape(-1), learner.seen.reshape(-1)
+    ties_random = learner.ties == "random"
+    for j, i in enumerate(runs):
+        r, c = rows[j], learner.counters[i]
+        u0, u1 = counter_uniform(learner.keys[i], c), counter_uniform(learner.keys[i], c + 1)
+        out[j] = select_one(q, r, mask[j], eps[j], u0, u1, touched[r] or not unseen_random, ties_random)
+        seen[r] = True
+        learner.counters[i] = c + 2
 
 
 @njit(cache=True)
@@ -290,14 +214,6 @@ def select_one(q, row, mask, epsilon, u0, u1, touched, ties_random=False):
 
 
 @njit(cache=True)
-def _select_batch(q, touched, seen, rows, mask, eps, u, unseen_random, ties_random, out):
-    for j in range(rows.shape[0]):
-        r = rows[j]
-        out[j] = select_one(q, r, mask[j], eps[j], u[j, 0], u[j, 1], touched[r] or not unseen_random, ties_random)
-        seen[r] = True
-
-
-@njit(cache=True)
 def update_one(
     qflat, touched, seen, row, row2, a, reward, terminal, next_mask, alpha, gamma, n_act, sarsa, next_action
 ):
@@ -323,29 +239,6 @@ def update_one(
     seen[row] = True
     seen[row2] = True
     return abs(delta)
-
-
-@njit(cache=True)
-def _update_batch(
-    qflat, touched, seen, rows, rows2, actions, rewards, terminal, mask, alpha, gamma, n_act, sarsa, nxt, out
-):
-    for j in range(rows.shape[0]):
-        out[j] = update_one(
-            qflat,
-            touched,
-            seen,
-            rows[j],
-            rows2[j],
-            actions[j],
-            rewards[j],
-            terminal[j],
-            mask[j],
-            alpha[j],
-            gamma[j],
-            n_act,
-            sarsa,
-            nxt[j],
-        )
 
 
 class EpisodeLog:
@@ -377,10 +270,6 @@ class EpisodeLog:
         self._steps[runs] += 1
         self._ret[runs] += rewards
         self._dq[runs] += abs_dq
-
-    def current_steps(self, runs=None) -> np.ndarray:
-        """Steps taken so far in each run's current episode."""
-        return self._steps if runs is None else self._steps[np.asarray(runs, dtype=np.int64)]
 
     def end_episode(self, runs, success, n_states) -> None:
         runs = np.asarray(runs, dtype=np.int64)

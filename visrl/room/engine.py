@@ -434,7 +434,7 @@ def _train_group(
         n_act = N_ACTIONS[c.actions]
         frames.append(out.log.subset(slots, c.n_episodes).to_frame(condition=cond_ids[ci], **c.columns()))
         if return_q:
-            result.q[cond_ids[ci]] = out.learner.Q[slots, :, :n_act].copy()
+            result.q[cond_ids[ci]] = out.q[slots, :, :n_act].copy()
         if snap_set:
             result.snapshots[cond_ids[ci]] = {
                 e: out.snapshots[e][slots, :, :n_act].copy() for e in snap_set if e <= c.n_episodes

@@ -127,11 +127,14 @@ class RoomModel:
         x2, y2, h2, hit = self.kinematics(x, y, h, actions)
         return x2, y2, h2, hit, np.asarray(self.trusted_counts(x2, y2, h2)), {}
 
-    def compiled_motion(self, n_episodes: int):
-        """What the compiled episode loop needs to move this model's drones itself, or None:
-        the room's own kinematics need nothing (a subclass stepped in Python returns None too);
-        :class:`visrl.flight.drones.EmulatedDrones` returns its state arrays."""
+    def compiled_driver(self, n_slots: int, n_episodes: int):
+        """``(driver, motion)`` when compiled code can move and look for this model's drones
+        (:func:`visrl.room.loop.drive`'s signature; the emulated drones, :mod:`visrl.flight.kinematics`),
+        else None. The room loop runs the plain model on the ray caster itself; here: None."""
         return None
+
+    def end_episodes(self, slots, episodes) -> None:
+        """The listed slots end these episodes (a model's own per-episode bookkeeping; none here)."""
 
     def begin(self, runs, x, y, h):
         """Put the drones at their episode's start pose and take the first image:
