@@ -10,7 +10,7 @@ from visrl.scene.tasks import get_task, random_starts
 
 
 def test_corridor_condition_is_the_spec_schedule():
-    c = corridor_condition().resolved()
+    c = corridor_condition()
     assert (c.task, c.actions, c.start, c.n_episodes, c.epsilon_every) == ("corridor", "extended", "fixed", 500, 50)
     eps = c.epsilons()
     assert eps[0] == 0.6 and eps[49] == 0.6 and eps[50] == pytest.approx(0.65) and np.all(eps[400:] == 1.0)

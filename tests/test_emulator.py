@@ -304,7 +304,7 @@ def test_analysis_helpers(tmp_path):
 def test_the_loop_needs_one_emulated_drone_per_slot():
     from visrl.room.loop import run_episodes
 
-    c = RoomCondition(task="one_goal", n_episodes=2).resolved()
+    c = RoomCondition(task="one_goal", n_episodes=2)
     drones = ed.EmulatedDrones("one_goal", [np.random.SeedSequence(1)], fp.EmulatorParams())
     with pytest.raises(ValueError, match=r"moves 1 drones; the loop needs one per slot \(3\)"):
         run_episodes(drones, [c], [0], 3, 0)

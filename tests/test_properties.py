@@ -283,7 +283,7 @@ def test_compiled_and_python_stepped_drones_fly_the_same(parts, accumulate, task
 
     params = EmulatorParams().with_parts(**parts)
     params = dataclasses.replace(params, heading=dataclasses.replace(params.heading, accumulate=accumulate))
-    c = RoomCondition(task=task, actions=actions, start="random", n_episodes=4, max_steps=60, seed_key=1).resolved()
+    c = RoomCondition(task=task, actions=actions, start="random", n_episodes=4, max_steps=60, seed_key=1)
     out = {}
     for name, cls in (("compiled", em.EmulatedDrones), ("python", em._SteppedInPython)):
         agent_ss, env_ss = run_streams(seed, 3, [1])

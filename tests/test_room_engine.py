@@ -15,7 +15,7 @@ W, H = 160, 120  # small camera: fast tests, thresholds scale with the resolutio
 
 def reference_training(cond: RoomCondition, n_runs: int, seed: int, condition_key: int, ties: str = "lowest"):
     """Train each run alone by stepping RoomEnv: the semantics the engine must reproduce."""
-    c = cond.resolved()
+    c = cond
     eps = c.epsilons()
     frames, qs, trajs = [], [], []
     for run, ss in enumerate(run_seed_sequences(seed, n_runs, condition=condition_key)):

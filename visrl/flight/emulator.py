@@ -130,7 +130,8 @@ def fly(
 ) -> FlightResult:
     """Fly ``n_runs`` seeded runs of ``condition`` (default :data:`FLIGHT_CONDITION`) on the emulated drone.
 
-    ``changes`` replace fields of the condition (e.g. ``n_episodes=20, epsilon_every=2``).
+    ``changes`` replace fields of the condition (e.g. ``n_episodes=20, epsilon_every=2``; the
+    condition's defaults were filled when it was made, so give ``epsilon_every`` with ``n_episodes``).
     Learning is the room's one episode loop (same seeds, same epsilon-greedy draws, same
     option rule, same updates): run i uses ``run_seed_sequences(seed, n_runs, seed_key)[i]``
     (seed key 0 when the condition has none) split into (agent, env) streams; the emulator's
@@ -155,7 +156,7 @@ def fly(
     unknown = sorted(set(changes) - set(names))
     if unknown:
         raise ValueError(f"fly() got unknown arguments {unknown}; condition fields are {names}")
-    c = replace(condition, **changes).resolved()
+    c = replace(condition, **changes)
     check_bool("learn", learn)
     check_range("telemetry_hz", telemetry_hz, 0.05, 50.0)
     check_thresholds(thresholds)
@@ -225,7 +226,7 @@ def bench(quick: bool) -> dict[str, float]:
     fly(1, 0, FLIGHT_CONDITION, n_episodes=1)
     out = {"flight.compile_seconds": time.perf_counter() - t0}
     n_runs, n_episodes = (20, 20) if quick else (50, 100)
-    c = replace(FLIGHT_CONDITION, n_episodes=n_episodes, seed_key=0).resolved()
+    c = replace(FLIGHT_CONDITION, n_episodes=n_episodes, epsilon_every=max(n_episodes // 10, 1), seed_key=0)
     rates, tables = {}, {}
     for name, cls in (("compiled", EmulatedDrones), ("python", _SteppedInPython)):
         agent_ss, env_ss = run_streams(0, n_runs, [0])

@@ -40,12 +40,11 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
-from visrl.core.distributed import check_sweep
 from visrl.core.validation import check_bool, check_choice, check_int, check_probability, check_range
 from visrl.learning.learner import TIE_RULES
 from visrl.learning.schedule import TASK_EPISODES, epsilon_schedule
@@ -59,7 +58,7 @@ from visrl.vision.encoder import Thresholds
 
 @dataclass(frozen=True)
 class RoomCondition:
-    """One training condition of the room study (thesis §4 defaults)."""
+    """One training condition of the room study (thesis §4 defaults), validated at construction."""
 
     task: str = "one_goal"
     """"one_goal", "two_goal" or "corridor\""""
@@ -69,14 +68,14 @@ class RoomCondition:
     """"fixed" (task's fixed start) or "random" (lattice start from the run's env stream)"""
     reward: str = "vision"
     """"vision" (-10/-20 forward, -15 turn) or "flat" (-15 every action) base penalty"""
-    n_episodes: int | None = None
-    """episodes per run; None: 300 (one goal) or 500 (two goals, corridor)"""
+    n_episodes: int = None
+    """episodes per run; None: 300 (one goal) or 500 (two goals, corridor), filled in"""
     epsilon_start: float = 0.6
     """epsilon (probability of the greedy action) in the first episodes"""
     epsilon_step: float = 0.05
     """raise of epsilon at every interval (0 with epsilon_start 0: fully random exploration)"""
-    epsilon_every: int | None = None
-    """episodes between raises; None: n_episodes // 10"""
+    epsilon_every: int = None
+    """episodes between raises; None: n_episodes // 10 (at least 1), filled in"""
     alpha: float = 0.3
     """learning rate"""
     gamma: float = 0.9
@@ -86,22 +85,18 @@ class RoomCondition:
     seed_key: int | None = None
     """condition number for seeding; None: the condition's position in the grid"""
 
-    def resolved(self) -> RoomCondition:
-        """Validated copy with the defaults filled in."""
+    def __post_init__(self):
+        """Validate every field once, here, and fill the defaults (``n_episodes``, ``epsilon_every``)."""
         check_choice("task", self.task, room.TASK_NAMES)
         check_choice("actions", self.actions, ACTION_SETS)
         check_choice("start", self.start, START_MODES)
         check_choice("reward", self.reward, REWARDS)
-        n = (
-            TASK_EPISODES[self.task]
-            if self.n_episodes is None
-            else check_int("n_episodes", self.n_episodes, min_value=1)
-        )
-        every = (
-            max(n // 10, 1)
-            if self.epsilon_every is None
-            else check_int("epsilon_every", self.epsilon_every, min_value=1)
-        )
+        if self.n_episodes is None:
+            object.__setattr__(self, "n_episodes", TASK_EPISODES[self.task])
+        n = check_int("n_episodes", self.n_episodes, min_value=1)
+        if self.epsilon_every is None:
+            object.__setattr__(self, "epsilon_every", max(n // 10, 1))
+        check_int("epsilon_every", self.epsilon_every, min_value=1)
         check_probability("epsilon_start", self.epsilon_start)
         check_range("epsilon_step", self.epsilon_step, 0.0, 1.0)
         check_probability("alpha", self.alpha)
@@ -109,26 +104,19 @@ class RoomCondition:
         check_int("max_steps", self.max_steps, min_value=1)
         if self.seed_key is not None:
             check_int("seed_key", self.seed_key, min_value=0)
-        return RoomCondition(**{**asdict(self), "n_episodes": n, "epsilon_every": every})
+
+    def resolved(self) -> RoomCondition:
+        """The condition itself (validated and filled at construction; kept for callers of the old API)."""
+        return self
 
     def epsilons(self) -> np.ndarray:
-        c = self.resolved()
-        return epsilon_schedule(c.n_episodes, c.epsilon_start, c.epsilon_step, c.epsilon_every)
+        """Epsilon of every episode (:func:`visrl.learning.schedule.epsilon_schedule`)."""
+        return epsilon_schedule(self.n_episodes, self.epsilon_start, self.epsilon_step, self.epsilon_every)
 
     def columns(self) -> dict:
         """Condition columns of the tidy frame."""
-        c = self.resolved()
-        return {
-            "task": c.task,
-            "actions": c.actions,
-            "start": c.start,
-            "reward": c.reward,
-            "n_episodes": c.n_episodes,
-            "alpha": c.alpha,
-            "gamma": c.gamma,
-            "epsilon_start": c.epsilon_start,
-            "epsilon_every": c.epsilon_every,
-        }
+        names = ("task", "actions", "start", "reward", "n_episodes", "alpha", "gamma", "epsilon_start", "epsilon_every")
+        return {k: getattr(self, k) for k in names}
 
 
 class CountsCache:
@@ -261,10 +249,6 @@ def check_room_conditions(conditions) -> list[RoomCondition]:
     return conditions
 
 
-def _group_key(c: RoomCondition) -> str:
-    return c.task
-
-
 def train(
     conditions: Sequence[RoomCondition] | RoomCondition,
     n_runs: int,
@@ -289,23 +273,21 @@ def train(
     Conditions of the same task share one camera (and one :class:`CountsCache` unless
     ``counts_cache=False``) and are stepped together. ``camera_factory(task, width, height,
     fov_deg)`` replaces the camera of kind ``camera`` with one of the caller's (e.g. a
-    noisy camera, :mod:`visrl.vision.noisy_camera`); its counts are never memoised, since such a
-    camera need not give the same counts twice for one pose. ``snapshot_episodes``: copies of the
-    Q-tables after that many completed episodes (0 = the initial zeros).
-    ``record_runs`` x ``record_episodes``: steps recorded in ``result.trajectories``.
-    Learning is Q-learning (the learner's SARSA mode is not used by the room studies).
-    ``run_ids``: train only these runs of the ``n_runs`` (default all), each with its own stream
-    ``run_seed_sequences(seed, n_runs, key)[i]``, so a sweep can be cut into chunks; the
-    frame's ``run`` column holds the ids, ``q`` and snapshots have one row per listed run.
-    ``thresholds``: the encoder's :class:`visrl.vision.encoder.Thresholds` at 800 x 600,
-    scaled with ``width`` x ``height`` like ``Thresholds.scaled`` (None: the simulation's;
-    the camera counts, and so the counts memo, do not depend on them). ``ties``: greedy
-    tie-breaking, "lowest" index (the thesis' code, default) or "random" (the k-th of the
-    tied maxima, drawn with the decision's own greedy uniform, so the other random numbers
-    do not move; :func:`visrl.learning.learner.select_one`).
+    noisy camera); its counts are never memoised, since such a camera need not give the same
+    counts twice for one pose. ``snapshot_episodes``: copies of the Q-tables after that many
+    completed episodes (0 = the initial zeros). ``record_runs`` x ``record_episodes``: steps
+    recorded in ``result.trajectories``. ``run_ids``: train only these runs of the ``n_runs``
+    (default all), each with its own streams ``run_seed_sequences(seed, n_runs, key)[i]``, so a
+    sweep can be cut into chunks; the frame's ``run`` column holds the ids, ``q`` and snapshots
+    have one row per listed run. ``thresholds``: the encoder's
+    :class:`visrl.vision.encoder.Thresholds` at 800 x 600, scaled with ``width`` x ``height``
+    (None: the simulation's). ``ties``: greedy tie-breaking, "lowest" index (the thesis' code,
+    default) or "random" (the k-th of the tied maxima, drawn with the decision's own greedy
+    uniform; :func:`visrl.learning.learner.select_one`).
     """
     conditions = check_room_conditions(conditions)
-    check_sweep(n_runs, seed)
+    check_int("n_runs", n_runs, min_value=1)
+    check_int("seed", seed, min_value=0)
     check_int("width", width, min_value=3)
     check_int("height", height, min_value=1)
     check_range("fov_deg", fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
@@ -318,54 +300,64 @@ def train(
         raise ValueError(
             f"camera_factory must be None or a callable (task, width, height, fov_deg) -> camera; got {camera_factory!r}"
         )
-    resolved = [c.resolved() for c in conditions]
-    keys = [i if c.seed_key is None else c.seed_key for i, c in enumerate(resolved)]
-    ids = (
-        np.arange(n_runs)
-        if run_ids is None
-        else np.array([check_int("run_ids", r, min_value=0, max_value=n_runs - 1) for r in run_ids], dtype=np.int64)
+    keys = [i if c.seed_key is None else c.seed_key for i, c in enumerate(conditions)]
+    ids = np.array(
+        [
+            check_int("run_ids", r, min_value=0, max_value=n_runs - 1)
+            for r in (range(n_runs) if run_ids is None else run_ids)
+        ],
+        dtype=np.int64,
     )
     if ids.size == 0 or np.unique(ids).size != ids.size:
         raise ValueError(f"run_ids must list distinct runs in [0, {n_runs - 1}]; got {run_ids!r}")
     for e in snapshot_episodes:
-        check_int("snapshot_episodes", e, min_value=0, max_value=max(c.n_episodes for c in resolved))
+        check_int("snapshot_episodes", e, min_value=0, max_value=max(c.n_episodes for c in conditions))
     for r in record_runs:
         check_int("record_runs", r, min_value=0, max_value=n_runs - 1)
     for e in record_episodes:
         check_int("record_episodes", e, min_value=0)
 
-    result = RoomTrainResult(frame=pd.DataFrame(), conditions=resolved)
+    result = RoomTrainResult(frame=pd.DataFrame(), conditions=conditions)
     frames, trajs = [], []
+    snap_set = sorted({int(e) for e in snapshot_episodes})
     t0 = time.perf_counter()
-    groups: dict[str, list[int]] = {}
-    for i, c in enumerate(resolved):
-        groups.setdefault(_group_key(c), []).append(i)
-    for _task, idx in groups.items():
-        f, tr, steps, calls = _train_group(
-            [resolved[i] for i in idx],
-            idx,
-            [keys[i] for i in idx],
+    for task_name in dict.fromkeys(c.task for c in conditions):
+        idx = [i for i, c in enumerate(conditions) if c.task == task_name]
+        conds, group_keys = [conditions[i] for i in idx], [keys[i] for i in idx]
+        task = room.get_task(task_name)
+        if camera_factory is not None:
+            cam = camera_factory(task, width, height, fov_deg)
+        elif counts_cache and camera != "raycast":  # the compiled loop casts rays faster than the memo
+            cam = shared_counts_cache(task_name, camera, width, height, fov_deg)
+        else:
+            cam = make_room_camera(task, camera, width, height, fov_deg)
+        misses0 = cam.misses if isinstance(cam, CountsCache) else None
+        out = run_episodes(
+            RoomModel(task, cam, extended=False, thresholds=thresholds),
+            conds,
+            group_keys,
             ids.size,
             seed,
-            camera,
-            width,
-            height,
-            fov_deg,
-            return_q,
-            snapshot_episodes,
-            [j for j, r in enumerate(ids) if r in record_runs],
-            record_episodes,
-            counts_cache,
-            result,
-            camera_factory,
-            (n_runs, ids),
-            thresholds,
-            ties,
+            streams=run_streams(seed, n_runs, group_keys, run_ids=ids),
+            condition_ids=idx,
+            snapshot_episodes=snapshot_episodes,
+            record_runs=[j for j, r in enumerate(ids) if r in record_runs],
+            record_episodes=record_episodes,
+            ties=ties,
         )
-        frames += f
-        trajs += tr
-        result.agent_steps += steps
-        result.camera_calls += calls
+        for ci, c in enumerate(conds):
+            slots, n_act = np.arange(ci * ids.size, (ci + 1) * ids.size), N_ACTIONS[c.actions]
+            frames.append(out.log.subset(slots, c.n_episodes).to_frame(condition=idx[ci], **c.columns()))
+            if return_q:
+                result.q[idx[ci]] = out.q[slots, :, :n_act].copy()
+            if snap_set:
+                result.snapshots[idx[ci]] = {
+                    e: out.snapshots[e][slots, :, :n_act].copy() for e in snap_set if e <= c.n_episodes
+                }
+        if out.trajectories:
+            trajs.append(pd.DataFrame(out.trajectories, columns=list(TRAJECTORY_COLUMNS)))
+        result.agent_steps += out.agent_steps
+        result.camera_calls += out.agent_steps if misses0 is None else cam.misses - misses0
     result.seconds = time.perf_counter() - t0
     result.frame = pd.concat(frames, ignore_index=True)
     if trajs:
@@ -375,73 +367,6 @@ def train(
         if result.trajectories is not None:
             result.trajectories["run"] = ids[result.trajectories["run"].to_numpy()]
     return result
-
-
-def _train_group(
-    conds,
-    cond_ids,
-    keys,
-    n_runs,
-    seed,
-    camera_kind,
-    width,
-    height,
-    fov_deg,
-    return_q,
-    snapshot_episodes,
-    record_runs,
-    record_episodes,
-    use_cache,
-    result,
-    camera_factory=None,
-    run_subset=None,
-    thresholds=None,
-    ties="lowest",
-):
-    task = room.get_task(conds[0].task)
-    if camera_factory is not None:
-        use_cache = False
-        cam = camera_factory(task, width, height, fov_deg)
-    elif camera_kind == "raycast":
-        # the compiled loop casts every pose itself: faster than the memo (and as exact)
-        use_cache = False
-        cam = make_room_camera(task, camera_kind, width, height, fov_deg)
-    elif use_cache:
-        cam = shared_counts_cache(task.name, camera_kind, width, height, fov_deg)
-    else:
-        cam = make_room_camera(task, camera_kind, width, height, fov_deg)
-    misses0 = cam.misses if use_cache else 0
-    model = RoomModel(task, cam, extended=False, reward="vision", thresholds=thresholds)
-    # run_subset = (runs in the study, the run ids trained here): each keeps its own streams
-    streams = None if run_subset is None else run_streams(seed, run_subset[0], keys, run_ids=run_subset[1])
-    out = run_episodes(
-        model,
-        conds,
-        keys,
-        n_runs,
-        seed,
-        streams=streams,
-        condition_ids=cond_ids,
-        snapshot_episodes=snapshot_episodes,
-        record_runs=record_runs,
-        record_episodes=record_episodes,
-        ties=ties,
-    )
-    frames = []
-    snap_set = sorted(set(int(e) for e in snapshot_episodes))
-    for ci, c in enumerate(conds):
-        slots = np.arange(ci * n_runs, (ci + 1) * n_runs)
-        n_act = N_ACTIONS[c.actions]
-        frames.append(out.log.subset(slots, c.n_episodes).to_frame(condition=cond_ids[ci], **c.columns()))
-        if return_q:
-            result.q[cond_ids[ci]] = out.q[slots, :, :n_act].copy()
-        if snap_set:
-            result.snapshots[cond_ids[ci]] = {
-                e: out.snapshots[e][slots, :, :n_act].copy() for e in snap_set if e <= c.n_episodes
-            }
-    trajs = [pd.DataFrame(out.trajectories, columns=list(TRAJECTORY_COLUMNS))] if out.trajectories else []
-    calls = cam.misses - misses0 if use_cache else out.agent_steps
-    return frames, trajs, out.agent_steps, calls
 
 
 #: agent steps of the notebook-02 table (two tasks x four conditions x 50 runs); thesis §2
@@ -487,7 +412,7 @@ def _reference_steps_per_s(cond: RoomCondition, n_runs: int) -> float:
     straightforward implementation the compiled loop is compared with."""
     from visrl.room.env import RoomEnv  # the env module imports gymnasium: only the bench needs it here
 
-    c = cond.resolved()
+    c = cond
     eps = c.epsilons()
     steps = 0
     t0 = time.perf_counter()

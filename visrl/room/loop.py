@@ -44,7 +44,7 @@ from numba import njit
 
 from visrl.core.seeding import counter_uniform, make_rng, run_seed_sequences, split_run_seed, stream_keys
 from visrl.learning.learner import EpisodeLog, select_one, update_one
-from visrl.room.model import RoomModel, start_pose
+from visrl.room.model import RoomModel
 from visrl.room.rules import OPTION, move_one, observe_one, start_one
 from visrl.scene import tasks as room
 from visrl.vision.cameras.raycast import RaycastCamera, raycast_one
@@ -174,13 +174,18 @@ def run_episodes(
     eps = np.ones((R, max_ep))
     starts = np.zeros((R, max_ep, 3))
     record = np.zeros((R, max_ep + 1), dtype=np.bool_)
-    for i in range(R):
-        c = conditions[i // n_runs]
-        eps[i, : c.n_episodes] = c.epsilons()
-        # every start pose in order from the slot's env stream (it draws nothing else)
-        env = make_rng(env_ss[i])
-        starts[i, : c.n_episodes] = [start_pose(model.task, c.start, env) for _ in range(c.n_episodes)]
-        record[i, [e for e in record_episodes if e <= max_ep]] = (i % n_runs) in set(record_runs)
+    for ci, c in enumerate(conditions):
+        e = c.n_episodes
+        eps[ci * n_runs : (ci + 1) * n_runs, :e] = c.epsilons()
+        record[
+            np.ix_(ci * n_runs + np.asarray(record_runs, dtype=np.int64), [r for r in record_episodes if r <= e])
+        ] = True
+        for i in range(ci * n_runs, (ci + 1) * n_runs):
+            # every start pose in order from the slot's env stream (it draws nothing else)
+            if c.start == "fixed":
+                starts[i, :e] = model.task.fixed_start
+            else:
+                starts[i, :e] = np.column_stack(room.random_starts(model.task, make_rng(env_ss[i]), e))
     plan = Plan(
         stream_keys(agent_ss),
         n_ep,
