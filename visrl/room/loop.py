@@ -346,7 +346,7 @@ def _flush(rc, ids, n_runs, rows) -> None:
 
 
 # -- the compiled stages -------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def end_stage(sl, plan, table, st, rc):
     """The ``st.n_ended[0]`` slots in ``st.ended`` go to their next episode (Q-table snapshots
     taken); those with episodes left are listed again in ``st.ended``, their start poses in
@@ -368,7 +368,7 @@ def end_stage(sl, plan, table, st, rc):
     return k
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def start_stage(sl, plan, st, k, world, rc):
     """The first observation of the ``k`` slots in ``st.ended`` (start poses and image counts in ``st``)."""
     for j in range(k):
@@ -384,7 +384,7 @@ def start_stage(sl, plan, st, k, world, rc):
             _record(rc, i, sl.ep[i], 0, sl.x[i], sl.y[i], sl.h[i], -1, 0.0, sl.s[i], 0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def select_stage(sl, plan, table, st):
     """List the running slots in ``st.runs`` and choose their actions (``st.a``): the running
     option, or :func:`visrl.learning.learner.select_one` with the slot's next two agent
@@ -411,7 +411,7 @@ def select_stage(sl, plan, table, st):
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def learn_stage(sl, plan, table, st, n, world, lg, rc):
     """The step rules after the move of the ``n`` listed slots (poses and counts in ``st``),
     the TD update, the step's record and, for episodes that end, their metrics (the slots
@@ -436,7 +436,8 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
                 plan.alpha[i], plan.gamma[i], 4, False, 0,
             )  # fmt: skip
         table.seen[row2] = True
-        sl.mask[i] = st.choice
+        for b in range(4):  # an explicit loop: numba's slice assignment costs more than the step
+            sl.mask[i, b] = st.choice[b]
         sl.ret[i] += r
         sl.dq[i] += dq
         st.reward[j] = r
@@ -456,14 +457,14 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _record(rc, i, e, step, x, y, h, a, r, s, g):
     row = rc.rows[rc.pos[0]]
     row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7], row[8], row[9] = i, e, step, x, y, h, a, r, s, g
     rc.pos[0] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def move_and_look(sl, st, n, world):
     """The room's own motion (:func:`visrl.room.rules.move_one`) of the ``n`` listed slots
     and the ray caster's counts at the new poses."""
@@ -476,7 +477,7 @@ def move_and_look(sl, st, n, world):
     look(st, n, world)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def look(st, k, world):
     """The ray caster's counts at the first ``k`` poses of ``st`` (heading indices)."""
     h_sin, h_cos = world.tables[11], world.tables[12]
