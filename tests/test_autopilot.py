@@ -7,7 +7,6 @@ from visrl.room.autopilot import (
     AutopilotParams,
     StepDurations,
     agent_time,
-    agent_time_from_steps,
     fly_mission,
     mission_plan,
 )
@@ -88,8 +87,6 @@ def test_agent_time_from_actions_and_counts():
     np.testing.assert_allclose(agent_time(n_forward=np.array([1, 0]), n_turn=np.array([0, 2])), [1.0, 1.5])
     padded = np.array([[0, 1, -1, -1], [0, 0, 0, 2]])
     np.testing.assert_allclose(agent_time(padded), [1.75, 3.75])
-    assert agent_time_from_steps(10, 0.5) == pytest.approx(10 * (0.5 * 1.0 + 0.5 * 0.75))
-    assert agent_time_from_steps(4, 1.0, StepDurations(settle_s=1.0)) == pytest.approx(8.0)
 
 
 @pytest.mark.parametrize(
@@ -134,10 +131,6 @@ def test_bad_mission_and_unreachable_goal():
         fly_mission("one_goal", params={"kp": 1.0})
     with pytest.raises(ValueError, match="max_time_s"):
         fly_mission("two_goal", AutopilotParams(max_time_s=3.0))
-    with pytest.raises(ValueError, match="steps"):
-        agent_time_from_steps(-1, 0.5)
-    with pytest.raises(ValueError, match="forward_fraction"):
-        agent_time_from_steps(3, 1.5)
     with pytest.raises(ValueError, match="settle_s"):
         StepDurations(settle_s=-1.0)
 

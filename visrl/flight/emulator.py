@@ -12,6 +12,7 @@ then reproduce :mod:`visrl.room.engine` exactly (a test checks it).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
@@ -220,8 +221,6 @@ def bench(quick: bool) -> dict[str, float]:
     ``flight.ratio``; both must train the same Q-tables (checked). ``flight.compile_seconds``:
     the first tiny flight of the process (compiles or loads the kernels), kept out of the rates.
     """
-    import time  # the bench only
-
     t0 = time.perf_counter()
     fly(1, 0, FLIGHT_CONDITION, n_episodes=1)
     out = {"flight.compile_seconds": time.perf_counter() - t0}

@@ -24,7 +24,7 @@ vehicle: 0.5 m/s (a 0.5 m forward step takes 1.0 s) and 30 deg/s (a 22.5 deg tur
 :func:`agent_time` converts the trained agent's actions (or its counts of forward moves
 and turns) into seconds with the durations of docs/method.md §3.6: forward 1.0 s, turn 0.75 s,
 plus a settle time per step; :func:`episode_times` does it for the engine's recorded
-trajectories and :func:`agent_time_from_steps` for tables that keep only step counts.
+trajectories.
 """
 
 from __future__ import annotations
@@ -101,12 +101,6 @@ class MissionResult:
     """seconds at which each phase ended (yaw, each waypoint, hold)"""
     trajectory: pd.DataFrame = field(repr=False)
     """one row per control step: t, x, y, vx, vy, yaw_deg, phase"""
-
-    @property
-    def path_length(self) -> float:
-        """Metres flown (sum of the trajectory's segment lengths)."""
-        xy = self.trajectory[["x", "y"]].to_numpy()
-        return float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
 
 
 def _wrap(angle: float) -> float:
@@ -288,23 +282,6 @@ def agent_time(
     t = n_forward * d.forward_s + n_turn * d.turn_s + (n_forward + n_turn) * d.settle_s
     t = np.asarray(t, dtype=float)
     return float(t) if t.ndim == 0 else t
-
-
-def agent_time_from_steps(steps, forward_fraction, durations: StepDurations | None = None):
-    """Seconds for ``steps`` agent steps of which ``forward_fraction`` are forward moves.
-
-    For tables that keep only step counts: with the fraction of forward moves measured on
-    the same episodes, time = steps * (f * forward_s + (1 - f) * turn_s + settle_s).
-    """
-    durations = StepDurations() if durations is None else durations
-    if not isinstance(durations, StepDurations):
-        raise ValueError(f"durations must be a StepDurations or None; got {type(durations).__name__}")
-    s = np.asarray(steps, dtype=float)
-    check_range("steps", s, 0.0, None)
-    check_range("forward_fraction", forward_fraction, 0.0, 1.0)
-    f = np.asarray(forward_fraction, dtype=float)
-    t = s * (f * durations.forward_s + (1.0 - f) * durations.turn_s + durations.settle_s)
-    return float(t) if np.ndim(t) == 0 else t
 
 
 def episode_times(trajectories: pd.DataFrame, durations: StepDurations | None = None) -> pd.DataFrame:

@@ -1,45 +1,24 @@
 """Batched training in the room: many independent runs and several conditions at once.
 
-API (what other modules and the notebooks call)
------------------------------------------------
-``RoomCondition(task, actions, start, reward, n_episodes, epsilon_start, epsilon_step,
-epsilon_every, alpha, gamma, max_steps, seed_key)``
-    One training condition (a ``@dataclass``; every field has the default of docs/method.md §6).
-``train(conditions, n_runs, seed=0, *, camera="raycast", width=800, height=600,
-fov_deg=90.0, return_q=False, snapshot_episodes=(), record_runs=(), record_episodes=(),
-counts_cache=True) -> RoomTrainResult``
-    Trains ``n_runs`` seeded runs of every condition and returns
-    ``result.frame`` (tidy per-episode DataFrame: run, episode, steps, sum_abs_dq, return,
-    n_states, success + condition columns ``condition, task, actions, start, reward,
-    n_episodes, alpha, gamma, epsilon_start, epsilon_every``), ``result.q[i]`` (final Q-tables of condition i, shape
-    (n_runs, 1080, n_actions), with ``return_q``), ``result.snapshots[i][e]`` (Q-tables after
-    e completed episodes), ``result.trajectories`` (DataFrame of recorded steps: condition,
-    run, episode, step, x, y, heading, action, reward, state, goals_visited; step 0 is the
-    start pose with action -1).
-    Further keywords: ``camera_factory``, ``run_ids`` (a chunk of the runs), ``thresholds``
-    (encoder thresholds at 800 x 600, scaled with W x H) and ``ties`` ("lowest" / "random"
-    greedy tie-breaking); see :func:`train`.
-``bench(quick) -> dict``: ``room.*`` throughput numbers for ``python -m visrl.bench``.
-``shared_counts_cache(...)`` / ``clear_counts_caches()``: the process-wide camera memo.
+:class:`RoomCondition` is one training condition (defaults of docs/method.md §6), :func:`train`
+trains ``n_runs`` seeded runs of each through the one room episode loop
+(:func:`visrl.room.loop.run_episodes`; identical to stepping :class:`visrl.room.env.RoomEnv`,
+a test checks it) and returns a :class:`RoomTrainResult` (tidy per-episode frame, Q-tables,
+snapshots, recorded trajectories). :func:`bench` gives the ``room.*`` keys of ``python -m visrl.bench``.
 
-Semantics: those of the one room episode loop, :func:`visrl.room.loop.run_episodes`
-(identical to stepping :class:`visrl.room.env.RoomEnv`; a test checks it).
-
-Speed: the expensive part is the camera. All drones of one task go through one batched
-camera call per step; the counts of an exact pose already seen are reused
-(:class:`CountsCache`: keys are the exact float pose, shared by all ``train`` calls of the
-process), and the ray caster casts only the columns a marker can project to (see
-:mod:`visrl.vision.cameras.raycast`), through its unchecked path (the poses come from the
-kinematics). Both are exact: tests compare them with the camera itself. The rest of a step
-is a fixed number of numpy calls on arrays of the batch's size, so per-call overhead, not
-arithmetic, sets the speed: :class:`visrl.room.model.RoomModel` keeps that number small.
+Speed: the plain model on the ray caster runs whole trainings in compiled code; a camera
+stepped from Python (pybullet) goes through one batched call per step, and the counts of an
+exact pose already seen are reused (:class:`CountsCache`, shared by the ``train`` calls of the
+process; exact, a test compares it with the camera).
 """
 
 from __future__ import annotations
 
 import os
+import resource
 import time
 from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,6 +27,7 @@ import pandas as pd
 from visrl.core.validation import check_bool, check_choice, check_int, check_probability, check_range
 from visrl.learning.learner import TIE_RULES
 from visrl.learning.schedule import TASK_EPISODES, epsilon_schedule
+from visrl.room.env import RoomEnv
 from visrl.room.loop import TRAJECTORY_COLUMNS, run_episodes, run_streams
 from visrl.room.model import RoomModel, check_thresholds, make_room_camera
 from visrl.room.rules import ACTION_SETS, N_ACTIONS, REWARDS, START_MODES
@@ -410,8 +390,6 @@ def _reference_steps_per_s(cond: RoomCondition, n_runs: int) -> float:
     """:class:`visrl.room.env.RoomEnv` stepped one action at a time with a dict Q-table
     (epsilon-greedy over the available actions, Q-learning with the state-mask max): the
     straightforward implementation the compiled loop is compared with."""
-    from visrl.room.env import RoomEnv  # the env module imports gymnasium: only the bench needs it here
-
     c = cond
     eps = c.epsilons()
     steps = 0
@@ -454,8 +432,6 @@ def two_core_speedup(quick: bool) -> dict[str, float]:
     together about the share one process gets. The CPU seconds show it (pool CPU / wall about
     that of the serial run); ``room.two_core_speedup_idle_estimate`` is the ratio two idle
     cores give."""
-    from concurrent.futures import ProcessPoolExecutor  # the bench only
-
     out: dict[str, float] = {}
     # two jobs of several CPU seconds each, one after the other here and then in a 2-process
     # pool (each worker loads the kernel in its initializer, before the clock starts)
@@ -487,32 +463,17 @@ def two_core_speedup(quick: bool) -> dict[str, float]:
 def bench(quick: bool) -> dict[str, float]:
     """Room training throughput for ``python -m visrl.bench`` (keys ``room.*``).
 
-    ``room.agent_steps_per_s``: two goals, random starts, extended actions, 50 runs, ray-cast
-    camera at 800 x 600, the first episodes of the thesis schedule (quick: 5, full: 30);
-    ``room.agent_steps_per_cpu_s`` the same per CPU second of this process (the machines
-    are shared: wall-clock rates drop when other jobs run); ``room.compile_seconds``: the
-    first (tiny) training of the process, which compiles the loop or loads it from numba's
-    disk cache, kept out of every rate; ``room.reference_steps_per_s``: the same condition
-    stepped through :class:`visrl.room.env.RoomEnv` with a dict Q-table (a few runs and
-    episodes), and ``room.ratio`` = compiled / reference; ``room.two_core_speedup``: two jobs
-    (Table 1's grid, 8 conditions x :data:`TWO_CORE_RUNS` runs, seeds 0 and 1; about 5 CPU s each
-    in full mode, so pool start and the per-process kernel load, ~0.5 s, stay small) in a 2-process
-    pool whose workers loaded the kernel in their initializer, against one after the other in
-    this process, with the CPU seconds of both (``room.two_core_serial_cpu_seconds``,
-    ``room.two_core_parallel_cpu_seconds`` summed over the workers), their walls, and
-    ``room.two_core_load_average_1min`` (on a shared machine the wall ratio is only as good
-    as the cores are free: CPU / wall near 2 in the pool means both ran), and
-    ``room.two_core_speedup_idle_estimate`` = serial CPU / the busier worker's CPU, the
-    speedup two idle cores would give;
-    ``room.table_seconds_estimate`` / ``room.table_cpu_seconds_estimate``: the 02 table's
-    ~13M agent steps at those rates. Full mode also trains the whole table (8 conditions x
-    50 runs, both tasks) and reports ``room.table_seconds_measured``,
-    ``room.table_cpu_seconds_measured``, ``room.table_agent_steps``,
-    ``room.table_agent_steps_per_s`` and ``room.table_peak_rss_mb`` (peak resident memory
-    of the bench process, which trains the table last).
+    ``room.agent_steps_per_s`` (and per CPU second of this process: the machines are shared):
+    two goals, random starts, extended actions, 50 runs, ray-cast camera at 800 x 600, the
+    first 5 (quick) or 30 episodes; ``room.compile_seconds``: the first tiny training (compiles
+    the loop or loads it from numba's disk cache), kept out of every rate;
+    ``room.reference_steps_per_s``: the same condition stepped through
+    :class:`visrl.room.env.RoomEnv` with a dict Q-table, and ``room.ratio`` = compiled /
+    reference; the ``room.two_core_*`` keys of :func:`two_core_speedup`;
+    ``room.table_*_estimate``: the 02 table's ~13M agent steps at those rates. Full mode also
+    trains the whole table (8 conditions x 50 runs) and reports its ``room.table_*`` seconds,
+    agent steps, ``room.table_agent_steps_per_s`` and peak resident memory.
     """
-    import resource  # the bench only: POSIX peak-memory counter
-
     t0 = time.perf_counter()
     train(_bench_condition(1), 1, 0)  # compile or load the loop kernel
     out = {"room.compile_seconds": time.perf_counter() - t0}

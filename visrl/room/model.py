@@ -16,9 +16,7 @@ import numpy as np
 
 from visrl.core.validation import check_choice, check_int
 from visrl.room.rules import (
-    REWARD_CONSTANTS,
     REWARDS,
-    RewardConstants,
     constants_array,
     goals_mask,
     move_batch,
@@ -60,7 +58,6 @@ class RoomModel:
         *,
         extended: bool,
         reward: str = "vision",
-        constants: RewardConstants = REWARD_CONSTANTS,
         thresholds: vision.Thresholds | None = None,
     ):
         check_choice("reward", reward, REWARDS)
@@ -68,9 +65,7 @@ class RoomModel:
         self.camera = camera
         self.extended = bool(extended)
         self.reward = reward
-        self.constants = constants
-        self.goals = tuple(task.goals)
-        self.all_goals = goals_mask(self.goals)
+        self.all_goals = goals_mask(task.goals)
         self.corridor = task.name == "corridor"
         self.thresholds = scaled_thresholds(thresholds, camera.width, camera.height)
         # a camera's trusted path: step() only sees poses the kinematics produced
@@ -82,7 +77,7 @@ class RoomModel:
             [th.min_pixels, th.fraction_unit, th.red_visited, th.blue_visited], dtype=np.float64
         )
         self.rule_channels = np.array([0 in self.fraction_channels, 1 in self.fraction_channels], dtype=np.bool_)
-        self.rule_constants = constants_array(constants)
+        self.rule_constants = constants_array()
 
     # -- observation --------------------------------------------------------------------
     def encode(self, counts, visited, hit):
@@ -97,34 +92,16 @@ class RoomModel:
             self.fraction_channels,
         )
 
-    def observe(self, x, y, h, visited, hit):
-        """Camera + encoder at the given (checked) poses: (counts, state (n, 6), state index)."""
-        counts = np.asarray(self.camera.counts(np.asarray(x, float), np.asarray(y, float), np.asarray(h, np.int64)))
-        state, s = self.encode(counts, visited, hit)
-        return counts, state, s
-
-    def kinematics(self, x, y, h, actions):
-        """Apply the actions (each 0..3): (x2, y2, h2, hit). The option step is a right turn
-        (:func:`visrl.room.rules.move_one` per drone)."""
-        x = np.ascontiguousarray(x, dtype=np.float64)
-        y = np.ascontiguousarray(y, dtype=np.float64)
-        h = np.ascontiguousarray(h, dtype=np.int64)
-        a = np.ascontiguousarray(actions, dtype=np.int64)
-        x2, y2, h2, hit = (
-            np.empty(x.shape),
-            np.empty(x.shape),
-            np.empty(x.shape, dtype=np.int64),
-            np.empty(x.shape, dtype=bool),
-        )
-        move_batch(self.task.area, room.direction_table(), x, y, h, a, room.LOOK_AHEAD, room.STEP, x2, y2, h2, hit)
-        return x2, y2, h2, hit
-
     # -- what a drone model overrides ----------------------------------------------------
     def advance(self, runs, x, y, h, actions):
-        """Move the drones and take the image the new state is encoded from:
-        ``(x2, y2, h2, hit, counts, extra)``; ``extra`` is a dict of further per-drone outputs
-        (none here). ``runs`` names the drones (slots) for models that keep per-drone state."""
-        x2, y2, h2, hit = self.kinematics(x, y, h, actions)
+        """Move the drones (:func:`visrl.room.rules.move_one` each; the option step is a right
+        turn) and take the image the new state is encoded from: ``(x2, y2, h2, hit, counts,
+        extra)``; ``extra``: further per-drone outputs (none here); ``runs``: the drones' slots
+        for models that keep per-drone state."""
+        x, y = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64)
+        h, a = np.ascontiguousarray(h, dtype=np.int64), np.ascontiguousarray(actions, dtype=np.int64)
+        x2, y2, h2, hit = np.empty(x.shape), np.empty(x.shape), np.empty(x.shape, np.int64), np.empty(x.shape, bool)
+        move_batch(self.task.area, room.direction_table(), x, y, h, a, room.LOOK_AHEAD, room.STEP, x2, y2, h2, hit)
         return x2, y2, h2, hit, np.asarray(self.trusted_counts(x2, y2, h2)), {}
 
     def compiled_driver(self, n_slots: int, n_episodes: int):
@@ -167,7 +144,8 @@ class RoomModel:
         out.update(x=x2, y=y2, h=h2, **extra)
         return out
 
-    def _per_drone(self, value, default, n):
+    @staticmethod
+    def _per_drone(value, default, n):
         return np.broadcast_to(np.asarray(default if value is None else value, dtype=bool), (n,)).copy()
 
     def observe_step(self, counts, visited, a, hit, *, extended=None, flat=None) -> dict:
@@ -192,15 +170,7 @@ class RoomModel:
             self.rule_thresholds,
             self.rule_channels,
             self.rule_constants,
-            state,
-            mask,
-            state_mask,
-            visited2,
-            n_new,
-            s,
-            reward,
-            done,
-            option_active,
+            (state, mask, state_mask, visited2, n_new, s, reward, done, option_active),
         )
         return {
             "hit": np.asarray(hit, dtype=bool),

@@ -343,46 +343,15 @@ def observe_one(
 
 
 @njit(cache=True)
-def observe_batch(
-    counts,
-    goal_bits,
-    visited,
-    a,
-    hit,
-    extended,
-    flat,
-    corridor,
-    thresholds,
-    channels,
-    k,
-    state,
-    mask,
-    state_mask,
-    visited2,
-    n_new,
-    s,
-    reward,
-    done,
-    option_active,
-):
-    """:func:`observe_one` for ``n`` drones (outputs written into the given arrays)."""
+def observe_batch(counts, goal_bits, visited, a, hit, extended, flat, corridor, thresholds, channels, k, out):
+    """:func:`observe_one` for ``n`` drones; ``out``: the arrays (state, mask, state_mask,
+    visited_after, new_goals, state_index, reward, terminal, option_active) written."""
+    state, mask, state_mask, visited2, n_new, s, reward, done, option_active = out
     for i in range(counts.shape[0]):
         visited2[i], n_new[i], s[i], reward[i], done[i], option_active[i] = observe_one(
-            counts[i],
-            goal_bits,
-            visited[i],
-            a[i],
-            hit[i],
-            extended[i],
-            flat[i],
-            corridor,
-            thresholds,
-            channels,
-            k,
-            state[i],
-            mask[i],
-            state_mask[i],
-        )
+            counts[i], goal_bits, visited[i], a[i], hit[i], extended[i], flat[i], corridor,
+            thresholds, channels, k, state[i], mask[i], state_mask[i],
+        )  # fmt: skip
 
 
 @njit(cache=True)
