@@ -2,15 +2,28 @@ import numpy as np
 import pytest
 
 from visrl.room.env import RoomEnv
-from visrl.room.rules import FORWARD, LEFT, OPTION, action_masks, room_reward, update_goals
+from visrl.room.rules import FORWARD, LEFT, OPTION, action_masks, constants_array, goals_mask, goals_one, reward_one
 
 TWO = ("red", "blue")
 ONE = ("red",)
 
 
-def reward1(goals=TWO, g=0, forward=False, hit=False, sr=False, sb=False, cr=0.0, cb=0.0, new=0, **kw):
-    """room_reward for one drone from scalars."""
-    return float(room_reward(goals, [g], [forward], [hit], [sr], [sb], [cr], [cb], [new], **kw)[0])
+def reward1(
+    goals=TWO,
+    g=0,
+    forward=False,
+    hit=False,
+    sr=False,
+    sb=False,
+    cr=0.0,
+    cb=0.0,
+    new=0,
+    penalty="vision",
+    corridor=False,
+):
+    """reward_one, the one implementation of the reward, from scalars."""
+    k = constants_array()
+    return reward_one(goals_mask(goals), g, forward, hit, sr, sb, cr, cb, new, penalty == "flat", corridor, k)
 
 
 # ---------------------------------------------------------------- reward by hand-built cases
@@ -65,20 +78,6 @@ def test_flat_penalty_variant():
     assert reward1(forward=True, sr=True, cr=1.0, penalty="flat") == -15 + 2.0
     assert reward1(forward=True, hit=True, penalty="flat") == -100
     assert reward1(forward=False, penalty="flat") == -15
-    # per-drone bool array mixes the variants
-    r = room_reward(
-        TWO,
-        [0, 0],
-        [True, True],
-        [False, False],
-        [False] * 2,
-        [False] * 2,
-        [0, 0],
-        [0, 0],
-        [0, 0],
-        penalty=np.array([False, True]),
-    )
-    np.testing.assert_array_equal(r, [-20, -15])
 
 
 def test_corridor_variant():
@@ -88,21 +87,13 @@ def test_corridor_variant():
     assert reward1(goals=ONE, forward=True, sr=True, cr=4.5, new=1, corridor=True) == -10 + 9.0 + 100
 
 
-def test_bad_penalty():
-    with pytest.raises(ValueError, match="penalty must be one of 'vision', 'flat'"):
-        reward1(penalty="square")
-
-
 def test_update_goals():
-    g, n = update_goals(
-        TWO, [0, 0, 1, 2, 1, 0], [True, False, True, True, False, True], [False, True, True, False, False, True]
-    )
-    np.testing.assert_array_equal(g, [1, 2, 3, 3, 1, 3])
-    np.testing.assert_array_equal(n, [1, 1, 1, 1, 0, 2])
+    before = [0, 0, 1, 2, 1, 0]
+    red, blue = [True, False, True, True, False, True], [False, True, True, False, False, True]
+    got = [goals_one(goals_mask(TWO), g, r, b) for g, r, b in zip(before, red, blue)]
+    assert got == [(1, 1), (2, 1), (3, 1), (3, 1), (1, 0), (3, 2)]
     # corridor / one goal: blue never counts
-    g, n = update_goals(ONE, [0, 0], [False, True], [True, True])
-    np.testing.assert_array_equal(g, [0, 1])
-    np.testing.assert_array_equal(n, [0, 1])
+    assert [goals_one(goals_mask(ONE), 0, r, True) for r in (False, True)] == [(0, 0), (1, 1)]
 
 
 def test_action_masks():

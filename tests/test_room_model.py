@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from visrl.room.model import RoomModel
-from visrl.room.rules import action_masks, room_reward, state_masks, update_goals
+from visrl.room.rules import action_masks, constants_array, goals_one, reward_one, state_masks
 from visrl.scene import tasks as room
 from visrl.vision import encoder as vision
 from visrl.vision.cameras.factory import make_camera
@@ -55,7 +55,7 @@ def test_step_equals_public_rules(task):
     counts = cam.counts(out["x"], out["y"], out["h"])
     np.testing.assert_array_equal(out["counts"], counts)
     red_now, blue_now = vision.visited_now(counts, model.thresholds)
-    visited2, n_new = update_goals(t.goals, visited, red_now, blue_now)
+    visited2, n_new = np.array([goals_one(model.all_goals, *v) for v in zip(visited, red_now, blue_now)]).T
     np.testing.assert_array_equal(out["visited"], visited2)
     cols = vision.column_values(counts, model.thresholds.min_pixels)
     np.testing.assert_array_equal(out["columns"], cols)
@@ -63,19 +63,11 @@ def test_step_equals_public_rules(task):
     np.testing.assert_array_equal(out["state"], state)
     np.testing.assert_array_equal(out["s"], vision.state_index(state))
     totals = counts.sum(axis=1) / model.thresholds.fraction_unit
-    r = room_reward(
-        t.goals,
-        visited,
-        fwd,
-        out["hit"],
-        (cols == 1).any(1),
-        (cols == 2).any(1),
-        totals[:, 0],
-        totals[:, 1],
-        n_new,
-        penalty=flat,
-        corridor=task == "corridor",
+    seen = zip(
+        visited, fwd, out["hit"], (cols == 1).any(1), (cols == 2).any(1), totals[:, 0], totals[:, 1], n_new, flat
     )
+    k, corridor = constants_array(), task == "corridor"
+    r = [reward_one(model.all_goals, *v, corridor, k) for v in seen]
     np.testing.assert_array_equal(out["reward"], r)
     terminal = (visited2 & model.all_goals) == model.all_goals
     option_active = (a == 3) & (cols == 0).all(1) & ~terminal
@@ -88,20 +80,3 @@ def test_step_equals_public_rules(task):
     np.testing.assert_array_equal(start["state"], s0)
     np.testing.assert_array_equal(start["mask"], action_masks(s0[:, :3], extended))
     np.testing.assert_array_equal(start["state_mask"], state_masks(s0[:, :3], extended))
-
-
-def test_reward_penalty_as_string_and_array():
-    args = dict(
-        goals=("red",),
-        visited_before=[0, 0],
-        forward=[True, False],
-        hit=[False, False],
-        seen_red=[True, False],
-        seen_blue=[False, False],
-        cf_red=[1.0, 0.0],
-        cf_blue=[0.0, 0.0],
-        new_goals=[0, 0],
-    )
-    np.testing.assert_array_equal(room_reward(**args, penalty="vision"), [-10.0 + 2.0, -15.0])
-    np.testing.assert_array_equal(room_reward(**args, penalty="flat"), [-15.0 + 2.0, -15.0])
-    np.testing.assert_array_equal(room_reward(**args, penalty=np.array([True, False])), [-15.0 + 2.0, -15.0])

@@ -5,10 +5,10 @@
   :data:`visrl.scene.tasks.TASK_NAMES`, headings :data:`visrl.scene.tasks.N_HEADINGS`, the
   state's radix and size :data:`visrl.vision.encoder.RADIX` / ``N_STATES``, cameras
   :data:`visrl.vision.cameras.factory.KINDS`);
-- :func:`room_reward`: the reward with all its terms (base -10/-20/-15, wall hit -100, the
+- :func:`reward_one`: the reward with all its terms (base -10/-20/-15, wall hit -100, the
   vision terms computed with the goals visited *before* the step, +100 per new goal), the
   ``"flat"`` penalty variant and the corridor variant;
-- :func:`update_goals`: the goals-visited update (bit 1 red, bit 2 blue; only the task's
+- :func:`goals_one`: the goals-visited update (bit 1 red, bit 2 blue; only the task's
   goals count, so the corridor's blue beacon is never "visited");
 - :func:`terminal_one`: every goal of the task visited;
 - :func:`action_masks` / :func:`state_masks`: the actions available to choose from, and in
@@ -35,7 +35,6 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from visrl.core.validation import check_choice
 from visrl.scene.tasks import N_HEADINGS, forward_one
 from visrl.vision.encoder import encode_one
 
@@ -90,70 +89,13 @@ def goals_mask(goals) -> int:
     return int(sum(COLOUR_BITS[c] for c in goals))
 
 
-def room_reward(
-    goals,
-    visited_before,
-    forward,
-    hit,
-    seen_red,
-    seen_blue,
-    cf_red,
-    cf_blue,
-    new_goals,
-    *,
-    penalty: str = "vision",
-    corridor: bool = False,
-    constants: RewardConstants = REWARD_CONSTANTS,
-) -> np.ndarray:
-    """Reward of thesis §4 for ``n`` drones (all arguments arrays of shape (n,); :func:`reward_one` per drone).
-
-    Parameters
-    ----------
-    goals:
-        The task's goal colours, e.g. ``("red", "blue")``.
-    visited_before:
-        Goals-visited bits (red 1, blue 2) before the step.
-    forward, hit:
-        Whether the action was a forward move, and whether it was refused (wall hit).
-    seen_red, seen_blue:
-        Whether some column of the new image has that colour's value.
-    cf_red, cf_blue:
-        Raw total pixel count of the colour in the new image / fraction unit (not floored).
-    new_goals:
-        Number of goals visited for the first time on this step.
-    penalty:
-        ``"vision"`` (-10/-20 forward, -15 turn) or ``"flat"`` (-15 for every action), or a
-        bool array (True = flat) so one batch can mix both variants.
-    corridor:
-        Corridor variant: the vision term is just ``+2 cf_red`` (the beacon earns nothing).
-    """
-    if isinstance(penalty, str):
-        check_choice("penalty", penalty, REWARDS)
-        flat = penalty == "flat"
-    else:
-        flat = np.asarray(penalty, dtype=bool)
-    arrays = np.broadcast_arrays(
-        np.asarray(visited_before, dtype=np.int64),
-        np.asarray(forward, dtype=bool),
-        np.asarray(hit, dtype=bool),
-        np.asarray(seen_red, dtype=bool),
-        np.asarray(seen_blue, dtype=bool),
-        np.asarray(cf_red, dtype=np.float64),
-        np.asarray(cf_blue, dtype=np.float64),
-        np.asarray(new_goals, dtype=np.int64),
-        np.asarray(flat, dtype=bool),
-    )
-    shape = arrays[0].shape
-    flat_arrays = [a.ravel().copy() for a in arrays]
-    out = np.empty(flat_arrays[0].shape[0])
-    _reward_batch(goals_mask(goals), *flat_arrays, bool(corridor), constants_array(constants), out)
-    return out.reshape(shape)
-
-
 @njit(cache=True)
 def reward_one(goal_bits, g, forward, hit, seen_red, seen_blue, cf_red, cf_blue, new_goals, flat, corridor, k):
-    """The reward of one drone (see :func:`room_reward`; ``k``: :func:`constants_array`).
-    The one implementation of the reward, used by the vectorised function and the compiled loop."""
+    """The reward of thesis §4 of one drone, the one implementation: goals ``goal_bits`` and
+    visited before ``g`` (bits red 1, blue 2), whether the action was a forward move and was
+    refused (``hit``), whether some column of the new image shows red / blue, their raw pixel
+    totals / fraction unit (``cf_*``), the goals visited for the first time, the ``flat``
+    penalty and the ``corridor`` variant (vision term +2 cf_red only); ``k``: :func:`constants_array`."""
     red_goal = (goal_bits & RED_BIT) != 0
     blue_goal = (goal_bits & BLUE_BIT) != 0
     red_done = (g & RED_BIT) != 0
@@ -178,40 +120,6 @@ def reward_one(goal_bits, g, forward, hit, seen_red, seen_blue, cf_red, cf_blue,
 
 
 @njit(cache=True)
-def _reward_batch(goal_bits, g, forward, hit, seen_red, seen_blue, cf_red, cf_blue, new_goals, flat, corridor, k, out):
-    for i in range(g.shape[0]):
-        out[i] = reward_one(
-            goal_bits,
-            g[i],
-            forward[i],
-            hit[i],
-            seen_red[i],
-            seen_blue[i],
-            cf_red[i],
-            cf_blue[i],
-            new_goals[i],
-            flat[i],
-            corridor,
-            k,
-        )
-
-
-def update_goals(goals, visited_before, red_now, blue_now) -> tuple[np.ndarray, np.ndarray]:
-    """Goals-visited update: ``(visited_after, number of new goals)`` (:func:`goals_one` per drone).
-
-    Only the task's goals count (the corridor's blue beacon never sets the blue bit).
-    """
-    g, r, b = np.broadcast_arrays(
-        np.asarray(visited_before, dtype=np.int64), np.asarray(red_now, dtype=bool), np.asarray(blue_now, dtype=bool)
-    )
-    shape = g.shape
-    g, r, b = (a.ravel().copy() for a in (g, r, b))
-    after, new = np.empty(g.shape, dtype=np.int64), np.empty(g.shape, dtype=np.int64)
-    _goals_batch(goals_mask(goals), g, r, b, after, new)
-    return after.reshape(shape), new.reshape(shape)
-
-
-@njit(cache=True)
 def goals_one(goal_bits, visited, red_now, blue_now):
     """Goals-visited update of one drone: ``(visited_after, new goals)``; the one implementation."""
     now = 0
@@ -221,12 +129,6 @@ def goals_one(goal_bits, visited, red_now, blue_now):
         now |= BLUE_BIT
     new = now & ~visited
     return visited | now, int((new & RED_BIT) != 0) + int((new & BLUE_BIT) != 0)
-
-
-@njit(cache=True)
-def _goals_batch(goal_bits, g, r, b, after, new):
-    for i in range(g.shape[0]):
-        after[i], new[i] = goals_one(goal_bits, g[i], r[i], b[i])
 
 
 def action_masks(columns, extended, option_active=None) -> np.ndarray:
