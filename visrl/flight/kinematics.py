@@ -52,59 +52,25 @@ O_FX, O_FY, O_FPSI, O_FRATE, O_TFRAME, O_PSI, O_TIME, O_DURATION, O_AGE, O_STALE
 heading after the action; time the state was read; action + wait; frame age; stale (0/1)"""
 N_OUT = 10
 
-# the parameter vector
-(
-    P_HEADING,
-    P_HEADING_SIGMA,
-    P_HEADING_ACCUMULATE,
-    P_POSITION,
-    P_POSITION_SIGMA,
-    P_YAW_DRIFT,
-    P_DRIFT_M,
-    P_DRIFT_SIGMA,
-    P_TETHER,
-    P_ANCHOR_X,
-    P_ANCHOR_Y,
-    P_SLACK,
-    P_PULL,
-    P_DELAY,
-    P_WAIT_FRESH,
-    P_FRAME_HZ,
-    P_LATENCY,
-    P_FORWARD_S,
-    P_TURN_S,
-    P_SETTLE_MIN,
-    P_SETTLE_MAX,
-    P_FORWARD_MOTION,
-    P_YAW_RATE,
-    P_RESET_S,
-    N_PARAMS,
-) = range(25)
+MotionParams = namedtuple(
+    "MotionParams",
+    "heading heading_sigma heading_accumulate position position_sigma yaw_drift drift_m drift_sigma tether"
+    " anchor_x anchor_y slack pull delay wait_fresh frame_hz latency forward_s turn_s settle_min settle_max"
+    " forward_motion yaw_rate reset_s",
+)
+"""The :class:`visrl.flight.params.EmulatorParams` as the floats the compiled code reads (flags 0/1)."""
 
 
-def param_vector(p) -> np.ndarray:
-    """The :class:`visrl.flight.params.EmulatorParams` ``p`` as the float vector the compiled code reads."""
-    v = np.zeros(N_PARAMS)
-    v[P_HEADING], v[P_HEADING_SIGMA], v[P_HEADING_ACCUMULATE] = (
-        p.heading.enabled,
-        p.heading.sigma_rad,
-        p.heading.accumulate,
+def param_vector(p) -> MotionParams:
+    """The :class:`visrl.flight.params.EmulatorParams` ``p`` as :data:`MotionParams`."""
+    pc, t = p.perception, p.timing
+    values = (
+        (p.heading.enabled, p.heading.sigma_rad, p.heading.accumulate, p.position.enabled, p.position.sigma_m),
+        (p.yaw_drift.enabled, p.yaw_drift.drift_m, p.yaw_drift.sigma_m, p.tether.enabled, *p.tether.anchor),
+        (p.tether.slack_m, p.tether.pull_m_s, pc.delay, pc.wait_for_fresh, pc.frame_hz, pc.latency_s),
+        (t.forward_s, t.turn_s, t.settle_min_s, t.settle_max_s, t.forward_motion_s, t.yaw_rate_rad_s, t.reset_s),
     )
-    v[P_POSITION], v[P_POSITION_SIGMA] = p.position.enabled, p.position.sigma_m
-    v[P_YAW_DRIFT], v[P_DRIFT_M], v[P_DRIFT_SIGMA] = p.yaw_drift.enabled, p.yaw_drift.drift_m, p.yaw_drift.sigma_m
-    v[P_TETHER], (v[P_ANCHOR_X], v[P_ANCHOR_Y]) = p.tether.enabled, p.tether.anchor
-    v[P_SLACK], v[P_PULL] = p.tether.slack_m, p.tether.pull_m_s
-    pc = p.perception
-    v[P_DELAY], v[P_WAIT_FRESH], v[P_FRAME_HZ], v[P_LATENCY] = pc.delay, pc.wait_for_fresh, pc.frame_hz, pc.latency_s
-    t = p.timing
-    v[P_FORWARD_S], v[P_TURN_S], v[P_SETTLE_MIN], v[P_SETTLE_MAX] = (
-        t.forward_s,
-        t.turn_s,
-        t.settle_min_s,
-        t.settle_max_s,
-    )
-    v[P_FORWARD_MOTION], v[P_YAW_RATE], v[P_RESET_S] = t.forward_motion_s, t.yaw_rate_rad_s, t.reset_s
-    return v
+    return MotionParams(*(float(v) for group in values for v in group))
 
 
 @njit(cache=True)
@@ -189,30 +155,30 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
     # turns: the nominal heading steps; the actual one settles with an error
     h1 = (h0 + turn_dir) % N_HEADINGS if turning else h0
     e1 = e0
-    if pv[P_HEADING] != 0 and turning:
-        err = pv[P_HEADING_SIGMA] * z0
-        if pv[P_HEADING_ACCUMULATE] != 0:  # keep the offset small: it is an error, not a heading
+    if pv.heading != 0 and turning:
+        err = pv.heading_sigma * z0
+        if pv.heading_accumulate != 0:  # keep the offset small: it is an error, not a heading
             e1 = (e0 + err + math.pi) % (2 * math.pi) - math.pi
         else:
             e1 = err
     noisy = False
     xn, yn = x1, y1
-    if pv[P_POSITION] != 0 and moved:
-        xn, yn = xn + pv[P_POSITION_SIGMA] * z2, yn + pv[P_POSITION_SIGMA] * z3
+    if pv.position != 0 and moved:
+        xn, yn = xn + pv.position_sigma * z2, yn + pv.position_sigma * z3
         noisy = True
-    if pv[P_YAW_DRIFT] != 0 and turning:
-        d = pv[P_DRIFT_M] + pv[P_DRIFT_SIGMA] * z1
+    if pv.yaw_drift != 0 and turning:
+        d = pv.drift_m + pv.drift_sigma * z1
         # outwards of the turn: to the right in a right turn (heading rotated +90 deg)
         xn, yn = xn + d * turn_dir * math.cos(psi0), yn - d * turn_dir * math.sin(psi0)
         noisy = True
     # timing: the action, then a settle time
-    base = pv[P_FORWARD_S] if fwd else pv[P_TURN_S]
-    duration = base + pv[P_SETTLE_MIN] + (pv[P_SETTLE_MAX] - pv[P_SETTLE_MIN]) * u[4]
+    base = pv.forward_s if fwd else pv.turn_s
+    duration = base + pv.settle_min + (pv.settle_max - pv.settle_min) * u[4]
     t0 = st[S_CLOCK]
-    if pv[P_TETHER] != 0:
-        rx, ry = xn - pv[P_ANCHOR_X], yn - pv[P_ANCHOR_Y]
+    if pv.tether != 0:
+        rx, ry = xn - pv.anchor_x, yn - pv.anchor_y
         dist = math.hypot(rx, ry)
-        pull = min(max(dist - pv[P_SLACK], 0.0), pv[P_PULL] * duration)
+        pull = min(max(dist - pv.slack, 0.0), pv.pull * duration)
         k = pull / dist if dist > 0 else 0.0
         xn, yn = xn - k * rx, yn - k * ry
         noisy = noisy or pull > 0
@@ -221,9 +187,9 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
     psi1 = h1 * TURN_RAD + e1
     dpsi = turn_dir * TURN_RAD + (e1 - e0) if turning else 0.0
     if fwd:
-        motion = pv[P_FORWARD_MOTION] if moved else 0.0
+        motion = pv.forward_motion if moved else 0.0
     else:
-        motion = abs(dpsi) / pv[P_YAW_RATE]
+        motion = abs(dpsi) / pv.yaw_rate
     motion = min(motion, duration)
     # segments: the one just flown becomes current, the old current becomes previous
     for c in range(8):
@@ -233,15 +199,15 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
     st[S_X], st[S_Y], st[S_E] = xn, yn, e1
     t_end = t0 + duration
     # which frame the state comes from
-    if pv[P_DELAY] == 0:
+    if pv.delay == 0:
         t_frame = t_read = t_end
         fx, fy, fpsi, frate = xn, yn, psi1, 0.0
-    elif pv[P_WAIT_FRESH] != 0:
-        t_frame = next_frame(st[S_PHASE], pv[P_FRAME_HZ], t_end)
-        t_read = t_frame + pv[P_LATENCY]
+    elif pv.wait_fresh != 0:
+        t_frame = next_frame(st[S_PHASE], pv.frame_hz, t_end)
+        t_read = t_frame + pv.latency
         fx, fy, fpsi, frate = xn, yn, psi1, 0.0
     else:
-        t_frame = last_frame_ready(st[S_PHASE], pv[P_FRAME_HZ], pv[P_LATENCY], t_end)
+        t_frame = last_frame_ready(st[S_PHASE], pv.frame_hz, pv.latency, t_end)
         t_read = t_end
         fx, fy, fpsi, frate = pose_at(st, t_frame)
     st[S_CLOCK] = t_read
@@ -266,22 +232,22 @@ def begin_one(st, x, y, h, u, pv, fence, area, out):
     the autopilot brings it back only so precisely."""
     z0, _ = normal_pair(u[0], u[1])
     z2, z3 = normal_pair(u[2], u[3])
-    e = pv[P_HEADING_SIGMA] * z0 if pv[P_HEADING] != 0 else 0.0
+    e = pv.heading_sigma * z0 if pv.heading != 0 else 0.0
     x2, y2 = x, y
-    if pv[P_POSITION] != 0:
-        x2, y2 = clip_to_fence(fence, area, x, y, x + pv[P_POSITION_SIGMA] * z2, y + pv[P_POSITION_SIGMA] * z3)
+    if pv.position != 0:
+        x2, y2 = clip_to_fence(fence, area, x, y, x + pv.position_sigma * z2, y + pv.position_sigma * z3)
     psi = h * TURN_RAD + e
     t_prev = st[S_CLOCK]
-    t_back = t_prev + pv[P_RESET_S]
+    t_back = t_prev + pv.reset_s
     # the fly-back is a segment ending at the start pose (flown at the new heading); then hold there
-    st[S_PREV], st[S_PREV + 1], st[S_PREV + 2], st[S_PREV + 3] = t_prev, pv[P_RESET_S], st[S_X], st[S_Y]
+    st[S_PREV], st[S_PREV + 1], st[S_PREV + 2], st[S_PREV + 3] = t_prev, pv.reset_s, st[S_X], st[S_Y]
     st[S_PREV + 4], st[S_PREV + 5], st[S_PREV + 6], st[S_PREV_DPSI] = psi, x2 - st[S_X], y2 - st[S_Y], 0.0
     st[S_SEG], st[S_SEG + 1], st[S_SEG + 2], st[S_SEG + 3] = t_back, 0.0, x2, y2
     st[S_SEG + 4], st[S_SEG + 5], st[S_SEG + 6], st[S_SEG_DPSI] = psi, 0.0, 0.0, 0.0
     st[S_X], st[S_Y], st[S_E] = x2, y2, e
     t_read = t_back
-    if pv[P_DELAY] != 0:  # the first state is a frame captured at the start pose
-        t_read = next_frame(st[S_PHASE], pv[P_FRAME_HZ], t_back) + pv[P_LATENCY]
+    if pv.delay != 0:  # the first state is a frame captured at the start pose
+        t_read = next_frame(st[S_PHASE], pv.frame_hz, t_back) + pv.latency
     st[S_CLOCK] = st[S_EP_START] = t_read
     st[S_STALE] = 0.0
     out[O_FX], out[O_FY], out[O_FPSI], out[O_FRATE], out[O_TFRAME] = x2, y2, psi, 0.0, t_read
