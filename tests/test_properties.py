@@ -287,8 +287,7 @@ def test_compiled_and_python_stepped_drones_fly_the_same(parts, accumulate, task
     out = {}
     for name, cls in (("compiled", em.EmulatedDrones), ("python", em._SteppedInPython)):
         agent_ss, env_ss = run_streams(seed, 3, [1])
-        noise = [np.random.SeedSequence(e.entropy, spawn_key=tuple(e.spawn_key) + (5,)) for e in env_ss]
-        drones = cls(c.task, noise, params, actions=c.actions, width=120, height=90)
+        drones = cls(c.task, em.noise_streams(env_ss), params, actions=c.actions, width=120, height=90)
         res = run_episodes(drones, [c], [1], 3, seed, streams=(agent_ss, env_ss))
         out[name] = (res.q, res.log.steps, drones.state.copy(), drones.h.copy())
     for a, b in zip(out["compiled"], out["python"]):

@@ -50,6 +50,12 @@ class FlightResult:
     """per step (with record_steps): run, episode, step, time, x, y, psi, action, state, reward, stale"""
 
 
+def noise_streams(env_ss) -> list[np.random.SeedSequence]:
+    """The emulator's stream of each run: a child of the run's env stream (the env stream
+    itself draws the random starts, so the emulator's numbers never move them)."""
+    return [np.random.SeedSequence(e.entropy, spawn_key=tuple(e.spawn_key) + (5,)) for e in env_ss]
+
+
 class FlightRecorder(LoopHooks):
     """The emulated flight's loop hooks, used only when a flight is logged or its steps
     recorded: the segments and agent events the logs are written from, and every step.
@@ -172,10 +178,9 @@ def fly(
             raise ValueError(f"q_init must have shape ({n_runs}, {N_STATES}, {n_act}); got {q_init.shape}")
     key = 0 if c.seed_key is None else c.seed_key
     agent_ss, env_ss = run_streams(seed, n_runs, [key])
-    noise_ss = [np.random.SeedSequence(e.entropy, spawn_key=tuple(e.spawn_key) + (5,)) for e in env_ss]
     drones = EmulatedDrones(
         c.task,
-        noise_ss,
+        noise_streams(env_ss),
         params,
         actions=c.actions,
         reward=c.reward,
@@ -229,8 +234,7 @@ def bench(quick: bool) -> dict[str, float]:
     rates, tables = {}, {}
     for name, cls in (("compiled", EmulatedDrones), ("python", _SteppedInPython)):
         agent_ss, env_ss = run_streams(0, n_runs, [0])
-        noise_ss = [np.random.SeedSequence(e.entropy, spawn_key=tuple(e.spawn_key) + (5,)) for e in env_ss]
-        drones = cls(c.task, noise_ss, EmulatorParams(), actions=c.actions)
+        drones = cls(c.task, noise_streams(env_ss), EmulatorParams(), actions=c.actions)
         t0 = time.perf_counter()
         res = run_episodes(drones, [c], [0], n_runs, 0, streams=(agent_ss, env_ss))
         rates[name] = res.agent_steps / (time.perf_counter() - t0)

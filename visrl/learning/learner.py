@@ -248,8 +248,6 @@ class EpisodeLog:
     starts the next. ``to_frame`` gives the tidy frame used across the notebooks.
     """
 
-    COLUMNS = ("run", "episode", "steps", "sum_abs_dq", "return", "n_states", "success")
-
     def __init__(self, n_runs: int, n_episodes: int):
         check_int("n_runs", n_runs, min_value=1)
         check_int("n_episodes", n_episodes, min_value=1)

@@ -189,13 +189,7 @@ class RoomEnv(gym.Env):
         check_int("height", height, min_value=1)
         check_range("fov_deg", fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
         check_int("max_steps", max_steps, min_value=1)
-        self.task_name, self.actions, self.start, self.camera_kind, self.reward_kind = (
-            task,
-            actions,
-            start,
-            camera,
-            reward,
-        )
+        self.task_name, self.actions, self.start = task, actions, start
         self.max_steps = max_steps
         self.task = room.get_task(task)
         self.model = RoomModel(

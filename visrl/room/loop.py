@@ -50,19 +50,7 @@ from visrl.scene import tasks as room
 from visrl.vision.cameras.raycast import RaycastCamera, raycast_one
 from visrl.vision.encoder import N_STATES
 
-TRAJECTORY_COLUMNS = (
-    "condition",
-    "run",
-    "episode",
-    "step",
-    "x",
-    "y",
-    "heading",
-    "action",
-    "reward",
-    "state",
-    "goals_visited",
-)
+TRAJECTORY_COLUMNS = tuple("condition run episode step x y heading action reward state goals_visited".split())
 """Columns of the recorded steps (step 0 is the start pose, with action -1)."""
 
 Slots = namedtuple("Slots", "x y h visited s mask option ep steps counter ret dq")
