@@ -412,17 +412,41 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
         i = st.runs[j]
         a = st.a[j]
         g2, _new, s2, r, term, opt = observe_one(
-            st.counts[j], w.goal_bits, sl.visited[i], a, st.hit[j], plan.extended[i], plan.flat[i], w.corridor,
-            w.thresholds, w.channels, w.k, st.state[j], st.choice, sl.mask[i],
-        )  # fmt: skip
+            st.counts[j],
+            w.goal_bits,
+            sl.visited[i],
+            a,
+            st.hit[j],
+            plan.extended[i],
+            plan.flat[i],
+            w.corridor,
+            w.thresholds,
+            w.channels,
+            w.k,
+            st.state[j],
+            st.choice,
+            sl.mask[i],
+        )
         # sl.mask[i] now holds the state mask of s2 (the max), st.choice the choice mask
         row, row2 = i * n_states + sl.s[i], i * n_states + s2
         dq = 0.0
         if plan.learn:
             dq = update_one(
-                q, table.touched, table.seen, row, row2, a, r, term, sl.mask[i],
-                plan.alpha[i], plan.gamma[i], 4, False, 0,
-            )  # fmt: skip
+                q,
+                table.touched,
+                table.seen,
+                row,
+                row2,
+                a,
+                r,
+                term,
+                sl.mask[i],
+                plan.alpha[i],
+                plan.gamma[i],
+                4,
+                False,
+                0,
+            )
         table.seen[row2] = True
         for b in range(4):  # an explicit loop: numba's slice assignment costs more than the step
             sl.mask[i, b] = st.choice[b]

@@ -251,9 +251,21 @@ def observe_batch(counts, goal_bits, visited, a, hit, extended, flat, corridor, 
     state, mask, state_mask, visited2, n_new, s, reward, done, option_active = out
     for i in range(counts.shape[0]):
         visited2[i], n_new[i], s[i], reward[i], done[i], option_active[i] = observe_one(
-            counts[i], goal_bits, visited[i], a[i], hit[i], extended[i], flat[i], corridor,
-            thresholds, channels, k, state[i], mask[i], state_mask[i],
-        )  # fmt: skip
+            counts[i],
+            goal_bits,
+            visited[i],
+            a[i],
+            hit[i],
+            extended[i],
+            flat[i],
+            corridor,
+            thresholds,
+            channels,
+            k,
+            state[i],
+            mask[i],
+            state_mask[i],
+        )
 
 
 @njit(cache=True)
