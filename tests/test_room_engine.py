@@ -2,7 +2,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
+from visrl.core.seeding import CounterStream, make_rng, run_seed_sequences, split_run_seed
 from visrl.learning.learner import BatchedQLearner
 from visrl.learning.schedule import epsilon_schedule
 from visrl.room.engine import CountsCache, RoomCondition, train
@@ -13,8 +13,20 @@ from visrl.vision.encoder import N_STATES
 W, H = 160, 120  # small camera: fast tests, thresholds scale with the resolution
 
 
+def reference_select(q_row, mask, eps, u0, u1, touched, ties_random):
+    """Epsilon-greedy in plain Python: greedy (lowest tied index, or the k-th tie) when
+    u0 < eps in an updated state, else the k-th available action, k = floor(u1 * available)."""
+    avail = [b for b in range(len(mask)) if mask[b]]
+    if u0 < eps and touched:
+        best = max(q_row[b] for b in avail)
+        tied = [b for b in avail if q_row[b] == best]
+        return tied[min(int(u0 / eps * len(tied)), len(tied) - 1)] if ties_random else tied[0]
+    return avail[min(int(u1 * len(avail)), len(avail) - 1)]
+
+
 def reference_training(cond: RoomCondition, n_runs: int, seed: int, condition_key: int, ties: str = "lowest"):
-    """Train each run alone by stepping RoomEnv: the semantics the engine must reproduce."""
+    """Train each run alone by stepping RoomEnv with a dict Q-table, drawing the agent's numbers
+    with CounterStream: the semantics the compiled loop must reproduce."""
     c = cond
     eps = c.epsilons()
     frames, qs, trajs = [], [], []
@@ -24,10 +36,10 @@ def reference_training(cond: RoomCondition, n_runs: int, seed: int, condition_ke
             task=c.task, actions=c.actions, start=c.start, reward=c.reward, width=W, height=H, max_steps=c.max_steps
         )
         env.np_random = make_rng(env_ss)
+        agent = CounterStream(agent_ss)
         nA = env.action_space.n
-        learner = BatchedQLearner(
-            1, N_STATES, nA, alpha=c.alpha, gamma=c.gamma, unseen="random", ties=ties, agent_seeds=[agent_ss]
-        )
+        q: dict[int, list[float]] = {}
+        touched: set[int] = set()
         for e in range(c.n_episodes):
             obs, info = env.reset()
             s = info["state_index"]
@@ -36,10 +48,17 @@ def reference_training(cond: RoomCondition, n_runs: int, seed: int, condition_ke
                 if info["option_active"]:
                     a = OPTION
                 else:
-                    a = int(learner.select([s], eps[e], mask=info["action_mask"][None].astype(bool))[0])
+                    u0, u1 = agent.random(), agent.random()
+                    row = q.get(s, [0.0] * nA)
+                    a = reference_select(row, info["action_mask"], eps[e], u0, u1, s in touched, ties == "random")
                 obs, r, term, trunc, info = env.step(a)
-                learner.update([s], [a], [r], [info["state_index"]], [term], next_mask=env.state_mask[None])
-                s = info["state_index"]
+                s2 = info["state_index"]
+                nxt = q.get(s2, [0.0] * nA)
+                boot = 0.0 if term else max(nxt[b] for b in range(nA) if env.state_mask[b])
+                row = q.setdefault(s, [0.0] * nA)
+                row[a] += c.alpha * (r + c.gamma * boot - row[a])
+                touched.add(s)
+                s = s2
                 steps += 1
                 ret += r
                 traj.append((info["x"], info["y"], info["heading"], a))
@@ -47,7 +66,10 @@ def reference_training(cond: RoomCondition, n_runs: int, seed: int, condition_ke
                     break
             frames.append((run, e, steps, ret, bool(term)))
             trajs.append(traj)
-        qs.append(learner.Q[0].copy())
+        table = np.zeros((N_STATES, nA))
+        for state, row in q.items():
+            table[state] = row
+        qs.append(table)
     return frames, np.stack(qs), trajs
 
 
@@ -240,8 +262,8 @@ def test_compiled_loop_equals_python_stepped_model():
 
 
 def test_random_ties_equal_single_env_with_the_learners_rule():
-    """ties="random" in the compiled loop is the learner's rule (same draws as RoomEnv stepping
-    with BatchedQLearner(ties="random")), and it changes the training."""
+    """ties="random" in the compiled loop is the learner's rule (the same draws as RoomEnv
+    stepped with the plain-Python reference), and it changes the training."""
     cond = RoomCondition(
         task="two_goal", actions="extended", start="random", n_episodes=6, epsilon_every=2, max_steps=400
     )
