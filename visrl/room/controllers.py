@@ -90,24 +90,10 @@ def _as_states(states) -> np.ndarray:
 
 
 def rule_actions(states, n_goals: int, use_option: bool = True) -> np.ndarray:
-    """The rule-based controller's action for each state.
-
-    Parameters
-    ----------
-    states:
-        ``(6,)`` or ``(n, 6)`` integer states ``(l, c, r, f, g, h)``.
-    n_goals:
-        1 (one-goal logic only; the only goal is red, so no column may be blue) or 2
-        (visited-colour test first).
-    use_option:
-        When nothing is seen, return the option (3) if True, else a right turn (2). The
-        option is "turn right until a goal is seen", so both give the same motion; the
-        flag only says which action set the caller uses.
-
-    Returns
-    -------
-    ``(n,)`` int array of actions (0 forward, 1 left, 2 right, 3 option).
-    """
+    """The rule-based controller's action (0 forward, 1 left, 2 right, 3 option) for each of
+    the ``(6,)`` or ``(n, 6)`` integer states ``(l, c, r, f, g, h)``: ``n_goals`` 1 (one-goal
+    logic; no column may be blue) or 2 (visited-colour test first); ``use_option``: when nothing
+    is seen return the option (3), else a right turn (2), the same motion."""
     check_choice("n_goals", n_goals, (1, 2))
     check_bool("use_option", use_option)
     s = _as_states(states)
@@ -207,25 +193,13 @@ def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) 
     reported length is the exact period, and every loop is found within a small multiple
     of (steps to enter the loop + loop length); the episode stops there.
 
-    Parameters
-    ----------
-    task:
-        The ``visrl.scene.tasks.Task`` "one_goal", "two_goal" or "corridor" (rule set chosen by
-        :func:`rule_set_goals`).
-    x0, y0, h0:
-        Start positions (m) and heading indices (0..15), arrays of equal length.
-    params:
-        :class:`RolloutParams`.
-    camera:
-        Default: the ray-cast camera at ``params``' resolution (thresholds scale with it).
-        Steps use ``visrl.room.model.RoomModel``, the environment's own step rules.
-
-    Returns
-    -------
-    dict of per-episode arrays: steps, success, looped, loop_length (0 unless looped),
-    n_forward, n_turn, n_wall_hits, goals_visited, ``actions`` (list of int arrays)
-    with ``params.record_actions`` and ``paths`` (list of (steps + 1, 2) float arrays) with
-    ``params.record_paths``.
+    ``task``: "one_goal", "two_goal" or "corridor" (rule set by :func:`rule_set_goals`);
+    ``x0, y0, h0``: start positions (m) and heading indices, arrays of equal length; ``camera``
+    (default: the ray caster at ``params``' resolution) is stepped through
+    :class:`visrl.room.model.RoomModel`, the environment's own step rules. Returns a dict of
+    per-episode arrays: steps, success, looped, loop_length (0 unless looped), n_forward,
+    n_turn, n_wall_hits, goals_visited, plus ``actions`` (int arrays) with
+    ``params.record_actions`` and ``paths`` ((steps + 1, 2) arrays) with ``params.record_paths``.
     """
     params = RolloutParams() if params is None else params
     if not isinstance(params, RolloutParams):
@@ -335,23 +309,11 @@ def rule_based_episodes(
     params: RolloutParams | None = None,
     camera=None,
 ) -> pd.DataFrame:
-    """Per-episode results of the rule-based controller from the fixed start and random starts.
-
-    Parameters
-    ----------
-    task_name:
-        "one_goal" or "two_goal".
-    n_random:
-        Number of random-start episodes (0 for the fixed start only). The starts are drawn
-        with ``visrl.scene.tasks.random_starts`` from the env stream of run 0 of ``seed``
-        (``run_seed_sequences(seed, 1)`` split into (agent, env)); the controller itself
-        is deterministic.
-
-    Returns
-    -------
-    DataFrame, one row per episode: task, start ("fixed"/"random"), episode, x0, y0, h0,
-    steps, success, looped, loop_length, n_forward, n_turn, n_wall_hits, time_s (with the
-    docs/method.md §3.6 durations and no settle time).
+    """Per-episode results of the rule-based controller from the fixed start and ``n_random``
+    random starts of "one_goal" or "two_goal", drawn with ``visrl.scene.tasks.random_starts``
+    from the env stream of run 0 of ``seed`` (the controller itself is deterministic). One row
+    per episode: task, start ("fixed"/"random"), episode, x0, y0, h0, steps, success, looped,
+    loop_length, n_forward, n_turn, n_wall_hits, time_s (docs/method.md §3.6 durations, no settle).
     """
     check_choice("task_name", task_name, CONTROLLER_TASKS)
     check_int("n_random", n_random, min_value=0)

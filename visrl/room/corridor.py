@@ -1,18 +1,11 @@
 """The corridor study (notebook 04): the two-goal agent in a T-shaped corridor, and its baseline.
 
-The corridor task (``visrl.scene.tasks.get_task("corridor")``) starts at the stem's dead end facing
-the dead-end wall; the red goal hangs at the East end of the crossbar, hidden by the stem's
-walls until the drone reaches the crossbar, and a blue beacon that earns nothing hangs on
-the crossbar's North wall straight up the stem. The agent is the two-goal agent: the same
-state (blue columns included) and the same actions (with the option).
-
-:func:`corridor_condition` is the training condition of docs/method.md §8.5 (500 episodes,
-epsilon 0.6 -> 1.0 by 0.05 every 50). :func:`rule_based_corridor` flies the rule-based
-controller of docs/method.md §7.1 in the corridor on the same state. The thesis defines that
-controller for one and two goals only; since the corridor agent is the two-goal agent, the
-baseline here is the **two-goal** rule set applied unchanged to the corridor's state
-(reconstruction, :func:`visrl.room.controllers.rule_set_goals`): it steers at the first coloured
-column from the left, so it heads for the blue beacon up the stem until red comes into view.
+The corridor task starts at the stem's dead end; the red goal hangs at the East end of the
+crossbar, hidden until the drone reaches it, and a blue beacon that earns nothing hangs straight
+up the stem. :func:`corridor_condition` is the training condition of docs/method.md §8.5;
+:func:`rule_based_corridor` flies the **two-goal** rule set of docs/method.md §7.1 unchanged on
+the corridor's state (reconstruction, :func:`visrl.room.controllers.rule_set_goals`: the thesis
+defines the controller for one and two goals only), which heads for the beacon until red shows.
 """
 
 from __future__ import annotations
