@@ -12,6 +12,7 @@ then reproduce :mod:`visrl.room.engine` exactly (a test checks it).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
@@ -47,6 +48,12 @@ class FlightResult:
     """the MAVLink logs written (one per run), if asked"""
     steps: pd.DataFrame | None = None
     """per step (with record_steps): run, episode, step, time, x, y, psi, action, state, reward, stale"""
+
+
+def noise_streams(env_ss) -> list[np.random.SeedSequence]:
+    """The emulator's stream of each run: a child of the run's env stream (the env stream
+    itself draws the random starts, so the emulator's numbers never move them)."""
+    return [np.random.SeedSequence(e.entropy, spawn_key=tuple(e.spawn_key) + (5,)) for e in env_ss]
 
 
 class FlightRecorder(LoopHooks):
@@ -130,7 +137,8 @@ def fly(
 ) -> FlightResult:
     """Fly ``n_runs`` seeded runs of ``condition`` (default :data:`FLIGHT_CONDITION`) on the emulated drone.
 
-    ``changes`` replace fields of the condition (e.g. ``n_episodes=20, epsilon_every=2``).
+    ``changes`` replace fields of the condition (e.g. ``n_episodes=20, epsilon_every=2``; the
+    condition's defaults were filled when it was made, so give ``epsilon_every`` with ``n_episodes``).
     Learning is the room's one episode loop (same seeds, same epsilon-greedy draws, same
     option rule, same updates): run i uses ``run_seed_sequences(seed, n_runs, seed_key)[i]``
     (seed key 0 when the condition has none) split into (agent, env) streams; the emulator's
@@ -155,7 +163,7 @@ def fly(
     unknown = sorted(set(changes) - set(names))
     if unknown:
         raise ValueError(f"fly() got unknown arguments {unknown}; condition fields are {names}")
-    c = replace(condition, **changes).resolved()
+    c = replace(condition, **changes)
     check_bool("learn", learn)
     check_range("telemetry_hz", telemetry_hz, 0.05, 50.0)
     check_thresholds(thresholds)
@@ -170,10 +178,9 @@ def fly(
             raise ValueError(f"q_init must have shape ({n_runs}, {N_STATES}, {n_act}); got {q_init.shape}")
     key = 0 if c.seed_key is None else c.seed_key
     agent_ss, env_ss = run_streams(seed, n_runs, [key])
-    noise_ss = [np.random.SeedSequence(e.entropy, spawn_key=tuple(e.spawn_key) + (5,)) for e in env_ss]
     drones = EmulatedDrones(
         c.task,
-        noise_ss,
+        noise_streams(env_ss),
         params,
         actions=c.actions,
         reward=c.reward,
@@ -196,14 +203,15 @@ def fly(
     if log_paths is not None:
         written = write_flight_logs(log_paths, rec.seg_rows, rec.events, log.returns, drones.clock, telemetry_hz)
     steps_df = pd.concat(rec.step_rows, ignore_index=True) if rec.step_rows else None
-    return FlightResult(frame=frame, q=out.learner.Q[:, :, :n_act].copy(), logs=written, steps=steps_df)
+    return FlightResult(frame=frame, q=out.q[:, :, :n_act].copy(), logs=written, steps=steps_df)
 
 
 class _SteppedInPython(EmulatedDrones):
     """The same drones with their motion left to Python: the loop returns at every step and
     episode start for :meth:`advance` / :meth:`begin` (the bench's comparison only)."""
 
-    def compiled_motion(self, n_episodes: int):
+    def compiled_driver(self, n_slots: int, n_episodes: int):
+        super().compiled_driver(n_slots, n_episodes)  # the checks and the flight log
         return None
 
 
@@ -218,22 +226,19 @@ def bench(quick: bool) -> dict[str, float]:
     ``flight.ratio``; both must train the same Q-tables (checked). ``flight.compile_seconds``:
     the first tiny flight of the process (compiles or loads the kernels), kept out of the rates.
     """
-    import time  # the bench only
-
     t0 = time.perf_counter()
     fly(1, 0, FLIGHT_CONDITION, n_episodes=1)
     out = {"flight.compile_seconds": time.perf_counter() - t0}
     n_runs, n_episodes = (20, 20) if quick else (50, 100)
-    c = replace(FLIGHT_CONDITION, n_episodes=n_episodes, seed_key=0).resolved()
+    c = replace(FLIGHT_CONDITION, n_episodes=n_episodes, epsilon_every=max(n_episodes // 10, 1), seed_key=0)
     rates, tables = {}, {}
     for name, cls in (("compiled", EmulatedDrones), ("python", _SteppedInPython)):
         agent_ss, env_ss = run_streams(0, n_runs, [0])
-        noise_ss = [np.random.SeedSequence(e.entropy, spawn_key=tuple(e.spawn_key) + (5,)) for e in env_ss]
-        drones = cls(c.task, noise_ss, EmulatorParams(), actions=c.actions)
+        drones = cls(c.task, noise_streams(env_ss), EmulatorParams(), actions=c.actions)
         t0 = time.perf_counter()
         res = run_episodes(drones, [c], [0], n_runs, 0, streams=(agent_ss, env_ss))
         rates[name] = res.agent_steps / (time.perf_counter() - t0)
-        tables[name] = res.learner.Q
+        tables[name] = res.q
     if not np.array_equal(tables["compiled"], tables["python"]):  # pragma: no cover - a kernel bug
         raise RuntimeError("flight bench: the compiled and the Python-stepped drones trained different Q-tables")
     out["flight.agent_steps_per_s"] = rates["compiled"]

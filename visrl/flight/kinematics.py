@@ -2,28 +2,32 @@
 
 :class:`visrl.flight.drones.EmulatedDrones` keeps every drone's state in one float array
 (columns ``S_*`` below) and calls :func:`advance_batch` / :func:`begin_batch` when it is
-stepped from Python (the one-drone Gymnasium env, tests); the room's episode loop
-(:func:`visrl.room.loop.run_episodes`) calls :func:`advance_one` / :func:`begin_one` itself,
-so a whole emulated training runs in compiled code like the simulation does. The parts and
+stepped from Python (the one-drone Gymnasium env, models with a noisy camera, hooks);
+:func:`drive` runs a whole emulated training in compiled code over the stages of
+:mod:`visrl.room.loop`, like the simulation's :func:`visrl.room.loop.drive`. The parts and
 their parameters are :mod:`visrl.flight.params`; :func:`param_vector` packs them for here.
 
-Random numbers: every step and every episode start reads :data:`N_UNIFORMS` uniforms from the
-drone's own emulator stream, whatever parts are on, so switching one part off never changes
-another part's numbers (ablations compare like with like). Normals come from Box-Muller on
-two of them, computed here with the C library's ``log1p`` (numpy's vectorised ``log1p``
-rounds its last bit differently on CPUs with AVX-512, which would tie the numbers to the
-machine).
+Random numbers: every step and every episode start reads :data:`N_UNIFORMS` numbers of the
+drone's emulator stream (:func:`visrl.core.seeding.counter_uniform`, key and counter per
+drone), whatever parts are on, so switching one part off never changes another part's
+numbers (ablations compare like with like). Normals come from Box-Muller on two of them,
+computed here with the C library's ``log1p`` (numpy's vectorised ``log1p`` rounds its last
+bit differently on CPUs with AVX-512, which would tie the numbers to the machine).
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
+from visrl.core.seeding import counter_uniform
+from visrl.room.loop import end_stage, learn_stage, select_stage, start_stage
 from visrl.room.rules import FORWARD, HEADING_TURN
 from visrl.scene.tasks import LOOK_AHEAD, N_HEADINGS, STEP, in_area_one
+from visrl.vision.cameras.raycast import raycast_one
 
 TURN_RAD = 2.0 * math.pi / N_HEADINGS
 N_UNIFORMS = 6
@@ -48,59 +52,25 @@ O_FX, O_FY, O_FPSI, O_FRATE, O_TFRAME, O_PSI, O_TIME, O_DURATION, O_AGE, O_STALE
 heading after the action; time the state was read; action + wait; frame age; stale (0/1)"""
 N_OUT = 10
 
-# the parameter vector
-(
-    P_HEADING,
-    P_HEADING_SIGMA,
-    P_HEADING_ACCUMULATE,
-    P_POSITION,
-    P_POSITION_SIGMA,
-    P_YAW_DRIFT,
-    P_DRIFT_M,
-    P_DRIFT_SIGMA,
-    P_TETHER,
-    P_ANCHOR_X,
-    P_ANCHOR_Y,
-    P_SLACK,
-    P_PULL,
-    P_DELAY,
-    P_WAIT_FRESH,
-    P_FRAME_HZ,
-    P_LATENCY,
-    P_FORWARD_S,
-    P_TURN_S,
-    P_SETTLE_MIN,
-    P_SETTLE_MAX,
-    P_FORWARD_MOTION,
-    P_YAW_RATE,
-    P_RESET_S,
-    N_PARAMS,
-) = range(25)
+MotionParams = namedtuple(
+    "MotionParams",
+    "heading heading_sigma heading_accumulate position position_sigma yaw_drift drift_m drift_sigma tether"
+    " anchor_x anchor_y slack pull delay wait_fresh frame_hz latency forward_s turn_s settle_min settle_max"
+    " forward_motion yaw_rate reset_s",
+)
+"""The :class:`visrl.flight.params.EmulatorParams` as the floats the compiled code reads (flags 0/1)."""
 
 
-def param_vector(p) -> np.ndarray:
-    """The :class:`visrl.flight.params.EmulatorParams` ``p`` as the float vector the compiled code reads."""
-    v = np.zeros(N_PARAMS)
-    v[P_HEADING], v[P_HEADING_SIGMA], v[P_HEADING_ACCUMULATE] = (
-        p.heading.enabled,
-        p.heading.sigma_rad,
-        p.heading.accumulate,
+def param_vector(p) -> MotionParams:
+    """The :class:`visrl.flight.params.EmulatorParams` ``p`` as :data:`MotionParams`."""
+    pc, t = p.perception, p.timing
+    values = (
+        (p.heading.enabled, p.heading.sigma_rad, p.heading.accumulate, p.position.enabled, p.position.sigma_m),
+        (p.yaw_drift.enabled, p.yaw_drift.drift_m, p.yaw_drift.sigma_m, p.tether.enabled, *p.tether.anchor),
+        (p.tether.slack_m, p.tether.pull_m_s, pc.delay, pc.wait_for_fresh, pc.frame_hz, pc.latency_s),
+        (t.forward_s, t.turn_s, t.settle_min_s, t.settle_max_s, t.forward_motion_s, t.yaw_rate_rad_s, t.reset_s),
     )
-    v[P_POSITION], v[P_POSITION_SIGMA] = p.position.enabled, p.position.sigma_m
-    v[P_YAW_DRIFT], v[P_DRIFT_M], v[P_DRIFT_SIGMA] = p.yaw_drift.enabled, p.yaw_drift.drift_m, p.yaw_drift.sigma_m
-    v[P_TETHER], (v[P_ANCHOR_X], v[P_ANCHOR_Y]) = p.tether.enabled, p.tether.anchor
-    v[P_SLACK], v[P_PULL] = p.tether.slack_m, p.tether.pull_m_s
-    pc = p.perception
-    v[P_DELAY], v[P_WAIT_FRESH], v[P_FRAME_HZ], v[P_LATENCY] = pc.delay, pc.wait_for_fresh, pc.frame_hz, pc.latency_s
-    t = p.timing
-    v[P_FORWARD_S], v[P_TURN_S], v[P_SETTLE_MIN], v[P_SETTLE_MAX] = (
-        t.forward_s,
-        t.turn_s,
-        t.settle_min_s,
-        t.settle_max_s,
-    )
-    v[P_FORWARD_MOTION], v[P_YAW_RATE], v[P_RESET_S] = t.forward_motion_s, t.yaw_rate_rad_s, t.reset_s
-    return v
+    return MotionParams(*(float(v) for group in values for v in group))
 
 
 @njit(cache=True)
@@ -185,30 +155,30 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
     # turns: the nominal heading steps; the actual one settles with an error
     h1 = (h0 + turn_dir) % N_HEADINGS if turning else h0
     e1 = e0
-    if pv[P_HEADING] != 0 and turning:
-        err = pv[P_HEADING_SIGMA] * z0
-        if pv[P_HEADING_ACCUMULATE] != 0:  # keep the offset small: it is an error, not a heading
+    if pv.heading != 0 and turning:
+        err = pv.heading_sigma * z0
+        if pv.heading_accumulate != 0:  # keep the offset small: it is an error, not a heading
             e1 = (e0 + err + math.pi) % (2 * math.pi) - math.pi
         else:
             e1 = err
     noisy = False
     xn, yn = x1, y1
-    if pv[P_POSITION] != 0 and moved:
-        xn, yn = xn + pv[P_POSITION_SIGMA] * z2, yn + pv[P_POSITION_SIGMA] * z3
+    if pv.position != 0 and moved:
+        xn, yn = xn + pv.position_sigma * z2, yn + pv.position_sigma * z3
         noisy = True
-    if pv[P_YAW_DRIFT] != 0 and turning:
-        d = pv[P_DRIFT_M] + pv[P_DRIFT_SIGMA] * z1
+    if pv.yaw_drift != 0 and turning:
+        d = pv.drift_m + pv.drift_sigma * z1
         # outwards of the turn: to the right in a right turn (heading rotated +90 deg)
         xn, yn = xn + d * turn_dir * math.cos(psi0), yn - d * turn_dir * math.sin(psi0)
         noisy = True
     # timing: the action, then a settle time
-    base = pv[P_FORWARD_S] if fwd else pv[P_TURN_S]
-    duration = base + pv[P_SETTLE_MIN] + (pv[P_SETTLE_MAX] - pv[P_SETTLE_MIN]) * u[4]
+    base = pv.forward_s if fwd else pv.turn_s
+    duration = base + pv.settle_min + (pv.settle_max - pv.settle_min) * u[4]
     t0 = st[S_CLOCK]
-    if pv[P_TETHER] != 0:
-        rx, ry = xn - pv[P_ANCHOR_X], yn - pv[P_ANCHOR_Y]
+    if pv.tether != 0:
+        rx, ry = xn - pv.anchor_x, yn - pv.anchor_y
         dist = math.hypot(rx, ry)
-        pull = min(max(dist - pv[P_SLACK], 0.0), pv[P_PULL] * duration)
+        pull = min(max(dist - pv.slack, 0.0), pv.pull * duration)
         k = pull / dist if dist > 0 else 0.0
         xn, yn = xn - k * rx, yn - k * ry
         noisy = noisy or pull > 0
@@ -217,9 +187,9 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
     psi1 = h1 * TURN_RAD + e1
     dpsi = turn_dir * TURN_RAD + (e1 - e0) if turning else 0.0
     if fwd:
-        motion = pv[P_FORWARD_MOTION] if moved else 0.0
+        motion = pv.forward_motion if moved else 0.0
     else:
-        motion = abs(dpsi) / pv[P_YAW_RATE]
+        motion = abs(dpsi) / pv.yaw_rate
     motion = min(motion, duration)
     # segments: the one just flown becomes current, the old current becomes previous
     for c in range(8):
@@ -229,15 +199,15 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
     st[S_X], st[S_Y], st[S_E] = xn, yn, e1
     t_end = t0 + duration
     # which frame the state comes from
-    if pv[P_DELAY] == 0:
+    if pv.delay == 0:
         t_frame = t_read = t_end
         fx, fy, fpsi, frate = xn, yn, psi1, 0.0
-    elif pv[P_WAIT_FRESH] != 0:
-        t_frame = next_frame(st[S_PHASE], pv[P_FRAME_HZ], t_end)
-        t_read = t_frame + pv[P_LATENCY]
+    elif pv.wait_fresh != 0:
+        t_frame = next_frame(st[S_PHASE], pv.frame_hz, t_end)
+        t_read = t_frame + pv.latency
         fx, fy, fpsi, frate = xn, yn, psi1, 0.0
     else:
-        t_frame = last_frame_ready(st[S_PHASE], pv[P_FRAME_HZ], pv[P_LATENCY], t_end)
+        t_frame = last_frame_ready(st[S_PHASE], pv.frame_hz, pv.latency, t_end)
         t_read = t_end
         fx, fy, fpsi, frate = pose_at(st, t_frame)
     st[S_CLOCK] = t_read
@@ -262,22 +232,22 @@ def begin_one(st, x, y, h, u, pv, fence, area, out):
     the autopilot brings it back only so precisely."""
     z0, _ = normal_pair(u[0], u[1])
     z2, z3 = normal_pair(u[2], u[3])
-    e = pv[P_HEADING_SIGMA] * z0 if pv[P_HEADING] != 0 else 0.0
+    e = pv.heading_sigma * z0 if pv.heading != 0 else 0.0
     x2, y2 = x, y
-    if pv[P_POSITION] != 0:
-        x2, y2 = clip_to_fence(fence, area, x, y, x + pv[P_POSITION_SIGMA] * z2, y + pv[P_POSITION_SIGMA] * z3)
+    if pv.position != 0:
+        x2, y2 = clip_to_fence(fence, area, x, y, x + pv.position_sigma * z2, y + pv.position_sigma * z3)
     psi = h * TURN_RAD + e
     t_prev = st[S_CLOCK]
-    t_back = t_prev + pv[P_RESET_S]
+    t_back = t_prev + pv.reset_s
     # the fly-back is a segment ending at the start pose (flown at the new heading); then hold there
-    st[S_PREV], st[S_PREV + 1], st[S_PREV + 2], st[S_PREV + 3] = t_prev, pv[P_RESET_S], st[S_X], st[S_Y]
+    st[S_PREV], st[S_PREV + 1], st[S_PREV + 2], st[S_PREV + 3] = t_prev, pv.reset_s, st[S_X], st[S_Y]
     st[S_PREV + 4], st[S_PREV + 5], st[S_PREV + 6], st[S_PREV_DPSI] = psi, x2 - st[S_X], y2 - st[S_Y], 0.0
     st[S_SEG], st[S_SEG + 1], st[S_SEG + 2], st[S_SEG + 3] = t_back, 0.0, x2, y2
     st[S_SEG + 4], st[S_SEG + 5], st[S_SEG + 6], st[S_SEG_DPSI] = psi, 0.0, 0.0, 0.0
     st[S_X], st[S_Y], st[S_E] = x2, y2, e
     t_read = t_back
-    if pv[P_DELAY] != 0:  # the first state is a frame captured at the start pose
-        t_read = next_frame(st[S_PHASE], pv[P_FRAME_HZ], t_back) + pv[P_LATENCY]
+    if pv.delay != 0:  # the first state is a frame captured at the start pose
+        t_read = next_frame(st[S_PHASE], pv.frame_hz, t_back) + pv.latency
     st[S_CLOCK] = st[S_EP_START] = t_read
     st[S_STALE] = 0.0
     out[O_FX], out[O_FY], out[O_FPSI], out[O_FRATE], out[O_TFRAME] = x2, y2, psi, 0.0, t_read
@@ -285,46 +255,80 @@ def begin_one(st, x, y, h, u, pv, fence, area, out):
     return x2, y2
 
 
+Drones = namedtuple("Drones", "state h keys counters pv fence last flight_log")
+"""The emulated drones as the compiled code reads them: state rows (``S_*``), nominal headings,
+emulator-stream keys and numbers drawn, the parameter vector, the geofence, the last frame
+and extras (``O_*``) and, per (drone, episode), flight time and stale frames."""
+
+
 @njit(cache=True)
-def take_uniforms(ubuf, upos, i, u):
-    """The drone's next :data:`N_UNIFORMS` uniforms into ``u`` (the caller made sure they are buffered)."""
-    p = upos[i]
+def _uniforms(dr, i, u):
+    """Drone ``i``'s next :data:`N_UNIFORMS` numbers of its emulator stream into ``u``."""
+    c = dr.counters[i]
     for k in range(N_UNIFORMS):
-        u[k] = ubuf[p + k, i, 0]
-    upos[i] = p + N_UNIFORMS
+        u[k] = counter_uniform(dr.keys[i], c + k)
+    dr.counters[i] = c + N_UNIFORMS
 
 
 @njit(cache=True)
-def short_of_uniforms(upos, drones, chunk):
-    """The first listed drone whose buffer (``chunk`` draws) lacks a step's uniforms, or -1:
-    checked before any drone moves, so the caller can top it up and go on."""
-    for j in range(drones.shape[0]):
-        if upos[drones[j]] + N_UNIFORMS > chunk:
-            return drones[j]
-    return -1
-
-
-@njit(cache=True)
-def advance_batch(runs, h, actions, state, ubuf, upos, pv, fence, area, directions, last, x2, y2, h2, hit):
-    """:func:`advance_one` for the listed drones (buffered uniforms): ``h`` (their nominal
-    headings) and ``last`` (their frames and extras, one row per drone) updated; outputs per
-    listed drone in ``x2``, ``y2``, ``h2``, ``hit``."""
+def advance_batch(dr, runs, actions, area, directions, x2, y2, h2, hit):
+    """:func:`advance_one` for the listed drones: their headings and last frames updated,
+    their outputs in ``x2``, ``y2``, ``h2``, ``hit`` (one entry per listed drone)."""
     u = np.empty(N_UNIFORMS)
     for j in range(runs.shape[0]):
         i = runs[j]
-        take_uniforms(ubuf, upos, i, u)
-        x2[j], y2[j], h2[j], hit[j] = advance_one(state[i], h[i], actions[j], u, pv, fence, area, directions, last[i])
-        h[i] = h2[j]
+        _uniforms(dr, i, u)
+        out = advance_one(dr.state[i], dr.h[i], actions[j], u, dr.pv, dr.fence, area, directions, dr.last[i])
+        x2[j], y2[j], h2[j], hit[j] = out
+        dr.h[i] = h2[j]
 
 
 @njit(cache=True)
-def begin_batch(runs, h, x, y, h_new, state, ubuf, upos, pv, fence, area, last, x2, y2):
-    """:func:`begin_one` for the listed drones (buffered uniforms) at start poses ``x``, ``y``,
-    ``h_new``: ``h`` set, ``last`` updated (one row per drone), the poses reached in ``x2``,
-    ``y2`` (which may be ``x``, ``y`` themselves)."""
+def begin_batch(dr, runs, x, y, h, area):
+    """:func:`begin_one` for the listed drones at start poses ``x``, ``y``, ``h``: headings
+    set, last frames updated, the poses reached written back into ``x``, ``y``."""
     u = np.empty(N_UNIFORMS)
     for j in range(runs.shape[0]):
         i = runs[j]
-        take_uniforms(ubuf, upos, i, u)
-        x2[j], y2[j] = begin_one(state[i], x[j], y[j], h_new[j], u, pv, fence, area, last[i])
-        h[i] = h_new[j]
+        _uniforms(dr, i, u)
+        x[j], y[j] = begin_one(dr.state[i], x[j], y[j], h[j], u, dr.pv, dr.fence, area, dr.last[i])
+        dr.h[i] = h[j]
+
+
+@njit(cache=True)
+def log_flights(dr, slots, episodes):
+    """Flight time since the first state read and stale frames of the listed drones' episodes."""
+    for j in range(slots.shape[0]):
+        i, e = slots[j], episodes[j]
+        dr.flight_log[i, e, 0] = dr.state[i, S_CLOCK] - dr.state[i, S_EP_START]
+        dr.flight_log[i, e, 1] = dr.state[i, S_STALE]
+
+
+@njit(cache=True)
+def frame_counts(dr, slots, world, counts):
+    """The ray caster's counts of the listed drones' last frames (the pose each was captured at)."""
+    for j in range(slots.shape[0]):
+        last = dr.last[slots[j]]
+        counts[j] = 0
+        psi = last[O_FPSI]
+        raycast_one(last[O_FX], last[O_FY], math.sin(psi), math.cos(psi), world.tables, counts[j])
+
+
+@njit(cache=True)
+def drive(sl, plan, table, st, world, lg, rc, dr):
+    """:func:`visrl.room.loop.drive` with the emulated drones' motion (``dr``, :data:`Drones`)
+    and the ray caster on their frames: the same stages, the whole training compiled."""
+    R = sl.x.shape[0]
+    while rc.pos[0] + 2 * R <= rc.rows.shape[0]:
+        k = end_stage(sl, plan, table, st, rc)
+        begin_batch(dr, st.ended[:k], st.x[:k], st.y[:k], st.h[:k], world.area)
+        frame_counts(dr, st.ended[:k], world, st.counts)
+        start_stage(sl, plan, st, k, world, rc)
+        n = select_stage(sl, plan, table, st)
+        if n == 0:
+            return True
+        advance_batch(dr, st.runs[:n], st.a[:n], world.area, world.directions, st.x, st.y, st.h, st.hit)
+        frame_counts(dr, st.runs[:n], world, st.counts)
+        m = learn_stage(sl, plan, table, st, n, world, lg, rc)
+        log_flights(dr, st.ended[:m], sl.ep[st.ended[:m]])
+    return False
