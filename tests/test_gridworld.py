@@ -5,7 +5,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from gymnasium.wrappers import RenderCollection
 
-from visrl.core.seeding import run_seed_sequences, split_run_seed
+from visrl.core.seeding import CounterStream, run_seed_sequences, split_run_seed
 from visrl.envs import register_envs
 from visrl.gridworld.engine import (
     Condition,
@@ -27,7 +27,7 @@ from visrl.gridworld.world import (
     GridWorldParams,
     centre_cell,
 )
-from visrl.learning.learner import BatchedQLearner, EpisodeLog
+from visrl.learning.learner import EpisodeLog, select_one, update_one
 
 register_envs()
 
@@ -283,41 +283,39 @@ def test_same_seed_same_episode():
 
 # -- engine vs single env, engine vs reference -----------------------------------------------
 def run_single_env(params, n_episodes, ss, alpha, gamma, epsilon, method="q", unseen="greedy"):
-    """The textbook loop: one GridWorldEnv and a one-run BatchedQLearner."""
+    """The textbook loop: one GridWorldEnv and the learner's select_one / update_one, drawing the
+    agent stream's numbers one at a time (CounterStream)."""
     agent_ss, env_ss = split_run_seed(ss)
     env = GridWorldEnv(params)
-    L = BatchedQLearner(
-        1,
-        env.observation_space.n,
-        env.action_space.n,
-        alpha=alpha,
-        gamma=gamma,
-        method=method,
-        unseen=unseen,
-        agent_seeds=[agent_ss],
-    )
+    n_s, n_a = env.observation_space.n, env.action_space.n
+    q, touched, seen = np.zeros((n_s, n_a)), np.zeros(n_s, dtype=bool), np.zeros(n_s, dtype=bool)
+    every = np.ones(n_a, dtype=bool)
+    uniforms = CounterStream(agent_ss)
+
+    def select(s):
+        u0, u1 = uniforms.random(), uniforms.random()
+        seen[s] = True
+        return int(select_one(q, s, every, epsilon, u0, u1, touched[s] or unseen == "greedy"))
+
     log = EpisodeLog(1, n_episodes)
     traj = []
     for ep in range(n_episodes):
         obs, info = env.reset(seed=env_ss) if ep == 0 else env.reset()
         c = info["config"]
-        a = int(L.select([obs], epsilon)[0])
+        a = select(obs)
         while True:
             obs2, r, term, trunc, info = env.step(a)
             traj.append((c, a, r))
-            a2 = None
-            if method == "sarsa" and not term:
-                a2 = int(L.select([obs2], epsilon)[0])
-            # SARSA on a terminal step: the next action is unused (no bootstrap), pass a dummy
-            nxt = [0 if a2 is None else a2] if method == "sarsa" else None
-            dq = L.update([obs], [a], [r], [obs2], [term], next_actions=nxt)
-            log.add_step([0], [r], dq)
+            a2 = select(obs2) if method == "sarsa" and not term else 0  # unused on a terminal step
+            args = (obs, obs2, a, r, term, every, alpha, gamma, n_a, method == "sarsa", a2)
+            dq = update_one(q.reshape(-1), touched, seen, *args)
+            log.add_step([0], [r], [dq])
             if term or trunc:
-                log.end_episode([0], [term], L.n_states_seen())
+                log.end_episode([0], [term], [seen.sum()])
                 break
             obs, c = obs2, info["config"]
-            a = a2 if method == "sarsa" else int(L.select([obs], epsilon)[0])
-    return log.to_frame(), L.Q[0], traj
+            a = a2 if method == "sarsa" else select(obs)
+    return log.to_frame(), q, traj
 
 
 CASES = [

@@ -1,93 +1,112 @@
 """Batched gridworld learning: many independent runs, one compiled episode loop.
 
-Each run has its own agent stream (the learner's epsilon-greedy draws), its own env
-stream (random starts) and its own episodes. Runs share nothing but the read-only tables
-of :class:`visrl.gridworld.world.GridWorld`, so the engine trains them one after another
-in a numba-compiled loop (:func:`_train_runs`, ``cache=True``: compiled once per machine
-and loaded from numba's on-disk cache afterwards). A step is a few table look-ups, the
-epsilon-greedy choice and the TD update of :class:`visrl.learning.learner.BatchedQLearner`,
-written out for one run with the same float operations.
+Runs share nothing but the read-only tables of :class:`visrl.gridworld.world.GridWorld`
+(several worlds are laid side by side in one batch), so the compiled loop trains them one
+after another. A step is a few table look-ups, the epsilon-greedy choice and the TD update of
+:mod:`visrl.learning.learner` (``select_one`` and ``update_one``, the one implementation).
 
-Per-run ``alpha``, ``gamma`` and ``epsilon`` let a whole sensitivity sweep run as one batch;
-runs of different worlds can share a batch too (their tables are laid side by side).
+Random numbers: a run's ``SeedSequence`` is split into (agent, env) streams with
+:func:`visrl.core.seeding.split_run_seed`. The loop draws the agent's numbers itself, two per
+decision, with :func:`visrl.core.seeding.counter_uniform` (the run's key and a counter), so a
+run's numbers depend on nothing but its own seed, whatever the batch or chunk it is trained in.
+The env stream (a PCG64 Generator, as ``GridWorldEnv.reset(seed=env_ss)`` builds) draws every
+episode's start before the loop, one integer per episode, only for random starts.
+:mod:`visrl.gridworld.reference` draws the same numbers and must reproduce every run exactly.
 
-Every run does exactly what :class:`visrl.gridworld.world.GridWorldEnv` plus a one-run
-:class:`BatchedQLearner` would do with the same seeds (tests/test_gridworld.py checks
-trajectories and Q-tables, and against :mod:`visrl.gridworld.reference`): the run's
-``SeedSequence`` is split with :func:`visrl.core.seeding.split_run_seed` into (agent, env)
-streams. The env stream's Generator is :func:`visrl.gridworld.world.env_rng` (what
-``GridWorldEnv.reset(seed=env_ss)`` builds); every episode's start is drawn from it in order
-before the loop. The agent stream's uniforms (two per decision, as in
-:class:`visrl.core.seeding.UniformStreams`) are handed to the loop in blocks read from the
-run's own Generator, so they are the same numbers. The episode loop is: Q-learning
-``a = select(s)``, step, ``update``; SARSA selects the next action before the update (also on
-a truncated last step, then discards it).
+The episode: Q-learning ``a = select(s)``, step, ``update``; SARSA selects the next action before
+the update (also on a truncated last step, then discards it).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
-import numba
 import numpy as np
 import pandas as pd
+from numba import njit
 
 from visrl.analysis import blocks
 from visrl.core.distributed import check_sweep, map_chunks, n_workers, resolve_client, run_chunks_of
-from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
+from visrl.core.seeding import counter_uniform, make_rng, run_seed_sequences, split_run_seed, stream_key
 from visrl.core.validation import check_bool, check_choice, check_int, check_probability
-from visrl.gridworld.world import GridWorld, GridWorldParams, env_rng
-from visrl.learning.learner import (
-    METHODS,
-    TIE_RULES,
-    UNSEEN_RULES,
-    EpisodeLog,
-    per_run_probabilities,
-)
+from visrl.gridworld.world import GridWorld, GridWorldParams
+from visrl.learning.learner import METHODS, TIE_RULES, UNSEEN_RULES, EpisodeLog, select_one, update_one
 
 
-@dataclass
+@dataclass(frozen=True)
 class Condition:
     """One experimental condition: a world and learning parameters, repeated over seeded runs."""
 
     name: str
     """Label of the condition (the frame's ``condition`` column)."""
     params: GridWorldParams
-    """The world."""
     alpha: float = 0.3
-    """Learning rate."""
     gamma: float = 0.95
-    """Discount factor."""
     epsilon: float = 0.6
     """Probability of the greedy action (0 = uniform random policy)."""
     n_episodes: int = 500
-    """Episodes per run."""
     seed_key: int | None = None
-    """Seed key: runs use ``run_seed_sequences(seed, n_runs, condition=seed_key)``; None = position in the list."""
+    """Runs use ``run_seed_sequences(seed, n_runs, condition=seed_key)``; None = position in the list."""
     columns: dict = field(default_factory=dict)
     """Extra constant columns for the frame (study labels and the like)."""
+
+    def __post_init__(self):
+        if not isinstance(self.params, GridWorldParams):
+            raise ValueError(f"params must be a GridWorldParams; got {type(self.params).__name__}")
+        check_int("n_episodes", self.n_episodes, min_value=1)
+        for name in ("alpha", "gamma", "epsilon"):
+            check_probability(name, getattr(self, name))
+        if self.seed_key is not None:
+            check_int("seed_key", self.seed_key, min_value=0)
+
+
+@dataclass(frozen=True)
+class Options:
+    """How a batch is trained and what it records (the same for every run of the batch)."""
+
+    method: str = "q"
+    """"q" or "sarsa"."""
+    unseen: str = "greedy"
+    """"random": a uniform random action in a state whose Q row was never updated."""
+    ties: str = "lowest"
+    """Greedy tie-breaking: "lowest" action index or "random" among the tied maxima."""
+    snapshot_every: int | None = None
+    """Record every run's greedy policy after every ``k`` of its episodes."""
+    count_visits: bool = False
+    """Count the configurations each run stands in (occupancy maps)."""
+    count_undo: bool = False
+    """Add ``undo_moves``: steps per episode that undo the previous translation."""
+    trace: bool = False
+    """Keep every step (trains twice: once to size the record; for tests on tiny budgets)."""
+
+    def __post_init__(self):
+        check_choice("method", self.method, METHODS)
+        check_choice("unseen", self.unseen, UNSEEN_RULES)
+        check_choice("ties", self.ties, TIE_RULES)
+        if self.snapshot_every is not None:
+            check_int("snapshot_every", self.snapshot_every, min_value=1)
+        for name in ("count_visits", "count_undo", "trace"):
+            check_bool(name, getattr(self, name))
 
 
 @dataclass
 class GridworldResult:
     """What a batch of gridworld runs leaves behind.
 
-    Runs of different worlds can share a batch: their states and configurations are laid
-    side by side (world ``k`` owns state ids ``state_offset[k]:state_offset[k+1]``), so use
+    World ``k`` owns state ids ``state_offset[k]:state_offset[k+1]`` of the per-run arrays; use
     :meth:`q_table`, :meth:`seen_states` and :meth:`greedy_policy` to get a run's own part.
     """
 
     frame: pd.DataFrame
     """Tidy per-episode metrics: run, episode, steps, sum_abs_dq, return, n_states, success + conditions."""
     worlds: list[GridWorld]
-    """The distinct worlds of the batch."""
     world_of_run: np.ndarray
     """Index into ``worlds`` of every run."""
     state_offset: np.ndarray
-    """First state id of each world in the batch's Q arrays (len(worlds) + 1 entries)."""
     config_offset: np.ndarray
-    """First configuration id of each world (len(worlds) + 1 entries)."""
     Q: np.ndarray
     """Final Q arrays, (n_runs, total states, max actions)."""
     seen: np.ndarray
@@ -95,13 +114,11 @@ class GridworldResult:
     config_visits: np.ndarray | None = None
     """(n_runs, total configurations) visit counts (count_visits=True)."""
     snapshot_episodes: np.ndarray | None = None
-    """Episode counts after which greedy policies were recorded (snapshot_every=k)."""
     snapshots: np.ndarray | None = None
-    """(n_runs, n_snapshots, total states) greedy action of every state after those episodes."""
+    """(n_runs, n_snapshots, total states) greedy action of every state after ``snapshot_episodes``."""
     snapshot_seen: np.ndarray | None = None
-    """(n_runs, n_snapshots, total states) whether the state had been observed by then."""
     trajectories: list[list[tuple[int, int, float]]] | None = field(default=None, repr=False)
-    """Per run, every step's (configuration of its world, action, reward) (trace=True; for tests)."""
+    """Per run, every step's (configuration of its world, action, reward) (trace=True)."""
     run_condition: np.ndarray | None = None
     """Condition name of every batch slot (run_conditions; slots are condition-major)."""
 
@@ -118,9 +135,7 @@ class GridworldResult:
 
     def runs_of(self, condition: str) -> np.ndarray:
         """Batch slots of a condition's runs, in run order (the index the per-run methods take)."""
-        if self.run_condition is not None:
-            return np.flatnonzero(self.run_condition == condition)
-        return np.unique(self.frame.loc[self.frame["condition"] == condition, "run"].to_numpy())
+        return np.flatnonzero(self.run_condition == condition)
 
     def world_of(self, run: int) -> GridWorld:
         return self.worlds[self.world_of_run[run]]
@@ -147,6 +162,168 @@ class GridworldResult:
         return self.config_visits[run, int(self.config_offset[k]) : int(self.config_offset[k + 1])]
 
 
+# -- the compiled episode loop ----------------------------------------------------------------
+class _Tables(NamedTuple):
+    """The batch's worlds side by side (world k's configurations and states shifted by its offsets)."""
+
+    next_config: np.ndarray  # (configs, actions); an action a world lacks leaves it in place
+    reward: np.ndarray
+    terminal: np.ndarray
+    state_of_config: np.ndarray
+    undo: np.ndarray  # (actions + 1, actions): 1 when an action translates straight back; row n = none yet
+
+
+class _Runs(NamedTuple):
+    """Per-run inputs."""
+
+    key: np.ndarray  # uint64 key of the agent stream
+    counter: np.ndarray  # the next counter of the agent stream (0 at the start)
+    starts: np.ndarray  # (runs, episodes) start configuration of every episode
+    n_episodes: np.ndarray
+    max_steps: np.ndarray
+    mask: np.ndarray  # (runs, actions): the actions of the run's world
+    alpha: np.ndarray
+    gamma: np.ndarray
+    epsilon: np.ndarray
+    config_offset: np.ndarray  # first configuration of the run's world (traces hold the world's own ids)
+    trace_next: np.ndarray  # the next trace row of the run
+
+
+class _Out(NamedTuple):
+    """Per-run outputs; an array with 0 rows is not recorded."""
+
+    Q: np.ndarray
+    seen: np.ndarray  # observed (a row of the thesis' Q table)
+    touched: np.ndarray  # some Q(s, .) was updated (the "unseen state" rule)
+    steps: np.ndarray  # (runs, episodes), as the next five
+    sum_abs_dq: np.ndarray
+    returns: np.ndarray
+    n_states: np.ndarray
+    success: np.ndarray
+    undo_moves: np.ndarray
+    visits: np.ndarray  # (runs, configs)
+    snapshots: np.ndarray  # (runs, snapshots, states)
+    snapshot_seen: np.ndarray
+    trace_config: np.ndarray  # (trace rows,), as the next two
+    trace_action: np.ndarray
+    trace_reward: np.ndarray
+
+
+class _Rules(NamedTuple):
+    sarsa: bool
+    unseen_random: bool
+    ties_random: bool
+    snapshot_every: int  # 0: no snapshots
+
+
+@njit(cache=True)
+def _train_runs(tables, runs, out, rules):
+    for run in range(runs.key.shape[0]):
+        for ep in range(runs.n_episodes[run]):
+            _episode(run, ep, tables, runs, out, rules)
+            every = rules.snapshot_every
+            if every > 0 and (ep + 1) % every == 0:
+                _snapshot(
+                    out.Q[run],
+                    out.seen[run],
+                    runs.mask[run],
+                    out.snapshots[run, ep // every],
+                    out.snapshot_seen[run, ep // every],
+                )
+
+
+@njit(cache=True)
+def _decide(run, s, runs, out, rules):
+    """Epsilon-greedy action of ``run`` in state ``s`` with its agent stream's next two numbers; marks ``s``
+    seen and returns (action, 1 if ``s`` was new)."""
+    key, n = runs.key[run], runs.counter[run]
+    runs.counter[run] = n + 2
+    seen = out.seen[run]
+    greedy_ok = out.touched[run, s] or not rules.unseen_random
+    u0, u1 = counter_uniform(key, n), counter_uniform(key, n + 1)
+    a = select_one(out.Q[run], s, runs.mask[run], runs.epsilon[run], u0, u1, greedy_ok, rules.ties_random)
+    new = 0 if seen[s] else 1
+    seen[s] = True
+    return a, new
+
+
+@njit(cache=True)
+def _episode(run, ep, tables, runs, out, rules):
+    """One episode of one run, from its start configuration to the goal or the step limit."""
+    q = out.Q[run]
+    qflat = q.reshape(q.size)  # update_one indexes Q by row * n_actions + action
+    n_act = q.shape[1]
+    tracing = out.trace_action.shape[0] > 0
+    c = runs.starts[run, ep]
+    s = tables.state_of_config[c]
+    nseen = out.n_states[run, ep - 1] if ep > 0 else 0
+    a, prev, steps, ret, dq, term, done = 0, n_act, 0, 0.0, 0.0, False, False
+    if rules.sarsa:
+        a, new = _decide(run, s, runs, out, rules)
+        nseen += new
+    while not done:
+        if not rules.sarsa:
+            a, new = _decide(run, s, runs, out, rules)
+            nseen += new
+        c2, r, term = tables.next_config[c, a], tables.reward[c, a], tables.terminal[c, a]
+        s2 = tables.state_of_config[c2]
+        a2 = 0
+        if rules.sarsa and not term:
+            a2, new = _decide(run, s2, runs, out, rules)
+            nseen += new
+        nseen += 0 if out.seen[run, s2] else 1  # the update marks s2 seen
+        mask, alpha, gamma = runs.mask[run], runs.alpha[run], runs.gamma[run]
+        dq += update_one(
+            qflat, out.touched[run], out.seen[run], s, s2, a, r, term, mask, alpha, gamma, n_act, rules.sarsa, a2
+        )
+        steps += 1
+        ret += r
+        out.undo_moves[run, ep] += tables.undo[prev, a]
+        if out.visits.shape[0] > 0:
+            out.visits[run, c] += 1
+        if tracing:
+            t = runs.trace_next[run]
+            out.trace_config[t], out.trace_action[t], out.trace_reward[t] = c - runs.config_offset[run], a, r
+            runs.trace_next[run] = t + 1
+        done = term or steps >= runs.max_steps[run]
+        c, s, a, prev = c2, s2, a2, a
+    out.steps[run, ep], out.returns[run, ep], out.sum_abs_dq[run, ep] = steps, ret, dq
+    out.n_states[run, ep], out.success[run, ep] = nseen, term
+
+
+@njit(cache=True)
+def _snapshot(q, seen, mask, greedy, seen_now):
+    """Greedy action (lowest index among the maxima over ``mask``) and seen flag of every state."""
+    for s in range(q.shape[0]):
+        best = 0
+        for b in range(1, q.shape[1]):
+            if mask[b] and q[s, b] > q[s, best]:
+                best = b
+        greedy[s] = best
+        seen_now[s] = seen[s]
+
+
+# -- a batch: tables, streams, the loop, the frame ----------------------------------------------
+def _tables(worlds: list[GridWorld]) -> _Tables:
+    """All worlds side by side; actions a world lacks stay put (they are never chosen)."""
+    cfg_off = np.cumsum([0] + [w.n_configs for w in worlds])
+    st_off = np.cumsum([0] + [w.n_states for w in worlds])
+    n_act = max(w.n_actions for w in worlds)
+    nxt = np.repeat(np.arange(cfg_off[-1])[:, None], n_act, axis=1)
+    rew = np.zeros((cfg_off[-1], n_act))
+    term = np.zeros((cfg_off[-1], n_act), dtype=bool)
+    for k, w in enumerate(worlds):
+        rows, cols = slice(cfg_off[k], cfg_off[k + 1]), slice(0, w.n_actions)
+        nxt[rows, cols] = w.next_config + cfg_off[k]
+        rew[rows, cols], term[rows, cols] = w.reward, w.terminal
+    soc = np.concatenate([w.state_of_config + st_off[k] for k, w in enumerate(worlds)]).astype(np.int64)
+    undo = np.zeros((n_act + 1, n_act), dtype=np.int64)
+    for x, y in [(0, 3), (3, 0), (4, 5), (5, 4)]:  # forward/backward, strafe left/right
+        if max(x, y) < n_act:
+            undo[x, y] = 1
+    return _Tables(nxt, rew, term, soc, undo)
+
+
 def _world_columns(w: GridWorld) -> dict:
     p = w.params
     return {
@@ -161,462 +338,116 @@ def _world_columns(w: GridWorld) -> dict:
     }
 
 
-# -- the compiled episode loop ----------------------------------------------------------------
-# Resumable state of the run in progress (int and float slots), so that the loop can return
-# to Python for more of the run's uniforms (or trace room) and carry on where it stopped.
-_RUN, _UPOS, _BUFRUN, _STARTED, _CFG, _CUR_A, _STEPS, _PREV_A, _UNDO, _NSEEN, _TPOS = range(11)
-_N_ISTATE = 11
-_RET, _DQ = range(2)
-_DONE, _NEED_UNIFORMS, _NEED_TRACE = range(3)
-#: uniforms one loop iteration may use at most (SARSA: next action, then the new episode's first)
-_MAX_UNIFORMS_PER_STEP = 4
-#: length of the buffer of one run's uniforms (refilled from the run's Generator when it runs low)
-_UNIFORM_BLOCK = 1 << 16
-
-
-@numba.njit(cache=True, inline="always")
-def _select(q, seen, touched, s, n_avail, epsilon, unseen_random, u1, u2, ties_random=False):
-    """Epsilon-greedy action of one run in state ``s`` (the rule of BatchedQLearner.select).
-
-    Greedy: lowest index among the maxima over the ``n_avail`` available actions (with
-    ``ties_random``: the ``k``-th of the tied maxima, ``k = int(u1 / epsilon * n_ties)``, which
-    is uniform because ``u1 / epsilon`` is uniform in [0, 1) once ``u1 < epsilon``; no extra
-    draws, so the run's other numbers do not move); random:
-    ``min(int(u2 * n_avail), n_avail - 1)``; greedy when ``u1 < epsilon`` (and, with the
-    "random" unseen rule, the state's row was updated before). Marks ``s`` seen; returns
-    (action, 1 if ``s`` was newly seen else 0).
-    """
-    best = 0
-    bq = q[s, 0]
-    for j in range(1, n_avail):
-        if q[s, j] > bq:
-            bq = q[s, j]
-            best = j
-    rnd = min(int(u2 * n_avail), n_avail - 1)
-    take_greedy = u1 < epsilon
-    if ties_random and take_greedy:
-        n_ties = 0
-        for j in range(n_avail):
-            if q[s, j] == bq:
-                n_ties += 1
-        if n_ties > 1:
-            k = min(int(u1 / epsilon * n_ties), n_ties - 1)
-            for j in range(n_avail):
-                if q[s, j] == bq:
-                    if k == 0:
-                        best = j
-                        break
-                    k -= 1
-    if unseen_random and not touched[s]:
-        take_greedy = False
-    new = 0
-    if not seen[s]:
-        seen[s] = True
-        new = 1
-    return (best if take_greedy else rnd), new
-
-
-@numba.njit(cache=True)
-def _train_runs(
-    ist,
-    fst,
-    ubuf,
-    nxt,
-    rew,
-    term,
-    soc,
-    cfg_off,
-    starts,
-    world_of_run,
-    nact_run,
-    n_eps_run,
-    max_steps_run,
-    alpha_r,
-    gamma_r,
-    eps_r,
-    sarsa,
-    unseen_random,
-    ties_random,
-    Q,
-    seen,
-    touched,
-    log_steps,
-    log_dq,
-    log_ret,
-    log_nstates,
-    log_success,
-    log_episode,
-    count_visits,
-    visits,
-    snapshot_every,
-    snaps,
-    snap_seen,
-    count_undo,
-    undo_tab,
-    undo_log,
-    trace,
-    tr_run,
-    tr_cfg,
-    tr_a,
-    tr_r,
-):
-    """Train the runs one after another, from ``ist[_RUN]`` on; the whole engine (one implementation).
-
-    A run's episodes follow its pre-drawn start configurations ``starts[run]``; its agent
-    uniforms are read from ``ubuf`` (its own stream, filled by the caller), two per
-    decision. Returns ``_DONE``, or ``_NEED_UNIFORMS`` / ``_NEED_TRACE`` after saving the
-    state of the run in progress into ``ist`` / ``fst`` (the caller refills and calls again).
-    """
-    n_runs = world_of_run.shape[0]
-    nbuf = ubuf.shape[0]
-    n_states = Q.shape[1]
-    n_act = Q.shape[2]
-    tcap = tr_run.shape[0]
-    run = ist[_RUN]
-    while run < n_runs:
-        if ist[_BUFRUN] != run:
-            return _NEED_UNIFORMS
-        upos = ist[_UPOS]
-        tpos = ist[_TPOS]
-        q, sn, tc = Q[run], seen[run], touched[run]
-        na = nact_run[run]
-        eps, alpha, gamma = eps_r[run], alpha_r[run], gamma_r[run]
-        n_eps, max_steps = n_eps_run[run], max_steps_run[run]
-        off = cfg_off[world_of_run[run]]
-        ep = log_episode[run]
-        if ist[_STARTED] == 0:
-            cfg = starts[run, 0]
-            cur_a, steps, prev_a, undo, nseen = 0, 0, n_act, 0, 0
-            ret, dq = 0.0, 0.0
-            if sarsa:  # a fresh buffer holds at least _MAX_UNIFORMS_PER_STEP numbers
-                cur_a, new = _select(
-                    q, sn, tc, soc[cfg], na, eps, unseen_random, ubuf[upos], ubuf[upos + 1], ties_random
-                )
-                upos += 2
-                nseen += new
-        else:
-            cfg, cur_a, steps, prev_a = ist[_CFG], ist[_CUR_A], ist[_STEPS], ist[_PREV_A]
-            undo, nseen = ist[_UNDO], ist[_NSEEN]
-            ret, dq = fst[_RET], fst[_DQ]
-        while ep < n_eps:
-            status = _DONE
-            if upos + _MAX_UNIFORMS_PER_STEP > nbuf:
-                status = _NEED_UNIFORMS
-            elif trace and tpos >= tcap:
-                status = _NEED_TRACE
-            if status != _DONE:
-                ist[_UPOS], ist[_TPOS], ist[_STARTED] = upos, tpos, 1
-                ist[_CFG], ist[_CUR_A], ist[_STEPS], ist[_PREV_A] = cfg, cur_a, steps, prev_a
-                ist[_UNDO], ist[_NSEEN] = undo, nseen
-                fst[_RET], fst[_DQ] = ret, dq
-                return status
-            c = cfg
-            s = soc[c]
-            if count_visits:
-                visits[run, c] += 1
-            if sarsa:
-                a = cur_a
-            else:
-                a, new = _select(q, sn, tc, s, na, eps, unseen_random, ubuf[upos], ubuf[upos + 1], ties_random)
-                upos += 2
-                nseen += new
-            nc = nxt[c, a]
-            r = rew[c, a]
-            t = term[c, a]
-            s2 = soc[nc]
-            a2 = 0
-            if sarsa and not t:
-                a2, new = _select(q, sn, tc, s2, na, eps, unseen_random, ubuf[upos], ubuf[upos + 1], ties_random)
-                upos += 2
-                nseen += new
-            # the TD update (BatchedQLearner.update, same float operations)
-            if t:
-                boot = 0.0
-            elif sarsa:
-                boot = q[s2, a2]
-            else:
-                boot = q[s2, 0]
-                for j in range(1, na):
-                    boot = max(boot, q[s2, j])
-            delta = alpha * (r + gamma * boot - q[s, a])
-            q[s, a] += delta
-            tc[s] = True
-            if not sn[s]:
-                sn[s] = True
-                nseen += 1
-            if not sn[s2]:
-                sn[s2] = True
-                nseen += 1
-            steps += 1
-            ret += r
-            dq += abs(delta)
-            if count_undo:
-                undo += undo_tab[prev_a, a]
-                prev_a = a
-            if trace:
-                tr_run[tpos], tr_cfg[tpos], tr_a[tpos], tr_r[tpos] = run, c - off, a, r
-                tpos += 1
-            cfg = nc
-            cur_a = a2
-            if t or steps >= max_steps:
-                log_steps[run, ep] = steps
-                log_dq[run, ep] = dq
-                log_ret[run, ep] = ret
-                log_nstates[run, ep] = nseen
-                log_success[run, ep] = t
-                if count_undo:
-                    undo_log[run, ep] = undo
-                    undo, prev_a = 0, n_act
-                ep += 1
-                log_episode[run] = ep
-                steps, ret, dq = 0, 0.0, 0.0
-                if snapshot_every > 0 and ep % snapshot_every == 0:
-                    k = ep // snapshot_every - 1
-                    for st in range(n_states):
-                        best = 0
-                        bq = q[st, 0]
-                        for j in range(1, na):
-                            if q[st, j] > bq:
-                                bq = q[st, j]
-                                best = j
-                        snaps[run, k, st] = best
-                        snap_seen[run, k, st] = sn[st]
-                if ep < n_eps:
-                    cfg = starts[run, ep]
-                    if sarsa:
-                        cur_a, new = _select(
-                            q, sn, tc, soc[cfg], na, eps, unseen_random, ubuf[upos], ubuf[upos + 1], ties_random
-                        )
-                        upos += 2
-                        nseen += new
-        ist[_UPOS], ist[_TPOS], ist[_STARTED] = upos, tpos, 0
-        run += 1
-        ist[_RUN] = run
-    return _DONE
-
-
-@dataclass
-class _Tables:
-    """Q, seen and touched of every run after training (what BatchedQLearner would hold)."""
-
-    Q: np.ndarray
-    seen: np.ndarray
-    touched: np.ndarray
-
-
-def _run_batch(
+def _train(
     worlds: list[GridWorld],
     world_of_run: np.ndarray,
-    n_eps_run: np.ndarray,
+    conds: Sequence[Condition],
     seed_seqs: Sequence[np.random.SeedSequence],
-    alpha_r: np.ndarray,
-    gamma_r: np.ndarray,
-    eps_r: np.ndarray,
-    method: str,
-    unseen: str,
-    snapshot_every: int | None,
-    count_visits: bool,
-    trace: bool,
-    count_undo: bool = False,
-    ties: str = "lowest",
-) -> tuple:
-    """The engine proper (see the module docstring); returns the log, Q tables and extras.
+    opts: Options,
+    max_episodes: int,
+    extra: Sequence[str] = (),
+) -> GridworldResult:
+    """Train run ``i`` (condition ``conds[i]``, seeds ``seed_seqs[i]``) in world ``world_of_run[i]``.
 
-    Builds the batch's tables and each run's pre-drawn starts, then hands everything to the
-    compiled loop :func:`_train_runs`, feeding it each run's agent uniforms in blocks.
+    ``max_episodes`` sizes the per-episode arrays (at least every run's episode count) and
+    ``extra`` names the conditions' extra columns, so the chunks of one sweep agree on both.
     """
-    n = len(seed_seqs)
-    cfg_off = np.cumsum([0] + [w.n_configs for w in worlds]).astype(np.int64)
-    st_off = np.cumsum([0] + [w.n_states for w in worlds]).astype(np.int64)
-    n_act = max(w.n_actions for w in worlds)
-    # all worlds side by side in one table; actions a world lacks stay put (they are never chosen)
-    nxt = np.concatenate(
-        [
-            np.pad(w.next_config + cfg_off[k], ((0, 0), (0, n_act - w.n_actions)), mode="edge")
-            for k, w in enumerate(worlds)
-        ]
-    )
-    for k, w in enumerate(worlds):
-        nxt[cfg_off[k] : cfg_off[k + 1], w.n_actions :] = np.arange(cfg_off[k], cfg_off[k + 1])[:, None]
-    rew = np.concatenate([np.pad(w.reward, ((0, 0), (0, n_act - w.n_actions))) for w in worlds])
-    term = np.concatenate([np.pad(w.terminal, ((0, 0), (0, n_act - w.n_actions))) for w in worlds])
-    soc = np.concatenate([w.state_of_config + st_off[k] for k, w in enumerate(worlds)]).astype(np.int64)
-    world_of_run = np.ascontiguousarray(world_of_run, dtype=np.int64)
-    n_eps_run = np.ascontiguousarray(n_eps_run, dtype=np.int64)
-    max_eps = int(n_eps_run.max())
-    max_steps_run = np.array([worlds[k].params.max_steps for k in world_of_run], dtype=np.int64)
-    nact_run = np.array([worlds[k].n_actions for k in world_of_run], dtype=np.int64)
-
+    n = len(conds)
+    cfg_off = np.cumsum([0] + [w.n_configs for w in worlds])
+    st_off = np.cumsum([0] + [w.n_states for w in worlds])
+    tables = _tables(worlds)
+    n_act = tables.next_config.shape[1]
     streams = [split_run_seed(ss) for ss in seed_seqs]
-    agent_rngs = [make_rng(a) for a, _ in streams]
-    # every episode's start, drawn in order from the run's env stream (as GridWorldEnv.reset does)
-    starts = np.zeros((n, max_eps), dtype=np.int64)
-    for run, (_, env_ss) in enumerate(streams):
-        w, k = worlds[world_of_run[run]], world_of_run[run]
-        if len(w.start_configs) == 1:
-            starts[run] = w.start_configs[0] + cfg_off[k]
-        else:
-            rng = env_rng(env_ss)
-            starts[run, : n_eps_run[run]] = [w.draw_start(rng) + cfg_off[k] for _ in range(n_eps_run[run])]
+    starts = np.zeros((n, max_episodes), dtype=np.int64)
+    for i, (c, (_, env_ss)) in enumerate(zip(conds, streams)):
+        k = world_of_run[i]
+        rng = make_rng(env_ss)  # what GridWorldEnv.reset(seed=env_ss) builds
+        starts[i, : c.n_episodes] = [worlds[k].draw_start(rng) + cfg_off[k] for _ in range(c.n_episodes)]
+    runs = _Runs(
+        key=np.array([stream_key(a) for a, _ in streams], dtype=np.uint64),
+        counter=np.zeros(n, dtype=np.int64),
+        starts=starts,
+        n_episodes=np.array([c.n_episodes for c in conds], dtype=np.int64),
+        max_steps=np.array([worlds[k].params.max_steps for k in world_of_run], dtype=np.int64),
+        mask=np.arange(n_act)[None, :] < np.array([worlds[k].n_actions for k in world_of_run])[:, None],
+        alpha=np.array([c.alpha for c in conds], dtype=np.float64),
+        gamma=np.array([c.gamma for c in conds], dtype=np.float64),
+        epsilon=np.array([c.epsilon for c in conds], dtype=np.float64),
+        config_offset=cfg_off[world_of_run].astype(np.int64),
+        trace_next=np.zeros(n, dtype=np.int64),
+    )
+    rules = _Rules(opts.method == "sarsa", opts.unseen == "random", opts.ties == "random", opts.snapshot_every or 0)
+    n_snap = max_episodes // opts.snapshot_every if opts.snapshot_every else 0
+    log = EpisodeLog(n, max_episodes)
 
-    n_states = int(st_off[-1])
-    Q = np.zeros((n, n_states, n_act))
-    seen = np.zeros((n, n_states), dtype=bool)
-    touched = np.zeros((n, n_states), dtype=bool)
-    log = EpisodeLog(n, max_eps)
-    visits = np.zeros((n, int(cfg_off[-1])) if count_visits else (1, 1), dtype=np.int64)
-    n_snap = max_eps // snapshot_every if snapshot_every is not None else 0
-    snap_shape = (n, n_snap, n_states) if snapshot_every is not None else (1, 1, 1)
-    snaps = np.zeros(snap_shape, dtype=np.int8)
-    snap_seen = np.zeros(snap_shape, dtype=bool)
-    # undo[prev, a]: a translation straight back (fwd/back, strafe left/right); row n_act = no previous
-    undo = np.zeros((n_act + 1, n_act), dtype=np.int64)
-    for x, y in [(0, 3), (3, 0), (4, 5), (5, 4)]:
-        if x < n_act and y < n_act:
-            undo[x, y] = 1
-    undo_log = np.zeros((n, max_eps) if count_undo else (1, 1), dtype=np.int64)
-    tcap = 4096 if trace else 1
-    tr = [
-        np.zeros(tcap, dtype=np.int64),
-        np.zeros(tcap, dtype=np.int64),
-        np.zeros(tcap, dtype=np.int64),
-        np.zeros(tcap),
-    ]
-
-    chunk = _UNIFORM_BLOCK
-    ubuf = np.empty(chunk)
-    ist = np.zeros(_N_ISTATE, dtype=np.int64)
-    ist[_BUFRUN] = -1
-    fst = np.zeros(2)
-    while True:
-        status = _train_runs(
-            ist,
-            fst,
-            ubuf,
-            nxt,
-            rew,
-            term,
-            soc,
-            cfg_off,
-            starts,
-            world_of_run,
-            nact_run,
-            n_eps_run,
-            max_steps_run,
-            alpha_r,
-            gamma_r,
-            eps_r,
-            method == "sarsa",
-            unseen == "random",
-            ties == "random",
-            Q,
-            seen,
-            touched,
+    def fresh(trace_rows: int) -> _Out:
+        for a in (log.steps, log.sum_abs_dq, log.returns, log.n_states, log.success):
+            a[:] = 0
+        return _Out(
+            np.zeros((n, st_off[-1], n_act)),
+            np.zeros((n, st_off[-1]), dtype=bool),
+            np.zeros((n, st_off[-1]), dtype=bool),
             log.steps,
             log.sum_abs_dq,
             log.returns,
             log.n_states,
             log.success,
-            log.episode,
-            count_visits,
-            visits,
-            0 if snapshot_every is None else snapshot_every,
-            snaps,
-            snap_seen,
-            count_undo,
-            undo,
-            undo_log,
-            trace,
-            *tr,
+            np.zeros((n, max_episodes), dtype=np.int64),
+            np.zeros((n if opts.count_visits else 0, cfg_off[-1]), dtype=np.int64),
+            np.zeros((n, n_snap, st_off[-1]), dtype=np.int8),
+            np.zeros((n, n_snap, st_off[-1]), dtype=bool),
+            np.zeros(trace_rows, dtype=np.int64),
+            np.zeros(trace_rows, dtype=np.int64),
+            np.zeros(trace_rows),
         )
-        if status == _DONE:
-            break
-        if status == _NEED_TRACE:
-            tr = [np.concatenate([x, np.zeros_like(x)]) for x in tr]
-            continue
-        run, pos = int(ist[_RUN]), int(ist[_UPOS])
-        if ist[_BUFRUN] != run:  # a new run: its stream from the start
-            ubuf[:] = agent_rngs[run].random(chunk)
-            ist[_BUFRUN] = run
-        else:  # keep the unread tail, top up with the stream's next numbers
-            rest = chunk - pos
-            ubuf[:rest] = ubuf[pos:]
-            ubuf[rest:] = agent_rngs[run].random(pos)
-        ist[_UPOS] = 0
 
+    out = fresh(0)
+    _train_runs(tables, runs, out, rules)
     traj = None
-    if trace:
-        used = int(ist[_TPOS])
-        tr_run, tr_cfg, tr_a, tr_r = (x[:used] for x in tr)
-        traj = [[] for _ in range(n)]
-        for run, c, a, r in zip(tr_run.tolist(), tr_cfg.tolist(), tr_a.tolist(), tr_r.tolist()):
-            traj[run].append((c, a, r))
-    return (
-        _Tables(Q, seen, touched),
-        log,
-        cfg_off,
-        st_off,
-        visits if count_visits else None,
-        snaps if snapshot_every is not None else None,
-        snap_seen if snapshot_every is not None else None,
-        traj,
-        undo_log if count_undo else None,
-    )
+    if opts.trace:  # again, with the record sized by the first pass (same seeds, same steps)
+        per_run = out.steps.sum(axis=1)
+        first = np.cumsum(per_run) - per_run
+        runs.trace_next[:] = first
+        runs.counter[:] = 0
+        out = fresh(int(per_run.sum()))
+        _train_runs(tables, runs, out, rules)
+        steps = list(zip(out.trace_config.tolist(), out.trace_action.tolist(), out.trace_reward.tolist()))
+        traj = [steps[b : b + m] for b, m in zip(first.tolist(), per_run.tolist())]
 
-
-def _finish(worlds, world_of_run, n_eps_run, cond_cols, method, alpha_r, gamma_r, eps_r, batch, snapshot_every):
-    tables, log, cfg_off, st_off, visits, snaps, snap_seen, traj, undo_log = batch
     cols = {
         name: np.array([_world_columns(worlds[k])[name] for k in world_of_run]) for name in _world_columns(worlds[0])
     }
-    cols.update({"method": method, "alpha": alpha_r, "gamma": gamma_r, "epsilon": eps_r})
-    cols.update(cond_cols)
+    cols.update({"method": opts.method, "alpha": runs.alpha, "gamma": runs.gamma, "epsilon": runs.epsilon})
+    cols["condition"] = np.array([c.name for c in conds])
+    for name in extra:
+        cols[name] = np.array([c.columns.get(name) for c in conds], dtype=object)
     frame = log.to_frame(**cols)
-    if undo_log is not None:
-        frame["undo_moves"] = undo_log.ravel()  # same (run, episode) order as to_frame
-    if np.any(n_eps_run != n_eps_run.max()):
-        frame = frame[frame["episode"].to_numpy() < n_eps_run[frame["run"].to_numpy()]].reset_index(drop=True)
-    return _result(
-        frame,
-        worlds,
-        world_of_run,
-        st_off,
-        cfg_off,
-        tables.Q,
-        tables.seen,
-        visits,
-        traj,
-        snapshot_every,
-        snaps,
-        snap_seen,
-    )
-
-
-def _result(frame, worlds, world_of_run, st_off, cfg_off, Q, seen, visits, traj, snapshot_every, snaps, snap_seen):
-    """A :class:`GridworldResult` from a batch's (or the assembled chunks') frame and per-slot arrays."""
-    res = GridworldResult(
+    if opts.count_undo:
+        frame["undo_moves"] = out.undo_moves.ravel()  # same (run, episode) order as to_frame
+    frame = frame[frame["episode"].to_numpy() < runs.n_episodes[frame["run"].to_numpy()]].reset_index(drop=True)
+    return GridworldResult(
         frame=frame,
         worlds=worlds,
-        world_of_run=world_of_run,
+        world_of_run=np.asarray(world_of_run),
         state_offset=st_off,
         config_offset=cfg_off,
-        Q=Q,
-        seen=seen,
-        config_visits=visits,
+        Q=out.Q,
+        seen=out.seen,
+        config_visits=out.visits if opts.count_visits else None,
+        snapshot_episodes=opts.snapshot_every * np.arange(1, n_snap + 1) if opts.snapshot_every else None,
+        snapshots=out.snapshots if opts.snapshot_every else None,
+        snapshot_seen=out.snapshot_seen if opts.snapshot_every else None,
         trajectories=traj,
     )
-    if snapshot_every is not None:
-        res.snapshot_episodes = snapshot_every * np.arange(1, snaps.shape[1] + 1)
-        res.snapshots, res.snapshot_seen = snaps, snap_seen
-    return res
 
 
-def _check_options(method, unseen, count_visits, trace, ties="lowest"):
-    check_choice("ties", ties, TIE_RULES)
-    check_choice("method", method, METHODS)
-    check_choice("unseen", unseen, UNSEEN_RULES)
-    check_bool("count_visits", count_visits)
-    check_bool("trace", trace)
+def _per_run(name: str, value, n: int) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0:
+        return np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must be a scalar or an array of shape ({n},); got shape {arr.shape}")
+    return arr
 
 
 def run_gridworld(
@@ -630,75 +461,37 @@ def run_gridworld(
     alpha=0.3,
     gamma=0.95,
     epsilon=0.6,
-    method: str = "q",
-    unseen: str = "greedy",
-    snapshot_every: int | None = None,
-    count_visits: bool = False,
-    trace: bool = False,
     conditions: dict | None = None,
-    ties: str = "lowest",
+    **options,
 ) -> GridworldResult:
     """Train independent tabular agents in one world for ``n_episodes`` episodes each.
 
-    Parameters
-    ----------
-    params:
-        The world (a :class:`GridWorldParams`, or an already built :class:`GridWorld`).
-    n_episodes:
-        Episodes per run (>= 1).
-    seed_seqs:
-        One ``SeedSequence`` per run; or give ``seed`` and ``n_runs`` (and optionally
-        ``condition``) to use :func:`visrl.core.seeding.run_seed_sequences`.
-    alpha, gamma, epsilon:
-        Learning rate, discount and probability of the greedy action; scalars or one
-        value per run. ``epsilon=0`` is the uniform random policy.
-    method, unseen:
-        "q" (Q-learning) or "sarsa", and the unseen-state rule "greedy" or "random", as in
-        :class:`visrl.learning.learner.BatchedQLearner`.
-    snapshot_every:
-        Record every run's greedy policy after every ``k`` of its episodes.
-    count_visits:
-        Count the configurations each run stands in (for occupancy maps).
-    trace:
-        Keep every step (slow; for tests on tiny budgets).
-    ties:
-        Greedy tie-breaking: "lowest" action index (default) or "random" among the tied maxima.
-    conditions:
-        Extra columns for the frame (scalars or one value per run).
+    ``seed_seqs``: one ``SeedSequence`` per run; or give ``seed`` and ``n_runs`` (and optionally
+    ``condition``) for :func:`visrl.core.seeding.run_seed_sequences`. ``alpha``, ``gamma``,
+    ``epsilon`` (probability of the greedy action): scalars or one value per run. ``conditions``:
+    extra frame columns (scalars or one value per run). ``options``: the fields of :class:`Options`.
     """
     world = params if isinstance(params, GridWorld) else GridWorld(params)
-    n_episodes = check_int("n_episodes", n_episodes, min_value=1)
     if seed_seqs is None:
         if seed is None or n_runs is None:
             raise ValueError("seed_seqs, or both seed and n_runs, must be given")
         seed_seqs = run_seed_sequences(seed, n_runs, condition)
     n = check_int("n_runs", len(seed_seqs), min_value=1)
-    _check_options(method, unseen, count_visits, trace, ties)
-    alpha_r, gamma_r, eps_r = (
-        per_run_probabilities(k, v, n) for k, v in (("alpha", alpha), ("gamma", gamma), ("epsilon", epsilon))
-    )
-    if snapshot_every is not None:
-        check_int("snapshot_every", snapshot_every, min_value=1, max_value=n_episodes)
-    world_of_run = np.zeros(n, dtype=np.int64)
-    n_eps_run = np.full(n, n_episodes)
-    batch = _run_batch(
-        [world],
-        world_of_run,
-        n_eps_run,
-        seed_seqs,
-        alpha_r,
-        gamma_r,
-        eps_r,
-        method,
-        unseen,
-        snapshot_every,
-        count_visits,
-        trace,
-        ties=ties,
-    )
-    cols = {"condition": "run_gridworld", "rep": np.arange(n)}
-    cols.update(conditions or {})
-    return _finish([world], world_of_run, n_eps_run, cols, method, alpha_r, gamma_r, eps_r, batch, snapshot_every)
+    check_int("n_episodes", n_episodes, min_value=1)
+    opts = Options(**options)
+    if opts.snapshot_every is not None:
+        check_int("snapshot_every", opts.snapshot_every, min_value=1, max_value=n_episodes)
+    hyper = {k: _per_run(k, v, n) for k, v in (("alpha", alpha), ("gamma", gamma), ("epsilon", epsilon))}
+    conds = [
+        Condition("run_gridworld", world.params, n_episodes=n_episodes, **{k: float(v[i]) for k, v in hyper.items()})
+        for i in range(n)
+    ]
+    res = _train([world], np.zeros(n, dtype=np.int64), conds, seed_seqs, opts, n_episodes)
+    res.frame["rep"] = res.frame["run"]
+    res.run_condition = np.full(n, "run_gridworld", dtype=object)
+    for name, value in (conditions or {}).items():
+        res.frame[name] = value if np.ndim(value) == 0 else np.repeat(np.asarray(value), n_episodes)
+    return res
 
 
 def run_conditions(
@@ -706,67 +499,47 @@ def run_conditions(
     n_runs: int,
     seed: int = 0,
     *,
-    method: str = "q",
-    unseen: str = "greedy",
-    snapshot_every: int | None = None,
-    count_visits: bool = False,
-    trace: bool = False,
-    count_undo: bool = False,
-    ties: str = "lowest",
     client=None,
     chunk_runs: int | None = None,
+    **options,
 ) -> GridworldResult:
     """Run ``n_runs`` seeded runs of every condition, all in one batch (worlds may differ).
 
-    The convention shared with :func:`visrl.analysis.experiments.run_conditions`: arguments
-    ``(conditions, n_runs, seed=0, *, ..., client=None, chunk_runs=None)``; run ``i`` of a
+    The convention shared with :func:`visrl.analysis.experiments.run_conditions`: run ``i`` of a
     condition with seed key ``k`` (its ``seed_key``, default its position in the list) uses
     ``run_seed_sequences(seed, n_runs, k)[i]``, so a condition's numbers do not depend on which
-    other conditions share the batch; the frame has one row per (condition, run, episode):
-    ``run`` (0..n_runs-1 within its condition), ``episode``, the metrics, then the condition
-    columns (world, learning parameters, ``condition`` = the name, the condition's
-    ``columns``). The result's per-run arrays (``Q``, ``q_table(slot)``, ...) are indexed by
-    batch slot, condition-major: ``runs_of(name)[i]`` is the slot of run ``i``.
+    other conditions share the batch; the frame has one row per (condition, run, episode), ``run``
+    numbered within its condition, then the condition columns. The result's per-run arrays are
+    indexed by batch slot, condition-major: ``runs_of(name)[i]`` is the slot of run ``i``.
 
-    Putting a whole study in one batch means its wall time is set by its slowest run, not by
-    the sum over conditions: that is the in-process default. With a ``client`` (a
-    ``dask.distributed.Client``; None uses :func:`visrl.core.distributed.get_client`, i.e.
-    ``$VISRL_DASK_SCHEDULER`` or in-process) or ``chunk_runs``, the runs are cut into chunks
-    (one condition x ``chunk_runs`` runs) and assembled in canonical order: bit-identical.
-    ``count_undo=True`` adds ``undo_moves``: steps per episode that undo the previous
-    translation (forward after backward, strafe left after strafe right, and the reverse), the
-    thesis' "shuttling" in front of a goal. ``ties``: greedy tie-breaking, "lowest" index
-    (default) or "random" (an ablation of docs/method.md §6.1's rule).
+    One batch's wall time is set by its slowest run, not by the sum over conditions: that is the
+    in-process default. With a ``client`` (a ``dask.distributed.Client``; None uses
+    :func:`visrl.core.distributed.get_client`) or ``chunk_runs``, the runs are cut into chunks (one
+    condition x ``chunk_runs`` runs) and laid side by side in canonical order: bit-identical.
+    ``options``: the fields of :class:`Options` (``count_undo``: the thesis' "shuttling" in front
+    of a goal; ``ties="random"``: an ablation of docs/method.md §6.1's rule).
     """
-    check_bool("count_undo", count_undo)
     n_runs = check_sweep(n_runs, seed, chunk_runs)
-    _check_options(method, unseen, count_visits, trace, ties)
+    opts = Options(**options)
     conditions = list(conditions)
     if not conditions:
         raise ValueError("conditions must hold at least one Condition; got none")
     names = [c.name for c in conditions]
     if len(set(names)) != len(names):
         raise ValueError(f"conditions must have distinct names; got {names}")
-    for c in conditions:
-        check_int("n_episodes", c.n_episodes, min_value=1)
-        for name in ("alpha", "gamma", "epsilon"):
-            check_probability(name, getattr(c, name))
-    keys = [
-        i if c.seed_key is None else check_int("seed_key", c.seed_key, min_value=0) for i, c in enumerate(conditions)
-    ]
+    conditions = [c if c.seed_key is not None else dataclasses.replace(c, seed_key=i) for i, c in enumerate(conditions)]
+    keys = [c.seed_key for c in conditions]
     if len(set(keys)) != len(keys):
         raise ValueError(f"conditions must have distinct seed keys; got {keys}")
-    if snapshot_every is not None:
-        check_int("snapshot_every", snapshot_every, min_value=1, max_value=max(c.n_episodes for c in conditions))
-    extra = sorted({k for c in conditions for k in c.columns})
-    options = (method, unseen, snapshot_every, count_visits, trace, count_undo, extra, ties)
+    if opts.snapshot_every is not None:
+        check_int("snapshot_every", opts.snapshot_every, min_value=1, max_value=max(c.n_episodes for c in conditions))
     client = resolve_client(client)
     if client is None and chunk_runs is None:
-        chunks = [(conditions, keys, n_runs, seed, None, options)]
+        chunks = [(conditions, n_runs, seed, None, None, opts)]
     else:
         ranges = run_chunks_of(n_runs, chunk_runs, len(conditions), n_workers(client))
-        chunks = [([c], [k], n_runs, seed, list(r), options) for c, k in zip(conditions, keys) for r in ranges]
-    units = [len(ch[0]) * (n_runs if ch[4] is None else len(ch[4])) for ch in chunks]
+        chunks = [(conditions, n_runs, seed, i, list(r), opts) for i in range(len(conditions)) for r in ranges]
+    units = [n_runs * len(conditions) if ch[4] is None else len(ch[4]) for ch in chunks]
     parts = map_chunks(
         gridworld_chunk,
         chunks,
@@ -776,122 +549,54 @@ def run_conditions(
         unit="runs",
         steps_of=lambda p: p["agent_steps"],
     )
-    if len(parts) == 1 and chunks[0][4] is None:
-        res = parts[0]["result"]
-    else:
-        res = _assemble_gridworld(conditions, n_runs, snapshot_every, chunks, parts)
+    res = parts[0]["result"]
+    if len(parts) > 1:  # chunks come in slot order and share the sweep's worlds: lay them side by side
+        frame = pd.concat([p["result"].frame for p in parts], ignore_index=True)
+        for col in sorted({k for c in conditions for k in c.columns}):
+            # a chunk whose conditions lack a column holds only None (object); infer the dtype over all
+            # rows again, as one batch's frame does
+            frame[col] = frame[col].to_numpy(dtype=object)
+        res = dataclasses.replace(
+            res, frame=frame, **{name: _stack([getattr(p["result"], name) for p in parts]) for name in _PER_RUN}
+        )
     res.run_condition = np.repeat(np.array(names, dtype=object), n_runs)
     return res
 
 
-def _distinct_worlds(conditions) -> tuple[list[GridWorld], list[int]]:
-    """One :class:`GridWorld` per distinct ``params`` among the conditions, and each condition's index into them."""
-    worlds: list[GridWorld] = []
-    index: dict = {}
-    world_of_cond = []
-    for c in conditions:
-        wkey = repr(c.params)  # repr, not hash: params given with lists are fine too
-        if wkey not in index:
-            index[wkey] = len(worlds)
-            worlds.append(GridWorld(c.params))
-        world_of_cond.append(index[wkey])
-    return worlds, world_of_cond
+_PER_RUN = ("world_of_run", "Q", "seen", "config_visits", "snapshots", "snapshot_seen", "trajectories")
 
 
-def gridworld_chunk(conditions, keys, n_runs, seed, run_ids, options) -> dict:
-    """One chunk of :func:`run_conditions`: ``run_ids`` of ``n_runs`` (None: all) of every listed
-    condition in one batch. Module-level and pure so Dask workers can import and rerun it;
-    returns the frame (``run`` = run within its condition) and the batch's per-slot arrays."""
-    method, unseen, snapshot_every, count_visits, trace, count_undo, extra, ties = options
+def _stack(parts: list):
+    if parts[0] is None:
+        return None
+    return sum(parts, []) if isinstance(parts[0], list) else np.concatenate(parts)
+
+
+def gridworld_chunk(conditions, n_runs, seed, condition, run_ids, options) -> dict:
+    """One chunk of :func:`run_conditions`: runs ``run_ids`` of condition number ``condition`` (None:
+    every run of every condition) in one batch that knows all the sweep's worlds. Module-level
+    and pure so Dask workers can import and rerun it."""
+    distinct = {repr(c.params): c.params for c in conditions}  # repr, not hash: params given with lists are fine too
+    worlds = [GridWorld(p) for p in distinct.values()]
+    index = {key: i for i, key in enumerate(distinct)}
+    picks = range(len(conditions)) if condition is None else [condition]
     ids = np.arange(n_runs) if run_ids is None else np.asarray(run_ids, dtype=np.int64)
-    m = ids.size
-    worlds, world_of_cond = _distinct_worlds(conditions)
-    rep = np.tile(ids, len(conditions))
-    ci = np.repeat(np.arange(len(conditions)), m)
-    seed_seqs = []
-    for k in keys:
-        seqs = run_seed_sequences(seed, n_runs, k)
-        seed_seqs += [seqs[r] for r in ids]
-    world_of_run = np.array(world_of_cond)[ci]
-    n_eps_run = np.array([c.n_episodes for c in conditions])[ci]
-    alpha_r = np.array([c.alpha for c in conditions], dtype=float)[ci]
-    gamma_r = np.array([c.gamma for c in conditions], dtype=float)[ci]
-    eps_r = np.array([c.epsilon for c in conditions], dtype=float)[ci]
-    batch = _run_batch(
-        worlds,
-        world_of_run,
-        n_eps_run,
-        seed_seqs,
-        alpha_r,
-        gamma_r,
-        eps_r,
-        method,
-        unseen,
-        snapshot_every,
-        count_visits,
-        trace,
-        count_undo,
-        ties,
-    )
-    cols = {"condition": np.array([c.name for c in conditions])[ci]}
-    for k in extra:
-        cols[k] = np.array([c.columns.get(k) for c in conditions], dtype=object)[ci]
-    res = _finish(worlds, world_of_run, n_eps_run, cols, method, alpha_r, gamma_r, eps_r, batch, snapshot_every)
-    res.frame["run"] = rep[res.frame["run"].to_numpy()]  # slot -> run within its condition
+    slots = [(conditions[i], r) for i in picks for r in ids]
+    seqs = {i: run_seed_sequences(seed, n_runs, conditions[i].seed_key) for i in picks}
+    world_of_run = np.array([index[repr(c.params)] for c, _ in slots], dtype=np.int64)
+    seed_seqs = [seqs[i][r] for i in picks for r in ids]
+    max_eps = max(c.n_episodes for c in conditions)
+    extra = sorted({k for c in conditions for k in c.columns})
+    res = _train(worlds, world_of_run, [c for c, _ in slots], seed_seqs, options, max_eps, extra)
+    res.frame["run"] = np.tile(ids, len(picks))[res.frame["run"].to_numpy()]  # slot -> run within its condition
     return {"result": res, "agent_steps": int(res.frame["steps"].sum())}
 
 
-def _assemble_gridworld(conditions, n_runs, snapshot_every, chunks, parts) -> GridworldResult:
-    """Lay chunk results side by side as one batch of every condition would have (condition-major slots)."""
-    worlds, world_of_cond = _distinct_worlds(conditions)
-    pos = {c.name: i for i, c in enumerate(conditions)}
-    n = len(conditions) * n_runs
-    world_of_run = np.repeat(np.array(world_of_cond), n_runs)
-    st_off = np.cumsum([0] + [w.n_states for w in worlds])
-    cfg_off = np.cumsum([0] + [w.n_configs for w in worlds])
-    n_act = max(w.n_actions for w in worlds)
-    first = parts[0]["result"]
-    Q = np.zeros((n, int(st_off[-1]), n_act), dtype=first.Q.dtype)
-    seen = np.zeros((n, int(st_off[-1])), dtype=bool)
-    visits = None if first.config_visits is None else np.zeros((n, int(cfg_off[-1])), dtype=first.config_visits.dtype)
-    snaps = snap_seen = None
-    if snapshot_every is not None:
-        n_snap = max(c.n_episodes for c in conditions) // snapshot_every
-        snaps = np.zeros((n, n_snap, int(st_off[-1])), dtype=first.snapshots.dtype)
-        snap_seen = np.zeros((n, n_snap, int(st_off[-1])), dtype=bool)
-    traj = None if first.trajectories is None else [None] * n
-    for (conds, _, _, _, ids, _), part in zip(chunks, parts):
-        r = part["result"]
-        i = pos[conds[0].name]
-        k = world_of_cond[i]
-        w = worlds[k]
-        slots = i * n_runs + np.asarray(ids)
-        st = slice(int(st_off[k]), int(st_off[k + 1]))
-        Q[slots, st, : w.n_actions] = r.Q
-        seen[slots, st] = r.seen
-        if visits is not None:
-            visits[slots, int(cfg_off[k]) : int(cfg_off[k + 1])] = r.config_visits
-        if snaps is not None:
-            snaps[slots, : r.snapshots.shape[1], st] = r.snapshots
-            snap_seen[slots, : r.snapshots.shape[1], st] = r.snapshot_seen
-        if traj is not None:
-            for s, t in zip(slots, r.trajectories):
-                traj[s] = t
-    frame = pd.concat([p["result"].frame for p in parts], ignore_index=True)
-    for col in sorted({k for c in conditions for k in c.columns}):
-        # a chunk whose conditions lack a column holds only None (object); infer the dtype over all
-        # rows again, as one batch's frame does
-        frame[col] = frame[col].to_numpy(dtype=object)
-    return _result(
-        frame, worlds, world_of_run, st_off, cfg_off, Q, seen, visits, traj, snapshot_every, snaps, snap_seen
-    )
-
-
+# -- frames of runs ------------------------------------------------------------------------------
 def episode_blocks(frame: pd.DataFrame, block: int = 20, value: str = "steps", by: Sequence[str] = ()) -> pd.DataFrame:
     """Mean of ``value`` over consecutive blocks of ``block`` episodes, per run (and ``by`` columns).
 
-    Returns a tidy frame with columns ``by..., run, block, value, episode_end``
-    (``episode_end`` = episodes completed at the end of the block; :func:`visrl.analysis.blocks.block_means`).
+    Columns ``by..., run, block, value, episode_end`` (episodes completed at the end of the block).
     """
     hidden = [c for c in _run_keys(frame)[:-1] if c not in by]  # a run is (condition, run)
     out = blocks.block_means(frame, value, block, [*by, *hidden])
@@ -900,7 +605,7 @@ def episode_blocks(frame: pd.DataFrame, block: int = 20, value: str = "steps", b
 
 
 def last_episodes(frame: pd.DataFrame, n_last: int) -> pd.DataFrame:
-    """Rows of each run's last ``n_last`` episodes (:func:`visrl.analysis.blocks.final_block` per run)."""
+    """Rows of each run's last ``n_last`` episodes."""
     check_int("n_last", n_last, min_value=1)
     return blocks.final_block(frame, block=n_last, by=_run_keys(frame))
 
@@ -923,11 +628,8 @@ def performance(
 
 
 def policy_change(result: GridworldResult, runs: Sequence[int], visited: int = 0) -> pd.DataFrame:
-    """Share of cells whose North-facing greedy action changed between consecutive snapshots.
-
-    Only cells whose state had been seen at both snapshots count. Columns: run, episode
-    (the later snapshot), changed.
-    """
+    """Share of cells whose North-facing greedy action changed between consecutive snapshots, among
+    the cells whose state had been seen at both. Columns: run, episode (the later snapshot), changed."""
     rows = []
     for run in runs:
         world = result.world_of(run)
@@ -937,10 +639,7 @@ def policy_change(result: GridworldResult, runs: Sequence[int], visited: int = 0
         greedy, seen = result.snapshot_policies(run)
         for k in range(1, len(greedy)):
             both = seen[k - 1, sid] & seen[k, sid]
-            if both.any():
-                changed = float(np.mean(greedy[k - 1, sid][both] != greedy[k, sid][both]))
-            else:
-                changed = np.nan
+            changed = float(np.mean(greedy[k - 1, sid][both] != greedy[k, sid][both])) if both.any() else np.nan
             rows.append((run, int(result.snapshot_episodes[k]), changed))
     return pd.DataFrame(rows, columns=["run", "episode", "changed"])
 
@@ -948,9 +647,8 @@ def policy_change(result: GridworldResult, runs: Sequence[int], visited: int = 0
 def greedy_rollout(world: GridWorld, q: np.ndarray, max_steps: int = 500) -> dict:
     """Follow the pure greedy policy of a Q table (no learning) from the fixed start.
 
-    Returns ``steps``, ``success`` and ``shuttle``: the share of steps that undo the previous
-    one (a forward right after a backward or the reverse), which measures the thesis'
-    "shuttling in front of a goal".
+    Returns ``steps``, ``success`` and ``shuttle``: the share of steps that undo the previous one
+    (a forward right after a backward or the reverse), the thesis' "shuttling in front of a goal".
     """
     check_int("max_steps", max_steps, min_value=1)
     c = int(world.start_configs[0])
@@ -968,9 +666,8 @@ def greedy_rollout(world: GridWorld, q: np.ndarray, max_steps: int = 500) -> dic
 def steps_to_final(frame: pd.DataFrame, block: int = 20, tolerance: float = 0.1) -> pd.DataFrame:
     """Per run, total steps taken until its block mean first came within ``tolerance`` of its last block's mean.
 
-    A block counts when its mean steps is at most ``(1 + tolerance)`` times the mean of the
-    run's last complete block (:func:`visrl.analysis.blocks.block_means`, partial blocks
-    dropped). Columns: run, episodes_to_final, steps_to_final.
+    A block counts when its mean steps is at most ``(1 + tolerance)`` times the mean of the run's
+    last complete block (partial blocks dropped). Columns: run, episodes_to_final, steps_to_final.
     """
     rows = []
     keys = _run_keys(frame)

@@ -3,10 +3,10 @@
 It re-implements the rules of docs/method.md §2 directly (position, heading, vision cells
 looked up in a dict, state strings (docs/method.md §2.4) as keys of a dict Q-table) instead of using
 :class:`visrl.gridworld.world.GridWorld`'s tables, so agreeing with the batched engine checks
-both. It draws its uniforms from the same per-run agent stream as
-:class:`visrl.learning.learner.BatchedQLearner` (two per decision, in the same order) and does the
-same float arithmetic, so with the same seeds it reproduces the engine's trajectories
-and Q-values exactly.
+both. It draws the engine's numbers (the agent stream's counter-based uniforms with
+:class:`visrl.core.seeding.CounterStream`, two per decision in the same order; the env stream's
+Generator for random starts) and does the same float arithmetic, so with the same seeds it
+reproduces the engine's trajectories and Q-values exactly.
 
 :mod:`visrl.gridworld.bench` measures both on the same workload.
 """
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from visrl.core.seeding import make_rng
+from visrl.core.seeding import CounterStream, make_rng
 from visrl.core.validation import check_choice, check_int, check_probability
 from visrl.gridworld.world import (
     HEADINGS,
@@ -31,9 +31,7 @@ from visrl.gridworld.world import (
     VISION_LAYOUTS,
     GridWorldParams,
     centre_cell,
-    env_rng,
     task_goals,
-    validate_params,
 )
 from visrl.learning.learner import METHODS
 
@@ -52,22 +50,6 @@ class ReferenceResult:
     Q: dict[str, list[float]]
     trajectory: list[tuple[str, int, float]] | None
     """(state string, action, reward) of every step when asked for, else None."""
-
-
-class _Uniforms:
-    """The run's agent stream, read in chunks (same numbers as single draws)."""
-
-    def __init__(self, ss: np.random.SeedSequence, chunk: int = 4096):
-        self._rng, self._chunk = make_rng(ss), chunk
-        self._buf: list[float] = []
-        self._i = 0
-
-    def next(self) -> float:
-        if self._i == len(self._buf):
-            self._buf, self._i = self._rng.random(self._chunk).tolist(), 0
-        u = self._buf[self._i]
-        self._i += 1
-        return u
 
 
 def run_reference(
@@ -89,7 +71,6 @@ def run_reference(
     action index. The SARSA next action is chosen before the update, also on a truncated
     last step (then it is drawn and discarded, as in the engine).
     """
-    validate_params(params)
     check_int("n_episodes", n_episodes, min_value=1)
     check_probability("alpha", alpha)
     check_probability("gamma", gamma)
@@ -123,8 +104,8 @@ def run_reference(
             if (r, c) not in goal_cells
             for h in range(4)
         ]
-    rng_env = env_rng(env_ss)
-    uni = _Uniforms(agent_ss)
+    rng_env = make_rng(env_ss)
+    uni = CounterStream(agent_ss)
 
     def view(r, c, h):
         (fr, fc), (rr, rc) = _DELTAS[h], _DELTAS[(h + 1) % 4]
@@ -145,7 +126,7 @@ def run_reference(
     zero = [0.0] * n_act
 
     def select(s):
-        u1, u2 = uni.next(), uni.next()
+        u1, u2 = uni.random(), uni.random()
         row = Q.get(s)
         if row is None:
             row = Q[s] = zero.copy()

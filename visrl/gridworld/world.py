@@ -119,6 +119,39 @@ class GridWorldParams:
     """Whether the state carries a hit-wall bit set by a refused translation, as the room's state does
     (docs/method.md §5.4); off: a wall hit leaves the state unchanged (docs/method.md §2.2)."""
 
+    def __post_init__(self):
+        """Check every field; raises ``ValueError`` naming the field and what is allowed."""
+        check_int("size", self.size, min_value=3, max_value=99)
+        check_choice("task", self.task, TASKS)
+        if not isinstance(self.layout, VisionLayout):
+            check_choice("layout", self.layout, tuple(VISION_LAYOUTS))
+        check_choice("actions", self.actions, ACTION_SETS)
+        check_choice("state", self.state, STATE_KINDS)
+        check_choice("reward", self.reward, REWARD_SCHEMES + (None,))
+        check_choice("start", self.start, START_MODES)
+        check_bool("show_base", self.show_base)
+        check_bool("wall_detection", self.wall_detection)
+        check_bool("hit_flag", self.hit_flag)
+        check_int("max_steps", self.max_steps, min_value=1)
+        for name in ("step_reward", "wall_reward", "goal_reward"):
+            check_range(name, getattr(self, name))
+        if len(self.goals) != 2:
+            raise ValueError(f"goals must hold exactly two (row, col) cells (goal 1, goal 2); got {self.goals!r}")
+        if len(self.objects) > len(OBJECT_SIGNATURES):
+            raise ValueError(f"objects must hold at most {len(OBJECT_SIGNATURES)} cells; got {self.objects!r}")
+        if self.start_cell is not None:
+            _check_cell("start_cell", self.start_cell, self.size)
+        start = start_cell_of(self)
+        for name, cells in (("goals", self.goals), ("objects", self.objects)):
+            for cell in cells:
+                rc = _check_cell(name, cell, self.size)
+                if self.start == "fixed" and rc == start:
+                    raise ValueError(f"{name} must not lie on the start cell {start}; got {cell!r}")
+        if self.show_base and self.start != "fixed":
+            raise ValueError(
+                f"show_base=True requires start='fixed' (the base is the start cell); got start={self.start!r}"
+            )
+
 
 def centre_cell(size: int) -> tuple[int, int]:
     """The fixed start: the centre cell, rounded down, as (row, col) from 1."""
@@ -151,39 +184,6 @@ def _check_cell(name: str, cell, size: int) -> tuple[int, int]:
     return (r, c)
 
 
-def validate_params(p: GridWorldParams) -> GridWorldParams:
-    """Check every field of ``p``; raises ``ValueError`` naming the field and what is allowed."""
-    check_int("size", p.size, min_value=3, max_value=99)
-    check_choice("task", p.task, TASKS)
-    if not isinstance(p.layout, VisionLayout):
-        check_choice("layout", p.layout, tuple(VISION_LAYOUTS))
-    check_choice("actions", p.actions, ACTION_SETS)
-    check_choice("state", p.state, STATE_KINDS)
-    check_choice("reward", p.reward, REWARD_SCHEMES + (None,))
-    check_choice("start", p.start, START_MODES)
-    check_bool("show_base", p.show_base)
-    check_bool("wall_detection", p.wall_detection)
-    check_bool("hit_flag", p.hit_flag)
-    check_int("max_steps", p.max_steps, min_value=1)
-    for name in ("step_reward", "wall_reward", "goal_reward"):
-        check_range(name, getattr(p, name))
-    if len(p.goals) != 2:
-        raise ValueError(f"goals must hold exactly two (row, col) cells (goal 1, goal 2); got {p.goals!r}")
-    if len(p.objects) > len(OBJECT_SIGNATURES):
-        raise ValueError(f"objects must hold at most {len(OBJECT_SIGNATURES)} cells; got {p.objects!r}")
-    if p.start_cell is not None:
-        _check_cell("start_cell", p.start_cell, p.size)
-    start = start_cell_of(p)
-    for name, cells in (("goals", p.goals), ("objects", p.objects)):
-        for cell in cells:
-            rc = _check_cell(name, cell, p.size)
-            if p.start == "fixed" and rc == start:
-                raise ValueError(f"{name} must not lie on the start cell {start}; got {cell!r}")
-    if p.show_base and p.start != "fixed":
-        raise ValueError(f"show_base=True requires start='fixed' (the base is the start cell); got start={p.start!r}")
-    return p
-
-
 class GridWorld:
     """A validated gridworld with its precomputed transition and state tables.
 
@@ -207,8 +207,7 @@ class GridWorld:
             params = GridWorldParams(**overrides)
         elif overrides:
             params = dataclasses.replace(params, **overrides)
-        self.params = validate_params(params)
-        p = self.params
+        self.params = p = params
         self.size = p.size
         self.layout = layout_of(p)
         self.reward_scheme = p.reward if p.reward is not None else p.state
@@ -381,11 +380,6 @@ class GridWorld:
         return out
 
 
-def env_rng(env_ss: np.random.SeedSequence) -> np.random.Generator:
-    """The env stream's Generator (random starts), the same in the single env and the engine."""
-    return make_rng(env_ss)
-
-
 #: rgb_array colours (RGB uint8)
 _COLOURS = {
     "floor": (236, 236, 232),
@@ -483,7 +477,7 @@ class GridWorldEnv(gym.Env):
 
     `reset(seed=...)` accepts an int (Gymnasium's rule) or a `numpy.random.SeedSequence`;
     visrl passes each run's env SeedSequence, and the engine builds the same Generator
-    from it (:func:`env_rng`).
+    from it (:func:`visrl.core.seeding.make_rng`).
 
     ## Version History
     - v0: the thesis' gridworld as reconstructed in visrl.
@@ -527,7 +521,7 @@ class GridWorldEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         if isinstance(seed, np.random.SeedSequence):
             super().reset(seed=None)
-            self.np_random = env_rng(seed)  # Gymnasium's setter; np_random_seed becomes -1 ("set directly")
+            self.np_random = make_rng(seed)  # Gymnasium's setter; np_random_seed becomes -1 ("set directly")
         else:
             super().reset(seed=seed)
         self.config = self.world.draw_start(self.np_random)
