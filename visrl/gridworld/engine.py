@@ -232,16 +232,13 @@ def _train_runs(tables, runs, out, rules):
                 )
 
 
-@njit(cache=True)
-def _decide(run, s, runs, out, rules):
-    """Epsilon-greedy action of ``run`` in state ``s`` with its agent stream's next two numbers; marks ``s``
-    seen and returns (action, 1 if ``s`` was new)."""
-    key, n = runs.key[run], runs.counter[run]
-    runs.counter[run] = n + 2
-    seen = out.seen[run]
-    greedy_ok = out.touched[run, s] or not rules.unseen_random
+@njit(cache=True, inline="always")
+def _decide(q, seen, touched, mask, s, epsilon, key, n, rules):
+    """Epsilon-greedy action in state ``s`` with numbers ``n`` and ``n + 1`` of the agent stream ``key``;
+    marks ``s`` seen and returns (action, 1 if ``s`` was new)."""
+    greedy_ok = touched[s] or not rules.unseen_random
     u0, u1 = counter_uniform(key, n), counter_uniform(key, n + 1)
-    a = select_one(out.Q[run], s, runs.mask[run], runs.epsilon[run], u0, u1, greedy_ok, rules.ties_random)
+    a = select_one(q, s, mask, epsilon, u0, u1, greedy_ok, rules.ties_random)
     new = 0 if seen[s] else 1
     seen[s] = True
     return a, new
@@ -250,45 +247,46 @@ def _decide(run, s, runs, out, rules):
 @njit(cache=True)
 def _episode(run, ep, tables, runs, out, rules):
     """One episode of one run, from its start configuration to the goal or the step limit."""
-    q = out.Q[run]
+    # the run's rows, taken once: views made inside the step loop would cost more than the step
+    q, seen, touched, mask = out.Q[run], out.seen[run], out.touched[run], runs.mask[run]
     qflat = q.reshape(q.size)  # update_one indexes Q by row * n_actions + action
-    n_act = q.shape[1]
-    tracing = out.trace_action.shape[0] > 0
+    nxt, rew, fin, soc, undo = tables.next_config, tables.reward, tables.terminal, tables.state_of_config, tables.undo
+    key, n, eps, alpha, gamma = runs.key[run], runs.counter[run], runs.epsilon[run], runs.alpha[run], runs.gamma[run]
+    n_act, max_steps, sarsa = q.shape[1], runs.max_steps[run], rules.sarsa
+    counting, tracing = out.visits.shape[0] > 0, out.trace_action.shape[0] > 0
     c = runs.starts[run, ep]
-    s = tables.state_of_config[c]
+    s = soc[c]
     nseen = out.n_states[run, ep - 1] if ep > 0 else 0
-    a, prev, steps, ret, dq, term, done = 0, n_act, 0, 0.0, 0.0, False, False
-    if rules.sarsa:
-        a, new = _decide(run, s, runs, out, rules)
-        nseen += new
+    a, prev, steps, undone, ret, dq, term, done = 0, n_act, 0, 0, 0.0, 0.0, False, False
+    if sarsa:
+        a, new = _decide(q, seen, touched, mask, s, eps, key, n, rules)
+        n, nseen = n + 2, nseen + new
     while not done:
-        if not rules.sarsa:
-            a, new = _decide(run, s, runs, out, rules)
-            nseen += new
-        c2, r, term = tables.next_config[c, a], tables.reward[c, a], tables.terminal[c, a]
-        s2 = tables.state_of_config[c2]
+        if not sarsa:
+            a, new = _decide(q, seen, touched, mask, s, eps, key, n, rules)
+            n, nseen = n + 2, nseen + new
+        c2, r, term = nxt[c, a], rew[c, a], fin[c, a]
+        s2 = soc[c2]
         a2 = 0
-        if rules.sarsa and not term:
-            a2, new = _decide(run, s2, runs, out, rules)
-            nseen += new
-        nseen += 0 if out.seen[run, s2] else 1  # the update marks s2 seen
-        mask, alpha, gamma = runs.mask[run], runs.alpha[run], runs.gamma[run]
-        dq += update_one(
-            qflat, out.touched[run], out.seen[run], s, s2, a, r, term, mask, alpha, gamma, n_act, rules.sarsa, a2
-        )
+        if sarsa and not term:
+            a2, new = _decide(q, seen, touched, mask, s2, eps, key, n, rules)
+            n, nseen = n + 2, nseen + new
+        nseen += 0 if seen[s2] else 1  # the update marks s2 seen
+        dq += update_one(qflat, touched, seen, s, s2, a, r, term, mask, alpha, gamma, n_act, sarsa, a2)
         steps += 1
         ret += r
-        out.undo_moves[run, ep] += tables.undo[prev, a]
-        if out.visits.shape[0] > 0:
+        undone += undo[prev, a]
+        if counting:
             out.visits[run, c] += 1
         if tracing:
             t = runs.trace_next[run]
             out.trace_config[t], out.trace_action[t], out.trace_reward[t] = c - runs.config_offset[run], a, r
             runs.trace_next[run] = t + 1
-        done = term or steps >= runs.max_steps[run]
+        done = term or steps >= max_steps
         c, s, a, prev = c2, s2, a2, a
+    runs.counter[run] = n
     out.steps[run, ep], out.returns[run, ep], out.sum_abs_dq[run, ep] = steps, ret, dq
-    out.n_states[run, ep], out.success[run, ep] = nseen, term
+    out.n_states[run, ep], out.success[run, ep], out.undo_moves[run, ep] = nseen, term, undone
 
 
 @njit(cache=True)
