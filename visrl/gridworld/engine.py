@@ -97,7 +97,7 @@ class GridworldResult:
     """What a batch of gridworld runs leaves behind.
 
     World ``k`` owns state ids ``state_offset[k]:state_offset[k+1]`` of the per-run arrays; use
-    :meth:`q_table`, :meth:`seen_states` and :meth:`greedy_policy` to get a run's own part.
+    :meth:`q_table` and :meth:`greedy_policy` to get a run's own part.
     """
 
     frame: pd.DataFrame
@@ -143,9 +143,6 @@ class GridworldResult:
     def q_table(self, run: int) -> np.ndarray:
         """The run's own Q table, (its world's n_states, its world's n_actions)."""
         return self.Q[run, self._slice(run), : self.world_of(run).n_actions]
-
-    def seen_states(self, run: int) -> np.ndarray:
-        return self.seen[run, self._slice(run)]
 
     def greedy_policy(self, run: int) -> np.ndarray:
         """Final greedy action of each of the run's states (lowest index among ties)."""
@@ -324,16 +321,9 @@ def _tables(worlds: list[GridWorld]) -> _Tables:
 
 def _world_columns(w: GridWorld) -> dict:
     p = w.params
-    return {
-        "size": p.size,
-        "task": p.task,
-        "state": p.state,
-        "reward": w.reward_scheme,
-        "actions": p.actions,
-        "layout": p.layout,
-        "wall_detection": p.wall_detection,
-        "n_objects": len(p.objects),
-    }
+    cols = {k: getattr(p, k) for k in ("size", "task", "state")}
+    cols.update(reward=w.reward_scheme, actions=p.actions, layout=p.layout, wall_detection=p.wall_detection)
+    return {**cols, "n_objects": len(p.objects)}
 
 
 def _train(
@@ -485,7 +475,6 @@ def run_gridworld(
         for i in range(n)
     ]
     res = _train([world], np.zeros(n, dtype=np.int64), conds, seed_seqs, opts, n_episodes)
-    res.frame["rep"] = res.frame["run"]
     res.run_condition = np.full(n, "run_gridworld", dtype=object)
     for name, value in (conditions or {}).items():
         res.frame[name] = value if np.ndim(value) == 0 else np.repeat(np.asarray(value), n_episodes)

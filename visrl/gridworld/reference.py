@@ -31,7 +31,6 @@ from visrl.gridworld.world import (
     VISION_LAYOUTS,
     GridWorldParams,
     centre_cell,
-    task_goals,
 )
 from visrl.learning.learner import METHODS
 
@@ -77,8 +76,13 @@ def run_reference(
     check_probability("epsilon", epsilon)
     check_choice("method", method, METHODS)
     p = params
+    if p.start_cell is not None or p.hit_flag or not isinstance(p.layout, str):
+        raise ValueError(
+            "params must keep the thesis' rules here (start_cell=None, hit_flag=False, a layout named in "
+            f"VISION_LAYOUTS); got start_cell={p.start_cell!r}, hit_flag={p.hit_flag!r}, layout={p.layout!r}"
+        )
     size, n_act = p.size, N_ACTIONS[p.actions]
-    goals = task_goals(p)
+    goals = [tuple(g) for g in (p.goals if p.task == "two_goal" else p.goals[:1])]
     n_goals = len(goals)
     vision_reward = (p.reward if p.reward is not None else p.state) == "vision"
     layout = VISION_LAYOUTS[p.layout]

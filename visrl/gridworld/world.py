@@ -164,16 +164,6 @@ def start_cell_of(p: GridWorldParams) -> tuple[int, int]:
     return centre_cell(p.size) if p.start_cell is None else tuple(int(v) for v in p.start_cell)
 
 
-def layout_of(p: GridWorldParams) -> VisionLayout:
-    """The world's VisionLayout (a name of VISION_LAYOUTS, or a VisionLayout given as data)."""
-    return p.layout if isinstance(p.layout, VisionLayout) else VISION_LAYOUTS[p.layout]
-
-
-def task_goals(p: GridWorldParams) -> list[tuple[int, int]]:
-    """The goals that count in the task, in goal order: both in "two_goal", goal 1 in "one_goal"."""
-    return [tuple(g) for g in (p.goals if p.task == "two_goal" else p.goals[:1])]
-
-
 def _check_cell(name: str, cell, size: int) -> tuple[int, int]:
     try:
         r, c = (int(v) for v in cell)
@@ -209,10 +199,10 @@ class GridWorld:
             params = dataclasses.replace(params, **overrides)
         self.params = p = params
         self.size = p.size
-        self.layout = layout_of(p)
+        self.layout = p.layout if isinstance(p.layout, VisionLayout) else VISION_LAYOUTS[p.layout]
         self.reward_scheme = p.reward if p.reward is not None else p.state
         self.n_actions = N_ACTIONS[p.actions]
-        self.task_goals = task_goals(p)
+        self.task_goals = [tuple(g) for g in (p.goals if p.task == "two_goal" else p.goals[:1])]
         self.n_goals = len(self.task_goals)
         self.n_visited = 2**self.n_goals
         self.full_visited = self.n_visited - 1
@@ -291,7 +281,7 @@ class GridWorld:
         cfg = np.arange(self.n_configs)
         rows, cols, heads, vis = self.decode(cfg)
         r0, c0 = rows - 1, cols - 1
-        self.config_row, self.config_col, self.config_heading, self.config_visited = rows, cols, heads, vis
+        self.config_row, self.config_col = rows, cols
 
         vr, vc = self._vision_cells(r0, c0, heads)
         pad = self._pad
@@ -455,17 +445,9 @@ class GridWorldEnv(gym.Env):
     `wall_hit`.
 
     ## Arguments
-    ```python
-    import gymnasium as gym
-    import visrl.envs
-
-    visrl.envs.register_envs()
-    env = gym.make("visrl/GridWorld-v0", state="absolute", actions="extended", render_mode="rgb_array")
-    ```
-    Every field of :class:`GridWorldParams` can be given as a keyword (`size`, `goals`,
-    `task`, `objects`, `show_base`, `wall_detection`, `layout`, `actions`, `state`,
-    `reward`, `start`, `max_steps`, `step_reward`, `wall_reward`, `goal_reward`), or a whole
-    `params=GridWorldParams(...)`. `render_mode`:
+    `gym.make("visrl/GridWorld-v0", state="absolute", render_mode="rgb_array")` (after
+    `visrl.envs.register_envs()`): every field of :class:`GridWorldParams` as a keyword, or a
+    whole `params=GridWorldParams(...)`. `render_mode`:
 
     - `"ansi"`: a text map as in Gymnasium's toy_text environments: the last action in
       parentheses, then one line per row (`.` floor, `1`/`2` goals, `*` a visited goal,
@@ -475,9 +457,8 @@ class GridWorldEnv(gym.Env):
       agent as a triangle pointing where it heads; `cell_px` pixels per cell (default:
       about 512 pixels across, at most 32 per cell).
 
-    `reset(seed=...)` accepts an int (Gymnasium's rule) or a `numpy.random.SeedSequence`;
-    visrl passes each run's env SeedSequence, and the engine builds the same Generator
-    from it (:func:`visrl.core.seeding.make_rng`).
+    `reset(seed=...)` accepts an int (Gymnasium's rule) or a run's env `SeedSequence` (the
+    engine builds the same Generator from it).
 
     ## Version History
     - v0: the thesis' gridworld as reconstructed in visrl.
