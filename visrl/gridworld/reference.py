@@ -113,8 +113,7 @@ def run_reference(
 
     def view(r, c, h):
         (fr, fc), (rr, rc) = _DELTAS[h], _DELTAS[(h + 1) % 4]
-        cells = [(r + ah * fr + rt * rr, c + ah * fc + rt * rc) for (ah, rt), _ in offsets]
-        return cells
+        return [(r + ah * fr + rt * rr, c + ah * fc + rt * rc) for (ah, rt), _ in offsets]
 
     def key(r, c, h, visited):
         vis = "".join("1" if v else "0" for v in visited)
@@ -126,14 +125,11 @@ def run_reference(
         )
         return f"{HEADINGS[h]}{digits}-{vis}"
 
-    Q: dict[str, list[float]] = {}
-    zero = [0.0] * n_act
+    Q: dict[str, list[float]] = {}  # a state's row is created when the state is first seen
 
     def select(s):
         u1, u2 = uni.random(), uni.random()
-        row = Q.get(s)
-        if row is None:
-            row = Q[s] = zero.copy()
+        row = Q.setdefault(s, [0.0] * n_act)
         if u1 < epsilon:
             return row.index(max(row))  # first maximum: lowest index among ties
         return min(int(u2 * n_act), n_act - 1)
@@ -179,9 +175,7 @@ def run_reference(
             a2 = None
             if method == "sarsa" and not terminal:
                 a2 = select(s2)
-            row2 = Q.get(s2)
-            if row2 is None:
-                row2 = Q[s2] = zero.copy()
+            row2 = Q.setdefault(s2, [0.0] * n_act)
             if terminal:
                 boot = 0.0
             elif method == "q":
@@ -189,8 +183,7 @@ def run_reference(
             else:
                 boot = row2[a2]
             row = Q[s]
-            target = reward + gamma * boot
-            delta = alpha * (target - row[a])
+            delta = alpha * (reward + gamma * boot - row[a])
             row[a] += delta
             if record:
                 out.trajectory.append((s, a, reward))
