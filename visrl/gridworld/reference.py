@@ -3,10 +3,10 @@
 It re-implements the rules of docs/method.md §2 directly (position, heading, vision cells
 looked up in a dict, state strings (docs/method.md §2.4) as keys of a dict Q-table) instead of using
 :class:`visrl.gridworld.world.GridWorld`'s tables, so agreeing with the batched engine checks
-both. It draws its uniforms from the same per-run agent stream as
-:class:`visrl.learning.learner.BatchedQLearner` (two per decision, in the same order) and does the
-same float arithmetic, so with the same seeds it reproduces the engine's trajectories
-and Q-values exactly.
+both. It draws the engine's numbers (the agent stream's counter-based uniforms with
+:class:`visrl.core.seeding.CounterStream`, two per decision in the same order; the env stream's
+Generator for random starts) and does the same float arithmetic, so with the same seeds it
+reproduces the engine's trajectories and Q-values exactly.
 
 :mod:`visrl.gridworld.bench` measures both on the same workload.
 """
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from visrl.core.seeding import make_rng
+from visrl.core.seeding import CounterStream, make_rng
 from visrl.core.validation import check_choice, check_int, check_probability
 from visrl.gridworld.world import (
     HEADINGS,
@@ -31,9 +31,6 @@ from visrl.gridworld.world import (
     VISION_LAYOUTS,
     GridWorldParams,
     centre_cell,
-    env_rng,
-    task_goals,
-    validate_params,
 )
 from visrl.learning.learner import METHODS
 
@@ -52,22 +49,6 @@ class ReferenceResult:
     Q: dict[str, list[float]]
     trajectory: list[tuple[str, int, float]] | None
     """(state string, action, reward) of every step when asked for, else None."""
-
-
-class _Uniforms:
-    """The run's agent stream, read in chunks (same numbers as single draws)."""
-
-    def __init__(self, ss: np.random.SeedSequence, chunk: int = 4096):
-        self._rng, self._chunk = make_rng(ss), chunk
-        self._buf: list[float] = []
-        self._i = 0
-
-    def next(self) -> float:
-        if self._i == len(self._buf):
-            self._buf, self._i = self._rng.random(self._chunk).tolist(), 0
-        u = self._buf[self._i]
-        self._i += 1
-        return u
 
 
 def run_reference(
@@ -89,15 +70,19 @@ def run_reference(
     action index. The SARSA next action is chosen before the update, also on a truncated
     last step (then it is drawn and discarded, as in the engine).
     """
-    validate_params(params)
     check_int("n_episodes", n_episodes, min_value=1)
     check_probability("alpha", alpha)
     check_probability("gamma", gamma)
     check_probability("epsilon", epsilon)
     check_choice("method", method, METHODS)
     p = params
+    if p.start_cell is not None or p.hit_flag or not isinstance(p.layout, str):
+        raise ValueError(
+            "params must keep the thesis' rules here (start_cell=None, hit_flag=False, a layout named in "
+            f"VISION_LAYOUTS); got start_cell={p.start_cell!r}, hit_flag={p.hit_flag!r}, layout={p.layout!r}"
+        )
     size, n_act = p.size, N_ACTIONS[p.actions]
-    goals = task_goals(p)
+    goals = [tuple(g) for g in (p.goals if p.task == "two_goal" else p.goals[:1])]
     n_goals = len(goals)
     vision_reward = (p.reward if p.reward is not None else p.state) == "vision"
     layout = VISION_LAYOUTS[p.layout]
@@ -123,13 +108,12 @@ def run_reference(
             if (r, c) not in goal_cells
             for h in range(4)
         ]
-    rng_env = env_rng(env_ss)
-    uni = _Uniforms(agent_ss)
+    rng_env = make_rng(env_ss)
+    uni = CounterStream(agent_ss)
 
     def view(r, c, h):
         (fr, fc), (rr, rc) = _DELTAS[h], _DELTAS[(h + 1) % 4]
-        cells = [(r + ah * fr + rt * rr, c + ah * fc + rt * rc) for (ah, rt), _ in offsets]
-        return cells
+        return [(r + ah * fr + rt * rr, c + ah * fc + rt * rc) for (ah, rt), _ in offsets]
 
     def key(r, c, h, visited):
         vis = "".join("1" if v else "0" for v in visited)
@@ -141,14 +125,11 @@ def run_reference(
         )
         return f"{HEADINGS[h]}{digits}-{vis}"
 
-    Q: dict[str, list[float]] = {}
-    zero = [0.0] * n_act
+    Q: dict[str, list[float]] = {}  # a state's row is created when the state is first seen
 
     def select(s):
-        u1, u2 = uni.next(), uni.next()
-        row = Q.get(s)
-        if row is None:
-            row = Q[s] = zero.copy()
+        u1, u2 = uni.random(), uni.random()
+        row = Q.setdefault(s, [0.0] * n_act)
         if u1 < epsilon:
             return row.index(max(row))  # first maximum: lowest index among ties
         return min(int(u2 * n_act), n_act - 1)
@@ -194,9 +175,7 @@ def run_reference(
             a2 = None
             if method == "sarsa" and not terminal:
                 a2 = select(s2)
-            row2 = Q.get(s2)
-            if row2 is None:
-                row2 = Q[s2] = zero.copy()
+            row2 = Q.setdefault(s2, [0.0] * n_act)
             if terminal:
                 boot = 0.0
             elif method == "q":
@@ -204,8 +183,7 @@ def run_reference(
             else:
                 boot = row2[a2]
             row = Q[s]
-            target = reward + gamma * boot
-            delta = alpha * (target - row[a])
+            delta = alpha * (reward + gamma * boot - row[a])
             row[a] += delta
             if record:
                 out.trajectory.append((s, a, reward))
