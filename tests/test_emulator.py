@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from visrl.analysis import sim_to_real
 from visrl.flight import drones as ed
 from visrl.flight import emulator as em
 from visrl.flight import flightlog as fl
@@ -288,7 +289,7 @@ def test_analysis_helpers(tmp_path):
         "no delay": fp.EmulatorParams().with_parts(delay=False),
     }
     study = flights.variant_study(3, 1, variants=variants, n_episodes=10)
-    eff = flights.effect_table(study).set_index("effect")
+    eff = sim_to_real.effect_table(study).set_index("effect")
     tot = study.groupby(["variant", "run"]).steps.sum().unstack(0)
     assert eff.loc["all parts (sim-to-real offset)", "total_diff"] == pytest.approx(
         (tot["emulated flight"] - tot["simulation"]).mean()
@@ -297,7 +298,7 @@ def test_analysis_helpers(tmp_path):
         (tot["emulated flight"] - tot["no delay"]).mean()
     )
     assert "wait-for-a-fresh-frame fix" not in eff.index  # variant not flown: no row
-    off = flights.offset_table(study).set_index("variant")
+    off = sim_to_real.offset_table(study).set_index("variant")
     assert off.loc["simulation", "total_offset"] == 0.0
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as st
 
-from visrl.analysis import blocks
+from visrl.analysis import blocks, sim_to_real
 from visrl.analysis.blocks import final_block_size, summarize_runs
 from visrl.analysis.claims import Difference, NotTested, Outcome
 from visrl.analysis.thesis import declaration_rules
@@ -245,12 +245,12 @@ def transfer(n_runs: int, seed: int) -> pd.DataFrame:
 
 def offset_table(study: pd.DataFrame, reference: str = "simulation", block: int | None = None) -> pd.DataFrame:
 
-    return flights.offset_table(study, reference=reference, block=block or final_block_episodes(study))
+    return sim_to_real.offset_table(study, reference=reference, block=block or final_block_episodes(study))
 
 
 def effect_table(study: pd.DataFrame, block: int | None = None) -> pd.DataFrame:
 
-    return flights.effect_table(study, block=block or final_block_episodes(study))
+    return sim_to_real.effect_table(study, block=block or final_block_episodes(study))
 
 
 def camera_study(n_runs: int, seed: int, n_episodes: int, strength: float = 0.5) -> pd.DataFrame:

@@ -7,29 +7,21 @@ Contents (thesis §7; one MAVLink 2 tlog per flight, see :mod:`visrl.flight.flig
 
 - ``train_run{0..4}.tlog``: experiment (a), learning in emulated flight: one goal, fixed
   start, extended actions, 100 episodes, epsilon 0.6 -> 1.0 (+0.05 every 10 episodes),
-  default :class:`visrl.flight.params.EmulatorParams` (calibrated motion noise, delayed
-  perception), 5 seeded runs of :func:`visrl.flight.emulator.fly` (seed ``seed``, seed key 0);
+  default :class:`visrl.flight.params.EmulatorParams`, 5 seeded runs of
+  :func:`visrl.flight.emulator.fly` (seed ``seed``, seed key 0);
 - ``val_ep{060,120,180,240,300}.tlog``: experiment (b), transfer: a 300-episode simulated
-  training (:func:`visrl.room.engine.train`, same task, run 0 of seed ``seed``) saves its
-  Q-table after 60, 120, ..., 300 episodes; each is flown greedily (epsilon 1, learning
-  frozen) for 10 episodes on the emulated drone (seed key = the episode number);
+  training (run 0 of seed ``seed``) saves its Q-table after 60, 120, ..., 300 episodes; each
+  is flown greedily (epsilon 1, learning frozen) for 10 episodes (seed key = the episode);
 - ``manifest.json``: the command, parameters, package version, and per file its size,
-  SHA-256 and episode count.
+  SHA-256 and episode count. The log writer uses a fixed start time: same command, same bytes.
 
-Everything is seeded, and the log writer uses a fixed start time, so the same command gives
-byte-identical files.
+The log readers here (:func:`episodes_from_logs`, :func:`trajectory_by_episode`) work on any
+log with the agent's records, e.g. one recorded on a real drone. The paired tables over the
+studies are :mod:`visrl.analysis.sim_to_real`.
 
-Analysis helpers for notebook 06 (they work on any log with the agent's records, e.g. one
-recorded on a real drone): :func:`episodes_from_logs`, :func:`trajectory_by_episode`,
-:func:`simulated_training`, :func:`variant_study` (experiment (a) at many runs and the
-ablations (c)), :func:`transfer_study` (experiment (b) at many runs) and
-:func:`offset_table` and :func:`effect_table` (paired differences that split the sim-to-real
-offset into motion noise, delay and the fix).
-
-Choice (reconstruction): the flights use the extended action set (with the option). With
-primitive actions the first simulated episodes from the fixed start take about 1,500
-steps (an hour and more of real flight), which a battery-powered drone could not fly; the
-extended agent's first episodes take tens of steps.
+Choice (reconstruction): the flights use the extended action set. With primitive actions the
+first simulated episodes from the fixed start take about 1,500 steps (an hour and more of
+flight), which a battery-powered drone could not fly; the extended agent's take tens.
 """
 
 from __future__ import annotations
@@ -46,10 +38,8 @@ import numpy as np
 import pandas as pd
 
 from visrl import __version__
-from visrl.analysis.blocks import final_block
 from visrl.core.io import atomic_write
 from visrl.core.progress import progress_bar
-from visrl.core.stats import mean_ci
 from visrl.core.validation import check_int
 from visrl.flight.emulator import fly
 from visrl.flight.flightlog import read_log
@@ -70,20 +60,13 @@ def default_dir() -> Path:
     return Path(__file__).resolve().parents[2] / "data" / "flights"
 
 
-def train_log_names(n_runs: int = N_TRAIN_RUNS) -> list[str]:
-    return [f"train_run{i}.tlog" for i in range(n_runs)]
-
-
-def validation_log_names() -> dict[int, str]:
-    return {e: f"val_ep{e:03d}.tlog" for e in CHECKPOINTS}
-
-
-def simulated_snapshots(seed: int = 0, n_runs: int = 1, checkpoints=CHECKPOINTS) -> dict[int, np.ndarray]:
-    """Q-tables (n_runs, 1080, 4) of a 300-episode simulated training after each checkpoint."""
+def _simulated(n_runs: int, seed: int, checkpoints=CHECKPOINTS):
+    """A simulated training of the flight task that keeps its Q-tables at ``checkpoints``:
+    (its result, {checkpoint: Q-tables (n_runs, 1080, 4)})."""
     cond = RoomCondition(n_episodes=max(checkpoints), **FLIGHT_TASK)
     res = train([cond], n_runs=n_runs, seed=seed, snapshot_episodes=tuple(checkpoints))
     snaps = next(iter(res.snapshots.values()))
-    return {int(e): snaps[e] for e in checkpoints}
+    return res, {int(e): snaps[e] for e in checkpoints}
 
 
 def fly_validation(
@@ -120,8 +103,7 @@ def generate(out_dir: str | Path | None = None, seed: int = 0) -> dict:
     check_int("seed", seed, min_value=0)
     out = default_dir() if out_dir is None else Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    files = {}
-    train_paths = [out / n for n in train_log_names()]
+    train_paths = [out / f"train_run{i}.tlog" for i in range(N_TRAIN_RUNS)]
     res = fly(
         N_TRAIN_RUNS,
         seed,
@@ -134,16 +116,13 @@ def generate(out_dir: str | Path | None = None, seed: int = 0) -> dict:
         seed_key=0,
         **FLIGHT_TASK,
     )
-    for i, p in enumerate(train_paths):
-        files[p.name] = {
-            "experiment": "a",
-            "run": i,
-            "episodes": N_TRAIN_EPISODES,
-            "agent_steps": int(res.frame.loc[res.frame.run == i, "steps"].sum()),
-        }
-    snaps = simulated_snapshots(seed)
-    for e, name in validation_log_names().items():
-        r = fly_validation(snaps[e], e, seed, log_paths=[out / name])
+    files = {
+        p.name: {"experiment": "a", "run": i, "episodes": N_TRAIN_EPISODES, "agent_steps": int(steps)}
+        for i, (p, steps) in enumerate(zip(train_paths, res.frame.groupby("run")["steps"].sum()))
+    }
+    for e, q in _simulated(1, seed)[1].items():
+        name = f"val_ep{e:03d}.tlog"
+        r = fly_validation(q, e, seed, log_paths=[out / name])
         files[name] = {
             "experiment": "b",
             "checkpoint": e,
@@ -167,11 +146,6 @@ def generate(out_dir: str | Path | None = None, seed: int = 0) -> dict:
     }
     atomic_write(out / "manifest.json", json.dumps(manifest, indent=2) + "\n")
     return manifest
-
-
-# ---------------------------------------------------------------------------------------------
-# analysis (notebook 06)
-# ---------------------------------------------------------------------------------------------
 
 
 def episodes_from_logs(paths) -> pd.DataFrame:
@@ -294,112 +268,25 @@ def transfer_study(
     Rows: checkpoint, run, flight, steps, success, where ("emulated" | "simulated" |
     "training").
     """
-    cond = RoomCondition(n_episodes=max(checkpoints), **FLIGHT_TASK)
-    res = train([cond], n_runs=n_sim_runs, seed=seed, snapshot_episodes=tuple(checkpoints))
-    snaps = next(iter(res.snapshots.values()))
+    res, snaps = _simulated(n_sim_runs, seed, checkpoints)
+    emulated = EmulatorParams() if params is None else params
     rows = []
     bar = progress_bar(len(checkpoints), "transfer flights", "checkpoints")
     for e in checkpoints:
         bar.update(1)
-        for where, p in (
-            ("emulated", EmulatorParams() if params is None else params),
-            ("simulated", EmulatorParams.ideal()),
+        region = res.frame[(res.frame.episode >= e - 30) & (res.frame.episode < e)]
+        for where, frame in (
+            ("emulated", fly_validation(snaps[e], e, seed, params=emulated, n_episodes=n_flights).frame),
+            ("simulated", fly_validation(snaps[e], e, seed, params=EmulatorParams.ideal(), n_episodes=n_flights).frame),
+            ("training", region),
         ):
-            r = fly_validation(snaps[e], e, seed, params=p, n_episodes=n_flights)
             rows.append(
-                r.frame[["run", "episode", "steps", "success"]]
+                frame[["run", "episode", "steps", "success"]]
                 .rename(columns={"episode": "flight"})
                 .assign(checkpoint=e, where=where)
             )
-        region = res.frame[(res.frame.episode >= e - 30) & (res.frame.episode < e)]
-        rows.append(
-            region[["run", "episode", "steps", "success"]]
-            .rename(columns={"episode": "flight"})
-            .assign(checkpoint=e, where="training")
-        )
     bar.close()
     return pd.concat(rows, ignore_index=True)
-
-
-def _per_run(study: pd.DataFrame, block: int) -> pd.DataFrame:
-    per_run = (
-        study.groupby(["variant", "run"], sort=False)
-        .agg(total=("steps", "sum"), flight_s=("flight_s", "sum"))
-        .reset_index()
-    )
-    last = final_block(study, block=block)  # the study's last ``block`` episodes (visrl.analysis.blocks)
-    fin = last.groupby(["variant", "run"], sort=False)["steps"].mean().rename("final").reset_index()
-    return per_run.merge(fin, on=["variant", "run"])
-
-
-def offset_table(study: pd.DataFrame, reference: str = "simulation", block: int = 10) -> pd.DataFrame:
-    """Per variant: total training steps, final steps (mean of the last ``block`` episodes)
-    and flight hours per run, as means over runs with 95% CIs, and the offset from
-    ``reference`` paired by run (same seeds) with its CI."""
-    per_run = _per_run(study, block)
-    ref = per_run[per_run.variant == reference].set_index("run")
-    rows = []
-    for v, g in per_run.groupby("variant", sort=False):
-        g = g.set_index("run")
-        row = {"variant": v, "n_runs": len(g)}
-        for col in ("total", "final"):
-            m, lo, hi = mean_ci(g[col])
-            d, dlo, dhi = mean_ci(g[col] - ref.loc[g.index, col])
-            row.update(
-                {
-                    f"{col}_mean": m,
-                    f"{col}_lo": lo,
-                    f"{col}_hi": hi,
-                    f"{col}_offset": d,
-                    f"{col}_offset_lo": dlo,
-                    f"{col}_offset_hi": dhi,
-                }
-            )
-        row["flight_h_per_run"] = g["flight_s"].mean() / 3600.0
-        rows.append(row)
-    return pd.DataFrame(rows)
-
-
-EFFECTS = (
-    ("motion noise", "no delay", "simulation"),
-    ("delayed perception", "emulated flight", "no delay"),
-    ("wait-for-a-fresh-frame fix", "delay + wait fix", "emulated flight"),
-    ("delay without motion noise", "delay only", "simulation"),
-    ("heading error alone", "heading error only", "simulation"),
-    ("position error alone", "position error only", "simulation"),
-    ("yaw drift alone", "yaw drift only", "simulation"),
-    ("camera noise", "noisy camera", "clean camera"),
-    ("all parts (sim-to-real offset)", "emulated flight", "simulation"),
-)
-"""(effect, variant, minus variant): paired differences that split the sim-to-real offset."""
-
-
-def effect_table(study: pd.DataFrame, block: int = 10) -> pd.DataFrame:
-    """Paired (same seeds) differences between variants with 95% CIs, for total training
-    steps, final steps and flight hours per run; ``share_of_offset`` is the effect divided by
-    the whole sim-to-real offset, given only where that offset's CI excludes 0."""
-    per_run = _per_run(study, block).set_index(["variant", "run"])
-    have = set(per_run.index.get_level_values(0))
-    rows = []
-    for name, a, b in EFFECTS:
-        if a not in have or b not in have:
-            continue
-        da, db = per_run.loc[a], per_run.loc[b]
-        runs = da.index.intersection(db.index)
-        row = {"effect": name, "variant": a, "minus": b, "n_runs": len(runs)}
-        for col in ("total", "final", "flight_s"):
-            m, lo, hi = mean_ci(da.loc[runs, col] - db.loc[runs, col])
-            scale = 3600.0 if col == "flight_s" else 1.0
-            key = "flight_h" if col == "flight_s" else col
-            row.update({f"{key}_diff": m / scale, f"{key}_lo": lo / scale, f"{key}_hi": hi / scale})
-        rows.append(row)
-    out = pd.DataFrame(rows)
-    if len(out) and (out.effect == EFFECTS[-1][0]).any():
-        off = out.set_index("effect").loc[EFFECTS[-1][0]]
-        for col in ("total", "final"):
-            significant = np.isfinite(off[f"{col}_lo"]) and (off[f"{col}_lo"] > 0 or off[f"{col}_hi"] < 0)
-            out[f"{col}_share_of_offset"] = out[f"{col}_diff"] / off[f"{col}_diff"] if significant else np.nan
-    return out
 
 
 def main(argv=None) -> int:
@@ -417,12 +304,15 @@ def main(argv=None) -> int:
             except (OSError, ValueError) as exc:
                 print(f"error: cannot read {out / 'manifest.json'}: {exc}", file=sys.stderr)
                 return 2
-            bad = [n for n, f in fresh["files"].items() if old["files"].get(n, {}).get("sha256") != f["sha256"]]
-            bad += [
-                n for n in fresh["files"] if not (out / n).is_file() or _sha256(out / n) != fresh["files"][n]["sha256"]
-            ]
+            bad = sorted(
+                n
+                for n, f in fresh["files"].items()
+                if old["files"].get(n, {}).get("sha256") != f["sha256"]
+                or not (out / n).is_file()
+                or _sha256(out / n) != f["sha256"]
+            )
             if bad:
-                print(f"differ: {sorted(set(bad))}")
+                print(f"differ: {bad}")
                 return 1
             print(f"{len(fresh['files'])} logs identical to {out}")
             return 0
