@@ -79,22 +79,9 @@ def test_shared_log_reads_or_is_refused_with_a_reason(row):
     assert traj.attrs.get("implausible", 0) == 0 or sum(log.stats.implausible.values()) > 0
 
 
-def test_ulog_magic_without_pyulog_names_the_format(tmp_path, monkeypatch):
-    import builtins
-
-    real_import = builtins.__import__
-
-    def no_pyulog(name, *args, **kwargs):
-        if name.startswith("pyulog"):
-            raise ImportError("No module named 'pyulog'")
-        return real_import(name, *args, **kwargs)
-
+def test_ulog_magic_names_the_format(tmp_path):
     path = tmp_path / "flight.bin"  # any name: the format is judged from the content
     path.write_bytes(b"ULog\x01\x12\x35\x01" + bytes(64))
-    monkeypatch.setattr(builtins, "__import__", no_pyulog)
-    with pytest.raises(fl.FlightLogError, match="is a PX4 ULog, and reading it needs pyulog"):
-        fl.read_log(path)
-    monkeypatch.undo()
     with pytest.raises(fl.FlightLogError, match="PX4 ULog"):  # pyulog itself on a header-only stub
         fl.read_log(path)
 
@@ -179,7 +166,6 @@ def test_ulog_local_position_attitude_and_arming(tmp_path):
     from pyulog import ULog
 
     from visrl.flight import calibration as cal
-    from visrl.flight.armed import armed_at
 
     ulog = ULog(str(SHARED / "pyulog_sample_log_small.ulg"))
     lp = next(d for d in ulog.data_list if d.name == "vehicle_local_position" and d.multi_id == 0)
@@ -195,7 +181,7 @@ def test_ulog_local_position_attitude_and_arming(tmp_path):
     # yaw from the attitude quaternion agrees with the estimator's own heading in the local position
     heading = log.messages("vehicle_local_position")["heading"].to_numpy(float)
     assert np.median(np.abs(fl.wrap_angle(traj.yaw.to_numpy() - heading))) < 0.05
-    armed, arm_times, evidence = armed_at(log, traj.time.to_numpy())
+    armed, arm_times, evidence = cal.armed_at(log, traj.time.to_numpy())
     assert evidence == "ULog vehicle_status arming_state" and armed[0] and not armed[-1]  # disarmed by landing
     row = cal.calibrate([path]).logs.iloc[0]
     assert row.format == "ulog" and not row.used and "vehicle class 'vtol'" in row.note

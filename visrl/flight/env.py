@@ -49,9 +49,8 @@ class EmulatedRoomEnv(gym.Env):
     ## Arguments
     ``task``, ``actions``, ``start``, ``reward``, ``params`` (:class:`EmulatorParams`),
     ``camera``/``width``/``height``/``fov_deg`` (clean camera when ``params.camera`` is off),
-    ``max_steps``. ``info`` holds the pose (x, y, psi, nominal heading), ``time`` (flight
-    clock, s), ``duration`` of the last action, ``stale`` and ``frame_age``,
-    ``action_mask``, ``goals_visited``.
+    ``max_steps``. ``info``: the pose (x, y, psi, nominal heading), ``time`` (flight clock, s),
+    ``duration`` of the last action, ``stale``, ``frame_age``, ``action_mask``, ``goals_visited``.
     """
 
     metadata = {"render_modes": []}
@@ -133,11 +132,7 @@ class EmulatedRoomEnv(gym.Env):
         self._steps += 1
         self._opt = bool(out["option_active"][0])
         self._m = out["mask"][0]
-        self._last = {
-            "duration": float(out["duration"][0]),
-            "stale": bool(out["stale"][0]),
-            "frame_age": float(out["frame_age"][0]),
-        }
+        self._last = {k: kind(out[k][0]) for k, kind in (("duration", float), ("stale", bool), ("frame_age", float))}
         terminated = bool(out["terminal"][0])
         truncated = not terminated and self._steps >= self.max_steps
         self._done = terminated or truncated

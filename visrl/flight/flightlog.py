@@ -1,57 +1,24 @@
 """Flight logs in, the project's frames out: any MAVLink tlog, ArduPilot DataFlash log or PX4 ULog.
 
-:func:`read_log` judges the format from the content, never the file name
-(:func:`visrl.flight.logformats.candidate_formats`), and reads it with the field's own readers:
-PX4 ULog (the ``ULog`` magic) with pyulog (:mod:`visrl.flight.ulogreader`); DataFlash binary
-(``DFReader_binary``; junk before the first record skipped) when a consistent FMT record
-appears in the first MiB; DataFlash text (``DFReader_text``; banner lines such as "ArduCopter
-V3.2.1", "Free RAM: ...", "APM 2" before the first ``FMT`` line skipped) when ``FMT,`` appears in
-the first 64 KiB; a tlog otherwise or when those find nothing (``mavutil.mavlogfile``, then
-``mavutil.mavmmaplog``, the reader ``mavlogdump.py`` uses, which resynchronises after junk such
-as a console boot banner). The pymavlink readers and their work-arounds for real logs are in
-:mod:`visrl.flight.mavreader`; the writer of the project's own tlogs is
-:class:`visrl.flight.tlogwriter.FlightLogWriter` (re-exported here). It returns a
-:class:`FlightLog` with
-
-- ``positions()`` / ``trajectory()``: time [s], x, y, z [m, local NED: x north, y east, z
-  down], (trajectory) roll, pitch, yaw [rad, yaw in (-pi, pi], clockwise from north], and a
-  ``position_source`` column naming the message or topic used (a column, so it survives
-  ``pd.concat``). Sources, in order (:data:`POSITION_SOURCES`): LOCAL_POSITION_NED, ULog
-  ``vehicle_local_position`` (rows with ``xy_valid``); DataFlash XKF1/NKF1/EKF1 (PN, PE, PD;
-  not when PN and PE are 0 throughout, an EKF without position aiding); GLOBAL_POSITION_INT or
-  DataFlash POS; GPS_RAW_INT, ULog ``vehicle_gps_position`` / ``sensor_gps`` or DataFlash GPS
-  (also the older TimeMS-stamped GPS), each with a 3D fix, as a flat-earth frame around the
-  first fix; older ArduCopter's NTUN (PosX, PosY, height from CTUN). Positions that are
-  physically impossible for the vehicle (:mod:`visrl.flight.plausibility`) are dropped,
-  counted in ``stats.implausible`` and warned about. Attitude: ATTITUDE, DataFlash ATT
-  (degrees converted) or ULog ``vehicle_attitude`` (quaternion), matched to each position
-  sample by nearest time;
-- ``vehicle()``: the vehicle class and the evidence for it (HEARTBEAT type, firmware banner,
-  ULog ``sys_name`` / ``vehicle_status``);
-- ``steps()``: episode, step, action, state, reward, time (agent records required);
-- ``episodes()``: episode, steps, return (plus success/start/end when the STATUSTEXT
-  records are present);
-- ``messages(type)``: any message type (ULog: topic) as a frame (used by
-  :mod:`visrl.flight.calibration`);
-- ``stats``: reader used, messages read, corrupt records skipped, a note when the tail was
-  unreadable or the time budget ran out, implausible positions dropped.
-
-Times: tlog rows use the record timestamps (Unix seconds); DataFlash rows use the log's boot
-clock, ``TimeUS`` or, in older logs, ``TimeMS`` (GPS records: ``T``, their ``TimeMS`` being
-the GPS time of week), or, in ArduCopter 3.0.x logs that have no boot clock, the GPS records'
-``Time``; ULog rows their ``timestamp`` (microseconds since boot).
+:func:`read_log` judges the format from the content, never the file name, and reads it with the
+field's own readers (pyulog; pymavlink's DataFlash readers and tlog readers, with the
+work-arounds of :mod:`visrl.flight.mavreader`). A :class:`FlightLog` gives positions and the
+trajectory in local NED metres (x north, y east, z down; yaw clockwise from north in (-pi, pi]),
+the vehicle class, the agent's steps and episodes, any message type as a frame, and ``stats``
+(reader, messages read, corrupt records skipped, why reading stopped early, implausible
+positions dropped). Times: tlog rows use the record timestamps (Unix seconds); DataFlash rows
+the log's boot clock (``TimeUS``; older logs ``TimeMS``, GPS records ``T``; ArduCopter 3.0.x,
+without a boot clock, the GPS records' ``Time``); ULog rows their ``timestamp``.
 
 Bad input never surfaces as a traceback from inside a reader: a missing, empty or unreadable
 file, a file that is not a flight log, a log without position data or a step frame asked of a
 log without agent records raise :class:`FlightLogError` (a ``ValueError``) naming the file and
-what is missing; corrupt packets inside a readable log are skipped and counted
-(``stats.bad_data``), an unreadable tail is noted in ``stats.truncated``. Reading is bounded in
-time (``read_log(time_budget_s=...)``): pymavlink can loop on some damaged files, and a read
-past its budget keeps what it has or fails with :class:`FlightLogError`.
+what is missing. Reading is bounded in time: pymavlink can loop on some damaged files.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import time
@@ -62,79 +29,31 @@ import numpy as np
 import pandas as pd
 
 from visrl.core.validation import check_choice, check_int, check_range
-from visrl.flight.logformats import FORMATS, FlightLogError, NotThisFormat, ReadStats, candidate_formats
-from visrl.flight.logframes import attitude_frame, source_frame, wrap_angle
+from visrl.flight.logformats import FlightLogError, NotThisFormat, ReadStats, candidate_formats, read_ulog
+from visrl.flight.logwriter import AGENT_COMPONENT, FlightLogWriter  # noqa: F401  (re-exported: writer beside reader)
 from visrl.flight.mavreader import read_with_pymavlink
 from visrl.flight.plausibility import MAX_RANGE_M, MAX_SPEED_M_S, ImplausiblePositionWarning, implausible, vehicle_class
-from visrl.flight.tlogwriter import AGENT_COMPONENT, AUTOPILOT_COMPONENT, FlightLogWriter
-from visrl.flight.ulogreader import read_ulog
 
-__all__ = [
-    "AGENT_COMPONENT",
-    "AUTOPILOT_COMPONENT",
-    "FORMATS",
-    "FlightLog",
-    "FlightLogError",
-    "FlightLogWriter",
-    "ImplausiblePositionWarning",
-    "POSITION_SOURCES",
-    "ReadStats",
-    "candidate_formats",
-    "read_log",
-    "real_log_paths",
-    "wrap_angle",
-]
-
-TRAJECTORY_COLUMNS = ["time", "x", "y", "z", "roll", "pitch", "yaw"]
+# position messages (ULog: topics) in order of preference: the local NED estimate, the EKF's local
+# position, the fused global position, a raw GPS fix (3D fixes), older ArduCopter's NTUN
+POSITION_SOURCES = tuple(
+    "LOCAL_POSITION_NED vehicle_local_position XKF1 NKF1 EKF1 GLOBAL_POSITION_INT POS "
+    "GPS_RAW_INT vehicle_gps_position sensor_gps GPS NTUN".split()
+)
+ALWAYS_KEPT = frozenset({"HEARTBEAT", "MSG", "vehicle_status"})  # they tell the vehicle class
+POSITION_COLUMNS = ["time", "x", "y", "z", "vn", "ve", "position_source"]
 STEP_COLUMNS = ["episode", "step", "action", "state", "reward", "time"]
 
 
-POSITION_SOURCES = (
-    "LOCAL_POSITION_NED",
-    "vehicle_local_position",
-    "XKF1",
-    "NKF1",
-    "EKF1",
-    "GLOBAL_POSITION_INT",
-    "POS",
-    "GPS_RAW_INT",
-    "vehicle_gps_position",
-    "sensor_gps",
-    "GPS",
-    "NTUN",
-)
-"""Position messages (ULog: topics) :meth:`FlightLog.positions` uses, in order of preference:
-MAVLink's or PX4's local NED estimate; the DataFlash EKF3 / EKF2 / EKF1 local position (PN, PE,
-PD); the fused global position (MAVLink GLOBAL_POSITION_INT, DataFlash POS); a raw GPS fix
-(MAVLink GPS_RAW_INT, PX4 vehicle_gps_position / sensor_gps, DataFlash GPS, also the older
-TimeMS- or Time-stamped GPS); older ArduCopter's inertial-nav position NTUN (PosX, PosY in cm
-from home, height from CTUN Alt)."""
-ALWAYS_KEPT = frozenset({"HEARTBEAT", "MSG", "vehicle_status"})
-"""Types :func:`read_log` keeps whatever ``types`` says: they tell the vehicle class."""
-POSITION_COLUMNS = ["time", "x", "y", "z", "vn", "ve", "position_source"]
-
-
 class FlightLog:
-    """Messages of one log, grouped by type, with the project's standard frames.
+    """Messages of one log, grouped by type, with the project's standard frames (build it with :func:`read_log`)."""
 
-    Build it with :func:`read_log`.
-    """
-
-    def __init__(
-        self,
-        path: Path,
-        stats: ReadStats,
-        rows: dict[str, list[dict]],
-        frames: dict[str, pd.DataFrame] | None = None,
-        info: dict[str, object] | None = None,
-    ):
+    def __init__(self, path: Path, stats: ReadStats, rows: dict, frames: dict | None = None, info: dict | None = None):
         self.path = path
         self.stats = stats
         self._rows = rows
         self._frames: dict[str, pd.DataFrame] = dict(frames or {})
-        self.info: dict[str, object] = dict(info or {})
-        """What the log says about itself outside its records (ULog header strings, a text
-        DataFlash log's banner line)."""
+        self.info: dict[str, object] = dict(info or {})  # ULog header strings, a text log's banner
         self._positions: dict[str, pd.DataFrame | str] = {}
         self._vehicle: tuple[str, str] | None = None
 
@@ -156,10 +75,8 @@ class FlightLog:
         return self._vehicle
 
     def messages(self, msg_type: str) -> pd.DataFrame:
-        """All messages of one type as a frame (``time`` column in seconds, see module doc).
-
-        MAVLink rows also carry ``src_system`` and ``src_component``.
-        """
+        """All messages of one type as a frame (``time`` in seconds; MAVLink rows also carry
+        ``src_system`` and ``src_component``)."""
         if not self.has(msg_type):
             if msg_type in self.stats.counts:
                 raise FlightLogError(f"flight log {self.path}: {msg_type} messages were not kept (read_log(types=...))")
@@ -168,41 +85,32 @@ class FlightLog:
             )
         if msg_type not in self._frames:
             df = pd.DataFrame(self._rows[msg_type])
-            if "mavpackettype" in df.columns:
-                df = df.drop(columns="mavpackettype")
-            self._frames[msg_type] = df
+            self._frames[msg_type] = df.drop(columns="mavpackettype") if "mavpackettype" in df.columns else df
         return self._frames[msg_type].copy()
 
-    # -- positions ----------------------------------------------------------------------
     def position_sources(self) -> list[str]:
         """The :data:`POSITION_SOURCES` this log has messages of (kept by ``read_log``)."""
         return [s for s in POSITION_SOURCES if self.has(s)]
 
     def positions(self, source: str | None = None) -> pd.DataFrame:
-        """Position samples from the log's best position source (or the one named).
-
-        Columns: time [s], x, y, z [m, local NED: x north, y east, z down; latitude/longitude
-        sources as a flat-earth frame around their first kept fix, height above the start], vn,
-        ve [m/s, the logged horizontal velocity, NaN where the source has none] and
-        ``position_source`` (the message type used: a column, so it survives ``pd.concat``).
-        Rows whose time or horizontal position is not a finite number are dropped, and so are
-        implausible rows (:func:`visrl.flight.plausibility.implausible`): counted in
-        ``stats.implausible[source]``, in the frame's ``attrs["implausible"]``, and warned
-        about (:class:`ImplausiblePositionWarning`).
-        """
+        """Position samples from the log's best position source (or the one named): time, x, y, z,
+        vn, ve [m/s, NaN where not logged], ``position_source`` (a column: it survives ``pd.concat``);
+        latitude/longitude as a flat-earth frame around the first kept fix, height above the start.
+        Implausible rows (:func:`visrl.flight.plausibility.implausible`) are dropped, counted in
+        ``stats.implausible`` and ``attrs["implausible"]``, and warned about."""
         if source is not None:
             check_choice("source", source, POSITION_SOURCES)
-        names = [source] if source is not None else self.position_sources()
         why = []
-        for name in names:
+        for name in [source] if source is not None else self.position_sources():
             if not self.has(name):
                 why.append(f"{name}: no messages")
                 break
-            frame = self._plausible_positions(name)
-            if isinstance(frame, str):
-                why.append(f"{name}: {frame}")
-                continue
-            return frame.copy()
+            if name not in self._positions:  # cached: warned about once
+                self._positions[name] = self._plausible_positions(name)
+            frame = self._positions[name]
+            if not isinstance(frame, str):
+                return frame.copy()
+            why.append(f"{name}: {frame}")
         wanted = source or ", ".join(POSITION_SOURCES)
         raise FlightLogError(
             f"flight log {self.path}: no position data ({'; '.join(why) or f'no {wanted} messages'}); "
@@ -210,39 +118,35 @@ class FlightLog:
         )
 
     def _plausible_positions(self, name: str) -> pd.DataFrame | str:
-        """One source's positions with the implausible rows dropped (cached: warned about once)."""
-        if name in self._positions:
-            return self._positions[name]
+        """One source's positions with the implausible rows dropped, or why there are none."""
         frame = source_frame(self, name)
-        if not isinstance(frame, str):
-            finite = np.isfinite(frame["time"]) & np.isfinite(frame["x"]) & np.isfinite(frame["y"])
-            frame = frame[finite].sort_values("time", kind="stable").reset_index(drop=True)
-            if not len(frame):
-                frame = "no sample with a finite time and position"
-        if not isinstance(frame, str):
-            vehicle, evidence = self.vehicle()
-            drop, far, jumps = implausible(frame, vehicle)
-            geodetic = frame.attrs.get("geodetic", False)
-            frame = frame[~drop].reset_index(drop=True)
-            if drop.any():
-                self.stats.implausible[name] = int(drop.sum())
-                warnings.warn(
-                    f"flight log {self.path}: {int(drop.sum())} implausible {name} positions dropped "
-                    f"({far} farther than {MAX_RANGE_M:g} m from the first fix, {jumps} reached faster than "
-                    f"{MAX_SPEED_M_S[vehicle]:g} m/s, the bound for vehicle class {vehicle!r}: {evidence})",
-                    ImplausiblePositionWarning,
-                    stacklevel=4,
-                )
-            if not len(frame):
-                frame = f"all {len(drop)} samples implausible"
-            elif geodetic:  # the frame's origin is its first kept fix
-                frame[["x", "y"]] -= frame[["x", "y"]].iloc[0].to_numpy()
-                if frame.attrs.get("height_from_first", False) and np.isfinite(frame["z"]).any():
-                    frame["z"] -= frame["z"].dropna().iloc[0]
-        if not isinstance(frame, str):
-            frame = frame.assign(position_source=name)[POSITION_COLUMNS]
-            frame.attrs["implausible"] = int(drop.sum())
-        self._positions[name] = frame
+        if isinstance(frame, str):
+            return frame
+        finite = np.isfinite(frame["time"]) & np.isfinite(frame["x"]) & np.isfinite(frame["y"])
+        frame = frame[finite].sort_values("time", kind="stable").reset_index(drop=True)
+        if not len(frame):
+            return "no sample with a finite time and position"
+        vehicle, evidence = self.vehicle()
+        drop, far, jumps = implausible(frame, vehicle)
+        geodetic = frame.attrs.get("geodetic", False)
+        frame = frame[~drop].reset_index(drop=True)
+        if drop.any():
+            self.stats.implausible[name] = int(drop.sum())
+            warnings.warn(
+                f"flight log {self.path}: {int(drop.sum())} implausible {name} positions dropped "
+                f"({far} farther than {MAX_RANGE_M:g} m from the first fix, {jumps} reached faster than "
+                f"{MAX_SPEED_M_S[vehicle]:g} m/s, the bound for vehicle class {vehicle!r}: {evidence})",
+                ImplausiblePositionWarning,
+                stacklevel=4,
+            )
+        if not len(frame):
+            return f"all {len(drop)} samples implausible"
+        if geodetic:  # the frame's origin is its first kept fix
+            frame[["x", "y"]] -= frame[["x", "y"]].iloc[0].to_numpy()
+            if frame.attrs.get("height_from_first", False) and np.isfinite(frame["z"]).any():
+                frame["z"] -= frame["z"].dropna().iloc[0]
+        frame = frame.assign(position_source=name)[POSITION_COLUMNS]
+        frame.attrs["implausible"] = int(drop.sum())
         return frame
 
     def attitude(self) -> pd.DataFrame:
@@ -250,21 +154,18 @@ class FlightLog:
         return attitude_frame(self)
 
     def trajectory(self, source: str | None = None) -> pd.DataFrame:
-        """Position samples with the nearest attitude: time, x, y, z, roll, pitch, yaw, position_source.
-
-        ``source``: a :data:`POSITION_SOURCES` name to use instead of the best one present.
-        """
+        """Position samples (of ``source``, default the best) with the nearest attitude: time, x,
+        y, z, roll, pitch, yaw, position_source."""
         pos = self.positions(source)
         try:
-            att = self.attitude()
-            merged = pd.merge_asof(pos, att[["time", "roll", "pitch", "yaw"]], on="time", direction="nearest")
+            att = self.attitude()[["time", "roll", "pitch", "yaw"]]
+            merged = pd.merge_asof(pos, att, on="time", direction="nearest")
         except FlightLogError:
             merged = pos.assign(roll=np.nan, pitch=np.nan, yaw=np.nan)  # position without attitude
-        out = merged[TRAJECTORY_COLUMNS].astype(float)
+        out = merged[["time", "x", "y", "z", "roll", "pitch", "yaw"]].astype(float)
         out["position_source"] = pos["position_source"].to_numpy()
         return out
 
-    # -- agent records --------------------------------------------------------------------
     def _agent_rows(self, msg_type: str) -> pd.DataFrame:
         if not self.has(msg_type):
             return pd.DataFrame(columns=["time", "name", "value", "src_component", "_order"])
@@ -283,24 +184,16 @@ class FlightLog:
             )
         rows: list[dict] = []
         episode = -1
-        current: dict | None = None
         for name, value, t in zip(records["name"], records["value"], records["time"]):
             if name == "episode":
                 episode = int(value)
             elif name == "step":
-                current = {
-                    "episode": episode,
-                    "step": int(value),
-                    "action": -1,
-                    "state": -1,
-                    "reward": np.nan,
-                    "time": t,
-                }
-                rows.append(current)
-            elif current is not None and name in ("action", "state"):
-                current[name] = int(value)
-            elif current is not None and name == "reward":
-                current["reward"] = float(value)
+                rows.append({"episode": episode, "step": int(value), "action": -1, "state": -1, "reward": np.nan})
+                rows[-1]["time"] = t
+            elif rows and name in ("action", "state"):
+                rows[-1][name] = int(value)
+            elif rows and name == "reward":
+                rows[-1]["reward"] = float(value)
         df = pd.DataFrame(rows, columns=STEP_COLUMNS)
         return df.astype({"episode": int, "step": int, "action": int, "state": int, "reward": float, "time": float})
 
@@ -315,20 +208,208 @@ class FlightLog:
             start, end, success = {}, {}, {}
             for text, t in zip(st["text"], st["time"]):
                 m = re.match(r"ep (\d+) (start|end)(?:.*success (\d))?", str(text))
-                if not m:
-                    continue
-                e = int(m.group(1))
-                if m.group(2) == "start":
-                    start[e] = t
-                else:
-                    end[e] = t
+                if m and m.group(2) == "start":
+                    start[int(m.group(1))] = t
+                elif m:
+                    end[int(m.group(1))] = t
                     if m.group(3) is not None:
-                        success[e] = bool(int(m.group(3)))
+                        success[int(m.group(1))] = bool(int(m.group(3)))
             if success:
                 ep["success"] = ep["episode"].map(success)
             ep["start"] = ep["episode"].map(start).astype(float)
             ep["end"] = ep["episode"].map(end).astype(float)
         return ep
+
+
+# -- the frames, from one log's messages ------------------------------------------------------
+
+_EARTH_RADIUS_M = 6378137.0
+
+_LOCAL = {  # source: ((north, east, down), (v north, v east)) columns, logged units per metre (or m/s)
+    "LOCAL_POSITION_NED": (("x", "y", "z"), ("vx", "vy"), 1.0),
+    "vehicle_local_position": (("x", "y", "z"), ("vx", "vy"), 1.0),
+    "XKF1": (("PN", "PE", "PD"), ("VN", "VE"), 1.0),
+    "NKF1": (("PN", "PE", "PD"), ("VN", "VE"), 1.0),
+    "EKF1": (("PN", "PE", "PD"), ("VN", "VE"), 1.0),
+    "NTUN": (("PosX", "PosY"), ("VelX", "VelY"), 100.0),  # cm from home; the height is CTUN's
+}
+_GEODETIC = {  # source: (latitude, longitude, degrees per unit, relative heights, absolute height, m per unit)
+    "GLOBAL_POSITION_INT": ("lat", "lon", 1e-7, ("relative_alt",), "alt", 1e-3),
+    "GPS_RAW_INT": ("lat", "lon", 1e-7, (), "alt", 1e-3),
+    "vehicle_gps_position": ("lat", "lon", 1e-7, (), "alt", 1e-3),
+    "sensor_gps": ("lat", "lon", 1e-7, (), "alt", 1e-3),
+    "POS": ("Lat", "Lng", 1.0, ("RelAlt", "RAlt"), "Alt", 1.0),
+    "GPS": ("Lat", "Lng", 1.0, ("RelAlt", "RAlt"), "Alt", 1.0),
+}
+_PX4_DEGREES = ("latitude_deg", "longitude_deg", 1.0, (), "altitude_msl_m", 1.0)  # PX4 1.14+ GPS topics
+
+
+def _num(df: pd.DataFrame, col: str) -> np.ndarray:
+    """A column as float (NaN where a damaged record holds something that is not a number)."""
+    return pd.to_numeric(df[col], errors="coerce").to_numpy(dtype=float)
+
+
+def _has_cols(df: pd.DataFrame, *cols: str) -> bool:
+    return all(c in df.columns for c in cols)
+
+
+def _velocity(df: pd.DataFrame, cols, per_m_s: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    if cols and _has_cols(df, *cols):
+        return _num(df, cols[0]) / per_m_s, _num(df, cols[1]) / per_m_s
+    return np.full(len(df), np.nan), np.full(len(df), np.nan)
+
+
+def source_frame(log, name: str) -> pd.DataFrame | str:
+    """time, x, y, z [m, local NED], vn, ve [m/s, NaN when not logged] from one source, or why it is unusable."""
+    df = _main_source(log.messages(name))
+    if name in _LOCAL:
+        pos, vel, per_m = _LOCAL[name]
+        if not _has_cols(df, *pos):
+            return f"no {', '.join(pos)} fields"
+        if name == "vehicle_local_position" and "xy_valid" in df.columns:
+            df = df[_num(df, "xy_valid") > 0]
+            if not len(df):
+                return "xy_valid never set (no horizontal position estimate)"
+        if "C" in df.columns and name.endswith("KF1"):  # EKF3 logs one row per core: keep the first core
+            c = _num(df, "C")
+            df = df[c == np.nanmin(c)] if np.isfinite(c).any() else df
+        north, east = _num(df, pos[0]) / per_m, _num(df, pos[1]) / per_m
+        if name.endswith("KF1") and not np.any(np.isfinite(north) & np.isfinite(east) & ((north != 0) | (east != 0))):
+            # an EKF without GPS or other position aiding logs PN = PE = 0 (e.g. an ROV, a
+            # plane that never got a fix into its EKF): a constant, not a measured position
+            return "horizontal position (PN, PE) 0 throughout: the EKF had no position aiding"
+        t = _num(df, "time")
+        down = _num(df, pos[2]) if len(pos) == 3 else _ctun_down(log, t)
+        vn, ve = _velocity(df, vel, per_m)
+        return pd.DataFrame({"time": t, "x": north, "y": east, "z": down, "vn": vn, "ve": ve})
+    lat_c, lon_c, deg, rel_cols, abs_col, m = _GEODETIC[name]
+    if name in ("vehicle_gps_position", "sensor_gps") and _has_cols(df, *_PX4_DEGREES[:2]):
+        lat_c, lon_c, deg, rel_cols, _, _ = _PX4_DEGREES
+    if name in ("vehicle_gps_position", "sensor_gps") and abs_col not in df.columns:
+        abs_col, m = _PX4_DEGREES[4:]
+    if not _has_cols(df, lat_c, lon_c):
+        return f"no {lat_c}, {lon_c} fields"
+    lat, lon = _num(df, lat_c) * deg, _num(df, lon_c) * deg
+    ok = np.isfinite(lat) & np.isfinite(lon) & ((lat != 0) | (lon != 0)) & (np.abs(lat) <= 90) & (np.abs(lon) <= 180)
+    if "fix_type" in df.columns:  # MAVLink GPS_RAW_INT, PX4 GPS topics
+        ok &= _num(df, "fix_type") >= 3  # 3: 3D fix
+    if name == "GPS" and "Status" in df.columns:
+        ok &= _num(df, "Status") >= 3
+    if not ok.any():
+        return "no sample with a 3D fix"
+    df, lat, lon = df[ok], lat[ok], lon[ok]
+    rel = next((c for c in rel_cols if c in df.columns), None)
+    if rel is not None:
+        h = _num(df, rel) * m
+    elif abs_col in df.columns:  # above the first fix
+        h = _num(df, abs_col) * m
+        first = np.flatnonzero(np.isfinite(h))
+        h = h - h[first[0]] if len(first) else h
+    else:
+        h = np.full(len(df), np.nan)
+    vn, ve = _geodetic_velocity(df, name)
+    north, east = _flat_earth(lat, lon)
+    out = pd.DataFrame({"time": _num(df, "time"), "x": north, "y": east, "z": -h, "vn": vn, "ve": ve})
+    out.attrs["geodetic"] = True
+    out.attrs["height_from_first"] = rel is None
+    return out
+
+
+def _geodetic_velocity(df: pd.DataFrame, name: str) -> tuple[np.ndarray, np.ndarray]:
+    if name == "GLOBAL_POSITION_INT":
+        return _velocity(df, ("vx", "vy"), 100.0)
+    if name in ("vehicle_gps_position", "sensor_gps"):
+        return _velocity(df, ("vel_n_m_s", "vel_e_m_s"))
+    if name == "GPS_RAW_INT" and _has_cols(df, "vel", "cog"):
+        vel, cog = _num(df, "vel"), _num(df, "cog")
+        known = (vel != 65535) & (cog != 65535)  # UINT16_MAX: unknown
+        vn = np.where(known, vel / 100.0 * np.cos(np.radians(cog / 100.0)), np.nan)
+        return vn, np.where(known, vel / 100.0 * np.sin(np.radians(cog / 100.0)), np.nan)
+    if name == "GPS" and _has_cols(df, "Spd", "GCrs"):
+        spd, crs = _num(df, "Spd"), np.radians(_num(df, "GCrs"))
+        return spd * np.cos(crs), spd * np.sin(crs)
+    return _velocity(df, ())
+
+
+def _ctun_down(log, t: np.ndarray) -> np.ndarray:
+    """NTUN has no height: CTUN's altitude at the nearest time, NED down [m] (NaN without CTUN)."""
+    z = np.full(len(t), np.nan)
+    if log.has("CTUN"):
+        ct = log.messages("CTUN")
+        col = next((c for c in ("Alt", "BarAlt") if c in ct.columns), None)
+        if col is not None:
+            ct = pd.DataFrame({"time": _num(ct, "time"), "alt": _num(ct, col)}).dropna().sort_values("time")
+            if len(ct):
+                order = np.argsort(t, kind="stable")
+                ok = np.isfinite(t[order])
+                q = pd.DataFrame({"time": t[order][ok], "_i": order[ok]})
+                m = pd.merge_asof(q, ct, on="time", direction="nearest")
+                z[m["_i"].to_numpy()] = -m["alt"].to_numpy()
+    return z
+
+
+def attitude_frame(log) -> pd.DataFrame:
+    """time, roll, pitch, yaw [rad] (and yawspeed [rad/s] or des_yaw [rad] where the log has them)."""
+    if log.has("ATT"):
+        df = log.messages("ATT")
+        if not _has_cols(df, "Roll", "Pitch", "Yaw"):
+            raise FlightLogError(f"flight log {log.path}: ATT messages without Roll, Pitch, Yaw")
+        out = pd.DataFrame({"time": _num(df, "time")})
+        for col in ("Roll", "Pitch", "Yaw"):
+            out[col.lower()] = np.deg2rad(_num(df, col))
+        des = next((c for c in ("DesYaw", "NavYaw") if c in df.columns), None)  # NavYaw: ArduCopter 3.1
+        if des is not None:
+            out["des_yaw"] = wrap_angle(np.deg2rad(_num(df, des)))
+        out["yaw"] = wrap_angle(out["yaw"].to_numpy())
+    elif log.has("ATTITUDE"):
+        df = _main_source(log.messages("ATTITUDE"))
+        if not _has_cols(df, "roll", "pitch", "yaw"):
+            raise FlightLogError(f"flight log {log.path}: ATTITUDE messages without roll, pitch, yaw")
+        out = pd.DataFrame({c: _num(df, c) for c in ("time", "roll", "pitch", "yaw")})
+        out["yawspeed"] = _num(df, "yawspeed") if "yawspeed" in df.columns else np.nan
+    elif log.has("vehicle_attitude"):
+        df = log.messages("vehicle_attitude")
+        if not _has_cols(df, "q[0]", "q[1]", "q[2]", "q[3]"):
+            raise FlightLogError(f"flight log {log.path}: vehicle_attitude without the quaternion q[0..3]")
+        w, x, y, z = (_num(df, f"q[{i}]") for i in range(4))  # Hamilton, body to NED (PX4)
+        out = pd.DataFrame(
+            {
+                "time": _num(df, "time"),
+                "roll": np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
+                "pitch": np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0)),
+                "yaw": np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)),
+            }
+        )
+    else:
+        raise FlightLogError(f"flight log {log.path}: no attitude messages (ATTITUDE, ATT or vehicle_attitude)")
+    out = out[np.isfinite(out["time"])].sort_values("time", kind="stable").reset_index(drop=True)
+    if not len(out):
+        raise FlightLogError(f"flight log {log.path}: no attitude samples with a valid time")
+    return out
+
+
+def _main_source(df: pd.DataFrame) -> pd.DataFrame:
+    """MAVLink rows from the (system, component) that sent most of this message type (the vehicle)."""
+    if "src_system" not in df.columns or df.empty:
+        return df
+    key = df.groupby(["src_system", "src_component"]).size().idxmax()
+    return df[(df["src_system"] == key[0]) & (df["src_component"] == key[1])].reset_index(drop=True)
+
+
+def _flat_earth(lat_deg: np.ndarray, lon_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """North/east metres from the first fix (equirectangular; fine over a flight's extent), scaled
+    at the median latitude (a corrupt first fix must not set the scale)."""
+    lat0, lon0 = math.radians(lat_deg[0]), math.radians(lon_deg[0])
+    lat_mid = math.radians(float(np.median(lat_deg)))
+    north = (np.radians(lat_deg) - lat0) * _EARTH_RADIUS_M
+    east = (np.radians(lon_deg) - lon0) * _EARTH_RADIUS_M * math.cos(lat_mid)
+    return north, east
+
+
+def wrap_angle(a):
+    """Wrap radians into (-pi, pi]."""
+    a = np.asarray(a, dtype=float)
+    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
 
 
 def read_log(
@@ -338,34 +419,15 @@ def read_log(
     time_budget_s: float | None = None,
     max_messages: int | None = None,
 ) -> FlightLog:
-    """Read a MAVLink tlog or ArduPilot DataFlash log (binary or text) into a :class:`FlightLog`.
+    """Read a MAVLink tlog, ArduPilot DataFlash log or PX4 ULog into a :class:`FlightLog`.
 
-    The format is judged from the content (:func:`candidate_formats`), whatever the file is
-    called, and the file is read with pymavlink's reader for it (``DFReader_binary``,
-    ``DFReader_text``, ``mavutil.mavlogfile``); when a reader finds no valid message the
-    next candidate is tried.
-
-    Parameters
-    ----------
-    path:
-        The log file.
-    types:
-        Message types to keep (``None``: all). Fewer types read faster on big logs.
-    time_budget_s:
-        Wall-clock limit for reading (``None``: 60 s plus 20 s per MB). pymavlink can loop on
-        some damaged files; past the budget the messages read so far are kept (noted in
-        ``stats.truncated``), or, with none yet, :class:`FlightLogError` is raised.
-    max_messages:
-        Stop after this many valid messages (``None``: read everything).
-
-    Raises
-    ------
-    FlightLogError
-        Missing, empty or unreadable file, or a file with no MAVLink / DataFlash messages.
+    The readers :func:`candidate_formats` names are tried in turn (of the two tlog readers the
+    one that read most messages wins). ``types``: message types to keep (``None``: all).
+    ``time_budget_s`` (``None``: 60 s plus 20 s per MB): past it the messages read so far are
+    kept (``stats.truncated``), or, with none yet, :class:`FlightLogError` is raised.
     """
     path = Path(path)
-    if types is not None:
-        types = set(types)
+    types = None if types is None else set(types) | ALWAYS_KEPT
     if max_messages is not None:
         max_messages = check_int("max_messages", max_messages, 1)
     if not path.exists():
@@ -381,17 +443,11 @@ def read_log(
         raise FlightLogError(f"flight log {path} cannot be read: {exc}") from exc
     if time_budget_s is None:
         time_budget_s = 60.0 + 20.0 * size / 1e6
-    time_budget_s = check_range("time_budget_s", time_budget_s, 0.0, 1e6, lo_open=True)
-    deadline = time.monotonic() + time_budget_s
-    tried: list[str] = []
-    if types is not None:
-        types |= ALWAYS_KEPT
+    deadline = time.monotonic() + check_range("time_budget_s", time_budget_s, 0.0, 1e6, lo_open=True)
     if candidates == ["ulog"]:
-        try:
-            stats, frames, info = read_ulog(path, types, deadline, max_messages)
-        except NotThisFormat as exc:
-            raise FlightLogError(f"flight log {path}: PX4 ULog with nothing to read: {exc}") from None
+        stats, frames, info = read_ulog(path, types, deadline, max_messages)
         return FlightLog(path, stats, {}, frames, info)
+    tried: list[str] = []
     results: list[tuple[ReadStats, dict]] = []
     for fmt in candidates:
         try:
@@ -407,61 +463,41 @@ def read_log(
             tried.append(f"tlog: {stats.n_messages} messages, {stats.bad_data} corrupt packets")
             continue
         break
-    if results:
-        stats, rows = max(results, key=lambda r: r[0].n_messages)  # the first of equals
-        stats.tried = [t for t in tried if not t.startswith(f"{stats.format}:")]
-        info = {"banner": _text_banner(path)} if stats.format == "dataflash-text" else {}
-        return FlightLog(path, stats, rows, info={k: v for k, v in info.items() if v})
-    raise FlightLogError(
-        f"flight log {path}: no valid MAVLink or DataFlash messages found "
-        f"({size} bytes; tried {'; '.join(tried)}) - not a flight log (MAVLink tlog, DataFlash or PX4 ULog), "
-        "or truncated"
-    )
+    if not results:
+        raise FlightLogError(
+            f"flight log {path}: no valid MAVLink or DataFlash messages found "
+            f"({size} bytes; tried {'; '.join(tried)}) - not a flight log (MAVLink tlog, DataFlash or PX4 ULog), "
+            "or truncated"
+        )
+    stats, rows = max(results, key=lambda r: r[0].n_messages)  # the first of equals
+    banner = _text_banner(path) if stats.format == "dataflash-text" else ""
+    return FlightLog(path, stats, rows, info={"banner": banner} if banner else {})
 
 
 def _text_banner(path: Path) -> str:
     """The lines a text DataFlash log carries before its first FMT line ("ArduCopter V3.0.1 (5c6503e2)", ...)."""
     with open(path, "rb") as fh:
         head = fh.read(1 << 16)
-    end = head.find(b"FMT,")
-    lines = head[: max(end, 0)].decode("ascii", "replace").splitlines()
+    lines = head[: max(head.find(b"FMT,"), 0)].decode("ascii", "replace").splitlines()
     return "; ".join(line.strip() for line in lines if line.strip())[:200]
-
-
-def read_trajectory(path: str | os.PathLike) -> pd.DataFrame:
-    """Shortcut: ``read_log(path).trajectory()``."""
-    return read_log(path).trajectory()
-
-
-def read_steps(path: str | os.PathLike) -> pd.DataFrame:
-    """Shortcut: ``read_log(path).steps()``."""
-    return read_log(path, types={"NAMED_VALUE_INT", "NAMED_VALUE_FLOAT"}).steps()
-
-
-def read_episodes(path: str | os.PathLike) -> pd.DataFrame:
-    """Shortcut: ``read_log(path).episodes()``."""
-    return read_log(path, types={"NAMED_VALUE_INT", "NAMED_VALUE_FLOAT", "STATUSTEXT"}).episodes()
 
 
 REAL_LOG_NAMES = ("dronekit_flight_replay_flight.tlog", "safe_rtl_viz_iris_2015-10-11_19-59-09.log")
 """The two third-party real-drone logs described first in ``../shared/data/flightlogs/README.md``."""
 
 
-REAL_LOG_DIR_ENV = "VISRL_REAL_LOG_DIR"
-"""Environment variable naming another folder with the third-party logs (e.g. from a git worktree)."""
-
-
 def real_log_dir() -> Path:
-    """``../shared/data/flightlogs`` relative to the project root, or ``$VISRL_REAL_LOG_DIR`` (may not exist)."""
-    override = os.environ.get(REAL_LOG_DIR_ENV)
+    """``../shared/data/flightlogs`` relative to the project root, or ``$VISRL_REAL_LOG_DIR`` (e.g.
+    from a git worktree); it may not exist."""
+    override = os.environ.get("VISRL_REAL_LOG_DIR")
     if override:
         return Path(override).expanduser().resolve()
     return (Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "flightlogs").resolve()
 
 
 def real_log_paths() -> list[Path]:
-    """Every third-party log present in :func:`real_log_dir` (its README and licence texts
-    aside), sorted by name; an empty list when the folder is absent."""
+    """Every third-party log present in :func:`real_log_dir` (its README and licence texts aside),
+    sorted by name; an empty list when the folder is absent."""
     folder = real_log_dir()
     if not folder.is_dir():
         return []

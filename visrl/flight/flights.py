@@ -3,25 +3,20 @@
     python -m visrl.flight.flights                 # writes data/flights/ (about 4 MB, a few seconds)
     python -m visrl.flight.flights --check         # regenerates in a temp folder, compares hashes
 
-Contents (thesis §7; one MAVLink 2 tlog per flight, see :mod:`visrl.flight.flightlog`):
+One MAVLink 2 tlog per flight (thesis §7): ``train_run{0..4}.tlog``, experiment (a), learning in
+emulated flight (one goal, fixed start, extended actions, 100 episodes, epsilon 0.6 -> 1.0 by
+0.05 every 10, default :class:`visrl.flight.params.EmulatorParams`, 5 runs of seed ``seed``);
+``val_ep{060,...,300}.tlog``, experiment (b), transfer: the Q-tables of a simulated training
+after 60, 120, ..., 300 episodes, each flown greedily (learning frozen) for 10 episodes; and
+``manifest.json`` (command, parameters, version, per file its size, SHA-256 and episodes).
+Seeded, with a fixed start time in the logs: the same command gives the same bytes.
 
-- ``train_run{0..4}.tlog``: experiment (a), learning in emulated flight: one goal, fixed
-  start, extended actions, 100 episodes, epsilon 0.6 -> 1.0 (+0.05 every 10 episodes),
-  default :class:`visrl.flight.params.EmulatorParams`, 5 seeded runs of
-  :func:`visrl.flight.emulator.fly` (seed ``seed``, seed key 0);
-- ``val_ep{060,120,180,240,300}.tlog``: experiment (b), transfer: a 300-episode simulated
-  training (run 0 of seed ``seed``) saves its Q-table after 60, 120, ..., 300 episodes; each
-  is flown greedily (epsilon 1, learning frozen) for 10 episodes (seed key = the episode);
-- ``manifest.json``: the command, parameters, package version, and per file its size,
-  SHA-256 and episode count. The log writer uses a fixed start time: same command, same bytes.
-
-The log readers here (:func:`episodes_from_logs`, :func:`trajectory_by_episode`) work on any
-log with the agent's records, e.g. one recorded on a real drone. The paired tables over the
-studies are :mod:`visrl.analysis.sim_to_real`.
-
-Choice (reconstruction): the flights use the extended action set. With primitive actions the
-first simulated episodes from the fixed start take about 1,500 steps (an hour and more of
-flight), which a battery-powered drone could not fly; the extended agent's take tens.
+Also the studies notebook 06 runs (:func:`variant_study`, :func:`transfer_study`) and the log
+readers it uses on any log with the agent's records (:func:`episodes_from_logs`,
+:func:`trajectory_by_episode`); the paired tables over the studies are
+:mod:`visrl.analysis.sim_to_real`. The flights use the extended action set (a reconstruction):
+with primitive actions the first episodes from the fixed start take about 1,500 steps, more
+than a battery-powered drone could fly.
 """
 
 from __future__ import annotations
@@ -69,6 +64,22 @@ def _simulated(n_runs: int, seed: int, checkpoints=CHECKPOINTS):
     return res, {int(e): snaps[e] for e in checkpoints}
 
 
+def _learning_flights(n_runs: int, seed: int, n_episodes: int = N_TRAIN_EPISODES, **options):
+    """Experiment (a)'s flights: epsilon 0.6 -> 1.0 by 0.05 every tenth of the episodes, seed key 0."""
+    every = max(1, n_episodes // 10)
+    return fly(
+        n_runs,
+        seed,
+        n_episodes=n_episodes,
+        epsilon_start=0.6,
+        epsilon_step=0.05,
+        epsilon_every=every,
+        seed_key=0,
+        **FLIGHT_TASK,
+        **options,
+    )
+
+
 def fly_validation(
     q: np.ndarray,
     checkpoint: int,
@@ -104,18 +115,7 @@ def generate(out_dir: str | Path | None = None, seed: int = 0) -> dict:
     out = default_dir() if out_dir is None else Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     train_paths = [out / f"train_run{i}.tlog" for i in range(N_TRAIN_RUNS)]
-    res = fly(
-        N_TRAIN_RUNS,
-        seed,
-        n_episodes=N_TRAIN_EPISODES,
-        epsilon_start=0.6,
-        epsilon_step=0.05,
-        epsilon_every=10,
-        log_paths=train_paths,
-        telemetry_hz=TELEMETRY_HZ,
-        seed_key=0,
-        **FLIGHT_TASK,
-    )
+    res = _learning_flights(N_TRAIN_RUNS, seed, log_paths=train_paths, telemetry_hz=TELEMETRY_HZ)
     files = {
         p.name: {"experiment": "a", "run": i, "episodes": N_TRAIN_EPISODES, "agent_steps": int(steps)}
         for i, (p, steps) in enumerate(zip(train_paths, res.frame.groupby("run")["steps"].sum()))
@@ -200,10 +200,8 @@ VARIANTS = {
     "delay + wait fix": EmulatorParams().with_parts(wait_for_fresh=True),
     "delay only": EmulatorParams.ideal().with_parts(delay=True),
 }
-"""Experiment (a) and the ablations (c): the ideal emulator equals the simulation; "emulated
-flight" has every default part; "no delay" keeps the motion noise but reads a frame taken at
-the action's end; "delay + wait fix" waits for a fresh frame; "delay only" is the delay
-without motion noise."""
+"""Experiment (a) and the ablations (c): the ideal emulator equals the simulation; "no delay"
+keeps the motion noise but reads a frame taken at the action's end."""
 
 
 MOTION_VARIANTS = {
@@ -226,29 +224,15 @@ def camera_variants(strength: float = 0.5) -> dict[str, EmulatorParams]:
 
 
 def variant_study(n_runs: int, seed: int = 0, variants=None, n_episodes: int = N_TRAIN_EPISODES) -> pd.DataFrame:
-    """Train ``n_runs`` runs of every variant with the same seeds (paired comparison).
-
-    Same seed and seed key for every variant: the agents draw the same random numbers and
-    the emulator the same noise (its draws do not depend on which parts are on), so the
-    variants differ only by what the parts do.
-    """
+    """Train ``n_runs`` runs of every variant with the same seeds and seed key: the agents draw the
+    same random numbers and the emulator the same noise (its draws do not depend on which parts
+    are on), so the variants differ only by what the parts do (paired comparison)."""
     variants = VARIANTS if variants is None else variants
     frames = []
     bar = progress_bar(len(variants), "emulated flights", "variants")
     for name, params in variants.items():
         bar.update(1)
-        r = fly(
-            n_runs,
-            seed,
-            n_episodes=n_episodes,
-            epsilon_start=0.6,
-            epsilon_step=0.05,
-            epsilon_every=max(1, n_episodes // 10),
-            params=params,
-            seed_key=0,
-            **FLIGHT_TASK,
-        )
-        frames.append(r.frame.assign(variant=name))
+        frames.append(_learning_flights(n_runs, seed, n_episodes, params=params).frame.assign(variant=name))
     bar.close()
     return pd.concat(frames, ignore_index=True)
 
@@ -261,13 +245,9 @@ def transfer_study(
     params: EmulatorParams | None = None,
 ) -> pd.DataFrame:
     """Experiment (b) at scale: Q-tables of ``n_sim_runs`` simulated trainings, each flown
-    ``n_flights`` greedy episodes on the emulated drone and in simulation (ideal emulator,
-    same seeds); plus the simulated training's own steps over the 30 episodes before each
-    checkpoint ("the same training region").
-
-    Rows: checkpoint, run, flight, steps, success, where ("emulated" | "simulated" |
-    "training").
-    """
+    ``n_flights`` greedy episodes on the emulated drone and in simulation (same seeds), plus the
+    training's own 30 episodes before each checkpoint. Rows: checkpoint, run, flight, steps,
+    success, where ("emulated" | "simulated" | "training")."""
     res, snaps = _simulated(n_sim_runs, seed, checkpoints)
     emulated = EmulatorParams() if params is None else params
     rows = []

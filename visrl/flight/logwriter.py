@@ -1,19 +1,167 @@
-"""The emulated flights' MAVLink logs: telemetry sampled from the flown segments plus the agent's records
-(written with :class:`visrl.flight.flightlog.FlightLogWriter`)."""
+"""Write the emulated drone's telemetry and the agent's records as MAVLink 2 tlogs (docs/method.md §11).
+
+A ``.tlog`` is a sequence of records, each an 8-byte big-endian microsecond Unix timestamp
+followed by one raw MAVLink packet. pymavlink writes no timestamps itself, so
+:class:`FlightLogWriter` builds every packet with pymavlink's MAVLink 2 dialect object and writes
+the records itself, atomically (temp file + rename):
+
+- autopilot component (id 1): HEARTBEAT at 1 Hz, ATTITUDE and LOCAL_POSITION_NED at the
+  telemetry rate the caller samples the trajectory at;
+- onboard computer (component 191), the agent's own records: NAMED_VALUE_INT ``episode`` (at
+  episode start) and ``step``, ``action``, ``state`` (one per step, in that order),
+  NAMED_VALUE_FLOAT ``reward``, and a STATUSTEXT at episode start and end (``ep 3 start`` /
+  ``ep 3 end steps 41 return -512.5 success 1``). ``state`` is the state the agent acted on.
+
+:func:`write_flight_logs` writes the emulated flights' logs (telemetry sampled from the flown
+segments); :func:`visrl.flight.flightlog.read_log` reads them back.
+"""
 
 from __future__ import annotations
 
 import math
+import os
+import struct
 from pathlib import Path
 
 import numpy as np
 
-from visrl.flight.flightlog import FlightLogWriter
+from visrl.core.io import atomic_path
+from visrl.core.validation import check_int, check_range
+from visrl.flight.logformats import mavlink2
+
+AUTOPILOT_COMPONENT = 1  # MAV_COMP_ID_AUTOPILOT1: the emulated flight controller's telemetry
+AGENT_COMPONENT = 191  # MAV_COMP_ID_ONBOARD_COMPUTER: the learning agent's records
 
 
-def nominal_to_ned(x, y):
-    """Room (x East, y North) -> local NED (north, east)."""
-    return y, x
+class FlightLogWriter:
+    """Collect one flight's telemetry and agent records, then write a MAVLink 2 tlog.
+
+    Records can be added in any order (times in seconds since the flight's start); :meth:`close`
+    sorts them by time (stable), numbers each component's packets in sequence and writes the file
+    atomically. ``start_unix_s``: the record timestamps are ``start + t`` (a fixed default keeps
+    generated logs byte-identical); ``system_id``: the vehicle's MAVLink id; ``heartbeat_hz``: the
+    autopilot HEARTBEAT rate; ``armed_from_s``: from then on the heartbeats carry the armed flag
+    (before it: disarmed, on the ground), so that a log can show its arming.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        *,
+        start_unix_s: float = 1_767_225_600.0,  # 2026-01-01T00:00:00Z
+        system_id: int = 1,
+        heartbeat_hz: float = 1.0,
+        armed_from_s: float = 0.0,
+    ) -> None:
+        self.path = Path(path)
+        self.start_us = int(round(check_range("start_unix_s", start_unix_s, 0.0, 4.0e9) * 1e6))
+        self.system_id = check_int("system_id", system_id, 1, 255)
+        self.heartbeat_hz = check_range("heartbeat_hz", heartbeat_hz, 0.0, 100.0, lo_open=True)
+        self.armed_from_us = int(round(check_range("armed_from_s", armed_from_s, 0.0, 1e6) * 1e6))
+        self._records: list[tuple[int, int, object]] = []  # (t_us, component, message)
+        self._t_end_us = 0
+        self._closed = False
+
+    def _t_us(self, t: float) -> int:
+        if not (math.isfinite(t) and t >= 0.0):
+            raise ValueError(f"t must be a finite time >= 0 s since the flight's start; got {t!r}")
+        us = int(round(t * 1e6))
+        self._t_end_us = max(self._t_end_us, us)
+        return us
+
+    def _add(self, t: float, component: int, msg: object) -> None:
+        if self._closed:
+            raise ValueError(f"flight log {self.path} is already closed")
+        self._records.append((self._t_us(t), component, msg))
+
+    @staticmethod
+    def _boot_ms(t: float) -> int:
+        return int(round(t * 1000.0)) & 0xFFFFFFFF
+
+    def telemetry(
+        self, t, x, y, z, roll, pitch, yaw, vx=0.0, vy=0.0, vz=0.0, rollspeed=0.0, pitchspeed=0.0, yawspeed=0.0
+    ) -> None:
+        """Add ATTITUDE + LOCAL_POSITION_NED samples (scalars or equal-length arrays; local NED
+        metres: x north, y east, z down; radians)."""
+        cols = np.broadcast_arrays(
+            *(
+                np.atleast_1d(np.asarray(v, dtype=float))
+                for v in (t, x, y, z, roll, pitch, yaw, vx, vy, vz, rollspeed, pitchspeed, yawspeed)
+            )
+        )
+        if not all(np.all(np.isfinite(c)) for c in cols):
+            raise ValueError("telemetry values must be finite")
+        for row in zip(*(c.tolist() for c in cols)):
+            ti, xi, yi, zi, ro, pi, ya, vxi, vyi, vzi, rs, ps, ys = row
+            ms = self._boot_ms(ti)
+            self._add(ti, AUTOPILOT_COMPONENT, mavlink2.MAVLink_attitude_message(ms, ro, pi, ya, rs, ps, ys))
+            self._add(
+                ti, AUTOPILOT_COMPONENT, mavlink2.MAVLink_local_position_ned_message(ms, xi, yi, zi, vxi, vyi, vzi)
+            )
+
+    def named_int(self, t: float, name: str, value: int) -> None:
+        """NAMED_VALUE_INT from the onboard computer."""
+        self._named(t, name, int(value), mavlink2.MAVLink_named_value_int_message)
+
+    def _named(self, t: float, name: str, value, message) -> None:
+        raw = name.encode("ascii")
+        if not 1 <= len(raw) <= 10:
+            raise ValueError(f"name must be 1 to 10 ASCII characters (MAVLink char[10]); got {name!r}")
+        self._add(t, AGENT_COMPONENT, message(self._boot_ms(t), raw, value))
+
+    def status(self, t: float, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
+        """STATUSTEXT (at most 50 characters) from the onboard computer."""
+        raw = text.encode("ascii")
+        if len(raw) > 50:
+            raise ValueError(f"text must be at most 50 ASCII characters (STATUSTEXT); got {text!r}")
+        self._add(t, AGENT_COMPONENT, mavlink2.MAVLink_statustext_message(severity, raw, 0, 0))
+
+    def episode_start(self, t: float, episode: int) -> None:
+        """STATUSTEXT ``ep N start`` and NAMED_VALUE_INT ``episode``."""
+        self.status(t, f"ep {int(episode)} start")
+        self.named_int(t, "episode", episode)
+
+    def step(self, t: float, step: int, action: int, state: int, reward: float) -> None:
+        """One agent step: NAMED_VALUE_INT step, action, state and NAMED_VALUE_FLOAT reward."""
+        self.named_int(t, "step", step)
+        self.named_int(t, "action", action)
+        self.named_int(t, "state", state)
+        self._named(t, "reward", float(reward), mavlink2.MAVLink_named_value_float_message)
+
+    def episode_end(self, t: float, episode: int, steps: int, ret: float, success: bool) -> None:
+        """STATUSTEXT ``ep N end steps S return R success 0|1``."""
+        self.status(t, f"ep {int(episode)} end steps {int(steps)} return {float(ret):.1f} success {int(bool(success))}")
+
+    def close(self) -> Path:
+        """Add the 1 Hz heartbeats, sort by time and write the tlog atomically; return its path."""
+        if self._closed:
+            return self.path
+        period_us = int(round(1e6 / self.heartbeat_hz))
+        for t_us in range(0, self._t_end_us + 1, period_us):
+            hb = mavlink2.MAVLink_heartbeat_message(
+                mavlink2.MAV_TYPE_QUADROTOR,
+                mavlink2.MAV_AUTOPILOT_GENERIC,
+                (mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if t_us >= self.armed_from_us else 0)
+                | mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED,
+                0,
+                mavlink2.MAV_STATE_ACTIVE,
+                3,
+            )
+            self._records.append((t_us, AUTOPILOT_COMPONENT, hb))
+        order = sorted(range(len(self._records)), key=lambda i: self._records[i][0])
+        with atomic_path(self.path) as tmp, open(tmp, "wb") as fh:
+            links = {
+                comp: mavlink2.MAVLink(fh, srcSystem=self.system_id, srcComponent=comp)
+                for comp in (AUTOPILOT_COMPONENT, AGENT_COMPONENT)
+            }
+            for i in order:
+                t_us, comp, msg = self._records[i]
+                fh.write(struct.pack(">Q", self.start_us + t_us))
+                links[comp].send(msg)
+        self.path.chmod(0o644)  # the temp file was private; a finished log is an ordinary file
+        self._closed = True
+        self._records = []
+        return self.path
 
 
 def write_flight_logs(
@@ -22,10 +170,9 @@ def write_flight_logs(
     """One tlog per run: telemetry sampled from the flown segments, plus the agent's records.
 
     ``seg_rows``: (runs, segments (k, 7), yaw changes (k,)) per start and step, as
-    :class:`visrl.flight.drones.EmulatedDrones` keeps them; ``events``: (run, time, kind,
-    payload) with kind "start" (episode number), "step" (step, action, state, reward) or
-    "end" (episode number, steps, success); ``returns`` (runs, episodes); ``clock``: each
-    run's flight time at the end.
+    :class:`visrl.flight.drones.EmulatedDrones` keeps them; ``events``: (run, time, kind, payload),
+    kind "start" (episode), "step" (step, action, state, reward) or "end" (episode, steps,
+    success); ``returns`` (runs, episodes); ``clock``: each run's flight time at the end.
     """
     runs_all = np.concatenate([r for r, _, _ in seg_rows])
     segs = np.concatenate([sg for _, sg, _ in seg_rows])
@@ -49,8 +196,7 @@ def write_flight_logs(
         x = sg[k, 2] + f * sg[k, 5]
         y = sg[k, 3] + f * sg[k, 6]
         psi = (sg[k, 4] + f * dp[k] + math.pi) % (2 * math.pi) - math.pi
-        north, east = nominal_to_ned(x, y)
-        vn, ve = nominal_to_ned(vx, vy)
+        north, east, vn, ve = y, x, vy, vx  # room (x East, y North) -> local NED (north, east)
         w = FlightLogWriter(path)
         w.telemetry(t, north, east, -1.0, 0.0, 0.0, psi, vn, ve, 0.0, 0.0, 0.0, rate)  # 1 m above the floor
         for run, te, kind, payload in events:

@@ -1,8 +1,7 @@
 """The parameters of the emulated flight: every way a real drone differs from the simulated room.
 
-Thesis §7 lists what differed in the thesis' real flights. Each difference is a
-switchable part here, a frozen ``@dataclass`` of parameters with range checks, seeded from
-the run's own stream:
+Thesis §7 lists what differed in the thesis' real flights. Each difference is a switchable
+part here, a frozen dataclass validated where it is built (``__post_init__``):
 
 =====================  ===========================================================================
 part                   what it does (per step)
@@ -18,11 +17,10 @@ part                   what it does (per step)
                        captured after the action ended
 =====================  ===========================================================================
 
-Action timing (``ActionTiming``): an action lasts its thesis §7 duration (forward 1.0 s, turn
-0.75 s) plus a settle time drawn uniformly from [``settle_min_s``, ``settle_max_s``], so
-1 to 3 s as in the real system. Within an action the pose moves linearly during the
-motion phase (forward: ``forward_motion_s``; turn: the yaw change at ``yaw_rate_rad_s``)
-and holds for the rest, so a frame captured mid-action sees a pose in between.
+Action timing (``ActionTiming``): an action lasts its thesis §7 duration plus a settle time
+drawn from [``settle_min_s``, ``settle_max_s``] (1 to 3 s, as in the real system); the pose moves
+linearly during the motion phase and holds for the rest, so a mid-action frame sees a pose in
+between.
 
 Calibrated defaults (from two real third-party multicopter logs, never copied into the
 project; derived by ``python -m visrl.flight.calibration`` with pymavlink 2.4.50, which prints
@@ -45,16 +43,13 @@ for ``dronekit_flight_replay_flight.tlog`` and ``safe_rtl_viz_iris_2015-10-11_19
 Reconstructions (no data; named parameters): tether anchor, slack and pull; frame rate
 1 Hz (thesis: "about 1 Hz"); vision latency 0.5 s; settle times; the 0.02 m geofence the
 emulated autopilot keeps from the walls. :meth:`EmulatorParams.ideal` switches every part
-off; the emulated drones then reproduce :mod:`visrl.room.engine` exactly (a test checks it).
-
-The drone model is :class:`visrl.flight.drones.EmulatedDrones`, the flights
-:func:`visrl.flight.emulator.fly`, the one-drone Gymnasium env
-:class:`visrl.flight.env.EmulatedRoomEnv`.
+off; the emulated drones (:class:`visrl.flight.drones.EmulatedDrones`) then reproduce
+:mod:`visrl.room.engine` exactly (a test checks it).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import MISSING, dataclass, field, fields, replace
 
 import numpy as np
 import pandas as pd
@@ -68,12 +63,10 @@ class HeadingError:
     """Heading error after turns (the yaw loop settles near, not on, the commanded heading)."""
 
     enabled: bool = True
-    """switch"""
-    sigma_rad: float = 0.0817
-    """std of the settled error [rad] (calibrated: yaw_settled_error_rad)"""
+    sigma_rad: float = 0.0817  # std of the settled error [rad] (calibrated: yaw_settled_error_rad)
+    # False: each turn's error is about the commanded heading (setpoint-based autopilot);
+    # True: errors add up turn after turn (turns relative to the measured heading)
     accumulate: bool = False
-    """False: each turn's error is about the commanded heading (setpoint-based autopilot);
-    True: errors add up turn after turn (turns relative to the measured heading)"""
 
     def __post_init__(self):
         check_bool("enabled", self.enabled)
@@ -86,9 +79,7 @@ class PositionError:
     """Position error per forward move."""
 
     enabled: bool = True
-    """switch"""
-    sigma_m: float = 0.095
-    """std per axis [m] of where a forward move ends (calibrated: hold jitter + drift)"""
+    sigma_m: float = 0.095  # std per axis [m] of where a forward move ends (calibrated: hold jitter + drift)
 
     def __post_init__(self):
         check_bool("enabled", self.enabled)
@@ -100,11 +91,8 @@ class YawDrift:
     """Drift while yawing: each turn moves the drone sideways, outwards of the turn."""
 
     enabled: bool = True
-    """switch"""
-    drift_m: float = 0.060
-    """mean sideways displacement per 22.5 deg turn [m] (calibrated: hold drift x 0.75 s)"""
-    sigma_m: float = 0.0514
-    """std of the displacement [m] (calibrated: hold jitter)"""
+    drift_m: float = 0.060  # mean sideways displacement per 22.5 deg turn [m] (calibrated: hold drift x 0.75 s)
+    sigma_m: float = 0.0514  # std of the displacement [m] (calibrated: hold jitter)
 
     def __post_init__(self):
         check_bool("enabled", self.enabled)
@@ -116,14 +104,10 @@ class YawDrift:
 class TetherPull:
     """A power tether: beyond its slack it pulls the drone towards its anchor (reconstruction)."""
 
-    enabled: bool = False
-    """switch (off by default: no data on the thesis' tether)"""
-    anchor: tuple[float, float] = (0.0, 0.0)
-    """anchor (x, y) [m] on the floor"""
-    slack_m: float = 2.5
-    """horizontal distance from the anchor without pull [m]"""
-    pull_m_s: float = 0.05
-    """drift speed towards the anchor beyond the slack [m/s]"""
+    enabled: bool = False  # switch (off by default: no data on the thesis' tether)
+    anchor: tuple[float, float] = (0.0, 0.0)  # anchor (x, y) [m] on the floor
+    slack_m: float = 2.5  # horizontal distance from the anchor without pull [m]
+    pull_m_s: float = 0.05  # drift speed towards the anchor beyond the slack [m/s]
 
     def __post_init__(self):
         check_bool("enabled", self.enabled)
@@ -138,14 +122,10 @@ class TetherPull:
 class Perception:
     """Delayed perception: vision frames on their own clock (thesis: about 1 Hz)."""
 
-    delay: bool = True
-    """switch: False reads a frame taken exactly when the action ends (the simulation)"""
-    frame_hz: float = 1.0
-    """frame rate of the vision [Hz]"""
-    latency_s: float = 0.5
-    """time from capture to a usable state [s] (reconstruction)"""
-    wait_for_fresh: bool = False
-    """the proposed fix: after an action, wait for a frame captured after it ended"""
+    delay: bool = True  # switch: False reads a frame taken exactly when the action ends (the simulation)
+    frame_hz: float = 1.0  # frame rate of the vision [Hz]
+    latency_s: float = 0.5  # time from capture to a usable state [s] (reconstruction)
+    wait_for_fresh: bool = False  # the proposed fix: after an action, wait for a frame captured after it ended
 
     def __post_init__(self):
         check_bool("delay", self.delay)
@@ -158,20 +138,13 @@ class Perception:
 class ActionTiming:
     """How long actions take and how the pose moves within one."""
 
-    forward_s: float = 1.0
-    """forward move duration before the settle time [s] (thesis §7)"""
-    turn_s: float = 0.75
-    """turn duration before the settle time [s] (thesis §7)"""
-    settle_min_s: float = 0.25
-    """shortest settle time [s] (actions then take 1 to 3 s)"""
-    settle_max_s: float = 2.0
-    """longest settle time [s]"""
-    forward_motion_s: float = 1.0
-    """time the 0.5 m move takes within a forward action [s]"""
-    yaw_rate_rad_s: float = 0.698
-    """yaw slew rate in turns [rad/s] (calibrated: yaw_rate_limit_rad_s)"""
-    reset_s: float = 10.0
-    """time to fly back to the start between episodes [s]"""
+    forward_s: float = 1.0  # forward move duration before the settle time [s] (thesis §7)
+    turn_s: float = 0.75  # turn duration before the settle time [s] (thesis §7)
+    settle_min_s: float = 0.25  # shortest settle time [s] (actions then take 1 to 3 s)
+    settle_max_s: float = 2.0  # longest settle time [s]
+    forward_motion_s: float = 1.0  # time the 0.5 m move takes within a forward action [s]
+    yaw_rate_rad_s: float = 0.698  # yaw slew rate in turns [rad/s] (calibrated: yaw_rate_limit_rad_s)
+    reset_s: float = 10.0  # time to fly back to the start between episodes [s]
 
     def __post_init__(self):
         check_range("forward_s", self.forward_s, 0.1, 10.0)
@@ -187,20 +160,13 @@ class ActionTiming:
 class CameraModel:
     """Noisy camera: reduced-resolution pybullet render through :class:`visrl.vision.noise.CameraNoise`."""
 
-    enabled: bool = False
-    """switch (off: the exact ray-cast camera at the emulator's resolution)"""
-    noise: object = None
-    """a visrl.vision.noise.CameraNoise (None: visrl.vision.noise.preset(0.5))"""
-    rule: str = "yuv"
-    """colour rule of the flights ("rgb" or "yuv")"""
-    width: int = 160
-    """render width [px] (reduced for speed)"""
-    height: int = 120
-    """render height [px]"""
-    light_amplitude: float = 0.2
-    """extra illumination loss at the darkest time of day (0: constant light)"""
-    light_period_s: float = 3600.0
-    """period of the light change [s]"""
+    enabled: bool = False  # switch (off: the exact ray-cast camera at the emulator's resolution)
+    noise: object = None  # a visrl.vision.noise.CameraNoise (None: visrl.vision.noise.preset(0.5))
+    rule: str = "yuv"  # colour rule of the flights ("rgb" or "yuv")
+    width: int = 160  # render width [px] (reduced for speed)
+    height: int = 120  # render height [px]
+    light_amplitude: float = 0.2  # extra illumination loss at the darkest time of day (0: constant light)
+    light_period_s: float = 3600.0  # period of the light change [s]
 
     def __post_init__(self):
         check_bool("enabled", self.enabled)
@@ -209,11 +175,10 @@ class CameraModel:
         check_int("height", self.height, min_value=2, max_value=1200)
         check_range("light_amplitude", self.light_amplitude, 0.0, 0.9)
         check_range("light_period_s", self.light_period_s, 1.0, 1e6)
-        if self.noise is not None:
-            if not isinstance(self.noise, CameraNoise):
-                raise ValueError(f"noise must be a visrl.vision.noise.CameraNoise or None; got {self.noise!r}")
+        if self.noise is not None and not isinstance(self.noise, CameraNoise):
+            raise ValueError(f"noise must be a visrl.vision.noise.CameraNoise or None; got {self.noise!r}")
 
-    def camera_noise(self):
+    def camera_noise(self) -> CameraNoise:
         return preset(0.5) if self.noise is None else self.noise
 
 
@@ -221,48 +186,26 @@ class CameraModel:
 class EmulatorParams:
     """Every part of the emulated flight (see the module docstring for the defaults' origin)."""
 
-    heading: HeadingError = field(default_factory=HeadingError)
-    """heading error after turns"""
-    position: PositionError = field(default_factory=PositionError)
-    """position error per forward move"""
-    yaw_drift: YawDrift = field(default_factory=YawDrift)
-    """drift while yawing"""
-    tether: TetherPull = field(default_factory=TetherPull)
-    """tether pull"""
-    perception: Perception = field(default_factory=Perception)
-    """delayed perception and the wait-for-a-fresh-frame fix"""
-    timing: ActionTiming = field(default_factory=ActionTiming)
-    """action durations and motion within an action"""
-    camera: CameraModel = field(default_factory=CameraModel)
-    """camera noise model"""
-    geofence_m: float = 0.02
-    """the emulated autopilot keeps the drone this far inside the walls [m]"""
+    heading: HeadingError = field(default_factory=HeadingError)  # heading error after turns
+    position: PositionError = field(default_factory=PositionError)  # position error per forward move
+    yaw_drift: YawDrift = field(default_factory=YawDrift)  # drift while yawing
+    tether: TetherPull = field(default_factory=TetherPull)  # tether pull
+    perception: Perception = field(default_factory=Perception)  # delayed perception and the wait-for-a-fresh-frame fix
+    timing: ActionTiming = field(default_factory=ActionTiming)  # action durations and motion within an action
+    camera: CameraModel = field(default_factory=CameraModel)  # camera noise model
+    geofence_m: float = 0.02  # the emulated autopilot keeps the drone this far inside the walls [m]
 
     def __post_init__(self):
-        for f, cls in (
-            ("heading", HeadingError),
-            ("position", PositionError),
-            ("yaw_drift", YawDrift),
-            ("tether", TetherPull),
-            ("perception", Perception),
-            ("timing", ActionTiming),
-            ("camera", CameraModel),
-        ):
-            if not isinstance(getattr(self, f), cls):
-                raise ValueError(f"{f} must be a visrl.flight.params.{cls.__name__}; got {getattr(self, f)!r}")
+        for f in fields(self):
+            part = getattr(self, f.name)
+            if f.default_factory is not MISSING and not isinstance(part, f.default_factory):
+                raise ValueError(f"{f.name} must be a visrl.flight.params.{f.default_factory.__name__}; got {part!r}")
         check_range("geofence_m", self.geofence_m, 0.001, 0.5)
 
     @classmethod
     def ideal(cls) -> EmulatorParams:
         """Every part off: the emulator then behaves exactly like the simulated room."""
-        return cls(
-            heading=HeadingError(enabled=False),
-            position=PositionError(enabled=False),
-            yaw_drift=YawDrift(enabled=False),
-            tether=TetherPull(enabled=False),
-            perception=Perception(delay=False),
-            camera=CameraModel(enabled=False),
-        )
+        return cls().with_parts(**dict.fromkeys(_SWITCHED + ("delay",), False))
 
     def with_parts(self, **switches: bool) -> EmulatorParams:
         """Copy with parts switched on/off by name: heading, position, yaw_drift, tether, camera
@@ -270,27 +213,23 @@ class EmulatorParams:
         out = self
         for name, on in switches.items():
             check_bool(name, on)
-            if name in ("heading", "position", "yaw_drift", "tether", "camera"):
+            check_choice("part", name, _SWITCHED + ("delay", "wait_for_fresh"))
+            if name in _SWITCHED:
                 out = replace(out, **{name: replace(getattr(out, name), enabled=on)})
-            elif name in ("delay", "wait_for_fresh"):
-                out = replace(out, perception=replace(out.perception, **{name: on}))
             else:
-                check_choice(
-                    "part", name, ("heading", "position", "yaw_drift", "tether", "camera", "delay", "wait_for_fresh")
-                )
+                out = replace(out, perception=replace(out.perception, **{name: on}))
         return out
 
     def summary(self) -> dict:
         """Which parts are on (for tables and log names)."""
-        return {
-            "heading": self.heading.enabled,
-            "position": self.position.enabled,
-            "yaw_drift": self.yaw_drift.enabled,
-            "tether": self.tether.enabled,
-            "camera": self.camera.enabled,
-            "delay": self.perception.delay,
-            "wait_for_fresh": self.perception.delay and self.perception.wait_for_fresh,
+        p = self.perception
+        return {n: getattr(self, n).enabled for n in _SWITCHED} | {
+            "delay": p.delay,
+            "wait_for_fresh": p.delay and p.wait_for_fresh,
         }
+
+
+_SWITCHED = ("heading", "position", "yaw_drift", "tether", "camera")  # the parts with an ``enabled`` switch
 
 
 def parts_table(params: EmulatorParams) -> pd.DataFrame:

@@ -27,57 +27,34 @@ import re
 
 import numpy as np
 import pandas as pd
-from pymavlink.dialects.v20 import common as mavlink2
 
-VEHICLE_CLASSES = ("multicopter", "fixed-wing", "vtol", "ground", "underwater", "other", "unknown")
-"""Vehicle classes a log can be put in (``unknown``: the log does not say)."""
+from visrl.flight.logformats import mavlink2
 
+# fastest plausible speed [m/s] between two position rows, per vehicle class (well above what such a
+# vehicle flies, drives or dives: racing quadcopters ~40 m/s, small planes ~50 m/s, ROVs ~2 m/s);
+# "unknown": the log does not say
+MAX_SPEED_M_S = dict(multicopter=40.0, ground=40.0, underwater=10.0) | dict.fromkeys(
+    ("fixed-wing", "vtol", "other", "unknown"), 100.0
+)
+VEHICLE_CLASSES = tuple(MAX_SPEED_M_S)
+# farthest plausible distance [m] from the log's first fix (3D where heights are known): far beyond a
+# small vehicle's flight, far below what a corrupt record decodes to
 MAX_RANGE_M = 50_000.0
-"""Farthest plausible distance [m] of a position from the log's first fix (3D where heights are known):
-far beyond a small vehicle's flight, far below what a corrupt record decodes to."""
-MAX_SPEED_M_S = {
-    "multicopter": 40.0,
-    "fixed-wing": 100.0,
-    "vtol": 100.0,
-    "ground": 40.0,
-    "underwater": 10.0,
-    "other": 100.0,
-    "unknown": 100.0,
-}
-"""Fastest plausible speed [m/s] between two position rows, per vehicle class (well above what such
-a vehicle flies, drives or dives: racing quadcopters ~40 m/s, small planes ~50 m/s, ROVs ~2 m/s)."""
-JUMP_SLACK_M = 10.0
-"""Distance [m] any two rows may differ by regardless of the time between them (GPS fix noise)."""
+JUMP_SLACK_M = 10.0  # distance [m] any two rows may differ by whatever the time between them (fix noise)
 
-_MAV_TYPE_CLASS = {
-    **dict.fromkeys(
-        (
-            mavlink2.MAV_TYPE_QUADROTOR,
-            mavlink2.MAV_TYPE_COAXIAL,
-            mavlink2.MAV_TYPE_HELICOPTER,
-            mavlink2.MAV_TYPE_HEXAROTOR,
-            mavlink2.MAV_TYPE_OCTOROTOR,
-            mavlink2.MAV_TYPE_TRICOPTER,
-            mavlink2.MAV_TYPE_DODECAROTOR,
-            mavlink2.MAV_TYPE_DECAROTOR,
-            mavlink2.MAV_TYPE_GENERIC_MULTIROTOR,
-        ),
-        "multicopter",
-    ),
-    **dict.fromkeys((mavlink2.MAV_TYPE_FIXED_WING, mavlink2.MAV_TYPE_FLAPPING_WING), "fixed-wing"),
-    **dict.fromkeys(range(mavlink2.MAV_TYPE_VTOL_DUOROTOR, mavlink2.MAV_TYPE_VTOL_RESERVED5 + 1), "vtol"),
-    mavlink2.MAV_TYPE_VTOL_GYRODYNE: "vtol",
-    mavlink2.MAV_TYPE_GROUND_ROVER: "ground",
-    mavlink2.MAV_TYPE_GROUND_QUADRUPED: "ground",
-    mavlink2.MAV_TYPE_SURFACE_BOAT: "other",
-    mavlink2.MAV_TYPE_SUBMARINE: "underwater",
-    mavlink2.MAV_TYPE_AIRSHIP: "other",
-    mavlink2.MAV_TYPE_FREE_BALLOON: "other",
-    mavlink2.MAV_TYPE_ROCKET: "other",
-    mavlink2.MAV_TYPE_KITE: "other",
-    mavlink2.MAV_TYPE_PARAFOIL: "other",
+_MAV_TYPE_PATTERNS = (  # (pattern in the MAV_TYPE name, class), first match wins: VTOL_QUADROTOR is a VTOL
+    ("VTOL", "vtol"),
+    ("ROTOR|COPTER|COAXIAL", "multicopter"),
+    ("FIXED_WING|FLAPPING_WING", "fixed-wing"),
+    ("GROUND_ROVER|GROUND_QUADRUPED", "ground"),
+    ("SUBMARINE", "underwater"),
+    ("SURFACE_BOAT|AIRSHIP|FREE_BALLOON|ROCKET|KITE|PARAFOIL", "other"),
+)
+_MAV_TYPE_CLASS = {  # types not matched (GCS, gimbal, camera, ...) are not vehicles
+    k: next(c for p, c in _MAV_TYPE_PATTERNS if re.search(p, e.name))
+    for k, e in mavlink2.enums["MAV_TYPE"].items()
+    if any(re.search(p, e.name) for p, _ in _MAV_TYPE_PATTERNS)
 }
-"""MAV_TYPE -> vehicle class; types not listed (GCS, gimbal, camera, ...) are not vehicles."""
 
 _BANNER_CLASS = (  # (pattern, class), first match wins: "ArduCopter", "Copter 4.x", "ArduPlane", ...
     (re.compile(r"\bArduSub\b|\bSub V?\d", re.I), "underwater"),
@@ -93,14 +70,6 @@ class ImplausiblePositionWarning(UserWarning):
     """Positions were dropped as physically impossible (see :func:`implausible`)."""
 
 
-def banner_class(text: str) -> str | None:
-    """The vehicle class an ArduPilot firmware banner names ("ArduPlane V4.2.3 ..."), or None."""
-    for pattern, cls in _BANNER_CLASS:
-        if pattern.search(text):
-            return cls
-    return None
-
-
 def vehicle_class(log) -> tuple[str, str]:
     """(one of :data:`VEHICLE_CLASSES`, the evidence) for a :class:`visrl.flight.flightlog.FlightLog`."""
     if log.has("HEARTBEAT"):
@@ -113,8 +82,8 @@ def vehicle_class(log) -> tuple[str, str]:
                 return _MAV_TYPE_CLASS[mav_type], f"HEARTBEAT type {mav_type} ({_mav_type_name(mav_type)})"
     texts = [str(v) for v in log.messages("MSG")["Message"]] if log.has("MSG") else []
     texts += [line for k in ("banner", "sys_name") if k in log.info for line in str(log.info[k]).split("; ")]
-    for text in texts:
-        cls = banner_class(text)
+    for text in texts:  # an ArduPilot firmware banner: "ArduPlane V4.2.3 (55685c43)", ...
+        cls = next((c for pattern, c in _BANNER_CLASS if pattern.search(text)), None)
         if cls is not None:
             return cls, f"firmware banner '{text.strip()}'"
     if log.has("vehicle_status"):
