@@ -1,19 +1,13 @@
 """Write the emulated drone's telemetry and the agent's records as MAVLink 2 tlogs (docs/method.md §11).
 
-A ``.tlog`` is a sequence of records, each an 8-byte big-endian microsecond Unix timestamp
-followed by one raw MAVLink packet. pymavlink writes no timestamps itself, so
-:class:`FlightLogWriter` builds every packet with pymavlink's MAVLink 2 dialect object and writes
-the records itself, atomically (temp file + rename):
-
-- autopilot component (id 1): HEARTBEAT at 1 Hz, ATTITUDE and LOCAL_POSITION_NED at the
-  telemetry rate the caller samples the trajectory at;
-- onboard computer (component 191), the agent's own records: NAMED_VALUE_INT ``episode`` (at
-  episode start) and ``step``, ``action``, ``state`` (one per step, in that order),
-  NAMED_VALUE_FLOAT ``reward``, and a STATUSTEXT at episode start and end (``ep 3 start`` /
-  ``ep 3 end steps 41 return -512.5 success 1``). ``state`` is the state the agent acted on.
-
-:func:`write_flight_logs` writes the emulated flights' logs (telemetry sampled from the flown
-segments); :func:`visrl.flight.flightlog.read_log` reads them back.
+A ``.tlog`` is a sequence of records, each an 8-byte big-endian microsecond Unix timestamp and
+one raw MAVLink packet; pymavlink writes no timestamps, so :class:`FlightLogWriter` builds each
+packet with pymavlink's MAVLink 2 dialect and writes the records itself. The autopilot
+(component 1) sends HEARTBEAT at 1 Hz, ATTITUDE and LOCAL_POSITION_NED; the onboard computer
+(component 191) the agent's records: NAMED_VALUE_INT ``episode`` (at episode start), ``step``,
+``action``, ``state`` (the state acted on), NAMED_VALUE_FLOAT ``reward``, and STATUSTEXT
+``ep 3 start`` / ``ep 3 end steps 41 return -512.5 success 1``. :func:`write_flight_logs` writes
+the emulated flights' logs; :func:`visrl.flight.flightlog.read_log` reads them back.
 """
 
 from __future__ import annotations

@@ -1,24 +1,16 @@
 """What kind of vehicle wrote a log, and which of its positions are physically possible.
 
-Vehicle class (:func:`vehicle_class`), from the log's own word, first found wins:
+Vehicle class (:func:`vehicle_class`), from the log's own word, first found wins: the vehicle
+autopilot's HEARTBEAT ``type`` (not a ground station's, gimbal's or camera's); an ArduPilot
+firmware banner (a DataFlash ``MSG`` record such as "ArduPlane V4.2.3 (55685c43)", or a text
+log's banner line before the first ``FMT``); PX4's ``sys_name``, ``vehicle_status`` (``is_vtol``,
+``vehicle_type``) or ``MAV_TYPE`` parameter.
 
-- MAVLink: the vehicle autopilot's HEARTBEAT ``type`` (MAV_TYPE; the heartbeats of ground
-  stations, gimbals, cameras and other components are not the vehicle's);
-- DataFlash: the firmware banner, a ``MSG`` record such as "ArduPlane V4.2.3 (55685c43)" or,
-  in text logs, the banner line before the first ``FMT`` ("ArduCopter V3.0.1 (5c6503e2)");
-- PX4 ULog: the header's ``sys_name`` when it names a vehicle, else ``vehicle_status``
-  (``is_vtol``, ``vehicle_type``), else the ``MAV_TYPE`` parameter.
-
-Plausibility (:func:`implausible`). A decoded position can still be garbage: a record shifted by
-an inserted signature block decodes to a position 2.2e12 m from home. Dropped, never returned:
-
-- rows farther than :data:`MAX_RANGE_M` from the log's first plausible fix (the first fix within
-  that range of the median fix, so that one corrupt first record cannot become the reference);
-- rows reached from the last kept row faster than the vehicle class's
-  :data:`MAX_SPEED_M_S` (plus :data:`JUMP_SLACK_M` for fix noise between close samples).
-
-:class:`visrl.flight.flightlog.FlightLog` counts what it drops in ``stats.implausible`` and warns
-(:class:`ImplausiblePositionWarning`).
+Plausibility (:func:`implausible`): a decoded position can still be garbage (a record shifted by
+an inserted signature block decodes to 2.2e12 m from home). Dropped: rows farther than
+:data:`MAX_RANGE_M` from the first plausible fix (the first within that range of the median fix,
+so that one corrupt first record cannot become the reference), and rows reached from the last
+kept row faster than the vehicle class's :data:`MAX_SPEED_M_S` (plus :data:`JUMP_SLACK_M`).
 """
 
 from __future__ import annotations
