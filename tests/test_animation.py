@@ -7,6 +7,7 @@ import pytest
 
 from visrl.flight.flightlog import FlightLogError, FlightLogWriter
 from visrl.plots import animation as an
+from visrl.room import frames
 from visrl.room.env import RoomEnv
 from visrl.vision.cameras.pybullet_camera import PybulletCamera
 
@@ -37,26 +38,26 @@ def _env_episode(actions, task="one_goal", seed=0):
 
 def test_room_frame_shape_and_highlight(camera):
     rgb, _ = camera.render(0.0, -2.0, 8)  # facing the red marker on the South wall
-    frame = an.room_frame(
+    frame = frames.room_frame(
         "one_goal", 0.0, -2.0, np.pi, rgb, state="0,1,0;1;0;0", trail=[(0, 0), (0, -2.0)], action=0, step=4
     )
     assert frame.shape == (H, W + H, 3) and frame.dtype == np.uint8
     cam_panel = frame[:, :W]
     assert np.any(np.all(cam_panel == (255, 0, 0), axis=-1))  # detected red pixels drawn pure red
     assert not np.any(
-        np.all(an.room_frame("one_goal", 0, 0, 0.0, camera.render(0.0, 0.0, 0)[0])[:, :W] == (255, 0, 0), axis=-1)
+        np.all(frames.room_frame("one_goal", 0, 0, 0.0, camera.render(0.0, 0.0, 0)[0])[:, :W] == (255, 0, 0), axis=-1)
     )
 
 
 def test_blank_panel_outside_the_room():
-    frame = an.room_frame("one_goal", 5.0, 5.0, 0.0, None, size=(W, H))
+    frame = frames.room_frame("one_goal", 5.0, 5.0, 0.0, None, size=(W, H))
     assert frame.shape == (H, W + H, 3)
 
 
 def test_action_labels():
-    assert [an.action_label(a) for a in (-1, 0, 1, 2, 3)] == ["start", "forward", "left", "right", "option"]
+    assert [frames.action_label(a) for a in (-1, 0, 1, 2, 3)] == ["start", "forward", "left", "right", "option"]
     with pytest.raises(ValueError, match="action"):
-        an.action_label(7)
+        frames.action_label(7)
 
 
 def test_env_render_is_the_animation_frame():

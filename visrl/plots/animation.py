@@ -1,48 +1,26 @@
-"""Flights you can watch: frames of an episode, animated GIF / MP4, inline display.
+"""Flights you can watch: the frames of an episode (:func:`visrl.room.frames.room_frame`) as an
+animated GIF / MP4, shown inline.
 
-Each frame shows, side by side,
+Sources. :func:`episode_frames`: a simulated episode, the ``trajectories`` of
+:func:`visrl.room.engine.train` (``record_runs``, ``record_episodes``) cut with
+:func:`select_episode`; row ``step`` k is the pose after action k, the state encoded there and
+the action (step 0: the start, action -1). :func:`flight_frames`: a flight log replayed from its
+LOCAL_POSITION_NED, ATTITUDE and agent records, one frame at the episode's start and one per
+agent step, at the pose interpolated at the step record's time (room x = NED east, room y = NED
+north, heading = ATTITUDE yaw), with the state the agent read after that action. The camera view
+is rendered at the flown pose, so with delayed perception it can differ from the state shown:
+that difference is the delay. Logs without agent records cannot be replayed: FlightLogError.
 
-- the drone's camera view: the pybullet render (:meth:`visrl.vision.cameras.PybulletCamera.render`)
-  faded except for the pixels the colour rule detects (:func:`visrl.vision.encoder.pixel_masks`,
-  drawn as :func:`visrl.plots.room.highlight_detections` draws them), the two lines between
-  the thirds, and the state string ``l,c,r;f;g;h`` in a band at the top;
-- a top-down map: the room's walls, the flight area (light green), the markers, the
-  trajectory so far, the drone (a dot with its heading) and, in a band at the top, the step
-  and the action taken (``start`` on the first frame; ``hit`` when a forward move was refused).
-
-:func:`room_frame` draws one frame (numpy + OpenCV, no matplotlib figure: a few ms on top of
-the render); :class:`visrl.room.env.RoomEnv` with ``render_mode="rgb_array"`` returns the
-same frames. Sources:
-
-- :func:`episode_frames`: a simulated episode, the ``trajectories`` frame of
-  :func:`visrl.room.engine.train` (``record_runs``, ``record_episodes``) cut to one episode
-  with :func:`select_episode`. Row ``step`` k is the pose after action k, the state encoded
-  there and the action (step 0: the start, action -1).
-- :func:`flight_frames`: a flight log replayed from its LOCAL_POSITION_NED, ATTITUDE and
-  agent records (:func:`visrl.flight.flightlog.read_log`): one frame at the episode's start
-  and one per agent step, at the pose interpolated at the step record's time (room x = NED
-  east, room y = NED north, heading = ATTITUDE yaw), with the state the agent read after
-  that action (the next step record's state; blank after the last step). The camera view is
-  rendered at the flown pose, so with delayed perception it can differ from the state shown:
-  that difference is the delay. Logs without agent records cannot be replayed (the frame
-  needs actions and states): :class:`visrl.flight.flightlog.FlightLogError`.
-
-Output: :func:`gif_bytes` encodes frames as an animated GIF (imageio, Pillow's adaptive
-palette per frame) no larger than ``max_bytes`` (default :data:`MAX_GIF_BYTES`, 2 MB): when
-the first encoding is larger it keeps every other frame (each shown twice as long) and, below
-:data:`MIN_FRAMES` frames, scales the frames down, until it fits. :func:`write_mp4` writes an
-MP4 (H.264) through imageio-ffmpeg when :func:`ffmpeg_available`. :func:`save_animation`
-follows :func:`visrl.core.notebook.save_figure`'s rule: ``figures/<name>.gif`` (and
-``.mp4``) in full mode only. :func:`show_animation` returns an ``IPython.display.Image`` of
-the GIF bytes, which notebooks display inline (also under papermill and nbval: the output is
-an ``image/gif`` bundle, no widget and no frontend needed).
+Output. :func:`gif_bytes` keeps the GIF under ``max_bytes`` by keeping every other frame (each
+shown twice as long) and, below :data:`MIN_FRAMES` frames, by scaling down. :func:`save_animation`
+follows :func:`visrl.core.notebook.save_figure`'s rule (``figures/`` in full mode only);
+:func:`show_animation` is an ``image/gif`` output, so it shows under papermill and nbval too.
 """
 
 from __future__ import annotations
 
-import functools
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from pathlib import Path
 
 import cv2
@@ -53,16 +31,10 @@ from visrl.core import notebook
 from visrl.core.io import atomic_path, atomic_write
 from visrl.core.validation import check_int, check_range
 from visrl.flight.flightlog import FlightLogError, read_log
-from visrl.plots.room import highlight_detections
-from visrl.room.rules import ACTION_NAMES
+from visrl.room.frames import DEFAULT_SIZE, room_frame
 from visrl.scene.tasks import N_HEADINGS, Task, get_task, inside_room
 from visrl.vision.cameras.pybullet_camera import PybulletCamera
-from visrl.vision.encoder import (
-    pixel_masks,
-    state_from_index,
-    state_string,
-    third_edges,
-)
+from visrl.vision.encoder import state_from_index, state_string
 
 MAX_GIF_BYTES = 2_000_000
 """Largest GIF :func:`gif_bytes` writes by default (the figures' limit: 2 MB)."""
@@ -70,199 +42,6 @@ MIN_FRAMES = 24
 """:func:`gif_bytes` drops frames only while more than this many remain; then it scales down."""
 DEFAULT_FPS = 4.0
 """Frames per second of the animations (an agent step is about a second of real flight)."""
-DEFAULT_SIZE = (240, 180)
-"""Default camera view (width, height) of the animation frames; the map is height x height."""
-
-_FLOOR = (236, 228, 212)
-_OUTSIDE = (170, 170, 170)
-_FLIGHT_AREA = (214, 236, 208)
-_WALL = (60, 60, 60)
-_TRAIL = (230, 140, 20)
-_DRONE = (20, 20, 20)
-_MARKER_RGB = {"red": (220, 0, 0), "blue": (0, 60, 230)}
-_BAND = (30, 30, 30)
-_TEXT = (255, 255, 255)
-_HIT = (255, 90, 90)
-_FONT = cv2.FONT_HERSHEY_SIMPLEX
-
-
-def action_label(action) -> str:
-    """``"start"`` for -1 (or None), else the room action's name (forward, left, right, option)."""
-    if action is None or int(action) < 0:
-        return "start"
-    a = int(action)
-    if a >= len(ACTION_NAMES):
-        raise ValueError(f"action must be -1 (start) or one of 0..{len(ACTION_NAMES) - 1}; got {action!r}")
-    return ACTION_NAMES[a]
-
-
-# ----------------------------------------------------------------------------- drawing
-
-
-def _font_scale(height: int) -> float:
-    return max(0.3, height / 420.0)
-
-
-def _band(img: np.ndarray, text: str, colour=_TEXT) -> None:
-    """Dark band across the top of ``img`` with ``text`` in it (in place)."""
-    h = img.shape[0]
-    scale = _font_scale(h)
-    (_, th), _ = cv2.getTextSize("Ag", _FONT, scale, 1)
-    img[: _band_height(h)] = _BAND
-    if text:
-        cv2.putText(img, text, (3, th + 2), _FONT, scale, colour, 1, cv2.LINE_AA)
-
-
-def camera_panel(
-    rgb: np.ndarray, state: str | None = None, *, rule: str = "rgb", rgb_threshold: float = 0.70
-) -> np.ndarray:
-    """The camera view: detections highlighted, the thirds drawn, the state string on top."""
-
-    red, blue = pixel_masks(rgb, rule, rgb_threshold=rgb_threshold)
-    out = np.ascontiguousarray(highlight_detections(np.asarray(rgb)[..., :3], red, blue))
-    for e in third_edges(out.shape[1])[1:3]:
-        out[:, int(e)] = (40, 40, 40)
-    _band(out, "" if state is None else f"state {state}")
-    return out
-
-
-def blank_panel(width: int, height: int, text: str) -> np.ndarray:
-    """A grey camera panel with a message (a pose the camera cannot render)."""
-    out = np.full((height, width, 3), _OUTSIDE, dtype=np.uint8)
-    _band(out, text)
-    return out
-
-
-def _band_height(height: int) -> int:
-    (_, th), base = cv2.getTextSize("Ag", _FONT, _font_scale(height), 1)
-    return th + base + 4
-
-
-class _MapGeometry:
-    """World (x East, y North, metres) -> map pixels (column, row) for one task and panel size:
-    the room fitted below the text band, centred."""
-
-    def __init__(self, task: Task, size: int, margin: float = 0.2):
-        xmin, xmax, ymin, ymax = task.bounds
-        top = _band_height(size)
-        avail = size - top
-        self.size = size
-        self.scale = avail / (max(xmax - xmin, ymax - ymin) + 2 * margin)
-        self.cx, self.cy = (xmin + xmax) / 2, (ymin + ymax) / 2
-        self.col0, self.row0 = size / 2, top + avail / 2
-
-    def px(self, x, y) -> np.ndarray:
-        x, y = np.asarray(x, float), np.asarray(y, float)
-        col = (x - self.cx) * self.scale + self.col0
-        row = self.row0 - (y - self.cy) * self.scale
-        return np.stack([col, row], axis=-1)
-
-    def ipx(self, x, y) -> np.ndarray:
-        """Pixel coordinates in cv2's fixed point (4 fractional bits) for anti-aliased shapes."""
-        return np.round(self.px(x, y) * 16).astype(np.int32)
-
-
-@functools.lru_cache(maxsize=16)
-def _map_background(task_name: str, size: int) -> np.ndarray:
-    task = get_task(task_name)
-    g = _MapGeometry(task, size)
-    img = np.full((size, size, 3), _OUTSIDE, dtype=np.uint8)
-    shift = 4
-    cv2.fillPoly(img, [g.ipx(task.outline[:, 0], task.outline[:, 1])], _FLOOR, cv2.LINE_AA, shift)
-    for xmin, xmax, ymin, ymax in task.flight_area:
-        corners = g.ipx([xmin, xmax, xmax, xmin], [ymin, ymin, ymax, ymax])
-        cv2.fillPoly(img, [corners], _FLIGHT_AREA, cv2.LINE_AA, shift)
-    wall_px = max(1, round(size / 120))
-    cv2.polylines(img, [g.ipx(task.outline[:, 0], task.outline[:, 1])], True, _WALL, wall_px, cv2.LINE_AA, shift)
-    for m in task.markers:
-        ends = m.endpoints(0.05)
-        p = g.ipx(ends[:, 0], ends[:, 1])
-        cv2.line(img, tuple(p[0]), tuple(p[1]), _MARKER_RGB[m.colour], max(2, round(size / 45)), cv2.LINE_AA, shift)
-    img.setflags(write=False)
-    return img
-
-
-def map_panel(
-    task: Task | str,
-    x: float,
-    y: float,
-    heading_rad: float,
-    *,
-    size: int,
-    trail: Sequence[tuple[float, float]] | np.ndarray | None = None,
-    action=None,
-    step: int | None = None,
-    hit: bool = False,
-) -> np.ndarray:
-    """Top-down map: walls, flight area, markers, trajectory so far, the drone and the action."""
-    task = get_task(task)
-    g = _MapGeometry(task, size)
-    img = _map_background(task.name, size).copy()
-    shift = 4
-    if trail is not None and len(trail) > 1:
-        pts = np.asarray(trail, float)
-        cv2.polylines(img, [g.ipx(pts[:, 0], pts[:, 1])], False, _TRAIL, max(1, round(size / 150)), cv2.LINE_AA, shift)
-    r = max(2.0, size / 55)
-    centre = g.ipx(x, y)
-    tip = g.ipx(x + 2.6 * r / g.scale * np.sin(heading_rad), y + 2.6 * r / g.scale * np.cos(heading_rad))
-    cv2.line(img, tuple(centre), tuple(tip), _DRONE, max(1, round(size / 110)), cv2.LINE_AA, shift)
-    cv2.circle(img, tuple(centre), round(r * 16), _HIT if hit else _DRONE, -1, cv2.LINE_AA, shift)
-    label = action_label(action)
-    text = label if step is None else f"step {int(step)}  {label}"
-    _band(img, text + ("  hit" if hit else ""), _HIT if hit else _TEXT)
-    return img
-
-
-def room_frame(
-    task: Task | str,
-    x: float,
-    y: float,
-    heading_rad: float,
-    rgb: np.ndarray | None,
-    *,
-    state: str | None = None,
-    trail=None,
-    action=None,
-    step: int | None = None,
-    hit: bool = False,
-    rule: str = "rgb",
-    rgb_threshold: float = 0.70,
-    size: tuple[int, int] | None = None,
-) -> np.ndarray:
-    """One animation frame, uint8 ``(H, W + H, 3)``: camera panel ``rgb`` (H, W) beside the map.
-
-    ``rgb=None`` draws a grey camera panel of ``size`` (width, height) saying the pose could
-    not be rendered. ``state`` is the state string; ``trail`` the (x, y) positions so far;
-    ``action`` the action taken (-1 or None: the start).
-    """
-    if rgb is None:
-        w, h = size or DEFAULT_SIZE
-        cam = blank_panel(w, h, "outside the room: no view" if state is None else f"state {state} (no view)")
-    else:
-        cam = camera_panel(rgb, state, rule=rule, rgb_threshold=rgb_threshold)
-    mp = map_panel(task, x, y, heading_rad, size=cam.shape[0], trail=trail, action=action, step=step, hit=hit)
-    return np.concatenate([cam, mp], axis=1)
-
-
-# ----------------------------------------------------------------------------- sources
-
-
-def _camera(task: Task, camera, width: int, height: int, fov_deg: float):
-    """(camera, owned): the caller's pybullet camera, or a new one this module must close."""
-    if camera is not None:
-        if not hasattr(camera, "render"):
-            raise ValueError(
-                f"camera must be a visrl.vision.cameras.PybulletCamera (it needs render()); got {camera!r}"
-            )
-        return camera, False
-
-    return PybulletCamera(task, width=width, height=height, fov_deg=fov_deg), True
-
-
-def _render(cam, task: Task, x: float, y: float, heading_rad: float):
-    if not bool(inside_room(task, x, y)):
-        return None
-    return cam.render(x, y, heading_rad=heading_rad)[0]
 
 
 def _frame_indices(n: int, max_frames: int | None) -> np.ndarray:
@@ -351,34 +130,24 @@ def episode_frames(
 
 
 def _room_frames(task, camera, width, height, fov_deg, n_steps, max_frames, step) -> list[np.ndarray]:
-    """Render the :func:`room_frame` of each of ``n_steps`` steps (``max_frames`` of them, evenly spread).
-
-    ``step(i)`` gives step ``i``'s pose ``(x, y, theta)`` and its marks (``state``, ``trail``,
-    ``action``, ``step``, ``hit``); the camera (``camera``, else one made and closed here)
-    renders the view. Serves :func:`episode_frames` and :func:`flight_frames`.
-    """
-    cam, owned = _camera(task, camera, width, height, fov_deg)
+    """The :func:`room_frame` of each of ``n_steps`` steps (``max_frames`` of them, evenly spread):
+    ``step(i)`` gives step ``i``'s pose ``(x, y, theta)`` and its marks (state, trail, action,
+    step, hit); ``camera`` renders the view (else one made and closed here)."""
+    if camera is not None and not hasattr(camera, "render"):
+        raise ValueError(f"camera must be a visrl.vision.cameras.PybulletCamera (it needs render()); got {camera!r}")
+    cam = camera if camera is not None else PybulletCamera(task, width=width, height=height, fov_deg=fov_deg)
     try:
         frames = []
         for i in _frame_indices(n_steps, max_frames):
             x, y, theta, marks = step(i)
-            rgb = _render(cam, task, x, y, theta)
+            rgb = cam.render(x, y, heading_rad=theta)[0] if inside_room(task, x, y) else None
+            size = (cam.width, cam.height)
             frames.append(
-                room_frame(
-                    task,
-                    x,
-                    y,
-                    theta,
-                    rgb,
-                    **marks,
-                    rule=cam.rule,
-                    rgb_threshold=cam.rgb_threshold,
-                    size=(cam.width, cam.height),
-                )
+                room_frame(task, x, y, theta, rgb, **marks, rule=cam.rule, rgb_threshold=cam.rgb_threshold, size=size)
             )
         return frames
     finally:
-        if owned:
+        if camera is None:
             cam.close()
 
 
@@ -606,22 +375,3 @@ def animate(
     if name is not None:
         save_animation(frames, name, figures_dir, fps=fps, mp4=mp4, max_bytes=max_bytes, _gif=data)
     return show_animation(data)
-
-
-__all__ = [
-    "MAX_GIF_BYTES",
-    "action_label",
-    "animate",
-    "camera_panel",
-    "episode_frames",
-    "ffmpeg_available",
-    "flight_episode",
-    "flight_frames",
-    "gif_bytes",
-    "map_panel",
-    "room_frame",
-    "save_animation",
-    "select_episode",
-    "show_animation",
-    "write_mp4",
-]

@@ -21,8 +21,9 @@ from visrl.analysis.options import (
     blind_map_data,  # computed in analysis; re-exported for the notebooks
 )
 from visrl.core.notebook import save_figure
-from visrl.core.validation import check_choice, check_range
+from visrl.core.validation import check_choice
 from visrl.plots.common import ROLES, colour
+from visrl.room.frames import highlight_detections
 from visrl.scene.tasks import N_HEADINGS, TASK_NAMES, Task, get_task
 from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import (
@@ -41,15 +42,6 @@ EXAMPLE_POSES = {
     "corridor": ((0.0, -3.0, 8), (0.0, -3.0, 0), (0.0, 2.6, 2), (2.2, 3.2, 4)),
 }
 MARKER_COLOURS = ROLES["marker"]
-
-
-def highlight_detections(rgb: np.ndarray, red: np.ndarray, blue: np.ndarray, fade: float = 0.65) -> np.ndarray:
-    """The frame faded towards white except where a colour was detected (shown pure red / pure blue)."""
-    check_range("fade", fade, 0.0, 1.0)
-    out = (rgb.astype(float) * (1 - fade) + 255 * fade).astype(np.uint8)
-    out[red] = (255, 0, 0)
-    out[blue] = (0, 0, 255)
-    return out
 
 
 def what_the_drone_sees(
