@@ -1,11 +1,9 @@
 """Notebook 07, deviations: ablations of the reconstruction choices behind each large gap to the thesis.
 
-Every computation of the notebook is a function here that runs one ablation and returns a tidy
-per-run frame (one row per run and hypothesis: ``gap, hypothesis, strength, run, value``), so
-that adapting to engine API changes is one place. The engines are called through a few thin
-wrappers (:func:`_grid_runs`, :func:`_room_runs`, :func:`_emulated_runs`, :func:`_greedy_flights`);
-the room's reconstruction choices are the engines' own knobs (``fov_deg``, ``thresholds``,
-``ties`` of :func:`visrl.room.engine.train` and :func:`visrl.flight.emulator.fly`).
+Each ablation is a function here that returns a tidy per-run frame (one row per run and
+hypothesis: ``gap, hypothesis, strength, run, value``); the room's reconstruction choices are the
+engines' own knobs (``fov_deg``, ``thresholds``, ``ties`` of :func:`visrl.room.engine.train` and
+:func:`visrl.flight.emulator.fly`).
 
 Verdict rule, declared before running (docs/method.md §13): a hypothesis **explains** a gap
 when it moves the mean more than half of the way from the default to the thesis' value and the
@@ -20,9 +18,8 @@ sign but an interval including 0.
 
 from __future__ import annotations
 
-import dataclasses
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np
@@ -44,8 +41,6 @@ from visrl.vision import noise as nz
 from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import Thresholds, pixel_masks
 from visrl.vision.noisy_camera import confusion, detection_poses
-
-# ----------------------------------------------------------------------------- parameters
 
 
 @dataclass(frozen=True)
@@ -102,9 +97,7 @@ NOT_SHOWN = "not shown"
 
 
 def level_verdict(thesis: float, default_mean: float, mean: float, lo: float, hi: float) -> str:
-    """The declared rule for a gap in a level (module docstring): the mean moved more than half of the
-    way to the thesis and the interval holds it -> explained; moved but excludes it -> partly; holds
-    it without moving -> not shown (too few runs); else unexplained."""
+    """The declared rule for a gap in a level (module docstring)."""
     moved = abs(mean - thesis) < 0.5 * abs(default_mean - thesis)
     inside = bool(np.isfinite(lo) and lo <= thesis <= hi)
     if moved:
@@ -114,29 +107,18 @@ def level_verdict(thesis: float, default_mean: float, mean: float, lo: float, hi
 
 def sign_verdict(thesis_sign: int, mean: float, lo: float, hi: float) -> str:
     """The declared rule for a gap in a direction (thesis_sign +1 or -1 of the effect)."""
-    if thesis_sign * mean > 0 and np.isfinite(lo) and (lo > 0 if thesis_sign > 0 else hi < 0):
-        return EXPLAINED
-    if thesis_sign * mean > 0:
-        return PARTLY
-    return UNEXPLAINED
+    if not thesis_sign * mean > 0:  # NaN included
+        return UNEXPLAINED
+    return EXPLAINED if np.isfinite(lo) and (lo > 0 if thesis_sign > 0 else hi < 0) else PARTLY
 
 
 def summarise(per_run: pd.DataFrame, by=("gap", "hypothesis", "strength")) -> pd.DataFrame:
-    """Mean and 95 % t interval over runs of ``value`` per (gap, hypothesis, strength)."""
+    """Mean and 95 % t interval over runs of ``value`` per (gap, hypothesis, strength); unlike
+    :func:`visrl.analysis.blocks.summarize_runs` it keeps the groups whose strength is NaN."""
     by = [c for c in by if c in per_run.columns]
-    rows = []
-    for key, g in per_run.groupby(by, sort=False, dropna=False):
-        m, lo, hi = mean_ci(g["value"])
-        rows.append(
-            {
-                **dict(zip(by, key if isinstance(key, tuple) else (key,))),
-                "mean": m,
-                "lo": lo,
-                "hi": hi,
-                "n_runs": len(g),
-            }
-        )
-    return pd.DataFrame(rows)
+    groups = per_run.groupby(by, sort=False, dropna=False)
+    rows = [(*(k if isinstance(k, tuple) else (k,)), *mean_ci(g["value"]), len(g)) for k, g in groups]
+    return pd.DataFrame(rows, columns=[*by, "mean", "lo", "hi", "n_runs"])
 
 
 def diff_ci(a, b, n_boot: int = 2000, seed: int = 0) -> tuple[float, float, float]:
@@ -154,15 +136,14 @@ def with_verdicts(summary: pd.DataFrame, thesis: float | None = None, sign: int 
     out = summary.copy()
     default_mean = out.loc[out["hypothesis"] == DEFAULT, "mean"]
     dm = float(default_mean.iloc[0]) if len(default_mean) else np.nan
-    v = []
-    for r in out.itertuples():
-        if r.hypothesis == DEFAULT:
-            v.append(DEFAULT)
-        elif sign is not None:
-            v.append(sign_verdict(sign, r.mean, r.lo, r.hi))
-        else:
-            v.append(level_verdict(thesis, dm, r.mean, r.lo, r.hi))
-    out["verdict"] = v
+    out["verdict"] = [
+        DEFAULT
+        if r.hypothesis == DEFAULT
+        else sign_verdict(sign, r.mean, r.lo, r.hi)
+        if sign is not None
+        else level_verdict(thesis, dm, r.mean, r.lo, r.hi)
+        for r in out.itertuples()
+    ]
     if thesis is not None:
         out["thesis"] = thesis
     return out
@@ -184,10 +165,7 @@ def judge_gap(findings, claim_id: str, claim: str, verdict: str, evidence: str):
 def gap_verdict(verdicts) -> str:
     """The gap's overall verdict: the best any single hypothesis reached."""
     v = set(verdicts)
-    for verdict in (EXPLAINED, PARTLY, NOT_SHOWN):
-        if verdict in v:
-            return verdict
-    return UNEXPLAINED
+    return next((verdict for verdict in (EXPLAINED, PARTLY, NOT_SHOWN) if verdict in v), UNEXPLAINED)
 
 
 # ----------------------------------------------------------------------------- gap 1: gridworld
@@ -224,11 +202,6 @@ def grid_hypotheses(size: int) -> dict[str, tuple[dict, dict]]:
     }
 
 
-def _grid_runs(conditions, n_runs: int, seed: int, **options) -> pd.DataFrame:
-    """Wrapper around the gridworld engine: per-episode frame of every condition."""
-    return run_conditions(conditions, n_runs, seed, **options).frame
-
-
 def world_size_ablation(
     sizes, n_runs: int, n_episodes: int, seed: int = 0, n_last: int = 100, episodes_60: int | None = None
 ) -> pd.DataFrame:
@@ -245,22 +218,16 @@ def world_size_ablation(
             c = Condition(name, p, n_episodes=n_episodes, seed_key=700 + 20 * zi + hi)
             opts.setdefault(tuple(sorted(engine_opts.items())), []).append(c)
         if episodes_60 and size == 60:
-            opts.setdefault((), []).append(
-                Condition(
-                    "3500 episodes (§8.2, thesis scale)",
-                    GridWorldParams(size=60, task="one_goal"),
-                    n_episodes=episodes_60,
-                    seed_key=700 + 20 * zi + 19,
-                )
-            )
+            p60, name = GridWorldParams(size=60, task="one_goal"), "3500 episodes (§8.2, thesis scale)"
+            opts.setdefault((), []).append(Condition(name, p60, n_episodes=episodes_60, seed_key=700 + 20 * zi + 19))
         for engine_opts, conds in opts.items():
-            f = _grid_runs(conds, n_runs, seed, **dict(engine_opts))
+            f = run_conditions(conds, n_runs, seed, **dict(engine_opts)).frame
             last = f.groupby(["condition", "run"])["episode"].transform("max")
             f = f[f["episode"] > last - n_last]
             g = f.groupby(["condition", "run"], sort=False)["steps"].mean().reset_index()
             frames.append(g.assign(size=size))
-    out = pd.concat(frames, ignore_index=True).rename(columns={"condition": "hypothesis", "steps": "value"})
     bar.close()
+    out = pd.concat(frames, ignore_index=True).rename(columns={"condition": "hypothesis", "steps": "value"})
     return out.assign(gap="gridworld world size, vision", strength=np.nan)
 
 
@@ -285,31 +252,29 @@ def alpha_action_ablation(
     frames = []
     for hi, name in enumerate(hypotheses):
         over, engine_opts = hyps[name]
-        conds = []
-        for ai, a in enumerate((0.1, 1.0)):
-            conds.append(
-                Condition(
-                    f"alpha={a}",
-                    GridWorldParams(**over),
-                    alpha=a,
-                    gamma=0.5,
-                    epsilon=0.5,
-                    n_episodes=2 * sweep_episodes,
-                    seed_key=800 + 10 * hi + ai,
-                    columns={"measure": "alpha", "level": a},
-                )
+        sweep = dict(gamma=0.5, epsilon=0.5, n_episodes=2 * sweep_episodes)
+        conds = [
+            Condition(
+                f"alpha={a}",
+                GridWorldParams(**over),
+                alpha=a,
+                seed_key=800 + 10 * hi + ai,
+                columns={"measure": "alpha", "level": a},
+                **sweep,
             )
-        for ai, acts in enumerate(("baseline", "extended")):
-            conds.append(
-                Condition(
-                    f"actions={acts}",
-                    GridWorldParams(actions=acts, **over),
-                    n_episodes=action_episodes,
-                    seed_key=800 + 10 * hi + 5 + ai,
-                    columns={"measure": "actions", "level": acts},
-                )
+            for ai, a in enumerate((0.1, 1.0))
+        ]
+        conds += [
+            Condition(
+                f"actions={acts}",
+                GridWorldParams(actions=acts, **over),
+                n_episodes=action_episodes,
+                seed_key=800 + 10 * hi + 5 + ai,
+                columns={"measure": "actions", "level": acts},
             )
-        f = _grid_runs(conds, n_runs, seed, **engine_opts)
+            for ai, acts in enumerate(("baseline", "extended"))
+        ]
+        f = run_conditions(conds, n_runs, seed, **engine_opts).frame
         first = np.where(f["measure"] == "alpha", sweep_episodes, action_episodes - action_episodes // 4)
         f = f[f["episode"].to_numpy() >= first]
         g = f.groupby(["condition", "measure", "level", "run"], sort=False)["steps"].mean().reset_index()
@@ -324,30 +289,13 @@ def alpha_action_effects(per_run: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
     for name, g in per_run.groupby("hypothesis", sort=False):
         for measure, hi_lvl, lo_lvl in (("alpha", 1.0, 0.1), ("actions", "extended", "baseline")):
             sub = g[g["measure"] == measure]
-            d, lo, hi = diff_ci(
-                sub.loc[sub["level"] == hi_lvl, "value"], sub.loc[sub["level"] == lo_lvl, "value"], seed=seed
-            )
-            rows.append(
-                {
-                    "gap": f"gridworld {measure}, vision",
-                    "hypothesis": name,
-                    "mean": d,
-                    "lo": lo,
-                    "hi": hi,
-                    "n_runs": int((sub["level"] == hi_lvl).sum()),
-                }
-            )
-    return pd.DataFrame(rows)
+            a, b = (sub.loc[sub["level"] == level, "value"] for level in (hi_lvl, lo_lvl))
+            d, lo, hi = diff_ci(a, b, seed=seed)
+            rows.append((f"gridworld {measure}, vision", name, d, lo, hi, int((sub["level"] == hi_lvl).sum())))
+    return pd.DataFrame(rows, columns=["gap", "hypothesis", "mean", "lo", "hi", "n_runs"])
 
 
 # ----------------------------------------------------------------------------- gap 2: time
-
-
-def _room_runs(conditions, n_runs: int, seed: int, *, width: int, height: int, fov_deg: float = 90.0, **kw):
-    """Wrapper around the room engine (:func:`visrl.room.engine.train`); ``kw`` are its other
-    keywords, e.g. ``thresholds`` (a :class:`visrl.vision.encoder.Thresholds` at 800 x 600, scaled
-    with W x H) or ``ties`` ("lowest" / "random")."""
-    return train(conditions, n_runs, seed, width=width, height=height, fov_deg=fov_deg, **kw)
 
 
 def autopilot_seconds() -> float:
@@ -364,43 +312,27 @@ def time_ratio_study(
     frames = []
     for ai, acts in enumerate(actions):
         c = RoomCondition(task="one_goal", actions=acts, start="fixed", seed_key=900 + ai)
-        res = _room_runs(
-            [c],
-            n_runs,
-            seed,
-            width=width,
-            height=width * 3 // 4,
-            record_runs=range(n_runs),
-            record_episodes=(c.resolved().n_episodes - 1,),
+        last = (c.resolved().n_episodes - 1,)
+        res = train(
+            [c], n_runs, seed, width=width, height=width * 3 // 4, record_runs=range(n_runs), record_episodes=last
         )
         for s in settle_grid:
             t = episode_times(res.trajectories, StepDurations(settle_s=float(s)))
-            frames.append(
-                pd.DataFrame(
-                    {
-                        "actions": acts,
-                        "settle_s": float(s),
-                        "run": t["run"],
-                        "value": t["time_s"] / ap,
-                        "agent_s": t["time_s"],
-                        "autopilot_s": ap,
-                        "steps": t["steps"],
-                    }
-                )
-            )
-    return pd.concat(frames, ignore_index=True)
+            t = t.rename(columns={"time_s": "agent_s"}).assign(actions=acts, settle_s=float(s), autopilot_s=ap)
+            frames.append(t.assign(value=t["agent_s"] / ap))
+    columns = ["actions", "settle_s", "run", "value", "agent_s", "autopilot_s", "steps"]
+    return pd.concat(frames, ignore_index=True)[columns]
 
 
 def settle_for_ratio(summary: pd.DataFrame, ratio: float = 2.0) -> dict:
     """Settle time at which the mean ratio (and each interval bound) crosses ``ratio`` (linear
     interpolation; NaN outside the grid). ``summary``: columns settle_s, mean, lo, hi."""
     s = summary.sort_values("settle_s")
-    out = {}
-    for col in ("mean", "lo", "hi"):
-        y = s[col].to_numpy()
-        x = s["settle_s"].to_numpy()
-        out[col] = float(np.interp(ratio, y, x, left=np.nan, right=np.nan)) if np.all(np.diff(y) > 0) else np.nan
-    return out
+    x = s["settle_s"].to_numpy()
+    return {
+        col: float(np.interp(ratio, y, x, left=np.nan, right=np.nan)) if np.all(np.diff(y) > 0) else np.nan
+        for col, y in ((c, s[c].to_numpy()) for c in ("mean", "lo", "hi"))
+    }
 
 
 # ----------------------------------------------------------------------------- gap 3: RGB vs YUV
@@ -410,10 +342,7 @@ def noise_variants(strength: float) -> dict:
     """Noise variant -> function(clean uint8 RGB, rng) -> noisy uint8 RGB, each at the sensor
     preset's strength (read 24 s DN, shot 3 s; docs/method.md §9)."""
     read, shot = 24.0 * strength, 3.0 * strength
-    today = nz.preset(strength, ("sensor",))
-
-    def rgb_space(img, rng):
-        return today.apply(img, rng)
+    rgb_space = nz.preset(strength, ("sensor",)).apply  # today's noise: (img, rng) -> noisy img
 
     def yuv_space(img, rng, luma=True, chroma=True):
         return nz.quantise(nz.apply_yuv_noise(img.astype(np.float32), rng, read, shot, luma=luma, chroma=chroma))
@@ -463,21 +392,9 @@ def detection_ablation(strength: float, n_frames: int, width: int, seed: int = 0
                         if vname != DEFAULT and rname != DEFAULT:
                             continue  # threshold variants on today's noise only
                         red, _ = pixel_masks(img, rule, **kw)
-                        tp, fp, fn_ = confusion(red, seg == 1)
-                        rows.append(
-                            {
-                                "noise": vname,
-                                "rule": rule,
-                                "rule_variant": rname,
-                                "group": group,
-                                "pose": i,
-                                "frame": f,
-                                "red_tp": tp,
-                                "red_fp": fp,
-                                "red_fn": fn_,
-                            }
-                        )
-    return pd.DataFrame(rows)
+                        rows.append((vname, rule, rname, group, i, f, *confusion(red, seg == 1)))
+    columns = ["noise", "rule", "rule_variant", "group", "pose", "frame", "red_tp", "red_fp", "red_fn"]
+    return pd.DataFrame(rows, columns=columns)
 
 
 def detection_f1(det: pd.DataFrame, n_boot: int = 1000, seed: int = 0) -> pd.DataFrame:
@@ -499,28 +416,16 @@ def detection_f1(det: pd.DataFrame, n_boot: int = 1000, seed: int = 0) -> pd.Dat
         c = g.to_numpy(float)
         b = f1(c[idx].sum(axis=1))
         boots[key] = b
-        lo, hi = np.percentile(b, [2.5, 97.5])
-        rows.append(
-            {
-                "noise": key[0],
-                "rule": key[1],
-                "rule_variant": key[2],
-                "f1": float(f1(c.sum(axis=0))),
-                "lo": lo,
-                "hi": hi,
-            }
-        )
-    out = pd.DataFrame(rows)
+        rows.append((*key, float(f1(c.sum(axis=0))), *np.percentile(b, [2.5, 97.5])))
+    out = pd.DataFrame(rows, columns=["noise", "rule", "rule_variant", "f1", "lo", "hi"])
+    point = out.set_index(["noise", "rule", "rule_variant"])["f1"]
     diffs = []
     for noise in out["noise"].unique():
         ky, kr = (noise, "yuv", DEFAULT), (noise, "rgb", DEFAULT)
         if ky in boots and kr in boots:
-            d = boots[ky] - boots[kr]
-            fy = out[(out.noise == noise) & (out.rule == "yuv") & (out.rule_variant == DEFAULT)].f1.iloc[0]
-            fr = out[(out.noise == noise) & (out.rule == "rgb") & (out.rule_variant == DEFAULT)].f1.iloc[0]
-            lo, hi = np.percentile(d, [2.5, 97.5])
-            diffs.append({"noise": noise, "f1_rgb": fr, "f1_yuv": fy, "mean": fy - fr, "lo": lo, "hi": hi})
-    return out, pd.DataFrame(diffs)
+            fy, fr = point[ky], point[kr]
+            diffs.append((noise, fr, fy, fy - fr, *np.percentile(boots[ky] - boots[kr], [2.5, 97.5])))
+    return out, pd.DataFrame(diffs, columns=["noise", "f1_rgb", "f1_yuv", "mean", "lo", "hi"])
 
 
 # ----------------------------------------------------------------------------- gap 4: room Table 1
@@ -535,30 +440,51 @@ ROOM_CELLS = (
 )
 
 
-def motion_params(strength: float):
+def scaled_parts(scale: float) -> dict[str, dict]:
+    """Emulator part -> the EmulatorParams field of that part alone at ``scale`` (> 0) times its
+    calibrated strength (each capped); delayed perception scales its latency (0.5 s at 1x,
+    capped at 1 s) and divides the frame rate by the scale (1 Hz at 1x)."""
+    d = EmulatorParams()
+    return {
+        "heading error": {"heading": HeadingError(sigma_rad=min(0.5, d.heading.sigma_rad * scale))},
+        "position error": {"position": PositionError(sigma_m=min(0.5, d.position.sigma_m * scale))},
+        "yaw drift": {
+            "yaw_drift": YawDrift(
+                drift_m=min(0.5, d.yaw_drift.drift_m * scale), sigma_m=min(0.5, d.yaw_drift.sigma_m * scale)
+            )
+        },
+        "delayed perception": {
+            "perception": Perception(
+                delay=True,
+                frame_hz=max(0.1, d.perception.frame_hz / scale),
+                latency_s=min(1.0, d.perception.latency_s * scale),
+            )
+        },
+    }
+
+
+def motion_params(strength: float) -> EmulatorParams:
     """The emulator's motion parts only (heading error, position error, drift while turning) at
     ``strength`` times the calibrated level (docs/method.md §10.1-10.2); no delay, no camera noise."""
-    d = EmulatorParams()
-    base = EmulatorParams.ideal()
-    return dataclasses.replace(
-        base,
-        heading=HeadingError(enabled=strength > 0, sigma_rad=min(0.5, d.heading.sigma_rad * strength)),
-        position=PositionError(enabled=strength > 0, sigma_m=min(0.5, d.position.sigma_m * strength)),
-        yaw_drift=YawDrift(
-            enabled=strength > 0,
-            drift_m=min(0.5, d.yaw_drift.drift_m * strength),
-            sigma_m=min(0.5, d.yaw_drift.sigma_m * strength),
-        ),
-    )
+    if strength <= 0:
+        return EmulatorParams.ideal()
+    parts = scaled_parts(strength)
+    return replace(EmulatorParams.ideal(), **parts["heading error"], **parts["position error"], **parts["yaw drift"])
 
 
-def _emulated_runs(n_runs: int, seed: int, condition: RoomCondition, *, params, width, height, fov_deg=90.0, **kw):
-    """Wrapper around the emulated flight (:func:`visrl.flight.emulator.fly`): the learning frame
-    of ``condition`` (room schedule) flown on drones with ``params``; ``kw``: fly's other keywords."""
-    return fly(n_runs, seed, condition, params=params, width=width, height=height, fov_deg=fov_deg, **kw).frame
+def transfer_variants(scales) -> dict:
+    """(part, scale) -> EmulatorParams with only that part on (:func:`scaled_parts`); scale 0: none."""
+    out = {}
+    for s in map(float, scales):
+        if s == 0:
+            out[("none", 0.0)] = EmulatorParams.ideal()
+        else:
+            out.update({(part, s): replace(EmulatorParams.ideal(), **kw) for part, kw in scaled_parts(s).items()})
+    return out
 
 
 ROOM_THRESHOLD_HYPOTHESIS = "drone min-pixel threshold 1700 (§5.3)"
+MOTION_HYPOTHESIS = "motion in the simulation (§10.1 parts)"
 
 
 def room_hypotheses() -> dict[str, dict]:
@@ -594,28 +520,19 @@ def room_ablation(
     for ci, (task, start, acts) in enumerate(cells):
         bar.update(1)
         n = max(10, int(round(episodes[task] * episodes_scale)))
+        cell = dict(task=task, start=start, actions=acts)
         key = 1000 + 10 * ci
         for name, kw in hyps.items():
             if name == thr_name and (task, start, acts) not in threshold_cells:
                 continue
             cap = {"max_steps": threshold_max_steps} if name == thr_name else {}
             c = RoomCondition(task=task, start=start, actions=acts, n_episodes=n, seed_key=key, **cap)
-            f = _room_runs([c], n_runs, seed, width=width, height=height, **kw).frame
-            frames.append(
-                _table1_per_run(f, n).assign(task=task, start=start, actions=acts, hypothesis=name, strength=np.nan)
-            )
+            f = train([c], n_runs, seed, width=width, height=height, **kw).frame
+            frames.append(_table1_per_run(f, n).assign(**cell, hypothesis=name, strength=np.nan))
         for s in motion_strengths:
             c = RoomCondition(task=task, start=start, actions=acts, n_episodes=n, seed_key=key)
-            f = _emulated_runs(n_runs, seed, c, params=motion_params(s), width=width, height=height)
-            frames.append(
-                _table1_per_run(f, n).assign(
-                    task=task,
-                    start=start,
-                    actions=acts,
-                    hypothesis="motion in the simulation (§10.1 parts)",
-                    strength=float(s),
-                )
-            )
+            f = fly(n_runs, seed, c, params=motion_params(s), width=width, height=height).frame
+            frames.append(_table1_per_run(f, n).assign(**cell, hypothesis=MOTION_HYPOTHESIS, strength=float(s)))
     bar.close()
     return pd.concat(frames, ignore_index=True)
 
@@ -630,39 +547,10 @@ def _table1_per_run(frame: pd.DataFrame, n_episodes: int) -> pd.DataFrame:
 # ----------------------------------------------------------------------------- gap 5: sim-to-real
 
 
-def transfer_variants(scales) -> dict:
-    """(part, scale) -> EmulatorParams with only that part on, at ``scale`` times its calibrated
-    strength; delayed perception scales its latency (0.5 s at 1x, capped at 1 s) and divides the
-    frame rate by the scale (1 Hz at 1x)."""
-    d, ideal = EmulatorParams(), EmulatorParams.ideal()
-    out = {}
-    for s in scales:
-        s = float(s)
-        if s == 0:
-            out[("none", 0.0)] = ideal
-            continue
-        out[("heading error", s)] = dataclasses.replace(
-            ideal, heading=HeadingError(sigma_rad=min(0.5, d.heading.sigma_rad * s))
-        )
-        out[("position error", s)] = dataclasses.replace(
-            ideal, position=PositionError(sigma_m=min(0.5, d.position.sigma_m * s))
-        )
-        out[("yaw drift", s)] = dataclasses.replace(
-            ideal,
-            yaw_drift=YawDrift(drift_m=min(0.5, d.yaw_drift.drift_m * s), sigma_m=min(0.5, d.yaw_drift.sigma_m * s)),
-        )
-        out[("delayed perception", s)] = dataclasses.replace(
-            ideal,
-            perception=Perception(
-                delay=True, frame_hz=max(0.1, d.perception.frame_hz / s), latency_s=min(1.0, d.perception.latency_s * s)
-            ),
-        )
-    return out
-
-
-def _greedy_flights(q: np.ndarray, checkpoint: int, seed: int, params, n_episodes: int = 10) -> pd.DataFrame:
-    """Wrapper around the validation flights (visrl.flight.flights.fly_validation)."""
-    return fly_validation(q, checkpoint, seed, params=params, n_episodes=n_episodes).frame
+def _greedy_steps(q: np.ndarray, checkpoint: int, seed: int, params, n_episodes: int) -> pd.Series:
+    """Per run, the mean steps of ``n_episodes`` greedy validation flights of ``q`` with ``params``."""
+    flights = fly_validation(q, checkpoint, seed, params=params, n_episodes=n_episodes).frame
+    return flights.groupby("run")["steps"].mean()
 
 
 def transfer_ablation(n_runs: int, scales, checkpoints, seed: int = 0, n_flights: int = 10) -> pd.DataFrame:
@@ -670,26 +558,20 @@ def transfer_ablation(n_runs: int, scales, checkpoints, seed: int = 0, n_flights
     the same Q-table's mean greedy steps in simulation (same seeds), i.e. the sim-to-real offset.
     Q-tables from one simulated training (one goal, fixed start, extended, docs/method.md §10.3)."""
     cond = RoomCondition(n_episodes=max(checkpoints), seed_key=1100, **FLIGHT_TASK)
-    res = _room_runs([cond], n_runs, seed, width=800, height=600, snapshot_episodes=tuple(checkpoints))
+    res = train([cond], n_runs, seed, width=800, height=600, snapshot_episodes=tuple(checkpoints))
     snaps = next(iter(res.snapshots.values()))
     rows = []
     bar = progress_bar(len(checkpoints), "ablation: transfer checkpoints", "checkpoints")
     for e in checkpoints:
         bar.update(1)
-        sim = _greedy_flights(snaps[e], e, seed, EmulatorParams.ideal(), n_flights).groupby("run")["steps"].mean()
+        sim = _greedy_steps(snaps[e], e, seed, EmulatorParams.ideal(), n_flights)
         for (part, s), params in transfer_variants(scales).items():
-            emu = _greedy_flights(snaps[e], e, seed, params, n_flights).groupby("run")["steps"].mean()
+            emu = _greedy_steps(snaps[e], e, seed, params, n_flights)
+            sim_steps = sim.loc[emu.index].to_numpy()
             rows.append(
                 pd.DataFrame(
-                    {
-                        "part": part,
-                        "scale": s,
-                        "checkpoint": e,
-                        "run": emu.index,
-                        "value": emu.to_numpy() - sim.loc[emu.index].to_numpy(),
-                        "sim_steps": sim.loc[emu.index].to_numpy(),
-                    }
-                )
+                    {"part": part, "scale": s, "checkpoint": e, "run": emu.index, "value": emu.to_numpy() - sim_steps}
+                ).assign(sim_steps=sim_steps)
             )
     bar.close()
     return pd.concat(rows, ignore_index=True)
@@ -707,15 +589,9 @@ def transfer_shape(summary: pd.DataFrame) -> pd.DataFrame:
         early_bad = bool(len(later) and first["lo"] > later["mean"].max())
         overlap = bool(len(later) and later["lo"].max() <= later["hi"].min())
         nonzero = bool(len(later) and ((later["lo"] > 0) | (later["hi"] < 0)).any())
+        later_offset = later["mean"].mean() if len(later) else np.nan
         rows.append(
-            {
-                "part": part,
-                "scale": s,
-                "first_offset": first["mean"],
-                "later_offset": later["mean"].mean() if len(later) else np.nan,
-                "early_bad": early_bad,
-                "later_constant": overlap and nonzero,
-                "thesis_shape": early_bad and overlap and nonzero,
-            }
+            (part, s, first["mean"], later_offset, early_bad, overlap and nonzero, early_bad and overlap and nonzero)
         )
-    return pd.DataFrame(rows)
+    columns = ["part", "scale", "first_offset", "later_offset", "early_bad", "later_constant", "thesis_shape"]
+    return pd.DataFrame(rows, columns=columns)
