@@ -79,8 +79,6 @@ def test_learning_figures_and_camera_table():
     changed = cc.copy()
     changed.loc[(changed.camera == "pybullet") & (changed.run == 0) & (changed.episode == 3), "steps"] += 1
     assert learning.camera_crosscheck_table(changed)[1].startswith("2 of 3")
-    st = learning.block_stats(df, 5, "steps", ["start", "actions"])
-    assert st.episode.max() == 20 and {"mean", "se"} <= set(st.columns)
 
 
 def test_corridor_final_strip_on_a_log_axis():

@@ -10,7 +10,6 @@
   of episodes truly at the marker, and share of episodes ended by a false visit (the rule saw
   a marker that was not there). False visits end episodes early, so steps alone make the rule
   with more false detections look best; the third panel shows them separately.
-- :func:`steps_curves`: grouped run means with intervals, one line per condition.
 
 Colours: :data:`visrl.plots.common.ROLES` (RGB rule vermillion, YUV rule blue everywhere).
 """
@@ -166,33 +165,6 @@ def example_frames(examples: Sequence[dict]):
     )
     fig.tight_layout()
     return fig
-
-
-def steps_curves(
-    curves: pd.DataFrame,
-    x: str = "block",
-    y: str = "steps",
-    hue: str = "condition",
-    lo: str = "lo",
-    hi: str = "hi",
-    ax=None,
-    logy: bool = True,
-):
-    """Grouped run means (``y``) with an interval band (``lo``, ``hi``), one line per ``hue``."""
-    if ax is None:
-        _fig, ax = plt.subplots(figsize=(5, 3))
-    for name, g in curves.groupby(hue, sort=False):
-        g = g.sort_values(x)
-        rule = str(g["rule"].iloc[0]).lower() if "rule" in g.columns else ""
-        (line,) = ax.plot(g[x], g[y], marker="o", ms=3, label=str(name), color=colour_or("rule", rule, None))
-        ax.fill_between(g[x], g[lo], g[hi], alpha=0.2, color=line.get_color())
-    if logy:
-        ax.set_yscale("log")
-    ax.set_xlabel(x)
-    ax.set_ylabel(y)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    return ax
 
 
 def rule_learning_curves(learn: pd.DataFrame, block: int, noise: str = "noise", title: str = ""):

@@ -24,8 +24,6 @@ from visrl.core.stats import mean_ci
 from visrl.plots.common import NEUTRAL, ROLES, colour, colour_or, readable_log_axis
 from visrl.scene import tasks as room
 
-SOURCE_COLOURS = ROLES["source"]
-
 
 def learning_curves(
     frames: Mapping[str, pd.DataFrame],

@@ -17,12 +17,6 @@ import seaborn as sns
 from matplotlib.colors import LogNorm
 
 from visrl.gridworld.world import (
-    BACKWARD,
-    FORWARD,
-    STRAFE_LEFT,
-    STRAFE_RIGHT,
-    TURN_LEFT,
-    TURN_RIGHT,
     GridWorld,
 )
 from visrl.plots import policy as _policy
@@ -38,15 +32,6 @@ from visrl.plots.common import (
 )
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum of |dQ| per episode", "return": "return"}
-# arrow (dx, dy) in plot coordinates (y up = North) for a North-facing agent
-ACTION_ARROWS = {
-    FORWARD: (0, 1),
-    TURN_LEFT: (-1, 0),
-    TURN_RIGHT: (1, 0),
-    BACKWARD: (0, -1),
-    STRAFE_LEFT: (-1, 0),
-    STRAFE_RIGHT: (1, 0),
-}
 
 
 def condition_colour(name, k: int = 0) -> str:
@@ -150,29 +135,6 @@ def plot_last_episodes_box(
     return fig
 
 
-def _draw_cells(ax, world: GridWorld):
-    n = world.size
-    ax.set_xlim(0.5, n + 0.5)
-    ax.set_ylim(n + 0.5, 0.5)  # row 1 at the top
-    ax.set_xticks(range(1, n + 1, max(1, n // 9)))
-    ax.set_yticks(range(1, n + 1, max(1, n // 9)))
-    ax.set_aspect("equal")
-    ax.set_xticks(np.arange(0.5, n + 1), minor=True)
-    ax.set_yticks(np.arange(0.5, n + 1), minor=True)
-    ax.grid(which="minor", color="0.85", lw=0.5)
-    ax.tick_params(which="minor", length=0)
-    ax.set_xlabel("column (cells)")
-    ax.set_ylabel("row (cells)")
-    p = world.params
-    for i, (r, c) in enumerate(p.goals):
-        ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color=_policy.GOAL_COLOURS[i], alpha=0.55))
-        ax.text(c, r, f"G{i + 1}", ha="center", va="center", fontsize=7)
-    for r, c in p.objects:
-        ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color=_policy.OBJECT_COLOUR, alpha=0.6))
-    sr, sc = world.start_cell
-    ax.add_patch(plt.Rectangle((sc - 0.5, sr - 0.5), 1, 1, fill=False, ec="k", lw=1.2))
-
-
 def plot_ambiguity_map(world: GridWorld, state_string: str = "N0000-00", ax=None):
     """Cells where a North-facing agent has the vision state ``state_string`` (grey), goals coloured."""
     m = world.cells_with_state(state_string)
@@ -181,18 +143,10 @@ def plot_ambiguity_map(world: GridWorld, state_string: str = "N0000-00", ax=None
     else:
         fig = ax.figure
     ax.imshow(np.where(m, 0.6, 1.0), cmap="gray", vmin=0, vmax=1, extent=(0.5, world.size + 0.5, world.size + 0.5, 0.5))
-    _draw_cells(ax, world)
+    _policy.draw_cells(ax, world)
     ax.set_title(f"heading North: {int(m.sum())} of {m.size} cells look like {state_string}", fontsize=9)
     fig.tight_layout()
     return fig
-
-
-def north_policy_grid(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0):
-    """Greedy action and seen flag of every cell for heading North and the given visited mask."""
-    n = world.size
-    cfg = np.array([[world.config_id(r, c, 0, visited) for c in range(1, n + 1)] for r in range(1, n + 1)])
-    sid = world.state_of_config[cfg]
-    return greedy[sid], seen[sid]
 
 
 def plot_greedy_policy_arrows(
@@ -210,13 +164,6 @@ def plot_greedy_policy_arrows(
         fig.legend(handles=handles, loc="lower center", ncol=2, fontsize=7, frameon=False)
         fig.tight_layout(rect=(0, 0.2, 1, 1))
     return fig
-
-
-def plot_policy_snapshots(
-    world: GridWorld, snapshots: np.ndarray, seen: np.ndarray, episodes: Sequence[int], pick: Sequence[int], label: str
-):
-    """One row of North-heading greedy policies of one run (:func:`visrl.plots.policy.policy_snapshots`)."""
-    return _policy.policy_snapshots(world, snapshots, seen, episodes, pick, label)
 
 
 def plot_policy_change(change: pd.DataFrame, hue: str = "state", title: str = ""):

@@ -7,9 +7,7 @@
 - :func:`plot_episodes_needed`: box plots of the last episode's steps against the number of
   training episodes.
 - :func:`camera_crosscheck_table`: the same condition trained with the two cameras, as a
-  small table (runs, step-for-step identical runs, total and final steps per camera) and a
-  sentence; it replaces the figure :func:`plot_camera_crosscheck`, whose curves lie on top of
-  each other when the runs are identical.
+  small table and a sentence (a figure's curves would lie on top of each other).
 - :func:`plot_room_profiles`: performance profiles of the final steps, one panel per task.
 - :func:`plot_time_comparison`: seconds to goal, trained agent vs autopilot.
 
@@ -19,8 +17,6 @@ episode); colours from :data:`visrl.plots.common.ROLES` (action set = colour, st
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
@@ -28,24 +24,13 @@ import pandas as pd
 from visrl.analysis import blocks as analysis_blocks
 from visrl.core.stats import mean_ci
 from visrl.plots.aggregate import performance_profile_plot
-from visrl.plots.common import NEUTRAL, OKABE_ITO, colour, colour_or, condition_style, readable_log_axis
+from visrl.plots.common import colour, colour_or, condition_style, readable_log_axis
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum |dQ| per episode", "return": "return per episode"}
-CONDITION_STYLE = {(s, a): condition_style(s, a) for s in ("fixed", "random") for a in ("primitive", "extended")}
 
 
 def condition_label(start: str, actions: str) -> str:
     return f"{start} start, {actions}" + (" (+option)" if actions == "extended" else "")
-
-
-def block_stats(frame: pd.DataFrame, block: int, metric: str, by: Sequence[str]) -> pd.DataFrame:
-    """Per condition and block: the grouped run mean and the standard error over runs of the
-    runs' block means (:func:`visrl.analysis.blocks.block_means`); ``episode`` = block end."""
-    per_run = analysis_blocks.block_means(frame, metric, block, by)
-    g = per_run.groupby(list(by) + ["block", "episode"], sort=False)[metric]
-    out = g.mean().rename("mean").to_frame()
-    out["se"] = g.std(ddof=1).fillna(0.0) / np.sqrt(g.count())
-    return out.reset_index()
 
 
 def plot_learning_curves(
@@ -190,25 +175,6 @@ def camera_crosscheck_table(frame: pd.DataFrame, block: int | None = None) -> tu
     else:
         sentence = f"cameras compared: {', '.join(map(str, cams))}."
     return table, sentence
-
-
-def plot_camera_crosscheck(frame: pd.DataFrame, block: int, metric: str = "steps"):
-    """Learning curves of one condition with each camera (column ``camera``), 95% bands
-    (earlier figure; identical runs draw one line: prefer :func:`camera_crosscheck_table`)."""
-    fig, ax = plt.subplots(figsize=(6, 3.8))
-    st = analysis_blocks.block_curves(frame, metric, block, ["camera"])
-    styles = {"raycast": dict(color=OKABE_ITO["blue"], ls="-"), "pybullet": dict(color=OKABE_ITO["orange"], ls="--")}
-    for cam, g in st.groupby("camera", sort=False):
-        style = styles.get(cam, dict(color=NEUTRAL, ls=":"))
-        ax.plot(g["episode"], g["mean"], marker="o", ms=3, label=cam, **style)
-        ax.fill_between(g["episode"], g["lo"], g["hi"], color=style["color"], alpha=0.2)
-    ax.set_yscale("log")
-    ax.set_xlabel(f"episode (end of block of {block})")
-    ax.set_ylabel(METRIC_LABELS.get(metric, metric))
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    return fig
 
 
 def plot_room_profiles(profiles: pd.DataFrame, by: str = "condition"):

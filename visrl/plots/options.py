@@ -7,8 +7,6 @@ The tables they draw are computed in :mod:`visrl.analysis.options` (re-exported 
 - the seeing-nothing maps themselves are :func:`visrl.plots.room.blind_map`.
 - :func:`outlier_share_plot`: each run's share of outlier episodes in the final greedy
   block, with the mean and its 95% interval over runs, primitive vs extended actions.
-- :func:`outlier_boxes`: box plots of final-block steps with and without the option (earlier
-  figure; the paired boxes look alike, prefer :func:`outlier_share_plot`).
 - :func:`greedy_action_bars`: stacked bars of learned greedy actions per state, one panel per
   exploration scheme, with the rule-based controller's action marked.
 - :func:`penalty_curves`: learning curves (grouped run means with intervals) per penalty.
@@ -34,7 +32,7 @@ from visrl.analysis.options import (  # noqa: F401  (re-exported: the notebooks 
     outlier_table,
     sensitivity_table,
 )
-from visrl.plots.common import NEUTRAL, ROLES, colour
+from visrl.plots.common import NEUTRAL, OKABE_ITO, ROLES, colour
 from visrl.room.controllers import rule_actions
 from visrl.vision.encoder import state_from_index, state_string
 
@@ -87,37 +85,6 @@ def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
         ax.grid(alpha=0.3, axis="y")
     axes[0, 0].set_ylabel("share of final-block episodes\nabove the outlier fence (per run)")
     axes[0, 0].legend(fontsize=8, loc="upper right")
-    fig.tight_layout()
-    return fig
-
-
-def outlier_boxes(final: pd.DataFrame, fences: pd.DataFrame | None = None):
-    """Box plots (log scale) of final-block steps per task, primitive vs extended actions
-    (the earlier 03_outliers figure; :func:`outlier_share_plot` shows the difference better).
-
-    Dots beyond the whiskers are the individual outlier episodes; ``fences`` (an
-    :func:`outlier_table`) adds each task's common outlier threshold as a dashed line.
-    """
-    tasks = list(dict.fromkeys(final["task"]))
-    fig, axes = plt.subplots(1, len(tasks), figsize=(4.0 * len(tasks), 3.6), squeeze=False)
-    for ax, t in zip(axes[0], tasks):
-        sub = final[final["task"] == t]
-        acts = [a for a in ("primitive", "extended") if a in set(sub["actions"])]
-        data = [sub.loc[sub["actions"] == a, "steps"].to_numpy() for a in acts]
-        bp = ax.boxplot(data, whis=1.5, patch_artist=True, flierprops={"marker": ".", "markersize": 3, "alpha": 0.5})
-        for box, a in zip(bp["boxes"], acts):
-            box.set_facecolor(colour("actions", a))
-            box.set_alpha(0.6)
-        ax.set_xticks(range(1, len(acts) + 1), [ACTION_NAMES[a] for a in acts])
-        ax.set_yscale("log")
-        ax.set_ylabel("steps per episode (final greedy block)")
-        ax.set_title(t)
-        if fences is not None:
-            f = fences.loc[fences["task"] == t, "fence"]
-            if len(f):
-                ax.axhline(float(f.iloc[0]), ls="--", lw=0.8, color=NEUTRAL, label="outlier fence (pooled)")
-                ax.legend(fontsize=8, loc="lower right")
-        ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
     return fig
 
@@ -188,9 +155,8 @@ def penalty_curves(frame: pd.DataFrame, block: dict, metric: str = "steps"):
     """
     tasks = list(dict.fromkeys(frame["task"]))
     fig, axes = plt.subplots(1, len(tasks), figsize=(4.5 * len(tasks), 3.4), squeeze=False)
-    styles = [
-        {"color": c, "marker": m} for c, m in zip(("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00"), "osD^v")
-    ]
+    tones = ("blue", "vermillion", "green", "purple", "orange")
+    styles = [{"color": OKABE_ITO[c], "marker": m} for c, m in zip(tones, "osD^v")]
     for ax, t in zip(axes[0], tasks):
         curves = blocks.block_curves(frame[frame["task"] == t], metric, block[t], ["reward"])
         for k, (rew, g) in enumerate(curves.groupby("reward", sort=False)):

@@ -4,8 +4,7 @@
 moves (forward, backward, strafes) as arrows, turns as curved-arrow glyphs in another colour,
 never-seen states as small grey dots. Goal cells are coloured and labelled, and nothing is
 drawn on top of them; the start cell is outlined. A key below the panels names every glyph.
-:func:`policy_snapshots` is the row of such maps after several numbers of episodes (same
-arguments as :func:`visrl.plots.gridworld.plot_policy_snapshots`).
+:func:`policy_snapshots` is the row of such maps after several numbers of episodes.
 """
 
 from __future__ import annotations
@@ -46,13 +45,8 @@ def _special_cells(world: GridWorld) -> set[tuple[int, int]]:
     return {tuple(g) for g in p.goals} | {tuple(o) for o in p.objects}
 
 
-def greedy_policy_map(
-    world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0, ax=None, title: str | None = None
-):
-    """One map of the greedy policy (see the module docstring); returns the axes."""
-    act, ok = north_policy(world, greedy, seen, visited)
-    if ax is None:
-        _fig, ax = plt.subplots(figsize=(4, 4))
+def draw_cells(ax, world: GridWorld, font: float = 7.0) -> None:
+    """The world's cells on ``ax`` (row 1 at the top): grid, goals coloured and labelled, objects, start outlined."""
     n = world.size
     ax.set_xlim(0.5, n + 0.5)
     ax.set_ylim(n + 0.5, 0.5)  # row 1 at the top
@@ -67,14 +61,25 @@ def greedy_policy_map(
     ax.set_xlabel("column (cells)", fontsize=8)
     ax.set_ylabel("row (cells)", fontsize=8)
     p = world.params
-    cell_font = max(4.0, min(8.0, 80.0 / n))
     for i, (r, c) in enumerate(p.goals):
         ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color=GOAL_COLOURS[i], alpha=0.55, zorder=1))
-        ax.text(c, r, f"G{i + 1}", ha="center", va="center", fontsize=cell_font, weight="bold", zorder=5)
+        ax.text(c, r, f"G{i + 1}", ha="center", va="center", fontsize=font, weight="bold", zorder=5)
     for r, c in p.objects:
         ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color=OBJECT_COLOUR, alpha=0.6, zorder=1))
     sr, sc = world.start_cell
     ax.add_patch(plt.Rectangle((sc - 0.5, sr - 0.5), 1, 1, fill=False, ec="black", lw=1.4, zorder=4))
+
+
+def greedy_policy_map(
+    world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0, ax=None, title: str | None = None
+):
+    """One map of the greedy policy (see the module docstring); returns the axes."""
+    act, ok = north_policy(world, greedy, seen, visited)
+    if ax is None:
+        _fig, ax = plt.subplots(figsize=(4, 4))
+    n = world.size
+    cell_font = max(4.0, min(8.0, 80.0 / n))
+    draw_cells(ax, world, cell_font)
     rr, cc = np.meshgrid(np.arange(1, n + 1), np.arange(1, n + 1), indexing="ij")
     free = np.ones((n, n), dtype=bool)
     for r, c in _special_cells(world):

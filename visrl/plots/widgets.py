@@ -175,7 +175,7 @@ def policy_slider(
     """Training episode -> :func:`visrl.plots.gridworld.plot_greedy_policy_arrows` (notebook 01).
 
     ``greedy[k]``, ``seen[k]``: the greedy action and seen flag per state after ``episodes[k]``
-    episodes (the arrays :func:`visrl.plots.gridworld.plot_policy_snapshots` takes);
+    episodes (the arrays :func:`visrl.plots.policy.policy_snapshots` takes);
     ``default``: an episode of ``episodes`` (None: the last).
     """
 
