@@ -65,7 +65,6 @@ SHAPE_R2, SHAPE_GAIN = 0.90, 0.10
 
 def declared():
     """The verdict rules, bands and margins of notebook 01 as a narrow table."""
-
     rows = [
         ("Table 4.1, steps to final", f"95% interval {TABLE_RULE} of the thesis value"),
         ("'about k' (times or steps)", f"95% interval in [k / {ABOUT_FACTOR}, {ABOUT_FACTOR} k]"),
@@ -87,7 +86,6 @@ def about_band(k: float) -> tuple[float, float]:
 def shape_fit(x, y) -> dict:
     """R^2 of a straight line and of a quadratic through the points (x, y), the line's slope and
     the quadratic's leading coefficient (``curvature``: > 0 opens upwards, both ends worse)."""
-
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     ss = float(np.sum((y - y.mean()) ** 2))
     out = {}
@@ -118,7 +116,6 @@ def table41_runs(frame, last: int, block: int):
     size, mean_steps_last_100 (mean steps of the run's last ``last`` episodes), distinct_states
     (states in its Q-table at the end), steps_to_final (:func:`visrl.gridworld.engine.steps_to_final`
     with blocks of ``block``), truncated (share of episodes at the step limit)."""
-
     MAX_STEPS = GridWorldParams().max_steps
 
     kind = np.where(frame["epsilon"] == 0, "random", frame["state"])
@@ -156,7 +153,6 @@ def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n
     reproduced, else not shown (fewer than 2 runs: not shown). Returns ``(frame, table)`` like
     :func:`visrl.analysis.tables.side_by_side`.
     """
-
     rows = []
     for s in specs:
         a = np.asarray(s["a"], dtype=float)
@@ -312,7 +308,6 @@ def shape_verdict(fit: dict, shape: str) -> tuple[str, str]:
     """(verdict, evidence) of a declared curve shape: ``"linear_improving"`` (line R^2 >=
     :data:`SHAPE_R2`, slope < 0: fewer steps) or ``"quadratic_u"`` (quadratic R^2 >= SHAPE_R2,
     at least :data:`SHAPE_GAIN` above the line's, curvature > 0)."""
-
     if shape == "linear_improving":
         ok = fit["r2_linear"] >= SHAPE_R2 and fit["slope"] < 0
     elif shape == "quadratic_u":

@@ -165,7 +165,6 @@ def declared() -> pd.DataFrame:
 
 def declared_text() -> str:
     """:func:`declared` as lines of at most 100 characters ("- what: rule")."""
-
     return "\n".join(
         textwrap.fill(f"- {w}: {r}", 100, subsequent_indent="    ") for w, r in declared().itertuples(index=False)
     )

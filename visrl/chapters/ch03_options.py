@@ -95,7 +95,6 @@ OPTION_COST_SD = ((5_079 / 2.776 * 5**0.5) ** 2 / 2 + (3_224 / 2.776 * 5**0.5) *
 
 def option_bands() -> dict[str, tuple[float, float]]:
     """Per task, the declared band of the option factor ("about k": [k / 1.25, 1.25 k])."""
-
     pub = published(where=OPTION_FACTOR_WHERE)
     pub = pub[pub["measure"] == OPTION_FACTOR_MEASURE]
     return {r.task: (r.value / ABOUT_FACTOR, r.value * ABOUT_FACTOR) for r in pub.itertuples()}
@@ -103,7 +102,6 @@ def option_bands() -> dict[str, tuple[float, float]]:
 
 def declared():
     """The verdict rules, bands and margins of notebook 03 as a narrow table."""
-
     bands = option_bands()
     rows = [
         {"claim": f"option factor ({t})", "rule": f"ratio of mean training steps in [{lo:.2f}, {hi:.2f}]"}

@@ -69,7 +69,6 @@ def beats_rule_test(agent_steps, rule_steps: float, rule_reaches_goal: bool = Tr
 
 def declared_text() -> str:
     """The rules above as lines of at most 100 characters for the "Declared before the numbers" cell."""
-
     return "\n".join(
         textwrap.fill(line, 100, subsequent_indent="    ")
         for line in [

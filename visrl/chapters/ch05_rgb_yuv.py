@@ -166,7 +166,6 @@ def declared_rules(min_f1_difference: float) -> pd.DataFrame:
 
 def detection_camera(task, width: int, fov_deg: float = 90.0):
     """The pybullet camera of the detection study (4:3 frames)."""
-
     return make_camera("pybullet", task, width=width, height=width * 3 // 4, fov_deg=fov_deg)
 
 
@@ -177,7 +176,6 @@ def detection_components() -> list[str]:
 
 def camera_model_demo(cam, seed_seq: np.random.SeedSequence) -> list[tuple[str, np.ndarray]]:
     """A near view of the red marker, clean and through each component at strength 1 (and all at 0.5)."""
-
     clean, _seg = cam.render(0.4, -2.4, 9)
     rng = np.random.Generator(np.random.PCG64(seed_seq))
     shown = [("clean render", clean)]
@@ -189,7 +187,6 @@ def camera_model_demo(cam, seed_seq: np.random.SeedSequence) -> list[tuple[str, 
 
 def detection(task, cam, strengths, seed_seq: np.random.SeedSequence, n_frames: int, components=None):
     """The detection study: (poses, per-frame confusion counts) over the grid of camera models."""
-
     poses = nc.detection_poses(task)
     grid = nc.noise_grid(detection_components() if components is None else components, strengths)
     return poses, nc.detection_study(task, poses, grid, seed_seq, n_frames=n_frames, base=cam)
@@ -197,7 +194,6 @@ def detection(task, cam, strengths, seed_seq: np.random.SeedSequence, n_frames: 
 
 def summarize(det: pd.DataFrame, quick: bool, seed: int) -> pd.DataFrame:
     """Pooled red precision / recall / F1 per (component, strength, rule, group) with bootstrap intervals."""
-
     return nc.summarize_detection(det, "red", n_boot=N_BOOT[bool(quick)], seed=seed)
 
 
@@ -212,7 +208,6 @@ def prf_table(summary: pd.DataFrame) -> pd.DataFrame:
 
 def example_frames_data(task, cam, poses, seed_seq: np.random.SeedSequence) -> list[dict]:
     """Four noisy frames with the rules' masks and the marker's true pixels (for plots.detection.example_frames)."""
-
     rng = np.random.Generator(np.random.PCG64(seed_seq))
     out = []
     for (group, i), comp, st in [
@@ -275,7 +270,6 @@ def per_draw_f1(det: pd.DataFrame, comp: str, st: float, group: str = "all") -> 
 
     The draws are independent noise realisations; the same noisy frame is scored by both
     rules, so the columns are paired by draw."""
-
     d = det[(det.component == comp) & np.isclose(det.strength, st)]
     if group != "all":
         d = d[d.group == group]
@@ -347,7 +341,6 @@ def learning_study(
     ``false_visit`` when the episode ended on what the rule took for the marker but was not.
     Returns (per-episode frame with columns noise, key, rule, run, episode, steps, success,
     true_success, false_visit, ...; timing frame)."""
-
     height = width * 3 // 4
     cond = RoomCondition(
         task="one_goal", actions=actions, start="fixed", n_episodes=n_episodes, epsilon_every=max(n_episodes // 10, 1)
@@ -396,7 +389,6 @@ def learning_study(
 
 def learning_detection(task, conditions, width: int, seed: int, n_frames: int, quick: bool) -> pd.DataFrame:
     """Detection scores of the learning conditions at the learning resolution (no blur: hovering frames)."""
-
     cam = detection_camera(task, width)
     grid = {(c, s): nc.noise_grid([c], [s])[(c, s)].replace(exposure_s=0.0) for _k, c, s in conditions}
     poses = nc.detection_poses(task)
@@ -409,7 +401,6 @@ def learning_detection(task, conditions, width: int, seed: int, n_frames: int, q
 def final_per_run(learn: pd.DataFrame) -> pd.DataFrame:
     """Each run's mean over its fully greedy final block (visrl.analysis.blocks): steps, true
     success share and false-visit share, per (key, noise, rule)."""
-
     f = learn.assign(true_success=learn["true_success"].astype(float), false_visit=learn["false_visit"].astype(float))
     return blocks.final_means(f, ["steps", "true_success", "false_visit"], by=["key", "noise", "rule"])
 
@@ -422,7 +413,6 @@ def paired_runs(fin: pd.DataFrame, key: str, metric: str) -> tuple[np.ndarray, n
 
 def final_table(fin: pd.DataFrame) -> pd.DataFrame:
     """Final block per condition and rule: mean [95% CI over runs] of steps, true-success and false-visit shares."""
-
     rows = []
     for metric, label in (("steps", "steps"), ("true_success", "truly at marker"), ("false_visit", "false visits")):
         s = summarize_runs(fin, metric, ["noise", "rule"])

@@ -185,7 +185,6 @@ def parts_table() -> pd.DataFrame:
 
 def ideal_equals_simulation(seed: int, n_runs: int = 3, n_episodes: int = 20) -> bool:
     """With every part off, the emulator's episodes equal the simulation's (same seeds)."""
-
     ideal = emulator.fly(n_runs, seed, n_episodes=n_episodes, epsilon_every=2, params=EmulatorParams.ideal())
     sim = flights.simulated_training(n_runs, seed, n_episodes=n_episodes)
     return bool(
@@ -198,7 +197,6 @@ def ideal_equals_simulation(seed: int, n_runs: int = 3, n_episodes: int = 20) ->
 
 def read_training_logs(paths) -> tuple[str, pd.DataFrame]:
     """(the first log's read statistics, the episodes of every log)."""
-
     return flightlog.read_log(paths[0]).stats.summary(), flights.episodes_from_logs(paths)
 
 
@@ -218,18 +216,15 @@ def log_runs_table(logged: pd.DataFrame) -> pd.DataFrame:
 
 def learning_study(n_runs: int, seed: int) -> tuple[pd.DataFrame, pd.DataFrame]:
     """(every emulator variant flown ``n_runs`` times, the simulated agent's ``n_runs`` runs), with the same seeds."""
-
     study = flights.variant_study(n_runs, seed, variants={**flights.VARIANTS, **flights.MOTION_VARIANTS})
     return study, flights.simulated_training(n_runs, seed)
 
 
 def trajectories(path) -> pd.DataFrame:
-
     return flights.trajectory_by_episode(path)
 
 
 def validation_logs_frame(validation_logs: dict) -> pd.DataFrame:
-
     if not validation_logs:
         return pd.DataFrame(columns=["checkpoint", "steps"])
     return pd.concat(
@@ -239,29 +234,24 @@ def validation_logs_frame(validation_logs: dict) -> pd.DataFrame:
 
 def transfer(n_runs: int, seed: int) -> pd.DataFrame:
     """Experiment (b): simulated Q-tables flown on the emulated drone and in simulation."""
-
     return flights.transfer_study(n_runs, seed)
 
 
 def offset_table(study: pd.DataFrame, reference: str = "simulation", block: int | None = None) -> pd.DataFrame:
-
     return flights.offset_table(study, reference=reference, block=block or final_block_episodes(study))
 
 
 def effect_table(study: pd.DataFrame, block: int | None = None) -> pd.DataFrame:
-
     return flights.effect_table(study, block=block or final_block_episodes(study))
 
 
 def camera_study(n_runs: int, seed: int, n_episodes: int, strength: float = 0.5) -> pd.DataFrame:
     """The emulated flight through the pybullet camera and the YUV rule, clean vs noisy camera model."""
-
     return flights.variant_study(n_runs, seed, variants=flights.camera_variants(strength), n_episodes=n_episodes)
 
 
 def calibration_report(real_log_dir):
     """The calibration on the third-party real logs read from ``real_log_dir`` (never copied), or None if absent."""
-
     paths = [Path(real_log_dir) / n for n in flightlog.REAL_LOG_NAMES if (Path(real_log_dir) / n).is_file()]
     return calibration.calibrate(paths) if paths else None
 
@@ -300,7 +290,6 @@ def derived_vs_defaults(report) -> pd.DataFrame:
 
 def flight_animation(path, name: str, figures_dir=None):
     """The inline animation of one logged episode (its GIF saved in full mode only)."""
-
     return animation.animate(animation.flight_frames(path), name=name, figures_dir=figures_dir)
 
 
@@ -309,13 +298,11 @@ def flight_animation(path, name: str, figures_dir=None):
 
 def final_block_episodes(frame: pd.DataFrame) -> int:
     """Episodes in the final block (the last fifth, docs/method.md §8.1)."""
-
     return final_block_size(int(frame["episode"].max()) + 1)
 
 
 def first_and_final(frame: pd.DataFrame) -> pd.DataFrame:
     """Per run: mean steps over the first block of :data:`BLOCK` episodes and over the final block."""
-
     first = blocks.block_means(frame, "steps", BLOCK)
     first = first[first.block == 0].set_index("run")["steps"].rename("first")
     final = blocks.final_means(frame, "steps").set_index("run")["steps"].rename("final")
@@ -324,7 +311,6 @@ def first_and_final(frame: pd.DataFrame) -> pd.DataFrame:
 
 def first_final_table(curves: dict) -> pd.DataFrame:
     """Per source: mean [95% CI over runs] of the first block and the final block, and the runs."""
-
     rows = {}
     for name, f in curves.items():
         ff = first_and_final(f)
@@ -408,7 +394,6 @@ def transfer_offsets(tr: pd.DataFrame) -> pd.DataFrame:
 
 def offsets_by_checkpoint(off: pd.DataFrame) -> pd.DataFrame:
     """Per checkpoint: emulated, simulated and offset, mean [95% CI over Q-tables]."""
-
     s = summarize_runs(off, "offset", ["checkpoint"])
     means = off.groupby("checkpoint")[["emulated", "simulated"]].mean().round(2)
     s["offset [95% CI]"] = [
@@ -420,7 +405,6 @@ def offsets_by_checkpoint(off: pd.DataFrame) -> pd.DataFrame:
 
 def per_run_finals(study: pd.DataFrame) -> pd.DataFrame:
     """Per (variant, run): total training steps, final-block mean steps (visrl.analysis.blocks) and flight hours."""
-
     g = study.groupby(["variant", "run"], sort=False)
     tot = g.steps.sum().rename("total")
     hours = (g.flight_s.sum() / 3600.0).rename("flight_h")
@@ -452,7 +436,6 @@ class OffsetClaim:
     constant_range: float = CONSTANT_RANGE_STEPS
 
     def evaluate(self, alpha: float):
-
         x = np.asarray(self.values, float)
         x = x[np.isfinite(x)]
         if x.size < 2:

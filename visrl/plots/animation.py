@@ -159,7 +159,6 @@ def flight_episode(path: str | os.PathLike, episode: int | None = None) -> dict:
     start to its last step (``all_trajectory``: the whole log's); ``start``: the episode's
     start time. ``episode=None``: the log's last episode.
     """
-
     log = read_log(path)
     steps = log.steps()
     episodes = sorted(steps["episode"].unique().tolist())
@@ -336,7 +335,6 @@ def save_animation(
     The rule of :func:`visrl.core.notebook.save_figure`: with ``figures_dir=None`` the files go
     to the folder of the notebook's run (:func:`visrl.core.notebook.figures_folder`). Returns ``{"gif": path, "mp4": path}`` (no ``"mp4"`` without ffmpeg or ``mp4``).
     """
-
     if not isinstance(name, str) or not name or "/" in name or "\\" in name:
         raise ValueError(f"name must be a file name without extension or folder; got {name!r}")
     figures_dir = notebook.figures_folder(figures_dir)

@@ -13,7 +13,7 @@ from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormat
 from visrl.analysis import blocks
 from visrl.analysis.blocks import block_curves, run_means, summarize_runs
 
-__all__ = ["block_curves", "block_means", "readable_log_axis", "run_means", "summarize_runs"]
+__all__ = ["band", "block_curves", "block_means", "finish", "readable_log_axis", "run_means", "summarize_runs"]
 
 
 def block_means(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] = ()) -> pd.DataFrame:
@@ -127,3 +127,20 @@ def readable_log_axis(ax, which: str = "y") -> None:
         axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
     axis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
     axis.set_minor_formatter(NullFormatter())
+
+
+def band(ax, x, lo, hi, y, *, alpha: float = 0.2, **line):
+    """A line ``y`` against ``x`` with its interval band ``lo``..``hi`` in the line's colour."""
+    (drawn,) = ax.plot(x, y, **line)
+    ax.fill_between(x, lo, hi, color=drawn.get_color(), alpha=alpha)
+    return drawn
+
+
+def finish(fig, title: str = "", *, ax=None, rect=None):
+    """The title (when given: the figure's, or the one axes' ``ax``) and the tight layout; returns ``fig``."""
+    if title and ax is not None:
+        ax.set_title(title, fontsize=9)
+    elif title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout(rect=rect)
+    return fig

@@ -11,14 +11,13 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Rectangle
 
-from visrl.plots.common import OKABE_ITO, ROLES, colour, readable_log_axis
+from visrl.plots.common import OKABE_ITO, ROLES, band, colour, finish, readable_log_axis
 
 MARKER_COLOURS = ROLES["marker"]
 
 
 def corridor_plan(task, ax=None, start: bool = True):
     """Top-down plan: walls (black), flight area (light grey), markers, fixed start (arrow)."""
-
     if ax is None:
         _fig, ax = plt.subplots(figsize=(4, 4))
     for xmin, xmax, ymin, ymax in task.flight_area:
@@ -80,14 +79,13 @@ def trajectory_grid(
         ax.set_title(title, fontsize=8)
     for ax in axes.ravel()[n:]:
         ax.axis("off")
-    fig.tight_layout()
-    return fig
+    return finish(fig)
 
 
 def curves_with_band(curves: pd.DataFrame, y: str, lo: str, hi: str, ax, label: str, logy: bool = False, color=None):
     """One line with its interval band (grouped run means by block); default colour: the agent's."""
-    (line,) = ax.plot(curves.episode, curves[y], marker="o", ms=3, label=label, color=color or colour("who", "agent"))
-    ax.fill_between(curves.episode, curves[lo], curves[hi], alpha=0.2, color=line.get_color())
+    color = color or colour("who", "agent")
+    band(ax, curves.episode, curves[lo], curves[hi], curves[y], marker="o", ms=3, label=label, color=color)
     if logy:
         ax.set_yscale("log")
     ax.grid(alpha=0.3)
@@ -113,9 +111,7 @@ def corridor_learning(curve: pd.DataFrame, per_episode: pd.DataFrame, block: int
     axes[1].set_ylabel("success rate (goal before the step limit)")
     handles = axes[0].get_legend_handles_labels()[0] + axes[1].get_legend_handles_labels()[0]
     fig.legend(handles=handles, loc="lower center", ncol=2, fontsize=8, frameon=False)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, 0.12, 1, 1))
-    return fig
+    return finish(fig, title, rect=(0, 0.12, 1, 1))
 
 
 def corridor_final(
@@ -184,7 +180,4 @@ def corridor_final(
     ax.set_ylabel(f"{value} to the goal (per-run mean, log)")
     ax.grid(alpha=0.3, axis="y", which="both")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
-    if title:
-        ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title, ax=ax)

@@ -1,18 +1,6 @@
-"""Figures of notebook 05: per-pixel detection quality of the colour rules under camera noise.
-
-- :func:`frame_grid`: the camera model's components side by side on one view.
-- :func:`prf_curves`: F1 (with its 95% band), precision and recall against noise strength,
-  one panel per camera component, one colour per rule.
-- :func:`group_f1_bars`: F1 per pose group (near / far / oblique) at one strength.
-- :func:`detection_overlay` and :func:`example_frames`: a noisy frame next to each rule's
-  detections, coloured by outcome against the segmentation mask.
-- :func:`rule_learning_curves`: the learning study in three panels: steps per episode, share
-  of episodes truly at the marker, and share of episodes ended by a false visit (the rule saw
-  a marker that was not there). False visits end episodes early, so steps alone make the rule
-  with more false detections look best; the third panel shows them separately.
-
-Colours: :data:`visrl.plots.common.ROLES` (RGB rule vermillion, YUV rule blue everywhere).
-"""
+"""Figures of notebook 05: per-pixel detection quality of the colour rules under camera noise, and
+the learning study (false visits end episodes early, so steps alone would make the rule with more
+false detections look best: :func:`rule_learning_curves` shows them in a panel of their own)."""
 
 from __future__ import annotations
 
@@ -23,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis import blocks
-from visrl.plots.common import ROLES, colour_or, rgb
+from visrl.plots.common import ROLES, band, colour_or, finish, rgb
 
 RULE_STYLE = {
     "rgb": {"color": ROLES["rule"]["rgb"], "label": "RGB rule"},
@@ -52,8 +40,7 @@ def frame_grid(shown: Sequence[tuple[str, np.ndarray]], title: str = "", ncols: 
         ax.set_title(name, fontsize=9)
     if title:
         fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig)
 
 
 def prf_curves(
@@ -98,10 +85,7 @@ def prf_curves(
         for k, m in enumerate(metrics)
     ]
     fig.legend(handles=keys, loc="lower center", ncol=len(keys), fontsize=9, frameon=False)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
-    return fig
+    return finish(fig, title, rect=(0, 0.07, 1, 1))
 
 
 def group_f1_bars(summary: pd.DataFrame, component: str, strength: float, groups: Sequence[str]):
@@ -121,8 +105,7 @@ def group_f1_bars(summary: pd.DataFrame, component: str, strength: float, groups
     ax.set_xlabel("pose group")
     ax.set_title(f"{component}, strength {strength:g}: mean and 95% bootstrap interval")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
+    return finish(fig)
 
 
 def detection_overlay(image: np.ndarray, mask: np.ndarray, truth: np.ndarray) -> np.ndarray:
@@ -163,8 +146,7 @@ def example_frames(examples: Sequence[dict]):
         ha="center",
         fontsize=8,
     )
-    fig.tight_layout()
-    return fig
+    return finish(fig)
 
 
 def rule_learning_curves(learn: pd.DataFrame, block: int, noise: str = "noise", title: str = ""):
@@ -195,9 +177,9 @@ def rule_learning_curves(learn: pd.DataFrame, block: int, noise: str = "noise", 
         for (nz, rule), g in c.groupby([noise, "rule"], sort=False):
             col = colour_or("rule", str(rule).lower())
             ls = NOISE_LINESTYLES[settings.index(nz) % len(NOISE_LINESTYLES)]
-            ax.plot(g["episode"], g["mean"], marker="o", ms=3, color=col, ls=ls, label=f"{nz}: {str(rule).upper()}")
             lo = g["lo"].clip(lower=1.0) if logy else g["lo"]  # an episode takes at least one step
-            ax.fill_between(g["episode"], lo, g["hi"], color=col, alpha=0.15)
+            label = f"{nz}: {str(rule).upper()}"
+            band(ax, g["episode"], lo, g["hi"], g["mean"], alpha=0.15, marker="o", ms=3, color=col, ls=ls, label=label)
         if logy:
             ax.set_yscale("log")
         else:
@@ -212,7 +194,4 @@ def rule_learning_curves(learn: pd.DataFrame, block: int, noise: str = "noise", 
         for k, nz in enumerate(settings)
     ]
     fig.legend(handles=keys, loc="lower center", ncol=len(keys), fontsize=9, frameon=False, handlelength=3)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
-    return fig
+    return finish(fig, title, rect=(0, 0.08, 1, 1))

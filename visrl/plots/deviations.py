@@ -1,17 +1,5 @@
 """Figures of notebook 07 (deviations): each hypothesis' mean with its 95% interval, one row per
-hypothesis, against the thesis' value or the sign the thesis claims.
-
-- :func:`interval_rows`: the shared row plot (one error bar per row, the thesis as a tick or line).
-- :func:`world_size`, :func:`alpha_actions`, :func:`noise_space`: the gridworld and detection gaps.
-- :func:`time_ratio`: agent time over autopilot time against the settle time per step.
-- :func:`room_table1`: the room's Table 1 cells per hypothesis on a log axis, grouped by cell,
-  so one nearly blind hypothesis (hundreds of steps) does not squash the others.
-- :func:`transfer_offsets`: offset per checkpoint, one panel per emulator part with its own y
-  axis (a shared one flattens the parts whose offsets are small).
-
-Colours: :data:`visrl.plots.common.ROLES` (this reconstruction as the agent's colour, the
-thesis in black, the strength of a part from light to dark).
-"""
+hypothesis (:func:`interval_rows`), against the thesis' value or the sign the thesis claims."""
 
 from __future__ import annotations
 
@@ -21,7 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from visrl.plots.common import OKABE_ITO, colour, colour_or, readable_log_axis
+from visrl.plots.common import OKABE_ITO, band, colour, colour_or, finish, readable_log_axis
 
 #: this reconstruction's value and the thesis' reference
 VISRL = colour("who", "agent")
@@ -59,9 +47,7 @@ def world_size(ws_sum: pd.DataFrame, n_last: int, title: str):
         ax.set_xlabel(f"mean steps per episode, last {n_last} episodes")
     fig.supylabel("hypothesis", fontsize=9)  # one label for every panel: each panel lists the hypotheses
     axes[0][-1].legend(fontsize=8, **BESIDE)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title)
 
 
 def alpha_actions(aa_eff: pd.DataFrame, title: str):
@@ -74,9 +60,7 @@ def alpha_actions(aa_eff: pd.DataFrame, title: str):
         ax.set_xlabel("effect on mean steps per episode (thesis: > 0)")
         ax.set_ylabel("hypothesis")
     axes[0][-1].legend(fontsize=8, **BESIDE)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title)
 
 
 def time_ratio(tr_sum: pd.DataFrame, title: str):
@@ -84,17 +68,14 @@ def time_ratio(tr_sum: pd.DataFrame, title: str):
     fig, ax = plt.subplots(figsize=(6.5, 3.9))
     for a, g in tr_sum.groupby("actions"):
         c = colour_or("actions", a)
-        ax.plot(g.settle_s, g["mean"], marker="o", ms=4, label=f"{a} actions", color=c)
-        ax.fill_between(g.settle_s, g.lo, g.hi, alpha=0.2, color=c)
+        band(ax, g.settle_s, g.lo, g.hi, g["mean"], marker="o", ms=4, label=f"{a} actions", color=c)
     ax.axhline(2.0, color=THESIS, ls="--", label="thesis: about 2x")
     ax.axvspan(0.25, 2.0, color=OKABE_ITO["grey"], alpha=0.15, label="1-3 s per action")
     ax.set_xlabel("settle time per step (s)")
     ax.set_ylabel("agent time / autopilot time")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, **BESIDE)
-    ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title, ax=ax)
 
 
 def noise_space(f1_diff: pd.DataFrame, title: str):
@@ -104,9 +85,7 @@ def noise_space(f1_diff: pd.DataFrame, title: str):
     ax.set_xlabel("red F1, YUV minus RGB (thesis: YUV better, > 0)")
     ax.set_ylabel("camera noise")
     ax.legend(fontsize=8, **BESIDE)
-    ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title, ax=ax)
 
 
 def room_table1(sg: pd.DataFrame, title: str):
@@ -153,6 +132,4 @@ def transfer_offsets(tf_sum: pd.DataFrame, title: str):
         ax.grid(alpha=0.3)
     fig.supylabel("offset: emulated - simulated mean steps", fontsize=9)
     axes[0][-1].legend(fontsize=8, title="part strength", title_fontsize=8, **BESIDE)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title)

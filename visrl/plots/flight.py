@@ -1,15 +1,6 @@
-"""Figures of notebook 06 (sim-to-real): flight logs, the emulator's experiments, calibration.
-
-- :func:`learning_curves`: steps per episode in blocks (grouped run means with 95% CIs), one
-  line per source (logs, simulation, emulator variants).
-- :func:`final_boxes`: box plots of each run's final performance per source.
-- :func:`room_trajectories`: trajectories read from a log drawn in the room, per episode.
-- :func:`transfer_boxes`: experiment (b): steps of the validation flights per checkpoint,
-  emulated vs simulated, and the difference of mean steps with its CI.
-- :func:`effect_bars`: the paired effects of motion noise, delay and the fix.
-- :func:`real_log_overview`: the real logs' trajectories with their hold windows, and the
-  yaw response to the commanded turns.
-"""
+"""Figures of notebook 06 (sim-to-real): learning curves and final boxes per source (logs,
+simulation, emulator variants), trajectories read from a log, the transfer flights per checkpoint,
+the paired effects of motion noise, delay and the fix, and the real logs' overview."""
 
 from __future__ import annotations
 
@@ -21,7 +12,7 @@ import pandas as pd
 
 from visrl.analysis.blocks import block_curves, final_means
 from visrl.core.stats import mean_ci
-from visrl.plots.common import NEUTRAL, ROLES, colour, colour_or, readable_log_axis
+from visrl.plots.common import NEUTRAL, ROLES, band, colour, colour_or, finish, readable_log_axis
 from visrl.scene import tasks as room
 
 
@@ -44,17 +35,8 @@ def learning_curves(
         n = int(c["n_runs"].max())
         col = colour_or("source", name)
         logs = name == "flight logs"  # dashed on top: with the same seeds it can coincide with the emulator
-        ax.plot(
-            c["episode"],
-            c["mean"],
-            marker="o",
-            ms=3,
-            color=col,
-            label=f"{name} ({n} runs)",
-            ls="--" if logs else "-",
-            zorder=4 if logs else 2,
-        )
-        ax.fill_between(c["episode"], c["lo"], c["hi"], color=col, alpha=0.15)
+        style = dict(marker="o", ms=3, color=col, label=f"{name} ({n} runs)", ls="--" if logs else "-")
+        band(ax, c["episode"], c["lo"], c["hi"], c["mean"], alpha=0.15, zorder=4 if logs else 2, **style)
     ax.set_xlabel(f"episode (end of block of {block})")
     ax.set_ylabel(f"{metric} per episode" + (" (log)" if log else ""))
     if log:
@@ -62,10 +44,7 @@ def learning_curves(
         readable_log_axis(ax)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    if title:
-        ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title, ax=ax)
 
 
 def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str = "steps", title: str = ""):
@@ -96,14 +75,10 @@ def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str
     ax.set_ylabel(f"final {metric} per episode (mean of last {block})")
     ax.set_xlabel("where the agent flew")
     ax.grid(alpha=0.3, axis="y")
-    if title:
-        ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title, ax=ax)
 
 
 def _draw_room(ax, task) -> None:
-
     task = room.get_task(task)
     for x1, y1, x2, y2 in task.walls:
         ax.plot([x1, x2], [y1, y2], color="black", lw=2)
@@ -135,10 +110,7 @@ def room_trajectories(traj: pd.DataFrame, episodes: Sequence[int], task: str = "
         ax.set_ylim(-4.3, 4.3)
         ax.set_xticks([])
         ax.set_yticks([])
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title)
 
 
 def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None, title: str = ""):
@@ -198,10 +170,7 @@ def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None, titl
     a2.set_ylabel("emulated - simulated mean steps")
     a2.set_title("paired difference, 95% interval", fontsize=9)
     a2.grid(alpha=0.3)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title)
 
 
 def effect_bars(effects: pd.DataFrame, title: str = ""):
@@ -224,10 +193,7 @@ def effect_bars(effects: pd.DataFrame, title: str = ""):
     )
     axes[0].set_ylabel("effect (variant - reference)")
     axes[0].invert_yaxis()
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title)
 
 
 def real_log_overview(report):
@@ -278,5 +244,4 @@ def real_log_overview(report):
         ax2.set_ylabel("yaw [deg]")
         ax2.grid(alpha=0.3)
         ax2.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
+    return finish(fig)

@@ -1,10 +1,5 @@
-"""Figures of notebook 01 (gridworld sensitivity), named after what they show.
-
-Every curve or bar is a mean over seeded runs with a 95% t confidence interval
-(:mod:`visrl.plots.common`); box plots pool the listed episodes of all runs. Colours come
-from the palette (:func:`visrl.plots.common.colour`): the state kind ("state" role) and the
-action set ("actions" role); the greedy-policy maps are :mod:`visrl.plots.policy`'s.
-"""
+"""Figures of notebook 01 (gridworld sensitivity): means over seeded runs with 95% t intervals; box
+plots pool the listed episodes of all runs. Colours: the state kind, else the action set."""
 
 from __future__ import annotations
 
@@ -24,8 +19,10 @@ from visrl.plots.common import (
     NEUTRAL,
     OKABE_ITO,
     ROLES,
+    band,
     block_curves,
     colour,
+    finish,
     readable_log_axis,
     run_means,
     summarize_runs,
@@ -67,18 +64,14 @@ def plot_learning_curves(
             g = cur[cur[hue] == name]
             if g.empty or not np.isfinite(g["mean"]).any():
                 continue
-            ax.plot(g["episode"], g["mean"], marker="o", ms=3, color=palette[name], label=str(name))
-            ax.fill_between(g["episode"], g["lo"], g["hi"], color=palette[name], alpha=0.2)
+            band(ax, g["episode"], g["lo"], g["hi"], g["mean"], marker="o", ms=3, color=palette[name], label=str(name))
         if log:
             ax.set_yscale("log")
         ax.set_xlabel(f"episode (means of blocks of {block})")
         ax.set_ylabel(METRIC_LABELS.get(metric, metric) + (" (log)" if log else ""))
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title)
 
 
 def plot_last_episodes_box(
@@ -129,10 +122,7 @@ def plot_last_episodes_box(
     ax.set_xlabel("condition")
     ax.tick_params(axis="x", labelrotation=20)
     ax.grid(alpha=0.3, axis="y")
-    if title:
-        ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title, ax=ax)
 
 
 def plot_ambiguity_map(world: GridWorld, state_string: str = "N0000-00", ax=None):
@@ -145,8 +135,7 @@ def plot_ambiguity_map(world: GridWorld, state_string: str = "N0000-00", ax=None
     ax.imshow(np.where(m, 0.6, 1.0), cmap="gray", vmin=0, vmax=1, extent=(0.5, world.size + 0.5, world.size + 0.5, 0.5))
     _policy.draw_cells(ax, world)
     ax.set_title(f"heading North: {int(m.sum())} of {m.size} cells look like {state_string}", fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig)
 
 
 def plot_greedy_policy_arrows(
@@ -172,16 +161,12 @@ def plot_policy_change(change: pd.DataFrame, hue: str = "state", title: str = ""
     stats = summarize_runs(change, "changed", [hue, "episode"])
     for k, (name, g) in enumerate(stats.groupby(hue, sort=False)):
         c = condition_colour(name, k)
-        ax.plot(g["episode"], g["mean"], marker="o", ms=3, label=str(name), color=c)
-        ax.fill_between(g["episode"], g["lo"], g["hi"], alpha=0.2, color=c)
+        band(ax, g["episode"], g["lo"], g["hi"], g["mean"], marker="o", ms=3, label=str(name), color=c)
     ax.set_xlabel("episode")
     ax.set_ylabel("share of cells whose greedy\naction changed (heading N)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    if title:
-        ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title, ax=ax)
 
 
 def plot_sensitivity_curves(perf: pd.DataFrame, title: str, value: str = "perf", hue: str = "state"):
@@ -211,9 +196,7 @@ def plot_sensitivity_curves(perf: pd.DataFrame, title: str, value: str = "perf",
     axes[0, 0].legend(fontsize=8, title="states", title_fontsize=8)
     if widest < 0.1:  # say so rather than leave the reader looking for the bars
         title += f"\n(every interval within {widest:.0%} of its mean: most are hidden by their marker)"
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title)
 
 
 def plot_heatmap(
@@ -247,9 +230,7 @@ def plot_heatmap(
         ax.set_title(f"{name} states", fontsize=10)
         ax.set_xlabel(f"{col} (learning rate)" if col == "alpha" else col)
         ax.set_ylabel(row + " (P(greedy))" if row == "epsilon" else row)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title)
 
 
 def plot_distinct_states(
@@ -273,7 +254,4 @@ def plot_distinct_states(
     ax.set_ylabel("distinct states seen (log)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    if title:
-        ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title, ax=ax)

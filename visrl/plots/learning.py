@@ -1,19 +1,6 @@
-"""Figures of notebook 02 (room learning experiments).
-
-- :func:`plot_learning_curves`: grouped run means (steps, sum |dQ|, return) per condition,
-  one row per task, with a band of +-1.96 standard errors over runs.
-- :func:`plot_final_box`: box plots of each run's final performance per condition, with
-  the rule-based controller as a marker.
-- :func:`plot_episodes_needed`: box plots of the last episode's steps against the number of
-  training episodes.
-- :func:`camera_crosscheck_table`: the same condition trained with the two cameras, as a
-  small table and a sentence (a figure's curves would lie on top of each other).
-- :func:`plot_room_profiles`: performance profiles of the final steps, one panel per task.
-- :func:`plot_time_comparison`: seconds to goal, trained agent vs autopilot.
-
-Block means and intervals come from :mod:`visrl.analysis.blocks` (x = the block's last
-episode); colours from :data:`visrl.plots.common.ROLES` (action set = colour, start = line style).
-"""
+"""Figures of notebook 02 (room learning experiments): learning curves, final-block boxes, episodes
+needed, the camera cross-check (a table: with identical runs a figure's curves would coincide),
+performance profiles and the time comparison. Colours: action set = colour, start = line style."""
 
 from __future__ import annotations
 
@@ -24,7 +11,7 @@ import pandas as pd
 from visrl.analysis import blocks as analysis_blocks
 from visrl.core.stats import mean_ci
 from visrl.plots.aggregate import performance_profile_plot
-from visrl.plots.common import colour, colour_or, condition_style, readable_log_axis
+from visrl.plots.common import band, colour, colour_or, condition_style, finish, readable_log_axis
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum |dQ| per episode", "return": "return per episode"}
 
@@ -49,8 +36,8 @@ def plot_learning_curves(
             st = analysis_blocks.block_curves(sub, metric, n_block[task], ["start", "actions"])
             for (start, actions), g in st.groupby(["start", "actions"], sort=False):
                 style = condition_style(start, actions)
-                ax.plot(g["episode"], g["mean"], marker="o", ms=3, label=condition_label(start, actions), **style)
-                ax.fill_between(g["episode"], g["lo"], g["hi"], color=style["color"], alpha=0.15)
+                label = condition_label(start, actions)
+                band(ax, g["episode"], g["lo"], g["hi"], g["mean"], alpha=0.15, marker="o", ms=3, label=label, **style)
             if metric in ("steps", "sum_abs_dq") and log_steps:
                 ax.set_yscale("log")
             ax.set_title(f"{task.replace('_', ' ')}: {METRIC_LABELS.get(metric, metric)}", fontsize=10)
@@ -58,8 +45,7 @@ def plot_learning_curves(
             ax.set_ylabel(METRIC_LABELS.get(metric, metric) + (" (log)" if ax.get_yscale() == "log" else ""))
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
-    fig.tight_layout()
-    return fig
+    return finish(fig)
 
 
 def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric: str = "steps", title: str = ""):
@@ -107,8 +93,7 @@ def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric
     handles = [h for ax in axes[0] for h in ax.get_legend_handles_labels()[0]][:1]
     if handles:  # one key below the panels, off the boxes
         fig.legend(handles=handles, loc="lower center", fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.06 if handles else 0, 1, 1))
-    return fig
+    return finish(fig, rect=(0, 0.06 if handles else 0, 1, 1))
 
 
 def plot_episodes_needed(
@@ -127,10 +112,7 @@ def plot_episodes_needed(
     ax.set_xlabel("training episodes (epsilon 0.6 -> 1.0, +0.05 every tenth)")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3, axis="y")
-    if title:
-        ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title, ax=ax)
 
 
 def camera_crosscheck_table(frame: pd.DataFrame, block: int | None = None) -> tuple[pd.DataFrame, str]:
@@ -198,8 +180,7 @@ def plot_room_profiles(profiles: pd.DataFrame, by: str = "condition"):
         ax.legend(frameon=False, fontsize="small")
         ax.set_title(f"{task.replace('_', ' ')}: final steps to goal", fontsize=10)
         ax.grid(alpha=0.3)
-    fig.tight_layout()
-    return fig
+    return finish(fig)
 
 
 def plot_time_comparison(times: pd.DataFrame, title: str = ""):
@@ -217,7 +198,4 @@ def plot_time_comparison(times: pd.DataFrame, title: str = ""):
     ax.set_xlabel("seconds to goal (bars: 95% CI over runs)")
     ax.set_ylabel("task: who flies")
     ax.grid(alpha=0.3, axis="x")
-    if title:
-        ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title, ax=ax)

@@ -1,17 +1,6 @@
-"""Figures of notebook 03 (why the option helps, exploration, penalty, gamma/alpha).
-
-The tables they draw are computed in :mod:`visrl.analysis.options` (re-exported here, so
-``po.outlier_table`` and the like keep working); block means come from
-:mod:`visrl.analysis.blocks`. Colours: :data:`visrl.plots.common.ROLES`.
-
-- the seeing-nothing maps themselves are :func:`visrl.plots.room.blind_map`.
-- :func:`outlier_share_plot`: each run's share of outlier episodes in the final greedy
-  block, with the mean and its 95% interval over runs, primitive vs extended actions.
-- :func:`greedy_action_bars`: stacked bars of learned greedy actions per state, one panel per
-  exploration scheme, with the rule-based controller's action marked.
-- :func:`penalty_curves`: learning curves (grouped run means with intervals) per penalty.
-- :func:`sensitivity_plot`: mean and interval of a metric against gamma or alpha.
-"""
+"""Figures of notebook 03 (why the option helps, exploration, penalty, gamma/alpha). The tables they
+draw are computed in :mod:`visrl.analysis.options` (re-exported here: the notebook calls ``po.*``);
+the seeing-nothing maps are :func:`visrl.plots.room.blind_map`."""
 
 from __future__ import annotations
 
@@ -32,7 +21,7 @@ from visrl.analysis.options import (  # noqa: F401  (re-exported: the notebooks 
     outlier_table,
     sensitivity_table,
 )
-from visrl.plots.common import NEUTRAL, OKABE_ITO, ROLES, colour
+from visrl.plots.common import NEUTRAL, OKABE_ITO, ROLES, band, colour, finish
 from visrl.room.controllers import rule_actions
 from visrl.vision.encoder import state_from_index, state_string
 
@@ -85,8 +74,7 @@ def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
         ax.grid(alpha=0.3, axis="y")
     axes[0, 0].set_ylabel("share of final-block episodes\nabove the outlier fence (per run)")
     axes[0, 0].legend(fontsize=8, loc="upper right")
-    fig.tight_layout()
-    return fig
+    return finish(fig)
 
 
 def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | None = None):
@@ -141,8 +129,7 @@ def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | N
     axes[-1, 0].set_xlabel("state l,c,r;f;g;h")
     handles, labs = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labs, loc="upper center", ncol=len(labs), fontsize=8, bbox_to_anchor=(0.5, 1.02))
-    fig.tight_layout(rect=(0, 0, 1, 0.97))
-    return fig
+    return finish(fig, rect=(0, 0, 1, 0.97))
 
 
 def penalty_curves(frame: pd.DataFrame, block: dict, metric: str = "steps"):
@@ -161,16 +148,14 @@ def penalty_curves(frame: pd.DataFrame, block: dict, metric: str = "steps"):
         curves = blocks.block_curves(frame[frame["task"] == t], metric, block[t], ["reward"])
         for k, (rew, g) in enumerate(curves.groupby("reward", sort=False)):
             st = styles[k % len(styles)]
-            ax.plot(g["episode"], g["mean"], ms=3, label=f"{rew} penalty", **st)
-            ax.fill_between(g["episode"], g["lo"], g["hi"], alpha=0.2, color=st["color"])
+            band(ax, g["episode"], g["lo"], g["hi"], g["mean"], ms=3, label=f"{rew} penalty", **st)
         ax.set_yscale("log")
         ax.set_xlabel(f"episode (end of block of {block[t]})")
         ax.set_ylabel(f"{metric} per episode (grouped run means)")
         ax.set_title(t)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
+    return finish(fig)
 
 
 def sensitivity_plot(tables: dict, ylabel: str, thesis_values: dict | None = None, title: str = ""):
@@ -195,7 +180,4 @@ def sensitivity_plot(tables: dict, ylabel: str, thesis_values: dict | None = Non
         ax.set_xlabel(param)
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title)

@@ -1,11 +1,6 @@
-"""Greedy policies of the gridworld drawn with a key (notebook 01's ``01_greedy_policy_*``).
-
-:func:`greedy_policy_map` draws, for a North-facing agent, the greedy action in every cell:
-moves (forward, backward, strafes) as arrows, turns as curved-arrow glyphs in another colour,
-never-seen states as small grey dots. Goal cells are coloured and labelled, and nothing is
-drawn on top of them; the start cell is outlined. A key below the panels names every glyph.
-:func:`policy_snapshots` is the row of such maps after several numbers of episodes.
-"""
+"""Greedy policies of the gridworld drawn with a key (notebook 01's ``01_greedy_policy_*``): for a
+North-facing agent, moves as arrows, turns as curved-arrow glyphs, never-seen states as grey dots;
+goal cells coloured and left free, the start cell outlined."""
 
 from __future__ import annotations
 
@@ -17,7 +12,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from visrl.gridworld.world import GridWorld
-from visrl.plots.common import OKABE_ITO
+from visrl.plots.common import OKABE_ITO, finish
 
 #: arrow (dx, dy) in plot coordinates (y up = North) for a North-facing agent, per move action
 MOVE_ARROWS = {0: (0.0, 1.0), 3: (0.0, -1.0), 4: (-1.0, 0.0), 5: (1.0, 0.0)}
@@ -152,5 +147,4 @@ def policy_snapshots(
         greedy_policy_map(world, snapshots[k], seen[k], visited, ax=ax, title=f"{label}: after {episodes[k]} episodes")
     handles = policy_key(world)
     fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 4), fontsize=7, frameon=False)
-    fig.tight_layout(rect=(0, 0.12, 1, 1))
-    return fig
+    return finish(fig, rect=(0, 0.12, 1, 1))

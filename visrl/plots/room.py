@@ -1,12 +1,5 @@
-"""Figures of the room: what the drone sees, and where it sees nothing.
-
-- :func:`what_the_drone_sees`: pybullet frames with the three columns drawn, the pixels the
-  colour rule detects highlighted (everything else faded) and the state string as title.
-- :func:`blind_map`: for several headings, the positions of the one-goal room from which
-  the drone sees no marker (every column value 0: the option's "nothing seen" state),
-  computed with the ray-cast camera; white where a marker is in view.
-- :func:`write_room_figures`: both, for every task, saved under a figures folder.
-"""
+"""Figures of the room: what the drone sees (detections highlighted, state as title) and where it
+sees nothing (the one-goal room's positions from which no marker is in view, ray-cast camera)."""
 
 from __future__ import annotations
 
@@ -22,7 +15,7 @@ from visrl.analysis.options import (
 )
 from visrl.core.notebook import save_figure
 from visrl.core.validation import check_choice
-from visrl.plots.common import ROLES, colour
+from visrl.plots.common import ROLES, colour, finish
 from visrl.room.frames import highlight_detections
 from visrl.scene.tasks import N_HEADINGS, TASK_NAMES, Task, get_task
 from visrl.vision.cameras.factory import make_camera
@@ -59,7 +52,6 @@ def what_the_drone_sees(
     ``camera``: an existing pybullet camera of this task to render with (else one is made
     and closed). States assume no goal visited and no wall hit.
     """
-
     task = get_task(task)
     check_choice("rule", rule, RULES)
     poses = list(EXAMPLE_POSES[task.name] if poses is None else poses)
@@ -90,8 +82,7 @@ def what_the_drone_sees(
         fig.suptitle(
             f"What the drone sees: {task.name} ({cam.width} x {cam.height}, {rule.upper()} rule; state l,c,r;f;g;h)"
         )
-        fig.tight_layout()
-        return fig
+        return finish(fig)
     finally:
         if own:
             cam.close()
@@ -149,8 +140,7 @@ def blind_map(
     )
     fig.supxlabel("x (m)", fontsize=9)
     fig.supylabel("y (m)", fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig)
 
 
 def write_room_figures(figures_dir: str | os.PathLike, width: int = 800, height: int = 600) -> list[Path]:
@@ -159,7 +149,6 @@ def write_room_figures(figures_dir: str | os.PathLike, width: int = 800, height:
     Files: ``room_what_the_drone_sees_<task>.png`` and ``room_blind_map_one_goal.png``
     (atomic writes). Returns the paths.
     """
-
     paths = []
     for task in TASK_NAMES:
         fig = what_the_drone_sees(task, width=width, height=height)

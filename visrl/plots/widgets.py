@@ -1,28 +1,12 @@
 """Sliders in a live notebook, the default as a static figure in executed notebooks.
 
-:func:`interactive_or_static` is the one helper: ``draw(value) -> Figure`` is shown behind an
-ipywidgets slider over ``values`` in a live JupyterLab kernel, and drawn once, at ``default``,
-as a plain figure everywhere else. Put the call last in a cell (it returns what the cell
-shows: the widget or the figure; or pass it to ``display``). Two ready-made uses:
-:func:`blind_map_slider` (heading -> blind map, notebook 03) and :func:`policy_slider`
-(training episode -> greedy policy arrows, notebook 01).
-
-The rule (:func:`static_widgets`), first match wins:
-
-1. not inside a Jupyter kernel (plain python, pytest, a terminal IPython) or ipywidgets
-   missing: static, since no slider could show;
-2. ``VISRL_STATIC_WIDGETS`` set: ``1``/``true``/``yes``/``on`` static, ``0``/``false``/``no``/``off``
-   live (anything else: as if unset);
-3. an automated run: the notebook in quick mode, ``CI`` or ``VISRL_QUICK`` set (what nbval and the
-   quick batch use), or
-   ``PYTEST_CURRENT_TEST`` (a kernel started by a test): static;
-4. otherwise live.
-
-papermill and nbval execute notebooks in a real kernel with no frontend, where a slider
-would leave only a placeholder ("Loading widget...") in the saved notebook; the quick runs
-are caught by 3, and a full-mode papermill run (``python -m visrl.batch``) by the batch
-setting ``VISRL_STATIC_WIDGETS=1`` for the kernels it starts (as it sets ``VISRL_PROGRESS=0``).
-"""
+:func:`interactive_or_static` shows ``draw(value) -> Figure`` behind an ipywidgets slider in a
+live JupyterLab kernel and draws it once, at ``default``, everywhere else. The rule
+(:func:`static_widgets`), first match wins: outside a Jupyter kernel or without ipywidgets,
+static; ``VISRL_STATIC_WIDGETS`` set to 1/true/yes/on static, 0/false/no/off live; an automated
+run (quick mode, ``CI``, ``VISRL_QUICK`` or ``PYTEST_CURRENT_TEST`` set) static; else live.
+papermill and nbval run a kernel with no frontend, where a slider would leave only "Loading
+widget..." in the saved notebook: the full batch sets ``VISRL_STATIC_WIDGETS=1`` for its kernels."""
 
 from __future__ import annotations
 
@@ -41,8 +25,8 @@ _AUTOMATED = ("CI", "VISRL_QUICK", "PYTEST_CURRENT_TEST")
 
 
 def _in_jupyter_kernel() -> bool:
-    try:  # deferred and optional: IPython exists only where notebooks run
-        from IPython import get_ipython
+    try:
+        from IPython import get_ipython  # deferred: IPython is optional, present only where notebooks run
     except ImportError:
         return False
     shell = get_ipython()
@@ -85,25 +69,9 @@ def interactive_or_static(
     static: bool | None = None,
     description: str | None = None,
 ):
-    """A slider over ``values`` redrawing ``draw(value)`` live, or ``draw(default)`` alone.
-
-    Parameters
-    ----------
-    draw:
-        ``draw(value) -> matplotlib Figure`` (a new figure per call).
-    name:
-        What the slider sets (e.g. ``"heading"``): its label unless ``description`` is given.
-    values:
-        The slider's positions, in order (ints, or any values with a readable ``str``).
-    default:
-        One of ``values``: the slider's start, and the static figure.
-    static:
-        None: :func:`static_widgets` decides; True / False force it.
-
-    Returns
-    -------
-    The figure ``draw(default)`` (static), or the ipywidgets widget (live): the cell's output.
-    """
+    """A slider over ``values`` (labelled ``description`` or ``name``) redrawing ``draw(value) ->
+    Figure`` live, or the figure ``draw(default)`` alone (``static``: None lets
+    :func:`static_widgets` decide). Returns the cell's output: the widget or the figure."""
     if not callable(draw):
         raise ValueError(f"draw must be a callable value -> matplotlib Figure; got {draw!r}")
     if not isinstance(name, str) or not name:
@@ -117,11 +85,14 @@ def interactive_or_static(
         )
     if static is None:
         static = static_widgets()
-    if static:
-        fig = draw(default)
+
+    def show(value):
+        fig = draw(value)
         _close(fig)
         return fig
 
+    if static:
+        return show(default)
     import ipywidgets  # deferred: only live notebooks need it
 
     slider = ipywidgets.SelectionSlider(
@@ -132,11 +103,6 @@ def interactive_or_static(
         style={"description_width": "initial"},
         layout=ipywidgets.Layout(width="min(100%, 40em)"),
     )
-
-    def show(value):
-        fig = draw(value)
-        _close(fig)
-        return fig
 
     # auto_display: show the returned figure in the output area (interact's default, not interactive's)
     return ipywidgets.interactive(show, {"auto_display": True}, value=slider)
@@ -178,7 +144,6 @@ def policy_slider(
     episodes (the arrays :func:`visrl.plots.policy.policy_snapshots` takes);
     ``default``: an episode of ``episodes`` (None: the last).
     """
-
     episodes = [int(e) for e in episodes]
     if len(greedy) != len(episodes) or len(seen) != len(episodes):
         raise ValueError(
