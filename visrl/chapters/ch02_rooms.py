@@ -366,26 +366,15 @@ def time_summary(per_run: pd.DataFrame, rule_eps: pd.DataFrame) -> pd.DataFrame:
     for (task, actions), g in per_run.groupby(["task", "actions"], sort=False):
         ok = g[g["success"]]
         m, lo, hi = mean_ci(ok["seconds"]) if len(ok) else (np.nan,) * 3
-        rows.append(
-            {"who": f"agent, {actions}", "task": task, "seconds": m, "lo": lo, "hi": hi, "runs_at_goal": len(ok)}
-        )
+        rows.append((f"agent, {actions}", task, m, lo, hi, len(ok)))
     for task in dict.fromkeys(per_run["task"]):
         t = autopilot.fly_mission(task).time_to_goal
-        rows.append({"who": "autopilot", "task": task, "seconds": t, "lo": t, "hi": t, "runs_at_goal": 1})
+        rows.append(("autopilot", task, t, t, t, 1))
         r = rule_eps[(rule_eps["task"] == task) & (rule_eps["start"] == "fixed")]
         if len(r) and not bool(r["looped"].iloc[0]):
             s = float(r["time_s"].iloc[0])
-            rows.append(
-                {
-                    "who": "rule-based",
-                    "task": task,
-                    "seconds": s,
-                    "lo": s,
-                    "hi": s,
-                    "runs_at_goal": int(r["success"].iloc[0]),
-                }
-            )
-    return pd.DataFrame(rows)
+            rows.append(("rule-based", task, s, s, s, int(r["success"].iloc[0])))
+    return pd.DataFrame(rows, columns=["who", "task", "seconds", "lo", "hi", "runs_at_goal"])
 
 
 def needed_final(needed_frame: pd.DataFrame) -> pd.DataFrame:

@@ -219,14 +219,8 @@ def example_frames_data(task, cam, poses, seed_seq: np.random.SeedSequence) -> l
         x, y, h = poses[group][i]
         clean, seg = cam.render(x, y, h)
         img = nc.noise_grid([comp], [st])[(comp, st)].apply(clean, rng, yaw_rate=nc.TURN_YAW_RATE, hfov_deg=cam.fov_deg)
-        out.append(
-            {
-                "title": f"{group}, {comp} at {st}",
-                "image": img,
-                "truth": seg == 1,
-                "masks": {r: pixel_masks(img, r)[0] for r in ("rgb", "yuv")},
-            }
-        )
+        masks = {r: pixel_masks(img, r)[0] for r in ("rgb", "yuv")}
+        out.append({"title": f"{group}, {comp} at {st}", "image": img, "truth": seg == 1, "masks": masks})
     return out
 
 
@@ -375,16 +369,10 @@ def learning_study(
             f["true_success"] = f["true_success"].fillna(False).astype(bool)
             f["false_visit"] = f["success"].astype(bool) & ~f["true_success"]
             frames.append(f)
-            timing.append(
-                {
-                    "noise": label,
-                    "rule": rule,
-                    "seconds": round(time.perf_counter() - t0, 1),
-                    "agent_steps": int(res.agent_steps),
-                    "renders": int(sum(c.renders for c in cams)),
-                }
-            )
-    return pd.concat(frames, ignore_index=True), pd.DataFrame(timing)
+            seconds = round(time.perf_counter() - t0, 1)
+            timing.append((label, rule, seconds, int(res.agent_steps), int(sum(c.renders for c in cams))))
+    columns = ["noise", "rule", "seconds", "agent_steps", "renders"]
+    return pd.concat(frames, ignore_index=True), pd.DataFrame(timing, columns=columns)
 
 
 def learning_detection(task, conditions, width: int, seed: int, n_frames: int, quick: bool) -> pd.DataFrame:
