@@ -17,7 +17,8 @@ MARKER_COLOURS = ROLES["marker"]
 
 
 def corridor_plan(task, ax=None, start: bool = True):
-    """Top-down plan: walls (black), flight area (light grey), markers, fixed start (arrow)."""
+    """Top-down plan of a room (here the corridor; notebook 06 draws the one-goal room with it):
+    walls (black), flight area (light grey), markers, fixed start (arrow)."""
     if ax is None:
         _fig, ax = plt.subplots(figsize=(4, 4))
     for xmin, xmax, ymin, ymax in task.flight_area:

@@ -13,6 +13,7 @@ import pandas as pd
 from visrl.analysis.blocks import block_curves, final_means
 from visrl.core.stats import mean_ci
 from visrl.plots.common import NEUTRAL, ROLES, band, colour, colour_or, finish, readable_log_axis
+from visrl.plots.corridor import corridor_plan
 from visrl.scene import tasks as room
 
 
@@ -78,24 +79,13 @@ def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str
     return finish(fig, title, ax=ax)
 
 
-def _draw_room(ax, task) -> None:
-    task = room.get_task(task)
-    for x1, y1, x2, y2 in task.walls:
-        ax.plot([x1, x2], [y1, y2], color="black", lw=2)
-    for m in task.markers:
-        seg = m.endpoints(0.02)
-        ax.plot(seg[:, 0], seg[:, 1], color=colour_or("marker", m.colour, m.colour), lw=6, solid_capstyle="butt")
-    for xmin, xmax, ymin, ymax in task.flight_area:
-        ax.add_patch(plt.Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, fill=False, ls=":", color="grey"))
-
-
 def room_trajectories(traj: pd.DataFrame, episodes: Sequence[int], task: str = "one_goal", title: str = ""):
     """One panel per episode: the logged trajectory (room coordinates) in the room, start
     marked with a dot, heading every few samples as a tick."""
     n = len(episodes)
     fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 3.4), squeeze=False)
     for ax, e in zip(axes[0], episodes):
-        _draw_room(ax, task)
+        corridor_plan(room.get_task(task), ax, start=False)
         g = traj[traj["episode"] == e]
         if len(g):
             ax.plot(g["room_x"], g["room_y"], lw=1, color=colour("source", "flight logs"))
@@ -105,11 +95,8 @@ def room_trajectories(traj: pd.DataFrame, episodes: Sequence[int], task: str = "
                 k["room_x"], k["room_y"], np.sin(k["yaw"]), np.cos(k["yaw"]), scale=25, width=0.004, color=NEUTRAL
             )
         ax.set_title(f"episode {e} ({len(g)} s logged)", fontsize=9)
-        ax.set_aspect("equal")
         ax.set_xlim(-4.3, 4.3)
         ax.set_ylim(-4.3, 4.3)
-        ax.set_xticks([])
-        ax.set_yticks([])
     return finish(fig, title)
 
 
