@@ -98,23 +98,11 @@ def learning_curve(frame: pd.DataFrame, block: int, seed_seq: np.random.SeedSequ
         m, lo, hi = bootstrap_ci(g["steps"], seed_seq=ss, method="percentile")
         sm, slo, shi = mean_ci(g["success"])
         q1, med, q3 = np.percentile(g["steps"], [25, 50, 75])
-        rows.append(
-            {
-                "block": b,
-                "episode": ep - block / 2,
-                "steps": m,
-                "lo": lo if np.isfinite(lo) else m,
-                "hi": hi if np.isfinite(hi) else m,
-                "median": med,
-                "q1": q1,
-                "q3": q3,
-                "success": sm,
-                "s_lo": max(slo, 0.0) if np.isfinite(slo) else sm,
-                "s_hi": min(shi, 1.0) if np.isfinite(shi) else sm,
-                "runs": len(g),
-            }
-        )
-    return pd.DataFrame(rows)
+        lo, hi = (v if np.isfinite(v) else m for v in (lo, hi))
+        slo, shi = (max(slo, 0.0), min(shi, 1.0)) if np.isfinite(slo) else (sm, sm)
+        rows.append((b, ep - block / 2, m, lo, hi, med, q1, q3, sm, slo, shi, len(g)))
+    columns = ["block", "episode", "steps", "lo", "hi", "median", "q1", "q3", "success", "s_lo", "s_hi", "runs"]
+    return pd.DataFrame(rows, columns=columns)
 
 
 def first_and_final(frame: pd.DataFrame, block: int) -> pd.DataFrame:
@@ -141,34 +129,24 @@ def comparison_table(final: pd.DataFrame, rb_fixed: pd.DataFrame, rb_random: pd.
     m, lo, hi = mean_ci(final["steps"])
     q1, med, q3 = np.percentile(final["steps"], [25, 50, 75])
     stuck = int((final["success"] < 1.0).sum())
+    mean = f"{m:.1f}" + (f" [{lo:.1f}, {hi:.1f}]" if np.isfinite(lo) else "")
+    agent_success = round(float(final["success"].mean()), 3)
+    rule_steps, rule_success = f"{int(rb_fixed['steps'].iloc[0])}", float(rb_fixed["success"].iloc[0])
     rows = [
-        {
-            "controller": "agent (final)",
-            "start": "fixed",
-            "median (IQR)": f"{med:.1f} ({q1:.1f}-{q3:.1f})",
-            "mean [95% CI]": f"{m:.1f}" + (f" [{lo:.1f}, {hi:.1f}]" if np.isfinite(lo) else ""),
-            "success": round(float(final["success"].mean()), 3),
-            "looped/stuck": f"{stuck} of {len(final)} runs",
-        },
-        {
-            "controller": "rule-based",
-            "start": "fixed",
-            "median (IQR)": "",
-            "mean [95% CI]": f"{int(rb_fixed['steps'].iloc[0])}",
-            "success": float(rb_fixed["success"].iloc[0]),
-            "looped/stuck": str(int(rb_fixed["looped"].iloc[0])),
-        },
+        (
+            "agent (final)",
+            "fixed",
+            f"{med:.1f} ({q1:.1f}-{q3:.1f})",
+            mean,
+            agent_success,
+            f"{stuck} of {len(final)} runs",
+        ),
+        ("rule-based", "fixed", "", rule_steps, rule_success, str(int(rb_fixed["looped"].iloc[0]))),
     ]
     if rb_random is not None and len(rb_random):
         ok = ~rb_random["looped"].to_numpy(bool)
-        rows.append(
-            {
-                "controller": "rule-based",
-                "start": f"{len(rb_random)} random",
-                "median (IQR)": "",
-                "mean [95% CI]": f"{rb_random['steps'][ok].mean():.1f} (excl. loops)",
-                "success": round(float(rb_random["success"].mean()), 3),
-                "looped/stuck": str(int((~ok).sum())),
-            }
-        )
-    return pd.DataFrame(rows)
+        steps = f"{rb_random['steps'][ok].mean():.1f} (excl. loops)"
+        success = round(float(rb_random["success"].mean()), 3)
+        rows.append(("rule-based", f"{len(rb_random)} random", "", steps, success, str(int((~ok).sum()))))
+    columns = ["controller", "start", "median (IQR)", "mean [95% CI]", "success", "looped/stuck"]
+    return pd.DataFrame(rows, columns=columns)
