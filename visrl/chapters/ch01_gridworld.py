@@ -126,21 +126,12 @@ def table41_runs(frame, last: int, block: int):
         n_states = g[g["episode"] == g["episode"].max()].set_index("run")["n_states"]
         to_final = steps_to_final(g, block=block).set_index("run")["steps_to_final"]
         trunc = (g["steps"] >= MAX_STEPS).groupby(g["run"]).mean()
+        policy = "random" if k == "random" else "learned"
         for run in last_m.index:
-            rows.append(
-                {
-                    "task": "one_goal",
-                    "state": k,
-                    "policy": "random" if k == "random" else "learned",
-                    "size": int(size),
-                    "run": int(run),
-                    "mean_steps_last_100": float(last_m[run]),
-                    "distinct_states": float(n_states.get(run, np.nan)),
-                    "steps_to_final": float(to_final.get(run, np.nan)),
-                    "truncated": float(trunc[run]),
-                }
-            )
-    return pd.DataFrame(rows)
+            to, states = float(to_final.get(run, np.nan)), float(n_states.get(run, np.nan))
+            rows.append(("one_goal", k, policy, int(size), int(run), float(last_m[run]), states, to, float(trunc[run])))
+    columns = ["task", "state", "policy", "size", "run", "mean_steps_last_100", "distinct_states", "steps_to_final"]
+    return pd.DataFrame(rows, columns=[*columns, "truncated"])
 
 
 def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n_boot: int = 4999):

@@ -259,31 +259,14 @@ def calibration_report(real_log_dir):
 def derived_vs_defaults(report) -> pd.DataFrame:
     """The emulator's defaults next to the values derived from the real logs."""
     p, d = report.params, EmulatorParams()
-    out = pd.DataFrame(
-        {
-            "emulator parameter": [
-                "heading.sigma_rad",
-                "position.sigma_m",
-                "yaw_drift.drift_m",
-                "yaw_drift.sigma_m",
-                "timing.yaw_rate_rad_s",
-            ],
-            "from the logs": [
-                p.yaw_settled_error_rad,
-                float(np.hypot(p.hold_jitter_m, p.hold_drift_m_s * 1.0)),
-                p.hold_drift_m_s * 0.75,
-                p.hold_jitter_m,
-                p.yaw_rate_limit_rad_s,
-            ],
-            "default": [
-                d.heading.sigma_rad,
-                d.position.sigma_m,
-                d.yaw_drift.drift_m,
-                d.yaw_drift.sigma_m,
-                d.timing.yaw_rate_rad_s,
-            ],
-        }
-    )
+    rows = [
+        ("heading.sigma_rad", p.yaw_settled_error_rad, d.heading.sigma_rad),
+        ("position.sigma_m", float(np.hypot(p.hold_jitter_m, p.hold_drift_m_s * 1.0)), d.position.sigma_m),
+        ("yaw_drift.drift_m", p.hold_drift_m_s * 0.75, d.yaw_drift.drift_m),
+        ("yaw_drift.sigma_m", p.hold_jitter_m, d.yaw_drift.sigma_m),
+        ("timing.yaw_rate_rad_s", p.yaw_rate_limit_rad_s, d.timing.yaw_rate_rad_s),
+    ]
+    out = pd.DataFrame(rows, columns=["emulator parameter", "from the logs", "default"])
     out["default - derived"] = out["default"] - out["from the logs"]
     return out.round(4)
 
