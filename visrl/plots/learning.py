@@ -118,12 +118,10 @@ def plot_episodes_needed(
 def camera_crosscheck_table(frame: pd.DataFrame, block: int | None = None) -> tuple[pd.DataFrame, str]:
     """The camera cross-check as a table and a sentence instead of a figure.
 
-    ``frame``: the training frames of one condition with a ``camera`` column (runs with the
-    same seeds per camera). Returns ``(table, sentence)``: one row per camera with runs, total
-    training steps and final steps (mean and 95% interval over runs; final block:
-    :func:`visrl.analysis.blocks.final_means`, default the last fifth), and a sentence saying
-    how many runs are step-for-step identical between the cameras (with two cameras also in
-    ``table.attrs``: ``identical_runs``, ``runs_compared``).
+    ``frame``: the training frames of one condition with a ``camera`` column (the same seeds per
+    camera). Returns ``(table, sentence)``: per camera the runs, total training steps and final
+    steps (mean [95% interval] over runs), and how many runs are step-for-step identical between
+    the cameras (with two cameras also in ``table.attrs``: ``identical_runs``, ``runs_compared``).
     """
     if "camera" not in frame.columns:
         raise ValueError("frame must have a column 'camera'")
@@ -134,17 +132,9 @@ def camera_crosscheck_table(frame: pd.DataFrame, block: int | None = None) -> tu
         tot = sub.groupby("run", sort=True)["steps"].sum()
         fin = analysis_blocks.final_means(sub, "steps", block=block).set_index("run")["steps"]
         steps[cam] = {r: g.sort_values("episode")["steps"].to_numpy() for r, g in sub.groupby("run")}
-        tm, tlo, thi = mean_ci(tot)
-        fm, flo, fhi = mean_ci(fin)
-        rows.append(
-            {
-                "camera": cam,
-                "runs": int(tot.size),
-                "total steps": f"{tm:,.0f} [{tlo:,.0f}, {thi:,.0f}]",
-                "final steps": f"{fm:.1f} [{flo:.1f}, {fhi:.1f}]",
-            }
-        )
-    table = pd.DataFrame(rows)
+        total = "{:,.0f} [{:,.0f}, {:,.0f}]".format(*mean_ci(tot))
+        rows.append((cam, int(tot.size), total, "{:.1f} [{:.1f}, {:.1f}]".format(*mean_ci(fin))))
+    table = pd.DataFrame(rows, columns=["camera", "runs", "total steps", "final steps"])
     if len(cams) == 2:
         a, b = (steps[c] for c in cams)
         common = sorted(set(a) & set(b))
