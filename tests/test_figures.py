@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from visrl.analysis.blocks import summarize_runs
 from visrl.plots import common, corridor, detection, flight, learning, options, policy
 
 
@@ -133,7 +134,7 @@ def test_outlier_share_plot():
             "outlier_share": np.r_[[0.1, 0.2, 0.15, 0.1, 0.3], [0.0, 0.05, 0.0, 0.0, 0.1]],
         }
     )
-    summary = common.summarize_runs(per_run, "outlier_share", ["task", "actions"])
+    summary = summarize_runs(per_run, "outlier_share", ["task", "actions"])
     fig = options.outlier_share_plot(per_run, summary)
     assert len(fig.axes) == 1
 

@@ -1,6 +1,5 @@
-"""Shared by the figure modules: the palette (colour-blind safe, one colour per role) and the
-block means they draw (computed in :mod:`visrl.analysis.blocks`; re-exported here for the
-modules and notebooks that import them from this place)."""
+"""Shared by the figure modules: the palette (colour-blind safe, one colour per role), a line
+with its band, the figures' finish, and readable log axes."""
 
 from __future__ import annotations
 
@@ -11,17 +10,10 @@ import pandas as pd
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
 from visrl.analysis import blocks
-from visrl.analysis.blocks import block_curves, run_means, summarize_runs
-
-__all__ = ["band", "block_curves", "block_means", "finish", "readable_log_axis", "run_means", "summarize_runs"]
 
 
 def block_means(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] = ()) -> pd.DataFrame:
-    """Per run, the mean of ``value`` over consecutive blocks of ``block`` episodes
-    (:func:`visrl.analysis.blocks.block_means`).
-
-    Columns: by..., run, block, value, episode (the block's last episode number, counted from 1).
-    """
+    """:func:`visrl.analysis.blocks.block_means` in the columns by..., run, block, value, episode."""
     out = blocks.block_means(frame, value, block, by)
     return out[[*by, "run", "block", value, "episode"]]
 

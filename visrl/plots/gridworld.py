@@ -11,6 +11,7 @@ import pandas as pd
 import seaborn as sns
 from matplotlib.colors import LogNorm
 
+from visrl.analysis.blocks import block_curves, run_means, summarize_runs
 from visrl.gridworld.world import (
     GridWorld,
 )
@@ -20,12 +21,9 @@ from visrl.plots.common import (
     OKABE_ITO,
     ROLES,
     band,
-    block_curves,
     colour,
     finish,
     readable_log_axis,
-    run_means,
-    summarize_runs,
 )
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum of |dQ| per episode", "return": "return"}
