@@ -83,12 +83,6 @@ def test_outlier_shares_per_run_with_an_interval():
     assert (s.n_runs == 3).all()
 
 
-def test_plots_options_still_exports_the_tables():
-    from visrl.plots import options as po
-
-    assert po.outlier_table is outlier_table and po.final_block_episodes is final_block_episodes
-
-
 def test_rule_agreement_per_run_counts_right_turns_as_the_option():
     from visrl.analysis.options import rule_agreement_per_run
     from visrl.room.controllers import rule_actions

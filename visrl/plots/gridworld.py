@@ -12,9 +12,7 @@ import seaborn as sns
 from matplotlib.colors import LogNorm
 
 from visrl.analysis.blocks import block_curves, run_means, summarize_runs
-from visrl.gridworld.world import (
-    GridWorld,
-)
+from visrl.gridworld.world import GridWorld
 from visrl.plots import policy as _policy
 from visrl.plots.common import (
     NEUTRAL,

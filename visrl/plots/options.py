@@ -1,6 +1,6 @@
 """Figures of notebook 03 (why the option helps, exploration, penalty, gamma/alpha). The tables they
-draw are computed in :mod:`visrl.analysis.options` (re-exported here: the notebook calls ``po.*``);
-the seeing-nothing maps are :func:`visrl.plots.room.blind_map`."""
+draw are computed in :mod:`visrl.analysis.options`; the seeing-nothing maps are
+:func:`visrl.plots.room.blind_map`."""
 
 from __future__ import annotations
 
@@ -9,18 +9,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis import blocks
-from visrl.analysis.options import (  # noqa: F401  (re-exported: the notebooks call them as po.*)
-    ACTION_LABELS,
-    blind_fraction_table,
-    consistency_table,
-    final_block_episodes,
-    greedy_action_shares,
-    greedy_actions,
-    modal_share_by_state,
-    outlier_shares,
-    outlier_table,
-    sensitivity_table,
-)
+from visrl.analysis.options import ACTION_LABELS
 from visrl.plots.common import NEUTRAL, OKABE_ITO, ROLES, band, colour, finish
 from visrl.room.controllers import rule_actions
 from visrl.vision.encoder import state_from_index, state_string

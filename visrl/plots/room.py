@@ -10,9 +10,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from visrl.analysis.options import (
-    blind_map_data,  # computed in analysis; re-exported for the notebooks
-)
+from visrl.analysis.options import blind_map_data
 from visrl.core.notebook import save_figure
 from visrl.core.validation import check_choice
 from visrl.plots.common import ROLES, colour, finish
