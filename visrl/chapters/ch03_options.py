@@ -104,21 +104,18 @@ def declared():
     """The verdict rules, bands and margins of notebook 03 as a narrow table."""
     bands = option_bands()
     rows = [
-        {"claim": f"option factor ({t})", "rule": f"ratio of mean training steps in [{lo:.2f}, {hi:.2f}]"}
+        (f"option factor ({t})", f"ratio of mean training steps in [{lo:.2f}, {hi:.2f}]")
         for t, (lo, hi) in bands.items()
     ]
     rows += [
-        {"claim": "option reduces training cost", "rule": "Welch difference, Holm within the notebook"},
-        {"claim": "option reduces outliers", "rule": "per-run outlier shares, Welch difference"},
-        {"claim": "vision penalty learns better", "rule": "training steps (skewed): Mann-Whitney, medians"},
-        {"claim": "epsilon-greedy beats random", "rule": "per-run agreement with the rule-based action"},
-        {
-            "claim": "gamma / alpha not significant",
-            "rule": "not tested: true by construction of the thesis' one run per value",
-        },
-        {"claim": "nothing in view is common", "rule": f"blind share > {BLIND_SHARE_MIN:.0%} in every task"},
+        ("option reduces training cost", "Welch difference, Holm within the notebook"),
+        ("option reduces outliers", "per-run outlier shares, Welch difference"),
+        ("vision penalty learns better", "training steps (skewed): Mann-Whitney, medians"),
+        ("epsilon-greedy beats random", "per-run agreement with the rule-based action"),
+        ("gamma / alpha not significant", "not tested: true by construction of the thesis' one run per value"),
+        ("nothing in view is common", f"blind share > {BLIND_SHARE_MIN:.0%} in every task"),
     ]
-    return pd.DataFrame(rows).set_index("claim")
+    return pd.DataFrame(rows, columns=["claim", "rule"]).set_index("claim")
 
 
 def gamma_alpha_test(groups: dict, reference) -> NotTested:
