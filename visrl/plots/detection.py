@@ -178,8 +178,8 @@ def rule_learning_curves(learn: pd.DataFrame, block: int, noise: str = "noise", 
             col = colour_or("rule", str(rule).lower())
             ls = NOISE_LINESTYLES[settings.index(nz) % len(NOISE_LINESTYLES)]
             lo = g["lo"].clip(lower=1.0) if logy else g["lo"]  # an episode takes at least one step
-            label = f"{nz}: {str(rule).upper()}"
-            band(ax, g["episode"], lo, g["hi"], g["mean"], alpha=0.15, marker="o", ms=3, color=col, ls=ls, label=label)
+            line = f"{nz}: {str(rule).upper()}"
+            band(ax, g["episode"], lo, g["hi"], g["mean"], alpha=0.15, marker="o", ms=3, color=col, ls=ls, label=line)
         if logy:
             ax.set_yscale("log")
         else:
