@@ -330,11 +330,8 @@ def save_animation(
     max_bytes: int = MAX_GIF_BYTES,
     _gif: bytes | None = None,
 ) -> dict[str, Path]:
-    """Save ``<figures_dir>/<name>.gif`` (and ``.mp4`` with ``mp4`` and ffmpeg) atomically.
-
-    The rule of :func:`visrl.core.notebook.save_figure`: with ``figures_dir=None`` the files go
-    to the folder of the notebook's run (:func:`visrl.core.notebook.figures_folder`). Returns ``{"gif": path, "mp4": path}`` (no ``"mp4"`` without ffmpeg or ``mp4``).
-    """
+    """Save ``<figures_dir>/<name>.gif`` (and ``.mp4`` with ``mp4`` and ffmpeg) atomically, by the rule
+    of :func:`visrl.core.notebook.save_figure`; returns ``{"gif": path[, "mp4": path]}``."""
     if not isinstance(name, str) or not name or "/" in name or "\\" in name:
         raise ValueError(f"name must be a file name without extension or folder; got {name!r}")
     figures_dir = notebook.figures_folder(figures_dir)
@@ -347,11 +344,8 @@ def save_animation(
 
 
 def show_animation(frames_or_gif, fps: float = DEFAULT_FPS, max_bytes: int = MAX_GIF_BYTES, width: int | None = None):
-    """An ``IPython.display.Image`` of the animation (frames, or GIF bytes already encoded).
-
-    The last expression of a notebook cell, or ``display(show_animation(...))``: the GIF is
-    embedded in the notebook (no file, no widget), so it shows under papermill and nbval too.
-    """
+    """An ``IPython.display.Image`` of the animation (frames, or GIF bytes already encoded): the GIF
+    is embedded in the notebook (no file, no widget), so it shows under papermill and nbval too."""
     from IPython.display import Image  # deferred: only notebooks display
 
     data = frames_or_gif if isinstance(frames_or_gif, (bytes, bytearray)) else gif_bytes(frames_or_gif, fps, max_bytes)

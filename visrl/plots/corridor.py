@@ -118,14 +118,10 @@ def corridor_learning(curve: pd.DataFrame, per_episode: pd.DataFrame, block: int
 def corridor_final(
     final: pd.DataFrame, rule_steps: float | None = None, value: str = "steps", ax=None, title: str = ""
 ):
-    """Each run's mean steps over the final greedy block as one dot on a log axis (a strip plot),
-    runs that missed the goal in some final episode (``success`` < 1) drawn as open red-orange
-    circles, the median with its quartiles as a bar, and the rule-based controller's steps as a
-    dashed line. One stuck run at the step limit no longer squashes the other runs.
-
-    ``final``: one row per run with ``value`` and, optionally, ``success`` (share of final
-    episodes that reached the goal). The legend sits beside the axes, never over a run.
-    """
+    """Each run's mean steps over the final greedy block as one dot on a log axis (so one stuck run
+    does not squash the others), runs with a step-limit episode (``success`` < 1) as open circles, the
+    median with its quartiles, and the rule-based controller's steps as a dashed line; the legend
+    sits beside the axes. ``final``: one row per run with ``value`` and optionally ``success``."""
     if value not in final.columns:
         raise ValueError(f"final must have a column {value!r}; has {list(final.columns)}")
     if ax is None:

@@ -122,13 +122,8 @@ def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | N
 
 
 def penalty_curves(frame: pd.DataFrame, block: dict, metric: str = "steps"):
-    """Learning curves of ``metric`` per task, one line per penalty variant, with a 95% band.
-
-    Each run's mean over blocks of episodes (``block``: task -> episodes per block, 60 one
-    goal, 100 two goals), then the mean over runs (the grouped run means) and its interval,
-    so the band shows run-to-run variation (:func:`visrl.analysis.blocks.block_curves`; x is
-    the block's last episode).
-    """
+    """Learning curves of ``metric`` per task, one line per penalty variant: grouped run means over
+    blocks of ``block[task]`` episodes with their 95% band over runs (x: the block's last episode)."""
     tasks = list(dict.fromkeys(frame["task"]))
     fig, axes = plt.subplots(1, len(tasks), figsize=(4.5 * len(tasks), 3.4), squeeze=False)
     tones = ("blue", "vermillion", "green", "purple", "orange")

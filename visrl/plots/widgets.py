@@ -138,12 +138,8 @@ def policy_slider(
     label: str = "",
     static: bool | None = None,
 ):
-    """Training episode -> :func:`visrl.plots.gridworld.plot_greedy_policy_arrows` (notebook 01).
-
-    ``greedy[k]``, ``seen[k]``: the greedy action and seen flag per state after ``episodes[k]``
-    episodes (the arrays :func:`visrl.plots.policy.policy_snapshots` takes);
-    ``default``: an episode of ``episodes`` (None: the last).
-    """
+    """Training episode -> :func:`visrl.plots.gridworld.plot_greedy_policy_arrows` (notebook 01):
+    ``greedy[k]``, ``seen[k]`` after ``episodes[k]`` episodes; ``default``: an episode (None: the last)."""
     episodes = [int(e) for e in episodes]
     if len(greedy) != len(episodes) or len(seen) != len(episodes):
         raise ValueError(
