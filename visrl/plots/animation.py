@@ -152,13 +152,10 @@ def _room_frames(task, camera, width, height, fov_deg, n_steps, max_frames, step
 
 
 def flight_episode(path: str | os.PathLike, episode: int | None = None) -> dict:
-    """One episode of a flight log, for :func:`flight_frames`: ``{"episode", "steps", "trajectory"}``.
-
-    ``steps``: the agent's step records (episode, step, action, state, reward, time);
-    ``trajectory``: the log's position samples (time, room_x, room_y, yaw) from the episode's
-    start to its last step (``all_trajectory``: the whole log's); ``start``: the episode's
-    start time. ``episode=None``: the log's last episode.
-    """
+    """One episode of a flight log, for :func:`flight_frames`: ``{"episode", "steps", "trajectory",
+    "start"}``: the agent's step records (episode, step, action, state, reward, time), the whole log's
+    position samples (time, room_x, room_y, yaw) and the episode's start time (``episode=None``: the
+    log's last episode)."""
     log = read_log(path)
     steps = log.steps()
     episodes = sorted(steps["episode"].unique().tolist())
@@ -176,16 +173,8 @@ def flight_episode(path: str | os.PathLike, episode: int | None = None) -> dict:
         if "start" in ep.columns and np.isfinite(ep.loc[episode, "start"])
         else float(st["time"].iloc[0])
     )
-    t1 = float(st["time"].iloc[-1])
-    sel = (traj["time"] >= t0) & (traj["time"] <= t1)
     tr = pd.DataFrame({"time": traj["time"], "room_x": traj["y"], "room_y": traj["x"], "yaw": traj["yaw"]})
-    return {
-        "episode": int(episode),
-        "steps": st,
-        "trajectory": tr[sel].reset_index(drop=True),
-        "all_trajectory": tr,
-        "start": t0,
-    }
+    return {"episode": int(episode), "steps": st, "trajectory": tr, "start": t0}
 
 
 def _pose_at(tr: pd.DataFrame, t: float) -> tuple[float, float, float]:
@@ -216,7 +205,7 @@ def flight_frames(
     """
     task = get_task(task)
     fe = flight_episode(path, episode)
-    st, full = fe["steps"], fe["all_trajectory"]
+    st, full = fe["steps"], fe["trajectory"]
     times = np.concatenate([[fe["start"]], st["time"].to_numpy(float)])
     actions = np.concatenate([[-1], st["action"].to_numpy(np.int64)])
     # the state read after each action is the one the next step acted on
