@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from visrl.analysis.blocks import summarize_runs
 from visrl.plots import common, corridor, detection, flight, learning, options, policy
 
 
@@ -79,8 +80,6 @@ def test_learning_figures_and_camera_table():
     changed = cc.copy()
     changed.loc[(changed.camera == "pybullet") & (changed.run == 0) & (changed.episode == 3), "steps"] += 1
     assert learning.camera_crosscheck_table(changed)[1].startswith("2 of 3")
-    st = learning.block_stats(df, 5, "steps", ["start", "actions"])
-    assert st.episode.max() == 20 and {"mean", "se"} <= set(st.columns)
 
 
 def test_corridor_final_strip_on_a_log_axis():
@@ -135,7 +134,7 @@ def test_outlier_share_plot():
             "outlier_share": np.r_[[0.1, 0.2, 0.15, 0.1, 0.3], [0.0, 0.05, 0.0, 0.0, 0.1]],
         }
     )
-    summary = common.summarize_runs(per_run, "outlier_share", ["task", "actions"])
+    summary = summarize_runs(per_run, "outlier_share", ["task", "actions"])
     fig = options.outlier_share_plot(per_run, summary)
     assert len(fig.axes) == 1
 

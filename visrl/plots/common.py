@@ -1,6 +1,5 @@
-"""Shared by the figure modules: the palette (colour-blind safe, one colour per role) and the
-block means they draw (computed in :mod:`visrl.analysis.blocks`; re-exported here for the
-modules and notebooks that import them from this place)."""
+"""Shared by the figure modules: the palette (colour-blind safe, one colour per role), a line
+with its band, the figures' finish, and readable log axes."""
 
 from __future__ import annotations
 
@@ -11,17 +10,10 @@ import pandas as pd
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
 from visrl.analysis import blocks
-from visrl.analysis.blocks import block_curves, run_means, summarize_runs
-
-__all__ = ["block_curves", "block_means", "readable_log_axis", "run_means", "summarize_runs"]
 
 
 def block_means(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] = ()) -> pd.DataFrame:
-    """Per run, the mean of ``value`` over consecutive blocks of ``block`` episodes
-    (:func:`visrl.analysis.blocks.block_means`).
-
-    Columns: by..., run, block, value, episode (the block's last episode number, counted from 1).
-    """
+    """:func:`visrl.analysis.blocks.block_means` in the columns by..., run, block, value, episode."""
     out = blocks.block_means(frame, value, block, by)
     return out[[*by, "run", "block", value, "episode"]]
 
@@ -127,3 +119,20 @@ def readable_log_axis(ax, which: str = "y") -> None:
         axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
     axis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
     axis.set_minor_formatter(NullFormatter())
+
+
+def band(ax, x, lo, hi, y, *, alpha: float = 0.2, **line):
+    """A line ``y`` against ``x`` with its interval band ``lo``..``hi`` in the line's colour."""
+    (drawn,) = ax.plot(x, y, **line)
+    ax.fill_between(x, lo, hi, color=drawn.get_color(), alpha=alpha)
+    return drawn
+
+
+def finish(fig, title: str = "", *, ax=None, rect=None):
+    """The title (when given: the figure's, or the one axes' ``ax``) and the tight layout; returns ``fig``."""
+    if title and ax is not None:
+        ax.set_title(title, fontsize=9)
+    elif title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout(rect=rect)
+    return fig

@@ -1,10 +1,5 @@
-"""Figures of notebook 01 (gridworld sensitivity), named after what they show.
-
-Every curve or bar is a mean over seeded runs with a 95% t confidence interval
-(:mod:`visrl.plots.common`); box plots pool the listed episodes of all runs. Colours come
-from the palette (:func:`visrl.plots.common.colour`): the state kind ("state" role) and the
-action set ("actions" role); the greedy-policy maps are :mod:`visrl.plots.policy`'s.
-"""
+"""Figures of notebook 01 (gridworld sensitivity): means over seeded runs with 95% t intervals; box
+plots pool the listed episodes of all runs. Colours: the state kind, else the action set."""
 
 from __future__ import annotations
 
@@ -16,37 +11,20 @@ import pandas as pd
 import seaborn as sns
 from matplotlib.colors import LogNorm
 
-from visrl.gridworld.world import (
-    BACKWARD,
-    FORWARD,
-    STRAFE_LEFT,
-    STRAFE_RIGHT,
-    TURN_LEFT,
-    TURN_RIGHT,
-    GridWorld,
-)
+from visrl.analysis.blocks import block_curves, run_means, summarize_runs
+from visrl.gridworld.world import GridWorld
 from visrl.plots import policy as _policy
 from visrl.plots.common import (
     NEUTRAL,
     OKABE_ITO,
     ROLES,
-    block_curves,
+    band,
     colour,
+    finish,
     readable_log_axis,
-    run_means,
-    summarize_runs,
 )
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum of |dQ| per episode", "return": "return"}
-# arrow (dx, dy) in plot coordinates (y up = North) for a North-facing agent
-ACTION_ARROWS = {
-    FORWARD: (0, 1),
-    TURN_LEFT: (-1, 0),
-    TURN_RIGHT: (1, 0),
-    BACKWARD: (0, -1),
-    STRAFE_LEFT: (-1, 0),
-    STRAFE_RIGHT: (1, 0),
-}
 
 
 def condition_colour(name, k: int = 0) -> str:
@@ -82,18 +60,14 @@ def plot_learning_curves(
             g = cur[cur[hue] == name]
             if g.empty or not np.isfinite(g["mean"]).any():
                 continue
-            ax.plot(g["episode"], g["mean"], marker="o", ms=3, color=palette[name], label=str(name))
-            ax.fill_between(g["episode"], g["lo"], g["hi"], color=palette[name], alpha=0.2)
+            band(ax, g["episode"], g["lo"], g["hi"], g["mean"], marker="o", ms=3, color=palette[name], label=str(name))
         if log:
             ax.set_yscale("log")
         ax.set_xlabel(f"episode (means of blocks of {block})")
         ax.set_ylabel(METRIC_LABELS.get(metric, metric) + (" (log)" if log else ""))
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title)
 
 
 def plot_last_episodes_box(
@@ -144,33 +118,7 @@ def plot_last_episodes_box(
     ax.set_xlabel("condition")
     ax.tick_params(axis="x", labelrotation=20)
     ax.grid(alpha=0.3, axis="y")
-    if title:
-        ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
-
-
-def _draw_cells(ax, world: GridWorld):
-    n = world.size
-    ax.set_xlim(0.5, n + 0.5)
-    ax.set_ylim(n + 0.5, 0.5)  # row 1 at the top
-    ax.set_xticks(range(1, n + 1, max(1, n // 9)))
-    ax.set_yticks(range(1, n + 1, max(1, n // 9)))
-    ax.set_aspect("equal")
-    ax.set_xticks(np.arange(0.5, n + 1), minor=True)
-    ax.set_yticks(np.arange(0.5, n + 1), minor=True)
-    ax.grid(which="minor", color="0.85", lw=0.5)
-    ax.tick_params(which="minor", length=0)
-    ax.set_xlabel("column (cells)")
-    ax.set_ylabel("row (cells)")
-    p = world.params
-    for i, (r, c) in enumerate(p.goals):
-        ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color=_policy.GOAL_COLOURS[i], alpha=0.55))
-        ax.text(c, r, f"G{i + 1}", ha="center", va="center", fontsize=7)
-    for r, c in p.objects:
-        ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, color=_policy.OBJECT_COLOUR, alpha=0.6))
-    sr, sc = world.start_cell
-    ax.add_patch(plt.Rectangle((sc - 0.5, sr - 0.5), 1, 1, fill=False, ec="k", lw=1.2))
+    return finish(fig, title, ax=ax)
 
 
 def plot_ambiguity_map(world: GridWorld, state_string: str = "N0000-00", ax=None):
@@ -181,18 +129,9 @@ def plot_ambiguity_map(world: GridWorld, state_string: str = "N0000-00", ax=None
     else:
         fig = ax.figure
     ax.imshow(np.where(m, 0.6, 1.0), cmap="gray", vmin=0, vmax=1, extent=(0.5, world.size + 0.5, world.size + 0.5, 0.5))
-    _draw_cells(ax, world)
+    _policy.draw_cells(ax, world)
     ax.set_title(f"heading North: {int(m.sum())} of {m.size} cells look like {state_string}", fontsize=9)
-    fig.tight_layout()
-    return fig
-
-
-def north_policy_grid(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0):
-    """Greedy action and seen flag of every cell for heading North and the given visited mask."""
-    n = world.size
-    cfg = np.array([[world.config_id(r, c, 0, visited) for c in range(1, n + 1)] for r in range(1, n + 1)])
-    sid = world.state_of_config[cfg]
-    return greedy[sid], seen[sid]
+    return finish(fig)
 
 
 def plot_greedy_policy_arrows(
@@ -212,29 +151,18 @@ def plot_greedy_policy_arrows(
     return fig
 
 
-def plot_policy_snapshots(
-    world: GridWorld, snapshots: np.ndarray, seen: np.ndarray, episodes: Sequence[int], pick: Sequence[int], label: str
-):
-    """One row of North-heading greedy policies of one run (:func:`visrl.plots.policy.policy_snapshots`)."""
-    return _policy.policy_snapshots(world, snapshots, seen, episodes, pick, label)
-
-
 def plot_policy_change(change: pd.DataFrame, hue: str = "state", title: str = ""):
     """Share of North-facing cells whose greedy action changed since the previous snapshot (mean, 95% CI)."""
     fig, ax = plt.subplots(figsize=(5.5, 3.4))
     stats = summarize_runs(change, "changed", [hue, "episode"])
     for k, (name, g) in enumerate(stats.groupby(hue, sort=False)):
         c = condition_colour(name, k)
-        ax.plot(g["episode"], g["mean"], marker="o", ms=3, label=str(name), color=c)
-        ax.fill_between(g["episode"], g["lo"], g["hi"], alpha=0.2, color=c)
+        band(ax, g["episode"], g["lo"], g["hi"], g["mean"], marker="o", ms=3, label=str(name), color=c)
     ax.set_xlabel("episode")
     ax.set_ylabel("share of cells whose greedy\naction changed (heading N)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    if title:
-        ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title, ax=ax)
 
 
 def plot_sensitivity_curves(perf: pd.DataFrame, title: str, value: str = "perf", hue: str = "state"):
@@ -264,9 +192,7 @@ def plot_sensitivity_curves(perf: pd.DataFrame, title: str, value: str = "perf",
     axes[0, 0].legend(fontsize=8, title="states", title_fontsize=8)
     if widest < 0.1:  # say so rather than leave the reader looking for the bars
         title += f"\n(every interval within {widest:.0%} of its mean: most are hidden by their marker)"
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title)
 
 
 def plot_heatmap(
@@ -300,9 +226,7 @@ def plot_heatmap(
         ax.set_title(f"{name} states", fontsize=10)
         ax.set_xlabel(f"{col} (learning rate)" if col == "alpha" else col)
         ax.set_ylabel(row + " (P(greedy))" if row == "epsilon" else row)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title)
 
 
 def plot_distinct_states(
@@ -326,7 +250,4 @@ def plot_distinct_states(
     ax.set_ylabel("distinct states seen (log)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    if title:
-        ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title, ax=ax)

@@ -1,25 +1,8 @@
-"""Figures of notebook 02 (room learning experiments).
-
-- :func:`plot_learning_curves`: grouped run means (steps, sum |dQ|, return) per condition,
-  one row per task, with a band of +-1.96 standard errors over runs.
-- :func:`plot_final_box`: box plots of each run's final performance per condition, with
-  the rule-based controller as a marker.
-- :func:`plot_episodes_needed`: box plots of the last episode's steps against the number of
-  training episodes.
-- :func:`camera_crosscheck_table`: the same condition trained with the two cameras, as a
-  small table (runs, step-for-step identical runs, total and final steps per camera) and a
-  sentence; it replaces the figure :func:`plot_camera_crosscheck`, whose curves lie on top of
-  each other when the runs are identical.
-- :func:`plot_room_profiles`: performance profiles of the final steps, one panel per task.
-- :func:`plot_time_comparison`: seconds to goal, trained agent vs autopilot.
-
-Block means and intervals come from :mod:`visrl.analysis.blocks` (x = the block's last
-episode); colours from :data:`visrl.plots.common.ROLES` (action set = colour, start = line style).
-"""
+"""Figures of notebook 02 (room learning experiments): learning curves, final-block boxes, episodes
+needed, the camera cross-check (a table: with identical runs a figure's curves would coincide),
+performance profiles and the time comparison. Colours: action set = colour, start = line style."""
 
 from __future__ import annotations
-
-from collections.abc import Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -28,24 +11,13 @@ import pandas as pd
 from visrl.analysis import blocks as analysis_blocks
 from visrl.core.stats import mean_ci
 from visrl.plots.aggregate import performance_profile_plot
-from visrl.plots.common import NEUTRAL, OKABE_ITO, colour, colour_or, condition_style, readable_log_axis
+from visrl.plots.common import band, colour, colour_or, condition_style, finish, readable_log_axis
 
 METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum |dQ| per episode", "return": "return per episode"}
-CONDITION_STYLE = {(s, a): condition_style(s, a) for s in ("fixed", "random") for a in ("primitive", "extended")}
 
 
 def condition_label(start: str, actions: str) -> str:
     return f"{start} start, {actions}" + (" (+option)" if actions == "extended" else "")
-
-
-def block_stats(frame: pd.DataFrame, block: int, metric: str, by: Sequence[str]) -> pd.DataFrame:
-    """Per condition and block: the grouped run mean and the standard error over runs of the
-    runs' block means (:func:`visrl.analysis.blocks.block_means`); ``episode`` = block end."""
-    per_run = analysis_blocks.block_means(frame, metric, block, by)
-    g = per_run.groupby(list(by) + ["block", "episode"], sort=False)[metric]
-    out = g.mean().rename("mean").to_frame()
-    out["se"] = g.std(ddof=1).fillna(0.0) / np.sqrt(g.count())
-    return out.reset_index()
 
 
 def plot_learning_curves(
@@ -64,8 +36,8 @@ def plot_learning_curves(
             st = analysis_blocks.block_curves(sub, metric, n_block[task], ["start", "actions"])
             for (start, actions), g in st.groupby(["start", "actions"], sort=False):
                 style = condition_style(start, actions)
-                ax.plot(g["episode"], g["mean"], marker="o", ms=3, label=condition_label(start, actions), **style)
-                ax.fill_between(g["episode"], g["lo"], g["hi"], color=style["color"], alpha=0.15)
+                label = condition_label(start, actions)
+                band(ax, g["episode"], g["lo"], g["hi"], g["mean"], alpha=0.15, marker="o", ms=3, label=label, **style)
             if metric in ("steps", "sum_abs_dq") and log_steps:
                 ax.set_yscale("log")
             ax.set_title(f"{task.replace('_', ' ')}: {METRIC_LABELS.get(metric, metric)}", fontsize=10)
@@ -73,8 +45,7 @@ def plot_learning_curves(
             ax.set_ylabel(METRIC_LABELS.get(metric, metric) + (" (log)" if ax.get_yscale() == "log" else ""))
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
-    fig.tight_layout()
-    return fig
+    return finish(fig)
 
 
 def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric: str = "steps", title: str = ""):
@@ -122,8 +93,7 @@ def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric
     handles = [h for ax in axes[0] for h in ax.get_legend_handles_labels()[0]][:1]
     if handles:  # one key below the panels, off the boxes
         fig.legend(handles=handles, loc="lower center", fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.06 if handles else 0, 1, 1))
-    return fig
+    return finish(fig, rect=(0, 0.06 if handles else 0, 1, 1))
 
 
 def plot_episodes_needed(
@@ -142,21 +112,16 @@ def plot_episodes_needed(
     ax.set_xlabel("training episodes (epsilon 0.6 -> 1.0, +0.05 every tenth)")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3, axis="y")
-    if title:
-        ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title, ax=ax)
 
 
 def camera_crosscheck_table(frame: pd.DataFrame, block: int | None = None) -> tuple[pd.DataFrame, str]:
     """The camera cross-check as a table and a sentence instead of a figure.
 
-    ``frame``: the training frames of one condition with a ``camera`` column (runs with the
-    same seeds per camera). Returns ``(table, sentence)``: one row per camera with runs, total
-    training steps and final steps (mean and 95% interval over runs; final block:
-    :func:`visrl.analysis.blocks.final_means`, default the last fifth), and a sentence saying
-    how many runs are step-for-step identical between the cameras (with two cameras also in
-    ``table.attrs``: ``identical_runs``, ``runs_compared``).
+    ``frame``: the training frames of one condition with a ``camera`` column (the same seeds per
+    camera). Returns ``(table, sentence)``: per camera the runs, total training steps and final
+    steps (mean [95% interval] over runs), and how many runs are step-for-step identical between
+    the cameras (with two cameras also in ``table.attrs``: ``identical_runs``, ``runs_compared``).
     """
     if "camera" not in frame.columns:
         raise ValueError("frame must have a column 'camera'")
@@ -167,17 +132,9 @@ def camera_crosscheck_table(frame: pd.DataFrame, block: int | None = None) -> tu
         tot = sub.groupby("run", sort=True)["steps"].sum()
         fin = analysis_blocks.final_means(sub, "steps", block=block).set_index("run")["steps"]
         steps[cam] = {r: g.sort_values("episode")["steps"].to_numpy() for r, g in sub.groupby("run")}
-        tm, tlo, thi = mean_ci(tot)
-        fm, flo, fhi = mean_ci(fin)
-        rows.append(
-            {
-                "camera": cam,
-                "runs": int(tot.size),
-                "total steps": f"{tm:,.0f} [{tlo:,.0f}, {thi:,.0f}]",
-                "final steps": f"{fm:.1f} [{flo:.1f}, {fhi:.1f}]",
-            }
-        )
-    table = pd.DataFrame(rows)
+        total = "{:,.0f} [{:,.0f}, {:,.0f}]".format(*mean_ci(tot))
+        rows.append((cam, int(tot.size), total, "{:.1f} [{:.1f}, {:.1f}]".format(*mean_ci(fin))))
+    table = pd.DataFrame(rows, columns=["camera", "runs", "total steps", "final steps"])
     if len(cams) == 2:
         a, b = (steps[c] for c in cams)
         common = sorted(set(a) & set(b))
@@ -190,25 +147,6 @@ def camera_crosscheck_table(frame: pd.DataFrame, block: int | None = None) -> tu
     else:
         sentence = f"cameras compared: {', '.join(map(str, cams))}."
     return table, sentence
-
-
-def plot_camera_crosscheck(frame: pd.DataFrame, block: int, metric: str = "steps"):
-    """Learning curves of one condition with each camera (column ``camera``), 95% bands
-    (earlier figure; identical runs draw one line: prefer :func:`camera_crosscheck_table`)."""
-    fig, ax = plt.subplots(figsize=(6, 3.8))
-    st = analysis_blocks.block_curves(frame, metric, block, ["camera"])
-    styles = {"raycast": dict(color=OKABE_ITO["blue"], ls="-"), "pybullet": dict(color=OKABE_ITO["orange"], ls="--")}
-    for cam, g in st.groupby("camera", sort=False):
-        style = styles.get(cam, dict(color=NEUTRAL, ls=":"))
-        ax.plot(g["episode"], g["mean"], marker="o", ms=3, label=cam, **style)
-        ax.fill_between(g["episode"], g["lo"], g["hi"], color=style["color"], alpha=0.2)
-    ax.set_yscale("log")
-    ax.set_xlabel(f"episode (end of block of {block})")
-    ax.set_ylabel(METRIC_LABELS.get(metric, metric))
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    return fig
 
 
 def plot_room_profiles(profiles: pd.DataFrame, by: str = "condition"):
@@ -232,8 +170,7 @@ def plot_room_profiles(profiles: pd.DataFrame, by: str = "condition"):
         ax.legend(frameon=False, fontsize="small")
         ax.set_title(f"{task.replace('_', ' ')}: final steps to goal", fontsize=10)
         ax.grid(alpha=0.3)
-    fig.tight_layout()
-    return fig
+    return finish(fig)
 
 
 def plot_time_comparison(times: pd.DataFrame, title: str = ""):
@@ -251,7 +188,4 @@ def plot_time_comparison(times: pd.DataFrame, title: str = ""):
     ax.set_xlabel("seconds to goal (bars: 95% CI over runs)")
     ax.set_ylabel("task: who flies")
     ax.grid(alpha=0.3, axis="x")
-    if title:
-        ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title, ax=ax)

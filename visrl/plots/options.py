@@ -1,19 +1,6 @@
-"""Figures of notebook 03 (why the option helps, exploration, penalty, gamma/alpha).
-
-The tables they draw are computed in :mod:`visrl.analysis.options` (re-exported here, so
-``po.outlier_table`` and the like keep working); block means come from
-:mod:`visrl.analysis.blocks`. Colours: :data:`visrl.plots.common.ROLES`.
-
-- the seeing-nothing maps themselves are :func:`visrl.plots.room.blind_map`.
-- :func:`outlier_share_plot`: each run's share of outlier episodes in the final greedy
-  block, with the mean and its 95% interval over runs, primitive vs extended actions.
-- :func:`outlier_boxes`: box plots of final-block steps with and without the option (earlier
-  figure; the paired boxes look alike, prefer :func:`outlier_share_plot`).
-- :func:`greedy_action_bars`: stacked bars of learned greedy actions per state, one panel per
-  exploration scheme, with the rule-based controller's action marked.
-- :func:`penalty_curves`: learning curves (grouped run means with intervals) per penalty.
-- :func:`sensitivity_plot`: mean and interval of a metric against gamma or alpha.
-"""
+"""Figures of notebook 03 (why the option helps, exploration, penalty, gamma/alpha). The tables they
+draw are computed in :mod:`visrl.analysis.options`; the seeing-nothing maps are
+:func:`visrl.plots.room.blind_map`."""
 
 from __future__ import annotations
 
@@ -22,19 +9,8 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis import blocks
-from visrl.analysis.options import (  # noqa: F401  (re-exported: the notebooks call them as po.*)
-    ACTION_LABELS,
-    blind_fraction_table,
-    consistency_table,
-    final_block_episodes,
-    greedy_action_shares,
-    greedy_actions,
-    modal_share_by_state,
-    outlier_shares,
-    outlier_table,
-    sensitivity_table,
-)
-from visrl.plots.common import NEUTRAL, ROLES, colour
+from visrl.analysis.options import ACTION_LABELS
+from visrl.plots.common import NEUTRAL, OKABE_ITO, ROLES, band, colour, finish
 from visrl.room.controllers import rule_actions
 from visrl.vision.encoder import state_from_index, state_string
 
@@ -87,39 +63,7 @@ def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
         ax.grid(alpha=0.3, axis="y")
     axes[0, 0].set_ylabel("share of final-block episodes\nabove the outlier fence (per run)")
     axes[0, 0].legend(fontsize=8, loc="upper right")
-    fig.tight_layout()
-    return fig
-
-
-def outlier_boxes(final: pd.DataFrame, fences: pd.DataFrame | None = None):
-    """Box plots (log scale) of final-block steps per task, primitive vs extended actions
-    (the earlier 03_outliers figure; :func:`outlier_share_plot` shows the difference better).
-
-    Dots beyond the whiskers are the individual outlier episodes; ``fences`` (an
-    :func:`outlier_table`) adds each task's common outlier threshold as a dashed line.
-    """
-    tasks = list(dict.fromkeys(final["task"]))
-    fig, axes = plt.subplots(1, len(tasks), figsize=(4.0 * len(tasks), 3.6), squeeze=False)
-    for ax, t in zip(axes[0], tasks):
-        sub = final[final["task"] == t]
-        acts = [a for a in ("primitive", "extended") if a in set(sub["actions"])]
-        data = [sub.loc[sub["actions"] == a, "steps"].to_numpy() for a in acts]
-        bp = ax.boxplot(data, whis=1.5, patch_artist=True, flierprops={"marker": ".", "markersize": 3, "alpha": 0.5})
-        for box, a in zip(bp["boxes"], acts):
-            box.set_facecolor(colour("actions", a))
-            box.set_alpha(0.6)
-        ax.set_xticks(range(1, len(acts) + 1), [ACTION_NAMES[a] for a in acts])
-        ax.set_yscale("log")
-        ax.set_ylabel("steps per episode (final greedy block)")
-        ax.set_title(t)
-        if fences is not None:
-            f = fences.loc[fences["task"] == t, "fence"]
-            if len(f):
-                ax.axhline(float(f.iloc[0]), ls="--", lw=0.8, color=NEUTRAL, label="outlier fence (pooled)")
-                ax.legend(fontsize=8, loc="lower right")
-        ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    return fig
+    return finish(fig)
 
 
 def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | None = None):
@@ -174,37 +118,28 @@ def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | N
     axes[-1, 0].set_xlabel("state l,c,r;f;g;h")
     handles, labs = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labs, loc="upper center", ncol=len(labs), fontsize=8, bbox_to_anchor=(0.5, 1.02))
-    fig.tight_layout(rect=(0, 0, 1, 0.97))
-    return fig
+    return finish(fig, rect=(0, 0, 1, 0.97))
 
 
 def penalty_curves(frame: pd.DataFrame, block: dict, metric: str = "steps"):
-    """Learning curves of ``metric`` per task, one line per penalty variant, with a 95% band.
-
-    Each run's mean over blocks of episodes (``block``: task -> episodes per block, 60 one
-    goal, 100 two goals), then the mean over runs (the grouped run means) and its interval,
-    so the band shows run-to-run variation (:func:`visrl.analysis.blocks.block_curves`; x is
-    the block's last episode).
-    """
+    """Learning curves of ``metric`` per task, one line per penalty variant: grouped run means over
+    blocks of ``block[task]`` episodes with their 95% band over runs (x: the block's last episode)."""
     tasks = list(dict.fromkeys(frame["task"]))
     fig, axes = plt.subplots(1, len(tasks), figsize=(4.5 * len(tasks), 3.4), squeeze=False)
-    styles = [
-        {"color": c, "marker": m} for c, m in zip(("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00"), "osD^v")
-    ]
+    tones = ("blue", "vermillion", "green", "purple", "orange")
+    styles = [{"color": OKABE_ITO[c], "marker": m} for c, m in zip(tones, "osD^v")]
     for ax, t in zip(axes[0], tasks):
         curves = blocks.block_curves(frame[frame["task"] == t], metric, block[t], ["reward"])
         for k, (rew, g) in enumerate(curves.groupby("reward", sort=False)):
             st = styles[k % len(styles)]
-            ax.plot(g["episode"], g["mean"], ms=3, label=f"{rew} penalty", **st)
-            ax.fill_between(g["episode"], g["lo"], g["hi"], alpha=0.2, color=st["color"])
+            band(ax, g["episode"], g["lo"], g["hi"], g["mean"], ms=3, label=f"{rew} penalty", **st)
         ax.set_yscale("log")
         ax.set_xlabel(f"episode (end of block of {block[t]})")
         ax.set_ylabel(f"{metric} per episode (grouped run means)")
         ax.set_title(t)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
+    return finish(fig)
 
 
 def sensitivity_plot(tables: dict, ylabel: str, thesis_values: dict | None = None, title: str = ""):
@@ -229,7 +164,4 @@ def sensitivity_plot(tables: dict, ylabel: str, thesis_values: dict | None = Non
         ax.set_xlabel(param)
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+    return finish(fig, title)

@@ -1,12 +1,5 @@
-"""Figures of the room: what the drone sees, and where it sees nothing.
-
-- :func:`what_the_drone_sees`: pybullet frames with the three columns drawn, the pixels the
-  colour rule detects highlighted (everything else faded) and the state string as title.
-- :func:`blind_map`: for several headings, the positions of the one-goal room from which
-  the drone sees no marker (every column value 0: the option's "nothing seen" state),
-  computed with the ray-cast camera; white where a marker is in view.
-- :func:`write_room_figures`: both, for every task, saved under a figures folder.
-"""
+"""Figures of the room: what the drone sees (detections highlighted, state as title) and where it
+sees nothing (the one-goal room's positions from which no marker is in view, ray-cast camera)."""
 
 from __future__ import annotations
 
@@ -17,12 +10,11 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from visrl.analysis.options import (
-    blind_map_data,  # computed in analysis; re-exported for the notebooks
-)
+from visrl.analysis.options import blind_map_data
 from visrl.core.notebook import save_figure
-from visrl.core.validation import check_choice, check_range
-from visrl.plots.common import ROLES, colour
+from visrl.core.validation import check_choice
+from visrl.plots.common import ROLES, colour, finish
+from visrl.room.frames import highlight_detections
 from visrl.scene.tasks import N_HEADINGS, TASK_NAMES, Task, get_task
 from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import (
@@ -43,15 +35,6 @@ EXAMPLE_POSES = {
 MARKER_COLOURS = ROLES["marker"]
 
 
-def highlight_detections(rgb: np.ndarray, red: np.ndarray, blue: np.ndarray, fade: float = 0.65) -> np.ndarray:
-    """The frame faded towards white except where a colour was detected (shown pure red / pure blue)."""
-    check_range("fade", fade, 0.0, 1.0)
-    out = (rgb.astype(float) * (1 - fade) + 255 * fade).astype(np.uint8)
-    out[red] = (255, 0, 0)
-    out[blue] = (0, 0, 255)
-    return out
-
-
 def what_the_drone_sees(
     task: Task | str,
     poses: Sequence[tuple[float, float, int]] | None = None,
@@ -67,7 +50,6 @@ def what_the_drone_sees(
     ``camera``: an existing pybullet camera of this task to render with (else one is made
     and closed). States assume no goal visited and no wall hit.
     """
-
     task = get_task(task)
     check_choice("rule", rule, RULES)
     poses = list(EXAMPLE_POSES[task.name] if poses is None else poses)
@@ -98,8 +80,7 @@ def what_the_drone_sees(
         fig.suptitle(
             f"What the drone sees: {task.name} ({cam.width} x {cam.height}, {rule.upper()} rule; state l,c,r;f;g;h)"
         )
-        fig.tight_layout()
-        return fig
+        return finish(fig)
     finally:
         if own:
             cam.close()
@@ -157,8 +138,7 @@ def blind_map(
     )
     fig.supxlabel("x (m)", fontsize=9)
     fig.supylabel("y (m)", fontsize=9)
-    fig.tight_layout()
-    return fig
+    return finish(fig)
 
 
 def write_room_figures(figures_dir: str | os.PathLike, width: int = 800, height: int = 600) -> list[Path]:
@@ -167,7 +147,6 @@ def write_room_figures(figures_dir: str | os.PathLike, width: int = 800, height:
     Files: ``room_what_the_drone_sees_<task>.png`` and ``room_blind_map_one_goal.png``
     (atomic writes). Returns the paths.
     """
-
     paths = []
     for task in TASK_NAMES:
         fig = what_the_drone_sees(task, width=width, height=height)
