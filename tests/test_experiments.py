@@ -2,15 +2,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from visrl.analysis.cache import cache_key
 from visrl.analysis.experiments import (
-    cache_key,
     condition_grid,
     final_performance,
     grouped_run_means,
-    mean_ci,
     run_conditions,
     total_training_steps,
 )
+from visrl.core.stats import mean_ci
 from visrl.room.engine import RoomCondition
 
 W, H = 160, 120

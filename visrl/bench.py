@@ -27,7 +27,7 @@ SECTIONS = {
     "room": "visrl.room.engine",
     "flight": "visrl.flight.emulator",
     "noisy_camera": "visrl.vision.noisy_camera",
-    "dask": "visrl.core.distributed",
+    "dask": "visrl.analysis.experiments",
 }
 
 

@@ -3,62 +3,43 @@
 - :func:`condition_grid` builds the cross product of task x start x action set (x any other
   :class:`~visrl.room.engine.RoomCondition` field given as a list).
 - :func:`run_conditions` trains them with :func:`visrl.room.engine.train` and returns an
-  :class:`ExperimentResult` (tidy per-episode frame + final Q-tables when asked). With
-  ``cache=True`` the result is stored under ``data/results/room_<key>.zip`` (JSON, Parquet and
-  ``.npy`` files in a zip, written atomically; see :mod:`visrl.analysis.cache`), keyed by a hash
-  of every parameter, of the package's source code and of the numpy, pandas and pybullet
-  versions, so a notebook rerun loads it instead of recomputing, and any change of parameters,
-  code or libraries recomputes. A damaged entry is reported, recomputed and replaced.
-  With a ``dask.distributed.Client`` (or ``$VISRL_DASK_SCHEDULER``, see
-  :mod:`visrl.core.distributed`) the runs go to the cluster in chunks; the result is bit-identical.
-- :func:`grouped_run_means` (docs/method.md §8.1): each run's block means averaged over runs;
-  :func:`final_performance`: each run's mean over the last block (the fully greedy one).
-  Both are thin wrappers of :mod:`visrl.analysis.blocks`, which defines blocks and final
-  blocks once.
+  :class:`ExperimentResult`. With ``cache=True`` the result is stored under
+  ``data/results/room_<key>.zip`` (:mod:`visrl.analysis.cache`), keyed by every parameter, the
+  package's source and the library versions, so a notebook rerun loads it and any change
+  recomputes. With a ``dask.distributed.Client`` (or ``$VISRL_DASK_SCHEDULER``,
+  :mod:`visrl.analysis.cluster`) the runs go to the cluster in chunks; the result is bit-identical.
+- :func:`grouped_run_means` (docs/method.md §8.1) and :func:`final_performance`: thin wrappers of
+  :mod:`visrl.analysis.blocks`, which defines blocks and final blocks once.
+- :func:`bench`: the ``dask.*`` keys of ``python -m visrl.bench``.
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
+import os
 import time
 import warnings
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from visrl.analysis import blocks
+from visrl.analysis import blocks, cluster
 from visrl.analysis import cache as result_cache
-from visrl.analysis.cache import RESULTS_DIR, cache_key, code_fingerprint  # noqa: F401  (re-exported)
-from visrl.core.distributed import check_sweep, map_chunks, n_workers, resolve_client, run_chunks_of
-from visrl.core.stats import mean_ci
 from visrl.core.validation import check_bool, check_int
-from visrl.room.engine import RoomCondition, RoomTrainResult, check_room_conditions, train
+from visrl.room.engine import RoomCondition, RoomTrainResult, check_room_conditions, clear_counts_caches, train
 
 METRICS = ("steps", "sum_abs_dq", "return", "n_states", "success")
-#: columns that identify a condition in the tidy frame
-CONDITION_COLUMNS = (
-    "condition",
-    "task",
-    "actions",
-    "start",
-    "reward",
-    "n_episodes",
-    "alpha",
-    "gamma",
-    "epsilon_start",
-    "epsilon_every",
-)
 
 
 @dataclass
 class ExperimentResult(RoomTrainResult):
-    """A trained condition grid: what :func:`visrl.room.engine.train` returns, and whether it
-    came from the cache (then ``agent_steps`` and ``seconds`` are the original computation's)."""
+    """What :func:`visrl.room.engine.train` returns, and whether it came from the cache (then
+    ``agent_steps`` and ``seconds`` are the original computation's)."""
 
     from_cache: bool = False
-    """True when loaded from data/results/"""
 
 
 def condition_grid(
@@ -73,16 +54,9 @@ def condition_grid(
         if isinstance(v, str) or not len(v):
             raise ValueError(f"{name} must be a non-empty list; got {v!r}")
     axes = {"task": list(tasks), "start": list(starts), "actions": list(actions)}
-    shared = {}
-    for k, v in fields.items():
-        if isinstance(v, (list, tuple)):
-            axes[k] = list(v)
-        else:
-            shared[k] = v
-    names = list(axes)
-    return [
-        RoomCondition(**dict(zip(names, combo)), **shared).resolved() for combo in itertools.product(*axes.values())
-    ]
+    axes.update({k: list(v) for k, v in fields.items() if isinstance(v, (list, tuple))})
+    shared = {k: v for k, v in fields.items() if k not in axes}
+    return [RoomCondition(**dict(zip(axes, combo)), **shared).resolved() for combo in itertools.product(*axes.values())]
 
 
 def _cached(path: Path | None) -> ExperimentResult | None:
@@ -96,11 +70,6 @@ def _cached(path: Path | None) -> ExperimentResult | None:
     except (KeyError, TypeError, ValueError) as exc:  # an entry of another layout: recompute
         warnings.warn(f"cache entry {path.name} does not hold a room result ({exc}); recomputing it", stacklevel=2)
         return None
-
-
-def _store(path: Path | None, res: ExperimentResult) -> None:
-    if path is not None:
-        result_cache.save(path, {f.name: getattr(res, f.name) for f in fields(RoomTrainResult)})
 
 
 def run_conditions(
@@ -121,129 +90,88 @@ def run_conditions(
     client=None,
     chunk_runs: int | None = None,
 ) -> ExperimentResult:
-    """Train every condition with ``n_runs`` seeded runs; see the module docstring.
+    """Train every condition with ``n_runs`` seeded runs (:func:`visrl.room.engine.train`, which
+    checks every training argument); see the module docstring.
 
     The convention shared with :func:`visrl.gridworld.engine.run_conditions`: arguments
     ``(conditions, n_runs, seed=0, *, ..., client=None, chunk_runs=None)``; run ``i`` of a
-    condition with seed key ``k`` (its ``seed_key``, default its position in the list) uses
-    ``visrl.core.seeding.run_seed_sequences(seed, n_runs, k)[i]``; the frame has one row per
-    (condition, run, episode): ``run`` (0..n_runs-1 within its condition), ``episode``, the
-    metrics, then the condition columns (``condition`` first).
+    condition is the same run in any sweep that holds it with the same seed key (its ``seed_key``,
+    default its position in the list); the frame has one row per (condition, run, episode).
 
-    ``client``: a ``dask.distributed.Client``; None uses
-    :func:`visrl.core.distributed.get_client` (``$VISRL_DASK_SCHEDULER``, else in-process).
-    The runs are cut into chunks of ``chunk_runs`` runs of one condition (default: about four
-    chunks per worker; in-process without ``chunk_runs``: one chunk per task, i.e. one batch)
-    and the chunks' results are assembled in canonical order (task groups in order of first
-    appearance, then condition, then run), bit-identical to one in-process batch. Recorded
-    trajectories are sorted by condition, run, episode and step. ``seconds`` is the sweep's
-    wall time; ``camera_calls`` depends on the chunking (each process has its own memo).
+    ``client``: a ``dask.distributed.Client``; None uses :func:`visrl.analysis.cluster.get_client`
+    (``$VISRL_DASK_SCHEDULER``, else in-process). With a client or ``chunk_runs`` the sweep is cut
+    into chunks of ``run_ids`` (``chunk_runs`` of them, of every condition; default about four
+    chunks per worker) and reassembled in the order of one in-process call, bit-identical; only
+    ``seconds`` (the sweep's wall time) and ``camera_calls`` (each process has its own memo) differ.
     """
     conditions = check_room_conditions(conditions)
-    check_sweep(n_runs, seed, chunk_runs)
     check_bool("cache", cache)
-    check_bool("return_q", return_q)
-    resolved = [c.resolved() for c in conditions]
-    kwargs = dict(
+    train_kw = dict(
         camera=camera,
         width=width,
         height=height,
         fov_deg=fov_deg,
         return_q=return_q,
-        snapshot_episodes=tuple(int(e) for e in snapshot_episodes),
-        record_runs=tuple(int(r) for r in record_runs),
-        record_episodes=tuple(int(e) for e in record_episodes),
+        snapshot_episodes=tuple(snapshot_episodes),
+        record_runs=tuple(record_runs),
+        record_episodes=tuple(record_episodes),
     )
-    for e in kwargs["snapshot_episodes"]:
-        check_int("snapshot_episodes", e, min_value=0, max_value=max(c.n_episodes for c in resolved))
-    for r in kwargs["record_runs"]:
-        check_int("record_runs", r, min_value=0, max_value=n_runs - 1)
     path = None
     if cache and result_cache.enabled():
-        params = {"conditions": [asdict(c) for c in resolved], "n_runs": n_runs, "seed": seed, **kwargs}
+        params = {"conditions": [asdict(c) for c in conditions], "n_runs": n_runs, "seed": seed, **train_kw}
         path = result_cache.entry_path("room", params, results_dir)
         res = _cached(path)
         if res is not None:
             return res
-    res = _run_room_chunks(resolved, n_runs, seed, kwargs, resolve_client(client), chunk_runs)
-    _store(path, res)
+    client = cluster.resolve_client(client)
+    t0 = time.perf_counter()
+    if client is None and chunk_runs is None:
+        parts = [train(conditions, n_runs, seed, **train_kw)]
+    else:
+        ranges = cluster.run_chunks_of(n_runs, chunk_runs, n_workers=cluster.n_workers(client))
+        chunks = [(conditions, n_runs, seed, list(r)) for r in ranges]
+        parts = cluster.map_chunks(
+            functools.partial(train_runs, **train_kw),
+            chunks,
+            client=client,
+            desc="room runs",
+            units=[len(conditions) * len(c[-1]) for c in chunks],
+            steps_of=lambda p: p.agent_steps,
+        )
+    res = _assemble(parts, time.perf_counter() - t0)
+    if path is not None:
+        result_cache.save(path, {f.name: getattr(res, f.name) for f in fields(RoomTrainResult)})
     return res
 
 
-def _run_room_chunks(resolved, n_runs, seed, kwargs, client, chunk_runs) -> ExperimentResult:
-    """Cut the sweep into chunks, run them (in-process or on ``client``) and assemble the result."""
-    keyed = [replace(c, seed_key=i if c.seed_key is None else c.seed_key) for i, c in enumerate(resolved)]
-    groups: dict[str, list[int]] = {}
-    for i, c in enumerate(resolved):
-        groups.setdefault(c.task, []).append(i)
-    if client is None and chunk_runs is None:  # one batch per task, as train() itself does
-        chunks = [([keyed[i] for i in idx], idx, n_runs, seed, None, kwargs) for idx in groups.values()]
-    else:
-        ranges = run_chunks_of(n_runs, chunk_runs, len(resolved), n_workers(client))
-        chunks = [
-            ([keyed[i]], [i], n_runs, seed, list(r), kwargs) for idx in groups.values() for i in idx for r in ranges
-        ]
-    units = [len(ids) * (n_runs if r is None else len(r)) for _, ids, _, _, r, _ in chunks]
-    t0 = time.perf_counter()
-    parts = map_chunks(
-        train_chunk,
-        chunks,
-        client=client,
-        desc="room runs",
-        units=units,
-        unit="runs",
-        steps_of=lambda p: p["agent_steps"],
-    )
-    seconds = time.perf_counter() - t0
-    res = ExperimentResult(
-        frame=pd.concat([p["frame"] for p in parts], ignore_index=True), conditions=resolved, seconds=seconds
-    )
-    for p in parts:
-        res.agent_steps += p["agent_steps"]
-        res.camera_calls += p["camera_calls"]
-    for i in range(len(resolved)):
-        mine = [p for p in parts if i in p["q"] or i in p["snapshots"]]
-        if kwargs["return_q"]:
-            res.q[i] = np.concatenate([p["q"][i] for p in mine])
-        if kwargs["snapshot_episodes"]:
-            res.snapshots[i] = {
-                e: np.concatenate([p["snapshots"][i][e] for p in mine]) for e in mine[0]["snapshots"][i]
-            }
-    trajs = [p["trajectories"] for p in parts if p["trajectories"] is not None]
+def train_runs(conditions, n_runs, seed, run_ids, **train_kw) -> RoomTrainResult:
+    """:func:`visrl.room.engine.train` of the runs ``run_ids``: one chunk of a sweep (positional,
+    so :func:`visrl.analysis.cluster.map_chunks` can send it to a worker)."""
+    return train(conditions, n_runs, seed, run_ids=run_ids, **train_kw)
+
+
+def _assemble(parts: list[RoomTrainResult], seconds: float) -> ExperimentResult:
+    """One result from the chunks' (each every condition, a range of run ids, in run order)."""
+    first = parts[0]
+    res = ExperimentResult(frame=first.frame, conditions=first.conditions, seconds=seconds)
+    res.agent_steps = sum(p.agent_steps for p in parts)
+    res.camera_calls = sum(p.camera_calls for p in parts)
+    res.q = {i: np.concatenate([p.q[i] for p in parts]) for i in first.q}
+    res.snapshots = {
+        i: {e: np.concatenate([p.snapshots[i][e] for p in parts]) for e in snaps}
+        for i, snaps in first.snapshots.items()
+    }
+    if len(parts) > 1:
+        # the order of one call: conditions as train orders them (by task group), then run, episode
+        frame = pd.concat([p.frame for p in parts], ignore_index=True)
+        rank = {c: k for k, c in enumerate(first.frame["condition"].unique())}
+        order = np.lexsort((frame["episode"], frame["run"], frame["condition"].map(rank)))
+        res.frame = frame.iloc[order].reset_index(drop=True)
+    trajs = [p.trajectories for p in parts if p.trajectories is not None]
     if trajs:
         t = pd.concat(trajs, ignore_index=True)
         res.trajectories = t.sort_values(["condition", "run", "episode", "step"], kind="stable", ignore_index=True)
     return res
-
-
-def train_chunk(conditions, cond_ids, n_runs, seed, run_ids, kwargs) -> dict:
-    """One chunk of :func:`run_conditions`: ``conditions`` (with their seed keys set) trained for
-    ``run_ids`` of ``n_runs`` (None: all), relabelled with their positions ``cond_ids`` in the
-    sweep. Module-level and pure so Dask workers can import and rerun it."""
-    kw = dict(kwargs)
-    if run_ids is not None:
-        kw["record_runs"] = tuple(r for r in kw["record_runs"] if r in run_ids)
-    max_ep = max(c.n_episodes for c in conditions)
-    kw["snapshot_episodes"] = tuple(e for e in kw["snapshot_episodes"] if e <= max_ep)
-    out = train(conditions, n_runs, seed, run_ids=run_ids, **kw)
-    ids = np.asarray(cond_ids, dtype=np.int64)
-    frame = out.frame
-    frame["condition"] = ids[frame["condition"].to_numpy()]
-    traj = out.trajectories
-    if traj is not None:
-        traj["condition"] = ids[traj["condition"].to_numpy()]
-    snaps = {int(ids[k]): v for k, v in out.snapshots.items()}
-    if kwargs["snapshot_episodes"]:
-        for i in ids:
-            snaps.setdefault(int(i), {})
-    return {
-        "frame": frame,
-        "q": {int(ids[k]): v for k, v in out.q.items()},
-        "snapshots": snaps,
-        "trajectories": traj,
-        "agent_steps": out.agent_steps,
-        "camera_calls": out.camera_calls,
-    }
 
 
 def _condition_cols(df: pd.DataFrame) -> list[str]:
@@ -286,41 +214,6 @@ def total_training_steps(df: pd.DataFrame) -> pd.DataFrame:
     return df.groupby(cond + ["run"], sort=True)["steps"].sum().reset_index(name="total_steps")
 
 
-def training_table(frame: pd.DataFrame, by=("task", "start", "actions"), block: int | None = None) -> pd.DataFrame:
-    """The 02 table: per condition, total training steps and final steps to goal (mean and 95% CI over runs).
-
-    Final = each run's mean over the last ``block`` episodes (default the last fifth: the fully
-    greedy block of the schedules of docs/method.md §6.2); ``final_success`` is the share of those episodes that
-    reached the goal.
-    """
-    by = list(by)
-    tot = total_training_steps(frame)
-    fin = final_performance(frame, block)
-    suc = final_performance(frame, block, metric="success")
-    rows = []
-    for key, g in tot.groupby(by, sort=False):
-        key = key if isinstance(key, tuple) else (key,)
-        sel = np.logical_and.reduce([fin[c] == v for c, v in zip(by, key)])
-        f = fin[sel]["steps"].to_numpy()
-        s = suc[np.logical_and.reduce([suc[c] == v for c, v in zip(by, key)])]["success"].to_numpy()
-        m, lo, hi = mean_ci(g["total_steps"])
-        fm, flo, fhi = mean_ci(f)
-        rows.append(
-            {
-                **dict(zip(by, key)),
-                "runs": len(g),
-                "total_steps": m,
-                "total_lo": lo,
-                "total_hi": hi,
-                "final_steps": fm,
-                "final_lo": flo,
-                "final_hi": fhi,
-                "final_success": float(s.mean()),
-            }
-        )
-    return pd.DataFrame(rows)
-
-
 def trajectory_actions(trajectories: pd.DataFrame, condition: int, episode: int | None = None) -> np.ndarray:
     """Recorded actions of one condition, one row per (run, episode), padded with -1.
 
@@ -337,3 +230,64 @@ def trajectory_actions(trajectories: pd.DataFrame, condition: int, episode: int 
     for i, g in enumerate(groups):
         out[i, : len(g)] = g
     return out
+
+
+#: the ``dask.*`` bench workload: (runs, episodes) of two goals, random starts, extended actions
+#: (full: ~10M agent steps, ~10 CPU s in-process, so ~5 s per worker; quick: ~1.5 CPU s)
+BENCH_WORKLOAD = {True: (80, 250), False: (300, 500)}
+
+
+def bench(quick: bool) -> dict[str, float]:
+    """``dask.*`` for ``python -m visrl.bench``: :data:`BENCH_WORKLOAD` (ray-cast camera 800 x 600)
+    in-process and on a ``LocalCluster`` of 2 single-threaded worker processes, in two chunks of
+    half the runs (cluster start-up, worker imports and the kernel load excluded: every worker runs
+    :func:`_warm_worker` before the clock starts).
+
+    ``dask.speedup_2_workers`` = in-process seconds / cluster seconds (full mode: best of two
+    alternating rounds). ``dask.cpu_seconds_in_process`` and ``dask.cpu_seconds_2_workers`` (summed
+    over the workers) say whether the cores were free; ``dask.speedup_idle_estimate`` = in-process
+    CPU / the busier worker's CPU is the speedup two idle cores would give. (Linux's autogroup
+    scheduler shares the CPU between sessions, not processes: on a machine busy with other sessions
+    the two workers together get about one session's share, and the wall ratio drops towards 1.)
+    """
+    from distributed import Client, LocalCluster  # deferred: heavy optional import, the bench only
+
+    n_runs, n_ep = BENCH_WORKLOAD[bool(quick)]
+    cond = RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=n_ep)
+    rounds = []
+    with (
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as local,
+        Client(local) as client,
+    ):
+        for _ in range(1 if quick else 2):  # alternate, keep the best of each: the machines are shared
+            _warm_worker()
+            t0, c0 = time.perf_counter(), time.process_time()
+            ref = run_conditions(cond, n_runs, 0)
+            t_in, c_in = time.perf_counter() - t0, time.process_time() - c0
+            client.run(_warm_worker)
+            w0 = client.run(time.process_time)
+            t0 = time.perf_counter()
+            res = run_conditions(cond, n_runs, 0, client=client, chunk_runs=n_runs // 2)
+            t_dask = time.perf_counter() - t0
+            w1 = client.run(time.process_time)
+            rounds.append((t_in, c_in, t_dask, [w1[w] - w0[w] for w in w0]))
+    best_in = min(rounds, key=lambda r: r[0])
+    best_dask = min(rounds, key=lambda r: r[2])
+    return {
+        "dask.seconds_in_process": best_in[0],
+        "dask.seconds_2_workers": best_dask[2],
+        "dask.speedup_2_workers": best_in[0] / best_dask[2],
+        "dask.cpu_seconds_in_process": best_in[1],
+        "dask.cpu_seconds_2_workers": float(sum(best_dask[3])),
+        "dask.speedup_idle_estimate": best_in[1] / max(max(best_dask[3]), 1e-9),
+        "dask.agent_steps": float(ref.agent_steps),
+        "dask.frames_identical": float(res.frame.equals(ref.frame)),
+        "dask.load_average_1min": os.getloadavg()[0],
+    }
+
+
+def _warm_worker() -> None:
+    """Load the room engine's compiled kernels (not timed by the bench), then empty the camera
+    memo so the timed run starts cold."""
+    train(RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=1, max_steps=20), 1, 0)
+    clear_counts_caches()

@@ -95,3 +95,12 @@ def check_finite(name: str, value: Any) -> float:
     if not _is_real(value) or not math.isfinite(float(value)):
         raise ValueError(f"{name} must be a finite number; got {value!r}")
     return float(value)
+
+
+def check_sweep(n_runs: int, seed: int, chunk_runs: int | None = None) -> int:
+    """A sweep's ``n_runs`` (>= 1), ``seed`` (>= 0) and ``chunk_runs`` (None or >= 1); returns ``n_runs``."""
+    n_runs = check_int("n_runs", n_runs, min_value=1)
+    check_int("seed", seed, min_value=0)
+    if chunk_runs is not None:
+        check_int("chunk_runs", chunk_runs, min_value=1)
+    return n_runs

@@ -34,9 +34,9 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis import blocks
-from visrl.core.distributed import check_sweep, map_chunks, n_workers, resolve_client, run_chunks_of
+from visrl.analysis.cluster import map_chunks, n_workers, resolve_client, run_chunks_of
 from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
-from visrl.core.validation import check_bool, check_choice, check_int, check_probability
+from visrl.core.validation import check_bool, check_choice, check_int, check_probability, check_sweep
 from visrl.gridworld.world import GridWorld, GridWorldParams, env_rng
 from visrl.learning.learner import (
     METHODS,
@@ -730,7 +730,7 @@ def run_conditions(
 
     Putting a whole study in one batch means its wall time is set by its slowest run, not by
     the sum over conditions: that is the in-process default. With a ``client`` (a
-    ``dask.distributed.Client``; None uses :func:`visrl.core.distributed.get_client`, i.e.
+    ``dask.distributed.Client``; None uses :func:`visrl.analysis.cluster.get_client`, i.e.
     ``$VISRL_DASK_SCHEDULER`` or in-process) or ``chunk_runs``, the runs are cut into chunks
     (one condition x ``chunk_runs`` runs) and assembled in canonical order: bit-identical.
     ``count_undo=True`` adds ``undo_moves``: steps per episode that undo the previous

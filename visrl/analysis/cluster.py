@@ -1,0 +1,130 @@
+"""Runs beyond one machine: "train these runs" mapped over a Dask client.
+
+A sweep (:func:`visrl.analysis.experiments.run_conditions`, the gridworld's ``run_conditions``)
+cuts its runs into chunks, each a condition and a list of ``run_ids``. Run ``i`` of a condition
+draws from its own seed streams whatever else is trained beside it, so a chunk computes exactly
+the numbers those runs get in one in-process batch: the gathered results are bit-identical
+whatever the chunk size or the number of workers. The engines know nothing of this module.
+
+``address`` (or ``$VISRL_DASK_SCHEDULER``) is a scheduler address such as ``tcp://10.0.0.5:8786``,
+or ``"local"`` for a ``LocalCluster`` with one single-threaded worker process per core. Unset:
+in-process; no cluster is started unless asked. dask.distributed is imported only where a client is
+made or waited on (a heavy optional import the in-process path never loads).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+
+from visrl.core.progress import progress_bar
+from visrl.core.validation import check_int
+
+#: environment variable read by :func:`get_client` (the batch sets it for the notebooks' kernels)
+SCHEDULER_ENV = "VISRL_DASK_SCHEDULER"
+#: retries of a failed chunk (a lost worker, an exception)
+RETRIES = 2
+_CLIENTS: dict = {}
+
+
+def get_client(address: str | None = None, timeout: str = "5s"):
+    """The client for ``address`` (default ``$VISRL_DASK_SCHEDULER``; one per address per process), or None.
+
+    An unreachable scheduler raises a ``ValueError`` naming the address after ``timeout``.
+    """
+    address = str(os.environ.get(SCHEDULER_ENV, "") if address is None else address).strip()
+    if not address:
+        return None
+    client = _CLIENTS.get(address)
+    if client is not None and client.status == "running":
+        return client
+    from distributed import Client, LocalCluster  # deferred: heavy optional import
+
+    if address == "local":
+        cluster = LocalCluster(n_workers=os.cpu_count() or 1, threads_per_worker=1, processes=True)
+        client = Client(cluster)
+        print(f"visrl: Dask LocalCluster, {len(cluster.workers)} workers, {client.dashboard_link}", file=sys.stderr)
+    else:
+        try:
+            client = Client(address, timeout=timeout)
+        except (OSError, TimeoutError) as exc:
+            raise ValueError(
+                f"Dask scheduler {address!r} is unreachable (waited {timeout}): {exc}. Check the address "
+                f"(argument or ${SCHEDULER_ENV}), or unset it to run in-process."
+            ) from None
+    _CLIENTS[address] = client
+    return client
+
+
+def resolve_client(client):
+    """``client`` if given, else :func:`get_client` (the environment's scheduler, or None)."""
+    return client if client is not None else get_client()
+
+
+def n_workers(client) -> int:
+    """Workers of the client's cluster (1 without a client)."""
+    return 1 if client is None else max(1, len(client.scheduler_info().get("workers", {})))
+
+
+def run_chunks_of(n_runs: int, chunk_runs: int | None, n_conditions: int = 1, n_workers: int = 1) -> list[range]:
+    """Run ids of one condition in chunks of ``chunk_runs`` (the last may be shorter).
+
+    ``chunk_runs=None``: about four chunks per worker over the whole sweep, at most ``n_runs``.
+    """
+    check_int("n_runs", n_runs, min_value=1)
+    if chunk_runs is None:
+        chunk_runs = max(1, min(n_runs, math.ceil(n_runs * n_conditions / (4 * max(n_workers, 1)))))
+    check_int("chunk_runs", chunk_runs, min_value=1)
+    return [range(lo, min(lo + chunk_runs, n_runs)) for lo in range(0, n_runs, chunk_runs)]
+
+
+def map_chunks(
+    fn: Callable,
+    chunks: Sequence[tuple],
+    *,
+    client=None,
+    desc: str = "",
+    units: Sequence[int] | None = None,
+    unit: str = "runs",
+    steps_of: Callable | None = None,
+) -> list:
+    """``[fn(*args) for args in chunks]``, in-process or on ``client``, with a progress bar.
+
+    ``fn`` must be importable (workers import it). The bar counts ``units[i]`` per finished chunk
+    and shows agent-steps/s from ``steps_of(result)``. On a client a chunk whose worker died is
+    recomputed (``RETRIES``); the first chunk that still fails cancels the others and raises.
+    Results come back in chunk order, only once every chunk is done.
+    """
+    units = list(units) if units is not None else [1] * len(chunks)
+    t0 = time.perf_counter()
+    done_steps = 0
+    results: list = [None] * len(chunks)
+    with progress_bar(sum(units), desc, unit) as bar:
+
+        def tick(i, res):
+            nonlocal done_steps
+            results[i] = res
+            bar.update(units[i])
+            if steps_of is not None:
+                done_steps += int(steps_of(res))
+                rate = done_steps / max(time.perf_counter() - t0, 1e-9)
+                bar.set_postfix({"agent-steps/s": f"{rate:,.0f}"}, refresh=False)
+
+        if client is None:
+            for i, args in enumerate(chunks):
+                tick(i, fn(*args))
+            return results
+        from distributed import as_completed  # deferred: heavy optional import
+
+        futures = [client.submit(fn, *args, retries=RETRIES, pure=False) for args in chunks]
+        index = {f.key: i for i, f in enumerate(futures)}
+        try:
+            for fut, res in as_completed(futures, with_results=True):
+                tick(index[fut.key], res)
+        except BaseException:
+            client.cancel(futures)
+            raise
+    return results
