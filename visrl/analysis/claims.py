@@ -520,7 +520,3 @@ def _json_default(x):
     if isinstance(x, np.bool_):
         return bool(x)
     return str(x)
-
-
-def load_findings(path: str | os.PathLike) -> dict:
-    return json.loads(Path(path).read_text())

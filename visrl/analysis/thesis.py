@@ -33,7 +33,6 @@ CLAIMS_COLUMNS = ("chapter", "where", "notebook", "claim_id", "claim", "quote", 
 THESIS_TXT = Path(__file__).resolve().parents[3] / "shared" / "thesis" / "thesis.txt"
 #: longest quote, in words (whitespace-separated tokens of the normalised quote)
 QUOTE_MAX_WORDS = 30
-KEY_COLUMNS = ("where", "task", "condition", "measure")
 
 
 def parse_condition(condition: str) -> dict[str, str]:

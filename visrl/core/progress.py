@@ -41,9 +41,6 @@ class _Silent:
     def set_postfix(self, *args, **kwargs) -> None:
         pass
 
-    def set_description(self, *args, **kwargs) -> None:
-        pass
-
     def close(self) -> None:
         pass
 

@@ -41,11 +41,6 @@ def t_quantile(p: float, df) -> np.ndarray:
     return np.where(df >= 1, q, np.nan)
 
 
-def t_quantile_975(df) -> np.ndarray:
-    """Two-sided 95% Student-t critical value."""
-    return t_quantile(0.975, df)
-
-
 def _finite(values) -> np.ndarray:
     v = np.asarray(values, dtype=float).ravel()
     return v[np.isfinite(v)]

@@ -6,9 +6,8 @@ allowed, so a typo in a notebook's ``parameters`` cell fails at once and says ho
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable
-from numbers import Integral, Real
+from numbers import Integral
 from typing import Any
 
 import numpy as np
@@ -25,10 +24,6 @@ def check_choice(name: str, value: Any, allowed: Iterable[Any]) -> Any:
         choices = ", ".join(repr(a) for a in allowed)
         raise ValueError(f"{name} must be one of {choices}; got {value!r}")
     return value
-
-
-def _is_real(value: Any) -> bool:
-    return isinstance(value, Real) and not isinstance(value, bool)
 
 
 def check_range(
@@ -88,13 +83,6 @@ def check_bool(name: str, value: Any, allow_none: bool = False) -> bool | None:
         allowed = "True, False or None" if allow_none else "True or False"
         raise ValueError(f"{name} must be {allowed}; got {value!r}")
     return bool(value)
-
-
-def check_finite(name: str, value: Any) -> float:
-    """Any finite real number."""
-    if not _is_real(value) or not math.isfinite(float(value)):
-        raise ValueError(f"{name} must be a finite number; got {value!r}")
-    return float(value)
 
 
 def check_sweep(n_runs: int, seed: int, chunk_runs: int | None = None) -> int:
