@@ -21,7 +21,7 @@ PARAMS = textwrap.dedent(
     """
 )
 
-# a notebook that writes findings in the v2 format, recording what its kernel's environment says
+# a notebook that writes findings in the v3 format, recording what its kernel's environment says
 BODY = textwrap.dedent(
     """
     import json, os
@@ -32,12 +32,15 @@ BODY = textwrap.dedent(
     claims = [
         {"claim_id": "1", "claim": "seed is even", "verdict": "reproduced" if seed % 2 == 0 else "not reproduced",
          "evidence": f"seed={seed}", "test": "parity", "p_value": None, "p_holm": None, "margin": None,
-         "runs_needed": None, "robust": False},
+         "runs_needed": None, "robust": False, "kind": "thesis"},
         {"claim_id": "2", "claim": "not testable here", "verdict": "not tested", "evidence": "no data", "test": None,
-         "p_value": None, "p_holm": None, "margin": None, "runs_needed": None, "robust": False},
+         "p_value": None, "p_holm": None, "margin": None, "runs_needed": None, "robust": False, "kind": "thesis"},
     ]
+    counts = {"thesis": {v: sum(c["verdict"] == v for c in claims)
+                         for v in ("reproduced", "not reproduced", "not shown", "not tested")}}
     atomic_write(findings_path, json.dumps({
-        "version": 2, "notebook": NAME, "quick": quick, "seed": seed, "params": {}, "env": env, "claims": claims,
+        "version": 3, "notebook": NAME, "quick": quick, "seed": seed, "params": {}, "env": env, "claims": claims,
+        "counts": counts,
         "comparisons": [], "figures": [NAME + "_plot.png"], "result_hashes": {"final": f"{seed:064x}"}, "conclusions": {}}))
     os.makedirs(figures_dir, exist_ok=True)
     open(os.path.join(figures_dir, NAME + "_plot.png"), "wb").write(f"seed {seed}".encode())
@@ -70,7 +73,16 @@ def run(books, out, quick, user=None, tmp=None, reference=False):
         readme.write_text(f"# x\n\n{report.START}\nold\n{report.END}\n\nrest\n")
     docs, figures = tmp / "docs" / "results.md", tmp / "figures"
     return batch.run_batch(
-        books, user or {}, declared, out, quick, docs=docs, readme=readme, reference=reference, figures=figures
+        books,
+        user or {},
+        declared,
+        out,
+        quick,
+        docs=docs,
+        readme=readme,
+        reference=reference,
+        figures=figures,
+        pinned=tmp / "data" / "ledger" / "pinned.json",
     )
 
 
@@ -133,7 +145,7 @@ def test_quick_and_full_never_clobber_each_other_and_rows_merge(books, tmp_path)
     readme = (tmp_path / "README.md").read_text()
     assert "old" not in readme and "| 01_a" in readme and readme.endswith("rest\n")
     assert "[docs/results.md](docs/results.md)" in readme
-    assert json.loads((tmp_path / "data" / "ledger" / "pinned.json").read_text()) == {}  # beside the docs, none kept
+    assert json.loads((tmp_path / "data" / "ledger" / "pinned.json").read_text()) == {}  # none kept
 
 
 def test_kernel_environment_without_options(monkeypatch):
@@ -198,7 +210,7 @@ def test_two_notebooks_at_once_give_the_same_records_as_one_at_a_time(books, tmp
     assert {k: v["result_hashes"] for k, v in m1.items()} == {k: v["result_hashes"] for k, v in m2.items()}
 
 
-def test_longest_first_uses_the_last_times_and_jobs_are_checked(books):
+def test_longest_first_uses_the_last_times_and_jobs_are_checked(books, tmp_path):
     a, b = books
     assert batch.longest_first(books, [{"notebook": "01_a", "seconds": 3.0}, {"notebook": "02_b", "seconds": 9}]) == [
         b,
@@ -207,6 +219,5 @@ def test_longest_first_uses_the_last_times_and_jobs_are_checked(books):
     assert batch.longest_first(books, [{"notebook": "01_a", "seconds": 3.0}]) == [b, a]  # unknown: first
     assert batch.longest_first(books, []) == [a, b]
     for bad in (0, 65, 1.5, True, "2"):
-        with pytest.raises(ValueError, match="--jobs must be"):
-            batch.check_jobs(bad)
-    assert batch.check_jobs(2) == 2
+        with pytest.raises(ValueError, match=r"jobs must be an integer in \[1, 64\]"):
+            batch.run_batch(books, {}, {}, tmp_path, True, jobs=bad)

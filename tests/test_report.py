@@ -52,9 +52,13 @@ def findings(notebook, verdicts, comparisons=True):
         for start in ("fixed", "random")
         for actions in ("primitive", "extended")
     ]
+    counts = {k: {v: 0 for v in report.VERDICTS} for k in report.KINDS}
+    for c in claims:
+        counts[c["kind"]][c["verdict"]] += 1
     return {
         "version": 3,
         "notebook": notebook,
+        "counts": counts,
         "quick": False,
         "seed": 0,
         "params": {"n_runs": 50},
@@ -153,13 +157,12 @@ def test_results_doc_holds_every_part(tmp_path):
     assert [c.strip() for c in before_02.strip("|").split("|")][1:] == ["5/2", "3/1", "6/1", "1/1"]
 
 
-def test_counts_by_kind_and_old_files_as_thesis():
+def test_counts_by_kind():
     f = findings("02", ["reproduced", "not shown"])
     assert report.verdict_counts(f)["reproduced"] == 1  # the check is not a thesis claim
     assert report.verdict_counts(f, "check")["reproduced"] == 1
     assert report.verdict_counts(f, "hypothesis")["not reproduced"] == 1
-    old = {"claims": [{"claim_id": "x", "verdict": "reproduced"}]}  # before version 3: no kind
-    assert report.verdict_counts(old)["reproduced"] == 1
+    assert report.verdict_counts(None) == dict.fromkeys(report.VERDICTS, 0)
     with pytest.raises(ValueError, match="kind must be one of"):
         report.verdict_counts(f, "claims")
 
@@ -193,26 +196,11 @@ def test_number_formats():
     )
 
 
-def test_old_findings_are_read_as_reproduced_or_not(tmp_path):
+def test_findings_of_another_version_are_refused(tmp_path):
     p = tmp_path / "f.json"
-    p.write_text(
-        json.dumps(
-            {
-                "notebook": "01",
-                "quick": False,
-                "findings": [
-                    {"name": "a", "held": True, "evidence": "e", "robust": False},
-                    {"name": "b", "held": False, "evidence": "e", "robust": True},
-                ],
-            }
-        )
-    )
-    assert report.verdict_counts(report.read_findings(p)) == {
-        "reproduced": 1,
-        "not reproduced": 1,
-        "not shown": 0,
-        "not tested": 0,
-    }
+    p.write_text(json.dumps({"version": 2, "notebook": "01", "claims": []}))
+    with pytest.raises(ValueError, match="findings version must be 3; got 2"):
+        report.read_findings(p)
 
 
 def test_readme_markers(tmp_path):

@@ -54,17 +54,18 @@ from pathlib import Path
 import pandas as pd
 
 from visrl.analysis import cache, report
+from visrl.analysis.cluster import SCHEDULER_ENV
 from visrl.analysis.environment import environment_record, git_state, package_versions  # noqa: F401 (re-exported)
 from visrl.core.io import FILE_MODE, atomic_write, ensure_dir, publish, temp_path
 from visrl.core.notebook import FIGURE_SUFFIXES, FIGURES_DIR
 from visrl.core.progress import BatchProgress
+from visrl.core.validation import check_int
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = ROOT / "notebooks"
 OUTPUT = ROOT / "build" / "notebooks"
 DOCS = ROOT / "docs" / "results.md"
 README = ROOT / "README.md"
-SCHEDULER_ENV = "VISRL_DASK_SCHEDULER"
 SUMMARY_COLUMNS = [
     "notebook",
     "mode",
@@ -220,7 +221,7 @@ def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: st
     not_reproduced = [
         c.get("claim", "")
         for c in (data or {}).get("claims", [])
-        if c.get("verdict") == "not reproduced" and report.claim_kind(c) == "thesis"
+        if c.get("verdict") == "not reproduced" and c["kind"] == "thesis"
     ]
     return {
         "notebook": notebook.stem,
@@ -329,14 +330,19 @@ def merge_manifest(path: Path, entries: dict, quick: bool) -> dict:
 
 
 def write_docs(
-    out: Path, summary: pd.DataFrame, manifest: dict, env: dict, docs: Path, readme: Path, figures: Path = FIGURES_DIR
+    out: Path,
+    summary: pd.DataFrame,
+    manifest: dict,
+    env: dict,
+    docs: Path = DOCS,
+    readme: Path = README,
+    figures: Path = FIGURES_DIR,
+    pinned: Path = report.PINNED_JSON,
 ) -> None:
-    """The reference run: ``docs/results.md`` from its findings and figures, and the README's glance table."""
-    rows = summary.to_dict("records")
-    glance = report.write_results_doc(out, docs, rows, manifest, env, figures)
+    """The reference run: ``docs/results.md`` from its findings and figures, the README's glance
+    table and ``pinned`` (the evidence tests/test_pinned.py re-judges)."""
+    glance = report.write_results_doc(out, docs, summary.to_dict("records"), manifest, env, figures)
     report.update_readme(readme, glance, link=os.path.relpath(docs, readme.parent))
-    # the evidence tests/test_pinned.py re-judges, beside the docs (data/ledger/ of the same project)
-    pinned = Path(docs).resolve().parent.parent / report.PINNED_JSON.relative_to(report.PROJECT_ROOT)
     report.write_pinned(out, pinned, manifest)
     print(f"wrote {docs}, the glance table in {readme.name} and {pinned}")
 
@@ -355,8 +361,7 @@ def kernel_environment(no_cache: bool, scheduler: str | None):
             if no_cache:
                 os.environ[cache.ENV_DISABLE] = "1"
             if scheduler == "local":
-                # deferred: dask.distributed is heavy and only needed with --scheduler local
-                from dask.distributed import LocalCluster
+                from distributed import LocalCluster  # deferred: heavy, only needed with --scheduler local
 
                 n = os.cpu_count() or 1
                 cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True))
@@ -371,13 +376,6 @@ def kernel_environment(no_cache: bool, scheduler: str | None):
     finally:
         os.environ.clear()
         os.environ.update(saved)
-
-
-def check_jobs(jobs) -> int:
-    """``jobs`` as a count of notebooks run at once (1 .. 64)."""
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or not 1 <= jobs <= 64:
-        raise ValueError(f"--jobs must be a whole number of notebooks run at once, 1 to 64; got {jobs!r}")
-    return jobs
 
 
 def check_scheduler(address: str | None) -> str | None:
@@ -416,11 +414,12 @@ def run_batch(
     jobs: int = 1,
     reference: bool = False,
     figures: Path = FIGURES_DIR,
+    pinned: Path = report.PINNED_JSON,
 ) -> int:
     """Run ``books`` into the run's folder (:func:`run_dir`; ``jobs`` at a time) and merge the records.
     The ``reference`` run (every notebook, full mode, default parameters) then publishes its figures to
-    ``figures`` and writes ``docs`` and the glance table of ``readme``, if every notebook succeeded."""
-    jobs = check_jobs(jobs)
+    ``figures`` and writes ``docs``, the glance table of ``readme`` and ``pinned``, if every notebook succeeded."""
+    jobs = check_int("jobs", jobs, min_value=1, max_value=64)
     out = ensure_dir(run_dir(output_dir, quick, reference, books, user))
     if reference:  # the reference's figures are made afresh, so it knows which ones it no longer makes
         shutil.rmtree(out / "figures", ignore_errors=True)
@@ -483,7 +482,7 @@ def run_batch(
         )
     elif reference and summary is not None:
         publish_figures(out / "figures", ensure_dir(figures))
-        write_docs(out, summary, read_json(out / "manifest.json"), env, docs, readme, figures)
+        write_docs(out, summary, read_json(out / "manifest.json"), env, docs, readme, figures, pinned)
     else:
         print(f"not the reference run, so {figures.name}/, {docs.name} and the README are left as they were")
     for row in failed:
@@ -547,7 +546,7 @@ def main(argv: list[str] | None = None) -> int:
         if not (out / "summary.csv").exists():
             ap.error(f"--docs-only needs a full run's results in {out}; run python -m visrl.batch first")
         summary = pd.read_csv(out / "summary.csv", keep_default_na=False)
-        write_docs(out, summary, read_json(out / "manifest.json"), read_json(out / "versions.json"), DOCS, README)
+        write_docs(out, summary, read_json(out / "manifest.json"), read_json(out / "versions.json"))
         return 0
     if args.clear_cache:
         n = cache.clear()
@@ -558,7 +557,7 @@ def main(argv: list[str] | None = None) -> int:
         scheduler = check_scheduler(args.scheduler)
         # with a Dask scheduler the sweeps already spread over its workers: one notebook at a time
         default_jobs = 1 if scheduler else min(usable_cores(), len(books) or 1)
-        jobs = check_jobs(default_jobs if args.jobs is None else args.jobs)
+        jobs = check_int("--jobs", default_jobs if args.jobs is None else args.jobs, min_value=1, max_value=64)
     except ValueError as exc:
         ap.error(str(exc))
     if not books:

@@ -10,6 +10,7 @@ import importlib.metadata
 import platform
 import re
 import subprocess
+import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -21,8 +22,6 @@ def _requirement_names() -> list[str]:
     specs: list[str] = []
     pyproject = ROOT / "pyproject.toml"
     if pyproject.exists():  # a source checkout: the declaration itself
-        import tomllib  # stdlib; only needed here
-
         project = tomllib.loads(pyproject.read_text()).get("project", {})
         specs = list(project.get("dependencies", []))
         for extra in project.get("optional-dependencies", {}).values():

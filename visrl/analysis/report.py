@@ -10,9 +10,7 @@ glance" table. :func:`update_readme` copies that table into ``README.md`` betwee
 
 Tables are plain markdown no wider than :data:`MAX_WIDTH` characters: numbers are rounded,
 columns that are the same on every row move into the caption, and long text is shortened
-with "…" (the full text follows in the list under the table). Findings in the old format
-(``findings`` with ``held``) are read as reproduced / not reproduced; claims without a ``kind``
-(findings before version 3) are read as thesis claims.
+with "…" (the full text follows in the list under the table).
 
 The glance table counts thesis claims in its verdict columns and the project's checks and
 notebook 07's hypotheses apart (see :mod:`visrl.analysis.claims`); the document states the
@@ -28,10 +26,11 @@ import os
 import textwrap
 from pathlib import Path
 
-from visrl.analysis.claims import KIND_TITLES, KINDS
+from visrl.analysis.claims import FINDINGS_VERSION, KIND_TITLES, KINDS
 from visrl.analysis.verdicts import VERDICTS, runs_text
 from visrl.core.io import atomic_write
 from visrl.core.notebook import FIGURE_SUFFIXES, FIGURES_DIR, PROJECT_ROOT, notebook_conclusions
+from visrl.core.validation import check_choice
 
 MAX_WIDTH = 100
 #: the ledger's counts before issue 19 (all kinds mixed), with the commit they come from
@@ -46,50 +45,20 @@ END = "<!-- results-at-a-glance:end -->"
 
 
 def read_findings(path: str | os.PathLike) -> dict:
-    """A findings JSON as version 2 (an old ``findings``/``held`` file is converted)."""
+    """A findings JSON of :data:`~visrl.analysis.claims.FINDINGS_VERSION` (a ValueError for any other)."""
     data = json.loads(Path(path).read_text())
-    if data.get("version") == 2 or "claims" in data:
-        data.setdefault("claims", [])
-        return data
-    claims = [
-        {
-            "claim_id": str(i + 1),
-            "claim": f["name"],
-            "verdict": "reproduced" if f["held"] else "not reproduced",
-            "evidence": f.get("evidence", ""),
-            "robust": f.get("robust", False),
-        }
-        for i, f in enumerate(data.get("findings", []))
-    ]
-    return {
-        "version": 2,
-        "notebook": data.get("notebook"),
-        "quick": data.get("quick"),
-        "seed": data.get("seed"),
-        "params": {},
-        "claims": claims,
-        "comparisons": [],
-        "figures": [],
-        "result_hashes": {},
-        "conclusions": {},
-    }
-
-
-def claim_kind(claim: dict) -> str:
-    """A claim's kind; one without (findings before version 3) is a thesis claim."""
-    return claim.get("kind") or "thesis"
+    if data.get("version") != FINDINGS_VERSION:
+        raise ValueError(
+            f"findings version must be {FINDINGS_VERSION}; got {data.get('version')!r} (rerun the notebook)"
+        )
+    return data
 
 
 def verdict_counts(findings: dict | None, kind: str = "thesis") -> dict[str, int]:
-    """Number of items of ``kind`` per verdict (every verdict present, 0 when none)."""
-    if kind not in KINDS:
-        raise ValueError(f"kind must be one of {list(KINDS)}; got {kind!r}")
-    counts = dict.fromkeys(VERDICTS, 0)
-    for c in (findings or {}).get("claims", []):
-        v = c.get("verdict")
-        if v in counts and claim_kind(c) == kind:
-            counts[v] += 1
-    return counts
+    """Items of ``kind`` per verdict, as the findings JSON counted them (all 0 without findings)."""
+    check_choice("kind", kind, KINDS)
+    counts = (findings or {}).get("counts", {}).get(kind, {})
+    return {v: counts.get(v, 0) for v in VERDICTS}
 
 
 def read_before(path: str | os.PathLike = BEFORE_CSV) -> dict[str, dict]:
@@ -287,7 +256,7 @@ def claims_table(claims: list[dict]) -> str:
         return "_No claims recorded._"
     out = []
     for kind in KINDS:
-        items = [c for c in claims if claim_kind(c) == kind]
+        items = [c for c in claims if c["kind"] == kind]
         if not items:
             continue
         rows = [
@@ -299,7 +268,7 @@ def claims_table(claims: list[dict]) -> str:
         )
         out += [f"**{KIND_TITLES[kind]}**", "", table, ""]
     for kind in KINDS:
-        for i, c in enumerate(c for c in claims if claim_kind(c) == kind):
+        for i, c in enumerate(c for c in claims if c["kind"] == kind):
             extra = [
                 x
                 for x in (

@@ -23,6 +23,8 @@ import os
 import shutil
 from pathlib import Path
 
+from numba.core import config
+
 PACKAGE = Path(__file__).resolve().parents[1]
 
 
@@ -57,10 +59,8 @@ def cache_folder() -> Path:
 
 
 def use_source_keyed_cache() -> Path:
-    """Point numba's cache at :func:`cache_folder` (before any ``cache=True`` kernel is
-    defined) and remove the folders of other source versions beside it."""
-    from numba.core import config  # numba reads CACHE_DIR when a cached kernel is defined
-
+    """Point numba's cache at :func:`cache_folder` (numba reads ``CACHE_DIR`` when a cached kernel
+    is defined, so before any is) and remove the folders of other source versions beside it."""
     folder = cache_folder()
     config.CACHE_DIR = str(folder)
     prefix = folder.name.rsplit("-", 1)[0] + "-"
