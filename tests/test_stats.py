@@ -3,7 +3,16 @@ import pytest
 from scipy import stats as st
 
 from visrl.core.seeding import run_seed_sequences
-from visrl.core.stats import bootstrap_ci, holm, mean_ci, permutation_f_test, runs_needed, t_quantile, tost
+from visrl.core.stats import (
+    bootstrap_ci,
+    holm,
+    mean_ci,
+    permutation_f_test,
+    power_two_sample,
+    runs_needed_for_effect,
+    t_quantile,
+    tost_from_summary,
+)
 
 
 def test_t_quantile_matches_tables():
@@ -65,7 +74,6 @@ def test_permutation_test_statistic_floor_and_reference():
     # a shift beyond every resample sits at the floor 1/(N+1)
     far = permutation_f_test(np.r_[np.zeros(10), np.ones(10)] + rng.normal(0, 0.01, 20), np.repeat([0, 1], 10), 99, ss)
     assert far.n_resamples == 99 and far.pvalue == far.p_floor == pytest.approx(0.01)
-    assert far.p_text() == "< 0.01"
     # fewer distinct relabellings than asked: scipy enumerates them (exact test)
     tiny = permutation_f_test([0.0, 0.1, 0.2, 5.0, 5.1, 5.2], [0, 0, 0, 1, 1, 1], 1000, ss)
     assert tiny.exact and tiny.n_resamples == 20 and tiny.pvalue == pytest.approx(2 / 20)
@@ -83,7 +91,7 @@ def test_bootstrap_ci_close_to_t_interval_and_seeded():
     assert np.isnan(bootstrap_ci([1.0])[1]) and np.isnan(bootstrap_ci([2.0, 2.0])[2])
 
 
-def test_tost_against_welch_by_hand():
+def test_tost_from_summary_against_welch_by_hand():
     rng = np.random.default_rng(5)
     a, b = rng.normal(0.0, 1.0, 30), rng.normal(0.1, 1.5, 25)
     margin = 0.8
@@ -93,13 +101,9 @@ def test_tost_against_welch_by_hand():
     d = a.mean() - b.mean()
     p_lo = st.t.sf((d + margin) / se, df)
     p_hi = st.t.cdf((d - margin) / se, df)
-    r = tost(a, b, margin)
-    assert r.p_lower == pytest.approx(p_lo, rel=1e-9) and r.p_upper == pytest.approx(p_hi, rel=1e-9)
-    assert r.p == max(r.p_lower, r.p_upper) and r.equivalent == (r.p < 0.05)
-    assert r.difference == pytest.approx(d)
-    assert not tost(a, b + 3.0, margin).equivalent
-    with pytest.raises(ValueError, match="margin"):
-        tost(a, b, 0.0)
+    assert tost_from_summary(d, se, df, margin) == pytest.approx(max(p_lo, p_hi), rel=1e-9)
+    assert tost_from_summary(d + 3.0, se, df, margin) > 0.05  # a shift beyond the margin: not equivalent
+    assert tost_from_summary(0.1, 0.0, df, margin) == 0.0 and tost_from_summary(1.0, 0.0, df, margin) == 1.0
 
 
 def test_holm_reference_values():
@@ -112,15 +116,12 @@ def test_holm_reference_values():
 
 def test_runs_needed_textbook_case():
     # effect of one SD, both SDs 1: (1.96 + 0.8416)^2 * 2 = 15.7 -> 16 runs per group
-    a = np.array([-1.0, 1.0]) * np.sqrt(0.5)
-    assert runs_needed(a, a + 1.0) == 16
-    assert runs_needed(a, a + 2.0) == 4
-    assert runs_needed(a, a) is None and runs_needed([1.0], a) is None
+    assert runs_needed_for_effect(1.0, 1.0) == 16
+    assert runs_needed_for_effect(2.0, 1.0) == 4
+    assert runs_needed_for_effect(0.0, 1.0) is None and runs_needed_for_effect(1.0, float("nan")) is None
 
 
 def test_power_and_runs_needed_are_inverse():
-    from visrl.core.stats import power_two_sample, runs_needed_for_effect
-
     n = runs_needed_for_effect(effect=2.0, sd=3.0, alpha=0.05, power=0.8)
     assert power_two_sample(2.0, 3.0, n) >= 0.8 > power_two_sample(2.0, 3.0, n - 2)
     assert power_two_sample(0.0, 1.0, 10) == pytest.approx(0.05)

@@ -10,11 +10,10 @@ independent units.
 - :func:`permutation_f_test`: one-way F (or Kruskal-Wallis, ``ranks=True``) permutation test
   (``scipy.stats.permutation_test``); its result carries ``n_resamples`` and ``p_floor``, the
   smallest p-value it can give, so a caller writes "p < 1/(N+1)" rather than "p = 0";
-- :func:`tost`: equivalence within ``±margin`` by two one-sided Welch t tests;
 - :func:`holm`: Holm's step-down adjustment of a family of p-values;
-- :func:`runs_needed`: runs per group a two-sided test needs to detect the observed difference
-  (normal approximation); :func:`runs_needed_for_effect` and :func:`power_two_sample` do the same
-  from a difference and its SD (for power estimates declared next to a notebook's asserts);
+- :func:`runs_needed_for_effect` and :func:`power_two_sample`: runs per group a two-sided test
+  needs to detect a difference of a given SD, and the power at n runs (normal approximation; for
+  power estimates declared next to a notebook's asserts);
 - :func:`t_sf`, :func:`tost_from_summary`: the t tail and the TOST p-value from a difference, its
   standard error and degrees of freedom (used by the verdicts of :mod:`visrl.analysis.verdicts`).
 """
@@ -22,14 +21,13 @@ independent units.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 from scipy import stats as _st
 
 from visrl.core.seeding import make_rng
-from visrl.core.validation import check_int, check_probability, check_range
+from visrl.core.validation import check_int, check_range
 
 
 def t_quantile(p: float, df) -> np.ndarray:
@@ -113,12 +111,6 @@ class PermutationResult(tuple):
     def p_floor(self) -> float:
         return 1.0 / self.n_resamples if self.exact else 1.0 / (self.n_resamples + 1)
 
-    def p_text(self, digits: int = 3) -> str:
-        """The p-value as text; at its floor (randomised test) ``"< 1/(N+1)"`` as a number."""
-        if not self.exact and self.pvalue <= self.p_floor * (1 + 1e-9):
-            return f"< {self.p_floor:.{digits}g}"
-        return f"{self.pvalue:.{digits}g}"
-
 
 def _f_statistic(*samples, axis=-1):
     """One-way ANOVA F of the samples along ``axis`` (vectorised for permutation_test)."""
@@ -173,45 +165,6 @@ def permutation_f_test(
     return PermutationResult(float(res.statistic), float(res.pvalue), n_null if exact else n_permutations, exact)
 
 
-@dataclass(frozen=True)
-class TostResult:
-    """What :func:`tost` returns."""
-
-    p: float
-    """the larger of the two one-sided p-values (the TOST p-value)"""
-    equivalent: bool
-    """p < alpha: the difference of means lies within ±margin"""
-    difference: float
-    """mean(a) - mean(b)"""
-    p_lower: float
-    """one-sided p of H0: difference <= -margin"""
-    p_upper: float
-    """one-sided p of H0: difference >= +margin"""
-
-
-def tost(a, b, margin: float, alpha: float = 0.05) -> TostResult:
-    """Equivalence of two groups of runs within ``±margin`` (two one-sided Welch t tests).
-
-    H0: |mean(a) - mean(b)| >= margin, rejected (``equivalent``) when both one-sided Welch tests
-    reject at ``alpha``; the TOST p-value is the larger of the two. Non-finite values are dropped.
-    """
-    check_range("margin", margin, 0.0, None, lo_open=True)
-    check_probability("alpha", alpha)
-    a, b = _finite(a), _finite(b)
-    if a.size < 2 or b.size < 2:
-        raise ValueError(f"a and b must each hold at least 2 finite values; got {a.size} and {b.size}")
-    lower = _st.ttest_ind(a + margin, b, equal_var=False, alternative="greater")
-    upper = _st.ttest_ind(a - margin, b, equal_var=False, alternative="less")
-    p = float(max(lower.pvalue, upper.pvalue))
-    return TostResult(
-        p=p,
-        equivalent=bool(p < alpha),
-        difference=float(a.mean() - b.mean()),
-        p_lower=float(lower.pvalue),
-        p_upper=float(upper.pvalue),
-    )
-
-
 def holm(pvalues) -> np.ndarray:
     """Holm step-down adjusted p-values (same order as given; NaNs stay NaN and do not count).
 
@@ -226,22 +179,6 @@ def holm(pvalues) -> np.ndarray:
     adj = np.maximum.accumulate((m - np.arange(m)) * p.ravel()[order]) if m else np.empty(0)
     out.ravel()[order] = np.minimum(adj, 1.0)
     return out
-
-
-def runs_needed(a, b, alpha: float = 0.05, power: float = 0.8) -> int | None:
-    """Runs per group for a two-sided test at ``alpha`` to detect, with probability ``power``,
-    the observed difference of means given the observed SDs (normal approximation):
-    ``n = (z_{1-alpha/2} + z_power)^2 (s_a^2 + s_b^2) / (mean_a - mean_b)^2``, rounded up.
-
-    None when it cannot be estimated (fewer than 2 values in a group, or no difference).
-    """
-    check_range("alpha", alpha, 0.0, 1.0, lo_open=True, hi_open=True)
-    check_range("power", power, 0.0, 1.0, lo_open=True, hi_open=True)
-    a, b = _finite(a), _finite(b)
-    if a.size < 2 or b.size < 2:
-        return None
-    sd = math.sqrt((a.var(ddof=1) + b.var(ddof=1)) / 2)
-    return runs_needed_for_effect(float(a.mean() - b.mean()), sd, alpha, power)
 
 
 def runs_needed_for_effect(
@@ -290,7 +227,7 @@ def t_sf(t: float, df: float) -> float:
 
 def tost_from_summary(d: float, se: float, df: float, margin: float) -> float:
     """TOST p-value of |difference| < ``margin`` from the difference ``d``, its standard error and
-    degrees of freedom: the larger of the two one-sided t p-values (as :func:`tost` computes from data)."""
+    degrees of freedom: the larger of the two one-sided t p-values."""
     if se == 0:
         return 0.0 if abs(d) < margin else 1.0
     return max(t_sf((d + margin) / se, df), t_sf((margin - d) / se, df))
