@@ -19,7 +19,6 @@ from visrl.analysis.claims import (
     RankOrder,
     Ratio,
     Verdict,
-    duplicate_ids,
     frame_hash,
     p_shown,
 )
@@ -219,7 +218,6 @@ def test_json_v3_and_extras(tmp_path):
     h = f.record_frame("frame", df)
     assert h == frame_hash(df.copy()) and h != frame_hash(df.assign(x=[1, 2, 4])) and len(h) == 64
     assert f.add_figure(tmp_path / "02_x.png") == "02_x.png" and f.add_figure("02_y") == "02_y.png"
-    f.conclude("study 1", "It shows this.\n It differs there.")
     data = json.loads(f.save(tmp_path / "f.json").read_text())
     assert data["version"] == 3 and data["seed"] == 2 and data["quick"] is True and data["notebook"] == f.notebook
     assert [(c["kind"], c["verdict"]) for c in data["claims"]] == [
@@ -235,7 +233,6 @@ def test_json_v3_and_extras(tmp_path):
     assert data["counts"]["thesis"]["not shown"] == 1 and data["counts"]["check"]["reproduced"] == 1
     assert data["comparisons"][0]["rows"][0]["ratio"] == 1.1
     assert data["figures"] == ["02_x.png", "02_y.png"] and data["result_hashes"] == {"frame": h}
-    assert data["conclusions"] == {"study 1": "It shows this. It differs there."}
     assert isinstance(data["params"]["path"], str) and "findings" not in data and "held" not in data["claims"][0]
     with pytest.raises(ValueError, match="verdict"):
         f.judge("c", "c", Verdict("maybe", "x"), kind="check")
@@ -257,7 +254,7 @@ def test_kinds_and_unique_ids():
     assert [c.verdict for c in f.claims] == ["not shown"]
     with pytest.raises(ValueError, match="already used for another item"):
         f.judge("x", "a second item under the same id", Verdict("reproduced", "y"), kind="hypothesis")
-    assert duplicate_ids(["a", "b", "a", "c", "b"]) == ["a", "b"] and duplicate_ids(claims()["claim_id"]) == []
+    assert claims()["claim_id"].is_unique
 
 
 def test_findings_table_wraps_within_100_characters_and_cuts_nothing():

@@ -82,14 +82,6 @@ def thesis_row(claim_id: str) -> dict:
     return rows[claim_id]
 
 
-def duplicate_ids(ids) -> list[str]:
-    """The ids that occur more than once in ``ids`` (sorted)."""
-    seen: dict[str, int] = {}
-    for i in ids:
-        seen[i] = seen.get(i, 0) + 1
-    return sorted(k for k, n in seen.items() if n > 1)
-
-
 @dataclass
 class AllOf:
     """A claim made of parts that must all hold (e.g. "in all four conditions").
@@ -265,7 +257,8 @@ class Findings:
     ``power`` >= 0.8 at the size it runs.
 
     Besides items: :meth:`compare` (side-by-side tables with the thesis), :meth:`record_frame`
-    (SHA-256 of a key result frame), :meth:`add_figure`, :meth:`conclude`, :meth:`save`.
+    (SHA-256 of a key result frame), :meth:`add_figure`, :meth:`save`. (The conclusions are the
+    notebook's own markdown, which the report reads.)
     """
 
     notebook: str
@@ -277,7 +270,6 @@ class Findings:
     comparisons: list[dict] = field(default_factory=list)
     figures: list[str] = field(default_factory=list)
     result_hashes: dict = field(default_factory=dict)
-    conclusions: dict = field(default_factory=dict)
     inputs: dict = field(default_factory=dict)
     """per claim id, the values its test was given (:meth:`keep_inputs`), for the pinned verdicts"""
 
@@ -433,14 +425,6 @@ class Findings:
             self.figures.append(fname)
         return fname
 
-    def conclude(self, study: str, paragraph: str) -> str:
-        """Record the closing paragraph (2 to 4 sentences) of ``study``."""
-        text = " ".join(str(paragraph).split())
-        if not text:
-            raise ValueError("paragraph must not be empty")
-        self.conclusions[str(study)] = text
-        return text
-
     # ------------------------------------------------------------------ display and JSON
     def table(self) -> pd.DataFrame:
         """The items as a frame (kind, claim_id, verdict, p_holm, runs_needed, claim, evidence),
@@ -494,7 +478,6 @@ class Findings:
             "comparisons": json.loads(json.dumps(self.comparisons, default=_json_default)),
             "figures": list(self.figures),
             "result_hashes": dict(self.result_hashes),
-            "conclusions": dict(self.conclusions),
             "inputs": dict(self.inputs),
         }
 
