@@ -9,7 +9,7 @@ def test_bars_are_silent_under_pytest_and_switchable(monkeypatch):
     with progress.progress_bar(3, "x", "runs") as bar:
         bar.update(2)
         bar.set_postfix(rate=1)
-    assert bar.n == 2
+    assert bar.disable  # tqdm's own switched-off bar: it draws nothing
     monkeypatch.setenv("VISRL_PROGRESS", "1")
     assert progress.progress_enabled()
     monkeypatch.setenv("VISRL_PROGRESS", "off")

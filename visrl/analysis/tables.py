@@ -30,12 +30,11 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from visrl.analysis.thesis import published
+from visrl.analysis.thesis import PUBLISHED_COLUMNS, published
+from visrl.analysis.verdicts import fmt_value
 from visrl.core.stats import mean_ci
 
 RULES = ("within N%", "interval contains", "same rank order")
-#: columns of the published values that are not condition keys
-_PUBLISHED_BASE = ("chapter", "where", "task", "condition", "measure", "value", "unit", "note")
 
 
 def parse_rule(rule: str) -> tuple[str, float | None]:
@@ -53,8 +52,6 @@ def parse_rule(rule: str) -> tuple[str, float | None]:
 
 def _published(where: str, measure: str, thesis: pd.DataFrame | None) -> pd.DataFrame:
     if thesis is None:
-        # imported on use: visrl.analysis.thesis and data/thesis/ come with the published values
-
         thesis = published(where=where)
     rows = thesis[(thesis["where"] == where) & (thesis["measure"] == measure)]
     if rows.empty:
@@ -63,19 +60,12 @@ def _published(where: str, measure: str, thesis: pd.DataFrame | None) -> pd.Data
 
 
 def _condition_keys(row: pd.Series, thesis: pd.DataFrame) -> dict[str, str]:
-    keys = [c for c in thesis.columns if c not in _PUBLISHED_BASE]
+    keys = [c for c in thesis.columns if c not in PUBLISHED_COLUMNS]
     return {k: str(row[k]) for k in keys if str(row[k]) != ""}
 
 
 def _short_condition(keys: Mapping[str, str]) -> str:
     return " / ".join(keys.values()) if keys else "-"
-
-
-def _fmt(x: float) -> str:
-    if x is None or not np.isfinite(x):
-        return "nan"
-    a = abs(x)
-    return f"{x:,.0f}" if a >= 1000 else f"{x:.1f}" if a >= 10 else f"{x:.3g}"
 
 
 def side_by_side(
@@ -145,11 +135,11 @@ def side_by_side(
         {
             "task": [r["task"] for r in rows],
             "condition": [r["_short"] for r in rows],
-            "thesis": [_fmt(r["thesis"]) for r in rows],
+            "thesis": [fmt_value(r["thesis"]) for r in rows],
             "visrl (95% CI)": [
-                f"{_fmt(r['visrl_mean'])} [{_fmt(r['ci_low'])}, {_fmt(r['ci_high'])}]"
+                f"{fmt_value(r['visrl_mean'])} [{fmt_value(r['ci_low'])}, {fmt_value(r['ci_high'])}]"
                 if np.isfinite(r["ci_low"])
-                else _fmt(r["visrl_mean"])
+                else fmt_value(r["visrl_mean"])
                 for r in rows
             ],
             "n": [r["n_runs"] for r in rows],

@@ -54,7 +54,7 @@ def _seed_seq(seed) -> np.random.SeedSequence:
     return seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
 
 
-def _fmt(x: float) -> str:
+def fmt_value(x: float) -> str:
     """A number as a reader wants it: 15,839 / 14.9 / 0.352."""
     if x is None or not np.isfinite(x):
         return "nan"
@@ -67,7 +67,7 @@ def _fmt(x: float) -> str:
 
 
 def _ci_text(m: float, lo: float, hi: float) -> str:
-    return f"{_fmt(m)} [{_fmt(lo)}, {_fmt(hi)}]" if np.isfinite(lo) else f"{_fmt(m)} (no interval)"
+    return f"{fmt_value(m)} [{fmt_value(lo)}, {fmt_value(hi)}]" if np.isfinite(lo) else f"{fmt_value(m)} (no interval)"
 
 
 def _values(name: str, v) -> np.ndarray:
@@ -215,7 +215,7 @@ class Difference:
         h = float(t_quantile(1 - alpha / 2, df) * se) if se > 0 else 0.0
         la, lb = self.labels
         text = (
-            f"{la} {_mean_text(a, alpha)} vs {lb} {_fmt(b) if np.ndim(b) == 0 else _mean_text(b, alpha)}; "
+            f"{la} {_mean_text(a, alpha)} vs {lb} {fmt_value(b) if np.ndim(b) == 0 else _mean_text(b, alpha)}; "
             f"difference {_ci_text(d, d - h, d + h)} (n = {', '.join(map(str, ns))})"
         )
         floor = None
@@ -276,7 +276,7 @@ class Equivalence:
         lo, hi = d - h, d + h
         la, lb = self.labels
         text = (
-            f"{la} - {lb} = {_ci_text(d, lo, hi)}, margin +-{_fmt(margin)} ({self.why.strip()}) "
+            f"{la} - {lb} = {_ci_text(d, lo, hi)}, margin +-{fmt_value(margin)} ({self.why.strip()}) "
             f"(n = {', '.join(map(str, ns))})"
         )
         outside = lo > margin or hi < -margin
@@ -322,7 +322,7 @@ class Ratio:
         a = _values("a", self.a)
         b = float(self.b) if np.ndim(self.b) == 0 else _values("b", self.b)
         ns = [a.size] + ([] if np.ndim(b) == 0 else [b.size])
-        band_text = f"band [{_fmt(lo_b)}, {_fmt(hi_b)}]"
+        band_text = f"band [{fmt_value(lo_b)}, {fmt_value(hi_b)}]"
         if min(ns) < 2:
             return _too_few(f"ratio vs {band_text}", ns, margin=[lo_b, hi_b])
         if np.ndim(b) == 0:
@@ -528,9 +528,9 @@ class MedianDifference:
         else:
             lo = hi = shift
         la, lb = self.labels
-        med_b = _fmt(b) if np.ndim(b) == 0 else f"median {_fmt(float(np.median(b)))}"
+        med_b = fmt_value(b) if np.ndim(b) == 0 else f"median {fmt_value(float(np.median(b)))}"
         text = (
-            f"{la} median {_fmt(float(np.median(a)))} vs {lb} {med_b}; median difference "
+            f"{la} median {fmt_value(float(np.median(a)))} vs {lb} {med_b}; median difference "
             f"{_ci_text(shift, lo, hi)} (bootstrap over runs); "
             f"{int(np.sum(a < (np.median(b) if np.ndim(b) else b)))} of {a.size} {la} runs below "
             f"{lb if np.ndim(b) == 0 else lb + ' median'} "
@@ -544,7 +544,7 @@ class MedianDifference:
             if not str(self.why).strip():
                 raise ValueError("why must say where the tie margin comes from (e.g. the thesis' precision)")
             tie = -m <= lo and hi <= m
-            text += f"; tie if the interval lies within +-{_fmt(m)} ({self.why.strip()}){': a tie' if tie else ''}"
+            text += f"; tie if the interval lies within +-{fmt_value(m)} ({self.why.strip()}){': a tie' if tie else ''}"
 
         def decide(p_adj):
             if tie:
@@ -581,7 +581,7 @@ class Proportion:
         r = scipy_stats.binomtest(k, n, p0)
         ci = r.proportion_ci(1 - alpha, method="exact")
         share = k / n
-        text = f"{self.label} {k}/{n} = {_ci_text(share, ci.low, ci.high)} (Clopper-Pearson) vs {_fmt(p0)}"
+        text = f"{self.label} {k}/{n} = {_ci_text(share, ci.low, ci.high)} (Clopper-Pearson) vs {fmt_value(p0)}"
         sign = int(np.sign(share - p0))
         want = 1 if self.direction == "greater" else -1
 

@@ -43,7 +43,8 @@ from visrl.core.notebook import PRINT_WIDTH, PROJECT_ROOT, resolve_outputs, reso
 from visrl.core.validation import check_bool, check_choice, check_int, check_range
 
 # ----------------------------------------------------------------------------- checks
-# A check is a callable (name, value) -> value that raises ValueError naming ``name``.
+# A check is a callable (name, value, params) -> value that raises ValueError naming ``name``;
+# ``params`` are the fields resolved so far, for bounds that follow them.
 
 
 @dataclass(frozen=True)
@@ -107,7 +108,7 @@ class Seq:
             raise ValueError(f"{name} must be a list of {self.length} items; got {value!r}")
         if len(items) < self.min_length:
             raise ValueError(f"{name} must be a list of at least {self.min_length} items; got {value!r}")
-        return [_call_check(self.item, f"{name}[{i}]", v, params) for i, v in enumerate(items)]
+        return [self.item(f"{name}[{i}]", v, params) for i, v in enumerate(items)]
 
 
 @dataclass(frozen=True)
@@ -118,11 +119,6 @@ class OptionalPath:
         if value is None or isinstance(value, (str, Path)):
             return value
         raise ValueError(f"{name} must be None or a path; got {value!r}")
-
-
-def _call_check(check: Callable, name: str, value: Any, params: Any) -> Any:
-    """Every check takes (name, value, params): the params resolved so far, for bounds that follow them."""
-    return check(name, value, params)
 
 
 # ----------------------------------------------------------------------------- fields
@@ -194,7 +190,7 @@ class NotebookParams:
                 value = given
             check = f.metadata.get("check")
             if check is not None and not (value is None and f.default is None and "full" not in f.metadata):
-                value = _call_check(check, f.name, value, _Partial(values))
+                value = check(f.name, value, _Partial(values))
             values[f.name] = value
         values["figures_dir"], values["findings_path"] = resolve_outputs(
             cls.notebook or cls.__name__, values["quick"], values["figures_dir"], values["findings_path"]

@@ -30,38 +30,14 @@ def progress_enabled() -> bool:
     return not (os.environ.get("CI") or os.environ.get("PYTEST_CURRENT_TEST") or "pytest" in sys.modules)
 
 
-class _Silent:
-    """The interface of a tqdm bar, doing nothing (bars switched off)."""
-
-    n = 0
-
-    def update(self, n: int = 1) -> None:
-        self.n += n
-
-    def set_postfix(self, *args, **kwargs) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
 def progress_bar(total: int | None = None, desc: str = "", unit: str = "it", enabled: bool | None = None):
-    """A ``tqdm.auto`` bar of ``total`` units, or a silent stand-in when bars are off.
+    """A ``tqdm.auto`` bar of ``total`` units (a disabled one, which draws nothing, when bars are off).
 
     Use as a context manager and call ``update(n)``; ``unit`` names what is counted (runs,
     episodes, chunks). ``enabled`` overrides :func:`progress_enabled`.
     """
-    if enabled is None:
-        enabled = progress_enabled()
-    if not enabled:
-        return _Silent()
-    return tqdm(total=total, desc=desc, unit=unit, leave=False, dynamic_ncols=True)
+    enabled = progress_enabled() if enabled is None else enabled
+    return tqdm(total=total, desc=desc, unit=unit, leave=False, dynamic_ncols=True, disable=not enabled)
 
 
 class BatchProgress:
