@@ -171,7 +171,6 @@ with_verdicts  # function, visrl/chapters/ch07_deviations.py; used by the notebo
 world_size_ablation  # function, visrl/chapters/ch07_deviations.py; used by the notebooks
 print_rules  # function, visrl/core/notebook.py; used by the notebooks
 _.leave  # attribute, visrl/core/progress.py; used by the notebooks
-difference  # variable, visrl/core/stats.py; used by the notebooks
 permutation_f_test  # function, visrl/core/stats.py; used by the package (through another object)
 hold_yaw_jitter_rad  # variable, visrl/flight/calibration.py; used by the package (through another object)
 pilot_turn_peak_rate_rad_s  # variable, visrl/flight/calibration.py; used by the package (through another object)
@@ -235,5 +234,13 @@ agreement_check  # function, visrl/vision/cameras/agreement.py; used by the note
 agreement_summary  # function, visrl/vision/cameras/agreement.py; used by the notebooks
 state_index  # function, visrl/vision/encoder.py; used by the package (through another object)
 
+# frameworks
 signum  # signal handler argument (signal.signal)
 tb  # __exit__ argument
+_.CACHE_DIR  # numba's config attribute (visrl/core/compiled.py), read by numba
+# kept for the tests that check real data paths
+parameters_cell_source  # function, visrl/core/params.py; tests check each notebook's parameters cell mirrors its dataclass
+quote_words  # function, visrl/analysis/thesis.py; tests check the thesis quotes in data/thesis/
+find_quote  # function, visrl/analysis/thesis.py; tests check the thesis quotes in data/thesis/
+THESIS_TXT  # variable, visrl/analysis/thesis.py; tests check the thesis quotes in data/thesis/
+QUOTE_MAX_WORDS  # variable, visrl/analysis/thesis.py; tests check the thesis quotes in data/thesis/

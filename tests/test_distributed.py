@@ -95,7 +95,8 @@ def _die_once(marker: str, value: int) -> int:
 
 
 def test_lost_worker_chunk_is_rerun(client, tmp_path):
-    out = map_chunks(_die_once, [(str(tmp_path / "a"), 1), (str(tmp_path / "b"), 2)], client=client)
+    # a chunk is an argument tuple or a dict of keyword arguments
+    out = map_chunks(_die_once, [(str(tmp_path / "a"), 1), {"marker": str(tmp_path / "b"), "value": 2}], client=client)
     assert out == [2, 4]
 
 

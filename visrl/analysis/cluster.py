@@ -83,7 +83,7 @@ def run_chunks_of(n_runs: int, chunk_runs: int | None, n_conditions: int = 1, n_
 
 def map_chunks(
     fn: Callable,
-    chunks: Sequence[tuple],
+    chunks: Sequence[tuple | dict],
     *,
     client=None,
     desc: str = "",
@@ -91,9 +91,10 @@ def map_chunks(
     unit: str = "runs",
     steps_of: Callable | None = None,
 ) -> list:
-    """``[fn(*args) for args in chunks]``, in-process or on ``client``, with a progress bar.
+    """``[fn(*args) for args in chunks]`` (``fn(**args)`` for a dict of keyword arguments),
+    in-process or on ``client``, with a progress bar.
 
-    ``fn`` must be importable (workers import it). The bar counts ``units[i]`` per finished chunk
+    ``fn`` must be importable (workers import it; a ``functools.partial`` of such a function is). The bar counts ``units[i]`` per finished chunk
     and shows agent-steps/s from ``steps_of(result)``. On a client a chunk whose worker died is
     recomputed (``RETRIES``); the first chunk that still fails cancels the others and raises.
     Results come back in chunk order, only once every chunk is done.
@@ -115,11 +116,16 @@ def map_chunks(
 
         if client is None:
             for i, args in enumerate(chunks):
-                tick(i, fn(*args))
+                tick(i, fn(**args) if isinstance(args, dict) else fn(*args))
             return results
         from distributed import as_completed  # deferred: heavy optional import
 
-        futures = [client.submit(fn, *args, retries=RETRIES, pure=False) for args in chunks]
+        futures = [
+            client.submit(fn, **args, retries=RETRIES, pure=False)
+            if isinstance(args, dict)
+            else client.submit(fn, *args, retries=RETRIES, pure=False)
+            for args in chunks
+        ]
         index = {f.key: i for i, f in enumerate(futures)}
         try:
             for fut, res in as_completed(futures, with_results=True):

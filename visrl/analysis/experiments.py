@@ -129,25 +129,18 @@ def run_conditions(
         parts = [train(conditions, n_runs, seed, **train_kw)]
     else:
         ranges = cluster.run_chunks_of(n_runs, chunk_runs, n_workers=cluster.n_workers(client))
-        chunks = [(conditions, n_runs, seed, list(r)) for r in ranges]
         parts = cluster.map_chunks(
-            functools.partial(train_runs, **train_kw),
-            chunks,
+            functools.partial(train, conditions, n_runs, seed, **train_kw),
+            [{"run_ids": list(r)} for r in ranges],
             client=client,
             desc="room runs",
-            units=[len(conditions) * len(c[-1]) for c in chunks],
+            units=[len(conditions) * len(r) for r in ranges],
             steps_of=lambda p: p.agent_steps,
         )
     res = _assemble(parts, time.perf_counter() - t0)
     if path is not None:
         result_cache.save(path, {f.name: getattr(res, f.name) for f in fields(RoomTrainResult)})
     return res
-
-
-def train_runs(conditions, n_runs, seed, run_ids, **train_kw) -> RoomTrainResult:
-    """:func:`visrl.room.engine.train` of the runs ``run_ids``: one chunk of a sweep (positional,
-    so :func:`visrl.analysis.cluster.map_chunks` can send it to a worker)."""
-    return train(conditions, n_runs, seed, run_ids=run_ids, **train_kw)
 
 
 def _assemble(parts: list[RoomTrainResult], seconds: float) -> ExperimentResult:
