@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import importlib.metadata
 import io
 import json
 import os
@@ -32,6 +31,7 @@ import numpy as np
 import pandas as pd
 
 from visrl import __version__
+from visrl.analysis.environment import installed_versions
 from visrl.core.compiled import source_fingerprint
 from visrl.core.io import atomic_path
 from visrl.core.notebook import PROJECT_ROOT
@@ -54,21 +54,9 @@ def enabled() -> bool:
     return os.environ.get(ENV_DISABLE, "").strip().lower() in _FALSE
 
 
-def code_fingerprint() -> str:
-    """SHA-256 of every ``.py`` file of the package (path and content), computed once
-    (:func:`visrl.core.compiled.source_fingerprint`, which also keys the compiled kernels)."""
-    return source_fingerprint()
-
-
 def library_versions(names=VERSIONED) -> dict[str, str | None]:
     """Installed versions of ``names`` (``None`` for one that is not installed)."""
-    out = {}
-    for name in names:
-        try:
-            out[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            out[name] = None
-    return out
+    return installed_versions(names)
 
 
 def cache_key(params: dict) -> str:
@@ -77,7 +65,7 @@ def cache_key(params: dict) -> str:
     blob = json.dumps(
         {
             "version": __version__,
-            "code": code_fingerprint(),
+            "code": source_fingerprint(),  # also keys the compiled kernels
             "format": FORMAT,
             "libraries": library_versions(),
             **params,

@@ -39,15 +39,20 @@ def _requirement_names() -> list[str]:
     return list(dict.fromkeys(names))
 
 
-def package_versions() -> dict[str, str | None]:
-    """Installed version of every dependency (``None`` if not installed), via importlib.metadata."""
+def installed_versions(names) -> dict[str, str | None]:
+    """Installed version of each of ``names`` (``None`` if not installed), via importlib.metadata."""
     out = {}
-    for name in _requirement_names():
+    for name in names:
         try:
             out[name] = importlib.metadata.version(name)
         except importlib.metadata.PackageNotFoundError:
             out[name] = None
     return out
+
+
+def package_versions() -> dict[str, str | None]:
+    """Installed version of every declared dependency."""
+    return installed_versions(_requirement_names())
 
 
 def git_state(root: Path = ROOT) -> dict:
