@@ -1,20 +1,7 @@
-"""Tables of notebook 03 (why the option helps, exploration, penalty, gamma/alpha); the
-figures that draw them are in :mod:`visrl.plots.options` and :mod:`visrl.plots.room`.
-
-- :func:`blind_map_data` / :func:`blind_fraction_table`: poses where no column sees a colour
-  (the states the option acts in), per task and heading (ray-cast camera).
-- :func:`final_block_episodes` / :func:`outlier_table` / :func:`outlier_shares`: episodes of
-  the fully greedy block, how many are outliers (above Q3 + 1.5 IQR of the task's pooled
-  final episodes), and each run's outlier share with a 95% interval over runs.
-- :func:`greedy_actions` / :func:`greedy_action_shares`: for each state, the share of runs
-  whose learned greedy action is forward / left / right / option, or that never visited it.
-- :func:`consistency_table` / :func:`modal_share_by_state`: how often runs agree on a
-  state's greedy action, and with the rule-based controller.
-- :func:`rule_agreement_per_run`: per run, agreement of the greedy actions with the rule-based controller.
-- :func:`ratio_interval` / :func:`option_factor_table`: the option factor with a bootstrap
-  interval over runs, side by side with the thesis' "about k".
-- :func:`sensitivity_table`: mean and 95% interval per parameter value (significance:
-  :func:`visrl.core.stats.permutation_f_test`).
+"""Tables of notebook 03 (why the option helps, exploration, penalty, gamma/alpha): blind poses,
+outlier episodes of the greedy block, the runs' greedy actions and their agreement with the
+rule-based controller, the option factor against the thesis' band, and parameter sensitivity.
+The figures that draw them are in :mod:`visrl.plots.options` and :mod:`visrl.plots.room`.
 """
 
 from __future__ import annotations
@@ -315,7 +302,7 @@ def band_verdict(lo: float, hi: float, band: tuple[float, float]) -> str:
 
 def ratio_interval(a, b, n_boot: int = 4999, seed=0, level: float = 0.95) -> tuple[float, float, float]:
     """mean(a) / mean(b) with a percentile bootstrap interval over runs (each group resampled by
-    run; the same resampling as :class:`visrl.core.notebook.Ratio`). NaNs with fewer than 2 runs."""
+    run; the same resampling as :class:`visrl.analysis.verdicts.Ratio`). NaNs with fewer than 2 runs."""
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
     a, b = a[np.isfinite(a)], b[np.isfinite(b)]
