@@ -126,17 +126,17 @@ def run_conditions(
     client = cluster.resolve_client(client)
     t0 = time.perf_counter()
     if client is None and chunk_runs is None:
-        parts = [train(conditions, n_runs, seed, **train_kw)]
+        chunks = [None]  # one call of every run: train batches each task's conditions itself
     else:
-        ranges = cluster.run_chunks_of(n_runs, chunk_runs, n_workers=cluster.n_workers(client))
-        parts = cluster.map_chunks(
-            functools.partial(train, conditions, n_runs, seed, **train_kw),
-            [{"run_ids": list(r)} for r in ranges],
-            client=client,
-            desc="room runs",
-            units=[len(conditions) * len(r) for r in ranges],
-            steps_of=lambda p: p.agent_steps,
-        )
+        chunks = [list(r) for r in cluster.run_chunks_of(n_runs, chunk_runs, n_workers=cluster.n_workers(client))]
+    parts = cluster.map_chunks(
+        functools.partial(train, conditions, n_runs, seed, **train_kw),
+        [{"run_ids": run_ids} for run_ids in chunks],
+        client=client,
+        desc="room runs",
+        units=[len(conditions) * (n_runs if run_ids is None else len(run_ids)) for run_ids in chunks],
+        steps_of=lambda p: p.agent_steps,
+    )
     res = _assemble(parts, time.perf_counter() - t0)
     if path is not None:
         result_cache.save(path, {f.name: getattr(res, f.name) for f in fields(RoomTrainResult)})
