@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis import blocks
+from visrl.analysis.tables import band_verdict
 from visrl.core.seeding import make_rng
 from visrl.core.stats import mean_ci
 from visrl.core.validation import check_range
@@ -282,22 +283,6 @@ def rule_agreement_per_run(q: np.ndarray, extended: bool, n_goals: int, states: 
     seen = act >= 0
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(seen.any(axis=1), (same & seen).sum(axis=1) / seen.sum(axis=1), np.nan)
-
-
-def band_verdict(lo: float, hi: float, band: tuple[float, float]) -> str:
-    """Verdict of an interval ``[lo, hi]`` against the thesis' band ``(blo, bhi)``.
-
-    "reproduced" when the interval lies inside the band, "not reproduced" when it lies wholly
-    outside, "not shown" when it straddles an edge or is undefined (``lo`` not finite).
-    """
-    blo, bhi = band
-    if not np.isfinite(lo):
-        return "not shown"
-    if blo <= lo and hi <= bhi:
-        return "reproduced"
-    if hi < blo or lo > bhi:
-        return "not reproduced"
-    return "not shown"
 
 
 def ratio_interval(a, b, n_boot: int = 4999, seed=0, level: float = 0.95) -> tuple[float, float, float]:

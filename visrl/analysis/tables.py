@@ -170,10 +170,21 @@ def _verdict(kind: str, tol: float | None, row: dict) -> str:
     t, lo, hi = row["thesis"], row["ci_low"], row["ci_high"]
     if kind == "contains":
         return "reproduced" if lo <= t <= hi else "not reproduced"
-    band_lo, band_hi = sorted((t * (1 - tol), t * (1 + tol)))
-    if band_lo <= lo and hi <= band_hi:
+    return band_verdict(lo, hi, sorted((t * (1 - tol), t * (1 + tol))))
+
+
+def band_verdict(lo: float, hi: float, band: tuple[float, float]) -> str:
+    """Verdict of an interval ``[lo, hi]`` against the thesis' band ``(blo, bhi)``.
+
+    "reproduced" when the interval lies inside the band, "not reproduced" when it lies wholly
+    outside, "not shown" when it straddles an edge or is undefined (``lo`` not finite).
+    """
+    blo, bhi = band
+    if not np.isfinite(lo):
+        return "not shown"
+    if blo <= lo and hi <= bhi:
         return "reproduced"
-    if hi < band_lo or lo > band_hi:
+    if hi < blo or lo > bhi:
         return "not reproduced"
     return "not shown"
 
