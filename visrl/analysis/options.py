@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis import blocks
-from visrl.analysis.tables import band_verdict
+from visrl.analysis.verdicts import band_verdict
 from visrl.core.seeding import make_rng
 from visrl.core.stats import mean_ci
 from visrl.core.validation import check_range

@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis.thesis import PUBLISHED_COLUMNS, published
-from visrl.analysis.verdicts import fmt_value
+from visrl.analysis.verdicts import band_verdict, fmt_value
 from visrl.core.stats import mean_ci
 
 RULES = ("within N%", "interval contains", "same rank order")
@@ -171,22 +171,6 @@ def _verdict(kind: str, tol: float | None, row: dict) -> str:
     if kind == "contains":
         return "reproduced" if lo <= t <= hi else "not reproduced"
     return band_verdict(lo, hi, sorted((t * (1 - tol), t * (1 + tol))))
-
-
-def band_verdict(lo: float, hi: float, band: tuple[float, float]) -> str:
-    """Verdict of an interval ``[lo, hi]`` against the thesis' band ``(blo, bhi)``.
-
-    "reproduced" when the interval lies inside the band, "not reproduced" when it lies wholly
-    outside, "not shown" when it straddles an edge or is undefined (``lo`` not finite).
-    """
-    blo, bhi = band
-    if not np.isfinite(lo):
-        return "not shown"
-    if blo <= lo and hi <= bhi:
-        return "reproduced"
-    if hi < blo or lo > bhi:
-        return "not reproduced"
-    return "not shown"
 
 
 def _rank_verdicts(rows: list[dict]) -> None:

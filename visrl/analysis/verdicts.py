@@ -118,6 +118,22 @@ def runs_text(n: int | None) -> str:
     return f"about {r:,} runs per group would decide it{tail}"
 
 
+def band_verdict(lo: float, hi: float, band: tuple[float, float]) -> str:
+    """Verdict of an interval ``[lo, hi]`` against the thesis' band ``(blo, bhi)``.
+
+    "reproduced" when the interval lies inside the band, "not reproduced" when it lies wholly
+    outside, "not shown" when it straddles an edge or is undefined (``lo`` not finite).
+    """
+    blo, bhi = band
+    if not np.isfinite(lo):
+        return "not shown"
+    if blo <= lo and hi <= bhi:
+        return "reproduced"
+    if hi < blo or lo > bhi:
+        return "not reproduced"
+    return "not shown"
+
+
 @dataclass
 class Outcome:
     """What a test found; ``decide(p)`` gives the verdict for the (Holm-corrected) p-value."""
@@ -354,12 +370,7 @@ class Ratio:
             how = "bootstrap over runs"
         la, lb = self.labels
         text = f"{la} / {lb} = {_ci_text(m, lo, hi)} ({how}), {band_text} (n = {', '.join(map(str, ns))})"
-        if lo >= lo_b and hi <= hi_b:
-            verdict = "reproduced"
-        elif hi < lo_b or lo > hi_b:
-            verdict = "not reproduced"
-        else:
-            verdict = "not shown"
+        verdict = band_verdict(lo, hi, (lo_b, hi_b))
         needed = None
         if verdict == "not shown":
             n = min(ns)
