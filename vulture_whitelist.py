@@ -171,7 +171,6 @@ with_verdicts  # function, visrl/chapters/ch07_deviations.py; used by the notebo
 world_size_ablation  # function, visrl/chapters/ch07_deviations.py; used by the notebooks
 print_rules  # function, visrl/core/notebook.py; used by the notebooks
 _.leave  # attribute, visrl/core/progress.py; used by the notebooks
-permutation_f_test  # function, visrl/core/stats.py; used by the package (through another object)
 hold_yaw_jitter_rad  # variable, visrl/flight/calibration.py; used by the package (through another object)
 pilot_turn_peak_rate_rad_s  # variable, visrl/flight/calibration.py; used by the package (through another object)
 yaw_overshoot_frac  # variable, visrl/flight/calibration.py; used by the package (through another object)
