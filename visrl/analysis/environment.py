@@ -10,6 +10,7 @@ import importlib.metadata
 import platform
 import re
 import subprocess
+import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -21,8 +22,6 @@ def _requirement_names() -> list[str]:
     specs: list[str] = []
     pyproject = ROOT / "pyproject.toml"
     if pyproject.exists():  # a source checkout: the declaration itself
-        import tomllib  # stdlib; only needed here
-
         project = tomllib.loads(pyproject.read_text()).get("project", {})
         specs = list(project.get("dependencies", []))
         for extra in project.get("optional-dependencies", {}).values():
@@ -40,15 +39,20 @@ def _requirement_names() -> list[str]:
     return list(dict.fromkeys(names))
 
 
-def package_versions() -> dict[str, str | None]:
-    """Installed version of every dependency (``None`` if not installed), via importlib.metadata."""
+def installed_versions(names) -> dict[str, str | None]:
+    """Installed version of each of ``names`` (``None`` if not installed), via importlib.metadata."""
     out = {}
-    for name in _requirement_names():
+    for name in names:
         try:
             out[name] = importlib.metadata.version(name)
         except importlib.metadata.PackageNotFoundError:
             out[name] = None
     return out
+
+
+def package_versions() -> dict[str, str | None]:
+    """Installed version of every declared dependency."""
+    return installed_versions(_requirement_names())
 
 
 def git_state(root: Path = ROOT) -> dict:

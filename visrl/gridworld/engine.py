@@ -29,9 +29,9 @@ import pandas as pd
 from numba import njit
 
 from visrl.analysis import blocks
-from visrl.core.distributed import check_sweep, map_chunks, n_workers, resolve_client, run_chunks_of
+from visrl.analysis.cluster import map_chunks, n_workers, resolve_client, run_chunks_of
 from visrl.core.seeding import counter_uniform, make_rng, run_seed_sequences, split_run_seed, stream_key
-from visrl.core.validation import check_bool, check_choice, check_int, check_probability
+from visrl.core.validation import check_bool, check_choice, check_int, check_probability, check_sweep
 from visrl.gridworld.world import GridWorld, GridWorldParams
 from visrl.learning.learner import METHODS, TIE_RULES, UNSEEN_RULES, EpisodeLog, select_one, update_one
 
@@ -507,7 +507,7 @@ def run_conditions(
 
     One batch's wall time is set by its slowest run, not by the sum over conditions: that is the
     in-process default. With a ``client`` (a ``dask.distributed.Client``; None uses
-    :func:`visrl.core.distributed.get_client`) or ``chunk_runs``, the runs are cut into chunks (one
+    :func:`visrl.analysis.cluster.get_client`) or ``chunk_runs``, the runs are cut into chunks (one
     condition x ``chunk_runs`` runs) and laid side by side in canonical order: bit-identical.
     ``options``: the fields of :class:`Options` (``count_undo``: the thesis' "shuttling" in front
     of a goal; ``ties="random"``: an ablation of docs/method.md §6.1's rule).
