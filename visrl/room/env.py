@@ -14,6 +14,7 @@ import numpy as np
 from gymnasium import spaces
 
 from visrl.core.validation import check_choice, check_int, check_range
+from visrl.room.frames import room_frame
 from visrl.room.model import RoomModel, make_room_camera, start_pose
 from visrl.room.rules import ACTION_SETS, N_ACTIONS, REWARDS, START_MODES
 from visrl.scene import tasks as room
@@ -127,7 +128,7 @@ class RoomEnv(gym.Env):
     pybullet camera view (``render_width`` x ``render_height``, default 240 x 180, same field
     of view; the detected pixels highlighted, the thirds drawn, the state string on top)
     beside a top-down map of the room with the markers, the flight area, the trajectory of
-    the episode so far and the last action: the frames of :mod:`visrl.plots.animation`.
+    the episode so far and the last action: the frames of :mod:`visrl.room.frames`.
     The render camera is its own pybullet client, made at the first render; the
     observation's camera is untouched.
 
@@ -279,9 +280,6 @@ class RoomEnv(gym.Env):
             return None
         if self._pose is None:
             raise RuntimeError("render() needs a pose: call reset() first")
-        # function-level import: visrl.plots.animation imports this module (a real cycle)
-        from visrl.plots.animation import room_frame
-
         if self._render_camera is None:
             k = self._init_kwargs
             self._render_camera = PybulletCamera(
