@@ -102,21 +102,10 @@ def test_random_starts_lattice_and_draw_order():
         random_starts(cor, 3, 2)
 
 
-def test_room_figures_smoke(tmp_path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from visrl.plots.room import blind_map_data, write_room_figures
+def test_blind_map_data():
+    from visrl.plots.room import blind_map_data
 
     xs, ys, seen = blind_map_data("one_goal", headings=(0, 8), spacing=0.5, width=160, height=120)
     i, j = np.argmin(np.abs(ys)), np.argmin(np.abs(xs))
     assert not seen[0, i, j] and seen[1, i, j]  # room centre: goal behind at heading 0, ahead at 8
     assert not seen[0].any()  # facing North the South-wall goal is never in view
-    paths = write_room_figures(tmp_path, width=80, height=60)
-    assert [p.name for p in paths] == [
-        "room_what_the_drone_sees_one_goal.png",
-        "room_what_the_drone_sees_two_goal.png",
-        "room_what_the_drone_sees_corridor.png",
-        "room_blind_map_one_goal.png",
-    ]
-    assert all(p.stat().st_size > 1000 for p in paths)

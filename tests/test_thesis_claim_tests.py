@@ -102,7 +102,7 @@ def test_learning_sd_leaves_out_the_final_block():
 def test_declarations_name_claims_of_the_csv():
     ids = set(claims()["claim_id"])
     for mod in (ch01, ch02, ch03, ch05, ch06):
-        declared = set(mod.issue19_declared()["claim"])
         checks = {c[0] for c in getattr(mod, "ISSUE19_CHECKS", ())}
+        declared = {c[0] for c in mod.ISSUE19_CLAIMS} | checks
         assert declared - checks <= ids, (mod.__name__, declared - checks - ids)
         assert not (checks & ids), "a project check is not a thesis claim"

@@ -10,7 +10,6 @@ import pandas as pd
 
 from visrl.analysis.claims import AllOf  # noqa: F401  (the notebook calls ch.AllOf)
 from visrl.analysis.options import band_verdict, ratio_interval
-from visrl.analysis.thesis import declaration_rules
 from visrl.core.params import Int, NotebookParams, Real, mode, plain
 from visrl.core.stats import (
     t_quantile,
@@ -288,11 +287,6 @@ ISSUE19_CHECKS = (
         "Mann-Whitney U, vision lower",
     ),
 )
-
-
-def issue19_declared() -> pd.DataFrame:
-    """The declarations above as (claim, rule) lines for :func:`visrl.core.notebook.print_rules`."""
-    return declaration_rules(ISSUE19_CLAIMS + ISSUE19_CHECKS)
 
 
 def shape_verdict(fit: dict, shape: str) -> tuple[str, str]:

@@ -16,7 +16,6 @@ from scipy import stats as _st
 from visrl.analysis import blocks, experiments
 from visrl.analysis.claims import AllOf, Difference, Equivalence, MedianDifference, NotTested, Outcome, Ratio, Verdict
 from visrl.analysis.tables import side_by_side
-from visrl.analysis.thesis import declaration_rules
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Seq, mode, plain
 from visrl.core.stats import mean_ci
 from visrl.plots.animation import select_episode
@@ -457,11 +456,6 @@ ISSUE19_CLAIMS = (  # (claim, form, data, test)
      f"share above the thesis' 0 of {THESIS_RUNS} per duration; else not shown"),
 )
 # fmt: on
-
-
-def issue19_declared() -> pd.DataFrame:
-    """The declarations above as (claim, rule) lines for :func:`visrl.core.notebook.print_rules`."""
-    return declaration_rules(ISSUE19_CLAIMS)
 
 
 def last_episode_steps(needed_frame: pd.DataFrame) -> pd.DataFrame:

@@ -11,7 +11,7 @@ import pandas as pd
 from scipy import stats as scipy_stats
 
 from visrl.analysis.claims import Difference, NotTested, Outcome
-from visrl.analysis.thesis import declaration_rules, published
+from visrl.analysis.thesis import published
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode
 
 TASKS = ("one_goal", "two_goal")
@@ -152,11 +152,6 @@ ISSUE19_CLAIMS = (
         "Kendall's tau-b of (alpha, steps) over runs, negative",
     ),
 )
-
-
-def issue19_declared() -> pd.DataFrame:
-    """The declarations above as (claim, rule) lines for :func:`visrl.core.notebook.print_rules`."""
-    return declaration_rules(ISSUE19_CLAIMS)
 
 
 @dataclass

@@ -13,7 +13,6 @@ import pandas as pd
 from visrl.analysis import blocks
 from visrl.analysis.blocks import summarize_runs
 from visrl.analysis.claims import NotTested
-from visrl.analysis.thesis import declaration_rules
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode, plain
 from visrl.core.stats import mean_ci
 from visrl.core.validation import check_choice
@@ -434,11 +433,6 @@ ISSUE19_CLAIMS = (
 )
 #: the learning study's condition that judges the spread claim
 SPREAD_CONDITION = "all"
-
-
-def issue19_declared() -> pd.DataFrame:
-    """The declarations above as (claim, rule) lines for :func:`visrl.core.notebook.print_rules`."""
-    return declaration_rules(ISSUE19_CLAIMS)
 
 
 def learning_sd(learn: pd.DataFrame) -> pd.DataFrame:

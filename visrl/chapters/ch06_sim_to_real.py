@@ -15,16 +15,13 @@ from scipy import stats as st
 from visrl.analysis import blocks
 from visrl.analysis.blocks import final_block_size, summarize_runs
 from visrl.analysis.claims import Difference, NotTested, Outcome
-from visrl.analysis.thesis import declaration_rules
 from visrl.core.notebook import PROJECT_ROOT
 from visrl.core.params import Int, NotebookParams, derived, mode
 from visrl.core.stats import mean_ci
 from visrl.flight import calibration, emulator, flightlog, flights
-from visrl.flight import params as flight_params
 from visrl.flight.flightlog import real_log_dir
 from visrl.flight.params import EmulatorParams
 from visrl.learning.schedule import epsilon_schedule
-from visrl.plots import animation
 
 FLIGHTS_DIR = PROJECT_ROOT / "data" / "flights"
 
@@ -173,14 +170,7 @@ def declared_rules() -> pd.DataFrame:
     return pd.DataFrame(list(DECLARED), columns=["rule", "what decides it"])
 
 
-# ============================================================================ wrappers
-# Every call into visrl.flight.* goes through the functions below: the notebook's interface to
-# the emulator and its logs.
-
-
-def parts_table() -> pd.DataFrame:
-    """Every parameter of every part of the default emulated drone (part, parameter, value)."""
-    return flight_params.parts_table(EmulatorParams())
+# ============================================================================ the flights and logs
 
 
 def ideal_equals_simulation(seed: int, n_runs: int = 3, n_episodes: int = 20) -> bool:
@@ -193,11 +183,6 @@ def ideal_equals_simulation(seed: int, n_runs: int = 3, n_episodes: int = 20) ->
             sim.sort_values(["run", "episode"]).steps.to_numpy(),
         )
     )
-
-
-def read_training_logs(paths) -> tuple[str, pd.DataFrame]:
-    """(the first log's read statistics, the episodes of every log)."""
-    return flightlog.read_log(paths[0]).stats.summary(), flights.episodes_from_logs(paths)
 
 
 def log_runs_table(logged: pd.DataFrame) -> pd.DataFrame:
@@ -214,40 +199,12 @@ def log_runs_table(logged: pd.DataFrame) -> pd.DataFrame:
     )
 
 
-def learning_study(n_runs: int, seed: int) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """(every emulator variant flown ``n_runs`` times, the simulated agent's ``n_runs`` runs), with the same seeds."""
-    study = flights.variant_study(n_runs, seed, variants={**flights.VARIANTS, **flights.MOTION_VARIANTS})
-    return study, flights.simulated_training(n_runs, seed)
-
-
-def trajectories(path) -> pd.DataFrame:
-    return flights.trajectory_by_episode(path)
-
-
 def validation_logs_frame(validation_logs: dict) -> pd.DataFrame:
     if not validation_logs:
         return pd.DataFrame(columns=["checkpoint", "steps"])
     return pd.concat(
         [flights.episodes_from_logs([p]).assign(checkpoint=c) for c, p in validation_logs.items()], ignore_index=True
     )
-
-
-def transfer(n_runs: int, seed: int) -> pd.DataFrame:
-    """Experiment (b): simulated Q-tables flown on the emulated drone and in simulation."""
-    return flights.transfer_study(n_runs, seed)
-
-
-def offset_table(study: pd.DataFrame, reference: str = "simulation", block: int | None = None) -> pd.DataFrame:
-    return flights.offset_table(study, reference=reference, block=block or final_block_episodes(study))
-
-
-def effect_table(study: pd.DataFrame, block: int | None = None) -> pd.DataFrame:
-    return flights.effect_table(study, block=block or final_block_episodes(study))
-
-
-def camera_study(n_runs: int, seed: int, n_episodes: int, strength: float = 0.5) -> pd.DataFrame:
-    """The emulated flight through the pybullet camera and the YUV rule, clean vs noisy camera model."""
-    return flights.variant_study(n_runs, seed, variants=flights.camera_variants(strength), n_episodes=n_episodes)
 
 
 def calibration_report(real_log_dir):
@@ -269,11 +226,6 @@ def derived_vs_defaults(report) -> pd.DataFrame:
     out = pd.DataFrame(rows, columns=["emulator parameter", "from the logs", "default"])
     out["default - derived"] = out["default"] - out["from the logs"]
     return out.round(4)
-
-
-def flight_animation(path, name: str, figures_dir=None):
-    """The inline animation of one logged episode (its GIF saved in full mode only)."""
-    return animation.animate(animation.flight_frames(path), name=name, figures_dir=figures_dir)
 
 
 # ============================================================================ analysis
@@ -488,11 +440,6 @@ ISSUE19_CLAIMS = (
         f"ratio to {TWO_HOURS:g} h: 95% interval within {TWO_HOURS_BAND} (1.5 to 2.5 h: 'about two' to the hour)",
     ),
 )
-
-
-def issue19_declared() -> pd.DataFrame:
-    """The declarations above as (claim, rule) lines for :func:`visrl.core.notebook.print_rules`."""
-    return declaration_rules(ISSUE19_CLAIMS)
 
 
 def greed_blocks(frame: pd.DataFrame) -> pd.DataFrame:

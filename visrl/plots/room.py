@@ -3,19 +3,16 @@ sees nothing (the one-goal room's positions from which no marker is in view, ray
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
-from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 
 from visrl.analysis.options import blind_map_data
-from visrl.core.notebook import save_figure
 from visrl.core.validation import check_choice
 from visrl.plots.common import ROLES, colour, finish
 from visrl.room.frames import highlight_detections
-from visrl.scene.tasks import N_HEADINGS, TASK_NAMES, Task, get_task
+from visrl.scene.tasks import N_HEADINGS, Task, get_task
 from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import (
     RULES,
@@ -139,20 +136,3 @@ def blind_map(
     fig.supxlabel("x (m)", fontsize=9)
     fig.supylabel("y (m)", fontsize=9)
     return finish(fig)
-
-
-def write_room_figures(figures_dir: str | os.PathLike, width: int = 800, height: int = 600) -> list[Path]:
-    """Write the what-the-drone-sees figure of every task and the one-goal blind map under ``figures_dir``.
-
-    Files: ``room_what_the_drone_sees_<task>.png`` and ``room_blind_map_one_goal.png``
-    (atomic writes). Returns the paths.
-    """
-    paths = []
-    for task in TASK_NAMES:
-        fig = what_the_drone_sees(task, width=width, height=height)
-        paths.append(save_figure(fig, f"room_what_the_drone_sees_{task}", figures_dir))
-        plt.close(fig)
-    fig = blind_map("one_goal", width=width, height=height)
-    paths.append(save_figure(fig, "room_blind_map_one_goal", figures_dir))
-    plt.close(fig)
-    return [Path(p) for p in paths]
