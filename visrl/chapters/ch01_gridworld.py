@@ -7,13 +7,11 @@ from typing import ClassVar
 
 import numpy as np
 import pandas as pd
+from scipy import stats as st
 
 from visrl.analysis.claims import AllOf  # noqa: F401  (the notebook calls ch.AllOf)
 from visrl.analysis.options import band_verdict, ratio_interval
 from visrl.core.params import Int, NotebookParams, Real, mode, plain
-from visrl.core.stats import (
-    t_quantile,
-)
 from visrl.gridworld.engine import last_episodes, steps_to_final
 from visrl.gridworld.world import GridWorldParams
 
@@ -143,25 +141,24 @@ def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n
     reproduced, else not shown (fewer than 2 runs: not shown). Returns ``(frame, table)`` like
     :func:`visrl.analysis.tables.side_by_side`.
     """
-    rows = []
+
+    def fmt(x):
+        return "nan" if x is None or not np.isfinite(x) else f"{x:,.0f}" if abs(x) >= 1000 else f"{x:.3g}"
+
+    rows, shown = [], []
     for s in specs:
-        a = np.asarray(s["a"], dtype=float)
-        b = np.asarray(s["b"], dtype=float)
+        a, b = (np.asarray(s[k], dtype=float) for k in ("a", "b"))
         a, b = a[np.isfinite(a)], b[np.isfinite(b)]
         if s["kind"] == "ratio":
             m, lo, hi = ratio_interval(a, b, n_boot, seed)
         else:
             m = float(a.mean() - b.mean()) if a.size and b.size else float("nan")
             lo = hi = float("nan")
-            if a.size >= 2 and b.size >= 2:
-                va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
-                se = (va + vb) ** 0.5
-                df = (va + vb) ** 2 / (va**2 / (a.size - 1) + vb**2 / (b.size - 1)) if se > 0 else a.size + b.size - 2
-                h = float(t_quantile(0.975, df)) * se
-                lo, hi = m - h, m + h
-        blo, bhi = s["band"]
+            if a.size >= 2 and b.size >= 2:  # Welch's interval; without spread in either group, the point
+                lo, hi = st.ttest_ind(a, b, equal_var=False).confidence_interval() if np.ptp(a) or np.ptp(b) else (m, m)
+        (blo, bhi), t, n = s["band"], float(s["thesis"]), int(min(a.size, b.size))
         verdict = band_verdict(lo, hi, (blo, bhi))
-        t = float(s["thesis"])
+        lo, hi = (float(v) if np.isfinite(v) else None for v in (lo, hi))
         rows.append(
             {
                 "task": s["task"],
@@ -169,34 +166,27 @@ def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n
                 "measure": s["measure"],
                 "thesis": t,
                 "visrl_mean": m,
-                "ci_low": lo if np.isfinite(lo) else None,
-                "ci_high": hi if np.isfinite(hi) else None,
-                "n_runs": int(min(a.size, b.size)),
+                "ci_low": lo,
+                "ci_high": hi,
+                "n_runs": n,
                 "ratio": m / t if t else None,
                 "verdict": verdict,
                 "band": [blo, bhi],
             }
         )
-
-    def fmt(x):
-        return "nan" if x is None or not np.isfinite(x) else f"{x:,.0f}" if abs(x) >= 1000 else f"{x:.3g}"
-
-    frame = pd.DataFrame(
-        {
-            "measure": [r["measure"].replace("_", " ")[:34] for r in rows],
-            "condition": [r["condition"] for r in rows],
-            "thesis": [fmt(r["thesis"]) for r in rows],
-            "band": [f"[{fmt(r['band'][0])}, {fmt(r['band'][1])}]" for r in rows],
-            "visrl (95% CI)": [
-                f"{fmt(r['visrl_mean'])} [{fmt(r['ci_low'])}, {fmt(r['ci_high'])}]"
-                if r["ci_low"] is not None
-                else fmt(r["visrl_mean"])
-                for r in rows
-            ],
-            "n": [r["n_runs"] for r in rows],
-            "verdict": [r["verdict"] for r in rows],
-        }
-    )
+        visrl = f"{fmt(m)} [{fmt(lo)}, {fmt(hi)}]" if lo is not None else fmt(m)
+        shown.append(
+            (
+                s["measure"].replace("_", " ")[:34],
+                s["condition"],
+                fmt(t),
+                f"[{fmt(blo)}, {fmt(bhi)}]",
+                visrl,
+                n,
+                verdict,
+            )
+        )
+    frame = pd.DataFrame(shown, columns=["measure", "condition", "thesis", "band", "visrl (95% CI)", "n", "verdict"])
     return frame, {
         "table_id": table_id,
         "title": title,
