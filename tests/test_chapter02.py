@@ -11,6 +11,7 @@ import pytest
 
 from visrl.analysis.claims import Difference, Findings, NotTested, Ratio, Verdict
 from visrl.chapters import ch02_rooms as ch
+from visrl.core.notebook import print_rules
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,8 +32,9 @@ def synthetic_frame(n_runs=4, seed=0) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def test_declared_rules_fit_in_100_characters():
-    text = ch.declared_text()
+def test_declared_rules_fit_in_100_characters(capsys):
+    print_rules(ch.declared())
+    text = capsys.readouterr().out
     assert max(len(line) for line in text.splitlines()) <= 100
     assert "within 20%" in text and "[1.6, 2.5]" in text
     assert ch.TWICE_BAND == (1.6, 2.5)

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.chapters import ch04_corridor as ch
+from visrl.core.notebook import print_rules
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -52,8 +53,9 @@ def test_comparison_table_fits():
         assert max(len(line) for line in t.to_string().splitlines()) <= 100
 
 
-def test_power_follows_the_pilots():
+def test_power_follows_the_pilots(capsys):
     assert ch.learns_power(123, 50) is None
     assert ch.learns_power(500, 50) > 0.99
     assert ch.learns_power(200, 1) < 0.8  # one run: never enough to assert
-    assert max(len(line) for line in ch.declared_text().splitlines()) <= 100
+    print_rules(ch.declared())
+    assert max(len(line) for line in capsys.readouterr().out.splitlines()) <= 100

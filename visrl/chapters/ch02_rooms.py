@@ -4,7 +4,6 @@ the rules its verdicts use (declared before the numbers), and the helpers its ce
 from __future__ import annotations
 
 import math
-import textwrap
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -160,13 +159,6 @@ def declared() -> pd.DataFrame:
         ("all p-values", "Holm-corrected over the notebook's claims, alpha 0.05"),
     ]
     return pd.DataFrame(rows, columns=["what", "rule"])
-
-
-def declared_text() -> str:
-    """:func:`declared` as lines of at most 100 characters ("- what: rule")."""
-    return "\n".join(
-        textwrap.fill(f"- {w}: {r}", 100, subsequent_indent="    ") for w, r in declared().itertuples(index=False)
-    )
 
 
 # ============================================================================ tests with several parts

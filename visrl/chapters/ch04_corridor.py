@@ -3,7 +3,6 @@ its verdicts use (declared before the numbers), and the helpers its cells call."
 
 from __future__ import annotations
 
-import textwrap
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -67,21 +66,21 @@ def beats_rule_test(agent_steps, rule_steps: float, rule_reaches_goal: bool = Tr
     return MedianDifference(agent_steps, float(rule_steps), "less", labels=("agent", "rule-based"), seed=seed)
 
 
-def declared_text() -> str:
-    """The rules above as lines of at most 100 characters for the "Declared before the numbers" cell."""
-    return "\n".join(
-        textwrap.fill(line, 100, subsequent_indent="    ")
-        for line in [
-            "- no published numbers: the thesis (§6.1.6) describes the corridor qualitatively only",
-            f"- 'the agent learns the corridor': {LEARNS_RULE}",
-            f"- 'fewer steps than the rule-based controller' (a project check): {BEATS_RULE}",
-            "- 'every greedy episode reaches the goal': every run's final-block success rate is 1",
-            "- all p-values Holm-corrected over the notebook's claims, alpha 0.05; an assert only where the declared "
-            "power is >= 0.8 (normal approximation from pilots of 10 runs, at alpha 0.05 / 3: "
-            + "; ".join(f"{n} episodes: log effect {e:.3g}, SD {sd:.3g}" for n, (e, sd) in PILOTS.items())
-            + ")",
-        ]
-    )
+def declared() -> pd.DataFrame:
+    """The rules above for the "Declared before the numbers" cell (what, rule)."""
+    pilots = "; ".join(f"{n} episodes: log effect {e:.3g}, SD {sd:.3g}" for n, (e, sd) in PILOTS.items())
+    rows = [
+        ("no published numbers", "the thesis (§6.1.6) describes the corridor qualitatively only"),
+        ("'the agent learns the corridor'", LEARNS_RULE),
+        ("'fewer steps than the rule-based controller' (a project check)", BEATS_RULE),
+        ("'every greedy episode reaches the goal'", "every run's final-block success rate is 1"),
+        (
+            "all p-values",
+            "Holm-corrected over the notebook's claims, alpha 0.05; an assert only where the declared power is "
+            f">= 0.8 (normal approximation from pilots of 10 runs, at alpha 0.05 / 3: {pilots})",
+        ),
+    ]
+    return pd.DataFrame(rows, columns=["what", "rule"])
 
 
 def learning_curve(frame: pd.DataFrame, block: int, seed_seq: np.random.SeedSequence | None = None) -> pd.DataFrame:
