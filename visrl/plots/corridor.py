@@ -124,10 +124,7 @@ def corridor_final(
     sits beside the axes. ``final``: one row per run with ``value`` and optionally ``success``."""
     if value not in final.columns:
         raise ValueError(f"final must have a column {value!r}; has {list(final.columns)}")
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.2, 3.4))
-    else:
-        fig = ax.figure
+    fig, ax = plt.subplots(figsize=(7.2, 3.4)) if ax is None else (ax.figure, ax)
     v = final[value].to_numpy(dtype=float)
     stuck = final["success"].to_numpy() < 1.0 if "success" in final.columns else np.zeros(v.size, dtype=bool)
     x = np.random.default_rng(0).uniform(-0.15, 0.15, v.size)  # fixed jitter: the same figure every time

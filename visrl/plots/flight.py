@@ -27,10 +27,7 @@ def learning_curves(
 ):
     """Grouped run means of ``metric`` in blocks of ``block`` episodes, one line per frame, with
     95% interval bands; ``title`` states the condition."""
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(6.5, 3.8))
-    else:
-        fig = ax.figure
+    fig, ax = plt.subplots(figsize=(6.5, 3.8)) if ax is None else (ax.figure, ax)
     for name, df in frames.items():
         c = block_curves(df, metric, block, by=[])
         n = int(c["n_runs"].max())

@@ -88,10 +88,7 @@ def plot_last_episodes_box(
     last = frame.groupby(["condition", "run"] if "condition" in frame else ["run"])["episode"].transform("max")
     sub = frame[frame["episode"] > last - n_last]
     order = list(order) if order is not None else list(dict.fromkeys(sub[x]))
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(max(4.0, 1.3 * len(order) + 1.5), 3.8))
-    else:
-        fig = ax.figure
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.3 * len(order) + 1.5), 3.8)) if ax is None else (ax.figure, ax)
     # with a hue, one colour per hue level and a legend; without, one per box and none
     keys = list(dict.fromkeys(sub[hue])) if hue else order
     sns.boxplot(
@@ -124,10 +121,7 @@ def plot_last_episodes_box(
 def plot_ambiguity_map(world: GridWorld, state_string: str = "N0000-00", ax=None):
     """Cells where a North-facing agent has the vision state ``state_string`` (grey), goals coloured."""
     m = world.cells_with_state(state_string)
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(4, 4))
-    else:
-        fig = ax.figure
+    fig, ax = plt.subplots(figsize=(4, 4)) if ax is None else (ax.figure, ax)
     ax.imshow(np.where(m, 0.6, 1.0), cmap="gray", vmin=0, vmax=1, extent=(0.5, world.size + 0.5, world.size + 0.5, 0.5))
     _policy.draw_cells(ax, world)
     ax.set_title(f"heading North: {int(m.sum())} of {m.size} cells look like {state_string}", fontsize=9)
