@@ -86,7 +86,6 @@ def test_wrappers_keep_their_numbers():
         performance,
         steps_to_final,
     )
-    from visrl.plots.common import block_means
 
     df = frame()
     g = grouped_run_means(df.assign(n_states=1, sum_abs_dq=1.0, **{"return": 0.0}), 5)
@@ -106,5 +105,3 @@ def test_wrappers_keep_their_numbers():
     assert performance(df, 8).perf.tolist() == [8.5, 18.5, 28.5, 108.5, 118.5, 128.5]
     st = steps_to_final(df[df.condition == "a"], block=5, tolerance=0.5)
     assert st.episodes_to_final.tolist() == [5, 5, 5] and st.steps_to_final.tolist() == [10, 60, 110]
-    bm = block_means(df, "steps", 5, ["condition"])
-    assert list(bm.columns) == ["condition", "run", "block", "steps", "episode"]

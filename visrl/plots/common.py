@@ -3,20 +3,8 @@ with its band, the figures' finish, and readable log axes."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import matplotlib as mpl
-import pandas as pd
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
-
-from visrl.analysis import blocks
-
-
-def block_means(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] = ()) -> pd.DataFrame:
-    """:func:`visrl.analysis.blocks.block_means` in the columns by..., run, block, value, episode."""
-    out = blocks.block_means(frame, value, block, by)
-    return out[[*by, "run", "block", value, "episode"]]
-
 
 # ----------------------------------------------------------------------------- palette
 #: Okabe & Ito's colour-blind-safe palette (Okabe and Ito 2008, "Color Universal Design").
