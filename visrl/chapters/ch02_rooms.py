@@ -368,11 +368,6 @@ def time_summary(per_run: pd.DataFrame, rule_eps: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["who", "task", "seconds", "lo", "hi", "runs_at_goal"])
 
 
-def needed_final(needed_frame: pd.DataFrame) -> pd.DataFrame:
-    """Episodes-needed study: each run's mean steps over its greedy final block, per number of episodes."""
-    return blocks.final_means(needed_frame, ["steps", "success"], by=["n_episodes"])
-
-
 def needed_summary(per_run: pd.DataFrame, outlier_steps: float) -> pd.DataFrame:
     """Per number of training episodes: median, mean, SD, and runs above ``outlier_steps``."""
     g = per_run.groupby("n_episodes")["steps"]
