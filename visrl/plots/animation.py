@@ -242,20 +242,16 @@ def _as_frames(frames: Iterable[np.ndarray]) -> list[np.ndarray]:
     return out
 
 
-def _encode_gif(frames: list[np.ndarray], duration_ms: float) -> bytes:
-    import imageio.v3 as iio  # deferred: imageio is only needed to write animations
-
-    return iio.imwrite("<bytes>", np.stack(frames), extension=".gif", duration=round(duration_ms), loop=0)
-
-
 def gif_bytes(frames: Iterable[np.ndarray], fps: float = DEFAULT_FPS, max_bytes: int = MAX_GIF_BYTES) -> bytes:
     """An animated GIF (looping) of ``frames``, at most ``max_bytes`` long (see the module docstring)."""
+    import imageio.v3 as iio  # deferred: imageio is only needed to write animations
+
     frames = _as_frames(frames)
     check_range("fps", fps, 0.0, 100.0, lo_open=True)
     check_int("max_bytes", max_bytes, min_value=10_000)
     duration = 1000.0 / fps
     while True:
-        data = _encode_gif(frames, duration)
+        data = iio.imwrite("<bytes>", np.stack(frames), extension=".gif", duration=round(duration), loop=0)
         if len(data) <= max_bytes:
             return data
         if len(frames) > MIN_FRAMES:

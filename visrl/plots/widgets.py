@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Sequence
+from importlib.util import find_spec
 
 import matplotlib.pyplot as plt
 
@@ -33,17 +34,9 @@ def _in_jupyter_kernel() -> bool:
     return shell is not None and type(shell).__name__ == "ZMQInteractiveShell"
 
 
-def _ipywidgets_available() -> bool:
-    try:
-        import ipywidgets  # noqa: F401  (deferred: only live notebooks need it)
-    except ImportError:
-        return False
-    return True
-
-
 def static_widgets() -> bool:
     """True when :func:`interactive_or_static` draws a static figure (the module docstring's rule)."""
-    if not _in_jupyter_kernel() or not _ipywidgets_available():
+    if not _in_jupyter_kernel() or find_spec("ipywidgets") is None:
         return True
     setting = os.environ.get("VISRL_STATIC_WIDGETS", "").strip().lower()
     if setting in _ON:
