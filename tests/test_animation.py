@@ -152,23 +152,24 @@ def test_episode_gif_at_the_default_size_under_2_mb():
     assert len(squeezed) <= len(data) // 3
 
 
-def test_save_animation_rule(tmp_path, monkeypatch):
+def test_animate_saving_rule(tmp_path, monkeypatch):
     from visrl.core import notebook
 
     frames = [np.full((H, W + H, 3), v, np.uint8) for v in (0, 128, 255)]
     monkeypatch.setattr(notebook, "_mode", {})
     with pytest.raises(ValueError, match="figures_dir must be given"):  # no run resolved: no silent default
-        an.save_animation(frames, "anim")
+        an.animate(frames, "anim")
     assert not (tmp_path / "figures").exists()
     notebook.resolve_outputs("99_x", True, tmp_path / "figures", tmp_path / "x.json")
-    out = an.save_animation(frames, "anim")  # the run's folder
-    assert out["gif"] == tmp_path / "figures" / "anim.gif" and out["gif"].read_bytes()[:4] == b"GIF8"
+    an.animate(frames, "anim")  # the run's folder
+    assert (tmp_path / "figures" / "anim.gif").read_bytes()[:4] == b"GIF8"
     if an.ffmpeg_available():
-        assert out["mp4"].stat().st_size > 0 and out["mp4"].read_bytes()[4:8] == b"ftyp"
-    out = an.save_animation(frames, "other", tmp_path, mp4=False)  # an explicit folder: always written
-    assert set(out) == {"gif"} and out["gif"].exists()
+        mp4 = tmp_path / "figures" / "anim.mp4"
+        assert mp4.stat().st_size > 0 and mp4.read_bytes()[4:8] == b"ftyp"
+    an.animate(frames, "other", tmp_path, mp4=False)  # an explicit folder: always written
+    assert (tmp_path / "other.gif").exists() and not (tmp_path / "other.mp4").exists()
     with pytest.raises(ValueError, match="name"):
-        an.save_animation(frames, "a/b", tmp_path)
+        an.animate(frames, "a/b", tmp_path)
 
 
 @pytest.mark.skipif(not an.ffmpeg_available(), reason="imageio-ffmpeg not installed")
@@ -183,9 +184,9 @@ def test_write_mp4_odd_sizes(tmp_path):
     reader.close()
 
 
-def test_show_animation_and_animate(tmp_path):
+def test_animate_shows_the_saved_gif(tmp_path):
     frames = [np.full((H, W + H, 3), v, np.uint8) for v in (0, 255)]
-    img = an.show_animation(frames)
+    img = an.animate(frames)
     assert img.format == "gif" and img.data[:4] == b"GIF8"
     bundle = img._repr_mimebundle_()
     bundle = bundle[0] if isinstance(bundle, tuple) else bundle

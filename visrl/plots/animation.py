@@ -12,9 +12,9 @@ is rendered at the flown pose, so with delayed perception it can differ from the
 that difference is the delay. Logs without agent records cannot be replayed: FlightLogError.
 
 Output. :func:`gif_bytes` keeps the GIF under ``max_bytes`` by keeping every other frame (each
-shown twice as long) and, below :data:`MIN_FRAMES` frames, by scaling down. :func:`save_animation`
-follows :func:`visrl.core.notebook.save_figure`'s rule (``figures/`` in full mode only);
-:func:`show_animation` is an ``image/gif`` output, so it shows under papermill and nbval too.
+shown twice as long) and, below :data:`MIN_FRAMES` frames, by scaling down. :func:`animate`
+saves by :func:`visrl.core.notebook.save_figure`'s rule (``figures/`` in full mode only) and
+returns an ``image/gif`` output, so it shows under papermill and nbval too.
 """
 
 from __future__ import annotations
@@ -305,38 +305,6 @@ def write_mp4(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float 
     return path
 
 
-def save_animation(
-    frames: Iterable[np.ndarray],
-    name: str,
-    figures_dir: str | os.PathLike | None = None,
-    *,
-    fps: float = DEFAULT_FPS,
-    mp4: bool = True,
-    max_bytes: int = MAX_GIF_BYTES,
-    _gif: bytes | None = None,
-) -> dict[str, Path]:
-    """Save ``<figures_dir>/<name>.gif`` (and ``.mp4`` with ``mp4`` and ffmpeg) atomically, by the rule
-    of :func:`visrl.core.notebook.save_figure`; returns ``{"gif": path[, "mp4": path]}``."""
-    if not isinstance(name, str) or not name or "/" in name or "\\" in name:
-        raise ValueError(f"name must be a file name without extension or folder; got {name!r}")
-    figures_dir = notebook.figures_folder(figures_dir)
-    frames = _as_frames(frames)
-    data = gif_bytes(frames, fps, max_bytes) if _gif is None else _gif
-    out = {"gif": atomic_write(Path(figures_dir) / f"{name}.gif", data)}
-    if mp4 and ffmpeg_available():
-        out["mp4"] = write_mp4(frames, Path(figures_dir) / f"{name}.mp4", fps)
-    return out
-
-
-def show_animation(frames_or_gif, fps: float = DEFAULT_FPS, max_bytes: int = MAX_GIF_BYTES, width: int | None = None):
-    """An ``IPython.display.Image`` of the animation (frames, or GIF bytes already encoded): the GIF
-    is embedded in the notebook (no file, no widget), so it shows under papermill and nbval too."""
-    from IPython.display import Image  # deferred: only notebooks display
-
-    data = frames_or_gif if isinstance(frames_or_gif, (bytes, bytearray)) else gif_bytes(frames_or_gif, fps, max_bytes)
-    return Image(data=bytes(data), format="gif", width=width)
-
-
 def animate(
     frames: Iterable[np.ndarray],
     name: str | None = None,
@@ -346,9 +314,18 @@ def animate(
     mp4: bool = True,
     max_bytes: int = MAX_GIF_BYTES,
 ):
-    """Notebook one-liner: save the animation as ``name`` (:func:`save_animation`'s rule) and return the inline ``Image`` of :func:`show_animation` (the same GIF bytes)."""
+    """The animation as an inline ``IPython.display.Image`` (the GIF of :func:`gif_bytes`); with
+    ``name`` also saved as ``<figures_dir>/<name>.gif`` (and ``.mp4`` with ``mp4`` and ffmpeg),
+    atomically, by the rule of :func:`visrl.core.notebook.save_figure`."""
+    from IPython.display import Image  # deferred: only notebooks display
+
     frames = _as_frames(frames)
     data = gif_bytes(frames, fps, max_bytes)
     if name is not None:
-        save_animation(frames, name, figures_dir, fps=fps, mp4=mp4, max_bytes=max_bytes, _gif=data)
-    return show_animation(data)
+        if not isinstance(name, str) or not name or "/" in name or "\\" in name:
+            raise ValueError(f"name must be a file name without extension or folder; got {name!r}")
+        folder = Path(notebook.figures_folder(figures_dir))
+        atomic_write(folder / f"{name}.gif", data)
+        if mp4 and ffmpeg_available():
+            write_mp4(frames, folder / f"{name}.mp4", fps)
+    return Image(data=bytes(data), format="gif")
