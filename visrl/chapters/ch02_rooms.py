@@ -4,7 +4,6 @@ the rules its verdicts use (declared before the numbers), and the helpers its ce
 from __future__ import annotations
 
 import math
-import textwrap
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -16,7 +15,6 @@ from scipy import stats as _st
 from visrl.analysis import blocks, experiments
 from visrl.analysis.claims import AllOf, Difference, Equivalence, MedianDifference, NotTested, Outcome, Ratio, Verdict
 from visrl.analysis.tables import side_by_side
-from visrl.analysis.thesis import declaration_rules
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Seq, mode, plain
 from visrl.core.stats import mean_ci
 from visrl.plots.animation import select_episode
@@ -161,13 +159,6 @@ def declared() -> pd.DataFrame:
         ("all p-values", "Holm-corrected over the notebook's claims, alpha 0.05"),
     ]
     return pd.DataFrame(rows, columns=["what", "rule"])
-
-
-def declared_text() -> str:
-    """:func:`declared` as lines of at most 100 characters ("- what: rule")."""
-    return "\n".join(
-        textwrap.fill(f"- {w}: {r}", 100, subsequent_indent="    ") for w, r in declared().itertuples(index=False)
-    )
 
 
 # ============================================================================ tests with several parts
@@ -377,11 +368,6 @@ def time_summary(per_run: pd.DataFrame, rule_eps: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["who", "task", "seconds", "lo", "hi", "runs_at_goal"])
 
 
-def needed_final(needed_frame: pd.DataFrame) -> pd.DataFrame:
-    """Episodes-needed study: each run's mean steps over its greedy final block, per number of episodes."""
-    return blocks.final_means(needed_frame, ["steps", "success"], by=["n_episodes"])
-
-
 def needed_summary(per_run: pd.DataFrame, outlier_steps: float) -> pd.DataFrame:
     """Per number of training episodes: median, mean, SD, and runs above ``outlier_steps``."""
     g = per_run.groupby("n_episodes")["steps"]
@@ -457,11 +443,6 @@ ISSUE19_CLAIMS = (  # (claim, form, data, test)
      f"share above the thesis' 0 of {THESIS_RUNS} per duration; else not shown"),
 )
 # fmt: on
-
-
-def issue19_declared() -> pd.DataFrame:
-    """The declarations above as (claim, rule) lines for :func:`visrl.core.notebook.print_rules`."""
-    return declaration_rules(ISSUE19_CLAIMS)
 
 
 def last_episode_steps(needed_frame: pd.DataFrame) -> pd.DataFrame:
