@@ -2,12 +2,10 @@ import numpy as np
 import pytest
 from scipy import stats as st
 
-from visrl.core.seeding import run_seed_sequences
 from visrl.core.stats import (
     bootstrap_ci,
     holm,
     mean_ci,
-    permutation_f_test,
     power_two_sample,
     runs_needed_for_effect,
     t_quantile,
@@ -42,41 +40,6 @@ def test_mean_ci_by_hand_and_coverage():
     assert 0.93 < np.mean(cover) < 0.97
     with pytest.raises(ValueError, match="level"):
         mean_ci([1.0, 2.0], level=1.5)
-
-
-def test_permutation_test_detects_shift_and_not_noise():
-    rng = np.random.default_rng(1)
-    groups = np.repeat([0, 1, 2], 20)
-    (ss,) = run_seed_sequences(0, 1)
-    same = rng.standard_normal(60)
-    shifted = same + np.where(groups == 2, 2.0, 0.0)
-    _, p_same = permutation_f_test(same, groups, 500, ss)
-    _, p_shift = permutation_f_test(shifted, groups, 500, ss, ranks=True)
-    assert p_same > 0.05 and p_shift < 0.01
-    assert permutation_f_test(shifted, groups, 200, ss) == permutation_f_test(shifted, groups, 200, ss)
-    with pytest.raises(ValueError, match="groups must have at least 2 groups"):
-        permutation_f_test([1.0, 2.0], [0, 0], 10, ss)
-
-
-def test_permutation_test_statistic_floor_and_reference():
-    rng = np.random.default_rng(2)
-    groups = np.repeat(["a", "b", "c"], 15)
-    v = rng.standard_normal(45) + np.where(groups == "c", 0.6, 0.0)
-    (ss,) = run_seed_sequences(3, 1)
-    res = permutation_f_test(v, groups, 4000, ss)
-    ref = st.f_oneway(*(v[groups == g] for g in "abc"))
-    assert res.statistic == pytest.approx(ref.statistic, rel=1e-10)
-    # with normal data the permutation p-value approaches the F distribution's
-    assert res.pvalue == pytest.approx(ref.pvalue, abs=0.02)
-    # ranks: the F of the ranks; the p-value is close to Kruskal-Wallis'
-    rk = permutation_f_test(v, groups, 4000, ss, ranks=True)
-    assert rk.pvalue == pytest.approx(st.kruskal(*(v[groups == g] for g in "abc")).pvalue, abs=0.02)
-    # a shift beyond every resample sits at the floor 1/(N+1)
-    far = permutation_f_test(np.r_[np.zeros(10), np.ones(10)] + rng.normal(0, 0.01, 20), np.repeat([0, 1], 10), 99, ss)
-    assert far.n_resamples == 99 and far.pvalue == far.p_floor == pytest.approx(0.01)
-    # fewer distinct relabellings than asked: scipy enumerates them (exact test)
-    tiny = permutation_f_test([0.0, 0.1, 0.2, 5.0, 5.1, 5.2], [0, 0, 0, 1, 1, 1], 1000, ss)
-    assert tiny.exact and tiny.n_resamples == 20 and tiny.pvalue == pytest.approx(2 / 20)
 
 
 def test_bootstrap_ci_close_to_t_interval_and_seeded():

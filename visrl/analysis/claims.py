@@ -28,7 +28,6 @@ import json
 import os
 import re
 import textwrap
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -42,6 +41,7 @@ from visrl.analysis.verdicts import (  # noqa: F401  (re-exported: a judging cel
     ALPHA,
     POWER_REQUIRED,
     VERDICTS,
+    AllOf,
     Difference,
     Equivalence,
     MedianDifference,
@@ -80,64 +80,6 @@ def thesis_row(claim_id: str) -> dict:
             "words there, or judge it as kind='check' (the project's own test) or kind='hypothesis'"
         )
     return rows[claim_id]
-
-
-@dataclass
-class AllOf:
-    """A claim made of parts that must all hold (e.g. "in all four conditions").
-
-    ``parts``: label -> a test of :mod:`visrl.analysis.verdicts` (Difference, Ratio, ...). Parts
-    with a p-value form an intersection-union test: if all point the claimed way, the claim's
-    p-value is their largest (reproduced when its Holm-corrected value is below alpha, and every
-    part without a p-value is reproduced); if some point the other way, it is the smallest of
-    those times their number (Bonferroni; below alpha: not reproduced). A part without a
-    p-value (Ratio, a judgement) that is "not reproduced" makes the claim not reproduced.
-    """
-
-    parts: Mapping[str, Any]
-
-    def evaluate(self, alpha: float) -> Outcome:
-        if not self.parts:
-            raise ValueError("parts must name at least one test")
-        outs = {k: t.evaluate(alpha) for k, t in self.parts.items()}
-        with_p = {k: o for k, o in outs.items() if o.p_value is not None and np.isfinite(o.p_value)}
-        free = {k: o.decide(None) for k, o in outs.items() if k not in with_p}
-        # a part refuted by its interval (a tie against "better") is not reproduced whatever its p-value
-        free |= {k: "not reproduced" for k, o in with_p.items() if o.decide(1.0) == "not reproduced"}
-        right = [k for k, o in with_p.items() if o.decide(0.0) == "reproduced"]
-        wrong = [k for k, o in with_p.items() if o.decide(0.0) == "not reproduced"]
-        undecided = len(right) + len(wrong) < len(with_p)
-        if wrong:
-            p = min(1.0, min(with_p[k].p_value for k in wrong) * len(wrong))
-        elif with_p:
-            p = max(with_p[k].p_value for k in right) if right else 1.0
-        else:
-            p = None
-        free_wrong = any(v == "not reproduced" for v in free.values())
-        free_all = all(v == "reproduced" for v in free.values())
-
-        def decide(p_adj):
-            if free_wrong or (wrong and p_adj is not None and p_adj < alpha):
-                return "not reproduced"
-            if wrong or undecided or not free_all:
-                return "not shown"
-            if with_p and not (p_adj is not None and p_adj < alpha):
-                return "not shown"
-            return "reproduced"
-
-        def part_text(k, o):
-            ptxt = f", p {o.p_value:.2g}" if o.p_value is not None and np.isfinite(o.p_value) else ""
-            return f"{k}: {o.evidence}{ptxt}"
-
-        needed = [o.runs_needed for o in outs.values() if o.runs_needed]
-        names = sorted({o.test for o in outs.values()})
-        return Outcome(
-            f"all of ({', '.join(names)})",
-            "; ".join(part_text(k, o) for k, o in outs.items()),
-            decide,
-            p_value=p,
-            runs_needed=max(needed) if needed else None,
-        )
 
 
 @dataclass

@@ -70,16 +70,42 @@ def _ci_text(m: float, lo: float, hi: float) -> str:
     return f"{fmt_value(m)} [{fmt_value(lo)}, {fmt_value(hi)}]" if np.isfinite(lo) else f"{fmt_value(m)} (no interval)"
 
 
-def _values(name: str, v) -> np.ndarray:
+def _values(v) -> np.ndarray:
     a = np.asarray(v, dtype=float).ravel()
     return a[np.isfinite(a)]
+
+
+def _samples(a, b, paired: bool = False) -> tuple[np.ndarray, np.ndarray | float, list[int]]:
+    """One value per run of ``a`` and of ``b`` (or ``b`` a number), and the run counts."""
+    a = _values(a)
+    b = float(b) if np.ndim(b) == 0 else _values(b)
+    if paired and (np.ndim(b) == 0 or a.size != b.size):
+        raise ValueError("paired=True needs a and b of the same length (one value per run, same seeds)")
+    return a, b, [a.size] + ([] if np.ndim(b) == 0 else [b.size])
+
+
+def _n_text(ns: Sequence[int]) -> str:
+    return f"(n = {', '.join(map(str, ns))})"
+
+
+def _by_sign(alpha: float, sign: int, want: int, tie: bool = False) -> Callable[[float | None], str]:
+    """The verdict of a signed test: with the corrected p below alpha, the sign decides (a tie refutes)."""
+
+    def decide(p_adj):
+        if tie:
+            return "not reproduced"
+        if p_adj is not None and p_adj < alpha and sign != 0:
+            return "reproduced" if sign == want else "not reproduced"
+        return "not shown"
+
+    return decide
 
 
 def positive_mean_ci(values, alpha: float = ALPHA, seed: int = 0) -> tuple[float, float, float]:
     """(mean, low, high) over runs: the t interval, or, for values that cannot be negative
     (steps, seconds) whose t interval would reach below 0, a seeded percentile bootstrap over
     runs (it stays within the values' range: no "126.7 [-73.2, 326.5]" steps)."""
-    v = _values("values", values)
+    v = _values(values)
     m, lo, hi = mean_ci(v, 1 - alpha)
     if v.size >= 2 and v.min() >= 0 and lo < 0 and v.std() > 0:
         _, lo, hi = bootstrap_ci(v, np.mean, 1 - alpha, n_resamples=1999, seed_seq=_seed_seq(seed), method="percentile")
@@ -149,9 +175,7 @@ class Outcome:
 
 
 def _too_few(test: str, ns: Sequence[int], margin=None) -> Outcome:
-    return Outcome(
-        test, f"too few runs for an interval (n = {', '.join(map(str, ns))})", lambda p: "not shown", margin=margin
-    )
+    return Outcome(test, f"too few runs for an interval {_n_text(ns)}", lambda p: "not shown", margin=margin)
 
 
 def _diff_stats(a: np.ndarray, b: np.ndarray | float, paired: bool) -> tuple[float, float, float, float]:
@@ -219,12 +243,8 @@ class Difference:
     def evaluate(self, alpha: float) -> Outcome:
         check_choice("direction", self.direction, ("greater", "less"))
         check_choice("test", self.test, ("welch", "permutation"))
-        a = _values("a", self.a)
-        b = float(self.b) if np.ndim(self.b) == 0 else _values("b", self.b)
-        if self.paired and (np.ndim(b) == 0 or a.size != b.size):
-            raise ValueError("paired=True needs a and b of the same length (one value per run, same seeds)")
+        a, b, ns = _samples(self.a, self.b, self.paired)
         name = f"{self.test} ({'paired' if self.paired else 'one-sample' if np.ndim(b) == 0 else 'two-sample'})"
-        ns = [a.size] + ([] if np.ndim(b) == 0 else [b.size])
         if min(ns) < 2:
             return _too_few(name, ns)
         d, se, df, sd = _diff_stats(a, b, self.paired)
@@ -232,7 +252,7 @@ class Difference:
         la, lb = self.labels
         text = (
             f"{la} {_mean_text(a, alpha)} vs {lb} {fmt_value(b) if np.ndim(b) == 0 else _mean_text(b, alpha)}; "
-            f"difference {_ci_text(d, d - h, d + h)} (n = {', '.join(map(str, ns))})"
+            f"difference {_ci_text(d, d - h, d + h)} {_n_text(ns)}"
         )
         floor = None
         if self.test == "permutation":
@@ -241,18 +261,10 @@ class Difference:
             floor = self.n_permutations + 1
         else:
             p = _t_p_two_sided(d, se, df)
-        want = 1 if self.direction == "greater" else -1
-        sign = int(np.sign(d))
-
-        def decide(p_adj, sign=sign, want=want):
-            if p_adj is not None and p_adj < alpha and sign != 0:
-                return "reproduced" if sign == want else "not reproduced"
-            return "not shown"
-
         return Outcome(
             name,
             text,
-            decide,
+            _by_sign(alpha, int(np.sign(d)), 1 if self.direction == "greater" else -1),
             p_value=p,
             p_floor=floor,
             runs_needed=runs_needed_for_effect(d, sd, alpha, paired=self.paired or np.ndim(b) == 0),
@@ -281,9 +293,7 @@ class Equivalence:
         margin = check_range("margin", self.margin, 0.0, math.inf, lo_open=True)
         if not str(self.why).strip():
             raise ValueError("why must say where the equivalence margin comes from (e.g. the thesis' precision)")
-        a = _values("a", self.a)
-        b = float(self.b) if np.ndim(self.b) == 0 else _values("b", self.b)
-        ns = [a.size] + ([] if np.ndim(b) == 0 else [b.size])
+        a, b, ns = _samples(self.a, self.b)
         if min(ns) < 2:
             return _too_few("TOST", ns, margin)
         d, se, df, sd = _diff_stats(a, b, self.paired)
@@ -291,10 +301,7 @@ class Equivalence:
         p = tost_from_summary(d, se, df, margin)
         lo, hi = d - h, d + h
         la, lb = self.labels
-        text = (
-            f"{la} - {lb} = {_ci_text(d, lo, hi)}, margin +-{fmt_value(margin)} ({self.why.strip()}) "
-            f"(n = {', '.join(map(str, ns))})"
-        )
+        text = f"{la} - {lb} = {_ci_text(d, lo, hi)}, margin +-{fmt_value(margin)} ({self.why.strip()}) {_n_text(ns)}"
         outside = lo > margin or hi < -margin
 
         def decide(p_adj):
@@ -335,9 +342,7 @@ class Ratio:
         lo_b, hi_b = (float(x) for x in self.band)
         if not (np.isfinite(lo_b) and np.isfinite(hi_b) and 0 < lo_b < hi_b):
             raise ValueError(f"band must be (low, high) with 0 < low < high; got {self.band!r}")
-        a = _values("a", self.a)
-        b = float(self.b) if np.ndim(self.b) == 0 else _values("b", self.b)
-        ns = [a.size] + ([] if np.ndim(b) == 0 else [b.size])
+        a, b, ns = _samples(self.a, self.b)
         band_text = f"band [{fmt_value(lo_b)}, {fmt_value(hi_b)}]"
         if min(ns) < 2:
             return _too_few(f"ratio vs {band_text}", ns, margin=[lo_b, hi_b])
@@ -369,7 +374,7 @@ class Ratio:
             lo, hi = float(ci.confidence_interval.low), float(ci.confidence_interval.high)
             how = "bootstrap over runs"
         la, lb = self.labels
-        text = f"{la} / {lb} = {_ci_text(m, lo, hi)} ({how}), {band_text} (n = {', '.join(map(str, ns))})"
+        text = f"{la} / {lb} = {_ci_text(m, lo, hi)} ({how}), {band_text} {_n_text(ns)}"
         verdict = band_verdict(lo, hi, (lo_b, hi_b))
         needed = None
         if verdict == "not shown":
@@ -385,13 +390,8 @@ class Ratio:
 @dataclass
 class RankOrder:
     """Claim: the groups' means rank as ``order`` (lowest first; ``descending=True``: highest
-    first). One value per run per group.
-
-    Every adjacent pair is tested (:class:`Difference`). If all pairs point the claimed way,
-    the claim's p-value is the largest pair p (intersection-union test): reproduced when its
-    Holm-corrected value is below alpha. If some pair points the other way, the p-value is the
-    smallest such pair's p times their number (Bonferroni): below alpha means not reproduced.
-    """
+    first). One value per run per group: every adjacent pair is a :class:`Difference`, and the
+    claim is :class:`AllOf` those pairs (an intersection-union test)."""
 
     groups: Mapping[str, Any]
     order: Sequence[str] = ()
@@ -405,50 +405,87 @@ class RankOrder:
         missing = [g for g in order if g not in self.groups]
         if len(order) < 2 or missing:
             raise ValueError(f"order must name at least two of the groups {list(self.groups)}; missing {missing}")
-        vals = {g: _values(g, self.groups[g]) for g in order}
-        ns = [v.size for v in vals.values()]
-        name = f"rank order ({self.test}, adjacent pairs)"
-        if min(ns) < 2:
-            return _too_few(name, ns)
-        pairs = []
-        for k, (g1, g2) in enumerate(itertools.pairwise(order)):
-            o = Difference(
-                vals[g1],
-                vals[g2],
+        sep = " > " if self.descending else " < "
+        pairs = {
+            f"{g1}{sep}{g2}": Difference(
+                self.groups[g1],
+                self.groups[g2],
                 "greater" if self.descending else "less",
                 self.test,
                 labels=(g1, g2),
                 n_permutations=self.n_permutations,
                 seed=_child_seed(self.seed, k),
-            ).evaluate(alpha)
-            right = o.decide(0.0) == "reproduced"
-            pairs.append((g1, g2, o, right))
-        sep = " > " if self.descending else " < "
-        means = ", ".join(f"{g} {_mean_text(v, alpha)}" for g, v in vals.items())
-        wrong = [x for x in pairs if not x[3]]
-        floor = self.n_permutations + 1 if self.test == "permutation" else None
-        if not wrong:
-            p = max(x[2].p_value for x in pairs)
-
-            def decide(p_adj):
-                return "reproduced" if p_adj is not None and p_adj < alpha else "not shown"
-
-            needed = max((x[2].runs_needed or 0) for x in pairs) or None
-        else:
-            p = min(1.0, min(x[2].p_value for x in wrong) * len(wrong))
-
-            def decide(p_adj):
-                return "not reproduced" if p_adj is not None and p_adj < alpha else "not shown"
-
-            needed = None
-        pair_text = "; ".join(f"{g1}{sep}{g2}: p {_p_text(o.p_value, floor)}" for g1, g2, o, _ in pairs)
-        text = f"claimed {sep.join(order)}; means {means}; pairs {pair_text}"
-        return Outcome(name, text, decide, p_value=p, p_floor=floor, runs_needed=needed)
+            )
+            for k, (g1, g2) in enumerate(itertools.pairwise(order))
+        }
+        out = AllOf(pairs).evaluate(alpha)
+        out.test = f"rank order ({self.test}, adjacent pairs)"
+        out.evidence = f"claimed {sep.join(order)}; {out.evidence}"
+        out.p_floor = self.n_permutations + 1 if self.test == "permutation" else None
+        return out
 
 
 def _child_seed(seed, k: int) -> np.random.SeedSequence:
     ss = _seed_seq(seed)
     return np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (k,))
+
+
+@dataclass
+class AllOf:
+    """A claim made of parts that must all hold (e.g. "in all four conditions").
+
+    ``parts``: label -> a test of :mod:`visrl.analysis.verdicts` (Difference, Ratio, ...). Parts
+    with a p-value form an intersection-union test: if all point the claimed way, the claim's
+    p-value is their largest (reproduced when its Holm-corrected value is below alpha, and every
+    part without a p-value is reproduced); if some point the other way, it is the smallest of
+    those times their number (Bonferroni; below alpha: not reproduced). A part without a
+    p-value (Ratio, a judgement) that is "not reproduced" makes the claim not reproduced.
+    """
+
+    parts: Mapping[str, Any]
+
+    def evaluate(self, alpha: float) -> Outcome:
+        if not self.parts:
+            raise ValueError("parts must name at least one test")
+        outs = {k: t.evaluate(alpha) for k, t in self.parts.items()}
+        with_p = {k: o for k, o in outs.items() if o.p_value is not None and np.isfinite(o.p_value)}
+        free = {k: o.decide(None) for k, o in outs.items() if k not in with_p}
+        # a part refuted by its interval (a tie against "better") is not reproduced whatever its p-value
+        free |= {k: "not reproduced" for k, o in with_p.items() if o.decide(1.0) == "not reproduced"}
+        right = [k for k, o in with_p.items() if o.decide(0.0) == "reproduced"]
+        wrong = [k for k, o in with_p.items() if o.decide(0.0) == "not reproduced"]
+        undecided = len(right) + len(wrong) < len(with_p)
+        if wrong:
+            p = min(1.0, min(with_p[k].p_value for k in wrong) * len(wrong))
+        elif with_p:
+            p = max(with_p[k].p_value for k in right) if right else 1.0
+        else:
+            p = None
+        free_wrong = any(v == "not reproduced" for v in free.values())
+        free_all = all(v == "reproduced" for v in free.values())
+
+        def decide(p_adj):
+            if free_wrong or (wrong and p_adj is not None and p_adj < alpha):
+                return "not reproduced"
+            if wrong or undecided or not free_all:
+                return "not shown"
+            if with_p and not (p_adj is not None and p_adj < alpha):
+                return "not shown"
+            return "reproduced"
+
+        def part_text(k, o):
+            ptxt = f", p {_p_text(o.p_value, o.p_floor)}" if o.p_value is not None and np.isfinite(o.p_value) else ""
+            return f"{k}: {o.evidence}{ptxt}"
+
+        needed = [o.runs_needed for o in outs.values() if o.runs_needed]
+        names = sorted({o.test for o in outs.values()})
+        return Outcome(
+            f"all of ({', '.join(names)})",
+            "; ".join(part_text(k, o) for k, o in outs.items()),
+            decide,
+            p_value=p,
+            runs_needed=max(needed) if needed else None,
+        )
 
 
 @dataclass
@@ -502,12 +539,8 @@ class MedianDifference:
 
     def evaluate(self, alpha: float) -> Outcome:
         check_choice("direction", self.direction, ("greater", "less"))
-        a = _values("a", self.a)
-        b = float(self.b) if np.ndim(self.b) == 0 else _values("b", self.b)
+        a, b, ns = _samples(self.a, self.b, self.paired)
         one = self.paired or np.ndim(b) == 0
-        if self.paired and (np.ndim(b) == 0 or a.size != b.size):
-            raise ValueError("paired=True needs a and b of the same length (one value per run, same seeds)")
-        ns = [a.size] + ([] if np.ndim(b) == 0 else [b.size])
         name = "Wilcoxon signed-rank" if one else "Mann-Whitney U"
         if min(ns) < 2:
             return _too_few(name, ns)
@@ -544,11 +577,8 @@ class MedianDifference:
             f"{la} median {fmt_value(float(np.median(a)))} vs {lb} {med_b}; median difference "
             f"{_ci_text(shift, lo, hi)} (bootstrap over runs); "
             f"{int(np.sum(a < (np.median(b) if np.ndim(b) else b)))} of {a.size} {la} runs below "
-            f"{lb if np.ndim(b) == 0 else lb + ' median'} "
-            f"(n = {', '.join(map(str, ns))})"
+            f"{lb if np.ndim(b) == 0 else lb + ' median'} {_n_text(ns)}"
         )
-        sign = int(np.sign(shift if shift != 0 else hl))
-        want = 1 if self.direction == "greater" else -1
         tie = False
         if self.tie_margin is not None:
             m = check_range("tie_margin", self.tie_margin, 0.0, math.inf, lo_open=True)
@@ -556,14 +586,8 @@ class MedianDifference:
                 raise ValueError("why must say where the tie margin comes from (e.g. the thesis' precision)")
             tie = -m <= lo and hi <= m
             text += f"; tie if the interval lies within +-{fmt_value(m)} ({self.why.strip()}){': a tie' if tie else ''}"
-
-        def decide(p_adj):
-            if tie:
-                return "not reproduced"
-            if p_adj is not None and p_adj < alpha and sign != 0:
-                return "reproduced" if sign == want else "not reproduced"
-            return "not shown"
-
+        sign = int(np.sign(shift if shift != 0 else hl))
+        decide = _by_sign(alpha, sign, 1 if self.direction == "greater" else -1, tie)
         return Outcome(name, text, decide, p_value=p, margin=self.tie_margin)
 
 
@@ -593,12 +617,5 @@ class Proportion:
         ci = r.proportion_ci(1 - alpha, method="exact")
         share = k / n
         text = f"{self.label} {k}/{n} = {_ci_text(share, ci.low, ci.high)} (Clopper-Pearson) vs {fmt_value(p0)}"
-        sign = int(np.sign(share - p0))
-        want = 1 if self.direction == "greater" else -1
-
-        def decide(p_adj):
-            if p_adj is not None and p_adj < alpha and sign != 0:
-                return "reproduced" if sign == want else "not reproduced"
-            return "not shown"
-
+        decide = _by_sign(alpha, int(np.sign(share - p0)), 1 if self.direction == "greater" else -1)
         return Outcome("binomial test", text, decide, p_value=float(r.pvalue), margin=p0)

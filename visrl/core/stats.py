@@ -7,9 +7,6 @@ independent units.
 
 - :func:`mean_ci`: Student-t interval for the mean (``scipy.stats.t``);
 - :func:`bootstrap_ci`: bootstrap interval of any statistic (``scipy.stats.bootstrap``);
-- :func:`permutation_f_test`: one-way F (or Kruskal-Wallis, ``ranks=True``) permutation test
-  (``scipy.stats.permutation_test``); its result carries ``n_resamples`` and ``p_floor``, the
-  smallest p-value it can give, so a caller writes "p < 1/(N+1)" rather than "p = 0";
 - :func:`holm`: Holm's step-down adjustment of a family of p-values;
 - :func:`runs_needed_for_effect` and :func:`power_two_sample`: runs per group a two-sided test
   needs to detect a difference of a given SD, and the power at n runs (normal approximation; for
@@ -23,7 +20,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pandas as pd
 from scipy import stats as _st
 
 from visrl.core.seeding import make_rng
@@ -88,81 +84,6 @@ def bootstrap_ci(
             (v,), statistic, n_resamples=n_resamples, confidence_level=level, method=method, vectorized=True, rng=rng
         )
     return (est, float(res.confidence_interval.low), float(res.confidence_interval.high))
-
-
-class PermutationResult(tuple):
-    """``(statistic, pvalue)`` (unpacks as before) with ``n_resamples`` and ``p_floor`` attributes.
-
-    ``p_floor`` is the smallest p-value the test can return: ``1 / (n_resamples + 1)`` for a
-    randomised test, ``1 / (number of distinct relabellings)`` when scipy enumerated them all.
-    """
-
-    statistic: float
-    pvalue: float
-    n_resamples: int
-    exact: bool
-
-    def __new__(cls, statistic: float, pvalue: float, n_resamples: int, exact: bool = False):
-        obj = super().__new__(cls, (statistic, pvalue))
-        obj.statistic, obj.pvalue, obj.n_resamples, obj.exact = statistic, pvalue, n_resamples, exact
-        return obj
-
-    @property
-    def p_floor(self) -> float:
-        return 1.0 / self.n_resamples if self.exact else 1.0 / (self.n_resamples + 1)
-
-
-def _f_statistic(*samples, axis=-1):
-    """One-way ANOVA F of the samples along ``axis`` (vectorised for permutation_test)."""
-    samples = [np.moveaxis(np.asarray(s, dtype=float), axis, -1) for s in samples]
-    k = len(samples)
-    n = np.array([s.shape[-1] for s in samples])
-    total = n.sum()
-    sums = np.stack([s.sum(axis=-1) for s in samples], axis=-1)
-    sq = sum(np.sum(s**2, axis=-1) for s in samples)
-    grand = sums.sum(axis=-1) / total
-    between = np.sum(n * (sums / n - grand[..., None]) ** 2, axis=-1) / (k - 1)
-    within = (sq - np.sum(sums**2 / n, axis=-1)) / (total - k)
-    return between / np.maximum(within, 1e-300)
-
-
-def permutation_f_test(
-    values, groups, n_permutations: int, seed_seq: np.random.SeedSequence, ranks: bool = False
-) -> PermutationResult:
-    """One-way F statistic of ``values`` by ``groups`` and its permutation p-value.
-
-    ``scipy.stats.permutation_test`` (independent relabelling, one-sided "greater") with
-    ``n_permutations`` resamples drawn from ``seed_seq`` (same seed, same p-value); the p-value is
-    (1 + #resamples with F >= observed) / (1 + n_permutations), or exact when the distinct
-    relabellings are fewer than ``n_permutations``. With ``ranks`` the test runs on the ranks of
-    the values (average ranks for ties), a permutation Kruskal-Wallis test: right for
-    heavy-tailed metrics such as training steps, where a few runs stuck at the step limit
-    dominate the variance and hide a shift of the rest. Returns ``(F, p)`` with
-    ``.n_resamples`` and ``.p_floor`` (see :class:`PermutationResult`).
-    """
-    check_int("n_permutations", n_permutations, min_value=1)
-    v = np.asarray(values, dtype=float)
-    if ranks:
-        v = pd.Series(v).rank(method="average").to_numpy()
-    labels, gi = np.unique(np.asarray(groups), return_inverse=True)
-    k = len(labels)
-    if k < 2 or v.size <= k:
-        raise ValueError(
-            f"groups must have at least 2 groups and more values than groups; got {k} groups, {v.size} values"
-        )
-    samples = [v[gi == j] for j in range(k)]
-    res = _st.permutation_test(
-        samples,
-        _f_statistic,
-        permutation_type="independent",
-        vectorized=True,
-        n_resamples=n_permutations,
-        alternative="greater",
-        rng=make_rng(seed_seq),
-    )
-    n_null = int(np.asarray(res.null_distribution).size)
-    exact = n_null < n_permutations
-    return PermutationResult(float(res.statistic), float(res.pvalue), n_null if exact else n_permutations, exact)
 
 
 def holm(pvalues) -> np.ndarray:
