@@ -1,30 +1,11 @@
-"""The tests a judged claim gets, and the verdict each gives (one rule per claim form).
+"""The tests a judged claim gets (one per claim form, declared before the numbers) and their verdicts.
 
-Every judged item of a notebook (see :mod:`visrl.analysis.claims`) gets one of four verdicts:
-
-- "reproduced": the evidence supports the claim at the notebook's (Holm-corrected) level;
-- "not reproduced": the evidence goes the other way;
-- "not shown": the interval allows both (``runs_needed`` estimates how many runs per group
-  would decide it), also when there are too few runs for an interval (n < 2);
-- "not tested": the notebook does not measure it, or the verdict would be true by
-  construction (the reason is the evidence).
-
-All tests take ONE VALUE PER RUN (resampling and intervals are by run: episodes of one run
-are not independent). The test is chosen for the claim's form and the data's shape, declared
-before the numbers:
-
-- :class:`Difference`: "A is larger / smaller than B", roughly symmetric values (Welch t or a
-  permutation test of the means);
-- :class:`MedianDifference`: the same on skewed values (step counts with a stuck run): a rank
-  test (``scipy.stats.mannwhitneyu``; ``wilcoxon`` when paired or against a number) with the
-  medians and a bootstrap interval of the median difference printed;
-- :class:`Equivalence`: "A and B do not differ" -- TOST against a margin declared before the
-  numbers with its justification (e.g. the resolution the thesis reports its numbers at);
-- :class:`Ratio`: "A is about k times B" -- the factor's interval against a declared band;
-- :class:`RankOrder`: "A < B < C" -- every adjacent pair in the claimed direction;
-- :class:`Proportion`: "most / few runs do X" -- ``scipy.stats.binomtest`` with its
-  Clopper-Pearson interval;
-- :class:`Verdict` (a judgement argued in the evidence text) and :class:`NotTested`.
+Every judged item of a notebook (:mod:`visrl.analysis.claims`) gets one of :data:`VERDICTS`:
+"reproduced" (the evidence supports the claim at the notebook's Holm-corrected level), "not
+reproduced" (it goes the other way), "not shown" (the interval allows both, or n < 2;
+``runs_needed`` estimates how many runs per group would decide it) or "not tested" (not
+measured, or true by construction; the reason is the evidence). Every test takes ONE VALUE PER
+RUN: episodes of one run are not independent, so resampling and intervals are by run.
 """
 
 from __future__ import annotations
@@ -359,19 +340,8 @@ class Ratio:
                     margin=[lo_b, hi_b],
                 )
             m = float(a.mean() / b.mean())
-            ss = _seed_seq(self.seed)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ci = scipy_stats.bootstrap(
-                    (a, b),
-                    lambda x, y, axis=-1: x.mean(axis=axis) / y.mean(axis=axis),
-                    paired=self.paired,
-                    vectorized=True,
-                    n_resamples=self.n_boot,
-                    confidence_level=1 - alpha,
-                    method="percentile",
-                    rng=make_rng(ss),
-                )
-            lo, hi = float(ci.confidence_interval.low), float(ci.confidence_interval.high)
+            ratio = lambda x, y, axis=-1: x.mean(axis=axis) / y.mean(axis=axis)  # noqa: E731
+            lo, hi = _bootstrap((a, b), ratio, self.paired, self.n_boot, alpha, self.seed)
             how = "bootstrap over runs"
         la, lb = self.labels
         text = f"{la} / {lb} = {_ci_text(m, lo, hi)} ({how}), {band_text} {_n_text(ns)}"
@@ -423,6 +393,22 @@ class RankOrder:
         out.evidence = f"claimed {sep.join(order)}; {out.evidence}"
         out.p_floor = self.n_permutations + 1 if self.test == "permutation" else None
         return out
+
+
+def _bootstrap(data: tuple, statistic, paired: bool, n_boot: int, alpha: float, seed) -> tuple[float, float]:
+    """The seeded percentile bootstrap interval (over runs) of ``statistic`` of the groups ``data``."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ci = scipy_stats.bootstrap(
+            data,
+            statistic,
+            paired=paired,
+            vectorized=True,
+            n_resamples=n_boot,
+            confidence_level=1 - alpha,
+            method="percentile",
+            rng=make_rng(_seed_seq(seed)),
+        ).confidence_interval
+    return float(ci.low), float(ci.high)
 
 
 def _child_seed(seed, k: int) -> np.random.SeedSequence:
@@ -544,7 +530,6 @@ class MedianDifference:
         name = "Wilcoxon signed-rank" if one else "Mann-Whitney U"
         if min(ns) < 2:
             return _too_few(name, ns)
-        rng = make_rng(_seed_seq(self.seed))
         if one:
             x = a - b
             p = 1.0 if np.all(x == 0) else float(scipy_stats.wilcoxon(x, zero_method="zsplit").pvalue)
@@ -557,20 +542,7 @@ class MedianDifference:
             data, stat = (a, b), lambda u, v, axis=-1: np.median(u, axis=axis) - np.median(v, axis=axis)
             hl = float(np.median(a[:, None] - b[None, :]))
         spread = np.ptp(data[0]) > 0 or (len(data) > 1 and np.ptp(data[1]) > 0)
-        if spread:
-            ci = scipy_stats.bootstrap(
-                data,
-                stat,
-                paired=self.paired,
-                vectorized=True,
-                n_resamples=self.n_boot,
-                confidence_level=1 - alpha,
-                method="percentile",
-                rng=rng,
-            ).confidence_interval
-            lo, hi = float(ci.low), float(ci.high)
-        else:
-            lo = hi = shift
+        lo, hi = _bootstrap(data, stat, self.paired, self.n_boot, alpha, self.seed) if spread else (shift, shift)
         la, lb = self.labels
         med_b = fmt_value(b) if np.ndim(b) == 0 else f"median {fmt_value(float(np.median(b)))}"
         text = (
