@@ -56,6 +56,7 @@ import pandas as pd
 from visrl.analysis import cache, report
 from visrl.analysis.cluster import SCHEDULER_ENV
 from visrl.analysis.environment import environment_record, git_state, package_versions  # noqa: F401 (re-exported)
+from visrl.analysis.verdicts import VERDICTS
 from visrl.core.io import FILE_MODE, atomic_write, ensure_dir, publish, temp_path
 from visrl.core.notebook import FIGURE_SUFFIXES, FIGURES_DIR
 from visrl.core.progress import BatchProgress
@@ -66,19 +67,10 @@ NOTEBOOKS = ROOT / "notebooks"
 OUTPUT = ROOT / "build" / "notebooks"
 DOCS = ROOT / "docs" / "results.md"
 README = ROOT / "README.md"
-SUMMARY_COLUMNS = [
-    "notebook",
-    "mode",
-    "seconds",
-    "result",
-    "reproduced",
-    "not_reproduced",
-    "not_shown",
-    "not_tested",
-    "finished",
-    "not_reproduced_names",
-    "error",
-]
+#: summary.csv's verdict columns: thesis claims per verdict ("not shown" -> not_shown)
+VERDICT_COLUMNS = {v: v.replace(" ", "_") for v in VERDICTS}
+SUMMARY_COLUMNS = ["notebook", "mode", "seconds", "result", *VERDICT_COLUMNS.values()]
+SUMMARY_COLUMNS += ["finished", "not_reproduced_names", "error"]
 
 
 def parse_value(text: str):
@@ -228,10 +220,7 @@ def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: st
         "mode": "quick" if quick else "full",
         "seconds": round(seconds, 1),
         "result": result,
-        "reproduced": counts["reproduced"],
-        "not_reproduced": counts["not reproduced"],
-        "not_shown": counts["not shown"],
-        "not_tested": counts["not tested"],
+        **{col: counts[v] for v, col in VERDICT_COLUMNS.items()},
         "finished": _now(),
         "not_reproduced_names": "; ".join(not_reproduced),
         "error": error,
@@ -265,15 +254,24 @@ def _name_output(tmp: Path, final: Path) -> None:
 # -- the mode folder's records, merged per notebook
 
 
-def read_summary(path: Path) -> list[dict]:
+def _read_record(path: Path, parse, empty):
+    """``parse(path)``, or ``empty`` when the file is missing or damaged (a new one is then written:
+    the findings JSONs are still there)."""
     if not path.exists():
-        return []
+        return empty
     try:
-        frame = pd.read_csv(path, keep_default_na=False)
-        return frame.to_dict("records")
-    except Exception as exc:  # damaged: start a new one (the findings JSONs are still there)
-        warnings.warn(f"{path} unreadable ({type(exc).__name__}: {exc}); writing a new one", stacklevel=2)
-        return []
+        return parse(path)
+    except Exception as exc:
+        warnings.warn(f"{path} unreadable ({type(exc).__name__}: {exc}); writing a new one", stacklevel=3)
+        return empty
+
+
+def read_summary(path: Path) -> list[dict]:
+    return _read_record(path, lambda p: pd.read_csv(p, keep_default_na=False).to_dict("records"), [])
+
+
+def read_json(path: Path) -> dict:
+    return _read_record(path, lambda p: json.loads(p.read_text()), {})
 
 
 def merge_summary(path: Path, rows: list[dict]) -> pd.DataFrame:
@@ -286,16 +284,6 @@ def merge_summary(path: Path, rows: list[dict]) -> pd.DataFrame:
     frame = frame.sort_values("notebook", kind="stable").reset_index(drop=True)
     atomic_write(path, frame.to_csv(index=False))
     return frame
-
-
-def read_json(path: Path) -> dict:
-    if not path.exists():
-        return {}
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        warnings.warn(f"{path} unreadable ({type(exc).__name__}: {exc}); writing a new one", stacklevel=2)
-        return {}
 
 
 def manifest_entry(row: dict, params: dict, defaults: dict, git: dict, env: dict) -> dict:
@@ -393,12 +381,14 @@ def usable_cores() -> int:
     return os.cpu_count() or 1
 
 
+def _last_seconds(previous: list[dict]) -> dict[str, float]:
+    """Each notebook's last recorded run time (NaN where unreadable)."""
+    return {r.get("notebook"): float(pd.to_numeric(r.get("seconds"), errors="coerce")) for r in previous}
+
+
 def longest_first(books, previous: list[dict]) -> list:
     """``books`` ordered by their last recorded run time, longest first (unknown ones first, in order)."""
-    seconds = {}
-    for r in previous:
-        with contextlib.suppress(TypeError, ValueError):
-            seconds[r.get("notebook")] = float(r.get("seconds"))
+    seconds = {k: v for k, v in _last_seconds(previous).items() if v == v}
     return sorted(books, key=lambda b: -seconds.get(b.stem, float("inf")))
 
 
@@ -444,7 +434,7 @@ def run_batch(
     for book in order:
         if params_of[book]:
             print(f"  {book.stem}: {params_of[book]}", flush=True)
-    seconds = {r.get("notebook"): pd.to_numeric(r.get("seconds"), errors="coerce") for r in previous}
+    seconds = _last_seconds(previous)
     start = time.perf_counter()
     events = multiprocessing.get_context().Queue()
     try:

@@ -8,15 +8,8 @@ stratified bootstrap resamples runs with replacement *within* each stratum (a ta
 condition), so every resample keeps the design's runs per stratum.
 
 Built on ``scipy.stats.bootstrap`` (percentile intervals, one sample per stratum, its resamples
-drawn from a ``SeedSequence``): rliable 1.2 installs with this numpy but fails on import (its dependency arch
-does not import under pandas 3), so it is not used.
-
-- :func:`iqm`: interquartile mean (mean of the middle 50% of values, fractional ends weighted, as
-  ``scipy.stats.trim_mean(x, 0.25)`` for sizes divisible by 4);
-- :func:`iqm_table`: per group, the IQM over its runs (pooled over the strata) and its
-  stratified bootstrap interval;
-- :func:`performance_profiles`: per group and threshold tau, the fraction of runs with score
-  <= tau (lower is better: steps to goal), with a bootstrap band.
+drawn from a ``SeedSequence``): rliable 1.2 installs with this numpy but fails on import (its
+dependency arch does not import under pandas 3), so it is not used.
 """
 
 from __future__ import annotations

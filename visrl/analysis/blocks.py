@@ -19,11 +19,6 @@ Conventions
   and at least 1 (the fully greedy block of the thesis' schedules: the last 60 of 300
   episodes with one goal, the last 100 of 500 with two). ``n`` is the condition's largest
   episode number + 1.
-
-Helpers: :func:`block_means` (per run), :func:`grouped_run_means` (mean over runs),
-:func:`block_curves` (mean over runs with an interval), :func:`final_block` (the rows),
-:func:`final_means` (per run), :func:`final_block_size`, :func:`run_means`,
-:func:`summarize_runs`.
 """
 
 from __future__ import annotations

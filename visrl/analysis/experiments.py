@@ -1,16 +1,10 @@
 """Run a grid of room conditions with N seeded runs each, cached on disk, and summarise it.
 
-- :func:`condition_grid` builds the cross product of task x start x action set (x any other
-  :class:`~visrl.room.engine.RoomCondition` field given as a list).
-- :func:`run_conditions` trains them with :func:`visrl.room.engine.train` and returns an
-  :class:`ExperimentResult`. With ``cache=True`` the result is stored under
-  ``data/results/room_<key>.zip`` (:mod:`visrl.analysis.cache`), keyed by every parameter, the
-  package's source and the library versions, so a notebook rerun loads it and any change
-  recomputes. With a ``dask.distributed.Client`` (or ``$VISRL_DASK_SCHEDULER``,
-  :mod:`visrl.analysis.cluster`) the runs go to the cluster in chunks; the result is bit-identical.
-- :func:`grouped_run_means` (docs/method.md §8.1) and :func:`final_performance`: thin wrappers of
-  :mod:`visrl.analysis.blocks`, which defines blocks and final blocks once.
-- :func:`bench`: the ``dask.*`` keys of ``python -m visrl.bench``.
+:func:`run_conditions` trains them with :func:`visrl.room.engine.train`; with ``cache=True`` the
+result is stored under ``data/results/room_<key>.zip`` (:mod:`visrl.analysis.cache`, keyed by
+every parameter, the source and the library versions); with a Dask client
+(:mod:`visrl.analysis.cluster`) the runs go to the cluster in chunks, bit-identical. Blocks and
+final blocks are defined once, in :mod:`visrl.analysis.blocks`.
 """
 
 from __future__ import annotations

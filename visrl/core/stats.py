@@ -3,16 +3,7 @@
 The thesis reported single runs; the notebooks repeat every condition over seeded runs and
 show intervals and tests from these helpers. Every input is one value per run (a run's final
 performance, its total training steps, ...), never one value per episode: the runs are the
-independent units.
-
-- :func:`mean_ci`: Student-t interval for the mean (``scipy.stats.t``);
-- :func:`bootstrap_ci`: bootstrap interval of any statistic (``scipy.stats.bootstrap``);
-- :func:`holm`: Holm's step-down adjustment of a family of p-values;
-- :func:`runs_needed_for_effect` and :func:`power_two_sample`: runs per group a two-sided test
-  needs to detect a difference of a given SD, and the power at n runs (normal approximation; for
-  power estimates declared next to a notebook's asserts);
-- :func:`t_sf`, :func:`tost_from_summary`: the t tail and the TOST p-value from a difference, its
-  standard error and degrees of freedom (used by the verdicts of :mod:`visrl.analysis.verdicts`).
+independent units. Each helper is a thin wrapper of ``scipy.stats`` (rliable's style).
 """
 
 from __future__ import annotations
