@@ -115,9 +115,10 @@ class Claim:
 
 
 def _json_number(x):
-    if x is None or isinstance(x, str):
-        return x
-    if isinstance(x, (list, tuple)):
+    """A number as the findings JSON holds it (NaN and infinities as null); lists element-wise."""
+    if x is None or isinstance(x, str | bool | np.bool_):
+        return x if not isinstance(x, np.bool_) else bool(x)
+    if isinstance(x, list | tuple | np.ndarray | pd.Series):
         return [_json_number(v) for v in x]
     if isinstance(x, np.integer):
         return int(x)
@@ -436,12 +437,7 @@ class Findings:
 
 
 def _json_default(x):
+    """What ``json.dumps`` cannot write itself: numpy values and arrays as numbers, the rest as text."""
     if isinstance(x, np.ndarray | pd.Series):
-        return [_json_number(v) for v in np.asarray(x, float)]
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.floating):
-        return _json_number(float(x))
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return str(x)
+        return _json_number(np.asarray(x, float))
+    return _json_number(x) if isinstance(x, np.generic) else str(x)

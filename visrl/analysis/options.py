@@ -341,22 +341,21 @@ def option_factor_table(
                 "band": [blo, bhi],
             }
         )
-    frame = pd.DataFrame(
-        {
-            "task": [r["task"] for r in rows],
-            "band": [f"[{r['band'][0]:.2f}, {r['band'][1]:.2f}]" for r in rows],
-            "thesis": [r["thesis"] for r in rows],
-            "visrl (95% CI)": [
-                f"{r['visrl_mean']:.2f} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]"
-                if r["ci_low"] is not None
-                else f"{r['visrl_mean']:.2f}"
-                for r in rows
-            ],
-            "n": [r["n_runs"] for r in rows],
-            "ratio": [round(r["ratio"], 2) for r in rows],
-            "verdict": [r["verdict"] for r in rows],
+
+    def shown(r):
+        ci = f" [{r['ci_low']:.2f}, {r['ci_high']:.2f}]" if r["ci_low"] is not None else ""
+        return {
+            "task": r["task"],
+            "band": f"[{r['band'][0]:.2f}, {r['band'][1]:.2f}]",
+            "thesis": r["thesis"],
+            "visrl (95% CI)": f"{r['visrl_mean']:.2f}{ci}",
+            "n": r["n_runs"],
+            "ratio": round(r["ratio"], 2),
+            "verdict": r["verdict"],
         }
-    )
+
+    columns = ["task", "band", "thesis", "visrl (95% CI)", "n", "ratio", "verdict"]
+    frame = pd.DataFrame([shown(r) for r in rows], columns=columns)
     table = {
         "table_id": table_id,
         "title": "Option factor: training steps without / with the option (random starts)",
