@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis import blocks
+from visrl.analysis.tables import comparison, comparison_frame
 from visrl.analysis.verdicts import band_verdict
 from visrl.core.seeding import make_rng
 from visrl.core.stats import mean_ci
@@ -333,33 +334,14 @@ def option_factor_table(
                 "measure": "sum_of_steps_ratio_primitive_vs_extended",
                 "thesis": t,
                 "visrl_mean": m,
-                "ci_low": lo if np.isfinite(lo) else None,
-                "ci_high": hi if np.isfinite(hi) else None,
+                "ci_low": lo,
+                "ci_high": hi,
                 "n_runs": int(min(a.size, b.size)),
                 "ratio": m / t,
                 "verdict": verdict,
                 "band": [blo, bhi],
             }
         )
-
-    def shown(r):
-        ci = f" [{r['ci_low']:.2f}, {r['ci_high']:.2f}]" if r["ci_low"] is not None else ""
-        return {
-            "task": r["task"],
-            "band": f"[{r['band'][0]:.2f}, {r['band'][1]:.2f}]",
-            "thesis": r["thesis"],
-            "visrl (95% CI)": f"{r['visrl_mean']:.2f}{ci}",
-            "n": r["n_runs"],
-            "ratio": round(r["ratio"], 2),
-            "verdict": r["verdict"],
-        }
-
-    columns = ["task", "band", "thesis", "visrl (95% CI)", "n", "ratio", "verdict"]
-    frame = pd.DataFrame([shown(r) for r in rows], columns=columns)
-    table = {
-        "table_id": table_id,
-        "title": "Option factor: training steps without / with the option (random starts)",
-        "rule": "factor's 95% interval within the declared band [k/1.25, 1.25k]",
-        "rows": rows,
-    }
-    return frame, table
+    title = "Option factor: training steps without / with the option (random starts)"
+    rule = "factor's 95% interval within the declared band [k/1.25, 1.25k]"
+    return comparison_frame(rows), comparison(table_id, title, rule, rows)

@@ -131,33 +131,39 @@ def side_by_side(
         row["verdict"] = _verdict(kind, tol, row)
     if kind == "rank":
         _rank_verdicts(rows)
-    frame = pd.DataFrame(
-        {
-            "task": [r["task"] for r in rows],
-            "condition": [r["_short"] for r in rows],
-            "thesis": [fmt_value(r["thesis"]) for r in rows],
-            "visrl (95% CI)": [
-                f"{fmt_value(r['visrl_mean'])} [{fmt_value(r['ci_low'])}, {fmt_value(r['ci_high'])}]"
-                if np.isfinite(r["ci_low"])
-                else fmt_value(r["visrl_mean"])
-                for r in rows
-            ],
-            "n": [r["n_runs"] for r in rows],
-            "ratio": [round(r["ratio"], 2) if np.isfinite(r["ratio"]) else np.nan for r in rows],
-            "verdict": [r["verdict"] for r in rows],
+    frame = comparison_frame(rows)
+    return frame, comparison(table_id or f"{where}: {measure}", title or f"{where}, {measure}", rule, rows)
+
+
+def comparison_frame(rows: list[dict]) -> pd.DataFrame:
+    """The display frame of comparison rows (task, condition, [band,] thesis, visrl as "mean [low,
+    high]", n, ratio, verdict)."""
+
+    def shown(r):
+        lo, hi = (np.nan if r[k] is None else r[k] for k in ("ci_low", "ci_high"))
+        ci = f" [{fmt_value(lo)}, {fmt_value(hi)}]" if np.isfinite(lo) else ""
+        band = {"band": f"[{fmt_value(r['band'][0])}, {fmt_value(r['band'][1])}]"} if "band" in r else {}
+        return {
+            "task": r["task"],
+            "condition": r.get("_short", r["condition"]),
+            **band,
+            "thesis": fmt_value(r["thesis"]),
+            "visrl (95% CI)": fmt_value(r["visrl_mean"]) + ci,
+            "n": r["n_runs"],
+            "ratio": round(r["ratio"], 2) if np.isfinite(r["ratio"]) else np.nan,
+            "verdict": r["verdict"],
         }
-    )
-    out_rows = [
+
+    return pd.DataFrame([shown(r) for r in rows])
+
+
+def comparison(table_id: str, title: str, rule: str, rows: list[dict]) -> dict:
+    """The dict ``Findings.compare`` records (non-finite numbers as None, display-only keys dropped)."""
+    clean = [
         {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in r.items() if k != "_short"}
         for r in rows
     ]
-    table = {
-        "table_id": table_id or f"{where}: {measure}",
-        "title": title or f"{where}, {measure}",
-        "rule": rule,
-        "rows": out_rows,
-    }
-    return frame, table
+    return {"table_id": table_id, "title": title, "rule": rule, "rows": clean}
 
 
 def _verdict(kind: str, tol: float | None, row: dict) -> str:
