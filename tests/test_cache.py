@@ -113,8 +113,8 @@ def test_version_change_gives_a_new_key(monkeypatch):
     for lib in cache.VERSIONED:
         real = cache.library_versions
 
-        def bumped(names=cache.VERSIONED, _lib=lib, _real=real):
-            return {**_real(names), _lib: "999.0"}
+        def bumped(_lib=lib, _real=real):
+            return {**_real(), _lib: "999.0"}
 
         monkeypatch.setattr(cache, "library_versions", bumped)
         assert cache.cache_key(params) != before, lib

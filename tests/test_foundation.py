@@ -15,7 +15,7 @@ import pytest
 from visrl import batch
 from visrl.analysis.claims import Findings, Verdict
 from visrl.core.io import atomic_path, atomic_write
-from visrl.core.notebook import pick, resolve_quick
+from visrl.core.notebook import resolve_quick
 from visrl.core.validation import check_choice, check_int, check_probability, check_range
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -70,7 +70,6 @@ def test_quick_mode_resolution(monkeypatch):
     assert resolve_quick(False) is False
     with pytest.raises(ValueError, match="quick must be True, False or None"):
         resolve_quick("yes")
-    assert pick(True, 5, 50) == 5 and pick(False, 5, 50) == 50 and pick(True, 5, 50, given=7) == 7
 
 
 def test_findings_save(tmp_path):

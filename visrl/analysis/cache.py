@@ -35,6 +35,7 @@ from visrl.analysis.environment import installed_versions
 from visrl.core.compiled import source_fingerprint
 from visrl.core.io import atomic_path
 from visrl.core.notebook import PROJECT_ROOT
+from visrl.core.validation import env_flag
 
 RESULTS_DIR = PROJECT_ROOT / "data" / "results"
 """where cached results go by default (git-ignored)"""
@@ -46,17 +47,15 @@ ENV_DISABLE = "VISRL_NO_CACHE"
 VERSIONED = ("numpy", "pandas", "pybullet")
 """libraries whose versions are part of every key"""
 
-_FALSE = {"", "0", "false", "no", "off"}
-
 
 def enabled() -> bool:
     """False when ``VISRL_NO_CACHE`` is set to something other than 0/false/no/off."""
-    return os.environ.get(ENV_DISABLE, "").strip().lower() in _FALSE
+    return not env_flag(ENV_DISABLE)
 
 
-def library_versions(names=VERSIONED) -> dict[str, str | None]:
-    """Installed versions of ``names`` (``None`` for one that is not installed)."""
-    return installed_versions(names)
+def library_versions() -> dict[str, str | None]:
+    """Installed versions of :data:`VERSIONED` (``None`` for one that is not installed)."""
+    return installed_versions(VERSIONED)
 
 
 def cache_key(params: dict) -> str:

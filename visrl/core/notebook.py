@@ -21,14 +21,13 @@ import pandas as pd
 
 from visrl.core.figure_text import check_labels, png_metadata
 from visrl.core.io import atomic_path
-from visrl.core.validation import check_bool
+from visrl.core.validation import check_bool, env_flag
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 FIGURES_DIR = PROJECT_ROOT / "figures"
 """the reference figures: written only by the batch's reference run (all notebooks, full mode, defaults)"""
 INTERACTIVE_DIR = PROJECT_ROOT / "build" / "notebooks" / "interactive"
 
-_FALSE = {"", "0", "false", "no", "off"}
 _mode: dict[str, bool] = {}
 
 #: width of everything a notebook prints (tables and verdict lines fit the page)
@@ -39,7 +38,7 @@ FIGURE_SUFFIXES = (".png", ".gif", ".mp4")
 
 def env_wants_quick() -> bool:
     """True when ``CI`` or ``VISRL_QUICK`` is set to something other than 0/false/no/off."""
-    return any(os.environ.get(v, "").strip().lower() not in _FALSE for v in ("CI", "VISRL_QUICK"))
+    return any(env_flag(v) for v in ("CI", "VISRL_QUICK"))
 
 
 def resolve_quick(quick: bool | None) -> bool:
@@ -68,7 +67,7 @@ def use_page_width() -> None:
     pd.set_option("display.max_rows", MAX_PRINTED_ROWS)
 
 
-def print_rules(rules: pd.DataFrame, width: int = 100) -> None:
+def print_rules(rules: pd.DataFrame, width: int = PRINT_WIDTH) -> None:
     """Print a notebook's declared rules (first column: the rule, second: what decides it) as
     wrapped bullet lines, since a table of them would be too wide."""
     for r in rules.itertuples(index=False):
@@ -123,13 +122,6 @@ def notebook_conclusions(path: str | os.PathLike) -> dict[str, str]:
 def current_quick() -> bool:
     """The notebook's resolved mode (:func:`resolve_quick`), or the environment's when none was resolved."""
     return _mode.get("quick", env_wants_quick())
-
-
-def pick(quick: bool, quick_value, full_value, given=None):
-    """``given`` if the user set it, else the mode's default."""
-    if given is not None:
-        return given
-    return quick_value if quick else full_value
 
 
 def run_folder(notebook: str, quick: bool) -> Path:

@@ -16,17 +16,14 @@ import time
 
 from tqdm.auto import tqdm
 
-_OFF = {"0", "false", "no", "off"}
-_ON = {"1", "true", "yes", "on"}
+from visrl.core.validation import env_flag
 
 
 def progress_enabled() -> bool:
     """Whether bars are drawn: ``VISRL_PROGRESS`` decides when set; otherwise not under CI or pytest."""
-    setting = os.environ.get("VISRL_PROGRESS", "").strip().lower()
-    if setting in _ON:
-        return True
-    if setting in _OFF:
-        return False
+    setting = env_flag("VISRL_PROGRESS")
+    if setting is not None:
+        return setting
     return not (os.environ.get("CI") or os.environ.get("PYTEST_CURRENT_TEST") or "pytest" in sys.modules)
 
 

@@ -6,11 +6,21 @@ allowed, so a typo in a notebook's ``parameters`` cell fails at once and says ho
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable
 from numbers import Integral
 from typing import Any
 
 import numpy as np
+
+_OFF = {"0", "false", "no", "off"}
+
+
+def env_flag(name: str) -> bool | None:
+    """The switch in environment variable ``name``: None unset or empty, False for 0/false/no/off,
+    True for anything else (the one reading of VISRL_QUICK, CI, VISRL_NO_CACHE, VISRL_PROGRESS)."""
+    value = os.environ.get(name, "").strip().lower()
+    return None if not value else value not in _OFF
 
 
 def check_choice(name: str, value: Any, allowed: Iterable[Any]) -> Any:
