@@ -1,24 +1,13 @@
 """What a notebook judges: thesis claims, project checks and hypotheses, kept apart.
 
-Every judged item has a **kind** (:data:`KINDS`):
-
-- ``"thesis"``: a claim the thesis makes -- a row of ``data/thesis/claims.csv`` (its id must
-  be there; the row's section and wording travel with the verdict into the findings JSON; it
-  is judged only in the notebook its row names, so one claim gets one verdict);
-- ``"check"``: the project's own test of something the thesis does not claim (a cross-check
-  of two simulators, a sanity property of a controller, ...);
-- ``"hypothesis"``: an explanation of a gap between thesis and reproduction (notebook 07).
-
-Only thesis claims count in the ledger's "reproduced / not reproduced / not shown / not
-tested" columns; checks and hypotheses get their own counts. Ids are unique within a
-notebook (judging a second item under an id already used for another raises) and, for
-thesis claims, across the ledger (``claims.csv``).
-
-:class:`Findings` records the items with a test of :mod:`visrl.analysis.verdicts` (chosen for
-the claim's form and declared in the chapter module, next to the rule, before the numbers),
-Holm-corrects every p-value of the notebook, prints the items grouped by kind as a wrapped
-table that fits :data:`~visrl.core.notebook.PRINT_WIDTH` characters (:meth:`Findings.show`),
-and writes the findings JSON (version 3) for the batch and docs/results.md.
+Every judged item has a **kind** (:data:`KINDS`): ``"thesis"``, a row of
+``data/thesis/claims.csv`` (judged only in the notebook its row names, worded as the row, so one
+claim gets one verdict); ``"check"``, the project's own test of something the thesis does not
+claim; ``"hypothesis"``, an explanation of a gap (notebook 07). Only thesis claims count in the
+ledger's verdict columns. :class:`Findings` records the items with a test of
+:mod:`visrl.analysis.verdicts` (declared in the chapter module before the numbers),
+Holm-corrects every p-value of the notebook, prints them (:meth:`Findings.show`) and writes the
+findings JSON (version 3) for the batch and docs/results.md.
 """
 
 from __future__ import annotations
@@ -187,21 +176,12 @@ def wrapped_table(headers: list[str], rows: list[list[str]], widths: list[int]) 
 
 @dataclass
 class Findings:
-    """The judged items of one notebook (see the module docstring for the kinds).
+    """The judged items of one notebook, its side-by-side tables, figures and result hashes.
 
-    ``judge(claim_id, claim, test, kind=...)`` records an item with a test of
-    :mod:`visrl.analysis.verdicts` and prints its evidence and its verdict before the Holm
-    correction; the final verdicts (Holm over every p-value of the notebook, all kinds) are
-    those of :meth:`show`, :meth:`table` and the JSON, which print the same p-values. For a
-    thesis claim ``claim`` may be None (the wording of claims.csv is used) or a narrower form
-    the notebook can test (then the verdict is on that form, and the table shows it).
-    :meth:`finalize` (called by :meth:`save`) asserts the claims judged with ``robust=True``
-    -- only that the verdict is not "not reproduced", and only where the notebook declared
-    ``power`` >= 0.8 at the size it runs.
-
-    Besides items: :meth:`compare` (side-by-side tables with the thesis), :meth:`record_frame`
-    (SHA-256 of a key result frame), :meth:`add_figure`, :meth:`save`. (The conclusions are the
-    notebook's own markdown, which the report reads.)
+    :meth:`judge` prints an item's evidence and its verdict before the Holm correction; the final
+    verdicts (Holm over every p-value of the notebook, all kinds) are those of :meth:`show`,
+    :meth:`table` and the JSON. :meth:`finalize` (called by :meth:`save`) asserts the claims judged
+    with ``robust=True`` (not "not reproduced"), only where the notebook declared ``power`` >= 0.8.
     """
 
     notebook: str
@@ -238,11 +218,9 @@ class Findings:
         power: float | None = None,
         evidence: str = "",
     ) -> Claim:
-        """Judge one item with ``test`` and record it (see the class docstring).
-
-        ``evidence``: extra words put before the test's own evidence (e.g. which frame).
-        ``power``: the notebook's estimate of the test's power at the size it runs.
-        """
+        """Judge one item with ``test`` and record it. For a thesis claim ``claim`` is None (the
+        wording of claims.csv). ``evidence``: words put before the test's own evidence;
+        ``power``: the notebook's estimate of the test's power at the size it runs."""
         check_choice("kind", kind, KINDS)
         claim_id = str(claim_id).strip()
         if not claim_id:

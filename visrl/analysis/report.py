@@ -1,20 +1,13 @@
 """``docs/results.md`` from the full batch's findings: the evidence, readable without running.
 
-:func:`write_results_doc` reads the findings JSONs (version 2, see the team's format: claims with
-a verdict, comparison tables, figures, result hashes, conclusions) that the notebooks wrote in
-``build/notebooks/full/``, with the batch's summary (result, run time) and manifest (commit,
-seed, versions), and writes, per notebook, the side-by-side tables, the verdict of every claim,
-links to the key figures, the run time and a reproducibility statement, under a "results at a
-glance" table. :func:`update_readme` copies that table into ``README.md`` between the markers
-``<!-- results-at-a-glance:start -->`` and ``<!-- results-at-a-glance:end -->``.
-
-Tables are plain markdown no wider than :data:`MAX_WIDTH` characters: numbers are rounded,
-columns that are the same on every row move into the caption, and long text is shortened
-with "…" (the full text follows in the list under the table).
-
-The glance table counts thesis claims in its verdict columns and the project's checks and
-notebook 07's hypotheses apart (see :mod:`visrl.analysis.claims`); the document states the
-ledger's counts before issue 19 (``data/ledger/before.csv``, from commit 636bffd) beside them.
+:func:`write_results_doc` reads the findings JSONs the notebooks wrote in ``build/notebooks/full/``
+with the batch's summary (result, run time) and manifest (commit, seed, versions), and writes per
+notebook the side-by-side tables, every item's verdict grouped by kind (thesis claims apart from
+the project's checks and hypotheses), the figures, the run time and a reproducibility statement,
+under a "results at a glance" table that :func:`update_readme` copies into ``README.md``, and the
+ledger's counts before issue 19 (``data/ledger/before.csv``) beside this run's. Tables are plain
+markdown no wider than :data:`MAX_WIDTH` characters (long text shortened with "…"; the full text
+follows in the list under the table).
 """
 
 from __future__ import annotations

@@ -16,9 +16,6 @@ the numbers:
 Every rule gives "not shown" with fewer than two runs (no interval) and "not tested" where
 visrl has no measurement for a published value. It returns a narrow frame to display and a
 dict for :meth:`visrl.analysis.claims.Findings.compare` (the findings JSON's comparisons).
-
-:func:`narrow` readies any frame to show (selected columns, rounded numbers, paths as plain
-names; no cell cut).
 """
 
 from __future__ import annotations

@@ -2,17 +2,9 @@
 
 ``published.csv`` holds one row per published number (chapter, place in the thesis, task,
 condition, measure, value, unit, note) and ``claims.csv`` one row per qualitative claim
-(chapter, place, notebook, claim id, claim); see ``data/thesis/README.md``. Notebooks
-compare their measurements with these rows instead of retyping the thesis' numbers.
-
-- :func:`published` returns the values as a DataFrame, with the ``condition`` string kept
-  and its ``key=value`` pairs expanded into columns (``start``, ``actions``, ``state``,
-  ``size``, ...; empty where a row does not set the key);
-- :func:`published_value` returns one number and raises ``KeyError`` unless exactly one
-  row matches;
-- :func:`claims` returns the claims, optionally of one notebook;
-- :func:`normalise_text` and :func:`find_quote` check a claim's quote against the thesis'
-  plain text (``../shared/thesis/thesis.txt`` next to the project, :data:`THESIS_TXT`).
+(chapter, place, notebook, claim id, claim, quote); see ``data/thesis/README.md``. Notebooks
+compare their measurements with these rows instead of retyping the thesis' numbers; a claim's
+quote is checked against the thesis' plain text (:data:`THESIS_TXT`, next to the project).
 """
 
 from __future__ import annotations
