@@ -87,6 +87,23 @@ def stratified_bootstrap(
     return (est, float(res.confidence_interval.low), float(res.confidence_interval.high))
 
 
+def _groups(final: pd.DataFrame, value: str, by: list, extra: list, seed_seq):
+    """Per ``by`` group: its key (a tuple), its rows and its own resampling stream spawned from
+    ``seed_seq`` (default ``SeedSequence(0)``), so adding a group does not move the others'."""
+    missing = [c for c in by + extra + [value] if c not in final.columns]
+    if missing:
+        raise ValueError(f"final must have the columns {missing} (one row per run, e.g. from final_performance)")
+    root = seed_seq if seed_seq is not None else np.random.SeedSequence(0)
+    return [
+        (
+            key if isinstance(key, tuple) else (key,),
+            g,
+            np.random.SeedSequence(root.entropy, spawn_key=(*root.spawn_key, gi)),
+        )
+        for gi, (key, g) in enumerate(final.groupby(by, sort=False))
+    ]
+
+
 def iqm_table(
     final: pd.DataFrame,
     value: str = "steps",
@@ -100,21 +117,14 @@ def iqm_table(
 
     ``strata`` columns (e.g. ``["task"]`` when a group pools several tasks) define the strata
     inside each group; without them the group's runs are one stratum (a plain bootstrap over
-    runs). Columns: by..., iqm, lo, hi, mean, n_runs. Each group gets its own stream spawned from
-    ``seed_seq`` (default ``SeedSequence(0)``), so adding a group does not move the others'.
+    runs). Columns: by..., iqm, lo, hi, mean, n_runs.
     """
     by, strata = list(by), list(strata)
-    missing = [c for c in by + strata + [value] if c not in final.columns]
-    if missing:
-        raise ValueError(f"final must have the columns {missing} (one row per run, e.g. from final_performance)")
-    root = seed_seq if seed_seq is not None else np.random.SeedSequence(0)
     rows = []
-    for gi, (key, g) in enumerate(final.groupby(by, sort=False)):
-        key = key if isinstance(key, tuple) else (key,)
+    for key, g, ss in _groups(final, value, by, strata, seed_seq):
         v = g[value].to_numpy(dtype=float)
         s = g[strata].astype(str).agg("|".join, axis=1).to_numpy() if strata else np.zeros(len(g))
         ok = np.isfinite(v)
-        ss = np.random.SeedSequence(root.entropy, spawn_key=tuple(root.spawn_key) + (gi,))
         m, lo, hi = stratified_bootstrap(v[ok], s[ok], iqm, n_resamples, level, ss)
         rows.append((*key, m, lo, hi, float(v[ok].mean()) if ok.any() else np.nan, int(ok.sum())))
     return pd.DataFrame(rows, columns=by + ["iqm", "lo", "hi", "mean", "n_runs"])
@@ -137,9 +147,7 @@ def performance_profiles(
     by..., tau, fraction, lo, hi, n_runs.
     """
     by = list(by)
-    missing = [c for c in by + [value] if c not in final.columns]
-    if missing:
-        raise ValueError(f"final must have the columns {missing} (one row per run, e.g. from final_performance)")
+    groups = _groups(final, value, by, [], seed_seq)
     all_v = final[value].to_numpy(dtype=float)
     all_v = all_v[np.isfinite(all_v)]
     if taus is None:
@@ -147,17 +155,14 @@ def performance_profiles(
             raise ValueError(f"final[{value!r}] holds no finite value")
         taus = np.linspace(all_v.min(), all_v.max(), 50)
     taus = np.asarray(taus, dtype=float).ravel()
-    root = seed_seq if seed_seq is not None else np.random.SeedSequence(0)
     out = []
-    for gi, (key, g) in enumerate(final.groupby(by, sort=False)):
-        key = key if isinstance(key, tuple) else (key,)
+    for key, g, ss in groups:
         v = g[value].to_numpy(dtype=float)
         v = v[np.isfinite(v)]
         below = (v[:, None] <= taus[None, :]).astype(float)  # (runs, taus)
         frac = below.mean(axis=0)
         lo = hi = np.full(taus.size, np.nan)
         if v.size >= 2:
-            ss = np.random.SeedSequence(root.entropy, spawn_key=tuple(root.spawn_key) + (gi,))
             res = _st.bootstrap(
                 (below,),
                 np.mean,
