@@ -85,18 +85,13 @@ def run_conditions(
     chunk_runs: int | None = None,
 ) -> ExperimentResult:
     """Train every condition with ``n_runs`` seeded runs (:func:`visrl.room.engine.train`, which
-    checks every training argument); see the module docstring.
+    checks every training argument); the frame has one row per (condition, run, episode).
 
-    The convention shared with :func:`visrl.gridworld.engine.run_conditions`: arguments
-    ``(conditions, n_runs, seed=0, *, ..., client=None, chunk_runs=None)``; run ``i`` of a
-    condition is the same run in any sweep that holds it with the same seed key (its ``seed_key``,
-    default its position in the list); the frame has one row per (condition, run, episode).
-
-    ``client``: a ``dask.distributed.Client``; None uses :func:`visrl.analysis.cluster.get_client`
-    (``$VISRL_DASK_SCHEDULER``, else in-process). With a client or ``chunk_runs`` the sweep is cut
-    into chunks of ``run_ids`` (``chunk_runs`` of them, of every condition; default about four
-    chunks per worker) and reassembled in the order of one in-process call, bit-identical; only
-    ``seconds`` (the sweep's wall time) and ``camera_calls`` (each process has its own memo) differ.
+    As :func:`visrl.gridworld.engine.run_conditions`: run ``i`` of a condition is the same run in
+    any sweep that holds it with the same seed key. With a client (None: the environment's, see
+    :func:`visrl.analysis.cluster.get_client`) or ``chunk_runs`` the sweep is cut into chunks of
+    ``run_ids`` of every condition and reassembled in the order of one in-process call,
+    bit-identical; only ``seconds`` and ``camera_calls`` (each process has its own memo) differ.
     """
     conditions = check_room_conditions(conditions)
     check_bool("cache", cache)
