@@ -247,7 +247,7 @@ def claims_table(claims: list[dict]) -> str:
     evidence (list)."""
     if not claims:
         return "_No claims recorded._"
-    out = []
+    tables, notes = [], []
     for kind in KINDS:
         items = [c for c in claims if c["kind"] == kind]
         if not items:
@@ -259,9 +259,8 @@ def claims_table(claims: list[dict]) -> str:
         table = md_table(
             ["id", "claim", "verdict", "p (Holm)"], rows, align=["l", "l", "l", "r"], shrink=("claim", "id")
         )
-        out += [f"**{KIND_TITLES[kind]}**", "", table, ""]
-    for kind in KINDS:
-        for i, c in enumerate(c for c in claims if c["kind"] == kind):
+        tables += [f"**{KIND_TITLES[kind]}**", "", table, ""]
+        for i, c in enumerate(items):
             extra = [
                 x
                 for x in (
@@ -279,8 +278,8 @@ def claims_table(claims: list[dict]) -> str:
                 text += f" {c['evidence']}"
             if extra:
                 text += f" ({'; '.join(extra)})"
-            out.append(_wrap(text))
-    return "\n".join(out)
+            notes.append(_wrap(text))
+    return "\n".join(tables + notes)
 
 
 def _versions_line(versions: dict) -> str:
