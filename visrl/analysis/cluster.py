@@ -94,12 +94,13 @@ def map_chunks(
     """``[fn(*args) for args in chunks]`` (``fn(**args)`` for a dict of keyword arguments),
     in-process or on ``client``, with a progress bar.
 
-    ``fn`` must be importable (workers import it; a ``functools.partial`` of such a function is). The bar counts ``units[i]`` per finished chunk
-    and shows agent-steps/s from ``steps_of(result)``. On a client a chunk whose worker died is
+    ``fn`` must be importable (workers import it; a ``functools.partial`` of such a function is).
+    The bar counts ``units[i]`` per finished chunk and shows agent-steps/s from ``steps_of(result)``. On a client a chunk whose worker died is
     recomputed (``RETRIES``); the first chunk that still fails cancels the others and raises.
     Results come back in chunk order, only once every chunk is done.
     """
     units = list(units) if units is not None else [1] * len(chunks)
+    calls = [((), args) if isinstance(args, dict) else (tuple(args), {}) for args in chunks]  # (args, kwargs)
     t0 = time.perf_counter()
     done_steps = 0
     results: list = [None] * len(chunks)
@@ -115,17 +116,12 @@ def map_chunks(
                 bar.set_postfix({"agent-steps/s": f"{rate:,.0f}"}, refresh=False)
 
         if client is None:
-            for i, args in enumerate(chunks):
-                tick(i, fn(**args) if isinstance(args, dict) else fn(*args))
+            for i, (args, kwargs) in enumerate(calls):
+                tick(i, fn(*args, **kwargs))
             return results
         from distributed import as_completed  # deferred: heavy optional import
 
-        futures = [
-            client.submit(fn, **args, retries=RETRIES, pure=False)
-            if isinstance(args, dict)
-            else client.submit(fn, *args, retries=RETRIES, pure=False)
-            for args in chunks
-        ]
+        futures = [client.submit(fn, *args, **kwargs, retries=RETRIES, pure=False) for args, kwargs in calls]
         index = {f.key: i for i, f in enumerate(futures)}
         try:
             for fut, res in as_completed(futures, with_results=True):

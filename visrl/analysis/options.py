@@ -79,18 +79,8 @@ def blind_fraction_table(
         _, _, seen = blind_map_data(t, list(headings), spacing)
         inside = ~np.ma.getmaskarray(seen)
         blind = inside & ~np.ma.getdata(seen)
-        for k, h in enumerate(headings):
-            rows.append(
-                {
-                    "task": t,
-                    "heading": int(h),
-                    "n_poses": int(inside[k].sum()),
-                    "nothing_seen": float(blind[k].sum() / inside[k].sum()),
-                }
-            )
-        rows.append(
-            {"task": t, "heading": -1, "n_poses": int(inside.sum()), "nothing_seen": float(blind.sum() / inside.sum())}
-        )
+        for h, ins, bl in [*zip(headings, inside, blind), (-1, inside, blind)]:  # -1: all headings together
+            rows.append({"task": t, "heading": int(h), "n_poses": int(ins.sum()), "nothing_seen": bl.sum() / ins.sum()})
     return pd.DataFrame(rows)
 
 
@@ -193,23 +183,19 @@ def greedy_action_shares(q: np.ndarray, extended: bool, states: Sequence[int] | 
     state, state_string, n_runs_seen, forward, left, right, option, unseen (shares sum to 1).
     """
     g = greedy_actions(q, extended)
-    n_runs = g.shape[0]
     if states is None:
         states = np.flatnonzero(np.any(g >= 0, axis=0))
     states = np.asarray(states, dtype=np.int64)
-    rows = []
-    for s in states:
-        col = g[:, s]
-        row = {
-            "state": int(s),
-            "state_string": state_string(state_from_index(int(s))),
-            "n_runs_seen": int(np.sum(col >= 0)),
+    cols = g[:, states]  # (runs, states)
+    return pd.DataFrame(
+        {
+            "state": states,
+            "state_string": [state_string(state_from_index(int(s))) for s in states],
+            "n_runs_seen": (cols >= 0).sum(axis=0),
+            **{name: (cols == a).mean(axis=0) for a, name in enumerate(ACTION_LABELS)},
+            "unseen": (cols < 0).mean(axis=0),
         }
-        for a, name in enumerate(ACTION_LABELS):
-            row[name] = float(np.sum(col == a)) / n_runs
-        row["unseen"] = float(np.sum(col < 0)) / n_runs
-        rows.append(row)
-    return pd.DataFrame(rows)
+    )
 
 
 def consistency_table(shares: pd.DataFrame, n_goals: int, min_seen_share: float = 0.5) -> dict:
