@@ -23,7 +23,6 @@ Conventions
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -108,10 +107,16 @@ def block_curves(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] 
 def final_block_size(n_episodes: int, block: int | None = None, fraction: float = FINAL_FRACTION) -> int:
     """Episodes in the final block: ``block`` if given, else ``floor(n_episodes * fraction)``, at least 1."""
     check_int("n_episodes", n_episodes, min_value=1)
+    return int(_final_sizes(np.asarray(n_episodes), block, fraction))
+
+
+def _final_sizes(n_episodes: np.ndarray, block: int | None, fraction: float) -> np.ndarray:
+    """The final block's size for each count of episodes (the rule of the module docstring)."""
     if block is not None:
-        return check_int("block", block, min_value=1)
+        return np.full(n_episodes.shape, check_int("block", block, min_value=1))
     check_range("fraction", fraction, 0.0, 1.0, lo_open=True)
-    return max(1, math.floor(round(n_episodes * fraction, 9)))
+    # rounded first: 35 * 0.2 is 7.000000000000001 in floating point, and its floor must be 7
+    return np.maximum(1, np.floor(np.round(n_episodes * fraction, 9)).astype(np.int64))
 
 
 def final_block(
@@ -124,18 +129,11 @@ def final_block(
     """
     by = list(by)
     _check(frame, by + ["episode"])
-    if block is not None:
-        check_int("block", block, min_value=1)
-    check_range("fraction", fraction, 0.0, 1.0, lo_open=True)
     ep = frame["episode"].to_numpy()
     n_ep = (
         frame.groupby(by, sort=False)["episode"].transform("max").to_numpy() if by else np.full(len(frame), ep.max())
     ) + 1
-    if block is not None:
-        size = np.full(len(frame), block)
-    else:
-        size = np.maximum(1, np.floor(np.round(n_ep * fraction, 9)).astype(np.int64))
-    return frame[ep >= n_ep - size]
+    return frame[ep >= n_ep - _final_sizes(n_ep, block, fraction)]
 
 
 def final_means(

@@ -237,18 +237,10 @@ def sensitivity_table(per_run: pd.DataFrame, param: str, metric: str, level: flo
         if c not in per_run.columns:
             raise ValueError(f"per_run must have a column {c!r}; has {list(per_run.columns)}")
     rows = []
-    for v, g in per_run.groupby(param, sort=True):
-        m, lo, hi = mean_ci(g[metric].to_numpy(), level)
+    for v, x in per_run.groupby(param, sort=True)[metric]:
+        m, lo, hi = mean_ci(x.to_numpy(), level)
         rows.append(
-            {
-                param: v,
-                "n_runs": len(g),
-                "mean": m,
-                "lo": lo,
-                "hi": hi,
-                "sd": float(g[metric].std(ddof=1)),
-                "median": float(g[metric].median()),
-            }
+            {param: v, "n_runs": len(x), "mean": m, "lo": lo, "hi": hi, "sd": x.std(ddof=1), "median": x.median()}
         )
     return pd.DataFrame(rows)
 
