@@ -19,16 +19,10 @@ Conventions
   and at least 1 (the fully greedy block of the thesis' schedules: the last 60 of 300
   episodes with one goal, the last 100 of 500 with two). ``n`` is the condition's largest
   episode number + 1.
-
-Helpers: :func:`block_means` (per run), :func:`grouped_run_means` (mean over runs),
-:func:`block_curves` (mean over runs with an interval), :func:`final_block` (the rows),
-:func:`final_means` (per run), :func:`final_block_size`, :func:`run_means`,
-:func:`summarize_runs`.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -113,10 +107,16 @@ def block_curves(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] 
 def final_block_size(n_episodes: int, block: int | None = None, fraction: float = FINAL_FRACTION) -> int:
     """Episodes in the final block: ``block`` if given, else ``floor(n_episodes * fraction)``, at least 1."""
     check_int("n_episodes", n_episodes, min_value=1)
+    return int(_final_sizes(np.asarray(n_episodes), block, fraction))
+
+
+def _final_sizes(n_episodes: np.ndarray, block: int | None, fraction: float) -> np.ndarray:
+    """The final block's size for each count of episodes (the rule of the module docstring)."""
     if block is not None:
-        return check_int("block", block, min_value=1)
+        return np.full(n_episodes.shape, check_int("block", block, min_value=1))
     check_range("fraction", fraction, 0.0, 1.0, lo_open=True)
-    return max(1, math.floor(round(n_episodes * fraction, 9)))
+    # rounded first: 35 * 0.2 is 7.000000000000001 in floating point, and its floor must be 7
+    return np.maximum(1, np.floor(np.round(n_episodes * fraction, 9)).astype(np.int64))
 
 
 def final_block(
@@ -129,18 +129,11 @@ def final_block(
     """
     by = list(by)
     _check(frame, by + ["episode"])
-    if block is not None:
-        check_int("block", block, min_value=1)
-    check_range("fraction", fraction, 0.0, 1.0, lo_open=True)
     ep = frame["episode"].to_numpy()
     n_ep = (
         frame.groupby(by, sort=False)["episode"].transform("max").to_numpy() if by else np.full(len(frame), ep.max())
     ) + 1
-    if block is not None:
-        size = np.full(len(frame), block)
-    else:
-        size = np.maximum(1, np.floor(np.round(n_ep * fraction, 9)).astype(np.int64))
-    return frame[ep >= n_ep - size]
+    return frame[ep >= n_ep - _final_sizes(n_ep, block, fraction)]
 
 
 def final_means(

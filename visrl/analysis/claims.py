@@ -1,24 +1,13 @@
 """What a notebook judges: thesis claims, project checks and hypotheses, kept apart.
 
-Every judged item has a **kind** (:data:`KINDS`):
-
-- ``"thesis"``: a claim the thesis makes -- a row of ``data/thesis/claims.csv`` (its id must
-  be there; the row's section and wording travel with the verdict into the findings JSON; it
-  is judged only in the notebook its row names, so one claim gets one verdict);
-- ``"check"``: the project's own test of something the thesis does not claim (a cross-check
-  of two simulators, a sanity property of a controller, ...);
-- ``"hypothesis"``: an explanation of a gap between thesis and reproduction (notebook 07).
-
-Only thesis claims count in the ledger's "reproduced / not reproduced / not shown / not
-tested" columns; checks and hypotheses get their own counts. Ids are unique within a
-notebook (judging a second item under an id already used for another raises) and, for
-thesis claims, across the ledger (``claims.csv``).
-
-:class:`Findings` records the items with a test of :mod:`visrl.analysis.verdicts` (chosen for
-the claim's form and declared in the chapter module, next to the rule, before the numbers),
-Holm-corrects every p-value of the notebook, prints the items grouped by kind as a wrapped
-table that fits :data:`~visrl.core.notebook.PRINT_WIDTH` characters (:meth:`Findings.show`),
-and writes the findings JSON (version 3) for the batch and docs/results.md.
+Every judged item has a **kind** (:data:`KINDS`): ``"thesis"``, a row of
+``data/thesis/claims.csv`` (judged only in the notebook its row names, worded as the row, so one
+claim gets one verdict); ``"check"``, the project's own test of something the thesis does not
+claim; ``"hypothesis"``, an explanation of a gap (notebook 07). Only thesis claims count in the
+ledger's verdict columns. :class:`Findings` records the items with a test of
+:mod:`visrl.analysis.verdicts` (declared in the chapter module before the numbers),
+Holm-corrects every p-value of the notebook, prints them (:meth:`Findings.show`) and writes the
+findings JSON (version 3) for the batch and docs/results.md.
 """
 
 from __future__ import annotations
@@ -28,7 +17,6 @@ import json
 import os
 import re
 import textwrap
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -42,6 +30,7 @@ from visrl.analysis.verdicts import (  # noqa: F401  (re-exported: a judging cel
     ALPHA,
     POWER_REQUIRED,
     VERDICTS,
+    AllOf,
     Difference,
     Equivalence,
     MedianDifference,
@@ -83,64 +72,6 @@ def thesis_row(claim_id: str) -> dict:
 
 
 @dataclass
-class AllOf:
-    """A claim made of parts that must all hold (e.g. "in all four conditions").
-
-    ``parts``: label -> a test of :mod:`visrl.analysis.verdicts` (Difference, Ratio, ...). Parts
-    with a p-value form an intersection-union test: if all point the claimed way, the claim's
-    p-value is their largest (reproduced when its Holm-corrected value is below alpha, and every
-    part without a p-value is reproduced); if some point the other way, it is the smallest of
-    those times their number (Bonferroni; below alpha: not reproduced). A part without a
-    p-value (Ratio, a judgement) that is "not reproduced" makes the claim not reproduced.
-    """
-
-    parts: Mapping[str, Any]
-
-    def evaluate(self, alpha: float) -> Outcome:
-        if not self.parts:
-            raise ValueError("parts must name at least one test")
-        outs = {k: t.evaluate(alpha) for k, t in self.parts.items()}
-        with_p = {k: o for k, o in outs.items() if o.p_value is not None and np.isfinite(o.p_value)}
-        free = {k: o.decide(None) for k, o in outs.items() if k not in with_p}
-        # a part refuted by its interval (a tie against "better") is not reproduced whatever its p-value
-        free |= {k: "not reproduced" for k, o in with_p.items() if o.decide(1.0) == "not reproduced"}
-        right = [k for k, o in with_p.items() if o.decide(0.0) == "reproduced"]
-        wrong = [k for k, o in with_p.items() if o.decide(0.0) == "not reproduced"]
-        undecided = len(right) + len(wrong) < len(with_p)
-        if wrong:
-            p = min(1.0, min(with_p[k].p_value for k in wrong) * len(wrong))
-        elif with_p:
-            p = max(with_p[k].p_value for k in right) if right else 1.0
-        else:
-            p = None
-        free_wrong = any(v == "not reproduced" for v in free.values())
-        free_all = all(v == "reproduced" for v in free.values())
-
-        def decide(p_adj):
-            if free_wrong or (wrong and p_adj is not None and p_adj < alpha):
-                return "not reproduced"
-            if wrong or undecided or not free_all:
-                return "not shown"
-            if with_p and not (p_adj is not None and p_adj < alpha):
-                return "not shown"
-            return "reproduced"
-
-        def part_text(k, o):
-            ptxt = f", p {o.p_value:.2g}" if o.p_value is not None and np.isfinite(o.p_value) else ""
-            return f"{k}: {o.evidence}{ptxt}"
-
-        needed = [o.runs_needed for o in outs.values() if o.runs_needed]
-        names = sorted({o.test for o in outs.values()})
-        return Outcome(
-            f"all of ({', '.join(names)})",
-            "; ".join(part_text(k, o) for k, o in outs.items()),
-            decide,
-            p_value=p,
-            runs_needed=max(needed) if needed else None,
-        )
-
-
-@dataclass
 class Claim:
     """One judged item; the fields are those of the findings JSON (version 3)."""
 
@@ -173,9 +104,10 @@ class Claim:
 
 
 def _json_number(x):
-    if x is None or isinstance(x, str):
-        return x
-    if isinstance(x, (list, tuple)):
+    """A number as the findings JSON holds it (NaN and infinities as null); lists element-wise."""
+    if x is None or isinstance(x, str | bool | np.bool_):
+        return x if not isinstance(x, np.bool_) else bool(x)
+    if isinstance(x, list | tuple | np.ndarray | pd.Series):
         return [_json_number(v) for v in x]
     if isinstance(x, np.integer):
         return int(x)
@@ -244,21 +176,12 @@ def wrapped_table(headers: list[str], rows: list[list[str]], widths: list[int]) 
 
 @dataclass
 class Findings:
-    """The judged items of one notebook (see the module docstring for the kinds).
+    """The judged items of one notebook, its side-by-side tables, figures and result hashes.
 
-    ``judge(claim_id, claim, test, kind=...)`` records an item with a test of
-    :mod:`visrl.analysis.verdicts` and prints its evidence and its verdict before the Holm
-    correction; the final verdicts (Holm over every p-value of the notebook, all kinds) are
-    those of :meth:`show`, :meth:`table` and the JSON, which print the same p-values. For a
-    thesis claim ``claim`` may be None (the wording of claims.csv is used) or a narrower form
-    the notebook can test (then the verdict is on that form, and the table shows it).
-    :meth:`finalize` (called by :meth:`save`) asserts the claims judged with ``robust=True``
-    -- only that the verdict is not "not reproduced", and only where the notebook declared
-    ``power`` >= 0.8 at the size it runs.
-
-    Besides items: :meth:`compare` (side-by-side tables with the thesis), :meth:`record_frame`
-    (SHA-256 of a key result frame), :meth:`add_figure`, :meth:`save`. (The conclusions are the
-    notebook's own markdown, which the report reads.)
+    :meth:`judge` prints an item's evidence and its verdict before the Holm correction; the final
+    verdicts (Holm over every p-value of the notebook, all kinds) are those of :meth:`show`,
+    :meth:`table` and the JSON. :meth:`finalize` (called by :meth:`save`) asserts the claims judged
+    with ``robust=True`` (not "not reproduced"), only where the notebook declared ``power`` >= 0.8.
     """
 
     notebook: str
@@ -295,11 +218,9 @@ class Findings:
         power: float | None = None,
         evidence: str = "",
     ) -> Claim:
-        """Judge one item with ``test`` and record it (see the class docstring).
-
-        ``evidence``: extra words put before the test's own evidence (e.g. which frame).
-        ``power``: the notebook's estimate of the test's power at the size it runs.
-        """
+        """Judge one item with ``test`` and record it. For a thesis claim ``claim`` is None (the
+        wording of claims.csv). ``evidence``: words put before the test's own evidence;
+        ``power``: the notebook's estimate of the test's power at the size it runs."""
         check_choice("kind", kind, KINDS)
         claim_id = str(claim_id).strip()
         if not claim_id:
@@ -494,12 +415,7 @@ class Findings:
 
 
 def _json_default(x):
+    """What ``json.dumps`` cannot write itself: numpy values and arrays as numbers, the rest as text."""
     if isinstance(x, np.ndarray | pd.Series):
-        return [_json_number(v) for v in np.asarray(x, float)]
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.floating):
-        return _json_number(float(x))
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return str(x)
+        return _json_number(np.asarray(x, float))
+    return _json_number(x) if isinstance(x, np.generic) else str(x)

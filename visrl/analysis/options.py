@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis import blocks
+from visrl.analysis.tables import comparison, comparison_frame
 from visrl.analysis.verdicts import band_verdict
 from visrl.core.seeding import make_rng
 from visrl.core.stats import mean_ci
@@ -78,18 +79,8 @@ def blind_fraction_table(
         _, _, seen = blind_map_data(t, list(headings), spacing)
         inside = ~np.ma.getmaskarray(seen)
         blind = inside & ~np.ma.getdata(seen)
-        for k, h in enumerate(headings):
-            rows.append(
-                {
-                    "task": t,
-                    "heading": int(h),
-                    "n_poses": int(inside[k].sum()),
-                    "nothing_seen": float(blind[k].sum() / inside[k].sum()),
-                }
-            )
-        rows.append(
-            {"task": t, "heading": -1, "n_poses": int(inside.sum()), "nothing_seen": float(blind.sum() / inside.sum())}
-        )
+        for h, ins, bl in [*zip(headings, inside, blind), (-1, inside, blind)]:  # -1: all headings together
+            rows.append({"task": t, "heading": int(h), "n_poses": int(ins.sum()), "nothing_seen": bl.sum() / ins.sum()})
     return pd.DataFrame(rows)
 
 
@@ -192,23 +183,19 @@ def greedy_action_shares(q: np.ndarray, extended: bool, states: Sequence[int] | 
     state, state_string, n_runs_seen, forward, left, right, option, unseen (shares sum to 1).
     """
     g = greedy_actions(q, extended)
-    n_runs = g.shape[0]
     if states is None:
         states = np.flatnonzero(np.any(g >= 0, axis=0))
     states = np.asarray(states, dtype=np.int64)
-    rows = []
-    for s in states:
-        col = g[:, s]
-        row = {
-            "state": int(s),
-            "state_string": state_string(state_from_index(int(s))),
-            "n_runs_seen": int(np.sum(col >= 0)),
+    cols = g[:, states]  # (runs, states)
+    return pd.DataFrame(
+        {
+            "state": states,
+            "state_string": [state_string(state_from_index(int(s))) for s in states],
+            "n_runs_seen": (cols >= 0).sum(axis=0),
+            **{name: (cols == a).mean(axis=0) for a, name in enumerate(ACTION_LABELS)},
+            "unseen": (cols < 0).mean(axis=0),
         }
-        for a, name in enumerate(ACTION_LABELS):
-            row[name] = float(np.sum(col == a)) / n_runs
-        row["unseen"] = float(np.sum(col < 0)) / n_runs
-        rows.append(row)
-    return pd.DataFrame(rows)
+    )
 
 
 def consistency_table(shares: pd.DataFrame, n_goals: int, min_seen_share: float = 0.5) -> dict:
@@ -250,18 +237,10 @@ def sensitivity_table(per_run: pd.DataFrame, param: str, metric: str, level: flo
         if c not in per_run.columns:
             raise ValueError(f"per_run must have a column {c!r}; has {list(per_run.columns)}")
     rows = []
-    for v, g in per_run.groupby(param, sort=True):
-        m, lo, hi = mean_ci(g[metric].to_numpy(), level)
+    for v, x in per_run.groupby(param, sort=True)[metric]:
+        m, lo, hi = mean_ci(x.to_numpy(), level)
         rows.append(
-            {
-                param: v,
-                "n_runs": len(g),
-                "mean": m,
-                "lo": lo,
-                "hi": hi,
-                "sd": float(g[metric].std(ddof=1)),
-                "median": float(g[metric].median()),
-            }
+            {param: v, "n_runs": len(x), "mean": m, "lo": lo, "hi": hi, "sd": x.std(ddof=1), "median": x.median()}
         )
     return pd.DataFrame(rows)
 
@@ -333,34 +312,14 @@ def option_factor_table(
                 "measure": "sum_of_steps_ratio_primitive_vs_extended",
                 "thesis": t,
                 "visrl_mean": m,
-                "ci_low": lo if np.isfinite(lo) else None,
-                "ci_high": hi if np.isfinite(hi) else None,
+                "ci_low": lo,
+                "ci_high": hi,
                 "n_runs": int(min(a.size, b.size)),
                 "ratio": m / t,
                 "verdict": verdict,
                 "band": [blo, bhi],
             }
         )
-    frame = pd.DataFrame(
-        {
-            "task": [r["task"] for r in rows],
-            "band": [f"[{r['band'][0]:.2f}, {r['band'][1]:.2f}]" for r in rows],
-            "thesis": [r["thesis"] for r in rows],
-            "visrl (95% CI)": [
-                f"{r['visrl_mean']:.2f} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]"
-                if r["ci_low"] is not None
-                else f"{r['visrl_mean']:.2f}"
-                for r in rows
-            ],
-            "n": [r["n_runs"] for r in rows],
-            "ratio": [round(r["ratio"], 2) for r in rows],
-            "verdict": [r["verdict"] for r in rows],
-        }
-    )
-    table = {
-        "table_id": table_id,
-        "title": "Option factor: training steps without / with the option (random starts)",
-        "rule": "factor's 95% interval within the declared band [k/1.25, 1.25k]",
-        "rows": rows,
-    }
-    return frame, table
+    title = "Option factor: training steps without / with the option (random starts)"
+    rule = "factor's 95% interval within the declared band [k/1.25, 1.25k]"
+    return comparison_frame(rows), comparison(table_id, title, rule, rows)
