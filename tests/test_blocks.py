@@ -80,7 +80,7 @@ def test_final_block_default_is_the_last_fifth():
 
 def test_wrappers_keep_their_numbers():
     from visrl.analysis.experiments import final_performance, grouped_run_means
-    from visrl.gridworld.engine import (
+    from visrl.gridworld.measures import (
         episode_blocks,
         last_episodes,
         performance,

@@ -7,13 +7,8 @@ from gymnasium.wrappers import RenderCollection
 
 from visrl.core.seeding import CounterStream, run_seed_sequences, split_run_seed
 from visrl.envs import register_envs
-from visrl.gridworld.engine import (
-    Condition,
-    episode_blocks,
-    last_episodes,
-    run_conditions,
-    run_gridworld,
-)
+from visrl.gridworld.engine import Condition, run_conditions, run_gridworld
+from visrl.gridworld.measures import episode_blocks, last_episodes
 from visrl.gridworld.reference import run_reference
 from visrl.gridworld.world import (
     BACKWARD,

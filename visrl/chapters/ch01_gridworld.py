@@ -12,7 +12,7 @@ from scipy import stats as st
 from visrl.analysis.claims import AllOf  # noqa: F401  (the notebook calls ch.AllOf)
 from visrl.analysis.options import band_verdict, ratio_interval
 from visrl.core.params import Int, NotebookParams, Real, mode, plain
-from visrl.gridworld.engine import last_episodes, steps_to_final
+from visrl.gridworld.measures import last_episodes, steps_to_final
 from visrl.gridworld.world import GridWorldParams
 
 
@@ -111,7 +111,7 @@ def table41_runs(frame, last: int, block: int):
     """One row per run of study 3 (world size) in the columns the published Table 4.1 and
     section 4.2.3 rows use: task, state (absolute / vision / random), policy (learned / random),
     size, mean_steps_last_100 (mean steps of the run's last ``last`` episodes), distinct_states
-    (states in its Q-table at the end), steps_to_final (:func:`visrl.gridworld.engine.steps_to_final`
+    (states in its Q-table at the end), steps_to_final (:func:`visrl.gridworld.measures.steps_to_final`
     with blocks of ``block``), truncated (share of episodes at the step limit)."""
     MAX_STEPS = GridWorldParams().max_steps
 
