@@ -271,3 +271,47 @@ def test_pinned_evidence_is_written_from_full_runs_only_and_merged(tmp_path):
     (out / "02.findings.json").write_text(json.dumps(f))
     with pytest.raises(ValueError, match="not a full-mode run"):
         report.write_pinned(out, path, manifest)
+
+
+def test_streams_before_after_lists_every_flip_with_both_evidences_and_its_reason():
+    from visrl.analysis.report import streams_before_after
+
+    before = [
+        {
+            "notebook": "02_x",
+            "claim_id": "a",
+            "kind": "thesis",
+            "verdict": "reproduced",
+            "evidence": "old a",
+            "source": "s",
+        },
+        {
+            "notebook": "02_x",
+            "claim_id": "b",
+            "kind": "check",
+            "verdict": "not shown",
+            "evidence": "old b",
+            "source": "s",
+        },
+        {
+            "notebook": "03_y",
+            "claim_id": "c",
+            "kind": "thesis",
+            "verdict": "reproduced",
+            "evidence": "old c",
+            "source": "s",
+        },
+    ]
+    claims = [
+        {"claim_id": "a", "verdict": "reproduced", "evidence": "new a"},
+        {"claim_id": "b", "verdict": "reproduced", "evidence": "new b"},
+        {"claim_id": "d", "verdict": "not tested", "evidence": "new d"},
+    ]
+    text = streams_before_after(
+        [{"notebook": "02_x", "findings": {"claims": claims}}], before, {"b": "at its threshold"}
+    )
+    assert "1 of 3 verdicts are unchanged, 2 flipped" in " ".join(text.split())
+    flat = " ".join(text.split())
+    assert "**b**: before *not shown*: old b; after *reproduced*: new b. Reason: at its threshold" in flat
+    assert "**c**: before *reproduced*: old c; after *not run*" in flat and "no reason written yet" in flat
+    assert "d (not tested)" in flat

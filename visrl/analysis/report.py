@@ -199,6 +199,76 @@ def before_after(entries: list[dict], before: dict[str, dict]) -> str:
     return _wrap(caption, indent="") + "\n\n" + table
 
 
+#: every verdict before the engines drew their random numbers in-kernel (issue 18), and why a verdict flipped
+STREAMS_BEFORE_CSV = PROJECT_ROOT / "data" / "ledger" / "before_streams.csv"
+STREAM_FLIPS_CSV = PROJECT_ROOT / "data" / "ledger" / "stream_flips.csv"
+
+
+def read_csv_rows(path: str | os.PathLike) -> list[dict]:
+    """The rows of a CSV file as dicts ([] when it does not exist)."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    with path.open(newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def streams_before_after(entries: list[dict], before: list[dict], reasons: dict[str, str]) -> str:
+    """Every judged item's verdict before the counter-based streams beside this run's, and for each
+    flip both evidences and its written reason (``data/ledger/stream_flips.csv``)."""
+    after = {c["claim_id"]: c for e in entries for c in (e.get("findings") or {}).get("claims", [])}
+    rows, flips = [], []
+    for b in before:
+        a = after.get(b["claim_id"])
+        verdict = a["verdict"] if a else "not run"
+        rows.append(
+            [
+                b["notebook"][:2],
+                b["claim_id"],
+                b["kind"],
+                b["verdict"],
+                verdict,
+                "" if verdict == b["verdict"] else "flip",
+            ]
+        )
+        if verdict != b["verdict"]:
+            flips.append((b, a))
+    known = {b["claim_id"] for b in before}
+    added = [c for cid, c in after.items() if cid not in known]
+    source = before[0]["source"] if before else "?"
+    out = [
+        _wrap(
+            f"Issue 18 moved the engines' random numbers into compiled code (counter-based SplitMix64 "
+            f"streams keyed by each run's SeedSequence instead of PCG64 generators buffered from Python), "
+            f"so every run drew new numbers. {len(before) - len(flips)} of {len(before)} verdicts are "
+            f"unchanged, {len(flips)} flipped (before: {source}).",
+            indent="",
+        ),
+        "",
+        md_table(["nb", "id", "kind", "before", "after", ""], rows, shrink=("id",)),
+    ]
+    if flips:
+        out += ["", "Flips, with both evidences and the reason:", ""]
+        for b, a in flips:
+            reason = reasons.get(b["claim_id"], "no reason written yet")
+            after_ev = a["evidence"] if a else "not run"
+            out.append(
+                _wrap(
+                    f"- **{b['claim_id']}**: before *{b['verdict']}*: {b['evidence']}; after "
+                    f"*{a['verdict'] if a else 'not run'}*: {after_ev}. Reason: {reason}"
+                )
+            )
+    if added:
+        out += [
+            "",
+            _wrap(
+                "Judged now but not before: " + ", ".join(f"{c['claim_id']} ({c['verdict']})" for c in added) + ".",
+                indent="",
+            ),
+        ]
+    return "\n".join(out)
+
+
 def short_condition(condition) -> str:
     """A condition key as its values, e.g. ``start=fixed;actions=primitive`` -> ``fixed, primitive``
     (the keys are the column names, which the caption and the notebook give)."""
@@ -339,8 +409,14 @@ def notebook_section(entry: dict, common: dict, figures_url: str = "../figures")
     return "\n".join(out)
 
 
-def render_results(entries: list[dict], environment: dict | None = None, before: dict | None = None) -> str:
-    """The whole document (see :func:`write_results_doc`); ``before``: :func:`read_before`."""
+def render_results(
+    entries: list[dict],
+    environment: dict | None = None,
+    before: dict | None = None,
+    streams: tuple[list[dict], dict[str, str]] | None = None,
+) -> str:
+    """The whole document (see :func:`write_results_doc`); ``before``: :func:`read_before`;
+    ``streams``: the verdicts before the counter-based streams and the flips' reasons."""
     environment = environment or {}
     out = [
         "# Results",
@@ -368,6 +444,9 @@ def render_results(entries: list[dict], environment: dict | None = None, before:
     ]
     if before:
         out += ["## The ledger before and after issue 19", "", before_after(entries, before), ""]
+    if streams and streams[0]:
+        out += ["## Verdicts before and after the counter-based streams (issue 18)", ""]
+        out += [streams_before_after(entries, *streams), ""]
     if environment:
         out += [
             "## Environment",
@@ -428,7 +507,9 @@ def write_results_doc(findings_dir, path, summary_rows=None, manifest=None, envi
     (figures: the files of ``figures_dir``, default ``figures/``); returns the "results at a glance"
     table (for :func:`update_readme`)."""
     entries = collect_entries(findings_dir, summary_rows, manifest, figures_dir)
-    atomic_write(path, render_results(entries, environment, read_before()))
+    reasons = {r["claim_id"]: r["reason"] for r in read_csv_rows(STREAM_FLIPS_CSV)}
+    streams = (read_csv_rows(STREAMS_BEFORE_CSV), reasons)
+    atomic_write(path, render_results(entries, environment, read_before(), streams))
     return glance_table(entries)
 
 
