@@ -5,7 +5,9 @@ shows: a slider that does not render or does not redraw, an animation that does 
 red stderr box. This test starts the venv's JupyterLab (127.0.0.1 only, no token or password,
 its own config, data, runtime and settings folders), opens copies of the notebooks in headless
 Chromium (Playwright, driving the system's ``chromium``; skipped where none is installed), runs
-all cells in quick mode and checks the page:
+all cells in quick mode, with the fewest runs the notebook accepts (papermill's injected-parameters
+cell: what the page must show does not depend on the run counts, and the runs at the quick-mode
+sizes are nbval's), and checks the page:
 
 - every code cell ran; no error output and no stderr output, in the notebook or in a widget;
 - every image output loaded;
@@ -33,9 +35,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from notebook_cases import fewest_runs
 from PIL import Image
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (the dev extra)")
+papermill = pytest.importorskip("papermill")
 
 ROOT = Path(__file__).resolve().parents[1]
 SCREENSHOTS = ROOT / "build" / "browser"
@@ -128,8 +132,12 @@ def lab(tmp_path_factory):
     notification.parent.mkdir(parents=True)
     notification.write_text('{"fetchNews": "false", "checkForUpdates": false}')
     root = tmp_path_factory.mktemp("notebooks")
-    for name in NOTEBOOKS:
-        shutil.copy(ROOT / "notebooks" / name, root / name)  # the committed notebooks stay untouched
+    for name in NOTEBOOKS:  # copies (the committed notebooks stay untouched) with the fewest runs
+        source = ROOT / "notebooks" / name
+        nb = papermill.parameterize.parameterize_notebook(
+            papermill.iorw.load_notebook_node(str(source)), fewest_runs(source)
+        )
+        papermill.iorw.write_ipynb(nb, str(root / name))
     port = _free_port()
     jupyter = Path(sys.executable).with_name("jupyter")
     cmd = [

@@ -10,6 +10,7 @@ reference is checked without running anything.
 from pathlib import Path
 
 import nbformat
+import pytest
 
 from visrl import batch
 
@@ -31,6 +32,7 @@ def stderr_of(notebook: Path) -> list[str]:
     ]
 
 
+@pytest.mark.slow
 def test_runs_other_than_the_reference_leave_the_committed_files_byte_identical(tmp_path, capfd):
     before = committed()
     small = ["-p", "n_runs", "2", "-p", "n_episodes", "30", "-p", "n_random", "10"]
