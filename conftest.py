@@ -3,9 +3,8 @@
 The notebooks run under nbval in quick mode: ``VISRL_QUICK=1`` is set here (the root
 conftest, so it also applies to ``pytest notebooks/...`` alone), before any
 kernel starts, so ``python -m pytest`` gives CI-sized runs on any machine (CI also sets
-``CI=true``). Figures are drawn off-screen. A notebook cell that writes to stderr, prints a line
-wider than 100 characters or a path repr fails (:func:`pytest_runtest_call`), so every notebook's
-quick run is checked for warnings, banners and tables that do not fit the page.
+``CI=true``). Figures are drawn off-screen. A notebook cell that writes to stderr fails
+(:func:`pytest_runtest_call`), so every notebook's quick run is checked for warnings and banners.
 The work is shared out to the xdist workers in units (:func:`pytest_collection_modifyitems`).
 """
 
@@ -42,11 +41,13 @@ def output_problems(outputs) -> list[str]:
 
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_call(item):
-    """A notebook cell run by nbval fails on any :func:`output_problems` of its outputs."""
+    """A notebook cell run by nbval fails when it writes to stderr (the other
+    :func:`output_problems` are checked on the papermill runs only: nbval's kernel shows the value
+    of a cell that ends in ``;``, which papermill and JupyterLab suppress)."""
     result = yield
-    problems = output_problems(getattr(item, "test_outputs", None))
-    if problems:
-        pytest.fail("the cell's outputs show:\n" + "\n".join(problems), pytrace=False)
+    written = [p for p in output_problems(getattr(item, "test_outputs", None)) if p.startswith("stderr")]
+    if written:
+        pytest.fail("the cell wrote to " + "\n".join(written), pytrace=False)
     return result
 
 

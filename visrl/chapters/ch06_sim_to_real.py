@@ -106,8 +106,8 @@ class Chapter06(NotebookParams):
     """simulated trainings whose Q-tables are flown in (b); None: 50 in full mode, 3 in quick mode"""
     n_camera_runs: int | None = mode(full=5, quick=1, check=Int(min=0))
     """runs with the (slow) pybullet camera model in (c); None: 5 in full mode (as the thesis' flights), 1 in quick mode"""
-    camera_episodes: int | None = mode(full=100, quick=10, check=Int(min=10))
-    """episodes of those runs; None: 100 in full mode, 10 in quick mode"""
+    camera_episodes: int | None = mode(full=100, quick=20, check=Int(min=10))
+    """episodes of those runs; None: 100 in full mode, 20 in quick mode"""
     real_log_dir: str | None = derived(lambda p: real_log_dir(), check=Folder())
     """folder with the third-party real logs; None: ../shared/data/flightlogs next to the project"""
 
