@@ -18,36 +18,23 @@ os.environ.setdefault("VISRL_PROGRESS", "0")  # no progress bars in test kernels
 os.environ.setdefault("VISRL_STATIC_WIDGETS", "1")  # widgets drawn as their default figure
 
 
-#: widest line a notebook may print (issue: tables fit the page)
-MAX_WIDTH = 100
-
-
-def output_problems(outputs) -> list[str]:
-    """What a reader must not see among a cell's outputs (nbformat nodes or plain dicts): stderr text
-    (warnings, banners, log lines: shown in red), printed lines (stream and plain-text outputs)
-    wider than :data:`MAX_WIDTH`, and path reprs."""
-    problems = []
-    for o in outputs or []:
-        stream = o.get("output_type") == "stream"
-        text = "".join(o.get("text", "") if stream else o.get("data", {}).get("text/plain", ""))
-        if stream and o.get("name") == "stderr":
-            problems.append(f"stderr:\n{text[:2000]}")
-        elif "PosixPath(" in text:
-            problems.append(f"a path repr: {text[:300]}")
-        else:
-            problems += [f"wider than {MAX_WIDTH}: {line}" for line in text.splitlines() if len(line) > MAX_WIDTH]
-    return problems
+def stderr_outputs(outputs) -> list[str]:
+    """The text of every stderr stream among a cell's outputs (nbformat nodes or plain dicts)."""
+    return [
+        "".join(o.get("text", ""))
+        for o in outputs or []
+        if o.get("output_type") == "stream" and o.get("name") == "stderr"
+    ]
 
 
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_call(item):
-    """A notebook cell run by nbval fails when it writes to stderr (the other
-    :func:`output_problems` are checked on the papermill runs only: nbval's kernel shows the value
-    of a cell that ends in ``;``, which papermill and JupyterLab suppress)."""
+    """A notebook cell run by nbval fails when it writes to stderr (warnings, banners, log lines):
+    a reader sees those in red, so every notebook must run without any."""
     result = yield
-    written = [p for p in output_problems(getattr(item, "test_outputs", None)) if p.startswith("stderr")]
+    written = stderr_outputs(getattr(item, "test_outputs", None))
     if written:
-        pytest.fail("the cell wrote to " + "\n".join(written), pytrace=False)
+        pytest.fail("the cell wrote to stderr:\n" + "".join(written)[:2000], pytrace=False)
     return result
 
 
