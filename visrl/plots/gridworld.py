@@ -249,7 +249,8 @@ def plot_sensitivity_curves(perf: pd.DataFrame, title: str, value: str = "perf",
     widest = 0.0  # the largest interval half-width relative to its mean
     for ax, prm in zip(axes[0], params):
         stats = summarize_runs(perf[perf["param"] == prm], value, [hue, "x"])
-        widest = max(widest, float(np.nanmax((stats["hi"] - stats["lo"]) / 2 / stats["mean"], initial=0.0)))
+        half = ((stats["hi"] - stats["lo"]) / 2 / stats["mean"]).fillna(0.0)  # one run: no interval (NaN)
+        widest = max(widest, float(np.max(half.to_numpy(), initial=0.0)))
         for k, (name, g) in enumerate(stats.groupby(hue, sort=False)):
             g = g.sort_values("x")
             c = condition_colour(name, k)
