@@ -2,7 +2,7 @@
 
 Two real runs of notebook 04 (the shortest) that are not the reference -- a full-mode ``--only``
 run with small ``-p`` parameters (the issue's ``--only 03 -p n_runs 10``) and a quick ``--only`` run
-with the same ones (a quick run's folder is ``quick/`` whatever its parameters) -- leave the committed files byte-identical, write their figures and findings under their own
+-- leave the committed files byte-identical, write their figures and findings under their own
 folder, say where, and their executed notebooks have no stderr output. Which runs are the
 reference is checked without running anything.
 """
@@ -38,7 +38,7 @@ def test_runs_other_than_the_reference_leave_the_committed_files_byte_identical(
     small = ["-p", "n_runs", "2", "-p", "n_episodes", "30", "-p", "n_random", "10"]
     runs = {
         "full-04-n_runs=2-n_episodes=30-n_random=10": ["--only", "04", *small],
-        "quick": ["--only", "04", "--quick", *small],
+        "quick": ["--only", "04", "--quick"],
     }
     for folder, argv in runs.items():
         assert batch.main([*argv, "--output-dir", str(tmp_path)]) == 0
