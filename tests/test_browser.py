@@ -94,6 +94,9 @@ def _server_env(home: Path) -> dict[str, str]:
         "VISRL_QUICK": "1",
         "VISRL_STATIC_WIDGETS": "0",
         "VISRL_PROGRESS": "1",
+        # the same bars, redrawn once a second rather than ten times (tqdm's default): every redraw
+        # costs Chromium a layout and a paint (this test: 137 -> 75 CPU-s on a loaded 2-core machine)
+        "TQDM_MININTERVAL": "1",
         # the kernels import this checkout's package, whatever else is installed
         "PYTHONPATH": os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]),
         "JUPYTER_CONFIG_DIR": str(home / "config"),
