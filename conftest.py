@@ -5,10 +5,10 @@ conftest, so it also applies to ``pytest notebooks/...`` alone), before any
 kernel starts, so ``python -m pytest`` gives CI-sized runs on any machine (CI also sets
 ``CI=true``). Figures are drawn off-screen. A notebook cell that writes to stderr fails
 (:func:`pytest_runtest_call`), so every notebook's quick run is checked for warnings and banners.
+The work is shared out to the xdist workers in units (:func:`pytest_collection_modifyitems`).
 """
 
 import os
-from pathlib import Path
 
 import pytest
 
@@ -16,9 +16,6 @@ os.environ.setdefault("VISRL_QUICK", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("VISRL_PROGRESS", "0")  # no progress bars in test kernels
 os.environ.setdefault("VISRL_STATIC_WIDGETS", "1")  # widgets drawn as their default figure
-
-ROOT = Path(__file__).resolve().parent
-SHARED_LOGS = ROOT.parent / "shared" / "data" / "flightlogs"
 
 
 def stderr_outputs(outputs) -> list[str]:
@@ -39,3 +36,18 @@ def pytest_runtest_call(item):
     if written:
         pytest.fail("the cell wrote to stderr:\n" + "".join(written)[:2000], pytrace=False)
     return result
+
+
+def pytest_collection_modifyitems(items):
+    """The work units of ``--dist loadgroup --no-loadscope-reorder`` (pyproject), the slow ones first.
+
+    A notebook's cells (they share one kernel) and a test file's tests (they share its module
+    fixtures) are one unit each, as with ``--dist loadfile``; a test marked ``xdist_group`` is its
+    own unit (each robustness run of a notebook, so the workers share them out). Units are handed
+    out in collection order, so the notebooks and the ``slow`` tests go first: a long unit started
+    last would leave the other worker idle at the end.
+    """
+    for item in items:
+        if not item.get_closest_marker("xdist_group"):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+    items.sort(key=lambda item: not (item.get_closest_marker("slow") or item.path.suffix == ".ipynb"))
