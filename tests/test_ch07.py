@@ -91,6 +91,16 @@ def test_motion_and_transfer_variants():
     assert p.heading.sigma_rad == pytest.approx(2 * EmulatorParams().heading.sigma_rad) and not p.perception.delay
     v = ch.transfer_variants([0.0, 1.0])
     assert ("none", 0.0) in v and v[("delayed perception", 1.0)].perception == EmulatorParams().perception
+    assert v[(ch.ALL_PARTS, 1.0)] == EmulatorParams() and (ch.ALL_PARTS, 0.0) not in v
+
+
+def test_transfer_ablation_splits_stuck_flights():
+    """The offset of a part alone is the stuck flights' step limit plus the finished flights'
+    offset (notebook 07's +159 was a few flights at the limit, docs/method.md §13)."""
+    tf = ch.transfer_ablation(2, [1.0], [4], n_flights=2)
+    assert set(tf.part) == {*ch.scaled_parts(1.0), ch.ALL_PARTS} and tf.stuck.between(0, 1).all()
+    free = tf[tf.stuck == 0]
+    np.testing.assert_allclose(free.value, free.finished_offset)
 
 
 def test_transfer_shape():

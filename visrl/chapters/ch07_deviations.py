@@ -472,14 +472,21 @@ def motion_params(strength: float) -> EmulatorParams:
     return replace(EmulatorParams.ideal(), **parts["heading error"], **parts["position error"], **parts["yaw drift"])
 
 
+#: every part together at its calibrated strength: the emulator notebook 06 flies (its +0.08 steps)
+ALL_PARTS = "all parts (notebook 06)"
+
+
 def transfer_variants(scales) -> dict:
-    """(part, scale) -> EmulatorParams with only that part on (:func:`scaled_parts`); scale 0: none."""
+    """(part, scale) -> EmulatorParams with only that part on (:func:`scaled_parts`); scale 0:
+    none; scale 1 also :data:`ALL_PARTS`, so a part alone sits beside the emulator it is part of."""
     out = {}
     for s in map(float, scales):
         if s == 0:
             out[("none", 0.0)] = EmulatorParams.ideal()
-        else:
-            out.update({(part, s): replace(EmulatorParams.ideal(), **kw) for part, kw in scaled_parts(s).items()})
+            continue
+        out.update({(part, s): replace(EmulatorParams.ideal(), **kw) for part, kw in scaled_parts(s).items()})
+        if s == 1.0:
+            out[(ALL_PARTS, 1.0)] = EmulatorParams()
     return out
 
 
@@ -547,15 +554,19 @@ def _table1_per_run(frame: pd.DataFrame, n_episodes: int) -> pd.DataFrame:
 # ----------------------------------------------------------------------------- gap 5: sim-to-real
 
 
-def _greedy_steps(q: np.ndarray, checkpoint: int, seed: int, params, n_episodes: int) -> pd.Series:
-    """Per run, the mean steps of ``n_episodes`` greedy validation flights of ``q`` with ``params``."""
-    flights = fly_validation(q, checkpoint, seed, params=params, n_episodes=n_episodes).frame
-    return flights.groupby("run")["steps"].mean()
+def _greedy_flights(q: np.ndarray, checkpoint: int, seed: int, params, n_episodes: int) -> pd.DataFrame:
+    """Per run and flight: the steps of ``n_episodes`` greedy validation flights of ``q`` with ``params``."""
+    f = fly_validation(q, checkpoint, seed, params=params, n_episodes=n_episodes).frame
+    return f[["run", "episode", "steps", "success"]]
 
 
 def transfer_ablation(n_runs: int, scales, checkpoints, seed: int = 0, n_flights: int = 10) -> pd.DataFrame:
     """Gap 5: per (part, scale, checkpoint, run): mean greedy steps on the emulated drone minus
-    the same Q-table's mean greedy steps in simulation (same seeds), i.e. the sim-to-real offset.
+    the same Q-table's in simulation (same seeds), the sim-to-real offset (``value``); ``stuck``:
+    the share of the emulated flights that ended at the step limit without the goal;
+    ``finished_offset``: the offset over the other flights. A frozen greedy Q-table can turn
+    left and right forever where turns are exact (position error alone) and the flight then
+    counts the whole step limit, so ``value`` mixes a few stuck flights with the rest.
     Q-tables from one simulated training (one goal, fixed start, extended, docs/method.md §10.3)."""
     cond = RoomCondition(n_episodes=max(checkpoints), seed_key=1100, **FLIGHT_TASK)
     res = train([cond], n_runs, seed, width=800, height=600, snapshot_episodes=tuple(checkpoints))
@@ -564,17 +575,29 @@ def transfer_ablation(n_runs: int, scales, checkpoints, seed: int = 0, n_flights
     bar = progress_bar(len(checkpoints), "ablation: transfer checkpoints", "checkpoints")
     for e in checkpoints:
         bar.update(1)
-        sim = _greedy_steps(snaps[e], e, seed, EmulatorParams.ideal(), n_flights)
+        sim = _greedy_flights(snaps[e], e, seed, EmulatorParams.ideal(), n_flights)
         for (part, s), params in transfer_variants(scales).items():
-            emu = _greedy_steps(snaps[e], e, seed, params, n_flights)
-            sim_steps = sim.loc[emu.index].to_numpy()
+            f = _greedy_flights(snaps[e], e, seed, params, n_flights).merge(
+                sim, on=["run", "episode"], suffixes=("", "_sim")
+            )
+            done = f[f["success"].astype(bool)]
+            g = f.groupby("run")
             rows.append(
                 pd.DataFrame(
-                    {"part": part, "scale": s, "checkpoint": e, "run": emu.index, "value": emu.to_numpy() - sim_steps}
-                ).assign(sim_steps=sim_steps)
+                    {
+                        "value": g["steps"].mean() - g["steps_sim"].mean(),
+                        "sim_steps": g["steps_sim"].mean(),
+                        "stuck": 1.0 - g["success"].mean(),
+                        "finished_offset": (done["steps"] - done["steps_sim"]).groupby(done["run"]).mean(),
+                    }
+                )
+                .rename_axis("run")
+                .reset_index()
+                .assign(part=part, scale=s, checkpoint=e)
             )
     bar.close()
-    return pd.concat(rows, ignore_index=True)
+    columns = ["part", "scale", "checkpoint", "run", "value", "sim_steps", "stuck", "finished_offset"]
+    return pd.concat(rows, ignore_index=True)[columns]
 
 
 def transfer_shape(summary: pd.DataFrame) -> pd.DataFrame:
