@@ -36,6 +36,15 @@ class Record:
         ]
 
 
+CONDITION = Record(
+    (
+        ("task", Choice(("one_goal", "two_goal"))),
+        ("start", Choice(("fixed", "random"))),
+        ("actions", Choice(("primitive", "extended"))),
+    )
+)
+
+
 @dataclass(frozen=True)
 class Chapter02(NotebookParams):
     """Parameters of notebooks/02_one_and_two_goal.ipynb."""
@@ -56,17 +65,10 @@ class Chapter02(NotebookParams):
     """episodes-needed study; None: [30, 50, 100, 200, 300] in full mode, [30, 100, 200] in quick mode"""
     needed_runs: int | None = mode(full=50, quick=3, check=Int(min=1))
     """runs per episode count; None: 50 in full mode, 3 in quick mode"""
-    needed_condition: list = plain(
-        ["one_goal", "random", "extended"],
-        check=Record(
-            (
-                ("task", Choice(("one_goal", "two_goal"))),
-                ("start", Choice(("fixed", "random"))),
-                ("actions", Choice(("primitive", "extended"))),
-            )
-        ),
-    )
-    """(task, start, actions) of the episodes-needed study (reconstruction)"""
+    needed_condition: list = plain(["one_goal", "fixed", "extended"], check=CONDITION)
+    """(task, start, actions) of the episodes-needed study (§6.1.1: "the one goal task (with fixed initialization)")"""
+    needed_alternative: list = plain(["one_goal", "random", "extended"], check=CONDITION)
+    """the study's old reading (random starts), trained and reported beside it"""
     n_rule_random: int | None = mode(full=1000, quick=100, check=Int(min=0))
     """random starts for the rule-based controller; None: 1000 in full mode, 100 in quick mode"""
     crosscheck_runs: int | None = mode(full=3, quick=2, check=Int(min=2))
