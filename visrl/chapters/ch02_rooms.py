@@ -126,21 +126,15 @@ def declared() -> pd.DataFrame:
     rows = [
         ("Table 1 side by side", f"'{TABLE1_RULE}' of the thesis value (whole 95% interval over runs)"),
         ("Table 1 side by side", f"'{RANK_RULE}' (per task and measure)"),
-        (
-            "'nearly as well' as the rule-based controller",
-            f"agent's mean final steps < {NEARLY_FACTOR} x the controller's",
-        ),
-        (
-            "'worse than' the rule-based controller",
-            "agent's mean final steps > the controller's (Welch / one-sample t)",
-        ),
+        ("'nearly as well' as the rule", f"agent's mean final steps < {NEARLY_FACTOR} x the controller's"),
+        ("'worse than' the rule", "agent's mean final steps > the controller's (Welch / one-sample t)"),
         (
             "'about twice as fast' (time)",
             f"agent / autopilot seconds: 95% interval in [{TWICE_BAND[0]:.2g}, {TWICE_BAND[1]:.2g}]",
         ),
         *[
             (
-                f"option factor 'about {k}x' ({t.replace('_', ' ')})",
+                f"option factor 'about {k}x' ({t})",
                 f"primitive / extended sum of steps: 95% interval in [{k / ABOUT:.3g}, {k * ABOUT:.3g}]",
             )
             for t, k in OPTION_FACTORS.items()
@@ -154,7 +148,7 @@ def declared() -> pd.DataFrame:
         ("controller loops occur", "at least one looped episode (a count; 'only rarely' is not the thesis')"),
         (
             "'100 episodes satisfactory'",
-            f"mean final steps after 100 episodes < {SATISFACTORY_FACTOR} x after the longest training",
+            f"mean final steps, 100 episodes < {SATISFACTORY_FACTOR} x the longest training's",
         ),
         ("'spread shrinks'", "Brown-Forsythe: absolute deviations from the median larger after the fewest episodes"),
         ("claims with several parts", "every part must hold (intersection-union: the largest part p-value)"),
@@ -191,13 +185,8 @@ class SmallSpread:
                 f"{k}: SD {sd:.3g} [{lo:.3g}, {hi:.3g}] vs {self.max_cv:.0%} of the mean {m:.1f} = {limit:.3g} (n = {x.size})"
             )
             verdicts.append("reproduced" if hi <= limit else "not reproduced" if lo > limit else "not shown")
-        verdict = (
-            "not reproduced"
-            if "not reproduced" in verdicts
-            else "reproduced"
-            if all(v == "reproduced" for v in verdicts)
-            else "not shown"
-        )
+        # any group refuted -> not reproduced; else any undecided -> not shown; else reproduced
+        verdict = min(verdicts, key=("not reproduced", "not shown", "reproduced").index, default="reproduced")
         return Outcome("SD bound (chi-square)", "; ".join(texts), lambda p: verdict, margin=self.max_cv)
 
 
@@ -209,13 +198,8 @@ MEASURE_LABELS = {"sum_of_steps": "sum of training steps", "steps_to_goal": "ste
 
 
 def run_measures(frame: pd.DataFrame, block: Mapping[str, int]) -> pd.DataFrame:
-    """One row per (task, start, actions, run): the two Table 1 measures and the first block.
-
-    ``sum_of_steps``: the run's total training steps; ``steps_to_goal``: its mean steps over
-    the fully greedy final block (:func:`visrl.analysis.blocks.final_means`, the last fifth);
-    ``success``: the share of final-block episodes that reached the goal; ``first_steps``: its
-    mean steps over the first block of ``block[task]`` episodes.
-    """
+    """One row per (task, start, actions, run): ``sum_of_steps``, ``steps_to_goal`` and ``success``
+    over the greedy final block (the last fifth), and ``first_steps`` over the first ``block[task]``."""
     tot = frame.groupby(CONDITION_KEYS + ["run"], sort=False)["steps"].sum().rename("sum_of_steps").reset_index()
     fin = blocks.final_means(frame, ["steps", "success"], by=CONDITION_KEYS).rename(columns={"steps": "steps_to_goal"})
     first = pd.concat(
@@ -236,22 +220,17 @@ def table1(measures: pd.DataFrame) -> tuple[pd.DataFrame, list[dict]]:
     the rank rule (:data:`RANK_RULE`). Returns the display frame (<= 100 characters wide) and
     the dicts for ``Findings.compare``."""
     frames, dicts = [], []
-    for measure in MEASURE_LABELS:
-        f, d = side_by_side(
-            measures,
-            "Table 1",
-            measure,
-            TABLE1_RULE,
-            table_id=f"Table 1: {measure}",
-            title=f"Table 1, {MEASURE_LABELS[measure]} (rule: {TABLE1_RULE})",
-        )
-        fr, dr = side_by_side(
-            measures,
-            "Table 1",
-            measure,
-            RANK_RULE,
-            table_id=f"Table 1: {measure}, rank order",
-            title=f"Table 1, {MEASURE_LABELS[measure]} (rule: {RANK_RULE})",
+    for measure, what in MEASURE_LABELS.items():
+        (f, d), (fr, dr) = (
+            side_by_side(
+                measures,
+                "Table 1",
+                measure,
+                rule,
+                table_id=f"Table 1: {measure}{suffix}",
+                title=f"Table 1, {what} (rule: {rule})",
+            )
+            for rule, suffix in ((TABLE1_RULE, ""), (RANK_RULE, ", rank order"))
         )
         f = f.rename(columns={"verdict": "within 20%"}).assign(rank=fr["verdict"].to_numpy())
         f.insert(1, "measure", "sum" if measure == "sum_of_steps" else "to goal")
@@ -422,9 +401,6 @@ def greedy_episode(
 # with its form, the data that judge it and its test, declared before the numbers. Final steps per
 # run are skewed (one stuck run decides a mean), so "better" is a rank test with medians.
 
-#: a tie of whole-step episodes: half a step (Table 1 reports 14.89 vs 14.91 steps, a 0.02-step
-#: gap, and an episode takes whole steps, so "converge to the same optimum" cannot mean less)
-TIE_MARGIN_STEPS = 0.5
 #: §6.1.1's outlier threshold ("more than 20 steps") and its runs per training duration
 OUTLIER_STEPS, THESIS_RUNS = 20.0, 50
 
@@ -435,7 +411,7 @@ ISSUE19_CLAIMS = (  # (claim, form, data, test)
     ("extended_better_less_variable_two_goal", "better", "two goals, both starts: per-run final-block mean "
      "steps, and per-run SD of the final-block steps", "Mann-Whitney U each (extended lower), all parts"),
     ("both_action_sets_converge_simple", "tie", "one goal, fixed start: per-run final-block mean steps, "
-     "extended vs primitive", f"TOST, margin +-{TIE_MARGIN_STEPS} steps (half a whole step)"),
+     "extended vs primitive", f"TOST, margin +-{TIE_STEPS} steps (half a whole step)"),
     ("rule_based_loops_near_walls", "bound", "rule-based controller, random starts: looped episodes",
      "at least one looped episode (a count: 'gets into infinite loops', no share claimed)"),
     ("thirty_episode_outliers", "bound", "30 training episodes: steps of each run's last episode",

@@ -1,19 +1,9 @@
 """Notebook 07, deviations: ablations of the reconstruction choices behind each large gap to the thesis.
 
-Each ablation is a function here that returns a tidy per-run frame (one row per run and
-hypothesis: ``gap, hypothesis, strength, run, value``); the room's reconstruction choices are the
-engines' own knobs (``fov_deg``, ``thresholds``, ``ties`` of :func:`visrl.room.engine.train` and
-:func:`visrl.flight.emulator.fly`).
-
-Verdict rule, declared before running (docs/method.md §13): a hypothesis **explains** a gap
-when it moves the mean more than half of the way from the default to the thesis' value and the
-thesis' value lies inside its 95 % interval over runs; it **partly explains** it when the mean
-moves more than half of the way but the interval excludes the thesis' value; when the interval
-holds the thesis' value without the mean moving that far, the runs are too few to tell (**not
-shown**); otherwise the gap stays **unexplained** by it. (A wide interval alone never explains
-a gap.) For a gap stated as a direction (e.g. "high alpha hurts"),
-explained = the effect has the thesis' sign with an interval excluding 0; partly = the thesis'
-sign but an interval including 0.
+Each ablation returns a tidy per-run frame (``gap, hypothesis, strength, run, value``); the room's
+choices are the engines' own knobs (``fov_deg``, ``thresholds``, ``ties`` of
+:func:`visrl.room.engine.train` and :func:`visrl.flight.emulator.fly`). The verdict rules, declared
+before running (docs/method.md §13), are :func:`level_verdict` and :func:`sign_verdict`.
 """
 
 from __future__ import annotations
@@ -25,6 +15,7 @@ from typing import ClassVar
 import numpy as np
 import pandas as pd
 
+from visrl.analysis import blocks
 from visrl.analysis.claims import Verdict
 from visrl.core.params import Int, NotebookParams, Real, Seq, mode, plain
 from visrl.core.progress import progress_bar
@@ -34,6 +25,7 @@ from visrl.flight.flights import FLIGHT_TASK, fly_validation
 from visrl.flight.params import EmulatorParams, HeadingError, Perception, PositionError, YawDrift
 from visrl.gridworld.engine import Condition, run_conditions
 from visrl.gridworld.world import GridWorldParams, VisionLayout
+from visrl.learning.schedule import TASK_EPISODES
 from visrl.room.autopilot import StepDurations, episode_times, fly_mission
 from visrl.room.engine import RoomCondition, train
 from visrl.scene.tasks import get_task
@@ -97,7 +89,10 @@ NOT_SHOWN = "not shown"
 
 
 def level_verdict(thesis: float, default_mean: float, mean: float, lo: float, hi: float) -> str:
-    """The declared rule for a gap in a level (module docstring)."""
+    """A gap in a level: **explained** when the mean moves more than half of the way from the
+    default to the thesis' value and its 95 % interval holds that value; **partly** when it moves
+    that far but the interval excludes it; **not shown** (too few runs) when the interval holds it
+    without the mean moving that far; else **unexplained** (a wide interval alone explains nothing)."""
     moved = abs(mean - thesis) < 0.5 * abs(default_mean - thesis)
     inside = bool(np.isfinite(lo) and lo <= thesis <= hi)
     if moved:
@@ -106,7 +101,8 @@ def level_verdict(thesis: float, default_mean: float, mean: float, lo: float, hi
 
 
 def sign_verdict(thesis_sign: int, mean: float, lo: float, hi: float) -> str:
-    """The declared rule for a gap in a direction (thesis_sign +1 or -1 of the effect)."""
+    """A gap in a direction (``thesis_sign`` +1 or -1, e.g. "high alpha hurts"): explained = the
+    thesis' sign with an interval excluding 0, partly = that sign with an interval including 0."""
     if not thesis_sign * mean > 0:  # NaN included
         return UNEXPLAINED
     return EXPLAINED if np.isfinite(lo) and (lo > 0 if thesis_sign > 0 else hi < 0) else PARTLY
@@ -131,22 +127,15 @@ def diff_ci(a, b, n_boot: int = 2000, seed: int = 0) -> tuple[float, float, floa
     return float(a.mean() - b.mean()), float(lo), float(hi)
 
 
-def with_verdicts(summary: pd.DataFrame, thesis: float | None = None, sign: int | None = None) -> pd.DataFrame:
-    """Add ``verdict`` to a summary with one ``default`` hypothesis row per (gap, strength-free) group."""
+def with_verdicts(summary: pd.DataFrame, thesis: float) -> pd.DataFrame:
+    """Add ``verdict`` (:func:`level_verdict`) and ``thesis`` to a summary with one ``default`` row."""
     out = summary.copy()
-    default_mean = out.loc[out["hypothesis"] == DEFAULT, "mean"]
-    dm = float(default_mean.iloc[0]) if len(default_mean) else np.nan
+    dm = out.loc[out["hypothesis"] == DEFAULT, "mean"]
+    dm = float(dm.iloc[0]) if len(dm) else np.nan
     out["verdict"] = [
-        DEFAULT
-        if r.hypothesis == DEFAULT
-        else sign_verdict(sign, r.mean, r.lo, r.hi)
-        if sign is not None
-        else level_verdict(thesis, dm, r.mean, r.lo, r.hi)
-        for r in out.itertuples()
+        DEFAULT if r.hypothesis == DEFAULT else level_verdict(thesis, dm, r.mean, r.lo, r.hi) for r in out.itertuples()
     ]
-    if thesis is not None:
-        out["thesis"] = thesis
-    return out
+    return out.assign(thesis=thesis)
 
 
 def slug(text: str) -> str:
@@ -178,15 +167,11 @@ ABLATION_LAYOUTS = {
 }
 
 
-def scaled_goals(size: int) -> tuple[tuple[int, int], tuple[int, int]]:
-    """Goals (2, 3) and (7, 7) of the 9 x 9 world scaled with the world's side (hypothesis)."""
-    f = size / 9.0
-    return ((max(1, round(2 * f)), max(1, round(3 * f))), (round(7 * f), round(7 * f)))
-
-
 def grid_hypotheses(size: int) -> dict[str, tuple[dict, dict]]:
     """Hypothesis -> (GridWorldParams overrides, engine options), each with its grounding in
     docs/method.md (see the notebook's table)."""
+    f = size / 9.0  # the 9 x 9 world's goals (2, 3) and (7, 7) scaled with the side (hypothesis)
+    goals = ((max(1, round(2 * f)), max(1, round(3 * f))), (round(7 * f), round(7 * f)))
     return {
         DEFAULT: ({}, {}),
         "vis1 layout (§2.3)": ({"layout": "vis1"}, {}),
@@ -194,7 +179,7 @@ def grid_hypotheses(size: int) -> dict[str, tuple[dict, dict]]:
         "fan layout (§2.3 alternative)": ({"layout": ABLATION_LAYOUTS["fan"]}, {}),
         "corner start (§2.6 alternative)": ({"start_cell": (size, size)}, {}),
         "random start (§2.6 alternative)": ({"start": "random"}, {}),
-        "goals scaled with the world (§2.1)": ({"goals": scaled_goals(size)}, {}),
+        "goals scaled with the world (§2.1)": ({"goals": goals}, {}),
         "wall hit: -1 replaces -0.1 (§2.5 alternative)": ({"wall_reward": -0.9}, {}),
         "wall hit: hit bit in the state (§5.4, room rule)": ({"hit_flag": True}, {}),
         "walls visible (§2.3, wall detection)": ({"wall_detection": True}, {}),
@@ -519,14 +504,13 @@ def room_ablation(
     every Table 1 cell under each hypothesis. Rows: task, start, actions, hypothesis, strength, run,
     steps_to_goal, sum_of_steps."""
     height = width * 3 // 4
-    episodes = {"one_goal": 300, "two_goal": 500}
     hyps = room_hypotheses()
     thr_name = ROOM_THRESHOLD_HYPOTHESIS
     frames = []
     bar = progress_bar(len(cells), "ablation: room cells", "cells")
     for ci, (task, start, acts) in enumerate(cells):
         bar.update(1)
-        n = max(10, int(round(episodes[task] * episodes_scale)))
+        n = max(10, int(round(TASK_EPISODES[task] * episodes_scale)))
         cell = dict(task=task, start=start, actions=acts)
         key = 1000 + 10 * ci
         for name, kw in hyps.items():
@@ -535,20 +519,18 @@ def room_ablation(
             cap = {"max_steps": threshold_max_steps} if name == thr_name else {}
             c = RoomCondition(task=task, start=start, actions=acts, n_episodes=n, seed_key=key, **cap)
             f = train([c], n_runs, seed, width=width, height=height, **kw).frame
-            frames.append(_table1_per_run(f, n).assign(**cell, hypothesis=name, strength=np.nan))
+            frames.append(_table1_per_run(f).assign(**cell, hypothesis=name, strength=np.nan))
         for s in motion_strengths:
             c = RoomCondition(task=task, start=start, actions=acts, n_episodes=n, seed_key=key)
             f = fly(n_runs, seed, c, params=motion_params(s), width=width, height=height).frame
-            frames.append(_table1_per_run(f, n).assign(**cell, hypothesis=MOTION_HYPOTHESIS, strength=float(s)))
+            frames.append(_table1_per_run(f).assign(**cell, hypothesis=MOTION_HYPOTHESIS, strength=float(s)))
     bar.close()
     return pd.concat(frames, ignore_index=True)
 
 
-def _table1_per_run(frame: pd.DataFrame, n_episodes: int) -> pd.DataFrame:
-    last = frame[frame["episode"] >= n_episodes - max(1, n_episodes // 5)]
-    a = last.groupby("run")["steps"].mean().rename("steps_to_goal")
-    b = frame.groupby("run")["steps"].sum().rename("sum_of_steps")
-    return pd.concat([a, b], axis=1).reset_index()
+def _table1_per_run(frame: pd.DataFrame) -> pd.DataFrame:
+    fin = blocks.final_means(frame, "steps").rename(columns={"steps": "steps_to_goal"})
+    return fin.merge(frame.groupby("run")["steps"].sum().rename("sum_of_steps").reset_index())
 
 
 # ----------------------------------------------------------------------------- gap 5: sim-to-real
