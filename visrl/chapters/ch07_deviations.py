@@ -206,9 +206,9 @@ def world_size_ablation(
             p60, name = GridWorldParams(size=60, task="one_goal"), "3500 episodes (§8.2, thesis scale)"
             opts.setdefault((), []).append(Condition(name, p60, n_episodes=episodes_60, seed_key=700 + 20 * zi + 19))
         for engine_opts, conds in opts.items():
-            f = run_conditions(conds, n_runs, seed, **dict(engine_opts)).frame
-            last = f.groupby(["condition", "run"])["episode"].transform("max")
-            f = f[f["episode"] > last - n_last]
+            f = blocks.final_block(
+                run_conditions(conds, n_runs, seed, **dict(engine_opts)).frame, n_last, by=["condition", "run"]
+            )
             g = f.groupby(["condition", "run"], sort=False)["steps"].mean().reset_index()
             frames.append(g.assign(size=size))
     bar.close()
@@ -543,13 +543,10 @@ def _greedy_flights(q: np.ndarray, checkpoint: int, seed: int, params, n_episode
 
 
 def transfer_ablation(n_runs: int, scales, checkpoints, seed: int = 0, n_flights: int = 10) -> pd.DataFrame:
-    """Gap 5: per (part, scale, checkpoint, run): mean greedy steps on the emulated drone minus
-    the same Q-table's in simulation (same seeds), the sim-to-real offset (``value``); ``stuck``:
-    the share of the emulated flights that ended at the step limit without the goal;
-    ``finished_offset``: the offset over the other flights. A frozen greedy Q-table can turn
-    left and right forever where turns are exact (position error alone) and the flight then
-    counts the whole step limit, so ``value`` mixes a few stuck flights with the rest.
-    Q-tables from one simulated training (one goal, fixed start, extended, docs/method.md §10.3)."""
+    """Gap 5: per (part, scale, checkpoint, run) of one simulated training (the flight task): the
+    sim-to-real offset ``value``, emulated minus simulated mean greedy steps (same seeds); ``stuck``,
+    the share of emulated flights ended at the step limit (with exact turns a frozen greedy Q-table
+    can turn left and right for ever); ``finished_offset``, the offset of the other flights."""
     cond = RoomCondition(n_episodes=max(checkpoints), seed_key=1100, **FLIGHT_TASK)
     res = train([cond], n_runs, seed, width=800, height=600, snapshot_episodes=tuple(checkpoints))
     snaps = next(iter(res.snapshots.values()))
