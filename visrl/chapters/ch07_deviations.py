@@ -430,20 +430,17 @@ def scaled_parts(scale: float) -> dict[str, dict]:
     calibrated strength (each capped); delayed perception scales its latency (0.5 s at 1x,
     capped at 1 s) and divides the frame rate by the scale (1 Hz at 1x)."""
     d = EmulatorParams()
+
+    def up(value: float, cap: float = 0.5) -> float:
+        return min(cap, value * scale)
+
+    p = d.perception
     return {
-        "heading error": {"heading": HeadingError(sigma_rad=min(0.5, d.heading.sigma_rad * scale))},
-        "position error": {"position": PositionError(sigma_m=min(0.5, d.position.sigma_m * scale))},
-        "yaw drift": {
-            "yaw_drift": YawDrift(
-                drift_m=min(0.5, d.yaw_drift.drift_m * scale), sigma_m=min(0.5, d.yaw_drift.sigma_m * scale)
-            )
-        },
+        "heading error": {"heading": HeadingError(sigma_rad=up(d.heading.sigma_rad))},
+        "position error": {"position": PositionError(sigma_m=up(d.position.sigma_m))},
+        "yaw drift": {"yaw_drift": YawDrift(drift_m=up(d.yaw_drift.drift_m), sigma_m=up(d.yaw_drift.sigma_m))},
         "delayed perception": {
-            "perception": Perception(
-                delay=True,
-                frame_hz=max(0.1, d.perception.frame_hz / scale),
-                latency_s=min(1.0, d.perception.latency_s * scale),
-            )
+            "perception": Perception(delay=True, frame_hz=max(0.1, p.frame_hz / scale), latency_s=up(p.latency_s, 1.0))
         },
     }
 
