@@ -130,12 +130,12 @@ def declared() -> pd.DataFrame:
         ("'worse than' the rule", "agent's mean final steps > the controller's (Welch / one-sample t)"),
         (
             "'about twice as fast' (time)",
-            f"agent / autopilot seconds: 95% interval in [{TWICE_BAND[0]:.2g}, {TWICE_BAND[1]:.2g}]",
+            "agent / autopilot seconds: 95% interval in [{:.2g}, {:.2g}]".format(*TWICE_BAND),
         ),
         *[
             (
                 f"option factor 'about {k}x' ({t})",
-                f"primitive / extended sum of steps: 95% interval in [{k / ABOUT:.3g}, {k * ABOUT:.3g}]",
+                "primitive / extended steps: 95% interval in [{:.3g}, {:.3g}]".format(*option_band(t)),
             )
             for t, k in OPTION_FACTORS.items()
         ],
@@ -146,10 +146,7 @@ def declared() -> pd.DataFrame:
         ),
         ("'very small variance'", f"upper 95% bound of the SD over runs <= {SMALL_SPREAD_CV:.0%} of the mean"),
         ("controller loops occur", "at least one looped episode (a count; 'only rarely' is not the thesis')"),
-        (
-            "'100 episodes satisfactory'",
-            f"mean final steps, 100 episodes < {SATISFACTORY_FACTOR} x the longest training's",
-        ),
+        ("'100 episodes satisfactory'", f"mean final steps at 100 episodes < {SATISFACTORY_FACTOR} x at the longest"),
         ("'spread shrinks'", "Brown-Forsythe: absolute deviations from the median larger after the fewest episodes"),
         ("claims with several parts", "every part must hold (intersection-union: the largest part p-value)"),
         ("all p-values", "Holm-corrected over the notebook's claims, alpha 0.05"),
