@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as _st
 
-from visrl.analysis import blocks, experiments
+from visrl.analysis import blocks
 from visrl.analysis.claims import AllOf, Difference, Equivalence, MedianDifference, NotTested, Outcome, Ratio, Verdict
 from visrl.analysis.tables import side_by_side
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Seq, mode, plain
@@ -307,26 +307,15 @@ def vs_rule(measures: pd.DataFrame, rule: pd.DataFrame, cells, direction: str, f
 
 def time_to_goal(main, frame: pd.DataFrame) -> pd.DataFrame:
     """Per run of each fixed-start condition: seconds of the last (greedy) episode's actions
-    (:func:`visrl.room.autopilot.agent_time`) and whether it reached the goal."""
+    (:func:`visrl.room.autopilot.episode_times`) and whether it reached the goal."""
+    times = autopilot.episode_times(main.trajectories).rename(columns={"time_s": "seconds"})
     rows = []
     for ci, c in enumerate(main.conditions):
-        if c.start != "fixed":
-            continue
-        acts = experiments.trajectory_actions(main.trajectories, ci, episode=c.n_episodes - 1)
-        secs = np.atleast_1d(autopilot.agent_time(acts))
-        last = frame[(frame["condition"] == ci) & (frame["episode"] == c.n_episodes - 1)].sort_values("run")
-        rows.append(
-            pd.DataFrame(
-                {
-                    "task": c.task,
-                    "actions": c.actions,
-                    "run": last["run"].to_numpy(),
-                    "seconds": secs,
-                    "success": last["success"].to_numpy(bool),
-                }
-            )
-        )
-    return pd.concat(rows, ignore_index=True)
+        if c.start == "fixed":
+            last = [(f[(f["condition"] == ci) & (f["episode"] == c.n_episodes - 1)]) for f in (frame, times)]
+            t = last[0][["run", "success"]].merge(last[1][["run", "seconds"]], on="run").sort_values("run")
+            rows.append(t.assign(task=c.task, actions=c.actions, success=t["success"].astype(bool)))
+    return pd.concat(rows, ignore_index=True)[["task", "actions", "run", "seconds", "success"]]
 
 
 def time_summary(per_run: pd.DataFrame, rule_eps: pd.DataFrame) -> pd.DataFrame:
