@@ -8,26 +8,7 @@ from visrl.core.stats import (
     mean_ci,
     power_two_sample,
     runs_needed_for_effect,
-    t_quantile,
-    tost_from_summary,
 )
-
-
-def test_t_quantile_matches_tables():
-    # two-sided 95% critical values (reference values to 6 digits)
-    for df, t in [
-        (1, 12.7062),
-        (3, 3.18245),
-        (5, 2.57058),
-        (10, 2.22814),
-        (19, 2.09302),
-        (49, 2.00958),
-        (1000, 1.96234),
-    ]:
-        assert float(t_quantile(0.975, df)) == pytest.approx(t, rel=2e-5)
-    assert float(t_quantile(0.95, 10)) == pytest.approx(1.81246, rel=2e-5)
-    assert np.isnan(t_quantile(0.975, 0))
-    assert np.allclose(t_quantile(0.975, np.array([3, 10])), [3.18245, 2.22814], rtol=2e-5)
 
 
 def test_mean_ci_by_hand_and_coverage():
@@ -54,7 +35,10 @@ def test_bootstrap_ci_close_to_t_interval_and_seeded():
     assert np.isnan(bootstrap_ci([1.0])[1]) and np.isnan(bootstrap_ci([2.0, 2.0])[2])
 
 
-def test_tost_from_summary_against_welch_by_hand():
+def test_tost_p_value_against_welch_by_hand():
+    # the TOST p-value of verdicts.Equivalence: the larger one-sided Welch p-value
+    from visrl.analysis.verdicts import Equivalence
+
     rng = np.random.default_rng(5)
     a, b = rng.normal(0.0, 1.0, 30), rng.normal(0.1, 1.5, 25)
     margin = 0.8
@@ -64,9 +48,10 @@ def test_tost_from_summary_against_welch_by_hand():
     d = a.mean() - b.mean()
     p_lo = st.t.sf((d + margin) / se, df)
     p_hi = st.t.cdf((d - margin) / se, df)
-    assert tost_from_summary(d, se, df, margin) == pytest.approx(max(p_lo, p_hi), rel=1e-9)
-    assert tost_from_summary(d + 3.0, se, df, margin) > 0.05  # a shift beyond the margin: not equivalent
-    assert tost_from_summary(0.1, 0.0, df, margin) == 0.0 and tost_from_summary(1.0, 0.0, df, margin) == 1.0
+    out = Equivalence(a, b, margin, why="test").evaluate(0.05)
+    assert out.p_value == pytest.approx(max(p_lo, p_hi), rel=1e-9)
+    assert Equivalence(a + 3.0, b, margin, why="test").evaluate(0.05).p_value > 0.05  # beyond the margin
+    assert Equivalence([1.0, 1.0], [0.9, 0.9], margin, why="test").evaluate(0.05).p_value == 0.0  # se = 0
 
 
 def test_holm_reference_values():

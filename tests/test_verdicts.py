@@ -65,8 +65,6 @@ def test_welch_p_value_matches_scipy():
     want = stats.ttest_ind(a, b, equal_var=False).pvalue
     d, se, df, _ = nbm._diff_stats(a, b, paired=False)
     assert nbm._t_p_two_sided(d, se, df) == pytest.approx(want, rel=1e-8)
-    for t, df in [(0.3, 2.0), (-2.5, 5.5), (4.0, 30.0)]:
-        assert vstats.t_sf(t, df) == pytest.approx(stats.t.sf(t, df), rel=1e-9)
 
 
 def test_permutation_p_at_its_floor_is_written_as_a_bound():

@@ -10,25 +10,17 @@
     python -m visrl.batch --scheduler local # a LocalCluster, one worker per core
     python -m visrl.batch --jobs 1          # one notebook at a time (default: one per core)
 
-Only the reference run (every notebook, full mode, default parameters) writes the reference:
-its records go to ``<output-dir>/full/`` and, if every notebook succeeded, it makes ``figures/``
-hold exactly the figures it made and writes ``docs/results.md`` and the README's "results at a
-glance" table. Any other run writes to a folder of its own (:func:`run_dir`): ``quick/``, or
-``full-<numbers>[-<name>=<value>...]`` for full-mode ``--only`` / ``-p`` runs. A run folder holds
-the executed notebooks, each one's findings JSON, ``figures/``, ``summary.csv`` (one row per
-notebook; a run updates the rows of the notebooks it ran and keeps the others), ``manifest.json``
-(per notebook: the SHA-256 of its key result frames, seed, commit, package versions) and
-``versions.json`` (the environment of the last run). Every file is written under a temporary name
-and renamed when complete (mode 0644). The batch exits non-zero if a notebook failed.
+Only the reference run (every notebook, full mode, default parameters) writes ``<output-dir>/full/``
+and, if every notebook succeeded, ``figures/`` (exactly the figures it made), ``docs/results.md`` and
+the README's glance table. Any other run writes to a folder of its own (:func:`run_dir`). A run folder
+holds the executed notebooks, their findings JSONs and figures, ``summary.csv`` and ``manifest.json``
+(merged per notebook, so a partial run keeps the other notebooks' rows) and ``versions.json``. Every
+file is written atomically (mode 0644); the batch exits non-zero if a notebook failed.
 
-Notebooks run ``--jobs`` at a time (default: one per usable core), each in its own process
-and kernel, longest first (by the last run's times in ``summary.csv``); a notebook's results
-do not depend on what runs beside it, only its wall time does. Its records are merged as soon
-as it finishes. One display (:class:`visrl.core.progress.BatchProgress`) shows each notebook's state
-and cell, fed by the workers through a queue from papermill's cell hook (:mod:`visrl.engine`).
-
-The kernels inherit ``VISRL_PROGRESS=0`` (no progress bars in executed notebooks),
-``VISRL_NO_CACHE=1`` with ``--no-cache`` and ``VISRL_DASK_SCHEDULER`` with ``--scheduler``.
+Notebooks run ``--jobs`` at a time, each in its own process and kernel, longest first (by the last
+run's times); a notebook's results do not depend on what runs beside it. The kernels inherit
+``VISRL_PROGRESS=0``, ``VISRL_NO_CACHE=1`` with ``--no-cache`` and ``VISRL_DASK_SCHEDULER`` with
+``--scheduler``.
 """
 
 from __future__ import annotations
@@ -145,13 +137,10 @@ def _now() -> str:
 
 
 def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: str | None, on_cell=None) -> dict:
-    """Execute ``notebook`` into ``out_dir`` (the mode's folder) and return its summary row.
-
-    Success leaves ``<stem>.ipynb`` and ``<stem>.findings.json``; failure leaves only
-    ``<stem>.failed.ipynb`` (the stale results of this notebook in this mode are removed, so
-    nothing reports a previous run). Other notebooks' files are never touched. ``on_cell(k, n)`` is
-    called as code cell ``k`` of ``n`` starts (by default, in a batch worker: sent to the batch's display).
-    """
+    """Execute ``notebook`` into ``out_dir`` and return its summary row. Success leaves
+    ``<stem>.ipynb`` and ``<stem>.findings.json``, failure only ``<stem>.failed.ipynb`` (so nothing
+    reports a previous run). ``on_cell(k, n)``: code cell ``k`` of ``n`` starts (default, in a batch
+    worker: sent to the batch's display)."""
     import papermill  # deferred: heavy (nbconvert, jupyter_client) and only needed to run notebooks
 
     from visrl import engine  # deferred with papermill (it registers papermill's engine)
@@ -197,24 +186,18 @@ def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: st
     if result == "ok":
         try:
             data = report.read_findings(findings)
+            os.chmod(findings, FILE_MODE)  # however the notebook wrote it
         except (OSError, ValueError, KeyError, TypeError) as exc:
             result, error = "FAILED", f"findings JSON unreadable ({type(exc).__name__}: {exc})"
-    final = target if result == "ok" else failed
+    final, stale = (target, failed) if result == "ok" else (failed, target)
     if tmp_nb.exists() and tmp_nb.stat().st_size:
         _name_output(tmp_nb, final)
         publish(tmp_nb, final)
-    tmp_nb.unlink(missing_ok=True)
-    (failed if result == "ok" else target).unlink(missing_ok=True)
-    if result != "ok":
-        findings.unlink(missing_ok=True)
-    else:
-        os.chmod(findings, FILE_MODE)  # however the notebook wrote it
+    for path in (tmp_nb, stale) if result == "ok" else (tmp_nb, stale, findings):
+        path.unlink(missing_ok=True)
     counts = report.verdict_counts(data)
-    not_reproduced = [
-        c.get("claim", "")
-        for c in (data or {}).get("claims", [])
-        if c.get("verdict") == "not reproduced" and c["kind"] == "thesis"
-    ]
+    claims = (data or {}).get("claims", [])
+    not_reproduced = [c["claim"] for c in claims if c["verdict"] == "not reproduced" and c["kind"] == "thesis"]
     return {
         "notebook": notebook.stem,
         "mode": "quick" if quick else "full",
@@ -228,8 +211,7 @@ def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: st
     }
 
 
-_events = None
-"""in a batch worker: the queue that carries (notebook, k, n) cell events to the batch's display"""
+_events = None  # in a batch worker: the queue that carries (notebook, k, n) cell events to the display
 
 
 def _start_worker(events) -> None:
@@ -293,9 +275,7 @@ def manifest_entry(row: dict, params: dict, defaults: dict, git: dict, env: dict
     if seed is None:
         seed = params.get("seed", parse_value(str(defaults.get("seed"))) if "seed" in defaults else None)
     return {
-        "result": row["result"],
-        "finished": row["finished"],
-        "seconds": row["seconds"],
+        **{k: row[k] for k in ("result", "finished", "seconds")},
         "seed": seed,
         "params": params,
         "result_hashes": f.get("result_hashes", {}),
@@ -309,11 +289,10 @@ def manifest_entry(row: dict, params: dict, defaults: dict, git: dict, env: dict
 
 def merge_manifest(path: Path, entries: dict, quick: bool) -> dict:
     """Write ``manifest.json``: previous entries of other notebooks kept, ``entries`` updated."""
-    manifest = read_json(path)
-    books = manifest.get("notebooks", {}) if isinstance(manifest.get("notebooks"), dict) else {}
-    books.update(entries)
+    books = read_json(path).get("notebooks", {})
+    books = {**(books if isinstance(books, dict) else {}), **entries}
     manifest = {"mode": "quick" if quick else "full", "updated": _now(), "notebooks": dict(sorted(books.items()))}
-    atomic_write(path, json.dumps(manifest, indent=2, sort_keys=False, default=str) + "\n")
+    atomic_write(path, json.dumps(manifest, indent=2, default=str) + "\n")
     return manifest
 
 
@@ -382,13 +361,14 @@ def usable_cores() -> int:
 
 
 def _last_seconds(previous: list[dict]) -> dict[str, float]:
-    """Each notebook's last recorded run time (NaN where unreadable)."""
-    return {r.get("notebook"): float(pd.to_numeric(r.get("seconds"), errors="coerce")) for r in previous}
+    """Each notebook's last recorded run time (unreadable ones left out)."""
+    seconds = {r.get("notebook"): float(pd.to_numeric(r.get("seconds"), errors="coerce")) for r in previous}
+    return {k: v for k, v in seconds.items() if v == v}
 
 
 def longest_first(books, previous: list[dict]) -> list:
     """``books`` ordered by their last recorded run time, longest first (unknown ones first, in order)."""
-    seconds = {k: v for k, v in _last_seconds(previous).items() if v == v}
+    seconds = _last_seconds(previous)
     return sorted(books, key=lambda b: -seconds.get(b.stem, float("inf")))
 
 

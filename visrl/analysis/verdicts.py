@@ -20,7 +20,7 @@ import numpy as np
 from scipy import stats as scipy_stats
 
 from visrl.core.seeding import make_rng
-from visrl.core.stats import bootstrap_ci, mean_ci, runs_needed_for_effect, t_quantile, t_sf, tost_from_summary
+from visrl.core.stats import bootstrap_ci, mean_ci, runs_needed_for_effect
 from visrl.core.validation import check_choice, check_int, check_range
 
 VERDICTS = ("reproduced", "not reproduced", "not shown", "not tested")
@@ -176,7 +176,11 @@ def _diff_stats(a: np.ndarray, b: np.ndarray | float, paired: bool) -> tuple[flo
 def _t_p_two_sided(d: float, se: float, df: float) -> float:
     if se == 0:
         return 1.0 if d == 0 else 0.0
-    return min(1.0, 2.0 * t_sf(abs(d) / se, df))
+    return min(1.0, 2.0 * float(scipy_stats.t.sf(abs(d) / se, df)))
+
+
+def _t_half_width(se: float, df: float, alpha: float) -> float:
+    return float(scipy_stats.t.ppf(1 - alpha / 2, df) * se) if se > 0 else 0.0
 
 
 def _permutation_p(a: np.ndarray, b: np.ndarray | float, paired: bool, n_permutations: int, seed) -> float:
@@ -229,7 +233,7 @@ class Difference:
         if min(ns) < 2:
             return _too_few(name, ns)
         d, se, df, sd = _diff_stats(a, b, self.paired)
-        h = float(t_quantile(1 - alpha / 2, df) * se) if se > 0 else 0.0
+        h = _t_half_width(se, df, alpha)
         la, lb = self.labels
         text = (
             f"{la} {_mean_text(a, alpha)} vs {lb} {fmt_value(b) if np.ndim(b) == 0 else _mean_text(b, alpha)}; "
@@ -278,8 +282,12 @@ class Equivalence:
         if min(ns) < 2:
             return _too_few("TOST", ns, margin)
         d, se, df, sd = _diff_stats(a, b, self.paired)
-        h = float(t_quantile(1 - alpha / 2, df) * se) if se > 0 else 0.0
-        p = tost_from_summary(d, se, df, margin)
+        h = _t_half_width(se, df, alpha)
+        # TOST: the larger of the two one-sided t p-values
+        if se == 0:
+            p = 0.0 if abs(d) < margin else 1.0
+        else:
+            p = max(float(scipy_stats.t.sf((d + margin) / se, df)), float(scipy_stats.t.sf((margin - d) / se, df)))
         lo, hi = d - h, d + h
         la, lb = self.labels
         text = f"{la} - {lb} = {_ci_text(d, lo, hi)}, margin +-{fmt_value(margin)} ({self.why.strip()}) {_n_text(ns)}"

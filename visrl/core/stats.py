@@ -1,9 +1,8 @@
-"""Statistics over independent runs, built on ``scipy.stats``.
+"""Statistics over independent runs, thin wrappers of ``scipy.stats`` (rliable's style).
 
-The thesis reported single runs; the notebooks repeat every condition over seeded runs and
-show intervals and tests from these helpers. Every input is one value per run (a run's final
-performance, its total training steps, ...), never one value per episode: the runs are the
-independent units. Each helper is a thin wrapper of ``scipy.stats`` (rliable's style).
+The thesis reported single runs; the notebooks repeat every condition over seeded runs. Every
+input is one value per run (a run's final performance, its total training steps, ...), never one
+value per episode: the runs are the independent units.
 """
 
 from __future__ import annotations
@@ -17,25 +16,13 @@ from visrl.core.seeding import make_rng
 from visrl.core.validation import check_int, check_range
 
 
-def t_quantile(p: float, df) -> np.ndarray:
-    """Student-t quantile ``t_p(df)`` (``scipy.stats.t.ppf``). ``df`` may be an array; NaN where df < 1."""
-    check_range("p", p, 0.0, 1.0, lo_open=True, hi_open=True)
-    df = np.asarray(df, dtype=float)
-    with np.errstate(invalid="ignore"):
-        q = _st.t.ppf(p, np.where(df >= 1, df, 1.0))
-    return np.where(df >= 1, q, np.nan)
-
-
 def _finite(values) -> np.ndarray:
     v = np.asarray(values, dtype=float).ravel()
     return v[np.isfinite(v)]
 
 
 def mean_ci(values, level: float = 0.95) -> tuple[float, float, float]:
-    """(mean, lower, upper): a t confidence interval for the mean of independent runs.
-
-    Non-finite values are dropped; with fewer than two values the bounds are NaN.
-    """
+    """(mean, lower, upper): the t interval of the mean over the finite values (NaN bounds below two)."""
     check_range("level", level, 0.0, 1.0, lo_open=True, hi_open=True)
     v = _finite(values)
     if v.size == 0:
@@ -43,7 +30,7 @@ def mean_ci(values, level: float = 0.95) -> tuple[float, float, float]:
     m = float(v.mean())
     if v.size < 2:
         return (m, np.nan, np.nan)
-    h = float(t_quantile(0.5 + level / 2, v.size - 1) * v.std(ddof=1) / np.sqrt(v.size))
+    h = float(_st.t.ppf(0.5 + level / 2, v.size - 1) * v.std(ddof=1) / np.sqrt(v.size))
     return (m, m - h, m + h)
 
 
@@ -55,12 +42,9 @@ def bootstrap_ci(
     seed_seq: np.random.SeedSequence | None = None,
     method: str = "BCa",
 ) -> tuple[float, float, float]:
-    """(estimate, lower, upper): ``scipy.stats.bootstrap`` interval of ``statistic`` over runs.
-
-    ``statistic(x, axis=-1)`` must accept an axis (numpy reductions do). Non-finite values are
-    dropped; with fewer than two values (or all equal) the bounds are NaN. ``seed_seq`` fixes the
-    resampling (default ``SeedSequence(0)``); ``method`` is scipy's ("BCa", "percentile", "basic").
-    """
+    """(estimate, lower, upper): ``scipy.stats.bootstrap`` interval of ``statistic(x, axis=-1)`` over
+    the finite values (NaN bounds below two values or when all are equal), resampled from ``seed_seq``
+    (default ``SeedSequence(0)``)."""
     check_range("level", level, 0.0, 1.0, lo_open=True, hi_open=True)
     check_int("n_resamples", n_resamples, min_value=1)
     v = _finite(values)
@@ -78,11 +62,8 @@ def bootstrap_ci(
 
 
 def holm(pvalues) -> np.ndarray:
-    """Holm step-down adjusted p-values (same order as given; NaNs stay NaN and do not count).
-
-    The i-th smallest of m p-values becomes max over j <= i of (m - j + 1) p_(j), capped at 1;
-    rejecting where the adjusted value is below alpha controls the family-wise error rate.
-    """
+    """Holm step-down adjusted p-values, in the order given (NaNs stay NaN and do not count): the i-th
+    smallest of m becomes max over j <= i of (m - j + 1) p_(j), capped at 1 (scipy has no Holm)."""
     p = np.asarray(pvalues, dtype=float)
     out = np.full(p.shape, np.nan)
     ok = np.flatnonzero(np.isfinite(p.ravel()))
@@ -97,10 +78,9 @@ def runs_needed_for_effect(
     effect: float, sd: float, alpha: float = 0.05, power: float = 0.8, paired: bool = False, margin: float | None = None
 ) -> int | None:
     """Runs per group for a two-sided test of a true difference ``effect`` with per-run SD ``sd``
-    (or, with ``margin``, for TOST to show |difference| < margin when the true difference is
-    ``effect``) to reach ``power``: normal approximation,
-    ``n = k (z_a + z_power)^2 sd^2 / dist^2`` with k = 2 for two groups (1 paired). None when no
-    number of runs would (no difference, |effect| >= margin, or a non-finite input)."""
+    (or, with ``margin``, for TOST to show |difference| < margin) to reach ``power``: normal
+    approximation, ``n = k (z_a + z_power)^2 sd^2 / dist^2`` with k = 2 for two groups (1 paired).
+    None when no number of runs would (no difference, |effect| >= margin, a non-finite input)."""
     if not (np.isfinite(sd) and np.isfinite(effect)):
         return None
     if margin is None:
@@ -114,32 +94,15 @@ def runs_needed_for_effect(
 
 
 def power_two_sample(effect: float, sd: float, n: int, alpha: float = 0.05, paired: bool = False) -> float:
-    """Power of a two-sided test at ``alpha`` to detect a true difference ``effect`` with ``n`` runs
-    per group and per-run SD ``sd`` (normal approximation, the inverse of
-    :func:`runs_needed_for_effect`). A notebook declares it next to a powered assert, with the
-    effect and SD taken from an earlier full-size run."""
+    """Power of a two-sided test at ``alpha`` to detect a true difference ``effect`` with ``n`` runs per
+    group and per-run SD ``sd`` (normal approximation, the inverse of :func:`runs_needed_for_effect`).
+    A notebook declares it next to a powered assert, from an earlier full-size run's effect and SD."""
     check_int("n", n, min_value=1)
     check_range("alpha", alpha, 0.0, 1.0, lo_open=True, hi_open=True)
     if not (np.isfinite(effect) and np.isfinite(sd)) or sd < 0:
         raise ValueError(f"effect and sd must be finite (sd >= 0); got {effect!r}, {sd!r}")
     if sd == 0:
         return 1.0 if effect != 0 else alpha
-    se = sd * math.sqrt((1 if paired else 2) / n)
+    shift = abs(effect) / (sd * math.sqrt((1 if paired else 2) / n))
     z = _st.norm.ppf(1 - alpha / 2)
-    shift = abs(effect) / se
     return float(_st.norm.sf(z - shift) + _st.norm.cdf(-z - shift))
-
-
-def t_sf(t: float, df: float) -> float:
-    """P(T > t) for Student's t with ``df`` degrees of freedom (``scipy.stats.t.sf``; infinite t allowed)."""
-    if np.isnan(t):
-        return float("nan")
-    return float(_st.t.sf(t, df))
-
-
-def tost_from_summary(d: float, se: float, df: float, margin: float) -> float:
-    """TOST p-value of |difference| < ``margin`` from the difference ``d``, its standard error and
-    degrees of freedom: the larger of the two one-sided t p-values."""
-    if se == 0:
-        return 0.0 if abs(d) < margin else 1.0
-    return max(t_sf((d + margin) / se, df), t_sf((margin - d) / se, df))
