@@ -1,17 +1,10 @@
 """Where numba keeps the compiled kernels: a disk cache keyed by the package's source.
 
-numba's disk cache (``cache=True``) checks only the file that defines a cached function. A
-kernel that calls compiled functions of other modules -- the room loop calls the step rules,
-the learner, the ray caster and the emulator's kinematics -- would therefore load its old
-machine code after one of those files changed, and silently run the old rules. Keying the
-cache folder by a hash of every source file of the package (:func:`source_fingerprint`, the
-same hash the result cache uses) makes any change recompile everything once; later processes
-(notebook kernels, test workers) load the kernels from that folder.
-
-:func:`use_source_keyed_cache` runs when ``visrl`` is imported, before any kernel module: the
-folder is ``visrl/__pycache__/numba-<hash>`` (or, if the package folder is read-only,
-``~/.cache/visrl/numba-<hash>``; with ``NUMBA_CACHE_DIR`` set, ``<that>/visrl-<hash>``), and
-folders of other hashes next to it are removed.
+numba's disk cache (``cache=True``) checks only the file that defines a cached function, so a kernel
+calling compiled functions of other modules (the room loop calls the step rules, the learner, the ray
+caster, the kinematics) would load its old machine code after one of those changed and silently run
+the old rules. Keying the cache folder by a hash of every source file (:func:`source_fingerprint`,
+also the result cache's) makes any change recompile everything once.
 """
 
 from __future__ import annotations
@@ -49,7 +42,8 @@ def _writable(folder: Path) -> bool:
 
 
 def cache_folder() -> Path:
-    """The kernel cache folder for the current source (see the module docstring)."""
+    """``visrl/__pycache__/numba-<hash>`` (``~/.cache/visrl/`` if that is read-only;
+    ``$NUMBA_CACHE_DIR/visrl-<hash>`` when set)."""
     key = source_fingerprint()[:16]
     user = os.environ.get("NUMBA_CACHE_DIR")
     if user:
@@ -59,8 +53,8 @@ def cache_folder() -> Path:
 
 
 def use_source_keyed_cache() -> Path:
-    """Point numba's cache at :func:`cache_folder` (numba reads ``CACHE_DIR`` when a cached kernel
-    is defined, so before any is) and remove the folders of other source versions beside it."""
+    """Point numba's cache at :func:`cache_folder` (read when a cached kernel is defined, so
+    ``visrl/__init__`` calls this first) and remove the folders of other source versions."""
     folder = cache_folder()
     config.CACHE_DIR = str(folder)
     prefix = folder.name.rsplit("-", 1)[0] + "-"

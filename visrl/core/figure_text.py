@@ -1,8 +1,6 @@
-"""What a reader needs besides the data of a saved figure: a title stating the condition and a
-label on every axis that shows numbers or categories (:func:`check_labels`), and the same text
-written into the PNG (:func:`png_metadata`) so a test can read it back from every saved file.
-
-Duck-typed on matplotlib's Figure and Axes (no matplotlib import: the core layer stays light).
+"""What a reader needs besides a figure's data: a title and a label on every axis that shows numbers
+or categories (:func:`check_labels`), also written into the PNG (:func:`png_metadata`) so a test can
+read it back. Duck-typed on matplotlib's Figure and Axes (the core layer imports no matplotlib).
 """
 
 from __future__ import annotations
@@ -14,12 +12,11 @@ AXES_KEY = "visrl:axes"
 
 
 def _ticks_shown(axis) -> bool:
-    """True when ``axis`` draws at least one tick label (hidden ones of shared panels do not count)."""
+    # hidden tick labels of shared panels do not count
     return any(t.get_visible() and t.get_text().strip() for t in axis.get_ticklabels())
 
 
 def _labelled(ax, which: str, shared) -> bool:
-    """``ax``'s x or y axis has a label itself or through a panel it shares the axis with."""
     if getattr(ax, f"get_{which}label")().strip():
         return True
     return any(getattr(a, f"get_{which}label")().strip() for a in shared.get_siblings(ax))
@@ -35,7 +32,6 @@ def title_of(fig) -> str:
 
 
 def axes_text(fig) -> list[dict]:
-    """Per axes: its title and x / y label (a colourbar's label as its y label)."""
     return [{"title": ax.get_title().strip(), "xlabel": ax.get_xlabel(), "ylabel": ax.get_ylabel()} for ax in fig.axes]
 
 
@@ -57,12 +53,10 @@ def missing_labels(fig) -> list[str]:
 
 
 def check_labels(fig, name: str) -> None:
-    """Refuse to save ``fig`` as ``name`` when :func:`missing_labels` finds anything."""
     missing = missing_labels(fig)
     if missing:
         raise ValueError(f"figure {name!r} lacks what a reader needs: {'; '.join(missing)}")
 
 
 def png_metadata(fig) -> dict[str, str]:
-    """PNG text chunks: "Title" (:func:`title_of`) and :data:`AXES_KEY` (:func:`axes_text` as JSON)."""
     return {"Title": title_of(fig), AXES_KEY: json.dumps(axes_text(fig))}

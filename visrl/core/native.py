@@ -1,10 +1,9 @@
-"""Importing native extensions whose C code prints a banner at import time.
+"""Importing pybullet without the banner its C code prints at import time.
 
-pybullet's C code writes "pybullet build time: <date>" to file descriptor 2 when it is
-imported. That bypasses ``sys.stderr``, so it shows in every terminal and, through the kernel's
-capture of fd 2, as red stderr output in every notebook that imports it. :func:`import_pybullet`
-(the one place that imports pybullet) redirects fd 2 around the import only, drops the banner
-line and writes anything else the import printed to ``sys.stderr``, so a real error still shows.
+pybullet writes "pybullet build time: <date>" to file descriptor 2, bypassing ``sys.stderr``: it shows
+in every terminal and as red stderr output in every notebook. :func:`import_pybullet` (the one place
+that imports pybullet) redirects fd 2 around the import only and passes on every other line, so a
+real error still shows.
 """
 
 from __future__ import annotations
@@ -17,7 +16,6 @@ import tempfile
 from types import ModuleType
 
 PYBULLET_BANNER = re.compile(r"pybullet build time: .*")
-"""the line pybullet prints at import (nothing else matches it)"""
 
 
 def import_quietly(module: str, banner: re.Pattern) -> ModuleType:
@@ -43,5 +41,4 @@ def import_quietly(module: str, banner: re.Pattern) -> ModuleType:
 
 
 def import_pybullet() -> ModuleType:
-    """The ``pybullet`` module, imported without its build-time banner."""
     return import_quietly("pybullet", PYBULLET_BANNER)

@@ -1,13 +1,9 @@
 """Small helpers every notebook uses: quick/full mode, printing to the page, figure saving.
 
-Each notebook has one cell tagged ``parameters`` (papermill) with ``quick = None``; the next
-cell calls :func:`resolve_quick`. ``quick=None`` means "quick if the environment variable
-``CI`` or ``VISRL_QUICK`` is set", which is how the test suite (nbval) and CI get small
-runs without editing the notebook, while a researcher opening it in JupyterLab gets the
-thesis' scale. ``python -m visrl.batch --quick`` passes ``quick=True`` explicitly.
-
-The judged claims, checks and hypotheses of a notebook and their tests live in
-:mod:`visrl.analysis.claims` and :mod:`visrl.analysis.verdicts`.
+``quick=None`` (every notebook's parameters cell) means "quick if the environment variable ``CI`` or
+``VISRL_QUICK`` is set": the test suite (nbval) and CI get small runs without editing the notebook,
+a researcher opening it in JupyterLab gets the thesis' scale, and ``python -m visrl.batch --quick``
+passes ``quick=True``.
 """
 
 from __future__ import annotations
@@ -24,8 +20,7 @@ from visrl.core.io import atomic_path
 from visrl.core.validation import check_bool, env_flag
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
-FIGURES_DIR = PROJECT_ROOT / "figures"
-"""the reference figures: written only by the batch's reference run (all notebooks, full mode, defaults)"""
+FIGURES_DIR = PROJECT_ROOT / "figures"  # written only by the batch's reference run
 INTERACTIVE_DIR = PROJECT_ROOT / "build" / "notebooks" / "interactive"
 
 _mode: dict[str, bool] = {}
@@ -37,15 +32,11 @@ FIGURE_SUFFIXES = (".png", ".gif", ".mp4")
 
 
 def env_wants_quick() -> bool:
-    """True when ``CI`` or ``VISRL_QUICK`` is set to something other than 0/false/no/off."""
     return any(env_flag(v) for v in ("CI", "VISRL_QUICK"))
 
 
 def resolve_quick(quick: bool | None) -> bool:
-    """Resolve the notebook's ``quick`` parameter (True, False, or None = from the environment).
-
-    The result is remembered for :func:`current_quick`.
-    """
+    """The notebook's mode (None: from the environment), remembered for :func:`current_quick`."""
     check_bool("quick", quick, allow_none=True)
     resolved = env_wants_quick() if quick is None else bool(quick)
     _mode["quick"] = resolved
@@ -59,36 +50,24 @@ MAX_PRINTED_ROWS = 200
 
 
 def use_page_width() -> None:
-    """Print tables at :data:`PRINT_WIDTH` characters (pandas wraps wider ones in blocks of
-    columns), with every text cell whole (pandas would cut those over 50 characters) and up to
-    :data:`MAX_PRINTED_ROWS` rows; every notebook calls it when it resolves its mode."""
+    """Print tables at :data:`PRINT_WIDTH` characters (pandas wraps wider ones in blocks of columns)
+    with every text cell whole (pandas would cut those over 50 characters)."""
     pd.set_option("display.width", PRINT_WIDTH)
     pd.set_option("display.max_colwidth", None)
     pd.set_option("display.max_rows", MAX_PRINTED_ROWS)
 
 
 def print_rules(rules: pd.DataFrame, width: int = PRINT_WIDTH) -> None:
-    """Print a notebook's declared rules (first column: the rule, second: what decides it) as
-    wrapped bullet lines, since a table of them would be too wide."""
+    """Print a notebook's declared rules (the rule, what decides it) as wrapped bullet lines: a
+    table of them would be too wide."""
     for r in rules.itertuples(index=False):
         print(textwrap.fill(f"- {r[0]}: {r[1]}", width=width, subsequent_indent="    "))
 
 
-def _wrapped(text: str, indent: str = "") -> str:
-    """``text`` wrapped to :data:`PRINT_WIDTH` characters, continuation lines indented."""
-    return textwrap.fill(
-        text,
-        width=PRINT_WIDTH,
-        initial_indent=indent,
-        subsequent_indent=indent + "  ",
-        break_long_words=False,
-        break_on_hyphens=False,
-    )
-
-
 def say(*parts) -> None:
-    """Print a sentence or a short report wrapped to the page width (what ``print`` does, but it fits)."""
-    print(_wrapped(" ".join(str(p) for p in parts)))
+    """``print``, wrapped to the page width."""
+    text = " ".join(str(p) for p in parts)
+    print(textwrap.fill(text, PRINT_WIDTH, subsequent_indent="  ", break_long_words=False, break_on_hyphens=False))
 
 
 CONCLUSION_MARK = "**Conclusion.**"
@@ -124,18 +103,11 @@ def current_quick() -> bool:
     return _mode.get("quick", env_wants_quick())
 
 
-def run_folder(notebook: str, quick: bool) -> Path:
-    """The folder of a run that was not told where to write (JupyterLab, papermill by hand, nbval):
-    ``build/notebooks/interactive/<notebook>-<mode>/``, never ``figures/`` (only the batch's
-    reference run publishes there)."""
-    return INTERACTIVE_DIR / f"{notebook}-{'quick' if quick else 'full'}"
-
-
 def resolve_outputs(notebook: str, quick: bool, figures_dir=None, findings_path=None) -> tuple[str, str]:
     """The run's figures folder and findings JSON path: as given (the batch gives both), else under
-    :func:`run_folder`. Prints where they go (one line) and remembers the folder for
-    :func:`save_figure`."""
-    folder = run_folder(notebook, quick)
+    ``build/notebooks/interactive/<notebook>-<mode>/`` (never ``figures/``: only the batch's
+    reference run publishes there); the folder is remembered for :func:`save_figure`."""
+    folder = INTERACTIVE_DIR / f"{notebook}-{'quick' if quick else 'full'}"
     figures = Path(figures_dir) if figures_dir is not None else folder / "figures"
     findings = Path(findings_path) if findings_path is not None else folder / f"{notebook}.findings.json"
     _mode["figures_dir"] = figures
@@ -153,12 +125,8 @@ def figures_folder(figures_dir: str | os.PathLike | None = None) -> Path:
 
 
 def save_figure(fig, name: str, figures_dir: str | os.PathLike | None = None, *, dpi: int = 120) -> Path:
-    """Save ``fig`` as ``<figures_dir>/<name>.png`` (atomically) and return the path; ``None``: the
-    run's folder (:func:`figures_folder`).
-
-    A figure without a title or with an unlabelled axis is refused
-    (:func:`visrl.core.figure_text.check_labels`); the PNG carries its title and labels as text.
-    """
+    """Save ``fig`` as ``<figures_dir>/<name>.png`` (default: the run's folder) atomically, with its
+    title and labels as PNG text; a figure without a title or with an unlabelled axis is refused."""
     check_labels(fig, name)  # refused in every mode: a figure a referee would send back
     path = figures_folder(figures_dir) / f"{name}.png"
     with atomic_path(path) as tmp:

@@ -1,28 +1,17 @@
-"""Notebook parameters declared once: a dataclass per notebook, one helper that validates them.
+"""Notebook parameters declared once: a frozen dataclass per notebook, validated where they enter.
 
-A notebook's ``parameters`` cell (the one papermill overrides) holds plain assignments, one per
-field of the notebook's parameter dataclass (a test keeps the two equal, names and defaults).
-The cell after it is one line::
-
-    P = Chapter04.resolve(globals())
-
-:meth:`NotebookParams.resolve` reads every field from the notebook's namespace, resolves
-``quick`` (None: from the environment) and the output folder (:func:`visrl.core.notebook.resolve_outputs`), fills the mode-dependent defaults (``None`` means "the
-full-mode or quick-mode value"), derives defaults from the values the user did set, validates
-each value (a ``ValueError`` names the parameter and the allowed values), writes the resolved
-values back into the namespace and returns the frozen instance.
-
-Declaring a parameter::
+A notebook's ``parameters`` cell (the one papermill overrides) holds one plain assignment per field
+(a test keeps the two equal, names and defaults); the next cell is ``P = Chapter04.resolve(globals())``.
+A field is declared with its check and, for ``mode``/``derived``, a default that depends on the mode or
+on the fields before it (``None`` in the cell means "that default")::
 
     @dataclass(frozen=True)
     class Chapter04(NotebookParams):
         n_runs: int | None = mode(full=50, quick=4, check=Int(min=1))
         \"\"\"independent runs per condition\"\"\"
         path_runs: int | None = derived(lambda p: min(3, p.n_runs), check=Int(min=1))
-        \"\"\"runs whose paths are recorded (default: 3, or fewer when there are fewer runs)\"\"\"
 
-The docstring under each field is the documentation a reader sees (CleanRL style);
-:meth:`NotebookParams.describe` lists the fields with their resolved values.
+The docstring under each field is the documentation a reader sees (CleanRL style).
 """
 
 from __future__ import annotations
@@ -42,14 +31,13 @@ import pandas as pd
 from visrl.core.notebook import PRINT_WIDTH, PROJECT_ROOT, resolve_outputs, resolve_quick
 from visrl.core.validation import check_bool, check_choice, check_int, check_range
 
-# ----------------------------------------------------------------------------- checks
 # A check is a callable (name, value, params) -> value that raises ValueError naming ``name``;
 # ``params`` are the fields resolved so far, for bounds that follow them.
 
 
 @dataclass(frozen=True)
 class Int:
-    """An integer in [min, max] (either bound optional)."""
+    """An integer in [min, max] (either bound optional; ``max`` may follow the other fields)."""
 
     min: int | None = None
     max: int | Callable[[Any], int] | None = None
@@ -61,8 +49,6 @@ class Int:
 
 @dataclass(frozen=True)
 class Real:
-    """A finite real number in [lo, hi] (open ends optional)."""
-
     lo: float | None = None
     hi: float | None = None
     lo_open: bool = False
@@ -74,8 +60,6 @@ class Real:
 
 @dataclass(frozen=True)
 class Choice:
-    """One of a fixed set of values."""
-
     options: tuple
 
     def __call__(self, name: str, value: Any, params: Any = None) -> Any:
@@ -84,8 +68,6 @@ class Choice:
 
 @dataclass(frozen=True)
 class Bool:
-    """True or False (None too when ``allow_none``)."""
-
     allow_none: bool = False
 
     def __call__(self, name: str, value: Any, params: Any = None) -> bool | None:
@@ -113,23 +95,15 @@ class Seq:
 
 @dataclass(frozen=True)
 class OptionalPath:
-    """None or a path (str or os.PathLike); returned as given."""
-
     def __call__(self, name: str, value: Any, params: Any = None) -> Any:
         if value is None or isinstance(value, (str, Path)):
             return value
         raise ValueError(f"{name} must be None or a path; got {value!r}")
 
 
-# ----------------------------------------------------------------------------- fields
-
-
 def mode(*, full: Any, quick: Any, check: Callable | None = None) -> Any:
-    """A parameter whose default (``None``) is ``full`` in full mode and ``quick`` in quick mode.
-
-    ``full``/``quick`` may be callables of the partly resolved parameters (fields declared
-    earlier), so a default can follow another parameter the user set.
-    """
+    """A parameter whose default (``None``) is ``full`` in full mode and ``quick`` in quick mode
+    (either may be a callable of the fields declared before it)."""
     return field(default=None, metadata={"full": full, "quick": quick, "check": check})
 
 
@@ -139,7 +113,6 @@ def derived(rule: Callable[[Any], Any], *, check: Callable | None = None) -> Any
 
 
 def plain(default: Any, *, check: Callable | None = None) -> Any:
-    """A parameter with a fixed default; ``check`` validates the value given."""
     if isinstance(default, (list, dict, set)):
         return field(default_factory=lambda: type(default)(default), metadata={"check": check})
     return field(default=default, metadata={"check": check})
@@ -169,12 +142,9 @@ class NotebookParams:
 
     @classmethod
     def resolve(cls, namespace: MutableMapping[str, Any], *, write_back: bool = True):
-        """Validate the notebook's parameters taken from ``namespace`` and fill the derived defaults.
-
-        Every field must be defined in ``namespace`` (the parameters cell). The resolved
-        values are written back into ``namespace`` (unless ``write_back=False``), so the rest of
-        the notebook uses the plain names.
-        """
+        """Every field read from ``namespace`` (the parameters cell), ``quick`` and the output folder
+        resolved, the defaults filled, each value checked (a ValueError naming it); the values are
+        written back into ``namespace`` so the rest of the notebook uses the plain names."""
         missing = [f.name for f in fields(cls) if f.name not in namespace]
         if missing:
             raise ValueError(f"the parameters cell does not define {', '.join(missing)} (fields of {cls.__name__})")
@@ -222,15 +192,13 @@ class NotebookParams:
         return docs
 
     def describe(self) -> pd.DataFrame:
-        """A table of every parameter: name, resolved value, what it means (every cell whole; a path
-        inside the project is shown relative to it). Print it with :meth:`show`
-        (wrapped lines): as a table its meanings are wider than the page."""
+        """Every parameter's resolved value and meaning (a path inside the project relative to it)."""
         docs = self.field_docs()
         rows = [{"parameter": k, "value": _shown(v), "meaning": docs.get(k, "")} for k, v in self.as_dict().items()]
         return pd.DataFrame(rows).set_index("parameter")
 
     def show(self) -> None:
-        """Print :meth:`describe` as wrapped lines (``- name = value: meaning``) that fit the page."""
+        """Print :meth:`describe` as wrapped lines (as a table its meanings are wider than the page)."""
         for name, row in self.describe().iterrows():
             line = f"- {name} = {row['value']}" + (f": {row['meaning']}" if row["meaning"] else "")
             print(textwrap.fill(line, PRINT_WIDTH, subsequent_indent="    ", break_long_words=False))

@@ -1,10 +1,8 @@
 """Progress bars for long sweeps: ``tqdm.auto`` in JupyterLab and terminals, silent in batch runs.
 
-Every sweep that can take more than a few seconds wraps its work in :func:`progress_bar`. The bar
-is off (a no-op with the same methods) when ``VISRL_PROGRESS`` is ``0``/``false``/``off``, and by
-default under CI and pytest (the root conftest and ``python -m visrl.batch`` set
-``VISRL_PROGRESS=0`` for the kernels they start), so executed notebooks and test logs are not
-flooded; ``VISRL_PROGRESS=1`` forces it on.
+Bars are off when ``VISRL_PROGRESS`` is ``0``/``false``/``off`` and by default under CI and pytest
+(the root conftest and ``python -m visrl.batch`` set ``VISRL_PROGRESS=0`` for their kernels), so
+executed notebooks and test logs are not flooded; ``VISRL_PROGRESS=1`` forces them on.
 """
 
 from __future__ import annotations
@@ -28,11 +26,7 @@ def progress_enabled() -> bool:
 
 
 def progress_bar(total: int | None = None, desc: str = "", unit: str = "it", enabled: bool | None = None):
-    """A ``tqdm.auto`` bar of ``total`` units (a disabled one, which draws nothing, when bars are off).
-
-    Use as a context manager and call ``update(n)``; ``unit`` names what is counted (runs,
-    episodes, chunks). ``enabled`` overrides :func:`progress_enabled`.
-    """
+    """A ``tqdm.auto`` bar of ``total`` ``unit``s (tqdm's disabled bar when bars are off)."""
     enabled = progress_enabled() if enabled is None else enabled
     return tqdm(total=total, desc=desc, unit=unit, leave=False, dynamic_ncols=True, disable=not enabled)
 
@@ -42,10 +36,8 @@ class BatchProgress:
     FAILED in t s) above one bar of the whole batch with its elapsed and remaining time.
 
     Progress counts expected seconds (``weights``: each notebook's last run time; unknown ones get the
-    median of the known), filled by the share of code cells each notebook has started, so the
-    remaining time is the unfinished expected work at the rate seen so far. On a terminal these are
-    live tqdm lines; in a log (not a terminal) each change of state is one line with the batch's
-    elapsed and remaining time.
+    median of the known), filled by the share of code cells each notebook has started. On a terminal
+    these are live tqdm lines; in a log each change of state is one line with the batch's times.
     """
 
     def __init__(self, names, weights: dict | None = None, file=None):
@@ -54,13 +46,11 @@ class BatchProgress:
         self.names = list(names)
         given = {n: float(v) for n, v in (weights or {}).items() if v is not None and math.isfinite(v) and v > 0}
         known = sorted(given.values())
-        fill = known[len(known) // 2] if known else 1.0
-        self.weight = {n: given.get(n, fill) for n in self.names}
+        self.weight = {n: given.get(n, known[len(known) // 2] if known else 1.0) for n in self.names}
         self.share = dict.fromkeys(self.names, 0.0)
         self.done, self.ended = 0, set()
         self.start = time.perf_counter()
-        width = max(map(len, self.names), default=0)
-        self._label = lambda n: n.ljust(width)
+        self.width = max(map(len, self.names), default=0)
         self.lines, self.bar = {}, None
         if self.live:
             for i, n in enumerate(self.names):
@@ -78,23 +68,20 @@ class BatchProgress:
             self._show(n, "queued")
 
     def _work_done(self) -> float:
-        """Expected seconds of the batch done so far: each notebook's weight times its started share."""
         return sum(self.weight[n] * self.share[n] for n in self.names)
 
-    def _times(self) -> str:
-        elapsed = time.perf_counter() - self.start
-        fraction = self._work_done() / sum(self.weight.values())
-        left = tqdm.format_interval(elapsed * (1 - fraction) / fraction) if fraction > 0 else "?"
-        return f"{tqdm.format_interval(elapsed)} elapsed, {left} left"
-
     def _show(self, name: str, state: str) -> None:
-        text = f"{self._label(name)}  {state}"
+        text = f"{name.ljust(self.width)}  {state}"
         if self.live:
             self.lines[name].set_description_str(text)
             self.bar.set_description_str(f"{self.done}/{len(self.names)} notebooks", refresh=False)
             self.bar.update(self._work_done() - self.bar.n)
-        else:
-            print(f"[{self._times()}] {text}  ({self.done}/{len(self.names)} done)", file=self.file, flush=True)
+            return
+        elapsed = time.perf_counter() - self.start
+        fraction = self._work_done() / sum(self.weight.values())
+        left = tqdm.format_interval(elapsed * (1 - fraction) / fraction) if fraction > 0 else "?"
+        times = f"{tqdm.format_interval(elapsed)} elapsed, {left} left"
+        print(f"[{times}] {text}  ({self.done}/{len(self.names)} done)", file=self.file, flush=True)
 
     def cell(self, name: str, k: int, n: int) -> None:
         """Code cell ``k`` of ``n`` of ``name`` has started (ignored once ``name`` finished: an event
@@ -112,15 +99,14 @@ class BatchProgress:
         self._show(name, f"ok in {seconds:.0f} s" if ok else f"FAILED in {seconds:.0f} s {error}".rstrip())
 
     def tick(self) -> None:
-        """Redraw the elapsed and remaining time on a terminal (a log gets lines only on changes)."""
+        """Redraw the times on a terminal (a log gets lines only on changes)."""
         if self.bar is not None:
             self.bar.refresh()
 
     def close(self) -> None:
         if self.bar is None:
             return
-        # tqdm leaves stacked bars garbled when they close one by one: clear them all, then print
-        # their final text as plain lines
+        # tqdm garbles stacked bars that close one by one: clear them all, then print their final text
         final = [line.desc for line in self.lines.values()] + [str(self.bar)]
         for shown in [self.bar, *reversed(self.lines.values())]:  # bottom up
             shown.leave = False

@@ -1,8 +1,5 @@
-"""Argument checks shared by the package and the notebooks' parameter cells.
-
-Every check raises ``ValueError`` with a message that names the parameter and what is
-allowed, so a typo in a notebook's ``parameters`` cell fails at once and says how to fix it.
-"""
+"""Argument checks: each raises ``ValueError`` naming the parameter and what is allowed, so a typo
+in a notebook's ``parameters`` cell fails at once and says how to fix it."""
 
 from __future__ import annotations
 
@@ -24,7 +21,6 @@ def env_flag(name: str) -> bool | None:
 
 
 def check_choice(name: str, value: Any, allowed: Iterable[Any]) -> Any:
-    """Return ``value`` if it is one of ``allowed``, else raise naming the choices."""
     allowed = list(allowed)
     try:
         ok = value in allowed
@@ -45,11 +41,8 @@ def check_range(
     lo_open: bool = False,
     hi_open: bool = False,
 ) -> float:
-    """Check that a real number (or every element of an array) lies in an interval.
-
-    ``lo``/``hi`` of ``None`` mean unbounded; ``lo_open``/``hi_open`` exclude the ends.
-    Returns the value unchanged (a float for scalars).
-    """
+    """A finite real number (or array of them) in the interval (``None``: unbounded; ``*_open``
+    excludes the end); returned unchanged (a float for scalars)."""
     left = "(" if lo_open else "["
     right = ")" if hi_open else "]"
     interval = f"{left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{right}"
@@ -70,23 +63,20 @@ def check_range(
 
 
 def check_probability(name: str, value: Any) -> float:
-    """A probability (or array of them) in [0, 1]."""
     return check_range(name, value, 0.0, 1.0)
 
 
 def check_int(name: str, value: Any, min_value: int | None = None, max_value: int | None = None) -> int:
-    """An integer (not bool, not float) within optional bounds."""
     lo = "-inf" if min_value is None else min_value
     hi = "inf" if max_value is None else max_value
-    if isinstance(value, bool) or not isinstance(value, Integral):
-        raise ValueError(f"{name} must be an integer in [{lo}, {hi}]; got {value!r}")
-    if (min_value is not None and value < min_value) or (max_value is not None and value > max_value):
+    ok = isinstance(value, Integral) and not isinstance(value, bool)
+    if not ok or (min_value is not None and value < min_value) or (max_value is not None and value > max_value):
         raise ValueError(f"{name} must be an integer in [{lo}, {hi}]; got {value!r}")
     return int(value)
 
 
 def check_bool(name: str, value: Any, allow_none: bool = False) -> bool | None:
-    """``True``/``False`` (and ``None`` when allowed): no truthy strings or numbers."""
+    """``True``/``False`` (``None`` when allowed): no truthy strings or numbers."""
     if value is None and allow_none:
         return None
     if not isinstance(value, (bool, np.bool_)):
