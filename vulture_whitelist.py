@@ -21,7 +21,6 @@ total_training_steps  # function, visrl/analysis/experiments.py; used by the not
 blind_fraction_table  # function, visrl/analysis/options.py; used by the notebooks
 consistency_table  # function, visrl/analysis/options.py; used by the notebooks
 greedy_action_shares  # function, visrl/analysis/options.py; used by the notebooks
-modal_share_by_state  # function, visrl/analysis/options.py; used by the package (through another object)
 option_factor_table  # function, visrl/analysis/options.py; used by the notebooks
 outlier_shares  # function, visrl/analysis/options.py; used by the notebooks
 rule_agreement_per_run  # function, visrl/analysis/options.py; used by the notebooks

@@ -187,7 +187,10 @@ def test_number_formats():
         "0",
     ]
     assert (
-        report.fmt_p(0.04321) == "0.043" and report.fmt_p("< 1/1001") == "< 1/1001" and report.fmt_p(1e-6) == "< 0.0001"
+        report.fmt_p(0.04321) == "0.043"
+        and report.fmt_p(None) == report.fmt_p(float("nan")) == "–"
+        and report.fmt_p("< 1/1001") == "< 1/1001"
+        and report.fmt_p(1e-6) == "1.0e-06"
     )
     assert (
         report.fmt_seconds(42) == "42 s"

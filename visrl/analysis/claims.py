@@ -129,10 +129,16 @@ def p_shown(p) -> str:
     return _p_text(p) if isinstance(p, float) else str(p)
 
 
-def _where(c: Claim) -> str:
+def _where(c: dict) -> str:
     """ " (thesis, <section>)" for a thesis claim whose row names its section."""
-    where = (c.thesis or {}).get("where")
+    where = (c.get("thesis") or {}).get("where")
     return f" (thesis, {where})" if where else ""
+
+
+def by_kind(claims: list[dict]) -> list[tuple[str, list[dict]]]:
+    """The items (findings JSON dicts) per kind, in the order of :data:`KINDS`, empty kinds left out:
+    the grouping of the notebook's findings table and of docs/results.md."""
+    return [(k, items) for k in KINDS if (items := [c for c in claims if c["kind"] == k])]
 
 
 def evidence_lines(text: str, width: int = PRINT_WIDTH, indent: str = "    ") -> list[str]:
@@ -296,23 +302,6 @@ class Findings:
                 )
         return self.claims
 
-    def of_kind(self, kind: str) -> list[Claim]:
-        check_choice("kind", kind, KINDS)
-        return [c for c in self.claims if c.kind == kind]
-
-    def verdict_counts(self, kind: str = "thesis") -> dict[str, int]:
-        """Items of ``kind`` per verdict."""
-        self._update()
-        return {v: sum(c.verdict == v for c in self.of_kind(kind)) for v in VERDICTS}
-
-    def verdict(self, claim_id: str) -> str:
-        """The final verdict of ``claim_id`` (a KeyError naming the ids if it was not judged)."""
-        self._update()
-        for c in self.claims:
-            if c.claim_id == claim_id:
-                return c.verdict
-        raise KeyError(f"{claim_id!r} not judged; judged: {[c.claim_id for c in self.claims]}")
-
     def keep_inputs(self, claim_id: str, **values) -> None:
         """Store the values (per-run arrays or numbers) a claim's test was given, so that a test of
         the suite can re-apply the judging rule to the full run's evidence (tests/test_pinned.py)."""
@@ -347,38 +336,23 @@ class Findings:
         return fname
 
     # ------------------------------------------------------------------ display and JSON
-    def table(self) -> pd.DataFrame:
-        """The items as a frame (kind, claim_id, verdict, p_holm, runs_needed, claim, evidence),
-        full text, the p-values as :meth:`show` prints them."""
-        self._update()
-        cols = ["kind", "claim_id", "verdict", "p_holm", "runs_needed", "claim", "evidence"]
-        rows = [
-            [c.kind, c.claim_id, c.verdict, p_shown(c.p_holm), c.runs_needed, c.claim, c.evidence]
-            for c in sorted(self.claims, key=lambda c: KINDS.index(c.kind))
-        ]
-        return pd.DataFrame(rows, columns=cols)
-
     def render(self, width: int = PRINT_WIDTH) -> str:
         """The items grouped by kind: a wrapped table (id, verdict, Holm p, claim; nothing cut)
         per kind with its verdict counts, then each item's evidence in short lines."""
         self._update()
-        out = []
-        for kind in KINDS:
-            items = self.of_kind(kind)
-            if not items:
-                continue
-            n = {v: sum(c.verdict == v for c in items) for v in VERDICTS}
+        groups, out = by_kind([c.to_dict() for c in self.claims]), []
+        for kind, items in groups:
+            n = {v: sum(c["verdict"] == v for c in items) for v in VERDICTS}
             out.append(f"{KIND_TITLES[kind]}: " + ", ".join(f"{k} {v}" for v, k in n.items() if k))
-            widths = [26, 14, 9]
-            widths.append(width - sum(widths) - len(widths))
-            rows = [[c.claim_id, c.verdict, p_shown(c.p_holm), c.claim + _where(c)] for c in items]
-            out += [wrapped_table(["id", "verdict", "p (Holm)", "claim"], rows, widths), ""]
+            rows = [[c["claim_id"], c["verdict"], p_shown(c["p_holm"]), c["claim"] + _where(c)] for c in items]
+            out += [wrapped_table(["id", "verdict", "p (Holm)", "claim"], rows, [26, 14, 9, width - 52]), ""]
         out.append("Evidence:")
-        for c in sorted(self.claims, key=lambda c: KINDS.index(c.kind)):
-            extra = "; " + runs_text(c.runs_needed) if c.runs_needed else ""
-            ptxt = f"; p = {p_shown(c.p_value)}, Holm {p_shown(c.p_holm)} ({c.test})" if c.p_raw is not None else ""
-            out.append(f"- {c.claim_id} [{c.verdict}]")
-            out += evidence_lines(c.evidence + ptxt + extra, width)
+        for c in (c for _, items in groups for c in items):
+            p = c["p_value"] is not None and f"; p = {p_shown(c['p_value'])}, Holm {p_shown(c['p_holm'])} ({c['test']})"
+            out.append(f"- {c['claim_id']} [{c['verdict']}]")
+            out += evidence_lines(
+                c["evidence"] + (p or "") + ("; " + runs_text(c["runs_needed"]) if c["runs_needed"] else ""), width
+            )
         return "\n".join(out)
 
     def show(self) -> None:
@@ -395,7 +369,9 @@ class Findings:
             "seed": self.seed,
             "params": json.loads(json.dumps(self.params, default=str)),
             "claims": [c.to_dict() for c in self.claims],
-            "counts": {k: self.verdict_counts(k) for k in KINDS},
+            "counts": {
+                k: {v: sum(c.kind == k and c.verdict == v for c in self.claims) for v in VERDICTS} for k in KINDS
+            },
             "comparisons": json.loads(json.dumps(self.comparisons, default=_json_default)),
             "figures": list(self.figures),
             "result_hashes": dict(self.result_hashes),

@@ -222,15 +222,6 @@ def consistency_table(shares: pd.DataFrame, n_goals: int, min_seen_share: float 
     return {"n_states": len(keep), "modal_share": float(np.mean(modal)), "rule_share": float(np.mean(same / vis))}
 
 
-def modal_share_by_state(shares: pd.DataFrame, states: Sequence[int]) -> pd.Series:
-    """Per listed state, the share of the runs that visited it whose greedy action is the most common one."""
-    t = shares.set_index("state").reindex(list(states))
-    if t[list(ACTION_LABELS)].isna().any().any():
-        raise ValueError("states must all be rows of shares (states some run visited)")
-    acts = t[list(ACTION_LABELS)].to_numpy()
-    return pd.Series(acts.max(axis=1) / acts.sum(axis=1), index=t.index, name="modal_share")
-
-
 def sensitivity_table(per_run: pd.DataFrame, param: str, metric: str, level: float = 0.95) -> pd.DataFrame:
     """Mean, 95% t interval, sd and median of ``metric`` over runs for each value of ``param``."""
     for c in (param, metric):

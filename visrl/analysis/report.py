@@ -1,13 +1,11 @@
 """``docs/results.md`` from the full batch's findings: the evidence, readable without running.
 
-:func:`write_results_doc` reads the findings JSONs the notebooks wrote in ``build/notebooks/full/``
-with the batch's summary (result, run time) and manifest (commit, seed, versions), and writes per
-notebook the side-by-side tables, every item's verdict grouped by kind (thesis claims apart from
-the project's checks and hypotheses), the figures, the run time and a reproducibility statement,
-under a "results at a glance" table that :func:`update_readme` copies into ``README.md``, and the
-ledger's counts before issue 19 (``data/ledger/before.csv``) beside this run's. Tables are plain
-markdown no wider than :data:`MAX_WIDTH` characters (long text shortened with "…"; the full text
-follows in the list under the table).
+:func:`write_results_doc` reads the findings JSONs of ``build/notebooks/full/`` with the batch's
+summary and manifest, and writes a "results at a glance" table (copied into ``README.md`` by
+:func:`update_readme`), the ledger before and after issues 19 and 18, and per notebook its
+side-by-side tables, every item's verdict grouped by kind, its conclusions, figures and a
+reproducibility statement. Tables are markdown no wider than :data:`MAX_WIDTH` characters (long
+text shortened with "…"; the full text follows in the list under the table).
 """
 
 from __future__ import annotations
@@ -19,7 +17,7 @@ import os
 import textwrap
 from pathlib import Path
 
-from visrl.analysis.claims import FINDINGS_VERSION, KIND_TITLES, KINDS
+from visrl.analysis.claims import FINDINGS_VERSION, KIND_TITLES, KINDS, by_kind, p_shown
 from visrl.analysis.verdicts import VERDICTS, runs_text
 from visrl.core.io import atomic_write
 from visrl.core.notebook import FIGURE_SUFFIXES, FIGURES_DIR, PROJECT_ROOT, notebook_conclusions
@@ -38,7 +36,7 @@ END = "<!-- results-at-a-glance:end -->"
 
 
 def read_findings(path: str | os.PathLike) -> dict:
-    """A findings JSON of :data:`~visrl.analysis.claims.FINDINGS_VERSION` (a ValueError for any other)."""
+    """A findings JSON (a ValueError for another version than :data:`FINDINGS_VERSION`)."""
     data = json.loads(Path(path).read_text())
     if data.get("version") != FINDINGS_VERSION:
         raise ValueError(
@@ -56,8 +54,7 @@ def verdict_counts(findings: dict | None, kind: str = "thesis") -> dict[str, int
 
 def read_before(path: str | os.PathLike = BEFORE_CSV) -> dict[str, dict]:
     """The counts before issue 19 by notebook: the verdicts and ``source`` (file and commit)."""
-    with open(path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
+    rows = read_csv_rows(path)
     need = {"notebook", "source", *VERDICTS}
     if not rows or not need <= set(rows[0]):
         raise ValueError(f"{Path(path).name} must have the columns {sorted(need)}")
@@ -92,13 +89,8 @@ def fmt_number(x, digits: int = 3) -> str:
 
 
 def fmt_p(p) -> str:
-    """A p-value: strings as given (e.g. '< 1/1001'), numbers to two significant digits."""
-    if p is None or isinstance(p, str):
-        return "–" if p in (None, "") else p
-    p = float(p)
-    if math.isnan(p):
-        return "–"
-    return "< 0.0001" if p < 1e-4 else f"{p:.2g}"
+    """A p-value as the notebooks print it (:func:`~visrl.analysis.claims.p_shown`), '–' for none."""
+    return p_shown(p) or "–"
 
 
 def fmt_seconds(s) -> str:
@@ -110,10 +102,6 @@ def fmt_seconds(s) -> str:
     if s < 7200:
         return f"{s / 60:.1f} min"
     return f"{s / 3600:.1f} h"
-
-
-def _shorten(text: str, width: int) -> str:
-    return text if len(text) <= width else text[: max(width - 1, 1)].rstrip() + "…"
 
 
 def md_table(headers, rows, align=None, shrink=(), max_width: int = MAX_WIDTH) -> str:
@@ -131,13 +119,10 @@ def md_table(headers, rows, align=None, shrink=(), max_width: int = MAX_WIDTH) -
             break
         i = max(candidates, key=lambda j: widths[j])
         widths[i] -= 1
-    rows = [[_shorten(v, widths[i]) if i in shrinkable else v for i, v in enumerate(r)] for r in rows]
+    rows = [[v[: widths[i] - 1].rstrip() + "…" if len(v) > widths[i] else v for i, v in enumerate(r)] for r in rows]
 
     def line(cells):
-        out = []
-        for i, c in enumerate(cells):
-            out.append(c.rjust(widths[i]) if align[i] == "r" else c.ljust(widths[i]))
-        return "| " + " | ".join(out) + " |"
+        return "| " + " | ".join(c.rjust(w) if a == "r" else c.ljust(w) for c, w, a in zip(cells, widths, align)) + " |"
 
     rule = "|" + "|".join(("-" * (w + 1) + ":") if a == "r" else ("-" * (w + 2)) for w, a in zip(widths, align)) + "|"
     return "\n".join([line(headers), rule] + [line(r) for r in rows])
@@ -153,22 +138,17 @@ def _wrap(text: str, indent: str = "  ") -> str:
 def _held(findings: dict | None, kind: str) -> str:
     """Items of ``kind`` that hold, as "3/4" ("–" when there are none)."""
     n = verdict_counts(findings, kind)
-    total = sum(n.values())
-    return f"{n['reproduced']}/{total}" if total else "–"
+    return f"{n['reproduced']}/{sum(n.values())}" if sum(n.values()) else "–"
 
 
 def glance_table(entries: list[dict]) -> str:
-    """The "results at a glance" table: one row per notebook (``entries`` as in
-    :func:`write_results_doc`); the verdict columns count thesis claims only, the project's
-    checks and the hypotheses (explanations of gaps) that hold are counted apart."""
+    """One row per notebook: thesis claims per verdict; the checks and hypotheses that hold apart."""
     rows = []
     for e in entries:
-        n = verdict_counts(e.get("findings"))
-        result = e.get("result")
+        n, f, result = verdict_counts(e.get("findings")), e.get("findings"), e.get("result")
         time = (
             "not run" if result is None else fmt_seconds(e.get("seconds")) + ("" if result == "ok" else f", {result}")
         )
-        f = e.get("findings")
         rows.append([e["notebook"], *(n[v] for v in VERDICTS), _held(f, "check"), _held(f, "hypothesis"), time])
     return md_table(
         ["notebook", "repr.", "not repr.", "not shown", "untested", "checks", "hypoth.", "time"],
@@ -206,10 +186,9 @@ STREAM_FLIPS_CSV = PROJECT_ROOT / "data" / "ledger" / "stream_flips.csv"
 
 def read_csv_rows(path: str | os.PathLike) -> list[dict]:
     """The rows of a CSV file as dicts ([] when it does not exist)."""
-    path = Path(path)
-    if not path.exists():
+    if not Path(path).exists():
         return []
-    with path.open(newline="", encoding="utf-8") as fh:
+    with open(path, newline="", encoding="utf-8") as fh:
         return list(csv.DictReader(fh))
 
 
@@ -221,17 +200,9 @@ def streams_before_after(entries: list[dict], before: list[dict], reasons: dict[
     for b in before:
         a = after.get(b["claim_id"])
         verdict = a["verdict"] if a else "not run"
-        rows.append(
-            [
-                b["notebook"][:2],
-                b["claim_id"],
-                b["kind"],
-                b["verdict"],
-                verdict,
-                "" if verdict == b["verdict"] else "flip",
-            ]
-        )
-        if verdict != b["verdict"]:
+        flip = verdict != b["verdict"]
+        rows.append([b["notebook"][:2], b["claim_id"], b["kind"], b["verdict"], verdict, "flip" if flip else ""])
+        if flip:
             flips.append((b, a))
     known = {b["claim_id"] for b in before}
     added = [c for cid, c in after.items() if cid not in known]
@@ -251,11 +222,10 @@ def streams_before_after(entries: list[dict], before: list[dict], reasons: dict[
         out += ["", "Flips, with both evidences and the reason:", ""]
         for b, a in flips:
             reason = reasons.get(b["claim_id"], "no reason written yet")
-            after_ev = a["evidence"] if a else "not run"
+            v, ev = (a["verdict"], a["evidence"]) if a else ("not run", "not run")
             out.append(
                 _wrap(
-                    f"- **{b['claim_id']}**: before *{b['verdict']}*: {b['evidence']}; after "
-                    f"*{a['verdict'] if a else 'not run'}*: {after_ev}. Reason: {reason}"
+                    f"- **{b['claim_id']}**: before *{b['verdict']}*: {b['evidence']}; after *{v}*: {ev}. Reason: {reason}"
                 )
             )
     if added:
@@ -283,28 +253,21 @@ def comparison_table(table: dict) -> str:
     keys = ["task", "condition", "measure"]
     shared = {k: rows[0].get(k) for k in keys if rows and len({str(r.get(k)) for r in rows}) == 1}
     varying = [k for k in keys if k not in shared]
-    body = []
-    for r in rows:
-        ci = f"[{fmt_number(r.get('ci_low'))}, {fmt_number(r.get('ci_high'))}]"
-        body.append(
-            [
-                *(short_condition(r.get(k, "")) if k == "condition" else r.get(k, "") for k in varying),
-                fmt_number(r.get("thesis")),
-                fmt_number(r.get("visrl_mean")),
-                ci,
-                fmt_number(r.get("n_runs")),
-                fmt_number(r.get("ratio")),
-                r.get("verdict", ""),
-            ]
-        )
+    body = [
+        [
+            *(short_condition(r.get(k, "")) if k == "condition" else r.get(k, "") for k in varying),
+            *(fmt_number(r.get(k)) for k in ("thesis", "visrl_mean")),
+            f"[{fmt_number(r.get('ci_low'))}, {fmt_number(r.get('ci_high'))}]",
+            *(fmt_number(r.get(k)) for k in ("n_runs", "ratio")),
+            r.get("verdict", ""),
+        ]
+        for r in rows
+    ]
     headers = [*varying, "thesis", "visrl", "95% CI", "runs", "ratio", "verdict"]
     align = ["l"] * len(varying) + ["r", "r", "r", "r", "r", "l"]
-    title = f"**{table.get('table_id', '')}** {table.get('title', '')}".strip()
-    caption = [title]
-    if shared:
-        caption.append("; ".join(f"{k}: {v}" for k, v in shared.items()))
-    if table.get("rule"):
-        caption.append(f"rule: {table['rule']}")
+    caption = [f"**{table.get('table_id', '')}** {table.get('title', '')}".strip()]
+    caption += ["; ".join(f"{k}: {v}" for k, v in shared.items())] if shared else []
+    caption += [f"rule: {table['rule']}"] if table.get("rule") else []
     return (
         _wrap(". ".join(c.rstrip(".") for c in caption if c) + ".", indent="")
         + "\n\n"
@@ -313,42 +276,27 @@ def comparison_table(table: dict) -> str:
 
 
 def claims_table(claims: list[dict]) -> str:
-    """Every item's verdict, grouped by kind (a table each), then each item in full with its
-    evidence (list)."""
+    """Every item's verdict, grouped by kind (a table each), then each item in full with its evidence."""
     if not claims:
         return "_No claims recorded._"
     tables, notes = [], []
-    for kind in KINDS:
-        items = [c for c in claims if c["kind"] == kind]
-        if not items:
-            continue
-        rows = [
-            [c.get("claim_id", i + 1), c.get("claim", ""), c.get("verdict", ""), fmt_p(c.get("p_holm"))]
-            for i, c in enumerate(items)
-        ]
-        table = md_table(
-            ["id", "claim", "verdict", "p (Holm)"], rows, align=["l", "l", "l", "r"], shrink=("claim", "id")
-        )
+    for kind, items in by_kind(claims):
+        rows = [[c["claim_id"], c["claim"], c["verdict"], fmt_p(c.get("p_holm"))] for c in items]
+        table = md_table(["id", "claim", "verdict", "p (Holm)"], rows, ["l", "l", "l", "r"], ("claim", "id"))
         tables += [f"**{KIND_TITLES[kind]}**", "", table, ""]
-        for i, c in enumerate(items):
+        for c in items:
             extra = [
-                x
-                for x in (
-                    c.get("test") and f"test: {c['test']}",
-                    c.get("margin") is not None and f"margin: {fmt_number(c['margin'])}",
-                    c.get("p_value") is not None and f"p = {fmt_p(c['p_value'])}",
-                    c.get("runs_needed") and runs_text(c["runs_needed"]),
-                )
-                if x
+                c.get("test") and f"test: {c['test']}",
+                c.get("margin") is not None and f"margin: {fmt_number(c['margin'])}",
+                c.get("p_value") is not None and f"p = {fmt_p(c['p_value'])}",
+                c.get("runs_needed") and runs_text(c["runs_needed"]),
             ]
+            extra = "; ".join(x for x in extra if x)
             where = (c.get("thesis") or {}).get("where")
-            text = f"- **{c.get('claim_id', i + 1)}** ({where}) " if where else f"- **{c.get('claim_id', i + 1)}** "
-            text += f"{c.get('claim', '')} — *{c.get('verdict', '')}*."
-            if c.get("evidence"):
-                text += f" {c['evidence']}"
-            if extra:
-                text += f" ({'; '.join(extra)})"
-            notes.append(_wrap(text))
+            text = f"- **{c['claim_id']}**{f' ({where})' if where else ''} {c['claim']} — *{c['verdict']}*."
+            notes.append(
+                _wrap(text + (f" {c['evidence']}" if c.get("evidence") else "") + (f" ({extra})" if extra else ""))
+            )
     return "\n".join(tables + notes)
 
 
@@ -489,15 +437,8 @@ def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest
         row = rows.get(name, {})
         figure_files = sorted(p.name for p in figures_dir.glob(f"{name[:2]}_*") if p.suffix in FIGURE_SUFFIXES)
         entries.append(
-            {
-                "notebook": name,
-                "findings": findings,
-                "result": row.get("result"),
-                "seconds": row.get("seconds"),
-                "figure_files": figure_files,
-                "error": row.get("error") or "",
-                "manifest": books.get(name),
-            }
+            {"notebook": name, "findings": findings, "result": row.get("result"), "seconds": row.get("seconds")}
+            | {"figure_files": figure_files, "error": row.get("error") or "", "manifest": books.get(name)}
         )
     return entries
 
@@ -528,17 +469,14 @@ def write_pinned(findings_dir, path=PINNED_JSON, manifest: dict | None = None) -
             raise ValueError(f"{f.name} is not a full-mode run (quick = {data.get('quick')!r}); nothing pinned")
         name, m = data["notebook"], books.get(data["notebook"], {})
         pinned = {k: v for k, v in pinned.items() if v.get("notebook") != name}
+        source = {"seed": data.get("seed"), "commit": m.get("commit"), "dirty": m.get("dirty")}
         for c in data.get("claims", []):
             if c["claim_id"] in (data.get("inputs") or {}):
-                pinned[c["claim_id"]] = {
-                    "notebook": name,
-                    "verdict": c["verdict"],
-                    "p_value": c.get("p_value"),
-                    "p_holm": c.get("p_holm"),
-                    "evidence": c.get("evidence"),
-                    "source": {"seed": data.get("seed"), "commit": m.get("commit"), "dirty": m.get("dirty")},
-                    "inputs": data["inputs"][c["claim_id"]],
-                }
+                pinned[c["claim_id"]] = (
+                    {"notebook": name, "verdict": c["verdict"]}
+                    | {k: c.get(k) for k in ("p_value", "p_holm", "evidence")}
+                    | {"source": source, "inputs": data["inputs"][c["claim_id"]]}
+                )
     lines = [f"{json.dumps(k)}: {json.dumps(v)}" for k, v in sorted(pinned.items())]  # one claim a line
     atomic_write(path, "{\n" + ",\n".join(lines) + "\n}\n")
     return pinned
