@@ -1,15 +1,10 @@
 """Aggregate reporting of final performance over runs (Agarwal et al., 2021, "Deep Reinforcement
-Learning at the Edge of the Statistical Precipice"): interquartile means with stratified
-bootstrap intervals, and performance profiles with bootstrap bands.
+Learning at the Edge of the Statistical Precipice"): interquartile means with stratified bootstrap
+intervals, and performance profiles with bootstrap bands. The input has one value per (condition,
+run); a stratified bootstrap resamples runs within each stratum (a task, or a condition).
 
-Input is a final-performance frame: one value per (condition, run), e.g. from
-:func:`visrl.analysis.experiments.final_performance`. The runs are the resampled units; a
-stratified bootstrap resamples runs with replacement *within* each stratum (a task, or a
-condition), so every resample keeps the design's runs per stratum.
-
-Built on ``scipy.stats.bootstrap`` (percentile intervals, one sample per stratum, its resamples
-drawn from a ``SeedSequence``): rliable 1.2 installs with this numpy but fails on import (its
-dependency arch does not import under pandas 3), so it is not used.
+Built on ``scipy.stats.bootstrap``: rliable 1.2 installs with this numpy but fails on import (its
+dependency arch does not import under pandas 3).
 """
 
 from __future__ import annotations
@@ -52,13 +47,9 @@ def stratified_bootstrap(
     level: float = 0.95,
     seed_seq: np.random.SeedSequence | None = None,
 ) -> tuple[float, float, float]:
-    """(estimate, lower, upper): percentile interval of ``statistic(values)`` when runs are
-    resampled with replacement within each stratum (``strata``: one label per value).
-
-    ``scipy.stats.bootstrap`` with one sample per stratum (unpaired samples are resampled
-    independently, i.e. a stratified bootstrap); ``statistic(x, axis=-1)`` sees the strata
-    concatenated again.
-    """
+    """(estimate, lower, upper): percentile interval of ``statistic(values)`` with the runs resampled
+    within each stratum: ``scipy.stats.bootstrap`` with one sample per stratum (unpaired samples are
+    resampled independently), ``statistic`` seeing them concatenated again."""
     check_int("n_resamples", n_resamples, min_value=1)
     check_range("level", level, 0.0, 1.0, lo_open=True, hi_open=True)
     v = np.asarray(values, dtype=float)
@@ -88,8 +79,8 @@ def stratified_bootstrap(
 
 
 def _groups(final: pd.DataFrame, value: str, by: list, extra: list, seed_seq):
-    """Per ``by`` group: its key (a tuple), its rows and its own resampling stream spawned from
-    ``seed_seq`` (default ``SeedSequence(0)``), so adding a group does not move the others'."""
+    """Per ``by`` group: its key, its rows and a resampling stream of its own spawned from
+    ``seed_seq``, so adding a group does not move the others'."""
     missing = [c for c in by + extra + [value] if c not in final.columns]
     if missing:
         raise ValueError(f"final must have the columns {missing} (one row per run, e.g. from final_performance)")
@@ -113,12 +104,8 @@ def iqm_table(
     level: float = 0.95,
     seed_seq: np.random.SeedSequence | None = None,
 ) -> pd.DataFrame:
-    """Per ``by`` group: IQM of ``value`` over its runs with a stratified bootstrap interval.
-
-    ``strata`` columns (e.g. ``["task"]`` when a group pools several tasks) define the strata
-    inside each group; without them the group's runs are one stratum (a plain bootstrap over
-    runs). Columns: by..., iqm, lo, hi, mean, n_runs.
-    """
+    """Per ``by`` group: IQM of ``value`` over its runs with a stratified bootstrap interval (strata:
+    the ``strata`` columns, e.g. ``["task"]`` when a group pools tasks; none: a plain bootstrap)."""
     by, strata = list(by), list(strata)
     rows = []
     for key, g, ss in _groups(final, value, by, strata, seed_seq):
@@ -139,13 +126,9 @@ def performance_profiles(
     level: float = 0.95,
     seed_seq: np.random.SeedSequence | None = None,
 ) -> pd.DataFrame:
-    """Performance profiles for a lower-is-better score: per ``by`` group and threshold ``tau``,
-    the fraction of runs with ``value <= tau``, with a bootstrap band over runs (percentile,
-    ``scipy.stats.bootstrap`` on the run indicators, resampled for all taus at once).
-
-    ``taus``: the thresholds (default 50 points spanning every group's values). Columns:
-    by..., tau, fraction, lo, hi, n_runs.
-    """
+    """Performance profiles for a lower-is-better score: per ``by`` group and threshold ``tau``
+    (default 50 points spanning all values), the fraction of runs with ``value <= tau``, with a
+    percentile bootstrap band over runs (the run indicators resampled for all taus at once)."""
     by = list(by)
     groups = _groups(final, value, by, [], seed_seq)
     all_v = final[value].to_numpy(dtype=float)

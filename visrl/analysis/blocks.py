@@ -50,13 +50,9 @@ def _check(frame: pd.DataFrame, need: Sequence[str]) -> None:
 def block_means(
     frame: pd.DataFrame, value, block: int, by: Sequence[str] = (), *, complete: bool = False, stat: str = "mean"
 ) -> pd.DataFrame:
-    """Per run (and ``by`` group), the mean (``stat="sum"``: the sum) of ``value`` over blocks of
-    ``block`` episodes.
-
-    ``value``: a column name or a list of them. ``complete``: drop a last partial block.
-    Columns: by..., run, block (0-based), episode (episodes completed at the block's end), the
-    value column(s). Groups keep their order of first appearance; blocks are ascending.
-    """
+    """Per run (and ``by`` group), the mean (``stat="sum"``: the sum) of ``value`` (a column or a list)
+    over blocks of ``block`` episodes; ``complete`` drops a last partial block. Groups keep their order
+    of first appearance."""
     check_int("block", block, min_value=1)
     if stat not in ("mean", "sum"):
         raise ValueError(f"stat must be 'mean' or 'sum'; got {stat!r}")
@@ -75,7 +71,6 @@ def block_means(
 
 
 def _appearance_key(df: pd.DataFrame, keys: Sequence[str]):
-    """Sort key: the listed columns by order of first appearance, every other column by value."""
 
     def key(col: pd.Series) -> pd.Series:
         if col.name in keys:
@@ -86,32 +81,24 @@ def _appearance_key(df: pd.DataFrame, keys: Sequence[str]):
 
 
 def grouped_run_means(frame: pd.DataFrame, value, block: int, by: Sequence[str] = ()) -> pd.DataFrame:
-    """The thesis' grouped run means: each run's block means, averaged over runs.
-
-    Columns: by..., block, episode (block end), the value column(s).
-    """
+    """The thesis' grouped run means: each run's block means, averaged over runs."""
     values, by = _cols(value), list(by)
     bm = block_means(frame, values, block, by)
     return bm.groupby(by + ["block", "episode"], sort=False)[values].mean().reset_index()
 
 
 def block_curves(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] = ()) -> pd.DataFrame:
-    """Grouped run means of ``value`` with a 95% interval over runs.
-
-    Columns: by..., block, episode (block end), mean, lo, hi, n_runs.
-    """
+    """Grouped run means of ``value`` with a 95% interval over runs."""
     bm = block_means(frame, value, block, by)
     return summarize_runs(bm, value, list(by) + ["block", "episode"])
 
 
 def final_block_size(n_episodes: int, block: int | None = None, fraction: float = FINAL_FRACTION) -> int:
-    """Episodes in the final block: ``block`` if given, else ``floor(n_episodes * fraction)``, at least 1."""
     check_int("n_episodes", n_episodes, min_value=1)
     return int(_final_sizes(np.asarray(n_episodes), block, fraction))
 
 
 def _final_sizes(n_episodes: np.ndarray, block: int | None, fraction: float) -> np.ndarray:
-    """The final block's size for each count of episodes (the rule of the module docstring)."""
     if block is not None:
         return np.full(n_episodes.shape, check_int("block", block, min_value=1))
     check_range("fraction", fraction, 0.0, 1.0, lo_open=True)
@@ -122,11 +109,8 @@ def _final_sizes(n_episodes: np.ndarray, block: int | None, fraction: float) -> 
 def final_block(
     frame: pd.DataFrame, block: int | None = None, fraction: float = FINAL_FRACTION, by: Sequence[str] = ()
 ) -> pd.DataFrame:
-    """The rows of each ``by`` group's final block (see the module docstring), in frame order.
-
-    ``by=()`` treats the frame as one condition; ``by=["run"]`` takes each run's own last
-    episodes.
-    """
+    """The rows of each ``by`` group's final block (see the module docstring), in frame order;
+    ``by=["run"]`` takes each run's own last episodes."""
     by = list(by)
     _check(frame, by + ["episode"])
     ep = frame["episode"].to_numpy()
@@ -143,10 +127,7 @@ def final_means(
     fraction: float = FINAL_FRACTION,
     by: Sequence[str] = (),
 ) -> pd.DataFrame:
-    """Each run's mean of ``value`` over its condition's final block.
-
-    Columns: by..., run, the value column(s); one row per (by..., run), in order of appearance.
-    """
+    """Each run's mean of ``value`` over its condition's final block."""
     values, by = _cols(value), list(by)
     _check(frame, by + ["run"] + values)
     last = final_block(frame, block, fraction, by)
@@ -154,12 +135,11 @@ def final_means(
 
 
 def run_means(frame: pd.DataFrame, value: str, by: Sequence[str] = ()) -> pd.DataFrame:
-    """One row per run (and ``by`` group): the run's mean of ``value``."""
     return frame.groupby(list(by) + ["run"], sort=False)[value].mean().reset_index()
 
 
 def summarize_runs(per_run: pd.DataFrame, value: str, by: Sequence[str]) -> pd.DataFrame:
-    """Mean over runs with a 95% t interval, per ``by`` group: columns by..., mean, lo, hi, n_runs."""
+    """Mean over runs with a 95% t interval per ``by`` group (columns mean, lo, hi, n_runs)."""
     rows = []
     by = list(by)
     if not by:

@@ -1,19 +1,11 @@
 """The on-disk cache of experiment results: portable files, keys that follow the code, never fatal.
 
-An entry is one zip file ``<prefix>_<key>.zip`` holding standard formats only, so any tool
-(and any later numpy, pandas or Python) can open it, and loading it runs no code:
-
-- ``meta.json``: the result's structure, its scalars and lists (JSON);
-- ``frames/<n>.parquet``: each pandas frame (pyarrow's Parquet, dtypes kept);
-- ``arrays/<n>.npy``: each numpy array (``numpy.save``, read back with ``allow_pickle=False``).
-
-:func:`cache_key` hashes the parameters with the package's source code, the cache format and
-the versions of numpy, pandas and pybullet, so an upgrade or a code change starts new entries
-instead of loading old ones. :func:`load` reports a damaged or unreadable entry in one line
-(a ``UserWarning``) and returns ``None``; the caller recomputes and :func:`save` replaces it
-atomically. ``VISRL_NO_CACHE=1`` (set by ``python -m visrl.batch --no-cache``) switches the
-cache off: nothing is read or written. Clear it with ``python -m visrl.batch --clear-cache``
-or ``rm -rf data/results``.
+An entry ``<prefix>_<key>.zip`` holds standard formats only (``meta.json``, frames as Parquet,
+arrays as ``.npy`` read with ``allow_pickle=False``), so any tool can open it and loading runs no
+code. :func:`cache_key` hashes the parameters with the package's source, the format and the
+versions of numpy, pandas and pybullet, so an upgrade or a code change starts new entries. A
+damaged entry is reported in one line and recomputed. ``VISRL_NO_CACHE=1`` (``python -m
+visrl.batch --no-cache``) switches the cache off; ``--clear-cache`` empties it.
 """
 
 from __future__ import annotations
@@ -37,30 +29,22 @@ from visrl.core.io import atomic_path
 from visrl.core.notebook import PROJECT_ROOT
 from visrl.core.validation import env_flag
 
-RESULTS_DIR = PROJECT_ROOT / "data" / "results"
-"""where cached results go by default (git-ignored)"""
-FORMAT = 2
-"""version of the entry layout (1 was pickle files)"""
+RESULTS_DIR = PROJECT_ROOT / "data" / "results"  # where cached results go by default (git-ignored)
+FORMAT = 2  # version of the entry layout (1 was pickle files)
 SUFFIX = ".zip"
-ENV_DISABLE = "VISRL_NO_CACHE"
-"""environment variable: set to 1 to bypass the cache (no reads, no writes)"""
-VERSIONED = ("numpy", "pandas", "pybullet")
-"""libraries whose versions are part of every key"""
+ENV_DISABLE = "VISRL_NO_CACHE"  # environment variable: set to 1 to bypass the cache (no reads, no writes)
+VERSIONED = ("numpy", "pandas", "pybullet")  # libraries whose versions are part of every key
 
 
 def enabled() -> bool:
-    """False when ``VISRL_NO_CACHE`` is set to something other than 0/false/no/off."""
     return not env_flag(ENV_DISABLE)
 
 
 def library_versions() -> dict[str, str | None]:
-    """Installed versions of :data:`VERSIONED` (``None`` for one that is not installed)."""
     return installed_versions(VERSIONED)
 
 
 def cache_key(params: dict) -> str:
-    """Hash (16 hex digits) of every parameter, the package version and source code, the
-    cache format, and the versions of numpy, pandas and pybullet."""
     blob = json.dumps(
         {
             "version": __version__,
@@ -76,7 +60,6 @@ def cache_key(params: dict) -> str:
 
 
 def entry_path(prefix: str, params: dict, results_dir: str | os.PathLike | None = None) -> Path:
-    """Where the entry for ``params`` lives: ``<results_dir>/<prefix>_<key>.zip``."""
     return Path(results_dir or RESULTS_DIR) / f"{prefix}_{cache_key(params)}{SUFFIX}"
 
 
@@ -131,8 +114,7 @@ def _decode(value, zf: zipfile.ZipFile):
 
 
 def save(path: str | os.PathLike, value) -> Path:
-    """Write ``value`` (dicts, lists, tuples, scalars, dataclasses, pandas frames, numpy
-    arrays) as a cache entry at ``path``, atomically (a reader never sees half a file)."""
+    """Write ``value`` (dicts, lists, tuples, scalars, dataclasses, frames, arrays) at ``path``, atomically."""
     files: dict = {}
     meta = {"format": FORMAT, "visrl": __version__, "libraries": library_versions(), "value": _encode(value, files)}
     with atomic_path(path) as tmp:
@@ -149,8 +131,7 @@ def save(path: str | os.PathLike, value) -> Path:
 
 
 def load(path: str | os.PathLike):
-    """The value stored at ``path``; ``None`` if there is no entry, or if it cannot be read
-    (then one line says so and the caller recomputes, replacing it)."""
+    """The value stored at ``path``; ``None`` if there is none or it cannot be read (one warning says so)."""
     path = Path(path)
     if not path.exists():
         return None
@@ -166,8 +147,7 @@ def load(path: str | os.PathLike):
 
 
 def clear(results_dir: str | os.PathLike | None = None) -> int:
-    """Delete every cache entry (also old pickle ones and temporary files) in ``results_dir``;
-    returns how many files were removed. Other files are left alone."""
+    """Delete every cache entry (also old pickle ones and temporary files); returns how many."""
     folder = Path(results_dir or RESULTS_DIR)
     if not folder.is_dir():
         return 0

@@ -1,15 +1,10 @@
 """Runs beyond one machine: "train these runs" mapped over a Dask client.
 
-A sweep (:func:`visrl.analysis.experiments.run_conditions`, the gridworld's ``run_conditions``)
-cuts its runs into chunks, each a condition and a list of ``run_ids``. Run ``i`` of a condition
-draws from its own seed streams whatever else is trained beside it, so a chunk computes exactly
-the numbers those runs get in one in-process batch: the gathered results are bit-identical
-whatever the chunk size or the number of workers. The engines know nothing of this module.
-
-``address`` (or ``$VISRL_DASK_SCHEDULER``) is a scheduler address such as ``tcp://10.0.0.5:8786``,
-or ``"local"`` for a ``LocalCluster`` with one single-threaded worker process per core. Unset:
-in-process; no cluster is started unless asked. dask.distributed is imported only where a client is
-made or waited on (a heavy optional import the in-process path never loads).
+A sweep cuts its runs into chunks of ``run_ids``. Run ``i`` of a condition draws from its own seed
+streams whatever is trained beside it, so the gathered results are bit-identical whatever the chunk
+size or the number of workers; the engines know nothing of this module. ``$VISRL_DASK_SCHEDULER``
+is a scheduler address (``tcp://10.0.0.5:8786``) or ``"local"`` (a ``LocalCluster``, one worker
+process per core); unset: in-process.
 """
 
 from __future__ import annotations
@@ -31,10 +26,8 @@ _CLIENTS: dict = {}
 
 
 def get_client(address: str | None = None, timeout: str = "5s"):
-    """The client for ``address`` (default ``$VISRL_DASK_SCHEDULER``; one per address per process), or None.
-
-    An unreachable scheduler raises a ``ValueError`` naming the address after ``timeout``.
-    """
+    """The client for ``address`` (default ``$VISRL_DASK_SCHEDULER``; one per address per process), or
+    None; an unreachable scheduler raises a ``ValueError`` naming the address."""
     address = str(os.environ.get(SCHEDULER_ENV, "") if address is None else address).strip()
     if not address:
         return None
@@ -60,20 +53,15 @@ def get_client(address: str | None = None, timeout: str = "5s"):
 
 
 def resolve_client(client):
-    """``client`` if given, else :func:`get_client` (the environment's scheduler, or None)."""
     return client if client is not None else get_client()
 
 
 def n_workers(client) -> int:
-    """Workers of the client's cluster (1 without a client)."""
     return 1 if client is None else max(1, len(client.scheduler_info().get("workers", {})))
 
 
 def run_chunks_of(n_runs: int, chunk_runs: int | None, n_conditions: int = 1, n_workers: int = 1) -> list[range]:
-    """Run ids of one condition in chunks of ``chunk_runs`` (the last may be shorter).
-
-    ``chunk_runs=None``: about four chunks per worker over the whole sweep, at most ``n_runs``.
-    """
+    """Run ids in chunks of ``chunk_runs`` (None: about four chunks per worker over the sweep)."""
     check_int("n_runs", n_runs, min_value=1)
     if chunk_runs is None:
         chunk_runs = max(1, min(n_runs, math.ceil(n_runs * n_conditions / (4 * max(n_workers, 1)))))
@@ -91,14 +79,10 @@ def map_chunks(
     unit: str = "runs",
     steps_of: Callable | None = None,
 ) -> list:
-    """``[fn(*args) for args in chunks]`` (``fn(**args)`` for a dict of keyword arguments),
-    in-process or on ``client``, with a progress bar.
-
-    ``fn`` must be importable (workers import it; a ``functools.partial`` of such a function is).
-    The bar counts ``units[i]`` per finished chunk and shows agent-steps/s from ``steps_of(result)``. On a client a chunk whose worker died is
-    recomputed (``RETRIES``); the first chunk that still fails cancels the others and raises.
-    Results come back in chunk order, only once every chunk is done.
-    """
+    """``[fn(*args) for args in chunks]`` (``fn(**args)`` for a dict), in-process or on ``client``, with a
+    progress bar counting ``units[i]`` per chunk and agent-steps/s from ``steps_of(result)``. On a
+    client a chunk whose worker died is recomputed (``RETRIES``); the first chunk that still fails
+    cancels the others and raises. Results come back in chunk order."""
     units = list(units) if units is not None else [1] * len(chunks)
     calls = [((), args) if isinstance(args, dict) else (tuple(args), {}) for args in chunks]  # (args, kwargs)
     t0 = time.perf_counter()

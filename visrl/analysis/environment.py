@@ -17,8 +17,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _requirement_names() -> list[str]:
-    """Names of the package's declared dependencies (all extras included), with the extras
-    that are distributions of their own (dask[distributed] -> dask, distributed)."""
+    """The declared dependencies (all extras), with extras that are distributions (dask[distributed])."""
     specs: list[str] = []
     pyproject = ROOT / "pyproject.toml"
     if pyproject.exists():  # a source checkout: the declaration itself
@@ -40,7 +39,6 @@ def _requirement_names() -> list[str]:
 
 
 def installed_versions(names) -> dict[str, str | None]:
-    """Installed version of each of ``names`` (``None`` if not installed), via importlib.metadata."""
     out = {}
     for name in names:
         try:
@@ -51,12 +49,10 @@ def installed_versions(names) -> dict[str, str | None]:
 
 
 def package_versions() -> dict[str, str | None]:
-    """Installed version of every declared dependency."""
     return installed_versions(_requirement_names())
 
 
 def git_state(root: Path = ROOT) -> dict:
-    """``{"commit": sha or None, "dirty": bool or None}`` of the checkout the batch runs from."""
 
     def git(*args):
         return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=30, check=True).stdout

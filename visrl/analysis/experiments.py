@@ -1,10 +1,9 @@
 """Run a grid of room conditions with N seeded runs each, cached on disk, and summarise it.
 
-:func:`run_conditions` trains them with :func:`visrl.room.engine.train`; with ``cache=True`` the
-result is stored under ``data/results/room_<key>.zip`` (:mod:`visrl.analysis.cache`, keyed by
-every parameter, the source and the library versions); with a Dask client
-(:mod:`visrl.analysis.cluster`) the runs go to the cluster in chunks, bit-identical. Blocks and
-final blocks are defined once, in :mod:`visrl.analysis.blocks`.
+:func:`run_conditions` trains them with :func:`visrl.room.engine.train`, cached under
+``data/results/room_<key>.zip`` (:mod:`visrl.analysis.cache`) and, with a Dask client
+(:mod:`visrl.analysis.cluster`), in chunks on the cluster, bit-identical. Blocks and final blocks
+are defined once, in :mod:`visrl.analysis.blocks`.
 """
 
 from __future__ import annotations
@@ -30,8 +29,7 @@ METRICS = ("steps", "sum_abs_dq", "return", "n_states", "success")
 
 @dataclass
 class ExperimentResult(RoomTrainResult):
-    """What :func:`visrl.room.engine.train` returns, and whether it came from the cache (then
-    ``agent_steps`` and ``seconds`` are the original computation's)."""
+    """A room result and whether it came from the cache (then ``agent_steps`` and ``seconds`` are the original's)."""
 
     from_cache: bool = False
 
@@ -39,11 +37,8 @@ class ExperimentResult(RoomTrainResult):
 def condition_grid(
     tasks=("one_goal", "two_goal"), starts=("fixed", "random"), actions=("primitive", "extended"), **fields
 ) -> list[RoomCondition]:
-    """Cross product of the given values as RoomConditions (task-major order).
-
-    ``fields`` are other RoomCondition fields; a list/tuple value is a grid axis, a scalar
-    is shared by every condition.
-    """
+    """Cross product of the given values as RoomConditions (task-major order); in ``fields`` (other
+    RoomCondition fields) a list/tuple is a grid axis, a scalar shared by every condition."""
     for name, v in (("tasks", tasks), ("starts", starts), ("actions", actions)):
         if isinstance(v, str) or not len(v):
             raise ValueError(f"{name} must be a non-empty list; got {v!r}")
@@ -54,7 +49,6 @@ def condition_grid(
 
 
 def _cached(path: Path | None) -> ExperimentResult | None:
-    """The result cached at ``path`` (see :mod:`visrl.analysis.cache`), or None to compute it."""
     value = None if path is None else result_cache.load(path)
     if value is None:
         return None
@@ -84,15 +78,13 @@ def run_conditions(
     client=None,
     chunk_runs: int | None = None,
 ) -> ExperimentResult:
-    """Train every condition with ``n_runs`` seeded runs (:func:`visrl.room.engine.train`, which
-    checks every training argument); the frame has one row per (condition, run, episode).
+    """Train every condition with ``n_runs`` seeded runs (:func:`visrl.room.engine.train` checks every
+    training argument); the frame has one row per (condition, run, episode).
 
-    As :func:`visrl.gridworld.engine.run_conditions`: run ``i`` of a condition is the same run in
-    any sweep that holds it with the same seed key. With a client (None: the environment's, see
-    :func:`visrl.analysis.cluster.get_client`) or ``chunk_runs`` the sweep is cut into chunks of
-    ``run_ids`` of every condition and reassembled in the order of one in-process call,
-    bit-identical; only ``seconds`` and ``camera_calls`` (each process has its own memo) differ.
-    """
+    Run ``i`` of a condition is the same run in any sweep that holds it with the same seed. With a
+    client (None: the environment's) or ``chunk_runs`` the sweep is cut into chunks of ``run_ids`` and
+    reassembled in the order of one in-process call, bit-identical; only ``seconds`` and
+    ``camera_calls`` (each process has its own memo) differ."""
     conditions = check_room_conditions(conditions)
     check_bool("cache", cache)
     train_kw = dict(
@@ -161,13 +153,8 @@ def _condition_cols(df: pd.DataFrame) -> list[str]:
 
 
 def grouped_run_means(df: pd.DataFrame, block: int, metrics=("steps", "sum_abs_dq", "return")) -> pd.DataFrame:
-    """docs/method.md §8.1 "grouped run means": per run the mean over blocks of episodes, then the
-    mean over runs (:func:`visrl.analysis.blocks.grouped_run_means`; with every run of a
-    condition having all episodes, the same as the mean over runs per episode, then over the block).
-
-    Returns one row per (condition, block) with the condition columns, ``block`` (0-based),
-    the metrics and ``episode`` (here the block's first episode). A last partial block is kept.
-    """
+    """docs/method.md §8.1 "grouped run means" per (condition, block) (:func:`visrl.analysis.blocks.grouped_run_means`),
+    ``episode`` here the block's first episode; a last partial block is kept."""
     check_int("block", block, min_value=1)
     metrics = list(metrics)
     missing = [m for m in metrics + ["episode", "run"] if m not in df.columns]
@@ -180,9 +167,8 @@ def grouped_run_means(df: pd.DataFrame, block: int, metrics=("steps", "sum_abs_d
 
 
 def final_performance(df: pd.DataFrame, block: int | None = None, metric: str = "steps") -> pd.DataFrame:
-    """Each run's mean ``metric`` over its last ``block`` episodes (default: the last fifth,
-    the fully greedy part of the schedules of docs/method.md §6.2; :func:`visrl.analysis.blocks.final_means`).
-    One row per (condition, run)."""
+    """Each run's mean ``metric`` over its last ``block`` episodes (default: the last fifth, the fully
+    greedy part of the schedules of docs/method.md §6.2)."""
     cond = _condition_cols(df)
     if block is not None:
         check_int("block", block, min_value=1)
@@ -191,17 +177,13 @@ def final_performance(df: pd.DataFrame, block: int | None = None, metric: str = 
 
 
 def total_training_steps(df: pd.DataFrame) -> pd.DataFrame:
-    """Per (condition, run): total agent steps over all training episodes."""
     cond = _condition_cols(df)
     return df.groupby(cond + ["run"], sort=True)["steps"].sum().reset_index(name="total_steps")
 
 
 def trajectory_actions(trajectories: pd.DataFrame, condition: int, episode: int | None = None) -> np.ndarray:
-    """Recorded actions of one condition, one row per (run, episode), padded with -1.
-
-    ``episode`` picks one recorded episode (default: all recorded ones). The start row
-    (action -1, step 0) is dropped. Rows are ordered by run, then episode.
-    """
+    """Recorded actions of one condition (one ``episode``, default all), one row per (run, episode)
+    in that order, padded with -1; the start row (step 0) is dropped."""
     t = trajectories[(trajectories["condition"] == condition) & (trajectories["step"] > 0)]
     if episode is not None:
         t = t[t["episode"] == episode]
@@ -220,18 +202,13 @@ BENCH_WORKLOAD = {True: (80, 250), False: (300, 500)}
 
 
 def bench(quick: bool) -> dict[str, float]:
-    """``dask.*`` for ``python -m visrl.bench``: :data:`BENCH_WORKLOAD` (ray-cast camera 800 x 600)
-    in-process and on a ``LocalCluster`` of 2 single-threaded worker processes, in two chunks of
-    half the runs (cluster start-up, worker imports and the kernel load excluded: every worker runs
-    :func:`_warm_worker` before the clock starts).
+    """``dask.*`` for ``python -m visrl.bench``: :data:`BENCH_WORKLOAD` in-process and on a ``LocalCluster``
+    of 2 single-threaded workers in two chunks (start-up and kernel loads excluded by :func:`_warm_worker`).
 
-    ``dask.speedup_2_workers`` = in-process seconds / cluster seconds (full mode: best of two
-    alternating rounds). ``dask.cpu_seconds_in_process`` and ``dask.cpu_seconds_2_workers`` (summed
-    over the workers) say whether the cores were free; ``dask.speedup_idle_estimate`` = in-process
-    CPU / the busier worker's CPU is the speedup two idle cores would give. (Linux's autogroup
-    scheduler shares the CPU between sessions, not processes: on a machine busy with other sessions
-    the two workers together get about one session's share, and the wall ratio drops towards 1.)
-    """
+    ``dask.speedup_2_workers`` = in-process / cluster seconds (full mode: best of two alternating rounds);
+    ``dask.speedup_idle_estimate`` = in-process CPU / the busier worker's CPU, the speedup two idle cores
+    would give (Linux's autogroup scheduler shares the CPU between sessions, not processes: on a machine
+    busy with other sessions the two workers together get about one session's share)."""
     from distributed import Client, LocalCluster  # deferred: heavy optional import, the bench only
 
     n_runs, n_ep = BENCH_WORKLOAD[bool(quick)]
@@ -269,7 +246,6 @@ def bench(quick: bool) -> dict[str, float]:
 
 
 def _warm_worker() -> None:
-    """Load the room engine's compiled kernels (not timed by the bench), then empty the camera
-    memo so the timed run starts cold."""
+    """Load the compiled kernels (not timed), then empty the camera memo so the timed run starts cold."""
     train(RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=1, max_steps=20), 1, 0)
     clear_counts_caches()

@@ -39,11 +39,8 @@ def blind_map_data(
     height: int = 600,
     fov_deg: float = 90.0,
 ):
-    """``(xs, ys, seen)``: grid of the flight area and, per heading, True where some column shows a marker.
-
-    ``seen`` has shape (len(headings), len(ys), len(xs)); positions outside the flight area
-    are masked (``np.ma``). Uses the ray-cast camera and the encoder's column values.
-    """
+    """``(xs, ys, seen)``: the flight area's grid and, per heading, True where some column of the
+    ray-cast camera's encoder shows a marker (shape (headings, ys, xs); outside the area masked)."""
     task = get_task(task)
     check_range("spacing", spacing, 0.01, 1.0)
     headings = check_headings(np.asarray(headings))
@@ -68,12 +65,8 @@ def blind_map_data(
 def blind_fraction_table(
     tasks: Sequence[str], headings: Sequence[int] = tuple(range(16)), spacing: float = 0.2
 ) -> pd.DataFrame:
-    """Share of flight-area poses (``spacing`` m grid) where every column is 0, per task and heading.
-
-    Computed with :func:`blind_map_data` (ray-cast camera, encoder column
-    values). One row per (task, heading) plus a row ``heading=-1`` per task for all listed
-    headings together. Columns: task, heading, n_poses, nothing_seen.
-    """
+    """Share of flight-area poses (``spacing`` m grid) where every column is 0, per task and heading,
+    and per task for all listed headings together (``heading=-1``)."""
     rows = []
     for t in tasks:
         _, _, seen = blind_map_data(t, list(headings), spacing)
@@ -85,13 +78,8 @@ def blind_fraction_table(
 
 
 def final_block_episodes(frame: pd.DataFrame, fraction: float = 0.2) -> pd.DataFrame:
-    """The episodes of each condition's last ``fraction`` of training (the fully greedy block:
-    :func:`visrl.analysis.blocks.final_block`, ``floor(n * fraction)`` episodes, at least 1).
-
-    A condition is identified by ``task`` and ``condition`` together, so frames of several
-    :func:`visrl.analysis.experiments.run_conditions` calls (whose condition numbers restart at 0)
-    can be concatenated.
-    """
+    """The episodes of each (task, condition)'s final block (:func:`visrl.analysis.blocks.final_block`):
+    frames of several ``run_conditions`` calls, whose condition numbers restart at 0, can be concatenated."""
     check_range("fraction", fraction, 0.0, 1.0, lo_open=True)
     need = {"task", "condition", "episode", "steps"}
     if not need <= set(frame.columns):
@@ -102,13 +90,10 @@ def final_block_episodes(frame: pd.DataFrame, fraction: float = 0.2) -> pd.DataF
 
 
 def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) -> pd.DataFrame:
-    """Outlier counts of the final-block episodes per condition.
-
-    The threshold is Tukey's upper fence, Q3 + 1.5 IQR, of all final-block episodes of the
-    same task (pooled over the conditions compared), so both action sets are judged by the
-    same yardstick. Columns: the ``by`` columns, n_episodes, median, mean, max, fence,
-    n_outliers, outlier_share, n_step_limit (episodes that hit the step limit, success False).
-    """
+    """Outlier counts of the final-block episodes per ``by`` group. The threshold is Tukey's upper
+    fence, Q3 + 1.5 IQR, of all final-block episodes of the same task (pooled over the conditions
+    compared), so both action sets are judged by the same yardstick; ``n_step_limit`` counts the
+    episodes that hit the step limit."""
     by = list(by)
     rows = []
     for _task, gt in final.groupby("task", sort=False):
@@ -136,13 +121,9 @@ def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) 
 def outlier_shares(
     final: pd.DataFrame, by: Sequence[str] = ("task", "actions"), fences: pd.DataFrame | None = None
 ) -> pd.DataFrame:
-    """Each run's share of outlier episodes in its final block, and their mean with a 95%
-    interval over runs, per ``by`` group (runs are the independent units).
-
-    The fence is the task's pooled Tukey fence (as in :func:`outlier_table`; pass its result as
-    ``fences`` to reuse it). Returns ``(per_run, summary)``: per_run has the ``by`` columns,
-    run, n_episodes, outlier_share; summary has the ``by`` columns, mean, lo, hi, n_runs.
-    """
+    """``(per_run, summary)``: each run's share of outlier episodes in its final block (the task's
+    pooled fence of :func:`outlier_table`, or ``fences``), and their mean with a 95% interval over
+    runs per ``by`` group (runs are the independent units)."""
     by = list(by)
     if fences is None:
         fences = outlier_table(final, by)
@@ -157,14 +138,9 @@ def outlier_shares(
 
 
 def greedy_actions(q: np.ndarray, extended: bool) -> np.ndarray:
-    """Greedy action of every run in every state, or -1 where the run never visited the state.
-
-    ``q`` has shape (n_runs, n_states, n_actions) (the engine's final Q-tables). A state
-    counts as visited when any available action's value is non-zero (Q starts at 0 and every
-    visit updates Q(s, a); an exact 0 after an update would need the target to be exactly 0).
-    Available actions: forward/left/right, and the option only with ``extended`` and every
-    column 0. Ties go to the lowest index, as in the learner.
-    """
+    """Greedy action of every run in every state of ``q`` (runs, states, actions), -1 where the run
+    never visited the state: Q starts at 0 and every visit updates an available action, so a visited
+    state has a non-zero value. Ties go to the lowest index, as in the learner."""
     q = np.asarray(q, dtype=float)
     if q.ndim != 3:
         raise ValueError(f"q must have shape (n_runs, n_states, n_actions); got {q.shape}")
@@ -177,11 +153,8 @@ def greedy_actions(q: np.ndarray, extended: bool) -> np.ndarray:
 
 
 def greedy_action_shares(q: np.ndarray, extended: bool, states: Sequence[int] | None = None) -> pd.DataFrame:
-    """Per state, the share of runs whose greedy action is each action, or "unseen".
-
-    ``states``: state indices to list (default: every state some run visited). Columns:
-    state, state_string, n_runs_seen, forward, left, right, option, unseen (shares sum to 1).
-    """
+    """Per state (default: every state some run visited), the share of runs whose greedy action is
+    each action, or "unseen"."""
     g = greedy_actions(q, extended)
     if states is None:
         states = np.flatnonzero(np.any(g >= 0, axis=0))
@@ -199,14 +172,10 @@ def greedy_action_shares(q: np.ndarray, extended: bool, states: Sequence[int] | 
 
 
 def consistency_table(shares: pd.DataFrame, n_goals: int, min_seen_share: float = 0.5) -> dict:
-    """Agreement of the runs' greedy actions, over states that at least ``min_seen_share`` of
-    the runs visited.
-
-    Returns a dict: n_states, modal_share (mean over states of the share of visiting runs
-    that chose the state's most common action), rule_share (mean share of visiting runs whose
-    action equals the rule-based controller's, with the option counted as a right turn when
-    comparing to the rule's "turn right until seen").
-    """
+    """Agreement of the runs' greedy actions over the states at least ``min_seen_share`` of them
+    visited: ``modal_share``, the mean share choosing the state's most common action, and
+    ``rule_share``, the mean share choosing the rule-based controller's (a right turn counting as its
+    option, "turn right until seen")."""
     check_range("min_seen_share", min_seen_share, 0.0, 1.0)
     seen = 1.0 - shares["unseen"].to_numpy()
     keep = shares[seen >= min_seen_share - 1e-12]
@@ -237,12 +206,9 @@ def sensitivity_table(per_run: pd.DataFrame, param: str, metric: str, level: flo
 
 
 def rule_agreement_per_run(q: np.ndarray, extended: bool, n_goals: int, states: Sequence[int]) -> np.ndarray:
-    """Per run, the share of the listed ``states`` it visited whose greedy action equals the
-    rule-based controller's (a learned right turn counts as the rule's option, the same motion).
-
-    One value per run (NaN for a run that visited none of them): the unit the exploration
-    schemes are compared by.
-    """
+    """Per run, the share of the listed ``states`` it visited whose greedy action is the rule-based
+    controller's (a learned right turn counts as the rule's option, the same motion); NaN for a run
+    that visited none. One value per run: the unit the exploration schemes are compared by."""
     g = greedy_actions(q, extended)
     states = np.asarray(list(states), dtype=np.int64)
     if states.size == 0:
@@ -277,15 +243,9 @@ def ratio_interval(a, b, n_boot: int = 4999, seed=0, level: float = 0.95) -> tup
 def option_factor_table(
     total_steps: pd.DataFrame, bands: dict, thesis: dict, n_boot: int = 4999, seed=0, table_id: str = "option factors"
 ) -> tuple[pd.DataFrame, dict]:
-    """Side by side: the option factor (mean training steps without / with the option) per task,
-    the thesis' "about k", visrl's factor with a bootstrap interval over runs, and the verdict of
-    the declared band (interval inside: reproduced; outside: not reproduced; else not shown).
-
-    ``total_steps``: one row per run with task, actions, total_steps
-    (:func:`visrl.analysis.experiments.total_training_steps`); ``bands``, ``thesis``: per task.
-    Returns ``(frame, table)`` like :func:`visrl.analysis.tables.side_by_side` (the table for
-    ``Findings.compare``).
-    """
+    """The option factor (mean training steps without / with the option) per task beside the
+    thesis' "about k", with a bootstrap interval over runs and the verdict of the declared band;
+    ``(frame, table)`` as :func:`visrl.analysis.tables.side_by_side` returns."""
     rows = []
     for task, g in total_steps.groupby("task", sort=False):
         if task not in thesis:

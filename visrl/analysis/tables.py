@@ -35,7 +35,6 @@ RULES = ("within N%", "interval contains", "same rank order")
 
 
 def parse_rule(rule: str) -> tuple[str, float | None]:
-    """``"within 20%"`` -> ("within", 0.2); ``"interval contains"``; ``"same rank order ..."``."""
     text = str(rule).strip().lower()
     m = re.fullmatch(r"within\s+(\d+(?:\.\d+)?)\s*%", text)
     if m:
@@ -78,17 +77,10 @@ def side_by_side(
 ) -> tuple[pd.DataFrame, dict]:
     """The thesis' values of ``where`` / ``measure`` next to visrl's, with a verdict per row.
 
-    ``measured_runs``: one row per run with a ``task`` column, the condition columns the
-    published rows use (``start``, ``actions``, ``state``, ``size``, ...; compared as strings)
-    and the measured ``value`` column (default: a column named ``measure``, else ``"value"``).
-    ``rule``: see the module docstring; declare it before looking at the numbers.
-    ``thesis``: the published values (default :func:`visrl.analysis.thesis.published`).
-
-    Returns ``(frame, table)``: ``frame`` for display (task, condition, thesis, visrl as
-    "mean [low, high]", n, ratio, verdict), ``table`` the dict for ``Findings.compare``
-    (table_id, title, rule, rows with task, condition, measure, thesis, visrl_mean, ci_low,
-    ci_high, n_runs, ratio, verdict).
-    """
+    ``measured_runs``: one row per run with ``task``, the condition columns the published rows use
+    (compared as strings) and ``value`` (default: the column ``measure``, else ``"value"``); ``rule``:
+    see the module docstring, declared before the numbers. Returns ``(frame, table)``: the display
+    frame and the dict for ``Findings.compare``."""
     kind, tol = parse_rule(rule)
     if not isinstance(measured_runs, pd.DataFrame):
         raise ValueError(f"measured_runs must be a DataFrame with one row per run; got {type(measured_runs).__name__}")
@@ -133,8 +125,7 @@ def side_by_side(
 
 
 def comparison_frame(rows: list[dict]) -> pd.DataFrame:
-    """The display frame of comparison rows (task, condition, [band,] thesis, visrl as "mean [low,
-    high]", n, ratio, verdict)."""
+    """The display frame of comparison rows (visrl as "mean [low, high]")."""
 
     def shown(r):
         lo, hi = (np.nan if r[k] is None else r[k] for k in ("ci_low", "ci_high"))
@@ -177,7 +168,7 @@ def _verdict(kind: str, tol: float | None, row: dict) -> str:
 
 
 def _rank_verdicts(rows: list[dict]) -> None:
-    """Per task: a condition's verdict is whether its rank by visrl's mean equals its rank by the thesis value."""
+    """Per task: a condition is reproduced where its rank by visrl's mean equals its rank by the thesis'."""
     for task in dict.fromkeys(r["task"] for r in rows):
         group = [r for r in rows if r["task"] == task and r["verdict"] == ""]
         if len(group) < 2:
@@ -196,11 +187,8 @@ def narrow(
     decimals: int | Mapping[str, int] = 2,
     rename: Mapping[str, str] | None = None,
 ) -> pd.DataFrame:
-    """A copy of ``df`` to show: ``columns`` (default all), floats rounded (``decimals``: one
-    number or per column), paths as their file names. Every cell is kept whole: a frame wider
-    than the page prints in blocks of columns (pandas wraps it at ``display.width``, which
-    :func:`visrl.core.notebook.use_page_width` sets), never with cut cells.
-    """
+    """A copy of ``df`` to show: ``columns``, floats rounded (``decimals``: one number or per column),
+    paths as their file names; every cell whole (wide frames print in blocks of columns)."""
     out = df.copy() if columns is None else df[list(columns)].copy()
     if rename:
         out = out.rename(columns=dict(rename))

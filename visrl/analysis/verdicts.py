@@ -36,7 +36,7 @@ def _seed_seq(seed) -> np.random.SeedSequence:
 
 
 def fmt_value(x: float) -> str:
-    """A number as a reader wants it: 15,839 / 14.9 / 0.352."""
+    """15,839 / 14.9 / 0.352."""
     if x is None or not np.isfinite(x):
         return "nan"
     a = abs(x)
@@ -57,7 +57,6 @@ def _values(v) -> np.ndarray:
 
 
 def _samples(a, b, paired: bool = False) -> tuple[np.ndarray, np.ndarray | float, list[int]]:
-    """One value per run of ``a`` and of ``b`` (or ``b`` a number), and the run counts."""
     a = _values(a)
     b = float(b) if np.ndim(b) == 0 else _values(b)
     if paired and (np.ndim(b) == 0 or a.size != b.size):
@@ -83,9 +82,8 @@ def _by_sign(alpha: float, sign: int, want: int, tie: bool = False) -> Callable[
 
 
 def positive_mean_ci(values, alpha: float = ALPHA, seed: int = 0) -> tuple[float, float, float]:
-    """(mean, low, high) over runs: the t interval, or, for values that cannot be negative
-    (steps, seconds) whose t interval would reach below 0, a seeded percentile bootstrap over
-    runs (it stays within the values' range: no "126.7 [-73.2, 326.5]" steps)."""
+    """(mean, low, high) over runs: the t interval, or, for values that cannot be negative whose t
+    interval would reach below 0, a seeded percentile bootstrap (no "126.7 [-73.2, 326.5]" steps)."""
     v = _values(values)
     m, lo, hi = mean_ci(v, 1 - alpha)
     if v.size >= 2 and v.min() >= 0 and lo < 0 and v.std() > 0:
@@ -102,8 +100,8 @@ P_FLOOR_FLOAT = 1e-300
 
 
 def _p_text(p: float | None, floor: int | None = None) -> str:
-    """A p-value as printed: "< 1/(N+1)" at a permutation test's resolution, "< 1e-300" below
-    what a float test resolves, else two significant digits."""
+    """ "< 1/(N+1)" at a permutation test's resolution, "< 1e-300" below what a float test resolves,
+    else two significant digits."""
     if p is None or not np.isfinite(p):
         return ""
     if floor is not None and p <= 1.0 / floor + 1e-15:
@@ -114,8 +112,6 @@ def _p_text(p: float | None, floor: int | None = None) -> str:
 
 
 def runs_text(n: int | None) -> str:
-    """``runs_needed`` as a reader wants it: "about 40 runs per group", "about 210,000 runs per
-    group (beyond any feasible study)"; "" for None."""
     if not n:
         return ""
     if n < 100:
@@ -126,11 +122,8 @@ def runs_text(n: int | None) -> str:
 
 
 def band_verdict(lo: float, hi: float, band: tuple[float, float]) -> str:
-    """Verdict of an interval ``[lo, hi]`` against the thesis' band ``(blo, bhi)``.
-
-    "reproduced" when the interval lies inside the band, "not reproduced" when it lies wholly
-    outside, "not shown" when it straddles an edge or is undefined (``lo`` not finite).
-    """
+    """Verdict of an interval against the thesis' band: inside "reproduced", wholly outside "not
+    reproduced", else (or undefined) "not shown"."""
     blo, bhi = band
     if not np.isfinite(lo):
         return "not shown"
@@ -160,7 +153,7 @@ def _too_few(test: str, ns: Sequence[int], margin=None) -> Outcome:
 
 
 def _diff_stats(a: np.ndarray, b: np.ndarray | float, paired: bool) -> tuple[float, float, float, float]:
-    """(difference of means, its standard error, degrees of freedom, sd for the power estimate)."""
+    """(difference of means, its standard error, degrees of freedom (Welch), sd for the power estimate)."""
     if np.ndim(b) == 0 or paired:
         x = a - b
         n = x.size
@@ -184,10 +177,8 @@ def _t_half_width(se: float, df: float, alpha: float) -> float:
 
 
 def _permutation_p(a: np.ndarray, b: np.ndarray | float, paired: bool, n_permutations: int, seed) -> float:
-    """Two-sided permutation p-value of the difference of means: (1 + #|d*| >= |d|) / (1 + N).
-
-    Unpaired: the group labels are permuted over runs; paired (or ``b`` a number): the signs
-    of the per-run differences are flipped."""
+    """Two-sided permutation p-value of the difference of means, (1 + #|d*| >= |d|) / (1 + N): group
+    labels permuted over runs, or (paired, ``b`` a number) the signs of the differences flipped."""
     ss = _seed_seq(seed)
     rng = make_rng(ss)
     one_sample = paired or np.ndim(b) == 0
@@ -404,7 +395,6 @@ class RankOrder:
 
 
 def _bootstrap(data: tuple, statistic, paired: bool, n_boot: int, alpha: float, seed) -> tuple[float, float]:
-    """The seeded percentile bootstrap interval (over runs) of ``statistic`` of the groups ``data``."""
     with np.errstate(divide="ignore", invalid="ignore"):
         ci = scipy_stats.bootstrap(
             data,
