@@ -462,9 +462,10 @@ def run_batch(
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m visrl.batch", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="CI-sized parameters instead of the thesis' scale")
-    ap.add_argument("--only", help="comma-separated notebook numbers, e.g. 01,03")
-    ap.add_argument(
+    add = ap.add_argument
+    add("--quick", action="store_true", help="CI-sized parameters instead of the thesis' scale")
+    add("--only", help="comma-separated notebook numbers, e.g. 01,03")
+    add(
         "-p",
         "--parameter",
         nargs=2,
@@ -473,38 +474,34 @@ def main(argv: list[str] | None = None) -> int:
         metavar=("NAME", "VALUE"),
         help="parameter passed to every notebook that declares it (repeatable)",
     )
-    ap.add_argument(
+    add(
         "--output-dir",
         type=Path,
         default=OUTPUT,
         help="root of the run folders: full/ (the reference run), quick/, full-<numbers>[-<name>=<value>...] "
         f"(default {OUTPUT.relative_to(ROOT)})",
     )
-    ap.add_argument(
-        "--kernel", default=None, help="Jupyter kernel name (default: the notebook's, i.e. this environment's python3)"
-    )
-    ap.add_argument(
+    add("--kernel", default=None, help="Jupyter kernel name (default: the notebook's, i.e. this environment's python3)")
+    add(
         "--no-cache",
         action="store_true",
         help=f"recompute every experiment: no cache reads or writes ({cache.ENV_DISABLE}=1)",
     )
-    ap.add_argument(
-        "--clear-cache", action="store_true", help="delete the cached experiment results (data/results/) and exit"
-    )
-    ap.add_argument(
+    add("--clear-cache", action="store_true", help="delete the cached experiment results (data/results/) and exit")
+    add(
         "--scheduler",
         metavar="ADDRESS|local",
         help=f"send the notebooks' sweeps to this Dask scheduler (sets {SCHEDULER_ENV}); "
         "'local' starts a LocalCluster with one worker per core",
     )
-    ap.add_argument(
+    add(
         "--jobs",
         type=int,
         default=None,
         help="notebooks run at once, each in its own process (default: one per usable core, "
         f"here {usable_cores()}; 1 with --scheduler)",
     )
-    ap.add_argument(
+    add(
         "--docs-only",
         action="store_true",
         help="rewrite docs/results.md and the README's glance table from the last reference run's records "
@@ -533,12 +530,10 @@ def main(argv: list[str] | None = None) -> int:
     if not books:
         ap.error(f"no notebooks found in {NOTEBOOKS}")
     user = {name: parse_value(value) for name, value in args.parameter}
-    for reserved in ("quick", "findings_path"):
-        if reserved in user:
-            ap.error(f"-p {reserved} is set by the batch itself (use --quick)")
+    if reserved := {"quick", "findings_path"} & set(user):
+        ap.error(f"-p {', '.join(sorted(reserved))} is set by the batch itself (use --quick)")
     declared = {b: declared_parameters(b) for b in books}
-    unknown = [name for name in user if not any(name in d for d in declared.values())]
-    if unknown:
+    if unknown := [name for name in user if not any(name in d for d in declared.values())]:
         listed = "\n".join(
             f"  {b.stem}: {', '.join(n for n in d if n not in ('quick', 'findings_path'))}" for b, d in declared.items()
         )

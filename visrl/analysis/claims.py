@@ -1,13 +1,12 @@
 """What a notebook judges: thesis claims, project checks and hypotheses, kept apart.
 
-Every judged item has a **kind** (:data:`KINDS`): ``"thesis"``, a row of
-``data/thesis/claims.csv`` (judged only in the notebook its row names, worded as the row, so one
-claim gets one verdict); ``"check"``, the project's own test of something the thesis does not
-claim; ``"hypothesis"``, an explanation of a gap (notebook 07). Only thesis claims count in the
-ledger's verdict columns. :class:`Findings` records the items with a test of
-:mod:`visrl.analysis.verdicts` (declared in the chapter module before the numbers),
-Holm-corrects every p-value of the notebook, prints them (:meth:`Findings.show`) and writes the
-findings JSON (version 3) for the batch and docs/results.md.
+Every judged item has a **kind** (:data:`KINDS`): ``"thesis"``, a row of ``data/thesis/claims.csv``
+(judged only in the notebook its row names, worded as the row, so one claim gets one verdict);
+``"check"``, the project's own test of something the thesis does not claim; ``"hypothesis"``, an
+explanation of a gap (notebook 07). Only thesis claims count in the ledger's verdict columns.
+:class:`Findings` records the items with a test of :mod:`visrl.analysis.verdicts` (declared in the
+chapter module before the numbers), Holm-corrects every p-value of the notebook, prints them and
+writes the findings JSON (version 3) for the batch and docs/results.md.
 """
 
 from __future__ import annotations
@@ -55,13 +54,11 @@ FINDINGS_VERSION = 3
 
 @cache
 def _thesis_rows() -> dict[str, dict]:
-    """claims.csv by claim id (read once per process; the file is data, not state)."""
     df = thesis_claims()
     return {r["claim_id"]: {k: v for k, v in r.items() if k != "claim_id"} for r in df.to_dict("records")}
 
 
 def thesis_row(claim_id: str) -> dict:
-    """The claims.csv row of ``claim_id``; a ValueError naming the file if the thesis claim is not there."""
     rows = _thesis_rows()
     if claim_id not in rows:
         raise ValueError(
@@ -123,14 +120,12 @@ def frame_hash(df: pd.DataFrame) -> str:
 
 
 def p_shown(p) -> str:
-    """A p-value as printed in a table: the text it was recorded as, or two significant digits."""
     if p is None:
         return ""
     return _p_text(p) if isinstance(p, float) else str(p)
 
 
 def _where(c: dict) -> str:
-    """ " (thesis, <section>)" for a thesis claim whose row names its section."""
     where = (c.get("thesis") or {}).get("where")
     return f" (thesis, {where})" if where else ""
 
@@ -142,7 +137,6 @@ def by_kind(claims: list[dict]) -> list[tuple[str, list[dict]]]:
 
 
 def evidence_lines(text: str, width: int = PRINT_WIDTH, indent: str = "    ") -> list[str]:
-    """``text`` as short lines: one per "; "-separated part, each wrapped to ``width``."""
     out = []
     for part in (p.strip() for p in str(text).split("; ")):
         if part:
@@ -165,7 +159,6 @@ def _wrap_id(text: str, width: int) -> list[str]:
 
 
 def wrapped_table(headers: list[str], rows: list[list[str]], widths: list[int]) -> str:
-    """A plain-text table whose cells wrap (never cut) within ``widths`` characters."""
 
     def cells(r):
         first = [_wrap_id(str(r[0]), widths[0])]
@@ -272,11 +265,9 @@ class Findings:
         return c
 
     def not_tested(self, claim_id: str, claim: str | None, reason: str, *, kind: str = "thesis") -> Claim:
-        """Shorthand for ``judge(claim_id, claim, NotTested(reason), kind=kind)``."""
         return self.judge(claim_id, claim, NotTested(reason), kind=kind)
 
     def _update(self) -> None:
-        """Holm-correct every item's p-value and re-derive the verdicts that depend on it."""
         with_p = [c for c in self.claims if c.p_raw is not None and np.isfinite(c.p_raw)]
         adj = holm([c.p_raw for c in with_p]) if with_p else []
         for c, pa in zip(with_p, adj):
@@ -292,7 +283,6 @@ class Findings:
                 c.runs_needed = c.outcome.runs_needed if c.verdict == "not shown" else None
 
     def finalize(self) -> list[Claim]:
-        """Fix the verdicts (Holm over all items) and assert the powered robust claims."""
         self._update()
         for c in self.claims:
             if c.robust and c.outcome is not None and c.power is not None and c.power >= POWER_REQUIRED:
@@ -303,15 +293,15 @@ class Findings:
         return self.claims
 
     def keep_inputs(self, claim_id: str, **values) -> None:
-        """Store the values (per-run arrays or numbers) a claim's test was given, so that a test of
-        the suite can re-apply the judging rule to the full run's evidence (tests/test_pinned.py)."""
+        """Store the values a claim's test was given, so that tests/test_pinned.py can re-apply the
+        judging rule to the full run's evidence."""
         if claim_id not in {c.claim_id for c in self.claims}:
             raise ValueError(f"keep_inputs: {claim_id!r} is not judged (yet) in {self.notebook}")
         self.inputs[claim_id] = json.loads(json.dumps(values, default=_json_default))
 
     # ------------------------------------------------------------------ other results
     def compare(self, table: dict) -> dict:
-        """Record a side-by-side table (the dict :func:`visrl.analysis.tables.side_by_side` returns)."""
+        """Record a side-by-side table (as :func:`visrl.analysis.tables.side_by_side` returns it)."""
         need = {"table_id", "title", "rule", "rows"}
         if not isinstance(table, dict) or not need <= set(table):
             raise ValueError(f"table must be a dict with the keys {sorted(need)}")
@@ -319,13 +309,12 @@ class Findings:
         return table
 
     def record_frame(self, name: str, df: pd.DataFrame) -> str:
-        """Store the SHA-256 of a key result frame under ``name`` (for the reproducibility manifest)."""
+        """Store the SHA-256 of a key result frame (for the reproducibility manifest)."""
         self.result_hashes[str(name)] = h = frame_hash(df)
         return h
 
     def add_figure(self, name) -> str:
-        """Record a figure or animation of ``figures/`` (its name, or the path ``save_figure``
-        returned); a bare name means a ``.png``."""
+        """Record a figure or animation of ``figures/`` (a name or path; a bare name means a ``.png``)."""
         if name is None:
             raise ValueError("name must be a figure name or path; got None")
         fname = Path(name).name
@@ -356,7 +345,6 @@ class Findings:
         return "\n".join(out)
 
     def show(self) -> None:
-        """Print :meth:`render` (a notebook's findings cell)."""
         print(self.render())
 
     def to_dict(self) -> dict:
@@ -382,8 +370,7 @@ class Findings:
         return json.dumps(self.to_dict(), indent=2, allow_nan=False)
 
     def save(self, path: str | os.PathLike | None) -> Path | None:
-        """Finalize (see :meth:`finalize`) and write the findings JSON to ``path`` (atomically);
-        ``None`` writes nothing (but still finalizes)."""
+        """Finalize and write the findings JSON to ``path`` atomically (``None``: write nothing)."""
         self.finalize()
         if path is None:
             return None
@@ -391,7 +378,6 @@ class Findings:
 
 
 def _json_default(x):
-    """What ``json.dumps`` cannot write itself: numpy values and arrays as numbers, the rest as text."""
     if isinstance(x, np.ndarray | pd.Series):
         return _json_number(np.asarray(x, float))
     return _json_number(x) if isinstance(x, np.generic) else str(x)

@@ -65,7 +65,7 @@ def read_before(path: str | os.PathLike = BEFORE_CSV) -> dict[str, dict]:
 
 
 def fmt_number(x, digits: int = 3) -> str:
-    """Short, rounded: 5.5M, 163k, 15.6k, 842, 12.3, 0.456, 1.2e-05; '–' for missing."""
+    """Short, rounded: 5.5M, 163k, 15.6k, 842, 12.3, 0.456; '–' for missing."""
     if x is None or isinstance(x, str):
         return "–" if x in (None, "") else x
     if isinstance(x, (list, tuple)):  # a band or an interval
@@ -89,7 +89,6 @@ def fmt_number(x, digits: int = 3) -> str:
 
 
 def fmt_p(p) -> str:
-    """A p-value as the notebooks print it (:func:`~visrl.analysis.claims.p_shown`), '–' for none."""
     return p_shown(p) or "–"
 
 
@@ -105,8 +104,8 @@ def fmt_seconds(s) -> str:
 
 
 def md_table(headers, rows, align=None, shrink=(), max_width: int = MAX_WIDTH) -> str:
-    """A padded markdown table; the columns named in ``shrink`` are shortened with "…"
-    (widest first) until every line fits in ``max_width`` characters."""
+    """A padded markdown table; the ``shrink`` columns are shortened with "…" (widest first) until
+    every line fits in ``max_width``."""
     headers = [str(h) for h in headers]
     rows = [["" if v is None else str(v).replace("|", "\\|").replace("\n", " ") for v in r] for r in rows]
     align = align or ["l"] * len(headers)
@@ -136,7 +135,6 @@ def _wrap(text: str, indent: str = "  ") -> str:
 
 
 def _held(findings: dict | None, kind: str) -> str:
-    """Items of ``kind`` that hold, as "3/4" ("–" when there are none)."""
     n = verdict_counts(findings, kind)
     return f"{n['reproduced']}/{sum(n.values())}" if sum(n.values()) else "–"
 
@@ -159,8 +157,7 @@ def glance_table(entries: list[dict]) -> str:
 
 
 def before_after(entries: list[dict], before: dict[str, dict]) -> str:
-    """Thesis-claim counts of this run beside the ledger's counts before issue 19 (which mixed
-    thesis claims, checks and hypotheses)."""
+    """Thesis-claim counts of this run beside the ledger's before issue 19 (which mixed the kinds)."""
     rows = []
     total_a = dict.fromkeys(VERDICTS, 0)
     for e in entries:
@@ -185,7 +182,6 @@ STREAM_FLIPS_CSV = PROJECT_ROOT / "data" / "ledger" / "stream_flips.csv"
 
 
 def read_csv_rows(path: str | os.PathLike) -> list[dict]:
-    """The rows of a CSV file as dicts ([] when it does not exist)."""
     if not Path(path).exists():
         return []
     with open(path, newline="", encoding="utf-8") as fh:
@@ -240,15 +236,14 @@ def streams_before_after(entries: list[dict], before: list[dict], reasons: dict[
 
 
 def short_condition(condition) -> str:
-    """A condition key as its values, e.g. ``start=fixed;actions=primitive`` -> ``fixed, primitive``
-    (the keys are the column names, which the caption and the notebook give)."""
+    """``start=fixed;actions=primitive`` -> ``fixed, primitive`` (the caption names the columns)."""
     parts = [p.partition("=") for p in str(condition).split(";") if p]
     return ", ".join(v if sep else k for k, sep, v in parts)
 
 
 def comparison_table(table: dict) -> str:
-    """One side-by-side table: thesis value, visrl mean [95% CI], runs, ratio, verdict.
-    Columns equal on every row (task, condition, measure) go into the caption."""
+    """One side-by-side table (thesis, visrl mean [95% CI], runs, ratio, verdict); columns equal on every
+    row go into the caption."""
     rows = table.get("rows", [])
     keys = ["task", "condition", "measure"]
     shared = {k: rows[0].get(k) for k in keys if rows and len({str(r.get(k)) for r in rows}) == 1}
@@ -363,8 +358,7 @@ def render_results(
     before: dict | None = None,
     streams: tuple[list[dict], dict[str, str]] | None = None,
 ) -> str:
-    """The whole document (see :func:`write_results_doc`); ``before``: :func:`read_before`;
-    ``streams``: the verdicts before the counter-based streams and the flips' reasons."""
+    """The whole document (see :func:`write_results_doc`)."""
     environment = environment or {}
     out = [
         "# Results",
@@ -412,8 +406,8 @@ def render_results(
 
 
 def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest=None, figures_dir=None) -> list[dict]:
-    """One entry per notebook seen in ``findings_dir`` (findings JSON), the summary or the manifest;
-    its figures are the files of ``figures_dir`` (default ``figures/``)."""
+    """One entry per notebook seen in ``findings_dir``, the summary or the manifest, with the files of
+    ``figures_dir`` (default ``figures/``)."""
     figures_dir = Path(FIGURES_DIR if figures_dir is None else figures_dir)
     folder = Path(findings_dir)
     rows = {r["notebook"]: r for r in (summary_rows or [])}
@@ -444,9 +438,8 @@ def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest
 
 
 def write_results_doc(findings_dir, path, summary_rows=None, manifest=None, environment=None, figures_dir=None) -> str:
-    """Write ``path`` (e.g. ``docs/results.md``) from the reference run's findings in ``findings_dir``
-    (figures: the files of ``figures_dir``, default ``figures/``); returns the "results at a glance"
-    table (for :func:`update_readme`)."""
+    """Write ``path`` (e.g. ``docs/results.md``) from the reference run's findings in ``findings_dir``;
+    returns the "results at a glance" table (for :func:`update_readme`)."""
     entries = collect_entries(findings_dir, summary_rows, manifest, figures_dir)
     reasons = {r["claim_id"]: r["reason"] for r in read_csv_rows(STREAM_FLIPS_CSV)}
     streams = (read_csv_rows(STREAMS_BEFORE_CSV), reasons)
@@ -455,10 +448,9 @@ def write_results_doc(findings_dir, path, summary_rows=None, manifest=None, envi
 
 
 def write_pinned(findings_dir, path=PINNED_JSON, manifest: dict | None = None) -> dict:
-    """Update ``path`` with, per claim whose test kept its inputs (``Findings.keep_inputs``) in the
-    full-mode findings of ``findings_dir``: its notebook, verdict, p-values, inputs and provenance
-    (seed; commit and dirty flag from the batch's ``manifest``). Entries of notebooks not in
-    ``findings_dir`` are kept; a quick-mode findings file is refused (it would pin quick numbers)."""
+    """Update ``path`` with each claim whose test kept its inputs in the full-mode findings of
+    ``findings_dir``: notebook, verdict, p-values, inputs and provenance. Entries of other notebooks
+    are kept; a quick-mode findings file is refused (it would pin quick numbers)."""
     path = Path(path)
     pinned = json.loads(path.read_text()) if path.exists() else {}
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -483,8 +475,8 @@ def write_pinned(findings_dir, path=PINNED_JSON, manifest: dict | None = None) -
 
 
 def update_readme(readme: str | os.PathLike, glance: str, link: str = "docs/results.md") -> bool:
-    """Replace the text between the README's glance markers with ``glance`` (and a pointer to
-    ``link``); returns False, changing nothing, when the markers are missing."""
+    """Replace the text between the README's glance markers with ``glance``; False, changing nothing,
+    when the markers are missing."""
     readme = Path(readme)
     text = readme.read_text()
     if START not in text or END not in text or text.index(START) > text.index(END):
