@@ -238,7 +238,3 @@ tb  # __exit__ argument
 _.CACHE_DIR  # numba's config attribute (visrl/core/compiled.py), read by numba
 # kept for the tests that check real data paths
 parameters_cell_source  # function, visrl/core/params.py; tests check each notebook's parameters cell mirrors its dataclass
-quote_words  # function, visrl/analysis/thesis.py; tests check the thesis quotes in data/thesis/
-find_quote  # function, visrl/analysis/thesis.py; tests check the thesis quotes in data/thesis/
-THESIS_TXT  # variable, visrl/analysis/thesis.py; tests check the thesis quotes in data/thesis/
-QUOTE_MAX_WORDS  # variable, visrl/analysis/thesis.py; tests check the thesis quotes in data/thesis/

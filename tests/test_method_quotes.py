@@ -4,7 +4,7 @@ The marker (documented at the top of docs/method.md, §1.1): a thesis quote is a
 ``> thesis WHERE: QUOTE``, WHERE being ``Abstract``, ``ch. N``, ``ch. 2 §ROMAN[.LETTER[.n]]``, ``§N.N[.N]`` or
 ``App. A`` / ``App. B[.n]``, optionally followed by a comma and a note (a table or figure name). Every
 blockquote line of the document must have that form, so no quote escapes the check. Quotes are compared
-after :func:`visrl.analysis.thesis.normalise_text`, the normalisation of the claims' quotes
+after :func:`visrl.analysis.thesis_quotes.normalise_text`, the normalisation of the claims' quotes
 (tests/test_thesis_data.py).
 """
 
@@ -12,8 +12,7 @@ import re
 from pathlib import Path
 
 import pytest
-
-from visrl.analysis import thesis
+import thesis_quotes
 
 METHOD_MD = Path(__file__).resolve().parents[1] / "docs" / "method.md"
 #: longest quote in docs/method.md, in words (the brief: "at most about 40 words")
@@ -107,7 +106,7 @@ def section_spans(raw: str, text: str) -> dict[tuple[str, ...], tuple[int, int]]
             chapter, roman = path[0], None
         elif path[0] == "ch2" and len(path) == 2:
             roman = path[1]
-        found = text.find(thesis.normalise_text(line), pos)
+        found = text.find(thesis_quotes.normalise_text(line), pos)
         assert found >= 0, f"heading {line!r} not found in the normalised thesis"
         starts.append((path, found))
         pos = found + 1
@@ -120,16 +119,16 @@ def section_spans(raw: str, text: str) -> dict[tuple[str, ...], tuple[int, int]]
 
 @pytest.fixture(scope="module")
 def thesis_text() -> tuple[str, str]:
-    if not thesis.THESIS_TXT.is_file():
-        pytest.skip(f"the thesis text is not here ({thesis.THESIS_TXT}): docs/method.md quotes not checked")
-    raw = thesis.THESIS_TXT.read_text(encoding="utf-8")
-    return raw, thesis.normalise_text(raw)
+    if not thesis_quotes.THESIS_TXT.is_file():
+        pytest.skip(f"the thesis text is not here ({thesis_quotes.THESIS_TXT}): docs/method.md quotes not checked")
+    raw = thesis_quotes.THESIS_TXT.read_text(encoding="utf-8")
+    return raw, thesis_quotes.normalise_text(raw)
 
 
 def test_quotes_are_marked_short_and_free_of_withheld_numbers():
     quotes = method_quotes()
     assert len(quotes) >= 60, f"docs/method.md should quote the thesis for its rules; found {len(quotes)} quotes"
-    long = [(n, thesis.quote_words(q)) for n, _, q in quotes if thesis.quote_words(q) > MAX_WORDS]
+    long = [(n, thesis_quotes.quote_words(q)) for n, _, q in quotes if thesis_quotes.quote_words(q) > MAX_WORDS]
     assert not long, f"quotes longer than {MAX_WORDS} words (line, words): {long}"
     withheld = [n for n, _, q in quotes if "withheld" in q.lower()]
     assert not withheld, f"quotes carrying a withheld number (lines): {withheld}"
@@ -145,7 +144,7 @@ def test_quotes_verbatim_in_the_cited_section(thesis_text):
     missing, misplaced = [], []
     for n, where, quote in method_quotes():
         # text is normalised once; find_quote would normalise all of it again for every quote
-        needle = thesis.normalise_text(quote)
+        needle = thesis_quotes.normalise_text(quote)
         if text.find(needle) < 0:
             missing.append((n, quote[:60]))
             continue
@@ -155,7 +154,7 @@ def test_quotes_verbatim_in_the_cited_section(thesis_text):
         # a quote may occur more than once; it is placed right if one occurrence is in the section
         if not any(start <= m.start() < end for m in re.finditer(re.escape(needle), text)):
             misplaced.append((n, where, quote[:60]))
-    assert not missing, f"quotes of docs/method.md not verbatim in {thesis.THESIS_TXT} (line, start): {missing}"
+    assert not missing, f"quotes of docs/method.md not verbatim in {thesis_quotes.THESIS_TXT} (line, start): {missing}"
     assert not misplaced, f"quotes found outside the section they cite (line, where, start): {misplaced}"
 
 
@@ -163,13 +162,13 @@ def test_a_changed_word_or_a_wrong_section_fails(thesis_text):
     raw, text = thesis_text
     spans = section_spans(raw, text)
     n, where, quote = next(q for q in method_quotes() if q[1] == "§4.1")
-    assert thesis.find_quote(quote, text) >= 0
+    assert thesis_quotes.find_quote(quote, text) >= 0
     words = quote.split()
     i = next(k for k, w in enumerate(words) if w.isalpha() and len(w) > 3)
     changed = " ".join(words[:i] + [words[i] + "s"] + words[i + 1 :])
-    assert thesis.find_quote(changed, text) < 0, f"docs/method.md:{n}: a changed word still matched"
+    assert thesis_quotes.find_quote(changed, text) < 0, f"docs/method.md:{n}: a changed word still matched"
     start, end = spans[where_path("§4.2.3")]
-    assert not start <= thesis.find_quote(quote, text) < end  # a §4.1 sentence is not in §4.2.3
+    assert not start <= thesis_quotes.find_quote(quote, text) < end  # a §4.1 sentence is not in §4.2.3
     with pytest.raises(ValueError, match="WHERE"):
         where_path("chapter four")
 

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+import thesis_quotes
 
 from visrl.analysis import thesis
 
@@ -144,32 +145,36 @@ def test_claims_notebooks_exist_and_judge_them():
 
 def test_quotes_short():
     c = thesis.claims()
-    long = {r.claim_id: thesis.quote_words(r.quote) for r in c.itertuples() if thesis.quote_words(r.quote) > 30}
-    assert not long, f"quotes longer than {thesis.QUOTE_MAX_WORDS} words: {long}"
+    long = {
+        r.claim_id: thesis_quotes.quote_words(r.quote)
+        for r in c.itertuples()
+        if thesis_quotes.quote_words(r.quote) > 30
+    }
+    assert not long, f"quotes longer than {thesis_quotes.QUOTE_MAX_WORDS} words: {long}"
 
 
 def test_quotes_verbatim_in_thesis():
-    if not thesis.THESIS_TXT.is_file():
-        pytest.skip(f"the thesis text is not here ({thesis.THESIS_TXT}): quotes not checked")
-    text = thesis.normalise_text(thesis.THESIS_TXT.read_text(encoding="utf-8"))
+    if not thesis_quotes.THESIS_TXT.is_file():
+        pytest.skip(f"the thesis text is not here ({thesis_quotes.THESIS_TXT}): quotes not checked")
+    text = thesis_quotes.normalise_text(thesis_quotes.THESIS_TXT.read_text(encoding="utf-8"))
     c = thesis.claims()
-    missing = [r.claim_id for r in c.itertuples() if thesis.find_quote(r.quote, text) < 0]
-    assert not missing, f"quotes not found verbatim in {thesis.THESIS_TXT}: {missing}"
+    missing = [r.claim_id for r in c.itertuples() if thesis_quotes.find_quote(r.quote, text) < 0]
+    assert not missing, f"quotes not found verbatim in {thesis_quotes.THESIS_TXT}: {missing}"
 
 
 def test_a_wrong_quote_fails():
-    if not thesis.THESIS_TXT.is_file():
-        pytest.skip(f"the thesis text is not here ({thesis.THESIS_TXT})")
-    text = thesis.normalise_text(thesis.THESIS_TXT.read_text(encoding="utf-8"))
+    if not thesis_quotes.THESIS_TXT.is_file():
+        pytest.skip(f"the thesis text is not here ({thesis_quotes.THESIS_TXT})")
+    text = thesis_quotes.normalise_text(thesis_quotes.THESIS_TXT.read_text(encoding="utf-8"))
     right = "However, there is no learning with the vision-based states."
-    assert thesis.find_quote(right, text) >= 0
+    assert thesis_quotes.find_quote(right, text) >= 0
     for wrong in (
         "However, there is only a little learning with the vision-based states.",  # a changed word
         "however, there is no learning with the vision-based states.",  # case is kept
         "The vision-based agent gets worse with training.",  # the invented claim
         "There is an improvement in the performance of the vision-based agent as the number of identifiable [\u2026] features are increased.",  # an omission bridges nothing
     ):
-        assert thesis.find_quote(wrong, text) < 0, wrong
+        assert thesis_quotes.find_quote(wrong, text) < 0, wrong
 
 
 @pytest.mark.parametrize(
@@ -184,17 +189,17 @@ def test_a_wrong_quote_fails():
     ],
 )
 def test_normalisation(text, quote):
-    assert thesis.find_quote(quote, text) == 0
-    assert thesis.find_quote(quote.replace("e", "a", 1) + " x", text) < 0
+    assert thesis_quotes.find_quote(quote, text) == 0
+    assert thesis_quotes.find_quote(quote.replace("e", "a", 1) + " x", text) < 0
 
 
 def test_a_quote_is_one_unbroken_stretch_and_words_are_counted():
-    assert thesis.find_quote("start end", "start middle end") < 0
-    assert thesis.find_quote("start [...] end", "start middle end") < 0
-    assert thesis.find_quote("middle end", "start middle end") == 6
-    assert thesis.quote_words("one two  three") == 3
+    assert thesis_quotes.find_quote("start end", "start middle end") < 0
+    assert thesis_quotes.find_quote("start [...] end", "start middle end") < 0
+    assert thesis_quotes.find_quote("middle end", "start middle end") == 6
+    assert thesis_quotes.quote_words("one two  three") == 3
     with pytest.raises(ValueError, match="empty"):
-        thesis.find_quote("  ", "text")
+        thesis_quotes.find_quote("  ", "text")
 
 
 def test_loader_error_names_arguments():

@@ -3,14 +3,12 @@
 ``published.csv`` holds one row per published number (chapter, place in the thesis, task,
 condition, measure, value, unit, note) and ``claims.csv`` one row per qualitative claim
 (chapter, place, notebook, claim id, claim, quote); see ``data/thesis/README.md``. Notebooks
-compare their measurements with these rows instead of retyping the thesis' numbers; a claim's
-quote is checked against the thesis' plain text (:data:`THESIS_TXT`, next to the project).
+compare their measurements with these rows instead of retyping the thesis' numbers (the tests
+check each claim's quote against the thesis' plain text: tests/thesis_quotes.py).
 """
 
 from __future__ import annotations
 
-import re
-import unicodedata
 from pathlib import Path
 
 import numpy as np
@@ -21,10 +19,6 @@ PUBLISHED_CSV = DATA_DIR / "published.csv"
 CLAIMS_CSV = DATA_DIR / "claims.csv"
 PUBLISHED_COLUMNS = ("chapter", "where", "task", "condition", "measure", "value", "unit", "note")
 CLAIMS_COLUMNS = ("chapter", "where", "notebook", "claim_id", "claim", "quote", "narrower_form")
-#: the thesis as plain text, shared next to the project (not part of the repository)
-THESIS_TXT = Path(__file__).resolve().parents[3] / "shared" / "thesis" / "thesis.txt"
-#: longest quote, in words (whitespace-separated tokens of the normalised quote)
-QUOTE_MAX_WORDS = 30
 
 
 def parse_condition(condition: str) -> dict[str, str]:
@@ -107,43 +101,3 @@ def claims(notebook: str | int | None = None) -> pd.DataFrame:
         nb = f"{int(notebook):02d}" if str(notebook).isdigit() else str(notebook)
         df = df[df["notebook"] == nb]
     return df.reset_index(drop=True)
-
-
-# the whole normalisation, in order (nothing else is changed, case included)
-_NORMALISE = (
-    (re.compile("\u00ad"), ""),  # soft hyphens
-    (re.compile(r"(?<=[A-Za-z])-[ \t]*\r?\n[ \t]*(?=[a-z])"), ""),  # a word hyphenated at a line end
-    (re.compile(r"</?(?:i|b|em|strong)>"), ""),  # HTML emphasis tags
-    (re.compile(r"\*+"), ""),  # markdown emphasis (*word*, **word**)
-    (re.compile("[\u201c\u201d\u201e\u201f\u00ab\u00bb]"), '"'),  # double quotation marks
-    (re.compile("[\u2018\u2019\u201a\u201b]"), "'"),  # single quotation marks and apostrophes
-    (re.compile("[\u2010\u2011\u2012\u2013\u2014\u2015\u2212]"), "-"),  # hyphen and dash variants, minus
-    (re.compile(r"\s+"), " "),  # any run of whitespace (line breaks, tabs, no-break spaces)
-)
-
-
-def normalise_text(text: str) -> str:
-    """``text`` with the layout and markup differences of :data:`_NORMALISE` removed (Unicode NFC
-    first); the words, their case and their punctuation are kept, so a quote must be verbatim."""
-    out = unicodedata.normalize("NFC", str(text))
-    for pattern, repl in _NORMALISE:
-        out = pattern.sub(repl, out)
-    return out.strip()
-
-
-def quote_words(quote: str) -> int:
-    """Words of ``quote``: whitespace-separated tokens of the normalised quote."""
-    return len(normalise_text(quote).split())
-
-
-def find_quote(quote: str, text: str) -> int:
-    """Where the normalised ``quote`` starts in the normalised ``text`` (-1: not there).
-
-    A quote is one unbroken stretch of the thesis: no omission marks ("[…]") bridge a gap.
-    ``text`` is normalised here; pass it already normalised (:func:`normalise_text` is
-    idempotent) to check many quotes quickly.
-    """
-    quote = normalise_text(quote)
-    if not quote:
-        raise ValueError("quote must not be empty")
-    return normalise_text(text).find(quote)
