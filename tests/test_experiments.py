@@ -6,7 +6,6 @@ from visrl.analysis.cache import cache_key
 from visrl.analysis.experiments import (
     condition_grid,
     final_performance,
-    grouped_run_means,
     run_conditions,
     total_training_steps,
 )
@@ -88,18 +87,6 @@ def synthetic_frame():
                     )
                 )
     return pd.DataFrame(rows)
-
-
-def test_grouped_run_means_by_hand():
-    df = synthetic_frame()
-    g = grouped_run_means(df, 5)
-    c0 = g[g.condition == 0].sort_values("block")
-    # episode means over runs: ep + 0.5; blocks of 5: mean(0.5..4.5) = 2.5, mean(5.5..9.5) = 7.5
-    np.testing.assert_allclose(c0.steps, [2.5, 7.5])
-    np.testing.assert_allclose(g[g.condition == 1].steps, [102.5, 107.5])
-    assert list(c0.episode) == [0, 5]
-    with pytest.raises(ValueError, match="block must be an integer"):
-        grouped_run_means(df, 0)
 
 
 def test_final_performance_and_totals():

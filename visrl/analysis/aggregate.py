@@ -34,11 +34,6 @@ def iqm(values, axis: int = -1) -> np.ndarray:
     return (x * w).sum(axis=-1) / w.sum()
 
 
-def _strata_indices(strata: np.ndarray) -> list[np.ndarray]:
-    _, inv = np.unique(strata, return_inverse=True)
-    return [np.flatnonzero(inv == k) for k in range(inv.max() + 1)]
-
-
 def stratified_bootstrap(
     values,
     strata,
@@ -59,7 +54,7 @@ def stratified_bootstrap(
     est = float(statistic(v))
     if v.size < 2 or np.all(v == v[0]):
         return (est, np.nan, np.nan)
-    samples = tuple(v[m] for m in _strata_indices(strata))
+    samples = tuple(v[strata == k] for k in np.unique(strata))
 
     def pooled(*xs, axis=-1):
         return statistic(np.concatenate(xs, axis=axis), axis=axis)

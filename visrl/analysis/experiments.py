@@ -152,20 +152,6 @@ def _condition_cols(df: pd.DataFrame) -> list[str]:
     return [c for c in df.columns if c not in METRICS and c not in ("run", "episode")]
 
 
-def grouped_run_means(df: pd.DataFrame, block: int, metrics=("steps", "sum_abs_dq", "return")) -> pd.DataFrame:
-    """docs/method.md §8.1 "grouped run means" per (condition, block) (:func:`visrl.analysis.blocks.grouped_run_means`),
-    ``episode`` here the block's first episode; a last partial block is kept."""
-    check_int("block", block, min_value=1)
-    metrics = list(metrics)
-    missing = [m for m in metrics + ["episode", "run"] if m not in df.columns]
-    if missing:
-        raise ValueError(f"df must have the columns {missing} (a frame from run_conditions)")
-    cond = _condition_cols(df.drop(columns=[c for c in METRICS if c not in metrics]))
-    out = blocks.grouped_run_means(df, metrics, block, cond).sort_values(cond + ["block"], kind="stable")
-    out["episode"] = out["block"] * block  # this function's label: the block's first episode
-    return out[cond + ["block"] + metrics + ["episode"]].reset_index(drop=True)
-
-
 def final_performance(df: pd.DataFrame, block: int | None = None, metric: str = "steps") -> pd.DataFrame:
     """Each run's mean ``metric`` over its last ``block`` episodes (default: the last fifth, the fully
     greedy part of the schedules of docs/method.md §6.2)."""

@@ -46,24 +46,6 @@ def parse_rule(rule: str) -> tuple[str, float | None]:
     raise ValueError(f"rule must be one of {list(RULES)} (e.g. 'within 20%'); got {rule!r}")
 
 
-def _published(where: str, measure: str, thesis: pd.DataFrame | None) -> pd.DataFrame:
-    if thesis is None:
-        thesis = published(where=where)
-    rows = thesis[(thesis["where"] == where) & (thesis["measure"] == measure)]
-    if rows.empty:
-        raise ValueError(f"no published value for where={where!r}, measure={measure!r}")
-    return rows.reset_index(drop=True)
-
-
-def _condition_keys(row: pd.Series, thesis: pd.DataFrame) -> dict[str, str]:
-    keys = [c for c in thesis.columns if c not in PUBLISHED_COLUMNS]
-    return {k: str(row[k]) for k in keys if str(row[k]) != ""}
-
-
-def _short_condition(keys: Mapping[str, str]) -> str:
-    return " / ".join(keys.values()) if keys else "-"
-
-
 def side_by_side(
     measured_runs: pd.DataFrame,
     where: str,
@@ -88,10 +70,14 @@ def side_by_side(
         value = measure if measure in measured_runs.columns else "value"
     if value not in measured_runs.columns or "task" not in measured_runs.columns:
         raise ValueError(f"measured_runs must have the columns 'task' and {value!r}; has {list(measured_runs.columns)}")
-    pub = _published(where, measure, thesis)
+    thesis = published(where=where) if thesis is None else thesis
+    pub = thesis[(thesis["where"] == where) & (thesis["measure"] == measure)].reset_index(drop=True)
+    if pub.empty:
+        raise ValueError(f"no published value for where={where!r}, measure={measure!r}")
+    key_columns = [c for c in pub.columns if c not in PUBLISHED_COLUMNS]
     rows = []
     for _, r in pub.iterrows():
-        keys = _condition_keys(r, pub)
+        keys = {k: str(r[k]) for k in key_columns if str(r[k]) != ""}
         missing = [k for k in keys if k not in measured_runs.columns]
         if missing:
             raise ValueError(f"measured_runs must have the condition columns {missing} used by {where!r}")
@@ -113,7 +99,7 @@ def side_by_side(
                 "ci_high": hi,
                 "n_runs": int(vals.size),
                 "ratio": m / t if vals.size and t != 0 else np.nan,
-                "_short": _short_condition(keys),
+                "_short": " / ".join(keys.values()) if keys else "-",
             }
         )
     for row in rows:
