@@ -86,15 +86,14 @@ def find_notebooks(only: str | None = None, folder: Path = NOTEBOOKS) -> list[Pa
 
 
 def declared_parameters(notebook: Path) -> dict[str, str]:
-    """The notebook's parameters (papermill) and their default values as written."""
     import papermill  # deferred: heavy (nbconvert, jupyter_client) and only needed to run notebooks
 
     return {name: p.get("default") for name, p in papermill.inspect_notebook(str(notebook)).items()}
 
 
 def run_dir(output_dir: str | os.PathLike, quick: bool, reference: bool, books=(), user: dict | None = None) -> Path:
-    """The folder of a run's records: ``full/`` for the reference run, ``quick/`` for quick runs, and
-    for any other full-mode run a folder named for it, ``full-<numbers>[-<name>=<value>...]``."""
+    """``full/`` for the reference run, ``quick/`` for quick runs, else a folder named for the run,
+    ``full-<numbers>[-<name>=<value>...]``."""
     if quick:
         return Path(output_dir) / "quick"
     if reference:
@@ -107,13 +106,12 @@ def run_dir(output_dir: str | os.PathLike, quick: bool, reference: bool, books=(
 
 
 def is_reference(books, quick: bool, user: dict) -> bool:
-    """The reference run: every notebook, full mode, each at its defaults (only it writes figures/ and docs)."""
     return not quick and not user and list(books) == find_notebooks()
 
 
 def publish_figures(made: Path, figures: Path) -> None:
-    """Make ``figures`` hold exactly the figures the reference run made (in ``made``): new or changed
-    files copied in atomically, unchanged ones left as they are, the ones no longer made removed."""
+    """Make ``figures`` hold exactly the figures the reference run made: new or changed files copied
+    in atomically, unchanged ones left alone, the ones no longer made removed."""
     new = {p.name: p for p in made.iterdir() if p.suffix in FIGURE_SUFFIXES} if made.exists() else {}
     changed = [
         n
@@ -257,7 +255,6 @@ def read_json(path: Path) -> dict:
 
 
 def merge_summary(path: Path, rows: list[dict]) -> pd.DataFrame:
-    """Write ``summary.csv``: the previous rows of notebooks not in ``rows``, and ``rows``."""
     new = {r["notebook"] for r in rows}
     kept = [r for r in read_summary(path) if r.get("notebook") not in new]
     clean = [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows]
@@ -269,7 +266,6 @@ def merge_summary(path: Path, rows: list[dict]) -> pd.DataFrame:
 
 
 def manifest_entry(row: dict, params: dict, defaults: dict, git: dict, env: dict) -> dict:
-    """Per notebook: result hashes (from its findings), seed, commit, dirty flag, versions."""
     f = row.get("_findings") or {}
     seed = f.get("seed")
     if seed is None:
@@ -288,7 +284,6 @@ def manifest_entry(row: dict, params: dict, defaults: dict, git: dict, env: dict
 
 
 def merge_manifest(path: Path, entries: dict, quick: bool) -> dict:
-    """Write ``manifest.json``: previous entries of other notebooks kept, ``entries`` updated."""
     books = read_json(path).get("notebooks", {})
     books = {**(books if isinstance(books, dict) else {}), **entries}
     manifest = {"mode": "quick" if quick else "full", "updated": _now(), "notebooks": dict(sorted(books.items()))}
@@ -306,8 +301,7 @@ def write_docs(
     figures: Path = FIGURES_DIR,
     pinned: Path = report.PINNED_JSON,
 ) -> None:
-    """The reference run: ``docs/results.md`` from its findings and figures, the README's glance
-    table and ``pinned`` (the evidence tests/test_pinned.py re-judges)."""
+    """The reference run's ``docs/results.md``, README glance table and ``pinned`` (tests/test_pinned.py)."""
     glance = report.write_results_doc(out, docs, summary.to_dict("records"), manifest, env, figures)
     report.update_readme(readme, glance, link=os.path.relpath(docs, readme.parent))
     report.write_pinned(out, pinned, manifest)
@@ -319,7 +313,6 @@ def write_docs(
 
 @contextlib.contextmanager
 def kernel_environment(no_cache: bool, scheduler: str | None):
-    """Set the variables the notebook kernels inherit; start a LocalCluster for ``local``."""
     saved = dict(os.environ)
     try:
         with contextlib.ExitStack() as stack:
@@ -354,20 +347,18 @@ def check_scheduler(address: str | None) -> str | None:
 
 
 def usable_cores() -> int:
-    """Cores this process may run on (its CPU affinity where the platform tells)."""
     with contextlib.suppress(AttributeError):
         return len(os.sched_getaffinity(0))
     return os.cpu_count() or 1
 
 
 def _last_seconds(previous: list[dict]) -> dict[str, float]:
-    """Each notebook's last recorded run time (unreadable ones left out)."""
     seconds = {r.get("notebook"): float(pd.to_numeric(r.get("seconds"), errors="coerce")) for r in previous}
     return {k: v for k, v in seconds.items() if v == v}
 
 
 def longest_first(books, previous: list[dict]) -> list:
-    """``books`` ordered by their last recorded run time, longest first (unknown ones first, in order)."""
+    """``books`` by their last recorded run time, longest first (unknown ones first, in order)."""
     seconds = _last_seconds(previous)
     return sorted(books, key=lambda b: -seconds.get(b.stem, float("inf")))
 
@@ -386,9 +377,9 @@ def run_batch(
     figures: Path = FIGURES_DIR,
     pinned: Path = report.PINNED_JSON,
 ) -> int:
-    """Run ``books`` into the run's folder (:func:`run_dir`; ``jobs`` at a time) and merge the records.
-    The ``reference`` run (every notebook, full mode, default parameters) then publishes its figures to
-    ``figures`` and writes ``docs``, the glance table of ``readme`` and ``pinned``, if every notebook succeeded."""
+    """Run ``books`` into the run's folder, ``jobs`` at a time, and merge the records; the ``reference``
+    run then publishes its figures and writes ``docs``, ``readme``'s glance table and ``pinned``, if
+    every notebook succeeded."""
     jobs = check_int("jobs", jobs, min_value=1, max_value=64)
     out = ensure_dir(run_dir(output_dir, quick, reference, books, user))
     if reference:  # the reference's figures are made afresh, so it knows which ones it no longer makes

@@ -16,6 +16,7 @@ import pandas as pd
 from scipy import stats as _st
 
 from visrl.core.seeding import make_rng
+from visrl.core.stats import bootstrap_interval
 from visrl.core.validation import check_int, check_range
 
 
@@ -59,18 +60,7 @@ def stratified_bootstrap(
     def pooled(*xs, axis=-1):
         return statistic(np.concatenate(xs, axis=axis), axis=axis)
 
-    rng = make_rng(seed_seq if seed_seq is not None else np.random.SeedSequence(0))
-    res = _st.bootstrap(
-        samples,
-        pooled,
-        n_resamples=n_resamples,
-        confidence_level=level,
-        method="percentile",
-        vectorized=True,
-        paired=False,
-        rng=rng,
-    )
-    return (est, float(res.confidence_interval.low), float(res.confidence_interval.high))
+    return (est, *bootstrap_interval(samples, pooled, level=level, n_resamples=n_resamples, seed_seq=seed_seq))
 
 
 def _groups(final: pd.DataFrame, value: str, by: list, extra: list, seed_seq):
@@ -141,29 +131,10 @@ def performance_profiles(
         frac = below.mean(axis=0)
         lo = hi = np.full(taus.size, np.nan)
         if v.size >= 2:
-            res = _st.bootstrap(
-                (below,),
-                np.mean,
-                axis=0,
-                n_resamples=n_resamples,
-                confidence_level=level,
-                method="percentile",
-                vectorized=True,
-                rng=make_rng(ss),
-            )
+            kw = dict(n_resamples=n_resamples, confidence_level=level, method="percentile", rng=make_rng(ss))
+            ci = _st.bootstrap((below,), np.mean, axis=0, vectorized=True, **kw).confidence_interval
             # a constant column (every run below or above tau) has a degenerate band: the value itself
-            lo = np.where(np.isnan(res.confidence_interval.low), frac, res.confidence_interval.low)
-            hi = np.where(np.isnan(res.confidence_interval.high), frac, res.confidence_interval.high)
-        out.append(
-            pd.DataFrame(
-                {
-                    **{c: [k] * taus.size for c, k in zip(by, key)},
-                    "tau": taus,
-                    "fraction": frac,
-                    "lo": lo,
-                    "hi": hi,
-                    "n_runs": v.size,
-                }
-            )
-        )
+            lo, hi = np.where(np.isnan(ci.low), frac, ci.low), np.where(np.isnan(ci.high), frac, ci.high)
+        columns = {"tau": taus, "fraction": frac, "lo": lo, "hi": hi, "n_runs": v.size}
+        out.append(pd.DataFrame({**{c: [k] * taus.size for c, k in zip(by, key)}, **columns}))
     return pd.concat(out, ignore_index=True)

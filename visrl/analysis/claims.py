@@ -92,12 +92,9 @@ class Claim:
     p_adj: float | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
-        keys = ("claim_id", "kind", "claim", "verdict", "evidence", "test", "p_value", "p_holm", "margin")
-        d = {k: getattr(self, k) for k in keys}
-        d.update(runs_needed=self.runs_needed, robust=self.robust, thesis=self.thesis)
-        for k in ("p_value", "p_holm", "margin"):
-            d[k] = _json_number(d[k])
-        return d
+        d = {k: getattr(self, k) for k in ("claim_id", "kind", "claim", "verdict", "evidence", "test")}
+        d |= {k: _json_number(getattr(self, k)) for k in ("p_value", "p_holm", "margin")}
+        return d | {"runs_needed": self.runs_needed, "robust": self.robust, "thesis": self.thesis}
 
 
 def _json_number(x):

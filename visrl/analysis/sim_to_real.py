@@ -40,9 +40,8 @@ def _per_run(study: pd.DataFrame, block: int) -> pd.DataFrame:
 
 
 def offset_table(study: pd.DataFrame, reference: str = "simulation", block: int = 10) -> pd.DataFrame:
-    """Per variant: total training steps, final steps (mean of the last ``block`` episodes)
-    and flight hours per run, as means over runs with 95% CIs, and the offset from
-    ``reference`` paired by run (same seeds) with its CI."""
+    """Per variant: total training steps, final steps (last ``block`` episodes) and flight hours per
+    run (means over runs, 95% CIs) and the offset from ``reference`` paired by run."""
     per_run = _per_run(study, block)
     ref = per_run[per_run.variant == reference].set_index("run")
     rows = []
@@ -60,9 +59,8 @@ def offset_table(study: pd.DataFrame, reference: str = "simulation", block: int 
 
 
 def effect_table(study: pd.DataFrame, block: int = 10) -> pd.DataFrame:
-    """Paired (same seeds) differences between variants with 95% CIs, for total training
-    steps, final steps and flight hours per run; ``share_of_offset`` is the effect divided by
-    the whole sim-to-real offset, given only where that offset's CI excludes 0."""
+    """Paired differences between the variants of :data:`EFFECTS` with 95% CIs; ``share_of_offset`` is
+    the effect over the whole sim-to-real offset, given only where that offset's CI excludes 0."""
     per_run = _per_run(study, block).set_index(["variant", "run"])
     have = set(per_run.index.get_level_values(0))
     rows = []

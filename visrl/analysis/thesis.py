@@ -22,7 +22,6 @@ CLAIMS_COLUMNS = ("chapter", "where", "notebook", "claim_id", "claim", "quote", 
 
 
 def parse_condition(condition: str) -> dict[str, str]:
-    """``"start=fixed;actions=primitive"`` -> ``{"start": "fixed", "actions": "primitive"}`` ("" -> {})."""
     out: dict[str, str] = {}
     text = "" if condition is None or (isinstance(condition, float) and np.isnan(condition)) else str(condition)
     for part in filter(None, (p.strip() for p in text.split(";"))):
@@ -43,12 +42,8 @@ def _read(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
 
 
 def published(chapter=None, where: str | None = None, task: str | None = None) -> pd.DataFrame:
-    """The published values, optionally filtered by chapter, place and task.
-
-    Columns: the file's columns (``value`` as float, the others as strings, ``condition``
-    kept as written) followed by one column per condition key (in order of first use),
-    holding that key's value or "" where the row does not set it.
-    """
+    """The published values, optionally filtered: the file's columns (``value`` a float) and one
+    column per condition key, "" where the row does not set it."""
     df = _read(PUBLISHED_CSV, PUBLISHED_COLUMNS)
     df["value"] = df["value"].astype(float)
     parsed = [parse_condition(c) for c in df["condition"]]
@@ -69,11 +64,8 @@ def published(chapter=None, where: str | None = None, task: str | None = None) -
 
 
 def published_value(where: str, task: str, condition: str, measure: str) -> float:
-    """The one published value at (where, task, condition, measure).
-
-    ``condition`` is compared as parsed key=value pairs, so their order does not matter.
-    Raises ``KeyError`` naming the arguments unless exactly one row matches.
-    """
+    """The one published value at (where, task, condition, measure) (conditions compared as parsed
+    pairs); a KeyError naming the arguments unless exactly one row matches."""
     df = published()
     want = parse_condition(condition)
     same = [parse_condition(c) == want for c in df["condition"]]
@@ -87,15 +79,14 @@ def published_value(where: str, task: str, condition: str, measure: str) -> floa
 
 
 def declaration_rules(rows) -> pd.DataFrame:
-    """A chapter's declared claims, ``rows`` of (claim id, form, data, test), as the two columns
-    (claim, rule) that :func:`visrl.core.notebook.print_rules` prints as wrapped lines."""
+    """A chapter's declared claims, rows of (claim id, form, data, test), as the (claim, rule) frame
+    :func:`visrl.core.notebook.print_rules` prints."""
     return pd.DataFrame(
         [(cid, f"{form}. Data: {data}. Test: {test}") for cid, form, data, test in rows], columns=["claim", "rule"]
     )
 
 
 def claims(notebook: str | int | None = None) -> pd.DataFrame:
-    """The thesis' qualitative claims (all columns strings), optionally of one notebook ("01" or 1)."""
     df = _read(CLAIMS_CSV, CLAIMS_COLUMNS)
     if notebook is not None:
         nb = f"{int(notebook):02d}" if str(notebook).isdigit() else str(notebook)

@@ -20,7 +20,7 @@ import numpy as np
 from scipy import stats as scipy_stats
 
 from visrl.core.seeding import make_rng
-from visrl.core.stats import bootstrap_ci, mean_ci, runs_needed_for_effect
+from visrl.core.stats import bootstrap_ci, bootstrap_interval, mean_ci, runs_needed_for_effect
 from visrl.core.validation import check_choice, check_int, check_range
 
 VERDICTS = ("reproduced", "not reproduced", "not shown", "not tested")
@@ -395,18 +395,9 @@ class RankOrder:
 
 
 def _bootstrap(data: tuple, statistic, paired: bool, n_boot: int, alpha: float, seed) -> tuple[float, float]:
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ci = scipy_stats.bootstrap(
-            data,
-            statistic,
-            paired=paired,
-            vectorized=True,
-            n_resamples=n_boot,
-            confidence_level=1 - alpha,
-            method="percentile",
-            rng=make_rng(_seed_seq(seed)),
-        ).confidence_interval
-    return float(ci.low), float(ci.high)
+    return bootstrap_interval(
+        data, statistic, level=1 - alpha, n_resamples=n_boot, seed_seq=_seed_seq(seed), paired=paired
+    )
 
 
 def _child_seed(seed, k: int) -> np.random.SeedSequence:

@@ -34,6 +34,26 @@ def mean_ci(values, level: float = 0.95) -> tuple[float, float, float]:
     return (m, m - h, m + h)
 
 
+def bootstrap_interval(
+    data: tuple,
+    statistic,
+    *,
+    level: float = 0.95,
+    n_resamples: int = 9999,
+    seed_seq: np.random.SeedSequence | None = None,
+    method: str = "percentile",
+    paired: bool = False,
+) -> tuple[float, float]:
+    """(lower, upper): ``scipy.stats.bootstrap`` interval of the vectorized ``statistic`` of the samples
+    ``data``, resampled by run from ``seed_seq`` (default ``SeedSequence(0)``): the one bootstrap of
+    the verdicts, the final-performance aggregates and :func:`bootstrap_ci`."""
+    rng = make_rng(seed_seq if seed_seq is not None else np.random.SeedSequence(0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        kw = dict(n_resamples=n_resamples, confidence_level=level, method=method, paired=paired, rng=rng)
+        ci = _st.bootstrap(data, statistic, vectorized=True, **kw).confidence_interval
+    return float(ci.low), float(ci.high)
+
+
 def bootstrap_ci(
     values,
     statistic=np.mean,
@@ -53,12 +73,8 @@ def bootstrap_ci(
     est = float(statistic(v, axis=-1))
     if v.size < 2 or np.all(v == v[0]):
         return (est, np.nan, np.nan)
-    rng = make_rng(seed_seq if seed_seq is not None else np.random.SeedSequence(0))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        res = _st.bootstrap(
-            (v,), statistic, n_resamples=n_resamples, confidence_level=level, method=method, vectorized=True, rng=rng
-        )
-    return (est, float(res.confidence_interval.low), float(res.confidence_interval.high))
+    kw = dict(level=level, n_resamples=n_resamples, seed_seq=seed_seq, method=method)
+    return (est, *bootstrap_interval((v,), statistic, **kw))
 
 
 def holm(pvalues) -> np.ndarray:
