@@ -196,17 +196,9 @@ def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: st
     counts = report.verdict_counts(data)
     claims = (data or {}).get("claims", [])
     not_reproduced = [c["claim"] for c in claims if c["verdict"] == "not reproduced" and c["kind"] == "thesis"]
-    return {
-        "notebook": notebook.stem,
-        "mode": "quick" if quick else "full",
-        "seconds": round(seconds, 1),
-        "result": result,
-        **{col: counts[v] for v, col in VERDICT_COLUMNS.items()},
-        "finished": _now(),
-        "not_reproduced_names": "; ".join(not_reproduced),
-        "error": error,
-        "_findings": data,
-    }
+    row = {"notebook": notebook.stem, "mode": "quick" if quick else "full", "seconds": round(seconds, 1)}
+    row |= {"result": result, **{col: counts[v] for v, col in VERDICT_COLUMNS.items()}, "finished": _now()}
+    return row | {"not_reproduced_names": "; ".join(not_reproduced), "error": error, "_findings": data}
 
 
 _events = None  # in a batch worker: the queue that carries (notebook, k, n) cell events to the display
