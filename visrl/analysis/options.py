@@ -15,7 +15,7 @@ from visrl.analysis import blocks
 from visrl.analysis.tables import comparison, comparison_frame
 from visrl.analysis.verdicts import band_verdict
 from visrl.core.seeding import make_rng
-from visrl.core.stats import mean_ci
+from visrl.core.stats import finite_values, mean_ci
 from visrl.core.validation import check_range
 from visrl.room.controllers import OPTION, RIGHT, rule_actions
 from visrl.room.rules import state_masks
@@ -222,11 +222,10 @@ def rule_agreement_per_run(q: np.ndarray, extended: bool, n_goals: int, states: 
 
 
 def ratio_interval(a, b, n_boot: int = 4999, seed=0, level: float = 0.95) -> tuple[float, float, float]:
-    """mean(a) / mean(b) with a percentile bootstrap interval over runs (each group resampled by
-    run; the same resampling as :class:`visrl.analysis.verdicts.Ratio`). NaNs with fewer than 2 runs."""
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    a, b = a[np.isfinite(a)], b[np.isfinite(b)]
+    """mean(a) / mean(b) with a percentile bootstrap interval over runs, each group resampled by run
+    (numpy index draws, not :class:`visrl.analysis.verdicts.Ratio`'s scipy bootstrap: kept so that the
+    option-factor verdicts stay those of the reference run). NaNs with fewer than 2 runs."""
+    a, b = finite_values(a), finite_values(b)
     if a.size < 2 or b.size < 2:
         m = float(a.mean() / b.mean()) if a.size and b.size else float("nan")
         return m, float("nan"), float("nan")

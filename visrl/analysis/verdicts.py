@@ -20,7 +20,7 @@ import numpy as np
 from scipy import stats as scipy_stats
 
 from visrl.core.seeding import make_rng
-from visrl.core.stats import bootstrap_ci, bootstrap_interval, mean_ci, runs_needed_for_effect
+from visrl.core.stats import bootstrap_ci, bootstrap_interval, finite_values, mean_ci, runs_needed_for_effect
 from visrl.core.validation import check_choice, check_int, check_range
 
 VERDICTS = ("reproduced", "not reproduced", "not shown", "not tested")
@@ -51,14 +51,9 @@ def _ci_text(m: float, lo: float, hi: float) -> str:
     return f"{fmt_value(m)} [{fmt_value(lo)}, {fmt_value(hi)}]" if np.isfinite(lo) else f"{fmt_value(m)} (no interval)"
 
 
-def _values(v) -> np.ndarray:
-    a = np.asarray(v, dtype=float).ravel()
-    return a[np.isfinite(a)]
-
-
 def _samples(a, b, paired: bool = False) -> tuple[np.ndarray, np.ndarray | float, list[int]]:
-    a = _values(a)
-    b = float(b) if np.ndim(b) == 0 else _values(b)
+    a = finite_values(a)
+    b = float(b) if np.ndim(b) == 0 else finite_values(b)
     if paired and (np.ndim(b) == 0 or a.size != b.size):
         raise ValueError("paired=True needs a and b of the same length (one value per run, same seeds)")
     return a, b, [a.size] + ([] if np.ndim(b) == 0 else [b.size])
@@ -84,7 +79,7 @@ def _by_sign(alpha: float, sign: int, want: int, tie: bool = False) -> Callable[
 def positive_mean_ci(values, alpha: float = ALPHA, seed: int = 0) -> tuple[float, float, float]:
     """(mean, low, high) over runs: the t interval, or, for values that cannot be negative whose t
     interval would reach below 0, a seeded percentile bootstrap (no "126.7 [-73.2, 326.5]" steps)."""
-    v = _values(values)
+    v = finite_values(values)
     m, lo, hi = mean_ci(v, 1 - alpha)
     if v.size >= 2 and v.min() >= 0 and lo < 0 and v.std() > 0:
         _, lo, hi = bootstrap_ci(v, np.mean, 1 - alpha, n_resamples=1999, seed_seq=_seed_seq(seed), method="percentile")

@@ -16,7 +16,8 @@ from visrl.core.seeding import make_rng
 from visrl.core.validation import check_int, check_range
 
 
-def _finite(values) -> np.ndarray:
+def finite_values(values) -> np.ndarray:
+    """The finite values, flattened: what every statistic over runs is computed from."""
     v = np.asarray(values, dtype=float).ravel()
     return v[np.isfinite(v)]
 
@@ -24,7 +25,7 @@ def _finite(values) -> np.ndarray:
 def mean_ci(values, level: float = 0.95) -> tuple[float, float, float]:
     """(mean, lower, upper): the t interval of the mean over the finite values (NaN bounds below two)."""
     check_range("level", level, 0.0, 1.0, lo_open=True, hi_open=True)
-    v = _finite(values)
+    v = finite_values(values)
     if v.size == 0:
         return (np.nan, np.nan, np.nan)
     m = float(v.mean())
@@ -67,7 +68,7 @@ def bootstrap_ci(
     (default ``SeedSequence(0)``)."""
     check_range("level", level, 0.0, 1.0, lo_open=True, hi_open=True)
     check_int("n_resamples", n_resamples, min_value=1)
-    v = _finite(values)
+    v = finite_values(values)
     if v.size == 0:
         return (np.nan, np.nan, np.nan)
     est = float(statistic(v, axis=-1))
