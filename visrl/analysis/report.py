@@ -127,7 +127,7 @@ def md_table(headers, rows, align=None, shrink=(), max_width: int = MAX_WIDTH) -
     return "\n".join([line(headers), rule] + [line(r) for r in rows])
 
 
-def _wrap(text: str, indent: str = "  ") -> str:
+def _wrap(text: str, indent: str = "") -> str:
     return textwrap.fill(text, width=MAX_WIDTH, subsequent_indent=indent, break_on_hyphens=False)
 
 
@@ -173,7 +173,7 @@ def before_after(entries: list[dict], before: dict[str, dict]) -> str:
         f"claim; before: {', '.join(sources)})."
     )
     table = md_table(["notebook", *VERDICTS], rows, align=["l", "r", "r", "r", "r"], shrink=("notebook",))
-    return _wrap(caption, indent="") + "\n\n" + table
+    return _wrap(caption) + "\n\n" + table
 
 
 #: every verdict before the engines drew their random numbers in-kernel (issue 18), and why a verdict flipped
@@ -209,7 +209,6 @@ def streams_before_after(entries: list[dict], before: list[dict], reasons: dict[
             f"streams keyed by each run's SeedSequence instead of PCG64 generators buffered from Python), "
             f"so every run drew new numbers. {len(before) - len(flips)} of {len(before)} verdicts are "
             f"unchanged, {len(flips)} flipped (before: {source}).",
-            indent="",
         ),
         "",
         md_table(["nb", "id", "kind", "before", "after", ""], rows, shrink=("id",)),
@@ -219,17 +218,15 @@ def streams_before_after(entries: list[dict], before: list[dict], reasons: dict[
         for b, a in flips:
             reason = reasons.get(b["claim_id"], "no reason written yet")
             v, ev = (a["verdict"], a["evidence"]) if a else ("not run", "not run")
-            out.append(
-                _wrap(
-                    f"- **{b['claim_id']}**: before *{b['verdict']}*: {b['evidence']}; after *{v}*: {ev}. Reason: {reason}"
-                )
+            text = (
+                f"- **{b['claim_id']}**: before *{b['verdict']}*: {b['evidence']}; after *{v}*: {ev}. Reason: {reason}"
             )
+            out.append(_wrap(text, "  "))
     if added:
         out += [
             "",
             _wrap(
                 "Judged now but not before: " + ", ".join(f"{c['claim_id']} ({c['verdict']})" for c in added) + ".",
-                indent="",
             ),
         ]
     return "\n".join(out)
@@ -264,7 +261,7 @@ def comparison_table(table: dict) -> str:
     caption += ["; ".join(f"{k}: {v}" for k, v in shared.items())] if shared else []
     caption += [f"rule: {table['rule']}"] if table.get("rule") else []
     return (
-        _wrap(". ".join(c.rstrip(".") for c in caption if c) + ".", indent="")
+        _wrap(". ".join(c.rstrip(".") for c in caption if c) + ".")
         + "\n\n"
         + md_table(headers, body, align=align, shrink=tuple(varying) + ("verdict",))
     )
@@ -290,7 +287,9 @@ def claims_table(claims: list[dict]) -> str:
             where = (c.get("thesis") or {}).get("where")
             text = f"- **{c['claim_id']}**{f' ({where})' if where else ''} {c['claim']} — *{c['verdict']}*."
             notes.append(
-                _wrap(text + (f" {c['evidence']}" if c.get("evidence") else "") + (f" ({extra})" if extra else ""))
+                _wrap(
+                    text + (f" {c['evidence']}" if c.get("evidence") else "") + (f" ({extra})" if extra else ""), "  "
+                )
             )
     return "\n".join(tables + notes)
 
@@ -321,7 +320,7 @@ def reproducibility(entry: dict, common: dict) -> str:
         text += " Package versions: as under *Environment* above."
     elif versions:
         text += f" Python {m.get('python', '?')}; {_versions_line(differ)}."
-    return _wrap(text, indent="")
+    return _wrap(text)
 
 
 def notebook_section(entry: dict, common: dict, figures_url: str = "../figures") -> str:
@@ -341,7 +340,7 @@ def notebook_section(entry: dict, common: dict, figures_url: str = "../figures")
         out += ["", "### Conclusions", ""]
         for study, para in f["conclusions"].items():
             stop = "" if study.endswith((".", "?", "!")) else "."  # a heading asking a question keeps its mark
-            out += [_wrap(f"**{study}{stop}** {para}", indent=""), ""]
+            out += [_wrap(f"**{study}{stop}** {para}"), ""]
         out.pop()
     made = entry.get("figure_files", [])  # what the figures folder holds: a figure not made is never linked
     figures = [name for name in dict.fromkeys([*f.get("figures", []), *made]) if name in made]
@@ -367,7 +366,6 @@ def render_results(
             "What the full batch (`python -m visrl.batch`) found, notebook by notebook: the thesis' "
             "published values beside this reproduction's, the verdict on every claim, the key "
             "figures and how to reproduce each run. Written by the batch; do not edit by hand.",
-            indent="",
         ),
         "",
         "## Results at a glance",
@@ -380,7 +378,6 @@ def render_results(
             "both); *untested* not tested (with the reason: not measured, or true by construction). "
             "*checks*: the project's own checks of what the thesis does not claim that hold / all; "
             "*hypoth.*: notebook 07's explanations of gaps that hold / all; *time*: run time.",
-            indent="",
         ),
         "",
     ]
@@ -396,7 +393,6 @@ def render_results(
             _wrap(
                 f"Python {environment.get('python', '?')} on {environment.get('platform', '?')}; "
                 f"{_versions_line(environment.get('packages', {}))}.",
-                indent="",
             ),
             "",
         ]
