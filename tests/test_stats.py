@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 from scipy import stats as st
 
+from visrl.analysis.verdicts import Equivalence
 from visrl.core.stats import (
     bootstrap_ci,
     holm,
@@ -37,8 +38,6 @@ def test_bootstrap_ci_close_to_t_interval_and_seeded():
 
 def test_tost_p_value_against_welch_by_hand():
     # the TOST p-value of verdicts.Equivalence: the larger one-sided Welch p-value
-    from visrl.analysis.verdicts import Equivalence
-
     rng = np.random.default_rng(5)
     a, b = rng.normal(0.0, 1.0, 30), rng.normal(0.1, 1.5, 25)
     margin = 0.8
