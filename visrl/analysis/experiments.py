@@ -87,16 +87,9 @@ def run_conditions(
     ``camera_calls`` (each process has its own memo) differ."""
     conditions = check_room_conditions(conditions)
     check_bool("cache", cache)
-    train_kw = dict(
-        camera=camera,
-        width=width,
-        height=height,
-        fov_deg=fov_deg,
-        return_q=return_q,
-        snapshot_episodes=tuple(snapshot_episodes),
-        record_runs=tuple(record_runs),
-        record_episodes=tuple(record_episodes),
-    )
+    train_kw = dict(camera=camera, width=width, height=height, fov_deg=fov_deg, return_q=return_q)
+    recorded = dict(snapshot_episodes=snapshot_episodes, record_runs=record_runs, record_episodes=record_episodes)
+    train_kw |= {k: tuple(v) for k, v in recorded.items()}  # hashable, and the same cache key for a list
     path = None
     if cache and result_cache.enabled():
         params = {"conditions": [asdict(c) for c in conditions], "n_runs": n_runs, "seed": seed, **train_kw}

@@ -47,19 +47,13 @@ def published(chapter=None, where: str | None = None, task: str | None = None) -
     df = _read(PUBLISHED_CSV, PUBLISHED_COLUMNS)
     df["value"] = df["value"].astype(float)
     parsed = [parse_condition(c) for c in df["condition"]]
-    keys: list[str] = []
-    for p in parsed:
-        keys += [k for k in p if k not in keys]
-    for k in keys:
+    for k in dict.fromkeys(k for p in parsed for k in p):  # in order of first use
         if k in df.columns:
             raise ValueError(f"condition key {k!r} clashes with a column of {PUBLISHED_CSV.name}")
         df[k] = [p.get(k, "") for p in parsed]
-    if chapter is not None:
-        df = df[df["chapter"] == str(chapter)]
-    if where is not None:
-        df = df[df["where"] == where]
-    if task is not None:
-        df = df[df["task"] == task]
+    for column, wanted in (("chapter", None if chapter is None else str(chapter)), ("where", where), ("task", task)):
+        if wanted is not None:
+            df = df[df[column] == wanted]
     return df.reset_index(drop=True)
 
 
