@@ -78,11 +78,8 @@ def run(books, out, quick, user=None, tmp=None, reference=False):
         declared,
         out,
         quick,
-        docs=docs,
-        readme=readme,
         reference=reference,
-        figures=figures,
-        pinned=tmp / "data" / "ledger" / "pinned.json",
+        to=batch.Published(docs, readme, figures, tmp / "data" / "ledger" / "pinned.json"),
     )
 
 
@@ -198,7 +195,8 @@ def test_two_notebooks_at_once_give_the_same_records_as_one_at_a_time(books, tmp
         readme = tmp_path / f"README_{jobs}.md"
         readme.write_text(f"# x\n\n{report.START}\nold\n{report.END}\n")
         docs = tmp_path / f"docs_{jobs}" / "results.md"
-        assert batch.run_batch(books, {"seed": 4}, declared, out, True, docs=docs, readme=readme, jobs=jobs) == 0
+        to = batch.Published(docs=docs, readme=readme)
+        assert batch.run_batch(books, {"seed": 4}, declared, out, True, jobs=jobs, to=to) == 0
     for name in ("01_a.findings.json", "02_b.findings.json"):
         assert (one / "quick" / name).read_bytes() == (two / "quick" / name).read_bytes()
     cols = ["notebook", "result", "reproduced", "not_reproduced", "not_tested"]

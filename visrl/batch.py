@@ -41,6 +41,7 @@ import shutil
 import sys
 import time
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
@@ -283,21 +284,22 @@ def merge_manifest(path: Path, entries: dict, quick: bool) -> dict:
     return manifest
 
 
-def write_docs(
-    out: Path,
-    summary: pd.DataFrame,
-    manifest: dict,
-    env: dict,
-    docs: Path = DOCS,
-    readme: Path = README,
-    figures: Path = FIGURES_DIR,
-    pinned: Path = report.PINNED_JSON,
-) -> None:
-    """The reference run's ``docs/results.md``, README glance table and ``pinned`` (tests/test_pinned.py)."""
-    glance = report.write_results_doc(out, docs, summary.to_dict("records"), manifest, env, figures)
-    report.update_readme(readme, glance, link=os.path.relpath(docs, readme.parent))
-    report.write_pinned(out, pinned, manifest)
-    print(f"wrote {docs}, the glance table in {readme.name} and {pinned}")
+@dataclass(frozen=True)
+class Published:
+    """Where the reference run publishes (the tests point it at a temporary folder)."""
+
+    docs: Path = DOCS
+    readme: Path = README
+    figures: Path = FIGURES_DIR
+    pinned: Path = report.PINNED_JSON
+
+
+def write_docs(out: Path, summary: pd.DataFrame, manifest: dict, env: dict, to: Published = Published()) -> None:
+    """The reference run's ``docs/results.md``, README glance table and pinned verdicts (tests/test_pinned.py)."""
+    glance = report.write_results_doc(out, to.docs, summary.to_dict("records"), manifest, env, to.figures)
+    report.update_readme(to.readme, glance, link=os.path.relpath(to.docs, to.readme.parent))
+    report.write_pinned(out, to.pinned, manifest)
+    print(f"wrote {to.docs}, the glance table in {to.readme.name} and {to.pinned}")
 
 
 # -- environment for the kernels
@@ -362,15 +364,12 @@ def run_batch(
     output_dir: Path,
     quick: bool,
     kernel: str | None = None,
-    docs: Path = DOCS,
-    readme: Path = README,
     jobs: int = 1,
     reference: bool = False,
-    figures: Path = FIGURES_DIR,
-    pinned: Path = report.PINNED_JSON,
+    to: Published = Published(),
 ) -> int:
     """Run ``books`` into the run's folder, ``jobs`` at a time, and merge the records; the ``reference``
-    run then publishes its figures and writes ``docs``, ``readme``'s glance table and ``pinned``, if
+    run then publishes its figures, docs, glance table and pinned verdicts ``to`` their places, if
     every notebook succeeded."""
     jobs = check_int("jobs", jobs, min_value=1, max_value=64)
     out = ensure_dir(run_dir(output_dir, quick, reference, books, user))
@@ -431,13 +430,13 @@ def run_batch(
     failed = [r for r in rows if r["result"] != "ok"]
     if reference and failed:
         print(
-            f"not published: {len(failed)} notebook(s) failed, so {figures}, {docs} and the README are left as they were"
+            f"not published: {len(failed)} notebook(s) failed, so {to.figures}, {to.docs} and the README are left as they were"
         )
     elif reference and summary is not None:
-        publish_figures(out / "figures", ensure_dir(figures))
-        write_docs(out, summary, read_json(out / "manifest.json"), env, docs, readme, figures, pinned)
+        publish_figures(out / "figures", ensure_dir(to.figures))
+        write_docs(out, summary, read_json(out / "manifest.json"), env, to)
     else:
-        print(f"not the reference run, so {figures.name}/, {docs.name} and the README are left as they were")
+        print(f"not the reference run, so {to.figures.name}/, {to.docs.name} and the README are left as they were")
     for row in failed:
         print(f"{row['notebook']}: {row['error']}", file=sys.stderr)
     return 1 if failed else 0

@@ -27,6 +27,7 @@ import pandas as pd
 from visrl.analysis.thesis import claims as thesis_claims
 from visrl.analysis.verdicts import (  # noqa: F401  (re-exported: a judging cell imports from here)
     ALPHA,
+    P_FLOOR_FLOAT,
     POWER_REQUIRED,
     VERDICTS,
     AllOf,
@@ -271,9 +272,9 @@ class Findings:
             c.p_adj = float(pa)
             floor = c.outcome.p_floor if c.outcome else None
             at_floor = bool(floor) and c.p_raw <= 1.0 / floor + 1e-15
-            c.p_value = _p_text(c.p_raw, floor) if at_floor or c.p_raw < 1e-300 else float(c.p_raw)
+            c.p_value = _p_text(c.p_raw, floor) if at_floor or c.p_raw < P_FLOOR_FLOAT else float(c.p_raw)
             k = round(pa * floor) if floor else 0
-            c.p_holm = f"< {k}/{floor}" if at_floor and pa < 1 else "< 1e-300" if pa < 1e-300 else float(pa)
+            c.p_holm = f"< {k}/{floor}" if at_floor and pa < 1 else _p_text(pa) if pa < P_FLOOR_FLOAT else float(pa)
         for c in self.claims:
             if c.outcome is not None:
                 c.verdict = c.outcome.decide(c.p_adj)

@@ -86,10 +86,6 @@ def positive_mean_ci(values, alpha: float = ALPHA, seed: int = 0) -> tuple[float
     return m, lo, hi
 
 
-def _mean_text(values, alpha: float = ALPHA) -> str:
-    return _ci_text(*positive_mean_ci(values, alpha))
-
-
 #: the smallest p-value a float test reports as a number (below it: "< 1e-300")
 P_FLOOR_FLOAT = 1e-300
 
@@ -222,7 +218,8 @@ class Difference:
         h = _t_half_width(se, df, alpha)
         la, lb = self.labels
         text = (
-            f"{la} {_mean_text(a, alpha)} vs {lb} {fmt_value(b) if np.ndim(b) == 0 else _mean_text(b, alpha)}; "
+            f"{la} {_ci_text(*positive_mean_ci(a, alpha))} vs {lb} "
+            f"{fmt_value(b) if np.ndim(b) == 0 else _ci_text(*positive_mean_ci(b, alpha))}; "
             f"difference {_ci_text(d, d - h, d + h)} {_n_text(ns)}"
         )
         floor = None
