@@ -47,13 +47,10 @@ def test_group_order_is_kept():
 
 
 def test_grouped_run_means_and_curves():
-    df = frame()
-    g = blocks.grouped_run_means(df, ["steps"], 5, ["condition"])
-    a = g[g.condition == "a"]
-    np.testing.assert_allclose(a.steps, [12.0, 17.0])  # runs 0, 10, 20 -> +10; episodes 0..4 -> 2
-    c = blocks.block_curves(df, "steps", 5, ["condition"])
+    c = blocks.block_curves(frame(), "steps", 5, ["condition"])
     assert set(c.columns) == {"condition", "block", "episode", "mean", "lo", "hi", "n_runs"}
-    np.testing.assert_allclose(c[c.condition == "a"]["mean"], a.steps)
+    # the grouped run means: runs 0, 10, 20 -> +10; episodes 0..4 -> 2
+    np.testing.assert_allclose(c[c.condition == "a"]["mean"], [12.0, 17.0])
     assert (c.lo < c["mean"]).all() and (c.n_runs == 3).all()
 
 
@@ -79,7 +76,7 @@ def test_final_block_default_is_the_last_fifth():
 
 
 def test_wrappers_keep_their_numbers():
-    from visrl.analysis.experiments import final_performance, grouped_run_means
+    from visrl.analysis.experiments import final_performance
     from visrl.gridworld.measures import (
         episode_blocks,
         last_episodes,
@@ -88,9 +85,6 @@ def test_wrappers_keep_their_numbers():
     )
 
     df = frame()
-    g = grouped_run_means(df.assign(n_states=1, sum_abs_dq=1.0, **{"return": 0.0}), 5)
-    np.testing.assert_allclose(g[g.condition == "a"].steps, [12.0, 17.0])
-    assert g[g.condition == "a"].episode.tolist() == [0, 5]  # legacy label: the block's first episode
     fp = final_performance(df.assign(n_states=1, sum_abs_dq=1.0, **{"return": 0.0}))
     np.testing.assert_allclose(fp[fp.condition == "b"].steps, [108.5, 118.5, 128.5])
     eb = episode_blocks(df, 5, by=["condition"])

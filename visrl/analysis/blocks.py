@@ -80,15 +80,9 @@ def _appearance_key(df: pd.DataFrame, keys: Sequence[str]):
     return key
 
 
-def grouped_run_means(frame: pd.DataFrame, value, block: int, by: Sequence[str] = ()) -> pd.DataFrame:
-    """The thesis' grouped run means: each run's block means, averaged over runs."""
-    values, by = _cols(value), list(by)
-    bm = block_means(frame, values, block, by)
-    return bm.groupby(by + ["block", "episode"], sort=False)[values].mean().reset_index()
-
-
 def block_curves(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] = ()) -> pd.DataFrame:
-    """Grouped run means of ``value`` with a 95% interval over runs."""
+    """The thesis' grouped run means of ``value`` (each run's block means, averaged over runs) with a
+    95% interval over runs."""
     bm = block_means(frame, value, block, by)
     return summarize_runs(bm, value, list(by) + ["block", "episode"])
 

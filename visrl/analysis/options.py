@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis import blocks
-from visrl.analysis.tables import comparison, comparison_frame
+from visrl.analysis.tables import comparison, comparison_frame, comparison_row
 from visrl.analysis.verdicts import band_verdict
 from visrl.core.seeding import make_rng
 from visrl.core.stats import finite_values, mean_ci
@@ -251,25 +251,11 @@ def option_factor_table(
             continue
         a = g.loc[g["actions"] == "primitive", "total_steps"].to_numpy(dtype=float)
         b = g.loc[g["actions"] == "extended", "total_steps"].to_numpy(dtype=float)
-        m, lo, hi = ratio_interval(a, b, n_boot, seed)
-        blo, bhi = bands[task]
-        verdict = band_verdict(lo, hi, (blo, bhi))
-        t = float(thesis[task])
-        rows.append(
-            {
-                "task": task,
-                "condition": "start=random",
-                "measure": "sum_of_steps_ratio_primitive_vs_extended",
-                "thesis": t,
-                "visrl_mean": m,
-                "ci_low": lo,
-                "ci_high": hi,
-                "n_runs": int(min(a.size, b.size)),
-                "ratio": m / t,
-                "verdict": verdict,
-                "band": [blo, bhi],
-            }
-        )
+        interval, (blo, bhi) = ratio_interval(a, b, n_boot, seed), bands[task]
+        verdict = band_verdict(*interval[1:], (blo, bhi))
+        measure, n = "sum_of_steps_ratio_primitive_vs_extended", min(a.size, b.size)
+        row = comparison_row(task, "start=random", measure, float(thesis[task]), interval, n, verdict=verdict)
+        rows.append(row | {"band": [blo, bhi]})
     title = "Option factor: training steps without / with the option (random starts)"
     rule = "factor's 95% interval within the declared band [k/1.25, 1.25k]"
     return comparison_frame(rows), comparison(table_id, title, rule, rows)

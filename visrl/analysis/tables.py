@@ -86,28 +86,23 @@ def side_by_side(
             sel &= measured_runs[k].astype(str) == v
         vals = measured_runs.loc[sel, value].to_numpy(dtype=float)
         vals = vals[np.isfinite(vals)]
-        m, lo, hi = mean_ci(vals)
-        t = float(r["value"])
-        rows.append(
-            {
-                "task": str(r["task"]),
-                "condition": str(r["condition"]),
-                "measure": measure,
-                "thesis": t,
-                "visrl_mean": m,
-                "ci_low": lo,
-                "ci_high": hi,
-                "n_runs": int(vals.size),
-                "ratio": m / t if vals.size and t != 0 else np.nan,
-                "_short": " / ".join(keys.values()) if keys else "-",
-            }
-        )
+        short = " / ".join(keys.values()) if keys else "-"
+        row = comparison_row(str(r["task"]), str(r["condition"]), measure, float(r["value"]), mean_ci(vals), vals.size)
+        rows.append(row | {"_short": short})
     for row in rows:
         row["verdict"] = _verdict(kind, tol, row)
     if kind == "rank":
         _rank_verdicts(rows)
     frame = comparison_frame(rows)
     return frame, comparison(table_id or f"{where}: {measure}", title or f"{where}, {measure}", rule, rows)
+
+
+def comparison_row(task: str, condition: str, measure: str, thesis: float, interval, n_runs: int, **extra) -> dict:
+    """One row of a side-by-side table: the thesis' value beside visrl's (mean, low, high) over ``n_runs``."""
+    m, lo, hi = interval
+    ratio = m / thesis if n_runs and thesis != 0 else np.nan
+    row = {"task": task, "condition": condition, "measure": measure, "thesis": thesis, "visrl_mean": m}
+    return row | {"ci_low": lo, "ci_high": hi, "n_runs": int(n_runs), "ratio": ratio, **extra}
 
 
 def comparison_frame(rows: list[dict]) -> pd.DataFrame:
