@@ -47,7 +47,7 @@ from pathlib import Path
 import pandas as pd
 
 from visrl.analysis import cache, report
-from visrl.analysis.cluster import SCHEDULER_ENV
+from visrl.analysis.cluster import SCHEDULER_ENV, local_cluster
 from visrl.analysis.environment import environment_record, git_state, package_versions  # noqa: F401 (re-exported)
 from visrl.analysis.verdicts import VERDICTS
 from visrl.core.io import FILE_MODE, atomic_write, ensure_dir, publish, temp_path
@@ -315,15 +315,7 @@ def kernel_environment(no_cache: bool, scheduler: str | None):
             if no_cache:
                 os.environ[cache.ENV_DISABLE] = "1"
             if scheduler == "local":
-                from distributed import LocalCluster  # deferred: heavy, only needed with --scheduler local
-
-                n = os.cpu_count() or 1
-                cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True))
-                print(
-                    f"Dask LocalCluster: {n} workers, scheduler {cluster.scheduler_address}, dashboard {cluster.dashboard_link}",
-                    flush=True,
-                )
-                os.environ[SCHEDULER_ENV] = cluster.scheduler_address
+                os.environ[SCHEDULER_ENV] = stack.enter_context(local_cluster()).scheduler_address
             elif scheduler:
                 os.environ[SCHEDULER_ENV] = scheduler
             yield

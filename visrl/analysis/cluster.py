@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import time
 from collections.abc import Callable, Sequence
 
@@ -34,12 +33,10 @@ def get_client(address: str | None = None, timeout: str = "5s"):
     client = _CLIENTS.get(address)
     if client is not None and client.status == "running":
         return client
-    from distributed import Client, LocalCluster  # deferred: heavy optional import
+    from distributed import Client  # deferred: heavy optional import
 
     if address == "local":
-        cluster = LocalCluster(n_workers=os.cpu_count() or 1, threads_per_worker=1, processes=True)
-        client = Client(cluster)
-        print(f"visrl: Dask LocalCluster, {len(cluster.workers)} workers, {client.dashboard_link}", file=sys.stderr)
+        client = Client(local_cluster())
     else:
         try:
             client = Client(address, timeout=timeout)
@@ -50,6 +47,16 @@ def get_client(address: str | None = None, timeout: str = "5s"):
             ) from None
     _CLIENTS[address] = client
     return client
+
+
+def local_cluster():
+    """A ``LocalCluster`` of one single-threaded worker process per core, announced with its dashboard."""
+    from distributed import LocalCluster  # deferred: heavy optional import
+
+    cluster = LocalCluster(n_workers=os.cpu_count() or 1, threads_per_worker=1, processes=True)
+    where = f"scheduler {cluster.scheduler_address}, dashboard {cluster.dashboard_link}"
+    print(f"Dask LocalCluster: {len(cluster.workers)} workers, {where}", flush=True)
+    return cluster
 
 
 def resolve_client(client):
