@@ -67,25 +67,21 @@ def main(argv: list[str] | None = None) -> int:
         "meta.quick": int(args.quick),
     }
     with _stdout_to_stderr() if args.json else contextlib.nullcontext():
-        _run_sections(names, args, results)
+        for name in names:
+            module = importlib.import_module(SECTIONS[name])
+            start = time.perf_counter()
+            out = module.bench(args.quick)
+            bad = [k for k in out if not k.startswith(name + ".")]
+            if bad:
+                raise RuntimeError(f"bench section {name!r} returned keys without its prefix: {bad}")
+            results.update(out)
+            results[f"meta.{name}_seconds"] = round(time.perf_counter() - start, 2)
+            if not args.json:
+                for k, v in out.items():
+                    print(f"{k:45s} {v:,.6g}" if isinstance(v, (int, float)) else f"{k:45s} {v}", flush=True)
     if args.json:
         print(json.dumps(results))
     return 0
-
-
-def _run_sections(names: list[str], args, results: dict) -> None:
-    for name in names:
-        module = importlib.import_module(SECTIONS[name])
-        start = time.perf_counter()
-        out = module.bench(args.quick)
-        bad = [k for k in out if not k.startswith(name + ".")]
-        if bad:
-            raise RuntimeError(f"bench section {name!r} returned keys without its prefix: {bad}")
-        results.update(out)
-        results[f"meta.{name}_seconds"] = round(time.perf_counter() - start, 2)
-        if not args.json:
-            for k, v in out.items():
-                print(f"{k:45s} {v:,.6g}" if isinstance(v, (int, float)) else f"{k:45s} {v}", flush=True)
 
 
 if __name__ == "__main__":

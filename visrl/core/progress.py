@@ -7,6 +7,7 @@ executed notebooks and test logs are not flooded; ``VISRL_PROGRESS=1`` forces th
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import sys
@@ -31,7 +32,7 @@ def progress_bar(total: int | None = None, desc: str = "", unit: str = "it", ena
     return tqdm(total=total, desc=desc, unit=unit, leave=False, dynamic_ncols=True, disable=not enabled)
 
 
-class BatchProgress:
+class BatchProgress(contextlib.AbstractContextManager):
     """One display over a batch of notebooks: a line per notebook (queued, running cell k of n, ok or
     FAILED in t s) above one bar of the whole batch with its elapsed and remaining time.
 
@@ -113,9 +114,6 @@ class BatchProgress:
             shown.close()
         print("\n".join(final), file=self.file, flush=True)
         self.bar = None
-
-    def __enter__(self):
-        return self
 
     def __exit__(self, *exc) -> None:
         self.close()
