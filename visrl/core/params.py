@@ -51,11 +51,9 @@ class Int:
 class Real:
     lo: float | None = None
     hi: float | None = None
-    lo_open: bool = False
-    hi_open: bool = False
 
     def __call__(self, name: str, value: Any, params: Any = None) -> float:
-        return check_range(name, value, self.lo, self.hi, lo_open=self.lo_open, hi_open=self.hi_open)
+        return check_range(name, value, self.lo, self.hi)
 
 
 @dataclass(frozen=True)
