@@ -21,7 +21,6 @@ total_training_steps  # function, visrl/analysis/experiments.py; used by the not
 blind_fraction_table  # function, visrl/analysis/options.py; used by the notebooks
 consistency_table  # function, visrl/analysis/options.py; used by the notebooks
 greedy_action_shares  # function, visrl/analysis/options.py; used by the notebooks
-modal_share_by_state  # function, visrl/analysis/options.py; used by the package (through another object)
 option_factor_table  # function, visrl/analysis/options.py; used by the notebooks
 outlier_shares  # function, visrl/analysis/options.py; used by the notebooks
 rule_agreement_per_run  # function, visrl/analysis/options.py; used by the notebooks
@@ -239,7 +238,3 @@ tb  # __exit__ argument
 _.CACHE_DIR  # numba's config attribute (visrl/core/compiled.py), read by numba
 # kept for the tests that check real data paths
 parameters_cell_source  # function, visrl/core/params.py; tests check each notebook's parameters cell mirrors its dataclass
-quote_words  # function, visrl/analysis/thesis.py; tests check the thesis quotes in data/thesis/
-find_quote  # function, visrl/analysis/thesis.py; tests check the thesis quotes in data/thesis/
-THESIS_TXT  # variable, visrl/analysis/thesis.py; tests check the thesis quotes in data/thesis/
-QUOTE_MAX_WORDS  # variable, visrl/analysis/thesis.py; tests check the thesis quotes in data/thesis/

@@ -10,25 +10,17 @@
     python -m visrl.batch --scheduler local # a LocalCluster, one worker per core
     python -m visrl.batch --jobs 1          # one notebook at a time (default: one per core)
 
-Only the reference run (every notebook, full mode, default parameters) writes the reference:
-its records go to ``<output-dir>/full/`` and, if every notebook succeeded, it makes ``figures/``
-hold exactly the figures it made and writes ``docs/results.md`` and the README's "results at a
-glance" table. Any other run writes to a folder of its own (:func:`run_dir`): ``quick/``, or
-``full-<numbers>[-<name>=<value>...]`` for full-mode ``--only`` / ``-p`` runs. A run folder holds
-the executed notebooks, each one's findings JSON, ``figures/``, ``summary.csv`` (one row per
-notebook; a run updates the rows of the notebooks it ran and keeps the others), ``manifest.json``
-(per notebook: the SHA-256 of its key result frames, seed, commit, package versions) and
-``versions.json`` (the environment of the last run). Every file is written under a temporary name
-and renamed when complete (mode 0644). The batch exits non-zero if a notebook failed.
+Only the reference run (every notebook, full mode, default parameters) writes ``<output-dir>/full/``
+and, if every notebook succeeded, ``figures/`` (exactly the figures it made), ``docs/results.md`` and
+the README's glance table. Any other run writes to a folder of its own (:func:`run_dir`). A run folder
+holds the executed notebooks, their findings JSONs and figures, ``summary.csv`` and ``manifest.json``
+(merged per notebook, so a partial run keeps the other notebooks' rows) and ``versions.json``. Every
+file is written atomically (mode 0644); the batch exits non-zero if a notebook failed.
 
-Notebooks run ``--jobs`` at a time (default: one per usable core), each in its own process
-and kernel, longest first (by the last run's times in ``summary.csv``); a notebook's results
-do not depend on what runs beside it, only its wall time does. Its records are merged as soon
-as it finishes. One display (:class:`visrl.core.progress.BatchProgress`) shows each notebook's state
-and cell, fed by the workers through a queue from papermill's cell hook (:mod:`visrl.engine`).
-
-The kernels inherit ``VISRL_PROGRESS=0`` (no progress bars in executed notebooks),
-``VISRL_NO_CACHE=1`` with ``--no-cache`` and ``VISRL_DASK_SCHEDULER`` with ``--scheduler``.
+Notebooks run ``--jobs`` at a time, each in its own process and kernel, longest first (by the last
+run's times); a notebook's results do not depend on what runs beside it. The kernels inherit
+``VISRL_PROGRESS=0``, ``VISRL_NO_CACHE=1`` with ``--no-cache`` and ``VISRL_DASK_SCHEDULER`` with
+``--scheduler``.
 """
 
 from __future__ import annotations
@@ -49,12 +41,13 @@ import shutil
 import sys
 import time
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
 
 from visrl.analysis import cache, report
-from visrl.analysis.cluster import SCHEDULER_ENV
+from visrl.analysis.cluster import SCHEDULER_ENV, local_cluster
 from visrl.analysis.environment import environment_record, git_state, package_versions  # noqa: F401 (re-exported)
 from visrl.analysis.verdicts import VERDICTS
 from visrl.core.io import FILE_MODE, atomic_write, ensure_dir, publish, temp_path
@@ -94,15 +87,14 @@ def find_notebooks(only: str | None = None, folder: Path = NOTEBOOKS) -> list[Pa
 
 
 def declared_parameters(notebook: Path) -> dict[str, str]:
-    """The notebook's parameters (papermill) and their default values as written."""
     import papermill  # deferred: heavy (nbconvert, jupyter_client) and only needed to run notebooks
 
     return {name: p.get("default") for name, p in papermill.inspect_notebook(str(notebook)).items()}
 
 
 def run_dir(output_dir: str | os.PathLike, quick: bool, reference: bool, books=(), user: dict | None = None) -> Path:
-    """The folder of a run's records: ``full/`` for the reference run, ``quick/`` for quick runs, and
-    for any other full-mode run a folder named for it, ``full-<numbers>[-<name>=<value>...]``."""
+    """``full/`` for the reference run, ``quick/`` for quick runs, else a folder named for the run,
+    ``full-<numbers>[-<name>=<value>...]``."""
     if quick:
         return Path(output_dir) / "quick"
     if reference:
@@ -115,13 +107,12 @@ def run_dir(output_dir: str | os.PathLike, quick: bool, reference: bool, books=(
 
 
 def is_reference(books, quick: bool, user: dict) -> bool:
-    """The reference run: every notebook, full mode, each at its defaults (only it writes figures/ and docs)."""
     return not quick and not user and list(books) == find_notebooks()
 
 
 def publish_figures(made: Path, figures: Path) -> None:
-    """Make ``figures`` hold exactly the figures the reference run made (in ``made``): new or changed
-    files copied in atomically, unchanged ones left as they are, the ones no longer made removed."""
+    """Make ``figures`` hold exactly the figures the reference run made: new or changed files copied
+    in atomically, unchanged ones left alone, the ones no longer made removed."""
     new = {p.name: p for p in made.iterdir() if p.suffix in FIGURE_SUFFIXES} if made.exists() else {}
     changed = [
         n
@@ -145,13 +136,10 @@ def _now() -> str:
 
 
 def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: str | None, on_cell=None) -> dict:
-    """Execute ``notebook`` into ``out_dir`` (the mode's folder) and return its summary row.
-
-    Success leaves ``<stem>.ipynb`` and ``<stem>.findings.json``; failure leaves only
-    ``<stem>.failed.ipynb`` (the stale results of this notebook in this mode are removed, so
-    nothing reports a previous run). Other notebooks' files are never touched. ``on_cell(k, n)`` is
-    called as code cell ``k`` of ``n`` starts (by default, in a batch worker: sent to the batch's display).
-    """
+    """Execute ``notebook`` into ``out_dir`` and return its summary row. Success leaves
+    ``<stem>.ipynb`` and ``<stem>.findings.json``, failure only ``<stem>.failed.ipynb`` (so nothing
+    reports a previous run). ``on_cell(k, n)``: code cell ``k`` of ``n`` starts (default, in a batch
+    worker: sent to the batch's display)."""
     import papermill  # deferred: heavy (nbconvert, jupyter_client) and only needed to run notebooks
 
     from visrl import engine  # deferred with papermill (it registers papermill's engine)
@@ -197,39 +185,24 @@ def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: st
     if result == "ok":
         try:
             data = report.read_findings(findings)
+            os.chmod(findings, FILE_MODE)  # however the notebook wrote it
         except (OSError, ValueError, KeyError, TypeError) as exc:
             result, error = "FAILED", f"findings JSON unreadable ({type(exc).__name__}: {exc})"
-    final = target if result == "ok" else failed
+    final, stale = (target, failed) if result == "ok" else (failed, target)
     if tmp_nb.exists() and tmp_nb.stat().st_size:
         _name_output(tmp_nb, final)
         publish(tmp_nb, final)
-    tmp_nb.unlink(missing_ok=True)
-    (failed if result == "ok" else target).unlink(missing_ok=True)
-    if result != "ok":
-        findings.unlink(missing_ok=True)
-    else:
-        os.chmod(findings, FILE_MODE)  # however the notebook wrote it
+    for path in (tmp_nb, stale) if result == "ok" else (tmp_nb, stale, findings):
+        path.unlink(missing_ok=True)
     counts = report.verdict_counts(data)
-    not_reproduced = [
-        c.get("claim", "")
-        for c in (data or {}).get("claims", [])
-        if c.get("verdict") == "not reproduced" and c["kind"] == "thesis"
-    ]
-    return {
-        "notebook": notebook.stem,
-        "mode": "quick" if quick else "full",
-        "seconds": round(seconds, 1),
-        "result": result,
-        **{col: counts[v] for v, col in VERDICT_COLUMNS.items()},
-        "finished": _now(),
-        "not_reproduced_names": "; ".join(not_reproduced),
-        "error": error,
-        "_findings": data,
-    }
+    claims = (data or {}).get("claims", [])
+    not_reproduced = [c["claim"] for c in claims if c["verdict"] == "not reproduced" and c["kind"] == "thesis"]
+    row = {"notebook": notebook.stem, "mode": "quick" if quick else "full", "seconds": round(seconds, 1)}
+    row |= {"result": result, **{col: counts[v] for v, col in VERDICT_COLUMNS.items()}, "finished": _now()}
+    return row | {"not_reproduced_names": "; ".join(not_reproduced), "error": error, "_findings": data}
 
 
-_events = None
-"""in a batch worker: the queue that carries (notebook, k, n) cell events to the batch's display"""
+_events = None  # in a batch worker: the queue that carries (notebook, k, n) cell events to the display
 
 
 def _start_worker(events) -> None:
@@ -275,7 +248,6 @@ def read_json(path: Path) -> dict:
 
 
 def merge_summary(path: Path, rows: list[dict]) -> pd.DataFrame:
-    """Write ``summary.csv``: the previous rows of notebooks not in ``rows``, and ``rows``."""
     new = {r["notebook"] for r in rows}
     kept = [r for r in read_summary(path) if r.get("notebook") not in new]
     clean = [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows]
@@ -287,15 +259,12 @@ def merge_summary(path: Path, rows: list[dict]) -> pd.DataFrame:
 
 
 def manifest_entry(row: dict, params: dict, defaults: dict, git: dict, env: dict) -> dict:
-    """Per notebook: result hashes (from its findings), seed, commit, dirty flag, versions."""
     f = row.get("_findings") or {}
     seed = f.get("seed")
     if seed is None:
         seed = params.get("seed", parse_value(str(defaults.get("seed"))) if "seed" in defaults else None)
     return {
-        "result": row["result"],
-        "finished": row["finished"],
-        "seconds": row["seconds"],
+        **{k: row[k] for k in ("result", "finished", "seconds")},
         "seed": seed,
         "params": params,
         "result_hashes": f.get("result_hashes", {}),
@@ -308,31 +277,29 @@ def manifest_entry(row: dict, params: dict, defaults: dict, git: dict, env: dict
 
 
 def merge_manifest(path: Path, entries: dict, quick: bool) -> dict:
-    """Write ``manifest.json``: previous entries of other notebooks kept, ``entries`` updated."""
-    manifest = read_json(path)
-    books = manifest.get("notebooks", {}) if isinstance(manifest.get("notebooks"), dict) else {}
-    books.update(entries)
+    books = read_json(path).get("notebooks", {})
+    books = {**(books if isinstance(books, dict) else {}), **entries}
     manifest = {"mode": "quick" if quick else "full", "updated": _now(), "notebooks": dict(sorted(books.items()))}
-    atomic_write(path, json.dumps(manifest, indent=2, sort_keys=False, default=str) + "\n")
+    atomic_write(path, json.dumps(manifest, indent=2, default=str) + "\n")
     return manifest
 
 
-def write_docs(
-    out: Path,
-    summary: pd.DataFrame,
-    manifest: dict,
-    env: dict,
-    docs: Path = DOCS,
-    readme: Path = README,
-    figures: Path = FIGURES_DIR,
-    pinned: Path = report.PINNED_JSON,
-) -> None:
-    """The reference run: ``docs/results.md`` from its findings and figures, the README's glance
-    table and ``pinned`` (the evidence tests/test_pinned.py re-judges)."""
-    glance = report.write_results_doc(out, docs, summary.to_dict("records"), manifest, env, figures)
-    report.update_readme(readme, glance, link=os.path.relpath(docs, readme.parent))
-    report.write_pinned(out, pinned, manifest)
-    print(f"wrote {docs}, the glance table in {readme.name} and {pinned}")
+@dataclass(frozen=True)
+class Published:
+    """Where the reference run publishes (the tests point it at a temporary folder)."""
+
+    docs: Path = DOCS
+    readme: Path = README
+    figures: Path = FIGURES_DIR
+    pinned: Path = report.PINNED_JSON
+
+
+def write_docs(out: Path, summary: pd.DataFrame, manifest: dict, env: dict, to: Published = Published()) -> None:
+    """The reference run's ``docs/results.md``, README glance table and pinned verdicts (tests/test_pinned.py)."""
+    glance = report.write_results_doc(out, to.docs, summary.to_dict("records"), manifest, env, to.figures)
+    report.update_readme(to.readme, glance, link=os.path.relpath(to.docs, to.readme.parent))
+    report.write_pinned(out, to.pinned, manifest)
+    print(f"wrote {to.docs}, the glance table in {to.readme.name} and {to.pinned}")
 
 
 # -- environment for the kernels
@@ -340,7 +307,6 @@ def write_docs(
 
 @contextlib.contextmanager
 def kernel_environment(no_cache: bool, scheduler: str | None):
-    """Set the variables the notebook kernels inherit; start a LocalCluster for ``local``."""
     saved = dict(os.environ)
     try:
         with contextlib.ExitStack() as stack:
@@ -349,15 +315,7 @@ def kernel_environment(no_cache: bool, scheduler: str | None):
             if no_cache:
                 os.environ[cache.ENV_DISABLE] = "1"
             if scheduler == "local":
-                from distributed import LocalCluster  # deferred: heavy, only needed with --scheduler local
-
-                n = os.cpu_count() or 1
-                cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True))
-                print(
-                    f"Dask LocalCluster: {n} workers, scheduler {cluster.scheduler_address}, dashboard {cluster.dashboard_link}",
-                    flush=True,
-                )
-                os.environ[SCHEDULER_ENV] = cluster.scheduler_address
+                os.environ[SCHEDULER_ENV] = stack.enter_context(local_cluster()).scheduler_address
             elif scheduler:
                 os.environ[SCHEDULER_ENV] = scheduler
             yield
@@ -375,20 +333,19 @@ def check_scheduler(address: str | None) -> str | None:
 
 
 def usable_cores() -> int:
-    """Cores this process may run on (its CPU affinity where the platform tells)."""
     with contextlib.suppress(AttributeError):
         return len(os.sched_getaffinity(0))
     return os.cpu_count() or 1
 
 
 def _last_seconds(previous: list[dict]) -> dict[str, float]:
-    """Each notebook's last recorded run time (NaN where unreadable)."""
-    return {r.get("notebook"): float(pd.to_numeric(r.get("seconds"), errors="coerce")) for r in previous}
+    seconds = {r.get("notebook"): float(pd.to_numeric(r.get("seconds"), errors="coerce")) for r in previous}
+    return {k: v for k, v in seconds.items() if v == v}
 
 
 def longest_first(books, previous: list[dict]) -> list:
-    """``books`` ordered by their last recorded run time, longest first (unknown ones first, in order)."""
-    seconds = {k: v for k, v in _last_seconds(previous).items() if v == v}
+    """``books`` by their last recorded run time, longest first (unknown ones first, in order)."""
+    seconds = _last_seconds(previous)
     return sorted(books, key=lambda b: -seconds.get(b.stem, float("inf")))
 
 
@@ -399,16 +356,13 @@ def run_batch(
     output_dir: Path,
     quick: bool,
     kernel: str | None = None,
-    docs: Path = DOCS,
-    readme: Path = README,
     jobs: int = 1,
     reference: bool = False,
-    figures: Path = FIGURES_DIR,
-    pinned: Path = report.PINNED_JSON,
+    to: Published = Published(),
 ) -> int:
-    """Run ``books`` into the run's folder (:func:`run_dir`; ``jobs`` at a time) and merge the records.
-    The ``reference`` run (every notebook, full mode, default parameters) then publishes its figures to
-    ``figures`` and writes ``docs``, the glance table of ``readme`` and ``pinned``, if every notebook succeeded."""
+    """Run ``books`` into the run's folder, ``jobs`` at a time, and merge the records; the ``reference``
+    run then publishes its figures, docs, glance table and pinned verdicts ``to`` their places, if
+    every notebook succeeded."""
     jobs = check_int("jobs", jobs, min_value=1, max_value=64)
     out = ensure_dir(run_dir(output_dir, quick, reference, books, user))
     if reference:  # the reference's figures are made afresh, so it knows which ones it no longer makes
@@ -468,13 +422,13 @@ def run_batch(
     failed = [r for r in rows if r["result"] != "ok"]
     if reference and failed:
         print(
-            f"not published: {len(failed)} notebook(s) failed, so {figures}, {docs} and the README are left as they were"
+            f"not published: {len(failed)} notebook(s) failed, so {to.figures}, {to.docs} and the README are left as they were"
         )
     elif reference and summary is not None:
-        publish_figures(out / "figures", ensure_dir(figures))
-        write_docs(out, summary, read_json(out / "manifest.json"), env, docs, readme, figures, pinned)
+        publish_figures(out / "figures", ensure_dir(to.figures))
+        write_docs(out, summary, read_json(out / "manifest.json"), env, to)
     else:
-        print(f"not the reference run, so {figures.name}/, {docs.name} and the README are left as they were")
+        print(f"not the reference run, so {to.figures.name}/, {to.docs.name} and the README are left as they were")
     for row in failed:
         print(f"{row['notebook']}: {row['error']}", file=sys.stderr)
     return 1 if failed else 0
@@ -482,9 +436,10 @@ def run_batch(
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m visrl.batch", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="CI-sized parameters instead of the thesis' scale")
-    ap.add_argument("--only", help="comma-separated notebook numbers, e.g. 01,03")
-    ap.add_argument(
+    add = ap.add_argument
+    add("--quick", action="store_true", help="CI-sized parameters instead of the thesis' scale")
+    add("--only", help="comma-separated notebook numbers, e.g. 01,03")
+    add(
         "-p",
         "--parameter",
         nargs=2,
@@ -493,38 +448,34 @@ def main(argv: list[str] | None = None) -> int:
         metavar=("NAME", "VALUE"),
         help="parameter passed to every notebook that declares it (repeatable)",
     )
-    ap.add_argument(
+    add(
         "--output-dir",
         type=Path,
         default=OUTPUT,
         help="root of the run folders: full/ (the reference run), quick/, full-<numbers>[-<name>=<value>...] "
         f"(default {OUTPUT.relative_to(ROOT)})",
     )
-    ap.add_argument(
-        "--kernel", default=None, help="Jupyter kernel name (default: the notebook's, i.e. this environment's python3)"
-    )
-    ap.add_argument(
+    add("--kernel", default=None, help="Jupyter kernel name (default: the notebook's, i.e. this environment's python3)")
+    add(
         "--no-cache",
         action="store_true",
         help=f"recompute every experiment: no cache reads or writes ({cache.ENV_DISABLE}=1)",
     )
-    ap.add_argument(
-        "--clear-cache", action="store_true", help="delete the cached experiment results (data/results/) and exit"
-    )
-    ap.add_argument(
+    add("--clear-cache", action="store_true", help="delete the cached experiment results (data/results/) and exit")
+    add(
         "--scheduler",
         metavar="ADDRESS|local",
         help=f"send the notebooks' sweeps to this Dask scheduler (sets {SCHEDULER_ENV}); "
         "'local' starts a LocalCluster with one worker per core",
     )
-    ap.add_argument(
+    add(
         "--jobs",
         type=int,
         default=None,
         help="notebooks run at once, each in its own process (default: one per usable core, "
         f"here {usable_cores()}; 1 with --scheduler)",
     )
-    ap.add_argument(
+    add(
         "--docs-only",
         action="store_true",
         help="rewrite docs/results.md and the README's glance table from the last reference run's records "
@@ -553,12 +504,10 @@ def main(argv: list[str] | None = None) -> int:
     if not books:
         ap.error(f"no notebooks found in {NOTEBOOKS}")
     user = {name: parse_value(value) for name, value in args.parameter}
-    for reserved in ("quick", "findings_path"):
-        if reserved in user:
-            ap.error(f"-p {reserved} is set by the batch itself (use --quick)")
+    if reserved := {"quick", "findings_path"} & set(user):
+        ap.error(f"-p {', '.join(sorted(reserved))} is set by the batch itself (use --quick)")
     declared = {b: declared_parameters(b) for b in books}
-    unknown = [name for name in user if not any(name in d for d in declared.values())]
-    if unknown:
+    if unknown := [name for name in user if not any(name in d for d in declared.values())]:
         listed = "\n".join(
             f"  {b.stem}: {', '.join(n for n in d if n not in ('quick', 'findings_path'))}" for b, d in declared.items()
         )

@@ -1,13 +1,12 @@
 """What a notebook judges: thesis claims, project checks and hypotheses, kept apart.
 
-Every judged item has a **kind** (:data:`KINDS`): ``"thesis"``, a row of
-``data/thesis/claims.csv`` (judged only in the notebook its row names, worded as the row, so one
-claim gets one verdict); ``"check"``, the project's own test of something the thesis does not
-claim; ``"hypothesis"``, an explanation of a gap (notebook 07). Only thesis claims count in the
-ledger's verdict columns. :class:`Findings` records the items with a test of
-:mod:`visrl.analysis.verdicts` (declared in the chapter module before the numbers),
-Holm-corrects every p-value of the notebook, prints them (:meth:`Findings.show`) and writes the
-findings JSON (version 3) for the batch and docs/results.md.
+Every judged item has a **kind** (:data:`KINDS`): ``"thesis"``, a row of ``data/thesis/claims.csv``
+(judged only in the notebook its row names, worded as the row, so one claim gets one verdict);
+``"check"``, the project's own test of something the thesis does not claim; ``"hypothesis"``, an
+explanation of a gap (notebook 07). Only thesis claims count in the ledger's verdict columns.
+:class:`Findings` records the items with a test of :mod:`visrl.analysis.verdicts` (declared in the
+chapter module before the numbers), Holm-corrects every p-value of the notebook, prints them and
+writes the findings JSON (version 3) for the batch and docs/results.md.
 """
 
 from __future__ import annotations
@@ -28,6 +27,7 @@ import pandas as pd
 from visrl.analysis.thesis import claims as thesis_claims
 from visrl.analysis.verdicts import (  # noqa: F401  (re-exported: a judging cell imports from here)
     ALPHA,
+    P_FLOOR_FLOAT,
     POWER_REQUIRED,
     VERDICTS,
     AllOf,
@@ -55,13 +55,11 @@ FINDINGS_VERSION = 3
 
 @cache
 def _thesis_rows() -> dict[str, dict]:
-    """claims.csv by claim id (read once per process; the file is data, not state)."""
     df = thesis_claims()
     return {r["claim_id"]: {k: v for k, v in r.items() if k != "claim_id"} for r in df.to_dict("records")}
 
 
 def thesis_row(claim_id: str) -> dict:
-    """The claims.csv row of ``claim_id``; a ValueError naming the file if the thesis claim is not there."""
     rows = _thesis_rows()
     if claim_id not in rows:
         raise ValueError(
@@ -95,12 +93,9 @@ class Claim:
     p_adj: float | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
-        keys = ("claim_id", "kind", "claim", "verdict", "evidence", "test", "p_value", "p_holm", "margin")
-        d = {k: getattr(self, k) for k in keys}
-        d.update(runs_needed=self.runs_needed, robust=self.robust, thesis=self.thesis)
-        for k in ("p_value", "p_holm", "margin"):
-            d[k] = _json_number(d[k])
-        return d
+        d = {k: getattr(self, k) for k in ("claim_id", "kind", "claim", "verdict", "evidence", "test")}
+        d |= {k: _json_number(getattr(self, k)) for k in ("p_value", "p_holm", "margin")}
+        return d | {"runs_needed": self.runs_needed, "robust": self.robust, "thesis": self.thesis}
 
 
 def _json_number(x):
@@ -123,20 +118,23 @@ def frame_hash(df: pd.DataFrame) -> str:
 
 
 def p_shown(p) -> str:
-    """A p-value as printed in a table: the text it was recorded as, or two significant digits."""
     if p is None:
         return ""
     return _p_text(p) if isinstance(p, float) else str(p)
 
 
-def _where(c: Claim) -> str:
-    """ " (thesis, <section>)" for a thesis claim whose row names its section."""
-    where = (c.thesis or {}).get("where")
+def _where(c: dict) -> str:
+    where = (c.get("thesis") or {}).get("where")
     return f" (thesis, {where})" if where else ""
 
 
+def by_kind(claims: list[dict]) -> list[tuple[str, list[dict]]]:
+    """The items (findings JSON dicts) per kind, in the order of :data:`KINDS`, empty kinds left out:
+    the grouping of the notebook's findings table and of docs/results.md."""
+    return [(k, items) for k in KINDS if (items := [c for c in claims if c["kind"] == k])]
+
+
 def evidence_lines(text: str, width: int = PRINT_WIDTH, indent: str = "    ") -> list[str]:
-    """``text`` as short lines: one per "; "-separated part, each wrapped to ``width``."""
     out = []
     for part in (p.strip() for p in str(text).split("; ")):
         if part:
@@ -159,7 +157,6 @@ def _wrap_id(text: str, width: int) -> list[str]:
 
 
 def wrapped_table(headers: list[str], rows: list[list[str]], widths: list[int]) -> str:
-    """A plain-text table whose cells wrap (never cut) within ``widths`` characters."""
 
     def cells(r):
         first = [_wrap_id(str(r[0]), widths[0])]
@@ -266,27 +263,24 @@ class Findings:
         return c
 
     def not_tested(self, claim_id: str, claim: str | None, reason: str, *, kind: str = "thesis") -> Claim:
-        """Shorthand for ``judge(claim_id, claim, NotTested(reason), kind=kind)``."""
         return self.judge(claim_id, claim, NotTested(reason), kind=kind)
 
     def _update(self) -> None:
-        """Holm-correct every item's p-value and re-derive the verdicts that depend on it."""
         with_p = [c for c in self.claims if c.p_raw is not None and np.isfinite(c.p_raw)]
         adj = holm([c.p_raw for c in with_p]) if with_p else []
         for c, pa in zip(with_p, adj):
             c.p_adj = float(pa)
             floor = c.outcome.p_floor if c.outcome else None
             at_floor = bool(floor) and c.p_raw <= 1.0 / floor + 1e-15
-            c.p_value = _p_text(c.p_raw, floor) if at_floor or c.p_raw < 1e-300 else float(c.p_raw)
+            c.p_value = _p_text(c.p_raw, floor) if at_floor or c.p_raw < P_FLOOR_FLOAT else float(c.p_raw)
             k = round(pa * floor) if floor else 0
-            c.p_holm = f"< {k}/{floor}" if at_floor and pa < 1 else "< 1e-300" if pa < 1e-300 else float(pa)
+            c.p_holm = f"< {k}/{floor}" if at_floor and pa < 1 else _p_text(pa) if pa < P_FLOOR_FLOAT else float(pa)
         for c in self.claims:
             if c.outcome is not None:
                 c.verdict = c.outcome.decide(c.p_adj)
                 c.runs_needed = c.outcome.runs_needed if c.verdict == "not shown" else None
 
     def finalize(self) -> list[Claim]:
-        """Fix the verdicts (Holm over all items) and assert the powered robust claims."""
         self._update()
         for c in self.claims:
             if c.robust and c.outcome is not None and c.power is not None and c.power >= POWER_REQUIRED:
@@ -296,33 +290,16 @@ class Findings:
                 )
         return self.claims
 
-    def of_kind(self, kind: str) -> list[Claim]:
-        check_choice("kind", kind, KINDS)
-        return [c for c in self.claims if c.kind == kind]
-
-    def verdict_counts(self, kind: str = "thesis") -> dict[str, int]:
-        """Items of ``kind`` per verdict."""
-        self._update()
-        return {v: sum(c.verdict == v for c in self.of_kind(kind)) for v in VERDICTS}
-
-    def verdict(self, claim_id: str) -> str:
-        """The final verdict of ``claim_id`` (a KeyError naming the ids if it was not judged)."""
-        self._update()
-        for c in self.claims:
-            if c.claim_id == claim_id:
-                return c.verdict
-        raise KeyError(f"{claim_id!r} not judged; judged: {[c.claim_id for c in self.claims]}")
-
     def keep_inputs(self, claim_id: str, **values) -> None:
-        """Store the values (per-run arrays or numbers) a claim's test was given, so that a test of
-        the suite can re-apply the judging rule to the full run's evidence (tests/test_pinned.py)."""
+        """Store the values a claim's test was given, so that tests/test_pinned.py can re-apply the
+        judging rule to the full run's evidence."""
         if claim_id not in {c.claim_id for c in self.claims}:
             raise ValueError(f"keep_inputs: {claim_id!r} is not judged (yet) in {self.notebook}")
         self.inputs[claim_id] = json.loads(json.dumps(values, default=_json_default))
 
     # ------------------------------------------------------------------ other results
     def compare(self, table: dict) -> dict:
-        """Record a side-by-side table (the dict :func:`visrl.analysis.tables.side_by_side` returns)."""
+        """Record a side-by-side table (as :func:`visrl.analysis.tables.side_by_side` returns it)."""
         need = {"table_id", "title", "rule", "rows"}
         if not isinstance(table, dict) or not need <= set(table):
             raise ValueError(f"table must be a dict with the keys {sorted(need)}")
@@ -330,13 +307,12 @@ class Findings:
         return table
 
     def record_frame(self, name: str, df: pd.DataFrame) -> str:
-        """Store the SHA-256 of a key result frame under ``name`` (for the reproducibility manifest)."""
+        """Store the SHA-256 of a key result frame (for the reproducibility manifest)."""
         self.result_hashes[str(name)] = h = frame_hash(df)
         return h
 
     def add_figure(self, name) -> str:
-        """Record a figure or animation of ``figures/`` (its name, or the path ``save_figure``
-        returned); a bare name means a ``.png``."""
+        """Record a figure or animation of ``figures/`` (a name or path; a bare name means a ``.png``)."""
         if name is None:
             raise ValueError("name must be a figure name or path; got None")
         fname = Path(name).name
@@ -347,42 +323,26 @@ class Findings:
         return fname
 
     # ------------------------------------------------------------------ display and JSON
-    def table(self) -> pd.DataFrame:
-        """The items as a frame (kind, claim_id, verdict, p_holm, runs_needed, claim, evidence),
-        full text, the p-values as :meth:`show` prints them."""
-        self._update()
-        cols = ["kind", "claim_id", "verdict", "p_holm", "runs_needed", "claim", "evidence"]
-        rows = [
-            [c.kind, c.claim_id, c.verdict, p_shown(c.p_holm), c.runs_needed, c.claim, c.evidence]
-            for c in sorted(self.claims, key=lambda c: KINDS.index(c.kind))
-        ]
-        return pd.DataFrame(rows, columns=cols)
-
     def render(self, width: int = PRINT_WIDTH) -> str:
         """The items grouped by kind: a wrapped table (id, verdict, Holm p, claim; nothing cut)
         per kind with its verdict counts, then each item's evidence in short lines."""
         self._update()
-        out = []
-        for kind in KINDS:
-            items = self.of_kind(kind)
-            if not items:
-                continue
-            n = {v: sum(c.verdict == v for c in items) for v in VERDICTS}
+        groups, out = by_kind([c.to_dict() for c in self.claims]), []
+        for kind, items in groups:
+            n = {v: sum(c["verdict"] == v for c in items) for v in VERDICTS}
             out.append(f"{KIND_TITLES[kind]}: " + ", ".join(f"{k} {v}" for v, k in n.items() if k))
-            widths = [26, 14, 9]
-            widths.append(width - sum(widths) - len(widths))
-            rows = [[c.claim_id, c.verdict, p_shown(c.p_holm), c.claim + _where(c)] for c in items]
-            out += [wrapped_table(["id", "verdict", "p (Holm)", "claim"], rows, widths), ""]
+            rows = [[c["claim_id"], c["verdict"], p_shown(c["p_holm"]), c["claim"] + _where(c)] for c in items]
+            out += [wrapped_table(["id", "verdict", "p (Holm)", "claim"], rows, [26, 14, 9, width - 52]), ""]
         out.append("Evidence:")
-        for c in sorted(self.claims, key=lambda c: KINDS.index(c.kind)):
-            extra = "; " + runs_text(c.runs_needed) if c.runs_needed else ""
-            ptxt = f"; p = {p_shown(c.p_value)}, Holm {p_shown(c.p_holm)} ({c.test})" if c.p_raw is not None else ""
-            out.append(f"- {c.claim_id} [{c.verdict}]")
-            out += evidence_lines(c.evidence + ptxt + extra, width)
+        for c in (c for _, items in groups for c in items):
+            p = c["p_value"] is not None and f"; p = {p_shown(c['p_value'])}, Holm {p_shown(c['p_holm'])} ({c['test']})"
+            out.append(f"- {c['claim_id']} [{c['verdict']}]")
+            out += evidence_lines(
+                c["evidence"] + (p or "") + ("; " + runs_text(c["runs_needed"]) if c["runs_needed"] else ""), width
+            )
         return "\n".join(out)
 
     def show(self) -> None:
-        """Print :meth:`render` (a notebook's findings cell)."""
         print(self.render())
 
     def to_dict(self) -> dict:
@@ -395,7 +355,9 @@ class Findings:
             "seed": self.seed,
             "params": json.loads(json.dumps(self.params, default=str)),
             "claims": [c.to_dict() for c in self.claims],
-            "counts": {k: self.verdict_counts(k) for k in KINDS},
+            "counts": {
+                k: {v: sum(c.kind == k and c.verdict == v for c in self.claims) for v in VERDICTS} for k in KINDS
+            },
             "comparisons": json.loads(json.dumps(self.comparisons, default=_json_default)),
             "figures": list(self.figures),
             "result_hashes": dict(self.result_hashes),
@@ -406,8 +368,7 @@ class Findings:
         return json.dumps(self.to_dict(), indent=2, allow_nan=False)
 
     def save(self, path: str | os.PathLike | None) -> Path | None:
-        """Finalize (see :meth:`finalize`) and write the findings JSON to ``path`` (atomically);
-        ``None`` writes nothing (but still finalizes)."""
+        """Finalize and write the findings JSON to ``path`` atomically (``None``: write nothing)."""
         self.finalize()
         if path is None:
             return None
@@ -415,7 +376,6 @@ class Findings:
 
 
 def _json_default(x):
-    """What ``json.dumps`` cannot write itself: numpy values and arrays as numbers, the rest as text."""
     if isinstance(x, np.ndarray | pd.Series):
         return _json_number(np.asarray(x, float))
     return _json_number(x) if isinstance(x, np.generic) else str(x)

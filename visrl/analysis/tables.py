@@ -35,7 +35,6 @@ RULES = ("within N%", "interval contains", "same rank order")
 
 
 def parse_rule(rule: str) -> tuple[str, float | None]:
-    """``"within 20%"`` -> ("within", 0.2); ``"interval contains"``; ``"same rank order ..."``."""
     text = str(rule).strip().lower()
     m = re.fullmatch(r"within\s+(\d+(?:\.\d+)?)\s*%", text)
     if m:
@@ -45,24 +44,6 @@ def parse_rule(rule: str) -> tuple[str, float | None]:
     if text.startswith("same rank order"):
         return "rank", None
     raise ValueError(f"rule must be one of {list(RULES)} (e.g. 'within 20%'); got {rule!r}")
-
-
-def _published(where: str, measure: str, thesis: pd.DataFrame | None) -> pd.DataFrame:
-    if thesis is None:
-        thesis = published(where=where)
-    rows = thesis[(thesis["where"] == where) & (thesis["measure"] == measure)]
-    if rows.empty:
-        raise ValueError(f"no published value for where={where!r}, measure={measure!r}")
-    return rows.reset_index(drop=True)
-
-
-def _condition_keys(row: pd.Series, thesis: pd.DataFrame) -> dict[str, str]:
-    keys = [c for c in thesis.columns if c not in PUBLISHED_COLUMNS]
-    return {k: str(row[k]) for k in keys if str(row[k]) != ""}
-
-
-def _short_condition(keys: Mapping[str, str]) -> str:
-    return " / ".join(keys.values()) if keys else "-"
 
 
 def side_by_side(
@@ -78,17 +59,10 @@ def side_by_side(
 ) -> tuple[pd.DataFrame, dict]:
     """The thesis' values of ``where`` / ``measure`` next to visrl's, with a verdict per row.
 
-    ``measured_runs``: one row per run with a ``task`` column, the condition columns the
-    published rows use (``start``, ``actions``, ``state``, ``size``, ...; compared as strings)
-    and the measured ``value`` column (default: a column named ``measure``, else ``"value"``).
-    ``rule``: see the module docstring; declare it before looking at the numbers.
-    ``thesis``: the published values (default :func:`visrl.analysis.thesis.published`).
-
-    Returns ``(frame, table)``: ``frame`` for display (task, condition, thesis, visrl as
-    "mean [low, high]", n, ratio, verdict), ``table`` the dict for ``Findings.compare``
-    (table_id, title, rule, rows with task, condition, measure, thesis, visrl_mean, ci_low,
-    ci_high, n_runs, ratio, verdict).
-    """
+    ``measured_runs``: one row per run with ``task``, the condition columns the published rows use
+    (compared as strings) and ``value`` (default: the column ``measure``, else ``"value"``); ``rule``:
+    see the module docstring, declared before the numbers. Returns ``(frame, table)``: the display
+    frame and the dict for ``Findings.compare``."""
     kind, tol = parse_rule(rule)
     if not isinstance(measured_runs, pd.DataFrame):
         raise ValueError(f"measured_runs must be a DataFrame with one row per run; got {type(measured_runs).__name__}")
@@ -96,10 +70,14 @@ def side_by_side(
         value = measure if measure in measured_runs.columns else "value"
     if value not in measured_runs.columns or "task" not in measured_runs.columns:
         raise ValueError(f"measured_runs must have the columns 'task' and {value!r}; has {list(measured_runs.columns)}")
-    pub = _published(where, measure, thesis)
+    thesis = published(where=where) if thesis is None else thesis
+    pub = thesis[(thesis["where"] == where) & (thesis["measure"] == measure)].reset_index(drop=True)
+    if pub.empty:
+        raise ValueError(f"no published value for where={where!r}, measure={measure!r}")
+    key_columns = [c for c in pub.columns if c not in PUBLISHED_COLUMNS]
     rows = []
     for _, r in pub.iterrows():
-        keys = _condition_keys(r, pub)
+        keys = {k: str(r[k]) for k in key_columns if str(r[k]) != ""}
         missing = [k for k in keys if k not in measured_runs.columns]
         if missing:
             raise ValueError(f"measured_runs must have the condition columns {missing} used by {where!r}")
@@ -108,22 +86,9 @@ def side_by_side(
             sel &= measured_runs[k].astype(str) == v
         vals = measured_runs.loc[sel, value].to_numpy(dtype=float)
         vals = vals[np.isfinite(vals)]
-        m, lo, hi = mean_ci(vals)
-        t = float(r["value"])
-        rows.append(
-            {
-                "task": str(r["task"]),
-                "condition": str(r["condition"]),
-                "measure": measure,
-                "thesis": t,
-                "visrl_mean": m,
-                "ci_low": lo,
-                "ci_high": hi,
-                "n_runs": int(vals.size),
-                "ratio": m / t if vals.size and t != 0 else np.nan,
-                "_short": _short_condition(keys),
-            }
-        )
+        short = " / ".join(keys.values()) if keys else "-"
+        row = comparison_row(str(r["task"]), str(r["condition"]), measure, float(r["value"]), mean_ci(vals), vals.size)
+        rows.append(row | {"_short": short})
     for row in rows:
         row["verdict"] = _verdict(kind, tol, row)
     if kind == "rank":
@@ -132,9 +97,16 @@ def side_by_side(
     return frame, comparison(table_id or f"{where}: {measure}", title or f"{where}, {measure}", rule, rows)
 
 
+def comparison_row(task: str, condition: str, measure: str, thesis: float, interval, n_runs: int, **extra) -> dict:
+    """One row of a side-by-side table: the thesis' value beside visrl's (mean, low, high) over ``n_runs``."""
+    m, lo, hi = interval
+    ratio = m / thesis if n_runs and thesis != 0 else np.nan
+    row = {"task": task, "condition": condition, "measure": measure, "thesis": thesis, "visrl_mean": m}
+    return row | {"ci_low": lo, "ci_high": hi, "n_runs": int(n_runs), "ratio": ratio, **extra}
+
+
 def comparison_frame(rows: list[dict]) -> pd.DataFrame:
-    """The display frame of comparison rows (task, condition, [band,] thesis, visrl as "mean [low,
-    high]", n, ratio, verdict)."""
+    """The display frame of comparison rows (visrl as "mean [low, high]")."""
 
     def shown(r):
         lo, hi = (np.nan if r[k] is None else r[k] for k in ("ci_low", "ci_high"))
@@ -177,7 +149,7 @@ def _verdict(kind: str, tol: float | None, row: dict) -> str:
 
 
 def _rank_verdicts(rows: list[dict]) -> None:
-    """Per task: a condition's verdict is whether its rank by visrl's mean equals its rank by the thesis value."""
+    """Per task: a condition is reproduced where its rank by visrl's mean equals its rank by the thesis'."""
     for task in dict.fromkeys(r["task"] for r in rows):
         group = [r for r in rows if r["task"] == task and r["verdict"] == ""]
         if len(group) < 2:
@@ -196,11 +168,8 @@ def narrow(
     decimals: int | Mapping[str, int] = 2,
     rename: Mapping[str, str] | None = None,
 ) -> pd.DataFrame:
-    """A copy of ``df`` to show: ``columns`` (default all), floats rounded (``decimals``: one
-    number or per column), paths as their file names. Every cell is kept whole: a frame wider
-    than the page prints in blocks of columns (pandas wraps it at ``display.width``, which
-    :func:`visrl.core.notebook.use_page_width` sets), never with cut cells.
-    """
+    """A copy of ``df`` to show: ``columns``, floats rounded (``decimals``: one number or per column),
+    paths as their file names; every cell whole (wide frames print in blocks of columns)."""
     out = df.copy() if columns is None else df[list(columns)].copy()
     if rename:
         out = out.rename(columns=dict(rename))

@@ -20,7 +20,7 @@ import numpy as np
 from scipy import stats as scipy_stats
 
 from visrl.core.seeding import make_rng
-from visrl.core.stats import bootstrap_ci, mean_ci, runs_needed_for_effect, t_quantile, t_sf, tost_from_summary
+from visrl.core.stats import bootstrap_ci, bootstrap_interval, finite_values, mean_ci, runs_needed_for_effect
 from visrl.core.validation import check_choice, check_int, check_range
 
 VERDICTS = ("reproduced", "not reproduced", "not shown", "not tested")
@@ -36,7 +36,7 @@ def _seed_seq(seed) -> np.random.SeedSequence:
 
 
 def fmt_value(x: float) -> str:
-    """A number as a reader wants it: 15,839 / 14.9 / 0.352."""
+    """15,839 / 14.9 / 0.352."""
     if x is None or not np.isfinite(x):
         return "nan"
     a = abs(x)
@@ -51,15 +51,9 @@ def _ci_text(m: float, lo: float, hi: float) -> str:
     return f"{fmt_value(m)} [{fmt_value(lo)}, {fmt_value(hi)}]" if np.isfinite(lo) else f"{fmt_value(m)} (no interval)"
 
 
-def _values(v) -> np.ndarray:
-    a = np.asarray(v, dtype=float).ravel()
-    return a[np.isfinite(a)]
-
-
 def _samples(a, b, paired: bool = False) -> tuple[np.ndarray, np.ndarray | float, list[int]]:
-    """One value per run of ``a`` and of ``b`` (or ``b`` a number), and the run counts."""
-    a = _values(a)
-    b = float(b) if np.ndim(b) == 0 else _values(b)
+    a = finite_values(a)
+    b = float(b) if np.ndim(b) == 0 else finite_values(b)
     if paired and (np.ndim(b) == 0 or a.size != b.size):
         raise ValueError("paired=True needs a and b of the same length (one value per run, same seeds)")
     return a, b, [a.size] + ([] if np.ndim(b) == 0 else [b.size])
@@ -83,18 +77,13 @@ def _by_sign(alpha: float, sign: int, want: int, tie: bool = False) -> Callable[
 
 
 def positive_mean_ci(values, alpha: float = ALPHA, seed: int = 0) -> tuple[float, float, float]:
-    """(mean, low, high) over runs: the t interval, or, for values that cannot be negative
-    (steps, seconds) whose t interval would reach below 0, a seeded percentile bootstrap over
-    runs (it stays within the values' range: no "126.7 [-73.2, 326.5]" steps)."""
-    v = _values(values)
+    """(mean, low, high) over runs: the t interval, or, for values that cannot be negative whose t
+    interval would reach below 0, a seeded percentile bootstrap (no "126.7 [-73.2, 326.5]" steps)."""
+    v = finite_values(values)
     m, lo, hi = mean_ci(v, 1 - alpha)
     if v.size >= 2 and v.min() >= 0 and lo < 0 and v.std() > 0:
         _, lo, hi = bootstrap_ci(v, np.mean, 1 - alpha, n_resamples=1999, seed_seq=_seed_seq(seed), method="percentile")
     return m, lo, hi
-
-
-def _mean_text(values, alpha: float = ALPHA) -> str:
-    return _ci_text(*positive_mean_ci(values, alpha))
 
 
 #: the smallest p-value a float test reports as a number (below it: "< 1e-300")
@@ -102,8 +91,8 @@ P_FLOOR_FLOAT = 1e-300
 
 
 def _p_text(p: float | None, floor: int | None = None) -> str:
-    """A p-value as printed: "< 1/(N+1)" at a permutation test's resolution, "< 1e-300" below
-    what a float test resolves, else two significant digits."""
+    """ "< 1/(N+1)" at a permutation test's resolution, "< 1e-300" below what a float test resolves,
+    else two significant digits."""
     if p is None or not np.isfinite(p):
         return ""
     if floor is not None and p <= 1.0 / floor + 1e-15:
@@ -114,8 +103,6 @@ def _p_text(p: float | None, floor: int | None = None) -> str:
 
 
 def runs_text(n: int | None) -> str:
-    """``runs_needed`` as a reader wants it: "about 40 runs per group", "about 210,000 runs per
-    group (beyond any feasible study)"; "" for None."""
     if not n:
         return ""
     if n < 100:
@@ -126,11 +113,8 @@ def runs_text(n: int | None) -> str:
 
 
 def band_verdict(lo: float, hi: float, band: tuple[float, float]) -> str:
-    """Verdict of an interval ``[lo, hi]`` against the thesis' band ``(blo, bhi)``.
-
-    "reproduced" when the interval lies inside the band, "not reproduced" when it lies wholly
-    outside, "not shown" when it straddles an edge or is undefined (``lo`` not finite).
-    """
+    """Verdict of an interval against the thesis' band: inside "reproduced", wholly outside "not
+    reproduced", else (or undefined) "not shown"."""
     blo, bhi = band
     if not np.isfinite(lo):
         return "not shown"
@@ -160,7 +144,7 @@ def _too_few(test: str, ns: Sequence[int], margin=None) -> Outcome:
 
 
 def _diff_stats(a: np.ndarray, b: np.ndarray | float, paired: bool) -> tuple[float, float, float, float]:
-    """(difference of means, its standard error, degrees of freedom, sd for the power estimate)."""
+    """(difference of means, its standard error, degrees of freedom (Welch), sd for the power estimate)."""
     if np.ndim(b) == 0 or paired:
         x = a - b
         n = x.size
@@ -176,14 +160,16 @@ def _diff_stats(a: np.ndarray, b: np.ndarray | float, paired: bool) -> tuple[flo
 def _t_p_two_sided(d: float, se: float, df: float) -> float:
     if se == 0:
         return 1.0 if d == 0 else 0.0
-    return min(1.0, 2.0 * t_sf(abs(d) / se, df))
+    return min(1.0, 2.0 * float(scipy_stats.t.sf(abs(d) / se, df)))
+
+
+def _t_half_width(se: float, df: float, alpha: float) -> float:
+    return float(scipy_stats.t.ppf(1 - alpha / 2, df) * se) if se > 0 else 0.0
 
 
 def _permutation_p(a: np.ndarray, b: np.ndarray | float, paired: bool, n_permutations: int, seed) -> float:
-    """Two-sided permutation p-value of the difference of means: (1 + #|d*| >= |d|) / (1 + N).
-
-    Unpaired: the group labels are permuted over runs; paired (or ``b`` a number): the signs
-    of the per-run differences are flipped."""
+    """Two-sided permutation p-value of the difference of means, (1 + #|d*| >= |d|) / (1 + N): group
+    labels permuted over runs, or (paired, ``b`` a number) the signs of the differences flipped."""
     ss = _seed_seq(seed)
     rng = make_rng(ss)
     one_sample = paired or np.ndim(b) == 0
@@ -229,10 +215,11 @@ class Difference:
         if min(ns) < 2:
             return _too_few(name, ns)
         d, se, df, sd = _diff_stats(a, b, self.paired)
-        h = float(t_quantile(1 - alpha / 2, df) * se) if se > 0 else 0.0
+        h = _t_half_width(se, df, alpha)
         la, lb = self.labels
         text = (
-            f"{la} {_mean_text(a, alpha)} vs {lb} {fmt_value(b) if np.ndim(b) == 0 else _mean_text(b, alpha)}; "
+            f"{la} {_ci_text(*positive_mean_ci(a, alpha))} vs {lb} "
+            f"{fmt_value(b) if np.ndim(b) == 0 else _ci_text(*positive_mean_ci(b, alpha))}; "
             f"difference {_ci_text(d, d - h, d + h)} {_n_text(ns)}"
         )
         floor = None
@@ -278,8 +265,12 @@ class Equivalence:
         if min(ns) < 2:
             return _too_few("TOST", ns, margin)
         d, se, df, sd = _diff_stats(a, b, self.paired)
-        h = float(t_quantile(1 - alpha / 2, df) * se) if se > 0 else 0.0
-        p = tost_from_summary(d, se, df, margin)
+        h = _t_half_width(se, df, alpha)
+        # TOST: the larger of the two one-sided t p-values
+        if se == 0:
+            p = 0.0 if abs(d) < margin else 1.0
+        else:
+            p = max(float(scipy_stats.t.sf((d + margin) / se, df)), float(scipy_stats.t.sf((margin - d) / se, df)))
         lo, hi = d - h, d + h
         la, lb = self.labels
         text = f"{la} - {lb} = {_ci_text(d, lo, hi)}, margin +-{fmt_value(margin)} ({self.why.strip()}) {_n_text(ns)}"
@@ -396,19 +387,9 @@ class RankOrder:
 
 
 def _bootstrap(data: tuple, statistic, paired: bool, n_boot: int, alpha: float, seed) -> tuple[float, float]:
-    """The seeded percentile bootstrap interval (over runs) of ``statistic`` of the groups ``data``."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ci = scipy_stats.bootstrap(
-            data,
-            statistic,
-            paired=paired,
-            vectorized=True,
-            n_resamples=n_boot,
-            confidence_level=1 - alpha,
-            method="percentile",
-            rng=make_rng(_seed_seq(seed)),
-        ).confidence_interval
-    return float(ci.low), float(ci.high)
+    return bootstrap_interval(
+        data, statistic, level=1 - alpha, n_resamples=n_boot, seed_seq=_seed_seq(seed), paired=paired
+    )
 
 
 def _child_seed(seed, k: int) -> np.random.SeedSequence:
