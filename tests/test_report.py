@@ -276,8 +276,8 @@ def test_pinned_evidence_is_written_from_full_runs_only_and_merged(tmp_path):
         report.write_pinned(out, path, manifest)
 
 
-def test_streams_before_after_lists_every_flip_with_both_evidences_and_its_reason():
-    from visrl.analysis.report import streams_before_after
+def test_verdicts_before_after_lists_every_flip_with_both_evidences_and_its_reason():
+    from visrl.analysis.report import run_claims, verdicts_before_after
 
     before = [
         {
@@ -310,11 +310,10 @@ def test_streams_before_after_lists_every_flip_with_both_evidences_and_its_reaso
         {"claim_id": "b", "verdict": "reproduced", "evidence": "new b"},
         {"claim_id": "d", "verdict": "not tested", "evidence": "new d"},
     ]
-    text = streams_before_after(
-        [{"notebook": "02_x", "findings": {"claims": claims}}], before, {"b": "at its threshold"}
-    )
-    assert "1 of 3 verdicts are unchanged, 2 flipped" in " ".join(text.split())
+    after = run_claims([{"notebook": "02_x", "findings": {"claims": claims}}])
+    text = verdicts_before_after(before, after, {"b": "at its threshold"}, "The change")
+    assert "The change. 1 of 3 verdicts are unchanged, 2 flipped" in " ".join(text.split())
     flat = " ".join(text.split())
     assert "**b**: before *not shown*: old b; after *reproduced*: new b. Reason: at its threshold" in flat
     assert "**c**: before *reproduced*: old c; after *not run*" in flat and "no reason written yet" in flat
-    assert "d (not tested)" in flat
+    assert "Judged after but not before: d (not tested)" in flat

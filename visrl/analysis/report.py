@@ -176,9 +176,26 @@ def before_after(entries: list[dict], before: dict[str, dict]) -> str:
     return _wrap(caption) + "\n\n" + table
 
 
-#: every verdict before the engines drew their random numbers in-kernel (issue 18), and why a verdict flipped
+#: every verdict before and after the engines drew their random numbers in-kernel (issue 18), both frozen
+#: (the defaults changed after that batch), and why a verdict flipped
 STREAMS_BEFORE_CSV = PROJECT_ROOT / "data" / "ledger" / "before_streams.csv"
+STREAMS_AFTER_CSV = PROJECT_ROOT / "data" / "ledger" / "after_streams.csv"
 STREAM_FLIPS_CSV = PROJECT_ROOT / "data" / "ledger" / "stream_flips.csv"
+#: why a verdict changed when the defaults followed the thesis' text (issue 20)
+DEFAULT_FLIPS_CSV = PROJECT_ROOT / "data" / "ledger" / "default_flips.csv"
+
+STREAMS_INTRO = (
+    "Issue 18 moved the engines' random numbers into compiled code (counter-based SplitMix64 streams keyed by "
+    "each run's SeedSequence instead of PCG64 generators buffered from Python), so every run drew new numbers. "
+    "Both columns are frozen records of the two reference batches around that change, nothing else changed "
+    "between them"
+)
+DEFAULTS_INTRO = (
+    "Issue 20 made defaults follow the thesis' text (docs/method.md quotes each sentence): the gridworld's "
+    "vision cells are regions of 3 x 3 grid cells (§4.1), notebook 02's episodes-needed study trains "
+    "§6.1.1's fixed start, notebook 07 splits the transfer offset into stuck and finished flights. "
+    "*Before* is the reference batch on the old defaults (the same streams), *after* is this run"
+)
 
 
 def read_csv_rows(path: str | os.PathLike) -> list[dict]:
@@ -188,10 +205,14 @@ def read_csv_rows(path: str | os.PathLike) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
-def streams_before_after(entries: list[dict], before: list[dict], reasons: dict[str, str]) -> str:
-    """Every judged item's verdict before the counter-based streams beside this run's, and for each
-    flip both evidences and its written reason (``data/ledger/stream_flips.csv``)."""
-    after = {c["claim_id"]: c for e in entries for c in (e.get("findings") or {}).get("claims", [])}
+def run_claims(entries: list[dict]) -> dict[str, dict]:
+    """This run's judged items by id."""
+    return {c["claim_id"]: c for e in entries for c in (e.get("findings") or {}).get("claims", [])}
+
+
+def verdicts_before_after(before: list[dict], after: dict[str, dict], reasons: dict[str, str], intro: str) -> str:
+    """Every judged item's verdict in ``before`` beside ``after`` (by id), and for each flip both evidences
+    and its written reason."""
     rows, flips = [], []
     for b in before:
         a = after.get(b["claim_id"])
@@ -205,10 +226,8 @@ def streams_before_after(entries: list[dict], before: list[dict], reasons: dict[
     source = before[0]["source"] if before else "?"
     out = [
         _wrap(
-            f"Issue 18 moved the engines' random numbers into compiled code (counter-based SplitMix64 "
-            f"streams keyed by each run's SeedSequence instead of PCG64 generators buffered from Python), "
-            f"so every run drew new numbers. {len(before) - len(flips)} of {len(before)} verdicts are "
-            f"unchanged, {len(flips)} flipped (before: {source}).",
+            f"{intro}. {len(before) - len(flips)} of {len(before)} verdicts are unchanged, {len(flips)} "
+            f"flipped (before: {source}).",
         ),
         "",
         md_table(["nb", "id", "kind", "before", "after", ""], rows, shrink=("id",)),
@@ -226,7 +245,7 @@ def streams_before_after(entries: list[dict], before: list[dict], reasons: dict[
         out += [
             "",
             _wrap(
-                "Judged now but not before: " + ", ".join(f"{c['claim_id']} ({c['verdict']})" for c in added) + ".",
+                "Judged after but not before: " + ", ".join(f"{c['claim_id']} ({c['verdict']})" for c in added) + ".",
             ),
         ]
     return "\n".join(out)
@@ -355,7 +374,7 @@ def render_results(
     entries: list[dict],
     environment: dict | None = None,
     before: dict | None = None,
-    streams: tuple[list[dict], dict[str, str]] | None = None,
+    ledgers: dict[str, tuple[list[dict], dict[str, dict], dict[str, str], str]] | None = None,
 ) -> str:
     """The whole document (see :func:`write_results_doc`)."""
     environment = environment or {}
@@ -383,9 +402,9 @@ def render_results(
     ]
     if before:
         out += ["## The ledger before and after issue 19", "", before_after(entries, before), ""]
-    if streams and streams[0]:
-        out += ["## Verdicts before and after the counter-based streams (issue 18)", ""]
-        out += [streams_before_after(entries, *streams), ""]
+    for title, (rows, after, reasons, intro) in (ledgers or {}).items():
+        if rows:
+            out += [f"## {title}", "", verdicts_before_after(rows, after, reasons, intro), ""]
     if environment:
         out += [
             "## Environment",
@@ -437,9 +456,26 @@ def write_results_doc(findings_dir, path, summary_rows=None, manifest=None, envi
     """Write ``path`` (e.g. ``docs/results.md``) from the reference run's findings in ``findings_dir``;
     returns the "results at a glance" table (for :func:`update_readme`)."""
     entries = collect_entries(findings_dir, summary_rows, manifest, figures_dir)
-    reasons = {r["claim_id"]: r["reason"] for r in read_csv_rows(STREAM_FLIPS_CSV)}
-    streams = (read_csv_rows(STREAMS_BEFORE_CSV), reasons)
-    atomic_write(path, render_results(entries, environment, read_before(), streams))
+
+    def reasons(path):
+        return {r["claim_id"]: r["reason"] for r in read_csv_rows(path)}
+
+    old_defaults = read_csv_rows(STREAMS_AFTER_CSV)
+    ledgers = {
+        "Verdicts before and after the counter-based streams (issue 18)": (
+            read_csv_rows(STREAMS_BEFORE_CSV),
+            {r["claim_id"]: r for r in old_defaults},
+            reasons(STREAM_FLIPS_CSV),
+            STREAMS_INTRO,
+        ),
+        "Verdicts before and after the defaults that follow the thesis' text (issue 20)": (
+            old_defaults,
+            run_claims(entries),
+            reasons(DEFAULT_FLIPS_CSV),
+            DEFAULTS_INTRO,
+        ),
+    }
+    atomic_write(path, render_results(entries, environment, read_before(), ledgers))
     return glance_table(entries)
 
 
