@@ -81,7 +81,6 @@ def test_final_block_default_is_the_last_fifth():
 def test_wrappers_keep_their_numbers():
     from visrl.analysis.experiments import final_performance, grouped_run_means
     from visrl.gridworld.measures import (
-        episode_blocks,
         last_episodes,
         performance,
         steps_to_final,
@@ -93,14 +92,6 @@ def test_wrappers_keep_their_numbers():
     assert g[g.condition == "a"].episode.tolist() == [0, 5]  # legacy label: the block's first episode
     fp = final_performance(df.assign(n_states=1, sum_abs_dq=1.0, **{"return": 0.0}))
     np.testing.assert_allclose(fp[fp.condition == "b"].steps, [108.5, 118.5, 128.5])
-    eb = episode_blocks(df, 5, by=["condition"])
-    assert eb.episode_end.tolist()[:2] == [5, 10] and list(eb.columns) == [
-        "condition",
-        "run",
-        "block",
-        "steps",
-        "episode_end",
-    ]
     assert len(last_episodes(df[df.condition == "a"], 3)) == 9
     assert performance(df, 8).perf.tolist() == [8.5, 18.5, 28.5, 108.5, 118.5, 128.5]
     st = steps_to_final(df[df.condition == "a"], block=5, tolerance=0.5)

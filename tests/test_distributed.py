@@ -76,12 +76,12 @@ def test_gridworld_sweep_on_cluster_is_bit_identical(client):
             columns={"study": "x"},
         ),
     ]
-    kw = dict(snapshot_every=2, count_visits=True, count_undo=True)
+    kw = dict(snapshot_every=2, count_undo=True)
     ref = grid_run_conditions(conds, 3, 4, **kw)
     for chunk in (1, 2):
         got = grid_run_conditions(conds, 3, 4, client=client, chunk_runs=chunk, **kw)
         pd.testing.assert_frame_equal(got.frame, ref.frame, check_exact=True)
-        for name in ("Q", "seen", "config_visits", "snapshots", "snapshot_seen", "world_of_run", "state_offset"):
+        for name in ("Q", "seen", "snapshots", "snapshot_seen", "world_of_run", "state_offset"):
             np.testing.assert_array_equal(getattr(got, name), getattr(ref, name))
         np.testing.assert_array_equal(got.q_table(got.runs_of("one")[2]), ref.q_table(ref.runs_of("one")[2]))
 

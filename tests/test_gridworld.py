@@ -8,7 +8,7 @@ from gymnasium.wrappers import RenderCollection
 from visrl.core.seeding import CounterStream, run_seed_sequences, split_run_seed
 from visrl.envs import register_envs
 from visrl.gridworld.engine import Condition, run_conditions, run_gridworld
-from visrl.gridworld.measures import episode_blocks, last_episodes
+from visrl.gridworld.measures import last_episodes
 from visrl.gridworld.reference import run_reference
 from visrl.gridworld.world import (
     BACKWARD,
@@ -56,7 +56,7 @@ def test_start_and_absolute_strings():
 
 
 def test_vision_strings_vis0_and_vis1():
-    w = GridWorld()
+    w = GridWorld(vision_cell="grid_cell")
     assert w.state_string(int(w.start_configs[0])) == "N0000-00"
     assert w.state_string(cfg(w, 3, 3, N)) == "N2000-00"  # goal 1 one ahead
     assert w.state_string(cfg(w, 4, 3, N)) == "N0200-00"  # two ahead
@@ -65,7 +65,7 @@ def test_vision_strings_vis0_and_vis1():
     assert w.state_string(cfg(w, 5, 7, S, 1)) == "S0300-10"  # goal 2 two ahead facing South
     assert w.state_string(cfg(w, 7, 5, E)) == "E0300-00"
     assert w.state_string(cfg(w, 7, 7, W)) == "W0000-00"  # standing on the goal: not a vision cell
-    w1 = GridWorld(layout="vis1")
+    w1 = GridWorld(layout="vis1", vision_cell="grid_cell")
     assert w1.state_string(cfg(w1, 5, 3, N)) == "N00002-00"  # three ahead
     # same vision state in different cells -> same compact id
     assert w.vision_state[cfg(w, 5, 5, N)] == w.vision_state[cfg(w, 9, 1, N)]
@@ -76,22 +76,22 @@ def test_vision_strings_vis0_and_vis1():
 
 
 def test_signatures_walls_objects_base_and_priority():
-    w = GridWorld(wall_detection=True, objects=((4, 5), (7, 2)), show_base=True)
+    w = GridWorld(wall_detection=True, objects=((4, 5), (7, 2)), show_base=True, vision_cell="grid_cell")
     assert w.state_string(cfg(w, 1, 1, N)) == "N8888-00"
     assert w.state_string(cfg(w, 2, 1, N)) == "N0880-00"  # one ahead (1,1) inside, two ahead outside
     assert w.state_string(cfg(w, 5, 5, N)) == "N4000-00"  # object at (4, 5)
     assert w.state_string(cfg(w, 7, 3, W)) == "W5000-00"  # second object at (7, 2)
     assert w.state_string(cfg(w, 6, 5, N)) == "N1400-00"  # base (start cell) one ahead
-    plain = GridWorld()
+    plain = GridWorld(vision_cell="grid_cell")
     assert plain.state_string(cfg(plain, 1, 1, N)) == "N0000-00"  # walls invisible by default
-    shared = GridWorld(goals=((3, 3), (3, 3)))
+    shared = GridWorld(goals=((3, 3), (3, 3)), vision_cell="grid_cell")
     assert shared.state_string(cfg(shared, 4, 3, N)) == "N2000-00"  # goal 1 wins a shared cell
-    one = GridWorld(task="one_goal")
+    one = GridWorld(task="one_goal", vision_cell="grid_cell")
     assert one.state_string(cfg(one, 5, 7, S)) == "S0300-0"  # goal 2 stays visible
 
 
 def test_ambiguity_map_marks_north_blind_cells():
-    w = GridWorld()
+    w = GridWorld(vision_cell="grid_cell")
     m = w.cells_with_state("N0000-00")
     assert m.shape == (9, 9)
     # cells from which a North-facing agent sees a goal are not ambiguous
@@ -99,6 +99,28 @@ def test_ambiguity_map_marks_north_blind_cells():
         assert not m[r - 1, c - 1]
     assert m.sum() == 81 - 8
     assert not w.cells_with_state("X9999-00").any()
+
+
+def test_region_vision_cells():
+    # thesis §4.1: a vision cell "fully outside of the gridworld" shows 8; with regions (the default) a
+    # vision cell is 3 x 3 grid cells, so it can also lie partly outside or hold both goals
+    w = GridWorld(wall_detection=True)
+    # (5, 5) facing N: cell 1 = rows 2-4 x cols 4-6, cell 2 = rows -1..1 (partly outside, empty),
+    # cell 3 = rows 2-4 x cols 1-3 (goal 1 at (2, 3)), cell 4 = rows 2-4 x cols 7-9
+    assert w.state_string(cfg(w, 5, 5, N)) == "N0020-00"
+    assert w.state_string(cfg(w, 9, 9, N)) == "N0038-00"  # cell 4 fully outside, cell 2 partly
+    assert w.state_string(cfg(w, 1, 1, N)) == "N8888-00"
+    assert GridWorld().state_string(cfg(w, 9, 9, N)) == "N0030-00"  # walls invisible by default
+    both = GridWorld(goals=((3, 4), (2, 5)))
+    assert both.state_string(cfg(both, 5, 5, N)) == "N2000-00"  # both goals in cell 1: goal 1 wins
+    assert both.state_string(cfg(both, 5, 5, N, 0b01)) == "N2000-10"  # a visited goal stays visible
+    # the vision reward pays a cell once whatever it holds: (6, 5) -> (5, 5) facing N, both in cell 1
+    assert step(both, cfg(both, 6, 5, N), FORWARD)[1] == pytest.approx(-0.1 + 0.75)
+    assert step(both, cfg(both, 6, 5, N, 0b01), FORWARD)[1] == pytest.approx(-0.1 + 0.75)  # goal 2 unvisited
+    assert step(both, cfg(both, 6, 5, N, 0b11), FORWARD)[1] == pytest.approx(-0.1)
+    assert w.n_vision_states > GridWorld(wall_detection=True, vision_cell="grid_cell").n_vision_states
+    with pytest.raises(ValueError, match="vision_cell"):
+        GridWorld(vision_cell="cone")
 
 
 # -- transitions, rewards, terminal -----------------------------------------------------------
@@ -134,7 +156,7 @@ def test_absolute_rewards_and_terminal_two_goals():
 
 
 def test_vision_rewards():
-    w = GridWorld()
+    w = GridWorld(vision_cell="grid_cell")
     # moving to (4,3) facing N: goal 1 two ahead (cell 2, 0.5)
     assert step(w, cfg(w, 5, 3, N), FORWARD)[1] == pytest.approx(-0.1 + 0.5)
     # turning to face goal 1 one ahead-left: from (3,4) facing E turn left -> N, goal in cell 3
@@ -147,14 +169,14 @@ def test_vision_rewards():
     assert step(w, cfg(w, 1, 3, W), TURN_LEFT)[1] == pytest.approx(-0.1 + 0.75)
     # a wall hit still pays for what is in view: (3,1) facing N strafes left into the wall,
     # goal 1 at (2,2) is one ahead and one to the right
-    w2 = GridWorld(goals=((2, 2), (7, 7)), actions="extended")
+    w2 = GridWorld(goals=((2, 2), (7, 7)), actions="extended", vision_cell="grid_cell")
     nxt, r, hit, _ = step(w2, cfg(w2, 3, 1, N), STRAFE_LEFT)
     assert hit and nxt == cfg(w2, 3, 1, N) and r == pytest.approx(-0.1 - 1.0 + 0.25)
     # two cells with goals are summed (goals at (3,3) and (4,3) seen from (5,3) facing N)
-    w3 = GridWorld(goals=((3, 3), (4, 3)), reward="vision")
+    w3 = GridWorld(goals=((3, 3), (4, 3)), reward="vision", vision_cell="grid_cell")
     assert step(w3, cfg(w3, 6, 3, N), FORWARD)[1] == pytest.approx(-0.1 + 0.75 + 0.5)
     # the absolute scheme on vision states pays no vision reward
-    w4 = GridWorld(reward="absolute")
+    w4 = GridWorld(reward="absolute", vision_cell="grid_cell")
     assert step(w4, cfg(w4, 5, 3, N), FORWARD)[1] == pytest.approx(-0.1)
 
 
@@ -172,7 +194,7 @@ def test_one_goal_task():
 def test_truncation_and_env_api():
     env = GridWorldEnv(max_steps=3)
     obs, info = env.reset(seed=0)
-    assert info["state"] == "N0000-00" and obs == env.world.state_of_config[info["config"]]
+    assert info["state"] == "N0020-00" and obs == env.world.state_of_config[info["config"]]
     flags = [env.step(TURN_LEFT)[2:4] for _ in range(3)]
     assert flags == [(False, False), (False, False), (False, True)]
     with pytest.raises(ValueError, match="action"):
@@ -277,7 +299,7 @@ def test_same_seed_same_episode():
 
 
 # -- engine vs single env, engine vs reference -----------------------------------------------
-def run_single_env(params, n_episodes, ss, alpha, gamma, epsilon, method="q", unseen="greedy"):
+def run_single_env(params, n_episodes, ss, alpha, gamma, epsilon, method="q"):
     """The textbook loop: one GridWorldEnv and the learner's select_one / update_one, drawing the
     agent stream's numbers one at a time (CounterStream)."""
     agent_ss, env_ss = split_run_seed(ss)
@@ -290,7 +312,7 @@ def run_single_env(params, n_episodes, ss, alpha, gamma, epsilon, method="q", un
     def select(s):
         u0, u1 = uniforms.random(), uniforms.random()
         seen[s] = True
-        return int(select_one(q, s, every, epsilon, u0, u1, touched[s] or unseen == "greedy"))
+        return int(select_one(q, s, every, epsilon, u0, u1, True))
 
     log = EpisodeLog(1, n_episodes)
     traj = []
@@ -321,52 +343,43 @@ CASES = [
         method="sarsa",
     ),
     dict(params=GridWorldParams(actions="extended", reward="absolute", start="random", max_steps=50), method="sarsa"),
+    dict(
+        params=GridWorldParams(
+            task="one_goal", wall_detection=True, objects=((4, 5), (7, 2)), vision_cell="grid_cell", max_steps=80
+        ),
+        method="q",
+    ),
 ]
+CASE_IDS = ["vision-q", "abs-ext-random", "onegoal-sarsa", "ext-absreward-sarsa", "gridcell-q"]
 
 
-UNSEEN_CASES = [
-    dict(params=GridWorldParams(state="absolute", max_steps=300), method="q", unseen="random"),
-    dict(params=GridWorldParams(actions="extended", start="random", max_steps=200), method="sarsa", unseen="random"),
-]
-
-
-@pytest.mark.parametrize(
-    "case",
-    CASES + UNSEEN_CASES,
-    ids=["vision-q", "abs-ext-random", "onegoal-sarsa", "ext-absreward-sarsa", "unseen-q", "unseen-sarsa"],
-)
+@pytest.mark.parametrize("case", CASES, ids=CASE_IDS)
 def test_engine_matches_single_env(case):
-    seeds = run_seed_sequences(7, 3)
-    alpha, gamma, eps = np.array([0.3, 0.9, 0.5]), np.array([0.95, 0.5, 0.0]), np.array([0.6, 0.9, 0.2])
-    n_ep = 6
-    unseen = case.get("unseen", "greedy")
-    res = run_gridworld(
-        case["params"],
-        n_ep,
-        seed_seqs=seeds,
-        alpha=alpha,
-        gamma=gamma,
-        epsilon=eps,
-        method=case["method"],
-        unseen=unseen,
-        trace=True,
-    )
+    # three conditions with different learning parameters, one run each, in one batch
+    hyper = [(0.3, 0.95, 0.6), (0.9, 0.5, 0.9), (0.5, 0.0, 0.2)]
+    conds = [
+        Condition(f"c{i}", case["params"], alpha=a, gamma=g, epsilon=e, n_episodes=6)
+        for i, (a, g, e) in enumerate(hyper)
+    ]
+    res = run_conditions(conds, 1, 7, method=case["method"], trace=True)
     cols = ["episode", "steps", "sum_abs_dq", "return", "n_states", "success"]
-    for i, ss in enumerate(seeds):
-        frame, q, traj = run_single_env(case["params"], n_ep, ss, alpha[i], gamma[i], eps[i], case["method"], unseen)
+    for i, (alpha, gamma, eps) in enumerate(hyper):
+        frame, q, traj = run_single_env(
+            case["params"], 6, run_seed_sequences(7, 1, i)[0], alpha, gamma, eps, case["method"]
+        )
         assert res.trajectories[i] == traj
         np.testing.assert_array_equal(res.Q[i], q)
-        got = res.frame[res.frame.run == i][cols].reset_index(drop=True)
+        got = res.frame[res.frame.condition == f"c{i}"][cols].reset_index(drop=True)
         pd.testing.assert_frame_equal(got, frame[cols])
-    assert res.frame["alpha"].tolist() == list(np.repeat(alpha, n_ep))
+        assert (res.frame.loc[res.frame.condition == f"c{i}", "alpha"] == alpha).all()
 
 
-@pytest.mark.parametrize("case", CASES, ids=["vision-q", "abs-ext-random", "onegoal-sarsa", "ext-absreward-sarsa"])
+@pytest.mark.parametrize("case", CASES, ids=CASE_IDS)
 def test_reference_reproduces_engine_exactly(case):
     seeds = run_seed_sequences(3, 2)
     n_ep = 8
     res = run_gridworld(
-        case["params"], n_ep, seed_seqs=seeds, alpha=0.4, gamma=0.9, epsilon=0.7, method=case["method"], trace=True
+        case["params"], n_ep, seed=3, n_runs=2, alpha=0.4, gamma=0.9, epsilon=0.7, method=case["method"], trace=True
     )
     strings = res.world.state_strings()
     for i, ss in enumerate(seeds):
@@ -414,8 +427,8 @@ def test_reference_agrees_statistically_with_other_seeds():
     assert eng.mean() < first / 2  # and both actually learn
 
 
-def test_engine_determinism_snapshots_and_visits():
-    kw = dict(seed=5, n_runs=3, alpha=0.3, gamma=0.95, epsilon=0.6, snapshot_every=5, count_visits=True)
+def test_engine_determinism_and_snapshots():
+    kw = dict(seed=5, n_runs=3, alpha=0.3, gamma=0.95, epsilon=0.6, snapshot_every=5)
     a = run_gridworld(GridWorldParams(state="absolute"), 10, **kw)
     b = run_gridworld(GridWorldParams(state="absolute"), 10, **kw)
     pd.testing.assert_frame_equal(a.frame, b.frame)
@@ -424,7 +437,6 @@ def test_engine_determinism_snapshots_and_visits():
     np.testing.assert_array_equal(a.snapshots[:, -1], np.argmax(a.Q, axis=2))
     np.testing.assert_array_equal(a.snapshot_policies(1)[0][-1], a.greedy_policy(1))
     np.testing.assert_array_equal(a.snapshot_seen[:, -1], a.seen)
-    assert a.config_visits.sum() == a.frame["steps"].sum()
     assert (a.frame.n_states == a.frame.groupby("run")["n_states"].transform("cummax")).all()
     c = run_gridworld(GridWorldParams(state="absolute"), 10, **{**kw, "seed": 6})
     assert not a.frame["steps"].equals(c.frame["steps"])
@@ -445,17 +457,11 @@ def test_mixed_world_batch_equals_separate_runs():
             columns={"study": "x"},
         ),
     ]
-    res = run_conditions(conds, 2, seed=4, count_visits=True)
+    res = run_conditions(conds, 2, seed=4)
     for ci, c in enumerate(conds):
         key = ci if c.seed_key is None else c.seed_key
         alone = run_gridworld(
-            c.params,
-            c.n_episodes,
-            seed_seqs=run_seed_sequences(4, 2, key),
-            alpha=c.alpha,
-            gamma=c.gamma,
-            epsilon=c.epsilon,
-            count_visits=True,
+            c.params, c.n_episodes, seed=4, n_runs=2, condition=key, alpha=c.alpha, gamma=c.gamma, epsilon=c.epsilon
         )
         runs = res.runs_of(c.name)
         assert len(runs) == 2
@@ -466,7 +472,6 @@ def test_mixed_world_batch_equals_separate_runs():
             exp = alone.frame[alone.frame.run == j][["episode", "steps", "return", "sum_abs_dq", "n_states"]]
             np.testing.assert_array_equal(got.to_numpy(), exp.to_numpy())
             np.testing.assert_array_equal(res.q_table(run), alone.q_table(j))
-            np.testing.assert_array_equal(res.visits(run), alone.visits(j))
     assert set(res.frame.loc[res.frame.condition == "one", "study"]) == {"x"}
     with pytest.raises(ValueError, match="names"):
         run_conditions([conds[0], conds[0]], 1, seed=0)
@@ -495,8 +500,6 @@ def test_undo_moves_count_translations_straight_back():
 def test_random_policy_and_helpers():
     res = run_gridworld(GridWorldParams(), 40, seed=1, n_runs=2, epsilon=0.0)
     assert (res.frame.success | (res.frame.steps == 5000)).all()
-    blocks = episode_blocks(res.frame, 20)
-    assert len(blocks) == 4 and blocks["episode_end"].tolist() == [20, 40, 20, 40]
     assert len(last_episodes(res.frame, 10)) == 20
 
 
@@ -532,17 +535,15 @@ def test_bad_world_parameters(kw, name):
         ({"epsilon": 1.5}, "epsilon"),
         ({"alpha": -0.1}, "alpha"),
         ({"gamma": 2}, "gamma"),
-        ({"epsilon": [0.5, 1.2]}, "epsilon"),
     ],
 )
 def test_bad_learning_parameters(kw, name):
     with pytest.raises(ValueError, match=name):
         run_gridworld(GridWorldParams(), 2, seed=0, n_runs=2, **kw)
-    if np.ndim(list(kw.values())[0]) == 0:
-        a, e = split_run_seed(run_seed_sequences(0, 1)[0])
-        base = dict(alpha=0.3, gamma=0.9, epsilon=0.6)
-        with pytest.raises(ValueError, match=name):
-            run_reference(GridWorldParams(), 2, agent_ss=a, env_ss=e, **{**base, **kw})
+    a, e = split_run_seed(run_seed_sequences(0, 1)[0])
+    base = dict(alpha=0.3, gamma=0.9, epsilon=0.6)
+    with pytest.raises(ValueError, match=name):
+        run_reference(GridWorldParams(), 2, agent_ss=a, env_ss=e, **{**base, **kw})
 
 
 def test_bad_episode_counts():

@@ -10,7 +10,9 @@ import pandas as pd
 from scipy import stats as st
 
 from visrl.analysis.claims import AllOf  # noqa: F401  (the notebook calls ch.AllOf)
-from visrl.analysis.options import band_verdict, ratio_interval
+from visrl.analysis.options import ratio_interval
+from visrl.analysis.tables import comparison, comparison_frame
+from visrl.analysis.verdicts import band_verdict
 from visrl.core.params import Int, NotebookParams, Real, mode, plain
 from visrl.gridworld.measures import last_episodes, steps_to_final
 from visrl.gridworld.world import GridWorldParams
@@ -141,11 +143,7 @@ def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n
     reproduced, else not shown (fewer than 2 runs: not shown). Returns ``(frame, table)`` like
     :func:`visrl.analysis.tables.side_by_side`.
     """
-
-    def fmt(x):
-        return "nan" if x is None or not np.isfinite(x) else f"{x:,.0f}" if abs(x) >= 1000 else f"{x:.3g}"
-
-    rows, shown = [], []
+    rows = []
     for s in specs:
         a, b = (np.asarray(s[k], dtype=float) for k in ("a", "b"))
         a, b = a[np.isfinite(a)], b[np.isfinite(b)]
@@ -156,9 +154,7 @@ def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n
             lo = hi = float("nan")
             if a.size >= 2 and b.size >= 2:  # Welch's interval; without spread in either group, the point
                 lo, hi = st.ttest_ind(a, b, equal_var=False).confidence_interval() if np.ptp(a) or np.ptp(b) else (m, m)
-        (blo, bhi), t, n = s["band"], float(s["thesis"]), int(min(a.size, b.size))
-        verdict = band_verdict(lo, hi, (blo, bhi))
-        lo, hi = (float(v) if np.isfinite(v) else None for v in (lo, hi))
+        t = float(s["thesis"])
         rows.append(
             {
                 "task": s["task"],
@@ -166,33 +162,17 @@ def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n
                 "measure": s["measure"],
                 "thesis": t,
                 "visrl_mean": m,
-                "ci_low": lo,
-                "ci_high": hi,
-                "n_runs": n,
-                "ratio": m / t if t else None,
-                "verdict": verdict,
-                "band": [blo, bhi],
+                "ci_low": float(lo),
+                "ci_high": float(hi),
+                "n_runs": int(min(a.size, b.size)),
+                "ratio": m / t if t else float("nan"),
+                "verdict": band_verdict(lo, hi, s["band"]),
+                "band": list(s["band"]),
+                "_short": f"{s['measure'].replace('_', ' ')[:34]}: {s['condition']}",
             }
         )
-        visrl = f"{fmt(m)} [{fmt(lo)}, {fmt(hi)}]" if lo is not None else fmt(m)
-        shown.append(
-            (
-                s["measure"].replace("_", " ")[:34],
-                s["condition"],
-                fmt(t),
-                f"[{fmt(blo)}, {fmt(bhi)}]",
-                visrl,
-                n,
-                verdict,
-            )
-        )
-    frame = pd.DataFrame(shown, columns=["measure", "condition", "thesis", "band", "visrl (95% CI)", "n", "verdict"])
-    return frame, {
-        "table_id": table_id,
-        "title": title,
-        "rule": f"95% interval within the declared band ('about k': [k / {ABOUT_FACTOR}, {ABOUT_FACTOR} k])",
-        "rows": rows,
-    }
+    rule = f"95% interval within the declared band ('about k': [k / {ABOUT_FACTOR}, {ABOUT_FACTOR} k])"
+    return comparison_frame(rows), comparison(table_id, title, rule, rows)
 
 
 # Power of the one asserted claim (the vision agent's Q-values keep changing more, Welch test).

@@ -26,7 +26,8 @@ from visrl.gridworld.engine import run_gridworld
 from visrl.gridworld.reference import run_reference
 from visrl.gridworld.world import GridWorldParams
 
-BENCH_PARAMS = GridWorldParams(size=9, task="two_goal", layout="vis0", state="vision")
+# one grid cell per vision cell: the workload of the earlier rounds, so their figures stay comparable
+BENCH_PARAMS = GridWorldParams(size=9, task="two_goal", layout="vis0", state="vision", vision_cell="grid_cell")
 HYPER = {"alpha": 0.3, "gamma": 0.95, "epsilon": 0.6}
 
 
@@ -51,16 +52,15 @@ def bench(quick: bool) -> dict[str, float]:
     n_runs, n_episodes = (20, 100) if quick else (50, 500)
     compile_s = cold_compile_seconds()
     first_s = first_call_seconds()
-    seeds = run_seed_sequences(2024, n_runs)
     t0 = time.perf_counter()
-    res = run_gridworld(BENCH_PARAMS, n_episodes, seed_seqs=seeds, **HYPER)
+    res = run_gridworld(BENCH_PARAMS, n_episodes, seed=2024, n_runs=n_runs, **HYPER)
     t_batch = time.perf_counter() - t0
     batched_steps = int(res.frame["steps"].sum())
 
     ref_runs = 2 if quick else 5
     t0 = time.perf_counter()
     ref_steps, identical = 0, True
-    for i, ss in enumerate(seeds[:ref_runs]):
+    for i, ss in enumerate(run_seed_sequences(2024, n_runs)[:ref_runs]):
         agent_ss, env_ss = split_run_seed(ss)
         rr = run_reference(BENCH_PARAMS, n_episodes, agent_ss=agent_ss, env_ss=env_ss, **HYPER)
         ref_steps += sum(rr.steps)

@@ -1,17 +1,15 @@
 """Batched gridworld learning: many independent runs, one compiled episode loop.
 
-Runs share nothing but the read-only tables of :class:`visrl.gridworld.world.GridWorld`
-(several worlds are laid side by side in one batch), so the compiled loop trains them one
-after another. A step is a few table look-ups, the epsilon-greedy choice and the TD update of
-:mod:`visrl.learning.learner` (``select_one`` and ``update_one``, the one implementation).
+Runs share nothing but the read-only tables of :class:`visrl.gridworld.world.GridWorld` (several
+worlds laid side by side in one batch). A step is a few table look-ups, the epsilon-greedy choice and
+the TD update of :mod:`visrl.learning.learner` (``select_one`` and ``update_one``).
 
 Random numbers: a run's ``SeedSequence`` is split into (agent, env) streams with
 :func:`visrl.core.seeding.split_run_seed`. The loop draws the agent's numbers itself, two per
-decision, with :func:`visrl.core.seeding.counter_uniform` (the run's key and a counter), so a
-run's numbers depend on nothing but its own seed, whatever the batch or chunk it is trained in.
-The env stream (a PCG64 Generator, as ``GridWorldEnv.reset(seed=env_ss)`` builds) draws every
-episode's start before the loop, one integer per episode, only for random starts.
-:mod:`visrl.gridworld.reference` draws the same numbers and must reproduce every run exactly.
+decision, with :func:`visrl.core.seeding.counter_uniform`, so a run's numbers depend on nothing but
+its own seed, whatever the batch or chunk it is trained in. The env stream (the Generator
+``GridWorldEnv.reset(seed=env_ss)`` builds) draws every episode's start before the loop, one integer
+per episode, only for random starts. :mod:`visrl.gridworld.reference` must reproduce every run exactly.
 
 The episode: Q-learning ``a = select(s)``, step, ``update``; SARSA selects the next action before
 the update (also on a truncated last step, then discards it).
@@ -32,7 +30,7 @@ from visrl.analysis.cluster import map_chunks, n_workers, resolve_client, run_ch
 from visrl.core.seeding import counter_uniform, make_rng, run_seed_sequences, split_run_seed, stream_key
 from visrl.core.validation import check_bool, check_choice, check_int, check_probability, check_sweep
 from visrl.gridworld.world import GridWorld, GridWorldParams
-from visrl.learning.learner import METHODS, TIE_RULES, UNSEEN_RULES, EpisodeLog, select_one, update_one
+from visrl.learning.learner import METHODS, TIE_RULES, EpisodeLog, select_one, update_one
 
 
 @dataclass(frozen=True)
@@ -68,14 +66,10 @@ class Options:
 
     method: str = "q"
     """"q" or "sarsa"."""
-    unseen: str = "greedy"
-    """"random": a uniform random action in a state whose Q row was never updated."""
     ties: str = "lowest"
     """Greedy tie-breaking: "lowest" action index or "random" among the tied maxima."""
     snapshot_every: int | None = None
     """Record every run's greedy policy after every ``k`` of its episodes."""
-    count_visits: bool = False
-    """Count the configurations each run stands in (occupancy maps)."""
     count_undo: bool = False
     """Add ``undo_moves``: steps per episode that undo the previous translation."""
     trace: bool = False
@@ -83,11 +77,10 @@ class Options:
 
     def __post_init__(self):
         check_choice("method", self.method, METHODS)
-        check_choice("unseen", self.unseen, UNSEEN_RULES)
         check_choice("ties", self.ties, TIE_RULES)
         if self.snapshot_every is not None:
             check_int("snapshot_every", self.snapshot_every, min_value=1)
-        for name in ("count_visits", "count_undo", "trace"):
+        for name in ("count_undo", "trace"):
             check_bool(name, getattr(self, name))
 
 
@@ -105,13 +98,10 @@ class GridworldResult:
     world_of_run: np.ndarray
     """Index into ``worlds`` of every run."""
     state_offset: np.ndarray
-    config_offset: np.ndarray
     Q: np.ndarray
     """Final Q arrays, (n_runs, total states, max actions)."""
     seen: np.ndarray
     """(n_runs, total states): states each run observed (rows of the thesis' Q table)."""
-    config_visits: np.ndarray | None = None
-    """(n_runs, total configurations) visit counts (count_visits=True)."""
     snapshot_episodes: np.ndarray | None = None
     snapshots: np.ndarray | None = None
     """(n_runs, n_snapshots, total states) greedy action of every state after ``snapshot_episodes``."""
@@ -151,11 +141,6 @@ class GridworldResult:
         """(greedy actions, seen flags) of the run's states, each (n_snapshots, n_states)."""
         sl = self._slice(run)
         return self.snapshots[run][:, sl], self.snapshot_seen[run][:, sl]
-
-    def visits(self, run: int) -> np.ndarray:
-        """Visit count of each configuration of the run's world."""
-        k = self.world_of_run[run]
-        return self.config_visits[run, int(self.config_offset[k]) : int(self.config_offset[k + 1])]
 
 
 # -- the compiled episode loop ----------------------------------------------------------------
@@ -197,7 +182,6 @@ class _Out(NamedTuple):
     n_states: np.ndarray
     success: np.ndarray
     undo_moves: np.ndarray
-    visits: np.ndarray  # (runs, configs)
     snapshots: np.ndarray  # (runs, snapshots, states)
     snapshot_seen: np.ndarray
     trace_config: np.ndarray  # (trace rows,), as the next two
@@ -207,7 +191,6 @@ class _Out(NamedTuple):
 
 class _Rules(NamedTuple):
     sarsa: bool
-    unseen_random: bool
     ties_random: bool
     snapshot_every: int  # 0: no snapshots
 
@@ -235,12 +218,11 @@ _update = njit(inline="always")(update_one.py_func)
 
 
 @njit(cache=True, inline="always")
-def _decide(q, seen, touched, mask, s, epsilon, key, n, rules):
+def _decide(q, seen, mask, s, epsilon, key, n, rules):
     """Epsilon-greedy action in state ``s`` with numbers ``n`` and ``n + 1`` of the agent stream ``key``;
     marks ``s`` seen and returns (action, 1 if ``s`` was new)."""
-    greedy_ok = touched[s] or not rules.unseen_random
     u0, u1 = counter_uniform(key, n), counter_uniform(key, n + 1)
-    a = _select(q, s, mask, epsilon, u0, u1, greedy_ok, rules.ties_random)
+    a = _select(q, s, mask, epsilon, u0, u1, True, rules.ties_random)
     new = 0 if seen[s] else 1
     seen[s] = True
     return a, new
@@ -255,31 +237,29 @@ def _episode(run, ep, tables, runs, out, rules):
     nxt, rew, fin, soc, undo = tables.next_config, tables.reward, tables.terminal, tables.state_of_config, tables.undo
     key, n, eps, alpha, gamma = runs.key[run], runs.counter[run], runs.epsilon[run], runs.alpha[run], runs.gamma[run]
     n_act, max_steps, sarsa = q.shape[1], runs.max_steps[run], rules.sarsa
-    counting, tracing = out.visits.shape[0] > 0, out.trace_action.shape[0] > 0
+    tracing = out.trace_action.shape[0] > 0
     c = runs.starts[run, ep]
     s = soc[c]
     nseen = out.n_states[run, ep - 1] if ep > 0 else 0
     a, prev, steps, undone, ret, dq, term, done = 0, n_act, 0, 0, 0.0, 0.0, False, False
     if sarsa:
-        a, new = _decide(q, seen, touched, mask, s, eps, key, n, rules)
+        a, new = _decide(q, seen, mask, s, eps, key, n, rules)
         n, nseen = n + 2, nseen + new
     while not done:
         if not sarsa:
-            a, new = _decide(q, seen, touched, mask, s, eps, key, n, rules)
+            a, new = _decide(q, seen, mask, s, eps, key, n, rules)
             n, nseen = n + 2, nseen + new
         c2, r, term = nxt[c, a], rew[c, a], fin[c, a]
         s2 = soc[c2]
         a2 = 0
         if sarsa and not term:
-            a2, new = _decide(q, seen, touched, mask, s2, eps, key, n, rules)
+            a2, new = _decide(q, seen, mask, s2, eps, key, n, rules)
             n, nseen = n + 2, nseen + new
         nseen += 0 if seen[s2] else 1  # the update marks s2 seen
         dq += _update(qflat, touched, seen, s, s2, a, r, term, mask, alpha, gamma, n_act, sarsa, a2)
         steps += 1
         ret += r
         undone += undo[prev, a]
-        if counting:
-            out.visits[run, c] += 1
         if tracing:
             t = runs.trace_next[run]
             out.trace_config[t], out.trace_action[t], out.trace_reward[t] = c - runs.config_offset[run], a, r
@@ -327,30 +307,31 @@ def _tables(worlds: list[GridWorld]) -> _Tables:
 def _world_columns(w: GridWorld) -> dict:
     p = w.params
     cols = {k: getattr(p, k) for k in ("size", "task", "state")}
-    cols.update(reward=w.reward_scheme, actions=p.actions, layout=p.layout, wall_detection=p.wall_detection)
+    cols.update(reward=w.reward_scheme, actions=p.actions, layout=p.layout, vision_cell=p.vision_cell)
+    cols["wall_detection"] = p.wall_detection
     return {**cols, "n_objects": len(p.objects)}
 
 
-def _train(
-    worlds: list[GridWorld],
-    world_of_run: np.ndarray,
-    conds: Sequence[Condition],
-    seed_seqs: Sequence[np.random.SeedSequence],
-    opts: Options,
-    max_episodes: int,
-    extra: Sequence[str] = (),
-) -> GridworldResult:
-    """Train run ``i`` (condition ``conds[i]``, seeds ``seed_seqs[i]``) in world ``world_of_run[i]``.
-
-    ``max_episodes`` sizes the per-episode arrays (at least every run's episode count) and
-    ``extra`` names the conditions' extra columns, so the chunks of one sweep agree on both.
-    """
+def gridworld_chunk(conditions, n_runs, seed, condition, run_ids, opts) -> dict:
+    """One chunk of :func:`run_conditions`: runs ``run_ids`` of condition number ``condition`` (None:
+    every run of every condition) in one batch that knows all the sweep's worlds, so the chunks of
+    one sweep agree on the state offsets, the episode count and the columns. Module-level and pure
+    so Dask workers can import and rerun it."""
+    distinct = {repr(c.params): c.params for c in conditions}  # repr, not hash: params given with lists are fine too
+    worlds = [GridWorld(p) for p in distinct.values()]
+    index = {key: i for i, key in enumerate(distinct)}
+    picks = range(len(conditions)) if condition is None else [condition]
+    ids = np.arange(n_runs) if run_ids is None else np.asarray(run_ids, dtype=np.int64)
+    conds = [conditions[i] for i in picks for _ in ids]
+    seqs = {i: run_seed_sequences(seed, n_runs, conditions[i].seed_key) for i in picks}
+    world_of_run = np.array([index[repr(c.params)] for c in conds], dtype=np.int64)
+    max_episodes = max(c.n_episodes for c in conditions)
     n = len(conds)
     cfg_off = np.cumsum([0] + [w.n_configs for w in worlds])
     st_off = np.cumsum([0] + [w.n_states for w in worlds])
     tables = _tables(worlds)
     n_act = tables.next_config.shape[1]
-    streams = [split_run_seed(ss) for ss in seed_seqs]
+    streams = [split_run_seed(seqs[i][r]) for i in picks for r in ids]
     starts = np.zeros((n, max_episodes), dtype=np.int64)
     for i, (c, (_, env_ss)) in enumerate(zip(conds, streams)):
         k = world_of_run[i]
@@ -369,7 +350,7 @@ def _train(
         config_offset=cfg_off[world_of_run].astype(np.int64),
         trace_next=np.zeros(n, dtype=np.int64),
     )
-    rules = _Rules(opts.method == "sarsa", opts.unseen == "random", opts.ties == "random", opts.snapshot_every or 0)
+    rules = _Rules(opts.method == "sarsa", opts.ties == "random", opts.snapshot_every or 0)
     n_snap = max_episodes // opts.snapshot_every if opts.snapshot_every else 0
     log = EpisodeLog(n, max_episodes)
 
@@ -386,7 +367,6 @@ def _train(
             log.n_states,
             log.success,
             np.zeros((n, max_episodes), dtype=np.int64),
-            np.zeros((n if opts.count_visits else 0, cfg_off[-1]), dtype=np.int64),
             np.zeros((n, n_snap, st_off[-1]), dtype=np.int8),
             np.zeros((n, n_snap, st_off[-1]), dtype=bool),
             np.zeros(trace_rows, dtype=np.int64),
@@ -412,78 +392,44 @@ def _train(
     }
     cols.update({"method": opts.method, "alpha": runs.alpha, "gamma": runs.gamma, "epsilon": runs.epsilon})
     cols["condition"] = np.array([c.name for c in conds])
-    for name in extra:
+    for name in sorted({k for c in conditions for k in c.columns}):
         cols[name] = np.array([c.columns.get(name) for c in conds], dtype=object)
     frame = log.to_frame(**cols)
     if opts.count_undo:
         frame["undo_moves"] = out.undo_moves.ravel()  # same (run, episode) order as to_frame
     frame = frame[frame["episode"].to_numpy() < runs.n_episodes[frame["run"].to_numpy()]].reset_index(drop=True)
-    return GridworldResult(
+    frame["run"] = np.tile(ids, len(picks))[frame["run"].to_numpy()]  # slot -> run within its condition
+    res = GridworldResult(
         frame=frame,
         worlds=worlds,
-        world_of_run=np.asarray(world_of_run),
+        world_of_run=world_of_run,
         state_offset=st_off,
-        config_offset=cfg_off,
         Q=out.Q,
         seen=out.seen,
-        config_visits=out.visits if opts.count_visits else None,
         snapshot_episodes=opts.snapshot_every * np.arange(1, n_snap + 1) if opts.snapshot_every else None,
         snapshots=out.snapshots if opts.snapshot_every else None,
         snapshot_seen=out.snapshot_seen if opts.snapshot_every else None,
         trajectories=traj,
     )
-
-
-def _per_run(name: str, value, n: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.ndim == 0:
-        return np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must be a scalar or an array of shape ({n},); got shape {arr.shape}")
-    return arr
+    return {"result": res, "agent_steps": int(frame["steps"].sum())}
 
 
 def run_gridworld(
-    params: GridWorldParams | GridWorld,
+    params: GridWorldParams,
     n_episodes: int,
     *,
-    seed_seqs: Sequence[np.random.SeedSequence] | None = None,
-    seed: int | None = None,
-    n_runs: int | None = None,
+    seed: int,
+    n_runs: int,
     condition: int = 0,
-    alpha=0.3,
-    gamma=0.95,
-    epsilon=0.6,
-    conditions: dict | None = None,
+    alpha: float = 0.3,
+    gamma: float = 0.95,
+    epsilon: float = 0.6,
     **options,
 ) -> GridworldResult:
-    """Train independent tabular agents in one world for ``n_episodes`` episodes each.
-
-    ``seed_seqs``: one ``SeedSequence`` per run; or give ``seed`` and ``n_runs`` (and optionally
-    ``condition``) for :func:`visrl.core.seeding.run_seed_sequences`. ``alpha``, ``gamma``,
-    ``epsilon`` (probability of the greedy action): scalars or one value per run. ``conditions``:
-    extra frame columns (scalars or one value per run). ``options``: the fields of :class:`Options`.
-    """
-    world = params if isinstance(params, GridWorld) else GridWorld(params)
-    if seed_seqs is None:
-        if seed is None or n_runs is None:
-            raise ValueError("seed_seqs, or both seed and n_runs, must be given")
-        seed_seqs = run_seed_sequences(seed, n_runs, condition)
-    n = check_int("n_runs", len(seed_seqs), min_value=1)
-    check_int("n_episodes", n_episodes, min_value=1)
-    opts = Options(**options)
-    if opts.snapshot_every is not None:
-        check_int("snapshot_every", opts.snapshot_every, min_value=1, max_value=n_episodes)
-    hyper = {k: _per_run(k, v, n) for k, v in (("alpha", alpha), ("gamma", gamma), ("epsilon", epsilon))}
-    conds = [
-        Condition("run_gridworld", world.params, n_episodes=n_episodes, **{k: float(v[i]) for k, v in hyper.items()})
-        for i in range(n)
-    ]
-    res = _train([world], np.zeros(n, dtype=np.int64), conds, seed_seqs, opts, n_episodes)
-    res.run_condition = np.full(n, "run_gridworld", dtype=object)
-    for name, value in (conditions or {}).items():
-        res.frame[name] = value if np.ndim(value) == 0 else np.repeat(np.asarray(value), n_episodes)
-    return res
+    """:func:`run_conditions` of one condition (named "run_gridworld", seed key ``condition``): run ``i``
+    uses ``run_seed_sequences(seed, n_runs, condition)[i]``. ``options``: the fields of :class:`Options`."""
+    cond = Condition("run_gridworld", params, alpha, gamma, epsilon, n_episodes, seed_key=condition)
+    return run_conditions([cond], n_runs, seed, **options)
 
 
 def run_conditions(
@@ -555,33 +501,10 @@ def run_conditions(
     return res
 
 
-_PER_RUN = ("world_of_run", "Q", "seen", "config_visits", "snapshots", "snapshot_seen", "trajectories")
+_PER_RUN = ("world_of_run", "Q", "seen", "snapshots", "snapshot_seen", "trajectories")
 
 
 def _stack(parts: list):
     if parts[0] is None:
         return None
     return sum(parts, []) if isinstance(parts[0], list) else np.concatenate(parts)
-
-
-def gridworld_chunk(conditions, n_runs, seed, condition, run_ids, options) -> dict:
-    """One chunk of :func:`run_conditions`: runs ``run_ids`` of condition number ``condition`` (None:
-    every run of every condition) in one batch that knows all the sweep's worlds. Module-level
-    and pure so Dask workers can import and rerun it."""
-    distinct = {repr(c.params): c.params for c in conditions}  # repr, not hash: params given with lists are fine too
-    worlds = [GridWorld(p) for p in distinct.values()]
-    index = {key: i for i, key in enumerate(distinct)}
-    picks = range(len(conditions)) if condition is None else [condition]
-    ids = np.arange(n_runs) if run_ids is None else np.asarray(run_ids, dtype=np.int64)
-    slots = [(conditions[i], r) for i in picks for r in ids]
-    seqs = {i: run_seed_sequences(seed, n_runs, conditions[i].seed_key) for i in picks}
-    world_of_run = np.array([index[repr(c.params)] for c, _ in slots], dtype=np.int64)
-    seed_seqs = [seqs[i][r] for i in picks for r in ids]
-    max_eps = max(c.n_episodes for c in conditions)
-    extra = sorted({k for c in conditions for k in c.columns})
-    res = _train(worlds, world_of_run, [c for c, _ in slots], seed_seqs, options, max_eps, extra)
-    res.frame["run"] = np.tile(ids, len(picks))[res.frame["run"].to_numpy()]  # slot -> run within its condition
-    return {"result": res, "agent_steps": int(res.frame["steps"].sum())}
-
-
-# -- frames of runs ------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Per-run measures over a gridworld run's frame and result: episode blocks, the last episodes,
+"""Per-run measures over a gridworld run's frame and result: the last episodes,
 performance after a first episode, steps to the final level, policy change and greedy rollouts."""
 
 from __future__ import annotations
@@ -12,17 +12,6 @@ from visrl.analysis import blocks
 from visrl.core.validation import check_int
 from visrl.gridworld.engine import GridworldResult
 from visrl.gridworld.world import GridWorld
-
-
-def episode_blocks(frame: pd.DataFrame, block: int = 20, value: str = "steps", by: Sequence[str] = ()) -> pd.DataFrame:
-    """Mean of ``value`` over consecutive blocks of ``block`` episodes, per run (and ``by`` columns).
-
-    Columns ``by..., run, block, value, episode_end`` (episodes completed at the end of the block).
-    """
-    hidden = [c for c in _run_keys(frame)[:-1] if c not in by]  # a run is (condition, run)
-    out = blocks.block_means(frame, value, block, [*by, *hidden])
-    out = out.sort_values([*by, *hidden, "run", "block"], kind="stable").rename(columns={"episode": "episode_end"})
-    return out[[*by, "run", "block", value, "episode_end"]].reset_index(drop=True)
 
 
 def last_episodes(frame: pd.DataFrame, n_last: int) -> pd.DataFrame:

@@ -23,6 +23,8 @@ from visrl.gridworld.world import (
     HEADINGS,
     N_ACTIONS,
     OBJECT_SIGNATURES,
+    PRIORITY,
+    REGION_SIDE,
     SIG_BASE,
     SIG_EMPTY,
     SIG_GOAL1,
@@ -111,19 +113,26 @@ def run_reference(
     rng_env = make_rng(env_ss)
     uni = CounterStream(agent_ss)
 
+    side = REGION_SIDE if p.vision_cell == "region" else 1
+
     def view(r, c, h):
+        """The grid cells (row, col) of every vision cell: side x side of them, cell 1's centred ahead."""
         (fr, fc), (rr, rc) = _DELTAS[h], _DELTAS[(h + 1) % 4]
-        return [(r + ah * fr + rt * rr, c + ah * fc + rt * rc) for (ah, rt), _ in offsets]
+        cells = []
+        for (ah, rt), _ in offsets:
+            grid_offsets = [(ah * side - i, rt * side + j - side // 2) for i in range(side) for j in range(side)]
+            cells.append([(r + a * fr + b * rr, c + a * fc + b * rc) for a, b in grid_offsets])
+        return cells
+
+    def seen(region):
+        inside = [sig.get(cell, SIG_EMPTY) for cell in region if 1 <= cell[0] <= size and 1 <= cell[1] <= size]
+        return max(inside, key=PRIORITY.index) if inside else outside
 
     def key(r, c, h, visited):
         vis = "".join("1" if v else "0" for v in visited)
         if absolute:
             return f"{HEADINGS[h]}{r:02d}{c:02d}-{vis}"
-        digits = "".join(
-            str(sig.get((vr, vc), SIG_EMPTY)) if 1 <= vr <= size and 1 <= vc <= size else str(outside)
-            for vr, vc in view(r, c, h)
-        )
-        return f"{HEADINGS[h]}{digits}-{vis}"
+        return f"{HEADINGS[h]}{''.join(str(seen(region)) for region in view(r, c, h))}-{vis}"
 
     Q: dict[str, list[float]] = {}  # a state's row is created when the state is first seen
 
@@ -153,9 +162,8 @@ def run_reference(
                 visited[i] = True
                 reward += p.goal_reward
         if vision_reward:
-            cells = view(r, c, h)
-            for cell, (_, cell_r) in zip(cells, offsets):
-                if any(cell == g and not visited[i] for i, g in enumerate(goals)):
+            for region, (_, cell_r) in zip(view(r, c, h), offsets):
+                if any(g in region and not visited[i] for i, g in enumerate(goals)):
                     reward += cell_r
         return r, c, h, visited, reward, all(visited)
 

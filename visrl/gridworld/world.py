@@ -47,11 +47,22 @@ N_ACTIONS = {"baseline": 3, "extended": len(ACTION_NAMES)}
 
 SIG_EMPTY, SIG_BASE, SIG_GOAL1, SIG_GOAL2, SIG_WALL = 0, 1, 2, 3, 8
 OBJECT_SIGNATURES = (4, 5)  # extra recognisable objects, in the order they are given
+#: what a vision cell (or a grid cell holding several marks) shows, lowest priority first: goal 1 over
+#: goal 2 is the thesis' rule (§4.1); objects over the base keeps the order in which marks are laid
+PRIORITY = (SIG_EMPTY, SIG_BASE, *OBJECT_SIGNATURES, SIG_GOAL2, SIG_GOAL1)
+_RANK = np.zeros(max(PRIORITY) + 1, dtype=np.int64)
+_RANK[list(PRIORITY)] = np.arange(len(PRIORITY))
 
 TASKS = ("two_goal", "one_goal")
 STATE_KINDS = ("vision", "absolute")
 REWARD_SCHEMES = ("vision", "absolute")
 START_MODES = ("fixed", "random")
+#: "region": a vision cell is a square of REGION_SIDE x REGION_SIDE grid cells (docs/method.md §2.3,
+#: reading (d)); "grid_cell": one grid cell each (the reading before the thesis' text was available)
+VISION_CELLS = ("region", "grid_cell")
+#: side of a region in grid cells: the text gives none; 3 is the smallest side that spans several grid
+#: cells and keeps cell 1 centred on the agent's heading line (an even side would cover half cells)
+REGION_SIDE = 3
 
 
 @dataclass(frozen=True)
@@ -97,6 +108,9 @@ class GridWorldParams:
     """Whether a vision cell outside the grid shows signature 8 (else 0)."""
     layout: str | VisionLayout = "vis0"
     """Vision layout name, a key of VISION_LAYOUTS, or a VisionLayout given as data (ablation variants)."""
+    vision_cell: str = "region"
+    """"region": each vision cell of the layout spans REGION_SIDE x REGION_SIDE grid cells (thesis §4.1:
+    a vision cell can be "fully outside", and can see both goals); "grid_cell": one grid cell each."""
     actions: str = "baseline"
     """"baseline" (forward, turn left, turn right) or "extended" (+ backward, strafe left/right)."""
     state: str = "vision"
@@ -126,6 +140,7 @@ class GridWorldParams:
         if not isinstance(self.layout, VisionLayout):
             check_choice("layout", self.layout, tuple(VISION_LAYOUTS))
         check_choice("actions", self.actions, ACTION_SETS)
+        check_choice("vision_cell", self.vision_cell, VISION_CELLS)
         check_choice("state", self.state, STATE_KINDS)
         check_choice("reward", self.reward, REWARD_SCHEMES + (None,))
         check_choice("start", self.start, START_MODES)
@@ -250,30 +265,33 @@ class GridWorld:
 
     # -- construction ----------------------------------------------------------------------
     def _signature_grid(self) -> np.ndarray:
-        """Signature of every cell, padded by 3 cells of "outside" on each side."""
-        p, pad = self.params, 3
-        outside = SIG_WALL if p.wall_detection else SIG_EMPTY
-        grid = np.full((p.size + 2 * pad, p.size + 2 * pad), outside, dtype=np.int64)
-        grid[pad:-pad, pad:-pad] = SIG_EMPTY
-        marks = []
-        if p.show_base:
-            marks.append((self.start_cell, SIG_BASE))
+        """Signature of every cell (marks laid in PRIORITY order, so the higher one wins a shared cell),
+        padded with empty cells out to the farthest vision cell; ``_inside`` marks the world's cells."""
+        p, side = self.params, REGION_SIDE if self.params.vision_cell == "region" else 1
+        span = np.arange(side)
+        ahead = np.array([o[0] for o in self.layout.offsets])[:, None, None] * side - span[:, None]
+        right = np.array([o[1] for o in self.layout.offsets])[:, None, None] * side + span - side // 2
+        ahead, right = np.broadcast_arrays(ahead, right)
+        k = len(self.layout.offsets)
+        self._region = ahead.reshape(k, -1), right.reshape(k, -1)  # (ahead, right) of each vision cell's grid cells
+        pad = self._pad = int(max(np.abs(ahead).max(), np.abs(right).max()))
+        grid = np.full((p.size + 2 * pad, p.size + 2 * pad), SIG_EMPTY, dtype=np.int64)
+        self._inside = np.zeros(grid.shape, dtype=bool)
+        self._inside[pad:-pad, pad:-pad] = True
+        marks = [(self.start_cell, SIG_BASE)] if p.show_base else []
         marks += [(tuple(o), s) for o, s in zip(p.objects, OBJECT_SIGNATURES)]
-        # written last so that they win; goal 1 after goal 2 so that goal 1 wins a shared cell
         marks += [(tuple(p.goals[1]), SIG_GOAL2), (tuple(p.goals[0]), SIG_GOAL1)]
         for (r, c), s in marks:
             grid[r - 1 + pad, c - 1 + pad] = s
-        self._pad = pad
         return grid
 
     def _vision_cells(self, rows0, cols0, headings):
-        """0-based (row, col) of every vision cell, each of shape (n, k)."""
-        ahead = np.array([o[0] for o in self.layout.offsets])
-        right = np.array([o[1] for o in self.layout.offsets])
-        fwd = HEADING_DELTAS[headings]
-        rgt = HEADING_DELTAS[(headings + 1) % 4]
-        vr = rows0[:, None] + ahead * fwd[:, :1] + right * rgt[:, :1]
-        vc = cols0[:, None] + ahead * fwd[:, 1:] + right * rgt[:, 1:]
+        """0-based (row, col) of the grid cells of every vision cell, each of shape (n, k, m)."""
+        ahead, right = self._region
+        fwd = HEADING_DELTAS[headings][:, None, None, :]
+        rgt = HEADING_DELTAS[(headings + 1) % 4][:, None, None, :]
+        vr = rows0[:, None, None] + ahead * fwd[..., 0] + right * rgt[..., 0]
+        vc = cols0[:, None, None] + ahead * fwd[..., 1] + right * rgt[..., 1]
         return vr, vc
 
     def _build_tables(self) -> None:
@@ -283,9 +301,13 @@ class GridWorld:
         r0, c0 = rows - 1, cols - 1
         self.config_row, self.config_col = rows, cols
 
+        # a vision cell shows the highest-priority signature inside the world, the outside one when
+        # none of its grid cells is inside ("fully outside", thesis §4.1)
         vr, vc = self._vision_cells(r0, c0, heads)
-        pad = self._pad
-        self.vision_digits = self.signature_grid[vr + pad, vc + pad]
+        vr, vc = vr + self._pad, vc + self._pad
+        best = np.array(PRIORITY)[_RANK[self.signature_grid[vr, vc]].max(axis=2)]
+        outside = SIG_WALL if p.wall_detection else SIG_EMPTY
+        self.vision_digits = np.where(self._inside[vr, vc].any(axis=2), best, outside)
 
         # translations as (ahead, right) multiples of the heading vectors; turns change heading
         move = {FORWARD: (1, 0), BACKWARD: (-1, 0), STRAFE_LEFT: (0, -1), STRAFE_RIGHT: (0, 1)}
@@ -321,8 +343,8 @@ class GridWorld:
                 # every vision cell of the new view that holds a goal still unvisited after the move
                 wr, wc = self._vision_cells(nr, nc, nh)
                 unvisited = (nvis[:, None] & bits) == 0  # (n_cfg, n_goals)
-                holds = (wr[:, :, None] == goal_r) & (wc[:, :, None] == goal_c) & unvisited[:, None, :]
-                r = r + (holds.any(axis=2) * cell_reward).sum(axis=1)
+                holds = (wr[..., None] == goal_r) & (wc[..., None] == goal_c) & unvisited[:, None, None, :]
+                r = r + (holds.any(axis=(2, 3)) * cell_reward).sum(axis=1)
             nxt[:, a] = (((nr * n + nc) * 4 + nh) * nv + nvis) * self.n_hit + (hit if self.n_hit == 2 else 0)
             rew[:, a] = r
             wall[:, a] = hit
