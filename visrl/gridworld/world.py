@@ -1,26 +1,17 @@
 """The thesis' gridworld (thesis chapter 4): worlds, vision layouts, states, rewards and a transition table.
 
-Everything about one world is precomputed once by :class:`GridWorld` over its
-*configurations* ``(row, col, heading, visited)``: the next configuration, reward, wall hit
-and terminal flag of every (configuration, action), and the compact state id of every
-configuration for the absolute and the vision state kinds. A step of the single env
-(:class:`GridWorldEnv`) or of the batched engine (:mod:`visrl.gridworld.engine`) is then a
-few table look-ups, and both share exactly the same rules.
+:class:`GridWorld` precomputes, over the *configurations* ``(row, col, heading, visited)``, the next
+configuration, reward, wall hit and terminal flag of every (configuration, action) and the state id
+of every configuration, so that a step of :class:`GridWorldEnv` or of the batched engine
+(:mod:`visrl.gridworld.engine`) is a few table look-ups under exactly the same rules.
 
-Conventions
------------
-- Cells are ``(row, col)`` counted from 1, row 1 at the top (North). Headings are indices
-  0..3 for ``N, E, S, W``; "right" of heading ``h`` is heading ``h + 1``.
-- Configuration id: ``((row0 * size + col0) * 4 + heading) * 2**n_goals + visited`` with
-  0-based row/col and ``visited`` a bit mask, bit ``i`` set when task goal ``i + 1`` has been
-  entered. In the one-goal task only goal 1 counts (``n_goals = 1``).
-- State strings (used for display and for the reference learner's dict keys): the thesis' (docs/method.md §2.4)
-  heading-and-position or heading-and-vision part, a dash, then the visited string with one
-  character per task goal in goal order, e.g. ``N0203-00`` (absolute, nothing visited yet),
-  ``E0230-10`` (vision: goal 1 two cells ahead, goal 2 one ahead-left, goal 1 visited) and
-  ``N0000-0`` in the one-goal task.
-- Goals stay visible after they have been visited (they are markers on the floor); the
-  visited string tells the two situations apart, and rewards only count unvisited goals.
+Conventions: cells are ``(row, col)`` from 1, row 1 at the top (North); headings 0..3 are ``N, E, S,
+W`` and "right" of ``h`` is ``h + 1``. Configuration id: ``((row0 * size + col0) * 4 + heading) *
+2**n_goals + visited`` (0-based row/col, bit ``i`` of ``visited`` set once task goal ``i + 1`` was
+entered; the one-goal task counts goal 1 only). State strings (docs/method.md §2.4): heading and
+position or vision digits, a dash, one character per task goal, e.g. ``N0203-00`` (absolute),
+``E0230-10`` (vision, goal 1 visited), ``N0000-0`` (one goal). Goals stay visible once visited; the
+visited string tells the two situations apart and rewards count only unvisited goals.
 """
 
 from __future__ import annotations
@@ -220,7 +211,6 @@ class GridWorld:
         self.task_goals = [tuple(g) for g in (p.goals if p.task == "two_goal" else p.goals[:1])]
         self.n_goals = len(self.task_goals)
         self.n_visited = 2**self.n_goals
-        self.full_visited = self.n_visited - 1
         self.n_hit = 2 if p.hit_flag else 1
         self.n_configs = p.size * p.size * 4 * self.n_visited * self.n_hit
         self.start_cell = start_cell_of(p)
@@ -311,16 +301,13 @@ class GridWorld:
 
         # translations as (ahead, right) multiples of the heading vectors; turns change heading
         move = {FORWARD: (1, 0), BACKWARD: (-1, 0), STRAFE_LEFT: (0, -1), STRAFE_RIGHT: (0, 1)}
-        na = self.n_actions
-        nxt = np.empty((self.n_configs, na), dtype=np.int64)
-        rew = np.empty((self.n_configs, na))
-        wall = np.zeros((self.n_configs, na), dtype=bool)
-        term = np.empty((self.n_configs, na), dtype=bool)
+        columns = []  # (next configuration, reward, wall hit, terminal) of each action
         goal_r = np.array([g[0] - 1 for g in self.task_goals])
         goal_c = np.array([g[1] - 1 for g in self.task_goals])
         cell_reward = np.array(self.layout.rewards)
         fwd, rgt = HEADING_DELTAS[heads], HEADING_DELTAS[(heads + 1) % 4]
-        for a in range(na):
+        bits = 1 << np.arange(self.n_goals)
+        for a in range(self.n_actions):
             if a in move:
                 ah, rt = move[a]
                 nr = r0 + ah * fwd[:, 0] + rt * rgt[:, 0]
@@ -333,9 +320,7 @@ class GridWorld:
                 nr, nc = r0, c0
                 nh = (heads + (1 if a == TURN_RIGHT else -1)) % 4
             on_goal = (nr[:, None] == goal_r) & (nc[:, None] == goal_c)  # (n_cfg, n_goals)
-            bits = 1 << np.arange(self.n_goals)
-            was = (vis[:, None] & bits) != 0
-            new = on_goal & ~was
+            new = on_goal & ((vis[:, None] & bits) == 0)
             nvis = vis | (on_goal * bits).sum(axis=1)
             r = np.full(self.n_configs, p.step_reward) + np.where(hit, p.wall_reward, 0.0)
             r = r + p.goal_reward * new.sum(axis=1)
@@ -345,11 +330,9 @@ class GridWorld:
                 unvisited = (nvis[:, None] & bits) == 0  # (n_cfg, n_goals)
                 holds = (wr[..., None] == goal_r) & (wc[..., None] == goal_c) & unvisited[:, None, None, :]
                 r = r + (holds.any(axis=(2, 3)) * cell_reward).sum(axis=1)
-            nxt[:, a] = (((nr * n + nc) * 4 + nh) * nv + nvis) * self.n_hit + (hit if self.n_hit == 2 else 0)
-            rew[:, a] = r
-            wall[:, a] = hit
-            term[:, a] = nvis == self.full_visited
-        self.next_config, self.reward, self.wall_hit, self.terminal = nxt, rew, wall, term
+            nxt = (((nr * n + nc) * 4 + nh) * nv + nvis) * self.n_hit + (hit if self.n_hit == 2 else 0)
+            columns.append((nxt, r, hit, nvis == nv - 1))
+        self.next_config, self.reward, self.wall_hit, self.terminal = (np.stack(c, axis=1) for c in zip(*columns))
 
         self.absolute_state = cfg.copy()
         k = self.vision_digits.shape[1]
@@ -421,7 +404,8 @@ class GridWorldEnv(gym.Env):
     heading (N, E, S, W) must visit goal 1 at (2, 3) and goal 2 at (7, 7) (task
     `"two_goal"`) or goal 1 only (`"one_goal"`). It either knows its absolute position or
     only what its vision cells show (the signatures of goals, optional extra objects, base
-    and walls at fixed offsets relative to its heading). The rules are those of
+    and walls at fixed offsets relative to its heading; each vision cell 3 x 3 grid cells,
+    or one with `vision_cell="grid_cell"`). The rules are those of
     :class:`GridWorld`, whose precomputed transition table the env steps through, the
     same table the batched engine (:mod:`visrl.gridworld.engine`) uses.
 
@@ -483,7 +467,8 @@ class GridWorldEnv(gym.Env):
     engine builds the same Generator from it).
 
     ## Version History
-    - v0: the thesis' gridworld as reconstructed in visrl.
+    - v0: the thesis' gridworld as reconstructed in visrl; vision cells are 3 x 3 regions by
+      default since issue 20 (thesis §4.1), one grid cell each before.
     """
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
@@ -562,22 +547,14 @@ class GridWorldEnv(gym.Env):
         return {g for i, g in enumerate(w.task_goals) if (visited >> i) & 1}
 
     def _render_text(self) -> str:
-        w = self.world
+        w, pad = self.world, self.world._pad
         row, col, heading, _ = (int(v) for v in w.decode(self.config))
-        chars = {SIG_EMPTY: ".", SIG_BASE: "B", SIG_GOAL1: "1", SIG_GOAL2: "2", 4: "a", 5: "b"}
-        done = self._visited_goal_cells()
-        pad = w._pad
+        grid = np.array(list(".B12ab"))[w.signature_grid[pad:-pad, pad:-pad]]  # signatures 0..5 as characters
+        for r, c in self._visited_goal_cells():
+            grid[r - 1, c - 1] = "*"
+        grid[row - 1, col - 1] = "^>v<"[heading]
         header = "" if self.last_action is None else f"  ({ACTION_NAMES[self.last_action]})"
-        lines = [header]
-        for r in range(1, w.size + 1):
-            line = [chars[int(w.signature_grid[r - 1 + pad, c - 1 + pad])] for c in range(1, w.size + 1)]
-            for gr, gc in done:
-                if gr == r:
-                    line[gc - 1] = "*"
-            if r == row:
-                line[col - 1] = "^>v<"[heading]
-            lines.append("".join(line))
-        return "\n".join(lines) + "\n"
+        return "\n".join([header, *("".join(line) for line in grid)]) + "\n"
 
     def _render_rgb(self) -> np.ndarray:
         w, px = self.world, self.cell_px
