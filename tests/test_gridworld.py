@@ -361,16 +361,22 @@ def test_engine_matches_single_env(case):
         Condition(f"c{i}", case["params"], alpha=a, gamma=g, epsilon=e, n_episodes=6)
         for i, (a, g, e) in enumerate(hyper)
     ]
-    res = run_conditions(conds, 1, 7, method=case["method"], trace=True)
+    res = run_conditions(conds, 1, 7, method=case["method"], count_undo=True)
     cols = ["episode", "steps", "sum_abs_dq", "return", "n_states", "success"]
     for i, (alpha, gamma, eps) in enumerate(hyper):
         frame, q, traj = run_single_env(
             case["params"], 6, run_seed_sequences(7, 1, i)[0], alpha, gamma, eps, case["method"]
         )
-        assert res.trajectories[i] == traj
         np.testing.assert_array_equal(res.Q[i], q)
         got = res.frame[res.frame.condition == f"c{i}"][cols].reset_index(drop=True)
         pd.testing.assert_frame_equal(got, frame[cols])
+        # undo_moves: translations straight back (forward/backward, strafe left/right) within an episode
+        acts, k, undone = [a for _, a, _ in traj], 0, []
+        for steps in got["steps"]:
+            ep = acts[k : k + steps]
+            undone.append(sum((x, y) in {(0, 3), (3, 0), (4, 5), (5, 4)} for x, y in zip(ep, ep[1:])))
+            k += steps
+        assert res.frame.loc[res.frame.condition == f"c{i}", "undo_moves"].tolist() == undone
         assert (res.frame.loc[res.frame.condition == f"c{i}", "alpha"] == alpha).all()
 
 
@@ -379,7 +385,7 @@ def test_reference_reproduces_engine_exactly(case):
     seeds = run_seed_sequences(3, 2)
     n_ep = 8
     res = run_gridworld(
-        case["params"], n_ep, seed=3, n_runs=2, alpha=0.4, gamma=0.9, epsilon=0.7, method=case["method"], trace=True
+        case["params"], n_ep, seed=3, n_runs=2, alpha=0.4, gamma=0.9, epsilon=0.7, method=case["method"]
     )
     strings = res.world.state_strings()
     for i, ss in enumerate(seeds):
@@ -393,7 +399,6 @@ def test_reference_reproduces_engine_exactly(case):
             agent_ss=a_ss,
             env_ss=e_ss,
             method=case["method"],
-            record=True,
         )
         f = res.frame[res.frame.run == i]
         assert f["steps"].tolist() == ref.steps
@@ -401,8 +406,6 @@ def test_reference_reproduces_engine_exactly(case):
         assert f["success"].tolist() == ref.success
         np.testing.assert_array_equal(f["return"].to_numpy(), ref.returns)
         np.testing.assert_array_equal(f["sum_abs_dq"].to_numpy(), ref.sum_abs_dq)
-        eng_traj = [(res.world.state_string(c), a, r) for c, a, r in res.trajectories[i]]
-        assert eng_traj == ref.trajectory
         seen = np.nonzero(res.seen[i])[0]
         assert {strings[s] for s in seen} == set(ref.Q)
         for s in seen:
@@ -477,24 +480,6 @@ def test_mixed_world_batch_equals_separate_runs():
         run_conditions([conds[0], conds[0]], 1, seed=0)
     with pytest.raises(ValueError, match="n_episodes"):
         run_conditions([Condition("z", GridWorldParams(), n_episodes=0)], 1, seed=0)
-
-
-def test_undo_moves_count_translations_straight_back():
-    conds = [
-        Condition("ext", GridWorldParams(actions="extended", max_steps=150), n_episodes=5),
-        Condition("base", GridWorldParams(max_steps=150), n_episodes=3),
-    ]
-    res = run_conditions(conds, 2, seed=8, count_undo=True, trace=True, method="sarsa")
-    back = {(0, 3), (3, 0), (4, 5), (5, 4)}
-    for run in range(4):
-        f = res.frame[res.frame.run == run]
-        acts, k, expected = [a for _, a, _ in res.trajectories[run]], 0, []
-        for steps in f["steps"]:
-            ep = acts[k : k + steps]
-            expected.append(sum((x, y) in back for x, y in zip(ep, ep[1:])))
-            k += steps
-        assert f["undo_moves"].tolist() == expected
-    assert res.frame.loc[res.frame.condition == "ext", "undo_moves"].sum() > 0
 
 
 def test_random_policy_and_helpers():

@@ -72,16 +72,13 @@ class Options:
     """Record every run's greedy policy after every ``k`` of its episodes."""
     count_undo: bool = False
     """Add ``undo_moves``: steps per episode that undo the previous translation."""
-    trace: bool = False
-    """Keep every step (trains twice: once to size the record; for tests on tiny budgets)."""
 
     def __post_init__(self):
         check_choice("method", self.method, METHODS)
         check_choice("ties", self.ties, TIE_RULES)
         if self.snapshot_every is not None:
             check_int("snapshot_every", self.snapshot_every, min_value=1)
-        for name in ("count_undo", "trace"):
-            check_bool(name, getattr(self, name))
+        check_bool("count_undo", self.count_undo)
 
 
 @dataclass
@@ -106,8 +103,6 @@ class GridworldResult:
     snapshots: np.ndarray | None = None
     """(n_runs, n_snapshots, total states) greedy action of every state after ``snapshot_episodes``."""
     snapshot_seen: np.ndarray | None = None
-    trajectories: list[list[tuple[int, int, float]]] | None = field(default=None, repr=False)
-    """Per run, every step's (configuration of its world, action, reward) (trace=True)."""
     run_condition: np.ndarray | None = None
     """Condition name of every batch slot (run_conditions; slots are condition-major)."""
 
@@ -166,8 +161,6 @@ class _Runs(NamedTuple):
     alpha: np.ndarray
     gamma: np.ndarray
     epsilon: np.ndarray
-    config_offset: np.ndarray  # first configuration of the run's world (traces hold the world's own ids)
-    trace_next: np.ndarray  # the next trace row of the run
 
 
 class _Out(NamedTuple):
@@ -184,9 +177,6 @@ class _Out(NamedTuple):
     undo_moves: np.ndarray
     snapshots: np.ndarray  # (runs, snapshots, states)
     snapshot_seen: np.ndarray
-    trace_config: np.ndarray  # (trace rows,), as the next two
-    trace_action: np.ndarray
-    trace_reward: np.ndarray
 
 
 class _Rules(NamedTuple):
@@ -237,7 +227,6 @@ def _episode(run, ep, tables, runs, out, rules):
     nxt, rew, fin, soc, undo = tables.next_config, tables.reward, tables.terminal, tables.state_of_config, tables.undo
     key, n, eps, alpha, gamma = runs.key[run], runs.counter[run], runs.epsilon[run], runs.alpha[run], runs.gamma[run]
     n_act, max_steps, sarsa = q.shape[1], runs.max_steps[run], rules.sarsa
-    tracing = out.trace_action.shape[0] > 0
     c = runs.starts[run, ep]
     s = soc[c]
     nseen = out.n_states[run, ep - 1] if ep > 0 else 0
@@ -260,10 +249,6 @@ def _episode(run, ep, tables, runs, out, rules):
         steps += 1
         ret += r
         undone += undo[prev, a]
-        if tracing:
-            t = runs.trace_next[run]
-            out.trace_config[t], out.trace_action[t], out.trace_reward[t] = c - runs.config_offset[run], a, r
-            runs.trace_next[run] = t + 1
         done = term or steps >= max_steps
         c, s, a, prev = c2, s2, a2, a
     runs.counter[run] = n
@@ -347,45 +332,25 @@ def gridworld_chunk(conditions, n_runs, seed, condition, run_ids, opts) -> dict:
         alpha=np.array([c.alpha for c in conds], dtype=np.float64),
         gamma=np.array([c.gamma for c in conds], dtype=np.float64),
         epsilon=np.array([c.epsilon for c in conds], dtype=np.float64),
-        config_offset=cfg_off[world_of_run].astype(np.int64),
-        trace_next=np.zeros(n, dtype=np.int64),
     )
     rules = _Rules(opts.method == "sarsa", opts.ties == "random", opts.snapshot_every or 0)
     n_snap = max_episodes // opts.snapshot_every if opts.snapshot_every else 0
     log = EpisodeLog(n, max_episodes)
 
-    def fresh(trace_rows: int) -> _Out:
-        for a in (log.steps, log.sum_abs_dq, log.returns, log.n_states, log.success):
-            a[:] = 0
-        return _Out(
-            np.zeros((n, st_off[-1], n_act)),
-            np.zeros((n, st_off[-1]), dtype=bool),
-            np.zeros((n, st_off[-1]), dtype=bool),
-            log.steps,
-            log.sum_abs_dq,
-            log.returns,
-            log.n_states,
-            log.success,
-            np.zeros((n, max_episodes), dtype=np.int64),
-            np.zeros((n, n_snap, st_off[-1]), dtype=np.int8),
-            np.zeros((n, n_snap, st_off[-1]), dtype=bool),
-            np.zeros(trace_rows, dtype=np.int64),
-            np.zeros(trace_rows, dtype=np.int64),
-            np.zeros(trace_rows),
-        )
-
-    out = fresh(0)
+    out = _Out(
+        np.zeros((n, st_off[-1], n_act)),
+        np.zeros((n, st_off[-1]), dtype=bool),
+        np.zeros((n, st_off[-1]), dtype=bool),
+        log.steps,
+        log.sum_abs_dq,
+        log.returns,
+        log.n_states,
+        log.success,
+        np.zeros((n, max_episodes), dtype=np.int64),
+        np.zeros((n, n_snap, st_off[-1]), dtype=np.int8),
+        np.zeros((n, n_snap, st_off[-1]), dtype=bool),
+    )
     _train_runs(tables, runs, out, rules)
-    traj = None
-    if opts.trace:  # again, with the record sized by the first pass (same seeds, same steps)
-        per_run = out.steps.sum(axis=1)
-        first = np.cumsum(per_run) - per_run
-        runs.trace_next[:] = first
-        runs.counter[:] = 0
-        out = fresh(int(per_run.sum()))
-        _train_runs(tables, runs, out, rules)
-        steps = list(zip(out.trace_config.tolist(), out.trace_action.tolist(), out.trace_reward.tolist()))
-        traj = [steps[b : b + m] for b, m in zip(first.tolist(), per_run.tolist())]
 
     cols = {
         name: np.array([_world_columns(worlds[k])[name] for k in world_of_run]) for name in _world_columns(worlds[0])
@@ -409,7 +374,6 @@ def gridworld_chunk(conditions, n_runs, seed, condition, run_ids, opts) -> dict:
         snapshot_episodes=opts.snapshot_every * np.arange(1, n_snap + 1) if opts.snapshot_every else None,
         snapshots=out.snapshots if opts.snapshot_every else None,
         snapshot_seen=out.snapshot_seen if opts.snapshot_every else None,
-        trajectories=traj,
     )
     return {"result": res, "agent_steps": int(frame["steps"].sum())}
 
@@ -501,10 +465,8 @@ def run_conditions(
     return res
 
 
-_PER_RUN = ("world_of_run", "Q", "seen", "snapshots", "snapshot_seen", "trajectories")
+_PER_RUN = ("world_of_run", "Q", "seen", "snapshots", "snapshot_seen")
 
 
 def _stack(parts: list):
-    if parts[0] is None:
-        return None
-    return sum(parts, []) if isinstance(parts[0], list) else np.concatenate(parts)
+    return None if parts[0] is None else np.concatenate(parts)

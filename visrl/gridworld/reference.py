@@ -49,8 +49,6 @@ class ReferenceResult:
     n_states: list[int]
     success: list[bool]
     Q: dict[str, list[float]]
-    trajectory: list[tuple[str, int, float]] | None
-    """(state string, action, reward) of every step when asked for, else None."""
 
 
 def run_reference(
@@ -63,7 +61,6 @@ def run_reference(
     agent_ss: np.random.SeedSequence,
     env_ss: np.random.SeedSequence,
     method: str = "q",
-    record: bool = False,
 ) -> ReferenceResult:
     """Train one run for ``n_episodes`` with the rules written out step by step.
 
@@ -167,7 +164,7 @@ def run_reference(
                     reward += cell_r
         return r, c, h, visited, reward, all(visited)
 
-    out = ReferenceResult([], [], [], [], [], Q, [] if record else None)
+    out = ReferenceResult([], [], [], [], [], Q)
     for _ in range(n_episodes):
         i = 0 if len(starts) == 1 else int(rng_env.integers(len(starts)))
         r, c, h = starts[i]
@@ -184,17 +181,10 @@ def run_reference(
             if method == "sarsa" and not terminal:
                 a2 = select(s2)
             row2 = Q.setdefault(s2, [0.0] * n_act)
-            if terminal:
-                boot = 0.0
-            elif method == "q":
-                boot = max(row2)
-            else:
-                boot = row2[a2]
+            boot = 0.0 if terminal else max(row2) if method == "q" else row2[a2]
             row = Q[s]
             delta = alpha * (reward + gamma * boot - row[a])
             row[a] += delta
-            if record:
-                out.trajectory.append((s, a, reward))
             ret += reward
             dq_sum += abs(delta)
             if terminal or truncated:
