@@ -192,13 +192,8 @@ def _train_runs(tables, runs, out, rules):
             _episode(run, ep, tables, runs, out, rules)
             every = rules.snapshot_every
             if every > 0 and (ep + 1) % every == 0:
-                _snapshot(
-                    out.Q[run],
-                    out.seen[run],
-                    runs.mask[run],
-                    out.snapshots[run, ep // every],
-                    out.snapshot_seen[run, ep // every],
-                )
+                _snapshot(out.Q[run], runs.mask[run], out.snapshots[run, ep // every])
+                out.snapshot_seen[run, ep // every] = out.seen[run]
 
 
 # The learner's select_one and update_one, inlined into this loop by numba: called as separate
@@ -257,15 +252,14 @@ def _episode(run, ep, tables, runs, out, rules):
 
 
 @njit(cache=True)
-def _snapshot(q, seen, mask, greedy, seen_now):
-    """Greedy action (lowest index among the maxima over ``mask``) and seen flag of every state."""
+def _snapshot(q, mask, greedy):
+    """Greedy action of every state: the lowest index among the maxima over ``mask``."""
     for s in range(q.shape[0]):
         best = 0
         for b in range(1, q.shape[1]):
             if mask[b] and q[s, b] > q[s, best]:
                 best = b
         greedy[s] = best
-        seen_now[s] = seen[s]
 
 
 # -- a batch: tables, streams, the loop, the frame ----------------------------------------------
@@ -407,19 +401,14 @@ def run_conditions(
 ) -> GridworldResult:
     """Run ``n_runs`` seeded runs of every condition, all in one batch (worlds may differ).
 
-    The convention shared with :func:`visrl.analysis.experiments.run_conditions`: run ``i`` of a
-    condition with seed key ``k`` (its ``seed_key``, default its position in the list) uses
-    ``run_seed_sequences(seed, n_runs, k)[i]``, so a condition's numbers do not depend on which
-    other conditions share the batch; the frame has one row per (condition, run, episode), ``run``
-    numbered within its condition, then the condition columns. The result's per-run arrays are
-    indexed by batch slot, condition-major: ``runs_of(name)[i]`` is the slot of run ``i``.
-
-    One batch's wall time is set by its slowest run, not by the sum over conditions: that is the
-    in-process default. With a ``client`` (a ``dask.distributed.Client``; None uses
-    :func:`visrl.analysis.cluster.get_client`) or ``chunk_runs``, the runs are cut into chunks (one
-    condition x ``chunk_runs`` runs) and laid side by side in canonical order: bit-identical.
-    ``options``: the fields of :class:`Options` (``count_undo``: the thesis' "shuttling" in front
-    of a goal; ``ties="random"``: an ablation of docs/method.md §6.1's rule).
+    As :func:`visrl.analysis.experiments.run_conditions`: run ``i`` of a condition with seed key ``k``
+    (its ``seed_key``, default its position) uses ``run_seed_sequences(seed, n_runs, k)[i]``, whatever
+    else shares the batch. The frame has one row per (condition, run, episode), ``run`` numbered within
+    its condition; per-run arrays are indexed by batch slot, condition-major (``runs_of(name)[i]``).
+    In-process, one batch (its wall time is its slowest run's). With a ``client`` (None: the one of
+    :func:`visrl.analysis.cluster.get_client`) or ``chunk_runs``, chunks of one condition x
+    ``chunk_runs`` runs are laid side by side in canonical order: bit-identical. ``options``: the
+    fields of :class:`Options` (``count_undo``: the thesis' "shuttling" in front of a goal).
     """
     n_runs = check_sweep(n_runs, seed, chunk_runs)
     opts = Options(**options)
@@ -458,15 +447,10 @@ def run_conditions(
             # a chunk whose conditions lack a column holds only None (object); infer the dtype over all
             # rows again, as one batch's frame does
             frame[col] = frame[col].to_numpy(dtype=object)
-        res = dataclasses.replace(
-            res, frame=frame, **{name: _stack([getattr(p["result"], name) for p in parts]) for name in _PER_RUN}
-        )
+        per_run = [
+            n for n in ("world_of_run", "Q", "seen", "snapshots", "snapshot_seen") if getattr(res, n) is not None
+        ]
+        stacked = {n: np.concatenate([getattr(p["result"], n) for p in parts]) for n in per_run}
+        res = dataclasses.replace(res, frame=frame, **stacked)
     res.run_condition = np.repeat(np.array(names, dtype=object), n_runs)
     return res
-
-
-_PER_RUN = ("world_of_run", "Q", "seen", "snapshots", "snapshot_seen")
-
-
-def _stack(parts: list):
-    return None if parts[0] is None else np.concatenate(parts)

@@ -6,19 +6,20 @@ looked up in a dict, state strings (docs/method.md §2.4) as keys of a dict Q-ta
 both. It draws the engine's numbers (the agent stream's counter-based uniforms with
 :class:`visrl.core.seeding.CounterStream`, two per decision in the same order; the env stream's
 Generator for random starts) and does the same float arithmetic, so with the same seeds it
-reproduces the engine's trajectories and Q-values exactly.
+reproduces every episode and Q-value of the engine exactly.
 
 :mod:`visrl.gridworld.bench` measures both on the same workload.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
 
 from visrl.core.seeding import CounterStream, make_rng
-from visrl.core.validation import check_choice, check_int, check_probability
+from visrl.gridworld.engine import Condition, Options
 from visrl.gridworld.world import (
     HEADINGS,
     N_ACTIONS,
@@ -34,7 +35,6 @@ from visrl.gridworld.world import (
     GridWorldParams,
     centre_cell,
 )
-from visrl.learning.learner import METHODS
 
 _DELTAS = ((-1, 0), (0, 1), (1, 0), (0, -1))  # N E S W as (d_row, d_col)
 
@@ -69,11 +69,7 @@ def run_reference(
     action index. The SARSA next action is chosen before the update, also on a truncated
     last step (then it is drawn and discarded, as in the engine).
     """
-    check_int("n_episodes", n_episodes, min_value=1)
-    check_probability("alpha", alpha)
-    check_probability("gamma", gamma)
-    check_probability("epsilon", epsilon)
-    check_choice("method", method, METHODS)
+    Condition("reference", params, alpha, gamma, epsilon, n_episodes), Options(method=method)  # validation
     p = params
     if p.start_cell is not None or p.hit_flag or not isinstance(p.layout, str):
         raise ValueError(
@@ -99,14 +95,8 @@ def run_reference(
     if p.start == "fixed":
         starts = [(start[0], start[1], 0)]
     else:
-        goal_cells = {tuple(g) for g in p.goals}
-        starts = [
-            (r, c, h)
-            for r in range(1, size + 1)
-            for c in range(1, size + 1)
-            if (r, c) not in goal_cells
-            for h in range(4)
-        ]
+        cells = itertools.product(range(1, size + 1), range(1, size + 1), range(4))
+        starts = [(r, c, h) for r, c, h in cells if (r, c) not in {tuple(g) for g in p.goals}]
     rng_env = make_rng(env_ss)
     uni = CounterStream(agent_ss)
 
