@@ -78,8 +78,7 @@ def declared():
 
 def about_band(k: float) -> tuple[float, float]:
     """The declared band of "about k" (see :data:`ABOUT_FACTOR`)."""
-    lo, hi = k / ABOUT_FACTOR, k * ABOUT_FACTOR
-    return (min(lo, hi), max(lo, hi))
+    return tuple(sorted((k / ABOUT_FACTOR, k * ABOUT_FACTOR)))
 
 
 def shape_fit(x, y) -> dict:

@@ -1,16 +1,12 @@
 """Gridworld speed: the compiled batched engine against the pure-Python reference, in one run.
 
-Workload (issue 11): 9 x 9, two goals, vis0 vision states, fixed start, epsilon 0.6,
-alpha 0.3, gamma 0.95; full: 50 runs x 500 episodes, quick: 20 runs x 100 episodes. The
-reference trains the first few of the same runs one after another (its speed per step
-does not depend on how many runs follow) and must reproduce their episodes exactly.
-
-Keys: ``gridworld.batched_steps_per_s`` (compile and cache load kept out),
-``gridworld.reference_steps_per_s``, ``gridworld.ratio``, ``gridworld.reference_identical``
-(1 when the reference's runs equal the engine's), ``gridworld.first_call_s`` (first engine
-call of this process: loads the compiled loop from numba's on-disk cache, or compiles it
-when the cache is empty) and ``gridworld.compile_s`` (a cold compile, measured in a fresh
-process with an empty cache directory: what the very first run on a machine pays).
+Workload (issue 11): 9 x 9, two goals, vis0 vision states, fixed start, epsilon 0.6, alpha 0.3,
+gamma 0.95; full: 50 runs x 500 episodes, quick: 20 x 100. The reference trains the first few of the
+same runs (its speed per step does not depend on how many follow) and must reproduce them exactly.
+Keys: ``gridworld.batched_steps_per_s`` (compile and cache load kept out), ``reference_steps_per_s``,
+``ratio``, ``reference_identical`` (1 when the reference's runs equal the engine's), ``first_call_s``
+(this process' first engine call: numba's cache load, or a compile when it is empty) and ``compile_s``
+(a cold compile in a fresh process with an empty cache: what the very first run on a machine pays).
 """
 
 from __future__ import annotations

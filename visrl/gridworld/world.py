@@ -181,21 +181,13 @@ def _check_cell(name: str, cell, size: int) -> tuple[int, int]:
 
 
 class GridWorld:
-    """A validated gridworld with its precomputed transition and state tables.
+    """A validated gridworld with its precomputed tables, indexed by configuration ``cfg`` and action ``a``.
 
-    Attributes (all numpy arrays indexed by configuration id ``cfg`` and action ``a``)
-    ---------------------------------------------------------------------------------
-    next_config[cfg, a], reward[cfg, a], wall_hit[cfg, a], terminal[cfg, a]:
-        The deterministic transition table.
-    state_of_config[cfg]:
-        Compact state id of the agent's state kind (``params.state``); ``n_states`` ids.
-    absolute_state[cfg], vision_state[cfg]:
-        State ids of both kinds (absolute ids are the configuration ids themselves; vision
-        ids number only the distinct vision codes that occur, in sorted code order).
-    vision_digits[cfg, k]:
-        Signature seen in each vision cell.
-    start_configs:
-        The configurations an episode can start in (one for the fixed start).
+    ``next_config[cfg, a]``, ``reward``, ``wall_hit``, ``terminal``: the deterministic transitions.
+    ``state_of_config[cfg]``: state id of the agent's kind (``params.state``), ``n_states`` of them;
+    ``absolute_state`` (the configuration ids) and ``vision_state`` (the distinct vision codes that
+    occur, in sorted code order) hold both kinds. ``vision_digits[cfg, k]``: signature seen in vision
+    cell ``k``. ``start_configs``: the configurations an episode can start in.
     """
 
     def __init__(self, params: GridWorldParams | None = None, **overrides):
@@ -571,10 +563,9 @@ class GridWorldEnv(gym.Env):
             y, x = r * px, c * px
             return img[y + inset : y + px - inset + 1, x + inset : x + px - inset + 1]
 
-        def outline(r, c, colour):
-            block = cell(r, c)
-            t = max(1, px // 8)
-            block[:t], block[-t:], block[:, :t], block[:, -t:] = colour, colour, colour, colour
+        def outline(r, c, colour):  # a frame of width inset around floor
+            cell(r, c)[:] = colour
+            cell(r, c)[inset:-inset, inset:-inset] = _COLOURS["floor"]
 
         p = w.params
         if p.show_base:
@@ -585,7 +576,6 @@ class GridWorldEnv(gym.Env):
         for i, g in reversed(list(enumerate(p.goals))):  # goal 1 drawn last: it wins a shared cell
             colour = _COLOURS[f"goal{i + 1}"]
             if tuple(g) in done:
-                cell(*g)[:] = _COLOURS["floor"]
                 outline(*g, colour)
             else:
                 cell(*g)[:] = colour
