@@ -96,7 +96,7 @@ class GridWorldParams:
     show_base: bool = False
     """Whether the start cell is recognisable (signature 1); needs start="fixed"."""
     wall_detection: bool = False
-    """Whether a vision cell outside the grid shows signature 8 (else 0)."""
+    """Whether a vision cell fully outside the grid shows signature 8 (else 0)."""
     layout: str | VisionLayout = "vis0"
     """Vision layout name, a key of VISION_LAYOUTS, or a VisionLayout given as data (ablation variants)."""
     vision_cell: str = "region"
