@@ -1,14 +1,8 @@
-"""A straightforward per-step pure-Python gridworld learner: the cross-check and the benchmark baseline.
+"""A per-step pure-Python gridworld learner: the engine's cross-check and the benchmark baseline.
 
-It re-implements the rules of docs/method.md §2 directly (position, heading, vision cells
-looked up in a dict, state strings (docs/method.md §2.4) as keys of a dict Q-table) instead of using
-:class:`visrl.gridworld.world.GridWorld`'s tables, so agreeing with the batched engine checks
-both. It draws the engine's numbers (the agent stream's counter-based uniforms with
-:class:`visrl.core.seeding.CounterStream`, two per decision in the same order; the env stream's
-Generator for random starts) and does the same float arithmetic, so with the same seeds it
-reproduces every episode and Q-value of the engine exactly.
-
-:mod:`visrl.gridworld.bench` measures both on the same workload.
+It re-implements the rules of docs/method.md §2 (vision cells looked up in a dict, state strings as keys
+of a dict Q-table) instead of using :class:`visrl.gridworld.world.GridWorld`'s tables, so agreeing with
+the engine checks both; it draws the engine's numbers in the same order, so it reproduces every episode.
 """
 
 from __future__ import annotations
@@ -62,13 +56,7 @@ def run_reference(
     env_ss: np.random.SeedSequence,
     method: str = "q",
 ) -> ReferenceResult:
-    """Train one run for ``n_episodes`` with the rules written out step by step.
-
-    Q-learning or SARSA, Q initialised to 0 (a state's row is created when the state is
-    first seen), epsilon = probability of the greedy action, greedy ties to the lowest
-    action index. The SARSA next action is chosen before the update, also on a truncated
-    last step (then it is drawn and discarded, as in the engine).
-    """
+    """Train one run for ``n_episodes``, greedy ties to the lowest action index (``ties="lowest"``)."""
     Condition("reference", params, alpha, gamma, epsilon, n_episodes), Options(method=method)  # validation
     p = params
     if p.start_cell is not None or p.hit_flag or not isinstance(p.layout, str):
@@ -85,13 +73,9 @@ def run_reference(
     absolute = p.state == "absolute"
     outside = SIG_WALL if p.wall_detection else SIG_EMPTY
     start = centre_cell(size)
-    sig: dict[tuple[int, int], int] = {}
-    if p.show_base:
-        sig[start] = SIG_BASE
-    for o, s in zip(p.objects, OBJECT_SIGNATURES):
-        sig[tuple(o)] = s
-    sig[tuple(p.goals[1])] = SIG_GOAL2
-    sig[tuple(p.goals[0])] = SIG_GOAL1  # goal 1 wins a shared cell
+    sig = {start: SIG_BASE} if p.show_base else {}
+    sig.update({tuple(o): s for o, s in zip(p.objects, OBJECT_SIGNATURES)})
+    sig.update({tuple(p.goals[1]): SIG_GOAL2, tuple(p.goals[0]): SIG_GOAL1})  # goal 1 wins a shared cell
     if p.start == "fixed":
         starts = [(start[0], start[1], 0)]
     else:
@@ -102,8 +86,7 @@ def run_reference(
 
     side = REGION_SIDE if p.vision_cell == "region" else 1
 
-    def view(r, c, h):
-        """The grid cells (row, col) of every vision cell: side x side of them, cell 1's centred ahead."""
+    def view(r, c, h):  # the side x side grid cells (row, col) of every vision cell, cell 1's centred ahead
         (fr, fc), (rr, rc) = _DELTAS[h], _DELTAS[(h + 1) % 4]
         cells = []
         for (ah, rt), _ in offsets:
@@ -130,8 +113,7 @@ def run_reference(
             return row.index(max(row))  # first maximum: lowest index among ties
         return min(int(u2 * n_act), n_act - 1)
 
-    def step(r, c, h, visited, a):
-        """The rules: next (r, c, h, visited), reward, terminal."""
+    def step(r, c, h, visited, a):  # the rules: next (r, c, h, visited), reward, terminal
         reward = p.step_reward
         if a in (1, 2):  # turns
             h = (h + (1 if a == 2 else -1)) % 4

@@ -6,12 +6,12 @@ of every configuration, so that a step of :class:`GridWorldEnv` or of the batche
 (:mod:`visrl.gridworld.engine`) is a few table look-ups under exactly the same rules.
 
 Conventions: cells are ``(row, col)`` from 1, row 1 at the top (North); headings 0..3 are ``N, E, S,
-W`` and "right" of ``h`` is ``h + 1``. Configuration id: ``((row0 * size + col0) * 4 + heading) *
-2**n_goals + visited`` (0-based row/col, bit ``i`` of ``visited`` set once task goal ``i + 1`` was
-entered; the one-goal task counts goal 1 only). State strings (docs/method.md §2.4): heading and
-position or vision digits, a dash, one character per task goal, e.g. ``N0203-00`` (absolute),
-``E0230-10`` (vision, goal 1 visited), ``N0000-0`` (one goal). Goals stay visible once visited; the
-visited string tells the two situations apart and rewards count only unvisited goals.
+W`` and "right" of ``h`` is ``h + 1``. A configuration id is the C-order index of (row0, col0, heading,
+visited, hit) (bit ``i`` of ``visited`` set once task goal ``i + 1`` was entered). State strings
+(docs/method.md §2.4): heading and position or vision digits, a dash, one character per task goal, e.g.
+``N0203-00`` (absolute), ``E0230-10`` (vision, goal 1 visited), ``N0000-0`` (one goal). Goals stay
+visible once visited; the visited string tells the two situations apart and rewards count only
+unvisited goals.
 """
 
 from __future__ import annotations
@@ -174,7 +174,7 @@ def _check_cell(name: str, cell, size: int) -> tuple[int, int]:
     try:
         r, c = (int(v) for v in cell)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a (row, col) pair of integers in [1, {size}]; got {cell!r}") from None
+        r = c = 0
     if not (1 <= r <= size and 1 <= c <= size):
         raise ValueError(f"{name} must be a (row, col) pair of integers in [1, {size}]; got {cell!r}")
     return (r, c)
@@ -191,11 +191,7 @@ class GridWorld:
     """
 
     def __init__(self, params: GridWorldParams | None = None, **overrides):
-        if params is None:
-            params = GridWorldParams(**overrides)
-        elif overrides:
-            params = dataclasses.replace(params, **overrides)
-        self.params = p = params
+        self.params = p = dataclasses.replace(params or GridWorldParams(), **overrides)
         self.size = p.size
         self.layout = p.layout if isinstance(p.layout, VisionLayout) else VISION_LAYOUTS[p.layout]
         self.reward_scheme = p.reward if p.reward is not None else p.state
@@ -204,7 +200,8 @@ class GridWorld:
         self.n_goals = len(self.task_goals)
         self.n_visited = 2**self.n_goals
         self.n_hit = 2 if p.hit_flag else 1
-        self.n_configs = p.size * p.size * 4 * self.n_visited * self.n_hit
+        self._shape = (p.size, p.size, 4, self.n_visited, self.n_hit)  # the axes of a configuration id
+        self.n_configs = int(np.prod(self._shape))
         self.start_cell = start_cell_of(p)
         self.signature_grid = self._signature_grid()
         self._build_tables()
@@ -212,16 +209,12 @@ class GridWorld:
     # -- configurations -----------------------------------------------------------------
     def config_id(self, row: int, col: int, heading: int, visited: int = 0, hit: int = 0) -> int:
         """Configuration id of (row, col) from 1, heading index and visited bit mask (and hit bit, with hit_flag)."""
-        return ((((row - 1) * self.size + (col - 1)) * 4 + heading) * self.n_visited + visited) * self.n_hit + hit
+        return int(np.ravel_multi_index((row - 1, col - 1, heading, visited, hit), self._shape))
 
     def decode(self, cfg):
         """(row, col, heading, visited) of configuration id(s); row/col from 1 (the hit bit is ``cfg % n_hit``)."""
-        cfg = np.asarray(cfg) // self.n_hit
-        visited = cfg % self.n_visited
-        rest = cfg // self.n_visited
-        heading = rest % 4
-        cell = rest // 4
-        return cell // self.size + 1, cell % self.size + 1, heading, visited
+        row0, col0, heading, visited, _ = np.unravel_index(cfg, self._shape)
+        return row0 + 1, col0 + 1, heading, visited
 
     def visited_string(self, visited: int) -> str:
         return "".join("1" if (visited >> i) & 1 else "0" for i in range(self.n_goals))
@@ -279,9 +272,7 @@ class GridWorld:
     def _build_tables(self) -> None:
         p, n, nv = self.params, self.size, self.n_visited
         cfg = np.arange(self.n_configs)
-        rows, cols, heads, vis = self.decode(cfg)
-        r0, c0 = rows - 1, cols - 1
-        self.config_row, self.config_col = rows, cols
+        r0, c0, heads, vis, _ = np.unravel_index(cfg, self._shape)
 
         # a vision cell shows the highest-priority signature inside the world, the outside one when
         # none of its grid cells is inside ("fully outside", thesis §4.1)
@@ -322,7 +313,7 @@ class GridWorld:
                 unvisited = (nvis[:, None] & bits) == 0  # (n_cfg, n_goals)
                 holds = (wr[..., None] == goal_r) & (wc[..., None] == goal_c) & unvisited[:, None, None, :]
                 r = r + (holds.any(axis=(2, 3)) * cell_reward).sum(axis=1)
-            nxt = (((nr * n + nc) * 4 + nh) * nv + nvis) * self.n_hit + (hit if self.n_hit == 2 else 0)
+            nxt = np.ravel_multi_index((nr, nc, nh, nvis, hit if self.n_hit == 2 else 0), self._shape)
             columns.append((nxt, r, hit, nvis == nv - 1))
         self.next_config, self.reward, self.wall_hit, self.terminal = (np.stack(c, axis=1) for c in zip(*columns))
 
@@ -346,9 +337,8 @@ class GridWorld:
 
     def draw_start(self, rng: np.random.Generator) -> int:
         """Start configuration of a new episode; draws one integer from ``rng`` only for random starts."""
-        if len(self.start_configs) == 1:
-            return int(self.start_configs[0])
-        return int(self.start_configs[rng.integers(len(self.start_configs))])
+        i = 0 if len(self.start_configs) == 1 else rng.integers(len(self.start_configs))
+        return int(self.start_configs[i])
 
     def cells_with_state(self, state_string: str, kind: str = "vision") -> np.ndarray:
         """Boolean (size, size) map of the cells where some configuration has this state string.
@@ -363,7 +353,8 @@ class GridWorld:
         if state_string not in strings:
             return out
         cfgs = np.nonzero(ids == strings.index(state_string))[0]
-        out[self.config_row[cfgs] - 1, self.config_col[cfgs] - 1] = True
+        rows, cols, _, _ = self.decode(cfgs)
+        out[rows - 1, cols - 1] = True
         return out
 
 
@@ -475,10 +466,8 @@ class GridWorldEnv(gym.Env):
         self.world = GridWorld(params, **overrides)
         check_choice("render_mode", render_mode, [None] + self.metadata["render_modes"])
         self.render_mode = render_mode
-        n_cells = self.world.size + 2
-        self.cell_px = (
-            max(4, min(32, 512 // n_cells)) if cell_px is None else check_int("cell_px", cell_px, min_value=4)
-        )
+        default_px = max(4, min(32, 512 // (self.world.size + 2)))  # about 512 pixels across, walls included
+        self.cell_px = default_px if cell_px is None else check_int("cell_px", cell_px, min_value=4)
         self.action_space = spaces.Discrete(self.world.n_actions)
         self.observation_space = spaces.Discrete(self.world.n_states)
         self.config = int(self.world.start_configs[0])
@@ -529,9 +518,7 @@ class GridWorldEnv(gym.Env):
                 'e.g. gymnasium.make("visrl/GridWorld-v0", render_mode="rgb_array")'
             )
             return None
-        if self.render_mode == "ansi":
-            return self._render_text()
-        return self._render_rgb()
+        return self._render_text() if self.render_mode == "ansi" else self._render_rgb()
 
     def _visited_goal_cells(self) -> set[tuple[int, int]]:
         w = self.world
