@@ -7,7 +7,7 @@ from gymnasium.wrappers import RenderCollection
 
 from visrl.core.seeding import CounterStream, run_seed_sequences, split_run_seed
 from visrl.envs import register_envs
-from visrl.gridworld.engine import Condition, run_conditions, run_gridworld
+from visrl.gridworld.engine import Condition, run_conditions
 from visrl.gridworld.measures import last_episodes
 from visrl.gridworld.reference import run_reference
 from visrl.gridworld.world import (
@@ -27,6 +27,12 @@ from visrl.learning.learner import EpisodeLog, select_one, update_one
 register_envs()
 
 N, E, S, W = range(4)
+
+
+def run_gridworld(params, n_episodes, *, seed, n_runs, condition=0, alpha=0.3, gamma=0.95, epsilon=0.6, **options):
+    """run_conditions of one condition with seed key ``condition``."""
+    cond = Condition("run_gridworld", params, alpha, gamma, epsilon, n_episodes, seed_key=condition)
+    return run_conditions([cond], n_runs, seed, **options)
 
 
 def cfg(world, row, col, heading, visited=0):

@@ -109,11 +109,9 @@ def share_below(t41: pd.DataFrame, frame: pd.DataFrame, measure: str) -> list[fl
 
 
 def table41_runs(frame, last: int, block: int):
-    """One row per run of study 3 (world size) in the columns the published Table 4.1 and
-    section 4.2.3 rows use: task, state (absolute / vision / random), policy (learned / random),
-    size, mean_steps_last_100 (mean steps of the run's last ``last`` episodes), distinct_states
-    (states in its Q-table at the end), steps_to_final (:func:`visrl.gridworld.measures.steps_to_final`
-    with blocks of ``block``), truncated (share of episodes at the step limit)."""
+    """One row per run of study 3 (world size) in the columns of Table 4.1 and section 4.2.3:
+    mean_steps_last_100 over the run's last ``last`` episodes, distinct_states at the end,
+    steps_to_final with blocks of ``block``, truncated (share of episodes at the step limit)."""
     MAX_STEPS = GridWorldParams().max_steps
 
     kind = np.where(frame["epsilon"] == 0, "random", frame["state"])
@@ -133,15 +131,9 @@ def table41_runs(frame, last: int, block: int):
 
 
 def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n_boot: int = 4999):
-    """Side by side for published ratios and differences of two groups of runs.
-
-    Each spec: measure, task, condition (the published row's), kind ("ratio" or "difference"),
-    a, b (per-run values), thesis (the published value), band (the declared (low, high)).
-    Ratio: mean(a) / mean(b) with a bootstrap interval over runs; difference: mean(a) - mean(b)
-    with a Welch 95% interval. Verdict: interval inside the band reproduced, outside not
-    reproduced, else not shown (fewer than 2 runs: not shown). Returns ``(frame, table)`` like
-    :func:`visrl.analysis.tables.side_by_side`.
-    """
+    """Side by side for published ratios (bootstrap interval over runs) and differences (Welch 95%
+    interval) of two groups of runs; each spec: measure, task, condition, kind ("ratio" or
+    "difference"), a, b (per-run values), thesis, band (declared). Returns ``(frame, table)``."""
     rows = []
     for s in specs:
         a, b = (np.asarray(s[k], dtype=float) for k in ("a", "b"))

@@ -18,7 +18,7 @@ import tempfile
 import time
 
 from visrl.core.seeding import run_seed_sequences, split_run_seed
-from visrl.gridworld.engine import run_gridworld
+from visrl.gridworld.engine import Condition, run_conditions
 from visrl.gridworld.reference import run_reference
 from visrl.gridworld.world import GridWorldParams
 
@@ -30,7 +30,7 @@ HYPER = {"alpha": 0.3, "gamma": 0.95, "epsilon": 0.6}
 def first_call_seconds() -> float:
     """Seconds of a tiny first engine call (compile or cache load, plus a negligible run)."""
     t0 = time.perf_counter()
-    run_gridworld(BENCH_PARAMS, 1, seed=0, n_runs=1, **HYPER)
+    run_conditions([Condition("bench", BENCH_PARAMS, n_episodes=1, **HYPER)], 1, 0)
     return time.perf_counter() - t0
 
 
@@ -49,7 +49,7 @@ def bench(quick: bool) -> dict[str, float]:
     compile_s = cold_compile_seconds()
     first_s = first_call_seconds()
     t0 = time.perf_counter()
-    res = run_gridworld(BENCH_PARAMS, n_episodes, seed=2024, n_runs=n_runs, **HYPER)
+    res = run_conditions([Condition("bench", BENCH_PARAMS, n_episodes=n_episodes, **HYPER)], n_runs, 2024)
     t_batch = time.perf_counter() - t0
     batched_steps = int(res.frame["steps"].sum())
 

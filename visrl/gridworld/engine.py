@@ -1,18 +1,11 @@
-"""Batched gridworld learning: many independent runs, one compiled episode loop.
+"""Batched gridworld learning: many independent runs, one compiled episode loop over the read-only
+tables of :class:`visrl.gridworld.world.GridWorld` (several worlds side by side in one batch).
 
-Runs share nothing but the read-only tables of :class:`visrl.gridworld.world.GridWorld` (several
-worlds laid side by side in one batch). A step is a few table look-ups, the epsilon-greedy choice and
-the TD update of :mod:`visrl.learning.learner` (``select_one`` and ``update_one``).
-
-Random numbers: a run's ``SeedSequence`` is split into (agent, env) streams with
-:func:`visrl.core.seeding.split_run_seed`. The loop draws the agent's numbers itself, two per
-decision, with :func:`visrl.core.seeding.counter_uniform`, so a run's numbers depend on nothing but
-its own seed, whatever the batch or chunk it is trained in. The env stream (the Generator
-``GridWorldEnv.reset(seed=env_ss)`` builds) draws every episode's start before the loop, one integer
-per episode, only for random starts. :mod:`visrl.gridworld.reference` must reproduce every run exactly.
-
-The episode: Q-learning ``a = select(s)``, step, ``update``; SARSA selects the next action before
-the update (also on a truncated last step, then discards it).
+Random numbers: the loop draws a run's agent numbers itself, two per decision, with
+:func:`visrl.core.seeding.counter_uniform`, so they depend on nothing but the run's own seed, whatever
+the batch or chunk; the env stream (the Generator ``GridWorldEnv.reset(seed=env_ss)`` builds) draws the
+starts before the loop. SARSA selects the next action before the update, also on a truncated last step
+(then discards it). :mod:`visrl.gridworld.reference` must reproduce every run exactly.
 """
 
 from __future__ import annotations
@@ -83,11 +76,7 @@ class Options:
 
 @dataclass
 class GridworldResult:
-    """What a batch of gridworld runs leaves behind.
-
-    World ``k`` owns state ids ``state_offset[k]:state_offset[k+1]`` of the per-run arrays; use
-    :meth:`q_table` and :meth:`greedy_policy` to get a run's own part.
-    """
+    """What a batch leaves behind; world ``k`` owns state ids ``state_offset[k]:state_offset[k+1]``."""
 
     frame: pd.DataFrame
     """Tidy per-episode metrics: run, episode, steps, sum_abs_dq, return, n_states, success + conditions."""
@@ -204,8 +193,7 @@ _update = njit(inline="always")(update_one.py_func)
 
 @njit(cache=True, inline="always")
 def _decide(q, seen, mask, s, epsilon, key, n, rules):
-    """Epsilon-greedy action in state ``s`` with numbers ``n`` and ``n + 1`` of the agent stream ``key``;
-    marks ``s`` seen and returns (action, 1 if ``s`` was new)."""
+    """Epsilon-greedy action in ``s`` with numbers ``n``, ``n + 1`` of stream ``key``; (action, 1 if ``s`` was new)."""
     u0, u1 = counter_uniform(key, n), counter_uniform(key, n + 1)
     a = _select(q, s, mask, epsilon, u0, u1, True, rules.ties_random)
     new = 0 if seen[s] else 1
@@ -263,10 +251,8 @@ def _snapshot(q, mask, greedy):
 
 
 # -- a batch: tables, streams, the loop, the frame ----------------------------------------------
-def _tables(worlds: list[GridWorld]) -> _Tables:
+def _tables(worlds: list[GridWorld], cfg_off: np.ndarray, st_off: np.ndarray) -> _Tables:
     """All worlds side by side; actions a world lacks stay put (they are never chosen)."""
-    cfg_off = np.cumsum([0] + [w.n_configs for w in worlds])
-    st_off = np.cumsum([0] + [w.n_states for w in worlds])
     n_act = max(w.n_actions for w in worlds)
     nxt = np.repeat(np.arange(cfg_off[-1])[:, None], n_act, axis=1)
     rew = np.zeros((cfg_off[-1], n_act))
@@ -284,18 +270,14 @@ def _tables(worlds: list[GridWorld]) -> _Tables:
 
 
 def _world_columns(w: GridWorld) -> dict:
-    p = w.params
-    cols = {k: getattr(p, k) for k in ("size", "task", "state")}
-    cols.update(reward=w.reward_scheme, actions=p.actions, layout=p.layout, vision_cell=p.vision_cell)
-    cols["wall_detection"] = p.wall_detection
-    return {**cols, "n_objects": len(p.objects)}
+    names = ("size", "task", "state", "reward", "actions", "layout", "vision_cell", "wall_detection")
+    # "reward" keeps its place: the scheme in use, also when params.reward is None
+    return {k: getattr(w.params, k) for k in names} | {"reward": w.reward_scheme, "n_objects": len(w.params.objects)}
 
 
 def gridworld_chunk(conditions, n_runs, seed, condition, run_ids, opts) -> dict:
-    """One chunk of :func:`run_conditions`: runs ``run_ids`` of condition number ``condition`` (None:
-    every run of every condition) in one batch that knows all the sweep's worlds, so the chunks of
-    one sweep agree on the state offsets, the episode count and the columns. Module-level and pure
-    so Dask workers can import and rerun it."""
+    """Runs ``run_ids`` of condition number ``condition`` (None: all runs of all conditions); every chunk
+    knows all the sweep's worlds, so chunks agree on state offsets, episode count and columns."""
     distinct = {repr(c.params): c.params for c in conditions}  # repr, not hash: params given with lists are fine too
     worlds = [GridWorld(p) for p in distinct.values()]
     index = {key: i for i, key in enumerate(distinct)}
@@ -308,7 +290,7 @@ def gridworld_chunk(conditions, n_runs, seed, condition, run_ids, opts) -> dict:
     n = len(conds)
     cfg_off = np.cumsum([0] + [w.n_configs for w in worlds])
     st_off = np.cumsum([0] + [w.n_states for w in worlds])
-    tables = _tables(worlds)
+    tables = _tables(worlds, cfg_off, st_off)
     n_act = tables.next_config.shape[1]
     streams = [split_run_seed(seqs[i][r]) for i in picks for r in ids]
     starts = np.zeros((n, max_episodes), dtype=np.int64)
@@ -372,24 +354,6 @@ def gridworld_chunk(conditions, n_runs, seed, condition, run_ids, opts) -> dict:
     return {"result": res, "agent_steps": int(frame["steps"].sum())}
 
 
-def run_gridworld(
-    params: GridWorldParams,
-    n_episodes: int,
-    *,
-    seed: int,
-    n_runs: int,
-    condition: int = 0,
-    alpha: float = 0.3,
-    gamma: float = 0.95,
-    epsilon: float = 0.6,
-    **options,
-) -> GridworldResult:
-    """:func:`run_conditions` of one condition (named "run_gridworld", seed key ``condition``): run ``i``
-    uses ``run_seed_sequences(seed, n_runs, condition)[i]``. ``options``: the fields of :class:`Options`."""
-    cond = Condition("run_gridworld", params, alpha, gamma, epsilon, n_episodes, seed_key=condition)
-    return run_conditions([cond], n_runs, seed, **options)
-
-
 def run_conditions(
     conditions: Sequence[Condition],
     n_runs: int,
@@ -401,14 +365,11 @@ def run_conditions(
 ) -> GridworldResult:
     """Run ``n_runs`` seeded runs of every condition, all in one batch (worlds may differ).
 
-    As :func:`visrl.analysis.experiments.run_conditions`: run ``i`` of a condition with seed key ``k``
-    (its ``seed_key``, default its position) uses ``run_seed_sequences(seed, n_runs, k)[i]``, whatever
-    else shares the batch. The frame has one row per (condition, run, episode), ``run`` numbered within
-    its condition; per-run arrays are indexed by batch slot, condition-major (``runs_of(name)[i]``).
-    In-process, one batch (its wall time is its slowest run's). With a ``client`` (None: the one of
-    :func:`visrl.analysis.cluster.get_client`) or ``chunk_runs``, chunks of one condition x
-    ``chunk_runs`` runs are laid side by side in canonical order: bit-identical. ``options``: the
-    fields of :class:`Options` (``count_undo``: the thesis' "shuttling" in front of a goal).
+    Run ``i`` of a condition with seed key ``k`` (default its position) uses ``run_seed_sequences(seed,
+    n_runs, k)[i]``, whatever else shares the batch. The frame's ``run`` is numbered within its condition;
+    per-run arrays are indexed by batch slot, condition-major (``runs_of(name)[i]``). With a ``client``
+    or ``chunk_runs``, chunks of one condition x ``chunk_runs`` runs are laid side by side: bit-identical.
+    ``options``: the fields of :class:`Options`.
     """
     n_runs = check_sweep(n_runs, seed, chunk_runs)
     opts = Options(**options)
