@@ -1,28 +1,25 @@
-"""A straightforward per-step pure-Python gridworld learner: the cross-check and the benchmark baseline.
+"""A per-step pure-Python gridworld learner: the engine's cross-check and the benchmark baseline.
 
-It re-implements the rules of docs/method.md §2 directly (position, heading, vision cells
-looked up in a dict, state strings (docs/method.md §2.4) as keys of a dict Q-table) instead of using
-:class:`visrl.gridworld.world.GridWorld`'s tables, so agreeing with the batched engine checks
-both. It draws the engine's numbers (the agent stream's counter-based uniforms with
-:class:`visrl.core.seeding.CounterStream`, two per decision in the same order; the env stream's
-Generator for random starts) and does the same float arithmetic, so with the same seeds it
-reproduces the engine's trajectories and Q-values exactly.
-
-:mod:`visrl.gridworld.bench` measures both on the same workload.
+It re-implements the rules of docs/method.md §2 (vision cells looked up in a dict, state strings as keys
+of a dict Q-table) instead of using :class:`visrl.gridworld.world.GridWorld`'s tables, so agreeing with
+the engine checks both; it draws the engine's numbers in the same order, so it reproduces every episode.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
 
 from visrl.core.seeding import CounterStream, make_rng
-from visrl.core.validation import check_choice, check_int, check_probability
+from visrl.gridworld.engine import Condition, Options
 from visrl.gridworld.world import (
     HEADINGS,
     N_ACTIONS,
     OBJECT_SIGNATURES,
+    PRIORITY,
+    REGION_SIDE,
     SIG_BASE,
     SIG_EMPTY,
     SIG_GOAL1,
@@ -32,7 +29,6 @@ from visrl.gridworld.world import (
     GridWorldParams,
     centre_cell,
 )
-from visrl.learning.learner import METHODS
 
 _DELTAS = ((-1, 0), (0, 1), (1, 0), (0, -1))  # N E S W as (d_row, d_col)
 
@@ -47,8 +43,6 @@ class ReferenceResult:
     n_states: list[int]
     success: list[bool]
     Q: dict[str, list[float]]
-    trajectory: list[tuple[str, int, float]] | None
-    """(state string, action, reward) of every step when asked for, else None."""
 
 
 def run_reference(
@@ -61,20 +55,9 @@ def run_reference(
     agent_ss: np.random.SeedSequence,
     env_ss: np.random.SeedSequence,
     method: str = "q",
-    record: bool = False,
 ) -> ReferenceResult:
-    """Train one run for ``n_episodes`` with the rules written out step by step.
-
-    Q-learning or SARSA, Q initialised to 0 (a state's row is created when the state is
-    first seen), epsilon = probability of the greedy action, greedy ties to the lowest
-    action index. The SARSA next action is chosen before the update, also on a truncated
-    last step (then it is drawn and discarded, as in the engine).
-    """
-    check_int("n_episodes", n_episodes, min_value=1)
-    check_probability("alpha", alpha)
-    check_probability("gamma", gamma)
-    check_probability("epsilon", epsilon)
-    check_choice("method", method, METHODS)
+    """Train one run for ``n_episodes``, greedy ties to the lowest action index (``ties="lowest"``)."""
+    Condition("reference", params, alpha, gamma, epsilon, n_episodes), Options(method=method)  # validation
     p = params
     if p.start_cell is not None or p.hit_flag or not isinstance(p.layout, str):
         raise ValueError(
@@ -90,40 +73,36 @@ def run_reference(
     absolute = p.state == "absolute"
     outside = SIG_WALL if p.wall_detection else SIG_EMPTY
     start = centre_cell(size)
-    sig: dict[tuple[int, int], int] = {}
-    if p.show_base:
-        sig[start] = SIG_BASE
-    for o, s in zip(p.objects, OBJECT_SIGNATURES):
-        sig[tuple(o)] = s
-    sig[tuple(p.goals[1])] = SIG_GOAL2
-    sig[tuple(p.goals[0])] = SIG_GOAL1  # goal 1 wins a shared cell
+    sig = {start: SIG_BASE} if p.show_base else {}
+    sig.update({tuple(o): s for o, s in zip(p.objects, OBJECT_SIGNATURES)})
+    sig.update({tuple(p.goals[1]): SIG_GOAL2, tuple(p.goals[0]): SIG_GOAL1})  # goal 1 wins a shared cell
     if p.start == "fixed":
         starts = [(start[0], start[1], 0)]
     else:
-        goal_cells = {tuple(g) for g in p.goals}
-        starts = [
-            (r, c, h)
-            for r in range(1, size + 1)
-            for c in range(1, size + 1)
-            if (r, c) not in goal_cells
-            for h in range(4)
-        ]
+        cells = itertools.product(range(1, size + 1), range(1, size + 1), range(4))
+        starts = [(r, c, h) for r, c, h in cells if (r, c) not in {tuple(g) for g in p.goals}]
     rng_env = make_rng(env_ss)
     uni = CounterStream(agent_ss)
 
-    def view(r, c, h):
+    side = REGION_SIDE if p.vision_cell == "region" else 1
+
+    def view(r, c, h):  # the side x side grid cells (row, col) of every vision cell, cell 1's centred ahead
         (fr, fc), (rr, rc) = _DELTAS[h], _DELTAS[(h + 1) % 4]
-        return [(r + ah * fr + rt * rr, c + ah * fc + rt * rc) for (ah, rt), _ in offsets]
+        cells = []
+        for (ah, rt), _ in offsets:
+            grid_offsets = [(ah * side - i, rt * side + j - side // 2) for i in range(side) for j in range(side)]
+            cells.append([(r + a * fr + b * rr, c + a * fc + b * rc) for a, b in grid_offsets])
+        return cells
+
+    def seen(region):
+        inside = [sig.get(cell, SIG_EMPTY) for cell in region if 1 <= cell[0] <= size and 1 <= cell[1] <= size]
+        return max(inside, key=PRIORITY.index) if inside else outside
 
     def key(r, c, h, visited):
         vis = "".join("1" if v else "0" for v in visited)
         if absolute:
             return f"{HEADINGS[h]}{r:02d}{c:02d}-{vis}"
-        digits = "".join(
-            str(sig.get((vr, vc), SIG_EMPTY)) if 1 <= vr <= size and 1 <= vc <= size else str(outside)
-            for vr, vc in view(r, c, h)
-        )
-        return f"{HEADINGS[h]}{digits}-{vis}"
+        return f"{HEADINGS[h]}{''.join(str(seen(region)) for region in view(r, c, h))}-{vis}"
 
     Q: dict[str, list[float]] = {}  # a state's row is created when the state is first seen
 
@@ -134,8 +113,7 @@ def run_reference(
             return row.index(max(row))  # first maximum: lowest index among ties
         return min(int(u2 * n_act), n_act - 1)
 
-    def step(r, c, h, visited, a):
-        """The rules: next (r, c, h, visited), reward, terminal."""
+    def step(r, c, h, visited, a):  # the rules: next (r, c, h, visited), reward, terminal
         reward = p.step_reward
         if a in (1, 2):  # turns
             h = (h + (1 if a == 2 else -1)) % 4
@@ -153,13 +131,12 @@ def run_reference(
                 visited[i] = True
                 reward += p.goal_reward
         if vision_reward:
-            cells = view(r, c, h)
-            for cell, (_, cell_r) in zip(cells, offsets):
-                if any(cell == g and not visited[i] for i, g in enumerate(goals)):
+            for region, (_, cell_r) in zip(view(r, c, h), offsets):
+                if any(g in region and not visited[i] for i, g in enumerate(goals)):
                     reward += cell_r
         return r, c, h, visited, reward, all(visited)
 
-    out = ReferenceResult([], [], [], [], [], Q, [] if record else None)
+    out = ReferenceResult([], [], [], [], [], Q)
     for _ in range(n_episodes):
         i = 0 if len(starts) == 1 else int(rng_env.integers(len(starts)))
         r, c, h = starts[i]
@@ -176,17 +153,10 @@ def run_reference(
             if method == "sarsa" and not terminal:
                 a2 = select(s2)
             row2 = Q.setdefault(s2, [0.0] * n_act)
-            if terminal:
-                boot = 0.0
-            elif method == "q":
-                boot = max(row2)
-            else:
-                boot = row2[a2]
+            boot = 0.0 if terminal else max(row2) if method == "q" else row2[a2]
             row = Q[s]
             delta = alpha * (reward + gamma * boot - row[a])
             row[a] += delta
-            if record:
-                out.trajectory.append((s, a, reward))
             ret += reward
             dq_sum += abs(delta)
             if terminal or truncated:

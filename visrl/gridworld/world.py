@@ -1,26 +1,17 @@
 """The thesis' gridworld (thesis chapter 4): worlds, vision layouts, states, rewards and a transition table.
 
-Everything about one world is precomputed once by :class:`GridWorld` over its
-*configurations* ``(row, col, heading, visited)``: the next configuration, reward, wall hit
-and terminal flag of every (configuration, action), and the compact state id of every
-configuration for the absolute and the vision state kinds. A step of the single env
-(:class:`GridWorldEnv`) or of the batched engine (:mod:`visrl.gridworld.engine`) is then a
-few table look-ups, and both share exactly the same rules.
+:class:`GridWorld` precomputes, over the *configurations* ``(row, col, heading, visited)``, the next
+configuration, reward, wall hit and terminal flag of every (configuration, action) and the state id
+of every configuration, so that a step of :class:`GridWorldEnv` or of the batched engine
+(:mod:`visrl.gridworld.engine`) is a few table look-ups under exactly the same rules.
 
-Conventions
------------
-- Cells are ``(row, col)`` counted from 1, row 1 at the top (North). Headings are indices
-  0..3 for ``N, E, S, W``; "right" of heading ``h`` is heading ``h + 1``.
-- Configuration id: ``((row0 * size + col0) * 4 + heading) * 2**n_goals + visited`` with
-  0-based row/col and ``visited`` a bit mask, bit ``i`` set when task goal ``i + 1`` has been
-  entered. In the one-goal task only goal 1 counts (``n_goals = 1``).
-- State strings (used for display and for the reference learner's dict keys): the thesis' (docs/method.md §2.4)
-  heading-and-position or heading-and-vision part, a dash, then the visited string with one
-  character per task goal in goal order, e.g. ``N0203-00`` (absolute, nothing visited yet),
-  ``E0230-10`` (vision: goal 1 two cells ahead, goal 2 one ahead-left, goal 1 visited) and
-  ``N0000-0`` in the one-goal task.
-- Goals stay visible after they have been visited (they are markers on the floor); the
-  visited string tells the two situations apart, and rewards only count unvisited goals.
+Conventions: cells are ``(row, col)`` from 1, row 1 at the top (North); headings 0..3 are ``N, E, S,
+W`` and "right" of ``h`` is ``h + 1``. A configuration id is the C-order index of (row0, col0, heading,
+visited, hit) (bit ``i`` of ``visited`` set once task goal ``i + 1`` was entered). State strings
+(docs/method.md §2.4): heading and position or vision digits, a dash, one character per task goal, e.g.
+``N0203-00`` (absolute), ``E0230-10`` (vision, goal 1 visited), ``N0000-0`` (one goal). Goals stay
+visible once visited; the visited string tells the two situations apart and rewards count only
+unvisited goals.
 """
 
 from __future__ import annotations
@@ -47,11 +38,22 @@ N_ACTIONS = {"baseline": 3, "extended": len(ACTION_NAMES)}
 
 SIG_EMPTY, SIG_BASE, SIG_GOAL1, SIG_GOAL2, SIG_WALL = 0, 1, 2, 3, 8
 OBJECT_SIGNATURES = (4, 5)  # extra recognisable objects, in the order they are given
+#: what a vision cell (or a grid cell holding several marks) shows, lowest priority first: goal 1 over
+#: goal 2 is the thesis' rule (§4.1); objects over the base keeps the order in which marks are laid
+PRIORITY = (SIG_EMPTY, SIG_BASE, *OBJECT_SIGNATURES, SIG_GOAL2, SIG_GOAL1)
+_RANK = np.zeros(max(PRIORITY) + 1, dtype=np.int64)
+_RANK[list(PRIORITY)] = np.arange(len(PRIORITY))
 
 TASKS = ("two_goal", "one_goal")
 STATE_KINDS = ("vision", "absolute")
 REWARD_SCHEMES = ("vision", "absolute")
 START_MODES = ("fixed", "random")
+#: "region": a vision cell is a square of REGION_SIDE x REGION_SIDE grid cells (docs/method.md §2.3,
+#: reading (d)); "grid_cell": one grid cell each (the reading before the thesis' text was available)
+VISION_CELLS = ("region", "grid_cell")
+#: side of a region in grid cells: the text gives none; 3 is the smallest side that spans several grid
+#: cells and keeps cell 1 centred on the agent's heading line (an even side would cover half cells)
+REGION_SIDE = 3
 
 
 @dataclass(frozen=True)
@@ -94,9 +96,12 @@ class GridWorldParams:
     show_base: bool = False
     """Whether the start cell is recognisable (signature 1); needs start="fixed"."""
     wall_detection: bool = False
-    """Whether a vision cell outside the grid shows signature 8 (else 0)."""
+    """Whether a vision cell fully outside the grid shows signature 8 (else 0)."""
     layout: str | VisionLayout = "vis0"
     """Vision layout name, a key of VISION_LAYOUTS, or a VisionLayout given as data (ablation variants)."""
+    vision_cell: str = "region"
+    """"region": each vision cell of the layout spans REGION_SIDE x REGION_SIDE grid cells (thesis §4.1:
+    a vision cell can be "fully outside", and can see both goals); "grid_cell": one grid cell each."""
     actions: str = "baseline"
     """"baseline" (forward, turn left, turn right) or "extended" (+ backward, strafe left/right)."""
     state: str = "vision"
@@ -126,6 +131,7 @@ class GridWorldParams:
         if not isinstance(self.layout, VisionLayout):
             check_choice("layout", self.layout, tuple(VISION_LAYOUTS))
         check_choice("actions", self.actions, ACTION_SETS)
+        check_choice("vision_cell", self.vision_cell, VISION_CELLS)
         check_choice("state", self.state, STATE_KINDS)
         check_choice("reward", self.reward, REWARD_SCHEMES + (None,))
         check_choice("start", self.start, START_MODES)
@@ -168,36 +174,24 @@ def _check_cell(name: str, cell, size: int) -> tuple[int, int]:
     try:
         r, c = (int(v) for v in cell)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a (row, col) pair of integers in [1, {size}]; got {cell!r}") from None
+        r = c = 0
     if not (1 <= r <= size and 1 <= c <= size):
         raise ValueError(f"{name} must be a (row, col) pair of integers in [1, {size}]; got {cell!r}")
     return (r, c)
 
 
 class GridWorld:
-    """A validated gridworld with its precomputed transition and state tables.
+    """A validated gridworld with its precomputed tables, indexed by configuration ``cfg`` and action ``a``.
 
-    Attributes (all numpy arrays indexed by configuration id ``cfg`` and action ``a``)
-    ---------------------------------------------------------------------------------
-    next_config[cfg, a], reward[cfg, a], wall_hit[cfg, a], terminal[cfg, a]:
-        The deterministic transition table.
-    state_of_config[cfg]:
-        Compact state id of the agent's state kind (``params.state``); ``n_states`` ids.
-    absolute_state[cfg], vision_state[cfg]:
-        State ids of both kinds (absolute ids are the configuration ids themselves; vision
-        ids number only the distinct vision codes that occur, in sorted code order).
-    vision_digits[cfg, k]:
-        Signature seen in each vision cell.
-    start_configs:
-        The configurations an episode can start in (one for the fixed start).
+    ``next_config[cfg, a]``, ``reward``, ``wall_hit``, ``terminal``: the deterministic transitions.
+    ``state_of_config[cfg]``: state id of the agent's kind (``params.state``), ``n_states`` of them;
+    ``absolute_state`` (the configuration ids) and ``vision_state`` (the distinct vision codes that
+    occur, in sorted code order) hold both kinds. ``vision_digits[cfg, k]``: signature seen in vision
+    cell ``k``. ``start_configs``: the configurations an episode can start in.
     """
 
     def __init__(self, params: GridWorldParams | None = None, **overrides):
-        if params is None:
-            params = GridWorldParams(**overrides)
-        elif overrides:
-            params = dataclasses.replace(params, **overrides)
-        self.params = p = params
+        self.params = p = dataclasses.replace(params or GridWorldParams(), **overrides)
         self.size = p.size
         self.layout = p.layout if isinstance(p.layout, VisionLayout) else VISION_LAYOUTS[p.layout]
         self.reward_scheme = p.reward if p.reward is not None else p.state
@@ -205,9 +199,9 @@ class GridWorld:
         self.task_goals = [tuple(g) for g in (p.goals if p.task == "two_goal" else p.goals[:1])]
         self.n_goals = len(self.task_goals)
         self.n_visited = 2**self.n_goals
-        self.full_visited = self.n_visited - 1
         self.n_hit = 2 if p.hit_flag else 1
-        self.n_configs = p.size * p.size * 4 * self.n_visited * self.n_hit
+        self._shape = (p.size, p.size, 4, self.n_visited, self.n_hit)  # the axes of a configuration id
+        self.n_configs = int(np.prod(self._shape))
         self.start_cell = start_cell_of(p)
         self.signature_grid = self._signature_grid()
         self._build_tables()
@@ -215,16 +209,12 @@ class GridWorld:
     # -- configurations -----------------------------------------------------------------
     def config_id(self, row: int, col: int, heading: int, visited: int = 0, hit: int = 0) -> int:
         """Configuration id of (row, col) from 1, heading index and visited bit mask (and hit bit, with hit_flag)."""
-        return ((((row - 1) * self.size + (col - 1)) * 4 + heading) * self.n_visited + visited) * self.n_hit + hit
+        return int(np.ravel_multi_index((row - 1, col - 1, heading, visited, hit), self._shape))
 
     def decode(self, cfg):
         """(row, col, heading, visited) of configuration id(s); row/col from 1 (the hit bit is ``cfg % n_hit``)."""
-        cfg = np.asarray(cfg) // self.n_hit
-        visited = cfg % self.n_visited
-        rest = cfg // self.n_visited
-        heading = rest % 4
-        cell = rest // 4
-        return cell // self.size + 1, cell % self.size + 1, heading, visited
+        row0, col0, heading, visited, _ = np.unravel_index(cfg, self._shape)
+        return row0 + 1, col0 + 1, heading, visited
 
     def visited_string(self, visited: int) -> str:
         return "".join("1" if (visited >> i) & 1 else "0" for i in range(self.n_goals))
@@ -250,55 +240,57 @@ class GridWorld:
 
     # -- construction ----------------------------------------------------------------------
     def _signature_grid(self) -> np.ndarray:
-        """Signature of every cell, padded by 3 cells of "outside" on each side."""
-        p, pad = self.params, 3
-        outside = SIG_WALL if p.wall_detection else SIG_EMPTY
-        grid = np.full((p.size + 2 * pad, p.size + 2 * pad), outside, dtype=np.int64)
-        grid[pad:-pad, pad:-pad] = SIG_EMPTY
-        marks = []
-        if p.show_base:
-            marks.append((self.start_cell, SIG_BASE))
+        """Signature of every cell (marks laid in PRIORITY order, so the higher one wins a shared cell),
+        padded with empty cells out to the farthest vision cell; ``_inside`` marks the world's cells."""
+        p, side = self.params, REGION_SIDE if self.params.vision_cell == "region" else 1
+        span = np.arange(side)
+        ahead = np.array([o[0] for o in self.layout.offsets])[:, None, None] * side - span[:, None]
+        right = np.array([o[1] for o in self.layout.offsets])[:, None, None] * side + span - side // 2
+        ahead, right = np.broadcast_arrays(ahead, right)
+        k = len(self.layout.offsets)
+        self._region = ahead.reshape(k, -1), right.reshape(k, -1)  # (ahead, right) of each vision cell's grid cells
+        pad = self._pad = int(max(np.abs(ahead).max(), np.abs(right).max()))
+        grid = np.full((p.size + 2 * pad, p.size + 2 * pad), SIG_EMPTY, dtype=np.int64)
+        self._inside = np.zeros(grid.shape, dtype=bool)
+        self._inside[pad:-pad, pad:-pad] = True
+        marks = [(self.start_cell, SIG_BASE)] if p.show_base else []
         marks += [(tuple(o), s) for o, s in zip(p.objects, OBJECT_SIGNATURES)]
-        # written last so that they win; goal 1 after goal 2 so that goal 1 wins a shared cell
         marks += [(tuple(p.goals[1]), SIG_GOAL2), (tuple(p.goals[0]), SIG_GOAL1)]
         for (r, c), s in marks:
             grid[r - 1 + pad, c - 1 + pad] = s
-        self._pad = pad
         return grid
 
     def _vision_cells(self, rows0, cols0, headings):
-        """0-based (row, col) of every vision cell, each of shape (n, k)."""
-        ahead = np.array([o[0] for o in self.layout.offsets])
-        right = np.array([o[1] for o in self.layout.offsets])
-        fwd = HEADING_DELTAS[headings]
-        rgt = HEADING_DELTAS[(headings + 1) % 4]
-        vr = rows0[:, None] + ahead * fwd[:, :1] + right * rgt[:, :1]
-        vc = cols0[:, None] + ahead * fwd[:, 1:] + right * rgt[:, 1:]
+        """0-based (row, col) of the grid cells of every vision cell, each of shape (n, k, m)."""
+        ahead, right = self._region
+        fwd = HEADING_DELTAS[headings][:, None, None, :]
+        rgt = HEADING_DELTAS[(headings + 1) % 4][:, None, None, :]
+        vr = rows0[:, None, None] + ahead * fwd[..., 0] + right * rgt[..., 0]
+        vc = cols0[:, None, None] + ahead * fwd[..., 1] + right * rgt[..., 1]
         return vr, vc
 
     def _build_tables(self) -> None:
         p, n, nv = self.params, self.size, self.n_visited
         cfg = np.arange(self.n_configs)
-        rows, cols, heads, vis = self.decode(cfg)
-        r0, c0 = rows - 1, cols - 1
-        self.config_row, self.config_col = rows, cols
+        r0, c0, heads, vis, _ = np.unravel_index(cfg, self._shape)
 
+        # a vision cell shows the highest-priority signature inside the world, the outside one when
+        # none of its grid cells is inside ("fully outside", thesis §4.1)
         vr, vc = self._vision_cells(r0, c0, heads)
-        pad = self._pad
-        self.vision_digits = self.signature_grid[vr + pad, vc + pad]
+        vr, vc = vr + self._pad, vc + self._pad
+        best = np.array(PRIORITY)[_RANK[self.signature_grid[vr, vc]].max(axis=2)]
+        outside = SIG_WALL if p.wall_detection else SIG_EMPTY
+        self.vision_digits = np.where(self._inside[vr, vc].any(axis=2), best, outside)
 
         # translations as (ahead, right) multiples of the heading vectors; turns change heading
         move = {FORWARD: (1, 0), BACKWARD: (-1, 0), STRAFE_LEFT: (0, -1), STRAFE_RIGHT: (0, 1)}
-        na = self.n_actions
-        nxt = np.empty((self.n_configs, na), dtype=np.int64)
-        rew = np.empty((self.n_configs, na))
-        wall = np.zeros((self.n_configs, na), dtype=bool)
-        term = np.empty((self.n_configs, na), dtype=bool)
+        columns = []  # (next configuration, reward, wall hit, terminal) of each action
         goal_r = np.array([g[0] - 1 for g in self.task_goals])
         goal_c = np.array([g[1] - 1 for g in self.task_goals])
         cell_reward = np.array(self.layout.rewards)
         fwd, rgt = HEADING_DELTAS[heads], HEADING_DELTAS[(heads + 1) % 4]
-        for a in range(na):
+        bits = 1 << np.arange(self.n_goals)
+        for a in range(self.n_actions):
             if a in move:
                 ah, rt = move[a]
                 nr = r0 + ah * fwd[:, 0] + rt * rgt[:, 0]
@@ -311,9 +303,7 @@ class GridWorld:
                 nr, nc = r0, c0
                 nh = (heads + (1 if a == TURN_RIGHT else -1)) % 4
             on_goal = (nr[:, None] == goal_r) & (nc[:, None] == goal_c)  # (n_cfg, n_goals)
-            bits = 1 << np.arange(self.n_goals)
-            was = (vis[:, None] & bits) != 0
-            new = on_goal & ~was
+            new = on_goal & ((vis[:, None] & bits) == 0)
             nvis = vis | (on_goal * bits).sum(axis=1)
             r = np.full(self.n_configs, p.step_reward) + np.where(hit, p.wall_reward, 0.0)
             r = r + p.goal_reward * new.sum(axis=1)
@@ -321,13 +311,11 @@ class GridWorld:
                 # every vision cell of the new view that holds a goal still unvisited after the move
                 wr, wc = self._vision_cells(nr, nc, nh)
                 unvisited = (nvis[:, None] & bits) == 0  # (n_cfg, n_goals)
-                holds = (wr[:, :, None] == goal_r) & (wc[:, :, None] == goal_c) & unvisited[:, None, :]
-                r = r + (holds.any(axis=2) * cell_reward).sum(axis=1)
-            nxt[:, a] = (((nr * n + nc) * 4 + nh) * nv + nvis) * self.n_hit + (hit if self.n_hit == 2 else 0)
-            rew[:, a] = r
-            wall[:, a] = hit
-            term[:, a] = nvis == self.full_visited
-        self.next_config, self.reward, self.wall_hit, self.terminal = nxt, rew, wall, term
+                holds = (wr[..., None] == goal_r) & (wc[..., None] == goal_c) & unvisited[:, None, None, :]
+                r = r + (holds.any(axis=(2, 3)) * cell_reward).sum(axis=1)
+            nxt = np.ravel_multi_index((nr, nc, nh, nvis, hit if self.n_hit == 2 else 0), self._shape)
+            columns.append((nxt, r, hit, nvis == nv - 1))
+        self.next_config, self.reward, self.wall_hit, self.terminal = (np.stack(c, axis=1) for c in zip(*columns))
 
         self.absolute_state = cfg.copy()
         k = self.vision_digits.shape[1]
@@ -349,9 +337,8 @@ class GridWorld:
 
     def draw_start(self, rng: np.random.Generator) -> int:
         """Start configuration of a new episode; draws one integer from ``rng`` only for random starts."""
-        if len(self.start_configs) == 1:
-            return int(self.start_configs[0])
-        return int(self.start_configs[rng.integers(len(self.start_configs))])
+        i = 0 if len(self.start_configs) == 1 else rng.integers(len(self.start_configs))
+        return int(self.start_configs[i])
 
     def cells_with_state(self, state_string: str, kind: str = "vision") -> np.ndarray:
         """Boolean (size, size) map of the cells where some configuration has this state string.
@@ -366,7 +353,8 @@ class GridWorld:
         if state_string not in strings:
             return out
         cfgs = np.nonzero(ids == strings.index(state_string))[0]
-        out[self.config_row[cfgs] - 1, self.config_col[cfgs] - 1] = True
+        rows, cols, _, _ = self.decode(cfgs)
+        out[rows - 1, cols - 1] = True
         return out
 
 
@@ -399,7 +387,8 @@ class GridWorldEnv(gym.Env):
     heading (N, E, S, W) must visit goal 1 at (2, 3) and goal 2 at (7, 7) (task
     `"two_goal"`) or goal 1 only (`"one_goal"`). It either knows its absolute position or
     only what its vision cells show (the signatures of goals, optional extra objects, base
-    and walls at fixed offsets relative to its heading). The rules are those of
+    and walls at fixed offsets relative to its heading; each vision cell 3 x 3 grid cells,
+    or one with `vision_cell="grid_cell"`). The rules are those of
     :class:`GridWorld`, whose precomputed transition table the env steps through, the
     same table the batched engine (:mod:`visrl.gridworld.engine`) uses.
 
@@ -461,7 +450,8 @@ class GridWorldEnv(gym.Env):
     engine builds the same Generator from it).
 
     ## Version History
-    - v0: the thesis' gridworld as reconstructed in visrl.
+    - v0: the thesis' gridworld as reconstructed in visrl; vision cells are 3 x 3 regions by
+      default since issue 20 (thesis §4.1), one grid cell each before.
     """
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
@@ -476,10 +466,8 @@ class GridWorldEnv(gym.Env):
         self.world = GridWorld(params, **overrides)
         check_choice("render_mode", render_mode, [None] + self.metadata["render_modes"])
         self.render_mode = render_mode
-        n_cells = self.world.size + 2
-        self.cell_px = (
-            max(4, min(32, 512 // n_cells)) if cell_px is None else check_int("cell_px", cell_px, min_value=4)
-        )
+        default_px = max(4, min(32, 512 // (self.world.size + 2)))  # about 512 pixels across, walls included
+        self.cell_px = default_px if cell_px is None else check_int("cell_px", cell_px, min_value=4)
         self.action_space = spaces.Discrete(self.world.n_actions)
         self.observation_space = spaces.Discrete(self.world.n_states)
         self.config = int(self.world.start_configs[0])
@@ -530,9 +518,7 @@ class GridWorldEnv(gym.Env):
                 'e.g. gymnasium.make("visrl/GridWorld-v0", render_mode="rgb_array")'
             )
             return None
-        if self.render_mode == "ansi":
-            return self._render_text()
-        return self._render_rgb()
+        return self._render_text() if self.render_mode == "ansi" else self._render_rgb()
 
     def _visited_goal_cells(self) -> set[tuple[int, int]]:
         w = self.world
@@ -540,22 +526,14 @@ class GridWorldEnv(gym.Env):
         return {g for i, g in enumerate(w.task_goals) if (visited >> i) & 1}
 
     def _render_text(self) -> str:
-        w = self.world
+        w, pad = self.world, self.world._pad
         row, col, heading, _ = (int(v) for v in w.decode(self.config))
-        chars = {SIG_EMPTY: ".", SIG_BASE: "B", SIG_GOAL1: "1", SIG_GOAL2: "2", 4: "a", 5: "b"}
-        done = self._visited_goal_cells()
-        pad = w._pad
+        grid = np.array(list(".B12ab"))[w.signature_grid[pad:-pad, pad:-pad]]  # signatures 0..5 as characters
+        for r, c in self._visited_goal_cells():
+            grid[r - 1, c - 1] = "*"
+        grid[row - 1, col - 1] = "^>v<"[heading]
         header = "" if self.last_action is None else f"  ({ACTION_NAMES[self.last_action]})"
-        lines = [header]
-        for r in range(1, w.size + 1):
-            line = [chars[int(w.signature_grid[r - 1 + pad, c - 1 + pad])] for c in range(1, w.size + 1)]
-            for gr, gc in done:
-                if gr == r:
-                    line[gc - 1] = "*"
-            if r == row:
-                line[col - 1] = "^>v<"[heading]
-            lines.append("".join(line))
-        return "\n".join(lines) + "\n"
+        return "\n".join([header, *("".join(line) for line in grid)]) + "\n"
 
     def _render_rgb(self) -> np.ndarray:
         w, px = self.world, self.cell_px
@@ -572,10 +550,9 @@ class GridWorldEnv(gym.Env):
             y, x = r * px, c * px
             return img[y + inset : y + px - inset + 1, x + inset : x + px - inset + 1]
 
-        def outline(r, c, colour):
-            block = cell(r, c)
-            t = max(1, px // 8)
-            block[:t], block[-t:], block[:, :t], block[:, -t:] = colour, colour, colour, colour
+        def outline(r, c, colour):  # a frame of width inset around floor
+            cell(r, c)[:] = colour
+            cell(r, c)[inset:-inset, inset:-inset] = _COLOURS["floor"]
 
         p = w.params
         if p.show_base:
@@ -586,7 +563,6 @@ class GridWorldEnv(gym.Env):
         for i, g in reversed(list(enumerate(p.goals))):  # goal 1 drawn last: it wins a shared cell
             colour = _COLOURS[f"goal{i + 1}"]
             if tuple(g) in done:
-                cell(*g)[:] = _COLOURS["floor"]
                 outline(*g, colour)
             else:
                 cell(*g)[:] = colour
