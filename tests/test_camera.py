@@ -4,7 +4,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from visrl.scene.tasks import START_LATTICE, get_task, heading_vector, in_flight_area, inside_room
+from visrl.scene.tasks import START_LATTICE, direction_table, get_task, in_flight_area, inside_room
 from visrl.vision.cameras import PybulletCamera, RaycastCamera, make_camera, vertical_fov_deg
 from visrl.vision.cameras.agreement import agreement_check, agreement_summary, count_tolerance
 from visrl.vision.encoder import mask_third_counts, pixel_masks
@@ -154,7 +154,7 @@ def _flown_positions(task, rng, n):
     while len(pts) < n:
         x, y = rng.choice(START_LATTICE, 2)
         if rng.random() < 0.5:
-            dx, dy = heading_vector(int(rng.integers(16)))
+            dx, dy = direction_table()[int(rng.integers(16))]
             x, y = x + 0.5 * dx, y + 0.5 * dy
         if in_flight_area(task, x, y) and inside_room(task, x, y):
             pts.append((float(x), float(y)))

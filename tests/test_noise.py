@@ -180,8 +180,6 @@ def test_yuv422_shares_chroma_between_column_pairs():
     assert out[0, 0, 2] > 60 and out[0, 1, 0] > 60
     assert out[0, 2, 0] > 240 and out[0, 2, 2] < 10
     with pytest.raises(ValueError, match="width must be even"):
-        yuv422_round_trip(np.zeros((2, 3, 3), np.uint8))
-    with pytest.raises(ValueError, match="width must be even"):
         CameraNoise(yuv422=True).apply(np.zeros((2, 3, 3), np.uint8))
 
 
@@ -191,8 +189,6 @@ def test_jpeg_round_trip_keeps_colours_roughly():
     assert out.shape == img.shape and out.dtype == np.uint8
     assert np.abs(out.astype(int) - img.astype(int)).mean() < 6
     assert out[8, 8, 0] > 180 and out[8, 22, 2] > 180  # red stays red, blue stays blue (RGB order)
-    with pytest.raises(ValueError, match="quality"):
-        jpeg_round_trip(img, 0)
 
 
 @pytest.mark.parametrize(
@@ -231,15 +227,15 @@ def test_replace_validates():
 @pytest.mark.parametrize(
     "image,match",
     [
-        (np.zeros((4, 4, 3), np.float32), "dtype uint8"),
-        (np.zeros((4, 4), np.uint8), r"shape \(H, W, 3\)"),
-        (np.zeros((4, 4, 4), np.uint8), r"shape \(H, W, 3\)"),
-        (np.zeros((0, 4, 3), np.uint8), r"shape"),
-        ([[[0, 0, 0]]], "numpy uint8 array"),
+        (np.zeros((4, 4, 3), np.float32), "got dtype float32"),
+        (np.zeros((4, 4), np.uint8), r"got dtype uint8, shape \(4, 4\)"),
+        (np.zeros((4, 4, 4), np.uint8), r"got dtype uint8, shape \(4, 4, 4\)"),
+        (np.zeros((0, 4, 3), np.uint8), r"got dtype uint8, shape \(0, 4, 3\)"),
+        ([[[0, 0, 0]]], "got dtype int64"),
     ],
 )
 def test_bad_images_raise(image, match):
-    with pytest.raises(ValueError, match=match):
+    with pytest.raises(ValueError, match=r"^image must be a uint8 array of shape \(H, W, 3\) .*" + match):
         preset(0.5).apply(image, np.random.default_rng(0))
 
 

@@ -11,6 +11,7 @@ from visrl.scene.tasks import Task, get_task
 from visrl.vision.cameras.factory import make_camera
 from visrl.vision.noise import CameraNoise, preset
 from visrl.vision.noisy_camera import (
+    TURN_YAW_RATE,
     NoisyCamera,
     confusion,
     detection_poses,
@@ -90,20 +91,17 @@ def test_clean_frames_have_no_black_gaps(task, base):
         assert np.all(cam.clean_frame(0.0, 0.0, h).sum(axis=2) > 0), h
 
 
-def test_turn_inference_and_explicit_turned(task, base):
-    cam = make(task, base, CameraNoise(exposure_s=0.2), "rgb", turn_yaw_rate=3.0)
+def test_turn_inference(task, base):
+    cam = make(task, base, CameraNoise(exposure_s=0.2), "rgb")
     x, y = np.array([0.0, 1.0]), np.array([-2.6, 0.0])
-    assert cam._yaw_rates(x, y, np.array([8, 0]), None).tolist() == [0.0, 0.0]
+    assert cam._yaw_rates(x, y, np.array([8, 0])).tolist() == [0.0, 0.0]
     # drone 0 turned right, drone 1 moved
-    assert cam._yaw_rates(x, np.array([-2.6, 0.5]), np.array([9, 0]), None).tolist() == [3.0, 0.0]
+    assert cam._yaw_rates(x, np.array([-2.6, 0.5]), np.array([9, 0])).tolist() == [TURN_YAW_RATE, 0.0]
     # a call with another number of poses is a hovering frame
-    assert cam._yaw_rates(x[:1], y[:1], np.array([10]), None).tolist() == [0.0]
-    assert cam._yaw_rates(x, y, np.array([8, 0]), np.array([False, True])).tolist() == [0.0, 3.0]
-    with pytest.raises(ValueError, match="turned"):
-        cam.counts(x, y, np.array([8, 0]), turned=np.array([1, 0]))
+    assert cam._yaw_rates(x[:1], y[:1], np.array([10])).tolist() == [0.0]
     # the blurred frame after a turn differs from the hovering one
     still = cam.frame(0.0, -2.6, 8, 0.0)
-    moving = cam.frame(0.0, -2.6, 8, 3.0)
+    moving = cam.frame(0.0, -2.6, 8, TURN_YAW_RATE)
     assert np.any(still != moving)
 
 

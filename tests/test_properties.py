@@ -134,11 +134,11 @@ _DTYPES = st.sampled_from(
     rule=st.sampled_from(["rgb", "yuv"]),
 )
 def test_encoder_gives_a_state_or_value_error(image, rule):
-    from visrl.vision.encoder import Thresholds, encode_image
+    from visrl.vision.encoder import Thresholds, encode_state, third_counts
 
     thresholds = Thresholds.scaled(10, 10)
     try:
-        state = encode_image(image, 0, 0, "one_goal", thresholds, rule=rule)
+        state = encode_state(third_counts(image, rule), 0, 0, "one_goal", thresholds)
     except ValueError as exc:
         assert "image" in str(exc)
         event("ValueError")
@@ -159,10 +159,10 @@ def test_encoder_gives_a_state_or_value_error(image, rule):
     )
 )
 def test_encoder_rejects_what_is_not_an_image(image):
-    from visrl.vision.encoder import Thresholds, encode_image
+    from visrl.vision.encoder import third_counts
 
     with pytest.raises(ValueError, match="image"):
-        encode_image(image, 0, 0, "one_goal", Thresholds())
+        third_counts(image)
 
 
 # -- the environments ------------------------------------------------------------------------

@@ -57,7 +57,7 @@ def test_flight_area_and_room():
 
 def test_headings_and_turns():
     assert room.heading_radians(4) == pytest.approx(np.pi / 2)
-    dx, dy = room.heading_vector(np.arange(16))
+    dx, dy = room.direction_table().T
     assert np.allclose(np.hypot(dx, dy), 1)
     assert (dx[0], dy[0], dx[4], dy[4], dx[8], dy[8]) == (0.0, 1.0, 1.0, 0.0, 0.0, -1.0)
     assert np.array_equal(turn([0, 15, 5], [-1, 1, 1]), [15, 0, 6])

@@ -43,20 +43,14 @@ _EPS = 1e-9
 
 @dataclass(frozen=True)
 class Marker:
-    """A coloured rectangle (an A2 sheet in the thesis) on a wall."""
+    """A coloured rectangle (an A2 sheet in the thesis) on a wall; lengths in metres."""
 
-    colour: str
-    """"red" or "blue"."""
-    centre: tuple[float, float]
-    """(x, y) of the marker's centre on the wall face, in metres."""
-    normal: tuple[float, float]
-    """Unit 2-vector from the wall into the room (derived from the wall the marker sits on)."""
-    z: float = 1.0
-    """Height of the marker's centre in metres (reconstruction: the camera height)."""
+    colour: str  # "red" or "blue"
+    centre: tuple[float, float]  # (x, y) of its centre on the wall face
+    normal: tuple[float, float]  # unit vector from the wall into the room (from the wall it sits on)
+    z: float = 1.0  # height of its centre (reconstruction: the camera height)
     width: float = 0.42
-    """Horizontal size in metres."""
     height: float = 0.60
-    """Vertical size in metres."""
 
     @property
     def tangent(self) -> tuple[float, float]:
@@ -75,26 +69,18 @@ class Marker:
 class Task:
     """One room task: free space, flight area, markers, start and goals."""
 
-    name: str
-    """"one_goal", "two_goal" or "corridor"."""
-    outline: np.ndarray
-    """(k, 2) vertices of the free space's boundary, counter-clockwise."""
+    name: str  # one of TASK_NAMES
+    outline: np.ndarray  # (k, 2) vertices of the free space's boundary, counter-clockwise
+    # rectangles (xmin, xmax, ymin, ymax); a point is inside if inside any (inclusive)
     flight_area: tuple[tuple[float, float, float, float], ...]
-    """Rectangles (xmin, xmax, ymin, ymax); a point is inside if inside any (inclusive)."""
     markers: tuple[Marker, ...]
-    """The coloured markers on the walls."""
-    fixed_start: tuple[float, float, int]
-    """(x, y, heading index) of the fixed start."""
-    goals: tuple[str, ...]
-    """Colours the task must visit (reward's sense); corridor: ("red",), blue is a beacon."""
+    fixed_start: tuple[float, float, int]  # (x, y, heading index)
+    goals: tuple[str, ...]  # colours the task must visit (reward's sense); corridor: ("red",), blue is a beacon
+    # colours summed in the state's colour fraction (one goal: red; two goals and corridor: red + blue)
     fraction_colours: tuple[str, ...]
-    """Colours summed in the state's colour fraction (one goal: red; two goals and corridor: red + blue)."""
-    room_height: float = 3.0
-    """Floor to ceiling, metres."""
-    walls: np.ndarray = field(init=False)
-    """(n, 4) wall segments x1, y1, x2, y2 (the outline's edges; free space on the left)."""
-    area: np.ndarray = field(init=False)
-    """``flight_area`` as a (k, 4) float array (what the compiled kinematics read)."""
+    room_height: float = 3.0  # floor to ceiling, metres
+    walls: np.ndarray = field(init=False)  # (n, 4) x1, y1, x2, y2: the outline's edges, free space on the left
+    area: np.ndarray = field(init=False)  # flight_area as a (k, 4) float array (what compiled code reads)
 
     def __post_init__(self):
         outline = np.asarray(self.outline, dtype=float)
@@ -163,19 +149,15 @@ def get_task(name: str | Task) -> Task:
     return _TASKS[name]
 
 
-# ----------------------------------------------------------------------------- headings
-
-
 def check_headings(h) -> np.ndarray:
     """Heading indices as an int array; ValueError unless every one is an integer in 0..15."""
     arr = np.asarray(h)
-    if arr.dtype == bool or not np.issubdtype(arr.dtype, np.integer):
-        if not (np.issubdtype(arr.dtype, np.floating) and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr))):
-            raise ValueError(f"h must be integer heading indices in [0, 15]; got {h!r}")
-    arr = arr.astype(np.int64)
-    if np.any((arr < 0) | (arr >= N_HEADINGS)):
+    integral = np.issubdtype(arr.dtype, np.integer) or (
+        np.issubdtype(arr.dtype, np.floating) and np.all(arr == np.round(arr))  # NaN fails, inf fails the range
+    )
+    if arr.dtype == bool or not integral or np.any((arr < 0) | (arr >= N_HEADINGS)):
         raise ValueError(f"h must be integer heading indices in [0, 15]; got {h!r}")
-    return arr
+    return arr.astype(np.int64)
 
 
 def heading_radians(h) -> np.ndarray | float:
@@ -184,22 +166,17 @@ def heading_radians(h) -> np.ndarray | float:
     return float(out) if np.ndim(out) == 0 else out
 
 
-def _direction_table() -> np.ndarray:
-    theta = np.arange(N_HEADINGS) * (2.0 * np.pi / N_HEADINGS)
-    table = np.stack([np.sin(theta), np.cos(theta)], axis=1)
-    # Exact zeros for the cardinal directions, so flying South does not drift x by 1e-16.
-    table[np.abs(table) < 1e-12] = 0.0
-    table.setflags(write=False)
-    return table
+# (16, 2) unit vectors (dx, dy) = (sin theta, cos theta) of the heading indices, with exact zeros
+# for the cardinal directions, so flying South does not drift x by 1e-16
+_THETA = heading_radians(np.arange(N_HEADINGS))
+_DIRECTIONS = np.stack([np.sin(_THETA), np.cos(_THETA)], axis=1)
+_DIRECTIONS[np.abs(_DIRECTIONS) < 1e-12] = 0.0
+_DIRECTIONS.setflags(write=False)
 
 
-_DIRECTIONS = _direction_table()
-
-
-def heading_vector(h) -> tuple[np.ndarray, np.ndarray]:
-    """Unit vector (dx, dy) = (sin theta, cos theta) of heading index ``h`` (exact 0 for N/E/S/W)."""
-    d = _DIRECTIONS[check_headings(h)]
-    return d[..., 0], d[..., 1]
+def direction_table() -> np.ndarray:
+    """(16, 2) unit vectors (dx, dy) of the heading indices (read-only; exact 0 for N/E/S/W)."""
+    return _DIRECTIONS
 
 
 def turn(h, direction) -> np.ndarray:
@@ -208,9 +185,6 @@ def turn(h, direction) -> np.ndarray:
     if not np.all(np.isin(d, (-1, 1))):
         raise ValueError(f"direction must be -1 (left) or +1 (right); got {direction!r}")
     return (check_headings(h) + d.astype(np.int64)) % N_HEADINGS
-
-
-# ----------------------------------------------------------------------------- positions
 
 
 def in_flight_area(task: Task | str, x, y) -> np.ndarray:
@@ -280,9 +254,6 @@ def check_pose(task: Task | str, x, y) -> None:
         )
 
 
-# ----------------------------------------------------------------------------- kinematics
-
-
 def forward(task: Task | str, x, y, h, look: float = LOOK_AHEAD, step: float = STEP):
     """Forward action for many drones: ``(x2, y2, hit)``; :func:`forward_one` per drone."""
     x = np.ascontiguousarray(x, dtype=np.float64)
@@ -296,7 +267,7 @@ def forward(task: Task | str, x, y, h, look: float = LOOK_AHEAD, step: float = S
 @njit(cache=True)
 def forward_one(area, directions, x, y, h, look, step):
     """The forward move of one drone: ``(x2, y2, hit)``; refused (hit) when the point ``look``
-    m ahead along heading ``h`` (``directions``: :func:`heading_vector`'s table) is outside
+    m ahead along heading ``h`` (``directions``: :func:`direction_table`) is outside
     the flight area ``area``, else ``step`` m along the heading. The one implementation."""
     dx = directions[h, 0]
     dy = directions[h, 1]
@@ -309,11 +280,6 @@ def forward_one(area, directions, x, y, h, look, step):
 def _forward_batch(area, directions, x, y, h, look, step, x2, y2, hit):
     for i in range(x.shape[0]):
         x2[i], y2[i], hit[i] = forward_one(area, directions, x[i], y[i], h[i], look, step)
-
-
-def direction_table() -> np.ndarray:
-    """(16, 2) unit vectors (dx, dy) of the heading indices (read-only; exact 0 for N/E/S/W)."""
-    return _DIRECTIONS
 
 
 def random_starts(task: Task | str, rng: np.random.Generator, n: int):

@@ -72,25 +72,20 @@ def third_edges(width: int) -> np.ndarray:
     return np.array([0, width // 3, (2 * width) // 3, width], dtype=np.int64)
 
 
-def _as_image(image) -> np.ndarray:
-    """The RGB channels of a validated image (a view): checked before any rule runs, so an empty
-    image cannot reach OpenCV (cv2.error) or give silent zero counts."""
-    allowed = (
-        f"image must be a uint8 array of shape (H, W, 3) or (H, W, 4) (RGB or RGBA) with H >= 1 and W >= {MIN_WIDTH}"
-    )
+def check_image(image, channels: tuple[int, ...] = (3, 4)) -> np.ndarray:
+    """``image`` as a uint8 array (H, W, C) with C in ``channels``, H >= 1 and W >= MIN_WIDTH: checked
+    before any rule or camera stage runs, so an empty image cannot reach OpenCV (cv2.error) or give
+    silent zero counts."""
+    shapes = " or ".join(f"(H, W, {c})" for c in channels)
+    allowed = f"image must be a uint8 array of shape {shapes} with H >= 1 and W >= {MIN_WIDTH}"
     try:
         img = np.asarray(image)
     except (TypeError, ValueError):  # ragged nested lists
         raise ValueError(f"{allowed}; got a {type(image).__name__} numpy cannot make an array of") from None
-    if (
-        img.dtype != np.uint8
-        or img.ndim != 3
-        or img.shape[2] not in (3, 4)
-        or img.shape[0] < 1
-        or img.shape[1] < MIN_WIDTH
-    ):
+    shape_ok = img.ndim == 3 and img.shape[2] in channels and img.shape[0] >= 1 and img.shape[1] >= MIN_WIDTH
+    if img.dtype != np.uint8 or not shape_ok:
         raise ValueError(f"{allowed}; got dtype {img.dtype}, shape {img.shape}")
-    return img[..., :3]
+    return img
 
 
 def pixel_masks(
@@ -108,7 +103,7 @@ def pixel_masks(
     check_range("yuv_chroma", yuv_chroma, 0.0, 255.0)
     if yuv_chroma < yuv_neutral:
         raise ValueError(f"yuv_chroma must be >= yuv_neutral ({yuv_neutral}); got {yuv_chroma}")
-    rgb = _as_image(image)
+    rgb = check_image(image)[..., :3]
     if rule == "rgb":
         limit = rgb_threshold * rgb.astype(np.int32).sum(axis=2)  # black: limit 0, neither test passes
         red = rgb[..., 0] > limit
@@ -155,19 +150,11 @@ def column_value(red, blue, min_pixels):
     return 2 if blue > min_pixels else 0
 
 
-@njit(cache=True)
-def _column_batch(red, blue, min_pixels, out):
-    for i in range(red.shape[0]):
-        out[i] = column_value(red[i], blue[i], min_pixels)
-
-
 def column_values(counts, min_pixels: float) -> np.ndarray:
     """Column values ``(..., 3)`` (1 red, 2 blue, 0 none) of counts ``(..., 3, 2)``: :func:`column_value`."""
-    c = _as_counts(counts).astype(np.float64)
-    check_range("min_pixels", min_pixels, 0.0, None)
-    out = np.empty(c.shape[:-1], dtype=np.int64)
-    _column_batch(c[..., 0].ravel(), c[..., 1].ravel(), float(min_pixels), out.reshape(-1))
-    return out
+    c = _as_counts(counts)
+    states, _ = encode_counts(c.reshape(-1, 3, 2), None, 0, 0, Thresholds(min_pixels=min_pixels), ())
+    return states[:, :3].reshape(c.shape[:-1])
 
 
 def fraction_channels(task) -> np.ndarray:
@@ -242,13 +229,6 @@ def encode_one(counts, goals_visited, hit_wall, min_pixels, fraction_unit, frac_
 def _encode_batch(counts, g, hw, min_pixels, unit, frac_red, frac_blue, state, index):
     for i in range(counts.shape[0]):
         index[i] = encode_one(counts[i], g[i], hw[i], min_pixels, unit, frac_red, frac_blue, state[i])
-
-
-def encode_image(
-    image, goals_visited, hit_wall, task, thresholds: Thresholds, rule: str = "rgb", **rule_params
-) -> np.ndarray:
-    """The ``(6,)`` state of one image (pybullet path): :func:`third_counts` then :func:`encode_state`."""
-    return encode_state(third_counts(image, rule, **rule_params), goals_visited, hit_wall, task, thresholds)
 
 
 def _as_states(states) -> np.ndarray:

@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 
 from visrl.core.validation import check_bool, check_choice, check_int, check_range
+from visrl.vision.encoder import check_image
 
 #: Components that :func:`preset` can switch on, and their value at strength 1. The values
 #: are this project's choice of a "bad but usable" camera (reconstruction; the thesis gives
@@ -35,22 +36,16 @@ PRESET_COMPONENTS = ("sensor", "illumination", "white_balance", "blur", "yuv422"
 class CameraNoise:
     """Strengths of the camera model's stages; every default is 0 / off (a perfect camera)."""
 
-    read_noise: float = 0.0
-    """Std of the signal-independent sensor noise, in 8-bit digital numbers (DN), [0, 64]."""
-    shot_noise: float = 0.0
-    """Shot-noise gain: noise variance added per DN of signal (variance = shot_noise * I), [0, 16]."""
+    # DN: 8-bit digital numbers; the ranges are those __post_init__ checks
+    read_noise: float = 0.0  # std of the signal-independent sensor noise in DN, [0, 64]
+    shot_noise: float = 0.0  # shot-noise gain: variance added per DN of signal (shot_noise * I), [0, 16]
+    # relative noise std of the R, G and B channels (real sensors' blue is often noisier), each [0, 4]
     channel_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    """Relative noise std of the R, G and B channels (real sensors' blue is often noisier), each [0, 4]."""
-    illumination: float = 0.0
-    """Fraction of the scene's light removed before the sensor (0 = the render's lighting), [0, 0.95]."""
-    white_balance: float = 0.0
-    """Colour cast: gains (1 + wb, 1, 1 - wb) on (R, G, B) after the sensor; > 0 warm, < 0 cool, [-0.5, 0.5]."""
-    exposure_s: float = 0.0
-    """Exposure time in seconds for the yaw motion blur (0 = off; blur also needs a yaw rate), [0, 0.25]."""
-    yuv422: bool = False
-    """Round trip through YUV 4:2:2 (OpenCV UYVY): chroma shared by pairs of columns; needs an even width."""
-    jpeg_quality: int = 0
-    """JPEG quality of an encode/decode round trip, 1..100; 0 = no compression."""
+    illumination: float = 0.0  # fraction of the scene's light removed before the sensor, [0, 0.95]
+    white_balance: float = 0.0  # colour cast: gains (1 + wb, 1, 1 - wb) on (R, G, B); > 0 warm, [-0.5, 0.5]
+    exposure_s: float = 0.0  # exposure (s) for the yaw motion blur (0 = off; blur also needs a yaw rate), [0, 0.25]
+    yuv422: bool = False  # round trip through YUV 4:2:2 (OpenCV UYVY): needs an even width
+    jpeg_quality: int = 0  # JPEG quality of an encode/decode round trip, 1..100; 0 = no compression
 
     def __post_init__(self) -> None:
         check_range("read_noise", self.read_noise, 0.0, 64.0)
@@ -91,7 +86,7 @@ class CameraNoise:
         sign: the blur is symmetric) during the exposure and the horizontal field of view
         ``hfov_deg`` give the blur length in pixels.
         """
-        check_image("image", image)
+        image = check_image(image, channels=(3,))
         check_range("yaw_rate", yaw_rate, -20.0, 20.0)
         check_range("hfov_deg", hfov_deg, 1.0, 179.0)
         if self.yuv422 and image.shape[1] % 2:
@@ -114,17 +109,6 @@ class CameraNoise:
         if self.jpeg_quality:
             out = jpeg_round_trip(out, self.jpeg_quality)
         return out
-
-
-def check_image(name: str, image: Any) -> np.ndarray:
-    """An RGB image: ``numpy`` array, dtype ``uint8``, shape (H, W, 3) with H, W >= 1."""
-    if not isinstance(image, np.ndarray):
-        raise ValueError(f"{name} must be a numpy uint8 array of shape (H, W, 3); got {type(image).__name__}")
-    if image.dtype != np.uint8:
-        raise ValueError(f"{name} must have dtype uint8; got {image.dtype}")
-    if image.ndim != 3 or image.shape[2] != 3 or image.shape[0] < 1 or image.shape[1] < 1:
-        raise ValueError(f"{name} must have shape (H, W, 3); got {image.shape}")
-    return image
 
 
 def blur_length_px(yaw_rate: float, exposure_s: float, width: int, hfov_deg: float) -> float:
@@ -190,20 +174,15 @@ def quantise(img: np.ndarray) -> np.ndarray:
 
 
 def yuv422_round_trip(image: np.ndarray) -> np.ndarray:
-    """RGB -> YUV 4:2:2 (UYVY, BT.601) -> RGB with OpenCV; the width must be even."""
-    check_image("image", image)
-    if image.shape[1] % 2:
-        raise ValueError(f"image width must be even for YUV 4:2:2; got width {image.shape[1]}")
+    """RGB -> YUV 4:2:2 (UYVY, BT.601) -> RGB with OpenCV; the width must be even (:meth:`CameraNoise.apply` checks)."""
     packed = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2YUV_UYVY)
     return cv2.cvtColor(packed, cv2.COLOR_YUV2RGB_UYVY)
 
 
 def jpeg_round_trip(image: np.ndarray, quality: int) -> np.ndarray:
-    """Encode as JPEG at ``quality`` (1..100) and decode again; RGB in, RGB out."""
-    check_image("image", image)
-    check_int("quality", quality, min_value=1, max_value=100)
+    """Encode as JPEG at ``quality`` (1..100, :class:`CameraNoise` checks) and decode again; RGB in, RGB out."""
     ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(image[:, :, ::-1]), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
-    if not ok:  # pragma: no cover - OpenCV only fails on invalid input, which check_image rules out
+    if not ok:  # pragma: no cover - OpenCV only fails on invalid input, which apply's checks rule out
         raise RuntimeError("OpenCV failed to JPEG-encode the image")
     return cv2.imdecode(buf, cv2.IMREAD_COLOR)[:, :, ::-1].copy()
 
@@ -285,7 +264,7 @@ def apply_bayer_noise(img: np.ndarray, rng: np.random.Generator, read_noise: flo
 
 def chroma_denoise(image: np.ndarray, ksize: int = 5) -> np.ndarray:
     """An ISP-like chroma denoise: U and V smoothed with a ``ksize`` box filter, Y kept (uint8 RGB in and out)."""
-    check_image("image", image)
+    check_image(image, channels=(3,))
     check_int("ksize", ksize, min_value=1, max_value=31)
     yuv = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2YUV)
     for c in (1, 2):

@@ -4,10 +4,10 @@
 ``height``, ``fov_deg``, ``task``). The clean render of a pose is cached (a refused move, the same
 start every episode: no new render); the noise is drawn afresh for every frame (a hovering camera
 still delivers a new noisy image each step). A frame right after a turn is blurred as if the drone
-still yawed at ``turn_yaw_rate`` (reconstruction: the mean rate of a 22.5 deg turn over the 0.75 s
-the thesis waits); callers that know pass ``turned=``, else a drone at an unchanged position since
-the previous call of as many poses, its heading one step away, just turned (a caller mixing calls
-for subsets can hide turns: pass ``turned``, or take frames hovering with ``exposure_s=0``).
+still yawed at :data:`TURN_YAW_RATE` (reconstruction: the mean rate of a 22.5 deg turn over the
+0.75 s the thesis waits): a drone at an unchanged position since the previous call of as many
+poses, its heading one step away, just turned (a caller mixing calls for subsets can hide turns:
+take frames hovering with ``exposure_s=0``).
 
 :func:`detection_study` measures the rules' per-pixel quality against pybullet's segmentation
 mask (notebook 05); :func:`bench` times render, noise and encoder for ``python -m visrl.bench``.
@@ -15,9 +15,9 @@ mask (notebook 05); :func:`bench` times render, noise and encoder for ``python -
 
 from __future__ import annotations
 
+import functools
 import math
 import time
-from collections import OrderedDict
 from collections.abc import Sequence
 
 import numpy as np
@@ -35,12 +35,6 @@ TURN_YAW_RATE = math.radians(22.5) / 0.75
 
 #: Resolution of notebook 05's learning study (also what :func:`bench` times).
 NOTEBOOK_WIDTH, NOTEBOOK_HEIGHT = 80, 60
-
-
-def _generator(rng, name: str) -> np.random.Generator:
-    if not isinstance(rng, np.random.Generator):
-        raise ValueError(f"{name} must be a numpy.random.Generator; got {rng!r}")
-    return rng
 
 
 class NoisyCamera:
@@ -63,7 +57,6 @@ class NoisyCamera:
         height: int = NOTEBOOK_HEIGHT,
         fov_deg: float = 90.0,
         camera_height: float = 1.0,
-        turn_yaw_rate: float = TURN_YAW_RATE,
         cache_mb: float = 256.0,
         base=None,
     ):
@@ -71,7 +64,6 @@ class NoisyCamera:
         if not isinstance(self.noise, CameraNoise):
             raise ValueError(f"noise must be a visrl.vision.noise.CameraNoise; got {noise!r}")
         self.rule = check_choice("rule", rule, RULES)
-        self.turn_yaw_rate = check_range("turn_yaw_rate", turn_yaw_rate, 0.0, 20.0)
         check_range("cache_mb", cache_mb, 0.0, 65536.0)
         if base is None:
             base = make_camera("pybullet", task, width, height, fov_deg, camera_height)
@@ -82,68 +74,55 @@ class NoisyCamera:
             )
         if self.noise.yuv422 and base.width % 2:
             raise ValueError(f"width must be even when noise.yuv422 is on; got {width}")
-        self.rng = self.rngs = None
-        if isinstance(rng, (list, tuple)):
-            self.rngs = [_generator(r, "rng[i]") for r in rng]
-        elif rng is not None:
-            self.rng = _generator(rng, "rng")
-        elif self.noise.read_noise > 0 or self.noise.shot_noise > 0:
-            raise ValueError("rng must be a numpy.random.Generator when sensor noise is on; got None")
+        many = isinstance(rng, (list, tuple))
+        for r in rng if many else [rng]:
+            if not isinstance(r, np.random.Generator) and (
+                r is not None or self.noise.read_noise or self.noise.shot_noise
+            ):
+                raise ValueError(f"rng must be a numpy.random.Generator (or a list of them); got {r!r}")
+        self.rng, self.rngs = (None, list(rng)) if many else (rng, None)
         self.base, self.task = base, base.task
         self.width, self.height, self.fov_deg = base.width, base.height, base.fov_deg
-        self.cache_size = int(cache_mb * 2**20 // (3 * self.width * self.height))
-        self._cache: OrderedDict[tuple, np.ndarray] = OrderedDict()
+        # clean renders per pose, least recently used dropped (maxsize 0: no reuse)
+        self.clean_frame = functools.lru_cache(maxsize=int(cache_mb * 2**20 // (3 * self.width * self.height)))(
+            self._render
+        )
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.renders = 0
         """clean frames rendered so far"""
         self.frames = 0
         """frames delivered so far (renders + reused)"""
 
-    def clean_frame(self, x: float, y: float, h: int) -> np.ndarray:
-        """The noise-free RGB render at one pose (cached; read-only)."""
-        key = (float(x), float(y), int(h))
-        img = self._cache.get(key)
-        if img is not None:
-            self._cache.move_to_end(key)
-            return img
-        img = np.ascontiguousarray(self.base.render(*key)[0], dtype=np.uint8)
+    def _render(self, x: float, y: float, h: int) -> np.ndarray:
+        """The noise-free RGB render at one pose (read-only: :meth:`clean_frame` caches it)."""
+        img = np.ascontiguousarray(self.base.render(float(x), float(y), int(h))[0], dtype=np.uint8)
         img.setflags(write=False)
         self.renders += 1
-        if self.cache_size:
-            self._cache[key] = img
-            if len(self._cache) > self.cache_size:
-                self._cache.popitem(last=False)
         return img
 
-    def _yaw_rates(self, x: np.ndarray, y: np.ndarray, h: np.ndarray, turned) -> np.ndarray:
-        """``turn_yaw_rate`` for the drones that just turned (given, or inferred from the last call), else 0."""
-        n = x.shape[0]
-        if turned is not None:
-            t = np.asarray(turned)
-            if t.dtype != bool or t.shape != (n,):
-                raise ValueError(f"turned must be a bool array of shape ({n},); got {t.dtype} {t.shape}")
-        elif self._last is not None and self._last[0].shape[0] == n:
+    def _yaw_rates(self, x: np.ndarray, y: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """:data:`TURN_YAW_RATE` for the drones that just turned (inferred from the last call), else 0."""
+        t = np.zeros(x.shape[0], dtype=bool)
+        if self._last is not None and self._last[0].shape == x.shape:
             lx, ly, lh = self._last
             dh = np.mod(h - lh, N_HEADINGS)
             t = (x == lx) & (y == ly) & ((dh == 1) | (dh == N_HEADINGS - 1))
-        else:
-            t = np.zeros(n, dtype=bool)
         self._last = (x.copy(), y.copy(), h.copy())
-        return np.where(t, self.turn_yaw_rate, 0.0)
+        return np.where(t, TURN_YAW_RATE, 0.0)
 
     def frame(self, x: float, y: float, h: int, yaw_rate: float = 0.0) -> np.ndarray:
         """One noisy RGB frame (draws noise from the camera's generator)."""
         self.frames += 1
         return self.noise.apply(self.clean_frame(x, y, h), self.rng, yaw_rate=yaw_rate, hfov_deg=self.fov_deg)
 
-    def counts(self, x, y, h, *, turned=None) -> np.ndarray:
+    def counts(self, x, y, h) -> np.ndarray:
         """Per-third (red, blue) counts ``(n, 3, 2)`` of the encoded noisy frames at heading indices ``h``."""
         x = np.atleast_1d(np.asarray(x, dtype=np.float64))
         y = np.atleast_1d(np.asarray(y, dtype=np.float64))
         h = np.atleast_1d(check_headings(h))
         if not (x.shape == y.shape == h.shape) or x.ndim != 1:
             raise ValueError(f"x, y and h must be 1-D arrays of one shape; got {x.shape}, {y.shape}, {h.shape}")
-        rates = self._yaw_rates(x, y, h, turned)
+        rates = self._yaw_rates(x, y, h)
         out = [third_counts(self.frame(*pose), self.rule) for pose in zip(x, y, h, rates)]
         return np.array(out, dtype=np.int64).reshape(-1, 3, 2)
 
