@@ -5,8 +5,9 @@ import pybullet as p
 import pytest
 
 from visrl.scene.tasks import START_LATTICE, direction_table, get_task, in_flight_area, inside_room
-from visrl.vision.cameras import PybulletCamera, RaycastCamera, make_camera, vertical_fov_deg
+from visrl.vision.cameras import PybulletCamera, RaycastCamera, make_camera
 from visrl.vision.cameras.agreement import agreement_check, agreement_summary, count_tolerance
+from visrl.vision.cameras.base import MARKER_OFFSET
 from visrl.vision.encoder import mask_third_counts, pixel_masks
 
 W, H = 160, 120  # reduced test resolution (pybullet: ~6.5 ms per frame)
@@ -47,14 +48,14 @@ def test_bad_input():
 
 def test_vertical_fov_is_converted_for_pybullet():
     # pybullet's computeProjectionMatrixFOV takes the vertical fov: 90 deg horizontal at 4:3
-    assert vertical_fov_deg(90.0, 800, 600) == pytest.approx(2 * math.degrees(math.atan(0.75)))
+    assert make_camera("raycast", "one_goal", 800, 600).vfov_deg == pytest.approx(2 * math.degrees(math.atan(0.75)))
     assert make_camera("raycast", "one_goal", 800, 600).vfov_deg == pytest.approx(73.7397953)
 
 
 def test_raycast_matches_hand_projection():
     """Facing the one-goal marker straight on: extent from the pinhole model by hand."""
     cam = RaycastCamera("one_goal", W, H)
-    d = 2.0 - cam.marker_offset  # camera at (0, -2) facing South, marker face 2 mm off the wall
+    d = 2.0 - MARKER_OFFSET  # camera at (0, -2) facing South, marker face 2 mm off the wall
     u = 2 * np.arange(W) / W - 1  # tan(45 deg) = 1; TinyRenderer samples column left edges
     cols = np.abs(u * d) <= 0.21
     g = 1 / math.tan(math.radians(cam.vfov_deg) / 2)

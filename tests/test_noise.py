@@ -114,13 +114,10 @@ def test_shot_noise_grows_with_intensity():
     assert 25.0 < sd_bright < 31.0
 
 
-def test_read_noise_std_and_channel_scale():
+def test_read_noise_std():
     img = np.full((64, 64, 3), 128, np.uint8)
-    out = CameraNoise(read_noise=10.0, channel_scale=(0.0, 1.0, 2.0)).apply(img, np.random.default_rng(3))
-    sd = out.astype(float).reshape(-1, 3).std(axis=0)
-    assert sd[0] == 0.0
-    assert 9.0 < sd[1] < 11.0
-    assert 18.0 < sd[2] < 22.0
+    sd = CameraNoise(read_noise=10.0).apply(img, np.random.default_rng(3)).astype(float).reshape(-1, 3).std(axis=0)
+    assert np.all((9.0 < sd) & (sd < 11.0))
 
 
 def test_channels_get_independent_noise():
@@ -209,8 +206,6 @@ def test_jpeg_round_trip_keeps_colours_roughly():
         ({"jpeg_quality": 101}, "jpeg_quality"),
         ({"jpeg_quality": -1}, "jpeg_quality"),
         ({"jpeg_quality": 50.0}, "jpeg_quality"),
-        ({"channel_scale": (1.0, 1.0)}, "channel_scale"),
-        ({"channel_scale": (1.0, 5.0, 1.0)}, r"channel_scale\[G\]"),
         ({"read_noise": "3"}, "read_noise"),
     ],
 )

@@ -17,7 +17,6 @@ from visrl.vision.noisy_camera import (
     detection_poses,
     detection_scores,
     detection_study,
-    facing_heading,
     noise_grid,
     prf,
     summarize_detection,
@@ -173,8 +172,8 @@ def test_detection_study_deterministic_and_summary(task, base):
 def test_detection_poses_face_the_marker(task):
     poses = detection_poses(task)
     assert set(poses) == {"near", "far", "oblique"}
-    assert facing_heading(0.0, 0.0, (0.0, -4.0)) == 8
-    assert facing_heading(0.0, 0.0, (4.0, 0.0)) == 4
+    assert poses["near"][0] == (0.0, -2.6, 8) and poses["far"][0] == (0.0, 3.0, 8)  # the marker is at (0, -4)
+    assert poses["oblique"][0] == (3.0, -2.6, 11)  # the marker 245 deg away: nearest heading 247.5 deg
     with pytest.raises(ValueError, match="red marker"):
         detection_poses(
             Task(

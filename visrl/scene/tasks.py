@@ -28,10 +28,8 @@ TASK_NAMES = ("one_goal", "two_goal", "corridor")
 COLOURS = ("red", "blue")
 N_HEADINGS = 16
 
-LOOK_AHEAD = 0.6
-"""Forward move: the point this far ahead must be inside the flight area (original code)."""
-STEP = 0.5
-"""Forward move length in metres (original code)."""
+LOOK_AHEAD = 0.6  # forward move: the point this far ahead (m) must be inside the flight area (original code)
+STEP = 0.5  # forward move length in metres (original code)
 
 # Random starts: x and y on a 0.1 m lattice in [-3.5, 3.4] (70 values each).
 START_LATTICE = np.arange(-35, 35) / 10.0

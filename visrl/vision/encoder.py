@@ -26,30 +26,21 @@ from visrl.core.validation import check_choice, check_int, check_range
 from visrl.scene.tasks import get_task
 
 RULES = ("rgb", "yuv")
-REFERENCE_PIXELS = 800 * 600
-"""The thresholds' reference image size (the thesis' simulated camera)."""
+REFERENCE_PIXELS = 800 * 600  # the thresholds' reference image size (the thesis' simulated camera)
 MAX_FRACTION = 4
-"""The colour fraction is capped at 4."""
-RADIX = (3, 3, 3, 5, 4, 2)
-"""Mixed radix of the state tuple (l, c, r, f, g, h)."""
-N_STATES = int(np.prod(RADIX))
-"""1080 possible state indices."""
-MIN_WIDTH = 3
-"""Narrowest image the encoder takes: one column per third."""
+RADIX = (3, 3, 3, 5, 4, 2)  # mixed radix of the state tuple (l, c, r, f, g, h)
+N_STATES = int(np.prod(RADIX))  # 1080
+MIN_WIDTH = 3  # narrowest image the encoder takes: one column per third
 
 
 @dataclass(frozen=True)
 class Thresholds:
     """Pixel-count thresholds of the encoder for one image size (original code's values at 800 x 600)."""
 
-    min_pixels: float = 500.0
-    """A column shows a colour only above this many pixels of it (500 in simulation, 1700 on the drone)."""
-    fraction_unit: float = 5000.0
-    """Colour fraction = floor(colour pixel total / fraction_unit), capped at 4."""
-    red_visited: float = 20000.0
-    """Red counts as visited when the red total exceeds this."""
-    blue_visited: float = 15000.0
-    """Blue counts as visited when the blue total exceeds this."""
+    min_pixels: float = 500.0  # a column shows a colour only above this many pixels of it (1700 on the drone)
+    fraction_unit: float = 5000.0  # colour fraction = floor(colour pixel total / fraction_unit), capped at 4
+    red_visited: float = 20000.0  # red counts as visited when the red total exceeds this
+    blue_visited: float = 15000.0  # and blue when the blue total exceeds this
 
     def __post_init__(self):
         for f in fields(self):

@@ -39,8 +39,6 @@ class CameraNoise:
     # DN: 8-bit digital numbers; the ranges are those __post_init__ checks
     read_noise: float = 0.0  # std of the signal-independent sensor noise in DN, [0, 64]
     shot_noise: float = 0.0  # shot-noise gain: variance added per DN of signal (shot_noise * I), [0, 16]
-    # relative noise std of the R, G and B channels (real sensors' blue is often noisier), each [0, 4]
-    channel_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     illumination: float = 0.0  # fraction of the scene's light removed before the sensor, [0, 0.95]
     white_balance: float = 0.0  # colour cast: gains (1 + wb, 1, 1 - wb) on (R, G, B); > 0 warm, [-0.5, 0.5]
     exposure_s: float = 0.0  # exposure (s) for the yaw motion blur (0 = off; blur also needs a yaw rate), [0, 0.25]
@@ -50,13 +48,6 @@ class CameraNoise:
     def __post_init__(self) -> None:
         check_range("read_noise", self.read_noise, 0.0, 64.0)
         check_range("shot_noise", self.shot_noise, 0.0, 16.0)
-        scale = self.channel_scale
-        if not isinstance(scale, (tuple, list, np.ndarray)) or len(scale) != 3:
-            raise ValueError(f"channel_scale must be 3 numbers (R, G, B) each in [0.0, 4.0]; got {scale!r}")
-        for name, value in zip(("channel_scale[R]", "channel_scale[G]", "channel_scale[B]"), scale):
-            check_range(name, value, 0.0, 4.0)
-        # Frozen dataclass: normalise to a tuple of floats so equal models compare equal.
-        object.__setattr__(self, "channel_scale", tuple(float(v) for v in scale))
         check_range("illumination", self.illumination, 0.0, 0.95)
         check_range("white_balance", self.white_balance, -0.5, 0.5)
         check_range("exposure_s", self.exposure_s, 0.0, 0.25)
@@ -65,8 +56,8 @@ class CameraNoise:
 
     @property
     def is_off(self) -> bool:
-        """True when no stage changes an image (the channel scale alone scales no noise)."""
-        return self == CameraNoise(channel_scale=self.channel_scale)
+        """True when no stage changes an image."""
+        return self == CameraNoise()
 
     def replace(self, **changes: Any) -> CameraNoise:
         """A copy with some fields changed (validated again)."""
@@ -100,7 +91,7 @@ class CameraNoise:
         if self.illumination:
             img = img * np.float32(1.0 - self.illumination)
         img = apply_motion_blur(img, blur_length_px(yaw_rate, self.exposure_s, image.shape[1], hfov_deg))
-        img = apply_sensor_noise(img, rng, self.read_noise, self.shot_noise, self.channel_scale)
+        img = apply_sensor_noise(img, rng, self.read_noise, self.shot_noise)
         if self.white_balance:  # (R, G, B) times (1 + wb, 1, 1 - wb): a warm (> 0) or cool (< 0) cast
             img = img * np.array([1.0 + self.white_balance, 1.0, 1.0 - self.white_balance], dtype=np.float32)
         out = quantise(img)
@@ -145,14 +136,8 @@ def apply_motion_blur(img: np.ndarray, length_px: float) -> np.ndarray:
     return cv2.filter2D(img, -1, kernel.reshape(1, -1), borderType=cv2.BORDER_REPLICATE)
 
 
-def apply_sensor_noise(
-    img: np.ndarray,
-    rng: np.random.Generator | None,
-    read_noise: float,
-    shot_noise: float,
-    channel_scale: tuple[float, float, float] = (1.0, 1.0, 1.0),
-) -> np.ndarray:
-    """N(0, channel_scale^2 (read^2 + shot * I)) noise, one float32 standard normal per value: shot noise
+def apply_sensor_noise(img: np.ndarray, rng: np.random.Generator | None, read_noise: float, shot_noise: float):
+    """N(0, read^2 + shot * I) noise, one float32 standard normal per value: shot noise
     is Poisson in photo-electrons, in DN its variance is proportional to the signal, and at an 8-bit
     image's levels the Gaussian approximation is close."""
     if read_noise == 0 and shot_noise == 0:
@@ -162,8 +147,6 @@ def apply_sensor_noise(
         z *= np.sqrt(np.float32(read_noise**2) + np.float32(shot_noise) * np.maximum(img, 0.0))
     else:
         z *= np.float32(read_noise)
-    if tuple(channel_scale) != (1.0, 1.0, 1.0):
-        z *= np.asarray(channel_scale, dtype=np.float32)
     z += img
     return z
 

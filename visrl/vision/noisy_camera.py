@@ -183,25 +183,19 @@ def detection_study(
     seed_seq: np.random.SeedSequence,
     *,
     n_frames: int = 10,
-    width: int = 320,
-    height: int = 240,
-    fov_deg: float = 90.0,
-    yaw_rate: float = TURN_YAW_RATE,
-    rules: Sequence[str] = RULES,
     base=None,
 ) -> pd.DataFrame:
     """Confusion counts of each rule for every (pose group, pose, camera model, noise draw, rule).
 
-    Each pose is rendered once; for each camera model (key ``(component, strength)``) and each of
-    ``n_frames`` draws, the same noisy frame is scored by every rule (paired) against the clean
-    render's segmentation mask. One noise stream per (model, pose): ``seed_seq`` with spawn key
-    (model index, pose index) appended. Frames are exposed at ``yaw_rate`` (for the blur).
+    Each pose is rendered once (by ``base``, default a 320 x 240 pybullet camera of ``task``); for
+    each camera model (key ``(component, strength)``) and each of ``n_frames`` draws, the same noisy
+    frame, exposed at :data:`TURN_YAW_RATE` (for the blur), is scored by every rule (paired) against
+    the clean render's segmentation mask. One noise stream per (model, pose): ``seed_seq`` with spawn
+    key (model index, pose index) appended.
     """
     check_int("n_frames", n_frames, min_value=1)
-    for r in rules:
-        check_choice("rules", r, RULES)
     if base is None:
-        base = make_camera("pybullet", task, width=width, height=height, fov_deg=fov_deg)
+        base = make_camera("pybullet", task, width=320, height=240)
     flat = [(g, i, p) for g, ps in poses.items() for i, p in enumerate(ps)]
     renders = [base.render(float(p[0]), float(p[1]), int(p[2])) for _g, _i, p in flat]
     base_key = tuple(seed_seq.spawn_key)
@@ -214,18 +208,12 @@ def detection_study(
             rng = np.random.default_rng(ss)
             rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
             for f in range(n_frames):
-                img = noises[key].apply(rgb, rng, yaw_rate=yaw_rate, hfov_deg=base.fov_deg)
-                for rule in rules:
+                img = noises[key].apply(rgb, rng, yaw_rate=TURN_YAW_RATE, hfov_deg=base.fov_deg)
+                for rule in RULES:
                     head = {"group": group, "pose": i, "component": key[0], "strength": key[1], "frame": f}
                     rows.append({**head, "rule": rule, **detection_scores(img, seg, rule)})
     bar.close()
     return pd.DataFrame(rows)
-
-
-def facing_heading(x: float, y: float, target: tuple[float, float]) -> int:
-    """The heading index (0..15) closest to looking from (x, y) at ``target``."""
-    theta = math.atan2(target[0] - x, target[1] - y)  # compass angle: 0 = North, clockwise
-    return int(round(theta / (2 * math.pi / N_HEADINGS))) % N_HEADINGS
 
 
 #: Pose groups of the detection study (one-goal room, red marker at (0, -4)), as positions;
@@ -239,13 +227,18 @@ DETECTION_POSITIONS = {
 
 
 def detection_poses(task=None) -> dict[str, list[tuple[float, float, int]]]:
-    """:data:`DETECTION_POSITIONS` as poses ``(x, y, heading)``, each facing the task's red marker."""
+    """:data:`DETECTION_POSITIONS` as poses ``(x, y, heading)``, each at the heading index closest to
+    facing the task's red marker."""
     task = get_task("one_goal" if task is None else task)
     red = task.marker("red")
     if red is None:
         raise ValueError(f"task must have a red marker; {task.name!r} has none")
-    return {
-        g: [(float(px), float(py), facing_heading(px, py, red.centre)) for px, py in ps]
+    step = 2 * math.pi / N_HEADINGS
+    return {  # atan2(dx, dy): the compass angle, 0 = North, clockwise
+        g: [
+            (float(px), float(py), round(math.atan2(red.centre[0] - px, red.centre[1] - py) / step) % N_HEADINGS)
+            for px, py in ps
+        ]
         for g, ps in DETECTION_POSITIONS.items()
     }
 

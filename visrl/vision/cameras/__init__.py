@@ -1,8 +1,8 @@
 """Two cameras behind one interface (:mod:`.factory`), their agreement check (:mod:`.agreement`) and bench."""
 
-from visrl.vision.cameras.base import Camera, vertical_fov_deg
+from visrl.vision.cameras.base import Camera
 from visrl.vision.cameras.factory import KINDS, make_camera
 from visrl.vision.cameras.pybullet_camera import PybulletCamera
 from visrl.vision.cameras.raycast import RaycastCamera
 
-__all__ = ["KINDS", "Camera", "PybulletCamera", "RaycastCamera", "make_camera", "vertical_fov_deg"]
+__all__ = ["KINDS", "Camera", "PybulletCamera", "RaycastCamera", "make_camera"]

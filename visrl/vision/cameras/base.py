@@ -10,26 +10,18 @@ from visrl.core.validation import check_int, check_range
 from visrl.scene.tasks import Task, check_pose, get_task, heading_radians
 from visrl.vision.encoder import third_edges
 
-MAX_SIDE = 4096
-"""Largest accepted image width or height (a TinyRenderer frame of 4096 x 4096 already takes minutes)."""
+MAX_SIDE = 4096  # largest image width or height (a TinyRenderer frame of 4096 x 4096 already takes minutes)
+# clip planes (m): nearer than any pose the kinematics reach, farther than the room's diagonal
 NEAR, FAR = 0.01, 30.0
-"""Clip planes in metres: nearer than any pose the kinematics reach, farther than the room's diagonal."""
-
-
-def vertical_fov_deg(fov_deg: float, width: int, height: int) -> float:
-    """Vertical field of view of a pinhole camera with horizontal ``fov_deg`` and aspect W / H.
-
-    pybullet's ``computeProjectionMatrixFOV`` takes the VERTICAL field of view, while the
-    project specifies the horizontal one (90 deg at 4:3 is about 73.7 deg vertical).
-    """
-    return math.degrees(2.0 * math.atan(math.tan(math.radians(fov_deg) / 2.0) * height / width))
+# marker faces sit this far (m) in front of their wall, in both cameras, so the depth test never ties
+MARKER_OFFSET = 0.002
+# markers are boxes this thick (m); at grazing angles their side faces are visible, and counted
+MARKER_THICKNESS = 0.001
 
 
 class Camera:
     """Common part of the ray-cast and pybullet cameras: the validated ``task``, ``width``, ``height``,
     ``fov_deg`` (horizontal), ``vfov_deg`` (vertical), ``camera_height`` and ``edges`` (of the thirds)."""
-
-    kind = "base"
 
     def __init__(
         self, task: Task | str, width: int = 800, height: int = 600, fov_deg: float = 90.0, camera_height: float = 1.0
@@ -41,7 +33,11 @@ class Camera:
         self.camera_height = check_range(
             "camera_height", camera_height, 0.0, self.task.room_height, lo_open=True, hi_open=True
         )
-        self.vfov_deg = vertical_fov_deg(self.fov_deg, self.width, self.height)
+        # pybullet's computeProjectionMatrixFOV takes the VERTICAL field of view, the project specifies
+        # the horizontal one (90 deg at 4:3 is about 73.7 deg vertical)
+        self.vfov_deg = math.degrees(
+            2.0 * math.atan(math.tan(math.radians(self.fov_deg) / 2.0) * self.height / self.width)
+        )
         self.edges = third_edges(self.width)
 
     def poses(self, x, y, h=None, heading_rad=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -58,9 +54,6 @@ class Camera:
         x, y, theta = (np.ascontiguousarray(a).ravel() for a in (x, y, theta))
         check_pose(self.task, x, y)
         return x, y, theta
-
-    def counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:  # pragma: no cover - abstract
-        raise NotImplementedError
 
     def counts_trusted(self, x, y, h) -> np.ndarray:
         """:meth:`counts` for poses the room's kinematics produced (float ``x``, ``y`` inside

@@ -2,7 +2,7 @@
 
 Scene: one box behind each wall segment of the task's outline (its inner face on the
 segment), a floor and a ceiling slab, and one thin box per marker whose face is
-``marker_offset`` in front of its wall. Rendering uses a DIRECT client (no GUI, runs on
+``MARKER_OFFSET`` in front of its wall. Rendering uses a DIRECT client (no GUI, runs on
 CPU-only machines), ``ER_TINY_RENDERER``, a fixed light, no shadows and no specular
 highlights, so the same pose always gives the same image. The segmentation mask maps
 pybullet's per-pixel body ids to -1 nothing drawn / 0 room / 1 red marker / 2 blue marker.
@@ -25,6 +25,7 @@ takes them for red or blue; markers are pure red (1, 0, 0) and pure blue (0, 0, 
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numpy as np
@@ -32,8 +33,7 @@ import numpy as np
 from visrl.core.native import import_pybullet
 from visrl.core.validation import check_choice, check_range
 from visrl.scene.tasks import Task
-from visrl.vision.cameras.base import FAR, NEAR, Camera
-from visrl.vision.cameras.raycast import MARKER_OFFSET, MARKER_THICKNESS
+from visrl.vision.cameras.base import FAR, MARKER_OFFSET, MARKER_THICKNESS, NEAR, Camera
 from visrl.vision.encoder import RULES, mask_third_counts, pixel_masks
 
 p = import_pybullet()
@@ -43,8 +43,7 @@ FLOOR_RGBA = (0.78, 0.70, 0.56, 1.0)
 CEILING_RGBA = (0.90, 0.89, 0.86, 1.0)
 MARKER_RGBA = {"red": (1.0, 0.0, 0.0, 1.0), "blue": (0.0, 0.0, 1.0, 1.0)}
 WALL_THICKNESS = 0.1
-LIGHT_DIRECTION = (0.35, -0.5, 1.0)
-"""Fixed light (from above, slightly South-East), so walls facing different ways differ in shade."""
+LIGHT_DIRECTION = (0.35, -0.5, 1.0)  # from above, slightly South-East: walls facing different ways differ in shade
 LIGHT = dict(
     lightColor=[1.0, 1.0, 1.0], lightDistance=10.0, lightAmbientCoeff=0.6, lightDiffuseCoeff=0.4, lightSpecularCoeff=0.0
 )
@@ -56,10 +55,7 @@ shifts a point 0.1 m away at the frame's edge by 0.2 px at 800 x 600."""
 
 class PybulletCamera(Camera):
     """Renders the task's room with pybullet's TinyRenderer; :meth:`counts` are what the colour rule
-    ``rule`` (with ``rgb_threshold``) finds in the frames. ``marker_offset``: marker faces sit this
-    far in front of their wall (m)."""
-
-    kind = "pybullet"
+    ``rule`` (with ``rgb_threshold``) finds in the frames."""
 
     def __init__(
         self,
@@ -71,20 +67,14 @@ class PybulletCamera(Camera):
         *,
         rule: str = "rgb",
         rgb_threshold: float = 0.70,
-        marker_offset: float = MARKER_OFFSET,
     ):
         super().__init__(task, width, height, fov_deg, camera_height)
         self.rule = check_choice("rule", rule, RULES)
         self.rgb_threshold = check_range("rgb_threshold", rgb_threshold, 1.0 / 3.0, 1.0, lo_open=True, hi_open=True)
-        self.marker_offset = check_range("marker_offset", marker_offset, MARKER_THICKNESS, 0.05)
 
         self._vertices: list[np.ndarray] = []  # (4, 2) x, y corners of every box, for the eye-plane guard
         self._client = p.connect(p.DIRECT)
-        try:
-            self._segment_label = self._build_scene()
-        except BaseException:
-            self.close()
-            raise
+        self._segment_label = self._build_scene()
         self._vertex_xy = np.concatenate(self._vertices)
         self._projection = p.computeProjectionMatrixFOV(self.vfov_deg, self.width / self.height, NEAR, FAR)
 
@@ -140,7 +130,7 @@ class PybulletCamera(Camera):
         bodies = [  # built last, the markers have the highest body ids
             self._box(
                 (m.width / 2, MARKER_THICKNESS / 2, m.height / 2),
-                (*(np.asarray(m.centre) + np.asarray(m.normal) * (self.marker_offset - MARKER_THICKNESS / 2)), m.z),
+                (*(np.asarray(m.centre) + np.asarray(m.normal) * (MARKER_OFFSET - MARKER_THICKNESS / 2)), m.z),
                 MARKER_RGBA[m.colour],
                 math.atan2(m.tangent[1], m.tangent[0]),
             )
@@ -195,8 +185,7 @@ class PybulletCamera(Camera):
         return rgb, self._segment_label[np.asarray(ids, dtype=np.int64).reshape(self.height, self.width) + 1]
 
     def counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:
-        """Per-third (red, blue) counts ``(n, 3, 2)`` the colour rule finds in one render per pose
-        (poses as :meth:`visrl.vision.cameras.RaycastCamera.counts`)."""
+        """Per-third (red, blue) counts ``(n, 3, 2)`` the colour rule finds in one render per pose."""
         return self.rule_and_mask_counts(x, y, h, heading_rad=heading_rad)[0]
 
     def rule_and_mask_counts(self, x, y, h=None, *, heading_rad=None) -> tuple[np.ndarray, np.ndarray]:
@@ -212,13 +201,10 @@ class PybulletCamera(Camera):
         return rule, mask
 
     def close(self) -> None:
-        client = getattr(self, "_client", None)
-        if client is not None:
-            try:
-                if p.isConnected(physicsClientId=client):
-                    p.disconnect(physicsClientId=client)
-            except Exception:  # interpreter shutdown: pybullet may already be gone
-                pass
+        if getattr(self, "_client", None) is not None:
+            # not connected (or, at interpreter shutdown, pybullet already gone): nothing to release
+            with contextlib.suppress(Exception):
+                p.disconnect(physicsClientId=self._client)
             self._client = None
 
     def __del__(self):

@@ -32,12 +32,7 @@ from numba import njit
 
 from visrl.core.validation import check_range
 from visrl.scene.tasks import N_HEADINGS, Task
-from visrl.vision.cameras.base import NEAR, Camera
-
-MARKER_OFFSET = 0.002
-"""Marker faces sit this far in front of their wall (metres), in both cameras, so the depth test never ties."""
-MARKER_THICKNESS = 0.001
-"""Markers are boxes this thick (metres); at grazing angles their side faces are visible, and counted."""
+from visrl.vision.cameras.base import MARKER_OFFSET, MARKER_THICKNESS, NEAR, Camera
 
 
 def _cast(acx, acy, dx, dy, e0, e1):
@@ -53,11 +48,8 @@ def _cast(acx, acy, dx, dy, e0, e1):
 class RaycastCamera(Camera):
     """Per-column ray caster giving per-third red and blue marker pixel counts for many poses.
 
-    ``marker_offset``: the marker faces' distance in front of their wall (m). ``column_offset``,
-    ``row_offset``: where in each pixel the renderer samples, in pixels from the left / top edge.
+    ``column_offset``, ``row_offset``: where in each pixel the renderer samples, in pixels from the left / top edge.
     """
-
-    kind = "raycast"
 
     def __init__(
         self,
@@ -67,12 +59,10 @@ class RaycastCamera(Camera):
         fov_deg: float = 90.0,
         camera_height: float = 1.0,
         *,
-        marker_offset: float = MARKER_OFFSET,
         column_offset: float = 0.0,
         row_offset: float = 1.0,
     ):
         super().__init__(task, width, height, fov_deg, camera_height)
-        self.marker_offset = check_range("marker_offset", marker_offset, 0.0, 0.05)
         self.column_offset = check_range("column_offset", column_offset, 0.0, 1.0)
         self.row_offset = check_range("row_offset", row_offset, 0.0, 1.0)
         tan_h = math.tan(math.radians(self.fov_deg) / 2.0)
@@ -80,9 +70,9 @@ class RaycastCamera(Camera):
         g = 1.0 / math.tan(math.radians(self.vfov_deg) / 2.0)
         params, corners = [], []
         for m in self.task.markers:
-            # A thin box: front face marker_offset in front of the wall, side faces MARKER_THICKNESS
+            # A thin box: front face MARKER_OFFSET in front of the wall, side faces MARKER_THICKNESS
             # deep (pybullet draws them; at grazing angles they add a column).
-            front = m.endpoints(self.marker_offset)
+            front = m.endpoints(MARKER_OFFSET)
             e = front[1] - front[0]
             back = -MARKER_THICKNESS * np.asarray(m.normal, float)
             params.append([*front[0], *e, *m.tangent, np.hypot(*e), *back, m.colour == "blue", m.z, m.height])
