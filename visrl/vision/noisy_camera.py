@@ -88,10 +88,8 @@ class NoisyCamera:
             self._render
         )
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self.renders = 0
-        """clean frames rendered so far"""
-        self.frames = 0
-        """frames delivered so far (renders + reused)"""
+        self.renders = 0  # clean frames rendered so far
+        self.frames = 0  # frames delivered so far (renders + reused)
 
     def _render(self, x: float, y: float, h: int) -> np.ndarray:
         """The noise-free RGB render at one pose (read-only: :meth:`clean_frame` caches it)."""

@@ -1,9 +1,5 @@
-"""The camera factory: the pybullet render (the reference) or the per-column ray caster, by name.
-
-Both have ``counts(x, y, h) -> (n, 3, 2)`` per-third (red, blue) pixel counts (``h``: heading
-indices, or ``heading_rad=`` compass radians) and :class:`.base.Camera`'s attributes; the
-pybullet camera also renders (``render(x, y, h) -> (rgb, seg)``).
-"""
+"""The camera factory: the pybullet render (the reference) or the per-column ray caster, by name; both
+give ``counts(x, y, h) -> (n, 3, 2)``, the pybullet camera also ``render(x, y, h) -> (rgb, seg)``."""
 
 from __future__ import annotations
 
