@@ -51,13 +51,12 @@ class Marker:
     height: float = 0.60
 
     @property
-    def tangent(self) -> tuple[float, float]:
-        """Unit vector along the wall (the normal turned 90 deg clockwise)."""
+    def tangent(self) -> tuple[float, float]:  # the normal turned 90 deg clockwise
         nx, ny = self.normal
         return (ny, -nx)
 
     def endpoints(self, offset: float = 0.0) -> np.ndarray:
-        """Marker face as a segment ``[[x1, y1], [x2, y2]]``, moved ``offset`` m along the normal."""
+        """Marker face ``[[x1, y1], [x2, y2]]``, moved ``offset`` m along the normal."""
         c = np.asarray(self.centre, float) + offset * np.asarray(self.normal, float)
         t = np.asarray(self.tangent, float) * (self.width / 2.0)
         return np.stack([c - t, c + t])
@@ -89,20 +88,17 @@ class Task:
             object.__setattr__(self, name, arr)
 
     def marker(self, colour: str) -> Marker | None:
-        """The task's marker of that colour (None if it has none)."""
         check_choice("colour", colour, COLOURS)
         return next((m for m in self.markers if m.colour == colour), None)
 
     @property
-    def bounds(self) -> tuple[float, float, float, float]:
-        """(xmin, xmax, ymin, ymax) of the outline."""
+    def bounds(self) -> tuple[float, float, float, float]:  # (xmin, xmax, ymin, ymax) of the outline
         (xmin, ymin), (xmax, ymax) = self.outline.min(axis=0), self.outline.max(axis=0)
         return float(xmin), float(xmax), float(ymin), float(ymax)
 
 
 def _marker_on_wall(outline: np.ndarray, colour: str, centre: tuple[float, float]) -> Marker:
-    """A marker whose normal is the left perpendicular (free space is on the left of a
-    counter-clockwise edge) of the outline edge its centre lies on."""
+    """Its normal: the left perpendicular (free space's side) of the outline edge its centre lies on."""
     c = np.asarray(centre, float)
     for a, b in zip(outline, np.roll(outline, -1, axis=0)):
         e = b - a
@@ -140,7 +136,7 @@ assert tuple(_TASKS) == TASK_NAMES
 
 
 def get_task(name: str | Task) -> Task:
-    """The task called ``name`` ("one_goal", "two_goal", "corridor"); a Task is returned as is."""
+    """The task called ``name`` (one of TASK_NAMES); a Task is returned as is."""
     if isinstance(name, Task):
         return name
     check_choice("task", name, TASK_NAMES)
@@ -159,7 +155,6 @@ def check_headings(h) -> np.ndarray:
 
 
 def heading_radians(h) -> np.ndarray | float:
-    """Compass angle of heading index ``h`` (0 = North, clockwise), in radians."""
     out = check_headings(h) * (2.0 * np.pi / N_HEADINGS)
     return float(out) if np.ndim(out) == 0 else out
 
@@ -173,7 +168,6 @@ _DIRECTIONS.setflags(write=False)
 
 
 def direction_table() -> np.ndarray:
-    """(16, 2) unit vectors (dx, dy) of the heading indices (read-only; exact 0 for N/E/S/W)."""
     return _DIRECTIONS
 
 
@@ -186,7 +180,6 @@ def turn(h, direction) -> np.ndarray:
 
 
 def in_flight_area(task: Task | str, x, y) -> np.ndarray:
-    """True where (x, y) is inside the task's flight area (boundary included)."""
     task = get_task(task)
     x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
     out = np.empty(x.shape, dtype=bool)
@@ -196,8 +189,7 @@ def in_flight_area(task: Task | str, x, y) -> np.ndarray:
 
 @njit(cache=True)
 def in_area_one(area, x, y):
-    """The flight-area rule for one point: inside some rectangle of ``area`` (k, 4), boundary
-    included (``_EPS`` tolerance); the one implementation, vectorised by :func:`in_flight_area`."""
+    """The flight-area rule (inside some rectangle of ``area``, boundary included): the one implementation."""
     for k in range(area.shape[0]):
         if x >= area[k, 0] - _EPS and x <= area[k, 1] + _EPS and y >= area[k, 2] - _EPS and y <= area[k, 3] + _EPS:
             return True
@@ -211,7 +203,6 @@ def _in_area_batch(area, x, y, out):
 
 
 def wall_distance(task: Task | str, x, y) -> np.ndarray:
-    """Distance (m) from each (x, y) to the nearest wall segment."""
     x1, y1, x2, y2 = get_task(task).walls.T
     px, py = np.asarray(x, dtype=float)[..., None], np.asarray(y, dtype=float)[..., None]
     ex, ey = x2 - x1, y2 - y1
@@ -253,7 +244,6 @@ def check_pose(task: Task | str, x, y) -> None:
 
 
 def forward(task: Task | str, x, y, h, look: float = LOOK_AHEAD, step: float = STEP):
-    """Forward action for many drones: ``(x2, y2, hit)``; :func:`forward_one` per drone."""
     x = np.ascontiguousarray(x, dtype=np.float64)
     y = np.ascontiguousarray(y, dtype=np.float64)
     h = np.ascontiguousarray(check_headings(h))
@@ -264,9 +254,8 @@ def forward(task: Task | str, x, y, h, look: float = LOOK_AHEAD, step: float = S
 
 @njit(cache=True)
 def forward_one(area, directions, x, y, h, look, step):
-    """The forward move of one drone: ``(x2, y2, hit)``; refused (hit) when the point ``look``
-    m ahead along heading ``h`` (``directions``: :func:`direction_table`) is outside
-    the flight area ``area``, else ``step`` m along the heading. The one implementation."""
+    """``(x2, y2, hit)``: refused (hit) when the point ``look`` m ahead is outside the flight area,
+    else ``step`` m along the heading. The one implementation."""
     dx = directions[h, 0]
     dy = directions[h, 1]
     if not in_area_one(area, x + look * dx, y + look * dy):
@@ -281,10 +270,9 @@ def _forward_batch(area, directions, x, y, h, look, step, x2, y2, hit):
 
 
 def random_starts(task: Task | str, rng: np.random.Generator, n: int):
-    """``n`` random starts ``(x, y, h)`` as arrays, drawn from ``rng`` in this order (documented so
-    others can replay it), per start: repeat { x index = rng.integers(70); y index =
-    rng.integers(70) } until the lattice point (index - 35) / 10 is inside the flight area; then
-    heading = rng.integers(16)."""
+    """``n`` random starts ``(x, y, h)``, drawn in this order (so others can replay it), per start:
+    repeat { x index, y index = rng.integers(70) twice } until START_LATTICE[x], START_LATTICE[y]
+    is inside the flight area; then heading = rng.integers(16)."""
     task = get_task(task)
     n = check_int("n", n, min_value=0)
     if not isinstance(rng, np.random.Generator):

@@ -46,27 +46,22 @@ class Thresholds:
         for f in fields(self):
             check_range(f.name, getattr(self, f.name), 0.0, None, lo_open=f.name == "fraction_unit")
 
-    def at_size(self, width: int, height: int) -> Thresholds:
-        """These thresholds (given at 800 x 600) for a ``width`` x ``height`` image: all scale with W * H."""
-        k = check_int("width", width, min_value=1) * check_int("height", height, min_value=1) / REFERENCE_PIXELS
-        return replace(self, **{f.name: getattr(self, f.name) * k for f in fields(self)})
-
     @classmethod
     def scaled(cls, width: int, height: int, drone: bool = False) -> Thresholds:
-        """The simulation's (or with ``drone``, the drone's) thresholds for a ``width`` x ``height`` image."""
-        return cls(min_pixels=1700.0 if drone else 500.0).at_size(width, height)
+        """The simulation's (or the drone's) thresholds for a ``width`` x ``height`` image: all scale with W * H."""
+        k = check_int("width", width, min_value=1) * check_int("height", height, min_value=1) / REFERENCE_PIXELS
+        base = cls(min_pixels=1700.0 if drone else 500.0)
+        return replace(base, **{f.name: getattr(base, f.name) * k for f in fields(base)})
 
 
 def third_edges(width: int) -> np.ndarray:
-    """Column edges ``[0, W//3, 2W//3, W]`` of the left, centre and right thirds."""
     width = check_int("width", width, min_value=MIN_WIDTH)
     return np.array([0, width // 3, (2 * width) // 3, width], dtype=np.int64)
 
 
 def check_image(image, channels: tuple[int, ...] = (3, 4)) -> np.ndarray:
-    """``image`` as a uint8 array (H, W, C) with C in ``channels``, H >= 1 and W >= MIN_WIDTH: checked
-    before any rule or camera stage runs, so an empty image cannot reach OpenCV (cv2.error) or give
-    silent zero counts."""
+    """Checked before any rule or camera stage runs: an empty image must not reach OpenCV (cv2.error)
+    or give silent zero counts."""
     shapes = " or ".join(f"(H, W, {c})" for c in channels)
     allowed = f"image must be a uint8 array of shape {shapes} with H >= 1 and W >= {MIN_WIDTH}"
     try:
@@ -82,12 +77,8 @@ def check_image(image, channels: tuple[int, ...] = (3, 4)) -> np.ndarray:
 def pixel_masks(
     image, rule: str = "rgb", rgb_threshold: float = 0.70, yuv_neutral: float = 128.0, yuv_chroma: float = 161.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Boolean ``(red_mask, blue_mask)`` of an RGB(A) uint8 image under the colour rule ``rule``.
-
-    ``rgb_threshold``: the RGB rule's share of R + G + B a channel must exceed, in (1/3, 1) (below
-    1/3 a grey pixel would count as red). ``yuv_neutral``, ``yuv_chroma``: the YUV rule's bytes,
-    red if U < neutral and V > chroma, blue if U > chroma and V < neutral (128 and 161).
-    """
+    """Boolean ``(red_mask, blue_mask)`` of an RGB(A) uint8 image under ``rule`` (module docstring);
+    ``rgb_threshold`` lies in (1/3, 1): below 1/3 a grey pixel would count as red."""
     check_choice("rule", rule, RULES)
     check_range("rgb_threshold", rgb_threshold, 1.0 / 3.0, 1.0, lo_open=True, hi_open=True)
     check_range("yuv_neutral", yuv_neutral, 0.0, 255.0)
@@ -105,7 +96,7 @@ def pixel_masks(
 
 
 def mask_third_counts(red_mask: np.ndarray, blue_mask: np.ndarray) -> np.ndarray:
-    """``(3, 2)`` int counts (third x (red, blue)) of two boolean masks of shape (H, W)."""
+    """``(3, 2)`` counts (third x (red, blue)) of two boolean (H, W) masks."""
     red_mask, blue_mask = np.asarray(red_mask), np.asarray(blue_mask)
     for name, m in (("red_mask", red_mask), ("blue_mask", blue_mask)):
         if m.dtype != bool or m.ndim != 2 or m.shape[0] < 1 or m.shape[1] < MIN_WIDTH:
@@ -119,7 +110,6 @@ def mask_third_counts(red_mask: np.ndarray, blue_mask: np.ndarray) -> np.ndarray
 
 
 def third_counts(image, rule: str = "rgb", **rule_params) -> np.ndarray:
-    """``(3, 2)`` red and blue pixel counts of the left, centre and right thirds of ``image``."""
     return mask_third_counts(*pixel_masks(image, rule, **rule_params))
 
 
@@ -134,36 +124,30 @@ def _as_counts(counts) -> np.ndarray:
 
 @njit(cache=True)
 def column_value(red, blue, min_pixels):
-    """The column rule for one third (original code): 1 red if red >= blue (ties go to red) and
-    red > min_pixels, 2 blue if blue > red and blue > min_pixels, else 0. The one implementation."""
+    """The column rule (original code; ties go to red): 1 red, 2 blue, 0 none. The one implementation."""
     if red >= blue:
         return 1 if red > min_pixels else 0
     return 2 if blue > min_pixels else 0
 
 
 def column_values(counts, min_pixels: float) -> np.ndarray:
-    """Column values ``(..., 3)`` (1 red, 2 blue, 0 none) of counts ``(..., 3, 2)``: :func:`column_value`."""
     c = _as_counts(counts)
     states, _ = encode_counts(c.reshape(-1, 3, 2), None, 0, 0, Thresholds(min_pixels=min_pixels), ())
     return states[:, :3].reshape(c.shape[:-1])
 
 
 def fraction_channels(task) -> np.ndarray:
-    """Count channels (0 red, 1 blue) summed in a task's colour fraction: its ``fraction_colours``
-    (one goal red; two goals and the corridor red + blue, though the corridor's goal is red only)."""
+    """Count channels (0 red, 1 blue) of the task's ``fraction_colours``."""
     return np.array([0 if col == "red" else 1 for col in get_task(task).fraction_colours], dtype=np.int64)
 
 
 def visited_now(counts, thresholds: Thresholds) -> tuple[np.ndarray, np.ndarray]:
-    """``(red, blue)`` booleans: the image's red total > red_visited, blue total > blue_visited."""
     totals = _as_counts(counts).sum(axis=-2)
     return totals[..., 0] > thresholds.red_visited, totals[..., 1] > thresholds.blue_visited
 
 
 def encode_state(counts, goals_visited, hit_wall, task, thresholds: Thresholds) -> np.ndarray:
-    """States ``(..., 6)`` = (l, c, r, f, g, h) from counts ``(..., 3, 2)``; ``goals_visited`` (0 none,
-    1 red, 2 blue, 3 both) and ``hit_wall`` (0/1) broadcast against the counts' leading shape.
-    :func:`encode_counts` is the same encoding for trusted inputs."""
+    """States ``(..., 6)`` from counts ``(..., 3, 2)``, validated; :func:`encode_counts` for trusted inputs."""
     c = _as_counts(counts)
     lead = c.shape[:-2]
     g, hw = np.asarray(goals_visited), np.asarray(hit_wall)
@@ -180,9 +164,7 @@ def encode_state(counts, goals_visited, hit_wall, task, thresholds: Thresholds) 
 def encode_counts(
     counts, totals, goals_visited, hit_wall, thresholds: Thresholds, channels
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``(states (n, 6), state indices (n,))`` from trusted inputs: counts ``(n, 3, 2)``, their image
-    totals ``(n, 2)`` (unused: :func:`encode_one` sums the counts), goals visited and hit wall
-    ``(n,)``, and the task's :func:`fraction_channels`."""
+    """``(states (n, 6), indices (n,))`` from trusted inputs (``totals`` unused: encode_one sums the counts)."""
     counts = np.asarray(counts)
     counts = np.ascontiguousarray(counts, dtype=np.int64 if np.issubdtype(counts.dtype, np.integer) else np.float64)
     n = counts.shape[0]
@@ -199,10 +181,7 @@ def encode_counts(
 
 @njit(cache=True)
 def encode_one(counts, goals_visited, hit_wall, min_pixels, fraction_unit, frac_red, frac_blue, state):
-    """The state of one image from its counts (3, 2) into ``state`` (6,): column values, colour
-    fraction of the red and/or blue totals (``frac_red`` / ``frac_blue``) as floor(total / unit)
-    capped at 4, goals visited, hit wall; returns the state index (mixed radix, l most
-    significant). The one encoding."""
+    """One image's state into ``state`` (6,); returns its index (mixed radix, l most significant). The one encoding."""
     counted = 0.0
     for k in range(3):
         state[k] = column_value(counts[k, 0], counts[k, 1], min_pixels)
@@ -235,21 +214,18 @@ def _as_states(states) -> np.ndarray:
 
 
 def state_index(states) -> np.ndarray | int:
-    """Index in 0..1079 of each state (mixed radix 3, 3, 3, 5, 4, 2; l most significant)."""
     idx = np.ravel_multi_index(tuple(np.moveaxis(_as_states(states), -1, 0)), RADIX)
     return int(idx) if np.ndim(idx) == 0 else idx
 
 
 def state_from_index(index) -> np.ndarray:
-    """Inverse of :func:`state_index`: ``(..., 6)`` states."""
     idx = np.asarray(index, dtype=np.int64)
     if np.any(idx < 0) or np.any(idx >= N_STATES):
         raise ValueError(f"index must be in [0, {N_STATES - 1}]; got {index!r}")
     return np.stack(np.unravel_index(idx, RADIX), axis=-1).astype(np.int64)
 
 
-def state_string(state) -> str:
-    """``"l,c,r;f;g;h"`` of one state, e.g. ``"0,1,0;2;0;0"``."""
+def state_string(state) -> str:  # e.g. "0,1,0;2;0;0"
     s = _as_states(state)
     if s.ndim != 1:
         raise ValueError(f"state must have shape (6,); got shape {s.shape}")

@@ -55,12 +55,10 @@ class CameraNoise:
         check_int("jpeg_quality", self.jpeg_quality, min_value=0, max_value=100)
 
     @property
-    def is_off(self) -> bool:
-        """True when no stage changes an image."""
+    def is_off(self) -> bool:  # no stage changes an image
         return self == CameraNoise()
 
-    def replace(self, **changes: Any) -> CameraNoise:
-        """A copy with some fields changed (validated again)."""
+    def replace(self, **changes: Any) -> CameraNoise:  # validated again
         return dataclasses.replace(self, **changes)
 
     def apply(
@@ -71,12 +69,9 @@ class CameraNoise:
         yaw_rate: float = 0.0,
         hfov_deg: float = 90.0,
     ) -> np.ndarray:
-        """A new uint8 image: the clean RGB ``image`` (H, W, 3) through the camera model.
-
-        ``rng`` (needed with sensor noise) is the source of all randomness; ``yaw_rate`` (rad/s, either
-        sign: the blur is symmetric) during the exposure and the horizontal field of view
-        ``hfov_deg`` give the blur length in pixels.
-        """
+        """A new uint8 image: the clean RGB ``image`` (H, W, 3) through the camera model; ``rng`` (needed
+        with sensor noise) is the source of all randomness; ``yaw_rate`` (rad/s, either sign: the blur is
+        symmetric) and ``hfov_deg`` give the blur length."""
         image = check_image(image, channels=(3,))
         check_range("yaw_rate", yaw_rate, -20.0, 20.0)
         check_range("hfov_deg", hfov_deg, 1.0, 179.0)
@@ -129,7 +124,7 @@ def box_kernel(length_px: float) -> np.ndarray:
 
 
 def apply_motion_blur(img: np.ndarray, length_px: float) -> np.ndarray:
-    """Horizontal box blur of ``length_px`` pixels (edges replicated); identity below 1 px."""
+    """Horizontal box blur (edges replicated); identity below 1 px."""
     kernel = box_kernel(length_px)
     if kernel.size == 1:
         return img
@@ -151,19 +146,18 @@ def apply_sensor_noise(img: np.ndarray, rng: np.random.Generator | None, read_no
     return z
 
 
-def quantise(img: np.ndarray) -> np.ndarray:
-    """Round to the nearest integer and clip to 0..255, as the camera's 8-bit output."""
+def quantise(img: np.ndarray) -> np.ndarray:  # the camera's 8-bit output
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
 def yuv422_round_trip(image: np.ndarray) -> np.ndarray:
-    """RGB -> YUV 4:2:2 (UYVY, BT.601) -> RGB with OpenCV; the width must be even (:meth:`CameraNoise.apply` checks)."""
+    """RGB -> YUV 4:2:2 (UYVY, BT.601) -> RGB; the width must be even (:meth:`CameraNoise.apply` checks)."""
     packed = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2YUV_UYVY)
     return cv2.cvtColor(packed, cv2.COLOR_YUV2RGB_UYVY)
 
 
 def jpeg_round_trip(image: np.ndarray, quality: int) -> np.ndarray:
-    """Encode as JPEG at ``quality`` (1..100, :class:`CameraNoise` checks) and decode again; RGB in, RGB out."""
+    """JPEG encode at ``quality`` (1..100, :class:`CameraNoise` checks) and decode again; RGB in, RGB out."""
     ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(image[:, :, ::-1]), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
     if not ok:  # pragma: no cover - OpenCV only fails on invalid input, which apply's checks rule out
         raise RuntimeError("OpenCV failed to JPEG-encode the image")
@@ -240,7 +234,7 @@ def apply_bayer_noise(img: np.ndarray, rng: np.random.Generator, read_noise: flo
         mosaic[r::2, c::2] = img[r::2, c::2, channel]
     z = rng.standard_normal(mosaic.shape, dtype=np.float32)
     mosaic += z * np.sqrt(np.float32(read_noise**2) + np.float32(shot_noise) * np.maximum(mosaic, 0.0))
-    raw = np.clip(np.rint(mosaic), 0, 255).astype(np.uint8)
+    raw = quantise(mosaic)
     # OpenCV names Bayer patterns by the second row's first two pixels: RGGB is "BayerBG"
     return cv2.cvtColor(raw, cv2.COLOR_BayerBG2RGB).astype(np.float32)
 

@@ -91,15 +91,14 @@ class NoisyCamera:
         self.renders = 0  # clean frames rendered so far
         self.frames = 0  # frames delivered so far (renders + reused)
 
-    def _render(self, x: float, y: float, h: int) -> np.ndarray:
-        """The noise-free RGB render at one pose (read-only: :meth:`clean_frame` caches it)."""
+    def _render(self, x: float, y: float, h: int) -> np.ndarray:  # read-only: clean_frame caches it
         img = np.ascontiguousarray(self.base.render(float(x), float(y), int(h))[0], dtype=np.uint8)
         img.setflags(write=False)
         self.renders += 1
         return img
 
     def _yaw_rates(self, x: np.ndarray, y: np.ndarray, h: np.ndarray) -> np.ndarray:
-        """:data:`TURN_YAW_RATE` for the drones that just turned (inferred from the last call), else 0."""
+        """TURN_YAW_RATE for the drones that just turned (inferred from the last call), else 0."""
         t = np.zeros(x.shape[0], dtype=bool)
         if self._last is not None and self._last[0].shape == x.shape:
             lx, ly, lh = self._last
@@ -109,12 +108,10 @@ class NoisyCamera:
         return np.where(t, TURN_YAW_RATE, 0.0)
 
     def frame(self, x: float, y: float, h: int, yaw_rate: float = 0.0) -> np.ndarray:
-        """One noisy RGB frame (draws noise from the camera's generator)."""
         self.frames += 1
         return self.noise.apply(self.clean_frame(x, y, h), self.rng, yaw_rate=yaw_rate, hfov_deg=self.fov_deg)
 
     def counts(self, x, y, h) -> np.ndarray:
-        """Per-third (red, blue) counts ``(n, 3, 2)`` of the encoded noisy frames at heading indices ``h``."""
         x = np.atleast_1d(np.asarray(x, dtype=np.float64))
         y = np.atleast_1d(np.asarray(y, dtype=np.float64))
         h = np.atleast_1d(check_headings(h))
@@ -149,7 +146,7 @@ CONFUSION = ("tp", "fp", "fn")
 
 
 def confusion(mask: np.ndarray, truth: np.ndarray) -> tuple[int, int, int]:
-    """(true positives, false positives, false negatives) of a boolean mask against the truth."""
+    """(true positives, false positives, false negatives) of a boolean mask."""
     mask, truth = np.asarray(mask, dtype=bool), np.asarray(truth, dtype=bool)
     if mask.shape != truth.shape:
         raise ValueError(f"mask and truth must have one shape; got {mask.shape} and {truth.shape}")
@@ -164,7 +161,7 @@ def prf(tp, fp, fn) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def detection_scores(image: np.ndarray, seg: np.ndarray, rule: str) -> dict[str, int]:
-    """Per-pixel confusion counts (``red_tp`` ... ``blue_fn``) of ``rule`` on ``image`` against ``seg`` (1 red, 2 blue)."""
+    """``red_tp`` ... ``blue_fn`` of ``rule`` on ``image`` against ``seg`` (1 red, 2 blue)."""
     masks = pixel_masks(image, rule)
     seg = np.asarray(seg)
     return {
@@ -183,14 +180,10 @@ def detection_study(
     n_frames: int = 10,
     base=None,
 ) -> pd.DataFrame:
-    """Confusion counts of each rule for every (pose group, pose, camera model, noise draw, rule).
-
-    Each pose is rendered once (by ``base``, default a 320 x 240 pybullet camera of ``task``); for
-    each camera model (key ``(component, strength)``) and each of ``n_frames`` draws, the same noisy
-    frame, exposed at :data:`TURN_YAW_RATE` (for the blur), is scored by every rule (paired) against
-    the clean render's segmentation mask. One noise stream per (model, pose): ``seed_seq`` with spawn
-    key (model index, pose index) appended.
-    """
+    """Confusion counts per (pose group, pose, camera model, noise draw, rule): each pose rendered once
+    (``base``: default 320 x 240), each noisy frame (blurred at TURN_YAW_RATE) scored by every rule
+    (paired) against the clean render's mask. One noise stream per (model k, pose j): ``seed_seq``'s
+    spawn key + (k, j)."""
     check_int("n_frames", n_frames, min_value=1)
     if base is None:
         base = make_camera("pybullet", task, width=320, height=240)
@@ -207,9 +200,8 @@ def detection_study(
             rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
             for f in range(n_frames):
                 img = noises[key].apply(rgb, rng, yaw_rate=TURN_YAW_RATE, hfov_deg=base.fov_deg)
-                for rule in RULES:
-                    head = {"group": group, "pose": i, "component": key[0], "strength": key[1], "frame": f}
-                    rows.append({**head, "rule": rule, **detection_scores(img, seg, rule)})
+                head = {"group": group, "pose": i, "component": key[0], "strength": key[1], "frame": f}
+                rows += [{**head, "rule": rule, **detection_scores(img, seg, rule)} for rule in RULES]
     bar.close()
     return pd.DataFrame(rows)
 
@@ -225,8 +217,7 @@ DETECTION_POSITIONS = {
 
 
 def detection_poses(task=None) -> dict[str, list[tuple[float, float, int]]]:
-    """:data:`DETECTION_POSITIONS` as poses ``(x, y, heading)``, each at the heading index closest to
-    facing the task's red marker."""
+    """DETECTION_POSITIONS as poses, each at the heading index closest to facing the red marker."""
     task = get_task("one_goal" if task is None else task)
     red = task.marker("red")
     if red is None:
@@ -242,8 +233,8 @@ def detection_poses(task=None) -> dict[str, list[tuple[float, float, int]]]:
 
 
 def noise_grid(components: Sequence[str], strengths: Sequence[float]) -> dict[tuple[str, float], CameraNoise]:
-    """Camera models keyed ``(component, strength)`` from :func:`visrl.vision.noise.preset`; a component
-    is one of ``PRESET_COMPONENTS``, several joined by ``+`` (all at that strength), or ``"all"``."""
+    """Camera models keyed ``(component, strength)`` from :func:`preset`; a component is one of
+    PRESET_COMPONENTS, several joined by ``+``, or ``"all"``."""
     out = {}
     for comp in components:
         parts = PRESET_COMPONENTS if comp == "all" else tuple(str(comp).split("+"))
