@@ -47,7 +47,7 @@ def test_rgb_and_yuv_rules():
     # RGBA input is accepted (pybullet's raw frame)
     rgba = np.concatenate([img, np.full(img.shape[:2] + (1,), 255, np.uint8)], axis=2)
     assert np.array_equal(pixel_masks(rgba)[0], pixel_masks(img)[0])
-    for bad in (dict(rgb_threshold=0.3), dict(rgb_threshold=1.0), dict(yuv_neutral=300), dict(yuv_chroma=100)):
+    for bad in (dict(rgb_threshold=0.3), dict(rgb_threshold=1.0), dict(yuv_chroma=300), dict(yuv_chroma=100)):
         with pytest.raises(ValueError, match=next(iter(bad))):
             pixel_masks(img, **bad)
     with pytest.raises(ValueError, match="rule must be one of"):

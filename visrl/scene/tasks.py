@@ -146,10 +146,9 @@ def get_task(name: str | Task) -> Task:
 def check_headings(h) -> np.ndarray:
     """Heading indices as an int array; ValueError unless every one is an integer in 0..15."""
     arr = np.asarray(h)
-    integral = np.issubdtype(arr.dtype, np.integer) or (
-        np.issubdtype(arr.dtype, np.floating) and np.all(arr == np.round(arr))  # NaN fails, inf fails the range
-    )
-    if arr.dtype == bool or not integral or np.any((arr < 0) | (arr >= N_HEADINGS)):
+    # bool is refused (kind "b"); a float NaN fails the rounding, inf the range
+    integral = arr.dtype.kind in "iu" or (arr.dtype.kind == "f" and np.all(arr == np.round(arr)))
+    if not integral or np.any((arr < 0) | (arr >= N_HEADINGS)):
         raise ValueError(f"h must be integer heading indices in [0, 15]; got {h!r}")
     return arr.astype(np.int64)
 
@@ -228,10 +227,8 @@ def check_pose(task: Task | str, x, y) -> None:
     task = get_task(task)
     for name, v in (("x", x), ("y", y)):
         arr = np.asarray(v)
-        if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
-            raise ValueError(f"{name} must be a position in metres; got {arr!r}")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} must be finite; got {arr!r}")
+        if arr.dtype.kind not in "iuf" or not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be a finite position in metres; got {arr!r}")
     xs, ys = (a.ravel() for a in np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float)))
     bad = ~inside_room(task, xs, ys)
     if np.any(bad):
@@ -243,12 +240,12 @@ def check_pose(task: Task | str, x, y) -> None:
         )
 
 
-def forward(task: Task | str, x, y, h, look: float = LOOK_AHEAD, step: float = STEP):
+def forward(task: Task | str, x, y, h):
     x = np.ascontiguousarray(x, dtype=np.float64)
     y = np.ascontiguousarray(y, dtype=np.float64)
     h = np.ascontiguousarray(check_headings(h))
     x2, y2, hit = np.empty(x.size), np.empty(x.size), np.empty(x.size, dtype=bool)
-    _forward_batch(get_task(task).area, _DIRECTIONS, x.ravel(), y.ravel(), h.ravel(), look, step, x2, y2, hit)
+    _forward_batch(get_task(task).area, _DIRECTIONS, x.ravel(), y.ravel(), h.ravel(), LOOK_AHEAD, STEP, x2, y2, hit)
     return x2.reshape(x.shape), y2.reshape(x.shape), hit.reshape(x.shape)
 
 

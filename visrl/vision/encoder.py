@@ -31,6 +31,7 @@ MAX_FRACTION = 4
 RADIX = (3, 3, 3, 5, 4, 2)  # mixed radix of the state tuple (l, c, r, f, g, h)
 N_STATES = int(np.prod(RADIX))  # 1080
 MIN_WIDTH = 3  # narrowest image the encoder takes: one column per third
+YUV_NEUTRAL = 128  # OpenCV's neutral chroma byte: the YUV rule's U and V limit opposite yuv_chroma
 
 
 @dataclass(frozen=True)
@@ -75,16 +76,13 @@ def check_image(image, channels: tuple[int, ...] = (3, 4)) -> np.ndarray:
 
 
 def pixel_masks(
-    image, rule: str = "rgb", rgb_threshold: float = 0.70, yuv_neutral: float = 128.0, yuv_chroma: float = 161.0
+    image, rule: str = "rgb", rgb_threshold: float = 0.70, yuv_chroma: float = 161.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """Boolean ``(red_mask, blue_mask)`` of an RGB(A) uint8 image under ``rule`` (module docstring);
     ``rgb_threshold`` lies in (1/3, 1): below 1/3 a grey pixel would count as red."""
     check_choice("rule", rule, RULES)
     check_range("rgb_threshold", rgb_threshold, 1.0 / 3.0, 1.0, lo_open=True, hi_open=True)
-    check_range("yuv_neutral", yuv_neutral, 0.0, 255.0)
-    check_range("yuv_chroma", yuv_chroma, 0.0, 255.0)
-    if yuv_chroma < yuv_neutral:
-        raise ValueError(f"yuv_chroma must be >= yuv_neutral ({yuv_neutral}); got {yuv_chroma}")
+    check_range("yuv_chroma", yuv_chroma, YUV_NEUTRAL, 255.0)
     rgb = check_image(image)[..., :3]
     if rule == "rgb":
         limit = rgb_threshold * rgb.astype(np.int32).sum(axis=2)  # black: limit 0, neither test passes
@@ -92,7 +90,7 @@ def pixel_masks(
         return red, ~red & (rgb[..., 2] > limit)
     yuv = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2YUV)
     u, v = yuv[..., 1], yuv[..., 2]
-    return (u < yuv_neutral) & (v > yuv_chroma), (u > yuv_chroma) & (v < yuv_neutral)
+    return (u < YUV_NEUTRAL) & (v > yuv_chroma), (u > yuv_chroma) & (v < YUV_NEUTRAL)
 
 
 def mask_third_counts(red_mask: np.ndarray, blue_mask: np.ndarray) -> np.ndarray:

@@ -56,7 +56,6 @@ class NoisyCamera:
         width: int = NOTEBOOK_WIDTH,
         height: int = NOTEBOOK_HEIGHT,
         fov_deg: float = 90.0,
-        camera_height: float = 1.0,
         cache_mb: float = 256.0,
         base=None,
     ):
@@ -66,7 +65,7 @@ class NoisyCamera:
         self.rule = check_choice("rule", rule, RULES)
         check_range("cache_mb", cache_mb, 0.0, 65536.0)
         if base is None:
-            base = make_camera("pybullet", task, width, height, fov_deg, camera_height)
+            base = make_camera("pybullet", task, width, height, fov_deg)
         elif (base.width, base.height) != (width, height) or abs(float(base.fov_deg) - float(fov_deg)) > 1e-9:
             raise ValueError(
                 f"base camera must have width={width}, height={height}, fov_deg={fov_deg}; "

@@ -36,13 +36,12 @@ COUNTS_REQUIRED = 0.95
 
 
 def count_tolerance(reference, width: int, height: int):
-    """Allowed |raycast - pybullet| per count: max(3 % of the reference, 150 px scaled to W x H)."""
+    """Allowed |raycast - pybullet| per count: max(3 % of the reference, 150 px at 800 x 600, scaled)."""
     return np.maximum(0.03 * np.asarray(reference, dtype=float), 150.0 * width * height / REFERENCE_PIXELS)
 
 
 def _rejection(n: int, draw, accept) -> list[np.ndarray]:
-    """The first ``n`` accepted draws: ``draw(m)`` gives columns of ``m`` candidates (x and y first),
-    ``accept(x, y)`` which to keep; batches of 4 n + 16 until there are enough."""
+    """The first ``n`` accepted draws: ``draw(m)`` gives columns of ``m`` candidates (x and y first)."""
     parts, total = [], 0
     while total < n:
         cols = draw(4 * n + 16)
@@ -57,12 +56,9 @@ def _compass(dx, dy):
 
 
 def agreement_poses(task: Task | str, n: int, rng: np.random.Generator) -> pd.DataFrame:
-    """``n`` test poses: DataFrame with columns kind, x, y, heading_rad (compass radians).
-
-    Mix: 20 % lattice (0.1 m lattice, heading indices: what the learning agent sees), 20 % uniform
+    """``n`` test poses (columns kind, x, y, heading_rad): 20 % lattice (what the agent sees), 20 % uniform
     (continuous), 30 % facing a marker from 0.25-3 m, 15 % within 0.3 m of a wall, 15 % occlusion
-    (corridor: looking at the red goal past the stem's walls; other tasks: more facing poses).
-    """
+    (corridor: looking at the red goal past the stem's walls; other tasks: more facing poses)."""
     task = get_task(task)
     n = check_int("n", n, min_value=1)
     sizes = np.floor(np.array([0.2, 0.2, 0.3, 0.15, 0.15]) * n).astype(int)
@@ -77,9 +73,7 @@ def agreement_poses(task: Task | str, n: int, rng: np.random.Generator) -> pd.Da
         ok = inside if accept is None else lambda x, y: inside(x, y) & accept(x, y)
         return _rejection(k, lambda m: (rng.uniform(xmin, xmax, m), rng.uniform(ymin, ymax, m)), ok)
 
-    def facing(k: int, max_dist: float, spread_deg: float):
-        """In front of a marker, heading towards its centre +- normal noise."""
-
+    def facing(k: int, max_dist: float, spread_deg: float):  # towards a marker's centre +- normal noise
         def draw(m):
             mk = [task.markers[i] for i in rng.integers(0, len(task.markers), m)]
             (cx, cy), (nx, ny) = (np.array([getattr(o, a) for o in mk]).reshape(m, 2).T for a in ("centre", "normal"))
@@ -121,19 +115,10 @@ def agreement_check(
     fov_deg: float = 90.0,
     camera_height: float = 1.0,
 ) -> pd.DataFrame:
-    """Compare the ray-cast camera with the pybullet render + RGB rule on seeded random poses.
-
-    Returns one row per pose: task, kind, x, y, heading_deg; for each third and colour the
-    ray-cast count ``rc_<third>_<colour>``, the RGB-rule count of the render
-    ``pb_<third>_<colour>`` and the segmentation-mask count ``seg_<third>_<colour>``;
-    ``state_raycast``/``state_pybullet`` (``"l,c,r;f;0;0"``), ``state_equal``,
-    ``max_abs_diff`` (largest count difference), ``counts_ok`` (all six within
-    :func:`count_tolerance`) and ``agree`` (both). Disagreement cases are
-    ``df[~df.agree]``; :func:`agreement_summary` gives the rates. The poses use the stream
-    ``run_seed_sequences(seed, 1, condition=task index)[0]``, so the same seed gives the same
-    poses and numbers.
-    """
-
+    """One row per pose: task, kind, x, y, heading_deg; per third and colour the counts ``rc_*`` (ray
+    cast), ``pb_*`` (RGB rule on the render), ``seg_*`` (segmentation mask); both states,
+    ``state_equal``, ``max_abs_diff``, ``counts_ok`` and ``agree`` (both). Poses from the stream
+    ``run_seed_sequences(seed, 1, condition=task index)[0]``."""
     task = get_task(task)
     n_poses = check_int("n_poses", n_poses, min_value=1, max_value=100_000)
     seed = check_int("seed", seed, min_value=0)
@@ -166,7 +151,7 @@ def agreement_check(
 
 
 def agreement_summary(df: pd.DataFrame) -> pd.DataFrame:
-    """Per task: poses, state agreement rate, count agreement rate, and whether each meets its bar (98 %, 95 %)."""
+    """Per task: poses, state and count agreement rates, and whether each meets its bar."""
     out = df.groupby("task", sort=False).agg(
         poses=("agree", "size"),
         state_equal=("state_equal", "mean"),

@@ -20,8 +20,7 @@ MARKER_THICKNESS = 0.001
 
 
 class Camera:
-    """Common part of the ray-cast and pybullet cameras: the validated ``task``, ``width``, ``height``,
-    ``fov_deg`` (horizontal), ``vfov_deg`` (vertical), ``camera_height`` and ``edges`` (of the thirds)."""
+    """Common part of the ray-cast and pybullet cameras; ``fov_deg`` is the horizontal field of view."""
 
     def __init__(
         self, task: Task | str, width: int = 800, height: int = 600, fov_deg: float = 90.0, camera_height: float = 1.0
@@ -41,7 +40,7 @@ class Camera:
         self.edges = third_edges(self.width)
 
     def poses(self, x, y, h=None, heading_rad=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Validated 1-D arrays ``(x, y, theta)``; exactly one of ``h`` (index 0..15) or ``heading_rad``."""
+        """Validated 1-D ``(x, y, theta)``; exactly one of ``h`` (index 0..15) or ``heading_rad`` (compass)."""
         if (h is None) == (heading_rad is None):
             raise ValueError("give exactly one of h (heading index 0..15) or heading_rad (compass radians)")
         if h is not None:
@@ -55,13 +54,11 @@ class Camera:
         check_pose(self.task, x, y)
         return x, y, theta
 
-    def counts_trusted(self, x, y, h) -> np.ndarray:
-        """:meth:`counts` for poses the room's kinematics produced (float ``x``, ``y`` inside
-        the room, int heading indices ``h``); a camera may skip its checks here."""
+    def counts_trusted(self, x, y, h) -> np.ndarray:  # poses the kinematics produced: a camera may skip checks
         return self.counts(x, y, h)
 
-    def close(self) -> None:
-        """Release resources (the pybullet client); the ray caster has none."""
+    def close(self) -> None:  # the pybullet client; the ray caster has nothing to release
+        pass
 
     def __enter__(self):
         return self

@@ -13,7 +13,7 @@ from visrl.vision.cameras.factory import make_camera
 
 
 def _rate(fn, n_poses: int, min_seconds: float) -> float:
-    """Poses per second of ``fn()`` (which handles ``n_poses``), best of repeated calls lasting >= min_seconds."""
+    """Poses per second of ``fn()``: best of calls lasting >= min_seconds (at least 3)."""
     fn()  # warm-up (first-call allocations, pybullet scene upload)
     best = np.inf
     spent, calls = 0.0, 0

@@ -54,8 +54,7 @@ shifts a point 0.1 m away at the frame's edge by 0.2 px at 800 x 600."""
 
 
 class PybulletCamera(Camera):
-    """Renders the task's room with pybullet's TinyRenderer; :meth:`counts` are what the colour rule
-    ``rule`` (with ``rgb_threshold``) finds in the frames."""
+    """:meth:`counts` are what the colour rule ``rule`` (with ``rgb_threshold``) finds in the frames."""
 
     def __init__(
         self,
@@ -100,21 +99,16 @@ class PybulletCamera(Camera):
 
     def _build_scene(self) -> np.ndarray:
         task, t = self.task, WALL_THICKNESS
-        outline = task.outline
-        n = len(outline)
         # Convex corners: extend both walls by their thickness so the boxes close the corner
         # behind the faces; reflex corners (the corridor's) must not stick into free space.
-        prev_e = outline - np.roll(outline, 1, axis=0)
-        next_e = np.roll(outline, -1, axis=0) - outline
-        convex = (prev_e[:, 0] * next_e[:, 1] - prev_e[:, 1] * next_e[:, 0]) > 0
-        for i in range(n):
-            a, b = outline[i], outline[(i + 1) % n]
+        edges = task.walls[:, 2:] - task.walls[:, :2]  # edge i: vertex i -> i + 1
+        prev_e = np.roll(edges, 1, axis=0)
+        ext = np.where((prev_e[:, 0] * edges[:, 1] - prev_e[:, 1] * edges[:, 0]) > 0, t, 0.0)  # convex vertex i
+        for a, b, ext_a, ext_b in zip(task.walls[:, :2], task.walls[:, 2:], ext, np.roll(ext, -1)):
             e = b - a
             length = float(np.hypot(*e))
             tangent = e / length
             outward = np.array([tangent[1], -tangent[0]])  # free space is on the left
-            ext_a = t if convex[i] else 0.0
-            ext_b = t if convex[(i + 1) % n] else 0.0
             centre = (a + b) / 2 + tangent * (ext_b - ext_a) / 2 + outward * t / 2
             self._box(
                 (length / 2 + (ext_a + ext_b) / 2, t / 2, task.room_height / 2),
@@ -142,16 +136,14 @@ class PybulletCamera(Camera):
         return lut
 
     def render(self, x: float, y: float, h=None, *, heading_rad=None) -> tuple[np.ndarray, np.ndarray]:
-        """One pose's image: ``(rgb uint8 (H, W, 3), seg int8 (H, W))``, seg -1 where nothing was
-        drawn (the background), 0 room, 1 red marker, 2 blue marker."""
+        """One pose's ``(rgb (H, W, 3), seg (H, W))``, seg labelled as in the module docstring."""
         xs, ys, th = self.poses(x, y, h, heading_rad)
         if xs.size != 1:
             raise ValueError(f"render takes one pose; got {xs.size} (use counts for many)")
         return self._render_one(float(xs[0]), float(ys[0]), float(th[0]))
 
     def _eye(self, x: float, y: float, theta: float) -> tuple[float, float]:
-        """The eye's (x, y) for a pose: the pose itself, or moved along the view axis until no
-        scene vertex is within EYE_PLANE_CLEARANCE of the eye plane (module docstring)."""
+        """The eye's (x, y): the pose, or moved along the view axis clear of every vertex (module docstring)."""
         fx, fy = math.sin(theta), math.cos(theta)
         depth = (self._vertex_xy[:, 0] - x) * fx + (self._vertex_xy[:, 1] - y) * fy
         c = EYE_PLANE_CLEARANCE
@@ -185,12 +177,10 @@ class PybulletCamera(Camera):
         return rgb, self._segment_label[np.asarray(ids, dtype=np.int64).reshape(self.height, self.width) + 1]
 
     def counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:
-        """Per-third (red, blue) counts ``(n, 3, 2)`` the colour rule finds in one render per pose."""
         return self.rule_and_mask_counts(x, y, h, heading_rad=heading_rad)[0]
 
     def rule_and_mask_counts(self, x, y, h=None, *, heading_rad=None) -> tuple[np.ndarray, np.ndarray]:
-        """``(rule_counts, mask_counts)``, each ``(n, 3, 2)``: the colour rule's counts of each frame and
-        the marker pixels of pybullet's segmentation mask (ground truth) of the same frame."""
+        """``(rule_counts, mask_counts)``: the colour rule's counts and the segmentation mask's (the truth)."""
         xs, ys, th = self.poses(x, y, h, heading_rad)
         rule = np.zeros((xs.size, 3, 2), dtype=np.int64)
         mask = np.zeros((xs.size, 3, 2), dtype=np.int64)

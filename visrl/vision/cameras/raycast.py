@@ -36,8 +36,7 @@ from visrl.vision.cameras.base import MARKER_OFFSET, MARKER_THICKNESS, NEAR, Cam
 
 
 def _cast(acx, acy, dx, dy, e0, e1):
-    """``(s, hit)`` of rays ``(dx, dy)`` against the segment ``a + t e`` (``acx, acy``: ``a`` minus the
-    ray's origin): the ray parameter, and whether 0 <= t <= 1 beyond the near plane."""
+    """``(s, hit)`` of rays ``(dx, dy)`` against the segment ``a + t e`` (``ac``: ``a`` minus the ray's origin)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         denom = dx * e1 - dy * e0
         s = (acx * e1 - acy * e0) / denom
@@ -46,10 +45,7 @@ def _cast(acx, acy, dx, dy, e0, e1):
 
 
 class RaycastCamera(Camera):
-    """Per-column ray caster giving per-third red and blue marker pixel counts for many poses.
-
-    ``column_offset``, ``row_offset``: where in each pixel the renderer samples, in pixels from the left / top edge.
-    """
+    """``column_offset``, ``row_offset``: where in each pixel the renderer samples (module docstring)."""
 
     def __init__(
         self,
@@ -109,22 +105,14 @@ class RaycastCamera(Camera):
             np.sin(theta),
             np.cos(theta),
         )
-        """what :func:`raycast_one` reads: per marker the hull corners (x, y), face (a, e, tangent,
-        width, back), colour and z extent; the occluding walls (a, e); per column u and third; the
-        scalars; and the sin / cos of the 16 headings (the compiled room loop reads them too)"""
+        # what raycast_one reads; the compiled room loop reads the headings' sin / cos (11, 12) too
 
     def counts_trusted(self, x, y, h) -> np.ndarray:
-        """:meth:`counts` without validation, for the poses the kinematics produce (float ``x``, ``y``
-        strictly inside the room, int heading indices ``h``): the engine's per-step call, where the
-        pose check alone cost more than the cast."""
+        """:meth:`counts` unvalidated, for the engine's per-step call: the pose check cost more than the cast."""
         return self._interval_counts(x, y, self.tables[11][h], self.tables[12][h])
 
     def counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:
-        """Per-third (left, centre, right) (red, blue) marker pixel counts, int array ``(n, 3, 2)``.
-
-        Poses: ``x``, ``y`` in metres and either ``h`` (heading indices 0..15) or ``heading_rad=``
-        (compass radians, 0 = North, clockwise); all broadcast to ``n``.
-        """
+        """Per-third (red, blue) marker pixel counts ``(n, 3, 2)``; ``h`` heading indices or ``heading_rad``."""
         x, y, theta = self.poses(x, y, h, heading_rad)
         return self._interval_counts(x, y, np.sin(theta), np.cos(theta))
 
@@ -135,8 +123,8 @@ class RaycastCamera(Camera):
         return out
 
     def column_counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:
-        """Marker pixels per column, int ``(n, W, 2)`` (red, blue): every column cast against every
-        marker and tested against every wall; the plain reference :meth:`counts` is tested against."""
+        """Marker pixels per column ``(n, W, 2)``, every column cast against every marker and wall: the
+        plain reference :meth:`counts` is tested against."""
         x, y, theta = self.poses(x, y, h, heading_rad)
         sin, cos = np.sin(theta)[:, None], np.cos(theta)[:, None]
         u = self.tables[8][None, :]
@@ -170,8 +158,7 @@ class RaycastCamera(Camera):
 
 @njit(cache=True, error_model="numpy")
 def raycast_one(x, y, sn, cs, tables, out):
-    """Per-third (red, blue) counts of one pose into ``out`` (3, 2), casting only the columns whose
-    ray can meet a marker: the one fast implementation (:meth:`RaycastCamera.counts`, the room loop).
+    """One pose's counts into ``out`` (3, 2), casting only the columns whose ray can meet a marker.
 
     Per marker, columns ``lo..hi`` are bounded by the projection of the hull's corners in front of
     the camera; if the hull straddles the camera plane, the interval opens to the image edge on
@@ -216,17 +203,8 @@ def raycast_one(x, y, sn, cs, tables, out):
             continue
         # -- per marker, as the reference computes it per pose (element by element: numba's
         # unpacking of an array row is a measured 20 % slower here)
-        a0, a1, e0, e1, t0, t1, mwidth, b0, b1 = (
-            m_params[mk, 0],
-            m_params[mk, 1],
-            m_params[mk, 2],
-            m_params[mk, 3],
-            m_params[mk, 4],
-            m_params[mk, 5],
-            m_params[mk, 6],
-            m_params[mk, 7],
-            m_params[mk, 8],
-        )
+        a0, a1, e0, e1, t0 = m_params[mk, 0], m_params[mk, 1], m_params[mk, 2], m_params[mk, 3], m_params[mk, 4]
+        t1, mwidth, b0, b1 = m_params[mk, 5], m_params[mk, 6], m_params[mk, 7], m_params[mk, 8]
         acx = a0 - x
         acy = a1 - y
         along = (x - a0) * t0 + (y - a1) * t1
