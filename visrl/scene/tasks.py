@@ -114,6 +114,7 @@ _T_SHAPE = np.array(
     [[-1.0, -4.0], [1.0, -4.0], [1.0, 1.9], [4.0, 1.9], [4.0, 4.0], [-4.0, 4.0], [-4.0, 1.9], [-1.0, 1.9]]
 )
 _OPEN_AREA = ((-3.9, 3.9, -4.0, 4.0),)
+_T_AREA = ((-0.9, 0.9, -4.0, 4.0), (-3.9, 3.9, 2.0, 4.0))  # the corridor's stem and crossbar
 # name, outline, flight area, markers (colour, centre on a wall), fixed start, goals, fraction colours;
 # the corridor's marker positions are a reconstruction
 _TASKS = {
@@ -121,15 +122,7 @@ _TASKS = {
     for name, outline, area, markers, start, goals, fraction in (
         ("one_goal", _ROOM, _OPEN_AREA, [("red", (0.0, -4.0))], (0.0, 0.0, 0), ("red",), ("red",)),
         ("two_goal", _ROOM, _OPEN_AREA, [("red", (-4.0, 1.4)), ("blue", (4.0, -1.1))], (0.0, 0.0, 0), COLOURS, COLOURS),
-        (
-            "corridor",
-            _T_SHAPE,
-            ((-0.9, 0.9, -4.0, 4.0), (-3.9, 3.9, 2.0, 4.0)),
-            [("blue", (0.0, 4.0)), ("red", (4.0, 3.0))],
-            (0.0, -3.0, 8),
-            ("red",),
-            COLOURS,
-        ),
+        ("corridor", _T_SHAPE, _T_AREA, [("blue", (0.0, 4.0)), ("red", (4.0, 3.0))], (0.0, -3.0, 8), ("red",), COLOURS),
     )
 }
 assert tuple(_TASKS) == TASK_NAMES

@@ -7,10 +7,7 @@ still delivers a new noisy image each step). A frame right after a turn is blurr
 still yawed at :data:`TURN_YAW_RATE` (reconstruction: the mean rate of a 22.5 deg turn over the
 0.75 s the thesis waits): a drone at an unchanged position since the previous call of as many
 poses, its heading one step away, just turned (a caller mixing calls for subsets can hide turns:
-take frames hovering with ``exposure_s=0``).
-
-:func:`detection_study` measures the rules' per-pixel quality against pybullet's segmentation
-mask (notebook 05); :func:`bench` times render, noise and encoder for ``python -m visrl.bench``.
+take frames hovering with ``exposure_s=0``). Also: notebook 05's detection study and the bench.
 """
 
 from __future__ import annotations
@@ -25,7 +22,7 @@ import pandas as pd
 
 from visrl.core.progress import progress_bar
 from visrl.core.validation import check_choice, check_int, check_range
-from visrl.scene.tasks import N_HEADINGS, check_headings, get_task
+from visrl.scene.tasks import COLOURS, N_HEADINGS, check_headings, get_task
 from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import RULES, pixel_masks, third_counts
 from visrl.vision.noise import PRESET_COMPONENTS, CameraNoise, preset
@@ -165,7 +162,7 @@ def detection_scores(image: np.ndarray, seg: np.ndarray, rule: str) -> dict[str,
     seg = np.asarray(seg)
     return {
         f"{colour}_{k}": v
-        for label, (colour, mask) in enumerate(zip(("red", "blue"), masks), start=1)
+        for label, (colour, mask) in enumerate(zip(COLOURS, masks), start=1)
         for k, v in zip(CONFUSION, confusion(mask, seg == label))
     }
 
@@ -245,13 +242,10 @@ def noise_grid(components: Sequence[str], strengths: Sequence[float]) -> dict[tu
 
 
 def summarize_detection(df: pd.DataFrame, colour: str = "red", n_boot: int = 1000, seed: int = 0) -> pd.DataFrame:
-    """Pooled precision, recall and F1 per (component, strength, rule, group) with 95% intervals.
-
-    Pooled: the counts are summed over poses and frames before the ratios (every pixel weighs the
-    same). Intervals: percentile bootstrap over whole frames (keeping their poses' correlation).
-    Rows with ``group="all"`` pool every pose group.
-    """
-    check_choice("colour", colour, ("red", "blue"))
+    """Precision, recall and F1 per (component, strength, rule, group, also "all"), pooled (counts summed
+    before the ratios: every pixel weighs the same), with 95 % percentile-bootstrap intervals over
+    whole frames (keeping their poses' correlation)."""
+    check_choice("colour", colour, COLOURS)
     check_int("n_boot", n_boot, min_value=1)
     cols = [f"{colour}_{k}" for k in CONFUSION]
     rng = np.random.default_rng(seed)

@@ -2,9 +2,7 @@
 
 For seeded random poses, a pose agrees on the state if both cameras' counts give equal ``l, c,
 r, f`` (goals visited and hit wall come from the environment), and on the counts if each of the
-six is within :func:`count_tolerance`. The poses (:func:`agreement_poses`) mix the cases where
-the two could differ: the learning lattice, continuous poses, near and facing a marker (large,
-cut-off markers), near walls (grazing views) and the corridor's occlusion by the stem's walls.
+six is within :func:`count_tolerance`; the poses mix the cases where the two could differ.
 """
 
 from __future__ import annotations
@@ -17,6 +15,7 @@ import pandas as pd
 from visrl.core.seeding import make_rng, run_seed_sequences
 from visrl.core.validation import check_int
 from visrl.scene.tasks import (
+    COLOURS,
     N_HEADINGS,
     START_LATTICE,
     TASK_NAMES,
@@ -30,7 +29,6 @@ from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import REFERENCE_PIXELS, Thresholds, encode_state, state_string
 
 THIRDS = ("left", "centre", "right")
-COLOURS = ("red", "blue")
 STATE_REQUIRED = 0.98
 COUNTS_REQUIRED = 0.95
 
@@ -56,7 +54,7 @@ def _compass(dx, dy):
 
 
 def agreement_poses(task: Task | str, n: int, rng: np.random.Generator) -> pd.DataFrame:
-    """``n`` test poses (columns kind, x, y, heading_rad): 20 % lattice (what the agent sees), 20 % uniform
+    """``n`` test poses (kind, x, y, heading_rad): 20 % lattice (what the agent sees), 20 % uniform
     (continuous), 30 % facing a marker from 0.25-3 m, 15 % within 0.3 m of a wall, 15 % occlusion
     (corridor: looking at the red goal past the stem's walls; other tasks: more facing poses)."""
     task = get_task(task)

@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from visrl.core.validation import check_range
-from visrl.scene.tasks import N_HEADINGS, Task
+from visrl.scene.tasks import N_HEADINGS, Task, heading_radians
 from visrl.vision.cameras.base import MARKER_OFFSET, MARKER_THICKNESS, NEAR, Camera
 
 
@@ -83,12 +83,10 @@ class RaycastCamera(Camera):
         # Only walls whose line has free space on both sides can come between a pose and a marker:
         # a wall with the whole outline on its free side (every wall of the convex rooms) is crossed
         # only beyond the marker (poses are strictly inside, markers 1-2 mm in front of their wall).
-        w, o = self.task.walls, self.task.outline
-        side = (w[:, None, 2] - w[:, None, 0]) * (o[None, :, 1] - w[:, None, 1]) - (w[:, None, 3] - w[:, None, 1]) * (
-            o[None, :, 0] - w[:, None, 0]
-        )
-        occ = w[np.any(side < -1e-9, axis=1)]
-        theta = np.arange(N_HEADINGS) * (2.0 * np.pi / N_HEADINGS)
+        w = self.task.walls
+        e, d = w[:, None, 2:] - w[:, None, :2], self.task.outline[None] - w[:, None, :2]  # edge, edge start -> vertex
+        occ = w[np.any(e[..., 0] * d[..., 1] - e[..., 1] * d[..., 0] < -1e-9, axis=1)]
+        theta = heading_radians(np.arange(N_HEADINGS))
         scalars = [self.width / (2.0 * tan_h), self.width / 2.0 - self.column_offset, self.width, self.height]
         self.tables = (
             np.ascontiguousarray(corners[:, 0]),
