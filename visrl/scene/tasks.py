@@ -4,10 +4,7 @@ Coordinates: x East, y North, z up, origin at the room's centre on the floor. He
 integers 0..15, 22.5 deg apart, compass convention: 0 = North (+y), increasing clockwise,
 so heading ``h`` points along ``(sin(theta), cos(theta))`` with ``theta = h * 22.5 deg``.
 
-A :class:`Task` holds what the cameras and the kinematics need: the free space's outline
-(counter-clockwise; its edges are the vertical walls both cameras are built from), the flight
-area the wall-hit check uses (0.1 m inside the side walls, as in the original code) and the
-markers, each with its normal taken from the wall it sits on.
+A :class:`Task` holds what the cameras (the outline's edges are their walls) and the kinematics need.
 
 Corridor (original flight plan, docs/method.md §3.3: "walls 0.1 m beyond the flight area"): the
 stem's side walls at x = +-1.0, the crossbar's end walls at x = +-4.0 and its south walls at
@@ -68,7 +65,7 @@ class Task:
 
     name: str  # one of TASK_NAMES
     outline: np.ndarray  # (k, 2) vertices of the free space's boundary, counter-clockwise
-    # rectangles (xmin, xmax, ymin, ymax); a point is inside if inside any (inclusive)
+    # rectangles (xmin, xmax, ymin, ymax), 0.1 m inside the side walls (original code); inside any: inside
     flight_area: tuple[tuple[float, float, float, float], ...]
     markers: tuple[Marker, ...]
     fixed_start: tuple[float, float, int]  # (x, y, heading index)

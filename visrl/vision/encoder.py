@@ -163,8 +163,7 @@ def encode_counts(
     counts, totals, goals_visited, hit_wall, thresholds: Thresholds, channels
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(states (n, 6), indices (n,))`` from trusted inputs (``totals`` unused: encode_one sums the counts)."""
-    counts = np.asarray(counts)
-    counts = np.ascontiguousarray(counts, dtype=np.int64 if np.issubdtype(counts.dtype, np.integer) else np.float64)
+    counts = np.ascontiguousarray(counts, dtype=np.int64 if np.asarray(counts).dtype.kind in "iu" else np.float64)
     n = counts.shape[0]
     g = np.broadcast_to(np.asarray(goals_visited, dtype=np.int64), (n,)).copy()
     hw = np.broadcast_to(np.asarray(hit_wall).astype(np.int64), (n,)).copy()
