@@ -104,15 +104,7 @@ def agreement_poses(task: Task | str, n: int, rng: np.random.Generator) -> pd.Da
     return pd.concat(parts, ignore_index=True)
 
 
-def agreement_check(
-    task: Task | str,
-    n_poses: int = 300,
-    width: int = 800,
-    height: int = 600,
-    seed: int = 0,
-    fov_deg: float = 90.0,
-    camera_height: float = 1.0,
-) -> pd.DataFrame:
+def agreement_check(task: Task | str, n_poses: int = 300, width: int = 800, height: int = 600, seed: int = 0):
     """One row per pose: task, kind, x, y, heading_deg; per third and colour the counts ``rc_*`` (ray
     cast), ``pb_*`` (RGB rule on the render), ``seg_*`` (segmentation mask); both states,
     ``state_equal``, ``max_abs_diff``, ``counts_ok`` and ``agree`` (both). Poses from the stream
@@ -122,8 +114,8 @@ def agreement_check(
     seed = check_int("seed", seed, min_value=0)
     rng = make_rng(run_seed_sequences(seed, 1, condition=TASK_NAMES.index(task.name))[0])
     poses = agreement_poses(task, n_poses, rng)
-    rc_cam = make_camera("raycast", task, width, height, fov_deg, camera_height)
-    with make_camera("pybullet", task, width, height, fov_deg, camera_height) as pb_cam:
+    rc_cam = make_camera("raycast", task, width, height)
+    with make_camera("pybullet", task, width, height) as pb_cam:
         rc = rc_cam.counts(poses.x.values, poses.y.values, heading_rad=poses.heading_rad.values)
         pb, seg = pb_cam.rule_and_mask_counts(poses.x.values, poses.y.values, heading_rad=poses.heading_rad.values)
     thr = Thresholds.scaled(width, height)
@@ -144,7 +136,7 @@ def agreement_check(
     df["max_abs_diff"] = diff.reshape(len(df), -1).max(axis=1)
     df["counts_ok"] = np.all(diff <= tol, axis=(1, 2))
     df["agree"] = df.state_equal & df.counts_ok
-    df.attrs.update(width=width, height=height, seed=seed, fov_deg=fov_deg)
+    df.attrs.update(width=width, height=height, seed=seed, fov_deg=rc_cam.fov_deg)
     return df
 
 
