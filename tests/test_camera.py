@@ -31,7 +31,6 @@ def test_bad_input():
         (dict(height=-5), "height"),
         (dict(fov_deg=0.0), "fov_deg"),
         (dict(fov_deg=180.0), "fov_deg"),
-        (dict(camera_height=3.0), "camera_height"),
     ):
         with pytest.raises(ValueError, match=name):
             make_camera("raycast", "one_goal", **{"width": W, "height": H, **kw})

@@ -27,6 +27,7 @@ N_HEADINGS = 16
 
 LOOK_AHEAD = 0.6  # forward move: the point this far ahead (m) must be inside the flight area (original code)
 STEP = 0.5  # forward move length in metres (original code)
+CAMERA_HEIGHT = 1.0  # the drone's camera above the floor (m; reconstruction); markers' centres hang there too
 
 # Random starts: x and y on a 0.1 m lattice in [-3.5, 3.4] (70 values each).
 START_LATTICE = np.arange(-35, 35) / 10.0
@@ -43,7 +44,7 @@ class Marker:
     colour: str  # "red" or "blue"
     centre: tuple[float, float]  # (x, y) of its centre on the wall face
     normal: tuple[float, float]  # unit vector from the wall into the room (from the wall it sits on)
-    z: float = 1.0  # height of its centre (reconstruction: the camera height)
+    z: float = CAMERA_HEIGHT  # height of its centre
     width: float = 0.42
     height: float = 0.60
 

@@ -22,16 +22,11 @@ MARKER_THICKNESS = 0.001
 class Camera:
     """Common part of the ray-cast and pybullet cameras; ``fov_deg`` is the horizontal field of view."""
 
-    def __init__(
-        self, task: Task | str, width: int = 800, height: int = 600, fov_deg: float = 90.0, camera_height: float = 1.0
-    ):
+    def __init__(self, task: Task | str, width: int = 800, height: int = 600, fov_deg: float = 90.0):
         self.task = get_task(task)
         self.width = check_int("width", width, min_value=3, max_value=MAX_SIDE)
         self.height = check_int("height", height, min_value=2, max_value=MAX_SIDE)
         self.fov_deg = check_range("fov_deg", fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
-        self.camera_height = check_range(
-            "camera_height", camera_height, 0.0, self.task.room_height, lo_open=True, hi_open=True
-        )
         # pybullet's computeProjectionMatrixFOV takes the VERTICAL field of view, the project specifies
         # the horizontal one (90 deg at 4:3 is about 73.7 deg vertical)
         self.vfov_deg = math.degrees(

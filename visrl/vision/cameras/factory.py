@@ -18,11 +18,10 @@ def make_camera(
     width: int = 800,
     height: int = 600,
     fov_deg: float = 90.0,
-    camera_height: float = 1.0,
     **options,
 ) -> Camera:
     """A camera of ``kind`` ("raycast" or "pybullet") for ``task`` (a Task or task name); ``fov_deg`` is
     the HORIZONTAL field of view (reconstruction: 90 deg); ``options`` go to the camera class."""
     check_choice("kind", kind, KINDS)
     cls = RaycastCamera if kind == "raycast" else PybulletCamera
-    return cls(task, width, height, fov_deg, camera_height, **options)
+    return cls(task, width, height, fov_deg, **options)

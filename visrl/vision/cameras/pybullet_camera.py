@@ -32,7 +32,7 @@ import numpy as np
 
 from visrl.core.native import import_pybullet
 from visrl.core.validation import check_choice, check_range
-from visrl.scene.tasks import Task
+from visrl.scene.tasks import CAMERA_HEIGHT, Task
 from visrl.vision.cameras.base import FAR, MARKER_OFFSET, MARKER_THICKNESS, NEAR, Camera
 from visrl.vision.encoder import RULES, mask_third_counts, pixel_masks
 
@@ -62,12 +62,11 @@ class PybulletCamera(Camera):
         width: int = 800,
         height: int = 600,
         fov_deg: float = 90.0,
-        camera_height: float = 1.0,
         *,
         rule: str = "rgb",
         rgb_threshold: float = 0.70,
     ):
-        super().__init__(task, width, height, fov_deg, camera_height)
+        super().__init__(task, width, height, fov_deg)
         self.rule = check_choice("rule", rule, RULES)
         self.rgb_threshold = check_range("rgb_threshold", rgb_threshold, 1.0 / 3.0, 1.0, lo_open=True, hi_open=True)
 
@@ -159,7 +158,7 @@ class PybulletCamera(Camera):
         return x + s * fx, y + s * fy
 
     def _render_one(self, x: float, y: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
-        z = self.camera_height
+        z = CAMERA_HEIGHT
         ex, ey = self._eye(x, y, theta)
         view = p.computeViewMatrix([ex, ey, z], [ex + math.sin(theta), ey + math.cos(theta), z], [0, 0, 1])
         _, _, rgba, _, ids = p.getCameraImage(

@@ -8,7 +8,7 @@ rasterises it:
 
 * column ``c`` samples the ray ``forward + u_c * right``, ``u_c = (2 (c + column_offset) / W - 1) tan(hfov / 2)``;
 * row ``r`` (0 at the top) samples ``ndc_y = 1 - 2 (r + row_offset) / H``, and height ``z`` on
-  the hit plane projects to ``ndc_y = (z - camera_height) / (s tan(vfov / 2))``.
+  the hit plane projects to ``ndc_y = (z - CAMERA_HEIGHT) / (s tan(vfov / 2))``.
 
 The offsets default to pybullet's TinyRenderer, measured against its segmentation mask
 (tests/test_camera.py): it samples at integer viewport coordinates, the left edge of each
@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from visrl.core.validation import check_range
-from visrl.scene.tasks import N_HEADINGS, Task, heading_radians
+from visrl.scene.tasks import CAMERA_HEIGHT, N_HEADINGS, Task, heading_radians
 from visrl.vision.cameras.base import MARKER_OFFSET, MARKER_THICKNESS, NEAR, Camera
 
 
@@ -53,12 +53,11 @@ class RaycastCamera(Camera):
         width: int = 800,
         height: int = 600,
         fov_deg: float = 90.0,
-        camera_height: float = 1.0,
         *,
         column_offset: float = 0.0,
         row_offset: float = 1.0,
     ):
-        super().__init__(task, width, height, fov_deg, camera_height)
+        super().__init__(task, width, height, fov_deg)
         self.column_offset = check_range("column_offset", column_offset, 0.0, 1.0)
         self.row_offset = check_range("row_offset", row_offset, 0.0, 1.0)
         tan_h = math.tan(math.radians(self.fov_deg) / 2.0)
@@ -99,7 +98,7 @@ class RaycastCamera(Camera):
             np.ascontiguousarray(occ[:, 2:] - occ[:, :2]),
             u,
             np.searchsorted(self.edges, np.arange(self.width), side="right").astype(np.int64) - 1,
-            np.array([*scalars, g, self.camera_height, self.row_offset], dtype=np.float64),
+            np.array([*scalars, g, CAMERA_HEIGHT, self.row_offset], dtype=np.float64),
             np.sin(theta),
             np.cos(theta),
         )
