@@ -4,10 +4,7 @@ Coordinates: x East, y North, z up, origin at the room's centre on the floor. He
 integers 0..15, 22.5 deg apart, compass convention: 0 = North (+y), increasing clockwise,
 so heading ``h`` points along ``(sin(theta), cos(theta))`` with ``theta = h * 22.5 deg``.
 
-A :class:`Task` holds what the cameras and the kinematics need: the free space's outline
-(counter-clockwise; its edges are the vertical walls both cameras are built from), the flight
-area the wall-hit check uses (0.1 m inside the side walls, as in the original code) and the
-markers, each with its normal taken from the wall it sits on.
+A :class:`Task` holds what the cameras (the outline's edges are their walls) and the kinematics need.
 
 Corridor (original flight plan, docs/method.md §3.3: "walls 0.1 m beyond the flight area"): the
 stem's side walls at x = +-1.0, the crossbar's end walls at x = +-4.0 and its south walls at
@@ -28,10 +25,9 @@ TASK_NAMES = ("one_goal", "two_goal", "corridor")
 COLOURS = ("red", "blue")
 N_HEADINGS = 16
 
-LOOK_AHEAD = 0.6
-"""Forward move: the point this far ahead must be inside the flight area (original code)."""
-STEP = 0.5
-"""Forward move length in metres (original code)."""
+LOOK_AHEAD = 0.6  # forward move: the point this far ahead (m) must be inside the flight area (original code)
+STEP = 0.5  # forward move length in metres (original code)
+CAMERA_HEIGHT = 1.0  # the drone's camera above the floor (m; reconstruction); markers' centres hang there too
 
 # Random starts: x and y on a 0.1 m lattice in [-3.5, 3.4] (70 values each).
 START_LATTICE = np.arange(-35, 35) / 10.0
@@ -43,29 +39,22 @@ _EPS = 1e-9
 
 @dataclass(frozen=True)
 class Marker:
-    """A coloured rectangle (an A2 sheet in the thesis) on a wall."""
+    """A coloured rectangle (an A2 sheet in the thesis) on a wall; lengths in metres."""
 
-    colour: str
-    """"red" or "blue"."""
-    centre: tuple[float, float]
-    """(x, y) of the marker's centre on the wall face, in metres."""
-    normal: tuple[float, float]
-    """Unit 2-vector from the wall into the room (derived from the wall the marker sits on)."""
-    z: float = 1.0
-    """Height of the marker's centre in metres (reconstruction: the camera height)."""
+    colour: str  # "red" or "blue"
+    centre: tuple[float, float]  # (x, y) of its centre on the wall face
+    normal: tuple[float, float]  # unit vector from the wall into the room (from the wall it sits on)
+    z: float = CAMERA_HEIGHT  # height of its centre
     width: float = 0.42
-    """Horizontal size in metres."""
     height: float = 0.60
-    """Vertical size in metres."""
 
     @property
-    def tangent(self) -> tuple[float, float]:
-        """Unit vector along the wall (the normal turned 90 deg clockwise)."""
+    def tangent(self) -> tuple[float, float]:  # the normal turned 90 deg clockwise
         nx, ny = self.normal
         return (ny, -nx)
 
     def endpoints(self, offset: float = 0.0) -> np.ndarray:
-        """Marker face as a segment ``[[x1, y1], [x2, y2]]``, moved ``offset`` m along the normal."""
+        """Marker face ``[[x1, y1], [x2, y2]]``, moved ``offset`` m along the normal."""
         c = np.asarray(self.centre, float) + offset * np.asarray(self.normal, float)
         t = np.asarray(self.tangent, float) * (self.width / 2.0)
         return np.stack([c - t, c + t])
@@ -75,26 +64,18 @@ class Marker:
 class Task:
     """One room task: free space, flight area, markers, start and goals."""
 
-    name: str
-    """"one_goal", "two_goal" or "corridor"."""
-    outline: np.ndarray
-    """(k, 2) vertices of the free space's boundary, counter-clockwise."""
+    name: str  # one of TASK_NAMES
+    outline: np.ndarray  # (k, 2) vertices of the free space's boundary, counter-clockwise
+    # rectangles (xmin, xmax, ymin, ymax), 0.1 m inside the side walls (original code); inside any: inside
     flight_area: tuple[tuple[float, float, float, float], ...]
-    """Rectangles (xmin, xmax, ymin, ymax); a point is inside if inside any (inclusive)."""
     markers: tuple[Marker, ...]
-    """The coloured markers on the walls."""
-    fixed_start: tuple[float, float, int]
-    """(x, y, heading index) of the fixed start."""
-    goals: tuple[str, ...]
-    """Colours the task must visit (reward's sense); corridor: ("red",), blue is a beacon."""
+    fixed_start: tuple[float, float, int]  # (x, y, heading index)
+    goals: tuple[str, ...]  # colours the task must visit (reward's sense); corridor: ("red",), blue is a beacon
+    # colours summed in the state's colour fraction (one goal: red; two goals and corridor: red + blue)
     fraction_colours: tuple[str, ...]
-    """Colours summed in the state's colour fraction (one goal: red; two goals and corridor: red + blue)."""
-    room_height: float = 3.0
-    """Floor to ceiling, metres."""
-    walls: np.ndarray = field(init=False)
-    """(n, 4) wall segments x1, y1, x2, y2 (the outline's edges; free space on the left)."""
-    area: np.ndarray = field(init=False)
-    """``flight_area`` as a (k, 4) float array (what the compiled kinematics read)."""
+    room_height: float = 3.0  # floor to ceiling, metres
+    walls: np.ndarray = field(init=False)  # (n, 4) x1, y1, x2, y2: the outline's edges, free space on the left
+    area: np.ndarray = field(init=False)  # flight_area as a (k, 4) float array (what compiled code reads)
 
     def __post_init__(self):
         outline = np.asarray(self.outline, dtype=float)
@@ -105,20 +86,17 @@ class Task:
             object.__setattr__(self, name, arr)
 
     def marker(self, colour: str) -> Marker | None:
-        """The task's marker of that colour (None if it has none)."""
         check_choice("colour", colour, COLOURS)
         return next((m for m in self.markers if m.colour == colour), None)
 
     @property
-    def bounds(self) -> tuple[float, float, float, float]:
-        """(xmin, xmax, ymin, ymax) of the outline."""
+    def bounds(self) -> tuple[float, float, float, float]:  # (xmin, xmax, ymin, ymax) of the outline
         (xmin, ymin), (xmax, ymax) = self.outline.min(axis=0), self.outline.max(axis=0)
         return float(xmin), float(xmax), float(ymin), float(ymax)
 
 
 def _marker_on_wall(outline: np.ndarray, colour: str, centre: tuple[float, float]) -> Marker:
-    """A marker whose normal is the left perpendicular (free space is on the left of a
-    counter-clockwise edge) of the outline edge its centre lies on."""
+    """Its normal: the left perpendicular (free space's side) of the outline edge its centre lies on."""
     c = np.asarray(centre, float)
     for a, b in zip(outline, np.roll(outline, -1, axis=0)):
         e = b - a
@@ -134,6 +112,7 @@ _T_SHAPE = np.array(
     [[-1.0, -4.0], [1.0, -4.0], [1.0, 1.9], [4.0, 1.9], [4.0, 4.0], [-4.0, 4.0], [-4.0, 1.9], [-1.0, 1.9]]
 )
 _OPEN_AREA = ((-3.9, 3.9, -4.0, 4.0),)
+_T_AREA = ((-0.9, 0.9, -4.0, 4.0), (-3.9, 3.9, 2.0, 4.0))  # the corridor's stem and crossbar
 # name, outline, flight area, markers (colour, centre on a wall), fixed start, goals, fraction colours;
 # the corridor's marker positions are a reconstruction
 _TASKS = {
@@ -141,65 +120,45 @@ _TASKS = {
     for name, outline, area, markers, start, goals, fraction in (
         ("one_goal", _ROOM, _OPEN_AREA, [("red", (0.0, -4.0))], (0.0, 0.0, 0), ("red",), ("red",)),
         ("two_goal", _ROOM, _OPEN_AREA, [("red", (-4.0, 1.4)), ("blue", (4.0, -1.1))], (0.0, 0.0, 0), COLOURS, COLOURS),
-        (
-            "corridor",
-            _T_SHAPE,
-            ((-0.9, 0.9, -4.0, 4.0), (-3.9, 3.9, 2.0, 4.0)),
-            [("blue", (0.0, 4.0)), ("red", (4.0, 3.0))],
-            (0.0, -3.0, 8),
-            ("red",),
-            COLOURS,
-        ),
+        ("corridor", _T_SHAPE, _T_AREA, [("blue", (0.0, 4.0)), ("red", (4.0, 3.0))], (0.0, -3.0, 8), ("red",), COLOURS),
     )
 }
 assert tuple(_TASKS) == TASK_NAMES
 
 
 def get_task(name: str | Task) -> Task:
-    """The task called ``name`` ("one_goal", "two_goal", "corridor"); a Task is returned as is."""
+    """The task called ``name`` (one of TASK_NAMES); a Task is returned as is."""
     if isinstance(name, Task):
         return name
     check_choice("task", name, TASK_NAMES)
     return _TASKS[name]
 
 
-# ----------------------------------------------------------------------------- headings
-
-
 def check_headings(h) -> np.ndarray:
     """Heading indices as an int array; ValueError unless every one is an integer in 0..15."""
     arr = np.asarray(h)
-    if arr.dtype == bool or not np.issubdtype(arr.dtype, np.integer):
-        if not (np.issubdtype(arr.dtype, np.floating) and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr))):
-            raise ValueError(f"h must be integer heading indices in [0, 15]; got {h!r}")
-    arr = arr.astype(np.int64)
-    if np.any((arr < 0) | (arr >= N_HEADINGS)):
+    # bool is refused (kind "b"); a float NaN fails the rounding, inf the range
+    integral = arr.dtype.kind in "iu" or (arr.dtype.kind == "f" and np.all(arr == np.round(arr)))
+    if not integral or np.any((arr < 0) | (arr >= N_HEADINGS)):
         raise ValueError(f"h must be integer heading indices in [0, 15]; got {h!r}")
-    return arr
+    return arr.astype(np.int64)
 
 
 def heading_radians(h) -> np.ndarray | float:
-    """Compass angle of heading index ``h`` (0 = North, clockwise), in radians."""
     out = check_headings(h) * (2.0 * np.pi / N_HEADINGS)
     return float(out) if np.ndim(out) == 0 else out
 
 
-def _direction_table() -> np.ndarray:
-    theta = np.arange(N_HEADINGS) * (2.0 * np.pi / N_HEADINGS)
-    table = np.stack([np.sin(theta), np.cos(theta)], axis=1)
-    # Exact zeros for the cardinal directions, so flying South does not drift x by 1e-16.
-    table[np.abs(table) < 1e-12] = 0.0
-    table.setflags(write=False)
-    return table
+# (16, 2) unit vectors (dx, dy) = (sin theta, cos theta) of the heading indices, with exact zeros
+# for the cardinal directions, so flying South does not drift x by 1e-16
+_THETA = heading_radians(np.arange(N_HEADINGS))
+_DIRECTIONS = np.stack([np.sin(_THETA), np.cos(_THETA)], axis=1)
+_DIRECTIONS[np.abs(_DIRECTIONS) < 1e-12] = 0.0
+_DIRECTIONS.setflags(write=False)
 
 
-_DIRECTIONS = _direction_table()
-
-
-def heading_vector(h) -> tuple[np.ndarray, np.ndarray]:
-    """Unit vector (dx, dy) = (sin theta, cos theta) of heading index ``h`` (exact 0 for N/E/S/W)."""
-    d = _DIRECTIONS[check_headings(h)]
-    return d[..., 0], d[..., 1]
+def direction_table() -> np.ndarray:
+    return _DIRECTIONS
 
 
 def turn(h, direction) -> np.ndarray:
@@ -210,11 +169,7 @@ def turn(h, direction) -> np.ndarray:
     return (check_headings(h) + d.astype(np.int64)) % N_HEADINGS
 
 
-# ----------------------------------------------------------------------------- positions
-
-
 def in_flight_area(task: Task | str, x, y) -> np.ndarray:
-    """True where (x, y) is inside the task's flight area (boundary included)."""
     task = get_task(task)
     x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
     out = np.empty(x.shape, dtype=bool)
@@ -224,8 +179,7 @@ def in_flight_area(task: Task | str, x, y) -> np.ndarray:
 
 @njit(cache=True)
 def in_area_one(area, x, y):
-    """The flight-area rule for one point: inside some rectangle of ``area`` (k, 4), boundary
-    included (``_EPS`` tolerance); the one implementation, vectorised by :func:`in_flight_area`."""
+    """The flight-area rule (inside some rectangle of ``area``, boundary included): the one implementation."""
     for k in range(area.shape[0]):
         if x >= area[k, 0] - _EPS and x <= area[k, 1] + _EPS and y >= area[k, 2] - _EPS and y <= area[k, 3] + _EPS:
             return True
@@ -239,7 +193,6 @@ def _in_area_batch(area, x, y, out):
 
 
 def wall_distance(task: Task | str, x, y) -> np.ndarray:
-    """Distance (m) from each (x, y) to the nearest wall segment."""
     x1, y1, x2, y2 = get_task(task).walls.T
     px, py = np.asarray(x, dtype=float)[..., None], np.asarray(y, dtype=float)[..., None]
     ex, ey = x2 - x1, y2 - y1
@@ -265,10 +218,8 @@ def check_pose(task: Task | str, x, y) -> None:
     task = get_task(task)
     for name, v in (("x", x), ("y", y)):
         arr = np.asarray(v)
-        if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
-            raise ValueError(f"{name} must be a position in metres; got {arr!r}")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} must be finite; got {arr!r}")
+        if arr.dtype.kind not in "iuf" or not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be a finite position in metres; got {arr!r}")
     xs, ys = (a.ravel() for a in np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float)))
     bad = ~inside_room(task, xs, ys)
     if np.any(bad):
@@ -280,24 +231,19 @@ def check_pose(task: Task | str, x, y) -> None:
         )
 
 
-# ----------------------------------------------------------------------------- kinematics
-
-
-def forward(task: Task | str, x, y, h, look: float = LOOK_AHEAD, step: float = STEP):
-    """Forward action for many drones: ``(x2, y2, hit)``; :func:`forward_one` per drone."""
+def forward(task: Task | str, x, y, h):
     x = np.ascontiguousarray(x, dtype=np.float64)
     y = np.ascontiguousarray(y, dtype=np.float64)
     h = np.ascontiguousarray(check_headings(h))
     x2, y2, hit = np.empty(x.size), np.empty(x.size), np.empty(x.size, dtype=bool)
-    _forward_batch(get_task(task).area, _DIRECTIONS, x.ravel(), y.ravel(), h.ravel(), look, step, x2, y2, hit)
+    _forward_batch(get_task(task).area, _DIRECTIONS, x.ravel(), y.ravel(), h.ravel(), LOOK_AHEAD, STEP, x2, y2, hit)
     return x2.reshape(x.shape), y2.reshape(x.shape), hit.reshape(x.shape)
 
 
 @njit(cache=True)
 def forward_one(area, directions, x, y, h, look, step):
-    """The forward move of one drone: ``(x2, y2, hit)``; refused (hit) when the point ``look``
-    m ahead along heading ``h`` (``directions``: :func:`heading_vector`'s table) is outside
-    the flight area ``area``, else ``step`` m along the heading. The one implementation."""
+    """``(x2, y2, hit)``: refused (hit) when the point ``look`` m ahead is outside the flight area,
+    else ``step`` m along the heading. The one implementation."""
     dx = directions[h, 0]
     dy = directions[h, 1]
     if not in_area_one(area, x + look * dx, y + look * dy):
@@ -311,16 +257,10 @@ def _forward_batch(area, directions, x, y, h, look, step, x2, y2, hit):
         x2[i], y2[i], hit[i] = forward_one(area, directions, x[i], y[i], h[i], look, step)
 
 
-def direction_table() -> np.ndarray:
-    """(16, 2) unit vectors (dx, dy) of the heading indices (read-only; exact 0 for N/E/S/W)."""
-    return _DIRECTIONS
-
-
 def random_starts(task: Task | str, rng: np.random.Generator, n: int):
-    """``n`` random starts ``(x, y, h)`` as arrays, drawn from ``rng`` in this order (documented so
-    others can replay it), per start: repeat { x index = rng.integers(70); y index =
-    rng.integers(70) } until the lattice point (index - 35) / 10 is inside the flight area; then
-    heading = rng.integers(16)."""
+    """``n`` random starts ``(x, y, h)``, drawn in this order (so others can replay it), per start:
+    repeat { x index, y index = rng.integers(70) twice } until START_LATTICE[x], START_LATTICE[y]
+    is inside the flight area; then heading = rng.integers(16)."""
     task = get_task(task)
     n = check_int("n", n, min_value=0)
     if not isinstance(rng, np.random.Generator):

@@ -4,20 +4,17 @@
 ``height``, ``fov_deg``, ``task``). The clean render of a pose is cached (a refused move, the same
 start every episode: no new render); the noise is drawn afresh for every frame (a hovering camera
 still delivers a new noisy image each step). A frame right after a turn is blurred as if the drone
-still yawed at ``turn_yaw_rate`` (reconstruction: the mean rate of a 22.5 deg turn over the 0.75 s
-the thesis waits); callers that know pass ``turned=``, else a drone at an unchanged position since
-the previous call of as many poses, its heading one step away, just turned (a caller mixing calls
-for subsets can hide turns: pass ``turned``, or take frames hovering with ``exposure_s=0``).
-
-:func:`detection_study` measures the rules' per-pixel quality against pybullet's segmentation
-mask (notebook 05); :func:`bench` times render, noise and encoder for ``python -m visrl.bench``.
+still yawed at :data:`TURN_YAW_RATE` (reconstruction: the mean rate of a 22.5 deg turn over the
+0.75 s the thesis waits): a drone at an unchanged position since the previous call of as many
+poses, its heading one step away, just turned (a caller mixing calls for subsets can hide turns:
+take frames hovering with ``exposure_s=0``). Also: notebook 05's detection study and the bench.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import time
-from collections import OrderedDict
 from collections.abc import Sequence
 
 import numpy as np
@@ -25,7 +22,7 @@ import pandas as pd
 
 from visrl.core.progress import progress_bar
 from visrl.core.validation import check_choice, check_int, check_range
-from visrl.scene.tasks import N_HEADINGS, check_headings, get_task
+from visrl.scene.tasks import COLOURS, N_HEADINGS, check_headings, get_task
 from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import RULES, pixel_masks, third_counts
 from visrl.vision.noise import PRESET_COMPONENTS, CameraNoise, preset
@@ -35,12 +32,6 @@ TURN_YAW_RATE = math.radians(22.5) / 0.75
 
 #: Resolution of notebook 05's learning study (also what :func:`bench` times).
 NOTEBOOK_WIDTH, NOTEBOOK_HEIGHT = 80, 60
-
-
-def _generator(rng, name: str) -> np.random.Generator:
-    if not isinstance(rng, np.random.Generator):
-        raise ValueError(f"{name} must be a numpy.random.Generator; got {rng!r}")
-    return rng
 
 
 class NoisyCamera:
@@ -62,8 +53,6 @@ class NoisyCamera:
         width: int = NOTEBOOK_WIDTH,
         height: int = NOTEBOOK_HEIGHT,
         fov_deg: float = 90.0,
-        camera_height: float = 1.0,
-        turn_yaw_rate: float = TURN_YAW_RATE,
         cache_mb: float = 256.0,
         base=None,
     ):
@@ -71,10 +60,9 @@ class NoisyCamera:
         if not isinstance(self.noise, CameraNoise):
             raise ValueError(f"noise must be a visrl.vision.noise.CameraNoise; got {noise!r}")
         self.rule = check_choice("rule", rule, RULES)
-        self.turn_yaw_rate = check_range("turn_yaw_rate", turn_yaw_rate, 0.0, 20.0)
         check_range("cache_mb", cache_mb, 0.0, 65536.0)
         if base is None:
-            base = make_camera("pybullet", task, width, height, fov_deg, camera_height)
+            base = make_camera("pybullet", task, width, height, fov_deg)
         elif (base.width, base.height) != (width, height) or abs(float(base.fov_deg) - float(fov_deg)) > 1e-9:
             raise ValueError(
                 f"base camera must have width={width}, height={height}, fov_deg={fov_deg}; "
@@ -82,68 +70,50 @@ class NoisyCamera:
             )
         if self.noise.yuv422 and base.width % 2:
             raise ValueError(f"width must be even when noise.yuv422 is on; got {width}")
-        self.rng = self.rngs = None
-        if isinstance(rng, (list, tuple)):
-            self.rngs = [_generator(r, "rng[i]") for r in rng]
-        elif rng is not None:
-            self.rng = _generator(rng, "rng")
-        elif self.noise.read_noise > 0 or self.noise.shot_noise > 0:
-            raise ValueError("rng must be a numpy.random.Generator when sensor noise is on; got None")
+        many = isinstance(rng, (list, tuple))
+        for r in rng if many else [rng]:
+            if not isinstance(r, np.random.Generator) and (
+                r is not None or self.noise.read_noise or self.noise.shot_noise
+            ):
+                raise ValueError(f"rng must be a numpy.random.Generator (or a list of them); got {r!r}")
+        self.rng, self.rngs = (None, list(rng)) if many else (rng, None)
         self.base, self.task = base, base.task
         self.width, self.height, self.fov_deg = base.width, base.height, base.fov_deg
-        self.cache_size = int(cache_mb * 2**20 // (3 * self.width * self.height))
-        self._cache: OrderedDict[tuple, np.ndarray] = OrderedDict()
+        # clean renders per pose, least recently used dropped (maxsize 0: no reuse)
+        self.clean_frame = functools.lru_cache(maxsize=int(cache_mb * 2**20 // (3 * self.width * self.height)))(
+            self._render
+        )
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self.renders = 0
-        """clean frames rendered so far"""
-        self.frames = 0
-        """frames delivered so far (renders + reused)"""
+        self.renders = 0  # clean frames rendered so far
+        self.frames = 0  # frames delivered so far (renders + reused)
 
-    def clean_frame(self, x: float, y: float, h: int) -> np.ndarray:
-        """The noise-free RGB render at one pose (cached; read-only)."""
-        key = (float(x), float(y), int(h))
-        img = self._cache.get(key)
-        if img is not None:
-            self._cache.move_to_end(key)
-            return img
-        img = np.ascontiguousarray(self.base.render(*key)[0], dtype=np.uint8)
+    def _render(self, x: float, y: float, h: int) -> np.ndarray:  # read-only: clean_frame caches it
+        img = np.ascontiguousarray(self.base.render(float(x), float(y), int(h))[0], dtype=np.uint8)
         img.setflags(write=False)
         self.renders += 1
-        if self.cache_size:
-            self._cache[key] = img
-            if len(self._cache) > self.cache_size:
-                self._cache.popitem(last=False)
         return img
 
-    def _yaw_rates(self, x: np.ndarray, y: np.ndarray, h: np.ndarray, turned) -> np.ndarray:
-        """``turn_yaw_rate`` for the drones that just turned (given, or inferred from the last call), else 0."""
-        n = x.shape[0]
-        if turned is not None:
-            t = np.asarray(turned)
-            if t.dtype != bool or t.shape != (n,):
-                raise ValueError(f"turned must be a bool array of shape ({n},); got {t.dtype} {t.shape}")
-        elif self._last is not None and self._last[0].shape[0] == n:
+    def _yaw_rates(self, x: np.ndarray, y: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """TURN_YAW_RATE for the drones that just turned (inferred from the last call), else 0."""
+        t = np.zeros(x.shape[0], dtype=bool)
+        if self._last is not None and self._last[0].shape == x.shape:
             lx, ly, lh = self._last
             dh = np.mod(h - lh, N_HEADINGS)
             t = (x == lx) & (y == ly) & ((dh == 1) | (dh == N_HEADINGS - 1))
-        else:
-            t = np.zeros(n, dtype=bool)
         self._last = (x.copy(), y.copy(), h.copy())
-        return np.where(t, self.turn_yaw_rate, 0.0)
+        return np.where(t, TURN_YAW_RATE, 0.0)
 
     def frame(self, x: float, y: float, h: int, yaw_rate: float = 0.0) -> np.ndarray:
-        """One noisy RGB frame (draws noise from the camera's generator)."""
         self.frames += 1
         return self.noise.apply(self.clean_frame(x, y, h), self.rng, yaw_rate=yaw_rate, hfov_deg=self.fov_deg)
 
-    def counts(self, x, y, h, *, turned=None) -> np.ndarray:
-        """Per-third (red, blue) counts ``(n, 3, 2)`` of the encoded noisy frames at heading indices ``h``."""
+    def counts(self, x, y, h) -> np.ndarray:
         x = np.atleast_1d(np.asarray(x, dtype=np.float64))
         y = np.atleast_1d(np.asarray(y, dtype=np.float64))
         h = np.atleast_1d(check_headings(h))
         if not (x.shape == y.shape == h.shape) or x.ndim != 1:
             raise ValueError(f"x, y and h must be 1-D arrays of one shape; got {x.shape}, {y.shape}, {h.shape}")
-        rates = self._yaw_rates(x, y, h, turned)
+        rates = self._yaw_rates(x, y, h)
         out = [third_counts(self.frame(*pose), self.rule) for pose in zip(x, y, h, rates)]
         return np.array(out, dtype=np.int64).reshape(-1, 3, 2)
 
@@ -172,7 +142,7 @@ CONFUSION = ("tp", "fp", "fn")
 
 
 def confusion(mask: np.ndarray, truth: np.ndarray) -> tuple[int, int, int]:
-    """(true positives, false positives, false negatives) of a boolean mask against the truth."""
+    """(true positives, false positives, false negatives) of a boolean mask."""
     mask, truth = np.asarray(mask, dtype=bool), np.asarray(truth, dtype=bool)
     if mask.shape != truth.shape:
         raise ValueError(f"mask and truth must have one shape; got {mask.shape} and {truth.shape}")
@@ -187,12 +157,12 @@ def prf(tp, fp, fn) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def detection_scores(image: np.ndarray, seg: np.ndarray, rule: str) -> dict[str, int]:
-    """Per-pixel confusion counts (``red_tp`` ... ``blue_fn``) of ``rule`` on ``image`` against ``seg`` (1 red, 2 blue)."""
+    """``red_tp`` ... ``blue_fn`` of ``rule`` on ``image`` against ``seg`` (1 red, 2 blue)."""
     masks = pixel_masks(image, rule)
     seg = np.asarray(seg)
     return {
         f"{colour}_{k}": v
-        for label, (colour, mask) in enumerate(zip(("red", "blue"), masks), start=1)
+        for label, (colour, mask) in enumerate(zip(COLOURS, masks), start=1)
         for k, v in zip(CONFUSION, confusion(mask, seg == label))
     }
 
@@ -204,25 +174,15 @@ def detection_study(
     seed_seq: np.random.SeedSequence,
     *,
     n_frames: int = 10,
-    width: int = 320,
-    height: int = 240,
-    fov_deg: float = 90.0,
-    yaw_rate: float = TURN_YAW_RATE,
-    rules: Sequence[str] = RULES,
     base=None,
 ) -> pd.DataFrame:
-    """Confusion counts of each rule for every (pose group, pose, camera model, noise draw, rule).
-
-    Each pose is rendered once; for each camera model (key ``(component, strength)``) and each of
-    ``n_frames`` draws, the same noisy frame is scored by every rule (paired) against the clean
-    render's segmentation mask. One noise stream per (model, pose): ``seed_seq`` with spawn key
-    (model index, pose index) appended. Frames are exposed at ``yaw_rate`` (for the blur).
-    """
+    """Confusion counts per (pose group, pose, camera model, noise draw, rule): each pose rendered once
+    (``base``: default 320 x 240), each noisy frame (blurred at TURN_YAW_RATE) scored by every rule
+    (paired) against the clean render's mask. One noise stream per (model k, pose j): ``seed_seq``'s
+    spawn key + (k, j)."""
     check_int("n_frames", n_frames, min_value=1)
-    for r in rules:
-        check_choice("rules", r, RULES)
     if base is None:
-        base = make_camera("pybullet", task, width=width, height=height, fov_deg=fov_deg)
+        base = make_camera("pybullet", task, width=320, height=240)
     flat = [(g, i, p) for g, ps in poses.items() for i, p in enumerate(ps)]
     renders = [base.render(float(p[0]), float(p[1]), int(p[2])) for _g, _i, p in flat]
     base_key = tuple(seed_seq.spawn_key)
@@ -235,18 +195,11 @@ def detection_study(
             rng = np.random.default_rng(ss)
             rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
             for f in range(n_frames):
-                img = noises[key].apply(rgb, rng, yaw_rate=yaw_rate, hfov_deg=base.fov_deg)
-                for rule in rules:
-                    head = {"group": group, "pose": i, "component": key[0], "strength": key[1], "frame": f}
-                    rows.append({**head, "rule": rule, **detection_scores(img, seg, rule)})
+                img = noises[key].apply(rgb, rng, yaw_rate=TURN_YAW_RATE, hfov_deg=base.fov_deg)
+                head = {"group": group, "pose": i, "component": key[0], "strength": key[1], "frame": f}
+                rows += [{**head, "rule": rule, **detection_scores(img, seg, rule)} for rule in RULES]
     bar.close()
     return pd.DataFrame(rows)
-
-
-def facing_heading(x: float, y: float, target: tuple[float, float]) -> int:
-    """The heading index (0..15) closest to looking from (x, y) at ``target``."""
-    theta = math.atan2(target[0] - x, target[1] - y)  # compass angle: 0 = North, clockwise
-    return int(round(theta / (2 * math.pi / N_HEADINGS))) % N_HEADINGS
 
 
 #: Pose groups of the detection study (one-goal room, red marker at (0, -4)), as positions;
@@ -260,20 +213,24 @@ DETECTION_POSITIONS = {
 
 
 def detection_poses(task=None) -> dict[str, list[tuple[float, float, int]]]:
-    """:data:`DETECTION_POSITIONS` as poses ``(x, y, heading)``, each facing the task's red marker."""
+    """DETECTION_POSITIONS as poses, each at the heading index closest to facing the red marker."""
     task = get_task("one_goal" if task is None else task)
     red = task.marker("red")
     if red is None:
         raise ValueError(f"task must have a red marker; {task.name!r} has none")
-    return {
-        g: [(float(px), float(py), facing_heading(px, py, red.centre)) for px, py in ps]
+    step = 2 * math.pi / N_HEADINGS
+    return {  # atan2(dx, dy): the compass angle, 0 = North, clockwise
+        g: [
+            (float(px), float(py), round(math.atan2(red.centre[0] - px, red.centre[1] - py) / step) % N_HEADINGS)
+            for px, py in ps
+        ]
         for g, ps in DETECTION_POSITIONS.items()
     }
 
 
 def noise_grid(components: Sequence[str], strengths: Sequence[float]) -> dict[tuple[str, float], CameraNoise]:
-    """Camera models keyed ``(component, strength)`` from :func:`visrl.vision.noise.preset`; a component
-    is one of ``PRESET_COMPONENTS``, several joined by ``+`` (all at that strength), or ``"all"``."""
+    """Camera models keyed ``(component, strength)`` from :func:`preset`; a component is one of
+    PRESET_COMPONENTS, several joined by ``+``, or ``"all"``."""
     out = {}
     for comp in components:
         parts = PRESET_COMPONENTS if comp == "all" else tuple(str(comp).split("+"))
@@ -285,13 +242,10 @@ def noise_grid(components: Sequence[str], strengths: Sequence[float]) -> dict[tu
 
 
 def summarize_detection(df: pd.DataFrame, colour: str = "red", n_boot: int = 1000, seed: int = 0) -> pd.DataFrame:
-    """Pooled precision, recall and F1 per (component, strength, rule, group) with 95% intervals.
-
-    Pooled: the counts are summed over poses and frames before the ratios (every pixel weighs the
-    same). Intervals: percentile bootstrap over whole frames (keeping their poses' correlation).
-    Rows with ``group="all"`` pool every pose group.
-    """
-    check_choice("colour", colour, ("red", "blue"))
+    """Precision, recall and F1 per (component, strength, rule, group, also "all"), pooled (counts summed
+    before the ratios: every pixel weighs the same), with 95 % percentile-bootstrap intervals over
+    whole frames (keeping their poses' correlation)."""
+    check_choice("colour", colour, COLOURS)
     check_int("n_boot", n_boot, min_value=1)
     cols = [f"{colour}_{k}" for k in CONFUSION]
     rng = np.random.default_rng(seed)

@@ -10,42 +10,32 @@ from visrl.core.validation import check_int, check_range
 from visrl.scene.tasks import Task, check_pose, get_task, heading_radians
 from visrl.vision.encoder import third_edges
 
-MAX_SIDE = 4096
-"""Largest accepted image width or height (a TinyRenderer frame of 4096 x 4096 already takes minutes)."""
+MAX_SIDE = 4096  # largest image width or height (a TinyRenderer frame of 4096 x 4096 already takes minutes)
+# clip planes (m): nearer than any pose the kinematics reach, farther than the room's diagonal
 NEAR, FAR = 0.01, 30.0
-"""Clip planes in metres: nearer than any pose the kinematics reach, farther than the room's diagonal."""
-
-
-def vertical_fov_deg(fov_deg: float, width: int, height: int) -> float:
-    """Vertical field of view of a pinhole camera with horizontal ``fov_deg`` and aspect W / H.
-
-    pybullet's ``computeProjectionMatrixFOV`` takes the VERTICAL field of view, while the
-    project specifies the horizontal one (90 deg at 4:3 is about 73.7 deg vertical).
-    """
-    return math.degrees(2.0 * math.atan(math.tan(math.radians(fov_deg) / 2.0) * height / width))
+# marker faces sit this far (m) in front of their wall, in both cameras, so the depth test never ties
+MARKER_OFFSET = 0.002
+# markers are boxes this thick (m); at grazing angles their side faces are visible, and counted
+MARKER_THICKNESS = 0.001
 
 
 class Camera:
-    """Common part of the ray-cast and pybullet cameras: the validated ``task``, ``width``, ``height``,
-    ``fov_deg`` (horizontal), ``vfov_deg`` (vertical), ``camera_height`` and ``edges`` (of the thirds)."""
+    """Common part of the ray-cast and pybullet cameras; ``fov_deg`` is the horizontal field of view."""
 
-    kind = "base"
-
-    def __init__(
-        self, task: Task | str, width: int = 800, height: int = 600, fov_deg: float = 90.0, camera_height: float = 1.0
-    ):
+    def __init__(self, task: Task | str, width: int = 800, height: int = 600, fov_deg: float = 90.0):
         self.task = get_task(task)
         self.width = check_int("width", width, min_value=3, max_value=MAX_SIDE)
         self.height = check_int("height", height, min_value=2, max_value=MAX_SIDE)
         self.fov_deg = check_range("fov_deg", fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
-        self.camera_height = check_range(
-            "camera_height", camera_height, 0.0, self.task.room_height, lo_open=True, hi_open=True
+        # pybullet's computeProjectionMatrixFOV takes the VERTICAL field of view, the project specifies
+        # the horizontal one (90 deg at 4:3 is about 73.7 deg vertical)
+        self.vfov_deg = math.degrees(
+            2.0 * math.atan(math.tan(math.radians(self.fov_deg) / 2.0) * self.height / self.width)
         )
-        self.vfov_deg = vertical_fov_deg(self.fov_deg, self.width, self.height)
         self.edges = third_edges(self.width)
 
     def poses(self, x, y, h=None, heading_rad=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Validated 1-D arrays ``(x, y, theta)``; exactly one of ``h`` (index 0..15) or ``heading_rad``."""
+        """Validated 1-D ``(x, y, theta)``; exactly one of ``h`` (index 0..15) or ``heading_rad`` (compass)."""
         if (h is None) == (heading_rad is None):
             raise ValueError("give exactly one of h (heading index 0..15) or heading_rad (compass radians)")
         if h is not None:
@@ -59,16 +49,11 @@ class Camera:
         check_pose(self.task, x, y)
         return x, y, theta
 
-    def counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:  # pragma: no cover - abstract
-        raise NotImplementedError
-
-    def counts_trusted(self, x, y, h) -> np.ndarray:
-        """:meth:`counts` for poses the room's kinematics produced (float ``x``, ``y`` inside
-        the room, int heading indices ``h``); a camera may skip its checks here."""
+    def counts_trusted(self, x, y, h) -> np.ndarray:  # poses the kinematics produced: a camera may skip checks
         return self.counts(x, y, h)
 
-    def close(self) -> None:
-        """Release resources (the pybullet client); the ray caster has none."""
+    def close(self) -> None:  # the pybullet client; the ray caster has nothing to release
+        pass
 
     def __enter__(self):
         return self

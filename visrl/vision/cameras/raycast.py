@@ -8,7 +8,7 @@ rasterises it:
 
 * column ``c`` samples the ray ``forward + u_c * right``, ``u_c = (2 (c + column_offset) / W - 1) tan(hfov / 2)``;
 * row ``r`` (0 at the top) samples ``ndc_y = 1 - 2 (r + row_offset) / H``, and height ``z`` on
-  the hit plane projects to ``ndc_y = (z - camera_height) / (s tan(vfov / 2))``.
+  the hit plane projects to ``ndc_y = (z - CAMERA_HEIGHT) / (s tan(vfov / 2))``.
 
 The offsets default to pybullet's TinyRenderer, measured against its segmentation mask
 (tests/test_camera.py): it samples at integer viewport coordinates, the left edge of each
@@ -31,18 +31,12 @@ import numpy as np
 from numba import njit
 
 from visrl.core.validation import check_range
-from visrl.scene.tasks import N_HEADINGS, Task
-from visrl.vision.cameras.base import NEAR, Camera
-
-MARKER_OFFSET = 0.002
-"""Marker faces sit this far in front of their wall (metres), in both cameras, so the depth test never ties."""
-MARKER_THICKNESS = 0.001
-"""Markers are boxes this thick (metres); at grazing angles their side faces are visible, and counted."""
+from visrl.scene.tasks import CAMERA_HEIGHT, N_HEADINGS, Task, heading_radians
+from visrl.vision.cameras.base import MARKER_OFFSET, MARKER_THICKNESS, NEAR, Camera
 
 
 def _cast(acx, acy, dx, dy, e0, e1):
-    """``(s, hit)`` of rays ``(dx, dy)`` against the segment ``a + t e`` (``acx, acy``: ``a`` minus the
-    ray's origin): the ray parameter, and whether 0 <= t <= 1 beyond the near plane."""
+    """``(s, hit)`` of rays ``(dx, dy)`` against the segment ``a + t e`` (``ac``: ``a`` minus the ray's origin)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         denom = dx * e1 - dy * e0
         s = (acx * e1 - acy * e0) / denom
@@ -51,13 +45,7 @@ def _cast(acx, acy, dx, dy, e0, e1):
 
 
 class RaycastCamera(Camera):
-    """Per-column ray caster giving per-third red and blue marker pixel counts for many poses.
-
-    ``marker_offset``: the marker faces' distance in front of their wall (m). ``column_offset``,
-    ``row_offset``: where in each pixel the renderer samples, in pixels from the left / top edge.
-    """
-
-    kind = "raycast"
+    """``column_offset``, ``row_offset``: where in each pixel the renderer samples (module docstring)."""
 
     def __init__(
         self,
@@ -65,14 +53,11 @@ class RaycastCamera(Camera):
         width: int = 800,
         height: int = 600,
         fov_deg: float = 90.0,
-        camera_height: float = 1.0,
         *,
-        marker_offset: float = MARKER_OFFSET,
         column_offset: float = 0.0,
         row_offset: float = 1.0,
     ):
-        super().__init__(task, width, height, fov_deg, camera_height)
-        self.marker_offset = check_range("marker_offset", marker_offset, 0.0, 0.05)
+        super().__init__(task, width, height, fov_deg)
         self.column_offset = check_range("column_offset", column_offset, 0.0, 1.0)
         self.row_offset = check_range("row_offset", row_offset, 0.0, 1.0)
         tan_h = math.tan(math.radians(self.fov_deg) / 2.0)
@@ -80,9 +65,9 @@ class RaycastCamera(Camera):
         g = 1.0 / math.tan(math.radians(self.vfov_deg) / 2.0)
         params, corners = [], []
         for m in self.task.markers:
-            # A thin box: front face marker_offset in front of the wall, side faces MARKER_THICKNESS
+            # A thin box: front face MARKER_OFFSET in front of the wall, side faces MARKER_THICKNESS
             # deep (pybullet draws them; at grazing angles they add a column).
-            front = m.endpoints(self.marker_offset)
+            front = m.endpoints(MARKER_OFFSET)
             e = front[1] - front[0]
             back = -MARKER_THICKNESS * np.asarray(m.normal, float)
             params.append([*front[0], *e, *m.tangent, np.hypot(*e), *back, m.colour == "blue", m.z, m.height])
@@ -97,12 +82,10 @@ class RaycastCamera(Camera):
         # Only walls whose line has free space on both sides can come between a pose and a marker:
         # a wall with the whole outline on its free side (every wall of the convex rooms) is crossed
         # only beyond the marker (poses are strictly inside, markers 1-2 mm in front of their wall).
-        w, o = self.task.walls, self.task.outline
-        side = (w[:, None, 2] - w[:, None, 0]) * (o[None, :, 1] - w[:, None, 1]) - (w[:, None, 3] - w[:, None, 1]) * (
-            o[None, :, 0] - w[:, None, 0]
-        )
-        occ = w[np.any(side < -1e-9, axis=1)]
-        theta = np.arange(N_HEADINGS) * (2.0 * np.pi / N_HEADINGS)
+        w = self.task.walls
+        e, d = w[:, None, 2:] - w[:, None, :2], self.task.outline[None] - w[:, None, :2]  # edge, edge start -> vertex
+        occ = w[np.any(e[..., 0] * d[..., 1] - e[..., 1] * d[..., 0] < -1e-9, axis=1)]
+        theta = heading_radians(np.arange(N_HEADINGS))
         scalars = [self.width / (2.0 * tan_h), self.width / 2.0 - self.column_offset, self.width, self.height]
         self.tables = (
             np.ascontiguousarray(corners[:, 0]),
@@ -115,26 +98,18 @@ class RaycastCamera(Camera):
             np.ascontiguousarray(occ[:, 2:] - occ[:, :2]),
             u,
             np.searchsorted(self.edges, np.arange(self.width), side="right").astype(np.int64) - 1,
-            np.array([*scalars, g, self.camera_height, self.row_offset], dtype=np.float64),
+            np.array([*scalars, g, CAMERA_HEIGHT, self.row_offset], dtype=np.float64),
             np.sin(theta),
             np.cos(theta),
         )
-        """what :func:`raycast_one` reads: per marker the hull corners (x, y), face (a, e, tangent,
-        width, back), colour and z extent; the occluding walls (a, e); per column u and third; the
-        scalars; and the sin / cos of the 16 headings (the compiled room loop reads them too)"""
+        # what raycast_one reads; the compiled room loop reads the headings' sin / cos (11, 12) too
 
     def counts_trusted(self, x, y, h) -> np.ndarray:
-        """:meth:`counts` without validation, for the poses the kinematics produce (float ``x``, ``y``
-        strictly inside the room, int heading indices ``h``): the engine's per-step call, where the
-        pose check alone cost more than the cast."""
+        """:meth:`counts` unvalidated, for the engine's per-step call: the pose check cost more than the cast."""
         return self._interval_counts(x, y, self.tables[11][h], self.tables[12][h])
 
     def counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:
-        """Per-third (left, centre, right) (red, blue) marker pixel counts, int array ``(n, 3, 2)``.
-
-        Poses: ``x``, ``y`` in metres and either ``h`` (heading indices 0..15) or ``heading_rad=``
-        (compass radians, 0 = North, clockwise); all broadcast to ``n``.
-        """
+        """Per-third (red, blue) marker pixel counts ``(n, 3, 2)``; ``h`` heading indices or ``heading_rad``."""
         x, y, theta = self.poses(x, y, h, heading_rad)
         return self._interval_counts(x, y, np.sin(theta), np.cos(theta))
 
@@ -145,8 +120,8 @@ class RaycastCamera(Camera):
         return out
 
     def column_counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:
-        """Marker pixels per column, int ``(n, W, 2)`` (red, blue): every column cast against every
-        marker and tested against every wall; the plain reference :meth:`counts` is tested against."""
+        """Marker pixels per column ``(n, W, 2)``, every column cast against every marker and wall: the
+        plain reference :meth:`counts` is tested against."""
         x, y, theta = self.poses(x, y, h, heading_rad)
         sin, cos = np.sin(theta)[:, None], np.cos(theta)[:, None]
         u = self.tables[8][None, :]
@@ -180,8 +155,7 @@ class RaycastCamera(Camera):
 
 @njit(cache=True, error_model="numpy")
 def raycast_one(x, y, sn, cs, tables, out):
-    """Per-third (red, blue) counts of one pose into ``out`` (3, 2), casting only the columns whose
-    ray can meet a marker: the one fast implementation (:meth:`RaycastCamera.counts`, the room loop).
+    """One pose's counts into ``out`` (3, 2), casting only the columns whose ray can meet a marker.
 
     Per marker, columns ``lo..hi`` are bounded by the projection of the hull's corners in front of
     the camera; if the hull straddles the camera plane, the interval opens to the image edge on
@@ -226,17 +200,8 @@ def raycast_one(x, y, sn, cs, tables, out):
             continue
         # -- per marker, as the reference computes it per pose (element by element: numba's
         # unpacking of an array row is a measured 20 % slower here)
-        a0, a1, e0, e1, t0, t1, mwidth, b0, b1 = (
-            m_params[mk, 0],
-            m_params[mk, 1],
-            m_params[mk, 2],
-            m_params[mk, 3],
-            m_params[mk, 4],
-            m_params[mk, 5],
-            m_params[mk, 6],
-            m_params[mk, 7],
-            m_params[mk, 8],
-        )
+        a0, a1, e0, e1, t0 = m_params[mk, 0], m_params[mk, 1], m_params[mk, 2], m_params[mk, 3], m_params[mk, 4]
+        t1, mwidth, b0, b1 = m_params[mk, 5], m_params[mk, 6], m_params[mk, 7], m_params[mk, 8]
         acx = a0 - x
         acy = a1 - y
         along = (x - a0) * t0 + (y - a1) * t1
