@@ -8,7 +8,6 @@ from visrl.room.controllers import (
     OPTION,
     RIGHT,
     RolloutParams,
-    rule_action,
     rule_actions,
     summarize,
 )
@@ -45,12 +44,12 @@ ONE_GOAL_CASES = [
 
 @pytest.mark.parametrize("state, expected", ONE_GOAL_CASES)
 def test_one_goal_rules(state, expected):
-    assert rule_action(state, n_goals=1) == expected
+    assert rule_actions(state, n_goals=1)[0] == expected
 
 
 def test_without_option_nothing_seen_is_a_right_turn():
-    assert rule_action((0, 0, 0, 0, 0, 0), n_goals=1, use_option=False) == RIGHT
-    assert rule_action((0, 0, 0, 0, 1, 0), n_goals=2, use_option=False) == RIGHT
+    assert rule_actions((0, 0, 0, 0, 0, 0), n_goals=1, use_option=False)[0] == RIGHT
+    assert rule_actions((0, 0, 0, 0, 1, 0), n_goals=2, use_option=False)[0] == RIGHT
     # the flag changes nothing else
     states = np.array([s for s, _ in ONE_GOAL_CASES if any(s[:3])])
     np.testing.assert_array_equal(rule_actions(states, 1, False), rule_actions(states, 1, True))
@@ -93,7 +92,7 @@ TWO_GOAL_CASES = [
 
 @pytest.mark.parametrize("state, expected", TWO_GOAL_CASES)
 def test_two_goal_rules(state, expected):
-    assert rule_action(state, n_goals=2) == expected
+    assert rule_actions(state, n_goals=2)[0] == expected
 
 
 def test_two_goal_logic_equals_one_goal_logic_when_nothing_is_visited_and_only_red_is_seen():
@@ -103,7 +102,7 @@ def test_two_goal_logic_equals_one_goal_logic_when_nothing_is_visited_and_only_r
 
 def test_vectorised_equals_scalar():
     states = np.array([s for s, _ in TWO_GOAL_CASES])
-    np.testing.assert_array_equal(rule_actions(states, 2), [rule_action(s, 2) for s in states])
+    np.testing.assert_array_equal(rule_actions(states, 2), [rule_actions(s, 2)[0] for s in states])
     assert rule_actions(states, 2).dtype == np.int64
 
 
@@ -120,7 +119,7 @@ def test_vectorised_equals_scalar():
 )
 def test_bad_states(state, n_goals, match):
     with pytest.raises(ValueError, match=match):
-        rule_action(state, n_goals)
+        rule_actions(state, n_goals)[0]
 
 
 def test_bad_arguments():
@@ -132,8 +131,6 @@ def test_bad_arguments():
         rule_actions([(0, 1, 0, 1, 0)], 1)
     with pytest.raises(ValueError, match="states must hold integers"):
         rule_actions([(0, 1, 0.5, 1, 0, 0)], 1)
-    with pytest.raises(ValueError, match="state must be one"):
-        rule_action([(0, 1, 0, 1, 0, 0)], 1)
     with pytest.raises(ValueError, match="max_steps must be an integer"):
         RolloutParams(max_steps=0)
 

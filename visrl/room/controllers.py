@@ -20,12 +20,9 @@ Two choices the thesis leaves open, kept explicit here (**reconstruction**):
 * goal in left and right but not centre (``1,0,1`` for one colour: impossible for a single
   unoccluded marker) is treated like "all three columns": forward.
 
-:func:`rule_actions` is the pure, vectorised state -> action map (testable without the
-room). :func:`rollout` flies the controller from many starts at once in a room task with
-the ray-cast camera and stops an episode as soon as it is provably in a deterministic
-loop (see :func:`rollout` for how the loop test is made exact). :func:`rule_based_episodes`
-returns the per-episode table for fixed and random starts and :func:`summarize` the means
-with and without looped episodes (the thesis excluded looped episodes from its mean).
+The thesis excluded looped episodes from its mean: :func:`rollout` stops an episode as soon
+as it is provably in a deterministic loop, and :func:`summarize` reports the means with and
+without them.
 """
 
 from __future__ import annotations
@@ -36,7 +33,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
-from visrl.core.validation import check_bool, check_choice, check_int
+from visrl.core.validation import check_bool, check_choice, check_int, check_range
 from visrl.room.autopilot import agent_time
 from visrl.room.model import RoomModel
 from visrl.room.rules import FORWARD, LEFT, OPTION, RIGHT
@@ -47,6 +44,9 @@ CONTROLLER_TASKS = ("one_goal", "two_goal")
 """tasks the thesis defines a rule-based controller for (docs/method.md §7.1) (``rule_based_episodes``)"""
 ROLLOUT_TASKS = CONTROLLER_TASKS + ("corridor",)
 """tasks ``rollout`` can fly: the corridor gets the two-goal rule set (its state shows red and blue)"""
+
+EPISODE_COLUMNS = ("steps", "success", "looped", "loop_length", "n_forward", "n_turn", "n_wall_hits")
+"""the per-episode results of :func:`rollout` that the episode tables keep"""
 
 # Column-value patterns (left, centre, right) of the goal colour, as 3-bit masks
 # (4 = left, 2 = centre, 1 = right) -> action when the colour fraction is below 3.
@@ -66,27 +66,27 @@ _PATTERN_ACTION = np.array(
 )
 
 
+_STATE_LIMITS = {  # columns of (l, c, r, f, g, h) and their largest value
+    "column values (l, c, r)": (slice(0, 3), 2),
+    "colour fraction f": (slice(3, 4), 4),
+    "goals visited g": (slice(4, 5), 3),
+    "hit wall h": (slice(5, 6), 1),
+}
+
+
 def _as_states(states) -> np.ndarray:
-    arr = np.asarray(states)
-    if arr.ndim == 1:
-        arr = arr[None, :]
+    arr = np.atleast_2d(states)
     if arr.ndim != 2 or arr.shape[1] != 6:
         raise ValueError(f"states must have shape (6,) or (n, 6) (l, c, r, f, g, h); got shape {np.shape(states)}")
-    if not np.issubdtype(arr.dtype, np.integer):
-        if not (np.issubdtype(arr.dtype, np.floating) and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr))):
-            raise ValueError(f"states must hold integers; got dtype {arr.dtype}")
-        arr = arr.astype(np.int64)
-    limits = {
-        "column values (l, c, r)": (slice(0, 3), 2),
-        "colour fraction f": (slice(3, 4), 4),
-        "goals visited g": (slice(4, 5), 3),
-        "hit wall h": (slice(5, 6), 1),
-    }
-    for what, (cols, hi) in limits.items():
-        part = arr[:, cols]
-        if np.any((part < 0) | (part > hi)):
-            raise ValueError(f"states: {what} must be in [0, {hi}]; got {part[(part < 0) | (part > hi)][:5].tolist()}")
-    return arr.astype(np.int64, copy=False)
+    floats = np.issubdtype(arr.dtype, np.floating) and np.isfinite(arr).all()
+    if not (np.issubdtype(arr.dtype, np.integer) or (floats and np.array_equal(arr, np.round(arr)))):
+        raise ValueError(f"states must hold integers; got dtype {arr.dtype}")
+    arr = arr.astype(np.int64)
+    for what, (cols, hi) in _STATE_LIMITS.items():
+        bad = (arr[:, cols] < 0) | (arr[:, cols] > hi)
+        if bad.any():
+            raise ValueError(f"states: {what} must be in [0, {hi}]; got {arr[:, cols][bad][:5].tolist()}")
+    return arr
 
 
 def rule_actions(states, n_goals: int, use_option: bool = True) -> np.ndarray:
@@ -124,54 +124,35 @@ def rule_actions(states, n_goals: int, use_option: bool = True) -> np.ndarray:
     return actions.astype(np.int64)
 
 
-def rule_action(state, n_goals: int, use_option: bool = True) -> int:
-    """:func:`rule_actions` for a single state tuple."""
-    arr = np.asarray(state)
-    if arr.shape != (6,):
-        raise ValueError(f"state must be one (l, c, r, f, g, h) tuple of 6 integers; got shape {arr.shape}")
-    return int(rule_actions(arr, n_goals, use_option)[0])
-
-
 # ---------------------------------------------------------------------------
 # Flying the controller in a room task
 
 
-@dataclass
+@dataclass(frozen=True)
 class RolloutParams:
     """How the rule-based controller is flown in the room."""
 
-    max_steps: int = 5000
-    """step limit per episode (docs/method.md §6.6)"""
-    use_option: bool = True
-    """report "nothing seen" steps as the option (3) instead of a right turn (2); same motion"""
-    width: int = 800
-    """camera image width (px); thresholds scale with width x height"""
+    max_steps: int = 5000  # step limit per episode (docs/method.md §6.6)
+    use_option: bool = True  # "nothing seen" steps reported as the option (3), not a right turn (2)
+    width: int = 800  # camera image (px); thresholds scale with width x height
     height: int = 600
-    """camera image height (px)"""
-    fov_deg: float = 90.0
-    """horizontal field of view (deg) (reconstruction, docs/method.md §4.1)"""
-    record_actions: bool = False
-    """keep every episode's action sequence (for time computations and plots)"""
-    record_paths: bool = False
-    """keep every episode's (x, y) after each step, start included (for trajectory plots)"""
+    fov_deg: float = 90.0  # horizontal field of view (reconstruction, docs/method.md §4.1)
+    record_actions: bool = False  # keep every episode's action sequence
+    record_paths: bool = False  # keep every episode's (x, y) after each step, start included
 
     def __post_init__(self):
         check_int("max_steps", self.max_steps, min_value=1)
-        check_bool("use_option", self.use_option)
         check_int("width", self.width, min_value=3)
         check_int("height", self.height, min_value=1)
-        check_bool("record_actions", self.record_actions)
-        check_bool("record_paths", self.record_paths)
+        check_range("fov_deg", self.fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
+        for name in ("use_option", "record_actions", "record_paths"):
+            check_bool(name, getattr(self, name))
 
 
 def rule_set_goals(task) -> int:
-    """Which rule set flies ``task``: 1 (red only) or 2 goals, by the marker colours its state shows.
-
-    The corridor shows red and blue (the beacon) but counts only red as a goal; its state is
-    the two-goal state, so it gets the two-goal rules (reconstruction: the thesis defines the
-    controller for one and two goals only). It steers at the first coloured column from the
-    left, so it heads for the beacon up the stem until the red goal comes into view.
-    """
+    """Which rule set flies ``task``: 1 (red only) or 2 goals, by the marker colours its state
+    shows. The corridor shows red and the blue beacon, so it gets the two-goal rules
+    (reconstruction: the thesis defines the controller for one and two goals only)."""
     return len({m.colour for m in task.markers})
 
 
@@ -312,35 +293,22 @@ def rule_based_episodes(
     """Per-episode results of the rule-based controller from the fixed start and ``n_random``
     random starts of "one_goal" or "two_goal", drawn with ``visrl.scene.tasks.random_starts``
     from the env stream of run 0 of ``seed`` (the controller itself is deterministic). One row
-    per episode: task, start ("fixed"/"random"), episode, x0, y0, h0, steps, success, looped,
-    loop_length, n_forward, n_turn, n_wall_hits, time_s (docs/method.md §3.6 durations, no settle).
+    per episode: task, start ("fixed"/"random"), episode, x0, y0, h0, the :data:`EPISODE_COLUMNS`
+    and time_s (docs/method.md §3.6 durations, no settle).
     """
     check_choice("task_name", task_name, CONTROLLER_TASKS)
     check_int("n_random", n_random, min_value=0)
     check_int("seed", seed, min_value=0)
     task = get_task(task_name)
     fx, fy, fh = task.fixed_start
-    xs, ys, hs, kinds = [float(fx)], [float(fy)], [int(fh)], ["fixed"]
+    x, y, h = np.array([fx], dtype=float), np.array([fy], dtype=float), np.array([fh], dtype=np.int64)
     if n_random:
         _, env_ss = split_run_seed(run_seed_sequences(seed, 1)[0])
         rx, ry, rh = random_starts(task, make_rng(env_ss), n_random)
-        xs += list(np.asarray(rx, dtype=float))
-        ys += list(np.asarray(ry, dtype=float))
-        hs += list(np.asarray(rh, dtype=np.int64))
-        kinds += ["random"] * n_random
-    res = rollout(task, np.array(xs), np.array(ys), np.array(hs, dtype=np.int64), params=params, camera=camera)
-    df = pd.DataFrame(
-        {
-            "task": task_name,
-            "start": kinds,
-            "episode": np.r_[0, np.arange(n_random)],
-            "x0": xs,
-            "y0": ys,
-            "h0": hs,
-        }
-    )
-    for key in ("steps", "success", "looped", "loop_length", "n_forward", "n_turn", "n_wall_hits"):
-        df[key] = res[key]
+        x, y, h = np.r_[x, rx], np.r_[y, ry], np.r_[h, rh].astype(np.int64)
+    res = rollout(task, x, y, h, params=params, camera=camera)
+    starts = {"start": ["fixed"] + ["random"] * n_random, "episode": np.r_[0, np.arange(n_random)]}
+    df = pd.DataFrame({"task": task_name, **starts, "x0": x, "y0": y, "h0": h, **{k: res[k] for k in EPISODE_COLUMNS}})
     df["time_s"] = agent_time(n_forward=res["n_forward"], n_turn=res["n_turn"])
     return df
 
@@ -360,25 +328,19 @@ def summarize(episodes: pd.DataFrame, max_steps: int = 5000) -> pd.DataFrame:
         raise ValueError(f"episodes must have columns {sorted(need)}; missing {sorted(missing)}")
     check_int("max_steps", max_steps, min_value=1)
 
-    def one(gr: pd.DataFrame) -> pd.Series:
+    def one(gr: pd.DataFrame) -> dict:
         ok = ~gr["looped"].to_numpy(bool)
-        steps_lim = np.where(ok, gr["steps"], max_steps)
-        return pd.Series(
-            {
-                "n_episodes": len(gr),
-                "n_looped": int((~ok).sum()),
-                "n_step_limit": int((ok & ~gr["success"].to_numpy(bool)).sum()),
-                "looped_fraction": float((~ok).mean()),
-                "success_rate": float(gr["success"].mean()),
-                "mean_steps_excl_loops": float(gr["steps"][ok].mean()) if ok.any() else float("nan"),
-                "mean_steps_loops_at_limit": float(steps_lim.mean()),
-                "mean_time_s_excl_loops": float(gr["time_s"][ok].mean()) if ok.any() else float("nan"),
-            }
-        )
+        return {
+            "n_episodes": len(gr),
+            "n_looped": int((~ok).sum()),
+            "n_step_limit": int((ok & ~gr["success"].to_numpy(bool)).sum()),
+            "looped_fraction": float((~ok).mean()),
+            "success_rate": float(gr["success"].mean()),
+            "mean_steps_excl_loops": float(gr["steps"][ok].mean()) if ok.any() else float("nan"),
+            "mean_steps_loops_at_limit": float(np.where(ok, gr["steps"], max_steps).mean()),
+            "mean_time_s_excl_loops": float(gr["time_s"][ok].mean()) if ok.any() else float("nan"),
+        }
 
-    rows = [dict(task=t, start=s, **one(gr)) for (t, s), gr in episodes.groupby(["task", "start"], sort=False)]
-    out = pd.DataFrame(rows)
-    out["n_episodes"] = out["n_episodes"].astype(int)
-    out["n_looped"] = out["n_looped"].astype(int)
-    out["n_step_limit"] = out["n_step_limit"].astype(int)
-    return out
+    return pd.DataFrame(
+        [dict(task=t, start=s, **one(gr)) for (t, s), gr in episodes.groupby(["task", "start"], sort=False)]
+    )

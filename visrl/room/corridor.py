@@ -13,57 +13,30 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from visrl.core.validation import check_range
-from visrl.room.controllers import RolloutParams, rollout
+from visrl.room.controllers import EPISODE_COLUMNS, RolloutParams, rollout
 from visrl.room.engine import RoomCondition
 from visrl.scene.tasks import get_task
 
 
 def corridor_condition(n_episodes: int = 500, epsilon_every: int = 50, **fields):
     """The corridor training condition: two-goal agent (extended actions), fixed start."""
-
     return RoomCondition(
         task="corridor", actions="extended", start="fixed", n_episodes=n_episodes, epsilon_every=epsilon_every, **fields
     )
 
 
-def rule_based_corridor(
-    x0,
-    y0,
-    h0,
-    *,
-    max_steps: int = 5000,
-    width: int = 800,
-    height: int = 600,
-    fov_deg: float = 90.0,
-    camera=None,
-    record_paths: bool = False,
-) -> pd.DataFrame:
-    """Fly the two-goal rule-based controller in the corridor from each start until the red
-    goal is visited, the episode provably loops, or ``max_steps``.
-
-    The flight is :func:`visrl.room.controllers.rollout` (exact loop detection, the environment's
-    own step rules); this returns it as one row per start: x0, y0, h0, steps, success,
-    looped, loop_length, n_forward, n_turn, n_wall_hits, and ``path`` (list of (x, y) after
-    every step, start included) with ``record_paths``.
+def rule_based_corridor(x0, y0, h0, *, camera=None, **params) -> pd.DataFrame:
+    """Fly the two-goal rule-based controller in the corridor from each start
+    (:func:`visrl.room.controllers.rollout`; ``params``: fields of
+    :class:`~visrl.room.controllers.RolloutParams`) until the red goal is visited, the episode
+    provably loops, or ``max_steps``. One row per start: x0, y0, h0, the
+    :data:`~visrl.room.controllers.EPISODE_COLUMNS`, and ``path`` (list of (x, y) after every
+    step, start included) with ``record_paths``.
     """
-
-    check_range("fov_deg", fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
-    params = RolloutParams(
-        max_steps=max_steps, use_option=True, width=width, height=height, fov_deg=fov_deg, record_paths=record_paths
-    )
-    starts = {
-        "x0": np.array(x0, dtype=float).ravel(),
-        "y0": np.array(y0, dtype=float).ravel(),
-        "h0": np.array(h0).ravel(),
-    }
-    res = rollout(get_task("corridor"), starts["x0"], starts["y0"], starts["h0"], params=params, camera=camera)
-    df = pd.DataFrame(
-        {
-            **starts,
-            **{k: res[k] for k in ("steps", "success", "looped", "loop_length", "n_forward", "n_turn", "n_wall_hits")},
-        }
-    )
-    if record_paths:
+    params = RolloutParams(**params)
+    starts = {"x0": np.ravel(x0).astype(float), "y0": np.ravel(y0).astype(float), "h0": np.ravel(h0)}
+    res = rollout(get_task("corridor"), *starts.values(), params=params, camera=camera)
+    df = pd.DataFrame({**starts, **{k: res[k] for k in EPISODE_COLUMNS}})
+    if params.record_paths:
         df["path"] = [[tuple(p) for p in path] for path in res["paths"]]
     return df

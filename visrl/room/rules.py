@@ -1,21 +1,10 @@
-"""The room's step rules and constants, each defined once (thesis §4).
-
-- names: :data:`ACTION_SETS`, :data:`START_MODES`, :data:`REWARDS`, the
-  action constants and :data:`ACTION_NAMES`, :data:`N_ACTIONS` (tasks are
-  :data:`visrl.scene.tasks.TASK_NAMES`, headings :data:`visrl.scene.tasks.N_HEADINGS`, the
-  state's radix and size :data:`visrl.vision.encoder.RADIX` / ``N_STATES``, cameras
-  :data:`visrl.vision.cameras.factory.KINDS`);
-- :func:`reward_one`: the reward with all its terms (base -10/-20/-15, wall hit -100, the
-  vision terms computed with the goals visited *before* the step, +100 per new goal), the
-  ``"flat"`` penalty variant and the corridor variant;
-- :func:`goals_one`: the goals-visited update (bit 1 red, bit 2 blue; only the task's
-  goals count, so the corridor's blue beacon is never "visited");
-- :func:`terminal_one`: every goal of the task visited;
-- :func:`action_masks` / :func:`state_masks`: the actions available to choose from, and in
-  a state as such (the Q-learning max).
-
-:class:`visrl.room.model.RoomModel` applies them to ``n`` drones at once; every room
-training (simulation, emulated flight, noisy camera) steps through it.
+"""The room's step rules and constants, each defined once (thesis §4): the reward
+(:func:`reward_one`, with the ``"flat"`` penalty and the corridor variants), the goals-visited
+update (:func:`goals_one`; only the task's goals count, so the corridor's blue beacon is never
+"visited"), the episode end (every goal of the task visited), the action masks
+(:func:`masks_one`) and their composition after a move (:func:`observe_one`).
+:class:`visrl.room.model.RoomModel` and the compiled loop apply them; every room training
+(simulation, emulated flight, noisy camera) steps through them.
 
 Interpretation choices (the thesis leaves them open; each is a documented rule, not a tune):
 
@@ -30,7 +19,7 @@ Interpretation choices (the thesis leaves them open; each is a documented rule, 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass
 
 import numpy as np
 from numba import njit
@@ -56,32 +45,18 @@ HEADING_TURN.setflags(write=False)
 class RewardConstants:
     """The reward constants of thesis §4 (original code's final form)."""
 
-    forward_needed: float = -10.0
-    """forward while seeing a goal colour still needed"""
-    forward_other: float = -20.0
-    """forward otherwise"""
-    turn: float = -15.0
-    """every turn (left, right, option step); also every action under the flat penalty"""
-    wall_hit: float = -100.0
-    """a refused forward move replaces the base term"""
-    fraction_gain: float = 2.0
-    """weight of cf (raw pixel count / fraction unit) in the vision terms"""
-    visited_seen: float = 10.0
-    """constant of the penalty for looking at an already visited goal"""
-    new_goal: float = 100.0
-    """bonus per newly visited goal"""
+    forward_needed: float = -10.0  # forward while seeing a goal colour still needed
+    forward_other: float = -20.0  # forward otherwise
+    turn: float = -15.0  # every turn (left, right, option step); every action under the flat penalty
+    wall_hit: float = -100.0  # a refused forward move replaces the base term
+    fraction_gain: float = 2.0  # weight of cf (raw pixel count / fraction unit) in the vision terms
+    visited_seen: float = 10.0  # constant of the penalty for looking at an already visited goal
+    new_goal: float = 100.0  # bonus per newly visited goal
 
 
-REWARD_CONSTANTS = RewardConstants()
-
-
-def constants_array(constants: RewardConstants = REWARD_CONSTANTS) -> np.ndarray:
-    """The reward constants in the order the compiled rules read them."""
-    k = constants
-    return np.array(
-        [k.forward_needed, k.forward_other, k.turn, k.wall_hit, k.fraction_gain, k.visited_seen, k.new_goal],
-        dtype=np.float64,
-    )
+def constants_array() -> np.ndarray:
+    """:class:`RewardConstants` in field order, the order :func:`reward_one` reads them (``k[0]`` ..)."""
+    return np.array(astuple(RewardConstants()), dtype=np.float64)
 
 
 def goals_mask(goals) -> int:
@@ -91,11 +66,9 @@ def goals_mask(goals) -> int:
 
 @njit(cache=True)
 def reward_one(goal_bits, g, forward, hit, seen_red, seen_blue, cf_red, cf_blue, new_goals, flat, corridor, k):
-    """The reward of thesis §4 of one drone, the one implementation: goals ``goal_bits`` and
-    visited before ``g`` (bits red 1, blue 2), whether the action was a forward move and was
-    refused (``hit``), whether some column of the new image shows red / blue, their raw pixel
-    totals / fraction unit (``cf_*``), the goals visited for the first time, the ``flat``
-    penalty and the ``corridor`` variant (vision term +2 cf_red only); ``k``: :func:`constants_array`."""
+    """The reward of one drone: base term, vision terms with the goals ``g`` visited *before*
+    the step, +100 per new goal; ``cf_*`` are raw pixel totals / fraction unit, ``corridor``
+    keeps only the vision term +2 cf_red, ``k`` is :func:`constants_array`."""
     red_goal = (goal_bits & RED_BIT) != 0
     blue_goal = (goal_bits & BLUE_BIT) != 0
     red_done = (g & RED_BIT) != 0
@@ -121,7 +94,7 @@ def reward_one(goal_bits, g, forward, hit, seen_red, seen_blue, cf_red, cf_blue,
 
 @njit(cache=True)
 def goals_one(goal_bits, visited, red_now, blue_now):
-    """Goals-visited update of one drone: ``(visited_after, new goals)``; the one implementation."""
+    """Goals-visited update of one drone: ``(visited_after, new goals)``."""
     now = 0
     if red_now and (goal_bits & RED_BIT) != 0:
         now |= RED_BIT
@@ -132,36 +105,27 @@ def goals_one(goal_bits, visited, red_now, blue_now):
 
 
 def action_masks(columns, extended, option_active=None) -> np.ndarray:
-    """(n, 4) availability: forward/left/right always, the option only when every column is 0.
-
-    With ``option_active`` the running option is the only choice. This is the mask an agent
-    chooses with; :func:`state_masks` (no commitment) is the one Q-learning maximises over.
-    (:func:`masks_one` per drone.)
-    """
+    """(n, 4) masks an agent chooses with, through :func:`masks_one`; with ``option_active``
+    the running option is the only choice."""
     columns = np.asarray(columns)
     n = columns.shape[0]
-    blind = np.all(columns == 0, axis=1)
-    ext = np.broadcast_to(np.asarray(extended, dtype=bool), (n,)).copy()
-    active = (
-        np.zeros(n, dtype=bool)
-        if option_active is None
-        else np.broadcast_to(np.asarray(option_active, dtype=bool), (n,)).copy()
-    )
+    active = np.zeros(n, dtype=bool) if option_active is None else option_active
     mask, state_mask = np.empty((n, 4), dtype=bool), np.empty((n, 4), dtype=bool)
-    _masks_batch(np.ascontiguousarray(blind), ext, active, mask, state_mask)
+    ext, active = (np.array(np.broadcast_to(v, (n,)), dtype=bool) for v in (extended, active))
+    _masks_batch(np.all(columns == 0, axis=1), ext, active, mask, state_mask)
     return mask
 
 
 def state_masks(columns, extended) -> np.ndarray:
-    """Actions available in a state as such (for the Q-learning max over s')."""
+    """Actions available in a state as such: the set the Q-learning max over s' runs over."""
     return action_masks(columns, extended)
 
 
 @njit(cache=True)
 def masks_one(blind, extended, option_active, mask, state_mask):
-    """Masks of one drone into ``mask`` (choice) and ``state_mask`` (the Q-learning max), rows of 4:
+    """Masks of one drone into ``mask`` (choice) and ``state_mask`` (the Q-learning max):
     forward, left, right always; the option only where every column is 0 (``blind``) and it
-    exists (``extended``); a running option is the only choice. The one implementation."""
+    exists (``extended``); a running option is the only choice."""
     state_mask[0] = True
     state_mask[1] = True
     state_mask[2] = True
@@ -180,12 +144,6 @@ def masks_one(blind, extended, option_active, mask, state_mask):
 def _masks_batch(blind, extended, option_active, mask, state_mask):
     for i in range(blind.shape[0]):
         masks_one(blind[i], extended[i], option_active[i], mask[i], state_mask[i])
-
-
-@njit(cache=True)
-def terminal_one(goal_bits, visited):
-    """Episode end of one drone: every goal visited."""
-    return (visited & goal_bits) == goal_bits
 
 
 @njit(cache=True)
@@ -214,8 +172,7 @@ def observe_one(
     goals update, state (written into ``state``, 6), reward, terminal, option and masks
     (written into ``mask`` / ``state_mask``). ``thresholds``: min_pixels, fraction_unit,
     red_visited, blue_visited; ``channels``: the fraction's counted channels (red, blue as
-    0/1). Returns ``(visited_after, new_goals, state_index, reward, terminal, option_active)``.
-    The one composition of the rules, used by the room model and the compiled loop."""
+    0/1). Returns ``(visited_after, new_goals, state_index, reward, terminal, option_active)``."""
     red_total = counts[0, 0] + counts[1, 0] + counts[2, 0]
     blue_total = counts[0, 1] + counts[1, 1] + counts[2, 1]
     visited2, n_new = goals_one(goal_bits, visited, red_total > thresholds[2], blue_total > thresholds[3])
@@ -237,7 +194,7 @@ def observe_one(
         corridor,
         k,
     )
-    done = terminal_one(goal_bits, visited2)
+    done = (visited2 & goal_bits) == goal_bits  # every goal of the task visited
     blind = state[0] == 0 and state[1] == 0 and state[2] == 0  # every column 0: the option may start or go on
     option_active = a == OPTION and blind and not done
     masks_one(blind, extended, option_active, mask, state_mask)
