@@ -74,7 +74,7 @@ def test_same_parameters_same_result():
 
 def test_mission_plans():
     assert mission_plan("one_goal") == [("yaw", 180.0), ("goto", 0.0, -2.3)]
-    assert mission_plan("two_goal") == [("goto", 2.8, -1.1), ("hold", None), ("goto", -3.0, 1.4)]
+    assert mission_plan("two_goal") == [("goto", 2.8, -1.1), ("hold",), ("goto", -3.0, 1.4)]
 
 
 def test_agent_time_from_actions_and_counts():

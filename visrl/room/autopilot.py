@@ -1,36 +1,22 @@
 """The absolute-position autopilot baseline of docs/method.md §7.3, and the agent's time in seconds.
 
-The autopilot knows where it is (the thesis' motion-capture position) and ignores the
-camera. It is modelled as a small continuous system integrated at a fixed rate:
+The autopilot knows where it is (the thesis' motion-capture position) and ignores the camera.
+It is a small continuous system integrated at a fixed rate: a PID on the horizontal position
+error gives a velocity command limited to ``max_speed`` (the integral frozen while saturated:
+anti-windup), the velocity follows it as a first-order lag with limited acceleration, and a
+proportional yaw loop is rate-limited. The missions (:func:`mission_plan`) are the original
+scripted flights.
 
-* position loop: a PID on the horizontal position error gives a velocity command, whose
-  length is limited to ``max_speed``; the integral term is frozen while the command is
-  saturated (anti-windup);
-* the drone's velocity follows the command as a first-order lag (``velocity_tau``) with
-  the change per second limited to ``max_accel``;
-* yaw: a proportional loop on the wrapped heading error, limited to ``max_yaw_rate``.
-
-Missions (from the original scripted flights): one goal: yaw to South, then fly to
-(0, -2.3); two goals: fly to (2.8, -1.1), hold 2 s, fly to (-3.0, 1.4). A waypoint is
-reached when the distance falls below ``arrival_radius`` (and a yaw when the heading
-error falls below ``yaw_tolerance_deg``). :func:`fly_mission` returns the time to goal
-and the trajectory.
-
-The default limits (**reconstruction**, the thesis gives none (docs/method.md §7.3)) are the agent's own motion
-rates, so the comparison measures the path and the per-step stops rather than a faster
-vehicle: 0.5 m/s (a 0.5 m forward step takes 1.0 s) and 30 deg/s (a 22.5 deg turn takes
-0.75 s).
-
-:func:`agent_time` converts the trained agent's actions (or its counts of forward moves
-and turns) into seconds with the durations of docs/method.md §3.6: forward 1.0 s, turn 0.75 s,
-plus a settle time per step; :func:`episode_times` does it for the engine's recorded
-trajectories.
+The default limits (**reconstruction**, the thesis gives none (docs/method.md §7.3)) are the
+agent's own motion rates, so the comparison measures the path and the per-step stops rather
+than a faster vehicle: 0.5 m/s (a 0.5 m forward step takes 1.0 s) and 30 deg/s (a 22.5 deg
+turn takes 0.75 s).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import pandas as pd
@@ -44,63 +30,33 @@ MISSIONS = ("one_goal", "two_goal")
 class AutopilotParams:
     """Continuous autopilot model: PID position loop, speed/yaw-rate limits, fixed-rate integration."""
 
-    kp: float = 1.0
-    """position loop proportional gain (1/s): velocity command per metre of error"""
-    ki: float = 0.0
-    """position loop integral gain (1/s^2); frozen while the command saturates"""
-    kd: float = 0.2
-    """position loop derivative gain (s), on the measured position (no derivative kick)"""
-    max_speed: float = 0.5
-    """horizontal speed limit (m/s) (reconstruction: the agent's 0.5 m per 1.0 s forward step)"""
-    max_accel: float = 1.0
-    """limit on the change of velocity (m/s^2) (reconstruction)"""
-    velocity_tau: float = 0.3
-    """time constant (s) of the first-order velocity response (reconstruction)"""
-    yaw_kp: float = 2.0
-    """yaw loop proportional gain (1/s)"""
-    max_yaw_rate_deg: float = 30.0
-    """yaw-rate limit (deg/s) (reconstruction: the agent's 22.5 deg per 0.75 s turn)"""
-    rate_hz: float = 50.0
-    """fixed integration and control rate (Hz)"""
-    arrival_radius: float = 0.1
-    """a waypoint counts as reached within this distance (m)"""
-    yaw_tolerance_deg: float = 2.0
-    """a yaw counts as done within this heading error (deg)"""
-    hold_s: float = 2.0
-    """hold time at the two-goal mission's first waypoint (s)"""
-    max_time_s: float = 600.0
-    """give up (ValueError) if the mission is not done by then: the gains cannot reach it"""
+    kp: float = 1.0  # position loop proportional gain (1/s): velocity command per metre of error
+    ki: float = 0.0  # position loop integral gain (1/s^2); frozen while the command saturates
+    kd: float = 0.2  # position loop derivative gain (s), on the measured position (no derivative kick)
+    max_speed: float = 0.5  # horizontal speed limit (m/s) (reconstruction: the agent's 0.5 m per 1.0 s forward step)
+    max_accel: float = 1.0  # limit on the change of velocity (m/s^2) (reconstruction)
+    velocity_tau: float = 0.3  # time constant (s) of the first-order velocity response (reconstruction)
+    yaw_kp: float = 2.0  # yaw loop proportional gain (1/s)
+    max_yaw_rate_deg: float = 30.0  # yaw-rate limit (deg/s) (reconstruction: the agent's 22.5 deg per 0.75 s turn)
+    rate_hz: float = 50.0  # fixed integration and control rate (Hz)
+    arrival_radius: float = 0.1  # a waypoint counts as reached within this distance (m)
+    yaw_tolerance_deg: float = 2.0  # a yaw counts as done within this heading error (deg)
+    hold_s: float = 2.0  # hold time at the two-goal mission's first waypoint (s)
+    max_time_s: float = 600.0  # give up (ValueError) if the mission is not done by then: the gains cannot reach it
 
     def __post_init__(self):
-        for name in (
-            "kp",
-            "max_speed",
-            "max_accel",
-            "velocity_tau",
-            "yaw_kp",
-            "max_yaw_rate_deg",
-            "rate_hz",
-            "arrival_radius",
-            "yaw_tolerance_deg",
-            "max_time_s",
-        ):
-            check_range(name, getattr(self, name), 0.0, None, lo_open=True)
-        for name in ("ki", "kd", "hold_s"):
-            check_range(name, getattr(self, name), 0.0, None)
+        for f in fields(self):  # gains ki, kd and the hold may be 0; every other field is > 0
+            check_range(f.name, getattr(self, f.name), 0.0, None, lo_open=f.name not in ("ki", "kd", "hold_s"))
 
 
 @dataclass
 class MissionResult:
     """Outcome of one autopilot mission."""
 
-    mission: str
-    """mission name ("one_goal" or "two_goal")"""
-    time_to_goal: float
-    """seconds from the start until the last waypoint is reached"""
-    phase_times: dict[str, float]
-    """seconds at which each phase ended (yaw, each waypoint, hold)"""
-    trajectory: pd.DataFrame = field(repr=False)
-    """one row per control step: t, x, y, vx, vy, yaw_deg, phase"""
+    mission: str  # one of MISSIONS
+    time_to_goal: float  # seconds from the start until the last waypoint is reached
+    phase_times: dict[str, float]  # seconds at which each phase ended (yaw, each waypoint, hold)
+    trajectory: pd.DataFrame = field(repr=False)  # one row per control step: t, x, y, vx, vy, yaw_deg, phase
 
 
 def _wrap(angle: float) -> float:
@@ -109,42 +65,26 @@ def _wrap(angle: float) -> float:
 
 
 def mission_plan(mission: str) -> list[tuple]:
-    """The mission as phases: ("yaw", heading_deg), ("goto", x, y) or ("hold", seconds-or-None).
-
-    A hold of ``None`` uses ``AutopilotParams.hold_s``.
-    """
+    """The mission as phases: ("yaw", heading_deg), ("goto", x, y) or ("hold",) for ``AutopilotParams.hold_s``."""
     check_choice("mission", mission, MISSIONS)
     if mission == "one_goal":
         return [("yaw", 180.0), ("goto", 0.0, -2.3)]
-    return [("goto", 2.8, -1.1), ("hold", None), ("goto", -3.0, 1.4)]
+    return [("goto", 2.8, -1.1), ("hold",), ("goto", -3.0, 1.4)]
 
 
 def fly_mission(
-    mission: str,
-    params: AutopilotParams | None = None,
-    start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    mission: str, params: AutopilotParams | None = None, start: tuple[float, float, float] = (0.0, 0.0, 0.0)
 ) -> MissionResult:
-    """Fly one scripted mission with the continuous autopilot model.
-
-    Parameters
-    ----------
-    mission:
-        "one_goal" or "two_goal".
-    params:
-        Model parameters (default :class:`AutopilotParams`).
-    start:
-        (x, y, heading in degrees, compass: 0 = North, clockwise); default the tasks'
-        fixed start, the room centre facing North. The drone starts at rest.
-    """
+    """Fly one scripted mission with the continuous autopilot model, from rest at ``start``
+    (x, y, heading in compass degrees; default the tasks' fixed start, the room centre facing North)."""
     check_choice("mission", mission, MISSIONS)
-    params = AutopilotParams() if params is None else params
-    if not isinstance(params, AutopilotParams):
-        raise ValueError(f"params must be an AutopilotParams or None; got {type(params).__name__}")
+    p = AutopilotParams() if params is None else params
+    if not isinstance(p, AutopilotParams):
+        raise ValueError(f"params must be an AutopilotParams or None; got {type(p).__name__}")
     if len(start) != 3:
         raise ValueError(f"start must be (x, y, heading_deg); got {start!r}")
     for name, v in zip(("start x", "start y", "start heading_deg"), start):
         check_range(name, v)
-    p = params
     dt = 1.0 / p.rate_hz
     max_steps = int(math.ceil(p.max_time_s * p.rate_hz))
     x, y = float(start[0]), float(start[1])
@@ -157,26 +97,21 @@ def fly_mission(
     rows = [(0.0, x, y, vx, vy, math.degrees(yaw), "start")]
     phase_times: dict[str, float] = {}
     step = 0
-    # position hold target while yawing or holding: where the phase began
-    hold_x, hold_y = x, y
     for k, phase in enumerate(mission_plan(mission)):
         kind = phase[0]
         label = f"{k}:{kind}" + (f"({phase[1]:g},{phase[2]:g})" if kind == "goto" else "")
-        if kind == "goto":
-            tx, ty = float(phase[1]), float(phase[2])
-        else:
-            tx, ty = hold_x, hold_y
+        # position target: the waypoint, or while yawing or holding where the phase began
+        tx, ty = (float(phase[1]), float(phase[2])) if kind == "goto" else (x, y)
         integ_x = integ_y = 0.0
         prev_x, prev_y = x, y
         t_phase = 0.0
-        hold_for = p.hold_s if (kind == "hold" and phase[1] is None) else (phase[1] if kind == "hold" else None)
         while True:
             # phase completion tests on the current state (before integrating further)
             if kind == "goto" and math.hypot(tx - x, ty - y) < p.arrival_radius:
                 break
             if kind == "yaw" and abs(_wrap(math.radians(phase[1]) - yaw)) < tol_yaw:
                 break
-            if kind == "hold" and t_phase >= hold_for - 1e-12:
+            if kind == "hold" and t_phase >= p.hold_s - 1e-12:
                 break
             if step >= max_steps:
                 raise ValueError(
@@ -212,7 +147,6 @@ def fly_mission(
             t_phase += dt
             rows.append((step * dt, x, y, vx, vy, math.degrees(yaw), label))
         phase_times[label] = step * dt
-        hold_x, hold_y = x, y
     traj = pd.DataFrame(rows, columns=["t", "x", "y", "vx", "vy", "yaw_deg", "phase"])
     return MissionResult(mission=mission, time_to_goal=step * dt, phase_times=phase_times, trajectory=traj)
 
@@ -221,34 +155,21 @@ def fly_mission(
 class StepDurations:
     """Seconds per agent step (docs/method.md §3.6: the original flight plan's waits)."""
 
-    forward_s: float = 1.0
-    """duration of a forward move (s)"""
-    turn_s: float = 0.75
-    """duration of a 22.5 deg turn, also each option step (s)"""
-    settle_s: float = 0.0
-    """extra settle time per step (s); the real system took 1-3 s per action"""
+    forward_s: float = 1.0  # duration of a forward move (s)
+    turn_s: float = 0.75  # duration of a 22.5 deg turn, also each option step (s)
+    settle_s: float = 0.0  # extra settle time per step (s); the real system took 1-3 s per action
 
     def __post_init__(self):
-        for name in ("forward_s", "turn_s", "settle_s"):
-            check_range(name, getattr(self, name), 0.0, None)
+        for f in fields(self):
+            check_range(f.name, getattr(self, f.name), 0.0, None)
 
 
 def agent_time(
-    actions=None,
-    *,
-    n_forward=None,
-    n_turn=None,
-    durations: StepDurations | None = None,
+    actions=None, *, n_forward=None, n_turn=None, durations: StepDurations | None = None
 ) -> np.ndarray | float:
-    """The trained agent's time in seconds, from its actions or its step counts.
-
-    Give either ``actions`` (a sequence of action indices, 0 forward, 1 left, 2 right, 3
-    option step; or a 2-D array, one row per episode, padded with -1) or both ``n_forward``
-    and ``n_turn`` (scalars or arrays, e.g. per-episode counts). Returns seconds: a float for
-    a 1-D action sequence or scalar counts, else an array.
-
-    time = n_forward * forward_s + n_turn * turn_s + (n_forward + n_turn) * settle_s
-    """
+    """The trained agent's time in seconds (docs/method.md §3.6), from either ``actions`` (a
+    sequence of action indices, or a 2-D array, one row per episode, padded with -1) or both
+    ``n_forward`` and ``n_turn``: a float for one sequence or scalar counts, else an array."""
     durations = StepDurations() if durations is None else durations
     if not isinstance(durations, StepDurations):
         raise ValueError(f"durations must be a StepDurations or None; got {type(durations).__name__}")
@@ -260,16 +181,14 @@ def agent_time(
             raise ValueError(
                 f"actions must be a 1-D or 2-D integer array of 0..3 (2-D padded with -1); got {a.dtype} shape {a.shape}"
             )
-        valid = (a >= 0) & (a <= 3)
-        pad = a == -1
-        if a.ndim == 1 and np.any(pad):
+        if a.ndim == 1 and np.any(a == -1):
             raise ValueError("actions: padding -1 is only allowed in a 2-D array (one episode per row)")
-        if np.any(~valid & ~pad):
+        bad = (a < -1) | (a > 3)
+        if bad.any():
             raise ValueError(
-                f"actions must be in 0..3 (forward, left, right, option); got {np.unique(a[~valid & ~pad])[:5].tolist()}"
+                f"actions must be in 0..3 (forward, left, right, option); got {np.unique(a[bad])[:5].tolist()}"
             )
-        n_forward = np.sum(a == 0, axis=-1)
-        n_turn = np.sum((a >= 1) & (a <= 3), axis=-1)
+        n_forward, n_turn = np.sum(a == 0, axis=-1), np.sum(a > 0, axis=-1)
     else:
         if n_forward is None or n_turn is None:
             raise ValueError("give either actions or both n_forward and n_turn")
@@ -279,8 +198,7 @@ def agent_time(
                 raise ValueError(f"{name} must be a non-negative integer count (or array of them); got {v!r}")
         n_forward, n_turn = np.asarray(n_forward), np.asarray(n_turn)
     d = durations
-    t = n_forward * d.forward_s + n_turn * d.turn_s + (n_forward + n_turn) * d.settle_s
-    t = np.asarray(t, dtype=float)
+    t = np.asarray(n_forward * d.forward_s + n_turn * d.turn_s + (n_forward + n_turn) * d.settle_s, dtype=float)
     return float(t) if t.ndim == 0 else t
 
 
@@ -303,8 +221,6 @@ def episode_times(trajectories: pd.DataFrame, durations: StepDurations | None = 
         .agg(n_forward=("fwd", "sum"), n_turn=("trn", "sum"))
         .reset_index()
     )
-    out["n_forward"] = out["n_forward"].astype(np.int64)
-    out["n_turn"] = out["n_turn"].astype(np.int64)
     out["steps"] = out["n_forward"] + out["n_turn"]
     out["time_s"] = agent_time(
         n_forward=out["n_forward"].to_numpy(), n_turn=out["n_turn"].to_numpy(), durations=durations

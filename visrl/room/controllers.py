@@ -40,13 +40,11 @@ from visrl.room.rules import FORWARD, LEFT, OPTION, RIGHT
 from visrl.scene.tasks import N_HEADINGS, check_pose, get_task, random_starts
 from visrl.vision.cameras.factory import make_camera
 
-CONTROLLER_TASKS = ("one_goal", "two_goal")
-"""tasks the thesis defines a rule-based controller for (docs/method.md §7.1) (``rule_based_episodes``)"""
-ROLLOUT_TASKS = CONTROLLER_TASKS + ("corridor",)
-"""tasks ``rollout`` can fly: the corridor gets the two-goal rule set (its state shows red and blue)"""
+CONTROLLER_TASKS = ("one_goal", "two_goal")  # the thesis defines a controller for these (docs/method.md §7.1)
+ROLLOUT_TASKS = CONTROLLER_TASKS + ("corridor",)  # the corridor's state shows red and blue: the two-goal rules
 
+#: the per-episode results of :func:`rollout` that the episode tables keep
 EPISODE_COLUMNS = ("steps", "success", "looped", "loop_length", "n_forward", "n_turn", "n_wall_hits")
-"""the per-episode results of :func:`rollout` that the episode tables keep"""
 
 # Column-value patterns (left, centre, right) of the goal colour, as 3-bit masks
 # (4 = left, 2 = centre, 1 = right) -> action when the colour fraction is below 3.
@@ -107,9 +105,8 @@ def rule_actions(states, n_goals: int, use_option: bool = True) -> np.ndarray:
             raise ValueError("states: goals visited g must be 0 or 1 with n_goals=1")
     seen = cols > 0
     any_seen = seen.any(axis=1)
-    # colour of the first coloured column from the left (0 where nothing is seen)
+    # colour of the first coloured column from the left (where nothing is seen argmax is 0: column 0, value 0)
     first = cols[np.arange(len(s)), np.argmax(seen, axis=1)]
-    first = np.where(any_seen, first, 0)
     goal_mask = (cols == first[:, None]) & seen
     pattern = goal_mask[:, 0] * 4 + goal_mask[:, 1] * 2 + goal_mask[:, 2]
 
@@ -149,44 +146,32 @@ class RolloutParams:
             check_bool(name, getattr(self, name))
 
 
-def rule_set_goals(task) -> int:
-    """Which rule set flies ``task``: 1 (red only) or 2 goals, by the marker colours its state
-    shows. The corridor shows red and the blue beacon, so it gets the two-goal rules
-    (reconstruction: the thesis defines the controller for one and two goals only)."""
-    return len({m.colour for m in task.markers})
-
-
 def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) -> dict:
     """Fly the rule-based controller from many starts at once until goal, loop or step limit.
 
-    Loop detection is exact. The next configuration (position, heading, goals visited,
-    hit-wall flag) is a deterministic function of the current one (the state is computed
-    from it, the controller is a function of the state), so an episode that revisits a
-    configuration repeats for ever. Positions are compared exactly, not as floats: every
-    forward move adds 0.5 m times one of 16 unit vectors, and since u(k + 8) = -u(k) the
-    position is the start plus 0.5 * sum_k m_k u(k) over k = 0..7 with integer counts
-    m_k. The eight vectors u(k) = (sin(k pi/8), cos(k pi/8)) are linearly independent over
-    the rationals (they are a basis of the 16th cyclotomic field, of degree 8), so equal
-    counts <=> equal position. (The float positions the camera is given can differ from
-    the exact ones by rounding, ~1e-16 m, which could only matter for a pose exactly on a
-    pixel or flight-area boundary.) Revisits are found with Brent's cycle algorithm per
-    drone (O(1) memory, vectorised): a loop is reported only on an exact repeat, its
-    reported length is the exact period, and every loop is found within a small multiple
-    of (steps to enter the loop + loop length); the episode stops there.
+    Loop detection is exact. The next configuration (position, heading, goals visited, hit
+    flag) is a deterministic function of the current one, so an episode that revisits one
+    repeats for ever. Positions are compared exactly, not as floats: a forward move adds 0.5 m
+    times one of 16 unit vectors, and since u(k + 8) = -u(k) the position is the start plus
+    0.5 * sum_k m_k u(k), k = 0..7, with integer counts m_k; the u(k) are linearly independent
+    over the rationals (a basis of the 16th cyclotomic field, of degree 8), so equal counts <=>
+    equal position. Brent's cycle algorithm per drone (O(1) memory, vectorised) reports a loop
+    only on an exact repeat, with its exact period, within a small multiple of (steps to enter
+    the loop + loop length).
 
-    ``task``: "one_goal", "two_goal" or "corridor" (rule set by :func:`rule_set_goals`);
-    ``x0, y0, h0``: start positions (m) and heading indices, arrays of equal length; ``camera``
-    (default: the ray caster at ``params``' resolution) is stepped through
-    :class:`visrl.room.model.RoomModel`, the environment's own step rules. Returns a dict of
-    per-episode arrays: steps, success, looped, loop_length (0 unless looped), n_forward,
-    n_turn, n_wall_hits, goals_visited, plus ``actions`` (int arrays) with
-    ``params.record_actions`` and ``paths`` ((steps + 1, 2) arrays) with ``params.record_paths``.
+    ``task``: one of :data:`ROLLOUT_TASKS`; ``x0, y0, h0``: starts (m, heading indices) of equal
+    length; ``camera`` (default: the ray caster at ``params``' resolution) is stepped through
+    :class:`visrl.room.model.RoomModel`, the environment's own step rules. Returns per-episode
+    arrays: the :data:`EPISODE_COLUMNS` (loop_length 0 unless looped), goals_visited, and
+    ``actions`` / ``paths`` ((steps + 1, 2)) with ``params.record_actions`` / ``record_paths``.
     """
     params = RolloutParams() if params is None else params
     if not isinstance(params, RolloutParams):
         raise ValueError(f"params must be a RolloutParams or None; got {type(params).__name__}")
     check_choice("task.name", getattr(task, "name", None), ROLLOUT_TASKS)
-    n_goals = rule_set_goals(task)
+    # the rule set by the marker colours the state shows: the corridor (red goal, blue beacon)
+    # gets the two-goal rules (reconstruction: the thesis defines one and two goals only)
+    n_goals = len({m.colour for m in task.markers})
     x = np.array(x0, dtype=float).ravel()
     y = np.array(y0, dtype=float).ravel()
     h = np.array(h0).ravel()
@@ -202,16 +187,12 @@ def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) 
     model = RoomModel(task, camera, extended=params.use_option)
 
     n = len(x)
-    g = np.zeros(n, dtype=np.int64)
+    # the results, filled in as the drones fly (the goals visited are also the running state)
+    res = {k: np.zeros(n, dtype=np.int64) for k in (*EPISODE_COLUMNS, "goals_visited")}
+    res["success"], res["looped"] = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    g, steps, n_forward = res["goals_visited"], res["steps"], res["n_forward"]
     hit = np.zeros(n, dtype=np.int64)
     m = np.zeros((n, N_HEADINGS // 2), dtype=np.int64)  # exact position: forward steps per axis
-    steps = np.zeros(n, dtype=np.int64)
-    n_forward = np.zeros(n, dtype=np.int64)
-    n_turn = np.zeros(n, dtype=np.int64)
-    n_hits = np.zeros(n, dtype=np.int64)
-    success = np.zeros(n, dtype=bool)
-    looped = np.zeros(n, dtype=bool)
-    loop_len = np.zeros(n, dtype=np.int64)
     active = np.ones(n, dtype=bool)
     actions_log = [[] for _ in range(n)] if params.record_actions else None
     paths = [[(x[i], y[i])] for i in range(n)] if params.record_paths else None
@@ -245,19 +226,18 @@ def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) 
         g[idx] = out["visited"]
         state[idx] = out["state"]
         n_forward[idx] += a == FORWARD
-        n_turn[idx] += a != FORWARD
-        n_hits[idx] += refused
+        res["n_wall_hits"][idx] += refused
         steps[idx] += 1
 
         done = np.asarray(out["terminal"], dtype=bool)
-        success[idx[done]] = True
+        res["success"][idx[done]] = True
         active[idx[done]] = False
         rest = idx[~done]
         cfg = config(rest)
         lam[rest] += 1
         same = np.all(cfg == checkpoint[rest], axis=1)
-        looped[rest[same]] = True
-        loop_len[rest[same]] = lam[rest[same]]
+        res["looped"][rest[same]] = True
+        res["loop_length"][rest[same]] = lam[rest[same]]
         active[rest[same]] = False
         move_cp = ~same & (lam[rest] == power[rest])
         cp = rest[move_cp]
@@ -266,29 +246,16 @@ def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) 
         lam[cp] = 0
         active[steps >= params.max_steps] = False
 
-    out = dict(
-        steps=steps,
-        success=success,
-        looped=looped,
-        loop_length=loop_len,
-        n_forward=n_forward,
-        n_turn=n_turn,
-        n_wall_hits=n_hits,
-        goals_visited=g,
-    )
+    res["n_turn"] = steps - n_forward
     if actions_log is not None:
-        out["actions"] = [np.array(al, dtype=np.int64) for al in actions_log]
+        res["actions"] = [np.array(al, dtype=np.int64) for al in actions_log]
     if paths is not None:
-        out["paths"] = [np.array(pl, dtype=float) for pl in paths]
-    return out
+        res["paths"] = [np.array(pl, dtype=float) for pl in paths]
+    return res
 
 
 def rule_based_episodes(
-    task_name: str,
-    n_random: int = 1000,
-    seed: int = 0,
-    params: RolloutParams | None = None,
-    camera=None,
+    task_name: str, n_random: int = 1000, seed: int = 0, params: RolloutParams | None = None, camera=None
 ) -> pd.DataFrame:
     """Per-episode results of the rule-based controller from the fixed start and ``n_random``
     random starts of "one_goal" or "two_goal", drawn with ``visrl.scene.tasks.random_starts``

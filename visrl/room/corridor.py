@@ -4,8 +4,8 @@ The corridor task starts at the stem's dead end; the red goal hangs at the East 
 crossbar, hidden until the drone reaches it, and a blue beacon that earns nothing hangs straight
 up the stem. :func:`corridor_condition` is the training condition of docs/method.md §8.5;
 :func:`rule_based_corridor` flies the **two-goal** rule set of docs/method.md §7.1 unchanged on
-the corridor's state (reconstruction, :func:`visrl.room.controllers.rule_set_goals`: the thesis
-defines the controller for one and two goals only), which heads for the beacon until red shows.
+the corridor's state (reconstruction: the thesis defines the controller for one and two goals
+only), which heads for the beacon until red shows.
 """
 
 from __future__ import annotations

@@ -13,24 +13,26 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from visrl.core.validation import check_choice, check_int, check_range
+from visrl.core.validation import check_choice, check_int
 from visrl.room.frames import room_frame
 from visrl.room.model import RoomModel, make_room_camera, start_pose
-from visrl.room.rules import ACTION_SETS, N_ACTIONS, REWARDS, START_MODES
+from visrl.room.rules import ACTION_SETS, N_ACTIONS, START_MODES
 from visrl.scene import tasks as room
 from visrl.scene.tasks import heading_radians
-from visrl.vision.cameras.factory import KINDS
 from visrl.vision.cameras.pybullet_camera import PybulletCamera
 from visrl.vision.encoder import RADIX, state_string
+
+
+def _row(out: dict) -> dict:
+    """The env's drone's values of a :class:`RoomModel` output (every value an (n, ...) array, n = 1)."""
+    return {k: v[0] for k, v in out.items()}
 
 
 class AvailableActions(spaces.Discrete):
     """``Discrete(n)`` whose ``sample()`` (without a mask) draws among the actions available now.
 
-    The option is not always available, and :class:`RoomEnv` rejects an unavailable action
-    rather than substituting another; sampling from the current ``info["action_mask"]``
-    lets random agents, and Gymnasium's ``check_env``, step only legal actions. Membership
-    (``contains``) is the whole space; an explicit ``mask``/``probability`` is used as given.
+    :class:`RoomEnv` rejects an unavailable action rather than substituting another, so random
+    agents, and Gymnasium's ``check_env``, must sample from the current ``info["action_mask"]``.
     """
 
     def __init__(self, n: int, env: RoomEnv, seed=None):
@@ -124,13 +126,9 @@ class RoomEnv(gym.Env):
     ``render_mode`` (None or ``"rgb_array"``), ``render_width``, ``render_height``.
 
     ## Rendering
-    ``render_mode="rgb_array"``: :meth:`render` returns a uint8 frame ``(H, W + H, 3)``, the
-    pybullet camera view (``render_width`` x ``render_height``, default 240 x 180, same field
-    of view; the detected pixels highlighted, the thirds drawn, the state string on top)
-    beside a top-down map of the room with the markers, the flight area, the trajectory of
-    the episode so far and the last action: the frames of :mod:`visrl.room.frames`.
-    The render camera is its own pybullet client, made at the first render; the
-    observation's camera is untouched.
+    ``render_mode="rgb_array"``: :meth:`render` returns the frame of :mod:`visrl.room.frames`,
+    uint8 ``(H, W + H, 3)``: the view of a pybullet camera of its own (``render_width`` x
+    ``render_height``, same field of view) beside a top-down map of the episode so far.
 
     ## Pickling and vector envs
     A RoomEnv pickles (and deep-copies) with its episode state and random generators; the
@@ -159,67 +157,45 @@ class RoomEnv(gym.Env):
         render_width: int = 240,
         render_height: int = 180,
     ):
+        # the constructor's arguments: __setstate__ rebuilds the cameras from them
+        self._init_kwargs = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
         check_choice("render_mode", render_mode, [None, *self.metadata["render_modes"]])
         check_int("render_width", render_width, min_value=3)
         check_int("render_height", render_height, min_value=8)
-        self._init_kwargs = {
-            "task": task,
-            "actions": actions,
-            "start": start,
-            "camera": camera,
-            "reward": reward,
-            "width": width,
-            "height": height,
-            "fov_deg": fov_deg,
-            "max_steps": max_steps,
-            "render_mode": render_mode,
-            "render_width": render_width,
-            "render_height": render_height,
-        }
+        check_choice("actions", actions, ACTION_SETS)
+        check_choice("start", start, START_MODES)
+        check_int("max_steps", max_steps, min_value=1)
+        # task, camera (with width, height, fov_deg) and reward are validated where they enter:
+        # get_task, make_room_camera and the camera, RoomModel
         self.render_mode = render_mode
         self._render_camera = None
         self._trail: list[tuple[float, float]] = []
         self._last_action = None
-
-        check_choice("task", task, room.TASK_NAMES)
-        check_choice("actions", actions, ACTION_SETS)
-        check_choice("start", start, START_MODES)
-        check_choice("camera", camera, KINDS)
-        check_choice("reward", reward, REWARDS)
-        check_int("width", width, min_value=3)
-        check_int("height", height, min_value=1)
-        check_range("fov_deg", fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
-        check_int("max_steps", max_steps, min_value=1)
-        self.task_name, self.actions, self.start = task, actions, start
-        self.max_steps = max_steps
         self.task = room.get_task(task)
-        self.model = RoomModel(
-            self.task,
-            make_room_camera(self.task, camera, width, height, fov_deg),
-            extended=actions == "extended",
-            reward=reward,
-        )
+        self.task_name, self.actions, self.start, self.max_steps = self.task.name, actions, start, max_steps
+        cam = make_room_camera(self.task, camera, width, height, fov_deg)
+        self.model = RoomModel(self.task, cam, extended=actions == "extended", reward=reward)
         set_room_spaces(self, actions)
         self._pose = None
         self._done = True
 
     def available_actions(self) -> np.ndarray | None:
         """The current action mask (int8, as ``info["action_mask"]``); None before reset."""
-        return None if self._pose is None else self._mask[: self.n_actions].astype(np.int8)
+        return None if self._pose is None else self._obs["mask"][: self.n_actions].astype(np.int8)
 
     # -- helpers --------------------------------------------------------------------------
     def _info(self) -> dict:
         return {
-            "action_mask": self._mask[: self.n_actions].astype(np.int8),
-            "option_active": bool(self._option_active),
+            "action_mask": self._obs["mask"][: self.n_actions].astype(np.int8),
+            "option_active": bool(self._obs["option_active"]),
             "x": float(self._pose[0]),
             "y": float(self._pose[1]),
             "heading": int(self._pose[2]),
-            "state": state_string(self._state),
-            "state_index": int(self._s),
-            "goals_visited": int(self._visited),
-            "hit_wall": bool(self._hit),
-            "counts": self._counts.copy(),
+            "state": state_string(self._obs["state"]),
+            "state_index": int(self._obs["s"]),
+            "goals_visited": int(self._obs["visited"]),
+            "hit_wall": bool(self._obs["hit"]),
+            "counts": self._obs["counts"].copy(),
             "steps": int(self._steps),
         }
 
@@ -229,45 +205,29 @@ class RoomEnv(gym.Env):
         if options is not None and "pose" in options:
             x, y, h = options["pose"]
             check_int("options['pose'] heading", h, min_value=0, max_value=15)
-            self._room_check(float(x), float(y))
+            room.check_pose(self.task, float(x), float(y))
             pose = (float(x), float(y), int(h))
         else:
             pose = start_pose(self.task, self.start, self.np_random)
         self._pose = pose
         out = self.model.start(np.array([pose[0]]), np.array([pose[1]]), np.array([pose[2]]))
-        self._set(out, visited=0, hit=False, option_active=False)
+        self._obs = {"visited": 0, "hit": False, "option_active": False, **_row(out)}
         self._steps = 0
         self._done = False
         self._trail, self._last_action = [pose[:2]], None  # for render()
-        return self._state.copy(), self._info()
-
-    def _room_check(self, x: float, y: float) -> None:
-        room.check_pose(self.task, x, y)
-
-    def _set(self, out: dict, visited: int, hit: bool, option_active: bool) -> None:
-        self._counts = out["counts"][0]
-        self._state = out["state"][0]
-        self._s = int(out["s"][0])
-        self._mask = out["mask"][0]
-        self._state_mask = out["state_mask"][0]
-        self._visited = int(visited)
-        self._hit = bool(hit)
-        self._option_active = bool(option_active)
+        return self._obs["state"].copy(), self._info()
 
     @property
     def state_mask(self) -> np.ndarray:
-        """Actions available in the current state as such (bool, n_actions): the set
-        Q-learning maximises over (ignores the running option's commitment)."""
-        return self._state_mask[: self.n_actions].copy()
+        """Actions available in the current state as such (bool): the set Q-learning maximises over."""
+        return self._obs["state_mask"][: self.n_actions].copy()
 
     def close(self):
         """Release the cameras (pybullet clients); the ray caster holds nothing."""
-        close = getattr(self.model.camera, "close", None)
-        if close is not None:
-            close()
-        if getattr(self, "_render_camera", None) is not None:
-            self._render_camera.close()
-            self._render_camera = None
+        for cam in (self.model.camera, getattr(self, "_render_camera", None)):
+            if hasattr(cam, "close"):
+                cam.close()
+        self._render_camera = None
 
     # -- rendering ------------------------------------------------------------------------
     def render(self):
@@ -289,17 +249,16 @@ class RoomEnv(gym.Env):
         x, y, h = self._pose
         theta = float(heading_radians(h))
         rgb = cam.render(x, y, heading_rad=theta)[0]
+        marks = dict(state=state_string(self._obs["state"]), trail=self._trail, action=self._last_action)
         return room_frame(
             self.task,
             x,
             y,
             theta,
             rgb,
-            state=state_string(self._state),
-            trail=self._trail,
-            action=self._last_action,
+            **marks,
             step=self._steps,
-            hit=self._hit,
+            hit=self._obs["hit"],
             rule=cam.rule,
             rgb_threshold=cam.rgb_threshold,
         )
@@ -323,25 +282,24 @@ class RoomEnv(gym.Env):
     def step(self, action):
         if self._done:
             raise RuntimeError("step() called on a finished episode; call reset() first")
-        if (
-            isinstance(action, (bool, np.bool_))
-            or not isinstance(action, (int, np.integer))
-            or not self.action_space.contains(int(action))
-        ):
+        # np.bool_ is no np.integer, but bool is an int
+        if isinstance(action, bool) or not isinstance(action, (int, np.integer)) or not 0 <= action < self.n_actions:
             raise ValueError(f"action must be one of {list(range(self.n_actions))}; got {action!r}")
         a = int(action)
-        if not self._mask[a]:
-            allowed = [i for i in range(self.n_actions) if self._mask[i]]
-            why = "the option is running" if self._option_active else "the option needs every column to be 0"
+        if not self._obs["mask"][a]:
+            allowed = [i for i in range(self.n_actions) if self._obs["mask"][i]]
+            why = "the option is running" if self._obs["option_active"] else "the option needs every column to be 0"
             raise ValueError(f"action must be one of the available actions {allowed} ({why}); got {a}")
         x, y, h = self._pose
-        out = self.model.step(np.array([x]), np.array([y]), np.array([h]), np.array([self._visited]), np.array([a]))
+        out = self.model.step(
+            np.array([x]), np.array([y]), np.array([h]), np.array([self._obs["visited"]]), np.array([a])
+        )
         self._pose = (float(out["x"][0]), float(out["y"][0]), int(out["h"][0]))
-        self._set(out, visited=out["visited"][0], hit=out["hit"][0], option_active=out["option_active"][0])
+        self._obs = _row(out)
         self._steps += 1
         self._trail.append(self._pose[:2])  # for render()
         self._last_action = a
         terminated = bool(out["terminal"][0])
         truncated = (not terminated) and self._steps >= self.max_steps
         self._done = terminated or truncated
-        return self._state.copy(), float(out["reward"][0]), terminated, truncated, self._info()
+        return self._obs["state"].copy(), float(out["reward"][0]), terminated, truncated, self._info()

@@ -17,13 +17,11 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from visrl.core.validation import check_range
 from visrl.room.rules import ACTION_NAMES
 from visrl.scene.tasks import Task, get_task
 from visrl.vision.encoder import pixel_masks, third_edges
 
-DEFAULT_SIZE = (240, 180)
-"""Default camera view (width, height) of the frames; the map is height x height."""
+DEFAULT_SIZE = (240, 180)  # default camera view (width, height) of the frames; the map is height x height
 
 # the physical scene's colours (floor, walls, markers), not plot roles: the palette of
 # visrl.plots.common is for figures and sits above the room
@@ -39,6 +37,7 @@ _TEXT = (255, 255, 255)
 _HIT = (255, 90, 90)
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 _SHIFT = 4  # cv2's fixed point: 4 fractional bits for anti-aliased shapes
+_FADE = 0.65  # how far the camera view fades towards white, so that the detections stand out
 
 
 def action_label(action) -> str:
@@ -50,37 +49,30 @@ def action_label(action) -> str:
     return ACTION_NAMES[int(action)]
 
 
-def highlight_detections(rgb: np.ndarray, red: np.ndarray, blue: np.ndarray, fade: float = 0.65) -> np.ndarray:
+def highlight_detections(rgb: np.ndarray, red: np.ndarray, blue: np.ndarray) -> np.ndarray:
     """The frame faded towards white except where a colour was detected (shown pure red / pure blue)."""
-    check_range("fade", fade, 0.0, 1.0)
-    out = (rgb.astype(float) * (1 - fade) + 255 * fade).astype(np.uint8)
+    out = (rgb.astype(float) * (1 - _FADE) + 255 * _FADE).astype(np.uint8)
     out[red] = (255, 0, 0)
     out[blue] = (0, 0, 255)
     return out
 
 
 def _text_size(height: int) -> tuple[float, int, int]:
+    """Font scale, text height and text band height for a panel ``height`` pixels high."""
     scale = max(0.3, height / 420.0)
     (_, text_height), baseline = cv2.getTextSize("Ag", _FONT, scale, 1)
-    return scale, text_height, baseline
-
-
-def _band_height(height: int) -> int:
-    _, text_height, baseline = _text_size(height)
-    return text_height + baseline + 4
+    return scale, text_height, text_height + baseline + 4
 
 
 def _band(img: np.ndarray, text: str, colour=_TEXT) -> None:
     """Dark band across the top of ``img`` with ``text`` in it (in place)."""
-    scale, text_height, _ = _text_size(img.shape[0])
-    img[: _band_height(img.shape[0])] = _BAND
+    scale, text_height, band = _text_size(img.shape[0])
+    img[:band] = _BAND
     if text:
         cv2.putText(img, text, (3, text_height + 2), _FONT, scale, colour, 1, cv2.LINE_AA)
 
 
-def camera_panel(
-    rgb: np.ndarray, state: str | None = None, *, rule: str = "rgb", rgb_threshold: float = 0.70
-) -> np.ndarray:
+def _camera_panel(rgb: np.ndarray, state: str | None, rule: str, rgb_threshold: float) -> np.ndarray:
     """The camera view: detections highlighted, the thirds drawn, the state string on top."""
     red, blue = pixel_masks(rgb, rule, rgb_threshold=rgb_threshold)
     out = np.ascontiguousarray(highlight_detections(np.asarray(rgb)[..., :3], red, blue))
@@ -94,11 +86,11 @@ class _MapGeometry:
     """World (x East, y North, metres) -> map pixels for one task and panel size: the room
     fitted below the text band, centred."""
 
-    def __init__(self, task: Task, size: int, margin: float = 0.2):
+    def __init__(self, task: Task, size: int):
         xmin, xmax, ymin, ymax = task.bounds
-        top = _band_height(size)
+        top = _text_size(size)[2]
         avail = size - top
-        self.scale = avail / (max(xmax - xmin, ymax - ymin) + 2 * margin)
+        self.scale = avail / (max(xmax - xmin, ymax - ymin) + 0.4)  # 0.2 m margin round the room
         self.cx, self.cy = (xmin + xmax) / 2, (ymin + ymax) / 2
         self.col0, self.row0 = size / 2, top + avail / 2
 
@@ -129,20 +121,8 @@ def _map_background(task_name: str, size: int) -> np.ndarray:
     return img
 
 
-def map_panel(
-    task: Task | str,
-    x: float,
-    y: float,
-    heading_rad: float,
-    *,
-    size: int,
-    trail: Sequence[tuple[float, float]] | np.ndarray | None = None,
-    action=None,
-    step: int | None = None,
-    hit: bool = False,
-) -> np.ndarray:
+def _map_panel(task: Task, x, y, heading_rad, size: int, trail, action, step, hit) -> np.ndarray:
     """Top-down map: walls, flight area, markers, trajectory so far, the drone and the action."""
-    task = get_task(task)
     g = _MapGeometry(task, size)
     img = _map_background(task.name, size).copy()
     if trail is not None and len(trail) > 1:
@@ -168,7 +148,7 @@ def room_frame(
     rgb: np.ndarray | None,
     *,
     state: str | None = None,
-    trail=None,
+    trail: Sequence[tuple[float, float]] | np.ndarray | None = None,
     action=None,
     step: int | None = None,
     hit: bool = False,
@@ -187,6 +167,6 @@ def room_frame(
         cam = np.full((h, w, 3), _OUTSIDE, dtype=np.uint8)
         _band(cam, "outside the room: no view" if state is None else f"state {state} (no view)")
     else:
-        cam = camera_panel(rgb, state, rule=rule, rgb_threshold=rgb_threshold)
-    mp = map_panel(task, x, y, heading_rad, size=cam.shape[0], trail=trail, action=action, step=step, hit=hit)
+        cam = _camera_panel(rgb, state, rule, rgb_threshold)
+    mp = _map_panel(get_task(task), x, y, heading_rad, cam.shape[0], trail, action, step, hit)
     return np.concatenate([cam, mp], axis=1)

@@ -25,7 +25,6 @@ def train_noisy(
     noise_seed: np.random.SeedSequence,
     width: int = NOTEBOOK_WIDTH,
     height: int = NOTEBOOK_HEIGHT,
-    fov_deg: float = 90.0,
     **train_kw,
 ):
     """Train with :func:`visrl.room.engine.train` through a :class:`NoisyCamera`; returns ``(result, cameras)``.
@@ -36,22 +35,13 @@ def train_noisy(
     shared by all runs of the call (frames drawn in the engine's slot order), so a run's noise
     depends on the batch it ran in; the same arguments give the same result.
     """
-    check_choice("rule", rule, RULES)
+    check_choice("rule", rule, RULES)  # here, not at the first camera the engine makes
     made: list[NoisyCamera] = []
 
     def factory(task, w, h, fov):
         made.append(NoisyCamera(task, noise, rule, np.random.default_rng(noise_seed), width=w, height=h, fov_deg=fov))
         return made[-1]
 
-    result = room_engine.train(
-        conditions,
-        n_runs,
-        seed,
-        camera="pybullet",
-        width=width,
-        height=height,
-        fov_deg=fov_deg,
-        camera_factory=factory,
-        **train_kw,
-    )
+    kw = dict(camera="pybullet", width=width, height=height, camera_factory=factory)
+    result = room_engine.train(conditions, n_runs, seed, **kw, **train_kw)
     return result, made

@@ -126,18 +126,11 @@ def masks_one(blind, extended, option_active, mask, state_mask):
     """Masks of one drone into ``mask`` (choice) and ``state_mask`` (the Q-learning max):
     forward, left, right always; the option only where every column is 0 (``blind``) and it
     exists (``extended``); a running option is the only choice."""
-    state_mask[0] = True
-    state_mask[1] = True
-    state_mask[2] = True
+    for b in range(3):
+        state_mask[b] = True
+        mask[b] = not option_active
     state_mask[3] = extended and blind
-    if option_active:
-        mask[0] = False
-        mask[1] = False
-        mask[2] = False
-        mask[3] = True
-    else:
-        for b in range(4):
-            mask[b] = state_mask[b]
+    mask[3] = option_active or state_mask[3]
 
 
 @njit(cache=True)
@@ -179,20 +172,9 @@ def observe_one(
     s = encode_one(counts, visited2, 1 if hit else 0, thresholds[0], thresholds[1], channels[0], channels[1], state)
     seen_red = state[0] == 1 or state[1] == 1 or state[2] == 1
     seen_blue = state[0] == 2 or state[1] == 2 or state[2] == 2
-    unit = thresholds[1]
+    cf_red, cf_blue = red_total / thresholds[1], blue_total / thresholds[1]
     r = reward_one(
-        goal_bits,
-        visited,
-        a == FORWARD,
-        hit,
-        seen_red,
-        seen_blue,
-        red_total / unit,
-        blue_total / unit,
-        n_new,
-        flat,
-        corridor,
-        k,
+        goal_bits, visited, a == FORWARD, hit, seen_red, seen_blue, cf_red, cf_blue, n_new, flat, corridor, k
     )
     done = (visited2 & goal_bits) == goal_bits  # every goal of the task visited
     blind = state[0] == 0 and state[1] == 0 and state[2] == 0  # every column 0: the option may start or go on
