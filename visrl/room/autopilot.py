@@ -189,15 +189,12 @@ def agent_time(
                 f"actions must be in 0..3 (forward, left, right, option); got {np.unique(a[bad])[:5].tolist()}"
             )
         n_forward, n_turn = np.sum(a == 0, axis=-1), np.sum(a > 0, axis=-1)
-    else:
-        if n_forward is None or n_turn is None:
-            raise ValueError("give either actions or both n_forward and n_turn")
-        for name, v in (("n_forward", n_forward), ("n_turn", n_turn)):
-            arr = np.asarray(v)
-            if not np.issubdtype(arr.dtype, np.integer) or np.any(arr < 0):
-                raise ValueError(f"{name} must be a non-negative integer count (or array of them); got {v!r}")
-        n_forward, n_turn = np.asarray(n_forward), np.asarray(n_turn)
-    d = durations
+    elif n_forward is None or n_turn is None:
+        raise ValueError("give either actions or both n_forward and n_turn")
+    for name, v in (("n_forward", n_forward), ("n_turn", n_turn)):
+        if not np.issubdtype(np.asarray(v).dtype, np.integer) or np.any(np.asarray(v) < 0):
+            raise ValueError(f"{name} must be a non-negative integer count (or array of them); got {v!r}")
+    d, n_forward, n_turn = durations, np.asarray(n_forward), np.asarray(n_turn)
     t = np.asarray(n_forward * d.forward_s + n_turn * d.turn_s + (n_forward + n_turn) * d.settle_s, dtype=float)
     return float(t) if t.ndim == 0 else t
 
