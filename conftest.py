@@ -1,14 +1,23 @@
-"""Test-wide settings.
+"""Test-wide settings, and the suite's one execution of each notebook.
 
 The notebooks run under nbval in quick mode: ``VISRL_QUICK=1`` is set here (the root
 conftest, so it also applies to ``pytest notebooks/...`` alone), before any
 kernel starts, so ``python -m pytest`` gives CI-sized runs on any machine (CI also sets
-``CI=true``). Figures are drawn off-screen. A notebook cell that writes to stderr fails
-(:func:`pytest_runtest_call`), so every notebook's quick run is checked for warnings and banners.
-The work is shared out to the xdist workers in units (:func:`pytest_collection_modifyitems`).
+``CI=true``). Figures are drawn off-screen.
+
+Each notebook is executed once, by nbval (:class:`RobustnessNotebook`), at the robustness
+parameters of ``tests/notebook_cases.py`` (another seed than the notebooks' default, the fewest
+runs), so that one kernel run checks both what nbval checks (every cell runs without an error)
+and what a robustness run checks: no cell writes to stderr, prints a line wider than the page
+or a path repr (:func:`pytest_runtest_call`), and the findings name the seed and hold judged
+claims with known verdicts (the last item, ``findings``). The work is shared out to the xdist
+workers in units (:func:`pytest_collection_modifyitems`).
 """
 
 import os
+import shutil
+import tempfile
+from pathlib import Path
 
 import pytest
 
@@ -17,37 +26,108 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("VISRL_PROGRESS", "0")  # no progress bars in test kernels
 os.environ.setdefault("VISRL_STATIC_WIDGETS", "1")  # widgets drawn as their default figure
 
+from nbval.plugin import IPyNbFile  # noqa: E402  (after the environment: the imports below load visrl)
 
-def stderr_outputs(outputs) -> list[str]:
-    """The text of every stderr stream among a cell's outputs (nbformat nodes or plain dicts)."""
-    return [
-        "".join(o.get("text", ""))
-        for o in outputs or []
-        if o.get("output_type") == "stream" and o.get("name") == "stderr"
-    ]
+from tests.notebook_cases import findings_problems, output_problems, robustness_params  # noqa: E402
+
+
+class RobustnessNotebook(IPyNbFile):
+    """nbval's notebook with the robustness parameters appended to its parameters cell (as
+    papermill's injected cell would set them), its outputs written to a folder of its own, and a
+    last item that checks the findings it wrote."""
+
+    def collect(self):
+        cells = list(super().collect())
+        tagged = [c for c in cells if "parameters" in c.cell.metadata.get("tags", [])]
+        if len(tagged) != 1:
+            raise pytest.UsageError(f"{self.path.name}: {len(tagged)} cells tagged 'parameters', not 1")
+        self.parameters_cell = tagged[0].cell
+        yield from cells
+        yield NotebookFindings.from_parent(self, name="findings")
+
+    def setup(self):
+        self.out_dir = Path(tempfile.mkdtemp(prefix=f"visrl-{self.path.stem}-"))
+        self.findings_path = self.out_dir / f"{self.path.stem}.findings.json"
+        params = robustness_params(self.path)
+        params |= {"figures_dir": str(self.out_dir / "figures"), "findings_path": str(self.findings_path)}
+        self.parameters_cell.source += "\n# the test suite's robustness parameters (conftest.py)\n" + "\n".join(
+            f"{k} = {v!r}" for k, v in params.items()
+        )
+        super().setup()
+
+    def teardown(self):
+        super().teardown()
+        shutil.rmtree(self.out_dir, ignore_errors=True)
+
+
+class NotebookFindings(pytest.Item):
+    """The findings of the notebook's run (after its last cell, in the same xdist unit)."""
+
+    def runtest(self):
+        problems = findings_problems(self.parent.findings_path)
+        if problems:
+            pytest.fail("\n".join(problems), pytrace=False)
+
+    def reportinfo(self):
+        return self.path, None, f"{self.path.name}::findings"
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_collect_file(file_path, parent):
+    collected = yield
+    return [RobustnessNotebook.from_parent(parent, path=file_path) if type(c) is IPyNbFile else c for c in collected]
 
 
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_call(item):
-    """A notebook cell run by nbval fails when it writes to stderr (warnings, banners, log lines):
-    a reader sees those in red, so every notebook must run without any."""
+    """A notebook cell run by nbval fails when its outputs show a reader what they must not
+    (:func:`tests.notebook_cases.output_problems`: stderr in red, too wide a line, a path repr)."""
     result = yield
-    written = stderr_outputs(getattr(item, "test_outputs", None))
-    if written:
-        pytest.fail("the cell wrote to stderr:\n" + "".join(written)[:2000], pytrace=False)
+    outputs = getattr(item, "test_outputs", None)
+    if outputs and item.cell.source.rstrip().endswith(";"):
+        # IPython hides the value of a cell ending in ';' by reading the stored input history, and
+        # nbval runs cells with store_history=False: drop the value a reader never sees
+        outputs = [o for o in outputs if o.get("output_type") != "execute_result"]
+    problems = output_problems(outputs)
+    if problems:
+        pytest.fail("\n".join(problems), pytrace=False)
     return result
 
 
+#: CPU-seconds of the longest work units (measured with ``-n0`` on 2026-12-20 under load: the
+#: notebooks' single runs, 02 with a cold result cache; the flight log tests before their cut):
+#: only the order in which the units are handed out depends on them
+UNIT_CPU_S = {
+    "tests/test_flightlog_damage.py": 77,
+    "tests/test_browser.py": 73,
+    "tests/test_reference.py": 55,
+    "tests/test_calibration.py": 47,
+    "notebooks/02_one_and_two_goal.ipynb": 42,
+    "notebooks/06_sim_to_real.ipynb": 42,
+    "notebooks/05_rgb_vs_yuv.ipynb": 31,
+    "notebooks/01_gridworld_sensitivity.ipynb": 23,
+    "notebooks/03_options.ipynb": 14,
+    "notebooks/07_deviations.ipynb": 13,
+    "notebooks/04_corridor.ipynb": 10,
+}
+
+
 def pytest_collection_modifyitems(items):
-    """The work units of ``--dist loadgroup --no-loadscope-reorder`` (pyproject), the slow ones first.
+    """The work units of ``--dist loadgroup --no-loadscope-reorder`` (pyproject), longest first.
 
     A notebook's cells (they share one kernel) and a test file's tests (they share its module
     fixtures) are one unit each, as with ``--dist loadfile``; a test marked ``xdist_group`` is its
-    own unit (each robustness run of a notebook, so the workers share them out). Units are handed
-    out in collection order, so the notebooks and the ``slow`` tests go first: a long unit started
-    last would leave the other worker idle at the end.
+    own unit. Units are handed out in collection order, so the longest (:data:`UNIT_CPU_S`, then
+    the other ``slow`` ones) go first: a long unit started last would leave the other worker idle
+    at the end. (A worker is handed its next unit when two tests of its current one are left: a
+    one-test unit comes with the next one.)
     """
     for item in items:
         if not item.get_closest_marker("xdist_group"):
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
-    items.sort(key=lambda item: not (item.get_closest_marker("slow") or item.path.suffix == ".ipynb"))
+
+    def cost(item):
+        unit = item.get_closest_marker("xdist_group").args[0]
+        return -UNIT_CPU_S.get(unit, 20 if item.get_closest_marker("slow") else 0)
+
+    items.sort(key=cost)

@@ -1,9 +1,18 @@
-"""The parameters of the notebook runs besides nbval's: shared by the robustness and the browser tests."""
+"""The suite's notebook runs: which parameters they get and what their outputs must satisfy.
+
+Each notebook is executed once by the suite, by nbval (the root ``conftest.py``), at the
+robustness parameters :func:`robustness_params`: seed :data:`SEED` (the notebooks default to 0)
+with the fewest runs its parameter check accepts. A notebook asserts only what its declared power
+supports, and too few runs make a claim "not shown", never a failed assert; so any seed and any
+accepted run count must execute top to bottom. The browser test runs its notebooks with the
+same run counts.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import importlib
+import json
 from pathlib import Path
 
 from visrl.core.params import NotebookParams
@@ -19,6 +28,11 @@ CHAPTERS = {
     "06": "ch06_sim_to_real",
     "07": "ch07_deviations",
 }
+#: the seed of the suite's notebook runs (the reference and quick batches run at the default, 0)
+SEED = 3
+VERDICTS = {"reproduced", "not reproduced", "not shown", "not tested"}
+#: widest line a notebook may print (issue: tables fit the page)
+MAX_WIDTH = 100
 
 
 def chapter_params(notebook: Path) -> type[NotebookParams]:
@@ -28,10 +42,49 @@ def chapter_params(notebook: Path) -> type[NotebookParams]:
 
 
 def fewest_runs(notebook: Path) -> dict[str, int]:
-    """Every run-count parameter of the notebook at the smallest value its check accepts."""
+    """Every run-count parameter of the notebook at the smallest value its check accepts that
+    still runs the study it counts (a count whose check accepts 0 turns its study off: 1)."""
     out = {}
     for f in dataclasses.fields(chapter_params(notebook)):
         check = f.metadata.get("check")
         if ("runs" in f.name or f.name == "n_reps") and getattr(check, "min", None) is not None:
-            out[f.name] = int(check.min)
+            out[f.name] = max(int(check.min), 1)
     return out
+
+
+def robustness_params(notebook: Path) -> dict[str, int]:
+    return {"seed": SEED, **fewest_runs(notebook)}
+
+
+def output_problems(outputs) -> list[str]:
+    """What a reader must not see in a cell's outputs (nbformat nodes or plain dicts): stderr
+    (warnings, banners, log lines: shown in red), printed lines wider than :data:`MAX_WIDTH`, a
+    path repr."""
+    problems = []
+    for o in outputs or []:
+        if o.get("output_type") == "stream" and o.get("name") == "stderr":
+            problems.append("the cell wrote to stderr:\n" + "".join(o.get("text", ""))[:2000])
+            continue
+        text = o.get("text") if o.get("output_type") == "stream" else o.get("data", {}).get("text/plain")
+        wide = [line for line in "".join(text or "").splitlines() if len(line) > MAX_WIDTH]
+        if wide:
+            problems.append(f"printed lines wider than {MAX_WIDTH} characters:\n" + "\n".join(wide[:5]))
+    if "PosixPath(" in json.dumps(list(outputs or [])):
+        problems.append("a path repr (PosixPath(...)) in the outputs")
+    return problems
+
+
+def findings_problems(findings: Path) -> list[str]:
+    """The findings a robustness run wrote: they name the seed and hold judged claims with known verdicts."""
+    if not findings.is_file():
+        return [f"the notebook wrote no findings to {findings}"]
+    data = json.loads(findings.read_text())
+    problems = []
+    if data.get("seed") != SEED:
+        problems.append(f"the findings name seed {data.get('seed')!r}, not {SEED}")
+    if not data.get("claims"):
+        problems.append("the findings hold no judged claims")
+    unknown = {c.get("verdict") for c in data.get("claims", [])} - VERDICTS
+    if unknown:
+        problems.append(f"verdicts outside {sorted(VERDICTS)}: {sorted(map(str, unknown))}")
+    return problems

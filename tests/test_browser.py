@@ -6,8 +6,8 @@ red stderr box. This test starts the venv's JupyterLab (127.0.0.1 only, no token
 its own config, data, runtime and settings folders), opens copies of the notebooks in headless
 Chromium (Playwright, driving the system's ``chromium``; skipped where none is installed), runs
 all cells in quick mode, with the fewest runs the notebook accepts (papermill's injected-parameters
-cell: what the page must show does not depend on the run counts, and the runs at the quick-mode
-sizes are nbval's), and checks the page:
+cell: what the page must show does not depend on the run counts; 06 without its camera study and
+real logs, which nbval's run checks), and checks the page:
 
 - every code cell ran; no error output and no stderr output, in the notebook or in a widget;
 - every image output loaded;
@@ -35,8 +35,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from notebook_cases import fewest_runs
 from PIL import Image
+
+from tests.notebook_cases import fewest_runs
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (the dev extra)")
 papermill = pytest.importorskip("papermill")
@@ -135,10 +136,15 @@ def lab(tmp_path_factory):
     notification.parent.mkdir(parents=True)
     notification.write_text('{"fetchNews": "false", "checkForUpdates": false}')
     root = tmp_path_factory.mktemp("notebooks")
+    # studies the page does not need, off in the browser's copies: 06's (slow) pybullet camera study
+    # shows a table and a verdict, its calibration on the real logs (15 MB read) a table and a still
+    # figure; nbval's run of the notebook checks them
+    (root / "no-real-logs").mkdir()
+    skipped = {"06_sim_to_real.ipynb": {"n_camera_runs": 0, "real_log_dir": str(root / "no-real-logs")}}
     for name in NOTEBOOKS:  # copies (the committed notebooks stay untouched) with the fewest runs
         source = ROOT / "notebooks" / name
         nb = papermill.parameterize.parameterize_notebook(
-            papermill.iorw.load_notebook_node(str(source)), fewest_runs(source)
+            papermill.iorw.load_notebook_node(str(source)), fewest_runs(source) | skipped.get(name, {})
         )
         papermill.iorw.write_ipynb(nb, str(root / name))
     port = _free_port()
