@@ -94,20 +94,28 @@ def pytest_runtest_call(item):
     return result
 
 
-#: CPU-seconds of the longest work units (measured with ``-n0`` on 2026-12-20 under load: the
-#: notebooks' single runs, 02 with a cold result cache; the flight log tests before their cut):
-#: only the order in which the units are handed out depends on them
+#: CPU-seconds of the longest work units, measured with ``-n0`` on 2026-12-20 (a loaded machine;
+#: notebook 02 with a cold result cache): only the order in which the units are handed out
+#: depends on them
 UNIT_CPU_S = {
-    "tests/test_flightlog_damage.py": 77,
     "tests/test_browser.py": 73,
-    "tests/test_reference.py": 55,
-    "tests/test_calibration.py": 47,
+    "tests/test_flightlog_damage.py": 72,
     "notebooks/02_one_and_two_goal.ipynb": 42,
     "notebooks/06_sim_to_real.ipynb": 42,
+    "tests/test_bench.py": 41,
     "notebooks/05_rgb_vs_yuv.ipynb": 31,
+    "tests/test_flightlog_shared.py": 26,
+    "tests/test_distributed.py": 26,
     "notebooks/01_gridworld_sensitivity.ipynb": 23,
+    "tests/test_reference.py": 21,
+    "tests/test_flightlog.py": 19,
+    "tests/test_foundation.py": 17,
+    "tests/test_emulator.py": 16,
+    "tests/test_batch.py": 16,
+    "tests/test_calibration.py": 15,
     "notebooks/03_options.ipynb": 14,
     "notebooks/07_deviations.ipynb": 13,
+    "tests/test_camera.py": 12,
     "notebooks/04_corridor.ipynb": 10,
 }
 
@@ -126,7 +134,7 @@ def pytest_collection_modifyitems(items):
         if not item.get_closest_marker("xdist_group"):
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
 
-    def cost(item):
+    def cost(item):  # a unit not in the table: 20 s if marked slow, else short
         unit = item.get_closest_marker("xdist_group").args[0]
         return -UNIT_CPU_S.get(unit, 20 if item.get_closest_marker("slow") else 0)
 
