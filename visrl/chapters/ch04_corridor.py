@@ -129,18 +129,11 @@ def comparison_table(final: pd.DataFrame, rb_fixed: pd.DataFrame, rb_random: pd.
     q1, med, q3 = np.percentile(final["steps"], [25, 50, 75])
     stuck = int((final["success"] < 1.0).sum())
     mean = f"{m:.1f}" + (f" [{lo:.1f}, {hi:.1f}]" if np.isfinite(lo) else "")
-    agent_success = round(float(final["success"].mean()), 3)
-    rule_steps, rule_success = f"{int(rb_fixed['steps'].iloc[0])}", float(rb_fixed["success"].iloc[0])
+    agent_success, iqr = round(float(final["success"].mean()), 3), f"{med:.1f} ({q1:.1f}-{q3:.1f})"
+    rule = rb_fixed.iloc[0]
     rows = [
-        (
-            "agent (final)",
-            "fixed",
-            f"{med:.1f} ({q1:.1f}-{q3:.1f})",
-            mean,
-            agent_success,
-            f"{stuck} of {len(final)} runs",
-        ),
-        ("rule-based", "fixed", "", rule_steps, rule_success, str(int(rb_fixed["looped"].iloc[0]))),
+        ("agent (final)", "fixed", iqr, mean, agent_success, f"{stuck} of {len(final)} runs"),
+        ("rule-based", "fixed", "", f"{int(rule['steps'])}", float(rule["success"]), str(int(rule["looped"]))),
     ]
     if rb_random is not None and len(rb_random):
         ok = ~rb_random["looped"].to_numpy(bool)

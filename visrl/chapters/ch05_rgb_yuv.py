@@ -227,24 +227,15 @@ def example_frames_data(task, cam, poses, seed_seq: np.random.SeedSequence) -> l
 # ============================================================================ detection analysis
 
 
-def _sel(summary: pd.DataFrame, comp: str, st: float, rule: str, group: str = "all") -> pd.Series:
-    r = summary[
-        (summary.component == comp)
-        & np.isclose(summary.strength, st)
-        & (summary.rule == rule)
-        & (summary.group == group)
-    ]
+def f1_of(summary: pd.DataFrame, comp: str, st: float, rule: str, group: str = "all") -> tuple[float, float, float]:
+    """(F1, low, high) of one rule at one grid point."""
+    at = np.isclose(summary.strength, st) & (summary.component == comp) & (summary.rule == rule)
+    r = summary[at & (summary.group == group)]
     if r.empty:
         raise ValueError(
             f"no detection summary for component={comp!r}, strength={st!r}, rule={rule!r}, group={group!r}"
         )
-    return r.iloc[0]
-
-
-def f1_of(summary: pd.DataFrame, comp: str, st: float, rule: str, group: str = "all") -> tuple[float, float, float]:
-    """(F1, low, high) of one rule at one grid point."""
-    r = _sel(summary, comp, st, rule, group)
-    return float(r.f1), float(r.f1_lo), float(r.f1_hi)
+    return float(r.f1.iloc[0]), float(r.f1_lo.iloc[0]), float(r.f1_hi.iloc[0])
 
 
 def better_rule_table(summary: pd.DataFrame, components, strengths, min_difference: float) -> pd.DataFrame:
@@ -342,37 +333,25 @@ def learning_study(
     truth_cam = make_camera("raycast", task, width=width, height=height)
     thr = Thresholds.scaled(width, height)
     frames, timing = [], []
+    camera = dict(width=width, height=height, record_runs=range(n_runs), record_episodes=range(n_episodes))
     for k, (key, comp, st) in enumerate(conditions):
         model = nc.noise_grid([comp], [st])[(comp, st)].replace(exposure_s=0.0)
         label = f"{comp} at {st:g}"
         noise_ss = np.random.SeedSequence(learn_seed.entropy, spawn_key=tuple(learn_seed.spawn_key) + (k,))
         for rule in ("rgb", "yuv"):
             t0 = time.perf_counter()
-            res, cams = train_noisy(
-                cond,
-                n_runs,
-                seed,
-                noise=model,
-                rule=rule,
-                noise_seed=noise_ss,
-                width=width,
-                height=height,
-                record_runs=range(n_runs),
-                record_episodes=range(n_episodes),
-            )
+            res, cams = train_noisy(cond, n_runs, seed, noise=model, rule=rule, noise_seed=noise_ss, **camera)
             last = res.trajectories.sort_values("step", kind="stable").groupby(["run", "episode"]).tail(1)
-            true_red = truth_cam.counts(last.x.to_numpy(), last.y.to_numpy(), last.heading.to_numpy())[:, :, 0].sum(
-                axis=1
-            )
-            last = last.assign(true_success=true_red > thr.red_visited)[["run", "episode", "true_success"]]
+            counts = truth_cam.counts(last.x.to_numpy(), last.y.to_numpy(), last.heading.to_numpy())
+            last = last[["run", "episode"]].assign(true_success=counts[:, :, 0].sum(axis=1) > thr.red_visited)
             f = res.frame.assign(noise=label, key=key, rule=rule).merge(last, on=["run", "episode"], how="left")
             f["true_success"] = f["true_success"].fillna(False).astype(bool)
             f["false_visit"] = f["success"].astype(bool) & ~f["true_success"]
             frames.append(f)
             seconds = round(time.perf_counter() - t0, 1)
             timing.append((label, rule, seconds, int(res.agent_steps), int(sum(c.renders for c in cams))))
-    columns = ["noise", "rule", "seconds", "agent_steps", "renders"]
-    return pd.concat(frames, ignore_index=True), pd.DataFrame(timing, columns=columns)
+    timing = pd.DataFrame(timing, columns=["noise", "rule", "seconds", "agent_steps", "renders"])
+    return pd.concat(frames, ignore_index=True), timing
 
 
 def learning_detection(task, conditions, width: int, seed: int, n_frames: int, quick: bool) -> pd.DataFrame:
@@ -401,20 +380,17 @@ def paired_runs(fin: pd.DataFrame, key: str, metric: str) -> tuple[np.ndarray, n
 
 def final_table(fin: pd.DataFrame) -> pd.DataFrame:
     """Final block per condition and rule: mean [95% CI over runs] of steps, true-success and false-visit shares."""
-    rows = []
+    out = {}
     for metric, label in (("steps", "steps"), ("true_success", "truly at marker"), ("false_visit", "false visits")):
-        s = summarize_runs(fin, metric, ["noise", "rule"])
-        for r in s.itertuples():
-            dec = 1 if metric == "steps" else 2
-            lo, hi = (r.lo, r.hi) if metric == "steps" else (max(r.lo, 0.0), min(r.hi, 1.0))  # shares stay in [0, 1]
-            r = r._replace(lo=lo, hi=hi)
-            txt = f"{r.mean:.{dec}f} [{r.lo:.{dec}f}, {r.hi:.{dec}f}]" if np.isfinite(r.lo) else f"{r.mean:.{dec}f}"
-            rows.append({"noise": r.noise, "rule": r.rule.upper(), "measure": label, "value": txt, "runs": r.n_runs})
-    out = pd.DataFrame(rows).pivot_table(
-        index=["noise", "rule"], columns="measure", values="value", aggfunc="first", sort=False
-    )
-    out["runs"] = pd.DataFrame(rows).groupby(["noise", "rule"], sort=False)["runs"].first()
-    return out[["steps", "truly at marker", "false visits", "runs"]]
+        s = summarize_runs(fin, metric, ["noise", "rule"]).assign(rule=lambda d: d["rule"].str.upper())
+        s = s.set_index(["noise", "rule"])
+        dec, lo, hi = (1, s.lo, s.hi) if metric == "steps" else (2, s.lo.clip(lower=0.0), s.hi.clip(upper=1.0))
+        text = [
+            f"{m:.{dec}f}" + (f" [{a:.{dec}f}, {b:.{dec}f}]" if np.isfinite(a) else "")
+            for m, a, b in zip(s["mean"], lo, hi)
+        ]
+        out[label] = pd.Series(text, index=s.index)  # shares stay in [0, 1]
+    return pd.DataFrame(out).assign(runs=s["n_runs"]).rename_axis(columns="measure")
 
 
 # ============================================================================ thesis claims of issue 19

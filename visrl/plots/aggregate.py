@@ -11,15 +11,15 @@ def performance_profile_plot(
     by: str = "condition",
     value_label: str = "steps to goal",
     order=None,
-    colors: dict | None = None,
+    styles: dict | None = None,
 ):
     """Step curves of the fraction of runs with score <= tau per ``by`` group, with their bootstrap
-    bands (a frame from :func:`visrl.analysis.aggregate.performance_profiles`). Returns ``ax``."""
+    bands (a frame from :func:`visrl.analysis.aggregate.performance_profiles`); ``styles``: group ->
+    line keywords (colour, line style). Returns ``ax``."""
     groups = list(order) if order is not None else list(dict.fromkeys(profiles[by]))
     for name in groups:
         g = profiles[profiles[by] == name].sort_values("tau")
-        color = (colors or {}).get(name)
-        (line,) = ax.step(g["tau"], g["fraction"], where="post", label=str(name), color=color)
+        (line,) = ax.step(g["tau"], g["fraction"], where="post", label=str(name), **(styles or {}).get(name, {}))
         ax.fill_between(g["tau"], g["lo"], g["hi"], step="post", alpha=0.2, color=line.get_color(), linewidth=0)
     ax.set_xlabel(f"{value_label} threshold tau (lower is better)")
     ax.set_ylabel("fraction of runs with score <= tau")

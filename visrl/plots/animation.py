@@ -36,12 +36,12 @@ from visrl.scene.tasks import N_HEADINGS, Task, get_task, inside_room
 from visrl.vision.cameras.pybullet_camera import PybulletCamera
 from visrl.vision.encoder import state_from_index, state_string
 
+#: largest GIF :func:`gif_bytes` writes by default (the figures' limit: 2 MB)
 MAX_GIF_BYTES = 2_000_000
-"""Largest GIF :func:`gif_bytes` writes by default (the figures' limit: 2 MB)."""
+#: :func:`gif_bytes` drops frames only while more than this many remain; then it scales down
 MIN_FRAMES = 24
-""":func:`gif_bytes` drops frames only while more than this many remain; then it scales down."""
+#: frames per second of the animations (an agent step is about a second of real flight)
 DEFAULT_FPS = 4.0
-"""Frames per second of the animations (an agent step is about a second of real flight)."""
 
 
 def _frame_indices(n: int, max_frames: int | None) -> np.ndarray:
@@ -97,24 +97,18 @@ def episode_frames(
     wins); else one of ``width`` x ``height`` is made and closed. ``max_frames``: render only
     that many steps, evenly spread (first and last kept); the trail still shows every step.
     """
-    task = get_task(task)
-    if {"condition", "run", "episode"} <= set(episode.columns) and len(
-        episode.groupby(["condition", "run", "episode"])
-    ) > 1:
+    keys = [c for c in ("condition", "run", "episode") if c in episode.columns]
+    if keys and len(episode.groupby(keys)) > 1:
         raise ValueError(
             "episode must hold one episode; cut it with select_episode(trajectories, condition, run, episode)"
         )
-    ep = (
-        select_episode(episode)
-        if "condition" in episode.columns
-        else episode.sort_values("step").reset_index(drop=True)
-    )
-    if len(ep) == 0:
+    if len(episode) == 0:
         raise ValueError("episode must hold at least one step")
+    ep = episode.sort_values("step", kind="stable").reset_index(drop=True)
     x, y, h = ep["x"].to_numpy(float), ep["y"].to_numpy(float), ep["heading"].to_numpy(np.int64)
     theta = h * (2 * np.pi / N_HEADINGS)
-    states = [state_string(s) for s in state_from_index(ep["state"].to_numpy(np.int64))]
-    hit = state_from_index(ep["state"].to_numpy(np.int64))[:, 5] == 1
+    decoded = state_from_index(ep["state"].to_numpy(np.int64))
+    states, hit = [state_string(s) for s in decoded], decoded[:, 5] == 1
 
     def step(i):
         marks = dict(
@@ -126,7 +120,7 @@ def episode_frames(
         )
         return x[i], y[i], theta[i], marks
 
-    return _room_frames(task, camera, width, height, fov_deg, len(ep), max_frames, step)
+    return _room_frames(get_task(task), camera, width, height, fov_deg, len(ep), max_frames, step)
 
 
 def _room_frames(task, camera, width, height, fov_deg, n_steps, max_frames, step) -> list[np.ndarray]:
@@ -177,16 +171,6 @@ def flight_episode(path: str | os.PathLike, episode: int | None = None) -> dict:
     return {"episode": int(episode), "steps": st, "trajectory": tr, "start": t0}
 
 
-def _pose_at(tr: pd.DataFrame, t: float) -> tuple[float, float, float]:
-    time = tr["time"].to_numpy(float)
-    yaw = np.unwrap(tr["yaw"].to_numpy(float))
-    return (
-        float(np.interp(t, time, tr["room_x"])),
-        float(np.interp(t, time, tr["room_y"])),
-        float(np.interp(t, time, yaw)),
-    )
-
-
 def flight_frames(
     path: str | os.PathLike,
     episode: int | None = None,
@@ -203,7 +187,6 @@ def flight_frames(
     ``task``: the room the flight took place in (the committed flights: ``"one_goal"``).
     ``episode=None``: the log's last episode. Other arguments as :func:`episode_frames`.
     """
-    task = get_task(task)
     fe = flight_episode(path, episode)
     st, full = fe["steps"], fe["trajectory"]
     times = np.concatenate([[fe["start"]], st["time"].to_numpy(float)])
@@ -213,17 +196,17 @@ def flight_frames(
     read = [state_string(state_from_index(s)) if s >= 0 else None for s in acted_on]
     states = read[:1] + read[1:] + [None]
     steps = np.concatenate([[0], st["step"].to_numpy(np.int64)])
-    tt = full["time"].to_numpy(float)
+    tt, yaws = full["time"].to_numpy(float), np.unwrap(full["yaw"].to_numpy(float))
 
     def step(i):
-        x, y, yaw = _pose_at(full, times[i])
+        x, y, yaw = (float(np.interp(times[i], tt, v)) for v in (full["room_x"], full["room_y"], yaws))
         past = full[(tt >= fe["start"]) & (tt <= times[i])]
         trail = np.concatenate([past[["room_x", "room_y"]].to_numpy(float), [[x, y]]])
         s = states[i]
         hit = s is not None and s.endswith(";1")
         return x, y, yaw, dict(state=s, trail=trail, action=int(actions[i]), step=int(steps[i]), hit=hit)
 
-    return _room_frames(task, camera, width, height, fov_deg, len(times), max_frames, step)
+    return _room_frames(get_task(task), camera, width, height, fov_deg, len(times), max_frames, step)
 
 
 # ----------------------------------------------------------------------------- output
@@ -283,25 +266,11 @@ def write_mp4(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float 
     import imageio.v2 as iio2  # deferred: imageio is only needed to write animations
 
     h, w = frames[0].shape[:2]
-    pad = ((0, h % 2), (0, w % 2), (0, 0))
+    frames = [np.pad(f, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge") for f in frames]  # yuv420p: even sides
     path = Path(path)
     with atomic_path(path) as tmp:
-        writer = iio2.get_writer(
-            str(tmp),
-            format="FFMPEG",
-            mode="I",
-            fps=fps,
-            codec="libx264",
-            pixelformat="yuv420p",
-            macro_block_size=1,
-            ffmpeg_log_level="error",
-            output_params=["-f", "mp4"],
-        )
-        try:
-            for f in frames:
-                writer.append_data(np.pad(f, pad, mode="edge") if any(p[1] for p in pad) else f)
-        finally:
-            writer.close()
+        options = dict(codec="libx264", pixelformat="yuv420p", macro_block_size=1, ffmpeg_log_level="error")
+        iio2.mimwrite(str(tmp), frames, format="FFMPEG", fps=fps, output_params=["-f", "mp4"], **options)
     return path
 
 

@@ -1,9 +1,12 @@
-"""Shared by the figure modules: the palette (colour-blind safe, one colour per role), a line
-with its band, the figures' finish, and readable log axes."""
+"""Shared by the figure modules: the palette (colour-blind safe, one colour per role), the axis
+labels of the metrics, a line with its band, error bars from intervals, the figures' finish (with
+a key below the panels), and readable log axes."""
 
 from __future__ import annotations
 
 import matplotlib as mpl
+import numpy as np
+from matplotlib.colors import to_rgb
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
 # ----------------------------------------------------------------------------- palette
@@ -68,6 +71,8 @@ NEUTRAL = _P["grey"]
 #: a role's colour still comes from the palette (black last: it marks references)
 DEFAULT_CYCLE = [_P[c] for c in ("blue", "orange", "green", "vermillion", "purple", "sky_blue", "yellow", "black")]
 mpl.rcParams["axes.prop_cycle"] = mpl.cycler(color=DEFAULT_CYCLE)
+#: the axis label of each per-episode metric (gridworld and room learning curves alike)
+METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum of |dQ| per episode", "return": "return per episode"}
 
 
 def colour(role: str, key: str) -> str:
@@ -86,8 +91,7 @@ def colour_or(role: str, key: str, default: str = NEUTRAL) -> str:
 
 def rgb(hex_colour: str) -> tuple[int, int, int]:
     """``"#D55E00"`` -> (213, 94, 0)."""
-    h = hex_colour.lstrip("#")
-    return int(h[0:2], 16), int(h[2:4], 16), int(h[4:6], 16)
+    return tuple(round(255 * v) for v in to_rgb(hex_colour))
 
 
 def condition_style(start: str, actions: str) -> dict:
@@ -109,6 +113,14 @@ def readable_log_axis(ax, which: str = "y") -> None:
     axis.set_minor_formatter(NullFormatter())
 
 
+def errorbars(ax, x, y, lo, hi, *, horizontal: bool = False, **kw):
+    """``ax.errorbar`` of the values ``y`` at ``x`` with their interval ``lo``..``hi`` (``horizontal``:
+    the values along x, at heights ``x``)."""
+    y, lo, hi = (np.asarray(v, dtype=float) for v in (y, lo, hi))
+    err = [y - lo, hi - y]
+    return ax.errorbar(y, x, xerr=err, **kw) if horizontal else ax.errorbar(x, y, yerr=err, **kw)
+
+
 def band(ax, x, lo, hi, y, *, alpha: float = 0.2, **line):
     """A line ``y`` against ``x`` with its interval band ``lo``..``hi`` in the line's colour."""
     (drawn,) = ax.plot(x, y, **line)
@@ -116,11 +128,22 @@ def band(ax, x, lo, hi, y, *, alpha: float = 0.2, **line):
     return drawn
 
 
-def finish(fig, title: str = "", *, ax=None, rect=None):
-    """The title (when given: the figure's, or the one axes' ``ax``) and the tight layout; returns ``fig``."""
+def finish(fig, title: str = "", *, ax=None, rect=None, key=None, ncol: int = 2, fontsize: float = 8):
+    """The title (when given: the figure's, or the one axes' ``ax``), the ``key`` (legend handles)
+    below the panels, off the data, and the tight layout; returns ``fig``. ``rect``: the layout's
+    box (with a key, its bottom is the key's height)."""
     if title and ax is not None:
         ax.set_title(title, fontsize=9)
     elif title:
         fig.suptitle(title, fontsize=10)
+    if key:
+        fig.legend(handles=key, loc="lower center", ncol=ncol, fontsize=fontsize, frameon=False)
     fig.tight_layout(rect=rect)
     return fig
+
+
+def no_ticks(*axes) -> None:
+    """Images and plans: no tick marks or numbers."""
+    for ax in axes:
+        ax.set_xticks([])
+        ax.set_yticks([])

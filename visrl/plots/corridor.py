@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Rectangle
 
-from visrl.plots.common import OKABE_ITO, ROLES, band, colour, finish, readable_log_axis
+from visrl.plots.common import OKABE_ITO, ROLES, band, colour, errorbars, finish, no_ticks, readable_log_axis
 
 MARKER_COLOURS = ROLES["marker"]
 
@@ -43,8 +43,7 @@ def corridor_plan(task, ax=None, start: bool = True):
     ax.set_xlim(xmin - 0.3, xmax + 0.3)
     ax.set_ylim(ymin - 0.3, ymax + 0.3)
     ax.set_aspect("equal")
-    ax.set_xticks([])
-    ax.set_yticks([])
+    no_ticks(ax)
     return ax
 
 
@@ -83,16 +82,6 @@ def trajectory_grid(
     return finish(fig)
 
 
-def curves_with_band(curves: pd.DataFrame, y: str, lo: str, hi: str, ax, label: str, logy: bool = False, color=None):
-    """One line with its interval band (grouped run means by block); default colour: the agent's."""
-    color = color or colour("who", "agent")
-    band(ax, curves.episode, curves[lo], curves[hi], curves[y], marker="o", ms=3, label=label, color=color)
-    if logy:
-        ax.set_yscale("log")
-    ax.grid(alpha=0.3)
-    return ax
-
-
 def corridor_learning(curve: pd.DataFrame, per_episode: pd.DataFrame, block: int, title: str):
     """Left: steps per episode on a log axis (the mean over runs per episode in grey, the grouped
     run means with their 95% interval, the median run with its IQR); right: the success rate.
@@ -100,19 +89,22 @@ def corridor_learning(curve: pd.DataFrame, per_episode: pd.DataFrame, block: int
     episode, steps. The key sits below the panels, off the data."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     axes[0].plot(per_episode.episode, per_episode.steps, color="0.7", lw=0.6, label="mean over runs, per episode")
-    label = f"grouped run means (blocks of {block}), 95% bootstrap interval"
-    curves_with_band(curve, "steps", "lo", "hi", axes[0], label, logy=True)
-    curves_with_band(curve, "median", "q1", "q3", axes[0], "median run (block means), IQR", logy=True, color="0.2")
+    agent = colour("who", "agent")
+    for ax, y, lo, hi, label, c in (
+        (axes[0], "steps", "lo", "hi", f"grouped run means (blocks of {block}), 95% bootstrap interval", agent),
+        (axes[0], "median", "q1", "q3", "median run (block means), IQR", "0.2"),
+        (axes[1], "success", "s_lo", "s_hi", "success rate, 95% interval", agent),
+    ):
+        band(ax, curve.episode, curve[lo], curve[hi], curve[y], marker="o", ms=3, label=label, color=c)
+        ax.grid(alpha=0.3)
+        ax.set_xlabel("episode")
+    axes[0].set_yscale("log")
     readable_log_axis(axes[0])
-    axes[0].set_xlabel("episode")
     axes[0].set_ylabel("steps per episode (log)")
-    curves_with_band(curve, "success", "s_lo", "s_hi", axes[1], "success rate, 95% interval")
     axes[1].set_ylim(-0.02, 1.05)
-    axes[1].set_xlabel("episode")
     axes[1].set_ylabel("success rate (goal before the step limit)")
-    handles = axes[0].get_legend_handles_labels()[0] + axes[1].get_legend_handles_labels()[0]
-    fig.legend(handles=handles, loc="lower center", ncol=2, fontsize=8, frameon=False)
-    return finish(fig, title, rect=(0, 0.12, 1, 1))
+    key = axes[0].get_legend_handles_labels()[0] + axes[1].get_legend_handles_labels()[0]
+    return finish(fig, title, rect=(0, 0.12, 1, 1), key=key)
 
 
 def corridor_final(
@@ -128,44 +120,17 @@ def corridor_final(
     v = final[value].to_numpy(dtype=float)
     stuck = final["success"].to_numpy() < 1.0 if "success" in final.columns else np.zeros(v.size, dtype=bool)
     x = np.random.default_rng(0).uniform(-0.15, 0.15, v.size)  # fixed jitter: the same figure every time
-    ax.scatter(
-        x[~stuck],
-        v[~stuck],
-        s=14,
-        alpha=0.7,
-        color=colour("who", "agent"),
-        edgecolors="none",
-        label=f"runs that always reach the goal ({int((~stuck).sum())})",
-        zorder=3,
-    )
+    ok = f"runs that always reach the goal ({int((~stuck).sum())})"
+    ax.scatter(x[~stuck], v[~stuck], s=14, alpha=0.7, color=colour("who", "agent"), ec="none", label=ok, zorder=3)
     if stuck.any():
-        ax.scatter(
-            x[stuck],
-            v[stuck],
-            s=22,
-            facecolors="none",
-            edgecolors=OKABE_ITO["vermillion"],
-            lw=1.2,
-            label=f"runs with step-limit episodes ({int(stuck.sum())})",
-            zorder=3,
-        )
+        style = dict(s=22, fc="none", ec=OKABE_ITO["vermillion"], lw=1.2, zorder=3)
+        ax.scatter(x[stuck], v[stuck], label=f"runs with step-limit episodes ({int(stuck.sum())})", **style)
     if v.size:
         q1, med, q3 = np.percentile(v, [25, 50, 75])
-        ax.errorbar(
-            [0.35],
-            [med],
-            yerr=[[med - q1], [q3 - med]],
-            fmt="s",
-            color="black",
-            capsize=4,
-            ms=5,
-            label="median, quartiles",
-            zorder=4,
-        )
+        errorbars(ax, [0.35], [med], [q1], [q3], fmt="s", color="black", capsize=4, ms=5, label="median, quartiles")
     if rule_steps is not None:
-        ax.axhline(
-            rule_steps, color=colour("who", "rule-based"), ls="--", lw=1, label="rule-based controller (fixed start)"
-        )
+        rule = colour("who", "rule-based")
+        ax.axhline(rule_steps, color=rule, ls="--", lw=1, label="rule-based controller (fixed start)")
     if v.size and np.all(v > 0):
         ax.set_yscale("log")
     ax.set_xlim(-0.5, 0.6)

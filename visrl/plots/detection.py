@@ -11,50 +11,38 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis import blocks
-from visrl.plots.common import ROLES, band, colour_or, finish, rgb
+from visrl.plots.common import ROLES, band, colour_or, finish, no_ticks, rgb
 
-RULE_STYLE = {
-    "rgb": {"color": ROLES["rule"]["rgb"], "label": "RGB rule"},
-    "yuv": {"color": ROLES["rule"]["yuv"], "label": "YUV rule"},
-}
-#: overlay colours: true positive, false positive, false negative
-TP_COLOUR = np.array(rgb(ROLES["outcome"]["true positive"]), np.uint8)
-FP_COLOUR = np.array(rgb(ROLES["outcome"]["false positive"]), np.uint8)
-FN_COLOUR = np.array(rgb(ROLES["outcome"]["missed"]), np.uint8)
+RULE_STYLE = {rule: {"color": c, "label": f"{rule.upper()} rule"} for rule, c in ROLES["rule"].items()}
+#: overlay colours of a pixel's detection outcome (true positive, false positive, missed)
+OUTCOME_RGB = {outcome: np.array(rgb(c), np.uint8) for outcome, c in ROLES["outcome"].items()}
 NOISE_LINESTYLES = ("-", "--", ":", "-.")
-#: the metrics of :func:`prf_curves`: the headline one solid, the others dashed and dotted
-METRIC_LINESTYLES = ("-", "--", ":")
+#: the metrics of :func:`prf_curves`: the headline one solid and thick, the others dashed and dotted
+METRIC_LINESTYLES = {"f1": ("-", 2.0), "precision": ("--", 1.0), "recall": (":", 1.0)}
 
 
 def frame_grid(shown: Sequence[tuple[str, np.ndarray]], title: str = "", ncols: int = 4):
     """Images with their titles in a grid (e.g. a clean render and the camera model's components)."""
     nrows = -(-len(shown) // ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(3 * ncols, 2.3 * nrows), squeeze=False)
-    for ax in axes.ravel():
-        ax.set_xticks([])
-        ax.set_yticks([])
+    for ax in axes.ravel()[len(shown) :]:
         ax.axis("off")
     for ax, (name, img) in zip(axes.ravel(), shown):
-        ax.axis("on")
         ax.imshow(img)
         ax.set_title(name, fontsize=9)
-    if title:
-        fig.suptitle(title, fontsize=9)
-    return finish(fig)
+        no_ticks(ax)
+    return finish(fig, title)
 
 
 def prf_curves(
     summary: pd.DataFrame,
     components: Sequence[str],
-    group: str = "all",
-    metrics: Sequence[str] = ("f1", "precision", "recall"),
-    colour: str = "red",
     ncols: int = 4,
     title: str = "",
 ):
-    """One panel per camera component (x = its strength): the first metric (F1) with its 95%
-    interval band as a thick line, the others as thin lines (``METRIC_LINESTYLES``), one colour
-    per rule; one key for colours and line styles below the panels.
+    """One panel per camera component (x = its strength), all poses pooled: the red marker's F1
+    with its 95% interval band as a thick line, precision and recall as thin lines
+    (``METRIC_LINESTYLES``), one colour per rule; one key for colours and line styles below.
 
     ``summary`` is :func:`visrl.vision.noisy_camera.summarize_detection`'s table.
     """
@@ -62,13 +50,13 @@ def prf_curves(
     fig, axes = plt.subplots(nrows, ncols, figsize=(3.4 * ncols, 2.9 * nrows + 0.8), sharex=True, sharey=True)
     axes = np.atleast_1d(axes).ravel()
     for ax, comp in zip(axes, components):
-        sub = summary[(summary.component == comp) & (summary.group == group)]
+        sub = summary[(summary.component == comp) & (summary.group == "all")]
         for rule, g in sub.groupby("rule"):
             g = g.sort_values("strength")
             col = RULE_STYLE.get(rule, {}).get("color")
-            for k, metric in enumerate(metrics):
-                ax.plot(g.strength, g[metric], color=col, ls=METRIC_LINESTYLES[k], lw=2.0 if k == 0 else 1.0)
-            ax.fill_between(g.strength, g[f"{metrics[0]}_lo"], g[f"{metrics[0]}_hi"], alpha=0.25, color=col)
+            for metric, (ls, lw) in METRIC_LINESTYLES.items():
+                ax.plot(g.strength, g[metric], color=col, ls=ls, lw=lw)
+            ax.fill_between(g.strength, g["f1_lo"], g["f1_hi"], alpha=0.25, color=col)
         ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
         ax.set_title(comp.replace("_", " "), fontsize=10)
@@ -76,16 +64,15 @@ def prf_curves(
         ax.axis("off")
     for ax in axes[: len(components)]:
         if ax.get_subplotspec().is_first_col():
-            ax.set_ylabel(f"{colour}-marker pixels: score")
+            ax.set_ylabel("red-marker pixels: score")
         if ax.get_subplotspec().is_last_row() or ax is axes[len(components) - 1]:
             ax.set_xlabel("component strength (0 = off, 1 = full)")
     keys = [plt.Line2D([], [], color=st["color"], lw=2, label=st["label"]) for st in RULE_STYLE.values()]
     keys += [
-        plt.Line2D([], [], color="k", ls=METRIC_LINESTYLES[k], lw=2.0 if k == 0 else 1.0, label=m.replace("f1", "F1"))
-        for k, m in enumerate(metrics)
+        plt.Line2D([], [], color="k", ls=ls, lw=lw, label=m.replace("f1", "F1"))
+        for m, (ls, lw) in METRIC_LINESTYLES.items()
     ]
-    fig.legend(handles=keys, loc="lower center", ncol=len(keys), fontsize=9, frameon=False)
-    return finish(fig, title, rect=(0, 0.07, 1, 1))
+    return finish(fig, title, rect=(0, 0.07, 1, 1), key=keys, ncol=len(keys), fontsize=9)
 
 
 def group_f1_bars(summary: pd.DataFrame, component: str, strength: float, groups: Sequence[str]):
@@ -115,9 +102,9 @@ def detection_overlay(image: np.ndarray, mask: np.ndarray, truth: np.ndarray) ->
     out = np.repeat(grey, 3, axis=2)
     mask = np.asarray(mask, bool)
     truth = np.asarray(truth, bool)
-    out[mask & truth] = TP_COLOUR
-    out[mask & ~truth] = FP_COLOUR
-    out[~mask & truth] = FN_COLOUR
+    out[mask & truth] = OUTCOME_RGB["true positive"]
+    out[mask & ~truth] = OUTCOME_RGB["false positive"]
+    out[~mask & truth] = OUTCOME_RGB["missed"]
     return out
 
 
@@ -135,21 +122,14 @@ def example_frames(examples: Sequence[dict]):
         axes[i, 0].set_title(ex["title"], fontsize=8)
         for j, rule in enumerate(rules):
             axes[i, 1 + j].imshow(detection_overlay(ex["image"], ex["masks"][rule], ex["truth"]))
-            axes[i, 1 + j].set_title(f"{RULE_STYLE.get(rule, {'label': rule})['label']}", fontsize=8)
-        for ax in axes[i]:
-            ax.set_xticks([])
-            ax.set_yticks([])
-    fig.text(
-        0.5,
-        0.0,
-        "green: correct marker pixel, purple: false detection, orange: missed marker pixel",
-        ha="center",
-        fontsize=8,
-    )
+            axes[i, 1 + j].set_title(RULE_STYLE.get(rule, {"label": rule})["label"], fontsize=8)
+        no_ticks(*axes[i])
+    key = "green: correct marker pixel, purple: false detection, orange: missed marker pixel"
+    fig.text(0.5, 0.0, key, ha="center", fontsize=8)
     return finish(fig)
 
 
-def rule_learning_curves(learn: pd.DataFrame, block: int, noise: str = "noise", title: str = ""):
+def rule_learning_curves(learn: pd.DataFrame, block: int, title: str = ""):
     """Three panels of the learning study (see the module docstring), one line per (noise
     setting, rule): colour = rule, line style = noise setting; bands are 95% intervals over runs
     of the runs' block means (:func:`visrl.analysis.blocks.block_curves`, x = block end).
@@ -158,7 +138,7 @@ def rule_learning_curves(learn: pd.DataFrame, block: int, noise: str = "noise", 
     (the episode ended at what the rule took for the marker) and true_success (it truly was).
     One key below the panels: the colours (rules), then the line styles (noise settings) in grey.
     """
-    need = {noise, "rule", "run", "episode", "steps", "success", "true_success"}
+    need = {"noise", "rule", "run", "episode", "steps", "success", "true_success"}
     if not need <= set(learn.columns):
         raise ValueError(f"learn must have the columns {sorted(need)}; has {list(learn.columns)}")
     f = learn.assign(
@@ -171,10 +151,10 @@ def rule_learning_curves(learn: pd.DataFrame, block: int, noise: str = "noise", 
         ("false_visit", "share of episodes ended by a false visit", False),
     )
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.1))
-    settings = list(dict.fromkeys(f[noise]))
+    settings = list(dict.fromkeys(f["noise"]))
     for ax, (metric, label, logy) in zip(axes, panels):
-        c = blocks.block_curves(f, metric, block, [noise, "rule"])
-        for (nz, rule), g in c.groupby([noise, "rule"], sort=False):
+        c = blocks.block_curves(f, metric, block, ["noise", "rule"])
+        for (nz, rule), g in c.groupby(["noise", "rule"], sort=False):
             col = colour_or("rule", str(rule).lower())
             ls = NOISE_LINESTYLES[settings.index(nz) % len(NOISE_LINESTYLES)]
             lo = g["lo"].clip(lower=1.0) if logy else g["lo"]  # an episode takes at least one step

@@ -9,7 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from visrl.plots.common import OKABE_ITO, band, colour, colour_or, finish, readable_log_axis
+from visrl.plots.common import OKABE_ITO, band, colour, colour_or, errorbars, finish, readable_log_axis
 
 #: this reconstruction's value and the thesis' reference
 VISRL = colour("who", "agent")
@@ -20,13 +20,12 @@ STRENGTH_COLOURS = (OKABE_ITO["sky_blue"], OKABE_ITO["blue"], OKABE_ITO["black"]
 BESIDE = {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0), "borderaxespad": 0}
 
 
-def interval_rows(ax, frame: pd.DataFrame, labels: Sequence[str], thesis=None, colour_=VISRL, label="visrl"):
+def interval_rows(ax, frame: pd.DataFrame, labels: Sequence[str], thesis=None):
     """One row per line of ``frame`` (columns mean, lo, hi): the mean with its interval, top row
     first; ``thesis``: one value per row (drawn as a black tick) or a scalar (a dashed line)."""
     y = np.arange(len(frame))[::-1]
-    m = frame["mean"].to_numpy(dtype=float)
-    err = [m - frame["lo"].to_numpy(dtype=float), frame["hi"].to_numpy(dtype=float) - m]
-    ax.errorbar(m, y, xerr=err, fmt="o", ms=4, capsize=3, color=colour_, label=label, zorder=3)
+    style = dict(fmt="o", ms=4, capsize=3, color=VISRL, label="visrl", zorder=3)
+    errorbars(ax, y, frame["mean"], frame["lo"], frame["hi"], horizontal=True, **style)
     if thesis is not None and np.ndim(thesis) == 0:
         ax.axvline(float(thesis), color=THESIS, ls="--", lw=1, label="thesis")
     elif thesis is not None:
@@ -37,30 +36,31 @@ def interval_rows(ax, frame: pd.DataFrame, labels: Sequence[str], thesis=None, c
     return ax
 
 
-def world_size(ws_sum: pd.DataFrame, n_last: int, title: str):
-    """Gridworld vision agent per world size: mean steps of the last ``n_last`` episodes per hypothesis."""
-    sizes = list(dict.fromkeys(ws_sum["size"]))
-    fig, axes = plt.subplots(1, len(sizes), figsize=(5 * len(sizes), 4.4), squeeze=False)
-    for ax, (size, g) in zip(axes[0], ws_sum.groupby("size")):
-        interval_rows(ax, g, g["hypothesis"], thesis=g["thesis"].iloc[0])
-        ax.set_title(f"{size} x {size}", fontsize=10)
-        ax.set_xlabel(f"mean steps per episode, last {n_last} episodes")
+def _hypothesis_panels(frame, by: str, xlabel: str, title: str, panel_title, width: float, height: float, thesis=None):
+    """One :func:`interval_rows` panel of the hypotheses per ``by`` value (in the frame's order)
+    against ``thesis`` (None: the frame's ``thesis`` column), the key beside the last panel."""
+    keys = list(dict.fromkeys(frame[by]))
+    fig, axes = plt.subplots(1, len(keys), figsize=(width * len(keys), height), squeeze=False)
+    for ax, key in zip(axes[0], keys):
+        g = frame[frame[by] == key]
+        interval_rows(ax, g, g["hypothesis"], thesis=g["thesis"].iloc[0] if thesis is None else thesis)
+        ax.set_title(panel_title(key), fontsize=9)
+        ax.set_xlabel(xlabel)
     fig.supylabel("hypothesis", fontsize=9)  # one label for every panel: each panel lists the hypotheses
     axes[0][-1].legend(fontsize=8, **BESIDE)
     return finish(fig, title)
 
 
+def world_size(ws_sum: pd.DataFrame, n_last: int, title: str):
+    """Gridworld vision agent per world size: mean steps of the last ``n_last`` episodes per hypothesis."""
+    ws_sum, xlabel = ws_sum.sort_values("size", kind="stable"), f"mean steps per episode, last {n_last} episodes"
+    return _hypothesis_panels(ws_sum, "size", xlabel, title, "{0} x {0}".format, 5, 4.4)
+
+
 def alpha_actions(aa_eff: pd.DataFrame, title: str):
     """The effect per hypothesis of each gridworld gap (one panel per gap); the thesis claims > 0."""
-    gaps = list(dict.fromkeys(aa_eff["gap"]))
-    fig, axes = plt.subplots(1, len(gaps), figsize=(5.5 * len(gaps), 3.8), squeeze=False)
-    for ax, (gap, g) in zip(axes[0], aa_eff.groupby("gap", sort=False)):
-        interval_rows(ax, g, g["hypothesis"], thesis=0.0)
-        ax.set_title(gap, fontsize=9)
-        ax.set_xlabel("effect on mean steps per episode (thesis: > 0)")
-        ax.set_ylabel("hypothesis")
-    axes[0][-1].legend(fontsize=8, **BESIDE)
-    return finish(fig, title)
+    xlabel = "effect on mean steps per episode (thesis: > 0)"
+    return _hypothesis_panels(aa_eff, "gap", xlabel, title, str, 5.5, 3.8, thesis=0.0)
 
 
 def time_ratio(tr_sum: pd.DataFrame, title: str):
@@ -124,8 +124,7 @@ def transfer_offsets(tf_sum: pd.DataFrame, title: str):
     for ax, part in zip(axes[0], parts):
         for s, g in tf_sum[tf_sum.part == part].groupby("scale"):
             c = STRENGTH_COLOURS[scales.index(s) % len(STRENGTH_COLOURS)]
-            yerr = [g["mean"] - g.lo, g.hi - g["mean"]]
-            ax.errorbar(g.checkpoint, g["mean"], yerr=yerr, marker="o", ms=4, capsize=3, color=c, label=f"x{s:g}")
+            errorbars(ax, g.checkpoint, g["mean"], g.lo, g.hi, marker="o", ms=4, capsize=3, color=c, label=f"x{s:g}")
         ax.axhline(0, color=THESIS, lw=0.8)
         ax.set_title(part, fontsize=9)
         ax.set_xlabel("checkpoint (training episodes)")

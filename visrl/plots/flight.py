@@ -12,65 +12,47 @@ import pandas as pd
 
 from visrl.analysis.blocks import block_curves, final_means
 from visrl.core.stats import mean_ci
-from visrl.plots.common import NEUTRAL, ROLES, band, colour, colour_or, finish, readable_log_axis
+from visrl.plots.common import NEUTRAL, ROLES, band, colour, colour_or, errorbars, finish, readable_log_axis
 from visrl.plots.corridor import corridor_plan
 from visrl.scene import tasks as room
 
 
-def learning_curves(
-    frames: Mapping[str, pd.DataFrame],
-    block: int = 10,
-    metric: str = "steps",
-    ax=None,
-    log: bool = True,
-    title: str = "",
-):
-    """Grouped run means of ``metric`` in blocks of ``block`` episodes, one line per frame, with
-    95% interval bands; ``title`` states the condition."""
-    fig, ax = plt.subplots(figsize=(6.5, 3.8)) if ax is None else (ax.figure, ax)
+def learning_curves(frames: Mapping[str, pd.DataFrame], block: int = 10, title: str = ""):
+    """Grouped run means of the steps in blocks of ``block`` episodes (log), one line per frame,
+    with 95% interval bands; ``title`` states the condition."""
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
     for name, df in frames.items():
-        c = block_curves(df, metric, block, by=[])
+        c = block_curves(df, "steps", block, by=[])
         n = int(c["n_runs"].max())
         col = colour_or("source", name)
         logs = name == "flight logs"  # dashed on top: with the same seeds it can coincide with the emulator
         style = dict(marker="o", ms=3, color=col, label=f"{name} ({n} runs)", ls="--" if logs else "-")
         band(ax, c["episode"], c["lo"], c["hi"], c["mean"], alpha=0.15, zorder=4 if logs else 2, **style)
     ax.set_xlabel(f"episode (end of block of {block})")
-    ax.set_ylabel(f"{metric} per episode" + (" (log)" if log else ""))
-    if log:
-        ax.set_yscale("log")
-        readable_log_axis(ax)
+    ax.set_ylabel("steps per episode (log)")
+    ax.set_yscale("log")
+    readable_log_axis(ax)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     return finish(fig, title, ax=ax)
 
 
-def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, metric: str = "steps", title: str = ""):
-    """Box plots of each run's mean ``metric`` over its last ``block`` episodes (median black,
-    mean a white diamond), the runs as dots in their source's colour."""
+def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, title: str = ""):
+    """Box plots of each run's mean steps over its last ``block`` episodes (median black, mean a
+    white diamond), the runs as dots in their source's colour."""
     fig, ax = plt.subplots(figsize=(6.5, 3.5))
     data, labels = [], []
     for name, df in frames.items():
-        per_run = final_means(df, metric, block=block).set_index("run")[metric]  # visrl.analysis.blocks
+        per_run = final_means(df, "steps", block=block)["steps"]
         data.append(per_run.to_numpy())
         labels.append(f"{name}\n(n={per_run.size})")
-    ax.boxplot(
-        data,
-        showmeans=True,
-        medianprops={"color": "k"},
-        meanprops={"marker": "D", "markerfacecolor": "white", "markeredgecolor": "k", "ms": 5},
-    )
+    mean = {"marker": "D", "markerfacecolor": "white", "markeredgecolor": "k", "ms": 5}
+    ax.boxplot(data, showmeans=True, medianprops={"color": "k"}, meanprops=mean)
     ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
     for i, (d, name) in enumerate(zip(data, frames), start=1):
-        ax.scatter(
-            np.full(d.size, i) + np.linspace(-0.12, 0.12, d.size),
-            d,
-            s=8,
-            alpha=0.6,
-            color=colour_or("source", name),
-            zorder=3,
-        )
-    ax.set_ylabel(f"final {metric} per episode (mean of last {block})")
+        x = np.full(d.size, i) + np.linspace(-0.12, 0.12, d.size)
+        ax.scatter(x, d, s=8, alpha=0.6, color=colour_or("source", name), zorder=3)
+    ax.set_ylabel(f"final steps per episode (mean of last {block})")
     ax.set_xlabel("where the agent flew")
     ax.grid(alpha=0.3, axis="y")
     return finish(fig, title, ax=ax)
@@ -105,7 +87,7 @@ def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None, titl
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.0), gridspec_kw={"width_ratios": [2, 1]})
     cps = sorted(study["checkpoint"].unique())
     wheres = ["simulated", "emulated", "training"]
-    cols = {w: colour("source", w) for w in ("simulated", "emulated", "training")}
+    cols = {w: colour("source", w) for w in wheres}
     width = 0.25
     for j, w in enumerate(wheres):
         data = [study[(study.checkpoint == c) & (study["where"] == w)]["steps"].to_numpy() for c in cps]
@@ -123,32 +105,18 @@ def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None, titl
             b.set_facecolor(cols[w])
             b.set_alpha(0.5)
         a1.plot([], [], color=cols[w], lw=6, alpha=0.7, label=w if w != "training" else "training (30 episodes before)")
-    if logged is not None and len(logged):
-        for i, c in enumerate(cps):
-            v = logged[logged.checkpoint == c]["steps"].to_numpy()
-            a1.scatter(
-                np.full(v.size, i + 0.02),
-                v,
-                marker="x",
-                color="black",
-                s=14,
-                zorder=4,
-                label="committed logs" if i == 0 else None,
-            )
+    for i, c in enumerate(cps if logged is not None and len(logged) else ()):
+        v = logged[logged.checkpoint == c]["steps"].to_numpy()
+        label = "committed logs" if i == 0 else None
+        a1.scatter(np.full(v.size, i + 0.02), v, marker="x", color="black", s=14, zorder=4, label=label)
     a1.set_xticks(range(len(cps)), [str(c) for c in cps])
     a1.set_xlabel("simulated training episodes of the Q-table")
     a1.set_ylabel("steps to goal per flight")
     a1.grid(alpha=0.3, axis="y")
     a1.legend(fontsize=7, ncol=4, loc="lower left", bbox_to_anchor=(0, 1.02), borderaxespad=0, frameon=False)
-    diffs = []
-    for c in cps:
-        em = study[(study.checkpoint == c) & (study["where"] == "emulated")].set_index(["run", "flight"])["steps"]
-        si = study[(study.checkpoint == c) & (study["where"] == "simulated")].set_index(["run", "flight"])["steps"]
-        diffs.append(mean_ci((em - si.loc[em.index]).to_numpy()))
-    m = np.array([d[0] for d in diffs])
-    lo = np.array([d[1] for d in diffs])
-    hi = np.array([d[2] for d in diffs])
-    a2.errorbar(cps, m, yerr=[m - lo, hi - m], fmt="o-", color=colour("source", "emulated"), capsize=3)
+    steps = study.set_index(["checkpoint", "where", "run", "flight"])["steps"].sort_index()
+    diffs = np.array([mean_ci(steps[c, "emulated"] - steps[c, "simulated"]) for c in cps])  # paired by Q-table, flight
+    errorbars(a2, cps, *diffs.T, fmt="o-", color=colour("source", "emulated"), capsize=3)
     a2.axhline(0, color="black", lw=0.8)
     a2.set_xlabel("checkpoint (episodes)")
     a2.set_ylabel("emulated - simulated mean steps")
@@ -202,28 +170,14 @@ def real_log_overview(report):
         ax.grid(alpha=0.3)
         ax2 = axes[1, j]
         ax2.plot(tr["time"], np.degrees(tr["yaw"]), lw=0.8, color=colour("source", "flight logs"), label="yaw")
-        turns = report.turns[report.turns.source == name]
+        turns, turn = report.turns[report.turns.source == name], ROLES["source"]["emulated flight"]
         for _, t in turns.iterrows():
-            ax2.axvspan(t.start, t.start + t.tau, color=ROLES["source"]["emulated flight"], alpha=0.2)
+            ax2.axvspan(t.start, t.start + t.tau, color=turn, alpha=0.2)
         if len(turns):
-            ax2.plot(
-                [],
-                [],
-                lw=6,
-                color=ROLES["source"]["emulated flight"],
-                alpha=0.2,
-                label=f"commanded turns ({len(turns)}): to 63 %",
-            )
+            ax2.plot([], [], lw=6, color=turn, alpha=0.2, label=f"commanded turns ({len(turns)}): to 63 %")
         pt = report.pilot_turns[report.pilot_turns.source == name]
         if len(pt):
-            ax2.plot(
-                pt["start"],
-                np.zeros(len(pt)),
-                "|",
-                color=ROLES["source"]["emulated flight"],
-                ms=12,
-                label=f"pilot turns ({len(pt)})",
-            )
+            ax2.plot(pt["start"], np.zeros(len(pt)), "|", color=turn, ms=12, label=f"pilot turns ({len(pt)})")
         ax2.set_xlabel("time from log start [s]")
         ax2.set_ylabel("yaw [deg]")
         ax2.grid(alpha=0.3)

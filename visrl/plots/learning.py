@@ -8,92 +8,72 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from visrl.analysis import blocks as analysis_blocks
+from visrl.analysis.blocks import block_curves, final_means
 from visrl.core.stats import mean_ci
 from visrl.plots.aggregate import performance_profile_plot
-from visrl.plots.common import band, colour, colour_or, condition_style, finish, readable_log_axis
-
-METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum |dQ| per episode", "return": "return per episode"}
+from visrl.plots.common import METRIC_LABELS, band, colour, colour_or, condition_style, finish, readable_log_axis
 
 
-def condition_label(start: str, actions: str) -> str:
-    return f"{start} start, {actions}" + (" (+option)" if actions == "extended" else "")
-
-
-def plot_learning_curves(
-    frame: pd.DataFrame, blocks: dict, metrics=("steps", "sum_abs_dq", "return"), log_steps: bool = True
-):
-    """One row per task, one column per metric; a line per (start, action set) with its 95%
-    interval over runs. ``blocks``: task -> episodes per block."""
-    n_block = blocks  # the parameter's public name shadows the module: use analysis_blocks below
-
+def plot_learning_curves(frame: pd.DataFrame, blocks: dict, metrics=("steps", "sum_abs_dq", "return")):
+    """One row per task, one column per metric (steps and |dQ| on log axes); a line per (start,
+    action set) with its 95% interval over runs. ``blocks``: task -> episodes per block."""
     tasks = list(dict.fromkeys(frame["task"]))
     fig, axes = plt.subplots(len(tasks), len(metrics), figsize=(4.2 * len(metrics), 3.2 * len(tasks)), squeeze=False)
     for i, task in enumerate(tasks):
         sub = frame[frame["task"] == task]
         for j, metric in enumerate(metrics):
             ax = axes[i, j]
-            st = analysis_blocks.block_curves(sub, metric, n_block[task], ["start", "actions"])
+            st = block_curves(sub, metric, blocks[task], ["start", "actions"])
             for (start, actions), g in st.groupby(["start", "actions"], sort=False):
-                style = condition_style(start, actions)
-                label = condition_label(start, actions)
-                band(ax, g["episode"], g["lo"], g["hi"], g["mean"], alpha=0.15, marker="o", ms=3, label=label, **style)
-            if metric in ("steps", "sum_abs_dq") and log_steps:
+                label = f"{start} start, {actions}" + (" (+option)" if actions == "extended" else "")
+                style = dict(alpha=0.15, marker="o", ms=3, label=label, **condition_style(start, actions))
+                band(ax, g["episode"], g["lo"], g["hi"], g["mean"], **style)
+            if metric in ("steps", "sum_abs_dq"):
                 ax.set_yscale("log")
             ax.set_title(f"{task.replace('_', ' ')}: {METRIC_LABELS.get(metric, metric)}", fontsize=10)
-            ax.set_xlabel(f"episode (end of block of {n_block[task]})")
+            ax.set_xlabel(f"episode (end of block of {blocks[task]})")
             ax.set_ylabel(METRIC_LABELS.get(metric, metric) + (" (log)" if ax.get_yscale() == "log" else ""))
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     return finish(fig)
 
 
-def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, metric: str = "steps", title: str = ""):
+def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, title: str = ""):
     """Box plots of each run's final-block mean per condition; rule-based controller as a black diamond.
 
-    ``final``: columns task, start, actions, run, metric. ``rule``: task, start, steps (the
+    ``final``: columns task, start, actions, run, steps. ``rule``: task, start, steps (the
     controller's mean without looped episodes). The panels share one y scale (log when the
     values span more than a factor of 20), so they can be compared; ``title`` states the condition.
     """
     tasks = list(dict.fromkeys(final["task"]))
-    vals = final[metric].to_numpy(dtype=float)
+    vals = final["steps"].to_numpy(dtype=float)
     log = vals.size > 0 and vals.min() > 0 and vals.max() / vals.min() > 20  # log only when the spread needs it
     fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks), 3.9), squeeze=False, sharey=True)
     for ax, task in zip(axes[0], tasks):
         sub = final[final["task"] == task]
         keys = list(dict.fromkeys(zip(sub["start"], sub["actions"])))
-        data = [sub[(sub["start"] == s) & (sub["actions"] == a)][metric].to_numpy() for s, a in keys]
+        data = [sub[(sub["start"] == s) & (sub["actions"] == a)]["steps"].to_numpy() for s, a in keys]
         bp = ax.boxplot(data, showfliers=True, patch_artist=True, medianprops={"color": "k"})
         for box, (s, a) in zip(bp["boxes"], keys):
             box.set_facecolor(colour_or("actions", a))
             box.set_alpha(0.6)
             box.set_linestyle(condition_style(s, a)["ls"])
         ax.set_xticks(range(1, len(keys) + 1), [f"{s}\n{a}" for s, a in keys], fontsize=8)
-        if rule is not None:
-            for k, (s, _a) in enumerate(keys, start=1):
-                r = rule[(rule["task"] == task) & (rule["start"] == s)]
-                if len(r):
-                    ax.plot(
-                        k,
-                        r["steps"].iloc[0],
-                        "D",
-                        color=colour("who", "rule-based"),
-                        label="rule-based controller" if k == 1 else None,
-                    )
+        for k, (s, _a) in enumerate(keys if rule is not None else (), start=1):
+            r = rule[(rule["task"] == task) & (rule["start"] == s)]["steps"]
+            if len(r):
+                label = "rule-based controller" if k == 1 else None
+                ax.plot(k, r.iloc[0], "D", color=colour("who", "rule-based"), label=label)
         if log:
             ax.set_yscale("log")
         ax.set_title(task.replace("_", " "), fontsize=10)
         ax.set_xlabel("start / action set")
         ax.grid(alpha=0.3, axis="y")
-    axes[0, 0].set_ylabel(f"final {METRIC_LABELS.get(metric, metric)}" + (" (log)" if log else ""))
+    axes[0, 0].set_ylabel(f"final {METRIC_LABELS['steps']}" + (" (log)" if log else ""))
     if log:
         readable_log_axis(axes[0, 0])  # the panels share it
-    if title:
-        fig.suptitle(title, fontsize=10)
-    handles = [h for ax in axes[0] for h in ax.get_legend_handles_labels()[0]][:1]
-    if handles:  # one key below the panels, off the boxes
-        fig.legend(handles=handles, loc="lower center", fontsize=8, frameon=False)
-    return finish(fig, rect=(0, 0.06 if handles else 0, 1, 1))
+    key = [h for ax in axes[0] for h in ax.get_legend_handles_labels()[0]][:1]  # one key below, off the boxes
+    return finish(fig, title, rect=(0, 0.06 if key else 0, 1, 1), key=key, ncol=1)
 
 
 def plot_episodes_needed(
@@ -115,7 +95,7 @@ def plot_episodes_needed(
     return finish(fig, title, ax=ax)
 
 
-def camera_crosscheck_table(frame: pd.DataFrame, block: int | None = None) -> tuple[pd.DataFrame, str]:
+def camera_crosscheck_table(frame: pd.DataFrame) -> tuple[pd.DataFrame, str]:
     """The camera cross-check as a table and a sentence instead of a figure.
 
     ``frame``: the training frames of one condition with a ``camera`` column (the same seeds per
@@ -130,7 +110,7 @@ def camera_crosscheck_table(frame: pd.DataFrame, block: int | None = None) -> tu
     for cam in cams:
         sub = frame[frame["camera"] == cam]
         tot = sub.groupby("run", sort=True)["steps"].sum()
-        fin = analysis_blocks.final_means(sub, "steps", block=block).set_index("run")["steps"]
+        fin = final_means(sub, "steps")["steps"]
         steps[cam] = {r: g.sort_values("episode")["steps"].to_numpy() for r, g in sub.groupby("run")}
         total = "{:,.0f} [{:,.0f}, {:,.0f}]".format(*mean_ci(tot))
         rows.append((cam, int(tot.size), total, "{:.1f} [{:.1f}, {:.1f}]".format(*mean_ci(fin))))
@@ -158,16 +138,8 @@ def plot_room_profiles(profiles: pd.DataFrame, by: str = "condition"):
     for ax, task in zip(axes[0], tasks):
         sub = profiles[profiles["task"] == task]
         keys = list(dict.fromkeys(zip(sub["start"], sub["actions"], sub[by])))
-        performance_profile_plot(
-            ax,
-            sub,
-            by=by,
-            order=[k[2] for k in keys],
-            colors={k[2]: condition_style(k[0], k[1])["color"] for k in keys},
-        )
-        for line, (s, a, _) in zip([ln for ln in ax.get_lines() if not ln.get_label().startswith("_")], keys):
-            line.set_linestyle(condition_style(s, a)["ls"])
-        ax.legend(frameon=False, fontsize="small")
+        styles = {name: condition_style(s, a) for s, a, name in keys}
+        performance_profile_plot(ax, sub, by=by, order=list(styles), styles=styles)
         ax.set_title(f"{task.replace('_', ' ')}: final steps to goal", fontsize=10)
         ax.grid(alpha=0.3)
     return finish(fig)

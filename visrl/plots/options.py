@@ -10,7 +10,7 @@ import pandas as pd
 
 from visrl.analysis import blocks
 from visrl.analysis.options import ACTION_LABELS
-from visrl.plots.common import NEUTRAL, OKABE_ITO, ROLES, band, colour, finish
+from visrl.plots.common import NEUTRAL, OKABE_ITO, ROLES, band, colour, errorbars, finish
 from visrl.room.controllers import rule_actions
 from visrl.vision.encoder import state_from_index, state_string
 
@@ -32,29 +32,15 @@ def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
         acts = [a for a in ("primitive", "extended") if a in set(per_run.loc[per_run["task"] == t, "actions"])]
         for k, a in enumerate(acts):
             v = per_run[(per_run["task"] == t) & (per_run["actions"] == a)]["outlier_share"].to_numpy()
-            ax.scatter(
-                k + jitter.uniform(-0.18, 0.18, v.size),
-                v,
-                s=12,
-                alpha=0.6,
-                color=colour("actions", a),
-                edgecolors="none",
-                zorder=2,
-            )
+            x = k + jitter.uniform(-0.18, 0.18, v.size)
+            ax.scatter(x, v, s=12, alpha=0.6, color=colour("actions", a), edgecolors="none", zorder=2)
             s = summary[(summary["task"] == t) & (summary["actions"] == a)]
             if len(s):
                 m, lo, hi = (float(s[c].iloc[0]) for c in ("mean", "lo", "hi"))
-                err = None if not np.isfinite(lo) else [[m - max(lo, 0.0)], [hi - m]]
-                ax.errorbar(
-                    k + 0.3,
-                    m,
-                    yerr=err,
-                    fmt="D",
-                    color="black",
-                    capsize=4,
-                    ms=5,
-                    zorder=3,
-                    label="mean, 95% interval over runs" if k == 0 else None,
+                lo, hi = (max(lo, 0.0), hi) if np.isfinite(lo) else (m, m)  # one run: no interval
+                label = "mean, 95% interval over runs" if k == 0 else None
+                errorbars(
+                    ax, [k + 0.3], [m], [lo], [hi], fmt="D", color="black", capsize=4, ms=5, zorder=3, label=label
                 )
         ax.set_xticks(range(len(acts)), [ACTION_NAMES[a] for a in acts])
         ax.set_xlim(-0.5, len(acts) - 0.3)
@@ -100,17 +86,9 @@ def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | N
             ax.bar(x, vals, bottom=bottom, color=ACTION_COLOURS[name], width=0.85, label=name)
             bottom += vals
         # mark the rule's action: the option is drawn where a learned option would be
-        ax.scatter(
-            x,
-            np.full(len(states), 1.04),
-            c=[ACTION_COLOURS[ACTION_LABELS[a]] for a in rule],
-            marker="v",
-            s=18,
-            edgecolors="k",
-            linewidths=0.5,
-            label="rule-based action",
-            clip_on=False,
-        )
+        rule_colours = [ACTION_COLOURS[ACTION_LABELS[a]] for a in rule]
+        style = dict(marker="v", s=18, edgecolors="k", linewidths=0.5, label="rule-based action", clip_on=False)
+        ax.scatter(x, np.full(len(states), 1.04), c=rule_colours, **style)
         ax.set_ylim(0, 1.09)
         ax.set_ylabel("share of runs")
         ax.set_title(lab, fontsize=10)
@@ -150,14 +128,7 @@ def sensitivity_plot(tables: dict, ylabel: str, thesis_values: dict | None = Non
     """
     fig, axes = plt.subplots(1, len(tables), figsize=(4.2 * len(tables), 3.3), squeeze=False)
     for ax, (param, t) in zip(axes[0], tables.items()):
-        ax.errorbar(
-            t[param],
-            t["mean"],
-            yerr=[t["mean"] - t["lo"], t["hi"] - t["mean"]],
-            marker="o",
-            capsize=3,
-            color=colour("who", "agent"),
-        )
+        errorbars(ax, t[param], t["mean"], t["lo"], t["hi"], marker="o", capsize=3, color=colour("who", "agent"))
         if thesis_values and param in thesis_values:
             ax.axvline(thesis_values[param], ls=":", color=NEUTRAL, label=f"thesis {param} = {thesis_values[param]}")
             ax.legend(fontsize=8)

@@ -35,11 +35,6 @@ def north_policy(
     return np.asarray(greedy)[sid], np.asarray(seen, dtype=bool)[sid]
 
 
-def _special_cells(world: GridWorld) -> set[tuple[int, int]]:
-    p = world.params
-    return {tuple(g) for g in p.goals} | {tuple(o) for o in p.objects}
-
-
 def draw_cells(ax, world: GridWorld, font: float = 7.0) -> None:
     """The world's cells on ``ax`` (row 1 at the top): grid, goals coloured and labelled, objects, start outlined."""
     n = world.size
@@ -77,24 +72,14 @@ def greedy_policy_map(
     draw_cells(ax, world, cell_font)
     rr, cc = np.meshgrid(np.arange(1, n + 1), np.arange(1, n + 1), indexing="ij")
     free = np.ones((n, n), dtype=bool)
-    for r, c in _special_cells(world):
+    for r, c in (*world.params.goals, *world.params.objects):
         free[r - 1, c - 1] = False  # nothing on the goal labels
+    arrow = dict(angles="xy", scale_units="xy", scale=1 / 0.64, width=0.011, headwidth=4, zorder=3)
     for a, (dx, dy) in MOVE_ARROWS.items():
         sel = free & ok & (act == a)
         if sel.any():
-            ax.quiver(
-                cc[sel] - dx * 0.32,
-                rr[sel] + dy * 0.32,
-                dx,
-                -dy,
-                angles="xy",
-                scale_units="xy",
-                scale=1 / 0.64,
-                color=STRAFE_COLOUR if a >= 4 else MOVE_COLOUR,
-                width=0.011,
-                headwidth=4,
-                zorder=3,
-            )
+            c = STRAFE_COLOUR if a >= 4 else MOVE_COLOUR
+            ax.quiver(cc[sel] - dx * 0.32, rr[sel] + dy * 0.32, dx, -dy, color=c, **arrow)
     for a, glyph in TURN_GLYPHS.items():
         sel = free & ok & (act == a)
         for r, c in zip(rr[sel], cc[sel]):
@@ -109,21 +94,14 @@ def greedy_policy_map(
 
 def policy_key(world: GridWorld) -> list:
     """Legend handles naming every glyph of :func:`greedy_policy_map`."""
-    h = [
-        Line2D([], [], marker=r"$\uparrow$", ls="none", color=MOVE_COLOUR, ms=9, label="move forward / back"),
-        Line2D([], [], marker=r"$\rightarrow$", ls="none", color=STRAFE_COLOUR, ms=9, label="strafe"),
-        Line2D(
-            [],
-            [],
-            marker=r"$\circlearrowleft$",
-            ls="none",
-            color=TURN_COLOUR,
-            ms=9,
-            label="turn left / right (\u21b6 \u21b7)",
-        ),
-        Line2D([], [], marker=".", ls="none", color=OKABE_ITO["grey"], ms=6, label="state never seen"),
-        Patch(facecolor="none", edgecolor="black", label="start cell"),
-    ]
+    glyphs = (
+        (r"$\uparrow$", MOVE_COLOUR, 9, "move forward / back"),
+        (r"$\rightarrow$", STRAFE_COLOUR, 9, "strafe"),
+        (r"$\circlearrowleft$", TURN_COLOUR, 9, "turn left / right (\u21b6 \u21b7)"),
+        (".", OKABE_ITO["grey"], 6, "state never seen"),
+    )
+    h = [Line2D([], [], marker=m, ls="none", color=c, ms=ms, label=label) for m, c, ms, label in glyphs]
+    h.append(Patch(facecolor="none", edgecolor="black", label="start cell"))
     for i, _ in enumerate(world.params.goals):
         h.append(Patch(color=GOAL_COLOURS[i], alpha=0.55, label=f"goal {i + 1}"))
     if world.params.objects:
@@ -145,6 +123,5 @@ def policy_snapshots(
     fig, axes = plt.subplots(1, len(pick), figsize=(2.7 * len(pick), 3.5), squeeze=False)
     for ax, k in zip(axes[0], pick):
         greedy_policy_map(world, snapshots[k], seen[k], visited, ax=ax, title=f"{label}: after {episodes[k]} episodes")
-    handles = policy_key(world)
-    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 4), fontsize=7, frameon=False)
-    return finish(fig, rect=(0, 0.12, 1, 1))
+    key = policy_key(world)
+    return finish(fig, rect=(0, 0.12, 1, 1), key=key, ncol=min(len(key), 4), fontsize=7)

@@ -10,7 +10,7 @@ import numpy as np
 
 from visrl.analysis.options import blind_map_data
 from visrl.core.validation import check_choice
-from visrl.plots.common import ROLES, colour, finish
+from visrl.plots.common import ROLES, colour, finish, no_ticks
 from visrl.room.frames import highlight_detections
 from visrl.scene.tasks import N_HEADINGS, Task, get_task
 from visrl.vision.cameras.factory import make_camera
@@ -32,33 +32,16 @@ EXAMPLE_POSES = {
 MARKER_COLOURS = ROLES["marker"]
 
 
-def what_the_drone_sees(
-    task: Task | str,
-    poses: Sequence[tuple[float, float, int]] | None = None,
-    width: int = 800,
-    height: int = 600,
-    rule: str = "rgb",
-    camera=None,
-    ncols: int = 4,
-):
-    """One panel per pose: the pybullet frame, thirds drawn, detected pixels highlighted, state as title.
-
-    ``poses``: (x, y, heading index) triples (default :data:`EXAMPLE_POSES` of the task).
-    ``camera``: an existing pybullet camera of this task to render with (else one is made
-    and closed). States assume no goal visited and no wall hit.
-    """
+def what_the_drone_sees(task: Task | str, width: int = 800, height: int = 600, rule: str = "rgb"):
+    """One panel per pose of :data:`EXAMPLE_POSES`: the pybullet frame, thirds drawn, detected
+    pixels highlighted, state as title (no goal visited, no wall hit)."""
     task = get_task(task)
     check_choice("rule", rule, RULES)
-    poses = list(EXAMPLE_POSES[task.name] if poses is None else poses)
-    own = camera is None
-    cam = make_camera("pybullet", task, width, height) if own else camera
+    poses = EXAMPLE_POSES[task.name]
+    cam = make_camera("pybullet", task, width, height)
     try:
         thr = Thresholds.scaled(cam.width, cam.height)
-        nrows = -(-len(poses) // ncols)
-        ncols = min(ncols, len(poses))
-        fig, axes = plt.subplots(nrows, ncols, figsize=(3.6 * ncols, 3.1 * nrows), squeeze=False)
-        for ax in axes.ravel()[len(poses) :]:
-            ax.axis("off")
+        fig, axes = plt.subplots(1, len(poses), figsize=(3.6 * len(poses), 3.1), squeeze=False)
         for ax, (x, y, h) in zip(axes.ravel(), poses):
             rgb, _ = cam.render(x, y, h)
             red, blue = pixel_masks(rgb, rule)
@@ -68,33 +51,25 @@ def what_the_drone_sees(
             for edge in cam.edges[1:3]:
                 ax.axvline(edge - 0.5, color="k", lw=1.0, ls="--")
             ax.set_title(state_string(state), fontsize=11, family="monospace")
-            ax.set_xlabel(
-                f"({x:+.1f}, {y:+.1f}) heading {h}   red {counts[:, 0].tolist()} blue {counts[:, 1].tolist()}",
-                fontsize=7,
-            )
-            ax.set_xticks([])
-            ax.set_yticks([])
-        fig.suptitle(
-            f"What the drone sees: {task.name} ({cam.width} x {cam.height}, {rule.upper()} rule; state l,c,r;f;g;h)"
-        )
-        return finish(fig)
+            seen = f"red {counts[:, 0].tolist()} blue {counts[:, 1].tolist()}"
+            ax.set_xlabel(f"({x:+.1f}, {y:+.1f}) heading {h}   {seen}", fontsize=7)
+            no_ticks(ax)
+        frame = f"{cam.width} x {cam.height}, {rule.upper()} rule; state l,c,r;f;g;h"
+        return finish(fig, f"What the drone sees: {task.name} ({frame})")
     finally:
-        if own:
-            cam.close()
+        cam.close()
 
 
 def blind_map(
     task: Task | str = "one_goal",
     headings: Sequence[int] = (0, 2, 4, 6, 8, 10, 12, 14),
     spacing: float = 0.1,
-    width: int = 800,
-    height: int = 600,
-    fov_deg: float = 90.0,
     ncols: int = 4,
 ):
-    """Maps of where the drone sees nothing (dark) for several headings; white where a marker is in view."""
+    """Maps of where the drone sees nothing (dark) for several headings; white where a marker is in
+    view (the 800 x 600 ray-cast camera of :func:`visrl.analysis.options.blind_map_data`)."""
     task = get_task(task)
-    xs, ys, seen = blind_map_data(task, headings, spacing, width, height, fov_deg)
+    xs, ys, seen = blind_map_data(task, headings, spacing)
     headings = list(headings)
     nrows = -(-len(headings) // ncols)
     ncols = min(ncols, len(headings))
@@ -105,14 +80,9 @@ def blind_map(
     xmin, xmax, ymin, ymax = task.bounds
     for k, (ax, h) in enumerate(zip(axes.ravel(), headings)):
         half = (xs[1] - xs[0]) / 2 if len(xs) > 1 else 0.05
+        extent = (xs[0] - half, xs[-1] + half, ys[0] - half, ys[-1] + half)
         ax.imshow(
-            seen[k].astype(float),
-            origin="lower",
-            cmap=cmap,
-            vmin=0,
-            vmax=1,
-            extent=(xs[0] - half, xs[-1] + half, ys[0] - half, ys[-1] + half),
-            interpolation="nearest",
+            seen[k].astype(float), origin="lower", cmap=cmap, vmin=0, vmax=1, extent=extent, interpolation="nearest"
         )
         ax.plot(*np.vstack([task.outline, task.outline[:1]]).T, color="k", lw=1.5)
         for m in task.markers:
@@ -130,9 +100,7 @@ def blind_map(
         ax.set_xlim(xmin - 0.1, xmax + 0.1)
         ax.set_ylim(ymin - 0.1, ymax + 0.1)
         ax.set_aspect("equal")
-    fig.suptitle(
-        f"Where the drone sees nothing ({task.name}, dark = every column 0; white = marker in view; ray-cast camera)"
-    )
     fig.supxlabel("x (m)", fontsize=9)
     fig.supylabel("y (m)", fontsize=9)
-    return finish(fig)
+    what = "dark = every column 0; white = marker in view; ray-cast camera"
+    return finish(fig, f"Where the drone sees nothing ({task.name}, {what})")

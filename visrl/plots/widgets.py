@@ -17,7 +17,8 @@ from importlib.util import find_spec
 import matplotlib.pyplot as plt
 
 from visrl.core.notebook import current_quick
-from visrl.plots.gridworld import plot_greedy_policy_arrows
+from visrl.plots.common import finish
+from visrl.plots.policy import greedy_policy_map, policy_key
 from visrl.plots.room import blind_map
 
 _ON = {"1", "true", "yes", "on"}
@@ -47,12 +48,6 @@ def static_widgets() -> bool:
     return current_quick() or any(os.environ.get(v, "").strip().lower() not in {"", *_OFF} for v in _AUTOMATED)
 
 
-def _close(fig) -> None:
-    """Close a matplotlib figure so the inline backend does not show it a second time."""
-    if fig is not None and hasattr(fig, "savefig"):
-        plt.close(fig)
-
-
 def interactive_or_static(
     draw: Callable,
     name: str,
@@ -60,9 +55,8 @@ def interactive_or_static(
     default,
     *,
     static: bool | None = None,
-    description: str | None = None,
 ):
-    """A slider over ``values`` (labelled ``description`` or ``name``) redrawing ``draw(value) ->
+    """A slider over ``values`` (labelled ``name``) redrawing ``draw(value) ->
     Figure`` live, or the figure ``draw(default)`` alone (``static``: None lets
     :func:`static_widgets` decide). Returns the cell's output: the widget or the figure."""
     if not callable(draw):
@@ -81,22 +75,17 @@ def interactive_or_static(
 
     def show(value):
         fig = draw(value)
-        _close(fig)
+        if hasattr(fig, "savefig"):
+            plt.close(fig)  # the inline backend would show it a second time
         return fig
 
     if static:
         return show(default)
     import ipywidgets  # deferred: only live notebooks need it
 
-    slider = ipywidgets.SelectionSlider(
-        options=[(str(v), v) for v in values],
-        value=default,
-        description=description or name,
-        continuous_update=False,
-        style={"description_width": "initial"},
-        layout=ipywidgets.Layout(width="min(100%, 40em)"),
-    )
-
+    options, width = [(str(v), v) for v in values], ipywidgets.Layout(width="min(100%, 40em)")
+    slider = ipywidgets.SelectionSlider(options=options, value=default, description=name, layout=width)
+    slider.continuous_update, slider.style.description_width = False, "initial"
     # auto_display: show the returned figure in the output area (interact's default, not interactive's)
     return ipywidgets.interactive(show, {"auto_display": True}, value=slider)
 
@@ -131,7 +120,7 @@ def policy_slider(
     label: str = "",
     static: bool | None = None,
 ):
-    """Training episode -> :func:`visrl.plots.gridworld.plot_greedy_policy_arrows` (notebook 01):
+    """Training episode -> :func:`visrl.plots.policy.greedy_policy_map` with its key (notebook 01):
     ``greedy[k]``, ``seen[k]`` after ``episodes[k]`` episodes; ``default``: an episode (None: the last)."""
     episodes = [int(e) for e in episodes]
     if len(greedy) != len(episodes) or len(seen) != len(episodes):
@@ -141,10 +130,9 @@ def policy_slider(
     index = {e: k for k, e in enumerate(episodes)}
 
     def draw(e):
-        k = index[int(e)]
-        prefix = f"{label}: " if label else ""
-        return plot_greedy_policy_arrows(
-            world, greedy[k], seen[k], visited=visited, title=f"{prefix}after {e} episodes"
-        )
+        k, prefix = index[int(e)], f"{label}: " if label else ""
+        fig, ax = plt.subplots(figsize=(4, 4.6))
+        greedy_policy_map(world, greedy[k], seen[k], visited, ax=ax, title=f"{prefix}after {e} episodes")
+        return finish(fig, key=policy_key(world), fontsize=7, rect=(0, 0.2, 1, 1))
 
     return interactive_or_static(draw, "episode", episodes, episodes[-1] if default is None else default, static=static)
