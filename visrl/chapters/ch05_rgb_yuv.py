@@ -110,34 +110,27 @@ COMBINED_COMPONENTS = ("sensor+illumination", "all")
 #: bootstrap resamples of the detection intervals (quick, full)
 N_BOOT = {True: 400, False: 1000}
 
-DECLARED = (
-    (
-        "yuv_because_rgb_noisy",
+DECLARED = {
+    "yuv_because_rgb_noisy": (
         "not tested: the thesis' reason is a fact about its replacement drone's camera (no logs of it); the "
         "project's camera model is a reconstruction whose sign of F1(YUV) - F1(RGB) flips with where the noise "
         "enters (notebook 07), so it cannot decide it; its red F1 per noise draw, YUV - RGB paired on the same "
-        "frames, is printed with the reason",
+        "frames, is printed with the reason"
     ),
-    (
-        "better rule at a grid point",
-        "F1 lead of at least min_f1_difference with the two 95% bootstrap intervals (over draws) apart; "
-        "otherwise 'neither'",
+    "better rule at a grid point": (
+        "F1 lead of at least min_f1_difference with the two 95% bootstrap intervals (over draws) apart; otherwise"
+        " 'neither'"
     ),
-    (
-        "yuv_better_somewhere",
-        "reproduced if at least one grid point has YUV as the better rule (rule above), else not reproduced",
+    "yuv_better_somewhere": (
+        "reproduced if at least one grid point has YUV as the better rule (rule above), else not reproduced"
     ),
-    (
-        "rules_exact_noise_free",
-        "precision = recall = 1 for both rules at strength 0 (deterministic: no noise is drawn)",
+    "rules_exact_noise_free": "precision = recall = 1 for both rules at strength 0 (deterministic: no noise is drawn)",
+    "yuv_learns_better_*": (
+        "share of the fully greedy final block's episodes (last fifth, docs/method.md §8.1) truly at the marker, "
+        "YUV - RGB paired by run (same seeds); paired t; reproduced if YUV is higher at Holm p < 0.05"
     ),
-    (
-        "yuv_learns_better_*",
-        "share of the fully greedy final block's episodes (last fifth, docs/method.md §8.1) truly at the "
-        "marker, YUV - RGB paired by run (same seeds); paired t; reproduced if YUV is higher at Holm p < 0.05",
-    ),
-    ("Holm", "over every claim of the notebook that has a p-value"),
-)
+    "Holm": "over every claim of the notebook that has a p-value",
+}
 
 
 def yuv_reason_test(yuv_f1, rgb_f1, component: str, strength: float) -> NotTested:
@@ -155,7 +148,9 @@ def yuv_reason_test(yuv_f1, rgb_f1, component: str, strength: float) -> NotTeste
 
 def declared_rules(min_f1_difference: float) -> pd.DataFrame:
     """The verdict rules of notebook 05 as a narrow table (rule, what decides it)."""
-    rows = [(k, v.replace("min_f1_difference", f"min_f1_difference = {min_f1_difference:g}")) for k, v in DECLARED]
+    rows = [
+        (k, v.replace("min_f1_difference", f"min_f1_difference = {min_f1_difference:g}")) for k, v in DECLARED.items()
+    ]
     return pd.DataFrame(rows, columns=["rule", "what decides it"])
 
 
@@ -164,9 +159,9 @@ def declared_rules(min_f1_difference: float) -> pd.DataFrame:
 # the few functions below, so an API change there is adapted in one place.
 
 
-def detection_camera(task, width: int, fov_deg: float = 90.0):
+def detection_camera(task, width: int):
     """The pybullet camera of the detection study (4:3 frames)."""
-    return make_camera("pybullet", task, width=width, height=width * 3 // 4, fov_deg=fov_deg)
+    return make_camera("pybullet", task, width=width, height=width * 3 // 4)
 
 
 def detection_components() -> list[str]:
@@ -227,14 +222,12 @@ def example_frames_data(task, cam, poses, seed_seq: np.random.SeedSequence) -> l
 # ============================================================================ detection analysis
 
 
-def f1_of(summary: pd.DataFrame, comp: str, st: float, rule: str, group: str = "all") -> tuple[float, float, float]:
-    """(F1, low, high) of one rule at one grid point."""
+def f1_of(summary: pd.DataFrame, comp: str, st: float, rule: str) -> tuple[float, float, float]:
+    """(F1, low, high) of one rule at one grid point, all poses pooled."""
     at = np.isclose(summary.strength, st) & (summary.component == comp) & (summary.rule == rule)
-    r = summary[at & (summary.group == group)]
+    r = summary[at & (summary.group == "all")]
     if r.empty:
-        raise ValueError(
-            f"no detection summary for component={comp!r}, strength={st!r}, rule={rule!r}, group={group!r}"
-        )
+        raise ValueError(f"no detection summary for component={comp!r}, strength={st!r}, rule={rule!r}")
     return float(r.f1.iloc[0]), float(r.f1_lo.iloc[0]), float(r.f1_hi.iloc[0])
 
 

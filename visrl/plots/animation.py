@@ -55,11 +55,9 @@ def _frame_indices(n: int, max_frames: int | None) -> np.ndarray:
 def select_episode(
     trajectories: pd.DataFrame, condition: int | None = None, run: int | None = None, episode: int | None = None
 ) -> pd.DataFrame:
-    """The rows of one recorded episode of ``train(...).trajectories``, ordered by step.
-
-    Each of ``condition``, ``run``, ``episode`` may be None when the frame holds only one
-    value of it (``episode=None``: the last recorded episode).
-    """
+    """The rows of one recorded episode of ``train(...).trajectories``, ordered by step; each of
+    ``condition``, ``run``, ``episode`` may be None when the frame holds only one value of it
+    (``episode=None``: the last recorded episode)."""
     need = {"condition", "run", "episode", "step", "x", "y", "heading", "action", "state"}
     if not isinstance(trajectories, pd.DataFrame) or not need <= set(trajectories.columns):
         raise ValueError(
@@ -68,13 +66,10 @@ def select_episode(
     df = trajectories
     for col, value in (("condition", condition), ("run", run), ("episode", episode)):
         present = sorted(df[col].unique().tolist())
-        if value is None:
-            if col == "episode" and present:
-                value = present[-1]
-            elif len(present) == 1:
-                value = present[0]
-            else:
-                raise ValueError(f"{col} must be given: the trajectories hold {col}s {present}")
+        if value is None and present and (col == "episode" or len(present) == 1):
+            value = present[-1]  # the only one, or the last recorded episode
+        elif value is None:
+            raise ValueError(f"{col} must be given: the trajectories hold {col}s {present}")
         if value not in present:
             raise ValueError(f"{col} must be one of {present}; got {value!r}")
         df = df[df[col] == value]
@@ -86,17 +81,12 @@ def episode_frames(
     task: Task | str,
     *,
     camera=None,
-    width: int = DEFAULT_SIZE[0],
-    height: int = DEFAULT_SIZE[1],
-    fov_deg: float = 90.0,
     max_frames: int | None = None,
 ) -> list[np.ndarray]:
-    """Frames of one simulated episode (rows of :func:`select_episode`).
-
-    ``camera``: a :class:`~visrl.vision.cameras.PybulletCamera` to render with (its size
-    wins); else one of ``width`` x ``height`` is made and closed. ``max_frames``: render only
-    that many steps, evenly spread (first and last kept); the trail still shows every step.
-    """
+    """Frames of one simulated episode (rows of :func:`select_episode`). ``camera``: a
+    :class:`~visrl.vision.cameras.PybulletCamera` to render with (its size wins), else one of
+    :data:`visrl.room.frames.DEFAULT_SIZE` is made and closed. ``max_frames``: render only that many
+    steps, evenly spread (first and last kept); the trail still shows every step."""
     keys = [c for c in ("condition", "run", "episode") if c in episode.columns]
     if keys and len(episode.groupby(keys)) > 1:
         raise ValueError(
@@ -120,16 +110,16 @@ def episode_frames(
         )
         return x[i], y[i], theta[i], marks
 
-    return _room_frames(get_task(task), camera, width, height, fov_deg, len(ep), max_frames, step)
+    return _room_frames(get_task(task), camera, len(ep), max_frames, step)
 
 
-def _room_frames(task, camera, width, height, fov_deg, n_steps, max_frames, step) -> list[np.ndarray]:
+def _room_frames(task, camera, n_steps, max_frames, step) -> list[np.ndarray]:
     """The :func:`room_frame` of each of ``n_steps`` steps (``max_frames`` of them, evenly spread):
     ``step(i)`` gives step ``i``'s pose ``(x, y, theta)`` and its marks (state, trail, action,
     step, hit); ``camera`` renders the view (else one made and closed here)."""
     if camera is not None and not hasattr(camera, "render"):
         raise ValueError(f"camera must be a visrl.vision.cameras.PybulletCamera (it needs render()); got {camera!r}")
-    cam = camera if camera is not None else PybulletCamera(task, width=width, height=height, fov_deg=fov_deg)
+    cam = camera if camera is not None else PybulletCamera(task, *DEFAULT_SIZE)
     try:
         frames = []
         for i in _frame_indices(n_steps, max_frames):
@@ -161,12 +151,8 @@ def flight_episode(path: str | os.PathLike, episode: int | None = None) -> dict:
     traj = log.trajectory()
     if traj["yaw"].isna().all():
         raise FlightLogError(f"flight log {path}: no attitude (ATTITUDE) to give the camera's heading")
-    ep = log.episodes().set_index("episode")
-    t0 = (
-        float(ep.loc[episode, "start"])
-        if "start" in ep.columns and np.isfinite(ep.loc[episode, "start"])
-        else float(st["time"].iloc[0])
-    )
+    start = log.episodes().set_index("episode").get("start", pd.Series(dtype=float)).get(episode, np.nan)
+    t0 = float(start) if np.isfinite(start) else float(st["time"].iloc[0])
     tr = pd.DataFrame({"time": traj["time"], "room_x": traj["y"], "room_y": traj["x"], "yaw": traj["yaw"]})
     return {"episode": int(episode), "steps": st, "trajectory": tr, "start": t0}
 
@@ -177,24 +163,17 @@ def flight_frames(
     *,
     task: Task | str = "one_goal",
     camera=None,
-    width: int = DEFAULT_SIZE[0],
-    height: int = DEFAULT_SIZE[1],
-    fov_deg: float = 90.0,
     max_frames: int | None = None,
 ) -> list[np.ndarray]:
-    """Frames replaying one episode of a flight log (see the module docstring).
-
-    ``task``: the room the flight took place in (the committed flights: ``"one_goal"``).
-    ``episode=None``: the log's last episode. Other arguments as :func:`episode_frames`.
-    """
+    """Frames replaying one episode of a flight log (see the module docstring) in the room ``task``
+    (the committed flights: ``"one_goal"``); ``episode=None``: the log's last episode."""
     fe = flight_episode(path, episode)
     st, full = fe["steps"], fe["trajectory"]
     times = np.concatenate([[fe["start"]], st["time"].to_numpy(float)])
     actions = np.concatenate([[-1], st["action"].to_numpy(np.int64)])
     # the state read after each action is the one the next step acted on
     acted_on = st["state"].to_numpy(np.int64)
-    read = [state_string(state_from_index(s)) if s >= 0 else None for s in acted_on]
-    states = read[:1] + read[1:] + [None]
+    states = [state_string(state_from_index(s)) if s >= 0 else None for s in acted_on] + [None]
     steps = np.concatenate([[0], st["step"].to_numpy(np.int64)])
     tt, yaws = full["time"].to_numpy(float), np.unwrap(full["yaw"].to_numpy(float))
 
@@ -206,7 +185,7 @@ def flight_frames(
         hit = s is not None and s.endswith(";1")
         return x, y, yaw, dict(state=s, trail=trail, action=int(actions[i]), step=int(steps[i]), hit=hit)
 
-    return _room_frames(get_task(task), camera, width, height, fov_deg, len(times), max_frames, step)
+    return _room_frames(get_task(task), camera, len(times), max_frames, step)
 
 
 # ----------------------------------------------------------------------------- output

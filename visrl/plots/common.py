@@ -5,6 +5,7 @@ a key below the panels), and readable log axes."""
 from __future__ import annotations
 
 import matplotlib as mpl
+import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import to_rgb
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
@@ -140,6 +141,16 @@ def finish(fig, title: str = "", *, ax=None, rect=None, key=None, ncol: int = 2,
         fig.legend(handles=key, loc="lower center", ncol=ncol, fontsize=fontsize, frameon=False)
     fig.tight_layout(rect=rect)
     return fig
+
+
+def panel_grid(n: int, ncols: int, width: float, height: float, pad: float = 0.0, **subplots):
+    """A figure of ``n`` panels of ``width`` x ``height`` inches in rows of ``ncols`` (plus ``pad``
+    inches for a key), the last row's unused cells hidden: ``(fig, axes)``, one axes per panel."""
+    nrows = -(-n // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(width * ncols, height * nrows + pad), squeeze=False, **subplots)
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    return fig, axes.ravel()[:n]
 
 
 def no_ticks(*axes) -> None:

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.analysis import blocks
-from visrl.plots.common import ROLES, band, colour_or, finish, no_ticks, rgb
+from visrl.plots.common import ROLES, band, colour_or, finish, no_ticks, panel_grid, rgb
 
 RULE_STYLE = {rule: {"color": c, "label": f"{rule.upper()} rule"} for rule, c in ROLES["rule"].items()}
 #: overlay colours of a pixel's detection outcome (true positive, false positive, missed)
@@ -23,11 +23,8 @@ METRIC_LINESTYLES = {"f1": ("-", 2.0), "precision": ("--", 1.0), "recall": (":",
 
 def frame_grid(shown: Sequence[tuple[str, np.ndarray]], title: str = "", ncols: int = 4):
     """Images with their titles in a grid (e.g. a clean render and the camera model's components)."""
-    nrows = -(-len(shown) // ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(3 * ncols, 2.3 * nrows), squeeze=False)
-    for ax in axes.ravel()[len(shown) :]:
-        ax.axis("off")
-    for ax, (name, img) in zip(axes.ravel(), shown):
+    fig, axes = panel_grid(len(shown), ncols, 3, 2.3)
+    for ax, (name, img) in zip(axes, shown):
         ax.imshow(img)
         ax.set_title(name, fontsize=9)
         no_ticks(ax)
@@ -40,15 +37,11 @@ def prf_curves(
     ncols: int = 4,
     title: str = "",
 ):
-    """One panel per camera component (x = its strength), all poses pooled: the red marker's F1
-    with its 95% interval band as a thick line, precision and recall as thin lines
-    (``METRIC_LINESTYLES``), one colour per rule; one key for colours and line styles below.
-
-    ``summary`` is :func:`visrl.vision.noisy_camera.summarize_detection`'s table.
-    """
-    nrows = -(-len(components) // ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(3.4 * ncols, 2.9 * nrows + 0.8), sharex=True, sharey=True)
-    axes = np.atleast_1d(axes).ravel()
+    """One panel per camera component (x = its strength), all poses pooled, of
+    :func:`visrl.vision.noisy_camera.summarize_detection`'s ``summary``: the red marker's F1 with
+    its 95% interval band as a thick line, precision and recall as thin lines, one colour per
+    rule; one key for colours and line styles below."""
+    fig, axes = panel_grid(len(components), ncols, 3.4, 2.9, pad=0.8, sharex=True, sharey=True)
     for ax, comp in zip(axes, components):
         sub = summary[(summary.component == comp) & (summary.group == "all")]
         for rule, g in sub.groupby("rule"):
@@ -60,12 +53,10 @@ def prf_curves(
         ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
         ax.set_title(comp.replace("_", " "), fontsize=10)
-    for ax in axes[len(components) :]:
-        ax.axis("off")
-    for ax in axes[: len(components)]:
+    for ax in axes:
         if ax.get_subplotspec().is_first_col():
             ax.set_ylabel("red-marker pixels: score")
-        if ax.get_subplotspec().is_last_row() or ax is axes[len(components) - 1]:
+        if ax.get_subplotspec().is_last_row() or ax is axes[-1]:
             ax.set_xlabel("component strength (0 = off, 1 = full)")
     keys = [plt.Line2D([], [], color=st["color"], lw=2, label=st["label"]) for st in RULE_STYLE.values()]
     keys += [
@@ -109,11 +100,8 @@ def detection_overlay(image: np.ndarray, mask: np.ndarray, truth: np.ndarray) ->
 
 
 def example_frames(examples: Sequence[dict]):
-    """Rows of (noisy frame, RGB-rule detections, YUV-rule detections).
-
-    Each example is a dict with ``title``, ``image`` (RGB uint8), ``truth`` (bool mask of the
-    marker pixels) and ``masks`` (rule -> bool mask).
-    """
+    """Rows of (noisy frame, RGB-rule detections, YUV-rule detections); each example is a dict of
+    ``title``, ``image`` (RGB uint8), ``truth`` (the marker's pixels) and ``masks`` (rule -> mask)."""
     n = len(examples)
     rules = list(examples[0]["masks"])
     fig, axes = plt.subplots(n, 1 + len(rules), figsize=(3.2 * (1 + len(rules)), 2.5 * n), squeeze=False)
@@ -130,14 +118,11 @@ def example_frames(examples: Sequence[dict]):
 
 
 def rule_learning_curves(learn: pd.DataFrame, block: int, title: str = ""):
-    """Three panels of the learning study (see the module docstring), one line per (noise
-    setting, rule): colour = rule, line style = noise setting; bands are 95% intervals over runs
-    of the runs' block means (:func:`visrl.analysis.blocks.block_curves`, x = block end).
-
-    ``learn``: per-episode frame with columns ``noise``, rule, run, episode, steps, success
-    (the episode ended at what the rule took for the marker) and true_success (it truly was).
-    One key below the panels: the colours (rules), then the line styles (noise settings) in grey.
-    """
+    """Three panels of the learning study (see the module docstring), one line per (noise setting,
+    rule): colour = rule, line style = noise setting, bands the 95% intervals over runs of the
+    runs' block means. ``learn``: per-episode frame with columns noise, rule, run, episode, steps,
+    success (the episode ended at what the rule took for the marker) and true_success (it truly
+    was). One key below the panels: the rules' colours, then the noise settings' line styles."""
     need = {"noise", "rule", "run", "episode", "steps", "success", "true_success"}
     if not need <= set(learn.columns):
         raise ValueError(f"learn must have the columns {sorted(need)}; has {list(learn.columns)}")

@@ -89,17 +89,15 @@ def noise_space(f1_diff: pd.DataFrame, title: str):
 
 
 def room_table1(sg: pd.DataFrame, title: str):
-    """Steps to goal per Table 1 cell (column ``gap``) and hypothesis on a log axis, the cells
-    as groups of rows under their name; the thesis' value as a black tick.
-
-    ``sg``: columns gap, hypothesis, strength (NaN: none), mean, lo, hi, thesis.
-    """
+    """Steps to goal per Table 1 cell (column ``gap``) and hypothesis on a log axis, the cells as
+    groups of rows under their name, the thesis' value as a black tick (``sg``: gap, hypothesis,
+    strength (NaN: none), mean, lo, hi, thesis)."""
     gaps = list(dict.fromkeys(sg["gap"]))
     heights = [len(sg[sg.gap == g]) + 0.6 for g in gaps]
     fig, axes = plt.subplots(
         len(gaps), 1, figsize=(8, 0.9 + 0.3 * sum(heights)), sharex=True, gridspec_kw={"height_ratios": heights}
     )
-    axes = np.atleast_1d(axes)
+    axes = np.atleast_1d(axes)  # one gap: a single axes
     for ax, gap in zip(axes, gaps):
         g = sg[sg.gap == gap]
         labels = [h + ("" if np.isnan(s) else f" x{s:g}") for h, s in zip(g.hypothesis, g.strength)]
@@ -108,11 +106,9 @@ def room_table1(sg: pd.DataFrame, title: str):
         ax.set_xscale("log")
     readable_log_axis(axes[-1], "x")
     axes[-1].set_xlabel("steps to goal, greedy last fifth (log)")
-    fig.legend(handles=axes[0].get_legend_handles_labels()[0], loc="lower center", ncol=2, fontsize=8, frameon=False)
     fig.supylabel("hypothesis", fontsize=9)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, 0.3 / fig.get_figheight(), 1, 1))  # 0.3 in for the key
-    return fig
+    key = axes[0].get_legend_handles_labels()[0]
+    return finish(fig, title, rect=(0, 0.3 / fig.get_figheight(), 1, 1), key=key)  # 0.3 in for the key
 
 
 def transfer_offsets(tf_sum: pd.DataFrame, title: str):

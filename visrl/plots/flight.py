@@ -14,7 +14,7 @@ from visrl.analysis.blocks import block_curves, final_means
 from visrl.core.stats import mean_ci
 from visrl.plots.common import NEUTRAL, ROLES, band, colour, colour_or, errorbars, finish, readable_log_axis
 from visrl.plots.corridor import corridor_plan
-from visrl.scene import tasks as room
+from visrl.scene.tasks import get_task
 
 
 def learning_curves(frames: Mapping[str, pd.DataFrame], block: int = 10, title: str = ""):
@@ -58,21 +58,19 @@ def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, title: str 
     return finish(fig, title, ax=ax)
 
 
-def room_trajectories(traj: pd.DataFrame, episodes: Sequence[int], task: str = "one_goal", title: str = ""):
-    """One panel per episode: the logged trajectory (room coordinates) in the room, start
+def room_trajectories(traj: pd.DataFrame, episodes: Sequence[int], title: str = ""):
+    """One panel per episode: the logged trajectory (room coordinates) in the one-goal room, start
     marked with a dot, heading every few samples as a tick."""
-    n = len(episodes)
-    fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 3.4), squeeze=False)
+    fig, axes = plt.subplots(1, len(episodes), figsize=(3.2 * len(episodes), 3.4), squeeze=False)
     for ax, e in zip(axes[0], episodes):
-        corridor_plan(room.get_task(task), ax, start=False)
+        corridor_plan(get_task("one_goal"), ax, start=False)
         g = traj[traj["episode"] == e]
         if len(g):
             ax.plot(g["room_x"], g["room_y"], lw=1, color=colour("source", "flight logs"))
             ax.plot(g["room_x"].iloc[0], g["room_y"].iloc[0], "o", color=colour("start", "fixed"), ms=5)
             k = g.iloc[:: max(1, len(g) // 25)]
-            ax.quiver(
-                k["room_x"], k["room_y"], np.sin(k["yaw"]), np.cos(k["yaw"]), scale=25, width=0.004, color=NEUTRAL
-            )
+            heading = np.sin(k["yaw"]), np.cos(k["yaw"])
+            ax.quiver(k["room_x"], k["room_y"], *heading, scale=25, width=0.004, color=NEUTRAL)
         ax.set_title(f"episode {e} ({len(g)} s logged)", fontsize=9)
         ax.set_xlim(-4.3, 4.3)
         ax.set_ylim(-4.3, 4.3)
@@ -92,18 +90,9 @@ def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None, titl
     for j, w in enumerate(wheres):
         data = [study[(study.checkpoint == c) & (study["where"] == w)]["steps"].to_numpy() for c in cps]
         pos = np.arange(len(cps)) + (j - 1) * width
-        bp = a1.boxplot(
-            data,
-            positions=pos,
-            widths=width * 0.9,
-            patch_artist=True,
-            showfliers=True,
-            flierprops=dict(ms=3, markeredgecolor=cols[w]),
-            medianprops=dict(color=cols[w], lw=3),
-        )
-        for b in bp["boxes"]:
-            b.set_facecolor(cols[w])
-            b.set_alpha(0.5)
+        props = dict(flierprops=dict(ms=3, markeredgecolor=cols[w]), medianprops=dict(color=cols[w], lw=3))
+        box = dict(facecolor=cols[w], alpha=0.5)
+        a1.boxplot(data, positions=pos, widths=width * 0.9, patch_artist=True, boxprops=box, **props)
         a1.plot([], [], color=cols[w], lw=6, alpha=0.7, label=w if w != "training" else "training (30 episodes before)")
     for i, c in enumerate(cps if logged is not None and len(logged) else ()):
         v = logged[logged.checkpoint == c]["steps"].to_numpy()
@@ -132,17 +121,14 @@ def effect_bars(effects: pd.DataFrame, title: str = ""):
     fig, axes = plt.subplots(1, 3, figsize=(12, 0.5 * len(effects) + 1.6), sharey=True)
     y = np.arange(len(effects))
     for ax, (c, label) in zip(axes, cols):
-        m = effects[f"{c}_diff"].to_numpy()
-        lo = effects[f"{c}_lo"].to_numpy()
-        hi = effects[f"{c}_hi"].to_numpy()
+        m, lo, hi = (effects[f"{c}_{k}"] for k in ("diff", "lo", "hi"))
         ax.barh(y, m, color=colour("source", "emulated flight"), alpha=0.6)
-        ax.errorbar(m, y, xerr=[m - lo, hi - m], fmt="none", color="black", capsize=3)
+        errorbars(ax, y, m, lo, hi, horizontal=True, fmt="none", color="black", capsize=3)
         ax.axvline(0, color="black", lw=0.8)
         ax.set_xlabel(f"difference in {label}")
         ax.grid(alpha=0.3, axis="x")
-    axes[0].set_yticks(
-        y, [f"{e}\n({v} - {w})" for e, v, w in zip(effects.effect, effects.variant, effects.minus)], fontsize=7
-    )
+    labels = [f"{e}\n({v} - {w})" for e, v, w in zip(effects.effect, effects.variant, effects.minus)]
+    axes[0].set_yticks(y, labels, fontsize=7)
     axes[0].set_ylabel("effect (variant - reference)")
     axes[0].invert_yaxis()
     return finish(fig, title)
@@ -157,11 +143,11 @@ def real_log_overview(report):
         tr = report.trajectories[name]
         ax = axes[0, j]
         ax.plot(tr["y"], tr["x"], lw=0.8, color=colour("source", "flight logs"))
-        h = report.holds[report.holds.source == name]
+        h, hold = report.holds[report.holds.source == name], ROLES["source"]["delay only"]
         for _, w in h.iterrows():
             sel = (tr["time"] >= w.start) & (tr["time"] <= w.start + w.duration)
-            ax.plot(tr["y"][sel], tr["x"][sel], lw=3, color=ROLES["source"]["delay only"])
-        ax.plot([], [], lw=3, color=ROLES["source"]["delay only"], label=f"hold windows ({len(h)})")
+            ax.plot(tr["y"][sel], tr["x"][sel], lw=3, color=hold)
+        ax.plot([], [], lw=3, color=hold, label=f"hold windows ({len(h)})")
         ax.set_xlabel("east [m]")
         ax.set_ylabel("north [m]")
         ax.set_aspect("equal", adjustable="datalim")

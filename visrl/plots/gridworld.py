@@ -13,18 +13,8 @@ from matplotlib.colors import LogNorm
 
 from visrl.analysis.blocks import block_curves, run_means, summarize_runs
 from visrl.gridworld.world import GridWorld
-from visrl.plots import policy as _policy
-from visrl.plots.common import (
-    METRIC_LABELS,
-    NEUTRAL,
-    OKABE_ITO,
-    ROLES,
-    band,
-    colour,
-    errorbars,
-    finish,
-    readable_log_axis,
-)
+from visrl.plots.common import METRIC_LABELS, OKABE_ITO, ROLES, band, colour, errorbars, finish, readable_log_axis
+from visrl.plots.policy import draw_cells
 
 
 def condition_colour(name, k: int = 0) -> str:
@@ -38,7 +28,7 @@ def condition_colour(name, k: int = 0) -> str:
         if acts in name:
             return colour("actions", acts)
     spare = [OKABE_ITO[c] for c in ("green", "purple", "vermillion", "blue", "yellow", "sky_blue", "orange")]
-    return spare[k % len(spare)] if k >= 0 else NEUTRAL
+    return spare[k % len(spare)]
 
 
 def plot_learning_curves(
@@ -95,7 +85,7 @@ def plot_ambiguity_map(world: GridWorld, state_string: str = "N0000-00", ax=None
     m = world.cells_with_state(state_string)
     fig, ax = plt.subplots(figsize=(4, 4)) if ax is None else (ax.figure, ax)
     ax.imshow(np.where(m, 0.6, 1.0), cmap="gray", vmin=0, vmax=1, extent=(0.5, world.size + 0.5, world.size + 0.5, 0.5))
-    _policy.draw_cells(ax, world)
+    draw_cells(ax, world)
     ax.set_title(f"heading North: {int(m.sum())} of {m.size} cells look like {state_string}", fontsize=9)
     return finish(fig)
 
@@ -116,11 +106,9 @@ def plot_policy_change(change: pd.DataFrame, title: str = ""):
 
 def plot_sensitivity_curves(perf: pd.DataFrame, title: str):
     """Performance against each swept parameter (others 0.5), one panel per parameter: mean over
-    runs with its 95% t interval as error bars (capped, so an interval narrower than the marker
-    still shows). ``title`` states the condition (episodes, runs).
-
-    ``perf``: one row per run with columns ``param``, ``x`` (the swept value), ``state`` and ``perf``.
-    """
+    runs with its 95% t interval as capped error bars (so an interval narrower than the marker still
+    shows). ``perf``: one row per run (param, x: the swept value, state, perf); ``title`` states
+    the condition (episodes, runs)."""
     params = list(dict.fromkeys(perf["param"]))
     fig, axes = plt.subplots(1, len(params), figsize=(4.4 * len(params), 3.7), squeeze=False, sharey=True)
     widest = 0.0  # the largest interval half-width relative to its mean

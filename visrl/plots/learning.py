@@ -39,12 +39,10 @@ def plot_learning_curves(frame: pd.DataFrame, blocks: dict, metrics=("steps", "s
 
 
 def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, title: str = ""):
-    """Box plots of each run's final-block mean per condition; rule-based controller as a black diamond.
-
-    ``final``: columns task, start, actions, run, steps. ``rule``: task, start, steps (the
-    controller's mean without looped episodes). The panels share one y scale (log when the
-    values span more than a factor of 20), so they can be compared; ``title`` states the condition.
-    """
+    """Box plots of each run's final-block mean steps per condition (``final``: task, start,
+    actions, run, steps), the rule-based controller (``rule``: task, start, steps without looped
+    episodes) as a black diamond. The panels share one y scale (log when the values span more than
+    a factor of 20), so they can be compared; ``title`` states the condition."""
     tasks = list(dict.fromkeys(final["task"]))
     vals = final["steps"].to_numpy(dtype=float)
     log = vals.size > 0 and vals.min() > 0 and vals.max() / vals.min() > 20  # log only when the spread needs it
@@ -96,13 +94,11 @@ def plot_episodes_needed(
 
 
 def camera_crosscheck_table(frame: pd.DataFrame) -> tuple[pd.DataFrame, str]:
-    """The camera cross-check as a table and a sentence instead of a figure.
-
-    ``frame``: the training frames of one condition with a ``camera`` column (the same seeds per
-    camera). Returns ``(table, sentence)``: per camera the runs, total training steps and final
-    steps (mean [95% interval] over runs), and how many runs are step-for-step identical between
-    the cameras (with two cameras also in ``table.attrs``: ``identical_runs``, ``runs_compared``).
-    """
+    """The camera cross-check as a table and a sentence (with identical runs a figure's curves would
+    coincide). ``frame``: one condition's training frames with a ``camera`` column (the same seeds
+    per camera). ``(table, sentence)``: per camera the runs, total training steps and final steps
+    (mean [95% interval] over runs), and how many runs are step-for-step identical between the
+    cameras (with two cameras also in ``table.attrs``: ``identical_runs``, ``runs_compared``)."""
     if "camera" not in frame.columns:
         raise ValueError("frame must have a column 'camera'")
     cams = list(dict.fromkeys(frame["camera"]))

@@ -20,11 +20,8 @@ ACTION_NAMES = {"primitive": "without option\n(primitive)", "extended": "with op
 
 def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
     """Per task: each run's share of outlier episodes in its final greedy block (dots, jittered),
-    and the mean share with its 95% interval over runs (bar), without vs with the option.
-
-    ``per_run``, ``summary``: the two frames of :func:`visrl.analysis.options.outlier_shares`
-    (``by=("task", "actions")``).
-    """
+    and the mean share with its 95% interval over runs (bar), without vs with the option
+    (``per_run``, ``summary``: :func:`visrl.analysis.options.outlier_shares`, by task and actions)."""
     tasks = list(dict.fromkeys(per_run["task"]))
     fig, axes = plt.subplots(1, len(tasks), figsize=(3.6 * len(tasks), 3.4), squeeze=False, sharey=True)
     jitter = np.random.default_rng(0)  # fixed jitter: the same figure every time
@@ -53,20 +50,14 @@ def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
 
 
 def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | None = None):
-    """Stacked bars: for each state, the share of runs with each greedy action.
-
-    ``shares_by_scheme``: label -> :func:`greedy_action_shares` table; all schemes are drawn
-    on the union of their states, one panel each. A black dot marks the rule-based
-    controller's action for the state (on top of the bar segment it would be).
-    """
+    """Stacked bars: for each state, the share of runs with each greedy action. ``shares_by_scheme``:
+    label -> :func:`visrl.analysis.options.greedy_action_shares` table; all schemes are drawn on the
+    union of their states, one panel each. A triangle marks the rule-based controller's action."""
     labels = list(shares_by_scheme)
     states = sorted(set().union(*(set(t["state"]) for t in shares_by_scheme.values())))
-    if max_states is not None:
-        # keep the states most runs visited (summed over schemes)
-        seen = {s: 0.0 for s in states}
-        for t in shares_by_scheme.values():
-            for s, u in zip(t["state"], t["unseen"]):
-                seen[s] += 1 - u
+    if max_states is not None:  # keep the states most runs visited (summed over schemes)
+        seen = pd.concat([t.assign(seen=1 - t["unseen"]) for t in shares_by_scheme.values()])
+        seen = seen.groupby("state")["seen"].sum()
         states = sorted(sorted(states, key=lambda s: -seen[s])[:max_states])
     names = [state_string(state_from_index(s)) for s in states]
     rule = rule_actions(state_from_index(np.array(states)), n_goals)
@@ -121,11 +112,9 @@ def penalty_curves(frame: pd.DataFrame, block: dict, metric: str = "steps"):
 
 
 def sensitivity_plot(tables: dict, ylabel: str, thesis_values: dict | None = None, title: str = ""):
-    """Mean and interval of a metric against each parameter, one panel per parameter.
-
-    ``tables``: parameter name -> :func:`sensitivity_table` result. ``thesis_values`` marks the
-    default (e.g. {"gamma": 0.9, "alpha": 0.3}) with a dotted line.
-    """
+    """Mean and interval of a metric against each parameter, one panel per parameter (``tables``:
+    parameter -> :func:`visrl.analysis.options.sensitivity_table`); ``thesis_values`` (e.g.
+    {"gamma": 0.9, "alpha": 0.3}) marks the thesis' value with a dotted line."""
     fig, axes = plt.subplots(1, len(tables), figsize=(4.2 * len(tables), 3.3), squeeze=False)
     for ax, (param, t) in zip(axes[0], tables.items()):
         errorbars(ax, t[param], t["mean"], t["lo"], t["hi"], marker="o", capsize=3, color=colour("who", "agent"))

@@ -25,9 +25,7 @@ GOAL_COLOURS = (OKABE_ITO["green"], OKABE_ITO["purple"])
 OBJECT_COLOUR = OKABE_ITO["yellow"]
 
 
-def north_policy(
-    world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0
-) -> tuple[np.ndarray, np.ndarray]:
+def north_policy(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int) -> tuple[np.ndarray, np.ndarray]:
     """(action, seen) per cell (rows x cols, 0-based) for heading North and the ``visited`` goal mask."""
     n = world.size
     cfg = np.array([[world.config_id(r, c, 0, visited) for c in range(1, n + 1)] for r in range(1, n + 1)])
@@ -60,13 +58,9 @@ def draw_cells(ax, world: GridWorld, font: float = 7.0) -> None:
     ax.add_patch(plt.Rectangle((sc - 0.5, sr - 0.5), 1, 1, fill=False, ec="black", lw=1.4, zorder=4))
 
 
-def greedy_policy_map(
-    world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int = 0, ax=None, title: str | None = None
-):
-    """One map of the greedy policy (see the module docstring); returns the axes."""
+def greedy_policy_map(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int, ax, title: str):
+    """One map of the greedy policy on ``ax`` (see the module docstring)."""
     act, ok = north_policy(world, greedy, seen, visited)
-    if ax is None:
-        _fig, ax = plt.subplots(figsize=(4, 4))
     n = world.size
     cell_font = max(4.0, min(8.0, 80.0 / n))
     draw_cells(ax, world, cell_font)
@@ -87,9 +81,7 @@ def greedy_policy_map(
     never = free & ~ok
     ax.plot(cc[never], rr[never], ".", color=OKABE_ITO["grey"], ms=2.5, zorder=2)
     ax.tick_params(labelsize=6)
-    if title:
-        ax.set_title(title, fontsize=9)
-    return ax
+    ax.set_title(title, fontsize=9)
 
 
 def policy_key(world: GridWorld) -> list:

@@ -10,18 +10,11 @@ import numpy as np
 
 from visrl.analysis.options import blind_map_data
 from visrl.core.validation import check_choice
-from visrl.plots.common import ROLES, colour, finish, no_ticks
+from visrl.plots.common import colour, finish, no_ticks, panel_grid
 from visrl.room.frames import highlight_detections
 from visrl.scene.tasks import N_HEADINGS, Task, get_task
 from visrl.vision.cameras.factory import make_camera
-from visrl.vision.encoder import (
-    RULES,
-    Thresholds,
-    encode_state,
-    mask_third_counts,
-    pixel_masks,
-    state_string,
-)
+from visrl.vision.encoder import RULES, Thresholds, encode_state, mask_third_counts, pixel_masks, state_string
 
 #: A few instructive poses (x, y, heading index) per task: nothing seen, far, near, off-centre.
 EXAMPLE_POSES = {
@@ -29,7 +22,6 @@ EXAMPLE_POSES = {
     "two_goal": ((0.0, 0.0, 0), (0.0, 0.0, 13), (1.5, 0.0, 5), (-2.8, 1.0, 12)),
     "corridor": ((0.0, -3.0, 8), (0.0, -3.0, 0), (0.0, 2.6, 2), (2.2, 3.2, 4)),
 }
-MARKER_COLOURS = ROLES["marker"]
 
 
 def what_the_drone_sees(task: Task | str, width: int = 800, height: int = 600, rule: str = "rgb"):
@@ -64,21 +56,19 @@ def blind_map(
     task: Task | str = "one_goal",
     headings: Sequence[int] = (0, 2, 4, 6, 8, 10, 12, 14),
     spacing: float = 0.1,
+    width: int = 800,
+    height: int = 600,
     ncols: int = 4,
 ):
     """Maps of where the drone sees nothing (dark) for several headings; white where a marker is in
-    view (the 800 x 600 ray-cast camera of :func:`visrl.analysis.options.blind_map_data`)."""
+    view (a ``width`` x ``height`` ray-cast camera: :func:`visrl.analysis.options.blind_map_data`)."""
     task = get_task(task)
-    xs, ys, seen = blind_map_data(task, headings, spacing)
+    xs, ys, seen = blind_map_data(task, headings, spacing, width, height)
     headings = list(headings)
-    nrows = -(-len(headings) // ncols)
-    ncols = min(ncols, len(headings))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(2.9 * ncols, 3.0 * nrows), squeeze=False, sharex=True, sharey=True)
-    for ax in axes.ravel()[len(headings) :]:
-        ax.axis("off")
+    fig, axes = panel_grid(len(headings), min(ncols, len(headings)), 2.9, 3.0, sharex=True, sharey=True)
     cmap = plt.get_cmap("gray").with_extremes(bad="#d9c9a8")  # beige: outside the flight area
     xmin, xmax, ymin, ymax = task.bounds
-    for k, (ax, h) in enumerate(zip(axes.ravel(), headings)):
+    for k, (ax, h) in enumerate(zip(axes, headings)):
         half = (xs[1] - xs[0]) / 2 if len(xs) > 1 else 0.05
         extent = (xs[0] - half, xs[-1] + half, ys[0] - half, ys[-1] + half)
         ax.imshow(
@@ -87,7 +77,7 @@ def blind_map(
         ax.plot(*np.vstack([task.outline, task.outline[:1]]).T, color="k", lw=1.5)
         for m in task.markers:
             seg = m.endpoints(0.0)
-            ax.plot(seg[:, 0], seg[:, 1], color=MARKER_COLOURS[m.colour], lw=5, solid_capstyle="butt")
+            ax.plot(seg[:, 0], seg[:, 1], color=colour("marker", m.colour), lw=5, solid_capstyle="butt")
         theta = 2 * np.pi * h / N_HEADINGS
         ax.annotate(
             "",

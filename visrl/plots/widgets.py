@@ -83,9 +83,11 @@ def interactive_or_static(
         return show(default)
     import ipywidgets  # deferred: only live notebooks need it
 
-    options, width = [(str(v), v) for v in values], ipywidgets.Layout(width="min(100%, 40em)")
-    slider = ipywidgets.SelectionSlider(options=options, value=default, description=name, layout=width)
-    slider.continuous_update, slider.style.description_width = False, "initial"
+    look = dict(layout=ipywidgets.Layout(width="min(100%, 40em)"), style={"description_width": "initial"})
+    options = [(str(v), v) for v in values]
+    slider = ipywidgets.SelectionSlider(
+        options=options, value=default, description=name, continuous_update=False, **look
+    )
     # auto_display: show the returned figure in the output area (interact's default, not interactive's)
     return ipywidgets.interactive(show, {"auto_display": True}, value=slider)
 
