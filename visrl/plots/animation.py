@@ -258,9 +258,7 @@ def animate(
     name: str | None = None,
     figures_dir: str | os.PathLike | None = None,
     *,
-    fps: float = DEFAULT_FPS,
     mp4: bool = True,
-    max_bytes: int = MAX_GIF_BYTES,
 ):
     """The animation as an inline ``IPython.display.Image`` (the GIF of :func:`gif_bytes`); with
     ``name`` also saved as ``<figures_dir>/<name>.gif`` (and ``.mp4`` with ``mp4`` and ffmpeg),
@@ -268,12 +266,12 @@ def animate(
     from IPython.display import Image  # deferred: only notebooks display
 
     frames = _as_frames(frames)
-    data = gif_bytes(frames, fps, max_bytes)
+    data = gif_bytes(frames)
     if name is not None:
         if not isinstance(name, str) or not name or "/" in name or "\\" in name:
             raise ValueError(f"name must be a file name without extension or folder; got {name!r}")
         folder = Path(notebook.figures_folder(figures_dir))
         atomic_write(folder / f"{name}.gif", data)
         if mp4 and ffmpeg_available():
-            write_mp4(frames, folder / f"{name}.mp4", fps)
+            write_mp4(frames, folder / f"{name}.mp4")
     return Image(data=bytes(data), format="gif")

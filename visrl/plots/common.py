@@ -129,16 +129,16 @@ def band(ax, x, lo, hi, y, *, alpha: float = 0.2, **line):
     return drawn
 
 
-def finish(fig, title: str = "", *, ax=None, rect=None, key=None, ncol: int = 2, fontsize: float = 8):
-    """The title (when given: the figure's, or the one axes' ``ax``), the ``key`` (legend handles)
-    below the panels, off the data, and the tight layout; returns ``fig``. ``rect``: the layout's
-    box (with a key, its bottom is the key's height)."""
+def finish(fig, title: str = "", *, ax=None, rect=None, key=None, ncol: int = 2, fontsize: float = 8, **legend):
+    """The title (when given: the figure's, or the one axes' ``ax``), the ``key`` (legend handles,
+    ``legend`` keywords) below the panels, off the data, and the tight layout; returns ``fig``.
+    ``rect``: the layout's box (with a key, its bottom is the key's height)."""
     if title and ax is not None:
         ax.set_title(title, fontsize=9)
     elif title:
         fig.suptitle(title, fontsize=10)
     if key:
-        fig.legend(handles=key, loc="lower center", ncol=ncol, fontsize=fontsize, frameon=False)
+        fig.legend(handles=key, loc="lower center", ncol=ncol, fontsize=fontsize, frameon=False, **legend)
     fig.tight_layout(rect=rect)
     return fig
 

@@ -126,9 +126,9 @@ def rule_learning_curves(learn: pd.DataFrame, block: int, title: str = ""):
     need = {"noise", "rule", "run", "episode", "steps", "success", "true_success"}
     if not need <= set(learn.columns):
         raise ValueError(f"learn must have the columns {sorted(need)}; has {list(learn.columns)}")
+    truly = learn["true_success"].astype(bool)
     f = learn.assign(
-        false_visit=(learn["success"].astype(bool) & ~learn["true_success"].astype(bool)).astype(float),
-        true_success=learn["true_success"].astype(float),
+        false_visit=(learn["success"].astype(bool) & ~truly).astype(float), true_success=truly.astype(float)
     )
     panels = (
         ("steps", "steps per episode (grouped run mean)", True),
@@ -158,5 +158,4 @@ def rule_learning_curves(learn: pd.DataFrame, block: int, title: str = ""):
         plt.Line2D([], [], color="0.35", lw=1.5, ls=NOISE_LINESTYLES[k % len(NOISE_LINESTYLES)], label=str(nz))
         for k, nz in enumerate(settings)
     ]
-    fig.legend(handles=keys, loc="lower center", ncol=len(keys), fontsize=9, frameon=False, handlelength=3)
-    return finish(fig, title, rect=(0, 0.08, 1, 1))
+    return finish(fig, title, rect=(0, 0.08, 1, 1), key=keys, ncol=len(keys), fontsize=9, handlelength=3)

@@ -25,10 +25,10 @@ GOAL_COLOURS = (OKABE_ITO["green"], OKABE_ITO["purple"])
 OBJECT_COLOUR = OKABE_ITO["yellow"]
 
 
-def north_policy(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int) -> tuple[np.ndarray, np.ndarray]:
-    """(action, seen) per cell (rows x cols, 0-based) for heading North and the ``visited`` goal mask."""
+def north_policy(world: GridWorld, greedy: np.ndarray, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(action, seen) per cell (rows x cols, 0-based) for heading North, no goal visited yet."""
     n = world.size
-    cfg = np.array([[world.config_id(r, c, 0, visited) for c in range(1, n + 1)] for r in range(1, n + 1)])
+    cfg = np.array([[world.config_id(r, c, 0, 0) for c in range(1, n + 1)] for r in range(1, n + 1)])
     sid = world.state_of_config[cfg]
     return np.asarray(greedy)[sid], np.asarray(seen, dtype=bool)[sid]
 
@@ -58,9 +58,9 @@ def draw_cells(ax, world: GridWorld, font: float = 7.0) -> None:
     ax.add_patch(plt.Rectangle((sc - 0.5, sr - 0.5), 1, 1, fill=False, ec="black", lw=1.4, zorder=4))
 
 
-def greedy_policy_map(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, visited: int, ax, title: str):
+def greedy_policy_map(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, ax, title: str):
     """One map of the greedy policy on ``ax`` (see the module docstring)."""
-    act, ok = north_policy(world, greedy, seen, visited)
+    act, ok = north_policy(world, greedy, seen)
     n = world.size
     cell_font = max(4.0, min(8.0, 80.0 / n))
     draw_cells(ax, world, cell_font)
@@ -108,12 +108,11 @@ def policy_snapshots(
     episodes: Sequence[int],
     pick: Sequence[int],
     label: str,
-    visited: int = 0,
 ):
     """A row of :func:`greedy_policy_map` panels of one run after the listed snapshot indices,
     with the key below them (heading North, no goal visited yet)."""
     fig, axes = plt.subplots(1, len(pick), figsize=(2.7 * len(pick), 3.5), squeeze=False)
     for ax, k in zip(axes[0], pick):
-        greedy_policy_map(world, snapshots[k], seen[k], visited, ax=ax, title=f"{label}: after {episodes[k]} episodes")
+        greedy_policy_map(world, snapshots[k], seen[k], ax=ax, title=f"{label}: after {episodes[k]} episodes")
     key = policy_key(world)
     return finish(fig, rect=(0, 0.12, 1, 1), key=key, ncol=min(len(key), 4), fontsize=7)

@@ -67,24 +67,20 @@ def blind_map(
     headings = list(headings)
     fig, axes = panel_grid(len(headings), min(ncols, len(headings)), 2.9, 3.0, sharex=True, sharey=True)
     cmap = plt.get_cmap("gray").with_extremes(bad="#d9c9a8")  # beige: outside the flight area
+    half = (xs[1] - xs[0]) / 2 if len(xs) > 1 else 0.05
+    extent = (xs[0] - half, xs[-1] + half, ys[0] - half, ys[-1] + half)
     xmin, xmax, ymin, ymax = task.bounds
+    arrow = dict(arrowstyle="-|>", color=colour("who", "agent"), lw=2)
+    image = dict(origin="lower", cmap=cmap, vmin=0, vmax=1, extent=extent, interpolation="nearest")
     for k, (ax, h) in enumerate(zip(axes, headings)):
-        half = (xs[1] - xs[0]) / 2 if len(xs) > 1 else 0.05
-        extent = (xs[0] - half, xs[-1] + half, ys[0] - half, ys[-1] + half)
-        ax.imshow(
-            seen[k].astype(float), origin="lower", cmap=cmap, vmin=0, vmax=1, extent=extent, interpolation="nearest"
-        )
+        ax.imshow(seen[k].astype(float), **image)
         ax.plot(*np.vstack([task.outline, task.outline[:1]]).T, color="k", lw=1.5)
         for m in task.markers:
             seg = m.endpoints(0.0)
             ax.plot(seg[:, 0], seg[:, 1], color=colour("marker", m.colour), lw=5, solid_capstyle="butt")
-        theta = 2 * np.pi * h / N_HEADINGS
-        ax.annotate(
-            "",
-            xy=(xmin + 0.9 + 0.7 * np.sin(theta), ymax - 0.9 + 0.7 * np.cos(theta)),
-            xytext=(xmin + 0.9, ymax - 0.9),
-            arrowprops=dict(arrowstyle="-|>", color=colour("who", "agent"), lw=2),
-        )
+        theta, corner = 2 * np.pi * h / N_HEADINGS, (xmin + 0.9, ymax - 0.9)  # the heading, drawn top left
+        tip = (corner[0] + 0.7 * np.sin(theta), corner[1] + 0.7 * np.cos(theta))
+        ax.annotate("", xy=tip, xytext=corner, arrowprops=arrow)
         frac = float(1 - seen[k].mean())
         ax.set_title(f"heading {h} ({h * 360 / N_HEADINGS:.1f} deg): blind {frac:.0%}", fontsize=9)
         ax.set_xlim(xmin - 0.1, xmax + 0.1)

@@ -95,35 +95,19 @@ def interactive_or_static(
 # ----------------------------------------------------------------------------- the notebooks' uses
 
 
-def blind_map_slider(
-    task="one_goal",
-    headings: Sequence[int] = range(16),
-    default: int = 0,
-    *,
-    static: bool | None = None,
-    **blind_map_kw,
-):
+def blind_map_slider(task="one_goal", headings: Sequence[int] = range(16), default: int = 0, **blind_map_kw):
     """Heading -> :func:`visrl.plots.room.blind_map` of that one heading (notebook 03)."""
 
     def draw(h):
         return blind_map(task, headings=(int(h),), ncols=1, **blind_map_kw)
 
-    return interactive_or_static(draw, "heading", list(headings), default, static=static)
+    return interactive_or_static(draw, "heading", list(headings), default)
 
 
-def policy_slider(
-    world,
-    greedy,
-    seen,
-    episodes: Sequence[int],
-    default: int | None = None,
-    *,
-    visited: int = 0,
-    label: str = "",
-    static: bool | None = None,
-):
-    """Training episode -> :func:`visrl.plots.policy.greedy_policy_map` with its key (notebook 01):
-    ``greedy[k]``, ``seen[k]`` after ``episodes[k]`` episodes; ``default``: an episode (None: the last)."""
+def policy_slider(world, greedy, seen, episodes: Sequence[int], label: str = ""):
+    """Training episode -> :func:`visrl.plots.policy.greedy_policy_map` with its key (notebook 01,
+    heading North, no goal visited): ``greedy[k]``, ``seen[k]`` after ``episodes[k]`` episodes,
+    the last one by default."""
     episodes = [int(e) for e in episodes]
     if len(greedy) != len(episodes) or len(seen) != len(episodes):
         raise ValueError(
@@ -134,7 +118,7 @@ def policy_slider(
     def draw(e):
         k, prefix = index[int(e)], f"{label}: " if label else ""
         fig, ax = plt.subplots(figsize=(4, 4.6))
-        greedy_policy_map(world, greedy[k], seen[k], visited, ax=ax, title=f"{prefix}after {e} episodes")
+        greedy_policy_map(world, greedy[k], seen[k], ax=ax, title=f"{prefix}after {e} episodes")
         return finish(fig, key=policy_key(world), fontsize=7, rect=(0, 0.2, 1, 1))
 
-    return interactive_or_static(draw, "episode", episodes, episodes[-1] if default is None else default, static=static)
+    return interactive_or_static(draw, "episode", episodes, episodes[-1])
