@@ -180,10 +180,10 @@ def camera_model_demo(cam, seed_seq: np.random.SeedSequence) -> list[tuple[str, 
     return shown
 
 
-def detection(task, cam, strengths, seed_seq: np.random.SeedSequence, n_frames: int, components=None):
+def detection(task, cam, strengths, seed_seq: np.random.SeedSequence, n_frames: int):
     """The detection study: (poses, per-frame confusion counts) over the grid of camera models."""
     poses = nc.detection_poses(task)
-    grid = nc.noise_grid(detection_components() if components is None else components, strengths)
+    grid = nc.noise_grid(detection_components(), strengths)
     return poses, nc.detection_study(task, poses, grid, seed_seq, n_frames=n_frames, base=cam)
 
 
@@ -205,13 +205,13 @@ def example_frames_data(task, cam, poses, seed_seq: np.random.SeedSequence) -> l
     """Four noisy frames with the rules' masks and the marker's true pixels (for plots.detection.example_frames)."""
     rng = np.random.Generator(np.random.PCG64(seed_seq))
     out = []
-    for (group, i), comp, st in [
-        (("near", 0), "sensor", 0.25),
-        (("near", 0), "sensor", 1.0),
-        (("far", 0), "sensor+illumination", 1.0),
-        (("oblique", 0), "all", 0.5),
+    for group, comp, st in [
+        ("near", "sensor", 0.25),
+        ("near", "sensor", 1.0),
+        ("far", "sensor+illumination", 1.0),
+        ("oblique", "all", 0.5),
     ]:
-        x, y, h = poses[group][i]
+        x, y, h = poses[group][0]  # the group's first pose
         clean, seg = cam.render(x, y, h)
         img = nc.noise_grid([comp], [st])[(comp, st)].apply(clean, rng, yaw_rate=nc.TURN_YAW_RATE, hfov_deg=cam.fov_deg)
         masks = {r: pixel_masks(img, r)[0] for r in ("rgb", "yuv")}
