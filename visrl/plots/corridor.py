@@ -32,9 +32,7 @@ def corridor_plan(task, ax, start: bool = True):
         ax.annotate("", tip, (x0, y0), arrowprops=dict(arrowstyle="->", color="k", lw=1.5), zorder=4)
         ax.plot([x0], [y0], "ko", ms=4, zorder=4)
     xmin, xmax, ymin, ymax = task.bounds
-    ax.set_xlim(xmin - 0.3, xmax + 0.3)
-    ax.set_ylim(ymin - 0.3, ymax + 0.3)
-    ax.set_aspect("equal")
+    ax.set(xlim=(xmin - 0.3, xmax + 0.3), ylim=(ymin - 0.3, ymax + 0.3), aspect="equal")
     no_ticks(ax)
     return ax
 

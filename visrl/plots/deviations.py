@@ -71,8 +71,7 @@ def time_ratio(tr_sum: pd.DataFrame, title: str):
         band(ax, g.settle_s, g.lo, g.hi, g["mean"], marker="o", ms=4, label=f"{a} actions", color=c)
     ax.axhline(2.0, color=THESIS, ls="--", label="thesis: about 2x")
     ax.axvspan(0.25, 2.0, color=OKABE_ITO["grey"], alpha=0.15, label="1-3 s per action")
-    ax.set_xlabel("settle time per step (s)")
-    ax.set_ylabel("agent time / autopilot time")
+    ax.set(xlabel="settle time per step (s)", ylabel="agent time / autopilot time")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, **BESIDE)
     return finish(fig, title, ax=ax)
@@ -82,8 +81,7 @@ def noise_space(f1_diff: pd.DataFrame, title: str):
     """Red F1 of the YUV rule minus the RGB rule per camera noise setting (the thesis: > 0)."""
     fig, ax = plt.subplots(figsize=(7, 0.8 + 0.32 * len(f1_diff)))
     interval_rows(ax, f1_diff, f1_diff["noise"], thesis=0.0)
-    ax.set_xlabel("red F1, YUV minus RGB (thesis: YUV better, > 0)")
-    ax.set_ylabel("camera noise")
+    ax.set(xlabel="red F1, YUV minus RGB (thesis: YUV better, > 0)", ylabel="camera noise")
     ax.legend(fontsize=8, **BESIDE)
     return finish(fig, title, ax=ax)
 

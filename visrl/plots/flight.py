@@ -28,9 +28,7 @@ def learning_curves(frames: Mapping[str, pd.DataFrame], block: int = 10, title: 
         logs = name == "flight logs"  # dashed on top: with the same seeds it can coincide with the emulator
         style = dict(marker="o", ms=3, color=col, label=f"{name} ({n} runs)", ls="--" if logs else "-")
         band(ax, c["episode"], c["lo"], c["hi"], c["mean"], alpha=0.15, zorder=4 if logs else 2, **style)
-    ax.set_xlabel(f"episode (end of block of {block})")
-    ax.set_ylabel("steps per episode (log)")
-    ax.set_yscale("log")
+    ax.set(xlabel=f"episode (end of block of {block})", ylabel="steps per episode (log)", yscale="log")
     readable_log_axis(ax)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
@@ -52,8 +50,7 @@ def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, title: str 
     for i, (d, name) in enumerate(zip(data, frames), start=1):
         x = np.full(d.size, i) + np.linspace(-0.12, 0.12, d.size)
         ax.scatter(x, d, s=8, alpha=0.6, color=colour_or("source", name), zorder=3)
-    ax.set_ylabel(f"final steps per episode (mean of last {block})")
-    ax.set_xlabel("where the agent flew")
+    ax.set(ylabel=f"final steps per episode (mean of last {block})", xlabel="where the agent flew")
     ax.grid(alpha=0.3, axis="y")
     return finish(fig, title, ax=ax)
 
@@ -72,8 +69,7 @@ def room_trajectories(traj: pd.DataFrame, episodes: Sequence[int], title: str = 
             heading = np.sin(k["yaw"]), np.cos(k["yaw"])
             ax.quiver(k["room_x"], k["room_y"], *heading, scale=25, width=0.004, color=NEUTRAL)
         ax.set_title(f"episode {e} ({len(g)} s logged)", fontsize=9)
-        ax.set_xlim(-4.3, 4.3)
-        ax.set_ylim(-4.3, 4.3)
+        ax.set(xlim=(-4.3, 4.3), ylim=(-4.3, 4.3))
     return finish(fig, title)
 
 
@@ -99,16 +95,14 @@ def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None, titl
         label = "committed logs" if i == 0 else None
         a1.scatter(np.full(v.size, i + 0.02), v, marker="x", color="black", s=14, zorder=4, label=label)
     a1.set_xticks(range(len(cps)), [str(c) for c in cps])
-    a1.set_xlabel("simulated training episodes of the Q-table")
-    a1.set_ylabel("steps to goal per flight")
+    a1.set(xlabel="simulated training episodes of the Q-table", ylabel="steps to goal per flight")
     a1.grid(alpha=0.3, axis="y")
     a1.legend(fontsize=7, ncol=4, loc="lower left", bbox_to_anchor=(0, 1.02), borderaxespad=0, frameon=False)
     steps = study.set_index(["checkpoint", "where", "run", "flight"])["steps"].sort_index()
     diffs = np.array([mean_ci(steps[c, "emulated"] - steps[c, "simulated"]) for c in cps])  # paired by Q-table, flight
     errorbars(a2, cps, *diffs.T, fmt="o-", color=colour("source", "emulated"), capsize=3)
     a2.axhline(0, color="black", lw=0.8)
-    a2.set_xlabel("checkpoint (episodes)")
-    a2.set_ylabel("emulated - simulated mean steps")
+    a2.set(xlabel="checkpoint (episodes)", ylabel="emulated - simulated mean steps")
     a2.set_title("paired difference, 95% interval", fontsize=9)
     a2.grid(alpha=0.3)
     return finish(fig, title)
@@ -148,8 +142,7 @@ def real_log_overview(report):
             sel = (tr["time"] >= w.start) & (tr["time"] <= w.start + w.duration)
             ax.plot(tr["y"][sel], tr["x"][sel], lw=3, color=hold)
         ax.plot([], [], lw=3, color=hold, label=f"hold windows ({len(h)})")
-        ax.set_xlabel("east [m]")
-        ax.set_ylabel("north [m]")
+        ax.set(xlabel="east [m]", ylabel="north [m]")
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(name, fontsize=8)
         ax.legend(fontsize=8)
@@ -164,8 +157,7 @@ def real_log_overview(report):
         pt = report.pilot_turns[report.pilot_turns.source == name]
         if len(pt):
             ax2.plot(pt["start"], np.zeros(len(pt)), "|", color=turn, ms=12, label=f"pilot turns ({len(pt)})")
-        ax2.set_xlabel("time from log start [s]")
-        ax2.set_ylabel("yaw [deg]")
+        ax2.set(xlabel="time from log start [s]", ylabel="yaw [deg]")
         ax2.grid(alpha=0.3)
         ax2.legend(fontsize=8)
     return finish(fig)

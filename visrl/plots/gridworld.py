@@ -73,8 +73,7 @@ def plot_last_episodes_box(frame: pd.DataFrame, n_last: int, order: Sequence[str
             errorbars(ax, [i], [m], [lo], [hi], fmt="D", color="k", ms=5, capsize=4, zorder=5)
     ax.set_yscale("log")
     readable_log_axis(ax)
-    ax.set_ylabel(f"{METRIC_LABELS['steps']} (last {n_last} episodes)")
-    ax.set_xlabel("condition")
+    ax.set(ylabel=f"{METRIC_LABELS['steps']} (last {n_last} episodes)", xlabel="condition")
     ax.tick_params(axis="x", labelrotation=20)
     ax.grid(alpha=0.3, axis="y")
     return finish(fig, title, ax=ax)
@@ -97,8 +96,7 @@ def plot_policy_change(change: pd.DataFrame, title: str = ""):
     for k, (name, g) in enumerate(stats.groupby("state", sort=False)):
         c = condition_colour(name, k)
         band(ax, g["episode"], g["lo"], g["hi"], g["mean"], marker="o", ms=3, label=str(name), color=c)
-    ax.set_xlabel("episode")
-    ax.set_ylabel("share of cells whose greedy\naction changed (heading N)")
+    ax.set(xlabel="episode", ylabel="share of cells whose greedy\naction changed (heading N)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return finish(fig, title, ax=ax)
@@ -146,8 +144,7 @@ def plot_heatmap(perf: pd.DataFrame, title: str):
         sns.heatmap(grid, ax=ax, annot=grid.round(0).astype(int), cbar_kws=colourbar, **cells)
         readable_log_axis(ax.collections[0].colorbar.ax)
         ax.set_title(f"{name} states", fontsize=10)
-        ax.set_xlabel("alpha (learning rate)")
-        ax.set_ylabel("epsilon (P(greedy))")
+        ax.set(xlabel="alpha (learning rate)", ylabel="epsilon (P(greedy))")
     return finish(fig, title)
 
 
@@ -158,9 +155,7 @@ def plot_distinct_states(table: pd.DataFrame, title: str = ""):
     for k, (name, g) in enumerate(stats.groupby("state", sort=False)):
         style = dict(marker="o", capsize=3, label=str(name), color=condition_colour(name, k))
         errorbars(ax, g["size"], g["mean"], g["lo"], g["hi"], **style)
-    ax.set_yscale("log")
-    ax.set_xlabel("world size (cells per side)")
-    ax.set_ylabel("distinct states seen (log)")
+    ax.set(yscale="log", xlabel="world size (cells per side)", ylabel="distinct states seen (log)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return finish(fig, title, ax=ax)

@@ -86,9 +86,7 @@ def plot_episodes_needed(
     if rule_steps is not None:
         ax.axhline(rule_steps, color=colour("who", "rule-based"), ls=":", label="rule-based controller")
         ax.legend(fontsize=8)
-    ax.set_yscale("log")
-    ax.set_xlabel("training episodes (epsilon 0.6 -> 1.0, +0.05 every tenth)")
-    ax.set_ylabel(ylabel)
+    ax.set(yscale="log", xlabel="training episodes (epsilon 0.6 -> 1.0, +0.05 every tenth)", ylabel=ylabel)
     ax.grid(alpha=0.3, axis="y")
     return finish(fig, title, ax=ax)
 
@@ -153,7 +151,6 @@ def plot_time_comparison(times: pd.DataFrame, title: str = ""):
     ax.barh(range(len(times)), times["seconds"], xerr=err, color=colours, capsize=3)
     ax.set_yticks(range(len(times)), labels, fontsize=8)
     ax.invert_yaxis()
-    ax.set_xlabel("seconds to goal (bars: 95% CI over runs)")
-    ax.set_ylabel("task: who flies")
+    ax.set(xlabel="seconds to goal (bars: 95% CI over runs)", ylabel="task: who flies")
     ax.grid(alpha=0.3, axis="x")
     return finish(fig, title, ax=ax)

@@ -40,9 +40,7 @@ def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
                     ax, [k + 0.3], [m], [lo], [hi], fmt="D", color="black", capsize=4, ms=5, zorder=3, label=label
                 )
         ax.set_xticks(range(len(acts)), [ACTION_NAMES[a] for a in acts])
-        ax.set_xlim(-0.5, len(acts) - 0.3)
-        ax.set_xlabel("action set")
-        ax.set_title(t.replace("_", " "))
+        ax.set(xlim=(-0.5, len(acts) - 0.3), xlabel="action set", title=t.replace("_", " "))
         ax.grid(alpha=0.3, axis="y")
     axes[0, 0].set_ylabel("share of final-block episodes\nabove the outlier fence (per run)")
     axes[0, 0].legend(fontsize=8, loc="upper right")
@@ -80,8 +78,7 @@ def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | N
         rule_colours = [ACTION_COLOURS[ACTION_LABELS[a]] for a in rule]
         style = dict(marker="v", s=18, edgecolors="k", linewidths=0.5, label="rule-based action", clip_on=False)
         ax.scatter(x, np.full(len(states), 1.04), c=rule_colours, **style)
-        ax.set_ylim(0, 1.09)
-        ax.set_ylabel("share of runs")
+        ax.set(ylim=(0, 1.09), ylabel="share of runs")
         ax.set_title(lab, fontsize=10)
     axes[-1, 0].set_xticks(x, names, rotation=90, fontsize=7)
     axes[-1, 0].set_xlabel("state l,c,r;f;g;h")
@@ -121,7 +118,6 @@ def sensitivity_plot(tables: dict, ylabel: str, thesis_values: dict | None = Non
         if thesis_values and param in thesis_values:
             ax.axvline(thesis_values[param], ls=":", color=NEUTRAL, label=f"thesis {param} = {thesis_values[param]}")
             ax.legend(fontsize=8)
-        ax.set_xlabel(param)
-        ax.set_ylabel(ylabel)
+        ax.set(xlabel=param, ylabel=ylabel)
         ax.grid(alpha=0.3)
     return finish(fig, title)

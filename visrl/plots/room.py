@@ -83,9 +83,7 @@ def blind_map(
         ax.annotate("", xy=tip, xytext=corner, arrowprops=arrow)
         frac = float(1 - seen[k].mean())
         ax.set_title(f"heading {h} ({h * 360 / N_HEADINGS:.1f} deg): blind {frac:.0%}", fontsize=9)
-        ax.set_xlim(xmin - 0.1, xmax + 0.1)
-        ax.set_ylim(ymin - 0.1, ymax + 0.1)
-        ax.set_aspect("equal")
+        ax.set(xlim=(xmin - 0.1, xmax + 0.1), ylim=(ymin - 0.1, ymax + 0.1), aspect="equal")
     fig.supxlabel("x (m)", fontsize=9)
     fig.supylabel("y (m)", fontsize=9)
     what = "dark = every column 0; white = marker in view; ray-cast camera"
