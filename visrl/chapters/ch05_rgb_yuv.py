@@ -102,9 +102,8 @@ class Chapter05(NotebookParams):
 #
 # Declared before the numbers (shown in the notebook's "Declared before the numbers" cell).
 
-#: the pose groups of the detection study, and the component and pose group of the thesis' claim
+#: the camera component of the thesis' claim (judged over all poses pooled)
 CLAIM_COMPONENT = "sensor"
-CLAIM_GROUP = "all"
 #: camera models of the detection grid: each preset component alone, plus two combinations
 COMBINED_COMPONENTS = ("sensor+illumination", "all")
 #: bootstrap resamples of the detection intervals (quick, full)
@@ -222,37 +221,30 @@ def example_frames_data(task, cam, poses, seed_seq: np.random.SeedSequence) -> l
 # ============================================================================ detection analysis
 
 
-def f1_of(summary: pd.DataFrame, comp: str, st: float, rule: str) -> tuple[float, float, float]:
-    """(F1, low, high) of one rule at one grid point, all poses pooled."""
-    at = np.isclose(summary.strength, st) & (summary.component == comp) & (summary.rule == rule)
-    r = summary[at & (summary.group == "all")]
-    if r.empty:
-        raise ValueError(f"no detection summary for component={comp!r}, strength={st!r}, rule={rule!r}")
-    return float(r.f1.iloc[0]), float(r.f1_lo.iloc[0]), float(r.f1_hi.iloc[0])
-
-
 def better_rule_table(summary: pd.DataFrame, components, strengths, min_difference: float) -> pd.DataFrame:
-    """Per (component, strength > 0): both F1s and the better rule under the declared rule."""
+    """Per (component, strength > 0): both F1s (all poses pooled) and the better rule under the declared rule."""
+    pooled = summary[summary.group == "all"]
     rows = []
     for comp in components:
         for st in strengths[1:]:
-            (fr, fr_lo, fr_hi), (fy, fy_lo, fy_hi) = f1_of(summary, comp, st, "rgb"), f1_of(summary, comp, st, "yuv")
-            big = abs(fy - fr) >= min_difference
-            better = "yuv" if (fy_lo > fr_hi and big) else "rgb" if (fr_lo > fy_hi and big) else "neither"
-            rows.append({"component": comp, "strength": float(st), "f1_rgb": fr, "f1_yuv": fy, "better": better})
+            at = pooled[(pooled.component == comp) & np.isclose(pooled.strength, st)].set_index("rule")
+            if not {"rgb", "yuv"} <= set(at.index):
+                raise ValueError(f"no detection summary of both rules for component={comp!r}, strength={st!r}")
+            r, y = at.loc["rgb"], at.loc["yuv"]
+            big = abs(y.f1 - r.f1) >= min_difference
+            better = "yuv" if (y.f1_lo > r.f1_hi and big) else "rgb" if (r.f1_lo > y.f1_hi and big) else "neither"
+            rows.append({"component": comp, "strength": float(st), "f1_rgb": r.f1, "f1_yuv": y.f1, "better": better})
     return pd.DataFrame(rows)
 
 
-def per_draw_f1(det: pd.DataFrame, comp: str, st: float, group: str = "all") -> pd.DataFrame:
+def per_draw_f1(det: pd.DataFrame, comp: str, st: float) -> pd.DataFrame:
     """Red F1 per noise draw (confusion counts pooled over the poses of that draw), one column per rule.
 
     The draws are independent noise realisations; the same noisy frame is scored by both
     rules, so the columns are paired by draw."""
     d = det[(det.component == comp) & np.isclose(det.strength, st)]
-    if group != "all":
-        d = d[d.group == group]
     if d.empty:
-        raise ValueError(f"no detection rows for component={comp!r}, strength={st!r}, group={group!r}")
+        raise ValueError(f"no detection rows for component={comp!r}, strength={st!r}")
     g = d.groupby(["rule", "frame"])[["red_tp", "red_fp", "red_fn"]].sum()
     _p, _r, f1 = nc.prf(g["red_tp"].to_numpy(float), g["red_fp"].to_numpy(float), g["red_fn"].to_numpy(float))
     return pd.Series(f1, index=g.index).unstack("rule")
