@@ -106,6 +106,7 @@ def test_rule_learning_curves_show_false_visits_apart():
         for run in range(3):
             for ep in range(20):
                 truly = r.random() < 0.5
+                false = not truly and rule == "yuv" and r.random() < 0.5
                 rows.append(
                     {
                         "noise": "full",
@@ -114,7 +115,7 @@ def test_rule_learning_curves_show_false_visits_apart():
                         "episode": ep,
                         "steps": int(r.integers(5, 50)),
                         "true_success": truly,
-                        "success": truly or (rule == "yuv" and r.random() < 0.5),
+                        "false_visit": false,
                     }
                 )
     fig = detection.rule_learning_curves(pd.DataFrame(rows), block=5)
@@ -322,7 +323,7 @@ def test_rule_learning_key_tells_line_styles_apart():
     r = np.random.default_rng(4)
     rows = [
         {"noise": nz, "rule": rule, "run": run, "episode": ep, "steps": int(r.integers(5, 50))}
-        | {"true_success": True, "success": True}
+        | {"true_success": True, "false_visit": False}
         for nz in ("sensor at 0.5", "all at 0.5")
         for rule in ("rgb", "yuv")
         for run in range(3)

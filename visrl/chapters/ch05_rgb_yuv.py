@@ -353,7 +353,7 @@ def learning_detection(task, conditions, width: int, seed: int, n_frames: int, q
 def final_per_run(learn: pd.DataFrame) -> pd.DataFrame:
     """Each run's mean over its fully greedy final block (visrl.analysis.blocks): steps, true
     success share and false-visit share, per (key, noise, rule)."""
-    f = learn.assign(true_success=learn["true_success"].astype(float), false_visit=learn["false_visit"].astype(float))
+    f = learn.astype({"true_success": float, "false_visit": float})
     return blocks.final_means(f, ["steps", "true_success", "false_visit"], by=["key", "noise", "rule"])
 
 

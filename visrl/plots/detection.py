@@ -120,16 +120,14 @@ def example_frames(examples: Sequence[dict]):
 def rule_learning_curves(learn: pd.DataFrame, block: int, title: str = ""):
     """Three panels of the learning study (see the module docstring), one line per (noise setting,
     rule): colour = rule, line style = noise setting, bands the 95% intervals over runs of the
-    runs' block means. ``learn``: per-episode frame with columns noise, rule, run, episode, steps,
-    success (the episode ended at what the rule took for the marker) and true_success (it truly
-    was). One key below the panels: the rules' colours, then the noise settings' line styles."""
-    need = {"noise", "rule", "run", "episode", "steps", "success", "true_success"}
+    runs' block means. ``learn``: per-episode frame of
+    :func:`visrl.chapters.ch05_rgb_yuv.learning_study` (noise, rule, run, episode, steps,
+    true_success, false_visit). One key below the panels: the rules' colours, then the noise
+    settings' line styles."""
+    need = {"noise", "rule", "run", "episode", "steps", "true_success", "false_visit"}
     if not need <= set(learn.columns):
         raise ValueError(f"learn must have the columns {sorted(need)}; has {list(learn.columns)}")
-    truly = learn["true_success"].astype(bool)
-    f = learn.assign(
-        false_visit=(learn["success"].astype(bool) & ~truly).astype(float), true_success=truly.astype(float)
-    )
+    f = learn.astype({"true_success": float, "false_visit": float})
     panels = (
         ("steps", "steps per episode (grouped run mean)", True),
         ("true_success", "share of episodes truly at the marker", False),
