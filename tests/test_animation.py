@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from visrl.flight.flightlog import FlightLogError, FlightLogWriter
+from visrl.flight.flightlog import FlightLogError, FlightLogWriter, read_log
 from visrl.plots import animation as an
 from visrl.room import frames
 from visrl.room.env import RoomEnv
@@ -104,9 +104,9 @@ def test_select_episode_errors():
 
 
 def test_flight_frames_replay_a_committed_log(camera):
-    fe = an.flight_episode(FLIGHT_LOG)
+    steps = read_log(FLIGHT_LOG).steps()
     frames = an.flight_frames(FLIGHT_LOG, camera=camera)
-    assert len(frames) == len(fe["steps"]) + 1  # the start and one per step
+    assert len(frames) == (steps.episode == steps.episode.max()).sum() + 1  # the start and one per step (last episode)
     assert all(f.shape == (H, W + H, 3) for f in frames)
     with pytest.raises(ValueError, match="episode must be one of"):
         an.flight_frames(FLIGHT_LOG, episode=10_000, camera=camera)

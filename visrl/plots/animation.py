@@ -135,28 +135,6 @@ def _room_frames(task, camera, n_steps, max_frames, step) -> list[np.ndarray]:
             cam.close()
 
 
-def flight_episode(path: str | os.PathLike, episode: int | None = None) -> dict:
-    """One episode of a flight log, for :func:`flight_frames`: ``{"episode", "steps", "trajectory",
-    "start"}``: the agent's step records (episode, step, action, state, reward, time), the whole log's
-    position samples (time, room_x, room_y, yaw) and the episode's start time (``episode=None``: the
-    log's last episode)."""
-    log = read_log(path)
-    steps = log.steps()
-    episodes = sorted(steps["episode"].unique().tolist())
-    if episode is None:
-        episode = episodes[-1]
-    if episode not in episodes:
-        raise ValueError(f"episode must be one of the log's episodes {episodes[0]}..{episodes[-1]}; got {episode!r}")
-    st = steps[steps["episode"] == episode].sort_values("step", kind="stable").reset_index(drop=True)
-    traj = log.trajectory()
-    if traj["yaw"].isna().all():
-        raise FlightLogError(f"flight log {path}: no attitude (ATTITUDE) to give the camera's heading")
-    start = log.episodes().set_index("episode").get("start", pd.Series(dtype=float)).get(episode, np.nan)
-    t0 = float(start) if np.isfinite(start) else float(st["time"].iloc[0])
-    tr = pd.DataFrame({"time": traj["time"], "room_x": traj["y"], "room_y": traj["x"], "yaw": traj["yaw"]})
-    return {"episode": int(episode), "steps": st, "trajectory": tr, "start": t0}
-
-
 def flight_frames(
     path: str | os.PathLike,
     episode: int | None = None,
@@ -167,23 +145,34 @@ def flight_frames(
 ) -> list[np.ndarray]:
     """Frames replaying one episode of a flight log (see the module docstring) in the room ``task``
     (the committed flights: ``"one_goal"``); ``episode=None``: the log's last episode."""
-    fe = flight_episode(path, episode)
-    st, full = fe["steps"], fe["trajectory"]
-    times = np.concatenate([[fe["start"]], st["time"].to_numpy(float)])
+    log = read_log(path)
+    steps = log.steps()
+    episodes = sorted(steps["episode"].unique().tolist())
+    episode = episodes[-1] if episode is None else episode
+    if episode not in episodes:
+        raise ValueError(f"episode must be one of the log's episodes {episodes[0]}..{episodes[-1]}; got {episode!r}")
+    st = steps[steps["episode"] == episode].sort_values("step", kind="stable").reset_index(drop=True)
+    full = log.trajectory()
+    if full["yaw"].isna().all():
+        raise FlightLogError(f"flight log {path}: no attitude (ATTITUDE) to give the camera's heading")
+    start = log.episodes().set_index("episode").get("start", pd.Series(dtype=float)).get(episode, np.nan)
+    t0 = float(start) if np.isfinite(start) else float(st["time"].iloc[0])
+    room_x, room_y = full["y"].to_numpy(float), full["x"].to_numpy(float)  # room x = NED east, room y = NED north
+    tt, yaws = full["time"].to_numpy(float), np.unwrap(full["yaw"].to_numpy(float))
+    times = np.concatenate([[t0], st["time"].to_numpy(float)])
     actions = np.concatenate([[-1], st["action"].to_numpy(np.int64)])
     # the state read after each action is the one the next step acted on
     acted_on = st["state"].to_numpy(np.int64)
     states = [state_string(state_from_index(s)) if s >= 0 else None for s in acted_on] + [None]
-    steps = np.concatenate([[0], st["step"].to_numpy(np.int64)])
-    tt, yaws = full["time"].to_numpy(float), np.unwrap(full["yaw"].to_numpy(float))
+    step_numbers = np.concatenate([[0], st["step"].to_numpy(np.int64)])
 
     def step(i):
-        x, y, yaw = (float(np.interp(times[i], tt, v)) for v in (full["room_x"], full["room_y"], yaws))
-        past = full[(tt >= fe["start"]) & (tt <= times[i])]
-        trail = np.concatenate([past[["room_x", "room_y"]].to_numpy(float), [[x, y]]])
+        x, y, yaw = (float(np.interp(times[i], tt, v)) for v in (room_x, room_y, yaws))
+        past = (tt >= t0) & (tt <= times[i])
+        trail = np.concatenate([np.stack([room_x[past], room_y[past]], axis=1), [[x, y]]])
         s = states[i]
         hit = s is not None and s.endswith(";1")
-        return x, y, yaw, dict(state=s, trail=trail, action=int(actions[i]), step=int(steps[i]), hit=hit)
+        return x, y, yaw, dict(state=s, trail=trail, action=int(actions[i]), step=int(step_numbers[i]), hit=hit)
 
     return _room_frames(get_task(task), camera, len(times), max_frames, step)
 
