@@ -29,7 +29,7 @@ import pandas as pd
 
 from visrl.core import notebook
 from visrl.core.io import atomic_path, atomic_write
-from visrl.core.validation import check_int, check_range
+from visrl.core.validation import check_int
 from visrl.flight.flightlog import FlightLogError, read_log
 from visrl.room.frames import DEFAULT_SIZE, room_frame
 from visrl.scene.tasks import N_HEADINGS, Task, get_task, inside_room
@@ -193,14 +193,13 @@ def _as_frames(frames: Iterable[np.ndarray]) -> list[np.ndarray]:
     return out
 
 
-def gif_bytes(frames: Iterable[np.ndarray], fps: float = DEFAULT_FPS, max_bytes: int = MAX_GIF_BYTES) -> bytes:
+def gif_bytes(frames: Iterable[np.ndarray], max_bytes: int = MAX_GIF_BYTES) -> bytes:
     """An animated GIF (looping) of ``frames``, at most ``max_bytes`` long (see the module docstring)."""
     import imageio.v3 as iio  # deferred: imageio is only needed to write animations
 
     frames = _as_frames(frames)
-    check_range("fps", fps, 0.0, 100.0, lo_open=True)
     check_int("max_bytes", max_bytes, min_value=10_000)
-    duration = 1000.0 / fps
+    duration = 1000.0 / DEFAULT_FPS
     while True:
         data = iio.imwrite("<bytes>", np.stack(frames), extension=".gif", duration=round(duration), loop=0)
         if len(data) <= max_bytes:
@@ -226,7 +225,7 @@ def ffmpeg_available() -> bool:
         return False
 
 
-def write_mp4(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float = DEFAULT_FPS) -> Path:
+def write_mp4(frames: Iterable[np.ndarray], path: str | os.PathLike) -> Path:
     """Write ``frames`` as an H.264 MP4 (yuv420p, padded to even sides) through imageio-ffmpeg."""
     frames = _as_frames(frames)
     if not ffmpeg_available():
@@ -238,7 +237,7 @@ def write_mp4(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float 
     path = Path(path)
     with atomic_path(path) as tmp:
         options = dict(codec="libx264", pixelformat="yuv420p", macro_block_size=1, ffmpeg_log_level="error")
-        iio2.mimwrite(str(tmp), frames, format="FFMPEG", fps=fps, output_params=["-f", "mp4"], **options)
+        iio2.mimwrite(str(tmp), frames, format="FFMPEG", fps=DEFAULT_FPS, output_params=["-f", "mp4"], **options)
     return path
 
 

@@ -89,17 +89,15 @@ def corridor_learning(curve: pd.DataFrame, per_episode: pd.DataFrame, block: int
     return finish(fig, title, rect=(0, 0.12, 1, 1), key=key)
 
 
-def corridor_final(
-    final: pd.DataFrame, rule_steps: float | None = None, value: str = "steps", ax=None, title: str = ""
-):
+def corridor_final(final: pd.DataFrame, rule_steps: float | None = None, title: str = ""):
     """Each run's mean steps over the final greedy block as one dot on a log axis (so one stuck run
     does not squash the others), runs with a step-limit episode (``success`` < 1) as open circles, the
     median with its quartiles, and the rule-based controller's steps as a dashed line; the legend
-    sits beside the axes. ``final``: one row per run with ``value`` and optionally ``success``."""
-    if value not in final.columns:
-        raise ValueError(f"final must have a column {value!r}; has {list(final.columns)}")
-    fig, ax = plt.subplots(figsize=(7.2, 3.4)) if ax is None else (ax.figure, ax)
-    v = final[value].to_numpy(dtype=float)
+    sits beside the axes. ``final``: one row per run with ``steps`` and optionally ``success``."""
+    if "steps" not in final.columns:
+        raise ValueError(f"final must have a column 'steps'; has {list(final.columns)}")
+    fig, ax = plt.subplots(figsize=(7.2, 3.4))
+    v = final["steps"].to_numpy(dtype=float)
     stuck = final["success"].to_numpy() < 1.0 if "success" in final.columns else np.zeros(v.size, dtype=bool)
     x = np.random.default_rng(0).uniform(-0.15, 0.15, v.size)  # fixed jitter: the same figure every time
     ok = f"runs that always reach the goal ({int((~stuck).sum())})"
@@ -118,7 +116,7 @@ def corridor_final(
     ax.set_xlim(-0.5, 0.6)
     ax.set_xticks([])
     ax.set_xlabel(f"trained agent, final block ({v.size} runs, jittered sideways)")
-    ax.set_ylabel(f"{value} to the goal (per-run mean, log)")
+    ax.set_ylabel("steps to the goal (per-run mean, log)")
     ax.grid(alpha=0.3, axis="y", which="both")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
     return finish(fig, title, ax=ax)

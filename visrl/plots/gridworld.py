@@ -31,14 +31,9 @@ def condition_colour(name, k: int = 0) -> str:
     return spare[k % len(spare)]
 
 
-def plot_learning_curves(
-    frame: pd.DataFrame,
-    metrics: Sequence[str] = ("steps", "sum_abs_dq"),
-    order: Sequence[str] | None = None,
-    title: str = "",
-    block: int = 20,
-):
-    """Block means (blocks of ``block`` episodes) of each metric per condition, with 95% CI bands (log)."""
+def plot_learning_curves(frame: pd.DataFrame, order: Sequence[str] | None = None, title: str = ""):
+    """Block means (blocks of 20 episodes) of the steps and the sum of |dQ| per condition, with 95% CI bands (log)."""
+    metrics, block = ("steps", "sum_abs_dq"), 20
     order = list(order) if order is not None else list(dict.fromkeys(frame["condition"]))
     fig, axes = plt.subplots(1, len(metrics), figsize=(5.2 * len(metrics), 3.6), squeeze=False)
     for ax, metric in zip(axes[0], metrics):
@@ -79,10 +74,10 @@ def plot_last_episodes_box(frame: pd.DataFrame, n_last: int, order: Sequence[str
     return finish(fig, title, ax=ax)
 
 
-def plot_ambiguity_map(world: GridWorld, state_string: str = "N0000-00", ax=None):
+def plot_ambiguity_map(world: GridWorld, state_string: str = "N0000-00"):
     """Cells where a North-facing agent has the vision state ``state_string`` (grey), goals coloured."""
     m = world.cells_with_state(state_string)
-    fig, ax = plt.subplots(figsize=(4, 4)) if ax is None else (ax.figure, ax)
+    fig, ax = plt.subplots(figsize=(4, 4))
     ax.imshow(np.where(m, 0.6, 1.0), cmap="gray", vmin=0, vmax=1, extent=(0.5, world.size + 0.5, world.size + 0.5, 0.5))
     draw_cells(ax, world)
     ax.set_title(f"heading North: {int(m.sum())} of {m.size} cells look like {state_string}", fontsize=9)

@@ -9,12 +9,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from visrl.analysis.options import blind_map_data
-from visrl.core.validation import check_choice
 from visrl.plots.common import colour, finish, no_ticks, panel_grid
 from visrl.room.frames import highlight_detections
 from visrl.scene.tasks import N_HEADINGS, Task, get_task
 from visrl.vision.cameras.factory import make_camera
-from visrl.vision.encoder import RULES, Thresholds, encode_state, mask_third_counts, pixel_masks, state_string
+from visrl.vision.encoder import Thresholds, encode_state, mask_third_counts, pixel_masks, state_string
 
 #: A few instructive poses (x, y, heading index) per task: nothing seen, far, near, off-centre.
 EXAMPLE_POSES = {
@@ -24,11 +23,10 @@ EXAMPLE_POSES = {
 }
 
 
-def what_the_drone_sees(task: Task | str, width: int = 800, height: int = 600, rule: str = "rgb"):
+def what_the_drone_sees(task: Task | str, width: int = 800, height: int = 600):
     """One panel per pose of :data:`EXAMPLE_POSES`: the pybullet frame, thirds drawn, detected
-    pixels highlighted, state as title (no goal visited, no wall hit)."""
+    pixels highlighted, state as title (no goal visited, no wall hit), the RGB rule."""
     task = get_task(task)
-    check_choice("rule", rule, RULES)
     poses = EXAMPLE_POSES[task.name]
     cam = make_camera("pybullet", task, width, height)
     try:
@@ -36,7 +34,7 @@ def what_the_drone_sees(task: Task | str, width: int = 800, height: int = 600, r
         fig, axes = plt.subplots(1, len(poses), figsize=(3.6 * len(poses), 3.1), squeeze=False)
         for ax, (x, y, h) in zip(axes.ravel(), poses):
             rgb, _ = cam.render(x, y, h)
-            red, blue = pixel_masks(rgb, rule)
+            red, blue = pixel_masks(rgb, "rgb")
             counts = mask_third_counts(red, blue)
             state = encode_state(counts, 0, 0, task, thr)
             ax.imshow(highlight_detections(rgb, red, blue))
@@ -46,7 +44,7 @@ def what_the_drone_sees(task: Task | str, width: int = 800, height: int = 600, r
             seen = f"red {counts[:, 0].tolist()} blue {counts[:, 1].tolist()}"
             ax.set_xlabel(f"({x:+.1f}, {y:+.1f}) heading {h}   {seen}", fontsize=7)
             no_ticks(ax)
-        frame = f"{cam.width} x {cam.height}, {rule.upper()} rule; state l,c,r;f;g;h"
+        frame = f"{cam.width} x {cam.height}, RGB rule; state l,c,r;f;g;h"
         return finish(fig, f"What the drone sees: {task.name} ({frame})")
     finally:
         cam.close()
