@@ -102,42 +102,34 @@ class Chapter05(NotebookParams):
 #
 # Declared before the numbers (shown in the notebook's "Declared before the numbers" cell).
 
-#: the pose groups of the detection study, and the component and pose group of the thesis' claim
+#: the camera component of the thesis' claim (judged over all poses pooled)
 CLAIM_COMPONENT = "sensor"
-CLAIM_GROUP = "all"
 #: camera models of the detection grid: each preset component alone, plus two combinations
 COMBINED_COMPONENTS = ("sensor+illumination", "all")
 #: bootstrap resamples of the detection intervals (quick, full)
 N_BOOT = {True: 400, False: 1000}
 
-DECLARED = (
-    (
-        "yuv_because_rgb_noisy",
+DECLARED = {
+    "yuv_because_rgb_noisy": (
         "not tested: the thesis' reason is a fact about its replacement drone's camera (no logs of it); the "
         "project's camera model is a reconstruction whose sign of F1(YUV) - F1(RGB) flips with where the noise "
         "enters (notebook 07), so it cannot decide it; its red F1 per noise draw, YUV - RGB paired on the same "
-        "frames, is printed with the reason",
+        "frames, is printed with the reason"
     ),
-    (
-        "better rule at a grid point",
-        "F1 lead of at least min_f1_difference with the two 95% bootstrap intervals (over draws) apart; "
-        "otherwise 'neither'",
+    "better rule at a grid point": (
+        "F1 lead of at least min_f1_difference with the two 95% bootstrap intervals (over draws) apart; otherwise"
+        " 'neither'"
     ),
-    (
-        "yuv_better_somewhere",
-        "reproduced if at least one grid point has YUV as the better rule (rule above), else not reproduced",
+    "yuv_better_somewhere": (
+        "reproduced if at least one grid point has YUV as the better rule (rule above), else not reproduced"
     ),
-    (
-        "rules_exact_noise_free",
-        "precision = recall = 1 for both rules at strength 0 (deterministic: no noise is drawn)",
+    "rules_exact_noise_free": "precision = recall = 1 for both rules at strength 0 (deterministic: no noise is drawn)",
+    "yuv_learns_better_*": (
+        "share of the fully greedy final block's episodes (last fifth, docs/method.md §8.1) truly at the marker, "
+        "YUV - RGB paired by run (same seeds); paired t; reproduced if YUV is higher at Holm p < 0.05"
     ),
-    (
-        "yuv_learns_better_*",
-        "share of the fully greedy final block's episodes (last fifth, docs/method.md §8.1) truly at the "
-        "marker, YUV - RGB paired by run (same seeds); paired t; reproduced if YUV is higher at Holm p < 0.05",
-    ),
-    ("Holm", "over every claim of the notebook that has a p-value"),
-)
+    "Holm": "over every claim of the notebook that has a p-value",
+}
 
 
 def yuv_reason_test(yuv_f1, rgb_f1, component: str, strength: float) -> NotTested:
@@ -155,7 +147,9 @@ def yuv_reason_test(yuv_f1, rgb_f1, component: str, strength: float) -> NotTeste
 
 def declared_rules(min_f1_difference: float) -> pd.DataFrame:
     """The verdict rules of notebook 05 as a narrow table (rule, what decides it)."""
-    rows = [(k, v.replace("min_f1_difference", f"min_f1_difference = {min_f1_difference:g}")) for k, v in DECLARED]
+    rows = [
+        (k, v.replace("min_f1_difference", f"min_f1_difference = {min_f1_difference:g}")) for k, v in DECLARED.items()
+    ]
     return pd.DataFrame(rows, columns=["rule", "what decides it"])
 
 
@@ -164,9 +158,9 @@ def declared_rules(min_f1_difference: float) -> pd.DataFrame:
 # the few functions below, so an API change there is adapted in one place.
 
 
-def detection_camera(task, width: int, fov_deg: float = 90.0):
+def detection_camera(task, width: int):
     """The pybullet camera of the detection study (4:3 frames)."""
-    return make_camera("pybullet", task, width=width, height=width * 3 // 4, fov_deg=fov_deg)
+    return make_camera("pybullet", task, width=width, height=width * 3 // 4)
 
 
 def detection_components() -> list[str]:
@@ -185,10 +179,10 @@ def camera_model_demo(cam, seed_seq: np.random.SeedSequence) -> list[tuple[str, 
     return shown
 
 
-def detection(task, cam, strengths, seed_seq: np.random.SeedSequence, n_frames: int, components=None):
+def detection(task, cam, strengths, seed_seq: np.random.SeedSequence, n_frames: int):
     """The detection study: (poses, per-frame confusion counts) over the grid of camera models."""
     poses = nc.detection_poses(task)
-    grid = nc.noise_grid(detection_components() if components is None else components, strengths)
+    grid = nc.noise_grid(detection_components(), strengths)
     return poses, nc.detection_study(task, poses, grid, seed_seq, n_frames=n_frames, base=cam)
 
 
@@ -210,13 +204,13 @@ def example_frames_data(task, cam, poses, seed_seq: np.random.SeedSequence) -> l
     """Four noisy frames with the rules' masks and the marker's true pixels (for plots.detection.example_frames)."""
     rng = np.random.Generator(np.random.PCG64(seed_seq))
     out = []
-    for (group, i), comp, st in [
-        (("near", 0), "sensor", 0.25),
-        (("near", 0), "sensor", 1.0),
-        (("far", 0), "sensor+illumination", 1.0),
-        (("oblique", 0), "all", 0.5),
+    for group, comp, st in [
+        ("near", "sensor", 0.25),
+        ("near", "sensor", 1.0),
+        ("far", "sensor+illumination", 1.0),
+        ("oblique", "all", 0.5),
     ]:
-        x, y, h = poses[group][i]
+        x, y, h = poses[group][0]  # the group's first pose
         clean, seg = cam.render(x, y, h)
         img = nc.noise_grid([comp], [st])[(comp, st)].apply(clean, rng, yaw_rate=nc.TURN_YAW_RATE, hfov_deg=cam.fov_deg)
         masks = {r: pixel_masks(img, r)[0] for r in ("rgb", "yuv")}
@@ -227,48 +221,30 @@ def example_frames_data(task, cam, poses, seed_seq: np.random.SeedSequence) -> l
 # ============================================================================ detection analysis
 
 
-def _sel(summary: pd.DataFrame, comp: str, st: float, rule: str, group: str = "all") -> pd.Series:
-    r = summary[
-        (summary.component == comp)
-        & np.isclose(summary.strength, st)
-        & (summary.rule == rule)
-        & (summary.group == group)
-    ]
-    if r.empty:
-        raise ValueError(
-            f"no detection summary for component={comp!r}, strength={st!r}, rule={rule!r}, group={group!r}"
-        )
-    return r.iloc[0]
-
-
-def f1_of(summary: pd.DataFrame, comp: str, st: float, rule: str, group: str = "all") -> tuple[float, float, float]:
-    """(F1, low, high) of one rule at one grid point."""
-    r = _sel(summary, comp, st, rule, group)
-    return float(r.f1), float(r.f1_lo), float(r.f1_hi)
-
-
 def better_rule_table(summary: pd.DataFrame, components, strengths, min_difference: float) -> pd.DataFrame:
-    """Per (component, strength > 0): both F1s and the better rule under the declared rule."""
+    """Per (component, strength > 0): both F1s (all poses pooled) and the better rule under the declared rule."""
+    pooled = summary[summary.group == "all"]
     rows = []
     for comp in components:
         for st in strengths[1:]:
-            (fr, fr_lo, fr_hi), (fy, fy_lo, fy_hi) = f1_of(summary, comp, st, "rgb"), f1_of(summary, comp, st, "yuv")
-            big = abs(fy - fr) >= min_difference
-            better = "yuv" if (fy_lo > fr_hi and big) else "rgb" if (fr_lo > fy_hi and big) else "neither"
-            rows.append({"component": comp, "strength": float(st), "f1_rgb": fr, "f1_yuv": fy, "better": better})
+            at = pooled[(pooled.component == comp) & np.isclose(pooled.strength, st)].set_index("rule")
+            if not {"rgb", "yuv"} <= set(at.index):
+                raise ValueError(f"no detection summary of both rules for component={comp!r}, strength={st!r}")
+            r, y = at.loc["rgb"], at.loc["yuv"]
+            big = abs(y.f1 - r.f1) >= min_difference
+            better = "yuv" if (y.f1_lo > r.f1_hi and big) else "rgb" if (r.f1_lo > y.f1_hi and big) else "neither"
+            rows.append({"component": comp, "strength": float(st), "f1_rgb": r.f1, "f1_yuv": y.f1, "better": better})
     return pd.DataFrame(rows)
 
 
-def per_draw_f1(det: pd.DataFrame, comp: str, st: float, group: str = "all") -> pd.DataFrame:
+def per_draw_f1(det: pd.DataFrame, comp: str, st: float) -> pd.DataFrame:
     """Red F1 per noise draw (confusion counts pooled over the poses of that draw), one column per rule.
 
     The draws are independent noise realisations; the same noisy frame is scored by both
     rules, so the columns are paired by draw."""
     d = det[(det.component == comp) & np.isclose(det.strength, st)]
-    if group != "all":
-        d = d[d.group == group]
     if d.empty:
-        raise ValueError(f"no detection rows for component={comp!r}, strength={st!r}, group={group!r}")
+        raise ValueError(f"no detection rows for component={comp!r}, strength={st!r}")
     g = d.groupby(["rule", "frame"])[["red_tp", "red_fp", "red_fn"]].sum()
     _p, _r, f1 = nc.prf(g["red_tp"].to_numpy(float), g["red_fp"].to_numpy(float), g["red_fn"].to_numpy(float))
     return pd.Series(f1, index=g.index).unstack("rule")
@@ -342,37 +318,25 @@ def learning_study(
     truth_cam = make_camera("raycast", task, width=width, height=height)
     thr = Thresholds.scaled(width, height)
     frames, timing = [], []
+    camera = dict(width=width, height=height, record_runs=range(n_runs), record_episodes=range(n_episodes))
     for k, (key, comp, st) in enumerate(conditions):
         model = nc.noise_grid([comp], [st])[(comp, st)].replace(exposure_s=0.0)
         label = f"{comp} at {st:g}"
         noise_ss = np.random.SeedSequence(learn_seed.entropy, spawn_key=tuple(learn_seed.spawn_key) + (k,))
         for rule in ("rgb", "yuv"):
             t0 = time.perf_counter()
-            res, cams = train_noisy(
-                cond,
-                n_runs,
-                seed,
-                noise=model,
-                rule=rule,
-                noise_seed=noise_ss,
-                width=width,
-                height=height,
-                record_runs=range(n_runs),
-                record_episodes=range(n_episodes),
-            )
+            res, cams = train_noisy(cond, n_runs, seed, noise=model, rule=rule, noise_seed=noise_ss, **camera)
             last = res.trajectories.sort_values("step", kind="stable").groupby(["run", "episode"]).tail(1)
-            true_red = truth_cam.counts(last.x.to_numpy(), last.y.to_numpy(), last.heading.to_numpy())[:, :, 0].sum(
-                axis=1
-            )
-            last = last.assign(true_success=true_red > thr.red_visited)[["run", "episode", "true_success"]]
+            counts = truth_cam.counts(last.x.to_numpy(), last.y.to_numpy(), last.heading.to_numpy())
+            last = last[["run", "episode"]].assign(true_success=counts[:, :, 0].sum(axis=1) > thr.red_visited)
             f = res.frame.assign(noise=label, key=key, rule=rule).merge(last, on=["run", "episode"], how="left")
             f["true_success"] = f["true_success"].fillna(False).astype(bool)
             f["false_visit"] = f["success"].astype(bool) & ~f["true_success"]
             frames.append(f)
             seconds = round(time.perf_counter() - t0, 1)
             timing.append((label, rule, seconds, int(res.agent_steps), int(sum(c.renders for c in cams))))
-    columns = ["noise", "rule", "seconds", "agent_steps", "renders"]
-    return pd.concat(frames, ignore_index=True), pd.DataFrame(timing, columns=columns)
+    timing = pd.DataFrame(timing, columns=["noise", "rule", "seconds", "agent_steps", "renders"])
+    return pd.concat(frames, ignore_index=True), timing
 
 
 def learning_detection(task, conditions, width: int, seed: int, n_frames: int, quick: bool) -> pd.DataFrame:
@@ -389,7 +353,7 @@ def learning_detection(task, conditions, width: int, seed: int, n_frames: int, q
 def final_per_run(learn: pd.DataFrame) -> pd.DataFrame:
     """Each run's mean over its fully greedy final block (visrl.analysis.blocks): steps, true
     success share and false-visit share, per (key, noise, rule)."""
-    f = learn.assign(true_success=learn["true_success"].astype(float), false_visit=learn["false_visit"].astype(float))
+    f = learn.astype({"true_success": float, "false_visit": float})
     return blocks.final_means(f, ["steps", "true_success", "false_visit"], by=["key", "noise", "rule"])
 
 
@@ -401,20 +365,17 @@ def paired_runs(fin: pd.DataFrame, key: str, metric: str) -> tuple[np.ndarray, n
 
 def final_table(fin: pd.DataFrame) -> pd.DataFrame:
     """Final block per condition and rule: mean [95% CI over runs] of steps, true-success and false-visit shares."""
-    rows = []
+    out = {}
     for metric, label in (("steps", "steps"), ("true_success", "truly at marker"), ("false_visit", "false visits")):
-        s = summarize_runs(fin, metric, ["noise", "rule"])
-        for r in s.itertuples():
-            dec = 1 if metric == "steps" else 2
-            lo, hi = (r.lo, r.hi) if metric == "steps" else (max(r.lo, 0.0), min(r.hi, 1.0))  # shares stay in [0, 1]
-            r = r._replace(lo=lo, hi=hi)
-            txt = f"{r.mean:.{dec}f} [{r.lo:.{dec}f}, {r.hi:.{dec}f}]" if np.isfinite(r.lo) else f"{r.mean:.{dec}f}"
-            rows.append({"noise": r.noise, "rule": r.rule.upper(), "measure": label, "value": txt, "runs": r.n_runs})
-    out = pd.DataFrame(rows).pivot_table(
-        index=["noise", "rule"], columns="measure", values="value", aggfunc="first", sort=False
-    )
-    out["runs"] = pd.DataFrame(rows).groupby(["noise", "rule"], sort=False)["runs"].first()
-    return out[["steps", "truly at marker", "false visits", "runs"]]
+        s = summarize_runs(fin, metric, ["noise", "rule"]).assign(rule=lambda d: d["rule"].str.upper())
+        s = s.set_index(["noise", "rule"])
+        dec, lo, hi = (1, s.lo, s.hi) if metric == "steps" else (2, s.lo.clip(lower=0.0), s.hi.clip(upper=1.0))
+        text = [
+            f"{m:.{dec}f}" + (f" [{a:.{dec}f}, {b:.{dec}f}]" if np.isfinite(a) else "")
+            for m, a, b in zip(s["mean"], lo, hi)
+        ]
+        out[label] = pd.Series(text, index=s.index)  # shares stay in [0, 1]
+    return pd.DataFrame(out).assign(runs=s["n_runs"]).rename_axis(columns="measure")
 
 
 # ============================================================================ thesis claims of issue 19

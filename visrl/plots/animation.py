@@ -29,19 +29,19 @@ import pandas as pd
 
 from visrl.core import notebook
 from visrl.core.io import atomic_path, atomic_write
-from visrl.core.validation import check_int, check_range
+from visrl.core.validation import check_int
 from visrl.flight.flightlog import FlightLogError, read_log
 from visrl.room.frames import DEFAULT_SIZE, room_frame
 from visrl.scene.tasks import N_HEADINGS, Task, get_task, inside_room
 from visrl.vision.cameras.pybullet_camera import PybulletCamera
 from visrl.vision.encoder import state_from_index, state_string
 
+#: largest GIF :func:`gif_bytes` writes by default (the figures' limit: 2 MB)
 MAX_GIF_BYTES = 2_000_000
-"""Largest GIF :func:`gif_bytes` writes by default (the figures' limit: 2 MB)."""
+#: :func:`gif_bytes` drops frames only while more than this many remain; then it scales down
 MIN_FRAMES = 24
-""":func:`gif_bytes` drops frames only while more than this many remain; then it scales down."""
+#: frames per second of the animations (an agent step is about a second of real flight)
 DEFAULT_FPS = 4.0
-"""Frames per second of the animations (an agent step is about a second of real flight)."""
 
 
 def _frame_indices(n: int, max_frames: int | None) -> np.ndarray:
@@ -55,11 +55,9 @@ def _frame_indices(n: int, max_frames: int | None) -> np.ndarray:
 def select_episode(
     trajectories: pd.DataFrame, condition: int | None = None, run: int | None = None, episode: int | None = None
 ) -> pd.DataFrame:
-    """The rows of one recorded episode of ``train(...).trajectories``, ordered by step.
-
-    Each of ``condition``, ``run``, ``episode`` may be None when the frame holds only one
-    value of it (``episode=None``: the last recorded episode).
-    """
+    """The rows of one recorded episode of ``train(...).trajectories``, ordered by step; each of
+    ``condition``, ``run``, ``episode`` may be None when the frame holds only one value of it
+    (``episode=None``: the last recorded episode)."""
     need = {"condition", "run", "episode", "step", "x", "y", "heading", "action", "state"}
     if not isinstance(trajectories, pd.DataFrame) or not need <= set(trajectories.columns):
         raise ValueError(
@@ -68,13 +66,10 @@ def select_episode(
     df = trajectories
     for col, value in (("condition", condition), ("run", run), ("episode", episode)):
         present = sorted(df[col].unique().tolist())
-        if value is None:
-            if col == "episode" and present:
-                value = present[-1]
-            elif len(present) == 1:
-                value = present[0]
-            else:
-                raise ValueError(f"{col} must be given: the trajectories hold {col}s {present}")
+        if value is None and present and (col == "episode" or len(present) == 1):
+            value = present[-1]  # the only one, or the last recorded episode
+        elif value is None:
+            raise ValueError(f"{col} must be given: the trajectories hold {col}s {present}")
         if value not in present:
             raise ValueError(f"{col} must be one of {present}; got {value!r}")
         df = df[df[col] == value]
@@ -86,35 +81,24 @@ def episode_frames(
     task: Task | str,
     *,
     camera=None,
-    width: int = DEFAULT_SIZE[0],
-    height: int = DEFAULT_SIZE[1],
-    fov_deg: float = 90.0,
     max_frames: int | None = None,
 ) -> list[np.ndarray]:
-    """Frames of one simulated episode (rows of :func:`select_episode`).
-
-    ``camera``: a :class:`~visrl.vision.cameras.PybulletCamera` to render with (its size
-    wins); else one of ``width`` x ``height`` is made and closed. ``max_frames``: render only
-    that many steps, evenly spread (first and last kept); the trail still shows every step.
-    """
-    task = get_task(task)
-    if {"condition", "run", "episode"} <= set(episode.columns) and len(
-        episode.groupby(["condition", "run", "episode"])
-    ) > 1:
+    """Frames of one simulated episode (rows of :func:`select_episode`). ``camera``: a
+    :class:`~visrl.vision.cameras.PybulletCamera` to render with (its size wins), else one of
+    :data:`visrl.room.frames.DEFAULT_SIZE` is made and closed. ``max_frames``: render only that many
+    steps, evenly spread (first and last kept); the trail still shows every step."""
+    keys = [c for c in ("condition", "run", "episode") if c in episode.columns]
+    if keys and len(episode.groupby(keys)) > 1:
         raise ValueError(
             "episode must hold one episode; cut it with select_episode(trajectories, condition, run, episode)"
         )
-    ep = (
-        select_episode(episode)
-        if "condition" in episode.columns
-        else episode.sort_values("step").reset_index(drop=True)
-    )
-    if len(ep) == 0:
+    if len(episode) == 0:
         raise ValueError("episode must hold at least one step")
+    ep = episode.sort_values("step", kind="stable").reset_index(drop=True)
     x, y, h = ep["x"].to_numpy(float), ep["y"].to_numpy(float), ep["heading"].to_numpy(np.int64)
     theta = h * (2 * np.pi / N_HEADINGS)
-    states = [state_string(s) for s in state_from_index(ep["state"].to_numpy(np.int64))]
-    hit = state_from_index(ep["state"].to_numpy(np.int64))[:, 5] == 1
+    decoded = state_from_index(ep["state"].to_numpy(np.int64))
+    states, hit = [state_string(s) for s in decoded], decoded[:, 5] == 1
 
     def step(i):
         marks = dict(
@@ -126,16 +110,16 @@ def episode_frames(
         )
         return x[i], y[i], theta[i], marks
 
-    return _room_frames(task, camera, width, height, fov_deg, len(ep), max_frames, step)
+    return _room_frames(get_task(task), camera, len(ep), max_frames, step)
 
 
-def _room_frames(task, camera, width, height, fov_deg, n_steps, max_frames, step) -> list[np.ndarray]:
+def _room_frames(task, camera, n_steps, max_frames, step) -> list[np.ndarray]:
     """The :func:`room_frame` of each of ``n_steps`` steps (``max_frames`` of them, evenly spread):
     ``step(i)`` gives step ``i``'s pose ``(x, y, theta)`` and its marks (state, trail, action,
     step, hit); ``camera`` renders the view (else one made and closed here)."""
     if camera is not None and not hasattr(camera, "render"):
         raise ValueError(f"camera must be a visrl.vision.cameras.PybulletCamera (it needs render()); got {camera!r}")
-    cam = camera if camera is not None else PybulletCamera(task, width=width, height=height, fov_deg=fov_deg)
+    cam = camera if camera is not None else PybulletCamera(task, *DEFAULT_SIZE)
     try:
         frames = []
         for i in _frame_indices(n_steps, max_frames):
@@ -151,79 +135,46 @@ def _room_frames(task, camera, width, height, fov_deg, n_steps, max_frames, step
             cam.close()
 
 
-def flight_episode(path: str | os.PathLike, episode: int | None = None) -> dict:
-    """One episode of a flight log, for :func:`flight_frames`: ``{"episode", "steps", "trajectory",
-    "start"}``: the agent's step records (episode, step, action, state, reward, time), the whole log's
-    position samples (time, room_x, room_y, yaw) and the episode's start time (``episode=None``: the
-    log's last episode)."""
-    log = read_log(path)
-    steps = log.steps()
-    episodes = sorted(steps["episode"].unique().tolist())
-    if episode is None:
-        episode = episodes[-1]
-    if episode not in episodes:
-        raise ValueError(f"episode must be one of the log's episodes {episodes[0]}..{episodes[-1]}; got {episode!r}")
-    st = steps[steps["episode"] == episode].sort_values("step", kind="stable").reset_index(drop=True)
-    traj = log.trajectory()
-    if traj["yaw"].isna().all():
-        raise FlightLogError(f"flight log {path}: no attitude (ATTITUDE) to give the camera's heading")
-    ep = log.episodes().set_index("episode")
-    t0 = (
-        float(ep.loc[episode, "start"])
-        if "start" in ep.columns and np.isfinite(ep.loc[episode, "start"])
-        else float(st["time"].iloc[0])
-    )
-    tr = pd.DataFrame({"time": traj["time"], "room_x": traj["y"], "room_y": traj["x"], "yaw": traj["yaw"]})
-    return {"episode": int(episode), "steps": st, "trajectory": tr, "start": t0}
-
-
-def _pose_at(tr: pd.DataFrame, t: float) -> tuple[float, float, float]:
-    time = tr["time"].to_numpy(float)
-    yaw = np.unwrap(tr["yaw"].to_numpy(float))
-    return (
-        float(np.interp(t, time, tr["room_x"])),
-        float(np.interp(t, time, tr["room_y"])),
-        float(np.interp(t, time, yaw)),
-    )
-
-
 def flight_frames(
     path: str | os.PathLike,
     episode: int | None = None,
     *,
     task: Task | str = "one_goal",
     camera=None,
-    width: int = DEFAULT_SIZE[0],
-    height: int = DEFAULT_SIZE[1],
-    fov_deg: float = 90.0,
     max_frames: int | None = None,
 ) -> list[np.ndarray]:
-    """Frames replaying one episode of a flight log (see the module docstring).
-
-    ``task``: the room the flight took place in (the committed flights: ``"one_goal"``).
-    ``episode=None``: the log's last episode. Other arguments as :func:`episode_frames`.
-    """
-    task = get_task(task)
-    fe = flight_episode(path, episode)
-    st, full = fe["steps"], fe["trajectory"]
-    times = np.concatenate([[fe["start"]], st["time"].to_numpy(float)])
+    """Frames replaying one episode of a flight log (see the module docstring) in the room ``task``
+    (the committed flights: ``"one_goal"``); ``episode=None``: the log's last episode."""
+    log = read_log(path)
+    steps = log.steps()
+    episodes = sorted(steps["episode"].unique().tolist())
+    episode = episodes[-1] if episode is None else episode
+    if episode not in episodes:
+        raise ValueError(f"episode must be one of the log's episodes {episodes[0]}..{episodes[-1]}; got {episode!r}")
+    st = steps[steps["episode"] == episode].sort_values("step", kind="stable").reset_index(drop=True)
+    full = log.trajectory()
+    if full["yaw"].isna().all():
+        raise FlightLogError(f"flight log {path}: no attitude (ATTITUDE) to give the camera's heading")
+    start = log.episodes().set_index("episode").get("start", pd.Series(dtype=float)).get(episode, np.nan)
+    t0 = float(start) if np.isfinite(start) else float(st["time"].iloc[0])
+    room_x, room_y = full["y"].to_numpy(float), full["x"].to_numpy(float)  # room x = NED east, room y = NED north
+    tt, yaws = full["time"].to_numpy(float), np.unwrap(full["yaw"].to_numpy(float))
+    times = np.concatenate([[t0], st["time"].to_numpy(float)])
     actions = np.concatenate([[-1], st["action"].to_numpy(np.int64)])
     # the state read after each action is the one the next step acted on
     acted_on = st["state"].to_numpy(np.int64)
-    read = [state_string(state_from_index(s)) if s >= 0 else None for s in acted_on]
-    states = read[:1] + read[1:] + [None]
-    steps = np.concatenate([[0], st["step"].to_numpy(np.int64)])
-    tt = full["time"].to_numpy(float)
+    states = [state_string(state_from_index(s)) if s >= 0 else None for s in acted_on] + [None]
+    step_numbers = np.concatenate([[0], st["step"].to_numpy(np.int64)])
 
     def step(i):
-        x, y, yaw = _pose_at(full, times[i])
-        past = full[(tt >= fe["start"]) & (tt <= times[i])]
-        trail = np.concatenate([past[["room_x", "room_y"]].to_numpy(float), [[x, y]]])
+        x, y, yaw = (float(np.interp(times[i], tt, v)) for v in (room_x, room_y, yaws))
+        past = (tt >= t0) & (tt <= times[i])
+        trail = np.concatenate([np.stack([room_x[past], room_y[past]], axis=1), [[x, y]]])
         s = states[i]
         hit = s is not None and s.endswith(";1")
-        return x, y, yaw, dict(state=s, trail=trail, action=int(actions[i]), step=int(steps[i]), hit=hit)
+        return x, y, yaw, dict(state=s, trail=trail, action=int(actions[i]), step=int(step_numbers[i]), hit=hit)
 
-    return _room_frames(task, camera, width, height, fov_deg, len(times), max_frames, step)
+    return _room_frames(get_task(task), camera, len(times), max_frames, step)
 
 
 # ----------------------------------------------------------------------------- output
@@ -242,14 +193,13 @@ def _as_frames(frames: Iterable[np.ndarray]) -> list[np.ndarray]:
     return out
 
 
-def gif_bytes(frames: Iterable[np.ndarray], fps: float = DEFAULT_FPS, max_bytes: int = MAX_GIF_BYTES) -> bytes:
+def gif_bytes(frames: Iterable[np.ndarray], max_bytes: int = MAX_GIF_BYTES) -> bytes:
     """An animated GIF (looping) of ``frames``, at most ``max_bytes`` long (see the module docstring)."""
     import imageio.v3 as iio  # deferred: imageio is only needed to write animations
 
     frames = _as_frames(frames)
-    check_range("fps", fps, 0.0, 100.0, lo_open=True)
     check_int("max_bytes", max_bytes, min_value=10_000)
-    duration = 1000.0 / fps
+    duration = 1000.0 / DEFAULT_FPS
     while True:
         data = iio.imwrite("<bytes>", np.stack(frames), extension=".gif", duration=round(duration), loop=0)
         if len(data) <= max_bytes:
@@ -275,7 +225,7 @@ def ffmpeg_available() -> bool:
         return False
 
 
-def write_mp4(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float = DEFAULT_FPS) -> Path:
+def write_mp4(frames: Iterable[np.ndarray], path: str | os.PathLike) -> Path:
     """Write ``frames`` as an H.264 MP4 (yuv420p, padded to even sides) through imageio-ffmpeg."""
     frames = _as_frames(frames)
     if not ffmpeg_available():
@@ -283,25 +233,11 @@ def write_mp4(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float 
     import imageio.v2 as iio2  # deferred: imageio is only needed to write animations
 
     h, w = frames[0].shape[:2]
-    pad = ((0, h % 2), (0, w % 2), (0, 0))
+    frames = [np.pad(f, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge") for f in frames]  # yuv420p: even sides
     path = Path(path)
     with atomic_path(path) as tmp:
-        writer = iio2.get_writer(
-            str(tmp),
-            format="FFMPEG",
-            mode="I",
-            fps=fps,
-            codec="libx264",
-            pixelformat="yuv420p",
-            macro_block_size=1,
-            ffmpeg_log_level="error",
-            output_params=["-f", "mp4"],
-        )
-        try:
-            for f in frames:
-                writer.append_data(np.pad(f, pad, mode="edge") if any(p[1] for p in pad) else f)
-        finally:
-            writer.close()
+        options = dict(codec="libx264", pixelformat="yuv420p", macro_block_size=1, ffmpeg_log_level="error")
+        iio2.mimwrite(str(tmp), frames, format="FFMPEG", fps=DEFAULT_FPS, output_params=["-f", "mp4"], **options)
     return path
 
 
@@ -310,9 +246,7 @@ def animate(
     name: str | None = None,
     figures_dir: str | os.PathLike | None = None,
     *,
-    fps: float = DEFAULT_FPS,
     mp4: bool = True,
-    max_bytes: int = MAX_GIF_BYTES,
 ):
     """The animation as an inline ``IPython.display.Image`` (the GIF of :func:`gif_bytes`); with
     ``name`` also saved as ``<figures_dir>/<name>.gif`` (and ``.mp4`` with ``mp4`` and ffmpeg),
@@ -320,12 +254,12 @@ def animate(
     from IPython.display import Image  # deferred: only notebooks display
 
     frames = _as_frames(frames)
-    data = gif_bytes(frames, fps, max_bytes)
+    data = gif_bytes(frames)
     if name is not None:
         if not isinstance(name, str) or not name or "/" in name or "\\" in name:
             raise ValueError(f"name must be a file name without extension or folder; got {name!r}")
         folder = Path(notebook.figures_folder(figures_dir))
         atomic_write(folder / f"{name}.gif", data)
         if mp4 and ffmpeg_available():
-            write_mp4(frames, folder / f"{name}.mp4", fps)
+            write_mp4(frames, folder / f"{name}.mp4")
     return Image(data=bytes(data), format="gif")

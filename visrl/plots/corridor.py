@@ -11,59 +11,42 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Rectangle
 
-from visrl.plots.common import OKABE_ITO, ROLES, band, colour, finish, readable_log_axis
+from visrl.plots.common import OKABE_ITO, band, colour, errorbars, finish, no_ticks, panel_grid, readable_log_axis
+from visrl.scene.tasks import N_HEADINGS
 
-MARKER_COLOURS = ROLES["marker"]
 
-
-def corridor_plan(task, ax=None, start: bool = True):
-    """Top-down plan of a room (here the corridor; notebook 06 draws the one-goal room with it):
-    walls (black), flight area (light grey), markers, fixed start (arrow)."""
-    if ax is None:
-        _fig, ax = plt.subplots(figsize=(4, 4))
+def corridor_plan(task, ax, start: bool = True):
+    """Top-down plan of a room on ``ax`` (here the corridor; notebook 06 draws the one-goal room
+    with it): walls (black), flight area (light grey), markers, fixed start (arrow)."""
     for xmin, xmax, ymin, ymax in task.flight_area:
         ax.add_patch(Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, color="0.92", zorder=0, lw=0))
     for x1, y1, x2, y2 in task.walls:
         ax.plot([x1, x2], [y1, y2], color="k", lw=2, zorder=1)
     for m in task.markers:
         seg = m.endpoints(0.05)
-        ax.plot(seg[:, 0], seg[:, 1], color=MARKER_COLOURS[m.colour], lw=6, solid_capstyle="butt", zorder=3)
+        ax.plot(seg[:, 0], seg[:, 1], color=colour("marker", m.colour), lw=6, solid_capstyle="butt", zorder=3)
     if start:
         x0, y0, h0 = task.fixed_start
-        th = h0 * 2 * np.pi / 16
-        ax.annotate(
-            "",
-            (x0 + 0.6 * np.sin(th), y0 + 0.6 * np.cos(th)),
-            (x0, y0),
-            arrowprops=dict(arrowstyle="->", color="k", lw=1.5),
-            zorder=4,
-        )
+        th = h0 * 2 * np.pi / N_HEADINGS
+        tip = (x0 + 0.6 * np.sin(th), y0 + 0.6 * np.cos(th))
+        ax.annotate("", tip, (x0, y0), arrowprops=dict(arrowstyle="->", color="k", lw=1.5), zorder=4)
         ax.plot([x0], [y0], "ko", ms=4, zorder=4)
     xmin, xmax, ymin, ymax = task.bounds
-    ax.set_xlim(xmin - 0.3, xmax + 0.3)
-    ax.set_ylim(ymin - 0.3, ymax + 0.3)
-    ax.set_aspect("equal")
-    ax.set_xticks([])
-    ax.set_yticks([])
+    ax.set(xlim=(xmin - 0.3, xmax + 0.3), ylim=(ymin - 0.3, ymax + 0.3), aspect="equal")
+    no_ticks(ax)
     return ax
 
 
 def trajectory_grid(
     task, traj: pd.DataFrame, episodes: Sequence[int], runs: Sequence[int], ncols: int = 4, extra: dict | None = None
 ):
-    """One panel per training stage (episode): the recorded paths of ``runs`` on the plan.
-
-    ``traj``: the engine's trajectory frame (run, episode, step, x, y, ...). ``extra``:
-    optional ``{title: [(x, y), ...]}`` panels appended at the end (e.g. the rule-based
-    controller's path).
-    """
-    panels = [(f"episode {e}", traj[traj.episode == e]) for e in episodes]
-    extra = extra or {}
-    n = len(panels) + len(extra)
-    nrows = int(np.ceil(n / ncols))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(3.0 * ncols, 3.0 * nrows), squeeze=False)
+    """One panel per training stage (episode): the recorded paths of ``runs`` on the plan
+    (``traj``: the engine's trajectory frame), then one per ``extra`` ``{title: [(x, y), ...]}``
+    path (e.g. the rule-based controller's)."""
+    panels, extra = [(f"episode {e}", traj[traj.episode == e]) for e in episodes], extra or {}
+    fig, axes = panel_grid(len(panels) + len(extra), ncols, 3.0, 3.0)
     cmap = plt.get_cmap("viridis")
-    for ax, (title, sub) in zip(axes.ravel(), panels):
+    for ax, (title, sub) in zip(axes, panels):
         corridor_plan(task, ax)
         lens = []
         for k, r in enumerate(runs):
@@ -73,24 +56,12 @@ def trajectory_grid(
             lens.append(len(path) - 1)
             ax.plot(path.x, path.y, "-", color=cmap(k / max(len(runs) - 1, 1)), lw=1.0, alpha=0.8, zorder=2)
         ax.set_title(f"{title}: steps {', '.join(map(str, lens))}", fontsize=8)
-    for ax, (title, path) in zip(axes.ravel()[len(panels) :], extra.items()):
+    for ax, (title, path) in zip(axes[len(panels) :], extra.items()):
         corridor_plan(task, ax)
         p = np.asarray(path)
         ax.plot(p[:, 0], p[:, 1], "--", color=colour("who", "rule-based"), lw=1.2, zorder=2)
         ax.set_title(title, fontsize=8)
-    for ax in axes.ravel()[n:]:
-        ax.axis("off")
     return finish(fig)
-
-
-def curves_with_band(curves: pd.DataFrame, y: str, lo: str, hi: str, ax, label: str, logy: bool = False, color=None):
-    """One line with its interval band (grouped run means by block); default colour: the agent's."""
-    color = color or colour("who", "agent")
-    band(ax, curves.episode, curves[lo], curves[hi], curves[y], marker="o", ms=3, label=label, color=color)
-    if logy:
-        ax.set_yscale("log")
-    ax.grid(alpha=0.3)
-    return ax
 
 
 def corridor_learning(curve: pd.DataFrame, per_episode: pd.DataFrame, block: int, title: str):
@@ -100,78 +71,52 @@ def corridor_learning(curve: pd.DataFrame, per_episode: pd.DataFrame, block: int
     episode, steps. The key sits below the panels, off the data."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     axes[0].plot(per_episode.episode, per_episode.steps, color="0.7", lw=0.6, label="mean over runs, per episode")
-    label = f"grouped run means (blocks of {block}), 95% bootstrap interval"
-    curves_with_band(curve, "steps", "lo", "hi", axes[0], label, logy=True)
-    curves_with_band(curve, "median", "q1", "q3", axes[0], "median run (block means), IQR", logy=True, color="0.2")
+    agent = colour("who", "agent")
+    for ax, y, lo, hi, label, c in (
+        (axes[0], "steps", "lo", "hi", f"grouped run means (blocks of {block}), 95% bootstrap interval", agent),
+        (axes[0], "median", "q1", "q3", "median run (block means), IQR", "0.2"),
+        (axes[1], "success", "s_lo", "s_hi", "success rate, 95% interval", agent),
+    ):
+        band(ax, curve.episode, curve[lo], curve[hi], curve[y], marker="o", ms=3, label=label, color=c)
+        ax.grid(alpha=0.3)
+        ax.set_xlabel("episode")
+    axes[0].set_yscale("log")
     readable_log_axis(axes[0])
-    axes[0].set_xlabel("episode")
     axes[0].set_ylabel("steps per episode (log)")
-    curves_with_band(curve, "success", "s_lo", "s_hi", axes[1], "success rate, 95% interval")
     axes[1].set_ylim(-0.02, 1.05)
-    axes[1].set_xlabel("episode")
     axes[1].set_ylabel("success rate (goal before the step limit)")
-    handles = axes[0].get_legend_handles_labels()[0] + axes[1].get_legend_handles_labels()[0]
-    fig.legend(handles=handles, loc="lower center", ncol=2, fontsize=8, frameon=False)
-    return finish(fig, title, rect=(0, 0.12, 1, 1))
+    key = axes[0].get_legend_handles_labels()[0] + axes[1].get_legend_handles_labels()[0]
+    return finish(fig, title, rect=(0, 0.12, 1, 1), key=key)
 
 
-def corridor_final(
-    final: pd.DataFrame, rule_steps: float | None = None, value: str = "steps", ax=None, title: str = ""
-):
+def corridor_final(final: pd.DataFrame, rule_steps: float | None = None, title: str = ""):
     """Each run's mean steps over the final greedy block as one dot on a log axis (so one stuck run
     does not squash the others), runs with a step-limit episode (``success`` < 1) as open circles, the
     median with its quartiles, and the rule-based controller's steps as a dashed line; the legend
-    sits beside the axes. ``final``: one row per run with ``value`` and optionally ``success``."""
-    if value not in final.columns:
-        raise ValueError(f"final must have a column {value!r}; has {list(final.columns)}")
-    fig, ax = plt.subplots(figsize=(7.2, 3.4)) if ax is None else (ax.figure, ax)
-    v = final[value].to_numpy(dtype=float)
+    sits beside the axes. ``final``: one row per run with ``steps`` and optionally ``success``."""
+    if "steps" not in final.columns:
+        raise ValueError(f"final must have a column 'steps'; has {list(final.columns)}")
+    fig, ax = plt.subplots(figsize=(7.2, 3.4))
+    v = final["steps"].to_numpy(dtype=float)
     stuck = final["success"].to_numpy() < 1.0 if "success" in final.columns else np.zeros(v.size, dtype=bool)
     x = np.random.default_rng(0).uniform(-0.15, 0.15, v.size)  # fixed jitter: the same figure every time
-    ax.scatter(
-        x[~stuck],
-        v[~stuck],
-        s=14,
-        alpha=0.7,
-        color=colour("who", "agent"),
-        edgecolors="none",
-        label=f"runs that always reach the goal ({int((~stuck).sum())})",
-        zorder=3,
-    )
+    ok = f"runs that always reach the goal ({int((~stuck).sum())})"
+    ax.scatter(x[~stuck], v[~stuck], s=14, alpha=0.7, color=colour("who", "agent"), ec="none", label=ok, zorder=3)
     if stuck.any():
-        ax.scatter(
-            x[stuck],
-            v[stuck],
-            s=22,
-            facecolors="none",
-            edgecolors=OKABE_ITO["vermillion"],
-            lw=1.2,
-            label=f"runs with step-limit episodes ({int(stuck.sum())})",
-            zorder=3,
-        )
+        style = dict(s=22, fc="none", ec=OKABE_ITO["vermillion"], lw=1.2, zorder=3)
+        ax.scatter(x[stuck], v[stuck], label=f"runs with step-limit episodes ({int(stuck.sum())})", **style)
     if v.size:
         q1, med, q3 = np.percentile(v, [25, 50, 75])
-        ax.errorbar(
-            [0.35],
-            [med],
-            yerr=[[med - q1], [q3 - med]],
-            fmt="s",
-            color="black",
-            capsize=4,
-            ms=5,
-            label="median, quartiles",
-            zorder=4,
-        )
+        errorbars(ax, [0.35], [med], [q1], [q3], fmt="s", color="black", capsize=4, ms=5, label="median, quartiles")
     if rule_steps is not None:
-        ax.axhline(
-            rule_steps, color=colour("who", "rule-based"), ls="--", lw=1, label="rule-based controller (fixed start)"
-        )
+        rule = colour("who", "rule-based")
+        ax.axhline(rule_steps, color=rule, ls="--", lw=1, label="rule-based controller (fixed start)")
     if v.size and np.all(v > 0):
         ax.set_yscale("log")
     ax.set_xlim(-0.5, 0.6)
     ax.set_xticks([])
     ax.set_xlabel(f"trained agent, final block ({v.size} runs, jittered sideways)")
-    ax.set_ylabel(f"{value} to the goal (per-run mean, log)")
+    ax.set_ylabel("steps to the goal (per-run mean, log)")
     ax.grid(alpha=0.3, axis="y", which="both")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
     return finish(fig, title, ax=ax)

@@ -10,7 +10,7 @@ import pandas as pd
 
 from visrl.analysis import blocks
 from visrl.analysis.options import ACTION_LABELS
-from visrl.plots.common import NEUTRAL, OKABE_ITO, ROLES, band, colour, finish
+from visrl.plots.common import NEUTRAL, OKABE_ITO, ROLES, band, colour, errorbars, finish
 from visrl.room.controllers import rule_actions
 from visrl.vision.encoder import state_from_index, state_string
 
@@ -20,11 +20,8 @@ ACTION_NAMES = {"primitive": "without option\n(primitive)", "extended": "with op
 
 def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
     """Per task: each run's share of outlier episodes in its final greedy block (dots, jittered),
-    and the mean share with its 95% interval over runs (bar), without vs with the option.
-
-    ``per_run``, ``summary``: the two frames of :func:`visrl.analysis.options.outlier_shares`
-    (``by=("task", "actions")``).
-    """
+    and the mean share with its 95% interval over runs (bar), without vs with the option
+    (``per_run``, ``summary``: :func:`visrl.analysis.options.outlier_shares`, by task and actions)."""
     tasks = list(dict.fromkeys(per_run["task"]))
     fig, axes = plt.subplots(1, len(tasks), figsize=(3.6 * len(tasks), 3.4), squeeze=False, sharey=True)
     jitter = np.random.default_rng(0)  # fixed jitter: the same figure every time
@@ -32,34 +29,18 @@ def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
         acts = [a for a in ("primitive", "extended") if a in set(per_run.loc[per_run["task"] == t, "actions"])]
         for k, a in enumerate(acts):
             v = per_run[(per_run["task"] == t) & (per_run["actions"] == a)]["outlier_share"].to_numpy()
-            ax.scatter(
-                k + jitter.uniform(-0.18, 0.18, v.size),
-                v,
-                s=12,
-                alpha=0.6,
-                color=colour("actions", a),
-                edgecolors="none",
-                zorder=2,
-            )
+            x = k + jitter.uniform(-0.18, 0.18, v.size)
+            ax.scatter(x, v, s=12, alpha=0.6, color=colour("actions", a), edgecolors="none", zorder=2)
             s = summary[(summary["task"] == t) & (summary["actions"] == a)]
             if len(s):
                 m, lo, hi = (float(s[c].iloc[0]) for c in ("mean", "lo", "hi"))
-                err = None if not np.isfinite(lo) else [[m - max(lo, 0.0)], [hi - m]]
-                ax.errorbar(
-                    k + 0.3,
-                    m,
-                    yerr=err,
-                    fmt="D",
-                    color="black",
-                    capsize=4,
-                    ms=5,
-                    zorder=3,
-                    label="mean, 95% interval over runs" if k == 0 else None,
+                lo, hi = (max(lo, 0.0), hi) if np.isfinite(lo) else (m, m)  # one run: no interval
+                label = "mean, 95% interval over runs" if k == 0 else None
+                errorbars(
+                    ax, [k + 0.3], [m], [lo], [hi], fmt="D", color="black", capsize=4, ms=5, zorder=3, label=label
                 )
         ax.set_xticks(range(len(acts)), [ACTION_NAMES[a] for a in acts])
-        ax.set_xlim(-0.5, len(acts) - 0.3)
-        ax.set_xlabel("action set")
-        ax.set_title(t.replace("_", " "))
+        ax.set(xlim=(-0.5, len(acts) - 0.3), xlabel="action set", title=t.replace("_", " "))
         ax.grid(alpha=0.3, axis="y")
     axes[0, 0].set_ylabel("share of final-block episodes\nabove the outlier fence (per run)")
     axes[0, 0].legend(fontsize=8, loc="upper right")
@@ -67,20 +48,14 @@ def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
 
 
 def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | None = None):
-    """Stacked bars: for each state, the share of runs with each greedy action.
-
-    ``shares_by_scheme``: label -> :func:`greedy_action_shares` table; all schemes are drawn
-    on the union of their states, one panel each. A black dot marks the rule-based
-    controller's action for the state (on top of the bar segment it would be).
-    """
+    """Stacked bars: for each state, the share of runs with each greedy action. ``shares_by_scheme``:
+    label -> :func:`visrl.analysis.options.greedy_action_shares` table; all schemes are drawn on the
+    union of their states, one panel each. A triangle marks the rule-based controller's action."""
     labels = list(shares_by_scheme)
     states = sorted(set().union(*(set(t["state"]) for t in shares_by_scheme.values())))
-    if max_states is not None:
-        # keep the states most runs visited (summed over schemes)
-        seen = {s: 0.0 for s in states}
-        for t in shares_by_scheme.values():
-            for s, u in zip(t["state"], t["unseen"]):
-                seen[s] += 1 - u
+    if max_states is not None:  # keep the states most runs visited (summed over schemes)
+        seen = pd.concat([t.assign(seen=1 - t["unseen"]) for t in shares_by_scheme.values()])
+        seen = seen.groupby("state")["seen"].sum()
         states = sorted(sorted(states, key=lambda s: -seen[s])[:max_states])
     names = [state_string(state_from_index(s)) for s in states]
     rule = rule_actions(state_from_index(np.array(states)), n_goals)
@@ -100,19 +75,10 @@ def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | N
             ax.bar(x, vals, bottom=bottom, color=ACTION_COLOURS[name], width=0.85, label=name)
             bottom += vals
         # mark the rule's action: the option is drawn where a learned option would be
-        ax.scatter(
-            x,
-            np.full(len(states), 1.04),
-            c=[ACTION_COLOURS[ACTION_LABELS[a]] for a in rule],
-            marker="v",
-            s=18,
-            edgecolors="k",
-            linewidths=0.5,
-            label="rule-based action",
-            clip_on=False,
-        )
-        ax.set_ylim(0, 1.09)
-        ax.set_ylabel("share of runs")
+        rule_colours = [ACTION_COLOURS[ACTION_LABELS[a]] for a in rule]
+        style = dict(marker="v", s=18, edgecolors="k", linewidths=0.5, label="rule-based action", clip_on=False)
+        ax.scatter(x, np.full(len(states), 1.04), c=rule_colours, **style)
+        ax.set(ylim=(0, 1.09), ylabel="share of runs")
         ax.set_title(lab, fontsize=10)
     axes[-1, 0].set_xticks(x, names, rotation=90, fontsize=7)
     axes[-1, 0].set_xlabel("state l,c,r;f;g;h")
@@ -143,25 +109,15 @@ def penalty_curves(frame: pd.DataFrame, block: dict, metric: str = "steps"):
 
 
 def sensitivity_plot(tables: dict, ylabel: str, thesis_values: dict | None = None, title: str = ""):
-    """Mean and interval of a metric against each parameter, one panel per parameter.
-
-    ``tables``: parameter name -> :func:`sensitivity_table` result. ``thesis_values`` marks the
-    default (e.g. {"gamma": 0.9, "alpha": 0.3}) with a dotted line.
-    """
+    """Mean and interval of a metric against each parameter, one panel per parameter (``tables``:
+    parameter -> :func:`visrl.analysis.options.sensitivity_table`); ``thesis_values`` (e.g.
+    {"gamma": 0.9, "alpha": 0.3}) marks the thesis' value with a dotted line."""
     fig, axes = plt.subplots(1, len(tables), figsize=(4.2 * len(tables), 3.3), squeeze=False)
     for ax, (param, t) in zip(axes[0], tables.items()):
-        ax.errorbar(
-            t[param],
-            t["mean"],
-            yerr=[t["mean"] - t["lo"], t["hi"] - t["mean"]],
-            marker="o",
-            capsize=3,
-            color=colour("who", "agent"),
-        )
+        errorbars(ax, t[param], t["mean"], t["lo"], t["hi"], marker="o", capsize=3, color=colour("who", "agent"))
         if thesis_values and param in thesis_values:
             ax.axvline(thesis_values[param], ls=":", color=NEUTRAL, label=f"thesis {param} = {thesis_values[param]}")
             ax.legend(fontsize=8)
-        ax.set_xlabel(param)
-        ax.set_ylabel(ylabel)
+        ax.set(xlabel=param, ylabel=ylabel)
         ax.grid(alpha=0.3)
     return finish(fig, title)

@@ -17,7 +17,8 @@ from importlib.util import find_spec
 import matplotlib.pyplot as plt
 
 from visrl.core.notebook import current_quick
-from visrl.plots.gridworld import plot_greedy_policy_arrows
+from visrl.plots.common import finish
+from visrl.plots.policy import greedy_policy_map, policy_key
 from visrl.plots.room import blind_map
 
 _ON = {"1", "true", "yes", "on"}
@@ -47,12 +48,6 @@ def static_widgets() -> bool:
     return current_quick() or any(os.environ.get(v, "").strip().lower() not in {"", *_OFF} for v in _AUTOMATED)
 
 
-def _close(fig) -> None:
-    """Close a matplotlib figure so the inline backend does not show it a second time."""
-    if fig is not None and hasattr(fig, "savefig"):
-        plt.close(fig)
-
-
 def interactive_or_static(
     draw: Callable,
     name: str,
@@ -60,9 +55,8 @@ def interactive_or_static(
     default,
     *,
     static: bool | None = None,
-    description: str | None = None,
 ):
-    """A slider over ``values`` (labelled ``description`` or ``name``) redrawing ``draw(value) ->
+    """A slider over ``values`` (labelled ``name``) redrawing ``draw(value) ->
     Figure`` live, or the figure ``draw(default)`` alone (``static``: None lets
     :func:`static_widgets` decide). Returns the cell's output: the widget or the figure."""
     if not callable(draw):
@@ -81,22 +75,19 @@ def interactive_or_static(
 
     def show(value):
         fig = draw(value)
-        _close(fig)
+        if hasattr(fig, "savefig"):
+            plt.close(fig)  # the inline backend would show it a second time
         return fig
 
     if static:
         return show(default)
     import ipywidgets  # deferred: only live notebooks need it
 
+    look = dict(layout=ipywidgets.Layout(width="min(100%, 40em)"), style={"description_width": "initial"})
+    options = [(str(v), v) for v in values]
     slider = ipywidgets.SelectionSlider(
-        options=[(str(v), v) for v in values],
-        value=default,
-        description=description or name,
-        continuous_update=False,
-        style={"description_width": "initial"},
-        layout=ipywidgets.Layout(width="min(100%, 40em)"),
+        options=options, value=default, description=name, continuous_update=False, **look
     )
-
     # auto_display: show the returned figure in the output area (interact's default, not interactive's)
     return ipywidgets.interactive(show, {"auto_display": True}, value=slider)
 
@@ -104,35 +95,19 @@ def interactive_or_static(
 # ----------------------------------------------------------------------------- the notebooks' uses
 
 
-def blind_map_slider(
-    task="one_goal",
-    headings: Sequence[int] = range(16),
-    default: int = 0,
-    *,
-    static: bool | None = None,
-    **blind_map_kw,
-):
+def blind_map_slider(task="one_goal", headings: Sequence[int] = range(16), default: int = 0, **blind_map_kw):
     """Heading -> :func:`visrl.plots.room.blind_map` of that one heading (notebook 03)."""
 
     def draw(h):
         return blind_map(task, headings=(int(h),), ncols=1, **blind_map_kw)
 
-    return interactive_or_static(draw, "heading", list(headings), default, static=static)
+    return interactive_or_static(draw, "heading", list(headings), default)
 
 
-def policy_slider(
-    world,
-    greedy,
-    seen,
-    episodes: Sequence[int],
-    default: int | None = None,
-    *,
-    visited: int = 0,
-    label: str = "",
-    static: bool | None = None,
-):
-    """Training episode -> :func:`visrl.plots.gridworld.plot_greedy_policy_arrows` (notebook 01):
-    ``greedy[k]``, ``seen[k]`` after ``episodes[k]`` episodes; ``default``: an episode (None: the last)."""
+def policy_slider(world, greedy, seen, episodes: Sequence[int], label: str = ""):
+    """Training episode -> :func:`visrl.plots.policy.greedy_policy_map` with its key (notebook 01,
+    heading North, no goal visited): ``greedy[k]``, ``seen[k]`` after ``episodes[k]`` episodes,
+    the last one by default."""
     episodes = [int(e) for e in episodes]
     if len(greedy) != len(episodes) or len(seen) != len(episodes):
         raise ValueError(
@@ -141,10 +116,9 @@ def policy_slider(
     index = {e: k for k, e in enumerate(episodes)}
 
     def draw(e):
-        k = index[int(e)]
-        prefix = f"{label}: " if label else ""
-        return plot_greedy_policy_arrows(
-            world, greedy[k], seen[k], visited=visited, title=f"{prefix}after {e} episodes"
-        )
+        k, prefix = index[int(e)], f"{label}: " if label else ""
+        fig, ax = plt.subplots(figsize=(4, 4.6))
+        greedy_policy_map(world, greedy[k], seen[k], ax=ax, title=f"{prefix}after {e} episodes")
+        return finish(fig, key=policy_key(world), fontsize=7, rect=(0, 0.2, 1, 1))
 
-    return interactive_or_static(draw, "episode", episodes, episodes[-1] if default is None else default, static=static)
+    return interactive_or_static(draw, "episode", episodes, episodes[-1])
