@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -135,7 +136,7 @@ def test_older_text_log_with_banner_calibrates(tmp_path):
     rep = cal.calibrate([write_dataflash(tmp_path / "old.log"), write_dataflash(tmp_path / "old.bin", "binary")])
     p = rep.params
     assert rep.logs.position_source.tolist() == ["GPS", "GPS"] and rep.logs.used.all()
-    assert rep.logs.note.tolist() == ["", ""] and rep.warnings() == []
+    assert rep.logs.note.tolist() == ["", ""]
     assert p.n_hold_windows >= 20 and p.n_commanded_turns == 6  # 3 turns per log
     assert 0.01 < p.hold_jitter_m < 0.15  # the fixture's 8 cm wander plus a 10 cm GPS wander, detrended
     assert abs(math.degrees(p.yaw_rate_limit_rad_s) - 45.0) < 5.0  # the fixture's slew rate
@@ -164,7 +165,7 @@ def test_logs_that_cannot_serve_say_why(tmp_path, capsys):
     assert notes["no_des_yaw.log"] == "no commanded turn (no attitude messages (ATT or ATTITUDE))"
     assert rep.logs.used.tolist() == [False, False, False, True]
     assert rep.params.sources == ("no_des_yaw.log",) and rep.params.n_hold_windows > 0
-    assert len(rep.warnings()) == 4
+    assert (rep.logs.note != "").sum() == 4
     assert cal.main([str(ground), str(junk)]) == 2  # nothing usable: the verdicts are printed, exit status 2
     out = capsys.readouterr().out
     assert "ground.tlog: not used: no hold window" in out and "junk.log: not used: flight log" in out
@@ -197,4 +198,4 @@ def test_pooled_calibration_over_the_shared_folder(capsys, monkeypatch):
         assert line in out
     assert sum(": used (" in line for line in out.splitlines()) == len(p.sources)
     printed = json.loads(out[out.index("{") :])
-    assert printed == json.loads(json.dumps(p.to_dict()))
+    assert printed == json.loads(json.dumps(dataclasses.asdict(p)))

@@ -24,7 +24,7 @@ from visrl.chapters.ch02_rooms import Chapter02, Record
 from visrl.chapters.ch03_options import Chapter03, Distinct
 from visrl.chapters.ch04_corridor import Chapter04
 from visrl.chapters.ch05_rgb_yuv import Chapter05, FrameWidth, NoiseModels, Strengths
-from visrl.chapters.ch06_sim_to_real import Chapter06, CheckpointLogs, Folder, LogFiles
+from visrl.chapters.ch06_sim_to_real import Chapter06, CheckpointLogs, LogFiles
 from visrl.chapters.ch07_deviations import Chapter07
 from visrl.core.params import Bool, Choice, Int, OptionalPath, Real, Seq
 
@@ -129,7 +129,7 @@ def bad_values(check) -> list:
         return [(0.0,), (0.5, 1.0), (0.0, 1.0, 0.5), (0.0, 2.0), "0, 1"]
     if isinstance(check, NoiseModels):
         return [("fog",), ("sensor+fog",), (3,), "sensor"]
-    if isinstance(check, (Folder, OptionalPath)):
+    if isinstance(check, OptionalPath):
         return [3]
     if isinstance(check, LogFiles):
         return [[], ["no_such_log.tlog"], "no_such_log.tlog"]

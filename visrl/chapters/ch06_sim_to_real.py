@@ -5,19 +5,17 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from statistics import NormalDist
 from typing import Any, ClassVar
 
 import numpy as np
 import pandas as pd
-from scipy import stats as st
 
 from visrl.analysis import blocks
 from visrl.analysis.blocks import final_block_size, summarize_runs
 from visrl.analysis.claims import Difference, NotTested, Outcome
 from visrl.core.notebook import PROJECT_ROOT
-from visrl.core.params import Int, NotebookParams, derived, mode
-from visrl.core.stats import mean_ci
+from visrl.core.params import Int, NotebookParams, OptionalPath, derived, mode
+from visrl.core.stats import mean_ci, runs_needed_for_effect, t_quantile, t_sf, tost_from_summary
 from visrl.flight import calibration, emulator, flightlog, flights
 from visrl.flight.flightlog import real_log_dir
 from visrl.flight.params import EmulatorParams
@@ -26,18 +24,10 @@ from visrl.learning.schedule import epsilon_schedule
 FLIGHTS_DIR = PROJECT_ROOT / "data" / "flights"
 
 
-def _as_path(name: str, value: Any) -> Path:
-    if isinstance(value, (str, os.PathLike)):
-        return Path(value)
-    raise ValueError(f"{name} must be a path; got {value!r}")
-
-
-@dataclass(frozen=True)
-class Folder:
-    """A path (str or os.PathLike), returned as a Path; it need not exist."""
-
-    def __call__(self, name: str, value: Any, params: Any = None) -> Path:
-        return _as_path(name, value)
+def _existing(name: str, value: Any) -> Path:
+    if not isinstance(value, (str, os.PathLike)) or not Path(value).is_file():
+        raise ValueError(f"{name} must name existing flight logs; got {value!r}")
+    return Path(value)
 
 
 @dataclass(frozen=True)
@@ -45,19 +35,15 @@ class LogFiles:
     """A non-empty list of existing flight logs, returned as Paths."""
 
     def __call__(self, name: str, value: Any, params: Any = None) -> list[Path]:
-        if isinstance(value, (str, bytes, os.PathLike)) or not isinstance(value, (list, tuple)):
+        if not isinstance(value, (list, tuple)):
             raise ValueError(f"{name} must be a list of flight-log paths; got {value!r}")
-        paths = [_as_path(f"{name}[{i}]", v) for i, v in enumerate(value)]
-        if not paths:
-            where = f" in log_dir={str(params.log_dir)!r}" if params is not None and hasattr(params, "log_dir") else ""
+        if not value:
+            where = f" in log_dir={str(params.log_dir)!r}" if params is not None else ""
             raise ValueError(
                 f"{name} must name at least one flight log; none found{where} "
                 "(run `python -m visrl.flight.flights` to generate them)"
             )
-        for p in paths:
-            if not p.is_file():
-                raise ValueError(f"{name} must name existing flight logs; got {str(p)!r}")
-        return paths
+        return [_existing(f"{name}[{i}]", v) for i, v in enumerate(value)]
 
 
 @dataclass(frozen=True)
@@ -67,22 +53,20 @@ class CheckpointLogs:
     def __call__(self, name: str, value: Any, params: Any = None) -> dict[int, Path]:
         if not isinstance(value, dict):
             raise ValueError(f"{name} must be a dict checkpoint -> flight-log path; got {value!r}")
-        out = {}
-        for k, v in value.items():
-            key = Int(min=0)(f"{name} key", int(k) if isinstance(k, str) and k.isdigit() else k)
-            p = _as_path(f"{name}[{k!r}]", v)
-            if not p.is_file():
-                raise ValueError(f"{name} must name existing flight logs; got {str(p)!r}")
-            out[key] = p
-        return out
+        return {
+            Int(min=0)(f"{name} key", int(k) if isinstance(k, str) and k.isdigit() else k): _existing(
+                f"{name}[{k!r}]", v
+            )
+            for k, v in value.items()
+        }
 
 
 def _train_logs(p: Any) -> list[Path]:
-    return sorted(p.log_dir.glob("train_run*.tlog"))
+    return sorted(Path(p.log_dir).glob("train_run*.tlog"))
 
 
 def _validation_logs(p: Any) -> dict[int, Path]:
-    return {int(f.stem[-3:]): f for f in sorted(p.log_dir.glob("val_ep*.tlog"))}
+    return {int(f.stem[-3:]): f for f in sorted(Path(p.log_dir).glob("val_ep*.tlog"))}
 
 
 @dataclass(frozen=True)
@@ -91,7 +75,7 @@ class Chapter06(NotebookParams):
 
     notebook: ClassVar[str] = "06_sim_to_real"
 
-    log_dir: str | None = derived(lambda p: FLIGHTS_DIR, check=Folder())
+    log_dir: str | None = derived(lambda p: FLIGHTS_DIR, check=OptionalPath())
     """folder with the flight logs; None: data/flights of the project (written by `python -m visrl.flight.flights`)"""
     train_logs: list | None = derived(_train_logs, check=LogFiles())
     """list of tlog paths for (a); None: train_run*.tlog in log_dir (any real drone's logs work too)"""
@@ -105,7 +89,7 @@ class Chapter06(NotebookParams):
     """runs with the (slow) pybullet camera model in (c); None: 5 in full mode (as the thesis' flights), 1 in quick mode"""
     camera_episodes: int | None = mode(full=100, quick=20, check=Int(min=10))
     """episodes of those runs; None: 100 in full mode, 20 in quick mode"""
-    real_log_dir: str | None = derived(lambda p: real_log_dir(), check=Folder())
+    real_log_dir: str | None = derived(lambda p: real_log_dir(), check=OptionalPath())
     """folder with the third-party real logs; None: ../shared/data/flightlogs next to the project"""
 
 
@@ -377,18 +361,15 @@ class OffsetClaim:
             return Outcome(
                 "t + TOST", f"too few runs for an interval (n = {x.size})", lambda p: "not shown", margin=self.margin
             )
-        d, sd = float(x.mean()), float(x.std(ddof=1))
+        d, sd, df = float(x.mean()), float(x.std(ddof=1)), x.size - 1
         se = sd / np.sqrt(x.size)
-        h = float(st.t.ppf(1 - alpha / 2, x.size - 1) * se)
-        margin = np.inf if self.margin is None else self.margin
-        if se > 0:
-            p = float(min(1.0, 2 * st.t.sf(abs(d) / se, x.size - 1)))
-            p_tost = float(max(st.t.sf((d + margin) / se, x.size - 1), st.t.sf((margin - d) / se, x.size - 1)))
-        else:
-            p, p_tost = (1.0 if d == 0 else 0.0), (0.0 if abs(d) < margin else 1.0)
-        negligible = self.margin is not None and p_tost < alpha
+        h = float(t_quantile(1 - alpha / 2, df) * se)
+        p = min(1.0, 2 * t_sf(abs(d) / se, df)) if se > 0 else (1.0 if d == 0 else 0.0)
         text = f"{self.label} {d:+.2f} [{d - h:+.2f}, {d + h:+.2f}] steps per episode (n = {x.size} runs)"
+        negligible = False
         if self.margin is not None:
+            p_tost = tost_from_summary(d, se, df, self.margin)
+            negligible = p_tost < alpha
             text += f"; TOST |offset| < {self.margin:g}: p = {p_tost:.2g}"
         constant_ok = True
         if self.constant is not None:
@@ -405,10 +386,7 @@ class OffsetClaim:
                 return "reproduced" if constant_ok else "not reproduced"
             return "not shown"
 
-        needed = None
-        if d != 0 and sd > 0:
-            z = NormalDist().inv_cdf
-            needed = max(2, int(np.ceil((z(1 - alpha / 2) + z(0.8)) ** 2 * sd**2 / d**2)))
+        needed = runs_needed_for_effect(d, sd, alpha, paired=True) if d != 0 and sd > 0 else None
         return Outcome("t + TOST", text, decide, p_value=p, margin=self.margin, runs_needed=needed)
 
 

@@ -81,9 +81,6 @@ class MotionCalibration:
     pilot_turn_peak_rate_rad_s: float  # median per-turn peak |yawspeed| [rad/s] of pilot turns
     n_pilot_turns: int
 
-    def to_dict(self) -> dict:
-        return asdict(self)
-
 
 LOG_COLUMNS = "source format vehicle position_source hold_windows commanded_turns pilot_turns used note".split()
 HOLD_COLUMNS = ["source", "start", "duration", "n", "jitter_x", "jitter_y", "yaw_jitter", "drift"]
@@ -106,10 +103,6 @@ class CalibrationReport:
     """One row per log given (:data:`LOG_COLUMNS`): used (it contributed a hold or a turn) and note
     (why it gave no hold window or no commanded turn, or could not be used at all; empty when it
     gave both)."""
-
-    def warnings(self) -> list[str]:
-        """One line per log note, e.g. ``x.log: no hold window (never airborne ...)``."""
-        return [f"{r.source}: {r.note}" for r in self.logs.itertuples() if r.note]
 
     def verdicts(self) -> list[str]:
         """One line per log: used (with what it gave) or not used, and why."""
@@ -194,14 +187,12 @@ def ground_climb(t: np.ndarray, z: np.ndarray, armed: np.ndarray, arm_times: np.
 
 def runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, stop) index pairs of the True runs of a boolean array."""
-    m = np.concatenate([[False], mask, [False]]).astype(int)
-    d = np.diff(m)
+    d = np.diff(np.concatenate([[False], mask, [False]]).astype(int))
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
 
 
 def _velocity(pos: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
-    """Horizontal velocity per position row: logged (``vn``, ``ve``) where the source has it, else
-    finite differences (over the unique times: a log can repeat a time)."""
+    """Logged (``vn``, ``ve``), else finite differences over the unique times (a log can repeat a time)."""
     vn, ve = pos["vn"].to_numpy(float), pos["ve"].to_numpy(float)
     if np.all(np.isfinite(vn)) and np.all(np.isfinite(ve)):
         return vn, ve
@@ -217,8 +208,7 @@ def _detrended_std(t: np.ndarray, v: np.ndarray) -> tuple[float, float]:
     """(residual std, slope) of a least-squares line through (t, v)."""
     tc = t - t.mean()
     slope = float(np.dot(tc, v - v.mean()) / np.dot(tc, tc)) if np.dot(tc, tc) > 0 else 0.0
-    resid = v - v.mean() - slope * tc
-    return float(np.sqrt(np.mean(resid**2))), slope
+    return float(np.sqrt(np.mean((v - v.mean() - slope * tc) ** 2))), slope
 
 
 def _holding(log: FlightLog, settings: CalibrationSettings) -> tuple[pd.DataFrame, np.ndarray, str]:
@@ -419,9 +409,10 @@ def calibrate(
         why = [f"no hold window ({h.attrs.get('why_none') or 'none found'})"] if not len(h) else []
         why += [f"no commanded turn ({c.attrs.get('why_none') or 'none found'})"] if not len(c) else []
         row["note"] = "; ".join(why)
-    holds_df = pd.concat(holds or [pd.DataFrame(columns=HOLD_COLUMNS)], ignore_index=True)
-    turns_df = pd.concat(turns or [pd.DataFrame(columns=TURN_COLUMNS)], ignore_index=True)
-    pturns_df = pd.concat(pturns or [pd.DataFrame(columns=PILOT_TURN_COLUMNS)], ignore_index=True)
+    holds_df, turns_df, pturns_df = (
+        pd.concat(f or [pd.DataFrame(columns=c)], ignore_index=True)
+        for f, c in ((holds, HOLD_COLUMNS), (turns, TURN_COLUMNS), (pturns, PILOT_TURN_COLUMNS))
+    )
     n = holds_df["n"] if len(holds_df) else pd.Series(dtype=float)
     nan = float("nan")
     jitter = np.sqrt(0.5 * (_pooled_rms(holds_df["jitter_x"], n) ** 2 + _pooled_rms(holds_df["jitter_y"], n) ** 2))
@@ -458,7 +449,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(note)
     for verdict in report.verdicts():
         print(verdict)
-    print(json.dumps(report.params.to_dict(), indent=2))
+    print(json.dumps(asdict(report.params), indent=2))
     return 0 if report.logs["used"].any() else 2
 
 

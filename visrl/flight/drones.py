@@ -27,36 +27,19 @@ TURN_RAD, N_UNIFORMS = kin.TURN_RAD, kin.N_UNIFORMS
 
 
 class EmulatedDrones(RoomModel):
-    """The room task flown by ``n`` emulated drones at once (one per run).
+    """The room task flown by ``n`` emulated drones at once (one per run, each with its
+    ``noise_seeds`` stream; ``task``, ``actions``, ``reward`` as :class:`visrl.room.env.RoomEnv`;
+    ``camera``, ``width``, ``height``, ``fov_deg``: the clean camera when ``params.camera`` is off;
+    ``thresholds`` as :class:`visrl.room.model.RoomModel`).
 
-    A :class:`visrl.room.model.RoomModel` whose drones move and look like real ones: it
-    overrides :meth:`advance` (kinematics with errors, action timing, which frame the state
-    is read from) and :meth:`begin` (the fly-back to the start pose), both the compiled
-    functions of :mod:`visrl.flight.kinematics`, which the room loop also runs itself
-    (:meth:`compiled_driver`); the step rules, encoder and masks are the room model's.
-
-    State per drone: nominal heading index ``h`` (what the agent believes it commanded),
-    heading error ``e`` (actual compass heading ``h * 22.5 deg + e``), position, the flight
-    clock, the frame clock's phase and the current/previous action segments (for the pose at
-    a frame's capture time). :meth:`start` and :meth:`step` take the drones to act on as
-    ``runs=`` (their poses must be the drones' own, ``x[runs]`` ...) and add the keys psi
-    (actual heading), time (when the state was read), duration (action + wait), frame_age
-    (read time minus capture time) and stale (the frame was captured before the action's
-    motion ended, so it shows another pose than the one the drone ended in).
-
-    Parameters
-    ----------
-    task, actions, reward:
-        As :class:`visrl.room.env.RoomEnv`.
-    params:
-        :class:`visrl.flight.params.EmulatorParams`.
-    noise_seeds:
-        One ``SeedSequence`` per drone for the emulator's draws (and camera noise).
-    camera, width, height, fov_deg:
-        The clean camera used when ``params.camera`` is off.
-    thresholds:
-        The encoder's :class:`visrl.vision.encoder.Thresholds` at 800 x 600, scaled with the
-        camera's W x H (None: the simulation's; see :class:`visrl.room.model.RoomModel`).
+    It overrides :meth:`advance` (kinematics with errors, action timing, which frame the state is
+    read from) and :meth:`begin` (the fly-back to the start pose), both the compiled functions of
+    :mod:`visrl.flight.kinematics`, which the room loop also runs itself (:meth:`compiled_driver`).
+    State per drone: nominal heading index ``h`` (what the agent believes it commanded), heading
+    error ``e`` (actual heading ``h * 22.5 deg + e``), position, the flight clock, the frame clock's
+    phase and the current/previous action segments (for the pose at a frame's capture time). Steps
+    add psi (actual heading), time (when the state was read), duration (action + wait), frame_age
+    (read time minus capture time) and stale (the frame was captured before the motion ended).
     """
 
     def __init__(
@@ -80,11 +63,10 @@ class EmulatedDrones(RoomModel):
         check_choice("actions", actions, ACTION_SETS)
         check_choice("reward", reward, REWARDS)
         check_choice("camera", camera, KINDS)
-        n = len(noise_seeds)
-        check_int("number of drones", n, min_value=1)
-        self.n = n
-        streams = [np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (0,)) for ss in noise_seeds]
-        cam_streams = [np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (1,)) for ss in noise_seeds]
+        self.n = n = check_int("number of drones", len(noise_seeds), min_value=1)
+        streams, cam_streams = (
+            [np.random.SeedSequence(ss.entropy, spawn_key=(*ss.spawn_key, k)) for ss in noise_seeds] for k in (0, 1)
+        )
         keys = stream_keys(streams)
         cm = self.params.camera
         if cm.enabled:
@@ -136,7 +118,6 @@ class EmulatedDrones(RoomModel):
         self.prev_dpsi = self.state[:, kin.S_PREV_DPSI]
         self.phase[:] = [counter_uniform(k, 0) / self.params.perception.frame_hz for k in keys]
 
-    # -- helpers -----------------------------------------------------------------------------
     def psi(self, runs=None):
         """Actual compass heading [rad] (0 = North, clockwise)."""
         h = self.h if runs is None else self.h[runs]
@@ -184,7 +165,6 @@ class EmulatedDrones(RoomModel):
             "stale": rows[:, kin.O_STALE] != 0,
         }
 
-    # -- episode start --------------------------------------------------------------------------
     def begin(self, runs, x, y, h):
         """Put the listed drones at their start poses (after flying back) and take a fresh frame
         (:func:`visrl.flight.kinematics.begin_one` per drone)."""
@@ -196,7 +176,6 @@ class EmulatedDrones(RoomModel):
         rows = self.last[runs]
         return x2, y2, h, self.frame_counts(runs, rows), {"psi": rows[:, kin.O_PSI], "time": rows[:, kin.O_TIME]}
 
-    # -- one step ---------------------------------------------------------------------------------
     def advance(self, runs, x, y, h, actions):
         """Fly one action per listed drone (:func:`visrl.flight.kinematics.advance_one`);
         return the pose, the wall hit and the counts of the frame the state is read from, plus

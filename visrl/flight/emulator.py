@@ -57,10 +57,8 @@ def noise_streams(env_ss) -> list[np.random.SeedSequence]:
 
 
 class FlightRecorder(LoopHooks):
-    """The emulated flight's loop hooks, used only when a flight is logged or its steps
-    recorded: the segments and agent events the logs are written from, and every step.
-    (Flight time and stale frames per episode the compiled loop keeps itself, in
-    ``EmulatedDrones.flight_log``.)"""
+    """Loop hooks for a logged flight or recorded steps: the segments and agent events the logs
+    are written from, and every step (flight time and stale frames the compiled loop keeps)."""
 
     def __init__(self, drones: EmulatedDrones, *, logging: bool, record_steps: bool):
         self.drones = drones
@@ -74,46 +72,28 @@ class FlightRecorder(LoopHooks):
         d = self.drones
         if self.logging:
             self.seg_rows.append((slots, d.prev[slots].copy(), d.prev_dpsi[slots].copy()))
-            for i, e in zip(slots, episode):
-                self.events.append((i, float(d.clock[i]) - 1e-3, "start", int(e) + 1))
+            self.events += [(i, float(d.clock[i]) - 1e-3, "start", int(e) + 1) for i, e in zip(slots, episode)]
 
     def on_step(self, runs, episode, steps, actions, states, out):
         d = self.drones
         if self.logging:
             self.seg_rows.append((runs, d.seg[runs].copy(), d.seg_dpsi[runs].copy()))
-            for j, i in enumerate(runs):
-                self.events.append(
-                    (
-                        i,
-                        float(out["time"][j]),
-                        "step",
-                        (int(steps[j]) + 1, int(actions[j]), int(states[j]), float(out["reward"][j])),
-                    )
-                )
+            records = zip(runs, out["time"], steps, actions, states, out["reward"])
+            self.events += [
+                (i, float(t), "step", (int(n) + 1, int(a), int(s), float(r))) for i, t, n, a, s, r in records
+            ]
         if self.record_steps:
-            self.step_rows.append(
-                pd.DataFrame(
-                    {
-                        "run": runs,
-                        "episode": episode,
-                        "step": steps + 1,
-                        "time": out["time"],
-                        "x": out["x"],
-                        "y": out["y"],
-                        "psi": out["psi"],
-                        "action": actions,
-                        "state": states,
-                        "reward": out["reward"],
-                        "stale": out["stale"],
-                    }
-                )
-            )
+            cols = {k: out[k] for k in ("time", "x", "y", "psi")}
+            cols |= {"action": actions, "state": states, "reward": out["reward"], "stale": out["stale"]}
+            self.step_rows.append(pd.DataFrame({"run": runs, "episode": episode, "step": steps + 1} | cols))
 
     def on_end(self, slots, episode, steps, success):
         d = self.drones
         if self.logging:
-            for i, e, n, ok in zip(slots, episode, steps, success):
-                self.events.append((i, float(d.clock[i]), "end", (int(e) + 1, int(n), bool(ok))))
+            self.events += [
+                (i, float(d.clock[i]), "end", (int(e) + 1, int(n), bool(ok)))
+                for i, e, n, ok in zip(slots, episode, steps, success)
+            ]
 
 
 def fly(
@@ -135,24 +115,17 @@ def fly(
     ties: str = "lowest",
     **changes,
 ) -> FlightResult:
-    """Fly ``n_runs`` seeded runs of ``condition`` (default :data:`FLIGHT_CONDITION`) on the emulated drone.
+    """Fly ``n_runs`` seeded runs of ``condition`` (default :data:`FLIGHT_CONDITION`, its fields
+    replaced by ``changes``) on the emulated drone, through the room's one episode loop: run i uses
+    ``run_seed_sequences(seed, n_runs, seed_key)[i]`` (seed key 0 when the condition has none) split
+    into (agent, env) streams, and the emulator draws from a child of the env stream, so with
+    :meth:`EmulatorParams.ideal` the results equal the simulated room's.
 
-    ``changes`` replace fields of the condition (e.g. ``n_episodes=20, epsilon_every=2``; the
-    condition's defaults were filled when it was made, so give ``epsilon_every`` with ``n_episodes``).
-    Learning is the room's one episode loop (same seeds, same epsilon-greedy draws, same
-    option rule, same updates): run i uses ``run_seed_sequences(seed, n_runs, seed_key)[i]``
-    (seed key 0 when the condition has none) split into (agent, env) streams; the emulator's
-    own draws come from a child of the env stream, so with :meth:`EmulatorParams.ideal` the
-    results equal the simulated room's.
-
-    ``q_init`` (n_runs, 1080, n_actions) starts from given Q-tables (states with a non-zero
-    row count as visited for the unseen-state rule); ``learn=False`` freezes them
-    (validation flights; use ``epsilon_start=1, epsilon_step=0`` for greedy flights).
-    ``log_paths`` (one path per run) writes each run's flight as a MAVLink 2 tlog with
-    telemetry at ``telemetry_hz``. ``camera``, ``width``, ``height``, ``fov_deg``: the
-    clean camera when ``params.camera`` is off. ``thresholds`` (at 800 x 600, scaled with
-    the camera's W x H; None: the simulation's) and ``ties`` ("lowest" or "random" greedy
-    tie-breaking) as in :func:`visrl.room.engine.train`.
+    ``q_init`` (n_runs, 1080, n_actions): start Q-tables (states with a non-zero row count as
+    visited for the unseen-state rule); ``learn=False`` freezes them (validation flights).
+    ``log_paths`` (one per run): write each run's flight as a MAVLink 2 tlog with telemetry at
+    ``telemetry_hz``. ``camera``, ``width``, ``height``, ``fov_deg``: the clean camera when
+    ``params.camera`` is off; ``thresholds`` and ``ties`` as in :func:`visrl.room.engine.train`.
     """
     check_int("n_runs", n_runs, min_value=1)
     check_int("seed", seed, min_value=0)
@@ -216,15 +189,11 @@ class _SteppedInPython(EmulatedDrones):
 
 
 def bench(quick: bool) -> dict[str, float]:
-    """Emulated-flight training throughput for ``python -m visrl.bench`` (keys ``flight.*``).
-
-    The flight test's condition with the default emulator (every calibrated part and the
-    delayed perception on, ray-cast camera at 800 x 600), 50 runs of 100 episodes (quick: 20
-    runs of 20): ``flight.agent_steps_per_s`` with the motion in the compiled loop (what
-    :func:`fly` does), ``flight.python_stepped_steps_per_s`` with the same drones moved from
-    Python between kernel calls (the loop's path for models without compiled motion), and
-    ``flight.ratio``; both must train the same Q-tables (checked). ``flight.compile_seconds``:
-    the first tiny flight of the process (compiles or loads the kernels), kept out of the rates.
+    """Emulated-flight training throughput for ``python -m visrl.bench`` (keys ``flight.*``): the
+    flight condition with the default emulator, 50 runs of 100 episodes (quick: 20 of 20), with the
+    motion in the compiled loop (what :func:`fly` does) and moved from Python between kernel calls
+    (the loop's path for models without compiled motion); both must train the same Q-tables.
+    ``flight.compile_seconds``: the first tiny flight of the process, kept out of the rates.
     """
     t0 = time.perf_counter()
     fly(1, 0, FLIGHT_CONDITION, n_episodes=1)

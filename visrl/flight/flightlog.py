@@ -1,14 +1,12 @@
 """Flight logs in, the project's frames out: any MAVLink tlog, ArduPilot DataFlash log or PX4 ULog.
 
 :func:`read_log` judges the format from the content, never the file name, and reads it with the
-field's own readers (pyulog; pymavlink's DataFlash readers and tlog readers, with the
-work-arounds of :mod:`visrl.flight.mavreader`). A :class:`FlightLog` gives positions and the
+field's own readers (:mod:`visrl.flight.logformats`). A :class:`FlightLog` gives positions and the
 trajectory in local NED metres (x north, y east, z down; yaw clockwise from north in (-pi, pi]),
-the vehicle class, the agent's steps and episodes, any message type as a frame, and ``stats``
-(reader, messages read, corrupt records skipped, why reading stopped early, implausible
-positions dropped). Times: tlog rows use the record timestamps (Unix seconds); DataFlash rows
-the log's boot clock (``TimeUS``; older logs ``TimeMS``, GPS records ``T``; ArduCopter 3.0.x,
-without a boot clock, the GPS records' ``Time``); ULog rows their ``timestamp``.
+the vehicle class, the agent's steps and episodes, any message type as a frame, and ``stats``.
+Times: tlog rows use the record timestamps (Unix seconds); DataFlash rows the log's boot clock
+(``TimeUS``; older logs ``TimeMS``, GPS records ``T``; ArduCopter 3.0.x, without a boot clock,
+the GPS records' ``Time``); ULog rows their ``timestamp``.
 
 Bad input never surfaces as a traceback from inside a reader: a missing, empty or unreadable
 file, a file that is not a flight log, a log without position data or a step frame asked of a
@@ -29,9 +27,15 @@ import numpy as np
 import pandas as pd
 
 from visrl.core.validation import check_choice, check_int, check_range
-from visrl.flight.logformats import FlightLogError, NotThisFormat, ReadStats, candidate_formats, read_ulog
+from visrl.flight.logformats import (
+    FlightLogError,
+    NotThisFormat,
+    ReadStats,
+    candidate_formats,
+    read_ulog,
+    read_with_pymavlink,
+)
 from visrl.flight.logwriter import AGENT_COMPONENT, FlightLogWriter  # noqa: F401  (re-exported: writer beside reader)
-from visrl.flight.mavreader import read_with_pymavlink
 from visrl.flight.plausibility import MAX_RANGE_M, MAX_SPEED_M_S, ImplausiblePositionWarning, implausible, vehicle_class
 
 # position messages (ULog: topics) in order of preference: the local NED estimate, the EKF's local
@@ -69,7 +73,7 @@ class FlightLog:
         return msg_type in self._rows or msg_type in self._frames
 
     def vehicle(self) -> tuple[str, str]:
-        """(vehicle class, evidence), see :func:`visrl.flight.plausibility.vehicle_class`."""
+        """(class, evidence): :func:`visrl.flight.plausibility.vehicle_class`."""
         if self._vehicle is None:
             self._vehicle = vehicle_class(self)
         return self._vehicle
@@ -89,7 +93,6 @@ class FlightLog:
         return self._frames[msg_type].copy()
 
     def position_sources(self) -> list[str]:
-        """The :data:`POSITION_SOURCES` this log has messages of (kept by ``read_log``)."""
         return [s for s in POSITION_SOURCES if self.has(s)]
 
     def positions(self, source: str | None = None) -> pd.DataFrame:
@@ -118,7 +121,6 @@ class FlightLog:
         )
 
     def _plausible_positions(self, name: str) -> pd.DataFrame | str:
-        """One source's positions with the implausible rows dropped, or why there are none."""
         frame = source_frame(self, name)
         if isinstance(frame, str):
             return frame
@@ -151,7 +153,42 @@ class FlightLog:
 
     def attitude(self) -> pd.DataFrame:
         """time, roll, pitch, yaw [rad] (and yawspeed [rad/s] or des_yaw [rad] where the log has them)."""
-        return attitude_frame(self)
+        if self.has("ATT"):
+            df = self.messages("ATT")
+            if not _has_cols(df, "Roll", "Pitch", "Yaw"):
+                raise FlightLogError(f"flight log {self.path}: ATT messages without Roll, Pitch, Yaw")
+            out = pd.DataFrame({"time": _num(df, "time")})
+            for col in ("Roll", "Pitch", "Yaw"):
+                out[col.lower()] = np.deg2rad(_num(df, col))
+            des = next((c for c in ("DesYaw", "NavYaw") if c in df.columns), None)  # NavYaw: ArduCopter 3.1
+            if des is not None:
+                out["des_yaw"] = wrap_angle(np.deg2rad(_num(df, des)))
+            out["yaw"] = wrap_angle(out["yaw"].to_numpy())
+        elif self.has("ATTITUDE"):
+            df = _main_source(self.messages("ATTITUDE"))
+            if not _has_cols(df, "roll", "pitch", "yaw"):
+                raise FlightLogError(f"flight log {self.path}: ATTITUDE messages without roll, pitch, yaw")
+            out = pd.DataFrame({c: _num(df, c) for c in ("time", "roll", "pitch", "yaw")})
+            out["yawspeed"] = _num(df, "yawspeed") if "yawspeed" in df.columns else np.nan
+        elif self.has("vehicle_attitude"):
+            df = self.messages("vehicle_attitude")
+            if not _has_cols(df, "q[0]", "q[1]", "q[2]", "q[3]"):
+                raise FlightLogError(f"flight log {self.path}: vehicle_attitude without the quaternion q[0..3]")
+            w, x, y, z = (_num(df, f"q[{i}]") for i in range(4))  # Hamilton, body to NED (PX4)
+            out = pd.DataFrame(
+                {
+                    "time": _num(df, "time"),
+                    "roll": np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
+                    "pitch": np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0)),
+                    "yaw": np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)),
+                }
+            )
+        else:
+            raise FlightLogError(f"flight log {self.path}: no attitude messages (ATTITUDE, ATT or vehicle_attitude)")
+        out = out[np.isfinite(out["time"])].sort_values("time", kind="stable").reset_index(drop=True)
+        if not len(out):
+            raise FlightLogError(f"flight log {self.path}: no attitude samples with a valid time")
+        return out
 
     def trajectory(self, source: str | None = None) -> pd.DataFrame:
         """Position samples (of ``source``, default the best) with the nearest attitude: time, x,
@@ -221,8 +258,6 @@ class FlightLog:
         return ep
 
 
-# -- the frames, from one log's messages ------------------------------------------------------
-
 _EARTH_RADIUS_M = 6378137.0
 
 _LOCAL = {  # source: ((north, east, down), (v north, v east)) columns, logged units per metre (or m/s)
@@ -250,7 +285,7 @@ def _num(df: pd.DataFrame, col: str) -> np.ndarray:
 
 
 def _has_cols(df: pd.DataFrame, *cols: str) -> bool:
-    return all(c in df.columns for c in cols)
+    return set(cols) <= set(df.columns)
 
 
 def _velocity(df: pd.DataFrame, cols, per_m_s: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -348,46 +383,6 @@ def _ctun_down(log, t: np.ndarray) -> np.ndarray:
     return z
 
 
-def attitude_frame(log) -> pd.DataFrame:
-    """time, roll, pitch, yaw [rad] (and yawspeed [rad/s] or des_yaw [rad] where the log has them)."""
-    if log.has("ATT"):
-        df = log.messages("ATT")
-        if not _has_cols(df, "Roll", "Pitch", "Yaw"):
-            raise FlightLogError(f"flight log {log.path}: ATT messages without Roll, Pitch, Yaw")
-        out = pd.DataFrame({"time": _num(df, "time")})
-        for col in ("Roll", "Pitch", "Yaw"):
-            out[col.lower()] = np.deg2rad(_num(df, col))
-        des = next((c for c in ("DesYaw", "NavYaw") if c in df.columns), None)  # NavYaw: ArduCopter 3.1
-        if des is not None:
-            out["des_yaw"] = wrap_angle(np.deg2rad(_num(df, des)))
-        out["yaw"] = wrap_angle(out["yaw"].to_numpy())
-    elif log.has("ATTITUDE"):
-        df = _main_source(log.messages("ATTITUDE"))
-        if not _has_cols(df, "roll", "pitch", "yaw"):
-            raise FlightLogError(f"flight log {log.path}: ATTITUDE messages without roll, pitch, yaw")
-        out = pd.DataFrame({c: _num(df, c) for c in ("time", "roll", "pitch", "yaw")})
-        out["yawspeed"] = _num(df, "yawspeed") if "yawspeed" in df.columns else np.nan
-    elif log.has("vehicle_attitude"):
-        df = log.messages("vehicle_attitude")
-        if not _has_cols(df, "q[0]", "q[1]", "q[2]", "q[3]"):
-            raise FlightLogError(f"flight log {log.path}: vehicle_attitude without the quaternion q[0..3]")
-        w, x, y, z = (_num(df, f"q[{i}]") for i in range(4))  # Hamilton, body to NED (PX4)
-        out = pd.DataFrame(
-            {
-                "time": _num(df, "time"),
-                "roll": np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
-                "pitch": np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0)),
-                "yaw": np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)),
-            }
-        )
-    else:
-        raise FlightLogError(f"flight log {log.path}: no attitude messages (ATTITUDE, ATT or vehicle_attitude)")
-    out = out[np.isfinite(out["time"])].sort_values("time", kind="stable").reset_index(drop=True)
-    if not len(out):
-        raise FlightLogError(f"flight log {log.path}: no attitude samples with a valid time")
-    return out
-
-
 def _main_source(df: pd.DataFrame) -> pd.DataFrame:
     """MAVLink rows from the (system, component) that sent most of this message type (the vehicle)."""
     if "src_system" not in df.columns or df.empty:
@@ -408,8 +403,7 @@ def _flat_earth(lat_deg: np.ndarray, lon_deg: np.ndarray) -> tuple[np.ndarray, n
 
 def wrap_angle(a):
     """Wrap radians into (-pi, pi]."""
-    a = np.asarray(a, dtype=float)
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
 
 
 def read_log(
@@ -482,8 +476,8 @@ def _text_banner(path: Path) -> str:
     return "; ".join(line.strip() for line in lines if line.strip())[:200]
 
 
+# the two third-party real-drone logs described first in ../shared/data/flightlogs/README.md
 REAL_LOG_NAMES = ("dronekit_flight_replay_flight.tlog", "safe_rtl_viz_iris_2015-10-11_19-59-09.log")
-"""The two third-party real-drone logs described first in ``../shared/data/flightlogs/README.md``."""
 
 
 def real_log_dir() -> Path:
@@ -496,13 +490,7 @@ def real_log_dir() -> Path:
 
 
 def real_log_paths() -> list[Path]:
-    """Every third-party log present in :func:`real_log_dir` (its README and licence texts aside),
-    sorted by name; an empty list when the folder is absent."""
+    """Every log in :func:`real_log_dir` (its README and licence texts aside), sorted; [] without it."""
     folder = real_log_dir()
-    if not folder.is_dir():
-        return []
-    return sorted(
-        p
-        for p in folder.iterdir()
-        if p.is_file() and p.suffix.lower() not in (".md", ".txt") and not p.name.startswith(".")
-    )
+    files = folder.iterdir() if folder.is_dir() else ()
+    return sorted(p for p in files if p.is_file() and p.suffix.lower() not in (".md", ".txt") and p.name[0] != ".")

@@ -4,19 +4,15 @@
     python -m visrl.flight.flights --check         # regenerates in a temp folder, compares hashes
 
 One MAVLink 2 tlog per flight (thesis §7): ``train_run{0..4}.tlog``, experiment (a), learning in
-emulated flight (one goal, fixed start, extended actions, 100 episodes, epsilon 0.6 -> 1.0 by
-0.05 every 10, default :class:`visrl.flight.params.EmulatorParams`, 5 runs of seed ``seed``);
-``val_ep{060,...,300}.tlog``, experiment (b), transfer: the Q-tables of a simulated training
-after 60, 120, ..., 300 episodes, each flown greedily (learning frozen) for 10 episodes; and
+emulated flight (5 runs of :data:`visrl.flight.emulator.FLIGHT_CONDITION` on the default
+emulator); ``val_ep{060,...,300}.tlog``, experiment (b), transfer: the Q-tables of a simulated
+training after 60, 120, ..., 300 episodes, each flown greedily for 10 episodes; and
 ``manifest.json`` (command, parameters, version, per file its size, SHA-256 and episodes).
 Seeded, with a fixed start time in the logs: the same command gives the same bytes.
 
-Also the studies notebook 06 runs (:func:`variant_study`, :func:`transfer_study`) and the log
-readers it uses on any log with the agent's records (:func:`episodes_from_logs`,
-:func:`trajectory_by_episode`); the paired tables over the studies are
-:mod:`visrl.analysis.sim_to_real`. The flights use the extended action set (a reconstruction):
-with primitive actions the first episodes from the fixed start take about 1,500 steps, more
-than a battery-powered drone could fly.
+Also the studies notebook 06 runs and the readers of the agent's records in any log. The flights
+use the extended action set (a reconstruction): with primitive actions the first episodes from
+the fixed start take about 1,500 steps, more than a battery-powered drone could fly.
 """
 
 from __future__ import annotations
@@ -51,7 +47,6 @@ TELEMETRY_HZ = 1.0
 
 
 def default_dir() -> Path:
-    """``data/flights`` in the project root."""
     return Path(__file__).resolve().parents[2] / "data" / "flights"
 
 
@@ -88,7 +83,7 @@ def fly_validation(
     n_episodes: int = N_VALIDATION_EPISODES,
     log_paths=None,
 ):
-    """Greedy, frozen-Q flights of the Q-tables ``q`` (n, 1080, 4) on the emulated drone."""
+    """Greedy, frozen-Q flights of the Q-tables ``q`` (n, 1080, 4)."""
     return fly(
         q.shape[0],
         seed,
@@ -188,7 +183,6 @@ def trajectory_by_episode(path) -> pd.DataFrame:
 
 
 def simulated_training(n_runs: int, seed: int = 0, n_episodes: int = N_TRAIN_EPISODES, **cond) -> pd.DataFrame:
-    """The simulated agent (room engine) on the flight task: per-episode frame."""
     c = RoomCondition(n_episodes=n_episodes, epsilon_every=max(1, n_episodes // 10), **{**FLIGHT_TASK, **cond})
     return train([c], n_runs=n_runs, seed=seed).frame.assign(variant="simulation")
 
@@ -213,9 +207,8 @@ MOTION_VARIANTS = {
 
 
 def camera_variants(strength: float = 0.5) -> dict[str, EmulatorParams]:
-    """Noisy vision: the default emulated flight seen through the reduced-resolution pybullet
-    camera and the YUV rule, once with a perfect camera model and once with
-    :func:`visrl.vision.noise.preset` at ``strength`` (so the pair isolates the camera noise)."""
+    """The default emulated flight through the pybullet camera and the YUV rule, with a perfect
+    camera model and with :func:`visrl.vision.noise.preset` at ``strength`` (isolates the noise)."""
     base = EmulatorParams()
     return {
         "clean camera": replace(base, camera=CameraModel(enabled=True, noise=CameraNoise())),
@@ -224,9 +217,8 @@ def camera_variants(strength: float = 0.5) -> dict[str, EmulatorParams]:
 
 
 def variant_study(n_runs: int, seed: int = 0, variants=None, n_episodes: int = N_TRAIN_EPISODES) -> pd.DataFrame:
-    """Train ``n_runs`` runs of every variant with the same seeds and seed key: the agents draw the
-    same random numbers and the emulator the same noise (its draws do not depend on which parts
-    are on), so the variants differ only by what the parts do (paired comparison)."""
+    """``n_runs`` runs of every variant with the same seeds: the emulator's draws do not depend on
+    which parts are on, so the variants differ only by what the parts do (paired by run)."""
     variants = VARIANTS if variants is None else variants
     frames = []
     bar = progress_bar(len(variants), "emulated flights", "variants")

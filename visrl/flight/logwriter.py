@@ -28,14 +28,12 @@ AGENT_COMPONENT = 191  # MAV_COMP_ID_ONBOARD_COMPUTER: the learning agent's reco
 
 
 class FlightLogWriter:
-    """Collect one flight's telemetry and agent records, then write a MAVLink 2 tlog.
+    """Collect one flight's telemetry and agent records (in any order, times in seconds since the
+    flight's start), then write them as a MAVLink 2 tlog, sorted by time, atomically.
 
-    Records can be added in any order (times in seconds since the flight's start); :meth:`close`
-    sorts them by time (stable), numbers each component's packets in sequence and writes the file
-    atomically. ``start_unix_s``: the record timestamps are ``start + t`` (a fixed default keeps
-    generated logs byte-identical); ``system_id``: the vehicle's MAVLink id; ``heartbeat_hz``: the
-    autopilot HEARTBEAT rate; ``armed_from_s``: from then on the heartbeats carry the armed flag
-    (before it: disarmed, on the ground), so that a log can show its arming.
+    ``start_unix_s``: the record timestamps are ``start + t`` (a fixed default keeps generated logs
+    byte-identical); ``armed_from_s``: from then on the heartbeats carry the armed flag (before it:
+    disarmed, on the ground), so that a log can show its arming.
     """
 
     def __init__(
@@ -94,7 +92,6 @@ class FlightLogWriter:
             )
 
     def named_int(self, t: float, name: str, value: int) -> None:
-        """NAMED_VALUE_INT from the onboard computer."""
         self._named(t, name, int(value), mavlink2.MAVLink_named_value_int_message)
 
     def _named(self, t: float, name: str, value, message) -> None:
@@ -104,26 +101,22 @@ class FlightLogWriter:
         self._add(t, AGENT_COMPONENT, message(self._boot_ms(t), raw, value))
 
     def status(self, t: float, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
-        """STATUSTEXT (at most 50 characters) from the onboard computer."""
         raw = text.encode("ascii")
         if len(raw) > 50:
             raise ValueError(f"text must be at most 50 ASCII characters (STATUSTEXT); got {text!r}")
         self._add(t, AGENT_COMPONENT, mavlink2.MAVLink_statustext_message(severity, raw, 0, 0))
 
     def episode_start(self, t: float, episode: int) -> None:
-        """STATUSTEXT ``ep N start`` and NAMED_VALUE_INT ``episode``."""
         self.status(t, f"ep {int(episode)} start")
         self.named_int(t, "episode", episode)
 
     def step(self, t: float, step: int, action: int, state: int, reward: float) -> None:
-        """One agent step: NAMED_VALUE_INT step, action, state and NAMED_VALUE_FLOAT reward."""
         self.named_int(t, "step", step)
         self.named_int(t, "action", action)
         self.named_int(t, "state", state)
         self._named(t, "reward", float(reward), mavlink2.MAVLink_named_value_float_message)
 
     def episode_end(self, t: float, episode: int, steps: int, ret: float, success: bool) -> None:
-        """STATUSTEXT ``ep N end steps S return R success 0|1``."""
         self.status(t, f"ep {int(episode)} end steps {int(steps)} return {float(ret):.1f} success {int(bool(success))}")
 
     def close(self) -> Path:
@@ -161,16 +154,11 @@ class FlightLogWriter:
 def write_flight_logs(
     paths, seg_rows, events, returns: np.ndarray, clock: np.ndarray, telemetry_hz: float
 ) -> list[Path]:
-    """One tlog per run: telemetry sampled from the flown segments, plus the agent's records.
-
-    ``seg_rows``: (runs, segments (k, 7), yaw changes (k,)) per start and step, as
-    :class:`visrl.flight.drones.EmulatedDrones` keeps them; ``events``: (run, time, kind, payload),
-    kind "start" (episode), "step" (step, action, state, reward) or "end" (episode, steps,
-    success); ``returns`` (runs, episodes); ``clock``: each run's flight time at the end.
-    """
-    runs_all = np.concatenate([r for r, _, _ in seg_rows])
-    segs = np.concatenate([sg for _, sg, _ in seg_rows])
-    dpsis = np.concatenate([d for _, _, d in seg_rows])
+    """One tlog per run: telemetry sampled from the flown segments (``seg_rows``: runs, segments
+    (k, 7), yaw changes (k,) per start and step, as :class:`visrl.flight.drones.EmulatedDrones`
+    keeps them), plus the agent's ``events`` (run, time, kind, payload) of
+    :class:`visrl.flight.emulator.FlightRecorder`; ``clock``: each run's flight time at the end."""
+    runs_all, segs, dpsis = (np.concatenate(col) for col in zip(*seg_rows))
     out = []
     for i, path in enumerate(paths):
         sel = runs_all == i

@@ -1,24 +1,8 @@
 """The parameters of the emulated flight: every way a real drone differs from the simulated room.
 
 Thesis §7 lists what differed in the thesis' real flights. Each difference is a switchable
-part here, a frozen dataclass validated where it is built (``__post_init__``):
-
-=====================  ===========================================================================
-part                   what it does (per step)
-=====================  ===========================================================================
-``HeadingError``       after a turn the drone settles ``N(0, sigma)`` off the commanded heading
-``PositionError``      a forward move ends ``N(0, sigma)`` (per axis) off its 0.5 m target
-``YawDrift``           while yawing the drone slides sideways, outwards of the turn (loops)
-``TetherPull``         beyond its slack a power tether pulls the drone towards its anchor
-``CameraModel``        pybullet render at reduced resolution -> :mod:`visrl.vision.noise` -> colour rule
-``Perception``         frames at ``frame_hz`` on their own clock; the state read after an action
-                       is the latest frame ready, which can predate the action's end;
-                       ``wait_for_fresh`` is the fix the thesis proposed: wait for a frame
-                       captured after the action ended
-=====================  ===========================================================================
-
-Action timing (``ActionTiming``): an action lasts its thesis §7 duration plus a settle time
-drawn from [``settle_min_s``, ``settle_max_s``] (1 to 3 s, as in the real system); the pose moves
+part here, a frozen dataclass validated where it is built (``__post_init__``). An action lasts
+its thesis §7 duration plus a settle time (1 to 3 s in all, as in the real system); the pose moves
 linearly during the motion phase and holds for the rest, so a mid-action frame sees a pose in
 between.
 
