@@ -460,14 +460,10 @@ def test_a_damaged_fmt_record_loses_only_its_type(tmp_path, kind):
     assert len(log.trajectory()) == 360
 
 
-def test_max_messages_and_time_budget(tmp_path):
+def test_time_budget_is_validated(tmp_path):
     path = write_dataflash(tmp_path / "a.log")
-    log = fl.read_log(path, max_messages=500)
-    assert log.stats.n_messages == 500 and "max_messages" in log.stats.truncated
     with pytest.raises(ValueError, match="time_budget_s"):
         fl.read_log(path, time_budget_s=0.0)
-    with pytest.raises(ValueError, match="max_messages"):
-        fl.read_log(path, max_messages=0)
 
 
 def test_a_reader_loop_is_cut_by_the_time_budget(tmp_path, monkeypatch):

@@ -43,7 +43,7 @@ HOVERING_CLASSES = ("multicopter", "unknown")  # vehicle classes whose logs feed
 
 @dataclass(frozen=True)
 class CalibrationSettings:
-    """How hold windows and turns are detected (see the module docstring)."""
+    """How hold windows and turns are detected (the module docstring)."""
 
     hold_speed_m_s: float = 0.5  # horizontal speed below which the vehicle holds position
     hold_window_s: float = 3.0  # length of the windows a hold is cut into (one linear fit each)
@@ -90,8 +90,7 @@ PILOT_TURN_COLUMNS = ["source", "start", "duration", "peak_rate", "change_rad"]
 
 @dataclass
 class CalibrationReport:
-    """The derived parameters plus the windows and turns they came from (one row each, columns
-    :data:`HOLD_COLUMNS`, :data:`TURN_COLUMNS`, :data:`PILOT_TURN_COLUMNS`)."""
+    """The derived parameters plus the windows and turns they came from (one row each)."""
 
     params: MotionCalibration
     holds: pd.DataFrame
@@ -99,13 +98,11 @@ class CalibrationReport:
     pilot_turns: pd.DataFrame
     trajectories: dict[str, pd.DataFrame] = field(default_factory=dict)  # per log, time from its first sample
     read_notes: dict[str, str] = field(default_factory=dict)  # each readable log's read summary
+    # one row per log: used (it gave a hold or a turn), note (why it gave no hold window or no
+    # commanded turn, or could not be used at all; empty when it gave both)
     logs: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=LOG_COLUMNS))
-    """One row per log given (:data:`LOG_COLUMNS`): used (it contributed a hold or a turn) and note
-    (why it gave no hold window or no commanded turn, or could not be used at all; empty when it
-    gave both)."""
 
     def verdicts(self) -> list[str]:
-        """One line per log: used (with what it gave) or not used, and why."""
         out = []
         for r in self.logs.itertuples():
             if r.used:
@@ -125,8 +122,7 @@ seconds later, in the first navigation mode)."""
 
 def _arming_records(log: FlightLog):
     """(times, armed state, whether the records are events, evidence) of the log's first kind of
-    arming evidence, or None: the autopilot HEARTBEAT's armed flag, DataFlash ARM records or EV
-    arm/disarm events, ULog ``vehicle_status.arming_state``."""
+    arming evidence, or None."""
     if not log.is_dataflash and log.has("HEARTBEAT"):
         hb = log.messages("HEARTBEAT")
         if "src_component" in hb.columns:
@@ -166,9 +162,9 @@ def armed_at(log: FlightLog, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, str
 
 def ground_climb(t: np.ndarray, z: np.ndarray, armed: np.ndarray, arm_times: np.ndarray) -> tuple[np.ndarray, int]:
     """(climb [m] above the height at arming per sample, NaN outside armed spans or without a ground
-    level; armed spans without one). An estimator's height above its origin can drift by metres on
-    a parked vehicle: the ground level of an armed span is the last finite height before it, or
-    its first when the log shows the arming at most :data:`ARMING_GAP_S` before that sample."""
+    level; armed spans without one). An estimator's height can drift by metres on a parked vehicle:
+    the ground level of an armed span is the last finite height before it, or its first when the
+    log shows the arming at most :data:`ARMING_GAP_S` before that sample."""
     climb = np.full(len(t), np.nan)
     no_ground = 0
     for a, b in runs(armed):
@@ -240,7 +236,7 @@ def _holding(log: FlightLog, settings: CalibrationSettings) -> tuple[pd.DataFram
 
 
 def hold_windows(log: FlightLog, settings: CalibrationSettings = CalibrationSettings()) -> pd.DataFrame:
-    """Hold windows of one log; when there are none, ``attrs["why_none"]`` says why."""
+    """Hold windows of one log; ``attrs["why_none"]`` says why there are none."""
     traj, holding, why = _holding(log, settings)
     t = traj["time"].to_numpy()
     rows = []
@@ -271,7 +267,7 @@ def commanded_turns(
     log: FlightLog, settings: CalibrationSettings = CalibrationSettings(), t_ref: float | None = None
 ) -> pd.DataFrame:
     """Responses to jumps of the desired yaw (``start``: seconds from ``t_ref``, default the first
-    attitude sample); when there are none, ``attrs["why_none"]`` says why."""
+    attitude sample); ``attrs["why_none"]`` says why there are none."""
 
     def none(why: str) -> pd.DataFrame:
         out = pd.DataFrame(columns=TURN_COLUMNS)
@@ -328,8 +324,7 @@ def commanded_turns(
 def pilot_turns(
     log: FlightLog, settings: CalibrationSettings = CalibrationSettings(), t_ref: float | None = None
 ) -> pd.DataFrame:
-    """Runs of fast yawing in logs with ATTITUDE yawspeed (pilot or autopilot, no desired yaw;
-    ``start``: seconds from ``t_ref``, default the first attitude sample)."""
+    """Runs of fast yawing in logs with ATTITUDE yawspeed (``start`` as in :func:`commanded_turns`)."""
     if log.is_dataflash or not log.has("ATTITUDE"):
         return pd.DataFrame(columns=PILOT_TURN_COLUMNS)
     att = log.attitude()
@@ -363,11 +358,8 @@ def _median(s: pd.Series) -> float:
 def calibrate(
     paths: Sequence[str | Path] | None = None, settings: CalibrationSettings = CalibrationSettings()
 ) -> CalibrationReport:
-    """Derive motion-noise parameters from real logs (default: the third-party logs present).
-
-    A log that cannot serve is not an error: its row in ``report.logs`` says why. Raises
-    :class:`FlightLogError` for a path that does not exist and ``ValueError`` for no log at all.
-    """
+    """Motion-noise parameters from real logs (default: the third-party logs present); a log that
+    cannot serve is not an error (its row in ``report.logs`` says why), a missing path is."""
     paths = [Path(p) for p in (real_log_paths() if paths is None else paths)]
     if not paths:
         raise ValueError(

@@ -125,8 +125,7 @@ class EmulatedDrones(RoomModel):
         return h * kin.TURN_RAD + e
 
     def frame_counts(self, runs, rows) -> np.ndarray:
-        """Counts of the frames in ``rows`` (the listed drones' rows of :attr:`last`): the
-        pose each was captured at and, for a noisy camera, the light at its time."""
+        """Counts of the frames in ``rows`` (the listed drones' rows of :attr:`last`)."""
         fx, fy, fpsi = rows[:, kin.O_FX], rows[:, kin.O_FY], rows[:, kin.O_FPSI]
         cm = self.params.camera
         if not cm.enabled:
@@ -140,9 +139,8 @@ class EmulatedDrones(RoomModel):
 
     def compiled_driver(self, n_slots: int, n_episodes: int):
         """:func:`visrl.flight.kinematics.drive` and :attr:`motion` when the frames are the exact
-        ray caster's (no camera noise model), else None; (re)allocates the flight log
-        (``motion.flight_log``: per drone and episode, flight time [s] from the first state
-        read to the episode's end, and stale frames) for ``n_episodes`` episodes."""
+        ray caster's, else None; (re)allocates the flight log (per drone and episode: flight time
+        [s] from the first state read to the episode's end, stale frames)."""
         if n_slots != self.n:  # the loop indexes the drones by slot
             raise ValueError(f"the model moves {self.n} drones; the loop needs one per slot ({n_slots})")
         self.motion = self.motion._replace(flight_log=np.zeros((self.n, max(1, n_episodes), 2)))
@@ -166,8 +164,7 @@ class EmulatedDrones(RoomModel):
         }
 
     def begin(self, runs, x, y, h):
-        """Put the listed drones at their start poses (after flying back) and take a fresh frame
-        (:func:`visrl.flight.kinematics.begin_one` per drone)."""
+        """Fly the listed drones back to their start poses and take a fresh frame."""
         runs = np.ascontiguousarray(runs, dtype=np.int64)
         n = runs.size
         x2, y2 = (np.array(np.broadcast_to(v, (n,)), dtype=np.float64) for v in (x, y))
@@ -177,9 +174,8 @@ class EmulatedDrones(RoomModel):
         return x2, y2, h, self.frame_counts(runs, rows), {"psi": rows[:, kin.O_PSI], "time": rows[:, kin.O_TIME]}
 
     def advance(self, runs, x, y, h, actions):
-        """Fly one action per listed drone (:func:`visrl.flight.kinematics.advance_one`);
-        return the pose, the wall hit and the counts of the frame the state is read from, plus
-        psi, time, duration, frame_age and stale. ``x``, ``y``, ``h`` must be the drones' own."""
+        """Fly one action per listed drone (``x``, ``y``, ``h`` must be the drones' own): the pose,
+        the wall hit, the counts of the frame the state is read from and the extras."""
         runs = np.ascontiguousarray(runs, dtype=np.int64)
         n = runs.size
         x2, y2, h2, hit = np.empty(n), np.empty(n), np.empty(n, dtype=np.int64), np.empty(n, dtype=bool)

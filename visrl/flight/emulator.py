@@ -1,13 +1,10 @@
 """Emulated flight test: train or validate seeded runs on drones that move, see and react like real ones.
 
-:func:`fly` runs a :class:`visrl.room.engine.RoomCondition` through the one room episode
-loop (:func:`visrl.room.loop.run_episodes`) with :class:`visrl.flight.drones.EmulatedDrones`
-as the model; the emulated flight differs from the simulation only through that model's
-kinematics and observation timing and through the loop hooks of :class:`FlightRecorder`
-(flight time, stale frames, the MAVLink logs of :mod:`visrl.flight.logwriter`).
-The parameters of every part are in :mod:`visrl.flight.params`;
-:meth:`visrl.flight.params.EmulatorParams.ideal` switches every part off and the flights
-then reproduce :mod:`visrl.room.engine` exactly (a test checks it).
+:func:`fly` runs a :class:`visrl.room.engine.RoomCondition` through the one room episode loop
+(:func:`visrl.room.loop.run_episodes`) with :class:`visrl.flight.drones.EmulatedDrones` as the
+model: the flight differs from the simulation only through that model's kinematics and
+observation timing, and with :meth:`visrl.flight.params.EmulatorParams.ideal` it reproduces
+:mod:`visrl.room.engine` exactly (a test checks it).
 """
 
 from __future__ import annotations
@@ -40,14 +37,11 @@ episodes, epsilon 0.6 raised by 0.05 every 10 episodes; the other fields as in t
 class FlightResult:
     """What :func:`fly` returns."""
 
-    frame: pd.DataFrame
-    """per (run, episode): steps, sum_abs_dq, return, n_states, success, flight_s, stale_frac"""
-    q: np.ndarray
-    """final Q-tables (n_runs, 1080, n_actions)"""
-    logs: list[Path]
-    """the MAVLink logs written (one per run), if asked"""
+    frame: pd.DataFrame  # per (run, episode): steps, sum_abs_dq, return, n_states, success, flight_s, stale_frac
+    q: np.ndarray  # final Q-tables (n_runs, 1080, n_actions)
+    logs: list[Path]  # the MAVLink logs written (one per run), if asked
+    # per step (with record_steps): run, episode, step, time, x, y, psi, action, state, reward, stale
     steps: pd.DataFrame | None = None
-    """per step (with record_steps): run, episode, step, time, x, y, psi, action, state, reward, stale"""
 
 
 def noise_streams(env_ss) -> list[np.random.SeedSequence]:

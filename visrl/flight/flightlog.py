@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from visrl.core.validation import check_choice, check_int, check_range
+from visrl.core.validation import check_choice, check_range
 from visrl.flight.logformats import (
     FlightLogError,
     NotThisFormat,
@@ -407,11 +407,7 @@ def wrap_angle(a):
 
 
 def read_log(
-    path: str | os.PathLike,
-    types: set[str] | None = None,
-    *,
-    time_budget_s: float | None = None,
-    max_messages: int | None = None,
+    path: str | os.PathLike, types: set[str] | None = None, *, time_budget_s: float | None = None
 ) -> FlightLog:
     """Read a MAVLink tlog, ArduPilot DataFlash log or PX4 ULog into a :class:`FlightLog`.
 
@@ -422,8 +418,6 @@ def read_log(
     """
     path = Path(path)
     types = None if types is None else set(types) | ALWAYS_KEPT
-    if max_messages is not None:
-        max_messages = check_int("max_messages", max_messages, 1)
     if not path.exists():
         raise FlightLogError(f"flight log {path} does not exist")
     if not path.is_file():
@@ -439,13 +433,13 @@ def read_log(
         time_budget_s = 60.0 + 20.0 * size / 1e6
     deadline = time.monotonic() + check_range("time_budget_s", time_budget_s, 0.0, 1e6, lo_open=True)
     if candidates == ["ulog"]:
-        stats, frames, info = read_ulog(path, types, deadline, max_messages)
+        stats, frames, info = read_ulog(path, types, deadline)
         return FlightLog(path, stats, {}, frames, info)
     tried: list[str] = []
     results: list[tuple[ReadStats, dict]] = []
     for fmt in candidates:
         try:
-            stats, rows = read_with_pymavlink(path, fmt, types, deadline, max_messages)
+            stats, rows = read_with_pymavlink(path, fmt, types, deadline)
         except NotThisFormat as exc:
             tried.append(f"{fmt}: {exc}")
             continue

@@ -210,7 +210,7 @@ def notes(chatter: io.StringIO) -> list[str]:
 
 
 def read_ulog(
-    path: Path, types: set[str] | None, deadline: float, max_messages: int | None
+    path: Path, types: set[str] | None, deadline: float
 ) -> tuple[ReadStats, dict[str, pd.DataFrame], dict[str, object]]:
     """(stats, a frame per topic, header info) of a PX4 ULog: a topic's first instance (``multi_id``
     0, the one the controllers use) with ``time`` [s since boot]; info: the header's strings and
@@ -228,15 +228,10 @@ def read_ulog(
     stats = ReadStats(path=str(path), format="ulog", reader_notes=notes(chatter))
     frames: dict[str, pd.DataFrame] = {}
     for data in ulog.data_list:
-        if data.multi_id != 0 or "timestamp" not in data.data:
+        n = len(data.data.get("timestamp", ()))
+        if data.multi_id != 0 or n == 0:
             continue
-        n = len(data.data["timestamp"])
-        if max_messages is not None and stats.n_messages + n > max_messages:
-            n = max_messages - stats.n_messages
-            stats.truncated = f"stopped at max_messages={max_messages}"
-        if n <= 0:
-            continue
-        cols = {k: np.asarray(v)[:n] for k, v in data.data.items()}
+        cols = {k: np.asarray(v) for k, v in data.data.items()}
         frame = pd.DataFrame(cols)
         frame.insert(0, "time", cols["timestamp"].astype(float) * 1e-6)
         frames[data.name] = frame
@@ -359,7 +354,7 @@ def _repaired_dataflash(raw: bytes, fmt: str) -> tuple[bytes, list[str]]:
 
 
 def read_with_pymavlink(
-    path: Path, fmt: str, types: set[str] | None, deadline: float, max_messages: int | None
+    path: Path, fmt: str, types: set[str] | None, deadline: float
 ) -> tuple[ReadStats, dict[str, list[dict]]]:
     """(stats, rows per message type) of one reader, :class:`NotThisFormat` when it yields nothing.
     A DataFlash log pymavlink cannot open or decode is read once more from a repaired copy.
@@ -367,7 +362,7 @@ def read_with_pymavlink(
     is_df = fmt.startswith("dataflash")
     chatter = io.StringIO()
     try:
-        stats, rows = _read_once(path, fmt, types, deadline, max_messages, chatter, [])
+        stats, rows = _read_once(path, fmt, types, deadline, chatter, [])
     except (_OpenFailed, UnicodeDecodeError) as exc:
         why = str(exc) if isinstance(exc, _OpenFailed) or not is_df else "undecodable bytes"
         fixed, changes = _repaired_dataflash(path.read_bytes(), fmt) if is_df else (b"", [])
@@ -377,7 +372,7 @@ def read_with_pymavlink(
             source = Path(tmp) / path.name
             source.write_bytes(fixed)
             try:
-                stats, rows = _read_once(source, fmt, types, deadline, max_messages, chatter, changes)
+                stats, rows = _read_once(source, fmt, types, deadline, chatter, changes)
             except (_OpenFailed, UnicodeDecodeError) as exc2:
                 raise NotThisFormat(f"{exc2} (also after: {'; '.join(changes)})") from None
         stats.path = str(path)
@@ -398,7 +393,7 @@ class _OpenFailed(Exception):
     """pymavlink's reader raised while opening (indexing) the file."""
 
 
-def _read_once(source: Path, fmt, types, deadline, max_messages, chatter, changes):
+def _read_once(source: Path, fmt, types, deadline, chatter, changes):
     stats = ReadStats(path=str(source), format=fmt, reader_notes=list(changes))
     rows: dict[str, list[dict]] = {}
     conn = None
@@ -409,7 +404,7 @@ def _read_once(source: Path, fmt, types, deadline, max_messages, chatter, change
             except Exception as exc:  # pymavlink raises anything from struct.error to IndexError on junk
                 raise _OpenFailed(f"{type(exc).__name__}: {exc}") from exc
             try:
-                _recv_all(conn, stats, rows, types, fmt.startswith("dataflash"), chatter, deadline, max_messages)
+                _recv_all(conn, stats, rows, types, fmt.startswith("dataflash"), chatter, deadline)
             finally:
                 try:
                     conn.close()
@@ -422,16 +417,13 @@ def _read_once(source: Path, fmt, types, deadline, max_messages, chatter, change
     return stats, rows
 
 
-def _recv_all(conn, stats: ReadStats, rows: dict, types, is_df: bool, chatter, deadline, max_messages) -> None:
+def _recv_all(conn, stats: ReadStats, rows: dict, types, is_df: bool, chatter, deadline) -> None:
     wanted = None
     if isinstance(conn, mavutil.mavmmaplog):  # it reads by its index only when given the types
         names = set(conn.name_to_id)
         wanted = (names & types) | {"HEARTBEAT"} if types is not None and names & types else names
     order = 0
     while True:
-        if max_messages is not None and stats.n_messages >= max_messages:
-            stats.truncated = f"stopped at max_messages={max_messages}"
-            break
         if (stats.n_messages + stats.bad_data) % 512 == 0 and time.monotonic() > deadline:
             stats.truncated = f"time budget exhausted after {stats.n_messages} messages"
             break

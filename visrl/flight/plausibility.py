@@ -63,7 +63,7 @@ class ImplausiblePositionWarning(UserWarning):
 
 
 def vehicle_class(log) -> tuple[str, str]:
-    """(one of :data:`VEHICLE_CLASSES`, the evidence) for a :class:`visrl.flight.flightlog.FlightLog`."""
+    """(one of :data:`VEHICLE_CLASSES`, the evidence) of a :class:`visrl.flight.flightlog.FlightLog`."""
     if log.has("HEARTBEAT"):
         hb = log.messages("HEARTBEAT")
         if "type" in hb.columns and len(hb):
