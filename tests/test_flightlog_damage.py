@@ -1,10 +1,9 @@
-"""Damage sweeps: one log of each experiment the project ships (the ten in ``data/flights`` are
-the same writer's output, with the same message types), every third-party real log of
-``../shared/data/flightlogs`` (tlogs, DataFlash binary and text, PX4 ULog) and the project's own
-DataFlash fixtures, cut at 25 offsets (10 for the shared logs beyond the first two, whose formats
-those and the fixtures already cover) and given seeded random byte flips. These cuts reach every
-line and branch of ``visrl/flight`` that the earlier sweep (all ten shipped logs, 50 and 15
-offsets, about 3.5 times the reads) reached: coverage.py, branch mode, gave the same set.
+"""Damage sweeps: one log of each experiment the project ships (the ten in ``data/flights`` are one
+writer's output with the same message types: the other eight add reads, not paths; coverage.py in
+branch mode gave the same lines and branches of ``visrl/flight`` with two as with ten), every
+third-party real log of ``../shared/data/flightlogs`` (tlogs, DataFlash binary and text, PX4 ULog)
+and the project's own DataFlash fixtures, cut at 50 offsets (15 for the shared logs beyond the first
+two, whose formats those and the fixtures already cover) and given seeded random byte flips.
 
 Each damaged copy must give frames or :class:`visrl.flight.flightlog.FlightLogError`: never
 another exception, never a hang (``read_log``'s wall-clock ``time_budget_s`` bounds every read;
@@ -36,8 +35,8 @@ from visrl.flight.logformats import ULOG_MAGIC
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = [ROOT / "data" / "flights" / name for name in ("train_run0.tlog", "val_ep060.tlog")]
-N_OFFSETS = 25
-N_OFFSETS_MORE = 10  # the shared folder's other logs (formats the first ones already cover get fewer cuts)
+N_OFFSETS = 50
+N_OFFSETS_MORE = 15  # the shared folder's other logs (formats the first ones already cover get fewer cuts)
 WINDOW = 8 * 1024
 WHOLE = 32 * 1024
 BUDGET_S = 5.0  # per read; far above what an undamaged 16 KiB window takes (pyulog can loop on a damaged one)
@@ -140,7 +139,7 @@ def test_damaged_logs_give_frames_or_flight_log_error(tmp_path_factory):
             copy.write_bytes(blob)
             try:
                 outcomes[_exercise(copy)] += 1
-                if i % 5 == 0:
+                if i % 10 == 0:
                     cal.calibrate([copy])  # calibration reports an unusable copy, never crashes
             except Exception as exc:  # the contract: FlightLogError or frames, nothing else
                 raise AssertionError(f"{src.name}, {what}: {type(exc).__name__}: {exc}") from exc
