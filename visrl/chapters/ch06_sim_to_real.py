@@ -9,13 +9,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 import pandas as pd
+from scipy import stats as st
 
 from visrl.analysis import blocks
 from visrl.analysis.blocks import final_block_size, summarize_runs
 from visrl.analysis.claims import Difference, NotTested, Outcome
 from visrl.core.notebook import PROJECT_ROOT
 from visrl.core.params import Int, NotebookParams, OptionalPath, derived, mode
-from visrl.core.stats import mean_ci, runs_needed_for_effect, t_quantile, t_sf, tost_from_summary
+from visrl.core.stats import mean_ci, runs_needed_for_effect
 from visrl.flight import calibration, emulator, flightlog, flights
 from visrl.flight.flightlog import real_log_dir
 from visrl.flight.params import EmulatorParams
@@ -363,12 +364,17 @@ class OffsetClaim:
             )
         d, sd, df = float(x.mean()), float(x.std(ddof=1)), x.size - 1
         se = sd / np.sqrt(x.size)
-        h = float(t_quantile(1 - alpha / 2, df) * se)
-        p = min(1.0, 2 * t_sf(abs(d) / se, df)) if se > 0 else (1.0 if d == 0 else 0.0)
+        h = float(st.t.ppf(1 - alpha / 2, df) * se)
+        p = min(1.0, 2 * float(st.t.sf(abs(d) / se, df))) if se > 0 else (1.0 if d == 0 else 0.0)
         text = f"{self.label} {d:+.2f} [{d - h:+.2f}, {d + h:+.2f}] steps per episode (n = {x.size} runs)"
         negligible = False
         if self.margin is not None:
-            p_tost = tost_from_summary(d, se, df, self.margin)
+            m = self.margin  # TOST: the larger of the two one-sided t p-values
+            p_tost = (
+                max(float(st.t.sf((d + m) / se, df)), float(st.t.sf((m - d) / se, df)))
+                if se > 0
+                else float(abs(d) >= m)
+            )
             negligible = p_tost < alpha
             text += f"; TOST |offset| < {self.margin:g}: p = {p_tost:.2g}"
         constant_ok = True
