@@ -109,8 +109,7 @@ class CalibrationReport:
                 gave = f"{r.hold_windows} hold windows, {r.commanded_turns} commanded turns"
                 out.append(f"{r.source}: used ({r.vehicle}; {gave})" + (f"; {r.note}" if r.note else ""))
             else:
-                why = r.note[len("not used: ") :] if r.note.startswith("not used: ") else r.note
-                out.append(f"{r.source}: not used: {why}")
+                out.append(f"{r.source}: not used: {r.note.removeprefix('not used: ')}")
         return out
 
 

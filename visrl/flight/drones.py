@@ -1,10 +1,6 @@
-"""The emulated drones: the room model flown by drones that move, see and react like real ones.
-
-:class:`EmulatedDrones` extends :class:`visrl.room.model.RoomModel` and overrides only how a
-drone moves and when it looks (see :mod:`visrl.flight.params` for every part and its
-defaults); the step rules, the encoder and the masks stay the room model's, so with
-:meth:`visrl.flight.params.EmulatorParams.ideal` the drones reproduce the simulated room.
-"""
+"""The emulated drones: the room model with only how a drone moves and when it looks overridden
+(the step rules, the encoder and the masks stay the room model's, so with
+:meth:`visrl.flight.params.EmulatorParams.ideal` the drones reproduce the simulated room)."""
 
 from __future__ import annotations
 
@@ -32,14 +28,13 @@ class EmulatedDrones(RoomModel):
     ``camera``, ``width``, ``height``, ``fov_deg``: the clean camera when ``params.camera`` is off;
     ``thresholds`` as :class:`visrl.room.model.RoomModel`).
 
-    It overrides :meth:`advance` (kinematics with errors, action timing, which frame the state is
-    read from) and :meth:`begin` (the fly-back to the start pose), both the compiled functions of
-    :mod:`visrl.flight.kinematics`, which the room loop also runs itself (:meth:`compiled_driver`).
-    State per drone: nominal heading index ``h`` (what the agent believes it commanded), heading
-    error ``e`` (actual heading ``h * 22.5 deg + e``), position, the flight clock, the frame clock's
-    phase and the current/previous action segments (for the pose at a frame's capture time). Steps
-    add psi (actual heading), time (when the state was read), duration (action + wait), frame_age
-    (read time minus capture time) and stale (the frame was captured before the motion ended).
+    :meth:`advance` and :meth:`begin` are the compiled functions of :mod:`visrl.flight.kinematics`,
+    which the room loop also runs itself (:meth:`compiled_driver`). Per drone: nominal heading
+    index ``h`` (what the agent believes it commanded), heading error ``e`` (actual heading
+    ``h * 22.5 deg + e``), position, flight clock, frame clock phase, current/previous action
+    segments (the pose at a frame's capture time). Steps add psi (actual heading), time (state
+    read), duration (action + wait), frame_age (read minus capture time) and stale (the frame
+    was captured before the motion ended).
     """
 
     def __init__(

@@ -1,11 +1,5 @@
-"""Emulated flight test: train or validate seeded runs on drones that move, see and react like real ones.
-
-:func:`fly` runs a :class:`visrl.room.engine.RoomCondition` through the one room episode loop
-(:func:`visrl.room.loop.run_episodes`) with :class:`visrl.flight.drones.EmulatedDrones` as the
-model: the flight differs from the simulation only through that model's kinematics and
-observation timing, and with :meth:`visrl.flight.params.EmulatorParams.ideal` it reproduces
-:mod:`visrl.room.engine` exactly (a test checks it).
-"""
+"""Emulated flight test: train or validate seeded runs on drones that move, see and react like real ones
+(the room's episode loop with :class:`visrl.flight.drones.EmulatedDrones` as its model)."""
 
 from __future__ import annotations
 

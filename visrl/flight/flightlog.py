@@ -261,20 +261,14 @@ class FlightLog:
 _EARTH_RADIUS_M = 6378137.0
 
 _LOCAL = {  # source: ((north, east, down), (v north, v east)) columns, logged units per metre (or m/s)
-    "LOCAL_POSITION_NED": (("x", "y", "z"), ("vx", "vy"), 1.0),
-    "vehicle_local_position": (("x", "y", "z"), ("vx", "vy"), 1.0),
-    "XKF1": (("PN", "PE", "PD"), ("VN", "VE"), 1.0),
-    "NKF1": (("PN", "PE", "PD"), ("VN", "VE"), 1.0),
-    "EKF1": (("PN", "PE", "PD"), ("VN", "VE"), 1.0),
+    **dict.fromkeys(("LOCAL_POSITION_NED", "vehicle_local_position"), (("x", "y", "z"), ("vx", "vy"), 1.0)),
+    **dict.fromkeys(("XKF1", "NKF1", "EKF1"), (("PN", "PE", "PD"), ("VN", "VE"), 1.0)),
     "NTUN": (("PosX", "PosY"), ("VelX", "VelY"), 100.0),  # cm from home; the height is CTUN's
 }
 _GEODETIC = {  # source: (latitude, longitude, degrees per unit, relative heights, absolute height, m per unit)
     "GLOBAL_POSITION_INT": ("lat", "lon", 1e-7, ("relative_alt",), "alt", 1e-3),
-    "GPS_RAW_INT": ("lat", "lon", 1e-7, (), "alt", 1e-3),
-    "vehicle_gps_position": ("lat", "lon", 1e-7, (), "alt", 1e-3),
-    "sensor_gps": ("lat", "lon", 1e-7, (), "alt", 1e-3),
-    "POS": ("Lat", "Lng", 1.0, ("RelAlt", "RAlt"), "Alt", 1.0),
-    "GPS": ("Lat", "Lng", 1.0, ("RelAlt", "RAlt"), "Alt", 1.0),
+    **dict.fromkeys(("GPS_RAW_INT", "vehicle_gps_position", "sensor_gps"), ("lat", "lon", 1e-7, (), "alt", 1e-3)),
+    **dict.fromkeys(("POS", "GPS"), ("Lat", "Lng", 1.0, ("RelAlt", "RAlt"), "Alt", 1.0)),
 }
 _PX4_DEGREES = ("latitude_deg", "longitude_deg", 1.0, (), "altitude_msl_m", 1.0)  # PX4 1.14+ GPS topics
 

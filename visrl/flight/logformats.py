@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import itertools
 import math
 import os
 import signal
@@ -111,10 +112,8 @@ def candidate_formats(path: str | os.PathLike) -> list[str]:
     if head.startswith(ULOG_MAGIC):
         return ["ulog"]
     out = []
-    for k, (_, tid, length, name, fmt, _) in enumerate(fmt_records(head)):
+    for _, tid, length, name, fmt, _ in itertools.islice(fmt_records(head), 256):
         name, fmt = name.split(b"\0", 1)[0], fmt.split(b"\0", 1)[0]
-        if k >= 256:
-            break
         if name.isalnum() and fmt and pymavlink_format(tid, name, length, fmt.decode("latin-1"), ""):
             out.append("dataflash-binary")
             break
@@ -127,14 +126,10 @@ class ReadTimeout(BaseException):
     """A read past its time budget (a ``BaseException``: pymavlink's ``except Exception`` cannot swallow it)."""
 
 
-def _main_thread() -> bool:
-    return threading.current_thread() is threading.main_thread()
-
-
 @contextlib.contextmanager
 def _alarms_blocked():
     """Hold SIGALRM back while restoring file descriptors (delivered once this exits)."""
-    can = hasattr(signal, "pthread_sigmask") and _main_thread()
+    can = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
     if can:
         signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
     try:
@@ -149,7 +144,7 @@ def time_budget(seconds: float):
     """Raise :class:`ReadTimeout` in the main thread after ``seconds`` (no-op elsewhere): pymavlink
     can loop forever on some damaged files (e.g. its DataFlash indexer on an FMT record declaring
     length 0), and so can pyulog. A timer already set by the caller is restored afterwards."""
-    if not (hasattr(signal, "setitimer") and _main_thread()):
+    if not (hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread()):
         yield
         return
 
@@ -406,10 +401,8 @@ def _read_once(source: Path, fmt, types, deadline, chatter, changes):
             try:
                 _recv_all(conn, stats, rows, types, fmt.startswith("dataflash"), chatter, deadline)
             finally:
-                try:
+                with contextlib.suppress(Exception):
                     conn.close()
-                except Exception:
-                    pass
     except ReadTimeout:
         if conn is None:
             raise NotThisFormat(f"time budget exhausted while opening the file ({fmt} reader)") from None

@@ -6,8 +6,7 @@ packet with pymavlink's MAVLink 2 dialect and writes the records itself. The aut
 (component 1) sends HEARTBEAT at 1 Hz, ATTITUDE and LOCAL_POSITION_NED; the onboard computer
 (component 191) the agent's records: NAMED_VALUE_INT ``episode`` (at episode start), ``step``,
 ``action``, ``state`` (the state acted on), NAMED_VALUE_FLOAT ``reward``, and STATUSTEXT
-``ep 3 start`` / ``ep 3 end steps 41 return -512.5 success 1``. :func:`write_flight_logs` writes
-the emulated flights' logs; :func:`visrl.flight.flightlog.read_log` reads them back.
+``ep 3 start`` / ``ep 3 end steps 41 return -512.5 success 1``.
 """
 
 from __future__ import annotations
