@@ -117,13 +117,6 @@ def test_commanded_turn_rate_recovered(tmp_path):
     assert 0.3 < math.degrees(p.yaw_settled_error_rad) < 0.8  # the 0.5 deg measurement noise
 
 
-def test_settings_are_checked():
-    with pytest.raises(ValueError, match="hold_speed_m_s"):
-        cal.CalibrationSettings(hold_speed_m_s=0.0)
-    with pytest.raises(ValueError, match="min_turn_deg"):
-        cal.CalibrationSettings(min_turn_deg=500.0)
-
-
 def test_bad_paths(tmp_path):
     with pytest.raises(fl.FlightLogError, match="does not exist"):
         cal.calibrate([tmp_path / "missing.tlog"])

@@ -141,8 +141,6 @@ def test_writer_rejects_bad_input(tmp_path):
         w.step(-1.0, 1, 0, 0, 0.0)
     with pytest.raises(ValueError, match="finite"):
         w.telemetry(0.0, np.nan, 0, 0, 0, 0, 0)
-    with pytest.raises(ValueError, match="heartbeat_hz"):
-        fl.FlightLogWriter(tmp_path / "y.tlog", heartbeat_hz=0.0)
 
 
 @pytest.mark.parametrize(

@@ -4,14 +4,14 @@ The emulated drone's position and heading noise is read off real logs here (any 
 :mod:`visrl.flight.flightlog` reads; only multicopters' or logs that do not say what they are):
 
 - hold windows: samples armed (:func:`armed_at`), airborne (:func:`ground_climb`) and slower than
-  ``hold_speed_m_s``, cut into ``hold_window_s`` windows; a line fitted to north, east and yaw
+  ``HOLD_SPEED_M_S``, cut into ``HOLD_WINDOW_S`` windows; a line fitted to north, east and yaw
   against time gives the *jitter* (residual std, pooled over windows by sample count) and the
   *drift* (slope);
 - commanded turns (a logged desired yaw, DataFlash ``ATT.DesYaw``): each jump of more than
-  ``min_turn_deg`` until the next (at most ``turn_window_s``) gives the slew rate (60 % of the turn
+  ``MIN_TURN_DEG`` until the next (at most ``TURN_WINDOW_S``) gives the slew rate (60 % of the turn
   over the time from 80 % to 20 % of the error left), the time constant (to 63 %), the overshoot
-  (as a fraction of the turn) and the settled error (std from ``settle_s`` after the 10 % point);
-- pilot turns (tlogs without a desired yaw): runs of ``|yawspeed| > pilot_turn_rate`` give each
+  (as a fraction of the turn) and the settled error (std from ``SETTLE_S`` after the 10 % point);
+- pilot turns (tlogs without a desired yaw): runs of ``|yawspeed| > PILOT_TURN_RATE`` give each
   turn's peak rate, reported beside (a pilot's stick is not the controller's limit).
 
 A log that gives nothing is not an error: ``report.logs`` has one row per log with a ``note``
@@ -32,7 +32,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from visrl.core.validation import check_range
 from visrl.flight.flightlog import POSITION_SOURCES, FlightLog, FlightLogError, read_log, real_log_paths, wrap_angle
 
 _CALIBRATION_TYPES = set(POSITION_SOURCES) | set(  # CTUN: the height beside NTUN positions
@@ -41,26 +40,14 @@ _CALIBRATION_TYPES = set(POSITION_SOURCES) | set(  # CTUN: the height beside NTU
 HOVERING_CLASSES = ("multicopter", "unknown")  # vehicle classes whose logs feed the statistics
 
 
-@dataclass(frozen=True)
-class CalibrationSettings:
-    """How hold windows and turns are detected (the module docstring)."""
-
-    hold_speed_m_s: float = 0.5  # horizontal speed below which the vehicle holds position
-    hold_window_s: float = 3.0  # length of the windows a hold is cut into (one linear fit each)
-    min_height_m: float = 1.0  # airborne: climb [m] above the height the vehicle had when armed
-    min_turn_deg: float = 20.0  # smallest jump of the desired yaw that counts as a commanded turn
-    turn_window_s: float = 15.0  # longest response window after a commanded turn
-    settle_s: float = 1.0  # the settled error is measured from this long after the 10 % point
-    pilot_turn_rate: float = math.radians(20.0)  # |yawspeed| [rad/s] above which a pilot turns
-
-    def __post_init__(self) -> None:
-        check_range("hold_speed_m_s", self.hold_speed_m_s, 0.0, 5.0, lo_open=True)
-        check_range("hold_window_s", self.hold_window_s, 1.0, 60.0)
-        check_range("min_height_m", self.min_height_m, 0.0, 50.0)
-        check_range("min_turn_deg", self.min_turn_deg, 1.0, 180.0)
-        check_range("turn_window_s", self.turn_window_s, 1.0, 120.0)
-        check_range("settle_s", self.settle_s, 0.0, 30.0)
-        check_range("pilot_turn_rate", self.pilot_turn_rate, 0.0, 10.0, lo_open=True)
+# how hold windows and turns are detected (the module docstring); no caller needs other values
+HOLD_SPEED_M_S = 0.5  # horizontal speed below which the vehicle holds position
+HOLD_WINDOW_S = 3.0  # length of the windows a hold is cut into (one linear fit each)
+MIN_HEIGHT_M = 1.0  # airborne: climb [m] above the height the vehicle had when armed
+MIN_TURN_DEG = 20.0  # smallest jump of the desired yaw that counts as a commanded turn
+TURN_WINDOW_S = 15.0  # longest response window after a commanded turn
+SETTLE_S = 1.0  # the settled error is measured from this long after the 10 % point
+PILOT_TURN_RATE = math.radians(20.0)  # |yawspeed| [rad/s] above which a pilot turns
 
 
 @dataclass(frozen=True)
@@ -206,7 +193,7 @@ def _detrended_std(t: np.ndarray, v: np.ndarray) -> tuple[float, float]:
     return float(np.sqrt(np.mean((v - v.mean() - slope * tc) ** 2))), slope
 
 
-def _holding(log: FlightLog, settings: CalibrationSettings) -> tuple[pd.DataFrame, np.ndarray, str]:
+def _holding(log: FlightLog) -> tuple[pd.DataFrame, np.ndarray, str]:
     """(trajectory, holding mask, why there is no hold sample or '')."""
     traj = log.trajectory()
     pos = log.positions(traj["position_source"].iloc[0])
@@ -222,28 +209,28 @@ def _holding(log: FlightLog, settings: CalibrationSettings) -> tuple[pd.DataFram
     if not armed.any():
         return traj, none, f"never armed ({evidence})"
     climb, no_ground = ground_climb(t, z, armed, arm_times)
-    airborne = climb > settings.min_height_m
-    holding = airborne & (np.hypot(vx, vy) < settings.hold_speed_m_s)
+    airborne = climb > MIN_HEIGHT_M
+    holding = airborne & (np.hypot(vx, vy) < HOLD_SPEED_M_S)
     why = ""
     if not airborne.any():
-        why = f"never airborne (a climb of more than {settings.min_height_m:g} m above the height at arming)"
+        why = f"never airborne (a climb of more than {MIN_HEIGHT_M:g} m above the height at arming)"
         if no_ground:
             why += f"; {no_ground} armed spans without a ground level (armed before the first position sample)"
     elif not holding.any():
-        why = f"never slower than {settings.hold_speed_m_s:g} m/s in the air"
+        why = f"never slower than {HOLD_SPEED_M_S:g} m/s in the air"
     return traj, holding, why
 
 
-def hold_windows(log: FlightLog, settings: CalibrationSettings = CalibrationSettings()) -> pd.DataFrame:
+def hold_windows(log: FlightLog) -> pd.DataFrame:
     """Hold windows of one log; ``attrs["why_none"]`` says why there are none."""
-    traj, holding, why = _holding(log, settings)
+    traj, holding, why = _holding(log)
     t = traj["time"].to_numpy()
     rows = []
     for a, b in runs(holding):
         start = a
         while start < b:
-            stop = start + int(np.searchsorted(t[start:b], t[start] + settings.hold_window_s))
-            if stop >= b and t[b - 1] - t[start] < settings.hold_window_s * 0.9:
+            stop = start + int(np.searchsorted(t[start:b], t[start] + HOLD_WINDOW_S))
+            if stop >= b and t[b - 1] - t[start] < HOLD_WINDOW_S * 0.9:
                 break  # the leftover is clearly shorter than a window (90 %: allow for the sample spacing)
             stop = min(stop, b)
             sl = slice(start, stop)
@@ -257,14 +244,12 @@ def hold_windows(log: FlightLog, settings: CalibrationSettings = CalibrationSett
             start = stop
     out = _frame(rows, HOLD_COLUMNS)
     if not len(out) and not why:
-        why = f"holds shorter than hold_window_s={settings.hold_window_s:g} s (or under 5 samples)"
+        why = f"holds shorter than hold_window_s={HOLD_WINDOW_S:g} s (or under 5 samples)"
     out.attrs["why_none"] = why if not len(out) else ""
     return out
 
 
-def commanded_turns(
-    log: FlightLog, settings: CalibrationSettings = CalibrationSettings(), t_ref: float | None = None
-) -> pd.DataFrame:
+def commanded_turns(log: FlightLog, t_ref: float | None = None) -> pd.DataFrame:
     """Responses to jumps of the desired yaw (``start``: seconds from ``t_ref``, default the first
     attitude sample); ``attrs["why_none"]`` says why there are none."""
 
@@ -286,18 +271,16 @@ def commanded_turns(
     if len(t) < 3:
         return none("fewer than 3 attitude samples with a desired yaw")
     t0 = t[0] if t_ref is None else t_ref
-    jumps = np.flatnonzero(np.abs(wrap_angle(np.diff(des))) > math.radians(settings.min_turn_deg)) + 1
+    jumps = np.flatnonzero(np.abs(wrap_angle(np.diff(des))) > math.radians(MIN_TURN_DEG)) + 1
     rows = []
     for i, k in enumerate(jumps):
-        stop = min(
-            jumps[i + 1] if i + 1 < len(jumps) else len(t), int(np.searchsorted(t, t[k] + settings.turn_window_s))
-        )
+        stop = min(jumps[i + 1] if i + 1 < len(jumps) else len(t), int(np.searchsorted(t, t[k] + TURN_WINDOW_S)))
         if stop - k < 5:
             continue
         err = wrap_angle(des[k:stop] - yaw[k:stop])
         tt = t[k:stop] - t[k]
         size = abs(err[0])
-        if size < math.radians(settings.min_turn_deg):
+        if size < math.radians(MIN_TURN_DEG):
             continue
         frac = err / err[0]  # 1 at the start, 0 on target, negative past it
         i80, i63, i20, i10 = (np.flatnonzero(frac <= level) for level in (0.8, 1 - 0.632, 0.2, 0.1))
@@ -306,23 +289,21 @@ def commanded_turns(
         dt = tt[i20[0]] - tt[i80[0]]
         rate = 0.6 * size / dt if dt > 0 else np.nan
         overshoot = max(0.0, float(-frac[i10[0] :].min()))
-        settled = err[tt >= tt[i10[0]] + settings.settle_s]
+        settled = err[tt >= tt[i10[0]] + SETTLE_S]
         settled_std = float(np.sqrt(np.mean(settled**2))) if len(settled) >= 3 else np.nan
         rows.append((log.path.name, t[k] - t0, size, rate, tt[i63[0]], overshoot, settled_std))  # TURN_COLUMNS
     out = _frame(rows, TURN_COLUMNS)
     if not len(out):
         return none(
-            f"the desired yaw never jumps by more than min_turn_deg={settings.min_turn_deg:g} deg"
+            f"the desired yaw never jumps by more than min_turn_deg={MIN_TURN_DEG:g} deg"
             if not len(jumps)
-            else f"no response to a desired-yaw jump reached its target within turn_window_s={settings.turn_window_s:g} s"
+            else f"no response to a desired-yaw jump reached its target within turn_window_s={TURN_WINDOW_S:g} s"
         )
     out.attrs["why_none"] = ""
     return out
 
 
-def pilot_turns(
-    log: FlightLog, settings: CalibrationSettings = CalibrationSettings(), t_ref: float | None = None
-) -> pd.DataFrame:
+def pilot_turns(log: FlightLog, t_ref: float | None = None) -> pd.DataFrame:
     """Runs of fast yawing in logs with ATTITUDE yawspeed (``start`` as in :func:`commanded_turns`)."""
     if log.is_dataflash or not log.has("ATTITUDE"):
         return pd.DataFrame(columns=PILOT_TURN_COLUMNS)
@@ -331,7 +312,7 @@ def pilot_turns(
     armed = armed_at(log, t)[0]
     t0 = t[0] if t_ref is None else t_ref
     rows = []
-    for a, b in runs((np.abs(rate) > settings.pilot_turn_rate) & armed):
+    for a, b in runs((np.abs(rate) > PILOT_TURN_RATE) & armed):
         if b - a < 2:
             continue
         change = float(yaw[b - 1] - yaw[max(a - 1, 0)])
@@ -354,9 +335,7 @@ def _median(s: pd.Series) -> float:
     return float(s.median()) if len(s) else float("nan")
 
 
-def calibrate(
-    paths: Sequence[str | Path] | None = None, settings: CalibrationSettings = CalibrationSettings()
-) -> CalibrationReport:
+def calibrate(paths: Sequence[str | Path] | None = None) -> CalibrationReport:
     """Motion-noise parameters from real logs (default: the third-party logs present); a log that
     cannot serve is not an error (its row in ``report.logs`` says why), a missing path is."""
     paths = [Path(p) for p in (real_log_paths() if paths is None else paths)]
@@ -392,7 +371,7 @@ def calibrate(
             continue
         trajs[log.path.name] = traj.assign(time=traj["time"] - traj["time"].iloc[0])
         t_ref = float(traj["time"].iloc[0])  # every start time counts from the first position sample
-        h, c, pt = hold_windows(log, settings), commanded_turns(log, settings, t_ref), pilot_turns(log, settings, t_ref)
+        h, c, pt = hold_windows(log), commanded_turns(log, t_ref), pilot_turns(log, t_ref)
         holds.append(h)
         turns.append(c)
         pturns.append(pt)

@@ -19,35 +19,24 @@ from pathlib import Path
 import numpy as np
 
 from visrl.core.io import atomic_path
-from visrl.core.validation import check_int, check_range
+from visrl.core.validation import check_range
 from visrl.flight.logformats import mavlink2
 
 AUTOPILOT_COMPONENT = 1  # MAV_COMP_ID_AUTOPILOT1: the emulated flight controller's telemetry
 AGENT_COMPONENT = 191  # MAV_COMP_ID_ONBOARD_COMPUTER: the learning agent's records
+START_UNIX_US = 1_767_225_600_000_000  # 2026-01-01T00:00:00Z: a fixed start keeps generated logs byte-identical
 
 
 class FlightLogWriter:
     """Collect one flight's telemetry and agent records (in any order, times in seconds since the
     flight's start), then write them as a MAVLink 2 tlog, sorted by time, atomically.
 
-    ``start_unix_s``: the record timestamps are ``start + t`` (a fixed default keeps generated logs
-    byte-identical); ``armed_from_s``: from then on the heartbeats carry the armed flag (before it:
-    disarmed, on the ground), so that a log can show its arming.
+    ``armed_from_s``: from then on the heartbeats carry the armed flag (before it: disarmed, on the
+    ground), so that a log can show its arming.
     """
 
-    def __init__(
-        self,
-        path: str | os.PathLike,
-        *,
-        start_unix_s: float = 1_767_225_600.0,  # 2026-01-01T00:00:00Z
-        system_id: int = 1,
-        heartbeat_hz: float = 1.0,
-        armed_from_s: float = 0.0,
-    ) -> None:
+    def __init__(self, path: str | os.PathLike, *, armed_from_s: float = 0.0) -> None:
         self.path = Path(path)
-        self.start_us = int(round(check_range("start_unix_s", start_unix_s, 0.0, 4.0e9) * 1e6))
-        self.system_id = check_int("system_id", system_id, 1, 255)
-        self.heartbeat_hz = check_range("heartbeat_hz", heartbeat_hz, 0.0, 100.0, lo_open=True)
         self.armed_from_us = int(round(check_range("armed_from_s", armed_from_s, 0.0, 1e6) * 1e6))
         self._records: list[tuple[int, int, object]] = []  # (t_us, component, message)
         self._t_end_us = 0
@@ -122,8 +111,7 @@ class FlightLogWriter:
         """Add the 1 Hz heartbeats, sort by time and write the tlog atomically; return its path."""
         if self._closed:
             return self.path
-        period_us = int(round(1e6 / self.heartbeat_hz))
-        for t_us in range(0, self._t_end_us + 1, period_us):
+        for t_us in range(0, self._t_end_us + 1, 1_000_000):  # 1 Hz
             hb = mavlink2.MAVLink_heartbeat_message(
                 mavlink2.MAV_TYPE_QUADROTOR,
                 mavlink2.MAV_AUTOPILOT_GENERIC,
@@ -137,12 +125,12 @@ class FlightLogWriter:
         order = sorted(range(len(self._records)), key=lambda i: self._records[i][0])
         with atomic_path(self.path) as tmp, open(tmp, "wb") as fh:
             links = {
-                comp: mavlink2.MAVLink(fh, srcSystem=self.system_id, srcComponent=comp)
+                comp: mavlink2.MAVLink(fh, srcSystem=1, srcComponent=comp)
                 for comp in (AUTOPILOT_COMPONENT, AGENT_COMPONENT)
             }
             for i in order:
                 t_us, comp, msg = self._records[i]
-                fh.write(struct.pack(">Q", self.start_us + t_us))
+                fh.write(struct.pack(">Q", START_UNIX_US + t_us))
                 links[comp].send(msg)
         self.path.chmod(0o644)  # the temp file was private; a finished log is an ordinary file
         self._closed = True
