@@ -1,7 +1,9 @@
-"""Damage sweeps: every log the project ships, every third-party real log of
-``../shared/data/flightlogs`` (tlogs, DataFlash binary and text, PX4 ULog) and the project's own
-DataFlash fixtures, cut at 50 offsets (15 for the shared logs beyond the first two, whose formats those
-and the fixtures already cover) and given seeded random byte flips.
+"""Damage sweeps: one log of each experiment the project ships (the ten in ``data/flights`` are one
+writer's output with the same message types: the other eight add reads, not paths; coverage.py in
+branch mode gave the same lines and branches of ``visrl/flight`` with two as with ten), every
+third-party real log of ``../shared/data/flightlogs`` (tlogs, DataFlash binary and text, PX4 ULog)
+and the project's own DataFlash fixtures, cut at 50 offsets (15 for the shared logs beyond the first
+two, whose formats those and the fixtures already cover) and given seeded random byte flips.
 
 Each damaged copy must give frames or :class:`visrl.flight.flightlog.FlightLogError`: never
 another exception, never a hang (``read_log``'s wall-clock ``time_budget_s`` bounds every read;
@@ -32,7 +34,7 @@ from visrl.flight import flightlog as fl
 from visrl.flight.logformats import ULOG_MAGIC
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = sorted((ROOT / "data" / "flights").glob("*.tlog"))
+SHIPPED = [ROOT / "data" / "flights" / name for name in ("train_run0.tlog", "val_ep060.tlog")]
 N_OFFSETS = 50
 N_OFFSETS_MORE = 15  # the shared folder's other logs (formats the first ones already cover get fewer cuts)
 WINDOW = 8 * 1024
@@ -125,7 +127,7 @@ def _sources(tmp_path_factory) -> list[Path]:
 
 @pytest.mark.slow
 def test_damaged_logs_give_frames_or_flight_log_error(tmp_path_factory):
-    assert len(SHIPPED) >= 10  # data/flights: train_run*.tlog, val_ep*.tlog
+    assert all(p.is_file() for p in SHIPPED)
     work = tmp_path_factory.mktemp("damaged")
     summary = {}
     for src in _sources(tmp_path_factory):

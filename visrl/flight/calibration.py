@@ -4,14 +4,14 @@ The emulated drone's position and heading noise is read off real logs here (any 
 :mod:`visrl.flight.flightlog` reads; only multicopters' or logs that do not say what they are):
 
 - hold windows: samples armed (:func:`armed_at`), airborne (:func:`ground_climb`) and slower than
-  ``hold_speed_m_s``, cut into ``hold_window_s`` windows; a line fitted to north, east and yaw
+  ``HOLD_SPEED_M_S``, cut into ``HOLD_WINDOW_S`` windows; a line fitted to north, east and yaw
   against time gives the *jitter* (residual std, pooled over windows by sample count) and the
   *drift* (slope);
 - commanded turns (a logged desired yaw, DataFlash ``ATT.DesYaw``): each jump of more than
-  ``min_turn_deg`` until the next (at most ``turn_window_s``) gives the slew rate (60 % of the turn
+  ``MIN_TURN_DEG`` until the next (at most ``TURN_WINDOW_S``) gives the slew rate (60 % of the turn
   over the time from 80 % to 20 % of the error left), the time constant (to 63 %), the overshoot
-  (as a fraction of the turn) and the settled error (std from ``settle_s`` after the 10 % point);
-- pilot turns (tlogs without a desired yaw): runs of ``|yawspeed| > pilot_turn_rate`` give each
+  (as a fraction of the turn) and the settled error (std from ``SETTLE_S`` after the 10 % point);
+- pilot turns (tlogs without a desired yaw): runs of ``|yawspeed| > PILOT_TURN_RATE`` give each
   turn's peak rate, reported beside (a pilot's stick is not the controller's limit).
 
 A log that gives nothing is not an error: ``report.logs`` has one row per log with a ``note``
@@ -32,7 +32,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from visrl.core.validation import check_range
 from visrl.flight.flightlog import POSITION_SOURCES, FlightLog, FlightLogError, read_log, real_log_paths, wrap_angle
 
 _CALIBRATION_TYPES = set(POSITION_SOURCES) | set(  # CTUN: the height beside NTUN positions
@@ -41,26 +40,14 @@ _CALIBRATION_TYPES = set(POSITION_SOURCES) | set(  # CTUN: the height beside NTU
 HOVERING_CLASSES = ("multicopter", "unknown")  # vehicle classes whose logs feed the statistics
 
 
-@dataclass(frozen=True)
-class CalibrationSettings:
-    """How hold windows and turns are detected (see the module docstring)."""
-
-    hold_speed_m_s: float = 0.5  # horizontal speed below which the vehicle holds position
-    hold_window_s: float = 3.0  # length of the windows a hold is cut into (one linear fit each)
-    min_height_m: float = 1.0  # airborne: climb [m] above the height the vehicle had when armed
-    min_turn_deg: float = 20.0  # smallest jump of the desired yaw that counts as a commanded turn
-    turn_window_s: float = 15.0  # longest response window after a commanded turn
-    settle_s: float = 1.0  # the settled error is measured from this long after the 10 % point
-    pilot_turn_rate: float = math.radians(20.0)  # |yawspeed| [rad/s] above which a pilot turns
-
-    def __post_init__(self) -> None:
-        check_range("hold_speed_m_s", self.hold_speed_m_s, 0.0, 5.0, lo_open=True)
-        check_range("hold_window_s", self.hold_window_s, 1.0, 60.0)
-        check_range("min_height_m", self.min_height_m, 0.0, 50.0)
-        check_range("min_turn_deg", self.min_turn_deg, 1.0, 180.0)
-        check_range("turn_window_s", self.turn_window_s, 1.0, 120.0)
-        check_range("settle_s", self.settle_s, 0.0, 30.0)
-        check_range("pilot_turn_rate", self.pilot_turn_rate, 0.0, 10.0, lo_open=True)
+# how hold windows and turns are detected (the module docstring); no caller needs other values
+HOLD_SPEED_M_S = 0.5  # horizontal speed below which the vehicle holds position
+HOLD_WINDOW_S = 3.0  # length of the windows a hold is cut into (one linear fit each)
+MIN_HEIGHT_M = 1.0  # airborne: climb [m] above the height the vehicle had when armed
+MIN_TURN_DEG = 20.0  # smallest jump of the desired yaw that counts as a commanded turn
+TURN_WINDOW_S = 15.0  # longest response window after a commanded turn
+SETTLE_S = 1.0  # the settled error is measured from this long after the 10 % point
+PILOT_TURN_RATE = math.radians(20.0)  # |yawspeed| [rad/s] above which a pilot turns
 
 
 @dataclass(frozen=True)
@@ -81,9 +68,6 @@ class MotionCalibration:
     pilot_turn_peak_rate_rad_s: float  # median per-turn peak |yawspeed| [rad/s] of pilot turns
     n_pilot_turns: int
 
-    def to_dict(self) -> dict:
-        return asdict(self)
-
 
 LOG_COLUMNS = "source format vehicle position_source hold_windows commanded_turns pilot_turns used note".split()
 HOLD_COLUMNS = ["source", "start", "duration", "n", "jitter_x", "jitter_y", "yaw_jitter", "drift"]
@@ -93,8 +77,7 @@ PILOT_TURN_COLUMNS = ["source", "start", "duration", "peak_rate", "change_rad"]
 
 @dataclass
 class CalibrationReport:
-    """The derived parameters plus the windows and turns they came from (one row each, columns
-    :data:`HOLD_COLUMNS`, :data:`TURN_COLUMNS`, :data:`PILOT_TURN_COLUMNS`)."""
+    """The derived parameters plus the windows and turns they came from (one row each)."""
 
     params: MotionCalibration
     holds: pd.DataFrame
@@ -102,25 +85,18 @@ class CalibrationReport:
     pilot_turns: pd.DataFrame
     trajectories: dict[str, pd.DataFrame] = field(default_factory=dict)  # per log, time from its first sample
     read_notes: dict[str, str] = field(default_factory=dict)  # each readable log's read summary
+    # one row per log: used (it gave a hold or a turn), note (why it gave no hold window or no
+    # commanded turn, or could not be used at all; empty when it gave both)
     logs: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=LOG_COLUMNS))
-    """One row per log given (:data:`LOG_COLUMNS`): used (it contributed a hold or a turn) and note
-    (why it gave no hold window or no commanded turn, or could not be used at all; empty when it
-    gave both)."""
-
-    def warnings(self) -> list[str]:
-        """One line per log note, e.g. ``x.log: no hold window (never airborne ...)``."""
-        return [f"{r.source}: {r.note}" for r in self.logs.itertuples() if r.note]
 
     def verdicts(self) -> list[str]:
-        """One line per log: used (with what it gave) or not used, and why."""
         out = []
         for r in self.logs.itertuples():
             if r.used:
                 gave = f"{r.hold_windows} hold windows, {r.commanded_turns} commanded turns"
                 out.append(f"{r.source}: used ({r.vehicle}; {gave})" + (f"; {r.note}" if r.note else ""))
             else:
-                why = r.note[len("not used: ") :] if r.note.startswith("not used: ") else r.note
-                out.append(f"{r.source}: not used: {why}")
+                out.append(f"{r.source}: not used: {r.note.removeprefix('not used: ')}")
         return out
 
 
@@ -132,8 +108,7 @@ seconds later, in the first navigation mode)."""
 
 def _arming_records(log: FlightLog):
     """(times, armed state, whether the records are events, evidence) of the log's first kind of
-    arming evidence, or None: the autopilot HEARTBEAT's armed flag, DataFlash ARM records or EV
-    arm/disarm events, ULog ``vehicle_status.arming_state``."""
+    arming evidence, or None."""
     if not log.is_dataflash and log.has("HEARTBEAT"):
         hb = log.messages("HEARTBEAT")
         if "src_component" in hb.columns:
@@ -173,9 +148,9 @@ def armed_at(log: FlightLog, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, str
 
 def ground_climb(t: np.ndarray, z: np.ndarray, armed: np.ndarray, arm_times: np.ndarray) -> tuple[np.ndarray, int]:
     """(climb [m] above the height at arming per sample, NaN outside armed spans or without a ground
-    level; armed spans without one). An estimator's height above its origin can drift by metres on
-    a parked vehicle: the ground level of an armed span is the last finite height before it, or
-    its first when the log shows the arming at most :data:`ARMING_GAP_S` before that sample."""
+    level; armed spans without one). An estimator's height can drift by metres on a parked vehicle:
+    the ground level of an armed span is the last finite height before it, or its first when the
+    log shows the arming at most :data:`ARMING_GAP_S` before that sample."""
     climb = np.full(len(t), np.nan)
     no_ground = 0
     for a, b in runs(armed):
@@ -194,14 +169,12 @@ def ground_climb(t: np.ndarray, z: np.ndarray, armed: np.ndarray, arm_times: np.
 
 def runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, stop) index pairs of the True runs of a boolean array."""
-    m = np.concatenate([[False], mask, [False]]).astype(int)
-    d = np.diff(m)
+    d = np.diff(np.concatenate([[False], mask, [False]]).astype(int))
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
 
 
 def _velocity(pos: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
-    """Horizontal velocity per position row: logged (``vn``, ``ve``) where the source has it, else
-    finite differences (over the unique times: a log can repeat a time)."""
+    """Logged (``vn``, ``ve``), else finite differences over the unique times (a log can repeat a time)."""
     vn, ve = pos["vn"].to_numpy(float), pos["ve"].to_numpy(float)
     if np.all(np.isfinite(vn)) and np.all(np.isfinite(ve)):
         return vn, ve
@@ -217,11 +190,10 @@ def _detrended_std(t: np.ndarray, v: np.ndarray) -> tuple[float, float]:
     """(residual std, slope) of a least-squares line through (t, v)."""
     tc = t - t.mean()
     slope = float(np.dot(tc, v - v.mean()) / np.dot(tc, tc)) if np.dot(tc, tc) > 0 else 0.0
-    resid = v - v.mean() - slope * tc
-    return float(np.sqrt(np.mean(resid**2))), slope
+    return float(np.sqrt(np.mean((v - v.mean() - slope * tc) ** 2))), slope
 
 
-def _holding(log: FlightLog, settings: CalibrationSettings) -> tuple[pd.DataFrame, np.ndarray, str]:
+def _holding(log: FlightLog) -> tuple[pd.DataFrame, np.ndarray, str]:
     """(trajectory, holding mask, why there is no hold sample or '')."""
     traj = log.trajectory()
     pos = log.positions(traj["position_source"].iloc[0])
@@ -237,28 +209,28 @@ def _holding(log: FlightLog, settings: CalibrationSettings) -> tuple[pd.DataFram
     if not armed.any():
         return traj, none, f"never armed ({evidence})"
     climb, no_ground = ground_climb(t, z, armed, arm_times)
-    airborne = climb > settings.min_height_m
-    holding = airborne & (np.hypot(vx, vy) < settings.hold_speed_m_s)
+    airborne = climb > MIN_HEIGHT_M
+    holding = airborne & (np.hypot(vx, vy) < HOLD_SPEED_M_S)
     why = ""
     if not airborne.any():
-        why = f"never airborne (a climb of more than {settings.min_height_m:g} m above the height at arming)"
+        why = f"never airborne (a climb of more than {MIN_HEIGHT_M:g} m above the height at arming)"
         if no_ground:
             why += f"; {no_ground} armed spans without a ground level (armed before the first position sample)"
     elif not holding.any():
-        why = f"never slower than {settings.hold_speed_m_s:g} m/s in the air"
+        why = f"never slower than {HOLD_SPEED_M_S:g} m/s in the air"
     return traj, holding, why
 
 
-def hold_windows(log: FlightLog, settings: CalibrationSettings = CalibrationSettings()) -> pd.DataFrame:
-    """Hold windows of one log; when there are none, ``attrs["why_none"]`` says why."""
-    traj, holding, why = _holding(log, settings)
+def hold_windows(log: FlightLog) -> pd.DataFrame:
+    """Hold windows of one log; ``attrs["why_none"]`` says why there are none."""
+    traj, holding, why = _holding(log)
     t = traj["time"].to_numpy()
     rows = []
     for a, b in runs(holding):
         start = a
         while start < b:
-            stop = start + int(np.searchsorted(t[start:b], t[start] + settings.hold_window_s))
-            if stop >= b and t[b - 1] - t[start] < settings.hold_window_s * 0.9:
+            stop = start + int(np.searchsorted(t[start:b], t[start] + HOLD_WINDOW_S))
+            if stop >= b and t[b - 1] - t[start] < HOLD_WINDOW_S * 0.9:
                 break  # the leftover is clearly shorter than a window (90 %: allow for the sample spacing)
             stop = min(stop, b)
             sl = slice(start, stop)
@@ -272,16 +244,14 @@ def hold_windows(log: FlightLog, settings: CalibrationSettings = CalibrationSett
             start = stop
     out = _frame(rows, HOLD_COLUMNS)
     if not len(out) and not why:
-        why = f"holds shorter than hold_window_s={settings.hold_window_s:g} s (or under 5 samples)"
+        why = f"holds shorter than hold_window_s={HOLD_WINDOW_S:g} s (or under 5 samples)"
     out.attrs["why_none"] = why if not len(out) else ""
     return out
 
 
-def commanded_turns(
-    log: FlightLog, settings: CalibrationSettings = CalibrationSettings(), t_ref: float | None = None
-) -> pd.DataFrame:
+def commanded_turns(log: FlightLog, t_ref: float | None = None) -> pd.DataFrame:
     """Responses to jumps of the desired yaw (``start``: seconds from ``t_ref``, default the first
-    attitude sample); when there are none, ``attrs["why_none"]`` says why."""
+    attitude sample); ``attrs["why_none"]`` says why there are none."""
 
     def none(why: str) -> pd.DataFrame:
         out = pd.DataFrame(columns=TURN_COLUMNS)
@@ -301,18 +271,16 @@ def commanded_turns(
     if len(t) < 3:
         return none("fewer than 3 attitude samples with a desired yaw")
     t0 = t[0] if t_ref is None else t_ref
-    jumps = np.flatnonzero(np.abs(wrap_angle(np.diff(des))) > math.radians(settings.min_turn_deg)) + 1
+    jumps = np.flatnonzero(np.abs(wrap_angle(np.diff(des))) > math.radians(MIN_TURN_DEG)) + 1
     rows = []
     for i, k in enumerate(jumps):
-        stop = min(
-            jumps[i + 1] if i + 1 < len(jumps) else len(t), int(np.searchsorted(t, t[k] + settings.turn_window_s))
-        )
+        stop = min(jumps[i + 1] if i + 1 < len(jumps) else len(t), int(np.searchsorted(t, t[k] + TURN_WINDOW_S)))
         if stop - k < 5:
             continue
         err = wrap_angle(des[k:stop] - yaw[k:stop])
         tt = t[k:stop] - t[k]
         size = abs(err[0])
-        if size < math.radians(settings.min_turn_deg):
+        if size < math.radians(MIN_TURN_DEG):
             continue
         frac = err / err[0]  # 1 at the start, 0 on target, negative past it
         i80, i63, i20, i10 = (np.flatnonzero(frac <= level) for level in (0.8, 1 - 0.632, 0.2, 0.1))
@@ -321,25 +289,22 @@ def commanded_turns(
         dt = tt[i20[0]] - tt[i80[0]]
         rate = 0.6 * size / dt if dt > 0 else np.nan
         overshoot = max(0.0, float(-frac[i10[0] :].min()))
-        settled = err[tt >= tt[i10[0]] + settings.settle_s]
+        settled = err[tt >= tt[i10[0]] + SETTLE_S]
         settled_std = float(np.sqrt(np.mean(settled**2))) if len(settled) >= 3 else np.nan
         rows.append((log.path.name, t[k] - t0, size, rate, tt[i63[0]], overshoot, settled_std))  # TURN_COLUMNS
     out = _frame(rows, TURN_COLUMNS)
     if not len(out):
         return none(
-            f"the desired yaw never jumps by more than min_turn_deg={settings.min_turn_deg:g} deg"
+            f"the desired yaw never jumps by more than min_turn_deg={MIN_TURN_DEG:g} deg"
             if not len(jumps)
-            else f"no response to a desired-yaw jump reached its target within turn_window_s={settings.turn_window_s:g} s"
+            else f"no response to a desired-yaw jump reached its target within turn_window_s={TURN_WINDOW_S:g} s"
         )
     out.attrs["why_none"] = ""
     return out
 
 
-def pilot_turns(
-    log: FlightLog, settings: CalibrationSettings = CalibrationSettings(), t_ref: float | None = None
-) -> pd.DataFrame:
-    """Runs of fast yawing in logs with ATTITUDE yawspeed (pilot or autopilot, no desired yaw;
-    ``start``: seconds from ``t_ref``, default the first attitude sample)."""
+def pilot_turns(log: FlightLog, t_ref: float | None = None) -> pd.DataFrame:
+    """Runs of fast yawing in logs with ATTITUDE yawspeed (``start`` as in :func:`commanded_turns`)."""
     if log.is_dataflash or not log.has("ATTITUDE"):
         return pd.DataFrame(columns=PILOT_TURN_COLUMNS)
     att = log.attitude()
@@ -347,7 +312,7 @@ def pilot_turns(
     armed = armed_at(log, t)[0]
     t0 = t[0] if t_ref is None else t_ref
     rows = []
-    for a, b in runs((np.abs(rate) > settings.pilot_turn_rate) & armed):
+    for a, b in runs((np.abs(rate) > PILOT_TURN_RATE) & armed):
         if b - a < 2:
             continue
         change = float(yaw[b - 1] - yaw[max(a - 1, 0)])
@@ -370,14 +335,9 @@ def _median(s: pd.Series) -> float:
     return float(s.median()) if len(s) else float("nan")
 
 
-def calibrate(
-    paths: Sequence[str | Path] | None = None, settings: CalibrationSettings = CalibrationSettings()
-) -> CalibrationReport:
-    """Derive motion-noise parameters from real logs (default: the third-party logs present).
-
-    A log that cannot serve is not an error: its row in ``report.logs`` says why. Raises
-    :class:`FlightLogError` for a path that does not exist and ``ValueError`` for no log at all.
-    """
+def calibrate(paths: Sequence[str | Path] | None = None) -> CalibrationReport:
+    """Motion-noise parameters from real logs (default: the third-party logs present); a log that
+    cannot serve is not an error (its row in ``report.logs`` says why), a missing path is."""
     paths = [Path(p) for p in (real_log_paths() if paths is None else paths)]
     if not paths:
         raise ValueError(
@@ -411,7 +371,7 @@ def calibrate(
             continue
         trajs[log.path.name] = traj.assign(time=traj["time"] - traj["time"].iloc[0])
         t_ref = float(traj["time"].iloc[0])  # every start time counts from the first position sample
-        h, c, pt = hold_windows(log, settings), commanded_turns(log, settings, t_ref), pilot_turns(log, settings, t_ref)
+        h, c, pt = hold_windows(log), commanded_turns(log, t_ref), pilot_turns(log, t_ref)
         holds.append(h)
         turns.append(c)
         pturns.append(pt)
@@ -419,9 +379,10 @@ def calibrate(
         why = [f"no hold window ({h.attrs.get('why_none') or 'none found'})"] if not len(h) else []
         why += [f"no commanded turn ({c.attrs.get('why_none') or 'none found'})"] if not len(c) else []
         row["note"] = "; ".join(why)
-    holds_df = pd.concat(holds or [pd.DataFrame(columns=HOLD_COLUMNS)], ignore_index=True)
-    turns_df = pd.concat(turns or [pd.DataFrame(columns=TURN_COLUMNS)], ignore_index=True)
-    pturns_df = pd.concat(pturns or [pd.DataFrame(columns=PILOT_TURN_COLUMNS)], ignore_index=True)
+    holds_df, turns_df, pturns_df = (
+        pd.concat(f or [pd.DataFrame(columns=c)], ignore_index=True)
+        for f, c in ((holds, HOLD_COLUMNS), (turns, TURN_COLUMNS), (pturns, PILOT_TURN_COLUMNS))
+    )
     n = holds_df["n"] if len(holds_df) else pd.Series(dtype=float)
     nan = float("nan")
     jitter = np.sqrt(0.5 * (_pooled_rms(holds_df["jitter_x"], n) ** 2 + _pooled_rms(holds_df["jitter_y"], n) ** 2))
@@ -458,7 +419,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(note)
     for verdict in report.verdicts():
         print(verdict)
-    print(json.dumps(report.params.to_dict(), indent=2))
+    print(json.dumps(asdict(report.params), indent=2))
     return 0 if report.logs["used"].any() else 2
 
 

@@ -1,10 +1,6 @@
-"""The emulated drones: the room model flown by drones that move, see and react like real ones.
-
-:class:`EmulatedDrones` extends :class:`visrl.room.model.RoomModel` and overrides only how a
-drone moves and when it looks (see :mod:`visrl.flight.params` for every part and its
-defaults); the step rules, the encoder and the masks stay the room model's, so with
-:meth:`visrl.flight.params.EmulatorParams.ideal` the drones reproduce the simulated room.
-"""
+"""The emulated drones: the room model with only how a drone moves and when it looks overridden
+(the step rules, the encoder and the masks stay the room model's, so with
+:meth:`visrl.flight.params.EmulatorParams.ideal` the drones reproduce the simulated room)."""
 
 from __future__ import annotations
 
@@ -27,36 +23,18 @@ TURN_RAD, N_UNIFORMS = kin.TURN_RAD, kin.N_UNIFORMS
 
 
 class EmulatedDrones(RoomModel):
-    """The room task flown by ``n`` emulated drones at once (one per run).
+    """The room task flown by ``n`` emulated drones at once (one per run, each with its
+    ``noise_seeds`` stream; ``task``, ``actions``, ``reward`` as :class:`visrl.room.env.RoomEnv`;
+    ``camera``, ``width``, ``height``, ``fov_deg``: the clean camera when ``params.camera`` is off;
+    ``thresholds`` as :class:`visrl.room.model.RoomModel`).
 
-    A :class:`visrl.room.model.RoomModel` whose drones move and look like real ones: it
-    overrides :meth:`advance` (kinematics with errors, action timing, which frame the state
-    is read from) and :meth:`begin` (the fly-back to the start pose), both the compiled
-    functions of :mod:`visrl.flight.kinematics`, which the room loop also runs itself
-    (:meth:`compiled_driver`); the step rules, encoder and masks are the room model's.
-
-    State per drone: nominal heading index ``h`` (what the agent believes it commanded),
-    heading error ``e`` (actual compass heading ``h * 22.5 deg + e``), position, the flight
-    clock, the frame clock's phase and the current/previous action segments (for the pose at
-    a frame's capture time). :meth:`start` and :meth:`step` take the drones to act on as
-    ``runs=`` (their poses must be the drones' own, ``x[runs]`` ...) and add the keys psi
-    (actual heading), time (when the state was read), duration (action + wait), frame_age
-    (read time minus capture time) and stale (the frame was captured before the action's
-    motion ended, so it shows another pose than the one the drone ended in).
-
-    Parameters
-    ----------
-    task, actions, reward:
-        As :class:`visrl.room.env.RoomEnv`.
-    params:
-        :class:`visrl.flight.params.EmulatorParams`.
-    noise_seeds:
-        One ``SeedSequence`` per drone for the emulator's draws (and camera noise).
-    camera, width, height, fov_deg:
-        The clean camera used when ``params.camera`` is off.
-    thresholds:
-        The encoder's :class:`visrl.vision.encoder.Thresholds` at 800 x 600, scaled with the
-        camera's W x H (None: the simulation's; see :class:`visrl.room.model.RoomModel`).
+    :meth:`advance` and :meth:`begin` are the compiled functions of :mod:`visrl.flight.kinematics`,
+    which the room loop also runs itself (:meth:`compiled_driver`). Per drone: nominal heading
+    index ``h`` (what the agent believes it commanded), heading error ``e`` (actual heading
+    ``h * 22.5 deg + e``), position, flight clock, frame clock phase, current/previous action
+    segments (the pose at a frame's capture time). Steps add psi (actual heading), time (state
+    read), duration (action + wait), frame_age (read minus capture time) and stale (the frame
+    was captured before the motion ended).
     """
 
     def __init__(
@@ -80,11 +58,10 @@ class EmulatedDrones(RoomModel):
         check_choice("actions", actions, ACTION_SETS)
         check_choice("reward", reward, REWARDS)
         check_choice("camera", camera, KINDS)
-        n = len(noise_seeds)
-        check_int("number of drones", n, min_value=1)
-        self.n = n
-        streams = [np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (0,)) for ss in noise_seeds]
-        cam_streams = [np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (1,)) for ss in noise_seeds]
+        self.n = n = check_int("number of drones", len(noise_seeds), min_value=1)
+        streams, cam_streams = (
+            [np.random.SeedSequence(ss.entropy, spawn_key=(*ss.spawn_key, k)) for ss in noise_seeds] for k in (0, 1)
+        )
         keys = stream_keys(streams)
         cm = self.params.camera
         if cm.enabled:
@@ -136,7 +113,6 @@ class EmulatedDrones(RoomModel):
         self.prev_dpsi = self.state[:, kin.S_PREV_DPSI]
         self.phase[:] = [counter_uniform(k, 0) / self.params.perception.frame_hz for k in keys]
 
-    # -- helpers -----------------------------------------------------------------------------
     def psi(self, runs=None):
         """Actual compass heading [rad] (0 = North, clockwise)."""
         h = self.h if runs is None else self.h[runs]
@@ -144,8 +120,7 @@ class EmulatedDrones(RoomModel):
         return h * kin.TURN_RAD + e
 
     def frame_counts(self, runs, rows) -> np.ndarray:
-        """Counts of the frames in ``rows`` (the listed drones' rows of :attr:`last`): the
-        pose each was captured at and, for a noisy camera, the light at its time."""
+        """Counts of the frames in ``rows`` (the listed drones' rows of :attr:`last`)."""
         fx, fy, fpsi = rows[:, kin.O_FX], rows[:, kin.O_FY], rows[:, kin.O_FPSI]
         cm = self.params.camera
         if not cm.enabled:
@@ -159,9 +134,8 @@ class EmulatedDrones(RoomModel):
 
     def compiled_driver(self, n_slots: int, n_episodes: int):
         """:func:`visrl.flight.kinematics.drive` and :attr:`motion` when the frames are the exact
-        ray caster's (no camera noise model), else None; (re)allocates the flight log
-        (``motion.flight_log``: per drone and episode, flight time [s] from the first state
-        read to the episode's end, and stale frames) for ``n_episodes`` episodes."""
+        ray caster's, else None; (re)allocates the flight log (per drone and episode: flight time
+        [s] from the first state read to the episode's end, stale frames)."""
         if n_slots != self.n:  # the loop indexes the drones by slot
             raise ValueError(f"the model moves {self.n} drones; the loop needs one per slot ({n_slots})")
         self.motion = self.motion._replace(flight_log=np.zeros((self.n, max(1, n_episodes), 2)))
@@ -184,10 +158,8 @@ class EmulatedDrones(RoomModel):
             "stale": rows[:, kin.O_STALE] != 0,
         }
 
-    # -- episode start --------------------------------------------------------------------------
     def begin(self, runs, x, y, h):
-        """Put the listed drones at their start poses (after flying back) and take a fresh frame
-        (:func:`visrl.flight.kinematics.begin_one` per drone)."""
+        """Fly the listed drones back to their start poses and take a fresh frame."""
         runs = np.ascontiguousarray(runs, dtype=np.int64)
         n = runs.size
         x2, y2 = (np.array(np.broadcast_to(v, (n,)), dtype=np.float64) for v in (x, y))
@@ -196,11 +168,9 @@ class EmulatedDrones(RoomModel):
         rows = self.last[runs]
         return x2, y2, h, self.frame_counts(runs, rows), {"psi": rows[:, kin.O_PSI], "time": rows[:, kin.O_TIME]}
 
-    # -- one step ---------------------------------------------------------------------------------
     def advance(self, runs, x, y, h, actions):
-        """Fly one action per listed drone (:func:`visrl.flight.kinematics.advance_one`);
-        return the pose, the wall hit and the counts of the frame the state is read from, plus
-        psi, time, duration, frame_age and stale. ``x``, ``y``, ``h`` must be the drones' own."""
+        """Fly one action per listed drone (``x``, ``y``, ``h`` must be the drones' own): the pose,
+        the wall hit, the counts of the frame the state is read from and the extras."""
         runs = np.ascontiguousarray(runs, dtype=np.int64)
         n = runs.size
         x2, y2, h2, hit = np.empty(n), np.empty(n), np.empty(n, dtype=np.int64), np.empty(n, dtype=bool)

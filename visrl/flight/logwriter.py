@@ -6,8 +6,7 @@ packet with pymavlink's MAVLink 2 dialect and writes the records itself. The aut
 (component 1) sends HEARTBEAT at 1 Hz, ATTITUDE and LOCAL_POSITION_NED; the onboard computer
 (component 191) the agent's records: NAMED_VALUE_INT ``episode`` (at episode start), ``step``,
 ``action``, ``state`` (the state acted on), NAMED_VALUE_FLOAT ``reward``, and STATUSTEXT
-``ep 3 start`` / ``ep 3 end steps 41 return -512.5 success 1``. :func:`write_flight_logs` writes
-the emulated flights' logs; :func:`visrl.flight.flightlog.read_log` reads them back.
+``ep 3 start`` / ``ep 3 end steps 41 return -512.5 success 1``.
 """
 
 from __future__ import annotations
@@ -20,37 +19,24 @@ from pathlib import Path
 import numpy as np
 
 from visrl.core.io import atomic_path
-from visrl.core.validation import check_int, check_range
+from visrl.core.validation import check_range
 from visrl.flight.logformats import mavlink2
 
 AUTOPILOT_COMPONENT = 1  # MAV_COMP_ID_AUTOPILOT1: the emulated flight controller's telemetry
 AGENT_COMPONENT = 191  # MAV_COMP_ID_ONBOARD_COMPUTER: the learning agent's records
+START_UNIX_US = 1_767_225_600_000_000  # 2026-01-01T00:00:00Z: a fixed start keeps generated logs byte-identical
 
 
 class FlightLogWriter:
-    """Collect one flight's telemetry and agent records, then write a MAVLink 2 tlog.
+    """Collect one flight's telemetry and agent records (in any order, times in seconds since the
+    flight's start), then write them as a MAVLink 2 tlog, sorted by time, atomically.
 
-    Records can be added in any order (times in seconds since the flight's start); :meth:`close`
-    sorts them by time (stable), numbers each component's packets in sequence and writes the file
-    atomically. ``start_unix_s``: the record timestamps are ``start + t`` (a fixed default keeps
-    generated logs byte-identical); ``system_id``: the vehicle's MAVLink id; ``heartbeat_hz``: the
-    autopilot HEARTBEAT rate; ``armed_from_s``: from then on the heartbeats carry the armed flag
-    (before it: disarmed, on the ground), so that a log can show its arming.
+    ``armed_from_s``: from then on the heartbeats carry the armed flag (before it: disarmed, on the
+    ground), so that a log can show its arming.
     """
 
-    def __init__(
-        self,
-        path: str | os.PathLike,
-        *,
-        start_unix_s: float = 1_767_225_600.0,  # 2026-01-01T00:00:00Z
-        system_id: int = 1,
-        heartbeat_hz: float = 1.0,
-        armed_from_s: float = 0.0,
-    ) -> None:
+    def __init__(self, path: str | os.PathLike, *, armed_from_s: float = 0.0) -> None:
         self.path = Path(path)
-        self.start_us = int(round(check_range("start_unix_s", start_unix_s, 0.0, 4.0e9) * 1e6))
-        self.system_id = check_int("system_id", system_id, 1, 255)
-        self.heartbeat_hz = check_range("heartbeat_hz", heartbeat_hz, 0.0, 100.0, lo_open=True)
         self.armed_from_us = int(round(check_range("armed_from_s", armed_from_s, 0.0, 1e6) * 1e6))
         self._records: list[tuple[int, int, object]] = []  # (t_us, component, message)
         self._t_end_us = 0
@@ -94,7 +80,6 @@ class FlightLogWriter:
             )
 
     def named_int(self, t: float, name: str, value: int) -> None:
-        """NAMED_VALUE_INT from the onboard computer."""
         self._named(t, name, int(value), mavlink2.MAVLink_named_value_int_message)
 
     def _named(self, t: float, name: str, value, message) -> None:
@@ -104,34 +89,29 @@ class FlightLogWriter:
         self._add(t, AGENT_COMPONENT, message(self._boot_ms(t), raw, value))
 
     def status(self, t: float, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
-        """STATUSTEXT (at most 50 characters) from the onboard computer."""
         raw = text.encode("ascii")
         if len(raw) > 50:
             raise ValueError(f"text must be at most 50 ASCII characters (STATUSTEXT); got {text!r}")
         self._add(t, AGENT_COMPONENT, mavlink2.MAVLink_statustext_message(severity, raw, 0, 0))
 
     def episode_start(self, t: float, episode: int) -> None:
-        """STATUSTEXT ``ep N start`` and NAMED_VALUE_INT ``episode``."""
         self.status(t, f"ep {int(episode)} start")
         self.named_int(t, "episode", episode)
 
     def step(self, t: float, step: int, action: int, state: int, reward: float) -> None:
-        """One agent step: NAMED_VALUE_INT step, action, state and NAMED_VALUE_FLOAT reward."""
         self.named_int(t, "step", step)
         self.named_int(t, "action", action)
         self.named_int(t, "state", state)
         self._named(t, "reward", float(reward), mavlink2.MAVLink_named_value_float_message)
 
     def episode_end(self, t: float, episode: int, steps: int, ret: float, success: bool) -> None:
-        """STATUSTEXT ``ep N end steps S return R success 0|1``."""
         self.status(t, f"ep {int(episode)} end steps {int(steps)} return {float(ret):.1f} success {int(bool(success))}")
 
     def close(self) -> Path:
         """Add the 1 Hz heartbeats, sort by time and write the tlog atomically; return its path."""
         if self._closed:
             return self.path
-        period_us = int(round(1e6 / self.heartbeat_hz))
-        for t_us in range(0, self._t_end_us + 1, period_us):
+        for t_us in range(0, self._t_end_us + 1, 1_000_000):  # 1 Hz
             hb = mavlink2.MAVLink_heartbeat_message(
                 mavlink2.MAV_TYPE_QUADROTOR,
                 mavlink2.MAV_AUTOPILOT_GENERIC,
@@ -145,12 +125,12 @@ class FlightLogWriter:
         order = sorted(range(len(self._records)), key=lambda i: self._records[i][0])
         with atomic_path(self.path) as tmp, open(tmp, "wb") as fh:
             links = {
-                comp: mavlink2.MAVLink(fh, srcSystem=self.system_id, srcComponent=comp)
+                comp: mavlink2.MAVLink(fh, srcSystem=1, srcComponent=comp)
                 for comp in (AUTOPILOT_COMPONENT, AGENT_COMPONENT)
             }
             for i in order:
                 t_us, comp, msg = self._records[i]
-                fh.write(struct.pack(">Q", self.start_us + t_us))
+                fh.write(struct.pack(">Q", START_UNIX_US + t_us))
                 links[comp].send(msg)
         self.path.chmod(0o644)  # the temp file was private; a finished log is an ordinary file
         self._closed = True
@@ -161,16 +141,11 @@ class FlightLogWriter:
 def write_flight_logs(
     paths, seg_rows, events, returns: np.ndarray, clock: np.ndarray, telemetry_hz: float
 ) -> list[Path]:
-    """One tlog per run: telemetry sampled from the flown segments, plus the agent's records.
-
-    ``seg_rows``: (runs, segments (k, 7), yaw changes (k,)) per start and step, as
-    :class:`visrl.flight.drones.EmulatedDrones` keeps them; ``events``: (run, time, kind, payload),
-    kind "start" (episode), "step" (step, action, state, reward) or "end" (episode, steps,
-    success); ``returns`` (runs, episodes); ``clock``: each run's flight time at the end.
-    """
-    runs_all = np.concatenate([r for r, _, _ in seg_rows])
-    segs = np.concatenate([sg for _, sg, _ in seg_rows])
-    dpsis = np.concatenate([d for _, _, d in seg_rows])
+    """One tlog per run: telemetry sampled from the flown segments (``seg_rows``: runs, segments
+    (k, 7), yaw changes (k,) per start and step, as :class:`visrl.flight.drones.EmulatedDrones`
+    keeps them), plus the agent's ``events`` (run, time, kind, payload) of
+    :class:`visrl.flight.emulator.FlightRecorder`; ``clock``: each run's flight time at the end."""
+    runs_all, segs, dpsis = (np.concatenate(col) for col in zip(*seg_rows))
     out = []
     for i, path in enumerate(paths):
         sel = runs_all == i
