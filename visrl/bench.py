@@ -24,7 +24,7 @@ import numpy as np
 SECTIONS = {
     "gridworld": "visrl.gridworld.bench",
     "camera": "visrl.vision.cameras.bench",
-    "room": "visrl.room.engine",
+    "room": "visrl.room.bench",
     "flight": "visrl.flight.emulator",
     "noisy_camera": "visrl.vision.noisy_camera",
     "dask": "visrl.analysis.experiments",

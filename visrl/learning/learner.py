@@ -169,7 +169,11 @@ def _select_batch(learner, runs, rows, mask, eps, unseen_random, out) -> None:
         learner.counters[i] = c + 2
 
 
-@njit(cache=True)
+# select_one and update_one are declared inline: numba copies them into each compiled loop that
+# calls them (the room's, the gridworld's), which is what those loops need for speed (called as
+# separate compiled functions they made a gridworld step about 1.3 times slower); from Python
+# they are ordinary compiled functions.
+@njit(cache=True, inline="always")
 def select_one(q, row, mask, epsilon, u0, u1, touched, ties_random=False):
     """Epsilon-greedy action of one run in Q-table row ``row`` of ``q`` (rows, actions):
     greedy when ``u0 < epsilon`` and ``touched`` (the unseen-state rule), else the k-th
@@ -213,7 +217,7 @@ def select_one(q, row, mask, epsilon, u0, u1, touched, ties_random=False):
     return n_act - 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def update_one(
     qflat, touched, seen, row, row2, a, reward, terminal, next_mask, alpha, gamma, n_act, sarsa, next_action
 ):
