@@ -50,7 +50,7 @@ def condition_grid(
     axes = {"task": list(tasks), "start": list(starts), "actions": list(actions)}
     axes.update({k: list(v) for k, v in fields.items() if isinstance(v, (list, tuple))})
     shared = {k: v for k, v in fields.items() if k not in axes}
-    return [RoomCondition(**dict(zip(axes, combo)), **shared).resolved() for combo in itertools.product(*axes.values())]
+    return [RoomCondition(**dict(zip(axes, combo)), **shared) for combo in itertools.product(*axes.values())]
 
 
 def _cached(path: Path | None) -> ExperimentResult | None:

@@ -312,7 +312,7 @@ def time_ratio_study(
     frames = []
     for ai, acts in enumerate(actions):
         c = RoomCondition(task="one_goal", actions=acts, start="fixed", seed_key=900 + ai)
-        last = (c.resolved().n_episodes - 1,)
+        last = (c.n_episodes - 1,)
         res = train(
             [c], n_runs, seed, width=width, height=width * 3 // 4, record_runs=range(n_runs), record_episodes=last
         )

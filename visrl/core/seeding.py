@@ -34,17 +34,16 @@ def run_seed_sequences(seed: int, n_runs: int, condition: int = 0) -> list[np.ra
     return np.random.SeedSequence(seed, spawn_key=(condition,)).spawn(n_runs)
 
 
-def split_run_seed(ss: np.random.SeedSequence) -> tuple[np.random.SeedSequence, np.random.SeedSequence]:
-    """Split a run's ``SeedSequence`` into (agent stream, env stream).
+def child_seed(ss: np.random.SeedSequence, *key: int) -> np.random.SeedSequence:
+    """The child of ``ss`` with spawn key ``ss.spawn_key + key``: the one derivation of a
+    stream's sub-streams. ``spawn`` advances the parent's child counter, so this derives the
+    child from the parent's entropy and spawn key instead: calling it twice gives the same child."""
+    return np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + key, pool_size=ss.pool_size)
 
-    ``spawn`` advances the parent's child counter, so this derives the children from the
-    parent's entropy and spawn key instead: calling it twice gives the same pair.
-    """
-    key = tuple(ss.spawn_key)
-    return (
-        np.random.SeedSequence(ss.entropy, spawn_key=key + (0,), pool_size=ss.pool_size),
-        np.random.SeedSequence(ss.entropy, spawn_key=key + (1,), pool_size=ss.pool_size),
-    )
+
+def split_run_seed(ss: np.random.SeedSequence) -> tuple[np.random.SeedSequence, np.random.SeedSequence]:
+    """Split a run's ``SeedSequence`` into (agent stream, env stream) (:func:`child_seed` 0 and 1)."""
+    return child_seed(ss, 0), child_seed(ss, 1)
 
 
 def make_rng(ss: np.random.SeedSequence) -> np.random.Generator:

@@ -152,10 +152,6 @@ class BatchedQLearner:
             )
         return out
 
-    def n_states_seen(self) -> np.ndarray:
-        """Distinct states observed by each run (rows of the thesis' Q table)."""
-        return self.seen.sum(axis=1)
-
 
 def _select_batch(learner, runs, rows, mask, eps, unseen_random, out) -> None:
     q = learner.Q.reshape(-1, learner.n_actions)

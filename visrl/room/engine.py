@@ -81,10 +81,6 @@ class RoomCondition:
         if self.seed_key is not None:
             check_int("seed_key", self.seed_key, min_value=0)
 
-    def resolved(self) -> RoomCondition:
-        """The condition itself (validated and filled at construction; kept for callers of the old API)."""
-        return self
-
     def epsilons(self) -> np.ndarray:
         """Epsilon of every episode (:func:`visrl.learning.schedule.epsilon_schedule`)."""
         return epsilon_schedule(self.n_episodes, self.epsilon_start, self.epsilon_step, self.epsilon_every)

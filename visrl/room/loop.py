@@ -259,7 +259,8 @@ def run_episodes(
 
 def _new_slots(R: int) -> Slots:
     """Every slot before its first episode (episode -1)."""
-    f64, i64, b = (lambda: np.zeros(R)), (lambda: np.zeros(R, dtype=np.int64)), np.bool_
+    f64, i64 = (lambda: np.zeros(R)), (lambda: np.zeros(R, dtype=np.int64))
+    b = np.bool_
     return Slots(
         f64(),
         f64(),
@@ -313,22 +314,10 @@ def _drive_in_python(model, hooks, sl, plan, table, st, world, lg, rc, flush) ->
 
 def _flush(rc, ids, n_runs, rows) -> None:
     """Move the recorded steps out of the compiled buffer (slot -> condition id, run)."""
-    for r in rc.rows[: rc.pos[0]]:
-        i = int(r[0])
+    for r in rc.rows[: rc.pos[0]].tolist():
+        i, e, step, x, y, h, a, rew, s, g = r
         rows.append(
-            (
-                ids[i // n_runs],
-                i % n_runs,
-                int(r[1]),
-                int(r[2]),
-                float(r[3]),
-                float(r[4]),
-                int(r[5]),
-                int(r[6]),
-                float(r[7]),
-                int(r[8]),
-                int(r[9]),
-            )
+            (ids[int(i) // n_runs], int(i) % n_runs, int(e), int(step), x, y, int(h), int(a), rew, int(s), int(g))
         )
     rc.pos[0] = 0
 
