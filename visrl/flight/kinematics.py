@@ -304,7 +304,7 @@ def log_flights(dr, slots, episodes):
         dr.flight_log[i, e, 1] = dr.state[i, S_STALE]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # the inlined ray caster divides by zero on parallel rays
 def frame_counts(dr, slots, world, counts):
     """The ray caster's counts of the listed drones' last frames (the pose each was captured at)."""
     for j in range(slots.shape[0]):

@@ -487,7 +487,7 @@ def look(st, k, world):
         raycast_one(st.x[j], st.y[j], h_sin[st.h[j]], h_cos[st.h[j]], world.tables, st.counts[j])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # the inlined ray caster divides by zero on parallel rays
 def drive(sl, plan, table, st, world, lg, rc, motion):
     """The whole loop in compiled code for the room's own motion on the ray caster (``motion``
     unused). Returns False when the recorded steps' buffer must be emptied (call again to

@@ -178,7 +178,10 @@ class RaycastCamera(Camera):
         return out
 
 
-@njit(cache=True, error_model="numpy")
+# inline: the room loop and the drones' frames copy it into their compiled code, which saves
+# passing the 13 table arrays per call (measured 1.1-1.2x room agent-steps/s); its callers
+# compile with error_model="numpy" (parallel rays divide by zero, by design)
+@njit(cache=True, error_model="numpy", inline="always")
 def raycast_one(x, y, sn, cs, tables, out):
     """Per-third (red, blue) counts of one pose into ``out`` (3, 2), casting only the columns whose
     ray can meet a marker: the one fast implementation (:meth:`RaycastCamera.counts`, the room loop).
@@ -286,7 +289,7 @@ def raycast_one(x, y, sn, cs, tables, out):
                 out[third_of_col[col], colour] += int(rows)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _raycast_batch(x, y, sn, cs, tables, out):
     for i in range(x.shape[0]):
         raycast_one(x[i], y[i], sn[i], cs[i], tables, out[i])
