@@ -1,8 +1,14 @@
 """Room training speed: the ``room.*`` keys of ``python -m visrl.bench``.
 
-The compiled loop (:func:`visrl.room.engine.train`) against :class:`visrl.room.env.RoomEnv`
-stepped with a dict Q-table, the two-core speedup of a process pool, and (full mode) the whole
-notebook-02 table; see :func:`bench` for the keys.
+Workload: two goals, random starts, extended actions, 50 runs, ray-cast camera at 800 x 600,
+the first 5 (quick) or 30 episodes. Keys: ``room.agent_steps_per_s`` (and per CPU second of
+this process: the machines are shared), ``room.compile_seconds`` (the first tiny training:
+compiles the loop or loads it from numba's disk cache, kept out of every rate),
+``room.reference_steps_per_s`` (the same condition stepped through :class:`visrl.room.env.RoomEnv`
+with a dict Q-table) and ``room.ratio`` = compiled / reference, the ``room.two_core_*`` keys of
+:func:`two_core_speedup`, ``room.table_*_estimate`` (the 02 table's ~13M agent steps at those
+rates); full mode also trains the whole table (8 conditions x 50 runs): ``room.table_*``
+seconds, agent steps, ``room.table_agent_steps_per_s`` and peak resident memory.
 """
 
 from __future__ import annotations
@@ -22,14 +28,12 @@ TABLE_AGENT_STEPS = 13_000_000
 
 
 def _bench_condition(n_episodes: int) -> RoomCondition:
-    """The bench workload: two goals, random starts, extended actions, the first
-    ``n_episodes`` of the 500-episode schedule (epsilon 0.6: the same as the table's start)."""
+    """The first ``n_episodes`` of the 500-episode schedule (epsilon 0.6: the table's start)."""
     return RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=n_episodes, epsilon_every=50)
 
 
 def _bench_grid() -> list[RoomCondition]:
-    """Table 1's workload: both tasks x fixed/random starts x primitive/extended actions."""
-    return [
+    return [  # Table 1: both tasks x fixed/random starts x primitive/extended actions
         RoomCondition(task=t, start=s, actions=a)
         for t in ("one_goal", "two_goal")
         for s in ("fixed", "random")
@@ -38,15 +42,13 @@ def _bench_grid() -> list[RoomCondition]:
 
 
 def _train_job(args) -> tuple[int, float]:
-    """(agent steps, CPU seconds) of one ``train`` call: a job of the two-core bench."""
     cond, n_runs, seed = args
     cpu0 = time.process_time()
     steps = train(cond, n_runs, seed).agent_steps
     return steps, time.process_time() - cpu0
 
 
-def _warm_worker() -> None:
-    """Pool-worker initializer: load the compiled loop (numba's disk cache) before any timed job."""
+def _warm_worker() -> None:  # load the compiled loop (numba's disk cache) before any timed job
     train(_bench_condition(1), 1, 0)
 
 
@@ -55,9 +57,8 @@ TWO_CORE_RUNS = {True: 5, False: 30}
 
 
 def _reference_steps_per_s(cond: RoomCondition, n_runs: int) -> float:
-    """:class:`visrl.room.env.RoomEnv` stepped one action at a time with a dict Q-table
-    (epsilon-greedy over the available actions, Q-learning with the state-mask max): the
-    straightforward implementation the compiled loop is compared with."""
+    """The straightforward implementation the compiled loop is compared with: :class:`RoomEnv`
+    stepped with a dict Q-table (epsilon-greedy over the available actions, state-mask max)."""
     c = cond
     eps = c.epsilons()
     steps = 0
@@ -91,8 +92,8 @@ def _reference_steps_per_s(cond: RoomCondition, n_runs: int) -> float:
 
 
 def two_core_speedup(quick: bool) -> dict[str, float]:
-    """The ``room.two_core_*`` keys of :func:`bench` (see there): two jobs of Table 1's grid
-    one after the other in this process, then in a 2-process pool.
+    """``room.two_core_*``: two jobs of Table 1's grid (several CPU seconds each) one after the
+    other in this process, then in a 2-process pool (each worker loads the kernel before the clock).
 
     On a machine busy with other sessions the wall ratio stays near 1 whatever the code does:
     Linux's autogroup scheduler (``/proc/sys/kernel/sched_autogroup_enabled``) shares the CPU
@@ -101,8 +102,6 @@ def two_core_speedup(quick: bool) -> dict[str, float]:
     that of the serial run); ``room.two_core_speedup_idle_estimate`` is the ratio two idle
     cores give."""
     out: dict[str, float] = {}
-    # two jobs of several CPU seconds each, one after the other here and then in a 2-process
-    # pool (each worker loads the kernel in its initializer, before the clock starts)
     jobs = [(_bench_grid(), TWO_CORE_RUNS[bool(quick)], seed) for seed in (0, 1)]
     with ProcessPoolExecutor(max_workers=2, initializer=_warm_worker) as pool:
         warm = [pool.submit(time.sleep, 0.2) for _ in range(4)]  # both workers started and initialised
@@ -129,19 +128,7 @@ def two_core_speedup(quick: bool) -> dict[str, float]:
 
 
 def bench(quick: bool) -> dict[str, float]:
-    """Room training throughput for ``python -m visrl.bench`` (keys ``room.*``).
-
-    ``room.agent_steps_per_s`` (and per CPU second of this process: the machines are shared):
-    two goals, random starts, extended actions, 50 runs, ray-cast camera at 800 x 600, the
-    first 5 (quick) or 30 episodes; ``room.compile_seconds``: the first tiny training (compiles
-    the loop or loads it from numba's disk cache), kept out of every rate;
-    ``room.reference_steps_per_s``: the same condition stepped through
-    :class:`visrl.room.env.RoomEnv` with a dict Q-table, and ``room.ratio`` = compiled /
-    reference; the ``room.two_core_*`` keys of :func:`two_core_speedup`;
-    ``room.table_*_estimate``: the 02 table's ~13M agent steps at those rates. Full mode also
-    trains the whole table (8 conditions x 50 runs) and reports its ``room.table_*`` seconds,
-    agent steps, ``room.table_agent_steps_per_s`` and peak resident memory.
-    """
+    """Room training throughput (the keys of the module docstring)."""
     t0 = time.perf_counter()
     train(_bench_condition(1), 1, 0)  # compile or load the loop kernel
     out = {"room.compile_seconds": time.perf_counter() - t0}
@@ -154,7 +141,6 @@ def bench(quick: bool) -> dict[str, float]:
     out.update(
         {
             "room.agent_steps_per_s": res.agent_steps / res.seconds,
-            # CPU seconds of this process: what the rate would be on an idle core (the machines are shared)
             "room.agent_steps_per_cpu_s": res.agent_steps / cpu,
             "room.bench_agent_steps": float(res.agent_steps),
         }

@@ -1,16 +1,13 @@
 """One step of the room for ``n`` drones: kinematics, camera, encoder, then the step rules.
 
-:class:`RoomModel` is what every room training steps through: :class:`visrl.room.env.RoomEnv`
-(one drone, Gymnasium API), the batched loop of :mod:`visrl.room.loop` (simulation, noisy
-camera) and the emulated drones of :mod:`visrl.flight.drones`, which extend it and override
-only how a drone moves and when it looks (:meth:`RoomModel.advance`, :meth:`RoomModel.begin`).
-A step is ``advance`` (kinematics + counts) followed by :meth:`RoomModel.observe_step` (the
-rules of :mod:`visrl.room.rules` and the encoder of :mod:`visrl.vision.encoder`).
+:class:`RoomModel` is what every room training steps through (:class:`visrl.room.env.RoomEnv`,
+:mod:`visrl.room.loop`); the emulated drones of :mod:`visrl.flight.drones` override only how a
+drone moves and when it looks (:meth:`RoomModel.advance`, :meth:`RoomModel.begin`).
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import fields, replace
 
 import numpy as np
 
@@ -30,25 +27,12 @@ from visrl.vision.cameras.factory import KINDS, make_camera
 
 
 class RoomModel:
-    """One step of the room for ``n`` drones: kinematics, camera, encoder, reward, goals.
+    """The room for ``n`` drones (every method vectorised over them).
 
-    All methods are vectorised over drones.
-
-    Parameters
-    ----------
-    task:
-        A :class:`visrl.scene.tasks.Task`.
-    camera:
-        An object with ``counts(x, y, h) -> (n, 3, 2)`` (see :func:`visrl.vision.cameras.make_camera`);
-        a :class:`visrl.vision.cameras.Camera` is called through ``counts_trusted``.
-    extended:
-        Whether the option (action 3) exists.
-    reward:
-        ``"vision"`` or ``"flat"`` base penalty.
-    thresholds:
-        The encoder's :class:`visrl.vision.encoder.Thresholds` at 800 x 600, scaled with the
-        camera's W x H (:func:`scaled_thresholds`); None: the simulation's
-        (``Thresholds.scaled(W, H)``, min_pixels 500 at 800 x 600).
+    ``camera``: an object with ``counts(x, y, h) -> (n, 3, 2)`` (a
+    :class:`visrl.vision.cameras.Camera` is called through ``counts_trusted``); ``extended``: the
+    option (action 3) exists; ``reward``: "vision" or "flat" base penalty; ``thresholds``: the
+    encoder's at 800 x 600, scaled with the camera's W x H (:func:`scaled_thresholds`).
     """
 
     def __init__(
@@ -81,23 +65,16 @@ class RoomModel:
 
     # -- observation --------------------------------------------------------------------
     def encode(self, counts, visited, hit):
-        """``(state (n, 6), state index)`` of counts (n, 3, 2): :func:`visrl.vision.encoder.encode_counts`."""
-        counts = np.asarray(counts)
+        """``(state (n, 6), state index)`` of counts (n, 3, 2)."""
+        # encode_counts' totals argument is unused (encode_one sums the counts)
         return vision.encode_counts(
-            counts,
-            counts.sum(axis=1),
-            np.asarray(visited, np.int64),
-            np.asarray(hit),
-            self.thresholds,
-            self.fraction_channels,
+            counts, None, np.asarray(visited, np.int64), np.asarray(hit), self.thresholds, self.fraction_channels
         )
 
     # -- what a drone model overrides ----------------------------------------------------
     def advance(self, runs, x, y, h, actions):
-        """Move the drones (:func:`visrl.room.rules.move_one` each; the option step is a right
-        turn) and take the image the new state is encoded from: ``(x2, y2, h2, hit, counts,
-        extra)``; ``extra``: further per-drone outputs (none here); ``runs``: the drones' slots
-        for models that keep per-drone state."""
+        """Move the drones and take the image the new state is encoded from: ``(x2, y2, h2, hit,
+        counts, extra)``; ``extra``: further per-drone outputs; ``runs``: the drones' slots."""
         x, y = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64)
         h, a = np.ascontiguousarray(h, dtype=np.int64), np.ascontiguousarray(actions, dtype=np.int64)
         x2, y2, h2, hit = np.empty(x.shape), np.empty(x.shape), np.empty(x.shape, np.int64), np.empty(x.shape, bool)
@@ -106,16 +83,14 @@ class RoomModel:
 
     def compiled_driver(self, n_slots: int, n_episodes: int):
         """``(driver, motion)`` when compiled code can move and look for this model's drones
-        (:func:`visrl.room.loop.drive`'s signature; the emulated drones, :mod:`visrl.flight.kinematics`),
-        else None. The room loop runs the plain model on the ray caster itself; here: None."""
+        (:func:`visrl.room.loop.drive`'s signature), else None (the loop knows the plain model)."""
         return None
 
     def end_episodes(self, slots, episodes) -> None:
-        """The listed slots end these episodes (a model's own per-episode bookkeeping; none here)."""
+        """The listed slots end these episodes (a model's own per-episode bookkeeping)."""
 
     def begin(self, runs, x, y, h):
-        """Put the drones at their episode's start pose and take the first image:
-        ``(x, y, h, counts, extra)`` (the pose as given here)."""
+        """Put the drones at their episode's start pose and take the first image: ``(x, y, h, counts, extra)``."""
         return (
             x,
             y,
@@ -126,17 +101,13 @@ class RoomModel:
 
     # -- the step ------------------------------------------------------------------------
     def step(self, x, y, h, visited, actions, *, runs=None, extended=None, flat=None):
-        """One step for ``n`` drones; returns a dict of arrays (see keys below).
+        """One step for ``n`` drones: the dict of :meth:`observe_step` plus x, y, h and the
+        ``extra`` outputs of :meth:`advance`.
 
         The poses must be ones :meth:`start` or an earlier step had (the camera skips its
-        pose checks here: the kinematics never leave the flight area).
-        ``extended`` / ``flat`` (bool arrays) override the model's action set and penalty
-        per drone, so a batch can mix several conditions of one task. ``runs``: the drones'
-        slots (for models with per-drone state; ignored here).
-
-        Keys: x, y, h, hit, counts, state (n, 6), s (index), visited, new_goals, reward,
-        terminal, columns (n, 3), option_active, mask (choice mask), state_mask (for the max),
-        plus the ``extra`` outputs of :meth:`advance`.
+        pose checks: the kinematics never leave the flight area). ``extended`` / ``flat``
+        (bool arrays) override the action set and penalty per drone, so a batch can mix
+        several conditions of one task.
         """
         a = np.asarray(actions, dtype=np.int64)
         x2, y2, h2, hit, counts, extra = self.advance(runs, x, y, h, a)
@@ -149,9 +120,8 @@ class RoomModel:
         return np.broadcast_to(np.asarray(default if value is None else value, dtype=bool), (n,)).copy()
 
     def observe_step(self, counts, visited, a, hit, *, extended=None, flat=None) -> dict:
-        """The step rules after a move (:func:`visrl.room.rules.observe_one` per drone): goals,
-        state, reward, terminal, option and masks, from the new image's counts, the goals
-        visited before and the action taken."""
+        """The step rules after a move (:func:`visrl.room.rules.observe_one` per drone), from the
+        new image's counts, the goals visited before and the action taken."""
         counts = np.ascontiguousarray(counts, dtype=np.int64)
         n = counts.shape[0]
         state = np.empty((n, 6), dtype=np.int64)
@@ -188,9 +158,7 @@ class RoomModel:
         }
 
     def start(self, x, y, h, *, runs=None, extended=None):
-        """Observation at episode start (nothing visited, no wall hit); keys x, y, h (the
-        pose the drone starts from), counts, state, s, columns, mask, state_mask and the
-        ``extra`` outputs of :meth:`begin`."""
+        """Observation at episode start (nothing visited, no wall hit), with the ``extra`` outputs of :meth:`begin`."""
         x, y, h, counts, extra = self.begin(runs, x, y, h)
         counts = np.ascontiguousarray(counts, dtype=np.int64)
         n = counts.shape[0]
@@ -221,7 +189,6 @@ class RoomModel:
 
 
 def check_thresholds(thresholds) -> vision.Thresholds | None:
-    """``thresholds`` if it is None or a :class:`visrl.vision.encoder.Thresholds`, else a ValueError."""
     if thresholds is not None and not isinstance(thresholds, vision.Thresholds):
         raise ValueError(
             f"thresholds must be None (the simulation's) or a visrl.vision.encoder.Thresholds at 800 x 600; got {thresholds!r}"
@@ -230,28 +197,19 @@ def check_thresholds(thresholds) -> vision.Thresholds | None:
 
 
 def scaled_thresholds(thresholds: vision.Thresholds | None, width: int, height: int) -> vision.Thresholds:
-    """The encoder thresholds for a ``width`` x ``height`` image: ``thresholds`` (given at
-    800 x 600) with every field scaled by W * H / (800 * 600), as
-    :meth:`visrl.vision.encoder.Thresholds.scaled` scales the simulation's; None gives exactly
-    ``Thresholds.scaled(width, height)``."""
+    """``thresholds`` (given at 800 x 600) for a ``width`` x ``height`` image, every field scaled
+    by W * H; None: ``Thresholds.scaled(width, height)``."""
+    # main's Thresholds.at_size does the same; a branch (r3-vision) folds at_size into
+    # Thresholds.scaled, which then scales only the built-in thresholds: keep this one until
+    # Thresholds has one method that scales any instance
     if check_thresholds(thresholds) is None:
         return vision.Thresholds.scaled(width, height)
     k = check_int("width", width, min_value=1) * check_int("height", height, min_value=1) / vision.REFERENCE_PIXELS
-    t = thresholds
-    return replace(
-        t,
-        min_pixels=t.min_pixels * k,
-        fraction_unit=t.fraction_unit * k,
-        red_visited=t.red_visited * k,
-        blue_visited=t.blue_visited * k,
-    )
+    return replace(thresholds, **{f.name: getattr(thresholds, f.name) * k for f in fields(thresholds)})
 
 
 def start_pose(task, start: str, rng: np.random.Generator | None):
-    """Start pose of one episode: the task's fixed start, or one random start drawn from ``rng``.
-
-    The training loop calls this per run with the run's env stream, exactly like :meth:`RoomEnv.reset`.
-    """
+    """Start pose of one episode: the task's fixed start, or one random start drawn from ``rng``."""
     if start == "fixed":
         x, y, h = task.fixed_start
         return float(x), float(y), int(h)
@@ -260,6 +218,5 @@ def start_pose(task, start: str, rng: np.random.Generator | None):
 
 
 def make_room_camera(task, camera: str, width: int, height: int, fov_deg: float):
-    """The room camera of kind ``camera`` (one of :data:`visrl.vision.cameras.factory.KINDS`)."""
     check_choice("camera", camera, KINDS)
     return make_camera(camera, task, width=width, height=height, fov_deg=fov_deg)
