@@ -1,13 +1,9 @@
 """Seeded random streams: one ``SeedSequence`` per run, split into an agent and an env stream.
 
-Every experiment in visrl derives its randomness from a single integer seed:
-
-    SeedSequence(seed, spawn_key=(condition,)).spawn(n_runs)   # one child per run
-    child.spawn(2) -> (agent stream, env stream)
-
-The agent stream feeds the learner's epsilon-greedy choices, the env stream the
-environment (random starts, noise). Keeping them apart means that changing, say, the
-start mode does not shift the agent's random numbers.
+Every experiment derives its randomness from one integer seed (:func:`run_seed_sequences`,
+:func:`split_run_seed`). The agent stream feeds the learner's epsilon-greedy choices, the env
+stream the environment (random starts, noise): changing, say, the start mode does not shift
+the agent's random numbers.
 
 Compiled loops draw with :func:`counter_uniform`: the ``n``-th number of a stream is a pure
 function of the stream's 64-bit key (:func:`stream_key`, from its ``SeedSequence``) and ``n``,
@@ -76,7 +72,6 @@ def stream_key(ss: np.random.SeedSequence) -> np.uint64:
 
 
 def stream_keys(seqs: Sequence[np.random.SeedSequence]) -> np.ndarray:
-    """:func:`stream_key` of each sequence, as a uint64 array (one key per run)."""
     return np.array([stream_key(ss) for ss in seqs], dtype=np.uint64)
 
 

@@ -62,7 +62,6 @@ MotionParams = namedtuple(
 
 
 def param_vector(p) -> MotionParams:
-    """The :class:`visrl.flight.params.EmulatorParams` ``p`` as :data:`MotionParams`."""
     pc, t = p.perception, p.timing
     values = (
         (p.heading.enabled, p.heading.sigma_rad, p.heading.accumulate, p.position.enabled, p.position.sigma_m),
@@ -106,7 +105,7 @@ def clip_to_fence(fence, area, x_ref, y_ref, x, y):
 
 @njit(cache=True)
 def next_frame(phase, frame_hz, t):
-    """Capture time of the first frame at or after t (frames at ``frame_hz`` from ``phase``)."""
+    """Capture time of the first frame at or after t."""
     return phase + math.ceil((t - phase) * frame_hz - 1e-9) / frame_hz
 
 
@@ -226,10 +225,9 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
 
 @njit(cache=True)
 def begin_one(st, x, y, h, u, pv, fence, area, out):
-    """Put one drone (state row ``st``) at its start pose
-    (x, y, h) after flying back, and take a fresh frame (written into ``out``, ``O_*``; the
-    light of a noisy camera is evaluated at the read time ``out[O_TFRAME]``). Returns (x, y):
-    the autopilot brings it back only so precisely."""
+    """Put one drone at its start pose (x, y, h) after flying back, and take a fresh frame
+    (``out``; a noisy camera's light is evaluated at ``out[O_TFRAME]``). Returns (x, y): the
+    autopilot brings it back only so precisely."""
     z0, _ = normal_pair(u[0], u[1])
     z2, z3 = normal_pair(u[2], u[3])
     e = pv.heading_sigma * z0 if pv.heading != 0 else 0.0
@@ -263,7 +261,6 @@ and extras (``O_*``) and, per (drone, episode), flight time and stale frames."""
 
 @njit(cache=True)
 def _uniforms(dr, i, u):
-    """Drone ``i``'s next :data:`N_UNIFORMS` numbers of its emulator stream into ``u``."""
     c = dr.counters[i]
     for k in range(N_UNIFORMS):
         u[k] = counter_uniform(dr.keys[i], c + k)
@@ -272,8 +269,7 @@ def _uniforms(dr, i, u):
 
 @njit(cache=True)
 def advance_batch(dr, runs, actions, area, directions, x2, y2, h2, hit):
-    """:func:`advance_one` for the listed drones: their headings and last frames updated,
-    their outputs in ``x2``, ``y2``, ``h2``, ``hit`` (one entry per listed drone)."""
+    """:func:`advance_one` for the listed drones (outputs in ``x2``, ``y2``, ``h2``, ``hit``)."""
     u = np.empty(N_UNIFORMS)
     for j in range(runs.shape[0]):
         i = runs[j]
@@ -285,8 +281,7 @@ def advance_batch(dr, runs, actions, area, directions, x2, y2, h2, hit):
 
 @njit(cache=True)
 def begin_batch(dr, runs, x, y, h, area):
-    """:func:`begin_one` for the listed drones at start poses ``x``, ``y``, ``h``: headings
-    set, last frames updated, the poses reached written back into ``x``, ``y``."""
+    """:func:`begin_one` for the listed drones (the poses reached written back into ``x``, ``y``)."""
     u = np.empty(N_UNIFORMS)
     for j in range(runs.shape[0]):
         i = runs[j]

@@ -86,17 +86,15 @@ class BatchedQLearner:
         self.counters = np.zeros(n_runs, dtype=np.int64)
         """numbers drawn so far from each run's agent stream (two per decision)"""
 
-    def _rows(self, states, runs) -> np.ndarray:
-        """Flat row ids ``run * n_states + state`` of the listed runs' states."""
+    def _rows(self, states, runs) -> np.ndarray:  # flat rows run * n_states + state
         return np.ascontiguousarray(runs * self.n_states + np.asarray(states, dtype=np.int64), dtype=np.int64)
 
     def _runs(self, runs) -> np.ndarray:
         return np.arange(self.n_runs) if runs is None else np.asarray(runs, dtype=np.int64)
 
     def select(self, states, epsilon, mask=None, runs=None) -> np.ndarray:
-        """Epsilon-greedy actions of the listed runs (all when ``runs`` is None; epsilon =
-        probability of greedy; :func:`select_one` per run). ``mask`` (k, n_actions) marks the
-        actions available in each run's state (None: all). Every listed run draws two uniforms."""
+        """Epsilon-greedy actions of the listed runs (default all); ``mask`` (k, n_actions): the
+        actions available in each run's state (None: all)."""
         runs = self._runs(runs)
         k = runs.shape[0]
         if mask is None:
@@ -112,13 +110,11 @@ class BatchedQLearner:
     def update(
         self, states, actions, rewards, next_states, terminal, next_mask=None, next_actions=None, runs=None
     ) -> np.ndarray:
-        """One TD update per listed run (:func:`update_one` per run); returns ``|dQ|`` of each.
+        """One TD update per listed run; returns ``|dQ|`` of each.
 
-        ``terminal`` (bool per run) drops the bootstrap term; a truncated episode (step
-        limit) is not terminal. ``next_mask`` restricts the max to the actions available
-        in the next state (so, e.g., an option never tried there cannot leak its 0).
-        SARSA needs ``next_actions`` for the runs whose step is not terminal (``None`` is
-        accepted when every run is terminal).
+        A truncated episode (step limit) is not ``terminal``. ``next_mask`` restricts the max to
+        the actions available in the next state (so an option never tried there cannot leak its
+        0). SARSA needs ``next_actions`` unless every step is terminal.
         """
         runs = self._runs(runs)
         k = runs.shape[0]
@@ -177,8 +173,7 @@ def select_one(q, row, mask, epsilon, u0, u1, touched, ties_random=False):
     maxima over the available actions ``mask``; with ``ties_random`` it is the k-th of the
     tied maxima, k = floor(u0 / epsilon * ties), which is uniform because u0 / epsilon is
     uniform in [0, 1) once u0 < epsilon (the rule of the gridworld engine's ``_select``; no
-    extra draw, so the run's other random numbers do not move). The one implementation (the
-    batched learner and the compiled room loop call it)."""
+    extra draw, so the run's other random numbers do not move)."""
     n_act = q.shape[1]
     best = 0
     best_q = -np.inf
@@ -219,8 +214,7 @@ def update_one(
 ):
     """One TD update: Q(row, a) += alpha (r + gamma * bootstrap - Q(row, a)) with the max over
     the available actions of ``row2`` (Q-learning) or Q(row2, next_action) (SARSA), no
-    bootstrap on a terminal step; marks the rows touched / seen; returns ``|dQ|``. The one
-    implementation (the batched learner and the compiled room loop call it)."""
+    bootstrap on a terminal step; marks the rows touched / seen; returns ``|dQ|``."""
     if terminal:
         b = 0.0
     elif sarsa:
@@ -242,11 +236,7 @@ def update_one(
 
 
 class EpisodeLog:
-    """Per-episode metrics of every run, accumulated step by step without Python loops.
-
-    Each run moves through its own episodes; ``end_episode`` records the finished ones and
-    starts the next. ``to_frame`` gives the tidy frame used across the notebooks.
-    """
+    """Per-episode metrics of every run (each run moves through its own episodes)."""
 
     def __init__(self, n_runs: int, n_episodes: int):
         check_int("n_runs", n_runs, min_value=1)
@@ -287,7 +277,6 @@ class EpisodeLog:
         self.episode[runs] += 1
 
     def done(self) -> np.ndarray:
-        """Which runs have finished all their episodes."""
         return self.episode >= self.n_episodes
 
     def subset(self, runs, n_episodes: int) -> EpisodeLog:
@@ -300,10 +289,7 @@ class EpisodeLog:
         return out
 
     def to_frame(self, **conditions) -> pd.DataFrame:
-        """Tidy frame, one row per (run, episode); ``conditions`` become extra columns.
-
-        A condition value may be a scalar (same for every run) or one value per run.
-        """
+        """Tidy frame, one row per (run, episode); ``conditions`` (scalars or one value per run) become columns."""
         n, e = self.n_runs, self.n_episodes
         df = pd.DataFrame(
             {

@@ -1,15 +1,9 @@
 """Batched training in the room: many independent runs and several conditions at once.
 
-:class:`RoomCondition` is one training condition (defaults of docs/method.md §6), :func:`train`
-trains ``n_runs`` seeded runs of each through the one room episode loop
-(:func:`visrl.room.loop.run_episodes`; identical to stepping :class:`visrl.room.env.RoomEnv`,
-a test checks it) and returns a :class:`RoomTrainResult` (tidy per-episode frame, Q-tables,
-snapshots, recorded trajectories).
-
-Speed: the plain model on the ray caster runs whole trainings in compiled code; a camera
-stepped from Python (pybullet) goes through one batched call per step, and the counts of an
-exact pose already seen are reused (:class:`CountsCache`, shared by the ``train`` calls of the
-process; exact, a test compares it with the camera).
+:class:`RoomCondition` is one training condition (defaults of docs/method.md §6); :func:`train`
+trains ``n_runs`` seeded runs of each through :func:`visrl.room.loop.run_episodes`. A camera
+stepped from Python (pybullet) reuses the counts of an exact pose already seen
+(:class:`CountsCache`, shared by the ``train`` calls of the process).
 """
 
 from __future__ import annotations
@@ -62,7 +56,6 @@ class RoomCondition:
     """condition number for seeding; None: the condition's position in the grid"""
 
     def __post_init__(self):
-        """Validate every field once, here, and fill the defaults (``n_episodes``, ``epsilon_every``)."""
         check_choice("task", self.task, room.TASK_NAMES)
         check_choice("actions", self.actions, ACTION_SETS)
         check_choice("start", self.start, START_MODES)
@@ -82,11 +75,9 @@ class RoomCondition:
             check_int("seed_key", self.seed_key, min_value=0)
 
     def epsilons(self) -> np.ndarray:
-        """Epsilon of every episode (:func:`visrl.learning.schedule.epsilon_schedule`)."""
         return epsilon_schedule(self.n_episodes, self.epsilon_start, self.epsilon_step, self.epsilon_every)
 
-    def columns(self) -> dict:
-        """Condition columns of the tidy frame."""
+    def columns(self) -> dict:  # of the tidy frame
         names = ("task", "actions", "start", "reward", "n_episodes", "alpha", "gamma", "epsilon_start", "epsilon_every")
         return {k: getattr(self, k) for k in names}
 
@@ -167,12 +158,8 @@ _SHARED_CACHES: dict[tuple, CountsCache] = {}
 
 
 def shared_counts_cache(task: str, camera: str, width: int, height: int, fov_deg: float) -> CountsCache:
-    """The process-wide :class:`CountsCache` of one (task, camera, resolution, field of view).
-
-    Successive :func:`train` calls in one notebook (the table, the episodes-needed study,
-    sensitivity sweeps) revisit the same poses, so they share the memo. Exact: keys are the
-    exact poses, and both cameras are deterministic. :func:`clear_counts_caches` frees the memory.
-    """
+    """The process-wide :class:`CountsCache` of one (task, camera, resolution, field of view):
+    successive :func:`train` calls in one notebook revisit the same poses."""
     key = (task, camera, int(width), int(height), float(fov_deg))
     if key not in _SHARED_CACHES:
         cam = make_room_camera(room.get_task(task), camera, width, height, fov_deg)
@@ -181,7 +168,6 @@ def shared_counts_cache(task: str, camera: str, width: int, height: int, fov_deg
 
 
 def clear_counts_caches() -> None:
-    """Drop every shared counts memo (closing pybullet clients)."""
     for c in _SHARED_CACHES.values():
         close = getattr(c.camera, "close", None)
         if close is not None:
@@ -191,8 +177,6 @@ def clear_counts_caches() -> None:
 
 @dataclass
 class RoomTrainResult:
-    """What :func:`train` returns."""
-
     frame: pd.DataFrame
     """tidy per-episode metrics of every run of every condition"""
     conditions: list
@@ -202,7 +186,7 @@ class RoomTrainResult:
     snapshots: dict = field(default_factory=dict)
     """condition index -> {episodes completed: Q-tables (n_runs, 1080, n_actions)}"""
     trajectories: pd.DataFrame | None = None
-    """recorded steps (see module docstring)"""
+    """recorded steps (:data:`visrl.room.loop.TRAJECTORY_COLUMNS`)"""
     agent_steps: int = 0
     """agent steps simulated"""
     seconds: float = 0.0
@@ -212,7 +196,6 @@ class RoomTrainResult:
 
 
 def check_room_conditions(conditions) -> list[RoomCondition]:
-    """``conditions`` (one :class:`RoomCondition` or several) as a non-empty list of them, else ValueError."""
     if isinstance(conditions, RoomCondition):
         conditions = [conditions]
     conditions = list(conditions)
@@ -240,22 +223,17 @@ def train(
     thresholds: Thresholds | None = None,
     ties: str = "lowest",
 ) -> RoomTrainResult:
-    """Train ``n_runs`` independent seeded runs of every condition (see module docstring).
+    """Train ``n_runs`` independent seeded runs of every condition.
 
     Conditions of the same task share one camera (and one :class:`CountsCache` unless
     ``counts_cache=False``) and are stepped together. ``camera_factory(task, width, height,
-    fov_deg)`` replaces the camera of kind ``camera`` with one of the caller's (e.g. a
-    noisy camera); its counts are never memoised, since such a camera need not give the same
-    counts twice for one pose. ``snapshot_episodes``: copies of the Q-tables after that many
-    completed episodes (0 = the initial zeros). ``record_runs`` x ``record_episodes``: steps
-    recorded in ``result.trajectories``. ``run_ids``: train only these runs of the ``n_runs``
-    (default all), each with its own streams ``run_seed_sequences(seed, n_runs, key)[i]``, so a
-    sweep can be cut into chunks; the frame's ``run`` column holds the ids, ``q`` and snapshots
-    have one row per listed run. ``thresholds``: the encoder's
-    :class:`visrl.vision.encoder.Thresholds` at 800 x 600, scaled with ``width`` x ``height``
-    (None: the simulation's). ``ties``: greedy tie-breaking, "lowest" index (the thesis' code,
-    default) or "random" (the k-th of the tied maxima, drawn with the decision's own greedy
-    uniform; :func:`visrl.learning.learner.select_one`).
+    fov_deg)`` replaces the camera of kind ``camera`` (e.g. a noisy camera; never memoised: it
+    need not give the same counts twice for one pose). ``snapshot_episodes``: Q-tables after
+    that many completed episodes (0 = the initial zeros); ``record_runs`` x ``record_episodes``:
+    steps recorded in ``result.trajectories``. ``run_ids``: train only these runs of the
+    ``n_runs``, each with its own streams, so a sweep can be cut into chunks (the ``run`` column
+    holds the ids). ``thresholds``: the encoder's at 800 x 600 (None: the simulation's).
+    ``ties``: greedy tie-breaking (:func:`visrl.learning.learner.select_one`).
     """
     conditions = check_room_conditions(conditions)
     check_int("n_runs", n_runs, min_value=1)

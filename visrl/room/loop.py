@@ -143,14 +143,10 @@ def run_episodes(
 ) -> LoopResult:
     """Run every slot's episodes through ``model`` (see the module docstring).
 
-    ``conditions``: :class:`visrl.room.engine.RoomCondition` of one task (validated);
-    ``keys``: their seed keys; ``streams``: the slots' (agent, env) seed sequences if the
-    caller already derived them (:func:`run_streams`); ``condition_ids``: the conditions'
-    numbers in the recorded trajectories (default 0, 1, ...). ``q_init`` (slots, 1080, k):
-    starting Q-tables (a non-zero row counts as updated); ``learn=False`` keeps them frozen.
-    ``snapshot_episodes``: Q-tables after that many completed episodes; ``record_runs`` x
-    ``record_episodes``: steps recorded in ``result.trajectories``. ``ties``: greedy
-    tie-breaking ("lowest", the thesis' code, or "random"; checked by the callers).
+    ``conditions``: validated :class:`visrl.room.engine.RoomCondition` of one task, ``keys``
+    their seed keys; ``streams``: the slots' (agent, env) seed sequences (default
+    :func:`run_streams`); ``condition_ids``: the conditions' numbers in the trajectories.
+    ``q_init`` (slots, 1080, k): starting Q-tables (a non-zero row counts as updated).
     """
     n_c = len(conditions)
     ids = list(range(n_c)) if condition_ids is None else list(condition_ids)
@@ -197,21 +193,36 @@ def run_episodes(
     log = EpisodeLog(R, max_ep)
     lg = Log(log.steps, log.sum_abs_dq, log.returns, log.n_states, log.success)
     # episode -1 and every slot "ended": the first end stage starts episode 0 everywhere
-    sl = _new_slots(R)
+    z = lambda *shape, dtype=np.int64: np.zeros(shape or R, dtype)  # noqa: E731
+    f, b = np.float64, np.bool_
+    sl = Slots(
+        z(dtype=f),
+        z(dtype=f),
+        z(),
+        z(),
+        z(),
+        z(R, 4, dtype=b),
+        z(dtype=b),
+        np.full(R, -1),
+        z(),
+        z(),
+        z(dtype=f),
+        z(dtype=f),
+    )
     st = Step(
-        np.zeros(R, dtype=np.int64),
-        np.zeros(R, dtype=np.int64),
-        np.zeros(R),
-        np.zeros(R),
-        np.zeros(R, dtype=np.int64),
-        np.zeros(R, dtype=np.bool_),
-        np.zeros((R, 3, 2), dtype=np.int64),
-        np.zeros(R),
-        np.zeros(R, dtype=np.int64),
-        np.zeros((R, 6), dtype=np.int64),
-        np.zeros(4, dtype=np.bool_),
-        np.arange(R, dtype=np.int64),
-        np.array([R], dtype=np.int64),
+        z(),
+        z(),
+        z(dtype=f),
+        z(dtype=f),
+        z(),
+        z(dtype=b),
+        z(R, 3, 2),
+        z(dtype=f),
+        z(),
+        z(R, 6),
+        z(4, dtype=b),
+        np.arange(R),
+        np.array([R]),
     )
     snap_eps = np.array(sorted({int(e) for e in snapshot_episodes}), dtype=np.int64)
     rc = Records(
@@ -254,26 +265,6 @@ def run_episodes(
         snapshots={int(e): rc.snaps[j].reshape(R, N_STATES, 4) for j, e in enumerate(snap_eps)},
         trajectories=rows,
         agent_steps=int(log.steps.sum()),
-    )
-
-
-def _new_slots(R: int) -> Slots:
-    """Every slot before its first episode (episode -1)."""
-    f64, i64 = (lambda: np.zeros(R)), (lambda: np.zeros(R, dtype=np.int64))
-    b = np.bool_
-    return Slots(
-        f64(),
-        f64(),
-        i64(),
-        i64(),
-        i64(),
-        np.zeros((R, 4), b),
-        np.zeros(R, b),
-        np.full(R, -1),
-        i64(),
-        i64(),
-        f64(),
-        f64(),
     )
 
 
@@ -466,19 +457,6 @@ def _record(rc, i, e, step, x, y, h, a, r, s, g):
 
 
 @njit(cache=True, inline="always")
-def move_and_look(sl, st, n, world):
-    """The room's own motion (:func:`visrl.room.rules.move_one`) of the ``n`` listed slots
-    and the ray caster's counts at the new poses."""
-    for j in range(n):
-        i = st.runs[j]
-        w = world
-        st.x[j], st.y[j], st.h[j], st.hit[j] = move_one(
-            w.area, w.directions, sl.x[i], sl.y[i], sl.h[i], st.a[j], w.look, w.step
-        )
-    look(st, n, world)
-
-
-@njit(cache=True, inline="always")
 def look(st, k, world):
     """The ray caster's counts at the first ``k`` poses of ``st`` (heading indices)."""
     h_sin, h_cos = world.tables[11], world.tables[12]
@@ -500,6 +478,12 @@ def drive(sl, plan, table, st, world, lg, rc, motion):
         n = select_stage(sl, plan, table, st)
         if n == 0:
             return True
-        move_and_look(sl, st, n, world)
+        w = world
+        for j in range(n):  # the room's own motion
+            i = st.runs[j]
+            st.x[j], st.y[j], st.h[j], st.hit[j] = move_one(
+                w.area, w.directions, sl.x[i], sl.y[i], sl.h[i], st.a[j], w.look, w.step
+            )
+        look(st, n, world)
         learn_stage(sl, plan, table, st, n, world, lg, rc)
     return False
