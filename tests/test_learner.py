@@ -9,7 +9,7 @@ from visrl.core.seeding import (
     split_run_seed,
     stream_keys,
 )
-from visrl.learning.learner import BatchedQLearner, EpisodeLog
+from visrl.learning.learner import EpisodeLog, select_one, update_one
 
 
 def agent_seeds(n, seed=0):
@@ -29,19 +29,6 @@ def test_counter_streams_are_pure_functions_of_key_and_counter():
     assert np.all((got >= 0) & (got < 1)) and abs(got.mean() - 0.5) < 0.15
 
 
-def test_learner_draws_two_numbers_per_decision_of_the_listed_runs_only():
-    seeds = agent_seeds(2)
-    L = BatchedQLearner(2, 1, 3, alpha=0.5, gamma=0.9, agent_seeds=seeds)
-    acts = [int(L.select([0], 0.0, runs=[1])[0]) for _ in range(6)]
-    ref = CounterStream(seeds[1])
-    want = []
-    for _ in range(6):
-        ref.random()  # the greedy test's number (epsilon 0: always random)
-        want.append(min(int(ref.random() * 3), 2))
-    assert acts == want
-    assert L.counters.tolist() == [0, 12]
-
-
 def test_split_is_repeatable_and_streams_differ():
     (ss,) = run_seed_sequences(5, 1)
     a1, e1 = split_run_seed(ss)
@@ -50,109 +37,82 @@ def test_split_is_repeatable_and_streams_differ():
     assert make_rng(a1).random() != make_rng(e1).random()
 
 
+def _select(q, mask=None, epsilon=1.0, u0=0.0, u1=0.0, touched=True, ties_random=False):
+    q = np.asarray(q, dtype=np.float64).reshape(1, -1)
+    mask = np.ones(q.shape[1], dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+    return int(select_one(q, 0, mask, epsilon, u0, u1, touched, ties_random))
+
+
 def test_greedy_ties_lowest_available_index():
-    L = BatchedQLearner(1, 2, 4, alpha=0.5, gamma=0.9, agent_seeds=agent_seeds(1))
-    assert L.select([0], 1.0)[0] == 0
-    mask = np.array([[False, True, True, True]])
-    assert L.select([0], 1.0, mask=mask)[0] == 1
-    L.Q[0, 0] = [0, 1, 3, 3]
-    assert L.select([0], 1.0)[0] == 2
+    assert _select([0, 0, 0, 0]) == 0
+    assert _select([0, 0, 0, 0], mask=[False, True, True, True]) == 1
+    assert _select([0, 1, 3, 3]) == 2
 
 
 def test_random_ties_use_the_greedy_uniform():
     """ties="random": the k-th of the tied available maxima, k = floor(u0 / epsilon * ties), from
     the decision's own first uniform; untied rows and random actions are those of "lowest"."""
     eps = 0.8
-    L = BatchedQLearner(1, 2, 4, alpha=0.5, gamma=0.9, ties="random", agent_seeds=agent_seeds(1))
-    ref = BatchedQLearner(1, 2, 4, alpha=0.5, gamma=0.9, agent_seeds=agent_seeds(1))
-    rng = CounterStream(agent_seeds(1)[0])
-    L.Q[0, 0] = ref.Q[0, 0] = [0, 3, 1, 3]
-    L.Q[0, 1] = ref.Q[0, 1] = [0, 2, 1, 0]
-    mask = np.array([[True, True, True, True]])
-    got = set()
-    for t in range(400):
-        s = t % 2
-        u0, _ = rng.random(), rng.random()
-        a, b = int(L.select([s], eps, mask=mask)[0]), int(ref.select([s], eps, mask=mask)[0])
-        if u0 >= eps or s == 1:
-            assert a == b  # random action, or a single maximum: the same as "lowest"
-        else:
-            assert a == (1, 3)[int(u0 / eps * 2)]
-            got.add(a)
-    assert got == {1, 3}
+    for u0 in np.linspace(0.0, 0.999, 101):
+        for u1 in (0.1, 0.5, 0.9):
+            for q in ([0, 3, 1, 3], [0, 2, 1, 0]):
+                a = _select(q, epsilon=eps, u0=u0, u1=u1, ties_random=True)
+                b = _select(q, epsilon=eps, u0=u0, u1=u1)
+                if u0 >= eps or q[1] == 2:
+                    assert a == b  # random action, or a single maximum: the same as "lowest"
+                else:
+                    assert a == (1, 3)[int(u0 / eps * 2)]
     # only available actions tie
-    m = np.array([[True, False, True, True]])
-    assert {int(L.select([0], 1.0, mask=m)[0]) for _ in range(50)} == {3}
+    m = [True, False, True, True]
+    assert {_select([0, 3, 1, 3], mask=m, u0=u0, ties_random=True) for u0 in np.linspace(0, 0.99, 50)} == {3}
 
 
 def test_epsilon_zero_is_uniform_random_over_available():
-    L = BatchedQLearner(1, 1, 4, alpha=0.5, gamma=0.9, agent_seeds=agent_seeds(1))
-    mask = np.array([[True, False, True, True]])
-    acts = np.array([L.select([0], 0.0, mask=mask)[0] for _ in range(3000)])
-    assert set(acts) == {0, 2, 3}
-    counts = np.bincount(acts, minlength=4)[[0, 2, 3]]
-    assert np.all(np.abs(counts / 3000 - 1 / 3) < 0.04)
+    """The random action is the k-th available one, k = floor(u1 * available): uniform over them."""
+    mask = [True, False, True, True]
+    acts = np.array([_select([0, 5, 1, 0], mask=mask, epsilon=0.0, u1=u1) for u1 in (np.arange(3000) + 0.5) / 3000])
+    np.testing.assert_array_equal(np.bincount(acts, minlength=4), [1000, 0, 1000, 1000])
 
 
 def test_unseen_random_rule():
-    L = BatchedQLearner(1, 2, 3, alpha=0.5, gamma=0.9, unseen="random", agent_seeds=agent_seeds(1))
-    L.Q[0, 0] = [0, 5, 0]  # set but never updated: still "unseen"
-    acts = {int(L.select([0], 1.0)[0]) for _ in range(200)}
-    assert acts == {0, 1, 2}
-    L.update([0], [1], [1.0], [1], [False])
-    assert {int(L.select([0], 1.0)[0]) for _ in range(50)} == {1}
+    """A row never updated (``touched`` False) gets a random action even at epsilon 1."""
+    assert {_select([0, 5, 0], u1=u1, touched=False) for u1 in (0.1, 0.5, 0.9)} == {0, 1, 2}
+    assert {_select([0, 5, 0], u1=u1, touched=True) for u1 in (0.1, 0.5, 0.9)} == {1}
+
+
+def _update(q, row, row2, a, r, terminal, alpha, gamma, next_mask=None, sarsa=False, next_action=0):
+    n_act = q.shape[1]
+    touched, seen = np.zeros(q.shape[0], dtype=bool), np.zeros(q.shape[0], dtype=bool)
+    mask = np.ones(n_act, dtype=bool) if next_mask is None else np.asarray(next_mask, dtype=bool)
+    qflat = q.reshape(-1)
+    dq = update_one(qflat, touched, seen, row, row2, a, r, terminal, mask, alpha, gamma, n_act, sarsa, next_action)
+    assert touched[row] and seen[row] and seen[row2] and touched.sum() == 1
+    return dq
 
 
 def test_q_update_by_hand():
-    L = BatchedQLearner(2, 3, 2, alpha=[0.5, 0.1], gamma=[0.9, 0.0], agent_seeds=agent_seeds(2))
-    L.Q[:, 1] = [[2.0, 4.0], [2.0, 4.0]]
-    dq = L.update([0, 0], [1, 1], [1.0, 1.0], [1, 1], [False, False])
-    np.testing.assert_allclose(L.Q[:, 0, 1], [0.5 * (1 + 0.9 * 4), 0.1 * 1.0])
-    np.testing.assert_allclose(dq, [2.3, 0.1])
+    for alpha, gamma, want in ((0.5, 0.9, 0.5 * (1 + 0.9 * 4)), (0.1, 0.0, 0.1)):
+        q = np.zeros((3, 2))
+        q[1] = [2.0, 4.0]
+        assert _update(q, 0, 1, 1, 1.0, False, alpha, gamma) == pytest.approx(want)
+        assert q[0, 1] == pytest.approx(want)
     # masked max: the 4.0 action unavailable in s'
-    L2 = BatchedQLearner(1, 3, 2, alpha=1.0, gamma=1.0, agent_seeds=agent_seeds(1))
-    L2.Q[0, 1] = [2.0, 4.0]
-    L2.update([0], [0], [0.0], [1], [False], next_mask=np.array([[True, False]]))
-    assert L2.Q[0, 0, 0] == 2.0
+    q = np.zeros((3, 2))
+    q[1] = [2.0, 4.0]
+    _update(q, 0, 1, 0, 0.0, False, 1.0, 1.0, next_mask=[True, False])
+    assert q[0, 0] == 2.0
     # terminal: no bootstrap
-    L2.update([2], [0], [-1.0], [1], [True])
-    assert L2.Q[0, 2, 0] == -1.0
+    _update(q, 2, 1, 0, -1.0, True, 1.0, 1.0)
+    assert q[2, 0] == -1.0
 
 
 def test_sarsa_uses_next_action():
-    L = BatchedQLearner(1, 2, 2, alpha=1.0, gamma=0.5, method="sarsa", agent_seeds=agent_seeds(1))
-    L.Q[0, 1] = [2.0, 4.0]
-    L.update([0], [0], [0.0], [1], [False], next_actions=[0])
-    assert L.Q[0, 0, 0] == 1.0
-    with pytest.raises(ValueError, match="next_actions"):
-        L.update([0], [0], [0.0], [1], [False])
-    L.update([1], [1], [-1.0], [0], [True])  # terminal: no next action needed
-    assert L.Q[0, 1, 1] == -1.0
-
-
-def test_same_seed_same_actions():
-    def run():
-        L = BatchedQLearner(4, 5, 3, alpha=0.3, gamma=0.9, agent_seeds=agent_seeds(4, seed=11))
-        return np.array([L.select(np.arange(4) % 5, 0.6) for _ in range(50)])
-
-    np.testing.assert_array_equal(run(), run())
-
-
-@pytest.mark.parametrize(
-    "kwargs, match",
-    [
-        (dict(alpha=1.5), "alpha"),
-        (dict(gamma=-0.1), "gamma"),
-        (dict(method="td"), "method"),
-        (dict(unseen="x"), "unseen"),
-        (dict(ties="first"), "ties"),
-    ],
-)
-def test_bad_parameters(kwargs, match):
-    base = dict(alpha=0.3, gamma=0.9, agent_seeds=agent_seeds(1))
-    base.update(kwargs)
-    with pytest.raises(ValueError, match=match):
-        BatchedQLearner(1, 2, 2, **base)
+    q = np.zeros((2, 2))
+    q[1] = [2.0, 4.0]
+    _update(q, 0, 1, 0, 0.0, False, 1.0, 0.5, sarsa=True, next_action=0)
+    assert q[0, 0] == 1.0
+    _update(q, 1, 0, 1, -1.0, True, 1.0, 0.5, sarsa=True)  # terminal: the next action is not read
+    assert q[1, 1] == -1.0
 
 
 def test_episode_log_frame():

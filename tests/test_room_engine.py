@@ -3,7 +3,6 @@ import pandas as pd
 import pytest
 
 from visrl.core.seeding import CounterStream, make_rng, run_seed_sequences, split_run_seed
-from visrl.learning.learner import BatchedQLearner
 from visrl.learning.schedule import epsilon_schedule
 from visrl.room.engine import CountsCache, RoomCondition, train
 from visrl.room.env import RoomEnv
@@ -315,5 +314,3 @@ def test_bad_knobs():
         train(c, 1, width=W, height=H, ties="first")
     with pytest.raises(ValueError, match="thresholds must be None"):
         train(c, 1, width=W, height=H, thresholds={"min_pixels": 1700})
-    with pytest.raises(ValueError, match="ties must be one of"):
-        BatchedQLearner(1, 2, 2, alpha=0.3, gamma=0.9, ties="first", agent_seeds=[np.random.SeedSequence(0)])

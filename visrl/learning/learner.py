@@ -1,9 +1,8 @@
 """Tabular Q-learning and SARSA: epsilon-greedy selection and the TD update, and per-episode metrics.
 
 :func:`select_one` and :func:`update_one` are the one implementation of the two rules; the
-compiled loops (the room's :mod:`visrl.room.loop`, the gridworld's engine) call them per run,
-and :class:`BatchedQLearner` calls them for a batch of runs stepped from Python (the
-textbook loops of the tests). Conventions of the thesis:
+compiled loops (the room's :mod:`visrl.room.loop`, the gridworld's engine) call them per run.
+Conventions of the thesis:
 
 - ``epsilon`` is the probability of the **greedy** action (higher epsilon = greedier).
 - Q starts at 0; greedy ties go to the lowest action index among the available actions
@@ -18,147 +17,16 @@ textbook loops of the tests). Conventions of the thesis:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 import pandas as pd
 from numba import njit
 
-from visrl.core.seeding import counter_uniform, stream_keys
-from visrl.core.validation import check_choice, check_int, check_probability
+from visrl.core.validation import check_int
 
 METHODS = ("q", "sarsa")
 UNSEEN_RULES = ("greedy", "random")
 TIE_RULES = ("lowest", "random")
 """Greedy tie-breaking: lowest available index (the thesis' code) or uniform among the tied maxima."""
-
-
-def per_run_probabilities(name: str, value, n_runs: int) -> np.ndarray:
-    """A probability given as a scalar or one value per run, as an array of shape (n_runs,)."""
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.ndim == 0:
-        arr = np.full(n_runs, float(arr))
-    if arr.shape != (n_runs,):
-        raise ValueError(f"{name} must be a scalar or an array of shape ({n_runs},); got shape {arr.shape}")
-    check_probability(name, arr)
-    return arr
-
-
-class BatchedQLearner:
-    """Tabular Q-learning (or SARSA) for ``n_runs`` independent agents stepped from Python.
-
-    ``Q[run, state, action]`` of sizes ``n_runs, n_states, n_actions``; ``alpha``, ``gamma``:
-    scalars or one value per run, in [0, 1]; ``method``: ``"q"`` (target r + gamma max Q(s'))
-    or ``"sarsa"`` (r + gamma Q(s', a')); ``unseen``, ``ties``: see the module docstring;
-    ``agent_seeds``: one ``SeedSequence`` per run (the agent streams).
-    """
-
-    def __init__(
-        self,
-        n_runs: int,
-        n_states: int,
-        n_actions: int,
-        *,
-        alpha,
-        gamma,
-        method: str = "q",
-        unseen: str = "greedy",
-        ties: str = "lowest",
-        agent_seeds: Sequence[np.random.SeedSequence],
-    ):
-        check_int("n_runs", n_runs, min_value=1)
-        check_int("n_states", n_states, min_value=1)
-        check_int("n_actions", n_actions, min_value=1)
-        self.method = check_choice("method", method, METHODS)
-        self.unseen = check_choice("unseen", unseen, UNSEEN_RULES)
-        self.ties = check_choice("ties", ties, TIE_RULES)
-        if len(agent_seeds) != n_runs:
-            raise ValueError(f"agent_seeds must hold one SeedSequence per run ({n_runs}); got {len(agent_seeds)}")
-        self.n_runs, self.n_states, self.n_actions = n_runs, n_states, n_actions
-        self.alpha = per_run_probabilities("alpha", alpha, n_runs)
-        self.gamma = per_run_probabilities("gamma", gamma, n_runs)
-        self.Q = np.zeros((n_runs, n_states, n_actions))
-        # seen: the state was observed (it would have a row in the thesis' Q table);
-        # touched: some Q(s, .) was updated (the "unseen state" rule looks at this).
-        self.seen = np.zeros((n_runs, n_states), dtype=bool)
-        self.touched = np.zeros((n_runs, n_states), dtype=bool)
-        self.keys = stream_keys(agent_seeds)
-        self.counters = np.zeros(n_runs, dtype=np.int64)
-        """numbers drawn so far from each run's agent stream (two per decision)"""
-
-    def _rows(self, states, runs) -> np.ndarray:  # flat rows run * n_states + state
-        return np.ascontiguousarray(runs * self.n_states + np.asarray(states, dtype=np.int64), dtype=np.int64)
-
-    def _runs(self, runs) -> np.ndarray:
-        return np.arange(self.n_runs) if runs is None else np.asarray(runs, dtype=np.int64)
-
-    def select(self, states, epsilon, mask=None, runs=None) -> np.ndarray:
-        """Epsilon-greedy actions of the listed runs (default all); ``mask`` (k, n_actions): the
-        actions available in each run's state (None: all)."""
-        runs = self._runs(runs)
-        k = runs.shape[0]
-        if mask is None:
-            mask = np.ones((k, self.n_actions), dtype=bool)
-        mask = np.ascontiguousarray(mask, dtype=bool)
-        if np.any(~mask.any(axis=1)):
-            raise ValueError("mask must leave at least one available action for every run")
-        eps = np.broadcast_to(np.asarray(epsilon, dtype=np.float64), (k,)).copy()
-        out = np.empty(k, dtype=np.int64)
-        _select_batch(self, runs, self._rows(states, runs), mask, eps, self.unseen == "random", out)
-        return out
-
-    def update(
-        self, states, actions, rewards, next_states, terminal, next_mask=None, next_actions=None, runs=None
-    ) -> np.ndarray:
-        """One TD update per listed run; returns ``|dQ|`` of each.
-
-        A truncated episode (step limit) is not ``terminal``. ``next_mask`` restricts the max to
-        the actions available in the next state (so an option never tried there cannot leak its
-        0). SARSA needs ``next_actions`` unless every step is terminal.
-        """
-        runs = self._runs(runs)
-        k = runs.shape[0]
-        terminal = np.broadcast_to(np.asarray(terminal, dtype=bool), (k,)).copy()
-        sarsa = self.method == "sarsa"
-        if sarsa and next_actions is None and not terminal.all():
-            raise ValueError("next_actions is required when method='sarsa' and a step is not terminal")
-        nxt = np.zeros(k, dtype=np.int64) if next_actions is None else np.asarray(next_actions, dtype=np.int64)
-        mask = np.ones((k, self.n_actions), dtype=bool) if next_mask is None else np.asarray(next_mask, dtype=bool)
-        q, touched, seen = self.Q.reshape(-1), self.touched.reshape(-1), self.seen.reshape(-1)
-        rows, rows2 = self._rows(states, runs), self._rows(next_states, runs)
-        rewards = np.broadcast_to(np.asarray(rewards, dtype=np.float64), (k,))
-        actions = np.broadcast_to(np.asarray(actions, dtype=np.int64), (k,))
-        out = np.empty(k)
-        for j, i in enumerate(runs):  # a few runs per call: the textbook loops of the tests
-            out[j] = update_one(
-                q,
-                touched,
-                seen,
-                rows[j],
-                rows2[j],
-                actions[j],
-                rewards[j],
-                terminal[j],
-                mask[j],
-                self.alpha[i],
-                self.gamma[i],
-                self.n_actions,
-                sarsa,
-                nxt[j],
-            )
-        return out
-
-
-def _select_batch(learner, runs, rows, mask, eps, unseen_random, out) -> None:
-    q = learner.Q.reshape(-1, learner.n_actions)
-    touched, seen = learner.touched.reshape(-1), learner.seen.reshape(-1)
-    ties_random = learner.ties == "random"
-    for j, i in enumerate(runs):
-        r, c = rows[j], learner.counters[i]
-        u0, u1 = counter_uniform(learner.keys[i], c), counter_uniform(learner.keys[i], c + 1)
-        out[j] = select_one(q, r, mask[j], eps[j], u0, u1, touched[r] or not unseen_random, ties_random)
-        seen[r] = True
-        learner.counters[i] = c + 2
 
 
 # select_one and update_one are declared inline: numba copies them into each compiled loop that

@@ -103,8 +103,6 @@ class CountsCache:
         self.width, self.height, self.fov_deg = camera.width, camera.height, camera.fov_deg
         self.task = camera.task
         self.max_entries = check_int("max_entries", max_entries, min_value=1)
-        self.hits = 0
-        self.misses = 0
         self._clear()
 
     def _clear(self):
@@ -114,18 +112,12 @@ class CountsCache:
         self._counts = np.empty((self._cap, 3, 2), dtype=np.int64)
         self._n = 0
 
-    def _keys(self, x, y, h) -> list:
-        xb = x.view(np.uint64)
-        yb = y.view(np.uint64)
-        with np.errstate(over="ignore"):
-            k = (xb * self._P1) ^ (yb * self._P2) ^ h.astype(np.uint64)
-        return k.tolist()
-
     def counts(self, x, y, h) -> np.ndarray:
         x = np.ascontiguousarray(x, dtype=np.float64)
         y = np.ascontiguousarray(y, dtype=np.float64)
         h = np.ascontiguousarray(h, dtype=np.int64)
-        keys = self._keys(x, y, h)
+        with np.errstate(over="ignore"):  # the hash wraps around
+            keys = ((x.view(np.uint64) * self._P1) ^ (y.view(np.uint64) * self._P2) ^ h.astype(np.uint64)).tolist()
         get = self._index.get
         idx = np.fromiter((get(k, -1) for k in keys), dtype=np.int64, count=len(keys))
         found = idx >= 0
@@ -149,8 +141,6 @@ class CountsCache:
             for t, i in enumerate(miss.tolist()):
                 self._index[keys[i]] = self._n + t
             self._n += miss.size
-        self.hits += len(keys) - miss.size
-        self.misses += miss.size
         return out
 
 
@@ -191,8 +181,6 @@ class RoomTrainResult:
     """agent steps simulated"""
     seconds: float = 0.0
     """wall time of the training loop"""
-    camera_calls: int = 0
-    """poses the camera actually computed (cache misses)"""
 
 
 def check_room_conditions(conditions) -> list[RoomCondition]:
@@ -281,7 +269,6 @@ def train(
             cam = shared_counts_cache(task_name, camera, width, height, fov_deg)
         else:
             cam = make_room_camera(task, camera, width, height, fov_deg)
-        misses0 = cam.misses if isinstance(cam, CountsCache) else None
         out = run_episodes(
             RoomModel(task, cam, extended=False, thresholds=thresholds),
             conds,
@@ -307,7 +294,6 @@ def train(
         if out.trajectories:
             trajs.append(pd.DataFrame(out.trajectories, columns=list(TRAJECTORY_COLUMNS)))
         result.agent_steps += out.agent_steps
-        result.camera_calls += out.agent_steps if misses0 is None else cam.misses - misses0
     result.seconds = time.perf_counter() - t0
     result.frame = pd.concat(frames, ignore_index=True)
     if trajs:
