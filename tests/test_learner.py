@@ -123,7 +123,7 @@ def test_episode_log_frame():
     log.add_step([0, 1], np.array([-1.0, -1.0]), np.array([0.0, 0.0]))
     log.end_episode([0, 1], [False, True], [4, 2])
     log.end_episode([1], [False], [2])
-    assert log.done().all()
+    assert (log.episode == 2).all()
     df = log.to_frame(condition="x", alpha=[0.1, 0.2])
     r0 = df[(df.run == 0) & (df.episode == 0)].iloc[0]
     assert (r0.steps, r0["return"], r0.sum_abs_dq, r0.n_states, r0.success) == (2, -2.0, 1.0, 3, True)

@@ -144,9 +144,6 @@ class EpisodeLog:
         self._ret[runs] = 0.0
         self.episode[runs] += 1
 
-    def done(self) -> np.ndarray:
-        return self.episode >= self.n_episodes
-
     def subset(self, runs, n_episodes: int) -> EpisodeLog:
         """The log of the listed runs' first ``n_episodes`` episodes (runs renumbered 0..k-1)."""
         runs = np.asarray(runs, dtype=np.int64)
