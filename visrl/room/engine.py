@@ -103,6 +103,7 @@ class CountsCache:
         self.width, self.height, self.fov_deg = camera.width, camera.height, camera.fov_deg
         self.task = camera.task
         self.max_entries = check_int("max_entries", max_entries, min_value=1)
+        self.hits = 0  # poses served from the memo (a test checks the memo is used)
         self._clear()
 
     def _clear(self):
@@ -141,6 +142,7 @@ class CountsCache:
             for t, i in enumerate(miss.tolist()):
                 self._index[keys[i]] = self._n + t
             self._n += miss.size
+        self.hits += len(keys) - miss.size
         return out
 
 
