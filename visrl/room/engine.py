@@ -103,7 +103,8 @@ class CountsCache:
         self.width, self.height, self.fov_deg = camera.width, camera.height, camera.fov_deg
         self.task = camera.task
         self.max_entries = check_int("max_entries", max_entries, min_value=1)
-        self.hits = 0  # poses served from the memo (a test checks the memo is used)
+        self.hits = 0
+        self.misses = 0
         self._clear()
 
     def _clear(self):
@@ -143,6 +144,7 @@ class CountsCache:
                 self._index[keys[i]] = self._n + t
             self._n += miss.size
         self.hits += len(keys) - miss.size
+        self.misses += miss.size
         return out
 
 
@@ -183,6 +185,8 @@ class RoomTrainResult:
     """agent steps simulated"""
     seconds: float = 0.0
     """wall time of the training loop"""
+    camera_calls: int = 0
+    """poses the camera actually computed (cache misses)"""
 
 
 def check_room_conditions(conditions) -> list[RoomCondition]:
@@ -271,6 +275,7 @@ def train(
             cam = shared_counts_cache(task_name, camera, width, height, fov_deg)
         else:
             cam = make_room_camera(task, camera, width, height, fov_deg)
+        misses0 = cam.misses if isinstance(cam, CountsCache) else None
         out = run_episodes(
             RoomModel(task, cam, extended=False, thresholds=thresholds),
             conds,
@@ -296,6 +301,7 @@ def train(
         if out.trajectories:
             trajs.append(pd.DataFrame(out.trajectories, columns=list(TRAJECTORY_COLUMNS)))
         result.agent_steps += out.agent_steps
+        result.camera_calls += out.agent_steps if misses0 is None else cam.misses - misses0
     result.seconds = time.perf_counter() - t0
     result.frame = pd.concat(frames, ignore_index=True)
     if trajs:
