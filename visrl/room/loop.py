@@ -457,6 +457,19 @@ def _record(rc, i, e, step, x, y, h, a, r, s, g):
 
 
 @njit(cache=True, inline="always")
+def move_and_look(sl, st, n, world):
+    """The room's own motion (:func:`visrl.room.rules.move_one`) of the ``n`` listed slots
+    and the ray caster's counts at the new poses."""
+    for j in range(n):
+        i = st.runs[j]
+        w = world
+        st.x[j], st.y[j], st.h[j], st.hit[j] = move_one(
+            w.area, w.directions, sl.x[i], sl.y[i], sl.h[i], st.a[j], w.look, w.step
+        )
+    look(st, n, world)
+
+
+@njit(cache=True, inline="always")
 def look(st, k, world):
     """The ray caster's counts at the first ``k`` poses of ``st`` (heading indices)."""
     h_sin, h_cos = world.tables[11], world.tables[12]
@@ -478,12 +491,6 @@ def drive(sl, plan, table, st, world, lg, rc, motion):
         n = select_stage(sl, plan, table, st)
         if n == 0:
             return True
-        w = world
-        for j in range(n):  # the room's own motion
-            i = st.runs[j]
-            st.x[j], st.y[j], st.h[j], st.hit[j] = move_one(
-                w.area, w.directions, sl.x[i], sl.y[i], sl.h[i], st.a[j], w.look, w.step
-            )
-        look(st, n, world)
+        move_and_look(sl, st, n, world)
         learn_stage(sl, plan, table, st, n, world, lg, rc)
     return False
