@@ -1,13 +1,9 @@
 """Seeded random streams: one ``SeedSequence`` per run, split into an agent and an env stream.
 
-Every experiment in visrl derives its randomness from a single integer seed:
-
-    SeedSequence(seed, spawn_key=(condition,)).spawn(n_runs)   # one child per run
-    child.spawn(2) -> (agent stream, env stream)
-
-The agent stream feeds the learner's epsilon-greedy choices, the env stream the
-environment (random starts, noise). Keeping them apart means that changing, say, the
-start mode does not shift the agent's random numbers.
+Every experiment derives its randomness from one integer seed (:func:`run_seed_sequences`,
+:func:`split_run_seed`). The agent stream feeds the learner's epsilon-greedy choices, the env
+stream the environment (random starts, noise): changing, say, the start mode does not shift
+the agent's random numbers.
 
 Compiled loops draw with :func:`counter_uniform`: the ``n``-th number of a stream is a pure
 function of the stream's 64-bit key (:func:`stream_key`, from its ``SeedSequence``) and ``n``,
@@ -34,17 +30,16 @@ def run_seed_sequences(seed: int, n_runs: int, condition: int = 0) -> list[np.ra
     return np.random.SeedSequence(seed, spawn_key=(condition,)).spawn(n_runs)
 
 
-def split_run_seed(ss: np.random.SeedSequence) -> tuple[np.random.SeedSequence, np.random.SeedSequence]:
-    """Split a run's ``SeedSequence`` into (agent stream, env stream).
+def child_seed(ss: np.random.SeedSequence, *key: int) -> np.random.SeedSequence:
+    """The child of ``ss`` with spawn key ``ss.spawn_key + key``: the one derivation of a
+    stream's sub-streams. ``spawn`` advances the parent's child counter, so this derives the
+    child from the parent's entropy and spawn key instead: calling it twice gives the same child."""
+    return np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + key, pool_size=ss.pool_size)
 
-    ``spawn`` advances the parent's child counter, so this derives the children from the
-    parent's entropy and spawn key instead: calling it twice gives the same pair.
-    """
-    key = tuple(ss.spawn_key)
-    return (
-        np.random.SeedSequence(ss.entropy, spawn_key=key + (0,), pool_size=ss.pool_size),
-        np.random.SeedSequence(ss.entropy, spawn_key=key + (1,), pool_size=ss.pool_size),
-    )
+
+def split_run_seed(ss: np.random.SeedSequence) -> tuple[np.random.SeedSequence, np.random.SeedSequence]:
+    """Split a run's ``SeedSequence`` into (agent stream, env stream) (:func:`child_seed` 0 and 1)."""
+    return child_seed(ss, 0), child_seed(ss, 1)
 
 
 def make_rng(ss: np.random.SeedSequence) -> np.random.Generator:
@@ -77,7 +72,6 @@ def stream_key(ss: np.random.SeedSequence) -> np.uint64:
 
 
 def stream_keys(seqs: Sequence[np.random.SeedSequence]) -> np.ndarray:
-    """:func:`stream_key` of each sequence, as a uint64 array (one key per run)."""
     return np.array([stream_key(ss) for ss in seqs], dtype=np.uint64)
 
 

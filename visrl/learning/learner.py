@@ -1,9 +1,8 @@
 """Tabular Q-learning and SARSA: epsilon-greedy selection and the TD update, and per-episode metrics.
 
 :func:`select_one` and :func:`update_one` are the one implementation of the two rules; the
-compiled loops (the room's :mod:`visrl.room.loop`, the gridworld's engine) call them per run,
-and :class:`BatchedQLearner` calls them for a batch of runs stepped from Python (the
-textbook loops of the tests). Conventions of the thesis:
+compiled loops (the room's :mod:`visrl.room.loop`, the gridworld's engine) call them per run.
+Conventions of the thesis:
 
 - ``epsilon`` is the probability of the **greedy** action (higher epsilon = greedier).
 - Q starts at 0; greedy ties go to the lowest action index among the available actions
@@ -18,14 +17,11 @@ textbook loops of the tests). Conventions of the thesis:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 import pandas as pd
 from numba import njit
 
-from visrl.core.seeding import counter_uniform, stream_keys
-from visrl.core.validation import check_choice, check_int, check_probability
+from visrl.core.validation import check_int
 
 METHODS = ("q", "sarsa")
 UNSEEN_RULES = ("greedy", "random")
@@ -33,143 +29,11 @@ TIE_RULES = ("lowest", "random")
 """Greedy tie-breaking: lowest available index (the thesis' code) or uniform among the tied maxima."""
 
 
-def per_run_probabilities(name: str, value, n_runs: int) -> np.ndarray:
-    """A probability given as a scalar or one value per run, as an array of shape (n_runs,)."""
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.ndim == 0:
-        arr = np.full(n_runs, float(arr))
-    if arr.shape != (n_runs,):
-        raise ValueError(f"{name} must be a scalar or an array of shape ({n_runs},); got shape {arr.shape}")
-    check_probability(name, arr)
-    return arr
-
-
-class BatchedQLearner:
-    """Tabular Q-learning (or SARSA) for ``n_runs`` independent agents stepped from Python.
-
-    ``Q[run, state, action]`` of sizes ``n_runs, n_states, n_actions``; ``alpha``, ``gamma``:
-    scalars or one value per run, in [0, 1]; ``method``: ``"q"`` (target r + gamma max Q(s'))
-    or ``"sarsa"`` (r + gamma Q(s', a')); ``unseen``, ``ties``: see the module docstring;
-    ``agent_seeds``: one ``SeedSequence`` per run (the agent streams).
-    """
-
-    def __init__(
-        self,
-        n_runs: int,
-        n_states: int,
-        n_actions: int,
-        *,
-        alpha,
-        gamma,
-        method: str = "q",
-        unseen: str = "greedy",
-        ties: str = "lowest",
-        agent_seeds: Sequence[np.random.SeedSequence],
-    ):
-        check_int("n_runs", n_runs, min_value=1)
-        check_int("n_states", n_states, min_value=1)
-        check_int("n_actions", n_actions, min_value=1)
-        self.method = check_choice("method", method, METHODS)
-        self.unseen = check_choice("unseen", unseen, UNSEEN_RULES)
-        self.ties = check_choice("ties", ties, TIE_RULES)
-        if len(agent_seeds) != n_runs:
-            raise ValueError(f"agent_seeds must hold one SeedSequence per run ({n_runs}); got {len(agent_seeds)}")
-        self.n_runs, self.n_states, self.n_actions = n_runs, n_states, n_actions
-        self.alpha = per_run_probabilities("alpha", alpha, n_runs)
-        self.gamma = per_run_probabilities("gamma", gamma, n_runs)
-        self.Q = np.zeros((n_runs, n_states, n_actions))
-        # seen: the state was observed (it would have a row in the thesis' Q table);
-        # touched: some Q(s, .) was updated (the "unseen state" rule looks at this).
-        self.seen = np.zeros((n_runs, n_states), dtype=bool)
-        self.touched = np.zeros((n_runs, n_states), dtype=bool)
-        self.keys = stream_keys(agent_seeds)
-        self.counters = np.zeros(n_runs, dtype=np.int64)
-        """numbers drawn so far from each run's agent stream (two per decision)"""
-
-    def _rows(self, states, runs) -> np.ndarray:
-        """Flat row ids ``run * n_states + state`` of the listed runs' states."""
-        return np.ascontiguousarray(runs * self.n_states + np.asarray(states, dtype=np.int64), dtype=np.int64)
-
-    def _runs(self, runs) -> np.ndarray:
-        return np.arange(self.n_runs) if runs is None else np.asarray(runs, dtype=np.int64)
-
-    def select(self, states, epsilon, mask=None, runs=None) -> np.ndarray:
-        """Epsilon-greedy actions of the listed runs (all when ``runs`` is None; epsilon =
-        probability of greedy; :func:`select_one` per run). ``mask`` (k, n_actions) marks the
-        actions available in each run's state (None: all). Every listed run draws two uniforms."""
-        runs = self._runs(runs)
-        k = runs.shape[0]
-        if mask is None:
-            mask = np.ones((k, self.n_actions), dtype=bool)
-        mask = np.ascontiguousarray(mask, dtype=bool)
-        if np.any(~mask.any(axis=1)):
-            raise ValueError("mask must leave at least one available action for every run")
-        eps = np.broadcast_to(np.asarray(epsilon, dtype=np.float64), (k,)).copy()
-        out = np.empty(k, dtype=np.int64)
-        _select_batch(self, runs, self._rows(states, runs), mask, eps, self.unseen == "random", out)
-        return out
-
-    def update(
-        self, states, actions, rewards, next_states, terminal, next_mask=None, next_actions=None, runs=None
-    ) -> np.ndarray:
-        """One TD update per listed run (:func:`update_one` per run); returns ``|dQ|`` of each.
-
-        ``terminal`` (bool per run) drops the bootstrap term; a truncated episode (step
-        limit) is not terminal. ``next_mask`` restricts the max to the actions available
-        in the next state (so, e.g., an option never tried there cannot leak its 0).
-        SARSA needs ``next_actions`` for the runs whose step is not terminal (``None`` is
-        accepted when every run is terminal).
-        """
-        runs = self._runs(runs)
-        k = runs.shape[0]
-        terminal = np.broadcast_to(np.asarray(terminal, dtype=bool), (k,)).copy()
-        sarsa = self.method == "sarsa"
-        if sarsa and next_actions is None and not terminal.all():
-            raise ValueError("next_actions is required when method='sarsa' and a step is not terminal")
-        nxt = np.zeros(k, dtype=np.int64) if next_actions is None else np.asarray(next_actions, dtype=np.int64)
-        mask = np.ones((k, self.n_actions), dtype=bool) if next_mask is None else np.asarray(next_mask, dtype=bool)
-        q, touched, seen = self.Q.reshape(-1), self.touched.reshape(-1), self.seen.reshape(-1)
-        rows, rows2 = self._rows(states, runs), self._rows(next_states, runs)
-        rewards = np.broadcast_to(np.asarray(rewards, dtype=np.float64), (k,))
-        actions = np.broadcast_to(np.asarray(actions, dtype=np.int64), (k,))
-        out = np.empty(k)
-        for j, i in enumerate(runs):  # a few runs per call: the textbook loops of the tests
-            out[j] = update_one(
-                q,
-                touched,
-                seen,
-                rows[j],
-                rows2[j],
-                actions[j],
-                rewards[j],
-                terminal[j],
-                mask[j],
-                self.alpha[i],
-                self.gamma[i],
-                self.n_actions,
-                sarsa,
-                nxt[j],
-            )
-        return out
-
-    def n_states_seen(self) -> np.ndarray:
-        """Distinct states observed by each run (rows of the thesis' Q table)."""
-        return self.seen.sum(axis=1)
-
-
-def _select_batch(learner, runs, rows, mask, eps, unseen_random, out) -> None:
-    q = learner.Q.reshape(-1, learner.n_actions)
-    touched, seen = learner.touched.reshape(-1), learner.seen.reshape(-1)
-    ties_random = learner.ties == "random"
-    for j, i in enumerate(runs):
-        r, c = rows[j], learner.counters[i]
-        u0, u1 = counter_uniform(learner.keys[i], c), counter_uniform(learner.keys[i], c + 1)
-        out[j] = select_one(q, r, mask[j], eps[j], u0, u1, touched[r] or not unseen_random, ties_random)
-        seen[r] = True
-        learner.counters[i] = c + 2
-
-
-@njit(cache=True)
+# select_one and update_one are declared inline: numba copies them into each compiled loop that
+# calls them (the room's, the gridworld's), which is what those loops need for speed (called as
+# separate compiled functions they made a gridworld step about 1.3 times slower); from Python
+# they are ordinary compiled functions.
+@njit(cache=True, inline="always")
 def select_one(q, row, mask, epsilon, u0, u1, touched, ties_random=False):
     """Epsilon-greedy action of one run in Q-table row ``row`` of ``q`` (rows, actions):
     greedy when ``u0 < epsilon`` and ``touched`` (the unseen-state rule), else the k-th
@@ -177,8 +41,7 @@ def select_one(q, row, mask, epsilon, u0, u1, touched, ties_random=False):
     maxima over the available actions ``mask``; with ``ties_random`` it is the k-th of the
     tied maxima, k = floor(u0 / epsilon * ties), which is uniform because u0 / epsilon is
     uniform in [0, 1) once u0 < epsilon (the rule of the gridworld engine's ``_select``; no
-    extra draw, so the run's other random numbers do not move). The one implementation (the
-    batched learner and the compiled room loop call it)."""
+    extra draw, so the run's other random numbers do not move)."""
     n_act = q.shape[1]
     best = 0
     best_q = -np.inf
@@ -213,14 +76,13 @@ def select_one(q, row, mask, epsilon, u0, u1, touched, ties_random=False):
     return n_act - 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def update_one(
     qflat, touched, seen, row, row2, a, reward, terminal, next_mask, alpha, gamma, n_act, sarsa, next_action
 ):
     """One TD update: Q(row, a) += alpha (r + gamma * bootstrap - Q(row, a)) with the max over
     the available actions of ``row2`` (Q-learning) or Q(row2, next_action) (SARSA), no
-    bootstrap on a terminal step; marks the rows touched / seen; returns ``|dQ|``. The one
-    implementation (the batched learner and the compiled room loop call it)."""
+    bootstrap on a terminal step; marks the rows touched / seen; returns ``|dQ|``."""
     if terminal:
         b = 0.0
     elif sarsa:
@@ -242,11 +104,7 @@ def update_one(
 
 
 class EpisodeLog:
-    """Per-episode metrics of every run, accumulated step by step without Python loops.
-
-    Each run moves through its own episodes; ``end_episode`` records the finished ones and
-    starts the next. ``to_frame`` gives the tidy frame used across the notebooks.
-    """
+    """Per-episode metrics of every run (each run moves through its own episodes)."""
 
     def __init__(self, n_runs: int, n_episodes: int):
         check_int("n_runs", n_runs, min_value=1)
@@ -286,10 +144,6 @@ class EpisodeLog:
         self._ret[runs] = 0.0
         self.episode[runs] += 1
 
-    def done(self) -> np.ndarray:
-        """Which runs have finished all their episodes."""
-        return self.episode >= self.n_episodes
-
     def subset(self, runs, n_episodes: int) -> EpisodeLog:
         """The log of the listed runs' first ``n_episodes`` episodes (runs renumbered 0..k-1)."""
         runs = np.asarray(runs, dtype=np.int64)
@@ -300,10 +154,7 @@ class EpisodeLog:
         return out
 
     def to_frame(self, **conditions) -> pd.DataFrame:
-        """Tidy frame, one row per (run, episode); ``conditions`` become extra columns.
-
-        A condition value may be a scalar (same for every run) or one value per run.
-        """
+        """Tidy frame, one row per (run, episode); ``conditions`` (scalars or one value per run) become columns."""
         n, e = self.n_runs, self.n_episodes
         df = pd.DataFrame(
             {

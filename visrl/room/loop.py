@@ -143,14 +143,10 @@ def run_episodes(
 ) -> LoopResult:
     """Run every slot's episodes through ``model`` (see the module docstring).
 
-    ``conditions``: :class:`visrl.room.engine.RoomCondition` of one task (validated);
-    ``keys``: their seed keys; ``streams``: the slots' (agent, env) seed sequences if the
-    caller already derived them (:func:`run_streams`); ``condition_ids``: the conditions'
-    numbers in the recorded trajectories (default 0, 1, ...). ``q_init`` (slots, 1080, k):
-    starting Q-tables (a non-zero row counts as updated); ``learn=False`` keeps them frozen.
-    ``snapshot_episodes``: Q-tables after that many completed episodes; ``record_runs`` x
-    ``record_episodes``: steps recorded in ``result.trajectories``. ``ties``: greedy
-    tie-breaking ("lowest", the thesis' code, or "random"; checked by the callers).
+    ``conditions``: validated :class:`visrl.room.engine.RoomCondition` of one task, ``keys``
+    their seed keys; ``streams``: the slots' (agent, env) seed sequences (default
+    :func:`run_streams`); ``condition_ids``: the conditions' numbers in the trajectories.
+    ``q_init`` (slots, 1080, k): starting Q-tables (a non-zero row counts as updated).
     """
     n_c = len(conditions)
     ids = list(range(n_c)) if condition_ids is None else list(condition_ids)
@@ -197,21 +193,36 @@ def run_episodes(
     log = EpisodeLog(R, max_ep)
     lg = Log(log.steps, log.sum_abs_dq, log.returns, log.n_states, log.success)
     # episode -1 and every slot "ended": the first end stage starts episode 0 everywhere
-    sl = _new_slots(R)
+    z = lambda *shape, dtype=np.int64: np.zeros(shape or R, dtype)  # noqa: E731
+    f, b = np.float64, np.bool_
+    sl = Slots(
+        z(dtype=f),
+        z(dtype=f),
+        z(),
+        z(),
+        z(),
+        z(R, 4, dtype=b),
+        z(dtype=b),
+        np.full(R, -1),
+        z(),
+        z(),
+        z(dtype=f),
+        z(dtype=f),
+    )
     st = Step(
-        np.zeros(R, dtype=np.int64),
-        np.zeros(R, dtype=np.int64),
-        np.zeros(R),
-        np.zeros(R),
-        np.zeros(R, dtype=np.int64),
-        np.zeros(R, dtype=np.bool_),
-        np.zeros((R, 3, 2), dtype=np.int64),
-        np.zeros(R),
-        np.zeros(R, dtype=np.int64),
-        np.zeros((R, 6), dtype=np.int64),
-        np.zeros(4, dtype=np.bool_),
-        np.arange(R, dtype=np.int64),
-        np.array([R], dtype=np.int64),
+        z(),
+        z(),
+        z(dtype=f),
+        z(dtype=f),
+        z(),
+        z(dtype=b),
+        z(R, 3, 2),
+        z(dtype=f),
+        z(),
+        z(R, 6),
+        z(4, dtype=b),
+        np.arange(R),
+        np.array([R]),
     )
     snap_eps = np.array(sorted({int(e) for e in snapshot_episodes}), dtype=np.int64)
     rc = Records(
@@ -257,25 +268,6 @@ def run_episodes(
     )
 
 
-def _new_slots(R: int) -> Slots:
-    """Every slot before its first episode (episode -1)."""
-    f64, i64, b = (lambda: np.zeros(R)), (lambda: np.zeros(R, dtype=np.int64)), np.bool_
-    return Slots(
-        f64(),
-        f64(),
-        i64(),
-        i64(),
-        i64(),
-        np.zeros((R, 4), b),
-        np.zeros(R, b),
-        np.full(R, -1),
-        i64(),
-        i64(),
-        f64(),
-        f64(),
-    )
-
-
 _NO_TABLES = RaycastCamera("one_goal", 3, 2).tables  # the ray caster's types, for models that take no ray-cast image
 
 
@@ -313,22 +305,10 @@ def _drive_in_python(model, hooks, sl, plan, table, st, world, lg, rc, flush) ->
 
 def _flush(rc, ids, n_runs, rows) -> None:
     """Move the recorded steps out of the compiled buffer (slot -> condition id, run)."""
-    for r in rc.rows[: rc.pos[0]]:
-        i = int(r[0])
+    for r in rc.rows[: rc.pos[0]].tolist():
+        i, e, step, x, y, h, a, rew, s, g = r
         rows.append(
-            (
-                ids[i // n_runs],
-                i % n_runs,
-                int(r[1]),
-                int(r[2]),
-                float(r[3]),
-                float(r[4]),
-                int(r[5]),
-                int(r[6]),
-                float(r[7]),
-                int(r[8]),
-                int(r[9]),
-            )
+            (ids[int(i) // n_runs], int(i) % n_runs, int(e), int(step), x, y, int(h), int(a), rew, int(s), int(g))
         )
     rc.pos[0] = 0
 
@@ -498,7 +478,7 @@ def look(st, k, world):
         raycast_one(st.x[j], st.y[j], h_sin[st.h[j]], h_cos[st.h[j]], world.tables, st.counts[j])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # the inlined ray caster divides by zero on parallel rays
 def drive(sl, plan, table, st, world, lg, rc, motion):
     """The whole loop in compiled code for the room's own motion on the ray caster (``motion``
     unused). Returns False when the recorded steps' buffer must be emptied (call again to
