@@ -185,17 +185,11 @@ def _train_runs(tables, runs, out, rules):
                 out.snapshot_seen[run, ep // every] = out.seen[run]
 
 
-# The learner's select_one and update_one, inlined into this loop by numba: called as separate
-# compiled functions (the room loop's way) they made a gridworld step about 1.3 times slower.
-_select = njit(inline="always")(select_one.py_func)
-_update = njit(inline="always")(update_one.py_func)
-
-
 @njit(cache=True, inline="always")
 def _decide(q, seen, mask, s, epsilon, key, n, rules):
     """Epsilon-greedy action in ``s`` with numbers ``n``, ``n + 1`` of stream ``key``; (action, 1 if ``s`` was new)."""
     u0, u1 = counter_uniform(key, n), counter_uniform(key, n + 1)
-    a = _select(q, s, mask, epsilon, u0, u1, True, rules.ties_random)
+    a = select_one(q, s, mask, epsilon, u0, u1, True, rules.ties_random)
     new = 0 if seen[s] else 1
     seen[s] = True
     return a, new
@@ -228,7 +222,7 @@ def _episode(run, ep, tables, runs, out, rules):
             a2, new = _decide(q, seen, mask, s2, eps, key, n, rules)
             n, nseen = n + 2, nseen + new
         nseen += 0 if seen[s2] else 1  # the update marks s2 seen
-        dq += _update(qflat, touched, seen, s, s2, a, r, term, mask, alpha, gamma, n_act, sarsa, a2)
+        dq += update_one(qflat, touched, seen, s, s2, a, r, term, mask, alpha, gamma, n_act, sarsa, a2)
         steps += 1
         ret += r
         undone += undo[prev, a]
