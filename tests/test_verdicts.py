@@ -64,7 +64,7 @@ def test_welch_p_value_matches_scipy():
     a, b = r.normal(0, 1, 7), r.normal(0.8, 2, 11)
     want = stats.ttest_ind(a, b, equal_var=False).pvalue
     d, se, df, _ = nbm._diff_stats(a, b, paired=False)
-    assert nbm._t_p_two_sided(d, se, df) == pytest.approx(want, rel=1e-8)
+    assert vstats.t_p_two_sided(d, se, df) == pytest.approx(want, rel=1e-8)
 
 
 def test_permutation_p_at_its_floor_is_written_as_a_bound():

@@ -20,7 +20,16 @@ import numpy as np
 from scipy import stats as scipy_stats
 
 from visrl.core.seeding import make_rng
-from visrl.core.stats import bootstrap_ci, bootstrap_interval, finite_values, mean_ci, runs_needed_for_effect
+from visrl.core.stats import (
+    bootstrap_ci,
+    bootstrap_interval,
+    finite_values,
+    mean_ci,
+    runs_needed_for_effect,
+    t_half_width,
+    t_p_two_sided,
+    tost_p,
+)
 from visrl.core.validation import check_choice, check_int, check_range
 
 VERDICTS = ("reproduced", "not reproduced", "not shown", "not tested")
@@ -157,16 +166,6 @@ def _diff_stats(a: np.ndarray, b: np.ndarray | float, paired: bool) -> tuple[flo
     return float(a.mean() - b.mean()), se, float(df), sd
 
 
-def _t_p_two_sided(d: float, se: float, df: float) -> float:
-    if se == 0:
-        return 1.0 if d == 0 else 0.0
-    return min(1.0, 2.0 * float(scipy_stats.t.sf(abs(d) / se, df)))
-
-
-def _t_half_width(se: float, df: float, alpha: float) -> float:
-    return float(scipy_stats.t.ppf(1 - alpha / 2, df) * se) if se > 0 else 0.0
-
-
 def _permutation_p(a: np.ndarray, b: np.ndarray | float, paired: bool, n_permutations: int, seed) -> float:
     """Two-sided permutation p-value of the difference of means, (1 + #|d*| >= |d|) / (1 + N): group
     labels permuted over runs, or (paired, ``b`` a number) the signs of the differences flipped."""
@@ -215,7 +214,7 @@ class Difference:
         if min(ns) < 2:
             return _too_few(name, ns)
         d, se, df, sd = _diff_stats(a, b, self.paired)
-        h = _t_half_width(se, df, alpha)
+        h = t_half_width(se, df, alpha)
         la, lb = self.labels
         text = (
             f"{la} {_ci_text(*positive_mean_ci(a, alpha))} vs {lb} "
@@ -228,7 +227,7 @@ class Difference:
             p = _permutation_p(a, b, self.paired, self.n_permutations, self.seed)
             floor = self.n_permutations + 1
         else:
-            p = _t_p_two_sided(d, se, df)
+            p = t_p_two_sided(d, se, df)
         return Outcome(
             name,
             text,
@@ -265,12 +264,8 @@ class Equivalence:
         if min(ns) < 2:
             return _too_few("TOST", ns, margin)
         d, se, df, sd = _diff_stats(a, b, self.paired)
-        h = _t_half_width(se, df, alpha)
-        # TOST: the larger of the two one-sided t p-values
-        if se == 0:
-            p = 0.0 if abs(d) < margin else 1.0
-        else:
-            p = max(float(scipy_stats.t.sf((d + margin) / se, df)), float(scipy_stats.t.sf((margin - d) / se, df)))
+        h = t_half_width(se, df, alpha)
+        p = tost_p(d, se, df, margin)
         lo, hi = d - h, d + h
         la, lb = self.labels
         text = f"{la} - {lb} = {_ci_text(d, lo, hi)}, margin +-{fmt_value(margin)} ({self.why.strip()}) {_n_text(ns)}"

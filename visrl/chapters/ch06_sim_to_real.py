@@ -9,14 +9,13 @@ from typing import Any, ClassVar
 
 import numpy as np
 import pandas as pd
-from scipy import stats as st
 
 from visrl.analysis import blocks
 from visrl.analysis.blocks import final_block_size, summarize_runs
 from visrl.analysis.claims import Difference, NotTested, Outcome
 from visrl.core.notebook import PROJECT_ROOT
 from visrl.core.params import Int, NotebookParams, OptionalPath, derived, mode
-from visrl.core.stats import mean_ci, runs_needed_for_effect
+from visrl.core.stats import mean_ci, runs_needed_for_effect, t_half_width, t_p_two_sided, tost_p
 from visrl.flight import calibration, emulator, flightlog, flights
 from visrl.flight.flightlog import real_log_dir
 from visrl.flight.params import EmulatorParams
@@ -364,17 +363,11 @@ class OffsetClaim:
             )
         d, sd, df = float(x.mean()), float(x.std(ddof=1)), x.size - 1
         se = sd / np.sqrt(x.size)
-        h = float(st.t.ppf(1 - alpha / 2, df) * se)
-        p = min(1.0, 2 * float(st.t.sf(abs(d) / se, df))) if se > 0 else (1.0 if d == 0 else 0.0)
+        h, p = t_half_width(se, df, alpha), t_p_two_sided(d, se, df)
         text = f"{self.label} {d:+.2f} [{d - h:+.2f}, {d + h:+.2f}] steps per episode (n = {x.size} runs)"
         negligible = False
         if self.margin is not None:
-            m = self.margin  # TOST: the larger of the two one-sided t p-values
-            p_tost = (
-                max(float(st.t.sf((d + m) / se, df)), float(st.t.sf((m - d) / se, df)))
-                if se > 0
-                else float(abs(d) >= m)
-            )
+            p_tost = tost_p(d, se, df, self.margin)
             negligible = p_tost < alpha
             text += f"; TOST |offset| < {self.margin:g}: p = {p_tost:.2g}"
         constant_ok = True

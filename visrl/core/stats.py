@@ -78,6 +78,26 @@ def bootstrap_ci(
     return (est, *bootstrap_interval((v,), statistic, **kw))
 
 
+def t_p_two_sided(d: float, se: float, df: float) -> float:
+    """Two-sided t p-value of a difference ``d`` with standard error ``se`` (1 or 0 when se is 0)."""
+    if se == 0:
+        return 1.0 if d == 0 else 0.0
+    return min(1.0, 2.0 * float(_st.t.sf(abs(d) / se, df)))
+
+
+def t_half_width(se: float, df: float, alpha: float) -> float:
+    """Half width of the two-sided (1 - alpha) t interval (0 when se is 0)."""
+    return float(_st.t.ppf(1 - alpha / 2, df) * se) if se > 0 else 0.0
+
+
+def tost_p(d: float, se: float, df: float, margin: float) -> float:
+    """TOST p-value that |difference| < ``margin``: the larger of the two one-sided t p-values of the
+    difference ``d`` with standard error ``se`` and ``df`` degrees of freedom (0 or 1 when se is 0)."""
+    if se == 0:
+        return 0.0 if abs(d) < margin else 1.0
+    return max(float(_st.t.sf((d + margin) / se, df)), float(_st.t.sf((margin - d) / se, df)))
+
+
 def holm(pvalues) -> np.ndarray:
     """Holm step-down adjusted p-values, in the order given (NaNs stay NaN and do not count): the i-th
     smallest of m becomes max over j <= i of (m - j + 1) p_(j), capped at 1 (scipy has no Holm)."""
