@@ -454,7 +454,7 @@ def motion_params(strength: float) -> EmulatorParams:
     return replace(EmulatorParams.ideal(), **parts["heading error"], **parts["position error"], **parts["yaw drift"])
 
 
-#: every part together at its calibrated strength: the emulator notebook 06 flies (its +0.08 steps)
+#: every part together at its calibrated strength: the emulator notebook 06 flies
 ALL_PARTS = "all parts (notebook 06)"
 
 
