@@ -1,15 +1,24 @@
 """visrl.chapters.ch07_deviations: the ablation functions at tiny sizes, the verdict rules, the new gridworld knobs."""
 
+import dataclasses
+
 import numpy as np
 import pandas as pd
 import pytest
 
 from visrl.chapters import ch07_deviations as ch
-from visrl.core.params import parameters_cell_source
 from visrl.flight.params import EmulatorParams
 from visrl.gridworld.engine import Condition, run_conditions
 from visrl.gridworld.world import GridWorld, GridWorldParams
 from visrl.vision.noise import apply_yuv_noise
+
+
+def defaults(cls) -> dict:
+    """The parameters cell as it stands: every field at its default."""
+    return {
+        f.name: f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        for f in dataclasses.fields(cls)
+    }
 
 
 def test_verdict_rules():
@@ -24,15 +33,9 @@ def test_verdict_rules():
 
 
 def test_parameters_resolve_in_both_modes():
-    ns = {}
-    exec(parameters_cell_source(ch.Chapter07), ns)
-    ns["quick"] = True
-    p = ch.Chapter07.resolve(ns)
+    p = ch.Chapter07.resolve(defaults(ch.Chapter07) | {"quick": True})
     assert p.grid_sizes == [20] and p.room_cells == [1]
-    ns2 = {}
-    exec(parameters_cell_source(ch.Chapter07), ns2)
-    ns2["quick"] = False
-    assert ch.Chapter07.resolve(ns2).grid_runs == 20
+    assert ch.Chapter07.resolve(defaults(ch.Chapter07) | {"quick": False}).grid_runs == 20
 
 
 def test_gridworld_knobs_default_unchanged_and_effective():

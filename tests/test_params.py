@@ -4,7 +4,7 @@ from dataclasses import dataclass
 
 import pytest
 
-from visrl.core.params import Choice, Int, NotebookParams, Seq, derived, mode, parameters_cell_source, plain
+from visrl.core.params import Choice, Int, NotebookParams, Seq, derived, mode, plain
 
 
 @dataclass(frozen=True)
@@ -71,9 +71,7 @@ def test_missing_parameter_is_named():
         Demo.resolve(ns)
 
 
-def test_docs_and_parameters_cell_mirror_the_dataclass():
+def test_docs_mirror_the_dataclass():
     docs = Demo.field_docs()
     assert docs["n_runs"] == "independent runs" and "master seed" in docs["seed"]
-    cell = parameters_cell_source(Demo)
-    assert "n_runs = None  # independent runs" in cell and "sizes = [20, 40]" in cell
     assert list(Demo.resolve(namespace()).describe().index)[:2] == ["quick", "seed"]

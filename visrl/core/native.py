@@ -1,16 +1,18 @@
-"""Importing pybullet without the banner its C code prints at import time.
+"""What C code writes straight to file descriptors 1 and 2, bypassing ``sys.stdout``/``sys.stderr``.
 
-pybullet writes "pybullet build time: <date>" to file descriptor 2, bypassing ``sys.stderr``: it shows
-in every terminal and as red stderr output in every notebook. :func:`import_pybullet` (the one place
-that imports pybullet) redirects fd 2 around the import only and passes on every other line, so a
-real error still shows.
+pybullet prints "pybullet build time: <date>" to fd 2 at import: it would show in every terminal and
+as red stderr output in every notebook. :func:`import_pybullet` (the one place that imports pybullet)
+captures fd 2 around the import only and passes on every other line, so a real error still shows.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import io
 import os
 import re
+import signal
 import sys
 import tempfile
 from types import ModuleType
@@ -18,26 +20,47 @@ from types import ModuleType
 PYBULLET_BANNER = re.compile(r"pybullet build time: .*")
 
 
+@contextlib.contextmanager
+def fds_captured(sink: io.StringIO, fds=(1, 2)):
+    """What is written to the descriptors ``fds`` goes to ``sink`` (what Python buffered goes out first)."""
+    for stream in (sys.stdout, sys.stderr, sys.__stdout__, sys.__stderr__):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    saved = []
+    with tempfile.TemporaryFile() as tmp:
+        try:
+            for fd in fds:
+                with contextlib.suppress(OSError):  # a descriptor that cannot be duplicated is left alone
+                    saved.append((fd, os.dup(fd)))
+                    os.dup2(tmp.fileno(), fd)
+            yield
+        finally:
+            # a read's time budget (SIGALRM) must not strike before the descriptors are back: held till then
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
+            try:
+                for fd, copy in saved:
+                    os.dup2(copy, fd)
+                    os.close(copy)
+            finally:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGALRM})
+            tmp.seek(0)
+            sink.write(tmp.read().decode("utf-8", "replace"))
+
+
 def import_quietly(module: str, banner: re.Pattern) -> ModuleType:
-    """Import ``module`` with fd 2 sent to a temporary file; every captured line that is not
-    ``banner`` (a full match) is written to ``sys.stderr`` afterwards, also when the import fails."""
+    """Import ``module`` with fd 2 captured; every captured line that is not ``banner`` (a full match)
+    is written to ``sys.stderr`` afterwards, also when the import fails."""
     if module in sys.modules:  # imported before: its C code printed then, nothing to capture
         return sys.modules[module]
-    sys.stderr.flush()  # what Python buffered goes out before fd 2 is swapped
-    with tempfile.TemporaryFile() as captured:
-        saved = os.dup(2)
-        try:
-            os.dup2(captured.fileno(), 2)
+    captured = io.StringIO()
+    try:
+        with fds_captured(captured, (2,)):
             return importlib.import_module(module)
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            captured.seek(0)
-            text = captured.read().decode(errors="replace")
-            rest = [line for line in text.splitlines(keepends=True) if not banner.fullmatch(line.rstrip("\r\n"))]
-            if rest:
-                sys.stderr.write("".join(rest))
-                sys.stderr.flush()
+    finally:
+        lines = captured.getvalue().splitlines(keepends=True)
+        if rest := [line for line in lines if not banner.fullmatch(line.rstrip("\r\n"))]:
+            sys.stderr.write("".join(rest))
+            sys.stderr.flush()
 
 
 def import_pybullet() -> ModuleType:

@@ -21,9 +21,10 @@ import dataclasses
 import inspect
 import os
 import textwrap
-from collections.abc import Callable, Iterable, Mapping, MutableMapping
+from collections.abc import Callable, Iterable, MutableMapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, ClassVar
 
 import pandas as pd
@@ -116,13 +117,6 @@ def plain(default: Any, *, check: Callable | None = None) -> Any:
     return field(default=default, metadata={"check": check})
 
 
-class _Partial:
-    """Attribute access to the fields resolved so far (what ``derived`` rules see)."""
-
-    def __init__(self, values: Mapping[str, Any]):
-        self.__dict__.update(values)
-
-
 @dataclass(frozen=True)
 class NotebookParams:
     """Base of every notebook's parameter dataclass: the common fields and :meth:`resolve`."""
@@ -153,12 +147,12 @@ class NotebookParams:
                 value = resolve_quick(given)
             elif given is None and "full" in f.metadata:
                 rule = f.metadata["quick" if values["quick"] else "full"]
-                value = rule(_Partial(values)) if callable(rule) else rule
+                value = rule(SimpleNamespace(**values)) if callable(rule) else rule
             else:
                 value = given
             check = f.metadata.get("check")
             if check is not None and not (value is None and f.default is None and "full" not in f.metadata):
-                value = check(f.name, value, _Partial(values))
+                value = check(f.name, value, SimpleNamespace(**values))
             values[f.name] = value
         values["figures_dir"], values["findings_path"] = resolve_outputs(
             cls.notebook or cls.__name__, values["quick"], values["figures_dir"], values["findings_path"]
@@ -209,22 +203,3 @@ def _shown(value) -> str:
         if path.is_absolute() and path.is_relative_to(PROJECT_ROOT):
             return repr(str(path.relative_to(PROJECT_ROOT)))
     return repr(value)
-
-
-#: longest "name = value  # meaning" line of a parameters cell (ruff's line length is 120)
-PARAMETER_LINE = 116
-
-
-def parameters_cell_source(cls: type[NotebookParams]) -> str:
-    """The ``parameters`` cell that mirrors ``cls``: one assignment per field with its default and its
-    meaning as a trailing comment (or a comment line above it when the line would be too long)."""
-    docs = cls.field_docs()
-    lines = []
-    for f in fields(cls):
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
-        doc = docs.get(f.name, "")
-        line = f"{f.name} = {default!r}" + (f"  # {doc}" if doc else "")
-        if len(line) > PARAMETER_LINE:  # a long meaning goes on its own comment line above (the formatter keeps it)
-            line = f"# {doc}\n{f.name} = {default!r}"
-        lines.append(line)
-    return "\n".join(lines)

@@ -23,7 +23,6 @@ import math
 import os
 import signal
 import struct
-import sys
 import tempfile
 import threading
 import time
@@ -41,6 +40,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import DFReader, mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402, F401  (the writer's dialect)
 from pyulog import ULog  # noqa: E402
+
+from visrl.core.native import fds_captured  # noqa: E402
 
 
 class FlightLogError(ValueError):
@@ -127,19 +128,6 @@ class ReadTimeout(BaseException):
 
 
 @contextlib.contextmanager
-def _alarms_blocked():
-    """Hold SIGALRM back while restoring file descriptors (delivered once this exits)."""
-    can = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
-    if can:
-        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
-    try:
-        yield
-    finally:
-        if can:
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGALRM})
-
-
-@contextlib.contextmanager
 def time_budget(seconds: float):
     """Raise :class:`ReadTimeout` in the main thread after ``seconds`` (no-op elsewhere): pymavlink
     can loop forever on some damaged files (e.g. its DataFlash indexer on an FMT record declaring
@@ -174,29 +162,8 @@ def captured_output(sink: io.StringIO, fds: bool = False):
     ``fds``, also what compiled code writes straight to file descriptors 1 and 2 (pymavlink's
     Cython DataFlash indexer prints from C, which ``redirect_stderr`` cannot catch)."""
     with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
-        if not fds:
+        with fds_captured(sink) if fds else contextlib.nullcontext():
             yield
-            return
-        for stream in (sys.__stdout__, sys.__stderr__):
-            with contextlib.suppress(Exception):
-                stream.flush()
-        saved = []
-        with tempfile.TemporaryFile(mode="w+b") as tmp:
-            try:
-                for fd in (1, 2):
-                    try:
-                        saved.append((fd, os.dup(fd)))
-                    except OSError:
-                        continue
-                    os.dup2(tmp.fileno(), fd)
-                yield
-            finally:
-                with _alarms_blocked():
-                    for fd, copy in saved:
-                        os.dup2(copy, fd)
-                        os.close(copy)
-                tmp.seek(0)
-                sink.write(tmp.read().decode("utf-8", "replace"))
 
 
 def notes(chatter: io.StringIO) -> list[str]:
