@@ -36,7 +36,7 @@ def test_palette_roles_are_okabe_ito_and_named_once():
     assert len({common.colour("who", w) for w in ("agent", "rule-based", "autopilot")}) == 3
     assert common.colour("source", "simulation") != common.colour("source", "emulated flight")
     assert common.condition_style("random", "extended") == {"color": common.colour("actions", "extended"), "ls": "--"}
-    assert common.rgb("#D55E00") == (213, 94, 0)
+    assert detection.OUTCOME_RGB["true positive"].tolist() == [0, 158, 115]  # Okabe-Ito green #009E73
     with pytest.raises(ValueError, match="role must be one of"):
         common.colour("mood", "x")
     with pytest.raises(ValueError, match="key must be one of"):

@@ -393,7 +393,7 @@ def test_reference_reproduces_engine_exactly(case):
     res = run_gridworld(
         case["params"], n_ep, seed=3, n_runs=2, alpha=0.4, gamma=0.9, epsilon=0.7, method=case["method"]
     )
-    strings = res.world.state_strings()
+    strings = res.worlds[0].state_strings()
     for i, ss in enumerate(seeds):
         a_ss, e_ss = split_run_seed(ss)
         ref = run_reference(
@@ -442,9 +442,9 @@ def test_engine_determinism_and_snapshots():
     b = run_gridworld(GridWorldParams(state="absolute"), 10, **kw)
     pd.testing.assert_frame_equal(a.frame, b.frame)
     np.testing.assert_array_equal(a.Q, b.Q)
-    assert a.snapshots.shape == (3, 2, a.world.n_states)
+    assert a.snapshots.shape == (3, 2, a.worlds[0].n_states)
     np.testing.assert_array_equal(a.snapshots[:, -1], np.argmax(a.Q, axis=2))
-    np.testing.assert_array_equal(a.snapshot_policies(1)[0][-1], a.greedy_policy(1))
+    np.testing.assert_array_equal(a.snapshot_policies(1)[0][-1], np.argmax(a.q_table(1), axis=1))
     np.testing.assert_array_equal(a.snapshot_seen[:, -1], a.seen)
     assert (a.frame.n_states == a.frame.groupby("run")["n_states"].transform("cummax")).all()
     c = run_gridworld(GridWorldParams(state="absolute"), 10, **{**kw, "seed": 6})

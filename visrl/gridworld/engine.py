@@ -95,13 +95,6 @@ class GridworldResult:
     run_condition: np.ndarray | None = None
     """Condition name of every batch slot (run_conditions; slots are condition-major)."""
 
-    @property
-    def world(self) -> GridWorld:
-        """The world, when the batch has only one."""
-        if len(self.worlds) != 1:
-            raise ValueError(f"world is defined for single-world batches; this one has {len(self.worlds)} worlds")
-        return self.worlds[0]
-
     def _slice(self, run: int) -> slice:
         k = self.world_of_run[run]
         return slice(int(self.state_offset[k]), int(self.state_offset[k + 1]))
@@ -116,10 +109,6 @@ class GridworldResult:
     def q_table(self, run: int) -> np.ndarray:
         """The run's own Q table, (its world's n_states, its world's n_actions)."""
         return self.Q[run, self._slice(run), : self.world_of(run).n_actions]
-
-    def greedy_policy(self, run: int) -> np.ndarray:
-        """Final greedy action of each of the run's states (lowest index among ties)."""
-        return np.argmax(self.q_table(run), axis=1)
 
     def snapshot_policies(self, run: int) -> tuple[np.ndarray, np.ndarray]:
         """(greedy actions, seen flags) of the run's states, each (n_snapshots, n_states)."""

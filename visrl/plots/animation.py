@@ -1,20 +1,14 @@
 """Flights you can watch: the frames of an episode (:func:`visrl.room.frames.room_frame`) as an
 animated GIF / MP4, shown inline.
 
-Sources. :func:`episode_frames`: a simulated episode, the ``trajectories`` of
-:func:`visrl.room.engine.train` (``record_runs``, ``record_episodes``) cut with
-:func:`select_episode`; row ``step`` k is the pose after action k, the state encoded there and
-the action (step 0: the start, action -1). :func:`flight_frames`: a flight log replayed from its
-LOCAL_POSITION_NED, ATTITUDE and agent records, one frame at the episode's start and one per
-agent step, at the pose interpolated at the step record's time (room x = NED east, room y = NED
-north, heading = ATTITUDE yaw), with the state the agent read after that action. The camera view
-is rendered at the flown pose, so with delayed perception it can differ from the state shown:
-that difference is the delay. Logs without agent records cannot be replayed: FlightLogError.
-
-Output. :func:`gif_bytes` keeps the GIF under ``max_bytes`` by keeping every other frame (each
-shown twice as long) and, below :data:`MIN_FRAMES` frames, by scaling down. :func:`animate`
-saves by :func:`visrl.core.notebook.save_figure`'s rule (``figures/`` in full mode only) and
-returns an ``image/gif`` output, so it shows under papermill and nbval too.
+:func:`episode_frames` draws a simulated episode (``train(...).trajectories`` cut with
+:func:`select_episode`): row ``step`` k is the pose after action k, the state encoded there and the
+action (step 0: the start, action -1). :func:`flight_frames` replays a flight log: one frame at the
+episode's start and one per agent step, at the pose interpolated at the step record's time (room x =
+NED east, room y = NED north, heading = ATTITUDE yaw), with the state the agent read after that action.
+The camera view is rendered at the flown pose, so with delayed perception it can differ from the state
+shown: that difference is the delay. :func:`animate` saves by :func:`visrl.core.notebook.save_figure`'s
+rule and returns an ``image/gif`` output, so it shows under papermill and nbval too.
 """
 
 from __future__ import annotations
@@ -100,15 +94,11 @@ def episode_frames(
     decoded = state_from_index(ep["state"].to_numpy(np.int64))
     states, hit = [state_string(s) for s in decoded], decoded[:, 5] == 1
 
+    actions, numbers = ep["action"].to_numpy(np.int64), ep["step"].to_numpy(np.int64)
+
     def step(i):
-        marks = dict(
-            state=states[i],
-            trail=np.stack([x[: i + 1], y[: i + 1]], axis=1),
-            action=int(ep["action"].iloc[i]),
-            step=int(ep["step"].iloc[i]),
-            hit=bool(hit[i]),
-        )
-        return x[i], y[i], theta[i], marks
+        trail = np.stack([x[: i + 1], y[: i + 1]], axis=1)
+        return x[i], y[i], theta[i], dict(state=states[i], trail=trail, action=actions[i], step=numbers[i], hit=hit[i])
 
     return _room_frames(get_task(task), camera, len(ep), max_frames, step)
 
@@ -194,7 +184,8 @@ def _as_frames(frames: Iterable[np.ndarray]) -> list[np.ndarray]:
 
 
 def gif_bytes(frames: Iterable[np.ndarray], max_bytes: int = MAX_GIF_BYTES) -> bytes:
-    """An animated GIF (looping) of ``frames``, at most ``max_bytes`` long (see the module docstring)."""
+    """An animated GIF (looping) of ``frames``, at most ``max_bytes`` long: every other frame is dropped
+    (each shown twice as long) while more than :data:`MIN_FRAMES` remain, then the frames are scaled down."""
     import imageio.v3 as iio  # deferred: imageio is only needed to write animations
 
     frames = _as_frames(frames)

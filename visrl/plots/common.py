@@ -7,7 +7,6 @@ from __future__ import annotations
 import matplotlib as mpl
 import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.colors import to_rgb
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
 # ----------------------------------------------------------------------------- palette
@@ -90,11 +89,6 @@ def colour_or(role: str, key: str, default: str = NEUTRAL) -> str:
     return ROLES.get(role, {}).get(key, default)
 
 
-def rgb(hex_colour: str) -> tuple[int, int, int]:
-    """``"#D55E00"`` -> (213, 94, 0)."""
-    return tuple(round(255 * v) for v in to_rgb(hex_colour))
-
-
 def condition_style(start: str, actions: str) -> dict:
     """Line style of a (start, action set) condition: colour by action set, dashes by start."""
     return {"color": colour_or("actions", actions), "ls": START_LINESTYLE.get(start, "-")}
@@ -156,5 +150,4 @@ def panel_grid(n: int, ncols: int, width: float, height: float, pad: float = 0.0
 def no_ticks(*axes) -> None:
     """Images and plans: no tick marks or numbers."""
     for ax in axes:
-        ax.set_xticks([])
-        ax.set_yticks([])
+        ax.set(xticks=[], yticks=[])

@@ -9,16 +9,22 @@ from collections.abc import Sequence
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.colors import to_rgb
 
 from visrl.analysis import blocks
-from visrl.plots.common import ROLES, band, colour_or, finish, no_ticks, panel_grid, rgb
+from visrl.plots.common import ROLES, band, colour_or, finish, no_ticks, panel_grid
 
 RULE_STYLE = {rule: {"color": c, "label": f"{rule.upper()} rule"} for rule, c in ROLES["rule"].items()}
 #: overlay colours of a pixel's detection outcome (true positive, false positive, missed)
-OUTCOME_RGB = {outcome: np.array(rgb(c), np.uint8) for outcome, c in ROLES["outcome"].items()}
+OUTCOME_RGB = {outcome: np.round(255 * np.array(to_rgb(c))).astype(np.uint8) for outcome, c in ROLES["outcome"].items()}
 NOISE_LINESTYLES = ("-", "--", ":", "-.")
 #: the metrics of :func:`prf_curves`: the headline one solid and thick, the others dashed and dotted
 METRIC_LINESTYLES = {"f1": ("-", 2.0), "precision": ("--", 1.0), "recall": (":", 1.0)}
+
+
+def _rule_keys(rules) -> list:
+    """Legend lines of the rules' colours."""
+    return [plt.Line2D([], [], color=colour_or("rule", r), lw=2, label=f"{r.upper()} rule") for r in rules]
 
 
 def frame_grid(shown: Sequence[tuple[str, np.ndarray]], title: str = "", ncols: int = 4):
@@ -58,8 +64,7 @@ def prf_curves(
             ax.set_ylabel("red-marker pixels: score")
         if ax.get_subplotspec().is_last_row() or ax is axes[-1]:
             ax.set_xlabel("component strength (0 = off, 1 = full)")
-    keys = [plt.Line2D([], [], color=st["color"], lw=2, label=st["label"]) for st in RULE_STYLE.values()]
-    keys += [
+    keys = _rule_keys(RULE_STYLE) + [
         plt.Line2D([], [], color="k", ls=ls, lw=lw, label=m.replace("f1", "F1"))
         for m, (ls, lw) in METRIC_LINESTYLES.items()
     ]
@@ -91,8 +96,7 @@ def detection_overlay(image: np.ndarray, mask: np.ndarray, truth: np.ndarray) ->
     false negatives orange (Okabe-Ito tones)."""
     grey = (image.astype(np.float32).mean(axis=2, keepdims=True) * 0.5 + 60).astype(np.uint8)
     out = np.repeat(grey, 3, axis=2)
-    mask = np.asarray(mask, bool)
-    truth = np.asarray(truth, bool)
+    mask, truth = np.asarray(mask, bool), np.asarray(truth, bool)
     out[mask & truth] = OUTCOME_RGB["true positive"]
     out[mask & ~truth] = OUTCOME_RGB["false positive"]
     out[~mask & truth] = OUTCOME_RGB["missed"]
@@ -118,12 +122,9 @@ def example_frames(examples: Sequence[dict]):
 
 
 def rule_learning_curves(learn: pd.DataFrame, block: int, title: str = ""):
-    """Three panels of the learning study (see the module docstring), one line per (noise setting,
-    rule): colour = rule, line style = noise setting, bands the 95% intervals over runs of the
-    runs' block means. ``learn``: per-episode frame of
-    :func:`visrl.chapters.ch05_rgb_yuv.learning_study` (noise, rule, run, episode, steps,
-    true_success, false_visit). One key below the panels: the rules' colours, then the noise
-    settings' line styles."""
+    """Three panels of the learning study (see the module docstring): colour = rule, line style = noise
+    setting, bands the 95% intervals over runs of the runs' block means. ``learn``: the per-episode frame
+    of :func:`visrl.chapters.ch05_rgb_yuv.learning_study`."""
     need = {"noise", "rule", "run", "episode", "steps", "true_success", "false_visit"}
     if not need <= set(learn.columns):
         raise ValueError(f"learn must have the columns {sorted(need)}; has {list(learn.columns)}")
@@ -150,9 +151,7 @@ def rule_learning_curves(learn: pd.DataFrame, block: int, title: str = ""):
         ax.set_xlabel(f"episode (end of block of {block})")
         ax.set_ylabel(label, fontsize=9)
         ax.grid(alpha=0.3)
-    rules = list(dict.fromkeys(str(r).lower() for r in f["rule"]))
-    keys = [plt.Line2D([], [], color=colour_or("rule", r), lw=2, label=f"{r.upper()} rule") for r in rules]
-    keys += [
+    keys = _rule_keys(dict.fromkeys(str(r).lower() for r in f["rule"])) + [
         plt.Line2D([], [], color="0.35", lw=1.5, ls=NOISE_LINESTYLES[k % len(NOISE_LINESTYLES)], label=str(nz))
         for k, nz in enumerate(settings)
     ]
