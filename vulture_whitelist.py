@@ -34,7 +34,6 @@ DQ_EFFECT  # variable, visrl/chapters/ch01_gridworld.py; used by the notebooks
 DQ_SD  # variable, visrl/chapters/ch01_gridworld.py; used by the notebooks
 about_band  # function, visrl/chapters/ch01_gridworld.py; used by the notebooks
 derived_side_by_side  # function, visrl/chapters/ch01_gridworld.py; used by the notebooks
-issue19_declared  # function, visrl/chapters/ch01_gridworld.py; used by the notebooks
 shape_fit  # function, visrl/chapters/ch01_gridworld.py; used by the notebooks
 shape_verdict  # function, visrl/chapters/ch01_gridworld.py; used by the notebooks
 share_below  # function, visrl/chapters/ch01_gridworld.py; used by the notebooks
@@ -52,18 +51,15 @@ crosscheck_episodes  # variable, visrl/chapters/ch02_rooms.py; used by the noteb
 crosscheck_runs  # variable, visrl/chapters/ch02_rooms.py; used by the notebooks
 crosscheck_size  # variable, visrl/chapters/ch02_rooms.py; used by the notebooks
 crosscheck_test  # function, visrl/chapters/ch02_rooms.py; used by the notebooks
-declared_text  # function, visrl/chapters/ch02_rooms.py; used by the notebooks
 episodes_one  # variable, visrl/chapters/ch02_rooms.py; used by the notebooks
 episodes_two  # variable, visrl/chapters/ch02_rooms.py; used by the notebooks
 extended_better_test  # function, visrl/chapters/ch02_rooms.py; used by the notebooks
 final_block_sd  # function, visrl/chapters/ch02_rooms.py; used by the notebooks
 greedy_episode  # function, visrl/chapters/ch02_rooms.py; used by the notebooks
-issue19_declared  # function, visrl/chapters/ch02_rooms.py; used by the notebooks
 last_episode_steps  # function, visrl/chapters/ch02_rooms.py; used by the notebooks
 n_rule_random  # variable, visrl/chapters/ch02_rooms.py; used by the notebooks
 needed_condition  # variable, visrl/chapters/ch02_rooms.py; used by the notebooks
 needed_episodes  # variable, visrl/chapters/ch02_rooms.py; used by the notebooks
-needed_final  # function, visrl/chapters/ch02_rooms.py; used by the notebooks
 needed_runs  # variable, visrl/chapters/ch02_rooms.py; used by the notebooks
 needed_summary  # function, visrl/chapters/ch02_rooms.py; used by the notebooks
 option_factor_test  # function, visrl/chapters/ch02_rooms.py; used by the notebooks
@@ -78,19 +74,16 @@ Trend  # class, visrl/chapters/ch03_options.py; used by the notebooks
 alphas  # variable, visrl/chapters/ch03_options.py; used by the notebooks
 gamma_alpha_test  # function, visrl/chapters/ch03_options.py; used by the notebooks
 gammas  # variable, visrl/chapters/ch03_options.py; used by the notebooks
-issue19_declared  # function, visrl/chapters/ch03_options.py; used by the notebooks
 map_spacing  # variable, visrl/chapters/ch03_options.py; used by the notebooks
 n_reps  # variable, visrl/chapters/ch03_options.py; used by the notebooks
 n_runs_two_goal  # variable, visrl/chapters/ch03_options.py; used by the notebooks
 Chapter04  # class, visrl/chapters/ch04_corridor.py; used by the notebooks
 beats_rule_test  # function, visrl/chapters/ch04_corridor.py; used by the notebooks
-declared_text  # function, visrl/chapters/ch04_corridor.py; used by the notebooks
 late_episode  # function, visrl/chapters/ch04_corridor.py; used by the notebooks
 learning_curve  # function, visrl/chapters/ch04_corridor.py; used by the notebooks
 learns_power  # function, visrl/chapters/ch04_corridor.py; used by the notebooks
 path_runs  # variable, visrl/chapters/ch04_corridor.py; used by the notebooks
 CLAIM_COMPONENT  # variable, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
-CLAIM_GROUP  # variable, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
 Chapter05  # class, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
 SPREAD_CONDITION  # variable, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
 better_rule_table  # function, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
@@ -102,7 +95,6 @@ detection  # function, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
 example_frames_data  # function, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
 final_per_run  # function, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
 final_table  # function, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
-issue19_declared  # function, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
 learn_actions  # variable, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
 learn_best_for_yuv  # variable, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
 learn_width  # variable, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
@@ -119,20 +111,16 @@ Chapter06  # class, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
 OffsetClaim  # class, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
 calibration_report  # function, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
 camera_episodes  # variable, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
-camera_study  # function, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
 declared_rules  # function, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
 derived_vs_defaults  # function, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
 first_final_table  # function, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
-flight_animation  # function, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
 greed_blocks  # function, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
 ideal_equals_simulation  # function, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
-issue19_declared  # function, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
 learning_study  # function, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
 log_runs_table  # function, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
 n_camera_runs  # variable, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
 offsets_by_checkpoint  # function, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
 per_run_finals  # function, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
-read_training_logs  # function, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
 train_logs  # variable, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
 transfer  # function, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
 transfer_offsets  # function, visrl/chapters/ch06_sim_to_real.py; used by the notebooks
@@ -182,7 +170,6 @@ performance  # function, visrl/gridworld/engine.py; used by the notebooks
 policy_change  # function, visrl/gridworld/engine.py; used by the notebooks
 GridWorldEnv  # class, visrl/gridworld/world.py; used by the package (through another object)
 _.observation_space  # attribute, visrl/gridworld/world.py; used by the package (through another object)
-_.observe  # method, visrl/learning/learner.py; used by the package (through another object)
 corridor_final  # function, visrl/plots/corridor.py; used by the notebooks
 corridor_learning  # function, visrl/plots/corridor.py; used by the notebooks
 trajectory_grid  # function, visrl/plots/corridor.py; used by the notebooks
@@ -209,7 +196,6 @@ plot_heatmap  # function, visrl/plots/gridworld.py; used by the notebooks
 plot_last_episodes_box  # function, visrl/plots/gridworld.py; used by the notebooks
 plot_learning_curves  # function, visrl/plots/gridworld.py; used by the notebooks
 plot_policy_change  # function, visrl/plots/gridworld.py; used by the notebooks
-plot_policy_snapshots  # function, visrl/plots/gridworld.py; used by the package (through another object)
 plot_sensitivity_curves  # function, visrl/plots/gridworld.py; used by the notebooks
 camera_crosscheck_table  # function, visrl/plots/learning.py; used by the notebooks
 plot_episodes_needed  # function, visrl/plots/learning.py; used by the notebooks
@@ -227,7 +213,6 @@ rule_based_episodes  # function, visrl/room/controllers.py; used by the notebook
 corridor_condition  # function, visrl/room/corridor.py; used by the notebooks
 rule_based_corridor  # function, visrl/room/corridor.py; used by the notebooks
 _.observation_space  # attribute, visrl/room/env.py; used by the package (through another object)
-_.observe  # method, visrl/room/model.py; used by the package (through another object)
 agreement_check  # function, visrl/vision/cameras/agreement.py; used by the notebooks
 agreement_summary  # function, visrl/vision/cameras/agreement.py; used by the notebooks
 state_index  # function, visrl/vision/encoder.py; used by the package (through another object)
@@ -237,4 +222,3 @@ signum  # signal handler argument (signal.signal)
 tb  # __exit__ argument
 _.CACHE_DIR  # numba's config attribute (visrl/core/compiled.py), read by numba
 # kept for the tests that check real data paths
-parameters_cell_source  # function, visrl/core/params.py; tests check each notebook's parameters cell mirrors its dataclass

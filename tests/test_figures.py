@@ -80,6 +80,8 @@ def test_learning_figures_and_camera_table():
     changed = cc.copy()
     changed.loc[(changed.camera == "pybullet") & (changed.run == 0) & (changed.episode == 3), "steps"] += 1
     assert learning.camera_crosscheck_table(changed)[1].startswith("2 of 3")
+    with pytest.raises(ValueError, match="column 'camera' holding two cameras"):
+        learning.camera_crosscheck_table(df)
 
 
 def test_corridor_final_strip_on_a_log_axis():

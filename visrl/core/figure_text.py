@@ -31,10 +31,6 @@ def title_of(fig) -> str:
     return " | ".join(t for t in titles if t)
 
 
-def axes_text(fig) -> list[dict]:
-    return [{"title": ax.get_title().strip(), "xlabel": ax.get_xlabel(), "ylabel": ax.get_ylabel()} for ax in fig.axes]
-
-
 def missing_labels(fig) -> list[str]:
     """What a reader would miss in ``fig``: "title" and "axes k: x label" / "y label" for every
     axis that shows tick labels without a label of its own, of a panel sharing it, or of the
@@ -59,4 +55,5 @@ def check_labels(fig, name: str) -> None:
 
 
 def png_metadata(fig) -> dict[str, str]:
-    return {"Title": title_of(fig), AXES_KEY: json.dumps(axes_text(fig))}
+    axes = [{"title": ax.get_title().strip(), "xlabel": ax.get_xlabel(), "ylabel": ax.get_ylabel()} for ax in fig.axes]
+    return {"Title": title_of(fig), AXES_KEY: json.dumps(axes)}

@@ -45,16 +45,12 @@ def resolve_quick(quick: bool | None) -> bool:
     return resolved
 
 
-#: the longest table a notebook prints whole (pandas' default of 60 hides the middle rows)
-MAX_PRINTED_ROWS = 200
-
-
 def use_page_width() -> None:
     """Print tables at :data:`PRINT_WIDTH` characters (pandas wraps wider ones in blocks of columns)
     with every text cell whole (pandas would cut those over 50 characters)."""
     pd.set_option("display.width", PRINT_WIDTH)
     pd.set_option("display.max_colwidth", None)
-    pd.set_option("display.max_rows", MAX_PRINTED_ROWS)
+    pd.set_option("display.max_rows", 200)  # pandas' default of 60 hides the middle rows of longer tables
 
 
 def print_rules(rules: pd.DataFrame, width: int = PRINT_WIDTH) -> None:

@@ -60,12 +60,9 @@ REGION_SIDE = 3
 class VisionLayout:
     """Vision cells as data: offsets relative to the agent and the reward of each cell."""
 
-    name: str
-    """Name used in parameters and tables."""
-    offsets: tuple[tuple[int, int], ...]
-    """(ahead, right) offset of each vision cell, in cell order (cell 1 first)."""
-    rewards: tuple[float, ...]
-    """Vision-scheme reward of each cell when it holds an unvisited goal."""
+    name: str  # used in parameters and tables
+    offsets: tuple[tuple[int, int], ...]  # (ahead, right) of each vision cell, cell 1 first
+    rewards: tuple[float, ...]  # vision-scheme reward of each cell when it holds an unvisited goal
 
     def __post_init__(self):
         if len(self.offsets) != len(self.rewards) or not self.offsets:
@@ -125,7 +122,6 @@ class GridWorldParams:
     (docs/method.md §5.4); off: a wall hit leaves the state unchanged (docs/method.md §2.2)."""
 
     def __post_init__(self):
-        """Check every field; raises ``ValueError`` naming the field and what is allowed."""
         check_int("size", self.size, min_value=3, max_value=99)
         check_choice("task", self.task, TASKS)
         if not isinstance(self.layout, VisionLayout):

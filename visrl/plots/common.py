@@ -58,6 +58,8 @@ ROLES: dict[str, dict[str, str]] = {
         "option": _P["purple"],
         "unseen": "#DDDDDD",
     },
+    # what the real logs' overview (06) marks on a flown log: hold windows, commanded and pilot turns
+    "log event": {"hold": _P["orange"], "turn": _P["vermillion"]},
     # the markers' physical colours, drawn in palette tones
     "marker": {"red": _P["vermillion"], "blue": _P["blue"]},
     # detection outcome of a pixel (05 overlays)

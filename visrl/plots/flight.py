@@ -12,7 +12,7 @@ import pandas as pd
 
 from visrl.analysis.blocks import block_curves, final_means
 from visrl.core.stats import mean_ci
-from visrl.plots.common import NEUTRAL, ROLES, band, colour, colour_or, errorbars, finish, readable_log_axis
+from visrl.plots.common import NEUTRAL, band, colour, colour_or, errorbars, finish, readable_log_axis
 from visrl.plots.corridor import corridor_plan
 from visrl.scene.tasks import get_task
 
@@ -137,7 +137,7 @@ def real_log_overview(report):
         tr = report.trajectories[name]
         ax = axes[0, j]
         ax.plot(tr["y"], tr["x"], lw=0.8, color=colour("source", "flight logs"))
-        h, hold = report.holds[report.holds.source == name], ROLES["source"]["delay only"]
+        h, hold = report.holds[report.holds.source == name], colour("log event", "hold")
         for _, w in h.iterrows():
             sel = (tr["time"] >= w.start) & (tr["time"] <= w.start + w.duration)
             ax.plot(tr["y"][sel], tr["x"][sel], lw=3, color=hold)
@@ -149,7 +149,7 @@ def real_log_overview(report):
         ax.grid(alpha=0.3)
         ax2 = axes[1, j]
         ax2.plot(tr["time"], np.degrees(tr["yaw"]), lw=0.8, color=colour("source", "flight logs"), label="yaw")
-        turns, turn = report.turns[report.turns.source == name], ROLES["source"]["emulated flight"]
+        turns, turn = report.turns[report.turns.source == name], colour("log event", "turn")
         for _, t in turns.iterrows():
             ax2.axvspan(t.start, t.start + t.tau, color=turn, alpha=0.2)
         if len(turns):

@@ -93,13 +93,13 @@ def plot_episodes_needed(
 
 def camera_crosscheck_table(frame: pd.DataFrame) -> tuple[pd.DataFrame, str]:
     """The camera cross-check as a table and a sentence (with identical runs a figure's curves would
-    coincide). ``frame``: one condition's training frames with a ``camera`` column (the same seeds
-    per camera). ``(table, sentence)``: per camera the runs, total training steps and final steps
-    (mean [95% interval] over runs), and how many runs are step-for-step identical between the
-    cameras (with two cameras also in ``table.attrs``: ``identical_runs``, ``runs_compared``)."""
-    if "camera" not in frame.columns:
-        raise ValueError("frame must have a column 'camera'")
-    cams = list(dict.fromkeys(frame["camera"]))
+    coincide). ``frame``: one condition's training frames with a ``camera`` column of two cameras (the
+    same seeds per camera). ``(table, sentence)``: per camera the runs, total training steps and final
+    steps (mean [95% interval] over runs), and how many runs are step-for-step identical between the
+    cameras (also in ``table.attrs``: ``identical_runs``, ``runs_compared``)."""
+    cams = list(dict.fromkeys(frame["camera"])) if "camera" in frame.columns else []
+    if len(cams) != 2:
+        raise ValueError(f"frame must have a column 'camera' holding two cameras; got {cams}")
     rows, steps = [], {}
     for cam in cams:
         sub = frame[frame["camera"] == cam]
@@ -109,17 +109,14 @@ def camera_crosscheck_table(frame: pd.DataFrame) -> tuple[pd.DataFrame, str]:
         total = "{:,.0f} [{:,.0f}, {:,.0f}]".format(*mean_ci(tot))
         rows.append((cam, int(tot.size), total, "{:.1f} [{:.1f}, {:.1f}]".format(*mean_ci(fin))))
     table = pd.DataFrame(rows, columns=["camera", "runs", "total steps", "final steps"])
-    if len(cams) == 2:
-        a, b = (steps[c] for c in cams)
-        common = sorted(set(a) & set(b))
-        same = sum(len(a[r]) == len(b[r]) and np.array_equal(a[r], b[r]) for r in common)
-        sentence = (
-            f"{same} of {len(common)} runs are step-for-step identical with the {cams[0]} and the {cams[1]} camera"
-            + (": the two cameras give the agent the same states." if same == len(common) and common else ".")
-        )
-        table.attrs.update(identical_runs=int(same), runs_compared=len(common))
-    else:
-        sentence = f"cameras compared: {', '.join(map(str, cams))}."
+    a, b = (steps[c] for c in cams)
+    common = sorted(set(a) & set(b))
+    same = sum(len(a[r]) == len(b[r]) and np.array_equal(a[r], b[r]) for r in common)
+    sentence = (
+        f"{same} of {len(common)} runs are step-for-step identical with the {cams[0]} and the {cams[1]} camera"
+        + (": the two cameras give the agent the same states." if same == len(common) and common else ".")
+    )
+    table.attrs.update(identical_runs=int(same), runs_compared=len(common))
     return table, sentence
 
 

@@ -3,27 +3,23 @@
 :func:`interactive_or_static` shows ``draw(value) -> Figure`` behind an ipywidgets slider in a
 live JupyterLab kernel and draws it once, at ``default``, everywhere else. The rule
 (:func:`static_widgets`), first match wins: outside a Jupyter kernel or without ipywidgets,
-static; ``VISRL_STATIC_WIDGETS`` set to 1/true/yes/on static, 0/false/no/off live; an automated
+static; ``VISRL_STATIC_WIDGETS`` set: 0/false/no/off live, anything else static; an automated
 run (quick mode, ``CI``, ``VISRL_QUICK`` or ``PYTEST_CURRENT_TEST`` set) static; else live.
 papermill and nbval run a kernel with no frontend, where a slider would leave only "Loading
 widget..." in the saved notebook: the full batch sets ``VISRL_STATIC_WIDGETS=1`` for its kernels."""
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
 from importlib.util import find_spec
 
 import matplotlib.pyplot as plt
 
 from visrl.core.notebook import current_quick
+from visrl.core.validation import env_flag
 from visrl.plots.common import finish
 from visrl.plots.policy import greedy_policy_map, policy_key
 from visrl.plots.room import blind_map
-
-_ON = {"1", "true", "yes", "on"}
-_OFF = {"0", "false", "no", "off"}
-_AUTOMATED = ("CI", "VISRL_QUICK", "PYTEST_CURRENT_TEST")
 
 
 def _in_jupyter_kernel() -> bool:
@@ -39,13 +35,11 @@ def static_widgets() -> bool:
     """True when :func:`interactive_or_static` draws a static figure (the module docstring's rule)."""
     if not _in_jupyter_kernel() or find_spec("ipywidgets") is None:
         return True
-    setting = os.environ.get("VISRL_STATIC_WIDGETS", "").strip().lower()
-    if setting in _ON:
-        return True
-    if setting in _OFF:
-        return False
+    setting = env_flag("VISRL_STATIC_WIDGETS")
+    if setting is not None:
+        return setting
     # quick mode is an automated run (CI, nbval, `papermill -p quick True`): keep the default figure
-    return current_quick() or any(os.environ.get(v, "").strip().lower() not in {"", *_OFF} for v in _AUTOMATED)
+    return current_quick() or any(env_flag(v) for v in ("CI", "VISRL_QUICK", "PYTEST_CURRENT_TEST"))
 
 
 def interactive_or_static(
