@@ -133,7 +133,7 @@ class NotebookParams:
     notebook: ClassVar[str] = ""
 
     @classmethod
-    def resolve(cls, namespace: MutableMapping[str, Any], *, write_back: bool = True):
+    def resolve(cls, namespace: MutableMapping[str, Any]):
         """Every field read from ``namespace`` (the parameters cell), ``quick`` and the output folder
         resolved, the defaults filled, each value checked (a ValueError naming it); the values are
         written back into ``namespace`` so the rest of the notebook uses the plain names."""
@@ -157,9 +157,8 @@ class NotebookParams:
         values["figures_dir"], values["findings_path"] = resolve_outputs(
             cls.notebook or cls.__name__, values["quick"], values["figures_dir"], values["findings_path"]
         )
-        params = cls(**values)
-        if write_back:
-            namespace.update(values)
+        params = cls(**values)  # first: a subclass' own checks may refuse the values
+        namespace.update(values)
         return params
 
     def as_dict(self) -> dict[str, Any]:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
 import sys
 import time
 
@@ -23,7 +22,7 @@ def progress_enabled() -> bool:
     setting = env_flag("VISRL_PROGRESS")
     if setting is not None:
         return setting
-    return not (os.environ.get("CI") or os.environ.get("PYTEST_CURRENT_TEST") or "pytest" in sys.modules)
+    return not (env_flag("CI") or env_flag("PYTEST_CURRENT_TEST") or "pytest" in sys.modules)
 
 
 def progress_bar(total: int | None = None, desc: str = "", unit: str = "it", enabled: bool | None = None):

@@ -86,7 +86,6 @@ def check_bool(name: str, value: Any, allow_none: bool = False) -> bool | None:
 
 
 def check_sweep(n_runs: int, seed: int, chunk_runs: int | None = None) -> int:
-    """A sweep's ``n_runs`` (>= 1), ``seed`` (>= 0) and ``chunk_runs`` (None or >= 1); returns ``n_runs``."""
     n_runs = check_int("n_runs", n_runs, min_value=1)
     check_int("seed", seed, min_value=0)
     if chunk_runs is not None:

@@ -265,7 +265,6 @@ class _DFBinary(_GpsTimeFieldMixin, DFReader.DFReader_binary):
 
 
 def _open(path: Path, fmt: str, chatter: io.StringIO):
-    """Open ``path`` with the pymavlink reader for ``fmt`` (its complaints go to ``chatter``)."""
     with captured_output(chatter, fds=fmt == "dataflash-binary"):
         if fmt == "dataflash-binary":
             return _DFBinary(str(path))

@@ -128,8 +128,6 @@ class _Tables(NamedTuple):
 
 
 class _Runs(NamedTuple):
-    """Per-run inputs."""
-
     key: np.ndarray  # uint64 key of the agent stream
     counter: np.ndarray  # the next counter of the agent stream (0 at the start)
     starts: np.ndarray  # (runs, episodes) start configuration of every episode
@@ -186,7 +184,6 @@ def _decide(q, seen, mask, s, epsilon, key, n, rules):
 
 @njit(cache=True)
 def _episode(run, ep, tables, runs, out, rules):
-    """One episode of one run, from its start configuration to the goal or the step limit."""
     # the run's rows, taken once: views made inside the step loop would cost more than the step
     q, seen, touched, mask = out.Q[run], out.seen[run], out.touched[run], runs.mask[run]
     qflat = q.reshape(q.size)  # update_one indexes Q by row * n_actions + action

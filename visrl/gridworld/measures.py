@@ -15,7 +15,6 @@ from visrl.gridworld.world import GridWorld
 
 
 def last_episodes(frame: pd.DataFrame, n_last: int) -> pd.DataFrame:
-    """Rows of each run's last ``n_last`` episodes."""
     check_int("n_last", n_last, min_value=1)
     return blocks.final_block(frame, block=n_last, by=_run_keys(frame))
 

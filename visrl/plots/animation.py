@@ -207,7 +207,6 @@ def gif_bytes(frames: Iterable[np.ndarray], max_bytes: int = MAX_GIF_BYTES) -> b
 
 
 def ffmpeg_available() -> bool:
-    """True when imageio-ffmpeg is installed and finds an ffmpeg executable."""
     try:
         import imageio_ffmpeg  # deferred: optional, only for MP4
 

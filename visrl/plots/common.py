@@ -150,6 +150,5 @@ def panel_grid(n: int, ncols: int, width: float, height: float, pad: float = 0.0
 
 
 def no_ticks(*axes) -> None:
-    """Images and plans: no tick marks or numbers."""
     for ax in axes:
         ax.set(xticks=[], yticks=[])

@@ -23,7 +23,6 @@ METRIC_LINESTYLES = {"f1": ("-", 2.0), "precision": ("--", 1.0), "recall": (":",
 
 
 def _rule_keys(rules) -> list:
-    """Legend lines of the rules' colours."""
     return [plt.Line2D([], [], color=colour_or("rule", r), lw=2, label=f"{r.upper()} rule") for r in rules]
 
 

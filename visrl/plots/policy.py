@@ -59,7 +59,6 @@ def draw_cells(ax, world: GridWorld, font: float = 7.0) -> None:
 
 
 def greedy_policy_map(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, ax, title: str):
-    """One map of the greedy policy on ``ax`` (see the module docstring)."""
     act, ok = north_policy(world, greedy, seen)
     n = world.size
     cell_font = max(4.0, min(8.0, 80.0 / n))
