@@ -18,6 +18,7 @@ import tempfile
 from types import ModuleType
 
 PYBULLET_BANNER = re.compile(r"pybullet build time: .*")
+_ALARM = {signal.SIGALRM} if hasattr(signal, "pthread_sigmask") else set()  # POSIX only, as SIGALRM is
 
 
 @contextlib.contextmanager
@@ -36,13 +37,15 @@ def fds_captured(sink: io.StringIO, fds=(1, 2)):
             yield
         finally:
             # a read's time budget (SIGALRM) must not strike before the descriptors are back: held till then
-            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
+            if _ALARM:
+                signal.pthread_sigmask(signal.SIG_BLOCK, _ALARM)
             try:
                 for fd, copy in saved:
                     os.dup2(copy, fd)
                     os.close(copy)
             finally:
-                signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGALRM})
+                if _ALARM:
+                    signal.pthread_sigmask(signal.SIG_UNBLOCK, _ALARM)
             tmp.seek(0)
             sink.write(tmp.read().decode("utf-8", "replace"))
 
