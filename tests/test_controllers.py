@@ -19,10 +19,14 @@ ONE_GOAL_CASES = [
     # nothing seen -> option (turn right until seen), whatever f/h
     ((0, 0, 0, 0, 0, 0), OPTION),
     ((0, 0, 0, 0, 0, 1), OPTION),
-    # after a wall hit -> turn away from the goal (right), even when the goal is centred/close
+    # after a wall hit -> turn away from the goal, even when the goal is centred/close:
+    # left when it is on the right, right when it is on the left or centred
     ((0, 1, 0, 1, 0, 1), RIGHT),
     ((1, 0, 0, 0, 0, 1), RIGHT),
     ((0, 1, 0, 4, 0, 1), RIGHT),
+    ((1, 1, 0, 3, 0, 1), RIGHT),
+    ((0, 0, 1, 1, 0, 1), LEFT),
+    ((0, 1, 1, 3, 0, 1), LEFT),
     # fraction < 3: centre only or all three -> forward
     ((0, 1, 0, 0, 0, 0), FORWARD),
     ((0, 1, 0, 2, 0, 0), FORWARD),
@@ -45,6 +49,19 @@ ONE_GOAL_CASES = [
 @pytest.mark.parametrize("state, expected", ONE_GOAL_CASES)
 def test_one_goal_rules(state, expected):
     assert rule_actions(state, n_goals=1)[0] == expected
+
+
+def test_wall_turn_right_is_the_old_reading():
+    """wall_turn="right" (before issue 20) turns right after every wall hit; it changes nothing else."""
+    states = np.array([s for s, _ in ONE_GOAL_CASES])
+    old, new = rule_actions(states, 1, wall_turn="right"), rule_actions(states, 1)
+    hit_seen = (states[:, 5] == 1) & states[:, :3].any(axis=1)
+    assert np.all(old[hit_seen] == RIGHT) and np.any(new[hit_seen] == LEFT)
+    np.testing.assert_array_equal(old[~hit_seen], new[~hit_seen])
+    with pytest.raises(ValueError, match="wall_turn must be one of 'away', 'right'"):
+        rule_actions(states, 1, wall_turn="left")
+    with pytest.raises(ValueError, match="wall_turn"):
+        RolloutParams(wall_turn="left")
 
 
 def test_without_option_nothing_seen_is_a_right_turn():

@@ -280,12 +280,11 @@ def test_thresholds_knob():
     """thresholds=None and the simulation's Thresholds() give the same training; the drone's
     1700 is scaled like Thresholds.scaled(drone=True) and changes it; the Python-stepped
     model applies the same thresholds as the compiled loop."""
-    from visrl.room.model import scaled_thresholds
     from visrl.vision.cameras.factory import make_camera
     from visrl.vision.encoder import Thresholds
 
-    assert scaled_thresholds(None, W, H) == Thresholds.scaled(W, H)
-    assert scaled_thresholds(Thresholds(min_pixels=1700.0), W, H) == Thresholds.scaled(W, H, drone=True)
+    assert Thresholds().at_size(W, H) == Thresholds.scaled(W, H)
+    assert Thresholds(min_pixels=1700.0).at_size(W, H) == Thresholds.scaled(W, H, drone=True)
     cond = RoomCondition(
         task="one_goal", actions="extended", start="fixed", n_episodes=4, epsilon_every=1, max_steps=300
     )

@@ -19,11 +19,10 @@ def reward1(
     cb=0.0,
     new=0,
     penalty="vision",
-    corridor=False,
 ):
-    """reward_one, the one implementation of the reward, from scalars."""
+    """reward_one, the one implementation of the reward, from scalars (``goals``: the colours rewarded)."""
     k = constants_array()
-    return reward_one(goals_mask(goals), g, forward, hit, sr, sb, cr, cb, new, penalty == "flat", corridor, k)
+    return reward_one(goals_mask(goals), g, forward, hit, sr, sb, cr, cb, new, penalty == "flat", k)
 
 
 # ---------------------------------------------------------------- reward by hand-built cases
@@ -80,11 +79,15 @@ def test_flat_penalty_variant():
     assert reward1(forward=False, penalty="flat") == -15
 
 
-def test_corridor_variant():
-    # beacon earns nothing; forward towards the beacon is not "needed"
-    assert reward1(goals=ONE, forward=True, sb=True, cb=3.0, corridor=True) == -20
-    assert reward1(goals=ONE, forward=True, sr=True, cr=1.0, cb=3.0, corridor=True) == -10 + 2.0
-    assert reward1(goals=ONE, forward=True, sr=True, cr=4.5, new=1, corridor=True) == -10 + 9.0 + 100
+def test_corridor_variants():
+    # corridor_blue="nothing" rewards red only: the beacon earns nothing, forward towards it is not "needed"
+    assert reward1(goals=ONE, forward=True, sb=True, cb=3.0) == -20
+    assert reward1(goals=ONE, forward=True, sr=True, cr=1.0, cb=3.0) == -10 + 2.0
+    assert reward1(goals=ONE, forward=True, sr=True, cr=4.5, new=1) == -10 + 9.0 + 100
+    # "no_bonus" (the default) rewards both colours as the two-goal agent: blue attracts until visited,
+    # then repels; its visit earns no +100 (new counts the task's goals only, see test_corridor_blue_readings)
+    assert reward1(goals=TWO, forward=True, sb=True, cb=3.0) == -10 + 6.0
+    assert reward1(goals=TWO, g=2, forward=True, sb=True, cb=3.0) == -20 - (6.0 + 10)
 
 
 def test_update_goals():

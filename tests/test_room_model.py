@@ -31,12 +31,12 @@ def test_inline_encoder_equals_vision(task):
     assert len(np.unique(state[:, :4], axis=0)) > 50  # many distinct encodings were compared
 
 
-@pytest.mark.parametrize("task", ["two_goal", "corridor"])
-def test_step_equals_public_rules(task):
+@pytest.mark.parametrize("task, blue", [("two_goal", "no_bonus"), ("corridor", "no_bonus"), ("corridor", "nothing")])
+def test_step_equals_public_rules(task, blue):
     """Each key of RoomModel.step recomputed with the public functions it stands for."""
     t = room.get_task(task)
     cam = make_camera("raycast", t, 160, 120)
-    model = RoomModel(t, cam, extended=False)
+    model = RoomModel(t, cam, extended=False, corridor_blue=blue)
     rng = np.random.default_rng(1)
     n = 3000
     x, y, h = room.random_starts(t, rng, n)
@@ -55,7 +55,8 @@ def test_step_equals_public_rules(task):
     counts = cam.counts(out["x"], out["y"], out["h"])
     np.testing.assert_array_equal(out["counts"], counts)
     red_now, blue_now = vision.visited_now(counts, model.thresholds)
-    visited2, n_new = np.array([goals_one(model.all_goals, *v) for v in zip(visited, red_now, blue_now)]).T
+    visited2 = np.array([goals_one(model.tracked_goals, *v)[0] for v in zip(visited, red_now, blue_now)])
+    n_new = np.array([goals_one(model.all_goals, *v)[1] for v in zip(visited, red_now, blue_now)])
     np.testing.assert_array_equal(out["visited"], visited2)
     cols = vision.column_values(counts, model.thresholds.min_pixels)
     np.testing.assert_array_equal(out["columns"], cols)
@@ -66,8 +67,8 @@ def test_step_equals_public_rules(task):
     seen = zip(
         visited, fwd, out["hit"], (cols == 1).any(1), (cols == 2).any(1), totals[:, 0], totals[:, 1], n_new, flat
     )
-    k, corridor = constants_array(), task == "corridor"
-    r = [reward_one(model.all_goals, *v, corridor, k) for v in seen]
+    k = constants_array()
+    r = [reward_one(model.tracked_goals, *v, k) for v in seen]
     np.testing.assert_array_equal(out["reward"], r)
     terminal = (visited2 & model.all_goals) == model.all_goals
     option_active = (a == 3) & (cols == 0).all(1) & ~terminal
@@ -80,3 +81,32 @@ def test_step_equals_public_rules(task):
     np.testing.assert_array_equal(start["state"], s0)
     np.testing.assert_array_equal(start["mask"], action_masks(s0[:, :3], extended))
     np.testing.assert_array_equal(start["state_mask"], state_masks(s0[:, :3], extended))
+
+
+def test_corridor_blue_readings():
+    """The corridor's beacon (docs/method.md §6.5): under "no_bonus" a blue visit is remembered (bit 2),
+    earns no +100 and ends nothing, and a visited beacon in view is penalised; under "nothing" blue is
+    never visited and earns nothing; red ends the episode with +100 under both."""
+    t = room.get_task("corridor")
+    cam = make_camera("raycast", t, 160, 120)
+    unit = vision.Thresholds.scaled(160, 120)
+    blue = np.zeros((1, 3, 2), dtype=np.int64)
+    blue[0, 1, 1] = int(unit.blue_visited) + 1  # the beacon centred, above its visited threshold
+    red = np.zeros_like(blue)
+    red[0, 1, 0] = int(unit.red_visited) + 1
+    out = {}
+    for reading in ("no_bonus", "nothing"):
+        m = RoomModel(t, cam, extended=False, corridor_blue=reading)
+        cases = ((blue, 0), (blue, 2), (red, 2 if reading == "no_bonus" else 0))
+        out[reading] = [m.observe_step(c, np.array([g]), np.array([0]), np.array([False])) for c, g in cases]
+    (b0, b2, r2), (n0, n2, nr) = out["no_bonus"], out["nothing"]
+    cf = blue[0].sum() / unit.fraction_unit
+    assert b0["visited"][0] == 2 and b0["new_goals"][0] == 0 and not b0["terminal"][0]
+    assert b0["reward"][0] == pytest.approx(-10 + 2 * cf)  # forward to a needed colour, attracted
+    assert b2["reward"][0] == pytest.approx(-20 - (2 * cf + 10))  # a visited beacon in view repels
+    assert n0["visited"][0] == 0 and n0["reward"][0] == -20 and n0["reward"][0] == n2["reward"][0]
+    for r in (r2, nr):
+        assert r["terminal"][0] and r["new_goals"][0] == 1
+        assert r["reward"][0] == pytest.approx(-10 + 2 * red[0].sum() / unit.fraction_unit + 100)
+    with pytest.raises(ValueError, match="corridor_blue must be one of 'no_bonus', 'nothing'"):
+        RoomModel(t, cam, extended=False, corridor_blue="beacon")

@@ -7,6 +7,7 @@ from visrl.scene.tasks import get_task
 from visrl.vision import encoder as vision
 from visrl.vision.encoder import (
     N_STATES,
+    RGB_THRESHOLD_CODE,
     Thresholds,
     column_values,
     encode_state,
@@ -38,10 +39,14 @@ def test_rgb_and_yuv_rules():
         dtype=np.uint8,
     )
     red, blue = pixel_masks(img, "rgb")
-    assert red.tolist() == [[True, False, False, False, False, False, False]]  # 150/220 = 0.68 < 0.70 -> not red
+    assert red.tolist() == [[True, False, False, False, False, False, False]]  # 150/220 = 0.68 < 0.75 -> not red
     assert blue.tolist() == [[False, True, False, False, False, False, False]]
     red, _ = pixel_masks(img, "rgb", rgb_threshold=0.6)
     assert red[0, 6] == False and red[0, 5]  # noqa: E712  (100/180 = 0.56)
+    # 0.72 lies between the thesis' 75 % (the default) and the flight code's 70 % (RGB_THRESHOLD_CODE)
+    between = np.array([[[180, 40, 30]] * 3], dtype=np.uint8)
+    assert not pixel_masks(between, "rgb")[0][0, 0]
+    assert pixel_masks(between, "rgb", rgb_threshold=RGB_THRESHOLD_CODE)[0][0, 0]
     red, blue = pixel_masks(img, "yuv")
     assert red[0, 0] and blue[0, 1] and not red[0, 2:5].any() and not blue[0, 2:5].any()
     # RGBA input is accepted (pybullet's raw frame)

@@ -14,6 +14,7 @@ from visrl.analysis import blocks
 from visrl.analysis.blocks import summarize_runs
 from visrl.analysis.claims import NotTested
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode, plain
+from visrl.core.seeding import child_seed
 from visrl.core.stats import mean_ci
 from visrl.core.validation import check_choice
 from visrl.room.engine import RoomCondition
@@ -322,7 +323,7 @@ def learning_study(
     for k, (key, comp, st) in enumerate(conditions):
         model = nc.noise_grid([comp], [st])[(comp, st)].replace(exposure_s=0.0)
         label = f"{comp} at {st:g}"
-        noise_ss = np.random.SeedSequence(learn_seed.entropy, spawn_key=tuple(learn_seed.spawn_key) + (k,))
+        noise_ss = child_seed(learn_seed, k)
         for rule in ("rgb", "yuv"):
             t0 = time.perf_counter()
             res, cams = train_noisy(cond, n_runs, seed, noise=model, rule=rule, noise_seed=noise_ss, **camera)
@@ -345,7 +346,7 @@ def learning_detection(task, conditions, width: int, seed: int, n_frames: int, q
     grid = {(c, s): nc.noise_grid([c], [s])[(c, s)].replace(exposure_s=0.0) for _k, c, s in conditions}
     poses = nc.detection_poses(task)
     det = nc.detection_study(
-        task, poses, grid, np.random.SeedSequence(seed, spawn_key=(7,)), n_frames=n_frames, base=cam
+        task, poses, grid, child_seed(np.random.SeedSequence(seed), 7), n_frames=n_frames, base=cam
     )
     return prf_table(summarize(det, quick, seed))
 

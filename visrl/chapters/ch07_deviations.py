@@ -31,7 +31,7 @@ from visrl.room.engine import RoomCondition, train
 from visrl.scene.tasks import get_task
 from visrl.vision import noise as nz
 from visrl.vision.cameras.factory import make_camera
-from visrl.vision.encoder import Thresholds, pixel_masks
+from visrl.vision.encoder import RGB_THRESHOLD_CODE, Thresholds, pixel_masks
 from visrl.vision.noisy_camera import confusion, detection_poses
 
 
@@ -346,11 +346,11 @@ def noise_variants(strength: float) -> dict:
     }
 
 
-#: Rule-threshold variants (docs/method.md §5.2: RGB 0.70 code vs 0.75 text; YUV 128 / 161).
+#: Rule-threshold variants (docs/method.md §5.2: RGB 0.75 text (default) vs 0.70 code; YUV 128 / 161).
 RULE_VARIANTS = {
     "rgb": {
         DEFAULT: {},
-        "RGB threshold 0.75 (thesis text)": {"rgb_threshold": 0.75},
+        "RGB threshold 0.70 (flight code)": {"rgb_threshold": RGB_THRESHOLD_CODE},
         "RGB threshold 0.60": {"rgb_threshold": 0.60},
     },
     "yuv": {DEFAULT: {}, "YUV chroma level 150": {"yuv_chroma": 150.0}, "YUV chroma level 170": {"yuv_chroma": 170.0}},

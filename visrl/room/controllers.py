@@ -5,7 +5,8 @@ The controller sees the same vision state as the learning agent, ``(l, c, r, f, 
 0/1), and maps it to an action with fixed rules instead of a Q-table:
 
 * one goal: nothing seen -> option ("turn right until a goal is seen"); after a wall hit
-  -> turn away from the goal (right); colour fraction < 3: goal only in the centre (or in
+  -> turn away from the goal (``wall_turn="away"``: left when the goal is on the right, else
+  right; ``"right"``: always right, the reading before issue 20); colour fraction < 3: goal only in the centre (or in
   all three columns) -> forward, goal on the left (L or L+C) -> left, on the right (R or
   R+C) -> right; colour fraction >= 3 -> forward.
 * two goals: if the first coloured column from the left shows an already visited colour
@@ -36,10 +37,11 @@ from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
 from visrl.core.validation import check_bool, check_choice, check_int, check_range
 from visrl.room.autopilot import agent_time
 from visrl.room.model import RoomModel
-from visrl.room.rules import FORWARD, LEFT, OPTION, RIGHT
+from visrl.room.rules import CORRIDOR_BLUE, FORWARD, LEFT, OPTION, RIGHT
 from visrl.scene.tasks import N_HEADINGS, check_pose, get_task, random_starts
 from visrl.vision.cameras.factory import make_camera
 
+WALL_TURNS = ("away", "right")  # after a wall hit (docs/method.md §7.1): away from the goal, or always right
 CONTROLLER_TASKS = ("one_goal", "two_goal")  # the thesis defines a controller for these (docs/method.md §7.1)
 ROLLOUT_TASKS = CONTROLLER_TASKS + ("corridor",)  # the corridor's state shows red and blue: the two-goal rules
 
@@ -62,6 +64,9 @@ _PATTERN_ACTION = np.array(
     ],
     dtype=np.int64,
 )
+# after a wall hit, away from the goal's columns: left when the goal is on the right (R or R+C),
+# right when it is on the left or centred (the thesis' "Turn away from goal", ch. 2 §III.C)
+_AWAY_ACTION = np.array([RIGHT, LEFT, RIGHT, LEFT, RIGHT, RIGHT, RIGHT, RIGHT], dtype=np.int64)
 
 
 _STATE_LIMITS = {  # columns of (l, c, r, f, g, h) and their largest value
@@ -87,13 +92,15 @@ def _as_states(states) -> np.ndarray:
     return arr
 
 
-def rule_actions(states, n_goals: int, use_option: bool = True) -> np.ndarray:
+def rule_actions(states, n_goals: int, use_option: bool = True, wall_turn: str = "away") -> np.ndarray:
     """The rule-based controller's action (0 forward, 1 left, 2 right, 3 option) for each of
     the ``(6,)`` or ``(n, 6)`` integer states ``(l, c, r, f, g, h)``: ``n_goals`` 1 (one-goal
     logic; no column may be blue) or 2 (visited-colour test first); ``use_option``: when nothing
-    is seen return the option (3), else a right turn (2), the same motion."""
+    is seen return the option (3), else a right turn (2), the same motion; ``wall_turn``: one of
+    :data:`WALL_TURNS`."""
     check_choice("n_goals", n_goals, (1, 2))
     check_bool("use_option", use_option)
+    check_choice("wall_turn", wall_turn, WALL_TURNS)
     s = _as_states(states)
     cols, frac, visited, hit = s[:, :3], s[:, 3], s[:, 4], s[:, 5]
     if n_goals == 1:
@@ -112,7 +119,7 @@ def rule_actions(states, n_goals: int, use_option: bool = True) -> np.ndarray:
 
     actions = _PATTERN_ACTION[pattern]  # fraction < 3
     actions = np.where(frac >= 3, FORWARD, actions)
-    actions = np.where(hit == 1, RIGHT, actions)  # turn away from the goal after a wall hit
+    actions = np.where(hit == 1, _AWAY_ACTION[pattern] if wall_turn == "away" else RIGHT, actions)
     if n_goals == 2:
         # visited flags: g bit 0 = red, bit 1 = blue; colour c is visited when bit (c-1) is set
         first_visited = any_seen & (((visited >> np.maximum(first - 1, 0)) & 1) == 1)
@@ -134,6 +141,8 @@ class RolloutParams:
     width: int = 800  # camera image (px); thresholds scale with width x height
     height: int = 600
     fov_deg: float = 90.0  # horizontal field of view (reconstruction, docs/method.md §4.1)
+    wall_turn: str = "away"  # the turn after a wall hit, one of WALL_TURNS (docs/method.md §7.1)
+    corridor_blue: str = "no_bonus"  # the corridor's beacon, one of visrl.room.rules.CORRIDOR_BLUE (§6.5)
     record_actions: bool = False  # keep every episode's action sequence
     record_paths: bool = False  # keep every episode's (x, y) after each step, start included
 
@@ -142,6 +151,8 @@ class RolloutParams:
         check_int("width", self.width, min_value=3)
         check_int("height", self.height, min_value=1)
         check_range("fov_deg", self.fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
+        check_choice("wall_turn", self.wall_turn, WALL_TURNS)
+        check_choice("corridor_blue", self.corridor_blue, CORRIDOR_BLUE)
         for name in ("use_option", "record_actions", "record_paths"):
             check_bool(name, getattr(self, name))
 
@@ -184,7 +195,7 @@ def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) 
     if camera is None:
         camera = make_camera("raycast", task, width=params.width, height=params.height, fov_deg=params.fov_deg)
     # the environment's own step rules (kinematics, camera, encoder, goals update)
-    model = RoomModel(task, camera, extended=params.use_option)
+    model = RoomModel(task, camera, extended=params.use_option, corridor_blue=params.corridor_blue)
 
     n = len(x)
     # the results, filled in as the drones fly (the goals visited are also the running state)
@@ -209,7 +220,7 @@ def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) 
 
     while active.any():
         idx = np.flatnonzero(active)
-        a = rule_actions(state[idx], n_goals, params.use_option)
+        a = rule_actions(state[idx], n_goals, params.use_option, params.wall_turn)
         if actions_log is not None:
             for i, ai in zip(idx, a):
                 actions_log[i].append(int(ai))

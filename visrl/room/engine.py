@@ -20,7 +20,7 @@ from visrl.learning.learner import TIE_RULES
 from visrl.learning.schedule import TASK_EPISODES, epsilon_schedule
 from visrl.room.loop import TRAJECTORY_COLUMNS, run_episodes, run_streams
 from visrl.room.model import RoomModel, check_thresholds, make_room_camera
-from visrl.room.rules import ACTION_SETS, N_ACTIONS, REWARDS, START_MODES
+from visrl.room.rules import ACTION_SETS, CORRIDOR_BLUE, N_ACTIONS, REWARDS, START_MODES
 from visrl.scene import tasks as room
 from visrl.vision.cameras.factory import KINDS
 from visrl.vision.encoder import Thresholds
@@ -38,6 +38,8 @@ class RoomCondition:
     """"fixed" (task's fixed start) or "random" (lattice start from the run's env stream)"""
     reward: str = "vision"
     """"vision" (-10/-20 forward, -15 turn) or "flat" (-15 every action) base penalty"""
+    corridor_blue: str = "no_bonus"
+    """the corridor's blue beacon: "no_bonus" (thesis §6.1.6) or "nothing" (original code); other tasks ignore it"""
     n_episodes: int = None
     """episodes per run; None: 300 (one goal) or 500 (two goals, corridor), filled in"""
     epsilon_start: float = 0.6
@@ -60,6 +62,7 @@ class RoomCondition:
         check_choice("actions", self.actions, ACTION_SETS)
         check_choice("start", self.start, START_MODES)
         check_choice("reward", self.reward, REWARDS)
+        check_choice("corridor_blue", self.corridor_blue, CORRIDOR_BLUE)
         if self.n_episodes is None:
             object.__setattr__(self, "n_episodes", TASK_EPISODES[self.task])
         n = check_int("n_episodes", self.n_episodes, min_value=1)
@@ -219,7 +222,7 @@ def train(
 ) -> RoomTrainResult:
     """Train ``n_runs`` independent seeded runs of every condition.
 
-    Conditions of the same task share one camera (and one :class:`CountsCache` unless
+    Conditions of the same task (and ``corridor_blue``) share one camera (and one :class:`CountsCache` unless
     ``counts_cache=False``) and are stepped together. ``camera_factory(task, width, height,
     fov_deg)`` replaces the camera of kind ``camera`` (e.g. a noisy camera; never memoised: it
     need not give the same counts twice for one pose). ``snapshot_episodes``: Q-tables after
@@ -265,8 +268,8 @@ def train(
     frames, trajs = [], []
     snap_set = sorted({int(e) for e in snapshot_episodes})
     t0 = time.perf_counter()
-    for task_name in dict.fromkeys(c.task for c in conditions):
-        idx = [i for i, c in enumerate(conditions) if c.task == task_name]
+    for task_name, blue in dict.fromkeys((c.task, c.corridor_blue) for c in conditions):
+        idx = [i for i, c in enumerate(conditions) if (c.task, c.corridor_blue) == (task_name, blue)]
         conds, group_keys = [conditions[i] for i in idx], [keys[i] for i in idx]
         task = room.get_task(task_name)
         if camera_factory is not None:
@@ -277,7 +280,7 @@ def train(
             cam = make_room_camera(task, camera, width, height, fov_deg)
         misses0 = cam.misses if isinstance(cam, CountsCache) else None
         out = run_episodes(
-            RoomModel(task, cam, extended=False, thresholds=thresholds),
+            RoomModel(task, cam, extended=False, corridor_blue=blue, thresholds=thresholds),
             conds,
             group_keys,
             ids.size,

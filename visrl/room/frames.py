@@ -19,7 +19,7 @@ import numpy as np
 
 from visrl.room.rules import ACTION_NAMES
 from visrl.scene.tasks import Task, get_task
-from visrl.vision.encoder import pixel_masks, third_edges
+from visrl.vision.encoder import RGB_THRESHOLD, pixel_masks, third_edges
 
 DEFAULT_SIZE = (240, 180)  # default camera view (width, height) of the frames; the map is height x height
 
@@ -153,7 +153,7 @@ def room_frame(
     step: int | None = None,
     hit: bool = False,
     rule: str = "rgb",
-    rgb_threshold: float = 0.70,
+    rgb_threshold: float = RGB_THRESHOLD,
     size: tuple[int, int] | None = None,
 ) -> np.ndarray:
     """One frame, uint8 ``(H, W + H, 3)``: camera panel ``rgb`` (H, W) beside the map.

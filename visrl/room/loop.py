@@ -65,7 +65,7 @@ Table = namedtuple("Table", "q touched seen")
 """The Q-tables, rows ``slot * N_STATES + state`` (q: rows x 4), and the rows updated / observed."""
 Log = namedtuple("Log", "steps dq ret n_states success")
 """Per (slot, episode) metrics (the arrays of :class:`visrl.learning.learner.EpisodeLog`)."""
-World = namedtuple("World", "goal_bits corridor thresholds channels k area directions look step tables")
+World = namedtuple("World", "goal_bits tracked thresholds channels k area directions look step tables")
 """The task's rules (:func:`visrl.room.rules.observe_one`), kinematics and ray-caster tables."""
 Step = namedtuple("Step", "runs a x y h hit counts reward s_prev state choice ended n_ended")
 """Scratch of one batched step: the listed slots, their actions, poses after the move (or
@@ -235,7 +235,7 @@ def run_episodes(
     camera_tables = model.camera.tables if isinstance(model.camera, RaycastCamera) else _NO_TABLES
     world = World(
         model.all_goals,
-        model.corridor,
+        model.tracked_goals,
         model.rule_thresholds,
         model.rule_channels,
         model.rule_constants,
@@ -394,12 +394,12 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
         g2, _new, s2, r, term, opt = observe_one(
             st.counts[j],
             w.goal_bits,
+            w.tracked,
             sl.visited[i],
             a,
             st.hit[j],
             plan.extended[i],
             plan.flat[i],
-            w.corridor,
             w.thresholds,
             w.channels,
             w.k,

@@ -7,12 +7,11 @@ drone moves and when it looks (:meth:`RoomModel.advance`, :meth:`RoomModel.begin
 
 from __future__ import annotations
 
-from dataclasses import fields, replace
-
 import numpy as np
 
-from visrl.core.validation import check_choice, check_int
+from visrl.core.validation import check_choice
 from visrl.room.rules import (
+    CORRIDOR_BLUE,
     REWARDS,
     constants_array,
     goals_mask,
@@ -31,8 +30,9 @@ class RoomModel:
 
     ``camera``: an object with ``counts(x, y, h) -> (n, 3, 2)`` (a
     :class:`visrl.vision.cameras.Camera` is called through ``counts_trusted``); ``extended``: the
-    option (action 3) exists; ``reward``: "vision" or "flat" base penalty; ``thresholds``: the
-    encoder's at 800 x 600, scaled with the camera's W x H (:func:`scaled_thresholds`).
+    option (action 3) exists; ``reward``: "vision" or "flat" base penalty; ``corridor_blue``: one of
+    :data:`visrl.room.rules.CORRIDOR_BLUE` (the corridor's beacon; other tasks ignore it); ``thresholds``: the
+    encoder's at 800 x 600, scaled with the camera's W x H (``Thresholds.at_size``).
     """
 
     def __init__(
@@ -42,16 +42,19 @@ class RoomModel:
         *,
         extended: bool,
         reward: str = "vision",
+        corridor_blue: str = "no_bonus",
         thresholds: vision.Thresholds | None = None,
     ):
         check_choice("reward", reward, REWARDS)
+        check_choice("corridor_blue", corridor_blue, CORRIDOR_BLUE)
         self.task = task
         self.camera = camera
         self.extended = bool(extended)
         self.reward = reward
         self.all_goals = goals_mask(task.goals)
-        self.corridor = task.name == "corridor"
-        self.thresholds = scaled_thresholds(thresholds, camera.width, camera.height)
+        beacon = task.name == "corridor" and corridor_blue == "no_bonus"
+        self.tracked_goals = goals_mask(task.goals + ("blue",)) if beacon else self.all_goals
+        self.thresholds = (check_thresholds(thresholds) or vision.Thresholds()).at_size(camera.width, camera.height)
         # a camera's trusted path: step() only sees poses the kinematics produced
         self.trusted_counts = camera.counts_trusted if isinstance(camera, Camera) else camera.counts
         self.fraction_channels = vision.fraction_channels(task)
@@ -131,12 +134,12 @@ class RoomModel:
         observe_batch(
             counts,
             self.all_goals,
+            self.tracked_goals,
             np.ascontiguousarray(visited, dtype=np.int64),
             np.ascontiguousarray(a, dtype=np.int64),
             np.ascontiguousarray(hit, dtype=bool),
             self._per_drone(extended, self.extended, n),
             self._per_drone(flat, self.reward == "flat", n),
-            self.corridor,
             self.rule_thresholds,
             self.rule_channels,
             self.rule_constants,
@@ -194,18 +197,6 @@ def check_thresholds(thresholds) -> vision.Thresholds | None:
             f"thresholds must be None (the simulation's) or a visrl.vision.encoder.Thresholds at 800 x 600; got {thresholds!r}"
         )
     return thresholds
-
-
-def scaled_thresholds(thresholds: vision.Thresholds | None, width: int, height: int) -> vision.Thresholds:
-    """``thresholds`` (given at 800 x 600) for a ``width`` x ``height`` image, every field scaled
-    by W * H; None: ``Thresholds.scaled(width, height)``."""
-    # main's Thresholds.at_size does the same; a branch (r3-vision) folds at_size into
-    # Thresholds.scaled, which then scales only the built-in thresholds: keep this one until
-    # Thresholds has one method that scales any instance
-    if check_thresholds(thresholds) is None:
-        return vision.Thresholds.scaled(width, height)
-    k = check_int("width", width, min_value=1) * check_int("height", height, min_value=1) / vision.REFERENCE_PIXELS
-    return replace(thresholds, **{f.name: getattr(thresholds, f.name) * k for f in fields(thresholds)})
 
 
 def start_pose(task, start: str, rng: np.random.Generator | None):

@@ -1,7 +1,7 @@
 """The room's step rules and constants, each defined once (thesis §4): the reward
-(:func:`reward_one`, with the ``"flat"`` penalty and the corridor variants), the goals-visited
-update (:func:`goals_one`; only the task's goals count, so the corridor's blue beacon is never
-"visited"), the episode end (every goal of the task visited), the action masks
+(:func:`reward_one`, with the ``"flat"`` penalty), the goals-visited update (:func:`goals_one`, over
+the colours a drone remembers: the task's goals, and in the corridor the blue beacon too unless
+``corridor_blue="nothing"``), the episode end (every goal of the task visited), the action masks
 (:func:`masks_one`) and their composition after a move (:func:`observe_one`).
 :class:`visrl.room.model.RoomModel` and the compiled loop apply them; every room training
 (simulation, emulated flight, noisy camera) steps through them.
@@ -30,6 +30,9 @@ from visrl.vision.encoder import encode_one
 ACTION_SETS = ("primitive", "extended")
 START_MODES = ("fixed", "random")
 REWARDS = ("vision", "flat")
+#: the corridor's blue beacon (docs/method.md §6.5): "no_bonus", the two-goal agent without the +100 for
+#: visiting blue (thesis §6.1.6's "one exception"); "nothing", it earns nothing and is never visited (original code)
+CORRIDOR_BLUE = ("no_bonus", "nothing")
 
 FORWARD, LEFT, RIGHT, OPTION = 0, 1, 2, 3
 ACTION_NAMES = ("forward", "left", "right", "option")
@@ -65,10 +68,10 @@ def goals_mask(goals) -> int:
 
 
 @njit(cache=True)
-def reward_one(goal_bits, g, forward, hit, seen_red, seen_blue, cf_red, cf_blue, new_goals, flat, corridor, k):
-    """The reward of one drone: base term, vision terms with the goals ``g`` visited *before*
-    the step, +100 per new goal; ``cf_*`` are raw pixel totals / fraction unit, ``corridor``
-    keeps only the vision term +2 cf_red, ``k`` is :func:`constants_array`."""
+def reward_one(goal_bits, g, forward, hit, seen_red, seen_blue, cf_red, cf_blue, new_goals, flat, k):
+    """The reward of one drone: base term, vision terms over the colours of ``goal_bits`` with the
+    goals ``g`` visited *before* the step, +100 per new goal (``new_goals``: the task's goals only);
+    ``cf_*`` are raw pixel totals / fraction unit, ``k`` is :func:`constants_array`."""
     red_goal = (goal_bits & RED_BIT) != 0
     blue_goal = (goal_bits & BLUE_BIT) != 0
     red_done = (g & RED_BIT) != 0
@@ -80,15 +83,12 @@ def reward_one(goal_bits, g, forward, hit, seen_red, seen_blue, cf_red, cf_blue,
         base = k[2]
     if hit:
         base = k[3]
-    if corridor:
-        vision = k[4] * cf_red
-    else:
-        vision = 0.0
-        # a goal still needed attracts; a visited goal in view repels (turn away from it)
-        if red_goal:
-            vision += -((k[4] * cf_red + k[5]) if seen_red else 0.0) if red_done else k[4] * cf_red
-        if blue_goal:
-            vision += -((k[4] * cf_blue + k[5]) if seen_blue else 0.0) if blue_done else k[4] * cf_blue
+    vision = 0.0
+    # a goal still needed attracts; a visited goal in view repels (turn away from it)
+    if red_goal:
+        vision += -((k[4] * cf_red + k[5]) if seen_red else 0.0) if red_done else k[4] * cf_red
+    if blue_goal:
+        vision += -((k[4] * cf_blue + k[5]) if seen_blue else 0.0) if blue_done else k[4] * cf_blue
     return base + vision + k[6] * float(new_goals)
 
 
@@ -159,23 +159,25 @@ def move_batch(area, directions, x, y, h, a, look, step, x2, y2, h2, hit):
 
 @njit(cache=True)
 def observe_one(
-    counts, goal_bits, visited, a, hit, extended, flat, corridor, thresholds, channels, k, state, mask, state_mask
+    counts, goal_bits, tracked, visited, a, hit, extended, flat, thresholds, channels, k, state, mask, state_mask
 ):
     """The step rules of one drone after its move, from the new image's ``counts`` (3, 2):
     goals update, state (written into ``state``, 6), reward, terminal, option and masks
-    (written into ``mask`` / ``state_mask``). ``thresholds``: min_pixels, fraction_unit,
+    (written into ``mask`` / ``state_mask``). ``goal_bits``: the task's goals (the episode's end,
+    the +100); ``tracked``: the colours remembered as visited and rewarded as goals in view (the
+    goals, and the corridor's beacon under ``corridor_blue="no_bonus"``). ``thresholds``: min_pixels, fraction_unit,
     red_visited, blue_visited; ``channels``: the fraction's counted channels (red, blue as
     0/1). Returns ``(visited_after, new_goals, state_index, reward, terminal, option_active)``."""
     red_total = counts[0, 0] + counts[1, 0] + counts[2, 0]
     blue_total = counts[0, 1] + counts[1, 1] + counts[2, 1]
-    visited2, n_new = goals_one(goal_bits, visited, red_total > thresholds[2], blue_total > thresholds[3])
+    red_now, blue_now = red_total > thresholds[2], blue_total > thresholds[3]
+    visited2, _ = goals_one(tracked, visited, red_now, blue_now)
+    _, n_new = goals_one(goal_bits, visited, red_now, blue_now)  # the +100 is for the task's goals only
     s = encode_one(counts, visited2, 1 if hit else 0, thresholds[0], thresholds[1], channels[0], channels[1], state)
     seen_red = state[0] == 1 or state[1] == 1 or state[2] == 1
     seen_blue = state[0] == 2 or state[1] == 2 or state[2] == 2
     cf_red, cf_blue = red_total / thresholds[1], blue_total / thresholds[1]
-    r = reward_one(
-        goal_bits, visited, a == FORWARD, hit, seen_red, seen_blue, cf_red, cf_blue, n_new, flat, corridor, k
-    )
+    r = reward_one(tracked, visited, a == FORWARD, hit, seen_red, seen_blue, cf_red, cf_blue, n_new, flat, k)
     done = (visited2 & goal_bits) == goal_bits  # every goal of the task visited
     blind = state[0] == 0 and state[1] == 0 and state[2] == 0  # every column 0: the option may start or go on
     option_active = a == OPTION and blind and not done
@@ -184,7 +186,7 @@ def observe_one(
 
 
 @njit(cache=True)
-def observe_batch(counts, goal_bits, visited, a, hit, extended, flat, corridor, thresholds, channels, k, out):
+def observe_batch(counts, goal_bits, tracked, visited, a, hit, extended, flat, thresholds, channels, k, out):
     """:func:`observe_one` for ``n`` drones; ``out``: the arrays (state, mask, state_mask,
     visited_after, new_goals, state_index, reward, terminal, option_active) written."""
     state, mask, state_mask, visited2, n_new, s, reward, done, option_active = out
@@ -192,12 +194,12 @@ def observe_batch(counts, goal_bits, visited, a, hit, extended, flat, corridor, 
         visited2[i], n_new[i], s[i], reward[i], done[i], option_active[i] = observe_one(
             counts[i],
             goal_bits,
+            tracked,
             visited[i],
             a[i],
             hit[i],
             extended[i],
             flat[i],
-            corridor,
             thresholds,
             channels,
             k,

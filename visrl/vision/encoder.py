@@ -4,8 +4,8 @@ An image is split into three vertical thirds (column ``c`` of a ``W``-wide image
 ``k`` when ``k * W // 3 <= c < (k + 1) * W // 3``, :func:`third_edges`, the ray caster's edges
 too). In each third a colour rule counts red and blue pixels:
 
-* RGB rule (simulation): red if R / (R + G + B) > 0.70, else blue if B / (R + G + B) > 0.70
-  (original code; the thesis text says 75 %, so the threshold is a parameter).
+* RGB rule (simulation): red if R / (R + G + B) > 0.75, else blue if B / (R + G + B) > 0.75
+  (the thesis' 75 %; the original flight code's 0.70 is :data:`RGB_THRESHOLD_CODE`).
 * YUV rule (flight): red if U < 128 and V > 161, blue (reconstruction, by symmetry) if
   U > 161 and V < 128, on OpenCV's 0-255 YUV bytes.
 
@@ -31,6 +31,8 @@ MAX_FRACTION = 4
 RADIX = (3, 3, 3, 5, 4, 2)  # mixed radix of the state tuple (l, c, r, f, g, h)
 N_STATES = int(np.prod(RADIX))  # 1080
 MIN_WIDTH = 3  # narrowest image the encoder takes: one column per third
+RGB_THRESHOLD = 0.75  # thesis ch. 2 §III.B.1: "more than 75% of its value is in the respective color"
+RGB_THRESHOLD_CODE = 0.70  # the original flight code's share: the old reading (docs/method.md §5.2)
 YUV_NEUTRAL = 128  # OpenCV's neutral chroma byte: the YUV rule's U and V limit opposite yuv_chroma
 
 
@@ -47,12 +49,15 @@ class Thresholds:
         for f in fields(self):
             check_range(f.name, getattr(self, f.name), 0.0, None, lo_open=f.name == "fraction_unit")
 
+    def at_size(self, width: int, height: int) -> Thresholds:
+        """These thresholds (given at 800 x 600) for a ``width`` x ``height`` image: all scale with W * H."""
+        k = check_int("width", width, min_value=1) * check_int("height", height, min_value=1) / REFERENCE_PIXELS
+        return replace(self, **{f.name: getattr(self, f.name) * k for f in fields(self)})
+
     @classmethod
     def scaled(cls, width: int, height: int, drone: bool = False) -> Thresholds:
-        """The simulation's (or the drone's) thresholds for a ``width`` x ``height`` image: all scale with W * H."""
-        k = check_int("width", width, min_value=1) * check_int("height", height, min_value=1) / REFERENCE_PIXELS
-        base = cls(min_pixels=1700.0 if drone else 500.0)
-        return replace(base, **{f.name: getattr(base, f.name) * k for f in fields(base)})
+        """The simulation's (or the drone's) thresholds for a ``width`` x ``height`` image."""
+        return cls(min_pixels=1700.0 if drone else 500.0).at_size(width, height)
 
 
 def third_edges(width: int) -> np.ndarray:
@@ -76,7 +81,7 @@ def check_image(image, channels: tuple[int, ...] = (3, 4)) -> np.ndarray:
 
 
 def pixel_masks(
-    image, rule: str = "rgb", rgb_threshold: float = 0.70, yuv_chroma: float = 161.0
+    image, rule: str = "rgb", rgb_threshold: float = RGB_THRESHOLD, yuv_chroma: float = 161.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """Boolean ``(red_mask, blue_mask)`` of an RGB(A) uint8 image under ``rule`` (module docstring);
     ``rgb_threshold`` lies in (1/3, 1): below 1/3 a grey pixel would count as red."""

@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.core.progress import progress_bar
+from visrl.core.seeding import child_seed, make_rng
 from visrl.core.validation import check_choice, check_int, check_range
 from visrl.scene.tasks import COLOURS, N_HEADINGS, check_headings, get_task
 from visrl.vision.cameras.factory import make_camera
@@ -185,14 +186,12 @@ def detection_study(
         base = make_camera("pybullet", task, width=320, height=240)
     flat = [(g, i, p) for g, ps in poses.items() for i, p in enumerate(ps)]
     renders = [base.render(float(p[0]), float(p[1]), int(p[2])) for _g, _i, p in flat]
-    base_key = tuple(seed_seq.spawn_key)
     rows = []
     bar = progress_bar(len(noises), "noisy-camera detection", "camera models")
     for k, key in enumerate(noises):
         bar.update(1)
         for j, ((group, i, _pose), (rgb, seg)) in enumerate(zip(flat, renders)):
-            ss = np.random.SeedSequence(seed_seq.entropy, spawn_key=base_key + (k, j), pool_size=seed_seq.pool_size)
-            rng = np.random.default_rng(ss)
+            rng = make_rng(child_seed(seed_seq, k, j))
             rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
             for f in range(n_frames):
                 img = noises[key].apply(rgb, rng, yaw_rate=TURN_YAW_RATE, hfov_deg=base.fov_deg)

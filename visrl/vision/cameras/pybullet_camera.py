@@ -34,7 +34,7 @@ from visrl.core.native import import_pybullet
 from visrl.core.validation import check_choice, check_range
 from visrl.scene.tasks import CAMERA_HEIGHT, Task
 from visrl.vision.cameras.base import FAR, MARKER_OFFSET, MARKER_THICKNESS, NEAR, Camera
-from visrl.vision.encoder import RULES, mask_third_counts, pixel_masks
+from visrl.vision.encoder import RGB_THRESHOLD, RULES, mask_third_counts, pixel_masks
 
 p = import_pybullet()
 
@@ -64,7 +64,7 @@ class PybulletCamera(Camera):
         fov_deg: float = 90.0,
         *,
         rule: str = "rgb",
-        rgb_threshold: float = 0.70,
+        rgb_threshold: float = RGB_THRESHOLD,
     ):
         super().__init__(task, width, height, fov_deg)
         self.rule = check_choice("rule", rule, RULES)
