@@ -156,7 +156,7 @@ def test_bad_arguments():
 # rollout with constructed cameras: loops, successes, step limits
 
 from visrl.room.controllers import rollout  # noqa: E402
-from visrl.scene.tasks import get_task  # noqa: E402
+from visrl.scene.tasks import get_task, wall_sides  # noqa: E402
 
 PX = 1000  # pixels in a column: above the 500 minimum, total far below the fraction/visited counts
 
@@ -314,3 +314,14 @@ def test_summary_bad_input():
         rule_based_episodes("corridor")
     with pytest.raises(ValueError, match="n_random must be an integer"):
         rule_based_episodes("one_goal", n_random=-1)
+
+
+def test_wall_sides_layout():
+    """docs/method.md §3.3 reading (b): red south-west, blue north-east (the default mirrored in y);
+    the rule-based episodes take it as the two-goal task."""
+    t, d = wall_sides(), get_task("two_goal")
+    assert t.marker("red").centre == (-4.0, -1.4) and t.marker("blue").centre == (4.0, 1.1)
+    assert [m.normal for m in t.markers] == [m.normal for m in d.markers]
+    assert t.fixed_start == d.fixed_start and get_task("two_goal").marker("red").centre == (-4.0, 1.4)
+    ep = rule_based_episodes(t, n_random=3, seed=0)
+    assert set(ep.task) == {"two_goal"} and len(ep) == 4

@@ -35,7 +35,9 @@ class Chapter01(NotebookParams):
     size_episodes_60: int | None = mode(full=3500, quick=12, check=Int(min=1))
     """study 3, 60 x 60 (thesis 3500); None: 3500 full, 12 quick"""
     action_episodes: int | None = mode(full=2000, quick=100, check=Int(min=1))
-    """study 5 (thesis 2000 and 1000, last 500); None: 2000 full, 100 quick"""
+    """study 5, action sets (thesis 2000, last 500); None: 2000 full, 100 quick"""
+    reward_episodes: int | None = mode(full=1000, quick=50, check=Int(min=1))
+    """study 5, reward schemes (thesis 1000, last 500; 2000: the shared run before issue 20); None: 1000 full, 50 quick"""
     epsilon: float = plain(0.6, check=Real(0.0, 1.0))
     """studies 1, 3, 4, 5: probability of the greedy action"""
     alpha: float = plain(0.3, check=Real(0.0, 1.0))

@@ -14,6 +14,10 @@ from visrl.analysis.claims import MedianDifference, Verdict
 from visrl.core.params import Int, NotebookParams, derived, mode
 from visrl.core.stats import bootstrap_ci, mean_ci, power_two_sample
 from visrl.plots.animation import select_episode
+from visrl.room.autopilot import agent_time
+from visrl.room.controllers import CONTROLLER_TASKS, WALL_TURNS, RolloutParams, rule_based_episodes, summarize
+from visrl.room.corridor import rule_based_corridor
+from visrl.room.rules import CORRIDOR_BLUE
 
 
 @dataclass(frozen=True)
@@ -43,9 +47,9 @@ LEARNS_RULE = "per-run log(first-block steps) - log(final-block steps) > 0 (pair
 #: steps, with the median difference and its bootstrap interval over runs printed
 BEATS_RULE = "per-run final steps vs the rule-based steps: Wilcoxon signed-rank, median difference [bootstrap]"
 #: Pilots for the power of the "learns" test (10 runs, seed 100, this package; not the notebook's seeds):
-#: n_episodes -> (mean, SD) over runs of log(first-block steps) - log(final-block steps). At 200
-#: episodes one pilot run of 10 stayed stuck at the step limit, hence the large SD.
-PILOTS = {200: (0.909, 1.589), 500: (1.492, 0.0493)}
+#: n_episodes -> (mean, SD) over runs of log(first-block steps) - log(final-block steps), under the
+#: default beacon reading (corridor_blue="no_bonus", issue 20; re-measured when the default changed).
+PILOTS = {200: (1.112, 0.0574), 500: (0.855, 0.0528)}
 #: the power is computed at alpha / 3: the Holm worst case over the notebook's three claims with a p-value
 POWER_ALPHA = 0.05 / 3
 
@@ -64,6 +68,58 @@ def beats_rule_test(agent_steps, rule_steps: float, rule_reaches_goal: bool = Tr
     if not rule_reaches_goal:
         return Verdict("reproduced", "the rule-based controller never reaches the goal", test="judgement")
     return MedianDifference(agent_steps, float(rule_steps), "less", labels=("agent", "rule-based"), seed=seed)
+
+
+def reading_comparison(runs: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """Per reading of the corridor's beacon (docs/method.md §6.5), from :func:`first_and_final` of
+    each: the final block's mean steps [95% CI over runs], median, success, and the learning
+    effect log(first block) - log(final block) [95% CI]; last row, the first reading minus the
+    second on their common runs (run i has the same seeds under both: paired)."""
+    rows = []
+    for name, r in runs.items():
+        m, lo, hi = mean_ci(r["steps"])
+        e, elo, ehi = mean_ci(np.log(r["first_steps"]) - np.log(r["steps"]))
+        success = round(float(r["success"].mean()), 3)
+        rows.append(
+            (
+                name,
+                len(r),
+                f"{m:.1f} [{lo:.1f}, {hi:.1f}]",
+                f"{r['steps'].median():.1f}",
+                success,
+                f"{e:.2f} [{elo:.2f}, {ehi:.2f}]",
+            )
+        )
+    (a, ra), (b, rb) = runs.items()
+    d = (ra.set_index("run")["steps"] - rb.set_index("run")["steps"]).dropna()
+    m, lo, hi = mean_ci(d)
+    rows.append(
+        (f"{a} minus {b} (paired)", len(d), f"{m:+.1f} [{lo:+.1f}, {hi:+.1f}]", f"{d.median():+.1f}", np.nan, "")
+    )
+    columns = ["reading", "runs", "final steps [95% CI]", "median", "success", "log first / final [95% CI]"]
+    return pd.DataFrame(rows, columns=columns)
+
+
+def rule_readings(corridor_starts: dict, n_random: int, seed: int) -> pd.DataFrame:
+    """The rule-based controller under both readings of "Turn away from goal" (``wall_turn``,
+    docs/method.md §7.1) on the one- and two-goal tasks (fixed start and ``n_random`` random starts
+    of :func:`~visrl.room.controllers.rule_based_episodes`) and in the corridor, there also under
+    both readings of its beacon (``corridor_starts``: start -> (x, y, h)); loops counted apart."""
+    rows = []
+    for wall_turn in WALL_TURNS:
+        for task in CONTROLLER_TASKS:
+            ep = rule_based_episodes(task, n_random, seed, params=RolloutParams(wall_turn=wall_turn))
+            rows.append(summarize(ep).assign(wall_turn=wall_turn, corridor_blue="-"))
+        for blue in CORRIDOR_BLUE:
+            for start, xyh in corridor_starts.items():
+                ep = rule_based_corridor(*xyh, wall_turn=wall_turn, corridor_blue=blue)
+                ep = ep.assign(
+                    task="corridor", start=start, time_s=agent_time(n_forward=ep["n_forward"], n_turn=ep["n_turn"])
+                )
+                rows.append(summarize(ep).assign(wall_turn=wall_turn, corridor_blue=blue))
+    columns = ["task", "start", "wall_turn", "corridor_blue", "n_episodes", "n_looped", "success_rate"]
+    out = pd.concat(rows, ignore_index=True)
+    return out[columns + ["mean_steps_excl_loops"]].sort_values(["task", "start"], kind="stable")
 
 
 def declared() -> pd.DataFrame:

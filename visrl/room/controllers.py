@@ -274,10 +274,10 @@ def rule_based_episodes(
     per episode: task, start ("fixed"/"random"), episode, x0, y0, h0, the :data:`EPISODE_COLUMNS`
     and time_s (docs/method.md §3.6 durations, no settle).
     """
-    check_choice("task_name", task_name, CONTROLLER_TASKS)
+    task = get_task(task_name)  # a name, or a Task of that name (e.g. visrl.scene.tasks.wall_sides())
+    check_choice("task_name", task.name, CONTROLLER_TASKS)
     check_int("n_random", n_random, min_value=0)
     check_int("seed", seed, min_value=0)
-    task = get_task(task_name)
     fx, fy, fh = task.fixed_start
     x, y, h = np.array([fx], dtype=float), np.array([fy], dtype=float), np.array([fh], dtype=np.int64)
     if n_random:
@@ -286,7 +286,7 @@ def rule_based_episodes(
         x, y, h = np.r_[x, rx], np.r_[y, ry], np.r_[h, rh].astype(np.int64)
     res = rollout(task, x, y, h, params=params, camera=camera)
     starts = {"start": ["fixed"] + ["random"] * n_random, "episode": np.r_[0, np.arange(n_random)]}
-    df = pd.DataFrame({"task": task_name, **starts, "x0": x, "y0": y, "h0": h, **{k: res[k] for k in EPISODE_COLUMNS}})
+    df = pd.DataFrame({"task": task.name, **starts, "x0": x, "y0": y, "h0": h, **{k: res[k] for k in EPISODE_COLUMNS}})
     df["time_s"] = agent_time(n_forward=res["n_forward"], n_turn=res["n_turn"])
     return df
 

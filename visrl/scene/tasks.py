@@ -14,7 +14,7 @@ the blue beacon on the crossbar's North wall at (0, 4).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numba import njit
@@ -132,6 +132,15 @@ def get_task(name: str | Task) -> Task:
         return name
     check_choice("task", name, TASK_NAMES)
     return _TASKS[name]
+
+
+def wall_sides(task: Task | str = "two_goal") -> Task:
+    """The two-goal layout of thesis ch. 2 §III.A's wall-side sentence (docs/method.md §3.3, reading
+    (b): blue "near the northern side of the East wall", red "near the southern side of the West
+    wall"): the default's markers mirrored in y. The default follows the start sentence (reading (a))."""
+    t = get_task(task)
+    mirrored = tuple(_marker_on_wall(t.outline, m.colour, (m.centre[0], -m.centre[1])) for m in t.markers)
+    return replace(t, markers=mirrored)
 
 
 def check_headings(h) -> np.ndarray:
