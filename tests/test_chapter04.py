@@ -56,6 +56,6 @@ def test_comparison_table_fits():
 def test_power_follows_the_pilots(capsys):
     assert ch.learns_power(123, 50) is None
     assert ch.learns_power(500, 50) > 0.99
-    assert ch.learns_power(200, 1) < 0.8  # one run: never enough to assert
+    assert ch.learns_power(200, 4) > 0.99  # the quick mode's 4 runs: the pilots' SD is small
     print_rules(ch.declared())
     assert max(len(line) for line in capsys.readouterr().out.splitlines()) <= 100

@@ -18,6 +18,7 @@ from visrl.room.autopilot import agent_time
 from visrl.room.controllers import CONTROLLER_TASKS, WALL_TURNS, RolloutParams, rule_based_episodes, summarize
 from visrl.room.corridor import rule_based_corridor
 from visrl.room.rules import CORRIDOR_BLUE
+from visrl.scene.tasks import wall_sides
 
 
 @dataclass(frozen=True)
@@ -103,13 +104,15 @@ def reading_comparison(runs: dict[str, pd.DataFrame]) -> pd.DataFrame:
 def rule_readings(corridor_starts: dict, n_random: int, seed: int) -> pd.DataFrame:
     """The rule-based controller under both readings of "Turn away from goal" (``wall_turn``,
     docs/method.md §7.1) on the one- and two-goal tasks (fixed start and ``n_random`` random starts
-    of :func:`~visrl.room.controllers.rule_based_episodes`) and in the corridor, there also under
-    both readings of its beacon (``corridor_starts``: start -> (x, y, h)); loops counted apart."""
+    of :func:`~visrl.room.controllers.rule_based_episodes`; the two-goal task also in the layout of
+    the wall-side sentence, :func:`~visrl.scene.tasks.wall_sides`, docs/method.md §3.3) and in the
+    corridor, there also under both readings of its beacon (``corridor_starts``: start -> (x, y, h));
+    loops counted apart."""
     rows = []
     for wall_turn in WALL_TURNS:
-        for task in CONTROLLER_TASKS:
+        for label, task in {**{t: t for t in CONTROLLER_TASKS}, "two_goal, wall sides": wall_sides()}.items():
             ep = rule_based_episodes(task, n_random, seed, params=RolloutParams(wall_turn=wall_turn))
-            rows.append(summarize(ep).assign(wall_turn=wall_turn, corridor_blue="-"))
+            rows.append(summarize(ep).assign(task=label, wall_turn=wall_turn, corridor_blue="-"))
         for blue in CORRIDOR_BLUE:
             for start, xyh in corridor_starts.items():
                 ep = rule_based_corridor(*xyh, wall_turn=wall_turn, corridor_blue=blue)
