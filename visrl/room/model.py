@@ -69,9 +69,8 @@ class RoomModel:
     # -- observation --------------------------------------------------------------------
     def encode(self, counts, visited, hit):
         """``(state (n, 6), state index)`` of counts (n, 3, 2)."""
-        # encode_counts' totals argument is unused (encode_one sums the counts)
         return vision.encode_counts(
-            counts, None, np.asarray(visited, np.int64), np.asarray(hit), self.thresholds, self.fraction_channels
+            counts, np.asarray(visited, np.int64), np.asarray(hit), self.thresholds, self.fraction_channels
         )
 
     # -- what a drone model overrides ----------------------------------------------------

@@ -135,7 +135,7 @@ def column_value(red, blue, min_pixels):
 
 def column_values(counts, min_pixels: float) -> np.ndarray:
     c = _as_counts(counts)
-    states, _ = encode_counts(c.reshape(-1, 3, 2), None, 0, 0, Thresholds(min_pixels=min_pixels), ())
+    states, _ = encode_counts(c.reshape(-1, 3, 2), 0, 0, Thresholds(min_pixels=min_pixels), ())
     return states[:, :3].reshape(c.shape[:-1])
 
 
@@ -160,14 +160,12 @@ def encode_state(counts, goals_visited, hit_wall, task, thresholds: Thresholds) 
         raise ValueError(f"hit_wall must be 0 or 1 (or bool); got {hit_wall!r}")
     flat = c.reshape((-1, 3, 2))
     g, hw = (np.broadcast_to(v, lead).astype(np.int64).ravel() for v in (g, hw))
-    states, _ = encode_counts(flat, flat.sum(axis=1), g, hw, thresholds, fraction_channels(task))
+    states, _ = encode_counts(flat, g, hw, thresholds, fraction_channels(task))
     return states.reshape(lead + (6,))
 
 
-def encode_counts(
-    counts, totals, goals_visited, hit_wall, thresholds: Thresholds, channels
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(states (n, 6), indices (n,))`` from trusted inputs (``totals`` unused: encode_one sums the counts)."""
+def encode_counts(counts, goals_visited, hit_wall, thresholds: Thresholds, channels) -> tuple[np.ndarray, np.ndarray]:
+    """``(states (n, 6), indices (n,))`` from trusted inputs."""
     counts = np.ascontiguousarray(counts, dtype=np.int64 if np.asarray(counts).dtype.kind in "iu" else np.float64)
     n = counts.shape[0]
     g = np.broadcast_to(np.asarray(goals_visited, dtype=np.int64), (n,)).copy()
