@@ -1,11 +1,11 @@
 """The corridor study (notebook 04): the two-goal agent in a T-shaped corridor, and its baseline.
 
 The corridor task starts at the stem's dead end; the red goal hangs at the East end of the
-crossbar, hidden until the drone reaches it, and a blue beacon that earns nothing hangs straight
-up the stem. :func:`corridor_condition` is the training condition of docs/method.md §8.5;
+crossbar, hidden until the drone reaches it, and a blue beacon (rewarded as a goal but without the
++100 for its visit, docs/method.md §6.5) hangs straight up the stem. :func:`corridor_condition` is the training condition of docs/method.md §8.5;
 :func:`rule_based_corridor` flies the **two-goal** rule set of docs/method.md §7.1 unchanged on
 the corridor's state (reconstruction: the thesis defines the controller for one and two goals
-only), which heads for the beacon until red shows.
+only), which heads for the beacon until it is visited or red shows.
 """
 
 from __future__ import annotations

@@ -77,7 +77,7 @@ class RoomEnv(gym.Env):
     view, which goals were visited and whether the last move hit a wall. Tasks:
     ``"one_goal"`` (red marker on the South wall), ``"two_goal"`` (red on the West wall,
     blue on the East wall; visit both, any order) and ``"corridor"`` (red goal round the
-    corner of a T, a blue beacon that earns nothing).
+    corner of a T, a blue beacon rewarded as a goal but without a visit bonus).
 
     ## Action Space
     ``Discrete(3)`` (``actions="primitive"``) or ``Discrete(4)`` (``"extended"``):
@@ -106,8 +106,8 @@ class RoomEnv(gym.Env):
     a wall hit replaces the base with -100; vision terms with cf = pixels / 5000 (scaled
     with the resolution) and the goals visited before the step: nothing visited +2 (cf_red
     + cf_blue); red visited +2 cf_blue and, if red is in view, -(2 cf_red + 10); blue
-    visited the mirror image; +100 per newly visited goal. Corridor: vision term +2 cf_red
-    only, no bonus for the beacon.
+    visited the mirror image; +100 per newly visited goal. Corridor: the two-goal terms, no
+    +100 for the beacon (docs/method.md §6.5).
 
     ## Starting State
     ``start="fixed"``: the task's fixed start (room centre facing North; corridor (0, -3)

@@ -14,7 +14,7 @@ Interpretation choices (the thesis leaves them open; each is a documented rule, 
   -100, the vision terms and the +100 stay.
 - The base term's "goal colour it still needs" is any of the task's goals not yet visited
   (two goals: nothing visited -> either colour; red visited -> blue; blue visited -> red;
-  one goal and corridor: red).
+  one goal: red; the corridor as two goals, or red only with ``corridor_blue="nothing"``).
 """
 
 from __future__ import annotations

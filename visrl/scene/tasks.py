@@ -70,7 +70,7 @@ class Task:
     flight_area: tuple[tuple[float, float, float, float], ...]
     markers: tuple[Marker, ...]
     fixed_start: tuple[float, float, int]  # (x, y, heading index)
-    goals: tuple[str, ...]  # colours the task must visit (reward's sense); corridor: ("red",), blue is a beacon
+    goals: tuple[str, ...]  # colours the task must visit (its end, the +100); corridor: ("red",), blue is a beacon
     # colours summed in the state's colour fraction (one goal: red; two goals and corridor: red + blue)
     fraction_colours: tuple[str, ...]
     room_height: float = 3.0  # floor to ceiling, metres
