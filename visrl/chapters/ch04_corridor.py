@@ -35,6 +35,8 @@ class Chapter04(NotebookParams):
     """runs whose paths are recorded for the trajectory plots (at most n_runs); None: 3, or n_runs if fewer"""
     n_random: int | None = mode(full=1000, quick=100, check=Int(min=0))
     """random starts for the rule-based controller; None: 1000 full, 100 quick"""
+    reading_runs: int | None = derived(lambda p: min(20, p.n_runs), check=Int(min=1, max=lambda p: p.n_runs))
+    """runs trained under the original code's beacon reading (the first of n_runs, paired); None: 20, or n_runs if fewer"""
 
 
 # ============================================================================ declared before the numbers
