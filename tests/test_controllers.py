@@ -19,10 +19,14 @@ ONE_GOAL_CASES = [
     # nothing seen -> option (turn right until seen), whatever f/h
     ((0, 0, 0, 0, 0, 0), OPTION),
     ((0, 0, 0, 0, 0, 1), OPTION),
-    # after a wall hit -> turn away from the goal (right), even when the goal is centred/close
+    # after a wall hit -> turn away from the goal, even when the goal is centred/close:
+    # left when it is on the right, right when it is on the left or centred
     ((0, 1, 0, 1, 0, 1), RIGHT),
     ((1, 0, 0, 0, 0, 1), RIGHT),
     ((0, 1, 0, 4, 0, 1), RIGHT),
+    ((1, 1, 0, 3, 0, 1), RIGHT),
+    ((0, 0, 1, 1, 0, 1), LEFT),
+    ((0, 1, 1, 3, 0, 1), LEFT),
     # fraction < 3: centre only or all three -> forward
     ((0, 1, 0, 0, 0, 0), FORWARD),
     ((0, 1, 0, 2, 0, 0), FORWARD),
@@ -45,6 +49,19 @@ ONE_GOAL_CASES = [
 @pytest.mark.parametrize("state, expected", ONE_GOAL_CASES)
 def test_one_goal_rules(state, expected):
     assert rule_actions(state, n_goals=1)[0] == expected
+
+
+def test_wall_turn_right_is_the_old_reading():
+    """wall_turn="right" (before issue 20) turns right after every wall hit; it changes nothing else."""
+    states = np.array([s for s, _ in ONE_GOAL_CASES])
+    old, new = rule_actions(states, 1, wall_turn="right"), rule_actions(states, 1)
+    hit_seen = (states[:, 5] == 1) & states[:, :3].any(axis=1)
+    assert np.all(old[hit_seen] == RIGHT) and np.any(new[hit_seen] == LEFT)
+    np.testing.assert_array_equal(old[~hit_seen], new[~hit_seen])
+    with pytest.raises(ValueError, match="wall_turn must be one of 'away', 'right'"):
+        rule_actions(states, 1, wall_turn="left")
+    with pytest.raises(ValueError, match="wall_turn"):
+        RolloutParams(wall_turn="left")
 
 
 def test_without_option_nothing_seen_is_a_right_turn():
@@ -139,7 +156,7 @@ def test_bad_arguments():
 # rollout with constructed cameras: loops, successes, step limits
 
 from visrl.room.controllers import rollout  # noqa: E402
-from visrl.scene.tasks import get_task  # noqa: E402
+from visrl.scene.tasks import get_task, wall_sides  # noqa: E402
 
 PX = 1000  # pixels in a column: above the 500 minimum, total far below the fraction/visited counts
 
@@ -297,3 +314,14 @@ def test_summary_bad_input():
         rule_based_episodes("corridor")
     with pytest.raises(ValueError, match="n_random must be an integer"):
         rule_based_episodes("one_goal", n_random=-1)
+
+
+def test_wall_sides_layout():
+    """docs/method.md §3.3 reading (b): red south-west, blue north-east (the default mirrored in y);
+    the rule-based episodes take it as the two-goal task."""
+    t, d = wall_sides(), get_task("two_goal")
+    assert t.marker("red").centre == (-4.0, -1.4) and t.marker("blue").centre == (4.0, 1.1)
+    assert [m.normal for m in t.markers] == [m.normal for m in d.markers]
+    assert t.fixed_start == d.fixed_start and get_task("two_goal").marker("red").centre == (-4.0, 1.4)
+    ep = rule_based_episodes(t, n_random=3, seed=0)
+    assert set(ep.task) == {"two_goal"} and len(ep) == 4
