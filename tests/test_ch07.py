@@ -88,9 +88,9 @@ def test_noise_variants_shape_and_determinism():
 def test_motion_and_transfer_variants():
     assert ch.motion_params(0.0).summary() == EmulatorParams.ideal().summary()
     p = ch.motion_params(2.0)
-    assert p.heading.sigma_rad == pytest.approx(2 * EmulatorParams().heading.sigma_rad) and not p.perception.delay
+    assert p.heading.sigma_rad == pytest.approx(2 * EmulatorParams().heading.sigma_rad) and not p.frame_clock.enabled
     v = ch.transfer_variants([0.0, 1.0])
-    assert ("none", 0.0) in v and v[("delayed perception", 1.0)].perception == EmulatorParams().perception
+    assert ("none", 0.0) in v and v[("delayed perception", 1.0)].frame_clock == EmulatorParams().frame_clock
     assert v[(ch.ALL_PARTS, 1.0)] == EmulatorParams() and (ch.ALL_PARTS, 0.0) not in v
 
 

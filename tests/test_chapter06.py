@@ -68,24 +68,29 @@ def test_power_paired_grows_with_runs():
 
 
 def test_transfer_offsets_pair_by_run():
+    """Both offsets, per policy and checkpoint, one value per run, with a t interval at every checkpoint."""
+    steps = {"emulated": 15, "simulated": 14, "training": 12}
     rows = [
-        {
-            "checkpoint": c,
-            "run": r,
-            "flight": k,
-            "steps": 14 + (1 if w == "emulated" else 0),
-            "success": True,
-            "where": w,
-        }
+        {"policy": p, "checkpoint": c, "run": r, "flight": k, "steps": steps[w] + r, "success": True, "where": w}
+        for p in ("checkpoint_epsilon", "greedy")
         for c in (60, 120)
-        for r in range(2)
+        for r in range(3)
         for k in range(3)
         for w in ("emulated", "simulated", "training")
     ]
+    rows[0]["steps"] += 3  # one flight of run 0 at checkpoint 60: the runs' offsets differ there
     off = ch.transfer_offsets(pd.DataFrame(rows))
-    assert np.allclose(off.offset, 1.0) and len(off) == 4
+    assert len(off) == 12 and np.allclose(off.offset_replay[1:], 1.0) and np.allclose(off.offset[1:], 3.0)
+    assert off.offset[0] == 4.0  # emulated (15 + 1) minus the training region (12), paired by run
     t = ch.offsets_by_checkpoint(off)
-    assert list(t.index) == [60, 120] and t["n_runs"].tolist() == [2, 2]
+    assert t[["policy", "checkpoint"]].values.tolist() == [
+        ["checkpoint_epsilon", 60],
+        ["checkpoint_epsilon", 120],
+        ["greedy", 60],
+        ["greedy", 120],
+    ]
+    assert t["n_runs"].tolist() == [3] * 4 and t.offset_lo[0] < t.offset[0] < t.offset_hi[0]
+    assert t["emulated - training [95% CI]"][0].startswith("+3.33 [")
 
 
 def test_every_study_of_the_notebook_has_a_conclusion():

@@ -105,7 +105,7 @@ def test_position_error_per_forward_move():
     d = _drones(400, p)
     runs = np.arange(400)
     _start(d, runs, np.zeros(400), np.zeros(400), np.zeros(400, dtype=int))
-    x0, y0 = d.x.copy(), d.y.copy()  # start poses carry the autopilot's position error too
+    x0, y0 = d.x.copy(), d.y.copy()
     out = _step(d, runs, np.full(400, rules.FORWARD), np.zeros(400, dtype=int))
     ex, ey = out["x"] - x0, out["y"] - (y0 + room.STEP)
     for e in (ex, ey):
@@ -131,30 +131,73 @@ def test_yaw_drift_draws_loops():
     assert xs[0] > 0 and abs(ys[0]) < 1e-12  # facing North, a right turn slides it East
 
 
-def test_tether_pulls_back():
-    p = fp.EmulatorParams.ideal().with_parts(tether=True)
-    d = _drones(1, p)
-    _start(d, [0], [3.0], [0.0], [0])
-    out = _step(d, [0], [rules.LEFT], [0])
-    pulled = 3.0 - out["x"][0]
-    assert 0 < pulled <= p.tether.pull_m_s * 3.0 + 1e-12 and abs(out["y"][0]) < 1e-12
-    _start(d, [0], [1.0], [0.0], [0])  # inside the slack: no pull
-    assert _step(d, [0], [rules.LEFT], [0])["x"][0] == 1.0
+def test_tether_adds_to_the_drift_while_yawing():
+    """The tether's share acts only in turns, outwards like the untethered drift, and adds to it."""
+    tether = fp.TetherDrift(enabled=True, drift_m=0.04)
+    both = replace(fp.EmulatorParams.ideal(), yaw_drift=fp.YawDrift(drift_m=0.1, sigma_m=0.0), tether=tether)
+    moves = {}
+    for name, p in {"tether": replace(fp.EmulatorParams.ideal(), tether=tether), "both": both}.items():
+        d = _drones(1, p)
+        _start(d, [0], [0.0], [0.0], [0])
+        fwd = _step(d, [0], [rules.FORWARD], [0])
+        turn = _step(d, [0], [rules.RIGHT], [0])
+        moves[name] = (fwd["x"][0], turn["x"][0] - fwd["x"][0], turn["y"][0] - fwd["y"][0])
+    assert moves["tether"][0] == 0.0  # a forward move: no tether drift
+    np.testing.assert_allclose(moves["tether"][1:], (0.04, 0.0), atol=1e-12)  # facing North, a right turn: East
+    np.testing.assert_allclose(moves["both"][1:], (0.14, 0.0), atol=1e-12)
+
+
+def test_start_pose_and_motion_capture_calibration():
+    n = 400
+    runs = np.arange(n)
+    p = fp.EmulatorParams.ideal().with_parts(start_pose=True)
+    d = _drones(n, p)
+    _start(d, runs, np.zeros(n), np.zeros(n), np.zeros(n, dtype=int))
+    for v in (d.x, d.y):
+        assert abs(v.std() - p.start_pose.sigma_m) < 0.15 * p.start_pose.sigma_m
+    assert abs(d.psi().std() - p.start_pose.sigma_rad) < 0.15 * p.start_pose.sigma_rad
+    # the motion capture's frame: moves stay exact in it, the camera sees from the true pose
+    m = replace(fp.EmulatorParams.ideal(), mocap=fp.MocapCalibration(enabled=True, offset_m=0.2, rotation_rad=0.1))
+    d = _drones(n, m)
+    _start(d, runs, np.zeros(n), np.zeros(n), np.zeros(n, dtype=int))
+    out = _step(d, runs, np.full(n, rules.FORWARD), np.zeros(n, dtype=int))
+    np.testing.assert_array_equal(out["y"], room.STEP)  # the measured pose: the room's exact move
+    dx, dy, rot = (d.state[:, ed.kin.S_MOCAP + k] for k in range(3))
+    assert abs(dx.std() - 0.2) < 0.03 and abs(rot.std() - 0.1) < 0.015
+    fx, fy, fpsi = (d.last[:, k] for k in (ed.kin.O_FX, ed.kin.O_FY, ed.kin.O_FPSI))
+    np.testing.assert_allclose(fx, room.STEP * np.sin(rot) + dx, atol=1e-12)
+    np.testing.assert_allclose(fy, room.STEP * np.cos(rot) + dy, atol=1e-12)
+    np.testing.assert_allclose(fpsi, rot, atol=1e-12)
+
+
+def test_each_part_draws_from_its_own_sub_stream():
+    """Switching parts on leaves another part's numbers as they were (paired variants)."""
+    n, runs = 50, np.arange(50)
+    out = {}
+    for name, parts in {"heading": dict(heading=True), "all": dict.fromkeys(fp.PARTS, True)}.items():
+        p = replace(fp.EmulatorParams.ideal().with_parts(**parts), camera=fp.CameraModel())
+        d = _drones(n, p, seed=2)
+        _start(d, runs, np.zeros(n), np.zeros(n), np.zeros(n, dtype=int))
+        out[name] = _step(d, runs, np.full(n, rules.RIGHT), np.zeros(n, dtype=int))["psi"]
+    # with the start pose on, the heading error after the turn is about the commanded heading again
+    np.testing.assert_array_equal(out["heading"], out["all"])
 
 
 def test_delayed_perception_and_the_fix():
     n = 200
     runs = np.arange(n)
     results = {}
-    for name, parts in {"delay": dict(delay=True), "fix": dict(delay=True, wait_for_fresh=True), "none": {}}.items():
-        d = _drones(n, fp.EmulatorParams.ideal().with_parts(**parts), seed=3)
+    lat = 0.5
+    timed = replace(fp.EmulatorParams.ideal(), frame_clock=fp.FrameClock(latency_s=lat)).with_parts(timing=True)
+    parts = {"delay": dict(stale_frames=True), "fix": dict(stale_frames=False), "none": dict(frame_clock=False)}
+    for name, on in parts.items():
+        d = _drones(n, timed.with_parts(**on), seed=3)
         _start(d, runs, np.zeros(n), np.full(n, -1.5), np.full(n, 8, dtype=int))  # facing the red goal
         outs = [
             _step(d, runs, np.full(n, a), np.zeros(n, dtype=int))
             for a in (rules.FORWARD, rules.RIGHT, rules.FORWARD, rules.LEFT)
         ]
         results[name] = outs
-    lat = fp.Perception().latency_s
     delay = results["delay"]
     assert all((o["frame_age"] >= lat - 1e-9).all() for o in delay)
     assert all((o["frame_age"] <= lat + 1.0 + 1e-9).all() for o in delay)  # the latest frame ready
@@ -171,6 +214,12 @@ def test_delayed_perception_and_the_fix():
     # a stale frame's counts come from an earlier pose: states differ from the fresh ones somewhere
     diff = sum((a["s"] != b["s"]).sum() for a, b in zip(results["delay"], results["none"]))
     assert diff > 0
+    # actions take 1 to 3 s with the settle time (thesis ch. 2 §V.A.3), their flight-plan time without
+    durations = np.concatenate([o["duration"] for o in results["none"]])
+    assert durations.min() >= 1.0 - 1e-9 and durations.max() <= 3.0 + 1e-9
+    d = _drones(n, fp.EmulatorParams.ideal(), seed=3)
+    _start(d, runs, np.zeros(n), np.zeros(n), np.zeros(n, dtype=int))
+    assert set(_step(d, runs, np.full(n, rules.RIGHT), np.zeros(n, dtype=int))["duration"]) == {0.75}
 
 
 def test_parameter_checks():
@@ -179,13 +228,19 @@ def test_parameter_checks():
     with pytest.raises(ValueError, match="sigma_m"):
         fp.PositionError(sigma_m=2.0)
     with pytest.raises(ValueError, match="frame_hz"):
-        fp.Perception(frame_hz=0.0)
+        fp.FrameClock(frame_hz=0.0)
     with pytest.raises(ValueError, match="latency_s"):
-        fp.Perception(latency_s=2.0)
+        fp.FrameClock(latency_s=2.0)
     with pytest.raises(ValueError, match="settle_max_s"):
         fp.ActionTiming(settle_min_s=2.0, settle_max_s=1.0)
-    with pytest.raises(ValueError, match="anchor"):
-        fp.TetherPull(anchor=(0.0,))
+    with pytest.raises(ValueError, match="drift_m"):
+        fp.TetherDrift(drift_m=-0.1)
+    with pytest.raises(ValueError, match="sigma_rad"):
+        fp.StartPose(sigma_rad=1.0)
+    with pytest.raises(ValueError, match="rotation_rad"):
+        fp.MocapCalibration(rotation_rad=-0.1)
+    with pytest.raises(ValueError, match="enabled"):
+        fp.StaleFrames(enabled=1)
     with pytest.raises(ValueError, match="rule"):
         fp.CameraModel(rule="hsv")
     with pytest.raises(ValueError, match="enabled"):
@@ -286,7 +341,7 @@ def test_analysis_helpers(tmp_path):
     variants = {
         "simulation": fp.EmulatorParams.ideal(),
         "emulated flight": fp.EmulatorParams(),
-        "no delay": fp.EmulatorParams().with_parts(delay=False),
+        "no delay": fp.EmulatorParams().with_parts(frame_clock=False),
     }
     study = flights.variant_study(3, 1, variants=variants, n_episodes=10)
     eff = sim_to_real.effect_table(study).set_index("effect")

@@ -26,6 +26,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from visrl.flight import flightlog as fl
+from visrl.flight.params import PARTS
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
 
@@ -267,9 +268,7 @@ def test_room_env_params_give_an_env_or_name_the_parameter(data):
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
 @given(
-    parts=st.fixed_dictionaries(
-        {name: st.booleans() for name in ("heading", "position", "yaw_drift", "tether", "delay", "wait_for_fresh")}
-    ),
+    parts=st.fixed_dictionaries({name: st.booleans() for name in PARTS if name != "camera"}),
     accumulate=st.booleans(),
     task=st.sampled_from(["one_goal", "two_goal", "corridor"]),
     actions=st.sampled_from(["primitive", "extended"]),

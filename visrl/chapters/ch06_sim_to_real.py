@@ -123,7 +123,10 @@ DECLARED = (
     ),
     (
         "offset claims (real_bad_with_early_q, near_constant_offset_late)",
-        f"per-run offset in steps per episode (paired by run and flight); not reproduced if TOST (alpha 0.05) "
+        "per-run offset in steps per episode: the mean of a Q-table's 10 emulated flights with the training's "
+        "epsilon at the checkpoint minus the mean of the training's 10 episodes before it (thesis ch. 2 §V.B; the "
+        "greedy flights and the same-seed simulated replay, the earlier reading, are reported beside it); "
+        f"not reproduced if TOST (alpha 0.05) "
         f"shows |offset| < {OFFSET_MARGIN_STEPS:g} step (the declared margin: a smaller offset counts as none, "
         f"significant or not) or if it is < 0 at Holm p < 0.05; reproduced if > 0 at Holm p < 0.05; near-constant: later checkpoints' means within a range of {CONSTANT_RANGE_STEPS:g} steps",
     ),
@@ -205,6 +208,8 @@ def derived_vs_defaults(report) -> pd.DataFrame:
         ("position.sigma_m", float(np.hypot(p.hold_jitter_m, p.hold_drift_m_s * 1.0)), d.position.sigma_m),
         ("yaw_drift.drift_m", p.hold_drift_m_s * 0.75, d.yaw_drift.drift_m),
         ("yaw_drift.sigma_m", p.hold_jitter_m, d.yaw_drift.sigma_m),
+        ("start_pose.sigma_m", p.hold_jitter_m, d.start_pose.sigma_m),
+        ("start_pose.sigma_rad", p.yaw_settled_error_rad, d.start_pose.sigma_rad),
         ("timing.yaw_rate_rad_s", p.yaw_rate_limit_rad_s, d.timing.yaw_rate_rad_s),
     ]
     out = pd.DataFrame(rows, columns=["emulator parameter", "from the logs", "default"])
@@ -300,26 +305,32 @@ def variance_ratio(a, b, seed, n_boot: int = 4999) -> tuple[float, float, float]
     return float(r), float(lo), float(hi)
 
 
+#: the offsets of the transfer study: (column, what the emulated flights' mean is compared with)
+OFFSETS = (("offset", "training"), ("offset_replay", "simulated"))
+
+
 def transfer_offsets(tr: pd.DataFrame) -> pd.DataFrame:
-    """Per (checkpoint, run): mean steps of its flights emulated and simulated, and their difference."""
-    m = (
-        tr[tr["where"].isin(["emulated", "simulated"])]
-        .groupby(["checkpoint", "run", "where"])
-        .steps.mean()
-        .unstack("where")
-    )
-    return m.assign(offset=m["emulated"] - m["simulated"]).reset_index()
+    """Per (policy, checkpoint, run): mean steps of its emulated and simulated flights and of the
+    training region, and the offsets (:data:`OFFSETS`): emulated minus training (the thesis'
+    comparison) and emulated minus the same-seed simulated replay."""
+    m = tr.groupby(["policy", "checkpoint", "run", "where"]).steps.mean().unstack("where")
+    return m.assign(**{col: m["emulated"] - m[against] for col, against in OFFSETS}).reset_index()
 
 
 def offsets_by_checkpoint(off: pd.DataFrame) -> pd.DataFrame:
-    """Per checkpoint: emulated, simulated and offset, mean [95% CI over Q-tables]."""
-    s = summarize_runs(off, "offset", ["checkpoint"])
-    means = off.groupby("checkpoint")[["emulated", "simulated"]].mean().round(2)
-    s["offset [95% CI]"] = [
-        f"{m:+.2f} [{lo:+.2f}, {hi:+.2f}]" if np.isfinite(lo) else f"{m:+.2f}"
-        for m, lo, hi in zip(s["mean"], s["lo"], s["hi"])
-    ]
-    return means.join(s.set_index("checkpoint")[["offset [95% CI]", "n_runs"]])
+    """Per (policy, checkpoint): the mean steps, and each offset with its 95% t interval over the
+    Q-tables (columns ``<offset>``, ``<offset>_lo``, ``<offset>_hi``) and as text."""
+    keys = ["policy", "checkpoint"]
+    out = off.groupby(keys, sort=False)[["emulated", "training", "simulated"]].mean()
+    for col, against in OFFSETS:
+        s = summarize_runs(off, col, keys).set_index(keys)
+        out[[col, f"{col}_lo", f"{col}_hi"]] = s[["mean", "lo", "hi"]]
+        out[f"emulated - {against} [95% CI]"] = [
+            f"{m:+.2f} [{lo:+.2f}, {hi:+.2f}]" if np.isfinite(lo) else f"{m:+.2f}"
+            for m, lo, hi in zip(s["mean"], s["lo"], s["hi"])
+        ]
+    out["n_runs"] = s["n_runs"]
+    return out.reset_index()
 
 
 def per_run_finals(study: pd.DataFrame) -> pd.DataFrame:

@@ -22,7 +22,7 @@ from visrl.core.progress import progress_bar
 from visrl.core.stats import mean_ci
 from visrl.flight.emulator import fly
 from visrl.flight.flights import FLIGHT_TASK, fly_validation
-from visrl.flight.params import EmulatorParams, HeadingError, Perception, PositionError, YawDrift
+from visrl.flight.params import EmulatorParams, scaled_parts
 from visrl.gridworld.engine import Condition, run_conditions
 from visrl.gridworld.world import GridWorldParams, VisionLayout
 from visrl.learning.schedule import TASK_EPISODES
@@ -423,26 +423,6 @@ ROOM_CELLS = (
     ("two_goal", "random", "extended"),
     ("one_goal", "random", "extended"),
 )
-
-
-def scaled_parts(scale: float) -> dict[str, dict]:
-    """Emulator part -> the EmulatorParams field of that part alone at ``scale`` (> 0) times its
-    calibrated strength (each capped); delayed perception scales its latency (0.5 s at 1x,
-    capped at 1 s) and divides the frame rate by the scale (1 Hz at 1x)."""
-    d = EmulatorParams()
-
-    def up(value: float, cap: float = 0.5) -> float:
-        return min(cap, value * scale)
-
-    p = d.perception
-    return {
-        "heading error": {"heading": HeadingError(sigma_rad=up(d.heading.sigma_rad))},
-        "position error": {"position": PositionError(sigma_m=up(d.position.sigma_m))},
-        "yaw drift": {"yaw_drift": YawDrift(drift_m=up(d.yaw_drift.drift_m), sigma_m=up(d.yaw_drift.sigma_m))},
-        "delayed perception": {
-            "perception": Perception(delay=True, frame_hz=max(0.1, p.frame_hz / scale), latency_s=up(p.latency_s, 1.0))
-        },
-    }
 
 
 def motion_params(strength: float) -> EmulatorParams:

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from visrl.core.seeding import counter_uniform, make_rng, stream_keys
+from visrl.core.seeding import child_seed, counter_uniform, make_rng, stream_key
 from visrl.core.validation import check_choice, check_int
 from visrl.flight import kinematics as kin
 from visrl.flight.params import EmulatorParams
@@ -19,7 +19,7 @@ from visrl.vision.cameras.factory import KINDS
 from visrl.vision.cameras.raycast import RaycastCamera
 from visrl.vision.noisy_camera import NoisyCamera
 
-TURN_RAD, N_UNIFORMS = kin.TURN_RAD, kin.N_UNIFORMS
+TURN_RAD = kin.TURN_RAD
 
 
 class EmulatedDrones(RoomModel):
@@ -59,10 +59,12 @@ class EmulatedDrones(RoomModel):
         check_choice("reward", reward, REWARDS)
         check_choice("camera", camera, KINDS)
         self.n = n = check_int("number of drones", len(noise_seeds), min_value=1)
-        streams, cam_streams = (
-            [np.random.SeedSequence(ss.entropy, spawn_key=(*ss.spawn_key, k)) for ss in noise_seeds] for k in (0, 1)
+        # one sub-stream per drawing part (kin.DRAW_PARTS), the camera's apart
+        keys = np.array(
+            [[stream_key(child_seed(ss, 0, p)) for p in range(len(kin.DRAW_PARTS))] for ss in noise_seeds],
+            dtype=np.uint64,
         )
-        keys = stream_keys(streams)
+        cam_streams = [child_seed(ss, 1) for ss in noise_seeds]
         cm = self.params.camera
         if cm.enabled:
             cam = NoisyCamera(
@@ -94,7 +96,7 @@ class EmulatedDrones(RoomModel):
             np.zeros((n, kin.N_STATE)),
             np.zeros(n, dtype=np.int64),
             keys,
-            np.ones(n, dtype=np.int64),  # number 0 of each stream is the frame clock's offset
+            np.zeros(n, dtype=np.int64),
             kin.param_vector(self.params),
             self.fence,
             np.zeros((n, kin.N_OUT)),
@@ -106,12 +108,19 @@ class EmulatedDrones(RoomModel):
         self.x = self.state[:, kin.S_X]
         self.y = self.state[:, kin.S_Y]
         self.clock = self.state[:, kin.S_CLOCK]
-        self.phase = self.state[:, kin.S_PHASE]
         self.seg = self.state[:, kin.S_SEG : kin.S_SEG + 7]  # t0, m, x0, y0, psi0, dx, dy
         self.seg_dpsi = self.state[:, kin.S_SEG_DPSI]
         self.prev = self.state[:, kin.S_PREV : kin.S_PREV + 7]
         self.prev_dpsi = self.state[:, kin.S_PREV_DPSI]
-        self.phase[:] = [counter_uniform(k, 0) / self.params.perception.frame_hz for k in keys]
+        self.state[:, kin.S_PHASE] = [
+            counter_uniform(k, 0) / self.params.frame_clock.frame_hz for k in keys[:, kin.D_FRAME]
+        ]
+        m = self.params.mocap
+        if m.enabled:  # one calibration error per run (session): offset x, y and rotation
+            for i, k in enumerate(keys[:, kin.D_MOCAP]):
+                zx, zy = kin.normal_pair(counter_uniform(k, 0), counter_uniform(k, 1))
+                zr, _ = kin.normal_pair(counter_uniform(k, 2), counter_uniform(k, 3))
+                self.state[i, kin.S_MOCAP : kin.S_MOCAP + 3] = m.offset_m * zx, m.offset_m * zy, m.rotation_rad * zr
 
     def psi(self, runs=None):
         """Actual compass heading [rad] (0 = North, clockwise)."""

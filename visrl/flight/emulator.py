@@ -10,9 +10,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from visrl.core.seeding import child_seed
 from visrl.core.validation import check_bool, check_choice, check_int, check_range
 from visrl.flight.drones import EmulatedDrones
-from visrl.flight.logwriter import write_flight_logs
+from visrl.flight.logwriter import FlightLogWriter, write_flight_logs
 from visrl.flight.params import EmulatorParams
 from visrl.learning.learner import TIE_RULES
 from visrl.learning.schedule import TASK_EPISODES
@@ -41,45 +42,44 @@ class FlightResult:
 def noise_streams(env_ss) -> list[np.random.SeedSequence]:
     """The emulator's stream of each run: a child of the run's env stream (the env stream
     itself draws the random starts, so the emulator's numbers never move them)."""
-    return [np.random.SeedSequence(e.entropy, spawn_key=tuple(e.spawn_key) + (5,)) for e in env_ss]
+    return [child_seed(e, 5) for e in env_ss]
 
 
 class FlightRecorder(LoopHooks):
-    """Loop hooks for a logged flight or recorded steps: the segments and agent events the logs
-    are written from, and every step (flight time and stale frames the compiled loop keeps)."""
+    """Loop hooks for logged flights or recorded steps: the agent's records go straight into one
+    :class:`visrl.flight.logwriter.FlightLogWriter` per run (episode ends wait for the returns),
+    the flown segments are kept for the telemetry, and every step is recorded if asked."""
 
-    def __init__(self, drones: EmulatedDrones, *, logging: bool, record_steps: bool):
+    def __init__(self, drones: EmulatedDrones, log_paths, *, record_steps: bool):
         self.drones = drones
-        self.logging = logging
+        self.writers = None if log_paths is None else [FlightLogWriter(p) for p in log_paths]
         self.record_steps = record_steps
         self.seg_rows: list = []  # per start / step: (runs, segments, yaw changes) for the telemetry
-        self.events: list = []  # (run, t, kind, payload)
+        self.ends: list = []  # (run, t, episode, steps, success)
         self.step_rows: list = []
 
     def on_start(self, slots, episode, out):
         d = self.drones
-        if self.logging:
+        if self.writers:
             self.seg_rows.append((slots, d.prev[slots].copy(), d.prev_dpsi[slots].copy()))
-            self.events += [(i, float(d.clock[i]) - 1e-3, "start", int(e) + 1) for i, e in zip(slots, episode)]
+            for i, e in zip(slots, episode):
+                self.writers[i].episode_start(max(float(d.clock[i]) - 1e-3, 0.0), int(e) + 1)
 
     def on_step(self, runs, episode, steps, actions, states, out):
         d = self.drones
-        if self.logging:
+        if self.writers:
             self.seg_rows.append((runs, d.seg[runs].copy(), d.seg_dpsi[runs].copy()))
-            records = zip(runs, out["time"], steps, actions, states, out["reward"])
-            self.events += [
-                (i, float(t), "step", (int(n) + 1, int(a), int(s), float(r))) for i, t, n, a, s, r in records
-            ]
+            for i, t, n, a, s, r in zip(runs, out["time"], steps, actions, states, out["reward"]):
+                self.writers[i].step(float(t), int(n) + 1, int(a), int(s), float(r))
         if self.record_steps:
             cols = {k: out[k] for k in ("time", "x", "y", "psi")}
             cols |= {"action": actions, "state": states, "reward": out["reward"], "stale": out["stale"]}
             self.step_rows.append(pd.DataFrame({"run": runs, "episode": episode, "step": steps + 1} | cols))
 
     def on_end(self, slots, episode, steps, success):
-        d = self.drones
-        if self.logging:
-            self.events += [
-                (i, float(d.clock[i]), "end", (int(e) + 1, int(n), bool(ok)))
+        if self.writers:
+            self.ends += [
+                (i, float(self.drones.clock[i]), int(e) + 1, int(n), bool(ok))
                 for i, e, n, ok in zip(slots, episode, steps, success)
             ]
 
@@ -151,8 +151,8 @@ def fly(
         fov_deg=fov_deg,
         thresholds=thresholds,
     )
-    rec = FlightRecorder(drones, logging=log_paths is not None, record_steps=record_steps)
-    hooks = rec if rec.logging or record_steps else None  # without them the loop never leaves compiled code
+    rec = FlightRecorder(drones, log_paths, record_steps=record_steps)
+    hooks = rec if log_paths is not None or record_steps else None  # without them the loop stays compiled
     out = run_episodes(
         drones, [c], [key], n_runs, seed, streams=(agent_ss, env_ss), q_init=q_init, learn=learn, hooks=hooks, ties=ties
     )
@@ -162,7 +162,7 @@ def fly(
     frame["stale_frac"] = (drones.flight_log[:, : c.n_episodes, 1] / np.maximum(log.steps, 1)).ravel()
     written = []
     if log_paths is not None:
-        written = write_flight_logs(log_paths, rec.seg_rows, rec.events, log.returns, drones.clock, telemetry_hz)
+        written = write_flight_logs(rec.writers, rec.seg_rows, rec.ends, log.returns, drones.clock, telemetry_hz)
     steps_df = pd.concat(rec.step_rows, ignore_index=True) if rec.step_rows else None
     return FlightResult(frame=frame, q=out.q[:, :, :n_act].copy(), logs=written, steps=steps_df)
 

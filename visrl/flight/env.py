@@ -22,8 +22,8 @@ class EmulatedRoomEnv(gym.Env):
     ## Description
     The drone of :class:`visrl.room.env.RoomEnv` (same room, markers, state, reward) but
     flown as in the thesis' flight test (thesis §7): turns end a few degrees off,
-    forward moves a few centimetres off, yawing drifts the drone sideways, an optional
-    tether pulls it back, the camera can be the noisy pybullet model, and the state read
+    forward moves a few centimetres off, yawing drifts the drone sideways (an optional
+    tether adds to it), the camera can be the noisy pybullet model, and the state read
     after an action is the latest vision frame (about 1 Hz), which may have been captured
     before the action ended. See :mod:`visrl.flight.params` for every part and its default.
 

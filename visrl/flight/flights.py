@@ -6,7 +6,8 @@
 One MAVLink 2 tlog per flight (thesis §7): ``train_run{0..4}.tlog``, experiment (a), learning in
 emulated flight (5 runs of :data:`visrl.flight.emulator.FLIGHT_CONDITION` on the default
 emulator); ``val_ep{060,...,300}.tlog``, experiment (b), transfer: the Q-tables of a simulated
-training after 60, 120, ..., 300 episodes, each flown greedily for 10 episodes; and
+training after 60, 120, ..., 300 episodes, each flown for 10 episodes with the training's epsilon
+at the checkpoint (:data:`VALIDATION_POLICIES`); and
 ``manifest.json`` (command, parameters, version, per file its size, SHA-256 and episodes).
 Seeded, with a fixed start time in the logs: the same command gives the same bytes.
 
@@ -31,7 +32,7 @@ import pandas as pd
 from visrl import __version__
 from visrl.core.io import atomic_write
 from visrl.core.progress import progress_bar
-from visrl.core.validation import check_int
+from visrl.core.validation import check_choice, check_int
 from visrl.flight.emulator import fly
 from visrl.flight.flightlog import read_log
 from visrl.flight.params import CameraModel, EmulatorParams
@@ -44,35 +45,40 @@ N_TRAIN_RUNS = 5
 N_TRAIN_EPISODES = 100
 N_VALIDATION_EPISODES = 10
 TELEMETRY_HZ = 1.0
+VALIDATION_POLICIES = ("checkpoint_epsilon", "greedy")
+"""How a validation flight picks actions (docs/method.md §10.3): with the simulated training's
+epsilon at the checkpoint (the default: thesis ch. 2 §V.B, "the random actions picked by the
+policy are different between the simulated agent and the real life agent"), or fully greedy
+(epsilon 1, the earlier reading)."""
 
 
 def default_dir() -> Path:
     return Path(__file__).resolve().parents[2] / "data" / "flights"
 
 
+def transfer_condition(checkpoints=CHECKPOINTS) -> RoomCondition:
+    """The simulated training whose Q-tables are flown: the flight task for the last checkpoint's episodes."""
+    return RoomCondition(n_episodes=max(checkpoints), **FLIGHT_TASK)
+
+
+def checkpoint_epsilon(checkpoint: int, checkpoints=CHECKPOINTS) -> float:
+    """The training's epsilon at ``checkpoint``: that of its last episode before the Q-tables were saved."""
+    return float(transfer_condition(checkpoints).epsilons()[int(checkpoint) - 1])
+
+
 def _simulated(n_runs: int, seed: int, checkpoints=CHECKPOINTS):
     """A simulated training of the flight task that keeps its Q-tables at ``checkpoints``:
     (its result, {checkpoint: Q-tables (n_runs, 1080, 4)})."""
-    cond = RoomCondition(n_episodes=max(checkpoints), **FLIGHT_TASK)
+    cond = transfer_condition(checkpoints)
     res = train([cond], n_runs=n_runs, seed=seed, snapshot_episodes=tuple(checkpoints))
     snaps = next(iter(res.snapshots.values()))
     return res, {int(e): snaps[e] for e in checkpoints}
 
 
 def _learning_flights(n_runs: int, seed: int, n_episodes: int = N_TRAIN_EPISODES, **options):
-    """Experiment (a)'s flights: epsilon 0.6 -> 1.0 by 0.05 every tenth of the episodes, seed key 0."""
-    every = max(1, n_episodes // 10)
-    return fly(
-        n_runs,
-        seed,
-        n_episodes=n_episodes,
-        epsilon_start=0.6,
-        epsilon_step=0.05,
-        epsilon_every=every,
-        seed_key=0,
-        **FLIGHT_TASK,
-        **options,
-    )
+    """Experiment (a)'s flights: :data:`visrl.flight.emulator.FLIGHT_CONDITION` for ``n_episodes``
+    (epsilon raised every tenth of them), seed key 0."""
+    return fly(n_runs, seed, n_episodes=n_episodes, epsilon_every=max(1, n_episodes // 10), seed_key=0, **options)
 
 
 def fly_validation(
@@ -82,15 +88,19 @@ def fly_validation(
     params: EmulatorParams | None = None,
     n_episodes: int = N_VALIDATION_EPISODES,
     log_paths=None,
+    policy: str = "checkpoint_epsilon",
+    checkpoints=CHECKPOINTS,
 ):
-    """Greedy, frozen-Q flights of the Q-tables ``q`` (n, 1080, 4)."""
+    """Frozen-Q flights of the Q-tables ``q`` (n, 1080, 4) saved at ``checkpoint`` of
+    :func:`transfer_condition` (``checkpoints``), with ``policy`` (:data:`VALIDATION_POLICIES`)."""
+    check_choice("policy", policy, VALIDATION_POLICIES)
     return fly(
         q.shape[0],
         seed,
         n_episodes=n_episodes,
         q_init=q,
         learn=False,
-        epsilon_start=1.0,
+        epsilon_start=checkpoint_epsilon(checkpoint, checkpoints) if policy == "checkpoint_epsilon" else 1.0,
         epsilon_step=0.0,
         params=params,
         seed_key=int(checkpoint),
@@ -183,19 +193,19 @@ def trajectory_by_episode(path) -> pd.DataFrame:
 
 
 def simulated_training(n_runs: int, seed: int = 0, n_episodes: int = N_TRAIN_EPISODES, **cond) -> pd.DataFrame:
-    c = RoomCondition(n_episodes=n_episodes, epsilon_every=max(1, n_episodes // 10), **{**FLIGHT_TASK, **cond})
+    c = RoomCondition(n_episodes=n_episodes, **{**FLIGHT_TASK, **cond})
     return train([c], n_runs=n_runs, seed=seed).frame.assign(variant="simulation")
 
 
 VARIANTS = {
     "simulation": EmulatorParams.ideal(),
     "emulated flight": EmulatorParams(),
-    "no delay": EmulatorParams().with_parts(delay=False),
-    "delay + wait fix": EmulatorParams().with_parts(wait_for_fresh=True),
-    "delay only": EmulatorParams.ideal().with_parts(delay=True),
+    "no delay": EmulatorParams().with_parts(frame_clock=False),
+    "delay + wait fix": EmulatorParams().with_parts(stale_frames=False),
+    "delay only": EmulatorParams.ideal().with_parts(frame_clock=True, stale_frames=True, timing=True),
 }
 """Experiment (a) and the ablations (c): the ideal emulator equals the simulation; "no delay"
-keeps the motion noise but reads a frame taken at the action's end."""
+keeps the motion noise but reads a frame taken at the action's end (no frame clock)."""
 
 
 MOTION_VARIANTS = {
@@ -235,28 +245,36 @@ def transfer_study(
     n_flights: int = N_VALIDATION_EPISODES,
     checkpoints=CHECKPOINTS,
     params: EmulatorParams | None = None,
+    policies=VALIDATION_POLICIES,
+    region_episodes: int = N_VALIDATION_EPISODES,
 ) -> pd.DataFrame:
     """Experiment (b) at scale: Q-tables of ``n_sim_runs`` simulated trainings, each flown
-    ``n_flights`` greedy episodes on the emulated drone and in simulation (same seeds), plus the
-    training's own 30 episodes before each checkpoint. Rows: checkpoint, run, flight, steps,
-    success, where ("emulated" | "simulated" | "training")."""
+    ``n_flights`` episodes with each of ``policies`` on the emulated drone and in simulation
+    (same seeds), and the training's own ``region_episodes`` episodes before each checkpoint
+    (the thesis' "10 episodes from the corresponding training region"; 30 was the earlier
+    reading). Rows: policy, checkpoint, run, flight, steps, success, where ("emulated" |
+    "simulated" | "training"; the training rows repeated per policy)."""
+    for p in policies:
+        check_choice("policies", p, VALIDATION_POLICIES)
+    check_int("region_episodes", region_episodes, min_value=1, max_value=min(checkpoints))
     res, snaps = _simulated(n_sim_runs, seed, checkpoints)
     emulated = EmulatorParams() if params is None else params
     rows = []
-    bar = progress_bar(len(checkpoints), "transfer flights", "checkpoints")
-    for e in checkpoints:
-        bar.update(1)
-        region = res.frame[(res.frame.episode >= e - 30) & (res.frame.episode < e)]
-        for where, frame in (
-            ("emulated", fly_validation(snaps[e], e, seed, params=emulated, n_episodes=n_flights).frame),
-            ("simulated", fly_validation(snaps[e], e, seed, params=EmulatorParams.ideal(), n_episodes=n_flights).frame),
-            ("training", region),
-        ):
-            rows.append(
-                frame[["run", "episode", "steps", "success"]]
-                .rename(columns={"episode": "flight"})
-                .assign(checkpoint=e, where=where)
-            )
+    bar = progress_bar(len(checkpoints) * len(policies), "transfer flights", "checkpoints")
+    for policy in policies:
+        for e in checkpoints:
+            bar.update(1)
+            fly_e = dict(n_episodes=n_flights, policy=policy, checkpoints=checkpoints)
+            for where, frame in (
+                ("emulated", fly_validation(snaps[e], e, seed, params=emulated, **fly_e).frame),
+                ("simulated", fly_validation(snaps[e], e, seed, params=EmulatorParams.ideal(), **fly_e).frame),
+                ("training", res.frame[(res.frame.episode >= e - region_episodes) & (res.frame.episode < e)]),
+            ):
+                rows.append(
+                    frame[["run", "episode", "steps", "success"]]
+                    .rename(columns={"episode": "flight"})
+                    .assign(policy=policy, checkpoint=e, where=where)
+                )
     bar.close()
     return pd.concat(rows, ignore_index=True)
 

@@ -7,10 +7,10 @@ stepped from Python (the one-drone Gymnasium env, models with a noisy camera, ho
 :mod:`visrl.room.loop`, like the simulation's :func:`visrl.room.loop.drive`. The parts and
 their parameters are :mod:`visrl.flight.params`; :func:`param_vector` packs them for here.
 
-Random numbers: every step and every episode start reads :data:`N_UNIFORMS` numbers of the
-drone's emulator stream (:func:`visrl.core.seeding.counter_uniform`, key and counter per
-drone), whatever parts are on, so switching one part off never changes another part's
-numbers (ablations compare like with like). Normals come from Box-Muller on two of them,
+Random numbers: each part that draws has its own sub-stream per drone (:data:`DRAW_PARTS`, one
+key each, :func:`visrl.core.seeding.counter_uniform`), and event ``c`` (a step or an episode
+start) reads numbers ``4c`` to ``4c + 3`` of it, so switching one part on or off never changes
+another part's numbers (ablations compare like with like, variants with one seed stay paired). Normals come from Box-Muller on two of them,
 computed here with the C library's ``log1p`` (numpy's vectorised ``log1p`` rounds its last
 bit differently on CPUs with AVX-512, which would tie the numbers to the machine).
 """
@@ -30,8 +30,12 @@ from visrl.scene.tasks import LOOK_AHEAD, N_HEADINGS, STEP, in_area_one
 from visrl.vision.cameras.raycast import raycast_one
 
 TURN_RAD = 2.0 * math.pi / N_HEADINGS
-N_UNIFORMS = 6
-"""Uniform draws per drone per step (and per episode start) from its emulator stream."""
+DRAW_PARTS = ("heading", "position", "yaw_drift", "timing", "start_pose", "frame_clock", "mocap")
+"""The parts with a sub-stream (:class:`visrl.flight.params.EmulatorParams` fields); the last two
+draw once per run (the frame clock's phase, the motion capture's frame), the others per event."""
+D_HEADING, D_POSITION, D_YAW, D_TIMING, D_START, D_FRAME, D_MOCAP = range(len(DRAW_PARTS))
+N_EVENT_PARTS, PER_EVENT = 5, 4
+"""parts drawing per event, numbers each reads per event"""
 
 # per-drone state (one row per drone)
 S_E, S_CLOCK, S_PHASE, S_X, S_Y, S_STALE = 0, 1, 2, 3, 4, 5
@@ -44,7 +48,9 @@ S_PREV = 14
 S_PREV_DPSI = 21
 S_EP_START = 22
 """flight clock when the current episode's first state was read"""
-N_STATE = 23
+S_MOCAP = 23
+"""the motion capture frame's offset x, y [m] and rotation [rad] (the true pose from the measured)"""
+N_STATE = 26
 
 # outputs per drone of the last step / start
 O_FX, O_FY, O_FPSI, O_FRATE, O_TFRAME, O_PSI, O_TIME, O_DURATION, O_AGE, O_STALE = range(10)
@@ -55,19 +61,20 @@ N_OUT = 10
 MotionParams = namedtuple(
     "MotionParams",
     "heading heading_sigma heading_accumulate position position_sigma yaw_drift drift_m drift_sigma tether"
-    " anchor_x anchor_y slack pull delay wait_fresh frame_hz latency forward_s turn_s settle_min settle_max"
-    " forward_motion yaw_rate reset_s",
+    " tether_m frame_clock frame_hz latency stale timing forward_s turn_s settle_min settle_max"
+    " forward_motion yaw_rate reset_s start start_sigma_m start_sigma_rad mocap",
 )
 """The :class:`visrl.flight.params.EmulatorParams` as the floats the compiled code reads (flags 0/1)."""
 
 
 def param_vector(p) -> MotionParams:
-    pc, t = p.perception, p.timing
+    fc, t, s = p.frame_clock, p.timing, p.start_pose
     values = (
         (p.heading.enabled, p.heading.sigma_rad, p.heading.accumulate, p.position.enabled, p.position.sigma_m),
-        (p.yaw_drift.enabled, p.yaw_drift.drift_m, p.yaw_drift.sigma_m, p.tether.enabled, *p.tether.anchor),
-        (p.tether.slack_m, p.tether.pull_m_s, pc.delay, pc.wait_for_fresh, pc.frame_hz, pc.latency_s),
-        (t.forward_s, t.turn_s, t.settle_min_s, t.settle_max_s, t.forward_motion_s, t.yaw_rate_rad_s, t.reset_s),
+        (p.yaw_drift.enabled, p.yaw_drift.drift_m, p.yaw_drift.sigma_m, p.tether.enabled, p.tether.drift_m),
+        (fc.enabled, fc.frame_hz, fc.latency_s, p.stale_frames.enabled, t.enabled, t.forward_s, t.turn_s),
+        (t.settle_min_s, t.settle_max_s, t.forward_motion_s, t.yaw_rate_rad_s, t.reset_s),
+        (s.enabled, s.sigma_m, s.sigma_rad, p.mocap.enabled),
     )
     return MotionParams(*(float(v) for group in values for v in group))
 
@@ -135,10 +142,11 @@ def pose_at(st, t):
 @njit(cache=True)
 def advance_one(st, h0, a, u, pv, fence, area, directions, out):
     """Fly action ``a`` (0..3) for one drone: state row ``st`` (updated in place), nominal
-    heading ``h0``, its :data:`N_UNIFORMS` uniforms ``u``. Writes the frame the new state is
-    read from and the step's extras into ``out`` (``O_*``); returns (x, y, h, hit)."""
-    z0, z1 = normal_pair(u[0], u[1])
-    z2, z3 = normal_pair(u[2], u[3])
+    heading ``h0``, its uniforms ``u`` (one row per part, ``D_*``). Writes the frame the new state
+    is read from and the step's extras into ``out`` (``O_*``); returns (x, y, h, hit)."""
+    z0, _ = normal_pair(u[D_HEADING, 0], u[D_HEADING, 1])
+    z1, _ = normal_pair(u[D_YAW, 0], u[D_YAW, 1])
+    z2, z3 = normal_pair(u[D_POSITION, 0], u[D_POSITION, 1])
     x0, y0, e0 = st[S_X], st[S_Y], st[S_E]
     psi0 = h0 * TURN_RAD + e0
     fwd = a == FORWARD
@@ -165,22 +173,16 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
     if pv.position != 0 and moved:
         xn, yn = xn + pv.position_sigma * z2, yn + pv.position_sigma * z3
         noisy = True
-    if pv.yaw_drift != 0 and turning:
-        d = pv.drift_m + pv.drift_sigma * z1
+    if turning and (pv.yaw_drift != 0 or pv.tether != 0):
+        d = (pv.drift_m + pv.drift_sigma * z1 if pv.yaw_drift != 0 else 0.0) + (pv.tether_m if pv.tether != 0 else 0.0)
         # outwards of the turn: to the right in a right turn (heading rotated +90 deg)
         xn, yn = xn + d * turn_dir * math.cos(psi0), yn - d * turn_dir * math.sin(psi0)
         noisy = True
     # timing: the action, then a settle time
-    base = pv.forward_s if fwd else pv.turn_s
-    duration = base + pv.settle_min + (pv.settle_max - pv.settle_min) * u[4]
+    duration = pv.forward_s if fwd else pv.turn_s
+    if pv.timing != 0:
+        duration += pv.settle_min + (pv.settle_max - pv.settle_min) * u[D_TIMING, 0]
     t0 = st[S_CLOCK]
-    if pv.tether != 0:
-        rx, ry = xn - pv.anchor_x, yn - pv.anchor_y
-        dist = math.hypot(rx, ry)
-        pull = min(max(dist - pv.slack, 0.0), pv.pull * duration)
-        k = pull / dist if dist > 0 else 0.0
-        xn, yn = xn - k * rx, yn - k * ry
-        noisy = noisy or pull > 0
     if noisy:
         xn, yn = clip_to_fence(fence, area, x1, y1, xn, yn)
     psi1 = h1 * TURN_RAD + e1
@@ -198,17 +200,19 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
     st[S_X], st[S_Y], st[S_E] = xn, yn, e1
     t_end = t0 + duration
     # which frame the state comes from
-    if pv.delay == 0:
+    if pv.frame_clock == 0:  # a frame whenever the agent asks (the simulation)
         t_frame = t_read = t_end
         fx, fy, fpsi, frate = xn, yn, psi1, 0.0
-    elif pv.wait_fresh != 0:
+    elif pv.stale == 0:  # wait for a frame captured after the action ended
         t_frame = next_frame(st[S_PHASE], pv.frame_hz, t_end)
         t_read = t_frame + pv.latency
         fx, fy, fpsi, frate = xn, yn, psi1, 0.0
-    else:
+    else:  # the latest ready frame, captured during the action or before it
         t_frame = last_frame_ready(st[S_PHASE], pv.frame_hz, pv.latency, t_end)
         t_read = t_end
         fx, fy, fpsi, frate = pose_at(st, t_frame)
+    if pv.mocap != 0:
+        fx, fy, fpsi = true_pose(st, fx, fy, fpsi)
     st[S_CLOCK] = t_read
     stale = t_frame < t0 + motion - 1e-9
     st[S_STALE] += 1.0 if stale else 0.0
@@ -224,16 +228,24 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
 
 
 @njit(cache=True)
+def true_pose(st, x, y, psi):
+    """The pose in the room of a pose the motion capture measures (its frame offset and rotated)."""
+    dx, dy, rot = st[S_MOCAP], st[S_MOCAP + 1], st[S_MOCAP + 2]
+    c, s = math.cos(rot), math.sin(rot)  # clockwise by rot, as compass headings turn
+    return x * c + y * s + dx, y * c - x * s + dy, psi + rot
+
+
+@njit(cache=True)
 def begin_one(st, x, y, h, u, pv, fence, area, out):
     """Put one drone at its start pose (x, y, h) after flying back, and take a fresh frame
     (``out``; a noisy camera's light is evaluated at ``out[O_TFRAME]``). Returns (x, y): the
-    autopilot brings it back only so precisely."""
-    z0, _ = normal_pair(u[0], u[1])
-    z2, z3 = normal_pair(u[2], u[3])
-    e = pv.heading_sigma * z0 if pv.heading != 0 else 0.0
-    x2, y2 = x, y
-    if pv.position != 0:
-        x2, y2 = clip_to_fence(fence, area, x, y, x + pv.position_sigma * z2, y + pv.position_sigma * z3)
+    autopilot brings it back only so precisely (:class:`visrl.flight.params.StartPose`)."""
+    e, x2, y2 = 0.0, x, y
+    if pv.start != 0:
+        z0, _ = normal_pair(u[D_START, 0], u[D_START, 1])
+        z2, z3 = normal_pair(u[D_START, 2], u[D_START, 3])
+        e = pv.start_sigma_rad * z0
+        x2, y2 = clip_to_fence(fence, area, x, y, x + pv.start_sigma_m * z2, y + pv.start_sigma_m * z3)
     psi = h * TURN_RAD + e
     t_prev = st[S_CLOCK]
     t_back = t_prev + pv.reset_s
@@ -244,33 +256,37 @@ def begin_one(st, x, y, h, u, pv, fence, area, out):
     st[S_SEG + 4], st[S_SEG + 5], st[S_SEG + 6], st[S_SEG_DPSI] = psi, 0.0, 0.0, 0.0
     st[S_X], st[S_Y], st[S_E] = x2, y2, e
     t_read = t_back
-    if pv.delay != 0:  # the first state is a frame captured at the start pose
+    if pv.frame_clock != 0:  # the first state is a frame captured at the start pose
         t_read = next_frame(st[S_PHASE], pv.frame_hz, t_back) + pv.latency
     st[S_CLOCK] = st[S_EP_START] = t_read
     st[S_STALE] = 0.0
-    out[O_FX], out[O_FY], out[O_FPSI], out[O_FRATE], out[O_TFRAME] = x2, y2, psi, 0.0, t_read
+    fx, fy, fpsi = true_pose(st, x2, y2, psi) if pv.mocap != 0 else (x2, y2, psi)
+    out[O_FX], out[O_FY], out[O_FPSI], out[O_FRATE], out[O_TFRAME] = fx, fy, fpsi, 0.0, t_read
     out[O_PSI], out[O_TIME], out[O_DURATION], out[O_AGE], out[O_STALE] = psi, t_read, 0.0, 0.0, 0.0
     return x2, y2
 
 
 Drones = namedtuple("Drones", "state h keys counters pv fence last flight_log")
 """The emulated drones as the compiled code reads them: state rows (``S_*``), nominal headings,
-emulator-stream keys and numbers drawn, the parameter vector, the geofence, the last frame
-and extras (``O_*``) and, per (drone, episode), flight time and stale frames."""
+sub-stream keys (drone, ``D_*``) and events drawn, the parameter vector, the geofence, the last
+frame and extras (``O_*``) and, per (drone, episode), flight time and stale frames."""
 
 
 @njit(cache=True)
 def _uniforms(dr, i, u):
-    c = dr.counters[i]
-    for k in range(N_UNIFORMS):
-        u[k] = counter_uniform(dr.keys[i], c + k)
-    dr.counters[i] = c + N_UNIFORMS
+    """Event ``c``'s numbers of drone i's parts that are on (the others' rows stay 0)."""
+    c, pv = dr.counters[i], dr.pv
+    on = (pv.heading, pv.position, pv.yaw_drift, pv.timing, pv.start)
+    for p in range(N_EVENT_PARTS):
+        for k in range(PER_EVENT):
+            u[p, k] = counter_uniform(dr.keys[i, p], PER_EVENT * c + k) if on[p] != 0 else 0.0
+    dr.counters[i] = c + 1
 
 
 @njit(cache=True)
 def advance_batch(dr, runs, actions, area, directions, x2, y2, h2, hit):
     """:func:`advance_one` for the listed drones (outputs in ``x2``, ``y2``, ``h2``, ``hit``)."""
-    u = np.empty(N_UNIFORMS)
+    u = np.empty((N_EVENT_PARTS, PER_EVENT))
     for j in range(runs.shape[0]):
         i = runs[j]
         _uniforms(dr, i, u)
@@ -282,7 +298,7 @@ def advance_batch(dr, runs, actions, area, directions, x2, y2, h2, hit):
 @njit(cache=True)
 def begin_batch(dr, runs, x, y, h, area):
     """:func:`begin_one` for the listed drones (the poses reached written back into ``x``, ``y``)."""
-    u = np.empty(N_UNIFORMS)
+    u = np.empty((N_EVENT_PARTS, PER_EVENT))
     for j in range(runs.shape[0]):
         i = runs[j]
         _uniforms(dr, i, u)

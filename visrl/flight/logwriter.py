@@ -139,15 +139,15 @@ class FlightLogWriter:
 
 
 def write_flight_logs(
-    paths, seg_rows, events, returns: np.ndarray, clock: np.ndarray, telemetry_hz: float
+    writers: list[FlightLogWriter], seg_rows, ends, returns: np.ndarray, clock: np.ndarray, telemetry_hz: float
 ) -> list[Path]:
-    """One tlog per run: telemetry sampled from the flown segments (``seg_rows``: runs, segments
-    (k, 7), yaw changes (k,) per start and step, as :class:`visrl.flight.drones.EmulatedDrones`
-    keeps them), plus the agent's ``events`` (run, time, kind, payload) of
-    :class:`visrl.flight.emulator.FlightRecorder`; ``clock``: each run's flight time at the end."""
+    """Close one writer per run (holding the agent's records) after adding its telemetry, sampled
+    from the flown segments (``seg_rows``: runs, segments (k, 7), yaw changes (k,) per start and
+    step, as :class:`visrl.flight.drones.EmulatedDrones` keeps them), and its episode ends
+    (``ends``: run, time, episode, steps, success) with their ``returns``; ``clock``: each run's
+    flight time at the end."""
     runs_all, segs, dpsis = (np.concatenate(col) for col in zip(*seg_rows))
-    out = []
-    for i, path in enumerate(paths):
+    for i, w in enumerate(writers):
         sel = runs_all == i
         sg, dp = segs[sel], dpsis[sel]
         order = np.argsort(sg[:, 0], kind="stable")
@@ -166,18 +166,7 @@ def write_flight_logs(
         y = sg[k, 3] + f * sg[k, 6]
         psi = (sg[k, 4] + f * dp[k] + math.pi) % (2 * math.pi) - math.pi
         north, east, vn, ve = y, x, vy, vx  # room (x East, y North) -> local NED (north, east)
-        w = FlightLogWriter(path)
         w.telemetry(t, north, east, -1.0, 0.0, 0.0, psi, vn, ve, 0.0, 0.0, 0.0, rate)  # 1 m above the floor
-        for run, te, kind, payload in events:
-            if run != i:
-                continue
-            te = max(te, 0.0)
-            if kind == "start":
-                w.episode_start(te, payload)
-            elif kind == "step":
-                w.step(te, *payload)
-            else:
-                e, n_steps, success = payload
-                w.episode_end(te, e, n_steps, float(returns[i, e - 1]), success)
-        out.append(w.close())
-    return out
+    for i, t, e, n_steps, success in ends:
+        writers[i].episode_end(t, e, n_steps, float(returns[i, e - 1]), success)
+    return [w.close() for w in writers]

@@ -1,41 +1,30 @@
 """The parameters of the emulated flight: every way a real drone differs from the simulated room.
 
-Thesis §7 lists what differed in the thesis' real flights. Each difference is a switchable
-part here, a frozen dataclass validated where it is built (``__post_init__``). An action lasts
-its thesis §7 duration plus a settle time (1 to 3 s in all, as in the real system); the pose moves
-linearly during the motion phase and holds for the rest, so a mid-action frame sees a pose in
-between.
-
-Calibrated defaults (from two real third-party multicopter logs, never copied into the
-project; derived by ``python -m visrl.flight.calibration`` with pymavlink 2.4.50, which prints
+Each difference the thesis names (ch. 2 §V, §7.1) is a switchable part here, a frozen dataclass
+validated where it is built (``__post_init__``), its docstring quoting the sentence it rests on.
+Sizes come from the text, from physics or from the real logs (``python -m visrl.flight.calibration``
+on ``dronekit_flight_replay_flight.tlog`` and ``safe_rtl_viz_iris_2015-10-11_19-59-09.log``, never
+copied into the project; with pymavlink 2.4.50 it prints
 
     hold_jitter_m 0.0514, hold_drift_m_s 0.0800, hold_yaw_jitter_rad 0.0173 (9 hold windows, 26.3 s),
     yaw_rate_limit_rad_s 0.698, yaw_time_constant_s 2.00, yaw_overshoot_frac 0.132,
     yaw_settled_error_rad 0.0817 (3 commanded turns), pilot_turn_peak_rate_rad_s 0.959 (50 turns)
 
-for ``dronekit_flight_replay_flight.tlog`` and ``safe_rtl_viz_iris_2015-10-11_19-59-09.log``):
-
-- ``HeadingError.sigma_rad = 0.0817``: the settled yaw error after commanded turns;
-- ``PositionError.sigma_m = 0.095``: hold jitter and one forward move's worth of hold drift
-  combined, ``sqrt(0.0514**2 + (0.0800 * 1.0 s)**2)``;
-- ``YawDrift.drift_m = 0.060``: hold drift over one turn, ``0.0800 m/s * 0.75 s``, with a
-  random part ``sigma_m = 0.0514`` (hold jitter). The *direction* (outwards, which draws
-  loops when the drone keeps turning one way) is a reconstruction from the thesis' text;
-- ``ActionTiming.yaw_rate_rad_s = 0.698``: the commanded-turn slew rate (a 22.5 deg turn
-  takes 0.56 s, within the 0.75 s the flight plan waits).
-
-Reconstructions (no data; named parameters): tether anchor, slack and pull; frame rate
-1 Hz (thesis: "about 1 Hz"); vision latency 0.5 s; settle times; the 0.02 m geofence the
-emulated autopilot keeps from the walls. :meth:`EmulatorParams.ideal` switches every part
-off; the emulated drones (:class:`visrl.flight.drones.EmulatedDrones`) then reproduce
-:mod:`visrl.room.engine` exactly (a test checks it).
+). A part whose size has no source is off by default, its size when switched on a named option.
+Calibrated: ``HeadingError.sigma_rad`` = the settled yaw error; ``PositionError.sigma_m`` = hold
+jitter and one forward move's hold drift, ``sqrt(0.0514**2 + (0.0800 * 1.0 s)**2)``;
+``YawDrift.drift_m`` = hold drift over one turn, ``0.0800 m/s * 0.75 s``, ``sigma_m`` = hold
+jitter (the *direction*, outwards, which draws loops, is read from the thesis' text);
+``ActionTiming.yaw_rate_rad_s`` = the commanded-turn slew rate; ``StartPose`` = hold jitter and
+settled yaw error. :meth:`EmulatorParams.ideal` switches every part off; the emulated drones
+(:class:`visrl.flight.drones.EmulatedDrones`) then reproduce :mod:`visrl.room.engine` with exact
+motion (a test checks it).
 """
 
 from __future__ import annotations
 
 from dataclasses import MISSING, dataclass, field, fields, replace
 
-import numpy as np
 import pandas as pd
 
 from visrl.core.validation import check_bool, check_choice, check_int, check_range
@@ -44,7 +33,10 @@ from visrl.vision.noise import CameraNoise, preset
 
 @dataclass(frozen=True)
 class HeadingError:
-    """Heading error after turns (the yaw loop settles near, not on, the commanded heading)."""
+    """Heading error after turns (the yaw loop settles near, not on, the commanded heading).
+
+    thesis ch. 2 §V.B: "The noise in the flight introduces variance in the result of the state
+    transitions, which gets reflected in the Q-values." Size: the real logs' settled yaw error."""
 
     enabled: bool = True
     sigma_rad: float = 0.0817  # std of the settled error [rad] (calibrated: yaw_settled_error_rad)
@@ -60,7 +52,8 @@ class HeadingError:
 
 @dataclass(frozen=True)
 class PositionError:
-    """Position error per forward move."""
+    """Position error per forward move (thesis ch. 2 §V.B: "Besides the noisy motion, ..."; size:
+    the real logs' hold jitter and hold drift over one move)."""
 
     enabled: bool = True
     sigma_m: float = 0.095  # std per axis [m] of where a forward move ends (calibrated: hold jitter + drift)
@@ -72,7 +65,11 @@ class PositionError:
 
 @dataclass(frozen=True)
 class YawDrift:
-    """Drift while yawing: each turn moves the drone sideways, outwards of the turn."""
+    """Drift while yawing, untethered: each turn moves the drone sideways, outwards of the turn.
+
+    thesis ch. 2 §V.B: "The inherently unstable yawing motion of quadcopters [...] contributes to
+    the drift of quadcopter while it yaws, which results in the aforementioned loops." Size: the
+    real (untethered) logs' hold drift over one turn; :class:`TetherDrift` adds the tether's share."""
 
     enabled: bool = True
     drift_m: float = 0.060  # mean sideways displacement per 22.5 deg turn [m] (calibrated: hold drift x 0.75 s)
@@ -85,52 +82,77 @@ class YawDrift:
 
 
 @dataclass(frozen=True)
-class TetherPull:
-    """A power tether: beyond its slack it pulls the drone towards its anchor (reconstruction)."""
+class TetherDrift:
+    """The power tether's share of the drift while yawing: each turn moves the drone a further
+    ``drift_m`` outwards, on top of :class:`YawDrift` (calibrated on untethered drones).
 
-    enabled: bool = False  # switch (off by default: no data on the thesis' tether)
-    anchor: tuple[float, float] = (0.0, 0.0)  # anchor (x, y) [m] on the floor
-    slack_m: float = 2.5  # horizontal distance from the anchor without pull [m]
-    pull_m_s: float = 0.05  # drift speed towards the anchor beyond the slack [m/s]
+    thesis ch. 2 §V.B: "The inherently unstable yawing motion of quadcopters and the introduced
+    forces by the power tether contributes to the drift of quadcopter while it yaws". No source
+    gives its size: off by default; switched on it adds as much as the untethered drift (the
+    reading that the two named causes contribute alike)."""
+
+    enabled: bool = False
+    drift_m: float = 0.060  # extra outward displacement per 22.5 deg turn [m] (no source: = YawDrift.drift_m)
 
     def __post_init__(self):
         check_bool("enabled", self.enabled)
-        if len(self.anchor) != 2:
-            raise ValueError(f"anchor must be an (x, y) pair in metres; got {self.anchor!r}")
-        check_range("anchor", np.asarray(self.anchor, dtype=float), -10.0, 10.0)
-        check_range("slack_m", self.slack_m, 0.0, 20.0)
-        check_range("pull_m_s", self.pull_m_s, 0.0, 1.0)
+        check_range("drift_m", self.drift_m, 0.0, 0.5)
 
 
 @dataclass(frozen=True)
-class Perception:
-    """Delayed perception: vision frames on their own clock (thesis: about 1 Hz)."""
+class FrameClock:
+    """Vision frames on their own clock, with a random phase per run.
 
-    delay: bool = True  # switch: False reads a frame taken exactly when the action ends (the simulation)
-    frame_hz: float = 1.0  # frame rate of the vision [Hz]
-    latency_s: float = 0.5  # time from capture to a usable state [s] (reconstruction)
-    wait_for_fresh: bool = False  # the proposed fix: after an action, wait for a frame captured after it ended
+    thesis ch. 2 §V.A.3: "The computer vision module operates at a frequency of about 1 Hz in the
+    real-life implementation." Off: a frame at any instant (the simulation's renderer). The
+    latency from capture to a usable state has no source (0: ready when captured; one period,
+    ``1 / frame_hz``, is the reading that the module needs its whole cycle per frame)."""
+
+    enabled: bool = True
+    frame_hz: float = 1.0  # frame rate of the vision [Hz] ("about 1 Hz")
+    latency_s: float = 0.0  # capture to usable state [s] (no source)
 
     def __post_init__(self):
-        check_bool("delay", self.delay)
+        check_bool("enabled", self.enabled)
         check_range("frame_hz", self.frame_hz, 0.1, 30.0)
         check_range("latency_s", self.latency_s, 0.0, 1.0)
-        check_bool("wait_for_fresh", self.wait_for_fresh)
+
+
+@dataclass(frozen=True)
+class StaleFrames:
+    """The state after an action is the latest ready frame, which may predate the action's end.
+
+    thesis ch. 2 §V.A.3: "There is a chance for the agent to use an image frame from before an
+    action is over to estimate its vision state after the action is taken." Off: the agent waits
+    for a frame captured after the action ended (the simulation's "grabs a frame from FlightGear
+    only after performing an action"; with :class:`FrameClock` on, the fix the thesis proposes
+    but never tried). No size: how often it happens follows from the frame clock and the timing."""
+
+    enabled: bool = True
+
+    def __post_init__(self):
+        check_bool("enabled", self.enabled)
 
 
 @dataclass(frozen=True)
 class ActionTiming:
-    """How long actions take and how the pose moves within one."""
+    """How long actions take and how the pose moves within one.
 
-    forward_s: float = 1.0  # forward move duration before the settle time [s] (thesis §7)
-    turn_s: float = 0.75  # turn duration before the settle time [s] (thesis §7)
+    thesis ch. 2 §V.A.3: "The total time to perform one action is between 1 to 3 seconds." The
+    flight plan's durations (forward 1.0 s, turn 0.75 s) plus a settle time uniform in
+    [0.25, 2.0] s keep every action within 1 to 3 s. Off: no settle time."""
+
+    enabled: bool = True  # the settle time
+    forward_s: float = 1.0  # forward move duration before the settle time [s] (flight plan)
+    turn_s: float = 0.75  # turn duration before the settle time [s] (flight plan)
     settle_min_s: float = 0.25  # shortest settle time [s] (actions then take 1 to 3 s)
     settle_max_s: float = 2.0  # longest settle time [s]
     forward_motion_s: float = 1.0  # time the 0.5 m move takes within a forward action [s]
     yaw_rate_rad_s: float = 0.698  # yaw slew rate in turns [rad/s] (calibrated: yaw_rate_limit_rad_s)
-    reset_s: float = 10.0  # time to fly back to the start between episodes [s]
+    reset_s: float = 10.0  # time to fly back to the start between episodes [s] (no source; flight time only)
 
     def __post_init__(self):
+        check_bool("enabled", self.enabled)
         check_range("forward_s", self.forward_s, 0.1, 10.0)
         check_range("turn_s", self.turn_s, 0.1, 10.0)
         check_range("settle_min_s", self.settle_min_s, 0.0, 10.0)
@@ -138,6 +160,46 @@ class ActionTiming:
         check_range("forward_motion_s", self.forward_motion_s, 0.0, self.forward_s)
         check_range("yaw_rate_rad_s", self.yaw_rate_rad_s, 0.05, 10.0)
         check_range("reset_s", self.reset_s, 0.0, 600.0)
+
+
+@dataclass(frozen=True)
+class StartPose:
+    """Each episode starts where the autopilot brought the drone back to, not exactly at the start.
+
+    thesis ch. 2 §V.B: "Further, there are inconsistencies in the initialization of the quadcopter
+    and on the accuracy of the motion sensing system." The drone hovers at the start waypoint
+    (hold jitter of the real logs) after turning to the start heading (the settled error of their
+    commanded turns)."""
+
+    enabled: bool = True
+    sigma_m: float = 0.0514  # std per axis [m] of the start position (calibrated: hold_jitter_m)
+    sigma_rad: float = 0.0817  # std [rad] of the start heading (calibrated: yaw_settled_error_rad)
+
+    def __post_init__(self):
+        check_bool("enabled", self.enabled)
+        check_range("sigma_m", self.sigma_m, 0.0, 0.5)
+        check_range("sigma_rad", self.sigma_rad, 0.0, 0.5)
+
+
+@dataclass(frozen=True)
+class MocapCalibration:
+    """The motion capture's frame is offset and rotated from the room by a calibration error drawn
+    once per run (per session): the autopilot flies the commanded moves and keeps the virtual walls
+    in that frame, and the camera sees the real markers from the true pose.
+
+    thesis ch. 2 §V.B: "Small variations in the initialization and calibration of the motion
+    sensing system make the motion of the real quadcopter different from the simulated
+    quadcopter." Neither the thesis nor the real logs (GPS-held vehicles) give the size: off by
+    default; switched on, 0.01 m per axis and 1 deg (no source)."""
+
+    enabled: bool = False
+    offset_m: float = 0.01  # std per axis [m] of the frame's offset (no source)
+    rotation_rad: float = 0.0175  # std [rad] of the frame's rotation about the room's origin (no source)
+
+    def __post_init__(self):
+        check_bool("enabled", self.enabled)
+        check_range("offset_m", self.offset_m, 0.0, 0.5)
+        check_range("rotation_rad", self.rotation_rad, 0.0, 0.5)
 
 
 @dataclass(frozen=True)
@@ -168,15 +230,18 @@ class CameraModel:
 
 @dataclass(frozen=True)
 class EmulatorParams:
-    """Every part of the emulated flight (see the module docstring for the defaults' origin)."""
+    """Every part of the emulated flight (docs/method.md §10.1: each part's sentence and source)."""
 
-    heading: HeadingError = field(default_factory=HeadingError)  # heading error after turns
-    position: PositionError = field(default_factory=PositionError)  # position error per forward move
-    yaw_drift: YawDrift = field(default_factory=YawDrift)  # drift while yawing
-    tether: TetherPull = field(default_factory=TetherPull)  # tether pull
-    perception: Perception = field(default_factory=Perception)  # delayed perception and the wait-for-a-fresh-frame fix
-    timing: ActionTiming = field(default_factory=ActionTiming)  # action durations and motion within an action
-    camera: CameraModel = field(default_factory=CameraModel)  # camera noise model
+    heading: HeadingError = field(default_factory=HeadingError)
+    position: PositionError = field(default_factory=PositionError)
+    yaw_drift: YawDrift = field(default_factory=YawDrift)
+    tether: TetherDrift = field(default_factory=TetherDrift)
+    frame_clock: FrameClock = field(default_factory=FrameClock)
+    stale_frames: StaleFrames = field(default_factory=StaleFrames)
+    timing: ActionTiming = field(default_factory=ActionTiming)
+    start_pose: StartPose = field(default_factory=StartPose)
+    mocap: MocapCalibration = field(default_factory=MocapCalibration)
+    camera: CameraModel = field(default_factory=CameraModel)
     geofence_m: float = 0.02  # the emulated autopilot keeps the drone this far inside the walls [m]
 
     def __post_init__(self):
@@ -189,41 +254,55 @@ class EmulatorParams:
     @classmethod
     def ideal(cls) -> EmulatorParams:
         """Every part off: the emulator then behaves exactly like the simulated room."""
-        return cls().with_parts(**dict.fromkeys(_SWITCHED + ("delay",), False))
+        return cls().with_parts(**dict.fromkeys(PARTS, False))
 
     def with_parts(self, **switches: bool) -> EmulatorParams:
-        """Copy with parts switched on/off by name: heading, position, yaw_drift, tether, camera
-        (``enabled``), delay and wait_for_fresh (``perception``)."""
+        """Copy with parts switched on/off by name (:data:`PARTS`)."""
         out = self
         for name, on in switches.items():
             check_bool(name, on)
-            check_choice("part", name, _SWITCHED + ("delay", "wait_for_fresh"))
-            if name in _SWITCHED:
-                out = replace(out, **{name: replace(getattr(out, name), enabled=on)})
-            else:
-                out = replace(out, perception=replace(out.perception, **{name: on}))
+            check_choice("part", name, PARTS)
+            out = replace(out, **{name: replace(getattr(out, name), enabled=on)})
         return out
 
     def summary(self) -> dict:
         """Which parts are on (for tables and log names)."""
-        p = self.perception
-        return {n: getattr(self, n).enabled for n in _SWITCHED} | {
-            "delay": p.delay,
-            "wait_for_fresh": p.delay and p.wait_for_fresh,
-        }
+        return {n: getattr(self, n).enabled for n in PARTS}
 
 
-_SWITCHED = ("heading", "position", "yaw_drift", "tether", "camera")  # the parts with an ``enabled`` switch
+PARTS = tuple(f.name for f in fields(EmulatorParams) if f.name != "geofence_m")
+"""The switchable parts (each an ``enabled`` field), in the order of :class:`EmulatorParams`."""
+
+
+def scaled_parts(scale: float) -> dict[str, dict]:
+    """Emulator part (notebook 07's names) -> the :class:`EmulatorParams` fields of that part alone
+    at ``scale`` (> 0) times its default size (each capped), switched on; delayed perception (frame
+    clock, stale frames and the action timing they interact with) scales its latency (capped at
+    1 s) and divides the frame rate by the scale (1 Hz at 1x)."""
+    d = EmulatorParams()
+
+    def up(value: float, cap: float = 0.5) -> float:
+        return min(cap, value * scale)
+
+    f, s, m = d.frame_clock, d.start_pose, d.mocap
+    return {
+        "heading error": {"heading": HeadingError(sigma_rad=up(d.heading.sigma_rad))},
+        "position error": {"position": PositionError(sigma_m=up(d.position.sigma_m))},
+        "yaw drift": {"yaw_drift": YawDrift(drift_m=up(d.yaw_drift.drift_m), sigma_m=up(d.yaw_drift.sigma_m))},
+        "delayed perception": {
+            "frame_clock": FrameClock(frame_hz=max(0.1, f.frame_hz / scale), latency_s=up(f.latency_s, 1.0)),
+            "stale_frames": StaleFrames(),
+            "timing": d.timing,
+        },
+        "tether while yawing": {"tether": TetherDrift(enabled=True, drift_m=up(d.tether.drift_m))},
+        "start pose": {"start_pose": StartPose(sigma_m=up(s.sigma_m), sigma_rad=up(s.sigma_rad))},
+        "motion capture calibration": {
+            "mocap": MocapCalibration(enabled=True, offset_m=up(m.offset_m), rotation_rad=up(m.rotation_rad))
+        },
+    }
 
 
 def parts_table(params: EmulatorParams) -> pd.DataFrame:
     """Every parameter of every part as rows (part, name, value) for the notebook."""
-    rows = []
-    for f in fields(params):
-        part = getattr(params, f.name)
-        if hasattr(part, "__dataclass_fields__"):
-            for g in fields(part):
-                rows.append((f.name, g.name, getattr(part, g.name)))
-        else:
-            rows.append(("emulator", f.name, part))
-    return pd.DataFrame(rows, columns=["part", "parameter", "value"])
+    rows = [(n, g.name, getattr(getattr(params, n), g.name)) for n in PARTS for g in fields(getattr(params, n))]
+    return pd.DataFrame(rows + [("emulator", "geofence_m", params.geofence_m)], columns=["part", "parameter", "value"])

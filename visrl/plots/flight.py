@@ -89,7 +89,7 @@ def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None, titl
         props = dict(flierprops=dict(ms=3, markeredgecolor=cols[w]), medianprops=dict(color=cols[w], lw=3))
         box = dict(facecolor=cols[w], alpha=0.5)
         a1.boxplot(data, positions=pos, widths=width * 0.9, patch_artist=True, boxprops=box, **props)
-        a1.plot([], [], color=cols[w], lw=6, alpha=0.7, label=w if w != "training" else "training (30 episodes before)")
+        a1.plot([], [], color=cols[w], lw=6, alpha=0.7, label=w if w != "training" else "training (episodes before)")
     for i, c in enumerate(cps if logged is not None and len(logged) else ()):
         v = logged[logged.checkpoint == c]["steps"].to_numpy()
         label = "committed logs" if i == 0 else None
