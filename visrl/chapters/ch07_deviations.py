@@ -515,7 +515,7 @@ def _table1_per_run(frame: pd.DataFrame) -> pd.DataFrame:
 
 def _greedy_flights(q: np.ndarray, checkpoint: int, seed: int, params, n_episodes: int) -> pd.DataFrame:
     """Per run and flight: the steps of ``n_episodes`` greedy validation flights of ``q`` with ``params``."""
-    f = fly_validation(q, checkpoint, seed, params=params, n_episodes=n_episodes).frame
+    f = fly_validation(q, checkpoint, seed, params=params, n_episodes=n_episodes, policy="greedy").frame
     return f[["run", "episode", "steps", "success"]]
 
 

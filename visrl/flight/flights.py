@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import sys
 import tempfile
 from dataclasses import replace
 from pathlib import Path
@@ -286,26 +285,12 @@ def main(argv=None) -> int:
     parser.add_argument("--check", action="store_true", help="regenerate in a temp folder and compare with --out")
     args = parser.parse_args(argv)
     out = default_dir() if args.out is None else Path(args.out)
-    if args.check:
+    if args.check:  # every file, the manifest included, byte for byte
         with tempfile.TemporaryDirectory() as tmp:
-            fresh = generate(tmp, args.seed)
-            try:
-                old = json.loads((out / "manifest.json").read_text())
-            except (OSError, ValueError) as exc:
-                print(f"error: cannot read {out / 'manifest.json'}: {exc}", file=sys.stderr)
-                return 2
-            bad = sorted(
-                n
-                for n, f in fresh["files"].items()
-                if old["files"].get(n, {}).get("sha256") != f["sha256"]
-                or not (out / n).is_file()
-                or _sha256(out / n) != f["sha256"]
-            )
-            if bad:
-                print(f"differ: {bad}")
-                return 1
-            print(f"{len(fresh['files'])} logs identical to {out}")
-            return 0
+            names = [*generate(tmp, args.seed)["files"], "manifest.json"]
+            bad = [n for n in names if not (out / n).is_file() or _sha256(out / n) != _sha256(Path(tmp) / n)]
+        print(f"differ: {bad}" if bad else f"{len(names)} files identical to {out}")
+        return 1 if bad else 0
     manifest = generate(out, args.seed)
     print(f"wrote {len(manifest['files'])} logs to {out} ({manifest['total_bytes'] / 1e6:.2f} MB)")
     return 0

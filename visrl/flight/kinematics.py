@@ -10,9 +10,10 @@ their parameters are :mod:`visrl.flight.params`; :func:`param_vector` packs them
 Random numbers: each part that draws has its own sub-stream per drone (:data:`DRAW_PARTS`, one
 key each, :func:`visrl.core.seeding.counter_uniform`), and event ``c`` (a step or an episode
 start) reads numbers ``4c`` to ``4c + 3`` of it, so switching one part on or off never changes
-another part's numbers (ablations compare like with like, variants with one seed stay paired). Normals come from Box-Muller on two of them,
-computed here with the C library's ``log1p`` (numpy's vectorised ``log1p`` rounds its last
-bit differently on CPUs with AVX-512, which would tie the numbers to the machine).
+another part's numbers (ablations compare like with like, variants with one seed stay paired).
+Normals come from Box-Muller on two of them, computed here with the C library's ``log1p``
+(numpy's vectorised ``log1p`` rounds its last bit differently on CPUs with AVX-512, which would
+tie the numbers to the machine).
 """
 
 from __future__ import annotations

@@ -1,22 +1,11 @@
 """The parameters of the emulated flight: every way a real drone differs from the simulated room.
 
 Each difference the thesis names (ch. 2 §V, §7.1) is a switchable part here, a frozen dataclass
-validated where it is built (``__post_init__``), its docstring quoting the sentence it rests on.
-Sizes come from the text, from physics or from the real logs (``python -m visrl.flight.calibration``
-on ``dronekit_flight_replay_flight.tlog`` and ``safe_rtl_viz_iris_2015-10-11_19-59-09.log``, never
-copied into the project; with pymavlink 2.4.50 it prints
-
-    hold_jitter_m 0.0514, hold_drift_m_s 0.0800, hold_yaw_jitter_rad 0.0173 (9 hold windows, 26.3 s),
-    yaw_rate_limit_rad_s 0.698, yaw_time_constant_s 2.00, yaw_overshoot_frac 0.132,
-    yaw_settled_error_rad 0.0817 (3 commanded turns), pilot_turn_peak_rate_rad_s 0.959 (50 turns)
-
-). A part whose size has no source is off by default, its size when switched on a named option.
-Calibrated: ``HeadingError.sigma_rad`` = the settled yaw error; ``PositionError.sigma_m`` = hold
-jitter and one forward move's hold drift, ``sqrt(0.0514**2 + (0.0800 * 1.0 s)**2)``;
-``YawDrift.drift_m`` = hold drift over one turn, ``0.0800 m/s * 0.75 s``, ``sigma_m`` = hold
-jitter (the *direction*, outwards, which draws loops, is read from the thesis' text);
-``ActionTiming.yaw_rate_rad_s`` = the commanded-turn slew rate; ``StartPose`` = hold jitter and
-settled yaw error. :meth:`EmulatorParams.ideal` switches every part off; the emulated drones
+validated where it is built (``__post_init__``), its docstring quoting the sentence it rests on
+and each size's comment naming its source: the text, physics, or the real third-party logs
+(``python -m visrl.flight.calibration``, docs/method.md §10.2, which lists what it prints). A
+part whose size has no source is off by default, its size when switched on a named option.
+:meth:`EmulatorParams.ideal` switches every part off; the emulated drones
 (:class:`visrl.flight.drones.EmulatedDrones`) then reproduce :mod:`visrl.room.engine` with exact
 motion (a test checks it).
 """
