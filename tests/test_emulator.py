@@ -168,6 +168,10 @@ def test_start_pose_and_motion_capture_calibration():
     np.testing.assert_allclose(fx, room.STEP * np.sin(rot) + dx, atol=1e-12)
     np.testing.assert_allclose(fy, room.STEP * np.cos(rot) + dy, atol=1e-12)
     np.testing.assert_allclose(fpsi, rot, atol=1e-12)
+    # near a wall the true pose stays inside the geofence (the walls bound the real drone)
+    _start(d, runs, np.full(n, 3.85), np.full(n, 3.97), np.full(n, 4, dtype=int))
+    fx, fy = d.last[:, ed.kin.O_FX], d.last[:, ed.kin.O_FY]
+    assert fx.max() <= d.fence[0, 1] and fy.max() <= d.fence[0, 3] and (fx > 3.85).any()
 
 
 def test_each_part_draws_from_its_own_sub_stream():

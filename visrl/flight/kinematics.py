@@ -213,7 +213,7 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
         t_read = t_end
         fx, fy, fpsi, frate = pose_at(st, t_frame)
     if pv.mocap != 0:
-        fx, fy, fpsi = true_pose(st, fx, fy, fpsi)
+        fx, fy, fpsi = true_pose(st, fence, area, fx, fy, fpsi)
     st[S_CLOCK] = t_read
     stale = t_frame < t0 + motion - 1e-9
     st[S_STALE] += 1.0 if stale else 0.0
@@ -229,11 +229,13 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
 
 
 @njit(cache=True)
-def true_pose(st, x, y, psi):
-    """The pose in the room of a pose the motion capture measures (its frame offset and rotated)."""
+def true_pose(st, fence, area, x, y, psi):
+    """The pose in the room of a pose the motion capture measures (its frame offset and rotated),
+    kept inside the geofence: the room's walls bound the real drone whatever its frame says."""
     dx, dy, rot = st[S_MOCAP], st[S_MOCAP + 1], st[S_MOCAP + 2]
     c, s = math.cos(rot), math.sin(rot)  # clockwise by rot, as compass headings turn
-    return x * c + y * s + dx, y * c - x * s + dy, psi + rot
+    xt, yt = clip_to_fence(fence, area, x, y, x * c + y * s + dx, y * c - x * s + dy)
+    return xt, yt, psi + rot
 
 
 @njit(cache=True)
@@ -261,7 +263,7 @@ def begin_one(st, x, y, h, u, pv, fence, area, out):
         t_read = next_frame(st[S_PHASE], pv.frame_hz, t_back) + pv.latency
     st[S_CLOCK] = st[S_EP_START] = t_read
     st[S_STALE] = 0.0
-    fx, fy, fpsi = true_pose(st, x2, y2, psi) if pv.mocap != 0 else (x2, y2, psi)
+    fx, fy, fpsi = true_pose(st, fence, area, x2, y2, psi) if pv.mocap != 0 else (x2, y2, psi)
     out[O_FX], out[O_FY], out[O_FPSI], out[O_FRATE], out[O_TFRAME] = fx, fy, fpsi, 0.0, t_read
     out[O_PSI], out[O_TIME], out[O_DURATION], out[O_AGE], out[O_STALE] = psi, t_read, 0.0, 0.0, 0.0
     return x2, y2
