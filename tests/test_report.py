@@ -4,7 +4,8 @@ import json
 
 import pytest
 
-from visrl.analysis import report
+from visrl.analysis import mdtable, report
+from visrl.analysis.claims import KINDS
 
 
 def findings(notebook, verdicts, comparisons=True):
@@ -52,7 +53,7 @@ def findings(notebook, verdicts, comparisons=True):
         for start in ("fixed", "random")
         for actions in ("primitive", "extended")
     ]
-    counts = {k: {v: 0 for v in report.VERDICTS} for k in report.KINDS}
+    counts = {k: {v: 0 for v in report.VERDICTS} for k in KINDS}
     for c in claims:
         counts[c["kind"]][c["verdict"]] += 1
     return {
@@ -170,7 +171,7 @@ def test_counts_by_kind():
 def test_tables_fit_in_100_characters(tmp_path):
     text, glance = write(tmp_path)
     for line in text.splitlines() + glance.splitlines():
-        assert len(line) <= report.MAX_WIDTH, line
+        assert len(line) <= mdtable.MAX_WIDTH, line
 
 
 def test_number_formats():

@@ -2,30 +2,42 @@
 
 :func:`write_results_doc` reads the findings JSONs of ``build/notebooks/full/`` with the batch's
 summary and manifest, and writes a "results at a glance" table (copied into ``README.md`` by
-:func:`update_readme`), the ledger before and after issues 19 and 18, and per notebook its
-side-by-side tables, every item's verdict grouped by kind, its conclusions, figures and a
-reproducibility statement. Tables are markdown no wider than :data:`MAX_WIDTH` characters (long
+:func:`update_readme`), the ledgers before and after (:mod:`visrl.analysis.ledger`), and per notebook
+its side-by-side tables, every item's verdict grouped by kind, its conclusions, figures and a
+reproducibility statement. Tables fit :data:`visrl.analysis.mdtable.MAX_WIDTH` characters (long
 text shortened with "…"; the full text follows in the list under the table).
 """
 
 from __future__ import annotations
 
-import csv
 import json
-import math
 import os
-import textwrap
 from pathlib import Path
 
-from visrl.analysis.claims import FINDINGS_VERSION, KIND_TITLES, KINDS, by_kind, p_shown
+from visrl.analysis.claims import FINDINGS_VERSION, KIND_TITLES, by_kind
+from visrl.analysis.environment import git_state
+from visrl.analysis.ledger import (
+    DEFAULT_FLIPS_CSV,
+    DEFAULTS_INTRO,
+    PUBLISHED_BEFORE_CSV,
+    PUBLISHED_TITLE,
+    STREAM_FLIPS_CSV,
+    STREAMS_AFTER_CSV,
+    STREAMS_BEFORE_CSV,
+    STREAMS_INTRO,
+    before_after,
+    published_before_after,
+    read_before,
+    read_csv_rows,
+    run_claims,
+    verdict_counts,
+    verdicts_before_after,
+)
+from visrl.analysis.mdtable import fmt_number, fmt_p, fmt_seconds, md_table, short_condition, wrap
 from visrl.analysis.verdicts import VERDICTS, runs_text
 from visrl.core.io import atomic_write
 from visrl.core.notebook import FIGURE_SUFFIXES, FIGURES_DIR, PROJECT_ROOT, notebook_conclusions
-from visrl.core.validation import check_choice
 
-MAX_WIDTH = 100
-#: the ledger's counts before issue 19 (all kinds mixed), with the commit they come from
-BEFORE_CSV = PROJECT_ROOT / "data" / "ledger" / "before.csv"
 #: the full run's inputs and verdicts of the claims whose tests keep their inputs (tests/test_pinned.py)
 PINNED_JSON = PROJECT_ROOT / "data" / "ledger" / "pinned.json"
 START = "<!-- results-at-a-glance:start -->"
@@ -43,92 +55,6 @@ def read_findings(path: str | os.PathLike) -> dict:
             f"findings version must be {FINDINGS_VERSION}; got {data.get('version')!r} (rerun the notebook)"
         )
     return data
-
-
-def verdict_counts(findings: dict | None, kind: str = "thesis") -> dict[str, int]:
-    """Items of ``kind`` per verdict, as the findings JSON counted them (all 0 without findings)."""
-    check_choice("kind", kind, KINDS)
-    counts = (findings or {}).get("counts", {}).get(kind, {})
-    return {v: counts.get(v, 0) for v in VERDICTS}
-
-
-def read_before(path: str | os.PathLike = BEFORE_CSV) -> dict[str, dict]:
-    """The counts before issue 19 by notebook: the verdicts and ``source`` (file and commit)."""
-    rows = read_csv_rows(path)
-    need = {"notebook", "source", *VERDICTS}
-    if not rows or not need <= set(rows[0]):
-        raise ValueError(f"{Path(path).name} must have the columns {sorted(need)}")
-    return {r["notebook"]: {**{v: int(r[v]) for v in VERDICTS}, "source": r["source"]} for r in rows}
-
-
-# -- formatting
-
-
-def fmt_number(x, digits: int = 3) -> str:
-    """Short, rounded: 5.5M, 163k, 15.6k, 842, 12.3, 0.456; '–' for missing."""
-    if x is None or isinstance(x, str):
-        return "–" if x in (None, "") else x
-    if isinstance(x, (list, tuple)):  # a band or an interval
-        return "[" + ", ".join(fmt_number(v, digits) for v in x) + "]"
-    if isinstance(x, bool):
-        return "yes" if x else "no"
-    x = float(x)
-    if math.isnan(x):
-        return "–"
-    if math.isinf(x):
-        return "∞" if x > 0 else "-∞"
-    a = abs(x)
-    for above, scale, suffix in ((1e9, 1e9, "G"), (1e6, 1e6, "M"), (1e4, 1e3, "k")):
-        if a >= above:
-            return f"{x / scale:.{digits}g}{suffix}"
-    if a >= 100:
-        return f"{x:.0f}"
-    if a == 0:
-        return "0"
-    return f"{x:.{digits}g}"
-
-
-def fmt_p(p) -> str:
-    return p_shown(p) or "–"
-
-
-def fmt_seconds(s) -> str:
-    if s is None or (isinstance(s, float) and math.isnan(s)):
-        return "–"
-    s = float(s)
-    if s < 120:
-        return f"{s:.0f} s"
-    if s < 7200:
-        return f"{s / 60:.1f} min"
-    return f"{s / 3600:.1f} h"
-
-
-def md_table(headers, rows, align=None, shrink=(), max_width: int = MAX_WIDTH) -> str:
-    """A padded markdown table; the ``shrink`` columns are shortened with "…" (widest first) until
-    every line fits in ``max_width``."""
-    headers = [str(h) for h in headers]
-    rows = [["" if v is None else str(v).replace("|", "\\|").replace("\n", " ") for v in r] for r in rows]
-    align = align or ["l"] * len(headers)
-    widths = [max([len(h), 3] + [len(r[i]) for r in rows]) for i, h in enumerate(headers)]
-    shrinkable = [i for i, h in enumerate(headers) if h in shrink]
-    floor = {i: max(len(headers[i]), 8) for i in shrinkable}
-    while sum(widths) + 3 * len(widths) + 1 > max_width:
-        candidates = [i for i in shrinkable if widths[i] > floor[i]]
-        if not candidates:
-            break
-        i = max(candidates, key=lambda j: widths[j])
-        widths[i] -= 1
-    rows = [[v[: widths[i] - 1].rstrip() + "…" if len(v) > widths[i] else v for i, v in enumerate(r)] for r in rows]
-
-    def line(cells):
-        return "| " + " | ".join(c.rjust(w) if a == "r" else c.ljust(w) for c, w, a in zip(cells, widths, align)) + " |"
-
-    rule = "|" + "|".join(("-" * (w + 1) + ":") if a == "r" else ("-" * (w + 2)) for w, a in zip(widths, align)) + "|"
-    return "\n".join([line(headers), rule] + [line(r) for r in rows])
-
-
-def _wrap(text: str, indent: str = "") -> str:
-    return textwrap.fill(text, width=MAX_WIDTH, subsequent_indent=indent, break_on_hyphens=False)
 
 
 # -- sections
@@ -156,105 +82,48 @@ def glance_table(entries: list[dict]) -> str:
     )
 
 
-def before_after(entries: list[dict], before: dict[str, dict]) -> str:
-    """Thesis-claim counts of this run beside the ledger's before issue 19 (which mixed the kinds)."""
-    rows = []
-    total_a = dict.fromkeys(VERDICTS, 0)
-    for e in entries:
-        b, a = before.get(e["notebook"]), verdict_counts(e.get("findings"))
-        for v in VERDICTS:
-            total_a[v] += a[v]
-        rows.append([e["notebook"], *("/".join(("–" if b is None else str(b[v]), str(a[v]))) for v in VERDICTS)])
-    total_b = {v: sum(b[v] for b in before.values()) for v in VERDICTS}  # every notebook of the old ledger
-    rows.append(["all", *(f"{total_b[v]}/{total_a[v]}" for v in VERDICTS)])
-    sources = sorted({b["source"] for b in before.values()})
-    caption = (
-        "Before / after issue 19 (thesis claims only after; before, every judged item counted as a "
-        f"claim; before: {', '.join(sources)})."
+def published_from_batch(findings_path: str | os.PathLike) -> str:
+    """:func:`published_before_after` for a notebook that runs inside a batch: from the findings beside
+    ``findings_path`` (its batch's folder), or the reference run's (``build/notebooks/full``) when that
+    folder holds no other notebook's; first, per notebook, which run its findings come from and whether
+    they are absent, of other code than this one's or of an earlier batch."""
+    folder = Path(findings_path).parent
+    mine = Path(findings_path).name
+    if not any(p.name != mine for p in folder.glob("*.findings.json")):
+        folder = PROJECT_ROOT / "build" / "notebooks" / "full"
+    manifest, versions = (
+        json.loads(p.read_text()) if p.exists() else {} for p in (folder / "manifest.json", folder / "versions.json")
     )
-    table = md_table(["notebook", *VERDICTS], rows, align=["l", "r", "r", "r", "r"], shrink=("notebook",))
-    return _wrap(caption) + "\n\n" + table
-
-
-#: every verdict before and after the engines drew their random numbers in-kernel (issue 18), both frozen
-#: (the defaults changed after that batch), and why a verdict flipped
-STREAMS_BEFORE_CSV = PROJECT_ROOT / "data" / "ledger" / "before_streams.csv"
-STREAMS_AFTER_CSV = PROJECT_ROOT / "data" / "ledger" / "after_streams.csv"
-STREAM_FLIPS_CSV = PROJECT_ROOT / "data" / "ledger" / "stream_flips.csv"
-#: why a verdict changed when the defaults followed the thesis' text (issue 20)
-DEFAULT_FLIPS_CSV = PROJECT_ROOT / "data" / "ledger" / "default_flips.csv"
-
-STREAMS_INTRO = (
-    "Issue 18 moved the engines' random numbers into compiled code (counter-based SplitMix64 streams keyed by "
-    "each run's SeedSequence instead of PCG64 generators buffered from Python), so every run drew new numbers. "
-    "Both columns are frozen records of the two reference batches around that change, nothing else changed "
-    "between them"
-)
-DEFAULTS_INTRO = (
-    "Issue 20 made defaults follow the thesis' text (docs/method.md quotes each sentence): the gridworld's "
-    "vision cells are regions of 3 x 3 grid cells (§4.1), notebook 02's episodes-needed study trains "
-    "§6.1.1's fixed start, notebook 07 splits the transfer offset into stuck and finished flights. "
-    "*Before* is the reference batch on the old defaults (the same streams), *after* is this run"
-)
-
-
-def read_csv_rows(path: str | os.PathLike) -> list[dict]:
-    if not Path(path).exists():
-        return []
-    with open(path, newline="", encoding="utf-8") as fh:
-        return list(csv.DictReader(fh))
-
-
-def run_claims(entries: list[dict]) -> dict[str, dict]:
-    """This run's judged items by id."""
-    return {c["claim_id"]: c for e in entries for c in (e.get("findings") or {}).get("claims", [])}
-
-
-def verdicts_before_after(before: list[dict], after: dict[str, dict], reasons: dict[str, str], intro: str) -> str:
-    """Every judged item's verdict in ``before`` beside ``after`` (by id), and for each flip both evidences
-    and its written reason."""
-    rows, flips = [], []
-    for b in before:
-        a = after.get(b["claim_id"])
-        verdict = a["verdict"] if a else "not run"
-        flip = verdict != b["verdict"]
-        rows.append([b["notebook"][:2], b["claim_id"], b["kind"], b["verdict"], verdict, "flip" if flip else ""])
-        if flip:
-            flips.append((b, a))
-    known = {b["claim_id"] for b in before}
-    added = [c for cid, c in after.items() if cid not in known]
-    source = before[0]["source"] if before else "?"
-    out = [
-        _wrap(
-            f"{intro}. {len(before) - len(flips)} of {len(before)} verdicts are unchanged, {len(flips)} "
-            f"flipped (before: {source}).",
-        ),
-        "",
-        md_table(["nb", "id", "kind", "before", "after", ""], rows, shrink=("id",)),
+    entries = [
+        e
+        for e in collect_entries(folder, manifest=manifest, figures_dir=folder)
+        if e["notebook"] + ".findings.json" != mine
     ]
-    if flips:
-        out += ["", "Flips, with both evidences and the reason:", ""]
-        for b, a in flips:
-            reason = reasons.get(b["claim_id"], "no reason written yet")
-            v, ev = (a["verdict"], a["evidence"]) if a else ("not run", "not run")
-            text = (
-                f"- **{b['claim_id']}**: before *{b['verdict']}*: {b['evidence']}; after *{v}*: {ev}. Reason: {reason}"
-            )
-            out.append(_wrap(text, "  "))
-    if added:
-        out += [
-            "",
-            _wrap(
-                "Judged after but not before: " + ", ".join(f"{c['claim_id']} ({c['verdict']})" for c in added) + ".",
-            ),
+    here, started = git_state(), versions.get("written", "")
+    rows = []
+    for e in entries:
+        m, f = e.get("manifest") or {}, e.get("findings")
+        notes = [
+            "no findings" if f is None else "quick mode" if f.get("quick") else "",
+            "other code" if m.get("commit") != here["commit"] or m.get("dirty") or here["dirty"] else "",
+            "earlier batch" if m.get("finished", "") < started else "",
         ]
-    return "\n".join(out)
-
-
-def short_condition(condition) -> str:
-    """``start=fixed;actions=primitive`` -> ``fixed, primitive`` (the caption names the columns)."""
-    parts = [p.partition("=") for p in str(condition).split(";") if p]
-    return ", ".join(v if sep else k for k, sep, v in parts)
+        rows.append(
+            [
+                e["notebook"],
+                m.get("finished", "–")[:16],
+                (m.get("commit") or "–")[:10],
+                ", ".join(x for x in notes if x),
+            ]
+        )
+    text = wrap(
+        f"Findings read from {folder.relative_to(PROJECT_ROOT) if folder.is_relative_to(PROJECT_ROOT) else folder}/ "
+        f"(its batch started {started[:16] or 'at an unknown time'}; this code: commit "
+        f"{(here['commit'] or '?')[:10]}{', uncommitted changes' if here['dirty'] else ''}). *other code*: run at "
+        "another commit or with uncommitted changes; *earlier batch*: finished before that batch started."
+    )
+    provenance = md_table(["notebook", "finished", "commit", "note"], rows, shrink=("notebook", "note"))
+    return text + "\n\n" + provenance + "\n\n" + published_before_after(read_csv_rows(PUBLISHED_BEFORE_CSV), entries)
 
 
 def comparison_table(table: dict) -> str:
@@ -280,7 +149,7 @@ def comparison_table(table: dict) -> str:
     caption += ["; ".join(f"{k}: {v}" for k, v in shared.items())] if shared else []
     caption += [f"rule: {table['rule']}"] if table.get("rule") else []
     return (
-        _wrap(". ".join(c.rstrip(".") for c in caption if c) + ".")
+        wrap(". ".join(c.rstrip(".") for c in caption if c) + ".")
         + "\n\n"
         + md_table(headers, body, align=align, shrink=tuple(varying) + ("verdict",))
     )
@@ -306,9 +175,7 @@ def claims_table(claims: list[dict]) -> str:
             where = (c.get("thesis") or {}).get("where")
             text = f"- **{c['claim_id']}**{f' ({where})' if where else ''} {c['claim']} — *{c['verdict']}*."
             notes.append(
-                _wrap(
-                    text + (f" {c['evidence']}" if c.get("evidence") else "") + (f" ({extra})" if extra else ""), "  "
-                )
+                wrap(text + (f" {c['evidence']}" if c.get("evidence") else "") + (f" ({extra})" if extra else ""), "  ")
             )
     return "\n".join(tables + notes)
 
@@ -339,7 +206,7 @@ def reproducibility(entry: dict, common: dict) -> str:
         text += " Package versions: as under *Environment* above."
     elif versions:
         text += f" Python {m.get('python', '?')}; {_versions_line(differ)}."
-    return _wrap(text)
+    return wrap(text)
 
 
 def notebook_section(entry: dict, common: dict, figures_url: str = "../figures") -> str:
@@ -359,7 +226,7 @@ def notebook_section(entry: dict, common: dict, figures_url: str = "../figures")
         out += ["", "### Conclusions", ""]
         for study, para in f["conclusions"].items():
             stop = "" if study.endswith((".", "?", "!")) else "."  # a heading asking a question keeps its mark
-            out += [_wrap(f"**{study}{stop}** {para}"), ""]
+            out += [wrap(f"**{study}{stop}** {para}"), ""]
         out.pop()
     made = entry.get("figure_files", [])  # what the figures folder holds: a figure not made is never linked
     figures = [name for name in dict.fromkeys([*f.get("figures", []), *made]) if name in made]
@@ -375,13 +242,14 @@ def render_results(
     environment: dict | None = None,
     before: dict | None = None,
     ledgers: dict[str, tuple[list[dict], dict[str, dict], dict[str, str], str]] | None = None,
+    published: list[dict] | None = None,
 ) -> str:
     """The whole document (see :func:`write_results_doc`)."""
     environment = environment or {}
     out = [
         "# Results",
         "",
-        _wrap(
+        wrap(
             "What the full batch (`python -m visrl.batch`) found, notebook by notebook: the thesis' "
             "published values beside this reproduction's, the verdict on every claim, the key "
             "figures and how to reproduce each run. Written by the batch; do not edit by hand.",
@@ -391,7 +259,7 @@ def render_results(
         "",
         glance_table(entries),
         "",
-        _wrap(
+        wrap(
             "Verdict columns, thesis claims only (rows of data/thesis/claims.csv): *repr.* reproduced; "
             "*not repr.* not reproduced (the evidence goes the other way); *not shown* (the interval allows "
             "both); *untested* not tested (with the reason: not measured, or true by construction). "
@@ -405,11 +273,13 @@ def render_results(
     for title, (rows, after, reasons, intro) in (ledgers or {}).items():
         if rows:
             out += [f"## {title}", "", verdicts_before_after(rows, after, reasons, intro), ""]
+    if published:
+        out += [f"## {PUBLISHED_TITLE}", "", published_before_after(published, entries), ""]
     if environment:
         out += [
             "## Environment",
             "",
-            _wrap(
+            wrap(
                 f"Python {environment.get('python', '?')} on {environment.get('platform', '?')}; "
                 f"{_versions_line(environment.get('packages', {}))}.",
             ),
@@ -475,7 +345,8 @@ def write_results_doc(findings_dir, path, summary_rows=None, manifest=None, envi
             DEFAULTS_INTRO,
         ),
     }
-    atomic_write(path, render_results(entries, environment, read_before(), ledgers))
+    published = read_csv_rows(PUBLISHED_BEFORE_CSV)
+    atomic_write(path, render_results(entries, environment, read_before(), ledgers, published))
     return glance_table(entries)
 
 
