@@ -73,10 +73,10 @@ STREAMS_INTRO = (
     "between them"
 )
 DEFAULTS_INTRO = (
-    "Issue 20 made defaults follow the thesis' text (docs/method.md quotes each sentence): the gridworld's "
-    "vision cells are regions of 3 x 3 grid cells (§4.1), notebook 02's episodes-needed study trains "
-    "§6.1.1's fixed start, notebook 07 splits the transfer offset into stuck and finished flights. "
-    "*Before* is the reference batch on the old defaults (the same streams), *after* is this run"
+    "Issue 20 made defaults follow the thesis' text (docs/method.md quotes each sentence; its §13 lists the "
+    "changes), e.g. the gridworld's vision cells as regions of 3 x 3 grid cells (§4.1) and §6.1.1's fixed "
+    "start for notebook 02's episodes-needed study. *Before* is the reference batch on the old defaults (the "
+    "same streams), *after* is this run"
 )
 
 
