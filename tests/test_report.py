@@ -278,7 +278,7 @@ def test_pinned_evidence_is_written_from_full_runs_only_and_merged(tmp_path):
 
 
 def test_verdicts_before_after_lists_every_flip_with_both_evidences_and_its_reason():
-    from visrl.analysis.report import run_claims, verdicts_before_after
+    from visrl.analysis.ledger import run_claims, verdicts_before_after
 
     before = [
         {

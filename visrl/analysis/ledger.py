@@ -248,3 +248,31 @@ def published_before_after(before: list[dict], entries: list[dict]) -> str:
     )
     head = md_table(["table", *MOVED, "flips"], summary, align=["l"] + ["r"] * 6, shrink=("table",))
     return "\n".join([wrap(intro), "", head, *blocks])
+
+
+def ledger_sections(entries: list[dict]) -> str:
+    """The ledgers' sections of docs/results.md for the run ``entries``: every published value, the counts
+    before issue 19, every verdict around issue 18 (both frozen) and issue 20 (frozen old defaults, this run)."""
+
+    def reasons(path):
+        return {r["claim_id"]: r["reason"] for r in read_csv_rows(path)}
+
+    old_defaults = read_csv_rows(STREAMS_AFTER_CSV)
+    out = []
+    if published := read_csv_rows(PUBLISHED_BEFORE_CSV):  # first: what issue 20 moved, table by table
+        out += [f"## {PUBLISHED_TITLE}", "", published_before_after(published, entries), ""]
+    out += ["## The ledger before and after issue 19", "", before_after(entries, read_before()), ""]
+    for title, rows, after, why, intro in (
+        ("the counter-based streams (issue 18)", read_csv_rows(STREAMS_BEFORE_CSV),
+         {r["claim_id"]: r for r in old_defaults}, STREAM_FLIPS_CSV, STREAMS_INTRO),
+        ("the defaults that follow the thesis' text (issue 20)", old_defaults, run_claims(entries),
+         DEFAULT_FLIPS_CSV, DEFAULTS_INTRO),
+    ):  # fmt: skip
+        if rows:
+            out += [
+                f"## Verdicts before and after {title}",
+                "",
+                verdicts_before_after(rows, after, reasons(why), intro),
+                "",
+            ]
+    return "\n".join(out)

@@ -17,21 +17,11 @@ from pathlib import Path
 from visrl.analysis.claims import FINDINGS_VERSION, KIND_TITLES, by_kind
 from visrl.analysis.environment import git_state
 from visrl.analysis.ledger import (
-    DEFAULT_FLIPS_CSV,
-    DEFAULTS_INTRO,
     PUBLISHED_BEFORE_CSV,
-    PUBLISHED_TITLE,
-    STREAM_FLIPS_CSV,
-    STREAMS_AFTER_CSV,
-    STREAMS_BEFORE_CSV,
-    STREAMS_INTRO,
-    before_after,
+    ledger_sections,
     published_before_after,
-    read_before,
     read_csv_rows,
-    run_claims,
     verdict_counts,
-    verdicts_before_after,
 )
 from visrl.analysis.mdtable import fmt_number, fmt_p, fmt_seconds, md_table, short_condition, wrap
 from visrl.analysis.verdicts import VERDICTS, runs_text
@@ -240,9 +230,7 @@ def notebook_section(entry: dict, common: dict, figures_url: str = "../figures")
 def render_results(
     entries: list[dict],
     environment: dict | None = None,
-    before: dict | None = None,
-    ledgers: dict[str, tuple[list[dict], dict[str, dict], dict[str, str], str]] | None = None,
-    published: list[dict] | None = None,
+    ledgers: str = "",
 ) -> str:
     """The whole document (see :func:`write_results_doc`)."""
     environment = environment or {}
@@ -268,13 +256,7 @@ def render_results(
         ),
         "",
     ]
-    if before:
-        out += ["## The ledger before and after issue 19", "", before_after(entries, before), ""]
-    for title, (rows, after, reasons, intro) in (ledgers or {}).items():
-        if rows:
-            out += [f"## {title}", "", verdicts_before_after(rows, after, reasons, intro), ""]
-    if published:
-        out += [f"## {PUBLISHED_TITLE}", "", published_before_after(published, entries), ""]
+    out += [ledgers] if ledgers else []
     if environment:
         out += [
             "## Environment",
@@ -326,27 +308,7 @@ def write_results_doc(findings_dir, path, summary_rows=None, manifest=None, envi
     """Write ``path`` (e.g. ``docs/results.md``) from the reference run's findings in ``findings_dir``;
     returns the "results at a glance" table (for :func:`update_readme`)."""
     entries = collect_entries(findings_dir, summary_rows, manifest, figures_dir)
-
-    def reasons(path):
-        return {r["claim_id"]: r["reason"] for r in read_csv_rows(path)}
-
-    old_defaults = read_csv_rows(STREAMS_AFTER_CSV)
-    ledgers = {
-        "Verdicts before and after the counter-based streams (issue 18)": (
-            read_csv_rows(STREAMS_BEFORE_CSV),
-            {r["claim_id"]: r for r in old_defaults},
-            reasons(STREAM_FLIPS_CSV),
-            STREAMS_INTRO,
-        ),
-        "Verdicts before and after the defaults that follow the thesis' text (issue 20)": (
-            old_defaults,
-            run_claims(entries),
-            reasons(DEFAULT_FLIPS_CSV),
-            DEFAULTS_INTRO,
-        ),
-    }
-    published = read_csv_rows(PUBLISHED_BEFORE_CSV)
-    atomic_write(path, render_results(entries, environment, read_before(), ledgers, published))
+    atomic_write(path, render_results(entries, environment, ledger_sections(entries)))
     return glance_table(entries)
 
 
