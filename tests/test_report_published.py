@@ -77,7 +77,9 @@ def test_moved_rule():
     assert ledger.moved(row(50, 40, 60), row(58, 55, 70)) == "within"  # the intervals overlap
     # on the log scale 50 -> 190 is towards 100 (ln 2 > ln 1.9), though 90 steps further in a difference
     assert ledger.moved(row(50, 45, 55), row(190, 180, 200)) == "towards"
-    assert ledger.moved(row(-121, -131, -112), row(60, 50, 70)) == "towards"  # not positive: |d| / thesis
+    # a value not positive: |d| / thesis for both, so the right sign 4.4 times too large is further away
+    assert ledger.moved(row(-121, -131, -112), row(60, 50, 70)) == "towards"
+    assert ledger.moved(row(-121, -131, -112), row(440, 431, 449)) == "away"
     assert ledger.moved(None, row(1, 0, 2)) == "new" and ledger.moved(row(1, 0, 2), None) == "not run"
     assert ledger.moved(row(50, float("nan"), float("nan")), row(90, 85, 95)) == "within"
 

@@ -150,8 +150,8 @@ _RATIO_PART = re.compile(
 MOVED = ("towards", "away", "within", "new", "not run")
 #: the rule that says whether a published value moved, declared before any number is shown
 MOVED_RULE = (
-    "*moved*: the distance to the thesis is |ln(visrl / thesis)| (|visrl - thesis| / |thesis| where a value "
-    "is not positive); a value moved *towards* the thesis when the new distance is smaller and the two 95% "
+    "*moved*: the distance to the thesis is |ln(visrl / thesis)| (|visrl - thesis| / |thesis| for both the "
+    "old and the new value where one of the three is not positive); a value moved *towards* the thesis when the new distance is smaller and the two 95% "
     "intervals do not overlap, *away* when it is larger and they do not overlap, and stayed *within* the "
     "intervals when they overlap (or a bound is missing)"
 )
@@ -191,10 +191,6 @@ def _num(x) -> float:
         return float("nan")
 
 
-def _distance(mean: float, thesis: float) -> float:
-    return abs(math.log(mean / thesis)) if mean > 0 and thesis > 0 else abs(mean - thesis) / abs(thesis)
-
-
 def moved(old: dict | None, new: dict | None) -> str:
     """Where a published value went from ``old`` to ``new`` under :data:`MOVED_RULE`."""
     if old is None or new is None:
@@ -205,7 +201,10 @@ def moved(old: dict | None, new: dict | None) -> str:
     )
     if not all(map(math.isfinite, (thesis, m0, lo0, hi0, m1, lo1, hi1))) or not (lo1 > hi0 or hi1 < lo0):
         return "within"
-    d0, d1 = _distance(m0, thesis), _distance(m1, thesis)
+    if min(m0, m1, thesis) > 0:
+        d0, d1 = abs(math.log(m0 / thesis)), abs(math.log(m1 / thesis))
+    else:  # one scale for both: a sign change is a distance too
+        d0, d1 = abs(m0 - thesis) / abs(thesis), abs(m1 - thesis) / abs(thesis)
     return "towards" if d1 < d0 else "away" if d1 > d0 else "within"
 
 
