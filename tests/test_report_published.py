@@ -155,6 +155,7 @@ def test_notebook_07_reads_its_batch_folder_or_the_reference_run(tmp_path, monke
     folder = tmp_path / "quick"
     folder.mkdir()
     (folder / "02_x.findings.json").write_text(json.dumps({"version": 3, "notebook": "02_x", "quick": True}))
+    (folder / "03_y.findings.json").write_text(json.dumps({"version": 2, "notebook": "03_y"}))
     manifest = {"notebooks": {"02_x": {"commit": "f" * 40, "finished": "2026-01-01T10:00:00+00:00"}}}
     (folder / "manifest.json").write_text(json.dumps(manifest))
     (folder / "versions.json").write_text(json.dumps({"written": "2026-01-01T11:00:00+00:00"}))
@@ -162,6 +163,7 @@ def test_notebook_07_reads_its_batch_folder_or_the_reference_run(tmp_path, monke
     assert f"Findings read from {folder}/" in text
     line = next(ln for ln in text.splitlines() if ln.startswith("| 02_x"))
     assert "quick mode, other code, earlier batch" in line
+    assert "| unreadable" in next(ln for ln in text.splitlines() if ln.startswith("| 03_y"))
     # alone in its folder (an interactive run), the notebook reads the reference run's findings
     monkeypatch.setattr(report, "PROJECT_ROOT", tmp_path)
     (tmp_path / "build" / "notebooks" / "full").mkdir(parents=True)

@@ -10,6 +10,8 @@ text shortened with "…"; the full text follows in the list under the table).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 from pathlib import Path
@@ -84,17 +86,16 @@ def published_from_batch(findings_path: str | os.PathLike) -> str:
     manifest, versions = (
         json.loads(p.read_text()) if p.exists() else {} for p in (folder / "manifest.json", folder / "versions.json")
     )
-    entries = [
-        e
-        for e in collect_entries(folder, manifest=manifest, figures_dir=folder)
-        if e["notebook"] + ".findings.json" != mine
-    ]
+    with contextlib.redirect_stdout(io.StringIO()):  # an unreadable file is a note in the table below
+        entries = collect_entries(folder, manifest=manifest, figures_dir=folder)
+    entries = [e for e in entries if e["notebook"] + ".findings.json" != mine]
     here, started = git_state(), versions.get("written", "")
     rows = []
     for e in entries:
         m, f = e.get("manifest") or {}, e.get("findings")
+        there = (folder / f"{e['notebook']}.findings.json").exists()
         notes = [
-            "no findings" if f is None else "quick mode" if f.get("quick") else "",
+            ("unreadable" if there else "no findings") if f is None else "quick mode" if f.get("quick") else "",
             "other code" if m.get("commit") != here["commit"] or m.get("dirty") or here["dirty"] else "",
             "earlier batch" if m.get("finished", "") < started else "",
         ]
