@@ -1,14 +1,15 @@
 """Freeze every published value of an old reference batch into data/ledger/published_before.csv.
 
-    python tools/published_before.py                       # docs/results.md at cc1a748, keys from build/notebooks/full
-    python tools/published_before.py --commit cc1a748 --keys /work/main/build/notebooks/full
+    python tools/published_before.py                  # docs/results.md at cc1a748, keys from build/notebooks/full
+    python tools/published_before.py --commit cc1a748 --keys path/to/a/batch/folder
 
 The old batch's findings JSONs are not in git; its docs/results.md is, with every comparison table
 (thesis, visrl, 95% CI, runs, ratio, verdict) rounded to three digits as the page shows them, and the
-time ratio in the evidence of the claim ``autopilot_twice_as_fast``. The page shortens a condition to
-its values ("fixed, primitive") and a long measure with "…"; each row's full keys are looked up among
-the rows of a later batch's findings (``--keys``: any batch of the same notebooks, findings of any version), which must match
-exactly one row, else the script stops and names the row. Only keys come from there, never a number.
+time ratio in the evidence of the claim ``autopilot_twice_as_fast`` (``--claims``, parsed from the same
+page). The page shortens a condition to its values ("fixed, primitive") and a long measure with "…";
+each row's full keys are looked up among the rows of a batch's findings (``--keys``: any batch of the
+same notebooks, findings of any version), which must match exactly one row, else the script stops and
+names the row. Only keys come from there, never a number.
 """
 
 from __future__ import annotations
