@@ -15,7 +15,7 @@ import importlib
 import json
 from pathlib import Path
 
-from visrl.analysis import ledger
+from visrl.analysis import report
 from visrl.core.params import NotebookParams
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -89,15 +89,15 @@ def findings_problems(findings: Path) -> list[str]:
     if unknown:
         problems.append(f"verdicts outside {sorted(VERDICTS)}: {sorted(map(str, unknown))}")
     # every published value the notebook emits has its old-defaults row (by table id), the time ratio's parts too
-    frozen = {r["table_id"] for r in ledger.read_csv_rows(ledger.PUBLISHED_BEFORE_CSV)}
+    frozen = {r["table_id"] for r in report.read_csv_rows(report.PUBLISHED_BEFORE_CSV)}
     entry = [{"notebook": findings.stem, "findings": data}]
-    if missing := {k[0] for k in ledger.published_rows(entry)} - frozen:
+    if missing := {k[0] for k in report.published_rows(entry)} - frozen:
         problems.append(
-            f"published-value tables without a row in {ledger.PUBLISHED_BEFORE_CSV.name}: {sorted(missing)}"
+            f"published-value tables without a row in {report.PUBLISHED_BEFORE_CSV.name}: {sorted(missing)}"
         )
-    time_claim = ledger.run_claims(entry).get(ledger.TIME_RATIO["claim_id"])
+    time_claim = report.run_claims(entry).get(report.TIME_RATIO["claim_id"])
     too_few = "too few runs" in (time_claim or {}).get("evidence", "")
-    if time_claim and not too_few and not ledger.time_ratio_rows(time_claim):
+    if time_claim and not too_few and not report.time_ratio_rows(time_claim):
         problems.append(
             f"the time ratio's evidence no longer reads as verdicts.Ratio writes it: {time_claim['evidence']}"
         )

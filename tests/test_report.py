@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from visrl.analysis import mdtable, report
+from visrl.analysis import report
 from visrl.analysis.claims import KINDS
 
 
@@ -171,7 +171,7 @@ def test_counts_by_kind():
 def test_tables_fit_in_100_characters(tmp_path):
     text, glance = write(tmp_path)
     for line in text.splitlines() + glance.splitlines():
-        assert len(line) <= mdtable.MAX_WIDTH, line
+        assert len(line) <= report.MAX_WIDTH, line
 
 
 def test_number_formats():
@@ -278,7 +278,7 @@ def test_pinned_evidence_is_written_from_full_runs_only_and_merged(tmp_path):
 
 
 def test_verdicts_before_after_lists_every_flip_with_both_evidences_and_its_reason():
-    from visrl.analysis.ledger import run_claims, verdicts_before_after
+    from visrl.analysis.report import run_claims, verdicts_before_after
 
     before = [
         {

@@ -10,18 +10,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from visrl.analysis import ledger, mdtable, report
+from visrl.analysis import report
 from visrl.analysis.verdicts import VERDICTS, AllOf, Ratio
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tools"))
 import published_before  # noqa: E402  (tools/ is not a package)
 
-OLD = ledger.read_csv_rows(ledger.PUBLISHED_BEFORE_CSV)
+OLD = report.read_csv_rows(report.PUBLISHED_BEFORE_CSV)
 
 
 def key(r):
-    return tuple(r[k] for k in ledger.PUBLISHED_KEYS)
+    return tuple(r[k] for k in report.PUBLISHED_KEYS)
 
 
 def test_the_frozen_csv_parses_with_one_row_per_published_value():
@@ -35,7 +35,7 @@ def test_the_frozen_csv_parses_with_one_row_per_published_value():
     ids = {r["table_id"] for r in OLD}
     for wanted in ("Table 1: sum_of_steps", "Table 1: steps_to_goal", "Table 4.1: mean_steps_last_100"):
         assert wanted in ids
-    assert {"§4.2.3: steps_to_final", "§4.2.3: ratios", "option factors", ledger.TIME_RATIO["table_id"]} <= ids
+    assert {"§4.2.3: steps_to_final", "§4.2.3: ratios", "option factors", report.TIME_RATIO["table_id"]} <= ids
 
 
 def test_the_csv_is_what_the_tool_reads_from_the_old_page():
@@ -46,7 +46,7 @@ def test_the_csv_is_what_the_tool_reads_from_the_old_page():
     except (OSError, subprocess.CalledProcessError):
         pytest.skip("commit cc1a748 is not in this clone's history")
     rows = published_before.old_rows(page, [key(r) for r in OLD], "docs/results.md at cc1a748")
-    table_rows = [r for r in OLD if r["table_id"] != ledger.TIME_RATIO["table_id"]]
+    table_rows = [r for r in OLD if r["table_id"] != report.TIME_RATIO["table_id"]]
     assert [key(r) for r in rows] == [key(r) for r in table_rows]
     for got, frozen in zip(rows, table_rows):
         assert got["verdict"] == frozen["verdict"]
@@ -72,16 +72,16 @@ def row(mean, lo, hi, thesis=100.0, verdict="not shown"):
 
 
 def test_moved_rule():
-    assert ledger.moved(row(50, 45, 55), row(80, 75, 85)) == "towards"
-    assert ledger.moved(row(80, 75, 85), row(50, 45, 55)) == "away"
-    assert ledger.moved(row(50, 40, 60), row(58, 55, 70)) == "within"  # the intervals overlap
+    assert report.moved(row(50, 45, 55), row(80, 75, 85)) == "towards"
+    assert report.moved(row(80, 75, 85), row(50, 45, 55)) == "away"
+    assert report.moved(row(50, 40, 60), row(58, 55, 70)) == "within"  # the intervals overlap
     # on the log scale 50 -> 190 is towards 100 (ln 2 > ln 1.9), though 90 steps further in a difference
-    assert ledger.moved(row(50, 45, 55), row(190, 180, 200)) == "towards"
+    assert report.moved(row(50, 45, 55), row(190, 180, 200)) == "towards"
     # a value not positive: |d| / thesis for both, so the right sign 4.4 times too large is further away
-    assert ledger.moved(row(-121, -131, -112), row(60, 50, 70)) == "towards"
-    assert ledger.moved(row(-121, -131, -112), row(440, 431, 449)) == "away"
-    assert ledger.moved(None, row(1, 0, 2)) == "new" and ledger.moved(row(1, 0, 2), None) == "not run"
-    assert ledger.moved(row(50, float("nan"), float("nan")), row(90, 85, 95)) == "within"
+    assert report.moved(row(-121, -131, -112), row(60, 50, 70)) == "towards"
+    assert report.moved(row(-121, -131, -112), row(440, 431, 449)) == "away"
+    assert report.moved(None, row(1, 0, 2)) == "new" and report.moved(row(1, 0, 2), None) == "not run"
+    assert report.moved(row(50, float("nan"), float("nan")), row(90, 85, 95)) == "within"
 
 
 def time_claim(primitive, extended):
@@ -92,20 +92,20 @@ def time_claim(primitive, extended):
 
 
 def test_the_time_ratio_is_read_from_its_claim_as_verdicts_writes_it():
-    rows = ledger.time_ratio_rows(time_claim(10.0, 21.0))
+    rows = report.time_ratio_rows(time_claim(10.0, 21.0))
     assert [r["condition"] for r in rows] == ["actions=primitive", "actions=extended"]
     assert [r["verdict"] for r in rows] == ["not reproduced", "reproduced"]
     assert rows[0]["thesis"] == 2.0 and rows[0]["n_runs"] == 50
     assert rows[0]["ci_low"] < rows[0]["visrl_mean"] < rows[0]["ci_high"]
     assert rows[0]["visrl_mean"] == pytest.approx(1.0, abs=0.02)
-    assert ledger.time_ratio_rows(None) == []
+    assert report.time_ratio_rows(None) == []
 
 
 def entries_like_the_old_batch(shift: float) -> list[dict]:
     """The frozen rows as a run's findings, Table 1's steps to goal moved by ``shift``."""
     tables = {}
     for r in OLD:
-        if r["table_id"] == ledger.TIME_RATIO["table_id"]:
+        if r["table_id"] == report.TIME_RATIO["table_id"]:
             continue
         new = {k: r[k] for k in ("task", "condition", "measure", "verdict")}
         moved = shift if r["table_id"] == "Table 1: steps_to_goal" else 0.0
@@ -123,16 +123,16 @@ def summary_line(text, table_id):
 
 
 def test_the_table_shows_every_value_old_and_new_with_a_summary_per_table():
-    text = ledger.published_before_after(OLD, entries_like_the_old_batch(shift=-1000.0))
-    assert all(len(line) <= mdtable.MAX_WIDTH for line in text.splitlines())
-    assert ledger.MOVED_RULE in " ".join(text.split())
+    text = report.published_before_after(OLD, entries_like_the_old_batch(shift=-1000.0))
+    assert all(len(line) <= report.MAX_WIDTH for line in text.splitlines())
+    assert report.MOVED_RULE in " ".join(text.split())
     n_goal = sum(r["table_id"] == "Table 1: steps_to_goal" for r in OLD)
     # towards, away, within, new, not run, flips
     assert summary_line(text, "Table 1: steps_to_goal") == ["0", str(n_goal), "0", "0", "0", "0"]
     assert summary_line(text, "Table 1: sum_of_steps") == ["0", "0", "8", "0", "0", "0"]
     assert summary_line(text, "a new table") == ["0", "0", "0", "1", "0", "0"]
     # the time ratio: primitive now reaches the band, extended stays at 1
-    assert summary_line(text, ledger.TIME_RATIO["table_id"]) == ["1", "0", "1", "0", "0", "1"]
+    assert summary_line(text, report.TIME_RATIO["table_id"]) == ["1", "0", "1", "0", "0", "1"]
     assert "| absolute, 20 |    145 | old " in text and "47.3 [43.4, 51.2]" in text
 
 
@@ -147,7 +147,7 @@ def test_results_doc_holds_the_published_values(tmp_path):
     doc = tmp_path / "results.md"
     report.write_results_doc(out, doc, figures_dir=tmp_path)
     text = doc.read_text()
-    assert f"## {ledger.PUBLISHED_TITLE}" in text
+    assert f"## {report.PUBLISHED_TITLE}" in text
     assert "2 [1.9, 2.1]" in text and "| option factors " in text
 
 

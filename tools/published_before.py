@@ -22,11 +22,11 @@ import subprocess
 import sys
 from pathlib import Path
 
-from visrl.analysis import ledger, mdtable
+from visrl.analysis import report
 from visrl.analysis.verdicts import VERDICTS
 
 ROOT = Path(__file__).resolve().parents[1]
-COLUMNS = [*ledger.PUBLISHED_KEYS, "thesis", "visrl_mean", "ci_low", "ci_high", "n_runs", "ratio", "verdict", "source"]
+COLUMNS = [*report.PUBLISHED_KEYS, "thesis", "visrl_mean", "ci_low", "ci_high", "n_runs", "ratio", "verdict", "source"]
 SCALE = {"k": 1e3, "M": 1e6, "G": 1e9}
 SHARED = re.compile(r"\b(task|condition|measure): (\S+?)(?=;|\.(?:\s|$))")
 
@@ -83,7 +83,7 @@ def resolve(table_id: str, page: dict, keys: list[tuple]) -> tuple:
         for k in keys
         if k[0] == table_id
         and fits(page["task"], k[1])
-        and fits(page["condition"], k[2], mdtable.short_condition)
+        and fits(page["condition"], k[2], report.short_condition)
         and fits(page["measure"], k[3])
     ]
     if len(found) != 1:
@@ -101,7 +101,7 @@ def old_rows(text: str, keys: list[tuple], source: str) -> list[dict]:
                 (verdict,) = [v for v in VERDICTS if v.startswith(verdict[:-1])]
             low, high = r["95% CI"].strip("[]").split(", ")
             rows.append(
-                dict(zip(ledger.PUBLISHED_KEYS, resolve(table_id, page, keys)))
+                dict(zip(report.PUBLISHED_KEYS, resolve(table_id, page, keys)))
                 | {"thesis": number(r["thesis"]), "visrl_mean": number(r["visrl"]), "ci_low": number(low)}
                 | {"ci_high": number(high), "n_runs": int(number(r["runs"])), "ratio": number(r["ratio"])}
                 | {"verdict": verdict, "source": source}
@@ -113,25 +113,25 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--commit", default="cc1a748", help="the commit whose docs/results.md is frozen")
     ap.add_argument("--keys", type=Path, default=ROOT / "build" / "notebooks" / "full", help="a batch's findings")
-    ap.add_argument("--claims", type=Path, default=ledger.STREAMS_AFTER_CSV, help="the old batch's judged items")
-    ap.add_argument("--out", type=Path, default=ledger.PUBLISHED_BEFORE_CSV)
+    ap.add_argument("--claims", type=Path, default=report.STREAMS_AFTER_CSV, help="the old batch's judged items")
+    ap.add_argument("--out", type=Path, default=report.PUBLISHED_BEFORE_CSV)
     args = ap.parse_args(argv)
     text = subprocess.run(
         ["git", "show", f"{args.commit}:docs/results.md"], cwd=ROOT, capture_output=True, text=True, check=True
     ).stdout
     # only the comparison rows' keys are read, so a findings file of any version serves
     keys = [
-        (t["table_id"], *(str(r.get(k, "")) for k in ledger.PUBLISHED_KEYS[1:]))
+        (t["table_id"], *(str(r.get(k, "")) for k in report.PUBLISHED_KEYS[1:]))
         for f in sorted(args.keys.glob("*.findings.json"))
         for t in json.loads(f.read_text()).get("comparisons", [])
         for r in t["rows"]
     ]
     source = f"docs/results.md at {args.commit}"
     rows = old_rows(text, keys, source)
-    claims = {r["claim_id"]: r for r in ledger.read_csv_rows(args.claims)}
-    if not claims.get(ledger.TIME_RATIO["claim_id"], {}).get("source", "").startswith(source):
+    claims = {r["claim_id"]: r for r in report.read_csv_rows(args.claims)}
+    if not claims.get(report.TIME_RATIO["claim_id"], {}).get("source", "").startswith(source):
         raise SystemExit(f"{args.claims.name} does not hold the time ratio's claim from {source}")
-    rows += [r | {"source": source} for r in ledger.time_ratio_rows(claims[ledger.TIME_RATIO["claim_id"]])]
+    rows += [r | {"source": source} for r in report.time_ratio_rows(claims[report.TIME_RATIO["claim_id"]])]
     with open(args.out, "w", newline="", encoding="utf-8") as fh:
         writer = csv.DictWriter(fh, COLUMNS, lineterminator="\n")
         writer.writeheader()
