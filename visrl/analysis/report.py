@@ -30,19 +30,14 @@ MAX_WIDTH = 100
 START = "<!-- results-at-a-glance:start -->"
 END = "<!-- results-at-a-glance:end -->"
 LEDGER = PROJECT_ROOT / "data" / "ledger"
-#: the full run's inputs and verdicts of the claims whose tests keep their inputs (tests/test_pinned.py)
-PINNED_JSON = LEDGER / "pinned.json"
-#: the ledger's counts before issue 19 (all kinds mixed), with the commit they come from
-BEFORE_CSV = LEDGER / "before.csv"
-#: every verdict before and after the engines drew their random numbers in-kernel (issue 18), both frozen
-#: (the defaults changed after that batch), and why a verdict flipped
+PINNED_JSON = LEDGER / "pinned.json"  #: the claims tests/test_pinned.py re-judges, from the full run
+BEFORE_CSV = LEDGER / "before.csv"  #: the ledger's counts before issue 19 (all kinds mixed), with their commit
+#: every verdict before and after issue 18 (in-kernel random numbers; both frozen), and why one flipped
 STREAMS_BEFORE_CSV = LEDGER / "before_streams.csv"
 STREAMS_AFTER_CSV = LEDGER / "after_streams.csv"
 STREAM_FLIPS_CSV = LEDGER / "stream_flips.csv"
-#: why a verdict changed when the defaults followed the thesis' text (issue 20)
-DEFAULT_FLIPS_CSV = LEDGER / "default_flips.csv"
-#: every published value of the reference batch on the old defaults (docs/results.md at cc1a748), frozen by
-#: tools/published_before.py: one row per table, task, condition and measure
+DEFAULT_FLIPS_CSV = LEDGER / "default_flips.csv"  #: why a verdict changed when the defaults followed the thesis (20)
+#: every published value on the old defaults (docs/results.md at cc1a748), frozen by tools/published_before.py
 PUBLISHED_BEFORE_CSV = LEDGER / "published_before.csv"
 STREAMS_INTRO = (
     "Issue 18 moved the engines' random numbers into compiled code (counter-based SplitMix64 streams keyed by "
@@ -76,8 +71,6 @@ MOVED_RULE = (
     "do not overlap, and stayed *within* the intervals when they overlap (or a bound is missing)"
 )
 
-# -- formatting
-
 
 def fmt_number(x) -> str:
     """Short, rounded: 5.5M, 163k, 15.6k, 842, 12.3, 0.456; '–' for missing; a band or interval as [a, b]."""
@@ -108,9 +101,7 @@ def fmt_seconds(s) -> str:
 def md_table(headers, rows, align: str = "", shrink=()) -> str:
     """A padded markdown table (``align``: "l" or "r" per column, default "l"); the ``shrink`` columns are
     shortened with "…" (widest first) until every line fits in :data:`MAX_WIDTH`."""
-    rows = [[str(h) for h in headers]] + [
-        ["" if v is None else str(v).replace("|", "\\|").replace("\n", " ") for v in r] for r in rows
-    ]
+    rows = [["" if v is None else str(v).replace("|", "\\|").replace("\n", " ") for v in r] for r in [headers, *rows]]
     align = align.ljust(len(headers), "l")
     widths = [max(3, *map(len, column)) for column in zip(*rows)]
     floor = {i: max(len(h), 8) for i, h in enumerate(rows[0]) if h in shrink}  # a header is never cut
@@ -140,9 +131,6 @@ def split_shared(rows: list[dict], keys) -> tuple[str, list[str]]:
     """For a caption, "key: value; ..." of the ``keys`` equal on every row; and the others (a column each)."""
     shared = [k for k in keys if rows and len({str(r.get(k, "")) for r in rows}) == 1]
     return "; ".join(f"{k}: {rows[0].get(k, '')}" for k in shared), [k for k in keys if k not in shared]
-
-
-# -- reading
 
 
 def read_findings(path: str | os.PathLike) -> dict:
@@ -180,14 +168,11 @@ def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest
                 print(f"docs/results.md: no conclusions from {executed.name} ({type(exc).__name__}: {exc})")
         row = rows.get(name, {})
         figure_files = sorted(p.name for p in figures_dir.glob(f"{name[:2]}_*") if p.suffix in FIGURE_SUFFIXES)
+        entry = {"notebook": name, "findings": findings, "manifest": books.get(name), "figure_files": figure_files}
         entries.append(
-            {"notebook": name, "findings": findings, "result": row.get("result"), "seconds": row.get("seconds")}
-            | {"figure_files": figure_files, "error": row.get("error") or "", "manifest": books.get(name)}
+            entry | {"result": row.get("result"), "seconds": row.get("seconds"), "error": row.get("error") or ""}
         )
     return entries
-
-
-# -- the ledgers before and after
 
 
 def verdict_counts(findings: dict | None, kind: str = "thesis") -> dict[str, int]:
@@ -198,7 +183,6 @@ def verdict_counts(findings: dict | None, kind: str = "thesis") -> dict[str, int
 
 
 def run_claims(entries: list[dict]) -> dict[str, dict]:
-    """This run's judged items by id."""
     return {c["claim_id"]: c for e in entries for c in (e.get("findings") or {}).get("claims", [])}
 
 
@@ -227,10 +211,8 @@ def verdicts_before_after(before: list[dict], after: dict[str, dict], reasons: d
     rows = [[b["notebook"][:2], b["claim_id"], b["kind"], b["verdict"], a["verdict"]] for b, a in pairs]
     rows = [[*r, "flip" if r[3] != r[4] else ""] for r in rows]
     head = f"{intro}. {len(pairs) - len(flips)} of {len(pairs)} verdicts are unchanged, {len(flips)} flipped"
-    out = [
-        wrap(f"{head} (before: {_sources(before)})."),
-        md_table(["nb", "id", "kind", "before", "after", ""], rows, shrink=("id",)),
-    ]
+    table = md_table(["nb", "id", "kind", "before", "after", ""], rows, shrink=("id",))
+    out = [wrap(f"{head} (before: {_sources(before)})."), table]
     lines = []
     for b, a in flips:
         why = reasons.get(b["claim_id"], "no reason written yet")
@@ -248,11 +230,9 @@ def time_ratio_rows(claim: dict | None) -> list[dict]:
     thesis = published_value("§6.1", "one_goal", "", TIME_RATIO_MEASURE)
     rows = []
     for m in _RATIO_PART.finditer((claim or {}).get("evidence", "")):
-        mean, lo, hi, *band = (float(m[k].replace(",", "")) for k in ("m", "lo", "hi", "blo", "bhi"))
-        condition, verdict = f"actions={m['part'].strip()}", band_verdict(lo, hi, band)
-        row = comparison_row(
-            "one_goal", condition, TIME_RATIO_MEASURE, thesis, (mean, lo, hi), int(m["n"]), verdict=verdict
-        )
+        *ci, blo, bhi = (float(m[k].replace(",", "")) for k in ("m", "lo", "hi", "blo", "bhi"))
+        condition, verdict = f"actions={m['part'].strip()}", band_verdict(ci[1], ci[2], (blo, bhi))
+        row = comparison_row("one_goal", condition, TIME_RATIO_MEASURE, thesis, ci, int(m["n"]), verdict=verdict)
         rows.append({"table_id": TIME_RATIO["table_id"]} | row)
     return rows
 
@@ -345,9 +325,6 @@ def ledger_sections(entries: list[dict]) -> str:
     return "\n\n".join(out)
 
 
-# -- the document
-
-
 def glance_table(entries: list[dict]) -> str:
     """One row per notebook: thesis claims per verdict; the checks and hypotheses that hold apart."""
     rows = []
@@ -362,10 +339,9 @@ def glance_table(entries: list[dict]) -> str:
 
 
 def published_from_batch(findings_path: str | os.PathLike) -> str:
-    """:func:`published_before_after` for a notebook that runs inside a batch: from the findings beside
-    ``findings_path`` (its batch's folder), or the reference run's (``build/notebooks/full``) when that
-    folder holds no other notebook's; first, per notebook, which run its findings come from and whether
-    they are absent, of other code than this one's or of an earlier batch."""
+    """:func:`published_before_after` for a notebook in a batch: from the findings of its batch's folder (that of
+    ``findings_path``), or the reference run's when it holds no other notebook's; first, per notebook, which run its
+    findings come from and whether they are absent, of other code than this one's or of an earlier batch."""
     folder, mine = Path(findings_path).parent, Path(findings_path).name
     if not any(p.name != mine for p in folder.glob("*.findings.json")):
         folder = PROJECT_ROOT / "build" / "notebooks" / "full"
@@ -447,11 +423,9 @@ def reproducibility(entry: dict, common: dict) -> str:
     """Commit, seed, date and the versions (those that differ from the shared environment)."""
     m, f = entry.get("manifest") or {}, entry.get("findings") or {}
     seed, commit = f.get("seed", m.get("seed")), m.get("commit")
-    when, dirty = (
-        f"on {m['finished'][:10]} " if m.get("finished") else "",
-        m.get("dirty") and " with uncommitted changes",
-    )
-    parts = [f"Run {when}at commit `{commit[:12]}`{dirty or ''}" if commit else "Commit unknown"]
+    when = f"on {m['finished'][:10]} " if m.get("finished") else ""
+    dirty = " with uncommitted changes" if m.get("dirty") else ""
+    parts = [f"Run {when}at commit `{commit[:12]}`{dirty}" if commit else "Commit unknown"]
     parts.append(f"seed {'unknown' if seed is None else seed}")
     if f.get("params"):
         parts.append("parameters " + ", ".join(f"{k}={v}" for k, v in f["params"].items()))
@@ -508,11 +482,8 @@ def write_results_doc(findings_dir, path, summary_rows=None, manifest=None, envi
     ]
     out += [ledgers] if (ledgers := ledger_sections(entries)) else []
     if environment:
-        python, platform = environment.get("python", "?"), environment.get("platform", "?")
-        out += [
-            "## Environment",
-            wrap(f"Python {python} on {platform}; {_versions_line(environment.get('packages', {}))}."),
-        ]
+        line = f"Python {environment.get('python', '?')} on {environment.get('platform', '?')}; "
+        out += ["## Environment", wrap(line + _versions_line(environment.get("packages", {})) + ".")]
     out += [notebook_section(e, environment) for e in entries]
     atomic_write(path, "\n\n".join(out).rstrip() + "\n")
     return glance
@@ -531,11 +502,8 @@ def write_pinned(findings_dir, path=PINNED_JSON, manifest: dict | None = None) -
         pinned = {k: v for k, v in pinned.items() if v.get("notebook") != name}
         source = {"seed": data.get("seed"), "commit": m.get("commit"), "dirty": m.get("dirty")}
         for c in (c for c in data.get("claims", []) if c["claim_id"] in inputs):
-            pinned[c["claim_id"]] = (
-                {"notebook": name, "verdict": c["verdict"]}
-                | {k: c.get(k) for k in ("p_value", "p_holm", "evidence")}
-                | {"source": source, "inputs": inputs[c["claim_id"]]}
-            )
+            kept = {k: c.get(k) for k in ("verdict", "p_value", "p_holm", "evidence")}
+            pinned[c["claim_id"]] = {"notebook": name, **kept, "source": source, "inputs": inputs[c["claim_id"]]}
     lines = [f"{json.dumps(k)}: {json.dumps(v)}" for k, v in sorted(pinned.items())]  # one claim a line
     atomic_write(path, "{\n" + ",\n".join(lines) + "\n}\n")
     return pinned
@@ -543,10 +511,9 @@ def write_pinned(findings_dir, path=PINNED_JSON, manifest: dict | None = None) -
 
 def update_readme(readme: str | os.PathLike, glance: str, link: str = "docs/results.md") -> bool:
     """Replace the text between the README's glance markers with ``glance``; False (no change) without them."""
-    readme = Path(readme)
-    text = readme.read_text()
+    text = Path(readme).read_text()
     if START not in text or END not in text or text.index(START) > text.index(END):
-        print(f"{readme.name}: no {START} ... {END} markers; glance table not copied")
+        print(f"{Path(readme).name}: no {START} ... {END} markers; glance table not copied")
         return False
     block = f"{START}\n{glance}\n\nCopied by `python -m visrl.batch` from [{link}]({link}).\n{END}"
     atomic_write(readme, text[: text.index(START)] + block + text.split(END, 1)[1])
