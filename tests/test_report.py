@@ -5,6 +5,7 @@ import json
 import pytest
 
 from visrl.analysis import report
+from visrl.analysis.claims import KINDS
 
 
 def findings(notebook, verdicts, comparisons=True):
@@ -52,7 +53,7 @@ def findings(notebook, verdicts, comparisons=True):
         for start in ("fixed", "random")
         for actions in ("primitive", "extended")
     ]
-    counts = {k: {v: 0 for v in report.VERDICTS} for k in report.KINDS}
+    counts = {k: {v: 0 for v in report.VERDICTS} for k in KINDS}
     for c in claims:
         counts[c["kind"]][c["verdict"]] += 1
     return {
