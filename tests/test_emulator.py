@@ -45,7 +45,7 @@ def _drones(n, params, seed=0):
 @pytest.mark.parametrize("actions, start", [("extended", "fixed"), ("primitive", "random")])
 def test_ideal_emulator_is_the_simulated_room(actions, start):
     cond = RoomCondition(task="one_goal", actions=actions, start=start, n_episodes=8, epsilon_every=2)
-    sim = train([cond], n_runs=3, seed=11, return_q=True)
+    sim = train([cond], n_runs=3, seed=11, return_q=True, motion="exact")  # ideal: the exact room
     emu = em.fly(3, 11, actions=actions, start=start, n_episodes=8, epsilon_every=2, params=fp.EmulatorParams.ideal())
     ref = sim.frame.sort_values(["run", "episode"])
     np.testing.assert_array_equal(emu.frame.steps.to_numpy(), ref.steps.to_numpy())
@@ -61,7 +61,7 @@ def test_ideal_emulator_with_knobs_is_the_simulated_room():
     cond = RoomCondition(
         task="one_goal", actions="extended", start="fixed", n_episodes=6, epsilon_every=2, max_steps=400
     )
-    sim = train([cond], n_runs=2, seed=4, return_q=True, thresholds=th, ties="random")
+    sim = train([cond], n_runs=2, seed=4, return_q=True, thresholds=th, ties="random", motion="exact")
     emu = em.fly(2, 4, cond, params=fp.EmulatorParams.ideal(), thresholds=th, ties="random")
     np.testing.assert_array_equal(
         emu.frame.steps.to_numpy(), sim.frame.sort_values(["run", "episode"]).steps.to_numpy()

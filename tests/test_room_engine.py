@@ -23,7 +23,9 @@ def reference_select(q_row, mask, eps, u0, u1, touched, ties_random):
     return avail[min(int(u1 * len(avail)), len(avail) - 1)]
 
 
-def reference_training(cond: RoomCondition, n_runs: int, seed: int, condition_key: int, ties: str = "lowest"):
+def reference_training(
+    cond: RoomCondition, n_runs: int, seed: int, condition_key: int, ties: str = "lowest", motion: str = "drift"
+):
     """Train each run alone by stepping RoomEnv with a dict Q-table, drawing the agent's numbers
     with CounterStream: the semantics the compiled loop must reproduce."""
     c = cond
@@ -32,7 +34,14 @@ def reference_training(cond: RoomCondition, n_runs: int, seed: int, condition_ke
     for run, ss in enumerate(run_seed_sequences(seed, n_runs, condition=condition_key)):
         agent_ss, env_ss = split_run_seed(ss)
         env = RoomEnv(
-            task=c.task, actions=c.actions, start=c.start, reward=c.reward, width=W, height=H, max_steps=c.max_steps
+            task=c.task,
+            actions=c.actions,
+            start=c.start,
+            reward=c.reward,
+            width=W,
+            height=H,
+            max_steps=c.max_steps,
+            motion=motion,
         )
         env.np_random = make_rng(env_ss)
         agent = CounterStream(agent_ss)
@@ -73,24 +82,36 @@ def reference_training(cond: RoomCondition, n_runs: int, seed: int, condition_ke
 
 
 @pytest.mark.parametrize(
-    "cond",
+    "cond, motion",
     [
-        RoomCondition(
-            task="two_goal", actions="extended", start="random", n_episodes=6, epsilon_every=2, max_steps=400
+        (
+            RoomCondition(
+                task="two_goal", actions="extended", start="random", n_episodes=6, epsilon_every=2, max_steps=400
+            ),
+            "drift",
         ),
-        RoomCondition(
-            task="one_goal",
-            actions="primitive",
-            start="fixed",
-            n_episodes=5,
-            epsilon_every=1,
-            max_steps=300,
-            reward="flat",
+        (
+            RoomCondition(
+                task="one_goal",
+                actions="primitive",
+                start="fixed",
+                n_episodes=5,
+                epsilon_every=1,
+                max_steps=300,
+                reward="flat",
+            ),
+            "drift",
+        ),
+        (
+            RoomCondition(
+                task="two_goal", actions="extended", start="random", n_episodes=6, epsilon_every=2, max_steps=400
+            ),
+            "exact",
         ),
     ],
-    ids=["two_goal-extended-random", "one_goal-primitive-fixed-flat"],
+    ids=["two_goal-extended-random", "one_goal-primitive-fixed-flat", "two_goal-extended-random-exact"],
 )
-def test_engine_equals_single_env(cond):
+def test_engine_equals_single_env(cond, motion):
     n_runs, seed = 3, 11
     # the condition of interest sits second in the grid (seed key 1) beside another one,
     # so batching several conditions is exercised too
@@ -104,8 +125,9 @@ def test_engine_equals_single_env(cond):
         return_q=True,
         record_runs=range(n_runs),
         record_episodes=range(10),
+        motion=motion,
     )
-    ref_frames, ref_q, ref_traj = reference_training(cond, n_runs, seed, condition_key=1)
+    ref_frames, ref_q, ref_traj = reference_training(cond, n_runs, seed, condition_key=1, motion=motion)
     df = res.frame[res.frame.condition == 1].sort_values(["run", "episode"])
     got = list(zip(df.run, df.episode, df.steps, df["return"], df.success))
     assert [g[:3] for g in got] == [f[:3] for f in ref_frames]
@@ -125,6 +147,11 @@ def test_engine_equals_single_env(cond):
         assert not (tr.action == OPTION).any()
     # truncation at the step limit happened in some episode (no bootstrap difference hidden)
     assert (df.steps == cond.max_steps).any() or df.success.all()
+    # a turn moves the drone only in the drifting room
+    t = tr.sort_values(["run", "episode", "step"])
+    turned = (t.action.to_numpy()[1:] > 0) & (t.step.to_numpy()[1:] > 0)
+    moved = (np.diff(t.x.to_numpy()) != 0) | (np.diff(t.y.to_numpy()) != 0)
+    assert (moved[turned].any()) == (motion == "drift")
 
 
 def test_same_seed_same_numbers_and_seed_matters():

@@ -320,7 +320,7 @@ def test_model_state_equals_vision_encode_state():
 
     task = room.get_task("corridor")
     cam = make_camera("raycast", task, W, H)
-    model = RoomModel(task, cam, extended=True)
+    model = RoomModel(task, cam, extended=True, motion="exact")
     x, y, h = room.random_starts(task, np.random.default_rng(2), 200)
     out = model.step(x, y, h, np.zeros(200, int), np.full(200, FORWARD))
     th = vision.Thresholds.scaled(W, H)

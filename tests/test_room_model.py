@@ -3,8 +3,23 @@
 import numpy as np
 import pytest
 
+from visrl.core.seeding import counter_uniform
 from visrl.room.model import RoomModel
-from visrl.room.rules import action_masks, constants_array, goals_one, reward_one, state_masks
+from visrl.room.rules import (
+    FORWARD,
+    LEFT,
+    RIGHT,
+    YAW_DRIFT_M,
+    YAW_DRIFT_SIGMA_M,
+    RoomMotion,
+    action_masks,
+    constants_array,
+    goals_one,
+    normal_pair,
+    reward_one,
+    room_motion,
+    state_masks,
+)
 from visrl.scene import tasks as room
 from visrl.vision import encoder as vision
 from visrl.vision.cameras.factory import make_camera
@@ -36,7 +51,7 @@ def test_step_equals_public_rules(task):
     """Each key of RoomModel.step recomputed with the public functions it stands for."""
     t = room.get_task(task)
     cam = make_camera("raycast", t, 160, 120)
-    model = RoomModel(t, cam, extended=False)
+    model = RoomModel(t, cam, extended=False, motion="exact")
     rng = np.random.default_rng(1)
     n = 3000
     x, y, h = room.random_starts(t, rng, n)
@@ -80,3 +95,54 @@ def test_step_equals_public_rules(task):
     np.testing.assert_array_equal(start["state"], s0)
     np.testing.assert_array_equal(start["mask"], action_masks(s0[:, :3], extended))
     np.testing.assert_array_equal(start["state_mask"], state_masks(s0[:, :3], extended))
+
+
+def _drift_model(task="one_goal", **motion):
+    t = room.get_task(task)
+    model = RoomModel(t, make_camera("raycast", t, 160, 120), extended=True, motion=RoomMotion(**motion))
+    model.seed_motion(np.random.SeedSequence(3).spawn(2))
+    return model
+
+
+def test_drift_goes_outwards_of_each_turn_and_stays_in_the_fence():
+    """sigma 0: a right turn facing North drifts drift_m East, a left one West, a right turn
+    facing East drifts South; forward moves stay exact; near a wall the fence holds the drone."""
+    model = _drift_model(drift_m=0.1, sigma_m=0.0)
+    x, y = np.array([0.0, 0.0]), np.array([0.0, 0.0])
+    for h, a, want in ((0, RIGHT, (0.1, 0.0)), (0, LEFT, (-0.1, 0.0)), (4, RIGHT, (0.0, -0.1))):
+        x2, y2, h2, hit, _, _ = model.advance(None, x, y, np.array([h, h]), np.array([a, a]))
+        np.testing.assert_allclose(np.c_[x2, y2], [want, want], atol=1e-12)
+        assert not hit.any()
+    x2, y2, *_ = model.advance(None, x, y, np.array([0, 0]), np.array([FORWARD, FORWARD]))
+    np.testing.assert_array_equal(np.c_[x2, y2], [(0.0, 0.5), (0.0, 0.5)])
+    x2, y2, *_ = model.advance(
+        None, np.array([3.9, 0.0]), np.array([0.0, 3.97]), np.array([0, 12]), np.array([RIGHT, RIGHT])
+    )
+    np.testing.assert_allclose(np.c_[x2, y2], [(3.9, 0.0), (0.0, 4.0 - room.GEOFENCE_M)], atol=1e-12)
+
+
+def test_drift_draws_two_numbers_per_turn_from_each_drones_stream():
+    model = _drift_model()
+    x, y, h = np.zeros(2), np.zeros(2), np.zeros(2, dtype=np.int64)
+    first = model.advance(None, x, y, h, np.array([RIGHT, FORWARD]))
+    np.testing.assert_array_equal(model.drift_counters, [2, 0])
+    # drone 1 alone, listed as slot 1: the same stream whatever the batch
+    again = _drift_model()
+    x2, *_ = again.advance(np.array([1]), x[:1], y[:1], h[:1], np.array([RIGHT]))
+    z, _ = normal_pair(counter_uniform(again.drift_keys[1], 0), counter_uniform(again.drift_keys[1], 1))
+    assert x2[0] == pytest.approx(YAW_DRIFT_M + YAW_DRIFT_SIGMA_M * z, abs=1e-12)
+    assert first[0][0] != x2[0]  # drones 0 and 1 draw from different streams
+
+
+def test_room_motion_errors_name_the_parameter():
+    assert room_motion("exact") == RoomMotion("exact")
+    with pytest.raises(ValueError, match="motion must be one of"):
+        RoomMotion("wobbly")
+    with pytest.raises(ValueError, match="drift_m"):
+        RoomMotion(drift_m=-0.1)
+    with pytest.raises(ValueError, match="sigma_m"):
+        RoomMotion(sigma_m=1.0)
+    t = room.get_task("one_goal")
+    unseeded = RoomModel(t, make_camera("raycast", t, 160, 120), extended=True)
+    with pytest.raises(ValueError, match="seed_motion"):
+        unseeded.advance(None, np.zeros(1), np.zeros(1), np.zeros(1, dtype=np.int64), np.array([RIGHT]))

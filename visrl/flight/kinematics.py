@@ -10,9 +10,9 @@ their parameters are :mod:`visrl.flight.params`; :func:`param_vector` packs them
 Random numbers: every step and every episode start reads :data:`N_UNIFORMS` numbers of the
 drone's emulator stream (:func:`visrl.core.seeding.counter_uniform`, key and counter per
 drone), whatever parts are on, so switching one part off never changes another part's
-numbers (ablations compare like with like). Normals come from Box-Muller on two of them,
-computed here with the C library's ``log1p`` (numpy's vectorised ``log1p`` rounds its last
-bit differently on CPUs with AVX-512, which would tie the numbers to the machine).
+numbers (ablations compare like with like). Normals come from Box-Muller on two of them
+(:func:`visrl.room.rules.normal_pair`, the C library's ``log1p``: numpy's vectorised ``log1p``
+rounds its last bit differently on CPUs with AVX-512, which would tie the numbers to the machine).
 """
 
 from __future__ import annotations
@@ -25,11 +25,10 @@ from numba import njit
 
 from visrl.core.seeding import counter_uniform
 from visrl.room.loop import end_stage, learn_stage, select_stage, start_stage
-from visrl.room.rules import FORWARD, HEADING_TURN
-from visrl.scene.tasks import LOOK_AHEAD, N_HEADINGS, STEP, in_area_one
+from visrl.room.rules import FORWARD, HEADING_TURN, TURN_RAD, normal_pair
+from visrl.scene.tasks import LOOK_AHEAD, N_HEADINGS, STEP, clip_to_fence, in_area_one
 from visrl.vision.cameras.raycast import raycast_one
 
-TURN_RAD = 2.0 * math.pi / N_HEADINGS
 N_UNIFORMS = 6
 """Uniform draws per drone per step (and per episode start) from its emulator stream."""
 
@@ -70,37 +69,6 @@ def param_vector(p) -> MotionParams:
         (t.forward_s, t.turn_s, t.settle_min_s, t.settle_max_s, t.forward_motion_s, t.yaw_rate_rad_s, t.reset_s),
     )
     return MotionParams(*(float(v) for group in values for v in group))
-
-
-@njit(cache=True)
-def normal_pair(u1, u2):
-    """Box-Muller: two independent standard normals from two uniforms in [0, 1)."""
-    r = math.sqrt(-2.0 * math.log1p(-u1))  # 1 - u1 is in (0, 1]
-    return r * math.cos(2.0 * math.pi * u2), r * math.sin(2.0 * math.pi * u2)
-
-
-@njit(cache=True)
-def clip_to_fence(fence, area, x_ref, y_ref, x, y):
-    """Keep (x, y) inside the flight area shrunk by the geofence (``fence`` (k, 4): one
-    rectangle per rectangle of ``area``). A point outside every shrunk rectangle is clipped
-    into the one whose flight-area rectangle holds the reference point (x_ref, y_ref), the
-    pose before the noisy part of the move (the first such; the nearest if none does)."""
-    if fence.shape[0] == 1:
-        return min(max(x, fence[0, 0]), fence[0, 1]), min(max(y, fence[0, 2]), fence[0, 3])
-    for k in range(fence.shape[0]):
-        if x >= fence[k, 0] and x <= fence[k, 1] and y >= fence[k, 2] and y <= fence[k, 3]:
-            return x, y
-    best, best_d = 0, np.inf
-    for k in range(area.shape[0]):
-        dx = max(area[k, 0] - x_ref, 0.0, x_ref - area[k, 1])
-        dy = max(area[k, 2] - y_ref, 0.0, y_ref - area[k, 3])
-        d = dx * dx + dy * dy
-        if d <= 1e-18:  # holds the reference point (boundary included)
-            best = k
-            break
-        if d < best_d:
-            best, best_d = k, d
-    return min(max(x, fence[best, 0]), fence[best, 1]), min(max(y, fence[best, 2]), fence[best, 3])
 
 
 @njit(cache=True)

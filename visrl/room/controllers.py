@@ -183,8 +183,9 @@ def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) 
     check_pose(task, x, y)
     if camera is None:
         camera = make_camera("raycast", task, width=params.width, height=params.height, fov_deg=params.fov_deg)
-    # the environment's own step rules (kinematics, camera, encoder, goals update)
-    model = RoomModel(task, camera, extended=params.use_option)
+    # the environment's own step rules (kinematics, camera, encoder, goals update); exact
+    # motion: the loop detection below compares exact configurations (steps per axis)
+    model = RoomModel(task, camera, extended=params.use_option, motion="exact")
 
     n = len(x)
     # the results, filled in as the drones fly (the goals visited are also the running state)

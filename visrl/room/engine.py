@@ -20,7 +20,7 @@ from visrl.learning.learner import TIE_RULES
 from visrl.learning.schedule import TASK_EPISODES, epsilon_schedule
 from visrl.room.loop import TRAJECTORY_COLUMNS, run_episodes, run_streams
 from visrl.room.model import RoomModel, check_thresholds, make_room_camera
-from visrl.room.rules import ACTION_SETS, N_ACTIONS, REWARDS, START_MODES
+from visrl.room.rules import ACTION_SETS, N_ACTIONS, REWARDS, START_MODES, room_motion
 from visrl.scene import tasks as room
 from visrl.vision.cameras.factory import KINDS
 from visrl.vision.encoder import Thresholds
@@ -216,6 +216,7 @@ def train(
     run_ids: Sequence[int] | None = None,
     thresholds: Thresholds | None = None,
     ties: str = "lowest",
+    motion="drift",
 ) -> RoomTrainResult:
     """Train ``n_runs`` independent seeded runs of every condition.
 
@@ -227,7 +228,8 @@ def train(
     steps recorded in ``result.trajectories``. ``run_ids``: train only these runs of the
     ``n_runs``, each with its own streams, so a sweep can be cut into chunks (the ``run`` column
     holds the ids). ``thresholds``: the encoder's at 800 x 600 (None: the simulation's).
-    ``ties``: greedy tie-breaking (:func:`visrl.learning.learner.select_one`).
+    ``ties``: greedy tie-breaking (:func:`visrl.learning.learner.select_one`). ``motion``: the
+    room's :class:`visrl.room.rules.RoomMotion` or its kind ("drift", default; "exact").
     """
     conditions = check_room_conditions(conditions)
     check_int("n_runs", n_runs, min_value=1)
@@ -240,6 +242,7 @@ def train(
     check_bool("counts_cache", counts_cache)
     check_thresholds(thresholds)
     check_choice("ties", ties, TIE_RULES)
+    motion = room_motion(motion)
     if camera_factory is not None and not callable(camera_factory):
         raise ValueError(
             f"camera_factory must be None or a callable (task, width, height, fov_deg) -> camera; got {camera_factory!r}"
@@ -277,7 +280,7 @@ def train(
             cam = make_room_camera(task, camera, width, height, fov_deg)
         misses0 = cam.misses if isinstance(cam, CountsCache) else None
         out = run_episodes(
-            RoomModel(task, cam, extended=False, thresholds=thresholds),
+            RoomModel(task, cam, extended=False, thresholds=thresholds, motion=motion),
             conds,
             group_keys,
             ids.size,

@@ -123,6 +123,8 @@ class RoomEnv(gym.Env):
     ``task``, ``actions``, ``start``, ``camera`` (``"raycast"`` exact per-column ray caster
     or ``"pybullet"`` TinyRenderer + RGB rule), ``reward``, ``width``, ``height``,
     ``fov_deg`` (horizontal field of view, default 90), ``max_steps`` (default 5000),
+    ``motion`` (``"drift"``, default: each turn drifts the drone outwards of the turn, drawn from
+    a child of the env's ``np_random`` seed; ``"exact"``; or a :class:`visrl.room.rules.RoomMotion`),
     ``render_mode`` (None or ``"rgb_array"``), ``render_width``, ``render_height``.
 
     ## Rendering
@@ -156,6 +158,7 @@ class RoomEnv(gym.Env):
         render_mode: str | None = None,
         render_width: int = 240,
         render_height: int = 180,
+        motion="drift",
     ):
         # the constructor's arguments: __setstate__ rebuilds the cameras from them
         self._init_kwargs = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
@@ -174,7 +177,8 @@ class RoomEnv(gym.Env):
         self.task = room.get_task(task)
         self.task_name, self.actions, self.start, self.max_steps = self.task.name, actions, start, max_steps
         cam = make_room_camera(self.task, camera, width, height, fov_deg)
-        self.model = RoomModel(self.task, cam, extended=actions == "extended", reward=reward)
+        self.model = RoomModel(self.task, cam, extended=actions == "extended", reward=reward, motion=motion)
+        self._motion_rng = None  # the np_random the drift stream was derived from
         set_room_spaces(self, actions)
         self._pose = None
         self._done = True
@@ -209,6 +213,9 @@ class RoomEnv(gym.Env):
             pose = (float(x), float(y), int(h))
         else:
             pose = start_pose(self.task, self.start, self.np_random)
+        if self._motion_rng is not self.np_random:  # a new seed: a new drift stream (continued across episodes)
+            self.model.seed_motion([self.np_random.bit_generator.seed_seq])
+            self._motion_rng = self.np_random
         self._pose = pose
         out = self.model.start(np.array([pose[0]]), np.array([pose[1]]), np.array([pose[2]]))
         self._obs = {"visited": 0, "hit": False, "option_active": False, **_row(out)}
@@ -267,6 +274,7 @@ class RoomEnv(gym.Env):
     def __getstate__(self):
         """Everything but the cameras (pybullet clients, module references): see the class docstring."""
         state = self.__dict__.copy()
+        state["_drift"] = (self.model.drift_keys, self.model.drift_counters)
         state.pop("model", None)
         state["_render_camera"] = None
         return state
@@ -277,6 +285,7 @@ class RoomEnv(gym.Env):
         fresh = type(self)(**state["_init_kwargs"])
         self.__dict__.update(fresh.__dict__)
         self.__dict__.update(state)
+        self.model.drift_keys, self.model.drift_counters = self.__dict__.pop("_drift")
         self.action_space._bind(self)
 
     def step(self, action):

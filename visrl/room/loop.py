@@ -22,7 +22,9 @@ Semantics (identical to stepping :class:`visrl.room.env.RoomEnv`; tests check it
   stream drives the learner: decision ``d`` of a run reads numbers ``2d`` and ``2d + 1`` of
   :func:`visrl.core.seeding.counter_uniform` keyed by the stream, drawn inside the compiled
   loop, so a run's numbers do not depend on the batch or chunk it is trained in; the env
-  stream draws the random starts, one per episode in order;
+  stream draws the random starts, one per episode in order, and its child
+  :data:`visrl.room.rules.DRIFT_STREAM` the drift of a drifting room, two numbers per turn in
+  order (:func:`visrl.room.rules.move_drifting`);
 - a decision is the learner's epsilon-greedy :func:`visrl.learning.learner.select_one` over
   the available actions (a state never updated gets a uniform random action); while the
   option runs, action 3 is repeated without the Q-table and without random numbers;
@@ -45,7 +47,7 @@ from numba import njit
 from visrl.core.seeding import counter_uniform, make_rng, run_seed_sequences, split_run_seed, stream_keys
 from visrl.learning.learner import EpisodeLog, select_one, update_one
 from visrl.room.model import RoomModel
-from visrl.room.rules import OPTION, move_one, observe_one, start_one
+from visrl.room.rules import OPTION, move_drifting, observe_one, start_one
 from visrl.scene import tasks as room
 from visrl.vision.cameras.raycast import RaycastCamera, raycast_one
 from visrl.vision.encoder import N_STATES
@@ -65,8 +67,12 @@ Table = namedtuple("Table", "q touched seen")
 """The Q-tables, rows ``slot * N_STATES + state`` (q: rows x 4), and the rows updated / observed."""
 Log = namedtuple("Log", "steps dq ret n_states success")
 """Per (slot, episode) metrics (the arrays of :class:`visrl.learning.learner.EpisodeLog`)."""
-World = namedtuple("World", "goal_bits corridor thresholds channels k area directions look step tables")
-"""The task's rules (:func:`visrl.room.rules.observe_one`), kinematics and ray-caster tables."""
+World = namedtuple(
+    "World",
+    "goal_bits corridor thresholds channels k area directions look step motion fence drift_keys drift_counters tables",
+)
+"""The task's rules (:func:`visrl.room.rules.observe_one`), kinematics (with the model's
+:class:`visrl.room.rules.RoomMotion` and its drones' drift streams) and ray-caster tables."""
 Step = namedtuple("Step", "runs a x y h hit counts reward s_prev state choice ended n_ended")
 """Scratch of one batched step: the listed slots, their actions, poses after the move (or
 start poses), wall hits, image counts, rewards, states before, states (6), a mask row, and the
@@ -232,6 +238,7 @@ def run_episodes(
         np.zeros((snap_eps.size, R * N_STATES, 4)),
     )
     task = model.task
+    model.seed_motion(env_ss)
     camera_tables = model.camera.tables if isinstance(model.camera, RaycastCamera) else _NO_TABLES
     world = World(
         model.all_goals,
@@ -243,6 +250,10 @@ def run_episodes(
         room.direction_table(),
         room.LOOK_AHEAD,
         room.STEP,
+        model.motion_vector,
+        model.fence,
+        model.drift_keys,
+        model.drift_counters,
         camera_tables,
     )
     rows: list = []
@@ -458,13 +469,25 @@ def _record(rc, i, e, step, x, y, h, a, r, s, g):
 
 @njit(cache=True, inline="always")
 def move_and_look(sl, st, n, world):
-    """The room's own motion (:func:`visrl.room.rules.move_one`) of the ``n`` listed slots
+    """The room's own motion (:func:`visrl.room.rules.move_drifting`) of the ``n`` listed slots
     and the ray caster's counts at the new poses."""
+    w = world
     for j in range(n):
         i = st.runs[j]
-        w = world
-        st.x[j], st.y[j], st.h[j], st.hit[j] = move_one(
-            w.area, w.directions, sl.x[i], sl.y[i], sl.h[i], st.a[j], w.look, w.step
+        st.x[j], st.y[j], st.h[j], st.hit[j] = move_drifting(
+            w.area,
+            w.directions,
+            w.look,
+            w.step,
+            w.motion,
+            w.fence,
+            w.drift_keys,
+            w.drift_counters,
+            i,
+            sl.x[i],
+            sl.y[i],
+            sl.h[i],
+            st.a[j],
         )
     look(st, n, world)
 

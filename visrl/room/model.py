@@ -11,13 +11,16 @@ from dataclasses import fields, replace
 
 import numpy as np
 
+from visrl.core.seeding import child_seed, stream_keys
 from visrl.core.validation import check_choice, check_int
 from visrl.room.rules import (
+    DRIFT_STREAM,
     REWARDS,
     constants_array,
     goals_mask,
     move_batch,
     observe_batch,
+    room_motion,
     start_batch,
 )
 from visrl.scene import tasks as room
@@ -32,7 +35,9 @@ class RoomModel:
     ``camera``: an object with ``counts(x, y, h) -> (n, 3, 2)`` (a
     :class:`visrl.vision.cameras.Camera` is called through ``counts_trusted``); ``extended``: the
     option (action 3) exists; ``reward``: "vision" or "flat" base penalty; ``thresholds``: the
-    encoder's at 800 x 600, scaled with the camera's W x H (:func:`scaled_thresholds`).
+    encoder's at 800 x 600, scaled with the camera's W x H (:func:`scaled_thresholds`);
+    ``motion``: a :class:`visrl.room.rules.RoomMotion` or its kind; a drifting room draws from
+    the streams :meth:`seed_motion` gives its drones.
     """
 
     def __init__(
@@ -43,8 +48,13 @@ class RoomModel:
         extended: bool,
         reward: str = "vision",
         thresholds: vision.Thresholds | None = None,
+        motion="drift",
     ):
         check_choice("reward", reward, REWARDS)
+        self.motion_params = room_motion(motion)
+        self.motion_vector = self.motion_params.vector()
+        self.fence = task.fence()
+        self.seed_motion([])
         self.task = task
         self.camera = camera
         self.extended = bool(extended)
@@ -71,14 +81,42 @@ class RoomModel:
             counts, None, np.asarray(visited, np.int64), np.asarray(hit), self.thresholds, self.fraction_channels
         )
 
+    def seed_motion(self, streams) -> None:
+        """Give drone ``i`` (slot ``i``) the drift stream of its env stream ``streams[i]`` (child
+        :data:`visrl.room.rules.DRIFT_STREAM`: the starts' draws stay where they were)."""
+        self.drift_keys = stream_keys([child_seed(ss, DRIFT_STREAM) for ss in streams])
+        self.drift_counters = np.zeros(len(streams), dtype=np.int64)
+
     # -- what a drone model overrides ----------------------------------------------------
     def advance(self, runs, x, y, h, actions):
         """Move the drones and take the image the new state is encoded from: ``(x2, y2, h2, hit,
-        counts, extra)``; ``extra``: further per-drone outputs; ``runs``: the drones' slots."""
+        counts, extra)``; ``extra``: further per-drone outputs; ``runs``: the drones' slots
+        (None: drones 0 .. n-1)."""
         x, y = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64)
         h, a = np.ascontiguousarray(h, dtype=np.int64), np.ascontiguousarray(actions, dtype=np.int64)
+        runs = np.arange(x.shape[0]) if runs is None else np.ascontiguousarray(runs, dtype=np.int64)
+        if self.motion_vector[0] and (runs.size and runs.max() >= self.drift_keys.size):
+            raise ValueError(f"motion={self.motion_params.kind!r} needs every drone's stream: call seed_motion first")
         x2, y2, h2, hit = np.empty(x.shape), np.empty(x.shape), np.empty(x.shape, np.int64), np.empty(x.shape, bool)
-        move_batch(self.task.area, room.direction_table(), x, y, h, a, room.LOOK_AHEAD, room.STEP, x2, y2, h2, hit)
+        move_batch(
+            self.task.area,
+            room.direction_table(),
+            room.LOOK_AHEAD,
+            room.STEP,
+            self.motion_vector,
+            self.fence,
+            self.drift_keys,
+            self.drift_counters,
+            runs,
+            x,
+            y,
+            h,
+            a,
+            x2,
+            y2,
+            h2,
+            hit,
+        )
         return x2, y2, h2, hit, np.asarray(self.trusted_counts(x2, y2, h2)), {}
 
     def compiled_driver(self, n_slots: int, n_episodes: int):

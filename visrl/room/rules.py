@@ -19,12 +19,15 @@ Interpretation choices (the thesis leaves them open; each is a documented rule, 
 
 from __future__ import annotations
 
+import math
 from dataclasses import astuple, dataclass
 
 import numpy as np
 from numba import njit
 
-from visrl.scene.tasks import N_HEADINGS, forward_one
+from visrl.core.seeding import counter_uniform
+from visrl.core.validation import check_choice, check_range
+from visrl.scene.tasks import N_HEADINGS, clip_to_fence, forward_one
 from visrl.vision.encoder import encode_one
 
 ACTION_SETS = ("primitive", "extended")
@@ -39,6 +42,40 @@ COLOUR_BITS = {"red": RED_BIT, "blue": BLUE_BIT}
 #: heading change of each action (forward, left, right, option = one right turn)
 HEADING_TURN = np.array([0, -1, 1, 1], dtype=np.int64)
 HEADING_TURN.setflags(write=False)
+TURN_RAD = 2.0 * math.pi / N_HEADINGS
+
+MOTIONS = ("drift", "exact")
+#: the untethered drift while yawing, calibrated on real multicopter logs (docs/method.md §3.5,
+#: §10.2): the hold drift 0.0800 m/s over a 0.75 s turn, with the hold jitter as its spread
+YAW_DRIFT_M, YAW_DRIFT_SIGMA_M = 0.060, 0.0514
+DRIFT_STREAM = 6
+"""child of a run's env stream the room's drift draws from (the emulator's is 5)"""
+
+
+@dataclass(frozen=True)
+class RoomMotion:
+    """How the simulated drone moves (docs/method.md §3.5): ``"drift"`` (default) drifts
+    outwards of each turn by ``drift_m`` + N(0, ``sigma_m``) m, as the thesis' JSBSim drone
+    drew loops while it yawed, only smaller than the real (tethered) ones; ``"exact"``: a
+    move lands on its target and a turn on its spot (the earlier reading)."""
+
+    kind: str = "drift"
+    drift_m: float = YAW_DRIFT_M
+    sigma_m: float = YAW_DRIFT_SIGMA_M
+
+    def __post_init__(self):
+        check_choice("motion", self.kind, MOTIONS)
+        check_range("drift_m", self.drift_m, 0.0, 0.5)
+        check_range("sigma_m", self.sigma_m, 0.0, 0.5)
+
+    def vector(self) -> np.ndarray:
+        """(on, drift_m, sigma_m): what the compiled motion reads."""
+        return np.array([self.kind == "drift", self.drift_m, self.sigma_m], dtype=np.float64)
+
+
+def room_motion(motion) -> RoomMotion:
+    """A :class:`RoomMotion` from one, or from its kind ("drift" or "exact")."""
+    return motion if isinstance(motion, RoomMotion) else RoomMotion(motion)
 
 
 @dataclass(frozen=True)
@@ -140,8 +177,15 @@ def _masks_batch(blind, extended, option_active, mask, state_mask):
 
 
 @njit(cache=True)
+def normal_pair(u1, u2):
+    """Box-Muller: two independent standard normals from two uniforms in [0, 1)."""
+    r = math.sqrt(-2.0 * math.log1p(-u1))  # 1 - u1 is in (0, 1]; math's log1p: the same last bit on every CPU
+    return r * math.cos(2.0 * math.pi * u2), r * math.sin(2.0 * math.pi * u2)
+
+
+@njit(cache=True)
 def move_one(area, directions, x, y, h, a, look, step):
-    """Kinematics of one drone for action ``a`` (0..3): ``(x2, y2, h2, hit)``; forward is
+    """Exact kinematics of one drone for action ``a`` (0..3): ``(x2, y2, h2, hit)``; forward is
     :func:`visrl.scene.tasks.forward_one`, turns change the heading by :data:`HEADING_TURN`
     (the option step is a right turn)."""
     if a == FORWARD:
@@ -151,10 +195,28 @@ def move_one(area, directions, x, y, h, a, look, step):
 
 
 @njit(cache=True)
-def move_batch(area, directions, x, y, h, a, look, step, x2, y2, h2, hit):
-    """:func:`move_one` for ``n`` drones (outputs written into the given arrays)."""
-    for i in range(x.shape[0]):
-        x2[i], y2[i], h2[i], hit[i] = move_one(area, directions, x[i], y[i], h[i], a[i], look, step)
+def move_drifting(area, directions, look, step, motion, fence, keys, counters, i, x, y, h, a):
+    """:func:`move_one` of drone ``i``, then, with ``motion`` (:meth:`RoomMotion.vector`) on,
+    its drift while turning: outwards of the turn (to the right in a right turn), kept inside
+    ``fence``; two numbers of the drone's drift stream (``keys[i]``, ``counters[i]``) per turn."""
+    x2, y2, h2, hit = move_one(area, directions, x, y, h, a, look, step)
+    if motion[0] != 0 and a != FORWARD:
+        c = counters[i]
+        z, _ = normal_pair(counter_uniform(keys[i], c), counter_uniform(keys[i], c + 1))
+        counters[i] = c + 2
+        d = (motion[1] + motion[2] * z) * HEADING_TURN[a]
+        psi = h * TURN_RAD
+        x2, y2 = clip_to_fence(fence, area, x, y, x + d * math.cos(psi), y - d * math.sin(psi))
+    return x2, y2, h2, hit
+
+
+@njit(cache=True)
+def move_batch(area, directions, look, step, motion, fence, keys, counters, runs, x, y, h, a, x2, y2, h2, hit):
+    """:func:`move_drifting` for the drones ``runs`` (outputs written into the given arrays)."""
+    for j in range(x.shape[0]):
+        x2[j], y2[j], h2[j], hit[j] = move_drifting(
+            area, directions, look, step, motion, fence, keys, counters, runs[j], x[j], y[j], h[j], a[j]
+        )
 
 
 @njit(cache=True)

@@ -28,6 +28,7 @@ N_HEADINGS = 16
 LOOK_AHEAD = 0.6  # forward move: the point this far ahead (m) must be inside the flight area (original code)
 STEP = 0.5  # forward move length in metres (original code)
 CAMERA_HEIGHT = 1.0  # the drone's camera above the floor (m; reconstruction); markers' centres hang there too
+GEOFENCE_M = 0.02  # a drift never takes the drone nearer than this to a wall (m; reconstruction: the autopilot's fence)
 
 # Random starts: x and y on a 0.1 m lattice in [-3.5, 3.4] (70 values each).
 START_LATTICE = np.arange(-35, 35) / 10.0
@@ -93,6 +94,16 @@ class Task:
     def bounds(self) -> tuple[float, float, float, float]:  # (xmin, xmax, ymin, ymax) of the outline
         (xmin, ymin), (xmax, ymax) = self.outline.min(axis=0), self.outline.max(axis=0)
         return float(xmin), float(xmax), float(ymin), float(ymax)
+
+    def fence(self, margin: float = GEOFENCE_M) -> np.ndarray:
+        """The flight-area rectangles kept ``margin`` m from the outline's walls ((k, 4), for
+        :func:`clip_to_fence`): where the autopilot holds a drifting drone."""
+        xmin, xmax, ymin, ymax = self.bounds
+        rows = [
+            (max(a, xmin + margin), min(b, xmax - margin), max(c, ymin + margin), min(d, ymax - margin))
+            for a, b, c, d in self.flight_area
+        ]
+        return np.array(rows, dtype=np.float64).reshape(-1, 4)
 
 
 def _marker_on_wall(outline: np.ndarray, colour: str, centre: tuple[float, float]) -> Marker:
@@ -184,6 +195,30 @@ def in_area_one(area, x, y):
         if x >= area[k, 0] - _EPS and x <= area[k, 1] + _EPS and y >= area[k, 2] - _EPS and y <= area[k, 3] + _EPS:
             return True
     return False
+
+
+@njit(cache=True)
+def clip_to_fence(fence, area, x_ref, y_ref, x, y):
+    """Keep (x, y) inside the flight area shrunk by the geofence (``fence``: :meth:`Task.fence`,
+    one rectangle per rectangle of ``area``). A point outside every shrunk rectangle is clipped
+    into the one whose flight-area rectangle holds the reference point (x_ref, y_ref), the
+    pose before the noisy part of the move (the first such; the nearest if none does)."""
+    if fence.shape[0] == 1:
+        return min(max(x, fence[0, 0]), fence[0, 1]), min(max(y, fence[0, 2]), fence[0, 3])
+    for k in range(fence.shape[0]):
+        if x >= fence[k, 0] and x <= fence[k, 1] and y >= fence[k, 2] and y <= fence[k, 3]:
+            return x, y
+    best, best_d = 0, np.inf
+    for k in range(area.shape[0]):
+        dx = max(area[k, 0] - x_ref, 0.0, x_ref - area[k, 1])
+        dy = max(area[k, 2] - y_ref, 0.0, y_ref - area[k, 3])
+        d = dx * dx + dy * dy
+        if d <= 1e-18:  # holds the reference point (boundary included)
+            best = k
+            break
+        if d < best_d:
+            best, best_d = k, d
+    return min(max(x, fence[best, 0]), fence[best, 1]), min(max(y, fence[best, 2]), fence[best, 3])
 
 
 @njit(cache=True)
