@@ -78,15 +78,21 @@ def test_mission_plans():
 
 
 def test_agent_time_from_actions_and_counts():
-    # 3 forward (1.0 s each) + 1 left + 1 right + 2 option steps (0.75 s each)
+    # 3 forward (1.0 s each) + 1 left + 1 right + 2 option steps (0.75 s each, raised to the 1 s floor)
     acts = [0, 1, 0, 2, 3, 3, 0]
-    assert agent_time(acts) == pytest.approx(3 * 1.0 + 4 * 0.75)
-    d = StepDurations(settle_s=2.0)
+    assert agent_time(acts) == pytest.approx(7 * 1.0)
+    old = StepDurations.motion_only()
+    assert agent_time(acts, durations=old) == pytest.approx(3 * 1.0 + 4 * 0.75)
+    d = StepDurations(settle_s=2.0)  # above the floor: motion + settle
     assert agent_time(acts, durations=d) == pytest.approx(3 * 1.0 + 4 * 0.75 + 7 * 2.0)
-    assert agent_time(n_forward=3, n_turn=4) == pytest.approx(6.0)
-    np.testing.assert_allclose(agent_time(n_forward=np.array([1, 0]), n_turn=np.array([0, 2])), [1.0, 1.5])
+    assert agent_time(acts, durations=StepDurations(settle_s=0.1)) == pytest.approx(3 * 1.1 + 4 * 1.0)
+    assert agent_time(n_forward=3, n_turn=4, durations=old) == pytest.approx(6.0)
+    np.testing.assert_allclose(
+        agent_time(n_forward=np.array([1, 0]), n_turn=np.array([0, 2]), durations=old), [1.0, 1.5]
+    )
     padded = np.array([[0, 1, -1, -1], [0, 0, 0, 2]])
-    np.testing.assert_allclose(agent_time(padded), [1.75, 3.75])
+    np.testing.assert_allclose(agent_time(padded, durations=old), [1.75, 3.75])
+    np.testing.assert_allclose(agent_time(padded), [2.0, 4.0])
 
 
 @pytest.mark.parametrize(
@@ -133,6 +139,8 @@ def test_bad_mission_and_unreachable_goal():
         fly_mission("two_goal", AutopilotParams(max_time_s=3.0))
     with pytest.raises(ValueError, match="settle_s"):
         StepDurations(settle_s=-1.0)
+    with pytest.raises(ValueError, match="min_step_s"):
+        StepDurations(min_step_s=-1.0)
 
 
 def test_episode_times_from_trajectories():

@@ -270,7 +270,7 @@ def test_fixed_start_completes_the_task_without_looping(task):
     row = df.iloc[0]
     assert row.start == "fixed" and bool(row.success) and not bool(row.looped)
     assert row.steps == row.n_forward + row.n_turn
-    assert row.time_s == pytest.approx(row.n_forward * 1.0 + row.n_turn * 0.75)
+    assert row.time_s == pytest.approx(row.steps * 1.0)  # every step at the 1 s floor (docs/method.md §3.6)
 
 
 def test_random_starts_are_seeded_and_summary_matches_the_episodes():

@@ -305,10 +305,17 @@ def vs_rule(measures: pd.DataFrame, rule: pd.DataFrame, cells, direction: str, f
     return AllOf(parts)
 
 
-def time_to_goal(main, frame: pd.DataFrame) -> pd.DataFrame:
+#: what a discrete step costs (docs/method.md §3.6, §7.3): the default, and the reading before issue 20
+STEP_READINGS = {
+    "at least 1 s per step": autopilot.StepDurations(),
+    "motion only": autopilot.StepDurations.motion_only(),
+}
+
+
+def time_to_goal(main, frame: pd.DataFrame, durations: autopilot.StepDurations | None = None) -> pd.DataFrame:
     """Per run of each fixed-start condition: seconds of the last (greedy) episode's actions
-    (:func:`visrl.room.autopilot.episode_times`) and whether it reached the goal."""
-    times = autopilot.episode_times(main.trajectories).rename(columns={"time_s": "seconds"})
+    (:func:`visrl.room.autopilot.episode_times` with ``durations``) and whether it reached the goal."""
+    times = autopilot.episode_times(main.trajectories, durations).rename(columns={"time_s": "seconds"})
     rows = []
     for ci, c in enumerate(main.conditions):
         if c.start == "fixed":
@@ -316,6 +323,18 @@ def time_to_goal(main, frame: pd.DataFrame) -> pd.DataFrame:
             t = last[0][["run", "success"]].merge(last[1][["run", "seconds"]], on="run").sort_values("run")
             rows.append(t.assign(task=c.task, actions=c.actions, success=t["success"].astype(bool)))
     return pd.concat(rows, ignore_index=True)[["task", "actions", "run", "seconds", "success"]]
+
+
+def time_ratio_readings(main, frame: pd.DataFrame) -> pd.DataFrame:
+    """Agent / autopilot seconds on the one-goal task (runs at the goal) under each of
+    :data:`STEP_READINGS`: mean and 95% interval over runs, per action set."""
+    ap = autopilot.fly_mission("one_goal").time_to_goal
+    rows = []
+    for reading, durations in STEP_READINGS.items():
+        t = time_to_goal(main, frame, durations)
+        for actions, g in t[(t["task"] == "one_goal") & t["success"]].groupby("actions", sort=False):
+            rows.append((reading, actions, *mean_ci(g["seconds"] / ap), len(g)))
+    return pd.DataFrame(rows, columns=["reading", "actions", "ratio", "lo", "hi", "runs_at_goal"])
 
 
 def time_summary(per_run: pd.DataFrame, rule_eps: pd.DataFrame) -> pd.DataFrame:

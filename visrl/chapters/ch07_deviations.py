@@ -302,7 +302,7 @@ def time_ratio_study(
             [c], n_runs, seed, width=width, height=width * 3 // 4, record_runs=range(n_runs), record_episodes=last
         )
         for s in settle_grid:
-            t = episode_times(res.trajectories, StepDurations(settle_s=float(s)))
+            t = episode_times(res.trajectories, StepDurations.motion_only(settle_s=float(s)))
             t = t.rename(columns={"time_s": "agent_s"}).assign(actions=acts, settle_s=float(s), autopilot_s=ap)
             frames.append(t.assign(value=t["agent_s"] / ap))
     columns = ["actions", "settle_s", "run", "value", "agent_s", "autopilot_s", "steps"]

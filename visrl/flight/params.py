@@ -39,6 +39,8 @@ import numpy as np
 import pandas as pd
 
 from visrl.core.validation import check_bool, check_choice, check_int, check_range
+from visrl.room.rules import YAW_DRIFT_M, YAW_DRIFT_SIGMA_M
+from visrl.scene.tasks import GEOFENCE_M
 from visrl.vision.noise import CameraNoise, preset
 
 
@@ -75,8 +77,8 @@ class YawDrift:
     """Drift while yawing: each turn moves the drone sideways, outwards of the turn."""
 
     enabled: bool = True
-    drift_m: float = 0.060  # mean sideways displacement per 22.5 deg turn [m] (calibrated: hold drift x 0.75 s)
-    sigma_m: float = 0.0514  # std of the displacement [m] (calibrated: hold jitter)
+    drift_m: float = YAW_DRIFT_M  # mean sideways displacement per 22.5 deg turn [m] (calibrated: hold drift x 0.75 s)
+    sigma_m: float = YAW_DRIFT_SIGMA_M  # std of the displacement [m] (calibrated: hold jitter)
 
     def __post_init__(self):
         check_bool("enabled", self.enabled)
@@ -177,7 +179,7 @@ class EmulatorParams:
     perception: Perception = field(default_factory=Perception)  # delayed perception and the wait-for-a-fresh-frame fix
     timing: ActionTiming = field(default_factory=ActionTiming)  # action durations and motion within an action
     camera: CameraModel = field(default_factory=CameraModel)  # camera noise model
-    geofence_m: float = 0.02  # the emulated autopilot keeps the drone this far inside the walls [m]
+    geofence_m: float = GEOFENCE_M  # the emulated autopilot keeps the drone this far inside the walls [m]
 
     def __post_init__(self):
         for f in fields(self):

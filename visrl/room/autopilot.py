@@ -153,15 +153,23 @@ def fly_mission(
 
 @dataclass(frozen=True)
 class StepDurations:
-    """Seconds per agent step (docs/method.md §3.6: the original flight plan's waits)."""
+    """Seconds per agent step (docs/method.md §3.6): the original flight plan's waits, plus
+    ``settle_s``, and at least ``min_step_s``: thesis ch. 2 §V.A.1, "the designed agent takes
+    at least 1 second for each step". :meth:`motion_only` is the earlier reading (no floor)."""
 
     forward_s: float = 1.0  # duration of a forward move (s)
     turn_s: float = 0.75  # duration of a 22.5 deg turn, also each option step (s)
     settle_s: float = 0.0  # extra settle time per step (s); the real system took 1-3 s per action
+    min_step_s: float = 1.0  # no step takes less (s)
 
     def __post_init__(self):
         for f in fields(self):
             check_range(f.name, getattr(self, f.name), 0.0, None)
+
+    @classmethod
+    def motion_only(cls, **changes) -> StepDurations:
+        """A step costs its commanded motion (+ ``settle_s``) only: the reading before issue 20."""
+        return cls(min_step_s=0.0, **changes)
 
 
 def agent_time(
@@ -195,7 +203,8 @@ def agent_time(
         if not np.issubdtype(np.asarray(v).dtype, np.integer) or np.any(np.asarray(v) < 0):
             raise ValueError(f"{name} must be a non-negative integer count (or array of them); got {v!r}")
     d, n_forward, n_turn = durations, np.asarray(n_forward), np.asarray(n_turn)
-    t = np.asarray(n_forward * d.forward_s + n_turn * d.turn_s + (n_forward + n_turn) * d.settle_s, dtype=float)
+    forward_s, turn_s = (max(base + d.settle_s, d.min_step_s) for base in (d.forward_s, d.turn_s))
+    t = np.asarray(n_forward * forward_s + n_turn * turn_s, dtype=float)
     return float(t) if t.ndim == 0 else t
 
 

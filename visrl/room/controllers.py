@@ -262,7 +262,7 @@ def rule_based_episodes(
     random starts of "one_goal" or "two_goal", drawn with ``visrl.scene.tasks.random_starts``
     from the env stream of run 0 of ``seed`` (the controller itself is deterministic). One row
     per episode: task, start ("fixed"/"random"), episode, x0, y0, h0, the :data:`EPISODE_COLUMNS`
-    and time_s (docs/method.md §3.6 durations, no settle).
+    and time_s (docs/method.md §3.6 durations).
     """
     check_choice("task_name", task_name, CONTROLLER_TASKS)
     check_int("n_random", n_random, min_value=0)
