@@ -77,35 +77,25 @@ def test_mission_plans():
     assert mission_plan("two_goal") == [("goto", 2.8, -1.1), ("hold",), ("goto", -3.0, 1.4)]
 
 
-def test_agent_time_from_actions_and_counts():
-    # 3 forward (1.0 s each) + 1 left + 1 right + 2 option steps (0.75 s each, raised to the 1 s floor)
-    acts = [0, 1, 0, 2, 3, 3, 0]
-    assert agent_time(acts) == pytest.approx(7 * 1.0)
+def test_agent_time_from_counts():
+    # 3 forward (1.0 s each) + 4 turns or option steps (0.75 s each, raised to the 1 s floor)
+    assert agent_time(n_forward=3, n_turn=4) == pytest.approx(7 * 1.0)
     old = StepDurations.motion_only()
-    assert agent_time(acts, durations=old) == pytest.approx(3 * 1.0 + 4 * 0.75)
+    assert agent_time(n_forward=3, n_turn=4, durations=old) == pytest.approx(3 * 1.0 + 4 * 0.75)
     d = StepDurations(settle_s=2.0)  # above the floor: motion + settle
-    assert agent_time(acts, durations=d) == pytest.approx(3 * 1.0 + 4 * 0.75 + 7 * 2.0)
-    assert agent_time(acts, durations=StepDurations(settle_s=0.1)) == pytest.approx(3 * 1.1 + 4 * 1.0)
-    assert agent_time(n_forward=3, n_turn=4, durations=old) == pytest.approx(6.0)
-    np.testing.assert_allclose(
-        agent_time(n_forward=np.array([1, 0]), n_turn=np.array([0, 2]), durations=old), [1.0, 1.5]
-    )
-    padded = np.array([[0, 1, -1, -1], [0, 0, 0, 2]])
-    np.testing.assert_allclose(agent_time(padded, durations=old), [1.75, 3.75])
-    np.testing.assert_allclose(agent_time(padded), [2.0, 4.0])
+    assert agent_time(3, 4, durations=d) == pytest.approx(3 * 1.0 + 4 * 0.75 + 7 * 2.0)
+    assert agent_time(3, 4, durations=StepDurations(settle_s=0.1)) == pytest.approx(3 * 1.1 + 4 * 1.0)
+    np.testing.assert_allclose(agent_time(np.array([1, 0]), np.array([0, 2]), durations=old), [1.0, 1.5])
+    np.testing.assert_allclose(agent_time(np.array([1, 0]), np.array([0, 2])), [1.0, 2.0])
 
 
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        (dict(actions=[0, 4]), "actions must be in 0..3"),
-        (dict(actions=[0, -1]), "padding"),
-        (dict(actions=[0.5, 1.0]), "actions must be"),
-        (dict(n_forward=3), "both n_forward and n_turn"),
         (dict(n_forward=-1, n_turn=2), "n_forward must be"),
         (dict(n_forward=1.5, n_turn=2), "n_forward must be"),
-        (dict(actions=[0], n_forward=1, n_turn=1), "not both"),
-        (dict(actions=[0], durations="slow"), "durations must be"),
+        (dict(n_forward=1, n_turn=[-2]), "n_turn must be"),
+        (dict(n_forward=1, n_turn=1, durations="slow"), "durations must be"),
     ],
 )
 def test_agent_time_bad_input(kwargs, match):

@@ -326,15 +326,17 @@ def run_single_env(params, n_episodes, ss, alpha, gamma, epsilon, method="q"):
         obs, info = env.reset(seed=env_ss) if ep == 0 else env.reset()
         c = info["config"]
         a = select(obs)
+        steps, ret, sum_dq = 0, 0.0, 0.0
         while True:
             obs2, r, term, trunc, info = env.step(a)
             traj.append((c, a, r))
             a2 = select(obs2) if method == "sarsa" and not term else 0  # unused on a terminal step
             args = (obs, obs2, a, r, term, every, alpha, gamma, n_a, method == "sarsa", a2)
             dq = update_one(q.reshape(-1), touched, seen, *args)
-            log.add_step([0], [r], [dq])
+            steps, ret, sum_dq = steps + 1, ret + r, sum_dq + dq
             if term or trunc:
-                log.end_episode([0], [term], [seen.sum()])
+                log.steps[0, ep], log.returns[0, ep], log.sum_abs_dq[0, ep] = steps, ret, sum_dq
+                log.success[0, ep], log.n_states[0, ep] = term, seen.sum()
                 break
             obs, c = obs2, info["config"]
             a = a2 if method == "sarsa" else select(obs)

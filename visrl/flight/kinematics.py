@@ -284,13 +284,13 @@ def drive(sl, plan, table, st, world, lg, rc, dr):
     R = sl.x.shape[0]
     while rc.pos[0] + 2 * R <= rc.rows.shape[0]:
         k = end_stage(sl, plan, table, st, rc)
-        begin_batch(dr, st.ended[:k], st.x[:k], st.y[:k], st.h[:k], world.area)
+        begin_batch(dr, st.ended[:k], st.x[:k], st.y[:k], st.h[:k], world.kin.area)
         frame_counts(dr, st.ended[:k], world, st.counts)
         start_stage(sl, plan, st, k, world, rc)
         n = select_stage(sl, plan, table, st)
         if n == 0:
             return True
-        advance_batch(dr, st.runs[:n], st.a[:n], world.area, world.directions, st.x, st.y, st.h, st.hit)
+        advance_batch(dr, st.runs[:n], st.a[:n], world.kin.area, world.kin.directions, st.x, st.y, st.h, st.hit)
         frame_counts(dr, st.runs[:n], world, st.counts)
         m = learn_stage(sl, plan, table, st, n, world, lg, rc)
         log_flights(dr, st.ended[:m], sl.ep[st.ended[:m]])

@@ -8,8 +8,8 @@ Conventions of the thesis:
 - Q starts at 0; greedy ties go to the lowest action index among the available actions
   (``ties="lowest"``), or with ``ties="random"`` to the k-th of the tied maxima, k drawn
   from the decision's own greedy uniform (no extra draw: the other numbers do not move).
-- With ``unseen="random"`` a state whose Q row was never updated gets a uniform random
-  action (the room agent's rule); with ``unseen="greedy"`` it is treated like any other.
+- A state whose Q row was never updated (``touched`` False) gets a uniform random action
+  (the room agent's rule); a caller passing ``touched=True`` treats it like any other.
 - Each decision consumes exactly two uniforms of the run's agent stream, numbers ``2d`` and
   ``2d + 1`` of :func:`visrl.core.seeding.counter_uniform` at the run's ``d``-th decision,
   whatever the outcome: a run sees the same numbers alone or in a batch of 1000.
@@ -24,7 +24,6 @@ from numba import njit
 from visrl.core.validation import check_int
 
 METHODS = ("q", "sarsa")
-UNSEEN_RULES = ("greedy", "random")
 TIE_RULES = ("lowest", "random")
 """Greedy tie-breaking: lowest available index (the thesis' code) or uniform among the tied maxima."""
 
@@ -117,32 +116,6 @@ class EpisodeLog:
         self.n_states = np.zeros(shape, dtype=np.int64)
         self.success = np.zeros(shape, dtype=bool)
         self.episode = np.zeros(n_runs, dtype=np.int64)
-        self._steps = np.zeros(n_runs, dtype=np.int64)
-        self._dq = np.zeros(n_runs)
-        self._ret = np.zeros(n_runs)
-
-    def add_step(self, runs, rewards, abs_dq) -> None:
-        runs = np.asarray(runs, dtype=np.int64)
-        self._steps[runs] += 1
-        self._ret[runs] += rewards
-        self._dq[runs] += abs_dq
-
-    def end_episode(self, runs, success, n_states) -> None:
-        runs = np.asarray(runs, dtype=np.int64)
-        if runs.size == 0:
-            return
-        ep = self.episode[runs]
-        if np.any(ep >= self.n_episodes):
-            raise RuntimeError("end_episode called for a run that has finished all its episodes")
-        self.steps[runs, ep] = self._steps[runs]
-        self.sum_abs_dq[runs, ep] = self._dq[runs]
-        self.returns[runs, ep] = self._ret[runs]
-        self.n_states[runs, ep] = n_states
-        self.success[runs, ep] = success
-        self._steps[runs] = 0
-        self._dq[runs] = 0.0
-        self._ret[runs] = 0.0
-        self.episode[runs] += 1
 
     def subset(self, runs, n_episodes: int) -> EpisodeLog:
         """The log of the listed runs' first ``n_episodes`` episodes (runs renumbered 0..k-1)."""

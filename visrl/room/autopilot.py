@@ -172,39 +172,17 @@ class StepDurations:
         return cls(min_step_s=0.0, **changes)
 
 
-def agent_time(
-    actions=None, *, n_forward=None, n_turn=None, durations: StepDurations | None = None
-) -> np.ndarray | float:
-    """The trained agent's time in seconds (docs/method.md §3.6), from either ``actions`` (a
-    sequence of action indices, or a 2-D array, one row per episode, padded with -1) or both
-    ``n_forward`` and ``n_turn``: a float for one sequence or scalar counts, else an array."""
-    durations = StepDurations() if durations is None else durations
-    if not isinstance(durations, StepDurations):
-        raise ValueError(f"durations must be a StepDurations or None; got {type(durations).__name__}")
-    if actions is not None:
-        if n_forward is not None or n_turn is not None:
-            raise ValueError("give either actions or n_forward and n_turn, not both")
-        a = np.asarray(actions)
-        if a.ndim not in (1, 2) or not (np.issubdtype(a.dtype, np.integer) or a.size == 0):
-            raise ValueError(
-                f"actions must be a 1-D or 2-D integer array of 0..3 (2-D padded with -1); got {a.dtype} shape {a.shape}"
-            )
-        if a.ndim == 1 and np.any(a == -1):
-            raise ValueError("actions: padding -1 is only allowed in a 2-D array (one episode per row)")
-        bad = (a < -1) | (a > 3)
-        if bad.any():
-            raise ValueError(
-                f"actions must be in 0..3 (forward, left, right, option); got {np.unique(a[bad])[:5].tolist()}"
-            )
-        n_forward, n_turn = np.sum(a == 0, axis=-1), np.sum(a > 0, axis=-1)
-    elif n_forward is None or n_turn is None:
-        raise ValueError("give either actions or both n_forward and n_turn")
+def agent_time(n_forward, n_turn, durations: StepDurations | None = None) -> np.ndarray | float:
+    """The trained agent's seconds (docs/method.md §3.6) for ``n_forward`` forward moves and
+    ``n_turn`` turns or option steps (counts, or arrays of them): a float for scalars, else an array."""
+    d = StepDurations() if durations is None else durations
+    if not isinstance(d, StepDurations):
+        raise ValueError(f"durations must be a StepDurations or None; got {type(d).__name__}")
     for name, v in (("n_forward", n_forward), ("n_turn", n_turn)):
         if not np.issubdtype(np.asarray(v).dtype, np.integer) or np.any(np.asarray(v) < 0):
             raise ValueError(f"{name} must be a non-negative integer count (or array of them); got {v!r}")
-    d, n_forward, n_turn = durations, np.asarray(n_forward), np.asarray(n_turn)
     forward_s, turn_s = (max(base + d.settle_s, d.min_step_s) for base in (d.forward_s, d.turn_s))
-    t = np.asarray(n_forward * forward_s + n_turn * turn_s, dtype=float)
+    t = np.asarray(np.asarray(n_forward) * forward_s + np.asarray(n_turn) * turn_s, dtype=float)
     return float(t) if t.ndim == 0 else t
 
 

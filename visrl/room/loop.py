@@ -24,7 +24,7 @@ Semantics (identical to stepping :class:`visrl.room.env.RoomEnv`; tests check it
   loop, so a run's numbers do not depend on the batch or chunk it is trained in; the env
   stream draws the random starts, one per episode in order, and its child
   :data:`visrl.room.rules.DRIFT_STREAM` the drift of a drifting room, two numbers per turn in
-  order (:func:`visrl.room.rules.move_drifting`);
+  order (:func:`visrl.room.rules.move_one`);
 - a decision is the learner's epsilon-greedy :func:`visrl.learning.learner.select_one` over
   the available actions (a state never updated gets a uniform random action); while the
   option runs, action 3 is repeated without the Q-table and without random numbers;
@@ -47,7 +47,7 @@ from numba import njit
 from visrl.core.seeding import counter_uniform, make_rng, run_seed_sequences, split_run_seed, stream_keys
 from visrl.learning.learner import EpisodeLog, select_one, update_one
 from visrl.room.model import RoomModel
-from visrl.room.rules import OPTION, move_drifting, observe_one, start_one
+from visrl.room.rules import OPTION, move_one, observe_one, start_one
 from visrl.scene import tasks as room
 from visrl.vision.cameras.raycast import RaycastCamera, raycast_one
 from visrl.vision.encoder import N_STATES
@@ -237,7 +237,6 @@ def run_episodes(
         snap_eps,
         np.zeros((snap_eps.size, R * N_STATES, 4)),
     )
-    task = model.task
     model.seed_motion(env_ss)
     camera_tables = model.camera.tables if isinstance(model.camera, RaycastCamera) else _NO_TABLES
     world = World(
@@ -246,14 +245,7 @@ def run_episodes(
         model.rule_thresholds,
         model.rule_channels,
         model.rule_constants,
-        task.area,
-        room.direction_table(),
-        room.LOOK_AHEAD,
-        room.STEP,
-        model.motion_vector,
-        model.fence,
-        model.drift_keys,
-        model.drift_counters,
+        model.kinematics(),
         camera_tables,
     )
     rows: list = []
@@ -469,26 +461,11 @@ def _record(rc, i, e, step, x, y, h, a, r, s, g):
 
 @njit(cache=True, inline="always")
 def move_and_look(sl, st, n, world):
-    """The room's own motion (:func:`visrl.room.rules.move_drifting`) of the ``n`` listed slots
+    """The room's own motion (:func:`visrl.room.rules.move_one`) of the ``n`` listed slots
     and the ray caster's counts at the new poses."""
-    w = world
     for j in range(n):
         i = st.runs[j]
-        st.x[j], st.y[j], st.h[j], st.hit[j] = move_drifting(
-            w.area,
-            w.directions,
-            w.look,
-            w.step,
-            w.motion,
-            w.fence,
-            w.drift_keys,
-            w.drift_counters,
-            i,
-            sl.x[i],
-            sl.y[i],
-            sl.h[i],
-            st.a[j],
-        )
+        st.x[j], st.y[j], st.h[j], st.hit[j] = move_one(world.kin, i, sl.x[i], sl.y[i], sl.h[i], st.a[j])
     look(st, n, world)
 
 

@@ -16,6 +16,7 @@ from visrl.core.validation import check_choice, check_int
 from visrl.room.rules import (
     DRIFT_STREAM,
     REWARDS,
+    Kinematics,
     constants_array,
     goals_mask,
     move_batch,
@@ -87,6 +88,11 @@ class RoomModel:
         self.drift_keys = stream_keys([child_seed(ss, DRIFT_STREAM) for ss in streams])
         self.drift_counters = np.zeros(len(streams), dtype=np.int64)
 
+    def kinematics(self) -> Kinematics:
+        """How this room's drones move (:func:`visrl.room.rules.move_one` reads it)."""
+        k = (self.task.area, room.direction_table(), room.LOOK_AHEAD, room.STEP, self.motion_vector, self.fence)
+        return Kinematics(*k, self.drift_keys, self.drift_counters)
+
     # -- what a drone model overrides ----------------------------------------------------
     def advance(self, runs, x, y, h, actions):
         """Move the drones and take the image the new state is encoded from: ``(x2, y2, h2, hit,
@@ -98,25 +104,7 @@ class RoomModel:
         if self.motion_vector[0] and (runs.size and runs.max() >= self.drift_keys.size):
             raise ValueError(f"motion={self.motion_params.kind!r} needs every drone's stream: call seed_motion first")
         x2, y2, h2, hit = np.empty(x.shape), np.empty(x.shape), np.empty(x.shape, np.int64), np.empty(x.shape, bool)
-        move_batch(
-            self.task.area,
-            room.direction_table(),
-            room.LOOK_AHEAD,
-            room.STEP,
-            self.motion_vector,
-            self.fence,
-            self.drift_keys,
-            self.drift_counters,
-            runs,
-            x,
-            y,
-            h,
-            a,
-            x2,
-            y2,
-            h2,
-            hit,
-        )
+        move_batch(self.kinematics(), runs, x, y, h, a, x2, y2, h2, hit)
         return x2, y2, h2, hit, np.asarray(self.trusted_counts(x2, y2, h2)), {}
 
     def compiled_driver(self, n_slots: int, n_episodes: int):

@@ -20,6 +20,7 @@ Interpretation choices (the thesis leaves them open; each is a documented rule, 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import astuple, dataclass
 
 import numpy as np
@@ -183,40 +184,37 @@ def normal_pair(u1, u2):
     return r * math.cos(2.0 * math.pi * u2), r * math.sin(2.0 * math.pi * u2)
 
 
+Kinematics = namedtuple("Kinematics", "area directions look step motion fence keys counters")
+"""What a move reads: the flight area's rectangles, the heading directions, the look-ahead and
+step (m), the :meth:`RoomMotion.vector`, the geofence (:meth:`visrl.scene.tasks.Task.fence`) and
+per drone its drift stream's key and the numbers drawn from it."""
+
+
 @njit(cache=True)
-def move_one(area, directions, x, y, h, a, look, step):
-    """Exact kinematics of one drone for action ``a`` (0..3): ``(x2, y2, h2, hit)``; forward is
-    :func:`visrl.scene.tasks.forward_one`, turns change the heading by :data:`HEADING_TURN`
-    (the option step is a right turn)."""
+def move_one(kin, i, x, y, h, a):
+    """Drone ``i`` flies action ``a`` (0..3): ``(x2, y2, h2, hit)``. Forward is
+    :func:`visrl.scene.tasks.forward_one`; a turn changes the heading by :data:`HEADING_TURN`
+    (the option step is a right turn) and, with ``kin.motion`` on, drifts the drone outwards of
+    the turn (to the right in a right turn), kept inside ``kin.fence``: two numbers of the
+    drone's drift stream per turn."""
     if a == FORWARD:
-        x2, y2, hit = forward_one(area, directions, x, y, h, look, step)
+        x2, y2, hit = forward_one(kin.area, kin.directions, x, y, h, kin.look, kin.step)
         return x2, y2, h, hit
+    if kin.motion[0] != 0:
+        c = kin.counters[i]
+        z, _ = normal_pair(counter_uniform(kin.keys[i], c), counter_uniform(kin.keys[i], c + 1))
+        kin.counters[i] = c + 2
+        d = (kin.motion[1] + kin.motion[2] * z) * HEADING_TURN[a]
+        psi = h * TURN_RAD
+        x, y = clip_to_fence(kin.fence, kin.area, x, y, x + d * math.cos(psi), y - d * math.sin(psi))
     return x, y, (h + HEADING_TURN[a]) % N_HEADINGS, False
 
 
 @njit(cache=True)
-def move_drifting(area, directions, look, step, motion, fence, keys, counters, i, x, y, h, a):
-    """:func:`move_one` of drone ``i``, then, with ``motion`` (:meth:`RoomMotion.vector`) on,
-    its drift while turning: outwards of the turn (to the right in a right turn), kept inside
-    ``fence``; two numbers of the drone's drift stream (``keys[i]``, ``counters[i]``) per turn."""
-    x2, y2, h2, hit = move_one(area, directions, x, y, h, a, look, step)
-    if motion[0] != 0 and a != FORWARD:
-        c = counters[i]
-        z, _ = normal_pair(counter_uniform(keys[i], c), counter_uniform(keys[i], c + 1))
-        counters[i] = c + 2
-        d = (motion[1] + motion[2] * z) * HEADING_TURN[a]
-        psi = h * TURN_RAD
-        x2, y2 = clip_to_fence(fence, area, x, y, x + d * math.cos(psi), y - d * math.sin(psi))
-    return x2, y2, h2, hit
-
-
-@njit(cache=True)
-def move_batch(area, directions, look, step, motion, fence, keys, counters, runs, x, y, h, a, x2, y2, h2, hit):
-    """:func:`move_drifting` for the drones ``runs`` (outputs written into the given arrays)."""
+def move_batch(kin, runs, x, y, h, a, x2, y2, h2, hit):
+    """:func:`move_one` for the drones ``runs`` (outputs written into the given arrays)."""
     for j in range(x.shape[0]):
-        x2[j], y2[j], h2[j], hit[j] = move_drifting(
-            area, directions, look, step, motion, fence, keys, counters, runs[j], x[j], y[j], h[j], a[j]
-        )
+        x2[j], y2[j], h2[j], hit[j] = move_one(kin, runs[j], x[j], y[j], h[j], a[j])
 
 
 @njit(cache=True)
