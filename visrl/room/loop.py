@@ -67,12 +67,9 @@ Table = namedtuple("Table", "q touched seen")
 """The Q-tables, rows ``slot * N_STATES + state`` (q: rows x 4), and the rows updated / observed."""
 Log = namedtuple("Log", "steps dq ret n_states success")
 """Per (slot, episode) metrics (the arrays of :class:`visrl.learning.learner.EpisodeLog`)."""
-World = namedtuple(
-    "World",
-    "goal_bits corridor thresholds channels k area directions look step motion fence drift_keys drift_counters tables",
-)
-"""The task's rules (:func:`visrl.room.rules.observe_one`), kinematics (with the model's
-:class:`visrl.room.rules.RoomMotion` and its drones' drift streams) and ray-caster tables."""
+World = namedtuple("World", "goal_bits corridor thresholds channels k kin tables")
+"""The task's rules (:func:`visrl.room.rules.observe_one`), the model's
+:class:`visrl.room.rules.Kinematics` and the ray-caster tables."""
 Step = namedtuple("Step", "runs a x y h hit counts reward s_prev state choice ended n_ended")
 """Scratch of one batched step: the listed slots, their actions, poses after the move (or
 start poses), wall hits, image counts, rewards, states before, states (6), a mask row, and the
