@@ -1,4 +1,4 @@
-"""RoomModel's encoding and masks against visrl.vision.encoder's checked functions and the public step rules."""
+"""RoomModel's encoding, masks and motion against visrl.vision.encoder's checked functions and the public step rules."""
 
 import numpy as np
 import pytest
@@ -39,8 +39,9 @@ def test_inline_encoder_equals_vision(task):
     counts[tie, :, 1] = counts[tie, :, 0]
     counts[rng.random(n) < 0.1] = 0
     visited, hit = rng.integers(0, 4, n), rng.integers(0, 2, n).astype(bool)
-    state, s = model.encode(counts, visited, hit)
-    want = vision.encode_state(counts, visited, hit, t, th)
+    out = model.observe_step(counts, visited, np.full(n, FORWARD), hit)  # the step's own encoding
+    state, s = out["state"], out["s"]
+    want = vision.encode_state(counts, out["visited"], hit, t, th)
     np.testing.assert_array_equal(state, want)
     np.testing.assert_array_equal(s, vision.state_index(want))
     assert len(np.unique(state[:, :4], axis=0)) > 50  # many distinct encodings were compared

@@ -25,7 +25,7 @@ from numba import njit
 
 from visrl.core.seeding import counter_uniform
 from visrl.room.loop import end_stage, learn_stage, select_stage, start_stage
-from visrl.room.rules import FORWARD, HEADING_TURN, TURN_RAD, normal_pair
+from visrl.room.rules import FORWARD, HEADING_TURN, TURN_RAD, normal_pair, outwards
 from visrl.scene.tasks import LOOK_AHEAD, N_HEADINGS, STEP, clip_to_fence, in_area_one
 from visrl.vision.cameras.raycast import raycast_one
 
@@ -134,9 +134,8 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
         xn, yn = xn + pv.position_sigma * z2, yn + pv.position_sigma * z3
         noisy = True
     if pv.yaw_drift != 0 and turning:
-        d = pv.drift_m + pv.drift_sigma * z1
-        # outwards of the turn: to the right in a right turn (heading rotated +90 deg)
-        xn, yn = xn + d * turn_dir * math.cos(psi0), yn - d * turn_dir * math.sin(psi0)
+        dx, dy = outwards(pv.drift_m + pv.drift_sigma * z1, turn_dir, psi0)
+        xn, yn = xn + dx, yn + dy
         noisy = True
     # timing: the action, then a settle time
     base = pv.forward_s if fwd else pv.turn_s

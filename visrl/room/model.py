@@ -74,14 +74,6 @@ class RoomModel:
         self.rule_channels = np.array([0 in self.fraction_channels, 1 in self.fraction_channels], dtype=np.bool_)
         self.rule_constants = constants_array()
 
-    # -- observation --------------------------------------------------------------------
-    def encode(self, counts, visited, hit):
-        """``(state (n, 6), state index)`` of counts (n, 3, 2)."""
-        # encode_counts' totals argument is unused (encode_one sums the counts)
-        return vision.encode_counts(
-            counts, None, np.asarray(visited, np.int64), np.asarray(hit), self.thresholds, self.fraction_channels
-        )
-
     def seed_motion(self, streams) -> None:
         """Give drone ``i`` (slot ``i``) the drift stream of its env stream ``streams[i]`` (child
         :data:`visrl.room.rules.DRIFT_STREAM`: the starts' draws stay where they were)."""
@@ -223,15 +215,11 @@ def check_thresholds(thresholds) -> vision.Thresholds | None:
 
 
 def scaled_thresholds(thresholds: vision.Thresholds | None, width: int, height: int) -> vision.Thresholds:
-    """``thresholds`` (given at 800 x 600) for a ``width`` x ``height`` image, every field scaled
-    by W * H; None: ``Thresholds.scaled(width, height)``."""
-    # main's Thresholds.at_size does the same; a branch (r3-vision) folds at_size into
-    # Thresholds.scaled, which then scales only the built-in thresholds: keep this one until
-    # Thresholds has one method that scales any instance
-    if check_thresholds(thresholds) is None:
-        return vision.Thresholds.scaled(width, height)
+    """``thresholds`` (given at 800 x 600; None: the simulation's) for a ``width`` x ``height``
+    image, every field scaled by W * H as :meth:`visrl.vision.encoder.Thresholds.scaled` scales its own."""
+    base = vision.Thresholds() if check_thresholds(thresholds) is None else thresholds
     k = check_int("width", width, min_value=1) * check_int("height", height, min_value=1) / vision.REFERENCE_PIXELS
-    return replace(thresholds, **{f.name: getattr(thresholds, f.name) * k for f in fields(thresholds)})
+    return replace(base, **{f.name: getattr(base, f.name) * k for f in fields(base)})
 
 
 def start_pose(task, start: str, rng: np.random.Generator | None):

@@ -191,12 +191,20 @@ per drone its drift stream's key and the numbers drawn from it."""
 
 
 @njit(cache=True)
+def outwards(d, turn, psi):
+    """(dx, dy) of a drift of ``d`` m outwards of a turn (``turn`` +1 right, -1 left) begun at
+    compass heading ``psi``: to the right of the heading in a right turn, which draws the loops
+    when the option keeps turning one way (the room's and the emulator's drift while yawing)."""
+    return d * turn * math.cos(psi), -d * turn * math.sin(psi)
+
+
+@njit(cache=True)
 def move_one(kin, i, x, y, h, a):
     """Drone ``i`` flies action ``a`` (0..3): ``(x2, y2, h2, hit)``. Forward is
     :func:`visrl.scene.tasks.forward_one`; a turn changes the heading by :data:`HEADING_TURN`
-    (the option step is a right turn) and, with ``kin.motion`` on, drifts the drone outwards of
-    the turn (to the right in a right turn), kept inside ``kin.fence``: two numbers of the
-    drone's drift stream per turn."""
+    (the option step is a right turn) and, with ``kin.motion`` on, drifts the drone
+    :func:`outwards` of the turn, kept inside ``kin.fence``: two numbers of the drone's drift
+    stream per turn."""
     if a == FORWARD:
         x2, y2, hit = forward_one(kin.area, kin.directions, x, y, h, kin.look, kin.step)
         return x2, y2, h, hit
@@ -204,9 +212,8 @@ def move_one(kin, i, x, y, h, a):
         c = kin.counters[i]
         z, _ = normal_pair(counter_uniform(kin.keys[i], c), counter_uniform(kin.keys[i], c + 1))
         kin.counters[i] = c + 2
-        d = (kin.motion[1] + kin.motion[2] * z) * HEADING_TURN[a]
-        psi = h * TURN_RAD
-        x, y = clip_to_fence(kin.fence, kin.area, x, y, x + d * math.cos(psi), y - d * math.sin(psi))
+        dx, dy = outwards(kin.motion[1] + kin.motion[2] * z, HEADING_TURN[a], h * TURN_RAD)
+        x, y = clip_to_fence(kin.fence, kin.area, x, y, x + dx, y + dy)
     return x, y, (h + HEADING_TURN[a]) % N_HEADINGS, False
 
 
