@@ -134,7 +134,7 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
         xn, yn = xn + pv.position_sigma * z2, yn + pv.position_sigma * z3
         noisy = True
     if pv.yaw_drift != 0 and turning:
-        dx, dy = outwards(pv.drift_m + pv.drift_sigma * z1, turn_dir, psi0)
+        dx, dy = outwards(pv.drift_m + pv.drift_sigma * z1, turn_dir, math.cos(psi0), math.sin(psi0))
         xn, yn = xn + dx, yn + dy
         noisy = True
     # timing: the action, then a settle time

@@ -191,14 +191,14 @@ per drone its drift stream's key and the numbers drawn from it."""
 
 
 @njit(cache=True)
-def outwards(d, turn, psi):
+def outwards(d, turn, cos_psi, sin_psi):
     """(dx, dy) of a drift of ``d`` m outwards of a turn (``turn`` +1 right, -1 left) begun at
-    compass heading ``psi``: to the right of the heading in a right turn, which draws the loops
+    compass heading psi: to the right of the heading in a right turn, which draws the loops
     when the option keeps turning one way (the room's and the emulator's drift while yawing)."""
-    return d * turn * math.cos(psi), -d * turn * math.sin(psi)
+    return d * turn * cos_psi, -d * turn * sin_psi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # copied into the loop's move stage: it reads a tuple of arrays
 def move_one(kin, i, x, y, h, a):
     """Drone ``i`` flies action ``a`` (0..3): ``(x2, y2, h2, hit)``. Forward is
     :func:`visrl.scene.tasks.forward_one`; a turn changes the heading by :data:`HEADING_TURN`
@@ -212,7 +212,10 @@ def move_one(kin, i, x, y, h, a):
         c = kin.counters[i]
         z, _ = normal_pair(counter_uniform(kin.keys[i], c), counter_uniform(kin.keys[i], c + 1))
         kin.counters[i] = c + 2
-        dx, dy = outwards(kin.motion[1] + kin.motion[2] * z, HEADING_TURN[a], h * TURN_RAD)
+        # the heading's (sin, cos) from the direction table: exact zeros on the cardinal headings
+        dx, dy = outwards(
+            kin.motion[1] + kin.motion[2] * z, HEADING_TURN[a], kin.directions[h, 1], kin.directions[h, 0]
+        )
         x, y = clip_to_fence(kin.fence, kin.area, x, y, x + dx, y + dy)
     return x, y, (h + HEADING_TURN[a]) % N_HEADINGS, False
 
