@@ -121,8 +121,6 @@ def test_bad_parameters(kwargs, match):
 def test_bad_mission_and_unreachable_goal():
     with pytest.raises(ValueError, match="mission must be one of 'one_goal', 'two_goal'"):
         fly_mission("corridor")
-    with pytest.raises(ValueError, match="start must be"):
-        fly_mission("one_goal", start=(0.0, 0.0))
     with pytest.raises(ValueError, match="params must be"):
         fly_mission("one_goal", params={"kp": 1.0})
     with pytest.raises(ValueError, match="max_time_s"):

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from visrl.scene import tasks as room
-from visrl.scene.tasks import TASK_NAMES, forward, get_task, in_flight_area, inside_room, random_starts, turn
+from visrl.scene.tasks import TASK_NAMES, forward, get_task, in_flight_area, inside_room, random_starts
 
 
 def test_tasks_match_spec():
@@ -60,11 +60,8 @@ def test_headings_and_turns():
     dx, dy = room.direction_table().T
     assert np.allclose(np.hypot(dx, dy), 1)
     assert (dx[0], dy[0], dx[4], dy[4], dx[8], dy[8]) == (0.0, 1.0, 1.0, 0.0, 0.0, -1.0)
-    assert np.array_equal(turn([0, 15, 5], [-1, 1, 1]), [15, 0, 6])
     with pytest.raises(ValueError, match="h must be"):
-        turn(16, 1)
-    with pytest.raises(ValueError, match="direction"):
-        turn(0, 2)
+        room.heading_radians(16)
 
 
 def test_forward_batched():

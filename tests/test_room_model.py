@@ -47,26 +47,26 @@ def test_inline_encoder_equals_vision(task):
     assert len(np.unique(state[:, :4], axis=0)) > 50  # many distinct encodings were compared
 
 
+@pytest.mark.parametrize("extended, reward", [(False, "vision"), (True, "flat")])
 @pytest.mark.parametrize("task", ["two_goal", "corridor"])
-def test_step_equals_public_rules(task):
+def test_step_equals_public_rules(task, extended, reward):
     """Each key of RoomModel.step recomputed with the public functions it stands for."""
     t = room.get_task(task)
     cam = make_camera("raycast", t, 160, 120)
-    model = RoomModel(t, cam, extended=False, motion="exact")
+    model = RoomModel(t, cam, extended=extended, reward=reward, motion="exact")
     rng = np.random.default_rng(1)
     n = 3000
     x, y, h = room.random_starts(t, rng, n)
     visited = rng.integers(0, 4, n)
     a = rng.integers(0, 4, n)
-    extended = rng.random(n) < 0.5
-    flat = rng.random(n) < 0.5
-    out = model.step(x, y, h, visited, a, extended=extended, flat=flat)
+    flat = np.full(n, reward == "flat")
+    out = model.step(x, y, h, visited, a)
     xf, yf, hit_f = room.forward(t, x, y, h)
     fwd = a == 0
     np.testing.assert_array_equal(out["hit"], fwd & hit_f)
     np.testing.assert_array_equal(out["x"], np.where(fwd, xf, x))
     np.testing.assert_array_equal(out["y"], np.where(fwd, yf, y))
-    turned = np.where(a == 1, room.turn(h, -np.ones(n, int)), room.turn(h, np.ones(n, int)))
+    turned = np.where(a == 1, (h - 1) % room.N_HEADINGS, (h + 1) % room.N_HEADINGS)  # left -22.5 deg, else right
     np.testing.assert_array_equal(out["h"], np.where(fwd, h, turned))
     counts = cam.counts(out["x"], out["y"], out["h"])
     np.testing.assert_array_equal(out["counts"], counts)
@@ -91,7 +91,7 @@ def test_step_equals_public_rules(task):
     np.testing.assert_array_equal(out["mask"], action_masks(cols, extended, option_active))
     np.testing.assert_array_equal(out["state_mask"], state_masks(cols, extended))
     assert out["option_active"].any() and out["hit"].any() and (out["s"] != out["s"][0]).any()
-    start = model.start(x, y, h, extended=extended)
+    start = model.start(x, y, h)
     s0 = vision.encode_state(cam.counts(x, y, h), 0, 0, t, model.thresholds)
     np.testing.assert_array_equal(start["state"], s0)
     np.testing.assert_array_equal(start["mask"], action_masks(s0[:, :3], extended))

@@ -72,24 +72,16 @@ def mission_plan(mission: str) -> list[tuple]:
     return [("goto", 2.8, -1.1), ("hold",), ("goto", -3.0, 1.4)]
 
 
-def fly_mission(
-    mission: str, params: AutopilotParams | None = None, start: tuple[float, float, float] = (0.0, 0.0, 0.0)
-) -> MissionResult:
-    """Fly one scripted mission with the continuous autopilot model, from rest at ``start``
-    (x, y, heading in compass degrees; default the tasks' fixed start, the room centre facing North)."""
+def fly_mission(mission: str, params: AutopilotParams | None = None) -> MissionResult:
+    """Fly one scripted mission with the continuous autopilot model, from rest at the tasks'
+    fixed start (the room centre facing North)."""
     check_choice("mission", mission, MISSIONS)
     p = AutopilotParams() if params is None else params
     if not isinstance(p, AutopilotParams):
         raise ValueError(f"params must be an AutopilotParams or None; got {type(p).__name__}")
-    if len(start) != 3:
-        raise ValueError(f"start must be (x, y, heading_deg); got {start!r}")
-    for name, v in zip(("start x", "start y", "start heading_deg"), start):
-        check_range(name, v)
     dt = 1.0 / p.rate_hz
     max_steps = int(math.ceil(p.max_time_s * p.rate_hz))
-    x, y = float(start[0]), float(start[1])
-    yaw = math.radians(start[2])
-    vx = vy = 0.0
+    x = y = yaw = vx = vy = 0.0
     yaw_rate_max = math.radians(p.max_yaw_rate_deg)
     tol_yaw = math.radians(p.yaw_tolerance_deg)
     dv_max = p.max_accel * dt

@@ -118,26 +118,20 @@ class RoomModel:
         )
 
     # -- the step ------------------------------------------------------------------------
-    def step(self, x, y, h, visited, actions, *, runs=None, extended=None, flat=None):
+    def step(self, x, y, h, visited, actions, *, runs=None):
         """One step for ``n`` drones: the dict of :meth:`observe_step` plus x, y, h and the
         ``extra`` outputs of :meth:`advance`.
 
         The poses must be ones :meth:`start` or an earlier step had (the camera skips its
-        pose checks: the kinematics never leave the flight area). ``extended`` / ``flat``
-        (bool arrays) override the action set and penalty per drone, so a batch can mix
-        several conditions of one task.
+        pose checks: the kinematics never leave the flight area).
         """
         a = np.asarray(actions, dtype=np.int64)
         x2, y2, h2, hit, counts, extra = self.advance(runs, x, y, h, a)
-        out = self.observe_step(counts, np.asarray(visited, dtype=np.int64), a, hit, extended=extended, flat=flat)
+        out = self.observe_step(counts, np.asarray(visited, dtype=np.int64), a, hit)
         out.update(x=x2, y=y2, h=h2, **extra)
         return out
 
-    @staticmethod
-    def _per_drone(value, default, n):
-        return np.broadcast_to(np.asarray(default if value is None else value, dtype=bool), (n,)).copy()
-
-    def observe_step(self, counts, visited, a, hit, *, extended=None, flat=None) -> dict:
+    def observe_step(self, counts, visited, a, hit) -> dict:
         """The step rules after a move (:func:`visrl.room.rules.observe_one` per drone), from the
         new image's counts, the goals visited before and the action taken."""
         counts = np.ascontiguousarray(counts, dtype=np.int64)
@@ -152,8 +146,8 @@ class RoomModel:
             np.ascontiguousarray(visited, dtype=np.int64),
             np.ascontiguousarray(a, dtype=np.int64),
             np.ascontiguousarray(hit, dtype=bool),
-            self._per_drone(extended, self.extended, n),
-            self._per_drone(flat, self.reward == "flat", n),
+            np.full(n, self.extended),
+            np.full(n, self.reward == "flat"),
             self.corridor,
             self.rule_thresholds,
             self.rule_channels,
@@ -175,7 +169,7 @@ class RoomModel:
             "state_mask": state_mask,
         }
 
-    def start(self, x, y, h, *, runs=None, extended=None):
+    def start(self, x, y, h, *, runs=None):
         """Observation at episode start (nothing visited, no wall hit), with the ``extra`` outputs of :meth:`begin`."""
         x, y, h, counts, extra = self.begin(runs, x, y, h)
         counts = np.ascontiguousarray(counts, dtype=np.int64)
@@ -184,7 +178,7 @@ class RoomModel:
         mask, state_mask, s = np.empty((n, 4), dtype=bool), np.empty((n, 4), dtype=bool), np.empty(n, dtype=np.int64)
         start_batch(
             counts,
-            self._per_drone(extended, self.extended, n),
+            np.full(n, self.extended),
             self.rule_thresholds,
             self.rule_channels,
             state,

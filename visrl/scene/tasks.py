@@ -172,14 +172,6 @@ def direction_table() -> np.ndarray:
     return _DIRECTIONS
 
 
-def turn(h, direction) -> np.ndarray:
-    """Heading after a 22.5 deg turn: ``direction`` -1 = left (anticlockwise), +1 = right."""
-    d = np.asarray(direction)
-    if not np.all(np.isin(d, (-1, 1))):
-        raise ValueError(f"direction must be -1 (left) or +1 (right); got {direction!r}")
-    return (check_headings(h) + d.astype(np.int64)) % N_HEADINGS
-
-
 def in_flight_area(task: Task | str, x, y) -> np.ndarray:
     task = get_task(task)
     x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
