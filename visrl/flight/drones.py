@@ -78,16 +78,7 @@ class EmulatedDrones(RoomModel):
         else:
             cam = make_room_camera(task, camera, width, height, fov_deg)
         super().__init__(task, cam, extended=actions == "extended", reward=reward, thresholds=thresholds)
-        xmin, xmax, ymin, ymax = self.task.bounds
-        g = self.params.geofence_m
-        # the geofence: each flight-area rectangle kept g from the walls (one row per rectangle)
-        self.fence = np.array(
-            [
-                (max(a, xmin + g), min(b, xmax - g), max(c, ymin + g), min(d, ymax - g))
-                for a, b, c, d in self.task.flight_area
-            ],
-            dtype=np.float64,
-        ).reshape(-1, 4)
+        self.fence = self.task.fence(self.params.geofence_m)  # the flight area kept geofence_m from the walls
         # per-drone state: one float row per drone (columns visrl.flight.kinematics.S_*), read
         # through the named views below, and the nominal heading index
         self.motion = kin.Drones(
