@@ -341,3 +341,25 @@ def test_bad_knobs():
         train(c, 1, width=W, height=H, ties="first")
     with pytest.raises(ValueError, match="thresholds must be None"):
         train(c, 1, width=W, height=H, thresholds={"min_pixels": 1700})
+
+
+def test_drift_is_chunk_independent_and_moves_only_the_drift():
+    """A chunk of runs (run_ids) trains what the same runs train in the whole sweep with the
+    drift on; the drift's own stream leaves the random starts where exact motion has them."""
+    cond = RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=4, max_steps=200)
+    kw = dict(width=W, height=H, return_q=True, record_runs=range(4), record_episodes=range(4))
+    whole = train(cond, 4, 3, **kw)
+    part = train(cond, 4, 3, run_ids=[2, 1], **kw)
+    for r in (1, 2):
+        a, b = (t[t.run == r].sort_values(["episode", "step"]) for t in (whole.trajectories, part.trajectories))
+        np.testing.assert_array_equal(
+            a[["x", "y", "heading", "action"]].to_numpy(), b[["x", "y", "heading", "action"]].to_numpy()
+        )
+    np.testing.assert_array_equal(part.q[0], whole.q[0][[2, 1]])
+    exact = train(cond, 4, 3, motion="exact", **kw)
+    starts = [
+        t[t.step == 0].sort_values(["run", "episode"])[["x", "y", "heading"]]
+        for t in (whole.trajectories, exact.trajectories)
+    ]
+    pd.testing.assert_frame_equal(starts[0].reset_index(drop=True), starts[1].reset_index(drop=True))
+    assert not whole.frame["steps"].equals(exact.frame["steps"])
