@@ -1,10 +1,25 @@
-"""RoomModel's encoding and masks against visrl.vision.encoder's checked functions and the public step rules."""
+"""RoomModel's encoding, masks and motion against visrl.vision.encoder's checked functions and the public step rules."""
 
 import numpy as np
 import pytest
 
+from visrl.core.seeding import counter_uniform
 from visrl.room.model import RoomModel
-from visrl.room.rules import action_masks, constants_array, goals_one, reward_one, state_masks
+from visrl.room.rules import (
+    FORWARD,
+    LEFT,
+    RIGHT,
+    YAW_DRIFT_M,
+    YAW_DRIFT_SIGMA_M,
+    RoomMotion,
+    action_masks,
+    constants_array,
+    goals_one,
+    normal_pair,
+    reward_one,
+    room_motion,
+    state_masks,
+)
 from visrl.scene import tasks as room
 from visrl.vision import encoder as vision
 from visrl.vision.cameras.factory import make_camera
@@ -24,33 +39,34 @@ def test_inline_encoder_equals_vision(task):
     counts[tie, :, 1] = counts[tie, :, 0]
     counts[rng.random(n) < 0.1] = 0
     visited, hit = rng.integers(0, 4, n), rng.integers(0, 2, n).astype(bool)
-    state, s = model.encode(counts, visited, hit)
-    want = vision.encode_state(counts, visited, hit, t, th)
+    out = model.observe_step(counts, visited, np.full(n, FORWARD), hit)  # the step's own encoding
+    state, s = out["state"], out["s"]
+    want = vision.encode_state(counts, out["visited"], hit, t, th)
     np.testing.assert_array_equal(state, want)
     np.testing.assert_array_equal(s, vision.state_index(want))
     assert len(np.unique(state[:, :4], axis=0)) > 50  # many distinct encodings were compared
 
 
+@pytest.mark.parametrize("extended, reward", [(False, "vision"), (True, "flat")])
 @pytest.mark.parametrize("task, blue", [("two_goal", "no_bonus"), ("corridor", "no_bonus"), ("corridor", "nothing")])
-def test_step_equals_public_rules(task, blue):
+def test_step_equals_public_rules(task, blue, extended, reward):
     """Each key of RoomModel.step recomputed with the public functions it stands for."""
     t = room.get_task(task)
     cam = make_camera("raycast", t, 160, 120)
-    model = RoomModel(t, cam, extended=False, corridor_blue=blue)
+    model = RoomModel(t, cam, extended=extended, reward=reward, corridor_blue=blue, motion="exact")
     rng = np.random.default_rng(1)
     n = 3000
     x, y, h = room.random_starts(t, rng, n)
     visited = rng.integers(0, 4, n)
     a = rng.integers(0, 4, n)
-    extended = rng.random(n) < 0.5
-    flat = rng.random(n) < 0.5
-    out = model.step(x, y, h, visited, a, extended=extended, flat=flat)
+    flat = np.full(n, reward == "flat")
+    out = model.step(x, y, h, visited, a)
     xf, yf, hit_f = room.forward(t, x, y, h)
     fwd = a == 0
     np.testing.assert_array_equal(out["hit"], fwd & hit_f)
     np.testing.assert_array_equal(out["x"], np.where(fwd, xf, x))
     np.testing.assert_array_equal(out["y"], np.where(fwd, yf, y))
-    turned = np.where(a == 1, room.turn(h, -np.ones(n, int)), room.turn(h, np.ones(n, int)))
+    turned = np.where(a == 1, (h - 1) % room.N_HEADINGS, (h + 1) % room.N_HEADINGS)  # left -22.5 deg, else right
     np.testing.assert_array_equal(out["h"], np.where(fwd, h, turned))
     counts = cam.counts(out["x"], out["y"], out["h"])
     np.testing.assert_array_equal(out["counts"], counts)
@@ -76,7 +92,7 @@ def test_step_equals_public_rules(task, blue):
     np.testing.assert_array_equal(out["mask"], action_masks(cols, extended, option_active))
     np.testing.assert_array_equal(out["state_mask"], state_masks(cols, extended))
     assert out["option_active"].any() and out["hit"].any() and (out["s"] != out["s"][0]).any()
-    start = model.start(x, y, h, extended=extended)
+    start = model.start(x, y, h)
     s0 = vision.encode_state(cam.counts(x, y, h), 0, 0, t, model.thresholds)
     np.testing.assert_array_equal(start["state"], s0)
     np.testing.assert_array_equal(start["mask"], action_masks(s0[:, :3], extended))
@@ -110,3 +126,54 @@ def test_corridor_blue_readings():
         assert r["reward"][0] == pytest.approx(-10 + 2 * red[0].sum() / unit.fraction_unit + 100)
     with pytest.raises(ValueError, match="corridor_blue must be one of 'no_bonus', 'nothing'"):
         RoomModel(t, cam, extended=False, corridor_blue="beacon")
+
+
+def _drift_model(task="one_goal", **motion):
+    t = room.get_task(task)
+    model = RoomModel(t, make_camera("raycast", t, 160, 120), extended=True, motion=RoomMotion(**motion))
+    model.seed_motion(np.random.SeedSequence(3).spawn(2))
+    return model
+
+
+def test_drift_goes_outwards_of_each_turn_and_stays_in_the_fence():
+    """sigma 0: a right turn facing North drifts drift_m East, a left one West, a right turn
+    facing East drifts South; forward moves stay exact; near a wall the fence holds the drone."""
+    model = _drift_model(drift_m=0.1, sigma_m=0.0)
+    x, y = np.array([0.0, 0.0]), np.array([0.0, 0.0])
+    for h, a, want in ((0, RIGHT, (0.1, 0.0)), (0, LEFT, (-0.1, 0.0)), (4, RIGHT, (0.0, -0.1))):
+        x2, y2, h2, hit, _, _ = model.advance(None, x, y, np.array([h, h]), np.array([a, a]))
+        np.testing.assert_allclose(np.c_[x2, y2], [want, want], atol=1e-12)
+        assert not hit.any()
+    x2, y2, *_ = model.advance(None, x, y, np.array([0, 0]), np.array([FORWARD, FORWARD]))
+    np.testing.assert_array_equal(np.c_[x2, y2], [(0.0, 0.5), (0.0, 0.5)])
+    x2, y2, *_ = model.advance(
+        None, np.array([3.9, 0.0]), np.array([0.0, 3.97]), np.array([0, 12]), np.array([RIGHT, RIGHT])
+    )
+    np.testing.assert_allclose(np.c_[x2, y2], [(3.9, 0.0), (0.0, 4.0 - room.GEOFENCE_M)], atol=1e-12)
+
+
+def test_drift_draws_two_numbers_per_turn_from_each_drones_stream():
+    model = _drift_model()
+    x, y, h = np.zeros(2), np.zeros(2), np.zeros(2, dtype=np.int64)
+    first = model.advance(None, x, y, h, np.array([RIGHT, FORWARD]))
+    np.testing.assert_array_equal(model.drift_counters, [2, 0])
+    # drone 1 alone, listed as slot 1: the same stream whatever the batch
+    again = _drift_model()
+    x2, *_ = again.advance(np.array([1]), x[:1], y[:1], h[:1], np.array([RIGHT]))
+    z, _ = normal_pair(counter_uniform(again.drift_keys[1], 0), counter_uniform(again.drift_keys[1], 1))
+    assert x2[0] == pytest.approx(YAW_DRIFT_M + YAW_DRIFT_SIGMA_M * z, abs=1e-12)
+    assert first[0][0] != x2[0]  # drones 0 and 1 draw from different streams
+
+
+def test_room_motion_errors_name_the_parameter():
+    assert room_motion("exact") == RoomMotion("exact")
+    with pytest.raises(ValueError, match="motion must be one of"):
+        RoomMotion("wobbly")
+    with pytest.raises(ValueError, match="drift_m"):
+        RoomMotion(drift_m=-0.1)
+    with pytest.raises(ValueError, match="sigma_m"):
+        RoomMotion(sigma_m=1.0)
+    t = room.get_task("one_goal")
+    unseeded = RoomModel(t, make_camera("raycast", t, 160, 120), extended=True)
+    with pytest.raises(ValueError, match="seed_motion"):
+        unseeded.advance(None, np.zeros(1), np.zeros(1), np.zeros(1, dtype=np.int64), np.array([RIGHT]))

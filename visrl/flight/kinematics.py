@@ -11,9 +11,9 @@ Random numbers: each part that draws has its own sub-stream per drone (:data:`DR
 key each, :func:`visrl.core.seeding.counter_uniform`), and event ``c`` (a step or an episode
 start) reads numbers ``4c`` to ``4c + 3`` of it, so switching one part on or off never changes
 another part's numbers (ablations compare like with like, variants with one seed stay paired).
-Normals come from Box-Muller on two of them, computed here with the C library's ``log1p``
-(numpy's vectorised ``log1p`` rounds its last bit differently on CPUs with AVX-512, which would
-tie the numbers to the machine).
+Normals come from Box-Muller on two of them (:func:`visrl.room.rules.normal_pair`, the C
+library's ``log1p``: numpy's vectorised ``log1p`` rounds its last bit differently on CPUs with
+AVX-512, which would tie the numbers to the machine).
 """
 
 from __future__ import annotations
@@ -26,11 +26,10 @@ from numba import njit
 
 from visrl.core.seeding import counter_uniform
 from visrl.room.loop import end_stage, learn_stage, select_stage, start_stage
-from visrl.room.rules import FORWARD, HEADING_TURN
-from visrl.scene.tasks import LOOK_AHEAD, N_HEADINGS, STEP, in_area_one
+from visrl.room.rules import FORWARD, HEADING_TURN, TURN_RAD, normal_pair, outwards
+from visrl.scene.tasks import LOOK_AHEAD, N_HEADINGS, STEP, clip_to_fence, in_area_one
 from visrl.vision.cameras.raycast import raycast_one
 
-TURN_RAD = 2.0 * math.pi / N_HEADINGS
 DRAW_PARTS = ("heading", "position", "yaw_drift", "timing", "start_pose", "frame_clock", "mocap")
 """The parts with a sub-stream (:class:`visrl.flight.params.EmulatorParams` fields); the last two
 draw once per run (the frame clock's phase, the motion capture's frame), the others per event."""
@@ -78,37 +77,6 @@ def param_vector(p) -> MotionParams:
         (s.enabled, s.sigma_m, s.sigma_rad, p.mocap.enabled),
     )
     return MotionParams(*(float(v) for group in values for v in group))
-
-
-@njit(cache=True)
-def normal_pair(u1, u2):
-    """Box-Muller: two independent standard normals from two uniforms in [0, 1)."""
-    r = math.sqrt(-2.0 * math.log1p(-u1))  # 1 - u1 is in (0, 1]
-    return r * math.cos(2.0 * math.pi * u2), r * math.sin(2.0 * math.pi * u2)
-
-
-@njit(cache=True)
-def clip_to_fence(fence, area, x_ref, y_ref, x, y):
-    """Keep (x, y) inside the flight area shrunk by the geofence (``fence`` (k, 4): one
-    rectangle per rectangle of ``area``). A point outside every shrunk rectangle is clipped
-    into the one whose flight-area rectangle holds the reference point (x_ref, y_ref), the
-    pose before the noisy part of the move (the first such; the nearest if none does)."""
-    if fence.shape[0] == 1:
-        return min(max(x, fence[0, 0]), fence[0, 1]), min(max(y, fence[0, 2]), fence[0, 3])
-    for k in range(fence.shape[0]):
-        if x >= fence[k, 0] and x <= fence[k, 1] and y >= fence[k, 2] and y <= fence[k, 3]:
-            return x, y
-    best, best_d = 0, np.inf
-    for k in range(area.shape[0]):
-        dx = max(area[k, 0] - x_ref, 0.0, x_ref - area[k, 1])
-        dy = max(area[k, 2] - y_ref, 0.0, y_ref - area[k, 3])
-        d = dx * dx + dy * dy
-        if d <= 1e-18:  # holds the reference point (boundary included)
-            best = k
-            break
-        if d < best_d:
-            best, best_d = k, d
-    return min(max(x, fence[best, 0]), fence[best, 1]), min(max(y, fence[best, 2]), fence[best, 3])
 
 
 @njit(cache=True)
@@ -176,8 +144,8 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
         noisy = True
     if turning and (pv.yaw_drift != 0 or pv.tether != 0):
         d = (pv.drift_m + pv.drift_sigma * z1 if pv.yaw_drift != 0 else 0.0) + (pv.tether_m if pv.tether != 0 else 0.0)
-        # outwards of the turn: to the right in a right turn (heading rotated +90 deg)
-        xn, yn = xn + d * turn_dir * math.cos(psi0), yn - d * turn_dir * math.sin(psi0)
+        dx, dy = outwards(d, turn_dir, math.cos(psi0), math.sin(psi0))
+        xn, yn = xn + dx, yn + dy
         noisy = True
     # timing: the action, then a settle time
     duration = pv.forward_s if fwd else pv.turn_s
@@ -335,13 +303,13 @@ def drive(sl, plan, table, st, world, lg, rc, dr):
     R = sl.x.shape[0]
     while rc.pos[0] + 2 * R <= rc.rows.shape[0]:
         k = end_stage(sl, plan, table, st, rc)
-        begin_batch(dr, st.ended[:k], st.x[:k], st.y[:k], st.h[:k], world.area)
+        begin_batch(dr, st.ended[:k], st.x[:k], st.y[:k], st.h[:k], world.kin.area)
         frame_counts(dr, st.ended[:k], world, st.counts)
         start_stage(sl, plan, st, k, world, rc)
         n = select_stage(sl, plan, table, st)
         if n == 0:
             return True
-        advance_batch(dr, st.runs[:n], st.a[:n], world.area, world.directions, st.x, st.y, st.h, st.hit)
+        advance_batch(dr, st.runs[:n], st.a[:n], world.kin.area, world.kin.directions, st.x, st.y, st.h, st.hit)
         frame_counts(dr, st.runs[:n], world, st.counts)
         m = learn_stage(sl, plan, table, st, n, world, lg, rc)
         log_flights(dr, st.ended[:m], sl.ep[st.ended[:m]])

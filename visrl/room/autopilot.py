@@ -72,24 +72,16 @@ def mission_plan(mission: str) -> list[tuple]:
     return [("goto", 2.8, -1.1), ("hold",), ("goto", -3.0, 1.4)]
 
 
-def fly_mission(
-    mission: str, params: AutopilotParams | None = None, start: tuple[float, float, float] = (0.0, 0.0, 0.0)
-) -> MissionResult:
-    """Fly one scripted mission with the continuous autopilot model, from rest at ``start``
-    (x, y, heading in compass degrees; default the tasks' fixed start, the room centre facing North)."""
+def fly_mission(mission: str, params: AutopilotParams | None = None) -> MissionResult:
+    """Fly one scripted mission with the continuous autopilot model, from rest at the tasks'
+    fixed start (the room centre facing North)."""
     check_choice("mission", mission, MISSIONS)
     p = AutopilotParams() if params is None else params
     if not isinstance(p, AutopilotParams):
         raise ValueError(f"params must be an AutopilotParams or None; got {type(p).__name__}")
-    if len(start) != 3:
-        raise ValueError(f"start must be (x, y, heading_deg); got {start!r}")
-    for name, v in zip(("start x", "start y", "start heading_deg"), start):
-        check_range(name, v)
     dt = 1.0 / p.rate_hz
     max_steps = int(math.ceil(p.max_time_s * p.rate_hz))
-    x, y = float(start[0]), float(start[1])
-    yaw = math.radians(start[2])
-    vx = vy = 0.0
+    x = y = yaw = vx = vy = 0.0
     yaw_rate_max = math.radians(p.max_yaw_rate_deg)
     tol_yaw = math.radians(p.yaw_tolerance_deg)
     dv_max = p.max_accel * dt
@@ -153,49 +145,36 @@ def fly_mission(
 
 @dataclass(frozen=True)
 class StepDurations:
-    """Seconds per agent step (docs/method.md §3.6: the original flight plan's waits)."""
+    """Seconds per agent step (docs/method.md §3.6): the original flight plan's waits, plus
+    ``settle_s``, and at least ``min_step_s``: thesis ch. 2 §V.A.1, "the designed agent takes
+    at least 1 second for each step". :meth:`motion_only` is the earlier reading (no floor)."""
 
     forward_s: float = 1.0  # duration of a forward move (s)
     turn_s: float = 0.75  # duration of a 22.5 deg turn, also each option step (s)
     settle_s: float = 0.0  # extra settle time per step (s); the real system took 1-3 s per action
+    min_step_s: float = 1.0  # no step takes less (s)
 
     def __post_init__(self):
         for f in fields(self):
             check_range(f.name, getattr(self, f.name), 0.0, None)
 
+    @classmethod
+    def motion_only(cls, **changes) -> StepDurations:
+        """A step costs its commanded motion (+ ``settle_s``) only: the reading before issue 20."""
+        return cls(min_step_s=0.0, **changes)
 
-def agent_time(
-    actions=None, *, n_forward=None, n_turn=None, durations: StepDurations | None = None
-) -> np.ndarray | float:
-    """The trained agent's time in seconds (docs/method.md §3.6), from either ``actions`` (a
-    sequence of action indices, or a 2-D array, one row per episode, padded with -1) or both
-    ``n_forward`` and ``n_turn``: a float for one sequence or scalar counts, else an array."""
-    durations = StepDurations() if durations is None else durations
-    if not isinstance(durations, StepDurations):
-        raise ValueError(f"durations must be a StepDurations or None; got {type(durations).__name__}")
-    if actions is not None:
-        if n_forward is not None or n_turn is not None:
-            raise ValueError("give either actions or n_forward and n_turn, not both")
-        a = np.asarray(actions)
-        if a.ndim not in (1, 2) or not (np.issubdtype(a.dtype, np.integer) or a.size == 0):
-            raise ValueError(
-                f"actions must be a 1-D or 2-D integer array of 0..3 (2-D padded with -1); got {a.dtype} shape {a.shape}"
-            )
-        if a.ndim == 1 and np.any(a == -1):
-            raise ValueError("actions: padding -1 is only allowed in a 2-D array (one episode per row)")
-        bad = (a < -1) | (a > 3)
-        if bad.any():
-            raise ValueError(
-                f"actions must be in 0..3 (forward, left, right, option); got {np.unique(a[bad])[:5].tolist()}"
-            )
-        n_forward, n_turn = np.sum(a == 0, axis=-1), np.sum(a > 0, axis=-1)
-    elif n_forward is None or n_turn is None:
-        raise ValueError("give either actions or both n_forward and n_turn")
+
+def agent_time(n_forward, n_turn, durations: StepDurations | None = None) -> np.ndarray | float:
+    """The trained agent's seconds (docs/method.md §3.6) for ``n_forward`` forward moves and
+    ``n_turn`` turns or option steps (counts, or arrays of them): a float for scalars, else an array."""
+    d = StepDurations() if durations is None else durations
+    if not isinstance(d, StepDurations):
+        raise ValueError(f"durations must be a StepDurations or None; got {type(d).__name__}")
     for name, v in (("n_forward", n_forward), ("n_turn", n_turn)):
         if not np.issubdtype(np.asarray(v).dtype, np.integer) or np.any(np.asarray(v) < 0):
             raise ValueError(f"{name} must be a non-negative integer count (or array of them); got {v!r}")
-    d, n_forward, n_turn = durations, np.asarray(n_forward), np.asarray(n_turn)
-    t = np.asarray(n_forward * d.forward_s + n_turn * d.turn_s + (n_forward + n_turn) * d.settle_s, dtype=float)
+    forward_s, turn_s = (max(base + d.settle_s, d.min_step_s) for base in (d.forward_s, d.turn_s))
+    t = np.asarray(np.asarray(n_forward) * forward_s + np.asarray(n_turn) * turn_s, dtype=float)
     return float(t) if t.ndim == 0 else t
 
 

@@ -194,8 +194,9 @@ def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) 
     check_pose(task, x, y)
     if camera is None:
         camera = make_camera("raycast", task, width=params.width, height=params.height, fov_deg=params.fov_deg)
-    # the environment's own step rules (kinematics, camera, encoder, goals update)
-    model = RoomModel(task, camera, extended=params.use_option, corridor_blue=params.corridor_blue)
+    # the environment's own step rules (kinematics, camera, encoder, goals update); exact
+    # motion: the loop detection below compares exact configurations (steps per axis)
+    model = RoomModel(task, camera, extended=params.use_option, corridor_blue=params.corridor_blue, motion="exact")
 
     n = len(x)
     # the results, filled in as the drones fly (the goals visited are also the running state)
@@ -272,7 +273,7 @@ def rule_based_episodes(
     random starts of "one_goal" or "two_goal", drawn with ``visrl.scene.tasks.random_starts``
     from the env stream of run 0 of ``seed`` (the controller itself is deterministic). One row
     per episode: task, start ("fixed"/"random"), episode, x0, y0, h0, the :data:`EPISODE_COLUMNS`
-    and time_s (docs/method.md §3.6 durations, no settle).
+    and time_s (docs/method.md §3.6 durations).
     """
     task = get_task(task_name)  # a name, or a Task of that name (e.g. visrl.scene.tasks.wall_sides())
     check_choice("task_name", task.name, CONTROLLER_TASKS)

@@ -9,14 +9,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from visrl.core.seeding import child_seed, stream_keys
 from visrl.core.validation import check_choice
 from visrl.room.rules import (
     CORRIDOR_BLUE,
+    DRIFT_STREAM,
     REWARDS,
+    Kinematics,
     constants_array,
     goals_mask,
     move_batch,
     observe_batch,
+    room_motion,
     start_batch,
 )
 from visrl.scene import tasks as room
@@ -32,7 +36,9 @@ class RoomModel:
     :class:`visrl.vision.cameras.Camera` is called through ``counts_trusted``); ``extended``: the
     option (action 3) exists; ``reward``: "vision" or "flat" base penalty; ``corridor_blue``: one of
     :data:`visrl.room.rules.CORRIDOR_BLUE` (the corridor's beacon; other tasks ignore it); ``thresholds``: the
-    encoder's at 800 x 600, scaled with the camera's W x H (``Thresholds.at_size``).
+    encoder's at 800 x 600, scaled with the camera's W x H (``Thresholds.at_size``);
+    ``motion``: a :class:`visrl.room.rules.RoomMotion` or its kind; a drifting room draws from
+    the streams :meth:`seed_motion` gives its drones.
     """
 
     def __init__(
@@ -44,9 +50,14 @@ class RoomModel:
         reward: str = "vision",
         corridor_blue: str = "no_bonus",
         thresholds: vision.Thresholds | None = None,
+        motion="drift",
     ):
         check_choice("reward", reward, REWARDS)
         check_choice("corridor_blue", corridor_blue, CORRIDOR_BLUE)
+        self.motion_params = room_motion(motion)
+        self.motion_vector = self.motion_params.vector()
+        self.fence = task.fence()
+        self.seed_motion([])
         self.task = task
         self.camera = camera
         self.extended = bool(extended)
@@ -66,21 +77,29 @@ class RoomModel:
         self.rule_channels = np.array([0 in self.fraction_channels, 1 in self.fraction_channels], dtype=np.bool_)
         self.rule_constants = constants_array()
 
-    # -- observation --------------------------------------------------------------------
-    def encode(self, counts, visited, hit):
-        """``(state (n, 6), state index)`` of counts (n, 3, 2)."""
-        return vision.encode_counts(
-            counts, np.asarray(visited, np.int64), np.asarray(hit), self.thresholds, self.fraction_channels
-        )
+    def seed_motion(self, streams) -> None:
+        """Give drone ``i`` (slot ``i``) the drift stream of its env stream ``streams[i]`` (child
+        :data:`visrl.room.rules.DRIFT_STREAM`: the starts' draws stay where they were)."""
+        self.drift_keys = stream_keys([child_seed(ss, DRIFT_STREAM) for ss in streams])
+        self.drift_counters = np.zeros(len(streams), dtype=np.int64)
+
+    def kinematics(self) -> Kinematics:
+        """How this room's drones move (:func:`visrl.room.rules.move_one` reads it)."""
+        k = (self.task.area, room.direction_table(), room.LOOK_AHEAD, room.STEP, self.motion_vector, self.fence)
+        return Kinematics(*k, self.drift_keys, self.drift_counters)
 
     # -- what a drone model overrides ----------------------------------------------------
     def advance(self, runs, x, y, h, actions):
         """Move the drones and take the image the new state is encoded from: ``(x2, y2, h2, hit,
-        counts, extra)``; ``extra``: further per-drone outputs; ``runs``: the drones' slots."""
+        counts, extra)``; ``extra``: further per-drone outputs; ``runs``: the drones' slots
+        (None: drones 0 .. n-1)."""
         x, y = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64)
         h, a = np.ascontiguousarray(h, dtype=np.int64), np.ascontiguousarray(actions, dtype=np.int64)
+        runs = np.arange(x.shape[0]) if runs is None else np.ascontiguousarray(runs, dtype=np.int64)
+        if self.motion_vector[0] and (runs.size and runs.max() >= self.drift_keys.size):
+            raise ValueError(f"motion={self.motion_params.kind!r} needs every drone's stream: call seed_motion first")
         x2, y2, h2, hit = np.empty(x.shape), np.empty(x.shape), np.empty(x.shape, np.int64), np.empty(x.shape, bool)
-        move_batch(self.task.area, room.direction_table(), x, y, h, a, room.LOOK_AHEAD, room.STEP, x2, y2, h2, hit)
+        move_batch(self.kinematics(), runs, x, y, h, a, x2, y2, h2, hit)
         return x2, y2, h2, hit, np.asarray(self.trusted_counts(x2, y2, h2)), {}
 
     def compiled_driver(self, n_slots: int, n_episodes: int):
@@ -102,26 +121,20 @@ class RoomModel:
         )
 
     # -- the step ------------------------------------------------------------------------
-    def step(self, x, y, h, visited, actions, *, runs=None, extended=None, flat=None):
+    def step(self, x, y, h, visited, actions, *, runs=None):
         """One step for ``n`` drones: the dict of :meth:`observe_step` plus x, y, h and the
         ``extra`` outputs of :meth:`advance`.
 
         The poses must be ones :meth:`start` or an earlier step had (the camera skips its
-        pose checks: the kinematics never leave the flight area). ``extended`` / ``flat``
-        (bool arrays) override the action set and penalty per drone, so a batch can mix
-        several conditions of one task.
+        pose checks: the kinematics never leave the flight area).
         """
         a = np.asarray(actions, dtype=np.int64)
         x2, y2, h2, hit, counts, extra = self.advance(runs, x, y, h, a)
-        out = self.observe_step(counts, np.asarray(visited, dtype=np.int64), a, hit, extended=extended, flat=flat)
+        out = self.observe_step(counts, np.asarray(visited, dtype=np.int64), a, hit)
         out.update(x=x2, y=y2, h=h2, **extra)
         return out
 
-    @staticmethod
-    def _per_drone(value, default, n):
-        return np.broadcast_to(np.asarray(default if value is None else value, dtype=bool), (n,)).copy()
-
-    def observe_step(self, counts, visited, a, hit, *, extended=None, flat=None) -> dict:
+    def observe_step(self, counts, visited, a, hit) -> dict:
         """The step rules after a move (:func:`visrl.room.rules.observe_one` per drone), from the
         new image's counts, the goals visited before and the action taken."""
         counts = np.ascontiguousarray(counts, dtype=np.int64)
@@ -137,8 +150,8 @@ class RoomModel:
             np.ascontiguousarray(visited, dtype=np.int64),
             np.ascontiguousarray(a, dtype=np.int64),
             np.ascontiguousarray(hit, dtype=bool),
-            self._per_drone(extended, self.extended, n),
-            self._per_drone(flat, self.reward == "flat", n),
+            np.full(n, self.extended),
+            np.full(n, self.reward == "flat"),
             self.rule_thresholds,
             self.rule_channels,
             self.rule_constants,
@@ -159,7 +172,7 @@ class RoomModel:
             "state_mask": state_mask,
         }
 
-    def start(self, x, y, h, *, runs=None, extended=None):
+    def start(self, x, y, h, *, runs=None):
         """Observation at episode start (nothing visited, no wall hit), with the ``extra`` outputs of :meth:`begin`."""
         x, y, h, counts, extra = self.begin(runs, x, y, h)
         counts = np.ascontiguousarray(counts, dtype=np.int64)
@@ -168,7 +181,7 @@ class RoomModel:
         mask, state_mask, s = np.empty((n, 4), dtype=bool), np.empty((n, 4), dtype=bool), np.empty(n, dtype=np.int64)
         start_batch(
             counts,
-            self._per_drone(extended, self.extended, n),
+            np.full(n, self.extended),
             self.rule_thresholds,
             self.rule_channels,
             state,
