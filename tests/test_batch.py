@@ -210,12 +210,26 @@ def test_two_notebooks_at_once_give_the_same_records_as_one_at_a_time(books, tmp
 
 def test_longest_first_uses_the_last_times_and_jobs_are_checked(books, tmp_path):
     a, b = books
-    assert batch.longest_first(books, [{"notebook": "01_a", "seconds": 3.0}, {"notebook": "02_b", "seconds": 9}]) == [
-        b,
-        a,
-    ]
-    assert batch.longest_first(books, [{"notebook": "01_a", "seconds": 3.0}]) == [b, a]  # unknown: first
-    assert batch.longest_first(books, []) == [a, b]
+    assert batch.longest_first(books, {"01_a": 3.0, "02_b": 9}) == [b, a]
+    assert batch.longest_first(books, {"01_a": 3.0}) == [b, a]  # no time yet: first
+    assert batch.longest_first(books, {}) == [a, b]  # neither in FALLBACK_ORDER: as given
+    # the times come from the run folders' manifests, a later folder's winning; a damaged one counts as none
+    full, quick = tmp_path / "full", tmp_path / "quick"
+    batch.merge_manifest(batch.ensure_dir(full) / "manifest.json", {"01_a": {"seconds": 5.0}}, False)
+    batch.merge_manifest(batch.ensure_dir(quick) / "manifest.json", {"01_a": {"seconds": 1}, "02_b": {}}, True)
+    assert batch.recorded_seconds(full, quick) == {"01_a": 1.0}
+    (quick / "manifest.json").write_text("{not json")
+    with pytest.warns(UserWarning, match="unreadable"):
+        assert batch.recorded_seconds(full, quick, tmp_path / "none") == {"01_a": 5.0}
+    # a fresh folder: the thesis notebooks in the fixed order, which packs the reference batch's times
+    # onto two workers in about 532 s where the order of the numbers took 602 s (the sum: 1003 CPU-s)
+    real = batch.find_notebooks()
+    order = batch.longest_first(real, {})
+    assert [p.name[:2] for p in order] == list(batch.FALLBACK_ORDER)
+    idle = {"01": 179, "02": 111, "03": 30, "04": 18, "05": 242, "06": 218, "07": 205}
+    assert batch.planned_wall([idle[p.name[:2]] for p in order], 2) == 532
+    assert batch.planned_wall([idle[p.name[:2]] for p in real], 2) == 602
+    assert batch.planned_wall([4, 3, 3], 1) == 10 and batch.planned_wall([], 2) == 0
     for bad in (0, 65, 1.5, True, "2"):
         with pytest.raises(ValueError, match=r"jobs must be an integer in \[1, 64\]"):
             batch.run_batch(books, {}, {}, tmp_path, True, jobs=bad)

@@ -338,15 +338,43 @@ def usable_cores() -> int:
     return os.cpu_count() or 1
 
 
-def _last_seconds(previous: list[dict]) -> dict[str, float]:
-    seconds = {r.get("notebook"): float(pd.to_numeric(r.get("seconds"), errors="coerce")) for r in previous}
+#: the order of the notebooks no run has timed yet (a fresh output folder): longest first by the
+#: reference batch's times (idle 2-core machine, 2026-12-20: 05 242 s, 06 218, 07 205, 01 179, 02 111,
+#: 03 30, 04 18), which two workers take 532 s to run in this order, 602 s in the order of the numbers
+#: (it took 10 min 8 s): tests/test_batch.py
+FALLBACK_ORDER = ("05", "06", "07", "01", "02", "03", "04")
+
+
+def recorded_seconds(*folders: Path) -> dict[str, float]:
+    """Each notebook's last run time in these run folders' manifests (a later folder wins)."""
+    seconds = {}
+    for folder in folders:
+        books = read_json(folder / "manifest.json").get("notebooks")
+        for stem, entry in (books if isinstance(books, dict) else {}).items():
+            with contextlib.suppress(KeyError, TypeError, ValueError):
+                seconds[stem] = float(entry["seconds"])
     return {k: v for k, v in seconds.items() if v == v}
 
 
-def longest_first(books, previous: list[dict]) -> list:
-    """``books`` by their last recorded run time, longest first (unknown ones first, in order)."""
-    seconds = _last_seconds(previous)
-    return sorted(books, key=lambda b: -seconds.get(b.stem, float("inf")))
+def longest_first(books, seconds: dict[str, float]) -> list:
+    """``books`` by their recorded run time, longest first, so that no long notebook starts last while
+    the other workers idle; the ones without a time go first, in :data:`FALLBACK_ORDER` (one not
+    listed there before them)."""
+
+    def key(book):
+        if book.stem in seconds:
+            return 1, -seconds[book.stem]
+        return 0, FALLBACK_ORDER.index(book.name[:2]) if book.name[:2] in FALLBACK_ORDER else -1
+
+    return sorted(books, key=key)
+
+
+def planned_wall(seconds: list[float], jobs: int) -> float:
+    """The wall time of notebooks taking ``seconds``, handed out in that order to ``jobs`` workers."""
+    free = [0.0] * jobs
+    for s in seconds:
+        free[free.index(min(free))] += s
+    return max(free, default=0.0)
 
 
 def run_batch(
@@ -371,8 +399,9 @@ def run_batch(
     atomic_write(out / "versions.json", json.dumps({**env, **git, "written": _now()}, indent=2) + "\n")
     rows, entries = [], {}
     summary = None
-    previous = read_summary(out / "summary.csv")
-    order = longest_first(books, previous) if jobs > 1 else list(books)
+    # a full run's times: this folder's, else the reference run's
+    seconds = recorded_seconds(*([] if quick else [Path(output_dir) / "full"]), out)
+    order = longest_first(books, seconds) if jobs > 1 else list(books)
     params_of = {b: {k: v for k, v in user.items() if k in declared[b]} for b in books}
 
     def finished(book, row):
@@ -385,10 +414,13 @@ def run_batch(
 
     mode = "quick" if quick else "full"
     print(f"{len(order)} notebooks ({mode} mode), {jobs} at a time{', longest first' if jobs > 1 else ''}", flush=True)
+    if all(b.stem in seconds for b in order):
+        print(
+            f"  about {planned_wall([seconds[b.stem] for b in order], jobs):.0f} s by the last run's times", flush=True
+        )
     for book in order:
         if params_of[book]:
             print(f"  {book.stem}: {params_of[book]}", flush=True)
-    seconds = _last_seconds(previous)
     start = time.perf_counter()
     events = multiprocessing.get_context().Queue()
     try:
