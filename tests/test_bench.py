@@ -1,20 +1,25 @@
-"""The benchmark command runs and reports its keys (speed itself is never asserted here)."""
+"""The benchmark command runs and reports its keys (speed itself is never asserted here).
+
+In-process, at the smallest workloads that still run every key's code: the sections' quick
+workloads where the code fixes them, shrunk where a module constant sets them (the command
+itself, in a process of its own, is where speed is measured).
+"""
 
 import json
-import subprocess
-import sys
+import os
 
 import pytest
 
 from visrl import bench
+from visrl.analysis import experiments
+from visrl.room import bench as room_bench
 
 
-def test_bench_json_is_one_flat_object_on_stdout():
-    proc = subprocess.run(
-        [sys.executable, "-m", "visrl.bench", "--quick", "--json"], capture_output=True, text=True, timeout=600
-    )
-    assert proc.returncode == 0, proc.stderr
-    data = json.loads(proc.stdout)  # nothing else on stdout (pybullet's banner goes to stderr)
+def test_bench_json_is_one_flat_object_on_stdout(capfd, monkeypatch):
+    monkeypatch.setattr(experiments, "BENCH_WORKLOAD", {True: (4, 5)})
+    monkeypatch.setattr(room_bench, "TWO_CORE_RUNS", {True: 1})
+    assert bench.main(["--quick", "--json"]) == 0
+    data = json.loads(capfd.readouterr().out)  # nothing else on stdout
     for key in (
         "gridworld.batched_steps_per_s",
         "gridworld.reference_steps_per_s",
@@ -24,10 +29,31 @@ def test_bench_json_is_one_flat_object_on_stdout():
         "flight.agent_steps_per_s",
         "flight.ratio",
         "noisy_camera.chain_rgb_fps",
+        "dask.speedup_2_workers",
     ):
         assert data[key] > 0, key
+    assert data["gridworld.reference_identical"] == data["dask.frames_identical"] == 1.0
     assert {k.split(".")[0] for k in data} == {"meta", *bench.SECTIONS}
     assert all(not isinstance(v, (dict, list)) for v in data.values())
+
+
+def test_json_mode_sends_what_c_code_prints_to_stderr(capfd):
+    """pybullet's C code prints its build time to file descriptor 1 on import (in this process it
+    may be imported already, so the test writes there itself)."""
+    with bench._stdout_to_stderr():
+        os.write(1, b"pybullet build time: today\n")
+    out, err = capfd.readouterr()
+    assert out == "" and err == "pybullet build time: today\n"
+
+
+def test_bench_text_output_of_one_section(capfd):
+    assert bench.main(["--quick", "--only", " noisy_camera,"]) == 0
+    lines = capfd.readouterr().out.splitlines()
+    assert lines and all(line.startswith("noisy_camera.") for line in lines)
+    assert any(
+        line.split()[0] == "noisy_camera.chain_yuv_fps" and float(line.split()[1].replace(",", "")) > 0
+        for line in lines
+    )
 
 
 def test_bench_rejects_unknown_section(capsys):

@@ -12,12 +12,6 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from visrl.flight import flightlog as fl
 
-REAL = {p.name: p for p in fl.real_log_paths()}
-TLOG = "dronekit_flight_replay_flight.tlog"
-DFTEXT = "safe_rtl_viz_iris_2015-10-11_19-59-09.log"
-needs_tlog = pytest.mark.skipif(TLOG not in REAL, reason="../shared/data/flightlogs absent")
-needs_dftext = pytest.mark.skipif(DFTEXT not in REAL, reason="../shared/data/flightlogs absent")
-
 
 def _flight(rng: np.random.Generator, n_episodes: int = 3):
     """Random telemetry at 2 Hz and agent records; returns (telemetry frame, steps frame, episodes)."""
@@ -273,46 +267,6 @@ def test_binary_dataflash(tmp_path):
     cut = tmp_path / "cut.bin"
     cut.write_bytes(path.read_bytes()[:-20])
     assert 0 < len(fl.read_log(cut).trajectory()) <= 10
-
-
-# -- the real third-party logs -------------------------------------------------------------------
-
-
-@needs_tlog
-def test_real_tlog_with_corrupt_packets():  # real logs: ../shared, or VISRL_REAL_LOG_DIR
-    log = fl.read_log(REAL[TLOG])
-    assert log.stats.format == "tlog"
-    assert log.stats.bad_data == 1314  # README: 1,314 BAD_DATA packets from radio noise
-    assert log.stats.n_messages + log.stats.bad_data == 76_791
-    traj = log.trajectory()
-    assert len(traj) == 1161  # LOCAL_POSITION_NED count
-    assert traj[["x", "y", "z", "roll", "pitch", "yaw"]].notna().all().all()
-    assert (traj.yaw.abs() <= np.pi).all()
-    assert -20 < traj.z.min() < -5  # flown up to about 13 m
-    with pytest.raises(fl.FlightLogError, match="no agent records"):
-        log.steps()
-
-
-@needs_dftext
-def test_real_text_dataflash():
-    log = fl.read_log(REAL[DFTEXT])
-    assert log.stats.format == "dataflash-text"
-    traj = log.trajectory()
-    assert len(traj) == 652  # EKF1 rows
-    span = traj.time.iloc[-1] - traj.time.iloc[0]
-    assert 60 < span < 75  # README: ATT over 67.7 s (TimeUS clock, not the stretched timestamps)
-    assert traj.z.min() > -7  # at most 5.6 m up
-    assert (traj.yaw.abs() <= np.pi).all()
-    modes = log.messages("MODE")
-    assert {"AltHold", "Loiter"} <= set(modes.Mode)
-
-
-@needs_tlog
-def test_truncated_real_tlog(tmp_path):
-    cut = tmp_path / "cut.tlog"
-    cut.write_bytes(REAL[TLOG].read_bytes()[:1_500_001])
-    log = fl.read_log(cut)
-    assert 0 < len(log.trajectory()) < 1161
 
 
 # -- older-firmware DataFlash logs, written by tests/fixtures/flightlogs.py ----------------------

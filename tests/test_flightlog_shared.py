@@ -9,6 +9,7 @@ rows, and what the pooled calibration makes of it; see tests/test_calibration.py
 from __future__ import annotations
 
 import csv
+import functools
 import re
 import struct
 import warnings
@@ -26,8 +27,21 @@ from visrl.flight import plausibility as pl
 EXPECTED = list(csv.DictReader(open(Path(__file__).parent / "fixtures" / "shared_flightlogs.csv", newline="")))
 SHARED = fl.real_log_dir()
 needs_shared = pytest.mark.skipif(not SHARED.is_dir(), reason="../shared/data/flightlogs absent")
-# what positions and the trajectory need (fewer types read faster; the vehicle types are always kept)
-TYPES = set(fl.POSITION_SOURCES) | {"CTUN", "ATTITUDE", "ATT", "vehicle_attitude"}
+# what positions, the trajectory, the modes and agent steps need (fewer types read faster; the vehicle
+# types are always kept)
+TYPES = set(fl.POSITION_SOURCES) | {"CTUN", "ATTITUDE", "ATT", "vehicle_attitude", "MODE"}
+TYPES |= {"NAMED_VALUE_INT", "NAMED_VALUE_FLOAT"}
+#: no wall-clock budget for these undamaged logs: on a loaded machine the default one (60 s + 20 s per MB)
+#: cut the 2.7 MB tlog short; they cannot loop (the damage sweep, tests/test_flightlog_damage.py, tests it)
+NO_BUDGET_S = 1e6
+TLOG = "dronekit_flight_replay_flight.tlog"
+DFTEXT = "safe_rtl_viz_iris_2015-10-11_19-59-09.log"
+
+
+@functools.cache
+def _read(name: str) -> fl.FlightLog:
+    """Each shared log read once per test process (the tests only read the log they are given)."""
+    return fl.read_log(SHARED / name, types=TYPES, time_budget_s=NO_BUDGET_S)
 
 
 def _step_bound_ok(pos, vehicle: str) -> bool:
@@ -59,7 +73,7 @@ def test_shared_log_reads_or_is_refused_with_a_reason(row):
     path = SHARED / row["file"]
     if not path.is_file():
         pytest.skip(f"{row['file']} absent")
-    log = fl.read_log(path, types=TYPES)
+    log = _read(row["file"])
     assert log.stats.format == row["format"]
     assert row["vehicle"] in pl.VEHICLE_CLASSES and log.vehicle()[0] == row["vehicle"], log.vehicle()
     if row["reads"] == "no":
@@ -77,6 +91,43 @@ def test_shared_log_reads_or_is_refused_with_a_reason(row):
     assert np.isfinite(traj["yaw"]).mean() > 0.9  # the attitude is matched to the positions
     assert _range_ok(traj) and _step_bound_ok(traj, row["vehicle"])
     assert traj.attrs.get("implausible", 0) == 0 or sum(log.stats.implausible.values()) > 0
+
+
+@needs_shared
+def test_real_tlog_with_corrupt_packets():
+    log = _read(TLOG)
+    assert log.stats.format == "tlog" and log.stats.truncated is None
+    assert log.stats.bad_data == 1314  # README: 1,314 BAD_DATA packets from radio noise
+    assert log.stats.n_messages + log.stats.bad_data == 76_791
+    traj = log.trajectory()
+    assert len(traj) == 1161  # LOCAL_POSITION_NED count
+    assert traj[["x", "y", "z", "roll", "pitch", "yaw"]].notna().all().all()
+    assert (traj.yaw.abs() <= np.pi).all()
+    assert -20 < traj.z.min() < -5  # flown up to about 13 m
+    with pytest.raises(fl.FlightLogError, match="no agent records"):
+        log.steps()
+
+
+@needs_shared
+def test_real_text_dataflash():
+    log = _read(DFTEXT)
+    assert log.stats.format == "dataflash-text"
+    traj = log.trajectory()
+    assert len(traj) == 652  # EKF1 rows
+    span = traj.time.iloc[-1] - traj.time.iloc[0]
+    assert 60 < span < 75  # README: ATT over 67.7 s (TimeUS clock, not the stretched timestamps)
+    assert traj.z.min() > -7  # at most 5.6 m up
+    assert (traj.yaw.abs() <= np.pi).all()
+    modes = log.messages("MODE")
+    assert {"AltHold", "Loiter"} <= set(modes.Mode)
+
+
+@needs_shared
+def test_truncated_real_tlog(tmp_path):
+    cut = tmp_path / "cut.tlog"
+    cut.write_bytes((SHARED / TLOG).read_bytes()[:400_001])  # ends inside a record
+    log = fl.read_log(cut, time_budget_s=NO_BUDGET_S)
+    assert 0 < len(log.trajectory()) < 1161
 
 
 def test_ulog_magic_names_the_format(tmp_path):
