@@ -397,8 +397,7 @@ def run_batch(
         shutil.rmtree(out / "figures", ignore_errors=True)
     git, env = git_state(), environment_record()
     atomic_write(out / "versions.json", json.dumps({**env, **git, "written": _now()}, indent=2) + "\n")
-    rows, entries = [], {}
-    summary = None
+    rows, summary = [], None
     # a full run's times: this folder's, else the reference run's
     seconds = recorded_seconds(*([] if quick else [Path(output_dir) / "full"]), out)
     order = longest_first(books, seconds) if jobs > 1 else list(books)
@@ -407,17 +406,15 @@ def run_batch(
     def finished(book, row):
         nonlocal summary
         rows.append(row)
-        entries[book.stem] = manifest_entry(row, params_of[book], declared[book], git, env)
         summary = merge_summary(out / "summary.csv", rows)  # after each notebook: an interrupt keeps them
-        merge_manifest(out / "manifest.json", {book.stem: entries[book.stem]}, quick)
+        entry = manifest_entry(row, params_of[book], declared[book], git, env)
+        merge_manifest(out / "manifest.json", {book.stem: entry}, quick)
         shown.finished(book.stem, row["result"] == "ok", row["seconds"], row["error"])
 
     mode = "quick" if quick else "full"
     print(f"{len(order)} notebooks ({mode} mode), {jobs} at a time{', longest first' if jobs > 1 else ''}", flush=True)
     if all(b.stem in seconds for b in order):
-        print(
-            f"  about {planned_wall([seconds[b.stem] for b in order], jobs):.0f} s by the last run's times", flush=True
-        )
+        print(f"  {planned_wall([seconds[b.stem] for b in order], jobs):.0f} s by the last times", flush=True)
     for book in order:
         if params_of[book]:
             print(f"  {book.stem}: {params_of[book]}", flush=True)
@@ -442,8 +439,8 @@ def run_batch(
         return 130
     wall = time.perf_counter() - start
     rows.sort(key=lambda r: r["notebook"])
-    mine = pd.DataFrame([{k: v for k, v in r.items() if not k.startswith("_")} for r in rows])
-    print("\nSummary\n" + mine.drop(columns=["error", "not_reproduced_names", "finished"]).to_string(index=False))
+    mine = summary[summary.notebook.isin([r["notebook"] for r in rows])].drop(columns=["error", "finished"])
+    print("\nSummary\n" + mine.drop(columns="not_reproduced_names").to_string(index=False))
     print(f"\n{len(rows)} notebooks in {wall:.0f} s wall time ({jobs} at a time)")
     for row in rows:
         if row["not_reproduced_names"]:
