@@ -276,12 +276,11 @@ def manifest_entry(row: dict, params: dict, defaults: dict, git: dict, env: dict
     }
 
 
-def merge_manifest(path: Path, entries: dict, quick: bool) -> dict:
+def merge_manifest(path: Path, entries: dict, quick: bool) -> None:
     books = read_json(path).get("notebooks", {})
     books = {**(books if isinstance(books, dict) else {}), **entries}
     manifest = {"mode": "quick" if quick else "full", "updated": _now(), "notebooks": dict(sorted(books.items()))}
     atomic_write(path, json.dumps(manifest, indent=2, default=str) + "\n")
-    return manifest
 
 
 @dataclass(frozen=True)
