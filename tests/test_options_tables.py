@@ -4,8 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from visrl.analysis.blocks import final_block
 from visrl.analysis.options import (
-    final_block_episodes,
     greedy_action_shares,
     greedy_actions,
     outlier_shares,
@@ -51,13 +51,11 @@ def test_final_block_and_tukey_outliers():
             "success": True,
         }
     )
-    final = final_block_episodes(frame, fraction=0.2)
+    final = final_block(frame, by=["task", "condition"])
     assert sorted(final.episode.unique()) == [8, 9] and len(final) == 4
     table = outlier_table(final).set_index("actions")
     assert table.loc["extended", "n_outliers"] == 1 and table.loc["primitive", "n_outliers"] == 0
     assert table.loc["extended", "max"] == 400
-    with pytest.raises(ValueError, match="frame must have the columns"):
-        final_block_episodes(frame.drop(columns="condition"))
 
 
 def test_outlier_shares_per_run_with_an_interval():

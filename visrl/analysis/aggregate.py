@@ -15,9 +15,9 @@ import numpy as np
 import pandas as pd
 from scipy import stats as _st
 
-from visrl.core.seeding import make_rng
+from visrl.core.seeding import child_seed, make_rng
 from visrl.core.stats import bootstrap_interval
-from visrl.core.validation import check_int, check_range
+from visrl.core.validation import check_int
 
 
 def iqm(values, axis: int = -1) -> np.ndarray:
@@ -40,14 +40,12 @@ def stratified_bootstrap(
     strata,
     statistic,
     n_resamples: int = 2000,
-    level: float = 0.95,
     seed_seq: np.random.SeedSequence | None = None,
 ) -> tuple[float, float, float]:
-    """(estimate, lower, upper): percentile interval of ``statistic(values)`` with the runs resampled
+    """(estimate, lower, upper): 95% percentile interval of ``statistic(values)`` with the runs resampled
     within each stratum: ``scipy.stats.bootstrap`` with one sample per stratum (unpaired samples are
     resampled independently), ``statistic`` seeing them concatenated again."""
     check_int("n_resamples", n_resamples, min_value=1)
-    check_range("level", level, 0.0, 1.0, lo_open=True, hi_open=True)
     v = np.asarray(values, dtype=float)
     strata = np.asarray(strata)
     if v.shape != strata.shape or v.ndim != 1:
@@ -60,7 +58,7 @@ def stratified_bootstrap(
     def pooled(*xs, axis=-1):
         return statistic(np.concatenate(xs, axis=axis), axis=axis)
 
-    return (est, *bootstrap_interval(samples, pooled, level=level, n_resamples=n_resamples, seed_seq=seed_seq))
+    return (est, *bootstrap_interval(samples, pooled, n_resamples=n_resamples, seed_seq=seed_seq))
 
 
 def _groups(final: pd.DataFrame, value: str, by: list, extra: list, seed_seq):
@@ -70,14 +68,8 @@ def _groups(final: pd.DataFrame, value: str, by: list, extra: list, seed_seq):
     if missing:
         raise ValueError(f"final must have the columns {missing} (one row per run, e.g. from final_performance)")
     root = seed_seq if seed_seq is not None else np.random.SeedSequence(0)
-    return [
-        (
-            key if isinstance(key, tuple) else (key,),
-            g,
-            np.random.SeedSequence(root.entropy, spawn_key=(*root.spawn_key, gi)),
-        )
-        for gi, (key, g) in enumerate(final.groupby(by, sort=False))
-    ]
+    groups = enumerate(final.groupby(by, sort=False))
+    return [(key if isinstance(key, tuple) else (key,), g, child_seed(root, gi)) for gi, (key, g) in groups]
 
 
 def iqm_table(
@@ -86,10 +78,9 @@ def iqm_table(
     by: Sequence[str] = ("condition",),
     strata: Sequence[str] = (),
     n_resamples: int = 2000,
-    level: float = 0.95,
     seed_seq: np.random.SeedSequence | None = None,
 ) -> pd.DataFrame:
-    """Per ``by`` group: IQM of ``value`` over its runs with a stratified bootstrap interval (strata:
+    """Per ``by`` group: IQM of ``value`` over its runs with a 95% stratified bootstrap interval (strata:
     the ``strata`` columns, e.g. ``["task"]`` when a group pools tasks; none: a plain bootstrap)."""
     by, strata = list(by), list(strata)
     rows = []
@@ -97,7 +88,7 @@ def iqm_table(
         v = g[value].to_numpy(dtype=float)
         s = g[strata].astype(str).agg("|".join, axis=1).to_numpy() if strata else np.zeros(len(g))
         ok = np.isfinite(v)
-        m, lo, hi = stratified_bootstrap(v[ok], s[ok], iqm, n_resamples, level, ss)
+        m, lo, hi = stratified_bootstrap(v[ok], s[ok], iqm, n_resamples, ss)
         rows.append((*key, m, lo, hi, float(v[ok].mean()) if ok.any() else np.nan, int(ok.sum())))
     return pd.DataFrame(rows, columns=by + ["iqm", "lo", "hi", "mean", "n_runs"])
 
@@ -108,12 +99,11 @@ def performance_profiles(
     by: Sequence[str] = ("condition",),
     taus=None,
     n_resamples: int = 2000,
-    level: float = 0.95,
     seed_seq: np.random.SeedSequence | None = None,
 ) -> pd.DataFrame:
     """Performance profiles for a lower-is-better score: per ``by`` group and threshold ``tau``
     (default 50 points spanning all values), the fraction of runs with ``value <= tau``, with a
-    percentile bootstrap band over runs (the run indicators resampled for all taus at once)."""
+    95% percentile bootstrap band over runs (the run indicators resampled for all taus at once)."""
     by = list(by)
     groups = _groups(final, value, by, [], seed_seq)
     all_v = final[value].to_numpy(dtype=float)
@@ -131,7 +121,7 @@ def performance_profiles(
         frac = below.mean(axis=0)
         lo = hi = np.full(taus.size, np.nan)
         if v.size >= 2:
-            kw = dict(n_resamples=n_resamples, confidence_level=level, method="percentile", rng=make_rng(ss))
+            kw = dict(n_resamples=n_resamples, confidence_level=0.95, method="percentile", rng=make_rng(ss))
             ci = _st.bootstrap((below,), np.mean, axis=0, vectorized=True, **kw).confidence_interval
             # a constant column (every run below or above tau) has a degenerate band: the value itself
             lo, hi = np.where(np.isnan(ci.low), frac, ci.low), np.where(np.isnan(ci.high), frac, ci.high)

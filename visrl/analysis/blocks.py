@@ -15,10 +15,9 @@ Conventions
   average the runs' block means ("grouped run means", thesis ch. 2) and take a 95% t
   interval over runs (:func:`visrl.core.stats.mean_ci`): runs are the independent units.
 - **Final block**: per condition (the ``by`` columns), the last ``block`` episodes, or by
-  default the last ``fraction`` = 1/5 of the condition's episodes, ``floor(n * fraction)``
-  and at least 1 (the fully greedy block of the thesis' schedules: the last 60 of 300
-  episodes with one goal, the last 100 of 500 with two). ``n`` is the condition's largest
-  episode number + 1.
+  default the last fifth of the condition's episodes, ``n // 5`` and at least 1 (the fully
+  greedy block of the thesis' schedules: the last 60 of 300 episodes with one goal, the last
+  100 of 500 with two). ``n`` is the condition's largest episode number + 1.
 """
 
 from __future__ import annotations
@@ -29,10 +28,10 @@ import numpy as np
 import pandas as pd
 
 from visrl.core.stats import mean_ci
-from visrl.core.validation import check_int, check_range
+from visrl.core.validation import check_int
 
-#: share of a condition's episodes that forms its final (fully greedy) block by default
-FINAL_FRACTION = 0.2
+#: the final (fully greedy) block is the last 1/FINAL_PARTS of a condition's episodes by default
+FINAL_PARTS = 5
 
 
 def _cols(value) -> list[str]:
@@ -66,18 +65,12 @@ def block_means(
     out = out.reset_index()
     if complete:
         out = out[out["n_in_block"] == block]
-    out = out.sort_values(by + ["run", "block"], kind="stable", key=_appearance_key(out, by + ["run"]))
+
+    def appearance(col: pd.Series) -> pd.Series:  # groups and runs by first appearance, blocks by number
+        return col.map({v: i for i, v in enumerate(pd.unique(col))}) if col.name in by + ["run"] else col
+
+    out = out.sort_values(by + ["run", "block"], kind="stable", key=appearance)
     return out.drop(columns="n_in_block").reset_index(drop=True)[by + ["run", "block", "episode"] + values]
-
-
-def _appearance_key(df: pd.DataFrame, keys: Sequence[str]):
-
-    def key(col: pd.Series) -> pd.Series:
-        if col.name in keys:
-            return col.map({v: i for i, v in enumerate(pd.unique(col))})
-        return col
-
-    return key
 
 
 def block_curves(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] = ()) -> pd.DataFrame:
@@ -87,22 +80,18 @@ def block_curves(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] 
     return summarize_runs(bm, value, list(by) + ["block", "episode"])
 
 
-def final_block_size(n_episodes: int, block: int | None = None, fraction: float = FINAL_FRACTION) -> int:
+def final_block_size(n_episodes: int, block: int | None = None) -> int:
     check_int("n_episodes", n_episodes, min_value=1)
-    return int(_final_sizes(np.asarray(n_episodes), block, fraction))
+    return int(_final_sizes(np.asarray(n_episodes), block))
 
 
-def _final_sizes(n_episodes: np.ndarray, block: int | None, fraction: float) -> np.ndarray:
+def _final_sizes(n_episodes: np.ndarray, block: int | None) -> np.ndarray:
     if block is not None:
         return np.full(n_episodes.shape, check_int("block", block, min_value=1))
-    check_range("fraction", fraction, 0.0, 1.0, lo_open=True)
-    # rounded first: 35 * 0.2 is 7.000000000000001 in floating point, and its floor must be 7
-    return np.maximum(1, np.floor(np.round(n_episodes * fraction, 9)).astype(np.int64))
+    return np.maximum(1, n_episodes // FINAL_PARTS)
 
 
-def final_block(
-    frame: pd.DataFrame, block: int | None = None, fraction: float = FINAL_FRACTION, by: Sequence[str] = ()
-) -> pd.DataFrame:
+def final_block(frame: pd.DataFrame, block: int | None = None, by: Sequence[str] = ()) -> pd.DataFrame:
     """The rows of each ``by`` group's final block (see the module docstring), in frame order;
     ``by=["run"]`` takes each run's own last episodes."""
     by = list(by)
@@ -111,20 +100,14 @@ def final_block(
     n_ep = (
         frame.groupby(by, sort=False)["episode"].transform("max").to_numpy() if by else np.full(len(frame), ep.max())
     ) + 1
-    return frame[ep >= n_ep - _final_sizes(n_ep, block, fraction)]
+    return frame[ep >= n_ep - _final_sizes(n_ep, block)]
 
 
-def final_means(
-    frame: pd.DataFrame,
-    value="steps",
-    block: int | None = None,
-    fraction: float = FINAL_FRACTION,
-    by: Sequence[str] = (),
-) -> pd.DataFrame:
+def final_means(frame: pd.DataFrame, value="steps", block: int | None = None, by: Sequence[str] = ()) -> pd.DataFrame:
     """Each run's mean of ``value`` over its condition's final block."""
     values, by = _cols(value), list(by)
     _check(frame, by + ["run"] + values)
-    last = final_block(frame, block, fraction, by)
+    last = final_block(frame, block, by)
     return last.groupby(by + ["run"], sort=False)[values].mean().reset_index()
 
 

@@ -21,7 +21,7 @@ import pandas as pd
 
 from visrl.analysis import blocks, cluster
 from visrl.analysis import cache as result_cache
-from visrl.core.validation import check_bool, check_int
+from visrl.core.validation import check_bool
 from visrl.room.engine import RoomCondition, RoomTrainResult, check_room_conditions, clear_counts_caches, train
 
 METRICS = ("steps", "sum_abs_dq", "return", "n_states", "success")
@@ -149,8 +149,6 @@ def final_performance(df: pd.DataFrame, block: int | None = None, metric: str = 
     """Each run's mean ``metric`` over its last ``block`` episodes (default: the last fifth, the fully
     greedy part of the schedules of docs/method.md §6.2)."""
     cond = _condition_cols(df)
-    if block is not None:
-        check_int("block", block, min_value=1)
     out = blocks.final_means(df, metric, block=block, by=cond)
     return out.sort_values(cond + ["run"], kind="stable").reset_index(drop=True)[cond + ["run", metric]]
 
@@ -158,21 +156,6 @@ def final_performance(df: pd.DataFrame, block: int | None = None, metric: str = 
 def total_training_steps(df: pd.DataFrame) -> pd.DataFrame:
     cond = _condition_cols(df)
     return df.groupby(cond + ["run"], sort=True)["steps"].sum().reset_index(name="total_steps")
-
-
-def trajectory_actions(trajectories: pd.DataFrame, condition: int, episode: int | None = None) -> np.ndarray:
-    """Recorded actions of one condition (one ``episode``, default all), one row per (run, episode)
-    in that order, padded with -1; the start row (step 0) is dropped."""
-    t = trajectories[(trajectories["condition"] == condition) & (trajectories["step"] > 0)]
-    if episode is not None:
-        t = t[t["episode"] == episode]
-    if t.empty:
-        raise ValueError(f"no recorded steps for condition={condition}, episode={episode}")
-    groups = [g.sort_values("step")["action"].to_numpy() for _, g in t.groupby(["run", "episode"], sort=True)]
-    out = np.full((len(groups), max(len(g) for g in groups)), -1, dtype=np.int64)
-    for i, g in enumerate(groups):
-        out[i, : len(g)] = g
-    return out
 
 
 #: the ``dask.*`` bench workload: (runs, episodes) of two goals, random starts, extended actions

@@ -44,12 +44,8 @@ def blind_map_data(
     task = get_task(task)
     check_range("spacing", spacing, 0.01, 1.0)
     headings = check_headings(np.asarray(headings))
-    xmin = min(r[0] for r in task.flight_area)
-    xmax = max(r[1] for r in task.flight_area)
-    ymin = min(r[2] for r in task.flight_area)
-    ymax = max(r[3] for r in task.flight_area)
-    xs = np.arange(xmin, xmax + 1e-9, spacing)
-    ys = np.arange(ymin, ymax + 1e-9, spacing)
+    xs = np.arange(task.area[:, 0].min(), task.area[:, 1].max() + 1e-9, spacing)  # rows: xmin, xmax, ymin, ymax
+    ys = np.arange(task.area[:, 2].min(), task.area[:, 3].max() + 1e-9, spacing)
     gx, gy = np.meshgrid(xs, ys)
     ok = in_flight_area(task, gx, gy) & inside_room(task, gx, gy, margin=1e-3)
     cam = make_camera("raycast", task, width, height, fov_deg)
@@ -75,18 +71,6 @@ def blind_fraction_table(
         for h, ins, bl in [*zip(headings, inside, blind), (-1, inside, blind)]:  # -1: all headings together
             rows.append({"task": t, "heading": int(h), "n_poses": int(ins.sum()), "nothing_seen": bl.sum() / ins.sum()})
     return pd.DataFrame(rows)
-
-
-def final_block_episodes(frame: pd.DataFrame, fraction: float = 0.2) -> pd.DataFrame:
-    """The episodes of each (task, condition)'s final block (:func:`visrl.analysis.blocks.final_block`):
-    frames of several ``run_conditions`` calls, whose condition numbers restart at 0, can be concatenated."""
-    check_range("fraction", fraction, 0.0, 1.0, lo_open=True)
-    need = {"task", "condition", "episode", "steps"}
-    if not need <= set(frame.columns):
-        raise ValueError(
-            f"frame must have the columns {sorted(need)} (a frame from visrl.analysis.experiments.run_conditions)"
-        )
-    return blocks.final_block(frame, fraction=fraction, by=["task", "condition"]).copy()
 
 
 def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) -> pd.DataFrame:

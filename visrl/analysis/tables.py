@@ -52,7 +52,6 @@ def side_by_side(
     measure: str,
     rule: str,
     *,
-    value: str | None = None,
     table_id: str | None = None,
     title: str | None = None,
     thesis: pd.DataFrame | None = None,
@@ -60,14 +59,13 @@ def side_by_side(
     """The thesis' values of ``where`` / ``measure`` next to visrl's, with a verdict per row.
 
     ``measured_runs``: one row per run with ``task``, the condition columns the published rows use
-    (compared as strings) and ``value`` (default: the column ``measure``, else ``"value"``); ``rule``:
+    (compared as strings) and the column ``measure`` (else ``"value"``); ``rule``:
     see the module docstring, declared before the numbers. Returns ``(frame, table)``: the display
     frame and the dict for ``Findings.compare``."""
     kind, tol = parse_rule(rule)
     if not isinstance(measured_runs, pd.DataFrame):
         raise ValueError(f"measured_runs must be a DataFrame with one row per run; got {type(measured_runs).__name__}")
-    if value is None:
-        value = measure if measure in measured_runs.columns else "value"
+    value = measure if measure in measured_runs.columns else "value"
     if value not in measured_runs.columns or "task" not in measured_runs.columns:
         raise ValueError(f"measured_runs must have the columns 'task' and {value!r}; has {list(measured_runs.columns)}")
     thesis = published(where=where) if thesis is None else thesis
@@ -163,16 +161,11 @@ def _rank_verdicts(rows: list[dict]) -> None:
 
 
 def narrow(
-    df: pd.DataFrame,
-    columns: Sequence[str] | None = None,
-    decimals: int | Mapping[str, int] = 2,
-    rename: Mapping[str, str] | None = None,
+    df: pd.DataFrame, columns: Sequence[str] | None = None, decimals: int | Mapping[str, int] = 2
 ) -> pd.DataFrame:
     """A copy of ``df`` to show: ``columns``, floats rounded (``decimals``: one number or per column),
     paths as their file names; every cell whole (wide frames print in blocks of columns)."""
     out = df.copy() if columns is None else df[list(columns)].copy()
-    if rename:
-        out = out.rename(columns=dict(rename))
     for c in out.columns:
         if out[c].map(lambda v: isinstance(v, os.PathLike)).any():
             out[c] = out[c].map(lambda v: os.path.basename(os.fspath(v)) if isinstance(v, os.PathLike) else v)

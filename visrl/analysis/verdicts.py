@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from scipy import stats as scipy_stats
 
-from visrl.core.seeding import make_rng
+from visrl.core.seeding import child_seed, make_rng
 from visrl.core.stats import (
     bootstrap_ci,
     bootstrap_interval,
@@ -72,7 +72,7 @@ def _n_text(ns: Sequence[int]) -> str:
     return f"(n = {', '.join(map(str, ns))})"
 
 
-def _by_sign(alpha: float, sign: int, want: int, tie: bool = False) -> Callable[[float | None], str]:
+def by_sign(alpha: float, sign: int, want: int, tie: bool = False) -> Callable[[float | None], str]:
     """The verdict of a signed test: with the corrected p below alpha, the sign decides (a tie refutes)."""
 
     def decide(p_adj):
@@ -231,7 +231,7 @@ class Difference:
         return Outcome(
             name,
             text,
-            _by_sign(alpha, int(np.sign(d)), 1 if self.direction == "greater" else -1),
+            by_sign(alpha, int(np.sign(d)), 1 if self.direction == "greater" else -1),
             p_value=p,
             p_floor=floor,
             runs_needed=runs_needed_for_effect(d, sd, alpha, paired=self.paired or np.ndim(b) == 0),
@@ -370,7 +370,7 @@ class RankOrder:
                 self.test,
                 labels=(g1, g2),
                 n_permutations=self.n_permutations,
-                seed=_child_seed(self.seed, k),
+                seed=child_seed(_seed_seq(self.seed), k),
             )
             for k, (g1, g2) in enumerate(itertools.pairwise(order))
         }
@@ -385,11 +385,6 @@ def _bootstrap(data: tuple, statistic, paired: bool, n_boot: int, alpha: float, 
     return bootstrap_interval(
         data, statistic, level=1 - alpha, n_resamples=n_boot, seed_seq=_seed_seq(seed), paired=paired
     )
-
-
-def _child_seed(seed, k: int) -> np.random.SeedSequence:
-    ss = _seed_seq(seed)
-    return np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (k,))
 
 
 @dataclass
@@ -535,7 +530,7 @@ class MedianDifference:
             tie = -m <= lo and hi <= m
             text += f"; tie if the interval lies within +-{fmt_value(m)} ({self.why.strip()}){': a tie' if tie else ''}"
         sign = int(np.sign(shift if shift != 0 else hl))
-        decide = _by_sign(alpha, sign, 1 if self.direction == "greater" else -1, tie)
+        decide = by_sign(alpha, sign, 1 if self.direction == "greater" else -1, tie)
         return Outcome(name, text, decide, p_value=p, margin=self.tie_margin)
 
 
@@ -565,5 +560,5 @@ class Proportion:
         ci = r.proportion_ci(1 - alpha, method="exact")
         share = k / n
         text = f"{self.label} {k}/{n} = {_ci_text(share, ci.low, ci.high)} (Clopper-Pearson) vs {fmt_value(p0)}"
-        decide = _by_sign(alpha, int(np.sign(share - p0)), 1 if self.direction == "greater" else -1)
+        decide = by_sign(alpha, int(np.sign(share - p0)), 1 if self.direction == "greater" else -1)
         return Outcome("binomial test", text, decide, p_value=float(r.pvalue), margin=p0)

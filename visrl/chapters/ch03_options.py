@@ -12,7 +12,7 @@ from scipy import stats as scipy_stats
 
 from visrl.analysis.claims import Difference, NotTested, Outcome
 from visrl.analysis.thesis import published
-from visrl.analysis.verdicts import _by_sign  # the signed tests' verdict rule, shared rather than copied
+from visrl.analysis.verdicts import by_sign
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode
 
 TASKS = ("one_goal", "two_goal")
@@ -177,5 +177,5 @@ class Trend:
         lx, ly = self.labels
         med = ", ".join(f"{v:g}: {np.median(y[x == v]):,.0f}" for v in np.unique(x))
         text = f"median {ly} by {lx}: {med}; Kendall's tau {tau:+.2f} (n = {x.size} runs)"
-        decide = _by_sign(alpha, int(np.sign(tau)), -1 if self.direction == "decreasing" else 1)
+        decide = by_sign(alpha, int(np.sign(tau)), -1 if self.direction == "decreasing" else 1)
         return Outcome("Kendall's tau-b (trend)", text, decide, p_value=p)
