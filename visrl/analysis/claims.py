@@ -134,13 +134,11 @@ def by_kind(claims: list[dict]) -> list[tuple[str, list[dict]]]:
     return [(k, items) for k in KINDS if (items := [c for c in claims if c["kind"] == k])]
 
 
-def evidence_lines(text: str, width: int = PRINT_WIDTH, indent: str = "    ") -> list[str]:
+def evidence_lines(text: str, width: int = PRINT_WIDTH) -> list[str]:
     out = []
     for part in (p.strip() for p in str(text).split("; ")):
         if part:
-            out += textwrap.wrap(
-                part, width=width, initial_indent=indent, subsequent_indent=indent + "  ", break_long_words=False
-            )
+            out += textwrap.wrap(part, width, initial_indent="    ", subsequent_indent="      ", break_long_words=False)
     return out
 
 

@@ -65,21 +65,15 @@ def run_conditions(
     n_runs: int,
     seed: int = 0,
     *,
-    camera: str = "raycast",
-    width: int = 800,
-    height: int = 600,
-    fov_deg: float = 90.0,
-    return_q: bool = False,
-    snapshot_episodes=(),
-    record_runs=(),
-    record_episodes=(),
     cache: bool = False,
     results_dir: str | Path | None = None,
     client=None,
     chunk_runs: int | None = None,
+    **train_kw,
 ) -> ExperimentResult:
-    """Train every condition with ``n_runs`` seeded runs (:func:`visrl.room.engine.train` checks every
-    training argument); the frame has one row per (condition, run, episode).
+    """Train every condition with ``n_runs`` seeded runs; ``train_kw`` (camera, width, height, return_q,
+    snapshot_episodes, ...) go to :func:`visrl.room.engine.train`, which checks every training argument.
+    The frame has one row per (condition, run, episode).
 
     Run ``i`` of a condition is the same run in any sweep that holds it with the same seed. With a
     client (None: the environment's) or ``chunk_runs`` the sweep is cut into chunks of ``run_ids`` and
@@ -87,9 +81,8 @@ def run_conditions(
     ``camera_calls`` (each process has its own memo) differ."""
     conditions = check_room_conditions(conditions)
     check_bool("cache", cache)
-    train_kw = dict(camera=camera, width=width, height=height, fov_deg=fov_deg, return_q=return_q)
-    recorded = dict(snapshot_episodes=snapshot_episodes, record_runs=record_runs, record_episodes=record_episodes)
-    train_kw |= {k: tuple(v) for k, v in recorded.items()}  # hashable, and the same cache key for a list
+    # sequences as tuples: hashable, and the same cache key for a list
+    train_kw = {k: tuple(v) if isinstance(v, list | range) else v for k, v in train_kw.items()}
     path = None
     if cache and result_cache.enabled():
         params = {"conditions": [asdict(c) for c in conditions], "n_runs": n_runs, "seed": seed, **train_kw}

@@ -136,13 +136,10 @@ def greedy_actions(q: np.ndarray, extended: bool) -> np.ndarray:
     return np.where(seen, greedy, -1)
 
 
-def greedy_action_shares(q: np.ndarray, extended: bool, states: Sequence[int] | None = None) -> pd.DataFrame:
-    """Per state (default: every state some run visited), the share of runs whose greedy action is
-    each action, or "unseen"."""
+def greedy_action_shares(q: np.ndarray, extended: bool) -> pd.DataFrame:
+    """Per state some run visited, the share of runs whose greedy action is each action, or "unseen"."""
     g = greedy_actions(q, extended)
-    if states is None:
-        states = np.flatnonzero(np.any(g >= 0, axis=0))
-    states = np.asarray(states, dtype=np.int64)
+    states = np.flatnonzero(np.any(g >= 0, axis=0))
     cols = g[:, states]  # (runs, states)
     return pd.DataFrame(
         {
@@ -175,14 +172,14 @@ def consistency_table(shares: pd.DataFrame, n_goals: int, min_seen_share: float 
     return {"n_states": len(keep), "modal_share": float(np.mean(modal)), "rule_share": float(np.mean(same / vis))}
 
 
-def sensitivity_table(per_run: pd.DataFrame, param: str, metric: str, level: float = 0.95) -> pd.DataFrame:
+def sensitivity_table(per_run: pd.DataFrame, param: str, metric: str) -> pd.DataFrame:
     """Mean, 95% t interval, sd and median of ``metric`` over runs for each value of ``param``."""
     for c in (param, metric):
         if c not in per_run.columns:
             raise ValueError(f"per_run must have a column {c!r}; has {list(per_run.columns)}")
     rows = []
     for v, x in per_run.groupby(param, sort=True)[metric]:
-        m, lo, hi = mean_ci(x.to_numpy(), level)
+        m, lo, hi = mean_ci(x.to_numpy())
         rows.append(
             {param: v, "n_runs": len(x), "mean": m, "lo": lo, "hi": hi, "sd": x.std(ddof=1), "median": x.median()}
         )
@@ -223,9 +220,7 @@ def ratio_interval(a, b, n_boot: int = 4999, seed=0, level: float = 0.95) -> tup
     return float(a.mean() / b.mean()), float(lo), float(hi)
 
 
-def option_factor_table(
-    total_steps: pd.DataFrame, bands: dict, thesis: dict, n_boot: int = 4999, seed=0, table_id: str = "option factors"
-) -> tuple[pd.DataFrame, dict]:
+def option_factor_table(total_steps: pd.DataFrame, bands: dict, thesis: dict, n_boot: int = 4999, seed=0):
     """The option factor (mean training steps without / with the option) per task beside the
     thesis' "about k", with a bootstrap interval over runs and the verdict of the declared band;
     ``(frame, table)`` as :func:`visrl.analysis.tables.side_by_side` returns."""
@@ -242,4 +237,4 @@ def option_factor_table(
         rows.append(row | {"band": [blo, bhi]})
     title = "Option factor: training steps without / with the option (random starts)"
     rule = "factor's 95% interval within the declared band [k/1.25, 1.25k]"
-    return comparison_frame(rows), comparison(table_id, title, rule, rows)
+    return comparison_frame(rows), comparison("option factors", title, rule, rows)
