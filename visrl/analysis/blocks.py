@@ -117,13 +117,7 @@ def run_means(frame: pd.DataFrame, value: str, by: Sequence[str] = ()) -> pd.Dat
 
 def summarize_runs(per_run: pd.DataFrame, value: str, by: Sequence[str]) -> pd.DataFrame:
     """Mean over runs with a 95% t interval per ``by`` group (columns mean, lo, hi, n_runs)."""
-    rows = []
     by = list(by)
-    if not by:
-        m, lo, hi = mean_ci(per_run[value])
-        return pd.DataFrame([(m, lo, hi, per_run["run"].nunique())], columns=["mean", "lo", "hi", "n_runs"])
-    for key, g in per_run.groupby(by, sort=False):
-        key = key if isinstance(key, tuple) else (key,)
-        m, lo, hi = mean_ci(g[value])
-        rows.append((*key, m, lo, hi, g["run"].nunique()))
+    groups = per_run.groupby(by, sort=False) if by else [((), per_run)]
+    rows = [(*(k if isinstance(k, tuple) else (k,)), *mean_ci(g[value]), g["run"].nunique()) for k, g in groups]
     return pd.DataFrame(rows, columns=by + ["mean", "lo", "hi", "n_runs"])

@@ -16,8 +16,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _requirement_names() -> list[str]:
-    """The declared dependencies (all extras), with extras that are distributions (dask[distributed])."""
+def package_versions() -> dict[str, str | None]:
+    """The installed version of every declared dependency (all extras), with extras that are
+    distributions (dask[distributed])."""
     specs: list[str] = []
     pyproject = ROOT / "pyproject.toml"
     if pyproject.exists():  # a source checkout: the declaration itself
@@ -35,7 +36,7 @@ def _requirement_names() -> list[str]:
             continue
         names.append(m.group(1))
         names += [e.strip() for e in (m.group(2) or "").split(",") if e.strip()]
-    return list(dict.fromkeys(names))
+    return installed_versions(dict.fromkeys(names))
 
 
 def installed_versions(names) -> dict[str, str | None]:
@@ -46,10 +47,6 @@ def installed_versions(names) -> dict[str, str | None]:
         except importlib.metadata.PackageNotFoundError:
             out[name] = None
     return out
-
-
-def package_versions() -> dict[str, str | None]:
-    return installed_versions(_requirement_names())
 
 
 def git_state(root: Path = ROOT) -> dict:

@@ -74,32 +74,28 @@ def blind_fraction_table(
 
 
 def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) -> pd.DataFrame:
-    """Outlier counts of the final-block episodes per ``by`` group. The threshold is Tukey's upper
-    fence, Q3 + 1.5 IQR, of all final-block episodes of the same task (pooled over the conditions
+    """Outlier counts of the final-block episodes per task and ``by`` group. The threshold is Tukey's
+    upper fence, Q3 + 1.5 IQR, of all final-block episodes of the same task (pooled over the conditions
     compared), so both action sets are judged by the same yardstick; ``n_step_limit`` counts the
     episodes that hit the step limit."""
-    by = list(by)
-    rows = []
-    for _task, gt in final.groupby("task", sort=False):
-        q1, q3 = np.percentile(gt["steps"], [25, 75])
-        fence = q3 + 1.5 * (q3 - q1)
-        for key, g in gt.groupby(by, sort=False):
-            key = key if isinstance(key, tuple) else (key,)
-            out = g["steps"] > fence
-            rows.append(
-                {
-                    **dict(zip(by, key)),
-                    "n_episodes": len(g),
-                    "median": float(g["steps"].median()),
-                    "mean": float(g["steps"].mean()),
-                    "max": int(g["steps"].max()),
-                    "fence": float(fence),
-                    "n_outliers": int(out.sum()),
-                    "outlier_share": float(out.mean()),
-                    "n_step_limit": int((~g["success"].astype(bool)).sum()),
-                }
-            )
-    return pd.DataFrame(rows)
+    steps = final.groupby("task", sort=False)["steps"]
+    q1, q3 = (steps.transform(lambda x, p=p: np.percentile(x, p)) for p in (25, 75))
+    f = final.assign(fence=q3 + 1.5 * (q3 - q1), limit=~final["success"].astype(bool))
+    f["outlier"] = f["steps"] > f["fence"]
+    return (
+        f.groupby(list(dict.fromkeys(["task", *by])), sort=False)
+        .agg(
+            n_episodes=("steps", "size"),
+            median=("steps", "median"),
+            mean=("steps", "mean"),
+            max=("steps", "max"),
+            fence=("fence", "first"),
+            n_outliers=("outlier", "sum"),
+            outlier_share=("outlier", "mean"),
+            n_step_limit=("limit", "sum"),
+        )
+        .reset_index()
+    )
 
 
 def outlier_shares(

@@ -29,21 +29,17 @@ EFFECTS = (
 
 
 def _per_run(study: pd.DataFrame, block: int) -> pd.DataFrame:
-    per_run = (
-        study.groupby(["variant", "run"], sort=False)
-        .agg(total=("steps", "sum"), flight_s=("flight_s", "sum"))
-        .reset_index()
-    )
-    last = final_block(study, block=block)
-    fin = last.groupby(["variant", "run"], sort=False)["steps"].mean().rename("final").reset_index()
-    return per_run.merge(fin, on=["variant", "run"])
+    keys = ["variant", "run"]
+    per_run = study.groupby(keys, sort=False).agg(total=("steps", "sum"), flight_s=("flight_s", "sum"))
+    fin = final_block(study, block=block).groupby(keys, sort=False)["steps"].mean().rename("final")
+    return per_run.join(fin, how="inner").reset_index()
 
 
-def offset_table(study: pd.DataFrame, reference: str = "simulation", block: int = 10) -> pd.DataFrame:
+def offset_table(study: pd.DataFrame, block: int = 10) -> pd.DataFrame:
     """Per variant: total training steps, final steps (last ``block`` episodes) and flight hours per
-    run (means over runs, 95% CIs) and the offset from ``reference`` paired by run."""
+    run (means over runs, 95% CIs) and the offset from the simulation paired by run."""
     per_run = _per_run(study, block)
-    ref = per_run[per_run.variant == reference].set_index("run")
+    ref = per_run[per_run.variant == "simulation"].set_index("run")
     rows = []
     for v, g in per_run.groupby("variant", sort=False):
         g = g.set_index("run")

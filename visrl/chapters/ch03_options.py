@@ -14,6 +14,7 @@ from visrl.analysis.claims import Difference, NotTested, Outcome
 from visrl.analysis.thesis import published
 from visrl.analysis.verdicts import by_sign
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode
+from visrl.core.validation import check_choice
 
 TASKS = ("one_goal", "two_goal")
 
@@ -167,8 +168,7 @@ class Trend:
     labels: tuple[str, str] = ("x", "y")
 
     def evaluate(self, alpha: float) -> Outcome:
-        if self.direction not in ("decreasing", "increasing"):
-            raise ValueError(f"direction must be 'decreasing' or 'increasing'; got {self.direction!r}")
+        check_choice("direction", self.direction, ("decreasing", "increasing"))
         x, y = np.asarray(self.x, dtype=float), np.asarray(self.y, dtype=float)
         if x.shape != y.shape or np.unique(x).size < 2:
             raise ValueError("x and y must be paired values (one per run) with at least two distinct x")
