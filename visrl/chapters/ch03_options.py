@@ -64,8 +64,6 @@ class Chapter03(NotebookParams):
     """None: (0.1, 0.3, 0.5, 0.9) in full mode, (0.1, 0.3) in quick mode (gamma stays 0.9)"""
     map_spacing: float | None = mode(full=0.1, quick=0.25, check=Real(0.01, 1.0))
     """None: 0.1 m in full mode, 0.25 m in quick mode (grid of the seeing-nothing maps)"""
-    n_permutations: int | None = mode(full=2000, quick=500, check=Int(min=1))
-    """None: 2000 in full mode, 500 in quick mode (permutation tests)"""
     cache: bool | None = mode(full=True, quick=False, check=Bool())
     """None: True in full mode (trained results stored under data/results/), False in quick mode"""
 
@@ -79,9 +77,6 @@ class Chapter03(NotebookParams):
 ABOUT_FACTOR = 1.25
 #: the thesis' "about 2.5x" / "about 1.5x" (published values, read through visrl.analysis.thesis)
 OPTION_FACTOR_WHERE, OPTION_FACTOR_MEASURE = "Table 1 text", "sum_of_steps_ratio_primitive_vs_extended"
-#: "the differences between values of gamma and of alpha are not significant": the thesis says so of
-#: its own design (one run per value, §6.1), where no test can be significant: true by construction,
-#: so "not tested"; the reason prints this study's differences (runs per value) to the thesis value.
 #: share of poses with nothing in view above which "the option's state is common"
 BLIND_SHARE_MIN = 0.40
 #: bootstrap resamples for the ratio intervals
@@ -121,8 +116,9 @@ def declared():
 
 
 def gamma_alpha_test(groups: dict, reference) -> NotTested:
-    """``gamma_alpha_not_significant`` (see the declaration above): not tested, with each value's
-    difference in training steps to the thesis value (Welch 95% interval over runs)."""
+    """``gamma_alpha_not_significant``: the thesis says so of its own design (one run per value, §6.1),
+    where no test can be significant: true by construction, so not tested, the reason giving each
+    value's difference in training steps to the thesis value (Welch 95% interval over runs)."""
     ref = np.asarray(reference, float)
     parts = []
     for k, v in groups.items():
