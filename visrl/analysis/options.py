@@ -13,7 +13,7 @@ import pandas as pd
 
 from visrl.analysis import blocks
 from visrl.analysis.tables import comparison, comparison_frame, comparison_row
-from visrl.analysis.verdicts import band_verdict
+from visrl.analysis.verdicts import as_seed_seq, band_verdict
 from visrl.core.seeding import make_rng
 from visrl.core.stats import finite_values, mean_ci
 from visrl.core.validation import check_range
@@ -206,8 +206,7 @@ def ratio_interval(a, b, n_boot: int = 4999, seed=0, level: float = 0.95) -> tup
     if a.size < 2 or b.size < 2:
         m = float(a.mean() / b.mean()) if a.size and b.size else float("nan")
         return m, float("nan"), float("nan")
-    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
-    rng = make_rng(ss)
+    rng = make_rng(as_seed_seq(seed))
     ia = rng.integers(0, a.size, size=(n_boot, a.size))
     ib = rng.integers(0, b.size, size=(n_boot, b.size))
     boot = a[ia].mean(axis=1) / b[ib].mean(axis=1)

@@ -40,7 +40,7 @@ POWER_REQUIRED = 0.8
 MIN_RUNS_BOOTSTRAP = 5
 
 
-def _seed_seq(seed) -> np.random.SeedSequence:
+def as_seed_seq(seed) -> np.random.SeedSequence:
     return seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
 
 
@@ -91,7 +91,9 @@ def positive_mean_ci(values, alpha: float = ALPHA, seed: int = 0) -> tuple[float
     v = finite_values(values)
     m, lo, hi = mean_ci(v, 1 - alpha)
     if v.size >= 2 and v.min() >= 0 and lo < 0 and v.std() > 0:
-        _, lo, hi = bootstrap_ci(v, np.mean, 1 - alpha, n_resamples=1999, seed_seq=_seed_seq(seed), method="percentile")
+        _, lo, hi = bootstrap_ci(
+            v, np.mean, 1 - alpha, n_resamples=1999, seed_seq=as_seed_seq(seed), method="percentile"
+        )
     return m, lo, hi
 
 
@@ -169,8 +171,7 @@ def _diff_stats(a: np.ndarray, b: np.ndarray | float, paired: bool) -> tuple[flo
 def _permutation_p(a: np.ndarray, b: np.ndarray | float, paired: bool, n_permutations: int, seed) -> float:
     """Two-sided permutation p-value of the difference of means, (1 + #|d*| >= |d|) / (1 + N): group
     labels permuted over runs, or (paired, ``b`` a number) the signs of the differences flipped."""
-    ss = _seed_seq(seed)
-    rng = make_rng(ss)
+    rng = make_rng(as_seed_seq(seed))
     one_sample = paired or np.ndim(b) == 0
     x = a - b if one_sample else np.concatenate([a, b])
     obs = abs(x.mean()) if one_sample else abs(a.mean() - b.mean())
@@ -370,7 +371,7 @@ class RankOrder:
                 self.test,
                 labels=(g1, g2),
                 n_permutations=self.n_permutations,
-                seed=child_seed(_seed_seq(self.seed), k),
+                seed=child_seed(as_seed_seq(self.seed), k),
             )
             for k, (g1, g2) in enumerate(itertools.pairwise(order))
         }
@@ -383,7 +384,7 @@ class RankOrder:
 
 def _bootstrap(data: tuple, statistic, paired: bool, n_boot: int, alpha: float, seed) -> tuple[float, float]:
     return bootstrap_interval(
-        data, statistic, level=1 - alpha, n_resamples=n_boot, seed_seq=_seed_seq(seed), paired=paired
+        data, statistic, level=1 - alpha, n_resamples=n_boot, seed_seq=as_seed_seq(seed), paired=paired
     )
 
 
