@@ -48,8 +48,8 @@ def condition_grid(
     return [RoomCondition(**dict(zip(axes, combo)), **shared) for combo in itertools.product(*axes.values())]
 
 
-def _cached(path: Path | None) -> ExperimentResult | None:
-    value = None if path is None else result_cache.load(path)
+def _cached(path: Path) -> ExperimentResult | None:
+    value = result_cache.load(path)
     if value is None:
         return None
     try:
