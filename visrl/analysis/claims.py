@@ -55,8 +55,7 @@ FINDINGS_VERSION = 3
 
 @cache
 def _thesis_rows() -> dict[str, dict]:
-    df = thesis_claims()
-    return {r["claim_id"]: {k: v for k, v in r.items() if k != "claim_id"} for r in df.to_dict("records")}
+    return {r.pop("claim_id"): r for r in thesis_claims().to_dict("records")}  # the key is taken out first
 
 
 def thesis_row(claim_id: str) -> dict:
