@@ -1,5 +1,5 @@
 """The verdict machinery of visrl.analysis.claims / verdicts: four verdicts, three kinds, Holm, TOST, ratio
-bands, rank orders, rank tests, proportions, JSON v3."""
+bands, rank orders, rank tests, JSON v3."""
 
 import json
 
@@ -15,7 +15,6 @@ from visrl.analysis.claims import (
     MedianDifference,
     NotTested,
     Outcome,
-    Proportion,
     RankOrder,
     Ratio,
     Verdict,
@@ -80,12 +79,8 @@ def test_permutation_p_at_its_floor_is_written_as_a_bound():
         np.arange(10.0) + 100, np.arange(10.0), "greater", test="permutation", n_permutations=199, seed=5
     )
     assert again.evaluate(0.05).p_value == c.outcome.p_value  # seeded
-    paired = Difference(
-        np.arange(8.0) + 1, np.arange(8.0), "greater", test="permutation", paired=True, n_permutations=99
-    )
-    assert (
-        paired.evaluate(0.05).p_value <= 3 / 100
-    )  # only the all-+ and all-- sign patterns (2 in 256) tie the observed
+    with pytest.raises(ValueError, match="test='permutation'"):
+        Difference(np.arange(8.0) + 1, np.arange(8.0), test="permutation", paired=True).evaluate(0.05)
     data = json.loads(f.to_json())
     assert data["claims"][0]["p_value"] == "< 1/200"
 
@@ -142,7 +137,7 @@ def test_ratio_band():
         kind="check",
     )
     assert twice.verdict == "reproduced" and twice.margin == [1.6, 2.5]
-    same = f.judge("same", "about twice as fast", Ratio(slow, slow, band=(1.6, 2.5), paired=True), kind="check")
+    same = f.judge("same", "about twice as fast", Ratio(slow, slow, band=(1.6, 2.5)), kind="check")
     assert same.verdict == "not reproduced"
     fixed = f.judge(
         "fixed", "about twice the autopilot", Ratio(r.normal(20, 15, 4), 10.0, band=(1.6, 2.5)), kind="check"
@@ -305,15 +300,6 @@ def test_a_tie_refutes_better():
     assert c.verdict == "not reproduced" and "a tie" in c.evidence and "half a step" in c.evidence
     with pytest.raises(ValueError, match="why must say"):
         MedianDifference(same, same, "less", tie_margin=0.5).evaluate(0.05)
-
-
-def test_proportion_uses_the_binomial_test():
-    stats = pytest.importorskip("scipy.stats")
-    c = Findings("99").judge("p", "most runs", Proportion(45, 50, 0.5, "greater", label="runs"), kind="check")
-    assert c.verdict == "reproduced" and c.p_raw == pytest.approx(stats.binomtest(45, 50, 0.5).pvalue)
-    assert "Clopper-Pearson" in c.evidence
-    with pytest.raises(ValueError, match="successes must be at most trials"):
-        Proportion(51, 50, 0.5).evaluate(0.05)
 
 
 def test_evidence_numbers_are_readable():

@@ -36,7 +36,6 @@ from visrl.analysis.verdicts import (  # noqa: F401  (re-exported: a judging cel
     MedianDifference,
     NotTested,
     Outcome,
-    Proportion,
     RankOrder,
     Ratio,
     Verdict,

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from scipy import stats as scipy_stats
 
-from visrl.core.seeding import child_seed, make_rng
+from visrl.core.seeding import make_rng
 from visrl.core.stats import (
     bootstrap_ci,
     bootstrap_interval,
@@ -38,6 +38,8 @@ ALPHA = 0.05
 POWER_REQUIRED = 0.8
 #: fewest runs per group for a bootstrap interval of a ratio (fewer: the claim is "not shown")
 MIN_RUNS_BOOTSTRAP = 5
+#: bootstrap resamples of the ratio and median-difference intervals
+N_BOOT = 4999
 
 
 def as_seed_seq(seed) -> np.random.SeedSequence:
@@ -85,14 +87,14 @@ def by_sign(alpha: float, sign: int, want: int, tie: bool = False) -> Callable[[
     return decide
 
 
-def positive_mean_ci(values, alpha: float = ALPHA, seed: int = 0) -> tuple[float, float, float]:
+def positive_mean_ci(values, alpha: float = ALPHA) -> tuple[float, float, float]:
     """(mean, low, high) over runs: the t interval, or, for values that cannot be negative whose t
     interval would reach below 0, a seeded percentile bootstrap (no "126.7 [-73.2, 326.5]" steps)."""
     v = finite_values(values)
     m, lo, hi = mean_ci(v, 1 - alpha)
     if v.size >= 2 and v.min() >= 0 and lo < 0 and v.std() > 0:
         _, lo, hi = bootstrap_ci(
-            v, np.mean, 1 - alpha, n_resamples=1999, seed_seq=as_seed_seq(seed), method="percentile"
+            v, np.mean, 1 - alpha, n_resamples=1999, seed_seq=np.random.SeedSequence(0), method="percentile"
         )
     return m, lo, hi
 
@@ -168,22 +170,18 @@ def _diff_stats(a: np.ndarray, b: np.ndarray | float, paired: bool) -> tuple[flo
     return float(a.mean() - b.mean()), se, float(df), sd
 
 
-def _permutation_p(a: np.ndarray, b: np.ndarray | float, paired: bool, n_permutations: int, seed) -> float:
+def _permutation_p(a: np.ndarray, b: np.ndarray, n_permutations: int, seed) -> float:
     """Two-sided permutation p-value of the difference of means, (1 + #|d*| >= |d|) / (1 + N): group
-    labels permuted over runs, or (paired, ``b`` a number) the signs of the differences flipped."""
+    labels permuted over runs."""
     rng = make_rng(as_seed_seq(seed))
-    one_sample = paired or np.ndim(b) == 0
-    x = a - b if one_sample else np.concatenate([a, b])
-    obs = abs(x.mean()) if one_sample else abs(a.mean() - b.mean())
+    x = np.concatenate([a, b])
+    obs = abs(a.mean() - b.mean())
     tol = 1e-12 * max(obs, 1e-300)
     hits, done = 0, 0
     while done < n_permutations:
         k = min(2000, n_permutations - done)
-        if one_sample:
-            stat = np.abs((x[None] * rng.choice([-1.0, 1.0], size=(k, x.size))).mean(axis=1))
-        else:
-            perm = rng.permuted(np.broadcast_to(x, (k, x.size)), axis=1)
-            stat = np.abs(perm[:, : a.size].mean(axis=1) - perm[:, a.size :].mean(axis=1))
+        perm = rng.permuted(np.broadcast_to(x, (k, x.size)), axis=1)
+        stat = np.abs(perm[:, : a.size].mean(axis=1) - perm[:, a.size :].mean(axis=1))
         hits += int(np.sum(stat >= obs - tol))
         done += k
     return (1 + hits) / (1 + n_permutations)
@@ -194,7 +192,7 @@ class Difference:
     """Claim: mean(a) > mean(b) (``direction="greater"``) or < (``"less"``), one value per run.
 
     ``b`` may be a number (a fixed reference, e.g. a deterministic controller). The p-value is
-    two-sided (Welch t, or a seeded permutation test with ``test="permutation"``); with the
+    two-sided (Welch t, or, for two groups, a seeded permutation test with ``test="permutation"``); with the
     Holm-corrected p below alpha the verdict follows the sign of the difference.
     """
 
@@ -211,6 +209,8 @@ class Difference:
         check_choice("direction", self.direction, ("greater", "less"))
         check_choice("test", self.test, ("welch", "permutation"))
         a, b, ns = _samples(self.a, self.b, self.paired)
+        if self.test == "permutation" and (self.paired or np.ndim(b) == 0):
+            raise ValueError("test='permutation' permutes the runs of two groups: b must be values, paired=False")
         name = f"{self.test} ({'paired' if self.paired else 'one-sample' if np.ndim(b) == 0 else 'two-sample'})"
         if min(ns) < 2:
             return _too_few(name, ns)
@@ -225,7 +225,7 @@ class Difference:
         floor = None
         if self.test == "permutation":
             check_int("n_permutations", self.n_permutations, min_value=1)
-            p = _permutation_p(a, b, self.paired, self.n_permutations, self.seed)
+            p = _permutation_p(a, b, self.n_permutations, self.seed)
             floor = self.n_permutations + 1
         else:
             p = t_p_two_sided(d, se, df)
@@ -293,7 +293,7 @@ class Ratio:
     declared before the numbers). One value per run; ``b`` may be a number.
 
     Interval: with ``b`` a number, the t interval of mean(a) divided by b; otherwise a seeded
-    percentile bootstrap over runs (both groups resampled by run, jointly when ``paired``).
+    percentile bootstrap over runs (each group resampled by run).
     Reproduced when the interval lies inside the band, not reproduced when it misses the band,
     otherwise not shown.
     """
@@ -301,9 +301,7 @@ class Ratio:
     a: Any
     b: Any
     band: tuple[float, float] = (float("nan"), float("nan"))
-    paired: bool = False
     labels: tuple[str, str] = ("a", "b")
-    n_boot: int = 4999
     seed: Any = 0
 
     def evaluate(self, alpha: float) -> Outcome:
@@ -328,7 +326,7 @@ class Ratio:
                 )
             m = float(a.mean() / b.mean())
             ratio = lambda x, y, axis=-1: x.mean(axis=axis) / y.mean(axis=axis)  # noqa: E731
-            lo, hi = _bootstrap((a, b), ratio, self.paired, self.n_boot, alpha, self.seed)
+            lo, hi = _bootstrap((a, b), ratio, False, alpha, self.seed)
             how = "bootstrap over runs"
         la, lb = self.labels
         text = f"{la} / {lb} = {_ci_text(m, lo, hi)} ({how}), {band_text} {_n_text(ns)}"
@@ -353,9 +351,6 @@ class RankOrder:
     groups: Mapping[str, Any]
     order: Sequence[str] = ()
     descending: bool = False
-    test: str = "welch"
-    n_permutations: int = 9999
-    seed: Any = 0
 
     def evaluate(self, alpha: float) -> Outcome:
         order = list(self.order) or list(self.groups)
@@ -368,23 +363,19 @@ class RankOrder:
                 self.groups[g1],
                 self.groups[g2],
                 "greater" if self.descending else "less",
-                self.test,
                 labels=(g1, g2),
-                n_permutations=self.n_permutations,
-                seed=child_seed(as_seed_seq(self.seed), k),
             )
-            for k, (g1, g2) in enumerate(itertools.pairwise(order))
+            for g1, g2 in itertools.pairwise(order)
         }
         out = AllOf(pairs).evaluate(alpha)
-        out.test = f"rank order ({self.test}, adjacent pairs)"
+        out.test = "rank order (welch, adjacent pairs)"
         out.evidence = f"claimed {sep.join(order)}; {out.evidence}"
-        out.p_floor = self.n_permutations + 1 if self.test == "permutation" else None
         return out
 
 
-def _bootstrap(data: tuple, statistic, paired: bool, n_boot: int, alpha: float, seed) -> tuple[float, float]:
+def _bootstrap(data: tuple, statistic, paired: bool, alpha: float, seed) -> tuple[float, float]:
     return bootstrap_interval(
-        data, statistic, level=1 - alpha, n_resamples=n_boot, seed_seq=as_seed_seq(seed), paired=paired
+        data, statistic, level=1 - alpha, n_resamples=N_BOOT, seed_seq=as_seed_seq(seed), paired=paired
     )
 
 
@@ -490,7 +481,6 @@ class MedianDifference:
     direction: str = "greater"
     paired: bool = False
     labels: tuple[str, str] = ("a", "b")
-    n_boot: int = 4999
     seed: Any = 0
     tie_margin: float | None = None
     why: str = ""
@@ -514,7 +504,7 @@ class MedianDifference:
             data, stat = (a, b), lambda u, v, axis=-1: np.median(u, axis=axis) - np.median(v, axis=axis)
             hl = float(np.median(a[:, None] - b[None, :]))
         spread = np.ptp(data[0]) > 0 or (len(data) > 1 and np.ptp(data[1]) > 0)
-        lo, hi = _bootstrap(data, stat, self.paired, self.n_boot, alpha, self.seed) if spread else (shift, shift)
+        lo, hi = _bootstrap(data, stat, self.paired, alpha, self.seed) if spread else (shift, shift)
         la, lb = self.labels
         med_b = fmt_value(b) if np.ndim(b) == 0 else f"median {fmt_value(float(np.median(b)))}"
         text = (
@@ -533,33 +523,3 @@ class MedianDifference:
         sign = int(np.sign(shift if shift != 0 else hl))
         decide = by_sign(alpha, sign, 1 if self.direction == "greater" else -1, tie)
         return Outcome(name, text, decide, p_value=p, margin=self.tie_margin)
-
-
-@dataclass
-class Proportion:
-    """Claim: the share of ``successes`` out of ``trials`` (runs, or episodes pooled only where
-    they are independent) is above (``"greater"``) or below (``"less"``) ``p0``:
-    ``scipy.stats.binomtest`` (two-sided) with its Clopper-Pearson interval. With the
-    Holm-corrected p below alpha the verdict follows the side of p0 the share lies on."""
-
-    successes: int
-    trials: int
-    p0: float
-    direction: str = "greater"
-    label: str = "share"
-
-    def evaluate(self, alpha: float) -> Outcome:
-        check_choice("direction", self.direction, ("greater", "less"))
-        n = check_int("trials", self.trials, min_value=0)
-        k = check_int("successes", self.successes, min_value=0)
-        p0 = check_range("p0", self.p0, 0.0, 1.0, lo_open=True, hi_open=True)
-        if k > n:
-            raise ValueError(f"successes must be at most trials ({n}); got {k}")
-        if n == 0:
-            return _too_few("binomial test", [0], margin=p0)
-        r = scipy_stats.binomtest(k, n, p0)
-        ci = r.proportion_ci(1 - alpha, method="exact")
-        share = k / n
-        text = f"{self.label} {k}/{n} = {_ci_text(share, ci.low, ci.high)} (Clopper-Pearson) vs {fmt_value(p0)}"
-        decide = by_sign(alpha, int(np.sign(share - p0)), 1 if self.direction == "greater" else -1)
-        return Outcome("binomial test", text, decide, p_value=float(r.pvalue), margin=p0)
