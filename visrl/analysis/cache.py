@@ -63,7 +63,7 @@ def entry_path(prefix: str, params: dict, results_dir: str | os.PathLike | None 
     return Path(results_dir or RESULTS_DIR) / f"{prefix}_{cache_key(params)}{SUFFIX}"
 
 
-# -- encoding: a tree of dicts, lists, tuples, scalars, frames and arrays <-> JSON + files
+# -- encoding: what a room result holds (dicts, lists, dataclasses, scalars, frames, arrays) <-> JSON + files
 
 
 def _encode(value, files: dict):
@@ -72,8 +72,6 @@ def _encode(value, files: dict):
         files[name] = value
         return {"__frame__": name}
     if isinstance(value, np.ndarray):
-        if value.dtype.hasobject:
-            raise TypeError("object arrays cannot be cached without pickle")
         name = f"arrays/{len(files)}.npy"
         files[name] = value
         return {"__array__": name}
@@ -81,19 +79,12 @@ def _encode(value, files: dict):
         return value.item()
     if value is None or isinstance(value, (bool, int, float, str)):
         return value
-    if isinstance(value, dict):
-        for k in value:
-            if not isinstance(k, (bool, int, float, str)) and k is not None:
-                raise TypeError(f"dict keys must be scalars to be cached; got {type(k).__name__}")
-        return {
-            "__dict__": [[k.item() if isinstance(k, np.generic) else k, _encode(v, files)] for k, v in value.items()]
-        }
-    if isinstance(value, tuple):
-        return {"__tuple__": [_encode(v, files) for v in value]}
+    if isinstance(value, dict):  # as pairs: JSON would turn the int keys of ``q`` into strings
+        return {"__dict__": [[k, _encode(v, files)] for k, v in value.items()]}
     if isinstance(value, list):
         return [_encode(v, files) for v in value]
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return _encode({f.name: getattr(value, f.name) for f in dataclasses.fields(value)}, files)
+        return _encode(dataclasses.asdict(value), files)
     raise TypeError(f"cannot cache a {type(value).__name__}")
 
 
@@ -106,15 +97,13 @@ def _decode(value, zf: zipfile.ZipFile):
         return pd.read_parquet(io.BytesIO(zf.read(value["__frame__"])))
     if "__array__" in value:
         return np.load(io.BytesIO(zf.read(value["__array__"])), allow_pickle=False)
-    if "__tuple__" in value:
-        return tuple(_decode(v, zf) for v in value["__tuple__"])
     if "__dict__" in value:
         return {k: _decode(v, zf) for k, v in value["__dict__"]}
     raise ValueError(f"unknown node {sorted(value)}")
 
 
 def save(path: str | os.PathLike, value) -> Path:
-    """Write ``value`` (dicts, lists, tuples, scalars, dataclasses, frames, arrays) at ``path``, atomically."""
+    """Write ``value`` (dicts, lists, scalars, dataclasses, frames, arrays) at ``path``, atomically."""
     files: dict = {}
     meta = {"format": FORMAT, "visrl": __version__, "libraries": library_versions(), "value": _encode(value, files)}
     with atomic_path(path) as tmp:
