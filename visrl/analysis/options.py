@@ -13,9 +13,8 @@ import pandas as pd
 
 from visrl.analysis import blocks
 from visrl.analysis.tables import comparison, comparison_frame, comparison_row
-from visrl.analysis.verdicts import as_seed_seq, band_verdict
-from visrl.core.seeding import make_rng
-from visrl.core.stats import finite_values, mean_ci
+from visrl.analysis.verdicts import band_verdict, ratio_interval
+from visrl.core.stats import mean_ci
 from visrl.core.validation import check_range
 from visrl.room.controllers import OPTION, RIGHT, rule_actions
 from visrl.room.rules import state_masks
@@ -196,23 +195,6 @@ def rule_agreement_per_run(q: np.ndarray, extended: bool, n_goals: int, states: 
     seen = act >= 0
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(seen.any(axis=1), (same & seen).sum(axis=1) / seen.sum(axis=1), np.nan)
-
-
-def ratio_interval(a, b, n_boot: int = 4999, seed=0, level: float = 0.95) -> tuple[float, float, float]:
-    """mean(a) / mean(b) with a percentile bootstrap interval over runs, each group resampled by run
-    (numpy index draws, not :class:`visrl.analysis.verdicts.Ratio`'s scipy bootstrap: kept so that the
-    option-factor verdicts stay those of the reference run). NaNs with fewer than 2 runs."""
-    a, b = finite_values(a), finite_values(b)
-    if a.size < 2 or b.size < 2:
-        m = float(a.mean() / b.mean()) if a.size and b.size else float("nan")
-        return m, float("nan"), float("nan")
-    rng = make_rng(as_seed_seq(seed))
-    ia = rng.integers(0, a.size, size=(n_boot, a.size))
-    ib = rng.integers(0, b.size, size=(n_boot, b.size))
-    boot = a[ia].mean(axis=1) / b[ib].mean(axis=1)
-    q = 100 * (1 - level) / 2
-    lo, hi = np.nanpercentile(boot, [q, 100 - q])
-    return float(a.mean() / b.mean()), float(lo), float(hi)
 
 
 def option_factor_table(total_steps: pd.DataFrame, bands: dict, thesis: dict, n_boot: int = 4999, seed=0):

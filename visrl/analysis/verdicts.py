@@ -287,6 +287,17 @@ class Equivalence:
         )
 
 
+def ratio_interval(a, b, n_boot: int = N_BOOT, seed=0, level: float = 0.95) -> tuple[float, float, float]:
+    """mean(a) / mean(b) with a seeded percentile bootstrap interval over runs (each group resampled
+    by run); NaN bounds with fewer than 2 runs in a group."""
+    a, b = finite_values(a), finite_values(b)
+    if a.size < 2 or b.size < 2:
+        return (float(a.mean() / b.mean()) if a.size and b.size else float("nan")), float("nan"), float("nan")
+    ratio = lambda x, y, axis=-1: x.mean(axis=axis) / y.mean(axis=axis)  # noqa: E731
+    lo, hi = bootstrap_interval((a, b), ratio, level=level, n_resamples=n_boot, seed_seq=as_seed_seq(seed))
+    return float(a.mean() / b.mean()), lo, hi
+
+
 @dataclass
 class Ratio:
     """Claim: mean(a) / mean(b) lies in ``band`` (e.g. "about twice as fast": (1.6, 2.5),
@@ -324,9 +335,7 @@ class Ratio:
                     ns,
                     margin=[lo_b, hi_b],
                 )
-            m = float(a.mean() / b.mean())
-            ratio = lambda x, y, axis=-1: x.mean(axis=axis) / y.mean(axis=axis)  # noqa: E731
-            lo, hi = _bootstrap((a, b), ratio, False, alpha, self.seed)
+            m, lo, hi = ratio_interval(a, b, seed=self.seed, level=1 - alpha)
             how = "bootstrap over runs"
         la, lb = self.labels
         text = f"{la} / {lb} = {_ci_text(m, lo, hi)} ({how}), {band_text} {_n_text(ns)}"
