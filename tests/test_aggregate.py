@@ -7,7 +7,7 @@ import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
 from scipy import stats as st  # noqa: E402
 
-from visrl.analysis.aggregate import iqm, iqm_table, performance_profiles, stratified_bootstrap  # noqa: E402
+from visrl.analysis.aggregate import iqm, iqm_table, performance_profiles  # noqa: E402
 from visrl.plots.aggregate import performance_profile_plot  # noqa: E402
 
 
@@ -20,19 +20,6 @@ def test_iqm_reference_values():
     z = np.arange(10.0)
     assert iqm(z) == pytest.approx((0.5 * 2 + 3 + 4 + 5 + 6 + 0.5 * 7) / 5)
     assert np.allclose(iqm(np.stack([x, 2 * x])), [4.5, 9.0])
-
-
-def test_stratified_bootstrap_keeps_runs_per_stratum():
-    v = np.r_[np.zeros(5), np.full(5, 10.0)]
-    strata = np.repeat(["a", "b"], 5)
-    # every stratified resample has five runs of each stratum: the mean never moves
-    m, lo, hi = stratified_bootstrap(v, strata, np.mean, 500)
-    assert (m, lo, hi) == (5.0, 5.0, 5.0)
-    # one stratum: the plain bootstrap over runs, which does move
-    _, lo1, hi1 = stratified_bootstrap(v, np.zeros(10), np.mean, 500)
-    assert lo1 < 5.0 < hi1
-    with pytest.raises(ValueError, match="strata"):
-        stratified_bootstrap(v, strata[:3], np.mean)
 
 
 def _final():
@@ -49,13 +36,13 @@ def _final():
 
 def test_iqm_table_intervals_seeded():
     f = _final()
-    t = iqm_table(f, by=["condition"], strata=["task"], n_resamples=500, seed_seq=np.random.SeedSequence(1))
+    t = iqm_table(f, by=["condition"], n_resamples=500, seed_seq=np.random.SeedSequence(1))
     assert list(t.columns) == ["condition", "iqm", "lo", "hi", "mean", "n_runs"]
     assert t.n_runs.tolist() == [24, 24]
     assert (t.lo < t.iqm).all() and (t.iqm < t.hi).all()
     p = t.set_index("condition")
     assert p.loc["extended", "hi"] < p.loc["primitive", "lo"]
-    again = iqm_table(f, by=["condition"], strata=["task"], n_resamples=500, seed_seq=np.random.SeedSequence(1))
+    again = iqm_table(f, by=["condition"], n_resamples=500, seed_seq=np.random.SeedSequence(1))
     pd.testing.assert_frame_equal(t, again)
     with pytest.raises(ValueError, match="columns"):
         iqm_table(f, value="nope")

@@ -63,11 +63,8 @@ def test_within_20_percent_and_dict_for_findings():
     assert f.to_dict()["comparisons"][0]["rule"] == "within 20%"
 
 
-def test_interval_contains_rank_order_and_not_tested():
+def test_rank_order_and_not_tested():
     measured = runs({("fixed", "primitive"): 14.89, ("fixed", "extended"): 16.0, ("random", "primitive"): 30.0})
-    frame, _ = side_by_side(measured, "Table 1", "steps_to_goal", "interval contains", thesis=thesis())
-    assert frame.verdict.tolist()[:3] == ["reproduced", "not reproduced", "not reproduced"]
-    assert frame.verdict.iloc[3] == "not tested"
     frame, _ = side_by_side(
         measured, "Table 1", "steps_to_goal", "same rank order across the four conditions", thesis=thesis()
     )

@@ -1,7 +1,7 @@
 """Aggregate reporting of final performance over runs (Agarwal et al., 2021, "Deep Reinforcement
-Learning at the Edge of the Statistical Precipice"): interquartile means with stratified bootstrap
-intervals, and performance profiles with bootstrap bands. The input has one value per (condition,
-run); a stratified bootstrap resamples runs within each stratum (a task, or a condition).
+Learning at the Edge of the Statistical Precipice"): interquartile means with bootstrap intervals
+over runs, and performance profiles with bootstrap bands. The input has one value per (condition,
+run).
 
 Built on ``scipy.stats.bootstrap``: rliable 1.2 installs with this numpy but fails on import (its
 dependency arch does not import under pandas 3).
@@ -17,7 +17,6 @@ from scipy import stats as _st
 
 from visrl.core.seeding import child_seed, make_rng
 from visrl.core.stats import bootstrap_interval
-from visrl.core.validation import check_int
 
 
 def iqm(values, axis: int = -1) -> np.ndarray:
@@ -35,36 +34,10 @@ def iqm(values, axis: int = -1) -> np.ndarray:
     return (x * w).sum(axis=-1) / w.sum()
 
 
-def stratified_bootstrap(
-    values,
-    strata,
-    statistic,
-    n_resamples: int = 2000,
-    seed_seq: np.random.SeedSequence | None = None,
-) -> tuple[float, float, float]:
-    """(estimate, lower, upper): 95% percentile interval of ``statistic(values)`` with the runs resampled
-    within each stratum: ``scipy.stats.bootstrap`` with one sample per stratum (unpaired samples are
-    resampled independently), ``statistic`` seeing them concatenated again."""
-    check_int("n_resamples", n_resamples, min_value=1)
-    v = np.asarray(values, dtype=float)
-    strata = np.asarray(strata)
-    if v.shape != strata.shape or v.ndim != 1:
-        raise ValueError(f"values and strata must be 1-d of equal length; got {v.shape} and {strata.shape}")
-    est = float(statistic(v))
-    if v.size < 2 or np.all(v == v[0]):
-        return (est, np.nan, np.nan)
-    samples = tuple(v[strata == k] for k in np.unique(strata))
-
-    def pooled(*xs, axis=-1):
-        return statistic(np.concatenate(xs, axis=axis), axis=axis)
-
-    return (est, *bootstrap_interval(samples, pooled, n_resamples=n_resamples, seed_seq=seed_seq))
-
-
-def _groups(final: pd.DataFrame, value: str, by: list, extra: list, seed_seq):
+def _groups(final: pd.DataFrame, value: str, by: list, seed_seq):
     """Per ``by`` group: its key, its rows and a resampling stream of its own spawned from
     ``seed_seq``, so adding a group does not move the others'."""
-    missing = [c for c in by + extra + [value] if c not in final.columns]
+    missing = [c for c in by + [value] if c not in final.columns]
     if missing:
         raise ValueError(f"final must have the columns {missing} (one row per run, e.g. from final_performance)")
     root = seed_seq if seed_seq is not None else np.random.SeedSequence(0)
@@ -76,20 +49,19 @@ def iqm_table(
     final: pd.DataFrame,
     value: str = "steps",
     by: Sequence[str] = ("condition",),
-    strata: Sequence[str] = (),
     n_resamples: int = 2000,
     seed_seq: np.random.SeedSequence | None = None,
 ) -> pd.DataFrame:
-    """Per ``by`` group: IQM of ``value`` over its runs with a 95% stratified bootstrap interval (strata:
-    the ``strata`` columns, e.g. ``["task"]`` when a group pools tasks; none: a plain bootstrap)."""
-    by, strata = list(by), list(strata)
+    """Per ``by`` group: IQM of ``value`` over its runs with a 95% percentile bootstrap interval over runs."""
+    by = list(by)
     rows = []
-    for key, g, ss in _groups(final, value, by, strata, seed_seq):
+    for key, g, ss in _groups(final, value, by, seed_seq):
         v = g[value].to_numpy(dtype=float)
-        s = g[strata].astype(str).agg("|".join, axis=1).to_numpy() if strata else np.zeros(len(g))
-        ok = np.isfinite(v)
-        m, lo, hi = stratified_bootstrap(v[ok], s[ok], iqm, n_resamples, ss)
-        rows.append((*key, m, lo, hi, float(v[ok].mean()) if ok.any() else np.nan, int(ok.sum())))
+        v = v[np.isfinite(v)]
+        lo = hi = np.nan
+        if v.size >= 2 and np.any(v != v[0]):
+            lo, hi = bootstrap_interval((v,), iqm, n_resamples=n_resamples, seed_seq=ss)
+        rows.append((*key, float(iqm(v)), lo, hi, float(v.mean()) if v.size else np.nan, v.size))
     return pd.DataFrame(rows, columns=by + ["iqm", "lo", "hi", "mean", "n_runs"])
 
 
@@ -105,7 +77,7 @@ def performance_profiles(
     (default 50 points spanning all values), the fraction of runs with ``value <= tau``, with a
     95% percentile bootstrap band over runs (the run indicators resampled for all taus at once)."""
     by = list(by)
-    groups = _groups(final, value, by, [], seed_seq)
+    groups = _groups(final, value, by, seed_seq)
     all_v = final[value].to_numpy(dtype=float)
     all_v = all_v[np.isfinite(all_v)]
     if taus is None:

@@ -7,9 +7,6 @@ the numbers:
 
 - ``"within 20%"`` (any percentage): reproduced when the whole interval lies within +-20% of
   the thesis value, not reproduced when it lies wholly outside, otherwise not shown;
-- ``"interval contains"``: reproduced when the interval contains the thesis value, else not
-  reproduced (the thesis' numbers are single runs or means without a published spread, so
-  this rule is strict: prefer a relative band);
 - ``"same rank order"``: per task, the conditions ranked by the thesis value and by visrl's
   mean; reproduced where a condition's rank agrees, not reproduced where it does not.
 
@@ -31,7 +28,7 @@ from visrl.analysis.thesis import PUBLISHED_COLUMNS, published
 from visrl.analysis.verdicts import band_verdict, fmt_value
 from visrl.core.stats import mean_ci
 
-RULES = ("within N%", "interval contains", "same rank order")
+RULES = ("within N%", "same rank order")
 
 
 def parse_rule(rule: str) -> tuple[str, float | None]:
@@ -39,8 +36,6 @@ def parse_rule(rule: str) -> tuple[str, float | None]:
     m = re.fullmatch(r"within\s+(\d+(?:\.\d+)?)\s*%", text)
     if m:
         return "within", float(m.group(1)) / 100.0
-    if text == "interval contains":
-        return "contains", None
     if text.startswith("same rank order"):
         return "rank", None
     raise ValueError(f"rule must be one of {list(RULES)} (e.g. 'within 20%'); got {rule!r}")
@@ -141,8 +136,6 @@ def _verdict(kind: str, tol: float | None, row: dict) -> str:
     if not np.isfinite(row["ci_low"]):
         return "not shown"
     t, lo, hi = row["thesis"], row["ci_low"], row["ci_high"]
-    if kind == "contains":
-        return "reproduced" if lo <= t <= hi else "not reproduced"
     return band_verdict(lo, hi, sorted((t * (1 - tol), t * (1 + tol))))
 
 
