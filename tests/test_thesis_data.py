@@ -108,8 +108,7 @@ def test_condition_order_does_not_matter():
 
 
 def test_filters(pub):
-    assert len(thesis.published(chapter=4)) == len(pub[pub["chapter"] == "4"]) > 0
-    assert len(thesis.published(where="Table 1", task="one_goal")) == 8
+    assert len(thesis.published(where="Table 1")) == len(pub[pub["where"] == "Table 1"]) == 16
     assert "condition" in pub.columns and "start" in pub.columns and "actions" in pub.columns
 
 
@@ -120,8 +119,6 @@ def test_claims():
     assert c["claim_id"].str.fullmatch(r"[a-z0-9]+(_[a-z0-9]+)*").all()
     assert (c["claim"].str.strip() != "").all()
     assert set(c["notebook"]) <= {"01", "02", "03", "04", "05", "06"}
-    assert len(thesis.claims(notebook=1)) == len(thesis.claims(notebook="01")) > 0
-    assert set(thesis.claims("04")["notebook"]) == {"04"}
     assert (c["quote"].str.strip() != "").all()
     assert (c["where"].str.strip() != "").all() and (c["chapter"].str.strip() != "").all()
 

@@ -41,9 +41,9 @@ def _read(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
     return df
 
 
-def published(chapter=None, where: str | None = None, task: str | None = None) -> pd.DataFrame:
-    """The published values, optionally filtered: the file's columns (``value`` a float) and one
-    column per condition key, "" where the row does not set it."""
+def published(where: str | None = None) -> pd.DataFrame:
+    """The published values (of one place ``where`` of the thesis, or all): the file's columns
+    (``value`` a float) and one column per condition key, "" where the row does not set it."""
     df = _read(PUBLISHED_CSV, PUBLISHED_COLUMNS)
     df["value"] = df["value"].astype(float)
     parsed = [parse_condition(c) for c in df["condition"]]
@@ -51,10 +51,7 @@ def published(chapter=None, where: str | None = None, task: str | None = None) -
         if k in df.columns:
             raise ValueError(f"condition key {k!r} clashes with a column of {PUBLISHED_CSV.name}")
         df[k] = [p.get(k, "") for p in parsed]
-    for column, wanted in (("chapter", None if chapter is None else str(chapter)), ("where", where), ("task", task)):
-        if wanted is not None:
-            df = df[df[column] == wanted]
-    return df.reset_index(drop=True)
+    return df if where is None else df[df["where"] == where].reset_index(drop=True)
 
 
 def published_value(where: str, task: str, condition: str, measure: str) -> float:
@@ -80,9 +77,5 @@ def declaration_rules(rows) -> pd.DataFrame:
     )
 
 
-def claims(notebook: str | int | None = None) -> pd.DataFrame:
-    df = _read(CLAIMS_CSV, CLAIMS_COLUMNS)
-    if notebook is not None:
-        nb = f"{int(notebook):02d}" if str(notebook).isdigit() else str(notebook)
-        df = df[df["notebook"] == nb]
-    return df.reset_index(drop=True)
+def claims() -> pd.DataFrame:
+    return _read(CLAIMS_CSV, CLAIMS_COLUMNS)
