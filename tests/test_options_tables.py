@@ -74,7 +74,7 @@ def test_outlier_shares_per_run_with_an_interval():
                     }
                 )
     final = pd.DataFrame(rows)
-    per_run, summary = outlier_shares(final)
+    per_run, summary = outlier_shares(final, fences=outlier_table(final))
     assert per_run[per_run.actions == "primitive"].outlier_share.tolist() == [0.2, 0.2, 0.2]
     s = summary.set_index("actions")
     assert s.loc["primitive", "mean"] == pytest.approx(0.2) and s.loc["extended", "mean"] == 0.0

@@ -97,15 +97,11 @@ def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) 
     )
 
 
-def outlier_shares(
-    final: pd.DataFrame, by: Sequence[str] = ("task", "actions"), fences: pd.DataFrame | None = None
-) -> pd.DataFrame:
+def outlier_shares(final: pd.DataFrame, by: Sequence[str] = ("task", "actions"), *, fences: pd.DataFrame):
     """``(per_run, summary)``: each run's share of outlier episodes in its final block (the task's
-    pooled fence of :func:`outlier_table`, or ``fences``), and their mean with a 95% interval over
-    runs per ``by`` group (runs are the independent units)."""
+    pooled fence in ``fences``, :func:`outlier_table`'s frame), and their mean with a 95% interval
+    over runs per ``by`` group (runs are the independent units)."""
     by = list(by)
-    if fences is None:
-        fences = outlier_table(final, by)
     fence = fences.groupby("task")["fence"].first()
     f = final.assign(outlier=final["steps"].to_numpy() > final["task"].map(fence).to_numpy())
     per_run = (

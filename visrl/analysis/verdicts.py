@@ -382,12 +382,6 @@ class RankOrder:
         return out
 
 
-def _bootstrap(data: tuple, statistic, paired: bool, alpha: float, seed) -> tuple[float, float]:
-    return bootstrap_interval(
-        data, statistic, level=1 - alpha, n_resamples=N_BOOT, seed_seq=as_seed_seq(seed), paired=paired
-    )
-
-
 @dataclass
 class AllOf:
     """A claim made of parts that must all hold (e.g. "in all four conditions").
@@ -513,7 +507,10 @@ class MedianDifference:
             data, stat = (a, b), lambda u, v, axis=-1: np.median(u, axis=axis) - np.median(v, axis=axis)
             hl = float(np.median(a[:, None] - b[None, :]))
         spread = np.ptp(data[0]) > 0 or (len(data) > 1 and np.ptp(data[1]) > 0)
-        lo, hi = _bootstrap(data, stat, self.paired, alpha, self.seed) if spread else (shift, shift)
+        lo, hi = shift, shift
+        if spread:
+            kw = dict(level=1 - alpha, n_resamples=N_BOOT, seed_seq=as_seed_seq(self.seed), paired=self.paired)
+            lo, hi = bootstrap_interval(data, stat, **kw)
         la, lb = self.labels
         med_b = fmt_value(b) if np.ndim(b) == 0 else f"median {fmt_value(float(np.median(b)))}"
         text = (
