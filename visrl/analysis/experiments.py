@@ -12,7 +12,6 @@ import functools
 import itertools
 import os
 import time
-import warnings
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -50,14 +49,10 @@ def condition_grid(
 
 def _cached(path: Path) -> ExperimentResult | None:
     value = result_cache.load(path)
-    if value is None:
+    if value is None:  # none, or unreadable (reported); an entry of another layout has another key
         return None
-    try:
-        value["conditions"] = [RoomCondition(**c) for c in value["conditions"]]
-        return ExperimentResult(**value, from_cache=True)
-    except (KeyError, TypeError, ValueError) as exc:  # an entry of another layout: recompute
-        warnings.warn(f"cache entry {path.name} does not hold a room result ({exc}); recomputing it", stacklevel=2)
-        return None
+    value["conditions"] = [RoomCondition(**c) for c in value["conditions"]]
+    return ExperimentResult(**value, from_cache=True)
 
 
 def run_conditions(
