@@ -154,11 +154,16 @@ def _rank_verdicts(rows: list[dict]) -> None:
 
 
 def narrow(
-    df: pd.DataFrame, columns: Sequence[str] | None = None, decimals: int | Mapping[str, int] = 2
+    df: pd.DataFrame,
+    columns: Sequence[str] | None = None,
+    decimals: int | Mapping[str, int] = 2,
+    rename: Mapping[str, str] | None = None,
 ) -> pd.DataFrame:
-    """A copy of ``df`` to show: ``columns``, floats rounded (``decimals``: one number or per column),
-    paths as their file names; every cell whole (wide frames print in blocks of columns)."""
+    """A copy of ``df`` to show: ``columns`` (``rename``d), floats rounded (``decimals``: one number or
+    per column), paths as their file names; every cell whole (wide frames print in blocks of columns)."""
     out = df.copy() if columns is None else df[list(columns)].copy()
+    if rename:
+        out = out.rename(columns=dict(rename))
     for c in out.columns:
         if out[c].map(lambda v: isinstance(v, os.PathLike)).any():
             out[c] = out[c].map(lambda v: os.path.basename(os.fspath(v)) if isinstance(v, os.PathLike) else v)
