@@ -109,4 +109,4 @@ def test_narrow_fits_and_shows_no_paths():
     assert "..." not in repr(pd.DataFrame({"note": ["x" * 80] * 3, "n": range(3)}))  # text cells whole
     assert len(repr(pd.DataFrame({"n": range(123)})).splitlines()) == 124  # a long summary shown whole
     assert "PosixPath" not in repr(out)
-    assert list(narrow(df, columns=["x", "y"]).columns) == ["x", "y"]
+    assert list(narrow(df, columns=["x", "y"], rename={"x": "x (m)"}).columns) == ["x (m)", "y"]
