@@ -102,8 +102,7 @@ def comparison_frame(rows: list[dict]) -> pd.DataFrame:
     """The display frame of comparison rows (visrl as "mean [low, high]")."""
 
     def shown(r):
-        lo, hi = (np.nan if r[k] is None else r[k] for k in ("ci_low", "ci_high"))
-        ci = f" [{fmt_value(lo)}, {fmt_value(hi)}]" if np.isfinite(lo) else ""
+        ci = f" [{fmt_value(r['ci_low'])}, {fmt_value(r['ci_high'])}]" if np.isfinite(r["ci_low"]) else ""
         band = {"band": f"[{fmt_value(r['band'][0])}, {fmt_value(r['band'][1])}]"} if "band" in r else {}
         return {
             "task": r["task"],
