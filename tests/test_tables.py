@@ -63,11 +63,8 @@ def test_within_20_percent_and_dict_for_findings():
     assert f.to_dict()["comparisons"][0]["rule"] == "within 20%"
 
 
-def test_interval_contains_rank_order_and_not_tested():
+def test_rank_order_and_not_tested():
     measured = runs({("fixed", "primitive"): 14.89, ("fixed", "extended"): 16.0, ("random", "primitive"): 30.0})
-    frame, _ = side_by_side(measured, "Table 1", "steps_to_goal", "interval contains", thesis=thesis())
-    assert frame.verdict.tolist()[:3] == ["reproduced", "not reproduced", "not reproduced"]
-    assert frame.verdict.iloc[3] == "not tested"
     frame, _ = side_by_side(
         measured, "Table 1", "steps_to_goal", "same rank order across the four conditions", thesis=thesis()
     )
@@ -112,4 +109,4 @@ def test_narrow_fits_and_shows_no_paths():
     assert "..." not in repr(pd.DataFrame({"note": ["x" * 80] * 3, "n": range(3)}))  # text cells whole
     assert len(repr(pd.DataFrame({"n": range(123)})).splitlines()) == 124  # a long summary shown whole
     assert "PosixPath" not in repr(out)
-    assert list(narrow(df, columns=["x", "y"]).columns) == ["x", "y"]
+    assert list(narrow(df, columns=["x", "y"], rename={"x": "x (m)"}).columns) == ["x (m)", "y"]

@@ -36,7 +36,6 @@ from visrl.analysis.verdicts import (  # noqa: F401  (re-exported: a judging cel
     MedianDifference,
     NotTested,
     Outcome,
-    Proportion,
     RankOrder,
     Ratio,
     Verdict,
@@ -55,8 +54,7 @@ FINDINGS_VERSION = 3
 
 @cache
 def _thesis_rows() -> dict[str, dict]:
-    df = thesis_claims()
-    return {r["claim_id"]: {k: v for k, v in r.items() if k != "claim_id"} for r in df.to_dict("records")}
+    return {r.pop("claim_id"): r for r in thesis_claims().to_dict("records")}  # the key is taken out first
 
 
 def thesis_row(claim_id: str) -> dict:
@@ -134,13 +132,11 @@ def by_kind(claims: list[dict]) -> list[tuple[str, list[dict]]]:
     return [(k, items) for k in KINDS if (items := [c for c in claims if c["kind"] == k])]
 
 
-def evidence_lines(text: str, width: int = PRINT_WIDTH, indent: str = "    ") -> list[str]:
+def evidence_lines(text: str, width: int = PRINT_WIDTH) -> list[str]:
     out = []
     for part in (p.strip() for p in str(text).split("; ")):
         if part:
-            out += textwrap.wrap(
-                part, width=width, initial_indent=indent, subsequent_indent=indent + "  ", break_long_words=False
-            )
+            out += textwrap.wrap(part, width, initial_indent="    ", subsequent_indent="      ", break_long_words=False)
     return out
 
 

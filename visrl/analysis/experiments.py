@@ -12,7 +12,6 @@ import functools
 import itertools
 import os
 import time
-import warnings
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -21,7 +20,7 @@ import pandas as pd
 
 from visrl.analysis import blocks, cluster
 from visrl.analysis import cache as result_cache
-from visrl.core.validation import check_bool, check_int
+from visrl.core.validation import check_bool
 from visrl.room.engine import RoomCondition, RoomTrainResult, check_room_conditions, clear_counts_caches, train
 
 METRICS = ("steps", "sum_abs_dq", "return", "n_states", "success")
@@ -48,16 +47,12 @@ def condition_grid(
     return [RoomCondition(**dict(zip(axes, combo)), **shared) for combo in itertools.product(*axes.values())]
 
 
-def _cached(path: Path | None) -> ExperimentResult | None:
-    value = None if path is None else result_cache.load(path)
-    if value is None:
+def _cached(path: Path) -> ExperimentResult | None:
+    value = result_cache.load(path)
+    if value is None:  # none, or unreadable (reported); an entry of another layout has another key
         return None
-    try:
-        value["conditions"] = [RoomCondition(**c) for c in value["conditions"]]
-        return ExperimentResult(**value, from_cache=True)
-    except (KeyError, TypeError, ValueError) as exc:  # an entry of another layout: recompute
-        warnings.warn(f"cache entry {path.name} does not hold a room result ({exc}); recomputing it", stacklevel=2)
-        return None
+    value["conditions"] = [RoomCondition(**c) for c in value["conditions"]]
+    return ExperimentResult(**value, from_cache=True)
 
 
 def run_conditions(
@@ -65,21 +60,15 @@ def run_conditions(
     n_runs: int,
     seed: int = 0,
     *,
-    camera: str = "raycast",
-    width: int = 800,
-    height: int = 600,
-    fov_deg: float = 90.0,
-    return_q: bool = False,
-    snapshot_episodes=(),
-    record_runs=(),
-    record_episodes=(),
     cache: bool = False,
     results_dir: str | Path | None = None,
     client=None,
     chunk_runs: int | None = None,
+    **train_kw,
 ) -> ExperimentResult:
-    """Train every condition with ``n_runs`` seeded runs (:func:`visrl.room.engine.train` checks every
-    training argument); the frame has one row per (condition, run, episode).
+    """Train every condition with ``n_runs`` seeded runs; ``train_kw`` (camera, width, height, return_q,
+    snapshot_episodes, ...) go to :func:`visrl.room.engine.train`, which checks every training argument.
+    The frame has one row per (condition, run, episode).
 
     Run ``i`` of a condition is the same run in any sweep that holds it with the same seed. With a
     client (None: the environment's) or ``chunk_runs`` the sweep is cut into chunks of ``run_ids`` and
@@ -87,9 +76,8 @@ def run_conditions(
     ``camera_calls`` (each process has its own memo) differ."""
     conditions = check_room_conditions(conditions)
     check_bool("cache", cache)
-    train_kw = dict(camera=camera, width=width, height=height, fov_deg=fov_deg, return_q=return_q)
-    recorded = dict(snapshot_episodes=snapshot_episodes, record_runs=record_runs, record_episodes=record_episodes)
-    train_kw |= {k: tuple(v) for k, v in recorded.items()}  # hashable, and the same cache key for a list
+    # sequences as tuples: hashable, and the same cache key for a list
+    train_kw = {k: tuple(v) if isinstance(v, list | range) else v for k, v in train_kw.items()}
     path = None
     if cache and result_cache.enabled():
         params = {"conditions": [asdict(c) for c in conditions], "n_runs": n_runs, "seed": seed, **train_kw}
@@ -149,8 +137,6 @@ def final_performance(df: pd.DataFrame, block: int | None = None, metric: str = 
     """Each run's mean ``metric`` over its last ``block`` episodes (default: the last fifth, the fully
     greedy part of the schedules of docs/method.md §6.2)."""
     cond = _condition_cols(df)
-    if block is not None:
-        check_int("block", block, min_value=1)
     out = blocks.final_means(df, metric, block=block, by=cond)
     return out.sort_values(cond + ["run"], kind="stable").reset_index(drop=True)[cond + ["run", metric]]
 
@@ -158,21 +144,6 @@ def final_performance(df: pd.DataFrame, block: int | None = None, metric: str = 
 def total_training_steps(df: pd.DataFrame) -> pd.DataFrame:
     cond = _condition_cols(df)
     return df.groupby(cond + ["run"], sort=True)["steps"].sum().reset_index(name="total_steps")
-
-
-def trajectory_actions(trajectories: pd.DataFrame, condition: int, episode: int | None = None) -> np.ndarray:
-    """Recorded actions of one condition (one ``episode``, default all), one row per (run, episode)
-    in that order, padded with -1; the start row (step 0) is dropped."""
-    t = trajectories[(trajectories["condition"] == condition) & (trajectories["step"] > 0)]
-    if episode is not None:
-        t = t[t["episode"] == episode]
-    if t.empty:
-        raise ValueError(f"no recorded steps for condition={condition}, episode={episode}")
-    groups = [g.sort_values("step")["action"].to_numpy() for _, g in t.groupby(["run", "episode"], sort=True)]
-    out = np.full((len(groups), max(len(g) for g in groups)), -1, dtype=np.int64)
-    for i, g in enumerate(groups):
-        out[i, : len(g)] = g
-    return out
 
 
 #: the ``dask.*`` bench workload: (runs, episodes) of two goals, random starts, extended actions

@@ -13,9 +13,8 @@ import pandas as pd
 
 from visrl.analysis import blocks
 from visrl.analysis.tables import comparison, comparison_frame, comparison_row
-from visrl.analysis.verdicts import band_verdict
-from visrl.core.seeding import make_rng
-from visrl.core.stats import finite_values, mean_ci
+from visrl.analysis.verdicts import band_verdict, ratio_interval
+from visrl.core.stats import mean_ci
 from visrl.core.validation import check_range
 from visrl.room.controllers import OPTION, RIGHT, rule_actions
 from visrl.room.rules import state_masks
@@ -44,12 +43,8 @@ def blind_map_data(
     task = get_task(task)
     check_range("spacing", spacing, 0.01, 1.0)
     headings = check_headings(np.asarray(headings))
-    xmin = min(r[0] for r in task.flight_area)
-    xmax = max(r[1] for r in task.flight_area)
-    ymin = min(r[2] for r in task.flight_area)
-    ymax = max(r[3] for r in task.flight_area)
-    xs = np.arange(xmin, xmax + 1e-9, spacing)
-    ys = np.arange(ymin, ymax + 1e-9, spacing)
+    xs = np.arange(task.area[:, 0].min(), task.area[:, 1].max() + 1e-9, spacing)  # rows: xmin, xmax, ymin, ymax
+    ys = np.arange(task.area[:, 2].min(), task.area[:, 3].max() + 1e-9, spacing)
     gx, gy = np.meshgrid(xs, ys)
     ok = in_flight_area(task, gx, gy) & inside_room(task, gx, gy, margin=1e-3)
     cam = make_camera("raycast", task, width, height, fov_deg)
@@ -77,56 +72,36 @@ def blind_fraction_table(
     return pd.DataFrame(rows)
 
 
-def final_block_episodes(frame: pd.DataFrame, fraction: float = 0.2) -> pd.DataFrame:
-    """The episodes of each (task, condition)'s final block (:func:`visrl.analysis.blocks.final_block`):
-    frames of several ``run_conditions`` calls, whose condition numbers restart at 0, can be concatenated."""
-    check_range("fraction", fraction, 0.0, 1.0, lo_open=True)
-    need = {"task", "condition", "episode", "steps"}
-    if not need <= set(frame.columns):
-        raise ValueError(
-            f"frame must have the columns {sorted(need)} (a frame from visrl.analysis.experiments.run_conditions)"
-        )
-    return blocks.final_block(frame, fraction=fraction, by=["task", "condition"]).copy()
-
-
 def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) -> pd.DataFrame:
-    """Outlier counts of the final-block episodes per ``by`` group. The threshold is Tukey's upper
-    fence, Q3 + 1.5 IQR, of all final-block episodes of the same task (pooled over the conditions
+    """Outlier counts of the final-block episodes per task and ``by`` group. The threshold is Tukey's
+    upper fence, Q3 + 1.5 IQR, of all final-block episodes of the same task (pooled over the conditions
     compared), so both action sets are judged by the same yardstick; ``n_step_limit`` counts the
     episodes that hit the step limit."""
-    by = list(by)
-    rows = []
-    for _task, gt in final.groupby("task", sort=False):
-        q1, q3 = np.percentile(gt["steps"], [25, 75])
-        fence = q3 + 1.5 * (q3 - q1)
-        for key, g in gt.groupby(by, sort=False):
-            key = key if isinstance(key, tuple) else (key,)
-            out = g["steps"] > fence
-            rows.append(
-                {
-                    **dict(zip(by, key)),
-                    "n_episodes": len(g),
-                    "median": float(g["steps"].median()),
-                    "mean": float(g["steps"].mean()),
-                    "max": int(g["steps"].max()),
-                    "fence": float(fence),
-                    "n_outliers": int(out.sum()),
-                    "outlier_share": float(out.mean()),
-                    "n_step_limit": int((~g["success"].astype(bool)).sum()),
-                }
-            )
-    return pd.DataFrame(rows)
+    steps = final.groupby("task", sort=False)["steps"]
+    q1, q3 = (steps.transform(lambda x, p=p: np.percentile(x, p)) for p in (25, 75))
+    f = final.assign(fence=q3 + 1.5 * (q3 - q1), limit=~final["success"].astype(bool))
+    f["outlier"] = f["steps"] > f["fence"]
+    return (
+        f.groupby(list(dict.fromkeys(["task", *by])), sort=False)
+        .agg(
+            n_episodes=("steps", "size"),
+            median=("steps", "median"),
+            mean=("steps", "mean"),
+            max=("steps", "max"),
+            fence=("fence", "first"),
+            n_outliers=("outlier", "sum"),
+            outlier_share=("outlier", "mean"),
+            n_step_limit=("limit", "sum"),
+        )
+        .reset_index()
+    )
 
 
-def outlier_shares(
-    final: pd.DataFrame, by: Sequence[str] = ("task", "actions"), fences: pd.DataFrame | None = None
-) -> pd.DataFrame:
+def outlier_shares(final: pd.DataFrame, by: Sequence[str] = ("task", "actions"), *, fences: pd.DataFrame):
     """``(per_run, summary)``: each run's share of outlier episodes in its final block (the task's
-    pooled fence of :func:`outlier_table`, or ``fences``), and their mean with a 95% interval over
-    runs per ``by`` group (runs are the independent units)."""
+    pooled fence in ``fences``, :func:`outlier_table`'s frame), and their mean with a 95% interval
+    over runs per ``by`` group (runs are the independent units)."""
     by = list(by)
-    if fences is None:
-        fences = outlier_table(final, by)
     fence = fences.groupby("task")["fence"].first()
     f = final.assign(outlier=final["steps"].to_numpy() > final["task"].map(fence).to_numpy())
     per_run = (
@@ -152,13 +127,10 @@ def greedy_actions(q: np.ndarray, extended: bool) -> np.ndarray:
     return np.where(seen, greedy, -1)
 
 
-def greedy_action_shares(q: np.ndarray, extended: bool, states: Sequence[int] | None = None) -> pd.DataFrame:
-    """Per state (default: every state some run visited), the share of runs whose greedy action is
-    each action, or "unseen"."""
+def greedy_action_shares(q: np.ndarray, extended: bool) -> pd.DataFrame:
+    """Per state some run visited, the share of runs whose greedy action is each action, or "unseen"."""
     g = greedy_actions(q, extended)
-    if states is None:
-        states = np.flatnonzero(np.any(g >= 0, axis=0))
-    states = np.asarray(states, dtype=np.int64)
+    states = np.flatnonzero(np.any(g >= 0, axis=0))
     cols = g[:, states]  # (runs, states)
     return pd.DataFrame(
         {
@@ -191,14 +163,14 @@ def consistency_table(shares: pd.DataFrame, n_goals: int, min_seen_share: float 
     return {"n_states": len(keep), "modal_share": float(np.mean(modal)), "rule_share": float(np.mean(same / vis))}
 
 
-def sensitivity_table(per_run: pd.DataFrame, param: str, metric: str, level: float = 0.95) -> pd.DataFrame:
+def sensitivity_table(per_run: pd.DataFrame, param: str, metric: str) -> pd.DataFrame:
     """Mean, 95% t interval, sd and median of ``metric`` over runs for each value of ``param``."""
     for c in (param, metric):
         if c not in per_run.columns:
             raise ValueError(f"per_run must have a column {c!r}; has {list(per_run.columns)}")
     rows = []
     for v, x in per_run.groupby(param, sort=True)[metric]:
-        m, lo, hi = mean_ci(x.to_numpy(), level)
+        m, lo, hi = mean_ci(x.to_numpy())
         rows.append(
             {param: v, "n_runs": len(x), "mean": m, "lo": lo, "hi": hi, "sd": x.std(ddof=1), "median": x.median()}
         )
@@ -221,27 +193,7 @@ def rule_agreement_per_run(q: np.ndarray, extended: bool, n_goals: int, states: 
         return np.where(seen.any(axis=1), (same & seen).sum(axis=1) / seen.sum(axis=1), np.nan)
 
 
-def ratio_interval(a, b, n_boot: int = 4999, seed=0, level: float = 0.95) -> tuple[float, float, float]:
-    """mean(a) / mean(b) with a percentile bootstrap interval over runs, each group resampled by run
-    (numpy index draws, not :class:`visrl.analysis.verdicts.Ratio`'s scipy bootstrap: kept so that the
-    option-factor verdicts stay those of the reference run). NaNs with fewer than 2 runs."""
-    a, b = finite_values(a), finite_values(b)
-    if a.size < 2 or b.size < 2:
-        m = float(a.mean() / b.mean()) if a.size and b.size else float("nan")
-        return m, float("nan"), float("nan")
-    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
-    rng = make_rng(ss)
-    ia = rng.integers(0, a.size, size=(n_boot, a.size))
-    ib = rng.integers(0, b.size, size=(n_boot, b.size))
-    boot = a[ia].mean(axis=1) / b[ib].mean(axis=1)
-    q = 100 * (1 - level) / 2
-    lo, hi = np.nanpercentile(boot, [q, 100 - q])
-    return float(a.mean() / b.mean()), float(lo), float(hi)
-
-
-def option_factor_table(
-    total_steps: pd.DataFrame, bands: dict, thesis: dict, n_boot: int = 4999, seed=0, table_id: str = "option factors"
-) -> tuple[pd.DataFrame, dict]:
+def option_factor_table(total_steps: pd.DataFrame, bands: dict, thesis: dict, n_boot: int = 4999, seed=0):
     """The option factor (mean training steps without / with the option) per task beside the
     thesis' "about k", with a bootstrap interval over runs and the verdict of the declared band;
     ``(frame, table)`` as :func:`visrl.analysis.tables.side_by_side` returns."""
@@ -258,4 +210,4 @@ def option_factor_table(
         rows.append(row | {"band": [blo, bhi]})
     title = "Option factor: training steps without / with the option (random starts)"
     rule = "factor's 95% interval within the declared band [k/1.25, 1.25k]"
-    return comparison_frame(rows), comparison(table_id, title, rule, rows)
+    return comparison_frame(rows), comparison("option factors", title, rule, rows)

@@ -7,9 +7,6 @@ the numbers:
 
 - ``"within 20%"`` (any percentage): reproduced when the whole interval lies within +-20% of
   the thesis value, not reproduced when it lies wholly outside, otherwise not shown;
-- ``"interval contains"``: reproduced when the interval contains the thesis value, else not
-  reproduced (the thesis' numbers are single runs or means without a published spread, so
-  this rule is strict: prefer a relative band);
 - ``"same rank order"``: per task, the conditions ranked by the thesis value and by visrl's
   mean; reproduced where a condition's rank agrees, not reproduced where it does not.
 
@@ -31,7 +28,7 @@ from visrl.analysis.thesis import PUBLISHED_COLUMNS, published
 from visrl.analysis.verdicts import band_verdict, fmt_value
 from visrl.core.stats import mean_ci
 
-RULES = ("within N%", "interval contains", "same rank order")
+RULES = ("within N%", "same rank order")
 
 
 def parse_rule(rule: str) -> tuple[str, float | None]:
@@ -39,8 +36,6 @@ def parse_rule(rule: str) -> tuple[str, float | None]:
     m = re.fullmatch(r"within\s+(\d+(?:\.\d+)?)\s*%", text)
     if m:
         return "within", float(m.group(1)) / 100.0
-    if text == "interval contains":
-        return "contains", None
     if text.startswith("same rank order"):
         return "rank", None
     raise ValueError(f"rule must be one of {list(RULES)} (e.g. 'within 20%'); got {rule!r}")
@@ -52,7 +47,6 @@ def side_by_side(
     measure: str,
     rule: str,
     *,
-    value: str | None = None,
     table_id: str | None = None,
     title: str | None = None,
     thesis: pd.DataFrame | None = None,
@@ -60,14 +54,13 @@ def side_by_side(
     """The thesis' values of ``where`` / ``measure`` next to visrl's, with a verdict per row.
 
     ``measured_runs``: one row per run with ``task``, the condition columns the published rows use
-    (compared as strings) and ``value`` (default: the column ``measure``, else ``"value"``); ``rule``:
+    (compared as strings) and the column ``measure`` (else ``"value"``); ``rule``:
     see the module docstring, declared before the numbers. Returns ``(frame, table)``: the display
     frame and the dict for ``Findings.compare``."""
     kind, tol = parse_rule(rule)
     if not isinstance(measured_runs, pd.DataFrame):
         raise ValueError(f"measured_runs must be a DataFrame with one row per run; got {type(measured_runs).__name__}")
-    if value is None:
-        value = measure if measure in measured_runs.columns else "value"
+    value = measure if measure in measured_runs.columns else "value"
     if value not in measured_runs.columns or "task" not in measured_runs.columns:
         raise ValueError(f"measured_runs must have the columns 'task' and {value!r}; has {list(measured_runs.columns)}")
     thesis = published(where=where) if thesis is None else thesis
@@ -109,8 +102,7 @@ def comparison_frame(rows: list[dict]) -> pd.DataFrame:
     """The display frame of comparison rows (visrl as "mean [low, high]")."""
 
     def shown(r):
-        lo, hi = (np.nan if r[k] is None else r[k] for k in ("ci_low", "ci_high"))
-        ci = f" [{fmt_value(lo)}, {fmt_value(hi)}]" if np.isfinite(lo) else ""
+        ci = f" [{fmt_value(r['ci_low'])}, {fmt_value(r['ci_high'])}]" if np.isfinite(r["ci_low"]) else ""
         band = {"band": f"[{fmt_value(r['band'][0])}, {fmt_value(r['band'][1])}]"} if "band" in r else {}
         return {
             "task": r["task"],
@@ -143,8 +135,6 @@ def _verdict(kind: str, tol: float | None, row: dict) -> str:
     if not np.isfinite(row["ci_low"]):
         return "not shown"
     t, lo, hi = row["thesis"], row["ci_low"], row["ci_high"]
-    if kind == "contains":
-        return "reproduced" if lo <= t <= hi else "not reproduced"
     return band_verdict(lo, hi, sorted((t * (1 - tol), t * (1 + tol))))
 
 
@@ -168,8 +158,8 @@ def narrow(
     decimals: int | Mapping[str, int] = 2,
     rename: Mapping[str, str] | None = None,
 ) -> pd.DataFrame:
-    """A copy of ``df`` to show: ``columns``, floats rounded (``decimals``: one number or per column),
-    paths as their file names; every cell whole (wide frames print in blocks of columns)."""
+    """A copy of ``df`` to show: ``columns`` (``rename``d), floats rounded (``decimals``: one number or
+    per column), paths as their file names; every cell whole (wide frames print in blocks of columns)."""
     out = df.copy() if columns is None else df[list(columns)].copy()
     if rename:
         out = out.rename(columns=dict(rename))
