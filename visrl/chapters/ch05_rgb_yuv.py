@@ -19,6 +19,7 @@ from visrl.core.stats import mean_ci
 from visrl.core.validation import check_choice
 from visrl.room.engine import RoomCondition
 from visrl.room.noisy_training import train_noisy
+from visrl.room.rules import MOTIONS
 from visrl.vision import noisy_camera as nc
 from visrl.vision.cameras.factory import make_camera
 from visrl.vision.encoder import Thresholds, pixel_masks
@@ -93,6 +94,8 @@ class Chapter05(NotebookParams):
     """smallest F1 difference (with intervals apart) that counts as one rule being better"""
     learn_actions: str = plain("extended", check=Choice(("primitive", "extended")))
     """action set of the emulated flights ("primitive" or "extended")"""
+    learn_motion: str = plain("exact", check=Choice(MOTIONS))
+    """the room's motion: "exact" (poses rendered once) or "drift" (the default, 3x the time)"""
     n_runs: int | None = mode(full=20, quick=3, check=Int(min=1))
     """runs per (camera model, rule); None: 20 full, 3 quick (the first 5 are the thesis sample)"""
     n_episodes: int | None = mode(full=100, quick=40, check=Int(min=10))
@@ -303,6 +306,7 @@ def learning_study(
     learn_seed: np.random.SeedSequence,
     width: int,
     actions: str,
+    motion: str,
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Train the one-goal task through the pybullet camera plus each camera model, once per rule.
 
@@ -326,7 +330,9 @@ def learning_study(
         noise_ss = child_seed(learn_seed, k)
         for rule in ("rgb", "yuv"):
             t0 = time.perf_counter()
-            res, cams = train_noisy(cond, n_runs, seed, noise=model, rule=rule, noise_seed=noise_ss, **camera)
+            res, cams = train_noisy(
+                cond, n_runs, seed, noise=model, rule=rule, noise_seed=noise_ss, motion=motion, **camera
+            )
             last = res.trajectories.sort_values("step", kind="stable").groupby(["run", "episode"]).tail(1)
             counts = truth_cam.counts(last.x.to_numpy(), last.y.to_numpy(), last.heading.to_numpy())
             last = last[["run", "episode"]].assign(true_success=counts[:, :, 0].sum(axis=1) > thr.red_visited)
