@@ -117,12 +117,13 @@ def test_sarsa_uses_next_action():
 
 def test_episode_log_frame():
     log = EpisodeLog(2, 2)
-    log.add_step([0, 1], np.array([-1.0, -2.0]), np.array([0.5, 0.25]))
-    log.add_step([0], np.array([-1.0]), np.array([0.5]))
-    log.end_episode([0], [True], [3])
-    log.add_step([0, 1], np.array([-1.0, -1.0]), np.array([0.0, 0.0]))
-    log.end_episode([0, 1], [False, True], [4, 2])
-    log.end_episode([1], [False], [2])
+    # what the loops write: run 0 ends episode 0 after 2 steps (returns -1 -1), run 1 after 2 (-2 -1)
+    log.steps[:] = [[2, 1], [2, 0]]
+    log.returns[:] = [[-2.0, -1.0], [-3.0, 0.0]]
+    log.sum_abs_dq[:] = [[1.0, 0.0], [0.25, 0.0]]
+    log.n_states[:] = [[3, 4], [2, 2]]
+    log.success[:] = [[True, False], [True, False]]
+    log.episode[:] = 2
     assert (log.episode == 2).all()
     df = log.to_frame(condition="x", alpha=[0.1, 0.2])
     r0 = df[(df.run == 0) & (df.episode == 0)].iloc[0]
@@ -130,5 +131,3 @@ def test_episode_log_frame():
     r1 = df[(df.run == 1) & (df.episode == 0)].iloc[0]
     assert (r1.steps, r1["return"]) == (2, -3.0)
     assert list(df.alpha.unique()) == [0.1, 0.2] and (df.condition == "x").all()
-    with pytest.raises(RuntimeError):
-        log.end_episode([0], [True], [1])

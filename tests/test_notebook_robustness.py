@@ -70,9 +70,16 @@ def test_output_problems():
 def test_findings_problems(tmp_path):
     path = tmp_path / "f.json"
     assert "wrote no findings" in findings_problems(path)[0]
-    path.write_text(json.dumps({"seed": SEED, "claims": [{"verdict": "not shown"}, {"verdict": "reproduced"}]}))
+    path.write_text(
+        json.dumps(
+            {
+                "seed": SEED,
+                "claims": [{"claim_id": "a", "verdict": "not shown"}, {"claim_id": "b", "verdict": "reproduced"}],
+            }
+        )
+    )
     assert findings_problems(path) == []
-    path.write_text(json.dumps({"seed": 0, "claims": [{"verdict": "held"}]}))
+    path.write_text(json.dumps({"seed": 0, "claims": [{"claim_id": "a", "verdict": "held"}]}))
     assert len(findings_problems(path)) == 2
     path.write_text(json.dumps({"seed": SEED, "claims": []}))
     assert findings_problems(path) == ["the findings hold no judged claims"]

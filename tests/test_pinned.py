@@ -28,14 +28,14 @@ from visrl.chapters import ch06_sim_to_real as ch06
 PINNED = {
     "extended_better_final": "not reproduced",  # before: not shown ("214,069 runs would decide")
     "agent_beats_rule_corridor": "reproduced",  # before: not shown (a log-mean test decided by one stuck run)
-    "delay_causes_offset": "reproduced",  # before: not reproduced (a 1-step equivalence margin)
+    "delay_causes_offset": "not shown",  # before: reproduced at the unsourced 0.5 s latency (now 0 s, issue 20)
     "wait_fix_proposed": "not tested",  # before: reproduced (true by construction)
-    "real_greater_variance": "not tested",  # before: reproduced (against a simulated spread of exactly 0)
+    "real_greater_variance": "not shown",  # before: not tested (a simulated spread of exactly 0; the room drifts since issue 20)
     "yuv_because_rgb_noisy": "not tested",  # before: not reproduced (on a noise model whose sign flips)
     "gamma_alpha_not_significant": "not tested",  # before: not reproduced (a +-1,467-step TOST margin)
     # before: one claim "option_cuts_learning_steps", reproduced in 02, "not shown" in 03; now judged in 02
     # only, as the thesis' two sentences (one factor each)
-    "option_factor_one_goal": "reproduced",
+    "option_factor_one_goal": "not reproduced",  # before: reproduced on exact moves (the room drifts since issue 20)
     "option_factor_two_goal": "reproduced",
 }
 

@@ -55,8 +55,8 @@ def test_the_csv_is_what_the_tool_reads_from_the_old_page():
 
 
 def test_page_numbers_read_back():
-    assert published_before.number("15.8k") == 15800 and published_before.number("3.79M") == 3.79e6
-    assert math.isnan(published_before.number("–")) and published_before.number("-121") == -121
+    assert report.page_number("15.8k") == 15800 and report.page_number("3.79M") == 3.79e6
+    assert math.isnan(report.page_number("–")) and report.page_number("-121") == -121
 
 
 def test_a_shortened_label_must_name_one_row():
@@ -82,6 +82,9 @@ def test_moved_rule():
     assert report.moved(row(-121, -131, -112), row(440, 431, 449)) == "away"
     assert report.moved(None, row(1, 0, 2)) == "new" and report.moved(row(1, 0, 2), None) == "not run"
     assert report.moved(row(50, float("nan"), float("nan")), row(90, 85, 95)) == "within"
+    # the old values are the page's rounding: 1599.97 shows as 1600, so it has not moved away
+    assert report.moved(row(1600, 1600, 1600), row(1599.97, 1599.9, 1599.99)) == "within"
+    assert report.page_number(report.fmt_number(15_840.0)) == 15_800.0 and math.isnan(report.page_number("–"))
 
 
 def time_claim(primitive, extended):

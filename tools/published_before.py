@@ -27,18 +27,7 @@ from visrl.analysis.verdicts import VERDICTS
 
 ROOT = Path(__file__).resolve().parents[1]
 COLUMNS = [*report.PUBLISHED_KEYS, "thesis", "visrl_mean", "ci_low", "ci_high", "n_runs", "ratio", "verdict", "source"]
-SCALE = {"k": 1e3, "M": 1e6, "G": 1e9}
 SHARED = re.compile(r"\b(task|condition|measure): (\S+?)(?=;|\.(?:\s|$))")
-
-
-def number(text: str) -> float:
-    """The page's rounded number back to a float ("15.8k" -> 15800.0, "–" -> nan)."""
-    text = text.strip()
-    if text in ("–", ""):
-        return float("nan")
-    if text in ("∞", "-∞"):
-        return float(text.replace("∞", "inf"))
-    return float(text[:-1]) * SCALE[text[-1]] if text[-1] in SCALE else float(text)
 
 
 def cells(line: str) -> list[str]:
@@ -102,8 +91,16 @@ def old_rows(text: str, keys: list[tuple], source: str) -> list[dict]:
             low, high = r["95% CI"].strip("[]").split(", ")
             rows.append(
                 dict(zip(report.PUBLISHED_KEYS, resolve(table_id, page, keys)))
-                | {"thesis": number(r["thesis"]), "visrl_mean": number(r["visrl"]), "ci_low": number(low)}
-                | {"ci_high": number(high), "n_runs": int(number(r["runs"])), "ratio": number(r["ratio"])}
+                | {
+                    "thesis": report.page_number(r["thesis"]),
+                    "visrl_mean": report.page_number(r["visrl"]),
+                    "ci_low": report.page_number(low),
+                }
+                | {
+                    "ci_high": report.page_number(high),
+                    "n_runs": int(report.page_number(r["runs"])),
+                    "ratio": report.page_number(r["ratio"]),
+                }
                 | {"verdict": verdict, "source": source}
             )
     return rows

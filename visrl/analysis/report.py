@@ -87,6 +87,17 @@ def fmt_number(x) -> str:
     return f"{x:.0f}" if abs(x) >= 100 else f"{x:.3g}" if x else "0"
 
 
+def page_number(text: str) -> float:
+    """A :func:`fmt_number` text back to a float ("15.8k" -> 15800.0, "–" -> nan)."""
+    text = text.strip()
+    if text in ("–", ""):
+        return float("nan")
+    if text in ("∞", "-∞"):
+        return float(text.replace("∞", "inf"))
+    scale = {"k": 1e3, "M": 1e6, "G": 1e9}
+    return float(text[:-1]) * scale[text[-1]] if text[-1] in scale else float(text)
+
+
 def fmt_p(p) -> str:
     return p_shown(p) or "–"
 
@@ -257,7 +268,9 @@ def moved(old: dict | None, new: dict | None) -> str:
     """Where a published value went from ``old`` to ``new`` under :data:`MOVED_RULE`."""
     if old is None or new is None:
         return "new" if old is None else "not run"
-    t, (m0, lo0, hi0), (m1, lo1, hi1) = float(new["thesis"]), _values(old), _values(new)  # the old page rounded t
+    # the old values are the old page's rounded numbers: compare the new ones at the same rounding
+    t, (m0, lo0, hi0) = float(new["thesis"]), _values(old)
+    m1, lo1, hi1 = (page_number(fmt_number(v)) for v in _values(new))
     if not all(map(math.isfinite, (t, m0, lo0, hi0, m1, lo1, hi1))) or not (lo1 > hi0 or hi1 < lo0):
         return "within"
     log = min(m0, m1, t) > 0  # else one scale for both: a sign change is a distance too
