@@ -21,6 +21,10 @@ from visrl.room.rules import YAW_DRIFT_M, YAW_DRIFT_SIGMA_M
 from visrl.scene.tasks import GEOFENCE_M
 from visrl.vision.noise import CameraNoise, preset
 
+#: the settled yaw error of the real logs' commanded turns (calibration ``yaw_settled_error_rad``):
+#: the heading error after turns and the start heading's spread
+YAW_SETTLED_ERROR_RAD = 0.0817
+
 
 @dataclass(frozen=True)
 class HeadingError:
@@ -30,7 +34,7 @@ class HeadingError:
     transitions, which gets reflected in the Q-values." Size: the real logs' settled yaw error."""
 
     enabled: bool = True
-    sigma_rad: float = 0.0817  # std of the settled error [rad] (calibrated: yaw_settled_error_rad)
+    sigma_rad: float = YAW_SETTLED_ERROR_RAD  # std of the settled error [rad] (calibrated: yaw_settled_error_rad)
     # False: each turn's error is about the commanded heading (setpoint-based autopilot);
     # True: errors add up turn after turn (turns relative to the measured heading)
     accumulate: bool = False
@@ -163,8 +167,8 @@ class StartPose:
     commanded turns)."""
 
     enabled: bool = True
-    sigma_m: float = 0.0514  # std per axis [m] of the start position (calibrated: hold_jitter_m)
-    sigma_rad: float = 0.0817  # std [rad] of the start heading (calibrated: yaw_settled_error_rad)
+    sigma_m: float = YAW_DRIFT_SIGMA_M  # std per axis [m] of the start position (calibrated: hold_jitter_m)
+    sigma_rad: float = YAW_SETTLED_ERROR_RAD  # std [rad] of the start heading (calibrated: yaw_settled_error_rad)
 
     def __post_init__(self):
         check_bool("enabled", self.enabled)
