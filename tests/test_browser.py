@@ -1,4 +1,4 @@
-"""JupyterLab in a real browser: notebooks 03 and 06 run top to bottom as a person runs them.
+"""JupyterLab in a real browser: notebooks 03 and 04 run top to bottom as a person runs them.
 
 nbval and papermill execute notebooks without a frontend, so they cannot see what JupyterLab
 shows: a slider that does not render or does not redraw, an animation that does not play, a
@@ -6,8 +6,7 @@ red stderr box. This test starts the venv's JupyterLab (127.0.0.1 only, no token
 its own config, data, runtime and settings folders), opens copies of the notebooks in headless
 Chromium (Playwright, driving the system's ``chromium``; skipped where none is installed), runs
 all cells in quick mode, with the fewest runs the notebook accepts (papermill's injected-parameters
-cell: what the page must show does not depend on the run counts; 06 without its camera study and
-real logs, which nbval's run checks), and checks the page:
+cell: what the page must show does not depend on the run counts), and checks the page:
 
 - every code cell ran; no error output and no stderr output, in the notebook or in a widget;
 - every image output loaded;
@@ -17,6 +16,11 @@ real logs, which nbval's run checks), and checks the page:
 - the animation shows: an animated GIF with more than one frame.
 
 A screenshot of each notebook (its slider or animation in view) is saved under ``build/browser/``.
+
+One notebook per kind of live output: 03 has the project's slider, 04 (the shortest notebook) an
+animation made by the same ``visrl.plots.animation.animate`` as 02's and 06's. Every notebook runs
+top to bottom under nbval (the root ``conftest.py``), whose output checks (errors, stderr, width)
+are the ones made here on the page.
 """
 
 from __future__ import annotations
@@ -47,7 +51,7 @@ SCREENSHOTS = ROOT / "build" / "browser"
 # what each notebook must show: live sliders (ipywidgets.interactive) and animations (GIF outputs)
 NOTEBOOKS = {
     "03_options.ipynb": {"sliders": 1, "animations": 0},
-    "06_sim_to_real.ipynb": {"sliders": 0, "animations": 1},
+    "04_corridor.ipynb": {"sliders": 0, "animations": 1},
 }
 # The machine may have no network: without these Chromium stalls on refused connections
 # (QUIC, component updates, sync); no sandbox because CI runs as root.
@@ -136,15 +140,10 @@ def lab(tmp_path_factory):
     notification.parent.mkdir(parents=True)
     notification.write_text('{"fetchNews": "false", "checkForUpdates": false}')
     root = tmp_path_factory.mktemp("notebooks")
-    # studies the page does not need, off in the browser's copies: 06's (slow) pybullet camera study
-    # shows a table and a verdict, its calibration on the real logs (15 MB read) a table and a still
-    # figure; nbval's run of the notebook checks them
-    (root / "no-real-logs").mkdir()
-    skipped = {"06_sim_to_real.ipynb": {"n_camera_runs": 0, "real_log_dir": str(root / "no-real-logs")}}
     for name in NOTEBOOKS:  # copies (the committed notebooks stay untouched) with the fewest runs
         source = ROOT / "notebooks" / name
         nb = papermill.parameterize.parameterize_notebook(
-            papermill.iorw.load_notebook_node(str(source)), fewest_runs(source) | skipped.get(name, {})
+            papermill.iorw.load_notebook_node(str(source)), fewest_runs(source)
         )
         papermill.iorw.write_ipynb(nb, str(root / name))
     port = _free_port()
