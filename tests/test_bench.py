@@ -1,31 +1,29 @@
 """The benchmark command runs and reports its keys (speed itself is never asserted here).
 
-In-process, at the smallest workloads that still run every key's code: the sections' quick
-workloads where the code fixes them, shrunk where a module constant sets them (the command
+In-process, at ``--smoke``: every ``--quick`` key's code at the smallest workload (the command
 itself, in a process of its own, is where speed is measured).
 """
 
 import json
+import math
 import os
 
 import pytest
 
 from visrl import bench
-from visrl.analysis import experiments
-from visrl.room import bench as room_bench
 
 
-def test_bench_json_is_one_flat_object_on_stdout(capfd, monkeypatch):
-    monkeypatch.setattr(experiments, "BENCH_WORKLOAD", {True: (4, 5)})
-    monkeypatch.setattr(room_bench, "TWO_CORE_RUNS", {True: 1})
-    assert bench.main(["--quick", "--json"]) == 0
+def test_bench_json_is_one_flat_object_on_stdout(capfd):
+    assert bench.main(["--smoke", "--json"]) == 0
     data = json.loads(capfd.readouterr().out)  # nothing else on stdout
     for key in (
         "gridworld.batched_steps_per_s",
         "gridworld.reference_steps_per_s",
         "gridworld.ratio",
+        "gridworld.compile_s",
         "camera.raycast_vs_pybullet_800x600",
         "room.agent_steps_per_s",
+        "room.two_core_speedup",
         "flight.agent_steps_per_s",
         "flight.ratio",
         "noisy_camera.chain_rgb_fps",
@@ -33,8 +31,11 @@ def test_bench_json_is_one_flat_object_on_stdout(capfd, monkeypatch):
     ):
         assert data[key] > 0, key
     assert data["gridworld.reference_identical"] == data["dask.frames_identical"] == 1.0
+    assert data["meta.quick"] == data["meta.smoke"] == 1
     assert {k.split(".")[0] for k in data} == {"meta", *bench.SECTIONS}
     assert all(not isinstance(v, (dict, list)) for v in data.values())
+    measured = {k: v for k, v in data.items() if not k.startswith("meta.")}
+    assert all(isinstance(v, (int, float)) and math.isfinite(v) for v in measured.values()), measured
 
 
 def test_json_mode_sends_what_c_code_prints_to_stderr(capfd):
@@ -47,7 +48,7 @@ def test_json_mode_sends_what_c_code_prints_to_stderr(capfd):
 
 
 def test_bench_text_output_of_one_section(capfd):
-    assert bench.main(["--quick", "--only", " noisy_camera,"]) == 0
+    assert bench.main(["--smoke", "--only", " noisy_camera,"]) == 0
     lines = capfd.readouterr().out.splitlines()
     assert lines and all(line.startswith("noisy_camera.") for line in lines)
     assert any(

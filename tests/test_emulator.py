@@ -321,9 +321,14 @@ def test_generated_flights_match_committed(tmp_path):
     committed = flights.default_dir() / "manifest.json"
     manifest = flights.generate(tmp_path, seed=0)
     assert manifest["total_bytes"] < 6_000_000  # "a few MB"
+    # one log of each experiment read back (one writer, the same message types: the others add reads,
+    # not paths); every file's bytes are compared with the committed ones below
+    first = {}
     for name, info in manifest["files"].items():
-        log = fl.read_log(tmp_path / name)
-        assert len(log.episodes()) == info["episodes"]
+        first.setdefault(info["experiment"], name)
+    assert sorted(first) == ["a", "b"]
+    for name in first.values():
+        assert len(fl.read_log(tmp_path / name).episodes()) == manifest["files"][name]["episodes"]
     if committed.is_file():  # the committed data are what the documented command produces
         old = json.loads(committed.read_text())
         assert {n: f["sha256"] for n, f in old["files"].items()} == {

@@ -3,8 +3,6 @@
 import json
 import os
 import re
-import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
@@ -156,18 +154,15 @@ def test_batch_runs_a_notebook_and_reads_its_findings(tmp_path):
     assert not [p for p in out.iterdir() if ".tmp-" in p.name]
 
 
-def test_batch_rejects_unknown_selection_and_parameters():
+def test_batch_rejects_unknown_selection_and_parameters(capsys):
     with pytest.raises(ValueError, match="--only must list notebook numbers"):
         batch.find_notebooks("77")
-    proc = subprocess.run(
-        [sys.executable, "-m", "visrl.batch", "-p", "no_such_parameter", "1", "--only", NOTEBOOKS[0].name[:2]],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-    )
-    assert proc.returncode == 2 and "no selected notebook declares it" in proc.stderr
+    with pytest.raises(SystemExit) as exc:  # in-process: the command's argument check, without a start-up
+        batch.main(["-p", "no_such_parameter", "1", "--only", NOTEBOOKS[0].name[:2]])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "no selected notebook declares it" in err
     # the error names each notebook it was given to with its parameters
-    assert f"{NOTEBOOKS[0].stem}: seed, figures_dir, n_runs" in proc.stderr
+    assert f"{NOTEBOOKS[0].stem}: seed, figures_dir, n_runs" in err
     assert batch.parse_value("0.5") == 0.5 and batch.parse_value("True") is True and batch.parse_value("rgb") == "rgb"
 
 

@@ -1,10 +1,12 @@
-"""Speed measurements: ``python -m visrl.bench [--quick] [--json] [--only gridworld,camera]``.
+"""Speed measurements: ``python -m visrl.bench [--quick | --smoke] [--json] [--only gridworld,camera]``.
 
-Each section lives next to the code it measures (a ``bench(quick) -> dict`` function) and
+Each section lives next to the code it measures (a ``bench(quick, smoke=False) -> dict`` function) and
 returns flat keys with its own prefix (``gridworld.``, ``camera.``, ``room.``, ``flight.``,
 ``noisy_camera.``, ...). Reference and fast implementations are measured in the same run, so
 the printed ratios do not depend on how busy the machine was on another day. Speed is
-never asserted in the tests: this command is where it is measured.
+never asserted in the tests: this command is where it is measured. ``--smoke`` (the test suite's)
+runs the code of every ``--quick`` key at the smallest workload, in seconds: the keys and types of
+a quick run, numbers that mean nothing.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import time
 
 import numpy as np
 
-# (section, module holding `bench(quick)`)
+# (section, module holding `bench(quick, smoke)`)
 SECTIONS = {
     "gridworld": "visrl.gridworld.bench",
     "camera": "visrl.vision.cameras.bench",
@@ -51,9 +53,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--quick", action="store_true", help="smaller workloads (a quick sanity check, not the reference numbers)"
     )
+    ap.add_argument(
+        "--smoke",
+        action="store_true",
+        help="--quick's keys at the smallest workloads, numbers that mean nothing (the tests')",
+    )
     ap.add_argument("--json", action="store_true", help="print one flat JSON object and nothing else on stdout")
     ap.add_argument("--only", help=f"comma-separated sections from {', '.join(SECTIONS)}")
     args = ap.parse_args(argv)
+    quick = args.quick or args.smoke
     names = list(SECTIONS)
     if args.only:
         names = [n.strip() for n in args.only.split(",") if n.strip()]
@@ -64,13 +72,14 @@ def main(argv: list[str] | None = None) -> int:
         "meta.python": platform.python_version(),
         "meta.numpy": np.__version__,
         "meta.machine": platform.machine(),
-        "meta.quick": int(args.quick),
+        "meta.quick": int(quick),
+        "meta.smoke": int(args.smoke),
     }
     with _stdout_to_stderr() if args.json else contextlib.nullcontext():
         for name in names:
             module = importlib.import_module(SECTIONS[name])
             start = time.perf_counter()
-            out = module.bench(args.quick)
+            out = module.bench(quick, smoke=args.smoke)
             bad = [k for k in out if not k.startswith(name + ".")]
             if bad:
                 raise RuntimeError(f"bench section {name!r} returned keys without its prefix: {bad}")

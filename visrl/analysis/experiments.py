@@ -147,11 +147,11 @@ def total_training_steps(df: pd.DataFrame) -> pd.DataFrame:
 
 
 #: the ``dask.*`` bench workload: (runs, episodes) of two goals, random starts, extended actions
-#: (full: ~10M agent steps, ~10 CPU s in-process, so ~5 s per worker; quick: ~1.5 CPU s)
+#: (full: ~10M agent steps, ~10 CPU s in-process, so ~5 s per worker; quick: ~1.5 CPU s); smoke: (4, 5)
 BENCH_WORKLOAD = {True: (80, 250), False: (300, 500)}
 
 
-def bench(quick: bool) -> dict[str, float]:
+def bench(quick: bool, smoke: bool = False) -> dict[str, float]:
     """``dask.*`` for ``python -m visrl.bench``: :data:`BENCH_WORKLOAD` in-process and on a ``LocalCluster``
     of 2 single-threaded workers in two chunks (start-up and kernel loads excluded by :func:`_warm_worker`).
 
@@ -161,7 +161,7 @@ def bench(quick: bool) -> dict[str, float]:
     busy with other sessions the two workers together get about one session's share)."""
     from distributed import Client, LocalCluster  # deferred: heavy optional import, the bench only
 
-    n_runs, n_ep = BENCH_WORKLOAD[bool(quick)]
+    n_runs, n_ep = (4, 5) if smoke else BENCH_WORKLOAD[bool(quick)]
     cond = RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=n_ep)
     rounds = []
     with (

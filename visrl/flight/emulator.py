@@ -176,9 +176,9 @@ class _SteppedInPython(EmulatedDrones):
         return None
 
 
-def bench(quick: bool) -> dict[str, float]:
+def bench(quick: bool, smoke: bool = False) -> dict[str, float]:
     """Emulated-flight training throughput for ``python -m visrl.bench`` (keys ``flight.*``): the
-    flight condition with the default emulator, 50 runs of 100 episodes (quick: 20 of 20), with the
+    flight condition with the default emulator, 50 runs of 100 episodes (quick: 20 of 20, smoke: 2 of 3), with the
     motion in the compiled loop (what :func:`fly` does) and moved from Python between kernel calls
     (the loop's path for models without compiled motion); both must train the same Q-tables.
     ``flight.compile_seconds``: the first tiny flight of the process, kept out of the rates.
@@ -186,7 +186,7 @@ def bench(quick: bool) -> dict[str, float]:
     t0 = time.perf_counter()
     fly(1, 0, FLIGHT_CONDITION, n_episodes=1)
     out = {"flight.compile_seconds": time.perf_counter() - t0}
-    n_runs, n_episodes = (20, 20) if quick else (50, 100)
+    n_runs, n_episodes = (2, 3) if smoke else (20, 20) if quick else (50, 100)
     c = replace(FLIGHT_CONDITION, n_episodes=n_episodes, epsilon_every=max(n_episodes // 10, 1), seed_key=0)
     rates, tables = {}, {}
     for name, cls in (("compiled", EmulatedDrones), ("python", _SteppedInPython)):

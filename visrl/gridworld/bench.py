@@ -6,7 +6,8 @@ same runs (its speed per step does not depend on how many follow) and must repro
 Keys: ``gridworld.batched_steps_per_s`` (compile and cache load kept out), ``reference_steps_per_s``,
 ``ratio``, ``reference_identical`` (1 when the reference's runs equal the engine's), ``first_call_s``
 (this process' first engine call: numba's cache load, or a compile when it is empty) and ``compile_s``
-(a cold compile in a fresh process with an empty cache: what the very first run on a machine pays).
+(a cold compile in a fresh process with an empty cache: what the very first run on a machine pays;
+``smoke``: the same fresh process with this process' cache, a load).
 """
 
 from __future__ import annotations
@@ -34,26 +35,26 @@ def first_call_seconds() -> float:
     return time.perf_counter() - t0
 
 
-def cold_compile_seconds() -> float:
+def cold_compile_seconds(empty_cache: bool = True) -> float:
     """``first_call_seconds`` in a fresh interpreter whose numba cache directory is empty."""
     code = "from visrl.gridworld.bench import first_call_seconds; print(first_call_seconds())"
     with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache} if empty_cache else None
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def bench(quick: bool) -> dict[str, float]:
+def bench(quick: bool, smoke: bool = False) -> dict[str, float]:
     """Agent-steps per second of the batched engine and of the reference on the same workload."""
-    n_runs, n_episodes = (20, 100) if quick else (50, 500)
-    compile_s = cold_compile_seconds()
+    n_runs, n_episodes = (2, 3) if smoke else (20, 100) if quick else (50, 500)
+    compile_s = cold_compile_seconds(empty_cache=not smoke)
     first_s = first_call_seconds()
     t0 = time.perf_counter()
     res = run_conditions([Condition("bench", BENCH_PARAMS, n_episodes=n_episodes, **HYPER)], n_runs, 2024)
     t_batch = time.perf_counter() - t0
     batched_steps = int(res.frame["steps"].sum())
 
-    ref_runs = 2 if quick else 5
+    ref_runs = 1 if smoke else 2 if quick else 5
     t0 = time.perf_counter()
     ref_steps, identical = 0, True
     for i, ss in enumerate(run_seed_sequences(2024, n_runs)[:ref_runs]):

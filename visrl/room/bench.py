@@ -32,9 +32,9 @@ def _bench_condition(n_episodes: int) -> RoomCondition:
     return RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=n_episodes, epsilon_every=50)
 
 
-def _bench_grid() -> list[RoomCondition]:
+def _bench_grid(**kw) -> list[RoomCondition]:
     return [  # Table 1: both tasks x fixed/random starts x primitive/extended actions
-        RoomCondition(task=t, start=s, actions=a)
+        RoomCondition(task=t, start=s, actions=a, **kw)
         for t in ("one_goal", "two_goal")
         for s in ("fixed", "random")
         for a in ("primitive", "extended")
@@ -91,7 +91,7 @@ def _reference_steps_per_s(cond: RoomCondition, n_runs: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def two_core_speedup(quick: bool) -> dict[str, float]:
+def two_core_speedup(quick: bool, smoke: bool = False) -> dict[str, float]:
     """``room.two_core_*``: two jobs of Table 1's grid (several CPU seconds each) one after the
     other in this process, then in a 2-process pool (each worker loads the kernel before the clock).
 
@@ -102,7 +102,8 @@ def two_core_speedup(quick: bool) -> dict[str, float]:
     that of the serial run); ``room.two_core_speedup_idle_estimate`` is the ratio two idle
     cores give."""
     out: dict[str, float] = {}
-    jobs = [(_bench_grid(), TWO_CORE_RUNS[bool(quick)], seed) for seed in (0, 1)]
+    grid = _bench_grid(n_episodes=2) if smoke else _bench_grid()  # smoke: 2 episodes of 1 run
+    jobs = [(grid, 1 if smoke else TWO_CORE_RUNS[bool(quick)], seed) for seed in (0, 1)]
     with ProcessPoolExecutor(max_workers=2, initializer=_warm_worker) as pool:
         warm = [pool.submit(time.sleep, 0.2) for _ in range(4)]  # both workers started and initialised
         for f in warm:
@@ -127,16 +128,16 @@ def two_core_speedup(quick: bool) -> dict[str, float]:
     return out
 
 
-def bench(quick: bool) -> dict[str, float]:
+def bench(quick: bool, smoke: bool = False) -> dict[str, float]:
     """Room training throughput (the keys of the module docstring)."""
     t0 = time.perf_counter()
     train(_bench_condition(1), 1, 0)  # compile or load the loop kernel
     out = {"room.compile_seconds": time.perf_counter() - t0}
-    n_ep = 5 if quick else 30
+    n_ep = 1 if smoke else 5 if quick else 30
     cond = _bench_condition(n_ep)
     clear_counts_caches()  # a cold memo, as in a fresh process
     cpu0 = time.process_time()
-    res = train(cond, 50, 0)
+    res = train(cond, 2 if smoke else 50, 0)
     cpu = time.process_time() - cpu0
     out.update(
         {
@@ -145,9 +146,11 @@ def bench(quick: bool) -> dict[str, float]:
             "room.bench_agent_steps": float(res.agent_steps),
         }
     )
-    out["room.reference_steps_per_s"] = _reference_steps_per_s(_bench_condition(2 if quick else 5), 1 if quick else 2)
+    out["room.reference_steps_per_s"] = _reference_steps_per_s(
+        _bench_condition(1 if smoke else 2 if quick else 5), 1 if quick or smoke else 2
+    )
     out["room.ratio"] = out["room.agent_steps_per_s"] / out["room.reference_steps_per_s"]
-    out.update(two_core_speedup(quick))
+    out.update(two_core_speedup(quick, smoke))
     out["room.table_seconds_estimate"] = TABLE_AGENT_STEPS / out["room.agent_steps_per_s"]
     out["room.table_cpu_seconds_estimate"] = TABLE_AGENT_STEPS / out["room.agent_steps_per_cpu_s"]
     if not quick:

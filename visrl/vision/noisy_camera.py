@@ -267,12 +267,12 @@ def summarize_detection(df: pd.DataFrame, colour: str = "red", n_boot: int = 100
     return pd.DataFrame(out)
 
 
-def bench(quick: bool) -> dict[str, float]:
+def bench(quick: bool, smoke: bool = False) -> dict[str, float]:
     """Frames per second at notebook 05's learning resolution: render, noise and encoder alone, and
     the whole chain per rule, without and with frame reuse. The camera model is the notebook's
     heaviest learning condition (every component at strength 0.5, frames taken hovering)."""
     task = get_task("one_goal")
-    n = 40 if quick else 200
+    n = 3 if smoke else 40 if quick else 200
     rng = np.random.default_rng(0)
     xs = np.round(rng.uniform(-3.0, 3.0, n), 1)
     ys = np.round(rng.uniform(-3.0, 3.0, n), 1)

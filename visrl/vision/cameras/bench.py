@@ -27,7 +27,7 @@ def _rate(fn, n_poses: int, min_seconds: float) -> float:
     return n_poses / best
 
 
-def bench(quick: bool) -> dict[str, float]:
+def bench(quick: bool, smoke: bool = False) -> dict[str, float]:
     """Ray-cast camera (batched, 200 poses) vs pybullet TinyRenderer at 800x600 and 160x120 (one-goal room)."""
     task = "one_goal"
     rng = make_rng(run_seed_sequences(0, 1, condition=TASK_NAMES.index(task))[0])
@@ -35,8 +35,9 @@ def bench(quick: bool) -> dict[str, float]:
     x, y, th = poses.x.values, poses.y.values, poses.heading_rad.values
     rc = make_camera("raycast", task, 800, 600)
     out: dict[str, float] = {}
-    out["camera.raycast_poses_per_s"] = _rate(lambda: rc.counts(x, y, heading_rad=th), 200, 0.5 if quick else 2.0)
-    for w, h, n in ((800, 600, 2 if quick else 8), (160, 120, 20 if quick else 100)):
+    ray_s = 0.0 if smoke else 0.5 if quick else 2.0
+    out["camera.raycast_poses_per_s"] = _rate(lambda: rc.counts(x, y, heading_rad=th), 200, ray_s)
+    for w, h, n in ((800, 600, 1 if smoke else 2 if quick else 8), (160, 120, 2 if smoke else 20 if quick else 100)):
         with make_camera("pybullet", task, w, h) as pb:
             out[f"camera.pybullet_poses_per_s_{w}x{h}"] = _rate(
                 lambda n=n: pb.counts(x[:n], y[:n], heading_rad=th[:n]), n, 0.0 if quick else 2.0
