@@ -11,6 +11,7 @@ import pytest
 
 from visrl import batch
 from visrl.analysis import cache, report
+from visrl.analysis.environment import package_versions
 
 PARAMS = textwrap.dedent(
     """
@@ -169,7 +170,7 @@ def test_clear_cache_command(tmp_path, monkeypatch, capsys):
 
 
 def test_versions_cover_every_declared_dependency():
-    versions = batch.package_versions()
+    versions = package_versions()
     for name in ("numpy", "pandas", "pybullet", "dask", "distributed", "papermill", "pytest"):
         assert name in versions
     assert versions["numpy"]

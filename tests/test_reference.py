@@ -2,8 +2,8 @@
 
 Two real runs of notebook 04 (the shortest) that are not the reference -- a full-mode ``--only``
 run with small ``-p`` parameters (the issue's ``--only 03 -p n_runs 10``) and a quick ``--only`` run
--- leave the committed files byte-identical, write their figures and findings under their own
-folder, say where, and their executed notebooks have no stderr output. Which runs are the
+with the same -- leave the committed files byte-identical, write their figures and findings under
+their own folder, say where, and their executed notebooks have no stderr output. Which runs are the
 reference is checked without running anything.
 """
 
@@ -35,10 +35,11 @@ def stderr_of(notebook: Path) -> list[str]:
 @pytest.mark.slow
 def test_runs_other_than_the_reference_leave_the_committed_files_byte_identical(tmp_path, capfd):
     before = committed()
-    small = ["-p", "n_runs", "2", "-p", "n_episodes", "30", "-p", "n_random", "10"]
+    # the fewest runs: what is written where does not depend on them
+    small = ["-p", "n_runs", "1", "-p", "n_random", "10"]
     runs = {
-        "full-04-n_runs=2-n_episodes=30-n_random=10": ["--only", "04", *small],
-        "quick": ["--only", "04", "--quick"],
+        "full-04-n_runs=1-n_random=10-n_episodes=30": ["--only", "04", *small, "-p", "n_episodes", "30"],
+        "quick": ["--only", "04", "--quick", *small],
     }
     for folder, argv in runs.items():
         assert batch.main([*argv, "--output-dir", str(tmp_path)]) == 0

@@ -48,7 +48,7 @@ import pandas as pd
 
 from visrl.analysis import cache, report
 from visrl.analysis.cluster import SCHEDULER_ENV, local_cluster
-from visrl.analysis.environment import environment_record, git_state, package_versions  # noqa: F401 (re-exported)
+from visrl.analysis.environment import environment_record, git_state
 from visrl.analysis.verdicts import VERDICTS
 from visrl.core.io import FILE_MODE, atomic_write, ensure_dir, publish, temp_path
 from visrl.core.notebook import FIGURE_SUFFIXES, FIGURES_DIR
