@@ -96,10 +96,11 @@ def pytest_runtest_call(item):
 
 #: CPU-seconds of the longest work units, measured with ``-n0`` on 2026-12-20 (a loaded machine;
 #: notebook 02 with a cold result cache; the flight-log, bench, distributed and calibration files
-#: again in round 4): only the order in which the units are handed out depends on them
+#: again in round 4; the browser, bench and reference files re-estimated on 2026-12-21 after they
+#: were made lighter, from before/after ratios measured then): only the order in which the units
+#: are handed out depends on them
 UNIT_CPU_S = {
-    "tests/test_browser.py": 73,
-    "tests/test_bench.py": 48,
+    "tests/test_browser.py": 49,
     "notebooks/02_one_and_two_goal.ipynb": 42,
     "notebooks/06_sim_to_real.ipynb": 42,
     "tests/test_flightlog_damage.py": 32,
@@ -107,13 +108,14 @@ UNIT_CPU_S = {
     "tests/test_flightlog_shared.py": 27,
     "tests/test_distributed.py": 25,
     "notebooks/01_gridworld_sensitivity.ipynb": 23,
-    "tests/test_reference.py": 21,
     "tests/test_calibration.py": 21,
+    "tests/test_bench.py": 18,
     "tests/test_foundation.py": 17,
     "tests/test_emulator.py": 16,
     "tests/test_batch.py": 16,
     "notebooks/03_options.ipynb": 14,
     "notebooks/07_deviations.ipynb": 13,
+    "tests/test_reference.py": 12,
     "tests/test_camera.py": 12,
     "notebooks/04_corridor.ipynb": 10,
 }
