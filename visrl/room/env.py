@@ -22,9 +22,10 @@ from visrl.scene.tasks import heading_radians
 from visrl.vision.cameras.pybullet_camera import PybulletCamera
 from visrl.vision.encoder import RADIX, state_string
 
+_ONE = np.array([0])  # the env's single drone
 
-def _row(out: dict) -> dict:
-    """The env's drone's values of a :class:`RoomModel` output (every value an (n, ...) array, n = 1)."""
+
+def _row(out: dict) -> dict:  # the single drone's values of a RoomModel output
     return {k: v[0] for k, v in out.items()}
 
 
@@ -58,88 +59,56 @@ class AvailableActions(spaces.Discrete):
         return super().sample(mask=mask, probability=probability)
 
 
-def set_room_spaces(env: gym.Env, actions: str) -> None:
-    """Give a room env ``n_actions`` (of the action set ``actions``), its :class:`AvailableActions`
-    space and the ``MultiDiscrete(RADIX)`` observation space: :class:`RoomEnv` and
-    :class:`visrl.flight.env.EmulatedRoomEnv` alike."""
-    env.n_actions = N_ACTIONS[actions]
-    env.action_space = AvailableActions(env.n_actions, env)
-    env.observation_space = spaces.MultiDiscrete(np.array(RADIX, dtype=np.int64))
-
-
 class RoomEnv(gym.Env):
     """A drone in the thesis' room learns to reach coloured markers from its camera's view.
 
     ## Description
     A quadcopter hovers 1 m above the floor of an 8 m x 8 m room (or a T-shaped corridor)
-    and sees coloured A2 markers on the walls through a forward pinhole camera. The image is
-    reduced to a tiny state: what each third of the image shows, how much goal colour is in
-    view, which goals were visited and whether the last move hit a wall. Tasks:
-    ``"one_goal"`` (red marker on the South wall), ``"two_goal"`` (red on the West wall,
-    blue on the East wall; visit both, any order) and ``"corridor"`` (red goal round the
-    corner of a T, a blue beacon rewarded as a goal but without a visit bonus).
+    and sees coloured A2 markers on the walls through a forward pinhole camera, reduced to a
+    tiny state. Tasks: ``"one_goal"`` (red marker on the South wall), ``"two_goal"`` (red on
+    the West wall, blue on the East wall; visit both, any order) and ``"corridor"`` (red goal
+    round the corner of a T, a blue beacon rewarded as a goal but without a visit bonus).
 
     ## Action Space
-    ``Discrete(3)`` (``actions="primitive"``) or ``Discrete(4)`` (``"extended"``):
-
-    - 0: forward 0.5 m (refused, with hit-wall set, if the point 0.6 m ahead is outside the
-      flight area)
-    - 1: turn left 22.5 deg
-    - 2: turn right 22.5 deg
-    - 3: option "turn right until a goal is seen": one right turn per step. Available only
-      while every column is 0; once chosen it runs until a colour is in view, and while it
-      runs it is the only available action (``info["option_active"]``).
-
-    ``info["action_mask"]`` (int8, one entry per action) marks the available actions;
-    stepping an unavailable one raises ``ValueError``. ``action_space.sample()`` draws
-    among the available actions (:class:`AvailableActions`).
+    ``Discrete(3)`` (``actions="primitive"``) or ``Discrete(4)`` (``"extended"``): 0 forward
+    0.5 m (refused, with hit-wall set, if the point 0.6 m ahead is outside the flight area),
+    1 left 22.5 deg, 2 right 22.5 deg, 3 the option "turn right until a goal is seen" (one
+    right turn per step; available only while every column is 0, and while it runs the only
+    available action, ``info["option_active"]``). Stepping an action that
+    ``info["action_mask"]`` (int8) does not mark raises ``ValueError``;
+    ``action_space.sample()`` draws among the available ones (:class:`AvailableActions`).
 
     ## Observation Space
-    ``MultiDiscrete([3, 3, 3, 5, 4, 2])``: ``(l, c, r, f, g, h)`` with column values
-    (0 nothing, 1 red, 2 blue) for the left, centre and right thirds, the colour fraction
-    f (0-4), goals visited g (0 none, 1 red, 2 blue, 3 both) and hit-wall h (0/1).
-    ``info["state"]`` is the thesis' string ``"l,c,r;f;g;h"``.
+    ``MultiDiscrete([3, 3, 3, 5, 4, 2])``: ``(l, c, r, f, g, h)``, column values (0 nothing,
+    1 red, 2 blue) of the left, centre and right thirds, colour fraction f (0-4), goals
+    visited g (0 none, 1 red, 2 blue, 3 both), hit-wall h (0/1); ``info["state"]`` is the
+    thesis' string ``"l,c,r;f;g;h"``.
 
     ## Reward
-    docs/method.md §6.4: base -10 for a forward move while a still-needed goal colour is in view,
-    else -20, and -15 per turn or option step (``reward="flat"``: -15 for every action);
-    a wall hit replaces the base with -100; vision terms with cf = pixels / 5000 (scaled
-    with the resolution) and the goals visited before the step: nothing visited +2 (cf_red
-    + cf_blue); red visited +2 cf_blue and, if red is in view, -(2 cf_red + 10); blue
-    visited the mirror image; +100 per newly visited goal. Corridor: the two-goal terms, no
-    +100 for the beacon (docs/method.md §6.5).
+    docs/method.md §6.4 (``reward="flat"``: -15 base for every action) and §6.5 (the corridor).
 
     ## Starting State
     ``start="fixed"``: the task's fixed start (room centre facing North; corridor (0, -3)
-    facing South). ``"random"``: x, y on a 0.1 m lattice in [-3.5, 3.4] redrawn until inside
-    the flight area, heading uniform over 16, from the env's ``np_random``. ``reset(options=
-    {"pose": (x, y, heading_index)})`` starts at a given pose.
+    facing South); ``"random"``: a lattice start drawn from the env's ``np_random``
+    (:func:`visrl.scene.tasks.random_starts`); ``reset(options={"pose": (x, y, heading_index)})``.
 
     ## Episode End
-    Terminated when every goal of the task is visited (red pixels > 20,000, blue > 15,000,
-    scaled with the resolution); truncated after ``max_steps`` steps.
+    Terminated when every goal of the task is visited (docs/method.md §6.6); truncated after
+    ``max_steps`` steps.
 
     ## Arguments
     ``task``, ``actions``, ``start``, ``camera`` (``"raycast"`` exact per-column ray caster
     or ``"pybullet"`` TinyRenderer + RGB rule), ``reward``, ``width``, ``height``,
-    ``fov_deg`` (horizontal field of view, default 90), ``max_steps`` (default 5000),
-    ``motion`` (``"drift"``, default: each turn drifts the drone outwards of the turn, drawn from
-    a child of the env's ``np_random`` seed; ``"exact"``; or a :class:`visrl.room.rules.RoomMotion`),
-    ``render_mode`` (None or ``"rgb_array"``), ``render_width``, ``render_height``.
-
-    ## Rendering
-    ``render_mode="rgb_array"``: :meth:`render` returns the frame of :mod:`visrl.room.frames`,
-    uint8 ``(H, W + H, 3)``: the view of a pybullet camera of its own (``render_width`` x
-    ``render_height``, same field of view) beside a top-down map of the episode so far.
+    ``fov_deg`` (horizontal), ``max_steps``, ``motion`` (``"drift"``: each turn drifts the
+    drone outwards, drawn from a child of the env's ``np_random`` seed; ``"exact"``; or a
+    :class:`visrl.room.rules.RoomMotion`), ``render_mode`` (None or ``"rgb_array"``: the
+    frames of :mod:`visrl.room.frames`, a pybullet view of ``render_width`` x
+    ``render_height`` beside the top-down map), ``render_width``, ``render_height``.
 
     ## Pickling and vector envs
     A RoomEnv pickles (and deep-copies) with its episode state and random generators; the
-    camera (a pybullet client, or the ray caster's tables) is not pickled but rebuilt from
-    the constructor's arguments, so the copy continues exactly as the original would.
-    This is what ``gymnasium.vector.AsyncVectorEnv`` needs.
-
-    ``info`` also holds the pose (``x``, ``y``, ``heading``), ``goals_visited``,
-    ``hit_wall``, ``counts`` (per-third red/blue pixel counts) and ``steps``.
+    cameras are rebuilt from the constructor's arguments, so the copy continues exactly as
+    the original would (what ``gymnasium.vector.AsyncVectorEnv`` needs).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -176,21 +145,29 @@ class RoomEnv(gym.Env):
         self._last_action = None
         self.task = room.get_task(task)
         self.task_name, self.actions, self.start, self.max_steps = self.task.name, actions, start, max_steps
-        cam = make_room_camera(self.task, camera, width, height, fov_deg)
-        self.model = RoomModel(self.task, cam, extended=actions == "extended", reward=reward, motion=motion)
-        self._motion_rng = None  # the np_random the drift stream was derived from
-        set_room_spaces(self, actions)
+        self.model = self._make_model(camera, width, height, fov_deg, reward, motion)
+        self._motion_rng = None  # the np_random the model's streams were derived from
+        self.n_actions = N_ACTIONS[actions]
+        self.action_space = AvailableActions(self.n_actions, self)
+        self.observation_space = spaces.MultiDiscrete(np.array(RADIX, dtype=np.int64))
         self._pose = None
         self._done = True
+
+    def _make_model(self, camera, width, height, fov_deg, reward, motion):
+        cam = make_room_camera(self.task, camera, width, height, fov_deg)
+        return RoomModel(self.task, cam, extended=self.actions == "extended", reward=reward, motion=motion)
+
+    def _seed_model(self) -> None:
+        """A new ``np_random`` (a seed, or the first reset): the drift stream from its seed (kept across episodes)."""
+        self.model.seed_motion([self.np_random.bit_generator.seed_seq])
 
     def available_actions(self) -> np.ndarray | None:
         """The current action mask (int8, as ``info["action_mask"]``); None before reset."""
         return None if self._pose is None else self._obs["mask"][: self.n_actions].astype(np.int8)
 
-    # -- helpers --------------------------------------------------------------------------
     def _info(self) -> dict:
         return {
-            "action_mask": self._obs["mask"][: self.n_actions].astype(np.int8),
+            "action_mask": self.available_actions(),
             "option_active": bool(self._obs["option_active"]),
             "x": float(self._pose[0]),
             "y": float(self._pose[1]),
@@ -203,9 +180,11 @@ class RoomEnv(gym.Env):
             "steps": int(self._steps),
         }
 
-    # -- Gymnasium API --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        if self._motion_rng is not self.np_random:
+            self._seed_model()
+            self._motion_rng = self.np_random
         if options is not None and "pose" in options:
             x, y, h = options["pose"]
             check_int("options['pose'] heading", h, min_value=0, max_value=15)
@@ -213,11 +192,8 @@ class RoomEnv(gym.Env):
             pose = (float(x), float(y), int(h))
         else:
             pose = start_pose(self.task, self.start, self.np_random)
-        if self._motion_rng is not self.np_random:  # a new seed: a new drift stream (continued across episodes)
-            self.model.seed_motion([self.np_random.bit_generator.seed_seq])
-            self._motion_rng = self.np_random
         self._pose = pose
-        out = self.model.start(np.array([pose[0]]), np.array([pose[1]]), np.array([pose[2]]))
+        out = self.model.start(np.array([pose[0]]), np.array([pose[1]]), np.array([pose[2]]), runs=_ONE)
         self._obs = {"visited": 0, "hit": False, "option_active": False, **_row(out)}
         self._steps = 0
         self._done = False
@@ -231,18 +207,13 @@ class RoomEnv(gym.Env):
 
     def close(self):
         """Release the cameras (pybullet clients); the ray caster holds nothing."""
-        for cam in (self.model.camera, getattr(self, "_render_camera", None)):
+        for cam in (getattr(self.model, "camera", None), getattr(self, "_render_camera", None)):
             if hasattr(cam, "close"):
                 cam.close()
         self._render_camera = None
 
-    # -- rendering ------------------------------------------------------------------------
     def render(self):
-        """The current frame (``render_mode="rgb_array"``): camera view beside the top-down map.
-
-        None when ``render_mode`` is None (Gymnasium's convention). Before the first reset
-        there is no pose to draw: RuntimeError.
-        """
+        """The current frame (``render_mode="rgb_array"``), None without a render mode; RuntimeError before reset."""
         if self.render_mode is None:
             return None
         if self._pose is None:
@@ -270,9 +241,7 @@ class RoomEnv(gym.Env):
             rgb_threshold=cam.rgb_threshold,
         )
 
-    # -- pickling -------------------------------------------------------------------------
-    def __getstate__(self):
-        """Everything but the cameras (pybullet clients, module references): see the class docstring."""
+    def __getstate__(self):  # everything but the cameras (pybullet clients): see the class docstring
         state = self.__dict__.copy()
         state["_drift"] = (self.model.drift_keys, self.model.drift_counters)
         state.pop("model", None)
@@ -300,9 +269,8 @@ class RoomEnv(gym.Env):
             why = "the option is running" if self._obs["option_active"] else "the option needs every column to be 0"
             raise ValueError(f"action must be one of the available actions {allowed} ({why}); got {a}")
         x, y, h = self._pose
-        out = self.model.step(
-            np.array([x]), np.array([y]), np.array([h]), np.array([self._obs["visited"]]), np.array([a])
-        )
+        visited = np.array([self._obs["visited"]])
+        out = self.model.step(np.array([x]), np.array([y]), np.array([h]), visited, np.array([a]), runs=_ONE)
         self._pose = (float(out["x"][0]), float(out["y"][0]), int(out["h"][0]))
         self._obs = _row(out)
         self._steps += 1
