@@ -40,6 +40,7 @@ from visrl.room.model import RoomModel
 from visrl.room.rules import CORRIDOR_BLUE, FORWARD, LEFT, OPTION, RIGHT
 from visrl.scene.tasks import N_HEADINGS, check_pose, get_task, random_starts
 from visrl.vision.cameras.factory import make_camera
+from visrl.vision.encoder import check_states
 
 WALL_TURNS = ("away", "right")  # after a wall hit (docs/method.md §7.1): away from the goal, or always right
 CONTROLLER_TASKS = ("one_goal", "two_goal")  # the thesis defines a controller for these (docs/method.md §7.1)
@@ -69,39 +70,16 @@ _PATTERN_ACTION = np.array(
 _AWAY_ACTION = np.array([RIGHT, LEFT, RIGHT, LEFT, RIGHT, RIGHT, RIGHT, RIGHT], dtype=np.int64)
 
 
-_STATE_LIMITS = {  # columns of (l, c, r, f, g, h) and their largest value
-    "column values (l, c, r)": (slice(0, 3), 2),
-    "colour fraction f": (slice(3, 4), 4),
-    "goals visited g": (slice(4, 5), 3),
-    "hit wall h": (slice(5, 6), 1),
-}
-
-
-def _as_states(states) -> np.ndarray:
-    arr = np.atleast_2d(states)
-    if arr.ndim != 2 or arr.shape[1] != 6:
-        raise ValueError(f"states must have shape (6,) or (n, 6) (l, c, r, f, g, h); got shape {np.shape(states)}")
-    floats = np.issubdtype(arr.dtype, np.floating) and np.isfinite(arr).all()
-    if not (np.issubdtype(arr.dtype, np.integer) or (floats and np.array_equal(arr, np.round(arr)))):
-        raise ValueError(f"states must hold integers; got dtype {arr.dtype}")
-    arr = arr.astype(np.int64)
-    for what, (cols, hi) in _STATE_LIMITS.items():
-        bad = (arr[:, cols] < 0) | (arr[:, cols] > hi)
-        if bad.any():
-            raise ValueError(f"states: {what} must be in [0, {hi}]; got {arr[:, cols][bad][:5].tolist()}")
-    return arr
-
-
 def rule_actions(states, n_goals: int, use_option: bool = True, wall_turn: str = "away") -> np.ndarray:
     """The rule-based controller's action (0 forward, 1 left, 2 right, 3 option) for each of
-    the ``(6,)`` or ``(n, 6)`` integer states ``(l, c, r, f, g, h)``: ``n_goals`` 1 (one-goal
+    the ``(..., 6)`` integer states ``(l, c, r, f, g, h)``: ``n_goals`` 1 (one-goal
     logic; no column may be blue) or 2 (visited-colour test first); ``use_option``: when nothing
     is seen return the option (3), else a right turn (2), the same motion; ``wall_turn``: one of
     :data:`WALL_TURNS`."""
     check_choice("n_goals", n_goals, (1, 2))
     check_bool("use_option", use_option)
     check_choice("wall_turn", wall_turn, WALL_TURNS)
-    s = _as_states(states)
+    s = check_states(states).reshape(-1, 6)
     cols, frac, visited, hit = s[:, :3], s[:, 3], s[:, 4], s[:, 5]
     if n_goals == 1:
         if np.any(cols == 2):

@@ -201,20 +201,33 @@ def _encode_batch(counts, g, hw, min_pixels, unit, frac_red, frac_blue, state, i
         index[i] = encode_one(counts[i], g[i], hw[i], min_pixels, unit, frac_red, frac_blue, state[i])
 
 
-def _as_states(states) -> np.ndarray:
+# the state's fields (name, columns of (l, c, r, f, g, h), largest value), as RADIX has them
+_STATE_FIELDS = (
+    ("column values (l, c, r)", slice(0, 3), 2),
+    ("colour fraction f", slice(3, 4), MAX_FRACTION),
+    ("goals visited g", slice(4, 5), 3),
+    ("hit wall h", slice(5, 6), 1),
+)
+
+
+def check_states(states) -> np.ndarray:
+    """Integer states ``(..., 6)`` (whole floats allowed), every field within its range."""
     s = np.asarray(states)
     if s.shape[-1:] != (6,):
         raise ValueError(f"states must have shape (..., 6) (l, c, r, f, g, h); got shape {s.shape}")
+    whole = s.dtype.kind == "f" and np.isfinite(s).all() and np.array_equal(s, np.round(s))
+    if s.dtype.kind not in "iu" and not whole:
+        raise ValueError(f"states must hold integers; got dtype {s.dtype}")
     s = s.astype(np.int64)
-    if np.any(s < 0) or np.any(s >= np.array(RADIX)):
-        raise ValueError(
-            f"state fields must lie in 0..{tuple(r - 1 for r in RADIX)} (l, c, r, f, g, h); got {states!r}"
-        )
+    for what, cols, hi in _STATE_FIELDS:
+        bad = (s[..., cols] < 0) | (s[..., cols] > hi)
+        if bad.any():
+            raise ValueError(f"state fields: {what} must be in [0, {hi}]; got {s[..., cols][bad][:5].tolist()}")
     return s
 
 
 def state_index(states) -> np.ndarray | int:
-    idx = np.ravel_multi_index(tuple(np.moveaxis(_as_states(states), -1, 0)), RADIX)
+    idx = np.ravel_multi_index(tuple(np.moveaxis(check_states(states), -1, 0)), RADIX)
     return int(idx) if np.ndim(idx) == 0 else idx
 
 
@@ -226,7 +239,7 @@ def state_from_index(index) -> np.ndarray:
 
 
 def state_string(state) -> str:  # e.g. "0,1,0;2;0;0"
-    s = _as_states(state)
+    s = check_states(state)
     if s.ndim != 1:
         raise ValueError(f"state must have shape (6,); got shape {s.shape}")
     return "{},{},{};{};{};{}".format(*s.tolist())
