@@ -13,7 +13,7 @@ from visrl.core.validation import check_choice, check_int
 from visrl.flight import kinematics as kin
 from visrl.flight.params import EmulatorParams
 from visrl.room.model import RoomModel, make_room_camera
-from visrl.room.rules import ACTION_SETS, REWARDS
+from visrl.room.rules import ACTION_SETS
 from visrl.scene import tasks as room
 from visrl.vision.cameras.factory import KINDS
 from visrl.vision.cameras.raycast import RaycastCamera
@@ -23,18 +23,16 @@ TURN_RAD = kin.TURN_RAD
 
 
 class EmulatedDrones(RoomModel):
-    """The room task flown by ``n`` emulated drones at once (one per run, each with its
-    ``noise_seeds`` stream; ``task``, ``actions``, ``reward`` as :class:`visrl.room.env.RoomEnv`;
-    ``camera``, ``width``, ``height``, ``fov_deg``: the clean camera when ``params.camera`` is off;
-    ``thresholds`` as :class:`visrl.room.model.RoomModel`).
+    """The room task flown by ``n`` emulated drones at once, one per run and ``noise_seeds`` stream
+    (``camera``, ``width``, ``height``, ``fov_deg``: the clean camera when ``params.camera`` is off).
 
-    :meth:`advance` and :meth:`begin` are the compiled functions of :mod:`visrl.flight.kinematics`,
+    :meth:`advance` and :meth:`begin` run the compiled functions of :mod:`visrl.flight.kinematics`,
     which the room loop also runs itself (:meth:`compiled_driver`). Per drone: nominal heading
     index ``h`` (what the agent believes it commanded), heading error ``e`` (actual heading
-    ``h * 22.5 deg + e``), position, flight clock, frame clock phase, current/previous action
+    ``h * 22.5 deg + e``), position, flight clock, frame clock phase, current and previous action
     segments (the pose at a frame's capture time). Steps add psi (actual heading), time (state
-    read), duration (action + wait), frame_age (read minus capture time) and stale (the frame
-    was captured before the motion ended).
+    read), duration (action + wait), frame_age (read minus capture time) and stale (captured
+    before the motion ended).
     """
 
     def __init__(
@@ -55,8 +53,7 @@ class EmulatedDrones(RoomModel):
         self.params = EmulatorParams() if params is None else params
         if not isinstance(self.params, EmulatorParams):
             raise ValueError(f"params must be a visrl.flight.params.EmulatorParams; got {params!r}")
-        check_choice("actions", actions, ACTION_SETS)
-        check_choice("reward", reward, REWARDS)
+        check_choice("actions", actions, ACTION_SETS)  # reward: RoomModel checks it
         check_choice("camera", camera, KINDS)
         self.n = n = check_int("number of drones", len(noise_seeds), min_value=1)
         # one sub-stream per drawing part (kin.DRAW_PARTS), the camera's apart
@@ -81,8 +78,8 @@ class EmulatedDrones(RoomModel):
             cam = make_room_camera(task, camera, width, height, fov_deg)
         super().__init__(task, cam, extended=actions == "extended", reward=reward, thresholds=thresholds)
         self.fence = self.task.fence(self.params.geofence_m)  # the flight area kept geofence_m from the walls
-        # per-drone state: one float row per drone (columns visrl.flight.kinematics.S_*), read
-        # through the named views below, and the nominal heading index
+        # per drone a float state row (columns kin.S_*, read through the named views below), the
+        # nominal heading index, the frame and extras of its last step or start (kin.O_*)
         self.motion = kin.Drones(
             np.zeros((n, kin.N_STATE)),
             np.zeros(n, dtype=np.int64),
@@ -94,7 +91,6 @@ class EmulatedDrones(RoomModel):
             np.zeros((n, 1, 2)),
         )
         self.state, self.h, self.last = self.motion.state, self.motion.h, self.motion.last
-        """state rows, nominal headings, the frame and extras of each drone's last step or start (kin.O_*)"""
         self.e = self.state[:, kin.S_E]
         self.x = self.state[:, kin.S_X]
         self.y = self.state[:, kin.S_Y]
@@ -113,14 +109,12 @@ class EmulatedDrones(RoomModel):
                 zr, _ = kin.normal_pair(counter_uniform(k, 2), counter_uniform(k, 3))
                 self.state[i, kin.S_MOCAP : kin.S_MOCAP + 3] = m.offset_m * zx, m.offset_m * zy, m.rotation_rad * zr
 
-    def psi(self, runs=None):
-        """Actual compass heading [rad] (0 = North, clockwise)."""
+    def psi(self, runs=None):  # actual compass heading [rad]
         h = self.h if runs is None else self.h[runs]
         e = self.e if runs is None else self.e[runs]
         return h * kin.TURN_RAD + e
 
-    def frame_counts(self, runs, rows) -> np.ndarray:
-        """Counts of the frames in ``rows`` (the listed drones' rows of :attr:`last`)."""
+    def frame_counts(self, runs, rows) -> np.ndarray:  # of the frames in the drones' rows of `last`
         fx, fy, fpsi = rows[:, kin.O_FX], rows[:, kin.O_FY], rows[:, kin.O_FPSI]
         cm = self.params.camera
         if not cm.enabled:
@@ -133,9 +127,8 @@ class EmulatedDrones(RoomModel):
         return self.camera.counts_at(runs, fx, fy, fpsi, rows[:, kin.O_FRATE], light)
 
     def compiled_driver(self, n_slots: int, n_episodes: int):
-        """:func:`visrl.flight.kinematics.drive` and :attr:`motion` when the frames are the exact
-        ray caster's, else None; (re)allocates the flight log (per drone and episode: flight time
-        [s] from the first state read to the episode's end, stale frames)."""
+        """(kinematics.drive, motion) when the frames are the exact ray caster's, else None; (re)allocates
+        the flight log (per drone and episode: flight time [s] from the first state read to its end, stale frames)."""
         if n_slots != self.n:  # the loop indexes the drones by slot
             raise ValueError(f"the model moves {self.n} drones; the loop needs one per slot ({n_slots})")
         self.motion = self.motion._replace(flight_log=np.zeros((self.n, max(1, n_episodes), 2)))
@@ -158,8 +151,7 @@ class EmulatedDrones(RoomModel):
             "stale": rows[:, kin.O_STALE] != 0,
         }
 
-    def begin(self, runs, x, y, h):
-        """Fly the listed drones back to their start poses and take a fresh frame."""
+    def begin(self, runs, x, y, h):  # fly the drones back to their start poses, take a fresh frame
         runs = np.ascontiguousarray(runs, dtype=np.int64)
         n = runs.size
         x2, y2 = (np.array(np.broadcast_to(v, (n,)), dtype=np.float64) for v in (x, y))
@@ -169,8 +161,7 @@ class EmulatedDrones(RoomModel):
         return x2, y2, h, self.frame_counts(runs, rows), {"psi": rows[:, kin.O_PSI], "time": rows[:, kin.O_TIME]}
 
     def advance(self, runs, x, y, h, actions):
-        """Fly one action per listed drone (``x``, ``y``, ``h`` must be the drones' own): the pose,
-        the wall hit, the counts of the frame the state is read from and the extras."""
+        """Fly one action per listed drone (their poses are the drones' own: ``x``, ``y``, ``h`` unused)."""
         runs = np.ascontiguousarray(runs, dtype=np.int64)
         n = runs.size
         x2, y2, h2, hit = np.empty(n), np.empty(n), np.empty(n, dtype=np.int64), np.empty(n, dtype=bool)

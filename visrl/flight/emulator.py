@@ -29,9 +29,7 @@ episodes, epsilon 0.6 raised by 0.05 every 10 episodes; the other fields as in t
 
 
 @dataclass
-class FlightResult:
-    """What :func:`fly` returns."""
-
+class FlightResult:  # what fly returns
     frame: pd.DataFrame  # per (run, episode): steps, sum_abs_dq, return, n_states, success, flight_s, stale_frac
     q: np.ndarray  # final Q-tables (n_runs, 1080, n_actions)
     logs: list[Path]  # the MAVLink logs written (one per run), if asked
@@ -40,15 +38,14 @@ class FlightResult:
 
 
 def noise_streams(env_ss) -> list[np.random.SeedSequence]:
-    """The emulator's stream of each run: a child of the run's env stream (the env stream
-    itself draws the random starts, so the emulator's numbers never move them)."""
+    """Each run's emulator stream: a child of its env stream (which draws the random starts: they never move)."""
     return [child_seed(e, 5) for e in env_ss]
 
 
 class FlightRecorder(LoopHooks):
     """Loop hooks for logged flights or recorded steps: the agent's records go straight into one
-    :class:`visrl.flight.logwriter.FlightLogWriter` per run (episode ends wait for the returns),
-    the flown segments are kept for the telemetry, and every step is recorded if asked."""
+    :class:`FlightLogWriter` per run (episode ends wait for the returns), the flown segments are
+    kept for the telemetry."""
 
     def __init__(self, drones: EmulatedDrones, log_paths, *, record_steps: bool):
         self.drones = drones
@@ -104,16 +101,14 @@ def fly(
     **changes,
 ) -> FlightResult:
     """Fly ``n_runs`` seeded runs of ``condition`` (default :data:`FLIGHT_CONDITION`, its fields
-    replaced by ``changes``) on the emulated drone, through the room's one episode loop: run i uses
-    ``run_seed_sequences(seed, n_runs, seed_key)[i]`` (seed key 0 when the condition has none) split
-    into (agent, env) streams, and the emulator draws from a child of the env stream, so with
-    :meth:`EmulatorParams.ideal` the results equal the simulated room's.
+    replaced by ``changes``) on the emulated drone through the room's episode loop, with the room's
+    seed streams (seed key 0 when the condition has none) and the emulator drawing from a child of
+    each env stream: with :meth:`EmulatorParams.ideal` the results equal the simulated room's.
 
-    ``q_init`` (n_runs, 1080, n_actions): start Q-tables (states with a non-zero row count as
-    visited for the unseen-state rule); ``learn=False`` freezes them (validation flights).
-    ``log_paths`` (one per run): write each run's flight as a MAVLink 2 tlog with telemetry at
-    ``telemetry_hz``. ``camera``, ``width``, ``height``, ``fov_deg``: the clean camera when
-    ``params.camera`` is off; ``thresholds`` and ``ties`` as in :func:`visrl.room.engine.train`.
+    ``q_init`` (n_runs, 1080, n_actions): start Q-tables (non-zero rows count as visited);
+    ``learn=False`` freezes them (validation flights). ``log_paths``: one MAVLink 2 tlog per run,
+    telemetry at ``telemetry_hz``. ``camera``, ``width``, ``height``, ``fov_deg``: the clean camera
+    when ``params.camera`` is off; ``thresholds`` and ``ties`` as in :func:`visrl.room.engine.train`.
     """
     check_int("n_runs", n_runs, min_value=1)
     check_int("seed", seed, min_value=0)
@@ -168,8 +163,7 @@ def fly(
 
 
 class _SteppedInPython(EmulatedDrones):
-    """The same drones with their motion left to Python: the loop returns at every step and
-    episode start for :meth:`advance` / :meth:`begin` (the bench's comparison only)."""
+    """The same drones moved from Python (advance / begin at every step and start): the bench's reference."""
 
     def compiled_driver(self, n_slots: int, n_episodes: int):
         super().compiled_driver(n_slots, n_episodes)  # the checks and the flight log
@@ -177,12 +171,9 @@ class _SteppedInPython(EmulatedDrones):
 
 
 def bench(quick: bool) -> dict[str, float]:
-    """Emulated-flight training throughput for ``python -m visrl.bench`` (keys ``flight.*``): the
-    flight condition with the default emulator, 50 runs of 100 episodes (quick: 20 of 20), with the
-    motion in the compiled loop (what :func:`fly` does) and moved from Python between kernel calls
-    (the loop's path for models without compiled motion); both must train the same Q-tables.
-    ``flight.compile_seconds``: the first tiny flight of the process, kept out of the rates.
-    """
+    """``flight.*`` keys of ``python -m visrl.bench``: the flight condition on the default emulator, 50
+    runs of 100 episodes (quick: 20 of 20), the motion compiled (as :func:`fly`) and moved from Python;
+    both must train the same Q-tables. ``flight.compile_seconds``: the process's first tiny flight."""
     t0 = time.perf_counter()
     fly(1, 0, FLIGHT_CONDITION, n_episodes=1)
     out = {"flight.compile_seconds": time.perf_counter() - t0}

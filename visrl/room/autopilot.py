@@ -59,8 +59,7 @@ class MissionResult:
     trajectory: pd.DataFrame = field(repr=False)  # one row per control step: t, x, y, vx, vy, yaw_deg, phase
 
 
-def _wrap(angle: float) -> float:
-    """Angle wrapped to (-pi, pi]."""
+def _wrap(angle: float) -> float:  # to (-pi, pi]
     return math.atan2(math.sin(angle), math.cos(angle))
 
 
@@ -179,12 +178,8 @@ def agent_time(n_forward, n_turn, durations: StepDurations | None = None) -> np.
 
 
 def episode_times(trajectories: pd.DataFrame, durations: StepDurations | None = None) -> pd.DataFrame:
-    """Seconds per recorded episode, from the engine's trajectory table.
-
-    ``trajectories`` is ``visrl.room.engine``'s ``result.trajectories`` (columns condition,
-    run, episode, step, action, ...; step 0 is the start pose with action -1, which takes no
-    time). Returns one row per (condition, run, episode): steps, n_forward, n_turn, time_s.
-    """
+    """Per (condition, run, episode) of the engine's ``result.trajectories``: steps, n_forward, n_turn,
+    time_s (step 0, the start pose with action -1, takes no time)."""
     need = {"condition", "run", "episode", "action"}
     if trajectories is None or not need <= set(trajectories.columns):
         raise ValueError(f"trajectories must be a DataFrame with the columns {sorted(need)} (engine trajectories)")
@@ -198,7 +193,5 @@ def episode_times(trajectories: pd.DataFrame, durations: StepDurations | None = 
         .reset_index()
     )
     out["steps"] = out["n_forward"] + out["n_turn"]
-    out["time_s"] = agent_time(
-        n_forward=out["n_forward"].to_numpy(), n_turn=out["n_turn"].to_numpy(), durations=durations
-    )
+    out["time_s"] = agent_time(out["n_forward"].to_numpy(), out["n_turn"].to_numpy(), durations)
     return out

@@ -1,29 +1,12 @@
-"""The rule-based baseline controller of docs/method.md §7.1 (thesis), with exact loop detection.
+"""The rule-based baseline controller of docs/method.md §7.1 (thesis ch. 2 §III.C), with exact loop detection.
 
-The controller sees the same vision state as the learning agent, ``(l, c, r, f, g, h)``
-(column values 0 none / 1 red / 2 blue, colour fraction 0-4, goals visited 0-3, hit wall
-0/1), and maps it to an action with fixed rules instead of a Q-table:
-
-* one goal: nothing seen -> option ("turn right until a goal is seen"); after a wall hit
-  -> turn away from the goal (``wall_turn="away"``: left when the goal is on the right, else
-  right; ``"right"``: always right, the reading before issue 20); colour fraction < 3: goal only in the centre (or in
-  all three columns) -> forward, goal on the left (L or L+C) -> left, on the right (R or
-  R+C) -> right; colour fraction >= 3 -> forward.
-* two goals: if the first coloured column from the left shows an already visited colour
-  -> turn right; otherwise the one-goal logic, applied to the columns that show the
-  colour of that first coloured column (the goal being approached).
-
-Two choices the thesis leaves open, kept explicit here (**reconstruction**):
-
-* "the goal" in the two-goal case is the colour of the first coloured column from the
-  left (the same column the visited-colour test looks at), so ``2,1,0`` with nothing
-  visited steers towards blue (left), not towards "anything coloured".
-* goal in left and right but not centre (``1,0,1`` for one colour: impossible for a single
-  unoccluded marker) is treated like "all three columns": forward.
-
-The thesis excluded looped episodes from its mean: :func:`rollout` stops an episode as soon
-as it is provably in a deterministic loop, and :func:`summarize` reports the means with and
-without them.
+The controller maps the agent's vision state ``(l, c, r, f, g, h)`` to an action with the fixed
+rules of §7.1 instead of a Q-table. Two choices the thesis leaves open (**reconstruction**, §7.1):
+"the goal" in the two-goal case is the colour of the first coloured column from the left (so
+``2,1,0`` with nothing visited steers towards blue), and a goal in left and right but not centre
+is treated like "all three columns" (forward). The thesis excluded looped episodes from its mean:
+:func:`rollout` stops an episode as soon as it provably loops, and :func:`summarize` reports the
+means with and without them.
 """
 
 from __future__ import annotations
@@ -49,22 +32,10 @@ ROLLOUT_TASKS = CONTROLLER_TASKS + ("corridor",)  # the corridor's state shows r
 #: the per-episode results of :func:`rollout` that the episode tables keep
 EPISODE_COLUMNS = ("steps", "success", "looped", "loop_length", "n_forward", "n_turn", "n_wall_hits")
 
-# Column-value patterns (left, centre, right) of the goal colour, as 3-bit masks
-# (4 = left, 2 = centre, 1 = right) -> action when the colour fraction is below 3.
-#   000 never reaches the table (nothing seen -> option).
-_PATTERN_ACTION = np.array(
-    [
-        RIGHT,  # 000 unused (handled before)
-        RIGHT,  # 001 right only
-        FORWARD,  # 010 centre only
-        RIGHT,  # 011 centre + right
-        LEFT,  # 100 left only
-        FORWARD,  # 101 left + right without centre (reconstruction: like all three)
-        LEFT,  # 110 left + centre
-        FORWARD,  # 111 all three
-    ],
-    dtype=np.int64,
-)
+# the goal colour's columns as a 3-bit pattern (4 left, 2 centre, 1 right) -> action below colour
+# fraction 3: 000 unused (nothing seen: the option), 001 right, 010 forward, 011 (centre + right)
+# right, 100 left, 101 (left + right, no centre; reconstruction: as all three) forward, 110 left, 111 forward
+_PATTERN_ACTION = np.array([RIGHT, RIGHT, FORWARD, RIGHT, LEFT, FORWARD, LEFT, FORWARD], dtype=np.int64)
 # after a wall hit, away from the goal's columns: left when the goal is on the right (R or R+C),
 # right when it is on the left or centred (the thesis' "Turn away from goal", ch. 2 §III.C)
 _AWAY_ACTION = np.array([RIGHT, LEFT, RIGHT, LEFT, RIGHT, RIGHT, RIGHT, RIGHT], dtype=np.int64)

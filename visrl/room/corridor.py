@@ -1,12 +1,6 @@
-"""The corridor study (notebook 04): the two-goal agent in a T-shaped corridor, and its baseline.
-
-The corridor task starts at the stem's dead end; the red goal hangs at the East end of the
-crossbar, hidden until the drone reaches it, and a blue beacon (rewarded as a goal but without the
-+100 for its visit, docs/method.md §6.5) hangs straight up the stem. :func:`corridor_condition` is the training condition of docs/method.md §8.5;
-:func:`rule_based_corridor` flies the **two-goal** rule set of docs/method.md §7.1 unchanged on
-the corridor's state (reconstruction: the thesis defines the controller for one and two goals
-only), which heads for the beacon until it is visited or red shows.
-"""
+"""The corridor study (notebook 04): the two-goal agent in the T-shaped corridor (docs/method.md §8.5), and
+the **two-goal** rule set of §7.1 flown unchanged on the corridor's state as its baseline (reconstruction:
+the thesis defines the controller for one and two goals only)."""
 
 from __future__ import annotations
 
@@ -26,13 +20,9 @@ def corridor_condition(n_episodes: int = 500, epsilon_every: int = 50, **fields)
 
 
 def rule_based_corridor(x0, y0, h0, *, camera=None, **params) -> pd.DataFrame:
-    """Fly the two-goal rule-based controller in the corridor from each start
-    (:func:`visrl.room.controllers.rollout`; ``params``: fields of
-    :class:`~visrl.room.controllers.RolloutParams`) until the red goal is visited, the episode
-    provably loops, or ``max_steps``. One row per start: x0, y0, h0, the
-    :data:`~visrl.room.controllers.EPISODE_COLUMNS`, and ``path`` (list of (x, y) after every
-    step, start included) with ``record_paths``.
-    """
+    """:func:`visrl.room.controllers.rollout` in the corridor from each start (``params``: fields of
+    :class:`~visrl.room.controllers.RolloutParams`): one row per start, x0, y0, h0, the
+    :data:`~visrl.room.controllers.EPISODE_COLUMNS` and, with ``record_paths``, ``path``."""
     params = RolloutParams(**params)
     starts = {"x0": np.ravel(x0).astype(float), "y0": np.ravel(y0).astype(float), "h0": np.ravel(h0)}
     res = rollout(get_task("corridor"), *starts.values(), params=params, camera=camera)

@@ -1,8 +1,5 @@
 """Learning through the noisy camera (notebook 05): the room engine with a
-:class:`visrl.vision.noisy_camera.NoisyCamera` as its camera.
-
-It sits above the room (the engine it drives) so that the camera itself stays in the vision layer.
-"""
+:class:`visrl.vision.noisy_camera.NoisyCamera`, above the room so that the camera stays in the vision layer."""
 
 from __future__ import annotations
 
@@ -27,14 +24,10 @@ def train_noisy(
     height: int = NOTEBOOK_HEIGHT,
     **train_kw,
 ):
-    """Train with :func:`visrl.room.engine.train` through a :class:`NoisyCamera`; returns ``(result, cameras)``.
-
-    The engine's seeds, schedule and updates are unchanged; only its camera is the noisy one
-    (the engine's ``camera_factory``, whose counts it never memoises: that would freeze one
-    noise draw per pose). The noise comes from one generator seeded with ``noise_seed`` and
-    shared by all runs of the call (frames drawn in the engine's slot order), so a run's noise
-    depends on the batch it ran in; the same arguments give the same result.
-    """
+    """Train with :func:`visrl.room.engine.train` through a :class:`NoisyCamera` (the engine's
+    ``camera_factory``, whose counts it never memoises: that would freeze one noise draw per pose);
+    returns ``(result, cameras)``. One generator seeded with ``noise_seed`` is shared by all runs of
+    the call (frames drawn in the engine's slot order): a run's noise depends on its batch."""
     check_choice("rule", rule, RULES)  # here, not at the first camera the engine makes
     made: list[NoisyCamera] = []
 
