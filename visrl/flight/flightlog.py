@@ -4,14 +4,11 @@
 field's own readers (:mod:`visrl.flight.logformats`). A :class:`FlightLog` gives positions and the
 trajectory in local NED metres (x north, y east, z down; yaw clockwise from north in (-pi, pi]),
 the vehicle class, the agent's steps and episodes, any message type as a frame, and ``stats``.
-Times: tlog rows use the record timestamps (Unix seconds); DataFlash rows the log's boot clock
-(``TimeUS``; older logs ``TimeMS``, GPS records ``T``; ArduCopter 3.0.x, without a boot clock,
-the GPS records' ``Time``); ULog rows their ``timestamp``.
+Times: tlog rows use the record timestamps (Unix seconds), DataFlash rows the log's boot clock
+(:func:`visrl.flight.logformats._dataflash_times`), ULog rows their ``timestamp``.
 
-Bad input never surfaces as a traceback from inside a reader: a missing, empty or unreadable
-file, a file that is not a flight log, a log without position data or a step frame asked of a
-log without agent records raise :class:`FlightLogError` (a ``ValueError``) naming the file and
-what is missing. Reading is bounded in time: pymavlink can loop on some damaged files.
+Bad input never surfaces as a traceback from inside a reader: it raises :class:`FlightLogError`
+(a ``ValueError``) naming the file and what is missing; reading is bounded in time.
 """
 
 from __future__ import annotations
@@ -50,7 +47,7 @@ STEP_COLUMNS = ["episode", "step", "action", "state", "reward", "time"]
 
 
 class FlightLog:
-    """Messages of one log, grouped by type, with the project's standard frames (build it with :func:`read_log`)."""
+    """Messages of one log by type, with the project's standard frames (:func:`read_log` builds it)."""
 
     def __init__(self, path: Path, stats: ReadStats, rows: dict, frames: dict | None = None, info: dict | None = None):
         self.path = path
@@ -65,22 +62,19 @@ class FlightLog:
     def is_dataflash(self) -> bool:
         return self.stats.format.startswith("dataflash")
 
-    def types(self) -> list[str]:
-        """Message types present in the file (kept or not)."""
+    def types(self) -> list[str]:  # present in the file, kept or not
         return sorted(self.stats.counts)
 
     def has(self, msg_type: str) -> bool:
         return msg_type in self._rows or msg_type in self._frames
 
-    def vehicle(self) -> tuple[str, str]:
-        """(class, evidence): :func:`visrl.flight.plausibility.vehicle_class`."""
+    def vehicle(self) -> tuple[str, str]:  # (class, evidence): plausibility.vehicle_class
         if self._vehicle is None:
             self._vehicle = vehicle_class(self)
         return self._vehicle
 
     def messages(self, msg_type: str) -> pd.DataFrame:
-        """All messages of one type as a frame (``time`` in seconds; MAVLink rows also carry
-        ``src_system`` and ``src_component``)."""
+        """All messages of one type as a frame (``time`` [s]; MAVLink rows with ``src_system``, ``src_component``)."""
         if not self.has(msg_type):
             if msg_type in self.stats.counts:
                 raise FlightLogError(f"flight log {self.path}: {msg_type} messages were not kept (read_log(types=...))")
@@ -96,11 +90,10 @@ class FlightLog:
         return [s for s in POSITION_SOURCES if self.has(s)]
 
     def positions(self, source: str | None = None) -> pd.DataFrame:
-        """Position samples from the log's best position source (or the one named): time, x, y, z,
-        vn, ve [m/s, NaN where not logged], ``position_source`` (a column: it survives ``pd.concat``);
-        latitude/longitude as a flat-earth frame around the first kept fix, height above the start.
-        Implausible rows (:func:`visrl.flight.plausibility.implausible`) are dropped, counted in
-        ``stats.implausible`` and ``attrs["implausible"]``, and warned about."""
+        """Position samples of the best position source (or the one named): time, x, y, z, vn, ve [m/s,
+        NaN where not logged], ``position_source``; latitude/longitude as a flat-earth frame around the
+        first kept fix, height above the start. Implausible rows (:func:`~visrl.flight.plausibility.implausible`)
+        are dropped, counted in ``stats.implausible`` and ``attrs["implausible"]``, and warned about."""
         if source is not None:
             check_choice("source", source, POSITION_SOURCES)
         why = []
@@ -191,8 +184,7 @@ class FlightLog:
         return out
 
     def trajectory(self, source: str | None = None) -> pd.DataFrame:
-        """Position samples (of ``source``, default the best) with the nearest attitude: time, x,
-        y, z, roll, pitch, yaw, position_source."""
+        """:meth:`positions` with the nearest attitude: time, x, y, z, roll, pitch, yaw, position_source."""
         pos = self.positions(source)
         try:
             att = self.attitude()[["time", "roll", "pitch", "yaw"]]
@@ -209,8 +201,7 @@ class FlightLog:
         df = self.messages(msg_type)
         return df[df["src_component"] == AGENT_COMPONENT]
 
-    def steps(self) -> pd.DataFrame:
-        """One row per agent step: episode, step, action, state, reward, time."""
+    def steps(self) -> pd.DataFrame:  # one row per agent step
         ints = self._agent_rows("NAMED_VALUE_INT")
         floats = self._agent_rows("NAMED_VALUE_FLOAT")
         records = pd.concat([ints, floats]).sort_values("_order", kind="stable") if len(ints) else ints
@@ -273,8 +264,7 @@ _GEODETIC = {  # source: (latitude, longitude, degrees per unit, relative height
 _PX4_DEGREES = ("latitude_deg", "longitude_deg", 1.0, (), "altitude_msl_m", 1.0)  # PX4 1.14+ GPS topics
 
 
-def _num(df: pd.DataFrame, col: str) -> np.ndarray:
-    """A column as float (NaN where a damaged record holds something that is not a number)."""
+def _num(df: pd.DataFrame, col: str) -> np.ndarray:  # NaN where a damaged record holds no number
     return pd.to_numeric(df[col], errors="coerce").to_numpy(dtype=float)
 
 
@@ -289,7 +279,7 @@ def _velocity(df: pd.DataFrame, cols, per_m_s: float = 1.0) -> tuple[np.ndarray,
 
 
 def source_frame(log, name: str) -> pd.DataFrame | str:
-    """time, x, y, z [m, local NED], vn, ve [m/s, NaN when not logged] from one source, or why it is unusable."""
+    """time, x, y, z [m, local NED], vn, ve [m/s] from one source, or why it is unusable."""
     df = _main_source(log.messages(name))
     if name in _LOCAL:
         pos, vel, per_m = _LOCAL[name]
@@ -378,7 +368,7 @@ def _ctun_down(log, t: np.ndarray) -> np.ndarray:
 
 
 def _main_source(df: pd.DataFrame) -> pd.DataFrame:
-    """MAVLink rows from the (system, component) that sent most of this message type (the vehicle)."""
+    """The rows of the (system, component) that sent most of them (the vehicle)."""
     if "src_system" not in df.columns or df.empty:
         return df
     key = df.groupby(["src_system", "src_component"]).size().idxmax()
@@ -395,21 +385,17 @@ def _flat_earth(lat_deg: np.ndarray, lon_deg: np.ndarray) -> tuple[np.ndarray, n
     return north, east
 
 
-def wrap_angle(a):
-    """Wrap radians into (-pi, pi]."""
+def wrap_angle(a):  # radians into (-pi, pi]
     return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
 
 
 def read_log(
     path: str | os.PathLike, types: set[str] | None = None, *, time_budget_s: float | None = None
 ) -> FlightLog:
-    """Read a MAVLink tlog, ArduPilot DataFlash log or PX4 ULog into a :class:`FlightLog`.
-
-    The readers :func:`candidate_formats` names are tried in turn (of the two tlog readers the
-    one that read most messages wins). ``types``: message types to keep (``None``: all).
-    ``time_budget_s`` (``None``: 60 s plus 20 s per MB): past it the messages read so far are
-    kept (``stats.truncated``), or, with none yet, :class:`FlightLogError` is raised.
-    """
+    """A MAVLink tlog, ArduPilot DataFlash log or PX4 ULog as a :class:`FlightLog`, the readers
+    :func:`candidate_formats` names tried in turn. ``types``: message types to keep (``None``: all).
+    ``time_budget_s`` (``None``: 60 s plus 20 s per MB): past it the messages read so far are kept
+    (``stats.truncated``), or, with none yet, :class:`FlightLogError` is raised."""
     path = Path(path)
     types = None if types is None else set(types) | ALWAYS_KEPT
     if not path.exists():
@@ -457,7 +443,7 @@ def read_log(
 
 
 def _text_banner(path: Path) -> str:
-    """The lines a text DataFlash log carries before its first FMT line ("ArduCopter V3.0.1 (5c6503e2)", ...)."""
+    """A text DataFlash log's lines before its first FMT ("ArduCopter V3.0.1 (5c6503e2)", ...)."""
     with open(path, "rb") as fh:
         head = fh.read(1 << 16)
     lines = head[: max(head.find(b"FMT,"), 0)].decode("ascii", "replace").splitlines()
@@ -469,8 +455,7 @@ REAL_LOG_NAMES = ("dronekit_flight_replay_flight.tlog", "safe_rtl_viz_iris_2015-
 
 
 def real_log_dir() -> Path:
-    """``../shared/data/flightlogs`` relative to the project root, or ``$VISRL_REAL_LOG_DIR`` (e.g.
-    from a git worktree); it may not exist."""
+    """``../shared/data/flightlogs`` beside the project, or ``$VISRL_REAL_LOG_DIR``; it may not exist."""
     override = os.environ.get("VISRL_REAL_LOG_DIR")
     if override:
         return Path(override).expanduser().resolve()
@@ -478,7 +463,7 @@ def real_log_dir() -> Path:
 
 
 def real_log_paths() -> list[Path]:
-    """Every log in :func:`real_log_dir` (its README and licence texts aside), sorted; [] without it."""
+    """Every log in :func:`real_log_dir` (README and licence texts aside), sorted."""
     folder = real_log_dir()
     files = folder.iterdir() if folder.is_dir() else ()
     return sorted(p for p in files if p.is_file() and p.suffix.lower() not in (".md", ".txt") and p.name[0] != ".")

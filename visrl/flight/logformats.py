@@ -53,9 +53,7 @@ class NotThisFormat(Exception):
 
 
 @dataclass
-class ReadStats:
-    """What reading a log found (and skipped)."""
-
+class ReadStats:  # what reading a log found, and skipped
     path: str
     # the reader that read it: "ulog" (pyulog), "dataflash-binary", "dataflash-text" (pymavlink's
     # DFReader), "tlog" (mavutil.mavlogfile), "tlog-mmap" (mavutil.mavmmaplog, which resynchronises)
@@ -79,8 +77,7 @@ DF_FMT_HEADER = b"\xa3\x95\x80"  # DataFlash record header + the FMT type id
 _FMT_BODY = struct.Struct("<BB4s16s64s")  # type id, length, name, format, columns
 
 
-def fmt_records(raw: bytes):
-    """(offset, type id, length, name, format, columns) of every binary FMT record in ``raw``."""
+def fmt_records(raw: bytes):  # (offset, type id, length, name, format, columns) of each binary FMT record
     i = raw.find(DF_FMT_HEADER)
     while i != -1:
         body = raw[i + 3 : i + 3 + _FMT_BODY.size]
@@ -101,13 +98,11 @@ def pymavlink_format(tid, name, length, fmt, columns, check_length: bool = True)
 
 
 def candidate_formats(path: str | os.PathLike) -> list[str]:
-    """The readers to try on a file, most likely first, judged from its content (never its name).
-
-    The ULog magic: a PX4 ULog and nothing else. DataFlash binary when a consistent FMT record
-    (known format letters, declared length = format size + 3) is among the first 256 in the
-    first MiB (junk may precede it); DataFlash text when ``FMT,`` is in the first 64 KiB (banner
-    lines may come first: pymavlink's own test looks at 8,000 characters); a tlog always.
-    """
+    """The readers to try on a file, most likely first, judged from its content (never its name):
+    the ULog magic, a PX4 ULog only; DataFlash binary when a consistent FMT record (known format
+    letters, declared length = format size + 3) is among the first 256 in the first MiB (junk may
+    precede it); DataFlash text when ``FMT,`` is in the first 64 KiB (banner lines may come first:
+    pymavlink's own test looks at 8,000 characters); a tlog always."""
     with open(path, "rb") as fh:
         head = fh.read(1 << 20)
     if head.startswith(ULOG_MAGIC):
@@ -166,17 +161,15 @@ def captured_output(sink: io.StringIO, fds: bool = False):
             yield
 
 
-def notes(chatter: io.StringIO) -> list[str]:
-    """The first 20 non-blank lines a reader printed."""
+def notes(chatter: io.StringIO) -> list[str]:  # the first 20 non-blank lines a reader printed
     return [line for line in chatter.getvalue().splitlines() if line.strip()][:20]
 
 
 def read_ulog(
     path: Path, types: set[str] | None, deadline: float
 ) -> tuple[ReadStats, dict[str, pd.DataFrame], dict[str, object]]:
-    """(stats, a frame per topic, header info) of a PX4 ULog: a topic's first instance (``multi_id``
-    0, the one the controllers use) with ``time`` [s since boot]; info: the header's strings and
-    the ``MAV_TYPE`` parameter."""
+    """(stats, a frame per topic, header info) of a PX4 ULog: each topic's first instance (``multi_id``
+    0, the controllers') with ``time`` [s since boot]; info: the header's strings, ``MAV_TYPE``."""
     chatter = io.StringIO()  # pyulog prints its complaints about damaged bytes
     try:
         with time_budget(deadline - time.monotonic()), captured_output(chatter):
@@ -236,9 +229,7 @@ class _GpsTimeClock(DFReader.DFReaderClock_gps_interpolated):
         self.counts_since_gps = {}
 
 
-class _GpsTimeFieldMixin:
-    """A DataFlash reader that clocks a log whose GPS record has only ``Time`` (:class:`_GpsTimeClock`)."""
-
+class _GpsTimeFieldMixin:  # a DataFlash reader clocking a log whose GPS record has only Time
     def init_clock(self):
         gps = next((f for f in self.formats.values() if getattr(f, "name", None) == "GPS"), None)
         cols = set(getattr(gps, "columns", None) or ())
@@ -317,9 +308,8 @@ def _repaired_dataflash(raw: bytes, fmt: str) -> tuple[bytes, list[str]]:
 def read_with_pymavlink(
     path: Path, fmt: str, types: set[str] | None, deadline: float
 ) -> tuple[ReadStats, dict[str, list[dict]]]:
-    """(stats, rows per message type) of one reader, :class:`NotThisFormat` when it yields nothing.
-    A DataFlash log pymavlink cannot open or decode is read once more from a repaired copy.
-    Corrupt packets are skipped and counted, an unreadable tail is noted in ``stats.truncated``."""
+    """(stats, rows per message type) of one reader, :class:`NotThisFormat` when it yields nothing; a
+    DataFlash log pymavlink cannot open or decode is read once more from a repaired copy."""
     is_df = fmt.startswith("dataflash")
     chatter = io.StringIO()
     try:
