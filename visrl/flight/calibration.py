@@ -1,22 +1,19 @@
 """Motion-noise scale from real multicopter logs (docs/method.md §10.2: calibrate, don't copy).
 
-The emulated drone's position and heading noise is read off real logs here (any log
-:mod:`visrl.flight.flightlog` reads; only multicopters' or logs that do not say what they are):
+Read off any log :mod:`visrl.flight.flightlog` reads (multicopters', or logs that do not say):
 
 - hold windows: samples armed (:func:`armed_at`), airborne (:func:`ground_climb`) and slower than
   ``HOLD_SPEED_M_S``, cut into ``HOLD_WINDOW_S`` windows; a line fitted to north, east and yaw
-  against time gives the *jitter* (residual std, pooled over windows by sample count) and the
-  *drift* (slope);
+  gives the *jitter* (residual std, pooled by sample count) and the *drift* (slope);
 - commanded turns (a logged desired yaw, DataFlash ``ATT.DesYaw``): each jump of more than
   ``MIN_TURN_DEG`` until the next (at most ``TURN_WINDOW_S``) gives the slew rate (60 % of the turn
   over the time from 80 % to 20 % of the error left), the time constant (to 63 %), the overshoot
-  (as a fraction of the turn) and the settled error (std from ``SETTLE_S`` after the 10 % point);
-- pilot turns (tlogs without a desired yaw): runs of ``|yawspeed| > PILOT_TURN_RATE`` give each
-  turn's peak rate, reported beside (a pilot's stick is not the controller's limit).
+  and the settled error (std from ``SETTLE_S`` after the 10 % point);
+- pilot turns (tlogs without a desired yaw): runs of ``|yawspeed| > PILOT_TURN_RATE``, each turn's
+  peak rate reported beside (a pilot's stick is not the controller's limit).
 
-A log that gives nothing is not an error: ``report.logs`` has one row per log with a ``note``
-saying why. ``python -m visrl.flight.calibration [LOG ...]`` prints, per log, whether it was used
-and why not, then the derived numbers (default: every log in ``../shared/data/flightlogs``).
+A log that gives nothing is not an error: its row of ``report.logs`` says why.
+``python -m visrl.flight.calibration [LOG ...]`` prints that per log, then the derived numbers.
 """
 
 from __future__ import annotations
@@ -51,9 +48,7 @@ PILOT_TURN_RATE = math.radians(20.0)  # |yawspeed| [rad/s] above which a pilot t
 
 
 @dataclass(frozen=True)
-class MotionCalibration:
-    """Motion-noise numbers derived from real logs (nan where no log had the data)."""
-
+class MotionCalibration:  # nan where no log had the data
     sources: tuple[str, ...]  # file names of the logs used
     hold_jitter_m: float  # per-axis std [m] of horizontal position about its linear trend while holding
     hold_drift_m_s: float  # median horizontal drift speed [m/s] (fitted slope) while holding
@@ -76,9 +71,7 @@ PILOT_TURN_COLUMNS = ["source", "start", "duration", "peak_rate", "change_rad"]
 
 
 @dataclass
-class CalibrationReport:
-    """The derived parameters plus the windows and turns they came from (one row each)."""
-
+class CalibrationReport:  # the derived parameters and the windows and turns they came from
     params: MotionCalibration
     holds: pd.DataFrame
     turns: pd.DataFrame
@@ -106,9 +99,7 @@ stand for the ground level (DataFlash logging starts at arming; older ArduCopter
 seconds later, in the first navigation mode)."""
 
 
-def _arming_records(log: FlightLog):
-    """(times, armed state, whether the records are events, evidence) of the log's first kind of
-    arming evidence, or None."""
+def _arming_records(log: FlightLog):  # (times, armed, records are events, evidence) or None
     if not log.is_dataflash and log.has("HEARTBEAT"):
         hb = log.messages("HEARTBEAT")
         if "src_component" in hb.columns:
@@ -167,8 +158,7 @@ def ground_climb(t: np.ndarray, z: np.ndarray, armed: np.ndarray, arm_times: np.
     return climb, no_ground
 
 
-def runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """[start, stop) index pairs of the True runs of a boolean array."""
+def runs(mask: np.ndarray) -> list[tuple[int, int]]:  # [start, stop) of the True runs
     d = np.diff(np.concatenate([[False], mask, [False]]).astype(int))
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
 
@@ -186,15 +176,13 @@ def _velocity(pos: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     return np.gradient(pos["x"].to_numpy(float)[idx], tu)[k], np.gradient(pos["y"].to_numpy(float)[idx], tu)[k]
 
 
-def _detrended_std(t: np.ndarray, v: np.ndarray) -> tuple[float, float]:
-    """(residual std, slope) of a least-squares line through (t, v)."""
+def _detrended_std(t: np.ndarray, v: np.ndarray) -> tuple[float, float]:  # (residual std, slope) of a line fit
     tc = t - t.mean()
     slope = float(np.dot(tc, v - v.mean()) / np.dot(tc, tc)) if np.dot(tc, tc) > 0 else 0.0
     return float(np.sqrt(np.mean((v - v.mean() - slope * tc) ** 2))), slope
 
 
-def _holding(log: FlightLog) -> tuple[pd.DataFrame, np.ndarray, str]:
-    """(trajectory, holding mask, why there is no hold sample or '')."""
+def _holding(log: FlightLog) -> tuple[pd.DataFrame, np.ndarray, str]:  # (trajectory, mask, why none or '')
     traj = log.trajectory()
     pos = log.positions(traj["position_source"].iloc[0])
     t = traj["time"].to_numpy()
@@ -221,8 +209,7 @@ def _holding(log: FlightLog) -> tuple[pd.DataFrame, np.ndarray, str]:
     return traj, holding, why
 
 
-def hold_windows(log: FlightLog) -> pd.DataFrame:
-    """Hold windows of one log; ``attrs["why_none"]`` says why there are none."""
+def hold_windows(log: FlightLog) -> pd.DataFrame:  # attrs["why_none"]: why there are none
     traj, holding, why = _holding(log)
     t = traj["time"].to_numpy()
     rows = []
@@ -250,8 +237,8 @@ def hold_windows(log: FlightLog) -> pd.DataFrame:
 
 
 def commanded_turns(log: FlightLog, t_ref: float | None = None) -> pd.DataFrame:
-    """Responses to jumps of the desired yaw (``start``: seconds from ``t_ref``, default the first
-    attitude sample); ``attrs["why_none"]`` says why there are none."""
+    """Responses to jumps of the desired yaw (``start`` from ``t_ref``, default the first attitude
+    sample); ``attrs["why_none"]``: why there are none."""
 
     def none(why: str) -> pd.DataFrame:
         out = pd.DataFrame(columns=TURN_COLUMNS)
@@ -336,8 +323,7 @@ def _median(s: pd.Series) -> float:
 
 
 def calibrate(paths: Sequence[str | Path] | None = None) -> CalibrationReport:
-    """Motion-noise parameters from real logs (default: the third-party logs present); a log that
-    cannot serve is not an error (its row in ``report.logs`` says why), a missing path is."""
+    """Motion-noise parameters from real logs (default: those present); a missing path is an error."""
     paths = [Path(p) for p in (real_log_paths() if paths is None else paths)]
     if not paths:
         raise ValueError(

@@ -27,13 +27,14 @@ AGENT_COMPONENT = 191  # MAV_COMP_ID_ONBOARD_COMPUTER: the learning agent's reco
 START_UNIX_US = 1_767_225_600_000_000  # 2026-01-01T00:00:00Z: a fixed start keeps generated logs byte-identical
 
 
+def _boot_ms(t: float) -> int:
+    return int(round(t * 1000.0)) & 0xFFFFFFFF
+
+
 class FlightLogWriter:
     """Collect one flight's telemetry and agent records (in any order, times in seconds since the
     flight's start), then write them as a MAVLink 2 tlog, sorted by time, atomically.
-
-    ``armed_from_s``: from then on the heartbeats carry the armed flag (before it: disarmed, on the
-    ground), so that a log can show its arming.
-    """
+    ``armed_from_s``: from then on the heartbeats carry the armed flag, so that a log can show its arming."""
 
     def __init__(self, path: str | os.PathLike, *, armed_from_s: float = 0.0) -> None:
         self.path = Path(path)
@@ -42,27 +43,19 @@ class FlightLogWriter:
         self._t_end_us = 0
         self._closed = False
 
-    def _t_us(self, t: float) -> int:
+    def _add(self, t: float, component: int, msg: object) -> None:
+        if self._closed:
+            raise ValueError(f"flight log {self.path} is already closed")
         if not (math.isfinite(t) and t >= 0.0):
             raise ValueError(f"t must be a finite time >= 0 s since the flight's start; got {t!r}")
         us = int(round(t * 1e6))
         self._t_end_us = max(self._t_end_us, us)
-        return us
-
-    def _add(self, t: float, component: int, msg: object) -> None:
-        if self._closed:
-            raise ValueError(f"flight log {self.path} is already closed")
-        self._records.append((self._t_us(t), component, msg))
-
-    @staticmethod
-    def _boot_ms(t: float) -> int:
-        return int(round(t * 1000.0)) & 0xFFFFFFFF
+        self._records.append((us, component, msg))
 
     def telemetry(
         self, t, x, y, z, roll, pitch, yaw, vx=0.0, vy=0.0, vz=0.0, rollspeed=0.0, pitchspeed=0.0, yawspeed=0.0
     ) -> None:
-        """Add ATTITUDE + LOCAL_POSITION_NED samples (scalars or equal-length arrays; local NED
-        metres: x north, y east, z down; radians)."""
+        """Add ATTITUDE + LOCAL_POSITION_NED samples (scalars or equal-length arrays; local NED metres, radians)."""
         cols = np.broadcast_arrays(
             *(
                 np.atleast_1d(np.asarray(v, dtype=float))
@@ -73,7 +66,7 @@ class FlightLogWriter:
             raise ValueError("telemetry values must be finite")
         for row in zip(*(c.tolist() for c in cols)):
             ti, xi, yi, zi, ro, pi, ya, vxi, vyi, vzi, rs, ps, ys = row
-            ms = self._boot_ms(ti)
+            ms = _boot_ms(ti)
             self._add(ti, AUTOPILOT_COMPONENT, mavlink2.MAVLink_attitude_message(ms, ro, pi, ya, rs, ps, ys))
             self._add(
                 ti, AUTOPILOT_COMPONENT, mavlink2.MAVLink_local_position_ned_message(ms, xi, yi, zi, vxi, vyi, vzi)
@@ -86,7 +79,7 @@ class FlightLogWriter:
         raw = name.encode("ascii")
         if not 1 <= len(raw) <= 10:
             raise ValueError(f"name must be 1 to 10 ASCII characters (MAVLink char[10]); got {name!r}")
-        self._add(t, AGENT_COMPONENT, message(self._boot_ms(t), raw, value))
+        self._add(t, AGENT_COMPONENT, message(_boot_ms(t), raw, value))
 
     def status(self, t: float, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         raw = text.encode("ascii")
@@ -108,7 +101,7 @@ class FlightLogWriter:
         self.status(t, f"ep {int(episode)} end steps {int(steps)} return {float(ret):.1f} success {int(bool(success))}")
 
     def close(self) -> Path:
-        """Add the 1 Hz heartbeats, sort by time and write the tlog atomically; return its path."""
+        """Add the 1 Hz heartbeats, write the tlog sorted by time, atomically; return its path."""
         if self._closed:
             return self.path
         for t_us in range(0, self._t_end_us + 1, 1_000_000):  # 1 Hz

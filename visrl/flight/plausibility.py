@@ -59,11 +59,10 @@ _PX4_VEHICLE_TYPE = {1: "multicopter", 2: "fixed-wing", 3: "ground"}  # vehicle_
 
 
 class ImplausiblePositionWarning(UserWarning):
-    """Positions were dropped as physically impossible (see :func:`implausible`)."""
+    """Positions were dropped as physically impossible (:func:`implausible`)."""
 
 
-def vehicle_class(log) -> tuple[str, str]:
-    """(one of :data:`VEHICLE_CLASSES`, the evidence) of a :class:`visrl.flight.flightlog.FlightLog`."""
+def vehicle_class(log) -> tuple[str, str]:  # (one of VEHICLE_CLASSES, the evidence) of a FlightLog
     if log.has("HEARTBEAT"):
         hb = log.messages("HEARTBEAT")
         if "type" in hb.columns and len(hb):
@@ -98,8 +97,7 @@ def _mav_type_name(mav_type: int) -> str:
 
 
 def implausible(frame: pd.DataFrame, vehicle: str) -> tuple[np.ndarray, int, int]:
-    """(drop mask, rows too far, rows reached too fast) for a time-sorted position frame
-    (time, x, y, z in metres; z may be NaN) of a vehicle of class ``vehicle``."""
+    """(drop mask, rows too far, rows reached too fast) of a time-sorted position frame (z may be NaN)."""
     t = frame["time"].to_numpy(float)
     p = np.column_stack([frame["x"].to_numpy(float), frame["y"].to_numpy(float), frame["z"].to_numpy(float)])
     p[:, 2] = np.where(np.isfinite(p[:, 2]), p[:, 2], np.nan)

@@ -1,12 +1,10 @@
 """Frames of a flight you can watch: the drone's camera view beside a top-down map of the room.
 
-The camera panel fades the render except for the pixels the colour rule detects, draws the two
-lines between the thirds and the state string ``l,c,r;f;g;h`` in a band at the top. The map shows
-the walls, the flight area (light green), the markers, the trajectory so far, the drone (a dot
-with its heading) and, in its band, the step and the action (``start`` before the first one;
-``hit`` when a forward move was refused). numpy and OpenCV only, no matplotlib figure: a few ms
-on top of the render. :meth:`visrl.room.env.RoomEnv.render` returns these frames and
-:mod:`visrl.plots.animation` strings them into animations; both sit above this module.
+The camera panel fades the render except for the pixels the colour rule detects, with the thirds
+and the state string ``l,c,r;f;g;h`` on top; the map shows the walls, the flight area, the
+markers, the trajectory so far, the drone with its heading, the step and the action. numpy and
+OpenCV only, no matplotlib figure: a few ms on top of the render (:meth:`visrl.room.env.RoomEnv.render`,
+:mod:`visrl.plots.animation`).
 """
 
 from __future__ import annotations
@@ -40,8 +38,7 @@ _SHIFT = 4  # cv2's fixed point: 4 fractional bits for anti-aliased shapes
 _FADE = 0.65  # how far the camera view fades towards white, so that the detections stand out
 
 
-def action_label(action) -> str:
-    """``"start"`` for -1 (or None), else the room action's name (forward, left, right, option)."""
+def action_label(action) -> str:  # "start" for -1 or None, else the action's name
     if action is None or int(action) < 0:
         return "start"
     if int(action) >= len(ACTION_NAMES):
@@ -50,22 +47,20 @@ def action_label(action) -> str:
 
 
 def highlight_detections(rgb: np.ndarray, red: np.ndarray, blue: np.ndarray) -> np.ndarray:
-    """The frame faded towards white except where a colour was detected (shown pure red / pure blue)."""
+    """The frame faded towards white except where a colour was detected (pure red / pure blue)."""
     out = (rgb.astype(float) * (1 - _FADE) + 255 * _FADE).astype(np.uint8)
     out[red] = (255, 0, 0)
     out[blue] = (0, 0, 255)
     return out
 
 
-def _text_size(height: int) -> tuple[float, int, int]:
-    """Font scale, text height and text band height for a panel ``height`` pixels high."""
+def _text_size(height: int) -> tuple[float, int, int]:  # font scale, text height, band height
     scale = max(0.3, height / 420.0)
     (_, text_height), baseline = cv2.getTextSize("Ag", _FONT, scale, 1)
     return scale, text_height, text_height + baseline + 4
 
 
-def _band(img: np.ndarray, text: str, colour=_TEXT) -> None:
-    """Dark band across the top of ``img`` with ``text`` in it (in place)."""
+def _band(img: np.ndarray, text: str, colour=_TEXT) -> None:  # a dark band with text across the top, in place
     scale, text_height, band = _text_size(img.shape[0])
     img[:band] = _BAND
     if text:
@@ -73,7 +68,6 @@ def _band(img: np.ndarray, text: str, colour=_TEXT) -> None:
 
 
 def _camera_panel(rgb: np.ndarray, state: str | None, rule: str, rgb_threshold: float) -> np.ndarray:
-    """The camera view: detections highlighted, the thirds drawn, the state string on top."""
     red, blue = pixel_masks(rgb, rule, rgb_threshold=rgb_threshold)
     out = np.ascontiguousarray(highlight_detections(np.asarray(rgb)[..., :3], red, blue))
     for e in third_edges(out.shape[1])[1:3]:
@@ -83,8 +77,7 @@ def _camera_panel(rgb: np.ndarray, state: str | None, rule: str, rgb_threshold: 
 
 
 class _MapGeometry:
-    """World (x East, y North, metres) -> map pixels for one task and panel size: the room
-    fitted below the text band, centred."""
+    """World (x East, y North, metres) -> map pixels: the room fitted below the text band, centred."""
 
     def __init__(self, task: Task, size: int):
         xmin, xmax, ymin, ymax = task.bounds
@@ -94,8 +87,7 @@ class _MapGeometry:
         self.cx, self.cy = (xmin + xmax) / 2, (ymin + ymax) / 2
         self.col0, self.row0 = size / 2, top + avail / 2
 
-    def ipx(self, x, y) -> np.ndarray:
-        """(column, row) in cv2's fixed point."""
+    def ipx(self, x, y) -> np.ndarray:  # (column, row) in cv2's fixed point
         col = (np.asarray(x, float) - self.cx) * self.scale + self.col0
         row = self.row0 - (np.asarray(y, float) - self.cy) * self.scale
         return np.round(np.stack([col, row], axis=-1) * (1 << _SHIFT)).astype(np.int32)
@@ -122,7 +114,6 @@ def _map_background(task_name: str, size: int) -> np.ndarray:
 
 
 def _map_panel(task: Task, x, y, heading_rad, size: int, trail, action, step, hit) -> np.ndarray:
-    """Top-down map: walls, flight area, markers, trajectory so far, the drone and the action."""
     g = _MapGeometry(task, size)
     img = _map_background(task.name, size).copy()
     if trail is not None and len(trail) > 1:
@@ -156,12 +147,8 @@ def room_frame(
     rgb_threshold: float = RGB_THRESHOLD,
     size: tuple[int, int] | None = None,
 ) -> np.ndarray:
-    """One frame, uint8 ``(H, W + H, 3)``: camera panel ``rgb`` (H, W) beside the map.
-
-    ``rgb=None`` draws a grey camera panel of ``size`` (width, height) saying the pose could
-    not be rendered. ``state`` is the state string; ``trail`` the (x, y) positions so far;
-    ``action`` the action taken (-1 or None: the start).
-    """
+    """One frame, uint8 ``(H, W + H, 3)``: camera panel ``rgb`` (H, W) beside the map; ``rgb=None``: a
+    grey panel of ``size`` (width, height) saying the pose could not be rendered."""
     if rgb is None:
         w, h = size or DEFAULT_SIZE
         cam = np.full((h, w, 3), _OUTSIDE, dtype=np.uint8)

@@ -32,13 +32,11 @@ from visrl.vision.cameras.factory import KINDS, make_camera
 class RoomModel:
     """The room for ``n`` drones (every method vectorised over them).
 
-    ``camera``: an object with ``counts(x, y, h) -> (n, 3, 2)`` (a
-    :class:`visrl.vision.cameras.Camera` is called through ``counts_trusted``); ``extended``: the
-    option (action 3) exists; ``reward``: "vision" or "flat" base penalty; ``corridor_blue``: one of
-    :data:`visrl.room.rules.CORRIDOR_BLUE` (the corridor's beacon; other tasks ignore it); ``thresholds``: the
-    encoder's at 800 x 600, scaled with the camera's W x H (``Thresholds.at_size``);
-    ``motion``: a :class:`visrl.room.rules.RoomMotion` or its kind; a drifting room draws from
-    the streams :meth:`seed_motion` gives its drones.
+    ``camera``: anything with ``counts(x, y, h) -> (n, 3, 2)`` (a :class:`visrl.vision.cameras.Camera`
+    through ``counts_trusted``); ``extended``: the option (action 3) exists; ``corridor_blue``: the
+    corridor's beacon (other tasks ignore it); ``thresholds``: the encoder's at 800 x 600, scaled with
+    the camera's W x H; ``motion``: a :class:`visrl.room.rules.RoomMotion` or its kind (a drifting room
+    draws from the streams :meth:`seed_motion` gives its drones).
     """
 
     def __init__(
@@ -83,16 +81,14 @@ class RoomModel:
         self.drift_keys = stream_keys([child_seed(ss, DRIFT_STREAM) for ss in streams])
         self.drift_counters = np.zeros(len(streams), dtype=np.int64)
 
-    def kinematics(self) -> Kinematics:
-        """How this room's drones move (:func:`visrl.room.rules.move_one` reads it)."""
+    def kinematics(self) -> Kinematics:  # how this room's drones move (rules.move_one reads it)
         k = (self.task.area, room.direction_table(), room.LOOK_AHEAD, room.STEP, self.motion_vector, self.fence)
         return Kinematics(*k, self.drift_keys, self.drift_counters)
 
     # -- what a drone model overrides ----------------------------------------------------
     def advance(self, runs, x, y, h, actions):
-        """Move the drones and take the image the new state is encoded from: ``(x2, y2, h2, hit,
-        counts, extra)``; ``extra``: further per-drone outputs; ``runs``: the drones' slots
-        (None: drones 0 .. n-1)."""
+        """Move the drones (``runs``: their slots, None: 0 .. n-1) and take the image the new state is
+        encoded from: ``(x2, y2, h2, hit, counts, extra)``, ``extra`` further per-drone outputs."""
         x, y = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64)
         h, a = np.ascontiguousarray(h, dtype=np.int64), np.ascontiguousarray(actions, dtype=np.int64)
         runs = np.arange(x.shape[0]) if runs is None else np.ascontiguousarray(runs, dtype=np.int64)
@@ -107,27 +103,18 @@ class RoomModel:
         (:func:`visrl.room.loop.drive`'s signature), else None (the loop knows the plain model)."""
         return None
 
-    def end_episodes(self, slots, episodes) -> None:
-        """The listed slots end these episodes (a model's own per-episode bookkeeping)."""
+    def end_episodes(self, slots, episodes) -> None:  # a model's own per-episode bookkeeping
+        pass
 
     def begin(self, runs, x, y, h):
         """Put the drones at their episode's start pose and take the first image: ``(x, y, h, counts, extra)``."""
-        return (
-            x,
-            y,
-            h,
-            np.asarray(self.camera.counts(np.asarray(x, float), np.asarray(y, float), np.asarray(h, np.int64))),
-            {},
-        )
+        counts = self.camera.counts(np.asarray(x, float), np.asarray(y, float), np.asarray(h, np.int64))
+        return x, y, h, np.asarray(counts), {}
 
     # -- the step ------------------------------------------------------------------------
     def step(self, x, y, h, visited, actions, *, runs=None):
-        """One step for ``n`` drones: the dict of :meth:`observe_step` plus x, y, h and the
-        ``extra`` outputs of :meth:`advance`.
-
-        The poses must be ones :meth:`start` or an earlier step had (the camera skips its
-        pose checks: the kinematics never leave the flight area).
-        """
+        """One step for ``n`` drones: :meth:`observe_step`'s dict, x, y, h and :meth:`advance`'s extras.
+        The poses must be ones :meth:`start` or an earlier step gave (the camera skips its checks)."""
         a = np.asarray(actions, dtype=np.int64)
         x2, y2, h2, hit, counts, extra = self.advance(runs, x, y, h, a)
         out = self.observe_step(counts, np.asarray(visited, dtype=np.int64), a, hit)
@@ -135,8 +122,7 @@ class RoomModel:
         return out
 
     def observe_step(self, counts, visited, a, hit) -> dict:
-        """The step rules after a move (:func:`visrl.room.rules.observe_one` per drone), from the
-        new image's counts, the goals visited before and the action taken."""
+        """The step rules after a move (:func:`visrl.room.rules.observe_one` per drone)."""
         counts = np.ascontiguousarray(counts, dtype=np.int64)
         n = counts.shape[0]
         state = np.empty((n, 6), dtype=np.int64)
@@ -180,14 +166,7 @@ class RoomModel:
         state = np.empty((n, 6), dtype=np.int64)
         mask, state_mask, s = np.empty((n, 4), dtype=bool), np.empty((n, 4), dtype=bool), np.empty(n, dtype=np.int64)
         start_batch(
-            counts,
-            np.full(n, self.extended),
-            self.rule_thresholds,
-            self.rule_channels,
-            state,
-            mask,
-            state_mask,
-            s,
+            counts, np.full(n, self.extended), self.rule_thresholds, self.rule_channels, state, mask, state_mask, s
         )
         return {
             "x": x,
@@ -211,8 +190,7 @@ def check_thresholds(thresholds) -> vision.Thresholds | None:
     return thresholds
 
 
-def start_pose(task, start: str, rng: np.random.Generator | None):
-    """Start pose of one episode: the task's fixed start, or one random start drawn from ``rng``."""
+def start_pose(task, start: str, rng: np.random.Generator | None):  # the fixed start, or one drawn from rng
     if start == "fixed":
         x, y, h = task.fixed_start
         return float(x), float(y), int(h)

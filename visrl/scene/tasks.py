@@ -4,12 +4,9 @@ Coordinates: x East, y North, z up, origin at the room's centre on the floor. He
 integers 0..15, 22.5 deg apart, compass convention: 0 = North (+y), increasing clockwise,
 so heading ``h`` points along ``(sin(theta), cos(theta))`` with ``theta = h * 22.5 deg``.
 
-A :class:`Task` holds what the cameras (the outline's edges are their walls) and the kinematics need.
-
-Corridor (original flight plan, docs/method.md §3.3: "walls 0.1 m beyond the flight area"): the
-stem's side walls at x = +-1.0, the crossbar's end walls at x = +-4.0 and its south walls at
-y = 1.9; North and South stay the 8 m room's walls at y = +-4, because docs/method.md §3.3 puts
-the blue beacon on the crossbar's North wall at (0, 4).
+A :class:`Task` holds what the cameras (the outline's edges are their walls) and the kinematics
+need. The corridor's walls (docs/method.md §3.3): the stem's at x = +-1.0, the crossbar's ends at
+x = +-4.0 and its south walls at y = 1.9, North and South the 8 m room's (the beacon hangs at (0, 4)).
 """
 
 from __future__ import annotations
@@ -54,8 +51,7 @@ class Marker:
         nx, ny = self.normal
         return (ny, -nx)
 
-    def endpoints(self, offset: float = 0.0) -> np.ndarray:
-        """Marker face ``[[x1, y1], [x2, y2]]``, moved ``offset`` m along the normal."""
+    def endpoints(self, offset: float = 0.0) -> np.ndarray:  # [[x1, y1], [x2, y2]], offset m along the normal
         c = np.asarray(self.centre, float) + offset * np.asarray(self.normal, float)
         t = np.asarray(self.tangent, float) * (self.width / 2.0)
         return np.stack([c - t, c + t])
@@ -96,8 +92,7 @@ class Task:
         return float(xmin), float(xmax), float(ymin), float(ymax)
 
     def fence(self, margin: float = GEOFENCE_M) -> np.ndarray:
-        """The flight-area rectangles kept ``margin`` m from the outline's walls ((k, 4), for
-        :func:`clip_to_fence`): where the autopilot holds a drifting drone."""
+        """The flight-area rectangles kept ``margin`` m from the walls: where the autopilot holds a drifting drone."""
         xmin, xmax, ymin, ymax = self.bounds
         rows = [
             (max(a, xmin + margin), min(b, xmax - margin), max(c, ymin + margin), min(d, ymax - margin))
@@ -107,7 +102,7 @@ class Task:
 
 
 def _marker_on_wall(outline: np.ndarray, colour: str, centre: tuple[float, float]) -> Marker:
-    """Its normal: the left perpendicular (free space's side) of the outline edge its centre lies on."""
+    """Its normal: the left (free space's) perpendicular of the outline edge its centre lies on."""
     c = np.asarray(centre, float)
     for a, b in zip(outline, np.roll(outline, -1, axis=0)):
         e = b - a
@@ -137,8 +132,7 @@ _TASKS = {
 assert tuple(_TASKS) == TASK_NAMES
 
 
-def get_task(name: str | Task) -> Task:
-    """The task called ``name`` (one of TASK_NAMES); a Task is returned as is."""
+def get_task(name: str | Task) -> Task:  # a Task is returned as is
     if isinstance(name, Task):
         return name
     check_choice("task", name, TASK_NAMES)
@@ -155,7 +149,6 @@ def wall_sides(task: Task | str = "two_goal") -> Task:
 
 
 def check_headings(h) -> np.ndarray:
-    """Heading indices as an int array; ValueError unless every one is an integer in 0..15."""
     arr = np.asarray(h)
     # bool is refused (kind "b"); a float NaN fails the rounding, inf the range
     integral = arr.dtype.kind in "iu" or (arr.dtype.kind == "f" and np.all(arr == np.round(arr)))
@@ -250,7 +243,6 @@ def inside_room(task: Task | str, x, y, margin: float = 1e-6) -> np.ndarray:
 
 
 def check_pose(task: Task | str, x, y) -> None:
-    """ValueError if any (x, y) is not a finite point strictly inside the task's walls."""
     task = get_task(task)
     for name, v in (("x", x), ("y", y)):
         arr = np.asarray(v)
@@ -278,8 +270,8 @@ def forward(task: Task | str, x, y, h):
 
 @njit(cache=True)
 def forward_one(area, directions, x, y, h, look, step):
-    """``(x2, y2, hit)``: refused (hit) when the point ``look`` m ahead is outside the flight area,
-    else ``step`` m along the heading. The one implementation."""
+    """The forward move (the one implementation): refused (hit) when the point ``look`` m ahead is
+    outside the flight area, else ``step`` m along the heading."""
     dx = directions[h, 0]
     dy = directions[h, 1]
     if not in_area_one(area, x + look * dx, y + look * dy):

@@ -38,7 +38,7 @@ YUV_NEUTRAL = 128  # OpenCV's neutral chroma byte: the YUV rule's U and V limit 
 
 @dataclass(frozen=True)
 class Thresholds:
-    """Pixel-count thresholds of the encoder for one image size (original code's values at 800 x 600)."""
+    """The encoder's pixel-count thresholds for one image size (the original code's at 800 x 600)."""
 
     min_pixels: float = 500.0  # a column shows a colour only above this many pixels of it (1700 on the drone)
     fraction_unit: float = 5000.0  # colour fraction = floor(colour pixel total / fraction_unit), capped at 4
@@ -49,14 +49,12 @@ class Thresholds:
         for f in fields(self):
             check_range(f.name, getattr(self, f.name), 0.0, None, lo_open=f.name == "fraction_unit")
 
-    def at_size(self, width: int, height: int) -> Thresholds:
-        """These thresholds (given at 800 x 600) for a ``width`` x ``height`` image: all scale with W * H."""
+    def at_size(self, width: int, height: int) -> Thresholds:  # all scale with W * H
         k = check_int("width", width, min_value=1) * check_int("height", height, min_value=1) / REFERENCE_PIXELS
         return replace(self, **{f.name: getattr(self, f.name) * k for f in fields(self)})
 
     @classmethod
-    def scaled(cls, width: int, height: int, drone: bool = False) -> Thresholds:
-        """The simulation's (or the drone's) thresholds for a ``width`` x ``height`` image."""
+    def scaled(cls, width: int, height: int, drone: bool = False) -> Thresholds:  # the simulation's or the drone's
         return cls(min_pixels=1700.0 if drone else 500.0).at_size(width, height)
 
 
@@ -98,8 +96,7 @@ def pixel_masks(
     return (u < YUV_NEUTRAL) & (v > yuv_chroma), (u > yuv_chroma) & (v < YUV_NEUTRAL)
 
 
-def mask_third_counts(red_mask: np.ndarray, blue_mask: np.ndarray) -> np.ndarray:
-    """``(3, 2)`` counts (third x (red, blue)) of two boolean (H, W) masks."""
+def mask_third_counts(red_mask: np.ndarray, blue_mask: np.ndarray) -> np.ndarray:  # (3, 2): third x (red, blue)
     red_mask, blue_mask = np.asarray(red_mask), np.asarray(blue_mask)
     for name, m in (("red_mask", red_mask), ("blue_mask", blue_mask)):
         if m.dtype != bool or m.ndim != 2 or m.shape[0] < 1 or m.shape[1] < MIN_WIDTH:
@@ -139,8 +136,7 @@ def column_values(counts, min_pixels: float) -> np.ndarray:
     return states[:, :3].reshape(c.shape[:-1])
 
 
-def fraction_channels(task) -> np.ndarray:
-    """Count channels (0 red, 1 blue) of the task's ``fraction_colours``."""
+def fraction_channels(task) -> np.ndarray:  # count channels (0 red, 1 blue) of the task's fraction_colours
     return np.array([0 if col == "red" else 1 for col in get_task(task).fraction_colours], dtype=np.int64)
 
 
@@ -165,7 +161,7 @@ def encode_state(counts, goals_visited, hit_wall, task, thresholds: Thresholds) 
 
 
 def encode_counts(counts, goals_visited, hit_wall, thresholds: Thresholds, channels) -> tuple[np.ndarray, np.ndarray]:
-    """``(states (n, 6), indices (n,))`` from trusted inputs."""
+    """``(states (n, 6), indices (n,))`` of trusted inputs."""
     counts = np.ascontiguousarray(counts, dtype=np.int64 if np.asarray(counts).dtype.kind in "iu" else np.float64)
     n = counts.shape[0]
     g = np.broadcast_to(np.asarray(goals_visited, dtype=np.int64), (n,)).copy()

@@ -33,13 +33,11 @@ STATE_REQUIRED = 0.98
 COUNTS_REQUIRED = 0.95
 
 
-def count_tolerance(reference, width: int, height: int):
-    """Allowed |raycast - pybullet| per count: max(3 % of the reference, 150 px at 800 x 600, scaled)."""
+def count_tolerance(reference, width: int, height: int):  # max(3 %, 150 px at 800 x 600, scaled)
     return np.maximum(0.03 * np.asarray(reference, dtype=float), 150.0 * width * height / REFERENCE_PIXELS)
 
 
-def _rejection(n: int, draw, accept) -> list[np.ndarray]:
-    """The first ``n`` accepted draws: ``draw(m)`` gives columns of ``m`` candidates (x and y first)."""
+def _rejection(n: int, draw, accept) -> list[np.ndarray]:  # first n accepted; draw(m): columns, x and y first
     parts, total = [], 0
     while total < n:
         cols = draw(4 * n + 16)
@@ -107,8 +105,7 @@ def agreement_poses(task: Task | str, n: int, rng: np.random.Generator) -> pd.Da
 def agreement_check(task: Task | str, n_poses: int = 300, width: int = 800, height: int = 600, seed: int = 0):
     """One row per pose: task, kind, x, y, heading_deg; per third and colour the counts ``rc_*`` (ray
     cast), ``pb_*`` (RGB rule on the render), ``seg_*`` (segmentation mask); both states,
-    ``state_equal``, ``max_abs_diff``, ``counts_ok`` and ``agree`` (both). Poses from the stream
-    ``run_seed_sequences(seed, 1, condition=task index)[0]``."""
+    ``state_equal``, ``max_abs_diff``, ``counts_ok`` and ``agree`` (both)."""
     task = get_task(task)
     n_poses = check_int("n_poses", n_poses, min_value=1, max_value=100_000)
     seed = check_int("seed", seed, min_value=0)
@@ -140,8 +137,7 @@ def agreement_check(task: Task | str, n_poses: int = 300, width: int = 800, heig
     return df
 
 
-def agreement_summary(df: pd.DataFrame) -> pd.DataFrame:
-    """Per task: poses, state and count agreement rates, and whether each meets its bar."""
+def agreement_summary(df: pd.DataFrame) -> pd.DataFrame:  # per task: rates and whether each meets its bar
     out = df.groupby("task", sort=False).agg(
         poses=("agree", "size"),
         state_equal=("state_equal", "mean"),

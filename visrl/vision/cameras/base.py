@@ -34,8 +34,7 @@ class Camera:
         )
         self.edges = third_edges(self.width)
 
-    def poses(self, x, y, h=None, heading_rad=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Validated 1-D ``(x, y, theta)``; exactly one of ``h`` (index 0..15) or ``heading_rad`` (compass)."""
+    def poses(self, x, y, h=None, heading_rad=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # validated, 1-D
         if (h is None) == (heading_rad is None):
             raise ValueError("give exactly one of h (heading index 0..15) or heading_rad (compass radians)")
         if h is not None:

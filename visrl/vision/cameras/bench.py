@@ -12,8 +12,7 @@ from visrl.vision.cameras.agreement import agreement_poses
 from visrl.vision.cameras.factory import make_camera
 
 
-def _rate(fn, n_poses: int, min_seconds: float) -> float:
-    """Poses per second of ``fn()``: best of calls lasting >= min_seconds (at least 3)."""
+def _rate(fn, n_poses: int, min_seconds: float) -> float:  # the best of >= 3 calls lasting >= min_seconds
     fn()  # warm-up (first-call allocations, pybullet scene upload)
     best = np.inf
     spent, calls = 0.0, 0

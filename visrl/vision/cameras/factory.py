@@ -1,5 +1,4 @@
-"""The camera factory: the pybullet render (the reference) or the per-column ray caster, by name; both
-give ``counts(x, y, h) -> (n, 3, 2)``, the pybullet camera also ``render(x, y, h) -> (rgb, seg)``."""
+"""The camera by name: the pybullet render (the reference, also ``render``) or the per-column ray caster."""
 
 from __future__ import annotations
 
@@ -20,8 +19,7 @@ def make_camera(
     fov_deg: float = 90.0,
     **options,
 ) -> Camera:
-    """A camera of ``kind`` ("raycast" or "pybullet") for ``task`` (a Task or task name); ``fov_deg`` is
-    the HORIZONTAL field of view (reconstruction: 90 deg); ``options`` go to the camera class."""
+    """A camera of ``kind`` for ``task``; ``fov_deg`` is the HORIZONTAL field of view (reconstruction: 90 deg)."""
     check_choice("kind", kind, KINDS)
     cls = RaycastCamera if kind == "raycast" else PybulletCamera
     return cls(task, width, height, fov_deg, **options)

@@ -15,12 +15,9 @@ The offsets default to pybullet's TinyRenderer, measured against its segmentatio
 column (``column_offset = 0``) and, after its vertical flip, the bottom edge of each row
 (``row_offset = 1``); centre sampling would be off by up to one column and one row.
 
-Two paths give identical counts (tests/test_raycast.py): :meth:`RaycastCamera.column_counts`
-casts every column of every pose with numpy (the plain reference); the compiled
-:func:`raycast_one` (:meth:`RaycastCamera.counts`, the room loop) first bounds, per pose and
-marker, the columns whose ray can meet the marker and casts only those, with the same float
-expressions per ray. In the open rooms a pose sees at most one marker across a few dozen of its
-800 columns, so this removes almost all of the work.
+Two paths give identical counts (tests/test_raycast.py): :meth:`RaycastCamera.column_counts` casts
+every column with numpy (the plain reference); the compiled :func:`raycast_one` casts, with the same
+float expressions, only the columns whose ray can meet a marker: in the open rooms a few dozen of 800.
 """
 
 from __future__ import annotations
@@ -44,9 +41,7 @@ def _cast(acx, acy, dx, dy, e0, e1):
     return s, (s > NEAR) & (t >= 0.0) & (t <= 1.0)
 
 
-class RaycastCamera(Camera):
-    """``column_offset``, ``row_offset``: where in each pixel the renderer samples (module docstring)."""
-
+class RaycastCamera(Camera):  # column_offset, row_offset: where in a pixel the renderer samples
     def __init__(
         self,
         task: Task | str,
@@ -104,8 +99,7 @@ class RaycastCamera(Camera):
         )
         # what raycast_one reads; the compiled room loop reads the headings' sin / cos (11, 12) too
 
-    def counts_trusted(self, x, y, h) -> np.ndarray:
-        """:meth:`counts` unvalidated, for the engine's per-step call: the pose check cost more than the cast."""
+    def counts_trusted(self, x, y, h) -> np.ndarray:  # unvalidated: the pose check cost more than the cast
         return self._interval_counts(x, y, self.tables[11][h], self.tables[12][h])
 
     def counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:
@@ -120,8 +114,7 @@ class RaycastCamera(Camera):
         return out
 
     def column_counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:
-        """Marker pixels per column ``(n, W, 2)``, every column cast against every marker and wall: the
-        plain reference :meth:`counts` is tested against."""
+        """Marker pixels per column ``(n, W, 2)``, every column cast: the plain reference of :meth:`counts`."""
         x, y, theta = self.poses(x, y, h, heading_rad)
         sin, cos = np.sin(theta)[:, None], np.cos(theta)[:, None]
         u = self.tables[8][None, :]
