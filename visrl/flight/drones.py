@@ -61,14 +61,13 @@ class EmulatedDrones(RoomModel):
             [[stream_key(child_seed(ss, 0, p)) for p in range(len(kin.DRAW_PARTS))] for ss in noise_seeds],
             dtype=np.uint64,
         )
-        cam_streams = [child_seed(ss, 1) for ss in noise_seeds]
         cm = self.params.camera
         if cm.enabled:
             cam = NoisyCamera(
                 task,
                 cm.camera_noise(),
                 cm.rule,
-                [make_rng(ss) for ss in cam_streams],
+                [make_rng(child_seed(ss, 1)) for ss in noise_seeds],
                 width=cm.width,
                 height=cm.height,
                 fov_deg=fov_deg,

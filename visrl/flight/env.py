@@ -7,7 +7,7 @@ import numpy as np
 from visrl.core.validation import check_choice
 from visrl.flight.drones import EmulatedDrones
 from visrl.flight.params import EmulatorParams
-from visrl.room.env import _ONE, RoomEnv
+from visrl.room.env import RoomEnv
 from visrl.room.rules import REWARDS
 from visrl.vision.cameras.factory import KINDS
 
@@ -16,12 +16,10 @@ class EmulatedRoomEnv(RoomEnv):
     """The room task on an emulated real drone: noisy motion, noisy camera, delayed perception.
 
     ## Description
-    The drone of :class:`visrl.room.env.RoomEnv` (same room, markers, state, reward) but
-    flown as in the thesis' flight test (thesis §7): turns end a few degrees off,
-    forward moves a few centimetres off, yawing drifts the drone sideways (an optional
-    tether adds to it), the camera can be the noisy pybullet model, and the state read
-    after an action is the latest vision frame (about 1 Hz), which may have been captured
-    before the action ended. See :mod:`visrl.flight.params` for every part and its default.
+    The drone of :class:`visrl.room.env.RoomEnv` flown as in the thesis' flight test (§7): turns
+    and forward moves end a little off, yawing drifts the drone sideways, the camera can be the
+    noisy pybullet model, and the state read after an action is the latest vision frame (about
+    1 Hz), which may predate the action's end (every part: :mod:`visrl.flight.params`).
 
     ## Action Space
     As RoomEnv's (extended by default).
@@ -30,12 +28,10 @@ class EmulatedRoomEnv(RoomEnv):
     As RoomEnv's, encoded from the frame read.
 
     ## Reward
-    As RoomEnv's, computed from the frame read after the action (what the real agent saw),
-    with the wall hit reported by the autopilot.
+    As RoomEnv's, from the frame read after the action, with the wall hit the autopilot reports.
 
     ## Starting State
-    As RoomEnv's, each start reached with the autopilot's position and heading error; the
-    first state is a fresh frame.
+    As RoomEnv's, reached with the autopilot's position and heading error; a fresh first frame.
 
     ## Episode End
     As RoomEnv's, the goals visited judged on the frames read.
@@ -80,7 +76,7 @@ class EmulatedRoomEnv(RoomEnv):
     def _info(self) -> dict:
         d = self.model  # the pose: the drone's own, not the commanded one
         info = super()._info() | {"x": float(d.x[0]), "y": float(d.y[0]), "heading": int(d.h[0])}
-        info |= {"psi": float(d.psi(_ONE)[0]), "time": float(d.clock[0])}
+        info |= {"psi": float(d.psi()[0]), "time": float(d.clock[0])}
         for key, kind in (("duration", float), ("stale", bool), ("frame_age", float)):
             info[key] = kind(self._obs.get(key, 0))  # 0 at a start: no action yet
         return info

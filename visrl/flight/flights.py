@@ -11,9 +11,9 @@ at the checkpoint (:data:`VALIDATION_POLICIES`); and
 ``manifest.json`` (command, parameters, version, per file its size, SHA-256 and episodes).
 Seeded, with a fixed start time in the logs: the same command gives the same bytes.
 
-Also the studies notebook 06 runs and the readers of the agent's records in any log. The flights
-use the extended action set (a reconstruction): with primitive actions the first episodes from
-the fixed start take about 1,500 steps, more than a battery-powered drone could fly.
+Also notebook 06's studies and the readers of the agent's records. The flights use the extended
+action set (a reconstruction): with primitive actions the first episodes from the fixed start take
+about 1,500 steps, more than a battery-powered drone could fly.
 """
 
 from __future__ import annotations
@@ -55,19 +55,16 @@ def default_dir() -> Path:
     return Path(__file__).resolve().parents[2] / "data" / "flights"
 
 
-def transfer_condition(checkpoints=CHECKPOINTS) -> RoomCondition:
-    """The simulated training whose Q-tables are flown: the flight task for the last checkpoint's episodes."""
+def transfer_condition(checkpoints=CHECKPOINTS) -> RoomCondition:  # the simulated training whose Q-tables fly
     return RoomCondition(n_episodes=max(checkpoints), **FLIGHT_TASK)
 
 
-def checkpoint_epsilon(checkpoint: int, checkpoints=CHECKPOINTS) -> float:
-    """The training's epsilon at ``checkpoint``: that of its last episode before the Q-tables were saved."""
+def checkpoint_epsilon(checkpoint: int, checkpoints=CHECKPOINTS) -> float:  # of its last episode before saving
     return float(transfer_condition(checkpoints).epsilons()[int(checkpoint) - 1])
 
 
 def _simulated(n_runs: int, seed: int, checkpoints=CHECKPOINTS):
-    """A simulated training of the flight task that keeps its Q-tables at ``checkpoints``:
-    (its result, {checkpoint: Q-tables (n_runs, 1080, 4)})."""
+    """(result, {checkpoint: Q-tables (n_runs, 1080, 4)}) of the simulated training of the flight task."""
     cond = transfer_condition(checkpoints)
     res = train([cond], n_runs=n_runs, seed=seed, snapshot_episodes=tuple(checkpoints))
     snaps = next(iter(res.snapshots.values()))
@@ -75,8 +72,7 @@ def _simulated(n_runs: int, seed: int, checkpoints=CHECKPOINTS):
 
 
 def _learning_flights(n_runs: int, seed: int, n_episodes: int = N_TRAIN_EPISODES, **options):
-    """Experiment (a)'s flights: :data:`visrl.flight.emulator.FLIGHT_CONDITION` for ``n_episodes``
-    (epsilon raised every tenth of them), seed key 0."""
+    """Experiment (a)'s flights: the flight condition for ``n_episodes`` (epsilon raised every tenth), seed key 0."""
     return fly(n_runs, seed, n_episodes=n_episodes, epsilon_every=max(1, n_episodes // 10), seed_key=0, **options)
 
 
@@ -90,8 +86,7 @@ def fly_validation(
     policy: str = "checkpoint_epsilon",
     checkpoints=CHECKPOINTS,
 ):
-    """Frozen-Q flights of the Q-tables ``q`` (n, 1080, 4) saved at ``checkpoint`` of
-    :func:`transfer_condition` (``checkpoints``), with ``policy`` (:data:`VALIDATION_POLICIES`)."""
+    """Frozen-Q flights of the Q-tables ``q`` (n, 1080, 4) saved at ``checkpoint`` of :func:`transfer_condition`."""
     check_choice("policy", policy, VALIDATION_POLICIES)
     return fly(
         q.shape[0],
@@ -113,8 +108,7 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def generate(out_dir: str | Path | None = None, seed: int = 0) -> dict:
-    """Write every flight log and the manifest into ``out_dir``; return the manifest."""
+def generate(out_dir: str | Path | None = None, seed: int = 0) -> dict:  # every log and the manifest
     check_int("seed", seed, min_value=0)
     out = default_dir() if out_dir is None else Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -153,8 +147,8 @@ def generate(out_dir: str | Path | None = None, seed: int = 0) -> dict:
 
 
 def episodes_from_logs(paths) -> pd.DataFrame:
-    """Per-episode frame read from flight logs: run (file index), episode (0-based), steps,
-    return, success, flight_s (first to last agent record), file."""
+    """Per episode of the logs: run (file index), episode (0-based), steps, return, success,
+    flight_s (first to last agent record), file."""
     frames = []
     for run, path in enumerate(paths):
         log = read_log(path, types={"NAMED_VALUE_INT", "NAMED_VALUE_FLOAT", "STATUSTEXT"})
@@ -174,9 +168,8 @@ def episodes_from_logs(paths) -> pd.DataFrame:
 
 
 def trajectory_by_episode(path) -> pd.DataFrame:
-    """A log's trajectory with the agent's episode of each sample (samples between episodes
-    dropped) and room coordinates: room_x = east (NED y), room_y = north (NED x); t from the
-    log's first sample."""
+    """A log's trajectory with each sample's episode (samples between episodes dropped), room_x = east,
+    room_y = north and t from the log's first sample."""
     log = read_log(path)
     traj = log.trajectory()
     ep = log.episodes()
@@ -216,8 +209,8 @@ MOTION_VARIANTS = {
 
 
 def camera_variants(strength: float = 0.5) -> dict[str, EmulatorParams]:
-    """The default emulated flight through the pybullet camera and the YUV rule, with a perfect
-    camera model and with :func:`visrl.vision.noise.preset` at ``strength`` (isolates the noise)."""
+    """The default emulated flight through the pybullet camera and the YUV rule, with a perfect camera
+    model and with the noise preset at ``strength``."""
     base = EmulatorParams()
     return {
         "clean camera": replace(base, camera=CameraModel(enabled=True, noise=CameraNoise())),
@@ -226,8 +219,7 @@ def camera_variants(strength: float = 0.5) -> dict[str, EmulatorParams]:
 
 
 def variant_study(n_runs: int, seed: int = 0, variants=None, n_episodes: int = N_TRAIN_EPISODES) -> pd.DataFrame:
-    """``n_runs`` runs of every variant with the same seeds: the emulator's draws do not depend on
-    which parts are on, so the variants differ only by what the parts do (paired by run)."""
+    """``n_runs`` runs of every variant with the same seeds, paired by run (the draws do not depend on the parts)."""
     variants = VARIANTS if variants is None else variants
     frames = []
     bar = progress_bar(len(variants), "emulated flights", "variants")
@@ -247,12 +239,10 @@ def transfer_study(
     policies=VALIDATION_POLICIES,
     region_episodes: int = N_VALIDATION_EPISODES,
 ) -> pd.DataFrame:
-    """Experiment (b) at scale: Q-tables of ``n_sim_runs`` simulated trainings, each flown
-    ``n_flights`` episodes with each of ``policies`` on the emulated drone and in simulation
-    (same seeds), and the training's own ``region_episodes`` episodes before each checkpoint
-    (the thesis' "10 episodes from the corresponding training region"; 30 was the earlier
-    reading). Rows: policy, checkpoint, run, flight, steps, success, where ("emulated" |
-    "simulated" | "training"; the training rows repeated per policy)."""
+    """Experiment (b) at scale: Q-tables of ``n_sim_runs`` simulated trainings, each flown ``n_flights``
+    episodes with each of ``policies`` on the emulated drone and in simulation (same seeds), and the
+    training's own ``region_episodes`` episodes before each checkpoint (the thesis' "10 episodes from
+    the corresponding training region"). Rows: policy, checkpoint, run, flight, steps, success, where."""
     for p in policies:
         check_choice("policies", p, VALIDATION_POLICIES)
     check_int("region_episodes", region_episodes, min_value=1, max_value=min(checkpoints))

@@ -1,13 +1,9 @@
 """The parameters of the emulated flight: every way a real drone differs from the simulated room.
 
-Each difference the thesis names (ch. 2 §V, §7.1) is a switchable part here, a frozen dataclass
-validated where it is built (``__post_init__``), its docstring quoting the sentence it rests on
-and each size's comment naming its source: the text, physics, or the real third-party logs
-(``python -m visrl.flight.calibration``, docs/method.md §10.2, which lists what it prints). A
-part whose size has no source is off by default, its size when switched on a named option.
-:meth:`EmulatorParams.ideal` switches every part off; the emulated drones
-(:class:`visrl.flight.drones.EmulatedDrones`) then reproduce :mod:`visrl.room.engine` with exact
-motion (a test checks it).
+Each difference the thesis names (ch. 2 §V, §7.1) is a switchable part, a frozen dataclass whose
+docstring quotes the sentence it rests on and whose sizes name their source: the text, physics, or
+the real third-party logs (docs/method.md §10.2). A part whose size has no source is off by default.
+With :meth:`EmulatorParams.ideal` (every part off) the emulated drones reproduce :mod:`visrl.room.engine`.
 """
 
 from __future__ import annotations
@@ -198,9 +194,7 @@ class MocapCalibration:
 
 
 @dataclass(frozen=True)
-class CameraModel:
-    """Noisy camera: reduced-resolution pybullet render through :class:`visrl.vision.noise.CameraNoise`."""
-
+class CameraModel:  # noisy camera: a reduced-resolution pybullet render through a CameraNoise
     enabled: bool = False  # switch (off: the exact ray-cast camera at the emulator's resolution)
     noise: object = None  # a visrl.vision.noise.CameraNoise (None: visrl.vision.noise.preset(0.5))
     rule: str = "yuv"  # colour rule of the flights ("rgb" or "yuv")
@@ -224,9 +218,7 @@ class CameraModel:
 
 
 @dataclass(frozen=True)
-class EmulatorParams:
-    """Every part of the emulated flight (docs/method.md §10.1: each part's sentence and source)."""
-
+class EmulatorParams:  # every part of the emulated flight (docs/method.md §10.1)
     heading: HeadingError = field(default_factory=HeadingError)
     position: PositionError = field(default_factory=PositionError)
     yaw_drift: YawDrift = field(default_factory=YawDrift)
@@ -247,12 +239,10 @@ class EmulatorParams:
         check_range("geofence_m", self.geofence_m, 0.001, 0.5)
 
     @classmethod
-    def ideal(cls) -> EmulatorParams:
-        """Every part off: the emulator then behaves exactly like the simulated room."""
+    def ideal(cls) -> EmulatorParams:  # every part off: exactly the simulated room
         return cls().with_parts(**dict.fromkeys(PARTS, False))
 
-    def with_parts(self, **switches: bool) -> EmulatorParams:
-        """Copy with parts switched on/off by name (:data:`PARTS`)."""
+    def with_parts(self, **switches: bool) -> EmulatorParams:  # parts switched on/off by name
         out = self
         for name, on in switches.items():
             check_bool(name, on)
@@ -260,13 +250,11 @@ class EmulatorParams:
             out = replace(out, **{name: replace(getattr(out, name), enabled=on)})
         return out
 
-    def summary(self) -> dict:
-        """Which parts are on (for tables and log names)."""
+    def summary(self) -> dict:  # which parts are on
         return {n: getattr(self, n).enabled for n in PARTS}
 
 
-PARTS = tuple(f.name for f in fields(EmulatorParams) if f.name != "geofence_m")
-"""The switchable parts (each an ``enabled`` field), in the order of :class:`EmulatorParams`."""
+PARTS = tuple(f.name for f in fields(EmulatorParams) if f.name != "geofence_m")  # each with an `enabled` field
 
 
 def scaled_parts(scale: float) -> dict[str, dict]:
@@ -297,7 +285,6 @@ def scaled_parts(scale: float) -> dict[str, dict]:
     }
 
 
-def parts_table(params: EmulatorParams) -> pd.DataFrame:
-    """Every parameter of every part as rows (part, name, value) for the notebook."""
+def parts_table(params: EmulatorParams) -> pd.DataFrame:  # (part, parameter, value) rows for notebook 06
     rows = [(n, g.name, getattr(getattr(params, n), g.name)) for n in PARTS for g in fields(getattr(params, n))]
     return pd.DataFrame(rows + [("emulator", "geofence_m", params.geofence_m)], columns=["part", "parameter", "value"])

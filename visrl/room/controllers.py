@@ -42,11 +42,8 @@ _AWAY_ACTION = np.array([RIGHT, LEFT, RIGHT, LEFT, RIGHT, RIGHT, RIGHT, RIGHT], 
 
 
 def rule_actions(states, n_goals: int, use_option: bool = True, wall_turn: str = "away") -> np.ndarray:
-    """The rule-based controller's action (0 forward, 1 left, 2 right, 3 option) for each of
-    the ``(..., 6)`` integer states ``(l, c, r, f, g, h)``: ``n_goals`` 1 (one-goal
-    logic; no column may be blue) or 2 (visited-colour test first); ``use_option``: when nothing
-    is seen return the option (3), else a right turn (2), the same motion; ``wall_turn``: one of
-    :data:`WALL_TURNS`."""
+    """The controller's action for each state ``(..., 6)``: ``n_goals`` 1 (no column may be blue) or 2
+    (visited-colour test first); ``use_option``: nothing seen gives the option (3), else a right turn (2)."""
     check_choice("n_goals", n_goals, (1, 2))
     check_bool("use_option", use_option)
     check_choice("wall_turn", wall_turn, WALL_TURNS)
@@ -77,14 +74,8 @@ def rule_actions(states, n_goals: int, use_option: bool = True, wall_turn: str =
     return actions.astype(np.int64)
 
 
-# ---------------------------------------------------------------------------
-# Flying the controller in a room task
-
-
 @dataclass(frozen=True)
-class RolloutParams:
-    """How the rule-based controller is flown in the room."""
-
+class RolloutParams:  # how the rule-based controller is flown in the room
     max_steps: int = 5000  # step limit per episode (docs/method.md §6.6)
     use_option: bool = True  # "nothing seen" steps reported as the option (3), not a right turn (2)
     width: int = 800  # camera image (px); thresholds scale with width x height
@@ -218,12 +209,9 @@ def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) 
 def rule_based_episodes(
     task_name: str, n_random: int = 1000, seed: int = 0, params: RolloutParams | None = None, camera=None
 ) -> pd.DataFrame:
-    """Per-episode results of the rule-based controller from the fixed start and ``n_random``
-    random starts of "one_goal" or "two_goal", drawn with ``visrl.scene.tasks.random_starts``
-    from the env stream of run 0 of ``seed`` (the controller itself is deterministic). One row
-    per episode: task, start ("fixed"/"random"), episode, x0, y0, h0, the :data:`EPISODE_COLUMNS`
-    and time_s (docs/method.md §3.6 durations).
-    """
+    """One row per episode of the rule-based controller from the fixed start and ``n_random`` random
+    starts (from the env stream of run 0 of ``seed``): task, start, episode, x0, y0, h0, the
+    :data:`EPISODE_COLUMNS` and time_s (docs/method.md §3.6)."""
     task = get_task(task_name)  # a name, or a Task of that name (e.g. visrl.scene.tasks.wall_sides())
     check_choice("task_name", task.name, CONTROLLER_TASKS)
     check_int("n_random", n_random, min_value=0)
@@ -242,14 +230,8 @@ def rule_based_episodes(
 
 
 def summarize(episodes: pd.DataFrame, max_steps: int = 5000) -> pd.DataFrame:
-    """Means per (task, start) with and without the looped episodes.
-
-    Columns: n_episodes, n_looped, n_step_limit (neither goal nor loop within the limit),
-    looped_fraction, success_rate, mean_steps_excl_loops
-    (mean over the episodes that did not loop, as the thesis reported it),
-    mean_steps_loops_at_limit (looped episodes counted at the step limit ``max_steps``,
-    which is where they would have ended without loop detection), mean_time_s_excl_loops.
-    """
+    """Means per (task, start) without the looped episodes (as the thesis reported them) and with them
+    counted at the step limit ``max_steps`` (where they would have ended without loop detection)."""
     need = {"task", "start", "steps", "success", "looped", "time_s"}
     missing = need - set(episodes.columns)
     if missing:

@@ -69,9 +69,8 @@ class CameraNoise:
         yaw_rate: float = 0.0,
         hfov_deg: float = 90.0,
     ) -> np.ndarray:
-        """A new uint8 image: the clean RGB ``image`` (H, W, 3) through the camera model; ``rng`` (needed
-        with sensor noise) is the source of all randomness; ``yaw_rate`` (rad/s, either sign: the blur is
-        symmetric) and ``hfov_deg`` give the blur length."""
+        """A new uint8 image: the clean RGB ``image`` (H, W, 3) through the camera model; ``rng``: all the
+        randomness (needed with sensor noise); ``yaw_rate`` [rad/s] and ``hfov_deg``: the blur length."""
         image = check_image(image, channels=(3,))
         check_range("yaw_rate", yaw_rate, -20.0, 20.0)
         check_range("hfov_deg", hfov_deg, 1.0, 179.0)
@@ -98,21 +97,15 @@ class CameraNoise:
 
 
 def blur_length_px(yaw_rate: float, exposure_s: float, width: int, hfov_deg: float) -> float:
-    """Horizontal smear in pixels: yaw angle during the exposure x focal length in pixels.
-
-    At the image centre a rotation by a small angle d moves the scene by f * d pixels
-    with f = (W / 2) / tan(hfov / 2); the centre's value is used for the whole image.
-    """
+    """Horizontal smear [px]: yaw angle during the exposure x focal length (W / 2) / tan(hfov / 2) in
+    pixels, the image centre's value (a small rotation d moves the scene there by f d) for the whole image."""
     focal_px = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
     return abs(yaw_rate) * exposure_s * focal_px
 
 
 def box_kernel(length_px: float) -> np.ndarray:
-    """A 1-D box of (fractional) length ``length_px``, centred, summing to 1.
-
-    Each tap gets the overlap of its pixel [k - 1/2, k + 1/2] with [-L/2, L/2], so the
-    kernel grows smoothly with L; below one pixel it is the identity.
-    """
+    """A centred 1-D box of (fractional) length L summing to 1: each tap the overlap of its pixel
+    [k - 1/2, k + 1/2] with [-L/2, L/2], so it grows smoothly with L; below one pixel the identity."""
     if length_px <= 1.0:
         return np.ones(1, dtype=np.float32)
     half = int(math.ceil(length_px / 2.0 - 0.5))
@@ -123,8 +116,7 @@ def box_kernel(length_px: float) -> np.ndarray:
     return (w / w.sum()).astype(np.float32)
 
 
-def apply_motion_blur(img: np.ndarray, length_px: float) -> np.ndarray:
-    """Horizontal box blur (edges replicated); identity below 1 px."""
+def apply_motion_blur(img: np.ndarray, length_px: float) -> np.ndarray:  # horizontal box, edges replicated
     kernel = box_kernel(length_px)
     if kernel.size == 1:
         return img
@@ -150,14 +142,12 @@ def quantise(img: np.ndarray) -> np.ndarray:  # the camera's 8-bit output
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
-def yuv422_round_trip(image: np.ndarray) -> np.ndarray:
-    """RGB -> YUV 4:2:2 (UYVY, BT.601) -> RGB; the width must be even (:meth:`CameraNoise.apply` checks)."""
+def yuv422_round_trip(image: np.ndarray) -> np.ndarray:  # RGB -> YUV 4:2:2 (UYVY, BT.601) -> RGB, even width
     packed = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2YUV_UYVY)
     return cv2.cvtColor(packed, cv2.COLOR_YUV2RGB_UYVY)
 
 
-def jpeg_round_trip(image: np.ndarray, quality: int) -> np.ndarray:
-    """JPEG encode at ``quality`` (1..100, :class:`CameraNoise` checks) and decode again; RGB in, RGB out."""
+def jpeg_round_trip(image: np.ndarray, quality: int) -> np.ndarray:  # RGB in, RGB out
     ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(image[:, :, ::-1]), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
     if not ok:  # pragma: no cover - OpenCV only fails on invalid input, which apply's checks rule out
         raise RuntimeError("OpenCV failed to JPEG-encode the image")

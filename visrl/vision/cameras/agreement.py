@@ -1,8 +1,7 @@
 """Do the ray-cast camera and the pybullet render plus RGB encoder agree? (issue 3's acceptance check)
 
-For seeded random poses, a pose agrees on the state if both cameras' counts give equal ``l, c,
-r, f`` (goals visited and hit wall come from the environment), and on the counts if each of the
-six is within :func:`count_tolerance`; the poses mix the cases where the two could differ.
+A seeded pose agrees on the state if both cameras' counts give equal ``l, c, r, f``, and on the
+counts if each of the six is within :func:`count_tolerance`; the poses mix the cases where the two could differ.
 """
 
 from __future__ import annotations
