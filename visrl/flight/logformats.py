@@ -124,9 +124,9 @@ class ReadTimeout(BaseException):
 
 @contextlib.contextmanager
 def time_budget(seconds: float):
-    """Raise :class:`ReadTimeout` in the main thread after ``seconds`` (no-op elsewhere): pymavlink
-    can loop forever on some damaged files (e.g. its DataFlash indexer on an FMT record declaring
-    length 0), and so can pyulog. A timer already set by the caller is restored afterwards."""
+    """Raise :class:`ReadTimeout` in the main thread after ``seconds`` (no-op elsewhere; a caller's timer
+    is restored): pymavlink can loop forever on some damaged files (e.g. its DataFlash indexer on an FMT
+    record declaring length 0), and so can pyulog."""
     if not (hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread()):
         yield
         return
@@ -153,9 +153,8 @@ def time_budget(seconds: float):
 
 @contextlib.contextmanager
 def captured_output(sink: io.StringIO, fds: bool = False):
-    """Keep a reader's complaints off the console: Python's stdout/stderr into ``sink`` and, with
-    ``fds``, also what compiled code writes straight to file descriptors 1 and 2 (pymavlink's
-    Cython DataFlash indexer prints from C, which ``redirect_stderr`` cannot catch)."""
+    """A reader's complaints into ``sink``; with ``fds`` also what compiled code writes to file descriptors
+    1 and 2 (pymavlink's Cython DataFlash indexer prints from C, which ``redirect_stderr`` cannot catch)."""
     with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
         with fds_captured(sink) if fds else contextlib.nullcontext():
             yield
@@ -270,8 +269,8 @@ def _open(path: Path, fmt: str, chatter: io.StringIO):
 
 
 def _repaired_dataflash(raw: bytes, fmt: str) -> tuple[bytes, list[str]]:
-    """A copy pymavlink can open, and what changed: text: non-ASCII bytes become '?' and FMT lines
-    pymavlink cannot parse are dropped; binary: such an FMT record's header is blanked (junk)."""
+    """A copy pymavlink can open, and what changed: text: non-ASCII bytes read as '?', FMT lines it
+    cannot parse dropped; binary: such an FMT record's header blanked (junk)."""
     changes = []
     if fmt == "dataflash-text":
         n_bad = len(raw) - len(raw.translate(None, bytes(range(128, 256))))

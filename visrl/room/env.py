@@ -70,11 +70,9 @@ class RoomEnv(gym.Env):
     round the corner of a T, a blue beacon rewarded as a goal but without a visit bonus).
 
     ## Action Space
-    ``Discrete(3)`` (``actions="primitive"``) or ``Discrete(4)`` (``"extended"``): 0 forward
-    0.5 m (refused, with hit-wall set, if the point 0.6 m ahead is outside the flight area),
-    1 left 22.5 deg, 2 right 22.5 deg, 3 the option "turn right until a goal is seen" (one
-    right turn per step; available only while every column is 0, and while it runs the only
-    available action, ``info["option_active"]``). Stepping an action that
+    ``Discrete(3)`` (``actions="primitive"``) or ``Discrete(4)`` (``"extended"``), docs/method.md
+    §6.3: 0 forward 0.5 m, 1 left 22.5 deg, 2 right 22.5 deg, 3 the option "turn right until a
+    goal is seen" (``info["option_active"]`` while it runs). Stepping an action that
     ``info["action_mask"]`` (int8) does not mark raises ``ValueError``;
     ``action_space.sample()`` draws among the available ones (:class:`AvailableActions`).
 

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
-
 from visrl.core.seeding import make_rng, run_seed_sequences
 from visrl.scene.tasks import TASK_NAMES
 from visrl.vision.cameras.agreement import agreement_poses
@@ -14,16 +12,12 @@ from visrl.vision.cameras.factory import make_camera
 
 def _rate(fn, n_poses: int, min_seconds: float) -> float:  # the best of >= 3 calls lasting >= min_seconds
     fn()  # warm-up (first-call allocations, pybullet scene upload)
-    best = np.inf
-    spent, calls = 0.0, 0
-    while spent < min_seconds or calls < 3:
+    times: list[float] = []
+    while sum(times) < min_seconds or len(times) < 3:
         t0 = time.perf_counter()
         fn()
-        dt = time.perf_counter() - t0
-        best = min(best, dt)
-        spent += dt
-        calls += 1
-    return n_poses / best
+        times.append(time.perf_counter() - t0)
+    return n_poses / min(times)
 
 
 def bench(quick: bool) -> dict[str, float]:
