@@ -24,8 +24,7 @@ from visrl.room.rules import N_ACTIONS
 from visrl.vision.encoder import N_STATES, Thresholds
 
 FLIGHT_CONDITION = RoomCondition(task="one_goal", actions="extended", start="fixed", n_episodes=TASK_EPISODES["flight"])
-"""The flight test's condition (thesis §7): one goal, fixed start, extended actions, 100
-episodes, epsilon 0.6 raised by 0.05 every 10 episodes; the other fields as in the room."""
+"""The flight test's condition (thesis §7): one goal, fixed start, extended actions, the other fields the room's."""
 
 
 @dataclass

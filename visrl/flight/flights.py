@@ -196,8 +196,7 @@ VARIANTS = {
     "delay + wait fix": EmulatorParams().with_parts(stale_frames=False),
     "delay only": EmulatorParams.ideal().with_parts(frame_clock=True, stale_frames=True, timing=True),
 }
-"""Experiment (a) and the ablations (c): the ideal emulator equals the simulation; "no delay"
-keeps the motion noise but reads a frame taken at the action's end (no frame clock)."""
+"""Experiment (a) and the ablations (c); "no delay": the motion noise, a frame taken at the action's end."""
 
 
 MOTION_VARIANTS = {
@@ -205,7 +204,7 @@ MOTION_VARIANTS = {
     "position error only": EmulatorParams.ideal().with_parts(position=True),
     "yaw drift only": EmulatorParams.ideal().with_parts(yaw_drift=True),
 }
-"""One motion-noise part at a time (no delay), to see which part moves the step counts."""
+"""One motion-noise part at a time (no delay): which part moves the step counts."""
 
 
 def camera_variants(strength: float = 0.5) -> dict[str, EmulatorParams]:

@@ -134,11 +134,9 @@ class FlightLogWriter:
 def write_flight_logs(
     writers: list[FlightLogWriter], seg_rows, ends, returns: np.ndarray, clock: np.ndarray, telemetry_hz: float
 ) -> list[Path]:
-    """Close one writer per run (holding the agent's records) after adding its telemetry, sampled
-    from the flown segments (``seg_rows``: runs, segments (k, 7), yaw changes (k,) per start and
-    step, as :class:`visrl.flight.drones.EmulatedDrones` keeps them), and its episode ends
-    (``ends``: run, time, episode, steps, success) with their ``returns``; ``clock``: each run's
-    flight time at the end."""
+    """Close one writer per run after adding its telemetry, sampled from the flown segments (``seg_rows``:
+    runs, segments (k, 7), yaw changes (k,) per start and step, as the emulated drones keep them), and its
+    episode ends (``ends``: run, time, episode, steps, success) with their ``returns``."""
     runs_all, segs, dpsis = (np.concatenate(col) for col in zip(*seg_rows))
     for i, w in enumerate(writers):
         sel = runs_all == i
