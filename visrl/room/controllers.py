@@ -1,29 +1,12 @@
-"""The rule-based baseline controller of docs/method.md §7.1 (thesis), with exact loop detection.
+"""The rule-based baseline controller of docs/method.md §7.1 (thesis ch. 2 §III.C), with exact loop detection.
 
-The controller sees the same vision state as the learning agent, ``(l, c, r, f, g, h)``
-(column values 0 none / 1 red / 2 blue, colour fraction 0-4, goals visited 0-3, hit wall
-0/1), and maps it to an action with fixed rules instead of a Q-table:
-
-* one goal: nothing seen -> option ("turn right until a goal is seen"); after a wall hit
-  -> turn away from the goal (``wall_turn="away"``: left when the goal is on the right, else
-  right; ``"right"``: always right, the reading before issue 20); colour fraction < 3: goal only in the centre (or in
-  all three columns) -> forward, goal on the left (L or L+C) -> left, on the right (R or
-  R+C) -> right; colour fraction >= 3 -> forward.
-* two goals: if the first coloured column from the left shows an already visited colour
-  -> turn right; otherwise the one-goal logic, applied to the columns that show the
-  colour of that first coloured column (the goal being approached).
-
-Two choices the thesis leaves open, kept explicit here (**reconstruction**):
-
-* "the goal" in the two-goal case is the colour of the first coloured column from the
-  left (the same column the visited-colour test looks at), so ``2,1,0`` with nothing
-  visited steers towards blue (left), not towards "anything coloured".
-* goal in left and right but not centre (``1,0,1`` for one colour: impossible for a single
-  unoccluded marker) is treated like "all three columns": forward.
-
-The thesis excluded looped episodes from its mean: :func:`rollout` stops an episode as soon
-as it is provably in a deterministic loop, and :func:`summarize` reports the means with and
-without them.
+The controller maps the agent's vision state ``(l, c, r, f, g, h)`` to an action with the fixed
+rules of §7.1 instead of a Q-table. Two choices the thesis leaves open (**reconstruction**, §7.1):
+"the goal" in the two-goal case is the colour of the first coloured column from the left (so
+``2,1,0`` with nothing visited steers towards blue), and a goal in left and right but not centre
+is treated like "all three columns" (forward). The thesis excluded looped episodes from its mean:
+:func:`rollout` stops an episode as soon as it provably loops, and :func:`summarize` reports the
+means with and without them.
 """
 
 from __future__ import annotations
@@ -40,6 +23,7 @@ from visrl.room.model import RoomModel
 from visrl.room.rules import CORRIDOR_BLUE, FORWARD, LEFT, OPTION, RIGHT
 from visrl.scene.tasks import N_HEADINGS, check_pose, get_task, random_starts
 from visrl.vision.cameras.factory import make_camera
+from visrl.vision.encoder import check_states
 
 WALL_TURNS = ("away", "right")  # after a wall hit (docs/method.md §7.1): away from the goal, or always right
 CONTROLLER_TASKS = ("one_goal", "two_goal")  # the thesis defines a controller for these (docs/method.md §7.1)
@@ -48,60 +32,22 @@ ROLLOUT_TASKS = CONTROLLER_TASKS + ("corridor",)  # the corridor's state shows r
 #: the per-episode results of :func:`rollout` that the episode tables keep
 EPISODE_COLUMNS = ("steps", "success", "looped", "loop_length", "n_forward", "n_turn", "n_wall_hits")
 
-# Column-value patterns (left, centre, right) of the goal colour, as 3-bit masks
-# (4 = left, 2 = centre, 1 = right) -> action when the colour fraction is below 3.
-#   000 never reaches the table (nothing seen -> option).
-_PATTERN_ACTION = np.array(
-    [
-        RIGHT,  # 000 unused (handled before)
-        RIGHT,  # 001 right only
-        FORWARD,  # 010 centre only
-        RIGHT,  # 011 centre + right
-        LEFT,  # 100 left only
-        FORWARD,  # 101 left + right without centre (reconstruction: like all three)
-        LEFT,  # 110 left + centre
-        FORWARD,  # 111 all three
-    ],
-    dtype=np.int64,
-)
+# the goal colour's columns as a 3-bit pattern (4 left, 2 centre, 1 right) -> action below colour
+# fraction 3: 000 unused (nothing seen: the option), 001 right, 010 forward, 011 (centre + right)
+# right, 100 left, 101 (left + right, no centre; reconstruction: as all three) forward, 110 left, 111 forward
+_PATTERN_ACTION = np.array([RIGHT, RIGHT, FORWARD, RIGHT, LEFT, FORWARD, LEFT, FORWARD], dtype=np.int64)
 # after a wall hit, away from the goal's columns: left when the goal is on the right (R or R+C),
 # right when it is on the left or centred (the thesis' "Turn away from goal", ch. 2 §III.C)
 _AWAY_ACTION = np.array([RIGHT, LEFT, RIGHT, LEFT, RIGHT, RIGHT, RIGHT, RIGHT], dtype=np.int64)
 
 
-_STATE_LIMITS = {  # columns of (l, c, r, f, g, h) and their largest value
-    "column values (l, c, r)": (slice(0, 3), 2),
-    "colour fraction f": (slice(3, 4), 4),
-    "goals visited g": (slice(4, 5), 3),
-    "hit wall h": (slice(5, 6), 1),
-}
-
-
-def _as_states(states) -> np.ndarray:
-    arr = np.atleast_2d(states)
-    if arr.ndim != 2 or arr.shape[1] != 6:
-        raise ValueError(f"states must have shape (6,) or (n, 6) (l, c, r, f, g, h); got shape {np.shape(states)}")
-    floats = np.issubdtype(arr.dtype, np.floating) and np.isfinite(arr).all()
-    if not (np.issubdtype(arr.dtype, np.integer) or (floats and np.array_equal(arr, np.round(arr)))):
-        raise ValueError(f"states must hold integers; got dtype {arr.dtype}")
-    arr = arr.astype(np.int64)
-    for what, (cols, hi) in _STATE_LIMITS.items():
-        bad = (arr[:, cols] < 0) | (arr[:, cols] > hi)
-        if bad.any():
-            raise ValueError(f"states: {what} must be in [0, {hi}]; got {arr[:, cols][bad][:5].tolist()}")
-    return arr
-
-
 def rule_actions(states, n_goals: int, use_option: bool = True, wall_turn: str = "away") -> np.ndarray:
-    """The rule-based controller's action (0 forward, 1 left, 2 right, 3 option) for each of
-    the ``(6,)`` or ``(n, 6)`` integer states ``(l, c, r, f, g, h)``: ``n_goals`` 1 (one-goal
-    logic; no column may be blue) or 2 (visited-colour test first); ``use_option``: when nothing
-    is seen return the option (3), else a right turn (2), the same motion; ``wall_turn``: one of
-    :data:`WALL_TURNS`."""
+    """The controller's action for each state ``(..., 6)``: ``n_goals`` 1 (no column may be blue) or 2
+    (visited-colour test first); ``use_option``: nothing seen gives the option (3), else a right turn (2)."""
     check_choice("n_goals", n_goals, (1, 2))
     check_bool("use_option", use_option)
     check_choice("wall_turn", wall_turn, WALL_TURNS)
-    s = _as_states(states)
+    s = check_states(states).reshape(-1, 6)
     cols, frac, visited, hit = s[:, :3], s[:, 3], s[:, 4], s[:, 5]
     if n_goals == 1:
         if np.any(cols == 2):
@@ -128,14 +74,8 @@ def rule_actions(states, n_goals: int, use_option: bool = True, wall_turn: str =
     return actions.astype(np.int64)
 
 
-# ---------------------------------------------------------------------------
-# Flying the controller in a room task
-
-
 @dataclass(frozen=True)
-class RolloutParams:
-    """How the rule-based controller is flown in the room."""
-
+class RolloutParams:  # how the rule-based controller is flown in the room
     max_steps: int = 5000  # step limit per episode (docs/method.md §6.6)
     use_option: bool = True  # "nothing seen" steps reported as the option (3), not a right turn (2)
     width: int = 800  # camera image (px); thresholds scale with width x height
@@ -269,12 +209,9 @@ def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) 
 def rule_based_episodes(
     task_name: str, n_random: int = 1000, seed: int = 0, params: RolloutParams | None = None, camera=None
 ) -> pd.DataFrame:
-    """Per-episode results of the rule-based controller from the fixed start and ``n_random``
-    random starts of "one_goal" or "two_goal", drawn with ``visrl.scene.tasks.random_starts``
-    from the env stream of run 0 of ``seed`` (the controller itself is deterministic). One row
-    per episode: task, start ("fixed"/"random"), episode, x0, y0, h0, the :data:`EPISODE_COLUMNS`
-    and time_s (docs/method.md §3.6 durations).
-    """
+    """One row per episode of the rule-based controller from the fixed start and ``n_random`` random
+    starts (from the env stream of run 0 of ``seed``): task, start, episode, x0, y0, h0, the
+    :data:`EPISODE_COLUMNS` and time_s (docs/method.md §3.6)."""
     task = get_task(task_name)  # a name, or a Task of that name (e.g. visrl.scene.tasks.wall_sides())
     check_choice("task_name", task.name, CONTROLLER_TASKS)
     check_int("n_random", n_random, min_value=0)
@@ -293,14 +230,8 @@ def rule_based_episodes(
 
 
 def summarize(episodes: pd.DataFrame, max_steps: int = 5000) -> pd.DataFrame:
-    """Means per (task, start) with and without the looped episodes.
-
-    Columns: n_episodes, n_looped, n_step_limit (neither goal nor loop within the limit),
-    looped_fraction, success_rate, mean_steps_excl_loops
-    (mean over the episodes that did not loop, as the thesis reported it),
-    mean_steps_loops_at_limit (looped episodes counted at the step limit ``max_steps``,
-    which is where they would have ended without loop detection), mean_time_s_excl_loops.
-    """
+    """Means per (task, start) without the looped episodes (as the thesis reported them) and with them
+    counted at the step limit ``max_steps`` (where they would have ended without loop detection)."""
     need = {"task", "start", "steps", "success", "looped", "time_s"}
     missing = need - set(episodes.columns)
     if missing:

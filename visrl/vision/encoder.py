@@ -38,7 +38,7 @@ YUV_NEUTRAL = 128  # OpenCV's neutral chroma byte: the YUV rule's U and V limit 
 
 @dataclass(frozen=True)
 class Thresholds:
-    """Pixel-count thresholds of the encoder for one image size (original code's values at 800 x 600)."""
+    """The encoder's pixel-count thresholds for one image size (the original code's at 800 x 600)."""
 
     min_pixels: float = 500.0  # a column shows a colour only above this many pixels of it (1700 on the drone)
     fraction_unit: float = 5000.0  # colour fraction = floor(colour pixel total / fraction_unit), capped at 4
@@ -49,14 +49,12 @@ class Thresholds:
         for f in fields(self):
             check_range(f.name, getattr(self, f.name), 0.0, None, lo_open=f.name == "fraction_unit")
 
-    def at_size(self, width: int, height: int) -> Thresholds:
-        """These thresholds (given at 800 x 600) for a ``width`` x ``height`` image: all scale with W * H."""
+    def at_size(self, width: int, height: int) -> Thresholds:  # all scale with W * H
         k = check_int("width", width, min_value=1) * check_int("height", height, min_value=1) / REFERENCE_PIXELS
         return replace(self, **{f.name: getattr(self, f.name) * k for f in fields(self)})
 
     @classmethod
-    def scaled(cls, width: int, height: int, drone: bool = False) -> Thresholds:
-        """The simulation's (or the drone's) thresholds for a ``width`` x ``height`` image."""
+    def scaled(cls, width: int, height: int, drone: bool = False) -> Thresholds:  # the simulation's or the drone's
         return cls(min_pixels=1700.0 if drone else 500.0).at_size(width, height)
 
 
@@ -98,8 +96,7 @@ def pixel_masks(
     return (u < YUV_NEUTRAL) & (v > yuv_chroma), (u > yuv_chroma) & (v < YUV_NEUTRAL)
 
 
-def mask_third_counts(red_mask: np.ndarray, blue_mask: np.ndarray) -> np.ndarray:
-    """``(3, 2)`` counts (third x (red, blue)) of two boolean (H, W) masks."""
+def mask_third_counts(red_mask: np.ndarray, blue_mask: np.ndarray) -> np.ndarray:  # (3, 2): third x (red, blue)
     red_mask, blue_mask = np.asarray(red_mask), np.asarray(blue_mask)
     for name, m in (("red_mask", red_mask), ("blue_mask", blue_mask)):
         if m.dtype != bool or m.ndim != 2 or m.shape[0] < 1 or m.shape[1] < MIN_WIDTH:
@@ -139,8 +136,7 @@ def column_values(counts, min_pixels: float) -> np.ndarray:
     return states[:, :3].reshape(c.shape[:-1])
 
 
-def fraction_channels(task) -> np.ndarray:
-    """Count channels (0 red, 1 blue) of the task's ``fraction_colours``."""
+def fraction_channels(task) -> np.ndarray:  # count channels (0 red, 1 blue) of the task's fraction_colours
     return np.array([0 if col == "red" else 1 for col in get_task(task).fraction_colours], dtype=np.int64)
 
 
@@ -165,7 +161,7 @@ def encode_state(counts, goals_visited, hit_wall, task, thresholds: Thresholds) 
 
 
 def encode_counts(counts, goals_visited, hit_wall, thresholds: Thresholds, channels) -> tuple[np.ndarray, np.ndarray]:
-    """``(states (n, 6), indices (n,))`` from trusted inputs."""
+    """``(states (n, 6), indices (n,))`` of trusted inputs."""
     counts = np.ascontiguousarray(counts, dtype=np.int64 if np.asarray(counts).dtype.kind in "iu" else np.float64)
     n = counts.shape[0]
     g = np.broadcast_to(np.asarray(goals_visited, dtype=np.int64), (n,)).copy()
@@ -201,20 +197,33 @@ def _encode_batch(counts, g, hw, min_pixels, unit, frac_red, frac_blue, state, i
         index[i] = encode_one(counts[i], g[i], hw[i], min_pixels, unit, frac_red, frac_blue, state[i])
 
 
-def _as_states(states) -> np.ndarray:
+# the state's fields (name, columns of (l, c, r, f, g, h), largest value), as RADIX has them
+_STATE_FIELDS = (
+    ("column values (l, c, r)", slice(0, 3), 2),
+    ("colour fraction f", slice(3, 4), MAX_FRACTION),
+    ("goals visited g", slice(4, 5), 3),
+    ("hit wall h", slice(5, 6), 1),
+)
+
+
+def check_states(states) -> np.ndarray:
+    """Integer states ``(..., 6)`` (whole floats allowed), every field within its range."""
     s = np.asarray(states)
     if s.shape[-1:] != (6,):
         raise ValueError(f"states must have shape (..., 6) (l, c, r, f, g, h); got shape {s.shape}")
+    whole = s.dtype.kind == "f" and np.isfinite(s).all() and np.array_equal(s, np.round(s))
+    if s.dtype.kind not in "iu" and not whole:
+        raise ValueError(f"states must hold integers; got dtype {s.dtype}")
     s = s.astype(np.int64)
-    if np.any(s < 0) or np.any(s >= np.array(RADIX)):
-        raise ValueError(
-            f"state fields must lie in 0..{tuple(r - 1 for r in RADIX)} (l, c, r, f, g, h); got {states!r}"
-        )
+    for what, cols, hi in _STATE_FIELDS:
+        bad = (s[..., cols] < 0) | (s[..., cols] > hi)
+        if bad.any():
+            raise ValueError(f"state fields: {what} must be in [0, {hi}]; got {s[..., cols][bad][:5].tolist()}")
     return s
 
 
 def state_index(states) -> np.ndarray | int:
-    idx = np.ravel_multi_index(tuple(np.moveaxis(_as_states(states), -1, 0)), RADIX)
+    idx = np.ravel_multi_index(tuple(np.moveaxis(check_states(states), -1, 0)), RADIX)
     return int(idx) if np.ndim(idx) == 0 else idx
 
 
@@ -226,7 +235,7 @@ def state_from_index(index) -> np.ndarray:
 
 
 def state_string(state) -> str:  # e.g. "0,1,0;2;0;0"
-    s = _as_states(state)
+    s = check_states(state)
     if s.ndim != 1:
         raise ValueError(f"state must have shape (6,); got shape {s.shape}")
     return "{},{},{};{};{};{}".format(*s.tolist())
