@@ -78,12 +78,16 @@ class TetherDrift:
     ``drift_m`` outwards, on top of :class:`YawDrift` (calibrated on untethered drones).
 
     thesis ch. 2 §V.B: "The inherently unstable yawing motion of quadcopters and the introduced
-    forces by the power tether contributes to the drift of quadcopter while it yaws". No source
-    gives its size: off by default; switched on it adds as much as the untethered drift (the
-    reading that the two named causes contribute alike)."""
+    forces by the power tether contributes to the drift of quadcopter while it yaws", "The simulated
+    quadcopter also has these loops, but their diameter is smaller"; ch. 2 §VI names "the greater
+    drift of the quadcopter position while yawing in real life" a cause of the reality gap. The
+    simulated room drifts by the untethered part (docs/method.md §3.5), so the real drift is greater
+    only by this share: on by default. Its size: as much as the untethered drift, the two causes
+    named together and neither ranked (the text's reading; no log or physics gives the tether's
+    force). ``enabled=False`` is the reading before issue 20 (real drift = simulated drift)."""
 
-    enabled: bool = False
-    drift_m: float = 0.060  # extra outward displacement per 22.5 deg turn [m] (no source: = YawDrift.drift_m)
+    enabled: bool = True
+    drift_m: float = YAW_DRIFT_M  # extra outward displacement per 22.5 deg turn [m] (= the untethered mean drift)
 
     def __post_init__(self):
         check_bool("enabled", self.enabled)
