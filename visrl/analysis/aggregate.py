@@ -20,9 +20,8 @@ from visrl.core.stats import bootstrap_interval
 
 
 def iqm(values, axis: int = -1) -> np.ndarray:
-    """Interquartile mean along ``axis``: the mean of the values between the 25th and 75th
-    percentiles, the boundary values counted with their fractional weight (rliable's definition
-    uses ``scipy.stats.trim_mean(x, 0.25)``, identical when the size is divisible by 4)."""
+    """Interquartile mean along ``axis``, the boundary values counted with their fractional weight (rliable's
+    ``scipy.stats.trim_mean(x, 0.25)`` when the size is divisible by 4)."""
     x = np.sort(np.asarray(values, dtype=float), axis=axis)
     x = np.moveaxis(x, axis, -1)
     n = x.shape[-1]
@@ -35,8 +34,7 @@ def iqm(values, axis: int = -1) -> np.ndarray:
 
 
 def _groups(final: pd.DataFrame, value: str, by: list, seed_seq):
-    """Per ``by`` group: its key, its rows and a resampling stream of its own spawned from
-    ``seed_seq``, so adding a group does not move the others'."""
+    """Per ``by`` group: its key, its rows and its own resampling stream (adding a group does not move the others')."""
     missing = [c for c in by + [value] if c not in final.columns]
     if missing:
         raise ValueError(f"final must have the columns {missing} (one row per run, e.g. from final_performance)")
@@ -73,9 +71,8 @@ def performance_profiles(
     n_resamples: int = 2000,
     seed_seq: np.random.SeedSequence | None = None,
 ) -> pd.DataFrame:
-    """Performance profiles for a lower-is-better score: per ``by`` group and threshold ``tau``
-    (default 50 points spanning all values), the fraction of runs with ``value <= tau``, with a
-    95% percentile bootstrap band over runs (the run indicators resampled for all taus at once)."""
+    """Per ``by`` group and threshold ``tau`` (default 50 spanning all values), the fraction of runs with ``value <=
+    tau`` (lower is better), with a 95% percentile bootstrap band over runs."""
     by = list(by)
     groups = _groups(final, value, by, seed_seq)
     all_v = final[value].to_numpy(dtype=float)

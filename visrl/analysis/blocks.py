@@ -49,9 +49,8 @@ def _check(frame: pd.DataFrame, need: Sequence[str]) -> None:
 def block_means(
     frame: pd.DataFrame, value, block: int, by: Sequence[str] = (), *, complete: bool = False, stat: str = "mean"
 ) -> pd.DataFrame:
-    """Per run (and ``by`` group), the mean (``stat="sum"``: the sum) of ``value`` (a column or a list)
-    over blocks of ``block`` episodes; ``complete`` drops a last partial block. Groups keep their order
-    of first appearance."""
+    """Per run (and ``by`` group), the mean (``stat="sum"``: sum) of ``value`` (a column or a list) over blocks of
+    ``block`` episodes, groups in order of first appearance."""
     check_int("block", block, min_value=1)
     if stat not in ("mean", "sum"):
         raise ValueError(f"stat must be 'mean' or 'sum'; got {stat!r}")
@@ -74,8 +73,7 @@ def block_means(
 
 
 def block_curves(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] = ()) -> pd.DataFrame:
-    """The thesis' grouped run means of ``value`` (each run's block means, averaged over runs) with a
-    95% interval over runs."""
+    """The thesis' grouped run means of ``value`` with a 95% interval over runs."""
     bm = block_means(frame, value, block, by)
     return summarize_runs(bm, value, list(by) + ["block", "episode"])
 
@@ -92,8 +90,7 @@ def _final_sizes(n_episodes: np.ndarray, block: int | None) -> np.ndarray:
 
 
 def final_block(frame: pd.DataFrame, block: int | None = None, by: Sequence[str] = ()) -> pd.DataFrame:
-    """The rows of each ``by`` group's final block (see the module docstring), in frame order;
-    ``by=["run"]`` takes each run's own last episodes."""
+    """The rows of each ``by`` group's final block, in frame order (``by=["run"]``: each run's own)."""
     by = list(by)
     _check(frame, by + ["episode"])
     ep = frame["episode"].to_numpy()

@@ -4,9 +4,6 @@ Every judged item has a **kind** (:data:`KINDS`): ``"thesis"``, a row of ``data/
 (judged only in the notebook its row names, worded as the row, so one claim gets one verdict);
 ``"check"``, the project's own test of something the thesis does not claim; ``"hypothesis"``, an
 explanation of a gap (notebook 07). Only thesis claims count in the ledger's verdict columns.
-:class:`Findings` records the items with a test of :mod:`visrl.analysis.verdicts` (declared in the
-chapter module before the numbers), Holm-corrects every p-value of the notebook, prints them and
-writes the findings JSON (version 3) for the batch and docs/results.md.
 """
 
 from __future__ import annotations
@@ -57,16 +54,6 @@ def _thesis_rows() -> dict[str, dict]:
     return {r.pop("claim_id"): r for r in thesis_claims().to_dict("records")}  # the key is taken out first
 
 
-def thesis_row(claim_id: str) -> dict:
-    rows = _thesis_rows()
-    if claim_id not in rows:
-        raise ValueError(
-            f"claim_id {claim_id!r} of kind 'thesis' is not a row of data/thesis/claims.csv; add the thesis' "
-            "words there, or judge it as kind='check' (the project's own test) or kind='hypothesis'"
-        )
-    return rows[claim_id]
-
-
 @dataclass
 class Claim:
     """One judged item; the fields are those of the findings JSON (version 3)."""
@@ -82,10 +69,8 @@ class Claim:
     margin: Any = None
     runs_needed: int | None = None
     robust: bool = False
-    power: float | None = None
-    """the power the notebook declared for this test at this size (None: not declared)"""
-    thesis: dict | None = None
-    """the claims.csv row of a thesis claim (section, wording, ...)"""
+    power: float | None = None  # the power the notebook declared for this test at this size
+    thesis: dict | None = None  # the claims.csv row of a thesis claim (section, wording, ...)
     outcome: Outcome | None = field(default=None, repr=False, compare=False)
     p_raw: float | None = field(default=None, repr=False)
     p_adj: float | None = field(default=None, repr=False)
@@ -127,8 +112,7 @@ def _where(c: dict) -> str:
 
 
 def by_kind(claims: list[dict]) -> list[tuple[str, list[dict]]]:
-    """The items (findings JSON dicts) per kind, in the order of :data:`KINDS`, empty kinds left out:
-    the grouping of the notebook's findings table and of docs/results.md."""
+    """The items (findings JSON dicts) per kind, in the order of :data:`KINDS`, empty kinds left out."""
     return [(k, items) for k in KINDS if (items := [c for c in claims if c["kind"] == k])]
 
 
@@ -169,13 +153,9 @@ def wrapped_table(headers: list[str], rows: list[list[str]], widths: list[int]) 
 
 @dataclass
 class Findings:
-    """The judged items of one notebook, its side-by-side tables, figures and result hashes.
-
-    :meth:`judge` prints an item's evidence and its verdict before the Holm correction; the final
-    verdicts (Holm over every p-value of the notebook, all kinds) are those of :meth:`show`,
-    :meth:`table` and the JSON. :meth:`finalize` (called by :meth:`save`) asserts the claims judged
-    with ``robust=True`` (not "not reproduced"), only where the notebook declared ``power`` >= 0.8.
-    """
+    """The judged items of one notebook (final verdicts: Holm over every p-value of the notebook, all
+    kinds), its side-by-side tables, figures and result hashes. :meth:`finalize` asserts the claims
+    judged with ``robust=True`` only where the notebook declared ``power`` >= :data:`POWER_REQUIRED`."""
 
     notebook: str
     seed: int | None = None
@@ -186,10 +166,8 @@ class Findings:
     comparisons: list[dict] = field(default_factory=list)
     figures: list[str] = field(default_factory=list)
     result_hashes: dict = field(default_factory=dict)
-    inputs: dict = field(default_factory=dict)
-    """per claim id, the values its test was given (:meth:`keep_inputs`), for the pinned verdicts"""
+    inputs: dict = field(default_factory=dict)  # per claim id, the values its test was given
 
-    # ------------------------------------------------------------------ items
     def _add(self, claim: Claim) -> Claim:
         for c in self.claims:
             if c.claim_id == claim.claim_id and (c.claim, c.kind) != (claim.claim, claim.kind):
@@ -211,14 +189,18 @@ class Findings:
         power: float | None = None,
         evidence: str = "",
     ) -> Claim:
-        """Judge one item with ``test`` and record it. For a thesis claim ``claim`` is None (the
-        wording of claims.csv). ``evidence``: words put before the test's own evidence;
-        ``power``: the notebook's estimate of the test's power at the size it runs."""
+        """Judge one item with ``test`` and record it (a thesis claim's ``claim`` is None: claims.csv's
+        wording); ``power``: the notebook's estimate of the test's power at the size it runs."""
         check_choice("kind", kind, KINDS)
         claim_id = str(claim_id).strip()
         if not claim_id:
             raise ValueError("claim_id must be a non-empty string")
-        row = thesis_row(claim_id) if kind == "thesis" else None
+        row = _thesis_rows().get(claim_id) if kind == "thesis" else None
+        if kind == "thesis" and row is None:
+            raise ValueError(
+                f"claim_id {claim_id!r} of kind 'thesis' is not a row of data/thesis/claims.csv; add the thesis' "
+                "words there, or judge it as kind='check' (the project's own test) or kind='hypothesis'"
+            )
         if row is not None and row.get("notebook") and not self.notebook.startswith(row["notebook"]):
             # one judging place per thesis claim: the same claim cannot get two verdicts
             raise ValueError(
@@ -287,13 +269,11 @@ class Findings:
         return self.claims
 
     def keep_inputs(self, claim_id: str, **values) -> None:
-        """Store the values a claim's test was given, so that tests/test_pinned.py can re-apply the
-        judging rule to the full run's evidence."""
+        """Store the values a claim's test was given (tests/test_pinned.py re-judges the full run's)."""
         if claim_id not in {c.claim_id for c in self.claims}:
             raise ValueError(f"keep_inputs: {claim_id!r} is not judged (yet) in {self.notebook}")
         self.inputs[claim_id] = json.loads(json.dumps(values, default=_json_default))
 
-    # ------------------------------------------------------------------ other results
     def compare(self, table: dict) -> dict:
         """Record a side-by-side table (as :func:`visrl.analysis.tables.side_by_side` returns it)."""
         need = {"table_id", "title", "rule", "rows"}
@@ -318,10 +298,8 @@ class Findings:
             self.figures.append(fname)
         return fname
 
-    # ------------------------------------------------------------------ display and JSON
     def render(self, width: int = PRINT_WIDTH) -> str:
-        """The items grouped by kind: a wrapped table (id, verdict, Holm p, claim; nothing cut)
-        per kind with its verdict counts, then each item's evidence in short lines."""
+        """Per kind a wrapped table (id, verdict, Holm p, claim; nothing cut), then every item's evidence."""
         self._update()
         groups, out = by_kind([c.to_dict() for c in self.claims]), []
         for kind, items in groups:

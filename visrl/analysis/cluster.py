@@ -25,8 +25,7 @@ _CLIENTS: dict = {}
 
 
 def get_client(address: str | None = None, timeout: str = "5s"):
-    """The client for ``address`` (default ``$VISRL_DASK_SCHEDULER``; one per address per process), or
-    None; an unreachable scheduler raises a ``ValueError`` naming the address."""
+    """The client for ``address`` (default ``$VISRL_DASK_SCHEDULER``; one per address per process) or None."""
     address = str(os.environ.get(SCHEDULER_ENV, "") if address is None else address).strip()
     if not address:
         return None
@@ -86,10 +85,9 @@ def map_chunks(
     unit: str = "runs",
     steps_of: Callable | None = None,
 ) -> list:
-    """``[fn(*args) for args in chunks]`` (``fn(**args)`` for a dict), in-process or on ``client``, with a
-    progress bar counting ``units[i]`` per chunk and agent-steps/s from ``steps_of(result)``. On a
-    client a chunk whose worker died is recomputed (``RETRIES``); the first chunk that still fails
-    cancels the others and raises. Results come back in chunk order."""
+    """``[fn(*args) for args in chunks]`` (``fn(**args)`` for a dict) in chunk order, in-process or on ``client``, with
+    a progress bar of ``units`` and agent-steps/s from ``steps_of``. On a client a chunk whose worker died is retried
+    (``RETRIES``); a chunk that still fails cancels the others and raises."""
     units = list(units) if units is not None else [1] * len(chunks)
     calls = [((), args) if isinstance(args, dict) else (tuple(args), {}) for args in chunks]  # (args, kwargs)
     t0 = time.perf_counter()

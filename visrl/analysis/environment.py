@@ -17,8 +17,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def package_versions() -> dict[str, str | None]:
-    """The installed version of every declared dependency (all extras), with extras that are
-    distributions (dask[distributed])."""
+    """The installed version of every declared dependency (all extras, and extras that are distributions)."""
     specs: list[str] = []
     pyproject = ROOT / "pyproject.toml"
     if pyproject.exists():  # a source checkout: the declaration itself

@@ -36,8 +36,7 @@ class ExperimentResult(RoomTrainResult):
 def condition_grid(
     tasks=("one_goal", "two_goal"), starts=("fixed", "random"), actions=("primitive", "extended"), **fields
 ) -> list[RoomCondition]:
-    """Cross product of the given values as RoomConditions (task-major order); in ``fields`` (other
-    RoomCondition fields) a list/tuple is a grid axis, a scalar shared by every condition."""
+    """Cross product of the given values as RoomConditions (task-major order); a list in ``fields`` is one more axis."""
     for name, v in (("tasks", tasks), ("starts", starts), ("actions", actions)):
         if isinstance(v, str) or not len(v):
             raise ValueError(f"{name} must be a non-empty list; got {v!r}")
@@ -66,14 +65,10 @@ def run_conditions(
     chunk_runs: int | None = None,
     **train_kw,
 ) -> ExperimentResult:
-    """Train every condition with ``n_runs`` seeded runs; ``train_kw`` (camera, width, height, return_q,
-    snapshot_episodes, ...) go to :func:`visrl.room.engine.train`, which checks every training argument.
-    The frame has one row per (condition, run, episode).
-
-    Run ``i`` of a condition is the same run in any sweep that holds it with the same seed. With a
-    client (None: the environment's) or ``chunk_runs`` the sweep is cut into chunks of ``run_ids`` and
-    reassembled in the order of one in-process call, bit-identical; only ``seconds`` and
-    ``camera_calls`` (each process has its own memo) differ."""
+    """Train every condition with ``n_runs`` seeded runs (``train_kw`` go to :func:`visrl.room.engine.train`, which
+    checks them); one frame row per (condition, run, episode). Run ``i`` of a condition is the same run in any sweep
+    with the same seed: with a client (None: the environment's) or ``chunk_runs`` the sweep runs in chunks of
+    ``run_ids``, reassembled bit-identical (only ``seconds`` and ``camera_calls`` differ)."""
     conditions = check_room_conditions(conditions)
     check_bool("cache", cache)
     # sequences as tuples: hashable, and the same cache key for a list
@@ -134,8 +129,8 @@ def _condition_cols(df: pd.DataFrame) -> list[str]:
 
 
 def final_performance(df: pd.DataFrame, block: int | None = None, metric: str = "steps") -> pd.DataFrame:
-    """Each run's mean ``metric`` over its last ``block`` episodes (default: the last fifth, the fully
-    greedy part of the schedules of docs/method.md §6.2)."""
+    """Each run's mean ``metric`` over its last ``block`` episodes (default: the greedy last fifth, docs/method.md
+    §6.2)."""
     cond = _condition_cols(df)
     out = blocks.final_means(df, metric, block=block, by=cond)
     return out.sort_values(cond + ["run"], kind="stable").reset_index(drop=True)[cond + ["run", metric]]
@@ -152,13 +147,10 @@ BENCH_WORKLOAD = {True: (80, 250), False: (300, 500)}
 
 
 def bench(quick: bool) -> dict[str, float]:
-    """``dask.*`` for ``python -m visrl.bench``: :data:`BENCH_WORKLOAD` in-process and on a ``LocalCluster``
-    of 2 single-threaded workers in two chunks (start-up and kernel loads excluded by :func:`_warm_worker`).
-
-    ``dask.speedup_2_workers`` = in-process / cluster seconds (full mode: best of two alternating rounds);
-    ``dask.speedup_idle_estimate`` = in-process CPU / the busier worker's CPU, the speedup two idle cores
-    would give (Linux's autogroup scheduler shares the CPU between sessions, not processes: on a machine
-    busy with other sessions the two workers together get about one session's share)."""
+    """``dask.*`` for ``python -m visrl.bench``: :data:`BENCH_WORKLOAD` in-process and on a 2-worker ``LocalCluster`` in
+    two chunks. ``speedup_idle_estimate`` (in-process CPU / the busier worker's CPU) is the speedup two idle cores
+    would give: Linux's autogroup scheduler shares the CPU between sessions, so on a busy machine two workers get
+    about one session's share."""
     from distributed import Client, LocalCluster  # deferred: heavy optional import, the bench only
 
     n_runs, n_ep = BENCH_WORKLOAD[bool(quick)]

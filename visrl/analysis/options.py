@@ -38,8 +38,8 @@ def blind_map_data(
     height: int = 600,
     fov_deg: float = 90.0,
 ):
-    """``(xs, ys, seen)``: the flight area's grid and, per heading, True where some column of the
-    ray-cast camera's encoder shows a marker (shape (headings, ys, xs); outside the area masked)."""
+    """``(xs, ys, seen)``: the flight area's grid and, per heading, where some encoder column of the ray-cast camera
+    shows a marker (outside the area masked)."""
     task = get_task(task)
     check_range("spacing", spacing, 0.01, 1.0)
     headings = check_headings(np.asarray(headings))
@@ -60,8 +60,7 @@ def blind_map_data(
 def blind_fraction_table(
     tasks: Sequence[str], headings: Sequence[int] = tuple(range(16)), spacing: float = 0.2
 ) -> pd.DataFrame:
-    """Share of flight-area poses (``spacing`` m grid) where every column is 0, per task and heading,
-    and per task for all listed headings together (``heading=-1``)."""
+    """Share of flight-area poses where every column is 0, per task and heading (``heading=-1``: all together)."""
     rows = []
     for t in tasks:
         _, _, seen = blind_map_data(t, list(headings), spacing)
@@ -73,10 +72,8 @@ def blind_fraction_table(
 
 
 def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) -> pd.DataFrame:
-    """Outlier counts of the final-block episodes per task and ``by`` group. The threshold is Tukey's
-    upper fence, Q3 + 1.5 IQR, of all final-block episodes of the same task (pooled over the conditions
-    compared), so both action sets are judged by the same yardstick; ``n_step_limit`` counts the
-    episodes that hit the step limit."""
+    """Outlier counts of the final-block episodes per ``by`` group, over Tukey's upper fence (Q3 + 1.5 IQR) of the
+    task's pooled final-block episodes, so both action sets are judged by one yardstick."""
     steps = final.groupby("task", sort=False)["steps"]
     q1, q3 = (steps.transform(lambda x, p=p: np.percentile(x, p)) for p in (25, 75))
     f = final.assign(fence=q3 + 1.5 * (q3 - q1), limit=~final["success"].astype(bool))
@@ -98,9 +95,8 @@ def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) 
 
 
 def outlier_shares(final: pd.DataFrame, by: Sequence[str] = ("task", "actions"), *, fences: pd.DataFrame):
-    """``(per_run, summary)``: each run's share of outlier episodes in its final block (the task's
-    pooled fence in ``fences``, :func:`outlier_table`'s frame), and their mean with a 95% interval
-    over runs per ``by`` group (runs are the independent units)."""
+    """``(per_run, summary)``: each run's share of final-block episodes over its task's fence in ``fences``, and their
+    mean with a 95% interval over runs per ``by`` group."""
     by = list(by)
     fence = fences.groupby("task")["fence"].first()
     f = final.assign(outlier=final["steps"].to_numpy() > final["task"].map(fence).to_numpy())
@@ -113,9 +109,8 @@ def outlier_shares(final: pd.DataFrame, by: Sequence[str] = ("task", "actions"),
 
 
 def greedy_actions(q: np.ndarray, extended: bool) -> np.ndarray:
-    """Greedy action of every run in every state of ``q`` (runs, states, actions), -1 where the run
-    never visited the state: Q starts at 0 and every visit updates an available action, so a visited
-    state has a non-zero value. Ties go to the lowest index, as in the learner."""
+    """Greedy action per run and state of ``q`` (runs, states, actions), ties to the lowest index as in the learner; -1
+    where never visited (every visit makes an available action's value non-zero)."""
     q = np.asarray(q, dtype=float)
     if q.ndim != 3:
         raise ValueError(f"q must have shape (n_runs, n_states, n_actions); got {q.shape}")
@@ -144,10 +139,8 @@ def greedy_action_shares(q: np.ndarray, extended: bool) -> pd.DataFrame:
 
 
 def consistency_table(shares: pd.DataFrame, n_goals: int, min_seen_share: float = 0.5) -> dict:
-    """Agreement of the runs' greedy actions over the states at least ``min_seen_share`` of them
-    visited: ``modal_share``, the mean share choosing the state's most common action, and
-    ``rule_share``, the mean share choosing the rule-based controller's (a right turn counting as its
-    option, "turn right until seen")."""
+    """Over the states at least ``min_seen_share`` of the runs visited: the mean share choosing the state's modal action
+    and the rule-based controller's (a right turn counts as its option)."""
     check_range("min_seen_share", min_seen_share, 0.0, 1.0)
     seen = 1.0 - shares["unseen"].to_numpy()
     keep = shares[seen >= min_seen_share - 1e-12]
@@ -178,9 +171,8 @@ def sensitivity_table(per_run: pd.DataFrame, param: str, metric: str) -> pd.Data
 
 
 def rule_agreement_per_run(q: np.ndarray, extended: bool, n_goals: int, states: Sequence[int]) -> np.ndarray:
-    """Per run, the share of the listed ``states`` it visited whose greedy action is the rule-based
-    controller's (a learned right turn counts as the rule's option, the same motion); NaN for a run
-    that visited none. One value per run: the unit the exploration schemes are compared by."""
+    """Per run, the share of the visited ``states`` whose greedy action is the rule-based controller's (a right turn
+    counts as its option); NaN for a run that visited none."""
     g = greedy_actions(q, extended)
     states = np.asarray(list(states), dtype=np.int64)
     if states.size == 0:
@@ -194,9 +186,8 @@ def rule_agreement_per_run(q: np.ndarray, extended: bool, n_goals: int, states: 
 
 
 def option_factor_table(total_steps: pd.DataFrame, bands: dict, thesis: dict, n_boot: int = 4999, seed=0):
-    """The option factor (mean training steps without / with the option) per task beside the
-    thesis' "about k", with a bootstrap interval over runs and the verdict of the declared band;
-    ``(frame, table)`` as :func:`visrl.analysis.tables.side_by_side` returns."""
+    """The option factor (training steps without / with the option) per task with a bootstrap interval over runs and the
+    verdict of its band, as :func:`visrl.analysis.tables.side_by_side` returns."""
     rows = []
     for task, g in total_steps.groupby("task", sort=False):
         if task not in thesis:

@@ -110,8 +110,8 @@ def fmt_seconds(s) -> str:
 
 
 def md_table(headers, rows, align: str = "", shrink=()) -> str:
-    """A padded markdown table (``align``: "l" or "r" per column, default "l"); the ``shrink`` columns are
-    shortened with "…" (widest first) until every line fits in :data:`MAX_WIDTH`."""
+    """A padded markdown table (``align``: "l"/"r" per column); ``shrink`` columns are cut with "…" until it fits
+    :data:`MAX_WIDTH`."""
     rows = [["" if v is None else str(v).replace("|", "\\|").replace("\n", " ") for v in r] for r in [headers, *rows]]
     align = align.ljust(len(headers), "l")
     widths = [max(3, *map(len, column)) for column in zip(*rows)]
@@ -352,9 +352,8 @@ def glance_table(entries: list[dict]) -> str:
 
 
 def published_from_batch(findings_path: str | os.PathLike) -> str:
-    """:func:`published_before_after` for a notebook in a batch: from the findings of its batch's folder (that of
-    ``findings_path``), or the reference run's when it holds no other notebook's; first, per notebook, which run its
-    findings come from and whether they are absent, of other code than this one's or of an earlier batch."""
+    """:func:`published_before_after` from the findings of ``findings_path``'s batch folder (or the reference run's),
+    after a table of where each notebook's findings come from."""
     folder, mine = Path(findings_path).parent, Path(findings_path).name
     if not any(p.name != mine for p in folder.glob("*.findings.json")):
         folder = PROJECT_ROOT / "build" / "notebooks" / "full"
@@ -503,8 +502,7 @@ def write_results_doc(findings_dir, path, summary_rows=None, manifest=None, envi
 
 
 def write_pinned(findings_dir, path=PINNED_JSON, manifest: dict | None = None) -> dict:
-    """Update ``path`` with each claim whose test kept its inputs in the full-mode findings of ``findings_dir``
-    (verdict, p-values, inputs, provenance), keeping other notebooks'; quick-mode findings are refused."""
+    """Update ``path`` with each claim of the full-mode findings that kept its inputs (other notebooks' kept)."""
     path, books = Path(path), (manifest or {}).get("notebooks", {})
     pinned = json.loads(path.read_text()) if path.exists() else {}
     for f in sorted(Path(findings_dir).glob("*.findings.json")):

@@ -36,8 +36,8 @@ def _per_run(study: pd.DataFrame, block: int) -> pd.DataFrame:
 
 
 def offset_table(study: pd.DataFrame, block: int = 10) -> pd.DataFrame:
-    """Per variant: total training steps, final steps (last ``block`` episodes) and flight hours per
-    run (means over runs, 95% CIs) and the offset from the simulation paired by run."""
+    """Per variant: total and final steps (last ``block`` episodes) with 95% CIs, their offset from the simulation
+    paired by run, and flight hours per run."""
     per_run = _per_run(study, block)
     ref = per_run[per_run.variant == "simulation"].set_index("run")
     rows = []
@@ -55,8 +55,8 @@ def offset_table(study: pd.DataFrame, block: int = 10) -> pd.DataFrame:
 
 
 def effect_table(study: pd.DataFrame, block: int = 10) -> pd.DataFrame:
-    """Paired differences between the variants of :data:`EFFECTS` with 95% CIs; ``share_of_offset`` is
-    the effect over the whole sim-to-real offset, given only where that offset's CI excludes 0."""
+    """Paired differences of :data:`EFFECTS` with 95% CIs; ``share_of_offset`` only where the whole offset's CI excludes
+    0."""
     per_run = _per_run(study, block).set_index(["variant", "run"])
     have = set(per_run.index.get_level_values(0))
     rows = []

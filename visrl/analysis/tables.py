@@ -51,12 +51,9 @@ def side_by_side(
     title: str | None = None,
     thesis: pd.DataFrame | None = None,
 ) -> tuple[pd.DataFrame, dict]:
-    """The thesis' values of ``where`` / ``measure`` next to visrl's, with a verdict per row.
-
-    ``measured_runs``: one row per run with ``task``, the condition columns the published rows use
-    (compared as strings) and the column ``measure`` (else ``"value"``); ``rule``:
-    see the module docstring, declared before the numbers. Returns ``(frame, table)``: the display
-    frame and the dict for ``Findings.compare``."""
+    """The thesis' values of ``where`` / ``measure`` beside visrl's, a verdict per row. ``measured_runs``: one row per
+    run with ``task``, the published rows' condition columns and ``measure`` (else ``"value"``). Returns ``(frame,
+    table)``: the display frame and the dict for ``Findings.compare``."""
     kind, tol = parse_rule(rule)
     if not isinstance(measured_runs, pd.DataFrame):
         raise ValueError(f"measured_runs must be a DataFrame with one row per run; got {type(measured_runs).__name__}")
@@ -158,8 +155,7 @@ def narrow(
     decimals: int | Mapping[str, int] = 2,
     rename: Mapping[str, str] | None = None,
 ) -> pd.DataFrame:
-    """A copy of ``df`` to show: ``columns`` (``rename``d), floats rounded (``decimals``: one number or
-    per column), paths as their file names; every cell whole (wide frames print in blocks of columns)."""
+    """A copy of ``df`` to show: ``columns`` (``rename``d), floats rounded, paths as file names."""
     out = df.copy() if columns is None else df[list(columns)].copy()
     if rename:
         out = out.rename(columns=dict(rename))

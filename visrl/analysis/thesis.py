@@ -42,8 +42,7 @@ def _read(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
 
 
 def published(where: str | None = None) -> pd.DataFrame:
-    """The published values (of one place ``where`` of the thesis, or all): the file's columns
-    (``value`` a float) and one column per condition key, "" where the row does not set it."""
+    """The published values (all, or of ``where``), ``value`` a float, and a column per condition key."""
     df = _read(PUBLISHED_CSV, PUBLISHED_COLUMNS)
     df["value"] = df["value"].astype(float)
     parsed = [parse_condition(c) for c in df["condition"]]
@@ -55,8 +54,7 @@ def published(where: str | None = None) -> pd.DataFrame:
 
 
 def published_value(where: str, task: str, condition: str, measure: str) -> float:
-    """The one published value at (where, task, condition, measure) (conditions compared as parsed
-    pairs); a KeyError naming the arguments unless exactly one row matches."""
+    """The one published value at (where, task, condition, measure); a KeyError unless exactly one row matches."""
     df = published()
     want = parse_condition(condition)
     same = [parse_condition(c) == want for c in df["condition"]]
@@ -70,8 +68,7 @@ def published_value(where: str, task: str, condition: str, measure: str) -> floa
 
 
 def declaration_rules(rows) -> pd.DataFrame:
-    """A chapter's declared claims, rows of (claim id, form, data, test), as the (claim, rule) frame
-    :func:`visrl.core.notebook.print_rules` prints."""
+    """A chapter's declared (claim id, form, data, test) rows as :func:`visrl.core.notebook.print_rules`' frame."""
     return pd.DataFrame(
         [(cid, f"{form}. Data: {data}. Test: {test}") for cid, form, data, test in rows], columns=["claim", "rule"]
     )

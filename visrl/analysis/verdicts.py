@@ -1,11 +1,9 @@
 """The tests a judged claim gets (one per claim form, declared before the numbers) and their verdicts.
 
-Every judged item of a notebook (:mod:`visrl.analysis.claims`) gets one of :data:`VERDICTS`:
-"reproduced" (the evidence supports the claim at the notebook's Holm-corrected level), "not
-reproduced" (it goes the other way), "not shown" (the interval allows both, or n < 2;
-``runs_needed`` estimates how many runs per group would decide it) or "not tested" (not
-measured, or true by construction; the reason is the evidence). Every test takes ONE VALUE PER
-RUN: episodes of one run are not independent, so resampling and intervals are by run.
+A verdict is one of :data:`VERDICTS`: "reproduced" (supported at the notebook's Holm-corrected level),
+"not reproduced" (the evidence goes the other way), "not shown" (the interval allows both, or n < 2) or
+"not tested" (the reason is the evidence). Every test takes ONE VALUE PER RUN: episodes of one run are
+not independent, so resampling and intervals are by run.
 """
 
 from __future__ import annotations
@@ -88,8 +86,8 @@ def by_sign(alpha: float, sign: int, want: int, tie: bool = False) -> Callable[[
 
 
 def positive_mean_ci(values, alpha: float = ALPHA) -> tuple[float, float, float]:
-    """(mean, low, high) over runs: the t interval, or, for values that cannot be negative whose t
-    interval would reach below 0, a seeded percentile bootstrap (no "126.7 [-73.2, 326.5]" steps)."""
+    """(mean, low, high): the t interval, or a seeded percentile bootstrap for non-negative values whose t interval
+    reaches below 0 (no "126.7 [-73.2, 326.5]" steps)."""
     v = finite_values(values)
     m, lo, hi = mean_ci(v, 1 - alpha)
     if v.size >= 2 and v.min() >= 0 and lo < 0 and v.std() > 0:
@@ -104,8 +102,7 @@ P_FLOOR_FLOAT = 1e-300
 
 
 def _p_text(p: float | None, floor: int | None = None) -> str:
-    """ "< 1/(N+1)" at a permutation test's resolution, "< 1e-300" below what a float test resolves,
-    else two significant digits."""
+    """ "< 1/(N+1)" at a permutation test's resolution, "< 1e-300" below a float's, else 2 digits."""
     if p is None or not np.isfinite(p):
         return ""
     if floor is not None and p <= 1.0 / floor + 1e-15:
@@ -126,8 +123,7 @@ def runs_text(n: int | None) -> str:
 
 
 def band_verdict(lo: float, hi: float, band: tuple[float, float]) -> str:
-    """Verdict of an interval against the thesis' band: inside "reproduced", wholly outside "not
-    reproduced", else (or undefined) "not shown"."""
+    """Inside the band "reproduced", wholly outside "not reproduced", else (or undefined) "not shown"."""
     blo, bhi = band
     if not np.isfinite(lo):
         return "not shown"
@@ -146,8 +142,7 @@ class Outcome:
     evidence: str
     decide: Callable[[float | None], str]
     p_value: float | None = None
-    p_floor: int | None = None
-    """N + 1 for a permutation test of N permutations (its smallest possible p-value is 1/(N+1))"""
+    p_floor: int | None = None  # N + 1 for a permutation test of N permutations (its smallest p: 1/(N+1))
     margin: Any = None
     runs_needed: int | None = None
 
@@ -171,8 +166,7 @@ def _diff_stats(a: np.ndarray, b: np.ndarray | float, paired: bool) -> tuple[flo
 
 
 def _permutation_p(a: np.ndarray, b: np.ndarray, n_permutations: int, seed) -> float:
-    """Two-sided permutation p-value of the difference of means, (1 + #|d*| >= |d|) / (1 + N): group
-    labels permuted over runs."""
+    """Two-sided permutation p-value of the difference of means, (1 + #|d*| >= |d|) / (1 + N)."""
     rng = make_rng(as_seed_seq(seed))
     x = np.concatenate([a, b])
     obs = abs(a.mean() - b.mean())
@@ -189,12 +183,8 @@ def _permutation_p(a: np.ndarray, b: np.ndarray, n_permutations: int, seed) -> f
 
 @dataclass
 class Difference:
-    """Claim: mean(a) > mean(b) (``direction="greater"``) or < (``"less"``), one value per run.
-
-    ``b`` may be a number (a fixed reference, e.g. a deterministic controller). The p-value is
-    two-sided (Welch t, or, for two groups, a seeded permutation test with ``test="permutation"``); with the
-    Holm-corrected p below alpha the verdict follows the sign of the difference.
-    """
+    """Claim: mean(a) > mean(b) (``direction="greater"``) or <; ``b`` may be a number. Two-sided Welch t or a seeded
+    permutation test; below alpha the sign of the difference decides."""
 
     a: Any
     b: Any
@@ -241,21 +231,15 @@ class Difference:
 
 @dataclass
 class Equivalence:
-    """Claim: mean(a) and mean(b) do not differ by more than ``margin`` (absolute, in the
-    values' unit, DECLARED BEFORE THE NUMBERS, e.g. in the notebook's parameters).
-
-    TOST (two one-sided t tests): reproduced when the Holm-corrected TOST p is below alpha;
-    not reproduced when the 95% interval of the difference lies wholly outside +-margin;
-    otherwise not shown. ``b`` may be a number.
-    """
+    """Claim: |mean(a) - mean(b)| < ``margin`` (DECLARED BEFORE THE NUMBERS). TOST below alpha: reproduced; the 95%
+    interval wholly outside +-margin: not reproduced."""
 
     a: Any
     b: Any
     margin: float = float("nan")
     paired: bool = False
     labels: tuple[str, str] = ("a", "b")
-    why: str = ""
-    """where the margin comes from (e.g. "the thesis reports steps to 0.1"), printed next to it"""
+    why: str = ""  # where the margin comes from (e.g. "the thesis reports steps to 0.1"), printed next to it
 
     def evaluate(self, alpha: float) -> Outcome:
         margin = check_range("margin", self.margin, 0.0, math.inf, lo_open=True)
@@ -288,8 +272,7 @@ class Equivalence:
 
 
 def ratio_interval(a, b, n_boot: int = N_BOOT, seed=0, level: float = 0.95) -> tuple[float, float, float]:
-    """mean(a) / mean(b) with a seeded percentile bootstrap interval over runs (each group resampled
-    by run); NaN bounds with fewer than 2 runs in a group."""
+    """mean(a) / mean(b) with a seeded percentile bootstrap interval over runs (NaN below 2 runs a group)."""
     a, b = finite_values(a), finite_values(b)
     if a.size < 2 or b.size < 2:
         return (float(a.mean() / b.mean()) if a.size and b.size else float("nan")), float("nan"), float("nan")
@@ -300,14 +283,8 @@ def ratio_interval(a, b, n_boot: int = N_BOOT, seed=0, level: float = 0.95) -> t
 
 @dataclass
 class Ratio:
-    """Claim: mean(a) / mean(b) lies in ``band`` (e.g. "about twice as fast": (1.6, 2.5),
-    declared before the numbers). One value per run; ``b`` may be a number.
-
-    Interval: with ``b`` a number, the t interval of mean(a) divided by b; otherwise a seeded
-    percentile bootstrap over runs (each group resampled by run).
-    Reproduced when the interval lies inside the band, not reproduced when it misses the band,
-    otherwise not shown.
-    """
+    """Claim: mean(a) / mean(b) lies in ``band`` (declared before the numbers): :func:`band_verdict` of the t interval
+    over ``b`` a number, else of a seeded bootstrap over runs."""
 
     a: Any
     b: Any
@@ -330,11 +307,8 @@ class Ratio:
             how = "t interval / reference"
         else:
             if min(ns) < MIN_RUNS_BOOTSTRAP:
-                return _too_few(
-                    f"ratio vs {band_text} (a bootstrap interval needs {MIN_RUNS_BOOTSTRAP} runs per group)",
-                    ns,
-                    margin=[lo_b, hi_b],
-                )
+                needs = f"(a bootstrap interval needs {MIN_RUNS_BOOTSTRAP} runs per group)"
+                return _too_few(f"ratio vs {band_text} {needs}", ns, margin=[lo_b, hi_b])
             m, lo, hi = ratio_interval(a, b, seed=self.seed, level=1 - alpha)
             how = "bootstrap over runs"
         la, lb = self.labels
@@ -353,9 +327,8 @@ class Ratio:
 
 @dataclass
 class RankOrder:
-    """Claim: the groups' means rank as ``order`` (lowest first; ``descending=True``: highest
-    first). One value per run per group: every adjacent pair is a :class:`Difference`, and the
-    claim is :class:`AllOf` those pairs (an intersection-union test)."""
+    """Claim: the groups' means rank as ``order`` (lowest first; ``descending``: highest): :class:`AllOf` adjacent
+    pairs."""
 
     groups: Mapping[str, Any]
     order: Sequence[str] = ()
@@ -384,15 +357,10 @@ class RankOrder:
 
 @dataclass
 class AllOf:
-    """A claim made of parts that must all hold (e.g. "in all four conditions").
-
-    ``parts``: label -> a test of :mod:`visrl.analysis.verdicts` (Difference, Ratio, ...). Parts
-    with a p-value form an intersection-union test: if all point the claimed way, the claim's
-    p-value is their largest (reproduced when its Holm-corrected value is below alpha, and every
-    part without a p-value is reproduced); if some point the other way, it is the smallest of
-    those times their number (Bonferroni; below alpha: not reproduced). A part without a
-    p-value (Ratio, a judgement) that is "not reproduced" makes the claim not reproduced.
-    """
+    """A claim whose ``parts`` (label -> test) must all hold, e.g. "in all four conditions". Parts with a
+    p-value form an intersection-union test: all pointing the claimed way, the claim's p is their
+    largest; some pointing the other way, the smallest of those times their number (Bonferroni: not
+    reproduced below alpha). A part without a p-value that is "not reproduced" refutes the claim."""
 
     parts: Mapping[str, Any]
 
@@ -467,17 +435,11 @@ class NotTested:
 
 @dataclass
 class MedianDifference:
-    """Claim: a's values are larger (``"greater"``) or smaller (``"less"``) than b's, for skewed
-    values (step counts where one stuck run would decide a mean): a rank test, with the medians
-    and a seeded bootstrap interval (over runs) of the median difference printed.
-
-    Two groups: ``scipy.stats.mannwhitneyu`` (two-sided); ``paired=True`` or ``b`` a number
-    (a deterministic controller): ``scipy.stats.wilcoxon`` on the per-run differences. With
-    the Holm-corrected p below alpha the verdict follows the sign of the location shift (the
-    median difference; the Hodges-Lehmann shift when the medians are equal). With ``tie_margin``
-    (and ``why``, its justification), an interval of the median difference inside +-tie_margin
-    is a tie, which refutes "larger" / "smaller": not reproduced, whatever the p-value.
-    """
+    """Claim: a's values are larger (``"greater"``) or smaller (``"less"``) than b's, for skewed values
+    (step counts where one stuck run would decide a mean): two-sided Mann-Whitney U, or Wilcoxon on the
+    per-run differences (``paired`` or ``b`` a number). Below alpha the sign of the median difference
+    (the Hodges-Lehmann shift when the medians are equal) decides; a bootstrap interval of the median
+    difference inside +-``tie_margin`` (justified by ``why``) is a tie: not reproduced, whatever p."""
 
     a: Any
     b: Any

@@ -32,9 +32,8 @@ def title_of(fig) -> str:
 
 
 def missing_labels(fig) -> list[str]:
-    """What a reader would miss in ``fig``: "title" and "axes k: x label" / "y label" for every
-    axis that shows tick labels without a label of its own, of a panel sharing it, or of the
-    figure (``supxlabel``/``supylabel``); an axis turned off or without tick labels needs none."""
+    """What a reader would miss: "title", and "axes k: x label" for every axis showing tick labels without a label of
+    its own, of a panel sharing it or of the figure."""
     fig.draw_without_rendering()  # tick labels (and which shared panels hide theirs) exist only once drawn; no pixels
     missing = [] if title_of(fig) else ["title"]
     sup = {w: getattr(fig, f"_sup{w}label", None) for w in "xy"}

@@ -29,8 +29,8 @@ def ensure_dir(path: str | os.PathLike) -> Path:
 
 
 def temp_path(path: str | os.PathLike) -> Path:
-    """A new empty temporary file next to ``path`` (same folder, so a rename onto it is atomic; same
-    suffix, so writers that infer the format from it, such as ``savefig``, still work)."""
+    """A new empty file next to ``path`` (same folder: the rename is atomic; same suffix: ``savefig`` infers the
+    format)."""
     path = Path(path)
     ensure_dir(path.parent)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.tmp-", suffix=path.suffix)
@@ -47,8 +47,7 @@ def publish(tmp: str | os.PathLike, path: str | os.PathLike) -> Path:
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path next to ``path`` and publish it onto ``path`` if the block succeeds;
-    on an exception it is removed and ``path`` is left as it was."""
+    """Yield a temporary path, published onto ``path`` if the block succeeds, else removed."""
     tmp_path = temp_path(path)
     try:
         yield tmp_path

@@ -51,8 +51,7 @@ def fds_captured(sink: io.StringIO, fds=(1, 2)):
 
 
 def import_quietly(module: str, banner: re.Pattern) -> ModuleType:
-    """Import ``module`` with fd 2 captured; every captured line that is not ``banner`` (a full match)
-    is written to ``sys.stderr`` afterwards, also when the import fails."""
+    """Import ``module`` with fd 2 captured, then pass on every captured line that is not ``banner`` (also on failure)."""
     if module in sys.modules:  # imported before: its C code printed then, nothing to capture
         return sys.modules[module]
     captured = io.StringIO()

@@ -46,16 +46,14 @@ def resolve_quick(quick: bool | None) -> bool:
 
 
 def use_page_width() -> None:
-    """Print tables at :data:`PRINT_WIDTH` characters (pandas wraps wider ones in blocks of columns)
-    with every text cell whole (pandas would cut those over 50 characters)."""
+    """Print tables at :data:`PRINT_WIDTH` with every text cell whole (pandas would cut those over 50 characters)."""
     pd.set_option("display.width", PRINT_WIDTH)
     pd.set_option("display.max_colwidth", None)
     pd.set_option("display.max_rows", 200)  # pandas' default of 60 hides the middle rows of longer tables
 
 
 def print_rules(rules: pd.DataFrame, width: int = PRINT_WIDTH) -> None:
-    """Print a notebook's declared rules (the rule, what decides it) as wrapped bullet lines: a
-    table of them would be too wide."""
+    """Print a notebook's declared rules as wrapped bullet lines (a table of them would be too wide)."""
     for r in rules.itertuples(index=False):
         print(textwrap.fill(f"- {r[0]}: {r[1]}", width=width, subsequent_indent="    "))
 
@@ -70,9 +68,8 @@ CONCLUSION_MARK = "**Conclusion.**"
 
 
 def notebook_conclusions(path: str | os.PathLike) -> dict[str, str]:
-    """The conclusion paragraphs of a notebook: each markdown cell that starts with
-    ``**Conclusion.**``, keyed by the last heading above it (the study it concludes); a
-    ValueError if one heading has two."""
+    """Each markdown cell starting ``**Conclusion.**``, keyed by the last heading above it (a ValueError if one heading
+    has two)."""
     cells = json.loads(Path(path).read_text()).get("cells", [])
     out: dict[str, str] = {}
     study = Path(path).stem
@@ -100,9 +97,9 @@ def current_quick() -> bool:
 
 
 def resolve_outputs(notebook: str, quick: bool, figures_dir=None, findings_path=None) -> tuple[str, str]:
-    """The run's figures folder and findings JSON path: as given (the batch gives both), else under
-    ``build/notebooks/interactive/<notebook>-<mode>/`` (never ``figures/``: only the batch's
-    reference run publishes there); the folder is remembered for :func:`save_figure`."""
+    """The run's figures folder and findings path: as given (by the batch), else under
+    ``build/notebooks/interactive/<notebook>-<mode>/`` (never ``figures/``: only the batch's reference run publishes
+    there)."""
     folder = INTERACTIVE_DIR / f"{notebook}-{'quick' if quick else 'full'}"
     figures = Path(figures_dir) if figures_dir is not None else folder / "figures"
     findings = Path(findings_path) if findings_path is not None else folder / f"{notebook}.findings.json"
@@ -121,8 +118,8 @@ def figures_folder(figures_dir: str | os.PathLike | None = None) -> Path:
 
 
 def save_figure(fig, name: str, figures_dir: str | os.PathLike | None = None, *, dpi: int = 120) -> Path:
-    """Save ``fig`` as ``<figures_dir>/<name>.png`` (default: the run's folder) atomically, with its
-    title and labels as PNG text; a figure without a title or with an unlabelled axis is refused."""
+    """Save ``fig`` as ``<figures_dir>/<name>.png`` atomically, its title and labels as PNG text; refused without a
+    title or with an unlabelled axis."""
     check_labels(fig, name)  # refused in every mode: a figure a referee would send back
     path = figures_folder(figures_dir) / f"{name}.png"
     with atomic_path(path) as tmp:

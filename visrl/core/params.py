@@ -101,8 +101,8 @@ class OptionalPath:
 
 
 def mode(*, full: Any, quick: Any, check: Callable | None = None) -> Any:
-    """A parameter whose default (``None``) is ``full`` in full mode and ``quick`` in quick mode
-    (either may be a callable of the fields declared before it)."""
+    """A parameter whose default (``None``) is ``full`` or ``quick`` by mode (either may be a callable of the earlier
+    fields)."""
     return field(default=None, metadata={"full": full, "quick": quick, "check": check})
 
 
@@ -134,9 +134,8 @@ class NotebookParams:
 
     @classmethod
     def resolve(cls, namespace: MutableMapping[str, Any]):
-        """Every field read from ``namespace`` (the parameters cell), ``quick`` and the output folder
-        resolved, the defaults filled, each value checked (a ValueError naming it); the values are
-        written back into ``namespace`` so the rest of the notebook uses the plain names."""
+        """Every field read from the parameters cell ``namespace``, defaults filled and each value checked (a ValueError
+        naming it), then written back so the notebook uses the plain names."""
         missing = [f.name for f in fields(cls) if f.name not in namespace]
         if missing:
             raise ValueError(f"the parameters cell does not define {', '.join(missing)} (fields of {cls.__name__})")

@@ -32,13 +32,9 @@ def progress_bar(total: int | None = None, desc: str = "", unit: str = "it", ena
 
 
 class BatchProgress(contextlib.AbstractContextManager):
-    """One display over a batch of notebooks: a line per notebook (queued, running cell k of n, ok or
-    FAILED in t s) above one bar of the whole batch with its elapsed and remaining time.
-
-    Progress counts expected seconds (``weights``: each notebook's last run time; unknown ones get the
-    median of the known), filled by the share of code cells each notebook has started. On a terminal
-    these are live tqdm lines; in a log each change of state is one line with the batch's times.
-    """
+    """One display over a batch of notebooks: a line per notebook above one bar of the batch's elapsed and remaining
+    time. Progress counts expected seconds (``weights``: each notebook's last run time, else the median) filled by
+    the share of code cells started; a log gets one line per change."""
 
     def __init__(self, names, weights: dict | None = None, file=None):
         self.file = file if file is not None else sys.stderr
@@ -84,8 +80,8 @@ class BatchProgress(contextlib.AbstractContextManager):
         print(f"[{times}] {text}  ({self.done}/{len(self.names)} done)", file=self.file, flush=True)
 
     def cell(self, name: str, k: int, n: int) -> None:
-        """Code cell ``k`` of ``n`` of ``name`` has started (ignored once ``name`` finished: an event
-        from a worker can arrive after its result)."""
+        """Code cell ``k`` of ``n`` of ``name`` started (ignored once finished: a worker's event can come after its
+        result)."""
         if name in self.ended:
             return
         self.share[name] = (k - 1) / max(n, 1)

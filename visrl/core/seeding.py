@@ -31,9 +31,8 @@ def run_seed_sequences(seed: int, n_runs: int, condition: int = 0) -> list[np.ra
 
 
 def child_seed(ss: np.random.SeedSequence, *key: int) -> np.random.SeedSequence:
-    """The child of ``ss`` with spawn key ``ss.spawn_key + key``: the one derivation of a
-    stream's sub-streams. ``spawn`` advances the parent's child counter, so this derives the
-    child from the parent's entropy and spawn key instead: calling it twice gives the same child."""
+    """The child of ``ss`` with spawn key ``ss.spawn_key + key``, derived from its entropy (``spawn`` would advance the
+    parent's counter): calling it twice gives the same child."""
     return np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + key, pool_size=ss.pool_size)
 
 
@@ -76,8 +75,8 @@ def stream_keys(seqs: Sequence[np.random.SeedSequence]) -> np.ndarray:
 
 
 class CounterStream:
-    """One stream's :func:`counter_uniform` numbers drawn one at a time (the plain-Python
-    references draw exactly what the compiled loops draw)."""
+    """One stream's :func:`counter_uniform` numbers one at a time (the plain-Python references draw what the kernels
+    draw)."""
 
     def __init__(self, ss: np.random.SeedSequence):
         self.key = stream_key(ss)

@@ -45,9 +45,8 @@ def bootstrap_interval(
     method: str = "percentile",
     paired: bool = False,
 ) -> tuple[float, float]:
-    """(lower, upper): ``scipy.stats.bootstrap`` interval of the vectorized ``statistic`` of the samples
-    ``data``, resampled by run from ``seed_seq`` (default ``SeedSequence(0)``): the one bootstrap of
-    the verdicts, the final-performance aggregates and :func:`bootstrap_ci`."""
+    """(lower, upper): ``scipy.stats.bootstrap`` interval of the vectorized ``statistic`` of ``data``, resampled by run
+    from ``seed_seq`` (default ``SeedSequence(0)``)."""
     rng = make_rng(seed_seq if seed_seq is not None else np.random.SeedSequence(0))
     with np.errstate(invalid="ignore", divide="ignore"):
         kw = dict(n_resamples=n_resamples, confidence_level=level, method=method, paired=paired, rng=rng)
@@ -63,9 +62,7 @@ def bootstrap_ci(
     seed_seq: np.random.SeedSequence | None = None,
     method: str = "BCa",
 ) -> tuple[float, float, float]:
-    """(estimate, lower, upper): ``scipy.stats.bootstrap`` interval of ``statistic(x, axis=-1)`` over
-    the finite values (NaN bounds below two values or when all are equal), resampled from ``seed_seq``
-    (default ``SeedSequence(0)``)."""
+    """(estimate, lower, upper) of ``statistic`` over the finite values (NaN bounds below two values or all equal)."""
     check_range("level", level, 0.0, 1.0, lo_open=True, hi_open=True)
     check_int("n_resamples", n_resamples, min_value=1)
     v = finite_values(values)
@@ -91,16 +88,14 @@ def t_half_width(se: float, df: float, alpha: float) -> float:
 
 
 def tost_p(d: float, se: float, df: float, margin: float) -> float:
-    """TOST p-value that |difference| < ``margin``: the larger of the two one-sided t p-values of the
-    difference ``d`` with standard error ``se`` and ``df`` degrees of freedom (0 or 1 when se is 0)."""
+    """TOST p-value that |d| < ``margin``: the larger of the two one-sided t p-values (0 or 1 when se is 0)."""
     if se == 0:
         return 0.0 if abs(d) < margin else 1.0
     return max(float(_st.t.sf((d + margin) / se, df)), float(_st.t.sf((margin - d) / se, df)))
 
 
 def holm(pvalues) -> np.ndarray:
-    """Holm step-down adjusted p-values, in the order given (NaNs stay NaN and do not count): the i-th
-    smallest of m becomes max over j <= i of (m - j + 1) p_(j), capped at 1 (scipy has no Holm)."""
+    """Holm step-down adjusted p-values in the given order (NaNs stay NaN and do not count; scipy has no Holm)."""
     p = np.asarray(pvalues, dtype=float)
     out = np.full(p.shape, np.nan)
     ok = np.flatnonzero(np.isfinite(p.ravel()))
@@ -114,10 +109,8 @@ def holm(pvalues) -> np.ndarray:
 def runs_needed_for_effect(
     effect: float, sd: float, alpha: float = 0.05, power: float = 0.8, paired: bool = False, margin: float | None = None
 ) -> int | None:
-    """Runs per group for a two-sided test of a true difference ``effect`` with per-run SD ``sd``
-    (or, with ``margin``, for TOST to show |difference| < margin) to reach ``power``: normal
-    approximation, ``n = k (z_a + z_power)^2 sd^2 / dist^2`` with k = 2 for two groups (1 paired).
-    None when no number of runs would (no difference, |effect| >= margin, a non-finite input)."""
+    """Runs per group for a two-sided test of ``effect`` (or TOST within ``margin``) at per-run SD ``sd`` to reach
+    ``power``: ``n = k (z_a + z_power)^2 sd^2 / dist^2``, k = 2 groups or 1 paired; None when no number would."""
     if not (np.isfinite(sd) and np.isfinite(effect)):
         return None
     if margin is None:
@@ -131,9 +124,8 @@ def runs_needed_for_effect(
 
 
 def power_two_sample(effect: float, sd: float, n: int, alpha: float = 0.05, paired: bool = False) -> float:
-    """Power of a two-sided test at ``alpha`` to detect a true difference ``effect`` with ``n`` runs per
-    group and per-run SD ``sd`` (normal approximation, the inverse of :func:`runs_needed_for_effect`).
-    A notebook declares it next to a powered assert, from an earlier full-size run's effect and SD."""
+    """Power of a two-sided test at ``alpha`` to detect ``effect`` with ``n`` runs per group (the inverse of
+    :func:`runs_needed_for_effect`), declared next to a powered assert."""
     check_int("n", n, min_value=1)
     check_range("alpha", alpha, 0.0, 1.0, lo_open=True, hi_open=True)
     if not (np.isfinite(effect) and np.isfinite(sd)) or sd < 0:

@@ -14,8 +14,7 @@ _OFF = {"0", "false", "no", "off"}
 
 
 def env_flag(name: str) -> bool | None:
-    """The switch in environment variable ``name``: None unset or empty, False for 0/false/no/off,
-    True for anything else (the one reading of VISRL_QUICK, CI, VISRL_NO_CACHE, VISRL_PROGRESS)."""
+    """The switch in ``$name``: None unset or empty, False for 0/false/no/off, else True."""
     value = os.environ.get(name, "").strip().lower()
     return None if not value else value not in _OFF
 
@@ -41,8 +40,7 @@ def check_range(
     lo_open: bool = False,
     hi_open: bool = False,
 ) -> float:
-    """A finite real number (or array of them) in the interval (``None``: unbounded; ``*_open``
-    excludes the end); returned unchanged (a float for scalars)."""
+    """A finite real number (or array) in the interval (``None``: unbounded, ``*_open``: end excluded)."""
     left = "(" if lo_open else "["
     right = ")" if hi_open else "]"
     interval = f"{left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{right}"

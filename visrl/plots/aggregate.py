@@ -13,9 +13,8 @@ def performance_profile_plot(
     order=None,
     styles: dict | None = None,
 ):
-    """Step curves of the fraction of runs with score <= tau per ``by`` group, with their bootstrap
-    bands (a frame from :func:`visrl.analysis.aggregate.performance_profiles`); ``styles``: group ->
-    line keywords (colour, line style). Returns ``ax``."""
+    """Step curves of :func:`visrl.analysis.aggregate.performance_profiles` per ``by`` group with their bootstrap bands
+    (``styles``: group -> line keywords)."""
     groups = list(order) if order is not None else list(dict.fromkeys(profiles[by]))
     for name in groups:
         g = profiles[profiles[by] == name].sort_values("tau")

@@ -49,9 +49,8 @@ def _frame_indices(n: int, max_frames: int | None) -> np.ndarray:
 def select_episode(
     trajectories: pd.DataFrame, condition: int | None = None, run: int | None = None, episode: int | None = None
 ) -> pd.DataFrame:
-    """The rows of one recorded episode of ``train(...).trajectories``, ordered by step; each of
-    ``condition``, ``run``, ``episode`` may be None when the frame holds only one value of it
-    (``episode=None``: the last recorded episode)."""
+    """The rows of one recorded episode of ``train(...).trajectories`` by step; ``condition``, ``run`` may be None when
+    only one is held, ``episode`` None is the last."""
     need = {"condition", "run", "episode", "step", "x", "y", "heading", "action", "state"}
     if not isinstance(trajectories, pd.DataFrame) or not need <= set(trajectories.columns):
         raise ValueError(
@@ -77,10 +76,9 @@ def episode_frames(
     camera=None,
     max_frames: int | None = None,
 ) -> list[np.ndarray]:
-    """Frames of one simulated episode (rows of :func:`select_episode`). ``camera``: a
-    :class:`~visrl.vision.cameras.PybulletCamera` to render with (its size wins), else one of
-    :data:`visrl.room.frames.DEFAULT_SIZE` is made and closed. ``max_frames``: render only that many
-    steps, evenly spread (first and last kept); the trail still shows every step."""
+    """Frames of one simulated episode (rows of :func:`select_episode`), rendered with ``camera`` (else one of
+    :data:`visrl.room.frames.DEFAULT_SIZE`); ``max_frames`` renders that many steps evenly spread (the trail still
+    shows every step)."""
     keys = [c for c in ("condition", "run", "episode") if c in episode.columns]
     if keys and len(episode.groupby(keys)) > 1:
         raise ValueError(
@@ -104,9 +102,8 @@ def episode_frames(
 
 
 def _room_frames(task, camera, n_steps, max_frames, step) -> list[np.ndarray]:
-    """The :func:`room_frame` of each of ``n_steps`` steps (``max_frames`` of them, evenly spread):
-    ``step(i)`` gives step ``i``'s pose ``(x, y, theta)`` and its marks (state, trail, action,
-    step, hit); ``camera`` renders the view (else one made and closed here)."""
+    """The :func:`room_frame` of ``max_frames`` of ``n_steps`` steps; ``step(i)`` gives its pose ``(x, y, theta)`` and
+    marks."""
     if camera is not None and not hasattr(camera, "render"):
         raise ValueError(f"camera must be a visrl.vision.cameras.PybulletCamera (it needs render()); got {camera!r}")
     cam = camera if camera is not None else PybulletCamera(task, *DEFAULT_SIZE)
@@ -133,8 +130,8 @@ def flight_frames(
     camera=None,
     max_frames: int | None = None,
 ) -> list[np.ndarray]:
-    """Frames replaying one episode of a flight log (see the module docstring) in the room ``task``
-    (the committed flights: ``"one_goal"``); ``episode=None``: the log's last episode."""
+    """Frames replaying one episode of a flight log (the module docstring) in room ``task`` (``episode=None``: the
+    last)."""
     log = read_log(path)
     steps = log.steps()
     episodes = sorted(steps["episode"].unique().tolist())
@@ -184,8 +181,8 @@ def _as_frames(frames: Iterable[np.ndarray]) -> list[np.ndarray]:
 
 
 def gif_bytes(frames: Iterable[np.ndarray], max_bytes: int = MAX_GIF_BYTES) -> bytes:
-    """An animated GIF (looping) of ``frames``, at most ``max_bytes`` long: every other frame is dropped
-    (each shown twice as long) while more than :data:`MIN_FRAMES` remain, then the frames are scaled down."""
+    """A looping GIF of ``frames`` of at most ``max_bytes``: every other frame dropped (each shown twice as long) while
+    over :data:`MIN_FRAMES` remain, then scaled down."""
     import imageio.v3 as iio  # deferred: imageio is only needed to write animations
 
     frames = _as_frames(frames)
@@ -238,9 +235,8 @@ def animate(
     *,
     mp4: bool = True,
 ):
-    """The animation as an inline ``IPython.display.Image`` (the GIF of :func:`gif_bytes`); with
-    ``name`` also saved as ``<figures_dir>/<name>.gif`` (and ``.mp4`` with ``mp4`` and ffmpeg),
-    atomically, by the rule of :func:`visrl.core.notebook.save_figure`."""
+    """The GIF inline (an ``IPython.display.Image``); with ``name`` also saved as ``<figures_dir>/<name>.gif`` (and
+    ``.mp4``), atomically."""
     from IPython.display import Image  # deferred: only notebooks display
 
     frames = _as_frames(frames)

@@ -97,9 +97,8 @@ def condition_style(start: str, actions: str) -> dict:
 
 
 def readable_log_axis(ax, which: str = "y") -> None:
-    """Plain-number tick labels on a log axis ("15, 20, 25, 30" instead of two labels "2 x 10^1,
-    3 x 10^1"): evenly spaced round numbers when the axis spans less than a decade, else 1, 2
-    and 5 of every decade. Call it after drawing (it reads the axis' limits)."""
+    """Plain-number ticks on a log axis ("15, 20, 25", not "2 x 10^1"): round numbers within a decade, else 1, 2 and 5
+    of every decade. Call it after drawing (it reads the limits)."""
     axis = ax.yaxis if which == "y" else ax.xaxis
     lo, hi = ax.get_ylim() if which == "y" else ax.get_xlim()
     if hi / max(lo, 1e-300) < 10:
@@ -111,8 +110,7 @@ def readable_log_axis(ax, which: str = "y") -> None:
 
 
 def errorbars(ax, x, y, lo, hi, *, horizontal: bool = False, **kw):
-    """``ax.errorbar`` of the values ``y`` at ``x`` with their interval ``lo``..``hi`` (``horizontal``:
-    the values along x, at heights ``x``)."""
+    """``ax.errorbar`` of ``y`` at ``x`` with its interval ``lo``..``hi`` (``horizontal``: values along x)."""
     y, lo, hi = (np.asarray(v, dtype=float) for v in (y, lo, hi))
     err = [y - lo, hi - y]
     return ax.errorbar(y, x, xerr=err, **kw) if horizontal else ax.errorbar(x, y, yerr=err, **kw)
@@ -126,9 +124,8 @@ def band(ax, x, lo, hi, y, *, alpha: float = 0.2, **line):
 
 
 def finish(fig, title: str = "", *, ax=None, rect=None, key=None, ncol: int = 2, fontsize: float = 8, **legend):
-    """The title (when given: the figure's, or the one axes' ``ax``), the ``key`` (legend handles,
-    ``legend`` keywords) below the panels, off the data, and the tight layout; returns ``fig``.
-    ``rect``: the layout's box (with a key, its bottom is the key's height)."""
+    """The title (the figure's, or the one axes' ``ax``), the ``key`` handles below the panels (``rect``: the layout's
+    box, its bottom the key's height) and the tight layout; returns ``fig``."""
     if title and ax is not None:
         ax.set_title(title, fontsize=9)
     elif title:
@@ -140,8 +137,8 @@ def finish(fig, title: str = "", *, ax=None, rect=None, key=None, ncol: int = 2,
 
 
 def panel_grid(n: int, ncols: int, width: float, height: float, pad: float = 0.0, **subplots):
-    """A figure of ``n`` panels of ``width`` x ``height`` inches in rows of ``ncols`` (plus ``pad``
-    inches for a key), the last row's unused cells hidden: ``(fig, axes)``, one axes per panel."""
+    """``(fig, axes)``: ``n`` panels of ``width`` x ``height`` inches in rows of ``ncols`` (+ ``pad`` for a key), unused
+    cells hidden."""
     nrows = -(-n // ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(width * ncols, height * nrows + pad), squeeze=False, **subplots)
     for ax in axes.ravel()[n:]:

@@ -16,8 +16,7 @@ from visrl.scene.tasks import N_HEADINGS
 
 
 def corridor_plan(task, ax, start: bool = True):
-    """Top-down plan of a room on ``ax`` (here the corridor; notebook 06 draws the one-goal room
-    with it): walls (black), flight area (light grey), markers, fixed start (arrow)."""
+    """Top-down plan of a room on ``ax``: walls, flight area (light grey), markers, fixed start (arrow)."""
     for xmin, xmax, ymin, ymax in task.flight_area:
         ax.add_patch(Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, color="0.92", zorder=0, lw=0))
     for x1, y1, x2, y2 in task.walls:
@@ -40,9 +39,8 @@ def corridor_plan(task, ax, start: bool = True):
 def trajectory_grid(
     task, traj: pd.DataFrame, episodes: Sequence[int], runs: Sequence[int], ncols: int = 4, extra: dict | None = None
 ):
-    """One panel per training stage (episode): the recorded paths of ``runs`` on the plan
-    (``traj``: the engine's trajectory frame), then one per ``extra`` ``{title: [(x, y), ...]}``
-    path (e.g. the rule-based controller's)."""
+    """One panel per training stage: the recorded paths of ``runs`` on the plan, then one per ``extra`` ``{title: [(x,
+    y), ...]}`` path."""
     panels, extra = [(f"episode {e}", traj[traj.episode == e]) for e in episodes], extra or {}
     fig, axes = panel_grid(len(panels) + len(extra), ncols, 3.0, 3.0)
     cmap = plt.get_cmap("viridis")
@@ -65,10 +63,8 @@ def trajectory_grid(
 
 
 def corridor_learning(curve: pd.DataFrame, per_episode: pd.DataFrame, block: int, title: str):
-    """Left: steps per episode on a log axis (the mean over runs per episode in grey, the grouped
-    run means with their 95% interval, the median run with its IQR); right: the success rate.
-    ``curve``: :func:`visrl.chapters.ch04_corridor.learning_curve`'s frame; ``per_episode``:
-    episode, steps. The key sits below the panels, off the data."""
+    """Left: steps per episode (log; per-episode mean in grey, grouped run means with 95% interval, median run with
+    IQR); right: the success rate. ``curve``: :func:`visrl.chapters.ch04_corridor.learning_curve`'s frame."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     axes[0].plot(per_episode.episode, per_episode.steps, color="0.7", lw=0.6, label="mean over runs, per episode")
     agent = colour("who", "agent")
@@ -90,10 +86,8 @@ def corridor_learning(curve: pd.DataFrame, per_episode: pd.DataFrame, block: int
 
 
 def corridor_final(final: pd.DataFrame, rule_steps: float | None = None, title: str = ""):
-    """Each run's mean steps over the final greedy block as one dot on a log axis (so one stuck run
-    does not squash the others), runs with a step-limit episode (``success`` < 1) as open circles, the
-    median with its quartiles, and the rule-based controller's steps as a dashed line; the legend
-    sits beside the axes. ``final``: one row per run with ``steps`` and optionally ``success``."""
+    """Each run's final-block mean steps as a dot on a log axis (one stuck run does not squash the others), runs with a
+    step-limit episode as open circles, median and quartiles, the rule-based controller dashed."""
     if "steps" not in final.columns:
         raise ValueError(f"final must have a column 'steps'; has {list(final.columns)}")
     fig, ax = plt.subplots(figsize=(7.2, 3.4))

@@ -42,10 +42,8 @@ def prf_curves(
     ncols: int = 4,
     title: str = "",
 ):
-    """One panel per camera component (x = its strength), all poses pooled, of
-    :func:`visrl.vision.noisy_camera.summarize_detection`'s ``summary``: the red marker's F1 with
-    its 95% interval band as a thick line, precision and recall as thin lines, one colour per
-    rule; one key for colours and line styles below."""
+    """One panel per camera component (x: its strength) of the summary pooled over poses: the red marker's F1 with its
+    95% band thick, precision and recall thin, a colour per rule."""
     fig, axes = panel_grid(len(components), ncols, 3.4, 2.9, pad=0.8, sharex=True, sharey=True)
     for ax, comp in zip(axes, components):
         sub = summary[(summary.component == comp) & (summary.group == "all")]
@@ -91,8 +89,7 @@ def group_f1_bars(summary: pd.DataFrame, component: str, strength: float, groups
 
 
 def detection_overlay(image: np.ndarray, mask: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """The image dimmed to grey, with true positives green, false positives purple and
-    false negatives orange (Okabe-Ito tones)."""
+    """The image dimmed to grey with true positives, false positives and misses in their outcome colours."""
     grey = (image.astype(np.float32).mean(axis=2, keepdims=True) * 0.5 + 60).astype(np.uint8)
     out = np.repeat(grey, 3, axis=2)
     mask, truth = np.asarray(mask, bool), np.asarray(truth, bool)
@@ -103,8 +100,7 @@ def detection_overlay(image: np.ndarray, mask: np.ndarray, truth: np.ndarray) ->
 
 
 def example_frames(examples: Sequence[dict]):
-    """Rows of (noisy frame, RGB-rule detections, YUV-rule detections); each example is a dict of
-    ``title``, ``image`` (RGB uint8), ``truth`` (the marker's pixels) and ``masks`` (rule -> mask)."""
+    """Rows of (noisy frame, each rule's detections); an example holds ``title``, ``image``, ``truth`` and ``masks``."""
     n = len(examples)
     rules = list(examples[0]["masks"])
     fig, axes = plt.subplots(n, 1 + len(rules), figsize=(3.2 * (1 + len(rules)), 2.5 * n), squeeze=False)
@@ -121,9 +117,8 @@ def example_frames(examples: Sequence[dict]):
 
 
 def rule_learning_curves(learn: pd.DataFrame, block: int, title: str = ""):
-    """Three panels of the learning study (see the module docstring): colour = rule, line style = noise
-    setting, bands the 95% intervals over runs of the runs' block means. ``learn``: the per-episode frame
-    of :func:`visrl.chapters.ch05_rgb_yuv.learning_study`."""
+    """The learning study's three panels (colour: rule, line style: noise setting, bands: 95% over runs of block means)
+    of :func:`visrl.chapters.ch05_rgb_yuv.learning_study`'s frame."""
     need = {"noise", "rule", "run", "episode", "steps", "true_success", "false_visit"}
     if not need <= set(learn.columns):
         raise ValueError(f"learn must have the columns {sorted(need)}; has {list(learn.columns)}")

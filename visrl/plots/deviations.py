@@ -21,8 +21,7 @@ BESIDE = {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0), "borderaxespad": 0
 
 
 def interval_rows(ax, frame: pd.DataFrame, labels: Sequence[str], thesis=None):
-    """One row per line of ``frame`` (columns mean, lo, hi): the mean with its interval, top row
-    first; ``thesis``: one value per row (drawn as a black tick) or a scalar (a dashed line)."""
+    """One row per line of ``frame`` (mean, lo, hi), top first; ``thesis`` per row (a black tick) or a scalar (dashed)."""
     y = np.arange(len(frame))[::-1]
     style = dict(fmt="o", ms=4, capsize=3, color=VISRL, label="visrl", zorder=3)
     errorbars(ax, y, frame["mean"], frame["lo"], frame["hi"], horizontal=True, **style)
@@ -37,8 +36,7 @@ def interval_rows(ax, frame: pd.DataFrame, labels: Sequence[str], thesis=None):
 
 
 def _hypothesis_panels(frame, by: str, xlabel: str, title: str, panel_title, width: float, height: float, thesis=None):
-    """One :func:`interval_rows` panel of the hypotheses per ``by`` value (in the frame's order)
-    against ``thesis`` (None: the frame's ``thesis`` column), the key beside the last panel."""
+    """One :func:`interval_rows` panel per ``by`` value against ``thesis`` (None: the frame's column)."""
     keys = list(dict.fromkeys(frame[by]))
     fig, axes = plt.subplots(1, len(keys), figsize=(width * len(keys), height), squeeze=False)
     for ax, key in zip(axes[0], keys):
@@ -87,9 +85,8 @@ def noise_space(f1_diff: pd.DataFrame, title: str):
 
 
 def room_table1(sg: pd.DataFrame, title: str):
-    """Steps to goal per Table 1 cell (column ``gap``) and hypothesis on a log axis, the cells as
-    groups of rows under their name, the thesis' value as a black tick (``sg``: gap, hypothesis,
-    strength (NaN: none), mean, lo, hi, thesis)."""
+    """Steps to goal per Table 1 cell and hypothesis (log), the cells as groups of rows, the thesis' value as a black
+    tick."""
     gaps = list(dict.fromkeys(sg["gap"]))
     heights = [len(sg[sg.gap == g]) + 0.6 for g in gaps]
     fig, axes = plt.subplots(
@@ -110,8 +107,7 @@ def room_table1(sg: pd.DataFrame, title: str):
 
 
 def transfer_offsets(tf_sum: pd.DataFrame, title: str):
-    """Offset (emulated minus simulated steps) per checkpoint, one panel per emulator part with
-    its own y axis, one line per strength of the part (column ``scale``)."""
+    """Emulated minus simulated steps per checkpoint, a panel per emulator part, a line per strength."""
     parts = [p for p in tf_sum.part.unique() if p != "none"]
     scales = sorted(tf_sum.loc[tf_sum.part != "none", "scale"].unique())
     fig, axes = plt.subplots(1, len(parts), figsize=(3.8 * len(parts), 3.6), squeeze=False)

@@ -18,8 +18,7 @@ from visrl.scene.tasks import get_task
 
 
 def learning_curves(frames: Mapping[str, pd.DataFrame], block: int = 10, title: str = ""):
-    """Grouped run means of the steps in blocks of ``block`` episodes (log), one line per frame,
-    with 95% interval bands; ``title`` states the condition."""
+    """Grouped run means of the steps in blocks of ``block`` episodes (log), a line per frame with 95% bands."""
     fig, ax = plt.subplots(figsize=(6.5, 3.8))
     for name, df in frames.items():
         c = block_curves(df, "steps", block, by=[])
@@ -36,8 +35,7 @@ def learning_curves(frames: Mapping[str, pd.DataFrame], block: int = 10, title: 
 
 
 def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, title: str = ""):
-    """Box plots of each run's mean steps over its last ``block`` episodes (median black, mean a
-    white diamond), the runs as dots in their source's colour."""
+    """Box plots of each run's final-block mean steps (mean a white diamond), the runs as dots."""
     fig, ax = plt.subplots(figsize=(6.5, 3.5))
     data, labels = [], []
     for name, df in frames.items():
@@ -56,8 +54,7 @@ def final_boxes(frames: Mapping[str, pd.DataFrame], block: int = 10, title: str 
 
 
 def room_trajectories(traj: pd.DataFrame, episodes: Sequence[int], title: str = ""):
-    """One panel per episode: the logged trajectory (room coordinates) in the one-goal room, start
-    marked with a dot, heading every few samples as a tick."""
+    """One panel per episode: the logged trajectory in the one-goal room, start dotted, heading as ticks."""
     fig, axes = plt.subplots(1, len(episodes), figsize=(3.2 * len(episodes), 3.4), squeeze=False)
     for ax, e in zip(axes[0], episodes):
         corridor_plan(get_task("one_goal"), ax, start=False)
@@ -74,10 +71,9 @@ def room_trajectories(traj: pd.DataFrame, episodes: Sequence[int], title: str = 
 
 
 def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None, title: str = ""):
-    """Left: steps of the validation flights per checkpoint (emulated vs simulated, and the
-    committed logs); right: emulated minus simulated mean steps per checkpoint with 95% CI
-    (paired by Q-table and flight number). Each box's median is a thick line in its own
-    colour, so a box of identical flights (the deterministic simulation) still shows."""
+    """Left: steps of the validation flights per checkpoint (emulated, simulated, committed logs); right: emulated minus
+    simulated with 95% CI, paired by Q-table and flight. Medians are thick lines in their box's colour, so a box of
+    identical flights still shows."""
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.0), gridspec_kw={"width_ratios": [2, 1]})
     cps = sorted(study["checkpoint"].unique())
     wheres = ["simulated", "emulated", "training"]
@@ -109,8 +105,7 @@ def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None, titl
 
 
 def effect_bars(effects: pd.DataFrame, title: str = ""):
-    """Horizontal bars of the paired effects (total training steps, final steps, flight hours),
-    each with its 95% interval."""
+    """Horizontal bars of the paired effects with their 95% intervals."""
     cols = [("total", "total training steps"), ("final", "final steps"), ("flight_h", "flight hours per run")]
     fig, axes = plt.subplots(1, 3, figsize=(12, 0.5 * len(effects) + 1.6), sharey=True)
     y = np.arange(len(effects))
@@ -129,8 +124,7 @@ def effect_bars(effects: pd.DataFrame, title: str = ""):
 
 
 def real_log_overview(report):
-    """Top: each real log's trajectory (north/east) with hold windows marked; bottom: desired
-    vs actual yaw around the commanded turns (logs with a desired yaw) or yaw rate."""
+    """Top: each real log's trajectory with hold windows; bottom: yaw around the commanded and pilot turns."""
     names = list(report.trajectories)
     fig, axes = plt.subplots(2, len(names), figsize=(5.2 * len(names), 7.5), squeeze=False)
     for j, name in enumerate(names):

@@ -18,8 +18,7 @@ from visrl.plots.policy import draw_cells
 
 
 def condition_colour(name, k: int = 0) -> str:
-    """Palette colour of a condition name: its state kind (absolute / vision / random), else its
-    action set (a name containing "extended" / "baseline"), else the k-th Okabe-Ito colour."""
+    """A condition's colour: its state kind, else its action set, else the k-th spare Okabe-Ito colour."""
     name = str(name)
     first = name.split(" ")[0]
     if first in ROLES["state"] and (name == first or first == "random"):
@@ -52,8 +51,8 @@ def plot_learning_curves(frame: pd.DataFrame, order: Sequence[str] | None = None
 
 
 def plot_last_episodes_box(frame: pd.DataFrame, n_last: int, order: Sequence[str] | None = None, title: str = ""):
-    """Box plots of the steps over each run's last ``n_last`` episodes (pooled over runs) per
-    condition (log); a black diamond with error bar marks the mean of the runs' means and its 95% CI."""
+    """Box plots of each run's last ``n_last`` episodes per condition (log), the mean of run means and its 95% CI as a
+    diamond."""
     last = frame.groupby(["condition", "run"])["episode"].transform("max")
     sub = frame[frame["episode"] > last - n_last]
     order = list(order) if order is not None else list(dict.fromkeys(sub["condition"]))
@@ -98,10 +97,8 @@ def plot_policy_change(change: pd.DataFrame, title: str = ""):
 
 
 def plot_sensitivity_curves(perf: pd.DataFrame, title: str):
-    """Performance against each swept parameter (others 0.5), one panel per parameter: mean over
-    runs with its 95% t interval as capped error bars (so an interval narrower than the marker still
-    shows). ``perf``: one row per run (param, x: the swept value, state, perf); ``title`` states
-    the condition (episodes, runs)."""
+    """Performance against each swept parameter (others 0.5), a panel each: mean over runs with capped 95% error bars
+    (an interval narrower than the marker still shows)."""
     params = list(dict.fromkeys(perf["param"]))
     fig, axes = plt.subplots(1, len(params), figsize=(4.4 * len(params), 3.7), squeeze=False, sharey=True)
     widest = 0.0  # the largest interval half-width relative to its mean
@@ -126,9 +123,7 @@ def plot_sensitivity_curves(perf: pd.DataFrame, title: str):
 
 
 def plot_heatmap(perf: pd.DataFrame, title: str):
-    """Mean steps (column ``perf``) over runs on an epsilon x alpha grid, one panel per state kind:
-    the cells print the mean steps and are coloured on a log scale whose colourbar is labelled in
-    steps too. ``title`` states the condition (gamma, episodes, runs)."""
+    """Mean steps on an epsilon x alpha grid per state kind, printed in the cells, coloured on a log scale."""
     panels = list(dict.fromkeys(perf["state"]))
     fig, axes = plt.subplots(1, len(panels), figsize=(4.8 * len(panels), 4.2), squeeze=False)
     means = perf.groupby(["state", "epsilon", "alpha"])["perf"].mean()

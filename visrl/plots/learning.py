@@ -15,8 +15,7 @@ from visrl.plots.common import METRIC_LABELS, band, colour, colour_or, condition
 
 
 def plot_learning_curves(frame: pd.DataFrame, blocks: dict, metrics=("steps", "sum_abs_dq", "return")):
-    """One row per task, one column per metric (steps and |dQ| on log axes); a line per (start,
-    action set) with its 95% interval over runs. ``blocks``: task -> episodes per block."""
+    """A row per task, a column per metric (steps and |dQ| log): a line per (start, action set) with its 95% band."""
     tasks = list(dict.fromkeys(frame["task"]))
     fig, axes = plt.subplots(len(tasks), len(metrics), figsize=(4.2 * len(metrics), 3.2 * len(tasks)), squeeze=False)
     for i, task in enumerate(tasks):
@@ -39,10 +38,8 @@ def plot_learning_curves(frame: pd.DataFrame, blocks: dict, metrics=("steps", "s
 
 
 def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, title: str = ""):
-    """Box plots of each run's final-block mean steps per condition (``final``: task, start,
-    actions, run, steps), the rule-based controller (``rule``: task, start, steps without looped
-    episodes) as a black diamond. The panels share one y scale (log when the values span more than
-    a factor of 20), so they can be compared; ``title`` states the condition."""
+    """Box plots of each run's final-block mean steps per condition, the rule-based controller a black diamond; the
+    panels share one y scale (log beyond a factor of 20)."""
     tasks = list(dict.fromkeys(final["task"]))
     vals = final["steps"].to_numpy(dtype=float)
     log = vals.size > 0 and vals.min() > 0 and vals.max() / vals.min() > 20  # log only when the spread needs it
@@ -77,8 +74,7 @@ def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, title:
 def plot_episodes_needed(
     last: pd.DataFrame, rule_steps: float | None = None, ylabel: str = "steps in the last episode", title: str = ""
 ):
-    """Box plots of steps (column ``steps``, e.g. the last episode's or each run's final-block
-    mean) against the number of training episodes (column ``n_episodes``)."""
+    """Box plots of ``steps`` against the number of training episodes ``n_episodes``."""
     ns = sorted(last["n_episodes"].unique())
     fig, ax = plt.subplots(figsize=(6, 3.8))
     ax.boxplot([last[last["n_episodes"] == n]["steps"].to_numpy() for n in ns], showfliers=True)
@@ -92,11 +88,8 @@ def plot_episodes_needed(
 
 
 def camera_crosscheck_table(frame: pd.DataFrame) -> tuple[pd.DataFrame, str]:
-    """The camera cross-check as a table and a sentence (with identical runs a figure's curves would
-    coincide). ``frame``: one condition's training frames with a ``camera`` column of two cameras (the
-    same seeds per camera). ``(table, sentence)``: per camera the runs, total training steps and final
-    steps (mean [95% interval] over runs), and how many runs are step-for-step identical between the
-    cameras (also in ``table.attrs``: ``identical_runs``, ``runs_compared``)."""
+    """``(table, sentence)`` of two cameras' training frames (same seeds): per camera runs, total and final steps, and
+    how many runs are step-for-step identical (also ``table.attrs``); a figure's curves would coincide."""
     cams = list(dict.fromkeys(frame["camera"])) if "camera" in frame.columns else []
     if len(cams) != 2:
         raise ValueError(f"frame must have a column 'camera' holding two cameras; got {cams}")
@@ -121,9 +114,7 @@ def camera_crosscheck_table(frame: pd.DataFrame) -> tuple[pd.DataFrame, str]:
 
 
 def plot_room_profiles(profiles: pd.DataFrame, by: str = "condition"):
-    """Performance profiles of the final steps to goal, one panel per task (a frame of
-    :func:`visrl.analysis.aggregate.performance_profiles` with columns task, start, actions and
-    ``by``): colour by action set, line style by start, as in the other figures."""
+    """Performance profiles of the final steps to goal, a panel per task, styled as the other figures."""
     tasks = list(dict.fromkeys(profiles["task"]))
     fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks), 3.6), squeeze=False)
     for ax, task in zip(axes[0], tasks):

@@ -19,9 +19,8 @@ ACTION_NAMES = {"primitive": "without option\n(primitive)", "extended": "with op
 
 
 def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
-    """Per task: each run's share of outlier episodes in its final greedy block (dots, jittered),
-    and the mean share with its 95% interval over runs (bar), without vs with the option
-    (``per_run``, ``summary``: :func:`visrl.analysis.options.outlier_shares`, by task and actions)."""
+    """Per task: each run's outlier share in its final block (dots) and their mean with a 95% interval (bar), without vs
+    with the option."""
     tasks = list(dict.fromkeys(per_run["task"]))
     fig, axes = plt.subplots(1, len(tasks), figsize=(3.6 * len(tasks), 3.4), squeeze=False, sharey=True)
     jitter = np.random.default_rng(0)  # fixed jitter: the same figure every time
@@ -48,9 +47,8 @@ def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
 
 
 def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | None = None):
-    """Stacked bars: for each state, the share of runs with each greedy action. ``shares_by_scheme``:
-    label -> :func:`visrl.analysis.options.greedy_action_shares` table; all schemes are drawn on the
-    union of their states, one panel each. A triangle marks the rule-based controller's action."""
+    """Stacked bars of the share of runs with each greedy action per state, a panel per scheme on the union of their
+    states, the rule-based controller's action a triangle."""
     labels = list(shares_by_scheme)
     states = sorted(set().union(*(set(t["state"]) for t in shares_by_scheme.values())))
     if max_states is not None:  # keep the states most runs visited (summed over schemes)
@@ -88,8 +86,7 @@ def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | N
 
 
 def penalty_curves(frame: pd.DataFrame, block: dict, metric: str = "steps"):
-    """Learning curves of ``metric`` per task, one line per penalty variant: grouped run means over
-    blocks of ``block[task]`` episodes with their 95% band over runs (x: the block's last episode)."""
+    """Grouped run means of ``metric`` per task, a line per penalty variant with its 95% band."""
     tasks = list(dict.fromkeys(frame["task"]))
     fig, axes = plt.subplots(1, len(tasks), figsize=(4.5 * len(tasks), 3.4), squeeze=False)
     tones = ("blue", "vermillion", "green", "purple", "orange")
@@ -109,9 +106,7 @@ def penalty_curves(frame: pd.DataFrame, block: dict, metric: str = "steps"):
 
 
 def sensitivity_plot(tables: dict, ylabel: str, thesis_values: dict | None = None, title: str = ""):
-    """Mean and interval of a metric against each parameter, one panel per parameter (``tables``:
-    parameter -> :func:`visrl.analysis.options.sensitivity_table`); ``thesis_values`` (e.g.
-    {"gamma": 0.9, "alpha": 0.3}) marks the thesis' value with a dotted line."""
+    """Mean and interval of a metric against each parameter, a panel each, the thesis' value dotted."""
     fig, axes = plt.subplots(1, len(tables), figsize=(4.2 * len(tables), 3.3), squeeze=False)
     for ax, (param, t) in zip(axes[0], tables.items()):
         errorbars(ax, t[param], t["mean"], t["lo"], t["hi"], marker="o", capsize=3, color=colour("who", "agent"))

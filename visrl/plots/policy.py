@@ -108,8 +108,7 @@ def policy_snapshots(
     pick: Sequence[int],
     label: str,
 ):
-    """A row of :func:`greedy_policy_map` panels of one run after the listed snapshot indices,
-    with the key below them (heading North, no goal visited yet)."""
+    """A row of :func:`greedy_policy_map` panels of one run at the ``pick`` snapshots, the key below."""
     fig, axes = plt.subplots(1, len(pick), figsize=(2.7 * len(pick), 3.5), squeeze=False)
     for ax, k in zip(axes[0], pick):
         greedy_policy_map(world, snapshots[k], seen[k], ax=ax, title=f"{label}: after {episodes[k]} episodes")

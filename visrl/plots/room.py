@@ -24,8 +24,7 @@ EXAMPLE_POSES = {
 
 
 def what_the_drone_sees(task: Task | str, width: int = 800, height: int = 600):
-    """One panel per pose of :data:`EXAMPLE_POSES`: the pybullet frame, thirds drawn, detected
-    pixels highlighted, state as title (no goal visited, no wall hit), the RGB rule."""
+    """One panel per pose of :data:`EXAMPLE_POSES`: the frame with thirds and detections, its state as title (RGB rule)."""
     task = get_task(task)
     poses = EXAMPLE_POSES[task.name]
     cam = make_camera("pybullet", task, width, height)
@@ -58,8 +57,7 @@ def blind_map(
     height: int = 600,
     ncols: int = 4,
 ):
-    """Maps of where the drone sees nothing (dark) for several headings; white where a marker is in
-    view (a ``width`` x ``height`` ray-cast camera: :func:`visrl.analysis.options.blind_map_data`)."""
+    """Where the drone sees nothing (dark) per heading (:func:`visrl.analysis.options.blind_map_data`)."""
     task = get_task(task)
     xs, ys, seen = blind_map_data(task, headings, spacing, width, height)
     headings = list(headings)

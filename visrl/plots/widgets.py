@@ -50,9 +50,8 @@ def interactive_or_static(
     *,
     static: bool | None = None,
 ):
-    """A slider over ``values`` (labelled ``name``) redrawing ``draw(value) ->
-    Figure`` live, or the figure ``draw(default)`` alone (``static``: None lets
-    :func:`static_widgets` decide). Returns the cell's output: the widget or the figure."""
+    """A slider ``name`` over ``values`` redrawing ``draw(value)`` live, or ``draw(default)`` alone (``static`` None:
+    :func:`static_widgets` decides)."""
     if not callable(draw):
         raise ValueError(f"draw must be a callable value -> matplotlib Figure; got {draw!r}")
     if not isinstance(name, str) or not name:
@@ -99,9 +98,8 @@ def blind_map_slider(task="one_goal", headings: Sequence[int] = range(16), defau
 
 
 def policy_slider(world, greedy, seen, episodes: Sequence[int], label: str = ""):
-    """Training episode -> :func:`visrl.plots.policy.greedy_policy_map` with its key (notebook 01,
-    heading North, no goal visited): ``greedy[k]``, ``seen[k]`` after ``episodes[k]`` episodes,
-    the last one by default."""
+    """Training episode -> :func:`visrl.plots.policy.greedy_policy_map` with its key (``greedy[k]``, ``seen[k]`` after
+    ``episodes[k]``)."""
     episodes = [int(e) for e in episodes]
     if len(greedy) != len(episodes) or len(seen) != len(episodes):
         raise ValueError(
