@@ -1,11 +1,7 @@
-"""Aggregate reporting of final performance over runs (Agarwal et al., 2021, "Deep Reinforcement
-Learning at the Edge of the Statistical Precipice"): interquartile means with bootstrap intervals
-over runs, and performance profiles with bootstrap bands. The input has one value per (condition,
-run).
-
-Built on ``scipy.stats.bootstrap``: rliable 1.2 installs with this numpy but fails on import (its
-dependency arch does not import under pandas 3).
-"""
+"""Final performance over runs as Agarwal et al. (2021, "Deep Reinforcement Learning at the Edge of the Statistical
+Precipice") report it: interquartile means and performance profiles with bootstrap intervals over runs. On
+``scipy.stats.bootstrap``: rliable 1.2 installs with this numpy but fails on import (its dependency arch does not
+import under pandas 3)."""
 
 from __future__ import annotations
 

@@ -1,24 +1,12 @@
-"""Block means and final blocks: the one place where episodes are grouped into blocks.
+"""Block means and final blocks, defined once for any per-episode frame with ``run``, ``episode`` (from 0 within each
+run) and value columns.
 
-Every notebook summarises a learning curve by block means and a trained agent by its final
-block. Both are defined here, once, for any tidy per-episode frame with a ``run`` column, an
-``episode`` column numbered from 0 within each run, and value columns (``steps``, ...).
-
-Conventions
------------
-- **Block** ``b`` (0-based) of size ``block`` holds episodes ``b * block`` to
-  ``(b + 1) * block - 1``; a last partial block is kept unless ``complete=True``.
-- **Label**: the column ``episode`` of a block is the number of episodes completed at its
-  end, i.e. its last episode counted from 1 (``(b + 1) * block`` for a full block, fewer for a
-  last partial block). Curves are drawn at that x.
-- **Block mean**: per run, the mean of the value over the block's episodes; curves then
-  average the runs' block means ("grouped run means", thesis ch. 2) and take a 95% t
-  interval over runs (:func:`visrl.core.stats.mean_ci`): runs are the independent units.
-- **Final block**: per condition (the ``by`` columns), the last ``block`` episodes, or by
-  default the last fifth of the condition's episodes, ``n // 5`` and at least 1 (the fully
-  greedy block of the thesis' schedules: the last 60 of 300 episodes with one goal, the last
-  100 of 500 with two). ``n`` is the condition's largest episode number + 1.
-"""
+Block ``b`` of size ``block`` holds episodes ``b * block`` to ``(b + 1) * block - 1`` (a last partial block kept
+unless ``complete=True``) and is labelled (column ``episode``, the curves' x) by the episodes completed at its end.
+Curves average the runs' block means ("grouped run means", thesis ch. 2) with a 95% t interval over runs, the
+independent units. The **final block** of a condition (the ``by`` columns) is its last ``block`` episodes, by default
+the last fifth, ``n // 5`` and at least 1 (the fully greedy block of the thesis' schedules: the last 60 of 300
+episodes with one goal, 100 of 500 with two)."""
 
 from __future__ import annotations
 

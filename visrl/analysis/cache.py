@@ -1,12 +1,9 @@
 """The on-disk cache of experiment results: portable files, keys that follow the code, never fatal.
 
-An entry ``<prefix>_<key>.zip`` holds standard formats only (``meta.json``, frames as Parquet,
-arrays as ``.npy`` read with ``allow_pickle=False``), so any tool can open it and loading runs no
-code. :func:`cache_key` hashes the parameters with the package's source, the format and the
-versions of numpy, pandas and pybullet, so an upgrade or a code change starts new entries. A
-damaged entry is reported in one line and recomputed. ``VISRL_NO_CACHE=1`` (``python -m
-visrl.batch --no-cache``) switches the cache off; ``--clear-cache`` empties it.
-"""
+An entry ``<prefix>_<key>.zip`` holds standard formats only (``meta.json``, Parquet frames, ``.npy`` arrays read with
+``allow_pickle=False``): loading runs no code. :func:`cache_key` hashes the parameters with the package's source, the
+format and the library versions, so an upgrade or a code change starts new entries; a damaged entry is reported and
+recomputed. ``VISRL_NO_CACHE=1`` (``--no-cache``) switches it off."""
 
 from __future__ import annotations
 

@@ -1,10 +1,7 @@
-"""What a notebook judges: thesis claims, project checks and hypotheses, kept apart.
-
-Every judged item has a **kind** (:data:`KINDS`): ``"thesis"``, a row of ``data/thesis/claims.csv``
-(judged only in the notebook its row names, worded as the row, so one claim gets one verdict);
-``"check"``, the project's own test of something the thesis does not claim; ``"hypothesis"``, an
-explanation of a gap (notebook 07). Only thesis claims count in the ledger's verdict columns.
-"""
+"""What a notebook judges, by **kind** (:data:`KINDS`): ``"thesis"``, a row of ``data/thesis/claims.csv`` (judged only
+in the notebook its row names, worded as the row, so one claim gets one verdict); ``"check"``, the project's own test
+of something the thesis does not claim; ``"hypothesis"``, an explanation of a gap (notebook 07). Only thesis claims
+count in the ledger's verdict columns."""
 
 from __future__ import annotations
 

@@ -1,11 +1,8 @@
 """Runs beyond one machine: "train these runs" mapped over a Dask client.
 
-A sweep cuts its runs into chunks of ``run_ids``. Run ``i`` of a condition draws from its own seed
-streams whatever is trained beside it, so the gathered results are bit-identical whatever the chunk
-size or the number of workers; the engines know nothing of this module. ``$VISRL_DASK_SCHEDULER``
-is a scheduler address (``tcp://10.0.0.5:8786``) or ``"local"`` (a ``LocalCluster``, one worker
-process per core); unset: in-process.
-"""
+A sweep cuts its runs into chunks of ``run_ids``; run ``i`` draws from its own seed streams, so the results are
+bit-identical whatever the chunking, and the engines know nothing of this module. ``$VISRL_DASK_SCHEDULER`` is a
+scheduler address or ``"local"`` (a ``LocalCluster``); unset: in-process."""
 
 from __future__ import annotations
 

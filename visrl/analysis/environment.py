@@ -1,7 +1,4 @@
-"""The environment a batch ran in: the installed version of every declared dependency and the git state.
-
-Recorded by ``python -m visrl.batch`` in each run folder's ``manifest.json`` and ``versions.json``.
-"""
+"""The environment of a batch (recorded in its ``manifest.json`` and ``versions.json``): versions and git state."""
 
 from __future__ import annotations
 

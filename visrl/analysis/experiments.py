@@ -1,10 +1,5 @@
-"""Run a grid of room conditions with N seeded runs each, cached on disk, and summarise it.
-
-:func:`run_conditions` trains them with :func:`visrl.room.engine.train`, cached under
-``data/results/room_<key>.zip`` (:mod:`visrl.analysis.cache`) and, with a Dask client
-(:mod:`visrl.analysis.cluster`), in chunks on the cluster, bit-identical. Blocks and final blocks
-are defined once, in :mod:`visrl.analysis.blocks`.
-"""
+"""A grid of room conditions with N seeded runs each (:func:`visrl.room.engine.train`), cached on disk
+(:mod:`visrl.analysis.cache`) and, with a Dask client, run in chunks, bit-identical."""
 
 from __future__ import annotations
 

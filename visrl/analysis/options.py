@@ -1,8 +1,5 @@
-"""Tables of notebook 03 (why the option helps, exploration, penalty, gamma/alpha): blind poses,
-outlier episodes of the greedy block, the runs' greedy actions and their agreement with the
-rule-based controller, the option factor against the thesis' band, and parameter sensitivity.
-The figures that draw them are in :mod:`visrl.plots.options` and :mod:`visrl.plots.room`.
-"""
+"""Tables of notebook 03: blind poses, outlier episodes of the greedy block, the runs' greedy actions and their
+agreement with the rule-based controller, the option factor and parameter sensitivity."""
 
 from __future__ import annotations
 

@@ -1,10 +1,6 @@
-"""Notebook 06's paired tables: how far each emulated-flight variant is from the simulation, and
-which part of the emulator causes how much of that offset (moved here from
-``visrl.flight.flights``: statistics over the flights' frames belong above the flight layer).
-
-``study`` is :func:`visrl.flight.flights.variant_study`'s frame: one row per (variant, run,
-episode) with ``steps`` and ``flight_s``. Variants flown with the same seeds are paired by run.
-"""
+"""Notebook 06's paired tables over :func:`visrl.flight.flights.variant_study`'s frame (one row per variant, run and
+episode; variants flown with the same seeds are paired by run): each emulated-flight variant's offset from the
+simulation and which part of the emulator causes how much of it."""
 
 from __future__ import annotations
 

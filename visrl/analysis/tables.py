@@ -1,19 +1,10 @@
-"""Tables the notebooks show: the thesis' numbers side by side with visrl's, and narrow frames.
+"""The thesis' numbers side by side with visrl's, and narrow frames to show.
 
-:func:`side_by_side` joins each published value of one table or figure of the thesis
-(:func:`visrl.analysis.thesis.published`) with visrl's mean over runs and its 95% interval
-(:func:`visrl.core.stats.mean_ci`), their ratio, and a verdict under a rule declared before
-the numbers:
-
-- ``"within 20%"`` (any percentage): reproduced when the whole interval lies within +-20% of
-  the thesis value, not reproduced when it lies wholly outside, otherwise not shown;
-- ``"same rank order"``: per task, the conditions ranked by the thesis value and by visrl's
-  mean; reproduced where a condition's rank agrees, not reproduced where it does not.
-
-Every rule gives "not shown" with fewer than two runs (no interval) and "not tested" where
-visrl has no measurement for a published value. It returns a narrow frame to display and a
-dict for :meth:`visrl.analysis.claims.Findings.compare` (the findings JSON's comparisons).
-"""
+:func:`side_by_side` joins each published value (:func:`visrl.analysis.thesis.published`) with visrl's mean over
+runs, its 95% interval and their ratio, with a verdict by a rule declared before the numbers: ``"within 20%"`` (any
+percentage) is reproduced when the whole interval lies within +-20% of the thesis value, not reproduced when wholly
+outside, else not shown; ``"same rank order"`` ranks each task's conditions by the thesis value and by visrl's mean,
+reproduced where a condition's ranks agree. Fewer than two runs give "not shown", no measurement "not tested"."""
 
 from __future__ import annotations
 

@@ -1,11 +1,6 @@
-"""The thesis' published values and claims, as transcribed in ``data/thesis/``.
-
-``published.csv`` holds one row per published number (chapter, place in the thesis, task,
-condition, measure, value, unit, note) and ``claims.csv`` one row per qualitative claim
-(chapter, place, notebook, claim id, claim, quote); see ``data/thesis/README.md``. Notebooks
-compare their measurements with these rows instead of retyping the thesis' numbers (the tests
-check each claim's quote against the thesis' plain text: tests/thesis_quotes.py).
-"""
+"""The thesis' published values (``published.csv``, one row per number) and claims (``claims.csv``, one row per
+qualitative claim) of ``data/thesis/`` (its README): notebooks compare with these rows instead of retyping the thesis
+(tests/thesis_quotes.py checks each quote against the thesis' text)."""
 
 from __future__ import annotations
 

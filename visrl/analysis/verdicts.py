@@ -1,10 +1,7 @@
-"""The tests a judged claim gets (one per claim form, declared before the numbers) and their verdicts.
-
-A verdict is one of :data:`VERDICTS`: "reproduced" (supported at the notebook's Holm-corrected level),
-"not reproduced" (the evidence goes the other way), "not shown" (the interval allows both, or n < 2) or
-"not tested" (the reason is the evidence). Every test takes ONE VALUE PER RUN: episodes of one run are
-not independent, so resampling and intervals are by run.
-"""
+"""The tests a judged claim gets (one per claim form, declared before the numbers) and their :data:`VERDICTS`:
+"reproduced" (supported at the notebook's Holm-corrected level), "not reproduced" (the evidence goes the other way),
+"not shown" (the interval allows both, or n < 2), "not tested" (the reason is the evidence). Every test takes ONE
+VALUE PER RUN: episodes of one run are not independent."""
 
 from __future__ import annotations
 

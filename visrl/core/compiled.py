@@ -1,11 +1,9 @@
 """Where numba keeps the compiled kernels: a disk cache keyed by the package's source.
 
-numba's disk cache (``cache=True``) checks only the file that defines a cached function, so a kernel
-calling compiled functions of other modules (the room loop calls the step rules, the learner, the ray
-caster, the kinematics) would load its old machine code after one of those changed and silently run
-the old rules. Keying the cache folder by a hash of every source file (:func:`source_fingerprint`,
-also the result cache's) makes any change recompile everything once.
-"""
+numba's ``cache=True`` checks only the file defining a cached function, so a kernel calling compiled functions of
+other modules (the room loop calls the step rules, the learner, the ray caster) would load old machine code after one
+of those changed and silently run the old rules. Keying the folder by a hash of every source file
+(:func:`source_fingerprint`, also the result cache's) recompiles everything once after any change."""
 
 from __future__ import annotations
 

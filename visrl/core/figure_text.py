@@ -1,7 +1,5 @@
-"""What a reader needs besides a figure's data: a title and a label on every axis that shows numbers
-or categories (:func:`check_labels`), also written into the PNG (:func:`png_metadata`) so a test can
-read it back. Duck-typed on matplotlib's Figure and Axes (the core layer imports no matplotlib).
-"""
+"""A figure's title and a label on every axis that shows numbers (:func:`check_labels`), also written into the PNG
+(:func:`png_metadata`) for tests; duck-typed (the core layer imports no matplotlib)."""
 
 from __future__ import annotations
 

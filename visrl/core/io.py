@@ -1,9 +1,5 @@
-"""Atomic file writes: a batch interrupted half-way never leaves a half-written file.
-
-Finished files get mode 0644 and the folders created for them 0755, whatever the umask and the
-mode ``mkstemp`` gave the temporary file (0600), so a batch's outputs on a shared machine are
-readable by its other users.
-"""
+"""Atomic file writes (an interrupted batch never leaves a half-written file), mode 0644 and folders 0755 whatever the
+umask and ``mkstemp``'s 0600, so a batch's outputs on a shared machine are readable by its other users."""
 
 from __future__ import annotations
 

@@ -1,9 +1,6 @@
-"""What C code writes straight to file descriptors 1 and 2, bypassing ``sys.stdout``/``sys.stderr``.
-
-pybullet prints "pybullet build time: <date>" to fd 2 at import: it would show in every terminal and
-as red stderr output in every notebook. :func:`import_pybullet` (the one place that imports pybullet)
-captures fd 2 around the import only and passes on every other line, so a real error still shows.
-"""
+"""What C code writes straight to file descriptors 1 and 2. pybullet prints "pybullet build time: <date>" to fd 2 at
+import, in every terminal and as red stderr in every notebook: :func:`import_pybullet` captures fd 2 around the
+import only and passes on every other line."""
 
 from __future__ import annotations
 

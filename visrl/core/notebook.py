@@ -1,10 +1,6 @@
-"""Small helpers every notebook uses: quick/full mode, printing to the page, figure saving.
-
-``quick=None`` (every notebook's parameters cell) means "quick if the environment variable ``CI`` or
-``VISRL_QUICK`` is set": the test suite (nbval) and CI get small runs without editing the notebook,
-a researcher opening it in JupyterLab gets the thesis' scale, and ``python -m visrl.batch --quick``
-passes ``quick=True``.
-"""
+"""Quick/full mode, printing to the page, figure saving. ``quick=None`` (every parameters cell) means quick if ``CI`` or
+``VISRL_QUICK`` is set: the test suite and CI get small runs without editing the notebook, JupyterLab the thesis'
+scale."""
 
 from __future__ import annotations
 

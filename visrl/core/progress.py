@@ -1,9 +1,6 @@
-"""Progress bars for long sweeps: ``tqdm.auto`` in JupyterLab and terminals, silent in batch runs.
-
-Bars are off when ``VISRL_PROGRESS`` is ``0``/``false``/``off`` and by default under CI and pytest
-(the root conftest and ``python -m visrl.batch`` set ``VISRL_PROGRESS=0`` for their kernels), so
-executed notebooks and test logs are not flooded; ``VISRL_PROGRESS=1`` forces them on.
-"""
+"""Progress bars: ``tqdm.auto`` in JupyterLab and terminals, off when ``VISRL_PROGRESS`` is 0/false/off and by default
+under CI and pytest (the conftest and the batch set it to 0 for their kernels, so executed notebooks and logs are not
+flooded); ``VISRL_PROGRESS=1`` forces them on."""
 
 from __future__ import annotations
 

@@ -1,16 +1,10 @@
-"""Seeded random streams: one ``SeedSequence`` per run, split into an agent and an env stream.
+"""Seeded random streams: one ``SeedSequence`` per run, split into an agent stream (the learner's epsilon-greedy
+choices) and an env stream (random starts, noise), so changing the start mode does not shift the agent's numbers.
 
-Every experiment derives its randomness from one integer seed (:func:`run_seed_sequences`,
-:func:`split_run_seed`). The agent stream feeds the learner's epsilon-greedy choices, the env
-stream the environment (random starts, noise): changing, say, the start mode does not shift
-the agent's random numbers.
-
-Compiled loops draw with :func:`counter_uniform`: the ``n``-th number of a stream is a pure
-function of the stream's 64-bit key (:func:`stream_key`, from its ``SeedSequence``) and ``n``,
-so a kernel needs only one key and one counter per run, never a buffer refilled from Python,
-and a run's numbers do not depend on which batch or chunk it is trained in.
-:class:`CounterStream` draws the same numbers one at a time for the plain-Python references.
-"""
+Compiled loops draw with :func:`counter_uniform`: number ``n`` of a stream is a pure function of its 64-bit key
+(:func:`stream_key`) and ``n``, so a kernel needs one key and one counter per run, never a buffer refilled from
+Python, and a run's numbers do not depend on its batch or chunk. :class:`CounterStream` draws the same numbers for
+the plain-Python references."""
 
 from __future__ import annotations
 

@@ -1,9 +1,5 @@
-"""Statistics over independent runs, thin wrappers of ``scipy.stats`` (rliable's style).
-
-The thesis reported single runs; the notebooks repeat every condition over seeded runs. Every
-input is one value per run (a run's final performance, its total training steps, ...), never one
-value per episode: the runs are the independent units.
-"""
+"""Statistics over independent runs, thin wrappers of ``scipy.stats`` (rliable's style). The thesis reported single
+runs; the notebooks repeat every condition over seeded runs, and every input is one value per run, never per episode."""
 
 from __future__ import annotations
 

@@ -1,15 +1,11 @@
-"""Flights you can watch: the frames of an episode (:func:`visrl.room.frames.room_frame`) as an
-animated GIF / MP4, shown inline.
+"""Flights you can watch: an episode's frames (:func:`visrl.room.frames.room_frame`) as an animated GIF / MP4, shown
+inline (also under papermill and nbval).
 
-:func:`episode_frames` draws a simulated episode (``train(...).trajectories`` cut with
-:func:`select_episode`): row ``step`` k is the pose after action k, the state encoded there and the
-action (step 0: the start, action -1). :func:`flight_frames` replays a flight log: one frame at the
-episode's start and one per agent step, at the pose interpolated at the step record's time (room x =
-NED east, room y = NED north, heading = ATTITUDE yaw), with the state the agent read after that action.
-The camera view is rendered at the flown pose, so with delayed perception it can differ from the state
-shown: that difference is the delay. :func:`animate` saves by :func:`visrl.core.notebook.save_figure`'s
-rule and returns an ``image/gif`` output, so it shows under papermill and nbval too.
-"""
+:func:`episode_frames` draws a simulated episode: row ``step`` k is the pose after action k (step 0: the start,
+action -1). :func:`flight_frames` replays a flight log, a frame per agent step at the pose interpolated at its time
+(room x = NED east, room y = NED north, heading = ATTITUDE yaw) with the state the agent read. The camera view is
+rendered at the flown pose, so with delayed perception it can differ from the state shown: that difference is the
+delay."""
 
 from __future__ import annotations
 

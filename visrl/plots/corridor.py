@@ -1,6 +1,4 @@
-"""Figures of notebook 04: the corridor's plan, the drone's paths, the learning curves and the
-final block (:func:`corridor_final`: one dot per run on a log axis, so a stuck run does not
-squash the others). Colours: :data:`visrl.plots.common.ROLES`."""
+"""Figures of notebook 04: the corridor's plan, the drone's paths, the learning curves and the final block."""
 
 from __future__ import annotations
 

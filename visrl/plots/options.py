@@ -1,6 +1,5 @@
-"""Figures of notebook 03 (why the option helps, exploration, penalty, gamma/alpha). The tables they
-draw are computed in :mod:`visrl.analysis.options`; the seeing-nothing maps are
-:func:`visrl.plots.room.blind_map`."""
+"""Figures of notebook 03 (the tables are :mod:`visrl.analysis.options`', the blind maps
+:func:`visrl.plots.room.blind_map`)."""
 
 from __future__ import annotations
 

@@ -1,12 +1,8 @@
-"""Sliders in a live notebook, the default as a static figure in executed notebooks.
-
-:func:`interactive_or_static` shows ``draw(value) -> Figure`` behind an ipywidgets slider in a
-live JupyterLab kernel and draws it once, at ``default``, everywhere else. The rule
-(:func:`static_widgets`), first match wins: outside a Jupyter kernel or without ipywidgets,
-static; ``VISRL_STATIC_WIDGETS`` set: 0/false/no/off live, anything else static; an automated
-run (quick mode, ``CI``, ``VISRL_QUICK`` or ``PYTEST_CURRENT_TEST`` set) static; else live.
-papermill and nbval run a kernel with no frontend, where a slider would leave only "Loading
-widget..." in the saved notebook: the full batch sets ``VISRL_STATIC_WIDGETS=1`` for its kernels."""
+"""Sliders in a live notebook, the default as a static figure elsewhere (:func:`static_widgets`, first match wins):
+outside a Jupyter kernel or without ipywidgets, static; ``VISRL_STATIC_WIDGETS`` set: 0/false/no/off live, else
+static; an automated run (quick mode, ``CI``, ``VISRL_QUICK``, ``PYTEST_CURRENT_TEST``) static; else live. papermill
+and nbval run a kernel with no frontend, where a slider leaves only "Loading widget...": the batch sets
+``VISRL_STATIC_WIDGETS=1``."""
 
 from __future__ import annotations
 
