@@ -280,7 +280,6 @@ class Findings:
         return table
 
     def record_frame(self, name: str, df: pd.DataFrame) -> str:
-        """Store the SHA-256 of a key result frame (for the reproducibility manifest)."""
         self.result_hashes[str(name)] = h = frame_hash(df)
         return h
 

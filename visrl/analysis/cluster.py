@@ -46,7 +46,6 @@ def get_client(address: str | None = None, timeout: str = "5s"):
 
 
 def local_cluster():
-    """A ``LocalCluster`` of one single-threaded worker process per core, announced with its dashboard."""
     from distributed import LocalCluster  # deferred: heavy optional import
 
     cluster = LocalCluster(n_workers=os.cpu_count() or 1, threads_per_worker=1, processes=True)

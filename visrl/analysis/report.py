@@ -145,7 +145,6 @@ def split_shared(rows: list[dict], keys) -> tuple[str, list[str]]:
 
 
 def read_findings(path: str | os.PathLike) -> dict:
-    """A findings JSON (a ValueError for another version than :data:`FINDINGS_VERSION`)."""
     data = json.loads(Path(path).read_text())
     if data.get("version") != FINDINGS_VERSION:
         raise ValueError(
@@ -187,7 +186,6 @@ def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest
 
 
 def verdict_counts(findings: dict | None, kind: str = "thesis") -> dict[str, int]:
-    """Items of ``kind`` per verdict, as the findings JSON counted them (all 0 without findings)."""
     check_choice("kind", kind, KINDS)
     counts = (findings or {}).get("counts", {}).get(kind, {})
     return {v: counts.get(v, 0) for v in VERDICTS}

@@ -87,7 +87,6 @@ def comparison_row(task: str, condition: str, measure: str, thesis: float, inter
 
 
 def comparison_frame(rows: list[dict]) -> pd.DataFrame:
-    """The display frame of comparison rows (visrl as "mean [low, high]")."""
 
     def shown(r):
         ci = f" [{fmt_value(r['ci_low'])}, {fmt_value(r['ci_high'])}]" if np.isfinite(r["ci_low"]) else ""

@@ -420,8 +420,6 @@ class Verdict:
 
 @dataclass
 class NotTested:
-    """The notebook does not test the claim; ``reason`` says why."""
-
     reason: str
 
     def evaluate(self, alpha: float) -> Outcome:

@@ -35,7 +35,6 @@ def temp_path(path: str | os.PathLike) -> Path:
 
 
 def publish(tmp: str | os.PathLike, path: str | os.PathLike) -> Path:
-    """Give ``tmp`` mode 0644 and rename it onto ``path`` (atomically)."""
     os.chmod(tmp, FILE_MODE)
     os.replace(tmp, path)
     return Path(path)

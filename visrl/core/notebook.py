@@ -55,7 +55,6 @@ def print_rules(rules: pd.DataFrame, width: int = PRINT_WIDTH) -> None:
 
 
 def say(*parts) -> None:
-    """``print``, wrapped to the page width."""
     text = " ".join(str(p) for p in parts)
     print(textwrap.fill(text, PRINT_WIDTH, subsequent_indent="  ", break_long_words=False, break_on_hyphens=False))
 
@@ -105,7 +104,6 @@ def resolve_outputs(notebook: str, quick: bool, figures_dir=None, findings_path=
 
 
 def figures_folder(figures_dir: str | os.PathLike | None = None) -> Path:
-    """``figures_dir``, else the folder the notebook's run resolved (:func:`resolve_outputs`)."""
     if figures_dir is not None:
         return Path(figures_dir)
     if "figures_dir" not in _mode:

@@ -165,7 +165,6 @@ class NotebookParams:
 
     @classmethod
     def field_docs(cls) -> dict[str, str]:
-        """The docstring under each field (read from the class source)."""
         docs: dict[str, str] = {}
         for klass in reversed(cls.__mro__):
             if not dataclasses.is_dataclass(klass):
@@ -195,7 +194,6 @@ class NotebookParams:
 
 
 def _shown(value) -> str:
-    """``repr(value)``, with a path inside the project written relative to the project's root."""
     if isinstance(value, str | os.PathLike):
         path = Path(value)
         if path.is_absolute() and path.is_relative_to(PROJECT_ROOT):

@@ -23,7 +23,6 @@ def progress_enabled() -> bool:
 
 
 def progress_bar(total: int | None = None, desc: str = "", unit: str = "it", enabled: bool | None = None):
-    """A ``tqdm.auto`` bar of ``total`` ``unit``s (tqdm's disabled bar when bars are off)."""
     enabled = progress_enabled() if enabled is None else enabled
     return tqdm(total=total, desc=desc, unit=unit, leave=False, dynamic_ncols=True, disable=not enabled)
 
@@ -92,7 +91,6 @@ class BatchProgress(contextlib.AbstractContextManager):
         self._show(name, f"ok in {seconds:.0f} s" if ok else f"FAILED in {seconds:.0f} s {error}".rstrip())
 
     def tick(self) -> None:
-        """Redraw the times on a terminal (a log gets lines only on changes)."""
         if self.bar is not None:
             self.bar.refresh()
 

@@ -17,7 +17,6 @@ from visrl.core.validation import check_int
 
 
 def run_seed_sequences(seed: int, n_runs: int, condition: int = 0) -> list[np.random.SeedSequence]:
-    """One independent ``SeedSequence`` per run of condition ``condition``."""
     check_int("seed", seed, min_value=0)
     check_int("n_runs", n_runs, min_value=1)
     check_int("condition", condition, min_value=0)
@@ -60,7 +59,6 @@ def counter_uniform(key, counter):
 
 
 def stream_key(ss: np.random.SeedSequence) -> np.uint64:
-    """The 64-bit key of a stream's counter-based numbers (:func:`counter_uniform`)."""
     return ss.generate_state(1, np.uint64)[0]
 
 

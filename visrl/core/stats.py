@@ -13,7 +13,6 @@ from visrl.core.validation import check_int, check_range
 
 
 def finite_values(values) -> np.ndarray:
-    """The finite values, flattened: what every statistic over runs is computed from."""
     v = np.asarray(values, dtype=float).ravel()
     return v[np.isfinite(v)]
 
@@ -79,7 +78,6 @@ def t_p_two_sided(d: float, se: float, df: float) -> float:
 
 
 def t_half_width(se: float, df: float, alpha: float) -> float:
-    """Half width of the two-sided (1 - alpha) t interval (0 when se is 0)."""
     return float(_st.t.ppf(1 - alpha / 2, df) * se) if se > 0 else 0.0
 
 

@@ -20,8 +20,7 @@ def performance_profile_plot(
         g = profiles[profiles[by] == name].sort_values("tau")
         (line,) = ax.step(g["tau"], g["fraction"], where="post", label=str(name), **(styles or {}).get(name, {}))
         ax.fill_between(g["tau"], g["lo"], g["hi"], step="post", alpha=0.2, color=line.get_color(), linewidth=0)
-    ax.set_xlabel(f"{value_label} threshold tau (lower is better)")
-    ax.set_ylabel("fraction of runs with score <= tau")
+    ax.set(xlabel=f"{value_label} threshold tau (lower is better)", ylabel="fraction of runs with score <= tau")
     ax.set_ylim(-0.02, 1.02)
     ax.legend(frameon=False, fontsize="small")
     return ax

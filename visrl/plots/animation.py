@@ -35,7 +35,6 @@ DEFAULT_FPS = 4.0
 
 
 def _frame_indices(n: int, max_frames: int | None) -> np.ndarray:
-    """All of 0..n-1, or ``max_frames`` of them evenly spread, always keeping the first and the last."""
     if max_frames is None or n <= max_frames:
         return np.arange(n)
     check_int("max_frames", max_frames, min_value=2)

@@ -78,7 +78,6 @@ METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum of |dQ| per ep
 
 
 def colour(role: str, key: str) -> str:
-    """The palette colour of ``key`` in ``role`` (e.g. ``colour("rule", "yuv")``)."""
     if role not in ROLES:
         raise ValueError(f"role must be one of {sorted(ROLES)}; got {role!r}")
     if key not in ROLES[role]:
@@ -87,7 +86,6 @@ def colour(role: str, key: str) -> str:
 
 
 def colour_or(role: str, key: str, default: str = NEUTRAL) -> str:
-    """Like :func:`colour`, with ``default`` for a key the role does not name."""
     return ROLES.get(role, {}).get(key, default)
 
 
@@ -117,7 +115,6 @@ def errorbars(ax, x, y, lo, hi, *, horizontal: bool = False, **kw):
 
 
 def band(ax, x, lo, hi, y, *, alpha: float = 0.2, **line):
-    """A line ``y`` against ``x`` with its interval band ``lo``..``hi`` in the line's colour."""
     (drawn,) = ax.plot(x, y, **line)
     ax.fill_between(x, lo, hi, color=drawn.get_color(), alpha=alpha)
     return drawn

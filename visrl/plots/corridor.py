@@ -77,8 +77,7 @@ def corridor_learning(curve: pd.DataFrame, per_episode: pd.DataFrame, block: int
     axes[0].set_yscale("log")
     readable_log_axis(axes[0])
     axes[0].set_ylabel("steps per episode (log)")
-    axes[1].set_ylim(-0.02, 1.05)
-    axes[1].set_ylabel("success rate (goal before the step limit)")
+    axes[1].set(ylim=(-0.02, 1.05), ylabel="success rate (goal before the step limit)")
     key = axes[0].get_legend_handles_labels()[0] + axes[1].get_legend_handles_labels()[0]
     return finish(fig, title, rect=(0, 0.12, 1, 1), key=key)
 
@@ -105,9 +104,7 @@ def corridor_final(final: pd.DataFrame, rule_steps: float | None = None, title: 
         ax.axhline(rule_steps, color=rule, ls="--", lw=1, label="rule-based controller (fixed start)")
     if v.size and np.all(v > 0):
         ax.set_yscale("log")
-    ax.set_xlim(-0.5, 0.6)
-    ax.set_xticks([])
-    ax.set_xlabel(f"trained agent, final block ({v.size} runs, jittered sideways)")
+    ax.set(xlim=(-0.5, 0.6), xticks=[], xlabel=f"trained agent, final block ({v.size} runs, jittered sideways)")
     ax.set_ylabel("steps to the goal (per-run mean, log)")
     ax.grid(alpha=0.3, axis="y", which="both")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)

@@ -42,8 +42,7 @@ def plot_learning_curves(frame: pd.DataFrame, order: Sequence[str] | None = None
             if len(g) and np.isfinite(g["mean"]).any():
                 style = dict(marker="o", ms=3, color=condition_colour(name, k), label=str(name))
                 band(ax, g["episode"], g["lo"], g["hi"], g["mean"], **style)
-        ax.set_yscale("log")
-        ax.set_xlabel(f"episode (means of blocks of {block})")
+        ax.set(yscale="log", xlabel=f"episode (means of blocks of {block})")
         ax.set_ylabel(METRIC_LABELS.get(metric, metric) + " (log)")
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)

@@ -95,10 +95,8 @@ def penalty_curves(frame: pd.DataFrame, block: dict, metric: str = "steps"):
         for k, (rew, g) in enumerate(curves.groupby("reward", sort=False)):
             st = styles[k % len(styles)]
             band(ax, g["episode"], g["lo"], g["hi"], g["mean"], ms=3, label=f"{rew} penalty", **st)
-        ax.set_yscale("log")
-        ax.set_xlabel(f"episode (end of block of {block[t]})")
+        ax.set(yscale="log", xlabel=f"episode (end of block of {block[t]})", title=t)
         ax.set_ylabel(f"{metric} per episode (grouped run means)")
-        ax.set_title(t)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     return finish(fig)

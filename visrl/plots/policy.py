@@ -84,7 +84,6 @@ def greedy_policy_map(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, ax
 
 
 def policy_key(world: GridWorld) -> list:
-    """Legend handles naming every glyph of :func:`greedy_policy_map`."""
     glyphs = (
         (r"$\uparrow$", MOVE_COLOUR, 9, "move forward / back"),
         (r"$\rightarrow$", STRAFE_COLOUR, 9, "strafe"),

@@ -28,7 +28,7 @@ def _in_jupyter_kernel() -> bool:
 
 
 def static_widgets() -> bool:
-    """True when :func:`interactive_or_static` draws a static figure (the module docstring's rule)."""
+    """True when :func:`interactive_or_static` draws a static figure (the rule of the module docstring)."""
     if not _in_jupyter_kernel() or find_spec("ipywidgets") is None:
         return True
     setting = env_flag("VISRL_STATIC_WIDGETS")
