@@ -60,10 +60,8 @@ def entry_path(prefix: str, params: dict, results_dir: str | os.PathLike | None 
     return Path(results_dir or RESULTS_DIR) / f"{prefix}_{cache_key(params)}{SUFFIX}"
 
 
-# -- encoding: what a room result holds (dicts, lists, dataclasses, scalars, frames, arrays) <-> JSON + files
-
-
 def _encode(value, files: dict):
+    """A room result (dicts, lists, dataclasses, scalars, frames, arrays) as JSON, its frames and arrays in ``files``."""
     if isinstance(value, pd.DataFrame):
         name = f"frames/{len(files)}.parquet"
         files[name] = value

@@ -41,14 +41,6 @@ def condition_grid(
     return [RoomCondition(**dict(zip(axes, combo)), **shared) for combo in itertools.product(*axes.values())]
 
 
-def _cached(path: Path) -> ExperimentResult | None:
-    value = result_cache.load(path)
-    if value is None:  # none, or unreadable (reported); an entry of another layout has another key
-        return None
-    value["conditions"] = [RoomCondition(**c) for c in value["conditions"]]
-    return ExperimentResult(**value, from_cache=True)
-
-
 def run_conditions(
     conditions,
     n_runs: int,
@@ -72,9 +64,10 @@ def run_conditions(
     if cache and result_cache.enabled():
         params = {"conditions": [asdict(c) for c in conditions], "n_runs": n_runs, "seed": seed, **train_kw}
         path = result_cache.entry_path("room", params, results_dir)
-        res = _cached(path)
-        if res is not None:
-            return res
+        value = result_cache.load(path)  # None: none, or unreadable (reported); another layout has another key
+        if value is not None:
+            value["conditions"] = [RoomCondition(**c) for c in value["conditions"]]
+            return ExperimentResult(**value, from_cache=True)
     client = cluster.resolve_client(client)
     t0 = time.perf_counter()
     if client is None and chunk_runs is None:

@@ -159,9 +159,6 @@ def flight_frames(
     return _room_frames(get_task(task), camera, len(times), max_frames, step)
 
 
-# ----------------------------------------------------------------------------- output
-
-
 def _as_frames(frames: Iterable[np.ndarray]) -> list[np.ndarray]:
     out = [np.asarray(f) for f in frames]
     if not out:

@@ -9,7 +9,6 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
-# ----------------------------------------------------------------------------- palette
 #: Okabe & Ito's colour-blind-safe palette (Okabe and Ito 2008, "Color Universal Design").
 OKABE_ITO = {
     "black": "#000000",

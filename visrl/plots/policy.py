@@ -25,14 +25,6 @@ GOAL_COLOURS = (OKABE_ITO["green"], OKABE_ITO["purple"])
 OBJECT_COLOUR = OKABE_ITO["yellow"]
 
 
-def north_policy(world: GridWorld, greedy: np.ndarray, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(action, seen) per cell (rows x cols, 0-based) for heading North, no goal visited yet."""
-    n = world.size
-    cfg = np.array([[world.config_id(r, c, 0, 0) for c in range(1, n + 1)] for r in range(1, n + 1)])
-    sid = world.state_of_config[cfg]
-    return np.asarray(greedy)[sid], np.asarray(seen, dtype=bool)[sid]
-
-
 def draw_cells(ax, world: GridWorld, font: float = 7.0) -> None:
     """The world's cells on ``ax`` (row 1 at the top): grid, goals coloured and labelled, objects, start outlined."""
     n = world.size
@@ -59,8 +51,11 @@ def draw_cells(ax, world: GridWorld, font: float = 7.0) -> None:
 
 
 def greedy_policy_map(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, ax, title: str):
-    act, ok = north_policy(world, greedy, seen)
     n = world.size
+    # each cell's state for heading North, no goal visited yet
+    cfg = np.array([[world.config_id(r, c, 0, 0) for c in range(1, n + 1)] for r in range(1, n + 1)])
+    sid = world.state_of_config[cfg]
+    act, ok = np.asarray(greedy)[sid], np.asarray(seen, dtype=bool)[sid]
     cell_font = max(4.0, min(8.0, 80.0 / n))
     draw_cells(ax, world, cell_font)
     rr, cc = np.meshgrid(np.arange(1, n + 1), np.arange(1, n + 1), indexing="ij")

@@ -81,9 +81,6 @@ def interactive_or_static(
     return ipywidgets.interactive(show, {"auto_display": True}, value=slider)
 
 
-# ----------------------------------------------------------------------------- the notebooks' uses
-
-
 def blind_map_slider(task="one_goal", headings: Sequence[int] = range(16), default: int = 0, **blind_map_kw):
     """Heading -> :func:`visrl.plots.room.blind_map` of that one heading (notebook 03)."""
 
