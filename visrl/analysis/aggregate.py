@@ -16,8 +16,8 @@ from visrl.core.stats import bootstrap_interval
 
 
 def iqm(values, axis: int = -1) -> np.ndarray:
-    """Interquartile mean along ``axis``, the boundary values counted with their fractional weight (rliable's
-    ``scipy.stats.trim_mean(x, 0.25)`` when the size is divisible by 4)."""
+    """Interquartile mean along ``axis``, boundary values weighted by their overlap (rliable's ``trim_mean(x, 0.25)``
+    for sizes divisible by 4)."""
     x = np.sort(np.asarray(values, dtype=float), axis=axis)
     x = np.moveaxis(x, axis, -1)
     n = x.shape[-1]
@@ -67,8 +67,8 @@ def performance_profiles(
     n_resamples: int = 2000,
     seed_seq: np.random.SeedSequence | None = None,
 ) -> pd.DataFrame:
-    """Per ``by`` group and threshold ``tau`` (default 50 spanning all values), the fraction of runs with ``value <=
-    tau`` (lower is better), with a 95% percentile bootstrap band over runs."""
+    """Per group and ``tau`` (default 50 over all values), the fraction of runs with ``value <= tau`` with a 95%
+    bootstrap band."""
     by = list(by)
     groups = _groups(final, value, by, seed_seq)
     all_v = final[value].to_numpy(dtype=float)

@@ -186,8 +186,7 @@ class Findings:
         power: float | None = None,
         evidence: str = "",
     ) -> Claim:
-        """Judge one item with ``test`` and record it (a thesis claim's ``claim`` is None: claims.csv's
-        wording); ``power``: the notebook's estimate of the test's power at the size it runs."""
+        """Judge one item with ``test`` and record it (a thesis claim's ``claim`` is None: claims.csv's wording)."""
         check_choice("kind", kind, KINDS)
         claim_id = str(claim_id).strip()
         if not claim_id:

@@ -35,8 +35,8 @@ def blind_map_data(
     height: int = 600,
     fov_deg: float = 90.0,
 ):
-    """``(xs, ys, seen)``: the flight area's grid and, per heading, where some encoder column of the ray-cast camera
-    shows a marker (outside the area masked)."""
+    """``(xs, ys, seen)``: the flight area's grid and, per heading, where a ray-cast encoder column shows a marker
+    (masked outside)."""
     task = get_task(task)
     check_range("spacing", spacing, 0.01, 1.0)
     headings = check_headings(np.asarray(headings))
@@ -92,8 +92,8 @@ def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) 
 
 
 def outlier_shares(final: pd.DataFrame, by: Sequence[str] = ("task", "actions"), *, fences: pd.DataFrame):
-    """``(per_run, summary)``: each run's share of final-block episodes over its task's fence in ``fences``, and their
-    mean with a 95% interval over runs per ``by`` group."""
+    """``(per_run, summary)``: each run's share of final-block episodes over its task's fence, and their mean per ``by``
+    group."""
     by = list(by)
     fence = fences.groupby("task")["fence"].first()
     f = final.assign(outlier=final["steps"].to_numpy() > final["task"].map(fence).to_numpy())
@@ -183,8 +183,8 @@ def rule_agreement_per_run(q: np.ndarray, extended: bool, n_goals: int, states: 
 
 
 def option_factor_table(total_steps: pd.DataFrame, bands: dict, thesis: dict, n_boot: int = 4999, seed=0):
-    """The option factor (training steps without / with the option) per task with a bootstrap interval over runs and the
-    verdict of its band, as :func:`visrl.analysis.tables.side_by_side` returns."""
+    """The option factor (steps without / with the option) per task, bootstrap interval and band verdict, as
+    ``side_by_side``."""
     rows = []
     for task, g in total_steps.groupby("task", sort=False):
         if task not in thesis:

@@ -32,8 +32,8 @@ def _per_run(study: pd.DataFrame, block: int) -> pd.DataFrame:
 
 
 def offset_table(study: pd.DataFrame, block: int = 10) -> pd.DataFrame:
-    """Per variant: total and final steps (last ``block`` episodes) with 95% CIs, their offset from the simulation
-    paired by run, and flight hours per run."""
+    """Per variant: total and final steps with 95% CIs, their offset from the simulation paired by run, flight hours per
+    run."""
     per_run = _per_run(study, block)
     ref = per_run[per_run.variant == "simulation"].set_index("run")
     rows = []
@@ -51,8 +51,7 @@ def offset_table(study: pd.DataFrame, block: int = 10) -> pd.DataFrame:
 
 
 def effect_table(study: pd.DataFrame, block: int = 10) -> pd.DataFrame:
-    """Paired differences of :data:`EFFECTS` with 95% CIs; ``share_of_offset`` only where the whole offset's CI excludes
-    0."""
+    """Paired differences of :data:`EFFECTS` (95% CIs); ``share_of_offset`` only where the whole offset's CI excludes 0."""
     per_run = _per_run(study, block).set_index(["variant", "run"])
     have = set(per_run.index.get_level_values(0))
     rows = []

@@ -25,8 +25,7 @@ def ensure_dir(path: str | os.PathLike) -> Path:
 
 
 def temp_path(path: str | os.PathLike) -> Path:
-    """A new empty file next to ``path`` (same folder: the rename is atomic; same suffix: ``savefig`` infers the
-    format)."""
+    """A new empty file next to ``path`` (the rename is atomic) with its suffix (``savefig`` infers the format from it)."""
     path = Path(path)
     ensure_dir(path.parent)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.tmp-", suffix=path.suffix)

@@ -63,8 +63,7 @@ CONCLUSION_MARK = "**Conclusion.**"
 
 
 def notebook_conclusions(path: str | os.PathLike) -> dict[str, str]:
-    """Each markdown cell starting ``**Conclusion.**``, keyed by the last heading above it (a ValueError if one heading
-    has two)."""
+    """The ``**Conclusion.**`` markdown cells keyed by the heading above each (a ValueError if one heading has two)."""
     cells = json.loads(Path(path).read_text()).get("cells", [])
     out: dict[str, str] = {}
     study = Path(path).stem
@@ -112,8 +111,8 @@ def figures_folder(figures_dir: str | os.PathLike | None = None) -> Path:
 
 
 def save_figure(fig, name: str, figures_dir: str | os.PathLike | None = None, *, dpi: int = 120) -> Path:
-    """Save ``fig`` as ``<figures_dir>/<name>.png`` atomically, its title and labels as PNG text; refused without a
-    title or with an unlabelled axis."""
+    """Save ``fig`` as ``<figures_dir>/<name>.png`` atomically, with its labels as PNG text; refused without title or
+    labels."""
     check_labels(fig, name)  # refused in every mode: a figure a referee would send back
     path = figures_folder(figures_dir) / f"{name}.png"
     with atomic_path(path) as tmp:

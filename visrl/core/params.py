@@ -1,18 +1,9 @@
 """Notebook parameters declared once: a frozen dataclass per notebook, validated where they enter.
 
-A notebook's ``parameters`` cell (the one papermill overrides) holds one plain assignment per field
-(a test keeps the two equal, names and defaults); the next cell is ``P = Chapter04.resolve(globals())``.
-A field is declared with its check and, for ``mode``/``derived``, a default that depends on the mode or
-on the fields before it (``None`` in the cell means "that default")::
-
-    @dataclass(frozen=True)
-    class Chapter04(NotebookParams):
-        n_runs: int | None = mode(full=50, quick=4, check=Int(min=1))
-        \"\"\"independent runs per condition\"\"\"
-        path_runs: int | None = derived(lambda p: min(3, p.n_runs), check=Int(min=1))
-
-The docstring under each field is the documentation a reader sees (CleanRL style).
-"""
+A notebook's ``parameters`` cell (the one papermill overrides) holds one plain assignment per field (a test keeps the
+two equal); the next cell is ``P = Chapter04.resolve(globals())``. A field is declared with its check and, for
+``mode``/``derived``, a default that depends on the mode or on the fields before it (``None`` in the cell means that
+default); the docstring under each field is the documentation a reader sees (CleanRL style)."""
 
 from __future__ import annotations
 
@@ -101,8 +92,7 @@ class OptionalPath:
 
 
 def mode(*, full: Any, quick: Any, check: Callable | None = None) -> Any:
-    """A parameter whose default (``None``) is ``full`` or ``quick`` by mode (either may be a callable of the earlier
-    fields)."""
+    """A parameter whose default (``None``) is ``full`` or ``quick`` (either may be a callable of the earlier fields)."""
     return field(default=None, metadata={"full": full, "quick": quick, "check": check})
 
 
@@ -134,8 +124,8 @@ class NotebookParams:
 
     @classmethod
     def resolve(cls, namespace: MutableMapping[str, Any]):
-        """Every field read from the parameters cell ``namespace``, defaults filled and each value checked (a ValueError
-        naming it), then written back so the notebook uses the plain names."""
+        """Read every field from the parameters cell, fill the defaults, check each value and write them back into
+        ``namespace``."""
         missing = [f.name for f in fields(cls) if f.name not in namespace]
         if missing:
             raise ValueError(f"the parameters cell does not define {', '.join(missing)} (fields of {cls.__name__})")

@@ -76,8 +76,7 @@ class BatchProgress(contextlib.AbstractContextManager):
         print(f"[{times}] {text}  ({self.done}/{len(self.names)} done)", file=self.file, flush=True)
 
     def cell(self, name: str, k: int, n: int) -> None:
-        """Code cell ``k`` of ``n`` of ``name`` started (ignored once finished: a worker's event can come after its
-        result)."""
+        """Code cell ``k`` of ``n`` of ``name`` started (ignored once finished: a worker's event can follow its result)."""
         if name in self.ended:
             return
         self.share[name] = (k - 1) / max(n, 1)

@@ -67,8 +67,7 @@ def stream_keys(seqs: Sequence[np.random.SeedSequence]) -> np.ndarray:
 
 
 class CounterStream:
-    """One stream's :func:`counter_uniform` numbers one at a time (the plain-Python references draw what the kernels
-    draw)."""
+    """One stream's :func:`counter_uniform` numbers one at a time, as the plain-Python references draw them."""
 
     def __init__(self, ss: np.random.SeedSequence):
         self.key = stream_key(ss)

@@ -40,8 +40,7 @@ def bootstrap_interval(
     method: str = "percentile",
     paired: bool = False,
 ) -> tuple[float, float]:
-    """(lower, upper): ``scipy.stats.bootstrap`` interval of the vectorized ``statistic`` of ``data``, resampled by run
-    from ``seed_seq`` (default ``SeedSequence(0)``)."""
+    """(lower, upper): ``scipy.stats.bootstrap`` of the vectorized ``statistic``, resampled by run from ``seed_seq``."""
     rng = make_rng(seed_seq if seed_seq is not None else np.random.SeedSequence(0))
     with np.errstate(invalid="ignore", divide="ignore"):
         kw = dict(n_resamples=n_resamples, confidence_level=level, method=method, paired=paired, rng=rng)

@@ -44,8 +44,8 @@ def _frame_indices(n: int, max_frames: int | None) -> np.ndarray:
 def select_episode(
     trajectories: pd.DataFrame, condition: int | None = None, run: int | None = None, episode: int | None = None
 ) -> pd.DataFrame:
-    """The rows of one recorded episode of ``train(...).trajectories`` by step; ``condition``, ``run`` may be None when
-    only one is held, ``episode`` None is the last."""
+    """The rows of one recorded episode by step (``condition``/``run`` None when only one is held; ``episode`` None: the
+    last)."""
     need = {"condition", "run", "episode", "step", "x", "y", "heading", "action", "state"}
     if not isinstance(trajectories, pd.DataFrame) or not need <= set(trajectories.columns):
         raise ValueError(
@@ -97,8 +97,7 @@ def episode_frames(
 
 
 def _room_frames(task, camera, n_steps, max_frames, step) -> list[np.ndarray]:
-    """The :func:`room_frame` of ``max_frames`` of ``n_steps`` steps; ``step(i)`` gives its pose ``(x, y, theta)`` and
-    marks."""
+    """The :func:`room_frame` of ``max_frames`` of ``n_steps`` steps, ``step(i)`` giving step i's pose and marks."""
     if camera is not None and not hasattr(camera, "render"):
         raise ValueError(f"camera must be a visrl.vision.cameras.PybulletCamera (it needs render()); got {camera!r}")
     cam = camera if camera is not None else PybulletCamera(task, *DEFAULT_SIZE)
@@ -125,8 +124,7 @@ def flight_frames(
     camera=None,
     max_frames: int | None = None,
 ) -> list[np.ndarray]:
-    """Frames replaying one episode of a flight log (the module docstring) in room ``task`` (``episode=None``: the
-    last)."""
+    """Frames replaying one episode of a flight log in room ``task`` (``episode=None``: the last)."""
     log = read_log(path)
     steps = log.steps()
     episodes = sorted(steps["episode"].unique().tolist())
@@ -227,8 +225,7 @@ def animate(
     *,
     mp4: bool = True,
 ):
-    """The GIF inline (an ``IPython.display.Image``); with ``name`` also saved as ``<figures_dir>/<name>.gif`` (and
-    ``.mp4``), atomically."""
+    """The GIF inline; with ``name`` also saved as ``<figures_dir>/<name>.gif`` (and ``.mp4``), atomically."""
     from IPython.display import Image  # deferred: only notebooks display
 
     frames = _as_frames(frames)

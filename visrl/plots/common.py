@@ -133,8 +133,7 @@ def finish(fig, title: str = "", *, ax=None, rect=None, key=None, ncol: int = 2,
 
 
 def panel_grid(n: int, ncols: int, width: float, height: float, pad: float = 0.0, **subplots):
-    """``(fig, axes)``: ``n`` panels of ``width`` x ``height`` inches in rows of ``ncols`` (+ ``pad`` for a key), unused
-    cells hidden."""
+    """``(fig, axes)``: ``n`` panels of ``width`` x ``height`` inches in rows of ``ncols`` (+ ``pad`` for a key)."""
     nrows = -(-n // ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(width * ncols, height * nrows + pad), squeeze=False, **subplots)
     for ax in axes.ravel()[n:]:

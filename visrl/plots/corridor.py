@@ -37,8 +37,7 @@ def corridor_plan(task, ax, start: bool = True):
 def trajectory_grid(
     task, traj: pd.DataFrame, episodes: Sequence[int], runs: Sequence[int], ncols: int = 4, extra: dict | None = None
 ):
-    """One panel per training stage: the recorded paths of ``runs`` on the plan, then one per ``extra`` ``{title: [(x,
-    y), ...]}`` path."""
+    """A panel per training stage with the paths of ``runs``, then one per ``extra`` path ``{title: [(x, y), ...]}``."""
     panels, extra = [(f"episode {e}", traj[traj.episode == e]) for e in episodes], extra or {}
     fig, axes = panel_grid(len(panels) + len(extra), ncols, 3.0, 3.0)
     cmap = plt.get_cmap("viridis")
@@ -83,8 +82,8 @@ def corridor_learning(curve: pd.DataFrame, per_episode: pd.DataFrame, block: int
 
 
 def corridor_final(final: pd.DataFrame, rule_steps: float | None = None, title: str = ""):
-    """Each run's final-block mean steps as a dot on a log axis (one stuck run does not squash the others), runs with a
-    step-limit episode as open circles, median and quartiles, the rule-based controller dashed."""
+    """Each run's final-block mean steps as a dot on a log axis (a stuck run does not squash the others), the rule
+    dashed."""
     if "steps" not in final.columns:
         raise ValueError(f"final must have a column 'steps'; has {list(final.columns)}")
     fig, ax = plt.subplots(figsize=(7.2, 3.4))

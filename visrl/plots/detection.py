@@ -115,8 +115,7 @@ def example_frames(examples: Sequence[dict]):
 
 
 def rule_learning_curves(learn: pd.DataFrame, block: int, title: str = ""):
-    """The learning study's three panels (colour: rule, line style: noise setting, bands: 95% over runs of block means)
-    of :func:`visrl.chapters.ch05_rgb_yuv.learning_study`'s frame."""
+    """The learning study's panels (colour: rule, line: noise, bands: 95% over runs) of ``ch05_rgb_yuv.learning_study``."""
     need = {"noise", "rule", "run", "episode", "steps", "true_success", "false_visit"}
     if not need <= set(learn.columns):
         raise ValueError(f"learn must have the columns {sorted(need)}; has {list(learn.columns)}")

@@ -85,8 +85,7 @@ def noise_space(f1_diff: pd.DataFrame, title: str):
 
 
 def room_table1(sg: pd.DataFrame, title: str):
-    """Steps to goal per Table 1 cell and hypothesis (log), the cells as groups of rows, the thesis' value as a black
-    tick."""
+    """Steps to goal per Table 1 cell and hypothesis (log), the cells as groups of rows, the thesis as a black tick."""
     gaps = list(dict.fromkeys(sg["gap"]))
     heights = [len(sg[sg.gap == g]) + 0.6 for g in gaps]
     fig, axes = plt.subplots(

@@ -50,8 +50,7 @@ def plot_learning_curves(frame: pd.DataFrame, order: Sequence[str] | None = None
 
 
 def plot_last_episodes_box(frame: pd.DataFrame, n_last: int, order: Sequence[str] | None = None, title: str = ""):
-    """Box plots of each run's last ``n_last`` episodes per condition (log), the mean of run means and its 95% CI as a
-    diamond."""
+    """Box plots of each run's last ``n_last`` episodes per condition (log), the mean of run means as a diamond."""
     last = frame.groupby(["condition", "run"])["episode"].transform("max")
     sub = frame[frame["episode"] > last - n_last]
     order = list(order) if order is not None else list(dict.fromkeys(sub["condition"]))

@@ -18,8 +18,7 @@ ACTION_NAMES = {"primitive": "without option\n(primitive)", "extended": "with op
 
 
 def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
-    """Per task: each run's outlier share in its final block (dots) and their mean with a 95% interval (bar), without vs
-    with the option."""
+    """Per task: each run's outlier share (dots) and their mean with a 95% interval, without vs with the option."""
     tasks = list(dict.fromkeys(per_run["task"]))
     fig, axes = plt.subplots(1, len(tasks), figsize=(3.6 * len(tasks), 3.4), squeeze=False, sharey=True)
     jitter = np.random.default_rng(0)  # fixed jitter: the same figure every time
@@ -46,8 +45,8 @@ def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
 
 
 def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | None = None):
-    """Stacked bars of the share of runs with each greedy action per state, a panel per scheme on the union of their
-    states, the rule-based controller's action a triangle."""
+    """Stacked bars of the runs' greedy actions per state, a panel per scheme, the rule-based controller's as a
+    triangle."""
     labels = list(shares_by_scheme)
     states = sorted(set().union(*(set(t["state"]) for t in shares_by_scheme.values())))
     if max_states is not None:  # keep the states most runs visited (summed over schemes)

@@ -1,8 +1,7 @@
 """Sliders in a live notebook, the default as a static figure elsewhere (:func:`static_widgets`, first match wins):
-outside a Jupyter kernel or without ipywidgets, static; ``VISRL_STATIC_WIDGETS`` set: 0/false/no/off live, else
-static; an automated run (quick mode, ``CI``, ``VISRL_QUICK``, ``PYTEST_CURRENT_TEST``) static; else live. papermill
-and nbval run a kernel with no frontend, where a slider leaves only "Loading widget...": the batch sets
-``VISRL_STATIC_WIDGETS=1``."""
+outside a Jupyter kernel or without ipywidgets, static; ``VISRL_STATIC_WIDGETS`` 0/false/no/off live, else static; an
+automated run (quick mode, ``CI``, ``VISRL_QUICK``, ``PYTEST_CURRENT_TEST``) static; else live. nbval and papermill
+have no frontend, where a slider leaves "Loading widget...": the batch sets ``VISRL_STATIC_WIDGETS=1``."""
 
 from __future__ import annotations
 
@@ -46,8 +45,8 @@ def interactive_or_static(
     *,
     static: bool | None = None,
 ):
-    """A slider ``name`` over ``values`` redrawing ``draw(value)`` live, or ``draw(default)`` alone (``static`` None:
-    :func:`static_widgets` decides)."""
+    """A slider over ``values`` redrawing ``draw(value)`` live, or ``draw(default)`` (``static`` None:
+    :func:`static_widgets`)."""
     if not callable(draw):
         raise ValueError(f"draw must be a callable value -> matplotlib Figure; got {draw!r}")
     if not isinstance(name, str) or not name:
@@ -91,7 +90,7 @@ def blind_map_slider(task="one_goal", headings: Sequence[int] = range(16), defau
 
 
 def policy_slider(world, greedy, seen, episodes: Sequence[int], label: str = ""):
-    """Training episode -> :func:`visrl.plots.policy.greedy_policy_map` with its key (``greedy[k]``, ``seen[k]`` after
+    """Training episode -> :func:`visrl.plots.policy.greedy_policy_map` (``greedy[k]``, ``seen[k]`` after
     ``episodes[k]``)."""
     episodes = [int(e) for e in episodes]
     if len(greedy) != len(episodes) or len(seen) != len(episodes):
