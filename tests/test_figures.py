@@ -191,7 +191,7 @@ def test_policy_map_has_a_key_and_leaves_goals_free():
 # ----------------------------------------------------------------------------- what a reader needs
 def labelled(fig):
     """The figure passes save_figure's check (title, a label on every axis showing tick labels)."""
-    from visrl.core.figure_text import missing_labels
+    from visrl.core.notebook import missing_labels
 
     assert missing_labels(fig) == []
     return fig
@@ -200,8 +200,7 @@ def labelled(fig):
 def test_save_figure_refuses_a_figure_without_labels_and_writes_them_into_the_png(tmp_path):
     from PIL import Image
 
-    from visrl.core.figure_text import AXES_KEY
-    from visrl.core.notebook import save_figure
+    from visrl.core.notebook import AXES_KEY, save_figure
 
     fig, ax = plt.subplots()
     ax.plot([1, 2], [3, 4])
@@ -220,7 +219,7 @@ def test_save_figure_refuses_a_figure_without_labels_and_writes_them_into_the_pn
 
 
 def test_label_check_follows_shared_axes_colourbars_and_hidden_axes():
-    from visrl.core.figure_text import missing_labels
+    from visrl.core.notebook import missing_labels
 
     fig, axes = plt.subplots(1, 3, sharey=True)
     for ax in axes:
@@ -402,7 +401,7 @@ def test_default_colours_come_from_the_palette():
 
 def test_world_size_figure_is_labelled_with_every_size_of_the_full_run():
     """Quick mode draws one world size; the full run's three panels must pass the label check too."""
-    from visrl.core.figure_text import missing_labels
+    from visrl.core.notebook import missing_labels
     from visrl.plots import deviations
 
     rows = [

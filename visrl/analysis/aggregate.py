@@ -12,7 +12,7 @@ import pandas as pd
 from scipy import stats as _st
 
 from visrl.core.seeding import child_seed, make_rng
-from visrl.core.stats import bootstrap_interval
+from visrl.core.stats import bootstrap_interval, finite_values
 
 
 def iqm(values, axis: int = -1) -> np.ndarray:
@@ -50,8 +50,7 @@ def iqm_table(
     by = list(by)
     rows = []
     for key, g, ss in _groups(final, value, by, seed_seq):
-        v = g[value].to_numpy(dtype=float)
-        v = v[np.isfinite(v)]
+        v = finite_values(g[value])
         lo = hi = np.nan
         if v.size >= 2 and np.any(v != v[0]):
             lo, hi = bootstrap_interval((v,), iqm, n_resamples=n_resamples, seed_seq=ss)
@@ -71,8 +70,7 @@ def performance_profiles(
     bootstrap band."""
     by = list(by)
     groups = _groups(final, value, by, seed_seq)
-    all_v = final[value].to_numpy(dtype=float)
-    all_v = all_v[np.isfinite(all_v)]
+    all_v = finite_values(final[value])
     if taus is None:
         if all_v.size == 0:
             raise ValueError(f"final[{value!r}] holds no finite value")
@@ -80,8 +78,7 @@ def performance_profiles(
     taus = np.asarray(taus, dtype=float).ravel()
     out = []
     for key, g, ss in groups:
-        v = g[value].to_numpy(dtype=float)
-        v = v[np.isfinite(v)]
+        v = finite_values(g[value])
         below = (v[:, None] <= taus[None, :]).astype(float)  # (runs, taus)
         frac = below.mean(axis=0)
         lo = hi = np.full(taus.size, np.nan)

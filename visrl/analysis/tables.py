@@ -17,7 +17,7 @@ import pandas as pd
 
 from visrl.analysis.thesis import PUBLISHED_COLUMNS, published
 from visrl.analysis.verdicts import band_verdict, fmt_value
-from visrl.core.stats import mean_ci
+from visrl.core.stats import finite_values, mean_ci
 
 RULES = ("within N%", "same rank order")
 
@@ -65,17 +65,14 @@ def side_by_side(
         sel = measured_runs["task"].astype(str) == str(r["task"])
         for k, v in keys.items():
             sel &= measured_runs[k].astype(str) == v
-        vals = measured_runs.loc[sel, value].to_numpy(dtype=float)
-        vals = vals[np.isfinite(vals)]
-        short = " / ".join(keys.values()) if keys else "-"
+        vals = finite_values(measured_runs.loc[sel, value])
         row = comparison_row(str(r["task"]), str(r["condition"]), measure, float(r["value"]), mean_ci(vals), vals.size)
-        rows.append(row | {"_short": short})
-    for row in rows:
-        row["verdict"] = _verdict(kind, tol, row)
+        rows.append(row | {"_short": " / ".join(keys.values()) if keys else "-", "verdict": _verdict(kind, tol, row)})
     if kind == "rank":
         _rank_verdicts(rows)
-    frame = comparison_frame(rows)
-    return frame, comparison(table_id or f"{where}: {measure}", title or f"{where}, {measure}", rule, rows)
+    return comparison_frame(rows), comparison(
+        table_id or f"{where}: {measure}", title or f"{where}, {measure}", rule, rows
+    )
 
 
 def comparison_row(task: str, condition: str, measure: str, thesis: float, interval, n_runs: int, **extra) -> dict:
