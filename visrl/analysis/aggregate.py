@@ -16,8 +16,8 @@ from visrl.core.stats import bootstrap_interval, finite_values
 
 
 def iqm(values, axis: int = -1) -> np.ndarray:
-    """Interquartile mean along ``axis``, boundary values weighted by their overlap (rliable's ``trim_mean(x, 0.25)``
-    for sizes divisible by 4)."""
+    """Interquartile mean along ``axis``, boundary values weighted by overlap (rliable's ``trim_mean(x, 0.25)`` for n %
+    4 == 0)."""
     x = np.sort(np.asarray(values, dtype=float), axis=axis)
     x = np.moveaxis(x, axis, -1)
     n = x.shape[-1]
@@ -66,8 +66,8 @@ def performance_profiles(
     n_resamples: int = 2000,
     seed_seq: np.random.SeedSequence | None = None,
 ) -> pd.DataFrame:
-    """Per group and ``tau`` (default 50 over all values), the fraction of runs with ``value <= tau`` with a 95%
-    bootstrap band."""
+    """Per group and ``tau`` (default: 50 over all values), the share of runs with ``value <= tau``, with a bootstrap
+    band."""
     by = list(by)
     groups = _groups(final, value, by, seed_seq)
     all_v = finite_values(final[value])

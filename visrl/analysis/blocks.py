@@ -37,8 +37,7 @@ def _check(frame: pd.DataFrame, need: Sequence[str]) -> None:
 def block_means(
     frame: pd.DataFrame, value, block: int, by: Sequence[str] = (), *, complete: bool = False, stat: str = "mean"
 ) -> pd.DataFrame:
-    """Per run (and ``by`` group) the mean (or ``stat="sum"``) of ``value`` over blocks of ``block`` episodes, in order
-    of appearance."""
+    """Per run (and ``by`` group) the mean (or ``stat="sum"``) of ``value`` over blocks of ``block`` episodes."""
     check_int("block", block, min_value=1)
     if stat not in ("mean", "sum"):
         raise ValueError(f"stat must be 'mean' or 'sum'; got {stat!r}")

@@ -117,8 +117,7 @@ def _condition_cols(df: pd.DataFrame) -> list[str]:
 
 
 def final_performance(df: pd.DataFrame, block: int | None = None, metric: str = "steps") -> pd.DataFrame:
-    """Each run's mean ``metric`` over its last ``block`` episodes (default: the greedy last fifth, docs/method.md
-    §6.2)."""
+    """Each run's mean ``metric`` over its last ``block`` episodes (default: the greedy last fifth, method.md §6.2)."""
     cond = _condition_cols(df)
     out = blocks.final_means(df, metric, block=block, by=cond)
     return out.sort_values(cond + ["run"], kind="stable").reset_index(drop=True)[cond + ["run", metric]]

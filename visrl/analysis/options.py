@@ -33,10 +33,8 @@ def blind_map_data(
     spacing: float = 0.1,
     width: int = 800,
     height: int = 600,
-    fov_deg: float = 90.0,
 ):
-    """``(xs, ys, seen)``: the flight area's grid and, per heading, where a ray-cast encoder column shows a marker
-    (masked outside)."""
+    """``(xs, ys, seen)``: the flight area's grid and, per heading, where a ray-cast encoder column sees a marker."""
     task = get_task(task)
     check_range("spacing", spacing, 0.01, 1.0)
     headings = check_headings(np.asarray(headings))
@@ -44,7 +42,7 @@ def blind_map_data(
     ys = np.arange(task.area[:, 2].min(), task.area[:, 3].max() + 1e-9, spacing)
     gx, gy = np.meshgrid(xs, ys)
     ok = in_flight_area(task, gx, gy) & inside_room(task, gx, gy, margin=1e-3)
-    cam = make_camera("raycast", task, width, height, fov_deg)
+    cam = make_camera("raycast", task, width, height)
     thr = Thresholds.scaled(width, height)
     seen = np.zeros((len(headings),) + gx.shape, dtype=bool)
     for k, h in enumerate(headings):
@@ -92,8 +90,7 @@ def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) 
 
 
 def outlier_shares(final: pd.DataFrame, by: Sequence[str] = ("task", "actions"), *, fences: pd.DataFrame):
-    """``(per_run, summary)``: each run's share of final-block episodes over its task's fence, and their mean per ``by``
-    group."""
+    """``(per_run, summary)``: each run's share of final-block episodes over its task's fence, and their mean per group."""
     by = list(by)
     fence = fences.groupby("task")["fence"].first()
     f = final.assign(outlier=final["steps"].to_numpy() > final["task"].map(fence).to_numpy())
@@ -183,8 +180,7 @@ def rule_agreement_per_run(q: np.ndarray, extended: bool, n_goals: int, states: 
 
 
 def option_factor_table(total_steps: pd.DataFrame, bands: dict, thesis: dict, n_boot: int = 4999, seed=0):
-    """The option factor (steps without / with the option) per task, bootstrap interval and band verdict, as
-    ``side_by_side``."""
+    """The option factor (steps without / with the option) per task with its bootstrap interval and band verdict."""
     rows = []
     for task, g in total_steps.groupby("task", sort=False):
         if task not in thesis:

@@ -110,7 +110,7 @@ def fmt_seconds(s) -> str:
 
 
 def md_table(headers, rows, align: str = "", shrink=()) -> str:
-    """A padded markdown table (``align``: "l"/"r" per column), the ``shrink`` columns cut with "…" to fit
+    """A padded markdown table (``align``: "l"/"r" per column), ``shrink`` columns cut with "…" to fit
     :data:`MAX_WIDTH`."""
     rows = [["" if v is None else str(v).replace("|", "\\|").replace("\n", " ") for v in r] for r in [headers, *rows]]
     align = align.ljust(len(headers), "l")
@@ -350,8 +350,7 @@ def glance_table(entries: list[dict]) -> str:
 
 
 def published_from_batch(findings_path: str | os.PathLike) -> str:
-    """:func:`published_before_after` from the findings of ``findings_path``'s batch (or the reference run), with their
-    provenance."""
+    """:func:`published_before_after` of ``findings_path``'s batch (or the reference run), with where each comes from."""
     folder, mine = Path(findings_path).parent, Path(findings_path).name
     if not any(p.name != mine for p in folder.glob("*.findings.json")):
         folder = PROJECT_ROOT / "build" / "notebooks" / "full"

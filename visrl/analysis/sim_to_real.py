@@ -32,7 +32,7 @@ def _per_run(study: pd.DataFrame, block: int) -> pd.DataFrame:
 
 
 def offset_table(study: pd.DataFrame, block: int = 10) -> pd.DataFrame:
-    """Per variant: total and final steps with 95% CIs, their offset from the simulation paired by run, flight hours per
+    """Per variant: total and final steps (95% CIs), their offset from the simulation paired by run, flight hours per
     run."""
     per_run = _per_run(study, block)
     ref = per_run[per_run.variant == "simulation"].set_index("run")

@@ -83,8 +83,7 @@ def by_sign(alpha: float, sign: int, want: int, tie: bool = False) -> Callable[[
 
 
 def positive_mean_ci(values, alpha: float = ALPHA) -> tuple[float, float, float]:
-    """(mean, low, high): the t interval, or a percentile bootstrap for non-negative values whose t interval reaches
-    below 0."""
+    """(mean, low, high): the t interval, or a bootstrap for non-negative values whose t interval reaches below 0."""
     v = finite_values(values)
     m, lo, hi = mean_ci(v, 1 - alpha)
     if v.size >= 2 and v.min() >= 0 and lo < 0 and v.std() > 0:

@@ -40,8 +40,7 @@ def _writable(folder: Path) -> bool:
 
 
 def cache_folder() -> Path:
-    """``visrl/__pycache__/numba-<hash>`` (``~/.cache/visrl/`` if read-only, ``$NUMBA_CACHE_DIR/visrl-<hash>`` when
-    set)."""
+    """``visrl/__pycache__/numba-<hash>`` (``~/.cache/visrl/`` if read-only; ``$NUMBA_CACHE_DIR/visrl-<hash>`` if set)."""
     key = source_fingerprint()[:16]
     user = os.environ.get("NUMBA_CACHE_DIR")
     if user:
@@ -51,8 +50,7 @@ def cache_folder() -> Path:
 
 
 def use_source_keyed_cache() -> Path:
-    """Point numba's cache at :func:`cache_folder` (``visrl/__init__`` calls it first) and remove other source
-    versions'."""
+    """Point numba's cache at :func:`cache_folder` (``visrl/__init__`` calls it first); remove other sources' folders."""
     folder = cache_folder()
     config.CACHE_DIR = str(folder)
     prefix = folder.name.rsplit("-", 1)[0] + "-"

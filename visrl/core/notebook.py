@@ -111,8 +111,7 @@ def figures_folder(figures_dir: str | os.PathLike | None = None) -> Path:
 
 
 def save_figure(fig, name: str, figures_dir: str | os.PathLike | None = None, *, dpi: int = 120) -> Path:
-    """Save ``fig`` as ``<figures_dir>/<name>.png`` atomically, with its labels as PNG text; refused without title or
-    labels."""
+    """Save ``fig`` as ``<figures_dir>/<name>.png`` atomically, labels as PNG text; refused without title or labels."""
     check_labels(fig, name)  # refused in every mode: a figure a referee would send back
     path = figures_folder(figures_dir) / f"{name}.png"
     with atomic_path(path) as tmp:

@@ -124,7 +124,7 @@ class NotebookParams:
 
     @classmethod
     def resolve(cls, namespace: MutableMapping[str, Any]):
-        """Read every field from the parameters cell, fill the defaults, check each value and write them back into
+        """Read every field from the parameters cell, fill the defaults, check each value, write them back to
         ``namespace``."""
         missing = [f.name for f in fields(cls) if f.name not in namespace]
         if missing:

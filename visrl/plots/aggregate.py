@@ -13,8 +13,7 @@ def performance_profile_plot(
     order=None,
     styles: dict | None = None,
 ):
-    """Step curves of :func:`visrl.analysis.aggregate.performance_profiles` per group with their bands (``styles``:
-    keywords)."""
+    """Step curves of :func:`visrl.analysis.aggregate.performance_profiles` with their bands (``styles``: keywords)."""
     groups = list(order) if order is not None else list(dict.fromkeys(profiles[by]))
     for name in groups:
         g = profiles[profiles[by] == name].sort_values("tau")

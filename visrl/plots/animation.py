@@ -44,8 +44,7 @@ def _frame_indices(n: int, max_frames: int | None) -> np.ndarray:
 def select_episode(
     trajectories: pd.DataFrame, condition: int | None = None, run: int | None = None, episode: int | None = None
 ) -> pd.DataFrame:
-    """The rows of one recorded episode by step (``condition``/``run`` None when only one is held; ``episode`` None: the
-    last)."""
+    """The rows of one recorded episode by step (``condition``, ``run``: None if only one; ``episode`` None: the last)."""
     need = {"condition", "run", "episode", "step", "x", "y", "heading", "action", "state"}
     if not isinstance(trajectories, pd.DataFrame) or not need <= set(trajectories.columns):
         raise ValueError(

@@ -82,8 +82,7 @@ def corridor_learning(curve: pd.DataFrame, per_episode: pd.DataFrame, block: int
 
 
 def corridor_final(final: pd.DataFrame, rule_steps: float | None = None, title: str = ""):
-    """Each run's final-block mean steps as a dot on a log axis (a stuck run does not squash the others), the rule
-    dashed."""
+    """Each run's final-block mean steps as a dot on a log axis (a stuck run squashes no other), the rule dashed."""
     if "steps" not in final.columns:
         raise ValueError(f"final must have a column 'steps'; has {list(final.columns)}")
     fig, ax = plt.subplots(figsize=(7.2, 3.4))

@@ -38,8 +38,7 @@ def plot_learning_curves(frame: pd.DataFrame, blocks: dict, metrics=("steps", "s
 
 
 def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, title: str = ""):
-    """Box plots of each run's final-block mean steps, the rule-based controller a diamond, one y scale (log beyond
-    20x)."""
+    """Box plots of each run's final-block mean steps, the rule-based controller a diamond, one y scale (log over 20x)."""
     tasks = list(dict.fromkeys(final["task"]))
     vals = final["steps"].to_numpy(dtype=float)
     log = vals.size > 0 and vals.min() > 0 and vals.max() / vals.min() > 20  # log only when the spread needs it

@@ -45,8 +45,7 @@ def outlier_share_plot(per_run: pd.DataFrame, summary: pd.DataFrame):
 
 
 def greedy_action_bars(shares_by_scheme: dict, n_goals: int, max_states: int | None = None):
-    """Stacked bars of the runs' greedy actions per state, a panel per scheme, the rule-based controller's as a
-    triangle."""
+    """Stacked bars of the runs' greedy actions per state, a panel per scheme, the rule-based controller's a triangle."""
     labels = list(shares_by_scheme)
     states = sorted(set().union(*(set(t["state"]) for t in shares_by_scheme.values())))
     if max_states is not None:  # keep the states most runs visited (summed over schemes)

@@ -49,17 +49,10 @@ def what_the_drone_sees(task: Task | str, width: int = 800, height: int = 600):
         cam.close()
 
 
-def blind_map(
-    task: Task | str = "one_goal",
-    headings: Sequence[int] = (0, 2, 4, 6, 8, 10, 12, 14),
-    spacing: float = 0.1,
-    width: int = 800,
-    height: int = 600,
-    ncols: int = 4,
-):
-    """Where the drone sees nothing (dark) per heading (:func:`visrl.analysis.options.blind_map_data`)."""
+def blind_map(task: Task | str = "one_goal", headings: Sequence[int] = (0, 2, 4, 6, 8, 10, 12, 14), ncols=4, **grid):
+    """Where the drone sees nothing (dark) per heading; ``grid``: spacing, width, height of ``blind_map_data``."""
     task = get_task(task)
-    xs, ys, seen = blind_map_data(task, headings, spacing, width, height)
+    xs, ys, seen = blind_map_data(task, headings, **grid)
     headings = list(headings)
     fig, axes = panel_grid(len(headings), min(ncols, len(headings)), 2.9, 3.0, sharex=True, sharey=True)
     cmap = plt.get_cmap("gray").with_extremes(bad="#d9c9a8")  # beige: outside the flight area

@@ -45,8 +45,7 @@ def interactive_or_static(
     *,
     static: bool | None = None,
 ):
-    """A slider over ``values`` redrawing ``draw(value)`` live, or ``draw(default)`` (``static`` None:
-    :func:`static_widgets`)."""
+    """A slider over ``values`` redrawing ``draw(value)`` live, or ``draw(default)`` (``static`` None: the rule above)."""
     if not callable(draw):
         raise ValueError(f"draw must be a callable value -> matplotlib Figure; got {draw!r}")
     if not isinstance(name, str) or not name:
@@ -90,8 +89,7 @@ def blind_map_slider(task="one_goal", headings: Sequence[int] = range(16), defau
 
 
 def policy_slider(world, greedy, seen, episodes: Sequence[int], label: str = ""):
-    """Training episode -> :func:`visrl.plots.policy.greedy_policy_map` (``greedy[k]``, ``seen[k]`` after
-    ``episodes[k]``)."""
+    """Training episode -> :func:`visrl.plots.policy.greedy_policy_map` (``greedy[k]``, ``seen[k]``: ``episodes[k]``)."""
     episodes = [int(e) for e in episodes]
     if len(greedy) != len(episodes) or len(seen) != len(episodes):
         raise ValueError(
