@@ -338,10 +338,7 @@ class RankOrder:
         sep = " > " if self.descending else " < "
         pairs = {
             f"{g1}{sep}{g2}": Difference(
-                self.groups[g1],
-                self.groups[g2],
-                "greater" if self.descending else "less",
-                labels=(g1, g2),
+                self.groups[g1], self.groups[g2], "greater" if self.descending else "less", labels=(g1, g2)
             )
             for g1, g2 in itertools.pairwise(order)
         }

@@ -64,11 +64,7 @@ def select_episode(
 
 
 def episode_frames(
-    episode: pd.DataFrame,
-    task: Task | str,
-    *,
-    camera=None,
-    max_frames: int | None = None,
+    episode: pd.DataFrame, task: Task | str, *, camera=None, max_frames: int | None = None
 ) -> list[np.ndarray]:
     """Frames of one simulated episode (rows of :func:`select_episode`), rendered with ``camera`` (else one of
     :data:`visrl.room.frames.DEFAULT_SIZE`); ``max_frames`` renders that many steps evenly spread (the trail still

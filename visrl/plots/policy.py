@@ -95,12 +95,7 @@ def policy_key(world: GridWorld) -> list:
 
 
 def policy_snapshots(
-    world: GridWorld,
-    snapshots: np.ndarray,
-    seen: np.ndarray,
-    episodes: Sequence[int],
-    pick: Sequence[int],
-    label: str,
+    world: GridWorld, snapshots: np.ndarray, seen: np.ndarray, episodes: Sequence[int], pick: Sequence[int], label: str
 ):
     """A row of :func:`greedy_policy_map` panels of one run at the ``pick`` snapshots, the key below."""
     fig, axes = plt.subplots(1, len(pick), figsize=(2.7 * len(pick), 3.5), squeeze=False)

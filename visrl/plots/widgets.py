@@ -37,14 +37,7 @@ def static_widgets() -> bool:
     return current_quick() or any(env_flag(v) for v in ("CI", "VISRL_QUICK", "PYTEST_CURRENT_TEST"))
 
 
-def interactive_or_static(
-    draw: Callable,
-    name: str,
-    values: Sequence,
-    default,
-    *,
-    static: bool | None = None,
-):
+def interactive_or_static(draw: Callable, name: str, values: Sequence, default, *, static: bool | None = None):
     """A slider over ``values`` redrawing ``draw(value)`` live, or ``draw(default)`` (``static`` None: the rule above)."""
     if not callable(draw):
         raise ValueError(f"draw must be a callable value -> matplotlib Figure; got {draw!r}")
