@@ -45,10 +45,10 @@ def installed_versions(names) -> dict[str, str | None]:
     return out
 
 
-def git_state(root: Path = ROOT) -> dict:
+def git_state() -> dict:
 
     def git(*args):
-        return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=30, check=True).stdout
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=30, check=True).stdout
 
     try:
         commit = git("rev-parse", "HEAD").strip()

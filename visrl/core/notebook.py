@@ -48,10 +48,10 @@ def use_page_width() -> None:
     pd.set_option("display.max_rows", 200)  # pandas' default of 60 hides the middle rows of longer tables
 
 
-def print_rules(rules: pd.DataFrame, width: int = PRINT_WIDTH) -> None:
+def print_rules(rules: pd.DataFrame) -> None:
     """Print a notebook's declared rules as wrapped bullet lines (a table of them would be too wide)."""
     for r in rules.itertuples(index=False):
-        print(textwrap.fill(f"- {r[0]}: {r[1]}", width=width, subsequent_indent="    "))
+        print(textwrap.fill(f"- {r[0]}: {r[1]}", width=PRINT_WIDTH, subsequent_indent="    "))
 
 
 def say(*parts) -> None:

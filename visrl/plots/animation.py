@@ -81,7 +81,6 @@ def episode_frames(
     theta = h * (2 * np.pi / N_HEADINGS)
     decoded = state_from_index(ep["state"].to_numpy(np.int64))
     states, hit = [state_string(s) for s in decoded], decoded[:, 5] == 1
-
     actions, numbers = ep["action"].to_numpy(np.int64), ep["step"].to_numpy(np.int64)
 
     def step(i):
@@ -111,15 +110,8 @@ def _room_frames(task, camera, n_steps, max_frames, step) -> list[np.ndarray]:
             cam.close()
 
 
-def flight_frames(
-    path: str | os.PathLike,
-    episode: int | None = None,
-    *,
-    task: Task | str = "one_goal",
-    camera=None,
-    max_frames: int | None = None,
-) -> list[np.ndarray]:
-    """Frames replaying one episode of a flight log in room ``task`` (``episode=None``: the last)."""
+def flight_frames(path: str | os.PathLike, episode: int | None = None, *, camera=None) -> list[np.ndarray]:
+    """Frames replaying one episode of a flight log (``episode=None``: the last) in the room of the committed flights."""
     log = read_log(path)
     steps = log.steps()
     episodes = sorted(steps["episode"].unique().tolist())
@@ -149,7 +141,7 @@ def flight_frames(
         hit = s is not None and s.endswith(";1")
         return x, y, yaw, dict(state=s, trail=trail, action=int(actions[i]), step=int(step_numbers[i]), hit=hit)
 
-    return _room_frames(get_task(task), camera, len(times), max_frames, step)
+    return _room_frames(get_task("one_goal"), camera, len(times), None, step)
 
 
 def _as_frames(frames: Iterable[np.ndarray]) -> list[np.ndarray]:

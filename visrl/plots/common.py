@@ -84,8 +84,8 @@ def colour(role: str, key: str) -> str:
     return ROLES[role][key]
 
 
-def colour_or(role: str, key: str, default: str = NEUTRAL) -> str:
-    return ROLES.get(role, {}).get(key, default)
+def colour_or(role: str, key: str) -> str:
+    return ROLES.get(role, {}).get(key, NEUTRAL)
 
 
 def condition_style(start: str, actions: str) -> dict:
