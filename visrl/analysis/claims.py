@@ -150,9 +150,8 @@ def wrapped_table(headers: list[str], rows: list[list[str]], widths: list[int]) 
 
 @dataclass
 class Findings:
-    """The judged items of one notebook (final verdicts: Holm over every p-value of the notebook, all
-    kinds), its side-by-side tables, figures and result hashes. :meth:`finalize` asserts the claims
-    judged with ``robust=True`` only where the notebook declared ``power`` >= :data:`POWER_REQUIRED`."""
+    """One notebook's judged items (final verdicts: Holm over all its p-values), tables, figures and result hashes;
+    :meth:`finalize` asserts ``robust=True`` claims only at a declared ``power`` >= :data:`POWER_REQUIRED`."""
 
     notebook: str
     seed: int | None = None

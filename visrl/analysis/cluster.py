@@ -81,9 +81,8 @@ def map_chunks(
     unit: str = "runs",
     steps_of: Callable | None = None,
 ) -> list:
-    """``[fn(*args) for args in chunks]`` (``fn(**args)`` for a dict) in chunk order, in-process or on ``client``, with
-    a progress bar of ``units`` and agent-steps/s from ``steps_of``. On a client a chunk whose worker died is retried
-    (``RETRIES``); a chunk that still fails cancels the others and raises."""
+    """``fn(*args)`` (``fn(**args)`` for a dict) per chunk, in order, in-process or on ``client`` (a dead worker's chunk
+    retried ``RETRIES`` times; a chunk that still fails cancels the rest and raises), with a progress bar."""
     units = list(units) if units is not None else [1] * len(chunks)
     calls = [((), args) if isinstance(args, dict) else (tuple(args), {}) for args in chunks]  # (args, kwargs)
     t0 = time.perf_counter()

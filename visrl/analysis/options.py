@@ -62,8 +62,8 @@ def blind_fraction_table(
 
 
 def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) -> pd.DataFrame:
-    """Outlier counts of the final-block episodes per ``by`` group, over Tukey's upper fence (Q3 + 1.5 IQR) of the
-    task's pooled final-block episodes, so both action sets are judged by one yardstick."""
+    """Outlier counts of the final-block episodes per group over Tukey's fence (Q3 + 1.5 IQR) of the task's pooled
+    episodes."""
     steps = final.groupby("task", sort=False)["steps"]
     q1, q3 = (steps.transform(lambda x, p=p: np.percentile(x, p)) for p in (25, 75))
     f = final.assign(fence=q3 + 1.5 * (q3 - q1), limit=~final["success"].astype(bool))
@@ -98,8 +98,8 @@ def outlier_shares(final: pd.DataFrame, by: Sequence[str] = ("task", "actions"),
 
 
 def greedy_actions(q: np.ndarray, extended: bool) -> np.ndarray:
-    """Greedy action per run and state of ``q`` (runs, states, actions), ties to the lowest index as in the learner; -1
-    where never visited (every visit makes an available action's value non-zero)."""
+    """Greedy action per run and state of ``q`` (runs, states, actions), ties to the lowest index; -1 where never
+    visited."""
     q = np.asarray(q, dtype=float)
     if q.ndim != 3:
         raise ValueError(f"q must have shape (n_runs, n_states, n_actions); got {q.shape}")
@@ -128,8 +128,7 @@ def greedy_action_shares(q: np.ndarray, extended: bool) -> pd.DataFrame:
 
 
 def consistency_table(shares: pd.DataFrame, n_goals: int, min_seen_share: float = 0.5) -> dict:
-    """Over the states at least ``min_seen_share`` of the runs visited: the mean share choosing the state's modal action
-    and the rule-based controller's (a right turn counts as its option)."""
+    """Over the states most runs visited: the mean share choosing the modal action, and the rule-based controller's."""
     check_range("min_seen_share", min_seen_share, 0.0, 1.0)
     seen = 1.0 - shares["unseen"].to_numpy()
     keep = shares[seen >= min_seen_share - 1e-12]
@@ -160,8 +159,8 @@ def sensitivity_table(per_run: pd.DataFrame, param: str, metric: str) -> pd.Data
 
 
 def rule_agreement_per_run(q: np.ndarray, extended: bool, n_goals: int, states: Sequence[int]) -> np.ndarray:
-    """Per run, the share of the visited ``states`` whose greedy action is the rule-based controller's (a right turn
-    counts as its option); NaN for a run that visited none."""
+    """Per run, the share of the visited ``states`` whose greedy action is the rule-based controller's (NaN: none
+    visited)."""
     g = greedy_actions(q, extended)
     states = np.asarray(list(states), dtype=np.int64)
     if states.size == 0:

@@ -42,9 +42,9 @@ def side_by_side(
     title: str | None = None,
     thesis: pd.DataFrame | None = None,
 ) -> tuple[pd.DataFrame, dict]:
-    """The thesis' values of ``where`` / ``measure`` beside visrl's, a verdict per row. ``measured_runs``: one row per
-    run with ``task``, the published rows' condition columns and ``measure`` (else ``"value"``). Returns ``(frame,
-    table)``: the display frame and the dict for ``Findings.compare``."""
+    """The thesis' values of ``where`` / ``measure`` beside visrl's with a verdict per row: ``(frame, table)`` to show
+    and for ``Findings.compare``. ``measured_runs``: one row per run with ``task``, the rows' condition columns and
+    ``measure`` (else ``"value"``)."""
     kind, tol = parse_rule(rule)
     if not isinstance(measured_runs, pd.DataFrame):
         raise ValueError(f"measured_runs must be a DataFrame with one row per run; got {type(measured_runs).__name__}")

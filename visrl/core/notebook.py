@@ -91,9 +91,8 @@ def current_quick() -> bool:
 
 
 def resolve_outputs(notebook: str, quick: bool, figures_dir=None, findings_path=None) -> tuple[str, str]:
-    """The run's figures folder and findings path: as given (by the batch), else under
-    ``build/notebooks/interactive/<notebook>-<mode>/`` (never ``figures/``: only the batch's reference run publishes
-    there)."""
+    """The run's figures folder and findings path: as given (the batch), else
+    ``build/notebooks/interactive/<notebook>-<mode>/``."""
     folder = INTERACTIVE_DIR / f"{notebook}-{'quick' if quick else 'full'}"
     figures = Path(figures_dir) if figures_dir is not None else folder / "figures"
     findings = Path(findings_path) if findings_path is not None else folder / f"{notebook}.findings.json"
@@ -144,8 +143,8 @@ def title_of(fig) -> str:
 
 
 def missing_labels(fig) -> list[str]:
-    """What a reader would miss: "title", and "axes k: x label" for every axis showing tick labels without a label of
-    its own, of a panel sharing it or of the figure."""
+    """What a reader would miss: the title, and the label of each axis showing ticks unlabelled by itself, a sharing
+    panel or the figure."""
     fig.draw_without_rendering()  # tick labels (and which shared panels hide theirs) exist only once drawn; no pixels
     missing = [] if title_of(fig) else ["title"]
     sup = {w: getattr(fig, f"_sup{w}label", None) for w in "xy"}

@@ -24,8 +24,8 @@ def run_seed_sequences(seed: int, n_runs: int, condition: int = 0) -> list[np.ra
 
 
 def child_seed(ss: np.random.SeedSequence, *key: int) -> np.random.SeedSequence:
-    """The child of ``ss`` with spawn key ``ss.spawn_key + key``, derived from its entropy (``spawn`` would advance the
-    parent's counter): calling it twice gives the same child."""
+    """The child of ``ss`` with spawn key ``ss.spawn_key + key`` from its entropy (``spawn`` advances a counter): the
+    same each call."""
     return np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + key, pool_size=ss.pool_size)
 
 

@@ -117,8 +117,8 @@ def runs_needed_for_effect(
 
 
 def power_two_sample(effect: float, sd: float, n: int, alpha: float = 0.05, paired: bool = False) -> float:
-    """Power of a two-sided test at ``alpha`` to detect ``effect`` with ``n`` runs per group (the inverse of
-    :func:`runs_needed_for_effect`), declared next to a powered assert."""
+    """Power of a two-sided test at ``alpha`` to detect ``effect`` with ``n`` runs per group
+    (:func:`runs_needed_for_effect` inverted)."""
     check_int("n", n, min_value=1)
     check_range("alpha", alpha, 0.0, 1.0, lo_open=True, hi_open=True)
     if not (np.isfinite(effect) and np.isfinite(sd)) or sd < 0:

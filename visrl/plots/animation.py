@@ -158,8 +158,8 @@ def _as_frames(frames: Iterable[np.ndarray]) -> list[np.ndarray]:
 
 
 def gif_bytes(frames: Iterable[np.ndarray], max_bytes: int = MAX_GIF_BYTES) -> bytes:
-    """A looping GIF of ``frames`` of at most ``max_bytes``: every other frame dropped (each shown twice as long) while
-    over :data:`MIN_FRAMES` remain, then scaled down."""
+    """A looping GIF of at most ``max_bytes``: every other frame dropped while over :data:`MIN_FRAMES` remain, then
+    scaled down."""
     import imageio.v3 as iio  # deferred: imageio is only needed to write animations
 
     frames = _as_frames(frames)

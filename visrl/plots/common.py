@@ -94,8 +94,7 @@ def condition_style(start: str, actions: str) -> dict:
 
 
 def readable_log_axis(ax, which: str = "y") -> None:
-    """Plain-number ticks on a log axis ("15, 20, 25", not "2 x 10^1"): round numbers within a decade, else 1, 2 and 5
-    of every decade. Call it after drawing (it reads the limits)."""
+    """Plain-number ticks on a log axis (round numbers within a decade, else 1, 2, 5 per decade); call it after drawing."""
     axis = ax.yaxis if which == "y" else ax.xaxis
     lo, hi = ax.get_ylim() if which == "y" else ax.get_xlim()
     if hi / max(lo, 1e-300) < 10:

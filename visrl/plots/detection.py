@@ -37,8 +37,8 @@ def frame_grid(shown: Sequence[tuple[str, np.ndarray]], title: str = "", ncols: 
 
 
 def prf_curves(summary: pd.DataFrame, components: Sequence[str], ncols: int = 4, title: str = ""):
-    """One panel per camera component (x: its strength) of the summary pooled over poses: the red marker's F1 with its
-    95% band thick, precision and recall thin, a colour per rule."""
+    """A panel per camera component (x: its strength): the red marker's F1 with its 95% band, precision and recall, per
+    rule."""
     fig, axes = panel_grid(len(components), ncols, 3.4, 2.9, pad=0.8, sharex=True, sharey=True)
     for ax, comp in zip(axes, components):
         sub = summary[(summary.component == comp) & (summary.group == "all")]

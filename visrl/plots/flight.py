@@ -71,9 +71,8 @@ def room_trajectories(traj: pd.DataFrame, episodes: Sequence[int], title: str = 
 
 
 def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None, title: str = ""):
-    """Left: steps of the validation flights per checkpoint (emulated, simulated, committed logs); right: emulated minus
-    simulated with 95% CI, paired by Q-table and flight. Medians are thick lines in their box's colour, so a box of
-    identical flights still shows."""
+    """Left: steps of the validation flights per checkpoint; right: emulated minus simulated (95% CI, paired by Q-table
+    and flight). Medians are thick lines in their box's colour, so a box of identical flights still shows."""
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.0), gridspec_kw={"width_ratios": [2, 1]})
     cps = sorted(study["checkpoint"].unique())
     wheres = ["simulated", "emulated", "training"]

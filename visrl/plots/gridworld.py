@@ -95,8 +95,8 @@ def plot_policy_change(change: pd.DataFrame, title: str = ""):
 
 
 def plot_sensitivity_curves(perf: pd.DataFrame, title: str):
-    """Performance against each swept parameter (others 0.5), a panel each: mean over runs with capped 95% error bars
-    (an interval narrower than the marker still shows)."""
+    """Performance against each swept parameter (others 0.5), mean over runs with capped 95% bars (visible under the
+    marker)."""
     params = list(dict.fromkeys(perf["param"]))
     fig, axes = plt.subplots(1, len(params), figsize=(4.4 * len(params), 3.7), squeeze=False, sharey=True)
     widest = 0.0  # the largest interval half-width relative to its mean
