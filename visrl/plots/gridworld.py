@@ -108,9 +108,8 @@ def plot_sensitivity_curves(perf: pd.DataFrame, title: str):
             g = g.sort_values("x")
             style = dict(marker="o", ms=4, capsize=4, label=str(name), color=condition_colour(name, k))
             errorbars(ax, g["x"], g["mean"], g["lo"], g["hi"], **style)
-        ax.set_xlabel(prm + (" (probability of the greedy action)" if prm == "epsilon" else ""))
+        ax.set(xlabel=prm + (" (probability of the greedy action)" if prm == "epsilon" else ""), yscale="log")
         ax.set_title(f"{prm} swept, the other two at 0.5", fontsize=9)
-        ax.set_yscale("log")
         ax.grid(alpha=0.3)
     axes[0, 0].set_ylabel("mean steps per episode (log)")
     readable_log_axis(axes[0, 0])  # the panels share it

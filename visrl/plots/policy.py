@@ -28,16 +28,13 @@ OBJECT_COLOUR = OKABE_ITO["yellow"]
 def draw_cells(ax, world: GridWorld, font: float = 7.0) -> None:
     """The world's cells on ``ax`` (row 1 at the top): grid, goals coloured and labelled, objects, start outlined."""
     n = world.size
-    ax.set_xlim(0.5, n + 0.5)
-    ax.set_ylim(n + 0.5, 0.5)  # row 1 at the top
-    ax.set_aspect("equal")
+    ax.set(xlim=(0.5, n + 0.5), ylim=(n + 0.5, 0.5), aspect="equal")  # row 1 at the top
     ax.set_xticks(np.arange(0.5, n + 1), minor=True)
     ax.set_yticks(np.arange(0.5, n + 1), minor=True)
     ax.grid(which="minor", color="0.88", lw=0.5)
     ax.tick_params(which="minor", length=0)
     step = max(1, n // 9)
-    ax.set_xticks(range(1, n + 1, step))
-    ax.set_yticks(range(1, n + 1, step))
+    ax.set(xticks=range(1, n + 1, step), yticks=range(1, n + 1, step))
     ax.set_xlabel("column (cells)", fontsize=8)
     ax.set_ylabel("row (cells)", fontsize=8)
     p = world.params
