@@ -1,11 +1,7 @@
-"""Aggregate reporting of final performance over runs (Agarwal et al., 2021, "Deep Reinforcement
-Learning at the Edge of the Statistical Precipice"): interquartile means with bootstrap intervals
-over runs, and performance profiles with bootstrap bands. The input has one value per (condition,
-run).
-
-Built on ``scipy.stats.bootstrap``: rliable 1.2 installs with this numpy but fails on import (its
-dependency arch does not import under pandas 3).
-"""
+"""Final performance over runs as Agarwal et al. (2021, "Deep Reinforcement Learning at the Edge of the Statistical
+Precipice") report it: interquartile means and performance profiles with bootstrap intervals over runs. On
+``scipy.stats.bootstrap``: rliable 1.2 installs with this numpy but fails on import (its dependency arch does not
+import under pandas 3)."""
 
 from __future__ import annotations
 
@@ -16,13 +12,12 @@ import pandas as pd
 from scipy import stats as _st
 
 from visrl.core.seeding import child_seed, make_rng
-from visrl.core.stats import bootstrap_interval
+from visrl.core.stats import bootstrap_interval, finite_values
 
 
 def iqm(values, axis: int = -1) -> np.ndarray:
-    """Interquartile mean along ``axis``: the mean of the values between the 25th and 75th
-    percentiles, the boundary values counted with their fractional weight (rliable's definition
-    uses ``scipy.stats.trim_mean(x, 0.25)``, identical when the size is divisible by 4)."""
+    """Interquartile mean along ``axis``, boundary values weighted by overlap (rliable's ``trim_mean(x, 0.25)`` for n %
+    4 == 0)."""
     x = np.sort(np.asarray(values, dtype=float), axis=axis)
     x = np.moveaxis(x, axis, -1)
     n = x.shape[-1]
@@ -35,8 +30,7 @@ def iqm(values, axis: int = -1) -> np.ndarray:
 
 
 def _groups(final: pd.DataFrame, value: str, by: list, seed_seq):
-    """Per ``by`` group: its key, its rows and a resampling stream of its own spawned from
-    ``seed_seq``, so adding a group does not move the others'."""
+    """Per ``by`` group: its key, its rows and its own resampling stream (adding a group does not move the others')."""
     missing = [c for c in by + [value] if c not in final.columns]
     if missing:
         raise ValueError(f"final must have the columns {missing} (one row per run, e.g. from final_performance)")
@@ -56,8 +50,7 @@ def iqm_table(
     by = list(by)
     rows = []
     for key, g, ss in _groups(final, value, by, seed_seq):
-        v = g[value].to_numpy(dtype=float)
-        v = v[np.isfinite(v)]
+        v = finite_values(g[value])
         lo = hi = np.nan
         if v.size >= 2 and np.any(v != v[0]):
             lo, hi = bootstrap_interval((v,), iqm, n_resamples=n_resamples, seed_seq=ss)
@@ -73,13 +66,11 @@ def performance_profiles(
     n_resamples: int = 2000,
     seed_seq: np.random.SeedSequence | None = None,
 ) -> pd.DataFrame:
-    """Performance profiles for a lower-is-better score: per ``by`` group and threshold ``tau``
-    (default 50 points spanning all values), the fraction of runs with ``value <= tau``, with a
-    95% percentile bootstrap band over runs (the run indicators resampled for all taus at once)."""
+    """Per group and ``tau`` (default: 50 over all values), the share of runs with ``value <= tau``, with a bootstrap
+    band."""
     by = list(by)
     groups = _groups(final, value, by, seed_seq)
-    all_v = final[value].to_numpy(dtype=float)
-    all_v = all_v[np.isfinite(all_v)]
+    all_v = finite_values(final[value])
     if taus is None:
         if all_v.size == 0:
             raise ValueError(f"final[{value!r}] holds no finite value")
@@ -87,8 +78,7 @@ def performance_profiles(
     taus = np.asarray(taus, dtype=float).ravel()
     out = []
     for key, g, ss in groups:
-        v = g[value].to_numpy(dtype=float)
-        v = v[np.isfinite(v)]
+        v = finite_values(g[value])
         below = (v[:, None] <= taus[None, :]).astype(float)  # (runs, taus)
         frac = below.mean(axis=0)
         lo = hi = np.full(taus.size, np.nan)

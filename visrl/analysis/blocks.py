@@ -1,24 +1,12 @@
-"""Block means and final blocks: the one place where episodes are grouped into blocks.
+"""Block means and final blocks, defined once for any per-episode frame with ``run``, ``episode`` (from 0 within each
+run) and value columns.
 
-Every notebook summarises a learning curve by block means and a trained agent by its final
-block. Both are defined here, once, for any tidy per-episode frame with a ``run`` column, an
-``episode`` column numbered from 0 within each run, and value columns (``steps``, ...).
-
-Conventions
------------
-- **Block** ``b`` (0-based) of size ``block`` holds episodes ``b * block`` to
-  ``(b + 1) * block - 1``; a last partial block is kept unless ``complete=True``.
-- **Label**: the column ``episode`` of a block is the number of episodes completed at its
-  end, i.e. its last episode counted from 1 (``(b + 1) * block`` for a full block, fewer for a
-  last partial block). Curves are drawn at that x.
-- **Block mean**: per run, the mean of the value over the block's episodes; curves then
-  average the runs' block means ("grouped run means", thesis ch. 2) and take a 95% t
-  interval over runs (:func:`visrl.core.stats.mean_ci`): runs are the independent units.
-- **Final block**: per condition (the ``by`` columns), the last ``block`` episodes, or by
-  default the last fifth of the condition's episodes, ``n // 5`` and at least 1 (the fully
-  greedy block of the thesis' schedules: the last 60 of 300 episodes with one goal, the last
-  100 of 500 with two). ``n`` is the condition's largest episode number + 1.
-"""
+Block ``b`` of size ``block`` holds episodes ``b * block`` to ``(b + 1) * block - 1`` (a last partial block kept
+unless ``complete=True``) and is labelled (column ``episode``, the curves' x) by the episodes completed at its end.
+Curves average the runs' block means ("grouped run means", thesis ch. 2) with a 95% t interval over runs, the
+independent units. The **final block** of a condition (the ``by`` columns) is its last ``block`` episodes, by default
+the last fifth, ``n // 5`` and at least 1 (the fully greedy block of the thesis' schedules: the last 60 of 300
+episodes with one goal, 100 of 500 with two)."""
 
 from __future__ import annotations
 
@@ -49,9 +37,7 @@ def _check(frame: pd.DataFrame, need: Sequence[str]) -> None:
 def block_means(
     frame: pd.DataFrame, value, block: int, by: Sequence[str] = (), *, complete: bool = False, stat: str = "mean"
 ) -> pd.DataFrame:
-    """Per run (and ``by`` group), the mean (``stat="sum"``: the sum) of ``value`` (a column or a list)
-    over blocks of ``block`` episodes; ``complete`` drops a last partial block. Groups keep their order
-    of first appearance."""
+    """Per run (and ``by`` group) the mean (or ``stat="sum"``) of ``value`` over blocks of ``block`` episodes."""
     check_int("block", block, min_value=1)
     if stat not in ("mean", "sum"):
         raise ValueError(f"stat must be 'mean' or 'sum'; got {stat!r}")
@@ -74,8 +60,7 @@ def block_means(
 
 
 def block_curves(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] = ()) -> pd.DataFrame:
-    """The thesis' grouped run means of ``value`` (each run's block means, averaged over runs) with a
-    95% interval over runs."""
+    """The thesis' grouped run means of ``value`` with a 95% interval over runs."""
     bm = block_means(frame, value, block, by)
     return summarize_runs(bm, value, list(by) + ["block", "episode"])
 
@@ -92,8 +77,7 @@ def _final_sizes(n_episodes: np.ndarray, block: int | None) -> np.ndarray:
 
 
 def final_block(frame: pd.DataFrame, block: int | None = None, by: Sequence[str] = ()) -> pd.DataFrame:
-    """The rows of each ``by`` group's final block (see the module docstring), in frame order;
-    ``by=["run"]`` takes each run's own last episodes."""
+    """The rows of each ``by`` group's final block, in frame order (``by=["run"]``: each run's own)."""
     by = list(by)
     _check(frame, by + ["episode"])
     ep = frame["episode"].to_numpy()

@@ -1,11 +1,8 @@
 """Runs beyond one machine: "train these runs" mapped over a Dask client.
 
-A sweep cuts its runs into chunks of ``run_ids``. Run ``i`` of a condition draws from its own seed
-streams whatever is trained beside it, so the gathered results are bit-identical whatever the chunk
-size or the number of workers; the engines know nothing of this module. ``$VISRL_DASK_SCHEDULER``
-is a scheduler address (``tcp://10.0.0.5:8786``) or ``"local"`` (a ``LocalCluster``, one worker
-process per core); unset: in-process.
-"""
+A sweep cuts its runs into chunks of ``run_ids``; run ``i`` draws from its own seed streams, so the results are
+bit-identical whatever the chunking, and the engines know nothing of this module. ``$VISRL_DASK_SCHEDULER`` is a
+scheduler address or ``"local"`` (a ``LocalCluster``); unset: in-process."""
 
 from __future__ import annotations
 
@@ -25,8 +22,7 @@ _CLIENTS: dict = {}
 
 
 def get_client(address: str | None = None, timeout: str = "5s"):
-    """The client for ``address`` (default ``$VISRL_DASK_SCHEDULER``; one per address per process), or
-    None; an unreachable scheduler raises a ``ValueError`` naming the address."""
+    """The client for ``address`` (default ``$VISRL_DASK_SCHEDULER``; one per address per process) or None."""
     address = str(os.environ.get(SCHEDULER_ENV, "") if address is None else address).strip()
     if not address:
         return None
@@ -50,7 +46,6 @@ def get_client(address: str | None = None, timeout: str = "5s"):
 
 
 def local_cluster():
-    """A ``LocalCluster`` of one single-threaded worker process per core, announced with its dashboard."""
     from distributed import LocalCluster  # deferred: heavy optional import
 
     cluster = LocalCluster(n_workers=os.cpu_count() or 1, threads_per_worker=1, processes=True)
@@ -86,10 +81,8 @@ def map_chunks(
     unit: str = "runs",
     steps_of: Callable | None = None,
 ) -> list:
-    """``[fn(*args) for args in chunks]`` (``fn(**args)`` for a dict), in-process or on ``client``, with a
-    progress bar counting ``units[i]`` per chunk and agent-steps/s from ``steps_of(result)``. On a
-    client a chunk whose worker died is recomputed (``RETRIES``); the first chunk that still fails
-    cancels the others and raises. Results come back in chunk order."""
+    """``fn(*args)`` (``fn(**args)`` for a dict) per chunk, in order, in-process or on ``client`` (a dead worker's chunk
+    retried ``RETRIES`` times; a chunk that still fails cancels the rest and raises), with a progress bar."""
     units = list(units) if units is not None else [1] * len(chunks)
     calls = [((), args) if isinstance(args, dict) else (tuple(args), {}) for args in chunks]  # (args, kwargs)
     t0 = time.perf_counter()

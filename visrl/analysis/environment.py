@@ -1,7 +1,4 @@
-"""The environment a batch ran in: the installed version of every declared dependency and the git state.
-
-Recorded by ``python -m visrl.batch`` in each run folder's ``manifest.json`` and ``versions.json``.
-"""
+"""The environment of a batch (recorded in its ``manifest.json`` and ``versions.json``): versions and git state."""
 
 from __future__ import annotations
 
@@ -17,8 +14,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def package_versions() -> dict[str, str | None]:
-    """The installed version of every declared dependency (all extras), with extras that are
-    distributions (dask[distributed])."""
+    """The installed version of every declared dependency (all extras, and extras that are distributions)."""
     specs: list[str] = []
     pyproject = ROOT / "pyproject.toml"
     if pyproject.exists():  # a source checkout: the declaration itself
@@ -49,10 +45,10 @@ def installed_versions(names) -> dict[str, str | None]:
     return out
 
 
-def git_state(root: Path = ROOT) -> dict:
+def git_state() -> dict:
 
     def git(*args):
-        return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=30, check=True).stdout
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=30, check=True).stdout
 
     try:
         commit = git("rev-parse", "HEAD").strip()

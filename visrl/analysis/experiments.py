@@ -1,10 +1,5 @@
-"""Run a grid of room conditions with N seeded runs each, cached on disk, and summarise it.
-
-:func:`run_conditions` trains them with :func:`visrl.room.engine.train`, cached under
-``data/results/room_<key>.zip`` (:mod:`visrl.analysis.cache`) and, with a Dask client
-(:mod:`visrl.analysis.cluster`), in chunks on the cluster, bit-identical. Blocks and final blocks
-are defined once, in :mod:`visrl.analysis.blocks`.
-"""
+"""A grid of room conditions with N seeded runs each (:func:`visrl.room.engine.train`), cached on disk
+(:mod:`visrl.analysis.cache`) and, with a Dask client, run in chunks, bit-identical."""
 
 from __future__ import annotations
 
@@ -36,8 +31,7 @@ class ExperimentResult(RoomTrainResult):
 def condition_grid(
     tasks=("one_goal", "two_goal"), starts=("fixed", "random"), actions=("primitive", "extended"), **fields
 ) -> list[RoomCondition]:
-    """Cross product of the given values as RoomConditions (task-major order); in ``fields`` (other
-    RoomCondition fields) a list/tuple is a grid axis, a scalar shared by every condition."""
+    """Cross product of the given values as RoomConditions (task-major order); a list in ``fields`` is one more axis."""
     for name, v in (("tasks", tasks), ("starts", starts), ("actions", actions)):
         if isinstance(v, str) or not len(v):
             raise ValueError(f"{name} must be a non-empty list; got {v!r}")
@@ -45,14 +39,6 @@ def condition_grid(
     axes.update({k: list(v) for k, v in fields.items() if isinstance(v, (list, tuple))})
     shared = {k: v for k, v in fields.items() if k not in axes}
     return [RoomCondition(**dict(zip(axes, combo)), **shared) for combo in itertools.product(*axes.values())]
-
-
-def _cached(path: Path) -> ExperimentResult | None:
-    value = result_cache.load(path)
-    if value is None:  # none, or unreadable (reported); an entry of another layout has another key
-        return None
-    value["conditions"] = [RoomCondition(**c) for c in value["conditions"]]
-    return ExperimentResult(**value, from_cache=True)
 
 
 def run_conditions(
@@ -66,14 +52,10 @@ def run_conditions(
     chunk_runs: int | None = None,
     **train_kw,
 ) -> ExperimentResult:
-    """Train every condition with ``n_runs`` seeded runs; ``train_kw`` (camera, width, height, return_q,
-    snapshot_episodes, ...) go to :func:`visrl.room.engine.train`, which checks every training argument.
-    The frame has one row per (condition, run, episode).
-
-    Run ``i`` of a condition is the same run in any sweep that holds it with the same seed. With a
-    client (None: the environment's) or ``chunk_runs`` the sweep is cut into chunks of ``run_ids`` and
-    reassembled in the order of one in-process call, bit-identical; only ``seconds`` and
-    ``camera_calls`` (each process has its own memo) differ."""
+    """Train every condition with ``n_runs`` seeded runs (``train_kw`` go to :func:`visrl.room.engine.train`, which
+    checks them); one frame row per (condition, run, episode). Run ``i`` of a condition is the same run in any sweep
+    with the same seed: with a client (None: the environment's) or ``chunk_runs`` the sweep runs in chunks of
+    ``run_ids``, reassembled bit-identical (only ``seconds`` and ``camera_calls`` differ)."""
     conditions = check_room_conditions(conditions)
     check_bool("cache", cache)
     # sequences as tuples: hashable, and the same cache key for a list
@@ -82,9 +64,10 @@ def run_conditions(
     if cache and result_cache.enabled():
         params = {"conditions": [asdict(c) for c in conditions], "n_runs": n_runs, "seed": seed, **train_kw}
         path = result_cache.entry_path("room", params, results_dir)
-        res = _cached(path)
-        if res is not None:
-            return res
+        value = result_cache.load(path)  # None: none, or unreadable (reported); another layout has another key
+        if value is not None:
+            value["conditions"] = [RoomCondition(**c) for c in value["conditions"]]
+            return ExperimentResult(**value, from_cache=True)
     client = cluster.resolve_client(client)
     t0 = time.perf_counter()
     if client is None and chunk_runs is None:
@@ -134,8 +117,7 @@ def _condition_cols(df: pd.DataFrame) -> list[str]:
 
 
 def final_performance(df: pd.DataFrame, block: int | None = None, metric: str = "steps") -> pd.DataFrame:
-    """Each run's mean ``metric`` over its last ``block`` episodes (default: the last fifth, the fully
-    greedy part of the schedules of docs/method.md §6.2)."""
+    """Each run's mean ``metric`` over its last ``block`` episodes (default: the greedy last fifth, method.md §6.2)."""
     cond = _condition_cols(df)
     out = blocks.final_means(df, metric, block=block, by=cond)
     return out.sort_values(cond + ["run"], kind="stable").reset_index(drop=True)[cond + ["run", metric]]
@@ -152,13 +134,10 @@ BENCH_WORKLOAD = {True: (80, 250), False: (300, 500)}
 
 
 def bench(quick: bool, smoke: bool = False) -> dict[str, float]:
-    """``dask.*`` for ``python -m visrl.bench``: :data:`BENCH_WORKLOAD` in-process and on a ``LocalCluster``
-    of 2 single-threaded workers in two chunks (start-up and kernel loads excluded by :func:`_warm_worker`).
-
-    ``dask.speedup_2_workers`` = in-process / cluster seconds (full mode: best of two alternating rounds);
-    ``dask.speedup_idle_estimate`` = in-process CPU / the busier worker's CPU, the speedup two idle cores
-    would give (Linux's autogroup scheduler shares the CPU between sessions, not processes: on a machine
-    busy with other sessions the two workers together get about one session's share)."""
+    """``dask.*`` for ``python -m visrl.bench``: :data:`BENCH_WORKLOAD` (smoke: 4 runs of 5) in-process and on a
+    2-worker ``LocalCluster`` in two chunks. ``speedup_idle_estimate`` (in-process CPU / the busier worker's CPU) is
+    the speedup two idle cores would give: Linux's autogroup scheduler shares the CPU between sessions, so on a busy
+    machine two workers get about one session's share."""
     from distributed import Client, LocalCluster  # deferred: heavy optional import, the bench only
 
     n_runs, n_ep = (4, 5) if smoke else BENCH_WORKLOAD[bool(quick)]

@@ -1,8 +1,5 @@
-"""Tables of notebook 03 (why the option helps, exploration, penalty, gamma/alpha): blind poses,
-outlier episodes of the greedy block, the runs' greedy actions and their agreement with the
-rule-based controller, the option factor against the thesis' band, and parameter sensitivity.
-The figures that draw them are in :mod:`visrl.plots.options` and :mod:`visrl.plots.room`.
-"""
+"""Tables of notebook 03: blind poses, outlier episodes of the greedy block, the runs' greedy actions and their
+agreement with the rule-based controller, the option factor and parameter sensitivity."""
 
 from __future__ import annotations
 
@@ -20,12 +17,7 @@ from visrl.room.controllers import OPTION, RIGHT, rule_actions
 from visrl.room.rules import state_masks
 from visrl.scene.tasks import Task, check_headings, get_task, in_flight_area, inside_room
 from visrl.vision.cameras.factory import make_camera
-from visrl.vision.encoder import (
-    Thresholds,
-    column_values,
-    state_from_index,
-    state_string,
-)
+from visrl.vision.encoder import Thresholds, column_values, state_from_index, state_string
 
 ACTION_LABELS = ("forward", "left", "right", "option")
 
@@ -36,10 +28,8 @@ def blind_map_data(
     spacing: float = 0.1,
     width: int = 800,
     height: int = 600,
-    fov_deg: float = 90.0,
 ):
-    """``(xs, ys, seen)``: the flight area's grid and, per heading, True where some column of the
-    ray-cast camera's encoder shows a marker (shape (headings, ys, xs); outside the area masked)."""
+    """``(xs, ys, seen)``: the flight area's grid and, per heading, where a ray-cast encoder column sees a marker."""
     task = get_task(task)
     check_range("spacing", spacing, 0.01, 1.0)
     headings = check_headings(np.asarray(headings))
@@ -47,7 +37,7 @@ def blind_map_data(
     ys = np.arange(task.area[:, 2].min(), task.area[:, 3].max() + 1e-9, spacing)
     gx, gy = np.meshgrid(xs, ys)
     ok = in_flight_area(task, gx, gy) & inside_room(task, gx, gy, margin=1e-3)
-    cam = make_camera("raycast", task, width, height, fov_deg)
+    cam = make_camera("raycast", task, width, height)
     thr = Thresholds.scaled(width, height)
     seen = np.zeros((len(headings),) + gx.shape, dtype=bool)
     for k, h in enumerate(headings):
@@ -60,8 +50,7 @@ def blind_map_data(
 def blind_fraction_table(
     tasks: Sequence[str], headings: Sequence[int] = tuple(range(16)), spacing: float = 0.2
 ) -> pd.DataFrame:
-    """Share of flight-area poses (``spacing`` m grid) where every column is 0, per task and heading,
-    and per task for all listed headings together (``heading=-1``)."""
+    """Share of flight-area poses where every column is 0, per task and heading (``heading=-1``: all together)."""
     rows = []
     for t in tasks:
         _, _, seen = blind_map_data(t, list(headings), spacing)
@@ -73,10 +62,8 @@ def blind_fraction_table(
 
 
 def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) -> pd.DataFrame:
-    """Outlier counts of the final-block episodes per task and ``by`` group. The threshold is Tukey's
-    upper fence, Q3 + 1.5 IQR, of all final-block episodes of the same task (pooled over the conditions
-    compared), so both action sets are judged by the same yardstick; ``n_step_limit`` counts the
-    episodes that hit the step limit."""
+    """Outlier counts of the final-block episodes per group over Tukey's fence (Q3 + 1.5 IQR) of the task's pooled
+    episodes."""
     steps = final.groupby("task", sort=False)["steps"]
     q1, q3 = (steps.transform(lambda x, p=p: np.percentile(x, p)) for p in (25, 75))
     f = final.assign(fence=q3 + 1.5 * (q3 - q1), limit=~final["success"].astype(bool))
@@ -98,9 +85,7 @@ def outlier_table(final: pd.DataFrame, by: Sequence[str] = ("task", "actions")) 
 
 
 def outlier_shares(final: pd.DataFrame, by: Sequence[str] = ("task", "actions"), *, fences: pd.DataFrame):
-    """``(per_run, summary)``: each run's share of outlier episodes in its final block (the task's
-    pooled fence in ``fences``, :func:`outlier_table`'s frame), and their mean with a 95% interval
-    over runs per ``by`` group (runs are the independent units)."""
+    """``(per_run, summary)``: each run's share of final-block episodes over its task's fence, and their mean per group."""
     by = list(by)
     fence = fences.groupby("task")["fence"].first()
     f = final.assign(outlier=final["steps"].to_numpy() > final["task"].map(fence).to_numpy())
@@ -113,9 +98,8 @@ def outlier_shares(final: pd.DataFrame, by: Sequence[str] = ("task", "actions"),
 
 
 def greedy_actions(q: np.ndarray, extended: bool) -> np.ndarray:
-    """Greedy action of every run in every state of ``q`` (runs, states, actions), -1 where the run
-    never visited the state: Q starts at 0 and every visit updates an available action, so a visited
-    state has a non-zero value. Ties go to the lowest index, as in the learner."""
+    """Greedy action per run and state of ``q`` (runs, states, actions), ties to the lowest index; -1 where never
+    visited."""
     q = np.asarray(q, dtype=float)
     if q.ndim != 3:
         raise ValueError(f"q must have shape (n_runs, n_states, n_actions); got {q.shape}")
@@ -144,10 +128,7 @@ def greedy_action_shares(q: np.ndarray, extended: bool) -> pd.DataFrame:
 
 
 def consistency_table(shares: pd.DataFrame, n_goals: int, min_seen_share: float = 0.5) -> dict:
-    """Agreement of the runs' greedy actions over the states at least ``min_seen_share`` of them
-    visited: ``modal_share``, the mean share choosing the state's most common action, and
-    ``rule_share``, the mean share choosing the rule-based controller's (a right turn counting as its
-    option, "turn right until seen")."""
+    """Over the states most runs visited: the mean share choosing the modal action, and the rule-based controller's."""
     check_range("min_seen_share", min_seen_share, 0.0, 1.0)
     seen = 1.0 - shares["unseen"].to_numpy()
     keep = shares[seen >= min_seen_share - 1e-12]
@@ -178,9 +159,8 @@ def sensitivity_table(per_run: pd.DataFrame, param: str, metric: str) -> pd.Data
 
 
 def rule_agreement_per_run(q: np.ndarray, extended: bool, n_goals: int, states: Sequence[int]) -> np.ndarray:
-    """Per run, the share of the listed ``states`` it visited whose greedy action is the rule-based
-    controller's (a learned right turn counts as the rule's option, the same motion); NaN for a run
-    that visited none. One value per run: the unit the exploration schemes are compared by."""
+    """Per run, the share of the visited ``states`` whose greedy action is the rule-based controller's (NaN: none
+    visited)."""
     g = greedy_actions(q, extended)
     states = np.asarray(list(states), dtype=np.int64)
     if states.size == 0:
@@ -194,9 +174,7 @@ def rule_agreement_per_run(q: np.ndarray, extended: bool, n_goals: int, states: 
 
 
 def option_factor_table(total_steps: pd.DataFrame, bands: dict, thesis: dict, n_boot: int = 4999, seed=0):
-    """The option factor (mean training steps without / with the option) per task beside the
-    thesis' "about k", with a bootstrap interval over runs and the verdict of the declared band;
-    ``(frame, table)`` as :func:`visrl.analysis.tables.side_by_side` returns."""
+    """The option factor (steps without / with the option) per task with its bootstrap interval and band verdict."""
     rows = []
     for task, g in total_steps.groupby("task", sort=False):
         if task not in thesis:

@@ -1,10 +1,6 @@
-"""Notebook 06's paired tables: how far each emulated-flight variant is from the simulation, and
-which part of the emulator causes how much of that offset (moved here from
-``visrl.flight.flights``: statistics over the flights' frames belong above the flight layer).
-
-``study`` is :func:`visrl.flight.flights.variant_study`'s frame: one row per (variant, run,
-episode) with ``steps`` and ``flight_s``. Variants flown with the same seeds are paired by run.
-"""
+"""Notebook 06's paired tables over :func:`visrl.flight.flights.variant_study`'s frame (one row per variant, run and
+episode; variants flown with the same seeds are paired by run): each emulated-flight variant's offset from the
+simulation and which part of the emulator causes how much of it."""
 
 from __future__ import annotations
 
@@ -36,8 +32,8 @@ def _per_run(study: pd.DataFrame, block: int) -> pd.DataFrame:
 
 
 def offset_table(study: pd.DataFrame, block: int = 10) -> pd.DataFrame:
-    """Per variant: total training steps, final steps (last ``block`` episodes) and flight hours per
-    run (means over runs, 95% CIs) and the offset from the simulation paired by run."""
+    """Per variant: total and final steps (95% CIs), their offset from the simulation paired by run, flight hours per
+    run."""
     per_run = _per_run(study, block)
     ref = per_run[per_run.variant == "simulation"].set_index("run")
     rows = []
@@ -55,8 +51,7 @@ def offset_table(study: pd.DataFrame, block: int = 10) -> pd.DataFrame:
 
 
 def effect_table(study: pd.DataFrame, block: int = 10) -> pd.DataFrame:
-    """Paired differences between the variants of :data:`EFFECTS` with 95% CIs; ``share_of_offset`` is
-    the effect over the whole sim-to-real offset, given only where that offset's CI excludes 0."""
+    """Paired differences of :data:`EFFECTS` (95% CIs); ``share_of_offset`` only where the whole offset's CI excludes 0."""
     per_run = _per_run(study, block).set_index(["variant", "run"])
     have = set(per_run.index.get_level_values(0))
     rows = []

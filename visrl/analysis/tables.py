@@ -1,19 +1,10 @@
-"""Tables the notebooks show: the thesis' numbers side by side with visrl's, and narrow frames.
+"""The thesis' numbers side by side with visrl's, and narrow frames to show.
 
-:func:`side_by_side` joins each published value of one table or figure of the thesis
-(:func:`visrl.analysis.thesis.published`) with visrl's mean over runs and its 95% interval
-(:func:`visrl.core.stats.mean_ci`), their ratio, and a verdict under a rule declared before
-the numbers:
-
-- ``"within 20%"`` (any percentage): reproduced when the whole interval lies within +-20% of
-  the thesis value, not reproduced when it lies wholly outside, otherwise not shown;
-- ``"same rank order"``: per task, the conditions ranked by the thesis value and by visrl's
-  mean; reproduced where a condition's rank agrees, not reproduced where it does not.
-
-Every rule gives "not shown" with fewer than two runs (no interval) and "not tested" where
-visrl has no measurement for a published value. It returns a narrow frame to display and a
-dict for :meth:`visrl.analysis.claims.Findings.compare` (the findings JSON's comparisons).
-"""
+:func:`side_by_side` joins each published value (:func:`visrl.analysis.thesis.published`) with visrl's mean over
+runs, its 95% interval and their ratio, with a verdict by a rule declared before the numbers: ``"within 20%"`` (any
+percentage) is reproduced when the whole interval lies within +-20% of the thesis value, not reproduced when wholly
+outside, else not shown; ``"same rank order"`` ranks each task's conditions by the thesis value and by visrl's mean,
+reproduced where a condition's ranks agree. Fewer than two runs give "not shown", no measurement "not tested"."""
 
 from __future__ import annotations
 
@@ -26,7 +17,7 @@ import pandas as pd
 
 from visrl.analysis.thesis import PUBLISHED_COLUMNS, published
 from visrl.analysis.verdicts import band_verdict, fmt_value
-from visrl.core.stats import mean_ci
+from visrl.core.stats import finite_values, mean_ci
 
 RULES = ("within N%", "same rank order")
 
@@ -51,12 +42,9 @@ def side_by_side(
     title: str | None = None,
     thesis: pd.DataFrame | None = None,
 ) -> tuple[pd.DataFrame, dict]:
-    """The thesis' values of ``where`` / ``measure`` next to visrl's, with a verdict per row.
-
-    ``measured_runs``: one row per run with ``task``, the condition columns the published rows use
-    (compared as strings) and the column ``measure`` (else ``"value"``); ``rule``:
-    see the module docstring, declared before the numbers. Returns ``(frame, table)``: the display
-    frame and the dict for ``Findings.compare``."""
+    """The thesis' values of ``where`` / ``measure`` beside visrl's with a verdict per row: ``(frame, table)`` to show
+    and for ``Findings.compare``. ``measured_runs``: one row per run with ``task``, the rows' condition columns and
+    ``measure`` (else ``"value"``)."""
     kind, tol = parse_rule(rule)
     if not isinstance(measured_runs, pd.DataFrame):
         raise ValueError(f"measured_runs must be a DataFrame with one row per run; got {type(measured_runs).__name__}")
@@ -77,17 +65,14 @@ def side_by_side(
         sel = measured_runs["task"].astype(str) == str(r["task"])
         for k, v in keys.items():
             sel &= measured_runs[k].astype(str) == v
-        vals = measured_runs.loc[sel, value].to_numpy(dtype=float)
-        vals = vals[np.isfinite(vals)]
-        short = " / ".join(keys.values()) if keys else "-"
+        vals = finite_values(measured_runs.loc[sel, value])
         row = comparison_row(str(r["task"]), str(r["condition"]), measure, float(r["value"]), mean_ci(vals), vals.size)
-        rows.append(row | {"_short": short})
-    for row in rows:
-        row["verdict"] = _verdict(kind, tol, row)
+        rows.append(row | {"_short": " / ".join(keys.values()) if keys else "-", "verdict": _verdict(kind, tol, row)})
     if kind == "rank":
         _rank_verdicts(rows)
-    frame = comparison_frame(rows)
-    return frame, comparison(table_id or f"{where}: {measure}", title or f"{where}, {measure}", rule, rows)
+    return comparison_frame(rows), comparison(
+        table_id or f"{where}: {measure}", title or f"{where}, {measure}", rule, rows
+    )
 
 
 def comparison_row(task: str, condition: str, measure: str, thesis: float, interval, n_runs: int, **extra) -> dict:
@@ -99,7 +84,6 @@ def comparison_row(task: str, condition: str, measure: str, thesis: float, inter
 
 
 def comparison_frame(rows: list[dict]) -> pd.DataFrame:
-    """The display frame of comparison rows (visrl as "mean [low, high]")."""
 
     def shown(r):
         ci = f" [{fmt_value(r['ci_low'])}, {fmt_value(r['ci_high'])}]" if np.isfinite(r["ci_low"]) else ""
@@ -158,8 +142,7 @@ def narrow(
     decimals: int | Mapping[str, int] = 2,
     rename: Mapping[str, str] | None = None,
 ) -> pd.DataFrame:
-    """A copy of ``df`` to show: ``columns`` (``rename``d), floats rounded (``decimals``: one number or
-    per column), paths as their file names; every cell whole (wide frames print in blocks of columns)."""
+    """A copy of ``df`` to show: ``columns`` (``rename``d), floats rounded, paths as file names."""
     out = df.copy() if columns is None else df[list(columns)].copy()
     if rename:
         out = out.rename(columns=dict(rename))

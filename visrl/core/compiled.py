@@ -1,11 +1,9 @@
 """Where numba keeps the compiled kernels: a disk cache keyed by the package's source.
 
-numba's disk cache (``cache=True``) checks only the file that defines a cached function, so a kernel
-calling compiled functions of other modules (the room loop calls the step rules, the learner, the ray
-caster, the kinematics) would load its old machine code after one of those changed and silently run
-the old rules. Keying the cache folder by a hash of every source file (:func:`source_fingerprint`,
-also the result cache's) makes any change recompile everything once.
-"""
+numba's ``cache=True`` checks only the file defining a cached function, so a kernel calling compiled functions of
+other modules (the room loop calls the step rules, the learner, the ray caster) would load old machine code after one
+of those changed and silently run the old rules. Keying the folder by a hash of every source file
+(:func:`source_fingerprint`, also the result cache's) recompiles everything once after any change."""
 
 from __future__ import annotations
 
@@ -42,8 +40,7 @@ def _writable(folder: Path) -> bool:
 
 
 def cache_folder() -> Path:
-    """``visrl/__pycache__/numba-<hash>`` (``~/.cache/visrl/`` if that is read-only;
-    ``$NUMBA_CACHE_DIR/visrl-<hash>`` when set)."""
+    """``visrl/__pycache__/numba-<hash>`` (``~/.cache/visrl/`` if read-only; ``$NUMBA_CACHE_DIR/visrl-<hash>`` if set)."""
     key = source_fingerprint()[:16]
     user = os.environ.get("NUMBA_CACHE_DIR")
     if user:
@@ -53,8 +50,7 @@ def cache_folder() -> Path:
 
 
 def use_source_keyed_cache() -> Path:
-    """Point numba's cache at :func:`cache_folder` (read when a cached kernel is defined, so
-    ``visrl/__init__`` calls this first) and remove the folders of other source versions."""
+    """Point numba's cache at :func:`cache_folder` (``visrl/__init__`` calls it first); remove other sources' folders."""
     folder = cache_folder()
     config.CACHE_DIR = str(folder)
     prefix = folder.name.rsplit("-", 1)[0] + "-"

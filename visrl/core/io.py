@@ -1,9 +1,5 @@
-"""Atomic file writes: a batch interrupted half-way never leaves a half-written file.
-
-Finished files get mode 0644 and the folders created for them 0755, whatever the umask and the
-mode ``mkstemp`` gave the temporary file (0600), so a batch's outputs on a shared machine are
-readable by its other users.
-"""
+"""Atomic file writes (an interrupted batch never leaves a half-written file), mode 0644 and folders 0755 whatever the
+umask and ``mkstemp``'s 0600, so a batch's outputs on a shared machine are readable by its other users."""
 
 from __future__ import annotations
 
@@ -29,8 +25,7 @@ def ensure_dir(path: str | os.PathLike) -> Path:
 
 
 def temp_path(path: str | os.PathLike) -> Path:
-    """A new empty temporary file next to ``path`` (same folder, so a rename onto it is atomic; same
-    suffix, so writers that infer the format from it, such as ``savefig``, still work)."""
+    """A new empty file next to ``path`` (the rename is atomic) with its suffix (``savefig`` infers the format from it)."""
     path = Path(path)
     ensure_dir(path.parent)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.tmp-", suffix=path.suffix)
@@ -39,7 +34,6 @@ def temp_path(path: str | os.PathLike) -> Path:
 
 
 def publish(tmp: str | os.PathLike, path: str | os.PathLike) -> Path:
-    """Give ``tmp`` mode 0644 and rename it onto ``path`` (atomically)."""
     os.chmod(tmp, FILE_MODE)
     os.replace(tmp, path)
     return Path(path)
@@ -47,8 +41,7 @@ def publish(tmp: str | os.PathLike, path: str | os.PathLike) -> Path:
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path next to ``path`` and publish it onto ``path`` if the block succeeds;
-    on an exception it is removed and ``path`` is left as it was."""
+    """Yield a temporary path, published onto ``path`` if the block succeeds, else removed."""
     tmp_path = temp_path(path)
     try:
         yield tmp_path

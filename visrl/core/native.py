@@ -1,9 +1,6 @@
-"""What C code writes straight to file descriptors 1 and 2, bypassing ``sys.stdout``/``sys.stderr``.
-
-pybullet prints "pybullet build time: <date>" to fd 2 at import: it would show in every terminal and
-as red stderr output in every notebook. :func:`import_pybullet` (the one place that imports pybullet)
-captures fd 2 around the import only and passes on every other line, so a real error still shows.
-"""
+"""What C code writes straight to file descriptors 1 and 2. pybullet prints "pybullet build time: <date>" to fd 2 at
+import, in every terminal and as red stderr in every notebook: :func:`import_pybullet` captures fd 2 around the
+import only and passes on every other line."""
 
 from __future__ import annotations
 
@@ -51,8 +48,7 @@ def fds_captured(sink: io.StringIO, fds=(1, 2)):
 
 
 def import_quietly(module: str, banner: re.Pattern) -> ModuleType:
-    """Import ``module`` with fd 2 captured; every captured line that is not ``banner`` (a full match)
-    is written to ``sys.stderr`` afterwards, also when the import fails."""
+    """Import ``module`` with fd 2 captured, then pass on every captured line that is not ``banner`` (also on failure)."""
     if module in sys.modules:  # imported before: its C code printed then, nothing to capture
         return sys.modules[module]
     captured = io.StringIO()

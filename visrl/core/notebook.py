@@ -1,10 +1,7 @@
-"""Small helpers every notebook uses: quick/full mode, printing to the page, figure saving.
-
-``quick=None`` (every notebook's parameters cell) means "quick if the environment variable ``CI`` or
-``VISRL_QUICK`` is set": the test suite (nbval) and CI get small runs without editing the notebook,
-a researcher opening it in JupyterLab gets the thesis' scale, and ``python -m visrl.batch --quick``
-passes ``quick=True``.
-"""
+"""Quick/full mode, printing to the page, figure saving. ``quick=None`` (every parameters cell) means quick if ``CI`` or
+``VISRL_QUICK`` is set: the test suite and CI get small runs without editing the notebook, JupyterLab the thesis'
+scale. A saved figure needs a title and a label on every axis that shows numbers (also written into the PNG for
+tests); duck-typed, as the core layer imports no matplotlib."""
 
 from __future__ import annotations
 
@@ -15,7 +12,6 @@ from pathlib import Path
 
 import pandas as pd
 
-from visrl.core.figure_text import check_labels, png_metadata
 from visrl.core.io import atomic_path
 from visrl.core.validation import check_bool, env_flag
 
@@ -46,22 +42,19 @@ def resolve_quick(quick: bool | None) -> bool:
 
 
 def use_page_width() -> None:
-    """Print tables at :data:`PRINT_WIDTH` characters (pandas wraps wider ones in blocks of columns)
-    with every text cell whole (pandas would cut those over 50 characters)."""
+    """Print tables at :data:`PRINT_WIDTH` with every text cell whole (pandas would cut those over 50 characters)."""
     pd.set_option("display.width", PRINT_WIDTH)
     pd.set_option("display.max_colwidth", None)
     pd.set_option("display.max_rows", 200)  # pandas' default of 60 hides the middle rows of longer tables
 
 
-def print_rules(rules: pd.DataFrame, width: int = PRINT_WIDTH) -> None:
-    """Print a notebook's declared rules (the rule, what decides it) as wrapped bullet lines: a
-    table of them would be too wide."""
+def print_rules(rules: pd.DataFrame) -> None:
+    """Print a notebook's declared rules as wrapped bullet lines (a table of them would be too wide)."""
     for r in rules.itertuples(index=False):
-        print(textwrap.fill(f"- {r[0]}: {r[1]}", width=width, subsequent_indent="    "))
+        print(textwrap.fill(f"- {r[0]}: {r[1]}", width=PRINT_WIDTH, subsequent_indent="    "))
 
 
 def say(*parts) -> None:
-    """``print``, wrapped to the page width."""
     text = " ".join(str(p) for p in parts)
     print(textwrap.fill(text, PRINT_WIDTH, subsequent_indent="  ", break_long_words=False, break_on_hyphens=False))
 
@@ -70,9 +63,7 @@ CONCLUSION_MARK = "**Conclusion.**"
 
 
 def notebook_conclusions(path: str | os.PathLike) -> dict[str, str]:
-    """The conclusion paragraphs of a notebook: each markdown cell that starts with
-    ``**Conclusion.**``, keyed by the last heading above it (the study it concludes); a
-    ValueError if one heading has two."""
+    """The ``**Conclusion.**`` markdown cells keyed by the heading above each (a ValueError if one heading has two)."""
     cells = json.loads(Path(path).read_text()).get("cells", [])
     out: dict[str, str] = {}
     study = Path(path).stem
@@ -100,9 +91,8 @@ def current_quick() -> bool:
 
 
 def resolve_outputs(notebook: str, quick: bool, figures_dir=None, findings_path=None) -> tuple[str, str]:
-    """The run's figures folder and findings JSON path: as given (the batch gives both), else under
-    ``build/notebooks/interactive/<notebook>-<mode>/`` (never ``figures/``: only the batch's
-    reference run publishes there); the folder is remembered for :func:`save_figure`."""
+    """The run's figures folder and findings path: as given (the batch), else
+    ``build/notebooks/interactive/<notebook>-<mode>/``."""
     folder = INTERACTIVE_DIR / f"{notebook}-{'quick' if quick else 'full'}"
     figures = Path(figures_dir) if figures_dir is not None else folder / "figures"
     findings = Path(findings_path) if findings_path is not None else folder / f"{notebook}.findings.json"
@@ -112,7 +102,6 @@ def resolve_outputs(notebook: str, quick: bool, figures_dir=None, findings_path=
 
 
 def figures_folder(figures_dir: str | os.PathLike | None = None) -> Path:
-    """``figures_dir``, else the folder the notebook's run resolved (:func:`resolve_outputs`)."""
     if figures_dir is not None:
         return Path(figures_dir)
     if "figures_dir" not in _mode:
@@ -121,10 +110,60 @@ def figures_folder(figures_dir: str | os.PathLike | None = None) -> Path:
 
 
 def save_figure(fig, name: str, figures_dir: str | os.PathLike | None = None, *, dpi: int = 120) -> Path:
-    """Save ``fig`` as ``<figures_dir>/<name>.png`` (default: the run's folder) atomically, with its
-    title and labels as PNG text; a figure without a title or with an unlabelled axis is refused."""
+    """Save ``fig`` as ``<figures_dir>/<name>.png`` atomically, labels as PNG text; refused without title or labels."""
     check_labels(fig, name)  # refused in every mode: a figure a referee would send back
     path = figures_folder(figures_dir) / f"{name}.png"
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, bbox_inches="tight", metadata=png_metadata(fig))
     return path
+
+
+#: the PNG text chunk that holds the axes' titles and labels (JSON, one entry per axes)
+AXES_KEY = "visrl:axes"
+
+
+def _ticks_shown(axis) -> bool:
+    # hidden tick labels of shared panels do not count
+    return any(t.get_visible() and t.get_text().strip() for t in axis.get_ticklabels())
+
+
+def _labelled(ax, which: str, shared) -> bool:
+    if getattr(ax, f"get_{which}label")().strip():
+        return True
+    return any(getattr(a, f"get_{which}label")().strip() for a in shared.get_siblings(ax))
+
+
+def title_of(fig) -> str:
+    """The figure's suptitle, else its axes' titles joined by " | " ("" when there is none)."""
+    sup = getattr(fig, "_suptitle", None)
+    if sup is not None and sup.get_text().strip():
+        return sup.get_text().strip()
+    titles = [ax.get_title(loc).strip() for ax in fig.axes for loc in ("center", "left", "right")]
+    return " | ".join(t for t in titles if t)
+
+
+def missing_labels(fig) -> list[str]:
+    """What a reader would miss: the title, and the label of each axis showing ticks unlabelled by itself, a sharing
+    panel or the figure."""
+    fig.draw_without_rendering()  # tick labels (and which shared panels hide theirs) exist only once drawn; no pixels
+    missing = [] if title_of(fig) else ["title"]
+    sup = {w: getattr(fig, f"_sup{w}label", None) for w in "xy"}
+    for k, ax in enumerate(fig.axes):
+        if not ax.get_visible() or not ax.axison:
+            continue
+        for which, axis, shared in (("x", ax.xaxis, ax.get_shared_x_axes()), ("y", ax.yaxis, ax.get_shared_y_axes())):
+            has_sup = sup[which] is not None and sup[which].get_text().strip()
+            if _ticks_shown(axis) and not has_sup and not _labelled(ax, which, shared):
+                missing.append(f"axes {k} ({ax.get_title() or 'untitled'}): {which} label")
+    return missing
+
+
+def check_labels(fig, name: str) -> None:
+    missing = missing_labels(fig)
+    if missing:
+        raise ValueError(f"figure {name!r} lacks what a reader needs: {'; '.join(missing)}")
+
+
+def png_metadata(fig) -> dict[str, str]:
+    axes = [{"title": ax.get_title().strip(), "xlabel": ax.get_xlabel(), "ylabel": ax.get_ylabel()} for ax in fig.axes]
+    return {"Title": title_of(fig), AXES_KEY: json.dumps(axes)}

@@ -1,9 +1,6 @@
-"""Progress bars for long sweeps: ``tqdm.auto`` in JupyterLab and terminals, silent in batch runs.
-
-Bars are off when ``VISRL_PROGRESS`` is ``0``/``false``/``off`` and by default under CI and pytest
-(the root conftest and ``python -m visrl.batch`` set ``VISRL_PROGRESS=0`` for their kernels), so
-executed notebooks and test logs are not flooded; ``VISRL_PROGRESS=1`` forces them on.
-"""
+"""Progress bars: ``tqdm.auto`` in JupyterLab and terminals, off when ``VISRL_PROGRESS`` is 0/false/off and by default
+under CI and pytest (the conftest and the batch set it to 0 for their kernels, so executed notebooks and logs are not
+flooded); ``VISRL_PROGRESS=1`` forces them on."""
 
 from __future__ import annotations
 
@@ -26,19 +23,14 @@ def progress_enabled() -> bool:
 
 
 def progress_bar(total: int | None = None, desc: str = "", unit: str = "it", enabled: bool | None = None):
-    """A ``tqdm.auto`` bar of ``total`` ``unit``s (tqdm's disabled bar when bars are off)."""
     enabled = progress_enabled() if enabled is None else enabled
     return tqdm(total=total, desc=desc, unit=unit, leave=False, dynamic_ncols=True, disable=not enabled)
 
 
 class BatchProgress(contextlib.AbstractContextManager):
-    """One display over a batch of notebooks: a line per notebook (queued, running cell k of n, ok or
-    FAILED in t s) above one bar of the whole batch with its elapsed and remaining time.
-
-    Progress counts expected seconds (``weights``: each notebook's last run time; unknown ones get the
-    median of the known), filled by the share of code cells each notebook has started. On a terminal
-    these are live tqdm lines; in a log each change of state is one line with the batch's times.
-    """
+    """One display over a batch of notebooks: a line per notebook above one bar of the batch's elapsed and remaining
+    time. Progress counts expected seconds (``weights``: each notebook's last run time, else the median) filled by
+    the share of code cells started; a log gets one line per change."""
 
     def __init__(self, names, weights: dict | None = None, file=None):
         self.file = file if file is not None else sys.stderr
@@ -84,8 +76,7 @@ class BatchProgress(contextlib.AbstractContextManager):
         print(f"[{times}] {text}  ({self.done}/{len(self.names)} done)", file=self.file, flush=True)
 
     def cell(self, name: str, k: int, n: int) -> None:
-        """Code cell ``k`` of ``n`` of ``name`` has started (ignored once ``name`` finished: an event
-        from a worker can arrive after its result)."""
+        """Code cell ``k`` of ``n`` of ``name`` started (ignored once finished: a worker's event can follow its result)."""
         if name in self.ended:
             return
         self.share[name] = (k - 1) / max(n, 1)
@@ -99,7 +90,6 @@ class BatchProgress(contextlib.AbstractContextManager):
         self._show(name, f"ok in {seconds:.0f} s" if ok else f"FAILED in {seconds:.0f} s {error}".rstrip())
 
     def tick(self) -> None:
-        """Redraw the times on a terminal (a log gets lines only on changes)."""
         if self.bar is not None:
             self.bar.refresh()
 

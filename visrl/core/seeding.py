@@ -1,16 +1,10 @@
-"""Seeded random streams: one ``SeedSequence`` per run, split into an agent and an env stream.
+"""Seeded random streams: one ``SeedSequence`` per run, split into an agent stream (the learner's epsilon-greedy
+choices) and an env stream (random starts, noise), so changing the start mode does not shift the agent's numbers.
 
-Every experiment derives its randomness from one integer seed (:func:`run_seed_sequences`,
-:func:`split_run_seed`). The agent stream feeds the learner's epsilon-greedy choices, the env
-stream the environment (random starts, noise): changing, say, the start mode does not shift
-the agent's random numbers.
-
-Compiled loops draw with :func:`counter_uniform`: the ``n``-th number of a stream is a pure
-function of the stream's 64-bit key (:func:`stream_key`, from its ``SeedSequence``) and ``n``,
-so a kernel needs only one key and one counter per run, never a buffer refilled from Python,
-and a run's numbers do not depend on which batch or chunk it is trained in.
-:class:`CounterStream` draws the same numbers one at a time for the plain-Python references.
-"""
+Compiled loops draw with :func:`counter_uniform`: number ``n`` of a stream is a pure function of its 64-bit key
+(:func:`stream_key`) and ``n``, so a kernel needs one key and one counter per run, never a buffer refilled from
+Python, and a run's numbers do not depend on its batch or chunk. :class:`CounterStream` draws the same numbers for
+the plain-Python references."""
 
 from __future__ import annotations
 
@@ -23,7 +17,6 @@ from visrl.core.validation import check_int
 
 
 def run_seed_sequences(seed: int, n_runs: int, condition: int = 0) -> list[np.random.SeedSequence]:
-    """One independent ``SeedSequence`` per run of condition ``condition``."""
     check_int("seed", seed, min_value=0)
     check_int("n_runs", n_runs, min_value=1)
     check_int("condition", condition, min_value=0)
@@ -31,9 +24,8 @@ def run_seed_sequences(seed: int, n_runs: int, condition: int = 0) -> list[np.ra
 
 
 def child_seed(ss: np.random.SeedSequence, *key: int) -> np.random.SeedSequence:
-    """The child of ``ss`` with spawn key ``ss.spawn_key + key``: the one derivation of a
-    stream's sub-streams. ``spawn`` advances the parent's child counter, so this derives the
-    child from the parent's entropy and spawn key instead: calling it twice gives the same child."""
+    """The child of ``ss`` with spawn key ``ss.spawn_key + key`` from its entropy (``spawn`` advances a counter): the
+    same each call."""
     return np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + key, pool_size=ss.pool_size)
 
 
@@ -67,7 +59,6 @@ def counter_uniform(key, counter):
 
 
 def stream_key(ss: np.random.SeedSequence) -> np.uint64:
-    """The 64-bit key of a stream's counter-based numbers (:func:`counter_uniform`)."""
     return ss.generate_state(1, np.uint64)[0]
 
 
@@ -76,8 +67,7 @@ def stream_keys(seqs: Sequence[np.random.SeedSequence]) -> np.ndarray:
 
 
 class CounterStream:
-    """One stream's :func:`counter_uniform` numbers drawn one at a time (the plain-Python
-    references draw exactly what the compiled loops draw)."""
+    """One stream's :func:`counter_uniform` numbers one at a time, as the plain-Python references draw them."""
 
     def __init__(self, ss: np.random.SeedSequence):
         self.key = stream_key(ss)

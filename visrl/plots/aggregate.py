@@ -13,16 +13,13 @@ def performance_profile_plot(
     order=None,
     styles: dict | None = None,
 ):
-    """Step curves of the fraction of runs with score <= tau per ``by`` group, with their bootstrap
-    bands (a frame from :func:`visrl.analysis.aggregate.performance_profiles`); ``styles``: group ->
-    line keywords (colour, line style). Returns ``ax``."""
+    """Step curves of :func:`visrl.analysis.aggregate.performance_profiles` with their bands (``styles``: keywords)."""
     groups = list(order) if order is not None else list(dict.fromkeys(profiles[by]))
     for name in groups:
         g = profiles[profiles[by] == name].sort_values("tau")
         (line,) = ax.step(g["tau"], g["fraction"], where="post", label=str(name), **(styles or {}).get(name, {}))
         ax.fill_between(g["tau"], g["lo"], g["hi"], step="post", alpha=0.2, color=line.get_color(), linewidth=0)
-    ax.set_xlabel(f"{value_label} threshold tau (lower is better)")
-    ax.set_ylabel("fraction of runs with score <= tau")
+    ax.set(xlabel=f"{value_label} threshold tau (lower is better)", ylabel="fraction of runs with score <= tau")
     ax.set_ylim(-0.02, 1.02)
     ax.legend(frameon=False, fontsize="small")
     return ax

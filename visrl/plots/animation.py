@@ -1,15 +1,11 @@
-"""Flights you can watch: the frames of an episode (:func:`visrl.room.frames.room_frame`) as an
-animated GIF / MP4, shown inline.
+"""Flights you can watch: an episode's frames (:func:`visrl.room.frames.room_frame`) as an animated GIF / MP4, shown
+inline (also under papermill and nbval).
 
-:func:`episode_frames` draws a simulated episode (``train(...).trajectories`` cut with
-:func:`select_episode`): row ``step`` k is the pose after action k, the state encoded there and the
-action (step 0: the start, action -1). :func:`flight_frames` replays a flight log: one frame at the
-episode's start and one per agent step, at the pose interpolated at the step record's time (room x =
-NED east, room y = NED north, heading = ATTITUDE yaw), with the state the agent read after that action.
-The camera view is rendered at the flown pose, so with delayed perception it can differ from the state
-shown: that difference is the delay. :func:`animate` saves by :func:`visrl.core.notebook.save_figure`'s
-rule and returns an ``image/gif`` output, so it shows under papermill and nbval too.
-"""
+:func:`episode_frames` draws a simulated episode: row ``step`` k is the pose after action k (step 0: the start,
+action -1). :func:`flight_frames` replays a flight log, a frame per agent step at the pose interpolated at its time
+(room x = NED east, room y = NED north, heading = ATTITUDE yaw) with the state the agent read. The camera view is
+rendered at the flown pose, so with delayed perception it can differ from the state shown: that difference is the
+delay."""
 
 from __future__ import annotations
 
@@ -39,7 +35,6 @@ DEFAULT_FPS = 4.0
 
 
 def _frame_indices(n: int, max_frames: int | None) -> np.ndarray:
-    """All of 0..n-1, or ``max_frames`` of them evenly spread, always keeping the first and the last."""
     if max_frames is None or n <= max_frames:
         return np.arange(n)
     check_int("max_frames", max_frames, min_value=2)
@@ -49,9 +44,7 @@ def _frame_indices(n: int, max_frames: int | None) -> np.ndarray:
 def select_episode(
     trajectories: pd.DataFrame, condition: int | None = None, run: int | None = None, episode: int | None = None
 ) -> pd.DataFrame:
-    """The rows of one recorded episode of ``train(...).trajectories``, ordered by step; each of
-    ``condition``, ``run``, ``episode`` may be None when the frame holds only one value of it
-    (``episode=None``: the last recorded episode)."""
+    """The rows of one recorded episode by step (``condition``, ``run``: None if only one; ``episode`` None: the last)."""
     need = {"condition", "run", "episode", "step", "x", "y", "heading", "action", "state"}
     if not isinstance(trajectories, pd.DataFrame) or not need <= set(trajectories.columns):
         raise ValueError(
@@ -71,16 +64,11 @@ def select_episode(
 
 
 def episode_frames(
-    episode: pd.DataFrame,
-    task: Task | str,
-    *,
-    camera=None,
-    max_frames: int | None = None,
+    episode: pd.DataFrame, task: Task | str, *, camera=None, max_frames: int | None = None
 ) -> list[np.ndarray]:
-    """Frames of one simulated episode (rows of :func:`select_episode`). ``camera``: a
-    :class:`~visrl.vision.cameras.PybulletCamera` to render with (its size wins), else one of
-    :data:`visrl.room.frames.DEFAULT_SIZE` is made and closed. ``max_frames``: render only that many
-    steps, evenly spread (first and last kept); the trail still shows every step."""
+    """Frames of one simulated episode (rows of :func:`select_episode`), rendered with ``camera`` (else one of
+    :data:`visrl.room.frames.DEFAULT_SIZE`); ``max_frames`` renders that many steps evenly spread (the trail still
+    shows every step)."""
     keys = [c for c in ("condition", "run", "episode") if c in episode.columns]
     if keys and len(episode.groupby(keys)) > 1:
         raise ValueError(
@@ -93,7 +81,6 @@ def episode_frames(
     theta = h * (2 * np.pi / N_HEADINGS)
     decoded = state_from_index(ep["state"].to_numpy(np.int64))
     states, hit = [state_string(s) for s in decoded], decoded[:, 5] == 1
-
     actions, numbers = ep["action"].to_numpy(np.int64), ep["step"].to_numpy(np.int64)
 
     def step(i):
@@ -104,9 +91,7 @@ def episode_frames(
 
 
 def _room_frames(task, camera, n_steps, max_frames, step) -> list[np.ndarray]:
-    """The :func:`room_frame` of each of ``n_steps`` steps (``max_frames`` of them, evenly spread):
-    ``step(i)`` gives step ``i``'s pose ``(x, y, theta)`` and its marks (state, trail, action,
-    step, hit); ``camera`` renders the view (else one made and closed here)."""
+    """The :func:`room_frame` of ``max_frames`` of ``n_steps`` steps, ``step(i)`` giving step i's pose and marks."""
     if camera is not None and not hasattr(camera, "render"):
         raise ValueError(f"camera must be a visrl.vision.cameras.PybulletCamera (it needs render()); got {camera!r}")
     cam = camera if camera is not None else PybulletCamera(task, *DEFAULT_SIZE)
@@ -125,16 +110,8 @@ def _room_frames(task, camera, n_steps, max_frames, step) -> list[np.ndarray]:
             cam.close()
 
 
-def flight_frames(
-    path: str | os.PathLike,
-    episode: int | None = None,
-    *,
-    task: Task | str = "one_goal",
-    camera=None,
-    max_frames: int | None = None,
-) -> list[np.ndarray]:
-    """Frames replaying one episode of a flight log (see the module docstring) in the room ``task``
-    (the committed flights: ``"one_goal"``); ``episode=None``: the log's last episode."""
+def flight_frames(path: str | os.PathLike, episode: int | None = None, *, camera=None) -> list[np.ndarray]:
+    """Frames replaying one episode of a flight log (``episode=None``: the last) in the room of the committed flights."""
     log = read_log(path)
     steps = log.steps()
     episodes = sorted(steps["episode"].unique().tolist())
@@ -164,10 +141,7 @@ def flight_frames(
         hit = s is not None and s.endswith(";1")
         return x, y, yaw, dict(state=s, trail=trail, action=int(actions[i]), step=int(step_numbers[i]), hit=hit)
 
-    return _room_frames(get_task(task), camera, len(times), max_frames, step)
-
-
-# ----------------------------------------------------------------------------- output
+    return _room_frames(get_task("one_goal"), camera, len(times), None, step)
 
 
 def _as_frames(frames: Iterable[np.ndarray]) -> list[np.ndarray]:
@@ -184,8 +158,8 @@ def _as_frames(frames: Iterable[np.ndarray]) -> list[np.ndarray]:
 
 
 def gif_bytes(frames: Iterable[np.ndarray], max_bytes: int = MAX_GIF_BYTES) -> bytes:
-    """An animated GIF (looping) of ``frames``, at most ``max_bytes`` long: every other frame is dropped
-    (each shown twice as long) while more than :data:`MIN_FRAMES` remain, then the frames are scaled down."""
+    """A looping GIF of at most ``max_bytes``: every other frame dropped while over :data:`MIN_FRAMES` remain, then
+    scaled down."""
     import imageio.v3 as iio  # deferred: imageio is only needed to write animations
 
     frames = _as_frames(frames)
@@ -238,9 +212,7 @@ def animate(
     *,
     mp4: bool = True,
 ):
-    """The animation as an inline ``IPython.display.Image`` (the GIF of :func:`gif_bytes`); with
-    ``name`` also saved as ``<figures_dir>/<name>.gif`` (and ``.mp4`` with ``mp4`` and ffmpeg),
-    atomically, by the rule of :func:`visrl.core.notebook.save_figure`."""
+    """The GIF inline; with ``name`` also saved as ``<figures_dir>/<name>.gif`` (and ``.mp4``), atomically."""
     from IPython.display import Image  # deferred: only notebooks display
 
     frames = _as_frames(frames)

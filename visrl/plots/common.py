@@ -9,7 +9,6 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
-# ----------------------------------------------------------------------------- palette
 #: Okabe & Ito's colour-blind-safe palette (Okabe and Ito 2008, "Color Universal Design").
 OKABE_ITO = {
     "black": "#000000",
@@ -78,7 +77,6 @@ METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum of |dQ| per ep
 
 
 def colour(role: str, key: str) -> str:
-    """The palette colour of ``key`` in ``role`` (e.g. ``colour("rule", "yuv")``)."""
     if role not in ROLES:
         raise ValueError(f"role must be one of {sorted(ROLES)}; got {role!r}")
     if key not in ROLES[role]:
@@ -86,9 +84,8 @@ def colour(role: str, key: str) -> str:
     return ROLES[role][key]
 
 
-def colour_or(role: str, key: str, default: str = NEUTRAL) -> str:
-    """Like :func:`colour`, with ``default`` for a key the role does not name."""
-    return ROLES.get(role, {}).get(key, default)
+def colour_or(role: str, key: str) -> str:
+    return ROLES.get(role, {}).get(key, NEUTRAL)
 
 
 def condition_style(start: str, actions: str) -> dict:
@@ -97,9 +94,7 @@ def condition_style(start: str, actions: str) -> dict:
 
 
 def readable_log_axis(ax, which: str = "y") -> None:
-    """Plain-number tick labels on a log axis ("15, 20, 25, 30" instead of two labels "2 x 10^1,
-    3 x 10^1"): evenly spaced round numbers when the axis spans less than a decade, else 1, 2
-    and 5 of every decade. Call it after drawing (it reads the axis' limits)."""
+    """Plain-number ticks on a log axis (round numbers within a decade, else 1, 2, 5 per decade); call it after drawing."""
     axis = ax.yaxis if which == "y" else ax.xaxis
     lo, hi = ax.get_ylim() if which == "y" else ax.get_xlim()
     if hi / max(lo, 1e-300) < 10:
@@ -111,24 +106,21 @@ def readable_log_axis(ax, which: str = "y") -> None:
 
 
 def errorbars(ax, x, y, lo, hi, *, horizontal: bool = False, **kw):
-    """``ax.errorbar`` of the values ``y`` at ``x`` with their interval ``lo``..``hi`` (``horizontal``:
-    the values along x, at heights ``x``)."""
+    """``ax.errorbar`` of ``y`` at ``x`` with its interval ``lo``..``hi`` (``horizontal``: values along x)."""
     y, lo, hi = (np.asarray(v, dtype=float) for v in (y, lo, hi))
     err = [y - lo, hi - y]
     return ax.errorbar(y, x, xerr=err, **kw) if horizontal else ax.errorbar(x, y, yerr=err, **kw)
 
 
 def band(ax, x, lo, hi, y, *, alpha: float = 0.2, **line):
-    """A line ``y`` against ``x`` with its interval band ``lo``..``hi`` in the line's colour."""
     (drawn,) = ax.plot(x, y, **line)
     ax.fill_between(x, lo, hi, color=drawn.get_color(), alpha=alpha)
     return drawn
 
 
 def finish(fig, title: str = "", *, ax=None, rect=None, key=None, ncol: int = 2, fontsize: float = 8, **legend):
-    """The title (when given: the figure's, or the one axes' ``ax``), the ``key`` (legend handles,
-    ``legend`` keywords) below the panels, off the data, and the tight layout; returns ``fig``.
-    ``rect``: the layout's box (with a key, its bottom is the key's height)."""
+    """The title (the figure's, or the one axes' ``ax``), the ``key`` handles below the panels (``rect``: the layout's
+    box, its bottom the key's height) and the tight layout; returns ``fig``."""
     if title and ax is not None:
         ax.set_title(title, fontsize=9)
     elif title:
@@ -140,8 +132,7 @@ def finish(fig, title: str = "", *, ax=None, rect=None, key=None, ncol: int = 2,
 
 
 def panel_grid(n: int, ncols: int, width: float, height: float, pad: float = 0.0, **subplots):
-    """A figure of ``n`` panels of ``width`` x ``height`` inches in rows of ``ncols`` (plus ``pad``
-    inches for a key), the last row's unused cells hidden: ``(fig, axes)``, one axes per panel."""
+    """``(fig, axes)``: ``n`` panels of ``width`` x ``height`` inches in rows of ``ncols`` (+ ``pad`` for a key)."""
     nrows = -(-n // ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(width * ncols, height * nrows + pad), squeeze=False, **subplots)
     for ax in axes.ravel()[n:]:

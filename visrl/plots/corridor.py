@@ -1,6 +1,4 @@
-"""Figures of notebook 04: the corridor's plan, the drone's paths, the learning curves and the
-final block (:func:`corridor_final`: one dot per run on a log axis, so a stuck run does not
-squash the others). Colours: :data:`visrl.plots.common.ROLES`."""
+"""Figures of notebook 04: the corridor's plan, the drone's paths, the learning curves and the final block."""
 
 from __future__ import annotations
 
@@ -16,8 +14,7 @@ from visrl.scene.tasks import N_HEADINGS
 
 
 def corridor_plan(task, ax, start: bool = True):
-    """Top-down plan of a room on ``ax`` (here the corridor; notebook 06 draws the one-goal room
-    with it): walls (black), flight area (light grey), markers, fixed start (arrow)."""
+    """Top-down plan of a room on ``ax``: walls, flight area (light grey), markers, fixed start (arrow)."""
     for xmin, xmax, ymin, ymax in task.flight_area:
         ax.add_patch(Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, color="0.92", zorder=0, lw=0))
     for x1, y1, x2, y2 in task.walls:
@@ -40,9 +37,7 @@ def corridor_plan(task, ax, start: bool = True):
 def trajectory_grid(
     task, traj: pd.DataFrame, episodes: Sequence[int], runs: Sequence[int], ncols: int = 4, extra: dict | None = None
 ):
-    """One panel per training stage (episode): the recorded paths of ``runs`` on the plan
-    (``traj``: the engine's trajectory frame), then one per ``extra`` ``{title: [(x, y), ...]}``
-    path (e.g. the rule-based controller's)."""
+    """A panel per training stage with the paths of ``runs``, then one per ``extra`` path ``{title: [(x, y), ...]}``."""
     panels, extra = [(f"episode {e}", traj[traj.episode == e]) for e in episodes], extra or {}
     fig, axes = panel_grid(len(panels) + len(extra), ncols, 3.0, 3.0)
     cmap = plt.get_cmap("viridis")
@@ -65,10 +60,8 @@ def trajectory_grid(
 
 
 def corridor_learning(curve: pd.DataFrame, per_episode: pd.DataFrame, block: int, title: str):
-    """Left: steps per episode on a log axis (the mean over runs per episode in grey, the grouped
-    run means with their 95% interval, the median run with its IQR); right: the success rate.
-    ``curve``: :func:`visrl.chapters.ch04_corridor.learning_curve`'s frame; ``per_episode``:
-    episode, steps. The key sits below the panels, off the data."""
+    """Left: steps per episode (log; per-episode mean in grey, grouped run means with 95% interval, median run with
+    IQR); right: the success rate. ``curve``: :func:`visrl.chapters.ch04_corridor.learning_curve`'s frame."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     axes[0].plot(per_episode.episode, per_episode.steps, color="0.7", lw=0.6, label="mean over runs, per episode")
     agent = colour("who", "agent")
@@ -83,17 +76,13 @@ def corridor_learning(curve: pd.DataFrame, per_episode: pd.DataFrame, block: int
     axes[0].set_yscale("log")
     readable_log_axis(axes[0])
     axes[0].set_ylabel("steps per episode (log)")
-    axes[1].set_ylim(-0.02, 1.05)
-    axes[1].set_ylabel("success rate (goal before the step limit)")
+    axes[1].set(ylim=(-0.02, 1.05), ylabel="success rate (goal before the step limit)")
     key = axes[0].get_legend_handles_labels()[0] + axes[1].get_legend_handles_labels()[0]
     return finish(fig, title, rect=(0, 0.12, 1, 1), key=key)
 
 
 def corridor_final(final: pd.DataFrame, rule_steps: float | None = None, title: str = ""):
-    """Each run's mean steps over the final greedy block as one dot on a log axis (so one stuck run
-    does not squash the others), runs with a step-limit episode (``success`` < 1) as open circles, the
-    median with its quartiles, and the rule-based controller's steps as a dashed line; the legend
-    sits beside the axes. ``final``: one row per run with ``steps`` and optionally ``success``."""
+    """Each run's final-block mean steps as a dot on a log axis (a stuck run squashes no other), the rule dashed."""
     if "steps" not in final.columns:
         raise ValueError(f"final must have a column 'steps'; has {list(final.columns)}")
     fig, ax = plt.subplots(figsize=(7.2, 3.4))
@@ -113,9 +102,7 @@ def corridor_final(final: pd.DataFrame, rule_steps: float | None = None, title: 
         ax.axhline(rule_steps, color=rule, ls="--", lw=1, label="rule-based controller (fixed start)")
     if v.size and np.all(v > 0):
         ax.set_yscale("log")
-    ax.set_xlim(-0.5, 0.6)
-    ax.set_xticks([])
-    ax.set_xlabel(f"trained agent, final block ({v.size} runs, jittered sideways)")
+    ax.set(xlim=(-0.5, 0.6), xticks=[], xlabel=f"trained agent, final block ({v.size} runs, jittered sideways)")
     ax.set_ylabel("steps to the goal (per-run mean, log)")
     ax.grid(alpha=0.3, axis="y", which="both")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)

@@ -36,16 +36,9 @@ def frame_grid(shown: Sequence[tuple[str, np.ndarray]], title: str = "", ncols: 
     return finish(fig, title)
 
 
-def prf_curves(
-    summary: pd.DataFrame,
-    components: Sequence[str],
-    ncols: int = 4,
-    title: str = "",
-):
-    """One panel per camera component (x = its strength), all poses pooled, of
-    :func:`visrl.vision.noisy_camera.summarize_detection`'s ``summary``: the red marker's F1 with
-    its 95% interval band as a thick line, precision and recall as thin lines, one colour per
-    rule; one key for colours and line styles below."""
+def prf_curves(summary: pd.DataFrame, components: Sequence[str], ncols: int = 4, title: str = ""):
+    """A panel per camera component (x: its strength): the red marker's F1 with its 95% band, precision and recall, per
+    rule."""
     fig, axes = panel_grid(len(components), ncols, 3.4, 2.9, pad=0.8, sharex=True, sharey=True)
     for ax, comp in zip(axes, components):
         sub = summary[(summary.component == comp) & (summary.group == "all")]
@@ -82,17 +75,14 @@ def group_f1_bars(summary: pd.DataFrame, component: str, strength: float, groups
         err = np.vstack([g.f1 - g.f1_lo, g.f1_hi - g.f1]).clip(0)
         ax.bar(pos, g.f1, width, yerr=err, capsize=3, **RULE_STYLE.get(rule, {"label": rule}))
     ax.set_xticks(np.arange(len(groups)), groups)
-    ax.set_ylim(0, 1.05)
-    ax.set_ylabel("F1 of the red-marker pixels")
-    ax.set_xlabel("pose group")
+    ax.set(ylim=(0, 1.05), ylabel="F1 of the red-marker pixels", xlabel="pose group")
     ax.set_title(f"{component}, strength {strength:g}: mean and 95% bootstrap interval")
     ax.legend(fontsize=8)
     return finish(fig)
 
 
 def detection_overlay(image: np.ndarray, mask: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """The image dimmed to grey, with true positives green, false positives purple and
-    false negatives orange (Okabe-Ito tones)."""
+    """The image dimmed to grey with true positives, false positives and misses in their outcome colours."""
     grey = (image.astype(np.float32).mean(axis=2, keepdims=True) * 0.5 + 60).astype(np.uint8)
     out = np.repeat(grey, 3, axis=2)
     mask, truth = np.asarray(mask, bool), np.asarray(truth, bool)
@@ -103,8 +93,7 @@ def detection_overlay(image: np.ndarray, mask: np.ndarray, truth: np.ndarray) ->
 
 
 def example_frames(examples: Sequence[dict]):
-    """Rows of (noisy frame, RGB-rule detections, YUV-rule detections); each example is a dict of
-    ``title``, ``image`` (RGB uint8), ``truth`` (the marker's pixels) and ``masks`` (rule -> mask)."""
+    """Rows of (noisy frame, each rule's detections); an example holds ``title``, ``image``, ``truth`` and ``masks``."""
     n = len(examples)
     rules = list(examples[0]["masks"])
     fig, axes = plt.subplots(n, 1 + len(rules), figsize=(3.2 * (1 + len(rules)), 2.5 * n), squeeze=False)
@@ -121,9 +110,7 @@ def example_frames(examples: Sequence[dict]):
 
 
 def rule_learning_curves(learn: pd.DataFrame, block: int, title: str = ""):
-    """Three panels of the learning study (see the module docstring): colour = rule, line style = noise
-    setting, bands the 95% intervals over runs of the runs' block means. ``learn``: the per-episode frame
-    of :func:`visrl.chapters.ch05_rgb_yuv.learning_study`."""
+    """The learning study's panels (colour: rule, line: noise, bands: 95% over runs) of ``ch05_rgb_yuv.learning_study``."""
     need = {"noise", "rule", "run", "episode", "steps", "true_success", "false_visit"}
     if not need <= set(learn.columns):
         raise ValueError(f"learn must have the columns {sorted(need)}; has {list(learn.columns)}")

@@ -25,27 +25,16 @@ GOAL_COLOURS = (OKABE_ITO["green"], OKABE_ITO["purple"])
 OBJECT_COLOUR = OKABE_ITO["yellow"]
 
 
-def north_policy(world: GridWorld, greedy: np.ndarray, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(action, seen) per cell (rows x cols, 0-based) for heading North, no goal visited yet."""
-    n = world.size
-    cfg = np.array([[world.config_id(r, c, 0, 0) for c in range(1, n + 1)] for r in range(1, n + 1)])
-    sid = world.state_of_config[cfg]
-    return np.asarray(greedy)[sid], np.asarray(seen, dtype=bool)[sid]
-
-
 def draw_cells(ax, world: GridWorld, font: float = 7.0) -> None:
     """The world's cells on ``ax`` (row 1 at the top): grid, goals coloured and labelled, objects, start outlined."""
     n = world.size
-    ax.set_xlim(0.5, n + 0.5)
-    ax.set_ylim(n + 0.5, 0.5)  # row 1 at the top
-    ax.set_aspect("equal")
+    ax.set(xlim=(0.5, n + 0.5), ylim=(n + 0.5, 0.5), aspect="equal")  # row 1 at the top
     ax.set_xticks(np.arange(0.5, n + 1), minor=True)
     ax.set_yticks(np.arange(0.5, n + 1), minor=True)
     ax.grid(which="minor", color="0.88", lw=0.5)
     ax.tick_params(which="minor", length=0)
     step = max(1, n // 9)
-    ax.set_xticks(range(1, n + 1, step))
-    ax.set_yticks(range(1, n + 1, step))
+    ax.set(xticks=range(1, n + 1, step), yticks=range(1, n + 1, step))
     ax.set_xlabel("column (cells)", fontsize=8)
     ax.set_ylabel("row (cells)", fontsize=8)
     p = world.params
@@ -59,8 +48,11 @@ def draw_cells(ax, world: GridWorld, font: float = 7.0) -> None:
 
 
 def greedy_policy_map(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, ax, title: str):
-    act, ok = north_policy(world, greedy, seen)
     n = world.size
+    # each cell's state for heading North, no goal visited yet
+    cfg = np.array([[world.config_id(r, c, 0, 0) for c in range(1, n + 1)] for r in range(1, n + 1)])
+    sid = world.state_of_config[cfg]
+    act, ok = np.asarray(greedy)[sid], np.asarray(seen, dtype=bool)[sid]
     cell_font = max(4.0, min(8.0, 80.0 / n))
     draw_cells(ax, world, cell_font)
     rr, cc = np.meshgrid(np.arange(1, n + 1), np.arange(1, n + 1), indexing="ij")
@@ -84,7 +76,6 @@ def greedy_policy_map(world: GridWorld, greedy: np.ndarray, seen: np.ndarray, ax
 
 
 def policy_key(world: GridWorld) -> list:
-    """Legend handles naming every glyph of :func:`greedy_policy_map`."""
     glyphs = (
         (r"$\uparrow$", MOVE_COLOUR, 9, "move forward / back"),
         (r"$\rightarrow$", STRAFE_COLOUR, 9, "strafe"),
@@ -101,15 +92,9 @@ def policy_key(world: GridWorld) -> list:
 
 
 def policy_snapshots(
-    world: GridWorld,
-    snapshots: np.ndarray,
-    seen: np.ndarray,
-    episodes: Sequence[int],
-    pick: Sequence[int],
-    label: str,
+    world: GridWorld, snapshots: np.ndarray, seen: np.ndarray, episodes: Sequence[int], pick: Sequence[int], label: str
 ):
-    """A row of :func:`greedy_policy_map` panels of one run after the listed snapshot indices,
-    with the key below them (heading North, no goal visited yet)."""
+    """A row of :func:`greedy_policy_map` panels of one run at the ``pick`` snapshots, the key below."""
     fig, axes = plt.subplots(1, len(pick), figsize=(2.7 * len(pick), 3.5), squeeze=False)
     for ax, k in zip(axes[0], pick):
         greedy_policy_map(world, snapshots[k], seen[k], ax=ax, title=f"{label}: after {episodes[k]} episodes")

@@ -24,8 +24,7 @@ EXAMPLE_POSES = {
 
 
 def what_the_drone_sees(task: Task | str, width: int = 800, height: int = 600):
-    """One panel per pose of :data:`EXAMPLE_POSES`: the pybullet frame, thirds drawn, detected
-    pixels highlighted, state as title (no goal visited, no wall hit), the RGB rule."""
+    """One panel per pose of :data:`EXAMPLE_POSES`: the frame with thirds and detections, its state as title (RGB rule)."""
     task = get_task(task)
     poses = EXAMPLE_POSES[task.name]
     cam = make_camera("pybullet", task, width, height)
@@ -50,18 +49,10 @@ def what_the_drone_sees(task: Task | str, width: int = 800, height: int = 600):
         cam.close()
 
 
-def blind_map(
-    task: Task | str = "one_goal",
-    headings: Sequence[int] = (0, 2, 4, 6, 8, 10, 12, 14),
-    spacing: float = 0.1,
-    width: int = 800,
-    height: int = 600,
-    ncols: int = 4,
-):
-    """Maps of where the drone sees nothing (dark) for several headings; white where a marker is in
-    view (a ``width`` x ``height`` ray-cast camera: :func:`visrl.analysis.options.blind_map_data`)."""
+def blind_map(task: Task | str = "one_goal", headings: Sequence[int] = (0, 2, 4, 6, 8, 10, 12, 14), ncols=4, **grid):
+    """Where the drone sees nothing (dark) per heading; ``grid``: spacing, width, height of ``blind_map_data``."""
     task = get_task(task)
-    xs, ys, seen = blind_map_data(task, headings, spacing, width, height)
+    xs, ys, seen = blind_map_data(task, headings, **grid)
     headings = list(headings)
     fig, axes = panel_grid(len(headings), min(ncols, len(headings)), 2.9, 3.0, sharex=True, sharey=True)
     cmap = plt.get_cmap("gray").with_extremes(bad="#d9c9a8")  # beige: outside the flight area

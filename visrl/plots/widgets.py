@@ -1,12 +1,7 @@
-"""Sliders in a live notebook, the default as a static figure in executed notebooks.
-
-:func:`interactive_or_static` shows ``draw(value) -> Figure`` behind an ipywidgets slider in a
-live JupyterLab kernel and draws it once, at ``default``, everywhere else. The rule
-(:func:`static_widgets`), first match wins: outside a Jupyter kernel or without ipywidgets,
-static; ``VISRL_STATIC_WIDGETS`` set: 0/false/no/off live, anything else static; an automated
-run (quick mode, ``CI``, ``VISRL_QUICK`` or ``PYTEST_CURRENT_TEST`` set) static; else live.
-papermill and nbval run a kernel with no frontend, where a slider would leave only "Loading
-widget..." in the saved notebook: the full batch sets ``VISRL_STATIC_WIDGETS=1`` for its kernels."""
+"""Sliders in a live notebook, the default as a static figure elsewhere (:func:`static_widgets`, first match wins):
+outside a Jupyter kernel or without ipywidgets, static; ``VISRL_STATIC_WIDGETS`` 0/false/no/off live, else static; an
+automated run (quick mode, ``CI``, ``VISRL_QUICK``, ``PYTEST_CURRENT_TEST``) static; else live. nbval and papermill
+have no frontend, where a slider leaves "Loading widget...": the batch sets ``VISRL_STATIC_WIDGETS=1``."""
 
 from __future__ import annotations
 
@@ -32,7 +27,7 @@ def _in_jupyter_kernel() -> bool:
 
 
 def static_widgets() -> bool:
-    """True when :func:`interactive_or_static` draws a static figure (the module docstring's rule)."""
+    """True when :func:`interactive_or_static` draws a static figure (the rule of the module docstring)."""
     if not _in_jupyter_kernel() or find_spec("ipywidgets") is None:
         return True
     setting = env_flag("VISRL_STATIC_WIDGETS")
@@ -42,17 +37,8 @@ def static_widgets() -> bool:
     return current_quick() or any(env_flag(v) for v in ("CI", "VISRL_QUICK", "PYTEST_CURRENT_TEST"))
 
 
-def interactive_or_static(
-    draw: Callable,
-    name: str,
-    values: Sequence,
-    default,
-    *,
-    static: bool | None = None,
-):
-    """A slider over ``values`` (labelled ``name``) redrawing ``draw(value) ->
-    Figure`` live, or the figure ``draw(default)`` alone (``static``: None lets
-    :func:`static_widgets` decide). Returns the cell's output: the widget or the figure."""
+def interactive_or_static(draw: Callable, name: str, values: Sequence, default, *, static: bool | None = None):
+    """A slider over ``values`` redrawing ``draw(value)`` live, or ``draw(default)`` (``static`` None: the rule above)."""
     if not callable(draw):
         raise ValueError(f"draw must be a callable value -> matplotlib Figure; got {draw!r}")
     if not isinstance(name, str) or not name:
@@ -86,9 +72,6 @@ def interactive_or_static(
     return ipywidgets.interactive(show, {"auto_display": True}, value=slider)
 
 
-# ----------------------------------------------------------------------------- the notebooks' uses
-
-
 def blind_map_slider(task="one_goal", headings: Sequence[int] = range(16), default: int = 0, **blind_map_kw):
     """Heading -> :func:`visrl.plots.room.blind_map` of that one heading (notebook 03)."""
 
@@ -99,9 +82,7 @@ def blind_map_slider(task="one_goal", headings: Sequence[int] = range(16), defau
 
 
 def policy_slider(world, greedy, seen, episodes: Sequence[int], label: str = ""):
-    """Training episode -> :func:`visrl.plots.policy.greedy_policy_map` with its key (notebook 01,
-    heading North, no goal visited): ``greedy[k]``, ``seen[k]`` after ``episodes[k]`` episodes,
-    the last one by default."""
+    """Training episode -> :func:`visrl.plots.policy.greedy_policy_map` (``greedy[k]``, ``seen[k]``: ``episodes[k]``)."""
     episodes = [int(e) for e in episodes]
     if len(greedy) != len(episodes) or len(seen) != len(episodes):
         raise ValueError(
