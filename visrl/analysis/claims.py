@@ -188,6 +188,8 @@ class Findings:
     result_hashes: dict = field(default_factory=dict)
     inputs: dict = field(default_factory=dict)
     """per claim id, the values its test was given (:meth:`keep_inputs`), for the pinned verdicts"""
+    tables: list[dict] = field(default_factory=list)
+    """tables of text cells that docs/results.md shows as they are (:meth:`add_table`)"""
 
     # ------------------------------------------------------------------ items
     def _add(self, claim: Claim) -> Claim:
@@ -302,6 +304,15 @@ class Findings:
         self.comparisons = [t for t in self.comparisons if t["table_id"] != table["table_id"]] + [table]
         return table
 
+    def add_table(self, table_id: str, title: str, frame: pd.DataFrame, shrink=()) -> dict:
+        """Record a table the notebook formatted (each cell as its text; the ``shrink`` columns may be
+        shortened to fit the page), e.g. notebook 07's readings table."""
+        rows = frame.astype(str).to_numpy().tolist()
+        table = dict(table_id=str(table_id), title=str(title), headers=list(map(str, frame.columns)), rows=rows)
+        table["shrink"] = list(shrink)
+        self.tables = [t for t in self.tables if t["table_id"] != table["table_id"]] + [table]
+        return table
+
     def record_frame(self, name: str, df: pd.DataFrame) -> str:
         """Store the SHA-256 of a key result frame (for the reproducibility manifest)."""
         self.result_hashes[str(name)] = h = frame_hash(df)
@@ -358,6 +369,7 @@ class Findings:
             "figures": list(self.figures),
             "result_hashes": dict(self.result_hashes),
             "inputs": dict(self.inputs),
+            "tables": list(self.tables),
         }
 
     def to_json(self) -> str:

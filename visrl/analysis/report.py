@@ -461,6 +461,10 @@ def notebook_section(entry: dict, common: dict) -> str:
             [*out, f"_No full-mode findings: run `python -m visrl.batch --only {entry['notebook'][:2]}`._"]
         )
     out += [comparison_table(t) for t in f.get("comparisons", [])]
+    out += [
+        f"**{t['table_id']}** {t['title']}\n\n" + md_table(t["headers"], t["rows"], shrink=t["shrink"])
+        for t in f.get("tables", [])
+    ]
     out += ["### Claims", claims_table(f.get("claims", []))]
     out += ["### Conclusions"] if f.get("conclusions") else []
     for study, para in (f.get("conclusions") or {}).items():

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, replace
+from functools import cache
 from typing import ClassVar
 
 import cv2
@@ -701,6 +702,15 @@ def _per_run(frame: pd.DataFrame) -> pd.DataFrame:
     return blocks.final_means(frame, "steps").merge(extra, on="run")
 
 
+@cache
+def _detection_frames() -> tuple[np.ndarray, ...]:
+    """Notebook 05's detection poses rendered by pybullet at the thesis' simulated 800 x 600 (§4.2), once."""
+    task = get_task("one_goal")
+    cam = make_camera("pybullet", task, width=800, height=600)
+    poses = [p for ps in detection_poses(task).values() for p in ps]
+    return tuple(np.ascontiguousarray(cam.render(x, y, h)[0], dtype=np.uint8) for x, y, h in poses)
+
+
 def _reading_runs(study: str, kw: dict, n_runs: int, seed: int, key: int, grid_episodes: int, scale: float, width: int):
     """Per run (per pose for "frames") the study's measures under ``kw``, and the training's frame."""
     kw, height = dict(kw), width * 3 // 4
@@ -714,11 +724,8 @@ def _reading_runs(study: str, kw: dict, n_runs: int, seed: int, key: int, grid_e
             {"run": [0], "mission_s": [fly_mission("one_goal", AutopilotParams(**kw)).time_to_goal]}
         ), None
     if study == "frames":
-        task, q = get_task("one_goal"), kw["jpeg_quality"]
-        cam = make_camera("pybullet", task, width=800, height=600)  # the thesis' simulated frames (§4.2)
-        red = []
-        for x, y, h in (p for ps in detection_poses(task).values() for p in ps):
-            rgb = np.ascontiguousarray(cam.render(x, y, h)[0], dtype=np.uint8)
+        red, q = [], kw["jpeg_quality"]
+        for rgb in _detection_frames():
             if q is not None:  # cv2's JPEG codec works on BGR: the round trip keeps the channel order
                 _, buf = cv2.imencode(".jpg", rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(q)])
                 rgb = np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])
