@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 from visrl.chapters import ch07_deviations as ch
+from visrl.chapters import ch07_readings as rdg
 from visrl.flight.params import EmulatorParams
 from visrl.gridworld.engine import Condition, run_conditions
 from visrl.gridworld.world import GridWorld, GridWorldParams
@@ -148,42 +149,58 @@ def test_method_md_names_every_reading_row_and_no_placeholder():
     named = {
         i for m in re.finditer(r"readings table, rows? ([^.]*)\.", text) for i in re.findall(r"`([a-z0-9_]+)`", m[1])
     }
-    assert named == {r.id for r in ch.READINGS}
-    assert len({r.id for r in ch.READINGS}) == len(ch.READINGS)
+    assert named == {r.id for r in rdg.READINGS}
+    assert len({r.id for r in rdg.READINGS}) == len(rdg.READINGS)
 
 
 def test_readings_table_rows_are_declared_consistently():
-    ids = [r.id for r in ch.READINGS]
-    for r in ch.READINGS:
+    ids = [r.id for r in rdg.READINGS]
+    for r in rdg.READINGS:
         assert r.section.startswith("§")
         if r.on:  # an analysis row re-reads an earlier, trained row's default runs
-            assert r.on in ids[: ids.index(r.id)] and dict(zip(ids, ch.READINGS))[r.on].alternative is not None
+            assert r.on in ids[: ids.index(r.id)] and dict(zip(ids, rdg.READINGS))[r.on].alternative is not None
     with pytest.raises(ValueError, match="study"):
-        ch.Reading("x", "§1", "nowhere", {}, {"a": 1})
+        rdg.Reading("x", "§1", "nowhere", {}, {"a": 1})
     with pytest.raises(ValueError, match="note"):
-        ch.Reading("x", "§1", "room", {}, None)
+        rdg.Reading("x", "§1", "room", {}, None)
     with pytest.raises(ValueError, match="on"):
-        ch.Reading("x", "§1", "analysis", {}, {"block": 5}, "steps_to_final")
+        rdg.Reading("x", "§1", "analysis", {}, {"block": 5}, "steps_to_final")
 
 
 def test_measure_readings_pairs_the_runs():
     """An alternative equal to the default gives a difference of exactly 0 (the same seeds, run for run);
     a real alternative a finite difference; an unmeasured row its note and no number."""
     rows = (
-        ch.Reading("same_grid", "§2.1", "gridworld", {}, {"show_base": False}),
-        ch.Reading("sarsa", "§6.1", "gridworld", {}, {"method": "sarsa"}),
-        ch.Reading("final", "§8.2", "analysis", {"block": 5}, {"block": 10}, "steps_to_final", on="same_grid"),
-        ch.Reading("same_room", "§3.2", "room", {"task": "one_goal"}, {"markers": {"red": {"z": 1.0}}}, "truncated"),
-        ch.Reading("limit", "§6.6", "room", {"task": "one_goal"}, {"max_steps": 20}, "truncated"),
-        ch.Reading("open", "§2.2", "gridworld", {}, None, note="not measured: no option"),
+        rdg.Reading("same_grid", "§2.1", "gridworld", {}, {"show_base": False}),
+        rdg.Reading("sarsa", "§6.1", "gridworld", {}, {"method": "sarsa"}),
+        rdg.Reading("final", "§8.2", "analysis", {"block": 5}, {"block": 10}, "steps_to_final", on="same_grid"),
+        rdg.Reading("same_room", "§3.2", "room", {"task": "one_goal"}, {"markers": {"red": {"z": 1.0}}}, "truncated"),
+        rdg.Reading("limit", "§6.6", "room", {"task": "one_goal"}, {"max_steps": 20}, "truncated"),
+        rdg.Reading("open", "§2.2", "gridworld", {}, None, note="not measured: no option"),
     )
-    t = ch.measure_readings(3, 0, grid_episodes=30, episodes_scale=0.05, width=80, readings=rows).set_index("id")
+    t = rdg.measure_readings(3, 0, grid_episodes=30, episodes_scale=0.05, width=80, readings=rows).set_index("id")
     for same in ("same_grid", "same_room"):
         assert t.loc[same, "steps_diff"] == 0 and t.loc[same, "steps_lo"] == 0 and t.loc[same, "n_runs"] == 3
     assert t.loc["same_room", "metric_diff"] == 0
     assert np.isfinite(t.loc["sarsa", "steps_diff"]) and np.isnan(t.loc["final", "steps_diff"])
     assert (
-        np.isfinite(t.loc["final", "metric_diff"]) and t.loc["final", "metric"] == ch.READING_METRICS["steps_to_final"]
+        np.isfinite(t.loc["final", "metric_diff"]) and t.loc["final", "metric"] == rdg.READING_METRICS["steps_to_final"]
     )
     assert t.loc["limit", "metric_diff"] >= 0  # a lower limit truncates at least as many episodes
     assert np.isnan(t.loc["open", "steps_diff"]) and t.loc["open", "note"].startswith("not measured")
+
+
+def test_readings_table_reaches_results_md():
+    """Findings.add_table keeps the notebook's cells and docs/results.md's notebook section shows them (the
+    shrink columns cut to the page, the others whole)."""
+    from visrl.analysis.claims import Findings
+    from visrl.analysis.report import MAX_WIDTH, notebook_section
+
+    f = Findings("07_deviations", seed=0, quick=True)
+    shown = pd.DataFrame({"reading": ["base_grid"], "alternative": ["show_base=True" * 20], "Δ": ["+1.5 [0.2, 2.8]"]})
+    f.add_table("readings", "Readings without a hypothesis", shown, shrink=("alternative",))
+    f.add_table("readings", "Readings without a hypothesis", shown, shrink=("alternative",))  # a re-run replaces
+    text = notebook_section({"notebook": "07_deviations", "findings": f.to_dict()}, {})
+    assert text.count("**readings** Readings without a hypothesis") == 1
+    assert "| base_grid |" in text and "+1.5 [0.2, 2.8]" in text
+    assert max(len(line) for line in text.splitlines() if line.startswith("|")) <= MAX_WIDTH

@@ -1,0 +1,242 @@
+"""Notebook 07, readings without a hypothesis: every reading of a docs/method.md Reconstruction paragraph
+that no gap hypothesis measures, in one declared table (:data:`READINGS`), each row measured the same way
+by :func:`measure_readings` (the default and the alternative from the same seeds)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from functools import cache
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from visrl.analysis import blocks
+from visrl.analysis.options import outlier_shares, outlier_table
+from visrl.chapters.ch07_deviations import motion_params
+from visrl.core.progress import progress_bar
+from visrl.core.stats import mean_ci
+from visrl.core.validation import check_choice
+from visrl.flight.emulator import fly
+from visrl.flight.params import YAW_DRIFT_SIGMA_M
+from visrl.gridworld.engine import Condition, run_conditions
+from visrl.gridworld.measures import steps_to_final
+from visrl.gridworld.world import GridWorldParams
+from visrl.learning.schedule import TASK_EPISODES
+from visrl.room.autopilot import AutopilotParams, fly_mission
+from visrl.room.engine import RoomCondition, train
+from visrl.scene.tasks import get_task
+from visrl.vision.cameras.factory import make_camera
+from visrl.vision.encoder import Thresholds, third_counts
+from visrl.vision.noisy_camera import detection_poses
+
+#: What a study's keywords go to: "gridworld" GridWorldParams or the engine's Options (method, ties), 9 x 9,
+#: two goals, vision agent; "room" RoomCondition (random start) or train's thresholds, "markers" {colour:
+#: Marker fields} for the camera's task; "emulator" the motion parts of :func:`motion_params` ({part: fields});
+#: "autopilot" AutopilotParams; "frames" the pybullet frames of notebook 05's poses at 800 x 600, with
+#: "jpeg_quality" (None: lossless); "analysis" the keywords of the row's measure, on another row's default runs.
+READING_STUDIES = ("gridworld", "room", "emulator", "autopilot", "frames", "analysis", "controller")
+READING_METRICS = {
+    "sum_of_steps": "training steps, sum per run",
+    "truncated": "share of training episodes at the step limit",
+    "mission_s": "autopilot one-goal mission time [s]",
+    "red_pixels": "red-rule pixels per frame",
+    "steps_to_final": "steps to final performance per run",
+    "outlier_share": "share of final-block episodes that are outliers",
+}
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One reading of a docs/method.md Reconstruction paragraph: the study it changes and the keywords of the
+    default and of the alternative (added to the default's); ``alternative=None``: not measured, ``note`` says why.
+    ``metric``: the row's second measure (:data:`READING_METRICS`); ``on``: the row whose default runs an
+    analysis-only reading re-reads."""
+
+    id: str
+    section: str
+    study: str
+    default: dict
+    alternative: dict | None
+    metric: str = ""
+    on: str = ""
+    note: str = ""
+
+    def __post_init__(self):
+        check_choice("study", self.study, READING_STUDIES)
+        check_choice("metric", self.metric, ("", *READING_METRICS))
+        if (self.alternative is None) != self.note.startswith("not measured"):
+            raise ValueError(f"note must start with 'not measured' exactly when alternative is None; got {self.note!r}")
+        if (self.study == "analysis") != bool(self.on):
+            raise ValueError(f"on must name a trained row exactly for study 'analysis'; got on={self.on!r}")
+
+
+_NO_OPTION = "not measured: no option yet ({}; a change of the compiled loop)"
+READINGS = (
+    Reading("base_grid", "§2.1", "gridworld", {}, {"show_base": True}),
+    Reading("wall_masked", "§2.2", "gridworld", {}, None, note=_NO_OPTION.format("gridworld action mask")),
+    Reading("view_before_move", "§2.5", "gridworld", {}, None, note=_NO_OPTION.format("gridworld reward's view")),
+    Reading("marker_eye_level", "§3.2", "room", {"task": "one_goal"}, {"markers": {"red": {"z": 1.5}}}, "sum_of_steps"),
+    Reading(
+        "marker_landscape",
+        "§3.2",
+        "room",
+        {"task": "one_goal"},
+        {"markers": {"red": {"width": 0.60, "height": 0.42}}},
+        "sum_of_steps",
+    ),
+    Reading(
+        "corridor_goal_west",
+        "§3.3",
+        "room",
+        {"task": "corridor"},
+        {"markers": {"red": {"centre": (-4.0, 3.0), "normal": (1.0, 0.0)}}},
+        "sum_of_steps",
+    ),
+    Reading(
+        "corridor_beacon_far",
+        "§3.3",
+        "room",
+        {"task": "corridor"},
+        {"markers": {"blue": {"centre": (-4.0, 3.0), "normal": (1.0, 0.0)}}},
+        "sum_of_steps",
+    ),
+    Reading("jpeg_frames", "§4.2", "frames", {"jpeg_quality": None}, {"jpeg_quality": 75}, "red_pixels"),
+    Reading(
+        "column_any_pixel", "§5.3", "room", {"task": "one_goal"}, {"thresholds": {"min_pixels": 0.0}}, "sum_of_steps"
+    ),
+    Reading("fraction_colours", "§5.4", "room", {}, None, note=_NO_OPTION.format("encoder's colours and ties")),
+    Reading(
+        "sarsa", "§6.1", "gridworld", {}, {"method": "sarsa"}, note="the room's loop has no SARSA: the gridworld's"
+    ),
+    Reading("fraction_scale", "§6.4", "room", {}, None, note=_NO_OPTION.format("room reward's colour fraction")),
+    Reading("term3_visited", "§6.4", "room", {}, None, note=_NO_OPTION.format("room reward's visited goals")),
+    Reading("flat_everything", "§6.5", "room", {}, None, note=_NO_OPTION.format("room reward without vision terms")),
+    Reading("room_step_limit", "§6.6", "room", {"task": "one_goal"}, {"max_steps": 500}, "truncated"),
+    Reading("controller_goal", "§7.1", "controller", {}, None, note=_NO_OPTION.format("controller's goal rule")),
+    Reading("autopilot_limits", "§7.3", "autopilot", {}, {"max_speed": 1.0, "max_yaw_rate_deg": 60.0}, "mission_s"),
+    Reading("final_block_50", "§8.2", "analysis", {"block": 20}, {"block": 50}, "steps_to_final", on="base_grid"),
+    Reading(
+        "outlier_step_limit",
+        "§8.4",
+        "analysis",
+        {"outlier": "tukey"},
+        {"outlier": "step_limit"},
+        "outlier_share",
+        on="column_any_pixel",
+    ),
+    Reading("room_fixed_start", "§8.4", "room", {"task": "one_goal"}, {"start": "fixed"}, "sum_of_steps"),
+    Reading(
+        "motion_no_drift",
+        "§10.2",
+        "emulator",
+        {},
+        {"position": {"sigma_m": YAW_DRIFT_SIGMA_M}, "yaw_drift": {"drift_m": 0.0}},
+        "sum_of_steps",
+    ),
+)
+
+
+def _per_run(frame: pd.DataFrame) -> pd.DataFrame:
+    """A training's per-run measures: final-block mean steps, the sum of its steps, the share truncated."""
+    g = frame.groupby("run", sort=False)
+    extra = pd.DataFrame({"sum_of_steps": g["steps"].sum(), "truncated": 1.0 - g["success"].mean()}).reset_index()
+    return blocks.final_means(frame, "steps").merge(extra, on="run")
+
+
+@cache
+def _detection_frames() -> tuple[np.ndarray, ...]:
+    """Notebook 05's detection poses rendered by pybullet at the thesis' simulated 800 x 600 (§4.2), once."""
+    task = get_task("one_goal")
+    cam = make_camera("pybullet", task, width=800, height=600)
+    poses = [p for ps in detection_poses(task).values() for p in ps]
+    return tuple(np.ascontiguousarray(cam.render(x, y, h)[0], dtype=np.uint8) for x, y, h in poses)
+
+
+def _reading_runs(study: str, kw: dict, n_runs: int, seed: int, key: int, grid_episodes: int, scale: float, width: int):
+    """Per run (per pose for "frames") the study's measures under ``kw``, and the training's frame."""
+    kw, height = dict(kw), width * 3 // 4
+    if study == "gridworld":
+        opts = {k: kw.pop(k) for k in ("method", "ties") if k in kw}
+        cond = Condition(str(key), GridWorldParams(**kw), n_episodes=grid_episodes, seed_key=key)
+        frame = run_conditions([cond], n_runs, seed, **opts).frame
+        return blocks.final_means(frame, "steps"), frame
+    if study == "autopilot":
+        return pd.DataFrame(
+            {"run": [0], "mission_s": [fly_mission("one_goal", AutopilotParams(**kw)).time_to_goal]}
+        ), None
+    if study == "frames":
+        red, q = [], kw["jpeg_quality"]
+        for rgb in _detection_frames():
+            if q is not None:  # cv2's JPEG codec works on BGR: the round trip keeps the channel order
+                _, buf = cv2.imencode(".jpg", rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(q)])
+                rgb = np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])
+            red.append(int(third_counts(rgb, "rgb")[:, 0].sum()))
+        return pd.DataFrame({"run": range(len(red)), "red_pixels": red}), None
+    markers, thresholds = kw.pop("markers", {}), Thresholds(**kw.pop("thresholds", {}))
+    if study == "emulator":
+        params = motion_params(1.0)
+        params = replace(params, **{part: replace(getattr(params, part), **f) for part, f in kw.items()})
+        c = RoomCondition(start="random", n_episodes=max(10, round(TASK_EPISODES["one_goal"] * scale)), seed_key=key)
+        frame = fly(n_runs, seed, c, params=params, width=width, height=height).frame
+        return _per_run(frame), frame
+
+    def camera(task, w, h, fov):  # the task's markers with the reading's fields (the room itself unchanged)
+        t = replace(task, markers=tuple(replace(m, **markers.get(m.colour, {})) for m in task.markers))
+        return make_camera("raycast", t, width=w, height=h, fov_deg=fov)
+
+    n = max(10, round(TASK_EPISODES[kw.get("task", "one_goal")] * scale))  # as the room ablation's (gap 4)
+    c = RoomCondition(**{"start": "random", **kw}, n_episodes=n, seed_key=key)
+    frame = train([c], n_runs, seed, width=width, height=height, thresholds=thresholds, camera_factory=camera).frame
+    return _per_run(frame), frame
+
+
+def _reread(frame: pd.DataFrame, kw: dict) -> pd.DataFrame:
+    """An analysis-only reading's measure on trained runs: steps to final performance with blocks of
+    ``kw["block"]`` episodes, or the share of outliers (Tukey's pooled fence, or the step limit)."""
+    if "block" in kw:
+        return steps_to_final(frame, block=kw["block"])[["run", "steps_to_final"]]
+    fin = blocks.final_block(frame, by=["run"])
+    if kw["outlier"] == "tukey":
+        return outlier_shares(fin, ("task",), fences=outlier_table(fin, ("task",)))[0][["run", "outlier_share"]]
+    return fin.assign(outlier_share=1.0 - fin["success"]).groupby("run")["outlier_share"].mean().reset_index()
+
+
+def measure_readings(
+    n_runs: int, seed: int = 0, *, grid_episodes: int = 500, episodes_scale: float = 1.0, width: int = 800,
+    readings=READINGS,
+) -> pd.DataFrame:  # fmt: skip
+    """Each reading's default and alternative trained from the same seeds (paired: run i of both draws from
+    the same SeedSequence child): per run the alternative minus the default of the final-block mean steps
+    and of the row's metric, their mean with a 95 % t interval over the paired runs (poses for "frames").
+    Analysis-only rows re-read the default runs of the row named in ``on`` (no new training)."""
+    trained, rows = {}, []
+    bar = progress_bar(len(readings), "readings", "readings")
+    for i, r in enumerate(readings):
+        bar.update(1)
+        row = {"id": r.id, "section": r.section, "study": r.study, "note": r.note}
+        row["alternative"] = "-" if r.alternative is None else ", ".join(f"{k}={v}" for k, v in r.alternative.items())
+        if r.alternative is None:
+            rows.append(row)
+            continue
+        pair = []
+        for kw in (r.default, {**r.default, **r.alternative}):
+            if r.study == "analysis":
+                pair.append(_reread(trained[r.on], kw))
+                continue
+            per_run, frame = _reading_runs(r.study, kw, n_runs, seed, 1200 + i, grid_episodes, episodes_scale, width)
+            trained.setdefault(r.id, frame)
+            pair.append(per_run)
+        both = pair[0].merge(pair[1], on="run", suffixes=("_default", "_alt"))
+        row["n_runs"] = len(both)
+        for name, col in (("steps", "steps"), ("metric", r.metric)):
+            if f"{col}_default" in both:
+                d = both[f"{col}_alt"] - both[f"{col}_default"]
+                row[f"{name}_default"] = both[f"{col}_default"].mean()
+                row[f"{name}_diff"], row[f"{name}_lo"], row[f"{name}_hi"] = mean_ci(d)
+        row["metric"] = READING_METRICS.get(r.metric, "")
+        rows.append(row)
+    bar.close()
+    columns = ["id", "section", "study", "alternative", "n_runs", "steps_default", "steps_diff", "steps_lo"]
+    columns += ["steps_hi", "metric", "metric_default", "metric_diff", "metric_lo", "metric_hi", "note"]
+    return pd.DataFrame(rows).reindex(columns=columns)
