@@ -58,7 +58,7 @@ class Reading:
     study: str
     default: dict
     alternative: dict | None
-    metric: str = ""
+    metric: str = "sum_of_steps"
     on: str = ""
     note: str = ""
 
@@ -72,68 +72,33 @@ class Reading:
 
 
 _NO_OPTION = "not measured: no option yet ({}; a change of the compiled loop)"
+#: (b) of docs/method.md §10.2 as far as it is derived: the position error at the hold jitter alone, no yaw drift
+_NO_DRIFT = {"position": {"sigma_m": YAW_DRIFT_SIGMA_M}, "yaw_drift": {"drift_m": 0.0}}
+_WEST = {"centre": (-4.0, 3.0), "normal": (1.0, 0.0)}  # the corridor crossbar's West wall, facing East
 READINGS = (
     Reading("base_grid", "§2.1", "gridworld", {}, {"show_base": True}),
     Reading("wall_masked", "§2.2", "gridworld", {}, None, note=_NO_OPTION.format("gridworld action mask")),
     Reading("view_before_move", "§2.5", "gridworld", {}, None, note=_NO_OPTION.format("gridworld reward's view")),
-    Reading("marker_eye_level", "§3.2", "room", {"task": "one_goal"}, {"markers": {"red": {"z": 1.5}}}, "sum_of_steps"),
-    Reading(
-        "marker_landscape",
-        "§3.2",
-        "room",
-        {"task": "one_goal"},
-        {"markers": {"red": {"width": 0.60, "height": 0.42}}},
-        "sum_of_steps",
-    ),
-    Reading(
-        "corridor_goal_west",
-        "§3.3",
-        "room",
-        {"task": "corridor"},
-        {"markers": {"red": {"centre": (-4.0, 3.0), "normal": (1.0, 0.0)}}},
-        "sum_of_steps",
-    ),
-    Reading(
-        "corridor_beacon_far",
-        "§3.3",
-        "room",
-        {"task": "corridor"},
-        {"markers": {"blue": {"centre": (-4.0, 3.0), "normal": (1.0, 0.0)}}},
-        "sum_of_steps",
-    ),
+    Reading("marker_eye_level", "§3.2", "room", {}, {"markers": {"red": {"z": 1.5}}}),
+    Reading("marker_landscape", "§3.2", "room", {}, {"markers": {"red": {"width": 0.60, "height": 0.42}}}),
+    Reading("corridor_goal_west", "§3.3", "room", {"task": "corridor"}, {"markers": {"red": _WEST}}),
+    Reading("corridor_beacon_far", "§3.3", "room", {"task": "corridor"}, {"markers": {"blue": _WEST}}),
     Reading("jpeg_frames", "§4.2", "frames", {"jpeg_quality": None}, {"jpeg_quality": 75}, "red_pixels"),
-    Reading(
-        "column_any_pixel", "§5.3", "room", {"task": "one_goal"}, {"thresholds": {"min_pixels": 0.0}}, "sum_of_steps"
-    ),
+    Reading("column_any_pixel", "§5.3", "room", {}, {"thresholds": {"min_pixels": 0.0}}),
     Reading("fraction_colours", "§5.4", "room", {}, None, note=_NO_OPTION.format("encoder's colours and ties")),
-    Reading(
-        "sarsa", "§6.1", "gridworld", {}, {"method": "sarsa"}, note="the room's loop has no SARSA: the gridworld's"
-    ),
+    Reading("sarsa", "§6.1", "gridworld", {}, {"method": "sarsa"}, note="the room's loop has no SARSA"),
     Reading("fraction_scale", "§6.4", "room", {}, None, note=_NO_OPTION.format("room reward's colour fraction")),
     Reading("term3_visited", "§6.4", "room", {}, None, note=_NO_OPTION.format("room reward's visited goals")),
     Reading("flat_everything", "§6.5", "room", {}, None, note=_NO_OPTION.format("room reward without vision terms")),
-    Reading("room_step_limit", "§6.6", "room", {"task": "one_goal"}, {"max_steps": 500}, "truncated"),
+    Reading("room_step_limit", "§6.6", "room", {}, {"max_steps": 500}, "truncated"),
     Reading("controller_goal", "§7.1", "controller", {}, None, note=_NO_OPTION.format("controller's goal rule")),
     Reading("autopilot_limits", "§7.3", "autopilot", {}, {"max_speed": 1.0, "max_yaw_rate_deg": 60.0}, "mission_s"),
     Reading("final_block_50", "§8.2", "analysis", {"block": 20}, {"block": 50}, "steps_to_final", on="base_grid"),
     Reading(
-        "outlier_step_limit",
-        "§8.4",
-        "analysis",
-        {"outlier": "tukey"},
-        {"outlier": "step_limit"},
-        "outlier_share",
-        on="column_any_pixel",
+        "outlier_step_limit", "§8.4", "analysis", {}, {"outlier": "step_limit"}, "outlier_share", "column_any_pixel"
     ),
-    Reading("room_fixed_start", "§8.4", "room", {"task": "one_goal"}, {"start": "fixed"}, "sum_of_steps"),
-    Reading(
-        "motion_no_drift",
-        "§10.2",
-        "emulator",
-        {},
-        {"position": {"sigma_m": YAW_DRIFT_SIGMA_M}, "yaw_drift": {"drift_m": 0.0}},
-        "sum_of_steps",
-    ),
+    Reading("room_fixed_start", "§8.4", "room", {}, {"start": "fixed"}),
+    Reading("motion_no_drift", "§10.2", "emulator", {}, _NO_DRIFT),
 )
 
 
@@ -160,7 +125,7 @@ def _reading_runs(study: str, kw: dict, n_runs: int, seed: int, key: int, grid_e
         opts = {k: kw.pop(k) for k in ("method", "ties") if k in kw}
         cond = Condition(str(key), GridWorldParams(**kw), n_episodes=grid_episodes, seed_key=key)
         frame = run_conditions([cond], n_runs, seed, **opts).frame
-        return blocks.final_means(frame, "steps"), frame
+        return _per_run(frame), frame
     if study == "autopilot":
         return pd.DataFrame(
             {"run": [0], "mission_s": [fly_mission("one_goal", AutopilotParams(**kw)).time_to_goal]}
@@ -197,7 +162,7 @@ def _reread(frame: pd.DataFrame, kw: dict) -> pd.DataFrame:
     if "block" in kw:
         return steps_to_final(frame, block=kw["block"])[["run", "steps_to_final"]]
     fin = blocks.final_block(frame, by=["run"])
-    if kw["outlier"] == "tukey":
+    if kw.get("outlier", "tukey") == "tukey":
         return outlier_shares(fin, ("task",), fences=outlier_table(fin, ("task",)))[0][["run", "outlier_share"]]
     return fin.assign(outlier_share=1.0 - fin["success"]).groupby("run")["outlier_share"].mean().reset_index()
 
