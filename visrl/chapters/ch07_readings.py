@@ -71,13 +71,13 @@ class Reading:
             raise ValueError(f"on must name a trained row exactly for study 'analysis'; got on={self.on!r}")
 
 
-_NO_OPTION = "not measured: no option yet ({}; a change of the compiled loop)"
+_NO_OPTION = "not measured: no option for the {} yet"
 #: (b) of docs/method.md §10.2 as far as it is derived: the position error at the hold jitter alone, no yaw drift
 _NO_DRIFT = {"position": {"sigma_m": YAW_DRIFT_SIGMA_M}, "yaw_drift": {"drift_m": 0.0}}
 _WEST = {"centre": (-4.0, 3.0), "normal": (1.0, 0.0)}  # the corridor crossbar's West wall, facing East
 READINGS = (
     Reading("base_grid", "§2.1", "gridworld", {}, {"show_base": True}),
-    Reading("wall_masked", "§2.2", "gridworld", {}, None, note=_NO_OPTION.format("gridworld action mask")),
+    Reading("wall_masked", "§2.2", "gridworld", {}, None, note=_NO_OPTION.format("gridworld's action mask")),
     Reading("view_before_move", "§2.5", "gridworld", {}, None, note=_NO_OPTION.format("gridworld reward's view")),
     Reading("marker_eye_level", "§3.2", "room", {}, {"markers": {"red": {"z": 1.5}}}),
     Reading("marker_landscape", "§3.2", "room", {}, {"markers": {"red": {"width": 0.60, "height": 0.42}}}),
@@ -85,11 +85,11 @@ READINGS = (
     Reading("corridor_beacon_far", "§3.3", "room", {"task": "corridor"}, {"markers": {"blue": _WEST}}),
     Reading("jpeg_frames", "§4.2", "frames", {"jpeg_quality": None}, {"jpeg_quality": 75}, "red_pixels"),
     Reading("column_any_pixel", "§5.3", "room", {}, {"thresholds": {"min_pixels": 0.0}}),
-    Reading("fraction_colours", "§5.4", "room", {}, None, note=_NO_OPTION.format("encoder's colours and ties")),
+    Reading("fraction_colours", "§5.4", "room", {}, None, note=_NO_OPTION.format("fraction's colours, colmax ties")),
     Reading("sarsa", "§6.1", "gridworld", {}, {"method": "sarsa"}, note="the room's loop has no SARSA"),
-    Reading("fraction_scale", "§6.4", "room", {}, None, note=_NO_OPTION.format("room reward's colour fraction")),
-    Reading("term3_visited", "§6.4", "room", {}, None, note=_NO_OPTION.format("room reward's visited goals")),
-    Reading("flat_everything", "§6.5", "room", {}, None, note=_NO_OPTION.format("room reward without vision terms")),
+    Reading("fraction_scale", "§6.4", "room", {}, None, note=_NO_OPTION.format("reward's colour fraction")),
+    Reading("term3_visited", "§6.4", "room", {}, None, note=_NO_OPTION.format("term 3's visited goals")),
+    Reading("flat_everything", "§6.5", "room", {}, None, note=_NO_OPTION.format("reward without vision terms")),
     Reading("room_step_limit", "§6.6", "room", {}, {"max_steps": 500}, "truncated"),
     Reading("controller_goal", "§7.1", "controller", {}, None, note=_NO_OPTION.format("controller's goal rule")),
     Reading("autopilot_limits", "§7.3", "autopilot", {}, {"max_speed": 1.0, "max_yaw_rate_deg": 60.0}, "mission_s"),
