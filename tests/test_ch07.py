@@ -147,7 +147,9 @@ def test_method_md_names_every_reading_row_and_no_placeholder():
     text = (Path(__file__).resolve().parents[1] / "docs" / "method.md").read_text()
     assert "see notebook 07 (issue 20)" not in text
     named = {
-        i for m in re.finditer(r"readings table, rows? ([^.]*)\.", text) for i in re.findall(r"`([a-z0-9_]+)`", m[1])
+        i
+        for m in re.finditer(r"readings\s+table,\s+rows?\s+([^.]*)\.", text)
+        for i in re.findall(r"`([a-z0-9_]+)`", m[1])
     }
     assert named == {r.id for r in rdg.READINGS}
     assert len({r.id for r in rdg.READINGS}) == len(rdg.READINGS)
