@@ -500,18 +500,20 @@ def room_ablation(
             cap = {"max_steps": threshold_max_steps} if name == thr_name else {}
             c = RoomCondition(task=task, start=start, actions=acts, n_episodes=n, seed_key=key, **cap)
             f = train([c], n_runs, seed, width=width, height=height, **kw).frame
-            frames.append(_table1_per_run(f).assign(**cell, hypothesis=name, strength=np.nan))
+            frames.append(table1_per_run(f).assign(**cell, hypothesis=name, strength=np.nan))
         for s in motion_strengths:
             c = RoomCondition(task=task, start=start, actions=acts, n_episodes=n, seed_key=key)
             f = fly(n_runs, seed, c, params=motion_params(s), width=width, height=height).frame
-            frames.append(_table1_per_run(f).assign(**cell, hypothesis=MOTION_HYPOTHESIS, strength=float(s)))
+            frames.append(table1_per_run(f).assign(**cell, hypothesis=MOTION_HYPOTHESIS, strength=float(s)))
     bar.close()
     return pd.concat(frames, ignore_index=True)
 
 
-def _table1_per_run(frame: pd.DataFrame) -> pd.DataFrame:
-    fin = blocks.final_means(frame, "steps").rename(columns={"steps": "steps_to_goal"})
-    return fin.merge(frame.groupby("run")["steps"].sum().rename("sum_of_steps").reset_index())
+def table1_per_run(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per run of a training: steps to goal (final-block mean), the sum of its steps, the share of episodes truncated."""
+    g = frame.groupby("run", sort=False)
+    extra = pd.DataFrame({"sum_of_steps": g["steps"].sum(), "truncated": 1.0 - g["success"].mean()}).reset_index()
+    return blocks.final_means(frame, "steps").rename(columns={"steps": "steps_to_goal"}).merge(extra, on="run")
 
 
 # ----------------------------------------------------------------------------- gap 5: sim-to-real

@@ -13,7 +13,7 @@ import pandas as pd
 
 from visrl.analysis import blocks
 from visrl.analysis.options import outlier_shares, outlier_table
-from visrl.chapters.ch07_deviations import motion_params
+from visrl.chapters.ch07_deviations import motion_params, table1_per_run
 from visrl.core.progress import progress_bar
 from visrl.core.stats import mean_ci
 from visrl.core.validation import check_choice
@@ -102,13 +102,6 @@ READINGS = (
 )
 
 
-def _per_run(frame: pd.DataFrame) -> pd.DataFrame:
-    """A training's per-run measures: final-block mean steps, the sum of its steps, the share truncated."""
-    g = frame.groupby("run", sort=False)
-    extra = pd.DataFrame({"sum_of_steps": g["steps"].sum(), "truncated": 1.0 - g["success"].mean()}).reset_index()
-    return blocks.final_means(frame, "steps").merge(extra, on="run")
-
-
 @cache
 def _detection_frames() -> tuple[np.ndarray, ...]:
     """Notebook 05's detection poses rendered by pybullet at the thesis' simulated 800 x 600 (§4.2), once."""
@@ -125,7 +118,7 @@ def _reading_runs(study: str, kw: dict, n_runs: int, seed: int, key: int, grid_e
         opts = {k: kw.pop(k) for k in ("method", "ties") if k in kw}
         cond = Condition(str(key), GridWorldParams(**kw), n_episodes=grid_episodes, seed_key=key)
         frame = run_conditions([cond], n_runs, seed, **opts).frame
-        return _per_run(frame), frame
+        return table1_per_run(frame), frame
     if study == "autopilot":
         return pd.DataFrame(
             {"run": [0], "mission_s": [fly_mission("one_goal", AutopilotParams(**kw)).time_to_goal]}
@@ -144,7 +137,7 @@ def _reading_runs(study: str, kw: dict, n_runs: int, seed: int, key: int, grid_e
         params = replace(params, **{part: replace(getattr(params, part), **f) for part, f in kw.items()})
         c = RoomCondition(start="random", n_episodes=max(10, round(TASK_EPISODES["one_goal"] * scale)), seed_key=key)
         frame = fly(n_runs, seed, c, params=params, width=width, height=height).frame
-        return _per_run(frame), frame
+        return table1_per_run(frame), frame
 
     def camera(task, w, h, fov):  # the task's markers with the reading's fields (the room itself unchanged)
         t = replace(task, markers=tuple(replace(m, **markers.get(m.colour, {})) for m in task.markers))
@@ -153,7 +146,7 @@ def _reading_runs(study: str, kw: dict, n_runs: int, seed: int, key: int, grid_e
     n = max(10, round(TASK_EPISODES[kw.get("task", "one_goal")] * scale))  # as the room ablation's (gap 4)
     c = RoomCondition(**{"start": "random", **kw}, n_episodes=n, seed_key=key)
     frame = train([c], n_runs, seed, width=width, height=height, thresholds=thresholds, camera_factory=camera).frame
-    return _per_run(frame), frame
+    return table1_per_run(frame), frame
 
 
 def _reread(frame: pd.DataFrame, kw: dict) -> pd.DataFrame:
@@ -194,7 +187,7 @@ def measure_readings(
             pair.append(per_run)
         both = pair[0].merge(pair[1], on="run", suffixes=("_default", "_alt"))
         row["n_runs"] = len(both)
-        for name, col in (("steps", "steps"), ("metric", r.metric)):
+        for name, col in (("steps", "steps_to_goal"), ("metric", r.metric)):
             if f"{col}_default" in both:
                 d = both[f"{col}_alt"] - both[f"{col}_default"]
                 row[f"{name}_default"] = both[f"{col}_default"].mean()
