@@ -163,6 +163,7 @@ class Findings:
     figures: list[str] = field(default_factory=list)
     result_hashes: dict = field(default_factory=dict)
     inputs: dict = field(default_factory=dict)  # per claim id, the values its test was given
+    tables: list[dict] = field(default_factory=list)  # text tables docs/results.md shows as they are (add_table)
 
     def _add(self, claim: Claim) -> Claim:
         for c in self.claims:
@@ -277,6 +278,15 @@ class Findings:
         self.comparisons = [t for t in self.comparisons if t["table_id"] != table["table_id"]] + [table]
         return table
 
+    def add_table(self, table_id: str, title: str, frame: pd.DataFrame, shrink=()) -> dict:
+        """Record a table the notebook formatted (each cell as its text; the ``shrink`` columns may be
+        shortened to fit the page), e.g. notebook 07's readings table."""
+        rows = frame.astype(str).to_numpy().tolist()
+        table = dict(table_id=str(table_id), title=str(title), headers=list(map(str, frame.columns)), rows=rows)
+        table["shrink"] = list(shrink)
+        self.tables = [t for t in self.tables if t["table_id"] != table["table_id"]] + [table]
+        return table
+
     def record_frame(self, name: str, df: pd.DataFrame) -> str:
         self.result_hashes[str(name)] = h = frame_hash(df)
         return h
@@ -330,6 +340,7 @@ class Findings:
             "figures": list(self.figures),
             "result_hashes": dict(self.result_hashes),
             "inputs": dict(self.inputs),
+            "tables": list(self.tables),
         }
 
     def to_json(self) -> str:
