@@ -20,8 +20,6 @@ from visrl.gridworld.world import GridWorldParams
 
 @dataclass(frozen=True)
 class Chapter01(NotebookParams):
-    """Parameters of notebooks/01_gridworld_sensitivity.ipynb."""
-
     notebook: ClassVar[str] = "01_gridworld_sensitivity"
 
     n_runs: int | None = mode(full=20, quick=4, check=Int(min=1))
@@ -79,7 +77,6 @@ def declared():
 
 
 def about_band(k: float) -> tuple[float, float]:
-    """The declared band of "about k" (see :data:`ABOUT_FACTOR`)."""
     return tuple(sorted((k / ABOUT_FACTOR, k * ABOUT_FACTOR)))
 
 

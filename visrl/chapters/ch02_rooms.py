@@ -47,8 +47,6 @@ CONDITION = Record(
 
 @dataclass(frozen=True)
 class Chapter02(NotebookParams):
-    """Parameters of notebooks/02_one_and_two_goal.ipynb."""
-
     notebook: ClassVar[str] = "02_one_and_two_goal"
 
     n_runs: int | None = mode(full=50, quick=3, check=Int(min=1))
@@ -116,13 +114,11 @@ SATISFACTORY_FACTOR = 1.25
 
 
 def option_band(task: str) -> tuple[float, float]:
-    """The declared band of the option factor of ``task`` ("about k": [k / ABOUT, k * ABOUT])."""
     k = OPTION_FACTORS[task]
     return (k / ABOUT, k * ABOUT)
 
 
 def declared() -> pd.DataFrame:
-    """The rules above as a table for the notebook's "Declared before the numbers" cell."""
     rows = [
         ("Table 1 side by side", f"'{TABLE1_RULE}' of the thesis value (whole 95% interval over runs)"),
         ("Table 1 side by side", f"'{RANK_RULE}' (per task and measure)"),
@@ -213,8 +209,7 @@ CELLS = [(t, s, a) for t in ("one_goal", "two_goal") for s in ("fixed", "random"
 
 
 def table1(measures: pd.DataFrame) -> tuple[pd.DataFrame, list[dict]]:
-    """Thesis Table 1 side by side: per measure the 95% interval rule (:data:`TABLE1_RULE`) and
-    the rank rule (:data:`RANK_RULE`). Returns the display frame (<= 100 characters wide) and
+    """Thesis Table 1 side by side under both rules: the display frame (<= 100 characters wide) and
     the dicts for ``Findings.compare``."""
     frames, dicts = [], []
     for measure, what in MEASURE_LABELS.items():
@@ -257,9 +252,8 @@ def extended_better_test(final: Mapping[str, tuple], seed=0) -> AllOf:
 
 
 def option_factor_test(cost: Mapping[str, tuple], seed=0) -> AllOf:
-    """The test of ``option_factor_one_goal`` / ``option_factor_two_goal`` (judged only in notebook 02): ``cost`` maps
-    "task/start" to (primitive, extended) training steps per run; each factor's bootstrap interval
-    in the task's band (:func:`option_band`)."""
+    """The option factors (judged only in notebook 02): ``cost`` maps "task/start" to (primitive,
+    extended) training steps per run."""
     return AllOf(
         {
             k: Ratio(prim, ext, option_band(k.split("/")[0]), labels=("primitive", "extended"), seed=seed)
@@ -269,7 +263,6 @@ def option_factor_test(cost: Mapping[str, tuple], seed=0) -> AllOf:
 
 
 def values(measures: pd.DataFrame, column: str, **keys) -> np.ndarray:
-    """The per-run ``column`` of the rows matching ``keys`` (e.g. task="one_goal", start="fixed")."""
     sel = np.ones(len(measures), dtype=bool)
     for k, v in keys.items():
         sel &= (measures[k] == v).to_numpy()
@@ -355,7 +348,6 @@ def time_summary(per_run: pd.DataFrame, rule_eps: pd.DataFrame) -> pd.DataFrame:
 
 
 def needed_summary(per_run: pd.DataFrame, outlier_steps: float) -> pd.DataFrame:
-    """Per number of training episodes: median, mean, SD, and runs above ``outlier_steps``."""
     g = per_run.groupby("n_episodes")["steps"]
     return pd.DataFrame(
         {
@@ -396,7 +388,6 @@ def crosscheck_test(cc_table: pd.DataFrame, cc_frame: pd.DataFrame):
 def greedy_episode(
     main, task: str = "one_goal", start: str = "fixed", actions: str = "extended", run: int = 0
 ) -> pd.DataFrame:
-    """The recorded last (fully greedy) episode of ``run`` in the condition (task, start, actions)."""
     ci = next(i for i, c in enumerate(main.conditions) if (c.task, c.start, c.actions) == (task, start, actions))
     return select_episode(main.trajectories, condition=ci, run=run, episode=main.conditions[ci].n_episodes - 1)
 
@@ -436,22 +427,17 @@ def last_episode_steps(needed_frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def final_block_sd(frame: pd.DataFrame, by=("task", "start", "actions")) -> pd.DataFrame:
-    """Per (by..., run): the SD of the steps over the run's final (greedy) block."""
     by = list(by)
     return blocks.final_block(frame, by=by).groupby(by + ["run"], sort=False)["steps"].std(ddof=1).reset_index()
 
 
 def at_least_one(k: int, n: int, what: str) -> Verdict:
-    """A count claim ("some ... occur"): reproduced when at least one of ``n`` is, else not reproduced."""
     return Verdict("reproduced" if k >= 1 else "not reproduced", f"{k} of {n} {what}", test="count >= 1")
 
 
 @dataclass
 class NoneAbove:
-    """Claim: no run's value is above ``threshold`` (as in the thesis' ``thesis_runs`` runs per group).
-
-    Reproduced when none is; not reproduced when Fisher's exact test (two-sided) puts the share
-    above the thesis' 0 of ``thesis_runs`` per group at the Holm-corrected level; else not shown."""
+    """Claim: no run's value is above ``threshold`` (the rule: ISSUE19_CLAIMS' no_outliers_100_plus)."""
 
     groups: Mapping[str, Any]
     threshold: float = OUTLIER_STEPS

@@ -21,10 +21,7 @@ TASKS = ("one_goal", "two_goal")
 
 @dataclass(frozen=True)
 class Distinct:
-    """A list of at least ``min_length`` distinct items, each passing ``item``; returned as a tuple.
-
-    ``required`` items must be among them.
-    """
+    """A list of at least ``min_length`` distinct items, each passing ``item``, holding ``required``."""
 
     item: Callable
     min_length: int = 1
@@ -42,8 +39,6 @@ class Distinct:
 
 @dataclass(frozen=True)
 class Chapter03(NotebookParams):
-    """Parameters of notebooks/03_options.ipynb."""
-
     notebook: ClassVar[str] = "03_options"
 
     n_runs: int | None = mode(full=50, quick=5, check=Int(min=2))
@@ -91,7 +86,6 @@ OPTION_COST_SD = ((5_079 / 2.776 * 5**0.5) ** 2 / 2 + (3_224 / 2.776 * 5**0.5) *
 
 
 def option_bands() -> dict[str, tuple[float, float]]:
-    """Per task, the declared band of the option factor ("about k": [k / 1.25, 1.25 k])."""
     pub = published(where=OPTION_FACTOR_WHERE)
     pub = pub[pub["measure"] == OPTION_FACTOR_MEASURE]
     return {r.task: (r.value / ABOUT_FACTOR, r.value * ABOUT_FACTOR) for r in pub.itertuples()}

@@ -23,8 +23,6 @@ from visrl.scene.tasks import wall_sides
 
 @dataclass(frozen=True)
 class Chapter04(NotebookParams):
-    """Parameters of notebooks/04_corridor.ipynb."""
-
     notebook: ClassVar[str] = "04_corridor"
 
     n_runs: int | None = mode(full=50, quick=4, check=Int(min=1))
@@ -67,7 +65,6 @@ def learns_power(n_episodes: int, n_runs: int) -> float | None:
 
 
 def beats_rule_test(agent_steps, rule_steps: float, rule_reaches_goal: bool = True, seed=0):
-    """The test of ``agent_beats_rule_corridor`` (:data:`BEATS_RULE`)."""
     if not rule_reaches_goal:
         return Verdict("reproduced", "the rule-based controller never reaches the goal", test="judgement")
     return MedianDifference(agent_steps, float(rule_steps), "less", labels=("agent", "rule-based"), seed=seed)
@@ -75,9 +72,7 @@ def beats_rule_test(agent_steps, rule_steps: float, rule_reaches_goal: bool = Tr
 
 def reading_comparison(runs: dict[str, pd.DataFrame]) -> pd.DataFrame:
     """Per reading of the corridor's beacon (docs/method.md §6.5), from :func:`first_and_final` of
-    each: the final block's mean steps [95% CI over runs], median, success, and the learning
-    effect log(first block) - log(final block) [95% CI]; last row, the first reading minus the
-    second on their common runs (run i has the same seeds under both: paired)."""
+    each; last row, the first reading minus the second (run i has the same seeds under both: paired)."""
     rows = []
     for name, r in runs.items():
         m, lo, hi = mean_ci(r["steps"])
@@ -104,12 +99,9 @@ def reading_comparison(runs: dict[str, pd.DataFrame]) -> pd.DataFrame:
 
 
 def rule_readings(corridor_starts: dict, n_random: int, seed: int) -> pd.DataFrame:
-    """The rule-based controller under both readings of "Turn away from goal" (``wall_turn``,
-    docs/method.md §7.1) on the one- and two-goal tasks (fixed start and ``n_random`` random starts
-    of :func:`~visrl.room.controllers.rule_based_episodes`; the two-goal task also in the layout of
-    the wall-side sentence, :func:`~visrl.scene.tasks.wall_sides`, docs/method.md §3.3) and in the
-    corridor, there also under both readings of its beacon (``corridor_starts``: start -> (x, y, h));
-    loops counted apart."""
+    """The rule-based controller under both readings of "Turn away from goal" (docs/method.md §7.1)
+    on the tasks (the two-goal one also in the wall-side layout, §3.3) and in the corridor, there also
+    under both readings of its beacon (``corridor_starts``: start -> (x, y, h))."""
     rows = []
     for wall_turn in WALL_TURNS:
         for label, task in {**{t: t for t in CONTROLLER_TASKS}, "two_goal, wall sides": wall_sides()}.items():
@@ -128,7 +120,6 @@ def rule_readings(corridor_starts: dict, n_random: int, seed: int) -> pd.DataFra
 
 
 def declared() -> pd.DataFrame:
-    """The rules above for the "Declared before the numbers" cell (what, rule)."""
     pilots = "; ".join(f"{n} episodes: log effect {e:.3g}, SD {sd:.3g}" for n, (e, sd) in PILOTS.items())
     rows = [
         ("no published numbers", "the thesis (§6.1.6) describes the corridor qualitatively only"),
@@ -166,7 +157,6 @@ def learning_curve(frame: pd.DataFrame, block: int, seed_seq: np.random.SeedSequ
 
 
 def first_and_final(frame: pd.DataFrame, block: int) -> pd.DataFrame:
-    """Per run: mean steps of the first block and of the final block, and the final block's success rate."""
     bm = blocks.block_means(frame, "steps", block)
     first = bm[bm["block"] == 0].set_index("run")["steps"].rename("first_steps")
     fin = blocks.final_means(frame, ["steps", "success"], block=block).set_index("run")

@@ -72,8 +72,6 @@ class NoiseModels:
 
 @dataclass(frozen=True)
 class Chapter05(NotebookParams):
-    """Parameters of notebooks/05_rgb_vs_yuv.ipynb."""
-
     notebook: ClassVar[str] = "05_rgb_vs_yuv"
 
     det_width: int | None = mode(full=320, quick=160, check=FrameWidth(8, 1600))
@@ -405,7 +403,6 @@ SPREAD_CONDITION = "all"
 
 
 def learning_sd(learn: pd.DataFrame) -> pd.DataFrame:
-    """Per (key, rule, run): the SD of the steps over the episodes before the final block."""
     n = int(learn["episode"].max()) + 1
     early = learn[learn["episode"] < n - blocks.final_block_size(n)]
     return early.groupby(["key", "rule", "run"], sort=False)["steps"].std(ddof=1).rename("sd").reset_index()

@@ -71,8 +71,6 @@ def _validation_logs(p: Any) -> dict[int, Path]:
 
 @dataclass(frozen=True)
 class Chapter06(NotebookParams):
-    """Parameters of notebooks/06_sim_to_real.ipynb."""
-
     notebook: ClassVar[str] = "06_sim_to_real"
 
     log_dir: str | None = derived(lambda p: FLIGHTS_DIR, check=OptionalPath())
@@ -173,7 +171,6 @@ def ideal_equals_simulation(seed: int, n_runs: int = 3, n_episodes: int = 20) ->
 
 
 def log_runs_table(logged: pd.DataFrame) -> pd.DataFrame:
-    """Per logged run: episodes, agent steps, success share, flight hours."""
     return (
         logged.groupby("run")
         .agg(
@@ -226,7 +223,6 @@ def final_block_episodes(frame: pd.DataFrame) -> int:
 
 
 def first_and_final(frame: pd.DataFrame) -> pd.DataFrame:
-    """Per run: mean steps over the first block of :data:`BLOCK` episodes and over the final block."""
     first = blocks.block_means(frame, "steps", BLOCK)
     first = first[first.block == 0].set_index("run")["steps"].rename("first")
     final = blocks.final_means(frame, "steps").set_index("run")["steps"].rename("final")
@@ -252,9 +248,7 @@ def brown_forsythe_parts(a, b) -> tuple[np.ndarray, np.ndarray]:
 
 
 def wait_fix_test(fixed, no_delay) -> NotTested:
-    """``wait_fix_proposed`` is true by construction here: the emulator's wait fix takes the frame
-    captured after the action ended, which is the no-delay emulator's frame, so its runs repeat
-    the no-delay runs; the measured difference goes into the reason."""
+    """``wait_fix_proposed``: true by construction (the reason says why), with the measured difference."""
     d = np.asarray(fixed, float) - np.asarray(no_delay, float)
     return NotTested(
         "true by construction: the emulated wait fix takes the frame captured after the action ended, the "
@@ -265,9 +259,8 @@ def wait_fix_test(fixed, no_delay) -> NotTested:
 
 
 def variance_test(emulated, simulated, seed, n_permutations: int = N_PERMUTATIONS):
-    """``real_greater_variance`` on per-run final-block means: a Brown-Forsythe permutation test
-    (absolute deviations from each group's median), or "not tested" when the simulated means have
-    no spread at all (then any noise the emulator adds makes its variance greater by construction)."""
+    """``real_greater_variance`` on per-run final-block means: a Brown-Forsythe permutation test, or
+    "not tested" when the simulated means have no spread (then it is true by construction)."""
     emulated, simulated = np.asarray(emulated, float), np.asarray(simulated, float)
     if simulated.size >= 2 and np.ptp(simulated) == 0:
         return NotTested(
@@ -334,7 +327,6 @@ def offsets_by_checkpoint(off: pd.DataFrame) -> pd.DataFrame:
 
 
 def per_run_finals(study: pd.DataFrame) -> pd.DataFrame:
-    """Per (variant, run): total training steps, final-block mean steps (visrl.analysis.blocks) and flight hours."""
     g = study.groupby(["variant", "run"], sort=False)
     tot = g.steps.sum().rename("total")
     hours = (g.flight_s.sum() / 3600.0).rename("flight_h")
@@ -350,13 +342,8 @@ def paired(per_run: pd.DataFrame, a: str, b: str, col: str) -> tuple[np.ndarray,
 
 @dataclass
 class OffsetClaim:
-    """Claim: an offset (one value per run) is positive (the emulated/real agent needs more steps).
-
-    Not reproduced when TOST (alpha, not in Holm) shows |offset| < ``margin`` (no offset, even
-    if it is significantly above 0) or when it is < 0 at the Holm-corrected p; reproduced when
-    the mean offset is > 0 at that p (one-sample t); with ``constant`` (later checkpoints' means), a significant offset
-    counts only when their range is within ``constant_range`` (else not reproduced: the offset
-    is not near-constant). Otherwise not shown."""
+    """Claim: an offset (one value per run) is positive (the emulated/real agent needs more steps),
+    and with ``constant`` (the later checkpoints' means) near-constant; the rule: :data:`DECLARED`."""
 
     values: Any
     margin: float | None = OFFSET_MARGIN_STEPS
@@ -441,6 +428,5 @@ def greed_blocks(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def max_steps(study: pd.DataFrame, a: str = "emulated flight", b: str = "simulation") -> pd.DataFrame:
-    """Per run: the most steps of any training episode of variants ``a`` and ``b`` (columns named so)."""
     m = study[study.variant.isin([a, b])].groupby(["run", "variant"]).steps.max().unstack("variant")
     return m[[a, b]].dropna().reset_index()

@@ -44,7 +44,6 @@ def cold_compile_seconds() -> float:
 
 
 def bench(quick: bool) -> dict[str, float]:
-    """Agent-steps per second of the batched engine and of the reference on the same workload."""
     n_runs, n_episodes = (20, 100) if quick else (50, 500)
     compile_s = cold_compile_seconds()
     first_s = first_call_seconds()

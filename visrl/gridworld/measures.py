@@ -54,11 +54,8 @@ def policy_change(result: GridworldResult, runs: Sequence[int], visited: int = 0
 
 
 def greedy_rollout(world: GridWorld, q: np.ndarray, max_steps: int = 500) -> dict:
-    """Follow the pure greedy policy of a Q table (no learning) from the fixed start.
-
-    Returns ``steps``, ``success`` and ``shuttle``: the share of steps that undo the previous one
-    (a forward right after a backward or the reverse), the thesis' "shuttling in front of a goal".
-    """
+    """The pure greedy policy of a Q table from the fixed start: ``steps``, ``success`` and ``shuttle``, the
+    share of steps that undo the previous one (the thesis' "shuttling in front of a goal")."""
     check_int("max_steps", max_steps, min_value=1)
     c = int(world.start_configs[0])
     prev, undo, steps, done = -1, 0, 0, False
@@ -73,11 +70,8 @@ def greedy_rollout(world: GridWorld, q: np.ndarray, max_steps: int = 500) -> dic
 
 
 def steps_to_final(frame: pd.DataFrame, block: int = 20, tolerance: float = 0.1) -> pd.DataFrame:
-    """Per run, total steps taken until its block mean first came within ``tolerance`` of its last block's mean.
-
-    A block counts when its mean steps is at most ``(1 + tolerance)`` times the mean of the run's
-    last complete block (partial blocks dropped). Columns: run, episodes_to_final, steps_to_final.
-    """
+    """Per run, total steps taken until its block mean first came within ``tolerance`` of its last
+    complete block's mean (partial blocks dropped)."""
     rows = []
     keys = _run_keys(frame)
     means = blocks.block_means(frame, "steps", block, keys[:-1], complete=True)

@@ -80,8 +80,6 @@ VISION_LAYOUTS = {
 
 @dataclass(frozen=True)
 class GridWorldParams:
-    """Everything that defines one gridworld task."""
-
     size: int = 9
     """Side of the square world in cells (3..99; 9, 20, 40 and 60 in the studies)."""
     goals: tuple[tuple[int, int], tuple[int, int]] = ((2, 3), (7, 7))
@@ -227,7 +225,6 @@ class GridWorld:
         return f"{HEADINGS[heading]}{body}-{self.visited_string(visited)}{hit}"
 
     def state_strings(self, kind: str | None = None) -> list[str]:
-        """The string of every state id of ``kind`` (index = state id)."""
         kind = self.params.state if kind is None else check_choice("kind", kind, STATE_KINDS)
         ids = self.absolute_state if kind == "absolute" else self.vision_state
         first = np.full(ids.max() + 1, -1)
