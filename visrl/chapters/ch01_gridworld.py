@@ -108,11 +108,8 @@ def share_below(t41: pd.DataFrame, frame: pd.DataFrame, measure: str) -> list[fl
 
 
 def table41_runs(frame, last: int, block: int):
-    """One row per run of study 3 (world size) in the columns of Table 4.1 and section 4.2.3:
-    mean_steps_last_100 over the run's last ``last`` episodes, distinct_states at the end,
-    steps_to_final with blocks of ``block``, truncated (share of episodes at the step limit)."""
-    MAX_STEPS = GridWorldParams().max_steps
-
+    """One row per run of study 3 (world size) in the columns of Table 4.1 and section 4.2.3, and
+    ``truncated``: the share of its episodes at the step limit."""
     kind = np.where(frame["epsilon"] == 0, "random", frame["state"])
     f = frame.assign(kind=kind)
     rows = []
@@ -120,7 +117,7 @@ def table41_runs(frame, last: int, block: int):
         last_m = last_episodes(g, last).groupby("run")["steps"].mean()
         n_states = g[g["episode"] == g["episode"].max()].set_index("run")["n_states"]
         to_final = steps_to_final(g, block=block).set_index("run")["steps_to_final"]
-        trunc = (g["steps"] >= MAX_STEPS).groupby(g["run"]).mean()
+        trunc = (g["steps"] >= GridWorldParams().max_steps).groupby(g["run"]).mean()
         policy = "random" if k == "random" else "learned"
         for run in last_m.index:
             to, states = float(to_final.get(run, np.nan)), float(n_states.get(run, np.nan))
@@ -250,9 +247,7 @@ ISSUE19_CHECKS = (
 
 
 def shape_verdict(fit: dict, shape: str) -> tuple[str, str]:
-    """(verdict, evidence) of a declared curve shape: ``"linear_improving"`` (line R^2 >=
-    :data:`SHAPE_R2`, slope < 0: fewer steps) or ``"quadratic_u"`` (quadratic R^2 >= SHAPE_R2,
-    at least :data:`SHAPE_GAIN` above the line's, curvature > 0)."""
+    """(verdict, evidence) of a declared curve shape (:data:`SHAPE_R2`, :data:`SHAPE_GAIN`)."""
     if shape == "linear_improving":
         ok = fit["r2_linear"] >= SHAPE_R2 and fit["slope"] < 0
     elif shape == "quadratic_u":

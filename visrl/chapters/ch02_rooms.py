@@ -239,8 +239,7 @@ def table1(measures: pd.DataFrame) -> tuple[pd.DataFrame, list[dict]]:
 
 
 def extended_better_test(final: Mapping[str, tuple], seed=0) -> AllOf:
-    """The test of ``extended_better_final``: ``final`` maps "task/start" to (extended, primitive)
-    final steps per run; every condition must show extended < primitive (see :data:`TIE_STEPS`)."""
+    """``extended_better_final``: ``final`` maps "task/start" to (extended, primitive) final steps per run."""
     return AllOf(
         {
             k: MedianDifference(
@@ -420,8 +419,7 @@ ISSUE19_CLAIMS = (  # (claim, form, data, test)
 
 
 def last_episode_steps(needed_frame: pd.DataFrame) -> pd.DataFrame:
-    """Episodes-needed study: the steps of each run's last episode, per number of training episodes
-    (the thesis' §6.1.1 measure)."""
+    """The steps of each run's last episode per number of training episodes (the thesis' §6.1.1 measure)."""
     f = needed_frame.sort_values(["n_episodes", "run", "episode"])
     return f.groupby(["n_episodes", "run"], sort=True).tail(1)[["n_episodes", "run", "steps"]].reset_index(drop=True)
 

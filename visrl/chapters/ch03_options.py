@@ -110,9 +110,7 @@ def declared():
 
 
 def gamma_alpha_test(groups: dict, reference) -> NotTested:
-    """``gamma_alpha_not_significant``: the thesis says so of its own design (one run per value, §6.1),
-    where no test can be significant: true by construction, so not tested, the reason giving each
-    value's difference in training steps to the thesis value (Welch 95% interval over runs)."""
+    """``gamma_alpha_not_significant``: not tested (the reason says why), with each value's difference."""
     ref = np.asarray(reference, float)
     parts = []
     for k, v in groups.items():
@@ -149,8 +147,8 @@ ISSUE19_CLAIMS = (
 @dataclass
 class Trend:
     """Claim: ``y`` falls (``direction="decreasing"``) or rises as ``x`` grows, one (x, y) pair per
-    run: Kendall's tau-b (``scipy.stats.kendalltau``, two-sided; ties allowed), with each x's
-    median y printed. With the Holm-corrected p below alpha the verdict follows tau's sign."""
+    run: Kendall's tau-b (two-sided; ties allowed); with the Holm-corrected p below alpha the verdict
+    follows tau's sign."""
 
     x: Any
     y: Any

@@ -136,11 +136,9 @@ def declared() -> pd.DataFrame:
 
 
 def learning_curve(frame: pd.DataFrame, block: int, seed_seq: np.random.SeedSequence | None = None) -> pd.DataFrame:
-    """Per block (:func:`visrl.analysis.blocks.block_means`): mean steps over runs with a 95%
-    percentile-bootstrap interval (it stays within the runs' positive values, so a log axis
-    shows it whole; a t interval of one stuck run's block dips below zero), the median run and
-    its quartiles, and the success rate with its t interval (clipped to [0, 1]).
-    ``episode``: the block's middle, for drawing. ``seed_seq`` fixes the resampling."""
+    """Per block: mean steps over runs with a 95% percentile-bootstrap interval (it stays within the
+    runs' positive values, so a log axis shows it whole; a t interval of one stuck run's block dips
+    below zero), the median run and its quartiles, and the success rate; ``episode``: the block's middle."""
     per_run = blocks.block_means(frame, ["steps", "success"], block)
     groups = list(per_run.groupby(["block", "episode"], sort=True))
     seeds = (seed_seq if seed_seq is not None else np.random.SeedSequence(0)).spawn(len(groups))

@@ -240,10 +240,8 @@ def better_rule_table(summary: pd.DataFrame, components, strengths, min_differen
 
 
 def per_draw_f1(det: pd.DataFrame, comp: str, st: float) -> pd.DataFrame:
-    """Red F1 per noise draw (confusion counts pooled over the poses of that draw), one column per rule.
-
-    The draws are independent noise realisations; the same noisy frame is scored by both
-    rules, so the columns are paired by draw."""
+    """Red F1 per noise draw (counts pooled over its poses), one column per rule: both rules score the
+    same noisy frame, so the columns are paired by draw."""
     d = det[(det.component == comp) & np.isclose(det.strength, st)]
     if d.empty:
         raise ValueError(f"no detection rows for component={comp!r}, strength={st!r}")
@@ -278,11 +276,8 @@ def yuv_somewhere_evidence(better: pd.DataFrame) -> tuple[str, str]:
 
 
 def learning_conditions(better: pd.DataFrame, learn_noises, learn_strength: float, best_for_yuv: bool):
-    """The learning study's camera models: ``[(claim_key, component, strength)]``.
-
-    The fixed ones (``learn_noises`` at ``learn_strength``, claim key = the component) and, with
-    ``best_for_yuv``, the grid point without blur where YUV's F1 lead over RGB is largest (claim
-    key ``most_favourable``), picked from the table, not by hand."""
+    """The learning study's ``[(claim_key, component, strength)]``: ``learn_noises`` and, with
+    ``best_for_yuv``, the grid point without blur where YUV's F1 lead is largest, picked from the table."""
     out = [(str(c), str(c), float(learn_strength)) for c in learn_noises]
     if best_for_yuv:
         cand = better[better.component != "blur"].assign(lead=lambda d: d.f1_yuv - d.f1_rgb)

@@ -304,8 +304,7 @@ OFFSETS = (("offset", "training"), ("offset_replay", "simulated"))
 
 def transfer_offsets(tr: pd.DataFrame) -> pd.DataFrame:
     """Per (policy, checkpoint, run): mean steps of its emulated and simulated flights and of the
-    training region, and the offsets (:data:`OFFSETS`): emulated minus training (the thesis'
-    comparison) and emulated minus the same-seed simulated replay."""
+    training region, and the :data:`OFFSETS` (emulated minus training is the thesis' comparison)."""
     m = tr.groupby(["policy", "checkpoint", "run", "where"]).steps.mean().unstack("where")
     return m.assign(**{col: m["emulated"] - m[against] for col, against in OFFSETS}).reset_index()
 

@@ -334,11 +334,8 @@ class GridWorld:
         return int(self.start_configs[i])
 
     def cells_with_state(self, state_string: str, kind: str = "vision") -> np.ndarray:
-        """Boolean (size, size) map of the cells where some configuration has this state string.
-
-        With the vision state ``N0000-00`` it shows the state ambiguity: every cell where
-        the agent, facing North with no goal visited, sees nothing.
-        """
+        """Boolean (size, size) map of the cells where some configuration has this state string
+        (``N0000-00``: the state ambiguity, every cell where the agent facing North sees nothing)."""
         check_choice("kind", kind, STATE_KINDS)
         out = np.zeros((self.size, self.size), dtype=bool)
         ids = self.absolute_state if kind == "absolute" else self.vision_state
