@@ -11,7 +11,7 @@ from scipy import stats as st
 
 from visrl.analysis.claims import AllOf  # noqa: F401  (the notebook calls ch.AllOf)
 from visrl.analysis.options import ratio_interval
-from visrl.analysis.tables import comparison, comparison_frame
+from visrl.analysis.tables import comparison, comparison_frame, comparison_row
 from visrl.analysis.verdicts import band_verdict
 from visrl.core.params import Int, NotebookParams, Real, mode, plain
 from visrl.gridworld.measures import last_episodes, steps_to_final
@@ -141,23 +141,10 @@ def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n
             lo = hi = float("nan")
             if a.size >= 2 and b.size >= 2:  # Welch's interval; without spread in either group, the point
                 lo, hi = st.ttest_ind(a, b, equal_var=False).confidence_interval() if np.ptp(a) or np.ptp(b) else (m, m)
-        t = float(s["thesis"])
-        rows.append(
-            {
-                "task": s["task"],
-                "condition": s["condition"],
-                "measure": s["measure"],
-                "thesis": t,
-                "visrl_mean": m,
-                "ci_low": float(lo),
-                "ci_high": float(hi),
-                "n_runs": int(min(a.size, b.size)),
-                "ratio": m / t if t else float("nan"),
-                "verdict": band_verdict(lo, hi, s["band"]),
-                "band": list(s["band"]),
-                "_short": f"{s['measure'].replace('_', ' ')[:34]}: {s['condition']}",
-            }
-        )
+        interval, n = (m, float(lo), float(hi)), min(a.size, b.size)
+        short = f"{s['measure'].replace('_', ' ')[:34]}: {s['condition']}"
+        extra = {"verdict": band_verdict(lo, hi, s["band"]), "band": list(s["band"]), "_short": short}
+        rows.append(comparison_row(s["task"], s["condition"], s["measure"], float(s["thesis"]), interval, n, **extra))
     rule = f"95% interval within the declared band ('about k': [k / {ABOUT_FACTOR}, {ABOUT_FACTOR} k])"
     return comparison_frame(rows), comparison(table_id, title, rule, rows)
 

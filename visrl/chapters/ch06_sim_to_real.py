@@ -61,23 +61,17 @@ class CheckpointLogs:
         }
 
 
-def _train_logs(p: Any) -> list[Path]:
-    return sorted(Path(p.log_dir).glob("train_run*.tlog"))
-
-
-def _validation_logs(p: Any) -> dict[int, Path]:
-    return {int(f.stem[-3:]): f for f in sorted(Path(p.log_dir).glob("val_ep*.tlog"))}
-
-
 @dataclass(frozen=True)
 class Chapter06(NotebookParams):
     notebook: ClassVar[str] = "06_sim_to_real"
 
     log_dir: str | None = derived(lambda p: FLIGHTS_DIR, check=OptionalPath())
     """folder with the flight logs; None: data/flights of the project (written by `python -m visrl.flight.flights`)"""
-    train_logs: list | None = derived(_train_logs, check=LogFiles())
+    train_logs: list | None = derived(lambda p: sorted(Path(p.log_dir).glob("train_run*.tlog")), check=LogFiles())
     """list of tlog paths for (a); None: train_run*.tlog in log_dir (any real drone's logs work too)"""
-    validation_logs: dict | None = derived(_validation_logs, check=CheckpointLogs())
+    validation_logs: dict | None = derived(
+        lambda p: {int(f.stem[-3:]): f for f in sorted(Path(p.log_dir).glob("val_ep*.tlog"))}, check=CheckpointLogs()
+    )
     """dict checkpoint -> tlog path for (b); None: val_ep*.tlog in log_dir"""
     n_runs: int | None = mode(full=50, quick=5, check=Int(min=2))
     """seeded runs per condition (the simulation, each emulated variant: same seeds); None: 50 full, 5 quick"""
