@@ -45,8 +45,6 @@ class Chapter01(NotebookParams):
 
 
 # ============================================================================ declared before the numbers
-# Verdict rules, bands and margins of notebook 01, fixed before any number is looked at
-# (the notebook shows them with :func:`declared`).
 
 #: Table 4.1 and the steps to final performance, side by side: visrl's 95% interval within 20%
 TABLE_RULE = "within 20%"
@@ -159,10 +157,8 @@ DQ_SD = 2.5
 
 
 # ============================================================================ thesis claims of issue 19
-# The claims of data/thesis/claims.csv this notebook judges that issue 19 added or re-worded,
-# each with its form, the data that judge it and its test, declared before the numbers. Step
-# counts per run are skewed (runs stuck at the 5000-step limit), so "better" is a rank test
-# (Mann-Whitney U, or Wilcoxon when paired) with the median difference and its interval.
+# (claim of data/thesis/claims.csv, form, data, test). Step counts per run are skewed (runs stuck at
+# the 5000-step limit), so "better" is a rank test (Mann-Whitney U, or Wilcoxon when paired).
 
 ISSUE19_CLAIMS = (
     (

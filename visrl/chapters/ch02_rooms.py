@@ -84,8 +84,6 @@ class Chapter02(NotebookParams):
 
 
 # ============================================================================ declared before the numbers
-#
-# Every rule, margin and band the notebook's verdicts use, fixed here before any result is seen.
 
 #: Table 1, side by side: a cell is reproduced when its whole 95% interval over runs lies within 20% of the thesis value
 TABLE1_RULE = "within 20%"
@@ -392,9 +390,7 @@ def greedy_episode(
 
 
 # ============================================================================ thesis claims of issue 19
-# The claims of data/thesis/claims.csv this notebook judges that issue 19 added or re-worded, each
-# with its form, the data that judge it and its test, declared before the numbers. Final steps per
-# run are skewed (one stuck run decides a mean), so "better" is a rank test with medians.
+# Final steps per run are skewed (one stuck run decides a mean), so "better" is a rank test with medians.
 
 #: §6.1.1's outlier threshold ("more than 20 steps") and its runs per training duration
 OUTLIER_STEPS, THESIS_RUNS = 20.0, 50

@@ -64,8 +64,6 @@ class Chapter03(NotebookParams):
 
 
 # ============================================================================ declared before the numbers
-# Verdict rules, bands and margins of notebook 03, fixed before any number is looked at
-# (the notebook shows them with :func:`declared`).
 
 #: "about k times": the factor's 95% interval must lie in [k / 1.25, 1.25 k] (k from
 #: data/thesis/published.csv, "Table 1 text", sum_of_steps_ratio_primitive_vs_extended)

@@ -100,9 +100,7 @@ class Chapter05(NotebookParams):
     """episodes per run; None: 100 (flight schedule) full, 40 quick"""
 
 
-# ============================================================================ the study's rules
-#
-# Declared before the numbers (shown in the notebook's "Declared before the numbers" cell).
+# ============================================================================ declared before the numbers
 
 #: the camera component of the thesis' claim (judged over all poses pooled)
 CLAIM_COMPONENT = "sensor"

@@ -85,9 +85,7 @@ class Chapter06(NotebookParams):
     """folder with the third-party real logs; None: ../shared/data/flightlogs next to the project"""
 
 
-# ============================================================================ the study's rules
-#
-# Declared before the numbers (shown in the notebook's "Declared before the numbers" cell).
+# ============================================================================ declared before the numbers
 
 #: episodes per block of the learning curves (docs/method.md §8.1, flights)
 BLOCK = 10
@@ -381,9 +379,8 @@ class OffsetClaim:
 
 
 # ============================================================================ thesis claims of issue 19
-# Claims of data/thesis/claims.csv that issue 19 added, with their form, data and test, declared
-# before the numbers. Step counts per run are skewed, so "larger" is a Wilcoxon signed-rank test
-# on the runs paired by seed (every variant flies the same seeds).
+# Step counts per run are skewed, so "larger" is a Wilcoxon signed-rank test on the runs paired by
+# seed (every variant flies the same seeds).
 
 #: "about two hours of flight" is stated to the hour: the values that round to 2 h, as a ratio to 2 h
 TWO_HOURS, TWO_HOURS_BAND = 2.0, (0.75, 1.25)
