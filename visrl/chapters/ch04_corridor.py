@@ -75,25 +75,13 @@ def reading_comparison(runs: dict[str, pd.DataFrame]) -> pd.DataFrame:
     each; last row, the first reading minus the second (run i has the same seeds under both: paired)."""
     rows = []
     for name, r in runs.items():
-        m, lo, hi = mean_ci(r["steps"])
-        e, elo, ehi = mean_ci(np.log(r["first_steps"]) - np.log(r["steps"]))
-        success = round(float(r["success"].mean()), 3)
-        rows.append(
-            (
-                name,
-                len(r),
-                f"{m:.1f} [{lo:.1f}, {hi:.1f}]",
-                f"{r['steps'].median():.1f}",
-                success,
-                f"{e:.2f} [{elo:.2f}, {ehi:.2f}]",
-            )
-        )
+        steps = "{:.1f} [{:.1f}, {:.1f}]".format(*mean_ci(r["steps"]))
+        effect = "{:.2f} [{:.2f}, {:.2f}]".format(*mean_ci(np.log(r["first_steps"]) - np.log(r["steps"])))
+        rows.append((name, len(r), steps, f"{r['steps'].median():.1f}", round(float(r["success"].mean()), 3), effect))
     (a, ra), (b, rb) = runs.items()
     d = (ra.set_index("run")["steps"] - rb.set_index("run")["steps"]).dropna()
-    m, lo, hi = mean_ci(d)
-    rows.append(
-        (f"{a} minus {b} (paired)", len(d), f"{m:+.1f} [{lo:+.1f}, {hi:+.1f}]", f"{d.median():+.1f}", np.nan, "")
-    )
+    diff = "{:+.1f} [{:+.1f}, {:+.1f}]".format(*mean_ci(d))
+    rows.append((f"{a} minus {b} (paired)", len(d), diff, f"{d.median():+.1f}", np.nan, ""))
     columns = ["reading", "runs", "final steps [95% CI]", "median", "success", "log first / final [95% CI]"]
     return pd.DataFrame(rows, columns=columns)
 
