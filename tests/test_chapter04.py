@@ -59,3 +59,14 @@ def test_power_follows_the_pilots(capsys):
     assert ch.learns_power(200, 4) > 0.99  # the quick mode's 4 runs: the pilots' SD is small
     print_rules(ch.declared())
     assert max(len(line) for line in capsys.readouterr().out.splitlines()) <= 100
+
+
+def test_reading_comparison_rows_and_the_paired_difference():
+    a = pd.DataFrame({"run": [0, 1, 2], "steps": [20.0, 30.0, 40.0], "first_steps": [200.0] * 3, "success": [1.0] * 3})
+    b = a.assign(steps=[10.0, 20.0, 36.0], success=[1.0, 0.5, 1.0]).iloc[:2]  # run 2 only under the first
+    t = ch.reading_comparison({"a": a, "b": b})
+    assert t["reading"].tolist() == ["a", "b", "a minus b (paired)"]
+    assert t["runs"].tolist() == [3, 2, 2]
+    assert t["final steps [95% CI]"][0].startswith("30.0 [") and t["final steps [95% CI]"][2].startswith("+10.0 [")
+    assert t["success"][1] == 0.75 and np.isnan(t["success"][2])
+    assert t["log first / final [95% CI]"][0].startswith(f"{np.mean(np.log(200.0 / a.steps)):.2f} [")
