@@ -13,6 +13,7 @@ from visrl.analysis.claims import AllOf  # noqa: F401  (the notebook calls ch.Al
 from visrl.analysis.options import ratio_interval
 from visrl.analysis.tables import comparison, comparison_frame, comparison_row
 from visrl.analysis.verdicts import band_verdict
+from visrl.chapters.rules import ABOUT_FACTOR, about_band  # noqa: F401  (the notebook calls ch.about_band)
 from visrl.core.params import Int, NotebookParams, Real, mode, plain
 from visrl.gridworld.measures import last_episodes, steps_to_final
 from visrl.gridworld.world import GridWorldParams
@@ -48,8 +49,6 @@ class Chapter01(NotebookParams):
 
 #: Table 4.1 and the steps to final performance, side by side: visrl's 95% interval within 20%
 TABLE_RULE = "within 20%"
-#: "about k" (times or steps): the 95% interval within [k / 1.25, 1.25 k]
-ABOUT_FACTOR = 1.25
 #: "does not improve": the improvement (first minus last block, per run) is below this share of
 #: the first block's mean (a one-sided bound, tested against -margin)
 NO_IMPROVEMENT_SHARE = 0.10
@@ -72,10 +71,6 @@ def declared():
         ("several parts at once", "every part in the claimed direction (largest p)"),
     ]
     return pd.DataFrame(rows, columns=["claim", "rule"]).set_index("claim")
-
-
-def about_band(k: float) -> tuple[float, float]:
-    return tuple(sorted((k / ABOUT_FACTOR, k * ABOUT_FACTOR)))
 
 
 def shape_fit(x, y) -> dict:

@@ -15,6 +15,7 @@ from scipy import stats as _st
 from visrl.analysis import blocks
 from visrl.analysis.claims import AllOf, Difference, Equivalence, MedianDifference, NotTested, Outcome, Ratio, Verdict
 from visrl.analysis.tables import side_by_side
+from visrl.chapters.rules import about_band, option_bands, option_factors
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Seq, mode, plain
 from visrl.core.stats import mean_ci
 from visrl.plots.animation import select_episode
@@ -91,12 +92,8 @@ TABLE1_RULE = "within 20%"
 RANK_RULE = "same rank order across the four conditions"
 #: "nearly as well as the rule-based controller": the agent's mean final steps below 1.25 x the controller's
 NEARLY_FACTOR = 1.25
-#: "about k times": the factor's 95% interval inside [k / ABOUT, k * ABOUT]
-ABOUT = 1.25
 #: "about twice as fast" (autopilot vs agent, one goal, time): agent / autopilot seconds in [1.6, 2.5]
-TWICE_BAND = (2.0 / ABOUT, 2.0 * ABOUT)
-#: "the option cuts the steps needed to learn by about 2.5x (one goal) / 1.5x (two goals)": primitive / extended sum of steps
-OPTION_FACTORS = {"one_goal": 2.5, "two_goal": 1.5}
+TWICE_BAND = about_band(2.0)
 #: "better final performance" (extended vs primitive actions): per condition, the final steps per run
 #: are skewed (a run that gets lost), so a rank test (Mann-Whitney) with the median difference and its
 #: bootstrap interval; a tie (that interval within +-TIE_STEPS) refutes "better" in that condition
@@ -112,8 +109,7 @@ SATISFACTORY_FACTOR = 1.25
 
 
 def option_band(task: str) -> tuple[float, float]:
-    k = OPTION_FACTORS[task]
-    return (k / ABOUT, k * ABOUT)
+    return option_bands()[task]
 
 
 def declared() -> pd.DataFrame:
@@ -131,7 +127,7 @@ def declared() -> pd.DataFrame:
                 f"option factor 'about {k}x' ({t})",
                 "primitive / extended steps: 95% interval in [{:.3g}, {:.3g}]".format(*option_band(t)),
             )
-            for t, k in OPTION_FACTORS.items()
+            for t, k in option_factors().items()
         ],
         (
             "'extended actions better final performance'",

@@ -11,8 +11,8 @@ import pandas as pd
 from scipy import stats as scipy_stats
 
 from visrl.analysis.claims import Difference, NotTested, Outcome
-from visrl.analysis.thesis import published
 from visrl.analysis.verdicts import by_sign
+from visrl.chapters.rules import OPTION_FACTOR_MEASURE, OPTION_FACTOR_WHERE, option_bands  # noqa: F401  (notebook 03 reads ch.OPTION_FACTOR_*)
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode
 from visrl.core.validation import check_choice
 
@@ -65,11 +65,6 @@ class Chapter03(NotebookParams):
 
 # ============================================================================ declared before the numbers
 
-#: "about k times": the factor's 95% interval must lie in [k / 1.25, 1.25 k] (k from
-#: data/thesis/published.csv, "Table 1 text", sum_of_steps_ratio_primitive_vs_extended)
-ABOUT_FACTOR = 1.25
-#: the thesis' "about 2.5x" / "about 1.5x" (published values, read through visrl.analysis.thesis)
-OPTION_FACTOR_WHERE, OPTION_FACTOR_MEASURE = "Table 1 text", "sum_of_steps_ratio_primitive_vs_extended"
 #: share of poses with nothing in view above which "the option's state is common"
 BLIND_SHARE_MIN = 0.40
 #: bootstrap resamples for the ratio intervals
@@ -81,12 +76,6 @@ N_BOOT = 4999
 # without vs 8,018 [4,793, 11,242] with the option), i.e. SD = half-width / t(0.975, 4) * sqrt(5).
 OPTION_COST_EFFECT = 15_642 - 8_018
 OPTION_COST_SD = ((5_079 / 2.776 * 5**0.5) ** 2 / 2 + (3_224 / 2.776 * 5**0.5) ** 2 / 2) ** 0.5
-
-
-def option_bands() -> dict[str, tuple[float, float]]:
-    pub = published(where=OPTION_FACTOR_WHERE)
-    pub = pub[pub["measure"] == OPTION_FACTOR_MEASURE]
-    return {r.task: (r.value / ABOUT_FACTOR, r.value * ABOUT_FACTOR) for r in pub.itertuples()}
 
 
 def declared():

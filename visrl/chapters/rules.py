@@ -1,0 +1,24 @@
+"""The "about k" rule and the thesis' option factors, which notebooks 01 to 03 share: declared once."""
+
+from __future__ import annotations
+
+from visrl.analysis.thesis import published
+
+#: "about k" (times or steps): the 95% interval inside [k / ABOUT_FACTOR, ABOUT_FACTOR k]
+ABOUT_FACTOR = 1.25
+#: where data/thesis/published.csv holds the thesis' option factors ("the option cuts the steps
+#: needed to learn by about 2.5x" one goal, "about 1.5x" two goals: primitive / extended sum of steps)
+OPTION_FACTOR_WHERE, OPTION_FACTOR_MEASURE = "Table 1 text", "sum_of_steps_ratio_primitive_vs_extended"
+
+
+def about_band(k: float) -> tuple[float, float]:
+    return tuple(sorted((k / ABOUT_FACTOR, k * ABOUT_FACTOR)))
+
+
+def option_factors() -> dict[str, float]:
+    pub = published(where=OPTION_FACTOR_WHERE)
+    return {r.task: r.value for r in pub[pub["measure"] == OPTION_FACTOR_MEASURE].itertuples()}
+
+
+def option_bands() -> dict[str, tuple[float, float]]:
+    return {task: about_band(k) for task, k in option_factors().items()}
