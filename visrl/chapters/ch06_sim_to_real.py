@@ -282,9 +282,8 @@ def variance_ratio(a, b, seed, n_boot: int = 4999) -> tuple[float, float, float]
     rng = np.random.default_rng(seed)
     with np.errstate(divide="ignore", invalid="ignore"):
         r = a.var(ddof=1) / b.var(ddof=1)
-        boot = a[rng.integers(0, a.size, (n_boot, a.size))].var(axis=1, ddof=1) / b[
-            rng.integers(0, b.size, (n_boot, b.size))
-        ].var(axis=1, ddof=1)
+        ia, ib = rng.integers(0, a.size, (n_boot, a.size)), rng.integers(0, b.size, (n_boot, b.size))
+        boot = a[ia].var(axis=1, ddof=1) / b[ib].var(axis=1, ddof=1)
         boot = np.where(np.isnan(boot), np.inf, boot)  # 0 / 0: both resamples without spread
         lo, hi = np.percentile(boot, [2.5, 97.5], method="nearest")
     return float(r), float(lo), float(hi)
