@@ -11,8 +11,9 @@ from scipy import stats as st
 
 from visrl.analysis.claims import AllOf  # noqa: F401  (the notebook calls ch.AllOf)
 from visrl.analysis.options import ratio_interval
-from visrl.analysis.tables import comparison, comparison_frame
+from visrl.analysis.tables import comparison, comparison_frame, comparison_row
 from visrl.analysis.verdicts import band_verdict
+from visrl.chapters.rules import ABOUT_FACTOR, about_band  # noqa: F401  (the notebook calls ch.about_band)
 from visrl.core.params import Int, NotebookParams, Real, mode, plain
 from visrl.gridworld.measures import last_episodes, steps_to_final
 from visrl.gridworld.world import GridWorldParams
@@ -20,8 +21,6 @@ from visrl.gridworld.world import GridWorldParams
 
 @dataclass(frozen=True)
 class Chapter01(NotebookParams):
-    """Parameters of notebooks/01_gridworld_sensitivity.ipynb."""
-
     notebook: ClassVar[str] = "01_gridworld_sensitivity"
 
     n_runs: int | None = mode(full=20, quick=4, check=Int(min=1))
@@ -47,13 +46,9 @@ class Chapter01(NotebookParams):
 
 
 # ============================================================================ declared before the numbers
-# Verdict rules, bands and margins of notebook 01, fixed before any number is looked at
-# (the notebook shows them with :func:`declared`).
 
 #: Table 4.1 and the steps to final performance, side by side: visrl's 95% interval within 20%
 TABLE_RULE = "within 20%"
-#: "about k" (times or steps): the 95% interval within [k / 1.25, 1.25 k]
-ABOUT_FACTOR = 1.25
 #: "does not improve": the improvement (first minus last block, per run) is below this share of
 #: the first block's mean (a one-sided bound, tested against -margin)
 NO_IMPROVEMENT_SHARE = 0.10
@@ -76,11 +71,6 @@ def declared():
         ("several parts at once", "every part in the claimed direction (largest p)"),
     ]
     return pd.DataFrame(rows, columns=["claim", "rule"]).set_index("claim")
-
-
-def about_band(k: float) -> tuple[float, float]:
-    """The declared band of "about k" (see :data:`ABOUT_FACTOR`)."""
-    return tuple(sorted((k / ABOUT_FACTOR, k * ABOUT_FACTOR)))
 
 
 def shape_fit(x, y) -> dict:
@@ -111,11 +101,8 @@ def share_below(t41: pd.DataFrame, frame: pd.DataFrame, measure: str) -> list[fl
 
 
 def table41_runs(frame, last: int, block: int):
-    """One row per run of study 3 (world size) in the columns of Table 4.1 and section 4.2.3:
-    mean_steps_last_100 over the run's last ``last`` episodes, distinct_states at the end,
-    steps_to_final with blocks of ``block``, truncated (share of episodes at the step limit)."""
-    MAX_STEPS = GridWorldParams().max_steps
-
+    """One row per run of study 3 (world size) in the columns of Table 4.1 and section 4.2.3, and
+    ``truncated``: the share of its episodes at the step limit."""
     kind = np.where(frame["epsilon"] == 0, "random", frame["state"])
     f = frame.assign(kind=kind)
     rows = []
@@ -123,7 +110,7 @@ def table41_runs(frame, last: int, block: int):
         last_m = last_episodes(g, last).groupby("run")["steps"].mean()
         n_states = g[g["episode"] == g["episode"].max()].set_index("run")["n_states"]
         to_final = steps_to_final(g, block=block).set_index("run")["steps_to_final"]
-        trunc = (g["steps"] >= MAX_STEPS).groupby(g["run"]).mean()
+        trunc = (g["steps"] >= GridWorldParams().max_steps).groupby(g["run"]).mean()
         policy = "random" if k == "random" else "learned"
         for run in last_m.index:
             to, states = float(to_final.get(run, np.nan)), float(n_states.get(run, np.nan))
@@ -147,23 +134,10 @@ def derived_side_by_side(specs: list[dict], table_id: str, title: str, seed=0, n
             lo = hi = float("nan")
             if a.size >= 2 and b.size >= 2:  # Welch's interval; without spread in either group, the point
                 lo, hi = st.ttest_ind(a, b, equal_var=False).confidence_interval() if np.ptp(a) or np.ptp(b) else (m, m)
-        t = float(s["thesis"])
-        rows.append(
-            {
-                "task": s["task"],
-                "condition": s["condition"],
-                "measure": s["measure"],
-                "thesis": t,
-                "visrl_mean": m,
-                "ci_low": float(lo),
-                "ci_high": float(hi),
-                "n_runs": int(min(a.size, b.size)),
-                "ratio": m / t if t else float("nan"),
-                "verdict": band_verdict(lo, hi, s["band"]),
-                "band": list(s["band"]),
-                "_short": f"{s['measure'].replace('_', ' ')[:34]}: {s['condition']}",
-            }
-        )
+        interval, n = (m, float(lo), float(hi)), min(a.size, b.size)
+        short = f"{s['measure'].replace('_', ' ')[:34]}: {s['condition']}"
+        extra = {"verdict": band_verdict(lo, hi, s["band"]), "band": list(s["band"]), "_short": short}
+        rows.append(comparison_row(s["task"], s["condition"], s["measure"], float(s["thesis"]), interval, n, **extra))
     rule = f"95% interval within the declared band ('about k': [k / {ABOUT_FACTOR}, {ABOUT_FACTOR} k])"
     return comparison_frame(rows), comparison(table_id, title, rule, rows)
 
@@ -178,10 +152,8 @@ DQ_SD = 2.5
 
 
 # ============================================================================ thesis claims of issue 19
-# The claims of data/thesis/claims.csv this notebook judges that issue 19 added or re-worded,
-# each with its form, the data that judge it and its test, declared before the numbers. Step
-# counts per run are skewed (runs stuck at the 5000-step limit), so "better" is a rank test
-# (Mann-Whitney U, or Wilcoxon when paired) with the median difference and its interval.
+# (claim of data/thesis/claims.csv, form, data, test). Step counts per run are skewed (runs stuck at
+# the 5000-step limit), so "better" is a rank test (Mann-Whitney U, or Wilcoxon when paired).
 
 ISSUE19_CLAIMS = (
     (
@@ -253,9 +225,7 @@ ISSUE19_CHECKS = (
 
 
 def shape_verdict(fit: dict, shape: str) -> tuple[str, str]:
-    """(verdict, evidence) of a declared curve shape: ``"linear_improving"`` (line R^2 >=
-    :data:`SHAPE_R2`, slope < 0: fewer steps) or ``"quadratic_u"`` (quadratic R^2 >= SHAPE_R2,
-    at least :data:`SHAPE_GAIN` above the line's, curvature > 0)."""
+    """(verdict, evidence) of a declared curve shape (:data:`SHAPE_R2`, :data:`SHAPE_GAIN`)."""
     if shape == "linear_improving":
         ok = fit["r2_linear"] >= SHAPE_R2 and fit["slope"] < 0
     elif shape == "quadratic_u":

@@ -15,6 +15,7 @@ from scipy import stats as _st
 from visrl.analysis import blocks
 from visrl.analysis.claims import AllOf, Difference, Equivalence, MedianDifference, NotTested, Outcome, Ratio, Verdict
 from visrl.analysis.tables import side_by_side
+from visrl.chapters.rules import about_band, option_bands, option_factors
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Seq, mode, plain
 from visrl.core.stats import mean_ci
 from visrl.plots.animation import select_episode
@@ -47,8 +48,6 @@ CONDITION = Record(
 
 @dataclass(frozen=True)
 class Chapter02(NotebookParams):
-    """Parameters of notebooks/02_one_and_two_goal.ipynb."""
-
     notebook: ClassVar[str] = "02_one_and_two_goal"
 
     n_runs: int | None = mode(full=50, quick=3, check=Int(min=1))
@@ -86,8 +85,6 @@ class Chapter02(NotebookParams):
 
 
 # ============================================================================ declared before the numbers
-#
-# Every rule, margin and band the notebook's verdicts use, fixed here before any result is seen.
 
 #: Table 1, side by side: a cell is reproduced when its whole 95% interval over runs lies within 20% of the thesis value
 TABLE1_RULE = "within 20%"
@@ -95,12 +92,8 @@ TABLE1_RULE = "within 20%"
 RANK_RULE = "same rank order across the four conditions"
 #: "nearly as well as the rule-based controller": the agent's mean final steps below 1.25 x the controller's
 NEARLY_FACTOR = 1.25
-#: "about k times": the factor's 95% interval inside [k / ABOUT, k * ABOUT]
-ABOUT = 1.25
 #: "about twice as fast" (autopilot vs agent, one goal, time): agent / autopilot seconds in [1.6, 2.5]
-TWICE_BAND = (2.0 / ABOUT, 2.0 * ABOUT)
-#: "the option cuts the steps needed to learn by about 2.5x (one goal) / 1.5x (two goals)": primitive / extended sum of steps
-OPTION_FACTORS = {"one_goal": 2.5, "two_goal": 1.5}
+TWICE_BAND = about_band(2.0)
 #: "better final performance" (extended vs primitive actions): per condition, the final steps per run
 #: are skewed (a run that gets lost), so a rank test (Mann-Whitney) with the median difference and its
 #: bootstrap interval; a tie (that interval within +-TIE_STEPS) refutes "better" in that condition
@@ -116,13 +109,10 @@ SATISFACTORY_FACTOR = 1.25
 
 
 def option_band(task: str) -> tuple[float, float]:
-    """The declared band of the option factor of ``task`` ("about k": [k / ABOUT, k * ABOUT])."""
-    k = OPTION_FACTORS[task]
-    return (k / ABOUT, k * ABOUT)
+    return option_bands()[task]
 
 
 def declared() -> pd.DataFrame:
-    """The rules above as a table for the notebook's "Declared before the numbers" cell."""
     rows = [
         ("Table 1 side by side", f"'{TABLE1_RULE}' of the thesis value (whole 95% interval over runs)"),
         ("Table 1 side by side", f"'{RANK_RULE}' (per task and measure)"),
@@ -137,7 +127,7 @@ def declared() -> pd.DataFrame:
                 f"option factor 'about {k}x' ({t})",
                 "primitive / extended steps: 95% interval in [{:.3g}, {:.3g}]".format(*option_band(t)),
             )
-            for t, k in OPTION_FACTORS.items()
+            for t, k in option_factors().items()
         ],
         (
             "'extended actions better final performance'",
@@ -213,8 +203,7 @@ CELLS = [(t, s, a) for t in ("one_goal", "two_goal") for s in ("fixed", "random"
 
 
 def table1(measures: pd.DataFrame) -> tuple[pd.DataFrame, list[dict]]:
-    """Thesis Table 1 side by side: per measure the 95% interval rule (:data:`TABLE1_RULE`) and
-    the rank rule (:data:`RANK_RULE`). Returns the display frame (<= 100 characters wide) and
+    """Thesis Table 1 side by side under both rules: the display frame (<= 100 characters wide) and
     the dicts for ``Findings.compare``."""
     frames, dicts = [], []
     for measure, what in MEASURE_LABELS.items():
@@ -244,8 +233,7 @@ def table1(measures: pd.DataFrame) -> tuple[pd.DataFrame, list[dict]]:
 
 
 def extended_better_test(final: Mapping[str, tuple], seed=0) -> AllOf:
-    """The test of ``extended_better_final``: ``final`` maps "task/start" to (extended, primitive)
-    final steps per run; every condition must show extended < primitive (see :data:`TIE_STEPS`)."""
+    """``extended_better_final``: ``final`` maps "task/start" to (extended, primitive) final steps per run."""
     return AllOf(
         {
             k: MedianDifference(
@@ -257,9 +245,8 @@ def extended_better_test(final: Mapping[str, tuple], seed=0) -> AllOf:
 
 
 def option_factor_test(cost: Mapping[str, tuple], seed=0) -> AllOf:
-    """The test of ``option_factor_one_goal`` / ``option_factor_two_goal`` (judged only in notebook 02): ``cost`` maps
-    "task/start" to (primitive, extended) training steps per run; each factor's bootstrap interval
-    in the task's band (:func:`option_band`)."""
+    """The option factors (judged only in notebook 02): ``cost`` maps "task/start" to (primitive,
+    extended) training steps per run."""
     return AllOf(
         {
             k: Ratio(prim, ext, option_band(k.split("/")[0]), labels=("primitive", "extended"), seed=seed)
@@ -269,7 +256,6 @@ def option_factor_test(cost: Mapping[str, tuple], seed=0) -> AllOf:
 
 
 def values(measures: pd.DataFrame, column: str, **keys) -> np.ndarray:
-    """The per-run ``column`` of the rows matching ``keys`` (e.g. task="one_goal", start="fixed")."""
     sel = np.ones(len(measures), dtype=bool)
     for k, v in keys.items():
         sel &= (measures[k] == v).to_numpy()
@@ -355,7 +341,6 @@ def time_summary(per_run: pd.DataFrame, rule_eps: pd.DataFrame) -> pd.DataFrame:
 
 
 def needed_summary(per_run: pd.DataFrame, outlier_steps: float) -> pd.DataFrame:
-    """Per number of training episodes: median, mean, SD, and runs above ``outlier_steps``."""
     g = per_run.groupby("n_episodes")["steps"]
     return pd.DataFrame(
         {
@@ -396,15 +381,12 @@ def crosscheck_test(cc_table: pd.DataFrame, cc_frame: pd.DataFrame):
 def greedy_episode(
     main, task: str = "one_goal", start: str = "fixed", actions: str = "extended", run: int = 0
 ) -> pd.DataFrame:
-    """The recorded last (fully greedy) episode of ``run`` in the condition (task, start, actions)."""
     ci = next(i for i, c in enumerate(main.conditions) if (c.task, c.start, c.actions) == (task, start, actions))
     return select_episode(main.trajectories, condition=ci, run=run, episode=main.conditions[ci].n_episodes - 1)
 
 
 # ============================================================================ thesis claims of issue 19
-# The claims of data/thesis/claims.csv this notebook judges that issue 19 added or re-worded, each
-# with its form, the data that judge it and its test, declared before the numbers. Final steps per
-# run are skewed (one stuck run decides a mean), so "better" is a rank test with medians.
+# Final steps per run are skewed (one stuck run decides a mean), so "better" is a rank test with medians.
 
 #: §6.1.1's outlier threshold ("more than 20 steps") and its runs per training duration
 OUTLIER_STEPS, THESIS_RUNS = 20.0, 50
@@ -429,29 +411,23 @@ ISSUE19_CLAIMS = (  # (claim, form, data, test)
 
 
 def last_episode_steps(needed_frame: pd.DataFrame) -> pd.DataFrame:
-    """Episodes-needed study: the steps of each run's last episode, per number of training episodes
-    (the thesis' §6.1.1 measure)."""
+    """The steps of each run's last episode per number of training episodes (the thesis' §6.1.1 measure)."""
     f = needed_frame.sort_values(["n_episodes", "run", "episode"])
     return f.groupby(["n_episodes", "run"], sort=True).tail(1)[["n_episodes", "run", "steps"]].reset_index(drop=True)
 
 
 def final_block_sd(frame: pd.DataFrame, by=("task", "start", "actions")) -> pd.DataFrame:
-    """Per (by..., run): the SD of the steps over the run's final (greedy) block."""
     by = list(by)
     return blocks.final_block(frame, by=by).groupby(by + ["run"], sort=False)["steps"].std(ddof=1).reset_index()
 
 
 def at_least_one(k: int, n: int, what: str) -> Verdict:
-    """A count claim ("some ... occur"): reproduced when at least one of ``n`` is, else not reproduced."""
     return Verdict("reproduced" if k >= 1 else "not reproduced", f"{k} of {n} {what}", test="count >= 1")
 
 
 @dataclass
 class NoneAbove:
-    """Claim: no run's value is above ``threshold`` (as in the thesis' ``thesis_runs`` runs per group).
-
-    Reproduced when none is; not reproduced when Fisher's exact test (two-sided) puts the share
-    above the thesis' 0 of ``thesis_runs`` per group at the Holm-corrected level; else not shown."""
+    """Claim: no run's value is above ``threshold`` (the rule: ISSUE19_CLAIMS' no_outliers_100_plus)."""
 
     groups: Mapping[str, Any]
     threshold: float = OUTLIER_STEPS

@@ -11,8 +11,8 @@ import pandas as pd
 from scipy import stats as scipy_stats
 
 from visrl.analysis.claims import Difference, NotTested, Outcome
-from visrl.analysis.thesis import published
 from visrl.analysis.verdicts import by_sign
+from visrl.chapters.rules import OPTION_FACTOR_MEASURE, OPTION_FACTOR_WHERE, option_bands  # noqa: F401  (notebook 03 reads ch.OPTION_FACTOR_*)
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode
 from visrl.core.validation import check_choice
 
@@ -21,10 +21,7 @@ TASKS = ("one_goal", "two_goal")
 
 @dataclass(frozen=True)
 class Distinct:
-    """A list of at least ``min_length`` distinct items, each passing ``item``; returned as a tuple.
-
-    ``required`` items must be among them.
-    """
+    """A list of at least ``min_length`` distinct items, each passing ``item``, holding ``required``."""
 
     item: Callable
     min_length: int = 1
@@ -42,8 +39,6 @@ class Distinct:
 
 @dataclass(frozen=True)
 class Chapter03(NotebookParams):
-    """Parameters of notebooks/03_options.ipynb."""
-
     notebook: ClassVar[str] = "03_options"
 
     n_runs: int | None = mode(full=50, quick=5, check=Int(min=2))
@@ -69,14 +64,7 @@ class Chapter03(NotebookParams):
 
 
 # ============================================================================ declared before the numbers
-# Verdict rules, bands and margins of notebook 03, fixed before any number is looked at
-# (the notebook shows them with :func:`declared`).
 
-#: "about k times": the factor's 95% interval must lie in [k / 1.25, 1.25 k] (k from
-#: data/thesis/published.csv, "Table 1 text", sum_of_steps_ratio_primitive_vs_extended)
-ABOUT_FACTOR = 1.25
-#: the thesis' "about 2.5x" / "about 1.5x" (published values, read through visrl.analysis.thesis)
-OPTION_FACTOR_WHERE, OPTION_FACTOR_MEASURE = "Table 1 text", "sum_of_steps_ratio_primitive_vs_extended"
 #: share of poses with nothing in view above which "the option's state is common"
 BLIND_SHARE_MIN = 0.40
 #: bootstrap resamples for the ratio intervals
@@ -88,13 +76,6 @@ N_BOOT = 4999
 # without vs 8,018 [4,793, 11,242] with the option), i.e. SD = half-width / t(0.975, 4) * sqrt(5).
 OPTION_COST_EFFECT = 15_642 - 8_018
 OPTION_COST_SD = ((5_079 / 2.776 * 5**0.5) ** 2 / 2 + (3_224 / 2.776 * 5**0.5) ** 2 / 2) ** 0.5
-
-
-def option_bands() -> dict[str, tuple[float, float]]:
-    """Per task, the declared band of the option factor ("about k": [k / 1.25, 1.25 k])."""
-    pub = published(where=OPTION_FACTOR_WHERE)
-    pub = pub[pub["measure"] == OPTION_FACTOR_MEASURE]
-    return {r.task: (r.value / ABOUT_FACTOR, r.value * ABOUT_FACTOR) for r in pub.itertuples()}
 
 
 def declared():
@@ -116,9 +97,7 @@ def declared():
 
 
 def gamma_alpha_test(groups: dict, reference) -> NotTested:
-    """``gamma_alpha_not_significant``: the thesis says so of its own design (one run per value, §6.1),
-    where no test can be significant: true by construction, so not tested, the reason giving each
-    value's difference in training steps to the thesis value (Welch 95% interval over runs)."""
+    """``gamma_alpha_not_significant``: not tested (the reason says why), with each value's difference."""
     ref = np.asarray(reference, float)
     parts = []
     for k, v in groups.items():
@@ -155,8 +134,8 @@ ISSUE19_CLAIMS = (
 @dataclass
 class Trend:
     """Claim: ``y`` falls (``direction="decreasing"``) or rises as ``x`` grows, one (x, y) pair per
-    run: Kendall's tau-b (``scipy.stats.kendalltau``, two-sided; ties allowed), with each x's
-    median y printed. With the Holm-corrected p below alpha the verdict follows tau's sign."""
+    run: Kendall's tau-b (two-sided; ties allowed); with the Holm-corrected p below alpha the verdict
+    follows tau's sign."""
 
     x: Any
     y: Any

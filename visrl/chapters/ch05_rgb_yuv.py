@@ -72,8 +72,6 @@ class NoiseModels:
 
 @dataclass(frozen=True)
 class Chapter05(NotebookParams):
-    """Parameters of notebooks/05_rgb_vs_yuv.ipynb."""
-
     notebook: ClassVar[str] = "05_rgb_vs_yuv"
 
     det_width: int | None = mode(full=320, quick=160, check=FrameWidth(8, 1600))
@@ -102,9 +100,7 @@ class Chapter05(NotebookParams):
     """episodes per run; None: 100 (flight schedule) full, 40 quick"""
 
 
-# ============================================================================ the study's rules
-#
-# Declared before the numbers (shown in the notebook's "Declared before the numbers" cell).
+# ============================================================================ declared before the numbers
 
 #: the camera component of the thesis' claim (judged over all poses pooled)
 CLAIM_COMPONENT = "sensor"
@@ -242,10 +238,8 @@ def better_rule_table(summary: pd.DataFrame, components, strengths, min_differen
 
 
 def per_draw_f1(det: pd.DataFrame, comp: str, st: float) -> pd.DataFrame:
-    """Red F1 per noise draw (confusion counts pooled over the poses of that draw), one column per rule.
-
-    The draws are independent noise realisations; the same noisy frame is scored by both
-    rules, so the columns are paired by draw."""
+    """Red F1 per noise draw (counts pooled over its poses), one column per rule: both rules score the
+    same noisy frame, so the columns are paired by draw."""
     d = det[(det.component == comp) & np.isclose(det.strength, st)]
     if d.empty:
         raise ValueError(f"no detection rows for component={comp!r}, strength={st!r}")
@@ -280,11 +274,8 @@ def yuv_somewhere_evidence(better: pd.DataFrame) -> tuple[str, str]:
 
 
 def learning_conditions(better: pd.DataFrame, learn_noises, learn_strength: float, best_for_yuv: bool):
-    """The learning study's camera models: ``[(claim_key, component, strength)]``.
-
-    The fixed ones (``learn_noises`` at ``learn_strength``, claim key = the component) and, with
-    ``best_for_yuv``, the grid point without blur where YUV's F1 lead over RGB is largest (claim
-    key ``most_favourable``), picked from the table, not by hand."""
+    """The learning study's ``[(claim_key, component, strength)]``: ``learn_noises`` and, with
+    ``best_for_yuv``, the grid point without blur where YUV's F1 lead is largest, picked from the table."""
     out = [(str(c), str(c), float(learn_strength)) for c in learn_noises]
     if best_for_yuv:
         cand = better[better.component != "blur"].assign(lead=lambda d: d.f1_yuv - d.f1_rgb)
@@ -405,7 +396,6 @@ SPREAD_CONDITION = "all"
 
 
 def learning_sd(learn: pd.DataFrame) -> pd.DataFrame:
-    """Per (key, rule, run): the SD of the steps over the episodes before the final block."""
     n = int(learn["episode"].max()) + 1
     early = learn[learn["episode"] < n - blocks.final_block_size(n)]
     return early.groupby(["key", "rule", "run"], sort=False)["steps"].std(ddof=1).rename("sd").reset_index()

@@ -61,25 +61,17 @@ class CheckpointLogs:
         }
 
 
-def _train_logs(p: Any) -> list[Path]:
-    return sorted(Path(p.log_dir).glob("train_run*.tlog"))
-
-
-def _validation_logs(p: Any) -> dict[int, Path]:
-    return {int(f.stem[-3:]): f for f in sorted(Path(p.log_dir).glob("val_ep*.tlog"))}
-
-
 @dataclass(frozen=True)
 class Chapter06(NotebookParams):
-    """Parameters of notebooks/06_sim_to_real.ipynb."""
-
     notebook: ClassVar[str] = "06_sim_to_real"
 
     log_dir: str | None = derived(lambda p: FLIGHTS_DIR, check=OptionalPath())
     """folder with the flight logs; None: data/flights of the project (written by `python -m visrl.flight.flights`)"""
-    train_logs: list | None = derived(_train_logs, check=LogFiles())
+    train_logs: list | None = derived(lambda p: sorted(Path(p.log_dir).glob("train_run*.tlog")), check=LogFiles())
     """list of tlog paths for (a); None: train_run*.tlog in log_dir (any real drone's logs work too)"""
-    validation_logs: dict | None = derived(_validation_logs, check=CheckpointLogs())
+    validation_logs: dict | None = derived(
+        lambda p: {int(f.stem[-3:]): f for f in sorted(Path(p.log_dir).glob("val_ep*.tlog"))}, check=CheckpointLogs()
+    )
     """dict checkpoint -> tlog path for (b); None: val_ep*.tlog in log_dir"""
     n_runs: int | None = mode(full=50, quick=5, check=Int(min=2))
     """seeded runs per condition (the simulation, each emulated variant: same seeds); None: 50 full, 5 quick"""
@@ -93,9 +85,7 @@ class Chapter06(NotebookParams):
     """folder with the third-party real logs; None: ../shared/data/flightlogs next to the project"""
 
 
-# ============================================================================ the study's rules
-#
-# Declared before the numbers (shown in the notebook's "Declared before the numbers" cell).
+# ============================================================================ declared before the numbers
 
 #: episodes per block of the learning curves (docs/method.md §8.1, flights)
 BLOCK = 10
@@ -173,7 +163,6 @@ def ideal_equals_simulation(seed: int, n_runs: int = 3, n_episodes: int = 20) ->
 
 
 def log_runs_table(logged: pd.DataFrame) -> pd.DataFrame:
-    """Per logged run: episodes, agent steps, success share, flight hours."""
     return (
         logged.groupby("run")
         .agg(
@@ -226,7 +215,6 @@ def final_block_episodes(frame: pd.DataFrame) -> int:
 
 
 def first_and_final(frame: pd.DataFrame) -> pd.DataFrame:
-    """Per run: mean steps over the first block of :data:`BLOCK` episodes and over the final block."""
     first = blocks.block_means(frame, "steps", BLOCK)
     first = first[first.block == 0].set_index("run")["steps"].rename("first")
     final = blocks.final_means(frame, "steps").set_index("run")["steps"].rename("final")
@@ -252,9 +240,7 @@ def brown_forsythe_parts(a, b) -> tuple[np.ndarray, np.ndarray]:
 
 
 def wait_fix_test(fixed, no_delay) -> NotTested:
-    """``wait_fix_proposed`` is true by construction here: the emulator's wait fix takes the frame
-    captured after the action ended, which is the no-delay emulator's frame, so its runs repeat
-    the no-delay runs; the measured difference goes into the reason."""
+    """``wait_fix_proposed``: true by construction (the reason says why), with the measured difference."""
     d = np.asarray(fixed, float) - np.asarray(no_delay, float)
     return NotTested(
         "true by construction: the emulated wait fix takes the frame captured after the action ended, the "
@@ -265,9 +251,8 @@ def wait_fix_test(fixed, no_delay) -> NotTested:
 
 
 def variance_test(emulated, simulated, seed, n_permutations: int = N_PERMUTATIONS):
-    """``real_greater_variance`` on per-run final-block means: a Brown-Forsythe permutation test
-    (absolute deviations from each group's median), or "not tested" when the simulated means have
-    no spread at all (then any noise the emulator adds makes its variance greater by construction)."""
+    """``real_greater_variance`` on per-run final-block means: a Brown-Forsythe permutation test, or
+    "not tested" when the simulated means have no spread (then it is true by construction)."""
     emulated, simulated = np.asarray(emulated, float), np.asarray(simulated, float)
     if simulated.size >= 2 and np.ptp(simulated) == 0:
         return NotTested(
@@ -297,9 +282,8 @@ def variance_ratio(a, b, seed, n_boot: int = 4999) -> tuple[float, float, float]
     rng = np.random.default_rng(seed)
     with np.errstate(divide="ignore", invalid="ignore"):
         r = a.var(ddof=1) / b.var(ddof=1)
-        boot = a[rng.integers(0, a.size, (n_boot, a.size))].var(axis=1, ddof=1) / b[
-            rng.integers(0, b.size, (n_boot, b.size))
-        ].var(axis=1, ddof=1)
+        ia, ib = rng.integers(0, a.size, (n_boot, a.size)), rng.integers(0, b.size, (n_boot, b.size))
+        boot = a[ia].var(axis=1, ddof=1) / b[ib].var(axis=1, ddof=1)
         boot = np.where(np.isnan(boot), np.inf, boot)  # 0 / 0: both resamples without spread
         lo, hi = np.percentile(boot, [2.5, 97.5], method="nearest")
     return float(r), float(lo), float(hi)
@@ -311,8 +295,7 @@ OFFSETS = (("offset", "training"), ("offset_replay", "simulated"))
 
 def transfer_offsets(tr: pd.DataFrame) -> pd.DataFrame:
     """Per (policy, checkpoint, run): mean steps of its emulated and simulated flights and of the
-    training region, and the offsets (:data:`OFFSETS`): emulated minus training (the thesis'
-    comparison) and emulated minus the same-seed simulated replay."""
+    training region, and the :data:`OFFSETS` (emulated minus training is the thesis' comparison)."""
     m = tr.groupby(["policy", "checkpoint", "run", "where"]).steps.mean().unstack("where")
     return m.assign(**{col: m["emulated"] - m[against] for col, against in OFFSETS}).reset_index()
 
@@ -334,7 +317,6 @@ def offsets_by_checkpoint(off: pd.DataFrame) -> pd.DataFrame:
 
 
 def per_run_finals(study: pd.DataFrame) -> pd.DataFrame:
-    """Per (variant, run): total training steps, final-block mean steps (visrl.analysis.blocks) and flight hours."""
     g = study.groupby(["variant", "run"], sort=False)
     tot = g.steps.sum().rename("total")
     hours = (g.flight_s.sum() / 3600.0).rename("flight_h")
@@ -350,13 +332,8 @@ def paired(per_run: pd.DataFrame, a: str, b: str, col: str) -> tuple[np.ndarray,
 
 @dataclass
 class OffsetClaim:
-    """Claim: an offset (one value per run) is positive (the emulated/real agent needs more steps).
-
-    Not reproduced when TOST (alpha, not in Holm) shows |offset| < ``margin`` (no offset, even
-    if it is significantly above 0) or when it is < 0 at the Holm-corrected p; reproduced when
-    the mean offset is > 0 at that p (one-sample t); with ``constant`` (later checkpoints' means), a significant offset
-    counts only when their range is within ``constant_range`` (else not reproduced: the offset
-    is not near-constant). Otherwise not shown."""
+    """Claim: an offset (one value per run) is positive (the emulated/real agent needs more steps),
+    and with ``constant`` (the later checkpoints' means) near-constant; the rule: :data:`DECLARED`."""
 
     values: Any
     margin: float | None = OFFSET_MARGIN_STEPS
@@ -401,9 +378,8 @@ class OffsetClaim:
 
 
 # ============================================================================ thesis claims of issue 19
-# Claims of data/thesis/claims.csv that issue 19 added, with their form, data and test, declared
-# before the numbers. Step counts per run are skewed, so "larger" is a Wilcoxon signed-rank test
-# on the runs paired by seed (every variant flies the same seeds).
+# Step counts per run are skewed, so "larger" is a Wilcoxon signed-rank test on the runs paired by
+# seed (every variant flies the same seeds).
 
 #: "about two hours of flight" is stated to the hour: the values that round to 2 h, as a ratio to 2 h
 TWO_HOURS, TWO_HOURS_BAND = 2.0, (0.75, 1.25)
@@ -441,6 +417,5 @@ def greed_blocks(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def max_steps(study: pd.DataFrame, a: str = "emulated flight", b: str = "simulation") -> pd.DataFrame:
-    """Per run: the most steps of any training episode of variants ``a`` and ``b`` (columns named so)."""
     m = study[study.variant.isin([a, b])].groupby(["run", "variant"]).steps.max().unstack("variant")
     return m[[a, b]].dropna().reset_index()

@@ -45,7 +45,6 @@ def cold_compile_seconds(empty_cache: bool = True) -> float:
 
 
 def bench(quick: bool, smoke: bool = False) -> dict[str, float]:
-    """Agent-steps per second of the batched engine and of the reference on the same workload."""
     n_runs, n_episodes = (2, 3) if smoke else (20, 100) if quick else (50, 500)
     compile_s = cold_compile_seconds(empty_cache=not smoke)
     first_s = first_call_seconds()

@@ -80,8 +80,6 @@ VISION_LAYOUTS = {
 
 @dataclass(frozen=True)
 class GridWorldParams:
-    """Everything that defines one gridworld task."""
-
     size: int = 9
     """Side of the square world in cells (3..99; 9, 20, 40 and 60 in the studies)."""
     goals: tuple[tuple[int, int], tuple[int, int]] = ((2, 3), (7, 7))
@@ -227,7 +225,6 @@ class GridWorld:
         return f"{HEADINGS[heading]}{body}-{self.visited_string(visited)}{hit}"
 
     def state_strings(self, kind: str | None = None) -> list[str]:
-        """The string of every state id of ``kind`` (index = state id)."""
         kind = self.params.state if kind is None else check_choice("kind", kind, STATE_KINDS)
         ids = self.absolute_state if kind == "absolute" else self.vision_state
         first = np.full(ids.max() + 1, -1)
@@ -337,11 +334,8 @@ class GridWorld:
         return int(self.start_configs[i])
 
     def cells_with_state(self, state_string: str, kind: str = "vision") -> np.ndarray:
-        """Boolean (size, size) map of the cells where some configuration has this state string.
-
-        With the vision state ``N0000-00`` it shows the state ambiguity: every cell where
-        the agent, facing North with no goal visited, sees nothing.
-        """
+        """Boolean (size, size) map of the cells where some configuration has this state string
+        (``N0000-00``: the state ambiguity, every cell where the agent facing North sees nothing)."""
         check_choice("kind", kind, STATE_KINDS)
         out = np.zeros((self.size, self.size), dtype=bool)
         ids = self.absolute_state if kind == "absolute" else self.vision_state
