@@ -324,6 +324,9 @@ def learning_study(
     thr = Thresholds.scaled(width, height)
     frames, timing = [], []
     camera = dict(width=width, height=height, record_runs=range(n_runs), record_episodes=range(n_episodes))
+    # one renderer and clean-frame cache for every training (a pose is rendered once, whatever the
+    # noise or rule): room for all the study's poses (~15 kB each), so none is rendered twice
+    shared = nc.NoisyCamera(task, width=width, height=height, cache_mb=1024.0)
     for k, (key, comp, st) in enumerate(conditions):
         model = nc.noise_grid([comp], [st])[(comp, st)].replace(exposure_s=0.0)
         label = f"{comp} at {st:g}"
@@ -331,7 +334,7 @@ def learning_study(
         for rule in ("rgb", "yuv"):
             t0 = time.perf_counter()
             res, cams = train_noisy(
-                cond, n_runs, seed, noise=model, rule=rule, noise_seed=noise_ss, motion=motion, **camera
+                cond, n_runs, seed, noise=model, rule=rule, noise_seed=noise_ss, motion=motion, base=shared, **camera
             )
             last = res.trajectories.sort_values("step", kind="stable").groupby(["run", "episode"]).tail(1)
             counts = truth_cam.counts(last.x.to_numpy(), last.y.to_numpy(), last.heading.to_numpy())

@@ -25,6 +25,7 @@ def train_noisy(
     noise_seed: np.random.SeedSequence,
     width: int = NOTEBOOK_WIDTH,
     height: int = NOTEBOOK_HEIGHT,
+    base: NoisyCamera | None = None,
     **train_kw,
 ):
     """Train with :func:`visrl.room.engine.train` through a :class:`NoisyCamera`; returns ``(result, cameras)``.
@@ -33,13 +34,16 @@ def train_noisy(
     (the engine's ``camera_factory``, whose counts it never memoises: that would freeze one
     noise draw per pose). The noise comes from one generator seeded with ``noise_seed`` and
     shared by all runs of the call (frames drawn in the engine's slot order), so a run's noise
-    depends on the batch it ran in; the same arguments give the same result.
+    depends on the batch it ran in; the same arguments give the same result. ``base``: an earlier
+    call's camera whose renderer and clean frames to share (the same results, fewer renders).
     """
     check_choice("rule", rule, RULES)  # here, not at the first camera the engine makes
     made: list[NoisyCamera] = []
 
     def factory(task, w, h, fov):
-        made.append(NoisyCamera(task, noise, rule, np.random.default_rng(noise_seed), width=w, height=h, fov_deg=fov))
+        made.append(
+            NoisyCamera(task, noise, rule, np.random.default_rng(noise_seed), width=w, height=h, fov_deg=fov, base=base)
+        )
         return made[-1]
 
     kw = dict(camera="pybullet", width=width, height=height, camera_factory=factory)

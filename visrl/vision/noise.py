@@ -55,8 +55,8 @@ class CameraNoise:
         check_int("jpeg_quality", self.jpeg_quality, min_value=0, max_value=100)
 
     @property
-    def is_off(self) -> bool:  # no stage changes an image
-        return self == CameraNoise()
+    def is_off(self) -> bool:  # no stage changes an image (the one _PERFECT: apply asks per frame)
+        return self == _PERFECT
 
     def replace(self, **changes: Any) -> CameraNoise:  # validated again
         return dataclasses.replace(self, **changes)
@@ -95,6 +95,9 @@ class CameraNoise:
         if self.jpeg_quality:
             out = jpeg_round_trip(out, self.jpeg_quality)
         return out
+
+
+_PERFECT = CameraNoise()
 
 
 def blur_length_px(yaw_rate: float, exposure_s: float, width: int, hfov_deg: float) -> float:

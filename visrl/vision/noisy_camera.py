@@ -41,7 +41,8 @@ class NoisyCamera:
     ``rng``: the noise's generator (all frames of a call draw from it in pose order), or a list of
     them, one per drone, for :meth:`counts_at`; it may be None only without sensor noise.
     ``cache_mb``: memory for clean frames (least recently used dropped; 0: no reuse). ``base``: an
-    existing pybullet camera of the same size to render with.
+    existing pybullet camera of the same size to render with, or a NoisyCamera whose renderer and
+    clean-frame cache to share (a clean frame depends on the pose only, not on noise or rule).
     """
 
     def __init__(
@@ -62,6 +63,7 @@ class NoisyCamera:
             raise ValueError(f"noise must be a visrl.vision.noise.CameraNoise; got {noise!r}")
         self.rule = check_choice("rule", rule, RULES)
         check_range("cache_mb", cache_mb, 0.0, 65536.0)
+        shared = base if isinstance(base, NoisyCamera) else None
         if base is None:
             base = make_camera("pybullet", task, width, height, fov_deg)
         elif (base.width, base.height) != (width, height) or abs(float(base.fov_deg) - float(fov_deg)) > 1e-9:
@@ -78,20 +80,21 @@ class NoisyCamera:
             ):
                 raise ValueError(f"rng must be a numpy.random.Generator (or a list of them); got {r!r}")
         self.rng, self.rngs = (None, list(rng)) if many else (rng, None)
-        self.base, self.task = base, base.task
+        self.base, self.task = (base, base.task) if shared is None else (shared.base, shared.task)
         self.width, self.height, self.fov_deg = base.width, base.height, base.fov_deg
         # clean renders per pose, least recently used dropped (maxsize 0: no reuse)
-        self.clean_frame = functools.lru_cache(maxsize=int(cache_mb * 2**20 // (3 * self.width * self.height)))(
-            self._render
+        self.clean_frame = (
+            functools.lru_cache(maxsize=int(cache_mb * 2**20 // (3 * self.width * self.height)))(self._render)
+            if shared is None
+            else shared.clean_frame
         )
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self.renders = 0  # clean frames rendered so far
+        self.renders = 0  # clean frames this camera rendered (a shared cache's hits excluded)
         self.frames = 0  # frames delivered so far (renders + reused)
 
     def _render(self, x: float, y: float, h: int) -> np.ndarray:  # read-only: clean_frame caches it
         img = np.ascontiguousarray(self.base.render(float(x), float(y), int(h))[0], dtype=np.uint8)
         img.setflags(write=False)
-        self.renders += 1
         return img
 
     def _yaw_rates(self, x: np.ndarray, y: np.ndarray, h: np.ndarray) -> np.ndarray:
@@ -106,7 +109,10 @@ class NoisyCamera:
 
     def frame(self, x: float, y: float, h: int, yaw_rate: float = 0.0) -> np.ndarray:
         self.frames += 1
-        return self.noise.apply(self.clean_frame(x, y, h), self.rng, yaw_rate=yaw_rate, hfov_deg=self.fov_deg)
+        misses = self.clean_frame.cache_info().misses
+        clean = self.clean_frame(x, y, h)
+        self.renders += self.clean_frame.cache_info().misses - misses
+        return self.noise.apply(clean, self.rng, yaw_rate=yaw_rate, hfov_deg=self.fov_deg)
 
     def counts(self, x, y, h) -> np.ndarray:
         x = np.atleast_1d(np.asarray(x, dtype=np.float64))
