@@ -63,7 +63,7 @@ class NoisyCamera:
             raise ValueError(f"noise must be a visrl.vision.noise.CameraNoise; got {noise!r}")
         self.rule = check_choice("rule", rule, RULES)
         check_range("cache_mb", cache_mb, 0.0, 65536.0)
-        shared = base if isinstance(base, NoisyCamera) else None
+        shared, base = (base, base.base) if isinstance(base, NoisyCamera) else (None, base)
         if base is None:
             base = make_camera("pybullet", task, width, height, fov_deg)
         elif (base.width, base.height) != (width, height) or abs(float(base.fov_deg) - float(fov_deg)) > 1e-9:
@@ -80,7 +80,7 @@ class NoisyCamera:
             ):
                 raise ValueError(f"rng must be a numpy.random.Generator (or a list of them); got {r!r}")
         self.rng, self.rngs = (None, list(rng)) if many else (rng, None)
-        self.base, self.task = (base, base.task) if shared is None else (shared.base, shared.task)
+        self.base, self.task = base, base.task
         self.width, self.height, self.fov_deg = base.width, base.height, base.fov_deg
         # clean renders per pose, least recently used dropped (maxsize 0: no reuse)
         self.clean_frame = (
