@@ -3,6 +3,7 @@ in a notebook's ``parameters`` cell fails at once and says how to fix it."""
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Iterable
 from numbers import Integral
@@ -43,6 +44,11 @@ def check_range(
 ) -> float:
     """A finite real number (or array of them) in the interval (``None``: unbounded; ``*_open``
     excludes the end); returned unchanged (a float for scalars)."""
+    if type(value) is float and math.isfinite(value):  # the per-frame case (a camera stage): no numpy round trip
+        if (lo is None or (value > lo if lo_open else value >= lo)) and (
+            hi is None or (value < hi if hi_open else value <= hi)
+        ):
+            return float(value)
     left = "(" if lo_open else "["
     right = ")" if hi_open else "]"
     interval = f"{left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{right}"
