@@ -190,7 +190,7 @@ def test_detection_poses_face_the_marker(task):
 
 def test_train_noisy_smoke_deterministic_and_shared_frames_change_nothing():
     cond = room_engine.RoomCondition(task="one_goal", actions="extended", n_episodes=3, epsilon_every=1, max_steps=25)
-    runs, made = [], []
+    runs, made, renders = [], [], []  # renders: the first camera's after each call
     for shared in (None, None, "first"):  # the third call renders through the first call's camera
         res, cams = train_noisy(
             cond,
@@ -206,7 +206,8 @@ def test_train_noisy_smoke_deterministic_and_shared_frames_change_nothing():
         runs.append(res.frame[["run", "episode", "steps", "return", "success"]])
         assert len(cams) == 1 and isinstance(cams[0], NoisyCamera) and cams[0].frames >= res.agent_steps
         made += cams
+        renders.append(made[0].renders)
     assert runs[0].equals(runs[1]) and runs[0].equals(runs[2])
     assert len(runs[0]) == 6
-    assert made[0].renders > 0 and made[2].renders == 0  # the same poses again: every clean frame reused
+    assert made[2].renders == 0 and renders[2] == renders[0] > 0  # the same poses again: all from the cache
     assert made[2].base is made[0].base

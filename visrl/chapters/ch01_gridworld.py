@@ -65,7 +65,6 @@ SHAPE_R2, SHAPE_GAIN = 0.90, 0.10
 
 
 def declared():
-    """The verdict rules, bands and margins of notebook 01 as a narrow table."""
     rows = [
         ("Table 4.1, steps to final", f"95% interval {TABLE_RULE} of the thesis value"),
         ("'about k' (times or steps)", f"95% interval in [k / {ABOUT_FACTOR}, {ABOUT_FACTOR} k]"),

@@ -98,7 +98,6 @@ def option_bands() -> dict[str, tuple[float, float]]:
 
 
 def declared():
-    """The verdict rules, bands and margins of notebook 03 as a narrow table."""
     bands = option_bands()
     rows = [
         (f"option factor ({t})", f"ratio of mean training steps in [{lo:.2f}, {hi:.2f}]")

@@ -150,7 +150,6 @@ def yuv_reason_test(yuv_f1, rgb_f1, component: str, strength: float) -> NotTeste
 
 
 def declared_rules(min_f1_difference: float) -> pd.DataFrame:
-    """The verdict rules of notebook 05 as a narrow table (rule, what decides it)."""
     rows = [
         (k, v.replace("min_f1_difference", f"min_f1_difference = {min_f1_difference:g}")) for k, v in DECLARED.items()
     ]
@@ -163,12 +162,10 @@ def declared_rules(min_f1_difference: float) -> pd.DataFrame:
 
 
 def detection_camera(task, width: int):
-    """The pybullet camera of the detection study (4:3 frames)."""
     return make_camera("pybullet", task, width=width, height=width * 3 // 4)
 
 
 def detection_components() -> list[str]:
-    """The camera models of the detection grid: every preset component, then the combinations."""
     return list(PRESET_COMPONENTS) + list(COMBINED_COMPONENTS)
 
 
@@ -184,7 +181,6 @@ def camera_model_demo(cam, seed_seq: np.random.SeedSequence) -> list[tuple[str, 
 
 
 def detection(task, cam, strengths, seed_seq: np.random.SeedSequence, n_frames: int):
-    """The detection study: (poses, per-frame confusion counts) over the grid of camera models."""
     poses = nc.detection_poses(task)
     grid = nc.noise_grid(detection_components(), strengths)
     return poses, nc.detection_study(task, poses, grid, seed_seq, n_frames=n_frames, base=cam)
@@ -332,8 +328,8 @@ def learning_study(
         label = f"{comp} at {st:g}"
         noise_ss = child_seed(learn_seed, k)
         for rule in ("rgb", "yuv"):
-            t0 = time.perf_counter()
-            res, cams = train_noisy(
+            t0, renders = time.perf_counter(), shared.renders
+            res, _cams = train_noisy(
                 cond, n_runs, seed, noise=model, rule=rule, noise_seed=noise_ss, motion=motion, base=shared, **camera
             )
             last = res.trajectories.sort_values("step", kind="stable").groupby(["run", "episode"]).tail(1)
@@ -344,7 +340,7 @@ def learning_study(
             f["false_visit"] = f["success"].astype(bool) & ~f["true_success"]
             frames.append(f)
             seconds = round(time.perf_counter() - t0, 1)
-            timing.append((label, rule, seconds, int(res.agent_steps), int(sum(c.renders for c in cams))))
+            timing.append((label, rule, seconds, int(res.agent_steps), shared.renders - renders))
     timing = pd.DataFrame(timing, columns=["noise", "rule", "seconds", "agent_steps", "renders"])
     return pd.concat(frames, ignore_index=True), timing
 
@@ -368,7 +364,6 @@ def final_per_run(learn: pd.DataFrame) -> pd.DataFrame:
 
 
 def paired_runs(fin: pd.DataFrame, key: str, metric: str) -> tuple[np.ndarray, np.ndarray]:
-    """(YUV values, RGB values) of ``metric`` for condition ``key``, aligned by run."""
     w = fin[fin.key == key].pivot(index="run", columns="rule", values=metric).dropna()
     return w["yuv"].to_numpy(float), w["rgb"].to_numpy(float)
 

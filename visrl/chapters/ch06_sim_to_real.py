@@ -153,7 +153,6 @@ DECLARED = (
 
 
 def declared_rules() -> pd.DataFrame:
-    """The verdict rules of notebook 06 (rule, what decides it)."""
     return pd.DataFrame(list(DECLARED), columns=["rule", "what decides it"])
 
 
@@ -343,7 +342,6 @@ def per_run_finals(study: pd.DataFrame) -> pd.DataFrame:
 
 
 def paired(per_run: pd.DataFrame, a: str, b: str, col: str) -> tuple[np.ndarray, np.ndarray]:
-    """(values of variant ``a``, values of variant ``b``) of ``col``, aligned by run."""
     w = per_run[per_run.variant.isin([a, b])].pivot(index="run", columns="variant", values=col).dropna()
     return w[a].to_numpy(float), w[b].to_numpy(float)
 

@@ -156,13 +156,11 @@ class GridWorldParams:
 
 
 def centre_cell(size: int) -> tuple[int, int]:
-    """The fixed start: the centre cell, rounded down, as (row, col) from 1."""
     c = (size + 1) // 2
     return (c, c)
 
 
 def start_cell_of(p: GridWorldParams) -> tuple[int, int]:
-    """The fixed start cell of a world: ``p.start_cell``, or the centre cell when it is None."""
     return centre_cell(p.size) if p.start_cell is None else tuple(int(v) for v in p.start_cell)
 
 

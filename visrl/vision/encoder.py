@@ -90,7 +90,8 @@ def pixel_masks(
     check_range("yuv_chroma", yuv_chroma, YUV_NEUTRAL, 255.0)
     rgb = check_image(image)[..., :3]
     if rule == "rgb":
-        limit = rgb_threshold * rgb.astype(np.int32).sum(axis=2)  # black: limit 0, neither test passes
+        # black: limit 0, neither test passes; channels added as planes (sum(axis=2) is 10x slower)
+        limit = rgb_threshold * (rgb[..., 0].astype(np.int32) + rgb[..., 1] + rgb[..., 2])
         red = rgb[..., 0] > limit
         return red, ~red & (rgb[..., 2] > limit)
     yuv = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2YUV)

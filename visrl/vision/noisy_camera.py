@@ -89,12 +89,13 @@ class NoisyCamera:
             else shared.clean_frame
         )
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self.renders = 0  # clean frames this camera rendered (a shared cache's hits excluded)
+        self.renders = 0  # clean frames rendered so far (by every camera sharing this one's cache)
         self.frames = 0  # frames delivered so far (renders + reused)
 
     def _render(self, x: float, y: float, h: int) -> np.ndarray:  # read-only: clean_frame caches it
         img = np.ascontiguousarray(self.base.render(float(x), float(y), int(h))[0], dtype=np.uint8)
         img.setflags(write=False)
+        self.renders += 1
         return img
 
     def _yaw_rates(self, x: np.ndarray, y: np.ndarray, h: np.ndarray) -> np.ndarray:
@@ -109,10 +110,7 @@ class NoisyCamera:
 
     def frame(self, x: float, y: float, h: int, yaw_rate: float = 0.0) -> np.ndarray:
         self.frames += 1
-        misses = self.clean_frame.cache_info().misses
-        clean = self.clean_frame(x, y, h)
-        self.renders += self.clean_frame.cache_info().misses - misses
-        return self.noise.apply(clean, self.rng, yaw_rate=yaw_rate, hfov_deg=self.fov_deg)
+        return self.noise.apply(self.clean_frame(x, y, h), self.rng, yaw_rate=yaw_rate, hfov_deg=self.fov_deg)
 
     def counts(self, x, y, h) -> np.ndarray:
         x = np.atleast_1d(np.asarray(x, dtype=np.float64))
