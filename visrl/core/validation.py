@@ -44,7 +44,7 @@ def check_range(
 ) -> float:
     """A finite real number (or array of them) in the interval (``None``: unbounded; ``*_open``
     excludes the end); returned unchanged (a float for scalars)."""
-    if type(value) is float and math.isfinite(value):  # the per-frame case (a camera stage): no numpy round trip
+    if type(value) in (float, np.float64) and math.isfinite(value):  # per frame in the cameras: no numpy round trip
         if (lo is None or (value > lo if lo_open else value >= lo)) and (
             hi is None or (value < hi if hi_open else value <= hi)
         ):
