@@ -363,9 +363,7 @@ def needed_summary(per_run: pd.DataFrame, outlier_steps: float) -> pd.DataFrame:
             "mean": g.mean(),
             "sd": g.std(ddof=1),
             "runs": g.count(),
-            f"runs > {outlier_steps:g}": per_run.assign(o=per_run["steps"] > outlier_steps)
-            .groupby("n_episodes")["o"]
-            .sum(),
+            f"runs > {outlier_steps:g}": (per_run["steps"] > outlier_steps).groupby(per_run["n_episodes"]).sum(),
         }
     )
 

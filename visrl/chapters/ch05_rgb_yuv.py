@@ -320,8 +320,7 @@ def learning_study(
     thr = Thresholds.scaled(width, height)
     frames, timing = [], []
     camera = dict(width=width, height=height, record_runs=range(n_runs), record_episodes=range(n_episodes))
-    # one renderer and clean-frame cache for every training (a pose is rendered once, whatever the
-    # noise or rule): room for all the study's poses (~15 kB each), so none is rendered twice
+    # one renderer and clean-frame cache for all trainings (a clean frame depends on the pose only)
     shared = nc.NoisyCamera(task, width=width, height=height, cache_mb=1024.0)
     for k, (key, comp, st) in enumerate(conditions):
         model = nc.noise_grid([comp], [st])[(comp, st)].replace(exposure_s=0.0)

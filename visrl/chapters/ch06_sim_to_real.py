@@ -163,12 +163,8 @@ def ideal_equals_simulation(seed: int, n_runs: int = 3, n_episodes: int = 20) ->
     """With every part off, the emulator's episodes equal the simulation's (same seeds)."""
     ideal = emulator.fly(n_runs, seed, n_episodes=n_episodes, epsilon_every=2, params=EmulatorParams.ideal())
     sim = flights.simulated_training(n_runs, seed, n_episodes=n_episodes)
-    return bool(
-        np.array_equal(
-            ideal.frame.sort_values(["run", "episode"]).steps.to_numpy(),
-            sim.sort_values(["run", "episode"]).steps.to_numpy(),
-        )
-    )
+    a, b = (f.sort_values(["run", "episode"]).steps.to_numpy() for f in (ideal.frame, sim))
+    return bool(np.array_equal(a, b))
 
 
 def log_runs_table(logged: pd.DataFrame) -> pd.DataFrame:

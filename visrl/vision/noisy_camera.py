@@ -83,11 +83,8 @@ class NoisyCamera:
         self.base, self.task = base, base.task
         self.width, self.height, self.fov_deg = base.width, base.height, base.fov_deg
         # clean renders per pose, least recently used dropped (maxsize 0: no reuse)
-        self.clean_frame = (
-            functools.lru_cache(maxsize=int(cache_mb * 2**20 // (3 * self.width * self.height)))(self._render)
-            if shared is None
-            else shared.clean_frame
-        )
+        maxsize = int(cache_mb * 2**20 // (3 * self.width * self.height))
+        self.clean_frame = shared.clean_frame if shared else functools.lru_cache(maxsize=maxsize)(self._render)
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.renders = 0  # clean frames rendered so far (by every camera sharing this one's cache)
         self.frames = 0  # frames delivered so far (renders + reused)
