@@ -79,7 +79,6 @@ OPTION_COST_SD = ((5_079 / 2.776 * 5**0.5) ** 2 / 2 + (3_224 / 2.776 * 5**0.5) *
 
 
 def declared():
-    """The verdict rules, bands and margins of notebook 03 as a narrow table."""
     bands = option_bands()
     rows = [
         (f"option factor ({t})", f"ratio of mean training steps in [{lo:.2f}, {hi:.2f}]")

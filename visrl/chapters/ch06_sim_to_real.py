@@ -143,7 +143,6 @@ DECLARED = (
 
 
 def declared_rules() -> pd.DataFrame:
-    """The verdict rules of notebook 06 (rule, what decides it)."""
     return pd.DataFrame(list(DECLARED), columns=["rule", "what decides it"])
 
 
@@ -154,12 +153,8 @@ def ideal_equals_simulation(seed: int, n_runs: int = 3, n_episodes: int = 20) ->
     """With every part off, the emulator's episodes equal the simulation's (same seeds)."""
     ideal = emulator.fly(n_runs, seed, n_episodes=n_episodes, epsilon_every=2, params=EmulatorParams.ideal())
     sim = flights.simulated_training(n_runs, seed, n_episodes=n_episodes)
-    return bool(
-        np.array_equal(
-            ideal.frame.sort_values(["run", "episode"]).steps.to_numpy(),
-            sim.sort_values(["run", "episode"]).steps.to_numpy(),
-        )
-    )
+    a, b = (f.sort_values(["run", "episode"]).steps.to_numpy() for f in (ideal.frame, sim))
+    return bool(np.array_equal(a, b))
 
 
 def log_runs_table(logged: pd.DataFrame) -> pd.DataFrame:
@@ -325,7 +320,6 @@ def per_run_finals(study: pd.DataFrame) -> pd.DataFrame:
 
 
 def paired(per_run: pd.DataFrame, a: str, b: str, col: str) -> tuple[np.ndarray, np.ndarray]:
-    """(values of variant ``a``, values of variant ``b``) of ``col``, aligned by run."""
     w = per_run[per_run.variant.isin([a, b])].pivot(index="run", columns="variant", values=col).dropna()
     return w[a].to_numpy(float), w[b].to_numpy(float)
 

@@ -22,17 +22,22 @@ def train_noisy(
     noise_seed: np.random.SeedSequence,
     width: int = NOTEBOOK_WIDTH,
     height: int = NOTEBOOK_HEIGHT,
+    base: NoisyCamera | None = None,
     **train_kw,
 ):
     """Train with :func:`visrl.room.engine.train` through a :class:`NoisyCamera` (the engine's
     ``camera_factory``, whose counts it never memoises: that would freeze one noise draw per pose);
     returns ``(result, cameras)``. One generator seeded with ``noise_seed`` is shared by all runs of
-    the call (frames drawn in the engine's slot order): a run's noise depends on its batch."""
+    the call (frames drawn in the engine's slot order): a run's noise depends on its batch.
+    ``base``: an earlier call's camera whose renderer and clean frames to share (the same results,
+    fewer renders)."""
     check_choice("rule", rule, RULES)  # here, not at the first camera the engine makes
     made: list[NoisyCamera] = []
 
     def factory(task, w, h, fov):
-        made.append(NoisyCamera(task, noise, rule, np.random.default_rng(noise_seed), width=w, height=h, fov_deg=fov))
+        made.append(
+            NoisyCamera(task, noise, rule, np.random.default_rng(noise_seed), width=w, height=h, fov_deg=fov, base=base)
+        )
         return made[-1]
 
     kw = dict(camera="pybullet", width=width, height=height, camera_factory=factory)

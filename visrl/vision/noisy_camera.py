@@ -41,7 +41,8 @@ class NoisyCamera:
     ``rng``: the noise's generator (all frames of a call draw from it in pose order), or a list of
     them, one per drone, for :meth:`counts_at`; it may be None only without sensor noise.
     ``cache_mb``: memory for clean frames (least recently used dropped; 0: no reuse). ``base``: an
-    existing pybullet camera of the same size to render with.
+    existing pybullet camera of the same size to render with, or a NoisyCamera whose renderer and
+    clean-frame cache to share (a clean frame depends on the pose only, not on noise or rule).
     """
 
     def __init__(
@@ -62,6 +63,7 @@ class NoisyCamera:
             raise ValueError(f"noise must be a visrl.vision.noise.CameraNoise; got {noise!r}")
         self.rule = check_choice("rule", rule, RULES)
         check_range("cache_mb", cache_mb, 0.0, 65536.0)
+        shared, base = (base, base.base) if isinstance(base, NoisyCamera) else (None, base)
         if base is None:
             base = make_camera("pybullet", task, width, height, fov_deg)
         elif (base.width, base.height) != (width, height) or abs(float(base.fov_deg) - float(fov_deg)) > 1e-9:
@@ -81,11 +83,10 @@ class NoisyCamera:
         self.base, self.task = base, base.task
         self.width, self.height, self.fov_deg = base.width, base.height, base.fov_deg
         # clean renders per pose, least recently used dropped (maxsize 0: no reuse)
-        self.clean_frame = functools.lru_cache(maxsize=int(cache_mb * 2**20 // (3 * self.width * self.height)))(
-            self._render
-        )
+        maxsize = int(cache_mb * 2**20 // (3 * self.width * self.height))
+        self.clean_frame = shared.clean_frame if shared else functools.lru_cache(maxsize=maxsize)(self._render)
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self.renders = 0  # clean frames rendered so far
+        self.renders = 0  # clean frames rendered so far (by every camera sharing this one's cache)
         self.frames = 0  # frames delivered so far (renders + reused)
 
     def _render(self, x: float, y: float, h: int) -> np.ndarray:  # read-only: clean_frame caches it
