@@ -8,7 +8,7 @@ import pytest  # noqa: E402
 from scipy import stats as st  # noqa: E402
 
 from visrl.analysis.aggregate import iqm, iqm_table, performance_profiles  # noqa: E402
-from visrl.plots.aggregate import performance_profile_plot  # noqa: E402
+from visrl.plots.learning import performance_profile_plot  # noqa: E402
 
 
 def test_iqm_reference_values():

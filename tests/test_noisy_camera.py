@@ -8,7 +8,7 @@ import pytest
 from visrl.room import engine as room_engine
 from visrl.room.noisy_training import train_noisy
 from visrl.scene.tasks import Task, get_task
-from visrl.vision.cameras.factory import make_camera
+from visrl.vision.cameras import make_camera
 from visrl.vision.noise import CameraNoise, preset
 from visrl.vision.noisy_camera import (
     TURN_YAW_RATE,

@@ -208,7 +208,7 @@ def test_epsilon_schedules_of_the_spec():
 
 def test_counts_cache_is_exact():
     from visrl.scene import tasks as room
-    from visrl.vision.cameras.factory import make_camera
+    from visrl.vision.cameras import make_camera
 
     cam = make_camera("raycast", "two_goal", W, H)
     cache = CountsCache(cam, max_entries=50)
@@ -262,7 +262,7 @@ def test_compiled_loop_equals_python_stepped_model():
     """The loop with the ray caster compiled in, and the same loop stepping the drones in
     Python (a camera the kernel does not know, here the ray caster behind a wrapper), give
     the same episodes, Q-tables and trajectories."""
-    from visrl.vision.cameras.factory import make_camera
+    from visrl.vision.cameras import make_camera
 
     class Wrapped:
         def __init__(self, task, w, h, fov):
@@ -307,7 +307,7 @@ def test_thresholds_knob():
     """thresholds=None and the simulation's Thresholds() give the same training; the drone's
     1700 is scaled like Thresholds.scaled(drone=True) and changes it; the Python-stepped
     model applies the same thresholds as the compiled loop."""
-    from visrl.vision.cameras.factory import make_camera
+    from visrl.vision.cameras import make_camera
     from visrl.vision.encoder import Thresholds
 
     assert Thresholds().at_size(W, H) == Thresholds.scaled(W, H)

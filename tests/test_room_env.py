@@ -319,7 +319,7 @@ def test_model_state_equals_vision_encode_state():
     from visrl.room.model import RoomModel
     from visrl.scene import tasks as room
     from visrl.vision import encoder as vision
-    from visrl.vision.cameras.factory import make_camera
+    from visrl.vision.cameras import make_camera
 
     task = room.get_task("corridor")
     cam = make_camera("raycast", task, W, H)

@@ -22,7 +22,7 @@ from visrl.room.rules import (
 )
 from visrl.scene import tasks as room
 from visrl.vision import encoder as vision
-from visrl.vision.cameras.factory import make_camera
+from visrl.vision.cameras import make_camera
 
 
 @pytest.mark.parametrize("task", ["one_goal", "two_goal", "corridor"])

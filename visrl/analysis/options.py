@@ -16,7 +16,7 @@ from visrl.core.validation import check_range
 from visrl.room.controllers import OPTION, RIGHT, rule_actions
 from visrl.room.rules import state_masks
 from visrl.scene.tasks import Task, check_headings, get_task, in_flight_area, inside_room
-from visrl.vision.cameras.factory import make_camera
+from visrl.vision.cameras import make_camera
 from visrl.vision.encoder import Thresholds, column_values, state_from_index, state_string
 
 ACTION_LABELS = ("forward", "left", "right", "option")

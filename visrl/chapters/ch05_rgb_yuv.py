@@ -21,7 +21,7 @@ from visrl.room.engine import RoomCondition
 from visrl.room.noisy_training import train_noisy
 from visrl.room.rules import MOTIONS
 from visrl.vision import noisy_camera as nc
-from visrl.vision.cameras.factory import make_camera
+from visrl.vision.cameras import make_camera
 from visrl.vision.encoder import Thresholds, pixel_masks
 from visrl.vision.noise import PRESET_COMPONENTS, preset
 

@@ -30,7 +30,7 @@ from visrl.room.autopilot import StepDurations, episode_times, fly_mission
 from visrl.room.engine import RoomCondition, train
 from visrl.scene.tasks import get_task
 from visrl.vision import noise as nz
-from visrl.vision.cameras.factory import make_camera
+from visrl.vision.cameras import make_camera
 from visrl.vision.encoder import RGB_THRESHOLD_CODE, Thresholds, pixel_masks
 from visrl.vision.noisy_camera import confusion, detection_poses
 

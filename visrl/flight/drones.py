@@ -15,7 +15,7 @@ from visrl.flight.params import EmulatorParams
 from visrl.room.model import RoomModel, make_room_camera
 from visrl.room.rules import ACTION_SETS
 from visrl.scene import tasks as room
-from visrl.vision.cameras.factory import KINDS
+from visrl.vision.cameras import KINDS
 from visrl.vision.cameras.raycast import RaycastCamera
 from visrl.vision.noisy_camera import NoisyCamera
 

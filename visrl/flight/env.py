@@ -9,7 +9,7 @@ from visrl.flight.drones import EmulatedDrones
 from visrl.flight.params import EmulatorParams
 from visrl.room.env import RoomEnv
 from visrl.room.rules import REWARDS
-from visrl.vision.cameras.factory import KINDS
+from visrl.vision.cameras import KINDS
 
 
 class EmulatedRoomEnv(RoomEnv):

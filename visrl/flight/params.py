@@ -9,6 +9,7 @@ With :meth:`EmulatorParams.ideal` (every part off) the emulated drones reproduce
 from __future__ import annotations
 
 from dataclasses import MISSING, dataclass, field, fields, replace
+from typing import ClassVar
 
 import pandas as pd
 
@@ -23,7 +24,23 @@ YAW_SETTLED_ERROR_RAD = 0.0817
 
 
 @dataclass(frozen=True)
-class HeadingError:
+class _Part:
+    """A switchable part: its bool fields are checked as such, each float field against its
+    ``_RANGES`` entry, else [0, 0.5] (the m or rad of a drift, an error or a spread)."""
+
+    _RANGES: ClassVar[dict[str, tuple[float, float]]] = {}
+
+    def __post_init__(self):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.type == "bool":
+                check_bool(f.name, value)
+            else:
+                check_range(f.name, value, *self._RANGES.get(f.name, (0.0, 0.5)))
+
+
+@dataclass(frozen=True)
+class HeadingError(_Part):
     """Heading error after turns (the yaw loop settles near, not on, the commanded heading).
 
     thesis ch. 2 §V.B: "The noise in the flight introduces variance in the result of the state
@@ -35,27 +52,18 @@ class HeadingError:
     # True: errors add up turn after turn (turns relative to the measured heading)
     accumulate: bool = False
 
-    def __post_init__(self):
-        check_bool("enabled", self.enabled)
-        check_range("sigma_rad", self.sigma_rad, 0.0, 0.5)
-        check_bool("accumulate", self.accumulate)
-
 
 @dataclass(frozen=True)
-class PositionError:
+class PositionError(_Part):
     """Position error per forward move (thesis ch. 2 §V.B: "Besides the noisy motion, ..."; size:
     the real logs' hold jitter and hold drift over one move)."""
 
     enabled: bool = True
     sigma_m: float = 0.095  # std per axis [m] of where a forward move ends (calibrated: hold jitter + drift)
 
-    def __post_init__(self):
-        check_bool("enabled", self.enabled)
-        check_range("sigma_m", self.sigma_m, 0.0, 0.5)
-
 
 @dataclass(frozen=True)
-class YawDrift:
+class YawDrift(_Part):
     """Drift while yawing, untethered: each turn moves the drone sideways, outwards of the turn.
 
     thesis ch. 2 §V.B: "The inherently unstable yawing motion of quadcopters [...] contributes to
@@ -66,14 +74,9 @@ class YawDrift:
     drift_m: float = YAW_DRIFT_M  # mean sideways displacement per 22.5 deg turn [m] (calibrated: hold drift x 0.75 s)
     sigma_m: float = YAW_DRIFT_SIGMA_M  # std of the displacement [m] (calibrated: hold jitter)
 
-    def __post_init__(self):
-        check_bool("enabled", self.enabled)
-        check_range("drift_m", self.drift_m, 0.0, 0.5)
-        check_range("sigma_m", self.sigma_m, 0.0, 0.5)
-
 
 @dataclass(frozen=True)
-class TetherDrift:
+class TetherDrift(_Part):
     """The power tether's share of the drift while yawing: each turn moves the drone a further
     ``drift_m`` outwards, on top of :class:`YawDrift` (calibrated on untethered drones).
 
@@ -89,13 +92,9 @@ class TetherDrift:
     enabled: bool = True
     drift_m: float = YAW_DRIFT_M  # extra outward displacement per 22.5 deg turn [m] (= the untethered mean drift)
 
-    def __post_init__(self):
-        check_bool("enabled", self.enabled)
-        check_range("drift_m", self.drift_m, 0.0, 0.5)
-
 
 @dataclass(frozen=True)
-class FrameClock:
+class FrameClock(_Part):
     """Vision frames on their own clock, with a random phase per run.
 
     thesis ch. 2 §V.A.3: "The computer vision module operates at a frequency of about 1 Hz in the
@@ -106,15 +105,11 @@ class FrameClock:
     enabled: bool = True
     frame_hz: float = 1.0  # frame rate of the vision [Hz] ("about 1 Hz")
     latency_s: float = 0.0  # capture to usable state [s] (no source)
-
-    def __post_init__(self):
-        check_bool("enabled", self.enabled)
-        check_range("frame_hz", self.frame_hz, 0.1, 30.0)
-        check_range("latency_s", self.latency_s, 0.0, 1.0)
+    _RANGES = {"frame_hz": (0.1, 30.0), "latency_s": (0.0, 1.0)}
 
 
 @dataclass(frozen=True)
-class StaleFrames:
+class StaleFrames(_Part):
     """The state after an action is the latest ready frame, which may predate the action's end.
 
     thesis ch. 2 §V.A.3: "There is a chance for the agent to use an image frame from before an
@@ -125,12 +120,9 @@ class StaleFrames:
 
     enabled: bool = True
 
-    def __post_init__(self):
-        check_bool("enabled", self.enabled)
-
 
 @dataclass(frozen=True)
-class ActionTiming:
+class ActionTiming(_Part):
     """How long actions take and how the pose moves within one.
 
     thesis ch. 2 §V.A.3: "The total time to perform one action is between 1 to 3 seconds." The
@@ -145,20 +137,24 @@ class ActionTiming:
     forward_motion_s: float = 1.0  # time the 0.5 m move takes within a forward action [s]
     yaw_rate_rad_s: float = 0.698  # yaw slew rate in turns [rad/s] (calibrated: yaw_rate_limit_rad_s)
     reset_s: float = 10.0  # time to fly back to the start between episodes [s] (no source; flight time only)
+    _RANGES = dict(
+        forward_s=(0.1, 10.0),
+        turn_s=(0.1, 10.0),
+        settle_min_s=(0.0, 10.0),
+        settle_max_s=(0.0, 10.0),
+        forward_motion_s=(0.0, 10.0),
+        yaw_rate_rad_s=(0.05, 10.0),
+        reset_s=(0.0, 600.0),
+    )
 
     def __post_init__(self):
-        check_bool("enabled", self.enabled)
-        check_range("forward_s", self.forward_s, 0.1, 10.0)
-        check_range("turn_s", self.turn_s, 0.1, 10.0)
-        check_range("settle_min_s", self.settle_min_s, 0.0, 10.0)
+        super().__post_init__()
         check_range("settle_max_s", self.settle_max_s, self.settle_min_s, 10.0)
         check_range("forward_motion_s", self.forward_motion_s, 0.0, self.forward_s)
-        check_range("yaw_rate_rad_s", self.yaw_rate_rad_s, 0.05, 10.0)
-        check_range("reset_s", self.reset_s, 0.0, 600.0)
 
 
 @dataclass(frozen=True)
-class StartPose:
+class StartPose(_Part):
     """Each episode starts where the autopilot brought the drone back to, not exactly at the start.
 
     thesis ch. 2 §V.B: "Further, there are inconsistencies in the initialization of the quadcopter
@@ -170,14 +166,9 @@ class StartPose:
     sigma_m: float = YAW_DRIFT_SIGMA_M  # std per axis [m] of the start position (calibrated: hold_jitter_m)
     sigma_rad: float = YAW_SETTLED_ERROR_RAD  # std [rad] of the start heading (calibrated: yaw_settled_error_rad)
 
-    def __post_init__(self):
-        check_bool("enabled", self.enabled)
-        check_range("sigma_m", self.sigma_m, 0.0, 0.5)
-        check_range("sigma_rad", self.sigma_rad, 0.0, 0.5)
-
 
 @dataclass(frozen=True)
-class MocapCalibration:
+class MocapCalibration(_Part):
     """The motion capture's frame is offset and rotated from the room by a calibration error drawn
     once per run (per session): the autopilot flies the commanded moves and keeps the virtual walls
     in that frame, and the camera sees the real markers from the true pose.
@@ -190,11 +181,6 @@ class MocapCalibration:
     enabled: bool = False
     offset_m: float = 0.01  # std per axis [m] of the frame's offset (no source)
     rotation_rad: float = 0.0175  # std [rad] of the frame's rotation about the room's origin (no source)
-
-    def __post_init__(self):
-        check_bool("enabled", self.enabled)
-        check_range("offset_m", self.offset_m, 0.0, 0.5)
-        check_range("rotation_rad", self.rotation_rad, 0.0, 0.5)
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from visrl.analysis.options import blind_map_data
 from visrl.plots.common import colour, finish, no_ticks, panel_grid
 from visrl.room.frames import highlight_detections
 from visrl.scene.tasks import N_HEADINGS, Task, get_task
-from visrl.vision.cameras.factory import make_camera
+from visrl.vision.cameras import make_camera
 from visrl.vision.encoder import Thresholds, encode_state, mask_third_counts, pixel_masks, state_string
 
 #: A few instructive poses (x, y, heading index) per task: nothing seen, far, near, off-centre.

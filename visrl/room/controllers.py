@@ -22,7 +22,7 @@ from visrl.room.autopilot import agent_time
 from visrl.room.model import RoomModel
 from visrl.room.rules import CORRIDOR_BLUE, FORWARD, LEFT, OPTION, RIGHT
 from visrl.scene.tasks import N_HEADINGS, check_pose, get_task, random_starts
-from visrl.vision.cameras.factory import make_camera
+from visrl.vision.cameras import make_camera
 from visrl.vision.encoder import check_states
 
 WALL_TURNS = ("away", "right")  # after a wall hit (docs/method.md §7.1): away from the goal, or always right

@@ -22,7 +22,7 @@ from visrl.room.loop import TRAJECTORY_COLUMNS, run_episodes, run_streams
 from visrl.room.model import RoomModel, check_thresholds, make_room_camera
 from visrl.room.rules import ACTION_SETS, CORRIDOR_BLUE, N_ACTIONS, REWARDS, START_MODES, room_motion
 from visrl.scene import tasks as room
-from visrl.vision.cameras.factory import KINDS
+from visrl.vision.cameras import KINDS
 from visrl.vision.encoder import Thresholds
 
 

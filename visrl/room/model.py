@@ -25,8 +25,7 @@ from visrl.room.rules import (
 )
 from visrl.scene import tasks as room
 from visrl.vision import encoder as vision
-from visrl.vision.cameras.base import Camera
-from visrl.vision.cameras.factory import KINDS, make_camera
+from visrl.vision.cameras import KINDS, Camera, make_camera
 
 
 class RoomModel:

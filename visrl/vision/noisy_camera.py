@@ -24,7 +24,7 @@ from visrl.core.progress import progress_bar
 from visrl.core.seeding import child_seed, make_rng
 from visrl.core.validation import check_choice, check_int, check_range
 from visrl.scene.tasks import COLOURS, N_HEADINGS, check_headings, get_task
-from visrl.vision.cameras.factory import make_camera
+from visrl.vision.cameras import make_camera
 from visrl.vision.encoder import RULES, pixel_masks, third_counts
 from visrl.vision.noise import PRESET_COMPONENTS, CameraNoise, preset
 

@@ -24,7 +24,7 @@ from visrl.scene.tasks import (
     inside_room,
     wall_distance,
 )
-from visrl.vision.cameras.factory import make_camera
+from visrl.vision.cameras import make_camera
 from visrl.vision.encoder import REFERENCE_PIXELS, Thresholds, encode_state, state_string
 
 THIRDS = ("left", "centre", "right")

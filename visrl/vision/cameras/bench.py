@@ -6,8 +6,8 @@ import time
 
 from visrl.core.seeding import make_rng, run_seed_sequences
 from visrl.scene.tasks import TASK_NAMES
+from visrl.vision.cameras import make_camera
 from visrl.vision.cameras.agreement import agreement_poses
-from visrl.vision.cameras.factory import make_camera
 
 
 def _rate(fn, n_poses: int, min_seconds: float) -> float:  # the best of >= 3 calls lasting >= min_seconds
