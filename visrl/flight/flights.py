@@ -235,28 +235,25 @@ def transfer_study(
     n_flights: int = N_VALIDATION_EPISODES,
     checkpoints=CHECKPOINTS,
     params: EmulatorParams | None = None,
-    policies=VALIDATION_POLICIES,
-    region_episodes: int = N_VALIDATION_EPISODES,
 ) -> pd.DataFrame:
     """Experiment (b) at scale: Q-tables of ``n_sim_runs`` simulated trainings, each flown ``n_flights``
-    episodes with each of ``policies`` on the emulated drone and in simulation (same seeds), and the
-    training's own ``region_episodes`` episodes before each checkpoint (the thesis' "10 episodes from
+    episodes with each of :data:`VALIDATION_POLICIES` on the emulated drone and in simulation (same
+    seeds), and the training's own :data:`N_VALIDATION_EPISODES` episodes before each checkpoint (the thesis' "10 episodes from
     the corresponding training region"). Rows: policy, checkpoint, run, flight, steps, success, where."""
-    for p in policies:
-        check_choice("policies", p, VALIDATION_POLICIES)
-    check_int("region_episodes", region_episodes, min_value=1, max_value=min(checkpoints))
+    if min(checkpoints) < N_VALIDATION_EPISODES:  # the training region before each one is that long
+        raise ValueError(f"checkpoints must all be >= {N_VALIDATION_EPISODES}; got {checkpoints!r}")
     res, snaps = _simulated(n_sim_runs, seed, checkpoints)
     emulated = EmulatorParams() if params is None else params
     rows = []
-    bar = progress_bar(len(checkpoints) * len(policies), "transfer flights", "checkpoints")
-    for policy in policies:
+    bar = progress_bar(len(checkpoints) * len(VALIDATION_POLICIES), "transfer flights", "checkpoints")
+    for policy in VALIDATION_POLICIES:
         for e in checkpoints:
             bar.update(1)
             fly_e = dict(n_episodes=n_flights, policy=policy, checkpoints=checkpoints)
             for where, frame in (
                 ("emulated", fly_validation(snaps[e], e, seed, params=emulated, **fly_e).frame),
                 ("simulated", fly_validation(snaps[e], e, seed, params=EmulatorParams.ideal(), **fly_e).frame),
-                ("training", res.frame[(res.frame.episode >= e - region_episodes) & (res.frame.episode < e)]),
+                ("training", res.frame[(res.frame.episode >= e - N_VALIDATION_EPISODES) & (res.frame.episode < e)]),
             ):
                 rows.append(
                     frame[["run", "episode", "steps", "success"]]
