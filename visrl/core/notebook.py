@@ -111,10 +111,12 @@ def figures_folder(figures_dir: str | os.PathLike | None = None) -> Path:
 
 def save_figure(fig, name: str, figures_dir: str | os.PathLike | None = None, *, dpi: int = 120) -> Path:
     """Save ``fig`` as ``<figures_dir>/<name>.png`` atomically, labels as PNG text; refused without title or labels."""
-    check_labels(fig, name)  # refused in every mode: a figure a referee would send back
+    if missing := missing_labels(fig):  # refused in every mode: a figure a referee would send back
+        raise ValueError(f"figure {name!r} lacks what a reader needs: {'; '.join(missing)}")
     path = figures_folder(figures_dir) / f"{name}.png"
+    axes = [{"title": ax.get_title().strip(), "xlabel": ax.get_xlabel(), "ylabel": ax.get_ylabel()} for ax in fig.axes]
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, bbox_inches="tight", metadata=png_metadata(fig))
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight", metadata={"Title": title_of(fig), AXES_KEY: json.dumps(axes)})
     return path
 
 
@@ -156,14 +158,3 @@ def missing_labels(fig) -> list[str]:
             if _ticks_shown(axis) and not has_sup and not _labelled(ax, which, shared):
                 missing.append(f"axes {k} ({ax.get_title() or 'untitled'}): {which} label")
     return missing
-
-
-def check_labels(fig, name: str) -> None:
-    missing = missing_labels(fig)
-    if missing:
-        raise ValueError(f"figure {name!r} lacks what a reader needs: {'; '.join(missing)}")
-
-
-def png_metadata(fig) -> dict[str, str]:
-    axes = [{"title": ax.get_title().strip(), "xlabel": ax.get_xlabel(), "ylabel": ax.get_ylabel()} for ax in fig.axes]
-    return {"Title": title_of(fig), AXES_KEY: json.dumps(axes)}
