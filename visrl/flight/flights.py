@@ -55,20 +55,19 @@ def default_dir() -> Path:
     return Path(__file__).resolve().parents[2] / "data" / "flights"
 
 
-def transfer_condition(checkpoints=CHECKPOINTS) -> RoomCondition:  # the simulated training whose Q-tables fly
-    return RoomCondition(n_episodes=max(checkpoints), **FLIGHT_TASK)
+def transfer_condition() -> RoomCondition:  # the simulated training whose Q-tables fly
+    return RoomCondition(n_episodes=max(CHECKPOINTS), **FLIGHT_TASK)
 
 
-def checkpoint_epsilon(checkpoint: int, checkpoints=CHECKPOINTS) -> float:  # of its last episode before saving
-    return float(transfer_condition(checkpoints).epsilons()[int(checkpoint) - 1])
+def checkpoint_epsilon(checkpoint: int) -> float:  # of its last episode before saving
+    return float(transfer_condition().epsilons()[int(checkpoint) - 1])
 
 
-def _simulated(n_runs: int, seed: int, checkpoints=CHECKPOINTS):
+def _simulated(n_runs: int, seed: int):
     """(result, {checkpoint: Q-tables (n_runs, 1080, 4)}) of the simulated training of the flight task."""
-    cond = transfer_condition(checkpoints)
-    res = train([cond], n_runs=n_runs, seed=seed, snapshot_episodes=tuple(checkpoints))
+    res = train([transfer_condition()], n_runs=n_runs, seed=seed, snapshot_episodes=CHECKPOINTS)
     snaps = next(iter(res.snapshots.values()))
-    return res, {int(e): snaps[e] for e in checkpoints}
+    return res, {int(e): snaps[e] for e in CHECKPOINTS}
 
 
 def _learning_flights(n_runs: int, seed: int, n_episodes: int = N_TRAIN_EPISODES, **options):
@@ -84,7 +83,6 @@ def fly_validation(
     n_episodes: int = N_VALIDATION_EPISODES,
     log_paths=None,
     policy: str = "checkpoint_epsilon",
-    checkpoints=CHECKPOINTS,
 ):
     """Frozen-Q flights of the Q-tables ``q`` (n, 1080, 4) saved at ``checkpoint`` of :func:`transfer_condition`."""
     check_choice("policy", policy, VALIDATION_POLICIES)
@@ -94,7 +92,7 @@ def fly_validation(
         n_episodes=n_episodes,
         q_init=q,
         learn=False,
-        epsilon_start=checkpoint_epsilon(checkpoint, checkpoints) if policy == "checkpoint_epsilon" else 1.0,
+        epsilon_start=checkpoint_epsilon(checkpoint) if policy == "checkpoint_epsilon" else 1.0,
         epsilon_step=0.0,
         params=params,
         seed_key=int(checkpoint),
@@ -233,23 +231,21 @@ def transfer_study(
     n_sim_runs: int,
     seed: int = 0,
     n_flights: int = N_VALIDATION_EPISODES,
-    checkpoints=CHECKPOINTS,
     params: EmulatorParams | None = None,
 ) -> pd.DataFrame:
     """Experiment (b) at scale: Q-tables of ``n_sim_runs`` simulated trainings, each flown ``n_flights``
     episodes with each of :data:`VALIDATION_POLICIES` on the emulated drone and in simulation (same
-    seeds), and the training's own :data:`N_VALIDATION_EPISODES` episodes before each checkpoint (the thesis' "10 episodes from
-    the corresponding training region"). Rows: policy, checkpoint, run, flight, steps, success, where."""
-    if min(checkpoints) < N_VALIDATION_EPISODES:  # the training region before each one is that long
-        raise ValueError(f"checkpoints must all be >= {N_VALIDATION_EPISODES}; got {checkpoints!r}")
-    res, snaps = _simulated(n_sim_runs, seed, checkpoints)
+    seeds), and the training's own :data:`N_VALIDATION_EPISODES` episodes before each checkpoint (the
+    thesis' "10 episodes from the corresponding training region"). Rows: policy, checkpoint, run,
+    flight, steps, success, where."""
+    res, snaps = _simulated(n_sim_runs, seed)
     emulated = EmulatorParams() if params is None else params
     rows = []
-    bar = progress_bar(len(checkpoints) * len(VALIDATION_POLICIES), "transfer flights", "checkpoints")
+    bar = progress_bar(len(CHECKPOINTS) * len(VALIDATION_POLICIES), "transfer flights", "checkpoints")
     for policy in VALIDATION_POLICIES:
-        for e in checkpoints:
+        for e in CHECKPOINTS:
             bar.update(1)
-            fly_e = dict(n_episodes=n_flights, policy=policy, checkpoints=checkpoints)
+            fly_e = dict(n_episodes=n_flights, policy=policy)
             for where, frame in (
                 ("emulated", fly_validation(snaps[e], e, seed, params=emulated, **fly_e).frame),
                 ("simulated", fly_validation(snaps[e], e, seed, params=EmulatorParams.ideal(), **fly_e).frame),
