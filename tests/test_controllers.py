@@ -225,7 +225,7 @@ def test_loop_through_diagonal_moves_is_found_despite_float_rounding():
     acts = res["actions"][0]
     np.testing.assert_array_equal(acts[:18], [FORWARD] + [RIGHT] * 8 + [FORWARD] + [RIGHT] * 8)
     # the float positions after one cycle differ from the start: exact float equality would miss it
-    from visrl.scene.tasks import forward
+    from tests.moves import forward
 
     x, y, h = np.array([x0]), np.array([y0]), np.array([2])
     x, y, _ = forward(task, x, y, h)

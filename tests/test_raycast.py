@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from tests.moves import forward
 from visrl.scene import tasks as room
 from visrl.vision.cameras import RaycastCamera
 from visrl.vision.cameras.agreement import agreement_poses
@@ -20,7 +21,7 @@ def random_poses(task: str, rng, n: int):
     x, y, h = room.random_starts(task, rng, n)
     x2, y2 = x + rng.uniform(-0.3, 0.3, n), y + rng.uniform(-0.3, 0.3, n)
     ok = room.inside_room(task, x2, y2)
-    x3, y3, _ = room.forward(task, x, y, h)
+    x3, y3, _ = forward(task, x, y, h)
     return np.r_[x, x2[ok], x3], np.r_[y, y2[ok], y3], np.r_[h, h[ok], h]
 
 

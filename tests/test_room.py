@@ -1,8 +1,9 @@
 import numpy as np
 import pytest
 
+from tests.moves import forward
 from visrl.scene import tasks as room
-from visrl.scene.tasks import TASK_NAMES, forward, get_task, in_flight_area, inside_room, random_starts
+from visrl.scene.tasks import TASK_NAMES, get_task, in_flight_area, inside_room, random_starts
 
 
 def test_tasks_match_spec():

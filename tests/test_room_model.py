@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from tests.moves import forward
 from visrl.core.seeding import counter_uniform
 from visrl.room.model import RoomModel
 from visrl.room.rules import (
@@ -61,7 +62,7 @@ def test_step_equals_public_rules(task, blue, extended, reward):
     a = rng.integers(0, 4, n)
     flat = np.full(n, reward == "flat")
     out = model.step(x, y, h, visited, a)
-    xf, yf, hit_f = room.forward(t, x, y, h)
+    xf, yf, hit_f = forward(t, x, y, h)
     fwd = a == 0
     np.testing.assert_array_equal(out["hit"], fwd & hit_f)
     np.testing.assert_array_equal(out["x"], np.where(fwd, xf, x))

@@ -259,15 +259,6 @@ def check_pose(task: Task | str, x, y) -> None:
         )
 
 
-def forward(task: Task | str, x, y, h):
-    x = np.ascontiguousarray(x, dtype=np.float64)
-    y = np.ascontiguousarray(y, dtype=np.float64)
-    h = np.ascontiguousarray(check_headings(h))
-    x2, y2, hit = np.empty(x.size), np.empty(x.size), np.empty(x.size, dtype=bool)
-    _forward_batch(get_task(task).area, _DIRECTIONS, x.ravel(), y.ravel(), h.ravel(), LOOK_AHEAD, STEP, x2, y2, hit)
-    return x2.reshape(x.shape), y2.reshape(x.shape), hit.reshape(x.shape)
-
-
 @njit(cache=True)
 def forward_one(area, directions, x, y, h, look, step):
     """The forward move (the one implementation): refused (hit) when the point ``look`` m ahead is
@@ -277,12 +268,6 @@ def forward_one(area, directions, x, y, h, look, step):
     if not in_area_one(area, x + look * dx, y + look * dy):
         return x, y, True
     return x + step * dx, y + step * dy, False
-
-
-@njit(cache=True)
-def _forward_batch(area, directions, x, y, h, look, step, x2, y2, hit):
-    for i in range(x.shape[0]):
-        x2[i], y2[i], hit[i] = forward_one(area, directions, x[i], y[i], h[i], look, step)
 
 
 def random_starts(task: Task | str, rng: np.random.Generator, n: int):
