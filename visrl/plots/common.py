@@ -9,6 +9,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
+from visrl.core.validation import check_choice
+
 #: Okabe & Ito's colour-blind-safe palette (Okabe and Ito 2008, "Color Universal Design").
 OKABE_ITO = {
     "black": "#000000",
@@ -77,11 +79,7 @@ METRIC_LABELS = {"steps": "steps per episode", "sum_abs_dq": "sum of |dQ| per ep
 
 
 def colour(role: str, key: str) -> str:
-    if role not in ROLES:
-        raise ValueError(f"role must be one of {sorted(ROLES)}; got {role!r}")
-    if key not in ROLES[role]:
-        raise ValueError(f"key must be one of {sorted(ROLES[role])} for role {role!r}; got {key!r}")
-    return ROLES[role][key]
+    return ROLES[check_choice("role", role, ROLES)][check_choice("key", key, ROLES[role])]
 
 
 def colour_or(role: str, key: str) -> str:
