@@ -19,7 +19,7 @@ import pandas as pd
 
 from visrl.core import notebook
 from visrl.core.io import atomic_path, atomic_write
-from visrl.core.validation import check_int
+from visrl.core.validation import check_choice, check_int
 from visrl.flight.flightlog import FlightLogError, read_log
 from visrl.room.frames import DEFAULT_SIZE, room_frame
 from visrl.scene.tasks import N_HEADINGS, Task, get_task, inside_room
@@ -57,9 +57,7 @@ def select_episode(
             value = present[-1]  # the only one, or the last recorded episode
         elif value is None:
             raise ValueError(f"{col} must be given: the trajectories hold {col}s {present}")
-        if value not in present:
-            raise ValueError(f"{col} must be one of {present}; got {value!r}")
-        df = df[df[col] == value]
+        df = df[df[col] == check_choice(col, value, present)]
     return df.sort_values("step", kind="stable").reset_index(drop=True)
 
 
