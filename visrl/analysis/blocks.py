@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from visrl.core.stats import mean_ci
-from visrl.core.validation import check_int
+from visrl.core.validation import check_choice, check_int
 
 #: the final (fully greedy) block is the last 1/FINAL_PARTS of a condition's episodes by default
 FINAL_PARTS = 5
@@ -39,8 +39,7 @@ def block_means(
 ) -> pd.DataFrame:
     """Per run (and ``by`` group) the mean (or ``stat="sum"``) of ``value`` over blocks of ``block`` episodes."""
     check_int("block", block, min_value=1)
-    if stat not in ("mean", "sum"):
-        raise ValueError(f"stat must be 'mean' or 'sum'; got {stat!r}")
+    check_choice("stat", stat, ("mean", "sum"))
     values, by = _cols(value), list(by)
     _check(frame, by + ["run", "episode"] + values)
     f = frame[by + ["run", "episode"] + values].assign(block=frame["episode"].to_numpy() // block)
