@@ -26,7 +26,7 @@ from visrl.learning.schedule import TASK_EPISODES
 from visrl.room.autopilot import AutopilotParams, fly_mission
 from visrl.room.engine import RoomCondition, train
 from visrl.scene.tasks import get_task
-from visrl.vision.cameras.factory import make_camera
+from visrl.vision.cameras import make_camera
 from visrl.vision.encoder import Thresholds, third_counts
 from visrl.vision.noisy_camera import detection_poses
 
