@@ -1,15 +1,5 @@
 """The main job: execute every notebook with papermill and summarise what each found.
 
-    python -m visrl.batch                   # full mode (thesis scale), all notebooks in order
-    python -m visrl.batch --quick           # CI-sized parameters
-    python -m visrl.batch --only 01,03      # pick notebooks by number
-    python -m visrl.batch -p seed 3         # passed to every notebook that declares `seed`
-    python -m visrl.batch --no-cache        # recompute every experiment (VISRL_NO_CACHE=1)
-    python -m visrl.batch --clear-cache     # delete data/results/ entries, then exit
-    python -m visrl.batch --scheduler tcp://HOST:8786   # sweeps on a Dask cluster
-    python -m visrl.batch --scheduler local # a LocalCluster, one worker per core
-    python -m visrl.batch --jobs 1          # one notebook at a time (default: one per core)
-
 Only the reference run (every notebook, full mode, default parameters) writes ``<output-dir>/full/``
 and, if every notebook succeeded, ``figures/`` (exactly the figures it made), ``docs/results.md`` and
 the README's glance table. Any other run writes to a folder of its own (:func:`run_dir`). A run folder
@@ -239,17 +229,14 @@ def _read_record(path: Path, parse, empty):
         return empty
 
 
-def read_summary(path: Path) -> list[dict]:
-    return _read_record(path, lambda p: pd.read_csv(p, keep_default_na=False).to_dict("records"), [])
-
-
 def read_json(path: Path) -> dict:
     return _read_record(path, lambda p: json.loads(p.read_text()), {})
 
 
 def merge_summary(path: Path, rows: list[dict]) -> pd.DataFrame:
     new = {r["notebook"] for r in rows}
-    kept = [r for r in read_summary(path) if r.get("notebook") not in new]
+    old = _read_record(path, lambda p: pd.read_csv(p, keep_default_na=False).to_dict("records"), [])
+    kept = [r for r in old if r.get("notebook") not in new]
     clean = [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows]
     frame = pd.DataFrame(kept + clean)
     frame = frame.reindex(columns=SUMMARY_COLUMNS + [c for c in frame.columns if c not in SUMMARY_COLUMNS])

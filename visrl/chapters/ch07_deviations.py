@@ -121,16 +121,6 @@ def summarise(per_run: pd.DataFrame, by=("gap", "hypothesis", "strength")) -> pd
     return pd.DataFrame(rows, columns=[*by, "mean", "lo", "hi", "n_runs"])
 
 
-def diff_ci(a, b, n_boot: int = 2000, seed: int = 0) -> tuple[float, float, float]:
-    """Mean of ``a`` minus mean of ``b`` (independent runs) with a 95 % percentile bootstrap interval, resampling runs."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    rng = np.random.default_rng(seed)
-    ba = a[rng.integers(0, len(a), (n_boot, len(a)))].mean(axis=1)
-    bb = b[rng.integers(0, len(b), (n_boot, len(b)))].mean(axis=1)
-    lo, hi = np.percentile(ba - bb, [2.5, 97.5])
-    return float(a.mean() - b.mean()), float(lo), float(hi)
-
-
 def with_verdicts(summary: pd.DataFrame, thesis: float) -> pd.DataFrame:
     """Add ``verdict`` (:func:`level_verdict`) and ``thesis`` to a summary with one ``default`` row."""
     out = summary.copy()
@@ -278,9 +268,13 @@ def alpha_action_effects(per_run: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
     for name, g in per_run.groupby("hypothesis", sort=False):
         for measure, hi_lvl, lo_lvl in (("alpha", 1.0, 0.1), ("actions", "extended", "baseline")):
             sub = g[g["measure"] == measure]
-            a, b = (sub.loc[sub["level"] == level, "value"] for level in (hi_lvl, lo_lvl))
-            d, lo, hi = diff_ci(a, b, seed=seed)
-            rows.append((f"gridworld {measure}, vision", name, d, lo, hi, int((sub["level"] == hi_lvl).sum())))
+            a, b = (sub.loc[sub["level"] == level, "value"].to_numpy(float) for level in (hi_lvl, lo_lvl))
+            # 95 % percentile bootstrap of the difference of means, resampling the (independent) runs
+            rng = np.random.default_rng(seed)
+            ba = a[rng.integers(0, len(a), (2000, len(a)))].mean(axis=1)
+            bb = b[rng.integers(0, len(b), (2000, len(b)))].mean(axis=1)
+            lo, hi = np.percentile(ba - bb, [2.5, 97.5])
+            rows.append((f"gridworld {measure}, vision", name, a.mean() - b.mean(), lo, hi, len(a)))
     return pd.DataFrame(rows, columns=["gap", "hypothesis", "mean", "lo", "hi", "n_runs"])
 
 
@@ -292,14 +286,12 @@ def autopilot_seconds() -> float:
     return float(fly_mission("one_goal").time_to_goal)
 
 
-def time_ratio_study(
-    n_runs: int, settle_grid, seed: int = 0, width: int = 400, actions=("extended", "primitive")
-) -> pd.DataFrame:
+def time_ratio_study(n_runs: int, settle_grid, seed: int = 0, width: int = 400) -> pd.DataFrame:
     """Gap 2: per run, agent time / autopilot time of the last (greedy) episode of a one-goal,
     fixed-start training, at each settle time per step. Rows: actions, settle_s, run, value."""
     ap = autopilot_seconds()
     frames = []
-    for ai, acts in enumerate(actions):
+    for ai, acts in enumerate(("extended", "primitive")):
         c = RoomCondition(task="one_goal", actions=acts, start="fixed", seed_key=900 + ai)
         last = (c.n_episodes - 1,)
         res = train(
@@ -485,8 +477,6 @@ def room_ablation(
     every Table 1 cell under each hypothesis. Rows: task, start, actions, hypothesis, strength, run,
     steps_to_goal, sum_of_steps."""
     height = width * 3 // 4
-    hyps = room_hypotheses()
-    thr_name = ROOM_THRESHOLD_HYPOTHESIS
     frames = []
     bar = progress_bar(len(cells), "ablation: room cells", "cells")
     for ci, (task, start, acts) in enumerate(cells):
@@ -494,15 +484,16 @@ def room_ablation(
         n = max(10, int(round(TASK_EPISODES[task] * episodes_scale)))
         cell = dict(task=task, start=start, actions=acts)
         key = 1000 + 10 * ci
-        for name, kw in hyps.items():
-            if name == thr_name and (task, start, acts) not in threshold_cells:
+        for name, kw in room_hypotheses().items():
+            threshold = name == ROOM_THRESHOLD_HYPOTHESIS
+            if threshold and (task, start, acts) not in threshold_cells:
                 continue
-            cap = {"max_steps": threshold_max_steps} if name == thr_name else {}
-            c = RoomCondition(task=task, start=start, actions=acts, n_episodes=n, seed_key=key, **cap)
+            cap = {"max_steps": threshold_max_steps} if threshold else {}
+            c = RoomCondition(**cell, n_episodes=n, seed_key=key, **cap)
             f = train([c], n_runs, seed, width=width, height=height, **kw).frame
             frames.append(table1_per_run(f).assign(**cell, hypothesis=name, strength=np.nan))
+        c = RoomCondition(**cell, n_episodes=n, seed_key=key)
         for s in motion_strengths:
-            c = RoomCondition(task=task, start=start, actions=acts, n_episodes=n, seed_key=key)
             f = fly(n_runs, seed, c, params=motion_params(s), width=width, height=height).frame
             frames.append(table1_per_run(f).assign(**cell, hypothesis=MOTION_HYPOTHESIS, strength=float(s)))
     bar.close()
@@ -519,12 +510,6 @@ def table1_per_run(frame: pd.DataFrame) -> pd.DataFrame:
 # ----------------------------------------------------------------------------- gap 5: sim-to-real
 
 
-def _greedy_flights(q: np.ndarray, checkpoint: int, seed: int, params, n_episodes: int) -> pd.DataFrame:
-    """Per run and flight: the steps of ``n_episodes`` greedy validation flights of ``q`` with ``params``."""
-    f = fly_validation(q, checkpoint, seed, params=params, n_episodes=n_episodes, policy="greedy").frame
-    return f[["run", "episode", "steps", "success"]]
-
-
 def transfer_ablation(n_runs: int, scales, checkpoints, seed: int = 0, n_flights: int = 10) -> pd.DataFrame:
     """Gap 5: per (part, scale, checkpoint, run) of one simulated training (the flight task): the
     sim-to-real offset ``value``, emulated minus simulated mean greedy steps (same seeds); ``stuck``,
@@ -537,11 +522,14 @@ def transfer_ablation(n_runs: int, scales, checkpoints, seed: int = 0, n_flights
     bar = progress_bar(len(checkpoints), "ablation: transfer checkpoints", "checkpoints")
     for e in checkpoints:
         bar.update(1)
-        sim = _greedy_flights(snaps[e], e, seed, EmulatorParams.ideal(), n_flights)
+
+        def flights(params, e=e):  # per run and flight: the steps of the greedy validation flights
+            f = fly_validation(snaps[e], e, seed, params=params, n_episodes=n_flights, policy="greedy").frame
+            return f[["run", "episode", "steps", "success"]]
+
+        sim = flights(EmulatorParams.ideal())
         for (part, s), params in transfer_variants(scales).items():
-            f = _greedy_flights(snaps[e], e, seed, params, n_flights).merge(
-                sim, on=["run", "episode"], suffixes=("", "_sim")
-            )
+            f = flights(params).merge(sim, on=["run", "episode"], suffixes=("", "_sim"))
             done = f[f["success"].astype(bool)]
             g = f.groupby("run")
             rows.append(
@@ -573,10 +561,7 @@ def transfer_shape(summary: pd.DataFrame) -> pd.DataFrame:
         first, later = g.iloc[0], g.iloc[1:]
         early_bad = bool(len(later) and first["lo"] > later["mean"].max())
         overlap = bool(len(later) and later["lo"].max() <= later["hi"].min())
-        nonzero = bool(len(later) and ((later["lo"] > 0) | (later["hi"] < 0)).any())
-        later_offset = later["mean"].mean() if len(later) else np.nan
-        rows.append(
-            (part, s, first["mean"], later_offset, early_bad, overlap and nonzero, early_bad and overlap and nonzero)
-        )
+        constant = overlap and bool(((later["lo"] > 0) | (later["hi"] < 0)).any())
+        rows.append((part, s, first["mean"], later["mean"].mean(), early_bad, constant, early_bad and constant))
     columns = ["part", "scale", "first_offset", "later_offset", "early_bad", "later_constant", "thesis_shape"]
     return pd.DataFrame(rows, columns=columns)

@@ -118,12 +118,11 @@ def _reading_runs(study: str, kw: dict, n_runs: int, seed: int, key: int, grid_e
         opts = {k: kw.pop(k) for k in ("method", "ties") if k in kw}
         cond = Condition(str(key), GridWorldParams(**kw), n_episodes=grid_episodes, seed_key=key)
         frame = run_conditions([cond], n_runs, seed, **opts).frame
-        return table1_per_run(frame), frame
-    if study == "autopilot":
+    elif study == "autopilot":
         return pd.DataFrame(
             {"run": [0], "mission_s": [fly_mission("one_goal", AutopilotParams(**kw)).time_to_goal]}
         ), None
-    if study == "frames":
+    elif study == "frames":
         red, q = [], kw["jpeg_quality"]
         for rgb in _detection_frames():
             if q is not None:  # cv2's JPEG codec works on BGR: the round trip keeps the channel order
@@ -131,21 +130,21 @@ def _reading_runs(study: str, kw: dict, n_runs: int, seed: int, key: int, grid_e
                 rgb = np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])
             red.append(int(third_counts(rgb, "rgb")[:, 0].sum()))
         return pd.DataFrame({"run": range(len(red)), "red_pixels": red}), None
-    markers, thresholds = kw.pop("markers", {}), Thresholds(**kw.pop("thresholds", {}))
-    if study == "emulator":
+    elif study == "emulator":
         params = motion_params(1.0)
         params = replace(params, **{part: replace(getattr(params, part), **f) for part, f in kw.items()})
         c = RoomCondition(start="random", n_episodes=max(10, round(TASK_EPISODES["one_goal"] * scale)), seed_key=key)
         frame = fly(n_runs, seed, c, params=params, width=width, height=height).frame
-        return table1_per_run(frame), frame
+    else:
+        markers, thresholds = kw.pop("markers", {}), Thresholds(**kw.pop("thresholds", {}))
 
-    def camera(task, w, h, fov):  # the task's markers with the reading's fields (the room itself unchanged)
-        t = replace(task, markers=tuple(replace(m, **markers.get(m.colour, {})) for m in task.markers))
-        return make_camera("raycast", t, width=w, height=h, fov_deg=fov)
+        def camera(task, w, h, fov):  # the task's markers with the reading's fields (the room itself unchanged)
+            t = replace(task, markers=tuple(replace(m, **markers.get(m.colour, {})) for m in task.markers))
+            return make_camera("raycast", t, width=w, height=h, fov_deg=fov)
 
-    n = max(10, round(TASK_EPISODES[kw.get("task", "one_goal")] * scale))  # as the room ablation's (gap 4)
-    c = RoomCondition(**{"start": "random", **kw}, n_episodes=n, seed_key=key)
-    frame = train([c], n_runs, seed, width=width, height=height, thresholds=thresholds, camera_factory=camera).frame
+        n = max(10, round(TASK_EPISODES[kw.get("task", "one_goal")] * scale))  # as the room ablation's (gap 4)
+        c = RoomCondition(**{"start": "random", **kw}, n_episodes=n, seed_key=key)
+        frame = train([c], n_runs, seed, width=width, height=height, thresholds=thresholds, camera_factory=camera).frame
     return table1_per_run(frame), frame
 
 
