@@ -232,26 +232,21 @@ def alpha_action_ablation(
     for hi, name in enumerate(hypotheses):
         over, engine_opts = hyps[name]
         sweep = dict(gamma=0.5, epsilon=0.5, n_episodes=2 * sweep_episodes)
+        # (measure, level, seed-key offset, Condition fields, GridWorldParams fields)
+        specs = [("alpha", a, k, {"alpha": a, **sweep}, {}) for k, a in ((0, 0.1), (1, 1.0))]
+        specs += [
+            ("actions", x, k, {"n_episodes": action_episodes}, {"actions": x})
+            for k, x in ((5, "baseline"), (6, "extended"))
+        ]
         conds = [
             Condition(
-                f"alpha={a}",
-                GridWorldParams(**over),
-                alpha=a,
-                seed_key=800 + 10 * hi + ai,
-                columns={"measure": "alpha", "level": a},
-                **sweep,
+                f"{m}={lvl}",
+                GridWorldParams(**p, **over),
+                seed_key=800 + 10 * hi + k,
+                columns={"measure": m, "level": lvl},
+                **kw,
             )
-            for ai, a in enumerate((0.1, 1.0))
-        ]
-        conds += [
-            Condition(
-                f"actions={acts}",
-                GridWorldParams(actions=acts, **over),
-                n_episodes=action_episodes,
-                seed_key=800 + 10 * hi + 5 + ai,
-                columns={"measure": "actions", "level": acts},
-            )
-            for ai, acts in enumerate(("baseline", "extended"))
+            for m, lvl, k, kw, p in specs
         ]
         f = run_conditions(conds, n_runs, seed, **engine_opts).frame
         first = np.where(f["measure"] == "alpha", sweep_episodes, action_episodes - action_episodes // 4)
