@@ -200,11 +200,8 @@ def world_size_ablation(
             p60, name = GridWorldParams(size=60, task="one_goal"), "3500 episodes (§8.2, thesis scale)"
             opts.setdefault((), []).append(Condition(name, p60, n_episodes=episodes_60, seed_key=700 + 20 * zi + 19))
         for engine_opts, conds in opts.items():
-            f = blocks.final_block(
-                run_conditions(conds, n_runs, seed, **dict(engine_opts)).frame, n_last, by=["condition", "run"]
-            )
-            g = f.groupby(["condition", "run"], sort=False)["steps"].mean().reset_index()
-            frames.append(g.assign(size=size))
+            f = run_conditions(conds, n_runs, seed, **dict(engine_opts)).frame
+            frames.append(blocks.final_means(f, "steps", n_last, by=["condition"]).assign(size=size))
     bar.close()
     out = pd.concat(frames, ignore_index=True).rename(columns={"condition": "hypothesis", "steps": "value"})
     return out.assign(gap="gridworld world size, vision", strength=np.nan)
