@@ -384,14 +384,12 @@ def detection_f1(det: pd.DataFrame, n_boot: int = 1000, seed: int = 0) -> pd.Dat
     def f1(c):
         return 2 * c[..., 0] / np.maximum(2 * c[..., 0] + c[..., 1] + c[..., 2], 1)
 
-    boots = {}
+    boots, point = {}, {}
     for key, g in per_frame.groupby(level=[0, 1, 2], sort=False):
         c = g.to_numpy(float)
-        b = f1(c[idx].sum(axis=1))
-        boots[key] = b
-        rows.append((*key, float(f1(c.sum(axis=0))), *np.percentile(b, [2.5, 97.5])))
+        boots[key], point[key] = f1(c[idx].sum(axis=1)), float(f1(c.sum(axis=0)))
+        rows.append((*key, point[key], *np.percentile(boots[key], [2.5, 97.5])))
     out = pd.DataFrame(rows, columns=["noise", "rule", "rule_variant", "f1", "lo", "hi"])
-    point = out.set_index(["noise", "rule", "rule_variant"])["f1"]
     diffs = []
     for noise in out["noise"].unique():
         ky, kr = (noise, "yuv", DEFAULT), (noise, "rgb", DEFAULT)
