@@ -59,8 +59,7 @@ def side_by_side(
     rows = []
     for _, r in pub.iterrows():
         keys = {k: str(r[k]) for k in key_columns if str(r[k]) != ""}
-        missing = [k for k in keys if k not in measured_runs.columns]
-        if missing:
+        if missing := [k for k in keys if k not in measured_runs.columns]:
             raise ValueError(f"measured_runs must have the condition columns {missing} used by {where!r}")
         sel = measured_runs["task"].astype(str) == str(r["task"])
         for k, v in keys.items():

@@ -45,12 +45,7 @@ def fmt_value(x: float) -> str:
     """15,839 / 14.9 / 0.352."""
     if x is None or not np.isfinite(x):
         return "nan"
-    a = abs(x)
-    if a >= 1000:
-        return f"{x:,.0f}"
-    if a >= 10:
-        return f"{x:.1f}"
-    return f"{x:.3g}"
+    return f"{x:,.0f}" if abs(x) >= 1000 else f"{x:.1f}" if abs(x) >= 10 else f"{x:.3g}"
 
 
 def _ci_text(m: float, lo: float, hi: float) -> str:
@@ -111,9 +106,7 @@ def _p_text(p: float | None, floor: int | None = None) -> str:
 def runs_text(n: int | None) -> str:
     if not n:
         return ""
-    if n < 100:
-        return f"about {n} runs per group would decide it"
-    r = int(float(f"{n:.2g}"))
+    r = int(float(f"{n:.2g}"))  # two significant digits: below 100, n itself
     tail = " (beyond any feasible study: the effect is negligible at this size)" if n > 10_000 else ""
     return f"about {r:,} runs per group would decide it{tail}"
 
@@ -380,9 +373,7 @@ class AllOf:
         def decide(p_adj):
             if free_wrong or (wrong and p_adj is not None and p_adj < alpha):
                 return "not reproduced"
-            if wrong or undecided or not free_all:
-                return "not shown"
-            if with_p and not (p_adj is not None and p_adj < alpha):
+            if wrong or undecided or not free_all or (with_p and not (p_adj is not None and p_adj < alpha)):
                 return "not shown"
             return "reproduced"
 

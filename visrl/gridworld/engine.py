@@ -58,19 +58,16 @@ class Options:
     """How a batch is trained and what it records (the same for every run of the batch)."""
 
     method: str = "q"
-    """"q" or "sarsa"."""
     ties: str = "lowest"
     """Greedy tie-breaking: "lowest" action index or "random" among the tied maxima."""
     snapshot_every: int | None = None
-    """Record every run's greedy policy after every ``k`` of its episodes."""
+    """Record every run's greedy policy after every ``k`` of its episodes (1..n_episodes, run_conditions checks)."""
     count_undo: bool = False
     """Add ``undo_moves``: steps per episode that undo the previous translation."""
 
     def __post_init__(self):
         check_choice("method", self.method, METHODS)
         check_choice("ties", self.ties, TIE_RULES)
-        if self.snapshot_every is not None:
-            check_int("snapshot_every", self.snapshot_every, min_value=1)
         check_bool("count_undo", self.count_undo)
 
 

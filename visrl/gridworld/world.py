@@ -1,10 +1,5 @@
 """The thesis' gridworld (thesis chapter 4): worlds, vision layouts, states, rewards and a transition table.
 
-:class:`GridWorld` precomputes, over the *configurations* ``(row, col, heading, visited)``, the next
-configuration, reward, wall hit and terminal flag of every (configuration, action) and the state id
-of every configuration, so that a step of :class:`GridWorldEnv` or of the batched engine
-(:mod:`visrl.gridworld.engine`) is a few table look-ups under exactly the same rules.
-
 Conventions: cells are ``(row, col)`` from 1, row 1 at the top (North); headings 0..3 are ``N, E, S,
 W`` and "right" of ``h`` is ``h + 1``. A configuration id is the C-order index of (row0, col0, heading,
 visited, hit) (bit ``i`` of ``visited`` set once task goal ``i + 1`` was entered). State strings
@@ -108,7 +103,6 @@ class GridWorldParams:
     max_steps: int = 5000
     """Step limit of an episode (truncation, not terminal)."""
     step_reward: float = -0.1
-    """Reward of every action."""
     wall_reward: float = -1.0
     """Added to the step reward when a translation is refused at the border."""
     goal_reward: float = 1.0
@@ -334,10 +328,9 @@ class GridWorld:
     def cells_with_state(self, state_string: str, kind: str = "vision") -> np.ndarray:
         """Boolean (size, size) map of the cells where some configuration has this state string
         (``N0000-00``: the state ambiguity, every cell where the agent facing North sees nothing)."""
-        check_choice("kind", kind, STATE_KINDS)
+        strings = self.state_strings(kind)  # validates kind
         out = np.zeros((self.size, self.size), dtype=bool)
         ids = self.absolute_state if kind == "absolute" else self.vision_state
-        strings = self.state_strings(kind)
         if state_string not in strings:
             return out
         cfgs = np.nonzero(ids == strings.index(state_string))[0]

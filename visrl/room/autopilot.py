@@ -27,9 +27,7 @@ MISSIONS = ("one_goal", "two_goal")
 
 
 @dataclass(frozen=True)
-class AutopilotParams:
-    """Continuous autopilot model: PID position loop, speed/yaw-rate limits, fixed-rate integration."""
-
+class AutopilotParams:  # the model of the module docstring
     kp: float = 1.0  # position loop proportional gain (1/s): velocity command per metre of error
     ki: float = 0.0  # position loop integral gain (1/s^2); frozen while the command saturates
     kd: float = 0.2  # position loop derivative gain (s), on the measured position (no derivative kick)
@@ -51,8 +49,6 @@ class AutopilotParams:
 
 @dataclass
 class MissionResult:
-    """Outcome of one autopilot mission."""
-
     mission: str  # one of MISSIONS
     time_to_goal: float  # seconds from the start until the last waypoint is reached
     phase_times: dict[str, float]  # seconds at which each phase ended (yaw, each waypoint, hold)
@@ -74,7 +70,6 @@ def mission_plan(mission: str) -> list[tuple]:
 def fly_mission(mission: str, params: AutopilotParams | None = None) -> MissionResult:
     """Fly one scripted mission with the continuous autopilot model, from rest at the tasks'
     fixed start (the room centre facing North)."""
-    check_choice("mission", mission, MISSIONS)
     p = AutopilotParams() if params is None else params
     if not isinstance(p, AutopilotParams):
         raise ValueError(f"params must be an AutopilotParams or None; got {type(p).__name__}")

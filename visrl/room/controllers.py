@@ -233,8 +233,7 @@ def summarize(episodes: pd.DataFrame, max_steps: int = 5000) -> pd.DataFrame:
     """Means per (task, start) without the looped episodes (as the thesis reported them) and with them
     counted at the step limit ``max_steps`` (where they would have ended without loop detection)."""
     need = {"task", "start", "steps", "success", "looped", "time_s"}
-    missing = need - set(episodes.columns)
-    if missing:
+    if missing := need - set(episodes.columns):
         raise ValueError(f"episodes must have columns {sorted(need)}; missing {sorted(missing)}")
     check_int("max_steps", max_steps, min_value=1)
 

@@ -15,7 +15,7 @@ from gymnasium import spaces
 
 from visrl.core.validation import check_choice, check_int
 from visrl.room.frames import room_frame
-from visrl.room.model import RoomModel, make_room_camera, start_pose
+from visrl.room.model import RoomModel, make_room_camera
 from visrl.room.rules import ACTION_SETS, N_ACTIONS, START_MODES
 from visrl.scene import tasks as room
 from visrl.scene.tasks import heading_radians
@@ -187,10 +187,11 @@ class RoomEnv(gym.Env):
             x, y, h = options["pose"]
             check_int("options['pose'] heading", h, min_value=0, max_value=15)
             room.check_pose(self.task, float(x), float(y))
-            pose = (float(x), float(y), int(h))
-        else:
-            pose = start_pose(self.task, self.start, self.np_random)
-        self._pose = pose
+        elif self.start == "fixed":
+            x, y, h = self.task.fixed_start
+        else:  # one lattice start drawn from the env's generator
+            x, y, h = (np.asarray(v).ravel()[0] for v in room.random_starts(self.task, self.np_random, 1))
+        self._pose = pose = (float(x), float(y), int(h))
         out = self.model.start(np.array([pose[0]]), np.array([pose[1]]), np.array([pose[2]]), runs=_ONE)
         self._obs = {"visited": 0, "hit": False, "option_active": False, **_row(out)}
         self._steps = 0

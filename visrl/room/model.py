@@ -189,14 +189,6 @@ def check_thresholds(thresholds) -> vision.Thresholds | None:
     return thresholds
 
 
-def start_pose(task, start: str, rng: np.random.Generator | None):  # the fixed start, or one drawn from rng
-    if start == "fixed":
-        x, y, h = task.fixed_start
-        return float(x), float(y), int(h)
-    x, y, h = room.random_starts(task, rng, 1)
-    return float(np.asarray(x).ravel()[0]), float(np.asarray(y).ravel()[0]), int(np.asarray(h).ravel()[0])
-
-
 def make_room_camera(task, camera: str, width: int, height: int, fov_deg: float):
     check_choice("camera", camera, KINDS)
     return make_camera(camera, task, width=width, height=height, fov_deg=fov_deg)
