@@ -142,20 +142,8 @@ class RoomModel:
             self.rule_constants,
             (state, mask, state_mask, visited2, n_new, s, reward, done, option_active),
         )
-        return {
-            "hit": np.asarray(hit, dtype=bool),
-            "counts": counts,
-            "state": state,
-            "s": s,
-            "visited": visited2,
-            "new_goals": n_new,
-            "reward": reward,
-            "terminal": done,
-            "columns": state[:, :3],
-            "option_active": option_active,
-            "mask": mask,
-            "state_mask": state_mask,
-        }
+        out = dict(hit=np.asarray(hit, dtype=bool), visited=visited2, new_goals=n_new, reward=reward, terminal=done)
+        return out | {"option_active": option_active, **_observation(counts, state, s, mask, state_mask)}
 
     def start(self, x, y, h, *, runs=None):
         """Observation at episode start (nothing visited, no wall hit), with the ``extra`` outputs of :meth:`begin`."""
@@ -167,18 +155,11 @@ class RoomModel:
         start_batch(
             counts, np.full(n, self.extended), self.rule_thresholds, self.rule_channels, state, mask, state_mask, s
         )
-        return {
-            "x": x,
-            "y": y,
-            "h": h,
-            "counts": counts,
-            "state": state,
-            "s": s,
-            "columns": state[:, :3],
-            "mask": mask,
-            "state_mask": state_mask,
-            **extra,
-        }
+        return {"x": x, "y": y, "h": h, **_observation(counts, state, s, mask, state_mask), **extra}
+
+
+def _observation(counts, state, s, mask, state_mask) -> dict:  # what start and every step report
+    return {"counts": counts, "state": state, "s": s, "columns": state[:, :3], "mask": mask, "state_mask": state_mask}
 
 
 def check_thresholds(thresholds) -> vision.Thresholds | None:
