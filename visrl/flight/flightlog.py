@@ -454,11 +454,7 @@ def _text_banner(path: Path) -> str:
 REAL_LOG_NAMES = ("dronekit_flight_replay_flight.tlog", "safe_rtl_viz_iris_2015-10-11_19-59-09.log")
 
 
-def real_log_dir() -> Path:
-    """``../shared/data/flightlogs`` beside the project, or ``$VISRL_REAL_LOG_DIR``; it may not exist."""
-    override = os.environ.get("VISRL_REAL_LOG_DIR")
-    if override:
-        return Path(override).expanduser().resolve()
+def real_log_dir() -> Path:  # ../shared/data/flightlogs beside the project; it may not exist
     return (Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "flightlogs").resolve()
 
 

@@ -70,7 +70,9 @@ def vehicle_class(log) -> tuple[str, str]:  # (one of VEHICLE_CLASSES, the evide
             vehicle = hb[kinds.isin(list(_MAV_TYPE_CLASS))]
             if len(vehicle):
                 mav_type = int(pd.to_numeric(vehicle["type"]).mode().iloc[0])
-                return _MAV_TYPE_CLASS[mav_type], f"HEARTBEAT type {mav_type} ({_mav_type_name(mav_type)})"
+                return _MAV_TYPE_CLASS[
+                    mav_type
+                ], f"HEARTBEAT type {mav_type} ({mavlink2.enums['MAV_TYPE'][mav_type].name})"
     texts = [str(v) for v in log.messages("MSG")["Message"]] if log.has("MSG") else []
     texts += [line for k in ("banner", "sys_name") if k in log.info for line in str(log.info[k]).split("; ")]
     for text in texts:  # an ArduPilot firmware banner: "ArduPlane V4.2.3 (55685c43)", ...
@@ -87,13 +89,8 @@ def vehicle_class(log) -> tuple[str, str]:  # (one of VEHICLE_CLASSES, the evide
                 return _PX4_VEHICLE_TYPE[vt], f"ULog vehicle_status vehicle_type {vt}"
     mav_type = log.info.get("MAV_TYPE")
     if isinstance(mav_type, int) and mav_type in _MAV_TYPE_CLASS:
-        return _MAV_TYPE_CLASS[mav_type], f"parameter MAV_TYPE {mav_type} ({_mav_type_name(mav_type)})"
+        return _MAV_TYPE_CLASS[mav_type], f"parameter MAV_TYPE {mav_type} ({mavlink2.enums['MAV_TYPE'][mav_type].name})"
     return "unknown", "no HEARTBEAT type, firmware banner or vehicle_status"
-
-
-def _mav_type_name(mav_type: int) -> str:
-    entry = mavlink2.enums["MAV_TYPE"].get(mav_type)
-    return entry.name if entry is not None else f"MAV_TYPE {mav_type}"
 
 
 def implausible(frame: pd.DataFrame, vehicle: str) -> tuple[np.ndarray, int, int]:
