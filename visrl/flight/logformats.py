@@ -205,13 +205,8 @@ _GPS_CLOCK_FIELDS = {"Week", "GWk", "GMS", "Wk", "TWk", "GPSTime", "TimeUS", "Ti
 
 
 class _GpsTimeClock(DFReader.DFReaderClock_gps_interpolated):
-    """pymavlink's GPS-interpolated clock, driven by a GPS record's bare ``Time`` field [ms].
-
-    Why: ArduCopter 3.0.x logs GPS as ``Status,Time,NSats,HDop,Lat,Lng,RelAlt,Alt,Spd,GCrs``
-    and no other record has a time. pymavlink 2.4.50's ``gps_message_arrived`` then looks for a
-    week number, finds none and raises a TypeError, and the whole log is lost. Here the same
-    interpolation (records between two fixes spread at their observed rates) runs on ``Time``.
-    """
+    """pymavlink's GPS-interpolated clock run on the bare ``Time`` [ms] of ArduCopter 3.0.x's GPS record
+    (``Status,Time,NSats,...``): pymavlink 2.4.50's own finds no week number there and raises a TypeError."""
 
     def gps_message_arrived(self, m):
         ms = getattr(m, "Time", None)
