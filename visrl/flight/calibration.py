@@ -317,11 +317,6 @@ def _pooled_rms(values: pd.Series, weights: pd.Series) -> float:
     return float(np.sqrt(np.sum(w[ok] * v[ok] ** 2) / np.sum(w[ok]))) if ok.any() else float("nan")
 
 
-def _median(s: pd.Series) -> float:
-    s = s.dropna()
-    return float(s.median()) if len(s) else float("nan")
-
-
 def calibrate(paths: Sequence[str | Path] | None = None) -> CalibrationReport:
     """Motion-noise parameters from real logs (default: those present); a missing path is an error."""
     paths = [Path(p) for p in (real_log_paths() if paths is None else paths)]
@@ -369,23 +364,22 @@ def calibrate(paths: Sequence[str | Path] | None = None) -> CalibrationReport:
         pd.concat(f or [pd.DataFrame(columns=c)], ignore_index=True)
         for f, c in ((holds, HOLD_COLUMNS), (turns, TURN_COLUMNS), (pturns, PILOT_TURN_COLUMNS))
     )
-    n = holds_df["n"] if len(holds_df) else pd.Series(dtype=float)
-    nan = float("nan")
+    n = holds_df["n"]  # with no rows, _pooled_rms and pandas' median (which skips NaN) give NaN
     jitter = np.sqrt(0.5 * (_pooled_rms(holds_df["jitter_x"], n) ** 2 + _pooled_rms(holds_df["jitter_y"], n) ** 2))
     settled = turns_df["settled_std"].to_numpy(float)
     params = MotionCalibration(
         sources=tuple(r["source"] for r in logs if r["used"]),
-        hold_jitter_m=float(jitter) if len(holds_df) else nan,
-        hold_drift_m_s=_median(holds_df["drift"]),
-        hold_yaw_jitter_rad=_pooled_rms(holds_df["yaw_jitter"], n) if len(holds_df) else nan,
+        hold_jitter_m=float(jitter),
+        hold_drift_m_s=float(holds_df["drift"].median()),
+        hold_yaw_jitter_rad=_pooled_rms(holds_df["yaw_jitter"], n),
         n_hold_windows=len(holds_df),
         hold_seconds=float(holds_df["duration"].sum()),
-        yaw_rate_limit_rad_s=_median(turns_df["rate"]),
-        yaw_time_constant_s=_median(turns_df["tau"]),
-        yaw_overshoot_frac=_median(turns_df["overshoot"]),
-        yaw_settled_error_rad=float(np.sqrt(np.nanmean(settled**2))) if np.isfinite(settled).any() else nan,
+        yaw_rate_limit_rad_s=float(turns_df["rate"].median()),
+        yaw_time_constant_s=float(turns_df["tau"].median()),
+        yaw_overshoot_frac=float(turns_df["overshoot"].median()),
+        yaw_settled_error_rad=float(np.sqrt(np.nanmean(settled**2))) if np.isfinite(settled).any() else float("nan"),
         n_commanded_turns=len(turns_df),
-        pilot_turn_peak_rate_rad_s=_median(pturns_df["peak_rate"]),
+        pilot_turn_peak_rate_rad_s=float(pturns_df["peak_rate"].median()),
         n_pilot_turns=len(pturns_df),
     )
     logs_df = pd.DataFrame(logs, columns=LOG_COLUMNS)
