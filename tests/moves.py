@@ -11,7 +11,8 @@ def forward(task, x, y, h):
     h = np.broadcast_to(check_headings(h), x.shape)
     area, dirs = get_task(task).area, direction_table()
     moved = [
-        forward_one(area, dirs, float(a), float(b), int(k), LOOK_AHEAD, STEP) for a, b, k in zip(x.flat, y.flat, h.flat)
+        forward_one(area, *dirs[int(k)], float(a), float(b), LOOK_AHEAD, STEP)
+        for a, b, k in zip(x.flat, y.flat, h.flat)
     ]
     x2, y2, hit = (
         np.array([m[i] for m in moved], dtype=t).reshape(x.shape) for i, t in enumerate((float, float, bool))

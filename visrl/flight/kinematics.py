@@ -1,11 +1,9 @@
 """How one emulated drone moves and when it looks, compiled: the one implementation.
 
 :class:`visrl.flight.drones.EmulatedDrones` keeps every drone's state in one float array
-(columns ``S_*`` below) and calls :func:`advance_batch` / :func:`begin_batch` when it is
-stepped from Python (the one-drone Gymnasium env, models with a noisy camera, hooks);
-:func:`drive` runs a whole emulated training in compiled code over the stages of
-:mod:`visrl.room.loop`, like the simulation's :func:`visrl.room.loop.drive`. The parts and
-their parameters are :mod:`visrl.flight.params`; :func:`param_vector` packs them for here.
+(columns ``S_*``) and calls :func:`advance_batch` / :func:`begin_batch` when stepped from Python;
+:func:`drive` runs a whole emulated training compiled, over the stages of :mod:`visrl.room.loop`.
+The parts and their parameters are :mod:`visrl.flight.params`.
 
 Random numbers: each part that draws has its own sub-stream per drone (:data:`DRAW_PARTS`, one
 key each, :func:`visrl.core.seeding.counter_uniform`), and event ``c`` (a step or an episode
@@ -27,7 +25,7 @@ from numba import njit
 from visrl.core.seeding import counter_uniform
 from visrl.room.loop import end_stage, learn_stage, select_stage, start_stage
 from visrl.room.rules import FORWARD, HEADING_TURN, TURN_RAD, normal_pair, outwards
-from visrl.scene.tasks import LOOK_AHEAD, N_HEADINGS, STEP, clip_to_fence, in_area_one
+from visrl.scene.tasks import LOOK_AHEAD, N_HEADINGS, STEP, clip_to_fence, forward_one
 from visrl.vision.cameras.raycast import raycast_one
 
 DRAW_PARTS = ("heading", "position", "yaw_drift", "timing", "start_pose", "frame_clock", "mocap")
@@ -125,9 +123,8 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
     dx0, dy0 = directions[h0, 0], directions[h0, 1]
     ce, se = math.cos(e0), math.sin(e0)
     dx, dy = dx0 * ce + dy0 * se, dy0 * ce - dx0 * se
-    hit = fwd and not in_area_one(area, x0 + LOOK_AHEAD * dx, y0 + LOOK_AHEAD * dy)
+    x1, y1, hit = forward_one(area, dx, dy, x0, y0, LOOK_AHEAD, STEP) if fwd else (x0, y0, False)
     moved = fwd and not hit
-    x1, y1 = (x0 + STEP * dx, y0 + STEP * dy) if moved else (x0, y0)
     # turns: the nominal heading steps; the actual one settles with an error
     h1 = (h0 + turn_dir) % N_HEADINGS if turning else h0
     e1 = e0
@@ -186,13 +183,8 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
     stale = t_frame < t0 + motion - 1e-9
     st[S_STALE] += 1.0 if stale else 0.0
     out[O_FX], out[O_FY], out[O_FPSI], out[O_FRATE], out[O_TFRAME] = fx, fy, fpsi, frate, t_frame
-    out[O_PSI], out[O_TIME], out[O_DURATION], out[O_AGE], out[O_STALE] = (
-        psi1,
-        t_read,
-        t_read - t0,
-        t_read - t_frame,
-        1.0 if stale else 0.0,
-    )
+    out[O_PSI], out[O_TIME], out[O_DURATION] = psi1, t_read, t_read - t0
+    out[O_AGE], out[O_STALE] = t_read - t_frame, 1.0 if stale else 0.0
     return xn, yn, h1, hit
 
 
@@ -244,8 +236,7 @@ frame and extras (``O_*``) and, per (drone, episode), flight time and stale fram
 
 
 @njit(cache=True)
-def _uniforms(dr, i, u):
-    """Event ``c``'s numbers of drone i's parts that are on (the others' rows stay 0)."""
+def _uniforms(dr, i, u):  # event c's numbers of drone i's parts that are on (the others' rows 0)
     c, pv = dr.counters[i], dr.pv
     on = (pv.heading, pv.position, pv.yaw_drift, pv.timing, pv.start)
     for p in range(N_EVENT_PARTS):

@@ -1,8 +1,5 @@
-"""Tabular Q-learning and SARSA: epsilon-greedy selection and the TD update, and per-episode metrics.
-
-:func:`select_one` and :func:`update_one` are the one implementation of the two rules; the
-compiled loops (the room's :mod:`visrl.room.loop`, the gridworld's engine) call them per run.
-Conventions of the thesis:
+"""Tabular Q-learning and SARSA: epsilon-greedy selection, the TD update (the one implementation of
+each, called per run by the compiled loops), and per-episode metrics. Conventions of the thesis:
 
 - ``epsilon`` is the probability of the **greedy** action (higher epsilon = greedier).
 - Q starts at 0; greedy ties go to the lowest action index among the available actions
@@ -34,13 +31,10 @@ TIE_RULES = ("lowest", "random")
 # they are ordinary compiled functions.
 @njit(cache=True, inline="always")
 def select_one(q, row, mask, epsilon, u0, u1, touched, ties_random=False):
-    """Epsilon-greedy action of one run in Q-table row ``row`` of ``q`` (rows, actions):
-    greedy when ``u0 < epsilon`` and ``touched`` (the unseen-state rule), else the k-th
-    available action with k = floor(u1 * available). Greedy is the lowest index among the
-    maxima over the available actions ``mask``; with ``ties_random`` it is the k-th of the
-    tied maxima, k = floor(u0 / epsilon * ties), which is uniform because u0 / epsilon is
-    uniform in [0, 1) once u0 < epsilon (the rule of the gridworld engine's ``_select``; no
-    extra draw, so the run's other random numbers do not move)."""
+    """Epsilon-greedy action in row ``row`` of ``q`` over the available actions ``mask``:
+    greedy when ``u0 < epsilon`` and ``touched``, else the k-th available with k = floor(u1 *
+    available). ``ties_random``: the k-th tied maximum, k = floor(u0 / epsilon * ties), uniform
+    because u0 / epsilon is uniform in [0, 1) once u0 < epsilon."""
     n_act = q.shape[1]
     best = 0
     best_q = -np.inf
@@ -79,9 +73,8 @@ def select_one(q, row, mask, epsilon, u0, u1, touched, ties_random=False):
 def update_one(
     qflat, touched, seen, row, row2, a, reward, terminal, next_mask, alpha, gamma, n_act, sarsa, next_action
 ):
-    """One TD update: Q(row, a) += alpha (r + gamma * bootstrap - Q(row, a)) with the max over
-    the available actions of ``row2`` (Q-learning) or Q(row2, next_action) (SARSA), no
-    bootstrap on a terminal step; marks the rows touched / seen; returns ``|dQ|``."""
+    """One TD update of Q(row, a), bootstrapped (unless ``terminal``) on the max over the available
+    actions of ``row2`` (Q-learning) or Q(row2, next_action) (SARSA); returns ``|dQ|``."""
     if terminal:
         b = 0.0
     elif sarsa:

@@ -13,11 +13,10 @@ TASK_EPISODES = {"one_goal": 300, "two_goal": 500, "corridor": 500, "flight": 10
 def epsilon_schedule(
     task_or_n_episodes, start: float = 0.6, step: float = 0.05, every: int | None = None
 ) -> np.ndarray:
-    """Epsilon (probability of the greedy action) of every episode: ``start + step * (e // every)``, capped at 1.
+    """Epsilon of every episode: ``start + step * (e // every)``, capped at 1.
 
-    ``task_or_n_episodes`` is a task name (``"one_goal"`` 300 episodes, ``"two_goal"`` /
-    ``"corridor"`` 500, ``"flight"`` 100) or a number of episodes. ``every`` defaults to a
-    tenth of the episodes (thesis: 30 for one goal, 50 for two goals, 10 for flights; the
+    ``task_or_n_episodes``: a key of :data:`TASK_EPISODES` or a number of episodes. ``every`` defaults
+    to a tenth of the episodes (thesis: 30 for one goal, 50 for two goals, 10 for flights; the
     episodes-needed study's 3, 5, 10, 20, 30), so the last fifth is fully greedy.
     """
     if isinstance(task_or_n_episodes, str):

@@ -56,10 +56,9 @@ def _warm_worker() -> None:  # load the compiled loop (numba's disk cache) befor
 TWO_CORE_RUNS = {True: 5, False: 30}
 
 
-def _reference_steps_per_s(cond: RoomCondition, n_runs: int) -> float:
+def _reference_steps_per_s(c: RoomCondition, n_runs: int) -> float:
     """The straightforward implementation the compiled loop is compared with: :class:`RoomEnv`
     stepped with a dict Q-table (epsilon-greedy over the available actions, state-mask max)."""
-    c = cond
     eps = c.epsilons()
     steps = 0
     t0 = time.perf_counter()

@@ -185,7 +185,6 @@ class RoomTrainResult:
     trajectories: pd.DataFrame | None = None
     """recorded steps (:data:`visrl.room.loop.TRAJECTORY_COLUMNS`)"""
     agent_steps: int = 0
-    """agent steps simulated"""
     seconds: float = 0.0
     """wall time of the training loop"""
     camera_calls: int = 0
@@ -221,10 +220,8 @@ def train(
     ties: str = "lowest",
     motion="drift",
 ) -> RoomTrainResult:
-    """Train ``n_runs`` independent seeded runs of every condition.
-
-    Conditions of the same task (and ``corridor_blue``) share one camera (and one :class:`CountsCache` unless
-    ``counts_cache=False``) and are stepped together. ``camera_factory(task, width, height,
+    """Train ``n_runs`` independent seeded runs of every condition. Conditions of the same task (and
+    ``corridor_blue``) share one camera (and one :class:`CountsCache` unless ``counts_cache=False``). ``camera_factory(task, width, height,
     fov_deg)`` replaces the camera of kind ``camera`` (e.g. a noisy camera; never memoised: it
     need not give the same counts twice for one pose). ``snapshot_episodes``: Q-tables after
     that many completed episodes (0 = the initial zeros); ``record_runs`` x ``record_episodes``:

@@ -9,30 +9,24 @@ conditions of one task at once, in slots (condition-major: slot ``c * n_runs + r
     -> learn (step rules, TD update, episode metrics, recorded steps)
 
 Every stage but the model's is one compiled function of this module, over the state grouped
-in the named tuples below. A model whose motion and camera compiled code can run (the plain
-:class:`visrl.room.model.RoomModel` on the ray caster; :class:`visrl.flight.drones.EmulatedDrones`
-through :meth:`compiled_driver`) runs the whole loop in one compiled driver; any other model
-(pybullet, a noisy camera) and a run with :class:`LoopHooks` is driven from Python over the
-same stages, with ``model.begin`` / ``model.advance`` taking the images.
+in the named tuples below. A model whose motion and camera compile (:class:`visrl.room.model.RoomModel`
+on the ray caster; :class:`visrl.flight.drones.EmulatedDrones` through :meth:`compiled_driver`) runs
+the whole loop in one compiled driver; any other model, or a run with :class:`LoopHooks`, is driven
+from Python over the same stages (``model.begin`` / ``model.advance`` take the images).
 
 Semantics (identical to stepping :class:`visrl.room.env.RoomEnv`; tests check it):
 
-- seeds: run ``i`` of a condition with seed key ``k`` uses ``run_seed_sequences(seed,
-  n_runs, k)[i]`` split into (agent stream, env stream) (:func:`run_streams`); the agent
-  stream drives the learner: decision ``d`` of a run reads numbers ``2d`` and ``2d + 1`` of
-  :func:`visrl.core.seeding.counter_uniform` keyed by the stream, drawn inside the compiled
-  loop, so a run's numbers do not depend on the batch or chunk it is trained in; the env
-  stream draws the random starts, one per episode in order, and its child
-  :data:`visrl.room.rules.DRIFT_STREAM` the drift of a drifting room, two numbers per turn in
-  order (:func:`visrl.room.rules.move_one`);
-- a decision is the learner's epsilon-greedy :func:`visrl.learning.learner.select_one` over
-  the available actions (a state never updated gets a uniform random action); while the
-  option runs, action 3 is repeated without the Q-table and without random numbers;
-- every step (option steps included) is :func:`visrl.learning.learner.update_one` of Q(s, a)
-  with the max over the actions available in s' as a state (the option only where every
-  column is 0); no bootstrap on the terminal step; the step limit truncates (bootstraps);
+- seeds: run ``i`` of a condition with seed key ``k`` is ``run_seed_sequences(seed, n_runs, k)[i]``
+  split into (agent stream, env stream) (:func:`run_streams`). The agent stream feeds the learner
+  (:mod:`visrl.learning.learner`: two numbers per decision, drawn in the compiled loop, so a run's
+  numbers do not depend on its batch or chunk); the env stream draws the random starts, one per
+  episode, and its child :data:`visrl.room.rules.DRIFT_STREAM` the drift (two numbers per turn);
+- while the option runs, action 3 is repeated without the Q-table and without random numbers;
+- every step (option steps included) is one :func:`visrl.learning.learner.update_one`, the max
+  over the actions available in s' (the option only where every column is 0); the step limit
+  truncates (bootstraps);
 - primitive conditions share the 4-action table with action 3 masked out everywhere, the
-  same arithmetic as a 3-action learner (random index among 3 available).
+  same arithmetic as a 3-action learner.
 """
 
 from __future__ import annotations

@@ -1,10 +1,6 @@
-"""The room's step rules and constants, each defined once (thesis §4): the reward
-(:func:`reward_one`, with the ``"flat"`` penalty), the goals-visited update (:func:`goals_one`, over
-the colours a drone remembers: the task's goals, and in the corridor the blue beacon too unless
-``corridor_blue="nothing"``), the episode end (every goal of the task visited), the action masks
-(:func:`masks_one`) and their composition after a move (:func:`observe_one`).
-:class:`visrl.room.model.RoomModel` and the compiled loop apply them; every room training
-(simulation, emulated flight, noisy camera) steps through them.
+"""The room's step rules and constants, each defined once (thesis §4): reward, goals visited, episode
+end, action masks and the move; every room training (simulation, emulated flight, noisy camera)
+steps through them.
 
 Interpretation choices (the thesis leaves them open; each is a documented rule, not a tune):
 
@@ -143,8 +139,7 @@ def goals_one(goal_bits, visited, red_now, blue_now):
 
 
 def action_masks(columns, extended, option_active=None) -> np.ndarray:
-    """(n, 4) masks an agent chooses with, through :func:`masks_one`; with ``option_active``
-    the running option is the only choice."""
+    """(n, 4) masks an agent chooses with (:func:`masks_one`)."""
     columns = np.asarray(columns)
     n = columns.shape[0]
     active = np.zeros(n, dtype=bool) if option_active is None else option_active
@@ -206,7 +201,7 @@ def move_one(kin, i, x, y, h, a):
     :func:`outwards` of the turn, kept inside ``kin.fence``: two numbers of the drone's drift
     stream per turn."""
     if a == FORWARD:
-        x2, y2, hit = forward_one(kin.area, kin.directions, x, y, h, kin.look, kin.step)
+        x2, y2, hit = forward_one(kin.area, kin.directions[h, 0], kin.directions[h, 1], x, y, kin.look, kin.step)
         return x2, y2, h, hit
     if kin.motion[0] != 0:
         c = kin.counters[i]
@@ -231,13 +226,12 @@ def move_batch(kin, runs, x, y, h, a, x2, y2, h2, hit):
 def observe_one(
     counts, goal_bits, tracked, visited, a, hit, extended, flat, thresholds, channels, k, state, mask, state_mask
 ):
-    """The step rules of one drone after its move, from the new image's ``counts`` (3, 2):
-    goals update, state (written into ``state``, 6), reward, terminal, option and masks
-    (written into ``mask`` / ``state_mask``). ``goal_bits``: the task's goals (the episode's end,
-    the +100); ``tracked``: the colours remembered as visited and rewarded as goals in view (the
-    goals, and the corridor's beacon under ``corridor_blue="no_bonus"``). ``thresholds``: min_pixels, fraction_unit,
-    red_visited, blue_visited; ``channels``: the fraction's counted channels (red, blue as
-    0/1). Returns ``(visited_after, new_goals, state_index, reward, terminal, option_active)``."""
+    """The step rules of one drone after its move, from the new image's ``counts`` (3, 2); ``state``
+    (6), ``mask`` and ``state_mask`` are written. ``goal_bits``: the task's goals (the episode's
+    end, the +100); ``tracked``: the colours remembered as visited and rewarded as goals in view
+    (the goals, and the corridor's beacon under ``corridor_blue="no_bonus"``); ``thresholds``:
+    min_pixels, fraction_unit, red_visited, blue_visited; ``channels``: the fraction's counted
+    channels. Returns ``(visited_after, new_goals, state_index, reward, terminal, option_active)``."""
     red_total = counts[0, 0] + counts[1, 0] + counts[2, 0]
     blue_total = counts[0, 1] + counts[1, 1] + counts[2, 1]
     red_now, blue_now = red_total > thresholds[2], blue_total > thresholds[3]
@@ -257,8 +251,7 @@ def observe_one(
 
 @njit(cache=True)
 def observe_batch(counts, goal_bits, tracked, visited, a, hit, extended, flat, thresholds, channels, k, out):
-    """:func:`observe_one` for ``n`` drones; ``out``: the arrays (state, mask, state_mask,
-    visited_after, new_goals, state_index, reward, terminal, option_active) written."""
+    """:func:`observe_one` for ``n`` drones into ``out`` (state, mask, state_mask, then its returns)."""
     state, mask, state_mask, visited2, n_new, s, reward, done, option_active = out
     for i in range(counts.shape[0]):
         visited2[i], n_new[i], s[i], reward[i], done[i], option_active[i] = observe_one(

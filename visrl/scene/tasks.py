@@ -260,11 +260,9 @@ def check_pose(task: Task | str, x, y) -> None:
 
 
 @njit(cache=True)
-def forward_one(area, directions, x, y, h, look, step):
-    """The forward move (the one implementation): refused (hit) when the point ``look`` m ahead is
-    outside the flight area, else ``step`` m along the heading."""
-    dx = directions[h, 0]
-    dy = directions[h, 1]
+def forward_one(area, dx, dy, x, y, look, step):
+    """The forward move along the unit vector (dx, dy), the one implementation: refused (hit) when
+    the point ``look`` m ahead is outside the flight area, else ``step`` m along it."""
     if not in_area_one(area, x + look * dx, y + look * dy):
         return x, y, True
     return x + step * dx, y + step * dy, False
