@@ -104,9 +104,7 @@ def two_core_speedup(quick: bool, smoke: bool = False) -> dict[str, float]:
     grid = _bench_grid(n_episodes=2) if smoke else _bench_grid()  # smoke: 2 episodes of 1 run
     jobs = [(grid, 1 if smoke else TWO_CORE_RUNS[bool(quick)], seed) for seed in (0, 1)]
     with ProcessPoolExecutor(max_workers=2, initializer=_warm_worker) as pool:
-        warm = [pool.submit(time.sleep, 0.2) for _ in range(4)]  # both workers started and initialised
-        for f in warm:
-            f.result()
+        list(pool.map(time.sleep, [0.2] * 4))  # both workers started and initialised
         t1, cpu1 = time.perf_counter(), time.process_time()
         serial_steps = [_train_job(job)[0] for job in jobs]
         serial, serial_cpu = time.perf_counter() - t1, time.process_time() - cpu1
@@ -138,13 +136,9 @@ def bench(quick: bool, smoke: bool = False) -> dict[str, float]:
     cpu0 = time.process_time()
     res = train(cond, 2 if smoke else 50, 0)
     cpu = time.process_time() - cpu0
-    out.update(
-        {
-            "room.agent_steps_per_s": res.agent_steps / res.seconds,
-            "room.agent_steps_per_cpu_s": res.agent_steps / cpu,
-            "room.bench_agent_steps": float(res.agent_steps),
-        }
-    )
+    out["room.agent_steps_per_s"] = res.agent_steps / res.seconds
+    out["room.agent_steps_per_cpu_s"] = res.agent_steps / cpu
+    out["room.bench_agent_steps"] = float(res.agent_steps)
     out["room.reference_steps_per_s"] = _reference_steps_per_s(
         _bench_condition(1 if smoke else 2 if quick else 5), 1 if quick or smoke else 2
     )

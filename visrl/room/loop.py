@@ -118,7 +118,6 @@ class LoopResult:
     trajectories: list = field(default_factory=list)
     """recorded steps, rows of :data:`TRAJECTORY_COLUMNS`"""
     agent_steps: int = 0
-    """agent steps taken"""
 
 
 def run_episodes(
@@ -190,36 +189,11 @@ def run_episodes(
     log = EpisodeLog(R, max_ep)
     lg = Log(log.steps, log.sum_abs_dq, log.returns, log.n_states, log.success)
     # episode -1 and every slot "ended": the first end stage starts episode 0 everywhere
-    z = lambda *shape, dtype=np.int64: np.zeros(shape or R, dtype)  # noqa: E731
-    f, b = np.float64, np.bool_
-    sl = Slots(
-        z(dtype=f),
-        z(dtype=f),
-        z(),
-        z(),
-        z(),
-        z(R, 4, dtype=b),
-        z(dtype=b),
-        np.full(R, -1),
-        z(),
-        z(),
-        z(dtype=f),
-        z(dtype=f),
-    )
+    z = lambda dtype=np.int64, *shape: np.zeros(shape or R, dtype)  # noqa: E731
+    f, i, b = np.float64, np.int64, np.bool_
+    sl = Slots(z(f), z(f), z(), z(), z(), z(b, R, 4), z(b), np.full(R, -1), z(), z(), z(f), z(f))
     st = Step(
-        z(),
-        z(),
-        z(dtype=f),
-        z(dtype=f),
-        z(),
-        z(dtype=b),
-        z(R, 3, 2),
-        z(dtype=f),
-        z(),
-        z(R, 6),
-        z(4, dtype=b),
-        np.arange(R),
-        np.array([R]),
+        z(), z(), z(f), z(f), z(), z(b), z(i, R, 3, 2), z(f), z(), z(i, R, 6), z(b, 4), np.arange(R), np.array([R])
     )
     snap_eps = np.array(sorted({int(e) for e in snapshot_episodes}), dtype=np.int64)
     rc = Records(
@@ -380,7 +354,7 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
     listed in ``st.ended``). Returns how many ended."""
     n_states = table.q.shape[0] // sl.x.shape[0]
     w = world
-    q = table.q.reshape(-1)
+    q, touched, seen = table.q.reshape(-1), table.touched, table.seen
     m = 0
     for j in range(n):
         i = st.runs[j]
@@ -406,22 +380,9 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
         dq = 0.0
         if plan.learn:
             dq = update_one(
-                q,
-                table.touched,
-                table.seen,
-                row,
-                row2,
-                a,
-                r,
-                term,
-                sl.mask[i],
-                plan.alpha[i],
-                plan.gamma[i],
-                4,
-                False,
-                0,
+                q, touched, seen, row, row2, a, r, term, sl.mask[i], plan.alpha[i], plan.gamma[i], 4, False, 0
             )
-        table.seen[row2] = True
+        seen[row2] = True
         for b in range(4):  # an explicit loop: numba's slice assignment costs more than the step
             sl.mask[i, b] = st.choice[b]
         sl.ret[i] += r
@@ -435,7 +396,7 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
         if term or sl.steps[i] >= plan.max_steps[i]:
             e = sl.ep[i]
             lg.steps[i, e], lg.dq[i, e], lg.ret[i, e], lg.success[i, e] = sl.steps[i], sl.dq[i], sl.ret[i], term
-            lg.n_states[i, e] = table.seen[i * n_states : (i + 1) * n_states].sum()
+            lg.n_states[i, e] = seen[i * n_states : (i + 1) * n_states].sum()
             sl.ret[i], sl.dq[i] = 0.0, 0.0
             st.ended[m] = i
             m += 1
