@@ -190,10 +190,10 @@ def run_episodes(
     lg = Log(log.steps, log.sum_abs_dq, log.returns, log.n_states, log.success)
     # episode -1 and every slot "ended": the first end stage starts episode 0 everywhere
     z = lambda dtype=np.int64, *shape: np.zeros(shape or R, dtype)  # noqa: E731
-    f, i, b = np.float64, np.int64, np.bool_
+    f, n, b = np.float64, np.int64, np.bool_
     sl = Slots(z(f), z(f), z(), z(), z(), z(b, R, 4), z(b), np.full(R, -1), z(), z(), z(f), z(f))
     st = Step(
-        z(), z(), z(f), z(f), z(), z(b), z(i, R, 3, 2), z(f), z(), z(i, R, 6), z(b, 4), np.arange(R), np.array([R])
+        z(), z(), z(f), z(f), z(), z(b), z(n, R, 3, 2), z(f), z(), z(n, R, 6), z(b, 4), np.arange(R), np.array([R])
     )
     snap_eps = np.array(sorted({int(e) for e in snapshot_episodes}), dtype=np.int64)
     rc = Records(
@@ -273,8 +273,7 @@ def _drive_in_python(model, hooks, sl, plan, table, st, world, lg, rc, flush) ->
 
 def _flush(rc, ids, n_runs, rows) -> None:
     """Move the recorded steps out of the compiled buffer (slot -> condition id, run)."""
-    for r in rc.rows[: rc.pos[0]].tolist():
-        i, e, step, x, y, h, a, rew, s, g = r
+    for i, e, step, x, y, h, a, rew, s, g in rc.rows[: rc.pos[0]].tolist():
         rows.append(
             (ids[int(i) // n_runs], int(i) % n_runs, int(e), int(step), x, y, int(h), int(a), rew, int(s), int(g))
         )

@@ -4,9 +4,8 @@ Coordinates: x East, y North, z up, origin at the room's centre on the floor. He
 integers 0..15, 22.5 deg apart, compass convention: 0 = North (+y), increasing clockwise,
 so heading ``h`` points along ``(sin(theta), cos(theta))`` with ``theta = h * 22.5 deg``.
 
-A :class:`Task` holds what the cameras (the outline's edges are their walls) and the kinematics
-need. The corridor's walls (docs/method.md §3.3): the stem's at x = +-1.0, the crossbar's ends at
-x = +-4.0 and its south walls at y = 1.9, North and South the 8 m room's (the beacon hangs at (0, 4)).
+The corridor's walls (docs/method.md §3.3): the stem's at x = +-1.0, the crossbar's ends at x = +-4.0
+and its south walls at y = 1.9, North and South the 8 m room's (the beacon hangs at (0, 4)).
 """
 
 from __future__ import annotations
