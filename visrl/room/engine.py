@@ -266,7 +266,6 @@ def train(
 
     result = RoomTrainResult(frame=pd.DataFrame(), conditions=conditions)
     frames, trajs = [], []
-    snap_set = sorted({int(e) for e in snapshot_episodes})
     t0 = time.perf_counter()
     for task_name, blue in dict.fromkeys((c.task, c.corridor_blue) for c in conditions):
         idx = [i for i, c in enumerate(conditions) if (c.task, c.corridor_blue) == (task_name, blue)]
@@ -297,9 +296,9 @@ def train(
             frames.append(out.log.subset(slots, c.n_episodes).to_frame(condition=idx[ci], **c.columns()))
             if return_q:
                 result.q[idx[ci]] = out.q[slots, :, :n_act].copy()
-            if snap_set:
+            if out.snapshots:  # keyed by the sorted distinct snapshot_episodes
                 result.snapshots[idx[ci]] = {
-                    e: out.snapshots[e][slots, :, :n_act].copy() for e in snap_set if e <= c.n_episodes
+                    e: out.snapshots[e][slots, :, :n_act].copy() for e in out.snapshots if e <= c.n_episodes
                 }
         if out.trajectories:
             trajs.append(pd.DataFrame(out.trajectories, columns=list(TRAJECTORY_COLUMNS)))
