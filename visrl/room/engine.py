@@ -185,7 +185,6 @@ class RoomTrainResult:
     trajectories: pd.DataFrame | None = None
     """recorded steps (:data:`visrl.room.loop.TRAJECTORY_COLUMNS`)"""
     agent_steps: int = 0
-    """agent steps simulated"""
     seconds: float = 0.0
     """wall time of the training loop"""
     camera_calls: int = 0
@@ -221,10 +220,8 @@ def train(
     ties: str = "lowest",
     motion="drift",
 ) -> RoomTrainResult:
-    """Train ``n_runs`` independent seeded runs of every condition.
-
-    Conditions of the same task (and ``corridor_blue``) share one camera (and one :class:`CountsCache` unless
-    ``counts_cache=False``) and are stepped together. ``camera_factory(task, width, height,
+    """Train ``n_runs`` independent seeded runs of every condition. Conditions of the same task (and
+    ``corridor_blue``) share one camera (and one :class:`CountsCache` unless ``counts_cache=False``). ``camera_factory(task, width, height,
     fov_deg)`` replaces the camera of kind ``camera`` (e.g. a noisy camera; never memoised: it
     need not give the same counts twice for one pose). ``snapshot_episodes``: Q-tables after
     that many completed episodes (0 = the initial zeros); ``record_runs`` x ``record_episodes``:
@@ -269,7 +266,6 @@ def train(
 
     result = RoomTrainResult(frame=pd.DataFrame(), conditions=conditions)
     frames, trajs = [], []
-    snap_set = sorted({int(e) for e in snapshot_episodes})
     t0 = time.perf_counter()
     for task_name, blue in dict.fromkeys((c.task, c.corridor_blue) for c in conditions):
         idx = [i for i, c in enumerate(conditions) if (c.task, c.corridor_blue) == (task_name, blue)]
@@ -300,9 +296,9 @@ def train(
             frames.append(out.log.subset(slots, c.n_episodes).to_frame(condition=idx[ci], **c.columns()))
             if return_q:
                 result.q[idx[ci]] = out.q[slots, :, :n_act].copy()
-            if snap_set:
+            if out.snapshots:  # keyed by the sorted distinct snapshot_episodes
                 result.snapshots[idx[ci]] = {
-                    e: out.snapshots[e][slots, :, :n_act].copy() for e in snap_set if e <= c.n_episodes
+                    e: out.snapshots[e][slots, :, :n_act].copy() for e in out.snapshots if e <= c.n_episodes
                 }
         if out.trajectories:
             trajs.append(pd.DataFrame(out.trajectories, columns=list(TRAJECTORY_COLUMNS)))

@@ -9,30 +9,24 @@ conditions of one task at once, in slots (condition-major: slot ``c * n_runs + r
     -> learn (step rules, TD update, episode metrics, recorded steps)
 
 Every stage but the model's is one compiled function of this module, over the state grouped
-in the named tuples below. A model whose motion and camera compiled code can run (the plain
-:class:`visrl.room.model.RoomModel` on the ray caster; :class:`visrl.flight.drones.EmulatedDrones`
-through :meth:`compiled_driver`) runs the whole loop in one compiled driver; any other model
-(pybullet, a noisy camera) and a run with :class:`LoopHooks` is driven from Python over the
-same stages, with ``model.begin`` / ``model.advance`` taking the images.
+in the named tuples below. A model whose motion and camera compile (:class:`visrl.room.model.RoomModel`
+on the ray caster; :class:`visrl.flight.drones.EmulatedDrones` through :meth:`compiled_driver`) runs
+the whole loop in one compiled driver; any other model, or a run with :class:`LoopHooks`, is driven
+from Python over the same stages (``model.begin`` / ``model.advance`` take the images).
 
 Semantics (identical to stepping :class:`visrl.room.env.RoomEnv`; tests check it):
 
-- seeds: run ``i`` of a condition with seed key ``k`` uses ``run_seed_sequences(seed,
-  n_runs, k)[i]`` split into (agent stream, env stream) (:func:`run_streams`); the agent
-  stream drives the learner: decision ``d`` of a run reads numbers ``2d`` and ``2d + 1`` of
-  :func:`visrl.core.seeding.counter_uniform` keyed by the stream, drawn inside the compiled
-  loop, so a run's numbers do not depend on the batch or chunk it is trained in; the env
-  stream draws the random starts, one per episode in order, and its child
-  :data:`visrl.room.rules.DRIFT_STREAM` the drift of a drifting room, two numbers per turn in
-  order (:func:`visrl.room.rules.move_one`);
-- a decision is the learner's epsilon-greedy :func:`visrl.learning.learner.select_one` over
-  the available actions (a state never updated gets a uniform random action); while the
-  option runs, action 3 is repeated without the Q-table and without random numbers;
-- every step (option steps included) is :func:`visrl.learning.learner.update_one` of Q(s, a)
-  with the max over the actions available in s' as a state (the option only where every
-  column is 0); no bootstrap on the terminal step; the step limit truncates (bootstraps);
+- seeds: run ``i`` of a condition with seed key ``k`` is ``run_seed_sequences(seed, n_runs, k)[i]``
+  split into (agent stream, env stream) (:func:`run_streams`). The agent stream feeds the learner
+  (:mod:`visrl.learning.learner`: two numbers per decision, drawn in the compiled loop, so a run's
+  numbers do not depend on its batch or chunk); the env stream draws the random starts, one per
+  episode, and its child :data:`visrl.room.rules.DRIFT_STREAM` the drift (two numbers per turn);
+- while the option runs, action 3 is repeated without the Q-table and without random numbers;
+- every step (option steps included) is one :func:`visrl.learning.learner.update_one`, the max
+  over the actions available in s' (the option only where every column is 0); the step limit
+  truncates (bootstraps);
 - primitive conditions share the 4-action table with action 3 masked out everywhere, the
-  same arithmetic as a 3-action learner (random index among 3 available).
+  same arithmetic as a 3-action learner.
 """
 
 from __future__ import annotations
@@ -124,7 +118,6 @@ class LoopResult:
     trajectories: list = field(default_factory=list)
     """recorded steps, rows of :data:`TRAJECTORY_COLUMNS`"""
     agent_steps: int = 0
-    """agent steps taken"""
 
 
 def run_episodes(
@@ -196,36 +189,11 @@ def run_episodes(
     log = EpisodeLog(R, max_ep)
     lg = Log(log.steps, log.sum_abs_dq, log.returns, log.n_states, log.success)
     # episode -1 and every slot "ended": the first end stage starts episode 0 everywhere
-    z = lambda *shape, dtype=np.int64: np.zeros(shape or R, dtype)  # noqa: E731
-    f, b = np.float64, np.bool_
-    sl = Slots(
-        z(dtype=f),
-        z(dtype=f),
-        z(),
-        z(),
-        z(),
-        z(R, 4, dtype=b),
-        z(dtype=b),
-        np.full(R, -1),
-        z(),
-        z(),
-        z(dtype=f),
-        z(dtype=f),
-    )
+    z = lambda dtype=np.int64, *shape: np.zeros(shape or R, dtype)  # noqa: E731
+    f, n, b = np.float64, np.int64, np.bool_
+    sl = Slots(z(f), z(f), z(), z(), z(), z(b, R, 4), z(b), np.full(R, -1), z(), z(), z(f), z(f))
     st = Step(
-        z(),
-        z(),
-        z(dtype=f),
-        z(dtype=f),
-        z(),
-        z(dtype=b),
-        z(R, 3, 2),
-        z(dtype=f),
-        z(),
-        z(R, 6),
-        z(4, dtype=b),
-        np.arange(R),
-        np.array([R]),
+        z(), z(), z(f), z(f), z(), z(b), z(n, R, 3, 2), z(f), z(), z(n, R, 6), z(b, 4), np.arange(R), np.array([R])
     )
     snap_eps = np.array(sorted({int(e) for e in snapshot_episodes}), dtype=np.int64)
     rc = Records(
@@ -305,8 +273,7 @@ def _drive_in_python(model, hooks, sl, plan, table, st, world, lg, rc, flush) ->
 
 def _flush(rc, ids, n_runs, rows) -> None:
     """Move the recorded steps out of the compiled buffer (slot -> condition id, run)."""
-    for r in rc.rows[: rc.pos[0]].tolist():
-        i, e, step, x, y, h, a, rew, s, g = r
+    for i, e, step, x, y, h, a, rew, s, g in rc.rows[: rc.pos[0]].tolist():
         rows.append(
             (ids[int(i) // n_runs], int(i) % n_runs, int(e), int(step), x, y, int(h), int(a), rew, int(s), int(g))
         )
@@ -386,7 +353,7 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
     listed in ``st.ended``). Returns how many ended."""
     n_states = table.q.shape[0] // sl.x.shape[0]
     w = world
-    q = table.q.reshape(-1)
+    q, touched, seen = table.q.reshape(-1), table.touched, table.seen
     m = 0
     for j in range(n):
         i = st.runs[j]
@@ -412,22 +379,9 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
         dq = 0.0
         if plan.learn:
             dq = update_one(
-                q,
-                table.touched,
-                table.seen,
-                row,
-                row2,
-                a,
-                r,
-                term,
-                sl.mask[i],
-                plan.alpha[i],
-                plan.gamma[i],
-                4,
-                False,
-                0,
+                q, touched, seen, row, row2, a, r, term, sl.mask[i], plan.alpha[i], plan.gamma[i], 4, False, 0
             )
-        table.seen[row2] = True
+        seen[row2] = True
         for b in range(4):  # an explicit loop: numba's slice assignment costs more than the step
             sl.mask[i, b] = st.choice[b]
         sl.ret[i] += r
@@ -441,7 +395,7 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
         if term or sl.steps[i] >= plan.max_steps[i]:
             e = sl.ep[i]
             lg.steps[i, e], lg.dq[i, e], lg.ret[i, e], lg.success[i, e] = sl.steps[i], sl.dq[i], sl.ret[i], term
-            lg.n_states[i, e] = table.seen[i * n_states : (i + 1) * n_states].sum()
+            lg.n_states[i, e] = seen[i * n_states : (i + 1) * n_states].sum()
             sl.ret[i], sl.dq[i] = 0.0, 0.0
             st.ended[m] = i
             m += 1
