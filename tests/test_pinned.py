@@ -30,7 +30,8 @@ PINNED = {
     "agent_beats_rule_corridor": "reproduced",  # before: not shown (a log-mean test decided by one stuck run)
     "delay_causes_offset": "not shown",  # before: reproduced at the unsourced 0.5 s latency (now 0 s, issue 20)
     "wait_fix_proposed": "not tested",  # before: reproduced (true by construction)
-    "real_greater_variance": "not shown",  # before: not tested (a simulated spread of exactly 0; the room drifts since issue 20)
+    # before: not tested (a simulated spread of exactly 0); the room drifts and the tether adds to the real drift (issue 20)
+    "real_greater_variance": "reproduced",
     "yuv_because_rgb_noisy": "not tested",  # before: not reproduced (on a noise model whose sign flips)
     "gamma_alpha_not_significant": "not tested",  # before: not reproduced (a +-1,467-step TOST margin)
     # before: one claim "option_cuts_learning_steps", reproduced in 02, "not shown" in 03; now judged in 02
