@@ -7,7 +7,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from functools import cache
 
-import cv2
 import numpy as np
 import pandas as pd
 
@@ -28,6 +27,7 @@ from visrl.room.engine import RoomCondition, train
 from visrl.scene.tasks import get_task
 from visrl.vision.cameras import make_camera
 from visrl.vision.encoder import Thresholds, third_counts
+from visrl.vision.noise import jpeg_round_trip
 from visrl.vision.noisy_camera import detection_poses
 
 #: What a study's keywords go to: "gridworld" GridWorldParams or the engine's Options (method, ties), 9 x 9,
@@ -125,9 +125,7 @@ def _reading_runs(study: str, kw: dict, n_runs: int, seed: int, key: int, grid_e
     elif study == "frames":
         red, q = [], kw["jpeg_quality"]
         for rgb in _detection_frames():
-            if q is not None:  # cv2's JPEG codec works on BGR: the round trip keeps the channel order
-                _, buf = cv2.imencode(".jpg", rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(q)])
-                rgb = np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])
+            rgb = rgb if q is None else jpeg_round_trip(rgb, q)  # the noise model's own JPEG step
             red.append(int(third_counts(rgb, "rgb")[:, 0].sum()))
         return pd.DataFrame({"run": range(len(red)), "red_pixels": red}), None
     elif study == "emulator":
