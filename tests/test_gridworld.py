@@ -186,6 +186,41 @@ def test_vision_rewards():
     assert step(w4, cfg(w4, 5, 3, N), FORWARD)[1] == pytest.approx(-0.1)
 
 
+def test_wall_masked_offers_no_colliding_translation():
+    # docs/method.md §2.2 (b): in the North-East corner facing North, forward and strafe right would collide
+    refused, masked = GridWorld(actions="extended"), GridWorld(actions="extended", wall="masked")
+    corner = cfg(masked, 1, 9, N)
+    assert refused.action_mask[corner].all() and refused.wall_hit[corner].sum() == 2
+    assert masked.action_mask[corner].tolist() == [False, True, True, True, True, False]
+    assert masked.action_mask[cfg(masked, 5, 5, N)].all() and (masked.action_mask == ~masked.wall_hit).all()
+    env = GridWorldEnv(actions="extended", wall="masked")
+    env.reset()
+    env.config = corner
+    with pytest.raises(ValueError, match="action"):
+        env.step(FORWARD)
+    assert env.step(BACKWARD)[4]["action_mask"].tolist() == [1, 1, 1, 1, 1, 0]  # now at (2, 9): strafe right still hits
+    # trained on absolute states: a masked (state, action) is never chosen nor updated, and the greedy
+    # snapshot never points into the wall
+    res = run_gridworld(GridWorldParams(state="absolute", wall="masked"), 30, seed=2, n_runs=2, snapshot_every=30)
+    w = res.worlds[0]
+    for run in range(2):
+        q, greedy = res.q_table(run), res.snapshot_policies(run)[0][-1]
+        assert (q[~w.action_mask] == 0).all() and q[w.action_mask].any()
+        assert w.action_mask[np.arange(w.n_configs), greedy].all()
+
+
+def test_view_before_move_rewards_the_old_view():
+    # docs/method.md §2.5 (b): the goal entered on this step was in view, and unvisited, before the move
+    after, before = GridWorld(vision_cell="grid_cell"), GridWorld(vision_cell="grid_cell", reward_view="before")
+    c = cfg(after, 3, 3, N)  # goal 1 one ahead
+    assert step(after, c, FORWARD)[1] == pytest.approx(0.9) and step(before, c, FORWARD)[1] == pytest.approx(0.9 + 0.75)
+    c = cfg(after, 1, 3, W)  # turning left brings goal 1 one ahead: only the new view holds it
+    assert step(after, c, TURN_LEFT)[1] == pytest.approx(-0.1 + 0.75) and step(before, c, TURN_LEFT)[
+        1
+    ] == pytest.approx(-0.1)
+    assert (before.next_config == after.next_config).all() and not (before.reward == after.reward).all()
+
+
 def test_one_goal_task():
     w = GridWorld(task="one_goal", state="absolute")
     assert w.n_states == 9 * 9 * 4 * 2
@@ -312,26 +347,25 @@ def run_single_env(params, n_episodes, ss, alpha, gamma, epsilon, method="q"):
     env = GridWorldEnv(params)
     n_s, n_a = env.observation_space.n, env.action_space.n
     q, touched, seen = np.zeros((n_s, n_a)), np.zeros(n_s, dtype=bool), np.zeros(n_s, dtype=bool)
-    every = np.ones(n_a, dtype=bool)
     uniforms = CounterStream(agent_ss)
 
-    def select(s):
+    def select(s, info):  # among the actions the env offers now
         u0, u1 = uniforms.random(), uniforms.random()
         seen[s] = True
-        return int(select_one(q, s, every, epsilon, u0, u1, True))
+        return int(select_one(q, s, info["action_mask"] == 1, epsilon, u0, u1, True))
 
     log = EpisodeLog(1, n_episodes)
     traj = []
     for ep in range(n_episodes):
         obs, info = env.reset(seed=env_ss) if ep == 0 else env.reset()
         c = info["config"]
-        a = select(obs)
+        a = select(obs, info)
         steps, ret, sum_dq = 0, 0.0, 0.0
         while True:
             obs2, r, term, trunc, info = env.step(a)
             traj.append((c, a, r))
-            a2 = select(obs2) if method == "sarsa" and not term else 0  # unused on a terminal step
-            args = (obs, obs2, a, r, term, every, alpha, gamma, n_a, method == "sarsa", a2)
+            a2 = select(obs2, info) if method == "sarsa" and not term else 0  # unused on a terminal step
+            args = (obs, obs2, a, r, term, info["action_mask"] == 1, alpha, gamma, n_a, method == "sarsa", a2)
             dq = update_one(q.reshape(-1), touched, seen, *args)
             steps, ret, sum_dq = steps + 1, ret + r, sum_dq + dq
             if term or trunc:
@@ -339,7 +373,7 @@ def run_single_env(params, n_episodes, ss, alpha, gamma, epsilon, method="q"):
                 log.success[0, ep], log.n_states[0, ep] = term, seen.sum()
                 break
             obs, c = obs2, info["config"]
-            a = a2 if method == "sarsa" else select(obs)
+            a = a2 if method == "sarsa" else select(obs, info)
     return log.to_frame(), q, traj
 
 
@@ -357,8 +391,15 @@ CASES = [
         ),
         method="q",
     ),
+    # the readings of docs/method.md §2.2 (b) and §2.5 (b): the wall as an action mask, the view before the move
+    dict(params=GridWorldParams(state="absolute", actions="extended", wall="masked", max_steps=60), method="q"),
+    dict(
+        params=GridWorldParams(actions="extended", start="random", wall="masked", reward_view="before", max_steps=80),
+        method="sarsa",
+    ),
 ]
-CASE_IDS = ["vision-q", "abs-ext-random", "onegoal-sarsa", "ext-absreward-sarsa", "gridcell-q"]
+CASE_IDS = ["vision-q", "abs-ext-random", "onegoal-sarsa", "ext-absreward-sarsa", "gridcell-q", "masked-q"]
+CASE_IDS += ["masked-before-sarsa"]
 
 
 @pytest.mark.parametrize("case", CASES, ids=CASE_IDS)
@@ -515,6 +556,10 @@ def test_random_policy_and_helpers():
         ({"start": "corner"}, "start"),
         ({"max_steps": 0}, "max_steps"),
         ({"show_base": True, "start": "random"}, "show_base"),
+        ({"wall": "open"}, "wall"),
+        ({"reward_view": "during"}, "reward_view"),
+        ({"reward_view": "before", "state": "absolute"}, "reward_view"),
+        ({"reward_view": "before", "reward": "absolute"}, "reward_view"),
     ],
 )
 def test_bad_world_parameters(kw, name):

@@ -121,6 +121,8 @@ class _Tables(NamedTuple):
     reward: np.ndarray
     terminal: np.ndarray
     state_of_config: np.ndarray
+    mask: np.ndarray  # (configs, actions): the actions offered (GridWorld.action_mask; none a world lacks)
+    state_mask: np.ndarray  # (states, actions): offered in some configuration of the state (snapshots)
     undo: np.ndarray  # (actions + 1, actions): 1 when an action translates straight back; row n = none yet
 
 
@@ -130,7 +132,6 @@ class _Runs(NamedTuple):
     starts: np.ndarray  # (runs, episodes) start configuration of every episode
     n_episodes: np.ndarray
     max_steps: np.ndarray
-    mask: np.ndarray  # (runs, actions): the actions of the run's world
     alpha: np.ndarray
     gamma: np.ndarray
     epsilon: np.ndarray
@@ -165,7 +166,7 @@ def _train_runs(tables, runs, out, rules):
             _episode(run, ep, tables, runs, out, rules)
             every = rules.snapshot_every
             if every > 0 and (ep + 1) % every == 0:
-                _snapshot(out.Q[run], runs.mask[run], out.snapshots[run, ep // every])
+                _snapshot(out.Q[run], tables.state_mask, out.snapshots[run, ep // every])
                 out.snapshot_seen[run, ep // every] = out.seen[run]
 
 
@@ -182,7 +183,7 @@ def _decide(q, seen, mask, s, epsilon, key, n, rules):
 @njit(cache=True)
 def _episode(run, ep, tables, runs, out, rules):
     # the run's rows, taken once: views made inside the step loop would cost more than the step
-    q, seen, touched, mask = out.Q[run], out.seen[run], out.touched[run], runs.mask[run]
+    q, seen, touched, offered = out.Q[run], out.seen[run], out.touched[run], tables.mask
     qflat = q.reshape(q.size)  # update_one indexes Q by row * n_actions + action
     nxt, rew, fin, soc, undo = tables.next_config, tables.reward, tables.terminal, tables.state_of_config, tables.undo
     key, n, eps, alpha, gamma = runs.key[run], runs.counter[run], runs.epsilon[run], runs.alpha[run], runs.gamma[run]
@@ -192,20 +193,20 @@ def _episode(run, ep, tables, runs, out, rules):
     nseen = out.n_states[run, ep - 1] if ep > 0 else 0
     a, prev, steps, undone, ret, dq, term, done = 0, n_act, 0, 0, 0.0, 0.0, False, False
     if sarsa:
-        a, new = _decide(q, seen, mask, s, eps, key, n, rules)
+        a, new = _decide(q, seen, offered[c], s, eps, key, n, rules)
         n, nseen = n + 2, nseen + new
     while not done:
         if not sarsa:
-            a, new = _decide(q, seen, mask, s, eps, key, n, rules)
+            a, new = _decide(q, seen, offered[c], s, eps, key, n, rules)
             n, nseen = n + 2, nseen + new
         c2, r, term = nxt[c, a], rew[c, a], fin[c, a]
         s2 = soc[c2]
         a2 = 0
         if sarsa and not term:
-            a2, new = _decide(q, seen, mask, s2, eps, key, n, rules)
+            a2, new = _decide(q, seen, offered[c2], s2, eps, key, n, rules)
             n, nseen = n + 2, nseen + new
         nseen += 0 if seen[s2] else 1  # the update marks s2 seen
-        dq += update_one(qflat, touched, seen, s, s2, a, r, term, mask, alpha, gamma, n_act, sarsa, a2)
+        dq += update_one(qflat, touched, seen, s, s2, a, r, term, offered[c2], alpha, gamma, n_act, sarsa, a2)
         steps += 1
         ret += r
         undone += undo[prev, a]
@@ -218,32 +219,34 @@ def _episode(run, ep, tables, runs, out, rules):
 
 @njit(cache=True)
 def _snapshot(q, mask, greedy):
-    """Greedy action of every state: the lowest index among the maxima over ``mask``."""
+    """Greedy action of every state: the lowest index among the maxima over ``mask[s]``."""
     for s in range(q.shape[0]):
-        best = 0
-        for b in range(1, q.shape[1]):
-            if mask[b] and q[s, b] > q[s, best]:
+        best = -1
+        for b in range(q.shape[1]):
+            if mask[s, b] and (best < 0 or q[s, b] > q[s, best]):
                 best = b
         greedy[s] = best
 
 
 # -- a batch: tables, streams, the loop, the frame ----------------------------------------------
 def _tables(worlds: list[GridWorld], cfg_off: np.ndarray, st_off: np.ndarray) -> _Tables:
-    """All worlds side by side; actions a world lacks stay put (they are never chosen)."""
+    """All worlds side by side; actions a world lacks stay put (they are never offered)."""
     n_act = max(w.n_actions for w in worlds)
     nxt = np.repeat(np.arange(cfg_off[-1])[:, None], n_act, axis=1)
     rew = np.zeros((cfg_off[-1], n_act))
-    term = np.zeros((cfg_off[-1], n_act), dtype=bool)
+    term, mask = np.zeros((2, cfg_off[-1], n_act), dtype=bool)
     for k, w in enumerate(worlds):
         rows, cols = slice(cfg_off[k], cfg_off[k + 1]), slice(0, w.n_actions)
         nxt[rows, cols] = w.next_config + cfg_off[k]
-        rew[rows, cols], term[rows, cols] = w.reward, w.terminal
+        rew[rows, cols], term[rows, cols], mask[rows, cols] = w.reward, w.terminal, w.action_mask
     soc = np.concatenate([w.state_of_config + st_off[k] for k, w in enumerate(worlds)]).astype(np.int64)
+    state_mask = np.zeros((st_off[-1], n_act), dtype=bool)
+    np.logical_or.at(state_mask, soc, mask)
     undo = np.zeros((n_act + 1, n_act), dtype=np.int64)
     for x, y in [(0, 3), (3, 0), (4, 5), (5, 4)]:  # forward/backward, strafe left/right
         if max(x, y) < n_act:
             undo[x, y] = 1
-    return _Tables(nxt, rew, term, soc, undo)
+    return _Tables(nxt, rew, term, soc, mask, state_mask, undo)
 
 
 def _world_columns(w: GridWorld) -> dict:
@@ -281,7 +284,6 @@ def gridworld_chunk(conditions, n_runs, seed, condition, run_ids, opts) -> dict:
         starts=starts,
         n_episodes=np.array([c.n_episodes for c in conds], dtype=np.int64),
         max_steps=np.array([worlds[k].params.max_steps for k in world_of_run], dtype=np.int64),
-        mask=np.arange(n_act)[None, :] < np.array([worlds[k].n_actions for k in world_of_run])[:, None],
         alpha=np.array([c.alpha for c in conds], dtype=np.float64),
         gamma=np.array([c.gamma for c in conds], dtype=np.float64),
         epsilon=np.array([c.epsilon for c in conds], dtype=np.float64),

@@ -68,6 +68,7 @@ def run_reference(
     goals = [tuple(g) for g in (p.goals if p.task == "two_goal" else p.goals[:1])]
     n_goals = len(goals)
     vision_reward = (p.reward if p.reward is not None else p.state) == "vision"
+    masked, before = p.wall == "masked", p.reward_view == "before"
     layout = VISION_LAYOUTS[p.layout]
     offsets = list(zip(layout.offsets, layout.rewards))
     absolute = p.state == "absolute"
@@ -106,34 +107,45 @@ def run_reference(
 
     Q: dict[str, list[float]] = {}  # a state's row is created when the state is first seen
 
-    def select(s):
+    def select(s, offered):
         u1, u2 = uni.random(), uni.random()
         row = Q.setdefault(s, [0.0] * n_act)
         if u1 < epsilon:
-            return row.index(max(row))  # first maximum: lowest index among ties
-        return min(int(u2 * n_act), n_act - 1)
+            return max(offered, key=row.__getitem__)  # first maximum: lowest index among ties
+        return offered[min(int(u2 * len(offered)), len(offered) - 1)]
+
+    def target(r, c, h, a):  # the cell a translation leads to; None where it would leave the grid
+        (fr, fc), (rr, rc) = _DELTAS[h], _DELTAS[(h + 1) % 4]
+        ah, rt = {0: (1, 0), 3: (-1, 0), 4: (0, -1), 5: (0, 1)}[a]
+        nr, nc = r + ah * fr + rt * rr, c + ah * fc + rt * rc
+        return (nr, nc) if 1 <= nr <= size and 1 <= nc <= size else None
+
+    def offered(r, c, h):  # wall="masked": a translation into the wall is not offered
+        return [a for a in range(n_act) if not masked or a in (1, 2) or target(r, c, h, a) is not None]
+
+    def rewarded(r, c, h, visited):  # the rewards of the vision cells holding a goal unvisited in this view
+        cells = zip(view(r, c, h), offsets)
+        return [
+            cell_r for region, (_, cell_r) in cells if any(g in region and not visited[i] for i, g in enumerate(goals))
+        ]
 
     def step(r, c, h, visited, a):  # the rules: next (r, c, h, visited), reward, terminal
         reward = p.step_reward
+        old_view = rewarded(r, c, h, visited) if before else None  # reward_view="before" needs the vision scheme
         if a in (1, 2):  # turns
             h = (h + (1 if a == 2 else -1)) % 4
+        elif (cell := target(r, c, h, a)) is not None:
+            r, c = cell
         else:
-            (fr, fc), (rr, rc) = _DELTAS[h], _DELTAS[(h + 1) % 4]
-            ah, rt = {0: (1, 0), 3: (-1, 0), 4: (0, -1), 5: (0, 1)}[a]
-            nr, nc = r + ah * fr + rt * rr, c + ah * fc + rt * rc
-            if 1 <= nr <= size and 1 <= nc <= size:
-                r, c = nr, nc
-            else:
-                reward += p.wall_reward
+            reward += p.wall_reward
         visited = list(visited)
         for i, g in enumerate(goals):
             if (r, c) == g and not visited[i]:
                 visited[i] = True
                 reward += p.goal_reward
         if vision_reward:
-            for region, (_, cell_r) in zip(view(r, c, h), offsets):
-                if any(g in region and not visited[i] for i, g in enumerate(goals)):
-                    reward += cell_r
+            for cell_r in old_view if before else rewarded(r, c, h, visited):
+                reward += cell_r
         return r, c, h, visited, reward, all(visited)
 
     out = ReferenceResult([], [], [], [], [], Q)
@@ -142,7 +154,7 @@ def run_reference(
         r, c, h = starts[i]
         visited = [False] * n_goals
         s = key(r, c, h, visited)
-        a = select(s)
+        a = select(s, offered(r, c, h))
         steps, ret, dq_sum, terminal = 0, 0.0, 0.0, False
         while True:
             r, c, h, visited, reward, terminal = step(r, c, h, visited, a)
@@ -151,9 +163,9 @@ def run_reference(
             truncated = not terminal and steps >= p.max_steps
             a2 = None
             if method == "sarsa" and not terminal:
-                a2 = select(s2)
+                a2 = select(s2, offered(r, c, h))
             row2 = Q.setdefault(s2, [0.0] * n_act)
-            boot = 0.0 if terminal else max(row2) if method == "q" else row2[a2]
+            boot = 0.0 if terminal else max(row2[b] for b in offered(r, c, h)) if method == "q" else row2[a2]
             row = Q[s]
             delta = alpha * (reward + gamma * boot - row[a])
             row[a] += delta
@@ -162,7 +174,7 @@ def run_reference(
             if terminal or truncated:
                 break
             s = s2
-            a = a2 if method == "sarsa" else select(s)
+            a = a2 if method == "sarsa" else select(s, offered(r, c, h))
         out.steps.append(steps)
         out.returns.append(ret)
         out.sum_abs_dq.append(dq_sum)

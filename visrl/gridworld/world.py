@@ -43,6 +43,8 @@ TASKS = ("two_goal", "one_goal")
 STATE_KINDS = ("vision", "absolute")
 REWARD_SCHEMES = ("vision", "absolute")
 START_MODES = ("fixed", "random")
+WALL_RULES = ("refused", "masked")  # docs/method.md §2.2, readings (a) and (b)
+REWARD_VIEWS = ("after", "before")  # docs/method.md §2.5, readings (a) and (b) of the vision term
 #: "region": a vision cell is a square of REGION_SIDE x REGION_SIDE grid cells (docs/method.md §2.3,
 #: reading (d)); "grid_cell": one grid cell each (the reading before the thesis' text was available)
 VISION_CELLS = ("region", "grid_cell")
@@ -112,6 +114,14 @@ class GridWorldParams:
     hit_flag: bool = False
     """Whether the state carries a hit-wall bit set by a refused translation, as the room's state does
     (docs/method.md §5.4); off: a wall hit leaves the state unchanged (docs/method.md §2.2)."""
+    wall: str = "refused"
+    """How a translation into the border is "restricted when it causes collision with the wall" (thesis
+    §4.1, docs/method.md §2.2): "refused" when chosen (the agent stays, a wall hit); "masked": not offered
+    there (``GridWorld.action_mask``), so no wall is ever hit."""
+    reward_view: str = "after"
+    """The view whose vision cells the vision scheme rewards "when an unvisited goal is in one of the vision
+    grids" (thesis §4.1, docs/method.md §2.5): "after" the move, for the goals still unvisited after it;
+    "before" it, for the goals unvisited before it."""
 
     def __post_init__(self):
         check_int("size", self.size, min_value=3, max_value=99)
@@ -123,6 +133,13 @@ class GridWorldParams:
         check_choice("state", self.state, STATE_KINDS)
         check_choice("reward", self.reward, REWARD_SCHEMES + (None,))
         check_choice("start", self.start, START_MODES)
+        check_choice("wall", self.wall, WALL_RULES)
+        check_choice("reward_view", self.reward_view, REWARD_VIEWS)
+        if self.reward_view != "after" and (self.reward or self.state) != "vision":
+            raise ValueError(
+                f"reward_view={self.reward_view!r} needs the vision reward scheme (reward='vision', or None with "
+                f"state='vision'); got reward={self.reward!r}, state={self.state!r}"
+            )
         check_bool("show_base", self.show_base)
         check_bool("wall_detection", self.wall_detection)
         check_bool("hit_flag", self.hit_flag)
@@ -169,7 +186,8 @@ def _check_cell(name: str, cell, size: int) -> tuple[int, int]:
 class GridWorld:
     """A validated gridworld with its precomputed tables, indexed by configuration ``cfg`` and action ``a``.
 
-    ``next_config[cfg, a]``, ``reward``, ``wall_hit``, ``terminal``: the deterministic transitions.
+    ``next_config[cfg, a]``, ``reward``, ``wall_hit``, ``terminal``: the deterministic transitions;
+    ``action_mask[cfg, a]``: the actions offered (all but the colliding translations with wall="masked").
     ``state_of_config[cfg]``: state id of the agent's kind (``params.state``), ``n_states`` of them;
     ``absolute_state`` (the configuration ids) and ``vision_state`` (the distinct vision codes that
     occur, in sorted code order) hold both kinds. ``vision_digits[cfg, k]``: signature seen in vision
@@ -293,14 +311,16 @@ class GridWorld:
             r = np.full(self.n_configs, p.step_reward) + np.where(hit, p.wall_reward, 0.0)
             r = r + p.goal_reward * new.sum(axis=1)
             if self.reward_scheme == "vision":
-                # every vision cell of the new view that holds a goal still unvisited after the move
-                wr, wc = self._vision_cells(nr, nc, nh)
-                unvisited = (nvis[:, None] & bits) == 0  # (n_cfg, n_goals)
+                # every vision cell of the view rewarded that holds a goal unvisited in it
+                after = p.reward_view == "after"
+                wr, wc = self._vision_cells(nr, nc, nh) if after else self._vision_cells(r0, c0, heads)
+                unvisited = ((nvis if after else vis)[:, None] & bits) == 0  # (n_cfg, n_goals)
                 holds = (wr[..., None] == goal_r) & (wc[..., None] == goal_c) & unvisited[:, None, None, :]
                 r = r + (holds.any(axis=(2, 3)) * cell_reward).sum(axis=1)
             nxt = np.ravel_multi_index((nr, nc, nh, nvis, hit if self.n_hit == 2 else 0), self._shape)
-            columns.append((nxt, r, hit, nvis == nv - 1))
-        self.next_config, self.reward, self.wall_hit, self.terminal = (np.stack(c, axis=1) for c in zip(*columns))
+            columns.append((nxt, r, hit, nvis == nv - 1, ~hit | (p.wall == "refused")))
+        tables = (np.stack(c, axis=1) for c in zip(*columns))
+        self.next_config, self.reward, self.wall_hit, self.terminal, self.action_mask = tables
 
         self.absolute_state = cfg.copy()
         k = self.vision_digits.shape[1]
@@ -384,7 +404,8 @@ class GridWorldEnv(gym.Env):
     - 5: strafe right (extended)
 
     A translation that would leave the grid is refused (the agent stays) and counts as a
-    wall hit.
+    wall hit; with `wall="masked"` it is not offered (`info["action_mask"]`, int8) and
+    stepping it raises `ValueError`.
 
     ## Observation Space
     `Discrete(n_states)`: the compact state id of the chosen state kind. Absolute: one id
@@ -399,8 +420,9 @@ class GridWorldEnv(gym.Env):
 
     ## Rewards
     -0.1 per action, -1 more for a wall hit, +1 for entering an unvisited goal's cell.
-    The vision scheme adds, for each vision cell of the new view that holds an unvisited
-    goal, that cell's reward (vis0: 0.75, 0.5, 0.25, 0.25; vis1 adds 0.1).
+    The vision scheme adds, for each vision cell of the new view (the old one with
+    `reward_view="before"`) that holds an unvisited goal, that cell's reward (vis0: 0.75,
+    0.5, 0.25, 0.25; vis1 adds 0.1).
 
     ## Episode End
     The episode ends if either:
@@ -411,8 +433,8 @@ class GridWorldEnv(gym.Env):
     ## Information
     `reset` and `step` return `info` with `config` (configuration id), `state` (the state
     string, e.g. `N0203-00` absolute or `N0000-00` vision), `row`, `col` (from 1),
-    `heading` ("N", "E", "S" or "W"), `visited` (one character per task goal) and
-    `wall_hit`.
+    `heading` ("N", "E", "S" or "W"), `visited` (one character per task goal),
+    `wall_hit` and `action_mask` (int8, the actions offered now).
 
     ## Arguments
     `gym.make("visrl/GridWorld-v0", state="absolute", render_mode="rgb_array")` (after
@@ -432,7 +454,8 @@ class GridWorldEnv(gym.Env):
 
     ## Version History
     - v0: the thesis' gridworld as reconstructed in visrl; vision cells are 3 x 3 regions by
-      default since issue 20 (thesis §4.1), one grid cell each before.
+      default since issue 20 (thesis §4.1), one grid cell each before; `wall` and
+      `reward_view` added (issue 20), defaults unchanged.
     """
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
@@ -466,6 +489,7 @@ class GridWorldEnv(gym.Env):
             "heading": HEADINGS[heading],
             "visited": w.visited_string(visited),
             "wall_hit": wall_hit,
+            "action_mask": w.action_mask[self.config].astype(np.int8),
         }
 
     def reset(self, *, seed=None, options=None):
@@ -482,8 +506,9 @@ class GridWorldEnv(gym.Env):
     def step(self, action):
         if not self.action_space.contains(action):
             raise ValueError(f"action must be an integer in [0, {self.world.n_actions - 1}]; got {action!r}")
-        w, a = self.world, int(action)
-        cfg = self.config
+        w, a, cfg = self.world, int(action), self.config
+        if not w.action_mask[cfg, a]:
+            raise ValueError(f"action must be one offered here (info['action_mask'], wall='masked'); got {a}")
         self.config = int(w.next_config[cfg, a])
         self.steps += 1
         self.last_action = a
