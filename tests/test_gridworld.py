@@ -8,7 +8,7 @@ from gymnasium.wrappers import RenderCollection
 from visrl.core.seeding import CounterStream, run_seed_sequences, split_run_seed
 from visrl.envs import register_envs
 from visrl.gridworld.engine import Condition, run_conditions
-from visrl.gridworld.measures import last_episodes
+from visrl.gridworld.measures import greedy_rollout, last_episodes
 from visrl.gridworld.reference import run_reference
 from visrl.gridworld.world import (
     BACKWARD,
@@ -207,6 +207,12 @@ def test_wall_masked_offers_no_colliding_translation():
         q, greedy = res.q_table(run), res.snapshot_policies(run)[0][-1]
         assert (q[~w.action_mask] == 0).all() and q[w.action_mask].any()
         assert w.action_mask[np.arange(w.n_configs), greedy].all()
+    # a greedy rollout on an all-zero Q table: forward until the wall, then (masked) the first offered turn;
+    # refused, it walks into the North wall for ever
+    kw = dict(size=3, goals=((3, 3), (1, 3)), state="absolute")
+    q = np.zeros((GridWorld(**kw).n_states, 3))
+    assert greedy_rollout(GridWorld(**kw, wall="masked"), q)["success"]
+    assert not greedy_rollout(GridWorld(**kw), q)["success"]
 
 
 def test_view_before_move_rewards_the_old_view():

@@ -77,8 +77,8 @@ _NO_DRIFT = {"position": {"sigma_m": YAW_DRIFT_SIGMA_M}, "yaw_drift": {"drift_m"
 _WEST = {"centre": (-4.0, 3.0), "normal": (1.0, 0.0)}  # the corridor crossbar's West wall, facing East
 READINGS = (
     Reading("base_grid", "§2.1", "gridworld", {}, {"show_base": True}),
-    Reading("wall_masked", "§2.2", "gridworld", {}, None, note=_NO_OPTION.format("gridworld's action mask")),
-    Reading("view_before_move", "§2.5", "gridworld", {}, None, note=_NO_OPTION.format("gridworld reward's view")),
+    Reading("wall_masked", "§2.2", "gridworld", {}, {"wall": "masked"}),
+    Reading("view_before_move", "§2.5", "gridworld", {}, {"reward_view": "before"}),
     Reading("marker_eye_level", "§3.2", "room", {}, {"markers": {"red": {"z": 1.5}}}),
     Reading("marker_landscape", "§3.2", "room", {}, {"markers": {"red": {"width": 0.60, "height": 0.42}}}),
     Reading("corridor_goal_west", "§3.3", "room", {"task": "corridor"}, {"markers": {"red": _WEST}}),

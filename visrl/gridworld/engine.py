@@ -219,13 +219,9 @@ def _episode(run, ep, tables, runs, out, rules):
 
 @njit(cache=True)
 def _snapshot(q, mask, greedy):
-    """Greedy action of every state: the lowest index among the maxima over ``mask[s]``."""
+    """Greedy action of every state over ``mask[s]``: the learner's choice when it exploits (ties to the lowest index)."""
     for s in range(q.shape[0]):
-        best = -1
-        for b in range(q.shape[1]):
-            if mask[s, b] and (best < 0 or q[s, b] > q[s, best]):
-                best = b
-        greedy[s] = best
+        greedy[s] = select_one(q, s, mask[s], 1.0, 0.0, 0.0, True)
 
 
 # -- a batch: tables, streams, the loop, the frame ----------------------------------------------

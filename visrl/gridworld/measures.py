@@ -1,5 +1,4 @@
-"""Per-run measures over a gridworld run's frame and result: the last episodes,
-performance after a first episode, steps to the final level, policy change and greedy rollouts."""
+"""Per-run measures over a gridworld run's frame and result."""
 
 from __future__ import annotations
 
@@ -60,7 +59,7 @@ def greedy_rollout(world: GridWorld, q: np.ndarray, max_steps: int = 500) -> dic
     c = int(world.start_configs[0])
     prev, undo, steps, done = -1, 0, 0, False
     for steps in range(1, max_steps + 1):  # noqa: B007  (steps is the episode's length after the loop)
-        a = int(np.argmax(q[world.state_of_config[c]]))
+        a = int(np.argmax(np.where(world.action_mask[c], q[world.state_of_config[c]], -np.inf)))  # offered ones
         undo += (a, prev) in ((0, 3), (3, 0))
         done = bool(world.terminal[c, a])
         c, prev = int(world.next_config[c, a]), a
