@@ -124,10 +124,8 @@ def run_reference(
         return [a for a in range(n_act) if not masked or a in (1, 2) or target(r, c, h, a) is not None]
 
     def rewarded(r, c, h, visited):  # the rewards of the vision cells holding a goal unvisited in this view
-        cells = zip(view(r, c, h), offsets)
-        return [
-            cell_r for region, (_, cell_r) in cells if any(g in region and not visited[i] for i, g in enumerate(goals))
-        ]
+        holds = [any(g in region and not visited[i] for i, g in enumerate(goals)) for region in view(r, c, h)]
+        return [cell_r for (_, cell_r), hold in zip(offsets, holds) if hold]
 
     def step(r, c, h, visited, a):  # the rules: next (r, c, h, visited), reward, terminal
         reward = p.step_reward

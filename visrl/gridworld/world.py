@@ -137,8 +137,7 @@ class GridWorldParams:
         check_choice("reward_view", self.reward_view, REWARD_VIEWS)
         if self.reward_view != "after" and (self.reward or self.state) != "vision":
             raise ValueError(
-                f"reward_view={self.reward_view!r} needs the vision reward scheme (reward='vision', or None with "
-                f"state='vision'); got reward={self.reward!r}, state={self.state!r}"
+                f"reward_view='before' needs vision rewards; got reward={self.reward!r}, state={self.state!r}"
             )
         check_bool("show_base", self.show_base)
         check_bool("wall_detection", self.wall_detection)
