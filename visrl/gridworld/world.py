@@ -226,10 +226,7 @@ class GridWorld:
         """State-string encoding (docs/method.md §2.4) of a configuration, e.g. ``N0203-00`` (absolute) or ``N0000-00`` (vision)."""
         kind = self.params.state if kind is None else check_choice("kind", kind, STATE_KINDS)
         row, col, heading, visited = (int(v) for v in self.decode(cfg))
-        if kind == "absolute":
-            body = f"{row:02d}{col:02d}"
-        else:
-            body = "".join(str(int(d)) for d in self.vision_digits[cfg])
+        body = f"{row:02d}{col:02d}" if kind == "absolute" else "".join(str(int(d)) for d in self.vision_digits[cfg])
         hit = f"-{int(cfg) % self.n_hit}" if self.n_hit == 2 else ""
         return f"{HEADINGS[heading]}{body}-{self.visited_string(visited)}{hit}"
 
