@@ -2,7 +2,17 @@ import numpy as np
 import pytest
 
 from visrl.room.env import RoomEnv
-from visrl.room.rules import FORWARD, LEFT, OPTION, action_masks, constants_array, goals_mask, goals_one, reward_one
+from visrl.room.rules import (
+    FORWARD,
+    LEFT,
+    OPTION,
+    action_masks,
+    constants_array,
+    goals_mask,
+    goals_one,
+    reward_one,
+    reward_rules,
+)
 
 TWO = ("red", "blue")
 ONE = ("red",)
@@ -19,10 +29,16 @@ def reward1(
     cb=0.0,
     new=0,
     penalty="vision",
+    fraction="raw",
+    visited="before",
+    g_after=None,
 ):
-    """reward_one, the one implementation of the reward, from scalars (``goals``: the colours rewarded)."""
-    k = constants_array()
-    return reward_one(goals_mask(goals), g, forward, hit, sr, sb, cr, cb, new, penalty == "flat", k)
+    """reward_one, the one implementation of the reward, from scalars (``goals``: the colours rewarded;
+    ``g_after``: the goals visited after the step, None: ``g``)."""
+    k, rules = constants_array(), reward_rules(penalty, fraction, visited)
+    return reward_one(
+        goals_mask(goals), g, g if g_after is None else g_after, forward, hit, sr, sb, cr, cb, new, rules, k
+    )
 
 
 # ---------------------------------------------------------------- reward by hand-built cases
@@ -77,6 +93,33 @@ def test_flat_penalty_variant():
     assert reward1(forward=True, sr=True, cr=1.0, penalty="flat") == -15 + 2.0
     assert reward1(forward=True, hit=True, penalty="flat") == -100
     assert reward1(forward=False, penalty="flat") == -15
+
+
+def test_flat_everything_drops_the_vision_terms():
+    """reward="flat_all" (docs/method.md §6.5): the flat base, the wall hit and the +100, no vision terms."""
+    assert reward1(forward=True, sr=True, cr=1.0, penalty="flat_all") == -15
+    assert reward1(g=1, forward=False, sr=True, cr=1.5, penalty="flat_all") == -15  # no visited-goal penalty
+    assert reward1(forward=True, hit=True, sr=True, cr=2.0, penalty="flat_all") == -100
+    assert reward1(forward=True, sr=True, cr=4.2, new=1, penalty="flat_all") == -15 + 100
+
+
+def test_reward_fraction_state_floors_cf_as_the_state():
+    """reward_fraction="state" (docs/method.md §6.4): each colour's cf floored and capped at 4 as the state's f."""
+    assert reward1(forward=True, sr=True, cr=1.7) == pytest.approx(-10 + 2 * 1.7)
+    assert reward1(forward=True, sr=True, cr=1.7, fraction="state") == -10 + 2 * 1
+    assert reward1(forward=True, cr=0.9, fraction="state") == -20  # a glimpse below one unit attracts nothing
+    assert reward1(g=1, sr=True, sb=True, cr=2.5, cb=5.3, fraction="state") == -15 + 2 * 4 - (2 * 2 + 10)
+
+
+def test_reward_visited_after_counts_the_goal_visited_on_the_step():
+    """reward_visited="after" (docs/method.md §6.4, the original code): the step that visits red is charged
+    for looking at it; the base term keeps the goals visited before the step."""
+    before = reward1(g=0, g_after=1, forward=True, sr=True, cr=4.2, new=1)
+    after = reward1(g=0, g_after=1, forward=True, sr=True, cr=4.2, new=1, visited="after")
+    assert before == pytest.approx(-10 + 2 * 4.2 + 100)
+    assert after == pytest.approx(-10 - (2 * 4.2 + 10) + 100)
+    # the readings differ only on a step that visits a goal
+    assert reward1(g=1, g_after=1, sr=True, cr=1.0, visited="after") == reward1(g=1, sr=True, cr=1.0)
 
 
 def test_corridor_variants():
@@ -201,12 +244,27 @@ def test_random_starts_follow_the_room_draw_order():
     assert got == list(zip(x.tolist(), y.tolist(), h.tolist()))
 
 
-def test_reward_matches_hand_computation_on_real_steps():
-    """Recompute every step's reward from the counts the env reports (docs/method.md §6.4 formula)."""
+def _vision_terms(g, seen_r, seen_b, cfr, cfb):
+    """Term 3 of docs/method.md §6.4 by hand: an unvisited goal attracts, a visited one in view repels."""
+    red = -((2 * cfr + 10) if seen_r else 0) if g & 1 else 2 * cfr
+    blue = -((2 * cfb + 10) if seen_b else 0) if g & 2 else 2 * cfb
+    return red + blue
+
+
+@pytest.mark.parametrize(
+    "options",
+    [{}, {"reward_fraction": "state", "reward_visited": "after"}, {"reward": "flat_all"}],
+    ids=["default", "state-after", "flat_all"],
+)
+def test_reward_matches_hand_computation_on_real_steps(options):
+    """Recompute every step's reward from the counts the env reports (docs/method.md §6.4 formula, and the
+    readings of §6.4-6.5 as options); each option changes some step's reward."""
     from visrl.vision.encoder import Thresholds, column_values
 
     th = Thresholds.scaled(W, H)
-    env = make(task="two_goal", actions="extended", start="random")
+    env = make(task="two_goal", actions="extended", start="random", **options)
+    flat_all, floored = options.get("reward") == "flat_all", options.get("reward_fraction") == "state"
+    changed = 0  # steps where the option's reward is not the default reading's
     for seed in range(3):
         obs, info = env.reset(seed=seed)
         rng = np.random.default_rng(seed)
@@ -218,6 +276,10 @@ def test_reward_matches_hand_computation_on_real_steps():
             cols = column_values(c, th.min_pixels)
             seen_r, seen_b = bool((cols == 1).any()), bool((cols == 2).any())
             cfr, cfb = c[:, 0].sum() / th.fraction_unit, c[:, 1].sum() / th.fraction_unit
+            red_now = c[:, 0].sum() > th.red_visited
+            blue_now = c[:, 1].sum() > th.blue_visited
+            g_after = g_before | (1 if red_now else 0) | (2 if blue_now else 0)
+            assert info["goals_visited"] == g_after
             if a == FORWARD and info["hit_wall"]:
                 base = -100
             elif a == FORWARD:
@@ -227,22 +289,22 @@ def test_reward_matches_hand_computation_on_real_steps():
                 base = -10 if need else -20
             else:
                 base = -15
-            if g_before == 0:
-                vis = 2 * (cfr + cfb)
-            elif g_before == 1:
-                vis = 2 * cfb - ((2 * cfr + 10) if seen_r else 0)
-            else:
-                vis = 2 * cfr - ((2 * cfb + 10) if seen_b else 0)
-            red_now = c[:, 0].sum() > th.red_visited
-            blue_now = c[:, 1].sum() > th.blue_visited
-            g_after = g_before | (1 if red_now else 0) | (2 if blue_now else 0)
-            assert info["goals_visited"] == g_after
             bonus = 100 * (bin(g_after).count("1") - bin(g_before).count("1"))
-            assert r == pytest.approx(base + vis + bonus, abs=1e-9)
+            default = base + _vision_terms(g_before, seen_r, seen_b, cfr, cfb) + bonus
+            if flat_all:
+                want = (-15 if base != -100 else -100) + bonus
+            elif options:
+                cf = (min(cfr // 1, 4), min(cfb // 1, 4)) if floored else (cfr, cfb)
+                want = base + _vision_terms(g_after, seen_r, seen_b, *cf) + bonus
+            else:
+                want = default
+            assert r == pytest.approx(want, abs=1e-9)
+            changed += r != pytest.approx(default, abs=1e-9)
             assert term == (g_after == 3)
             g_before = g_after
             if term or trunc:
                 break
+    assert (changed > 0) == bool(options)
 
 
 def test_wall_hit_and_flag():
@@ -299,6 +361,8 @@ def test_bad_input():
         (dict(start="corner"), "start must be one of 'fixed', 'random'"),
         (dict(camera="fisheye"), "camera must be one of 'raycast', 'pybullet'"),
         (dict(reward="sparse"), "reward must be one of 'vision', 'flat'"),
+        (dict(reward_fraction="floor"), "reward_fraction must be one of 'raw', 'state'; got 'floor'"),
+        (dict(reward_visited="now"), "reward_visited must be one of 'before', 'after'; got 'now'"),
         (dict(max_steps=0), "max_steps must be an integer"),
         (dict(fov_deg=0.0), "fov_deg must be in"),
     ]:

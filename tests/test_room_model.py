@@ -18,6 +18,7 @@ from visrl.room.rules import (
     goals_one,
     normal_pair,
     reward_one,
+    reward_rules,
     room_motion,
     state_masks,
 )
@@ -48,19 +49,31 @@ def test_inline_encoder_equals_vision(task):
     assert len(np.unique(state[:, :4], axis=0)) > 50  # many distinct encodings were compared
 
 
-@pytest.mark.parametrize("extended, reward", [(False, "vision"), (True, "flat")])
+@pytest.mark.parametrize(
+    "extended, reading",
+    [(False, ("vision", "raw", "before")), (True, ("flat", "raw", "before")), (True, ("vision", "state", "after"))],
+)
 @pytest.mark.parametrize("task, blue", [("two_goal", "no_bonus"), ("corridor", "no_bonus"), ("corridor", "nothing")])
-def test_step_equals_public_rules(task, blue, extended, reward):
+def test_step_equals_public_rules(task, blue, extended, reading):
     """Each key of RoomModel.step recomputed with the public functions it stands for."""
     t = room.get_task(task)
     cam = make_camera("raycast", t, 160, 120)
-    model = RoomModel(t, cam, extended=extended, reward=reward, corridor_blue=blue, motion="exact")
+    reward, fraction, visited_term = reading
+    model = RoomModel(
+        t,
+        cam,
+        extended=extended,
+        reward=reward,
+        corridor_blue=blue,
+        motion="exact",
+        reward_fraction=fraction,
+        reward_visited=visited_term,
+    )
     rng = np.random.default_rng(1)
     n = 3000
     x, y, h = room.random_starts(t, rng, n)
     visited = rng.integers(0, 4, n)
     a = rng.integers(0, 4, n)
-    flat = np.full(n, reward == "flat")
     out = model.step(x, y, h, visited, a)
     xf, yf, hit_f = forward(t, x, y, h)
     fwd = a == 0
@@ -82,10 +95,10 @@ def test_step_equals_public_rules(task, blue, extended, reward):
     np.testing.assert_array_equal(out["s"], vision.state_index(state))
     totals = counts.sum(axis=1) / model.thresholds.fraction_unit
     seen = zip(
-        visited, fwd, out["hit"], (cols == 1).any(1), (cols == 2).any(1), totals[:, 0], totals[:, 1], n_new, flat
+        visited, visited2, fwd, out["hit"], (cols == 1).any(1), (cols == 2).any(1), totals[:, 0], totals[:, 1], n_new
     )
-    k = constants_array()
-    r = [reward_one(model.tracked_goals, *v, k) for v in seen]
+    k, rules = constants_array(), reward_rules(*reading)
+    r = [reward_one(model.tracked_goals, *v, rules, k) for v in seen]
     np.testing.assert_array_equal(out["reward"], r)
     terminal = (visited2 & model.all_goals) == model.all_goals
     option_active = (a == 3) & (cols == 0).all(1) & ~terminal

@@ -20,7 +20,7 @@ from visrl.learning.learner import TIE_RULES
 from visrl.learning.schedule import TASK_EPISODES, epsilon_schedule
 from visrl.room.loop import TRAJECTORY_COLUMNS, run_episodes, run_streams
 from visrl.room.model import RoomModel, check_thresholds, make_room_camera
-from visrl.room.rules import ACTION_SETS, CORRIDOR_BLUE, N_ACTIONS, REWARDS, START_MODES, room_motion
+from visrl.room.rules import ACTION_SETS, CORRIDOR_BLUE, N_ACTIONS, START_MODES, reward_rules, room_motion
 from visrl.scene import tasks as room
 from visrl.vision.cameras import KINDS
 from visrl.vision.encoder import Thresholds
@@ -37,7 +37,14 @@ class RoomCondition:
     start: str = "fixed"
     """"fixed" (task's fixed start) or "random" (lattice start from the run's env stream)"""
     reward: str = "vision"
-    """"vision" (-10/-20 forward, -15 turn) or "flat" (-15 every action) base penalty"""
+    """"vision" (-10/-20 forward, -15 turn) or "flat" (-15 every action) base penalty; "flat_all": the flat
+    base and no vision terms ("flat everything", docs/method.md §6.5 "Reconstruction (the flat variant)")"""
+    reward_fraction: str = "raw"
+    """the reward's cf, docs/method.md §6.4 "Reconstruction (the colour fraction in the reward)": "raw" pixel
+    total / fraction unit (the original code) or "state", floored as the state's f ("depends on the color fraction")"""
+    reward_visited: str = "before"
+    """the goals visited the vision terms read, docs/method.md §6.4 "Reconstruction (goals visited in term 3)":
+    "before" the step or "after" it (the original code's updated value)"""
     corridor_blue: str = "no_bonus"
     """the corridor's blue beacon: "no_bonus" (thesis §6.1.6) or "nothing" (original code); other tasks ignore it"""
     n_episodes: int = None
@@ -61,7 +68,7 @@ class RoomCondition:
         check_choice("task", self.task, room.TASK_NAMES)
         check_choice("actions", self.actions, ACTION_SETS)
         check_choice("start", self.start, START_MODES)
-        check_choice("reward", self.reward, REWARDS)
+        self.reward_rules()
         check_choice("corridor_blue", self.corridor_blue, CORRIDOR_BLUE)
         if self.n_episodes is None:
             object.__setattr__(self, "n_episodes", TASK_EPISODES[self.task])
@@ -79,6 +86,9 @@ class RoomCondition:
 
     def epsilons(self) -> np.ndarray:
         return epsilon_schedule(self.n_episodes, self.epsilon_start, self.epsilon_step, self.epsilon_every)
+
+    def reward_rules(self) -> np.ndarray:  # the reward's options, checked (visrl.room.rules.reward_rules)
+        return reward_rules(self.reward, self.reward_fraction, self.reward_visited)
 
     def columns(self) -> dict:  # of the tidy frame
         names = ("task", "actions", "start", "reward", "n_episodes", "alpha", "gamma", "epsilon_start", "epsilon_every")

@@ -83,7 +83,9 @@ class RoomEnv(gym.Env):
     thesis' string ``"l,c,r;f;g;h"``.
 
     ## Reward
-    docs/method.md §6.4 (``reward="flat"``: -15 base for every action) and §6.5 (the corridor).
+    docs/method.md §6.4 (``reward="flat"``: -15 base for every action; ``"flat_all"``: and no vision
+    terms; ``reward_fraction="state"``: cf floored as the state's f; ``reward_visited="after"``: the
+    vision terms read the goals visited after the step) and §6.5 (the corridor).
 
     ## Starting State
     ``start="fixed"``: the task's fixed start (room centre facing North; corridor (0, -3)
@@ -101,7 +103,8 @@ class RoomEnv(gym.Env):
     drone outwards, drawn from a child of the env's ``np_random`` seed; ``"exact"``; or a
     :class:`visrl.room.rules.RoomMotion`), ``render_mode`` (None or ``"rgb_array"``: the
     frames of :mod:`visrl.room.frames`, a pybullet view of ``render_width`` x
-    ``render_height`` beside the top-down map), ``render_width``, ``render_height``.
+    ``render_height`` beside the top-down map), ``render_width``, ``render_height``,
+    ``reward_fraction``, ``reward_visited`` (the reward's readings, above).
 
     ## Pickling and vector envs
     A RoomEnv pickles (and deep-copies) with its episode state and random generators; the
@@ -126,6 +129,8 @@ class RoomEnv(gym.Env):
         render_width: int = 240,
         render_height: int = 180,
         motion="drift",
+        reward_fraction: str = "raw",
+        reward_visited: str = "before",
     ):
         # the constructor's arguments: __setstate__ rebuilds the cameras from them
         self._init_kwargs = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
@@ -135,8 +140,9 @@ class RoomEnv(gym.Env):
         check_choice("actions", actions, ACTION_SETS)
         check_choice("start", start, START_MODES)
         check_int("max_steps", max_steps, min_value=1)
-        # task, camera (with width, height, fov_deg) and reward are validated where they enter:
-        # get_task, make_room_camera and the camera, RoomModel
+        # task, camera (with width, height, fov_deg) and the reward's options are validated where they
+        # enter: get_task, make_room_camera and the camera, RoomModel
+        self.reward_options = {"reward_fraction": reward_fraction, "reward_visited": reward_visited}
         self.render_mode = render_mode
         self._render_camera = None
         self._trail: list[tuple[float, float]] = []
@@ -153,7 +159,8 @@ class RoomEnv(gym.Env):
 
     def _make_model(self, camera, width, height, fov_deg, reward, motion):
         cam = make_room_camera(self.task, camera, width, height, fov_deg)
-        return RoomModel(self.task, cam, extended=self.actions == "extended", reward=reward, motion=motion)
+        extended = self.actions == "extended"
+        return RoomModel(self.task, cam, extended=extended, reward=reward, motion=motion, **self.reward_options)
 
     def _seed_model(self) -> None:
         """A new ``np_random`` (a seed, or the first reset): the drift stream from its seed (kept across episodes)."""

@@ -53,10 +53,10 @@ Slots = namedtuple("Slots", "x y h visited s mask option ep steps counter ret dq
 """Per slot, the running episode: pose, goals visited, state index, choice mask (4), option
 running, episode number (>= the slot's episodes: done), steps, numbers drawn from the agent
 stream, return and sum of |dQ| so far."""
-Plan = namedtuple("Plan", "key n_ep max_steps extended flat eps alpha gamma starts record learn ties")
+Plan = namedtuple("Plan", "key n_ep max_steps extended rules eps alpha gamma starts record learn ties")
 """Per slot, fixed for the training: agent-stream key, episodes, step limit, action set and
-penalty, epsilon per episode, alpha, gamma, start pose per episode, recorded episodes; and
-whether to learn and to break greedy ties at random."""
+reward options (:func:`visrl.room.rules.reward_rules`), epsilon per episode, alpha, gamma, start
+pose per episode, recorded episodes; and whether to learn and to break greedy ties at random."""
 Table = namedtuple("Table", "q touched seen")
 """The Q-tables, rows ``slot * N_STATES + state`` (q: rows x 4), and the rows updated / observed."""
 Log = namedtuple("Log", "steps dq ret n_states success")
@@ -171,7 +171,7 @@ def run_episodes(
         n_ep,
         per_slot("max_steps", np.int64),
         np.array([c.actions == "extended" for c in conditions for _ in range(n_runs)]),
-        np.array([c.reward == "flat" for c in conditions for _ in range(n_runs)]),
+        np.repeat([c.reward_rules() for c in conditions], n_runs, axis=0),
         eps,
         per_slot("alpha"),
         per_slot("gamma"),
@@ -366,7 +366,7 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
             a,
             st.hit[j],
             plan.extended[i],
-            plan.flat[i],
+            plan.rules[i],
             w.thresholds,
             w.channels,
             w.k,

@@ -14,12 +14,12 @@ from visrl.core.validation import check_choice
 from visrl.room.rules import (
     CORRIDOR_BLUE,
     DRIFT_STREAM,
-    REWARDS,
     Kinematics,
     constants_array,
     goals_mask,
     move_batch,
     observe_batch,
+    reward_rules,
     room_motion,
     start_batch,
 )
@@ -35,7 +35,9 @@ class RoomModel:
     through ``counts_trusted``); ``extended``: the option (action 3) exists; ``corridor_blue``: the
     corridor's beacon (other tasks ignore it); ``thresholds``: the encoder's at 800 x 600, scaled with
     the camera's W x H; ``motion``: a :class:`visrl.room.rules.RoomMotion` or its kind (a drifting room
-    draws from the streams :meth:`seed_motion` gives its drones).
+    draws from the streams :meth:`seed_motion` gives its drones); ``reward``, ``reward_fraction``,
+    ``reward_visited``: the reward's options in :meth:`step` (:func:`visrl.room.rules.reward_rules`; the
+    loop reads each condition's own, :meth:`visrl.room.engine.RoomCondition.reward_rules`).
     """
 
     def __init__(
@@ -48,8 +50,10 @@ class RoomModel:
         corridor_blue: str = "no_bonus",
         thresholds: vision.Thresholds | None = None,
         motion="drift",
+        reward_fraction: str = "raw",
+        reward_visited: str = "before",
     ):
-        check_choice("reward", reward, REWARDS)
+        self.reward_rules = reward_rules(reward, reward_fraction, reward_visited)
         check_choice("corridor_blue", corridor_blue, CORRIDOR_BLUE)
         self.motion_params = room_motion(motion)
         self.motion_vector = self.motion_params.vector()
@@ -58,7 +62,6 @@ class RoomModel:
         self.task = task
         self.camera = camera
         self.extended = bool(extended)
-        self.reward = reward
         self.all_goals = goals_mask(task.goals)
         beacon = task.name == "corridor" and corridor_blue == "no_bonus"
         self.tracked_goals = goals_mask(task.goals + ("blue",)) if beacon else self.all_goals
@@ -136,7 +139,7 @@ class RoomModel:
             np.ascontiguousarray(a, dtype=np.int64),
             np.ascontiguousarray(hit, dtype=bool),
             np.full(n, self.extended),
-            np.full(n, self.reward == "flat"),
+            np.tile(self.reward_rules, (n, 1)),
             self.rule_thresholds,
             self.rule_channels,
             self.rule_constants,

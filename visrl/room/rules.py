@@ -7,7 +7,9 @@ Interpretation choices (the thesis leaves them open; each is a documented rule, 
 - "Sees" and ``cf`` in the reward refer to the image *after* the action (the image the new
   state is encoded from), and "seeing" a colour means some column has that value.
 - The ``"flat"`` variant replaces only the base term (every action -15); the wall-hit
-  -100, the vision terms and the +100 stay.
+  -100, the vision terms and the +100 stay (``"flat_all"`` also drops the vision terms).
+- ``cf`` is the raw pixel total / fraction unit (``reward_fraction="state"``: floored as the state's f);
+  the vision terms read the goals visited before the step (``reward_visited="after"``: after it).
 - The base term's "goal colour it still needs" is any of the task's goals not yet visited
   (two goals: nothing visited -> either colour; red visited -> blue; blue visited -> red;
   one goal: red; the corridor as two goals, or red only with ``corridor_blue="nothing"``).
@@ -25,11 +27,17 @@ from numba import njit
 from visrl.core.seeding import counter_uniform
 from visrl.core.validation import check_choice, check_range
 from visrl.scene.tasks import N_HEADINGS, clip_to_fence, forward_one
-from visrl.vision.encoder import encode_one
+from visrl.vision.encoder import MAX_FRACTION, encode_one
 
 ACTION_SETS = ("primitive", "extended")
 START_MODES = ("fixed", "random")
-REWARDS = ("vision", "flat")
+REWARDS = ("vision", "flat", "flat_all")
+#: the reward's cf (docs/method.md §6.4): the raw pixel total / fraction unit, or floored as the state's f
+REWARD_FRACTIONS = ("raw", "state")
+#: the goals visited the vision terms read (docs/method.md §6.4): before the step, or after it (original code)
+REWARD_VISITED = ("before", "after")
+_VISION, _FLAT_ALL = REWARDS.index("vision"), REWARDS.index("flat_all")  # what reward_one compares with
+_STATE, _AFTER = REWARD_FRACTIONS.index("state"), REWARD_VISITED.index("after")
 #: the corridor's blue beacon (docs/method.md §6.5): "no_bonus", the two-goal agent without the +100 for
 #: visiting blue (thesis §6.1.6's "one exception"); "nothing", it earns nothing and is never visited (original code)
 CORRIDOR_BLUE = ("no_bonus", "nothing")
@@ -96,27 +104,42 @@ def constants_array() -> np.ndarray:
     return np.array(astuple(RewardConstants()), dtype=np.float64)
 
 
+def reward_rules(reward: str = "vision", fraction: str = "raw", visited: str = "before") -> np.ndarray:
+    """The reward's options (checked here) as :func:`reward_one` reads them: their indices in
+    :data:`REWARDS`, :data:`REWARD_FRACTIONS` and :data:`REWARD_VISITED`."""
+    options = (("reward", reward, REWARDS), ("reward_fraction", fraction, REWARD_FRACTIONS))
+    options += (("reward_visited", visited, REWARD_VISITED),)
+    return np.array([allowed.index(check_choice(name, v, allowed)) for name, v, allowed in options], dtype=np.int64)
+
+
 def goals_mask(goals) -> int:
     """Bit mask of a task's goal colours (red 1, blue 2)."""
     return int(sum(COLOUR_BITS[c] for c in goals))
 
 
 @njit(cache=True)
-def reward_one(goal_bits, g, forward, hit, seen_red, seen_blue, cf_red, cf_blue, new_goals, flat, k):
-    """The reward of one drone: base term, vision terms over the colours of ``goal_bits`` with the
-    goals ``g`` visited *before* the step, +100 per new goal (``new_goals``: the task's goals only);
-    ``cf_*`` are raw pixel totals / fraction unit, ``k`` is :func:`constants_array`."""
+def reward_one(goal_bits, g, g_after, forward, hit, seen_red, seen_blue, cf_red, cf_blue, new_goals, rules, k):
+    """The reward of one drone: base term, vision terms over the colours of ``goal_bits``, +100 per new
+    goal (``new_goals``: the task's goals only); ``g`` / ``g_after``: the goals visited before / after the
+    step, ``cf_*`` raw pixel totals / fraction unit, ``rules`` :func:`reward_rules`, ``k`` :func:`constants_array`."""
     red_goal = (goal_bits & RED_BIT) != 0
     blue_goal = (goal_bits & BLUE_BIT) != 0
     red_done = (g & RED_BIT) != 0
     blue_done = (g & BLUE_BIT) != 0
     needed_seen = (red_goal and seen_red and not red_done) or (blue_goal and seen_blue and not blue_done)
-    if forward and not flat:
+    if forward and rules[0] == _VISION:
         base = k[0] if needed_seen else k[1]
     else:
         base = k[2]
     if hit:
         base = k[3]
+    if rules[0] == _FLAT_ALL:  # flat everything: no vision terms
+        return base + k[6] * float(new_goals)
+    if rules[1] == _STATE:  # each colour's cf floored and capped as the state's f is
+        cf_red = float(min(int(np.floor(cf_red)), MAX_FRACTION))
+        cf_blue = float(min(int(np.floor(cf_blue)), MAX_FRACTION))
+    if rules[2] == _AFTER:  # the goal visited on this step already counts as visited
+        red_done, blue_done = (g_after & RED_BIT) != 0, (g_after & BLUE_BIT) != 0
     vision = 0.0
     # a goal still needed attracts; a visited goal in view repels (turn away from it)
     if red_goal:
@@ -224,14 +247,14 @@ def move_batch(kin, runs, x, y, h, a, x2, y2, h2, hit):
 
 @njit(cache=True)
 def observe_one(
-    counts, goal_bits, tracked, visited, a, hit, extended, flat, thresholds, channels, k, state, mask, state_mask
+    counts, goal_bits, tracked, visited, a, hit, extended, rules, thresholds, channels, k, state, mask, state_mask
 ):
     """The step rules of one drone after its move, from the new image's ``counts`` (3, 2); ``state``
     (6), ``mask`` and ``state_mask`` are written. ``goal_bits``: the task's goals (the episode's
     end, the +100); ``tracked``: the colours remembered as visited and rewarded as goals in view
     (the goals, and the corridor's beacon under ``corridor_blue="no_bonus"``); ``thresholds``:
     min_pixels, fraction_unit, red_visited, blue_visited; ``channels``: the fraction's counted
-    channels. Returns ``(visited_after, new_goals, state_index, reward, terminal, option_active)``."""
+    channels; ``rules``: the reward's options (:func:`reward_rules`). Returns ``(visited_after, new_goals, state_index, reward, terminal, option_active)``."""
     red_total = counts[0, 0] + counts[1, 0] + counts[2, 0]
     blue_total = counts[0, 1] + counts[1, 1] + counts[2, 1]
     red_now, blue_now = red_total > thresholds[2], blue_total > thresholds[3]
@@ -241,7 +264,7 @@ def observe_one(
     seen_red = state[0] == 1 or state[1] == 1 or state[2] == 1
     seen_blue = state[0] == 2 or state[1] == 2 or state[2] == 2
     cf_red, cf_blue = red_total / thresholds[1], blue_total / thresholds[1]
-    r = reward_one(tracked, visited, a == FORWARD, hit, seen_red, seen_blue, cf_red, cf_blue, n_new, flat, k)
+    r = reward_one(tracked, visited, visited2, a == FORWARD, hit, seen_red, seen_blue, cf_red, cf_blue, n_new, rules, k)
     done = (visited2 & goal_bits) == goal_bits  # every goal of the task visited
     blind = state[0] == 0 and state[1] == 0 and state[2] == 0  # every column 0: the option may start or go on
     option_active = a == OPTION and blind and not done
@@ -250,7 +273,7 @@ def observe_one(
 
 
 @njit(cache=True)
-def observe_batch(counts, goal_bits, tracked, visited, a, hit, extended, flat, thresholds, channels, k, out):
+def observe_batch(counts, goal_bits, tracked, visited, a, hit, extended, rules, thresholds, channels, k, out):
     """:func:`observe_one` for ``n`` drones into ``out`` (state, mask, state_mask, then its returns)."""
     state, mask, state_mask, visited2, n_new, s, reward, done, option_active = out
     for i in range(counts.shape[0]):
@@ -262,7 +285,7 @@ def observe_batch(counts, goal_bits, tracked, visited, a, hit, extended, flat, t
             a[i],
             hit[i],
             extended[i],
-            flat[i],
+            rules[i],
             thresholds,
             channels,
             k,
