@@ -54,12 +54,19 @@ def test_ideal_emulator_is_the_simulated_room(actions, start):
 
 
 def test_ideal_emulator_with_knobs_is_the_simulated_room():
-    """thresholds and ties reach the emulated drones as they reach the simulated room."""
+    """thresholds, ties and the reward's readings reach the emulated drones as they reach the simulated room."""
     from visrl.vision.encoder import Thresholds
 
     th = Thresholds(min_pixels=1700.0)
     cond = RoomCondition(
-        task="one_goal", actions="extended", start="fixed", n_episodes=6, epsilon_every=2, max_steps=400
+        task="one_goal",
+        actions="extended",
+        start="fixed",
+        n_episodes=6,
+        epsilon_every=2,
+        max_steps=400,
+        reward_fraction="state",
+        reward_visited="after",
     )
     sim = train([cond], n_runs=2, seed=4, return_q=True, thresholds=th, ties="random", motion="exact")
     emu = em.fly(2, 4, cond, params=fp.EmulatorParams.ideal(), thresholds=th, ties="random")
