@@ -32,10 +32,8 @@ from visrl.vision.encoder import MAX_FRACTION, encode_one
 ACTION_SETS = ("primitive", "extended")
 START_MODES = ("fixed", "random")
 REWARDS = ("vision", "flat", "flat_all")
-#: the reward's cf (docs/method.md §6.4): the raw pixel total / fraction unit, or floored as the state's f
-REWARD_FRACTIONS = ("raw", "state")
-#: the goals visited the vision terms read (docs/method.md §6.4): before the step, or after it (original code)
-REWARD_VISITED = ("before", "after")
+#: the reward's readings of docs/method.md §6.4: its cf, and the goals visited its vision terms read
+REWARD_FRACTIONS, REWARD_VISITED = ("raw", "state"), ("before", "after")
 _VISION, _FLAT_ALL = REWARDS.index("vision"), REWARDS.index("flat_all")  # what reward_one compares with
 _STATE, _AFTER = REWARD_FRACTIONS.index("state"), REWARD_VISITED.index("after")
 #: the corridor's blue beacon (docs/method.md §6.5): "no_bonus", the two-goal agent without the +100 for
