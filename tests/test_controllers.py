@@ -11,6 +11,7 @@ from visrl.room.controllers import (
     rule_actions,
     summarize,
 )
+from visrl.vision.encoder import N_STATES, state_from_index
 
 # ---------------------------------------------------------------------------
 # one goal: hand-made states (l, c, r, f, g, h) -> expected action
@@ -121,6 +122,51 @@ def test_vectorised_equals_scalar():
     states = np.array([s for s, _ in TWO_GOAL_CASES])
     np.testing.assert_array_equal(rule_actions(states, 2), [rule_actions(s, 2)[0] for s in states])
     assert rule_actions(states, 2).dtype == np.int64
+
+
+def _reference_action(state, goal_columns):
+    """§7.1's two-goal rule list in plain Python (docs/method.md §7.1): "the goal" is the columns of the first
+    coloured column's colour ("first") or every coloured column ("any")."""
+    *cols, f, g, hit = state
+    if not any(cols):
+        return OPTION
+    first = next(v for v in cols if v)
+    is_goal = [v > 0 if goal_columns == "any" else v == first for v in cols]
+    shows_visited = [v > 0 and (g >> (v - 1)) & 1 == 1 for v in cols]
+    if any(shows_visited) if goal_columns == "any" else shows_visited[cols.index(first)]:
+        return RIGHT  # seeing visited goal
+    left, centre, right = is_goal
+    if hit:  # away from the goal: left when it is on the right only
+        return LEFT if right and not left else RIGHT
+    if f >= 3 or (centre and left == right) or (left and right):
+        return FORWARD
+    return LEFT if left else RIGHT
+
+
+@pytest.mark.parametrize("goal_columns", ["first", "any"])
+def test_two_goal_rules_equal_the_plain_reference_on_every_state(goal_columns):
+    states = state_from_index(np.arange(N_STATES))
+    got = rule_actions(states, 2, goal_columns=goal_columns)
+    assert got.tolist() == [_reference_action(s, goal_columns) for s in states.tolist()]
+
+
+def test_goal_any_colour_is_the_named_reading():
+    """goal_columns="any" (docs/method.md §7.1 reading (b)) changes the action only while both colours are in
+    view: nothing visited, blue left and red right is one goal spread over left and right (forward, not left
+    to blue); red visited, blue centred and red right is seeing the visited goal (right, not forward)."""
+    both = np.array([(2, 0, 1, 1, 0, 0), (0, 2, 1, 1, 1, 0)])
+    assert rule_actions(both, 2).tolist() == [LEFT, FORWARD]
+    assert rule_actions(both, 2, goal_columns="any").tolist() == [FORWARD, RIGHT]
+    states = state_from_index(np.arange(N_STATES))
+    one_colour = ~((states[:, :3] == 1).any(axis=1) & (states[:, :3] == 2).any(axis=1))
+    for n_goals, keep in ((2, one_colour), (1, (states[:, :3] < 2).all(axis=1) & (states[:, 4] < 2))):
+        np.testing.assert_array_equal(
+            rule_actions(states[keep], n_goals, goal_columns="any"), rule_actions(states[keep], n_goals)
+        )
+    with pytest.raises(ValueError, match="goal_columns must be one of 'first', 'any'"):
+        rule_actions(both, 2, goal_columns="all")
+    with pytest.raises(ValueError, match="goal_columns must be one of 'first', 'any'"):
+        RolloutParams(goal_columns="all")
 
 
 @pytest.mark.parametrize(
@@ -325,3 +371,17 @@ def test_wall_sides_layout():
     assert t.fixed_start == d.fixed_start and get_task("two_goal").marker("red").centre == (-4.0, 1.4)
     ep = rule_based_episodes(t, n_random=3, seed=0)
     assert set(ep.task) == {"two_goal"} and len(ep) == 4
+
+
+def test_readings_table_flies_both_goal_readings_from_the_same_starts():
+    """Notebook 07's controller row: per run the same seeded random starts under both readings (an alternative
+    equal to the default differs by exactly 0), the thesis' mean steps without loops and the looped share."""
+    from visrl.chapters import ch07_readings as rdg
+
+    same = rdg.Reading("same", "§7.1", "controller", {}, {"goal_columns": "first"}, "looped")
+    row = next(r for r in rdg.READINGS if r.id == "controller_goal")
+    t = rdg.measure_readings(3, 0, episodes_scale=0.05, width=160, readings=(same, row)).set_index("id")
+    assert t.loc["same", ["steps_diff", "steps_lo", "metric_diff"]].tolist() == [0, 0, 0]
+    assert (t.n_runs == 3).all() and t.loc["controller_goal", "metric"] == rdg.READING_METRICS["looped"]
+    assert np.isfinite(t.loc["controller_goal", ["steps_diff", "metric_diff"]].astype(float)).all()
+    assert 0 <= t.loc["controller_goal", "metric_default"] <= 1

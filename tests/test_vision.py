@@ -1,6 +1,7 @@
 import re
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from visrl.scene.tasks import get_task
@@ -89,6 +90,54 @@ def test_colour_fraction_per_task():
     assert fraction(c[:, :, ::-1], "one_goal") == [0]  # blue does not count in the one-goal room
     with pytest.raises(ValueError, match="task"):
         fraction(c, "three_goal")
+
+
+def _reference_state(counts, task, thr):
+    """docs/method.md §5.4 in plain Python: column values (ties to red), then the fraction over the task's
+    colours, under fraction="columns" only the colours some column value shows."""
+    cols = []
+    for red, blue in counts:
+        if red >= blue:
+            cols.append(1 if red > thr.min_pixels else 0)
+        else:
+            cols.append(2 if blue > thr.min_pixels else 0)
+    counted = 0
+    for value, colour in ((1, "red"), (2, "blue")):
+        if colour in get_task(task).fraction_colours and (thr.fraction == "task" or value in cols):
+            counted += sum(int(c[value - 1]) for c in counts)
+    return [*cols, min(int(counted // thr.fraction_unit), 4), 0, 0]
+
+
+def test_fraction_columns_counts_only_the_colours_the_columns_show():
+    """fraction="columns" (docs/method.md §5.4 reading (b)) leaves out a colour no column shows: blue below the
+    column minimum, or blue in a column red wins; with one colour in view, or both shown, the two readings agree."""
+    thr, cols = Thresholds.scaled(800, 600), Thresholds(fraction="columns").at_size(800, 600)
+    assert cols.fraction == "columns" and cols.min_pixels == thr.min_pixels  # at_size scales the counts only
+    hidden_blue = np.array([[[2400, 0], [2400, 0], [0, 400]], [[3000, 2500], [0, 0], [0, 0]]])
+    shown_both = np.array([[[0, 3000], [0, 0], [3000, 0]], [[4000, 0], [2000, 0], [0, 0]]])
+    for task in ("two_goal", "corridor"):
+        assert encode_state(hidden_blue, 0, 0, task, thr)[:, 3].tolist() == [1, 1]
+        assert encode_state(hidden_blue, 0, 0, task, cols)[:, 3].tolist() == [0, 0]
+        np.testing.assert_array_equal(
+            encode_state(shown_both, 0, 0, task, cols), encode_state(shown_both, 0, 0, task, thr)
+        )
+    assert encode_state(hidden_blue, 0, 0, "one_goal", cols)[:, :4].tolist() == [[1, 1, 0, 0], [1, 0, 0, 0]]
+    with pytest.raises(ValueError, match="fraction must be one of 'task', 'columns'"):
+        Thresholds(fraction="shown")
+
+
+def test_compiled_encoding_equals_the_plain_reference():
+    """Bit for bit on random counts near the thresholds (ties and both colours in view included), under
+    both readings of the fraction, which differ on some of these counts."""
+    rng = np.random.default_rng(7)
+    counts = rng.choice([0, 300, 500, 501, 1600, 2400, 3000, 6000], size=(400, 3, 2))
+    for task in ("one_goal", "two_goal", "corridor"):
+        got = {}
+        for fraction in ("task", "columns"):
+            thr = Thresholds(fraction=fraction)
+            got[fraction] = encode_state(counts, 0, 0, task, thr)
+            assert got[fraction].tolist() == [_reference_state(c, task, thr) for c in counts]
+        assert task == "one_goal" or (got["task"] != got["columns"]).any()
 
 
 def test_visited_and_state():
@@ -198,3 +247,24 @@ def test_mask_third_counts_checks_its_masks():
     ):
         with pytest.raises(ValueError, match=name):
             vision.mask_third_counts(red, blue)
+
+
+def test_fraction_columns_trains_the_same_compiled_and_python_stepped():
+    """The room's compiled loop and the Python-stepped model (a camera the loop cannot compile) read
+    fraction="columns" alike: the same episodes and Q-tables, bit for bit, in the corridor (red and blue in view)."""
+    from visrl.room.engine import RoomCondition, train
+    from visrl.vision.cameras import make_camera
+
+    class Wrapped:  # not a RaycastCamera: the loop steps RoomModel in Python
+        def __init__(self, task, w, h, fov):
+            self.cam = make_camera("raycast", task, w, h, fov)
+            self.width, self.height, self.fov_deg, self.task = w, h, fov, task
+
+        def counts(self, x, y, h):
+            return self.cam.counts(x, y, h)
+
+    cond = RoomCondition(task="corridor", actions="extended", start="random", n_episodes=4, max_steps=300)
+    kw = dict(width=160, height=120, return_q=True, thresholds=Thresholds(fraction="columns"))
+    fast, slow = train(cond, 2, 3, **kw), train(cond, 2, 3, camera_factory=Wrapped, **kw)
+    pd.testing.assert_frame_equal(fast.frame, slow.frame)
+    np.testing.assert_array_equal(fast.q[0], slow.q[0])

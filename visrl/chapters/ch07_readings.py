@@ -14,6 +14,7 @@ from visrl.analysis import blocks
 from visrl.analysis.options import outlier_shares, outlier_table
 from visrl.chapters.ch07_deviations import motion_params, table1_per_run
 from visrl.core.progress import progress_bar
+from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
 from visrl.core.stats import mean_ci
 from visrl.core.validation import check_choice
 from visrl.flight.emulator import fly
@@ -23,8 +24,9 @@ from visrl.gridworld.measures import steps_to_final
 from visrl.gridworld.world import GridWorldParams
 from visrl.learning.schedule import TASK_EPISODES
 from visrl.room.autopilot import AutopilotParams, fly_mission
+from visrl.room.controllers import RolloutParams, rollout
 from visrl.room.engine import RoomCondition, train
-from visrl.scene.tasks import get_task
+from visrl.scene.tasks import get_task, random_starts
 from visrl.vision.cameras import make_camera
 from visrl.vision.encoder import Thresholds, third_counts
 from visrl.vision.noise import jpeg_round_trip
@@ -33,7 +35,7 @@ from visrl.vision.noisy_camera import detection_poses
 #: What a study's keywords go to: "gridworld" GridWorldParams or the engine's Options (method, ties), 9 x 9,
 #: two goals, vision agent; "room" RoomCondition (random start) or train's thresholds, "markers" {colour:
 #: Marker fields} for the camera's task; "emulator" the motion parts of :func:`motion_params` ({part: fields});
-#: "autopilot" AutopilotParams; "frames" the pybullet frames of notebook 05's poses at 800 x 600, with
+#: "autopilot" AutopilotParams; "controller" RolloutParams and "task" (default two goals); "frames" the pybullet frames of notebook 05's poses at 800 x 600, with
 #: "jpeg_quality" (None: lossless); "analysis" the keywords of the row's measure, on another row's default runs.
 READING_STUDIES = ("gridworld", "room", "emulator", "autopilot", "frames", "analysis", "controller")
 READING_METRICS = {
@@ -43,6 +45,7 @@ READING_METRICS = {
     "red_pixels": "red-rule pixels per frame",
     "steps_to_final": "steps to final performance per run",
     "outlier_share": "share of final-block episodes that are outliers",
+    "looped": "share of controller episodes that loop",
 }
 
 
@@ -85,13 +88,13 @@ READINGS = (
     Reading("corridor_beacon_far", "§3.3", "room", {"task": "corridor"}, {"markers": {"blue": _WEST}}),
     Reading("jpeg_frames", "§4.2", "frames", {"jpeg_quality": None}, {"jpeg_quality": 75}, "red_pixels"),
     Reading("column_any_pixel", "§5.3", "room", {}, {"thresholds": {"min_pixels": 0.0}}),
-    Reading("fraction_colours", "§5.4", "room", {}, None, note=_NO_OPTION.format("fraction's colours, colmax ties")),
+    Reading("fraction_colours", "§5.4", "room", {"task": "corridor"}, {"thresholds": {"fraction": "columns"}}),
     Reading("sarsa", "§6.1", "gridworld", {}, {"method": "sarsa"}, note="the room's loop has no SARSA"),
     Reading("fraction_scale", "§6.4", "room", {}, None, note=_NO_OPTION.format("reward's colour fraction")),
     Reading("term3_visited", "§6.4", "room", {}, None, note=_NO_OPTION.format("term 3's visited goals")),
     Reading("flat_everything", "§6.5", "room", {}, None, note=_NO_OPTION.format("reward without vision terms")),
     Reading("room_step_limit", "§6.6", "room", {}, {"max_steps": 500}, "truncated"),
-    Reading("controller_goal", "§7.1", "controller", {}, None, note=_NO_OPTION.format("controller's goal rule")),
+    Reading("controller_goal", "§7.1", "controller", {}, {"goal_columns": "any"}, "looped"),
     Reading("autopilot_limits", "§7.3", "autopilot", {}, {"max_speed": 1.0, "max_yaw_rate_deg": 60.0}, "mission_s"),
     Reading("final_block_50", "§8.2", "analysis", {"block": 20}, {"block": 50}, "steps_to_final", on="base_grid"),
     Reading(
@@ -122,6 +125,17 @@ def _reading_runs(study: str, kw: dict, n_runs: int, seed: int, key: int, grid_e
         return pd.DataFrame(
             {"run": [0], "mission_s": [fly_mission("one_goal", AutopilotParams(**kw)).time_to_goal]}
         ), None
+    elif study == "controller":  # per run the task's episodes flown from the run's own random starts, no learning
+        task = get_task(kw.pop("task", "two_goal"))
+        n = max(10, round(TASK_EPISODES[task.name] * scale))
+        ss = run_seed_sequences(seed, n_runs, condition=key)  # run i's starts from its env stream, both readings
+        x, y, h = (
+            np.concatenate(c) for c in zip(*[random_starts(task, make_rng(split_run_seed(s)[1]), n) for s in ss])
+        )
+        res = rollout(task, x, y, h, RolloutParams(width=width, height=height, **kw))
+        ep = pd.DataFrame({"run": np.repeat(np.arange(n_runs), n), "looped": res["looped"]})
+        ep["steps_to_goal"] = np.where(res["looped"], np.nan, res["steps"])  # the thesis' mean: loops left out
+        return ep.groupby("run", as_index=False)[["steps_to_goal", "looped"]].mean(), None
     elif study == "frames":
         red, q = [], kw["jpeg_quality"]
         for rgb in _detection_frames():

@@ -26,6 +26,8 @@ from visrl.vision.cameras import make_camera
 from visrl.vision.encoder import check_states
 
 WALL_TURNS = ("away", "right")  # after a wall hit (docs/method.md §7.1): away from the goal, or always right
+#: the columns that are "the goal" (docs/method.md §7.1): those of the first coloured column's colour, or every coloured one
+GOAL_COLUMNS = ("first", "any")
 CONTROLLER_TASKS = ("one_goal", "two_goal")  # the thesis defines a controller for these (docs/method.md §7.1)
 ROLLOUT_TASKS = CONTROLLER_TASKS + ("corridor",)  # the corridor's state shows red and blue: the two-goal rules
 
@@ -41,12 +43,16 @@ _PATTERN_ACTION = np.array([RIGHT, RIGHT, FORWARD, RIGHT, LEFT, FORWARD, LEFT, F
 _AWAY_ACTION = np.array([RIGHT, LEFT, RIGHT, LEFT, RIGHT, RIGHT, RIGHT, RIGHT], dtype=np.int64)
 
 
-def rule_actions(states, n_goals: int, use_option: bool = True, wall_turn: str = "away") -> np.ndarray:
+def rule_actions(
+    states, n_goals: int, use_option: bool = True, wall_turn: str = "away", goal_columns: str = "first"
+) -> np.ndarray:
     """The controller's action for each state ``(..., 6)``: ``n_goals`` 1 (no column may be blue) or 2
-    (visited-colour test first); ``use_option``: nothing seen gives the option (3), else a right turn (2)."""
+    (visited-colour test first); ``goal_columns``: :data:`GOAL_COLUMNS`; ``use_option``: nothing seen
+    gives the option (3), else a right turn (2)."""
     check_choice("n_goals", n_goals, (1, 2))
     check_bool("use_option", use_option)
     check_choice("wall_turn", wall_turn, WALL_TURNS)
+    check_choice("goal_columns", goal_columns, GOAL_COLUMNS)
     s = check_states(states).reshape(-1, 6)
     cols, frac, visited, hit = s[:, :3], s[:, 3], s[:, 4], s[:, 5]
     if n_goals == 1:
@@ -58,18 +64,20 @@ def rule_actions(states, n_goals: int, use_option: bool = True, wall_turn: str =
             raise ValueError("states: goals visited g must be 0 or 1 with n_goals=1")
     seen = cols > 0
     any_seen = seen.any(axis=1)
-    # colour of the first coloured column from the left (where nothing is seen argmax is 0: column 0, value 0)
-    first = cols[np.arange(len(s)), np.argmax(seen, axis=1)]
-    goal_mask = (cols == first[:, None]) & seen
+    # the first coloured column from the left and its colour (where nothing is seen: column 0, value 0)
+    rows, first_col = np.arange(len(s)), np.argmax(seen, axis=1)
+    first = cols[rows, first_col]
+    goal_mask = seen if goal_columns == "any" else (cols == first[:, None]) & seen
     pattern = goal_mask[:, 0] * 4 + goal_mask[:, 1] * 2 + goal_mask[:, 2]
 
     actions = _PATTERN_ACTION[pattern]  # fraction < 3
     actions = np.where(frac >= 3, FORWARD, actions)
     actions = np.where(hit == 1, _AWAY_ACTION[pattern] if wall_turn == "away" else RIGHT, actions)
     if n_goals == 2:
-        # visited flags: g bit 0 = red, bit 1 = blue; colour c is visited when bit (c-1) is set
-        first_visited = any_seen & (((visited >> np.maximum(first - 1, 0)) & 1) == 1)
-        actions = np.where(first_visited, RIGHT, actions)
+        # visited flags: g bit 0 = red, bit 1 = blue; a column of colour c shows a visited goal when bit (c-1) is set
+        shows_visited = seen & (((visited[:, None] >> np.maximum(cols - 1, 0)) & 1) == 1)
+        seeing = shows_visited.any(axis=1) if goal_columns == "any" else shows_visited[rows, first_col]
+        actions = np.where(seeing, RIGHT, actions)
     actions = np.where(any_seen, actions, OPTION if use_option else RIGHT)
     return actions.astype(np.int64)
 
@@ -83,6 +91,10 @@ class RolloutParams:  # how the rule-based controller is flown in the room
     fov_deg: float = 90.0  # horizontal field of view (reconstruction, docs/method.md §4.1)
     wall_turn: str = "away"  # the turn after a wall hit, one of WALL_TURNS (docs/method.md §7.1)
     corridor_blue: str = "no_bonus"  # the corridor's beacon, one of visrl.room.rules.CORRIDOR_BLUE (§6.5)
+    goal_columns: str = "first"
+    """The columns that are "the goal" of "If seeing visited goal" and of the one-goal logic (docs/method.md
+    §7.1): ``"first"`` the columns of the first coloured column's colour, ``"any"`` every coloured column (any
+    colour); they differ only while both colours are in view."""
     record_actions: bool = False  # keep every episode's action sequence
     record_paths: bool = False  # keep every episode's (x, y) after each step, start included
 
@@ -93,6 +105,7 @@ class RolloutParams:  # how the rule-based controller is flown in the room
         check_range("fov_deg", self.fov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
         check_choice("wall_turn", self.wall_turn, WALL_TURNS)
         check_choice("corridor_blue", self.corridor_blue, CORRIDOR_BLUE)
+        check_choice("goal_columns", self.goal_columns, GOAL_COLUMNS)
         for name in ("use_option", "record_actions", "record_paths"):
             check_bool(name, getattr(self, name))
 
@@ -161,7 +174,7 @@ def rollout(task, x0, y0, h0, params: RolloutParams | None = None, camera=None) 
 
     while active.any():
         idx = np.flatnonzero(active)
-        a = rule_actions(state[idx], n_goals, params.use_option, params.wall_turn)
+        a = rule_actions(state[idx], n_goals, params.use_option, params.wall_turn, params.goal_columns)
         if actions_log is not None:
             for i, ai in zip(idx, a):
                 actions_log[i].append(int(ai))

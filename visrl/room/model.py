@@ -65,13 +65,12 @@ class RoomModel:
         self.thresholds = (check_thresholds(thresholds) or vision.Thresholds()).at_size(camera.width, camera.height)
         # a camera's trusted path: step() only sees poses the kinematics produced
         self.trusted_counts = camera.counts_trusted if isinstance(camera, Camera) else camera.counts
-        self.fraction_channels = vision.fraction_channels(task)
         th = self.thresholds
-        #: what the compiled rules read: thresholds, counted channels (red, blue), reward constants
+        #: what the compiled rules read: thresholds, the fraction's flags per channel (red, blue), reward constants
         self.rule_thresholds = np.array(
             [th.min_pixels, th.fraction_unit, th.red_visited, th.blue_visited], dtype=np.float64
         )
-        self.rule_channels = np.array([0 in self.fraction_channels, 1 in self.fraction_channels], dtype=np.bool_)
+        self.rule_channels = vision.fraction_flags(task, th)
         self.rule_constants = constants_array()
 
     def seed_motion(self, streams) -> None:

@@ -16,7 +16,7 @@ comes the state ``(l, c, r, f, g, h)``: column values (0 none, 1 red, 2 blue), c
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -36,22 +36,33 @@ RGB_THRESHOLD_CODE = 0.70  # the original flight code's share: the old reading (
 YUV_NEUTRAL = 128  # OpenCV's neutral chroma byte: the YUV rule's U and V limit opposite yuv_chroma
 
 
+_SIZED = ("min_pixels", "fraction_unit", "red_visited", "blue_visited")  # the pixel counts, scaled with W * H
+FRACTIONS = ("task", "columns")  # the colours the colour fraction counts (docs/method.md §5.4)
+COUNTED, COUNTED_IF_SHOWN = 1, 2  # how a colour enters the fraction (:func:`fraction_flags`; 0: not at all)
+
+
 @dataclass(frozen=True)
 class Thresholds:
-    """The encoder's pixel-count thresholds for one image size (the original code's at 800 x 600)."""
+    """The encoder's pixel-count thresholds for one image size (the original code's at 800 x 600) and the
+    fraction's colours."""
 
     min_pixels: float = 500.0  # a column shows a colour only above this many pixels of it (1700 on the drone)
     fraction_unit: float = 5000.0  # colour fraction = floor(colour pixel total / fraction_unit), capped at 4
     red_visited: float = 20000.0  # red counts as visited when the red total exceeds this
     blue_visited: float = 15000.0  # and blue when the blue total exceeds this
+    fraction: str = "task"
+    """The colours the fraction's "sum of pixels above the threshold" counts (docs/method.md §5.4): ``"task"``
+    every colour of the task's ``fraction_colours`` (the original code: red plus blue with two goals);
+    ``"columns"`` of those only the colours a column value shows (the thesis' "how much of a goal is being seen")."""
 
     def __post_init__(self):
-        for f in fields(self):
-            check_range(f.name, getattr(self, f.name), 0.0, None, lo_open=f.name == "fraction_unit")
+        for name in _SIZED:
+            check_range(name, getattr(self, name), 0.0, None, lo_open=name == "fraction_unit")
+        check_choice("fraction", self.fraction, FRACTIONS)
 
-    def at_size(self, width: int, height: int) -> Thresholds:  # all scale with W * H
+    def at_size(self, width: int, height: int) -> Thresholds:  # the pixel counts scale with W * H
         k = check_int("width", width, min_value=1) * check_int("height", height, min_value=1) / REFERENCE_PIXELS
-        return replace(self, **{f.name: getattr(self, f.name) * k for f in fields(self)})
+        return replace(self, **{name: getattr(self, name) * k for name in _SIZED})
 
     @classmethod
     def scaled(cls, width: int, height: int, drone: bool = False) -> Thresholds:  # the simulation's or the drone's
@@ -133,12 +144,15 @@ def column_value(red, blue, min_pixels):
 
 def column_values(counts, min_pixels: float) -> np.ndarray:
     c = _as_counts(counts)
-    states, _ = encode_counts(c.reshape(-1, 3, 2), 0, 0, Thresholds(min_pixels=min_pixels), ())
+    states, _ = encode_counts(c.reshape(-1, 3, 2), 0, 0, Thresholds(min_pixels=min_pixels), np.zeros(2, np.int64))
     return states[:, :3].reshape(c.shape[:-1])
 
 
-def fraction_channels(task) -> np.ndarray:  # count channels (0 red, 1 blue) of the task's fraction_colours
-    return np.array([0 if col == "red" else 1 for col in get_task(task).fraction_colours], dtype=np.int64)
+def fraction_flags(task, thresholds: Thresholds) -> np.ndarray:
+    """Per count channel (red, blue) how the colour fraction counts it: 0 not (not among the task's
+    ``fraction_colours``), :data:`COUNTED`, or :data:`COUNTED_IF_SHOWN` (``thresholds.fraction="columns"``)."""
+    how = COUNTED if thresholds.fraction == "task" else COUNTED_IF_SHOWN
+    return np.array([how if col in get_task(task).fraction_colours else 0 for col in ("red", "blue")], np.int64)
 
 
 def visited_now(counts, thresholds: Thresholds) -> tuple[np.ndarray, np.ndarray]:
@@ -157,34 +171,34 @@ def encode_state(counts, goals_visited, hit_wall, task, thresholds: Thresholds) 
         raise ValueError(f"hit_wall must be 0 or 1 (or bool); got {hit_wall!r}")
     flat = c.reshape((-1, 3, 2))
     g, hw = (np.broadcast_to(v, lead).astype(np.int64).ravel() for v in (g, hw))
-    states, _ = encode_counts(flat, g, hw, thresholds, fraction_channels(task))
+    states, _ = encode_counts(flat, g, hw, thresholds, fraction_flags(task, thresholds))
     return states.reshape(lead + (6,))
 
 
-def encode_counts(counts, goals_visited, hit_wall, thresholds: Thresholds, channels) -> tuple[np.ndarray, np.ndarray]:
-    """``(states (n, 6), indices (n,))`` of trusted inputs."""
+def encode_counts(counts, goals_visited, hit_wall, thresholds: Thresholds, flags) -> tuple[np.ndarray, np.ndarray]:
+    """``(states (n, 6), indices (n,))`` of trusted inputs; ``flags``: :func:`fraction_flags`'s."""
     counts = np.ascontiguousarray(counts, dtype=np.int64 if np.asarray(counts).dtype.kind in "iu" else np.float64)
     n = counts.shape[0]
     g = np.broadcast_to(np.asarray(goals_visited, dtype=np.int64), (n,)).copy()
     hw = np.broadcast_to(np.asarray(hit_wall).astype(np.int64), (n,)).copy()
-    ch = np.isin((0, 1), np.asarray(channels, dtype=np.int64))
     state = np.empty((n, 6), dtype=np.int64)
     index = np.empty(n, dtype=np.int64)
     _encode_batch(
-        counts, g, hw, float(thresholds.min_pixels), float(thresholds.fraction_unit), ch[0], ch[1], state, index
+        counts, g, hw, float(thresholds.min_pixels), float(thresholds.fraction_unit), flags[0], flags[1], state, index
     )
     return state, index
 
 
 @njit(cache=True)
 def encode_one(counts, goals_visited, hit_wall, min_pixels, fraction_unit, frac_red, frac_blue, state):
-    """One image's state into ``state`` (6,); returns its index (mixed radix, l most significant). The one encoding."""
+    """One image's state into ``state`` (6,); returns its index (mixed radix, l most significant). The one encoding.
+    ``frac_red``, ``frac_blue``: how the fraction counts the colour (:func:`fraction_flags`)."""
     counted = 0.0
     for k in range(3):
         state[k] = column_value(counts[k, 0], counts[k, 1], min_pixels)
-    if frac_red:
+    if frac_red == COUNTED or (frac_red == COUNTED_IF_SHOWN and (state[0] == 1 or state[1] == 1 or state[2] == 1)):
         counted += counts[0, 0] + counts[1, 0] + counts[2, 0]
-    if frac_blue:
+    if frac_blue == COUNTED or (frac_blue == COUNTED_IF_SHOWN and (state[0] == 2 or state[1] == 2 or state[2] == 2)):
         counted += counts[0, 1] + counts[1, 1] + counts[2, 1]
     state[3] = min(int(np.floor(counted / fraction_unit)), MAX_FRACTION)
     state[4] = goals_visited
