@@ -129,10 +129,8 @@ def _reading_runs(study: str, kw: dict, n_runs: int, seed: int, key: int, grid_e
         task = get_task(kw.pop("task", "two_goal"))
         n = max(10, round(TASK_EPISODES[task.name] * scale))
         ss = run_seed_sequences(seed, n_runs, condition=key)  # run i's starts from its env stream, both readings
-        x, y, h = (
-            np.concatenate(c) for c in zip(*[random_starts(task, make_rng(split_run_seed(s)[1]), n) for s in ss])
-        )
-        res = rollout(task, x, y, h, RolloutParams(width=width, height=height, **kw))
+        starts = [random_starts(task, make_rng(split_run_seed(s)[1]), n) for s in ss]
+        res = rollout(task, *map(np.concatenate, zip(*starts)), RolloutParams(width=width, height=height, **kw))
         ep = pd.DataFrame({"run": np.repeat(np.arange(n_runs), n), "looped": res["looped"]})
         ep["steps_to_goal"] = np.where(res["looped"], np.nan, res["steps"])  # the thesis' mean: loops left out
         return ep.groupby("run", as_index=False)[["steps_to_goal", "looped"]].mean(), None

@@ -26,8 +26,7 @@ from visrl.vision.cameras import make_camera
 from visrl.vision.encoder import check_states
 
 WALL_TURNS = ("away", "right")  # after a wall hit (docs/method.md §7.1): away from the goal, or always right
-#: the columns that are "the goal" (docs/method.md §7.1): those of the first coloured column's colour, or every coloured one
-GOAL_COLUMNS = ("first", "any")
+GOAL_COLUMNS = ("first", "any")  # "the goal" (docs/method.md §7.1): the first coloured column's colour, or any
 CONTROLLER_TASKS = ("one_goal", "two_goal")  # the thesis defines a controller for these (docs/method.md §7.1)
 ROLLOUT_TASKS = CONTROLLER_TASKS + ("corridor",)  # the corridor's state shows red and blue: the two-goal rules
 
@@ -92,9 +91,8 @@ class RolloutParams:  # how the rule-based controller is flown in the room
     wall_turn: str = "away"  # the turn after a wall hit, one of WALL_TURNS (docs/method.md §7.1)
     corridor_blue: str = "no_bonus"  # the corridor's beacon, one of visrl.room.rules.CORRIDOR_BLUE (§6.5)
     goal_columns: str = "first"
-    """The columns that are "the goal" of "If seeing visited goal" and of the one-goal logic (docs/method.md
-    §7.1): ``"first"`` the columns of the first coloured column's colour, ``"any"`` every coloured column (any
-    colour); they differ only while both colours are in view."""
+    """The columns that are "the goal" in "If seeing visited goal" and the one-goal logic (docs/method.md §7.1):
+    ``"first"`` those of the first coloured column's colour, ``"any"`` every coloured column (any colour)."""
     record_actions: bool = False  # keep every episode's action sequence
     record_paths: bool = False  # keep every episode's (x, y) after each step, start included
 

@@ -143,9 +143,7 @@ def column_value(red, blue, min_pixels):
 
 
 def column_values(counts, min_pixels: float) -> np.ndarray:
-    c = _as_counts(counts)
-    states, _ = encode_counts(c.reshape(-1, 3, 2), 0, 0, Thresholds(min_pixels=min_pixels), np.zeros(2, np.int64))
-    return states[:, :3].reshape(c.shape[:-1])
+    return encode_state(counts, 0, 0, "one_goal", Thresholds(min_pixels=min_pixels))[..., :3]
 
 
 def fraction_flags(task, thresholds: Thresholds) -> np.ndarray:
@@ -161,7 +159,7 @@ def visited_now(counts, thresholds: Thresholds) -> tuple[np.ndarray, np.ndarray]
 
 
 def encode_state(counts, goals_visited, hit_wall, task, thresholds: Thresholds) -> np.ndarray:
-    """States ``(..., 6)`` from counts ``(..., 3, 2)``, validated; :func:`encode_counts` for trusted inputs."""
+    """States ``(..., 6)`` from counts ``(..., 3, 2)``, validated (the compiled rules encode trusted ones)."""
     c = _as_counts(counts)
     lead = c.shape[:-2]
     g, hw = np.asarray(goals_visited), np.asarray(hit_wall)
@@ -169,24 +167,13 @@ def encode_state(counts, goals_visited, hit_wall, task, thresholds: Thresholds) 
         raise ValueError(f"goals_visited must be 0, 1, 2 or 3; got {goals_visited!r}")
     if not np.all(np.isin(hw, (0, 1))):
         raise ValueError(f"hit_wall must be 0 or 1 (or bool); got {hit_wall!r}")
-    flat = c.reshape((-1, 3, 2))
+    flat = np.ascontiguousarray(c.reshape((-1, 3, 2)), dtype=np.int64 if c.dtype.kind in "iu" else np.float64)
     g, hw = (np.broadcast_to(v, lead).astype(np.int64).ravel() for v in (g, hw))
-    states, _ = encode_counts(flat, g, hw, thresholds, fraction_flags(task, thresholds))
-    return states.reshape(lead + (6,))
-
-
-def encode_counts(counts, goals_visited, hit_wall, thresholds: Thresholds, flags) -> tuple[np.ndarray, np.ndarray]:
-    """``(states (n, 6), indices (n,))`` of trusted inputs; ``flags``: :func:`fraction_flags`'s."""
-    counts = np.ascontiguousarray(counts, dtype=np.int64 if np.asarray(counts).dtype.kind in "iu" else np.float64)
-    n = counts.shape[0]
-    g = np.broadcast_to(np.asarray(goals_visited, dtype=np.int64), (n,)).copy()
-    hw = np.broadcast_to(np.asarray(hit_wall).astype(np.int64), (n,)).copy()
-    state = np.empty((n, 6), dtype=np.int64)
-    index = np.empty(n, dtype=np.int64)
-    _encode_batch(
-        counts, g, hw, float(thresholds.min_pixels), float(thresholds.fraction_unit), flags[0], flags[1], state, index
-    )
-    return state, index
+    flags, n = fraction_flags(task, thresholds), len(flat)
+    state, index = np.empty((n, 6), np.int64), np.empty(n, np.int64)
+    th = float(thresholds.min_pixels), float(thresholds.fraction_unit)
+    _encode_batch(flat, g, hw, *th, flags[0], flags[1], state, index)
+    return state.reshape(lead + (6,))
 
 
 @njit(cache=True)
