@@ -252,7 +252,9 @@ def observe_one(
     end, the +100); ``tracked``: the colours remembered as visited and rewarded as goals in view
     (the goals, and the corridor's beacon under ``corridor_blue="no_bonus"``); ``thresholds``:
     min_pixels, fraction_unit, red_visited, blue_visited; ``channels``: how the colour fraction
-    counts red and blue (:func:`visrl.vision.encoder.fraction_flags`); ``rules``: the reward's options (:func:`reward_rules`). Returns ``(visited_after, new_goals, state_index, reward, terminal, option_active)``."""
+    counts red and blue (:func:`visrl.vision.encoder.fraction_flags`); ``rules``: the reward's
+    options (:func:`reward_rules`). Returns ``(visited_after, new_goals, state_index, reward,
+    terminal, option_active)``."""
     red_total = counts[0, 0] + counts[1, 0] + counts[2, 0]
     blue_total = counts[0, 1] + counts[1, 1] + counts[2, 1]
     red_now, blue_now = red_total > thresholds[2], blue_total > thresholds[3]
