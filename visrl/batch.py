@@ -33,6 +33,7 @@ import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from unittest import mock
 
 import pandas as pd
 
@@ -293,21 +294,16 @@ def write_docs(out: Path, summary: pd.DataFrame, manifest: dict, env: dict, to: 
 
 @contextlib.contextmanager
 def kernel_environment(no_cache: bool, scheduler: str | None):
-    saved = dict(os.environ)
-    try:
-        with contextlib.ExitStack() as stack:
-            os.environ["VISRL_PROGRESS"] = "0"
-            os.environ["VISRL_STATIC_WIDGETS"] = "1"  # executed notebooks keep each widget's default figure
-            if no_cache:
-                os.environ[cache.ENV_DISABLE] = "1"
-            if scheduler == "local":
-                os.environ[SCHEDULER_ENV] = stack.enter_context(local_cluster()).scheduler_address
-            elif scheduler:
-                os.environ[SCHEDULER_ENV] = scheduler
-            yield
-    finally:
-        os.environ.clear()
-        os.environ.update(saved)
+    """The kernels' environment variables, the old ones restored afterwards (``mock.patch.dict`` does that)."""
+    # VISRL_STATIC_WIDGETS: executed notebooks keep each widget's default figure
+    with contextlib.ExitStack() as stack, mock.patch.dict(os.environ, VISRL_PROGRESS="0", VISRL_STATIC_WIDGETS="1"):
+        if no_cache:
+            os.environ[cache.ENV_DISABLE] = "1"
+        if scheduler == "local":
+            os.environ[SCHEDULER_ENV] = stack.enter_context(local_cluster()).scheduler_address
+        elif scheduler:
+            os.environ[SCHEDULER_ENV] = scheduler
+        yield
 
 
 def check_scheduler(address: str | None) -> str | None:

@@ -20,14 +20,6 @@ from traitlets.config import Config
 NAME = "visrl"  # papermill.execute_notebook(..., engine_name=NAME)
 
 
-def kernel_config() -> Config:
-    if zmq.has("curve"):
-        return Config({"KernelManager": {"transport_encryption": "auto"}})
-    # the socket files go to a private temporary folder (jupyter_client removes them at shutdown)
-    folder = tempfile.mkdtemp(prefix="visrl-kernel-")
-    return Config({"KernelManager": {"transport": "ipc", "ip": os.path.join(folder, "kernel")}})
-
-
 class ReportingEngine(NBClientEngine):
     @classmethod
     def execute_managed_notebook(cls, nb_man, kernel_name, report: Callable[[int, int], None] | None = None, **kw):
@@ -42,7 +34,12 @@ class ReportingEngine(NBClientEngine):
                 return start(cell, cell_index, **kwargs)
 
             nb_man.cell_start = cell_start
-        return super().execute_managed_notebook(nb_man, kernel_name, config=kernel_config(), **kw)
+        if zmq.has("curve"):
+            config = Config({"KernelManager": {"transport_encryption": "auto"}})
+        else:  # the socket files go to a private temporary folder (jupyter_client removes them at shutdown)
+            ipc = os.path.join(tempfile.mkdtemp(prefix="visrl-kernel-"), "kernel")
+            config = Config({"KernelManager": {"transport": "ipc", "ip": ipc}})
+        return super().execute_managed_notebook(nb_man, kernel_name, config=config, **kw)
 
 
 papermill_engines.register(NAME, ReportingEngine)

@@ -42,18 +42,9 @@ def library_versions() -> dict[str, str | None]:
 
 
 def cache_key(params: dict) -> str:
-    blob = json.dumps(
-        {
-            "version": __version__,
-            "code": source_fingerprint(),  # also keys the compiled kernels
-            "format": FORMAT,
-            "libraries": library_versions(),
-            **params,
-        },
-        sort_keys=True,
-        default=str,
-    )
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+    # the source fingerprint also keys the compiled kernels
+    code = {"version": __version__, "code": source_fingerprint(), "format": FORMAT, "libraries": library_versions()}
+    return hashlib.sha256(json.dumps(code | params, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
 def entry_path(prefix: str, params: dict, results_dir: str | os.PathLike | None = None) -> Path:

@@ -179,9 +179,7 @@ def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest
         row = rows.get(name, {})
         figure_files = sorted(p.name for p in figures_dir.glob(f"{name[:2]}_*") if p.suffix in FIGURE_SUFFIXES)
         entry = {"notebook": name, "findings": findings, "manifest": books.get(name), "figure_files": figure_files}
-        entries.append(
-            entry | {"result": row.get("result"), "seconds": row.get("seconds"), "error": row.get("error") or ""}
-        )
+        entries.append(entry | {k: row.get(k) for k in ("result", "seconds")} | {"error": row.get("error") or ""})
     return entries
 
 
@@ -336,19 +334,6 @@ def ledger_sections(entries: list[dict]) -> str:
     return "\n\n".join(out)
 
 
-def glance_table(entries: list[dict]) -> str:
-    """One row per notebook: thesis claims per verdict; the checks and hypotheses that hold apart."""
-    rows = []
-    for e in entries:
-        f, result = e.get("findings"), e.get("result")
-        held = [(n["reproduced"], sum(n.values())) for n in (verdict_counts(f, k) for k in ("check", "hypothesis"))]
-        time = fmt_seconds(e.get("seconds")) + ("" if result == "ok" else f", {result}")
-        rows.append([e["notebook"], *verdict_counts(f).values(), *(f"{a}/{n}" if n else "–" for a, n in held)])
-        rows[-1].append("not run" if result is None else time)
-    headers = ["notebook", "repr.", "not repr.", "not shown", "untested", "checks", "hypoth.", "time"]
-    return md_table(headers, rows, "lrrrrrrr", ("notebook",))
-
-
 def published_from_batch(findings_path: str | os.PathLike) -> str:
     """:func:`published_before_after` of ``findings_path``'s batch (or the reference run), with where each comes from."""
     folder, mine = Path(findings_path).parent, Path(findings_path).name
@@ -475,7 +460,15 @@ def notebook_section(entry: dict, common: dict) -> str:
 def write_results_doc(findings_dir, path, summary_rows=None, manifest=None, environment=None, figures_dir=None) -> str:
     """Write ``path`` (docs/results.md) from the reference run's findings; returns the glance table for the README."""
     entries, environment = collect_entries(findings_dir, summary_rows, manifest, figures_dir), environment or {}
-    glance = glance_table(entries)
+    rows = []  # the glance table: per notebook thesis claims per verdict, the checks and hypotheses that hold apart
+    for e in entries:
+        f, result = e.get("findings"), e.get("result")
+        held = [(n["reproduced"], sum(n.values())) for n in (verdict_counts(f, k) for k in ("check", "hypothesis"))]
+        time = fmt_seconds(e.get("seconds")) + ("" if result == "ok" else f", {result}")
+        time = "not run" if result is None else time
+        rows.append([e["notebook"], *verdict_counts(f).values(), *(f"{a}/{n}" if n else "–" for a, n in held), time])
+    headers = ["notebook", "repr.", "not repr.", "not shown", "untested", "checks", "hypoth.", "time"]
+    glance = md_table(headers, rows, "lrrrrrrr", ("notebook",))
     out = [
         "# Results",
         wrap(

@@ -114,13 +114,9 @@ def runs_text(n: int | None) -> str:
 def band_verdict(lo: float, hi: float, band: tuple[float, float]) -> str:
     """Inside the band "reproduced", wholly outside "not reproduced", else (or undefined) "not shown"."""
     blo, bhi = band
-    if not np.isfinite(lo):
-        return "not shown"
-    if blo <= lo and hi <= bhi:
+    if np.isfinite(lo) and blo <= lo and hi <= bhi:
         return "reproduced"
-    if hi < blo or lo > bhi:
-        return "not reproduced"
-    return "not shown"
+    return "not reproduced" if np.isfinite(lo) and (hi < blo or lo > bhi) else "not shown"
 
 
 @dataclass
@@ -144,9 +140,8 @@ def _diff_stats(a: np.ndarray, b: np.ndarray | float, paired: bool) -> tuple[flo
     """(difference of means, its standard error, degrees of freedom (Welch), sd for the power estimate)."""
     if np.ndim(b) == 0 or paired:
         x = a - b
-        n = x.size
         sd = float(x.std(ddof=1))
-        return float(x.mean()), sd / math.sqrt(n), n - 1.0, sd
+        return float(x.mean()), sd / math.sqrt(x.size), x.size - 1.0, sd
     va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
     se = math.sqrt(va + vb)
     df = (va + vb) ** 2 / (va**2 / (a.size - 1) + vb**2 / (b.size - 1)) if se > 0 else a.size + b.size - 2.0
@@ -201,21 +196,14 @@ class Difference:
             f"{fmt_value(b) if np.ndim(b) == 0 else _ci_text(*positive_mean_ci(b, alpha))}; "
             f"difference {_ci_text(d, d - h, d + h)} {_n_text(ns)}"
         )
-        floor = None
         if self.test == "permutation":
             check_int("n_permutations", self.n_permutations, min_value=1)
-            p = _permutation_p(a, b, self.n_permutations, self.seed)
-            floor = self.n_permutations + 1
+            p, floor = _permutation_p(a, b, self.n_permutations, self.seed), self.n_permutations + 1
         else:
-            p = t_p_two_sided(d, se, df)
-        return Outcome(
-            name,
-            text,
-            by_sign(alpha, int(np.sign(d)), 1 if self.direction == "greater" else -1),
-            p_value=p,
-            p_floor=floor,
-            runs_needed=runs_needed_for_effect(d, sd, alpha, paired=self.paired or np.ndim(b) == 0),
-        )
+            p, floor = t_p_two_sided(d, se, df), None
+        decide = by_sign(alpha, int(np.sign(d)), 1 if self.direction == "greater" else -1)
+        needed = runs_needed_for_effect(d, sd, alpha, paired=self.paired or np.ndim(b) == 0)
+        return Outcome(name, text, decide, p_value=p, p_floor=floor, runs_needed=needed)
 
 
 @dataclass
@@ -250,14 +238,8 @@ class Equivalence:
                 return "reproduced"
             return "not reproduced" if outside else "not shown"
 
-        return Outcome(
-            "TOST",
-            text,
-            decide,
-            p_value=p,
-            margin=margin,
-            runs_needed=runs_needed_for_effect(d, sd, alpha, paired=self.paired or np.ndim(b) == 0, margin=margin),
-        )
+        needed = runs_needed_for_effect(d, sd, alpha, paired=self.paired or np.ndim(b) == 0, margin=margin)
+        return Outcome("TOST", text, decide, p_value=p, margin=margin, runs_needed=needed)
 
 
 def ratio_interval(a, b, n_boot: int = N_BOOT, seed=0, level: float = 0.95) -> tuple[float, float, float]:
@@ -381,15 +363,10 @@ class AllOf:
             ptxt = f", p {_p_text(o.p_value, o.p_floor)}" if o.p_value is not None and np.isfinite(o.p_value) else ""
             return f"{k}: {o.evidence}{ptxt}"
 
-        needed = [o.runs_needed for o in outs.values() if o.runs_needed]
-        names = sorted({o.test for o in outs.values()})
-        return Outcome(
-            f"all of ({', '.join(names)})",
-            "; ".join(part_text(k, o) for k, o in outs.items()),
-            decide,
-            p_value=p,
-            runs_needed=max(needed) if needed else None,
-        )
+        names = ", ".join(sorted({o.test for o in outs.values()}))
+        evidence = "; ".join(part_text(k, o) for k, o in outs.items())
+        needed = max((o.runs_needed for o in outs.values() if o.runs_needed), default=None)
+        return Outcome(f"all of ({names})", evidence, decide, p_value=p, runs_needed=needed)
 
 
 @dataclass

@@ -32,11 +32,7 @@ def source_fingerprint() -> str:
 def _writable(folder: Path) -> bool:
     with contextlib.suppress(OSError):
         folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / f".probe-{os.getpid()}"
-        probe.write_bytes(b"")
-        probe.unlink()
-        return True
-    return False
+    return os.access(folder, os.W_OK)  # False also on a read-only file system (EROFS)
 
 
 def cache_folder() -> Path:
