@@ -1,16 +1,15 @@
 """The main job: execute every notebook with papermill and summarise what each found.
 
-Only the reference run (every notebook, full mode, default parameters) writes ``<output-dir>/full/``
-and, if every notebook succeeded, ``figures/`` (exactly the figures it made), ``docs/results.md`` and
-the README's glance table. Any other run writes to a folder of its own (:func:`run_dir`). A run folder
-holds the executed notebooks, their findings JSONs and figures, ``summary.csv`` and ``manifest.json``
-(merged per notebook, so a partial run keeps the other notebooks' rows) and ``versions.json``. Every
-file is written atomically (mode 0644); the batch exits non-zero if a notebook failed.
+Only the reference run (every notebook, full mode, default parameters) writes ``<output-dir>/full/`` and, if every
+notebook succeeded, ``figures/`` (exactly the figures it made), ``docs/results.md`` and the README's glance table. Any
+other run writes to a folder of its own (:func:`run_dir`). A run folder holds the executed notebooks, their findings
+JSONs and figures, ``summary.csv`` and ``manifest.json`` (merged per notebook, so a partial run keeps the other
+notebooks' rows) and ``versions.json``. Every file is written atomically (mode 0644); the batch exits non-zero if a
+notebook failed.
 
-Notebooks run ``--jobs`` at a time, each in its own process and kernel, longest first (by the last
-run's times); a notebook's results do not depend on what runs beside it. The kernels inherit
-``VISRL_PROGRESS=0``, ``VISRL_NO_CACHE=1`` with ``--no-cache`` and ``VISRL_DASK_SCHEDULER`` with
-``--scheduler``.
+Notebooks run ``--jobs`` at a time, each in its own process and kernel, longest first (by the last run's times); a
+notebook's results do not depend on what runs beside it. The kernels inherit ``VISRL_PROGRESS=0``, ``VISRL_NO_CACHE=1``
+with ``--no-cache`` and ``VISRL_DASK_SCHEDULER`` with ``--scheduler``.
 """
 
 from __future__ import annotations
@@ -20,7 +19,6 @@ import ast
 import concurrent.futures
 import contextlib
 import datetime
-import functools
 import hashlib
 import json
 import multiprocessing
@@ -105,11 +103,7 @@ def publish_figures(made: Path, figures: Path) -> None:
     """Make ``figures`` hold exactly the figures the reference run made: new or changed files copied
     in atomically, unchanged ones left alone, the ones no longer made removed."""
     new = {p.name: p for p in made.iterdir() if p.suffix in FIGURE_SUFFIXES} if made.exists() else {}
-    changed = [
-        n
-        for n, src in sorted(new.items())
-        if not (figures / n).exists() or (figures / n).read_bytes() != src.read_bytes()
-    ]
+    changed = [n for n in sorted(new) if not (old := figures / n).exists() or old.read_bytes() != new[n].read_bytes()]
     for name in changed:
         atomic_write(figures / name, new[name].read_bytes())
     gone = sorted(p.name for p in figures.glob("*") if p.suffix in FIGURE_SUFFIXES and p.name not in new)
@@ -126,17 +120,15 @@ def _now() -> str:
 # -- one notebook
 
 
-def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: str | None, on_cell=None) -> dict:
-    """Execute ``notebook`` into ``out_dir`` and return its summary row. Success leaves
-    ``<stem>.ipynb`` and ``<stem>.findings.json``, failure only ``<stem>.failed.ipynb`` (so nothing
-    reports a previous run). ``on_cell(k, n)``: code cell ``k`` of ``n`` starts (default, in a batch
-    worker: sent to the batch's display)."""
+def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: str | None) -> dict:
+    """Execute ``notebook`` into ``out_dir`` and return its summary row. Success leaves ``<stem>.ipynb`` and
+    ``<stem>.findings.json``, failure only ``<stem>.failed.ipynb`` (so nothing reports a previous run)."""
     import papermill  # deferred: heavy (nbconvert, jupyter_client) and only needed to run notebooks
 
     from visrl import engine  # deferred with papermill (it registers papermill's engine)
 
-    if on_cell is None and _events is not None:
-        on_cell = functools.partial(_report_cell, notebook.stem)
+    def on_cell(k: int, n: int) -> None:  # in a batch worker: code cell k of n starts, for the batch's display
+        _events.put((notebook.stem, k, n))
 
     out_dir = ensure_dir(out_dir)
     target = out_dir / notebook.name
@@ -157,7 +149,7 @@ def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: st
             kernel_name=kernel,
             engine_name=engine.NAME,
             progress_bar=False,  # the batch's display shows the cells
-            report=on_cell,
+            report=on_cell if _events is not None else None,
         )
         if not findings.exists():
             result, error = "FAILED", "notebook wrote no findings"
@@ -199,10 +191,6 @@ _events = None  # in a batch worker: the queue that carries (notebook, k, n) cel
 def _start_worker(events) -> None:
     global _events
     _events = events
-
-
-def _report_cell(stem: str, k: int, n: int) -> None:
-    _events.put((stem, k, n))
 
 
 def _name_output(tmp: Path, final: Path) -> None:
@@ -339,9 +327,8 @@ def recorded_seconds(*folders: Path) -> dict[str, float]:
 
 
 def longest_first(books, seconds: dict[str, float]) -> list:
-    """``books`` by their recorded run time, longest first, so that no long notebook starts last while
-    the other workers idle; the ones without a time go first, in :data:`FALLBACK_ORDER` (one not
-    listed there before them)."""
+    """``books`` by their recorded run time, longest first, so that no long notebook starts last while the other
+    workers idle; the ones without a time go first, in :data:`FALLBACK_ORDER` (one not listed there before them)."""
 
     def key(book):
         if book.stem in seconds:
@@ -370,9 +357,8 @@ def run_batch(
     reference: bool = False,
     to: Published = Published(),
 ) -> int:
-    """Run ``books`` into the run's folder, ``jobs`` at a time, and merge the records; the ``reference``
-    run then publishes its figures, docs, glance table and pinned verdicts ``to`` their places, if
-    every notebook succeeded."""
+    """Run ``books`` into the run's folder, ``jobs`` at a time, and merge the records; the ``reference`` run then
+    publishes its figures, docs, glance table and pinned verdicts ``to`` their places, if every notebook succeeded."""
     jobs = check_int("jobs", jobs, min_value=1, max_value=64)
     out = ensure_dir(run_dir(output_dir, quick, reference, books, user))
     if reference:  # the reference's figures are made afresh, so it knows which ones it no longer makes
@@ -525,9 +511,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"-p {', '.join(unknown)}: no selected notebook declares it; their parameters:\n{listed}")
     reference = is_reference(books, args.quick, user)
     with kernel_environment(args.no_cache, scheduler):
-        return run_batch(
-            books, user, declared, args.output_dir, args.quick, args.kernel, jobs=jobs, reference=reference
-        )
+        return run_batch(books, user, declared, args.output_dir, args.quick, args.kernel, jobs, reference=reference)
 
 
 if __name__ == "__main__":

@@ -1,12 +1,11 @@
 """Speed measurements: ``python -m visrl.bench [--quick | --smoke] [--json] [--only gridworld,camera]``.
 
-Each section lives next to the code it measures (a ``bench(quick, smoke=False) -> dict`` function) and
-returns flat keys with its own prefix (``gridworld.``, ``camera.``, ``room.``, ``flight.``,
-``noisy_camera.``, ...). Reference and fast implementations are measured in the same run, so
-the printed ratios do not depend on how busy the machine was on another day. Speed is
-never asserted in the tests: this command is where it is measured. ``--smoke`` (the test suite's)
-runs the code of every ``--quick`` key at the smallest workload, in seconds: the keys and types of
-a quick run, numbers that mean nothing.
+Each section lives next to the code it measures (a ``bench(quick, smoke=False) -> dict`` function) and returns flat keys
+with its own prefix (``gridworld.``, ``camera.``, ``room.``, ``flight.``, ``noisy_camera.``, ...). Reference and fast
+implementations are measured in the same run, so the printed ratios do not depend on how busy the machine was on another
+day. Speed is never asserted in the tests: this command is where it is measured. ``--smoke`` (the test suite's) runs the
+code of every ``--quick`` key at the smallest workload, in seconds: the keys and types of a quick run, numbers that mean
+nothing.
 """
 
 from __future__ import annotations

@@ -1,10 +1,9 @@
 """The papermill engine the batch runs notebooks with: nbclient's, plus cell progress and a quiet kernel.
 
-``report(k, n)`` (an engine argument of ``papermill.execute_notebook``) is called as code cell ``k`` of
-``n`` starts, through papermill's ``cell_start`` hook. The kernel manager provisions CurveZMQ keys
-(``transport_encryption = "auto"``, honoured by ipykernel's kernelspec), so ipykernel does not warn
-"Kernel is running over TCP without encryption"; where pyzmq lacks CurveZMQ the kernel talks over
-local IPC sockets instead.
+``report(k, n)`` (an engine argument of ``papermill.execute_notebook``) is called as code cell ``k`` of ``n`` starts,
+through papermill's ``cell_start`` hook. The kernel manager provisions CurveZMQ keys (``transport_encryption = "auto"``,
+honoured by ipykernel's kernelspec), so ipykernel does not warn "Kernel is running over TCP without encryption"; where
+pyzmq lacks CurveZMQ the kernel talks over local IPC sockets instead.
 """
 
 from __future__ import annotations

@@ -98,9 +98,7 @@ def frame_hash(df: pd.DataFrame) -> str:
 
 
 def p_shown(p) -> str:
-    if p is None:
-        return ""
-    return _p_text(p) if isinstance(p, float) else str(p)
+    return "" if p is None else _p_text(p) if isinstance(p, float) else str(p)
 
 
 def _where(c: dict) -> str:
@@ -281,9 +279,8 @@ class Findings:
     def add_table(self, table_id: str, title: str, frame: pd.DataFrame, shrink=()) -> dict:
         """Record a table the notebook formatted (each cell as its text; the ``shrink`` columns may be
         shortened to fit the page), e.g. notebook 07's readings table."""
-        rows = frame.astype(str).to_numpy().tolist()
-        table = dict(table_id=str(table_id), title=str(title), headers=list(map(str, frame.columns)), rows=rows)
-        table["shrink"] = list(shrink)
+        headers, rows = list(map(str, frame.columns)), frame.astype(str).to_numpy().tolist()
+        table = dict(table_id=str(table_id), title=str(title), headers=headers, rows=rows, shrink=list(shrink))
         self.tables = [t for t in self.tables if t["table_id"] != table["table_id"]] + [table]
         return table
 
@@ -349,9 +346,7 @@ class Findings:
     def save(self, path: str | os.PathLike | None) -> Path | None:
         """Finalize and write the findings JSON to ``path`` atomically (``None``: write nothing)."""
         self.finalize()
-        if path is None:
-            return None
-        return atomic_write(path, self.to_json())
+        return None if path is None else atomic_write(path, self.to_json())
 
 
 def _json_default(x):

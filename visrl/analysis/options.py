@@ -43,8 +43,7 @@ def blind_map_data(
     for k, h in enumerate(headings):
         counts = cam.counts(gx[ok], gy[ok], np.full(ok.sum(), h))
         seen[k][ok] = column_values(counts, thr.min_pixels).any(axis=1)
-    mask = np.broadcast_to(~ok, seen.shape)
-    return xs, ys, np.ma.array(seen, mask=mask)
+    return xs, ys, np.ma.array(seen, mask=np.broadcast_to(~ok, seen.shape))
 
 
 def blind_fraction_table(

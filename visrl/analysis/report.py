@@ -146,10 +146,8 @@ def split_shared(rows: list[dict], keys) -> tuple[str, list[str]]:
 
 def read_findings(path: str | os.PathLike) -> dict:
     data = json.loads(Path(path).read_text())
-    if data.get("version") != FINDINGS_VERSION:
-        raise ValueError(
-            f"findings version must be {FINDINGS_VERSION}; got {data.get('version')!r} (rerun the notebook)"
-        )
+    if (version := data.get("version")) != FINDINGS_VERSION:
+        raise ValueError(f"findings version must be {FINDINGS_VERSION}; got {version!r} (rerun the notebook)")
     return data
 
 
@@ -438,9 +436,8 @@ def notebook_section(entry: dict, common: dict) -> str:
     result = f"Result: **{entry.get('result') or 'not run'}**, run time {fmt_seconds(entry.get('seconds'))}."
     out = [f"## {entry['notebook']}", result + (f" Error: `{error}`" if error else "")]
     if f is None:
-        return "\n\n".join(
-            [*out, f"_No full-mode findings: run `python -m visrl.batch --only {entry['notebook'][:2]}`._"]
-        )
+        hint = f"_No full-mode findings: run `python -m visrl.batch --only {entry['notebook'][:2]}`._"
+        return "\n\n".join([*out, hint])
     out += [comparison_table(t) for t in f.get("comparisons", [])]
     out += [
         f"**{t['table_id']}** {t['title']}\n\n" + md_table(t["headers"], t["rows"], shrink=t["shrink"])

@@ -69,9 +69,8 @@ def side_by_side(
         rows.append(row | {"_short": " / ".join(keys.values()) if keys else "-", "verdict": _verdict(kind, tol, row)})
     if kind == "rank":
         _rank_verdicts(rows)
-    return comparison_frame(rows), comparison(
-        table_id or f"{where}: {measure}", title or f"{where}, {measure}", rule, rows
-    )
+    table = comparison(table_id or f"{where}: {measure}", title or f"{where}, {measure}", rule, rows)
+    return comparison_frame(rows), table
 
 
 def comparison_row(task: str, condition: str, measure: str, thesis: float, interval, n_runs: int, **extra) -> dict:

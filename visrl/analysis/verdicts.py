@@ -81,10 +81,8 @@ def positive_mean_ci(values, alpha: float = ALPHA) -> tuple[float, float, float]
     """(mean, low, high): the t interval, or a bootstrap for non-negative values whose t interval reaches below 0."""
     v = finite_values(values)
     m, lo, hi = mean_ci(v, 1 - alpha)
-    if v.size >= 2 and v.min() >= 0 and lo < 0 and v.std() > 0:
-        _, lo, hi = bootstrap_ci(
-            v, np.mean, 1 - alpha, n_resamples=1999, seed_seq=np.random.SeedSequence(0), method="percentile"
-        )
+    if v.size >= 2 and v.min() >= 0 and lo < 0 and v.std() > 0:  # seeded: bootstrap_ci's SeedSequence(0)
+        _, lo, hi = bootstrap_ci(v, np.mean, 1 - alpha, n_resamples=1999, method="percentile")
     return m, lo, hi
 
 

@@ -91,8 +91,7 @@ def current_quick() -> bool:
 
 
 def resolve_outputs(notebook: str, quick: bool, figures_dir=None, findings_path=None) -> tuple[str, str]:
-    """The run's figures folder and findings path: as given (the batch), else
-    ``build/notebooks/interactive/<notebook>-<mode>/``."""
+    """Figures folder and findings path: as given (the batch), else ``build/notebooks/interactive/<name>-<mode>/``."""
     folder = INTERACTIVE_DIR / f"{notebook}-{'quick' if quick else 'full'}"
     figures = Path(figures_dir) if figures_dir is not None else folder / "figures"
     findings = Path(findings_path) if findings_path is not None else folder / f"{notebook}.findings.json"

@@ -124,10 +124,8 @@ class NotebookParams:
 
     @classmethod
     def resolve(cls, namespace: MutableMapping[str, Any]):
-        """Read every field from the parameters cell, fill the defaults, check each value, write them back to
-        ``namespace``."""
-        missing = [f.name for f in fields(cls) if f.name not in namespace]
-        if missing:
+        """Read each field from the parameters cell, fill in defaults, check each value, write them to ``namespace``."""
+        if missing := [f.name for f in fields(cls) if f.name not in namespace]:
             raise ValueError(f"the parameters cell does not define {', '.join(missing)} (fields of {cls.__name__})")
         values: dict[str, Any] = {}
         for f in fields(cls):
@@ -184,8 +182,5 @@ class NotebookParams:
 
 
 def _shown(value) -> str:
-    if isinstance(value, str | os.PathLike):
-        path = Path(value)
-        if path.is_absolute() and path.is_relative_to(PROJECT_ROOT):
-            return repr(str(path.relative_to(PROJECT_ROOT)))
-    return repr(value)
+    path = Path(value) if isinstance(value, str | os.PathLike) else None  # a path inside the project: relative to it
+    return repr(str(path.relative_to(PROJECT_ROOT)) if path and path.is_relative_to(PROJECT_ROOT) else value)
