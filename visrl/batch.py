@@ -239,17 +239,9 @@ def manifest_entry(row: dict, params: dict, defaults: dict, git: dict, env: dict
     seed = f.get("seed")
     if seed is None:
         seed = params.get("seed", parse_value(str(defaults.get("seed"))) if "seed" in defaults else None)
-    return {
-        **{k: row[k] for k in ("result", "finished", "seconds")},
-        "seed": seed,
-        "params": params,
-        "result_hashes": f.get("result_hashes", {}),
-        "figures": f.get("figures", []),
-        "commit": git["commit"],
-        "dirty": git["dirty"],
-        "python": env["python"],
-        "versions": env["packages"],
-    }
+    entry = {k: row[k] for k in ("result", "finished", "seconds")} | {"seed": seed, "params": params}
+    entry |= {"result_hashes": f.get("result_hashes", {}), "figures": f.get("figures", [])}
+    return entry | git | {"python": env["python"], "versions": env["packages"]}  # git: commit and dirty
 
 
 def merge_manifest(path: Path, entries: dict, quick: bool) -> None:

@@ -12,7 +12,7 @@ import pandas as pd
 from scipy import stats as _st
 
 from visrl.core.seeding import child_seed, make_rng
-from visrl.core.stats import bootstrap_interval, finite_values
+from visrl.core.stats import bootstrap_ci, finite_values
 
 
 def iqm(values, axis: int = -1) -> np.ndarray:
@@ -50,11 +50,9 @@ def iqm_table(
     by = list(by)
     rows = []
     for key, g, ss in _groups(final, value, by, seed_seq):
-        v = finite_values(g[value])
-        lo = hi = np.nan
-        if v.size >= 2 and np.any(v != v[0]):
-            lo, hi = bootstrap_interval((v,), iqm, n_resamples=n_resamples, seed_seq=ss)
-        rows.append((*key, float(iqm(v)), lo, hi, float(v.mean()) if v.size else np.nan, v.size))
+        v = finite_values(g[value])  # NaN bounds below two values or all equal
+        m, lo, hi = bootstrap_ci(v, iqm, n_resamples=n_resamples, seed_seq=ss, method="percentile")
+        rows.append((*key, m, lo, hi, float(v.mean()) if v.size else np.nan, v.size))
     return pd.DataFrame(rows, columns=by + ["iqm", "lo", "hi", "mean", "n_runs"])
 
 

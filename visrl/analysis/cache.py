@@ -126,9 +126,7 @@ def clear(results_dir: str | os.PathLike | None = None) -> int:
     folder = Path(results_dir or RESULTS_DIR)
     if not folder.is_dir():
         return 0
-    removed = 0
-    for p in folder.iterdir():
-        if p.is_file() and (p.suffix in (SUFFIX, ".pkl") or ".tmp-" in p.name):
-            p.unlink()
-            removed += 1
-    return removed
+    stale = [p for p in folder.iterdir() if p.is_file() and (p.suffix in (SUFFIX, ".pkl") or ".tmp-" in p.name)]
+    for p in stale:
+        p.unlink()
+    return len(stale)

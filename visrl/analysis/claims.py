@@ -132,15 +132,10 @@ def _wrap_id(text: str, width: int) -> list[str]:
 
 
 def wrapped_table(headers: list[str], rows: list[list[str]], widths: list[int]) -> str:
-
-    def cells(r):
-        first = [_wrap_id(str(r[0]), widths[0])]
-        rest = [textwrap.wrap(str(v), w, break_on_hyphens=False) or [""] for v, w in zip(r[1:], widths[1:])]
-        return first + rest
-
     lines = [" ".join(h.ljust(w) for h, w in zip(headers, widths)).rstrip(), " ".join("-" * w for w in widths)]
     for r in rows:
-        cs = cells(r)
+        cs = [_wrap_id(str(r[0]), widths[0])]  # the id column, then the others wrapped at their spaces
+        cs += [textwrap.wrap(str(v), w, break_on_hyphens=False) or [""] for v, w in zip(r[1:], widths[1:])]
         for k in range(max(len(c) for c in cs)):
             lines.append(" ".join((c[k] if k < len(c) else "").ljust(w) for c, w in zip(cs, widths)).rstrip())
     return "\n".join(lines)

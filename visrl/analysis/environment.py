@@ -27,11 +27,8 @@ def package_versions() -> dict[str, str | None]:
             specs = [s.split(";")[0] for s in importlib.metadata.requires("visrl") or []]
     names: list[str] = []
     for spec in specs:
-        m = re.match(r"\s*([A-Za-z0-9_.\-]+)\s*(?:\[([^\]]*)\])?", spec)
-        if not m:
-            continue
-        names.append(m.group(1))
-        names += [e.strip() for e in (m.group(2) or "").split(",") if e.strip()]
+        if m := re.match(r"\s*([A-Za-z0-9_.\-]+)\s*(?:\[([^\]]*)\])?", spec):
+            names += [m.group(1), *(e.strip() for e in (m.group(2) or "").split(",") if e.strip())]
     return installed_versions(dict.fromkeys(names))
 
 

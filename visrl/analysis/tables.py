@@ -141,9 +141,7 @@ def narrow(
     rename: Mapping[str, str] | None = None,
 ) -> pd.DataFrame:
     """A copy of ``df`` to show: ``columns`` (``rename``d), floats rounded, paths as file names."""
-    out = df.copy() if columns is None else df[list(columns)].copy()
-    if rename:
-        out = out.rename(columns=dict(rename))
+    out = (df if columns is None else df[list(columns)]).rename(columns=dict(rename or {}))  # a copy
     for c in out.columns:
         if out[c].map(lambda v: isinstance(v, os.PathLike)).any():
             out[c] = out[c].map(lambda v: os.path.basename(os.fspath(v)) if isinstance(v, os.PathLike) else v)
