@@ -117,9 +117,6 @@ def _now() -> str:
     return datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
 
 
-# -- one notebook
-
-
 def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: str | None) -> dict:
     """Execute ``notebook`` into ``out_dir`` and return its summary row. Success leaves ``<stem>.ipynb`` and
     ``<stem>.findings.json``, failure only ``<stem>.failed.ipynb`` (so nothing reports a previous run)."""
@@ -203,9 +200,6 @@ def _name_output(tmp: Path, final: Path) -> None:
         nbformat.write(nb, tmp)
 
 
-# -- the mode folder's records, merged per notebook
-
-
 def _read_record(path: Path, parse, empty):
     """``parse(path)``, or ``empty`` when the file is missing or damaged (a new one is then written:
     the findings JSONs are still there)."""
@@ -226,8 +220,7 @@ def merge_summary(path: Path, rows: list[dict]) -> pd.DataFrame:
     new = {r["notebook"] for r in rows}
     old = _read_record(path, lambda p: pd.read_csv(p, keep_default_na=False).to_dict("records"), [])
     kept = [r for r in old if r.get("notebook") not in new]
-    clean = [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows]
-    frame = pd.DataFrame(kept + clean)
+    frame = pd.DataFrame(kept + [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows])
     frame = frame.reindex(columns=SUMMARY_COLUMNS + [c for c in frame.columns if c not in SUMMARY_COLUMNS])
     frame = frame.sort_values("notebook", kind="stable").reset_index(drop=True)
     atomic_write(path, frame.to_csv(index=False))
@@ -267,9 +260,6 @@ def write_docs(out: Path, summary: pd.DataFrame, manifest: dict, env: dict, to: 
     report.update_readme(to.readme, glance, link=os.path.relpath(to.docs, to.readme.parent))
     report.write_pinned(out, to.pinned, manifest)
     print(f"wrote {to.docs}, the glance table in {to.readme.name} and {to.pinned}")
-
-
-# -- environment for the kernels
 
 
 @contextlib.contextmanager

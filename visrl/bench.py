@@ -79,8 +79,7 @@ def main(argv: list[str] | None = None) -> int:
             module = importlib.import_module(SECTIONS[name])
             start = time.perf_counter()
             out = module.bench(quick, smoke=args.smoke)
-            bad = [k for k in out if not k.startswith(name + ".")]
-            if bad:
+            if bad := [k for k in out if not k.startswith(name + ".")]:
                 raise RuntimeError(f"bench section {name!r} returned keys without its prefix: {bad}")
             results.update(out)
             results[f"meta.{name}_seconds"] = round(time.perf_counter() - start, 2)

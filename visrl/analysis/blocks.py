@@ -60,8 +60,7 @@ def block_means(
 
 def block_curves(frame: pd.DataFrame, value: str, block: int, by: Sequence[str] = ()) -> pd.DataFrame:
     """The thesis' grouped run means of ``value`` with a 95% interval over runs."""
-    bm = block_means(frame, value, block, by)
-    return summarize_runs(bm, value, list(by) + ["block", "episode"])
+    return summarize_runs(block_means(frame, value, block, by), value, list(by) + ["block", "episode"])
 
 
 def final_block_size(n_episodes: int, block: int | None = None) -> int:
@@ -90,8 +89,7 @@ def final_means(frame: pd.DataFrame, value="steps", block: int | None = None, by
     """Each run's mean of ``value`` over its condition's final block."""
     values, by = _cols(value), list(by)
     _check(frame, by + ["run"] + values)
-    last = final_block(frame, block, by)
-    return last.groupby(by + ["run"], sort=False)[values].mean().reset_index()
+    return final_block(frame, block, by).groupby(by + ["run"], sort=False)[values].mean().reset_index()
 
 
 def run_means(frame: pd.DataFrame, value: str, by: Sequence[str] = ()) -> pd.DataFrame:

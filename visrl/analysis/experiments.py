@@ -124,8 +124,7 @@ def final_performance(df: pd.DataFrame, block: int | None = None, metric: str = 
 
 
 def total_training_steps(df: pd.DataFrame) -> pd.DataFrame:
-    cond = _condition_cols(df)
-    return df.groupby(cond + ["run"], sort=True)["steps"].sum().reset_index(name="total_steps")
+    return df.groupby(_condition_cols(df) + ["run"], sort=True)["steps"].sum().reset_index(name="total_steps")
 
 
 #: the ``dask.*`` bench workload: (runs, episodes) of two goals, random starts, extended actions

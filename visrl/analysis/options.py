@@ -102,10 +102,8 @@ def greedy_actions(q: np.ndarray, extended: bool) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.ndim != 3:
         raise ValueError(f"q must have shape (n_runs, n_states, n_actions); got {q.shape}")
-    states = state_from_index(np.arange(q.shape[1]))
-    mask = state_masks(states[:, :3], bool(extended))[:, : q.shape[2]]
-    qm = np.where(mask[None], q, -np.inf)
-    greedy = np.argmax(qm, axis=2)  # first maximum = lowest index
+    mask = state_masks(state_from_index(np.arange(q.shape[1]))[:, :3], bool(extended))[:, : q.shape[2]]
+    greedy = np.argmax(np.where(mask[None], q, -np.inf), axis=2)  # first maximum = lowest index
     seen = np.any((q != 0) & mask[None], axis=2)
     return np.where(seen, greedy, -1)
 
@@ -129,8 +127,7 @@ def greedy_action_shares(q: np.ndarray, extended: bool) -> pd.DataFrame:
 def consistency_table(shares: pd.DataFrame, n_goals: int, min_seen_share: float = 0.5) -> dict:
     """Over the states most runs visited: the mean share choosing the modal action, and the rule-based controller's."""
     check_range("min_seen_share", min_seen_share, 0.0, 1.0)
-    seen = 1.0 - shares["unseen"].to_numpy()
-    keep = shares[seen >= min_seen_share - 1e-12]
+    keep = shares[1.0 - shares["unseen"].to_numpy() >= min_seen_share - 1e-12]  # the share of runs that saw it
     if keep.empty:
         return {"n_states": 0, "modal_share": float("nan"), "rule_share": float("nan")}
     acts = keep[list(ACTION_LABELS)].to_numpy()

@@ -134,8 +134,7 @@ def wrap(text: str, indent: str = "") -> str:
 
 def short_condition(condition) -> str:
     """``start=fixed;actions=primitive`` -> ``fixed, primitive`` (the caption names the columns)."""
-    parts = [p.partition("=") for p in str(condition).split(";") if p]
-    return ", ".join(v if sep else k for k, sep, v in parts)
+    return ", ".join(v if sep else k for k, sep, v in (p.partition("=") for p in str(condition).split(";") if p))
 
 
 def split_shared(rows: list[dict], keys) -> tuple[str, list[str]]:
@@ -306,8 +305,7 @@ def published_before_after(before: list[dict], entries: list[dict]) -> str:
         f"Every published value, *old* from the reference batch on the defaults before issue 20 ({_sources(before)}), "
         f"*new* from this run. {MOVED_RULE}. *flips*: rows whose verdict differs."
     )
-    head = md_table(["table", *MOVED, "flips"], summary, "lrrrrrr", ("table",))
-    return "\n\n".join([wrap(intro), head, *blocks])
+    return "\n\n".join([wrap(intro), md_table(["table", *MOVED, "flips"], summary, "lrrrrrr", ("table",)), *blocks])
 
 
 def ledger_sections(entries: list[dict]) -> str:
@@ -371,9 +369,8 @@ def comparison_table(table: dict) -> str:
     shared, varying = split_shared(rows, ("task", "condition", "measure"))
     body = [
         [short_condition(r.get(k, "")) if k == "condition" else r.get(k, "") for k in varying]
-        + [fmt_number(r.get(k)) for k in ("thesis", "visrl_mean")]
-        + [fmt_number((r.get("ci_low"), r.get("ci_high"))), fmt_number(r.get("n_runs")), fmt_number(r.get("ratio"))]
-        + [r.get("verdict", "")]
+        + [fmt_number(v) for v in (r.get("thesis"), r.get("visrl_mean"), (r.get("ci_low"), r.get("ci_high")))]
+        + [fmt_number(r.get("n_runs")), fmt_number(r.get("ratio")), r.get("verdict", "")]
         for r in rows
     ]
     headers = [*varying, "thesis", "visrl", "95% CI", "runs", "ratio", "verdict"]

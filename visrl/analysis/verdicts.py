@@ -308,11 +308,9 @@ class RankOrder:
         missing = [g for g in order if g not in self.groups]
         if len(order) < 2 or missing:
             raise ValueError(f"order must name at least two of the groups {list(self.groups)}; missing {missing}")
-        sep = " > " if self.descending else " < "
+        sep, way = (" > ", "greater") if self.descending else (" < ", "less")
         pairs = {
-            f"{g1}{sep}{g2}": Difference(
-                self.groups[g1], self.groups[g2], "greater" if self.descending else "less", labels=(g1, g2)
-            )
+            f"{g1}{sep}{g2}": Difference(self.groups[g1], self.groups[g2], way, labels=(g1, g2))
             for g1, g2 in itertools.pairwise(order)
         }
         out = AllOf(pairs).evaluate(alpha)

@@ -123,17 +123,6 @@ def save_figure(fig, name: str, figures_dir: str | os.PathLike | None = None, *,
 AXES_KEY = "visrl:axes"
 
 
-def _ticks_shown(axis) -> bool:
-    # hidden tick labels of shared panels do not count
-    return any(t.get_visible() and t.get_text().strip() for t in axis.get_ticklabels())
-
-
-def _labelled(ax, which: str, shared) -> bool:
-    if getattr(ax, f"get_{which}label")().strip():
-        return True
-    return any(getattr(a, f"get_{which}label")().strip() for a in shared.get_siblings(ax))
-
-
 def title_of(fig) -> str:
     """The figure's suptitle, else its axes' titles joined by " | " ("" when there is none)."""
     sup = getattr(fig, "_suptitle", None)
@@ -154,6 +143,9 @@ def missing_labels(fig) -> list[str]:
             continue
         for which, axis, shared in (("x", ax.xaxis, ax.get_shared_x_axes()), ("y", ax.yaxis, ax.get_shared_y_axes())):
             has_sup = sup[which] is not None and sup[which].get_text().strip()
-            if _ticks_shown(axis) and not has_sup and not _labelled(ax, which, shared):
+            # hidden tick labels of shared panels do not count; a label may sit on any panel sharing the axis (or ax)
+            ticks = any(t.get_visible() and t.get_text().strip() for t in axis.get_ticklabels())
+            labelled = any(getattr(a, f"get_{which}label")().strip() for a in shared.get_siblings(ax))
+            if ticks and not has_sup and not labelled:
                 missing.append(f"axes {k} ({ax.get_title() or 'untitled'}): {which} label")
     return missing

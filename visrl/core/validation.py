@@ -27,8 +27,7 @@ def check_choice(name: str, value: Any, allowed: Iterable[Any]) -> Any:
     except TypeError:  # unhashable or incomparable values are simply not allowed
         ok = False
     if not ok:
-        choices = ", ".join(repr(a) for a in allowed)
-        raise ValueError(f"{name} must be one of {choices}; got {value!r}")
+        raise ValueError(f"{name} must be one of {', '.join(repr(a) for a in allowed)}; got {value!r}")
     return value
 
 
@@ -84,8 +83,7 @@ def check_bool(name: str, value: Any, allow_none: bool = False) -> bool | None:
     if value is None and allow_none:
         return None
     if not isinstance(value, (bool, np.bool_)):
-        allowed = "True, False or None" if allow_none else "True or False"
-        raise ValueError(f"{name} must be {allowed}; got {value!r}")
+        raise ValueError(f"{name} must be {'True, False or None' if allow_none else 'True or False'}; got {value!r}")
     return bool(value)
 
 
