@@ -290,10 +290,9 @@ def usable_cores() -> int:
     return os.cpu_count() or 1
 
 
-#: the order of the notebooks no run has timed yet (a fresh output folder): longest first by the
-#: reference batch's times (idle 2-core machine, 2026-12-20: 05 242 s, 06 218, 07 205, 01 179, 02 111,
-#: 03 30, 04 18), which two workers take 532 s to run in this order, 602 s in the order of the numbers
-#: (it took 10 min 8 s): tests/test_batch.py
+#: the order of the notebooks no run has timed yet (a fresh output folder): longest first by the reference batch's times
+#: (idle 2-core machine, 2026-12-20: 05 242 s, 06 218, 07 205, 01 179, 02 111, 03 30, 04 18), which two workers take
+#: 532 s to run in this order, 602 s in the order of the numbers (it took 10 min 8 s): tests/test_batch.py
 FALLBACK_ORDER = ("05", "06", "07", "01", "02", "03", "04")
 
 

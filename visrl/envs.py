@@ -7,10 +7,7 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-ENVS = {
-    "visrl/GridWorld-v0": "visrl.gridworld.world:GridWorldEnv",
-    "visrl/Room-v0": "visrl.room.env:RoomEnv",
-}
+ENVS = {"visrl/GridWorld-v0": "visrl.gridworld.world:GridWorldEnv", "visrl/Room-v0": "visrl.room.env:RoomEnv"}
 
 
 def register_envs() -> None:

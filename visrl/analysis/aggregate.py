@@ -18,8 +18,7 @@ from visrl.core.stats import bootstrap_ci, finite_values
 def iqm(values, axis: int = -1) -> np.ndarray:
     """Interquartile mean along ``axis``, boundary values weighted by overlap (rliable's ``trim_mean(x, 0.25)`` for n %
     4 == 0)."""
-    x = np.sort(np.asarray(values, dtype=float), axis=axis)
-    x = np.moveaxis(x, axis, -1)
+    x = np.moveaxis(np.sort(np.asarray(values, dtype=float), axis=axis), axis, -1)
     n = x.shape[-1]
     if n == 0:
         return np.full(x.shape[:-1], np.nan)

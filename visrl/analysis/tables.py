@@ -114,10 +114,8 @@ def _verdict(kind: str, tol: float | None, row: dict) -> str:
         return "not tested"
     if kind == "rank":
         return "not shown" if row["n_runs"] < 2 else ""
-    if not np.isfinite(row["ci_low"]):
-        return "not shown"
-    t, lo, hi = row["thesis"], row["ci_low"], row["ci_high"]
-    return band_verdict(lo, hi, sorted((t * (1 - tol), t * (1 + tol))))
+    t = row["thesis"]  # no interval: band_verdict's "not shown"
+    return band_verdict(row["ci_low"], row["ci_high"], sorted((t * (1 - tol), t * (1 + tol))))
 
 
 def _rank_verdicts(rows: list[dict]) -> None:

@@ -153,13 +153,11 @@ def _permutation_p(a: np.ndarray, b: np.ndarray, n_permutations: int, seed) -> f
     x = np.concatenate([a, b])
     obs = abs(a.mean() - b.mean())
     tol = 1e-12 * max(obs, 1e-300)
-    hits, done = 0, 0
-    while done < n_permutations:
-        k = min(2000, n_permutations - done)
-        perm = rng.permuted(np.broadcast_to(x, (k, x.size)), axis=1)
+    hits = 0
+    for done in range(0, n_permutations, 2000):  # in blocks of 2000 permutations
+        perm = rng.permuted(np.broadcast_to(x, (min(2000, n_permutations - done), x.size)), axis=1)
         stat = np.abs(perm[:, : a.size].mean(axis=1) - perm[:, a.size :].mean(axis=1))
         hits += int(np.sum(stat >= obs - tol))
-        done += k
     return (1 + hits) / (1 + n_permutations)
 
 
@@ -285,12 +283,11 @@ class Ratio:
         verdict = band_verdict(lo, hi, (lo_b, hi_b))
         needed = None
         if verdict == "not shown":
-            n = min(ns)
             if lo_b <= m <= hi_b:  # the interval must shrink inside the band
                 h, dist = max(m - lo, hi - m), min(m - lo_b, hi_b - m)
             else:  # it must shrink off the band
                 h, dist = (m - lo, m - hi_b) if m > hi_b else (hi - m, lo_b - m)
-            needed = max(2, int(math.ceil(n * (h / dist) ** 2))) if dist > 0 else None
+            needed = max(2, int(math.ceil(min(ns) * (h / dist) ** 2))) if dist > 0 else None
         return Outcome(f"ratio vs {band_text}", text, lambda p: verdict, margin=[lo_b, hi_b], runs_needed=needed)
 
 
