@@ -68,10 +68,8 @@ def final_block_size(n_episodes: int, block: int | None = None) -> int:
     return int(_final_sizes(np.asarray(n_episodes), block))
 
 
-def _final_sizes(n_episodes: np.ndarray, block: int | None) -> np.ndarray:
-    if block is not None:
-        return np.full(n_episodes.shape, check_int("block", block, min_value=1))
-    return np.maximum(1, n_episodes // FINAL_PARTS)
+def _final_sizes(n_episodes: np.ndarray, block: int | None) -> np.ndarray | int:
+    return np.maximum(1, n_episodes // FINAL_PARTS) if block is None else check_int("block", block, min_value=1)
 
 
 def final_block(frame: pd.DataFrame, block: int | None = None, by: Sequence[str] = ()) -> pd.DataFrame:
