@@ -1,16 +1,15 @@
 """The main job: execute every notebook with papermill and summarise what each found.
 
-Only the reference run (every notebook, full mode, default parameters) writes ``<output-dir>/full/``
-and, if every notebook succeeded, ``figures/`` (exactly the figures it made), ``docs/results.md`` and
-the README's glance table. Any other run writes to a folder of its own (:func:`run_dir`). A run folder
-holds the executed notebooks, their findings JSONs and figures, ``summary.csv`` and ``manifest.json``
-(merged per notebook, so a partial run keeps the other notebooks' rows) and ``versions.json``. Every
-file is written atomically (mode 0644); the batch exits non-zero if a notebook failed.
+Only the reference run (every notebook, full mode, default parameters) writes ``<output-dir>/full/`` and, if every
+notebook succeeded, ``figures/`` (exactly the figures it made), ``docs/results.md`` and the README's glance table. Any
+other run writes to a folder of its own (:func:`run_dir`). A run folder holds the executed notebooks, their findings
+JSONs and figures, ``summary.csv`` and ``manifest.json`` (merged per notebook, so a partial run keeps the other
+notebooks' rows) and ``versions.json``. Every file is written atomically (mode 0644); the batch exits non-zero if a
+notebook failed.
 
-Notebooks run ``--jobs`` at a time, each in its own process and kernel, longest first (by the last
-run's times); a notebook's results do not depend on what runs beside it. The kernels inherit
-``VISRL_PROGRESS=0``, ``VISRL_NO_CACHE=1`` with ``--no-cache`` and ``VISRL_DASK_SCHEDULER`` with
-``--scheduler``.
+Notebooks run ``--jobs`` at a time, each in its own process and kernel, longest first (by the last run's times); a
+notebook's results do not depend on what runs beside it. The kernels inherit ``VISRL_PROGRESS=0``, ``VISRL_NO_CACHE=1``
+with ``--no-cache`` and ``VISRL_DASK_SCHEDULER`` with ``--scheduler``.
 """
 
 from __future__ import annotations
@@ -20,7 +19,6 @@ import ast
 import concurrent.futures
 import contextlib
 import datetime
-import functools
 import hashlib
 import json
 import multiprocessing
@@ -33,6 +31,7 @@ import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from unittest import mock
 
 import pandas as pd
 
@@ -104,11 +103,7 @@ def publish_figures(made: Path, figures: Path) -> None:
     """Make ``figures`` hold exactly the figures the reference run made: new or changed files copied
     in atomically, unchanged ones left alone, the ones no longer made removed."""
     new = {p.name: p for p in made.iterdir() if p.suffix in FIGURE_SUFFIXES} if made.exists() else {}
-    changed = [
-        n
-        for n, src in sorted(new.items())
-        if not (figures / n).exists() or (figures / n).read_bytes() != src.read_bytes()
-    ]
+    changed = [n for n in sorted(new) if not (old := figures / n).exists() or old.read_bytes() != new[n].read_bytes()]
     for name in changed:
         atomic_write(figures / name, new[name].read_bytes())
     gone = sorted(p.name for p in figures.glob("*") if p.suffix in FIGURE_SUFFIXES and p.name not in new)
@@ -122,20 +117,15 @@ def _now() -> str:
     return datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
 
 
-# -- one notebook
-
-
-def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: str | None, on_cell=None) -> dict:
-    """Execute ``notebook`` into ``out_dir`` and return its summary row. Success leaves
-    ``<stem>.ipynb`` and ``<stem>.findings.json``, failure only ``<stem>.failed.ipynb`` (so nothing
-    reports a previous run). ``on_cell(k, n)``: code cell ``k`` of ``n`` starts (default, in a batch
-    worker: sent to the batch's display)."""
+def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: str | None) -> dict:
+    """Execute ``notebook`` into ``out_dir`` and return its summary row. Success leaves ``<stem>.ipynb`` and
+    ``<stem>.findings.json``, failure only ``<stem>.failed.ipynb`` (so nothing reports a previous run)."""
     import papermill  # deferred: heavy (nbconvert, jupyter_client) and only needed to run notebooks
 
     from visrl import engine  # deferred with papermill (it registers papermill's engine)
 
-    if on_cell is None and _events is not None:
-        on_cell = functools.partial(_report_cell, notebook.stem)
+    def on_cell(k: int, n: int) -> None:  # in a batch worker: code cell k of n starts, for the batch's display
+        _events.put((notebook.stem, k, n))
 
     out_dir = ensure_dir(out_dir)
     target = out_dir / notebook.name
@@ -156,7 +146,7 @@ def run_one(notebook: Path, params: dict, out_dir: Path, quick: bool, kernel: st
             kernel_name=kernel,
             engine_name=engine.NAME,
             progress_bar=False,  # the batch's display shows the cells
-            report=on_cell,
+            report=on_cell if _events is not None else None,
         )
         if not findings.exists():
             result, error = "FAILED", "notebook wrote no findings"
@@ -200,10 +190,6 @@ def _start_worker(events) -> None:
     _events = events
 
 
-def _report_cell(stem: str, k: int, n: int) -> None:
-    _events.put((stem, k, n))
-
-
 def _name_output(tmp: Path, final: Path) -> None:
     """Record the final name, not the temporary one, as papermill's output path."""
     import nbformat  # deferred with papermill (its dependency)
@@ -212,9 +198,6 @@ def _name_output(tmp: Path, final: Path) -> None:
         nb = nbformat.read(tmp, as_version=4)
         nb.metadata.setdefault("papermill", {})["output_path"] = str(final)
         nbformat.write(nb, tmp)
-
-
-# -- the mode folder's records, merged per notebook
 
 
 def _read_record(path: Path, parse, empty):
@@ -237,8 +220,7 @@ def merge_summary(path: Path, rows: list[dict]) -> pd.DataFrame:
     new = {r["notebook"] for r in rows}
     old = _read_record(path, lambda p: pd.read_csv(p, keep_default_na=False).to_dict("records"), [])
     kept = [r for r in old if r.get("notebook") not in new]
-    clean = [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows]
-    frame = pd.DataFrame(kept + clean)
+    frame = pd.DataFrame(kept + [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows])
     frame = frame.reindex(columns=SUMMARY_COLUMNS + [c for c in frame.columns if c not in SUMMARY_COLUMNS])
     frame = frame.sort_values("notebook", kind="stable").reset_index(drop=True)
     atomic_write(path, frame.to_csv(index=False))
@@ -250,17 +232,9 @@ def manifest_entry(row: dict, params: dict, defaults: dict, git: dict, env: dict
     seed = f.get("seed")
     if seed is None:
         seed = params.get("seed", parse_value(str(defaults.get("seed"))) if "seed" in defaults else None)
-    return {
-        **{k: row[k] for k in ("result", "finished", "seconds")},
-        "seed": seed,
-        "params": params,
-        "result_hashes": f.get("result_hashes", {}),
-        "figures": f.get("figures", []),
-        "commit": git["commit"],
-        "dirty": git["dirty"],
-        "python": env["python"],
-        "versions": env["packages"],
-    }
+    entry = {k: row[k] for k in ("result", "finished", "seconds")} | {"seed": seed, "params": params}
+    entry |= {"result_hashes": f.get("result_hashes", {}), "figures": f.get("figures", [])}
+    return entry | git | {"python": env["python"], "versions": env["packages"]}  # git: commit and dirty
 
 
 def merge_manifest(path: Path, entries: dict, quick: bool) -> None:
@@ -288,26 +262,18 @@ def write_docs(out: Path, summary: pd.DataFrame, manifest: dict, env: dict, to: 
     print(f"wrote {to.docs}, the glance table in {to.readme.name} and {to.pinned}")
 
 
-# -- environment for the kernels
-
-
 @contextlib.contextmanager
 def kernel_environment(no_cache: bool, scheduler: str | None):
-    saved = dict(os.environ)
-    try:
-        with contextlib.ExitStack() as stack:
-            os.environ["VISRL_PROGRESS"] = "0"
-            os.environ["VISRL_STATIC_WIDGETS"] = "1"  # executed notebooks keep each widget's default figure
-            if no_cache:
-                os.environ[cache.ENV_DISABLE] = "1"
-            if scheduler == "local":
-                os.environ[SCHEDULER_ENV] = stack.enter_context(local_cluster()).scheduler_address
-            elif scheduler:
-                os.environ[SCHEDULER_ENV] = scheduler
-            yield
-    finally:
-        os.environ.clear()
-        os.environ.update(saved)
+    """The kernels' environment variables, the old ones restored afterwards (``mock.patch.dict`` does that)."""
+    # VISRL_STATIC_WIDGETS: executed notebooks keep each widget's default figure
+    with contextlib.ExitStack() as stack, mock.patch.dict(os.environ, VISRL_PROGRESS="0", VISRL_STATIC_WIDGETS="1"):
+        if no_cache:
+            os.environ[cache.ENV_DISABLE] = "1"
+        if scheduler == "local":
+            os.environ[SCHEDULER_ENV] = stack.enter_context(local_cluster()).scheduler_address
+        elif scheduler:
+            os.environ[SCHEDULER_ENV] = scheduler
+        yield
 
 
 def check_scheduler(address: str | None) -> str | None:
@@ -324,10 +290,9 @@ def usable_cores() -> int:
     return os.cpu_count() or 1
 
 
-#: the order of the notebooks no run has timed yet (a fresh output folder): longest first by the
-#: reference batch's times (idle 2-core machine, 2026-12-20: 05 242 s, 06 218, 07 205, 01 179, 02 111,
-#: 03 30, 04 18), which two workers take 532 s to run in this order, 602 s in the order of the numbers
-#: (it took 10 min 8 s): tests/test_batch.py
+#: the order of the notebooks no run has timed yet (a fresh output folder): longest first by the reference batch's times
+#: (idle 2-core machine, 2026-12-20: 05 242 s, 06 218, 07 205, 01 179, 02 111, 03 30, 04 18), which two workers take
+#: 532 s to run in this order, 602 s in the order of the numbers (it took 10 min 8 s): tests/test_batch.py
 FALLBACK_ORDER = ("05", "06", "07", "01", "02", "03", "04")
 
 
@@ -343,9 +308,8 @@ def recorded_seconds(*folders: Path) -> dict[str, float]:
 
 
 def longest_first(books, seconds: dict[str, float]) -> list:
-    """``books`` by their recorded run time, longest first, so that no long notebook starts last while
-    the other workers idle; the ones without a time go first, in :data:`FALLBACK_ORDER` (one not
-    listed there before them)."""
+    """``books`` by their recorded run time, longest first, so that no long notebook starts last while the other
+    workers idle; the ones without a time go first, in :data:`FALLBACK_ORDER` (one not listed there before them)."""
 
     def key(book):
         if book.stem in seconds:
@@ -374,9 +338,8 @@ def run_batch(
     reference: bool = False,
     to: Published = Published(),
 ) -> int:
-    """Run ``books`` into the run's folder, ``jobs`` at a time, and merge the records; the ``reference``
-    run then publishes its figures, docs, glance table and pinned verdicts ``to`` their places, if
-    every notebook succeeded."""
+    """Run ``books`` into the run's folder, ``jobs`` at a time, and merge the records; the ``reference`` run then
+    publishes its figures, docs, glance table and pinned verdicts ``to`` their places, if every notebook succeeded."""
     jobs = check_int("jobs", jobs, min_value=1, max_value=64)
     out = ensure_dir(run_dir(output_dir, quick, reference, books, user))
     if reference:  # the reference's figures are made afresh, so it knows which ones it no longer makes
@@ -529,9 +492,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"-p {', '.join(unknown)}: no selected notebook declares it; their parameters:\n{listed}")
     reference = is_reference(books, args.quick, user)
     with kernel_environment(args.no_cache, scheduler):
-        return run_batch(
-            books, user, declared, args.output_dir, args.quick, args.kernel, jobs=jobs, reference=reference
-        )
+        return run_batch(books, user, declared, args.output_dir, args.quick, args.kernel, jobs, reference=reference)
 
 
 if __name__ == "__main__":

@@ -1,12 +1,11 @@
 """Speed measurements: ``python -m visrl.bench [--quick | --smoke] [--json] [--only gridworld,camera]``.
 
-Each section lives next to the code it measures (a ``bench(quick, smoke=False) -> dict`` function) and
-returns flat keys with its own prefix (``gridworld.``, ``camera.``, ``room.``, ``flight.``,
-``noisy_camera.``, ...). Reference and fast implementations are measured in the same run, so
-the printed ratios do not depend on how busy the machine was on another day. Speed is
-never asserted in the tests: this command is where it is measured. ``--smoke`` (the test suite's)
-runs the code of every ``--quick`` key at the smallest workload, in seconds: the keys and types of
-a quick run, numbers that mean nothing.
+Each section lives next to the code it measures (a ``bench(quick, smoke=False) -> dict`` function) and returns flat keys
+with its own prefix (``gridworld.``, ``camera.``, ``room.``, ``flight.``, ``noisy_camera.``, ...). Reference and fast
+implementations are measured in the same run, so the printed ratios do not depend on how busy the machine was on another
+day. Speed is never asserted in the tests: this command is where it is measured. ``--smoke`` (the test suite's) runs the
+code of every ``--quick`` key at the smallest workload, in seconds: the keys and types of a quick run, numbers that mean
+nothing.
 """
 
 from __future__ import annotations
@@ -80,8 +79,7 @@ def main(argv: list[str] | None = None) -> int:
             module = importlib.import_module(SECTIONS[name])
             start = time.perf_counter()
             out = module.bench(quick, smoke=args.smoke)
-            bad = [k for k in out if not k.startswith(name + ".")]
-            if bad:
+            if bad := [k for k in out if not k.startswith(name + ".")]:
                 raise RuntimeError(f"bench section {name!r} returned keys without its prefix: {bad}")
             results.update(out)
             results[f"meta.{name}_seconds"] = round(time.perf_counter() - start, 2)

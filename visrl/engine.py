@@ -1,10 +1,9 @@
 """The papermill engine the batch runs notebooks with: nbclient's, plus cell progress and a quiet kernel.
 
-``report(k, n)`` (an engine argument of ``papermill.execute_notebook``) is called as code cell ``k`` of
-``n`` starts, through papermill's ``cell_start`` hook. The kernel manager provisions CurveZMQ keys
-(``transport_encryption = "auto"``, honoured by ipykernel's kernelspec), so ipykernel does not warn
-"Kernel is running over TCP without encryption"; where pyzmq lacks CurveZMQ the kernel talks over
-local IPC sockets instead.
+``report(k, n)`` (an engine argument of ``papermill.execute_notebook``) is called as code cell ``k`` of ``n`` starts,
+through papermill's ``cell_start`` hook. The kernel manager provisions CurveZMQ keys (``transport_encryption = "auto"``,
+honoured by ipykernel's kernelspec), so ipykernel does not warn "Kernel is running over TCP without encryption"; where
+pyzmq lacks CurveZMQ the kernel talks over local IPC sockets instead.
 """
 
 from __future__ import annotations
@@ -18,14 +17,6 @@ from papermill.engines import NBClientEngine, papermill_engines
 from traitlets.config import Config
 
 NAME = "visrl"  # papermill.execute_notebook(..., engine_name=NAME)
-
-
-def kernel_config() -> Config:
-    if zmq.has("curve"):
-        return Config({"KernelManager": {"transport_encryption": "auto"}})
-    # the socket files go to a private temporary folder (jupyter_client removes them at shutdown)
-    folder = tempfile.mkdtemp(prefix="visrl-kernel-")
-    return Config({"KernelManager": {"transport": "ipc", "ip": os.path.join(folder, "kernel")}})
 
 
 class ReportingEngine(NBClientEngine):
@@ -42,7 +33,12 @@ class ReportingEngine(NBClientEngine):
                 return start(cell, cell_index, **kwargs)
 
             nb_man.cell_start = cell_start
-        return super().execute_managed_notebook(nb_man, kernel_name, config=kernel_config(), **kw)
+        if zmq.has("curve"):
+            config = Config({"KernelManager": {"transport_encryption": "auto"}})
+        else:  # the socket files go to a private temporary folder (jupyter_client removes them at shutdown)
+            ipc = os.path.join(tempfile.mkdtemp(prefix="visrl-kernel-"), "kernel")
+            config = Config({"KernelManager": {"transport": "ipc", "ip": ipc}})
+        return super().execute_managed_notebook(nb_man, kernel_name, config=config, **kw)
 
 
 papermill_engines.register(NAME, ReportingEngine)

@@ -42,18 +42,9 @@ def library_versions() -> dict[str, str | None]:
 
 
 def cache_key(params: dict) -> str:
-    blob = json.dumps(
-        {
-            "version": __version__,
-            "code": source_fingerprint(),  # also keys the compiled kernels
-            "format": FORMAT,
-            "libraries": library_versions(),
-            **params,
-        },
-        sort_keys=True,
-        default=str,
-    )
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+    # the source fingerprint also keys the compiled kernels
+    code = {"version": __version__, "code": source_fingerprint(), "format": FORMAT, "libraries": library_versions()}
+    return hashlib.sha256(json.dumps(code | params, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
 def entry_path(prefix: str, params: dict, results_dir: str | os.PathLike | None = None) -> Path:
@@ -135,9 +126,7 @@ def clear(results_dir: str | os.PathLike | None = None) -> int:
     folder = Path(results_dir or RESULTS_DIR)
     if not folder.is_dir():
         return 0
-    removed = 0
-    for p in folder.iterdir():
-        if p.is_file() and (p.suffix in (SUFFIX, ".pkl") or ".tmp-" in p.name):
-            p.unlink()
-            removed += 1
-    return removed
+    stale = [p for p in folder.iterdir() if p.is_file() and (p.suffix in (SUFFIX, ".pkl") or ".tmp-" in p.name)]
+    for p in stale:
+        p.unlink()
+    return len(stale)

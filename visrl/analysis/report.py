@@ -134,8 +134,7 @@ def wrap(text: str, indent: str = "") -> str:
 
 def short_condition(condition) -> str:
     """``start=fixed;actions=primitive`` -> ``fixed, primitive`` (the caption names the columns)."""
-    parts = [p.partition("=") for p in str(condition).split(";") if p]
-    return ", ".join(v if sep else k for k, sep, v in parts)
+    return ", ".join(v if sep else k for k, sep, v in (p.partition("=") for p in str(condition).split(";") if p))
 
 
 def split_shared(rows: list[dict], keys) -> tuple[str, list[str]]:
@@ -146,10 +145,8 @@ def split_shared(rows: list[dict], keys) -> tuple[str, list[str]]:
 
 def read_findings(path: str | os.PathLike) -> dict:
     data = json.loads(Path(path).read_text())
-    if data.get("version") != FINDINGS_VERSION:
-        raise ValueError(
-            f"findings version must be {FINDINGS_VERSION}; got {data.get('version')!r} (rerun the notebook)"
-        )
+    if (version := data.get("version")) != FINDINGS_VERSION:
+        raise ValueError(f"findings version must be {FINDINGS_VERSION}; got {version!r} (rerun the notebook)")
     return data
 
 
@@ -179,9 +176,7 @@ def collect_entries(findings_dir: str | os.PathLike, summary_rows=None, manifest
         row = rows.get(name, {})
         figure_files = sorted(p.name for p in figures_dir.glob(f"{name[:2]}_*") if p.suffix in FIGURE_SUFFIXES)
         entry = {"notebook": name, "findings": findings, "manifest": books.get(name), "figure_files": figure_files}
-        entries.append(
-            entry | {"result": row.get("result"), "seconds": row.get("seconds"), "error": row.get("error") or ""}
-        )
+        entries.append(entry | {k: row.get(k) for k in ("result", "seconds")} | {"error": row.get("error") or ""})
     return entries
 
 
@@ -310,8 +305,7 @@ def published_before_after(before: list[dict], entries: list[dict]) -> str:
         f"Every published value, *old* from the reference batch on the defaults before issue 20 ({_sources(before)}), "
         f"*new* from this run. {MOVED_RULE}. *flips*: rows whose verdict differs."
     )
-    head = md_table(["table", *MOVED, "flips"], summary, "lrrrrrr", ("table",))
-    return "\n\n".join([wrap(intro), head, *blocks])
+    return "\n\n".join([wrap(intro), md_table(["table", *MOVED, "flips"], summary, "lrrrrrr", ("table",)), *blocks])
 
 
 def ledger_sections(entries: list[dict]) -> str:
@@ -334,19 +328,6 @@ def ledger_sections(entries: list[dict]) -> str:
         text = verdicts_before_after(old_defaults, run_claims(entries), reasons(DEFAULT_FLIPS_CSV), DEFAULTS_INTRO)
         out += ["## Verdicts before and after the defaults that follow the thesis' text (issue 20)", text]
     return "\n\n".join(out)
-
-
-def glance_table(entries: list[dict]) -> str:
-    """One row per notebook: thesis claims per verdict; the checks and hypotheses that hold apart."""
-    rows = []
-    for e in entries:
-        f, result = e.get("findings"), e.get("result")
-        held = [(n["reproduced"], sum(n.values())) for n in (verdict_counts(f, k) for k in ("check", "hypothesis"))]
-        time = fmt_seconds(e.get("seconds")) + ("" if result == "ok" else f", {result}")
-        rows.append([e["notebook"], *verdict_counts(f).values(), *(f"{a}/{n}" if n else "–" for a, n in held)])
-        rows[-1].append("not run" if result is None else time)
-    headers = ["notebook", "repr.", "not repr.", "not shown", "untested", "checks", "hypoth.", "time"]
-    return md_table(headers, rows, "lrrrrrrr", ("notebook",))
 
 
 def published_from_batch(findings_path: str | os.PathLike) -> str:
@@ -388,9 +369,8 @@ def comparison_table(table: dict) -> str:
     shared, varying = split_shared(rows, ("task", "condition", "measure"))
     body = [
         [short_condition(r.get(k, "")) if k == "condition" else r.get(k, "") for k in varying]
-        + [fmt_number(r.get(k)) for k in ("thesis", "visrl_mean")]
-        + [fmt_number((r.get("ci_low"), r.get("ci_high"))), fmt_number(r.get("n_runs")), fmt_number(r.get("ratio"))]
-        + [r.get("verdict", "")]
+        + [fmt_number(v) for v in (r.get("thesis"), r.get("visrl_mean"), (r.get("ci_low"), r.get("ci_high")))]
+        + [fmt_number(r.get("n_runs")), fmt_number(r.get("ratio")), r.get("verdict", "")]
         for r in rows
     ]
     headers = [*varying, "thesis", "visrl", "95% CI", "runs", "ratio", "verdict"]
@@ -453,9 +433,8 @@ def notebook_section(entry: dict, common: dict) -> str:
     result = f"Result: **{entry.get('result') or 'not run'}**, run time {fmt_seconds(entry.get('seconds'))}."
     out = [f"## {entry['notebook']}", result + (f" Error: `{error}`" if error else "")]
     if f is None:
-        return "\n\n".join(
-            [*out, f"_No full-mode findings: run `python -m visrl.batch --only {entry['notebook'][:2]}`._"]
-        )
+        hint = f"_No full-mode findings: run `python -m visrl.batch --only {entry['notebook'][:2]}`._"
+        return "\n\n".join([*out, hint])
     out += [comparison_table(t) for t in f.get("comparisons", [])]
     out += [
         f"**{t['table_id']}** {t['title']}\n\n" + md_table(t["headers"], t["rows"], shrink=t["shrink"])
@@ -475,7 +454,15 @@ def notebook_section(entry: dict, common: dict) -> str:
 def write_results_doc(findings_dir, path, summary_rows=None, manifest=None, environment=None, figures_dir=None) -> str:
     """Write ``path`` (docs/results.md) from the reference run's findings; returns the glance table for the README."""
     entries, environment = collect_entries(findings_dir, summary_rows, manifest, figures_dir), environment or {}
-    glance = glance_table(entries)
+    rows = []  # the glance table: per notebook thesis claims per verdict, the checks and hypotheses that hold apart
+    for e in entries:
+        f, result = e.get("findings"), e.get("result")
+        held = [(n["reproduced"], sum(n.values())) for n in (verdict_counts(f, k) for k in ("check", "hypothesis"))]
+        time = fmt_seconds(e.get("seconds")) + ("" if result == "ok" else f", {result}")
+        time = "not run" if result is None else time
+        rows.append([e["notebook"], *verdict_counts(f).values(), *(f"{a}/{n}" if n else "–" for a, n in held), time])
+    headers = ["notebook", "repr.", "not repr.", "not shown", "untested", "checks", "hypoth.", "time"]
+    glance = md_table(headers, rows, "lrrrrrrr", ("notebook",))
     out = [
         "# Results",
         wrap(

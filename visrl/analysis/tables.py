@@ -69,9 +69,8 @@ def side_by_side(
         rows.append(row | {"_short": " / ".join(keys.values()) if keys else "-", "verdict": _verdict(kind, tol, row)})
     if kind == "rank":
         _rank_verdicts(rows)
-    return comparison_frame(rows), comparison(
-        table_id or f"{where}: {measure}", title or f"{where}, {measure}", rule, rows
-    )
+    table = comparison(table_id or f"{where}: {measure}", title or f"{where}, {measure}", rule, rows)
+    return comparison_frame(rows), table
 
 
 def comparison_row(task: str, condition: str, measure: str, thesis: float, interval, n_runs: int, **extra) -> dict:
@@ -115,10 +114,8 @@ def _verdict(kind: str, tol: float | None, row: dict) -> str:
         return "not tested"
     if kind == "rank":
         return "not shown" if row["n_runs"] < 2 else ""
-    if not np.isfinite(row["ci_low"]):
-        return "not shown"
-    t, lo, hi = row["thesis"], row["ci_low"], row["ci_high"]
-    return band_verdict(lo, hi, sorted((t * (1 - tol), t * (1 + tol))))
+    t = row["thesis"]  # no interval: band_verdict's "not shown"
+    return band_verdict(row["ci_low"], row["ci_high"], sorted((t * (1 - tol), t * (1 + tol))))
 
 
 def _rank_verdicts(rows: list[dict]) -> None:
@@ -142,9 +139,7 @@ def narrow(
     rename: Mapping[str, str] | None = None,
 ) -> pd.DataFrame:
     """A copy of ``df`` to show: ``columns`` (``rename``d), floats rounded, paths as file names."""
-    out = df.copy() if columns is None else df[list(columns)].copy()
-    if rename:
-        out = out.rename(columns=dict(rename))
+    out = (df if columns is None else df[list(columns)]).rename(columns=dict(rename or {}))  # a copy
     for c in out.columns:
         if out[c].map(lambda v: isinstance(v, os.PathLike)).any():
             out[c] = out[c].map(lambda v: os.path.basename(os.fspath(v)) if isinstance(v, os.PathLike) else v)
