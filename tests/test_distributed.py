@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from visrl.analysis import cluster
 from visrl.analysis.cluster import SCHEDULER_ENV, get_client, map_chunks, run_chunks_of
 from visrl.analysis.experiments import run_conditions as room_run_conditions
 from visrl.gridworld.engine import Condition
@@ -103,8 +104,12 @@ def test_lost_worker_chunk_is_rerun(client, tmp_path):
 def test_unreachable_scheduler_errors_fast_naming_it(monkeypatch):
     monkeypatch.delenv(SCHEDULER_ENV, raising=False)
     assert get_client() is None  # default: in-process, no cluster
-    with pytest.raises(ValueError, match="tcp://127.0.0.1:9"):
-        get_client("tcp://127.0.0.1:9", timeout="2s")
+    # a closed local port refuses at once; Dask retries until the timeout, so the test uses the
+    # shortest one that still names it (the default 5 s would only make the test wait)
+    with pytest.raises(ValueError, match=r"tcp://127.0.0.1:9.*waited 0.2s"):
+        get_client("tcp://127.0.0.1:9", timeout="0.2s")
+    # the sweep's own lookup (resolve_client -> get_client with the default timeout), shortened
+    monkeypatch.setattr(cluster, "get_client", lambda address=None: get_client(address, timeout="0.2s"))
     monkeypatch.setenv(SCHEDULER_ENV, "tcp://127.0.0.1:9")
     with pytest.raises(ValueError, match=SCHEDULER_ENV):
         room_run_conditions(RoomCondition(n_episodes=1, max_steps=5), 1, 0, width=W, height=H)
