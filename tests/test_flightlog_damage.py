@@ -16,6 +16,15 @@ the 8 KiB before the offset, so that
 a cut near the end of a 2.7 MB log costs what a cut near the start costs. Flips: one random
 byte per 2 KiB (at least 3), anywhere in the copy, header included, and in every fifth copy
 a burst of 64 random bytes.
+
+Of each log's cuts the test reads those of :data:`READ_CUTS`: the first, the second and the last
+cut (offsets 1, 7 and n - 1) and a set of cuts that, with those, reach every line and branch of
+``visrl/flight`` that all the cuts reach (coverage.py in branch mode, one dynamic context per
+copy, a greedy set cover on 2026-12-21: 78 of the 420 copies reach the 1,085 arcs all of them
+reach, at 15 % of their CPU time; 4 more arcs of one kept ULog copy are filed under
+``logformats.py`` or ``flightlog.py`` depending on the run, a coverage.py artefact). The copies are drawn as before (every cut's flips, so the bytes of a kept cut do
+not depend on which are kept); a log not in the table (a new one in the shared folder) gets
+every cut. After a change to the readers, measure the cover again.
 """
 
 from __future__ import annotations
@@ -39,6 +48,23 @@ N_OFFSETS = 50
 N_OFFSETS_MORE = 15  # the shared folder's other logs (formats the first ones already cover get fewer cuts)
 WINDOW = 8 * 1024
 WHOLE = 32 * 1024
+#: per log, the cuts that reach a branch of the readers no other kept cut reaches (module docstring)
+COVER_CUTS = {
+    "ardupilot_loganalyzer_mechanical_fail.log": (10,),
+    "ardusub_log_tools_small.BIN": (12,),
+    "dronekit_flight_replay_flight.tlog": (10, 15, 40),
+    "loganalyzer_nan.log": (2, 10),
+    "loganalyzer_robert_lefebvre_octo_PM.log": (2, 7, 14),
+    "old_binary.bin": (2, 5, 13, 27, 30),
+    "old_text.log": (8, 27, 40),
+    "pyflightcoach_pilot_0004.BIN": (1, 8, 10, 12),
+    "pyulog_sample_log_small.ulg": (2, 3, 6, 8, 11),
+    "safe_rtl_viz_iris_2015-10-11_19-59-09.log": (20, 22, 40),
+    "safe_rtl_viz_iris_2015-10-11_20-17-22.log": (0, 2),
+    "train_run0.tlog": (0, 35, 40),
+    "uavlogviewer_flight_logs.tlog": (10,),
+    "val_ep060.tlog": (2, 3, 4, 46),
+}
 BUDGET_S = 5.0  # per read; far above what an undamaged 16 KiB window takes (pyulog can loop on a damaged one)
 
 
@@ -134,7 +160,11 @@ def test_damaged_logs_give_frames_or_flight_log_error(tmp_path_factory):
         data = src.read_bytes()
         outcomes = {"frames": 0, "error": 0}
         n_offsets = N_OFFSETS if src.parent != fl.real_log_dir() or src.name in fl.REAL_LOG_NAMES else N_OFFSETS_MORE
-        for i, (what, blob) in enumerate(_damaged_copies(data, zlib.crc32(src.name.encode()), n_offsets)):
+        copies = list(_damaged_copies(data, zlib.crc32(src.name.encode()), n_offsets))
+        read = set(COVER_CUTS[src.name]) | {0, 1, len(copies) - 1} if src.name in COVER_CUTS else range(len(copies))
+        for i, (what, blob) in enumerate(copies):
+            if i not in read:
+                continue
             copy = work / f"{i:02d}_{src.name}"
             copy.write_bytes(blob)
             try:
