@@ -97,28 +97,42 @@ def pytest_runtest_call(item):
 #: CPU-seconds of the longest work units, measured with ``-n0`` on 2026-12-20 (a loaded machine;
 #: notebook 02 with a cold result cache; the flight-log, bench, distributed and calibration files
 #: again in round 4; the browser, bench and reference files re-estimated on 2026-12-21 after they
-#: were made lighter, from before/after ratios measured then): only the order in which the units
-#: are handed out depends on them
+#: were made lighter, the damage sweep and the distributed file after round 6 cut them, from
+#: before/after ratios measured then): only the order in which the units are handed out depends on them
 UNIT_CPU_S = {
     "tests/test_browser.py": 49,
     "notebooks/02_one_and_two_goal.ipynb": 42,
     "notebooks/06_sim_to_real.ipynb": 42,
-    "tests/test_flightlog_damage.py": 32,
     "notebooks/05_rgb_vs_yuv.ipynb": 31,
     "tests/test_flightlog_shared.py": 27,
-    "tests/test_distributed.py": 25,
     "notebooks/01_gridworld_sensitivity.ipynb": 23,
     "tests/test_calibration.py": 21,
+    "tests/test_distributed.py": 18,
     "tests/test_bench.py": 18,
     "tests/test_foundation.py": 17,
     "tests/test_emulator.py": 16,
     "tests/test_batch.py": 16,
     "notebooks/03_options.ipynb": 14,
+    "tests/test_flightlog_damage.py": 13,
     "notebooks/07_deviations.ipynb": 13,
     "tests/test_reference.py": 12,
     "tests/test_camera.py": 12,
     "notebooks/04_corridor.ipynb": 10,
 }
+
+#: Units handed out before all others, in this order. On a fresh clone numba's cache is empty and
+#: the first room training of each process compiles the room kernels (36 CPU-s; the gridworld's
+#: 14 CPU-s: measured 2026-12-21 with an empty ``NUMBA_CACHE_DIR``, then 0.6 and 0.1 s loaded from
+#: it). The browser test's kernel (notebooks 03 and 04) and notebook 02 would compile them at the
+#: same time, each for itself; the second worker starts with the flight-log files instead (they
+#: compile no kernel: an empty cache folder stays empty; about 48 CPU-s), so that its first room
+#: notebook loads what the browser test's kernel compiled.
+FIRST = (
+    "tests/test_browser.py",
+    "tests/test_flightlog_shared.py",
+    "notebooks/02_one_and_two_goal.ipynb",
+    "tests/test_calibration.py",
+)
 
 
 def pytest_collection_modifyitems(items):
@@ -126,17 +140,19 @@ def pytest_collection_modifyitems(items):
 
     A notebook's cells (they share one kernel) and a test file's tests (they share its module
     fixtures) are one unit each, as with ``--dist loadfile``; a test marked ``xdist_group`` is its
-    own unit. Units are handed out in collection order, so the longest (:data:`UNIT_CPU_S`, then
-    the other ``slow`` ones) go first: a long unit started last would leave the other worker idle
-    at the end. (A worker is handed its next unit when two tests of its current one are left: a
+    own unit. Units are handed out in collection order: :data:`FIRST`, then the longest
+    (:data:`UNIT_CPU_S`, then the other ``slow`` ones): a long unit started last would leave the
+    other worker idle at the end. (A worker is handed its next unit when two tests of its current one are left: a
     one-test unit comes with the next one.)
     """
     for item in items:
         if not item.get_closest_marker("xdist_group"):
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
 
-    def cost(item):  # a unit not in the table: 20 s if marked slow, else short
+    def cost(item):  # FIRST, then a unit not in the table: 20 s if marked slow, else short
         unit = item.get_closest_marker("xdist_group").args[0]
+        if unit in FIRST:
+            return FIRST.index(unit) - len(FIRST) - 1000
         return -UNIT_CPU_S.get(unit, 20 if item.get_closest_marker("slow") else 0)
 
     items.sort(key=cost)
