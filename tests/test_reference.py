@@ -1,10 +1,12 @@
 """Only the reference run writes the reference (figures/, docs/results.md, the README's glance table).
 
-Two real runs of notebook 04 (the shortest) that are not the reference -- a full-mode ``--only``
-run with small ``-p`` parameters (the issue's ``--only 03 -p n_runs 10``) and a quick ``--only`` run
-with the same -- leave the committed files byte-identical, write their figures and findings under
-their own folder, say where, and their executed notebooks have no stderr output. Which runs are the
-reference is checked without running anything.
+A real run of notebook 04 (the shortest) that is not the reference -- a full-mode ``--only`` run
+with small ``-p`` parameters (the issue's ``--only 03 -p n_runs 10``) -- leaves the committed files
+byte-identical, writes its figures and findings under its own folder, says where, and its executed
+notebook has no stderr output. Which runs are the reference is checked without running anything.
+(A quick run of a real notebook through the batch is not repeated here: the batch's quick folder,
+its figures and the untouched full folder are tested with tiny notebooks in ``tests/test_batch.py``,
+and every notebook runs in quick mode under nbval without stderr.)
 """
 
 from pathlib import Path
@@ -36,21 +38,16 @@ def stderr_of(notebook: Path) -> list[str]:
 def test_runs_other_than_the_reference_leave_the_committed_files_byte_identical(tmp_path, capfd):
     before = committed()
     # the fewest runs: what is written where does not depend on them
-    small = ["-p", "n_runs", "1", "-p", "n_random", "10"]
-    runs = {
-        "full-04-n_runs=1-n_random=10-n_episodes=30": ["--only", "04", *small, "-p", "n_episodes", "30"],
-        "quick": ["--only", "04", "--quick", *small],
-    }
-    for folder, argv in runs.items():
-        assert batch.main([*argv, "--output-dir", str(tmp_path)]) == 0
-        out = tmp_path / folder
-        printed = capfd.readouterr()
-        assert f"this run's notebooks, findings and figures: {out}/" in printed.out
-        assert "not the reference run" in printed.out
-        assert (out / "04_corridor.findings.json").exists()
-        assert sorted(p.name for p in (out / "figures").glob("04_*.png")), "its figures went to its own folder"
-        assert stderr_of(out / "04_corridor.ipynb") == []
-        assert "Kernel is running over TCP" not in printed.err and "pybullet build time" not in printed.err
+    argv = ["--only", "04", "-p", "n_runs", "1", "-p", "n_random", "10", "-p", "n_episodes", "30"]
+    assert batch.main([*argv, "--output-dir", str(tmp_path)]) == 0
+    out = tmp_path / "full-04-n_runs=1-n_random=10-n_episodes=30"
+    printed = capfd.readouterr()
+    assert f"this run's notebooks, findings and figures: {out}/" in printed.out
+    assert "not the reference run" in printed.out
+    assert (out / "04_corridor.findings.json").exists()
+    assert sorted(p.name for p in (out / "figures").glob("04_*.png")), "its figures went to its own folder"
+    assert stderr_of(out / "04_corridor.ipynb") == []
+    assert "Kernel is running over TCP" not in printed.err and "pybullet build time" not in printed.err
     assert not (tmp_path / "full").exists()
     assert committed() == before
 
