@@ -97,8 +97,8 @@ def pytest_runtest_call(item):
 #: CPU-seconds of the longest work units, measured with ``-n0`` on 2026-12-20 (a loaded machine;
 #: notebook 02 with a cold result cache; the flight-log, bench, distributed and calibration files
 #: again in round 4; the browser, bench and reference files re-estimated on 2026-12-21 after they
-#: were made lighter, the damage sweep and the distributed file after round 6 cut them, from
-#: before/after ratios measured then): only the order in which the units are handed out depends on them
+#: were made lighter, the damage sweep, the reference and the distributed files after round 6 cut
+#: them, from before/after ratios measured then, start-up left out): only the order in which the units are handed out depends on them
 UNIT_CPU_S = {
     "tests/test_browser.py": 49,
     "notebooks/02_one_and_two_goal.ipynb": 42,
@@ -113,11 +113,11 @@ UNIT_CPU_S = {
     "tests/test_emulator.py": 16,
     "tests/test_batch.py": 16,
     "notebooks/03_options.ipynb": 14,
-    "tests/test_flightlog_damage.py": 13,
     "notebooks/07_deviations.ipynb": 13,
-    "tests/test_reference.py": 12,
     "tests/test_camera.py": 12,
     "notebooks/04_corridor.ipynb": 10,
+    "tests/test_flightlog_damage.py": 9,
+    "tests/test_reference.py": 6,
 }
 
 #: Units handed out before all others, in this order. On a fresh clone numba's cache is empty and
