@@ -20,12 +20,11 @@ a burst of 64 random bytes.
 Of each log's cuts the test reads the first two and the last (offsets 1 and n - 1 among them)
 and those of :data:`COVER_CUTS`, which with them reach every line and branch of ``visrl/flight``
 that all the cuts reach (coverage.py in branch mode, one dynamic context per copy, a greedy set
-cover, on 2026-12-21: 78 of the 420 copies reach the 1,085 arcs all of them reach, at 15 % of
-their CPU time; 4 more arcs of one kept ULog copy are filed under ``logformats.py`` or
-``flightlog.py`` depending on the run, a coverage.py artefact). The copies are drawn as before
-(every cut's flips, so the bytes of a kept cut do not depend on which are kept); a log not in the
-table (a new one in the shared folder) gets every cut. After a change to the readers, measure
-the cover again.
+cover, on 2026-12-21: 78 of the 420 copies reach the 1,091 arcs all of them reach, at 15 % of
+their CPU time). The copies are drawn as before (every cut's flips, so the bytes of a kept cut do
+not depend on which are kept); a log not in the table (a new one in the shared folder) gets every
+cut. After a change to the readers, ``python tests/damage_cover.py`` checks the cover again and
+prints a new table when it no longer holds.
 """
 
 from __future__ import annotations
