@@ -55,7 +55,7 @@ def test_offset_claim_verdicts():
 
 def test_variance_helpers():
     a, b = np.array([1.0, 2.0, 3.0, 10.0]), np.array([2.0, 2.0, 2.0, 2.0])
-    da, db = ch.brown_forsythe_parts(a, b)
+    da, db = ch.abs_dev(a), ch.abs_dev(b)
     assert np.allclose(db, 0) and da.min() >= 0
     r, lo, hi = ch.variance_ratio(a, b, 0)
     assert np.isinf(r) and lo <= hi

@@ -15,7 +15,7 @@ from scipy import stats as _st
 from visrl.analysis import blocks
 from visrl.analysis.claims import AllOf, Difference, Equivalence, MedianDifference, NotTested, Outcome, Ratio, Verdict
 from visrl.analysis.tables import side_by_side
-from visrl.chapters.rules import about_band, option_bands, option_factors
+from visrl.chapters.rules import about_band, abs_dev, option_bands, option_factors  # noqa: F401  (notebook 02 calls ch.abs_dev)
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Seq, mode, plain
 from visrl.core.stats import mean_ci
 from visrl.plots.animation import select_episode
@@ -351,12 +351,6 @@ def needed_summary(per_run: pd.DataFrame, outlier_steps: float) -> pd.DataFrame:
             f"runs > {outlier_steps:g}": (per_run["steps"] > outlier_steps).groupby(per_run["n_episodes"]).sum(),
         }
     )
-
-
-def abs_dev(x) -> np.ndarray:
-    """Absolute deviations from the median (the Brown-Forsythe test's values)."""
-    x = np.asarray(x, dtype=float)
-    return np.abs(x - np.median(x)) if x.size else x
 
 
 def crosscheck_test(cc_table: pd.DataFrame, cc_frame: pd.DataFrame):

@@ -13,15 +13,13 @@ import pandas as pd
 from visrl.analysis import blocks
 from visrl.analysis.blocks import final_block_size, summarize_runs
 from visrl.analysis.claims import Difference, NotTested, Outcome
-from visrl.core.notebook import PROJECT_ROOT
+from visrl.chapters.rules import abs_dev
 from visrl.core.params import Int, NotebookParams, OptionalPath, derived, mode
 from visrl.core.stats import mean_ci, runs_needed_for_effect, t_half_width, t_p_two_sided, tost_p
 from visrl.flight import calibration, emulator, flightlog, flights
 from visrl.flight.flightlog import real_log_dir
 from visrl.flight.params import EmulatorParams
 from visrl.learning.schedule import epsilon_schedule
-
-FLIGHTS_DIR = PROJECT_ROOT / "data" / "flights"
 
 
 def _existing(name: str, value: Any) -> Path:
@@ -65,7 +63,7 @@ class CheckpointLogs:
 class Chapter06(NotebookParams):
     notebook: ClassVar[str] = "06_sim_to_real"
 
-    log_dir: str | None = derived(lambda p: FLIGHTS_DIR, check=OptionalPath())
+    log_dir: str | None = derived(lambda p: flights.default_dir(), check=OptionalPath())
     """folder with the flight logs; None: data/flights of the project (written by `python -m visrl.flight.flights`)"""
     train_logs: list | None = derived(lambda p: sorted(Path(p.log_dir).glob("train_run*.tlog")), check=LogFiles())
     """list of tlog paths for (a); None: train_run*.tlog in log_dir (any real drone's logs work too)"""
@@ -185,7 +183,6 @@ def calibration_report(real_log_dir):
 
 
 def derived_vs_defaults(report) -> pd.DataFrame:
-    """The emulator's defaults next to the values derived from the real logs."""
     p, d = report.params, EmulatorParams()
     rows = [
         ("heading.sigma_rad", p.yaw_settled_error_rad, d.heading.sigma_rad),
@@ -228,12 +225,6 @@ def first_final_table(curves: dict) -> pd.DataFrame:
     return pd.DataFrame(rows).T.rename(columns={"first": f"first {BLOCK} episodes", "final": "final block"})
 
 
-def brown_forsythe_parts(a, b) -> tuple[np.ndarray, np.ndarray]:
-    """Absolute deviations from each group's median (the Brown-Forsythe form of Levene's test)."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    return np.abs(a - np.median(a)), np.abs(b - np.median(b))
-
-
 def wait_fix_test(fixed, no_delay) -> NotTested:
     """``wait_fix_proposed``: true by construction (the reason says why), with the measured difference."""
     d = np.asarray(fixed, float) - np.asarray(no_delay, float)
@@ -256,11 +247,10 @@ def variance_test(emulated, simulated, seed, n_permutations: int = N_PERMUTATION
             "spread in the simulation, and any noise the emulator adds makes its variance greater (emulated SD "
             f"{emulated.std(ddof=1):.3g} steps over {emulated.size} runs)"
         )
-    dev_emu, dev_sim = brown_forsythe_parts(emulated, simulated)
     r, lo, hi = variance_ratio(emulated, simulated, seed)
     return Difference(
-        dev_emu,
-        dev_sim,
+        abs_dev(emulated),
+        abs_dev(simulated),
         "greater",
         test="permutation",
         n_permutations=n_permutations,

@@ -1,6 +1,8 @@
-"""The "about k" rule and the thesis' option factors, which notebooks 01 to 03 share: declared once."""
+"""Shared by notebooks 01 to 06, declared once: the "about k" rule, the option factors, Brown-Forsythe deviations."""
 
 from __future__ import annotations
+
+import numpy as np
 
 from visrl.analysis.thesis import published
 
@@ -22,3 +24,9 @@ def option_factors() -> dict[str, float]:
 
 def option_bands() -> dict[str, tuple[float, float]]:
     return {task: about_band(k) for task, k in option_factors().items()}
+
+
+def abs_dev(x) -> np.ndarray:
+    """Absolute deviations from the median (the Brown-Forsythe test's values)."""
+    x = np.asarray(x, dtype=float)
+    return np.abs(x - np.median(x)) if x.size else x
