@@ -38,7 +38,7 @@ def test_declared_rules_fit_in_100_characters(capsys):
     assert max(len(line) for line in text.splitlines()) <= 100
     assert "within 20%" in text and "[1.6, 2.5]" in text
     assert ch.TWICE_BAND == (1.6, 2.5)
-    assert ch.option_band("one_goal") == (2.0, 3.125)
+    assert ch.option_bands()["one_goal"] == (2.0, 3.125)
 
 
 def test_run_measures_and_table1_cover_the_16_cells():

@@ -98,7 +98,7 @@ def test_per_draw_f1_pairs_the_rules_by_draw():
         ch.per_draw_f1(pd.DataFrame(rows), "jpeg", 0.5)
 
 
-def test_final_per_run_and_paired_runs():
+def test_final_per_run_and_paired():
     rows = []
     for rule in ("rgb", "yuv"):
         for run in range(3):
@@ -118,7 +118,7 @@ def test_final_per_run_and_paired_runs():
                     }
                 )
     fin = ch.final_per_run(pd.DataFrame(rows))
-    yuv, rgb = ch.paired_runs(fin, "sensor", "true_success")
+    yuv, rgb = ch.paired(fin[fin.key == "sensor"], "yuv", "rgb", "true_success", by="rule")
     assert np.allclose(rgb, 1.0) and np.allclose(yuv, 0.0)  # the final block is the last fifth (episodes 8, 9)
     t = ch.final_table(fin)
     assert list(t.columns) == ["steps", "truly at marker", "false visits", "runs"]

@@ -88,7 +88,7 @@ def test_heading_error_after_turns():
     runs = np.arange(400)
     _start(d, runs, np.zeros(400), np.zeros(400), np.zeros(400, dtype=int))
     out = _step(d, runs, np.full(400, rules.RIGHT), np.zeros(400, dtype=int))
-    err = out["psi"] - ed.TURN_RAD  # nominal: heading 1
+    err = out["psi"] - rules.TURN_RAD  # nominal: heading 1
     assert np.all(out["h"] == 1)
     assert abs(err.std() - p.heading.sigma_rad) < 0.15 * p.heading.sigma_rad
     assert abs(err.mean()) < 0.02

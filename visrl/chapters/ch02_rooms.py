@@ -108,10 +108,6 @@ SMALL_SPREAD_CV = 0.05
 SATISFACTORY_FACTOR = 1.25
 
 
-def option_band(task: str) -> tuple[float, float]:
-    return option_bands()[task]
-
-
 def declared() -> pd.DataFrame:
     rows = [
         ("Table 1 side by side", f"'{TABLE1_RULE}' of the thesis value (whole 95% interval over runs)"),
@@ -125,7 +121,7 @@ def declared() -> pd.DataFrame:
         *[
             (
                 f"option factor 'about {k}x' ({t})",
-                "primitive / extended steps: 95% interval in [{:.3g}, {:.3g}]".format(*option_band(t)),
+                "primitive / extended steps: 95% interval in [{:.3g}, {:.3g}]".format(*option_bands()[t]),
             )
             for t, k in option_factors().items()
         ],
@@ -249,7 +245,7 @@ def option_factor_test(cost: Mapping[str, tuple], seed=0) -> AllOf:
     extended) training steps per run."""
     return AllOf(
         {
-            k: Ratio(prim, ext, option_band(k.split("/")[0]), labels=("primitive", "extended"), seed=seed)
+            k: Ratio(prim, ext, option_bands()[k.split("/")[0]], labels=("primitive", "extended"), seed=seed)
             for k, (prim, ext) in cost.items()
         }
     )
@@ -324,7 +320,6 @@ def time_ratio_readings(main, frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def time_summary(per_run: pd.DataFrame, rule_eps: pd.DataFrame) -> pd.DataFrame:
-    """Who, task, seconds with a 95% interval over the runs that reached the goal (for the bars)."""
     rows = []
     for (task, actions), g in per_run.groupby(["task", "actions"], sort=False):
         ok = g[g["success"]]

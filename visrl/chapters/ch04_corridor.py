@@ -161,7 +161,6 @@ def late_episode(trajectories: pd.DataFrame, frame: pd.DataFrame, episode: int) 
 
 
 def comparison_table(final: pd.DataFrame, rb_fixed: pd.DataFrame, rb_random: pd.DataFrame | None) -> pd.DataFrame:
-    """The trained agent's final block beside the rule-based controller (fixed and random starts)."""
     m, lo, hi = mean_ci(final["steps"])
     q1, med, q3 = np.percentile(final["steps"], [25, 50, 75])
     stuck = int((final["success"] < 1.0).sum())

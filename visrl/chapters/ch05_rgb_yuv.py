@@ -13,6 +13,7 @@ import pandas as pd
 from visrl.analysis import blocks
 from visrl.analysis.blocks import summarize_runs
 from visrl.analysis.claims import NotTested
+from visrl.chapters.rules import paired  # noqa: F401  (notebook 05 calls ch.paired)
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Real, Seq, mode, plain
 from visrl.core.seeding import child_seed
 from visrl.core.stats import mean_ci
@@ -245,7 +246,6 @@ def per_draw_f1(det: pd.DataFrame, comp: str, st: float) -> pd.DataFrame:
 
 
 def noise_free_exact(summary: pd.DataFrame) -> tuple[bool, str]:
-    """Whether both rules have precision = recall = 1 at strength 0, and the evidence text."""
     clean = summary[(summary.strength == 0) & (summary.group == "all")]
     ok = bool(len(clean)) and bool(np.allclose(clean[["precision", "recall"]].to_numpy(), 1.0))
     return ok, (
@@ -283,19 +283,9 @@ def learning_conditions(better: pd.DataFrame, learn_noises, learn_strength: floa
     return out
 
 
-def learning_study(
-    task,
-    conditions,
-    *,
-    n_runs: int,
-    n_episodes: int,
-    seed: int,
-    learn_seed: np.random.SeedSequence,
-    width: int,
-    actions: str,
-    motion: str,
-) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Train the one-goal task through the pybullet camera plus each camera model, once per rule.
+def learning_study(task, conditions, p: Chapter05, learn_seed: np.random.SeedSequence):
+    """Train the one-goal task through the pybullet camera plus each camera model, once per rule
+    (``p``: the runs, episodes, seed and the ``learn_*`` width, actions and motion).
 
     Same agent seeds and the same noise seed for both rules (paired by run). Every episode's
     final pose is checked against the ground truth (ray-cast camera, exact): ``true_success``
@@ -303,9 +293,13 @@ def learning_study(
     ``false_visit`` when the episode ended on what the rule took for the marker but was not.
     Returns (per-episode frame with columns noise, key, rule, run, episode, steps, success,
     true_success, false_visit, ...; timing frame)."""
-    height = width * 3 // 4
+    n_runs, n_episodes, width, height = p.n_runs, p.n_episodes, p.learn_width, p.learn_width * 3 // 4
     cond = RoomCondition(
-        task="one_goal", actions=actions, start="fixed", n_episodes=n_episodes, epsilon_every=max(n_episodes // 10, 1)
+        task="one_goal",
+        actions=p.learn_actions,
+        start="fixed",
+        n_episodes=n_episodes,
+        epsilon_every=max(n_episodes // 10, 1),
     )
     truth_cam = make_camera("raycast", task, width=width, height=height)
     thr = Thresholds.scaled(width, height)
@@ -320,7 +314,15 @@ def learning_study(
         for rule in ("rgb", "yuv"):
             t0, renders = time.perf_counter(), shared.renders
             res, _cams = train_noisy(
-                cond, n_runs, seed, noise=model, rule=rule, noise_seed=noise_ss, motion=motion, base=shared, **camera
+                cond,
+                n_runs,
+                p.seed,
+                noise=model,
+                rule=rule,
+                noise_seed=noise_ss,
+                motion=p.learn_motion,
+                base=shared,
+                **camera,
             )
             last = res.trajectories.sort_values("step", kind="stable").groupby(["run", "episode"]).tail(1)
             counts = truth_cam.counts(last.x.to_numpy(), last.y.to_numpy(), last.heading.to_numpy())
@@ -353,13 +355,7 @@ def final_per_run(learn: pd.DataFrame) -> pd.DataFrame:
     return blocks.final_means(f, ["steps", "true_success", "false_visit"], by=["key", "noise", "rule"])
 
 
-def paired_runs(fin: pd.DataFrame, key: str, metric: str) -> tuple[np.ndarray, np.ndarray]:
-    w = fin[fin.key == key].pivot(index="run", columns="rule", values=metric).dropna()
-    return w["yuv"].to_numpy(float), w["rgb"].to_numpy(float)
-
-
 def final_table(fin: pd.DataFrame) -> pd.DataFrame:
-    """Final block per condition and rule: mean [95% CI over runs] of steps, true-success and false-visit shares."""
     out = {}
     for metric, label in (("steps", "steps"), ("true_success", "truly at marker"), ("false_visit", "false visits")):
         s = summarize_runs(fin, metric, ["noise", "rule"]).assign(rule=lambda d: d["rule"].str.upper())

@@ -13,7 +13,7 @@ import pandas as pd
 from visrl.analysis import blocks
 from visrl.analysis.blocks import final_block_size, summarize_runs
 from visrl.analysis.claims import Difference, NotTested, Outcome
-from visrl.chapters.rules import abs_dev
+from visrl.chapters.rules import abs_dev, paired  # noqa: F401  (notebook 06 calls ch.paired)
 from visrl.core.params import Int, NotebookParams, OptionalPath, derived, mode
 from visrl.core.stats import mean_ci, runs_needed_for_effect, t_half_width, t_p_two_sided, tost_p
 from visrl.flight import calibration, emulator, flightlog, flights
@@ -202,7 +202,6 @@ def derived_vs_defaults(report) -> pd.DataFrame:
 
 
 def final_block_episodes(frame: pd.DataFrame) -> int:
-    """Episodes in the final block (the last fifth, docs/method.md §8.1)."""
     return final_block_size(int(frame["episode"].max()) + 1)
 
 
@@ -214,7 +213,6 @@ def first_and_final(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def first_final_table(curves: dict) -> pd.DataFrame:
-    """Per source: mean [95% CI over runs] of the first block and the final block, and the runs."""
     rows = {}
     for name, f in curves.items():
         ff = first_and_final(f)
@@ -307,11 +305,6 @@ def per_run_finals(study: pd.DataFrame) -> pd.DataFrame:
     hours = (g.flight_s.sum() / 3600.0).rename("flight_h")
     fin = blocks.final_means(study, "steps", by=["variant"]).set_index(["variant", "run"])["steps"].rename("final")
     return pd.concat([tot, fin, hours], axis=1).reset_index()
-
-
-def paired(per_run: pd.DataFrame, a: str, b: str, col: str) -> tuple[np.ndarray, np.ndarray]:
-    w = per_run[per_run.variant.isin([a, b])].pivot(index="run", columns="variant", values=col).dropna()
-    return w[a].to_numpy(float), w[b].to_numpy(float)
 
 
 @dataclass

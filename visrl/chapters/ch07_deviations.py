@@ -37,8 +37,6 @@ from visrl.vision.noisy_camera import confusion, detection_poses
 
 @dataclass(frozen=True)
 class Chapter07(NotebookParams):
-    """Parameters of notebook 07 (deviations)."""
-
     notebook: ClassVar[str] = "07_deviations"
     grid_runs: int | None = mode(full=20, quick=4, check=Int(min=2))
     """seeded runs per gridworld condition (notebook 01's n_runs; n_runs here counts the room's runs)"""
@@ -274,7 +272,6 @@ def alpha_action_effects(per_run: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
 
 
 def autopilot_seconds() -> float:
-    """The absolute-position autopilot's one-goal mission time (docs/method.md §7.3)."""
     return float(fly_mission("one_goal").time_to_goal)
 
 

@@ -30,3 +30,9 @@ def abs_dev(x) -> np.ndarray:
     """Absolute deviations from the median (the Brown-Forsythe test's values)."""
     x = np.asarray(x, dtype=float)
     return np.abs(x - np.median(x)) if x.size else x
+
+
+def paired(per_run, a: str, b: str, col: str, by: str = "variant") -> tuple[np.ndarray, np.ndarray]:
+    """``col`` of the runs that have both ``by`` == ``a`` and ``by`` == ``b``, paired by run (same seeds)."""
+    w = per_run[per_run[by].isin([a, b])].pivot(index="run", columns=by, values=col).dropna()
+    return w[a].to_numpy(float), w[b].to_numpy(float)

@@ -19,8 +19,6 @@ from visrl.vision.cameras import KINDS
 from visrl.vision.cameras.raycast import RaycastCamera
 from visrl.vision.noisy_camera import NoisyCamera
 
-TURN_RAD = kin.TURN_RAD
-
 
 class EmulatedDrones(RoomModel):
     """The room task flown by ``n`` emulated drones at once, one per run and ``noise_seeds`` stream
@@ -108,10 +106,8 @@ class EmulatedDrones(RoomModel):
                 zr, _ = kin.normal_pair(counter_uniform(k, 2), counter_uniform(k, 3))
                 self.state[i, kin.S_MOCAP : kin.S_MOCAP + 3] = m.offset_m * zx, m.offset_m * zy, m.rotation_rad * zr
 
-    def psi(self, runs=None):  # actual compass heading [rad]
-        h = self.h if runs is None else self.h[runs]
-        e = self.e if runs is None else self.e[runs]
-        return h * kin.TURN_RAD + e
+    def psi(self):  # actual compass heading [rad]
+        return self.h * kin.TURN_RAD + self.e
 
     def frame_counts(self, runs, rows) -> np.ndarray:  # of the frames in the drones' rows of `last`
         fx, fy, fpsi = rows[:, kin.O_FX], rows[:, kin.O_FY], rows[:, kin.O_FPSI]

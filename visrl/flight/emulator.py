@@ -19,7 +19,6 @@ from visrl.learning.learner import TIE_RULES
 from visrl.learning.schedule import TASK_EPISODES
 from visrl.room.engine import RoomCondition
 from visrl.room.loop import LoopHooks, run_episodes, run_streams
-from visrl.room.model import check_thresholds
 from visrl.room.rules import N_ACTIONS
 from visrl.vision.encoder import N_STATES, Thresholds
 
@@ -121,7 +120,6 @@ def fly(
     c = replace(condition, **changes)
     check_bool("learn", learn)
     check_range("telemetry_hz", telemetry_hz, 0.05, 50.0)
-    check_thresholds(thresholds)
     check_choice("ties", ties, TIE_RULES)
     params = EmulatorParams() if params is None else params
     n_act = N_ACTIONS[c.actions]

@@ -438,16 +438,14 @@ def read_log(
             "or truncated"
         )
     stats, rows = max(results, key=lambda r: r[0].n_messages)  # the first of equals
-    banner = _text_banner(path) if stats.format == "dataflash-text" else ""
-    return FlightLog(path, stats, rows, info={"banner": banner} if banner else {})
-
-
-def _text_banner(path: Path) -> str:
-    """A text DataFlash log's lines before its first FMT ("ArduCopter V3.0.1 (5c6503e2)", ...)."""
-    with open(path, "rb") as fh:
-        head = fh.read(1 << 16)
-    lines = head[: max(head.find(b"FMT,"), 0)].decode("ascii", "replace").splitlines()
-    return "; ".join(line.strip() for line in lines if line.strip())[:200]
+    info = {}
+    if stats.format == "dataflash-text":  # its lines before the first FMT: "ArduCopter V3.0.1 (5c6503e2)", ...
+        with open(path, "rb") as fh:
+            head = fh.read(1 << 16)
+        lines = head[: max(head.find(b"FMT,"), 0)].decode("ascii", "replace").splitlines()
+        banner = "; ".join(line.strip() for line in lines if line.strip())[:200]
+        info = {"banner": banner} if banner else {}
+    return FlightLog(path, stats, rows, info=info)
 
 
 # the two third-party real-drone logs described first in ../shared/data/flightlogs/README.md

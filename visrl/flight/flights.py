@@ -126,9 +126,7 @@ def generate(out_dir: str | Path | None = None, seed: int = 0) -> dict:  # every
             "agent_steps": int(r.frame["steps"].sum()),
         }
     for name, info in files.items():
-        p = out / name
-        info["bytes"] = p.stat().st_size
-        info["sha256"] = _sha256(p)
+        info.update(bytes=(out / name).stat().st_size, sha256=_sha256(out / name))
     manifest = {
         "command": f"python -m visrl.flight.flights --seed {seed}",
         "visrl_version": __version__,

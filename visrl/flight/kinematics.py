@@ -84,12 +84,6 @@ def next_frame(phase, frame_hz, t):
 
 
 @njit(cache=True)
-def last_frame_ready(phase, frame_hz, latency, t):
-    """Capture time of the latest frame whose state is ready at time t."""
-    return phase + math.floor((t - latency - phase) * frame_hz + 1e-9) / frame_hz
-
-
-@njit(cache=True)
 def pose_at(st, t):
     """Pose (x, y, psi, yaw rate) of a drone (state row ``st``) at time t, on its current
     segment or, before that began, its previous one; linear during the motion, then held."""
@@ -173,8 +167,8 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
         t_frame = next_frame(st[S_PHASE], pv.frame_hz, t_end)
         t_read = t_frame + pv.latency
         fx, fy, fpsi, frate = xn, yn, psi1, 0.0
-    else:  # the latest ready frame, captured during the action or before it
-        t_frame = last_frame_ready(st[S_PHASE], pv.frame_hz, pv.latency, t_end)
+    else:  # the latest frame whose state is ready at t_end, captured during the action or before it
+        t_frame = st[S_PHASE] + math.floor((t_end - pv.latency - st[S_PHASE]) * pv.frame_hz + 1e-9) / pv.frame_hz
         t_read = t_end
         fx, fy, fpsi, frate = pose_at(st, t_frame)
     if pv.mocap != 0:

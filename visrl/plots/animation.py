@@ -34,13 +34,6 @@ MIN_FRAMES = 24
 DEFAULT_FPS = 4.0
 
 
-def _frame_indices(n: int, max_frames: int | None) -> np.ndarray:
-    if max_frames is None or n <= max_frames:
-        return np.arange(n)
-    check_int("max_frames", max_frames, min_value=2)
-    return np.unique(np.round(np.linspace(0, n - 1, max_frames)).astype(np.int64))
-
-
 def select_episode(
     trajectories: pd.DataFrame, condition: int | None = None, run: int | None = None, episode: int | None = None
 ) -> pd.DataFrame:
@@ -92,10 +85,13 @@ def _room_frames(task, camera, n_steps, max_frames, step) -> list[np.ndarray]:
     """The :func:`room_frame` of ``max_frames`` of ``n_steps`` steps, ``step(i)`` giving step i's pose and marks."""
     if camera is not None and not hasattr(camera, "render"):
         raise ValueError(f"camera must be a visrl.vision.cameras.PybulletCamera (it needs render()); got {camera!r}")
+    shown = np.arange(n_steps)
+    if max_frames is not None and n_steps > max_frames:  # evenly spread
+        shown = np.unique(np.round(np.linspace(0, n_steps - 1, check_int("max_frames", max_frames, min_value=2))))
     cam = camera if camera is not None else PybulletCamera(task, *DEFAULT_SIZE)
     try:
         frames = []
-        for i in _frame_indices(n_steps, max_frames):
+        for i in shown.astype(np.int64):
             x, y, theta, marks = step(i)
             rgb = cam.render(x, y, heading_rad=theta)[0] if inside_room(task, x, y) else None
             size = (cam.width, cam.height)

@@ -104,7 +104,6 @@ def transfer_boxes(study: pd.DataFrame, logged: pd.DataFrame | None = None, titl
 
 
 def effect_bars(effects: pd.DataFrame, title: str = ""):
-    """Horizontal bars of the paired effects with their 95% intervals."""
     cols = [("total", "total training steps"), ("final", "final steps"), ("flight_h", "flight hours per run")]
     fig, axes = plt.subplots(1, 3, figsize=(12, 0.5 * len(effects) + 1.6), sharey=True)
     y = np.arange(len(effects))
