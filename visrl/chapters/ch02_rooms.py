@@ -140,9 +140,6 @@ def declared() -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["what", "rule"])
 
 
-# ============================================================================ tests with several parts
-
-
 @dataclass
 class SmallSpread:
     """Claim: each group's SD over runs is small: the upper 95% (chi-square) bound of the SD at
@@ -171,9 +168,6 @@ class SmallSpread:
         # any group refuted -> not reproduced; else any undecided -> not shown; else reproduced
         verdict = min(verdicts, key=("not reproduced", "not shown", "reproduced").index, default="reproduced")
         return Outcome("SD bound (chi-square)", "; ".join(texts), lambda p: verdict, margin=self.max_cv)
-
-
-# ============================================================================ measures
 
 
 CONDITION_KEYS = ["task", "start", "actions"]

@@ -215,9 +215,6 @@ def example_frames_data(task, cam, poses, seed_seq: np.random.SeedSequence) -> l
     return out
 
 
-# ============================================================================ detection analysis
-
-
 def better_rule_table(summary: pd.DataFrame, components, strengths, min_difference: float) -> pd.DataFrame:
     """Per (component, strength > 0): both F1s (all poses pooled) and the better rule under the declared rule."""
     pooled = summary[summary.group == "all"]
@@ -264,9 +261,6 @@ def yuv_somewhere_evidence(better: pd.DataFrame) -> tuple[str, str]:
 
     verdict = "reproduced" if len(yuv) else "not reproduced"
     return verdict, f"YUV better at: {names(yuv)}; RGB better at: {names(rgb)} ({len(better)} grid points)"
-
-
-# ============================================================================ learning
 
 
 def learning_conditions(better: pd.DataFrame, learn_noises, learn_strength: float, best_for_yuv: bool):

@@ -144,9 +144,6 @@ def declared_rules() -> pd.DataFrame:
     return pd.DataFrame(list(DECLARED), columns=["rule", "what decides it"])
 
 
-# ============================================================================ the flights and logs
-
-
 def ideal_equals_simulation(seed: int, n_runs: int = 3, n_episodes: int = 20) -> bool:
     """With every part off, the emulator's episodes equal the simulation's (same seeds)."""
     ideal = emulator.fly(n_runs, seed, n_episodes=n_episodes, epsilon_every=2, params=EmulatorParams.ideal())
@@ -196,9 +193,6 @@ def derived_vs_defaults(report) -> pd.DataFrame:
     out = pd.DataFrame(rows, columns=["emulator parameter", "from the logs", "default"])
     out["default - derived"] = out["default"] - out["from the logs"]
     return out.round(4)
-
-
-# ============================================================================ analysis
 
 
 def final_block_episodes(frame: pd.DataFrame) -> int:
