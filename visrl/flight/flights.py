@@ -168,12 +168,10 @@ def trajectory_by_episode(path) -> pd.DataFrame:
     room_y = north and t from the log's first sample."""
     log = read_log(path)
     traj = log.trajectory()
-    ep = log.episodes()
+    ep = log.episodes().reindex(columns=["episode", "start", "end"])  # start, end NaN without STATUSTEXT
     t = traj["time"].to_numpy()
     episode = np.full(t.size, -1)
-    starts = ep["start"].to_numpy() if "start" in ep.columns else np.full(len(ep), np.nan)
-    ends = ep["end"].to_numpy() if "end" in ep.columns else np.full(len(ep), np.nan)
-    for e, a, b in zip(ep["episode"].to_numpy(), starts, ends):
+    for e, a, b in ep.itertuples(index=False):
         if np.isfinite(a) and np.isfinite(b):
             episode[(t >= a) & (t <= b)] = e
     out = traj.assign(episode=episode, room_x=traj["y"], room_y=traj["x"], t=t - t[0])

@@ -70,9 +70,8 @@ def vehicle_class(log) -> tuple[str, str]:  # (one of VEHICLE_CLASSES, the evide
             vehicle = hb[kinds.isin(list(_MAV_TYPE_CLASS))]
             if len(vehicle):
                 mav_type = int(pd.to_numeric(vehicle["type"]).mode().iloc[0])
-                return _MAV_TYPE_CLASS[
-                    mav_type
-                ], f"HEARTBEAT type {mav_type} ({mavlink2.enums['MAV_TYPE'][mav_type].name})"
+                evidence = f"HEARTBEAT type {mav_type} ({mavlink2.enums['MAV_TYPE'][mav_type].name})"
+                return _MAV_TYPE_CLASS[mav_type], evidence
     texts = [str(v) for v in log.messages("MSG")["Message"]] if log.has("MSG") else []
     texts += [line for k in ("banner", "sys_name") if k in log.info for line in str(log.info[k]).split("; ")]
     for text in texts:  # an ArduPilot firmware banner: "ArduPlane V4.2.3 (55685c43)", ...
