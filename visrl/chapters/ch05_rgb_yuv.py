@@ -287,13 +287,10 @@ def learning_study(task, conditions, p: Chapter05, learn_seed: np.random.SeedSeq
     ``false_visit`` when the episode ended on what the rule took for the marker but was not.
     Returns (per-episode frame with columns noise, key, rule, run, episode, steps, success,
     true_success, false_visit, ...; timing frame)."""
-    n_runs, n_episodes, width, height = p.n_runs, p.n_episodes, p.learn_width, p.learn_width * 3 // 4
+    n_runs, n_episodes, seed, motion = p.n_runs, p.n_episodes, p.seed, p.learn_motion
+    width, height, actions = p.learn_width, p.learn_width * 3 // 4, p.learn_actions
     cond = RoomCondition(
-        task="one_goal",
-        actions=p.learn_actions,
-        start="fixed",
-        n_episodes=n_episodes,
-        epsilon_every=max(n_episodes // 10, 1),
+        task="one_goal", actions=actions, start="fixed", n_episodes=n_episodes, epsilon_every=max(n_episodes // 10, 1)
     )
     truth_cam = make_camera("raycast", task, width=width, height=height)
     thr = Thresholds.scaled(width, height)
@@ -308,15 +305,7 @@ def learning_study(task, conditions, p: Chapter05, learn_seed: np.random.SeedSeq
         for rule in ("rgb", "yuv"):
             t0, renders = time.perf_counter(), shared.renders
             res, _cams = train_noisy(
-                cond,
-                n_runs,
-                p.seed,
-                noise=model,
-                rule=rule,
-                noise_seed=noise_ss,
-                motion=p.learn_motion,
-                base=shared,
-                **camera,
+                cond, n_runs, seed, noise=model, rule=rule, noise_seed=noise_ss, motion=motion, base=shared, **camera
             )
             last = res.trajectories.sort_values("step", kind="stable").groupby(["run", "episode"]).tail(1)
             counts = truth_cam.counts(last.x.to_numpy(), last.y.to_numpy(), last.heading.to_numpy())

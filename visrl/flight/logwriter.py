@@ -104,16 +104,11 @@ class FlightLogWriter:
         """Add the 1 Hz heartbeats, write the tlog sorted by time, atomically; return its path."""
         if self._closed:
             return self.path
+        armed, guided = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED, mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED
+        vehicle = (mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_GENERIC)
         for t_us in range(0, self._t_end_us + 1, 1_000_000):  # 1 Hz
-            hb = mavlink2.MAVLink_heartbeat_message(
-                mavlink2.MAV_TYPE_QUADROTOR,
-                mavlink2.MAV_AUTOPILOT_GENERIC,
-                (mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if t_us >= self.armed_from_us else 0)
-                | mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED,
-                0,
-                mavlink2.MAV_STATE_ACTIVE,
-                3,
-            )
+            mode = guided | (armed if t_us >= self.armed_from_us else 0)
+            hb = mavlink2.MAVLink_heartbeat_message(*vehicle, mode, 0, mavlink2.MAV_STATE_ACTIVE, 3)
             self._records.append((t_us, AUTOPILOT_COMPONENT, hb))
         order = sorted(range(len(self._records)), key=lambda i: self._records[i][0])
         with atomic_path(self.path) as tmp, open(tmp, "wb") as fh:
