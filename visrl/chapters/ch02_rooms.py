@@ -272,12 +272,8 @@ def vs_rule(measures: pd.DataFrame, rule: pd.DataFrame, cells, direction: str, f
             parts[name] = NotTested(f"the rule-based controller was not flown from {s} starts (n_rule_random = 0)")
             continue
         ref_label = "rule-based" if factor == 1.0 else f"{factor} x rule-based"
-        parts[name] = Difference(
-            values(measures, "steps_to_goal", task=t, start=s, actions=a),
-            factor * ref,
-            direction,
-            labels=("agent", ref_label),
-        )
+        agent = values(measures, "steps_to_goal", task=t, start=s, actions=a)
+        parts[name] = Difference(agent, factor * ref, direction, labels=("agent", ref_label))
     return AllOf(parts)
 
 
@@ -349,13 +345,9 @@ def crosscheck_test(cc_table: pd.DataFrame, cc_frame: pd.DataFrame):
     if n and same == n:
         return Verdict("reproduced", f"all {n} runs are step-for-step identical with the two cameras", test="identity")
     tot = cc_frame.groupby(["camera", "run"])["steps"].sum().unstack(0)
+    margin, why = 0.2 * float(tot["raycast"].mean()), "20% of the ray caster's mean, the Table 1 rule"
     return Equivalence(
-        tot["pybullet"],
-        tot["raycast"],
-        margin=0.2 * float(tot["raycast"].mean()),
-        paired=True,
-        labels=("pybullet", "raycast"),
-        why="20% of the ray caster's mean, the Table 1 rule",
+        tot["pybullet"], tot["raycast"], margin=margin, paired=True, labels=("pybullet", "raycast"), why=why
     )
 
 

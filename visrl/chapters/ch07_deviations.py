@@ -233,16 +233,10 @@ def alpha_action_ablation(
             ("actions", x, k, {"n_episodes": action_episodes}, {"actions": x})
             for k, x in ((5, "baseline"), (6, "extended"))
         ]
-        conds = [
-            Condition(
-                f"{m}={lvl}",
-                GridWorldParams(**p, **over),
-                seed_key=800 + 10 * hi + k,
-                columns={"measure": m, "level": lvl},
-                **kw,
-            )
-            for m, lvl, k, kw, p in specs
-        ]
+        conds = []
+        for m, lvl, k, kw, p in specs:
+            world, columns = GridWorldParams(**p, **over), {"measure": m, "level": lvl}
+            conds.append(Condition(f"{m}={lvl}", world, seed_key=800 + 10 * hi + k, columns=columns, **kw))
         f = run_conditions(conds, n_runs, seed, **engine_opts).frame
         first = np.where(f["measure"] == "alpha", sweep_episodes, action_episodes - action_episodes // 4)
         f = f[f["episode"].to_numpy() >= first]
@@ -519,19 +513,13 @@ def transfer_ablation(n_runs: int, scales, checkpoints, seed: int = 0, n_flights
             f = flights(params).merge(sim, on=["run", "episode"], suffixes=("", "_sim"))
             done = f[f["success"].astype(bool)]
             g = f.groupby("run")
-            rows.append(
-                pd.DataFrame(
-                    {
-                        "value": g["steps"].mean() - g["steps_sim"].mean(),
-                        "sim_steps": g["steps_sim"].mean(),
-                        "stuck": 1.0 - g["success"].mean(),
-                        "finished_offset": (done["steps"] - done["steps_sim"]).groupby(done["run"]).mean(),
-                    }
-                )
-                .rename_axis("run")
-                .reset_index()
-                .assign(part=part, scale=s, checkpoint=e)
-            )
+            per_run = {
+                "value": g["steps"].mean() - g["steps_sim"].mean(),
+                "sim_steps": g["steps_sim"].mean(),
+                "stuck": 1.0 - g["success"].mean(),
+                "finished_offset": (done["steps"] - done["steps_sim"]).groupby(done["run"]).mean(),
+            }
+            rows.append(pd.DataFrame(per_run).rename_axis("run").reset_index().assign(part=part, scale=s, checkpoint=e))
     bar.close()
     columns = ["part", "scale", "checkpoint", "run", "value", "sim_steps", "stuck", "finished_offset"]
     return pd.concat(rows, ignore_index=True)[columns]

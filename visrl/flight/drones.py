@@ -61,15 +61,9 @@ class EmulatedDrones(RoomModel):
         )
         cm = self.params.camera
         if cm.enabled:
+            rngs = [make_rng(child_seed(ss, 1)) for ss in noise_seeds]  # each drone's camera noise
             cam = NoisyCamera(
-                task,
-                cm.camera_noise(),
-                cm.rule,
-                [make_rng(child_seed(ss, 1)) for ss in noise_seeds],
-                width=cm.width,
-                height=cm.height,
-                fov_deg=fov_deg,
-                cache_mb=0,
+                task, cm.camera_noise(), cm.rule, rngs, width=cm.width, height=cm.height, fov_deg=fov_deg, cache_mb=0
             )
         else:
             cam = make_room_camera(task, camera, width, height, fov_deg)

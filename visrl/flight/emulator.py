@@ -131,18 +131,8 @@ def fly(
             raise ValueError(f"q_init must have shape ({n_runs}, {N_STATES}, {n_act}); got {q_init.shape}")
     key = 0 if c.seed_key is None else c.seed_key
     agent_ss, env_ss = run_streams(seed, n_runs, [key])
-    drones = EmulatedDrones(
-        c.task,
-        noise_streams(env_ss),
-        params,
-        actions=c.actions,
-        reward=c.reward,
-        camera=camera,
-        width=width,
-        height=height,
-        fov_deg=fov_deg,
-        thresholds=thresholds,
-    )
+    vision = dict(camera=camera, width=width, height=height, fov_deg=fov_deg, thresholds=thresholds)
+    drones = EmulatedDrones(c.task, noise_streams(env_ss), params, actions=c.actions, reward=c.reward, **vision)
     rec = FlightRecorder(drones, log_paths, record_steps=record_steps)
     hooks = rec if log_paths is not None or record_steps else None  # without them the loop stays compiled
     out = run_episodes(

@@ -86,20 +86,11 @@ def fly_validation(
 ):
     """Frozen-Q flights of the Q-tables ``q`` (n, 1080, 4) saved at ``checkpoint`` of :func:`transfer_condition`."""
     check_choice("policy", policy, VALIDATION_POLICIES)
-    return fly(
-        q.shape[0],
-        seed,
-        n_episodes=n_episodes,
-        q_init=q,
-        learn=False,
-        epsilon_start=checkpoint_epsilon(checkpoint) if policy == "checkpoint_epsilon" else 1.0,
-        epsilon_step=0.0,
-        params=params,
-        seed_key=int(checkpoint),
-        log_paths=log_paths,
-        telemetry_hz=TELEMETRY_HZ,
-        **FLIGHT_TASK,
+    eps = checkpoint_epsilon(checkpoint) if policy == "checkpoint_epsilon" else 1.0
+    frozen = dict(
+        n_episodes=n_episodes, q_init=q, learn=False, epsilon_start=eps, epsilon_step=0.0, seed_key=int(checkpoint)
     )
+    return fly(q.shape[0], seed, params=params, log_paths=log_paths, telemetry_hz=TELEMETRY_HZ, **frozen, **FLIGHT_TASK)
 
 
 def _sha256(path: Path) -> str:
