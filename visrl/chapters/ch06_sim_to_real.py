@@ -240,15 +240,9 @@ def variance_test(emulated, simulated, seed, n_permutations: int = N_PERMUTATION
             f"{emulated.std(ddof=1):.3g} steps over {emulated.size} runs)"
         )
     r, lo, hi = variance_ratio(emulated, simulated, seed)
-    return Difference(
-        abs_dev(emulated),
-        abs_dev(simulated),
-        "greater",
-        test="permutation",
-        n_permutations=n_permutations,
-        seed=seed,
-        labels=(f"emulated |dev| (variance ratio {r:.3g} [{lo:.3g}, {hi:.3g}])", "simulated |dev|"),
-    )
+    labels = (f"emulated |dev| (variance ratio {r:.3g} [{lo:.3g}, {hi:.3g}])", "simulated |dev|")
+    permutation = dict(test="permutation", n_permutations=n_permutations, seed=seed)
+    return Difference(abs_dev(emulated), abs_dev(simulated), "greater", labels=labels, **permutation)
 
 
 def variance_ratio(a, b, seed, n_boot: int = 4999) -> tuple[float, float, float]:

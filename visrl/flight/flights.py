@@ -110,12 +110,9 @@ def generate(out_dir: str | Path | None = None, seed: int = 0) -> dict:  # every
     for e, q in _simulated(1, seed)[1].items():
         name = f"val_ep{e:03d}.tlog"
         r = fly_validation(q, e, seed, log_paths=[out / name])
-        files[name] = {
-            "experiment": "b",
-            "checkpoint": e,
-            "episodes": N_VALIDATION_EPISODES,
-            "agent_steps": int(r.frame["steps"].sum()),
-        }
+        files[name] = dict(
+            experiment="b", checkpoint=e, episodes=N_VALIDATION_EPISODES, agent_steps=int(r.frame["steps"].sum())
+        )
     for name, info in files.items():
         info.update(bytes=(out / name).stat().st_size, sha256=_sha256(out / name))
     manifest = {

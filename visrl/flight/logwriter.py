@@ -56,12 +56,8 @@ class FlightLogWriter:
         self, t, x, y, z, roll, pitch, yaw, vx=0.0, vy=0.0, vz=0.0, rollspeed=0.0, pitchspeed=0.0, yawspeed=0.0
     ) -> None:
         """Add ATTITUDE + LOCAL_POSITION_NED samples (scalars or equal-length arrays; local NED metres, radians)."""
-        cols = np.broadcast_arrays(
-            *(
-                np.atleast_1d(np.asarray(v, dtype=float))
-                for v in (t, x, y, z, roll, pitch, yaw, vx, vy, vz, rollspeed, pitchspeed, yawspeed)
-            )
-        )
+        values = (t, x, y, z, roll, pitch, yaw, vx, vy, vz, rollspeed, pitchspeed, yawspeed)
+        cols = np.broadcast_arrays(*(np.atleast_1d(np.asarray(v, dtype=float)) for v in values))
         if not all(np.all(np.isfinite(c)) for c in cols):
             raise ValueError("telemetry values must be finite")
         for row in zip(*(c.tolist() for c in cols)):
