@@ -124,10 +124,8 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
     e1 = e0
     if pv.heading != 0 and turning:
         err = pv.heading_sigma * z0
-        if pv.heading_accumulate != 0:  # keep the offset small: it is an error, not a heading
-            e1 = (e0 + err + math.pi) % (2 * math.pi) - math.pi
-        else:
-            e1 = err
+        # accumulated errors are wrapped: an offset kept small is an error, not a heading
+        e1 = (e0 + err + math.pi) % (2 * math.pi) - math.pi if pv.heading_accumulate != 0 else err
     noisy = False
     xn, yn = x1, y1
     if pv.position != 0 and moved:
@@ -147,11 +145,8 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
         xn, yn = clip_to_fence(fence, area, x1, y1, xn, yn)
     psi1 = h1 * TURN_RAD + e1
     dpsi = turn_dir * TURN_RAD + (e1 - e0) if turning else 0.0
-    if fwd:
-        motion = pv.forward_motion if moved else 0.0
-    else:
-        motion = abs(dpsi) / pv.yaw_rate
-    motion = min(motion, duration)
+    # the pose moves for the 0.5 m move (none when blocked) or the turn at the slew rate, within the action
+    motion = min((pv.forward_motion if moved else 0.0) if fwd else abs(dpsi) / pv.yaw_rate, duration)
     # segments: the one just flown becomes current, the old current becomes previous
     for c in range(8):
         st[S_PREV + c] = st[S_SEG + c]
