@@ -137,14 +137,10 @@ class ActionTiming(_Part):
     forward_motion_s: float = 1.0  # time the 0.5 m move takes within a forward action [s]
     yaw_rate_rad_s: float = 0.698  # yaw slew rate in turns [rad/s] (calibrated: yaw_rate_limit_rad_s)
     reset_s: float = 10.0  # time to fly back to the start between episodes [s] (no source; flight time only)
-    _RANGES = dict(
-        forward_s=(0.1, 10.0),
-        turn_s=(0.1, 10.0),
-        settle_min_s=(0.0, 10.0),
-        settle_max_s=(0.0, 10.0),
-        forward_motion_s=(0.0, 10.0),
-        yaw_rate_rad_s=(0.05, 10.0),
-        reset_s=(0.0, 600.0),
+    _RANGES = (
+        dict.fromkeys(("forward_s", "turn_s"), (0.1, 10.0))
+        | dict.fromkeys(("settle_min_s", "settle_max_s", "forward_motion_s"), (0.0, 10.0))
+        | {"yaw_rate_rad_s": (0.05, 10.0), "reset_s": (0.0, 600.0)}
     )
 
     def __post_init__(self):

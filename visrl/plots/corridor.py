@@ -100,8 +100,7 @@ def corridor_final(final: pd.DataFrame, rule_steps: float | None = None, title: 
     if rule_steps is not None:
         rule = colour("who", "rule-based")
         ax.axhline(rule_steps, color=rule, ls="--", lw=1, label="rule-based controller (fixed start)")
-    if v.size and np.all(v > 0):
-        ax.set_yscale("log")
+    ax.set_yscale("log" if v.size and np.all(v > 0) else "linear")
     ax.set(xlim=(-0.5, 0.6), xticks=[], xlabel=f"trained agent, final block ({v.size} runs, jittered sideways)")
     ax.set_ylabel("steps to the goal (per-run mean, log)")
     ax.grid(alpha=0.3, axis="y", which="both")

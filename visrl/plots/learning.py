@@ -46,8 +46,7 @@ def plot_learning_curves(frame: pd.DataFrame, blocks: dict, metrics=("steps", "s
                 label = f"{start} start, {actions}" + (" (+option)" if actions == "extended" else "")
                 style = dict(alpha=0.15, marker="o", ms=3, label=label, **condition_style(start, actions))
                 band(ax, g["episode"], g["lo"], g["hi"], g["mean"], **style)
-            if metric in ("steps", "sum_abs_dq"):
-                ax.set_yscale("log")
+            ax.set_yscale("log" if metric in ("steps", "sum_abs_dq") else "linear")
             ax.set_title(f"{task.replace('_', ' ')}: {METRIC_LABELS.get(metric, metric)}", fontsize=10)
             ax.set_xlabel(f"episode (end of block of {blocks[task]})")
             ax.set_ylabel(METRIC_LABELS.get(metric, metric) + (" (log)" if ax.get_yscale() == "log" else ""))
