@@ -44,7 +44,7 @@ CELLS  # variable, visrl/chapters/ch02_rooms.py; used by the notebooks
 Chapter02  # class, visrl/chapters/ch02_rooms.py; used by the notebooks
 NoneAbove  # class, visrl/chapters/ch02_rooms.py; used by the notebooks
 SmallSpread  # class, visrl/chapters/ch02_rooms.py; used by the notebooks
-abs_dev  # function, visrl/chapters/ch02_rooms.py; used by the notebooks
+abs_dev  # function, visrl/chapters/rules.py; used by the notebooks
 agreement_size  # variable, visrl/chapters/ch02_rooms.py; used by the notebooks
 at_least_one  # function, visrl/chapters/ch02_rooms.py; used by the notebooks
 crosscheck_episodes  # variable, visrl/chapters/ch02_rooms.py; used by the notebooks
@@ -103,7 +103,7 @@ learning_detection  # function, visrl/chapters/ch05_rgb_yuv.py; used by the note
 learning_sd  # function, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
 learning_study  # function, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
 noise_free_exact  # function, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
-paired_runs  # function, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
+paired  # function, visrl/chapters/rules.py; used by the notebooks
 per_draw_f1  # function, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
 yuv_reason_test  # function, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
 yuv_somewhere_evidence  # function, visrl/chapters/ch05_rgb_yuv.py; used by the notebooks
