@@ -76,8 +76,7 @@ def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, title:
             if len(r):
                 label = "rule-based controller" if k == 1 else None
                 ax.plot(k, r.iloc[0], "D", color=colour("who", "rule-based"), label=label)
-        if log:
-            ax.set_yscale("log")
+        ax.set_yscale("log" if log else "linear")
         ax.set_title(task.replace("_", " "), fontsize=10)
         ax.set_xlabel("start / action set")
         ax.grid(alpha=0.3, axis="y")
