@@ -15,7 +15,7 @@ from scipy import stats as _st
 from visrl.analysis import blocks
 from visrl.analysis.claims import AllOf, Difference, Equivalence, MedianDifference, NotTested, Outcome, Ratio, Verdict
 from visrl.analysis.tables import side_by_side
-from visrl.chapters.rules import about_band, option_bands, option_factors
+from visrl.chapters.rules import about_band, abs_dev, option_bands, option_factors  # noqa: F401  (notebook 02 calls ch.abs_dev)
 from visrl.core.params import Bool, Choice, Int, NotebookParams, Seq, mode, plain
 from visrl.core.stats import mean_ci
 from visrl.plots.animation import select_episode
@@ -108,10 +108,6 @@ SMALL_SPREAD_CV = 0.05
 SATISFACTORY_FACTOR = 1.25
 
 
-def option_band(task: str) -> tuple[float, float]:
-    return option_bands()[task]
-
-
 def declared() -> pd.DataFrame:
     rows = [
         ("Table 1 side by side", f"'{TABLE1_RULE}' of the thesis value (whole 95% interval over runs)"),
@@ -125,7 +121,7 @@ def declared() -> pd.DataFrame:
         *[
             (
                 f"option factor 'about {k}x' ({t})",
-                "primitive / extended steps: 95% interval in [{:.3g}, {:.3g}]".format(*option_band(t)),
+                "primitive / extended steps: 95% interval in [{:.3g}, {:.3g}]".format(*option_bands()[t]),
             )
             for t, k in option_factors().items()
         ],
@@ -142,9 +138,6 @@ def declared() -> pd.DataFrame:
         ("all p-values", "Holm-corrected over the notebook's claims, alpha 0.05"),
     ]
     return pd.DataFrame(rows, columns=["what", "rule"])
-
-
-# ============================================================================ tests with several parts
 
 
 @dataclass
@@ -175,9 +168,6 @@ class SmallSpread:
         # any group refuted -> not reproduced; else any undecided -> not shown; else reproduced
         verdict = min(verdicts, key=("not reproduced", "not shown", "reproduced").index, default="reproduced")
         return Outcome("SD bound (chi-square)", "; ".join(texts), lambda p: verdict, margin=self.max_cv)
-
-
-# ============================================================================ measures
 
 
 CONDITION_KEYS = ["task", "start", "actions"]
@@ -249,7 +239,7 @@ def option_factor_test(cost: Mapping[str, tuple], seed=0) -> AllOf:
     extended) training steps per run."""
     return AllOf(
         {
-            k: Ratio(prim, ext, option_band(k.split("/")[0]), labels=("primitive", "extended"), seed=seed)
+            k: Ratio(prim, ext, option_bands()[k.split("/")[0]], labels=("primitive", "extended"), seed=seed)
             for k, (prim, ext) in cost.items()
         }
     )
@@ -282,12 +272,8 @@ def vs_rule(measures: pd.DataFrame, rule: pd.DataFrame, cells, direction: str, f
             parts[name] = NotTested(f"the rule-based controller was not flown from {s} starts (n_rule_random = 0)")
             continue
         ref_label = "rule-based" if factor == 1.0 else f"{factor} x rule-based"
-        parts[name] = Difference(
-            values(measures, "steps_to_goal", task=t, start=s, actions=a),
-            factor * ref,
-            direction,
-            labels=("agent", ref_label),
-        )
+        agent = values(measures, "steps_to_goal", task=t, start=s, actions=a)
+        parts[name] = Difference(agent, factor * ref, direction, labels=("agent", ref_label))
     return AllOf(parts)
 
 
@@ -324,7 +310,6 @@ def time_ratio_readings(main, frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def time_summary(per_run: pd.DataFrame, rule_eps: pd.DataFrame) -> pd.DataFrame:
-    """Who, task, seconds with a 95% interval over the runs that reached the goal (for the bars)."""
     rows = []
     for (task, actions), g in per_run.groupby(["task", "actions"], sort=False):
         ok = g[g["success"]]
@@ -353,12 +338,6 @@ def needed_summary(per_run: pd.DataFrame, outlier_steps: float) -> pd.DataFrame:
     )
 
 
-def abs_dev(x) -> np.ndarray:
-    """Absolute deviations from the median (the Brown-Forsythe test's values)."""
-    x = np.asarray(x, dtype=float)
-    return np.abs(x - np.median(x)) if x.size else x
-
-
 def crosscheck_test(cc_table: pd.DataFrame, cc_frame: pd.DataFrame):
     """Ray caster vs pybullet: identical runs settle it; otherwise TOST on the paired total steps
     (margin: 20% of the ray caster's mean, the Table 1 rule)."""
@@ -366,13 +345,9 @@ def crosscheck_test(cc_table: pd.DataFrame, cc_frame: pd.DataFrame):
     if n and same == n:
         return Verdict("reproduced", f"all {n} runs are step-for-step identical with the two cameras", test="identity")
     tot = cc_frame.groupby(["camera", "run"])["steps"].sum().unstack(0)
+    margin, why = 0.2 * float(tot["raycast"].mean()), "20% of the ray caster's mean, the Table 1 rule"
     return Equivalence(
-        tot["pybullet"],
-        tot["raycast"],
-        margin=0.2 * float(tot["raycast"].mean()),
-        paired=True,
-        labels=("pybullet", "raycast"),
-        why="20% of the ray caster's mean, the Table 1 rule",
+        tot["pybullet"], tot["raycast"], margin=margin, paired=True, labels=("pybullet", "raycast"), why=why
     )
 
 

@@ -13,15 +13,13 @@ import pandas as pd
 from visrl.analysis import blocks
 from visrl.analysis.blocks import final_block_size, summarize_runs
 from visrl.analysis.claims import Difference, NotTested, Outcome
-from visrl.core.notebook import PROJECT_ROOT
+from visrl.chapters.rules import abs_dev, paired  # noqa: F401  (notebook 06 calls ch.paired)
 from visrl.core.params import Int, NotebookParams, OptionalPath, derived, mode
 from visrl.core.stats import mean_ci, runs_needed_for_effect, t_half_width, t_p_two_sided, tost_p
 from visrl.flight import calibration, emulator, flightlog, flights
 from visrl.flight.flightlog import real_log_dir
 from visrl.flight.params import EmulatorParams
 from visrl.learning.schedule import epsilon_schedule
-
-FLIGHTS_DIR = PROJECT_ROOT / "data" / "flights"
 
 
 def _existing(name: str, value: Any) -> Path:
@@ -65,7 +63,7 @@ class CheckpointLogs:
 class Chapter06(NotebookParams):
     notebook: ClassVar[str] = "06_sim_to_real"
 
-    log_dir: str | None = derived(lambda p: FLIGHTS_DIR, check=OptionalPath())
+    log_dir: str | None = derived(lambda p: flights.default_dir(), check=OptionalPath())
     """folder with the flight logs; None: data/flights of the project (written by `python -m visrl.flight.flights`)"""
     train_logs: list | None = derived(lambda p: sorted(Path(p.log_dir).glob("train_run*.tlog")), check=LogFiles())
     """list of tlog paths for (a); None: train_run*.tlog in log_dir (any real drone's logs work too)"""
@@ -146,9 +144,6 @@ def declared_rules() -> pd.DataFrame:
     return pd.DataFrame(list(DECLARED), columns=["rule", "what decides it"])
 
 
-# ============================================================================ the flights and logs
-
-
 def ideal_equals_simulation(seed: int, n_runs: int = 3, n_episodes: int = 20) -> bool:
     """With every part off, the emulator's episodes equal the simulation's (same seeds)."""
     ideal = emulator.fly(n_runs, seed, n_episodes=n_episodes, epsilon_every=2, params=EmulatorParams.ideal())
@@ -185,7 +180,6 @@ def calibration_report(real_log_dir):
 
 
 def derived_vs_defaults(report) -> pd.DataFrame:
-    """The emulator's defaults next to the values derived from the real logs."""
     p, d = report.params, EmulatorParams()
     rows = [
         ("heading.sigma_rad", p.yaw_settled_error_rad, d.heading.sigma_rad),
@@ -201,11 +195,7 @@ def derived_vs_defaults(report) -> pd.DataFrame:
     return out.round(4)
 
 
-# ============================================================================ analysis
-
-
 def final_block_episodes(frame: pd.DataFrame) -> int:
-    """Episodes in the final block (the last fifth, docs/method.md §8.1)."""
     return final_block_size(int(frame["episode"].max()) + 1)
 
 
@@ -217,7 +207,6 @@ def first_and_final(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def first_final_table(curves: dict) -> pd.DataFrame:
-    """Per source: mean [95% CI over runs] of the first block and the final block, and the runs."""
     rows = {}
     for name, f in curves.items():
         ff = first_and_final(f)
@@ -226,12 +215,6 @@ def first_final_table(curves: dict) -> pd.DataFrame:
             for col in ("first", "final")
         } | {"runs": len(ff)}
     return pd.DataFrame(rows).T.rename(columns={"first": f"first {BLOCK} episodes", "final": "final block"})
-
-
-def brown_forsythe_parts(a, b) -> tuple[np.ndarray, np.ndarray]:
-    """Absolute deviations from each group's median (the Brown-Forsythe form of Levene's test)."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    return np.abs(a - np.median(a)), np.abs(b - np.median(b))
 
 
 def wait_fix_test(fixed, no_delay) -> NotTested:
@@ -256,17 +239,10 @@ def variance_test(emulated, simulated, seed, n_permutations: int = N_PERMUTATION
             "spread in the simulation, and any noise the emulator adds makes its variance greater (emulated SD "
             f"{emulated.std(ddof=1):.3g} steps over {emulated.size} runs)"
         )
-    dev_emu, dev_sim = brown_forsythe_parts(emulated, simulated)
     r, lo, hi = variance_ratio(emulated, simulated, seed)
-    return Difference(
-        dev_emu,
-        dev_sim,
-        "greater",
-        test="permutation",
-        n_permutations=n_permutations,
-        seed=seed,
-        labels=(f"emulated |dev| (variance ratio {r:.3g} [{lo:.3g}, {hi:.3g}])", "simulated |dev|"),
-    )
+    labels = (f"emulated |dev| (variance ratio {r:.3g} [{lo:.3g}, {hi:.3g}])", "simulated |dev|")
+    permutation = dict(test="permutation", n_permutations=n_permutations, seed=seed)
+    return Difference(abs_dev(emulated), abs_dev(simulated), "greater", labels=labels, **permutation)
 
 
 def variance_ratio(a, b, seed, n_boot: int = 4999) -> tuple[float, float, float]:
@@ -317,11 +293,6 @@ def per_run_finals(study: pd.DataFrame) -> pd.DataFrame:
     hours = (g.flight_s.sum() / 3600.0).rename("flight_h")
     fin = blocks.final_means(study, "steps", by=["variant"]).set_index(["variant", "run"])["steps"].rename("final")
     return pd.concat([tot, fin, hours], axis=1).reset_index()
-
-
-def paired(per_run: pd.DataFrame, a: str, b: str, col: str) -> tuple[np.ndarray, np.ndarray]:
-    w = per_run[per_run.variant.isin([a, b])].pivot(index="run", columns="variant", values=col).dropna()
-    return w[a].to_numpy(float), w[b].to_numpy(float)
 
 
 @dataclass

@@ -1,6 +1,8 @@
-"""The "about k" rule and the thesis' option factors, which notebooks 01 to 03 share: declared once."""
+"""Shared by notebooks 01 to 06, declared once: the "about k" rule, the option factors, Brown-Forsythe deviations."""
 
 from __future__ import annotations
+
+import numpy as np
 
 from visrl.analysis.thesis import published
 
@@ -22,3 +24,15 @@ def option_factors() -> dict[str, float]:
 
 def option_bands() -> dict[str, tuple[float, float]]:
     return {task: about_band(k) for task, k in option_factors().items()}
+
+
+def abs_dev(x) -> np.ndarray:
+    """Absolute deviations from the median (the Brown-Forsythe test's values)."""
+    x = np.asarray(x, dtype=float)
+    return np.abs(x - np.median(x)) if x.size else x
+
+
+def paired(per_run, a: str, b: str, col: str, by: str = "variant") -> tuple[np.ndarray, np.ndarray]:
+    """``col`` of the runs that have both ``by`` == ``a`` and ``by`` == ``b``, paired by run (same seeds)."""
+    w = per_run[per_run[by].isin([a, b])].pivot(index="run", columns=by, values=col).dropna()
+    return w[a].to_numpy(float), w[b].to_numpy(float)

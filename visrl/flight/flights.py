@@ -86,20 +86,11 @@ def fly_validation(
 ):
     """Frozen-Q flights of the Q-tables ``q`` (n, 1080, 4) saved at ``checkpoint`` of :func:`transfer_condition`."""
     check_choice("policy", policy, VALIDATION_POLICIES)
-    return fly(
-        q.shape[0],
-        seed,
-        n_episodes=n_episodes,
-        q_init=q,
-        learn=False,
-        epsilon_start=checkpoint_epsilon(checkpoint) if policy == "checkpoint_epsilon" else 1.0,
-        epsilon_step=0.0,
-        params=params,
-        seed_key=int(checkpoint),
-        log_paths=log_paths,
-        telemetry_hz=TELEMETRY_HZ,
-        **FLIGHT_TASK,
+    eps = checkpoint_epsilon(checkpoint) if policy == "checkpoint_epsilon" else 1.0
+    frozen = dict(
+        n_episodes=n_episodes, q_init=q, learn=False, epsilon_start=eps, epsilon_step=0.0, seed_key=int(checkpoint)
     )
+    return fly(q.shape[0], seed, params=params, log_paths=log_paths, telemetry_hz=TELEMETRY_HZ, **frozen, **FLIGHT_TASK)
 
 
 def _sha256(path: Path) -> str:
@@ -119,16 +110,11 @@ def generate(out_dir: str | Path | None = None, seed: int = 0) -> dict:  # every
     for e, q in _simulated(1, seed)[1].items():
         name = f"val_ep{e:03d}.tlog"
         r = fly_validation(q, e, seed, log_paths=[out / name])
-        files[name] = {
-            "experiment": "b",
-            "checkpoint": e,
-            "episodes": N_VALIDATION_EPISODES,
-            "agent_steps": int(r.frame["steps"].sum()),
-        }
+        files[name] = dict(
+            experiment="b", checkpoint=e, episodes=N_VALIDATION_EPISODES, agent_steps=int(r.frame["steps"].sum())
+        )
     for name, info in files.items():
-        p = out / name
-        info["bytes"] = p.stat().st_size
-        info["sha256"] = _sha256(p)
+        info.update(bytes=(out / name).stat().st_size, sha256=_sha256(out / name))
     manifest = {
         "command": f"python -m visrl.flight.flights --seed {seed}",
         "visrl_version": __version__,
@@ -170,12 +156,10 @@ def trajectory_by_episode(path) -> pd.DataFrame:
     room_y = north and t from the log's first sample."""
     log = read_log(path)
     traj = log.trajectory()
-    ep = log.episodes()
+    ep = log.episodes().reindex(columns=["episode", "start", "end"])  # start, end NaN without STATUSTEXT
     t = traj["time"].to_numpy()
     episode = np.full(t.size, -1)
-    starts = ep["start"].to_numpy() if "start" in ep.columns else np.full(len(ep), np.nan)
-    ends = ep["end"].to_numpy() if "end" in ep.columns else np.full(len(ep), np.nan)
-    for e, a, b in zip(ep["episode"].to_numpy(), starts, ends):
+    for e, a, b in ep.itertuples(index=False):
         if np.isfinite(a) and np.isfinite(b):
             episode[(t >= a) & (t <= b)] = e
     out = traj.assign(episode=episode, room_x=traj["y"], room_y=traj["x"], t=t - t[0])

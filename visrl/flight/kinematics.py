@@ -84,12 +84,6 @@ def next_frame(phase, frame_hz, t):
 
 
 @njit(cache=True)
-def last_frame_ready(phase, frame_hz, latency, t):
-    """Capture time of the latest frame whose state is ready at time t."""
-    return phase + math.floor((t - latency - phase) * frame_hz + 1e-9) / frame_hz
-
-
-@njit(cache=True)
 def pose_at(st, t):
     """Pose (x, y, psi, yaw rate) of a drone (state row ``st``) at time t, on its current
     segment or, before that began, its previous one; linear during the motion, then held."""
@@ -130,10 +124,8 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
     e1 = e0
     if pv.heading != 0 and turning:
         err = pv.heading_sigma * z0
-        if pv.heading_accumulate != 0:  # keep the offset small: it is an error, not a heading
-            e1 = (e0 + err + math.pi) % (2 * math.pi) - math.pi
-        else:
-            e1 = err
+        # accumulated errors are wrapped: an offset kept small is an error, not a heading
+        e1 = (e0 + err + math.pi) % (2 * math.pi) - math.pi if pv.heading_accumulate != 0 else err
     noisy = False
     xn, yn = x1, y1
     if pv.position != 0 and moved:
@@ -153,11 +145,8 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
         xn, yn = clip_to_fence(fence, area, x1, y1, xn, yn)
     psi1 = h1 * TURN_RAD + e1
     dpsi = turn_dir * TURN_RAD + (e1 - e0) if turning else 0.0
-    if fwd:
-        motion = pv.forward_motion if moved else 0.0
-    else:
-        motion = abs(dpsi) / pv.yaw_rate
-    motion = min(motion, duration)
+    # the pose moves for the 0.5 m move (none when blocked) or the turn at the slew rate, within the action
+    motion = min((pv.forward_motion if moved else 0.0) if fwd else abs(dpsi) / pv.yaw_rate, duration)
     # segments: the one just flown becomes current, the old current becomes previous
     for c in range(8):
         st[S_PREV + c] = st[S_SEG + c]
@@ -173,8 +162,8 @@ def advance_one(st, h0, a, u, pv, fence, area, directions, out):
         t_frame = next_frame(st[S_PHASE], pv.frame_hz, t_end)
         t_read = t_frame + pv.latency
         fx, fy, fpsi, frate = xn, yn, psi1, 0.0
-    else:  # the latest ready frame, captured during the action or before it
-        t_frame = last_frame_ready(st[S_PHASE], pv.frame_hz, pv.latency, t_end)
+    else:  # the latest frame whose state is ready at t_end, captured during the action or before it
+        t_frame = st[S_PHASE] + math.floor((t_end - pv.latency - st[S_PHASE]) * pv.frame_hz + 1e-9) / pv.frame_hz
         t_read = t_end
         fx, fy, fpsi, frate = pose_at(st, t_frame)
     if pv.mocap != 0:

@@ -56,12 +56,8 @@ class FlightLogWriter:
         self, t, x, y, z, roll, pitch, yaw, vx=0.0, vy=0.0, vz=0.0, rollspeed=0.0, pitchspeed=0.0, yawspeed=0.0
     ) -> None:
         """Add ATTITUDE + LOCAL_POSITION_NED samples (scalars or equal-length arrays; local NED metres, radians)."""
-        cols = np.broadcast_arrays(
-            *(
-                np.atleast_1d(np.asarray(v, dtype=float))
-                for v in (t, x, y, z, roll, pitch, yaw, vx, vy, vz, rollspeed, pitchspeed, yawspeed)
-            )
-        )
+        values = (t, x, y, z, roll, pitch, yaw, vx, vy, vz, rollspeed, pitchspeed, yawspeed)
+        cols = np.broadcast_arrays(*(np.atleast_1d(np.asarray(v, dtype=float)) for v in values))
         if not all(np.all(np.isfinite(c)) for c in cols):
             raise ValueError("telemetry values must be finite")
         for row in zip(*(c.tolist() for c in cols)):
@@ -104,16 +100,11 @@ class FlightLogWriter:
         """Add the 1 Hz heartbeats, write the tlog sorted by time, atomically; return its path."""
         if self._closed:
             return self.path
+        armed, guided = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED, mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED
+        vehicle = (mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_GENERIC)
         for t_us in range(0, self._t_end_us + 1, 1_000_000):  # 1 Hz
-            hb = mavlink2.MAVLink_heartbeat_message(
-                mavlink2.MAV_TYPE_QUADROTOR,
-                mavlink2.MAV_AUTOPILOT_GENERIC,
-                (mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if t_us >= self.armed_from_us else 0)
-                | mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED,
-                0,
-                mavlink2.MAV_STATE_ACTIVE,
-                3,
-            )
+            mode = guided | (armed if t_us >= self.armed_from_us else 0)
+            hb = mavlink2.MAVLink_heartbeat_message(*vehicle, mode, 0, mavlink2.MAV_STATE_ACTIVE, 3)
             self._records.append((t_us, AUTOPILOT_COMPONENT, hb))
         order = sorted(range(len(self._records)), key=lambda i: self._records[i][0])
         with atomic_path(self.path) as tmp, open(tmp, "wb") as fh:

@@ -46,8 +46,7 @@ def plot_learning_curves(frame: pd.DataFrame, blocks: dict, metrics=("steps", "s
                 label = f"{start} start, {actions}" + (" (+option)" if actions == "extended" else "")
                 style = dict(alpha=0.15, marker="o", ms=3, label=label, **condition_style(start, actions))
                 band(ax, g["episode"], g["lo"], g["hi"], g["mean"], **style)
-            if metric in ("steps", "sum_abs_dq"):
-                ax.set_yscale("log")
+            ax.set_yscale("log" if metric in ("steps", "sum_abs_dq") else "linear")
             ax.set_title(f"{task.replace('_', ' ')}: {METRIC_LABELS.get(metric, metric)}", fontsize=10)
             ax.set_xlabel(f"episode (end of block of {blocks[task]})")
             ax.set_ylabel(METRIC_LABELS.get(metric, metric) + (" (log)" if ax.get_yscale() == "log" else ""))
@@ -77,8 +76,7 @@ def plot_final_box(final: pd.DataFrame, rule: pd.DataFrame | None = None, title:
             if len(r):
                 label = "rule-based controller" if k == 1 else None
                 ax.plot(k, r.iloc[0], "D", color=colour("who", "rule-based"), label=label)
-        if log:
-            ax.set_yscale("log")
+        ax.set_yscale("log" if log else "linear")
         ax.set_title(task.replace("_", " "), fontsize=10)
         ax.set_xlabel("start / action set")
         ax.grid(alpha=0.3, axis="y")
