@@ -85,14 +85,18 @@ def test_random_starts_lattice_and_draw_order():
     assert np.all(in_flight_area(cor, x, y))
     assert np.allclose(np.round(x * 10), x * 10) and x.min() >= -3.5 and x.max() <= 3.4
     assert h.min() >= 0 and h.max() <= 15
-    # documented draw order, replayed by hand
-    rng = np.random.default_rng(3)
-    for i in range(20):
-        while True:
-            xi, yi = rng.integers(70), rng.integers(70)
-            if in_flight_area(cor, (xi - 35) / 10, (yi - 35) / 10):
-                break
-        assert (x[i], y[i], h[i]) == ((xi - 35) / 10, (yi - 35) / 10, rng.integers(16))
+    # documented draw order, replayed by hand with numpy's scalar draws (the compiled loop must
+    # give numpy's numbers and leave the generator where numpy's calls leave it)
+    for task, seed, n in [(cor, 3, 200)] + [(t, s, 1 + s % 9) for t in TASK_NAMES for s in range(40)]:
+        rng, drawn = np.random.default_rng(seed), np.random.default_rng(seed)
+        got = random_starts(task, drawn, n)
+        for i in range(n):
+            while True:
+                xi, yi = rng.integers(70), rng.integers(70)
+                if in_flight_area(task, (xi - 35) / 10, (yi - 35) / 10):
+                    break
+            assert (got[0][i], got[1][i], got[2][i]) == ((xi - 35) / 10, (yi - 35) / 10, rng.integers(16))
+        assert drawn.integers(2**40) == rng.integers(2**40)
     # same seed -> same starts
     again = random_starts(cor, np.random.default_rng(3), 200)
     assert all(np.array_equal(a, b) for a, b in zip((x, y, h), again))

@@ -276,10 +276,17 @@ def random_starts(task: Task | str, rng: np.random.Generator, n: int):
     if not isinstance(rng, np.random.Generator):
         raise ValueError(f"rng must be a numpy.random.Generator; got {type(rng).__name__}")
     out = np.empty((n, 3))
-    for i in range(n):
-        while True:
-            xi, yi = rng.integers(START_LATTICE.size), rng.integers(START_LATTICE.size)
-            if in_area_one(task.area, START_LATTICE[xi], START_LATTICE[yi]):
-                break
-        out[i] = START_LATTICE[xi], START_LATTICE[yi], rng.integers(N_HEADINGS)
+    _random_starts(task.area, START_LATTICE, rng, out)
     return out[:, 0].copy(), out[:, 1].copy(), out[:, 2].astype(np.int64)
+
+
+# compiled: numba's Generator.integers(0, m) draws numpy's rng.integers(m) values from the same
+# bit generator (tests/test_room.py replays it); the Python loop cost a tenth of a room training
+@njit(cache=True)
+def _random_starts(area, lattice, rng, out):
+    for i in range(out.shape[0]):
+        while True:
+            xi, yi = rng.integers(0, lattice.shape[0]), rng.integers(0, lattice.shape[0])
+            if in_area_one(area, lattice[xi], lattice[yi]):
+                break
+        out[i, 0], out[i, 1], out[i, 2] = lattice[xi], lattice[yi], rng.integers(0, N_HEADINGS)
