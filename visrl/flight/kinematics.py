@@ -26,7 +26,7 @@ from visrl.core.seeding import counter_uniform
 from visrl.room.loop import end_stage, learn_stage, select_stage, start_stage
 from visrl.room.rules import FORWARD, HEADING_TURN, TURN_RAD, normal_pair, outwards
 from visrl.scene.tasks import LOOK_AHEAD, N_HEADINGS, STEP, clip_to_fence, forward_one
-from visrl.vision.cameras.raycast import raycast_poses
+from visrl.vision.cameras.raycast import raycast_one
 
 DRAW_PARTS = ("heading", "position", "yaw_drift", "timing", "start_pose", "frame_clock", "mocap")
 """The parts with a sub-stream (:class:`visrl.flight.params.EmulatorParams` fields); the last two
@@ -280,13 +280,11 @@ def log_flights(dr, slots, episodes):
 @njit(cache=True, error_model="numpy")  # the inlined ray caster divides by zero on parallel rays
 def frame_counts(dr, slots, world, counts):
     """The ray caster's counts of the listed drones' last frames (the pose each was captured at)."""
-    pose = np.empty((4, slots.shape[0]))  # x, y, sine and cosine of the heading per frame
     for j in range(slots.shape[0]):
         last = dr.last[slots[j]]
-        pose[0, j], pose[1, j] = last[O_FX], last[O_FY]
-        pose[2, j], pose[3, j] = math.sin(last[O_FPSI]), math.cos(last[O_FPSI])
-    counts[: slots.shape[0]] = 0
-    raycast_poses(pose[0], pose[1], pose[2], pose[3], world.tables, counts)
+        counts[j] = 0
+        psi = last[O_FPSI]
+        raycast_one(last[O_FX], last[O_FY], math.sin(psi), math.cos(psi), world.tables, counts[j])
 
 
 @njit(cache=True)

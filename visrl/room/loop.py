@@ -43,7 +43,7 @@ from visrl.learning.learner import EpisodeLog, select_one, update_one
 from visrl.room.model import RoomModel
 from visrl.room.rules import OPTION, move_one, observe_one, start_one
 from visrl.scene import tasks as room
-from visrl.vision.cameras.raycast import RaycastCamera, raycast_poses
+from visrl.vision.cameras.raycast import RaycastCamera, raycast_one
 from visrl.vision.encoder import N_STATES
 
 TRAJECTORY_COLUMNS = tuple("condition run episode step x y heading action reward state goals_visited".split())
@@ -64,9 +64,9 @@ Log = namedtuple("Log", "steps dq ret n_states success")
 World = namedtuple("World", "goal_bits tracked thresholds channels k kin tables")
 """The task's rules (:func:`visrl.room.rules.observe_one`), the model's
 :class:`visrl.room.rules.Kinematics` and the ray-caster tables."""
-Step = namedtuple("Step", "runs a x y h sn cs hit counts reward s_prev state choice ended n_ended")
+Step = namedtuple("Step", "runs a x y h hit counts reward s_prev state choice ended n_ended")
 """Scratch of one batched step: the listed slots, their actions, poses after the move (or
-start poses; the headings' sine and cosine), wall hits, image counts, rewards, states before, states (6), a mask row, and the
+start poses), wall hits, image counts, rewards, states before, states (6), a mask row, and the
 slots whose episode ended (``n_ended[0]`` of them)."""
 Records = namedtuple("Records", "rows pos snap_eps snaps")
 """Recorded steps (``pos[0]`` rows so far; slot, episode, step, x, y, heading, action, reward,
@@ -193,21 +193,7 @@ def run_episodes(
     f, n, b = np.float64, np.int64, np.bool_
     sl = Slots(z(f), z(f), z(), z(), z(), z(b, R, 4), z(b), np.full(R, -1), z(), z(), z(f), z(f))
     st = Step(
-        z(),
-        z(),
-        z(f),
-        z(f),
-        z(),
-        z(f),
-        z(f),
-        z(b),
-        z(n, R, 3, 2),
-        z(f),
-        z(),
-        z(n, R, 6),
-        z(b, 4),
-        np.arange(R),
-        np.array([R]),
+        z(), z(), z(f), z(f), z(), z(b), z(n, R, 3, 2), z(f), z(), z(n, R, 6), z(b, 4), np.arange(R), np.array([R])
     )
     snap_eps = np.array(sorted({int(e) for e in snapshot_episodes}), dtype=np.int64)
     rc = Records(
@@ -439,9 +425,8 @@ def look(st, k, world):
     """The ray caster's counts at the first ``k`` poses of ``st`` (heading indices)."""
     h_sin, h_cos = world.tables[11], world.tables[12]
     for j in range(k):
-        st.sn[j], st.cs[j] = h_sin[st.h[j]], h_cos[st.h[j]]
-    st.counts[:k] = 0
-    raycast_poses(st.x[:k], st.y[:k], st.sn[:k], st.cs[:k], world.tables, st.counts)
+        st.counts[j] = 0
+        raycast_one(st.x[j], st.y[j], h_sin[st.h[j]], h_cos[st.h[j]], world.tables, st.counts[j])
 
 
 @njit(cache=True, error_model="numpy")  # the inlined ray caster divides by zero on parallel rays
