@@ -325,6 +325,7 @@ def select_stage(sl, plan, table, st):
     option, or :func:`visrl.learning.learner.select_one` with the slot's next two agent
     numbers. Returns how many slots run (0: every slot is done)."""
     n_states = table.q.shape[0] // sl.x.shape[0]
+    q, touched, seen, mask = table.q, table.touched, table.seen, sl.mask  # out of the loop: fewer reference counts
     n = 0
     for i in range(sl.x.shape[0]):
         if sl.ep[i] < plan.n_ep[i]:
@@ -340,8 +341,8 @@ def select_stage(sl, plan, table, st):
         c, key = sl.counter[i], plan.key[i]
         u0, u1 = counter_uniform(key, c), counter_uniform(key, c + 1)
         eps = plan.eps[i, sl.ep[i]]
-        st.a[j] = select_one(table.q, row, sl.mask[i], eps, u0, u1, table.touched[row], plan.ties)
-        table.seen[row] = True
+        st.a[j] = select_one(q, row, mask[i], eps, u0, u1, touched[row], plan.ties)
+        seen[row] = True
         sl.counter[i] = c + 2
     return n
 
@@ -354,12 +355,13 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
     n_states = table.q.shape[0] // sl.x.shape[0]
     w = world
     q, touched, seen = table.q.reshape(-1), table.touched, table.seen
+    counts, state, choice, mask, th, ch, k = st.counts, st.state, st.choice, sl.mask, w.thresholds, w.channels, w.k
     m = 0
     for j in range(n):
         i = st.runs[j]
         a = st.a[j]
         g2, _new, s2, r, term, opt = observe_one(
-            st.counts[j],
+            counts[j],
             w.goal_bits,
             w.tracked,
             sl.visited[i],
@@ -367,23 +369,21 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
             st.hit[j],
             plan.extended[i],
             plan.flat[i],
-            w.thresholds,
-            w.channels,
-            w.k,
-            st.state[j],
-            st.choice,
-            sl.mask[i],
+            th,
+            ch,
+            k,
+            state[j],
+            choice,
+            mask[i],
         )
         # sl.mask[i] now holds the state mask of s2 (the max), st.choice the choice mask
         row, row2 = i * n_states + sl.s[i], i * n_states + s2
         dq = 0.0
         if plan.learn:
-            dq = update_one(
-                q, touched, seen, row, row2, a, r, term, sl.mask[i], plan.alpha[i], plan.gamma[i], 4, False, 0
-            )
+            dq = update_one(q, touched, seen, row, row2, a, r, term, mask[i], plan.alpha[i], plan.gamma[i], 4, False, 0)
         seen[row2] = True
         for b in range(4):  # an explicit loop: numba's slice assignment costs more than the step
-            sl.mask[i, b] = st.choice[b]
+            mask[i, b] = choice[b]
         sl.ret[i] += r
         sl.dq[i] += dq
         st.reward[j] = r
@@ -411,16 +411,6 @@ def _record(rc, i, e, step, x, y, h, a, r, s, g):
 
 
 @njit(cache=True, inline="always")
-def move_and_look(sl, st, n, world):
-    """The room's own motion (:func:`visrl.room.rules.move_one`) of the ``n`` listed slots
-    and the ray caster's counts at the new poses."""
-    for j in range(n):
-        i = st.runs[j]
-        st.x[j], st.y[j], st.h[j], st.hit[j] = move_one(world.kin, i, sl.x[i], sl.y[i], sl.h[i], st.a[j])
-    look(st, n, world)
-
-
-@njit(cache=True, inline="always")
 def look(st, k, world):
     """The ray caster's counts at the first ``k`` poses of ``st`` (heading indices)."""
     h_sin, h_cos = world.tables[11], world.tables[12]
@@ -442,6 +432,9 @@ def drive(sl, plan, table, st, world, lg, rc, motion):
         n = select_stage(sl, plan, table, st)
         if n == 0:
             return True
-        move_and_look(sl, st, n, world)
+        for j in range(n):  # the room's own motion, then the ray caster's counts at the new poses
+            i = st.runs[j]
+            st.x[j], st.y[j], st.h[j], st.hit[j] = move_one(world.kin, i, sl.x[i], sl.y[i], sl.h[i], st.a[j])
+        look(st, n, world)
         learn_stage(sl, plan, table, st, n, world, lg, rc)
     return False
