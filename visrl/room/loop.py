@@ -413,10 +413,10 @@ def _record(rc, i, e, step, x, y, h, a, r, s, g):
 @njit(cache=True, inline="always")
 def look(st, k, world):
     """The ray caster's counts at the first ``k`` poses of ``st`` (heading indices)."""
-    h_sin, h_cos = world.tables[11], world.tables[12]
+    tables, counts, x, y, h = world.tables, st.counts, st.x, st.y, st.h  # read once: fewer reference counts
     for j in range(k):
-        st.counts[j] = 0
-        raycast_one(st.x[j], st.y[j], h_sin[st.h[j]], h_cos[st.h[j]], world.tables, st.counts[j])
+        counts[j] = 0
+        raycast_one(x[j], y[j], tables[11][h[j]], tables[12][h[j]], tables, counts[j])
 
 
 @njit(cache=True, error_model="numpy")  # the inlined ray caster divides by zero on parallel rays
@@ -432,9 +432,10 @@ def drive(sl, plan, table, st, world, lg, rc, motion):
         n = select_stage(sl, plan, table, st)
         if n == 0:
             return True
+        kin = world.kin
         for j in range(n):  # the room's own motion, then the ray caster's counts at the new poses
             i = st.runs[j]
-            st.x[j], st.y[j], st.h[j], st.hit[j] = move_one(world.kin, i, sl.x[i], sl.y[i], sl.h[i], st.a[j])
+            st.x[j], st.y[j], st.h[j], st.hit[j] = move_one(kin, i, sl.x[i], sl.y[i], sl.h[i], st.a[j])
         look(st, n, world)
         learn_stage(sl, plan, table, st, n, world, lg, rc)
     return False

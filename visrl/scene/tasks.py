@@ -280,8 +280,7 @@ def random_starts(task: Task | str, rng: np.random.Generator, n: int):
     return out[:, 0].copy(), out[:, 1].copy(), out[:, 2].astype(np.int64)
 
 
-# compiled: numba's Generator.integers(0, m) draws numpy's rng.integers(m) values from the same
-# bit generator (tests/test_room.py replays it); the Python loop cost a tenth of a room training
+# compiled (as Python, ~5 % of a room training): numba's integers(0, m) draws numpy's integers(m)
 @njit(cache=True)
 def _random_starts(area, lattice, rng, out):
     for i in range(out.shape[0]):
