@@ -1,9 +1,10 @@
 """Room training speed: the ``room.*`` keys of ``python -m visrl.bench``.
 
 Workload: two goals, random starts, extended actions, 50 runs, ray-cast camera at 800 x 600,
-the first 5 (quick) or 30 episodes. Keys: ``room.agent_steps_per_s`` (and per CPU second of
-this process: the machines are shared), ``room.compile_seconds`` (the first tiny training:
-compiles the loop or loads it from numba's disk cache, kept out of every rate),
+the first 5 (quick) or 30 episodes (full: the shortest of three trainings). Keys:
+``room.agent_steps_per_s`` (and per CPU second of this process: the machines are shared),
+``room.compile_seconds`` (the first tiny training: compiles the loop or loads it from numba's
+disk cache, kept out of every rate),
 ``room.reference_steps_per_s`` (the same condition stepped through :class:`visrl.room.env.RoomEnv`
 with a dict Q-table) and ``room.ratio`` = compiled / reference, the ``room.two_core_*`` keys of
 :func:`two_core_speedup`, ``room.table_*_estimate`` (the 02 table's ~13M agent steps at those
@@ -132,12 +133,14 @@ def bench(quick: bool, smoke: bool = False) -> dict[str, float]:
     out = {"room.compile_seconds": time.perf_counter() - t0}
     n_ep = 1 if smoke else 5 if quick else 30
     cond = _bench_condition(n_ep)
-    clear_counts_caches()  # a cold memo, as in a fresh process
-    cpu0 = time.process_time()
-    res = train(cond, 2 if smoke else 50, 0)
-    cpu = time.process_time() - cpu0
-    out["room.agent_steps_per_s"] = res.agent_steps / res.seconds
-    out["room.agent_steps_per_cpu_s"] = res.agent_steps / cpu
+    best, best_cpu = np.inf, np.inf
+    for _ in range(1 if quick or smoke else 3):  # the shortest of three (timeit's rule): a 0.2 s run varies by 20 %
+        clear_counts_caches()  # a cold memo, as in a fresh process
+        cpu0 = time.process_time()
+        res = train(cond, 2 if smoke else 50, 0)
+        best, best_cpu = min(best, res.seconds), min(best_cpu, time.process_time() - cpu0)
+    out["room.agent_steps_per_s"] = res.agent_steps / best
+    out["room.agent_steps_per_cpu_s"] = res.agent_steps / best_cpu
     out["room.bench_agent_steps"] = float(res.agent_steps)
     out["room.reference_steps_per_s"] = _reference_steps_per_s(
         _bench_condition(1 if smoke else 2 if quick else 5), 1 if quick or smoke else 2

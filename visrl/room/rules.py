@@ -115,7 +115,7 @@ def goals_mask(goals) -> int:
     return int(sum(COLOUR_BITS[c] for c in goals))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def reward_one(goal_bits, g, g_after, forward, hit, seen_red, seen_blue, cf_red, cf_blue, new_goals, rules, k):
     """The reward of one drone: base term, vision terms over the colours of ``goal_bits``, +100 per new
     goal (``new_goals``: the task's goals only); ``g`` / ``g_after``: the goals visited before / after the
@@ -147,7 +147,7 @@ def reward_one(goal_bits, g, g_after, forward, hit, seen_red, seen_blue, cf_red,
     return base + vision + k[6] * float(new_goals)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def goals_one(goal_bits, visited, red_now, blue_now):
     """Goals-visited update of one drone: ``(visited_after, new goals)``."""
     now = 0
@@ -175,7 +175,7 @@ def state_masks(columns, extended) -> np.ndarray:
     return action_masks(columns, extended)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def masks_one(blind, extended, option_active, mask, state_mask):
     """Masks of one drone into ``mask`` (choice) and ``state_mask`` (the Q-learning max):
     forward, left, right always; the option only where every column is 0 (``blind``) and it
@@ -243,7 +243,7 @@ def move_batch(kin, runs, x, y, h, a, x2, y2, h2, hit):
         x2[j], y2[j], h2[j], hit[j] = move_one(kin, runs[j], x[j], y[j], h[j], a[j])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # the step rules inlined into the loop: no row views passed (numba refcounts)
 def observe_one(
     counts, goal_bits, tracked, visited, a, hit, extended, rules, thresholds, channels, k, state, mask, state_mask
 ):
@@ -295,7 +295,7 @@ def observe_batch(counts, goal_bits, tracked, visited, a, hit, extended, rules, 
         )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def start_one(counts, extended, thresholds, channels, state, mask, state_mask):
     """First observation of an episode (nothing visited, no wall hit): state index; masks written."""
     s = encode_one(counts, 0, 0, thresholds[0], thresholds[1], channels[0], channels[1], state)

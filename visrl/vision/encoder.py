@@ -176,7 +176,7 @@ def encode_state(counts, goals_visited, hit_wall, task, thresholds: Thresholds) 
     return state.reshape(lead + (6,))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def encode_one(counts, goals_visited, hit_wall, min_pixels, fraction_unit, frac_red, frac_blue, state):
     """One image's state into ``state`` (6,); returns its index (mixed radix, l most significant). The one encoding.
     ``frac_red``, ``frac_blue``: how the fraction counts the colour (:func:`fraction_flags`)."""
