@@ -27,7 +27,7 @@ from numba import njit
 from visrl.core.seeding import counter_uniform
 from visrl.core.validation import check_choice, check_range
 from visrl.scene.tasks import N_HEADINGS, clip_to_fence, forward_one
-from visrl.vision.encoder import MAX_FRACTION, encode_one
+from visrl.vision.encoder import encode_one, fraction_level
 
 ACTION_SETS = ("primitive", "extended")
 START_MODES = ("fixed", "random")
@@ -134,8 +134,7 @@ def reward_one(goal_bits, g, g_after, forward, hit, seen_red, seen_blue, cf_red,
     if rules[0] == _FLAT_ALL:  # flat everything: no vision terms
         return base + k[6] * float(new_goals)
     if rules[1] == _STATE:  # each colour's cf floored and capped as the state's f is
-        cf_red = float(min(int(np.floor(cf_red)), MAX_FRACTION))
-        cf_blue = float(min(int(np.floor(cf_blue)), MAX_FRACTION))
+        cf_red, cf_blue = float(fraction_level(cf_red)), float(fraction_level(cf_blue))
     if rules[2] == _AFTER:  # the goal visited on this step already counts as visited
         red_done, blue_done = (g_after & RED_BIT) != 0, (g_after & BLUE_BIT) != 0
     vision = 0.0

@@ -177,6 +177,13 @@ def encode_state(counts, goals_visited, hit_wall, task, thresholds: Thresholds) 
 
 
 @njit(cache=True, inline="always")
+def fraction_level(x):
+    """The colour fraction's value from pixels / fraction unit: floored, capped at :data:`MAX_FRACTION`
+    (the state's f, and the reward's cf under ``reward_fraction="state"``)."""
+    return min(int(np.floor(x)), MAX_FRACTION)
+
+
+@njit(cache=True, inline="always")
 def encode_one(counts, goals_visited, hit_wall, min_pixels, fraction_unit, frac_red, frac_blue, state):
     """One image's state into ``state`` (6,); returns its index (mixed radix, l most significant). The one encoding.
     ``frac_red``, ``frac_blue``: how the fraction counts the colour (:func:`fraction_flags`)."""
@@ -187,7 +194,7 @@ def encode_one(counts, goals_visited, hit_wall, min_pixels, fraction_unit, frac_
         counted += counts[0, 0] + counts[1, 0] + counts[2, 0]
     if frac_blue == COUNTED or (frac_blue == COUNTED_IF_SHOWN and (state[0] == 2 or state[1] == 2 or state[2] == 2)):
         counted += counts[0, 1] + counts[1, 1] + counts[2, 1]
-    state[3] = min(int(np.floor(counted / fraction_unit)), MAX_FRACTION)
+    state[3] = fraction_level(counted / fraction_unit)
     state[4] = goals_visited
     state[5] = hit_wall
     return ((((state[0] * 3 + state[1]) * 3 + state[2]) * 5 + state[3]) * 4 + state[4]) * 2 + state[5]
