@@ -14,7 +14,7 @@ from visrl.analysis import blocks
 from visrl.analysis.options import outlier_shares, outlier_table
 from visrl.chapters.ch07_deviations import motion_params, table1_per_run
 from visrl.core.progress import progress_bar
-from visrl.core.seeding import make_rng, run_seed_sequences, split_run_seed
+from visrl.core.seeding import make_rng
 from visrl.core.stats import mean_ci
 from visrl.core.validation import check_choice
 from visrl.flight.emulator import fly
@@ -26,6 +26,7 @@ from visrl.learning.schedule import TASK_EPISODES
 from visrl.room.autopilot import AutopilotParams, fly_mission
 from visrl.room.controllers import RolloutParams, rollout
 from visrl.room.engine import RoomCondition, train
+from visrl.room.loop import run_streams
 from visrl.scene.tasks import get_task, random_starts
 from visrl.vision.cameras import make_camera
 from visrl.vision.encoder import Thresholds, third_counts
@@ -35,8 +36,9 @@ from visrl.vision.noisy_camera import detection_poses
 #: What a study's keywords go to: "gridworld" GridWorldParams or the engine's Options (method, ties), 9 x 9,
 #: two goals, vision agent; "room" RoomCondition (random start) or train's thresholds, "markers" {colour:
 #: Marker fields} for the camera's task; "emulator" the motion parts of :func:`motion_params` ({part: fields});
-#: "autopilot" AutopilotParams; "controller" RolloutParams and "task" (default two goals); "frames" the pybullet frames of notebook 05's poses at 800 x 600, with
-#: "jpeg_quality" (None: lossless); "analysis" the keywords of the row's measure, on another row's default runs.
+#: "autopilot" AutopilotParams; "controller" RolloutParams and "task" (default two goals); "frames" the
+#: pybullet frames of notebook 05's poses at 800 x 600, with "jpeg_quality" (None: lossless); "analysis" the
+#: keywords of the row's measure, on another row's default runs.
 READING_STUDIES = ("gridworld", "room", "emulator", "autopilot", "frames", "analysis", "controller")
 READING_METRICS = {
     "sum_of_steps": "training steps, sum per run",
@@ -128,8 +130,8 @@ def _reading_runs(study: str, kw: dict, n_runs: int, seed: int, key: int, grid_e
     elif study == "controller":  # per run the task's episodes flown from the run's own random starts, no learning
         task = get_task(kw.pop("task", "two_goal"))
         n = max(10, round(TASK_EPISODES[task.name] * scale))
-        ss = run_seed_sequences(seed, n_runs, condition=key)  # run i's starts from its env stream, both readings
-        starts = [random_starts(task, make_rng(split_run_seed(s)[1]), n) for s in ss]
+        _, env_ss = run_streams(seed, n_runs, [key])  # run i's starts from its env stream, both readings
+        starts = [random_starts(task, make_rng(s), n) for s in env_ss]
         res = rollout(task, *map(np.concatenate, zip(*starts)), RolloutParams(width=width, height=height, **kw))
         ep = pd.DataFrame({"run": np.repeat(np.arange(n_runs), n), "looped": res["looped"]})
         ep["steps_to_goal"] = np.where(res["looped"], np.nan, res["steps"])  # the thesis' mean: loops left out
