@@ -11,6 +11,7 @@ from visrl.analysis import blocks
 from visrl.core.validation import check_int
 from visrl.gridworld.engine import GridworldResult
 from visrl.gridworld.world import GridWorld
+from visrl.learning.learner import select_one
 
 
 def last_episodes(frame: pd.DataFrame, n_last: int) -> pd.DataFrame:
@@ -59,7 +60,7 @@ def greedy_rollout(world: GridWorld, q: np.ndarray, max_steps: int = 500) -> dic
     c = int(world.start_configs[0])
     prev, undo, steps, done = -1, 0, 0, False
     for steps in range(1, max_steps + 1):  # noqa: B007  (steps is the episode's length after the loop)
-        a = int(np.argmax(np.where(world.action_mask[c], q[world.state_of_config[c]], -np.inf)))  # offered ones
+        a = int(select_one(q, world.state_of_config[c], world.action_mask[c], 1.0, 0.0, 0.0, True))  # greedy, offered
         undo += (a, prev) in ((0, 3), (3, 0))
         done = bool(world.terminal[c, a])
         c, prev = int(world.next_config[c, a]), a
