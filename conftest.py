@@ -16,6 +16,8 @@ workers in units (:func:`pytest_collection_modifyitems`).
 
 import os
 import shutil
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -72,6 +74,33 @@ class NotebookFindings(pytest.Item):
         return self.path, None, f"{self.path.name}::findings"
 
 
+_WARM = pytest.StashKey[subprocess.Popen]()
+
+
+def pytest_configure(config):
+    """Start ``python -m visrl.warm`` beside the tests, once (not in xdist's workers): with numba's
+    cache empty, every process that trains would otherwise compile the same loops for itself
+    (the workers, each notebook's kernel, the browser test's). A process needing a loop that is
+    being compiled waits for it (:func:`visrl.core.compiled.load_or_compile`); its output goes
+    to ``build/warm.log``."""
+    if hasattr(config, "workerinput") or config.option.collectonly:
+        return
+    log = config.rootpath / "build" / "warm.log"
+    log.parent.mkdir(exist_ok=True)
+    with open(log, "w") as out:
+        env = {**os.environ, "VISRL_PROGRESS": "0"}
+        config.stash[_WARM] = subprocess.Popen(
+            [sys.executable, "-m", "visrl.warm"], cwd=config.rootpath, stdout=out, stderr=out, env=env
+        )
+
+
+def pytest_unconfigure(config):
+    warm = config.stash.get(_WARM, None)
+    if warm is not None and warm.poll() is None:
+        warm.kill()  # the tests ended first (a selection, -x)
+        warm.wait()
+
+
 @pytest.hookimpl(wrapper=True)
 def pytest_collect_file(file_path, parent):
     collected = yield
@@ -121,18 +150,17 @@ UNIT_CPU_S = {
     "tests/test_reference.py": 6,
 }
 
-#: Units handed out before all others, in this order. On a fresh clone numba's cache is empty and
-#: the first room training of each process compiles the room kernels (36 CPU-s; the gridworld's
-#: 14 CPU-s: measured 2026-12-21 with an empty ``NUMBA_CACHE_DIR``, then 0.6 and 0.1 s loaded from
-#: it). The browser test's kernel (notebooks 03 and 04) and notebook 02 would compile them at the
-#: same time, each for itself; the second worker starts with the flight-log files instead (they
-#: compile no kernel: an empty cache folder stays empty; about 48 CPU-s), so that its first room
-#: notebook loads what the browser test's kernel compiled.
+#: Units handed out before all others, in this order, while ``python -m visrl.warm``
+#: (:func:`pytest_configure`) compiles the training loops on a fresh clone (room 24 s, emulated
+#: drones 15 s, gridworld 12 s with an empty ``NUMBA_CACHE_DIR``, 2026-12-21). The browser test
+#: starts JupyterLab and Chromium before its kernel waits for the room loop; the second worker
+#: runs the flight-log files, which compile no kernel (an empty cache folder stays empty; about
+#: 48 CPU-s), and by then the loops are ready to load.
 FIRST = (
     "tests/test_browser.py",
     "tests/test_flightlog_shared.py",
-    "notebooks/02_one_and_two_goal.ipynb",
     "tests/test_calibration.py",
+    "notebooks/02_one_and_two_goal.ipynb",
 )
 
 

@@ -1,8 +1,15 @@
 """The compiled kernels' disk cache is keyed by the package's source (visrl.core.compiled)."""
 
+import importlib
+import json
+import os
+import subprocess
+import sys
+import time
 from pathlib import Path
 
-from numba.core import config
+from filelock import FileLock
+from numba.core import config, types
 
 from visrl.core import compiled
 
@@ -28,3 +35,40 @@ def test_numba_cache_dir_is_respected_and_other_sources_folders_are_removed(tmp_
     assert folder == tmp_path / f"visrl-{compiled.source_fingerprint()[:16]}"
     assert config.CACHE_DIR == str(folder)
     assert not stale.exists() and keep.exists()
+
+
+KERNEL = "from numba import njit\n\n\n@njit(cache=True)\ndef plus_one(x):\n    return x + 1.0\n"
+WAITER = """import json
+from visrl.core import compiled
+import lock_kernel
+print("waiting", flush=True)
+compiled.load_or_compile(lock_kernel.plus_one, 1.0)
+stats = lock_kernel.plus_one.stats
+print(json.dumps([sum(stats.cache_hits.values()), sum(stats.cache_misses.values()), lock_kernel.plus_one(1.0)]))
+"""
+
+
+def test_a_process_waits_for_the_compiling_one_and_loads_its_kernel(tmp_path, monkeypatch):
+    """While one process holds a kernel's lock (compiling it), another's ``load_or_compile`` waits,
+    then loads the saved machine code instead of compiling it a second time."""
+    (tmp_path / "lock_kernel.py").write_text(KERNEL)
+    (tmp_path / "waiter.py").write_text(WAITER)
+    folder = tmp_path / "cache" / f"visrl-{compiled.source_fingerprint()[:16]}"  # the waiter's cache_folder()
+    folder.mkdir(parents=True)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PYTHONPATH": os.pathsep.join(sys.path)}
+    monkeypatch.setattr(config, "CACHE_DIR", str(folder))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "lock_kernel", raising=False)
+    with FileLock(folder / "lock_kernel.plus_one.lock"):  # this process is the one compiling
+        waiter = subprocess.Popen(
+            [sys.executable, str(tmp_path / "waiter.py")], cwd=tmp_path, env=env, stdout=subprocess.PIPE, text=True
+        )
+        assert waiter.stdout.readline().strip() == "waiting"
+        time.sleep(1.0)  # without the lock the waiter would compile for itself meanwhile (a cache miss)
+        kernel = importlib.import_module("lock_kernel")  # decorated now: it caches in ``folder``
+        kernel.plus_one.compile((types.float64,))
+        assert sum(kernel.plus_one.stats.cache_misses.values()) == 1
+    out, _ = waiter.communicate(timeout=120)
+    assert waiter.returncode == 0
+    assert json.loads(out) == [1, 0, 2.0]  # loaded (one cache hit), never compiled
+    sys.modules.pop("lock_kernel", None)

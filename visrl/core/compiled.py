@@ -3,7 +3,11 @@
 numba's ``cache=True`` checks only the file defining a cached function, so a kernel calling compiled functions of
 other modules (the room loop calls the step rules, the learner, the ray caster) would load old machine code after one
 of those changed and silently run the old rules. Keying the folder by a hash of every source file
-(:func:`source_fingerprint`, also the result cache's) recompiles everything once after any change."""
+(:func:`source_fingerprint`, also the result cache's) recompiles everything once after any change.
+
+numba's cache has no lock: processes starting together (test workers, notebook kernels, Dask workers)
+each compile the same loop, tens of seconds apiece. :func:`load_or_compile` makes one of them compile
+it while the others wait and load its machine code."""
 
 from __future__ import annotations
 
@@ -14,6 +18,7 @@ import os
 import shutil
 from pathlib import Path
 
+from filelock import FileLock
 from numba.core import config
 
 PACKAGE = Path(__file__).resolve().parents[1]
@@ -55,3 +60,16 @@ def use_source_keyed_cache() -> Path:
             if old != folder and old.is_dir():
                 shutil.rmtree(old, ignore_errors=True)  # stale: compiled from other sources
     return folder
+
+
+def load_or_compile(kernel, *args) -> None:
+    """Have the numba dispatcher ``kernel`` ready for ``args`` (before its first call): loaded from the
+    disk cache, or compiled and saved there by one process at a time (a file lock per kernel in the
+    cache folder), so a process that finds another compiling it waits and loads the result."""
+    sig = tuple(kernel.typeof_pyval(a) for a in args)
+    if sig in kernel.overloads:
+        return
+    folder = Path(config.CACHE_DIR)
+    folder.mkdir(parents=True, exist_ok=True)
+    with FileLock(folder / f"{kernel.py_func.__module__}.{kernel.__name__}.lock"):
+        kernel.compile(sig)

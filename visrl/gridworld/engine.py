@@ -20,6 +20,7 @@ import pandas as pd
 from numba import njit
 
 from visrl.analysis.cluster import map_chunks, n_workers, resolve_client, run_chunks_of
+from visrl.core.compiled import load_or_compile
 from visrl.core.seeding import counter_uniform, make_rng, run_seed_sequences, split_run_seed, stream_key
 from visrl.core.validation import check_bool, check_choice, check_int, check_probability, check_sweep
 from visrl.gridworld.world import GridWorld, GridWorldParams
@@ -301,6 +302,7 @@ def gridworld_chunk(conditions, n_runs, seed, condition, run_ids, opts) -> dict:
         np.zeros((n, n_snap, st_off[-1]), dtype=np.int8),
         np.zeros((n, n_snap, st_off[-1]), dtype=bool),
     )
+    load_or_compile(_train_runs, tables, runs, out, rules)
     _train_runs(tables, runs, out, rules)
 
     cols = {

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from visrl.core.compiled import load_or_compile
 from visrl.core.seeding import counter_uniform, make_rng, run_seed_sequences, split_run_seed, stream_keys
 from visrl.learning.learner import EpisodeLog, select_one, update_one
 from visrl.room.model import RoomModel
@@ -219,6 +220,7 @@ def run_episodes(
         compiled = (drive, ())  # the room's own motion and the ray caster, all compiled
     if compiled is not None and hooks is None:
         driver, motion = compiled
+        load_or_compile(driver, sl, plan, table, st, world, lg, rc, motion)
         while not driver(sl, plan, table, st, world, lg, rc, motion):
             _flush(rc, ids, n_runs, rows)  # the recorded steps' buffer is full
     else:
@@ -281,7 +283,7 @@ def _flush(rc, ids, n_runs, rows) -> None:
 
 
 # -- the compiled stages -------------------------------------------------------------------
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def end_stage(sl, plan, table, st, rc):
     """The ``st.n_ended[0]`` slots in ``st.ended`` go to their next episode (Q-table snapshots
     taken); those with episodes left are listed again in ``st.ended``, their start poses in
@@ -303,7 +305,7 @@ def end_stage(sl, plan, table, st, rc):
     return k
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def start_stage(sl, plan, st, k, world, rc):
     """The first observation of the ``k`` slots in ``st.ended`` (start poses and image counts in ``st``)."""
     for j in range(k):
@@ -319,7 +321,7 @@ def start_stage(sl, plan, st, k, world, rc):
             _record(rc, i, sl.ep[i], 0, sl.x[i], sl.y[i], sl.h[i], -1, 0.0, sl.s[i], 0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def select_stage(sl, plan, table, st):
     """List the running slots in ``st.runs`` and choose their actions (``st.a``): the running
     option, or :func:`visrl.learning.learner.select_one` with the slot's next two agent
@@ -347,7 +349,7 @@ def select_stage(sl, plan, table, st):
     return n
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def learn_stage(sl, plan, table, st, n, world, lg, rc):
     """The step rules after the move of the ``n`` listed slots (poses and counts in ``st``),
     the TD update, the step's record and, for episodes that end, their metrics (the slots
@@ -404,14 +406,14 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
     return m
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _record(rc, i, e, step, x, y, h, a, r, s, g):
     row = rc.rows[rc.pos[0]]
     row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7], row[8], row[9] = i, e, step, x, y, h, a, r, s, g
     rc.pos[0] += 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")  # the inlined ray caster divides by zero on parallel rays
 def look(st, k, world):
     """The ray caster's counts at the first ``k`` poses of ``st`` (heading indices)."""
     tables, counts, x, y, h = world.tables, st.counts, st.x, st.y, st.h  # read once: fewer reference counts
@@ -420,7 +422,7 @@ def look(st, k, world):
         raycast_one(x[j], y[j], tables[11][h[j]], tables[12][h[j]], tables, counts[j])
 
 
-@njit(cache=True, error_model="numpy")  # the inlined ray caster divides by zero on parallel rays
+@njit(cache=True, error_model="numpy")  # numpy's float rules, as in look (no ZeroDivisionError checks)
 def drive(sl, plan, table, st, world, lg, rc, motion):
     """The whole loop in compiled code for the room's own motion on the ray caster (``motion``
     unused). Returns False when the recorded steps' buffer must be emptied (call again to
