@@ -7,7 +7,7 @@ from tests.moves import forward
 from visrl.scene import tasks as room
 from visrl.vision.cameras import RaycastCamera
 from visrl.vision.cameras.agreement import agreement_poses
-from visrl.vision.cameras.raycast import _raycast_batch
+from visrl.vision.cameras.raycast import raycast_batch
 
 
 def reference_counts(cam: RaycastCamera, x, y, h=None, heading_rad=None) -> np.ndarray:
@@ -55,7 +55,7 @@ def test_corridor_occlusion_is_exercised():
     # the same kernel without its occluding walls sees the goal from every pose: its columns are cast
     no_walls = cam.tables[:6] + (np.zeros((0, 2)), np.zeros((0, 2))) + cam.tables[8:]
     unoccluded = np.zeros((x.size, 3, 2), dtype=np.int64)
-    _raycast_batch(x, y, np.sin(th), np.cos(th), no_walls, unoccluded)
+    raycast_batch(x, y, np.sin(th), np.cos(th), no_walls, unoccluded)
     assert np.all(unoccluded[:, :, 0].sum(axis=1) > 0)
     got = cam.counts(x, y, heading_rad=th)
     np.testing.assert_array_equal(got, reference_counts(cam, x, y, heading_rad=th))

@@ -26,7 +26,7 @@ from visrl.core.seeding import counter_uniform
 from visrl.room.loop import end_stage, learn_stage, select_stage, start_stage
 from visrl.room.rules import FORWARD, HEADING_TURN, TURN_RAD, normal_pair, outwards
 from visrl.scene.tasks import LOOK_AHEAD, N_HEADINGS, STEP, clip_to_fence, forward_one
-from visrl.vision.cameras.raycast import raycast_one
+from visrl.vision.cameras.raycast import raycast_batch
 
 DRAW_PARTS = ("heading", "position", "yaw_drift", "timing", "start_pose", "frame_clock", "mocap")
 """The parts with a sub-stream (:class:`visrl.flight.params.EmulatorParams` fields); the last two
@@ -266,14 +266,15 @@ def log_flights(dr, slots, episodes):
         dr.flight_log[i, e, 1] = dr.state[i, S_STALE]
 
 
-@njit(cache=True, error_model="numpy")  # the inlined ray caster divides by zero on parallel rays
+@njit(cache=True)
 def frame_counts(dr, slots, world, counts):
     """The ray caster's counts of the listed drones' last frames (the pose each was captured at)."""
-    for j in range(slots.shape[0]):
+    n = slots.shape[0]
+    x, y, sn, cs = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    for j in range(n):
         last = dr.last[slots[j]]
-        counts[j] = 0
-        psi = last[O_FPSI]
-        raycast_one(last[O_FX], last[O_FY], math.sin(psi), math.cos(psi), world.tables, counts[j])
+        x[j], y[j], sn[j], cs[j] = last[O_FX], last[O_FY], math.sin(last[O_FPSI]), math.cos(last[O_FPSI])
+    raycast_batch(x, y, sn, cs, world.tables, counts)
 
 
 @njit(cache=True)

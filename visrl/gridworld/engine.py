@@ -142,6 +142,7 @@ class _Out(NamedTuple):
     """Per-run outputs; an array with 0 rows is not recorded."""
 
     Q: np.ndarray
+    Q_flat: np.ndarray  # the same memory, (runs, states * actions): update_one's row * n_actions + action
     seen: np.ndarray  # observed (a row of the thesis' Q table)
     touched: np.ndarray  # some Q(s, .) was updated (the "unseen state" rule)
     steps: np.ndarray  # (runs, episodes), as the next five
@@ -168,7 +169,8 @@ def _train_runs(tables, runs, out, rules):
             every = rules.snapshot_every
             if every > 0 and (ep + 1) % every == 0:
                 _snapshot(out.Q[run], tables.state_mask, out.snapshots[run, ep // every])
-                out.snapshot_seen[run, ep // every] = out.seen[run]
+                for s in range(out.seen.shape[1]):  # element by element: a slice copy compiles numba's error messages
+                    out.snapshot_seen[run, ep // every, s] = out.seen[run, s]
 
 
 @njit(cache=True, inline="always")
@@ -184,8 +186,7 @@ def _decide(q, seen, mask, s, epsilon, key, n, rules):
 @njit(cache=True)
 def _episode(run, ep, tables, runs, out, rules):
     # the run's rows, taken once: views made inside the step loop would cost more than the step
-    q, seen, touched, offered = out.Q[run], out.seen[run], out.touched[run], tables.mask
-    qflat = q.reshape(q.size)  # update_one indexes Q by row * n_actions + action
+    q, qflat, seen, touched, offered = out.Q[run], out.Q_flat[run], out.seen[run], out.touched[run], tables.mask
     nxt, rew, fin, soc, undo = tables.next_config, tables.reward, tables.terminal, tables.state_of_config, tables.undo
     key, n, eps, alpha, gamma = runs.key[run], runs.counter[run], runs.epsilon[run], runs.alpha[run], runs.gamma[run]
     n_act, max_steps, sarsa = q.shape[1], runs.max_steps[run], rules.sarsa
@@ -289,8 +290,10 @@ def gridworld_chunk(conditions, n_runs, seed, condition, run_ids, opts) -> dict:
     n_snap = max_episodes // opts.snapshot_every if opts.snapshot_every else 0
     log = EpisodeLog(n, max_episodes)
 
+    q = np.zeros((n, st_off[-1], n_act))
     out = _Out(
-        np.zeros((n, st_off[-1], n_act)),
+        q,
+        q.reshape(n, -1),
         np.zeros((n, st_off[-1]), dtype=bool),
         np.zeros((n, st_off[-1]), dtype=bool),
         log.steps,

@@ -122,25 +122,23 @@ class EpisodeLog:
     def to_frame(self, **conditions) -> pd.DataFrame:
         """Tidy frame, one row per (run, episode); ``conditions`` (scalars or one value per run) become columns."""
         n, e = self.n_runs, self.n_episodes
-        df = pd.DataFrame(
-            {
-                "run": np.repeat(np.arange(n), e),
-                "episode": np.tile(np.arange(e), n),
-                "steps": self.steps.ravel(),
-                "sum_abs_dq": self.sum_abs_dq.ravel(),
-                "return": self.returns.ravel(),
-                "n_states": self.n_states.ravel(),
-                "success": self.success.ravel(),
-            }
-        )
+        columns = {
+            "run": np.repeat(np.arange(n), e),
+            "episode": np.tile(np.arange(e), n),
+            "steps": self.steps.ravel(),
+            "sum_abs_dq": self.sum_abs_dq.ravel(),
+            "return": self.returns.ravel(),
+            "n_states": self.n_states.ravel(),
+            "success": self.success.ravel(),
+        }
         for name, value in conditions.items():
             arr = np.asarray(value)
             if arr.ndim == 0:
-                df[name] = value
+                columns[name] = value  # broadcast by pandas
             elif arr.shape == (n,):
-                df[name] = np.repeat(arr, e)
+                columns[name] = np.repeat(arr, e)
             else:
                 raise ValueError(
                     f"condition {name!r} must be a scalar or hold one value per run ({n}); got shape {arr.shape}"
                 )
-        return df
+        return pd.DataFrame(columns)  # at once: a column added to a frame costs about 1 ms

@@ -44,7 +44,7 @@ from visrl.learning.learner import EpisodeLog, select_one, update_one
 from visrl.room.model import RoomModel
 from visrl.room.rules import OPTION, move_one, observe_one, start_one
 from visrl.scene import tasks as room
-from visrl.vision.cameras.raycast import RaycastCamera, raycast_one
+from visrl.vision.cameras.raycast import RaycastCamera, raycast_batch
 from visrl.vision.encoder import N_STATES
 
 TRAJECTORY_COLUMNS = tuple("condition run episode step x y heading action reward state goals_visited".split())
@@ -58,8 +58,9 @@ Plan = namedtuple("Plan", "key n_ep max_steps extended rules eps alpha gamma sta
 """Per slot, fixed for the training: agent-stream key, episodes, step limit, action set and
 reward options (:func:`visrl.room.rules.reward_rules`), epsilon per episode, alpha, gamma, start
 pose per episode, recorded episodes; and whether to learn and to break greedy ties at random."""
-Table = namedtuple("Table", "q touched seen")
-"""The Q-tables, rows ``slot * N_STATES + state`` (q: rows x 4), and the rows updated / observed."""
+Table = namedtuple("Table", "q flat touched seen")
+"""The Q-tables, rows ``slot * N_STATES + state`` (q: rows x 4; flat: the same memory, one axis, as
+:func:`visrl.learning.learner.update_one` reads it), and the rows updated / observed."""
 Log = namedtuple("Log", "steps dq ret n_states success")
 """Per (slot, episode) metrics (the arrays of :class:`visrl.learning.learner.EpisodeLog`)."""
 World = namedtuple("World", "goal_bits tracked thresholds channels k kin tables")
@@ -186,7 +187,9 @@ def run_episodes(
     if q_init is not None:
         q[:, :, : q_init.shape[2]] = q_init
         touched[:] = np.any(q != 0.0, axis=2)
-    table = Table(q.reshape(R * N_STATES, 4), touched.reshape(-1), np.zeros(R * N_STATES, dtype=np.bool_))
+    table = Table(
+        q.reshape(R * N_STATES, 4), q.reshape(-1), touched.reshape(-1), np.zeros(R * N_STATES, dtype=np.bool_)
+    )
     log = EpisodeLog(R, max_ep)
     lg = Log(log.steps, log.sum_abs_dq, log.returns, log.n_states, log.success)
     # episode -1 and every slot "ended": the first end stage starts episode 0 everywhere
@@ -295,8 +298,10 @@ def end_stage(sl, plan, table, st, rc):
         sl.ep[i] += 1
         e = sl.ep[i]
         for t in range(rc.snap_eps.shape[0]):
-            if rc.snap_eps[t] == e:
-                rc.snaps[t, i * n_states : (i + 1) * n_states] = table.q[i * n_states : (i + 1) * n_states]
+            if rc.snap_eps[t] == e:  # element by element: a slice copy compiles numba's shape-error messages
+                for row in range(i * n_states, (i + 1) * n_states):
+                    for b in range(4):
+                        rc.snaps[t, row, b] = table.q[row, b]
         if e < plan.n_ep[i]:
             st.ended[k] = i
             st.x[k], st.y[k], st.h[k] = plan.starts[i, e, 0], plan.starts[i, e, 1], int(plan.starts[i, e, 2])
@@ -356,7 +361,7 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
     listed in ``st.ended``). Returns how many ended."""
     n_states = table.q.shape[0] // sl.x.shape[0]
     w = world
-    q, touched, seen = table.q.reshape(-1), table.touched, table.seen
+    q, touched, seen = table.flat, table.touched, table.seen
     counts, state, choice, mask, th, ch, k = st.counts, st.state, st.choice, sl.mask, w.thresholds, w.channels, w.k
     rules = plan.rules
     m = 0
@@ -413,16 +418,14 @@ def _record(rc, i, e, step, x, y, h, a, r, s, g):
     rc.pos[0] += 1
 
 
-@njit(cache=True, error_model="numpy")  # the inlined ray caster divides by zero on parallel rays
+@njit(cache=True)
 def look(st, k, world):
     """The ray caster's counts at the first ``k`` poses of ``st`` (heading indices)."""
-    tables, counts, x, y, h = world.tables, st.counts, st.x, st.y, st.h  # read once: fewer reference counts
-    for j in range(k):
-        counts[j] = 0
-        raycast_one(x[j], y[j], tables[11][h[j]], tables[12][h[j]], tables, counts[j])
+    h = st.h[:k]
+    raycast_batch(st.x[:k], st.y[:k], world.tables[11][h], world.tables[12][h], world.tables, st.counts)
 
 
-@njit(cache=True, error_model="numpy")  # numpy's float rules, as in look (no ZeroDivisionError checks)
+@njit(cache=True)
 def drive(sl, plan, table, st, world, lg, rc, motion):
     """The whole loop in compiled code for the room's own motion on the ray caster (``motion``
     unused). Returns False when the recorded steps' buffer must be emptied (call again to

@@ -16,7 +16,7 @@ column (``column_offset = 0``) and, after its vertical flip, the bottom edge of 
 (``row_offset = 1``); centre sampling would be off by up to one column and one row.
 
 Two paths give identical counts (tests/test_raycast.py): :meth:`RaycastCamera.column_counts` casts
-every column with numpy (the plain reference); the compiled :func:`raycast_one` casts, with the same
+every column with numpy (the plain reference); the compiled :func:`raycast_batch` casts, with the same
 float expressions, only the columns whose ray can meet a marker: in the open rooms a few dozen of 800.
 """
 
@@ -97,7 +97,7 @@ class RaycastCamera(Camera):  # column_offset, row_offset: where in a pixel the 
             np.sin(theta),
             np.cos(theta),
         )
-        # what raycast_one reads; the compiled room loop reads the headings' sin / cos (11, 12) too
+        # what raycast_batch reads; the compiled room loop reads the headings' sin / cos (11, 12) too
 
     def counts_trusted(self, x, y, h) -> np.ndarray:  # unvalidated: the pose check cost more than the cast
         return self._interval_counts(x, y, self.tables[11][h], self.tables[12][h])
@@ -110,7 +110,7 @@ class RaycastCamera(Camera):  # column_offset, row_offset: where in a pixel the 
     def _interval_counts(self, x, y, sin, cos) -> np.ndarray:
         x, y, sin, cos = (np.ascontiguousarray(a, dtype=np.float64) for a in (x, y, sin, cos))
         out = np.zeros((x.shape[0], 3, 2), dtype=np.int64)
-        _raycast_batch(x, y, sin, cos, self.tables, out)
+        raycast_batch(x, y, sin, cos, self.tables, out)
         return out
 
     def column_counts(self, x, y, h=None, *, heading_rad=None) -> np.ndarray:
@@ -146,12 +146,12 @@ class RaycastCamera(Camera):  # column_offset, row_offset: where in a pixel the 
         return out
 
 
-# inline: the room loop and the drones' frames copy it into their compiled code, which saves
-# passing the 13 table arrays per call (measured 1.1-1.2x room agent-steps/s); its callers
-# compile with error_model="numpy" (parallel rays divide by zero, by design)
-@njit(cache=True, error_model="numpy", inline="always")
-def raycast_one(x, y, sn, cs, tables, out):
-    """One pose's counts into ``out`` (3, 2), casting only the columns whose ray can meet a marker.
+# compiled once and called once per batch of poses: inlined into the loops (as it was) it cost a
+# third of their compile time, and a call per pose passed its 13 table arrays each time
+@njit(cache=True, error_model="numpy")  # parallel rays divide by zero, by design
+def raycast_batch(x, y, sn, cs, tables, out):
+    """The counts (3, 2) of the poses ``x[i], y[i]`` (heading sine ``sn[i]``, cosine ``cs[i]``) into
+    ``out[i]``, casting only the columns whose ray can meet a marker.
 
     Per marker, columns ``lo..hi`` are bounded by the projection of the hull's corners in front of
     the camera; if the hull straddles the camera plane, the interval opens to the image edge on
@@ -162,92 +162,91 @@ def raycast_one(x, y, sn, cs, tables, out):
     corner_x, corner_y, m_params, m_colour, m_zlo, m_zhi, occ_a, occ_e, u_of_col, third_of_col, p = tables[:11]
     col_scale, col_shift, width, height, g, cam_h, row_off = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
     half = height / 2.0
-    for mk in range(m_params.shape[0]):
-        # -- the marker's column interval
-        u_lo = np.inf
-        u_hi = -np.inf
-        n_front = 0
-        right_lo = False
-        right_hi = False
-        for c in range(4 * mk, 4 * mk + 4):
-            rx = corner_x[c] - x
-            ry = corner_y[c] - y
-            fwd = rx * sn + ry * cs
-            right = rx * cs - ry * sn
-            # 1e-9: a corner on the optical axis opens both sides rather than trusting a sign
-            if right < 1e-9:
-                right_lo = True
-            if right > -1e-9:
-                right_hi = True
-            if fwd > 0.0:
-                n_front += 1
-                u = right / fwd
-                u_lo = min(u_lo, u)
-                u_hi = max(u_hi, u)
-        straddles = n_front > 0 and n_front < 4
-        lo = 0.0 if (straddles and right_lo) else np.floor(u_lo * col_scale + col_shift) - 1.0
-        hi = (width - 1.0) if (straddles and right_hi) else np.ceil(u_hi * col_scale + col_shift) + 1.0
-        if n_front == 0:
-            hi = -1.0  # wholly behind
-        # clipped before the cast: corners just in front of the camera plane give huge bounds
-        lo_i = int(min(max(lo, 0.0), width))
-        hi_i = int(max(min(hi, width - 1.0), -1.0))
-        if hi_i < lo_i:
-            continue
-        # -- per marker, as the reference computes it per pose (element by element: numba's
-        # unpacking of an array row is a measured 20 % slower here)
-        a0, a1, e0, e1, t0 = m_params[mk, 0], m_params[mk, 1], m_params[mk, 2], m_params[mk, 3], m_params[mk, 4]
-        t1, mwidth, b0, b1 = m_params[mk, 5], m_params[mk, 6], m_params[mk, 7], m_params[mk, 8]
-        acx = a0 - x
-        acy = a1 - y
-        along = (x - a0) * t0 + (y - a1) * t1
-        far_end = along > mwidth
-        end = 1.0 if far_end else 0.0
-        sacx = (a0 + end * e0) - x
-        sacy = (a1 + end * e1) - y
-        num = acx * e1 - acy * e0
-        snum = sacx * b1 - sacy * b0
-        sees_side = far_end or along < 0.0
-        zlo, zhi, colour = m_zlo[mk], m_zhi[mk], m_colour[mk]
-        for col in range(lo_i, hi_i + 1):
-            u = u_of_col[col]
-            dx = sn + u * cs
-            dy = cs - u * sn
-            denom = dx * e1 - dy * e0
-            s = num / denom
-            t = (acx * dy - acy * dx) / denom
-            s_hit = s
-            if not (s > NEAR and t >= 0.0 and t <= 1.0):
-                if not sees_side:
-                    continue
-                sdenom = dx * b1 - dy * b0
-                s_hit = snum / sdenom
-                t_side = (sacx * dy - sacy * dx) / sdenom
-                if not (s_hit > NEAR and t_side >= 0.0 and t_side <= 1.0):
-                    continue
-            blocked = False  # first hit wins: a wall between the camera and the marker hides it
-            for w in range(occ_a.shape[0]):
-                wcx = occ_a[w, 0] - x
-                wcy = occ_a[w, 1] - y
-                wden = dx * occ_e[w, 1] - dy * occ_e[w, 0]
-                sw = (wcx * occ_e[w, 1] - wcy * occ_e[w, 0]) / wden
-                tw = (wcx * dy - wcy * dx) / wden
-                if sw > NEAR and sw < s_hit and tw >= 0.0 and tw <= 1.0:
-                    blocked = True
-                    break
-            if blocked:
-                continue
-            # rows whose sample point lies on [zlo, zhi] of the vertical plane at depth s_hit
-            ndc_lo = (zlo - cam_h) * g / s_hit
-            ndc_hi = (zhi - cam_h) * g / s_hit
-            r_first = max(np.ceil((1.0 - ndc_hi) * half - row_off), 0.0)
-            r_last = min(np.floor((1.0 - ndc_lo) * half - row_off), height - 1.0)
-            rows = r_last - r_first + 1.0
-            if rows > 0.0:
-                out[third_of_col[col], colour] += int(rows)
-
-
-@njit(cache=True, error_model="numpy")
-def _raycast_batch(x, y, sn, cs, tables, out):
     for i in range(x.shape[0]):
-        raycast_one(x[i], y[i], sn[i], cs[i], tables, out[i])
+        x_i, y_i, sn_i, cs_i = x[i], y[i], sn[i], cs[i]
+        for third in range(3):  # explicit loops: numba's slice assignment costs more
+            out[i, third, 0] = 0
+            out[i, third, 1] = 0
+        for mk in range(m_params.shape[0]):
+            # -- the marker's column interval
+            u_lo = np.inf
+            u_hi = -np.inf
+            n_front = 0
+            right_lo = False
+            right_hi = False
+            for c in range(4 * mk, 4 * mk + 4):
+                rx = corner_x[c] - x_i
+                ry = corner_y[c] - y_i
+                fwd = rx * sn_i + ry * cs_i
+                right = rx * cs_i - ry * sn_i
+                # 1e-9: a corner on the optical axis opens both sides rather than trusting a sign
+                if right < 1e-9:
+                    right_lo = True
+                if right > -1e-9:
+                    right_hi = True
+                if fwd > 0.0:
+                    n_front += 1
+                    u = right / fwd
+                    u_lo = min(u_lo, u)
+                    u_hi = max(u_hi, u)
+            straddles = n_front > 0 and n_front < 4
+            lo = 0.0 if (straddles and right_lo) else np.floor(u_lo * col_scale + col_shift) - 1.0
+            hi = (width - 1.0) if (straddles and right_hi) else np.ceil(u_hi * col_scale + col_shift) + 1.0
+            if n_front == 0:
+                hi = -1.0  # wholly behind
+            # clipped before the cast: corners just in front of the camera plane give huge bounds
+            lo_i = int(min(max(lo, 0.0), width))
+            hi_i = int(max(min(hi, width - 1.0), -1.0))
+            if hi_i < lo_i:
+                continue
+            # -- per marker, as the reference computes it per pose (element by element: numba's
+            # unpacking of an array row is a measured 20 % slower here)
+            a0, a1, e0, e1, t0 = m_params[mk, 0], m_params[mk, 1], m_params[mk, 2], m_params[mk, 3], m_params[mk, 4]
+            t1, mwidth, b0, b1 = m_params[mk, 5], m_params[mk, 6], m_params[mk, 7], m_params[mk, 8]
+            acx = a0 - x_i
+            acy = a1 - y_i
+            along = (x_i - a0) * t0 + (y_i - a1) * t1
+            far_end = along > mwidth
+            end = 1.0 if far_end else 0.0
+            sacx = (a0 + end * e0) - x_i
+            sacy = (a1 + end * e1) - y_i
+            num = acx * e1 - acy * e0
+            snum = sacx * b1 - sacy * b0
+            sees_side = far_end or along < 0.0
+            zlo, zhi, colour = m_zlo[mk], m_zhi[mk], m_colour[mk]
+            for col in range(lo_i, hi_i + 1):
+                u = u_of_col[col]
+                dx = sn_i + u * cs_i
+                dy = cs_i - u * sn_i
+                denom = dx * e1 - dy * e0
+                s = num / denom
+                t = (acx * dy - acy * dx) / denom
+                s_hit = s
+                if not (s > NEAR and t >= 0.0 and t <= 1.0):
+                    if not sees_side:
+                        continue
+                    sdenom = dx * b1 - dy * b0
+                    s_hit = snum / sdenom
+                    t_side = (sacx * dy - sacy * dx) / sdenom
+                    if not (s_hit > NEAR and t_side >= 0.0 and t_side <= 1.0):
+                        continue
+                blocked = False  # first hit wins: a wall between the camera and the marker hides it
+                for w in range(occ_a.shape[0]):
+                    wcx = occ_a[w, 0] - x_i
+                    wcy = occ_a[w, 1] - y_i
+                    wden = dx * occ_e[w, 1] - dy * occ_e[w, 0]
+                    sw = (wcx * occ_e[w, 1] - wcy * occ_e[w, 0]) / wden
+                    tw = (wcx * dy - wcy * dx) / wden
+                    if sw > NEAR and sw < s_hit and tw >= 0.0 and tw <= 1.0:
+                        blocked = True
+                        break
+                if blocked:
+                    continue
+                # rows whose sample point lies on [zlo, zhi] of the vertical plane at depth s_hit
+                ndc_lo = (zlo - cam_h) * g / s_hit
+                ndc_hi = (zhi - cam_h) * g / s_hit
+                r_first = max(np.ceil((1.0 - ndc_hi) * half - row_off), 0.0)
+                r_last = min(np.floor((1.0 - ndc_lo) * half - row_off), height - 1.0)
+                rows = r_last - r_first + 1.0
+                if rows > 0.0:
+                    out[i, third_of_col[col], colour] += int(rows)
