@@ -63,12 +63,13 @@ def use_source_keyed_cache() -> Path:
 
 
 def load_or_compile(kernel, *args) -> None:
-    """Have the numba dispatcher ``kernel`` ready for ``args`` (before its first call): loaded from the
-    disk cache, or compiled and saved there by one process at a time (a file lock per kernel in the
-    cache folder), so a process that finds another compiling it waits and loads the result."""
-    sig = tuple(kernel.typeof_pyval(a) for a in args)
-    if sig in kernel.overloads:
+    """Have the numba dispatcher ``kernel`` ready for ``args`` before its first call in this process:
+    loaded from the disk cache, or compiled and saved there by one process at a time (a file lock per
+    kernel in the cache folder), so a process that finds another compiling it waits and loads the
+    result. (Later calls with other argument types compile as numba does, without the lock.)"""
+    if kernel.overloads:  # ready in this process (typing the arguments costs ~3 ms: a call's worth)
         return
+    sig = tuple(kernel.typeof_pyval(a) for a in args)
     folder = Path(config.CACHE_DIR)
     folder.mkdir(parents=True, exist_ok=True)
     with FileLock(folder / f"{kernel.py_func.__module__}.{kernel.__name__}.lock"):
