@@ -72,3 +72,17 @@ def test_a_process_waits_for_the_compiling_one_and_loads_its_kernel(tmp_path, mo
     assert waiter.returncode == 0
     assert json.loads(out) == [1, 0, 2.0]  # loaded (one cache hit), never compiled
     sys.modules.pop("lock_kernel", None)
+
+
+def test_warm_readies_the_three_training_loops(capsys):
+    """``python -m visrl.warm`` (the root conftest starts it beside the workers) leaves each loop
+    compiled or loaded in its process, and says so for each."""
+    from visrl import warm
+    from visrl.flight import kinematics
+    from visrl.gridworld import engine
+    from visrl.room import loop
+
+    assert warm.main() == 0
+    said = [line.split(" loop ready in ")[0] for line in capsys.readouterr().err.splitlines()]
+    assert said == ["room", "emulated drones", "gridworld"]
+    assert loop.drive.overloads and kinematics.drive.overloads and engine._train_runs.overloads
