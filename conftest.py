@@ -75,6 +75,7 @@ class NotebookFindings(pytest.Item):
 
 
 _WARM = pytest.StashKey[subprocess.Popen]()
+WORKER_NICENESS = 5
 
 
 def pytest_configure(config):
@@ -83,7 +84,12 @@ def pytest_configure(config):
     (the workers, each notebook's kernel, the browser test's). A process needing a loop that is
     being compiled waits for it (:func:`visrl.core.compiled.load_or_compile`); its output goes
     to ``build/warm.log``."""
-    if hasattr(config, "workerinput") or config.option.collectonly:
+    if hasattr(config, "workerinput"):
+        # below the warm-up, which the units' first trainings wait for: CFS then gives it about
+        # three times a worker's share of a core (nice 0 against 5) while both run
+        os.nice(WORKER_NICENESS)
+        return
+    if config.option.collectonly:
         return
     log = config.rootpath / "build" / "warm.log"
     log.parent.mkdir(exist_ok=True)
