@@ -91,13 +91,17 @@ def pytest_configure(config):
         return
     if config.option.collectonly:
         return
-    log = config.rootpath / "build" / "warm.log"
-    log.parent.mkdir(exist_ok=True)
-    with open(log, "w") as out:
-        env = {**os.environ, "VISRL_PROGRESS": "0"}
-        config.stash[_WARM] = subprocess.Popen(
-            [sys.executable, "-m", "visrl.warm"], cwd=config.rootpath, stdout=out, stderr=out, env=env
-        )
+    try:  # a read-only checkout gets no log
+        (config.rootpath / "build").mkdir(exist_ok=True)
+        out = open(config.rootpath / "build" / "warm.log", "w")  # closed below: the child writes it
+    except OSError:
+        out = subprocess.DEVNULL
+    env = {**os.environ, "VISRL_PROGRESS": "0"}
+    config.stash[_WARM] = subprocess.Popen(
+        [sys.executable, "-m", "visrl.warm"], cwd=config.rootpath, stdout=out, stderr=out, env=env
+    )
+    if out is not subprocess.DEVNULL:
+        out.close()  # the child holds its own descriptor
 
 
 def pytest_unconfigure(config):
