@@ -5,8 +5,10 @@ shows: a slider that does not render or does not redraw, an animation that does 
 red stderr box. This test starts the venv's JupyterLab (127.0.0.1 only, no token or password,
 its own config, data, runtime and settings folders), opens copies of the notebooks in headless
 Chromium (Playwright, driving the system's ``chromium``; skipped where none is installed), runs
-all cells in quick mode, with the fewest runs the notebook accepts (papermill's injected-parameters
-cell: what the page must show does not depend on the run counts), and checks the page:
+all cells in quick mode, at the parameters nbval runs the notebook with (another seed than the
+default, the fewest runs it accepts: papermill's injected-parameters cell; what the page must show
+does not depend on them, and the two runs of a notebook then share their cached results), and
+checks the page:
 
 - every code cell ran; no error output and no stderr output, in the notebook or in a widget;
 - every image output loaded;
@@ -41,7 +43,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from tests.notebook_cases import fewest_runs
+from tests.notebook_cases import robustness_params
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (the dev extra)")
 papermill = pytest.importorskip("papermill")
@@ -140,10 +142,10 @@ def lab(tmp_path_factory):
     notification.parent.mkdir(parents=True)
     notification.write_text('{"fetchNews": "false", "checkForUpdates": false}')
     root = tmp_path_factory.mktemp("notebooks")
-    for name in NOTEBOOKS:  # copies (the committed notebooks stay untouched) with the fewest runs
+    for name in NOTEBOOKS:  # copies (the committed notebooks stay untouched) at nbval's parameters
         source = ROOT / "notebooks" / name
         nb = papermill.parameterize.parameterize_notebook(
-            papermill.iorw.load_notebook_node(str(source)), fewest_runs(source)
+            papermill.iorw.load_notebook_node(str(source)), robustness_params(source)
         )
         papermill.iorw.write_ipynb(nb, str(root / name))
     port = _free_port()
