@@ -75,7 +75,6 @@ class NotebookFindings(pytest.Item):
 
 
 _WARM = pytest.StashKey[subprocess.Popen]()
-WORKER_NICENESS = 5
 
 
 def pytest_configure(config):
@@ -84,12 +83,7 @@ def pytest_configure(config):
     (the workers, each notebook's kernel, the browser test's). A process needing a loop that is
     being compiled waits for it (:func:`visrl.core.compiled.load_or_compile`); its output goes
     to ``build/warm.log``."""
-    if hasattr(config, "workerinput"):
-        # below the warm-up, which the units' first trainings wait for: CFS then gives it about
-        # three times a worker's share of a core (nice 0 against 5) while both run
-        os.nice(WORKER_NICENESS)
-        return
-    if config.option.collectonly:
+    if hasattr(config, "workerinput") or config.option.collectonly:
         return
     try:  # a read-only checkout gets no log
         (config.rootpath / "build").mkdir(exist_ok=True)
