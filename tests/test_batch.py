@@ -154,6 +154,17 @@ def test_kernel_environment_without_options(monkeypatch):
     assert os.environ["VISRL_PROGRESS"] == "1"
 
 
+def test_kernels_share_the_cores_unless_numba_threads_are_set(monkeypatch):
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    monkeypatch.setattr(batch, "usable_cores", lambda: 8)
+    with batch.kernel_environment(no_cache=False, scheduler=None, jobs=3):
+        assert os.environ["NUMBA_NUM_THREADS"] == "2"  # each of 3 kernels: 8 // 3 training threads
+    assert "NUMBA_NUM_THREADS" not in os.environ
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "5")
+    with batch.kernel_environment(no_cache=False, scheduler=None, jobs=3):
+        assert os.environ["NUMBA_NUM_THREADS"] == "5"
+
+
 def test_scheduler_addresses():
     assert batch.check_scheduler("local") == "local" and batch.check_scheduler(None) is None
     assert batch.check_scheduler("tcp://10.1.2.3:8786") == "tcp://10.1.2.3:8786"

@@ -197,6 +197,25 @@ def test_same_seed_same_numbers_and_seed_matters():
     assert not a.frame[["steps", "return"]].equals(c.frame[["steps", "return"]])
 
 
+@pytest.mark.parametrize("run_ids", [None, [6, 1, 3, 0, 5]])
+def test_threads_give_the_numbers_of_one_thread(run_ids):
+    """train splits the compiled loop's runs over threads (each run its own streams): every output the same, in
+    the same order, for a grid of two task groups and runs in any order."""
+    conds = [RoomCondition(task=t, actions=a, start="random", n_episodes=6, max_steps=300) for t in ("one_goal", "two_goal") for a in ("primitive", "extended")]  # fmt: skip
+    kw = dict(width=W, height=H, return_q=True, snapshot_episodes=(0, 3, 6), record_runs=(0, 3, 6), record_episodes=(0, 5))  # fmt: skip
+    one, three = (train(conds, 7, 3, run_ids=run_ids, threads=t, **kw) for t in (1, 3))
+    pd.testing.assert_frame_equal(one.frame, three.frame, check_exact=True)
+    pd.testing.assert_frame_equal(one.trajectories, three.trajectories, check_exact=True)
+    assert one.q.keys() == three.q.keys() == one.snapshots.keys() == three.snapshots.keys()
+    for i in one.q:
+        np.testing.assert_array_equal(one.q[i], three.q[i])
+        assert one.snapshots[i].keys() == three.snapshots[i].keys()
+        for e in one.snapshots[i]:
+            np.testing.assert_array_equal(one.snapshots[i][e], three.snapshots[i][e])
+    assert one.agent_steps == three.agent_steps == one.frame.steps.sum()
+    assert list(pd.unique(one.frame.run)) == (list(range(7)) if run_ids is None else run_ids)
+
+
 def test_snapshots_and_frame_columns():
     cond = RoomCondition(task="one_goal", actions="extended", n_episodes=4, max_steps=200)
     res = train(cond, 2, 0, width=W, height=H, return_q=True, snapshot_episodes=[0, 2, 4])
@@ -285,6 +304,8 @@ def test_bad_train_arguments():
         train(c, 1, camera="fisheye")
     with pytest.raises(ValueError, match="conditions must be a non-empty list"):
         train([], 1)
+    with pytest.raises(ValueError, match=r"threads must be an integer in \[1, inf\]; got 0"):
+        train(c, 1, threads=0)
     with pytest.raises(ValueError, match="snapshot_episodes must be an integer"):
         train(c, 1, snapshot_episodes=[5], width=W, height=H)
     with pytest.raises(ValueError, match="task_or_n_episodes must be one of"):

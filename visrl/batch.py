@@ -263,10 +263,12 @@ def write_docs(out: Path, summary: pd.DataFrame, manifest: dict, env: dict, to: 
 
 
 @contextlib.contextmanager
-def kernel_environment(no_cache: bool, scheduler: str | None):
+def kernel_environment(no_cache: bool, scheduler: str | None, jobs: int = 1):
     """The kernels' environment variables, the old ones restored afterwards (``mock.patch.dict`` does that)."""
     # VISRL_STATIC_WIDGETS: executed notebooks keep each widget's default figure
     with contextlib.ExitStack() as stack, mock.patch.dict(os.environ, VISRL_PROGRESS="0", VISRL_STATIC_WIDGETS="1"):
+        # the training threads of each of the ``jobs`` kernels: their share of the cores, unless set
+        os.environ.setdefault("NUMBA_NUM_THREADS", str(max(1, usable_cores() // jobs)))
         if no_cache:
             os.environ[cache.ENV_DISABLE] = "1"
         if scheduler == "local":
@@ -491,7 +493,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         ap.error(f"-p {', '.join(unknown)}: no selected notebook declares it; their parameters:\n{listed}")
     reference = is_reference(books, args.quick, user)
-    with kernel_environment(args.no_cache, scheduler):
+    with kernel_environment(args.no_cache, scheduler, jobs):
         return run_batch(books, user, declared, args.output_dir, args.quick, args.kernel, jobs, reference=reference)
 
 

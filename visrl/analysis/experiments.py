@@ -10,13 +10,19 @@ import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from visrl.analysis import blocks, cluster
 from visrl.analysis import cache as result_cache
 from visrl.core.validation import check_bool
-from visrl.room.engine import RoomCondition, RoomTrainResult, check_room_conditions, clear_counts_caches, train
+from visrl.room.engine import (
+    RoomCondition,
+    RoomTrainResult,
+    check_room_conditions,
+    clear_counts_caches,
+    merge_runs,
+    train,
+)
 
 METRICS = ("steps", "sum_abs_dq", "return", "n_states", "success")
 
@@ -62,13 +68,16 @@ def run_conditions(
     train_kw = {k: tuple(v) if isinstance(v, list | range) else v for k, v in train_kw.items()}
     path = None
     if cache and result_cache.enabled():
-        params = {"conditions": [asdict(c) for c in conditions], "n_runs": n_runs, "seed": seed, **train_kw}
+        kw = {k: v for k, v in train_kw.items() if k != "threads"}  # threads never change the numbers
+        params = {"conditions": [asdict(c) for c in conditions], "n_runs": n_runs, "seed": seed, **kw}
         path = result_cache.entry_path("room", params, results_dir)
         value = result_cache.load(path)  # None: none, or unreadable (reported); another layout has another key
         if value is not None:
             value["conditions"] = [RoomCondition(**c) for c in value["conditions"]]
             return ExperimentResult(**value, from_cache=True)
     client = cluster.resolve_client(client)
+    if client is not None:
+        train_kw.setdefault("threads", 1)  # the workers are the cores
     t0 = time.perf_counter()
     if client is None and chunk_runs is None:
         chunks = [None]  # one call of every run: train batches each task's conditions itself
@@ -90,26 +99,8 @@ def run_conditions(
 
 def _assemble(parts: list[RoomTrainResult], seconds: float) -> ExperimentResult:
     """One result from the chunks' (each every condition, a range of run ids, in run order)."""
-    first = parts[0]
-    res = ExperimentResult(frame=first.frame, conditions=first.conditions, seconds=seconds)
-    res.agent_steps = sum(p.agent_steps for p in parts)
-    res.camera_calls = sum(p.camera_calls for p in parts)
-    res.q = {i: np.concatenate([p.q[i] for p in parts]) for i in first.q}
-    res.snapshots = {
-        i: {e: np.concatenate([p.snapshots[i][e] for p in parts]) for e in snaps}
-        for i, snaps in first.snapshots.items()
-    }
-    if len(parts) > 1:
-        # the order of one call: conditions as train orders them (by task group), then run, episode
-        frame = pd.concat([p.frame for p in parts], ignore_index=True)
-        rank = {c: k for k, c in enumerate(first.frame["condition"].unique())}
-        order = np.lexsort((frame["episode"], frame["run"], frame["condition"].map(rank)))
-        res.frame = frame.iloc[order].reset_index(drop=True)
-    trajs = [p.trajectories for p in parts if p.trajectories is not None]
-    if trajs:
-        t = pd.concat(trajs, ignore_index=True)
-        res.trajectories = t.sort_values(["condition", "run", "episode", "step"], kind="stable", ignore_index=True)
-    return res
+    res = merge_runs(parts)
+    return ExperimentResult(**{f.name: getattr(res, f.name) for f in fields(RoomTrainResult)} | {"seconds": seconds})
 
 
 def _condition_cols(df: pd.DataFrame) -> list[str]:

@@ -2,7 +2,9 @@
 
 Workload: two goals, random starts, extended actions, 50 runs, ray-cast camera at 800 x 600,
 the first 5 (quick) or 30 episodes (full: the shortest of three trainings). Keys:
-``room.agent_steps_per_s`` (and per CPU second of this process: the machines are shared),
+``room.agent_steps_per_s`` of a ``train`` call on its default ``room.threads`` (numba's thread count: the
+usable cores) and ``room.one_thread_agent_steps_per_s`` (``threads=1``; both also per CPU second of this process:
+the machines are shared), ``room.thread_speedup`` = their ratio,
 ``room.compile_seconds`` (the first tiny training: compiles the loop or loads it from numba's
 disk cache, kept out of every rate),
 ``room.reference_steps_per_s`` (the same condition stepped through :class:`visrl.room.env.RoomEnv`
@@ -19,6 +21,7 @@ import resource
 import time
 from concurrent.futures import ProcessPoolExecutor
 
+import numba
 import numpy as np
 
 from visrl.room.engine import RoomCondition, clear_counts_caches, train
@@ -45,7 +48,7 @@ def _bench_grid(**kw) -> list[RoomCondition]:
 def _train_job(args) -> tuple[int, float]:
     cond, n_runs, seed = args
     cpu0 = time.process_time()
-    steps = train(cond, n_runs, seed).agent_steps
+    steps = train(cond, n_runs, seed, threads=1).agent_steps  # the pool's processes are the cores
     return steps, time.process_time() - cpu0
 
 
@@ -133,14 +136,17 @@ def bench(quick: bool, smoke: bool = False) -> dict[str, float]:
     out = {"room.compile_seconds": time.perf_counter() - t0}
     n_ep = 1 if smoke else 5 if quick else 30
     cond = _bench_condition(n_ep)
-    best, best_cpu = np.inf, np.inf
-    for _ in range(1 if quick or smoke else 3):  # the shortest of three (timeit's rule): a 0.2 s run varies by 20 %
-        clear_counts_caches()  # a cold memo, as in a fresh process
-        cpu0 = time.process_time()
-        res = train(cond, 2 if smoke else 50, 0)
-        best, best_cpu = min(best, res.seconds), min(best_cpu, time.process_time() - cpu0)
-    out["room.agent_steps_per_s"] = res.agent_steps / best
-    out["room.agent_steps_per_cpu_s"] = res.agent_steps / best_cpu
+    for key, threads in (("room.one_thread_", 1), ("room.", None)):
+        best, best_cpu = np.inf, np.inf
+        for _ in range(1 if quick or smoke else 3):  # the shortest of three (timeit's rule): a 0.2 s run varies by 20 %
+            clear_counts_caches()  # a cold memo, as in a fresh process
+            cpu0 = time.process_time()
+            res = train(cond, 2 if smoke else 50, 0, threads=threads)
+            best, best_cpu = min(best, res.seconds), min(best_cpu, time.process_time() - cpu0)
+        out[f"{key}agent_steps_per_s"] = res.agent_steps / best
+        out[f"{key}agent_steps_per_cpu_s"] = res.agent_steps / best_cpu
+    out["room.threads"] = float(numba.config.NUMBA_NUM_THREADS)
+    out["room.thread_speedup"] = out["room.agent_steps_per_s"] / out["room.one_thread_agent_steps_per_s"]
     out["room.bench_agent_steps"] = float(res.agent_steps)
     out["room.reference_steps_per_s"] = _reference_steps_per_s(
         _bench_condition(1 if smoke else 2 if quick else 5), 1 if quick or smoke else 2

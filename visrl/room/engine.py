@@ -8,10 +8,13 @@ stepped from Python (pybullet) reuses the counts of an exact pose already seen
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 import pandas as pd
 
@@ -229,6 +232,7 @@ def train(
     thresholds: Thresholds | None = None,
     ties: str = "lowest",
     motion="drift",
+    threads: int | None = None,
 ) -> RoomTrainResult:
     """Train ``n_runs`` independent seeded runs of every condition. Conditions of the same task (and
     ``corridor_blue``) share one camera (and one :class:`CountsCache` unless ``counts_cache=False``). ``camera_factory(task, width, height,
@@ -239,7 +243,9 @@ def train(
     ``n_runs``, each with its own streams, so a sweep can be cut into chunks (the ``run`` column
     holds the ids). ``thresholds``: the encoder's at 800 x 600 (None: the simulation's).
     ``ties``: greedy tie-breaking (:func:`visrl.learning.learner.select_one`). ``motion``: the
-    room's :class:`visrl.room.rules.RoomMotion` or its kind ("drift", default; "exact").
+    room's :class:`visrl.room.rules.RoomMotion` or its kind ("drift", default; "exact"). ``threads``: the
+    compiled loop's runs split over this many threads (None: ``$NUMBA_NUM_THREADS``, default the usable cores);
+    the same numbers for any count.
     """
     conditions = check_room_conditions(conditions)
     check_int("n_runs", n_runs, min_value=1)
@@ -274,9 +280,39 @@ def train(
     for e in record_episodes:
         check_int("record_episodes", e, min_value=0)
 
+    chunks = [c for c in np.array_split(ids, _threads(threads, ids.size, camera, camera_factory)) if c.size]
+    t0 = time.perf_counter()
+    job = functools.partial(
+        _train_chunk, conditions, keys, n_runs, seed, camera=camera, width=width, height=height, fov_deg=fov_deg,
+        return_q=return_q, snapshot_episodes=snapshot_episodes, record_runs=record_runs,
+        record_episodes=record_episodes, counts_cache=counts_cache, camera_factory=camera_factory,
+        thresholds=thresholds, ties=ties, motion=motion,
+    )  # fmt: skip
+    if len(chunks) == 1:
+        result = job(chunks[0])
+    else:  # the compiled loop releases the GIL; every run draws from its own streams, so any split is exact
+        with ThreadPoolExecutor(len(chunks), thread_name_prefix="visrl-train") as pool:
+            result = merge_runs(list(pool.map(job, chunks)))
+    result.seconds = time.perf_counter() - t0
+    return result
+
+
+def _threads(threads, n_runs: int, camera: str, camera_factory) -> int:
+    """Threads of one training: the compiled loop's (the ray caster without ``camera_factory``) only, as many as
+    ``threads`` (None: numba's thread count, ``$NUMBA_NUM_THREADS`` or the usable cores) and runs allow."""
+    if threads is None:
+        threads = numba.config.NUMBA_NUM_THREADS
+    check_int("threads", threads, min_value=1)
+    return min(threads, n_runs) if camera == "raycast" and camera_factory is None else 1
+
+
+def _train_chunk(
+    conditions, keys, n_runs, seed, ids, *, camera, width, height, fov_deg, return_q, snapshot_episodes,
+    record_runs, record_episodes, counts_cache, camera_factory, thresholds, ties, motion,
+) -> RoomTrainResult:  # fmt: skip
+    """:func:`train` of the runs ``ids`` (checked), the frame's ``run`` column holding the ids."""
     result = RoomTrainResult(frame=pd.DataFrame(), conditions=conditions)
     frames, trajs = [], []
-    t0 = time.perf_counter()
     for task_name, blue in dict.fromkeys((c.task, c.corridor_blue) for c in conditions):
         idx = [i for i, c in enumerate(conditions) if (c.task, c.corridor_blue) == (task_name, blue)]
         conds, group_keys = [conditions[i] for i in idx], [keys[i] for i in idx]
@@ -314,12 +350,42 @@ def train(
             trajs.append(pd.DataFrame(out.trajectories, columns=list(TRAJECTORY_COLUMNS)))
         result.agent_steps += out.agent_steps
         result.camera_calls += out.agent_steps if misses0 is None else cam.misses - misses0
-    result.seconds = time.perf_counter() - t0
     result.frame = pd.concat(frames, ignore_index=True)
+    result.frame["run"] = ids[result.frame["run"].to_numpy()]  # local slot -> run id
     if trajs:
-        result.trajectories = pd.concat(trajs, ignore_index=True)
-    if run_ids is not None:  # local slot -> run id
-        result.frame["run"] = ids[result.frame["run"].to_numpy()]
-        if result.trajectories is not None:
-            result.trajectories["run"] = ids[result.trajectories["run"].to_numpy()]
+        t = pd.concat(trajs, ignore_index=True)
+        t["run"] = ids[t["run"].to_numpy()]
+        result.trajectories = _in_run_order(t, ["condition", "run", "episode", "step"], ids)
     return result
+
+
+def _in_run_order(df: pd.DataFrame, by: list[str], run_order) -> pd.DataFrame:
+    """``df`` sorted by the columns ``by`` (stable), its runs ranked as in ``run_order``."""
+    rank = pd.Series(np.arange(len(run_order)), index=run_order)
+    keys = [rank[df["run"]].to_numpy() if k == "run" else df[k].to_numpy() for k in reversed(by)]
+    return df.iloc[np.lexsort(keys)].reset_index(drop=True)
+
+
+def merge_runs(parts: list[RoomTrainResult]) -> RoomTrainResult:
+    """One result of the trainings of every condition on successive chunks of runs, as one call gives it: the
+    conditions in the first chunk's order (train orders them by task group), then runs, episodes."""
+    first = parts[0]
+    res = RoomTrainResult(frame=first.frame, conditions=first.conditions, seconds=sum(p.seconds for p in parts))
+    res.agent_steps = sum(p.agent_steps for p in parts)
+    res.camera_calls = sum(p.camera_calls for p in parts)
+    res.q = {i: np.concatenate([p.q[i] for p in parts]) for i in first.q}
+    res.snapshots = {
+        i: {e: np.concatenate([p.snapshots[i][e] for p in parts]) for e in snaps}
+        for i, snaps in first.snapshots.items()
+    }
+    frame = pd.concat([p.frame for p in parts], ignore_index=True)
+    runs = pd.unique(frame["run"])
+    cond_rank = {c: k for k, c in enumerate(first.frame["condition"].unique())}
+    frame["_c"] = frame["condition"].map(cond_rank)
+    res.frame = _in_run_order(frame, ["_c", "run", "episode"], runs).drop(columns="_c")
+    trajs = [p.trajectories for p in parts if p.trajectories is not None]
+    if trajs:
+        res.trajectories = _in_run_order(
+            pd.concat(trajs, ignore_index=True), ["condition", "run", "episode", "step"], runs
+        )
+    return res

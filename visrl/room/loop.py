@@ -425,7 +425,7 @@ def look(st, k, world):
     raycast_batch(st.x[:k], st.y[:k], world.tables[11][h], world.tables[12][h], world.tables, st.counts)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # nogil: train's threads run it side by side
 def drive(sl, plan, table, st, world, lg, rc, motion):
     """The whole loop in compiled code for the room's own motion on the ray caster (``motion``
     unused). Returns False when the recorded steps' buffer must be emptied (call again to
