@@ -7,6 +7,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
+import pandas as pd
 import pytest
 from gymnasium.utils.env_checker import check_env
 
@@ -354,6 +355,7 @@ def test_analysis_helpers(tmp_path):
     traj = flights.trajectory_by_episode(paths[0])
     assert set(traj.episode) == {1, 2, 3}
     np.testing.assert_array_equal(traj.room_x, traj.y)  # NED east is the room's x
+    pd.testing.assert_frame_equal(flights.trajectory_by_episode(fl.read_log(paths[0])), traj)  # a log read once
     variants = {
         "simulation": fp.EmulatorParams.ideal(),
         "emulated flight": fp.EmulatorParams(),

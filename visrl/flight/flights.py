@@ -33,7 +33,7 @@ from visrl.core.io import atomic_write
 from visrl.core.progress import progress_bar
 from visrl.core.validation import check_choice, check_int
 from visrl.flight.emulator import fly
-from visrl.flight.flightlog import read_log
+from visrl.flight.flightlog import FlightLog, read_log
 from visrl.flight.params import CameraModel, EmulatorParams
 from visrl.room.engine import RoomCondition, train
 from visrl.vision.noise import CameraNoise, preset
@@ -151,10 +151,10 @@ def episodes_from_logs(paths) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True)
 
 
-def trajectory_by_episode(path) -> pd.DataFrame:
-    """A log's trajectory with each sample's episode (samples between episodes dropped), room_x = east,
-    room_y = north and t from the log's first sample."""
-    log = read_log(path)
+def trajectory_by_episode(log) -> pd.DataFrame:
+    """A log's (a :class:`FlightLog` or its path) trajectory with each sample's episode (samples between episodes
+    dropped), room_x = east, room_y = north and t from the log's first sample."""
+    log = log if isinstance(log, FlightLog) else read_log(log)
     traj = log.trajectory()
     ep = log.episodes().reindex(columns=["episode", "start", "end"])  # start, end NaN without STATUSTEXT
     t = traj["time"].to_numpy()
