@@ -99,8 +99,8 @@ def run_conditions(
 
 def _assemble(parts: list[RoomTrainResult], seconds: float) -> ExperimentResult:
     """One result from the chunks' (each every condition, a range of run ids, in run order)."""
-    res = merge_runs(parts)
-    return ExperimentResult(**{f.name: getattr(res, f.name) for f in fields(RoomTrainResult)} | {"seconds": seconds})
+    res = merge_runs(parts, seconds)
+    return ExperimentResult(**{f.name: getattr(res, f.name) for f in fields(RoomTrainResult)})
 
 
 def _condition_cols(df: pd.DataFrame) -> list[str]:

@@ -290,11 +290,12 @@ def train(
     )  # fmt: skip
     if len(chunks) == 1:
         result = job(chunks[0])
-    else:  # the compiled loop releases the GIL; every run draws from its own streams, so any split is exact
-        with ThreadPoolExecutor(len(chunks), thread_name_prefix="visrl-train") as pool:
-            result = merge_runs(list(pool.map(job, chunks)))
-    result.seconds = time.perf_counter() - t0
-    return result
+        result.seconds = time.perf_counter() - t0
+        return result
+    # the compiled loop releases the GIL; every run draws from its own streams, so any split is exact
+    with ThreadPoolExecutor(len(chunks), thread_name_prefix="visrl-train") as pool:
+        parts = list(pool.map(job, chunks))
+    return merge_runs(parts, time.perf_counter() - t0)
 
 
 def _threads(threads, n_runs: int, camera: str, camera_factory) -> int:
@@ -366,11 +367,12 @@ def _in_run_order(df: pd.DataFrame, by: list[str], run_order) -> pd.DataFrame:
     return df.iloc[np.lexsort(keys)].reset_index(drop=True)
 
 
-def merge_runs(parts: list[RoomTrainResult]) -> RoomTrainResult:
+def merge_runs(parts: list[RoomTrainResult], seconds: float) -> RoomTrainResult:
     """One result of the trainings of every condition on successive chunks of runs, as one call gives it: the
-    conditions in the first chunk's order (train orders them by task group), then runs, episodes."""
+    conditions in the first chunk's order (train orders them by task group), then runs, episodes. ``seconds``:
+    the wall time of them all (the chunks may have run side by side)."""
     first = parts[0]
-    res = RoomTrainResult(frame=first.frame, conditions=first.conditions, seconds=sum(p.seconds for p in parts))
+    res = RoomTrainResult(frame=first.frame, conditions=first.conditions, seconds=seconds)
     res.agent_steps = sum(p.agent_steps for p in parts)
     res.camera_calls = sum(p.camera_calls for p in parts)
     res.q = {i: np.concatenate([p.q[i] for p in parts]) for i in first.q}
