@@ -109,13 +109,14 @@ def figures_folder(figures_dir: str | os.PathLike | None = None) -> Path:
 
 
 def save_figure(fig, name: str, figures_dir: str | os.PathLike | None = None, *, dpi: int = 120) -> Path:
-    """Save ``fig`` as ``<figures_dir>/<name>.png`` atomically, labels as PNG text; refused without title or labels."""
-    if missing := missing_labels(fig):  # refused in every mode: a figure a referee would send back
-        raise ValueError(f"figure {name!r} lacks what a reader needs: {'; '.join(missing)}")
+    """Save ``fig`` as ``<figures_dir>/<name>.png`` atomically, labels as PNG text; refused without title or labels
+    (checked on the figure as saved, whose drawing made its tick labels: one layout less than drawing it for the check)."""
     path = figures_folder(figures_dir) / f"{name}.png"
     axes = [{"title": ax.get_title().strip(), "xlabel": ax.get_xlabel(), "ylabel": ax.get_ylabel()} for ax in fig.axes]
-    with atomic_path(path) as tmp:
+    with atomic_path(path) as tmp:  # a refused figure's file is removed
         fig.savefig(tmp, dpi=dpi, bbox_inches="tight", metadata={"Title": title_of(fig), AXES_KEY: json.dumps(axes)})
+        if missing := missing_labels(fig, drawn=True):  # refused in every mode: a figure a referee would send back
+            raise ValueError(f"figure {name!r} lacks what a reader needs: {'; '.join(missing)}")
     return path
 
 
@@ -132,10 +133,11 @@ def title_of(fig) -> str:
     return " | ".join(t for t in titles if t)
 
 
-def missing_labels(fig) -> list[str]:
+def missing_labels(fig, drawn: bool = False) -> list[str]:
     """What a reader would miss: the title, and the label of each axis showing ticks unlabelled by itself, a sharing
-    panel or the figure."""
-    fig.draw_without_rendering()  # tick labels (and which shared panels hide theirs) exist only once drawn; no pixels
+    panel or the figure. ``drawn``: the figure was just drawn (saved), so its tick labels are current."""
+    if not drawn:  # tick labels (and which shared panels hide theirs) exist only once drawn; no pixels
+        fig.draw_without_rendering()
     missing = [] if title_of(fig) else ["title"]
     sup = {w: getattr(fig, f"_sup{w}label", None) for w in "xy"}
     for k, ax in enumerate(fig.axes):

@@ -348,8 +348,9 @@ def _read_once(source: Path, fmt, types, deadline, chatter, changes):
                 conn = _open(source, fmt, chatter)
             except Exception as exc:  # pymavlink raises anything from struct.error to IndexError on junk
                 raise _OpenFailed(f"{type(exc).__name__}: {exc}") from exc
-            try:
-                _recv_all(conn, stats, rows, types, fmt.startswith("dataflash"), chatter, deadline)
+            try:  # one capture for the whole read: entered per message, it took 9% of a tlog's read
+                with captured_output(chatter):
+                    _recv_all(conn, stats, rows, types, fmt.startswith("dataflash"), deadline)
             finally:
                 with contextlib.suppress(Exception):
                     conn.close()
@@ -360,7 +361,7 @@ def _read_once(source: Path, fmt, types, deadline, chatter, changes):
     return stats, rows
 
 
-def _recv_all(conn, stats: ReadStats, rows: dict, types, is_df: bool, chatter, deadline) -> None:
+def _recv_all(conn, stats: ReadStats, rows: dict, types, is_df: bool, deadline) -> None:
     wanted = None
     if isinstance(conn, mavutil.mavmmaplog):  # it reads by its index only when given the types
         names = set(conn.name_to_id)
@@ -372,8 +373,7 @@ def _recv_all(conn, stats: ReadStats, rows: dict, types, is_df: bool, chatter, d
             break
         before = _reader_position(conn)
         try:
-            with captured_output(chatter):
-                msg = conn.recv_match(type=wanted) if wanted else conn.recv_match()
+            msg = conn.recv_match(type=wanted) if wanted else conn.recv_match()
         except UnicodeDecodeError:
             raise
         except Exception as exc:
