@@ -10,8 +10,9 @@ parameters of ``tests/notebook_cases.py`` (another seed than the notebooks' defa
 runs), so that one kernel run checks both what nbval checks (every cell runs without an error)
 and what a robustness run checks: no cell writes to stderr, prints a line wider than the page
 or a path repr (:func:`pytest_runtest_call`), and the findings name the seed and hold judged
-claims with known verdicts (the last item, ``findings``). The work is shared out to the xdist
-workers in units (:func:`pytest_collection_modifyitems`).
+claims with known verdicts (the last item, ``findings``). The browser test's notebooks are the
+exception where it can run: it runs them, with the same checks, in JupyterLab. The work is shared
+out to the xdist workers in units (:func:`pytest_collection_modifyitems`).
 """
 
 import os
@@ -28,9 +29,23 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("VISRL_PROGRESS", "0")  # no progress bars in test kernels
 os.environ.setdefault("VISRL_STATIC_WIDGETS", "1")  # widgets drawn as their default figure
 
-from nbval.plugin import IPyNbFile  # noqa: E402  (after the environment: the imports below load visrl)
+# nbformat (nbval's) imports jsonschema, which imports rfc3987_syntax where it is installed (jupyter's
+# dependencies install it) for an "iri" format check, building 35 Earley parsers: 2.8 s in every
+# test process (python-jsonschema/jsonschema#1428). nbformat checks no formats, so the suite's
+# processes skip that import; nbval is therefore loaded here, after this line, not by its entry
+# point (pyproject: -p no:nbval).
+sys.modules.setdefault("rfc3987_syntax", None)
+pytest_plugins = ["nbval.plugin"]
 
-from tests.notebook_cases import findings_problems, output_problems, robustness_params  # noqa: E402
+from nbval.plugin import IPyNbFile  # noqa: E402
+
+
+def _cases():
+    """``tests.notebook_cases``, imported where a notebook is run: it loads visrl (3 s), which the
+    xdist controller, running no test, never needs; its workers start that much sooner."""
+    import tests.notebook_cases
+
+    return tests.notebook_cases
 
 
 class RobustnessNotebook(IPyNbFile):
@@ -50,7 +65,7 @@ class RobustnessNotebook(IPyNbFile):
     def setup(self):
         self.out_dir = Path(tempfile.mkdtemp(prefix=f"visrl-{self.path.stem}-"))
         self.findings_path = self.out_dir / f"{self.path.stem}.findings.json"
-        params = robustness_params(self.path)
+        params = _cases().robustness_params(self.path)
         params |= {"figures_dir": str(self.out_dir / "figures"), "findings_path": str(self.findings_path)}
         self.parameters_cell.source += "\n# the test suite's robustness parameters (conftest.py)\n" + "\n".join(
             f"{k} = {v!r}" for k, v in params.items()
@@ -66,7 +81,7 @@ class NotebookFindings(pytest.Item):
     """The findings of the notebook's run (after its last cell, in the same xdist unit)."""
 
     def runtest(self):
-        problems = findings_problems(self.parent.findings_path)
+        problems = _cases().findings_problems(self.parent.findings_path)
         if problems:
             pytest.fail("\n".join(problems), pytrace=False)
 
@@ -121,7 +136,7 @@ def pytest_runtest_call(item):
         # IPython hides the value of a cell ending in ';' by reading the stored input history, and
         # nbval runs cells with store_history=False: drop the value a reader never sees
         outputs = [o for o in outputs if o.get("output_type") != "execute_result"]
-    problems = output_problems(outputs)
+    problems = _cases().output_problems(outputs)
     if problems:
         pytest.fail("\n".join(problems), pytrace=False)
     return result
@@ -168,7 +183,10 @@ FIRST = (
 )
 
 
-def pytest_collection_modifyitems(items):
+BROWSER_TEST = "tests/test_browser.py::test_notebooks_in_jupyterlab"
+
+
+def pytest_collection_modifyitems(config, items):
     """The work units of ``--dist loadgroup --no-loadscope-reorder`` (pyproject), longest first.
 
     A notebook's cells (they share one kernel) and a test file's tests (they share its module
@@ -177,7 +195,15 @@ def pytest_collection_modifyitems(items):
     (:data:`UNIT_CPU_S`, then the other ``slow`` ones): a long unit started last would leave the
     other worker idle at the end. (A worker is handed its next unit when two tests of its current one are left: a
     one-test unit comes with the next one.)
+
+    Where the browser test is selected and can run (Playwright and chromium), its notebooks are
+    run there, with the same output and findings checks, and not a second time under nbval.
     """
+    browser = next((item for item in items if item.nodeid == BROWSER_TEST), None)
+    if browser is not None and browser.module.chromium_path():
+        by_browser = {i for i in items if i.path.suffix == ".ipynb" and i.path.name in browser.module.NOTEBOOKS}
+        config.hook.pytest_deselected(items=[i for i in items if i in by_browser])
+        items[:] = [i for i in items if i not in by_browser]
     for item in items:
         if not item.get_closest_marker("xdist_group"):
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))

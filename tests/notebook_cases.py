@@ -1,11 +1,11 @@
 """The suite's notebook runs: which parameters they get and what their outputs must satisfy.
 
-Each notebook is executed once by the suite, by nbval (the root ``conftest.py``), at the
+Each notebook is executed once by the suite, by nbval (the root ``conftest.py``) or, for the
+browser test's notebooks where it can run, in JupyterLab (``tests/test_browser.py``), at the
 robustness parameters :func:`robustness_params`: seed :data:`SEED` (the notebooks default to 0)
 with the fewest runs its parameter check accepts. A notebook asserts only what its declared power
 supports, and too few runs make a claim "not shown", never a failed assert; so any seed and any
-accepted run count must execute top to bottom. The browser test runs its notebooks with the
-same run counts.
+accepted run count must execute top to bottom.
 """
 
 from __future__ import annotations

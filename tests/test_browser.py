@@ -5,12 +5,14 @@ shows: a slider that does not render or does not redraw, an animation that does 
 red stderr box. This test starts the venv's JupyterLab (127.0.0.1 only, no token or password,
 its own config, data, runtime and settings folders), opens copies of the notebooks in headless
 Chromium (Playwright, driving the system's ``chromium``; skipped where none is installed), runs
-all cells in quick mode, at the parameters nbval runs the notebook with (another seed than the
-default, the fewest runs it accepts: papermill's injected-parameters cell; what the page must show
-does not depend on them, and the two runs of a notebook then share their cached results), and
-checks the page:
+all cells in quick mode, at the parameters the suite runs every notebook with (another seed than
+the default, the fewest runs it accepts: papermill's injected-parameters cell; what the page must
+show does not depend on them), and checks the page:
 
 - every code cell ran; no error output and no stderr output, in the notebook or in a widget;
+- what the suite refuses in any notebook's outputs (:func:`tests.notebook_cases.output_problems`:
+  stderr, lines wider than the page, a path repr), and the findings the run wrote
+  (:func:`tests.notebook_cases.findings_problems`): the checks nbval's run of a notebook gets;
 - every image output loaded;
 - the slider renders live (``VISRL_STATIC_WIDGETS=0``: quick mode alone would draw it as a
   static figure, :func:`visrl.plots.widgets.static_widgets`), and moving it one step redraws its
@@ -20,9 +22,9 @@ checks the page:
 A screenshot of each notebook (its slider or animation in view) is saved under ``build/browser/``.
 
 One notebook per kind of live output: 03 has the project's slider, 04 (the shortest notebook) an
-animation made by the same ``visrl.plots.animation.animate`` as 02's and 06's. Every notebook runs
-top to bottom under nbval (the root ``conftest.py``), whose output checks (errors, stderr, width)
-are the ones made here on the page.
+animation made by the same ``visrl.plots.animation.animate`` as 02's and 06's. The other notebooks
+run top to bottom under nbval (the root ``conftest.py``); these two do too where this test cannot
+run (no chromium or Playwright), and are otherwise run once, here (a kernel run less for each).
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from tests.notebook_cases import robustness_params
+from tests.notebook_cases import findings_problems, output_problems, robustness_params
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (the dev extra)")
 papermill = pytest.importorskip("papermill")
@@ -75,12 +77,16 @@ REDRAW_MS = 60_000
 pytestmark = pytest.mark.slow
 
 
+def chromium_path() -> str | None:
+    """The system's chromium, if on PATH (the root conftest asks too: where this test can run, it is the run
+    of its notebooks)."""
+    return next(filter(None, map(shutil.which, ("chromium", "chromium-browser"))), None)
+
+
 def _chromium() -> str:
-    for name in ("chromium", "chromium-browser"):
-        path = shutil.which(name)
-        if path:
-            return path
-    pytest.skip("no chromium on PATH: install it (Debian: apt-get install chromium) to run the browser test")
+    return chromium_path() or pytest.skip(
+        "no chromium on PATH: install it (Debian: apt-get install chromium) to run the browser test"
+    )
 
 
 def _free_port() -> int:
@@ -117,6 +123,10 @@ def _server_env(home: Path) -> dict[str, str]:
     return env
 
 
+def _findings(out: Path, name: str) -> Path:  # where a notebook's copy writes its findings (as under nbval)
+    return out / f"{Path(name).stem}.findings.json"
+
+
 def _stop(proc: subprocess.Popen) -> None:
     """Stop the server and its kernels (its own process group): SIGTERM, then SIGKILL."""
     if proc.poll() is None:
@@ -134,19 +144,22 @@ def _stop(proc: subprocess.Popen) -> None:
 
 @pytest.fixture(scope="module")
 def lab(tmp_path_factory):
-    """(base URL, server log) of a JupyterLab serving copies of the notebooks from a temporary folder."""
+    """(base URL, server log, outputs folder) of a JupyterLab serving copies of the notebooks from a temporary
+    folder; their figures and findings go to the outputs folder."""
     _chromium()  # skip before starting anything
     home = tmp_path_factory.mktemp("jupyter-home")
     # no "get notified about Jupyter news?" toast over the outputs (the machine may be offline anyway)
     notification = home / "settings" / "@jupyterlab" / "apputils-extension" / "notification.jupyterlab-settings"
     notification.parent.mkdir(parents=True)
     notification.write_text('{"fetchNews": "false", "checkForUpdates": false}')
-    root = tmp_path_factory.mktemp("notebooks")
-    for name in NOTEBOOKS:  # copies (the committed notebooks stay untouched) at nbval's parameters
+    root, out = tmp_path_factory.mktemp("notebooks"), tmp_path_factory.mktemp("outputs")
+    for name in NOTEBOOKS:  # copies (the committed notebooks stay untouched) at the suite's notebook parameters
         source = ROOT / "notebooks" / name
-        nb = papermill.parameterize.parameterize_notebook(
-            papermill.iorw.load_notebook_node(str(source)), robustness_params(source)
-        )
+        params = robustness_params(source) | {
+            "figures_dir": str(out / "figures"),
+            "findings_path": str(_findings(out, name)),
+        }
+        nb = papermill.parameterize.parameterize_notebook(papermill.iorw.load_notebook_node(str(source)), params)
         papermill.iorw.write_ipynb(nb, str(root / name))
     port = _free_port()
     jupyter = Path(sys.executable).with_name("jupyter")
@@ -186,7 +199,7 @@ def lab(tmp_path_factory):
             if time.monotonic() > deadline:
                 pytest.fail(f"JupyterLab did not answer in {SERVER_START_S} s:\n{log_path.read_text()[-3000:]}")
             time.sleep(0.2)  # polling the server's status, not a synchronisation sleep
-        yield url, log_path
+        yield url, log_path, out
     finally:
         _stop(proc)
 
@@ -225,7 +238,8 @@ RUN_ALL = """() => {
   window.jupyterapp.commands.execute('notebook:run-all-cells').then(
     ok => { window.__runAll = {ok: ok}; }, e => { window.__runAll = {ok: false, error: String(e)}; });
 }"""
-# per code cell: its execution count and outputs (type, stream name, text)
+# per code cell: its execution count and outputs as nbformat JSON (of the data, the plain text only,
+# none for a widget: the page shows the widget, never its text)
 CELLS = """() => {
   const cells = window.jupyterapp.shell.currentWidget.content.model.cells, out = [];
   for (let i = 0; i < cells.length; i++) {
@@ -234,8 +248,9 @@ CELLS = """() => {
     const outputs = [];
     for (let j = 0; j < c.outputs.length; j++) {
       const o = c.outputs.get(j).toJSON();
-      const text = o.text || (o.traceback || []).join('\\n') || (o.ename ? o.ename + ': ' + o.evalue : '');
-      outputs.push({type: o.output_type, name: o.name || null, text: String(text).slice(0, 2000)});
+      const widget = o.data && o.data['application/vnd.jupyter.widget-view+json'];
+      if (o.data) o.data = widget ? {} : {'text/plain': o.data['text/plain'] || ''};
+      outputs.push(o);
     }
     out.push({index: i, count: c.executionCount, outputs: outputs});
   }
@@ -260,16 +275,18 @@ def _start(page, url: str, name: str) -> None:
 
 
 def _outputs(page, name: str) -> list[str]:
-    """Wait for Run All Cells to finish; the problems of the notebook's own outputs."""
+    """Wait for Run All Cells to finish; the problems of the notebook's own outputs: errors, and what the
+    suite refuses in any notebook's outputs (:func:`tests.notebook_cases.output_problems`)."""
     page.wait_for_function("() => window.__runAll !== null", timeout=RUN_ALL_MS, polling=500)
     page.wait_for_function(KERNEL_IDLE, timeout=KERNEL_START_MS)
     result, cells = page.evaluate("() => window.__runAll"), page.evaluate(CELLS)
     problems = [
-        f"cell {c['index']} has {o['type']}{' ' + o['name'] if o['name'] else ''} output:\n{o['text']}"
+        f"cell {c['index']} has an error output:\n{o['ename']}: {o['evalue']}\n" + "\n".join(o["traceback"])[:2000]
         for c in cells
         for o in c["outputs"]
-        if o["type"] == "error" or o["name"] == "stderr"
+        if o["output_type"] == "error"
     ]
+    problems += [f"cell {c['index']}: {problem}" for c in cells for problem in output_problems(c["outputs"])]
     if not result["ok"]:
         problems.append(f"Run All Cells did not finish: {result}")
     not_run = [c["index"] for c in cells if c["count"] is None]
@@ -355,14 +372,16 @@ def _checked(check, *args) -> list[str]:
 
 def test_notebooks_in_jupyterlab(lab, context):
     """Both notebooks run at once (one kernel each), then each page is checked and photographed."""
-    url, server_log = lab
+    url, server_log, out = lab
     pages = {name: context.new_page() for name in NOTEBOOKS}
     problems = {}
     try:
         for name, page in pages.items():
             _start(page, url, name)
         for name, page in pages.items():
-            found = _checked(_outputs, page, name) + _checked(_page, page, name)
+            found = (
+                _checked(_outputs, page, name) + findings_problems(_findings(out, name)) + _checked(_page, page, name)
+            )
             if NOTEBOOKS[name]["sliders"]:
                 found += _checked(_slider, page)
             if NOTEBOOKS[name]["animations"]:
