@@ -21,8 +21,9 @@ Of each log's cuts the test reads the first two and the last (offsets 1 and n - 
 and those of :data:`COVER_CUTS`, which with them reach every line and branch of ``visrl/flight``
 that all the cuts reach (coverage.py in branch mode, one dynamic context per copy, a greedy set
 cover, on 2026-12-21: 78 of the 420 copies reach the 1,091 arcs all of them reach, at 15 % of
-their CPU time; re-checked after that day's last edit of the readers: 1,088 arcs, all reached). The copies are drawn as before (every cut's flips, so the bytes of a kept cut do
-not depend on which are kept); a log not in the table (a new one in the shared folder) gets every
+their CPU time; re-checked after that day's last edit of the readers, one output capture per
+read: 1,090 arcs, all reached). The copies are drawn as before (every cut's flips, so the bytes of
+a kept cut do not depend on which are kept); a log not in the table (a new one in the shared folder) gets every
 cut. After a change to the readers, ``python tests/damage_cover.py`` checks the cover again and
 prints a new table when it no longer holds.
 """
