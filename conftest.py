@@ -64,9 +64,8 @@ class RobustnessNotebook(IPyNbFile):
 
     def setup(self):
         self.out_dir = Path(tempfile.mkdtemp(prefix=f"visrl-{self.path.stem}-"))
-        self.findings_path = self.out_dir / f"{self.path.stem}.findings.json"
-        params = _cases().robustness_params(self.path)
-        params |= {"figures_dir": str(self.out_dir / "figures"), "findings_path": str(self.findings_path)}
+        self.findings_path = _cases().findings_file(self.out_dir, self.path)
+        params = _cases().run_params(self.path, self.out_dir)
         self.parameters_cell.source += "\n# the test suite's robustness parameters (conftest.py)\n" + "\n".join(
             f"{k} = {v!r}" for k, v in params.items()
         )

@@ -57,6 +57,18 @@ def robustness_params(notebook: Path) -> dict[str, int]:
     return {"seed": SEED, **fewest_runs(notebook)}
 
 
+def findings_file(out_dir: Path, notebook: str | Path) -> Path:
+    """Where the suite's run of ``notebook`` writes its findings (in its outputs folder ``out_dir``)."""
+    return Path(out_dir) / f"{Path(notebook).stem}.findings.json"
+
+
+def run_params(notebook: Path, out_dir: Path) -> dict:
+    """The parameters of the suite's run of ``notebook`` (nbval's or the browser test's): the robustness
+    parameters, its figures and findings written to ``out_dir``."""
+    outputs = {"figures_dir": str(Path(out_dir) / "figures"), "findings_path": str(findings_file(out_dir, notebook))}
+    return robustness_params(notebook) | outputs
+
+
 def output_problems(outputs) -> list[str]:
     """What a reader must not see in a cell's outputs (nbformat nodes or plain dicts): stderr
     (warnings, banners, log lines: shown in red), printed lines wider than :data:`MAX_WIDTH`, a

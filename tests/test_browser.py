@@ -45,7 +45,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from tests.notebook_cases import findings_problems, output_problems, robustness_params
+from tests.notebook_cases import findings_file, findings_problems, output_problems, run_params
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (the dev extra)")
 papermill = pytest.importorskip("papermill")
@@ -123,10 +123,6 @@ def _server_env(home: Path) -> dict[str, str]:
     return env
 
 
-def _findings(out: Path, name: str) -> Path:  # where a notebook's copy writes its findings (as under nbval)
-    return out / f"{Path(name).stem}.findings.json"
-
-
 def _stop(proc: subprocess.Popen) -> None:
     """Stop the server and its kernels (its own process group): SIGTERM, then SIGKILL."""
     if proc.poll() is None:
@@ -155,11 +151,9 @@ def lab(tmp_path_factory):
     root, out = tmp_path_factory.mktemp("notebooks"), tmp_path_factory.mktemp("outputs")
     for name in NOTEBOOKS:  # copies (the committed notebooks stay untouched) at the suite's notebook parameters
         source = ROOT / "notebooks" / name
-        params = robustness_params(source) | {
-            "figures_dir": str(out / "figures"),
-            "findings_path": str(_findings(out, name)),
-        }
-        nb = papermill.parameterize.parameterize_notebook(papermill.iorw.load_notebook_node(str(source)), params)
+        nb = papermill.parameterize.parameterize_notebook(
+            papermill.iorw.load_notebook_node(str(source)), run_params(source, out)
+        )
         papermill.iorw.write_ipynb(nb, str(root / name))
     port = _free_port()
     jupyter = Path(sys.executable).with_name("jupyter")
@@ -380,7 +374,9 @@ def test_notebooks_in_jupyterlab(lab, context):
             _start(page, url, name)
         for name, page in pages.items():
             found = (
-                _checked(_outputs, page, name) + findings_problems(_findings(out, name)) + _checked(_page, page, name)
+                _checked(_outputs, page, name)
+                + findings_problems(findings_file(out, name))
+                + _checked(_page, page, name)
             )
             if NOTEBOOKS[name]["sliders"]:
                 found += _checked(_slider, page)
