@@ -15,6 +15,7 @@ exception where it can run: it runs them, with the same checks, in JupyterLab. T
 out to the xdist workers in units (:func:`pytest_collection_modifyitems`).
 """
 
+import multiprocessing
 import os
 import shutil
 import subprocess
@@ -28,6 +29,11 @@ os.environ.setdefault("VISRL_QUICK", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("VISRL_PROGRESS", "0")  # no progress bars in test kernels
 os.environ.setdefault("VISRL_STATIC_WIDGETS", "1")  # widgets drawn as their default figure
+# Dask's worker processes (tests/test_distributed.py, the bench's and the batch's local clusters) are
+# forked from a server that imported distributed, numpy and pandas once, rather than each spawned
+# afresh: about 1.3 CPU-s less per worker (Dask's own test suite starts its workers this way)
+if "forkserver" in multiprocessing.get_all_start_methods():
+    os.environ.setdefault("DASK_DISTRIBUTED__WORKER__MULTIPROCESSING_METHOD", "forkserver")
 
 # nbformat (nbval's) imports jsonschema, which imports rfc3987_syntax where it is installed (jupyter's
 # dependencies install it) for an "iri" format check, building 35 Earley parsers: 2.8 s in every
@@ -152,9 +158,8 @@ UNIT_CPU_S = {
     "notebooks/02_one_and_two_goal.ipynb": 42,
     "notebooks/06_sim_to_real.ipynb": 42,
     "notebooks/05_rgb_vs_yuv.ipynb": 31,
-    "tests/test_flightlog_shared.py": 27,
+    "tests/test_flightlog_shared.py": 30,
     "notebooks/01_gridworld_sensitivity.ipynb": 23,
-    "tests/test_calibration.py": 21,
     "tests/test_distributed.py": 18,
     "tests/test_bench.py": 18,
     "tests/test_foundation.py": 17,
@@ -165,6 +170,7 @@ UNIT_CPU_S = {
     "tests/test_camera.py": 12,
     "notebooks/04_corridor.ipynb": 10,
     "tests/test_flightlog_damage.py": 9,
+    "tests/test_calibration.py": 8,
     "tests/test_reference.py": 6,
 }
 

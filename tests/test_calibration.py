@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from fixtures.flightlogs import DEFAULT_TYPES, write_dataflash
 from test_flightlog import _df_binary  # noqa: E402  (tests/ is on sys.path under pytest)
+from test_flightlog_shared import _read as read_shared
 
 from visrl.flight import calibration as cal
 from visrl.flight import flightlog as fl
@@ -165,10 +166,11 @@ def test_logs_that_cannot_serve_say_why(tmp_path, capsys):
 
 
 @pytest.mark.skipif(len(REAL) < 2, reason="../shared/data/flightlogs absent")
+@pytest.mark.xdist_group("tests/test_flightlog_shared.py")  # its reads of the folder, in its worker
 def test_pooled_calibration_over_the_shared_folder(capsys, monkeypatch):
     """The documented command over every shared log: per log used or not and why (expectations:
     tests/fixtures/shared_flightlogs.csv), and plausible multicopter numbers from the ones used."""
-    rep = cal.calibrate()  # default: every log in ../shared/data/flightlogs
+    rep = cal.calibrate([read_shared(p.name) for p in REAL])  # the default: every log in ../shared/data/flightlogs
     expected = {r["file"]: r for r in SHARED_EXPECTED}
     assert set(rep.logs.source) == {p.name for p in REAL}
     for r in rep.logs.itertuples():

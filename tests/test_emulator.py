@@ -352,6 +352,8 @@ def test_analysis_helpers(tmp_path):
     ep = flights.episodes_from_logs(paths)
     np.testing.assert_array_equal(ep.steps, res.frame.steps)
     np.testing.assert_array_equal(ep.episode, res.frame.episode)
+    # a log already read (all its types) gives the same rows
+    pd.testing.assert_frame_equal(flights.episodes_from_logs([fl.read_log(paths[0]), paths[1]]), ep)
     traj = flights.trajectory_by_episode(paths[0])
     assert set(traj.episode) == {1, 2, 3}
     np.testing.assert_array_equal(traj.room_x, traj.y)  # NED east is the room's x

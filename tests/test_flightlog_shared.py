@@ -23,6 +23,7 @@ from hypothesis import strategies as st
 
 from visrl.flight import flightlog as fl
 from visrl.flight import plausibility as pl
+from visrl.flight.calibration import CALIBRATION_TYPES
 
 EXPECTED = list(csv.DictReader(open(Path(__file__).parent / "fixtures" / "shared_flightlogs.csv", newline="")))
 SHARED = fl.real_log_dir()
@@ -30,7 +31,7 @@ needs_shared = pytest.mark.skipif(not SHARED.is_dir(), reason="../shared/data/fl
 # what positions, the trajectory, the modes and agent steps need (fewer types read faster; the vehicle
 # types are always kept)
 TYPES = set(fl.POSITION_SOURCES) | {"CTUN", "ATTITUDE", "ATT", "vehicle_attitude", "MODE"}
-TYPES |= {"NAMED_VALUE_INT", "NAMED_VALUE_FLOAT"}
+TYPES |= {"NAMED_VALUE_INT", "NAMED_VALUE_FLOAT"} | CALIBRATION_TYPES  # and the pooled calibration's (below)
 #: no wall-clock budget for these undamaged logs: on a loaded machine the default one (60 s + 20 s per MB)
 #: cut the 2.7 MB tlog short; they cannot loop (the damage sweep, tests/test_flightlog_damage.py, tests it)
 NO_BUDGET_S = 1e6
@@ -40,7 +41,9 @@ DFTEXT = "safe_rtl_viz_iris_2015-10-11_19-59-09.log"
 
 @functools.cache
 def _read(name: str) -> fl.FlightLog:
-    """Each shared log read once per test process (the tests only read the log they are given)."""
+    """Each shared log read once per test process (the tests only read the log they are given). The
+    pooled calibration over the folder (tests/test_calibration.py) is in this file's xdist unit and
+    calibrates these reads: one read of the folder, not two."""
     return fl.read_log(SHARED / name, types=TYPES, time_budget_s=NO_BUDGET_S)
 
 

@@ -31,7 +31,8 @@ import pandas as pd
 
 from visrl.flight.flightlog import POSITION_SOURCES, FlightLog, FlightLogError, read_log, real_log_paths, wrap_angle
 
-_CALIBRATION_TYPES = set(POSITION_SOURCES) | set(  # CTUN: the height beside NTUN positions
+#: what a log must be read with for the calibration (CTUN: the height beside NTUN positions)
+CALIBRATION_TYPES = set(POSITION_SOURCES) | set(
     "ATTITUDE HEARTBEAT ATT CTUN MODE EV ARM MSG vehicle_attitude vehicle_status".split()
 )
 HOVERING_CLASSES = ("multicopter", "unknown")  # vehicle classes whose logs feed the statistics
@@ -317,30 +318,32 @@ def _pooled_rms(values: pd.Series, weights: pd.Series) -> float:
     return float(np.sqrt(np.sum(w[ok] * v[ok] ** 2) / np.sum(w[ok]))) if ok.any() else float("nan")
 
 
-def calibrate(paths: Sequence[str | Path] | None = None) -> CalibrationReport:
-    """Motion-noise parameters from real logs (default: those present); a missing path is an error."""
-    paths = [Path(p) for p in (real_log_paths() if paths is None else paths)]
+def calibrate(paths: Sequence[str | Path | FlightLog] | None = None) -> CalibrationReport:
+    """Motion-noise parameters from real logs (default: those present): paths, or logs already read with
+    at least :data:`CALIBRATION_TYPES`; a missing path is an error."""
+    paths = [p if isinstance(p, FlightLog) else Path(p) for p in (real_log_paths() if paths is None else paths)]
     if not paths:
         raise ValueError(
             "paths must name at least one MAVLink tlog or DataFlash log; got none "
             "(and ../shared/data/flightlogs has none)"
         )
     for p in paths:
-        if not p.exists():
+        if not isinstance(p, FlightLog) and not p.exists():
             raise FlightLogError(f"flight log {p} does not exist")
     holds, turns, pturns, trajs, notes, logs = [], [], [], {}, {}, []
     for p in paths:
+        name = p.path.name if isinstance(p, FlightLog) else p.name
         row = dict.fromkeys(LOG_COLUMNS, "") | dict(
-            source=p.name, hold_windows=0, commanded_turns=0, pilot_turns=0, used=False
+            source=name, hold_windows=0, commanded_turns=0, pilot_turns=0, used=False
         )
         logs.append(row)
         try:
-            log = read_log(p, types=_CALIBRATION_TYPES)
+            log = p if isinstance(p, FlightLog) else read_log(p, types=CALIBRATION_TYPES)
             row["format"] = log.stats.format
             vehicle, evidence = log.vehicle()
             row["vehicle"] = f"{vehicle} ({evidence})"
             traj = log.trajectory()
-            notes[p.name] = log.stats.summary()
+            notes[name] = log.stats.summary()
         except FlightLogError as exc:
             row["note"] = f"not used: {exc}"
             continue

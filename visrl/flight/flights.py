@@ -130,12 +130,13 @@ def generate(out_dir: str | Path | None = None, seed: int = 0) -> dict:  # every
     return manifest
 
 
-def episodes_from_logs(paths) -> pd.DataFrame:
-    """Per episode of the logs: run (file index), episode (0-based), steps, return, success,
-    flight_s (first to last agent record), file."""
+def episodes_from_logs(logs) -> pd.DataFrame:
+    """Per episode of the logs (each a :class:`FlightLog` or its path): run (index), episode (0-based), steps,
+    return, success, flight_s (first to last agent record), file."""
     frames = []
-    for run, path in enumerate(paths):
-        log = read_log(path, types={"NAMED_VALUE_INT", "NAMED_VALUE_FLOAT", "STATUSTEXT"})
+    for run, log in enumerate(logs):
+        if not isinstance(log, FlightLog):
+            log = read_log(log, types={"NAMED_VALUE_INT", "NAMED_VALUE_FLOAT", "STATUSTEXT"})
         ep = log.episodes()
         if "success" not in ep.columns:  # a log without the end-of-episode STATUSTEXT
             ep["success"] = np.nan
@@ -143,7 +144,7 @@ def episodes_from_logs(paths) -> pd.DataFrame:
         span = st.groupby("episode")["time"].agg(["min", "max"])
         ep = ep.assign(
             run=run,
-            file=Path(path).name,
+            file=Path(log.path).name,
             flight_s=(ep["episode"].map(span["max"]) - ep["episode"].map(span["min"])).to_numpy(),
         )
         ep["episode"] = ep["episode"] - ep["episode"].min()
