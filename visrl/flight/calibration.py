@@ -31,8 +31,7 @@ import pandas as pd
 
 from visrl.flight.flightlog import POSITION_SOURCES, FlightLog, FlightLogError, read_log, real_log_paths, wrap_angle
 
-#: what a log must be read with for the calibration (CTUN: the height beside NTUN positions)
-CALIBRATION_TYPES = set(POSITION_SOURCES) | set(
+CALIBRATION_TYPES = set(POSITION_SOURCES) | set(  # what a log is read with (CTUN: the height beside NTUN positions)
     "ATTITUDE HEARTBEAT ATT CTUN MODE EV ARM MSG vehicle_attitude vehicle_status".split()
 )
 HOVERING_CLASSES = ("multicopter", "unknown")  # vehicle classes whose logs feed the statistics
@@ -332,10 +331,9 @@ def calibrate(paths: Sequence[str | Path | FlightLog] | None = None) -> Calibrat
             raise FlightLogError(f"flight log {p} does not exist")
     holds, turns, pturns, trajs, notes, logs = [], [], [], {}, {}, []
     for p in paths:
-        name = p.path.name if isinstance(p, FlightLog) else p.name
         row = dict.fromkeys(LOG_COLUMNS, "") | dict(
-            source=name, hold_windows=0, commanded_turns=0, pilot_turns=0, used=False
-        )
+            source=getattr(p, "path", p).name, hold_windows=0, commanded_turns=0, pilot_turns=0, used=False
+        )  # a FlightLog's path or the path
         logs.append(row)
         try:
             log = p if isinstance(p, FlightLog) else read_log(p, types=CALIBRATION_TYPES)
@@ -343,7 +341,7 @@ def calibrate(paths: Sequence[str | Path | FlightLog] | None = None) -> Calibrat
             vehicle, evidence = log.vehicle()
             row["vehicle"] = f"{vehicle} ({evidence})"
             traj = log.trajectory()
-            notes[name] = log.stats.summary()
+            notes[row["source"]] = log.stats.summary()
         except FlightLogError as exc:
             row["note"] = f"not used: {exc}"
             continue

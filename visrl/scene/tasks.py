@@ -81,6 +81,10 @@ class Task:
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
 
+    def __setstate__(self, state):  # unpickled arrays are writable: read-only again, or numba compiles the rules twice
+        self.__dict__.update(state)
+        self.__post_init__()
+
     def marker(self, colour: str) -> Marker | None:
         check_choice("colour", colour, COLOURS)
         return next((m for m in self.markers if m.colour == colour), None)

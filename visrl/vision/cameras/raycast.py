@@ -108,7 +108,7 @@ class RaycastCamera(Camera):  # column_offset, row_offset: where in a pixel the 
         return self._interval_counts(x, y, np.sin(theta), np.cos(theta))
 
     def _interval_counts(self, x, y, sin, cos) -> np.ndarray:
-        x, y, sin, cos = (np.ascontiguousarray(a, dtype=np.float64) for a in (x, y, sin, cos))
+        x, y, sin, cos = (np.require(a, np.float64, "CW") for a in (x, y, sin, cos))  # "W": one compiled signature
         out = np.zeros((x.shape[0], 3, 2), dtype=np.int64)
         raycast_batch(x, y, sin, cos, self.tables, out)
         return out
