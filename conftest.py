@@ -151,7 +151,8 @@ def pytest_runtest_call(item):
 #: notebook 02 with a cold result cache; the flight-log, bench, distributed and calibration files
 #: again in round 4; the browser, bench and reference files re-estimated on 2026-12-21 after they
 #: were made lighter, the damage sweep, the reference and the distributed files after round 6 cut
-#: them, from before/after ratios measured then, start-up left out): only the order in which the
+#: them, from before/after ratios measured then, start-up left out; the shared-logs file's unit
+#: holds the pooled calibration since it calibrates that file's reads): only the order in which the
 #: units are handed out depends on them
 UNIT_CPU_S = {
     "tests/test_browser.py": 49,
