@@ -170,7 +170,7 @@ def test_logs_that_cannot_serve_say_why(tmp_path, capsys):
 def test_pooled_calibration_over_the_shared_folder(capsys, monkeypatch):
     """The documented command over every shared log: per log used or not and why (expectations:
     tests/fixtures/shared_flightlogs.csv), and plausible multicopter numbers from the ones used."""
-    rep = cal.calibrate([read_shared(p.name) for p in REAL])  # the default: every log in ../shared/data/flightlogs
+    rep = cal.calibrate([read_shared(p.name) for p in REAL])  # the default's logs (real_log_paths), read once
     expected = {r["file"]: r for r in SHARED_EXPECTED}
     assert set(rep.logs.source) == {p.name for p in REAL}
     for r in rep.logs.itertuples():
