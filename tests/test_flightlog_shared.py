@@ -31,7 +31,7 @@ needs_shared = pytest.mark.skipif(not SHARED.is_dir(), reason="../shared/data/fl
 # what positions, the trajectory, the modes and agent steps need (fewer types read faster; the vehicle
 # types are always kept)
 TYPES = set(fl.POSITION_SOURCES) | {"CTUN", "ATTITUDE", "ATT", "vehicle_attitude", "MODE"}
-TYPES |= {"NAMED_VALUE_INT", "NAMED_VALUE_FLOAT"} | CALIBRATION_TYPES  # and the pooled calibration's (below)
+TYPES |= {"NAMED_VALUE_INT", "NAMED_VALUE_FLOAT"} | CALIBRATION_TYPES  # test_calibration.py calibrates these reads
 #: no wall-clock budget for these undamaged logs: on a loaded machine the default one (60 s + 20 s per MB)
 #: cut the 2.7 MB tlog short; they cannot loop (the damage sweep, tests/test_flightlog_damage.py, tests it)
 NO_BUDGET_S = 1e6
