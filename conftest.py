@@ -35,13 +35,17 @@ os.environ.setdefault("VISRL_STATIC_WIDGETS", "1")  # widgets drawn as their def
 if "forkserver" in multiprocessing.get_all_start_methods():
     os.environ.setdefault("DASK_DISTRIBUTED__WORKER__MULTIPROCESSING_METHOD", "forkserver")
 
+# The suite's plugins are named, not loaded from every installed package's entry points (pyproject:
+# --disable-plugin-autoload -p xdist -p hypothesispytest): pytest marks for assertion rewriting every module
+# of a package whose entry points it loads, so each test process would import hypothesis (82 modules) and
+# anyio rewritten: 3.5 CPU-s more per process.
 # nbformat (nbval's) imports jsonschema, which imports rfc3987_syntax where it is installed (jupyter's
 # dependencies install it) for an "iri" format check, building 35 Earley parsers: 2.8 s in every
 # test process (python-jsonschema/jsonschema#1428). nbformat checks no formats, so the suite's
-# processes skip that import; nbval is therefore loaded here, after this line, not by its entry
-# point (pyproject: -p no:nbval).
+# processes skip that import; nbval is therefore loaded here, after this line.
 sys.modules.setdefault("rfc3987_syntax", None)
 pytest_plugins = ["nbval.plugin"]
+pytest.register_assert_rewrite("nbval.plugin")  # as pytest_plugins would: it is imported on the next line
 
 from nbval.plugin import IPyNbFile  # noqa: E402
 

@@ -22,11 +22,11 @@ PARAMS = textwrap.dedent(
     """
 )
 
-# a notebook that writes findings in the v3 format, recording what its kernel's environment says
+# a notebook that writes findings in the v3 format, recording what its kernel's environment says (with
+# the standard library alone: importing visrl, numba with it, would cost each of its kernels 1-2 CPU-s)
 BODY = textwrap.dedent(
     """
     import json, os
-    from visrl.core.io import atomic_write
     if seed < 0:
         raise ValueError("seed must be an integer >= 0")
     env = {k: os.environ.get(k) for k in ("VISRL_PROGRESS", "VISRL_NO_CACHE", "VISRL_DASK_SCHEDULER")}
@@ -39,7 +39,7 @@ BODY = textwrap.dedent(
     ]
     counts = {"thesis": {v: sum(c["verdict"] == v for c in claims)
                          for v in ("reproduced", "not reproduced", "not shown", "not tested")}}
-    atomic_write(findings_path, json.dumps({
+    open(findings_path, "w").write(json.dumps({
         "version": 3, "notebook": NAME, "quick": quick, "seed": seed, "params": {}, "env": env, "claims": claims,
         "counts": counts,
         "comparisons": [], "figures": [NAME + "_plot.png"], "result_hashes": {"final": f"{seed:064x}"}, "conclusions": {}}))

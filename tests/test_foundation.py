@@ -128,11 +128,11 @@ def test_batch_runs_a_notebook_and_reads_its_findings(tmp_path):
         tmp_path,
         textwrap.dedent(
             """
+        from visrl.core.validation import check_int
+        check_int("seed", seed, min_value=0)  # first: the failing run below imports no more (scipy: 4 CPU-s)
         from visrl.analysis.claims import Findings, Verdict
         from visrl.analysis.thesis import claims
         from visrl.core.notebook import resolve_quick
-        from visrl.core.validation import check_int
-        check_int("seed", seed, min_value=0)
         q = resolve_quick(quick)
         f = Findings("01")
         first = claims()["claim_id"].iloc[0]  # a thesis claim: only those count in the batch's columns
