@@ -4,7 +4,7 @@ nbval and papermill execute notebooks without a frontend, so they cannot see wha
 shows: a slider that does not render or does not redraw, an animation that does not play, a
 red stderr box. This test starts the venv's JupyterLab (127.0.0.1 only, no token or password,
 its own config, data, runtime and settings folders), opens copies of the notebooks in headless
-Chromium (Playwright, driving the system's headless shell or ``chromium``; skipped where neither is installed), runs
+Chromium (Playwright, driving the system's ``chromium``; skipped where none is installed), runs
 all cells in quick mode, at the parameters the suite runs every notebook with (another seed than
 the default, the fewest runs it accepts: papermill's injected-parameters cell; what the page must
 show does not depend on them), and checks the page:
@@ -78,17 +78,14 @@ pytestmark = pytest.mark.slow
 
 
 def chromium_path() -> str | None:
-    """The system's Chromium, if on PATH (the root conftest asks too: where this test can run, it is the run
-    of its notebooks). Its headless shell first (Debian: chromium-headless-shell, which .ci/run installs):
-    the same engine without the browser around it, a third less CPU for this test (machine CPU-s, two
-    runs each on a 2-core VM: 132 and 129 against 199 and 146 with the full browser)."""
-    names = ("chromium-headless-shell", "chromium", "chromium-browser")
-    return next(filter(None, map(shutil.which, names)), None)
+    """The system's chromium, if on PATH (the root conftest asks too: where this test can run, it is the run
+    of its notebooks)."""
+    return next(filter(None, map(shutil.which, ("chromium", "chromium-browser"))), None)
 
 
 def _chromium() -> str:
     return chromium_path() or pytest.skip(
-        "no chromium on PATH: install it (Debian: apt-get install chromium-headless-shell) to run the browser test"
+        "no chromium on PATH: install it (Debian: apt-get install chromium) to run the browser test"
     )
 
 
