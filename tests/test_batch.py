@@ -26,7 +26,7 @@ PARAMS = textwrap.dedent(
 # the standard library alone: importing visrl, numba with it, would cost each of its kernels 1-2 CPU-s)
 BODY = textwrap.dedent(
     """
-    import json, os
+    import json, os, pathlib
     if seed < 0:
         raise ValueError("seed must be an integer >= 0")
     env = {k: os.environ.get(k) for k in ("VISRL_PROGRESS", "VISRL_NO_CACHE", "VISRL_DASK_SCHEDULER")}
@@ -39,12 +39,12 @@ BODY = textwrap.dedent(
     ]
     counts = {"thesis": {v: sum(c["verdict"] == v for c in claims)
                          for v in ("reproduced", "not reproduced", "not shown", "not tested")}}
-    open(findings_path, "w").write(json.dumps({
+    pathlib.Path(findings_path).write_text(json.dumps({
         "version": 3, "notebook": NAME, "quick": quick, "seed": seed, "params": {}, "env": env, "claims": claims,
         "counts": counts,
         "comparisons": [], "figures": [NAME + "_plot.png"], "result_hashes": {"final": f"{seed:064x}"}, "conclusions": {}}))
     os.makedirs(figures_dir, exist_ok=True)
-    open(os.path.join(figures_dir, NAME + "_plot.png"), "wb").write(f"seed {seed}".encode())
+    pathlib.Path(figures_dir, NAME + "_plot.png").write_bytes(f"seed {seed}".encode())
     """
 )
 
