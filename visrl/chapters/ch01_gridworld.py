@@ -25,7 +25,7 @@ class Chapter01(NotebookParams):
 
     n_runs: int | None = mode(full=20, quick=4, check=Int(min=1))
     """seeded runs per condition; None: 20 in full mode, 4 in quick mode"""
-    n_episodes: int | None = mode(full=500, quick=100, check=Int(min=1))
+    n_episodes: int | None = mode(full=500, quick=100, check=Int(min=2))  # min 2: two policy snapshots to compare
     """studies 1 and 4 (thesis 500); None: 500 full, 100 quick"""
     sweep_episodes: int | None = mode(full=500, quick=15, check=Int(min=1))
     """study 2: training episodes, then as many measured ones (thesis 500 + 500); None: 500 full, 15 quick"""
