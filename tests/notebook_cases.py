@@ -3,9 +3,10 @@
 Each notebook is executed once by the suite, by nbval (the root ``conftest.py``) or, for the
 browser test's notebooks where it can run, in JupyterLab (``tests/test_browser.py``), at the
 robustness parameters :func:`robustness_params`: seed :data:`SEED` (the notebooks default to 0)
-with the fewest runs its parameter check accepts. A notebook asserts only what its declared power
-supports, and too few runs make a claim "not shown", never a failed assert; so any seed and any
-accepted run count must execute top to bottom.
+with the fewest runs and the fewest episodes its parameter check accepts. A notebook asserts only
+what its declared power supports, and too few runs make a claim "not shown", never a failed
+assert; so any seed and any accepted run or episode count must execute top to bottom (the
+episodes' minimum found notebook 01 snapshotting every 20 episodes of a 1-episode study).
 """
 
 from __future__ import annotations
@@ -42,19 +43,20 @@ def chapter_params(notebook: Path) -> type[NotebookParams]:
     return cls
 
 
-def fewest_runs(notebook: Path) -> dict[str, int]:
-    """Every run-count parameter of the notebook at the smallest value its check accepts that
-    still runs the study it counts (a count whose check accepts 0 turns its study off: 1)."""
+def fewest(notebook: Path) -> dict[str, int]:
+    """Every run-count and episode-count parameter of the notebook at the smallest value its check
+    accepts that still runs the study it counts (a count whose check accepts 0 turns its study off: 1)."""
     out = {}
     for f in dataclasses.fields(chapter_params(notebook)):
         check = f.metadata.get("check")
-        if ("runs" in f.name or f.name == "n_reps") and getattr(check, "min", None) is not None:
+        counts = "runs" in f.name or f.name == "n_reps" or "episodes" in f.name
+        if counts and getattr(check, "min", None) is not None:
             out[f.name] = max(int(check.min), 1)
     return out
 
 
 def robustness_params(notebook: Path) -> dict[str, int]:
-    return {"seed": SEED, **fewest_runs(notebook)}
+    return {"seed": SEED, **fewest(notebook)}
 
 
 def findings_file(out_dir: Path, notebook: str | Path) -> Path:

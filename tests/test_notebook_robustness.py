@@ -1,4 +1,4 @@
-"""Every notebook runs, in quick mode, at a seed other than 0 with the fewest runs its parameter check accepts.
+"""Every notebook runs, in quick mode, at a seed other than 0 with the fewest runs and episodes its check accepts.
 
 The run itself is nbval's (``notebooks/*.ipynb``): the root ``conftest.py`` gives each notebook
 the robustness parameters (``notebook_cases.robustness_params``) and checks every cell's outputs
@@ -29,12 +29,16 @@ def test_every_notebook_has_a_chapter_parameter_class():
 
 
 @pytest.mark.parametrize("notebook", NOTEBOOKS, ids=lambda p: p.name[:2])
-def test_the_robustness_parameters_are_another_seed_and_the_fewest_runs(notebook):
+def test_the_robustness_parameters_are_another_seed_and_the_fewest_runs_and_episodes(notebook):
     params = robustness_params(notebook)
     assert params.pop("seed") == SEED != 0
     assert params and all(v >= 1 for v in params.values())
     if notebook.name.startswith("06"):  # 0 camera runs would skip the camera study: the fewest that runs it
-        assert params["n_camera_runs"] == 1
+        assert params["n_camera_runs"] == 1 and params["camera_episodes"] == 10
+    if notebook.name.startswith("01"):  # every episode count at the least its check accepts (2: two snapshots)
+        assert {k: v for k, v in params.items() if "episodes" in k} == {"n_episodes": 2} | dict.fromkeys(
+            ["sweep_episodes", "size_episodes", "size_episodes_60", "action_episodes", "reward_episodes"], 1
+        )
 
 
 def test_the_notebooks_are_collected_as_robustness_runs(request):
