@@ -7,8 +7,8 @@ kernel starts, so ``python -m pytest`` gives CI-sized runs on any machine (CI al
 
 Each notebook is executed once, by nbval (:class:`RobustnessNotebook`), at the robustness
 parameters of ``tests/notebook_cases.py`` (another seed than the notebooks' default, the fewest
-runs and episodes), so that one kernel run checks both what nbval checks (every cell runs without an error)
-and what a robustness run checks: no cell writes to stderr, prints a line wider than the page
+runs and episodes), so that one kernel run checks both what nbval checks (every cell runs without
+an error) and what a robustness run checks: no cell writes to stderr, prints a line wider than the page
 or a path repr (:func:`pytest_runtest_call`), and the findings name the seed and hold judged
 claims with known verdicts (the last item, ``findings``). The browser test's notebooks are the
 exception where it can run: it runs them, with the same checks, in JupyterLab. The work is shared

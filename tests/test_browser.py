@@ -6,8 +6,8 @@ red stderr box. This test starts the venv's JupyterLab (127.0.0.1 only, no token
 its own config, data, runtime and settings folders), opens copies of the notebooks in headless
 Chromium (Playwright, driving the system's ``chromium``; skipped where none is installed), runs
 all cells in quick mode, at the parameters the suite runs every notebook with (another seed than
-the default, the fewest runs and episodes it accepts: papermill's injected-parameters cell; what the page must
-show does not depend on them), and checks the page:
+the default, the fewest runs and episodes it accepts: papermill's injected-parameters cell; what
+the page must show does not depend on them), and checks the page:
 
 - every code cell ran; no error output and no stderr output, in the notebook or in a widget;
 - what the suite refuses in any notebook's outputs (:func:`tests.notebook_cases.output_problems`:
