@@ -187,7 +187,6 @@ def test_versions_cover_every_declared_dependency():
     assert versions["numpy"]
 
 
-@pytest.mark.xdist_group("tests/test_distributed.py")  # not beside its clusters: one dashboard on port 8787 at a time
 def test_scheduler_local_starts_a_cluster_for_the_kernels(capsys):
     pytest.importorskip("dask.distributed")
     from dask.distributed import Client
