@@ -217,10 +217,12 @@ def context(lab, tmp_path_factory):
 
 # ---------------------------------------------------------------- JupyterLab, through window.jupyterapp
 
-KERNEL_READY = """() => {
+# ready: the notebook asked for (not another one a restored layout opened first) is the current
+# widget, its model loaded and its kernel idle
+KERNEL_READY = """path => {
   const w = window.jupyterapp && window.jupyterapp.shell.currentWidget;
   const k = w && w.sessionContext && w.sessionContext.session && w.sessionContext.session.kernel;
-  return !!(k && k.status === 'idle' && w.context.isReady && w.content.widgets.length);
+  return !!(k && k.status === 'idle' && w.context.path === path && w.context.isReady && w.content.widgets.length);
 }"""
 KERNEL_IDLE = """() => {
   const w = window.jupyterapp.shell.currentWidget;
@@ -262,9 +264,14 @@ def _image(data_uri: str) -> Image.Image:
 
 
 def _start(page, url: str, name: str) -> None:
-    """Open the notebook, wait for its kernel, then Run > Run All Cells (returns at once)."""
-    page.goto(f"{url}/lab/tree/{name}")
-    page.wait_for_function(KERNEL_READY, timeout=KERNEL_START_MS)
+    """Open the notebook in a workspace of its own, wait for its kernel, then Run > Run All Cells (returns
+    at once).
+
+    A second page on the default workspace is reloaded on an ``auto-*`` one once JupyterLab finds the
+    default in use; before that it may restore the default's layout. At stop 34's CI the second page
+    connected to the first notebook's kernel, showed its slider and never ran its own cells."""
+    page.goto(f"{url}/lab/workspaces/{Path(name).stem}/tree/{name}?reset")
+    page.wait_for_function(KERNEL_READY, arg=name, timeout=KERNEL_START_MS)
     page.evaluate(RUN_ALL)
 
 
