@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from visrl.analysis import cluster
-from visrl.analysis.cluster import SCHEDULER_ENV, get_client, map_chunks, run_chunks_of
+from visrl.analysis.cluster import NO_DASHBOARD, SCHEDULER_ENV, get_client, map_chunks, run_chunks_of
 from visrl.analysis.experiments import run_conditions as room_run_conditions
 from visrl.gridworld.engine import Condition
 from visrl.gridworld.engine import run_conditions as grid_run_conditions
@@ -24,7 +24,7 @@ def client():
     import cloudpickle
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import this test module
-    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
+    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, **NO_DASHBOARD) as cluster:
         with distributed.Client(cluster) as c:
             yield c
 

@@ -19,6 +19,8 @@ SCHEDULER_ENV = "VISRL_DASK_SCHEDULER"
 #: retries of a failed chunk (a lost worker, an exception)
 RETRIES = 2
 _CLIENTS: dict = {}
+#: the bench's and tests' LocalClusters: no dashboard, HTTP server on a free port (else 8787, even with no dashboard)
+NO_DASHBOARD = {"dashboard_address": ":0", "scheduler_kwargs": {"dashboard": False}}
 
 
 def get_client(address: str | None = None, timeout: str = "5s"):
@@ -26,8 +28,7 @@ def get_client(address: str | None = None, timeout: str = "5s"):
     address = str(os.environ.get(SCHEDULER_ENV, "") if address is None else address).strip()
     if not address:
         return None
-    client = _CLIENTS.get(address)
-    if client is not None and client.status == "running":
+    if (client := _CLIENTS.get(address)) is not None and client.status == "running":
         return client
     from distributed import Client  # deferred: heavy optional import
 

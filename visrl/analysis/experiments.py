@@ -134,7 +134,7 @@ def bench(quick: bool, smoke: bool = False) -> dict[str, float]:
     cond = RoomCondition(task="two_goal", actions="extended", start="random", n_episodes=n_ep)
     rounds = []
     with (
-        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as local,
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, **cluster.NO_DASHBOARD) as local,
         Client(local) as client,
     ):
         for _ in range(1 if quick else 2):  # alternate, keep the best of each: the machines are shared

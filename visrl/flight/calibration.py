@@ -326,9 +326,8 @@ def calibrate(paths: Sequence[str | Path | FlightLog] | None = None) -> Calibrat
             "paths must name at least one MAVLink tlog or DataFlash log; got none "
             "(and ../shared/data/flightlogs has none)"
         )
-    for p in paths:
-        if not isinstance(p, FlightLog) and not p.exists():
-            raise FlightLogError(f"flight log {p} does not exist")
+    if missing := [p for p in paths if not isinstance(p, FlightLog) and not p.exists()]:
+        raise FlightLogError(f"flight log {missing[0]} does not exist")
     holds, turns, pturns, trajs, notes, logs = [], [], [], {}, {}, []
     for p in paths:
         row = dict.fromkeys(LOG_COLUMNS, "") | dict(
