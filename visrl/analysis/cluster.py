@@ -19,7 +19,7 @@ SCHEDULER_ENV = "VISRL_DASK_SCHEDULER"
 #: retries of a failed chunk (a lost worker, an exception)
 RETRIES = 2
 _CLIENTS: dict = {}
-#: the bench's and tests' LocalClusters: no dashboard, HTTP server on a free port (else 8787, even with no dashboard)
+#: the bench's and tests' LocalClusters: no dashboard, a free HTTP port (the scheduler binds 8787 even without one)
 NO_DASHBOARD = {"dashboard_address": ":0", "scheduler_kwargs": {"dashboard": False}}
 
 
