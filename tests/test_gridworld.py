@@ -352,7 +352,7 @@ def run_single_env(params, n_episodes, ss, alpha, gamma, epsilon, method="q"):
     agent_ss, env_ss = split_run_seed(ss)
     env = GridWorldEnv(params)
     n_s, n_a = env.observation_space.n, env.action_space.n
-    q, touched, seen = np.zeros((n_s, n_a)), np.zeros(n_s, dtype=bool), np.zeros(n_s, dtype=bool)
+    q, seen = np.zeros((n_s, n_a)), np.zeros(n_s, dtype=bool)
     uniforms = CounterStream(agent_ss)
 
     def select(s, info):  # among the actions the env offers now
@@ -371,8 +371,8 @@ def run_single_env(params, n_episodes, ss, alpha, gamma, epsilon, method="q"):
             obs2, r, term, trunc, info = env.step(a)
             traj.append((c, a, r))
             a2 = select(obs2, info) if method == "sarsa" and not term else 0  # unused on a terminal step
-            args = (obs, obs2, a, r, term, info["action_mask"] == 1, alpha, gamma, n_a, method == "sarsa", a2)
-            dq = update_one(q.reshape(-1), touched, seen, *args)
+            dq = update_one(q, obs, obs2, a, r, term, info["action_mask"] == 1, alpha, gamma, method == "sarsa", a2)
+            seen[obs2] = True
             steps, ret, sum_dq = steps + 1, ret + r, sum_dq + dq
             if term or trunc:
                 log.steps[0, ep], log.returns[0, ep], log.sum_abs_dq[0, ep] = steps, ret, sum_dq

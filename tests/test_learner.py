@@ -81,12 +81,11 @@ def test_unseen_random_rule():
 
 
 def _update(q, row, row2, a, r, terminal, alpha, gamma, next_mask=None, sarsa=False, next_action=0):
-    n_act = q.shape[1]
-    touched, seen = np.zeros(q.shape[0], dtype=bool), np.zeros(q.shape[0], dtype=bool)
-    mask = np.ones(n_act, dtype=bool) if next_mask is None else np.asarray(next_mask, dtype=bool)
-    qflat = q.reshape(-1)
-    dq = update_one(qflat, touched, seen, row, row2, a, r, terminal, mask, alpha, gamma, n_act, sarsa, next_action)
-    assert touched[row] and seen[row] and seen[row2] and touched.sum() == 1
+    before = q.copy()
+    mask = np.ones(q.shape[1], dtype=bool) if next_mask is None else np.asarray(next_mask, dtype=bool)
+    dq = update_one(q, row, row2, a, r, terminal, mask, alpha, gamma, sarsa, next_action)
+    before[row, a] = q[row, a]
+    np.testing.assert_array_equal(q, before)  # only Q(row, a) moves
     return dq
 
 

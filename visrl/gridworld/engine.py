@@ -142,7 +142,6 @@ class _Out(NamedTuple):
     """Per-run outputs; an array with 0 rows is not recorded."""
 
     Q: np.ndarray
-    Q_flat: np.ndarray  # the same memory, (runs, states * actions): update_one's row * n_actions + action
     seen: np.ndarray  # observed (a row of the thesis' Q table)
     touched: np.ndarray  # some Q(s, .) was updated (the "unseen state" rule)
     steps: np.ndarray  # (runs, episodes), as the next five
@@ -163,52 +162,55 @@ class _Rules(NamedTuple):
 
 @njit(cache=True)
 def _train_runs(tables, runs, out, rules):
+    sarsa, ties, every = rules.sarsa, rules.ties_random, rules.snapshot_every
     for run in range(runs.key.shape[0]):
         for ep in range(runs.n_episodes[run]):
-            _episode(run, ep, tables, runs, out, rules)
-            every = rules.snapshot_every
+            # the rules as constants: numba compiles an episode per (method, ties) pair with the
+            # branches on them folded away (read at run time, they made a step about twice as slow)
+            if sarsa and ties:
+                _episode(run, ep, tables, runs, out, True, True)
+            elif sarsa:
+                _episode(run, ep, tables, runs, out, True, False)
+            elif ties:
+                _episode(run, ep, tables, runs, out, False, True)
+            else:
+                _episode(run, ep, tables, runs, out, False, False)
             if every > 0 and (ep + 1) % every == 0:
                 _snapshot(out.Q[run], tables.state_mask, out.snapshots[run, ep // every])
                 for s in range(out.seen.shape[1]):  # element by element: a slice copy compiles numba's error messages
                     out.snapshot_seen[run, ep // every, s] = out.seen[run, s]
 
 
-@njit(cache=True, inline="always")
-def _decide(q, seen, mask, s, epsilon, key, n, rules):
-    """Epsilon-greedy action in ``s`` with numbers ``n``, ``n + 1`` of stream ``key``; (action, 1 if ``s`` was new)."""
-    u0, u1 = counter_uniform(key, n), counter_uniform(key, n + 1)
-    a = select_one(q, s, mask, epsilon, u0, u1, True, rules.ties_random)
-    new = 0 if seen[s] else 1
-    seen[s] = True
-    return a, new
-
-
 @njit(cache=True)
-def _episode(run, ep, tables, runs, out, rules):
+def _episode(run, ep, tables, runs, out, sarsa, ties):
     # the run's rows, taken once: views made inside the step loop would cost more than the step
-    q, qflat, seen, touched, offered = out.Q[run], out.Q_flat[run], out.seen[run], out.touched[run], tables.mask
+    q, seen, touched, offered = out.Q[run], out.seen[run], out.touched[run], tables.mask
     nxt, rew, fin, soc, undo = tables.next_config, tables.reward, tables.terminal, tables.state_of_config, tables.undo
     key, n, eps, alpha, gamma = runs.key[run], runs.counter[run], runs.epsilon[run], runs.alpha[run], runs.gamma[run]
-    n_act, max_steps, sarsa = q.shape[1], runs.max_steps[run], rules.sarsa
+    n_act, max_steps = q.shape[1], runs.max_steps[run]
     c = runs.starts[run, ep]
     s = soc[c]
     nseen = out.n_states[run, ep - 1] if ep > 0 else 0
     a, prev, steps, undone, ret, dq, term, done = 0, n_act, 0, 0, 0.0, 0.0, False, False
     if sarsa:
-        a, new = _decide(q, seen, offered[c], s, eps, key, n, rules)
-        n, nseen = n + 2, nseen + new
+        a = select_one(q, s, offered[c], eps, counter_uniform(key, n), counter_uniform(key, n + 1), True, ties)
+        n += 2
     while not done:
+        nseen += 0 if seen[s] else 1
+        seen[s] = True
         if not sarsa:
-            a, new = _decide(q, seen, offered[c], s, eps, key, n, rules)
-            n, nseen = n + 2, nseen + new
+            a = select_one(q, s, offered[c], eps, counter_uniform(key, n), counter_uniform(key, n + 1), True, ties)
+            n += 2
         c2, r, term = nxt[c, a], rew[c, a], fin[c, a]
         s2 = soc[c2]
         a2 = 0
         if sarsa and not term:
-            a2, new = _decide(q, seen, offered[c2], s2, eps, key, n, rules)
-            n, nseen = n + 2, nseen + new
-        nseen += 0 if seen[s2] else 1  # the update marks s2 seen
-        dq += update_one(qflat, touched, seen, s, s2, a, r, term, offered[c2], alpha, gamma, n_act, sarsa, a2)
+            a2 = select_one(q, s2, offered[c2], eps, counter_uniform(key, n), counter_uniform(key, n + 1), True, ties)
+            n += 2
+        nseen += 0 if seen[s2] else 1
+        seen[s2] = True
+        dq += update_one(q, s, s2, a, r, term, offered[c2], alpha, gamma, sarsa, a2)
+        touched[s] = True
         steps += 1
         ret += r
         undone += undo[prev, a]
@@ -293,7 +295,6 @@ def gridworld_chunk(conditions, n_runs, seed, condition, run_ids, opts) -> dict:
     q = np.zeros((n, st_off[-1], n_act))
     out = _Out(
         q,
-        q.reshape(n, -1),
         np.zeros((n, st_off[-1]), dtype=bool),
         np.zeros((n, st_off[-1]), dtype=bool),
         log.steps,

@@ -26,9 +26,10 @@ TIE_RULES = ("lowest", "random")
 
 
 # select_one and update_one are declared inline: numba copies them into each compiled loop that
-# calls them (the room's, the gridworld's), which is what those loops need for speed (called as
-# separate compiled functions they made a gridworld step about 1.3 times slower); from Python
-# they are ordinary compiled functions.
+# calls them (the room's, the gridworld's); from Python they are ordinary compiled functions. They
+# take as few arrays as they can: every array an inlined function takes is reference-counted on
+# each call where LLVM cannot prune the pair (update_one once took the touched and seen rows too,
+# and a gridworld step ran about 1.25 times slower for it).
 @njit(cache=True, inline="always")
 def select_one(q, row, mask, epsilon, u0, u1, touched, ties_random=False):
     """Epsilon-greedy action in row ``row`` of ``q`` over the available actions ``mask``:
@@ -70,28 +71,21 @@ def select_one(q, row, mask, epsilon, u0, u1, touched, ties_random=False):
 
 
 @njit(cache=True, inline="always")
-def update_one(
-    qflat, touched, seen, row, row2, a, reward, terminal, next_mask, alpha, gamma, n_act, sarsa, next_action
-):
+def update_one(q, row, row2, a, reward, terminal, next_mask, alpha, gamma, sarsa, next_action):
     """One TD update of Q(row, a), bootstrapped (unless ``terminal``) on the max over the available
-    actions of ``row2`` (Q-learning) or Q(row2, next_action) (SARSA); returns ``|dQ|``."""
+    actions ``next_mask`` of ``row2`` (Q-learning) or Q(row2, next_action) (SARSA); returns ``|dQ|``.
+    The caller marks ``row`` updated (its ``touched``) and the rows observed."""
     if terminal:
         b = 0.0
     elif sarsa:
-        b = qflat[row2 * n_act + next_action]
+        b = q[row2, next_action]
     else:
         b = -np.inf
-        for c in range(n_act):
-            if next_mask[c]:
-                v = qflat[row2 * n_act + c]
-                if v > b:
-                    b = v
-    cell = row * n_act + a
-    delta = alpha * (reward + gamma * b - qflat[cell])
-    qflat[cell] += delta
-    touched[row] = True
-    seen[row] = True
-    seen[row2] = True
+        for c in range(q.shape[1]):
+            if next_mask[c] and q[row2, c] > b:
+                b = q[row2, c]
+    delta = alpha * (reward + gamma * b - q[row, a])
+    q[row, a] += delta
     return abs(delta)
 
 

@@ -58,9 +58,8 @@ Plan = namedtuple("Plan", "key n_ep max_steps extended rules eps alpha gamma sta
 """Per slot, fixed for the training: agent-stream key, episodes, step limit, action set and
 reward options (:func:`visrl.room.rules.reward_rules`), epsilon per episode, alpha, gamma, start
 pose per episode, recorded episodes; and whether to learn and to break greedy ties at random."""
-Table = namedtuple("Table", "q flat touched seen")
-"""The Q-tables, rows ``slot * N_STATES + state`` (q: rows x 4; flat: the same memory, one axis, as
-:func:`visrl.learning.learner.update_one` reads it), and the rows updated / observed."""
+Table = namedtuple("Table", "q touched seen")
+"""The Q-tables, rows ``slot * N_STATES + state`` (rows x 4), and the rows updated / observed."""
 Log = namedtuple("Log", "steps dq ret n_states success")
 """Per (slot, episode) metrics (the arrays of :class:`visrl.learning.learner.EpisodeLog`)."""
 World = namedtuple("World", "goal_bits tracked thresholds channels k kin tables")
@@ -187,9 +186,7 @@ def run_episodes(
     if q_init is not None:
         q[:, :, : q_init.shape[2]] = q_init
         touched[:] = np.any(q != 0.0, axis=2)
-    table = Table(
-        q.reshape(R * N_STATES, 4), q.reshape(-1), touched.reshape(-1), np.zeros(R * N_STATES, dtype=np.bool_)
-    )
+    table = Table(q.reshape(R * N_STATES, 4), touched.reshape(-1), np.zeros(R * N_STATES, dtype=np.bool_))
     log = EpisodeLog(R, max_ep)
     lg = Log(log.steps, log.sum_abs_dq, log.returns, log.n_states, log.success)
     # episode -1 and every slot "ended": the first end stage starts episode 0 everywhere
@@ -361,7 +358,7 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
     listed in ``st.ended``). Returns how many ended."""
     n_states = table.q.shape[0] // sl.x.shape[0]
     w = world
-    q, touched, seen = table.flat, table.touched, table.seen
+    q, touched, seen = table.q, table.touched, table.seen
     counts, state, choice, mask, th, ch, k = st.counts, st.state, st.choice, sl.mask, w.thresholds, w.channels, w.k
     rules = plan.rules
     m = 0
@@ -388,7 +385,8 @@ def learn_stage(sl, plan, table, st, n, world, lg, rc):
         row, row2 = i * n_states + sl.s[i], i * n_states + s2
         dq = 0.0
         if plan.learn:
-            dq = update_one(q, touched, seen, row, row2, a, r, term, mask[i], plan.alpha[i], plan.gamma[i], 4, False, 0)
+            dq = update_one(q, row, row2, a, r, term, mask[i], plan.alpha[i], plan.gamma[i], False, 0)
+            touched[row], seen[row] = True, True  # seen: an option step's row was not selected
         seen[row2] = True
         for b in range(4):  # an explicit loop: numba's slice assignment costs more than the step
             mask[i, b] = choice[b]
