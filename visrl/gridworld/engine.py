@@ -182,6 +182,14 @@ def _train_runs(tables, runs, out, rules):
 
 
 @njit(cache=True)
+def _select(q, s, mask, epsilon, key, n, ties):
+    """The learner's action in ``s`` with numbers ``n``, ``n + 1`` of stream ``key``. A compiled function of its
+    own, not inlined at the episode's three call sites: the four episodes compile in 12 s instead of 18, at
+    the same speed (with ``ties`` random a step is slower, about 8 M steps/s instead of 11)."""
+    return select_one(q, s, mask, epsilon, counter_uniform(key, n), counter_uniform(key, n + 1), True, ties)
+
+
+@njit(cache=True)
 def _episode(run, ep, tables, runs, out, sarsa, ties):
     # the run's rows, taken once: views made inside the step loop would cost more than the step
     q, seen, touched, offered = out.Q[run], out.seen[run], out.touched[run], tables.mask
@@ -193,19 +201,19 @@ def _episode(run, ep, tables, runs, out, sarsa, ties):
     nseen = out.n_states[run, ep - 1] if ep > 0 else 0
     a, prev, steps, undone, ret, dq, term, done = 0, n_act, 0, 0, 0.0, 0.0, False, False
     if sarsa:
-        a = select_one(q, s, offered[c], eps, counter_uniform(key, n), counter_uniform(key, n + 1), True, ties)
+        a = _select(q, s, offered[c], eps, key, n, ties)
         n += 2
     while not done:
         nseen += 0 if seen[s] else 1
         seen[s] = True
         if not sarsa:
-            a = select_one(q, s, offered[c], eps, counter_uniform(key, n), counter_uniform(key, n + 1), True, ties)
+            a = _select(q, s, offered[c], eps, key, n, ties)
             n += 2
         c2, r, term = nxt[c, a], rew[c, a], fin[c, a]
         s2 = soc[c2]
         a2 = 0
         if sarsa and not term:
-            a2 = select_one(q, s2, offered[c2], eps, counter_uniform(key, n), counter_uniform(key, n + 1), True, ties)
+            a2 = _select(q, s2, offered[c2], eps, key, n, ties)
             n += 2
         nseen += 0 if seen[s2] else 1
         seen[s2] = True
