@@ -165,8 +165,8 @@ def _train_runs(tables, runs, out, rules):
     sarsa, ties, every = rules.sarsa, rules.ties_random, rules.snapshot_every
     for run in range(runs.key.shape[0]):
         for ep in range(runs.n_episodes[run]):
-            # the rules as constants: numba compiles an episode per (method, ties) pair with the
-            # branches on them folded away (read at run time, they made a step about twice as slow)
+            # the rules as constants: numba compiles an episode per (method, ties) pair, the branches on them
+            # folded away (read at run time, the ties rule made a step 1.18 times slower, the method 1.06 times)
             if sarsa and ties:
                 _episode(run, ep, tables, runs, out, True, True)
             elif sarsa:
@@ -183,9 +183,8 @@ def _train_runs(tables, runs, out, rules):
 
 @njit(cache=True)
 def _select(q, s, mask, epsilon, key, n, ties):
-    """The learner's action in ``s`` with numbers ``n``, ``n + 1`` of stream ``key``. A compiled function of its
-    own, not inlined at the episode's three call sites: the four episodes compile in 12 s instead of 18, at
-    the same speed (with ``ties`` random a step is slower, about 8 M steps/s instead of 11)."""
+    """The learner's action in ``s`` with numbers ``n``, ``n + 1`` of stream ``key``; not inlined at the episode's three
+    call sites: the four episodes compile in 12 s, not 18, as fast (``ties`` random: 8 M steps/s, not 11)."""
     return select_one(q, s, mask, epsilon, counter_uniform(key, n), counter_uniform(key, n + 1), True, ties)
 
 
