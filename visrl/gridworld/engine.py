@@ -198,13 +198,13 @@ def _episode(run, ep, tables, runs, out, sarsa, ties):
     c = runs.starts[run, ep]
     s = soc[c]
     nseen = out.n_states[run, ep - 1] if ep > 0 else 0
+    nseen += 0 if seen[s] else 1  # the start observed; each step observes s2 (the next step's s)
+    seen[s] = True
     a, prev, steps, undone, ret, dq, term, done = 0, n_act, 0, 0, 0.0, 0.0, False, False
     if sarsa:
         a = _select(q, s, offered[c], eps, key, n, ties)
         n += 2
     while not done:
-        nseen += 0 if seen[s] else 1
-        seen[s] = True
         if not sarsa:
             a = _select(q, s, offered[c], eps, key, n, ties)
             n += 2
